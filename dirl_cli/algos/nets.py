@@ -1,0 +1,162 @@
+"""The policy network shared by every learner: obs normalisation -> MLP -> tanh -> bounds.
+
+:class:`MLPPolicy` runs in numpy (rollouts are tiny batched matrix products, where numpy
+beats torch's per-call overhead); :func:`to_torch_module` builds the equivalent
+``torch.nn.Module`` for export and for learners that need gradients (TD3 keeps its own
+torch actor and converts with :func:`from_torch_actor`). The saved form is a dict of
+tensors (``torch.save``, loaded with ``weights_only=True``) plus a JSON architecture.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+ACTIVATIONS = ("relu", "tanh")
+
+
+@dataclass
+class MLPPolicy:
+    """a = low + (tanh(MLP((obs - mean) / std)) + 1) / 2 * (high - low)."""
+
+    weights: list[np.ndarray]  # W_i with shape (out, in)
+    biases: list[np.ndarray]
+    obs_mean: np.ndarray
+    obs_std: np.ndarray
+    act_low: np.ndarray
+    act_high: np.ndarray
+    activation: str = "relu"
+
+    @property
+    def obs_dim(self) -> int:
+        return int(self.weights[0].shape[1])
+
+    @property
+    def act_dim(self) -> int:
+        return int(self.weights[-1].shape[0])
+
+    @property
+    def hidden(self) -> list[int]:
+        return [int(w.shape[0]) for w in self.weights[:-1]]
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        x = (np.asarray(obs, dtype=np.float64) - self.obs_mean) / self.obs_std
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            x = x @ w.T + b
+            if i < len(self.weights) - 1:
+                x = np.maximum(x, 0.0) if self.activation == "relu" else np.tanh(x)
+        return self.act_low + (np.tanh(x) + 1.0) * 0.5 * (self.act_high - self.act_low)
+
+    def architecture(self) -> dict[str, Any]:
+        return {
+            "kind": "mlp",
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "hidden": self.hidden,
+            "activation": self.activation,
+        }
+
+    def to_state(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        import torch
+
+        tensors: dict[str, Any] = {
+            "obs_mean": torch.as_tensor(self.obs_mean, dtype=torch.float64),
+            "obs_std": torch.as_tensor(self.obs_std, dtype=torch.float64),
+            "act_low": torch.as_tensor(self.act_low, dtype=torch.float64),
+            "act_high": torch.as_tensor(self.act_high, dtype=torch.float64),
+        }
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            tensors[f"layers.{i}.weight"] = torch.as_tensor(w, dtype=torch.float64)
+            tensors[f"layers.{i}.bias"] = torch.as_tensor(b, dtype=torch.float64)
+        return tensors, self.architecture()
+
+    @classmethod
+    def from_state(cls, tensors: dict[str, Any], arch: dict[str, Any]) -> MLPPolicy:
+        """Rebuild from :meth:`to_state` output; raises ``KeyError``/``ValueError`` if malformed."""
+        n_layers = len(arch["hidden"]) + 1
+        weights = [np.asarray(tensors[f"layers.{i}.weight"], dtype=np.float64) for i in range(n_layers)]
+        biases = [np.asarray(tensors[f"layers.{i}.bias"], dtype=np.float64) for i in range(n_layers)]
+        pol = cls(
+            weights=weights,
+            biases=biases,
+            obs_mean=np.asarray(tensors["obs_mean"], dtype=np.float64),
+            obs_std=np.asarray(tensors["obs_std"], dtype=np.float64),
+            act_low=np.asarray(tensors["act_low"], dtype=np.float64),
+            act_high=np.asarray(tensors["act_high"], dtype=np.float64),
+            activation=str(arch.get("activation", "relu")),
+        )
+        if pol.activation not in ACTIVATIONS:
+            raise ValueError(f"unknown activation {pol.activation!r}")
+        dims = [pol.obs_dim, *pol.hidden, pol.act_dim]
+        if dims != [int(arch["obs_dim"]), *map(int, arch["hidden"]), int(arch["act_dim"])]:
+            raise ValueError("layer shapes do not match the architecture")
+        for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
+            if w.shape != (dims[i + 1], dims[i]) or b.shape != (dims[i + 1],):
+                raise ValueError(f"layer {i} has shape {w.shape}, expected {(dims[i + 1], dims[i])}")
+        return pol
+
+
+def init_mlp(
+    obs_dim: int,
+    act_dim: int,
+    hidden: list[int] | tuple[int, ...],
+    act_low: np.ndarray,
+    act_high: np.ndarray,
+    rng: np.random.Generator,
+    activation: str = "relu",
+    zero_last: bool = False,
+) -> MLPPolicy:
+    """A freshly initialised policy (PyTorch's default uniform fan-in init)."""
+    dims = [obs_dim, *hidden, act_dim]
+    weights, biases = [], []
+    for i in range(len(dims) - 1):
+        bound = 1.0 / np.sqrt(dims[i])
+        weights.append(rng.uniform(-bound, bound, size=(dims[i + 1], dims[i])))
+        biases.append(rng.uniform(-bound, bound, size=dims[i + 1]))
+    if zero_last:
+        weights[-1][:] = 0.0
+        biases[-1][:] = 0.0
+    return MLPPolicy(
+        weights=weights,
+        biases=biases,
+        obs_mean=np.zeros(obs_dim),
+        obs_std=np.ones(obs_dim),
+        act_low=np.asarray(act_low, dtype=np.float64),
+        act_high=np.asarray(act_high, dtype=np.float64),
+        activation=activation,
+    )
+
+
+def to_torch_module(policy: MLPPolicy):
+    """An equivalent ``torch.nn.Module`` (float32) mapping obs -> action."""
+    import torch
+
+    class _TorchMLP(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.register_buffer("obs_mean", torch.as_tensor(policy.obs_mean, dtype=torch.float32))
+            self.register_buffer("obs_std", torch.as_tensor(policy.obs_std, dtype=torch.float32))
+            self.register_buffer("act_low", torch.as_tensor(policy.act_low, dtype=torch.float32))
+            self.register_buffer("act_high", torch.as_tensor(policy.act_high, dtype=torch.float32))
+            layers = []
+            for w, b in zip(policy.weights, policy.biases, strict=True):
+                lin = torch.nn.Linear(w.shape[1], w.shape[0])
+                with torch.no_grad():
+                    lin.weight.copy_(torch.as_tensor(w, dtype=torch.float32))
+                    lin.bias.copy_(torch.as_tensor(b, dtype=torch.float32))
+                layers.append(lin)
+            self.layers = torch.nn.ModuleList(layers)
+            self.relu = policy.activation == "relu"
+
+        def forward(self, obs: torch.Tensor) -> torch.Tensor:
+            x = (obs - self.obs_mean) / self.obs_std
+            n = len(self.layers)
+            for i, layer in enumerate(self.layers):
+                x = layer(x)
+                if i < n - 1:
+                    x = torch.relu(x) if self.relu else torch.tanh(x)
+            return self.act_low + (torch.tanh(x) + 1.0) * 0.5 * (self.act_high - self.act_low)
+
+    return _TorchMLP()

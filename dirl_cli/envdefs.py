@@ -1,0 +1,69 @@
+"""Typed environment definitions, filled from the env files in ``envs/``.
+
+Pure data (no numpy, gymnasium or mujoco): ``dirl check`` validates against these without
+building a simulator. The loader lives in :mod:`dirl_cli.config`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class RoomsEnvDef:
+    """A grid of rooms joined by doors (paper, appendix "Case Study: Rooms Environment")."""
+
+    grid: tuple[int, int]
+    """(rows, cols) of rooms; room (0, 0) is the bottom-left one."""
+    blocked_doors: tuple[tuple[tuple[int, int], tuple[int, int]], ...] = ()
+    """Closed doors, each a pair of adjacent rooms; every other door is open."""
+    start_room: tuple[int, int] = (0, 0)
+    """Episodes start uniformly in the centre box of this room."""
+    room_size: float = 8.0
+    """Side of a room's free square."""
+    wall: float = 2.0
+    """Thickness of the walls between rooms (the grid period is room_size + wall)."""
+    door: tuple[float, float] = (3.0, 5.0)
+    """Door span, as offsets along the wall from the room's corner."""
+    obstacles: tuple[tuple[int, int], ...] = ()
+    """Rooms whose centre box is drawn as an obstacle in pictures (no effect on dynamics)."""
+    kind: str = "rooms"
+    name: str = "rooms"
+
+    @property
+    def period(self) -> float:
+        return self.room_size + self.wall
+
+
+@dataclass(frozen=True)
+class FetchEnvDef:
+    """gymnasium-robotics FetchPickAndPlace with named fixed goals (paper, "Case Study: Fetch")."""
+
+    gym_id: str = "FetchPickAndPlace-v4"
+    """The gymnasium-robotics environment id."""
+    goals: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    """Fixed goal points usable as ``ObjAt(name)``."""
+    goal_eps: dict[str, float] = field(default_factory=dict)
+    """Per-goal tolerance of ``ObjAt(name)`` (default 0.05)."""
+    max_episode_steps: int = 200
+    """Underlying env's time limit is disabled; dirl's horizons apply."""
+    kind: str = "fetch"
+    name: str = "fetch"
+
+
+@dataclass(frozen=True)
+class GymnasiumEnvDef:
+    """Any gymnasium environment plus a module registering its atomic predicates."""
+
+    env_id: str
+    """A registered gymnasium id, or ``module:Class``."""
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments passed to ``gymnasium.make`` (or the class)."""
+    predicates: str = ""
+    """Python module that registers the env's atomic predicates."""
+    kind: str = "gymnasium"
+    name: str = "gymnasium"
+
+
+EnvDef = RoomsEnvDef | FetchEnvDef | GymnasiumEnvDef

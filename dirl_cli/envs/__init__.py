@@ -1,0 +1,1 @@
+"""Worlds dirl trains in. Heavy modules (gymnasium, mujoco) are imported lazily."""

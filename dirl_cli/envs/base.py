@@ -1,0 +1,48 @@
+"""The simulator seam every world implements (no gymnasium, no torch here).
+
+A :class:`VecSim` steps a batch of ``n`` independent copies of a world in lockstep. Its
+*state* is everything needed to restore a copy exactly (the paper's Assumption 1) as a
+flat float64 vector; its *observation* is what policies and predicates see. For the rooms
+world both are the 2-D position; for Fetch the state is MuJoCo's integration state plus
+the goal, and the observation is the 31 values of ORIGINAL.md.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class VecSim(Protocol):
+    """A batch of copies of one world, stepped together."""
+
+    obs_dim: int
+    act_dim: int
+    state_dim: int
+    act_low: np.ndarray  # (act_dim,)
+    act_high: np.ndarray  # (act_dim,)
+    can_restore: bool  # True when reset(states) may take any previously observed state
+
+    def initial_states(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` states drawn from the world's start distribution, shape (n, state_dim)."""
+        ...
+
+    def reset(self, states: np.ndarray) -> np.ndarray:
+        """Put the batch into ``states`` (n, state_dim); return observations (n, obs_dim)."""
+        ...
+
+    def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+        """Advance the copies where ``active`` (bool (n,), default all) by ``actions``
+        (n, act_dim), clipped to the action bounds; return all observations (n, obs_dim).
+        Inactive copies keep their state."""
+        ...
+
+    def get_states(self) -> np.ndarray:
+        """The current states of the batch, shape (n, state_dim), restorable by reset."""
+        ...
+
+    def close(self) -> None:
+        """Release simulator resources."""
+        ...

@@ -5,7 +5,23 @@ uniformly), which region to reach (the target predicate's quantitative function)
 trajectories are safe (``always b`` or ``b1 then b2``), and the step budget. An
 :class:`EdgeVecEnv` runs ``n`` episodes of it in lockstep on a :class:`VecSim` and keeps
 the exact Boolean monitor of the edge (target reached while the prefix is safe) next to
-the shaped reward R_reach + R_safe.
+the shaped reward.
+
+The reward of a step s -> s' is the paper's R_reach + R_safe,
+
+    R_reach = [[target]]_q(s'),
+    R_safe  = min(0, [[b]]_q(s'))                       for always b,
+              min(0, [[b1 or b2]]_q(s')) while psi,      for b1 then b2,
+              min(0, [[b2]]_q(s'))       once not psi,
+
+plus, at the step where the prefix leaves the safe set for good (no continuation can be
+safe any more), ``violation_penalty``; with ``end_on_violation`` the episode then ends
+there. Measured on the 9-rooms obstacle edge (benchmarks/ars_edge.py, ``--sweep-safety``):
+ending the episode with a penalty of -1000 (the default) learns it on every seed. Without
+a penalty, ending on violation *rewards* violating, since the remaining steps' negative
+reach rewards are skipped; letting the episode go on with a mild penalty charged on every
+step after the violation (``unsafe_penalty``, ``end_on_violation=False``) also learns it,
+but spends the steps of the doomed episodes.
 """
 
 from __future__ import annotations
@@ -32,8 +48,9 @@ class EdgeTask:
     safe_second: QuantFn | None  # ``b1 then b2``: b2; None for ``always b``
     horizon: int  # at most this many steps per episode
     needs_step: bool  # True when the source vertex is not initial: success needs >= 1 step
-    violation_penalty: float = 0.0  # extra reward once, at the step safety is lost for good
+    violation_penalty: float = -1000.0  # added once, at the step safety is lost for good
     end_on_violation: bool = True  # stop an episode when it can no longer succeed
+    unsafe_penalty: float = 0.0  # added on every later step of an episode that goes on unsafe
     name: str = "edge"
 
     @property
@@ -55,15 +72,18 @@ class EdgeVecEnv:
     After :meth:`reset`, each :meth:`step` returns ``(obs, reward, done, success)``.
     ``done`` episodes stay done (their reward is 0 and their state is frozen) until the next
     reset. ``success[i]`` is True once episode ``i`` reached the target while its prefix was
-    safe; ``steps_taken`` counts the environment steps really simulated.
+    safe; ``steps_taken`` counts the environment steps really simulated (done episodes are
+    not stepped), summed over every reset of this object.
     """
 
     def __init__(self, task: EdgeTask, n: int):
         self.task = task
         self.n = n
         self.steps_taken = 0
+        self._zeros = np.zeros(n)
 
     def reset(self, rng: np.random.Generator, states: np.ndarray | None = None) -> np.ndarray:
+        """Start ``n`` episodes from ``states`` (default: uniform draws from the start pool)."""
         task = self.task
         if states is None:
             idx = rng.integers(0, len(task.start_states), size=self.n)
@@ -73,52 +93,55 @@ class EdgeVecEnv:
         self.t = 0
         b1 = _q(task.safe_first, self.obs) > 0
         # psi: b1 held on every state so far. ok: the prefix is in the safe set.
-        self.psi = b1.copy()
+        self.psi = b1
         if task.safe_second is None:
             self.ok = b1.copy()
-        else:  # b1 then b2 needs at least one b2 state after the b1 part
+        else:  # b1 then b2 needs at least one b2 state after the (non-empty) b1 part
             self.ok = np.zeros(n, dtype=bool)
-        self.success = np.zeros(n, dtype=bool)
-        self.done = np.zeros(n, dtype=bool)
-        if not task.needs_step:
+        self.unsafe = ~(self.psi | self.ok)  # no continuation of the prefix can be safe
+        if task.needs_step:
+            self.success = np.zeros(n, dtype=bool)
+        else:
             self.success = self.ok & (_q(task.target, self.obs) > 0)
-        self.done = self.success | (task.end_on_violation & ~(self.psi | self.ok))
+        self.done = self.success | (self.unsafe if task.end_on_violation else False)
         return self.obs
 
-    def _safe_reward(self, obs: np.ndarray, psi_before: np.ndarray) -> np.ndarray:
-        task = self.task
-        if task.safe_second is None:
-            return np.minimum(0.0, _q(task.safe_first, obs))
-        both = np.maximum(_q(task.safe_first, obs), _q(task.safe_second, obs))
-        return np.where(psi_before, np.minimum(0.0, both), np.minimum(0.0, _q(task.safe_second, obs)))
-
     def step(self, actions: np.ndarray):
+        """Step the episodes that are not done; return ``(obs, reward, done, success)``."""
         task = self.task
         active = ~self.done
-        self.steps_taken += int(active.sum())
+        self.steps_taken += int(np.count_nonzero(active))
         obs = task.sim.step(actions, active)
         self.t += 1
-        psi_before = self.psi
-        b1 = _q(task.safe_first, obs) > 0
+        v1 = _q(task.safe_first, obs)
+        b1 = v1 > 0
         if task.safe_second is None:
             ok = self.ok & b1
+            r_safe = np.minimum(v1, 0.0)
         else:
-            b2 = _q(task.safe_second, obs) > 0
-            ok = b2 & (self.psi | self.ok)
+            v2 = _q(task.safe_second, obs)
+            ok = (v2 > 0) & (self.psi | self.ok)
+            r_safe = np.minimum(np.where(self.psi, np.maximum(v1, v2), v2), 0.0)
         psi = self.psi & b1
         hit = _q(task.target, obs)
-        reward = hit + self._safe_reward(obs, psi_before)
-        lost = (self.psi | self.ok) & ~(psi | ok)  # safety lost for good at this step
-        reward = reward + np.where(lost, task.violation_penalty, 0.0)
+        reward = hit + r_safe
+        unsafe = ~(psi | ok)
+        if task.violation_penalty:
+            reward += np.where(unsafe & ~self.unsafe, task.violation_penalty, 0.0)
+        if task.unsafe_penalty:
+            reward += np.where(self.unsafe, task.unsafe_penalty, 0.0)
         success = active & ok & (hit > 0)
-        reward = np.where(active, reward, 0.0)
-        # freeze finished episodes' bookkeeping
+        # finished episodes keep their bookkeeping and earn nothing
+        np.copyto(reward, 0.0, where=self.done)
         self.psi = np.where(active, psi, self.psi)
         self.ok = np.where(active, ok, self.ok)
-        self.success = self.success | success
-        dead = ~(self.psi | self.ok)
-        self.done = self.done | success | (self.t >= task.horizon)
-        if task.end_on_violation:
-            self.done = self.done | dead
+        self.unsafe = np.where(active, unsafe, self.unsafe)
+        self.success |= success
+        done = self.done | success
+        if self.t >= task.horizon:
+            done[:] = True
+        elif task.end_on_violation:
+            done |= self.unsafe
+        self.done = done
         self.obs = obs
-        return obs, reward, self.done.copy(), self.success.copy()
+        return obs, reward, done.copy(), self.success.copy()

@@ -1,0 +1,337 @@
+"""SPECTRL text -> AST, with errors that point at the place and say what was expected.
+
+The grammar (``grammar.lark``, packaged) is compiled once with LALR. Syntax errors become
+:class:`~dirl_cli.errors.SpecSyntaxError` carrying ``file:line:col``, the offending line and
+a caret; a wrong sort of operand (``(a ; b) | c``) is reported the same way.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+from lark import Lark, Token, Transformer, Tree, v_args
+from lark.exceptions import (
+    LarkError,
+    UnexpectedCharacters,
+    UnexpectedEOF,
+    UnexpectedInput,
+    UnexpectedToken,
+    VisitError,
+)
+
+from dirl_cli.errors import SpecSyntaxError
+from dirl_cli.spec.ast import (
+    PRED_TYPES,
+    SPEC_TYPES,
+    Achieve,
+    And,
+    Atom,
+    Choice,
+    Const,
+    Ensuring,
+    Not,
+    Or,
+    Pred,
+    Seq,
+    Spec,
+)
+
+# Maps a position in the spec text to (path, line, col, source text) in the file holding it.
+Origin = Callable[[int, int], tuple[str, int, int, str]]
+
+_WORDS = {
+    "OR": "`or`",
+    "SEMI": "`;`",
+    "ENSURING": "`ensuring`",
+    "ACHIEVE": "`achieve`",
+    "BAR": "`|`",
+    "AMP": "`&`",
+    "BANG": "`!`",
+    "TRUE": "`true`",
+    "FALSE": "`false`",
+    "LPAR": "`(`",
+    "RPAR": "`)`",
+    "LSQB": "`[`",
+    "RSQB": "`]`",
+    "COMMA": "`,`",
+    "NAME": "a predicate name",
+    "NUMBER": "a number",
+    "$END": "the end of the text",
+}
+_STARTERS = {"NAME", "TRUE", "FALSE", "LPAR", "BANG"}
+_SPEC_OPS = ["OR", "SEMI", "ENSURING"]
+_PRED_OPS = ["BAR", "AMP"]
+
+
+@lru_cache(maxsize=1)
+def _lark() -> Lark:
+    grammar = resources.files("dirl_cli.spec").joinpath("grammar.lark").read_text(encoding="utf-8")
+    return Lark(grammar, parser="lalr", propagate_positions=True, maybe_placeholders=True)
+
+
+def describe_expected(expected: set[str]) -> str:
+    """Lark terminal names -> words a user understands."""
+    expected = set(expected)
+    parts: list[str] = []
+    if "NUMBER" in expected:
+        parts.append("an argument (a number, a name or `[x, y]`)")
+        expected -= {"NUMBER", "LSQB", "NAME"}
+    if expected & (_STARTERS - {"LPAR"}):
+        if "ACHIEVE" in expected:
+            parts.append("a specification (`achieve b`, a predicate or `(`)")
+        else:
+            parts.append("a predicate (a name, `true`, `false`, `!` or `(`)")
+        expected -= _STARTERS | {"ACHIEVE"}
+    ops = [t for t in _SPEC_OPS + _PRED_OPS if t in expected]
+    if ops:
+        parts.append("an operator (" + ", ".join(_WORDS[t] for t in ops) + ")")
+        expected -= set(ops)
+    for t in sorted(expected, key=lambda t: (t == "$END", t)):
+        parts.append(_WORDS.get(t, t.lower()))
+    if not parts:
+        return "something else"
+    return parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " or " + parts[-1]
+
+
+def _token_words(tok: Token) -> str:
+    if tok.type == "$END":
+        return "the end of the text"
+    if tok.type == "NAME":
+        return f"name `{tok.value}`"
+    if tok.type == "NUMBER":
+        return f"number `{tok.value}`"
+    return f"`{tok.value}`"
+
+
+class _SortError(Exception):
+    def __init__(self, message: str, line: int | None, col: int | None):
+        super().__init__(message)
+        self.message, self.line, self.col = message, line, col
+
+
+def _pos(tree_or_tok) -> tuple[int | None, int | None]:
+    if isinstance(tree_or_tok, Token):
+        return tree_or_tok.line, tree_or_tok.column
+    meta = getattr(tree_or_tok, "meta", None)
+    if meta is not None and not getattr(meta, "empty", True):
+        return meta.line, meta.column
+    return None, None
+
+
+def _as_pred(node, what: str, line, col) -> Pred:
+    if isinstance(node, PRED_TYPES):
+        return node
+    sort = "a specification"
+    raise _SortError(
+        f"{what} needs a predicate, but got {sort}; predicates are joined by `&` and `|`,"
+        " specifications by `;` and `or`",
+        node.line if node.line is not None else line,
+        node.col if node.col is not None else col,
+    )
+
+
+def _as_spec(node) -> Spec:
+    if isinstance(node, SPEC_TYPES):
+        return node
+    return Achieve(node, line=node.line, col=node.col)  # a bare predicate means achieve b
+
+
+@v_args(meta=True)
+class _ToAst(Transformer):
+    def ptrue(self, meta, _):
+        return Const(True, line=meta.line, col=meta.column)
+
+    def pfalse(self, meta, _):
+        return Const(False, line=meta.line, col=meta.column)
+
+    def bare_atom(self, meta, children):
+        return Atom(str(children[0]), (), line=meta.line, col=meta.column)
+
+    def call_atom(self, meta, children):
+        name, _lpar, args, _rpar = children
+        return Atom(str(name), tuple(args or ()), line=meta.line, col=meta.column)
+
+    def args(self, meta, children):
+        return [c for c in children if not (isinstance(c, Token) and c.type == "COMMA")]
+
+    def num(self, meta, children):
+        return _number(children[0])
+
+    def name_arg(self, meta, children):
+        return str(children[0])
+
+    def vector(self, meta, children):
+        return tuple(
+            float(_number(c)) for c in children if isinstance(c, Token) and c.type == "NUMBER"
+        )
+
+    def paren(self, meta, children):
+        return children[1]
+
+    def pnot(self, meta, children):
+        op, arg = children
+        return Not(_as_pred(arg, "`!`", *_pos(op)), line=meta.line, col=meta.column)
+
+    def pand(self, meta, children):
+        left, op, right = children
+        return And(
+            _as_pred(left, "`&`", *_pos(op)),
+            _as_pred(right, "`&`", *_pos(op)),
+            line=meta.line,
+            col=meta.column,
+        )
+
+    def por(self, meta, children):
+        left, op, right = children
+        return Or(
+            _as_pred(left, "`|`", *_pos(op)),
+            _as_pred(right, "`|`", *_pos(op)),
+            line=meta.line,
+            col=meta.column,
+        )
+
+    def achieve(self, meta, children):
+        op, pred = children
+        return Achieve(_as_pred(pred, "`achieve`", *_pos(op)), line=meta.line, col=meta.column)
+
+    def ensuring(self, meta, children):
+        spec, op, pred = children
+        return Ensuring(
+            _as_spec(spec),
+            _as_pred(pred, "the right side of `ensuring`", *_pos(op)),
+            line=meta.line,
+            col=meta.column,
+        )
+
+    def sequence(self, meta, children):
+        first, _op, second = children
+        return Seq(_as_spec(first), _as_spec(second), line=meta.line, col=meta.column)
+
+    def choice(self, meta, children):
+        left, _op, right = children
+        return Choice(_as_spec(left), _as_spec(right), line=meta.line, col=meta.column)
+
+
+def _number(tok: Token) -> int | float:
+    text = str(tok)
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+def _raise(message: str, line: int | None, col: int | None, text: str, path, origin) -> None:
+    if origin is not None and line is not None:
+        fpath, fline, fcol, fsource = origin(line, col or 1)
+        raise SpecSyntaxError(message, path=fpath, line=fline, col=fcol, source=fsource)
+    raise SpecSyntaxError(message, path=path, line=line, col=col, source=text)
+
+
+def _parse(text: str, path: str | Path | None, origin: Origin | None):
+    if not isinstance(text, str):
+        raise SpecSyntaxError(f"expected specification text, got {type(text).__name__}", path=path)
+    if not text.strip() or all(
+        not ln.strip() or ln.strip().startswith("#") for ln in text.splitlines()
+    ):
+        _raise("the specification is empty; write e.g. `achieve goal`", 1, 1, text, path, origin)
+    try:
+        tree = _lark().parse(text)
+        return _ToAst().transform(tree)
+    except VisitError as e:
+        err = e.orig_exc
+        if isinstance(err, _SortError):
+            _raise(err.message, err.line, err.col, text, path, origin)
+        raise
+    except UnexpectedToken as e:
+        expected = describe_expected(_plausible(set(e.expected), text, e.pos_in_stream))
+        if e.token.type == "$END":
+            line, col = _end_position(text)
+            msg = f"the specification ends too early: expected {expected}"
+        else:
+            line, col = e.line, e.column
+            msg = f"unexpected {_token_words(e.token)}: expected {expected}"
+            before = text[: e.pos_in_stream].rstrip()
+            if e.token.type in ("AMP", "BAR") and before.endswith(e.token.value):
+                msg += f" (`{e.token.value}{e.token.value}` is written as a single `{e.token.value}`)"
+        _raise(msg, line, col, text, path, origin)
+    except UnexpectedCharacters as e:
+        ch = text[e.pos_in_stream] if 0 <= e.pos_in_stream < len(text) else "?"
+        hint = ""
+        if ch in "&|" and text[e.pos_in_stream : e.pos_in_stream + 2] in ("&&", "||"):
+            hint = f" (write a single `{ch}`)"
+        elif ch == "~" or ch == "¬":
+            hint = " (negation is `!`)"
+        msg = f"unexpected character `{ch}`{hint}"
+        allowed = getattr(e, "allowed", None)
+        if allowed:
+            msg += f": expected {describe_expected(_plausible(set(allowed), text, e.pos_in_stream))}"
+        _raise(msg, e.line, e.column, text, path, origin)
+    except UnexpectedEOF as e:
+        line, col = _end_position(text)
+        _raise(
+            f"the specification ends too early: expected {describe_expected(set(e.expected))}",
+            line,
+            col,
+            text,
+            path,
+            origin,
+        )
+    except UnexpectedInput as e:  # pragma: no cover - other lark input errors
+        _raise(f"cannot parse: {e}", getattr(e, "line", None), getattr(e, "column", None), text, path, origin)
+    except LarkError as e:  # pragma: no cover - defensive: never leak lark's types
+        _raise(f"cannot parse: {e}", None, None, text, path, origin)
+    except RecursionError:
+        _raise("the specification is nested too deeply", 1, 1, text, path, origin)
+
+
+def _plausible(expected: set[str], text: str, pos: int | None) -> set[str]:
+    """Drop `)` from LALR's lookahead set when no parenthesis is open at ``pos``."""
+    if pos is None:
+        return expected
+    depth = 0
+    for line in text[:pos].splitlines() or [""]:
+        code = line.split("#", 1)[0]
+        depth += code.count("(") - code.count(")")
+    if depth <= 0:
+        expected = expected - {"RPAR"}
+    return expected or {"$END"}
+
+
+def _end_position(text: str) -> tuple[int, int]:
+    """Line and column just after the last non-blank, non-comment character."""
+    lines = text.splitlines() or [""]
+    for i in range(len(lines) - 1, -1, -1):
+        code = lines[i].split("#", 1)[0].rstrip()
+        if code:
+            return i + 1, len(code) + 1
+    return 1, 1
+
+
+def parse_spec(text: str, *, path: str | Path | None = None, origin: Origin | None = None) -> Spec:
+    """Parse a SPECTRL specification. A bare predicate means ``achieve`` it."""
+    return _as_spec(_parse(text, path, origin))
+
+
+def parse_predicate(
+    text: str, *, path: str | Path | None = None, origin: Origin | None = None
+) -> Pred:
+    """Parse a predicate (no temporal operators)."""
+    node = _parse(text, path, origin)
+    if not isinstance(node, PRED_TYPES):
+        line, col = node.line or 1, node.col or 1
+        _raise(
+            "expected a predicate, but this is a specification (it uses `achieve`, `ensuring`,"
+            " `;` or `or`)",
+            line,
+            col,
+            text,
+            path,
+            origin,
+        )
+    return node
+
+
+__all__ = ["Origin", "Tree", "describe_expected", "parse_predicate", "parse_spec"]

@@ -45,8 +45,12 @@ class ARSConfig:
     episodes: int = 30000
     """Training episodes per edge (the paper's k); iterations = episodes // (2 directions)."""
     stop_success: float | None = 1.0
-    """Stop early once this fraction of an iteration's rollouts succeed and a check of the
-    updated policy confirms it; None always runs every iteration."""
+    """Stop early once a check of the unperturbed policy succeeds this often; None never
+    checks and always runs every iteration."""
+    check_trigger: float = 0.8
+    """Check when this fraction of an iteration's perturbed rollouts succeeded."""
+    check_every: int = 1
+    """At most one check per this many iterations."""
     check_episodes: int = 100
     """Rollouts of the unperturbed policy in an early-stop check (counted in env_steps)."""
     min_std: float = 1e-6
@@ -171,6 +175,7 @@ def learn(
     stat = _RunningStat(sim.obs_dim)
     env = EdgeVecEnv(task, 2 * n_dir)
     check_steps = 0
+    last_check = -(10**9)
     log: list[dict] = []
     for it in range(iterations):
         mean, std = stat.mean_std(cfg.min_std)
@@ -198,7 +203,12 @@ def learn(
             "sigma_r": sigma,
         }
         stop = False
-        if cfg.stop_success is not None and row["success_rate"] >= cfg.stop_success:
+        if (
+            cfg.stop_success is not None
+            and row["success_rate"] >= cfg.check_trigger
+            and it + 1 - last_check >= cfg.check_every
+        ):
+            last_check = it + 1
             mean, std = stat.mean_std(cfg.min_std)
             rate, steps = evaluate_success(
                 _policy(params, mean, std, low, high), task, cfg.check_episodes, rng
@@ -206,6 +216,7 @@ def learn(
             check_steps += steps
             row["env_steps"] += steps
             row["check_success"] = rate
+            row["check_steps"] = steps
             stop = rate >= cfg.stop_success
         log.append(row)
         if callback is not None and callback(dict(row)) is False:

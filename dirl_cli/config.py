@@ -1,0 +1,395 @@
+"""Task files and environment files: YAML -> typed dataclasses, with located errors.
+
+A task file::
+
+    env: rooms9                # a file in envs/ (searched upwards from the task file), or a path
+    spec: reach(2,0); reach(0,0)   # or spec_file: phi1.spectrl
+    predicates: {top_left: "reach(2, 0)"}   # optional aliases usable in the spec
+    train: {algo: ars, episodes_per_edge: 30000, steps_per_edge: 21, estimate_episodes: 500,
+            ars: {...}}
+    eval: {episodes: 1000, horizon: 150}
+    seed: 0
+
+Only ``env`` and the spec are required.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from importlib import import_module
+from pathlib import Path
+from typing import Any
+
+from dirl_cli.dataclass_yaml import fill, to_plain
+from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
+from dirl_cli.errors import ConfigError, did_you_mean
+from dirl_cli.spec.ast import Atom, Spec
+from dirl_cli.spec.parser import parse_predicate, parse_spec
+from dirl_cli.yamlio import Located, load_yaml
+
+# learner name -> "module:ConfigClass" (imported only when that learner is configured)
+LEARNERS: dict[str, str] = {
+    "ars": "dirl_cli.algos.ars:ARSConfig",
+    "td3": "dirl_cli.algos.td3:TD3Config",
+}
+
+
+def learner_config_class(algo: str):
+    module, _, cls = LEARNERS[algo].partition(":")
+    return getattr(import_module(module), cls)
+
+
+@dataclass
+class TrainConfig:
+    """How every edge is learned and estimated."""
+
+    algo: str = "ars"
+    """Edge learner: `ars` (Augmented Random Search, V2-t) or `td3`."""
+    episodes_per_edge: int = 30000
+    """Training budget of one edge, in episodes (the paper's k); early stopping may use fewer."""
+    steps_per_edge: int = 21
+    """Step limit of one edge episode (the paper says 20; its code runs 21, which we keep)."""
+    estimate_episodes: int = 500
+    """Fresh rollouts that estimate an edge's success probability (and store reach states)."""
+    violation_penalty: float = -20.0
+    """Reward added once at the step an episode's safety is lost for good (the episode ends)."""
+    ars: dict[str, Any] = field(default_factory=dict)
+    """Settings of the `ars` learner (see `dirl_cli.algos.ars.ARSConfig`)."""
+    td3: dict[str, Any] = field(default_factory=dict)
+    """Settings of the `td3` learner (see `dirl_cli.algos.td3.TD3Config`)."""
+
+
+@dataclass
+class EvalConfig:
+    """How `dirl eval` judges the final path policy."""
+
+    episodes: int = 1000
+    """Rollouts from the start distribution."""
+    horizon: int | None = None
+    """Steps per rollout (paper: 150 for 9 rooms, 180 for 16 rooms, 200 for Fetch); default:
+    steps_per_edge x (edges on the longest path) ."""
+
+
+@dataclass
+class TaskConfig:
+    """A resolved task file."""
+
+    path: Path
+    text: str
+    env_path: Path
+    env: EnvDef
+    spec_text: str
+    spec: Spec  # aliases expanded
+    predicates: dict[str, str]
+    train: TrainConfig
+    learner: Any  # the algo's config dataclass, filled from train.<algo>
+    eval: EvalConfig
+    seed: int
+    name: str
+    description: str = ""
+    spec_path: Path | None = None  # the file whose coordinates the AST positions are in
+    spec_source: str = ""  # that file's text (for carets in errors)
+
+    def resolved(self) -> dict[str, Any]:
+        """The resolved configuration, JSON-able, as written into every run directory."""
+        train = to_plain(self.train)
+        train[self.train.algo] = to_plain(self.learner)
+        other = "td3" if self.train.algo == "ars" else "ars"
+        train.pop(other, None)
+        return {
+            "name": self.name,
+            "task_file": str(self.path),
+            "env_file": str(self.env_path),
+            "spec": self.spec_text,
+            "predicates": dict(self.predicates),
+            "train": train,
+            "eval": to_plain(self.eval),
+            "seed": self.seed,
+        }
+
+
+# ------------------------------------------------------------------ environment files
+
+_ENV_KINDS = {"rooms": RoomsEnvDef, "fetch": FetchEnvDef, "gymnasium": GymnasiumEnvDef}
+
+
+def load_env_file(path: str | Path) -> EnvDef:
+    loc = load_yaml(path)
+    return env_from_yaml(loc)
+
+
+def env_from_yaml(loc: Located) -> EnvDef:
+    data = loc.data
+    if not isinstance(data, dict):
+        raise loc.error("an environment file must be a mapping with at least `kind`")
+    kind = data.get("kind")
+    if kind is None:
+        raise loc.error(f"missing `kind`; expected one of: {', '.join(_ENV_KINDS)}")
+    if kind not in _ENV_KINDS:
+        raise loc.error(f"unknown environment kind `{kind}`{did_you_mean(str(kind), _ENV_KINDS)}", "kind")
+    cls = _ENV_KINDS[kind]
+    defn = fill(cls, data, loc, skip={"kind", "description", "name"})
+    defn = dataclasses.replace(defn, name=str(data.get("name") or Path(loc.path).stem))
+    if isinstance(defn, RoomsEnvDef):
+        _check_rooms(defn, loc)
+    if isinstance(defn, GymnasiumEnvDef):
+        from dirl_cli.envs.registry import check_gymnasium_def
+
+        check_gymnasium_def(defn, loc)
+    return defn
+
+
+def _check_rooms(d: RoomsEnvDef, loc: Located) -> None:
+    rows, cols = d.grid
+    if rows < 1 or cols < 1:
+        raise loc.error("`grid` needs at least one row and one column", "grid")
+
+    def in_grid(room, *keys):
+        r, c = room
+        if not (0 <= r < rows and 0 <= c < cols):
+            raise loc.error(f"room ({r}, {c}) is outside the {rows} x {cols} grid", *keys)
+
+    in_grid(d.start_room, "start_room")
+    for i, (a, b) in enumerate(d.blocked_doors):
+        in_grid(a, "blocked_doors", i, 0)
+        in_grid(b, "blocked_doors", i, 1)
+        if abs(a[0] - b[0]) + abs(a[1] - b[1]) != 1:
+            raise loc.error(f"rooms {a} and {b} are not adjacent, so there is no door between them", "blocked_doors", i)
+    for i, room in enumerate(d.obstacles):
+        in_grid(room, "obstacles", i)
+    if d.room_size <= 2 or d.wall <= 0:
+        raise loc.error("`room_size` must be > 2 and `wall` > 0", "room_size")
+    lo, hi = d.door
+    if not (0 <= lo < hi <= d.room_size):
+        raise loc.error(f"`door` must satisfy 0 <= lo < hi <= room_size ({d.room_size})", "door")
+
+
+# ------------------------------------------------------------------ task files
+
+
+def find_env_file(name: str, task_path: Path, loc: Located) -> Path:
+    """``env: NAME``: a path relative to the task file, else envs/NAME.yaml upwards."""
+    cands = []
+    p = Path(name)
+    if p.suffix in (".yaml", ".yml") or "/" in name:
+        cands.append((task_path.parent / p).resolve())
+    else:
+        for parent in [task_path.parent.resolve(), *task_path.parent.resolve().parents]:
+            cands.append(parent / "envs" / f"{name}.yaml")
+        cands.append(Path.cwd() / "envs" / f"{name}.yaml")
+    for c in cands:
+        if c.is_file():
+            return c
+    known = sorted({f.stem for c in cands for f in c.parent.glob("*.yaml")} if cands else set())
+    raise loc.error(
+        f"environment `{name}` not found (looked for envs/{name}.yaml from the task file upwards)"
+        f"{did_you_mean(name, known)}",
+        "env",
+    )
+
+
+def spec_origin(loc: Located, keys: tuple, text: str, base_line_offset: int = 0):
+    """Map (line, col) inside a spec string of a YAML value back to the YAML file."""
+    file_lines = loc.text.splitlines()
+    vline, vcol = loc.where(*keys)
+    spec_lines = text.splitlines() or [""]
+    starts: list[tuple[int, int] | None] = []
+    search_from = (vline or 1) - 1
+    for k, sl in enumerate(spec_lines):
+        found = None
+        probe = sl.strip()
+        for fi in range(search_from, len(file_lines)):
+            hay = file_lines[fi]
+            lo = (vcol - 1) if (fi == (vline or 1) - 1 and vcol) else 0
+            idx = hay.find(sl, lo) if sl else -1
+            if idx < 0 and probe:
+                idx2 = hay.find(probe, lo)
+                if idx2 >= 0:
+                    idx = idx2 - (len(sl) - len(sl.lstrip()))
+            if idx >= 0:
+                found = (fi + 1, idx)
+                search_from = fi + 1
+                break
+        starts.append(found)
+
+    def origin(line: int, col: int):
+        k = line - 1
+        if 0 <= k < len(starts) and starts[k] is not None:
+            fl, off = starts[k]
+            return str(loc.path), fl, off + col, loc.text
+        return str(loc.path), vline, vcol, loc.text
+
+    return origin
+
+
+def _expand_aliases(spec, aliases: dict[str, Any], loc: Located):
+    """Replace zero-argument atoms named like an alias by the alias's predicate."""
+    from dirl_cli.spec.ast import Achieve, And, Choice, Ensuring, Not, Or, Seq
+
+    def pred(p, stack=()):
+        if isinstance(p, Atom):
+            if not p.args and p.name in aliases:
+                if p.name in stack:
+                    raise loc.error(
+                        f"predicate alias `{p.name}` refers to itself ({' -> '.join([*stack, p.name])})",
+                        "predicates",
+                        p.name,
+                    )
+                return pred(aliases[p.name], (*stack, p.name))
+            return p
+        if isinstance(p, Not):
+            return Not(pred(p.arg, stack), line=p.line, col=p.col)
+        if isinstance(p, And):
+            return And(pred(p.left, stack), pred(p.right, stack), line=p.line, col=p.col)
+        if isinstance(p, Or):
+            return Or(pred(p.left, stack), pred(p.right, stack), line=p.line, col=p.col)
+        return p
+
+    def walk(s):
+        if isinstance(s, Achieve):
+            return Achieve(pred(s.pred), line=s.line, col=s.col)
+        if isinstance(s, Ensuring):
+            return Ensuring(walk(s.spec), pred(s.pred), line=s.line, col=s.col)
+        if isinstance(s, Seq):
+            return Seq(walk(s.first), walk(s.second), line=s.line, col=s.col)
+        if isinstance(s, Choice):
+            return Choice(walk(s.left), walk(s.right), line=s.line, col=s.col)
+        return s
+
+    return walk(spec)
+
+
+_TASK_KEYS = ["env", "spec", "spec_file", "predicates", "train", "eval", "seed", "name", "description"]
+
+
+def load_task(path: str | Path) -> TaskConfig:
+    """Read and resolve a task file: env file, spec, aliases, learner config."""
+    path = Path(path)
+    loc = load_yaml(path)
+    data = loc.data
+    if not isinstance(data, dict):
+        raise loc.error("a task file must be a mapping with at least `env` and `spec`")
+    for k in data:
+        if k not in _TASK_KEYS:
+            raise loc.error(f"unknown key `{k}`{did_you_mean(str(k), _TASK_KEYS)}", k, key=True)
+    if "env" not in data:
+        raise loc.error("missing required key `env` (the name of a file in envs/, e.g. `env: rooms9`)")
+    if not isinstance(data["env"], str):
+        raise loc.error("`env` must be a string naming a file in envs/", "env")
+    env_path = find_env_file(data["env"], path, loc)
+    env = load_env_file(env_path)
+
+    if ("spec" in data) == ("spec_file" in data):
+        raise loc.error(
+            "give exactly one of `spec` (inline text) and `spec_file` (a .spectrl path)",
+            "spec" if "spec" in data else (),
+        )
+    if "spec" in data:
+        if not isinstance(data["spec"], str):
+            raise loc.error("`spec` must be SPECTRL text (quote it if YAML reads it otherwise)", "spec")
+        spec_text = data["spec"]
+        spec = relocate(parse_spec(spec_text, origin=(o := spec_origin(loc, ("spec",), spec_text))), o)
+        spec_path, spec_source = path, loc.text
+    else:
+        if not isinstance(data["spec_file"], str):
+            raise loc.error("`spec_file` must be a path", "spec_file")
+        sp = (path.parent / data["spec_file"]).resolve()
+        if not sp.is_file():
+            raise loc.error(f"spec file `{data['spec_file']}` not found next to the task file", "spec_file")
+        spec_text = sp.read_text(encoding="utf-8")
+        spec = parse_spec(spec_text, path=sp)
+        spec_path, spec_source = sp, spec_text
+
+    aliases_raw = data.get("predicates") or {}
+    if not isinstance(aliases_raw, dict):
+        raise loc.error("`predicates` must map names to predicate text", "predicates")
+    aliases = {}
+    for name, text in aliases_raw.items():
+        if not isinstance(name, str) or not name.isidentifier():
+            raise loc.error(f"predicate alias `{name}` is not a valid name", "predicates", name, key=True)
+        if not isinstance(text, str):
+            raise loc.error(f"predicate alias `{name}` must be predicate text", "predicates", name)
+        o = spec_origin(loc, ("predicates", name), text)
+        aliases[name] = relocate(parse_predicate(text, origin=o), o)
+    spec = _expand_aliases(spec, aliases, loc)
+
+    train = fill(TrainConfig, data.get("train"), loc, ("train",))
+    if train.algo not in LEARNERS:
+        raise loc.error(f"unknown algorithm `{train.algo}`{did_you_mean(train.algo, LEARNERS)}", "train", "algo")
+    for name in ("episodes_per_edge", "steps_per_edge", "estimate_episodes"):
+        if getattr(train, name) < 1:
+            raise loc.error(f"`{name}` must be at least 1", "train", name)
+    for other in LEARNERS:
+        if other != train.algo and getattr(train, other):
+            pass  # settings for another learner are kept but unused
+    learner = fill(learner_config_class(train.algo), getattr(train, train.algo), loc, ("train", train.algo))
+    ev = fill(EvalConfig, data.get("eval"), loc, ("eval",))
+    if ev.episodes < 1:
+        raise loc.error("`episodes` must be at least 1", "eval", "episodes")
+    if ev.horizon is not None and ev.horizon < 1:
+        raise loc.error("`horizon` must be at least 1", "eval", "horizon")
+    seed = data.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise loc.error("`seed` must be a non-negative integer", "seed")
+    name = data.get("name") or _default_name(path)
+    return TaskConfig(
+        path=path,
+        text=loc.text,
+        env_path=env_path,
+        env=env,
+        spec_text=spec_text.strip(),
+        spec=spec,
+        predicates={k: str(v) for k, v in aliases_raw.items()},
+        train=train,
+        learner=learner,
+        eval=ev,
+        seed=seed,
+        name=str(name),
+        description=str(data.get("description") or ""),
+        spec_path=spec_path,
+        spec_source=spec_source,
+    )
+
+
+def relocate(node, origin):
+    """Rewrite every AST position from spec-text coordinates to file coordinates."""
+    from dirl_cli.spec.ast import Achieve, And, Choice, Const, Ensuring, Not, Or, Seq
+
+    def pos(n):
+        if n.line is None:
+            return {"line": None, "col": None}
+        _, line, col, _ = origin(n.line, n.col or 1)
+        return {"line": line, "col": col}
+
+    def go(n):
+        if isinstance(n, Atom):
+            return Atom(n.name, n.args, **pos(n))
+        if isinstance(n, Const):
+            return Const(n.value, **pos(n))
+        if isinstance(n, Not):
+            return Not(go(n.arg), **pos(n))
+        if isinstance(n, And):
+            return And(go(n.left), go(n.right), **pos(n))
+        if isinstance(n, Or):
+            return Or(go(n.left), go(n.right), **pos(n))
+        if isinstance(n, Achieve):
+            return Achieve(go(n.pred), **pos(n))
+        if isinstance(n, Ensuring):
+            return Ensuring(go(n.spec), go(n.pred), **pos(n))
+        if isinstance(n, Seq):
+            return Seq(go(n.first), go(n.second), **pos(n))
+        if isinstance(n, Choice):
+            return Choice(go(n.left), go(n.right), **pos(n))
+        raise TypeError(n)
+
+    return go(node)
+
+
+def _default_name(path: Path) -> str:
+    parent = path.parent.name
+    return f"{parent}-{path.stem}" if parent and parent not in (".", "specs") else path.stem
+
+
+def bad_value(path: Path, message: str) -> ConfigError:
+    return ConfigError(message, path=path)

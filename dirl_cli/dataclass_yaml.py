@@ -1,0 +1,176 @@
+"""Fill typed dataclasses from YAML mappings, rejecting unknown keys with a "did you mean".
+
+Every error names the file, the line and column of the offending key or value, and what
+was expected. Supported field types: bool, int, float, str, ``X | None``, tuples (fixed or
+``tuple[X, ...]``), ``dict[str, X]``, ``Literal``-like choices via metadata, and nested
+dataclasses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from typing import Any, get_args, get_origin, get_type_hints
+
+from dirl_cli.errors import did_you_mean
+from dirl_cli.yamlio import Located
+
+
+def field_docs(cls) -> dict[str, str]:
+    """One-line docstrings written under each field (``x: int = 1`` then ``\"\"\"doc\"\"\"``)."""
+    import ast
+    import inspect
+    import textwrap
+
+    try:
+        src = textwrap.dedent(inspect.getsource(cls))
+    except (OSError, TypeError):  # pragma: no cover
+        return {}
+    tree = ast.parse(src)
+    docs: dict[str, str] = {}
+    body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+    for i, node in enumerate(body):
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and i + 1 < len(body):
+            nxt = body[i + 1]
+            if isinstance(nxt, ast.Expr) and isinstance(getattr(nxt, "value", None), ast.Constant):
+                if isinstance(nxt.value.value, str):
+                    docs[node.target.id] = " ".join(nxt.value.value.split())
+    return docs
+
+
+def _type_name(tp) -> str:
+    origin = get_origin(tp)
+    if tp is bool:
+        return "true or false"
+    if tp is int:
+        return "an integer"
+    if tp is float:
+        return "a number"
+    if tp is str:
+        return "a string"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in get_args(tp) if a is not type(None))
+    if origin is tuple:
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {_type_name(args[0]).removeprefix('a ').removeprefix('an ')}s"
+        return f"a list of {len(args)} values"
+    if origin is dict:
+        return "a mapping"
+    if dataclasses.is_dataclass(tp):
+        return "a mapping"
+    return getattr(tp, "__name__", str(tp))
+
+
+def convert(value: Any, tp, loc: Located, keys: tuple) -> Any:
+    """Check ``value`` against type ``tp`` and convert it (lists -> tuples, int -> float)."""
+    origin = get_origin(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return convert(value, a, loc, keys)
+            except Exception as e:  # try the next alternative
+                errors.append(e)
+        raise loc.error(f"expected {_type_name(tp)}, got {_describe(value)}", *keys)
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        raise loc.error(f"expected true or false, got {_describe(value)}", *keys)
+    if tp is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+        raise loc.error(f"expected an integer, got {_describe(value)}", *keys)
+    if tp is float:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+        raise loc.error(f"expected a number, got {_describe(value)}", *keys)
+    if tp is str:
+        if isinstance(value, str):
+            return value
+        raise loc.error(f"expected a string, got {_describe(value)}", *keys)
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise loc.error(f"expected {_type_name(tp)}, got {_describe(value)}", *keys)
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(convert(v, args[0], loc, (*keys, i)) for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise loc.error(f"expected a list of {len(args)} values, got {len(value)}", *keys)
+        return tuple(convert(v, a, loc, (*keys, i)) for i, (v, a) in enumerate(zip(value, args, strict=True)))
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise loc.error(f"expected a mapping, got {_describe(value)}", *keys)
+        kt, vt = get_args(tp)
+        return {convert(k, kt, loc, (*keys, k)): convert(v, vt, loc, (*keys, k)) for k, v in value.items()}
+    if dataclasses.is_dataclass(tp):
+        return fill(tp, value, loc, keys)
+    raise TypeError(f"unsupported field type {tp!r}")  # pragma: no cover
+
+
+def _describe(value: Any) -> str:
+    if value is None:
+        return "nothing"
+    if isinstance(value, bool):
+        return f"`{str(value).lower()}`"
+    if isinstance(value, str):
+        return f"the string {value!r}"
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, dict):
+        return "a mapping"
+    return f"`{value}`"
+
+
+def fill(cls, data: Any, loc: Located, keys: tuple = (), skip: set[str] | None = None):
+    """Build dataclass ``cls`` from mapping ``data`` (fields not given keep their defaults)."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise loc.error(f"expected a mapping of settings, got {_describe(data)}", *keys)
+    hints = get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    skip = skip or set()
+    kwargs = {}
+    for k, v in data.items():
+        if k in skip:
+            continue
+        if not isinstance(k, str) or k not in fields:
+            where = ".".join(str(x) for x in keys) or "the top level"
+            raise loc.error(
+                f"unknown key `{k}` in {where}{did_you_mean(str(k), fields)}", *keys, k, key=True
+            )
+        kwargs[k] = convert(v, hints[k], loc, (*keys, k))
+    missing = [
+        n
+        for n, f in fields.items()
+        if n not in kwargs
+        and n not in skip
+        and f.default is dataclasses.MISSING
+        and f.default_factory is dataclasses.MISSING
+    ]
+    if missing:
+        where = ".".join(str(x) for x in keys) or "the top level"
+        raise loc.error(f"missing required key `{missing[0]}` in {where}", *keys)
+    return cls(**kwargs)
+
+
+def to_plain(obj: Any) -> Any:
+    """A dataclass tree -> JSON-able dicts/lists (for manifests)."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple | list):
+        return [to_plain(x) for x in obj]
+    if isinstance(obj, dict):
+        return {str(k): to_plain(v) for k, v in obj.items()}
+    return obj

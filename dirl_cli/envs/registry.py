@@ -1,0 +1,52 @@
+"""Environment kinds: where each kind's predicates and simulator live (imported lazily)."""
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import Any
+
+from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
+from dirl_cli.predicates import PredicateRegistry
+
+_PREDICATES = {
+    "rooms": "dirl_cli.predicates.rooms:REGISTRY",
+    "fetch": "dirl_cli.predicates.fetch:REGISTRY",
+}
+_SIMS = {
+    "rooms": "dirl_cli.envs.rooms:RoomsSim",
+    "fetch": "dirl_cli.envs.fetch:FetchSim",
+}
+
+
+def _load(ref: str) -> Any:
+    module, _, attr = ref.partition(":")
+    return getattr(import_module(module), attr)
+
+
+def predicate_registry(env: EnvDef) -> PredicateRegistry:
+    """The atomic predicates an environment understands."""
+    if isinstance(env, GymnasiumEnvDef):
+        from dirl_cli.envs.gymnasium_env import predicate_registry as gym_registry
+
+        return gym_registry(env)
+    return _load(_PREDICATES[env.kind])
+
+
+def make_sim(env: EnvDef, **kwargs: Any):
+    """A :class:`~dirl_cli.envs.base.VecSim` for the environment."""
+    if isinstance(env, GymnasiumEnvDef):
+        from dirl_cli.envs.gymnasium_env import GymnasiumSim
+
+        return GymnasiumSim(env, **kwargs)
+    return _load(_SIMS[env.kind])(env, **kwargs)
+
+
+def check_gymnasium_def(defn: GymnasiumEnvDef, loc) -> None:
+    """Light checks of a `kind: gymnasium` env file (the module is imported by `dirl check`)."""
+    if not defn.env_id:
+        raise loc.error("`env_id` must name a gymnasium id or `module:Class`", "env_id")
+    if not defn.predicates:
+        raise loc.error("`predicates` must name a Python module that registers the predicates", "predicates")
+
+
+__all__ = ["FetchEnvDef", "RoomsEnvDef", "check_gymnasium_def", "make_sim", "predicate_registry"]

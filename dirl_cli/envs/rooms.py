@@ -1,0 +1,367 @@
+"""The rooms world (paper, appendix "Case Study: Rooms Environment"), numpy only.
+
+Geometry, in the default sizes (room 8, wall 2, door span [3, 5], so the period is 10):
+room ``(r, c)`` is the closed square ``[10r, 10r+8] x [10c, 10c+8]``; the state is
+``s = (s0, s1)`` with ``s0`` along the rows (row 0 is the bottom row of the paper's
+figures) and ``s1`` along the columns. Between two rooms lies a wall band, the open
+interval ``(10r+8, 10r+10)`` along one axis. A door is the closed corridor of that band
+on the door span: between ``(r, c)`` and ``(r+1, c)`` it is
+``[10r+8, 10r+10] x [10c+3, 10c+5]``, between ``(r, c)`` and ``(r, c+1)`` it is
+``[10r+3, 10r+5] x [10c+8, 10c+10]``. The free space is the union of the rooms and the
+corridors of the open doors; everything else (walls, closed doors, outside the grid) is
+blocked.
+
+Dynamics: an action ``a`` in ``[-1, 1]^2`` (clipped) moves ``s`` to
+``s + (v cos theta, v sin theta)`` with ``v = a0`` and ``theta = a1 * pi/2``. The move
+happens when the whole straight segment from ``s`` to ``s'`` lies in the free space;
+otherwise the state stays where it was. This is decided exactly, without sampling points
+along the segment: rooms and corridors are convex boxes, and since a step is at most 1
+long while walls, rooms and the gaps between two corridors are longer than 1 (checked
+when the world is built), a segment between two free points meets at most one boundary
+between a room and a corridor. The segment is free exactly when that crossing lies on
+the closed door span.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+
+import numpy as np
+
+from dirl_cli.envdefs import RoomsEnvDef
+
+Room = tuple[int, int]
+Box = tuple[np.ndarray, np.ndarray]  # (low, high), each of shape (2,)
+
+MAX_STEP = 1.0
+"""Length of the longest move (speed ``|a0| <= 1``)."""
+
+
+def _room(x: Sequence[int]) -> Room:
+    r, c = x
+    return int(r), int(c)
+
+
+def centre_box(envdef: RoomsEnvDef, room: Sequence[int]) -> Box:
+    """The 2 x 2 centre box of ``room``: its corner plus ``room_size/2 -/+ 1`` per axis.
+
+    In the default geometry that is ``[10r+3, 10r+5] x [10c+3, 10c+5]``. Pure geometry:
+    the room is not checked against the grid.
+    """
+    corner = float(envdef.period) * np.asarray(_room(room), dtype=np.float64)
+    half = float(envdef.room_size) / 2.0
+    return corner + (half - 1.0), corner + (half + 1.0)
+
+
+def envdef_errors(envdef: RoomsEnvDef) -> list[str]:
+    """What is wrong with a rooms definition, as messages (empty when it is fine).
+
+    Checks the grid, the start room, the obstacles, that every blocked door joins two
+    adjacent rooms of the grid, and the geometry limits the exact collision test relies
+    on (walls, rooms and the gaps between doors longer than a step).
+    """
+    try:
+        rows, cols = (int(x) for x in envdef.grid)
+    except (TypeError, ValueError):
+        return [f"grid must be [rows, cols], got {envdef.grid!r}"]
+    if rows < 1 or cols < 1:
+        return [f"grid must have at least one row and one column, got {rows} x {cols}"]
+    return _layout_errors(envdef, rows, cols) + _geometry_errors(envdef)
+
+
+def _layout_errors(envdef: RoomsEnvDef, rows: int, cols: int) -> list[str]:
+    errors: list[str] = []
+
+    def outside(where: str, room: Sequence[int]) -> None:
+        r, c = _room(room)
+        if not (0 <= r < rows and 0 <= c < cols):
+            errors.append(f"{where}: room ({r}, {c}) is outside the {rows} x {cols} grid")
+
+    outside("start_room", envdef.start_room)
+    for room in envdef.obstacles:
+        outside("obstacles", room)
+    for pair in envdef.blocked_doors:
+        a, b = _room(pair[0]), _room(pair[1])
+        outside("blocked_doors", a)
+        outside("blocked_doors", b)
+        if abs(a[0] - b[0]) + abs(a[1] - b[1]) != 1:
+            errors.append(f"blocked_doors: rooms {a} and {b} are not adjacent")
+    return errors
+
+
+def _geometry_errors(envdef: RoomsEnvDef) -> list[str]:
+    errors: list[str] = []
+    size, wall = float(envdef.room_size), float(envdef.wall)
+    d0, d1 = (float(x) for x in envdef.door)
+    if not size >= 2.0:
+        errors.append(f"room_size must be at least 2 (the centre box is 2 x 2), got {size:g}")
+    if not wall > MAX_STEP:
+        errors.append(f"wall must be thicker than a step ({MAX_STEP:g}), got {wall:g}")
+    if not 0.0 <= d0 < d1 <= size:
+        errors.append(
+            f"door must be [low, high] with 0 <= low < high <= room_size, got [{d0:g}, {d1:g}]"
+        )
+    elif not math.sqrt(2.0) * min(d0, size - d1) > MAX_STEP:
+        errors.append(
+            f"door [{d0:g}, {d1:g}] is too close to a room corner: the doors of a room must be"
+            f" more than a step ({MAX_STEP:g}) apart"
+        )
+    return errors
+
+
+class RoomsWorld:
+    """Geometry and vectorised dynamics of one rooms layout.
+
+    Args:
+        envdef: The layout. Raises ``ValueError`` when :func:`envdef_errors` finds a problem.
+    """
+
+    def __init__(self, envdef: RoomsEnvDef):
+        errors = envdef_errors(envdef)
+        if errors:
+            raise ValueError("invalid rooms definition: " + "; ".join(errors))
+        self.envdef = envdef
+        self.rows, self.cols = (int(x) for x in envdef.grid)
+        self.room_size = float(envdef.room_size)
+        self.wall = float(envdef.wall)
+        self.period = self.room_size + self.wall
+        self.door = (float(envdef.door[0]), float(envdef.door[1]))
+        self.start_room = _room(envdef.start_room)
+        # _up[r, c]: the door between (r, c) and (r+1, c) is open; _right[r, c]: between
+        # (r, c) and (r, c+1). The last row / column has no such door (False).
+        self._up = np.zeros((self.rows, self.cols), dtype=bool)
+        self._up[:-1, :] = True
+        self._right = np.zeros((self.rows, self.cols), dtype=bool)
+        self._right[:, :-1] = True
+        for pair in envdef.blocked_doors:
+            a, b = sorted((_room(pair[0]), _room(pair[1])))
+            (self._up if a[1] == b[1] else self._right)[a] = False
+        self.low = np.zeros(2)
+        """Lower corner of the grid (the bottom-left corner of room (0, 0))."""
+        self.high = np.array([self.rows, self.cols], dtype=np.float64) * self.period - self.wall
+        """Upper corner of the grid (the top-right corner of the last room)."""
+        self.start_low, self.start_high = centre_box(envdef, self.start_room)
+        self._build_tables()
+
+    # ---- geometry -------------------------------------------------------------------
+
+    def in_grid(self, room: Sequence[int]) -> bool:
+        r, c = _room(room)
+        return 0 <= r < self.rows and 0 <= c < self.cols
+
+    def rooms(self) -> Iterator[Room]:
+        """Every room, row by row from the bottom."""
+        for r in range(self.rows):
+            for c in range(self.cols):
+                yield (r, c)
+
+    def room_box(self, room: Sequence[int]) -> Box:
+        """The closed free square of ``room``: ``[10r, 10r+8] x [10c, 10c+8]`` by default."""
+        low = self.period * np.asarray(_room(room), dtype=np.float64)
+        return low, low + self.room_size
+
+    def centre_box(self, room: Sequence[int]) -> Box:
+        """The 2 x 2 centre box of ``room`` (see :func:`centre_box`)."""
+        return centre_box(self.envdef, room)
+
+    def _door_key(self, a: Sequence[int], b: Sequence[int]) -> tuple[bool, Room]:
+        a, b = sorted((_room(a), _room(b)))
+        if not (self.in_grid(a) and self.in_grid(b)):
+            grid = f"{self.rows} x {self.cols}"
+            raise ValueError(f"rooms {a} and {b} are not both in the {grid} grid")
+        if b == (a[0] + 1, a[1]):
+            return True, a
+        if b == (a[0], a[1] + 1):
+            return False, a
+        raise ValueError(f"rooms {a} and {b} are not adjacent")
+
+    def door_open(self, a: Sequence[int], b: Sequence[int]) -> bool:
+        """Whether the door between adjacent rooms ``a`` and ``b`` (either order) is open."""
+        vertical, low = self._door_key(a, b)
+        return bool((self._up if vertical else self._right)[low])
+
+    def door_box(self, a: Sequence[int], b: Sequence[int]) -> Box:
+        """The corridor of the door between adjacent rooms ``a`` and ``b``, open or not."""
+        vertical, (r, c) = self._door_key(a, b)
+        p, d0, d1 = self.period, *self.door
+        if vertical:  # across the wall band above row r
+            low = np.array([p * r + self.room_size, p * c + d0])
+            high = np.array([p * (r + 1), p * c + d1])
+        else:
+            low = np.array([p * r + d0, p * c + self.room_size])
+            high = np.array([p * r + d1, p * (c + 1)])
+        return low, high
+
+    def doors(self) -> Iterator[tuple[Room, Room, bool]]:
+        """Every door of the grid as ``(room, neighbour, is_open)``, lower room first."""
+        for r, c in self.rooms():
+            if r + 1 < self.rows:
+                yield (r, c), (r + 1, c), bool(self._up[r, c])
+            if c + 1 < self.cols:
+                yield (r, c), (r, c + 1), bool(self._right[r, c])
+
+    # ---- vectorised point and segment tests -----------------------------------------
+    #
+    # Along each axis a coordinate x falls in one of the intervals cut by the breakpoints
+    # p*k, p*k + d0, (p*k + d1)+, (p*k + room)+ for k = 0 .. max(rows, cols) - 1, where
+    # y+ is the next float above y (so d1 and room_size stay inside their closed
+    # intervals). ``searchsorted(..., side="right")`` gives its index j: 0 below the grid,
+    # else j - 1 = 4k + m with m = 0 (room band, below the door span), 1 (on the door
+    # span), 2 (above it), 3 (the open wall band above band k, or past the grid). Small
+    # tables indexed by j then answer everything exactly, with two numpy calls per point.
+
+    def _build_tables(self) -> None:
+        p, size, (d0, d1) = self.period, self.room_size, self.door
+        bands = max(self.rows, self.cols)
+        k = np.arange(bands, dtype=np.float64) * p
+        inf = np.inf
+        self._breaks = np.stack(
+            [k, k + d0, np.nextafter(k + d1, inf), np.nextafter(k + size, inf)], axis=1
+        ).ravel()
+        j = np.arange(4 * bands + 1)
+        band, m = np.divmod(j - 1, 4)
+        valid = j > 0
+        self._wall_j = valid & (m == 3)
+        self._edge_j = p * band + size  # for a wall-band j: the top edge of the room below it
+        self._span_lo_j = p * band + d0  # for a room-band j: its door span
+        self._span_hi_j = p * band + d1
+        # free_j[j0, j1]: the point is in a room or in an open door's corridor.
+        r, c = band[:, None], band[None, :]
+        m0, m1 = m[:, None], m[None, :]
+        inside = valid[:, None] & valid[None, :] & (r < self.rows) & (c < self.cols)
+        rr, cc = np.where(inside, r, 0), np.where(inside, c, 0)
+        free = (m0 < 3) & (m1 < 3)
+        free |= (m0 == 3) & (m1 == 1) & self._up[rr, cc]
+        free |= (m0 == 1) & (m1 == 3) & self._right[rr, cc]
+        self._free_j = free & inside
+
+    def _index(self, s: np.ndarray) -> np.ndarray:
+        """Interval index j of each coordinate of the points s (n, 2), shape (n, 2)."""
+        return np.searchsorted(self._breaks, s.ravel(), side="right").reshape(s.shape)
+
+    def is_free(self, states: np.ndarray) -> np.ndarray:
+        """Bool (n,): the points (n, 2) lie in a room or an open door's corridor."""
+        s = np.asarray(states, dtype=np.float64).reshape(-1, 2)
+        j = self._index(s)
+        return self._free_j[j[:, 0], j[:, 1]]
+
+    def room_of(self, states: np.ndarray) -> np.ndarray:
+        """Int (n, 2): the room holding each point, or (-1, -1) outside every room."""
+        s = np.asarray(states, dtype=np.float64).reshape(-1, 2)
+        j = self._index(s)
+        band, m = np.divmod(j - 1, 4)
+        in_room = self._free_j[j[:, 0], j[:, 1]] & (m < 3).all(axis=1)
+        return np.where(in_room[:, None], band, -1).astype(np.int64)
+
+    def segment_free(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """Bool (n,): the whole segment from each start to its end lies in the free space.
+
+        Exact for segments at most one step (``MAX_STEP``) long between points of the
+        grid; longer ones may be judged wrongly.
+        """
+        s = np.asarray(starts, dtype=np.float64)
+        t = np.asarray(ends, dtype=np.float64)
+        js, jt = self._index(s), self._index(t)
+        free = self._free_j[js[:, 0], js[:, 1]] & self._free_j[jt[:, 0], jt[:, 1]]
+        ws, wt = self._wall_j[js], self._wall_j[jt]
+        cross = ws != wt  # along this axis one end is in a room band, the other in a wall band
+        if not cross.any():  # both ends in the same room or the same corridor (convex)
+            return free
+        # The crossed line is the edge between the wall band (of the wall end) and the room
+        # band: the wall band's bottom edge when the room end lies below, else its top.
+        room_above = (t > s) == ws
+        line = self._edge_j[np.where(ws, js, jt)] + self.wall * room_above
+        d = t - s
+        ratio = np.divide(d[:, ::-1], d, out=np.zeros_like(d), where=cross)
+        # Column k: the other coordinate where the segment meets the line of axis k; it must
+        # lie on the closed door span of the start's band along that other axis.
+        x = s[:, ::-1] + (line - s) * ratio
+        jo = js[:, ::-1]
+        through = ((x >= self._span_lo_j[jo]) & (x <= self._span_hi_j[jo])) | ~cross
+        return free & through[:, 0] & through[:, 1]
+
+    def step_batch(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """One step of every row: states (n, 2), actions (n, 2) -> next states (n, 2).
+
+        Actions are clipped to ``[-1, 1]``. A move that would leave the grid, end in a wall
+        or cross one outside an open door leaves the row's state unchanged (also every move
+        from a point that is not free).
+        """
+        s = np.asarray(states, dtype=np.float64)
+        a = np.asarray(actions, dtype=np.float64)
+        v = np.minimum(np.maximum(a[:, 0], -1.0), 1.0)
+        theta = np.minimum(np.maximum(a[:, 1], -1.0), 1.0) * (np.pi / 2)
+        t = np.empty_like(s)
+        t[:, 0] = s[:, 0] + v * np.cos(theta)
+        t[:, 1] = s[:, 1] + v * np.sin(theta)
+        return np.where(self.segment_free(s, t)[:, None], t, s)
+
+    def sample_initial(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` states drawn uniformly from the start room's centre box, shape (n, 2)."""
+        return rng.uniform(self.start_low, self.start_high, size=(n, 2))
+
+
+class RoomsSim:
+    """A batch of rooms worlds stepped together (implements :class:`~dirl_cli.envs.base.VecSim`).
+
+    State and observation are both the position ``(s0, s1)``. The batch size is set by
+    :meth:`reset`.
+
+    Args:
+        world: The layout, as a :class:`RoomsWorld` or the definition to build one from.
+    """
+
+    obs_dim = 2
+    act_dim = 2
+    state_dim = 2
+    can_restore = True
+
+    def __init__(self, world: RoomsWorld | RoomsEnvDef):
+        self.world = world if isinstance(world, RoomsWorld) else RoomsWorld(world)
+        self.act_low = -np.ones(2)
+        self.act_high = np.ones(2)
+        self._states: np.ndarray | None = None
+
+    def initial_states(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return self.world.sample_initial(n, rng)
+
+    def reset(self, states: np.ndarray) -> np.ndarray:
+        """Put the batch into ``states`` (n, 2); raises ``ValueError`` for blocked points."""
+        s = np.array(states, dtype=np.float64)
+        if s.ndim != 2 or s.shape[1] != 2:
+            raise ValueError(f"states must have shape (n, 2), got {s.shape}")
+        bad = ~self.world.is_free(s)
+        if bad.any():
+            p = s[np.flatnonzero(bad)[0]]
+            raise ValueError(f"state ({p[0]:g}, {p[1]:g}) is inside a wall or outside the grid")
+        self._states = s
+        return s.copy()
+
+    def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+        if self._states is None:
+            raise RuntimeError("RoomsSim.step called before reset")
+        s = self._states
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != s.shape:
+            raise ValueError(f"actions must have shape {s.shape}, got {a.shape}")
+        new = self.world.step_batch(s, a)
+        if active is not None:
+            new = np.where(np.asarray(active, dtype=bool)[:, None], new, s)
+        self._states = new
+        return new.copy()
+
+    def get_states(self) -> np.ndarray:
+        if self._states is None:
+            raise RuntimeError("RoomsSim.get_states called before reset")
+        return self._states.copy()
+
+    def close(self) -> None:
+        self._states = None
+
+
+def make_env(envdef: RoomsEnvDef):
+    """A single-copy gymnasium environment of this layout (imports gymnasium on call)."""
+    from dirl_cli.envs.rooms_gym import RoomsEnv
+
+    return RoomsEnv(envdef)

@@ -1,0 +1,23 @@
+"""Honest numbers: success probabilities with their sample count and a Wilson interval."""
+
+from __future__ import annotations
+
+import math
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """95% Wilson score interval for a binomial proportion (exact at 0 and n)."""
+    if n <= 0:
+        return (0.0, 1.0)
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    lo = 0.0 if successes == 0 else max(0.0, centre - half)
+    hi = 1.0 if successes == n else min(1.0, centre + half)
+    return (lo, hi)
+
+
+def fmt_rate(successes: int, n: int) -> str:
+    lo, hi = wilson_interval(successes, n)
+    return f"{successes / n:.3f} [{lo:.3f}, {hi:.3f}] (n={n})" if n else "n/a (n=0)"

@@ -234,42 +234,40 @@ class RoomsWorld:
         free = (m0 < 3) & (m1 < 3)
         free |= (m0 == 3) & (m1 == 1) & self._up[rr, cc]
         free |= (m0 == 1) & (m1 == 3) & self._right[rr, cc]
-        self._free_j = free & inside
+        self._free_flat = (free & inside).ravel()
+        self._stride = np.array([len(j), 1])  # (j0, j1) -> index into _free_flat
 
     def _index(self, s: np.ndarray) -> np.ndarray:
         """Interval index j of each coordinate of the points s (n, 2), shape (n, 2)."""
-        return np.searchsorted(self._breaks, s.ravel(), side="right").reshape(s.shape)
+        return self._breaks.searchsorted(s.ravel(), "right").reshape(s.shape)
+
+    def _free(self, j: np.ndarray) -> np.ndarray:
+        return self._free_flat.take(j @ self._stride)
 
     def is_free(self, states: np.ndarray) -> np.ndarray:
         """Bool (n,): the points (n, 2) lie in a room or an open door's corridor."""
         s = np.asarray(states, dtype=np.float64).reshape(-1, 2)
-        j = self._index(s)
-        return self._free_j[j[:, 0], j[:, 1]]
+        return self._free(self._index(s))
 
     def room_of(self, states: np.ndarray) -> np.ndarray:
         """Int (n, 2): the room holding each point, or (-1, -1) outside every room."""
         s = np.asarray(states, dtype=np.float64).reshape(-1, 2)
         j = self._index(s)
         band, m = np.divmod(j - 1, 4)
-        in_room = self._free_j[j[:, 0], j[:, 1]] & (m < 3).all(axis=1)
+        in_room = self._free(j) & (m < 3).all(axis=1)
         return np.where(in_room[:, None], band, -1).astype(np.int64)
 
-    def segment_free(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """Bool (n,): the whole segment from each start to its end lies in the free space.
-
-        Exact for segments at most one step (``MAX_STEP``) long between points of the
-        grid; longer ones may be judged wrongly.
-        """
-        s = np.asarray(starts, dtype=np.float64)
-        t = np.asarray(ends, dtype=np.float64)
-        js, jt = self._index(s), self._index(t)
-        free = self._free_j[js[:, 0], js[:, 1]] & self._free_j[jt[:, 0], jt[:, 1]]
+    def _through_doors(
+        self, s: np.ndarray, t: np.ndarray, js: np.ndarray, jt: np.ndarray
+    ) -> np.ndarray | None:
+        """For segments between free points: bool (n,), False where the segment crosses a
+        room edge outside the door span; None when no segment meets a room edge."""
         ws, wt = self._wall_j[js], self._wall_j[jt]
         cross = ws != wt  # along this axis one end is in a room band, the other in a wall band
-        if not cross.any():  # both ends in the same room or the same corridor (convex)
-            return free
-        # The crossed line is the edge between the wall band (of the wall end) and the room
-        # band: the wall band's bottom edge when the room end lies below, else its top.
+        if not cross.any():  # every segment stays in one room or one corridor (convex boxes)
+            return None
+        # The crossed line is an edge of the wall end's band: its bottom edge when the room
+        # end lies below, else its top edge.
         room_above = (t > s) == ws
         line = self._edge_j[np.where(ws, js, jt)] + self.wall * room_above
         d = t - s
@@ -279,23 +277,60 @@ class RoomsWorld:
         x = s[:, ::-1] + (line - s) * ratio
         jo = js[:, ::-1]
         through = ((x >= self._span_lo_j[jo]) & (x <= self._span_hi_j[jo])) | ~cross
-        return free & through[:, 0] & through[:, 1]
+        return through[:, 0] & through[:, 1]
+
+    def segment_free(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """Bool (n,): the whole segment from each start to its end lies in the free space.
+
+        Exact for segments at most one step (``MAX_STEP``) long; longer ones may be judged
+        wrongly.
+        """
+        s = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
+        t = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
+        js, jt = self._index(s), self._index(t)
+        ok = self._free(js) & self._free(jt)
+        through = self._through_doors(s, t, js, jt)
+        return ok if through is None else ok & through
+
+    def _move(
+        self,
+        s: np.ndarray,
+        actions: np.ndarray,
+        js: np.ndarray | None = None,
+        active: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The step of :meth:`step_batch`, plus the interval indices of the result. ``js``
+        (the indices of ``s``, known free) saves recomputing them; rows outside ``active``
+        stay."""
+        a = np.asarray(actions, dtype=np.float64).clip(-1.0, 1.0)
+        v = a[:, 0]
+        theta = a[:, 1] * (np.pi / 2)
+        t = np.empty_like(s)
+        np.multiply(v, np.cos(theta), out=t[:, 0])
+        np.multiply(v, np.sin(theta), out=t[:, 1])
+        t += s
+        jt = self._index(t)
+        ok = self._free(jt)
+        if js is None:
+            js = self._index(s)
+            ok &= self._free(js)
+        if active is not None:
+            ok &= active
+        through = self._through_doors(s, t, js, jt)
+        if through is not None:
+            ok &= through
+        keep = ok[:, None]
+        return np.where(keep, t, s), np.where(keep, jt, js)
 
     def step_batch(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """One step of every row: states (n, 2), actions (n, 2) -> next states (n, 2).
 
         Actions are clipped to ``[-1, 1]``. A move that would leave the grid, end in a wall
-        or cross one outside an open door leaves the row's state unchanged (also every move
-        from a point that is not free).
+        or cross one outside an open door leaves the row's state unchanged (as does every
+        move from a point that is not free).
         """
-        s = np.asarray(states, dtype=np.float64)
-        a = np.asarray(actions, dtype=np.float64)
-        v = np.minimum(np.maximum(a[:, 0], -1.0), 1.0)
-        theta = np.minimum(np.maximum(a[:, 1], -1.0), 1.0) * (np.pi / 2)
-        t = np.empty_like(s)
-        t[:, 0] = s[:, 0] + v * np.cos(theta)
-        t[:, 1] = s[:, 1] + v * np.sin(theta)
-        return np.where(self.segment_free(s, t)[:, None], t, s)
+        s = np.asarray(states, dtype=np.float64).reshape(-1, 2)
+        return self._move(s, np.asarray(actions).reshape(-1, 2))[0]
 
     def sample_initial(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` states drawn uniformly from the start room's centre box, shape (n, 2)."""
@@ -322,6 +357,7 @@ class RoomsSim:
         self.act_low = -np.ones(2)
         self.act_high = np.ones(2)
         self._states: np.ndarray | None = None
+        self._j: np.ndarray | None = None  # interval indices of the states (world._index)
 
     def initial_states(self, n: int, rng: np.random.Generator) -> np.ndarray:
         return self.world.sample_initial(n, rng)
@@ -331,25 +367,24 @@ class RoomsSim:
         s = np.array(states, dtype=np.float64)
         if s.ndim != 2 or s.shape[1] != 2:
             raise ValueError(f"states must have shape (n, 2), got {s.shape}")
-        bad = ~self.world.is_free(s)
+        j = self.world._index(s)
+        bad = ~self.world._free(j)
         if bad.any():
             p = s[np.flatnonzero(bad)[0]]
             raise ValueError(f"state ({p[0]:g}, {p[1]:g}) is inside a wall or outside the grid")
-        self._states = s
+        self._states, self._j = s, j
         return s.copy()
 
     def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
         if self._states is None:
             raise RuntimeError("RoomsSim.step called before reset")
-        s = self._states
         a = np.asarray(actions, dtype=np.float64)
-        if a.shape != s.shape:
-            raise ValueError(f"actions must have shape {s.shape}, got {a.shape}")
-        new = self.world.step_batch(s, a)
+        if a.shape != self._states.shape:
+            raise ValueError(f"actions must have shape {self._states.shape}, got {a.shape}")
         if active is not None:
-            new = np.where(np.asarray(active, dtype=bool)[:, None], new, s)
-        self._states = new
-        return new.copy()
+            active = np.asarray(active, dtype=bool)
+        self._states, self._j = self.world._move(self._states, a, self._j, active)
+        return self._states.copy()
 
     def get_states(self) -> np.ndarray:
         if self._states is None:
@@ -357,7 +392,7 @@ class RoomsSim:
         return self._states.copy()
 
     def close(self) -> None:
-        self._states = None
+        self._states = self._j = None
 
 
 def make_env(envdef: RoomsEnvDef):

@@ -21,7 +21,7 @@ def _q(s: str) -> str:
 
 
 def edge_label(graph: AbstractGraph, e) -> str:
-    label = f"reach {to_text(graph.target(e))}"
+    label = to_text(graph.target(e))
     trivial = isinstance(e.safety, Always) and e.safety.pred == Const(True)
     if not trivial:
         label += f"\\nsafe: {e.safety.text()}"

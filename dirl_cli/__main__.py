@@ -1,0 +1,3 @@
+from dirl_cli.cli import main
+
+main()

@@ -1,0 +1,147 @@
+"""The run directory: an inspectable JSON manifest plus tensors and arrays, written atomically.
+
+    runs/<task>-<timestamp>/
+      manifest.json          spec, resolved config, env definition, graph, versions, seed,
+                             per-edge statistics, the chosen path, total env steps, status
+      task.yaml  env.yaml    the resolved task and env files (resume reads these)
+      edges/<src>-<dst>.pt   the edge policy: a dict of tensors (torch.save; weights_only load)
+      states/<src>-<dst>.npy states the edge's successful estimate rollouts reached
+      logs/<src>-<dst>.jsonl one line per learner iteration
+
+Nothing here unpickles objects: manifests are JSON, tensors load with ``weights_only=True``
+and arrays with ``allow_pickle=False``. Every file is written to a temporary name and
+renamed, so an interrupt leaves either the old or the new file, never half of one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dirl_cli.errors import CheckpointError
+
+FORMAT = "dirl-run/1"
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def write_json(path: Path, obj: Any) -> None:
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False, allow_nan=True) + "\n")
+
+
+def sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def save_tensors(path: Path, tensors: dict[str, Any]) -> str:
+    import io
+
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(tensors, buf)
+    atomic_write_bytes(path, buf.getvalue())
+    return sha256(path)
+
+
+def load_tensors(path: Path, expected_sha: str | None = None) -> dict[str, Any]:
+    import torch
+
+    if not path.is_file():
+        raise CheckpointError(f"{path}: missing edge weights file; rerun `dirl train --resume` to retrain it")
+    if expected_sha is not None and sha256(path) != expected_sha:
+        raise CheckpointError(f"{path}: checksum does not match the manifest (the file was changed or truncated)")
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises many types for corrupt files
+        raise CheckpointError(f"{path}: not a readable weights file ({type(e).__name__}: {e})") from None
+    if not isinstance(obj, dict) or not all(isinstance(k, str) for k in obj):
+        raise CheckpointError(f"{path}: expected a dict of tensors")
+    return obj
+
+
+def save_array(path: Path, arr: np.ndarray) -> str:
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(arr), allow_pickle=False)
+    atomic_write_bytes(path, buf.getvalue())
+    return sha256(path)
+
+
+def load_array(path: Path, expected_sha: str | None = None) -> np.ndarray:
+    if not path.is_file():
+        raise CheckpointError(f"{path}: missing states file")
+    if expected_sha is not None and sha256(path) != expected_sha:
+        raise CheckpointError(f"{path}: checksum does not match the manifest (the file was changed or truncated)")
+    try:
+        return np.load(path, allow_pickle=False)
+    except Exception as e:
+        raise CheckpointError(f"{path}: not a readable array file ({type(e).__name__})") from None
+
+
+def read_manifest(run_dir: Path) -> dict[str, Any]:
+    run_dir = Path(run_dir)
+    if not run_dir.exists():
+        raise CheckpointError(f"{run_dir}: no such run directory")
+    if not run_dir.is_dir():
+        raise CheckpointError(f"{run_dir}: not a directory; pass the run directory that `dirl train` printed")
+    mpath = run_dir / "manifest.json"
+    if not mpath.is_file():
+        raise CheckpointError(f"{mpath}: missing; {run_dir} is not a dirl run directory (or training never started)")
+    try:
+        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as e:
+        raise CheckpointError(f"{mpath}:{e.lineno}:{e.colno}: corrupted manifest ({e.msg})") from None
+    except UnicodeDecodeError:
+        raise CheckpointError(f"{mpath}: corrupted manifest (not UTF-8 text)") from None
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        got = manifest.get("format") if isinstance(manifest, dict) else None
+        raise CheckpointError(f"{mpath}: unsupported run format {got!r} (expected {FORMAT!r})")
+    for key in ("graph", "edges", "config", "spec"):
+        if key not in manifest:
+            raise CheckpointError(f"{mpath}: manifest lacks `{key}`; the run directory is damaged")
+    return manifest
+
+
+def versions() -> dict[str, str]:
+    import platform
+
+    import dirl_cli
+
+    out = {"dirl": dirl_cli.__version__, "python": platform.python_version(), "numpy": np.__version__}
+    import sys
+
+    for mod in ("torch", "gymnasium", "mujoco", "gymnasium_robotics"):
+        m = sys.modules.get(mod)
+        if m is None and mod == "torch":
+            import torch as m
+        if m is not None:
+            out[mod] = str(getattr(m, "__version__", "?"))
+    return out

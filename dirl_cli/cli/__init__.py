@@ -1,0 +1,80 @@
+"""The ``dirl`` command. One file per command; each is thin: options -> library -> rich output.
+
+Every :class:`~dirl_cli.errors.DirlError` and every bad flag ends as a message on stderr
+and exit code 1 (never a traceback); Ctrl-C exits 130 after training saved what it had.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from dirl_cli.errors import DirlError
+
+try:  # typer >= 0.26 vendors click
+    from typer._click import exceptions as _cx
+except ImportError:  # pragma: no cover - older typer on top of click
+    import click.exceptions as _cx
+
+_NoArgsIsHelp = getattr(_cx, "NoArgsIsHelpError", ())
+
+
+class _App(typer.Typer):
+    def __call__(self, *args, **kwargs):
+        kwargs.setdefault("standalone_mode", False)
+        try:
+            rv = super().__call__(*args, **kwargs)
+        except _NoArgsIsHelp as e:
+            sys.exit(0)  # typer has printed the help already
+        except _cx.UsageError as e:
+            cmd = e.ctx.command_path if e.ctx is not None else "dirl"
+            sys.stderr.write(f"error: {e.format_message()} (see `{cmd} --help`)\n")
+            sys.exit(1)
+        except typer.Abort:
+            sys.stderr.write("interrupted\n")
+            sys.exit(130)
+        except KeyboardInterrupt:
+            sys.stderr.write("interrupted\n")
+            sys.exit(130)
+        except typer.Exit as e:
+            sys.exit(e.exit_code)
+        except DirlError as e:
+            sys.stderr.write(f"error: {e}\n")
+            sys.exit(1)
+        if isinstance(rv, int) and rv:
+            sys.exit(rv)
+        return rv
+
+
+app = _App(
+    name="dirl",
+    help="Learn control policies from SPECTRL specifications with DiRL (NeurIPS 2021).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+from dirl_cli.cli import check as _check  # noqa: E402
+from dirl_cli.cli import evaluate as _evaluate  # noqa: E402
+from dirl_cli.cli import graph as _graph  # noqa: E402
+from dirl_cli.cli import train as _train  # noqa: E402
+
+for _mod in (_graph, _check, _train, _evaluate):
+    _mod.register(app)
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", help="Print the version and exit.", is_eager=True),
+) -> None:
+    if version:
+        import dirl_cli
+
+        typer.echo(f"dirl {dirl_cli.__version__}")
+        raise typer.Exit(0)
+
+
+def main() -> None:  # pragma: no cover - `python -m dirl_cli`
+    app()

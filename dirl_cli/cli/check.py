@@ -1,0 +1,67 @@
+"""``dirl check FILE...``: parse, build the graph and resolve every predicate; no training."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from dirl_cli.cli.common import console, err_console, read_text
+from dirl_cli.errors import DirlError
+
+
+def check_file(path: Path) -> list[str]:
+    """Problems found in one file (empty when fine); prints a one-line summary when fine."""
+    from dirl_cli.graph import build_graph
+
+    if path.suffix in (".yaml", ".yml"):
+        from dirl_cli.yamlio import load_yaml
+
+        loc = load_yaml(path)
+        if isinstance(loc.data, dict) and "kind" in loc.data and "spec" not in loc.data:
+            from dirl_cli.config import env_from_yaml
+            from dirl_cli.envs.registry import predicate_registry
+
+            env = env_from_yaml(loc)
+            reg = predicate_registry(env)
+            console.print(f"ok {path}: `{env.kind}` environment; predicates: "
+                          + ", ".join(d.signature() for d in reg.decls()))
+            return []
+        from dirl_cli.config import load_task
+        from dirl_cli.envs.registry import predicate_registry
+        from dirl_cli.predicates.bind import check_spec
+
+        task = load_task(path)
+        problems = check_spec(task.spec, predicate_registry(task.env), task.env,
+                              path=task.spec_path, source=task.spec_source)
+        if problems:
+            return [str(p) for p in problems]
+        g = build_graph(task.spec)
+        console.print(f"ok {path}: env {task.env.name} ({task.env.kind}), {len(g.vertices)} vertices, "
+                      f"{len(g.edges)} edges, algo {task.train.algo}")
+        return []
+    from dirl_cli.spec import parse_spec
+
+    g = build_graph(parse_spec(read_text(path), path=path))
+    console.print(f"ok {path}: {len(g.vertices)} vertices, {len(g.edges)} edges (no environment checked)")
+    return []
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("check")
+    def check_cmd(
+        files: Annotated[list[Path], typer.Argument(help="Task files, env files or .spectrl files.")],
+    ) -> None:
+        """Check task, environment and spec files without training."""
+        failed = 0
+        for f in files:
+            try:
+                problems = check_file(f)
+            except DirlError as e:
+                problems = [str(e)]
+            for p in problems:
+                err_console.print(f"error: {p}", markup=False, highlight=False)
+            failed += bool(problems)
+        if failed:
+            raise typer.Exit(1)

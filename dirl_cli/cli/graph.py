@@ -1,0 +1,104 @@
+"""``dirl graph FILE|RUN``: the abstract graph as a rich view, Graphviz DOT or JSON."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from dirl_cli.cli.common import console, is_run_dir, read_text, write_output
+from dirl_cli.errors import DirlError
+
+
+def load_graph_source(path: Path):
+    """(graph, stats or None, chosen path or None, title) from a task, .spectrl file or run."""
+    from dirl_cli.graph import build_graph
+
+    if is_run_dir(path):
+        from dirl_cli.checkpoint import read_manifest
+        from dirl_cli.train import load_run_task
+
+        manifest = read_manifest(path)
+        task = load_run_task(path)
+        return build_graph(task.spec), manifest["edges"], manifest.get("path"), manifest.get("name", path.name)
+    if path.is_dir():
+        raise DirlError(f"{path}: a directory without manifest.json is not a run directory")
+    if path.suffix in (".yaml", ".yml"):
+        from dirl_cli.config import load_task
+
+        task = load_task(path)
+        return build_graph(task.spec), None, None, task.name
+    from dirl_cli.spec import parse_spec
+
+    return build_graph(parse_spec(read_text(path), path=path)), None, None, path.stem
+
+
+def rich_view(graph, stats, path) -> None:
+    from rich.table import Table
+
+    from dirl_cli.spec.printer import to_text
+
+    vt = Table(title="vertices", show_lines=False)
+    vt.add_column("id", justify="right")
+    vt.add_column("region (subgoal predicate)")
+    vt.add_column("role")
+    for v in graph.vertices:
+        role = "initial" if v.id == graph.initial else ("final" if v.id in graph.finals else "")
+        vt.add_row(f"u{v.id}", "S (every state)" if v.id == graph.initial else to_text(v.region), role)
+    console.print(vt)
+    et = Table(title="edges (subtasks)")
+    et.add_column("edge")
+    et.add_column("target")
+    et.add_column("safe trajectories")
+    if stats is not None:
+        et.add_column("p-hat [95% CI]")
+    on_path = {f"{a}-{b}" for a, b in zip(path or [], (path or [])[1:], strict=False)}
+    for e in graph.edges:
+        row = [f"u{e.src} -> u{e.dst}", to_text(graph.target(e)), e.safety.text()]
+        if stats is not None:
+            st = stats.get(e.key)
+            row.append("not trained" if not st else f"{st['estimate']:.3f} [{st['ci95'][0]:.3f}, {st['ci95'][1]:.3f}]")
+        style = "bold green" if e.key in on_path else ("dim" if stats is not None and not stats.get(e.key) else None)
+        et.add_row(*row, style=style)
+    console.print(et)
+    console.print(f"{len(graph.vertices)} vertices, {len(graph.edges)} edges; finals: "
+                  + ", ".join(f"u{f}" for f in graph.finals))
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("graph")
+    def graph_cmd(
+        file: Annotated[Path, typer.Argument(help="A task file (.yaml), a .spectrl file, or a run directory.")],
+        dot: Annotated[bool, typer.Option("--dot", help="Print Graphviz DOT.")] = False,
+        fmt: Annotated[str, typer.Option("--format", help="Output format: `rich`, `dot` or `json`.")] = "rich",
+        out: Annotated[Path | None, typer.Option("-o", "--output", help="Write to this file.")] = None,
+        render: Annotated[Path | None, typer.Option("--render", help="Render to .svg/.png/.pdf with Graphviz `dot`.")] = None,
+    ) -> None:
+        """Show the abstract graph of a specification (or of a trained run, with estimates)."""
+        from dirl_cli.graph.dot import to_dot
+
+        if fmt not in ("rich", "dot", "json"):
+            raise DirlError(f"--format must be `rich`, `dot` or `json`, got `{fmt}`")
+        if dot:
+            fmt = "dot"
+        graph, stats, path, title = load_graph_source(file)
+        if render is not None:
+            from dirl_cli.graph.render import render_dot
+
+            render_dot(to_dot(graph, name=title, stats=stats, path=path), render)
+            return
+        if fmt == "dot":
+            write_output(to_dot(graph, name=title, stats=stats, path=path), out)
+        elif fmt == "json":
+            data = graph.to_json()
+            if stats is not None:
+                data["trained"] = {k: {kk: v[kk] for kk in ("estimate", "ci95", "successes", "episodes", "env_steps")}
+                                   for k, v in stats.items()}
+                data["path"] = path
+            write_output(json.dumps(data, indent=2) + "\n", out)
+        else:
+            if out is not None:
+                raise DirlError("-o needs --dot or --format json|dot")
+            rich_view(graph, stats, path)

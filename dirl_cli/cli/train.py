@@ -1,0 +1,145 @@
+"""``dirl train TASK``: run DiRL, with live progress and a resumable run directory."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from dirl_cli.cli.common import console, err_console
+from dirl_cli.errors import DirlError
+
+
+class _Progress:
+    """Rich display on a terminal; plain lines otherwise; nothing with --quiet."""
+
+    def __init__(self, quiet: bool):
+        from dirl_cli.train import TrainCallback
+
+        self.quiet = quiet
+        self.tty = console.is_terminal
+        self.bar = None
+        self.task_id = None
+        self.graph = None
+        self.last_line = 0.0
+        base = self
+
+        class CB(TrainCallback):
+            def on_start(self, run_dir, graph, resumed):
+                base.graph = graph
+                base.say(f"run directory: {run_dir}")
+                base.say(f"graph: {len(graph.vertices)} vertices, {len(graph.edges)} edges"
+                         + (f"; resuming with {resumed} edges already trained" if resumed else ""))
+
+            def on_vertex(self, u, cost, queue):
+                prob = math.exp(-cost) if math.isfinite(cost) else 0.0
+                base.say(f"vertex u{u} popped: path estimate {prob:.3f}; queue: "
+                         + (", ".join(f"u{q}" for q in queue) or "empty"))
+
+            def on_edge_start(self, edge, budget, cached):
+                if cached:
+                    return
+                base.start_bar(edge, budget)
+
+            def on_iteration(self, edge, info):
+                base.update_bar(edge, info)
+
+            def on_edge_end(self, edge, rec):
+                base.stop_bar()
+                lo, hi = rec["ci95"]
+                base.say(f"edge u{edge.src} -> u{edge.dst} [{rec['target']}]: p = {rec['estimate']:.3f} "
+                         f"[{lo:.3f}, {hi:.3f}] ({rec['successes']}/{rec['episodes']}), "
+                         f"{rec['env_steps']:,} env steps, {rec['wall_s']:.1f} s")
+
+            def on_finish(self, manifest):
+                base.stop_bar()
+
+        self.cb = CB()
+
+    def say(self, text: str) -> None:
+        if self.quiet:
+            return
+        if self.bar is not None:
+            self.bar.console.print(text, markup=False, highlight=False)
+        else:
+            console.print(text, markup=False, highlight=False)
+
+    def start_bar(self, edge, budget) -> None:
+        if self.quiet or not self.tty:
+            self.say(f"training edge u{edge.src} -> u{edge.dst} (budget {budget:,} episodes)")
+            return
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.bar = Progress(TextColumn("[bold]edge {task.fields[edge]}"), BarColumn(),
+                            TextColumn("{task.fields[info]}"), TimeElapsedColumn(), console=console,
+                            transient=True)
+        self.bar.start()
+        self.task_id = self.bar.add_task("edge", total=1.0, edge=f"u{edge.src}->u{edge.dst}", info="")
+
+    def update_bar(self, edge, info: dict[str, Any]) -> None:
+        total = info.get("iterations") or info.get("episodes_total")
+        done = info.get("iteration") or info.get("episodes")
+        succ = info.get("success_rate")
+        text = f"{info.get('env_steps', 0):,} steps" + (f", rollout success {succ:.2f}" if succ is not None else "")
+        if self.bar is not None and total:
+            self.bar.update(self.task_id, completed=min(1.0, done / total), info=text)
+        elif not self.quiet and not self.tty and time.monotonic() - self.last_line > 10:
+            self.last_line = time.monotonic()
+            self.say(f"  ... {done}/{total} iterations, {text}")
+
+    def stop_bar(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+            self.bar = None
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("train")
+    def train_cmd(
+        task_file: Annotated[Path | None, typer.Argument(help="Task file (YAML).", show_default=False)] = None,
+        out: Annotated[Path | None, typer.Option("--out", help="Run directory (default runs/<task>-<time>/).")] = None,
+        seed: Annotated[int | None, typer.Option("--seed", help="Override the task's seed.")] = None,
+        episodes_per_edge: Annotated[int | None, typer.Option("--episodes-per-edge", help="Override train.episodes_per_edge.")] = None,
+        resume: Annotated[Path | None, typer.Option("--resume", help="Finish an interrupted run directory.")] = None,
+        quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print only the result.")] = False,
+    ) -> None:
+        """Learn a policy for a task with DiRL and save it in a run directory."""
+        from dirl_cli.config import load_task
+        from dirl_cli.train import override, train
+
+        progress = _Progress(quiet)
+        if resume is not None:
+            if task_file is not None or seed is not None or episodes_per_edge is not None or out is not None:
+                raise DirlError("--resume takes the run directory alone: the task, seed and budget are the run's own")
+            run_dir = resume
+            t0 = time.perf_counter()
+            try:
+                manifest = train(run_dir=run_dir, resume=True, callback=progress.cb)
+            except KeyboardInterrupt:
+                progress.stop_bar()
+                err_console.print(f"interrupted; saved edges are kept. Resume with: dirl train --resume {run_dir}")
+                sys.exit(130)
+        else:
+            if task_file is None:
+                raise DirlError("give a task file (e.g. `dirl train specs/rooms9/phi5.yaml`) or --resume RUN_DIR")
+            task = override(load_task(task_file), seed=seed, episodes_per_edge=episodes_per_edge)
+            from dirl_cli.train import default_run_dir
+
+            run_dir = out or default_run_dir(task)
+            t0 = time.perf_counter()
+            try:
+                manifest = train(task, run_dir, callback=progress.cb)
+            except KeyboardInterrupt:
+                progress.stop_bar()
+                err_console.print(f"interrupted; saved edges are kept. Resume with: dirl train --resume {run_dir}")
+                sys.exit(130)
+        wall = time.perf_counter() - t0
+        path = " -> ".join(f"u{u}" for u in manifest["path"])
+        console.print(f"done: path {path}; estimated success >= {manifest['path_lower_bound']:.3f} "
+                      f"(product of edge estimates); {manifest['total_env_steps']:,} env steps; {wall:.1f} s",
+                      markup=False, highlight=False)
+        console.print(f"run saved in {run_dir}; next: dirl eval {run_dir}", markup=False, highlight=False)

@@ -1,0 +1,207 @@
+"""``dirl eval``: run the path policy from the start distribution and judge every whole
+trajectory with the Boolean monitor of the specification itself (not with the graph).
+
+Success is "some prefix satisfies the spec" (the paper's semantics of an infinite rollout,
+cut at the horizon), reported with the sample count and a 95% Wilson interval.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dirl_cli import checkpoint as ck
+from dirl_cli.algos.nets import MLPPolicy
+from dirl_cli.errors import CheckpointError, DirlError
+from dirl_cli.graph.abstract import AbstractGraph
+from dirl_cli.planning.path_policy import PathPolicy
+from dirl_cli.spec.ast import atoms
+from dirl_cli.spec.semantics import satisfied_by_prefix
+from dirl_cli.stats import wilson_interval
+from dirl_cli.train import Bound, bind_task, load_run_task
+
+
+@dataclass
+class LoadedRun:
+    run_dir: Path
+    manifest: dict[str, Any]
+    bound: Bound
+    path: list[int]
+    path_edges: list[str]
+    policies: list[MLPPolicy]
+
+    @property
+    def graph(self) -> AbstractGraph:
+        return self.bound.graph
+
+
+def load_policy(run_dir: Path, rec: dict[str, Any]) -> MLPPolicy:
+    tensors = ck.load_tensors(run_dir / rec["weights"], rec.get("weights_sha256"))
+    try:
+        return MLPPolicy.from_state(tensors, rec["architecture"])
+    except (KeyError, ValueError, TypeError) as e:
+        raise CheckpointError(f"{run_dir / rec['weights']}: weights do not fit the recorded architecture ({e})") from None
+
+
+def load_run(run_dir: str | Path, *, require_complete: bool = True, **sim_kwargs: Any) -> LoadedRun:
+    run_dir = Path(run_dir)
+    manifest = ck.read_manifest(run_dir)
+    task = load_run_task(run_dir)
+    bound = bind_task(task, **sim_kwargs)
+    if manifest["graph"] != bound.graph.to_json():
+        raise CheckpointError(f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged")
+    path = manifest.get("path") or []
+    keys = manifest.get("path_edges") or []
+    if require_complete and (manifest.get("status") != "complete" or not path):
+        bound.sim.close()
+        status = manifest.get("status")
+        hint = f"finish it with `dirl train --resume {run_dir}`" if status in ("running", "interrupted") else "it found no path to a final vertex"
+        raise CheckpointError(f"{run_dir}: the run is {status}, there is no policy to evaluate; {hint}")
+    policies = []
+    for key in keys:
+        rec = manifest["edges"].get(key)
+        if rec is None:
+            raise CheckpointError(f"{run_dir}/manifest.json: path edge {key} has no record; the run is damaged")
+        policies.append(load_policy(run_dir, rec))
+    return LoadedRun(run_dir, manifest, bound, path, keys, policies)
+
+
+@dataclass
+class EvalResult:
+    episodes: int
+    successes: int
+    horizon: int
+    seed: int
+    stage_reached: np.ndarray  # (episodes,) how many path edges each rollout completed
+    trajectories: np.ndarray | None = None  # (episodes, horizon + 1, obs_dim), kept for plots
+    stages: np.ndarray | None = None  # (episodes, horizon + 1) stage at each step
+    lengths: np.ndarray | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def rate(self) -> float:
+        return self.successes / self.episodes
+
+    @property
+    def ci95(self) -> tuple[float, float]:
+        return wilson_interval(self.successes, self.episodes)
+
+
+def default_horizon(run: LoadedRun) -> int:
+    h = run.bound.task.eval.horizon
+    if h is not None:
+        return h
+    g = run.graph
+    depth = {g.initial: 0}
+    for v in g.vertices:  # topological ids
+        for e in g.outgoing(v.id):
+            depth[e.dst] = max(depth.get(e.dst, 0), depth.get(v.id, 0) + 1)
+    return run.bound.task.train.steps_per_edge * max(depth[f] for f in g.finals)
+
+
+def rollout_path(run: LoadedRun, n: int, horizon: int, rng: np.random.Generator, batch: int | None = None):
+    """Run the path policy; returns (obs (n, H+1, d), stages (n, H+1), lengths (n,))."""
+    sim = run.bound.sim
+    targets = [run.bound.pred_fn(run.graph.region(v)) for v in run.path[1:]]
+    pp = PathPolicy(run.policies, targets, sim.act_dim)
+    batch = batch or n
+    all_obs, all_stage, all_len = [], [], []
+    for lo in range(0, n, batch):
+        m = min(batch, n - lo)
+        obs = sim.reset(sim.initial_states(m, rng))
+        traj = np.zeros((m, horizon + 1, sim.obs_dim))
+        stages = np.zeros((m, horizon + 1), dtype=np.int64)
+        lengths = np.full(m, horizon, dtype=np.int64)
+        stage, in_stage = pp.start(m)
+        pp.advance(obs, stage, in_stage)
+        lengths[stage >= pp.stages] = 0
+        traj[:, 0], stages[:, 0] = obs, stage
+        for t in range(1, horizon + 1):
+            active = stage < pp.stages
+            if not active.any():  # every rollout finished its path: freeze the rest
+                traj[:, t:] = traj[:, t - 1 : t]
+                stages[:, t:] = stages[:, t - 1 : t]
+                break
+            obs = sim.step(pp.act(obs, stage), active)
+            in_stage += active
+            pp.advance(obs, stage, in_stage)
+            lengths[active & (stage >= pp.stages)] = t
+            traj[:, t], stages[:, t] = obs, stage
+        all_obs.append(traj)
+        all_stage.append(stages)
+        all_len.append(lengths)
+    return np.concatenate(all_obs), np.concatenate(all_stage), np.concatenate(all_len)
+
+
+def judge(run: LoadedRun, traj: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Boolean monitor of the spec on each trajectory (up to its own length)."""
+    spec = run.bound.task.spec
+    n, T1, d = traj.shape
+    flat = traj.reshape(-1, d)
+    vals = {a: (run.bound.fns[a](flat) > 0).reshape(n, T1) for a in atoms(spec)}
+    ok = np.zeros(n, dtype=bool)
+    for i in range(n):
+        L = int(lengths[i]) + 1
+        ok[i] = satisfied_by_prefix(spec, {a: v[i, :L] for a, v in vals.items()}, length=L)
+    return ok
+
+
+def evaluate(run: LoadedRun, episodes: int, seed: int, horizon: int | None = None, batch: int | None = None,
+             keep: bool = False) -> EvalResult:
+    if episodes < 1:
+        raise DirlError("--episodes must be at least 1")
+    horizon = horizon or default_horizon(run)
+    rng = np.random.default_rng([seed, 7])
+    traj, stages, lengths = rollout_path(run, episodes, horizon, rng, batch)
+    ok = judge(run, traj, lengths)
+    res = EvalResult(
+        episodes=episodes,
+        successes=int(ok.sum()),
+        horizon=horizon,
+        seed=seed,
+        stage_reached=stages[:, -1],
+        trajectories=traj if keep else None,
+        stages=stages if keep else None,
+        lengths=lengths if keep else None,
+    )
+    res.extra["satisfied"] = ok
+    return res
+
+
+def summary(run: LoadedRun, res: EvalResult) -> dict[str, Any]:
+    lo, hi = res.ci95
+    per_edge = []
+    reached = res.stage_reached
+    for j, key in enumerate(run.path_edges):
+        started = int((reached >= j).sum())
+        done = int((reached >= j + 1).sum())
+        elo, ehi = wilson_interval(done, started) if started else (0.0, 1.0)
+        rec = run.manifest["edges"][key]
+        per_edge.append({
+            "edge": key,
+            "target": rec["target"],
+            "started": started,
+            "completed": done,
+            "rate": done / started if started else None,
+            "ci95": [elo, ehi],
+            "train_estimate": rec["estimate"],
+        })
+    m = run.manifest
+    return {
+        "run": str(run.run_dir),
+        "spec": m["spec"],
+        "success_rate": res.rate,
+        "ci95": [lo, hi],
+        "successes": res.successes,
+        "episodes": res.episodes,
+        "horizon": res.horizon,
+        "seed": res.seed,
+        "path": run.path,
+        "path_completed": int((reached >= len(run.path_edges)).sum()),
+        "per_edge": per_edge,
+        "train_env_steps": int(m.get("total_env_steps", 0)),
+        "path_lower_bound": m.get("path_lower_bound"),
+    }

@@ -1,0 +1,108 @@
+"""Atomic predicates of the rooms world: ``reach(row, col)`` and ``avoid(row, col)``.
+
+Both talk about the 2 x 2 centre box of a room (paper, appendix "Case Study: Rooms
+Environment"; :func:`dirl_cli.envs.rooms.centre_box`).
+
+``reach``'s quantitative value at a point s, with ``m_i = min(s_i - low_i, high_i - s_i)``
+the signed margin along axis i, is
+
+* inside the box: the L-infinity margin ``min(m_0, m_1)`` (in (0, 1]), as the original;
+* elsewhere: minus the L1 distance to the box, ``min(m_0, 0) + min(m_1, 0)``.
+
+It is continuous, and positive exactly in the *open* box: points on the box's boundary
+have value 0, so they do not reach it. The L1 part outside is deliberate (ORIGINAL.md,
+"Measured on a small prototype"): with the L-infinity margin everywhere, once the agent
+is level with the box along one axis its error along the other is invisible to the reward
+and ARS stalls beside the obstacle on the 9-rooms edge to (2, 0); with the L1 distance it
+learns that edge.
+
+``avoid`` is minus ``reach`` (the original's avoid was positive everywhere, a bug): it
+holds exactly outside the *closed* box, so touching the box's boundary counts as hitting
+the obstacle.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from dirl_cli.envs.rooms import centre_box
+from dirl_cli.predicates import INT, PredicateRegistry, QuantFn
+
+REGISTRY = PredicateRegistry("rooms")
+
+_ROOM = (("row", INT), ("col", INT))
+
+
+class CentreBoxValue:
+    """The quantitative value of ``reach`` (or, with ``sign=-1``, ``avoid``) of one box.
+
+    Called on observations of shape (n, 2) (or (2,)), returns shape (n,) (or ()).
+    """
+
+    def __init__(self, low: np.ndarray, high: np.ndarray, sign: float = 1.0, label: str = ""):
+        self.low0, self.low1 = float(low[0]), float(low[1])
+        self.high0, self.high1 = float(high[0]), float(high[1])
+        self.sign = float(sign)
+        self.label = label
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float64)
+        s0, s1 = obs[..., 0], obs[..., 1]
+        m0 = np.minimum(s0 - self.low0, self.high0 - s0)
+        m1 = np.minimum(s1 - self.low1, self.high1 - s1)
+        inner = np.minimum(m0, m1)
+        outer = np.minimum(m0, 0.0) + np.minimum(m1, 0.0)
+        value = np.where(inner > 0.0, inner, outer)
+        return value if self.sign > 0 else -value
+
+    def __repr__(self) -> str:
+        box = f"[{self.low0:g}, {self.high0:g}] x [{self.low1:g}, {self.high1:g}]"
+        return f"<{self.label or 'box'} {box}>"
+
+
+def validate_room(args: tuple[Any, ...], envdef: Any) -> str | None:
+    """Why ``(row, col)`` is not a room of ``envdef``'s grid, or None."""
+    row, col = args
+    for name, x in (("row", row), ("col", col)):
+        if isinstance(x, bool) or not isinstance(x, int | np.integer):
+            return f"`{name}` must be an integer, got `{x}`"
+    grid = getattr(envdef, "grid", None)
+    if grid is None:
+        return None
+    rows, cols = (int(x) for x in grid)
+    if not (0 <= row < rows and 0 <= col < cols):
+        return f"room ({row}, {col}) is outside the {rows} x {cols} grid"
+    return None
+
+
+def _bind(name: str, sign: float, args: tuple[Any, ...], envdef: Any) -> QuantFn:
+    why = validate_room(args, envdef)
+    if why is not None:
+        raise ValueError(f"{name}{tuple(args)}: {why}")
+    low, high = centre_box(envdef, args)
+    return CentreBoxValue(low, high, sign, f"{name}({args[0]}, {args[1]})")
+
+
+@REGISTRY.register(
+    "reach",
+    _ROOM,
+    doc="Be strictly inside the 2 x 2 centre box of room (row, col); value: the L-inf margin"
+    " inside the box, minus the L1 distance to it outside.",
+    validate=validate_room,
+)
+def reach(args: tuple[Any, ...], envdef: Any) -> QuantFn:
+    """Bind ``reach(row, col)``."""
+    return _bind("reach", 1.0, args, envdef)
+
+
+@REGISTRY.register(
+    "avoid",
+    _ROOM,
+    doc="Be outside the closed 2 x 2 centre box of room (row, col); value: minus reach's.",
+    validate=validate_room,
+)
+def avoid(args: tuple[Any, ...], envdef: Any) -> QuantFn:
+    """Bind ``avoid(row, col)``."""
+    return _bind("avoid", -1.0, args, envdef)

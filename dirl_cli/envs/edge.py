@@ -48,7 +48,7 @@ class EdgeTask:
     safe_second: QuantFn | None  # ``b1 then b2``: b2; None for ``always b``
     horizon: int  # at most this many steps per episode
     needs_step: bool  # True when the source vertex is not initial: success needs >= 1 step
-    violation_penalty: float = -1000.0  # added once, at the step safety is lost for good
+    violation_penalty: float = -100.0  # added once, at the step safety is lost for good
     end_on_violation: bool = True  # stop an episode when it can no longer succeed
     unsafe_penalty: float = 0.0  # added on every later step of an episode that goes on unsafe
     name: str = "edge"

@@ -79,6 +79,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--n-envs", type=int, default=TD3Config.n_envs, help="parallel episodes")
     ap.add_argument("--eval", type=int, default=200, help="fresh rollouts for the success rate")
+    ap.add_argument("--torch-threads", type=int, default=TD3Config.torch_threads)
     ap.add_argument("--collect-only", action="store_true", help="time collection, no training")
     args = ap.parse_args()
 
@@ -90,7 +91,7 @@ def main() -> None:
         collect_only(task, rng)
         return
 
-    cfg = TD3Config(n_envs=args.n_envs)
+    cfg = TD3Config(n_envs=args.n_envs, torch_threads=args.torch_threads)
     t0 = time.perf_counter()
 
     def progress(info: dict) -> None:
@@ -104,7 +105,8 @@ def main() -> None:
     last = res.log[-1]
     p = success_rate(task, res.policy, args.eval, np.random.default_rng(args.seed + 1))
     sim_s, train_s = last["sim_s"], last["train_s"]
-    print(f"episodes            {args.episodes} (n_envs {args.n_envs}, seed {args.seed})")
+    print(f"episodes            {args.episodes} (n_envs {args.n_envs}, seed {args.seed}, "
+          f"torch threads {args.torch_threads})")
     print(f"success             {p:.3f} on {args.eval} fresh rollouts")
     print(f"env steps           {res.env_steps}")
     print(f"gradient steps      {last['gradient_steps']}")

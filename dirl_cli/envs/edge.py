@@ -35,6 +35,8 @@ from dirl_cli.predicates import QuantFn
 
 # Rewards are built from predicate values; +-inf (``true``/``false``) are clipped to this.
 REWARD_CLIP = 1e3
+import os
+FREEZE = bool(int(os.environ.get('FREEZE', '0')))
 
 
 @dataclass
@@ -126,8 +128,11 @@ class EdgeVecEnv:
         hit = _q(task.target, obs)
         reward = hit + r_safe
         unsafe = ~(psi | ok)
+        lost = unsafe & ~self.unsafe
+        if FREEZE and task.end_on_violation:
+            reward += np.where(lost, (task.horizon - self.t) * reward, 0.0)
         if task.violation_penalty:
-            reward += np.where(unsafe & ~self.unsafe, task.violation_penalty, 0.0)
+            reward += np.where(lost, task.violation_penalty, 0.0)
         if task.unsafe_penalty:
             reward += np.where(self.unsafe, task.unsafe_penalty, 0.0)
         success = active & ok & (hit > 0)

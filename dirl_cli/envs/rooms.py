@@ -223,7 +223,9 @@ class RoomsWorld:
         band, m = np.divmod(j - 1, 4)
         valid = j > 0
         self._wall_j = valid & (m == 3)
-        self._edge_j = p * band + size  # for a wall-band j: the top edge of the room below it
+        # For a wall-band j: its bottom edge (the top of the room below) at 2j, its top edge
+        # (the bottom of the room above) at 2j + 1.
+        self._edges_j = np.stack([p * band + size, p * (band + 1)], axis=1).ravel()
         self._span_lo_j = p * band + d0  # for a room-band j: its door span
         self._span_hi_j = p * band + d1
         # free_j[j0, j1]: the point is in a room or in an open door's corridor.
@@ -269,7 +271,7 @@ class RoomsWorld:
         # The crossed line is an edge of the wall end's band: its bottom edge when the room
         # end lies below, else its top edge.
         room_above = (t > s) == ws
-        line = self._edge_j[np.where(ws, js, jt)] + self.wall * room_above
+        line = self._edges_j.take(2 * np.where(ws, js, jt) + room_above)
         d = t - s
         ratio = np.divide(d[:, ::-1], d, out=np.zeros_like(d), where=cross)
         # Column k: the other coordinate where the segment meets the line of axis k; it must

@@ -1,0 +1,139 @@
+"""End to end on a small 9-rooms task: train, eval, interrupt + resume, damaged runs."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from dirl_cli.config import load_task
+from dirl_cli.errors import CheckpointError
+from dirl_cli.evaluate import evaluate, load_run
+from dirl_cli.train import TrainCallback, train
+
+ROOT = Path(__file__).resolve().parents[1]
+TASK = f"""env: {ROOT / 'envs' / 'rooms9.yaml'}
+spec: (reach(1, 0) or reach(0, 1)); reach(0, 0)
+train:
+  episodes_per_edge: 3000
+  estimate_episodes: 200
+eval:
+  episodes: 300
+  horizon: 60
+seed: 3
+"""
+
+
+@pytest.fixture(scope="module")
+def task_file(tmp_path_factory):
+    p = tmp_path_factory.mktemp("task") / "small.yaml"
+    p.write_text(TASK)
+    return p
+
+
+@pytest.fixture(scope="module")
+def full_run(task_file, tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("runs") / "full"
+    manifest = train(load_task(task_file), run_dir)
+    return run_dir, manifest
+
+
+def dirl(*args):
+    return subprocess.run([sys.executable, "-m", "dirl_cli", *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT, timeout=300)
+
+
+def test_train_writes_an_inspectable_run(full_run):
+    run_dir, m = full_run
+    assert m["status"] == "complete" and m["path"][0] == 0
+    data = json.loads((run_dir / "manifest.json").read_text())
+    assert data["spec"].startswith("(reach(1, 0) or reach(0, 1))")
+    for key in m["path_edges"]:
+        rec = data["edges"][key]
+        assert (run_dir / rec["weights"]).is_file() and (run_dir / rec["states"]).is_file()
+        assert 0 <= rec["ci95"][0] <= rec["estimate"] <= rec["ci95"][1] <= 1
+        assert rec["episodes"] == 200 and rec["env_steps"] == rec["train_env_steps"] + rec["estimate_env_steps"]
+        assert (run_dir / rec["log"]).read_text().count("\n") == rec["iterations"] >= 1
+    assert data["total_env_steps"] == sum(r["env_steps"] for r in data["edges"].values())
+    assert set(data["config"]["train"]) >= {"algo", "episodes_per_edge", "steps_per_edge", "estimate_episodes", "ars"}
+
+
+def test_eval_success_floor(full_run):
+    run_dir, _ = full_run
+    run = load_run(run_dir)
+    res = evaluate(run, 300, seed=0)
+    assert res.rate >= 0.8, res.rate
+    r = dirl("eval", run_dir, "--json", "--episodes", "200")
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    assert set(data) >= {"success_rate", "ci95", "episodes", "train_env_steps"}
+    assert data["episodes"] == 200 and data["ci95"][0] <= data["success_rate"] <= data["ci95"][1]
+
+
+class _StopAfter(TrainCallback):
+    def __init__(self, edges: int):
+        self.left = edges
+
+    def on_edge_end(self, edge, record):
+        self.left -= 1
+        if self.left == 0:
+            raise KeyboardInterrupt
+
+
+def test_interrupt_then_resume_equals_uninterrupted(full_run, task_file, tmp_path):
+    full_dir, full = full_run
+    run_dir = tmp_path / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        train(load_task(task_file), run_dir, callback=_StopAfter(1))
+    cut = json.loads((run_dir / "manifest.json").read_text())
+    assert cut["status"] == "interrupted" and len(cut["edges"]) == 1
+    trained = []
+
+    class Count(TrainCallback):
+        def on_edge_start(self, edge, budget, cached):
+            if not cached:
+                trained.append(edge.key)
+
+    resumed = train(run_dir=run_dir, resume=True, callback=Count())
+    assert list(cut["edges"])[0] not in trained  # the saved edge was not retrained
+    assert resumed["path"] == full["path"]
+    for key, rec in full["edges"].items():
+        assert resumed["edges"][key]["weights_sha256"] == rec["weights_sha256"], key
+        assert resumed["edges"][key]["estimate"] == rec["estimate"]
+    assert resumed["total_env_steps"] == full["total_env_steps"]
+
+
+def test_damaged_runs_give_clear_errors(full_run, tmp_path):
+    import shutil
+
+    src, m = full_run
+    key = m["path_edges"][0]
+
+    def copy(name):
+        d = tmp_path / name
+        shutil.copytree(src, d)
+        return d
+
+    d = copy("truncated")
+    text = (d / "manifest.json").read_text()
+    (d / "manifest.json").write_text(text[: len(text) // 2])
+    with pytest.raises(CheckpointError, match="corrupted manifest"):
+        load_run(d)
+    r = dirl("eval", d)
+    assert r.returncode == 1 and "corrupted manifest" in r.stderr and "Traceback" not in r.stderr
+
+    d = copy("weights")
+    (d / "edges" / f"{key}.pt").write_bytes(b"not a torch file")
+    with pytest.raises(CheckpointError, match="checksum"):
+        load_run(d)
+
+    d = copy("missing")
+    (d / "edges" / f"{key}.pt").unlink()
+    r = dirl("eval", d)
+    assert r.returncode == 1 and "missing edge weights" in r.stderr
+
+    r = dirl("eval", tmp_path / "nowhere")
+    assert r.returncode == 1 and "no such run directory" in r.stderr
+    r = dirl("eval", ROOT / "specs")
+    assert r.returncode == 1 and "not a dirl run directory" in r.stderr

@@ -158,11 +158,11 @@ def _check_rooms(d: RoomsEnvDef, loc: Located) -> None:
             raise loc.error(f"rooms {a} and {b} are not adjacent, so there is no door between them", "blocked_doors", i)
     for i, room in enumerate(d.obstacles):
         in_grid(room, "obstacles", i)
-    if d.room_size <= 2 or d.wall <= 0:
-        raise loc.error("`room_size` must be > 2 and `wall` > 0", "room_size")
-    lo, hi = d.door
-    if not (0 <= lo < hi <= d.room_size):
-        raise loc.error(f"`door` must satisfy 0 <= lo < hi <= room_size ({d.room_size})", "door")
+    from dirl_cli.envs.rooms import envdef_errors
+
+    for problem in envdef_errors(d):  # the geometry limits the exact collision test needs
+        key = problem.split(" ", 1)[0].rstrip(":")
+        raise loc.error(problem, key if key in ("room_size", "wall", "door", "grid") else ())
 
 
 # ------------------------------------------------------------------ task files

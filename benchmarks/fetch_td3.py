@@ -7,7 +7,7 @@ steps, the wall time, the gradient steps per second and where the time went (MuJ
 stepping and the edge monitor vs torch updates).
 
     python benchmarks/fetch_td3.py --episodes 500
-    python benchmarks/fetch_td3.py --collect-only      # env steps/s vs parallel copies
+    python benchmarks/fetch_td3.py --collect-only      # simulator and collection steps/s
 """
 
 from __future__ import annotations
@@ -68,9 +68,32 @@ def collect_only(task: EdgeTask, rng: np.random.Generator, steps: int = 4000) ->
                 t_sim += time.perf_counter() - t1
                 done_steps += env.steps_taken - before
         wall = time.perf_counter() - t0
-        print(f"n_envs={n:2d}: {done_steps / wall:7.0f} env steps/s "
-              f"({1e3 * t_sim / done_steps:.3f} ms/step in EdgeVecEnv.step, "
-              f"{1e3 * (wall - t_sim) / done_steps:.3f} ms/step actor + bookkeeping)")
+        print(
+            f"n_envs={n:2d}: {done_steps / wall:7.0f} env steps/s "
+            f"({1e3 * t_sim / done_steps:.3f} ms/step in EdgeVecEnv.step, "
+            f"{1e3 * (wall - t_sim) / done_steps:.3f} ms/step actor + bookkeeping)"
+        )
+
+
+def sim_speed(sim: FetchSim, rng: np.random.Generator, steps: int = 3000) -> None:
+    """Raw simulator steps/s: FetchSim.step for a few batch sizes, and gymnasium's env.step."""
+    import resource
+
+    for n in (1, 8, 64):
+        sim.reset(sim.initial_states(n, rng))
+        t0 = time.perf_counter()
+        for _ in range(max(1, steps // n)):
+            sim.step(rng.uniform(-1, 1, size=(n, 4)))
+        rate = n * max(1, steps // n) / (time.perf_counter() - t0)
+        print(f"FetchSim.step, {n:2d} copies: {rate:7.0f} steps/s")
+    env = sim.env
+    env.reset(seed=0)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.step(rng.uniform(-1, 1, size=4))
+    print(f"gymnasium env.step:       {steps / (time.perf_counter() - t0):7.0f} steps/s")
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak RSS {rss:.0f} MB after 64 copies")
 
 
 def main() -> None:
@@ -88,6 +111,7 @@ def main() -> None:
     sim = FetchSim(envdef)
     task = first_edge(sim, envdef, rng)
     if args.collect_only:
+        sim_speed(sim, rng)
         collect_only(task, rng)
         return
 
@@ -96,25 +120,31 @@ def main() -> None:
 
     def progress(info: dict) -> None:
         if info["iteration"] % 100 < args.n_envs:
-            print(f"  episodes {info['iteration']:5d}  env steps {info['env_steps']:7d}  "
-                  f"success(last 100) {info['success_rate']:.2f}  wall {info['wall_s']:7.1f} s",
-                  flush=True)
+            print(
+                f"  episodes {info['iteration']:5d}  env steps {info['env_steps']:7d}  "
+                f"success(last 100) {info['success_rate']:.2f}  wall {info['wall_s']:7.1f} s",
+                flush=True,
+            )
 
     res = learn(task, cfg, rng, callback=progress, episodes=args.episodes)
     wall = time.perf_counter() - t0
     last = res.log[-1]
     p = success_rate(task, res.policy, args.eval, np.random.default_rng(args.seed + 1))
     sim_s, train_s = last["sim_s"], last["train_s"]
-    print(f"episodes            {args.episodes} (n_envs {args.n_envs}, seed {args.seed}, "
-          f"torch threads {args.torch_threads})")
+    print(
+        f"episodes            {args.episodes} (n_envs {args.n_envs}, seed {args.seed}, "
+        f"torch threads {args.torch_threads})"
+    )
     print(f"success             {p:.3f} on {args.eval} fresh rollouts")
     print(f"env steps           {res.env_steps}")
     print(f"gradient steps      {last['gradient_steps']}")
     print(f"wall                {wall:.1f} s")
     print(f"gradient steps/s    {last['gradient_steps'] / max(train_s, 1e-9):.1f} (during updates)")
-    print(f"time split          torch updates {train_s:.1f} s ({100 * train_s / wall:.0f} %), "
-          f"EdgeVecEnv.step (MuJoCo + monitor) {sim_s:.1f} s ({100 * sim_s / wall:.0f} %), "
-          f"rest (actor forward, buffer, bookkeeping) {wall - train_s - sim_s:.1f} s")
+    print(
+        f"time split          torch updates {train_s:.1f} s ({100 * train_s / wall:.0f} %), "
+        f"EdgeVecEnv.step (MuJoCo + monitor) {sim_s:.1f} s ({100 * sim_s / wall:.0f} %), "
+        f"rest (actor forward, buffer, bookkeeping) {wall - train_s - sim_s:.1f} s"
+    )
 
 
 if __name__ == "__main__":

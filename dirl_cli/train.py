@@ -161,6 +161,7 @@ class _Trainer:
         self.cb = callback
         self.batch = batch
         self.reach: dict[str, np.ndarray] = {}
+        self.policies: dict[str, Any] = {}  # edge key -> policy; replay mode re-runs the path's
         task = bound.task
         rng = np.random.default_rng([task.seed, 1 << 20])
         self.initial_pool = bound.sim.initial_states(INITIAL_POOL, rng)
@@ -186,6 +187,20 @@ class _Trainer:
         self.reach[edge.key] = states
         return rec
 
+    def replay_prefix(self, path: list[Edge]):
+        """Where states cannot be restored: reach the end of ``path`` by re-running its policies."""
+        from dirl_cli.algos.nets import MLPPolicy
+        from dirl_cli.planning.replay import ReplayPrefix
+
+        for e in path:
+            if e.key not in self.policies:  # trained before a --resume
+                rec = self.m["edges"][e.key]
+                tensors = ck.load_tensors(self.run_dir / rec["weights"], rec["weights_sha256"])
+                self.policies[e.key] = MLPPolicy.from_state(tensors, rec["architecture"])
+        targets = [self.b.pred_fn(self.b.graph.target(e)) for e in path]
+        return ReplayPrefix(self.b.sim, [self.policies[e.key] for e in path], targets,
+                            self.b.task.train.steps_per_edge)
+
     def edge_probability(self, edge: Edge, path: list[Edge]) -> float:
         path_keys = [e.key for e in path]
         rec = self.cached(edge, path_keys)
@@ -196,6 +211,8 @@ class _Trainer:
         task, cfg = self.b.task, self.b.task.train
         start = self.start_states(path)
         etask = self.b.edge_task(edge, start)
+        if path and not self.b.sim.can_restore:  # replay mode: drive the sim to the source
+            etask.prefix = self.replay_prefix(path)
         self.cb.on_edge_start(edge, cfg.episodes_per_edge, False)
         t0 = time.perf_counter()
 
@@ -243,6 +260,7 @@ class _Trainer:
             "log": f"logs/{key}.jsonl",
         }
         self.reach[key] = states
+        self.policies[key] = result.policy
         self.m["edges"][key] = rec
         self.m["total_env_steps"] = sum(r["env_steps"] for r in self.m["edges"].values())
         self.save_manifest()
@@ -329,6 +347,7 @@ def train(
         raise CheckpointError(f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged")
     trainer = _Trainer(bound, run_dir, manifest, cb, estimate_batch)
     manifest["status"] = "running"
+    manifest["start_mode"] = "restore" if bound.sim.can_restore else "replay"
     trainer.save_manifest()
     cb.on_start(run_dir, bound.graph, sum(1 for r in manifest["edges"].values() if r.get("status") == "done"))
     t0 = time.perf_counter()

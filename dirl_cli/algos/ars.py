@@ -12,12 +12,21 @@ per coordinate by the running mean and standard deviation of every state visited
 training (V2); the statistics change between iterations, never inside one.
 
 All 2 x directions rollouts of an iteration run together in one :class:`EdgeVecEnv`, and
-each step is one batched forward pass of the stacked perturbed weights (P, out, in).
+each step is one batched forward pass of the stacked perturbed weights: layer i of all
+P policies is a (P, in, out) array, and ``matmul`` of the (P, 1, in) rows with it is the
+layer (faster here than einsum or the (P, out, in) column form; float32 gains nothing).
+
+Early stop: once ``check_trigger`` of an iteration's perturbed rollouts succeed, the
+updated policy is rolled out ``check_episodes`` times (in batches, abandoned as soon as
+``stop_success`` is out of reach) and training stops when it passes. Every simulated
+step, checks included, is counted. The original code instead spent 100 rollouts per
+iteration to keep the best policy so far; measured here that nearly triples the steps
+and returns no better policy than the last one, so it is not done.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,9 +46,10 @@ class ARSConfig:
     noise: float = 0.05
     """Perturbation scale nu."""
     step_size: float = 0.3
-    """alpha: the update moves along the perturbations nu delta, not the unit directions
-    delta, so the textbook step is alpha * nu = 0.015 per b sigma_R (what the original
-    code effectively used; the textbook 0.3 diverges on rooms edges)."""
+    """alpha. The update moves along the perturbations nu delta, not the unit directions
+    delta, so the textbook step is alpha * nu = 0.015 / (b sigma_R): what the original code
+    effectively used (the textbook 0.3 diverges on rooms edges). Measured on 9-rooms edges,
+    1.0 (textbook 0.05) needs about 3x fewer steps and 2.0 fails."""
     hidden: tuple[int, ...] = (30, 30)
     """Hidden layer sizes of the MLP policy (ReLU hidden, tanh output)."""
     episodes: int = 30000
@@ -47,12 +57,14 @@ class ARSConfig:
     stop_success: float | None = 1.0
     """Stop early once a check of the unperturbed policy succeeds this often; None never
     checks and always runs every iteration."""
-    check_trigger: float = 0.8
+    check_trigger: float = 0.2
     """Check when this fraction of an iteration's perturbed rollouts succeeded."""
-    check_every: int = 1
+    check_every: int = 5
     """At most one check per this many iterations."""
-    check_episodes: int = 100
+    check_episodes: int = 500
     """Rollouts of the unperturbed policy in an early-stop check (counted in env_steps)."""
+    check_passes: int = 1
+    """Consecutive passing checks needed to stop."""
     min_std: float = 1e-6
     """Observation coordinates whose running std is below this are not rescaled."""
 
@@ -90,7 +102,8 @@ class _RunningStat:
 
 def _rollout_stacked(
     env: EdgeVecEnv,
-    params: list[np.ndarray],
+    weights: list[np.ndarray],
+    biases: list[np.ndarray],
     mean: np.ndarray,
     std: np.ndarray,
     low: np.ndarray,
@@ -98,33 +111,35 @@ def _rollout_stacked(
     states: np.ndarray,
     rng: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One episode per perturbed policy; ``params`` = [W0, b0, W1, b1, ...] stacked (P, ...).
+    """One episode per perturbed policy p, all stepped together.
 
+    ``weights[i]`` holds the transposed layer-i weights of every policy, shape (P, in, out),
+    and ``biases[i]`` shape (P, 1, out), so a layer is one batched row-vector product.
     Returns (returns (P,), success (P,), the visited observations (k, obs_dim)).
     """
-    task = env.task
-    n = env.n
+    n, horizon = env.n, env.task.horizon
     obs = env.reset(rng, states)
-    visited = np.empty((task.horizon + 1, n, obs.shape[1]))
-    stepped = np.zeros((task.horizon + 1, n), dtype=bool)
+    visited = np.empty((horizon + 1, n, obs.shape[1]))
+    stepped = np.zeros((horizon + 1, n), dtype=bool)
     visited[0] = obs
     stepped[0] = True
     returns = np.zeros(n)
     inv_std = 1.0 / std
     half = 0.5 * (high - low)
-    n_layers = len(params) // 2
+    mid = low + half
+    last = len(weights) - 1
     done = env.done
-    for t in range(task.horizon):
+    for t in range(horizon):
         active = ~done
         if not active.any():
             break
-        x = ((obs - mean) * inv_std)[:, :, None]
-        for i in range(n_layers):
-            x = np.matmul(params[2 * i], x)
-            x += params[2 * i + 1][:, :, None]
-            if i < n_layers - 1:
+        x = ((obs - mean) * inv_std)[:, None, :]
+        for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
+            x = np.matmul(x, w)
+            x += b
+            if i < last:
                 np.maximum(x, 0.0, out=x)
-        action = low + (np.tanh(x[:, :, 0]) + 1.0) * half
+        action = mid + np.tanh(x[:, 0, :]) * half
         obs, reward, done, _ = env.step(action)
         returns += reward
         visited[t + 1] = obs
@@ -132,9 +147,17 @@ def _rollout_stacked(
     return returns, env.success.copy(), visited[stepped]
 
 
+def _stack(p: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """p + d and p - d for each perturbation d (D, *p.shape), shape (2D, *p.shape); biases
+    come out as (2D, 1, out), ready to add to row vectors."""
+    out = np.concatenate([p + d, p - d])
+    return out if p.ndim == 2 else out[:, None, :]
+
+
 def _policy(params: list[np.ndarray], mean, std, low, high) -> MLPPolicy:
+    """The MLPPolicy of ``params`` = [W0^T, b0, W1^T, b1, ...] (weights stored (in, out))."""
     return MLPPolicy(
-        weights=[p.copy() for p in params[0::2]],
+        weights=[p.T.copy() for p in params[0::2]],
         biases=[p.copy() for p in params[1::2]],
         obs_mean=mean,
         obs_std=std,
@@ -149,12 +172,26 @@ def evaluate_success(
 ) -> tuple[float, int]:
     """Success rate of ``policy`` over ``episodes`` fresh rollouts, and the env steps spent."""
     env = EdgeVecEnv(task, episodes)
-    obs = env.reset(rng)
-    for _ in range(task.horizon):
-        if env.done.all():
-            break
-        obs, _, _, _ = env.step(policy.act(obs))
-    return float(env.success.mean()), env.steps_taken
+    wins, _ = _check(policy, env, rng, episodes, 0)
+    return wins / episodes, env.steps_taken
+
+
+def _check(
+    policy: MLPPolicy, env: EdgeVecEnv, rng: np.random.Generator, episodes: int, need: int
+) -> tuple[int, int]:
+    """Roll ``policy`` out in batches of ``env.n`` until ``episodes`` are done or ``need``
+    successes are out of reach; return (successes, rollouts)."""
+    wins = tried = 0
+    while True:
+        obs = env.reset(rng)
+        for _ in range(env.task.horizon):
+            if env.done.all():
+                break
+            obs, _, _, _ = env.step(policy.act(obs))
+        wins += int(np.count_nonzero(env.success))
+        tried += env.n
+        if tried >= episodes or tried - wins > episodes - need:
+            return wins, tried
 
 
 def learn(
@@ -164,40 +201,53 @@ def learn(
     callback: LearnCallback | None = None,
     episodes: int | None = None,
 ) -> LearnResult:
-    """Train an edge policy with ARS V2-t; ``episodes`` overrides ``cfg.episodes``."""
+    """Train an edge policy with ARS V2-t; ``episodes`` overrides ``cfg.episodes``.
+
+    ``callback`` gets each iteration's log row (iteration, iterations, env_steps,
+    mean_return, success_rate of the perturbed rollouts, sigma_r, and check_success /
+    check_episodes when the policy was checked) and may return False to stop; the policy
+    of the last iteration is returned either way.
+    """
+    if cfg.stop_success is not None and not 0.0 < cfg.stop_success <= 1.0:
+        raise ValueError(f"stop_success must be in (0, 1] or None, got {cfg.stop_success}")
     sim = task.sim
     low = np.asarray(sim.act_low, dtype=np.float64)
     high = np.asarray(sim.act_high, dtype=np.float64)
     init = init_mlp(sim.obs_dim, sim.act_dim, cfg.hidden, low, high, rng)
-    params = [p for wb in zip(init.weights, init.biases, strict=True) for p in wb]
+    # theta, in the forward pass's layout: [W0^T, b0, W1^T, b1, ...], weights as (in, out)
+    params = [p for w, b in zip(init.weights, init.biases, strict=True) for p in (w.T.copy(), b)]
     n_dir, top, nu = cfg.directions, min(cfg.top, cfg.directions), cfg.noise
     iterations = cfg.iterations(episodes)
     stat = _RunningStat(sim.obs_dim)
-    env = EdgeVecEnv(task, 2 * n_dir)
-    check_steps = 0
-    last_check = -(10**9)
+    env = EdgeVecEnv(task, 2 * n_dir)  # the training rollouts
+    check_env = EdgeVecEnv(task, 2 * n_dir)  # checks of the unperturbed policy
+    need = int(np.ceil((cfg.stop_success or 0.0) * cfg.check_episodes - 1e-9))
+    last_check = -cfg.check_every
+    passed = 0  # consecutive passing checks
     log: list[dict] = []
-    for it in range(iterations):
+    for it in range(1, iterations + 1):
         mean, std = stat.mean_std(cfg.min_std)
         deltas = [rng.standard_normal((n_dir, *p.shape)) for p in params]
-        stacked = [np.concatenate([p + nu * d, p - nu * d]) for p, d in zip(params, deltas, strict=True)]
+        stacked = [_stack(p, nu * d) for p, d in zip(params, deltas, strict=True)]
         idx = rng.integers(0, len(task.start_states), size=n_dir)
-        states = task.start_states[np.concatenate([idx, idx])]
-        returns, success, visited = _rollout_stacked(env, stacked, mean, std, low, high, states, rng)
+        states = task.start_states[np.concatenate([idx, idx])]  # each +- pair shares a start
+        returns, success, visited = _rollout_stacked(
+            env, stacked[0::2], stacked[1::2], mean, std, low, high, states, rng
+        )
         stat.push(visited)
 
         r_plus, r_minus = returns[:n_dir], returns[n_dir:]
-        best = np.argsort(-np.maximum(r_plus, r_minus), kind="stable")[:top]
-        sigma = float(np.concatenate([r_plus[best], r_minus[best]]).std())
+        order = np.argsort(-np.maximum(r_plus, r_minus), kind="stable")[:top]
+        sigma = float(np.concatenate([r_plus[order], r_minus[order]]).std())
         if sigma > 0.0:
-            coef = (r_plus[best] - r_minus[best]) * (cfg.step_size * nu / (top * sigma))
+            coef = (r_plus[order] - r_minus[order]) * (cfg.step_size * nu / (top * sigma))
             for p, d in zip(params, deltas, strict=True):
-                p += np.tensordot(coef, d[best], axes=1)
+                p += np.tensordot(coef, d[order], axes=1)
 
         row = {
-            "iteration": it + 1,
+            "iteration": it,
             "iterations": iterations,
-            "env_steps": env.steps_taken + check_steps,
+            "env_steps": 0,
             "mean_return": float(returns.mean()),
             "success_rate": float(success.mean()),
             "sigma_r": sigma,
@@ -206,33 +256,21 @@ def learn(
         if (
             cfg.stop_success is not None
             and row["success_rate"] >= cfg.check_trigger
-            and it + 1 - last_check >= cfg.check_every
+            and it - last_check >= cfg.check_every
         ):
-            last_check = it + 1
-            mean, std = stat.mean_std(cfg.min_std)
-            rate, steps = evaluate_success(
-                _policy(params, mean, std, low, high), task, cfg.check_episodes, rng
-            )
-            check_steps += steps
-            row["env_steps"] += steps
+            last_check = it
+            policy = _policy(params, *stat.mean_std(cfg.min_std), low, high)
+            wins, tried = _check(policy, check_env, rng, cfg.check_episodes, need)
+            rate = wins / tried
             row["check_success"] = rate
-            row["check_steps"] = steps
-            stop = rate >= cfg.stop_success
+            row["check_episodes"] = tried
+            passed = passed + 1 if tried >= cfg.check_episodes and rate >= cfg.stop_success else 0
+            stop = passed >= cfg.check_passes
+        row["env_steps"] = env.steps_taken + check_env.steps_taken
         log.append(row)
         if callback is not None and callback(dict(row)) is False:
             break
         if stop:
             break
-    mean, std = stat.mean_std(cfg.min_std)
-    return LearnResult(
-        policy=_policy(params, mean, std, low, high),
-        env_steps=env.steps_taken + check_steps,
-        log=log,
-    )
-
-
-def config_dict(cfg: ARSConfig) -> dict:
-    """The resolved configuration as a JSON-able dict."""
-    d = asdict(cfg)
-    d["hidden"] = list(cfg.hidden)
-    return d
+    policy = _policy(params, *stat.mean_std(cfg.min_std), low, high)
+    return LearnResult(policy=policy, env_steps=env.steps_taken + check_env.steps_taken, log=log)

@@ -13,14 +13,20 @@ normalisation, ReLU hidden layers, tanh scaled to the action bounds), so the res
 that numpy policy, copied from the trained actor. The normalisation statistics are
 fixed once, from the warm-up experience, and shared by the critics.
 
+One episode at a time is the default (``n_envs=1``): on the first Fetch
+edge, collection with 4 or 8 copies was only ~1-2 % faster overall (torch updates take
+~85 % of the time) and, at 300 episodes, learned no better (success 0.92 vs 0.76 averaged
+over 4 seeds; see benchmarks/fetch_td3.py).
+
 Torch runs with ``cfg.torch_threads`` intra-op threads (a process-wide setting, restored
 on return). On the 2-core development machine one thread is fastest: with two, the
-256 x 256 matrix products of a batch of 256 ran 1-16 times slower (OpenMP threads
-spinning against each other), never faster.
+first Fetch edge trained at 22 instead of 74 gradient steps/s (OpenMP threads spinning
+against each other on small 256 x 256 products), and never faster in any measurement.
 """
 
 from __future__ import annotations
 
+import copy
 import os
 import time
 from dataclasses import dataclass
@@ -65,8 +71,8 @@ class TD3Config:
     """Clip of the target policy smoothing noise, in units of half the action range."""
     policy_delay: int = 2
     """Actor and target updates once every this many critic updates."""
-    n_envs: int = 4
-    """Edge episodes collected in lockstep (training schedule counts env steps, not batches)."""
+    n_envs: int = 1
+    """Edge episodes collected in lockstep; training still happens every ``train_every`` steps."""
     normalize_obs: bool = True
     """Normalise observations with mean/std fixed from the warm-up experience."""
     obs_std_floor: float = 1e-2
@@ -125,6 +131,14 @@ class ReplayBuffer:
         return self.obs[idx], self.act[idx], self.rew[idx], self.next_obs[idx], self.term[idx]
 
 
+def fit_normalizer(rb: ReplayBuffer, std_floor: float, *actors: Any) -> None:
+    """Fix the actors' observation mean/std to those of the buffer's observations."""
+    seen = rb.obs[: rb.size]
+    for m in actors:
+        m.obs_mean.copy_(seen.mean(0))
+        m.obs_std.copy_(seen.std(0, correction=0).clamp_min(std_floor))
+
+
 def actor_to_policy(actor: Any, act_low: np.ndarray, act_high: np.ndarray) -> MLPPolicy:
     """The numpy :class:`MLPPolicy` computing the same function as a torch actor."""
     f64 = lambda t: t.detach().cpu().double().numpy().copy()  # noqa: E731
@@ -161,15 +175,13 @@ def learn(
         torch.set_num_threads(threads)
 
 
-def _learn(  # noqa: C901 - one loop, read top to bottom
+def _learn(
     task: EdgeTask,
     cfg: TD3Config,
     rng: np.random.Generator,
     callback: LearnCallback | None,
     episodes: int,
 ) -> LearnResult:
-    import copy
-
     import torch
     import torch.nn.functional as F
 
@@ -203,15 +215,6 @@ def _learn(  # noqa: C901 - one loop, read top to bottom
     def q_input(obs: Any, act: Any) -> Any:
         return torch.cat([(obs - actor.obs_mean) / actor.obs_std, (act - t_center) / t_scale], 1)
 
-    def fit_normalizer() -> None:
-        if not cfg.normalize_obs or rb.size == 0:
-            return
-        seen = rb.obs[: rb.size]
-        std = seen.std(0, correction=0).clamp_min(cfg.obs_std_floor)
-        for m in (actor, actor_target):
-            m.obs_mean.copy_(seen.mean(0))
-            m.obs_std.copy_(std)
-
     def update(step: int) -> None:
         obs, act, rew, next_obs, term = rb.sample(cfg.batch_size, gen)
         with torch.no_grad():
@@ -234,8 +237,9 @@ def _learn(  # noqa: C901 - one loop, read top to bottom
             actor_loss.backward()
             actor_optimizer.step()
             qf1.requires_grad_(True)
-            with torch.no_grad():
-                torch._foreach_lerp_(targets, online, cfg.tau)
+            with torch.no_grad():  # target <- target + tau (online - target)
+                for target, param in zip(targets, online, strict=True):
+                    target.lerp_(param, cfg.tau)
 
     rb = ReplayBuffer(cfg.buffer_size, obs_dim, act_dim)
     envs: dict[int, EdgeVecEnv] = {}
@@ -264,8 +268,8 @@ def _learn(  # noqa: C901 - one loop, read top to bottom
             t0 = time.perf_counter()
             next_obs, reward, _, success = env.step(actions)
             t_sim += time.perf_counter() - t0
-            lost = ~(env.psi | env.ok) if task.end_on_violation else np.zeros(n, dtype=bool)
-            terminal = success | lost  # truncation at the horizon is not terminal
+            lost = ~(env.psi | env.ok) & task.end_on_violation  # safety lost: episode over
+            terminal = success | lost  # reaching the horizon is a truncation, not terminal
             rb.add(obs[active], actions[active], reward[active], next_obs[active], terminal[active])
             obs = next_obs
 
@@ -273,9 +277,9 @@ def _learn(  # noqa: C901 - one loop, read top to bottom
             pending += max(0, env_steps + k - max(env_steps, cfg.learning_starts))
             env_steps += k
             if env_steps >= cfg.learning_starts and pending >= cfg.train_every:
-                if not trained:
-                    fit_normalizer()
-                    trained = True
+                if not trained and cfg.normalize_obs:
+                    fit_normalizer(rb, cfg.obs_std_floor, actor, actor_target)
+                trained = True
                 t0 = time.perf_counter()
                 while pending >= cfg.train_every:
                     for _ in range(cfg.gradient_steps):

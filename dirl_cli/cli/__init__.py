@@ -58,21 +58,27 @@ app = _App(
 
 from dirl_cli.cli import check as _check  # noqa: E402
 from dirl_cli.cli import evaluate as _evaluate  # noqa: E402
+from dirl_cli.cli import export as _export  # noqa: E402
 from dirl_cli.cli import graph as _graph  # noqa: E402
 from dirl_cli.cli import train as _train  # noqa: E402
 
 for _mod in (_graph, _check, _train, _evaluate):
     _mod.register(app)
+_export.register(app)
 
 
-@app.callback()
+@app.callback(invoke_without_command=True)
 def _root(
+    ctx: typer.Context,
     version: bool = typer.Option(False, "--version", help="Print the version and exit.", is_eager=True),
 ) -> None:
     if version:
         import dirl_cli
 
         typer.echo(f"dirl {dirl_cli.__version__}")
+        raise typer.Exit(0)
+    if ctx.invoked_subcommand is None:
+        typer.echo(ctx.get_help())
         raise typer.Exit(0)
 
 

@@ -26,6 +26,7 @@ but spends the steps of the doomed episodes.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,8 +36,6 @@ from dirl_cli.predicates import QuantFn
 
 # Rewards are built from predicate values; +-inf (``true``/``false``) are clipped to this.
 REWARD_CLIP = 1e3
-import os
-FREEZE = bool(int(os.environ.get('FREEZE', '0')))
 
 
 @dataclass
@@ -50,10 +49,15 @@ class EdgeTask:
     safe_second: QuantFn | None  # ``b1 then b2``: b2; None for ``always b``
     horizon: int  # at most this many steps per episode
     needs_step: bool  # True when the source vertex is not initial: success needs >= 1 step
-    violation_penalty: float = -100.0  # added once, at the step safety is lost for good
     end_on_violation: bool = True  # stop an episode when it can no longer succeed
+    absorb_violation: bool = True  # ...and charge its remaining steps the violating step's reward
+    violation_penalty: float = 0.0  # added once, at the step safety is lost for good
     unsafe_penalty: float = 0.0  # added on every later step of an episode that goes on unsafe
     name: str = "edge"
+    # Sims that cannot restore states: prefix(states, rng) -> (obs, ready, env steps) drives the
+    # batch towards ``states`` by replaying the path to the source (planning/replay.py); copies
+    # that are not ready start done and failed. None: ``sim.reset(states)``.
+    prefix: Callable[..., tuple[np.ndarray, np.ndarray, int]] | None = None
 
     @property
     def obs_dim(self) -> int:
@@ -65,7 +69,8 @@ class EdgeTask:
 
 
 def _q(fn: QuantFn, obs: np.ndarray) -> np.ndarray:
-    return np.clip(np.asarray(fn(obs), dtype=np.float64), -REWARD_CLIP, REWARD_CLIP)
+    v = np.maximum(np.asarray(fn(obs), dtype=np.float64), -REWARD_CLIP)
+    return np.minimum(v, REWARD_CLIP, out=v)
 
 
 class EdgeVecEnv:
@@ -82,7 +87,6 @@ class EdgeVecEnv:
         self.task = task
         self.n = n
         self.steps_taken = 0
-        self._zeros = np.zeros(n)
 
     def reset(self, rng: np.random.Generator, states: np.ndarray | None = None) -> np.ndarray:
         """Start ``n`` episodes from ``states`` (default: uniform draws from the start pool)."""
@@ -90,7 +94,12 @@ class EdgeVecEnv:
         if states is None:
             idx = rng.integers(0, len(task.start_states), size=self.n)
             states = task.start_states[idx]
-        self.obs = task.sim.reset(np.asarray(states, dtype=np.float64))
+        ready = None
+        if task.prefix is None:
+            self.obs = task.sim.reset(np.asarray(states, dtype=np.float64))
+        else:
+            self.obs, ready, steps = task.prefix(np.asarray(states, dtype=np.float64), rng)
+            self.steps_taken += int(steps)
         n = self.n
         self.t = 0
         b1 = _q(task.safe_first, self.obs) > 0
@@ -106,6 +115,9 @@ class EdgeVecEnv:
         else:
             self.success = self.ok & (_q(task.target, self.obs) > 0)
         self.done = self.success | (self.unsafe if task.end_on_violation else False)
+        if ready is not None:
+            self.success &= ready
+            self.done |= ~ready
         return self.obs
 
     def step(self, actions: np.ndarray):
@@ -129,7 +141,7 @@ class EdgeVecEnv:
         reward = hit + r_safe
         unsafe = ~(psi | ok)
         lost = unsafe & ~self.unsafe
-        if FREEZE and task.end_on_violation:
+        if task.end_on_violation and task.absorb_violation:  # as if it stayed there
             reward += np.where(lost, (task.horizon - self.t) * reward, 0.0)
         if task.violation_penalty:
             reward += np.where(lost, task.violation_penalty, 0.0)

@@ -46,7 +46,12 @@ def check_gymnasium_def(defn: GymnasiumEnvDef, loc) -> None:
     if not defn.env_id:
         raise loc.error("`env_id` must name a gymnasium id or `module:Class`", "env_id")
     if not defn.predicates:
-        raise loc.error("`predicates` must name a Python module that registers the predicates", "predicates")
+        raise loc.error(
+            "`predicates` must name a Python module that registers the predicates", "predicates"
+        )
+    from dirl_cli.envs.gymnasium_env import check_envdef
+
+    check_envdef(defn, loc)  # module, REGISTRY and env id, located at the offending key
 
 
 __all__ = ["FetchEnvDef", "RoomsEnvDef", "check_gymnasium_def", "make_sim", "predicate_registry"]

@@ -17,14 +17,16 @@ from dirl_cli.spec.printer import to_text
 
 
 def _q(s: str) -> str:
-    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    """A DOT string literal; real newlines become DOT's centred line breaks."""
+    body = s.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n")
+    return '"' + body + '"'
 
 
 def edge_label(graph: AbstractGraph, e) -> str:
     label = to_text(graph.target(e))
     trivial = isinstance(e.safety, Always) and e.safety.pred == Const(True)
     if not trivial:
-        label += f"\\nsafe: {e.safety.text()}"
+        label += f"\nsafe: {e.safety.text()}"
     return label
 
 
@@ -55,10 +57,10 @@ def to_dot(
             st = stats.get(e.key)
             if st is None or st.get("estimate") is None:
                 attrs += ["color=grey", "fontcolor=grey", "style=dashed"]
-                label += "\\n(not trained)"
+                label += "\n(not trained)"
             else:
                 lo, hi = st.get("ci95", (None, None))
-                label += f"\\np = {st['estimate']:.3f}"
+                label += f"\np = {st['estimate']:.3f}"
                 if lo is not None:
                     label += f" [{lo:.3f}, {hi:.3f}]"
         if e.key in on_path:

@@ -12,8 +12,8 @@ import pytest
 pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium_robotics")
 
-from dirl_cli.envs.base import VecSim  # noqa: E402
-from dirl_cli.envs.fetch import OBS_DIM, FetchSim  # noqa: E402
+from dirl_cli.envs.base import VecSim
+from dirl_cli.envs.fetch import OBS_DIM, FetchSim
 
 POS = np.r_[0:6]  # grip and object positions in the observation
 
@@ -26,7 +26,9 @@ def sim():
 
 
 def _gym_obs(o: dict) -> np.ndarray:
-    return np.concatenate([o["observation"], o["desired_goal"], o["desired_goal"] - o["achieved_goal"]])
+    return np.concatenate(
+        [o["observation"], o["desired_goal"], o["desired_goal"] - o["achieved_goal"]]
+    )
 
 
 def test_implements_vecsim(sim):
@@ -142,7 +144,8 @@ def test_batch_size_follows_reset(sim):
 def test_importing_fetch_modules_is_light():
     code = (
         "import sys, dirl_cli.envs.fetch, dirl_cli.predicates.fetch, dirl_cli.algos.td3;"
-        "heavy = [m for m in ('mujoco', 'gymnasium', 'gymnasium_robotics', 'torch') if m in sys.modules];"
+        "heavy = ('mujoco', 'gymnasium', 'gymnasium_robotics', 'torch');"
+        "heavy = [m for m in heavy if m in sys.modules];"
         "assert not heavy, heavy"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).parents[2])

@@ -22,6 +22,10 @@ ENV = FetchEnvDef(goals=GOALS, goal_eps={"corner2": 0.01})
 OBJ = np.array([1.3, 0.75, 0.425])  # a block resting on the table
 
 
+def off(x: float, y: float, z: float) -> np.ndarray:
+    return np.array([x, y, z])
+
+
 def obs_row(grip, obj=OBJ, fingers=(0.0, 0.0), goal=(1.2, 0.8, 0.6)) -> np.ndarray:
     """A 31-dim observation with the fields the predicates read set, the rest junk."""
     s = np.full(31, 7.0)  # junk where nothing may be read
@@ -45,12 +49,12 @@ def test_registry_names_and_signatures():
 
 
 def test_near_obj():
-    up = OBJ + [0, 0, 0.065]
+    up = OBJ + off(0, 0, 0.065)
     rows = [
         obs_row(up, fingers=(0.05, 0.05)),  # exactly there, fully open: 0.03
-        obs_row(up + [0.03, 0.04, 0], fingers=(0.05, 0.05)),  # 5 cm off: 0.03 - 0.05
+        obs_row(up + off(0.03, 0.04, 0), fingers=(0.05, 0.05)),  # 5 cm off: 0.03 - 0.05
         obs_row(up, fingers=(0.04, 0.04)),  # width 0.08: 0.03 - 0.02
-        obs_row(up + [0, 0.02, 0], fingers=(0.03, 0.05)),  # || (0, .02, 0, -.02) ||
+        obs_row(up + off(0, 0.02, 0), fingers=(0.03, 0.05)),  # || (0, .02, 0, -.02) ||
         obs_row(OBJ, fingers=(0.0, 0.0)),  # closed, at the block: || (0, 0, -.065, -.1) ||
     ]
     expected = [0.03, -0.02, 0.01, 0.03 - np.sqrt(0.0008), 0.03 - np.sqrt(0.065**2 + 0.1**2)]
@@ -60,16 +64,16 @@ def test_near_obj():
 def test_holding_obj():
     rows = [
         obs_row(OBJ, fingers=(0.0225, 0.0225)),  # at it, width 0.045: 0.03
-        obs_row(OBJ + [0, 0.03, 0.04], fingers=(0.0225, 0.0225)),  # 5 cm off: -0.02
-        obs_row(OBJ + [0.01, 0, 0], fingers=(0.0325, 0.0325)),  # || (.01, 0, 0, .02) ||
-        obs_row(OBJ + [0, 0, 0.065], fingers=(0.05, 0.05)),  # the NearObj pose does not hold
+        obs_row(OBJ + off(0, 0.03, 0.04), fingers=(0.0225, 0.0225)),  # 5 cm off: -0.02
+        obs_row(OBJ + off(0.01, 0, 0), fingers=(0.0325, 0.0325)),  # || (.01, 0, 0, .02) ||
+        obs_row(OBJ + off(0, 0, 0.065), fingers=(0.05, 0.05)),  # the NearObj pose does not hold
     ]
     expected = [0.03, -0.02, 0.03 - np.sqrt(0.0005), 0.03 - np.sqrt(0.065**2 + 0.055**2)]
     np.testing.assert_allclose(value("HoldingObj", *rows), expected, atol=1e-12)
 
 
 def test_lifted_obj():
-    rows = [obs_row(OBJ, obj=OBJ + [0, 0, dz]) for dz in (0.0, 0.025, 0.075)]
+    rows = [obs_row(OBJ, obj=OBJ + off(0, 0, dz)) for dz in (0.0, 0.025, 0.075)]
     np.testing.assert_allclose(value("LiftedObj", *rows), [-0.025, 0.0, 0.05], atol=1e-12)
     assert not (value("LiftedObj", rows[1]) > 0).any()  # strictly above 0.45
 
@@ -78,10 +82,12 @@ def test_obj_at_random_goal():
     goal = np.array([1.2, 0.8, 0.6])
     rows = [
         obs_row(goal, obj=goal, fingers=(0.0225, 0.0225), goal=goal),  # 0.05
-        obs_row(goal, obj=goal - [0.06, 0.08, 0], fingers=(0.0225, 0.0225), goal=goal),  # -0.05
+        obs_row(goal, obj=goal - off(0.06, 0.08, 0), fingers=(0.0225, 0.0225), goal=goal),  # -0.05
         obs_row(goal, obj=goal, fingers=(0.05, 0.05), goal=goal),  # width 0.1: 0.05 - 0.055
     ]
-    np.testing.assert_allclose(value("ObjAt", *rows, args=("goal",)), [0.05, -0.05, -0.005], atol=1e-12)
+    np.testing.assert_allclose(
+        value("ObjAt", *rows, args=("goal",)), [0.05, -0.05, -0.005], atol=1e-12
+    )
 
 
 @pytest.mark.parametrize(
@@ -106,9 +112,14 @@ def test_obj_at_vector_literal():
 
 
 def test_vectorised_over_batches_and_single_rows():
-    rows = np.stack([obs_row(OBJ + [0, 0, 0.065 + dz], fingers=(0.05, 0.05)) for dz in np.linspace(0, 0.1, 7)])
-    for name, args in [("NearObj", ()), ("HoldingObj", ()), ("LiftedObj", ()), ("ObjAt", ("goal",)),
-                       ("ObjAt", ("corner2",))]:  # fmt: skip
+    rows = np.stack(
+        [
+            obs_row(OBJ + off(0, 0, 0.065 + dz), fingers=(0.05, 0.05))
+            for dz in np.linspace(0, 0.1, 7)
+        ]
+    )
+    atoms = [("NearObj", ()), ("HoldingObj", ()), ("LiftedObj", ()), ("ObjAt", ("goal",))]
+    for name, args in [*atoms, ("ObjAt", ("corner2",))]:
         f = REGISTRY.get(name).bind(args, ENV)
         out = f(rows)
         assert out.shape == (7,)
@@ -148,7 +159,7 @@ def test_on_real_start_states():
 def test_validate_messages(arg, message):
     decl = REGISTRY.get("ObjAt")
     assert decl.validate((arg,), ENV) == message
-    with pytest.raises(ValueError, match="ObjAt|unknown goal"):
+    with pytest.raises(ValueError, match=r"ObjAt|unknown goal"):
         decl.bind((arg,), ENV)
 
 
@@ -166,8 +177,10 @@ def test_spec_atoms_check_against_the_env_file():
     env = load_env_file(ROOT / "envs" / "fetch.yaml")
     assert env.goals == {k: tuple(v) for k, v in GOALS.items()}
     assert env.goal_eps == {"corner2": 0.01}
-    ok = parse_spec("NearObj; HoldingObj; LiftedObj; ((ObjAt(above_corner1); ObjAt(corner1)) "
-                    "or (ObjAt(above_corner2); ObjAt(corner2)))")
+    ok = parse_spec(
+        "NearObj; HoldingObj; LiftedObj; ((ObjAt(above_corner1); ObjAt(corner1)) "
+        "or (ObjAt(above_corner2); ObjAt(corner2)))"
+    )
     assert check_spec(ok, REGISTRY, env) == []
     (err,) = check_spec(parse_spec("NearObj; ObjAt(corner3)"), REGISTRY, env)
     assert "unknown goal `corner3`; did you mean `corner" in str(err)

@@ -1,0 +1,211 @@
+"""ARS V2-t: solves a rooms edge, is deterministic, counts every step, batches correctly."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+
+from dirl_cli.algos import ars
+from dirl_cli.algos.ars import ARSConfig, evaluate_success, learn
+from dirl_cli.algos.nets import MLPPolicy
+from dirl_cli.envdefs import RoomsEnvDef
+from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
+from dirl_cli.envs.rooms import RoomsSim
+from dirl_cli.predicates.rooms import REGISTRY
+
+ROOMS2 = RoomsEnvDef(grid=(2, 2))
+NINE = RoomsEnvDef(
+    grid=(3, 3), blocked_doors=(((0, 1), (1, 1)), ((0, 2), (1, 2)), ((1, 1), (2, 1)))
+)
+
+
+def always(obs: np.ndarray) -> np.ndarray:
+    return np.full(len(obs), np.inf)
+
+
+class CountingSim(RoomsSim):
+    """RoomsSim that counts the rows it really steps."""
+
+    stepped = 0
+
+    def step(self, actions, active=None):
+        self.stepped += len(actions) if active is None else int(np.count_nonzero(active))
+        return super().step(actions, active)
+
+
+def next_room_edge(seed: int, pool: int = 1000, target=(1, 0), horizon: int = 21) -> EdgeTask:
+    """From the start box of (0, 0) to the centre of the next room up."""
+    sim = CountingSim(ROOMS2)
+    return EdgeTask(
+        sim=sim,
+        start_states=sim.initial_states(pool, np.random.default_rng([seed, 7])),
+        target=REGISTRY.get("reach").bind(target, ROOMS2),
+        safe_first=always,
+        safe_second=None,
+        horizon=horizon,
+        needs_step=False,
+    )
+
+
+def test_config_defaults_are_the_papers():
+    cfg = ARSConfig()
+    assert (cfg.directions, cfg.top, cfg.noise, cfg.step_size, cfg.hidden) == (
+        30,
+        15,
+        0.05,
+        0.3,
+        (30, 30),
+    )
+    assert cfg.iterations() == cfg.episodes // 60
+    assert cfg.iterations(600) == 10
+    assert all(f.name in ARSConfig.__dataclass_fields__ for f in dataclasses.fields(cfg))
+
+
+def test_solves_the_next_room_edge():
+    task = next_room_edge(0)
+    res = learn(task, ARSConfig(), np.random.default_rng(0))
+    assert isinstance(res.policy, MLPPolicy)
+    assert res.policy.hidden == [30, 30] and res.policy.activation == "relu"
+    fresh = next_room_edge(1, pool=500)
+    rate, _ = evaluate_success(res.policy, fresh, 500, np.random.default_rng(2))
+    assert rate >= 0.98
+    assert len(res.log) < ARSConfig().iterations()  # stopped early on a passing check
+    assert res.log[-1]["check_success"] == 1.0
+
+
+def test_learns_the_obstacle_edge_of_nine_rooms():
+    """The edge the original could not learn: to (2, 0) around the centre of (1, 0)."""
+    sim = RoomsSim(NINE)
+    goal, safe = REGISTRY.get("reach").bind((2, 0), NINE), REGISTRY.get("avoid").bind((1, 0), NINE)
+
+    def make(seed, pool):
+        starts = sim.initial_states(pool, np.random.default_rng(seed))
+        return EdgeTask(sim, starts, lambda o: np.minimum(goal(o), safe(o)), safe, None, 21, False)
+
+    res = learn(make(1, 5000), ARSConfig(step_size=1.0), np.random.default_rng(0))
+    rate, _ = evaluate_success(res.policy, make(2, 500), 500, np.random.default_rng(3))
+    assert rate >= 0.99
+
+
+def test_same_seed_same_weights():
+    cfg = ARSConfig(stop_success=None)
+    a = learn(next_room_edge(0), cfg, np.random.default_rng(5), episodes=600)
+    b = learn(next_room_edge(0), cfg, np.random.default_rng(5), episodes=600)
+    c = learn(next_room_edge(0), cfg, np.random.default_rng(6), episodes=600)
+    for wa, wb in zip(
+        a.policy.weights + a.policy.biases, b.policy.weights + b.policy.biases, strict=True
+    ):
+        assert np.array_equal(wa, wb)
+    assert np.array_equal(a.policy.obs_mean, b.policy.obs_mean)
+    assert a.log == b.log and a.env_steps == b.env_steps
+    assert not np.array_equal(a.policy.weights[0], c.policy.weights[0])
+
+
+def test_every_simulated_step_is_counted():
+    task = next_room_edge(0)
+    res = learn(
+        task, ARSConfig(check_trigger=0.0, check_every=1), np.random.default_rng(0), episodes=1200
+    )
+    assert any("check_success" in row for row in res.log)  # check rollouts happened
+    assert res.env_steps == task.sim.stepped
+    assert res.log[-1]["env_steps"] == res.env_steps
+    steps = [row["env_steps"] for row in res.log]
+    assert steps == sorted(steps)
+
+
+def test_budget_log_and_callback():
+    task = next_room_edge(0)
+    res = learn(task, ARSConfig(stop_success=None), np.random.default_rng(0), episodes=60 * 7 + 5)
+    assert [row["iteration"] for row in res.log] == list(range(1, 8))
+    json.dumps(res.log)  # JSON-able rows
+    for key in ("iteration", "iterations", "env_steps", "mean_return", "success_rate"):
+        assert key in res.log[0]
+    assert res.log[0]["iterations"] == 7
+    seen = []
+
+    def stop_at_three(info):
+        seen.append(info["iteration"])
+        return info["iteration"] < 3
+
+    res = learn(
+        task, ARSConfig(stop_success=None), np.random.default_rng(0), stop_at_three, episodes=6000
+    )
+    assert seen == [1, 2, 3] and len(res.log) == 3
+
+
+def test_batched_rollout_matches_the_policy():
+    """The stacked forward pass of P copies of one policy is that policy's act()."""
+    task = next_room_edge(0, target=(0, 1))
+    rng = np.random.default_rng(0)
+    pol = ars._policy(
+        [p for w, b in zip(*_random_layers(rng), strict=True) for p in (w.T.copy(), b)],
+        np.array([4.0, 4.5]),
+        np.array([0.7, 2.0]),
+        task.sim.act_low,
+        task.sim.act_high,
+    )
+    n = 8
+    weights = [np.repeat(w.T[None], n, axis=0) for w in pol.weights]
+    biases = [np.repeat(b[None, None], n, axis=0) for b in pol.biases]
+    states = task.start_states[:n]
+    env = EdgeVecEnv(task, n)
+    returns, success, visited = ars._rollout_stacked(
+        env,
+        weights,
+        biases,
+        pol.obs_mean,
+        pol.obs_std,
+        task.sim.act_low,
+        task.sim.act_high,
+        states,
+        rng,
+    )
+    ref = EdgeVecEnv(task, n)
+    obs = ref.reset(rng, states)
+    total = np.zeros(n)
+    seen = [obs]
+    for _ in range(task.horizon):
+        if ref.done.all():
+            break
+        active = ~ref.done
+        obs, r, _, _ = ref.step(pol.act(obs))
+        total += r
+        seen.append(obs[active])
+    np.testing.assert_allclose(returns, total, rtol=1e-12, atol=1e-9)
+    assert np.array_equal(success, ref.success)
+    np.testing.assert_allclose(np.sort(visited, axis=0), np.sort(np.concatenate(seen), axis=0))
+
+
+def _random_layers(rng):
+    dims = [2, 30, 30, 2]
+    ws = [rng.normal(0, 0.5, (dims[i + 1], dims[i])) for i in range(3)]
+    bs = [rng.normal(0, 0.5, dims[i + 1]) for i in range(3)]
+    return ws, bs
+
+
+def test_running_stat_matches_numpy():
+    rng = np.random.default_rng(0)
+    batches = [rng.normal(3.0, 2.0, (k, 3)) for k in (1, 7, 50, 0, 13)]
+    stat = ars._RunningStat(3)
+    for b in batches:
+        stat.push(b)
+    allx = np.concatenate(batches)
+    mean, std = stat.mean_std(1e-6)
+    np.testing.assert_allclose(mean, allx.mean(axis=0))
+    np.testing.assert_allclose(std, allx.std(axis=0))
+    const = ars._RunningStat(2)
+    const.push(np.tile([1.0, 2.0], (5, 1)))
+    assert np.array_equal(const.mean_std(1e-6)[1], np.ones(2))  # constant coordinates: unscaled
+
+
+def test_runs_the_whole_budget_when_no_check_passes():
+    task = next_room_edge(0, horizon=4)  # too short to get there: no check can pass
+    res = learn(
+        task, ARSConfig(check_trigger=0.0, check_every=3), np.random.default_rng(0), episodes=60 * 8
+    )
+    assert len(res.log) == 8
+    assert [row["iteration"] for row in res.log if "check_success" in row] == [1, 4, 7]
+    assert all(row["check_episodes"] == 60 for row in res.log if "check_success" in row)  # aborted
+    assert res.env_steps == task.sim.stepped

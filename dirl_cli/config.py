@@ -52,8 +52,10 @@ class TrainConfig:
     """Step limit of one edge episode (the paper says 20; its code runs 21, which we keep)."""
     estimate_episodes: int = 500
     """Fresh rollouts that estimate an edge's success probability (and store reach states)."""
-    violation_penalty: float = -20.0
-    """Reward added once at the step an episode's safety is lost for good (the episode ends)."""
+    violation_penalty: float = 0.0
+    """Extra reward added once at the step an episode's safety is lost for good. The episode
+    then ends and that step's reward is charged for each remaining step, as if the agent
+    stayed there (measured: more reliable than any one-off penalty; see docs/benchmarks.md)."""
     ars: dict[str, Any] = field(default_factory=dict)
     """Settings of the `ars` learner (see `dirl_cli.algos.ars.ARSConfig`)."""
     td3: dict[str, Any] = field(default_factory=dict)

@@ -53,7 +53,8 @@ class ARSConfig:
     hidden: tuple[int, ...] = (30, 30)
     """Hidden layer sizes of the MLP policy (ReLU hidden, tanh output)."""
     episodes: int = 30000
-    """Training episodes per edge (the paper's k); iterations = episodes // (2 directions)."""
+    """Training episodes per edge (the paper's k): iterations = episodes // (2 directions).
+    Check rollouts come on top (and are counted in env_steps)."""
     stop_success: float | None = 1.0
     """Stop early once a check of the unperturbed policy succeeds this often; None never
     checks and always runs every iteration."""
@@ -268,9 +269,7 @@ def learn(
             stop = passed >= cfg.check_passes
         row["env_steps"] = env.steps_taken + check_env.steps_taken
         log.append(row)
-        if callback is not None and callback(dict(row)) is False:
-            break
-        if stop:
+        if (callback is not None and callback(dict(row)) is False) or stop:
             break
     policy = _policy(params, *stat.mean_std(cfg.min_std), low, high)
     return LearnResult(policy=policy, env_steps=env.steps_taken + check_env.steps_taken, log=log)

@@ -12,16 +12,21 @@ The reward of a step s -> s' is the paper's R_reach + R_safe,
     R_reach = [[target]]_q(s'),
     R_safe  = min(0, [[b]]_q(s'))                       for always b,
               min(0, [[b1 or b2]]_q(s')) while psi,      for b1 then b2,
-              min(0, [[b2]]_q(s'))       once not psi,
+              min(0, [[b2]]_q(s'))       once not psi.
 
-plus, at the step where the prefix leaves the safe set for good (no continuation can be
-safe any more), ``violation_penalty``; with ``end_on_violation`` the episode then ends
-there. Measured on the 9-rooms obstacle edge (benchmarks/ars_edge.py, ``--sweep-safety``):
-ending the episode with a penalty of -1000 (the default) learns it on every seed. Without
-a penalty, ending on violation *rewards* violating, since the remaining steps' negative
-reach rewards are skipped; letting the episode go on with a mild penalty charged on every
-step after the violation (``unsafe_penalty``, ``end_on_violation=False``) also learns it,
-but spends the steps of the doomed episodes.
+Safety (the step where the prefix leaves the safe set for good, so that no continuation
+can succeed): by default the episode ends there and that step's reward is charged for
+each remaining step too, as if the agent had stayed where it broke safety
+(``absorb_violation``). Ending without that charge *rewards* violating, since the
+remaining steps' negative reach rewards are skipped; the charge fixes it in the reward's
+own units, with no constant to tune. Measured on the 9-rooms obstacle edge, 24 seeds
+(``python benchmarks/ars_edge.py --sweep-safety --seeds $(seq -s' ' 0 23) --jobs 2``):
+absorbing learns it as fast and as reliably as the best tuned one-off penalty (-100);
+a one-off penalty of -50 or none never learns it (a cliff set by the reward scale), -1000
+swamps sigma_R and is twice as slow, and letting the episode go on with a per-step
+penalty (``end_on_violation=False``, ``unsafe_penalty``) is slower and less reliable.
+``violation_penalty`` (once, at that step) and ``unsafe_penalty`` (every later step of
+an episode that goes on) are there for experiments; both default to 0.
 """
 
 from __future__ import annotations

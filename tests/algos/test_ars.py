@@ -6,6 +6,7 @@ import dataclasses
 import json
 
 import numpy as np
+import pytest
 
 from dirl_cli.algos import ars
 from dirl_cli.algos.ars import ARSConfig, evaluate_success, learn
@@ -135,54 +136,43 @@ def test_budget_log_and_callback():
     assert seen == [1, 2, 3] and len(res.log) == 3
 
 
-def test_batched_rollout_matches_the_policy():
-    """The stacked forward pass of P copies of one policy is that policy's act()."""
+def test_batched_rollout_matches_each_policy():
+    """Row p of the stacked forward pass is policy p's own act(), episode for episode."""
     task = next_room_edge(0, target=(0, 1))
     rng = np.random.default_rng(0)
-    pol = ars._policy(
-        [p for w, b in zip(*_random_layers(rng), strict=True) for p in (w.T.copy(), b)],
-        np.array([4.0, 4.5]),
-        np.array([0.7, 2.0]),
-        task.sim.act_low,
-        task.sim.act_high,
-    )
-    n = 8
-    weights = [np.repeat(w.T[None], n, axis=0) for w in pol.weights]
-    biases = [np.repeat(b[None, None], n, axis=0) for b in pol.biases]
-    states = task.start_states[:n]
-    env = EdgeVecEnv(task, n)
-    returns, success, visited = ars._rollout_stacked(
-        env,
-        weights,
-        biases,
-        pol.obs_mean,
-        pol.obs_std,
-        task.sim.act_low,
-        task.sim.act_high,
-        states,
-        rng,
-    )
-    ref = EdgeVecEnv(task, n)
-    obs = ref.reset(rng, states)
-    total = np.zeros(n)
-    seen = [obs]
-    for _ in range(task.horizon):
-        if ref.done.all():
-            break
-        active = ~ref.done
-        obs, r, _, _ = ref.step(pol.act(obs))
-        total += r
-        seen.append(obs[active])
-    np.testing.assert_allclose(returns, total, rtol=1e-12, atol=1e-9)
-    assert np.array_equal(success, ref.success)
-    np.testing.assert_allclose(np.sort(visited, axis=0), np.sort(np.concatenate(seen), axis=0))
-
-
-def _random_layers(rng):
+    mean, std = np.array([4.0, 4.5]), np.array([0.7, 2.0])
+    low, high = task.sim.act_low, task.sim.act_high
     dims = [2, 30, 30, 2]
-    ws = [rng.normal(0, 0.5, (dims[i + 1], dims[i])) for i in range(3)]
-    bs = [rng.normal(0, 0.5, dims[i + 1]) for i in range(3)]
-    return ws, bs
+    policies = []
+    for _ in range(6):
+        ws = [rng.normal(0, 0.5, (dims[i + 1], dims[i])) for i in range(3)]
+        bs = [rng.normal(0, 0.5, dims[i + 1]) for i in range(3)]
+        params = [p for w, b in zip(ws, bs, strict=True) for p in (w.T.copy(), b)]
+        policies.append(ars._policy(params, mean, std, low, high))
+    weights = [np.stack([pol.weights[i].T for pol in policies]) for i in range(3)]
+    biases = [np.stack([pol.biases[i] for pol in policies])[:, None, :] for i in range(3)]
+    states = task.start_states[:6]
+    env = EdgeVecEnv(task, 6)
+    returns, success, visited = ars._rollout_stacked(
+        env, weights, biases, mean, std, low, high, states, rng
+    )
+    seen = []
+    for p, pol in enumerate(policies):
+        ref = EdgeVecEnv(task, 1)
+        obs = ref.reset(rng, states[p : p + 1])
+        total, path = 0.0, [obs]
+        while not ref.done.all():
+            obs, r, _, _ = ref.step(pol.act(obs))
+            total += r[0]
+            path.append(obs)
+        assert returns[p] == pytest.approx(total, rel=1e-12, abs=1e-9)
+        assert success[p] == ref.success[0]
+        seen.append(np.concatenate(path))
+    assert len({round(float(r), 6) for r in returns}) > 1  # the policies really differ
+    ref_visited = np.concatenate(seen)
+    np.testing.assert_allclose(
+        visited[np.lexsort(visited.T)], ref_visited[np.lexsort(ref_visited.T)]
+    )
 
 
 def test_running_stat_matches_numpy():

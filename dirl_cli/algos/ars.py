@@ -55,8 +55,9 @@ class ARSConfig:
     episodes: int = 30000
     """Training episodes per edge (the paper's k): iterations = episodes // (2 directions).
     Check rollouts come on top (and are counted in env_steps)."""
-    stop_success: float | None = 1.0
-    """Stop early once a check of the unperturbed policy succeeds this often; None never
+    stop_success: float | None = 0.995
+    """Stop early once a check of the unperturbed policy succeeds this often (0.995 of 500
+    rollouts: plain rooms edges plateau near 99.5%, so 1.0 would rarely stop); None never
     checks and always runs every iteration."""
     check_trigger: float = 0.2
     """Check when this fraction of an iteration's perturbed rollouts succeeded."""

@@ -29,8 +29,23 @@ PAPER_BUDGETS = {
 }
 TASKS = [f"{env}/phi{i}" for env in PAPER_BUDGETS for i in range(1, 6)]
 EDGES = {"phi1": 2, "phi2": 4, "phi3": 8, "phi4": 12, "phi5": 16}
-FIELDS = ["task", "env", "spec", "edges", "budget", "seed", "status", "success", "ci_lo", "ci_hi",
-          "episodes", "env_steps", "train_wall_s", "eval_wall_s", "path"]
+FIELDS = [
+    "task",
+    "env",
+    "spec",
+    "edges",
+    "budget",
+    "seed",
+    "status",
+    "success",
+    "ci_lo",
+    "ci_hi",
+    "episodes",
+    "env_steps",
+    "train_wall_s",
+    "eval_wall_s",
+    "path",
+]
 
 
 def run_job(job: dict) -> dict:
@@ -41,11 +56,28 @@ def run_job(job: dict) -> dict:
     from dirl_cli.graph import build_graph
     from dirl_cli.train import override, train
 
-    task = override(load_task(ROOT / "specs" / f"{job['task']}.yaml"), seed=job["seed"],
-                    episodes_per_edge=job["budget"])
-    run_dir = Path(job["out"]) / "runs" / f"{job['task'].replace('/', '-')}-k{job['budget']}-s{job['seed']}"
-    row = {"task": job["task"], "env": job["task"].split("/")[0], "spec": job["task"].split("/")[1],
-           "edges": len(build_graph(task.spec).edges), "budget": job["budget"], "seed": job["seed"]}
+    task = override(
+        load_task(ROOT / "specs" / f"{job['task']}.yaml"),
+        seed=job["seed"],
+        episodes_per_edge=job["budget"],
+    )
+    run_dir = (
+        Path(job["out"])
+        / "runs"
+        / f"{job['task'].replace('/', '-')}-k{job['budget']}-s{job['seed']}"
+    )
+    row = {
+        "task": job["task"],
+        "env": job["task"].split("/")[0],
+        "spec": job["task"].split("/")[1],
+        "edges": len(build_graph(task.spec).edges),
+        "budget": job["budget"],
+        "seed": job["seed"],
+    }
+    if task.train.algo == "td3":
+        import torch
+
+        torch.set_num_threads(1)
     t0 = time.perf_counter()
     try:
         if (run_dir / "manifest.json").exists():
@@ -56,9 +88,17 @@ def run_job(job: dict) -> dict:
         import json
 
         manifest = json.loads((run_dir / "manifest.json").read_text())
-        row.update(status="failed", success=0.0, ci_lo=0.0, ci_hi=0.0, episodes=0,
-                   env_steps=manifest["total_env_steps"], train_wall_s=round(time.perf_counter() - t0, 2),
-                   eval_wall_s=0.0, path="")
+        row.update(
+            status="failed",
+            success=0.0,
+            ci_lo=0.0,
+            ci_hi=0.0,
+            episodes=0,
+            env_steps=manifest["total_env_steps"],
+            train_wall_s=round(time.perf_counter() - t0, 2),
+            eval_wall_s=0.0,
+            path="",
+        )
         return row
     train_wall = time.perf_counter() - t0
     t1 = time.perf_counter()
@@ -66,9 +106,17 @@ def run_job(job: dict) -> dict:
     res = evaluate(run, 1000, seed=1000 + job["seed"])
     run.bound.sim.close()
     lo, hi = res.ci95
-    row.update(status="ok", success=res.rate, ci_lo=lo, ci_hi=hi, episodes=res.episodes,
-               env_steps=manifest["total_env_steps"], train_wall_s=round(train_wall, 2),
-               eval_wall_s=round(time.perf_counter() - t1, 2), path="-".join(map(str, manifest["path"])))
+    row.update(
+        status="ok",
+        success=res.rate,
+        ci_lo=lo,
+        ci_hi=hi,
+        episodes=res.episodes,
+        env_steps=manifest["total_env_steps"],
+        train_wall_s=round(train_wall, 2),
+        eval_wall_s=round(time.perf_counter() - t1, 2),
+        path="-".join(map(str, manifest["path"])),
+    )
     return row
 
 
@@ -110,8 +158,11 @@ def plots(rows: list[dict], out: Path, thresholds=(0.7, 0.8, 0.9)) -> None:
             for spec in specs:
                 per_seed = []
                 for seed in sorted({r["seed"] for r in env_rows}):
-                    ok = sorted((int(r["budget"]), float(r["env_steps"])) for r in env_rows
-                                if r["spec"] == spec and r["seed"] == seed and float(r["success"]) >= z)
+                    ok = sorted(
+                        (int(r["budget"]), float(r["env_steps"]))
+                        for r in env_rows
+                        if r["spec"] == spec and r["seed"] == seed and float(r["success"]) >= z
+                    )
                     if ok:
                         per_seed.append(ok[0][1])
                 if per_seed:
@@ -130,20 +181,28 @@ def plots(rows: list[dict], out: Path, thresholds=(0.7, 0.8, 0.9)) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "out" / "rooms")
     ap.add_argument("--tasks", nargs="*", default=TASKS, help="e.g. rooms9/phi5")
     ap.add_argument("--seeds", nargs="*", type=int, default=[0, 1, 2, 3, 4])
-    ap.add_argument("--budgets", nargs="*", type=int, default=None,
-                    help="episodes per edge (default: the paper's k values for each world)")
+    ap.add_argument(
+        "--budgets",
+        nargs="*",
+        type=int,
+        default=None,
+        help="episodes per edge (default: the paper's k values for each world)",
+    )
     ap.add_argument("--dispatch", default="process", choices=["serial", "process"])
     ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--no-plots", action="store_true", help="write the CSV only")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     jobs = [
         {"task": t, "seed": s, "budget": b, "out": str(args.out)}
         for t in args.tasks
-        for b in (args.budgets or PAPER_BUDGETS[t.split("/")[0]])
+        for b in (args.budgets or PAPER_BUDGETS.get(t.split("/")[0], [30000]))
         for s in args.seeds
     ]
     csv_path = args.out / "results.csv"
@@ -164,10 +223,14 @@ def main(argv=None) -> int:
             w.writerow(row)
             f.flush()
             done[(row["task"], row["budget"], row["seed"])] = row
-            print(f"{row['task']:22s} k={row['budget']:6d} seed={row['seed']} {row['status']:6s} "
-                  f"success={float(row['success']):.3f} steps={int(row['env_steps']):>9,} "
-                  f"train={float(row['train_wall_s']):6.1f}s  [{time.perf_counter() - t0:7.0f}s]", flush=True)
-    plots(list(done.values()), args.out)
+            print(
+                f"{row['task']:22s} k={row['budget']:6d} seed={row['seed']} {row['status']:6s} "
+                f"success={float(row['success']):.3f} steps={int(row['env_steps']):>9,} "
+                f"train={float(row['train_wall_s']):6.1f}s  [{time.perf_counter() - t0:7.0f}s]",
+                flush=True,
+            )
+    if not args.no_plots:
+        plots(list(done.values()), args.out)
     return 0
 
 

@@ -81,13 +81,19 @@ def load_tensors(path: Path, expected_sha: str | None = None) -> dict[str, Any]:
     import torch
 
     if not path.is_file():
-        raise CheckpointError(f"{path}: missing edge weights file; rerun `dirl train --resume` to retrain it")
+        raise CheckpointError(
+            f"{path}: missing edge weights file; rerun `dirl train --resume` to retrain it"
+        )
     if expected_sha is not None and sha256(path) != expected_sha:
-        raise CheckpointError(f"{path}: checksum does not match the manifest (the file was changed or truncated)")
+        raise CheckpointError(
+            f"{path}: checksum does not match the manifest (the file was changed or truncated)"
+        )
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # torch raises many types for corrupt files
-        raise CheckpointError(f"{path}: not a readable weights file ({type(e).__name__}: {e})") from None
+        raise CheckpointError(
+            f"{path}: not a readable weights file ({type(e).__name__}: {e})"
+        ) from None
     if not isinstance(obj, dict) or not all(isinstance(k, str) for k in obj):
         raise CheckpointError(f"{path}: expected a dict of tensors")
     return obj
@@ -106,7 +112,9 @@ def load_array(path: Path, expected_sha: str | None = None) -> np.ndarray:
     if not path.is_file():
         raise CheckpointError(f"{path}: missing states file")
     if expected_sha is not None and sha256(path) != expected_sha:
-        raise CheckpointError(f"{path}: checksum does not match the manifest (the file was changed or truncated)")
+        raise CheckpointError(
+            f"{path}: checksum does not match the manifest (the file was changed or truncated)"
+        )
     try:
         return np.load(path, allow_pickle=False)
     except Exception as e:
@@ -118,14 +126,20 @@ def read_manifest(run_dir: Path) -> dict[str, Any]:
     if not run_dir.exists():
         raise CheckpointError(f"{run_dir}: no such run directory")
     if not run_dir.is_dir():
-        raise CheckpointError(f"{run_dir}: not a directory; pass the run directory that `dirl train` printed")
+        raise CheckpointError(
+            f"{run_dir}: not a directory; pass the run directory that `dirl train` printed"
+        )
     mpath = run_dir / "manifest.json"
     if not mpath.is_file():
-        raise CheckpointError(f"{mpath}: missing; {run_dir} is not a dirl run directory (or training never started)")
+        raise CheckpointError(
+            f"{mpath}: missing; {run_dir} is not a dirl run directory (or training never started)"
+        )
     try:
         manifest = json.loads(mpath.read_text(encoding="utf-8"))
     except json.JSONDecodeError as e:
-        raise CheckpointError(f"{mpath}:{e.lineno}:{e.colno}: corrupted manifest ({e.msg})") from None
+        raise CheckpointError(
+            f"{mpath}:{e.lineno}:{e.colno}: corrupted manifest ({e.msg})"
+        ) from None
     except UnicodeDecodeError:
         raise CheckpointError(f"{mpath}: corrupted manifest (not UTF-8 text)") from None
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
@@ -142,7 +156,11 @@ def versions() -> dict[str, str]:
 
     import dirl_cli
 
-    out = {"dirl": dirl_cli.__version__, "python": platform.python_version(), "numpy": np.__version__}
+    out = {
+        "dirl": dirl_cli.__version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
     import sys
 
     for mod in ("torch", "gymnasium", "mujoco", "gymnasium_robotics"):

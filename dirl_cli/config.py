@@ -129,7 +129,9 @@ def env_from_yaml(loc: Located) -> EnvDef:
     if kind is None:
         raise loc.error(f"missing `kind`; expected one of: {', '.join(_ENV_KINDS)}")
     if kind not in _ENV_KINDS:
-        raise loc.error(f"unknown environment kind `{kind}`{did_you_mean(str(kind), _ENV_KINDS)}", "kind")
+        raise loc.error(
+            f"unknown environment kind `{kind}`{did_you_mean(str(kind), _ENV_KINDS)}", "kind"
+        )
     cls = _ENV_KINDS[kind]
     defn = fill(cls, data, loc, skip={"kind", "description", "name"})
     defn = dataclasses.replace(defn, name=str(data.get("name") or Path(loc.path).stem))
@@ -157,7 +159,11 @@ def _check_rooms(d: RoomsEnvDef, loc: Located) -> None:
         in_grid(a, "blocked_doors", i, 0)
         in_grid(b, "blocked_doors", i, 1)
         if abs(a[0] - b[0]) + abs(a[1] - b[1]) != 1:
-            raise loc.error(f"rooms {a} and {b} are not adjacent, so there is no door between them", "blocked_doors", i)
+            raise loc.error(
+                f"rooms {a} and {b} are not adjacent, so there is no door between them",
+                "blocked_doors",
+                i,
+            )
     for i, room in enumerate(d.obstacles):
         in_grid(room, "obstacles", i)
     from dirl_cli.envs.rooms import envdef_errors
@@ -191,14 +197,14 @@ def find_env_file(name: str, task_path: Path, loc: Located) -> Path:
     )
 
 
-def spec_origin(loc: Located, keys: tuple, text: str, base_line_offset: int = 0):
+def spec_origin(loc: Located, keys: tuple, text: str):
     """Map (line, col) inside a spec string of a YAML value back to the YAML file."""
     file_lines = loc.text.splitlines()
     vline, vcol = loc.where(*keys)
     spec_lines = text.splitlines() or [""]
     starts: list[tuple[int, int] | None] = []
     search_from = (vline or 1) - 1
-    for k, sl in enumerate(spec_lines):
+    for sl in spec_lines:
         found = None
         probe = sl.strip()
         for fi in range(search_from, len(file_lines)):
@@ -262,7 +268,17 @@ def _expand_aliases(spec, aliases: dict[str, Any], loc: Located):
     return walk(spec)
 
 
-_TASK_KEYS = ["env", "spec", "spec_file", "predicates", "train", "eval", "seed", "name", "description"]
+_TASK_KEYS = [
+    "env",
+    "spec",
+    "spec_file",
+    "predicates",
+    "train",
+    "eval",
+    "seed",
+    "name",
+    "description",
+]
 
 
 def load_task(path: str | Path) -> TaskConfig:
@@ -276,61 +292,19 @@ def load_task(path: str | Path) -> TaskConfig:
         if k not in _TASK_KEYS:
             raise loc.error(f"unknown key `{k}`{did_you_mean(str(k), _TASK_KEYS)}", k, key=True)
     if "env" not in data:
-        raise loc.error("missing required key `env` (the name of a file in envs/, e.g. `env: rooms9`)")
+        raise loc.error(
+            "missing required key `env` (the name of a file in envs/, e.g. `env: rooms9`)"
+        )
     if not isinstance(data["env"], str):
         raise loc.error("`env` must be a string naming a file in envs/", "env")
     env_path = find_env_file(data["env"], path, loc)
     env = load_env_file(env_path)
 
-    if ("spec" in data) == ("spec_file" in data):
-        raise loc.error(
-            "give exactly one of `spec` (inline text) and `spec_file` (a .spectrl path)",
-            "spec" if "spec" in data else (),
-        )
-    if "spec" in data:
-        if not isinstance(data["spec"], str):
-            raise loc.error("`spec` must be SPECTRL text (quote it if YAML reads it otherwise)", "spec")
-        spec_text = data["spec"]
-        spec = relocate(parse_spec(spec_text, origin=(o := spec_origin(loc, ("spec",), spec_text))), o)
-        spec_path, spec_source = path, loc.text
-    else:
-        if not isinstance(data["spec_file"], str):
-            raise loc.error("`spec_file` must be a path", "spec_file")
-        sp = (path.parent / data["spec_file"]).resolve()
-        if not sp.is_file():
-            raise loc.error(f"spec file `{data['spec_file']}` not found next to the task file", "spec_file")
-        spec_text = sp.read_text(encoding="utf-8")
-        spec = parse_spec(spec_text, path=sp)
-        spec_path, spec_source = sp, spec_text
-
+    spec_text, spec, spec_path, spec_source = _load_spec(data, loc, path)
     aliases_raw = data.get("predicates") or {}
-    if not isinstance(aliases_raw, dict):
-        raise loc.error("`predicates` must map names to predicate text", "predicates")
-    aliases = {}
-    for name, text in aliases_raw.items():
-        if not isinstance(name, str) or not name.isidentifier():
-            raise loc.error(f"predicate alias `{name}` is not a valid name", "predicates", name, key=True)
-        if not isinstance(text, str):
-            raise loc.error(f"predicate alias `{name}` must be predicate text", "predicates", name)
-        o = spec_origin(loc, ("predicates", name), text)
-        aliases[name] = relocate(parse_predicate(text, origin=o), o)
-    spec = _expand_aliases(spec, aliases, loc)
-
-    train = fill(TrainConfig, data.get("train"), loc, ("train",))
-    if train.algo not in LEARNERS:
-        raise loc.error(f"unknown algorithm `{train.algo}`{did_you_mean(train.algo, LEARNERS)}", "train", "algo")
-    for name in ("episodes_per_edge", "steps_per_edge", "estimate_episodes"):
-        if getattr(train, name) < 1:
-            raise loc.error(f"`{name}` must be at least 1", "train", name)
-    for other in LEARNERS:
-        if other != train.algo and getattr(train, other):
-            pass  # settings for another learner are kept but unused
-    learner = fill(learner_config_class(train.algo), getattr(train, train.algo), loc, ("train", train.algo))
-    ev = fill(EvalConfig, data.get("eval"), loc, ("eval",))
-    if ev.episodes < 1:
-        raise loc.error("`episodes` must be at least 1", "eval", "episodes")
-    if ev.horizon is not None and ev.horizon < 1:
-        raise loc.error("`horizon` must be at least 1", "eval", "horizon")
+    spec = _expand_aliases(spec, _load_aliases(aliases_raw, loc), loc)
+    train, learner = _load_train(data, loc)
+    ev = _load_eval(data, loc)
     seed = data.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise loc.error("`seed` must be a non-negative integer", "seed")
@@ -386,6 +360,74 @@ def relocate(node, origin):
         raise TypeError(n)
 
     return go(node)
+
+
+def _load_spec(data: dict, loc: Located, path: Path):
+    """(text, AST in file coordinates, the file the positions refer to, its text)."""
+    if ("spec" in data) == ("spec_file" in data):
+        raise loc.error(
+            "give exactly one of `spec` (inline text) and `spec_file` (a .spectrl path)",
+            "spec" if "spec" in data else (),
+        )
+    if "spec" in data:
+        if not isinstance(data["spec"], str):
+            raise loc.error(
+                "`spec` must be SPECTRL text (quote it if YAML reads it otherwise)", "spec"
+            )
+        text = data["spec"]
+        origin = spec_origin(loc, ("spec",), text)
+        return text, relocate(parse_spec(text, origin=origin), origin), path, loc.text
+    if not isinstance(data["spec_file"], str):
+        raise loc.error("`spec_file` must be a path", "spec_file")
+    sp = (path.parent / data["spec_file"]).resolve()
+    if not sp.is_file():
+        raise loc.error(
+            f"spec file `{data['spec_file']}` not found next to the task file", "spec_file"
+        )
+    text = sp.read_text(encoding="utf-8")
+    return text, parse_spec(text, path=sp), sp, text
+
+
+def _load_aliases(raw: Any, loc: Located) -> dict[str, Any]:
+    if not isinstance(raw, dict):
+        raise loc.error("`predicates` must map names to predicate text", "predicates")
+    aliases = {}
+    for name, text in raw.items():
+        if not isinstance(name, str) or not name.isidentifier():
+            raise loc.error(
+                f"predicate alias `{name}` is not a valid name", "predicates", name, key=True
+            )
+        if not isinstance(text, str):
+            raise loc.error(f"predicate alias `{name}` must be predicate text", "predicates", name)
+        origin = spec_origin(loc, ("predicates", name), text)
+        aliases[name] = relocate(parse_predicate(text, origin=origin), origin)
+    return aliases
+
+
+def _load_train(data: dict, loc: Located) -> tuple[TrainConfig, Any]:
+    """The train section and the chosen learner's config (other learners' settings are kept
+    in the file but unused)."""
+    train = fill(TrainConfig, data.get("train"), loc, ("train",))
+    if train.algo not in LEARNERS:
+        raise loc.error(
+            f"unknown algorithm `{train.algo}`{did_you_mean(train.algo, LEARNERS)}", "train", "algo"
+        )
+    for name in ("episodes_per_edge", "steps_per_edge", "estimate_episodes"):
+        if getattr(train, name) < 1:
+            raise loc.error(f"`{name}` must be at least 1", "train", name)
+    learner = fill(
+        learner_config_class(train.algo), getattr(train, train.algo), loc, ("train", train.algo)
+    )
+    return train, learner
+
+
+def _load_eval(data: dict, loc: Located) -> EvalConfig:
+    ev = fill(EvalConfig, data.get("eval"), loc, ("eval",))
+    if ev.episodes < 1:
+        raise loc.error("`episodes` must be at least 1", "eval", "episodes")
+    if ev.horizon is not None and ev.horizon < 1:
+        raise loc.error("`horizon` must be at least 1", "eval", "horizon")
+    return ev
 
 
 def _default_name(path: Path) -> str:

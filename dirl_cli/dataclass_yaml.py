@@ -31,7 +31,11 @@ def field_docs(cls) -> dict[str, str]:
     docs: dict[str, str] = {}
     body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
     for i, node in enumerate(body):
-        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and i + 1 < len(body):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and i + 1 < len(body)
+        ):
             nxt = body[i + 1]
             if isinstance(nxt, ast.Expr) and isinstance(getattr(nxt, "value", None), ast.Constant):
                 if isinstance(nxt.value.value, str):
@@ -81,24 +85,8 @@ def convert(value: Any, tp, loc: Located, keys: tuple) -> Any:
             except Exception as e:  # try the next alternative
                 errors.append(e)
         raise loc.error(f"expected {_type_name(tp)}, got {_describe(value)}", *keys)
-    if tp is bool:
-        if isinstance(value, bool):
-            return value
-        raise loc.error(f"expected true or false, got {_describe(value)}", *keys)
-    if tp is int:
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-        if isinstance(value, float) and value.is_integer():
-            return int(value)
-        raise loc.error(f"expected an integer, got {_describe(value)}", *keys)
-    if tp is float:
-        if isinstance(value, int | float) and not isinstance(value, bool):
-            return float(value)
-        raise loc.error(f"expected a number, got {_describe(value)}", *keys)
-    if tp is str:
-        if isinstance(value, str):
-            return value
-        raise loc.error(f"expected a string, got {_describe(value)}", *keys)
+    if tp in (bool, int, float, str):
+        return _scalar(value, tp, loc, keys)
     if origin is tuple:
         if not isinstance(value, list | tuple):
             raise loc.error(f"expected {_type_name(tp)}, got {_describe(value)}", *keys)
@@ -107,15 +95,34 @@ def convert(value: Any, tp, loc: Located, keys: tuple) -> Any:
             return tuple(convert(v, args[0], loc, (*keys, i)) for i, v in enumerate(value))
         if len(value) != len(args):
             raise loc.error(f"expected a list of {len(args)} values, got {len(value)}", *keys)
-        return tuple(convert(v, a, loc, (*keys, i)) for i, (v, a) in enumerate(zip(value, args, strict=True)))
+        return tuple(
+            convert(v, a, loc, (*keys, i)) for i, (v, a) in enumerate(zip(value, args, strict=True))
+        )
     if origin is dict:
         if not isinstance(value, dict):
             raise loc.error(f"expected a mapping, got {_describe(value)}", *keys)
         kt, vt = get_args(tp)
-        return {convert(k, kt, loc, (*keys, k)): convert(v, vt, loc, (*keys, k)) for k, v in value.items()}
+        return {
+            convert(k, kt, loc, (*keys, k)): convert(v, vt, loc, (*keys, k))
+            for k, v in value.items()
+        }
     if dataclasses.is_dataclass(tp):
         return fill(tp, value, loc, keys)
     raise TypeError(f"unsupported field type {tp!r}")  # pragma: no cover
+
+
+def _scalar(value: Any, tp, loc: Located, keys: tuple) -> Any:
+    if tp is bool and isinstance(value, bool):
+        return value
+    if tp is int and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if tp is int and isinstance(value, float) and value.is_integer():
+        return int(value)
+    if tp is float and isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if tp is str and isinstance(value, str):
+        return value
+    raise loc.error(f"expected {_type_name(tp)}, got {_describe(value)}", *keys)
 
 
 def _describe(value: Any) -> str:

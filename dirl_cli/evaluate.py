@@ -43,7 +43,9 @@ def load_policy(run_dir: Path, rec: dict[str, Any]) -> MLPPolicy:
     try:
         return MLPPolicy.from_state(tensors, rec["architecture"])
     except (KeyError, ValueError, TypeError) as e:
-        raise CheckpointError(f"{run_dir / rec['weights']}: weights do not fit the recorded architecture ({e})") from None
+        raise CheckpointError(
+            f"{run_dir / rec['weights']}: weights do not fit the recorded architecture ({e})"
+        ) from None
 
 
 def load_run(run_dir: str | Path, *, require_complete: bool = True, **sim_kwargs: Any) -> LoadedRun:
@@ -52,19 +54,29 @@ def load_run(run_dir: str | Path, *, require_complete: bool = True, **sim_kwargs
     task = load_run_task(run_dir)
     bound = bind_task(task, **sim_kwargs)
     if manifest["graph"] != bound.graph.to_json():
-        raise CheckpointError(f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged")
+        raise CheckpointError(
+            f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged"
+        )
     path = manifest.get("path") or []
     keys = manifest.get("path_edges") or []
     if require_complete and (manifest.get("status") != "complete" or not path):
         bound.sim.close()
         status = manifest.get("status")
-        hint = f"finish it with `dirl train --resume {run_dir}`" if status in ("running", "interrupted") else "it found no path to a final vertex"
-        raise CheckpointError(f"{run_dir}: the run is {status}, there is no policy to evaluate; {hint}")
+        hint = (
+            f"finish it with `dirl train --resume {run_dir}`"
+            if status in ("running", "interrupted")
+            else "it found no path to a final vertex"
+        )
+        raise CheckpointError(
+            f"{run_dir}: the run is {status}, there is no policy to evaluate; {hint}"
+        )
     policies = []
     for key in keys:
         rec = manifest["edges"].get(key)
         if rec is None:
-            raise CheckpointError(f"{run_dir}/manifest.json: path edge {key} has no record; the run is damaged")
+            raise CheckpointError(
+                f"{run_dir}/manifest.json: path edge {key} has no record; the run is damaged"
+            )
         policies.append(load_policy(run_dir, rec))
     return LoadedRun(run_dir, manifest, bound, path, keys, policies)
 
@@ -102,7 +114,9 @@ def default_horizon(run: LoadedRun) -> int:
     return run.bound.task.train.steps_per_edge * max(depth[f] for f in g.finals)
 
 
-def rollout_path(run: LoadedRun, n: int, horizon: int, rng: np.random.Generator, batch: int | None = None):
+def rollout_path(
+    run: LoadedRun, n: int, horizon: int, rng: np.random.Generator, batch: int | None = None
+):
     """Run the path policy; returns (obs (n, H+1, d), stages (n, H+1), lengths (n,))."""
     sim = run.bound.sim
     targets = [run.bound.pred_fn(run.graph.region(v)) for v in run.path[1:]]
@@ -149,8 +163,14 @@ def judge(run: LoadedRun, traj: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     return ok
 
 
-def evaluate(run: LoadedRun, episodes: int, seed: int, horizon: int | None = None, batch: int | None = None,
-             keep: bool = False) -> EvalResult:
+def evaluate(
+    run: LoadedRun,
+    episodes: int,
+    seed: int,
+    horizon: int | None = None,
+    batch: int | None = None,
+    keep: bool = False,
+) -> EvalResult:
     if episodes < 1:
         raise DirlError("--episodes must be at least 1")
     horizon = horizon or default_horizon(run)
@@ -180,15 +200,17 @@ def summary(run: LoadedRun, res: EvalResult) -> dict[str, Any]:
         done = int((reached >= j + 1).sum())
         elo, ehi = wilson_interval(done, started) if started else (0.0, 1.0)
         rec = run.manifest["edges"][key]
-        per_edge.append({
-            "edge": key,
-            "target": rec["target"],
-            "started": started,
-            "completed": done,
-            "rate": done / started if started else None,
-            "ci95": [elo, ehi],
-            "train_estimate": rec["estimate"],
-        })
+        per_edge.append(
+            {
+                "edge": key,
+                "target": rec["target"],
+                "started": started,
+                "completed": done,
+                "rate": done / started if started else None,
+                "ci95": [elo, ehi],
+                "train_estimate": rec["estimate"],
+            }
+        )
     m = run.manifest
     return {
         "run": str(run.run_dir),

@@ -28,8 +28,10 @@ def plot_run(run: Any, res: Any, out: Path, samples: int = SAMPLES) -> Path:
     idx = _pick(res, samples, rng)
     labels = [f"edge {k}: {run.manifest['edges'][k]['target']}" for k in run.path_edges]
     ok = res.extra.get("satisfied")
-    title = (f"{run.manifest['name']}: success {res.rate:.3f} ({res.successes}/{res.episodes}); "
-             f"{len(idx)} sample rollouts")
+    title = (
+        f"{run.manifest['name']}: success {res.rate:.3f} ({res.successes}/{res.episodes}); "
+        f"{len(idx)} sample rollouts"
+    )
     if isinstance(env, RoomsEnvDef):
         from dirl_cli.plotting import plot_trajectories
 
@@ -64,8 +66,13 @@ def _plot_fetch(res, idx, labels, title, out: Path, ok) -> Path:
         obj = res.trajectories[i, :L, 3:6]
         st = res.stages[i, :L]
         for t in range(L - 1):
-            ax.plot(grip[t : t + 2, 0], grip[t : t + 2, 1], grip[t : t + 2, 2],
-                    color=cmap[min(int(st[t]), len(labels) - 1) % 10], linewidth=1)
+            ax.plot(
+                grip[t : t + 2, 0],
+                grip[t : t + 2, 1],
+                grip[t : t + 2, 2],
+                color=cmap[min(int(st[t]), len(labels) - 1) % 10],
+                linewidth=1,
+            )
         ax.plot(obj[:, 0], obj[:, 1], obj[:, 2], color="k", linewidth=0.8, linestyle="--")
         ax.scatter(*obj[-1], color="g" if ok is not None and ok[i] else "r", s=12)
     for j, lab in enumerate(labels):

@@ -85,7 +85,9 @@ class Bound:
 def bind_task(task: TaskConfig, **sim_kwargs: Any) -> Bound:
     """Check every atom against the env's predicates, then build graph, functions and sim."""
     registry = predicate_registry(task.env)
-    problems = check_spec(task.spec, registry, task.env, path=task.spec_path, source=task.spec_source)
+    problems = check_spec(
+        task.spec, registry, task.env, path=task.spec_path, source=task.spec_source
+    )
     if problems:
         raise problems[0]
     graph = build_graph(task.spec)
@@ -109,7 +111,9 @@ def learner_fn(algo: str):
     return learn
 
 
-def estimate(task: EdgeTask, policy, episodes: int, rng: np.random.Generator, batch: int | None = None):
+def estimate(
+    task: EdgeTask, policy, episodes: int, rng: np.random.Generator, batch: int | None = None
+):
     """Success of ``policy`` on ``episodes`` fresh rollouts: (successes, steps, reached states)."""
     batch = batch or episodes
     successes, steps, reached = 0, 0, []
@@ -153,8 +157,14 @@ def _env_yaml(task: TaskConfig) -> str:
 
 
 class _Trainer:
-    def __init__(self, bound: Bound, run_dir: Path, manifest: dict[str, Any], callback: TrainCallback,
-                 batch: int | None):
+    def __init__(
+        self,
+        bound: Bound,
+        run_dir: Path,
+        manifest: dict[str, Any],
+        callback: TrainCallback,
+        batch: int | None,
+    ):
         self.b = bound
         self.run_dir = run_dir
         self.m = manifest
@@ -198,8 +208,12 @@ class _Trainer:
                 tensors = ck.load_tensors(self.run_dir / rec["weights"], rec["weights_sha256"])
                 self.policies[e.key] = MLPPolicy.from_state(tensors, rec["architecture"])
         targets = [self.b.pred_fn(self.b.graph.target(e)) for e in path]
-        return ReplayPrefix(self.b.sim, [self.policies[e.key] for e in path], targets,
-                            self.b.task.train.steps_per_edge)
+        return ReplayPrefix(
+            self.b.sim,
+            [self.policies[e.key] for e in path],
+            targets,
+            self.b.task.train.steps_per_edge,
+        )
 
     def edge_probability(self, edge: Edge, path: list[Edge]) -> float:
         path_keys = [e.key for e in path]
@@ -220,10 +234,16 @@ class _Trainer:
             self.cb.on_iteration(edge, info)
             return None
 
-        result = self.learn(etask, self.b.task.learner, edge_rng(task.seed, edge, 0), on_iter,
-                            episodes=cfg.episodes_per_edge)
-        succ, est_steps, states = estimate(etask, result.policy, cfg.estimate_episodes,
-                                           edge_rng(task.seed, edge, 1), self.batch)
+        result = self.learn(
+            etask,
+            self.b.task.learner,
+            edge_rng(task.seed, edge, 0),
+            on_iter,
+            episodes=cfg.episodes_per_edge,
+        )
+        succ, est_steps, states = estimate(
+            etask, result.policy, cfg.estimate_episodes, edge_rng(task.seed, edge, 1), self.batch
+        )
         wall = time.perf_counter() - t0
         tensors, arch = result.policy.to_state()
         key = edge.key
@@ -250,8 +270,8 @@ class _Trainer:
             "iterations": len(result.log),
             "wall_s": round(wall, 3),
             "start_path": path_keys,
-            "start_states": int(len(start)),
-            "reached_states": int(len(states)),
+            "start_states": len(start),
+            "reached_states": len(states),
             "architecture": arch,
             "weights": f"edges/{key}.pt",
             "weights_sha256": wsha,
@@ -294,7 +314,9 @@ def new_manifest(task: TaskConfig, graph: AbstractGraph) -> dict[str, Any]:
     }
 
 
-def override(task: TaskConfig, *, seed: int | None = None, episodes_per_edge: int | None = None) -> TaskConfig:
+def override(
+    task: TaskConfig, *, seed: int | None = None, episodes_per_edge: int | None = None
+) -> TaskConfig:
     if seed is not None:
         if seed < 0:
             raise DirlError("--seed must be a non-negative integer")
@@ -302,7 +324,9 @@ def override(task: TaskConfig, *, seed: int | None = None, episodes_per_edge: in
     if episodes_per_edge is not None:
         if episodes_per_edge < 1:
             raise DirlError("--episodes-per-edge must be at least 1")
-        task = dataclasses.replace(task, train=dataclasses.replace(task.train, episodes_per_edge=episodes_per_edge))
+        task = dataclasses.replace(
+            task, train=dataclasses.replace(task.train, episodes_per_edge=episodes_per_edge)
+        )
     return task
 
 
@@ -310,7 +334,9 @@ def load_run_task(run_dir: Path) -> TaskConfig:
     """The resolved task saved in a run directory."""
     tpath = run_dir / "task.yaml"
     if not tpath.is_file() or not (run_dir / "env.yaml").is_file():
-        raise CheckpointError(f"{run_dir}: task.yaml or env.yaml is missing; the run directory is damaged")
+        raise CheckpointError(
+            f"{run_dir}: task.yaml or env.yaml is missing; the run directory is damaged"
+        )
     try:
         return load_task(tpath)
     except DirlError as e:
@@ -335,7 +361,9 @@ def train(
         assert task is not None
         run_dir = run_dir or default_run_dir(task)
         if (run_dir / "manifest.json").exists():
-            raise DirlError(f"{run_dir} already holds a run; use `--resume {run_dir}` or another --out")
+            raise DirlError(
+                f"{run_dir} already holds a run; use `--resume {run_dir}` or another --out"
+            )
         manifest = None
     bound = bind_task(task)
     if manifest is None:
@@ -344,12 +372,18 @@ def train(
         ck.atomic_write_text(run_dir / "env.yaml", _env_yaml(task))
         manifest = new_manifest(task, bound.graph)
     elif manifest["graph"] != bound.graph.to_json():
-        raise CheckpointError(f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged")
+        raise CheckpointError(
+            f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged"
+        )
     trainer = _Trainer(bound, run_dir, manifest, cb, estimate_batch)
     manifest["status"] = "running"
     manifest["start_mode"] = "restore" if bound.sim.can_restore else "replay"
     trainer.save_manifest()
-    cb.on_start(run_dir, bound.graph, sum(1 for r in manifest["edges"].values() if r.get("status") == "done"))
+    cb.on_start(
+        run_dir,
+        bound.graph,
+        sum(1 for r in manifest["edges"].values() if r.get("status") == "done"),
+    )
     t0 = time.perf_counter()
     try:
         result = search(bound.graph, trainer.edge_probability, _Events(cb))

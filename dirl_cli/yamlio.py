@@ -73,7 +73,9 @@ def load_yaml(path: str | Path, text: str | None = None) -> Located:
         line = mark.line + 1 if mark else None
         col = mark.column + 1 if mark else None
         what = e.problem or e.context or "invalid YAML"
-        raise ConfigError(f"invalid YAML: {what}", path=path, line=line, col=col, source=text) from None
+        raise ConfigError(
+            f"invalid YAML: {what}", path=path, line=line, col=col, source=text
+        ) from None
     except yaml.YAMLError as e:
         raise ConfigError(f"invalid YAML: {e}", path=path) from None
     marks: dict = {}

@@ -3,7 +3,7 @@ definitions (memoised recursion over sub-trajectories), used to check the real m
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 from dirl_cli.spec.ast import Achieve, And, Atom, Choice, Const, Ensuring, Not, Or, Seq
 
@@ -25,12 +25,14 @@ def pred_at(p, trace, k) -> bool:
 def sat(spec, trace, i: int, t: int) -> bool:
     """zeta_{i:t} |= spec, by the definitions of the paper."""
 
-    @lru_cache(maxsize=None)
+    @cache
     def go(node, i, t):
         if isinstance(node, Achieve):
             return any(pred_at(node.pred, trace, k) for k in range(i, t + 1))
         if isinstance(node, Ensuring):
-            return go(node.spec, i, t) and all(pred_at(node.pred, trace, k) for k in range(i, t + 1))
+            return go(node.spec, i, t) and all(
+                pred_at(node.pred, trace, k) for k in range(i, t + 1)
+            )
         if isinstance(node, Seq):
             return any(go(node.first, i, k) and go(node.second, k + 1, t) for k in range(i, t))
         if isinstance(node, Choice):

@@ -21,12 +21,13 @@ def atoms_st():
 
 
 def preds_st(atom=None, max_leaves: int = 6):
-    base = st.one_of(atom if atom is not None else st.sampled_from([Atom(n) for n in ATOM_NAMES]), st.builds(Const, st.booleans()))
+    base = st.one_of(
+        atom if atom is not None else st.sampled_from([Atom(n) for n in ATOM_NAMES]),
+        st.builds(Const, st.booleans()),
+    )
     return st.recursive(
         base,
-        lambda p: st.one_of(
-            st.builds(Not, p), st.builds(And, p, p), st.builds(Or, p, p)
-        ),
+        lambda p: st.one_of(st.builds(Not, p), st.builds(And, p, p), st.builds(Or, p, p)),
         max_leaves=max_leaves,
     )
 

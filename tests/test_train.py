@@ -13,7 +13,7 @@ from dirl_cli.evaluate import evaluate, load_run
 from dirl_cli.train import TrainCallback, train
 
 ROOT = Path(__file__).resolve().parents[1]
-TASK = f"""env: {ROOT / 'envs' / 'rooms9.yaml'}
+TASK = f"""env: {ROOT / "envs" / "rooms9.yaml"}
 spec: (reach(1, 0) or reach(0, 1)); reach(0, 0)
 train:
   episodes_per_edge: 3000
@@ -40,8 +40,13 @@ def full_run(task_file, tmp_path_factory):
 
 
 def dirl(*args):
-    return subprocess.run([sys.executable, "-m", "dirl_cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "dirl_cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
 
 
 def test_train_writes_an_inspectable_run(full_run):
@@ -53,10 +58,19 @@ def test_train_writes_an_inspectable_run(full_run):
         rec = data["edges"][key]
         assert (run_dir / rec["weights"]).is_file() and (run_dir / rec["states"]).is_file()
         assert 0 <= rec["ci95"][0] <= rec["estimate"] <= rec["ci95"][1] <= 1
-        assert rec["episodes"] == 200 and rec["env_steps"] == rec["train_env_steps"] + rec["estimate_env_steps"]
+        assert (
+            rec["episodes"] == 200
+            and rec["env_steps"] == rec["train_env_steps"] + rec["estimate_env_steps"]
+        )
         assert (run_dir / rec["log"]).read_text().count("\n") == rec["iterations"] >= 1
     assert data["total_env_steps"] == sum(r["env_steps"] for r in data["edges"].values())
-    assert set(data["config"]["train"]) >= {"algo", "episodes_per_edge", "steps_per_edge", "estimate_episodes", "ars"}
+    assert set(data["config"]["train"]) >= {
+        "algo",
+        "episodes_per_edge",
+        "steps_per_edge",
+        "estimate_episodes",
+        "ars",
+    }
 
 
 def test_eval_success_floor(full_run):
@@ -82,7 +96,7 @@ class _StopAfter(TrainCallback):
 
 
 def test_interrupt_then_resume_equals_uninterrupted(full_run, task_file, tmp_path):
-    full_dir, full = full_run
+    _full_dir, full = full_run
     run_dir = tmp_path / "cut"
     with pytest.raises(KeyboardInterrupt):
         train(load_task(task_file), run_dir, callback=_StopAfter(1))
@@ -96,7 +110,7 @@ def test_interrupt_then_resume_equals_uninterrupted(full_run, task_file, tmp_pat
                 trained.append(edge.key)
 
     resumed = train(run_dir=run_dir, resume=True, callback=Count())
-    assert list(cut["edges"])[0] not in trained  # the saved edge was not retrained
+    assert next(iter(cut["edges"])) not in trained  # the saved edge was not retrained
     assert resumed["path"] == full["path"]
     for key, rec in full["edges"].items():
         assert resumed["edges"][key]["weights_sha256"] == rec["weights_sha256"], key

@@ -76,8 +76,12 @@ class MLPPolicy:
     def from_state(cls, tensors: dict[str, Any], arch: dict[str, Any]) -> MLPPolicy:
         """Rebuild from :meth:`to_state` output; raises ``KeyError``/``ValueError`` if malformed."""
         n_layers = len(arch["hidden"]) + 1
-        weights = [np.asarray(tensors[f"layers.{i}.weight"], dtype=np.float64) for i in range(n_layers)]
-        biases = [np.asarray(tensors[f"layers.{i}.bias"], dtype=np.float64) for i in range(n_layers)]
+        weights = [
+            np.asarray(tensors[f"layers.{i}.weight"], dtype=np.float64) for i in range(n_layers)
+        ]
+        biases = [
+            np.asarray(tensors[f"layers.{i}.bias"], dtype=np.float64) for i in range(n_layers)
+        ]
         pol = cls(
             weights=weights,
             biases=biases,
@@ -94,7 +98,9 @@ class MLPPolicy:
             raise ValueError("layer shapes do not match the architecture")
         for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
             if w.shape != (dims[i + 1], dims[i]) or b.shape != (dims[i + 1],):
-                raise ValueError(f"layer {i} has shape {w.shape}, expected {(dims[i + 1], dims[i])}")
+                raise ValueError(
+                    f"layer {i} has shape {w.shape}, expected {(dims[i + 1], dims[i])}"
+                )
         return pol
 
 

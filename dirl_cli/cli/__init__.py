@@ -25,7 +25,7 @@ class _App(typer.Typer):
         kwargs.setdefault("standalone_mode", False)
         try:
             rv = super().__call__(*args, **kwargs)
-        except _NoArgsIsHelp as e:
+        except _NoArgsIsHelp:
             sys.exit(0)  # typer has printed the help already
         except _cx.UsageError as e:
             cmd = e.ctx.command_path if e.ctx is not None else "dirl"
@@ -70,7 +70,9 @@ _export.register(app)
 @app.callback(invoke_without_command=True)
 def _root(
     ctx: typer.Context,
-    version: bool = typer.Option(False, "--version", help="Print the version and exit.", is_eager=True),
+    version: bool = typer.Option(
+        False, "--version", help="Print the version and exit.", is_eager=True
+    ),
 ) -> None:
     if version:
         import dirl_cli

@@ -25,33 +25,46 @@ def check_file(path: Path) -> list[str]:
 
             env = env_from_yaml(loc)
             reg = predicate_registry(env)
-            console.print(f"ok {path}: `{env.kind}` environment; predicates: "
-                          + ", ".join(d.signature() for d in reg.decls()))
+            console.print(
+                f"ok {path}: `{env.kind}` environment; predicates: "
+                + ", ".join(d.signature() for d in reg.decls())
+            )
             return []
         from dirl_cli.config import load_task
         from dirl_cli.envs.registry import predicate_registry
         from dirl_cli.predicates.bind import check_spec
 
         task = load_task(path)
-        problems = check_spec(task.spec, predicate_registry(task.env), task.env,
-                              path=task.spec_path, source=task.spec_source)
+        problems = check_spec(
+            task.spec,
+            predicate_registry(task.env),
+            task.env,
+            path=task.spec_path,
+            source=task.spec_source,
+        )
         if problems:
             return [str(p) for p in problems]
         g = build_graph(task.spec)
-        console.print(f"ok {path}: env {task.env.name} ({task.env.kind}), {len(g.vertices)} vertices, "
-                      f"{len(g.edges)} edges, algo {task.train.algo}")
+        console.print(
+            f"ok {path}: env {task.env.name} ({task.env.kind}), {len(g.vertices)} vertices, "
+            f"{len(g.edges)} edges, algo {task.train.algo}"
+        )
         return []
     from dirl_cli.spec import parse_spec
 
     g = build_graph(parse_spec(read_text(path), path=path))
-    console.print(f"ok {path}: {len(g.vertices)} vertices, {len(g.edges)} edges (no environment checked)")
+    console.print(
+        f"ok {path}: {len(g.vertices)} vertices, {len(g.edges)} edges (no environment checked)"
+    )
     return []
 
 
 def register(app: typer.Typer) -> None:
     @app.command("check")
     def check_cmd(
-        files: Annotated[list[Path], typer.Argument(help="Task files, env files or .spectrl files.")],
+        files: Annotated[
+            list[Path], typer.Argument(help="Task files, env files or .spectrl files.")
+        ],
     ) -> None:
         """Check task, environment and spec files without training."""
         failed = 0

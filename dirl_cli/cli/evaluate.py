@@ -16,11 +16,18 @@ def register(app: typer.Typer) -> None:
     @app.command("eval")
     def eval_cmd(
         run_dir: Annotated[Path, typer.Argument(help="A run directory written by `dirl train`.")],
-        episodes: Annotated[int | None, typer.Option("--episodes", help="Rollouts (default: the task's eval.episodes).")] = None,
+        episodes: Annotated[
+            int | None,
+            typer.Option("--episodes", help="Rollouts (default: the task's eval.episodes)."),
+        ] = None,
         seed: Annotated[int, typer.Option("--seed", help="Seed of the evaluation rollouts.")] = 0,
-        horizon: Annotated[int | None, typer.Option("--horizon", help="Steps per rollout (default: the task's).")] = None,
+        horizon: Annotated[
+            int | None, typer.Option("--horizon", help="Steps per rollout (default: the task's).")
+        ] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
-        plot: Annotated[Path | None, typer.Option("--plot", help="Draw sample trajectories to a PNG.")] = None,
+        plot: Annotated[
+            Path | None, typer.Option("--plot", help="Draw sample trajectories to a PNG.")
+        ] = None,
     ) -> None:
         """Estimate how often the learned policy satisfies the specification."""
         from dirl_cli.evaluate import evaluate, load_run, summary
@@ -47,17 +54,29 @@ def register(app: typer.Typer) -> None:
             print(json.dumps(data, indent=2))
             return
         lo, hi = data["ci95"]
-        console.print(f"[bold]{run.manifest['name']}[/]: success {data['success_rate']:.3f} "
-                      f"[95% CI {lo:.3f}, {hi:.3f}] ({data['successes']}/{data['episodes']} rollouts, "
-                      f"horizon {data['horizon']}, judged by the spec's monitor)")
+        console.print(
+            f"[bold]{run.manifest['name']}[/]: success {data['success_rate']:.3f} "
+            f"[95% CI {lo:.3f}, {hi:.3f}] ({data['successes']}/{data['episodes']} rollouts, "
+            f"horizon {data['horizon']}, judged by the spec's monitor)"
+        )
         from rich.table import Table
 
         t = Table(title="path edges")
         for col in ("edge", "target", "completed / started", "rate [95% CI]", "training estimate"):
             t.add_column(col)
         for pe in data["per_edge"]:
-            rate = "n/a" if pe["rate"] is None else f"{pe['rate']:.3f} [{pe['ci95'][0]:.3f}, {pe['ci95'][1]:.3f}]"
-            t.add_row(pe["edge"], pe["target"], f"{pe['completed']}/{pe['started']}", rate, f"{pe['train_estimate']:.3f}")
+            rate = (
+                "n/a"
+                if pe["rate"] is None
+                else f"{pe['rate']:.3f} [{pe['ci95'][0]:.3f}, {pe['ci95'][1]:.3f}]"
+            )
+            t.add_row(
+                pe["edge"],
+                pe["target"],
+                f"{pe['completed']}/{pe['started']}",
+                rate,
+                f"{pe['train_estimate']:.3f}",
+            )
         console.print(t)
         console.print(f"training used {data['train_env_steps']:,} env steps")
         if plot is not None:

@@ -22,7 +22,12 @@ def load_graph_source(path: Path):
 
         manifest = read_manifest(path)
         task = load_run_task(path)
-        return build_graph(task.spec), manifest["edges"], manifest.get("path"), manifest.get("name", path.name)
+        return (
+            build_graph(task.spec),
+            manifest["edges"],
+            manifest.get("path"),
+            manifest.get("name", path.name),
+        )
     if path.is_dir():
         raise DirlError(f"{path}: a directory without manifest.json is not a run directory")
     if path.suffix in (".yaml", ".yml"):
@@ -46,7 +51,9 @@ def rich_view(graph, stats, path) -> None:
     vt.add_column("role")
     for v in graph.vertices:
         role = "initial" if v.id == graph.initial else ("final" if v.id in graph.finals else "")
-        vt.add_row(f"u{v.id}", "S (every state)" if v.id == graph.initial else to_text(v.region), role)
+        vt.add_row(
+            f"u{v.id}", "S (every state)" if v.id == graph.initial else to_text(v.region), role
+        )
     console.print(vt)
     et = Table(title="edges (subtasks)")
     et.add_column("edge")
@@ -59,22 +66,41 @@ def rich_view(graph, stats, path) -> None:
         row = [f"u{e.src} -> u{e.dst}", to_text(graph.target(e)), e.safety.text()]
         if stats is not None:
             st = stats.get(e.key)
-            row.append("not trained" if not st else f"{st['estimate']:.3f} [{st['ci95'][0]:.3f}, {st['ci95'][1]:.3f}]")
-        style = "bold green" if e.key in on_path else ("dim" if stats is not None and not stats.get(e.key) else None)
+            row.append(
+                "not trained"
+                if not st
+                else f"{st['estimate']:.3f} [{st['ci95'][0]:.3f}, {st['ci95'][1]:.3f}]"
+            )
+        style = (
+            "bold green"
+            if e.key in on_path
+            else ("dim" if stats is not None and not stats.get(e.key) else None)
+        )
         et.add_row(*row, style=style)
     console.print(et)
-    console.print(f"{len(graph.vertices)} vertices, {len(graph.edges)} edges; finals: "
-                  + ", ".join(f"u{f}" for f in graph.finals))
+    console.print(
+        f"{len(graph.vertices)} vertices, {len(graph.edges)} edges; finals: "
+        + ", ".join(f"u{f}" for f in graph.finals)
+    )
 
 
 def register(app: typer.Typer) -> None:
     @app.command("graph")
     def graph_cmd(
-        file: Annotated[Path, typer.Argument(help="A task file (.yaml), a .spectrl file, or a run directory.")],
+        file: Annotated[
+            Path, typer.Argument(help="A task file (.yaml), a .spectrl file, or a run directory.")
+        ],
         dot: Annotated[bool, typer.Option("--dot", help="Print Graphviz DOT.")] = False,
-        fmt: Annotated[str, typer.Option("--format", help="Output format: `rich`, `dot` or `json`.")] = "rich",
-        out: Annotated[Path | None, typer.Option("-o", "--output", help="Write to this file.")] = None,
-        render: Annotated[Path | None, typer.Option("--render", help="Render to .svg/.png/.pdf with Graphviz `dot`.")] = None,
+        fmt: Annotated[
+            str, typer.Option("--format", help="Output format: `rich`, `dot` or `json`.")
+        ] = "rich",
+        out: Annotated[
+            Path | None, typer.Option("-o", "--output", help="Write to this file.")
+        ] = None,
+        render: Annotated[
+            Path | None,
+            typer.Option("--render", help="Render to .svg/.png/.pdf with Graphviz `dot`."),
+        ] = None,
     ) -> None:
         """Show the abstract graph of a specification (or of a trained run, with estimates)."""
         from dirl_cli.graph.dot import to_dot
@@ -94,8 +120,13 @@ def register(app: typer.Typer) -> None:
         elif fmt == "json":
             data = graph.to_json()
             if stats is not None:
-                data["trained"] = {k: {kk: v[kk] for kk in ("estimate", "ci95", "successes", "episodes", "env_steps")}
-                                   for k, v in stats.items()}
+                data["trained"] = {
+                    k: {
+                        kk: v[kk]
+                        for kk in ("estimate", "ci95", "successes", "episodes", "env_steps")
+                    }
+                    for k, v in stats.items()
+                }
                 data["path"] = path
             write_output(json.dumps(data, indent=2) + "\n", out)
         else:

@@ -32,13 +32,17 @@ class _Progress:
             def on_start(self, run_dir, graph, resumed):
                 base.graph = graph
                 base.say(f"run directory: {run_dir}")
-                base.say(f"graph: {len(graph.vertices)} vertices, {len(graph.edges)} edges"
-                         + (f"; resuming with {resumed} edges already trained" if resumed else ""))
+                base.say(
+                    f"graph: {len(graph.vertices)} vertices, {len(graph.edges)} edges"
+                    + (f"; resuming with {resumed} edges already trained" if resumed else "")
+                )
 
             def on_vertex(self, u, cost, queue):
                 prob = math.exp(-cost) if math.isfinite(cost) else 0.0
-                base.say(f"vertex u{u} popped: path estimate {prob:.3f}; queue: "
-                         + (", ".join(f"u{q}" for q in queue) or "empty"))
+                base.say(
+                    f"vertex u{u} popped: path estimate {prob:.3f}; queue: "
+                    + (", ".join(f"u{q}" for q in queue) or "empty")
+                )
 
             def on_edge_start(self, edge, budget, cached):
                 if cached:
@@ -51,9 +55,11 @@ class _Progress:
             def on_edge_end(self, edge, rec):
                 base.stop_bar()
                 lo, hi = rec["ci95"]
-                base.say(f"edge u{edge.src} -> u{edge.dst} [{rec['target']}]: p = {rec['estimate']:.3f} "
-                         f"[{lo:.3f}, {hi:.3f}] ({rec['successes']}/{rec['episodes']}), "
-                         f"{rec['env_steps']:,} env steps, {rec['wall_s']:.1f} s")
+                base.say(
+                    f"edge u{edge.src} -> u{edge.dst} [{rec['target']}]: p = {rec['estimate']:.3f} "
+                    f"[{lo:.3f}, {hi:.3f}] ({rec['successes']}/{rec['episodes']}), "
+                    f"{rec['env_steps']:,} env steps, {rec['wall_s']:.1f} s"
+                )
 
             def on_finish(self, manifest):
                 base.stop_bar()
@@ -74,17 +80,26 @@ class _Progress:
             return
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-        self.bar = Progress(TextColumn("[bold]edge {task.fields[edge]}"), BarColumn(),
-                            TextColumn("{task.fields[info]}"), TimeElapsedColumn(), console=console,
-                            transient=True)
+        self.bar = Progress(
+            TextColumn("[bold]edge {task.fields[edge]}"),
+            BarColumn(),
+            TextColumn("{task.fields[info]}"),
+            TimeElapsedColumn(),
+            console=console,
+            transient=True,
+        )
         self.bar.start()
-        self.task_id = self.bar.add_task("edge", total=1.0, edge=f"u{edge.src}->u{edge.dst}", info="")
+        self.task_id = self.bar.add_task(
+            "edge", total=1.0, edge=f"u{edge.src}->u{edge.dst}", info=""
+        )
 
     def update_bar(self, edge, info: dict[str, Any]) -> None:
         total = info.get("iterations") or info.get("episodes_total")
         done = info.get("iteration") or info.get("episodes")
         succ = info.get("success_rate")
-        text = f"{info.get('env_steps', 0):,} steps" + (f", rollout success {succ:.2f}" if succ is not None else "")
+        text = f"{info.get('env_steps', 0):,} steps" + (
+            f", rollout success {succ:.2f}" if succ is not None else ""
+        )
         if self.bar is not None and total:
             self.bar.update(self.task_id, completed=min(1.0, done / total), info=text)
         elif not self.quiet and not self.tty and time.monotonic() - self.last_line > 10:
@@ -100,12 +115,25 @@ class _Progress:
 def register(app: typer.Typer) -> None:
     @app.command("train")
     def train_cmd(
-        task_file: Annotated[Path | None, typer.Argument(help="Task file (YAML).", show_default=False)] = None,
-        out: Annotated[Path | None, typer.Option("--out", help="Run directory (default runs/<task>-<time>/).")] = None,
-        seed: Annotated[int | None, typer.Option("--seed", help="Override the task's seed.")] = None,
-        episodes_per_edge: Annotated[int | None, typer.Option("--episodes-per-edge", help="Override train.episodes_per_edge.")] = None,
-        resume: Annotated[Path | None, typer.Option("--resume", help="Finish an interrupted run directory.")] = None,
-        quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print only the result.")] = False,
+        task_file: Annotated[
+            Path | None, typer.Argument(help="Task file (YAML).", show_default=False)
+        ] = None,
+        out: Annotated[
+            Path | None, typer.Option("--out", help="Run directory (default runs/<task>-<time>/).")
+        ] = None,
+        seed: Annotated[
+            int | None, typer.Option("--seed", help="Override the task's seed.")
+        ] = None,
+        episodes_per_edge: Annotated[
+            int | None,
+            typer.Option("--episodes-per-edge", help="Override train.episodes_per_edge."),
+        ] = None,
+        resume: Annotated[
+            Path | None, typer.Option("--resume", help="Finish an interrupted run directory.")
+        ] = None,
+        quiet: Annotated[
+            bool, typer.Option("--quiet", "-q", help="Print only the result.")
+        ] = False,
     ) -> None:
         """Learn a policy for a task with DiRL and save it in a run directory."""
         from dirl_cli.config import load_task
@@ -113,19 +141,30 @@ def register(app: typer.Typer) -> None:
 
         progress = _Progress(quiet)
         if resume is not None:
-            if task_file is not None or seed is not None or episodes_per_edge is not None or out is not None:
-                raise DirlError("--resume takes the run directory alone: the task, seed and budget are the run's own")
+            if (
+                task_file is not None
+                or seed is not None
+                or episodes_per_edge is not None
+                or out is not None
+            ):
+                raise DirlError(
+                    "--resume takes the run directory alone: the task, seed and budget are the run's own"
+                )
             run_dir = resume
             t0 = time.perf_counter()
             try:
                 manifest = train(run_dir=run_dir, resume=True, callback=progress.cb)
             except KeyboardInterrupt:
                 progress.stop_bar()
-                err_console.print(f"interrupted; saved edges are kept. Resume with: dirl train --resume {run_dir}")
+                err_console.print(
+                    f"interrupted; saved edges are kept. Resume with: dirl train --resume {run_dir}"
+                )
                 sys.exit(130)
         else:
             if task_file is None:
-                raise DirlError("give a task file (e.g. `dirl train specs/rooms9/phi5.yaml`) or --resume RUN_DIR")
+                raise DirlError(
+                    "give a task file (e.g. `dirl train specs/rooms9/phi5.yaml`) or --resume RUN_DIR"
+                )
             task = override(load_task(task_file), seed=seed, episodes_per_edge=episodes_per_edge)
             from dirl_cli.train import default_run_dir
 
@@ -135,11 +174,18 @@ def register(app: typer.Typer) -> None:
                 manifest = train(task, run_dir, callback=progress.cb)
             except KeyboardInterrupt:
                 progress.stop_bar()
-                err_console.print(f"interrupted; saved edges are kept. Resume with: dirl train --resume {run_dir}")
+                err_console.print(
+                    f"interrupted; saved edges are kept. Resume with: dirl train --resume {run_dir}"
+                )
                 sys.exit(130)
         wall = time.perf_counter() - t0
         path = " -> ".join(f"u{u}" for u in manifest["path"])
-        console.print(f"done: path {path}; estimated success >= {manifest['path_lower_bound']:.3f} "
-                      f"(product of edge estimates); {manifest['total_env_steps']:,} env steps; {wall:.1f} s",
-                      markup=False, highlight=False)
-        console.print(f"run saved in {run_dir}; next: dirl eval {run_dir}", markup=False, highlight=False)
+        console.print(
+            f"done: path {path}; estimated success >= {manifest['path_lower_bound']:.3f} "
+            f"(product of edge estimates); {manifest['total_env_steps']:,} env steps; {wall:.1f} s",
+            markup=False,
+            highlight=False,
+        )
+        console.print(
+            f"run saved in {run_dir}; next: dirl eval {run_dir}", markup=False, highlight=False
+        )

@@ -52,8 +52,14 @@ _POS_SCALE = 0.05  # v4: maximum mocap displacement per step (m)
 
 def make_template_env(gym_id: str = "FetchPickAndPlace-v4") -> Any:
     """The raw gymnasium-robotics env (no TimeLimit, checker or other wrapper, no rendering)."""
+    import contextlib
+    import io
+
     import gymnasium as gym
-    import gymnasium_robotics
+
+    # its import prints a notice about Adroit reward versions, irrelevant to Fetch
+    with contextlib.redirect_stderr(io.StringIO()):
+        import gymnasium_robotics
 
     gym.register_envs(gymnasium_robotics)
     return gym.make(gym_id, disable_env_checker=True).unwrapped

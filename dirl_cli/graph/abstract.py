@@ -88,9 +88,7 @@ class AbstractGraph:
     def to_json(self) -> dict:
         """``{"vertices", "initial", "finals", "edges": [{"src","dst","target","safety"}]}``."""
         return {
-            "vertices": [
-                {"id": v.id, "region": to_text(v.region)} for v in self.vertices
-            ],
+            "vertices": [{"id": v.id, "region": to_text(v.region)} for v in self.vertices],
             "initial": self.initial,
             "finals": list(self.finals),
             "edges": [

@@ -117,8 +117,10 @@ def build_graph(spec: Spec) -> AbstractGraph:
     new = {old: i for i, old in enumerate(order)}
     vertices = tuple(Vertex(new[u], g.regions[u]) for u in order)
     edges = tuple(
-        sorted((Edge(new[s], new[d], safety) for (s, d), safety in g.edges.items()),
-               key=lambda e: (e.src, e.dst))
+        sorted(
+            (Edge(new[s], new[d], safety) for (s, d), safety in g.edges.items()),
+            key=lambda e: (e.src, e.dst),
+        )
     )
     finals = tuple(sorted(new[u] for u in g.finals))
     terminal = tuple(sorted((new[u], t) for u, t in g.finals.items()))

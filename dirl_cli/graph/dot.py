@@ -9,6 +9,7 @@ also show p-hat and its interval; the chosen path is bold and untrained edges ar
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from itertools import pairwise
 from typing import Any
 
 from dirl_cli.graph.abstract import AbstractGraph, Always
@@ -41,14 +42,20 @@ def to_dot(
     finals = set(graph.finals)
     on_path = set()
     if path:
-        on_path = {f"{a}-{b}" for a, b in zip(path, path[1:], strict=False)}
-    lines = [f"digraph {_q(name)} {{", "  rankdir=LR;", '  node [shape=circle, fontname="Helvetica"];',
-             '  edge [fontname="Helvetica", fontsize=10];',
-             "  start [shape=point, style=invis];"]
+        on_path = {f"{a}-{b}" for a, b in pairwise(path)}
+    lines = [
+        f"digraph {_q(name)} {{",
+        "  rankdir=LR;",
+        '  node [shape=circle, fontname="Helvetica"];',
+        '  edge [fontname="Helvetica", fontsize=10];',
+        "  start [shape=point, style=invis];",
+    ]
     for v in graph.vertices:
         shape = "doublecircle" if v.id in finals else "circle"
         region = "S (initial)" if v.id == graph.initial else to_text(v.region)
-        lines.append(f"  u{v.id} [shape={shape}, label={_q(f'u{v.id}')}, tooltip={_q(region)}, xlabel={_q(region)}];")
+        lines.append(
+            f"  u{v.id} [shape={shape}, label={_q(f'u{v.id}')}, tooltip={_q(region)}, xlabel={_q(region)}];"
+        )
     lines.append(f"  start -> u{graph.initial};")
     for e in graph.edges:
         label = edge_label(graph, e)

@@ -24,7 +24,9 @@ EdgeProbability = Callable[[Edge, Sequence[Edge]], float]
 class SearchEvents:
     """Override what you need; every method is a no-op by default."""
 
-    def vertex_popped(self, u: int, cost: float, path: Sequence[Edge], queue: Sequence[int]) -> None: ...
+    def vertex_popped(
+        self, u: int, cost: float, path: Sequence[Edge], queue: Sequence[int]
+    ) -> None: ...
 
     def edge_started(self, edge: Edge, path: Sequence[Edge]) -> None: ...
 
@@ -74,7 +76,9 @@ def search(
         path = best[u]
         events.vertex_popped(u, d, path, sorted(v for _, v in heap if v not in done))
         if u in finals:
-            return SearchResult(True, [graph.initial, *[e.dst for e in path]], list(path), d, probs, order)
+            return SearchResult(
+                True, [graph.initial, *[e.dst for e in path]], list(path), d, probs, order
+            )
         for e in graph.outgoing(u):
             if e.dst in done:
                 continue

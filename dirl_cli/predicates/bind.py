@@ -15,7 +15,16 @@ from typing import Any
 import numpy as np
 
 from dirl_cli.errors import SpecError, did_you_mean
-from dirl_cli.predicates import INT, NAME, NAME_OR_VECTOR, NUMBER, VECTOR, AtomDecl, PredicateRegistry, QuantFn
+from dirl_cli.predicates import (
+    INT,
+    NAME,
+    NAME_OR_VECTOR,
+    NUMBER,
+    VECTOR,
+    AtomDecl,
+    PredicateRegistry,
+    QuantFn,
+)
 from dirl_cli.spec.ast import And, Atom, Const, Not, Or, Pred, Spec, atoms
 
 
@@ -33,8 +42,13 @@ def _kind_ok(kind: str, arg: Any) -> bool:
     return True
 
 
-_KIND_WORDS = {INT: "an integer", NUMBER: "a number", NAME: "a name", VECTOR: "a vector [x, y, ...]",
-               NAME_OR_VECTOR: "a name or a vector [x, y, ...]"}
+_KIND_WORDS = {
+    INT: "an integer",
+    NUMBER: "a number",
+    NAME: "a name",
+    VECTOR: "a vector [x, y, ...]",
+    NAME_OR_VECTOR: "a name or a vector [x, y, ...]",
+}
 
 
 def check_atom(atom: Atom, registry: PredicateRegistry, env: Any) -> str | None:

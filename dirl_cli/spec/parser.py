@@ -233,9 +233,7 @@ def _raise(message: str, line: int | None, col: int | None, text: str, path, ori
 def _parse(text: str, path: str | Path | None, origin: Origin | None):
     if not isinstance(text, str):
         raise SpecSyntaxError(f"expected specification text, got {type(text).__name__}", path=path)
-    if not text.strip() or all(
-        not ln.strip() or ln.strip().startswith("#") for ln in text.splitlines()
-    ):
+    if all(not ln.split("#", 1)[0].strip() for ln in text.splitlines()):
         _raise("the specification is empty; write e.g. `achieve goal`", 1, 1, text, path, origin)
     try:
         tree = _lark().parse(text)
@@ -255,20 +253,12 @@ def _parse(text: str, path: str | Path | None, origin: Origin | None):
             msg = f"unexpected {_token_words(e.token)}: expected {expected}"
             before = text[: e.pos_in_stream].rstrip()
             if e.token.type in ("AMP", "BAR") and before.endswith(e.token.value):
-                msg += f" (`{e.token.value}{e.token.value}` is written as a single `{e.token.value}`)"
+                msg += (
+                    f" (`{e.token.value}{e.token.value}` is written as a single `{e.token.value}`)"
+                )
         _raise(msg, line, col, text, path, origin)
     except UnexpectedCharacters as e:
-        ch = text[e.pos_in_stream] if 0 <= e.pos_in_stream < len(text) else "?"
-        hint = ""
-        if ch in "&|" and text[e.pos_in_stream : e.pos_in_stream + 2] in ("&&", "||"):
-            hint = f" (write a single `{ch}`)"
-        elif ch == "~" or ch == "¬":
-            hint = " (negation is `!`)"
-        msg = f"unexpected character `{ch}`{hint}"
-        allowed = getattr(e, "allowed", None)
-        if allowed:
-            msg += f": expected {describe_expected(_plausible(set(allowed), text, e.pos_in_stream))}"
-        _raise(msg, e.line, e.column, text, path, origin)
+        _raise(_bad_character(e, text), e.line, e.column, text, path, origin)
     except UnexpectedEOF as e:
         line, col = _end_position(text)
         _raise(
@@ -280,11 +270,32 @@ def _parse(text: str, path: str | Path | None, origin: Origin | None):
             origin,
         )
     except UnexpectedInput as e:  # pragma: no cover - other lark input errors
-        _raise(f"cannot parse: {e}", getattr(e, "line", None), getattr(e, "column", None), text, path, origin)
+        _raise(
+            f"cannot parse: {e}",
+            getattr(e, "line", None),
+            getattr(e, "column", None),
+            text,
+            path,
+            origin,
+        )
     except LarkError as e:  # pragma: no cover - defensive: never leak lark's types
         _raise(f"cannot parse: {e}", None, None, text, path, origin)
     except RecursionError:
         _raise("the specification is nested too deeply", 1, 1, text, path, origin)
+
+
+def _bad_character(e: UnexpectedCharacters, text: str) -> str:
+    ch = text[e.pos_in_stream] if 0 <= e.pos_in_stream < len(text) else "?"
+    hint = ""
+    if ch in "&|" and text[e.pos_in_stream : e.pos_in_stream + 2] in ("&&", "||"):
+        hint = f" (write a single `{ch}`)"
+    elif ch in ("~", "¬"):
+        hint = " (negation is `!`)"
+    msg = f"unexpected character `{ch}`{hint}"
+    allowed = getattr(e, "allowed", None)
+    if allowed:
+        msg += f": expected {describe_expected(_plausible(set(allowed), text, e.pos_in_stream))}"
+    return msg
 
 
 def _plausible(expected: set[str], text: str, pos: int | None) -> set[str]:

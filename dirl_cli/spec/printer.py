@@ -17,8 +17,7 @@ def _num(x: float | int) -> str:
         return str(int(x))
     if isinstance(x, int):
         return str(x)
-    r = repr(float(x))
-    return r if r not in ("inf", "-inf", "nan") else r
+    return repr(float(x))
 
 
 def _arg(a: Arg) -> str:
@@ -55,7 +54,9 @@ def _wrap(node, min_level: int) -> str:
 def to_text(node) -> str:
     """Canonical SPECTRL text of a specification or predicate."""
     if isinstance(node, Atom):
-        return node.name if not node.args else f"{node.name}({', '.join(_arg(a) for a in node.args)})"
+        return (
+            node.name if not node.args else f"{node.name}({', '.join(_arg(a) for a in node.args)})"
+        )
     if isinstance(node, Const):
         return "true" if node.value else "false"
     if isinstance(node, Not):

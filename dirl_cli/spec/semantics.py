@@ -70,9 +70,13 @@ def quantitative(pred: Pred, values: Trace, length: int | None = None) -> np.nda
     if isinstance(pred, Not):
         return -quantitative(pred.arg, values, length)
     if isinstance(pred, And):
-        return np.minimum(quantitative(pred.left, values, length), quantitative(pred.right, values, length))
+        return np.minimum(
+            quantitative(pred.left, values, length), quantitative(pred.right, values, length)
+        )
     if isinstance(pred, Or):
-        return np.maximum(quantitative(pred.left, values, length), quantitative(pred.right, values, length))
+        return np.maximum(
+            quantitative(pred.left, values, length), quantitative(pred.right, values, length)
+        )
     raise TypeError(f"not a predicate: {pred!r}")
 
 

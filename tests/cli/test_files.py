@@ -14,8 +14,13 @@ ENVS = ROOT / "envs"
 
 
 def dirl(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "dirl_cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd or ROOT, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "dirl_cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd or ROOT,
+        timeout=120,
+    )
 
 
 def write(tmp_path, text, name="task.yaml"):
@@ -46,7 +51,11 @@ def test_env_by_name_is_found_upwards(tmp_path):
     "text, where, words",
     [
         (task_text(extra="trian: {}\n"), ":3:1:", "did you mean `train`?"),
-        (task_text(extra="train:\n  episodes_per_egde: 5\n"), ":4:3:", "did you mean `episodes_per_edge`?"),
+        (
+            task_text(extra="train:\n  episodes_per_egde: 5\n"),
+            ":4:3:",
+            "did you mean `episodes_per_edge`?",
+        ),
         (task_text(extra="train:\n  algo: arss\n"), ":4:9:", "did you mean `ars`?"),
         (task_text(extra="train:\n  ars: {directons: 3}\n"), ":4:9:", "did you mean `directions`?"),
         (task_text(extra="train:\n  steps_per_edge: many\n"), ":4:19:", "expected an integer"),
@@ -81,14 +90,23 @@ def test_unknown_predicate_is_located_with_suggestion(tmp_path):
 
     p = write(tmp_path, task_text(spec="reach(2, 0); raech(0, 0)"))
     t = load_task(p)
-    problems = check_spec(t.spec, predicate_registry(t.env), t.env, path=t.spec_path, source=t.spec_source)
+    problems = check_spec(
+        t.spec, predicate_registry(t.env), t.env, path=t.spec_path, source=t.spec_source
+    )
     assert len(problems) == 1 and isinstance(problems[0], SpecError)
     assert str(problems[0]).startswith(f"{p}:2:20: unknown predicate `raech`")
     assert "did you mean `reach`?" in str(problems[0])
 
 
 def test_aliases_expand(tmp_path):
-    t = load_task(write(tmp_path, task_text(spec="top; home", extra="predicates:\n  top: reach(2, 0)\n  home: reach(0, 0)\n")))
+    t = load_task(
+        write(
+            tmp_path,
+            task_text(
+                spec="top; home", extra="predicates:\n  top: reach(2, 0)\n  home: reach(0, 0)\n"
+            ),
+        )
+    )
     from dirl_cli.spec import to_text
 
     assert to_text(t.spec) == "reach(2, 0) ; reach(0, 0)"
@@ -127,7 +145,11 @@ def test_cli_check_reports_and_exits_1(tmp_path):
 
 
 def test_cli_check_spectrl_needs_no_env(tmp_path):
-    p = write(tmp_path, "# Figure 1\n((reach(2,0) ensuring avoid(1,0)) or reach(0,2)); reach(2,2)\n", "f.spectrl")
+    p = write(
+        tmp_path,
+        "# Figure 1\n((reach(2,0) ensuring avoid(1,0)) or reach(0,2)); reach(2,2)\n",
+        "f.spectrl",
+    )
     r = dirl("check", p)
     assert r.returncode == 0 and "4 vertices, 4 edges" in r.stdout
     bad = write(tmp_path, "reach(2,0) ;\n", "bad.spectrl")
@@ -158,7 +180,9 @@ def test_cli_graph_json_and_dot(tmp_path):
 
 
 def test_every_shipped_file_checks():
-    files = sorted(str(p.relative_to(ROOT)) for p in [*ROOT.glob("specs/**/*.yaml"), *ROOT.glob("envs/*.yaml")])
+    files = sorted(
+        str(p.relative_to(ROOT)) for p in [*ROOT.glob("specs/**/*.yaml"), *ROOT.glob("envs/*.yaml")]
+    )
     assert len(files) >= 19
     r = dirl("check", *files)
     assert r.returncode == 0, r.stderr

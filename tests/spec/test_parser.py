@@ -96,14 +96,18 @@ _VALID = [
     "achieve (a | !b & c) ensuring d or e; f",
     "x([1, 2, 3], 4.5, name)",
 ]
-_PIECES = list("();,|&![]#\n ") + ["or", "ensuring", "achieve", "true", "1e", "-", ".5", "~", "\t", "é"]
+_PIECES = [*list("();,|&![]#\n "), "or", "ensuring", "achieve", "true", "1e", "-", ".5", "~", "\t", "é"]
 
 
 @settings(max_examples=500)
 @given(
     st.sampled_from(_VALID),
     st.lists(
-        st.tuples(st.integers(0, 80), st.sampled_from(["insert", "delete", "replace"]), st.sampled_from(_PIECES)),
+        st.tuples(
+            st.integers(0, 80),
+            st.sampled_from(["insert", "delete", "replace"]),
+            st.sampled_from(_PIECES),
+        ),
         min_size=1,
         max_size=4,
     ),

@@ -40,7 +40,10 @@ def test_quantitative_semantics():
 @given(preds_st(), traces_st())
 def test_boolean_is_the_sign_of_quantitative(pred, trace):
     rng = np.random.default_rng(0)
-    values = {k: np.where(v, rng.uniform(0.1, 2, len(v)), -rng.uniform(0.0, 2, len(v))) for k, v in trace.items()}
+    values = {
+        k: np.where(v, rng.uniform(0.1, 2, len(v)), -rng.uniform(0.0, 2, len(v)))
+        for k, v in trace.items()
+    }
     np.testing.assert_array_equal(quantitative(pred, values) > 0, holds(pred, trace))
 
 

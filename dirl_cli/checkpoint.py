@@ -15,6 +15,7 @@ renamed, so an interrupt leaves either the old or the new file, never half of on
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -119,6 +120,45 @@ def load_array(path: Path, expected_sha: str | None = None) -> np.ndarray:
         return np.load(path, allow_pickle=False)
     except Exception as e:
         raise CheckpointError(f"{path}: not a readable array file ({type(e).__name__})") from None
+
+
+@contextlib.contextmanager
+def run_lock(run_dir: Path):
+    """Hold ``run_dir/lock`` (our pid) while training, so two `dirl train` processes never
+    write one run directory. A lock left by a dead process (a kill) is taken over."""
+    lock = Path(run_dir) / "lock"
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().strip() or 0)
+            except (OSError, ValueError):
+                pid = 0
+            if pid and pid != os.getpid() and _alive(pid):
+                raise CheckpointError(
+                    f"{run_dir}: another `dirl train` (pid {pid}) is using this run directory; "
+                    f"wait for it or stop it first (if it is gone, delete {lock})"
+                ) from None
+            lock.unlink(missing_ok=True)  # stale: its process is gone
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(f"{os.getpid()}\n")
+        break
+    try:
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def read_manifest(run_dir: Path) -> dict[str, Any]:

@@ -365,9 +365,14 @@ def train(
                 f"{run_dir} already holds a run; use `--resume {run_dir}` or another --out"
             )
         manifest = None
+        run_dir.mkdir(parents=True, exist_ok=True)
+    with ck.run_lock(run_dir):
+        return _train(task, run_dir, manifest, cb, estimate_batch)
+
+
+def _train(task, run_dir: Path, manifest, cb: TrainCallback, estimate_batch) -> dict[str, Any]:
     bound = bind_task(task)
     if manifest is None:
-        run_dir.mkdir(parents=True, exist_ok=True)
         ck.atomic_write_text(run_dir / "task.yaml", _resolved_task_yaml(task))
         ck.atomic_write_text(run_dir / "env.yaml", _env_yaml(task))
         manifest = new_manifest(task, bound.graph)

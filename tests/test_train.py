@@ -151,3 +151,45 @@ def test_damaged_runs_give_clear_errors(full_run, tmp_path):
     assert r.returncode == 1 and "no such run directory" in r.stderr
     r = dirl("eval", ROOT / "specs")
     assert r.returncode == 1 and "not a dirl run directory" in r.stderr
+
+
+def test_a_second_trainer_on_the_same_run_is_refused(full_run, tmp_path):
+    import os
+    import shutil
+
+    src, _ = full_run
+    d = tmp_path / "locked"
+    shutil.copytree(src, d)
+    (d / "lock").write_text(f"{os.getppid()}\n")  # a live process holds it
+    with pytest.raises(CheckpointError, match="another `dirl train`"):
+        train(run_dir=d, resume=True)
+    (d / "lock").write_text("999999999\n")  # stale: taken over
+    assert train(run_dir=d, resume=True)["status"] == "complete"
+    assert not (d / "lock").exists()
+
+
+def test_sigterm_saves_like_ctrl_c(task_file, tmp_path):
+    import signal
+    import time
+
+    run_dir = tmp_path / "term"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "dirl_cli", "train", str(task_file), "--out", str(run_dir)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+    )
+    deadline = time.time() + 60
+    while time.time() < deadline and not (run_dir / "manifest.json").exists():
+        time.sleep(0.05)
+    time.sleep(0.3)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=60)
+    m = json.loads((run_dir / "manifest.json").read_text())
+    if p.returncode == 0:  # finished before the signal arrived
+        assert m["status"] == "complete"
+        return
+    assert p.returncode == 130 and "--resume" in err and m["status"] == "interrupted"
+    assert not (run_dir / "lock").exists()
+    assert train(run_dir=run_dir, resume=True)["status"] == "complete"

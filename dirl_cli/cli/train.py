@@ -139,6 +139,12 @@ def register(app: typer.Typer) -> None:
         from dirl_cli.config import load_task
         from dirl_cli.train import override, train
 
+        import signal
+
+        def _on_term(signum, frame):  # a kill saves like Ctrl-C does
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGTERM, _on_term)
         progress = _Progress(quiet)
         if resume is not None:
             if (

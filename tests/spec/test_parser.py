@@ -96,7 +96,19 @@ _VALID = [
     "achieve (a | !b & c) ensuring d or e; f",
     "x([1, 2, 3], 4.5, name)",
 ]
-_PIECES = [*list("();,|&![]#\n "), "or", "ensuring", "achieve", "true", "1e", "-", ".5", "~", "\t", "é"]
+_PIECES = [
+    *list("();,|&![]#\n "),
+    "or",
+    "ensuring",
+    "achieve",
+    "true",
+    "1e",
+    "-",
+    ".5",
+    "~",
+    "\t",
+    "é",
+]
 
 
 @settings(max_examples=500)

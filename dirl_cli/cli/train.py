@@ -136,10 +136,10 @@ def register(app: typer.Typer) -> None:
         ] = False,
     ) -> None:
         """Learn a policy for a task with DiRL and save it in a run directory."""
+        import signal
+
         from dirl_cli.config import load_task
         from dirl_cli.train import override, train
-
-        import signal
 
         def _on_term(signum, frame):  # a kill saves like Ctrl-C does
             raise KeyboardInterrupt

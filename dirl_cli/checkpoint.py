@@ -20,6 +20,7 @@ import hashlib
 import json
 import os
 import tempfile
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -127,24 +128,26 @@ def run_lock(run_dir: Path):
     """Hold ``run_dir/lock`` (our pid) while training, so two `dirl train` processes never
     write one run directory. A lock left by a dead process (a kill) is taken over."""
     lock = Path(run_dir) / "lock"
-    for _ in range(2):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
+    tmp = Path(run_dir) / f".lock.{os.getpid()}"
+    tmp.write_text(f"{os.getpid()}\n")
+    try:
+        for _ in range(2):
             try:
-                pid = int(lock.read_text().strip() or 0)
-            except (OSError, ValueError):
-                pid = 0
-            if pid and pid != os.getpid() and _alive(pid):
-                raise CheckpointError(
-                    f"{run_dir}: another `dirl train` (pid {pid}) is using this run directory; "
-                    f"wait for it or stop it first (if it is gone, delete {lock})"
-                ) from None
-            lock.unlink(missing_ok=True)  # stale: its process is gone
-            continue
-        with os.fdopen(fd, "w") as f:
-            f.write(f"{os.getpid()}\n")
-        break
+                os.link(tmp, lock)  # atomic: the lock never exists without its pid
+                break
+            except FileExistsError:
+                try:
+                    pid = int(lock.read_text().strip() or 0)
+                except (OSError, ValueError):
+                    pid = 0
+                if pid and pid != os.getpid() and _alive(pid):
+                    raise CheckpointError(
+                        f"{run_dir}: another `dirl train` (pid {pid}) is using this run directory; "
+                        f"wait for it or stop it first (if it is gone, delete {lock})"
+                    ) from None
+                lock.unlink(missing_ok=True)  # stale: its process is gone
+    finally:
+        tmp.unlink(missing_ok=True)
     try:
         yield
     finally:
@@ -188,7 +191,75 @@ def read_manifest(run_dir: Path) -> dict[str, Any]:
     for key in ("graph", "edges", "config", "spec"):
         if key not in manifest:
             raise CheckpointError(f"{mpath}: manifest lacks `{key}`; the run directory is damaged")
+    problem = manifest_problem(manifest)
+    if problem:
+        raise CheckpointError(f"{mpath}: {problem}; the run directory is damaged")
     return manifest
+
+
+_INT = (int,)
+_NUM = (int, float)
+_EDGE_FIELDS = {
+    "status": (str,),
+    "src": _INT,
+    "dst": _INT,
+    "estimate": _NUM,
+    "successes": _INT,
+    "episodes": _INT,
+    "ci95": (list,),
+    "env_steps": _INT,
+    "weights": (str,),
+    "weights_sha256": (str,),
+    "states": (str,),
+    "states_sha256": (str,),
+    "architecture": (dict,),
+    "start_path": (list,),
+}
+
+
+def _inside(rel: str) -> bool:
+    p = Path(rel)
+    return not p.is_absolute() and ".." not in p.parts
+
+
+def manifest_problem(m: dict[str, Any]) -> str | None:
+    """What is structurally wrong with a manifest (types, cross references), or None."""
+    if (
+        not isinstance(m["graph"], dict)
+        or not isinstance(m["spec"], str)
+        or not isinstance(m["config"], dict)
+    ):
+        return "`graph`, `spec` or `config` has the wrong type"
+    edges = m["edges"]
+    if not isinstance(edges, dict):
+        return "`edges` must be a mapping of edge records"
+    for key, rec in edges.items():
+        if not isinstance(rec, dict):
+            return f"edge record {key!r} is not a mapping"
+        for name, types in _EDGE_FIELDS.items():
+            v = rec.get(name)
+            if not isinstance(v, types) or isinstance(v, bool):
+                return f"edge {key}: `{name}` is missing or has the wrong type"
+        if key != f"{rec['src']}-{rec['dst']}":
+            return f"edge record {key!r} describes edge {rec['src']}-{rec['dst']}"
+        if not 0.0 <= rec["estimate"] <= 1.0 or not 0 <= rec["successes"] <= rec["episodes"]:
+            return f"edge {key}: estimate or success count out of range"
+        if not (_inside(rec["weights"]) and _inside(rec["states"])):
+            return f"edge {key}: file names must stay inside the run directory"
+    path, keys = m.get("path"), m.get("path_edges")
+    if path is not None:
+        if not isinstance(path, list) or not all(
+            isinstance(u, int) and not isinstance(u, bool) for u in path
+        ):
+            return "`path` must be a list of vertex ids"
+        if not isinstance(keys, list) or keys != [f"{a}-{b}" for a, b in pairwise(path)]:
+            return "`path_edges` does not follow `path`"
+        missing = [k for k in keys if k not in edges]
+        if missing:
+            return f"path edge {missing[0]} has no record"
+    if not isinstance(m.get("total_env_steps", 0), int):
+        return "`total_env_steps` must be an integer"
+    return None
 
 
 def versions() -> dict[str, str]:

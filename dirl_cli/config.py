@@ -16,6 +16,7 @@ Only ``env`` and the spec are required.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from importlib import import_module
 from pathlib import Path
@@ -126,6 +127,8 @@ def env_from_yaml(loc: Located) -> EnvDef:
     if not isinstance(data, dict):
         raise loc.error("an environment file must be a mapping with at least `kind`")
     kind = data.get("kind")
+    if kind is not None and not isinstance(kind, str):
+        raise loc.error(f"`kind` must be a name, one of: {', '.join(_ENV_KINDS)}", "kind")
     if kind is None:
         raise loc.error(f"missing `kind`; expected one of: {', '.join(_ENV_KINDS)}")
     if kind not in _ENV_KINDS:
@@ -148,6 +151,15 @@ def _check_rooms(d: RoomsEnvDef, loc: Located) -> None:
     rows, cols = d.grid
     if rows < 1 or cols < 1:
         raise loc.error("`grid` needs at least one row and one column", "grid")
+    if rows * cols > 10_000:
+        raise loc.error(
+            f"`grid` of {rows} x {cols} rooms is too large (at most 10000 rooms)", "grid"
+        )
+    for key in ("room_size", "wall"):
+        if not math.isfinite(getattr(d, key)):
+            raise loc.error(f"`{key}` must be a finite number", key)
+    if not all(math.isfinite(x) for x in d.door):
+        raise loc.error("`door` must be two finite numbers", "door")
 
     def in_grid(room, *keys):
         r, c = room
@@ -384,7 +396,14 @@ def _load_spec(data: dict, loc: Located, path: Path):
         raise loc.error(
             f"spec file `{data['spec_file']}` not found next to the task file", "spec_file"
         )
-    text = sp.read_text(encoding="utf-8")
+    try:
+        text = sp.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise loc.error(f"spec file `{data['spec_file']}` is not UTF-8 text", "spec_file") from None
+    except OSError as e:
+        raise loc.error(
+            f"cannot read spec file `{data['spec_file']}`: {e.strerror}", "spec_file"
+        ) from None
     return text, parse_spec(text, path=sp), sp, text
 
 
@@ -418,6 +437,8 @@ def _load_train(data: dict, loc: Located) -> tuple[TrainConfig, Any]:
     learner = fill(
         learner_config_class(train.algo), getattr(train, train.algo), loc, ("train", train.algo)
     )
+    for field_name, why in learner.problems():
+        raise loc.error(why, "train", train.algo, field_name)
     return train, learner
 
 

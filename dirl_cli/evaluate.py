@@ -64,11 +64,21 @@ def load_run(run_dir: str | Path, *, require_complete: bool = True, **sim_kwargs
         status = manifest.get("status")
         hint = (
             f"finish it with `dirl train --resume {run_dir}`"
-            if status in ("running", "interrupted")
+            if status in ("running", "interrupted", "crashed")
             else "it found no path to a final vertex"
         )
         raise CheckpointError(
             f"{run_dir}: the run is {status}, there is no policy to evaluate; {hint}"
+        )
+    graph_edges = {e.key for e in bound.graph.edges}
+    if path and (
+        path[0] != bound.graph.initial
+        or path[-1] not in bound.graph.finals
+        or any(k not in graph_edges for k in keys)
+    ):
+        bound.sim.close()
+        raise CheckpointError(
+            f"{run_dir}/manifest.json: `path` is not a path of the run's graph to a final vertex; the run is damaged"
         )
     policies = []
     for key in keys:

@@ -192,7 +192,7 @@ class _Trainer:
         try:
             states = ck.load_array(self.run_dir / rec["states"], rec["states_sha256"])
             ck.load_tensors(self.run_dir / rec["weights"], rec["weights_sha256"])
-        except CheckpointError:
+        except (CheckpointError, KeyError, TypeError, ValueError):
             return None  # damaged: retrain this edge
         self.reach[edge.key] = states
         return rec
@@ -367,6 +367,10 @@ def train(
         manifest = None
         run_dir.mkdir(parents=True, exist_ok=True)
     with ck.run_lock(run_dir):
+        if manifest is None and (run_dir / "manifest.json").exists():  # another run won the race
+            raise DirlError(
+                f"{run_dir} already holds a run; use `--resume {run_dir}` or another --out"
+            )
         return _train(task, run_dir, manifest, cb, estimate_batch)
 
 
@@ -394,6 +398,10 @@ def _train(task, run_dir: Path, manifest, cb: TrainCallback, estimate_batch) -> 
         result = search(bound.graph, trainer.edge_probability, _Events(cb))
     except KeyboardInterrupt:
         manifest["status"] = "interrupted"
+        trainer.save_manifest()
+        raise
+    except Exception:
+        manifest["status"] = "crashed"  # saved edges stay usable by --resume
         trainer.save_manifest()
         raise
     finally:

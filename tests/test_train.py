@@ -193,3 +193,29 @@ def test_sigterm_saves_like_ctrl_c(task_file, tmp_path):
     assert p.returncode == 130 and "--resume" in err and m["status"] == "interrupted"
     assert not (run_dir / "lock").exists()
     assert train(run_dir=run_dir, resume=True)["status"] == "complete"
+
+
+@pytest.mark.parametrize(
+    "mutate, words",
+    [
+        (lambda m: m.__setitem__("path_edges", list(reversed(m["path_edges"]))), "does not follow"),
+        (lambda m: m.__setitem__("path", "abc"), "list of vertex ids"),
+        (lambda m: m.__setitem__("edges", []), "mapping of edge records"),
+        (lambda m: next(iter(m["edges"].values())).__setitem__("weights", 5), "wrong type"),
+        (lambda m: next(iter(m["edges"].values())).__setitem__("estimate", 1.5), "out of range"),
+        (lambda m: next(iter(m["edges"].values())).__setitem__("states", "../../x.npy"), "inside the run"),
+    ],
+)
+def test_hand_edited_manifests_are_refused(full_run, tmp_path, mutate, words):
+    import shutil
+
+    src, _ = full_run
+    d = tmp_path / "edited"
+    shutil.copytree(src, d)
+    m = json.loads((d / "manifest.json").read_text())
+    mutate(m)
+    (d / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(CheckpointError, match=words):
+        load_run(d)
+    with pytest.raises(CheckpointError, match=words):
+        train(run_dir=d, resume=True)

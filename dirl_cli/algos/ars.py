@@ -70,6 +70,29 @@ class ARSConfig:
     min_std: float = 1e-6
     """Observation coordinates whose running std is below this are not rescaled."""
 
+    def problems(self) -> list[tuple[str, str]]:
+        """(field, why) for every setting that cannot work; empty when all are fine."""
+        out = []
+        for name in ("directions", "top", "check_every", "check_episodes", "check_passes"):
+            if getattr(self, name) < 1:
+                out.append((name, f"`{name}` must be at least 1"))
+        if self.top > self.directions:
+            out.append(
+                ("top", f"`top` ({self.top}) cannot exceed `directions` ({self.directions})")
+            )
+        for name in ("noise", "step_size"):
+            if not 0 < getattr(self, name) < float("inf"):
+                out.append((name, f"`{name}` must be a positive number"))
+        if not self.hidden or any(h < 1 for h in self.hidden):
+            out.append(("hidden", "`hidden` must list at least one layer width, each >= 1"))
+        if self.stop_success is not None and not 0 < self.stop_success <= 1:
+            out.append(
+                ("stop_success", "`stop_success` must be in (0, 1], or null to never stop early")
+            )
+        if not 0 <= self.check_trigger <= 1:
+            out.append(("check_trigger", "`check_trigger` must be in [0, 1]"))
+        return out
+
     def iterations(self, episodes: int | None = None) -> int:
         """ARS iterations that spend ``episodes`` (default ``self.episodes``) training rollouts."""
         return max(1, (self.episodes if episodes is None else episodes) // (2 * self.directions))

@@ -80,9 +80,47 @@ class TD3Config:
     torch_threads: int = 1
     """Torch intra-op threads (capped at os.cpu_count()); 1 was fastest on 2 cores."""
 
+    def problems(self) -> list[tuple[str, str]]:
+        """(field, why) for every setting that cannot work; empty when all are fine."""
+        out = []
+        for name in (
+            "buffer_size",
+            "train_every",
+            "batch_size",
+            "policy_delay",
+            "n_envs",
+            "torch_threads",
+        ):
+            if getattr(self, name) < 1:
+                out.append((name, f"`{name}` must be at least 1"))
+        for name in ("gradient_steps", "learning_starts"):
+            if getattr(self, name) < 0:
+                out.append((name, f"`{name}` must be at least 0"))
+        if not 0 <= self.gamma <= 1:
+            out.append(("gamma", "`gamma` must be in [0, 1]"))
+        if not 0 < self.tau <= 1:
+            out.append(("tau", "`tau` must be in (0, 1]"))
+        for name in ("actor_lr", "critic_lr"):
+            if not 0 < getattr(self, name) < float("inf"):
+                out.append((name, f"`{name}` must be a positive number"))
+        for name in ("exploration_noise", "policy_noise", "noise_clip"):
+            if not 0 <= getattr(self, name) < float("inf"):
+                out.append((name, f"`{name}` must be a non-negative number"))
+        if not self.hidden or any(h < 1 for h in self.hidden):
+            out.append(("hidden", "`hidden` must list at least one layer width, each >= 1"))
+        return out
+
 
 # ---------------------------------------------------------------------------------------
 # Networks and replay buffer
+
+
+def _fused_adam() -> dict[str, bool]:
+    """``fused=True`` (faster CPU Adam) where torch has it (2.4 and later)."""
+    import torch
+
+    major, minor = (int(x) for x in torch.__version__.split(".")[:2])
+    return {"fused": True} if (major, minor) >= (2, 4) else {}
 
 
 def _critic(in_dim: int, hidden: tuple[int, ...]) -> Any:
@@ -204,8 +242,9 @@ def _learn(
     for m in (actor_target, qf1_target, qf2_target):
         m.requires_grad_(False)
     q_params = [*qf1.parameters(), *qf2.parameters()]
-    q_optimizer = torch.optim.Adam(q_params, lr=cfg.critic_lr, fused=True)
-    actor_optimizer = torch.optim.Adam(actor.parameters(), lr=cfg.actor_lr, fused=True)
+    fused = _fused_adam()
+    q_optimizer = torch.optim.Adam(q_params, lr=cfg.critic_lr, **fused)
+    actor_optimizer = torch.optim.Adam(actor.parameters(), lr=cfg.actor_lr, **fused)
     online = [*actor.parameters(), *q_params]
     targets = [*actor_target.parameters(), *qf1_target.parameters(), *qf2_target.parameters()]
     t_center = torch.as_tensor(center, dtype=torch.float32)

@@ -42,6 +42,10 @@ class _App(typer.Typer):
         except DirlError as e:
             sys.stderr.write(f"error: {e}\n")
             sys.exit(1)
+        except OSError as e:  # a path we cannot create, read or write
+            where = f"{e.filename}: " if e.filename else ""
+            sys.stderr.write(f"error: {where}{e.strerror or e}\n")
+            sys.exit(1)
         if isinstance(rv, int) and rv:
             sys.exit(rv)
         return rv

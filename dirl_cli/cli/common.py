@@ -8,8 +8,9 @@ from rich.console import Console
 
 from dirl_cli.errors import ConfigError, DirlError
 
-console = Console(soft_wrap=True)
-err_console = Console(stderr=True, soft_wrap=True)
+# markup off: user text (task names, predicates, paths) is printed as it is
+console = Console(soft_wrap=True, markup=False, highlight=False)
+err_console = Console(stderr=True, soft_wrap=True, markup=False, highlight=False)
 
 
 def read_text(path: Path) -> str:

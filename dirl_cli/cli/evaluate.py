@@ -54,10 +54,13 @@ def register(app: typer.Typer) -> None:
             print(json.dumps(data, indent=2))
             return
         lo, hi = data["ci95"]
+        from rich.markup import escape
+
         console.print(
-            f"[bold]{run.manifest['name']}[/]: success {data['success_rate']:.3f} "
+            f"[bold]{escape(str(run.manifest['name']))}[/]: success {data['success_rate']:.3f} "
             f"[95% CI {lo:.3f}, {hi:.3f}] ({data['successes']}/{data['episodes']} rollouts, "
-            f"horizon {data['horizon']}, judged by the spec's monitor)"
+            f"horizon {data['horizon']}, judged by the spec's monitor)",
+            markup=True,
         )
         from rich.table import Table
 

@@ -40,10 +40,13 @@ def register(app: typer.Typer) -> None:
 
         out_dir, manifest = export_run(run_dir, fmt, out, dtype=dtype, verify=verify)
         files = sorted(p.name for p in out_dir.iterdir() if p.is_file())
+        from rich.markup import escape
+
         console.print(
-            f"[bold]{manifest['name']}[/]: {fmt} export of path "
+            f"[bold]{escape(str(manifest['name']))}[/]: {fmt} export of path "
             + " -> ".join(f"u{u}" for u in manifest["path"])
-            + f" in {out_dir}"
+            + f" in {escape(str(out_dir))}",
+            markup=True,
         )
         for line in stage_summary(manifest["stages"]):
             console.print(f"  {line}", markup=False, highlight=False)

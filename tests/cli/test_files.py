@@ -186,3 +186,54 @@ def test_every_shipped_file_checks():
     assert len(files) >= 19
     r = dirl("check", *files)
     assert r.returncode == 0, r.stderr
+
+
+@pytest.mark.parametrize(
+    "train, words",
+    [
+        ("{algo: td3, td3: {n_envs: 0}}", "`n_envs` must be at least 1"),
+        ("{algo: td3, td3: {train_every: 0}}", "`train_every` must be at least 1"),
+        ("{algo: td3, td3: {gamma: 1.5}}", "`gamma` must be in [0, 1]"),
+        ("{ars: {directions: 0}}", "`directions` must be at least 1"),
+        ("{ars: {top: 40}}", "cannot exceed `directions`"),
+        ("{ars: {stop_success: 1.5}}", "`stop_success` must be in (0, 1]"),
+        ("{ars: {hidden: [0]}}", "`hidden` must list"),
+    ],
+)
+def test_learner_settings_that_cannot_work_are_refused(tmp_path, train, words):
+    p = write(tmp_path, task_text(extra=f"train: {train}\n"))
+    with pytest.raises(ConfigError) as info:
+        load_task(p)
+    assert str(info.value).startswith(f"{p}:3:") and words in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "env_text, words",
+    [
+        ("kind: [rooms]\n", "`kind` must be a name"),
+        ("kind: rooms\ngrid: [3, 3]\nroom_size: .inf\n", "finite"),
+        ("kind: rooms\ngrid: [1000, 1000]\n", "too large"),
+    ],
+)
+def test_env_values_that_cannot_work(tmp_path, env_text, words):
+    from dirl_cli.config import load_env_file
+
+    with pytest.raises(ConfigError, match=words):
+        load_env_file(write(tmp_path, env_text, "env.yaml"))
+
+
+def test_binary_spec_file_and_unwritable_outputs(tmp_path):
+    (tmp_path / "bin.spectrl").write_bytes(bytes(range(256)))
+    p = write(tmp_path, f"env: {ENVS / 'rooms9.yaml'}\nspec_file: bin.spectrl\n")
+    r = dirl("check", p)
+    assert r.returncode == 1 and "not UTF-8" in r.stderr and "Traceback" not in r.stderr
+    r = dirl("train", "specs/rooms9/phi1.yaml", "--out", "README.md/run")
+    assert r.returncode == 1 and "Traceback" not in r.stderr and "README.md" in r.stderr
+    r = dirl("graph", "specs/rooms9/phi5.yaml", "--dot", "-o", "README.md/g.dot")
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+
+
+def test_user_text_is_not_rich_markup(tmp_path):
+    p = write(tmp_path, task_text(extra='name: "odd[/x] [bold]name"\n'))
+    r = dirl("check", p)
+    assert r.returncode == 0, r.stderr

@@ -97,7 +97,9 @@ class TaskConfig:
     def resolved(self) -> dict[str, Any]:
         """The resolved configuration, JSON-able, as written into every run directory."""
         train = to_plain(self.train)
-        train[self.train.algo] = to_plain(self.learner)
+        learner = to_plain(self.learner)
+        learner.pop("episodes", None)  # the budget is train.episodes_per_edge
+        train[self.train.algo] = learner
         other = "td3" if self.train.algo == "ars" else "ars"
         train.pop(other, None)
         return {
@@ -439,6 +441,16 @@ def _load_train(data: dict, loc: Located) -> tuple[TrainConfig, Any]:
     )
     for field_name, why in learner.problems():
         raise loc.error(why, "train", train.algo, field_name)
+    if "episodes" in (getattr(train, train.algo) or {}):
+        raise loc.error(
+            f"set the budget with `train.episodes_per_edge`, not `train.{train.algo}.episodes`",
+            "train",
+            train.algo,
+            "episodes",
+            key=True,
+        )
+    if hasattr(learner, "episodes"):  # the resolved config shows the budget really used
+        learner = dataclasses.replace(learner, episodes=train.episodes_per_edge)
     return train, learner
 
 

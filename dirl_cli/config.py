@@ -25,7 +25,7 @@ from typing import Any
 from dirl_cli.dataclass_yaml import fill, to_plain
 from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
 from dirl_cli.errors import ConfigError, did_you_mean
-from dirl_cli.spec.ast import Atom, Spec
+from dirl_cli.spec.ast import Atom, Spec, rebuild
 from dirl_cli.spec.parser import parse_predicate, parse_spec
 from dirl_cli.yamlio import Located, load_yaml
 
@@ -247,39 +247,18 @@ def spec_origin(loc: Located, keys: tuple, text: str):
 
 def _expand_aliases(spec, aliases: dict[str, Any], loc: Located):
     """Replace zero-argument atoms named like an alias by the alias's predicate."""
-    from dirl_cli.spec.ast import Achieve, And, Choice, Ensuring, Not, Or, Seq
 
-    def pred(p, stack=()):
-        if isinstance(p, Atom):
-            if not p.args and p.name in aliases:
-                if p.name in stack:
-                    raise loc.error(
-                        f"predicate alias `{p.name}` refers to itself ({' -> '.join([*stack, p.name])})",
-                        "predicates",
-                        p.name,
-                    )
-                return pred(aliases[p.name], (*stack, p.name))
+    def expand(p, stack=()):
+        if not isinstance(p, Atom) or p.args or p.name not in aliases:
             return p
-        if isinstance(p, Not):
-            return Not(pred(p.arg, stack), line=p.line, col=p.col)
-        if isinstance(p, And):
-            return And(pred(p.left, stack), pred(p.right, stack), line=p.line, col=p.col)
-        if isinstance(p, Or):
-            return Or(pred(p.left, stack), pred(p.right, stack), line=p.line, col=p.col)
-        return p
+        if p.name in stack:
+            chain = " -> ".join([*stack, p.name])
+            raise loc.error(
+                f"predicate alias `{p.name}` refers to itself ({chain})", "predicates", p.name
+            )
+        return rebuild(aliases[p.name], leaf=lambda q: expand(q, (*stack, p.name)))
 
-    def walk(s):
-        if isinstance(s, Achieve):
-            return Achieve(pred(s.pred), line=s.line, col=s.col)
-        if isinstance(s, Ensuring):
-            return Ensuring(walk(s.spec), pred(s.pred), line=s.line, col=s.col)
-        if isinstance(s, Seq):
-            return Seq(walk(s.first), walk(s.second), line=s.line, col=s.col)
-        if isinstance(s, Choice):
-            return Choice(walk(s.left), walk(s.right), line=s.line, col=s.col)
-        return s
-
-    return walk(spec)
+    return rebuild(spec, leaf=expand)
 
 
 _TASK_KEYS = [
@@ -344,7 +323,6 @@ def load_task(path: str | Path) -> TaskConfig:
 
 def relocate(node, origin):
     """Rewrite every AST position from spec-text coordinates to file coordinates."""
-    from dirl_cli.spec.ast import Achieve, And, Choice, Const, Ensuring, Not, Or, Seq
 
     def pos(n):
         if n.line is None:
@@ -352,28 +330,7 @@ def relocate(node, origin):
         _, line, col, _ = origin(n.line, n.col or 1)
         return {"line": line, "col": col}
 
-    def go(n):
-        if isinstance(n, Atom):
-            return Atom(n.name, n.args, **pos(n))
-        if isinstance(n, Const):
-            return Const(n.value, **pos(n))
-        if isinstance(n, Not):
-            return Not(go(n.arg), **pos(n))
-        if isinstance(n, And):
-            return And(go(n.left), go(n.right), **pos(n))
-        if isinstance(n, Or):
-            return Or(go(n.left), go(n.right), **pos(n))
-        if isinstance(n, Achieve):
-            return Achieve(go(n.pred), **pos(n))
-        if isinstance(n, Ensuring):
-            return Ensuring(go(n.spec), go(n.pred), **pos(n))
-        if isinstance(n, Seq):
-            return Seq(go(n.first), go(n.second), **pos(n))
-        if isinstance(n, Choice):
-            return Choice(go(n.left), go(n.right), **pos(n))
-        raise TypeError(n)
-
-    return go(node)
+    return rebuild(node, pos=pos)
 
 
 def _load_spec(data: dict, loc: Located, path: Path):

@@ -6,6 +6,7 @@ Specifications: ``Achieve``, ``Ensuring``, ``Seq``, ``Choice`` (paper, Section 2
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
@@ -147,6 +148,25 @@ def atoms(node: Spec | Pred) -> list[Atom]:
     for p in iter_preds(node):
         walk(p)
     return list(seen)
+
+
+def rebuild(node, leaf=None, pos=None):
+    """A copy of an AST: atoms and constants mapped by ``leaf(node) -> Pred`` (keep the node
+    by returning it), every node's position by ``pos(node) -> {"line": .., "col": ..}``."""
+    if isinstance(node, Atom | Const):
+        if leaf is not None:
+            new = leaf(node)
+            if new is not node:
+                return new
+        return dataclasses.replace(node, **pos(node)) if pos is not None else node
+    children = {
+        f.name: rebuild(getattr(node, f.name), leaf, pos)
+        for f in dataclasses.fields(node)
+        if isinstance(getattr(node, f.name), _Node)
+    }
+    if pos is not None:
+        children.update(pos(node))
+    return dataclasses.replace(node, **children)
 
 
 def conj(a: Pred, b: Pred) -> Pred:

@@ -158,3 +158,15 @@ def test_deep_nesting_is_an_error_not_a_crash():
         parse_spec(text)
     except SpecSyntaxError:
         pass
+
+
+@settings(max_examples=100)
+@given(specs_st(pred=preds_st(atom=atoms_st(), max_leaves=3), max_leaves=4))
+def test_rebuild_maps_atoms_and_positions(spec):
+    from dirl_cli.spec.ast import Const, atoms, rebuild
+
+    assert rebuild(spec) == spec
+    moved = rebuild(spec, pos=lambda n: {"line": 7, "col": 9})
+    assert moved == spec and (moved.line, moved.col) == (7, 9)
+    gone = rebuild(spec, leaf=lambda a: Const(True) if isinstance(a, Atom) else a)
+    assert atoms(gone) == []

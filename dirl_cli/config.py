@@ -398,7 +398,8 @@ def _load_train(data: dict, loc: Located) -> tuple[TrainConfig, Any]:
     )
     for field_name, why in learner.problems():
         raise loc.error(why, "train", train.algo, field_name)
-    if "episodes" in (getattr(train, train.algo) or {}):
+    given = (getattr(train, train.algo) or {}).get("episodes")
+    if given is not None and given != train.episodes_per_edge:
         raise loc.error(
             f"set the budget with `train.episodes_per_edge`, not `train.{train.algo}.episodes`",
             "train",

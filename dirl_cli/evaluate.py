@@ -80,14 +80,11 @@ def load_run(run_dir: str | Path, *, require_complete: bool = True, **sim_kwargs
         raise CheckpointError(
             f"{run_dir}/manifest.json: `path` is not a path of the run's graph to a final vertex; the run is damaged"
         )
-    policies = []
-    for key in keys:
-        rec = manifest["edges"].get(key)
-        if rec is None:
-            raise CheckpointError(
-                f"{run_dir}/manifest.json: path edge {key} has no record; the run is damaged"
-            )
-        policies.append(load_policy(run_dir, rec))
+    try:
+        policies = [load_policy(run_dir, manifest["edges"][key]) for key in keys]
+    except BaseException:
+        bound.sim.close()
+        raise
     return LoadedRun(run_dir, manifest, bound, path, keys, policies)
 
 

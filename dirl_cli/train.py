@@ -263,7 +263,7 @@ class _Trainer:
             "successes": succ,
             "episodes": n,
             "ci95": [lo, hi],
-            "cost": (-math.log(succ / n)) if succ else None,
+            "cost": 0.0 - math.log(succ / n) if succ else None,  # never -0.0
             "train_env_steps": int(result.env_steps),
             "estimate_env_steps": int(est_steps),
             "env_steps": int(result.env_steps + est_steps),

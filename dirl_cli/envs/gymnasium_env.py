@@ -195,9 +195,19 @@ def state_functions(module: ModuleType, env: Any):
     return None
 
 
+def _key(defn: GymnasiumEnvDef) -> str:
+    return repr((defn.env_id, sorted((defn.kwargs or {}).items()), defn.predicates))
+
+
+_PASSED: set[str] = set()  # definitions already checked in this process
+
+
 def check_envdef(defn: GymnasiumEnvDef, loc: Any = None) -> None:
     """Everything ``dirl check`` verifies: the module and its REGISTRY, the env id, a built env's
-    spaces. Errors are located at the offending key of the env file when ``loc`` is given."""
+    spaces. Errors are located at the offending key of the env file when ``loc`` is given.
+    A definition that passed once is not built again in the same process."""
+    if _key(defn) in _PASSED:
+        return
     try:
         load_predicates_module(defn)
         make = env_factory(defn)
@@ -215,18 +225,13 @@ def check_envdef(defn: GymnasiumEnvDef, loc: Any = None) -> None:
             env.close()
     except _Problem as p:
         raise _located(defn, p, loc) from None
-
-
-_CHECKED: dict[str, PredicateRegistry] = {}
+    _PASSED.add(_key(defn))
 
 
 def predicate_registry(defn: GymnasiumEnvDef) -> PredicateRegistry:
     """The REGISTRY of the env's predicates module (the env itself is checked once per process)."""
-    key = repr((defn.env_id, sorted((defn.kwargs or {}).items()), defn.predicates))
-    if key not in _CHECKED:
-        check_envdef(defn)
-        _CHECKED[key] = load_predicates_module(defn).REGISTRY
-    return _CHECKED[key]
+    check_envdef(defn)
+    return load_predicates_module(defn).REGISTRY
 
 
 class GymnasiumSim:

@@ -176,22 +176,10 @@ class _ToAst(Transformer):
         return Not(_as_pred(arg, "`!`", *_pos(op)), line=meta.line, col=meta.column)
 
     def pand(self, meta, children):
-        left, op, right = children
-        return And(
-            _as_pred(left, "`&`", *_pos(op)),
-            _as_pred(right, "`&`", *_pos(op)),
-            line=meta.line,
-            col=meta.column,
-        )
+        return _binary(And, "`&`", meta, children)
 
     def por(self, meta, children):
-        left, op, right = children
-        return Or(
-            _as_pred(left, "`|`", *_pos(op)),
-            _as_pred(right, "`|`", *_pos(op)),
-            line=meta.line,
-            col=meta.column,
-        )
+        return _binary(Or, "`|`", meta, children)
 
     def achieve(self, meta, children):
         op, pred = children
@@ -213,6 +201,14 @@ class _ToAst(Transformer):
     def choice(self, meta, children):
         left, _op, right = children
         return Choice(_as_spec(left), _as_spec(right), line=meta.line, col=meta.column)
+
+
+def _binary(cls, what: str, meta, children):
+    left, op, right = children
+    pos = _pos(op)
+    return cls(
+        _as_pred(left, what, *pos), _as_pred(right, what, *pos), line=meta.line, col=meta.column
+    )
 
 
 def _number(tok: Token) -> int | float:

@@ -19,7 +19,7 @@ import numpy as np
 
 from dirl_cli.algos.td3 import TD3Config, learn
 from dirl_cli.envdefs import FetchEnvDef
-from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
+from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv, roll_out
 from dirl_cli.envs.fetch import FetchSim
 from dirl_cli.predicates.fetch import REGISTRY
 
@@ -39,11 +39,8 @@ def first_edge(sim: FetchSim, envdef: FetchEnvDef, rng: np.random.Generator, poo
 
 
 def success_rate(task: EdgeTask, policy, rollouts: int, rng: np.random.Generator) -> float:
-    env = EdgeVecEnv(task, rollouts)
-    obs = env.reset(rng)
-    while not env.done.all():
-        obs, *_ = env.step(policy.act(obs))
-    return float(env.success.mean())
+    wins, tried, _ = roll_out(task, policy, rollouts, rng)
+    return wins / tried
 
 
 def collect_only(task: EdgeTask, rng: np.random.Generator, steps: int = 4000) -> None:

@@ -85,16 +85,16 @@ def run_job(job: dict) -> dict:
         else:
             manifest = train(task, run_dir)
     except TrainingError:
-        import json
+        from dirl_cli.checkpoint import read_manifest
 
-        manifest = json.loads((run_dir / "manifest.json").read_text())
+        manifest = read_manifest(run_dir)
         row.update(
             status="failed",
             success=0.0,
             ci_lo=0.0,
             ci_hi=0.0,
             episodes=0,
-            env_steps=manifest["total_env_steps"],
+            env_steps=manifest.total_env_steps,
             train_wall_s=round(time.perf_counter() - t0, 2),
             eval_wall_s=0.0,
             path="",
@@ -104,7 +104,7 @@ def run_job(job: dict) -> dict:
     t1 = time.perf_counter()
     run = load_run(run_dir)
     res = evaluate(run, 1000, seed=1000 + job["seed"])
-    run.bound.sim.close()
+    run.close()
     lo, hi = res.ci95
     row.update(
         status="ok",
@@ -112,10 +112,10 @@ def run_job(job: dict) -> dict:
         ci_lo=lo,
         ci_hi=hi,
         episodes=res.episodes,
-        env_steps=manifest["total_env_steps"],
+        env_steps=manifest.total_env_steps,
         train_wall_s=round(train_wall, 2),
         eval_wall_s=round(time.perf_counter() - t1, 2),
-        path="-".join(map(str, manifest["path"])),
+        path="-".join(map(str, manifest.path)),
     )
     return row
 

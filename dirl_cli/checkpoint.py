@@ -7,6 +7,10 @@
       edges/<src>-<dst>.pt   the edge policy: a dict of tensors (torch.save; weights_only load)
       states/<src>-<dst>.npy states the edge's successful estimate rollouts reached
       logs/<src>-<dst>.jsonl one line per learner iteration
+      curve.jsonl            learning-curve rows (env_steps, success, episodes, ci95, wall_s)
+
+The manifest's typed form is :class:`dirl_cli.record.RunManifest`; files are written by
+:class:`dirl_cli.callbacks.RunSaver` while training.
 
 Nothing here unpickles objects: manifests are JSON, tensors load with ``weights_only=True``
 and arrays with ``allow_pickle=False``. Every file is written to a temporary name and
@@ -20,15 +24,13 @@ import hashlib
 import json
 import os
 import tempfile
-from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from dirl_cli.errors import CheckpointError
-
-FORMAT = "dirl-run/1"
+from dirl_cli.record import FORMAT, RunManifest  # noqa: F401  (FORMAT: re-exported)
 
 
 def _umask() -> int:
@@ -164,7 +166,8 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def read_manifest(run_dir: Path) -> dict[str, Any]:
+def read_manifest(run_dir: Path) -> RunManifest:
+    """The checked, typed record of a run directory (CheckpointError when damaged)."""
     run_dir = Path(run_dir)
     if not run_dir.exists():
         raise CheckpointError(f"{run_dir}: no such run directory")
@@ -178,88 +181,14 @@ def read_manifest(run_dir: Path) -> dict[str, Any]:
             f"{mpath}: missing; {run_dir} is not a dirl run directory (or training never started)"
         )
     try:
-        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+        data = json.loads(mpath.read_text(encoding="utf-8"))
     except json.JSONDecodeError as e:
         raise CheckpointError(
             f"{mpath}:{e.lineno}:{e.colno}: corrupted manifest ({e.msg})"
         ) from None
     except UnicodeDecodeError:
         raise CheckpointError(f"{mpath}: corrupted manifest (not UTF-8 text)") from None
-    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
-        got = manifest.get("format") if isinstance(manifest, dict) else None
-        raise CheckpointError(f"{mpath}: unsupported run format {got!r} (expected {FORMAT!r})")
-    for key in ("graph", "edges", "config", "spec"):
-        if key not in manifest:
-            raise CheckpointError(f"{mpath}: manifest lacks `{key}`; the run directory is damaged")
-    problem = manifest_problem(manifest)
-    if problem:
-        raise CheckpointError(f"{mpath}: {problem}; the run directory is damaged")
-    return manifest
-
-
-_INT = (int,)
-_NUM = (int, float)
-_EDGE_FIELDS = {
-    "status": (str,),
-    "src": _INT,
-    "dst": _INT,
-    "estimate": _NUM,
-    "successes": _INT,
-    "episodes": _INT,
-    "ci95": (list,),
-    "env_steps": _INT,
-    "weights": (str,),
-    "weights_sha256": (str,),
-    "states": (str,),
-    "states_sha256": (str,),
-    "architecture": (dict,),
-    "start_path": (list,),
-}
-
-
-def _inside(rel: str) -> bool:
-    p = Path(rel)
-    return not p.is_absolute() and ".." not in p.parts
-
-
-def manifest_problem(m: dict[str, Any]) -> str | None:
-    """What is structurally wrong with a manifest (types, cross references), or None."""
-    if (
-        not isinstance(m["graph"], dict)
-        or not isinstance(m["spec"], str)
-        or not isinstance(m["config"], dict)
-    ):
-        return "`graph`, `spec` or `config` has the wrong type"
-    edges = m["edges"]
-    if not isinstance(edges, dict):
-        return "`edges` must be a mapping of edge records"
-    for key, rec in edges.items():
-        if not isinstance(rec, dict):
-            return f"edge record {key!r} is not a mapping"
-        for name, types in _EDGE_FIELDS.items():
-            v = rec.get(name)
-            if not isinstance(v, types) or isinstance(v, bool):
-                return f"edge {key}: `{name}` is missing or has the wrong type"
-        if key != f"{rec['src']}-{rec['dst']}":
-            return f"edge record {key!r} describes edge {rec['src']}-{rec['dst']}"
-        if not 0.0 <= rec["estimate"] <= 1.0 or not 0 <= rec["successes"] <= rec["episodes"]:
-            return f"edge {key}: estimate or success count out of range"
-        if not (_inside(rec["weights"]) and _inside(rec["states"])):
-            return f"edge {key}: file names must stay inside the run directory"
-    path, keys = m.get("path"), m.get("path_edges")
-    if path is not None:
-        if not isinstance(path, list) or not all(
-            isinstance(u, int) and not isinstance(u, bool) for u in path
-        ):
-            return "`path` must be a list of vertex ids"
-        if not isinstance(keys, list) or keys != [f"{a}-{b}" for a, b in pairwise(path)]:
-            return "`path_edges` does not follow `path`"
-        missing = [k for k in keys if k not in edges]
-        if missing:
-            return f"path edge {missing[0]} has no record"
-    if not isinstance(m.get("total_env_steps", 0), int):
-        return "`total_env_steps` must be an integer"
-    return None
+    return RunManifest.from_json(data, mpath)
 
 
 def versions() -> dict[str, str]:

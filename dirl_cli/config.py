@@ -18,58 +18,47 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from importlib import import_module
 from pathlib import Path
 from typing import Any
 
+from dirl_cli.checks import at_least, problems
 from dirl_cli.dataclass_yaml import fill, to_plain
 from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
-from dirl_cli.errors import ConfigError, did_you_mean
+from dirl_cli.errors import did_you_mean
 from dirl_cli.spec.ast import Atom, Spec, rebuild
 from dirl_cli.spec.parser import parse_predicate, parse_spec
 from dirl_cli.yamlio import Located, load_yaml
-
-# learner name -> "module:ConfigClass" (imported only when that learner is configured)
-LEARNERS: dict[str, str] = {
-    "ars": "dirl_cli.algos.ars:ARSConfig",
-    "td3": "dirl_cli.algos.td3:TD3Config",
-}
-
-
-def learner_config_class(algo: str):
-    module, _, cls = LEARNERS[algo].partition(":")
-    return getattr(import_module(module), cls)
 
 
 @dataclass
 class TrainConfig:
     """How every edge is learned and estimated."""
 
+    method: str = "dirl"
+    """How the spec becomes learning problems and a policy (`dirl_cli.methods.METHODS`;
+    today `dirl`, the lazy graph search)."""
     algo: str = "ars"
-    """Edge learner: `ars` (Augmented Random Search, V2-t) or `td3`."""
-    episodes_per_edge: int = 30000
+    """Learner (`dirl_cli.algos.LEARNERS`): `ars` (Augmented Random Search, V2-t) or `td3`;
+    its settings go under `train.<algo>` (e.g. `train.ars: {directions: 30}`)."""
+    episodes_per_edge: int = field(default=30000, metadata=at_least(1))
     """Training budget of one edge, in episodes (the paper's k); early stopping may use fewer."""
-    steps_per_edge: int = 21
+    steps_per_edge: int = field(default=21, metadata=at_least(1))
     """Step limit of one edge episode (the paper says 20; its code runs 21, which we keep)."""
-    estimate_episodes: int = 500
+    estimate_episodes: int = field(default=500, metadata=at_least(1))
     """Fresh rollouts that estimate an edge's success probability (and store reach states)."""
     violation_penalty: float = 0.0
     """Extra reward added once at the step an episode's safety is lost for good. The episode
     then ends and that step's reward is charged for each remaining step, as if the agent
     stayed there (measured: more reliable than any one-off penalty; see docs/benchmarks.md)."""
-    ars: dict[str, Any] = field(default_factory=dict)
-    """Settings of the `ars` learner (see `dirl_cli.algos.ars.ARSConfig`)."""
-    td3: dict[str, Any] = field(default_factory=dict)
-    """Settings of the `td3` learner (see `dirl_cli.algos.td3.TD3Config`)."""
 
 
 @dataclass
 class EvalConfig:
     """How `dirl eval` judges the final path policy."""
 
-    episodes: int = 1000
+    episodes: int = field(default=1000, metadata=at_least(1))
     """Rollouts from the start distribution."""
-    horizon: int | None = None
+    horizon: int | None = field(default=None, metadata=at_least(1))
     """Steps per rollout (paper: 150 for 9 rooms, 180 for 16 rooms, 200 for Fetch); default:
     steps_per_edge x (edges on the longest path) ."""
 
@@ -91,17 +80,16 @@ class TaskConfig:
     seed: int
     name: str
     description: str = ""
+    method_config: Any = None  # the method's config dataclass (train.<method>), if it has one
     spec_path: Path | None = None  # the file whose coordinates the AST positions are in
     spec_source: str = ""  # that file's text (for carets in errors)
 
     def resolved(self) -> dict[str, Any]:
         """The resolved configuration, JSON-able, as written into every run directory."""
         train = to_plain(self.train)
-        learner = to_plain(self.learner)
-        learner.pop("episodes", None)  # the budget is train.episodes_per_edge
-        train[self.train.algo] = learner
-        other = "td3" if self.train.algo == "ars" else "ars"
-        train.pop(other, None)
+        if self.method_config is not None:
+            train[self.train.method] = to_plain(self.method_config)
+        train[self.train.algo] = to_plain(self.learner)
         return {
             "name": self.name,
             "task_file": str(self.path),
@@ -142,7 +130,7 @@ def env_from_yaml(loc: Located) -> EnvDef:
     defn = dataclasses.replace(defn, name=str(data.get("name") or Path(loc.path).stem))
     if isinstance(defn, RoomsEnvDef):
         _check_rooms(defn, loc)
-    if isinstance(defn, GymnasiumEnvDef):
+    if isinstance(defn, GymnasiumEnvDef):  # light checks only: no module imported, no env built
         from dirl_cli.envs.registry import check_gymnasium_def
 
         check_gymnasium_def(defn, loc)
@@ -296,7 +284,7 @@ def load_task(path: str | Path) -> TaskConfig:
     spec_text, spec, spec_path, spec_source = _load_spec(data, loc, path)
     aliases_raw = data.get("predicates") or {}
     spec = _expand_aliases(spec, _load_aliases(aliases_raw, loc), loc)
-    train, learner = _load_train(data, loc)
+    train, learner, method_cfg = _load_train(data, loc)
     ev = _load_eval(data, loc)
     seed = data.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
@@ -318,6 +306,7 @@ def load_task(path: str | Path) -> TaskConfig:
         description=str(data.get("description") or ""),
         spec_path=spec_path,
         spec_source=spec_source,
+        method_config=method_cfg,
     )
 
 
@@ -382,24 +371,44 @@ def _load_aliases(raw: Any, loc: Located) -> dict[str, Any]:
     return aliases
 
 
-def _load_train(data: dict, loc: Located) -> tuple[TrainConfig, Any]:
-    """The train section and the chosen learner's config (other learners' settings are kept
-    in the file but unused)."""
-    train = fill(TrainConfig, data.get("train"), loc, ("train",))
+def fill_checked(cls, data: Any, loc: Located, keys: tuple):
+    """Fill config dataclass ``cls`` from ``data`` and check its declared ranges
+    (:mod:`dirl_cli.checks`): the first problem is an error located at its key."""
+    obj = fill(cls, data, loc, keys)
+    for field_name, why in problems(obj):
+        raise loc.error(why, *keys, field_name)
+    return obj
+
+
+def _load_train(data: dict, loc: Located) -> tuple[TrainConfig, Any, Any]:
+    """The train section, the chosen learner's config and the chosen method's config (other
+    learners' settings are kept in the file but unused)."""
+    from dirl_cli.algos import LEARNERS
+    from dirl_cli.methods import METHODS
+
+    raw = data.get("train")
+    sections = set(LEARNERS) | set(METHODS)
+    train = fill(TrainConfig, raw, loc, ("train",), skip=sections)
+    for field_name, why in problems(train):
+        raise loc.error(why, "train", field_name)
     if train.algo not in LEARNERS:
         raise loc.error(
             f"unknown algorithm `{train.algo}`{did_you_mean(train.algo, LEARNERS)}", "train", "algo"
         )
-    for name in ("episodes_per_edge", "steps_per_edge", "estimate_episodes"):
-        if getattr(train, name) < 1:
-            raise loc.error(f"`{name}` must be at least 1", "train", name)
-    learner = fill(
-        learner_config_class(train.algo), getattr(train, train.algo), loc, ("train", train.algo)
-    )
-    for field_name, why in learner.problems():
-        raise loc.error(why, "train", train.algo, field_name)
-    given = (getattr(train, train.algo) or {}).get("episodes")
-    if given is not None and given != train.episodes_per_edge:
+    if train.method not in METHODS:
+        raise loc.error(
+            f"unknown method `{train.method}`{did_you_mean(train.method, METHODS)}",
+            "train",
+            "method",
+        )
+    raw = raw if isinstance(raw, dict) else {}
+    for name in sections:
+        if name in raw and raw[name] is not None and not isinstance(raw[name], dict):
+            raise loc.error(f"`train.{name}` must be a mapping of settings", "train", name)
+    section = dict(raw.get(train.algo) or {})
+    if section.get("episodes", train.episodes_per_edge) == train.episodes_per_edge:
+        section.pop("episodes", None)  # the same budget said twice (older task files)
+    else:
         raise loc.error(
             f"set the budget with `train.episodes_per_edge`, not `train.{train.algo}.episodes`",
             "train",
@@ -407,24 +416,22 @@ def _load_train(data: dict, loc: Located) -> tuple[TrainConfig, Any]:
             "episodes",
             key=True,
         )
-    if hasattr(learner, "episodes"):  # the resolved config shows the budget really used
-        learner = dataclasses.replace(learner, episodes=train.episodes_per_edge)
-    return train, learner
+    learner = fill_checked(
+        LEARNERS[train.algo].config_class(), section, loc, ("train", train.algo)
+    )
+    mcls = METHODS[train.method].config_class()
+    method_cfg = (
+        None
+        if mcls is None
+        else fill_checked(mcls, raw.get(train.method), loc, ("train", train.method))
+    )
+    return train, learner, method_cfg
 
 
 def _load_eval(data: dict, loc: Located) -> EvalConfig:
-    ev = fill(EvalConfig, data.get("eval"), loc, ("eval",))
-    if ev.episodes < 1:
-        raise loc.error("`episodes` must be at least 1", "eval", "episodes")
-    if ev.horizon is not None and ev.horizon < 1:
-        raise loc.error("`horizon` must be at least 1", "eval", "horizon")
-    return ev
+    return fill_checked(EvalConfig, data.get("eval"), loc, ("eval",))
 
 
 def _default_name(path: Path) -> str:
     parent = path.parent.name
     return f"{parent}-{path.stem}" if parent and parent not in (".", "specs") else path.stem
-
-
-def bad_value(path: Path, message: str) -> ConfigError:
-    return ConfigError(message, path=path)

@@ -46,8 +46,6 @@ class FetchEnvDef:
     """Fixed goal points usable as ``ObjAt(name)``."""
     goal_eps: dict[str, float] = field(default_factory=dict)
     """Per-goal tolerance of ``ObjAt(name)`` (default 0.05)."""
-    max_episode_steps: int = 200
-    """Underlying env's time limit is disabled; dirl's horizons apply."""
     kind: str = "fetch"
     name: str = "fetch"
 

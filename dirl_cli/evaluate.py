@@ -14,54 +14,65 @@ from typing import Any
 import numpy as np
 
 from dirl_cli import checkpoint as ck
-from dirl_cli.algos.nets import MLPPolicy
+from dirl_cli.bind import Bound, bind_task, load_run_task
 from dirl_cli.errors import CheckpointError, DirlError
 from dirl_cli.graph.abstract import AbstractGraph
-from dirl_cli.planning.path_policy import PathPolicy
+from dirl_cli.methods import method as get_method
+from dirl_cli.methods.base import RolloutPolicy
+from dirl_cli.record import RunManifest
 from dirl_cli.spec.ast import atoms
 from dirl_cli.spec.semantics import satisfied_by_prefix
 from dirl_cli.stats import wilson_interval
-from dirl_cli.train import Bound, bind_task, load_run_task
 
 
 @dataclass
 class LoadedRun:
+    """A run directory, its checked record, its task bound again and its final policy."""
+
     run_dir: Path
-    manifest: dict[str, Any]
+    record: RunManifest
     bound: Bound
-    path: list[int]
-    path_edges: list[str]
-    policies: list[MLPPolicy]
+    policy: RolloutPolicy
 
     @property
     def graph(self) -> AbstractGraph:
         return self.bound.graph
 
+    @property
+    def path(self) -> list[int]:
+        return self.record.path or []
 
-def load_policy(run_dir: Path, rec: dict[str, Any]) -> MLPPolicy:
-    tensors = ck.load_tensors(run_dir / rec["weights"], rec.get("weights_sha256"))
-    try:
-        return MLPPolicy.from_state(tensors, rec["architecture"])
-    except (KeyError, ValueError, TypeError) as e:
-        raise CheckpointError(
-            f"{run_dir / rec['weights']}: weights do not fit the recorded architecture ({e})"
-        ) from None
+    @property
+    def path_edges(self) -> list[str]:
+        return self.record.path_edges or []
+
+    @property
+    def policies(self) -> list[Any]:
+        """The edge policies of the path (methods with a path policy; empty otherwise)."""
+        return list(getattr(self.policy, "policies", []))
+
+    @property
+    def manifest(self) -> dict[str, Any]:
+        """The record as its JSON (for readers not yet on :attr:`record`)."""
+        return self.record.to_json()
+
+    def close(self) -> None:
+        self.bound.close()
 
 
 def load_run(run_dir: str | Path, *, require_complete: bool = True, **sim_kwargs: Any) -> LoadedRun:
+    """Read, check and bind a run; load its method's final policy (when complete)."""
     run_dir = Path(run_dir)
-    manifest = ck.read_manifest(run_dir)
+    record = ck.read_manifest(run_dir)
     task = load_run_task(run_dir)
     bound = bind_task(task, **sim_kwargs)
-    if manifest["graph"] != bound.graph.to_json():
+    if record.graph != bound.graph.to_json():
         raise CheckpointError(
             f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged"
         )
-    path = manifest.get("path") or []
-    keys = manifest.get("path_edges") or []
-    if require_complete and (manifest.get("status") != "complete" or not path):
-        bound.sim.close()
-        status = manifest.get("status")
+    path, keys = record.path or [], record.path_edges or []
+    if require_complete and not record.complete:
+        status = record.status
         hint = (
             f"finish it with `dirl train --resume {run_dir}`"
             if status in ("running", "interrupted", "crashed")
@@ -76,16 +87,15 @@ def load_run(run_dir: str | Path, *, require_complete: bool = True, **sim_kwargs
         or path[-1] not in bound.graph.finals
         or any(k not in graph_edges for k in keys)
     ):
-        bound.sim.close()
         raise CheckpointError(
             f"{run_dir}/manifest.json: `path` is not a path of the run's graph to a final vertex; the run is damaged"
         )
     try:
-        policies = [load_policy(run_dir, manifest["edges"][key]) for key in keys]
+        policy = get_method(record.method).load_policy(run_dir, record, bound)
     except BaseException:
-        bound.sim.close()
+        bound.close()
         raise
-    return LoadedRun(run_dir, manifest, bound, path, keys, policies)
+    return LoadedRun(run_dir, record, bound, policy)
 
 
 @dataclass
@@ -121,13 +131,14 @@ def default_horizon(run: LoadedRun) -> int:
     return run.bound.task.train.steps_per_edge * max(depth[f] for f in g.finals)
 
 
-def rollout_path(
+def rollout(
     run: LoadedRun, n: int, horizon: int, rng: np.random.Generator, batch: int | None = None
 ):
-    """Run the path policy; returns (obs (n, H+1, d), stages (n, H+1), lengths (n,))."""
-    sim = run.bound.sim
-    targets = [run.bound.pred_fn(run.graph.region(v)) for v in run.path[1:]]
-    pp = PathPolicy(run.policies, targets, sim.act_dim)
+    """Roll the run's policy out from the start distribution, whatever its method.
+
+    Returns (obs (n, H+1, d), progress (n, H+1), lengths (n,)); a rollout the policy has
+    finished is frozen from then on and its length is the step it finished at."""
+    sim, pol = run.bound.sim, run.policy
     batch = batch or n
     all_obs, all_stage, all_len = [], [], []
     for lo in range(0, n, batch):
@@ -136,25 +147,26 @@ def rollout_path(
         traj = np.zeros((m, horizon + 1, sim.obs_dim))
         stages = np.zeros((m, horizon + 1), dtype=np.int64)
         lengths = np.full(m, horizon, dtype=np.int64)
-        stage, in_stage = pp.start(m)
-        pp.advance(obs, stage, in_stage)
-        lengths[stage >= pp.stages] = 0
-        traj[:, 0], stages[:, 0] = obs, stage
+        pol.reset(obs)
+        lengths[pol.finished] = 0
+        traj[:, 0], stages[:, 0] = obs, pol.progress
         for t in range(1, horizon + 1):
-            active = stage < pp.stages
-            if not active.any():  # every rollout finished its path: freeze the rest
+            active = ~pol.finished
+            if not active.any():  # every rollout is finished: freeze the rest
                 traj[:, t:] = traj[:, t - 1 : t]
                 stages[:, t:] = stages[:, t - 1 : t]
                 break
-            obs = sim.step(pp.act(obs, stage), active)
-            in_stage += active
-            pp.advance(obs, stage, in_stage)
-            lengths[active & (stage >= pp.stages)] = t
-            traj[:, t], stages[:, t] = obs, stage
+            obs = sim.step(pol.act(obs), active)
+            pol.observe(obs, active)
+            lengths[active & pol.finished] = t
+            traj[:, t], stages[:, t] = obs, pol.progress
         all_obs.append(traj)
         all_stage.append(stages)
         all_len.append(lengths)
     return np.concatenate(all_obs), np.concatenate(all_stage), np.concatenate(all_len)
+
+
+rollout_path = rollout  # the name export uses
 
 
 def judge(run: LoadedRun, traj: np.ndarray, lengths: np.ndarray) -> np.ndarray:
@@ -182,7 +194,7 @@ def evaluate(
         raise DirlError("--episodes must be at least 1")
     horizon = horizon or default_horizon(run)
     rng = np.random.default_rng([seed, 7])
-    traj, stages, lengths = rollout_path(run, episodes, horizon, rng, batch)
+    traj, stages, lengths = rollout(run, episodes, horizon, rng, batch)
     ok = judge(run, traj, lengths)
     res = EvalResult(
         episodes=episodes,
@@ -206,22 +218,22 @@ def summary(run: LoadedRun, res: EvalResult) -> dict[str, Any]:
         started = int((reached >= j).sum())
         done = int((reached >= j + 1).sum())
         elo, ehi = wilson_interval(done, started) if started else (0.0, 1.0)
-        rec = run.manifest["edges"][key]
+        rec = run.record.edges[key]
         per_edge.append(
             {
                 "edge": key,
-                "target": rec["target"],
+                "target": rec.target,
                 "started": started,
                 "completed": done,
                 "rate": done / started if started else None,
                 "ci95": [elo, ehi],
-                "train_estimate": rec["estimate"],
+                "train_estimate": rec.estimate,
             }
         )
-    m = run.manifest
+    m = run.record
     return {
         "run": str(run.run_dir),
-        "spec": m["spec"],
+        "spec": m.spec,
         "success_rate": res.rate,
         "ci95": [lo, hi],
         "successes": res.successes,
@@ -231,6 +243,6 @@ def summary(run: LoadedRun, res: EvalResult) -> dict[str, Any]:
         "path": run.path,
         "path_completed": int((reached >= len(run.path_edges)).sum()),
         "per_edge": per_edge,
-        "train_env_steps": int(m.get("total_env_steps", 0)),
-        "path_lower_bound": m.get("path_lower_bound"),
+        "train_env_steps": int(m.total_env_steps),
+        "path_lower_bound": m.path_lower_bound,
     }

@@ -16,8 +16,3 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
     lo = 0.0 if successes == 0 else max(0.0, centre - half)
     hi = 1.0 if successes == n else min(1.0, centre + half)
     return (lo, hi)
-
-
-def fmt_rate(successes: int, n: int) -> str:
-    lo, hi = wilson_interval(successes, n)
-    return f"{successes / n:.3f} [{lo:.3f}, {hi:.3f}] (n={n})" if n else "n/a (n=0)"

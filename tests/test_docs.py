@@ -362,7 +362,7 @@ def test_file_formats_names_every_manifest_key(tmp_path):
     task = override(
         load_task(ROOT / "specs" / "rooms9" / "phi2.yaml"), episodes_per_edge=DEFAULT_TRAIN_BUDGET
     )
-    m = train(task, tmp_path / "run")
+    m = train(task, tmp_path / "run").to_json()
     text = (DOCS / "file-formats.md").read_text(encoding="utf-8")
     keys = set(m) | {f"edges.{k}" for rec in m["edges"].values() for k in rec}
     missing = sorted(k for k in keys if f"`{k.split('.')[-1]}`" not in text)

@@ -158,7 +158,7 @@ def trained(tmp_path_factory):
     task_file.write_text(TASK.format(env=ROOT / "envs" / "rooms9.yaml", episodes=EVAL_EPISODES))
     run_dir = tmp / "run"
     manifest = train(load_task(task_file), run_dir)
-    assert manifest["status"] == "complete" and len(manifest["path_edges"]) == 2
+    assert manifest.status == "complete" and len(manifest.path_edges) == 2
     run = load_run(run_dir)
     # `dirl eval RUN --horizon H`, with H the median time the path takes: about half the
     # rollouts succeed, so the success rate says something (whatever the learner's quality)

@@ -51,10 +51,10 @@ def dirl(*args):
 
 def test_train_writes_an_inspectable_run(full_run):
     run_dir, m = full_run
-    assert m["status"] == "complete" and m["path"][0] == 0
+    assert m.status == "complete" and m.path[0] == 0
     data = json.loads((run_dir / "manifest.json").read_text())
     assert data["spec"].startswith("(reach(1, 0) or reach(0, 1))")
-    for key in m["path_edges"]:
+    for key in m.path_edges:
         rec = data["edges"][key]
         assert (run_dir / rec["weights"]).is_file() and (run_dir / rec["states"]).is_file()
         assert 0 <= rec["ci95"][0] <= rec["estimate"] <= rec["ci95"][1] <= 1
@@ -111,18 +111,18 @@ def test_interrupt_then_resume_equals_uninterrupted(full_run, task_file, tmp_pat
 
     resumed = train(run_dir=run_dir, resume=True, callback=Count())
     assert next(iter(cut["edges"])) not in trained  # the saved edge was not retrained
-    assert resumed["path"] == full["path"]
-    for key, rec in full["edges"].items():
-        assert resumed["edges"][key]["weights_sha256"] == rec["weights_sha256"], key
-        assert resumed["edges"][key]["estimate"] == rec["estimate"]
-    assert resumed["total_env_steps"] == full["total_env_steps"]
+    assert resumed.path == full.path
+    for key, rec in full.edges.items():
+        assert resumed.edges[key].weights_sha256 == rec.weights_sha256, key
+        assert resumed.edges[key].estimate == rec.estimate
+    assert resumed.total_env_steps == full.total_env_steps
 
 
 def test_damaged_runs_give_clear_errors(full_run, tmp_path):
     import shutil
 
     src, m = full_run
-    key = m["path_edges"][0]
+    key = m.path_edges[0]
 
     def copy(name):
         d = tmp_path / name
@@ -164,7 +164,7 @@ def test_a_second_trainer_on_the_same_run_is_refused(full_run, tmp_path):
     with pytest.raises(CheckpointError, match="another `dirl train`"):
         train(run_dir=d, resume=True)
     (d / "lock").write_text("999999999\n")  # stale: taken over
-    assert train(run_dir=d, resume=True)["status"] == "complete"
+    assert train(run_dir=d, resume=True).status == "complete"
     assert not (d / "lock").exists()
 
 
@@ -192,7 +192,7 @@ def test_sigterm_saves_like_ctrl_c(task_file, tmp_path):
         return
     assert p.returncode == 130 and "--resume" in err and m["status"] == "interrupted"
     assert not (run_dir / "lock").exists()
-    assert train(run_dir=run_dir, resume=True)["status"] == "complete"
+    assert train(run_dir=run_dir, resume=True).status == "complete"
 
 
 @pytest.mark.parametrize(

@@ -26,76 +26,62 @@ and returns no better policy than the last one, so it is not done.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from dirl_cli.algos.base import LearnCallback, LearnResult
+from dirl_cli.algos.base import DEFAULT_EPISODES, LearnCallback, LearnResult
 from dirl_cli.algos.nets import MLPPolicy, init_mlp
-from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
+from dirl_cli.checks import at_least, positive, unit, widths
+from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv, roll_out
 
 
 @dataclass
 class ARSConfig:
-    """Hyperparameters of ARS V2-t (defaults: the DiRL paper's rooms experiments)."""
+    """Hyperparameters of ARS V2-t (defaults: the DiRL paper's rooms experiments).
 
-    directions: int = 30
+    The training budget is not a setting here: it is ``train.episodes_per_edge``, passed to
+    :func:`learn` as ``episodes`` (iterations = episodes // (2 directions))."""
+
+    directions: int = field(default=30, metadata=at_least(1))
     """Perturbation directions N per iteration; each is rolled out as +delta and -delta."""
-    top: int = 15
+    top: int = field(default=15, metadata=at_least(1))
     """Directions b used in the update, the best by max(r+, r-)."""
-    noise: float = 0.05
+    noise: float = field(default=0.05, metadata=positive())
     """Perturbation scale nu."""
-    step_size: float = 0.3
+    step_size: float = field(default=0.3, metadata=positive())
     """alpha. The update moves along the perturbations nu delta, not the unit directions
     delta, so the textbook step is alpha * nu = 0.015 / (b sigma_R): what the original code
     effectively used (the textbook 0.3 diverges on rooms edges). Measured on 9-rooms edges,
     1.0 (textbook 0.05) needs about 3x fewer steps and 2.0 fails."""
-    hidden: tuple[int, ...] = (30, 30)
+    hidden: tuple[int, ...] = field(default=(30, 30), metadata=widths())
     """Hidden layer sizes of the MLP policy (ReLU hidden, tanh output)."""
-    episodes: int = 30000
-    """Training episodes per edge (the paper's k): iterations = episodes // (2 directions).
-    Check rollouts come on top (and are counted in env_steps)."""
-    stop_success: float | None = 0.995
+    stop_success: float | None = field(
+        default=0.995, metadata=unit(open_low=True, none="never stop early")
+    )
     """Stop early once a check of the unperturbed policy succeeds this often (0.995 of 500
     rollouts: plain rooms edges plateau near 99.5%, so 1.0 would rarely stop); None never
     checks and always runs every iteration."""
-    check_trigger: float = 0.2
+    check_trigger: float = field(default=0.2, metadata=unit())
     """Check when this fraction of an iteration's perturbed rollouts succeeded."""
-    check_every: int = 5
+    check_every: int = field(default=5, metadata=at_least(1))
     """At most one check per this many iterations."""
-    check_episodes: int = 500
+    check_episodes: int = field(default=500, metadata=at_least(1))
     """Rollouts of the unperturbed policy in an early-stop check (counted in env_steps)."""
-    check_passes: int = 1
+    check_passes: int = field(default=1, metadata=at_least(1))
     """Consecutive passing checks needed to stop."""
     min_std: float = 1e-6
     """Observation coordinates whose running std is below this are not rescaled."""
 
-    def problems(self) -> list[tuple[str, str]]:
-        """(field, why) for every setting that cannot work; empty when all are fine."""
-        out = []
-        for name in ("directions", "top", "check_every", "check_episodes", "check_passes"):
-            if getattr(self, name) < 1:
-                out.append((name, f"`{name}` must be at least 1"))
+    def cross_problems(self) -> list[tuple[str, str]]:
+        """Combinations of settings that cannot work (see :func:`dirl_cli.checks.problems`)."""
         if self.top > self.directions:
-            out.append(
-                ("top", f"`top` ({self.top}) cannot exceed `directions` ({self.directions})")
-            )
-        for name in ("noise", "step_size"):
-            if not 0 < getattr(self, name) < float("inf"):
-                out.append((name, f"`{name}` must be a positive number"))
-        if not self.hidden or any(h < 1 for h in self.hidden):
-            out.append(("hidden", "`hidden` must list at least one layer width, each >= 1"))
-        if self.stop_success is not None and not 0 < self.stop_success <= 1:
-            out.append(
-                ("stop_success", "`stop_success` must be in (0, 1], or null to never stop early")
-            )
-        if not 0 <= self.check_trigger <= 1:
-            out.append(("check_trigger", "`check_trigger` must be in [0, 1]"))
-        return out
+            return [("top", f"`top` ({self.top}) cannot exceed `directions` ({self.directions})")]
+        return []
 
-    def iterations(self, episodes: int | None = None) -> int:
-        """ARS iterations that spend ``episodes`` (default ``self.episodes``) training rollouts."""
-        return max(1, (self.episodes if episodes is None else episodes) // (2 * self.directions))
+    def iterations(self, episodes: int = DEFAULT_EPISODES) -> int:
+        """ARS iterations that spend ``episodes`` training rollouts."""
+        return max(1, episodes // (2 * self.directions))
 
 
 class _RunningStat:
@@ -196,27 +182,8 @@ def evaluate_success(
     policy: MLPPolicy, task: EdgeTask, episodes: int, rng: np.random.Generator
 ) -> tuple[float, int]:
     """Success rate of ``policy`` over ``episodes`` fresh rollouts, and the env steps spent."""
-    env = EdgeVecEnv(task, episodes)
-    wins, _ = _check(policy, env, rng, episodes, 0)
-    return wins / episodes, env.steps_taken
-
-
-def _check(
-    policy: MLPPolicy, env: EdgeVecEnv, rng: np.random.Generator, episodes: int, need: int
-) -> tuple[int, int]:
-    """Roll ``policy`` out in batches of ``env.n`` until ``episodes`` are done or ``need``
-    successes are out of reach; return (successes, rollouts)."""
-    wins = tried = 0
-    while True:
-        obs = env.reset(rng)
-        for _ in range(env.task.horizon):
-            if env.done.all():
-                break
-            obs, _, _, _ = env.step(policy.act(obs))
-        wins += int(np.count_nonzero(env.success))
-        tried += env.n
-        if tried >= episodes or tried - wins > episodes - need:
-            return wins, tried
+    wins, _, steps = roll_out(task, policy, episodes, rng)
+    return wins / episodes, steps
 
 
 def learn(
@@ -224,17 +191,15 @@ def learn(
     cfg: ARSConfig,
     rng: np.random.Generator,
     callback: LearnCallback | None = None,
-    episodes: int | None = None,
+    episodes: int = DEFAULT_EPISODES,
 ) -> LearnResult:
-    """Train an edge policy with ARS V2-t; ``episodes`` overrides ``cfg.episodes``.
+    """Train an edge policy with ARS V2-t on a budget of ``episodes`` training rollouts.
 
     ``callback`` gets each iteration's log row (iteration, iterations, env_steps,
     mean_return, success_rate of the perturbed rollouts, sigma_r, and check_success /
     check_episodes when the policy was checked) and may return False to stop; the policy
     of the last iteration is returned either way.
     """
-    if cfg.stop_success is not None and not 0.0 < cfg.stop_success <= 1.0:
-        raise ValueError(f"stop_success must be in (0, 1] or None, got {cfg.stop_success}")
     sim = task.sim
     low = np.asarray(sim.act_low, dtype=np.float64)
     high = np.asarray(sim.act_high, dtype=np.float64)
@@ -285,7 +250,9 @@ def learn(
         ):
             last_check = it
             policy = _policy(params, *stat.mean_std(cfg.min_std), low, high)
-            wins, tried = _check(policy, check_env, rng, cfg.check_episodes, need)
+            wins, tried, _ = roll_out(
+                task, policy, cfg.check_episodes, rng, env=check_env, need=need
+            )
             rate = wins / tried
             row["check_success"] = rate
             row["check_episodes"] = tried

@@ -1,4 +1,4 @@
-"""The learner seam: ``learn(task, cfg, rng, callback) -> LearnResult``.
+"""The learner seam: ``learn(task, cfg, rng, callback, episodes) -> LearnResult``.
 
 A learner trains one edge policy on an :class:`~dirl_cli.envs.edge.EdgeTask`. It returns
 a policy that maps a batch of observations (numpy, (n, obs_dim)) to actions (n, act_dim)
@@ -39,7 +39,18 @@ class LearnResult:
     log: list[dict[str, Any]] = field(default_factory=list)  # one JSON-able row per iteration
 
 
+DEFAULT_EPISODES = 30000
+"""The default training budget (``train.episodes_per_edge``; the paper's k)."""
+
+
 class Learner(Protocol):
+    """A learner's ``learn`` function, as :data:`dirl_cli.algos.LEARNERS` returns it."""
+
     def __call__(
-        self, task: Any, cfg: Any, rng: np.random.Generator, callback: LearnCallback | None = None
+        self,
+        task: Any,
+        cfg: Any,
+        rng: np.random.Generator,
+        callback: LearnCallback | None = None,
+        episodes: int = DEFAULT_EPISODES,
     ) -> LearnResult: ...

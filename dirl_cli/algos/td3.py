@@ -29,13 +29,14 @@ from __future__ import annotations
 import copy
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from dirl_cli.algos.base import LearnCallback, LearnResult
 from dirl_cli.algos.nets import MLPPolicy, init_mlp, to_torch_module
+from dirl_cli.checks import at_least, non_negative, positive, unit, widths
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
 
 
@@ -43,72 +44,42 @@ from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
 class TD3Config:
     """Hyperparameters of :func:`learn` (defaults: the paper's Fetch settings)."""
 
-    gamma: float = 0.95
+    gamma: float = field(default=0.95, metadata=unit())
     """Discount factor."""
-    actor_lr: float = 1e-4
+    actor_lr: float = field(default=1e-4, metadata=positive())
     """Adam learning rate of the actor."""
-    critic_lr: float = 1e-3
+    critic_lr: float = field(default=1e-3, metadata=positive())
     """Adam learning rate of the twin critics."""
-    tau: float = 0.005
+    tau: float = field(default=0.005, metadata=unit(open_low=True))
     """Soft target update rate: target <- (1 - tau) target + tau online."""
-    buffer_size: int = 200_000
+    buffer_size: int = field(default=200_000, metadata=at_least(1))
     """Replay buffer capacity (transitions); the oldest are overwritten."""
-    train_every: int = 100
+    train_every: int = field(default=100, metadata=at_least(1))
     """Environment steps between training phases."""
-    gradient_steps: int = 100
+    gradient_steps: int = field(default=100, metadata=at_least(0))
     """Critic updates per training phase."""
-    batch_size: int = 256
+    batch_size: int = field(default=256, metadata=at_least(1))
     """Transitions per gradient step."""
-    exploration_noise: float = 0.15
+    exploration_noise: float = field(default=0.15, metadata=non_negative())
     """Std of the Gaussian action noise, in units of half the action range."""
-    hidden: tuple[int, ...] = (256, 256)
+    hidden: tuple[int, ...] = field(default=(256, 256), metadata=widths())
     """Hidden layer widths of the actor and of each critic."""
-    learning_starts: int = 1000
+    learning_starts: int = field(default=1000, metadata=at_least(0))
     """Warm-up: environment steps with uniform random actions before any training."""
-    policy_noise: float = 0.2
+    policy_noise: float = field(default=0.2, metadata=non_negative())
     """Std of the target policy smoothing noise, in units of half the action range."""
-    noise_clip: float = 0.5
+    noise_clip: float = field(default=0.5, metadata=non_negative())
     """Clip of the target policy smoothing noise, in units of half the action range."""
-    policy_delay: int = 2
+    policy_delay: int = field(default=2, metadata=at_least(1))
     """Actor and target updates once every this many critic updates."""
-    n_envs: int = 1
+    n_envs: int = field(default=1, metadata=at_least(1))
     """Edge episodes collected in lockstep; training still happens every ``train_every`` steps."""
     normalize_obs: bool = True
     """Normalise observations with mean/std fixed from the warm-up experience."""
     obs_std_floor: float = 1e-2
     """Lower bound of each normalisation std (coordinates nearly constant in the warm-up)."""
-    torch_threads: int = 1
+    torch_threads: int = field(default=1, metadata=at_least(1))
     """Torch intra-op threads (capped at os.cpu_count()); 1 was fastest on 2 cores."""
-
-    def problems(self) -> list[tuple[str, str]]:
-        """(field, why) for every setting that cannot work; empty when all are fine."""
-        out = []
-        for name in (
-            "buffer_size",
-            "train_every",
-            "batch_size",
-            "policy_delay",
-            "n_envs",
-            "torch_threads",
-        ):
-            if getattr(self, name) < 1:
-                out.append((name, f"`{name}` must be at least 1"))
-        for name in ("gradient_steps", "learning_starts"):
-            if getattr(self, name) < 0:
-                out.append((name, f"`{name}` must be at least 0"))
-        if not 0 <= self.gamma <= 1:
-            out.append(("gamma", "`gamma` must be in [0, 1]"))
-        if not 0 < self.tau <= 1:
-            out.append(("tau", "`tau` must be in (0, 1]"))
-        for name in ("actor_lr", "critic_lr"):
-            if not 0 < getattr(self, name) < float("inf"):
-                out.append((name, f"`{name}` must be a positive number"))
-        for name in ("exploration_noise", "policy_noise", "noise_clip"):
-            if not 0 <= getattr(self, name) < float("inf"):
-                out.append((name, f"`{name}` must be a non-negative number"))
-        if not self.hidden or any(h < 1 for h in self.hidden):
-            out.append(("hidden", "`hidden` must list at least one layer width, each >= 1"))
-        return out
 
 
 # ---------------------------------------------------------------------------------------

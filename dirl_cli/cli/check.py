@@ -21,9 +21,10 @@ def check_file(path: Path) -> list[str]:
         loc = load_yaml(path)
         if isinstance(loc.data, dict) and "kind" in loc.data and "spec" not in loc.data:
             from dirl_cli.config import env_from_yaml
-            from dirl_cli.envs.registry import predicate_registry
+            from dirl_cli.envs.registry import check_env, predicate_registry
 
             env = env_from_yaml(loc)
+            check_env(env, loc)  # `dirl check` may build the env
             reg = predicate_registry(env)
             console.print(
                 f"ok {path}: `{env.kind}` environment; predicates: "
@@ -31,10 +32,11 @@ def check_file(path: Path) -> list[str]:
             )
             return []
         from dirl_cli.config import load_task
-        from dirl_cli.envs.registry import predicate_registry
+        from dirl_cli.envs.registry import check_env, predicate_registry
         from dirl_cli.predicates.bind import check_spec
 
         task = load_task(path)
+        check_env(task.env, load_yaml(task.env_path))
         problems = check_spec(
             task.spec,
             predicate_registry(task.env),

@@ -49,7 +49,7 @@ def register(app: typer.Typer) -> None:
                 plot_run(run, res, plot)
                 data["plot"] = str(plot)
         finally:
-            run.bound.sim.close()
+            run.close()
         if as_json:
             print(json.dumps(data, indent=2))
             return
@@ -57,7 +57,7 @@ def register(app: typer.Typer) -> None:
         from rich.markup import escape
 
         console.print(
-            f"[bold]{escape(str(run.manifest['name']))}[/]: success {data['success_rate']:.3f} "
+            f"[bold]{escape(str(run.record.name))}[/]: success {data['success_rate']:.3f} "
             f"[95% CI {lo:.3f}, {hi:.3f}] ({data['successes']}/{data['episodes']} rollouts, "
             f"horizon {data['horizon']}, judged by the spec's monitor)",
             markup=True,

@@ -14,27 +14,24 @@ from dirl_cli.errors import DirlError
 
 def load_graph_source(path: Path):
     """(graph, stats or None, chosen path or None, title) from a task, .spectrl file or run."""
+    from dirl_cli.bind import task_graph
     from dirl_cli.graph import build_graph
 
     if is_run_dir(path):
+        from dirl_cli.bind import load_run_task
         from dirl_cli.checkpoint import read_manifest
-        from dirl_cli.train import load_run_task
 
-        manifest = read_manifest(path)
+        record = read_manifest(path)
         task = load_run_task(path)
-        return (
-            build_graph(task.spec),
-            manifest["edges"],
-            manifest.get("path"),
-            manifest.get("name", path.name),
-        )
+        stats = {k: r.to_json() for k, r in record.edges.items()}
+        return task_graph(task), stats, record.path, record.name or path.name
     if path.is_dir():
         raise DirlError(f"{path}: a directory without manifest.json is not a run directory")
     if path.suffix in (".yaml", ".yml"):
         from dirl_cli.config import load_task
 
         task = load_task(path)
-        return build_graph(task.spec), None, None, task.name
+        return task_graph(task), None, None, task.name
     from dirl_cli.spec import parse_spec
 
     return build_graph(parse_spec(read_text(path), path=path)), None, None, path.stem

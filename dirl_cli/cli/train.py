@@ -18,7 +18,7 @@ class _Progress:
     """Rich display on a terminal; plain lines otherwise; nothing with --quiet."""
 
     def __init__(self, quiet: bool):
-        from dirl_cli.train import TrainCallback
+        from dirl_cli.callbacks import TrainCallback
 
         self.quiet = quiet
         self.tty = console.is_terminal
@@ -54,11 +54,11 @@ class _Progress:
 
             def on_edge_end(self, edge, rec):
                 base.stop_bar()
-                lo, hi = rec["ci95"]
+                lo, hi = rec.ci95
                 base.say(
-                    f"edge u{edge.src} -> u{edge.dst} [{rec['target']}]: p = {rec['estimate']:.3f} "
-                    f"[{lo:.3f}, {hi:.3f}] ({rec['successes']}/{rec['episodes']}), "
-                    f"{rec['env_steps']:,} env steps, {rec['wall_s']:.1f} s"
+                    f"edge u{edge.src} -> u{edge.dst} [{rec.target}]: p = {rec.estimate:.3f} "
+                    f"[{lo:.3f}, {hi:.3f}] ({rec.successes}/{rec.episodes}), "
+                    f"{rec.env_steps:,} env steps, {rec.wall_s:.1f} s"
                 )
 
             def on_finish(self, manifest):
@@ -131,6 +131,10 @@ def register(app: typer.Typer) -> None:
         resume: Annotated[
             Path | None, typer.Option("--resume", help="Finish an interrupted run directory.")
         ] = None,
+        method: Annotated[
+            str | None,
+            typer.Option("--method", help="Override train.method (today only `dirl`)."),
+        ] = None,
         quiet: Annotated[
             bool, typer.Option("--quiet", "-q", help="Print only the result.")
         ] = False,
@@ -152,9 +156,10 @@ def register(app: typer.Typer) -> None:
                 or seed is not None
                 or episodes_per_edge is not None
                 or out is not None
+                or method is not None
             ):
                 raise DirlError(
-                    "--resume takes the run directory alone: the task, seed and budget are the run's own"
+                    "--resume takes the run directory alone: the task, seed, budget and method are the run's own"
                 )
             run_dir = resume
             t0 = time.perf_counter()
@@ -171,7 +176,9 @@ def register(app: typer.Typer) -> None:
                 raise DirlError(
                     "give a task file (e.g. `dirl train specs/rooms9/phi5.yaml`) or --resume RUN_DIR"
                 )
-            task = override(load_task(task_file), seed=seed, episodes_per_edge=episodes_per_edge)
+            task = override(
+                load_task(task_file), seed=seed, episodes_per_edge=episodes_per_edge, method=method
+            )
             from dirl_cli.train import default_run_dir
 
             run_dir = out or default_run_dir(task)
@@ -185,10 +192,10 @@ def register(app: typer.Typer) -> None:
                 )
                 sys.exit(130)
         wall = time.perf_counter() - t0
-        path = " -> ".join(f"u{u}" for u in manifest["path"])
+        path = " -> ".join(f"u{u}" for u in manifest.path or [])
         console.print(
-            f"done: path {path}; estimated success >= {manifest['path_lower_bound']:.3f} "
-            f"(product of edge estimates); {manifest['total_env_steps']:,} env steps; {wall:.1f} s",
+            f"done: path {path}; estimated success >= {manifest.path_lower_bound:.3f} "
+            f"(product of edge estimates); {manifest.total_env_steps:,} env steps; {wall:.1f} s",
             markup=False,
             highlight=False,
         )

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -167,3 +168,40 @@ class EdgeVecEnv:
         self.done = done
         self.obs = obs
         return obs, reward, done.copy(), self.success.copy()
+
+
+def roll_out(
+    task: EdgeTask,
+    policy: Any,
+    episodes: int,
+    rng: np.random.Generator,
+    *,
+    batch: int | None = None,
+    env: EdgeVecEnv | None = None,
+    need: int = 0,
+    on_batch: Callable[[EdgeVecEnv], None] | None = None,
+) -> tuple[int, int, int]:
+    """Roll ``policy`` (anything with ``act``) out on fresh episodes of ``task`` and count
+    the successes: the one place dirl does so. Returns (successes, rollouts, env steps).
+
+    Episodes run in batches: of ``env.n`` in ``env`` when one is given (the last batch may
+    overshoot ``episodes``; ``env.steps_taken`` keeps counting across calls), else of
+    ``batch`` (default: all at once) in a fresh :class:`EdgeVecEnv` each, the last one
+    trimmed to exactly ``episodes``. Stops early once ``need`` successes are out of reach.
+    ``on_batch(env)`` sees each finished batch (``env.success``, the simulator's states).
+    """
+    wins = tried = steps = 0
+    while tried < episodes:
+        e = env if env is not None else EdgeVecEnv(task, min(batch or episodes, episodes - tried))
+        before = e.steps_taken
+        obs = e.reset(rng)
+        while not e.done.all():
+            obs, _, _, _ = e.step(policy.act(obs))
+        wins += int(np.count_nonzero(e.success))
+        tried += e.n
+        steps += e.steps_taken - before
+        if on_batch is not None:
+            on_batch(e)
+        if tried - wins > episodes - need:
+            break
+    return wins, tried, steps

@@ -42,16 +42,27 @@ def make_sim(env: EnvDef, **kwargs: Any):
 
 
 def check_gymnasium_def(defn: GymnasiumEnvDef, loc) -> None:
-    """Light checks of a `kind: gymnasium` env file (the module is imported by `dirl check`)."""
+    """Light checks of a `kind: gymnasium` env file: no module imported, no env built."""
     if not defn.env_id:
         raise loc.error("`env_id` must name a gymnasium id or `module:Class`", "env_id")
     if not defn.predicates:
         raise loc.error(
             "`predicates` must name a Python module that registers the predicates", "predicates"
         )
-    from dirl_cli.envs.gymnasium_env import check_envdef
-
-    check_envdef(defn, loc)  # module, REGISTRY and env id, located at the offending key
 
 
-__all__ = ["FetchEnvDef", "RoomsEnvDef", "check_gymnasium_def", "make_sim", "predicate_registry"]
+def check_env(env: EnvDef, loc) -> None:
+    """What only building the environment shows (``dirl check``; a gymnasium env file's
+    module, REGISTRY, env id and spaces), located at the offending key of ``loc``."""
+    if isinstance(env, GymnasiumEnvDef):
+        from dirl_cli.envs.gymnasium_env import check_envdef
+
+        check_envdef(env, loc)
+
+
+__all__ = [
+    "FetchEnvDef",
+    "RoomsEnvDef",
+    "check_env",
+    "check_gymnasium_def",
+    "make_sim", "predicate_registry"]

@@ -82,9 +82,6 @@ class AbstractGraph:
                 return e
         raise KeyError(f"no edge {src} -> {dst}")
 
-    def terminal_pred(self, u: int) -> Pred:
-        return dict(self.terminal)[u]
-
     def to_json(self) -> dict:
         """``{"vertices", "initial", "finals", "edges": [{"src","dst","target","safety"}]}``."""
         return {

@@ -10,6 +10,7 @@ import pytest
 
 from dirl_cli.algos import ars
 from dirl_cli.algos.ars import ARSConfig, evaluate_success, learn
+from dirl_cli.algos.base import DEFAULT_EPISODES
 from dirl_cli.algos.nets import MLPPolicy
 from dirl_cli.envdefs import RoomsEnvDef
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
@@ -59,7 +60,7 @@ def test_config_defaults_are_the_papers():
         0.3,
         (30, 30),
     )
-    assert cfg.iterations() == cfg.episodes // 60
+    assert cfg.iterations() == DEFAULT_EPISODES // 60  # the budget: train.episodes_per_edge
     assert cfg.iterations(600) == 10
     assert all(f.name in ARSConfig.__dataclass_fields__ for f in dataclasses.fields(cfg))
 

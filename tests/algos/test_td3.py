@@ -14,7 +14,7 @@ from dirl_cli.algos import td3  # noqa: E402
 from dirl_cli.algos.nets import MLPPolicy, init_mlp, to_torch_module  # noqa: E402
 from dirl_cli.algos.td3 import TD3Config, actor_to_policy, learn  # noqa: E402
 from dirl_cli.envdefs import RoomsEnvDef  # noqa: E402
-from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv  # noqa: E402
+from dirl_cli.envs.edge import EdgeTask, roll_out  # noqa: E402
 from dirl_cli.envs.rooms import RoomsSim  # noqa: E402
 from dirl_cli.predicates.rooms import REGISTRY as ROOMS  # noqa: E402
 
@@ -42,11 +42,8 @@ def rooms_edge(rng: np.random.Generator, target=(1, 0), horizon: int = 20, safe=
 
 
 def success_rate(task: EdgeTask, policy, n: int, rng: np.random.Generator) -> float:
-    env = EdgeVecEnv(task, n)
-    obs = env.reset(rng)
-    while not env.done.all():
-        obs, *_ = env.step(policy.act(obs))
-    return float(env.success.mean())
+    wins, tried, _ = roll_out(task, policy, n, rng)
+    return wins / tried
 
 
 def test_defaults_are_the_papers():

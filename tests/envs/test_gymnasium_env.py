@@ -328,14 +328,14 @@ def test_replay_mode_resume_loads_the_path_policies(tmp_path):
     task.write_text(TASK.format(env=pointmass_env(tmp_path, "pm-replay", restorable=False)))
     run = tmp_path / "run"
     full = train(load_task(task), run)
-    m = read_manifest(run)
+    m = read_manifest(run).to_json()
     later = [k for k in m["edges"] if not k.startswith("0-")]
     for k in later:
         del m["edges"][k]
     m.update(status="interrupted", path=None)
     write_json(run / "manifest.json", m)
     again = train(run_dir=run, resume=True)
-    assert again["start_mode"] == "replay" and again["path"] == full["path"]
+    assert again.start_mode == "replay" and again.path == full.path
     for k in later:
-        assert again["edges"][k]["successes"] == full["edges"][k]["successes"]
-        assert again["edges"][k]["weights_sha256"] == full["edges"][k]["weights_sha256"]
+        assert again.edges[k].successes == full.edges[k].successes
+        assert again.edges[k].weights_sha256 == full.edges[k].weights_sha256

@@ -1,0 +1,97 @@
+"""The binding layer: a task file -> bound spec, abstract graph and a simulator factory.
+
+Every command that needs more than the text of a task goes through here: ``dirl train``
+(through its method), ``dirl eval``, ``dirl export`` and ``dirl graph RUN``. Binding checks
+every atom of the spec against the environment's predicate registry and compiles the
+predicates; it does not build a simulator. :attr:`Bound.sim` builds one the first time
+something needs to step it (a gymnasium env file's module is imported only then, or when
+the env kind's predicates need it), and :meth:`Bound.close` closes it if it was built.
+
+``config.load_task`` never builds an environment either, so ``dirl graph TASK`` needs
+only the spec: it calls :func:`task_graph`, which binds nothing.
+
+Layering: this module imports config, graph, predicates and the env registry (all light);
+it never imports ``train``, a method or a learner.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from dirl_cli.config import TaskConfig, load_task
+from dirl_cli.envs.registry import make_sim, predicate_registry
+from dirl_cli.errors import CheckpointError, DirlError
+from dirl_cli.graph import AbstractGraph, build_graph
+from dirl_cli.predicates import QuantFn
+from dirl_cli.predicates.bind import bind_atoms, check_spec, compile_pred
+from dirl_cli.spec.ast import Atom, Pred
+
+
+@dataclass
+class Bound:
+    """A task bound to its environment: graph, compiled atoms and a lazy simulator."""
+
+    task: TaskConfig
+    graph: AbstractGraph
+    fns: dict[Atom, QuantFn]
+    sim_factory: Callable[[], Any]
+    _sim: Any = field(default=None, repr=False)
+
+    @property
+    def sim(self) -> Any:
+        """The simulator (a :class:`~dirl_cli.envs.base.VecSim`), built on first use."""
+        if self._sim is None:
+            self._sim = self.sim_factory()
+        return self._sim
+
+    @property
+    def sim_built(self) -> bool:
+        return self._sim is not None
+
+    def pred_fn(self, pred: Pred) -> QuantFn:
+        """One vectorised quantitative function of ``pred`` (atoms of the spec only)."""
+        return compile_pred(pred, self.fns)
+
+    def close(self) -> None:
+        """Close the simulator if one was built (safe to call more than once)."""
+        if self._sim is not None:
+            self._sim.close()
+            self._sim = None
+
+
+def task_graph(task: TaskConfig) -> AbstractGraph:
+    """The abstract graph of a task's spec; binds nothing and builds no environment."""
+    return build_graph(task.spec)
+
+
+def bind_task(task: TaskConfig, **sim_kwargs: Any) -> Bound:
+    """Check every atom against the env's predicates, then build graph and functions.
+
+    The simulator is not built here: ``Bound.sim`` calls ``make_sim(task.env, **sim_kwargs)``
+    when first used. Raises the first :class:`~dirl_cli.errors.SpecError` of the spec.
+    """
+    registry = predicate_registry(task.env)
+    problems = check_spec(
+        task.spec, registry, task.env, path=task.spec_path, source=task.spec_source
+    )
+    if problems:
+        raise problems[0]
+    graph = task_graph(task)
+    fns = bind_atoms(task.spec, registry, task.env)
+    return Bound(task, graph, fns, lambda: make_sim(task.env, **sim_kwargs))
+
+
+def load_run_task(run_dir: Path) -> TaskConfig:
+    """The resolved task saved in a run directory."""
+    tpath = run_dir / "task.yaml"
+    if not tpath.is_file() or not (run_dir / "env.yaml").is_file():
+        raise CheckpointError(
+            f"{run_dir}: task.yaml or env.yaml is missing; the run directory is damaged"
+        )
+    try:
+        return load_task(tpath)
+    except DirlError as e:
+        raise CheckpointError(f"{run_dir}: the saved task does not load: {e}") from None

@@ -1,0 +1,115 @@
+"""Training events, and the one callback that saves: :class:`RunSaver`.
+
+A method does the bookkeeping and reports what happens to a :class:`TrainCallback`
+(SB3's ``BaseCallback``): progress displays implement the hooks they want, and
+:class:`RunSaver` is the only code that writes into a run directory while training. The
+method never prints or saves itself; ``train.train`` puts the saver first in a
+:class:`CallbackList`, so a record is on disk before any other callback hears of it.
+
+Events (every one a no-op by default):
+
+* ``on_start(run_dir, graph, resumed)``: training begins (``resumed`` done edges).
+* ``on_vertex(u, cost, queue)``, ``on_edge_start(edge, budget, cached)``,
+  ``on_iteration(edge, info)``: graph-search progress (methods without a graph
+  search call what fits, or nothing).
+* ``on_edge_trained(edge, rec, files)``: a policy was learned; the saver writes
+  ``files`` (tensors, reached states, log rows) and fills the checksums into ``rec``.
+* ``on_checkpoint(manifest)``: the run record changed; the saver writes manifest.json.
+* ``on_curve(row)``: one learning-curve row (env_steps, success, episodes, ci95,
+  wall_s); the saver appends it to ``curve.jsonl``.
+* ``on_edge_end(edge, rec)``, ``on_finish(manifest)``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dirl_cli import checkpoint as ck
+from dirl_cli.graph import AbstractGraph, Edge
+from dirl_cli.record import EdgeRecord, RunManifest
+
+CURVE_FILE = "curve.jsonl"
+CURVE_KEYS = ("env_steps", "success", "episodes", "ci95", "wall_s")
+
+
+@dataclass
+class EdgeFiles:
+    """What a trained policy leaves in the run directory (written by :class:`RunSaver`)."""
+
+    tensors: dict[str, Any]
+    states: np.ndarray
+    log: list[dict[str, Any]] = field(default_factory=list)
+
+
+class TrainCallback:
+    """Progress and saving hooks; all are no-ops here (see the module docstring)."""
+
+    def on_start(self, run_dir: Path, graph: AbstractGraph, resumed: int) -> None: ...
+
+    def on_vertex(self, u: int, cost: float, queue: list[int]) -> None: ...
+
+    def on_edge_start(self, edge: Edge, budget: int, cached: bool) -> None: ...
+
+    def on_iteration(self, edge: Edge, info: dict[str, Any]) -> None: ...
+
+    def on_edge_trained(self, edge: Edge, rec: EdgeRecord, files: EdgeFiles) -> None: ...
+
+    def on_checkpoint(self, manifest: RunManifest) -> None: ...
+
+    def on_curve(self, row: dict[str, Any]) -> None: ...
+
+    def on_edge_end(self, edge: Edge, record: EdgeRecord) -> None: ...
+
+    def on_finish(self, manifest: RunManifest) -> None: ...
+
+
+class CallbackList(TrainCallback):
+    """Several callbacks, called in order."""
+
+    def __init__(self, callbacks: list[TrainCallback]):
+        self.callbacks = list(callbacks)
+
+    def __getattribute__(self, name: str):
+        if name.startswith("on_"):
+            cbs = object.__getattribute__(self, "callbacks")
+
+            def call(*args: Any) -> None:
+                for cb in cbs:
+                    getattr(cb, name)(*args)
+
+            return call
+        return object.__getattribute__(self, name)
+
+
+class RunSaver(TrainCallback):
+    """Writes a run's files: edge policies, states and logs, manifest.json, curve.jsonl."""
+
+    def __init__(self, run_dir: Path):
+        self.run_dir = Path(run_dir)
+
+    def on_edge_trained(self, edge: Edge, rec: EdgeRecord, files: EdgeFiles) -> None:
+        rec.weights_sha256 = ck.save_tensors(self.run_dir / rec.weights, files.tensors)
+        rec.states_sha256 = ck.save_array(self.run_dir / rec.states, files.states)
+        text = "".join(json.dumps(row) + "\n" for row in files.log)
+        ck.atomic_write_text(self.run_dir / rec.log, text)
+
+    def on_checkpoint(self, manifest: RunManifest) -> None:
+        ck.write_json(self.run_dir / "manifest.json", manifest.to_json())
+
+    def on_curve(self, row: dict[str, Any]) -> None:
+        missing = [k for k in CURVE_KEYS if k not in row]
+        if missing:
+            raise ValueError(f"a learning-curve row needs {', '.join(missing)}")
+        path = self.run_dir / CURVE_FILE
+        old = path.read_text(encoding="utf-8") if path.is_file() else ""
+        ck.atomic_write_text(path, old + json.dumps(row) + "\n")
+
+    def write_task(self, task_yaml: str, env_yaml: str) -> None:
+        """The resolved task and env files, written when a run directory is created."""
+        ck.atomic_write_text(self.run_dir / "task.yaml", task_yaml)
+        ck.atomic_write_text(self.run_dir / "env.yaml", env_yaml)

@@ -1,0 +1,74 @@
+"""The method seam: ``Method.train(ctx) -> RunManifest`` and ``Method.load_policy``.
+
+A method trains (or resumes) inside a run directory and returns the run record; it saves
+only through ``ctx.callback`` (:mod:`dirl_cli.callbacks`: the :class:`RunSaver` there
+writes every file). Its final policy is a :class:`RolloutPolicy`, so that ``dirl eval``
+needs no knowledge of the method: it resets the policy on a batch of start observations,
+steps the simulator with ``act`` until the horizon (or until every rollout is
+``finished``), and judges each trajectory with the spec's Boolean monitor.
+
+For the next methods: SPECTRL and TLTL learn one policy with ARS on whole-rollout rewards
+(their RolloutPolicy keeps a monitor state, updated in ``observe``); QRM, CRM and HRM
+learn with TD3 on a product with a reward machine (the machine state is the policy's
+state); R-avi plans over the abstract graph. Each reports progress with
+``ctx.callback.on_curve(row)`` (rows of env_steps, success, episodes, ci95, wall_s,
+appended to ``curve.jsonl``), keeps method-specific data in ``manifest.method_data``,
+and sets ``manifest.path``/``path_edges`` only if it has a path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from dirl_cli.bind import Bound
+from dirl_cli.callbacks import TrainCallback
+from dirl_cli.record import RunManifest
+
+
+class RolloutPolicy(Protocol):
+    """A batched, stateful policy over whole rollouts (n at a time)."""
+
+    finished: np.ndarray
+    """(n,) bool: rollouts the policy is done with (their state is frozen from then on)."""
+    progress: np.ndarray
+    """(n,) int: how far each rollout got (DiRL: path edges completed); 0 when meaningless."""
+
+    def reset(self, obs: np.ndarray) -> None:
+        """Start n rollouts at observations ``obs`` (n, obs_dim)."""
+        ...
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Actions (n, act_dim) for the current observations (zeros where finished)."""
+        ...
+
+    def observe(self, obs: np.ndarray, stepped: np.ndarray) -> None:
+        """Update the policy's state after a step; ``stepped`` marks the rollouts stepped."""
+        ...
+
+
+@dataclass
+class TrainContext:
+    """What a method trains with: the bound task, its run directory and record, and the
+    callback that saves and reports."""
+
+    bound: Bound
+    run_dir: Path
+    manifest: RunManifest
+    callback: TrainCallback
+    estimate_batch: int | None = None
+
+
+class Method(Protocol):
+    name: str
+
+    def train(self, ctx: TrainContext) -> RunManifest:
+        """Train or resume in ``ctx.run_dir``; raise TrainingError when nothing works."""
+        ...
+
+    def load_policy(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> RolloutPolicy:
+        """The final policy of a complete run (raises CheckpointError if it cannot)."""
+        ...

@@ -17,7 +17,7 @@ from pathlib import Path
 import yaml
 
 from dirl_cli import checkpoint as ck
-from dirl_cli.bind import Bound, bind_task, load_run_task
+from dirl_cli.bind import bind_task, load_run_task
 from dirl_cli.callbacks import CallbackList, RunSaver, TrainCallback
 from dirl_cli.config import TaskConfig
 from dirl_cli.dataclass_yaml import to_plain
@@ -25,22 +25,9 @@ from dirl_cli.errors import CheckpointError, DirlError, TrainingError, did_you_m
 from dirl_cli.graph import AbstractGraph
 from dirl_cli.methods import method as get_method
 from dirl_cli.methods.base import TrainContext
-from dirl_cli.methods.dirl import INITIAL_POOL, edge_rng, estimate
 from dirl_cli.record import RunManifest
 
-__all__ = [
-    "INITIAL_POOL",
-    "Bound",
-    "TrainCallback",
-    "bind_task",
-    "default_run_dir",
-    "edge_rng",
-    "estimate",
-    "load_run_task",
-    "new_manifest",
-    "override",
-    "train",
-]
+__all__ = ["TrainCallback", "default_run_dir", "new_manifest", "override", "train"]
 
 
 def default_run_dir(task: TaskConfig) -> Path:

@@ -37,3 +37,30 @@ def test_no_heavy_imports(modules):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "", f"{modules} imported {out.stdout.strip()}"
+
+
+def test_graph_of_a_gymnasium_task_builds_no_env():
+    """`dirl graph TASK --dot` needs only the spec: no gymnasium, no mujoco, no env built."""
+    code = (
+        "import sys\n"
+        "from dirl_cli.cli import app\n"
+        "try:\n"
+        "    app(['graph', 'specs/pointmass/two-goals.yaml', '--dot'])\n"
+        "except SystemExit as e:\n"
+        "    assert not e.code, e.code\n"
+        f"heavy = [m for m in {HEAVY!r} if m in sys.modules]\n"
+        "print('HEAVY=' + ','.join(heavy))\n"
+    )
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root
+    )
+    assert "digraph" in out.stdout
+    assert out.stdout.strip().endswith("HEAVY="), out.stdout.splitlines()[-1]
+
+
+@pytest.mark.parametrize("module", ["dirl_cli.evaluate", "dirl_cli.bind", "dirl_cli.cli.graph"])
+def test_readers_do_not_import_the_trainer(module):
+    code = f"import sys\nimport {module}\nprint('dirl_cli.train' in sys.modules)\n"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False", f"{module} imports dirl_cli.train"

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from importlib import import_module
 from typing import Any
 
+from dirl_cli.algos.base import Learner
 from dirl_cli.errors import ConfigError, did_you_mean
 
 
@@ -30,8 +31,8 @@ class LearnerEntry:
     config: str
     summary: str
 
-    def learn_fn(self):
-        """The :class:`~dirl_cli.algos.base.Learner` (imports its module)."""
+    def learn_fn(self) -> Learner:
+        """The learner's ``learn`` function (imports its module)."""
         return _load(self.learn)
 
     def config_class(self) -> type:

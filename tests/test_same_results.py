@@ -1,0 +1,66 @@
+"""Same seed, same results: runs pinned to what the code before the house refactor
+(commit ce43193) produced, seed 0, on a small budget.
+
+Each row was recorded at ce43193 with ``train(override(load_task(TASK), seed=0,
+episodes_per_edge=BUDGET), run_dir)``: the chosen path (None: the search found none),
+and per edge [successes, estimate episodes, env_steps, train_env_steps,
+estimate_env_steps]. A change to the search, a learner, the edge episodes, the random
+streams or the estimate shows up here as a different number.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from dirl_cli.checkpoint import read_manifest
+from dirl_cli.config import load_task
+from dirl_cli.errors import TrainingError
+from dirl_cli.train import override, train
+
+ROOT = Path(__file__).resolve().parents[1]
+
+PINNED = {
+    ("specs/rooms9/phi1.yaml", 3000): (
+        [0, 1, 2],
+        {"0-1": [500, 500, 58129, 48115, 10014], "1-2": [500, 500, 36699, 26322, 10377]},
+    ),
+    ("specs/rooms9/phi4.yaml", 3000): (None, {"0-1": [0, 500, 65333, 54833, 10500]}),
+    ("specs/rooms16-open/phi2.yaml", 3000): (
+        [0, 2, 3],
+        {
+            "0-1": [0, 500, 65333, 54833, 10500],
+            "0-2": [450, 500, 79733, 69865, 9868],
+            "2-3": [500, 500, 49941, 39814, 10127],
+        },
+    ),
+    ("specs/pointmass/two-goals.yaml", 3000): (
+        [0, 1, 3],
+        {
+            "0-1": [500, 500, 17664, 13717, 3947],
+            "0-2": [498, 500, 25002, 21192, 3810],
+            "1-3": [500, 500, 14289, 10734, 3555],
+        },
+    ),
+}
+
+
+@pytest.mark.parametrize("task_file, budget", sorted(PINNED), ids=lambda v: str(v))
+def test_same_seed_same_results_as_before_the_refactor(task_file, budget, tmp_path):
+    want_path, want_edges = PINNED[task_file, budget]
+    task = override(load_task(ROOT / task_file), seed=0, episodes_per_edge=budget)
+    run_dir = tmp_path / "run"
+    if want_path is None:
+        with pytest.raises(TrainingError):
+            train(task, run_dir)
+    else:
+        train(task, run_dir)
+    m = read_manifest(run_dir)
+    got = {
+        k: [r.successes, r.episodes, r.env_steps, r.train_env_steps, r.estimate_env_steps]
+        for k, r in m.edges.items()
+    }
+    assert m.path == want_path
+    assert got == want_edges
+    assert m.total_env_steps == sum(e[2] for e in want_edges.values())

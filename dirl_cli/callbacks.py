@@ -69,21 +69,41 @@ class TrainCallback:
 
 
 class CallbackList(TrainCallback):
-    """Several callbacks, called in order."""
+    """Several callbacks, each event passed to every one in order."""
 
     def __init__(self, callbacks: list[TrainCallback]):
         self.callbacks = list(callbacks)
 
-    def __getattribute__(self, name: str):
-        if name.startswith("on_"):
-            cbs = object.__getattribute__(self, "callbacks")
+    def _each(self, event: str, *args: Any) -> None:
+        for cb in self.callbacks:
+            getattr(cb, event)(*args)
 
-            def call(*args: Any) -> None:
-                for cb in cbs:
-                    getattr(cb, name)(*args)
+    def on_start(self, run_dir, graph, resumed):
+        self._each("on_start", run_dir, graph, resumed)
 
-            return call
-        return object.__getattribute__(self, name)
+    def on_vertex(self, u, cost, queue):
+        self._each("on_vertex", u, cost, queue)
+
+    def on_edge_start(self, edge, budget, cached):
+        self._each("on_edge_start", edge, budget, cached)
+
+    def on_iteration(self, edge, info):
+        self._each("on_iteration", edge, info)
+
+    def on_edge_trained(self, edge, rec, files):
+        self._each("on_edge_trained", edge, rec, files)
+
+    def on_checkpoint(self, manifest):
+        self._each("on_checkpoint", manifest)
+
+    def on_curve(self, row):
+        self._each("on_curve", row)
+
+    def on_edge_end(self, edge, record):
+        self._each("on_edge_end", edge, record)
+
+    def on_finish(self, manifest):
+        self._each("on_finish", manifest)
 
 
 class RunSaver(TrainCallback):

@@ -10,6 +10,7 @@ streams or the estimate shows up here as a different number.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -64,3 +65,8 @@ def test_same_seed_same_results_as_before_the_refactor(task_file, budget, tmp_pa
     assert m.path == want_path
     assert got == want_edges
     assert m.total_env_steps == sum(e[2] for e in want_edges.values())
+    curve = (run_dir / "curve.jsonl").read_text().splitlines() if want_path else []
+    if want_path:  # the learning-curve hook: DiRL writes one row when a run completes
+        row = json.loads(curve[0])
+        assert len(curve) == 1 and row["env_steps"] == m.total_env_steps
+        assert row["success"] is None and row["path_lower_bound"] == m.path_lower_bound

@@ -1,0 +1,94 @@
+"""The learner and method registries, and the one range-check mechanism of config classes."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from dirl_cli.algos import LEARNERS, learner
+from dirl_cli.checks import problems
+from dirl_cli.cli import app
+from dirl_cli.config import load_task
+from dirl_cli.errors import ConfigError, DirlError
+from dirl_cli.methods import METHODS, method
+from dirl_cli.methods.base import Method
+from dirl_cli.train import override
+
+TASK = "env: rooms9\nspec: reach(1, 0)\n"
+
+
+def write(tmp_path, text):
+    (tmp_path / "envs").mkdir(exist_ok=True)
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    (tmp_path / "envs" / "rooms9.yaml").write_text((root / "envs" / "rooms9.yaml").read_text())
+    p = tmp_path / "t.yaml"
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("name", sorted(LEARNERS))
+def test_every_learner_loads_and_its_defaults_pass_their_checks(name):
+    entry = learner(name)
+    assert callable(entry.learn_fn())
+    assert problems(entry.config_class()()) == []
+
+
+@pytest.mark.parametrize("name", sorted(METHODS))
+def test_every_method_satisfies_the_protocol(name):
+    m = method(name)
+    assert m.name == name
+    for attr in ("train", "load_policy"):  # the Method protocol
+        proto = getattr(Method, attr).__code__.co_varnames[: getattr(Method, attr).__code__.co_argcount]
+        impl = getattr(type(m), attr).__code__
+        assert impl.co_varnames[: impl.co_argcount] == proto, attr
+
+
+def test_unknown_names_suggest():
+    with pytest.raises(ConfigError, match="did you mean `ars`"):
+        learner("arss")
+    with pytest.raises(ConfigError, match="did you mean `dirl`"):
+        method("dril")
+
+
+def test_task_file_method_and_learner_sections(tmp_path):
+    t = load_task(write(tmp_path, TASK + "train: {method: dirl, ars: {directions: 8, top: 4}}\n"))
+    assert t.train.method == "dirl" and t.learner.directions == 8
+    assert t.resolved()["train"]["ars"]["directions"] == 8
+    with pytest.raises(ConfigError, match="unknown method `dril`; did you mean `dirl`"):
+        load_task(write(tmp_path, TASK + "train: {method: dril}\n"))
+    with pytest.raises(ConfigError, match=r"`top` \(9\) cannot exceed `directions` \(8\)"):
+        load_task(write(tmp_path, TASK + "train: {ars: {directions: 8, top: 9}}\n"))
+    with pytest.raises(ConfigError, match=r"`tau` must be in \(0, 1\]"):
+        load_task(write(tmp_path, TASK + "train: {algo: td3, td3: {tau: 0}}\n"))
+    with pytest.raises(ConfigError, match="`steps_per_edge` must be at least 1"):
+        load_task(write(tmp_path, TASK + "train: {steps_per_edge: 0}\n"))
+    with pytest.raises(ConfigError, match="`horizon` must be at least 1"):
+        load_task(write(tmp_path, TASK + "eval: {horizon: 0}\n"))
+    with pytest.raises(ConfigError, match=r"not `train\.ars\.episodes`"):
+        load_task(write(tmp_path, TASK + "train: {ars: {episodes: 5}}\n"))
+
+
+def test_declared_ranges_are_checked_in_one_place():
+    from dirl_cli.algos.ars import ARSConfig
+
+    bad = dataclasses.replace(ARSConfig(), noise=0.0, stop_success=1.5, check_every=0)
+    assert [f for f, _ in problems(bad)] == ["noise", "stop_success", "check_every"]
+    assert problems(dataclasses.replace(ARSConfig(), stop_success=None)) == []
+
+
+def test_method_override(tmp_path):
+    t = load_task(write(tmp_path, TASK))
+    assert override(t, method="dirl").train.method == "dirl"
+    with pytest.raises(DirlError, match="unknown method `spectr`"):
+        override(t, method="spectr")
+
+
+def test_cli_unknown_method_is_one_line(tmp_path, capsys):
+    p = write(tmp_path, TASK)
+    with pytest.raises(SystemExit) as e:
+        app(["train", str(p), "--method", "dril", "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    assert e.value.code == 1 and "did you mean `dirl`" in err and "Traceback" not in err

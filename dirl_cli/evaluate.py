@@ -1,5 +1,10 @@
-"""``dirl eval``: run the path policy from the start distribution and judge every whole
+"""``dirl eval``: run a run's final policy from the start distribution and judge every whole
 trajectory with the Boolean monitor of the specification itself (not with the graph).
+
+Method-agnostic: :func:`load_run` binds the saved task (:mod:`dirl_cli.bind`) and asks the
+run's method (``manifest.method``) for its :class:`~dirl_cli.methods.base.RolloutPolicy`;
+:func:`rollout` only resets, steps and observes it. For DiRL that policy is the path
+policy, and ``progress`` is the number of path edges completed (the per-edge table).
 
 Success is "some prefix satisfies the spec" (the paper's semantics of an infinite rollout,
 cut at the horizon), reported with the sample count and a 95% Wilson interval.

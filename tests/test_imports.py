@@ -59,7 +59,10 @@ def test_graph_of_a_gymnasium_task_builds_no_env():
     assert out.stdout.strip().endswith("HEAVY="), out.stdout.splitlines()[-1]
 
 
-@pytest.mark.parametrize("module", ["dirl_cli.evaluate", "dirl_cli.bind", "dirl_cli.cli.graph"])
+@pytest.mark.parametrize(
+    "module",
+    ["dirl_cli.evaluate", "dirl_cli.bind", "dirl_cli.export", "dirl_cli.cli.graph", "dirl_cli.cli.export"],
+)
 def test_readers_do_not_import_the_trainer(module):
     code = f"import sys\nimport {module}\nprint('dirl_cli.train' in sys.modules)\n"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -21,10 +21,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from dirl_cli.algos import LEARNERS
 from dirl_cli.checks import at_least, problems
 from dirl_cli.dataclass_yaml import fill, to_plain
 from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
 from dirl_cli.errors import did_you_mean
+from dirl_cli.methods import METHODS
 from dirl_cli.spec.ast import Atom, Spec, rebuild
 from dirl_cli.spec.parser import parse_predicate, parse_spec
 from dirl_cli.yamlio import Located, load_yaml
@@ -383,9 +385,6 @@ def fill_checked(cls, data: Any, loc: Located, keys: tuple):
 def _load_train(data: dict, loc: Located) -> tuple[TrainConfig, Any, Any]:
     """The train section, the chosen learner's config and the chosen method's config (other
     learners' settings are kept in the file but unused)."""
-    from dirl_cli.algos import LEARNERS
-    from dirl_cli.methods import METHODS
-
     raw = data.get("train")
     sections = set(LEARNERS) | set(METHODS)
     train = fill(TrainConfig, raw, loc, ("train",), skip=sections)

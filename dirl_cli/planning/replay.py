@@ -1,7 +1,7 @@
 """Edge episodes for worlds that cannot restore a state: reach the source by replaying.
 
 DiRL starts the episodes of an edge (u, v) from states the best path to u reached
-(:mod:`dirl_cli.train`). A simulator that cannot restore such a state (``can_restore``
+(:mod:`dirl_cli.methods.dirl`). A simulator that cannot restore such a state (``can_restore``
 False; the paper's Limitations section) can still be *driven* there: reset a copy to a
 fresh start and run the path policy of that best path until the path is complete. A
 :class:`ReplayPrefix` does this for a whole batch; :class:`~dirl_cli.envs.edge.EdgeVecEnv`

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 from dirl_cli.algos import LEARNERS, learner
-from dirl_cli.checks import problems
+from dirl_cli.checks import at_least, problems
 from dirl_cli.cli import app
 from dirl_cli.config import load_task
 from dirl_cli.errors import ConfigError, DirlError
@@ -92,3 +93,53 @@ def test_cli_unknown_method_is_one_line(tmp_path, capsys):
         app(["train", str(p), "--method", "dril", "--out", str(tmp_path / "r")])
     err = capsys.readouterr().err
     assert e.value.code == 1 and "did you mean `dirl`" in err and "Traceback" not in err
+
+
+@dataclasses.dataclass
+class ToyConfig:
+    """A method's settings, as a new method would declare them."""
+
+    rounds: int = dataclasses.field(default=3, metadata=at_least(1))
+
+
+class StandStill:
+    """A RolloutPolicy that never moves and never finishes."""
+
+    def reset(self, obs):
+        self.finished = np.zeros(len(obs), dtype=bool)
+        self.progress = np.zeros(len(obs), dtype=np.int64)
+        self.seen = 1
+
+    def act(self, obs):
+        return np.zeros((len(obs), 2))
+
+    def observe(self, obs, stepped):
+        self.seen += 1
+
+
+def test_a_new_method_is_one_registry_line(tmp_path, monkeypatch):
+    from dirl_cli.methods import MethodEntry
+
+    monkeypatch.setitem(
+        METHODS, "toy", MethodEntry(__name__ + ":StandStill", __name__ + ":ToyConfig", "toy")
+    )
+    t = load_task(write(tmp_path, TASK + "train: {method: toy, toy: {rounds: 5}}\n"))
+    assert t.method_config == ToyConfig(rounds=5) and t.resolved()["train"]["toy"] == {"rounds": 5}
+    with pytest.raises(ConfigError, match="`rounds` must be at least 1") as e:
+        load_task(write(tmp_path, TASK + "train:\n  method: toy\n  toy: {rounds: 0}\n"))
+    assert e.value.line == 5  # located at the method's own section
+
+
+def test_eval_rolls_any_rollout_policy(tmp_path):
+    from dirl_cli.bind import bind_task
+    from dirl_cli.evaluate import LoadedRun, evaluate
+    from dirl_cli.train import new_manifest
+
+    task = load_task(write(tmp_path, TASK))
+    bound = bind_task(task)
+    run = LoadedRun(tmp_path, new_manifest(task, bound.graph), bound, StandStill())
+    res = evaluate(run, 20, seed=0, horizon=7, keep=True)
+    assert run.policy.seen == 8  # reset + one observation per step
+    assert res.successes == 0 and (res.lengths == 7).all()  # standing in room (0, 0)
+    assert np.allclose(res.trajectories[:, 0], res.trajectories[:, -1])
+    run.close()

@@ -35,6 +35,14 @@ def cofactor(pred: Pred, atom: Atom, value: bool) -> Pred:
     raise TypeError(f"not a predicate: {pred!r}")
 
 
+def fold(pred: Pred) -> Pred:
+    """``pred`` with its constant subterms folded: a ``Const`` or a formula without one."""
+    return cofactor(pred, _NO_ATOM, True)
+
+
+_NO_ATOM = Atom("\0")  # a name no parsed atom has
+
+
 def first_atom(pred: Pred) -> Atom | None:
     """The leftmost atom of a predicate, or None for a constant."""
     if isinstance(pred, Atom):
@@ -50,9 +58,11 @@ def satisfiable(pred: Pred) -> bool:
     """Some valuation of the atoms makes ``pred`` true (Shannon expansion)."""
     if isinstance(pred, Const):
         return pred.value
+    pred = fold(pred)
+    if isinstance(pred, Const):
+        return pred.value
     atom = first_atom(pred)
-    if atom is None:  # constants only, not folded yet: any cofactor folds them
-        return satisfiable(cofactor(pred, Atom("_"), True))
+    assert atom is not None
     return satisfiable(cofactor(pred, atom, True)) or satisfiable(cofactor(pred, atom, False))
 
 

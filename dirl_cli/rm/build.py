@@ -43,6 +43,7 @@ from dirl_cli.rm.boolean import (
     cofactor,
     dnf_pred,
     first_atom,
+    fold,
     guards_intersect,
     satisfiable,
     simplify,
@@ -80,13 +81,13 @@ class _Nfa:
         """(states, initial states, accepting states) of ``spec``'s automaton."""
         if isinstance(spec, Achieve):
             w, d = self.new(), self.new()
-            self.trans[w] = [(Const(True), w), (spec.pred, d)]
+            self.trans[w] = [(Const(True), w), (fold(spec.pred), d)]
             self.trans[d] = [(Const(True), d)]
             return [w, d], {w}, {d}
         if isinstance(spec, Ensuring):
             qs, init, acc = self.build(spec.spec)
             for q in qs:
-                self.trans[q] = [(conj(g, spec.pred), t) for g, t in self.trans[q]]
+                self.trans[q] = [(fold(conj(g, spec.pred)), t) for g, t in self.trans[q]]
             return qs, init, acc
         if isinstance(spec, Seq):
             q1, i1, f1 = self.build(spec.first)

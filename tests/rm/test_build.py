@@ -1,0 +1,94 @@
+"""The compiled reward machine against the Boolean semantics of SPECTRL."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dirl_cli.rm import LOOP, LOSS, PROGRESS, compile_machine
+from dirl_cli.rm.boolean import cube_holds
+from dirl_cli.spec import parse_spec
+from dirl_cli.spec.ast import Atom
+from dirl_cli.spec.semantics import monitor
+from tests.strategies import ATOM_NAMES, specs_st, traces_st
+
+ATOMS = [Atom(n) for n in ATOM_NAMES]
+
+
+def letters(machine, trace):
+    n = len(next(iter(trace.values())))
+    return [machine.letter(a for a in trace if trace[a][j]) for j in range(n)]
+
+
+def all_letters(machine):
+    return range(1 << len(machine.atoms))
+
+
+def test_deterministic_and_complete_on_every_state():
+    m = compile_machine(parse_spec("((a ensuring !c) or b); c; (a ensuring b)"))
+    for u in range(m.n_states):
+        for x in all_letters(m):
+            hits = [t for t in m.outgoing(u) if any(cube_holds(c, x) for c in t.guard)]
+            assert len(hits) == 1, (u, x, hits)
+
+
+@settings(max_examples=500, deadline=None)
+@given(specs_st(), traces_st(min_len=1, max_len=8))
+def test_terminal_exactly_when_a_prefix_satisfies(spec, trace):
+    m = compile_machine(spec)
+    states = m.run(letters(m, trace))
+    accepted_by = np.logical_or.accumulate(monitor(spec, trace))
+    reached = np.array([u == m.terminal for u in states])
+    assert list(reached) == list(accepted_by)
+
+
+@settings(max_examples=200, deadline=None)
+@given(specs_st(), traces_st(min_len=1, max_len=5), st.data())
+def test_sink_exactly_when_no_continuation_can_satisfy(spec, trace, data):
+    """In the sink no continuation satisfies the spec; outside it, the machine's own
+    shortest path to the terminal state is a continuation that does."""
+    m = compile_machine(spec)
+    prefix = letters(m, trace)
+    u = m.run(prefix)[-1] if prefix else m.initial
+    if u == m.sink:
+        tail = data.draw(traces_st(min_len=1, max_len=6))
+        full = {a: np.concatenate([trace[a], tail[a]]) for a in ATOMS}
+        assert not monitor(spec, full).any()
+    elif u != m.terminal:
+        assert m.distance[u] is not None
+        word = _shortest_word(m, u)
+        full = {
+            a: np.concatenate([trace[a], [bool(x >> m.atoms.index(a) & 1) if a in m.atoms else False for x in word]])
+            for a in ATOMS
+        }
+        assert monitor(spec, full).any()
+
+
+def _shortest_word(m, u):
+    word = []
+    while u != m.terminal:
+        t = next(t for t in m.outgoing(u) if m.distance[t.dst] == m.distance[u] - 1)
+        c = t.guard[0]
+        word.append(c[0])  # the cube's positive atoms, the rest false
+        u = t.dst
+    return word
+
+
+@settings(max_examples=300, deadline=None)
+@given(specs_st())
+def test_machine_shape_invariants(spec):
+    m = compile_machine(spec)
+    pairs = [(t.src, t.dst) for t in m.transitions]
+    assert len(pairs) == len(set(pairs))
+    for u in range(m.n_states):
+        kinds = {t.kind for t in m.outgoing(u)}
+        if u in (m.terminal, m.sink):
+            assert [(t.dst, t.kind) for t in m.outgoing(u)] == [(u, LOOP)]
+            assert m.targets[u] is None
+        else:
+            # every live state can make progress, and its loop reward has a target
+            assert PROGRESS in kinds and m.targets[u] is not None
+    for t in m.transitions:
+        if t.dst == m.sink and t.src != m.sink:
+            assert t.kind == LOSS
+        if t.dst == m.terminal and t.src != m.terminal:
+            assert t.kind == PROGRESS

@@ -101,6 +101,10 @@ def register(app: typer.Typer) -> None:
             Path | None,
             typer.Option("--render", help="Render to .svg/.png/.pdf with Graphviz `dot`."),
         ] = None,
+        rm: Annotated[
+            bool,
+            typer.Option("--rm", help="Show the reward machine compiled from the specification."),
+        ] = False,
     ) -> None:
         """Show the abstract graph of a specification (or of a trained run, with estimates)."""
         from dirl_cli.graph.dot import to_dot
@@ -109,6 +113,10 @@ def register(app: typer.Typer) -> None:
             raise DirlError(f"--format must be `rich`, `dot` or `json`, got `{fmt}`")
         if dot:
             fmt = "dot"
+        if rm:
+            from dirl_cli.cli.rm_view import show_machine
+
+            return show_machine(file, fmt, out, render)
         graph, stats, path, title = load_graph_source(file)
         if render is not None:
             from dirl_cli.graph.render import render_dot

@@ -3,7 +3,9 @@
 The atoms are evaluated once per step with the environment's vectorised quantitative
 functions (:func:`dirl_cli.predicates.bind.bind_atoms`); an atom holds iff its value is
 > 0 (the sign rule). Loop rewards are the quantitative value of the state's target,
-compiled with :func:`dirl_cli.predicates.bind.compile_pred`.
+computed from those same atom values by :func:`dirl_cli.spec.semantics.quantitative`
+(the rules of :func:`dirl_cli.predicates.bind.compile_pred`: min, max, minus, +-inf,
+without evaluating an atom twice).
 
 The machine reads every state of a trajectory, the first one included: :meth:`reset`
 reads s_0 (no reward: no action was taken), :meth:`step` reads s_{t+1} after an action.
@@ -17,9 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from dirl_cli.predicates import QuantFn
-from dirl_cli.predicates.bind import compile_pred
 from dirl_cli.rm.machine import LOOP, LOSS, PROGRESS, RewardMachine
 from dirl_cli.spec.ast import Atom
+from dirl_cli.spec.semantics import quantitative
 
 
 @dataclass(frozen=True)
@@ -34,25 +36,21 @@ class Counterfactual:
 
 
 class MachineStepper:
-    """Steps many copies of one reward machine at once."""
+    """Steps many copies of one reward machine at once.
 
-    def __init__(self, machine: RewardMachine, fns: Mapping[Atom, QuantFn]):
+    With at most ``table_atoms`` atoms the transition function is a table indexed by
+    (state, letter); with more, each state's guards are matched cube by cube.
+    """
+
+    def __init__(
+        self, machine: RewardMachine, fns: Mapping[Atom, QuantFn], *, table_atoms: int = 16
+    ):
         missing = [a for a in machine.atoms if a not in fns]
         if missing:
             raise KeyError(f"no quantitative function for atom {missing[0]}")
         self.machine = machine
         self._atom_fns = [fns[a] for a in machine.atoms]
-        self._targets = [
-            None if t is None else compile_pred(t, dict(fns)) for t in machine.targets
-        ]
-        # per state: [(dst, kind, [(pos atom indices, neg atom indices), ...]), ...]
-        self._out = [
-            [
-                (t.dst, t.kind, [(_indices(c[0]), _indices(c[1])) for c in t.guard])
-                for t in machine.outgoing(u)
-            ]
-            for u in range(machine.n_states)
-        ]
+        self._weights = np.array([1 << i for i in range(len(machine.atoms))], dtype=np.int64)
         self._ends = np.zeros(machine.n_states, dtype=bool)
         for u in (machine.terminal, machine.sink):
             if u is not None:
@@ -60,13 +58,49 @@ class MachineStepper:
         self.live_states = np.array(
             [u for u in range(machine.n_states) if not self._ends[u]], dtype=np.int64
         )
+        self._table = None
+        if len(machine.atoms) <= table_atoms:
+            self._table = self._build_table()
+        # per state: [(dst, kind code, [(pos atom indices, neg atom indices), ...]), ...]
+        self._out = [
+            [
+                (t.dst, _KIND_CODE[t.kind], [(_indices(c[0]), _indices(c[1])) for c in t.guard])
+                for t in machine.outgoing(u)
+            ]
+            for u in range(machine.n_states)
+        ]
+
+    def _build_table(self) -> tuple[np.ndarray, np.ndarray]:
+        m = self.machine
+        letters = np.arange(1 << len(m.atoms), dtype=np.int64)
+        nxt = np.full((m.n_states, len(letters)), -1, dtype=np.int64)
+        kind = np.zeros((m.n_states, len(letters)), dtype=np.int8)
+        for t in m.transitions:
+            fire = np.zeros(len(letters), dtype=bool)
+            for pos, neg in t.guard:
+                fire |= ((letters & pos) == pos) & ((letters & neg) == 0)
+            assert not (fire & (nxt[t.src] >= 0)).any(), f"state {t.src}: overlapping guards"
+            nxt[t.src, fire] = t.dst
+            kind[t.src, fire] = _KIND_CODE[t.kind]
+        assert (nxt >= 0).all(), "the guards of a state do not cover every letter"
+        return nxt, kind
+
+    def values(self, obs: np.ndarray) -> dict[Atom, np.ndarray]:
+        """The quantitative value of every atom of the machine at each observation (n, d)."""
+        obs = np.asarray(obs, dtype=np.float64)
+        return {
+            a: np.asarray(f(obs), dtype=np.float64)
+            for a, f in zip(self.machine.atoms, self._atom_fns, strict=True)
+        }
 
     def labels(self, obs: np.ndarray) -> np.ndarray:
-        """(n, k) bool: which of the machine's atoms hold in each observation."""
-        obs = np.asarray(obs, dtype=np.float64)
-        if not self._atom_fns:
-            return np.zeros((len(obs), 0), dtype=bool)
-        return np.stack([np.asarray(f(obs)) > 0 for f in self._atom_fns], axis=1)
+        """(n, k) bool: which of the machine's atoms hold in each observation (value > 0)."""
+        return self._labels(self.values(obs), len(obs))
+
+    def _labels(self, values: dict[Atom, np.ndarray], n: int) -> np.ndarray:
+        if not values:
+            return np.zeros((n, 0), dtype=bool)
+        return np.stack([v > 0 for v in values.values()], axis=1)
 
     def done(self, states: np.ndarray) -> np.ndarray:
         """True where a state is the terminal state or the sink (both absorbing)."""
@@ -74,14 +108,16 @@ class MachineStepper:
 
     def reset(self, obs: np.ndarray) -> np.ndarray:
         """Machine states after reading the first observations (n, d)."""
-        n = len(obs)
-        states = np.full(n, self.machine.initial, dtype=np.int64)
+        states = np.full(len(obs), self.machine.initial, dtype=np.int64)
         return self.step_labels(states, self.labels(obs))[0]
 
     def step_labels(self, states: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(next states, kind codes) for Boolean labels (n, k); kind code 0 loop,
-        1 progress, 2 loss."""
+        """(next states, kind codes) for Boolean labels (n, k); kind code 0 is a loop,
+        1 progress, 2 a loss."""
         states = np.asarray(states, dtype=np.int64)
+        if self._table is not None:
+            letters = labels.astype(np.int64) @ self._weights
+            return self._table[0][states, letters], self._table[1][states, letters]
         nxt = np.full(len(states), -1, dtype=np.int64)
         kind = np.zeros(len(states), dtype=np.int8)
         for u in np.unique(states):
@@ -94,24 +130,26 @@ class MachineStepper:
                     fire |= lab[:, pos].all(axis=1) & ~lab[:, neg].any(axis=1)
                 fire &= todo
                 nxt[rows[fire]] = dst
-                kind[rows[fire]] = _KIND_CODE[k]
+                kind[rows[fire]] = k
                 todo &= ~fire
             assert not todo.any(), f"state {u}: guards do not cover every letter"
         return nxt, kind
 
     def step(self, states: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(next machine states, rewards) after the environment reached ``obs`` (n, d)."""
-        obs = np.asarray(obs, dtype=np.float64)
-        nxt, kind = self.step_labels(states, self.labels(obs))
-        rewards = np.zeros(len(obs), dtype=np.float64)
+        n = len(obs)
+        values = self.values(obs)
+        nxt, kind = self.step_labels(states, self._labels(values, n))
+        rewards = np.zeros(n, dtype=np.float64)
         rewards[kind == 1] = self.machine.progress_reward
         states = np.asarray(states, dtype=np.int64)
-        for u in np.unique(states[kind == 0]):
-            target = self._targets[u]
+        loops = kind == 0
+        for u in np.unique(states[loops]):
+            target = self.machine.targets[u]
             if target is None:
                 continue
-            rows = np.flatnonzero((states == u) & (kind == 0))
-            rewards[rows] = target(obs[rows])
+            rows = np.flatnonzero(loops & (states == u))
+            rewards[rows] = quantitative(target, {a: v[rows] for a, v in values.items()}, len(rows))
         return nxt, rewards
 
     def counterfactual(self, next_obs: np.ndarray) -> Counterfactual:
@@ -119,7 +157,7 @@ class MachineStepper:
         had been in u when the environment reached ``next_obs`` (n, d)."""
         next_obs = np.asarray(next_obs, dtype=np.float64)
         n, m = len(next_obs), len(self.live_states)
-        states = np.repeat(self.live_states[None, :], n, axis=0).reshape(-1)
+        states = np.tile(self.live_states, n)
         obs = np.repeat(next_obs, m, axis=0)
         nxt, rew = self.step(states, obs)
         return Counterfactual(

@@ -32,11 +32,13 @@ def reference_step(machine, u, ob):
     return t.dst, r
 
 
-@settings(max_examples=150, deadline=None)
-@given(specs_st(), st.integers(0, 2**32 - 1))
-def test_batched_step_matches_the_reference(spec, seed):
+@settings(max_examples=100, deadline=None)
+@given(specs_st(), st.integers(0, 2**32 - 1), st.sampled_from([0, 16]))
+def test_batched_step_matches_the_reference(spec, seed, table_atoms):
+    """Both ways of stepping (letter table, cube matching) against the per-letter reference."""
     m = compile_machine(spec, progress_reward=2.5)
-    stepper = MachineStepper(m, FNS)
+    stepper = MachineStepper(m, FNS, table_atoms=table_atoms)
+    assert (stepper._table is not None) == (table_atoms >= len(m.atoms))
     rng = np.random.default_rng(seed)
     obs = rng.normal(size=(40, 3))
     states = rng.integers(0, m.n_states, size=40)

@@ -35,6 +35,18 @@ class Counterfactual:
     done: np.ndarray
 
 
+@dataclass(frozen=True)
+class Experiences:
+    """Replay-buffer rows on the product of environment and machine: observations with
+    the machine state appended as a one-hot (:meth:`MachineStepper.one_hot`)."""
+
+    obs: np.ndarray  # (rows, d + m)
+    actions: np.ndarray  # (rows, a)
+    rewards: np.ndarray  # (rows,)
+    next_obs: np.ndarray  # (rows, d + m)
+    done: np.ndarray  # (rows,) bool: the machine reached its terminal state or the sink
+
+
 class MachineStepper:
     """Steps many copies of one reward machine at once.
 
@@ -151,6 +163,32 @@ class MachineStepper:
             rows = np.flatnonzero(loops & (states == u))
             rewards[rows] = quantitative(target, {a: v[rows] for a, v in values.items()}, len(rows))
         return nxt, rewards
+
+    def one_hot(self, states: np.ndarray) -> np.ndarray:
+        """(n, m) float: column j is 1 where the state is ``live_states[j]``; the terminal
+        state and the sink are all zeros (the episode is over there)."""
+        states = np.asarray(states, dtype=np.int64)
+        return (states[:, None] == self.live_states[None, :]).astype(np.float64)
+
+    def experiences(
+        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray
+    ) -> Experiences:
+        """CRM's rows for real steps (s, a, s'), n of them: one per step and live machine
+        state u, (s + u, a, r_u(s'), s' + delta(u, L(s')), done), step-major (row
+        i * m + j is step i from state ``live_states[j]``)."""
+        obs, next_obs = np.asarray(obs, dtype=np.float64), np.asarray(next_obs, dtype=np.float64)
+        actions = np.asarray(actions)
+        cf = self.counterfactual(next_obs)
+        n, m = len(obs), len(cf.states)
+        here = np.tile(self.one_hot(cf.states), (n, 1))
+        there = self.one_hot(cf.next_states.reshape(-1))
+        return Experiences(
+            obs=np.concatenate([np.repeat(obs, m, axis=0), here], axis=1),
+            actions=np.repeat(actions.reshape(n, -1), m, axis=0),
+            rewards=cf.rewards.reshape(-1),
+            next_obs=np.concatenate([np.repeat(next_obs, m, axis=0), there], axis=1),
+            done=cf.done.reshape(-1),
+        )
 
     def counterfactual(self, next_obs: np.ndarray) -> Counterfactual:
         """CRM's counterfactual experiences: every live machine state u, as if the machine

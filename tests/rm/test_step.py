@@ -83,3 +83,27 @@ def test_rooms9_phi5_with_the_real_predicates():
     # elsewhere the loop pays the best target's value: from (4, 4) both boxes, [23, 25] x
     # [3, 5] and [3, 5] x [23, 25], are 19 away in L1, and avoid(1, 0) is +9 there
     assert got[(0, 0)] == (0, -19.0)
+
+
+def test_crm_experiences_are_one_row_per_step_and_live_state():
+    m = compile_machine(parse_spec("(a ensuring !c); b"))  # live: q0, q1; terminal, sink
+    stepper = MachineStepper(m, FNS)
+    assert len(stepper.live_states) == 2
+    obs = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]])
+    next_obs = np.array([[1.0, -1.0, -1.0], [-1.0, 1.0, 1.0]])
+    actions = np.array([[0.1, 0.2], [0.3, 0.4]])
+    ex = stepper.experiences(obs, actions, next_obs)
+    assert ex.obs.shape == (4, 3 + 2) and ex.next_obs.shape == (4, 3 + 2)
+    rows = []
+    for i in range(2):
+        for u in stepper.live_states:
+            v, r = reference_step(m, int(u), next_obs[i])
+            hot_u = [float(u == w) for w in stepper.live_states]
+            hot_v = [float(v == w) for w in stepper.live_states]  # zeros once ended
+            rows.append((list(obs[i]) + hot_u, list(actions[i]), r, list(next_obs[i]) + hot_v, v in (m.terminal, m.sink)))
+    for j, (o, a, r, o2, d) in enumerate(rows):
+        assert list(ex.obs[j]) == o and list(ex.actions[j]) == a
+        assert ex.rewards[j] == pytest.approx(r) and list(ex.next_obs[j]) == o2
+        assert ex.done[j] == d
+    # step 0 (a holds, c does not) takes q0 forward; step 1 (c holds) loses q0 to the sink
+    assert ex.rewards[0] == m.progress_reward and ex.done[2] and ex.rewards[2] == 0.0

@@ -34,6 +34,7 @@ one terminal state, at most one sink.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -240,58 +241,57 @@ def _inclusion(states: list, trans: dict) -> set[tuple[int, int]]:
 
 def compile_machine(spec: Spec, *, progress_reward: float = 1.0) -> RewardMachine:
     """The reward machine of a specification (see the module docstring)."""
+    if not math.isfinite(progress_reward):
+        raise ValueError(f"progress_reward must be finite, got {progress_reward}")
     atoms_ = atoms(spec)
     nfa = _Nfa()
     _, init, accepting = nfa.build(spec)
     sub = _Subsets(nfa, accepting, atoms_)
     states, trans = _explore(sub, sub.close(init))
     rel = _inclusion(states, trans)
+    idx = {s: i for i, s in enumerate(states)}
 
-    # classes of mutually included states, numbered: initial, BFS order, terminal, sink last
+    # classes of mutually included states, each named by its first member in BFS order
     n = len(states)
-    rep = list(range(n))
-    for q in range(n):
-        rep[q] = next(p for p in range(q + 1) if (p, q) in rel and (q, p) in rel)
-    reps = [p for p in range(n) if rep[p] == p]
-    term_rep = rep[states.index(TERM)] if TERM in states else None
+    rep = [next(p for p in range(q + 1) if (p, q) in rel and (q, p) in rel) for q in range(n)]
+    term = rep[idx[TERM]] if TERM in idx else None
     # the sink: the empty set of automaton states, the only state with an empty residual
-    sink_cls = rep[states.index(frozenset())] if frozenset() in states else None
-    ordinary = [p for p in reps if p not in (term_rep, sink_cls)]
-    numbered = ordinary + [p for p in (term_rep, sink_cls) if p is not None]
-    new = {p: i for i, p in enumerate(numbered)}
+    sink = rep[idx[frozenset()]] if frozenset() in idx else None
+    # numbered: the initial state and the others in BFS order, then terminal, then sink
+    order = [p for p in range(n) if rep[p] == p and p not in (term, sink)]
+    order += [p for p in (term, sink) if p is not None]
+    new = {p: i for i, p in enumerate(order)}
 
     transitions: list[Transition] = []
-    for p in numbered:
+    for p in order:
         grouped: dict[int, list[Cube]] = {}
         for t, cubes in trans[states[p]].items():
-            grouped.setdefault(new[rep[states.index(t)]], []).extend(cubes)
-        for dst in sorted(grouped):
-            v = numbered[dst]
-            if new[p] == dst:
-                kind = LOOP
-            else:
-                kind = LOSS if (v, p) in rel else PROGRESS
-            transitions.append(Transition(new[p], dst, simplify(grouped[dst]), kind))
-
-    targets: list[Pred | None] = []
-    for u in range(len(numbered)):
-        guards = [dnf_pred(t.guard, atoms_) for t in transitions if t.src == u and t.kind == PROGRESS]
-        target = None
-        for g in guards:
-            target = g if target is None else Or(target, g)
-        targets.append(target)
+            grouped.setdefault(rep[idx[t]], []).extend(cubes)
+        for v in sorted(grouped, key=new.__getitem__):
+            # a step that keeps every way of finishing and adds none is no progress
+            kind = LOOP if v == p else (LOSS if (v, p) in rel else PROGRESS)
+            transitions.append(Transition(new[p], new[v], simplify(grouped[v]), kind))
 
     return RewardMachine(
         atoms=tuple(atoms_),
-        n_states=len(numbered),
+        n_states=len(order),
         initial=new[rep[0]],
-        terminal=None if term_rep is None else new[term_rep],
-        sink=None if sink_cls is None else new[sink_cls],
+        terminal=None if term is None else new[term],
+        sink=None if sink is None else new[sink],
         transitions=tuple(transitions),
-        targets=tuple(targets),
-        distance=_distances(len(numbered), transitions, None if term_rep is None else new[term_rep]),
-        progress_reward=progress_reward,
+        targets=_targets(len(order), transitions, atoms_),
+        distance=_distances(len(order), transitions, None if term is None else new[term]),
+        progress_reward=float(progress_reward),
     )
+
+
+def _targets(n: int, transitions: list[Transition], atoms_: list[Atom]) -> tuple:
+    """Per state, the disjunction of its progress edges' guards (None without any)."""
+    out: list[Pred | None] = []
+    for u in range(n):
+        guards = [dnf_pred(t.guard, atoms_) for t in transitions if t.src == u and t.kind == PROGRESS]
+        out.append(_disjunction(guards) if guards else None)
+    return tuple(out)
 
 
 def _distances(n: int, transitions: list[Transition], terminal: int | None) -> tuple:

@@ -49,3 +49,14 @@ def test_cli_rm_formats(tmp_path):
 def test_cli_rm_bad_input_is_one_line():
     r = dirl("graph", "specs/rooms9/phi5.yaml", "--rm", "-o", "x.txt")
     assert r.returncode == 1 and "-o needs --dot" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_cli_rm_render(tmp_path):
+    import shutil
+
+    out = tmp_path / "m.svg"
+    r = dirl("graph", "specs/rooms9/phi4.yaml", "--rm", "--render", out)
+    if shutil.which("dot") is None:
+        assert r.returncode == 1 and "Graphviz" in r.stderr and not out.exists()
+    else:
+        assert r.returncode == 0 and out.read_text().lstrip().startswith("<")

@@ -117,8 +117,10 @@ def _bits(mask: int) -> list[int]:
     return [1 << i for i in range(mask.bit_length()) if mask >> i & 1]
 
 
-def _cube_order(c: Cube) -> tuple[int, int, int]:
-    return (bin(c[0] | c[1]).count("1"), -c[0], c[1])
+def _cube_order(c: Cube) -> tuple:
+    """Shorter cubes first, then by their atoms in the spec's order, positive first."""
+    used = c[0] | c[1]
+    return (bin(used).count("1"), [b.bit_length() for b in _bits(used)], -c[0])
 
 
 def cube_pred(c: Cube, atoms: Sequence[Atom]) -> Pred:

@@ -286,11 +286,12 @@ def compile_machine(spec: Spec, *, progress_reward: float = 1.0) -> RewardMachin
 
 
 def _targets(n: int, transitions: list[Transition], atoms_: list[Atom]) -> tuple:
-    """Per state, the disjunction of its progress edges' guards (None without any)."""
+    """Per state, the letters of its progress edges as one short disjunction (None without
+    any): its quantitative value is the max over the next targets of their values."""
     out: list[Pred | None] = []
     for u in range(n):
-        guards = [dnf_pred(t.guard, atoms_) for t in transitions if t.src == u and t.kind == PROGRESS]
-        out.append(_disjunction(guards) if guards else None)
+        cubes = [c for t in transitions if t.src == u and t.kind == PROGRESS for c in t.guard]
+        out.append(dnf_pred(simplify(cubes), atoms_) if cubes else None)
     return tuple(out)
 
 

@@ -9,8 +9,9 @@ letters), so the machine is deterministic and complete.
 Transitions have one of three kinds, and pay:
 
 * ``loop`` (u -> u): the quantitative value at the new state of the state's *target*
-  (:attr:`RewardMachine.targets`: the disjunction of the guards of its progress edges,
-  so the max over the next targets of their values), 0 in the terminal state and the sink;
+  (:attr:`RewardMachine.targets`: the letters of its progress edges, written as a short
+  disjunction, so its value is the max over the next targets of theirs), 0 in the
+  terminal state and the sink;
 * ``progress`` (u -> v, the letter did useful work: some continuation reaches the
   terminal state from v but not from u): :attr:`RewardMachine.progress_reward`;
 * ``loss`` (u -> v, every continuation that works from v already worked from u: the letter

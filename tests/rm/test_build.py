@@ -92,3 +92,17 @@ def test_machine_shape_invariants(spec):
             assert t.kind == LOSS
         if t.dst == m.terminal and t.src != m.terminal:
             assert t.kind == PROGRESS
+
+
+def test_limits_are_clean_errors(monkeypatch):
+    import pytest
+
+    from dirl_cli.errors import DirlError
+    from dirl_cli.rm import build
+
+    spec = parse_spec("((a ensuring !c) or b); c; (a ensuring b)")
+    with pytest.raises(ValueError, match="finite"):
+        compile_machine(spec, progress_reward=float("nan"))
+    monkeypatch.setattr(build, "MAX_STATES", 2)
+    with pytest.raises(DirlError, match="more than 2 states"):
+        compile_machine(spec)

@@ -12,7 +12,7 @@ from dirl_cli.errors import DirlError
 def load_spec_source(path: Path):
     """(specification, title) from a task file, a .spectrl file or a run directory."""
     if is_run_dir(path):
-        from dirl_cli.train import load_run_task
+        from dirl_cli.bind import load_run_task
 
         task = load_run_task(path)
         return task.spec, task.name

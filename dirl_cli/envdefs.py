@@ -35,6 +35,16 @@ class RoomsEnvDef:
     def period(self) -> float:
         return self.room_size + self.wall
 
+    def centre_box(self, room: tuple[int, int]) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The 2 x 2 centre box of ``room``, ``(low, high)``: its corner plus
+        ``room_size/2 -/+ 1`` per axis. Pure geometry: the room is not checked against the grid.
+        """
+        half = float(self.room_size) / 2.0
+        corner = [float(self.period) * float(int(x)) for x in room]
+        low = (corner[0] + (half - 1.0), corner[1] + (half - 1.0))
+        high = (corner[0] + (half + 1.0), corner[1] + (half + 1.0))
+        return low, high
+
 
 @dataclass(frozen=True)
 class FetchEnvDef:

@@ -49,9 +49,8 @@ def centre_box(envdef: RoomsEnvDef, room: Sequence[int]) -> Box:
     In the default geometry that is ``[10r+3, 10r+5] x [10c+3, 10c+5]``. Pure geometry:
     the room is not checked against the grid.
     """
-    corner = float(envdef.period) * np.asarray(_room(room), dtype=np.float64)
-    half = float(envdef.room_size) / 2.0
-    return corner + (half - 1.0), corner + (half + 1.0)
+    low, high = envdef.centre_box(_room(room))
+    return np.array(low, dtype=np.float64), np.array(high, dtype=np.float64)
 
 
 def envdef_errors(envdef: RoomsEnvDef) -> list[str]:
@@ -395,10 +394,3 @@ class RoomsSim:
 
     def close(self) -> None:
         self._states = self._j = None
-
-
-def make_env(envdef: RoomsEnvDef):
-    """A single-copy gymnasium environment of this layout (imports gymnasium on call)."""
-    from dirl_cli.envs.rooms_gym import RoomsEnv
-
-    return RoomsEnv(envdef)

@@ -3,7 +3,7 @@
 The batched simulator the learners use is :class:`dirl_cli.envs.rooms.RoomsSim`; this class
 is for users and tools that expect the gymnasium API. It has no reward and never ends an
 episode on its own: dirl's edges and horizons decide that. Nothing is registered with
-gymnasium's registry; build it directly, or via :func:`dirl_cli.envs.rooms.make_env`.
+gymnasium's registry; build it directly: ``RoomsEnv(envdef)``.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ class RoomsEnv(gym.Env[np.ndarray, np.ndarray]):
 
     Args:
         envdef: The layout.
-        render_mode: Must be None (the world is drawn with :mod:`dirl_cli.plotting`).
+        render_mode: Must be None (the world is drawn with :mod:`dirl_cli.plots`).
     """
 
     def __init__(self, envdef: RoomsEnvDef, render_mode: str | None = None):

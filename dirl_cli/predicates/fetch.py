@@ -13,7 +13,8 @@ displacements), desired goal ``s[25:28]``.
   (``goals:``; eps from ``goal_eps:``, default 0.05); ``ObjAt([x, y, z])`` the same
   for a literal point, eps 0.05.
 
-Norms are Euclidean over the listed coordinates.
+Norms are Euclidean over the listed coordinates, summed left to right. Each predicate is a
+:class:`~dirl_cli.predicates.program.Program` (training, export and verification read it).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 
 from dirl_cli.errors import did_you_mean
 from dirl_cli.predicates import NAME_OR_VECTOR, PredicateRegistry, QuantFn
+from dirl_cli.predicates.program import Expr, Program, norm, obs
 
 REGISTRY = PredicateRegistry("fetch")
 
@@ -42,41 +44,29 @@ GOAL_EPS = 0.05  # ObjAt default tolerance
 RANDOM_GOAL = "goal"  # ObjAt(goal): the episode's desired goal
 
 
-def _width(obs: np.ndarray) -> np.ndarray:
-    return obs[..., 9] + obs[..., 10]
+def _coords(s: slice) -> list[Expr]:
+    return [obs(i) for i in range(s.start, s.stop)]
 
 
-def _norm(diff: np.ndarray, extra: np.ndarray) -> np.ndarray:
-    """|| (diff, extra) || with ``diff`` (..., 3) and ``extra`` (...,)."""
-    return np.sqrt(np.sum(diff * diff, axis=-1) + extra * extra)
+def _width() -> Expr:
+    return obs(9) + obs(10)
 
 
 @REGISTRY.register("NearObj", doc="gripper wide open, 6.5 cm above the object (within 3 cm)")
 def near_obj(args: tuple[Any, ...], envdef: Any) -> QuantFn:
-    def f(obs: np.ndarray) -> np.ndarray:
-        obs = np.asarray(obs, dtype=np.float64)
-        d = obs[..., GRIP] - (obs[..., OBJECT] + NEAR_OFFSET)
-        return NEAR_EPS - _norm(d, _width(obs) - NEAR_WIDTH)
-
-    return f
+    d = [g - (o + float(c)) for g, o, c in zip(_coords(GRIP), _coords(OBJECT), NEAR_OFFSET, strict=True)]
+    return Program(NEAR_EPS - norm([*d, _width() - NEAR_WIDTH]), "NearObj")
 
 
 @REGISTRY.register("HoldingObj", doc="gripper at the object, closed to its width (within 3 cm)")
 def holding_obj(args: tuple[Any, ...], envdef: Any) -> QuantFn:
-    def f(obs: np.ndarray) -> np.ndarray:
-        obs = np.asarray(obs, dtype=np.float64)
-        d = obs[..., GRIP] - obs[..., OBJECT]
-        return HOLD_EPS - _norm(d, _width(obs) - HOLD_WIDTH)
-
-    return f
+    d = [g - o for g, o in zip(_coords(GRIP), _coords(OBJECT), strict=True)]
+    return Program(HOLD_EPS - norm([*d, _width() - HOLD_WIDTH]), "HoldingObj")
 
 
 @REGISTRY.register("LiftedObj", doc="object above z = 0.45 (the table top is at about 0.425)")
 def lifted_obj(args: tuple[Any, ...], envdef: Any) -> QuantFn:
-    def f(obs: np.ndarray) -> np.ndarray:
-        return np.asarray(obs, dtype=np.float64)[..., 5] - LIFT_Z
-
-    return f
+    return Program(obs(5) - LIFT_Z, "LiftedObj")
 
 
 def _is_vector(arg: Any) -> bool:
@@ -97,12 +87,9 @@ def _validate_obj_at(args: tuple[Any, ...], envdef: Any) -> str | None:
     return f"unknown goal `{name}`" + did_you_mean(name, choices)
 
 
-def _fixed_goal(point: np.ndarray, eps: float) -> QuantFn:
-    def f(obs: np.ndarray) -> np.ndarray:
-        d = np.asarray(obs, dtype=np.float64)[..., OBJECT] - point
-        return eps - np.sqrt(np.sum(d * d, axis=-1))
-
-    return f
+def _fixed_goal(point: np.ndarray, eps: float, label: str) -> QuantFn:
+    d = [o - float(p) for o, p in zip(_coords(OBJECT), point, strict=True)]
+    return Program(eps - norm(d), label)
 
 
 @REGISTRY.register(
@@ -117,15 +104,11 @@ def obj_at(args: tuple[Any, ...], envdef: Any) -> QuantFn:
         raise ValueError(msg)
     (arg,) = args
     if _is_vector(arg):
-        return _fixed_goal(np.asarray(arg, dtype=np.float64), GOAL_EPS)
+        return _fixed_goal(np.asarray(arg, dtype=np.float64), GOAL_EPS, f"ObjAt({list(arg)})")
     name = str(arg)
     if name != RANDOM_GOAL:
         point = np.asarray(envdef.goals[name], dtype=np.float64)
         eps = float((getattr(envdef, "goal_eps", {}) or {}).get(name, GOAL_EPS))
-        return _fixed_goal(point, eps)
-
-    def f(obs: np.ndarray) -> np.ndarray:
-        obs = np.asarray(obs, dtype=np.float64)
-        return GOAL_EPS - _norm(obs[..., GOAL] - obs[..., OBJECT], _width(obs) - HOLD_WIDTH)
-
-    return f
+        return _fixed_goal(point, eps, f"ObjAt({name})")
+    d = [g - o for g, o in zip(_coords(GOAL), _coords(OBJECT), strict=True)]
+    return Program(GOAL_EPS - norm([*d, _width() - HOLD_WIDTH]), "ObjAt(goal)")

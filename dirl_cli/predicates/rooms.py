@@ -1,7 +1,7 @@
 """Atomic predicates of the rooms world: ``reach(row, col)`` and ``avoid(row, col)``.
 
 Both talk about the 2 x 2 centre box of a room (paper, appendix "Case Study: Rooms
-Environment"; :func:`dirl_cli.envs.rooms.centre_box`).
+Environment"; :meth:`dirl_cli.envdefs.RoomsEnvDef.centre_box`).
 
 ``reach``'s quantitative value at a point s, with ``m_i = min(s_i - low_i, high_i - s_i)``
 the signed margin along axis i, is
@@ -23,43 +23,38 @@ the obstacle.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from dirl_cli.envs.rooms import centre_box
 from dirl_cli.predicates import INT, PredicateRegistry, QuantFn
+from dirl_cli.predicates.program import Program, box_margin
 
 REGISTRY = PredicateRegistry("rooms")
 
 _ROOM = (("row", INT), ("col", INT))
 
 
-class CentreBoxValue:
+class CentreBoxValue(Program):
     """The quantitative value of ``reach`` (or, with ``sign=-1``, ``avoid``) of one box.
 
+    The program :func:`~dirl_cli.predicates.program.box_margin` over ``obs[0], obs[1]``.
     Called on observations of shape (n, 2) (or (2,)), returns shape (n,) (or ()).
     """
 
-    def __init__(self, low: np.ndarray, high: np.ndarray, sign: float = 1.0, label: str = ""):
-        self.low0, self.low1 = float(low[0]), float(low[1])
-        self.high0, self.high1 = float(high[0]), float(high[1])
+    def __init__(
+        self, low: Sequence[float], high: Sequence[float], sign: float = 1.0, label: str = ""
+    ):
+        self.low = (float(low[0]), float(low[1]))
+        self.high = (float(high[0]), float(high[1]))
         self.sign = float(sign)
-        self.label = label
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        obs = np.asarray(obs, dtype=np.float64)
-        s0, s1 = obs[..., 0], obs[..., 1]
-        m0 = np.minimum(s0 - self.low0, self.high0 - s0)
-        m1 = np.minimum(s1 - self.low1, self.high1 - s1)
-        inner = np.minimum(m0, m1)
-        outer = np.minimum(m0, 0.0) + np.minimum(m1, 0.0)
-        value = np.where(inner > 0.0, inner, outer)
-        return value if self.sign > 0 else -value
+        value = box_margin((0, 1), self.low, self.high)
+        super().__init__(value if self.sign > 0 else -value, label)
 
     def __repr__(self) -> str:
-        box = f"[{self.low0:g}, {self.high0:g}] x [{self.low1:g}, {self.high1:g}]"
-        return f"<{self.label or 'box'} {box}>"
+        (l0, l1), (h0, h1) = self.low, self.high
+        return f"<{self.label or 'box'} [{l0:g}, {h0:g}] x [{l1:g}, {h1:g}]>"
 
 
 def validate_room(args: tuple[Any, ...], envdef: Any) -> str | None:
@@ -81,7 +76,7 @@ def _bind(name: str, sign: float, args: tuple[Any, ...], envdef: Any) -> QuantFn
     why = validate_room(args, envdef)
     if why is not None:
         raise ValueError(f"{name}{tuple(args)}: {why}")
-    low, high = centre_box(envdef, args)
+    low, high = envdef.centre_box(args)
     return CentreBoxValue(low, high, sign, f"{name}({args[0]}, {args[1]})")
 
 

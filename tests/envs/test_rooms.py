@@ -489,9 +489,9 @@ def test_env_files(name):
 def test_gym_env_passes_check_env():
     from gymnasium.utils.env_checker import check_env
 
-    from dirl_cli.envs.rooms import make_env
+    from dirl_cli.envs.rooms_gym import RoomsEnv
 
-    env = make_env(NINE)
+    env = RoomsEnv(NINE)
     check_env(env, skip_render_check=True)
 
 

@@ -249,8 +249,9 @@ def test_onnx_matches_dirl_and_torchscript(trained):
 
 def test_unsupported_atom_names_it_and_onnx_still_exports(trained, monkeypatch):
     from dirl_cli import export as E
+    from dirl_cli.export import programs
 
-    monkeypatch.delitem(E.BUILTIN_PROGRAMS, ("rooms", "reach"))
+    monkeypatch.setattr(programs, "program_of", lambda fn, obs_dim, where: None)
     with pytest.raises(DirlError, match=r"`reach\(1, 0\)`.*--format onnx"):
         E.export_run(trained["dir"], "torchscript", trained["tmp"] / "nope", verify=0)
     if pytest.importorskip("onnx"):
@@ -302,29 +303,36 @@ def _random_obs(rng, n, d, scale):
 
 def _check_all_backends(program, fn, obs):
     """numpy program, torch module and ONNX model against the bound numpy predicate."""
-    from dirl_cli import export as E
+    from dirl_cli.export import onnx as O
+    from dirl_cli.export.torchscript import script, torch_program
+    from dirl_cli.predicates.program import compile_numpy, from_json, to_json
 
-    node = E.parse_program(program, obs.shape[1])
+    node = from_json(program, obs.shape[1])
     want = fn(obs)
-    np.testing.assert_allclose(E.eval_program(node, obs), want, rtol=1e-12, atol=1e-12)
-    mod = E.script(E.torch_program(node, torch.float64))
-    np.testing.assert_allclose(mod(torch.as_tensor(obs)).numpy(), want, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(compile_numpy(node)(obs), want, rtol=1e-12, atol=1e-12)
+    back = from_json(json.loads(json.dumps(to_json(node))), obs.shape[1])  # the manifest form
+    np.testing.assert_allclose(compile_numpy(back)(obs), want, rtol=1e-12, atol=1e-12)
+    mod = script(torch_program(node))
+    got = mod(torch.as_tensor(obs)).numpy()
+    assert got.shape == want.shape
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
     if pytest.importorskip("onnxruntime"):
         import onnxruntime as ort
 
-        model = E._onnx_model(
-            lambda g: E._onnx_program(g, node, "obs", "value"), obs.shape[1], ["value"], "t"
+        model = O._onnx_model(
+            lambda g: O._onnx_program(g, node, "obs", "value"), obs.shape[1], ["value"], "t"
         )
         sess = ort.InferenceSession(model.SerializeToString(), providers=["CPUExecutionProvider"])
         got = sess.run(None, {"obs": obs.astype(np.float32)})[0]
+        assert got.shape == want.shape
         finite = np.isfinite(want)
         np.testing.assert_allclose(got[finite], want[finite], rtol=1e-4, atol=1e-4)
         assert np.array_equal(got[~finite], want[~finite])
 
 
 def test_rooms_programs_with_connectives():
-    from dirl_cli import export as E
     from dirl_cli.config import load_env_file
+    from dirl_cli.export.programs import pred_program
     from dirl_cli.predicates.bind import bind_atoms, compile_pred
     from dirl_cli.predicates.rooms import REGISTRY
     from dirl_cli.spec.parser import parse_predicate
@@ -342,12 +350,12 @@ def test_rooms_programs_with_connectives():
     ):
         pred = parse_predicate(text)
         fns = bind_atoms(pred, REGISTRY, env)
-        _check_all_backends(E.pred_program(pred, fns, env), compile_pred(pred, fns), obs)
+        _check_all_backends(pred_program(pred, fns, 2, "rooms"), compile_pred(pred, fns), obs)
 
 
 def test_fetch_programs():
-    from dirl_cli import export as E
     from dirl_cli.envdefs import FetchEnvDef
+    from dirl_cli.export.programs import pred_program
     from dirl_cli.predicates.bind import bind_atoms, compile_pred
     from dirl_cli.predicates.fetch import REGISTRY
     from dirl_cli.spec.parser import parse_predicate
@@ -365,40 +373,59 @@ def test_fetch_programs():
     ):
         pred = parse_predicate(text)
         fns = bind_atoms(pred, REGISTRY, env)
-        _check_all_backends(E.pred_program(pred, fns, env), compile_pred(pred, fns), obs)
+        _check_all_backends(pred_program(pred, fns, 31, "fetch"), compile_pred(pred, fns), obs)
 
 
 def test_primitive_method_and_malformed_programs():
-    from dirl_cli import export as E
+    from dirl_cli.export.programs import UnsupportedAtom, atom_program
+    from dirl_cli.predicates.program import compile_numpy, from_json
     from dirl_cli.spec.ast import Atom
 
-    class Disc:
+    class Disc:  # the older user form: a numpy function plus a `primitive()` dict
         def __call__(self, obs):
             return 0.5 - np.linalg.norm(obs[:, :2] - [1.0, 2.0], axis=1)
 
         def primitive(self):
             return {"ball": {"dims": [0, 1], "center": [1.0, 2.0], "radius": 0.5}}
 
-    class Env:
-        kind = "gymnasium"
+    class Box:
+        def __call__(self, obs):
+            m = np.minimum(obs[:, [2, 0]] - [0.0, -1.0], [1.0, 0.5] - obs[:, [2, 0]])
+            inner = m.min(axis=1)
+            return np.where(inner > 0.0, inner, np.minimum(m, 0.0).sum(axis=1))
+
+        def primitive(self):
+            return {"box": {"dims": [2, 0], "low": [0.0, -1.0], "high": [1.0, 0.5]}}
+
+    class Mixed:  # dense ball rows and an affine form
+        def __call__(self, obs):
+            y = obs @ np.array([[1.0, -1.0, 0.0], [0.0, 0.0, 2.0]]).T + [0.5, 0.0]
+            return np.maximum(0.3 - np.sqrt((y * y).sum(axis=1)), 2 * obs[:, 2] - obs[:, 0] + 0.5)
+
+        def primitive(self):
+            ball = {"ball": {"A": [[1.0, -1.0, 0.0], [0.0, 0.0, 2.0]], "b": [0.5, 0.0], "radius": 0.3}}
+            aff = {"affine": {"dims": [2, 0], "weights": [2.0, -1.0], "bias": 0.5}}
+            return {"max": [ball, aff]}
 
     obs = np.random.default_rng(2).normal(size=(100, 3))
-    _check_all_backends(E.atom_program(Atom("near"), Disc(), Env()), Disc(), obs)
-    with pytest.raises(E.UnsupportedAtom, match="`far` has no primitive form"):
-        E.atom_program(Atom("far"), lambda o: o[:, 0], Env())
+    for fn in (Disc(), Box(), Mixed()):
+        _check_all_backends(atom_program(Atom("near"), fn, 3, "gymnasium"), fn, obs)
+    with pytest.raises(UnsupportedAtom, match="`far` has no primitive form"):
+        atom_program(Atom("far"), lambda o: o[:, 0], 3, "gymnasium")
     for bad, msg in (
         ({"ball": {"dims": [5], "center": [0.0], "radius": 1}}, "outside 0..2"),
         ({"cube": {}}, "unknown form `cube`"),
         ({"box": {"dims": [0], "low": [0, 1], "high": [1]}}, "list of 1 numbers"),
         ({"min": []}, "non-empty list"),
+        ({"obs": 3}, "outside 0..2"),
+        ({"obs": 1.5}, "must be an integer"),
+        ({"sub": [{"obs": 0}]}, "takes 2 programs"),
+        ({"const": "x"}, "takes a number"),
     ):
         with pytest.raises(DirlError, match=msg):
-            E.parse_program(bad, 3)
-    node = E.parse_program({"affine": {"dims": [2, 0], "weights": [2.0, -1.0], "bias": 0.5}}, 3)
-    np.testing.assert_allclose(E.eval_program(node, obs), 2 * obs[:, 2] - obs[:, 0] + 0.5)
-    back = E.parse_program(json.loads(json.dumps(E.program_json(node))), 3)
-    np.testing.assert_array_equal(back.w, node.w)
-    assert back.bias == node.bias
+            from_json(bad, 3)
+    const = from_json({"max": [{"const": 1.5}, {"const": False}]}, 3)
+    np.testing.assert_array_equal(compile_numpy(const)(obs), np.full(100, 1.5))
 
 
 def test_onnx_extra_missing_is_a_clear_error(trained, monkeypatch):

@@ -65,6 +65,22 @@ def make_template_env(gym_id: str = "FetchPickAndPlace-v4") -> Any:
     return gym.make(gym_id, disable_env_checker=True).unwrapped
 
 
+# names of the observation coordinates (recorded by `dirl export`)
+OBS_NAMES = (
+    [f"grip_{a}" for a in "xyz"]
+    + [f"object_{a}" for a in "xyz"]
+    + [f"object_rel_{a}" for a in "xyz"]
+    + ["finger_0", "finger_1"]
+    + [f"object_rot_{a}" for a in "xyz"]
+    + [f"object_velp_{a}" for a in "xyz"]
+    + [f"object_velr_{a}" for a in "xyz"]
+    + [f"grip_velp_{a}" for a in "xyz"]
+    + ["finger_vel_0", "finger_vel_1"]
+    + [f"goal_{a}" for a in "xyz"]
+    + [f"goal_minus_object_{a}" for a in "xyz"]
+)
+
+
 class FetchSim:
     """``n`` copies of FetchPickAndPlace, stepped together (see the module docstring).
 
@@ -73,6 +89,7 @@ class FetchSim:
     """
 
     obs_dim = OBS_DIM
+    obs_names = OBS_NAMES
     act_dim = ACT_DIM
     can_restore = True
 

@@ -349,6 +349,7 @@ class RoomsSim:
     """
 
     obs_dim = 2
+    obs_names = ("s0", "s1")
     act_dim = 2
     state_dim = 2
     can_restore = True

@@ -143,13 +143,30 @@ def obs_dims(e: Expr) -> set[int]:
 # ------------------------------------------------------------------ numpy
 
 
-def _nodes(e: Expr, order: dict[int, Expr]) -> None:
-    """Subtrees in evaluation order; one shared object (``m`` in ``m * m``) is computed once."""
-    if id(e) in order:
-        return
-    for a in e.args:
-        _nodes(a, order)
-    order[id(e)] = e
+@dataclass(frozen=True)
+class Step:
+    """One instruction of a linearised program: ``op`` over earlier steps ``args``."""
+
+    op: str
+    args: tuple[int, ...]
+    value: float
+
+
+def linearize(e: Expr) -> list[Step]:
+    """The program as instructions in evaluation order (the last one is the value); one
+    shared subtree object (``m`` in ``m * m``) is computed once. Every backend runs these."""
+    index: dict[int, int] = {}
+    steps: list[Step] = []
+
+    def visit(node: Expr) -> int:
+        if id(node) not in index:
+            args = tuple(visit(a) for a in node.args)
+            index[id(node)] = len(steps)
+            steps.append(Step(node.op, args, float(node.value)))
+        return index[id(node)]
+
+    visit(e)
+    return steps
 
 
 _NUMPY_OPS = {
@@ -167,9 +184,6 @@ _NUMPY_OPS = {
 
 def compile_numpy(e: Expr) -> Callable[[np.ndarray], np.ndarray]:
     """``e`` as one numpy function of observations ``(..., d)`` -> ``(...)`` (float64)."""
-    order: dict[int, Expr] = {}
-    _nodes(e, order)
-    names: dict[int, str] = {}
     env: dict[str, Any] = {
         "asarray": np.asarray,
         "float64": np.float64,
@@ -181,24 +195,21 @@ def compile_numpy(e: Expr) -> Callable[[np.ndarray], np.ndarray]:
         "full": np.full,
     }
     lines = ["def value(o):", "    o = asarray(o, dtype=float64)"]
-    for node in order.values():
-        if node.op == "const":
-            name = f"c{len(names)}"
-            env[name] = float(node.value)  # a Python float, as a hand-written constant
-        elif node.op == "obs":
-            name = f"v{len(names)}"
-            lines.append(f"    {name} = o[..., {int(node.value)}]")
+    steps = linearize(e)
+    for k, st in enumerate(steps):
+        if st.op == "const":
+            env[f"v{k}"] = st.value  # a Python float, as a hand-written constant
+        elif st.op == "obs":
+            lines.append(f"    v{k} = o[..., {int(st.value)}]")
         else:
-            name = f"v{len(names)}"
-            expr = _NUMPY_OPS[node.op].format(*(names[id(a)] for a in node.args))
-            lines.append(f"    {name} = {expr}")
-        names[id(node)] = name
+            lines.append(f"    v{k} = " + _NUMPY_OPS[st.op].format(*(f"v{a}" for a in st.args)))
+    last = f"v{len(steps) - 1}"
     if obs_dims(e):
-        lines.append(f"    return {names[id(e)]}")
-    else:  # no coordinate read: one value per observation all the same
-        lines.append(f"    return full(o.shape[:-1], {names[id(e)]})")
+        lines.append(f"    return {last}")
+    else:  # no coordinate read: the same value for every observation
+        lines.append(f"    return full(o.shape[:-1], {last})")
     code = compile("\n".join(lines) + "\n", "<dirl predicate program>", "exec")
-    exec(code, env)  # the source is generated above from the tree's own ops and numbers
+    exec(code, env)  # source generated above from the tree's own operations and numbers
     return env["value"]
 
 

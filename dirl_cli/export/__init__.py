@@ -1,0 +1,117 @@
+"""``dirl export``: the learned path policy as files that run without dirl.
+
+Two formats:
+
+* **TorchScript** (``path_policy.pt``): one self-contained file that runs the whole path
+  policy of the paper's Section 4.2 with a plain ``torch.jit.load``: the edge policies of
+  the chosen path *and* the edge switching, for which the target predicate of every path
+  edge is compiled into the module. Interface::
+
+      action, stage, steps = policy(obs, stage)          # call once per env step
+      action, stage, steps = policy(obs, stage, steps)   # PathPolicy's exact bookkeeping
+
+  ``obs`` is one observation ``(obs_dim,)`` or a batch ``(n, obs_dim)``; ``stage`` the
+  int64 stage of each rollout (0 at the start; ``num_stages`` once the path is complete).
+  The module first advances the stage when the current stage's target holds at ``obs``,
+  then returns the action of the (new) stage's edge policy, zeros once the path is
+  complete. As in :class:`~dirl_cli.planning.path_policy.PathPolicy`, the first edge may
+  complete at once, every later one needs at least one step in its stage: ``steps``
+  counts them (the returned ``steps`` includes the step about to be taken). Left out,
+  every stage is taken to have had its step, which is exact when the module is called
+  once per environment step from stage 0.
+* **ONNX** (``edge-<k>.onnx`` per path edge, ``target-<k>.onnx`` per target predicate when
+  it compiles, ``manifest.json``): the manifest describes the path (stages, the target
+  and safety predicates as SPECTRL text and as *primitive programs*, the observation
+  layout, the action bounds) so that any runtime can switch edges itself.
+
+**Predicate programs.** The switching needs every target's quantitative value outside
+numpy. A predicate compiles to a small tree of JSON-able primitives:
+
+* ``{"box": {"dims": [i, ..], "low": [..], "high": [..]}}``: the L-inf margin inside the
+  box, minus the L1 distance to it outside (rooms ``reach``);
+* ``{"ball": {"dims": [i, ..], "center": [..], "radius": r}}``: ``r - ||obs[dims] - center||``;
+* ``{"ball": {"A": [[..], ..], "b": [..], "radius": r}}``: ``r - ||A obs + b||`` (Euclidean);
+* ``{"affine": {"dims": [i, ..], "weights": [..], "bias": c}}``: ``sum_k w_k obs[i_k] + c``;
+* ``{"neg": P}``, ``{"min": [P, ..]}``, ``{"max": [P, ..]}``: ``!``, ``&``, ``|``;
+* ``{"const": true}`` / ``{"const": false}``: ``true`` / ``false`` (+-inf).
+
+An atom gets its program from its bound quantitative function's ``primitive()`` method
+when it has one (how a ``kind: gymnasium`` predicate module makes its atoms exportable,
+without importing dirl), else from ``BUILTIN_PROGRAMS`` for the built-in worlds (rooms
+``reach``/``avoid``, every Fetch predicate). An atom with neither cannot be exported to
+TorchScript (a :class:`~dirl_cli.errors.DirlError` names it); the ONNX export then keeps
+its edge policies and leaves that target's model out. Every program is checked against
+its numpy predicate on the observations of sample rollouts before anything is written.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from dirl_cli.errors import DirlError
+from dirl_cli.export.onnx import export_onnx, onnx_modules
+from dirl_cli.export.path import EXPORT_FORMAT, MANIFEST_FILE, ExportedPath, prepare
+from dirl_cli.export.programs import UnsupportedAtom, atom_program, pred_program
+from dirl_cli.export.torchscript import DTYPES, TORCHSCRIPT_FILE, build_module, export_torchscript
+
+FORMATS = ("torchscript", "onnx")
+
+__all__ = [
+    "DTYPES",
+    "EXPORT_FORMAT",
+    "FORMATS",
+    "MANIFEST_FILE",
+    "TORCHSCRIPT_FILE",
+    "ExportedPath",
+    "UnsupportedAtom",
+    "atom_program",
+    "build_module",
+    "export_onnx",
+    "export_run",
+    "export_torchscript",
+    "pred_program",
+    "prepare",
+    "stage_summary",
+]
+
+
+def export_run(
+    run_dir: str | Path,
+    fmt: str = "torchscript",
+    out_dir: str | Path | None = None,
+    *,
+    dtype: str = "float32",
+    verify: int = 32,
+) -> tuple[Path, dict[str, Any]]:
+    """Load a complete run and export its path policy; returns (directory, manifest)."""
+    from dirl_cli.evaluate import load_run
+
+    if fmt not in FORMATS:
+        raise DirlError(f"--format must be `torchscript` or `onnx`, got `{fmt}`")
+    if verify < 0:
+        raise DirlError("--verify must be a non-negative number of rollouts")
+    if fmt == "onnx":
+        onnx_modules()  # fail before loading anything
+        if dtype != "float32":
+            raise DirlError("ONNX models are float32; --dtype applies to TorchScript only")
+    run = load_run(run_dir)
+    out = Path(out_dir) if out_dir is not None else Path(run_dir) / "export" / fmt
+    try:
+        if fmt == "torchscript":
+            manifest = export_torchscript(run, out, dtype=dtype, verify=verify)
+        else:
+            manifest = export_onnx(run, out, verify=verify)
+    finally:
+        run.bound.sim.close()
+    return out, manifest
+
+
+def stage_summary(stages: Sequence[dict[str, Any]]) -> list[str]:
+    """One line per stage, for the CLI."""
+    return [
+        f"stage {s['stage']}: edge {s['edge']} until {s['target']}"
+        + ("" if set(s["safety"].split(" then ")) == {"true"} else f" (safe: {s['safety']})")
+        for s in stages
+    ]

@@ -403,7 +403,9 @@ def test_primitive_method_and_malformed_programs():
             return np.maximum(0.3 - np.sqrt((y * y).sum(axis=1)), 2 * obs[:, 2] - obs[:, 0] + 0.5)
 
         def primitive(self):
-            ball = {"ball": {"A": [[1.0, -1.0, 0.0], [0.0, 0.0, 2.0]], "b": [0.5, 0.0], "radius": 0.3}}
+            ball = {
+                "ball": {"A": [[1.0, -1.0, 0.0], [0.0, 0.0, 2.0]], "b": [0.5, 0.0], "radius": 0.3}
+            }
             aff = {"affine": {"dims": [2, 0], "weights": [2.0, -1.0], "bias": 0.5}}
             return {"max": [ball, aff]}
 

@@ -21,11 +21,12 @@ from dirl_cli import checkpoint as ck
 from dirl_cli.errors import DirlError
 from dirl_cli.export.path import MANIFEST_FILE, ExportedPath, common_manifest, prepare
 from dirl_cli.export.verify import check_programs, compare, sample_rollouts
-from dirl_cli.predicates.program import OPS, Expr, linearize
+from dirl_cli.predicates.program import Expr, linearize
 
 TORCHSCRIPT_FILE = "path_policy.pt"
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
-OPCODE = {op: k for k, op in enumerate(OPS)}
+# the opcodes of ProgramValue.forward, in its order (every operation of predicates.program.OPS)
+OPCODES = ("obs", "const", "add", "sub", "mul", "min", "max", "neg", "abs", "sqrt", "if_positive")
 
 
 class ProgramValue(torch.nn.Module):
@@ -34,7 +35,7 @@ class ProgramValue(torch.nn.Module):
     def __init__(self, expr: Expr):
         super().__init__()
         steps = linearize(expr)
-        self.ops = [OPCODE[s.op] for s in steps]
+        self.ops = [OPCODES.index(s.op) for s in steps]
         self.a = [s.args[0] if s.args else -1 for s in steps]
         self.b = [s.args[1] if len(s.args) > 1 else -1 for s in steps]
         self.c = [s.args[2] if len(s.args) > 2 else -1 for s in steps]
@@ -72,11 +73,6 @@ class ProgramValue(torch.nn.Module):
         return r[-1]
 
 
-assert tuple(OPS) == (
-    "obs", "const", "add", "sub", "mul", "min", "max", "neg", "abs", "sqrt", "if_positive"
-), "ProgramValue.forward's opcodes follow predicates.program.OPS"  # fmt: skip
-
-
 def torch_program(expr: Expr) -> torch.nn.Module:
     """A module mapping observations (n, obs_dim) to the program's values (n,)."""
     return ProgramValue(expr)
@@ -94,6 +90,8 @@ def torch_policy(policy: Any, dtype: torch.dtype) -> torch.nn.Module:
             lin.weight.copy_(torch.as_tensor(w, dtype=dtype))
             lin.bias.copy_(torch.as_tensor(b, dtype=dtype))
     return m.eval()
+
+
 class PathPolicyModule(torch.nn.Module):
     """The path policy with its edge switching (see the module docstring for the interface)."""
 
@@ -152,6 +150,7 @@ class PathPolicyModule(torch.nn.Module):
         if single:
             return action.reshape(self.act_dim), st.reshape(()), k.reshape(())
         return action, st, k
+
 
 def build_module(ep: ExportedPath, dtype: torch.dtype = torch.float32, metadata: str = "{}"):
     """The scripted :class:`PathPolicyModule`; raises the first :class:`UnsupportedAtom`."""
@@ -228,5 +227,3 @@ def export_torchscript(
     ck.atomic_write_bytes(out_dir / TORCHSCRIPT_FILE, buf.getvalue())
     ck.atomic_write_text(out_dir / MANIFEST_FILE, text)
     return manifest
-
-

@@ -54,7 +54,10 @@ def _width() -> Expr:
 
 @REGISTRY.register("NearObj", doc="gripper wide open, 6.5 cm above the object (within 3 cm)")
 def near_obj(args: tuple[Any, ...], envdef: Any) -> QuantFn:
-    d = [g - (o + float(c)) for g, o, c in zip(_coords(GRIP), _coords(OBJECT), NEAR_OFFSET, strict=True)]
+    d = [
+        g - (o + float(c))
+        for g, o, c in zip(_coords(GRIP), _coords(OBJECT), NEAR_OFFSET, strict=True)
+    ]
     return Program(NEAR_EPS - norm([*d, _width() - NEAR_WIDTH]), "NearObj")
 
 

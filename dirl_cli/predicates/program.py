@@ -124,7 +124,10 @@ def norm(parts: Sequence[Any]) -> Expr:
 
 def box_margin(dims: Sequence[int], low: Sequence[float], high: Sequence[float]) -> Expr:
     """Inside the box its L-inf margin, outside minus its L1 distance (rooms ``reach``)."""
-    m = [minimum(obs(i) - float(lo), float(hi) - obs(i)) for i, lo, hi in zip(dims, low, high, strict=True)]
+    m = [
+        minimum(obs(i) - float(lo), float(hi) - obs(i))
+        for i, lo, hi in zip(dims, low, high, strict=True)
+    ]
     inner = fold(minimum, m)
     outer = fold(Expr.__add__, (minimum(mk, 0.0) for mk in m))
     return if_positive(inner, inner, outer)
@@ -294,7 +297,10 @@ def _legacy(form: str, body: Any, obs_dim: int, where: str) -> Expr:
             if A.ndim != 2 or A.shape[1] != obs_dim:
                 raise _fail(where, f"`A` must be a k x {obs_dim} matrix")
             b = _floats(body.get("b", [0.0] * len(A)), where, "b", len(A))
-            rows = [_affine(np.flatnonzero(a).tolist(), a[a != 0].tolist(), c) for a, c in zip(A, b, strict=True)]
+            rows = [
+                _affine(np.flatnonzero(a).tolist(), a[a != 0].tolist(), c)
+                for a, c in zip(A, b, strict=True)
+            ]
             return radius - norm(rows)
         dims = _dims(body.get("dims"), obs_dim, where)
         centre = _floats(body.get("center"), where, "center", len(dims))

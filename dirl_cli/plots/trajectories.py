@@ -1,10 +1,5 @@
-"""Pictures of the rooms world and of trajectories in it (matplotlib, imported lazily).
-
-Drawn like the paper's figures: the column coordinate ``s1`` runs to the right and the
-row coordinate ``s0`` runs up, so room (0, 0) is at the bottom left. Walls are grey,
-obstacle boxes red, the start box blue. No pyplot: figures are built on the Agg canvas
-directly, so nothing global (backend, current figure) is touched.
-"""
+"""Pictures of evaluated runs: rollouts over the rooms map coloured by path edge, or the
+gripper and block paths in 3-D for Fetch (matplotlib, Agg backend, no display needed)."""
 
 from __future__ import annotations
 
@@ -14,82 +9,83 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.envdefs import RoomsEnvDef
+from dirl_cli.envdefs import FetchEnvDef, RoomsEnvDef
+from dirl_cli.errors import DirlError
+from dirl_cli.plots.rooms import Region, draw_rooms
+from dirl_cli.spec.ast import atoms
 
-WALL_COLOR = "#7f7f7f"
-OBSTACLE_COLOR = "#d62728"
-START_COLOR = "#1f77b4"
-REGION_COLOR = "#2ca02c"
-
-Region = Sequence[int] | Sequence[Sequence[float]]
-"""A room ``(r, c)`` (its centre box) or a box ``((low0, low1), (high0, high1))``."""
+SAMPLES = 20
 
 
-def _rect(ax: Any, low: np.ndarray, high: np.ndarray, **kw: Any) -> Any:
-    """A rectangle given in state coordinates (s0 up, s1 right)."""
-    from matplotlib.patches import Rectangle
-
-    patch = Rectangle((low[1], low[0]), high[1] - low[1], high[0] - low[0], **kw)
-    ax.add_patch(patch)
-    return patch
+def _pick(res, k: int, rng: np.random.Generator) -> np.ndarray:
+    n = res.episodes
+    return np.sort(rng.choice(n, size=min(k, n), replace=False))
 
 
-def _region_box(world: Any, region: Region) -> tuple[np.ndarray, np.ndarray]:
-    arr = np.asarray(region, dtype=np.float64)
-    if arr.shape == (2,):
-        return world.centre_box((int(arr[0]), int(arr[1])))
-    if arr.shape == (2, 2):
-        return arr[0], arr[1]
-    raise ValueError(f"a region is a room (r, c) or a box ((lo0, lo1), (hi0, hi1)), got {region!r}")
+def plot_run(run: Any, res: Any, out: Path, samples: int = SAMPLES) -> Path:
+    env = run.bound.task.env
+    if res.trajectories is None:
+        raise DirlError("internal: evaluation kept no trajectories to plot")
+    rng = np.random.default_rng(0)
+    idx = _pick(res, samples, rng)
+    labels = [f"edge {k}: {run.manifest['edges'][k]['target']}" for k in run.path_edges]
+    ok = res.extra.get("satisfied")
+    title = (
+        f"{run.manifest['name']}: success {res.rate:.3f} ({res.successes}/{res.episodes}); "
+        f"{len(idx)} sample rollouts"
+    )
+    if isinstance(env, RoomsEnvDef):
+        trajs, edges = [], []
+        for i in idx:
+            L = int(res.lengths[i]) + 1
+            trajs.append(res.trajectories[i, :L, :2])
+            edges.append(np.minimum(res.stages[i, : L - 1], len(labels) - 1))
+        regions = []
+        for j, v in enumerate(run.path[1:], start=1):
+            for a in atoms(run.graph.region(v)):
+                if a.name == "reach" and len(a.args) == 2:
+                    regions.append((f"u{v}" if j else "", (int(a.args[0]), int(a.args[1]))))
+        plot_trajectories(env, trajs, out, edges=edges, labels=labels, regions=regions, title=title)
+        return out
+    if isinstance(env, FetchEnvDef):
+        return _plot_fetch(res, idx, labels, title, out, ok)
+    raise DirlError(f"--plot is not supported for `{env.kind}` environments yet")
 
 
-def draw_rooms(
-    ax: Any,
-    envdef: RoomsEnvDef,
-    regions: Mapping[str, Region] | Iterable[tuple[str, Region]] | None = None,
-) -> None:
-    """Draw the rooms layout on a matplotlib ``Axes``.
+def _plot_fetch(res, idx, labels, title, out: Path, ok) -> Path:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    Args:
-        ax: The axes to draw on.
-        envdef: The layout: walls, open doors, obstacle boxes (red), the start box (blue).
-        regions: Optional labelled subgoal boxes, ``{label: region}`` or ``(label, region)``
-            pairs, each region a room (its centre box) or an explicit box.
-    """
-    from dirl_cli.envs.rooms import RoomsWorld
-
-    world = RoomsWorld(envdef)
-    w = world.wall
-    # Walls: the whole grid plus an outer frame, then the free space cut out of it.
-    _rect(ax, world.low - w, world.high + w, facecolor=WALL_COLOR, edgecolor="none", zorder=0)
-    for room in world.rooms():
-        _rect(ax, *world.room_box(room), facecolor="white", edgecolor="none", zorder=1)
-    for a, b, is_open in world.doors():
-        if is_open:
-            _rect(ax, *world.door_box(a, b), facecolor="white", edgecolor="none", zorder=1)
-    for room in envdef.obstacles:
-        _rect(ax, *world.centre_box(room), facecolor=OBSTACLE_COLOR, alpha=0.8, zorder=2)
-    _rect(ax, world.start_low, world.start_high, facecolor=START_COLOR, alpha=0.8, zorder=2)
-    items = regions.items() if isinstance(regions, Mapping) else (regions or ())
-    for label, region in items:
-        low, high = _region_box(world, region)
-        _rect(ax, low, high, facecolor="none", edgecolor=REGION_COLOR, linewidth=1.5, zorder=3)
-        ax.annotate(
-            str(label),
-            ((low[1] + high[1]) / 2, high[0]),
-            xytext=(0, 2),
-            textcoords="offset points",
-            ha="center",
-            va="bottom",
-            fontsize=8,
-            color=REGION_COLOR,
-            zorder=5,
-        )
-    ax.set_xlim(world.low[1] - w, world.high[1] + w)
-    ax.set_ylim(world.low[0] - w, world.high[0] + w)
-    ax.set_aspect("equal")
-    ax.set_xlabel("s1 (column)")
-    ax.set_ylabel("s0 (row)")
+    fig = Figure(figsize=(8, 6))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(projection="3d")
+    cmap = [f"C{i}" for i in range(10)]
+    for i in idx:
+        L = int(res.lengths[i]) + 1
+        grip = res.trajectories[i, :L, 0:3]
+        obj = res.trajectories[i, :L, 3:6]
+        st = res.stages[i, :L]
+        for t in range(L - 1):
+            ax.plot(
+                grip[t : t + 2, 0],
+                grip[t : t + 2, 1],
+                grip[t : t + 2, 2],
+                color=cmap[min(int(st[t]), len(labels) - 1) % 10],
+                linewidth=1,
+            )
+        ax.plot(obj[:, 0], obj[:, 1], obj[:, 2], color="k", linewidth=0.8, linestyle="--")
+        ax.scatter(*obj[-1], color="g" if ok is not None and ok[i] else "r", s=12)
+    for j, lab in enumerate(labels):
+        ax.plot([], [], [], color=cmap[j % 10], label=lab)
+    ax.plot([], [], [], color="k", linestyle="--", label="block")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_zlabel("z")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    return out
 
 
 def plot_trajectories(

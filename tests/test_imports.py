@@ -1,9 +1,14 @@
-"""`import dirl_cli`, and everything in dirl_cli.spec and dirl_cli.graph, stay light."""
+"""`import dirl_cli`, and everything in dirl_cli.spec and dirl_cli.graph, stay light; the
+package's own imports form no circle."""
 
+import ast
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "dirl_cli"
 
 HEAVY = ("torch", "gymnasium", "mujoco", "gymnasium_robotics")
 
@@ -26,6 +31,12 @@ HEAVY = ("torch", "gymnasium", "mujoco", "gymnasium_robotics")
             "dirl_cli.graph.render",
         ],
         ["dirl_cli.config", "dirl_cli.planning.dijkstra", "dirl_cli.predicates.rooms"],
+        [
+            "dirl_cli.predicates",
+            "dirl_cli.predicates.program",
+            "dirl_cli.predicates.bind",
+            "dirl_cli.predicates.fetch",
+        ],
     ],
 )
 def test_no_heavy_imports(modules):
@@ -37,3 +48,107 @@ def test_no_heavy_imports(modules):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "", f"{modules} imported {out.stdout.strip()}"
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for f in PACKAGE.rglob("*.py"):
+        parts = list(f.relative_to(PACKAGE.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts.pop()
+        out[".".join(parts)] = f
+    return out
+
+
+def _imports(mods: dict[str, Path]) -> dict[str, set[tuple[str, bool]]]:
+    """Each module's imports of dirl_cli modules: (module, at module level?)."""
+    out: dict[str, set[tuple[str, bool]]] = {}
+    for name, f in mods.items():
+        tree = ast.parse(f.read_text(), str(f))
+        top = {id(n) for n in tree.body}
+        found = out.setdefault(name, set())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                assert node.level == 0, f"{f}:{node.lineno}: relative import"
+                targets = [
+                    f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in mods else node.module
+                    for a in node.names
+                ]
+            else:
+                continue
+            for t in targets:
+                if t.split(".")[0] != "dirl_cli":
+                    continue
+                while t not in mods:  # `dirl_cli.x.name` -> the module dirl_cli.x
+                    t = t.rsplit(".", 1)[0]
+                if t != name:
+                    found.add((t, id(node) in top))
+    return out
+
+
+def _cycle(adj: dict[str, set[str]]) -> list[str] | None:
+    """One cycle of the directed graph, or None (depth-first search for a back edge)."""
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(u: str) -> list[str] | None:
+        state[u] = 1
+        stack.append(u)
+        for v in sorted(adj.get(u, ())):
+            if state.get(v) == 1:
+                return [*stack[stack.index(v) :], v]
+            if v not in state and (c := visit(v)) is not None:
+                return c
+        stack.pop()
+        state[u] = 2
+        return None
+
+    for u in sorted(adj):
+        if u not in state and (c := visit(u)) is not None:
+            return c
+    return None
+
+
+def _layer(module: str) -> str:
+    """A subpackage (dirl_cli.envs) or a top-level module (dirl_cli.train)."""
+    return ".".join(module.split(".")[:2])
+
+
+def test_cycle_finder_finds_cycles():
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert _cycle({"a": {"b", "c"}, "b": {"c"}, "c": set()}) is None
+
+
+def test_imports_form_a_dag():
+    """No circle among the files (module-level and function-level imports alike), nor
+    among the subpackages and top-level modules (a function-level import counts too)."""
+    imports = _imports(_modules())
+    assert "dirl_cli.export.torchscript" in imports  # the scan sees the package
+    files = {m: {t for t, _ in ts} for m, ts in imports.items()}
+    assert _cycle(files) is None, " -> ".join(_cycle(files) or [])
+    layers: dict[str, set[str]] = {}
+    for m, ts in files.items():
+        layers.setdefault(_layer(m), set()).update(_layer(t) for t in ts if _layer(t) != _layer(m))
+    assert _cycle(layers) is None, " -> ".join(_cycle(layers) or [])
+
+
+def test_spec_and_graph_import_no_heavy_package_anywhere():
+    """Not even in a function: every import in dirl_cli/spec and dirl_cli/graph, read from
+    the source (the subprocess test above sees module-level imports only)."""
+    for sub in ("spec", "graph"):
+        for f in (PACKAGE / sub).rglob("*.py"):
+            for node in ast.walk(ast.parse(f.read_text(), str(f))):
+                names = (
+                    [a.name for a in node.names]
+                    if isinstance(node, ast.Import)
+                    else [node.module or ""]
+                    if isinstance(node, ast.ImportFrom)
+                    else []
+                )
+                for n in names:
+                    assert n.split(".")[0] not in HEAVY, f"{f}:{node.lineno} imports {n}"
+                    assert not n.startswith(
+                        ("dirl_cli.envs", "dirl_cli.algos", "dirl_cli.export")
+                    ), f"{f}:{node.lineno} imports {n} (a higher layer)"

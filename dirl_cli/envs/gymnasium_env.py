@@ -41,6 +41,7 @@ import dataclasses
 import importlib
 import os
 import sys
+import traceback
 from collections.abc import Callable
 from types import ModuleType
 from typing import Any
@@ -55,18 +56,42 @@ _SEED_HIGH = 2**31 - 1
 
 
 class _Problem(Exception):
-    """A problem with one key of a gymnasium env file (located by the caller when it can)."""
+    """A problem with one key of a gymnasium env file (located by the caller when it can);
+    ``detail`` is the user's own traceback when their code raised."""
 
-    def __init__(self, key: str, message: str):
+    def __init__(self, key: str, message: str, detail: str = ""):
         super().__init__(message)
         self.key = key
         self.message = message
+        self.detail = detail
 
 
 def _located(defn: GymnasiumEnvDef, problem: _Problem, loc: Any = None) -> DirlError:
     if loc is not None:
-        return loc.error(problem.message, problem.key)
-    return ConfigError(f"environment `{defn.name}`: `{problem.key}`: {problem.message}")
+        err = loc.error(problem.message, problem.key)
+    else:
+        err = ConfigError(f"environment `{defn.name}`: `{problem.key}`: {problem.message}")
+    if problem.detail:  # the one-line message first, then the user's traceback under it
+        err.message = f"{err.message}\n{problem.detail}"
+    return err
+
+
+def user_traceback(e: BaseException) -> str:
+    """The traceback of ``e`` from the user's own code on: the frames of dirl and of the
+    import machinery before it are left out."""
+    machinery = os.path.dirname(importlib.__file__)
+    tb = e.__traceback__
+    while tb is not None and (
+        (name := tb.tb_frame.f_code.co_filename) == __file__
+        or name.startswith("<frozen importlib")
+        or os.path.dirname(name) == machinery
+    ):
+        tb = tb.tb_next
+    lines = traceback.format_exception(type(e), e, tb)
+    if tb is None and lines and lines[0].startswith("Traceback"):
+        lines = lines[1:]
+    text = "".join(lines).rstrip("\n")
+    return "\n".join("    " + line for line in text.splitlines())
 
 
 def import_user_module(name: str, key: str) -> ModuleType:
@@ -86,9 +111,11 @@ def import_user_module(name: str, key: str) -> ModuleType:
                 f"cannot import module `{name}`: no module named `{missing}` (looked in "
                 "sys.path and the current directory)",
             ) from None
-        raise _Problem(key, f"importing module `{name}` failed: {e}") from None
+        raise _Problem(key, f"importing module `{name}` failed: {e}", user_traceback(e)) from e
     except Exception as e:  # the user's module raised on import
-        raise _Problem(key, f"importing module `{name}` failed: {type(e).__name__}: {e}") from None
+        raise _Problem(
+            key, f"importing module `{name}` failed: {type(e).__name__}: {e}", user_traceback(e)
+        ) from e
 
 
 def load_predicates_module(defn: GymnasiumEnvDef) -> ModuleType:
@@ -213,18 +240,19 @@ def check_envdef(defn: GymnasiumEnvDef, loc: Any = None) -> None:
         make = env_factory(defn)
         try:
             env = make()
-        except Exception as e:
+        except Exception as e:  # the user's env raised
             raise _Problem(
                 "env_id",
                 f"building `{defn.env_id}` with kwargs {dict(defn.kwargs)} failed: "
                 f"{type(e).__name__}: {e}",
-            ) from None
+                user_traceback(e),
+            ) from e
         try:
             _spaces(env, defn.env_id)
         finally:
             env.close()
     except _Problem as p:
-        raise _located(defn, p, loc) from None
+        raise _located(defn, p, loc) from p.__cause__
     _PASSED.add(_key(defn))
 
 
@@ -253,7 +281,7 @@ class GymnasiumSim:
                 template, envdef.env_id
             )
         except _Problem as p:
-            raise _located(envdef, p) from None
+            raise _located(envdef, p) from p.__cause__
         self.envdef = envdef
         self.obs_names = list(getattr(self.module, "OBSERVATION", None) or []) or None
         fns = state_functions(self.module, template)

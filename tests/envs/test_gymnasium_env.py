@@ -339,3 +339,34 @@ def test_replay_mode_resume_loads_the_path_policies(tmp_path):
     for k in later:
         assert again["edges"][k]["successes"] == full["edges"][k]["successes"]
         assert again["edges"][k]["weights_sha256"] == full["edges"][k]["weights_sha256"]
+
+
+def test_user_module_that_fails_shows_its_own_traceback(tmp_path, monkeypatch, capsys):
+    (tmp_path / "broken_preds.py").write_text(
+        "import math\n\n\ndef helper():\n    return math.sqrt(-1.0)\n\n\nVALUE = helper()\n"
+    )
+    (tmp_path / "missing_dep.py").write_text("import not_a_real_package_xyz\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    for mod, last in (
+        ("broken_preds", "ValueError: math domain error"),
+        ("missing_dep", "ModuleNotFoundError: No module named 'not_a_real_package_xyz'"),
+    ):
+        path = env_file(
+            tmp_path,
+            mod,
+            f"kind: gymnasium\nenv_id: examples.pointmass:PointMassEnv\npredicates: {mod}\n",
+        )
+        with pytest.raises(SystemExit) as ex:
+            app(["check", str(path)])
+        err = capsys.readouterr().err
+        lines = err.splitlines()
+        assert ex.value.code == 1
+        # one located dirl line first, then the user's traceback under it
+        assert (
+            lines[0].startswith(f"error: {path}:")
+            and f"importing module `{mod}` failed" in lines[0]
+        )
+        assert str(tmp_path / f"{mod}.py") in err and lines[-1].strip() == last
+        assert "importlib" not in err and "gymnasium_env.py" not in err
+        if mod == "broken_preds":  # the frames of the user's code, with their lines
+            assert "VALUE = helper()" in err and "return math.sqrt(-1.0)" in err

@@ -280,19 +280,6 @@ class RoomsWorld:
         through = ((x >= self._span_lo_j[jo]) & (x <= self._span_hi_j[jo])) | ~cross
         return through[:, 0] & through[:, 1]
 
-    def segment_free(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """Bool (n,): the whole segment from each start to its end lies in the free space.
-
-        Exact for segments at most one step (``MAX_STEP``) long; longer ones may be judged
-        wrongly.
-        """
-        s = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
-        t = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
-        js, jt = self._index(s), self._index(t)
-        ok = self._free(js) & self._free(jt)
-        through = self._through_doors(s, t, js, jt)
-        return ok if through is None else ok & through
-
     def _move(
         self,
         s: np.ndarray,

@@ -21,27 +21,23 @@ Two formats:
   once per environment step from stage 0.
 * **ONNX** (``edge-<k>.onnx`` per path edge, ``target-<k>.onnx`` per target predicate when
   it compiles, ``manifest.json``): the manifest describes the path (stages, the target
-  and safety predicates as SPECTRL text and as *primitive programs*, the observation
+  and safety predicates as SPECTRL text, the targets also as *programs*, the observation
   layout, the action bounds) so that any runtime can switch edges itself.
 
 **Predicate programs.** The switching needs every target's quantitative value outside
-numpy. A predicate compiles to a small tree of JSON-able primitives:
+numpy. Each atom's bound predicate is a program (:mod:`dirl_cli.predicates.program`: an
+expression over observation coordinates), or has a ``primitive()`` method giving one; the
+connectives join them (``&`` min, ``|`` max, ``!`` neg, ``true``/``false`` +-inf). The
+program is then run by the torch interpreter (:mod:`~dirl_cli.export.torchscript`) and the
+ONNX one (:mod:`~dirl_cli.export.onnx`), and written into the manifest in its JSON form.
+Nothing here knows a predicate by name or by observation offset. An atom without a program
+cannot be exported to TorchScript (a :class:`~dirl_cli.errors.DirlError` names it); the
+ONNX export then keeps its edge policies and leaves that target's model out. Every
+program is checked against its numpy predicate on the observations of sample rollouts
+(:mod:`~dirl_cli.export.verify`) before anything is written.
 
-* ``{"box": {"dims": [i, ..], "low": [..], "high": [..]}}``: the L-inf margin inside the
-  box, minus the L1 distance to it outside (rooms ``reach``);
-* ``{"ball": {"dims": [i, ..], "center": [..], "radius": r}}``: ``r - ||obs[dims] - center||``;
-* ``{"ball": {"A": [[..], ..], "b": [..], "radius": r}}``: ``r - ||A obs + b||`` (Euclidean);
-* ``{"affine": {"dims": [i, ..], "weights": [..], "bias": c}}``: ``sum_k w_k obs[i_k] + c``;
-* ``{"neg": P}``, ``{"min": [P, ..]}``, ``{"max": [P, ..]}``: ``!``, ``&``, ``|``;
-* ``{"const": true}`` / ``{"const": false}``: ``true`` / ``false`` (+-inf).
-
-An atom gets its program from its bound quantitative function's ``primitive()`` method
-when it has one (how a ``kind: gymnasium`` predicate module makes its atoms exportable,
-without importing dirl), else from ``BUILTIN_PROGRAMS`` for the built-in worlds (rooms
-``reach``/``avoid``, every Fetch predicate). An atom with neither cannot be exported to
-TorchScript (a :class:`~dirl_cli.errors.DirlError` names it); the ONNX export then keeps
-its edge policies and leaves that target's model out. Every program is checked against
-its numpy predicate on the observations of sample rollouts before anything is written.
+The package: ``programs.py`` (atoms -> programs), ``path.py`` (the stages and the shared
+manifest), ``verify.py``, ``torchscript.py``, ``onnx.py``.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 The batched simulator the learners use is :class:`dirl_cli.envs.rooms.RoomsSim`; this class
 is for users and tools that expect the gymnasium API. It has no reward and never ends an
 episode on its own: dirl's edges and horizons decide that. Nothing is registered with
-gymnasium's registry; build it directly: ``RoomsEnv(envdef)``.
+gymnasium's registry; build it directly, or with :func:`make_env`.
 """
 
 from __future__ import annotations
@@ -72,3 +72,8 @@ class RoomsEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"state ({s[0]:g}, {s[1]:g}) is inside a wall or outside the grid")
         self._state = s
         return s.copy()
+
+
+def make_env(envdef: RoomsEnvDef) -> RoomsEnv:
+    """A single-copy gymnasium environment of this layout."""
+    return RoomsEnv(envdef)

@@ -199,14 +199,27 @@ def compile_numpy(e: Expr) -> Callable[[np.ndarray], np.ndarray]:
     }
     lines = ["def value(o):", "    o = asarray(o, dtype=float64)"]
     steps = linearize(e)
+    uses = [0] * len(steps)
+    for st in steps:
+        for a in st.args:
+            uses[a] += 1
+    # A value used once is written into its one user's expression, as by hand: numpy then
+    # frees each temporary at once (named ones live to the end of the call).
+    text: list[str] = []
     for k, st in enumerate(steps):
         if st.op == "const":
-            env[f"v{k}"] = st.value  # a Python float, as a hand-written constant
-        elif st.op == "obs":
-            lines.append(f"    v{k} = o[..., {int(st.value)}]")
+            env[f"c{k}"] = st.value  # a Python float, as a hand-written constant
+            text.append(f"c{k}")
+            continue
+        if st.op == "obs":
+            expr = f"o[..., {int(st.value)}]"
         else:
-            lines.append(f"    v{k} = " + _NUMPY_OPS[st.op].format(*(f"v{a}" for a in st.args)))
-    last = f"v{len(steps) - 1}"
+            expr = "(" + _NUMPY_OPS[st.op].format(*(text[a] for a in st.args)) + ")"
+        if uses[k] > 1:
+            lines.append(f"    v{k} = {expr}")
+            expr = f"v{k}"
+        text.append(expr)
+    last = text[-1] + (".copy()" if steps[-1].op == "obs" else "")  # never a view of o
     if obs_dims(e):
         lines.append(f"    return {last}")
     else:  # no coordinate read: the same value for every observation

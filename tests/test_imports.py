@@ -152,3 +152,12 @@ def test_spec_and_graph_import_no_heavy_package_anywhere():
                     assert not n.startswith(
                         ("dirl_cli.envs", "dirl_cli.algos", "dirl_cli.export")
                     ), f"{f}:{node.lineno} imports {n} (a higher layer)"
+
+
+def test_export_imports_neither_the_trainer_nor_a_simulator():
+    code = (
+        "import sys, dirl_cli.export, dirl_cli.plots\n"
+        "print(','.join(m for m in ('dirl_cli.train', 'gymnasium', 'mujoco') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "", f"dirl_cli.export imported {out.stdout.strip()}"

@@ -111,7 +111,10 @@ def if_positive(cond: Any, then: Any, other: Any) -> Expr:
 def fold(op: Callable[[Any, Any], Expr], items: Iterable[Any]) -> Expr:
     """``op`` folded from the left: ``op(op(a, b), c)``."""
     it = iter(items)
-    out = lift(next(it))
+    first = next(it, None)
+    if first is None:
+        raise ValueError("fold needs at least one item")
+    out = lift(first)
     for x in it:
         out = op(out, x)
     return out

@@ -246,6 +246,13 @@ class Program:
     def primitive(self) -> Expr:
         return self.expr
 
+    def __getstate__(self) -> dict[str, Any]:  # pickled without the generated function
+        return {k: v for k, v in self.__dict__.items() if k != "_fn"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._fn = compile_numpy(self.expr)
+
     def __repr__(self) -> str:
         return f"<program {self.label or to_json(self.expr)}>"
 

@@ -154,6 +154,18 @@ def test_every_operation_in_three_interpreters():
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
 
 
+def test_programs_pickle_and_keep_their_values():
+    import pickle
+
+    env = load_env_file(ROOT / "envs" / "rooms9.yaml")
+    atom = parse_predicate("avoid(1, 2)")
+    fn = bind_atoms(atom, R.REGISTRY, env)[atom]
+    back = pickle.loads(pickle.dumps(fn))
+    o = np.random.default_rng(4).uniform(0, 30, (500, 2))
+    assert type(back) is type(fn) and _same_bits(back(o), fn(o)) and back.label == fn.label
+    assert len(linearize(back.expr)) == len(linearize(fn.expr))  # shared subtrees stay shared
+
+
 def test_programs_reject_non_numbers():
     with pytest.raises(TypeError, match="numbers and expressions"):
         obs(0) + "1"

@@ -4,7 +4,11 @@ An atomic predicate is *declared* with its parameter kinds (so ``dirl check`` ca
 arity and argument types without building a simulator) and *bound* with concrete
 arguments and the environment definition into a vectorised function
 ``f(obs: (n, obs_dim) float array) -> (n,) float array``: its quantitative value,
-positive exactly when the predicate holds (paper, appendix "Shaped Rewards").
+positive exactly when the predicate holds (paper, appendix "Shaped Rewards"). The
+built-in predicates bind to a :class:`~dirl_cli.predicates.program.Program`, the value
+written once as an expression over the observation that training (numpy) and export
+(torch, ONNX) both run; a user's bound function may be one too, or any callable (with a
+``primitive()`` method when it should be exportable).
 """
 
 from __future__ import annotations

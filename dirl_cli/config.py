@@ -21,12 +21,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dirl_cli.algos import LEARNERS
 from dirl_cli.checks import at_least, problems
 from dirl_cli.dataclass_yaml import fill, to_plain
 from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
 from dirl_cli.errors import did_you_mean
-from dirl_cli.methods import METHODS
+from dirl_cli.registry import LEARNERS, METHODS
 from dirl_cli.spec.ast import Atom, Spec, rebuild
 from dirl_cli.spec.parser import parse_predicate, parse_spec
 from dirl_cli.yamlio import Located, load_yaml

@@ -22,9 +22,9 @@ from dirl_cli import checkpoint as ck
 from dirl_cli.bind import Bound, bind_task, load_run_task
 from dirl_cli.errors import CheckpointError, DirlError
 from dirl_cli.graph.abstract import AbstractGraph
-from dirl_cli.methods import method as get_method
 from dirl_cli.methods.base import RolloutPolicy
 from dirl_cli.record import RunManifest
+from dirl_cli.registry import method as get_method
 from dirl_cli.spec.ast import atoms
 from dirl_cli.spec.semantics import satisfied_by_prefix
 from dirl_cli.stats import wilson_interval

@@ -23,9 +23,9 @@ from dirl_cli.config import TaskConfig
 from dirl_cli.dataclass_yaml import to_plain
 from dirl_cli.errors import CheckpointError, DirlError, TrainingError, did_you_mean
 from dirl_cli.graph import AbstractGraph
-from dirl_cli.methods import method as get_method
 from dirl_cli.methods.base import TrainContext
 from dirl_cli.record import RunManifest
+from dirl_cli.registry import method as get_method
 
 __all__ = ["TrainCallback", "default_run_dir", "new_manifest", "override", "train"]
 
@@ -77,7 +77,7 @@ def override(
 ) -> TaskConfig:
     """The task with command-line overrides (``--seed``, ``--episodes-per-edge``, ``--method``)."""
     if method is not None:
-        from dirl_cli.methods import METHODS
+        from dirl_cli.registry import METHODS
 
         if method not in METHODS:
             raise DirlError(f"unknown method `{method}` (--method){did_you_mean(method, METHODS)}")

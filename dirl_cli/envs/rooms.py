@@ -49,9 +49,8 @@ def centre_box(envdef: RoomsEnvDef, room: Sequence[int]) -> Box:
     In the default geometry that is ``[10r+3, 10r+5] x [10c+3, 10c+5]``. Pure geometry:
     the room is not checked against the grid.
     """
-    corner = float(envdef.period) * np.asarray(_room(room), dtype=np.float64)
-    half = float(envdef.room_size) / 2.0
-    return corner + (half - 1.0), corner + (half + 1.0)
+    low, high = envdef.centre_box(_room(room))
+    return np.array(low, dtype=np.float64), np.array(high, dtype=np.float64)
 
 
 def envdef_errors(envdef: RoomsEnvDef) -> list[str]:
@@ -281,19 +280,6 @@ class RoomsWorld:
         through = ((x >= self._span_lo_j[jo]) & (x <= self._span_hi_j[jo])) | ~cross
         return through[:, 0] & through[:, 1]
 
-    def segment_free(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """Bool (n,): the whole segment from each start to its end lies in the free space.
-
-        Exact for segments at most one step (``MAX_STEP``) long; longer ones may be judged
-        wrongly.
-        """
-        s = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
-        t = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
-        js, jt = self._index(s), self._index(t)
-        ok = self._free(js) & self._free(jt)
-        through = self._through_doors(s, t, js, jt)
-        return ok if through is None else ok & through
-
     def _move(
         self,
         s: np.ndarray,
@@ -350,6 +336,7 @@ class RoomsSim:
     """
 
     obs_dim = 2
+    obs_names = ("s0", "s1")
     act_dim = 2
     state_dim = 2
     can_restore = True
@@ -395,10 +382,3 @@ class RoomsSim:
 
     def close(self) -> None:
         self._states = self._j = None
-
-
-def make_env(envdef: RoomsEnvDef):
-    """A single-copy gymnasium environment of this layout (imports gymnasium on call)."""
-    from dirl_cli.envs.rooms_gym import RoomsEnv
-
-    return RoomsEnv(envdef)

@@ -22,7 +22,6 @@ from typing import Any
 import numpy as np
 
 from dirl_cli import checkpoint as ck
-from dirl_cli.algos import learner
 from dirl_cli.bind import Bound
 from dirl_cli.callbacks import EdgeFiles, TrainCallback
 from dirl_cli.envs.edge import EdgeTask, roll_out
@@ -32,6 +31,7 @@ from dirl_cli.methods.base import TrainContext
 from dirl_cli.planning.dijkstra import SearchEvents, search
 from dirl_cli.planning.path_policy import PathPolicy
 from dirl_cli.record import EdgeRecord, RunManifest
+from dirl_cli.registry import learner
 from dirl_cli.spec.printer import to_text
 from dirl_cli.stats import wilson_interval
 

@@ -56,11 +56,6 @@ class LoadedRun:
         """The edge policies of the path (methods with a path policy; empty otherwise)."""
         return list(getattr(self.policy, "policies", []))
 
-    @property
-    def manifest(self) -> dict[str, Any]:
-        """The record as its JSON (for readers not yet on :attr:`record`)."""
-        return self.record.to_json()
-
     def close(self) -> None:
         self.bound.close()
 
@@ -171,7 +166,6 @@ def rollout(
     return np.concatenate(all_obs), np.concatenate(all_stage), np.concatenate(all_len)
 
 
-rollout_path = rollout  # the name export uses
 
 
 def judge(run: LoadedRun, traj: np.ndarray, lengths: np.ndarray) -> np.ndarray:

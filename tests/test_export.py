@@ -186,7 +186,7 @@ def trained(tmp_path_factory):
     )  # why the subprocess can count successes
     assert 0 < res.successes < EVAL_EPISODES, "the tiny run should both succeed and fail sometimes"
     yield {"dir": run_dir, "run": run, "res": res, "rec": rec, "tmp": tmp}
-    run.bound.sim.close()
+    run.close()
 
 
 def test_torchscript_reproduces_dirl_eval(trained):

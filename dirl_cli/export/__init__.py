@@ -100,7 +100,7 @@ def export_run(
         else:
             manifest = export_onnx(run, out, verify=verify)
     finally:
-        run.bound.sim.close()
+        run.close()
     return out, manifest
 
 

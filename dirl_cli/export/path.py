@@ -45,8 +45,8 @@ def prepare(run: Any) -> ExportedPath:
     obs_dim = int(b.sim.obs_dim)
     stages, programs, unsupported = [], [], []
     for k, key in enumerate(run.path_edges):
-        rec = run.manifest["edges"][key]
-        edge = graph.edge(int(rec["src"]), int(rec["dst"]))
+        rec = run.record.edges[key]
+        edge = graph.edge(rec.src, rec.dst)
         target = graph.target(edge)
         try:
             node = pred_program(target, b.fns, obs_dim, env.kind)
@@ -65,27 +65,27 @@ def prepare(run: Any) -> ExportedPath:
                 "safety": edge.safety.text(),
                 "needs_step": k > 0,
                 "max_steps": b.task.train.steps_per_edge,
-                "train_estimate": rec["estimate"],
+                "train_estimate": rec.estimate,
                 "target_program": None if node is None else to_json(node),
             }
         )
     names = getattr(b.sim, "obs_names", None)
     names = None if names is None else [str(x) for x in names]
-    mode = run.manifest.get("start_mode") or ("restore" if b.sim.can_restore else "replay")
+    mode = run.record.start_mode or ("restore" if b.sim.can_restore else "replay")
     return ExportedPath(run, stages, programs, unsupported, names, mode)
 
 
 def common_manifest(ep: ExportedPath, fmt: str) -> dict[str, Any]:
     run = ep.run
     sim = run.bound.sim
-    m = run.manifest
+    m = run.record
     return {
         "format": EXPORT_FORMAT,
         "export": fmt,
         "run": str(run.run_dir),
-        "name": m.get("name"),
-        "spec": m.get("spec"),
-        "env": m.get("env"),
+        "name": m.name,
+        "spec": m.spec,
+        "env": m.env,
         "start_mode": ep.start_mode,
         "path": list(run.path),
         "num_stages": len(ep.stages),

@@ -15,11 +15,11 @@ from dirl_cli.predicates.program import compile_numpy
 
 def sample_rollouts(run: Any, episodes: int, seed: int = 0):
     """Rollouts of dirl's own path policy: (obs (n, H+1, d), stages (n, H+1), actions, lengths)."""
-    from dirl_cli.evaluate import default_horizon, rollout_path
+    from dirl_cli.evaluate import default_horizon, rollout
     from dirl_cli.planning.path_policy import PathPolicy
 
     horizon = default_horizon(run)
-    traj, stages, lengths = rollout_path(run, episodes, horizon, np.random.default_rng([seed, 7]))
+    traj, stages, lengths = rollout(run, episodes, horizon, np.random.default_rng([seed, 7]))
     targets = [run.bound.pred_fn(run.graph.region(v)) for v in run.path[1:]]
     pp = PathPolicy(run.policies, targets, run.bound.sim.act_dim)
     actions = np.stack([pp.act(traj[:, t], stages[:, t]) for t in range(traj.shape[1])], axis=1)

@@ -28,10 +28,10 @@ def plot_run(run: Any, res: Any, out: Path, samples: int = SAMPLES) -> Path:
         raise DirlError("internal: evaluation kept no trajectories to plot")
     rng = np.random.default_rng(0)
     idx = _pick(res, samples, rng)
-    labels = [f"edge {k}: {run.manifest['edges'][k]['target']}" for k in run.path_edges]
+    labels = [f"edge {k}: {run.record.edges[k].target}" for k in run.path_edges]
     ok = res.extra.get("satisfied")
     title = (
-        f"{run.manifest['name']}: success {res.rate:.3f} ({res.successes}/{res.episodes}); "
+        f"{run.record.name}: success {res.rate:.3f} ({res.successes}/{res.episodes}); "
         f"{len(idx)} sample rollouts"
     )
     if isinstance(env, RoomsEnvDef):

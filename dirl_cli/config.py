@@ -2,7 +2,8 @@
 
 A task file::
 
-    env: rooms9                # a file in envs/ (searched upwards from the task file), or a path
+    env: rooms9                # envs/NAME.yaml (searched upwards from the task file), a world
+                               # shipped with dirl (`dirl envs`), or a path
     spec: reach(2,0); reach(0,0)   # or spec_file: phi1.spectrl
     predicates: {top_left: "reach(2, 0)"}   # optional aliases usable in the spec
     train: {algo: ars, episodes_per_edge: 30000, steps_per_edge: 21, estimate_episodes: 500,
@@ -191,10 +192,12 @@ def _check_rooms(d: RoomsEnvDef, loc: Located) -> None:
 
 
 def find_env_file(name: str, task_path: Path, loc: Located) -> Path:
-    """``env: NAME``: a path relative to the task file, else envs/NAME.yaml upwards."""
+    """``env: NAME``: a path relative to the task file, else envs/NAME.yaml upwards, else the
+    world of that name shipped with dirl."""
     cands = []
     p = Path(name)
-    if p.suffix in (".yaml", ".yml") or "/" in name:
+    is_path = p.suffix in (".yaml", ".yml") or "/" in name
+    if is_path:
         cands.append((task_path.parent / p).resolve())
     else:
         for parent in [task_path.parent.resolve(), *task_path.parent.resolve().parents]:
@@ -203,9 +206,14 @@ def find_env_file(name: str, task_path: Path, loc: Located) -> Path:
     for c in cands:
         if c.is_file():
             return c
-    known = sorted({f.stem for c in cands for f in c.parent.glob("*.yaml")} if cands else set())
+    from dirl_cli.catalog import shipped_env, shipped_envs
+
+    if not is_path and shipped_env(name) is not None:  # a world shipped with dirl
+        return shipped_env(name)
+    known = {f.stem for c in cands for f in c.parent.glob("*.yaml")} | set(shipped_envs())
     raise loc.error(
-        f"environment `{name}` not found (looked for envs/{name}.yaml from the task file upwards)"
+        f"environment `{name}` not found (looked for envs/{name}.yaml from the task file upwards"
+        f" and among the worlds shipped with dirl: `dirl envs` lists them)"
         f"{did_you_mean(name, known)}",
         "env",
     )
@@ -296,7 +304,7 @@ def load_task(path: str | Path) -> TaskConfig:
     spec_text, spec, spec_path, spec_source = _load_spec(data, loc, path)
     aliases_raw = data.get("predicates") or {}
     spec = _expand_aliases(spec, _load_aliases(aliases_raw, loc), loc)
-    train, learner = _load_train(data, loc)
+    train, learner = _load_train(data, loc, env.kind)
     ev = _load_eval(data, loc)
     seed = data.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
@@ -382,10 +390,13 @@ def _load_aliases(raw: Any, loc: Located) -> dict[str, Any]:
     return aliases
 
 
-def _load_train(data: dict, loc: Located) -> tuple[TrainConfig, Any]:
-    """The train section and the chosen learner's config (other learners' settings are kept
-    in the file but unused)."""
-    train = fill(TrainConfig, data.get("train"), loc, ("train",))
+def _load_train(data: dict, loc: Located, kind: str) -> tuple[TrainConfig, Any]:
+    """The train section over the measured defaults of the env ``kind``
+    (:mod:`dirl_cli.defaults`) and the chosen learner's config (other learners' settings are
+    kept in the file but unused)."""
+    from dirl_cli.defaults import with_defaults
+
+    train = fill(TrainConfig, with_defaults(kind, data.get("train")), loc, ("train",))
     if train.algo not in LEARNERS:
         raise loc.error(
             f"unknown algorithm `{train.algo}`{did_you_mean(train.algo, LEARNERS)}", "train", "algo"

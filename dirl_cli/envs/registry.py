@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from importlib import import_module
+from importlib.util import find_spec
 from typing import Any
 
 from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
+from dirl_cli.errors import DirlError
 from dirl_cli.predicates import PredicateRegistry
 
 _PREDICATES = {
@@ -16,6 +18,23 @@ _SIMS = {
     "rooms": "dirl_cli.envs.rooms:RoomsSim",
     "fetch": "dirl_cli.envs.fetch:FetchSim",
 }
+
+
+# env kind -> (the pip extra that brings its simulator, the modules it needs)
+_EXTRAS = {"fetch": ("fetch", ("mujoco", "gymnasium_robotics"), "the Fetch arm needs MuJoCo")}
+
+
+def require_extra(kind: str) -> None:
+    """A one-line error naming the pip extra when an env kind's simulator is not installed."""
+    if kind not in _EXTRAS:
+        return
+    extra, modules, why = _EXTRAS[kind]
+    missing = [m for m in modules if find_spec(m) is None]
+    if missing:
+        names = " and ".join(m.replace("_", "-") for m in missing)
+        raise DirlError(
+            f"{why}: {names} not installed; install the extra with: pip install \"dirl[{extra}]\""
+        )
 
 
 def _load(ref: str) -> Any:
@@ -38,6 +57,7 @@ def make_sim(env: EnvDef, **kwargs: Any):
         from dirl_cli.envs.gymnasium_env import GymnasiumSim
 
         return GymnasiumSim(env, **kwargs)
+    require_extra(env.kind)
     return _load(_SIMS[env.kind])(env, **kwargs)
 
 
@@ -54,4 +74,11 @@ def check_gymnasium_def(defn: GymnasiumEnvDef, loc) -> None:
     check_envdef(defn, loc)  # module, REGISTRY and env id, located at the offending key
 
 
-__all__ = ["FetchEnvDef", "RoomsEnvDef", "check_gymnasium_def", "make_sim", "predicate_registry"]
+__all__ = [
+    "FetchEnvDef",
+    "RoomsEnvDef",
+    "check_gymnasium_def",
+    "make_sim",
+    "predicate_registry",
+    "require_extra",
+]

@@ -2,8 +2,8 @@
 
 A complete ``kind: gymnasium`` environment for dirl in two small files: this gymnasium
 ``Env`` (with ``get_state``/``set_state``, so dirl can restore states) and
-:mod:`examples.pointmass.predicates` (its atomic predicates). The env file is
-``envs/pointmass.yaml``; a task is ``specs/pointmass/two-goals.yaml``.
+:mod:`dirl_cli.examples.pointmass.predicates` (its atomic predicates). The env file is
+``envs/pointmass.yaml``; a task is ``specs/pointmass/two-goals.yaml`` (shipped as ``env: pointmass``).
 
 Nothing here imports dirl: any gymnasium code can use the env.
 """

@@ -1,4 +1,4 @@
-"""Atomic predicates of the point mass (:class:`examples.pointmass.PointMassEnv`).
+"""Atomic predicates of the point mass (:class:`dirl_cli.examples.pointmass.PointMassEnv`).
 
 * ``near(x, y)``: the mass is within ``NEAR_RADIUS`` of the point ``(x, y)``; value
   ``NEAR_RADIUS - ||p - (x, y)||``.

@@ -61,14 +61,19 @@ app = _App(
 )
 
 from dirl_cli.cli import check as _check  # noqa: E402
+from dirl_cli.cli import envs as _envs  # noqa: E402
 from dirl_cli.cli import evaluate as _evaluate  # noqa: E402
 from dirl_cli.cli import export as _export  # noqa: E402
 from dirl_cli.cli import graph as _graph  # noqa: E402
+from dirl_cli.cli import init as _init  # noqa: E402
+from dirl_cli.cli import show as _show  # noqa: E402
 from dirl_cli.cli import train as _train  # noqa: E402
 
 for _mod in (_graph, _check, _train, _evaluate):
     _mod.register(app)
 _export.register(app)
+for _mod in (_envs, _init, _show):
+    _mod.register(app)
 
 
 @app.callback(invoke_without_command=True)

@@ -41,3 +41,14 @@ def write_output(text: str, out: Path | None) -> None:
     except OSError as e:
         raise DirlError(f"{out}: cannot write ({e.strerror})") from None
     err_console.print(f"wrote {out}")
+
+
+def need_extra(module: str, extra: str, what: str) -> None:
+    """A one-line error naming the pip extra when an optional dependency is missing."""
+    from importlib.util import find_spec
+
+    if find_spec(module) is None:
+        raise DirlError(
+            f"{what} needs {module}, which the core install leaves out: "
+            f'pip install "dirl[{extra}]"'
+        )

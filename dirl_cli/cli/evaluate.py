@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from dirl_cli.cli.common import console
+from dirl_cli.cli.common import console, need_extra
 from dirl_cli.errors import DirlError
 
 
@@ -38,6 +38,8 @@ def register(app: typer.Typer) -> None:
             raise DirlError("--horizon must be at least 1")
         if plot is not None and plot.suffix.lower() not in (".png", ".svg", ".pdf"):
             raise DirlError(f"{plot}: --plot needs a .png, .svg or .pdf file name")
+        if plot is not None:
+            need_extra("matplotlib", "plot", "--plot")
         run = load_run(run_dir)
         try:
             n = episodes if episodes is not None else run.bound.task.eval.episodes

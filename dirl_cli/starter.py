@@ -1,0 +1,80 @@
+"""Starter task files for ``dirl init``: a world, a spec to edit, and the defaults as comments."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+from dirl_cli.errors import DirlError, did_you_mean
+
+
+def _defaults_block(kind: str) -> list[str]:
+    from dirl_cli.defaults import LEARNER, TRAIN
+
+    train = dict(TRAIN.get(kind, {}))
+    algo = train.get("algo", "ars")
+    lines = [
+        "# Everything below is optional: these are the defaults for this world (the best",
+        "# measured settings, docs/benchmarks.md). Uncomment a line to change it.",
+        "# train:",
+    ]
+    lines += [f"#   {k}: {v}" for k, v in train.items()]
+    learner = LEARNER.get((kind, algo))
+    if learner:
+        body = ", ".join(f"{k}: {v}" for k, v in learner.items())
+        lines.append(f"#   {algo}: {{{body}}}")
+    lines += ["# eval:", "#   episodes: 1000", "# seed: 0"]
+    return lines
+
+
+def starter_text(env: str, example: str | None = None) -> str:
+    """The text of a new task file for the world ``env`` (a shipped name), optionally copying
+    the spec of the shipped example task ``example`` (``group/name``)."""
+    from dirl_cli.catalog import description, kind, shipped_envs, shipped_task, shipped_tasks
+
+    envs = shipped_envs()
+    if example is not None:
+        data = yaml.safe_load(shipped_task(example).read_text(encoding="utf-8"))
+        env = data["env"]
+    elif env not in envs:
+        raise DirlError(f"no world `{env}` shipped with dirl{did_you_mean(env, envs)} (see `dirl envs`)")
+    else:
+        same = [p for n, p in shipped_tasks().items() if n.split("/")[0] == env]
+        data = yaml.safe_load(same[0].read_text(encoding="utf-8")) if same else None
+    env_kind = kind(envs[env])
+    lines = [
+        "# A dirl task. Edit `spec`, then: dirl show THIS_FILE (the world and the spec's regions),",
+        "# dirl check THIS_FILE, dirl train THIS_FILE. The language: docs/language.md.",
+        f"env: {env}    # {description(envs[env])}",
+    ]
+    if env_kind == "rooms":
+        lines.append(
+            "# predicates: reach(row, col), avoid(row, col); room (0, 0) is bottom-left."
+        )
+    spec = data["spec"].strip() if data else ""
+    if "\n" in spec:
+        lines.append("spec: |")
+        lines += ["  " + s for s in spec.splitlines()]
+    else:
+        lines.append(f"spec: {spec}")
+    if data and data.get("predicates"):
+        lines.append("predicates:")
+        lines += [f"  {k}: {yaml.safe_dump(v, default_flow_style=True).strip()}" for k, v in data["predicates"].items()]
+    if data and data.get("train") and kind(envs[env]) not in ("rooms", "fetch"):
+        lines.append("train:  # this world has no measured defaults: the example's settings")
+        lines += ["  " + s for s in yaml.safe_dump(data["train"], sort_keys=False).splitlines()]
+    else:
+        lines += _defaults_block(env_kind)
+    return "\n".join(lines) + "\n"
+
+
+def write_starter(path: Path, env: str, example: str | None, force: bool) -> Path:
+    if path.suffix not in (".yaml", ".yml"):
+        path = path.with_name(path.name + ".yaml")
+    if path.exists() and not force:
+        raise DirlError(f"{path} already exists (--force overwrites it)")
+    text = starter_text(env, example)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text, encoding="utf-8")
+    return path

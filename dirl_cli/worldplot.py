@@ -1,0 +1,133 @@
+"""Pictures of a world before training (``dirl show --plot``): matplotlib, Agg canvas, no pyplot.
+
+Rooms: the floor plan of :func:`dirl_cli.plotting.draw_rooms` with the spec's regions
+labelled by graph vertex. Fetch: a top view of the table with the block's start region, the
+random goal's region and the fixed goals. Any other gymnasium env: one frame of its own
+``render()`` (``render_mode="rgb_array"``), or a one-line error when it has none.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from dirl_cli.envdefs import FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
+from dirl_cli.errors import DirlError
+
+# gymnasium-robotics FetchPickAndPlace (v4) geometry, metres, world frame: the table body
+# (pick_and_place.xml: table0 at (1.3, 0.75), half sizes 0.25 x 0.35), the gripper's start
+# above which the block is placed within obj_range, and the goal's target_range.
+TABLE_CENTRE = (1.3, 0.75)
+TABLE_HALF = (0.25, 0.35)
+GRIPPER_START = (1.3419, 0.7491)
+OBJ_RANGE = 0.15
+TARGET_RANGE = 0.15
+DEFAULT_EPS = 0.05
+
+
+def _figure(size=(6, 6)):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size, dpi=120)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, out: Path) -> Path:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, bbox_inches="tight")
+    return out
+
+
+def plot_rooms(envdef: RoomsEnvDef, marks: Any, out: Path, title: str) -> Path:
+    from dirl_cli.plotting import draw_rooms
+
+    regions = [(" ".join(labels), room) for room, labels in sorted(marks.reach.items())] if marks else []
+    fig = _figure()
+    ax = fig.add_subplot()
+    draw_rooms(ax, envdef, regions)
+    ax.set_title(title, fontsize=9)
+    return _save(fig, out)
+
+
+def plot_fetch(envdef: FetchEnvDef, out: Path, title: str) -> Path:
+    from matplotlib.patches import Circle, Rectangle
+
+    fig = _figure()
+    ax = fig.add_subplot()
+    (cx, cy), (hx, hy) = TABLE_CENTRE, TABLE_HALF
+    ax.add_patch(Rectangle((cx - hx, cy - hy), 2 * hx, 2 * hy, facecolor="#d9c7a7", label="table"))
+    gx, gy = GRIPPER_START
+    ax.add_patch(
+        Rectangle((gx - OBJ_RANGE, gy - OBJ_RANGE), 2 * OBJ_RANGE, 2 * OBJ_RANGE, facecolor="#1f77b4",
+                  alpha=0.3, label="block start region")
+    )
+    ax.add_patch(
+        Rectangle((gx - TARGET_RANGE, gy - TARGET_RANGE), 2 * TARGET_RANGE, 2 * TARGET_RANGE,
+                  facecolor="none", edgecolor="#2ca02c", linestyle="--", linewidth=1.5,
+                  label="random goal `goal` (x, y; z up to 0.45 above the table)")
+    )
+    ax.plot([gx], [gy], marker="+", color="k", markersize=10, linestyle="none", label="gripper start")
+    at: dict[tuple[float, float], list[str]] = {}  # goals above one another share a label
+    for name, (x, y, z) in envdef.goals.items():
+        eps = envdef.goal_eps.get(name, DEFAULT_EPS)
+        ax.add_patch(Circle((x, y), eps, facecolor="#d62728", alpha=0.4))
+        at.setdefault((x, y), []).append(f"{name} (z {z:.3f}, within {eps:g})")
+    for (x, y), names in at.items():
+        ax.annotate("\n".join(names), (x, y), xytext=(0, -14), textcoords="offset points",
+                    fontsize=6, ha="center", va="top")
+    if envdef.goals:
+        ax.plot([], [], marker="o", color="#d62728", alpha=0.5, linestyle="none", label="fixed goal ObjAt(name)")
+    ax.set_xlim(cx - hx - 0.05, cx + hx + 0.05)
+    ax.set_ylim(cy - hy - 0.05, cy + hy + 0.05)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.set_title(title + " (top view)", fontsize=9)
+    return _save(fig, out)
+
+
+def plot_gymnasium(envdef: GymnasiumEnvDef, out: Path, title: str) -> Path:
+    import numpy as np
+
+    from dirl_cli.envs.gymnasium_env import _located, _Problem, env_factory
+
+    try:
+        make = env_factory(envdef)
+    except _Problem as p:
+        raise _located(envdef, p) from None
+    env = make()
+    frame = None
+    try:
+        base = env.unwrapped
+        if getattr(base, "render_mode", None) is None and "rgb_array" in base.metadata.get("render_modes", []):
+            base.render_mode = "rgb_array"
+        env.reset(seed=0)
+        if getattr(base, "render_mode", None) == "rgb_array":
+            frame = env.render()
+    finally:
+        env.close()
+    if not isinstance(frame, np.ndarray) or frame.ndim != 3:
+        raise DirlError(
+            f"environment `{envdef.name}` ({envdef.env_id}) has no rgb_array render(), so there is "
+            "nothing to draw; `dirl show` without --plot prints its predicates"
+        )
+    fig = _figure()
+    ax = fig.add_subplot()
+    ax.imshow(frame)
+    ax.set_axis_off()
+    ax.set_title(title, fontsize=9)
+    return _save(fig, out)
+
+
+def plot_world(envdef: Any, marks: Any, out: Path, title: str) -> Path:
+    """Draw ``envdef`` (with a task's rooms marks, if any) to ``out``."""
+    if isinstance(envdef, RoomsEnvDef):
+        return plot_rooms(envdef, marks, out, title)
+    if isinstance(envdef, FetchEnvDef):
+        return plot_fetch(envdef, out, title)
+    if isinstance(envdef, GymnasiumEnvDef):
+        return plot_gymnasium(envdef, out, title)
+    raise DirlError(f"--plot cannot draw `{envdef.kind}` environments")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import yaml
@@ -60,10 +61,12 @@ def starter_text(env: str, example: str | None = None) -> str:
         lines.append(f"spec: {spec}")
     if data and data.get("predicates"):
         lines.append("predicates:")
-        lines += [f"  {k}: {yaml.safe_dump(v, default_flow_style=True).strip()}" for k, v in data["predicates"].items()]
+        lines += [f"  {k}: {json.dumps(str(v))}" for k, v in data["predicates"].items()]
     if data and data.get("train") and kind(envs[env]) not in ("rooms", "fetch"):
-        lines.append("train:  # this world has no measured defaults: the example's settings")
-        lines += ["  " + s for s in yaml.safe_dump(data["train"], sort_keys=False).splitlines()]
+        lines.append("# this world has no measured defaults: the example's settings")
+        for key in ("train", "eval"):
+            if data.get(key):
+                lines += yaml.safe_dump({key: data[key]}, sort_keys=False).splitlines()
     else:
         lines += _defaults_block(env_kind)
     return "\n".join(lines) + "\n"

@@ -172,6 +172,9 @@ def register(app: typer.Typer) -> None:
                     "give a task file (e.g. `dirl train specs/rooms9/phi5.yaml`) or --resume RUN_DIR"
                 )
             task = override(load_task(task_file), seed=seed, episodes_per_edge=episodes_per_edge)
+            from dirl_cli.envs.registry import require_extra
+
+            require_extra(task.env.kind)  # before a run directory is made
             from dirl_cli.train import default_run_dir
 
             run_dir = out or default_run_dir(task)

@@ -418,9 +418,12 @@ def _train(task, run_dir: Path, manifest, cb: TrainCallback, estimate_batch) -> 
             f"{k} (p = {r['estimate']:.3f}, {r['successes']}/{r['episodes']})"
             for k, r in manifest["edges"].items()
         )
+        from dirl_cli.diagnose import explain_failure
+
+        why = explain_failure(bound, manifest, run_dir)
         raise TrainingError(
             f"no path to a final vertex: every route has an edge estimated at 0. Edges trained: {failed}. "
-            f"The run is saved in {run_dir}; try more --episodes-per-edge or a longer train.steps_per_edge"
+            f"The run is saved in {run_dir}." + (f"\n{why}" if why else "")
         )
     manifest["status"] = "complete"
     manifest["path"] = result.path

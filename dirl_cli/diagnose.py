@@ -1,0 +1,231 @@
+"""Why an edge failed, in words: for ``dirl train``'s message when no path is found.
+
+For each edge estimated at 0 it says whether any training or estimate rollout reached the
+target region, how close fresh rollouts of the learned policy came and where (for rooms:
+the room they got stuck in), and whether the target looks unreachable from the edge's start
+states (for rooms: a search over the open doors of the env file), then suggests what can
+actually help. Called once by :mod:`dirl_cli.train` after a failed search; it never raises
+(a diagnosis that cannot be made is left out).
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter, deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROLLOUTS = 200  # fresh rollouts of a failed edge's policy
+
+
+def door_distances(world: Any, sources: set[tuple[int, int]]) -> dict[tuple[int, int], int]:
+    """Doors crossed on the shortest route from any room in ``sources`` to every reachable room."""
+    adj: dict[tuple[int, int], list[tuple[int, int]]] = {r: [] for r in world.rooms()}
+    for a, b, is_open in world.doors():
+        if is_open:
+            adj[a].append(b)
+            adj[b].append(a)
+    dist = {r: 0 for r in sources if r in adj}
+    todo = deque(dist)
+    while todo:
+        u = todo.popleft()
+        for v in adj[u]:
+            if v not in dist:
+                dist[v] = dist[u] + 1
+                todo.append(v)
+    return dist
+
+
+def _route(world: Any, src: tuple[int, int], dst: tuple[int, int]) -> list[tuple[int, int]]:
+    prev: dict[tuple[int, int], tuple[int, int] | None] = {src: None}
+    todo = deque([src])
+    while todo:
+        u = todo.popleft()
+        for a, b, is_open in world.doors():
+            if is_open and u in (a, b):
+                v = b if u == a else a
+                if v not in prev:
+                    prev[v] = u
+                    todo.append(v)
+    if dst not in prev:
+        return []
+    out = [dst]
+    while prev[out[-1]] is not None:
+        out.append(prev[out[-1]])
+    return out[::-1]
+
+
+def _target_rooms(graph: Any, edge: Any) -> list[tuple[int, int]]:
+    from dirl_cli.spec.ast import atoms
+
+    return [
+        (int(a.args[0]), int(a.args[1]))
+        for a in atoms(graph.target(edge))
+        if a.name == "reach" and len(a.args) == 2
+    ]
+
+
+def _start_states(bound: Any, run_dir: Path, rec: dict[str, Any], rng) -> np.ndarray | None:
+    """The states the edge was trained from: the start distribution, or where the best path
+    to its source ended (stored in the run directory)."""
+    from dirl_cli import checkpoint as ck
+
+    path = rec.get("start_path") or []
+    if not path:
+        return bound.sim.initial_states(ROLLOUTS, rng)
+    prev = ck.read_manifest(run_dir)["edges"].get(path[-1])
+    if prev is None:
+        return None
+    return ck.load_array(run_dir / prev["states"], prev["states_sha256"])
+
+
+def _rollouts(bound: Any, edge: Any, rec: dict[str, Any], run_dir: Path):
+    """(best target value per rollout, state where it peaked, final state) of fresh rollouts."""
+    from dirl_cli import checkpoint as ck
+    from dirl_cli.algos.nets import MLPPolicy
+    from dirl_cli.envs.edge import EdgeVecEnv
+
+    rng = np.random.default_rng([0, edge.src, edge.dst, 99])
+    start = _start_states(bound, run_dir, rec, rng)
+    if start is None or len(start) == 0 or (rec.get("start_path") and not bound.sim.can_restore):
+        return None
+    tensors = ck.load_tensors(run_dir / rec["weights"], rec["weights_sha256"])
+    policy = MLPPolicy.from_state(tensors, rec["architecture"])
+    task = bound.edge_task(edge, start)
+    env = EdgeVecEnv(task, ROLLOUTS)
+    obs = env.reset(rng)
+    best = np.asarray(task.target(obs), dtype=np.float64).copy()
+    where = obs.copy()
+    while not env.done.all():
+        live = ~env.done
+        obs, _, _, _ = env.step(policy.act(obs))
+        val = np.asarray(task.target(obs), dtype=np.float64)
+        better = live & (val > best)
+        best[better] = val[better]
+        where[better] = obs[better]
+    return best, where, obs
+
+
+def _training_best(run_dir: Path, rec: dict[str, Any]) -> float | None:
+    try:
+        rows = [json.loads(line) for line in (run_dir / rec["log"]).read_text().splitlines() if line]
+    except (OSError, KeyError, ValueError):
+        return None
+    rates = [r["success_rate"] for r in rows if isinstance(r.get("success_rate"), int | float)]
+    return max(rates) if rates else None
+
+
+def explain_edge(bound: Any, run_dir: Path, key: str, rec: dict[str, Any]) -> list[str]:
+    """Lines about one failed edge."""
+    from dirl_cli.envdefs import RoomsEnvDef
+
+    graph = bound.graph
+    edge = next(e for e in graph.edges if e.key == key)
+    cfg = bound.task.train
+    out = [f"edge u{edge.src} -> u{edge.dst} [{rec['target']}] never succeeded:"]
+    best_rate = _training_best(run_dir, rec)
+    if best_rate is not None:
+        ever = "some" if best_rate > 0 else "no"
+        out.append(
+            f"  training: {ever} rollout reached the target (best iteration: {best_rate:.3f} of its "
+            f"rollouts); the estimate: {rec['successes']}/{rec['episodes']}"
+        )
+    ro = None
+    try:
+        ro = _rollouts(bound, edge, rec, run_dir)
+    except Exception:  # a diagnosis is best effort; the failure itself is already reported
+        ro = None
+    rooms = isinstance(bound.task.env, RoomsEnvDef)
+    world = None
+    if rooms:
+        from dirl_cli.envs.rooms import RoomsWorld
+
+        world = RoomsWorld(bound.task.env)
+    if ro is not None:
+        best, where, final = ro
+        k = int(np.argmax(best))
+        gap = -float(best[k])
+        place = ""
+        if world is not None:
+            r, c = (int(x) for x in world.room_of(where[k, :2])[0])
+            ends = Counter(tuple(int(x) for x in rc) for rc in world.room_of(final[:, :2]))
+            (er, ec), n_end = ends.most_common(1)[0]
+            place = f", in room ({r}, {c}); {n_end}/{len(final)} rollouts ended in room ({er}, {ec})"
+        how = (
+            f"came within {gap:.2f} (L1) of the target box"
+            if world is not None
+            else f"reached a target value of {-gap:.3g} at best (positive inside the region)"
+        )
+        out.append(f"  closest of {ROLLOUTS} fresh rollouts of the learned policy: {how}{place}")
+    if world is not None:
+        out += _rooms_reachability(world, bound, run_dir, edge, rec, cfg)
+    else:
+        out.append(
+            f"  try: a larger train.episodes_per_edge (now {cfg.episodes_per_edge}), a longer "
+            f"train.steps_per_edge (now {cfg.steps_per_edge}) if the target is far, or an "
+            "intermediate subgoal (`reach A; reach B` instead of one long edge)"
+        )
+    return out
+
+
+def _rooms_reachability(world, bound, run_dir: Path, edge, rec, cfg) -> list[str]:
+    targets = _target_rooms(bound.graph, edge)
+    if not targets:
+        return []
+    rng = np.random.default_rng(0)
+    start = _start_states(bound, run_dir, rec, rng)
+    if start is None or len(start) == 0:
+        return []
+    srcs = {tuple(int(x) for x in rc) for rc in world.room_of(start[:, :2]) if rc[0] >= 0}
+    dist = door_distances(world, srcs)
+    src_txt = ", ".join(str(s) for s in sorted(srcs))
+    env_file = bound.task.env_path.name
+    unreachable = [t for t in targets if t not in dist]
+    if unreachable:
+        t = unreachable[0]
+        return [
+            f"  unreachable: no route of open doors leads from room {src_txt} to room {t} "
+            f"(blocked_doors in {env_file}); no training setting can help: change the spec "
+            "(`dirl show` draws the doors) or open a door in the env file"
+        ]
+    t = min(targets, key=lambda x: dist[x])
+    d = dist[t]
+    need = max(0.0, d * world.period - (world.room_size / 4) * 2)  # centre box to centre box
+    lines = [
+        f"  reachable: room {t} is {d} door(s) from room {src_txt}; the move is at most 1 per "
+        f"axis a step, so it takes at least ~{need:.0f} steps (train.steps_per_edge = {cfg.steps_per_edge})"
+    ]
+    if cfg.steps_per_edge < need * 1.1:
+        lines.append(
+            f"  try: train.steps_per_edge: {int(np.ceil(need * 1.3))} or more, or a subgoal in "
+            "between (below)"
+        )
+    if d >= 2:
+        route = _route(world, sorted(srcs)[0], t)
+        if len(route) > 2:
+            mid = route[len(route) // 2]
+            lines.append(
+                f"  try: split the edge with a room on the way, e.g. `reach({mid[0]}, {mid[1]}); "
+                f"reach({t[0]}, {t[1]})` (route: {' -> '.join(str(r) for r in route)})"
+            )
+    if cfg.algo == "ars" and bound.task.learner.step_size < 1.0:
+        lines.append("  try: train.ars.step_size: 1.0 (measured best on rooms, docs/benchmarks.md)")
+    lines.append(
+        f"  a larger train.episodes_per_edge (now {cfg.episodes_per_edge}) helps only if training "
+        "rollouts ever reached the target"
+    )
+    return lines
+
+
+def explain_failure(bound: Any, manifest: dict[str, Any], run_dir: Path) -> str:
+    """The diagnosis of every edge estimated at 0, as text (empty when none can be made)."""
+    lines: list[str] = []
+    for key, rec in manifest["edges"].items():
+        if rec.get("status") == "done" and rec.get("successes") == 0:
+            try:
+                lines += explain_edge(bound, run_dir, key, rec)
+            except Exception:  # never hide the failure behind a broken diagnosis
+                continue
+    return "\n".join(lines)

@@ -21,3 +21,34 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
 def fmt_rate(successes: int, n: int) -> str:
     lo, hi = wilson_interval(successes, n)
     return f"{successes / n:.3f} [{lo:.3f}, {hi:.3f}] (n={n})" if n else "n/a (n=0)"
+
+
+def path_bound(edges: list[tuple[int, int]], confidence: float = 0.95) -> tuple[float, float]:
+    """(estimate, bound) of a path's success from its edges' (successes, rollouts) counts.
+
+    The estimate is the product of the edges' point estimates. The bound is the product of
+    the edges' Wilson lower limits, each taken at level ``1 - (1 - confidence) / m`` for the
+    ``m`` edges: by the union bound all ``m`` intervals hold together with probability at
+    least ``confidence``, and then the product of the edges' true success probabilities is
+    at least the bound.
+    """
+    from statistics import NormalDist
+
+    m = max(len(edges), 1)
+    z = NormalDist().inv_cdf(1 - (1 - confidence) / (2 * m))
+    est, low = 1.0, 1.0
+    for s, n in edges:
+        est *= s / n if n else 0.0
+        low *= wilson_interval(s, n, z)[0]
+    return est, low
+
+
+def bound_words(edges: list[tuple[int, int]], confidence: float = 0.95) -> str:
+    """The estimate and the bound of :func:`path_bound`, said as what they are."""
+    est, low = path_bound(edges, confidence)
+    m = len(edges)
+    return (
+        f"estimated success {est:.3f} (product of the {m} edges' estimates); with "
+        f"{confidence:.0%} confidence at least {low:.3f} (product of the edges' Wilson lower "
+        f"limits at {1 - (1 - confidence) / max(m, 1):.2%} each, union bound over the {m} edges)"
+    )

@@ -45,6 +45,14 @@ def register(app: typer.Typer) -> None:
             n = episodes if episodes is not None else run.bound.task.eval.episodes
             res = evaluate(run, n, seed, horizon, keep=plot is not None)
             data = summary(run, res)
+            from dirl_cli.stats import bound_words, path_bound
+
+            counts = [
+                (run.manifest["edges"][k]["successes"], run.manifest["edges"][k]["episodes"])
+                for k in run.path_edges
+            ]
+            est, low = path_bound(counts)
+            data["training"] = {"estimate": est, "bound95": low, "words": bound_words(counts)}
             if plot is not None:
                 from dirl_cli.plots import plot_run
 
@@ -83,6 +91,7 @@ def register(app: typer.Typer) -> None:
                 f"{pe['train_estimate']:.3f}",
             )
         console.print(t)
+        console.print(f"training: {data['training']['words']}")
         console.print(f"training used {data['train_env_steps']:,} env steps")
         if plot is not None:
             console.print(f"wrote {plot}")

@@ -188,10 +188,16 @@ def register(app: typer.Typer) -> None:
                 )
                 sys.exit(130)
         wall = time.perf_counter() - t0
+        from dirl_cli.stats import bound_words
+
         path = " -> ".join(f"u{u}" for u in manifest["path"])
+        counts = [
+            (manifest["edges"][k]["successes"], manifest["edges"][k]["episodes"])
+            for k in manifest["path_edges"]
+        ]
         console.print(
-            f"done: path {path}; estimated success >= {manifest['path_lower_bound']:.3f} "
-            f"(product of edge estimates); {manifest['total_env_steps']:,} env steps; {wall:.1f} s",
+            f"done: path {path}; {bound_words(counts)}; "
+            f"{manifest['total_env_steps']:,} env steps; {wall:.1f} s",
             markup=False,
             highlight=False,
         )

@@ -161,6 +161,29 @@ def pages() -> list[Path]:
     return sorted(DOCS.glob("*.md"))
 
 
+def _missing_extra(argv: list[str], cwd: Path) -> str | None:
+    """The pip extra a documented command needs and this install lacks, if any."""
+    import importlib.util
+
+    needs = []
+    for a in argv[1:] if argv and argv[0].startswith("python") else ():
+        if a.endswith(".py") and (cwd / a).is_file():  # a script of the page: what it imports
+            text = (cwd / a).read_text(encoding="utf-8")
+            for module, extra in (("onnxruntime", "onnx"), ("matplotlib", "plot")):
+                if re.search(rf"^\s*(import|from) {module}\b", text, re.M):
+                    needs.append((module, extra))
+    if "--plot" in argv:
+        needs.append(("matplotlib", "plot"))
+    if "onnx" in argv or any("onnx" in a for a in argv[:1]):
+        needs.append(("onnx", "onnx"))
+    if any("fetch" in a for a in argv):
+        needs.append(("mujoco", "fetch"))
+    for module, extra in needs:
+        if importlib.util.find_spec(module) is None:
+            return extra
+    return None
+
+
 def _workdir(tmp: Path) -> Path:
     for name in ("envs", "specs"):
         shutil.copytree(ROOT / name, tmp / name)
@@ -193,6 +216,10 @@ def test_commands_in_docs_run(page: Path, tmp_path, monkeypatch):
         want = int(marker.split()[1]) if marker.startswith("exit ") else 0
         for line, cmd in b.commands:
             argv = shlex.split(cmd)
+            extra = _missing_extra(argv, cwd)
+            if extra:
+                print(f"{page.name}:{line}: skipped, needs the `{extra}` extra")
+                continue
             simple = argv and argv[0] == "dirl" and not re.search(r"[|&;<>$`]", cmd)
             if simple:
                 args, notes = shrink(argv[1:])

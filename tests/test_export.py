@@ -9,6 +9,7 @@ give the same stages, the same actions (up to float tolerance) and so the same s
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -279,6 +280,8 @@ def test_cli(trained, capsys):
         (["--dtype", "half"], "--dtype must be one of float32, float64"),
         (["--format", "onnx", "--dtype", "float64"], "ONNX models are float32"),
     ):
+        if "onnx" in args and importlib.util.find_spec("onnx") is None:
+            continue  # the `onnx` extra is not installed: that check comes after it
         with pytest.raises(SystemExit) as e:
             app(["export", str(trained["dir"]), "-o", str(out), *args])
         assert e.value.code == 1

@@ -8,6 +8,9 @@ from pathlib import Path
 
 import pytest
 
+pytest.importorskip("gymnasium_robotics")  # the `fetch` extra
+pytest.importorskip("mujoco")
+
 from dirl_cli.config import load_task
 from dirl_cli.train import TrainCallback, train
 

@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytest.importorskip("matplotlib")  # the `plot` extra
+
 from dirl_cli.envdefs import RoomsEnvDef
 from dirl_cli.plotting import OBSTACLE_COLOR, START_COLOR, draw_rooms, plot_trajectories
 

@@ -168,10 +168,23 @@ def test_a_second_trainer_on_the_same_run_is_refused(full_run, tmp_path):
     assert not (d / "lock").exists()
 
 
-def test_sigterm_saves_like_ctrl_c(task_file, tmp_path):
+# One edge that ARS trains for its whole budget (no early stop): ~0.4 M env steps, seconds
+# of work, so the signal always arrives while it trains.
+LONG_TASK = f"""env: {ROOT / "envs" / "rooms9.yaml"}
+spec: reach(0, 1)
+train:
+  episodes_per_edge: 20000
+  estimate_episodes: 200
+  ars: {{stop_success: null}}
+"""
+
+
+def test_sigterm_saves_like_ctrl_c(tmp_path):
     import signal
     import time
 
+    task_file = tmp_path / "long.yaml"
+    task_file.write_text(LONG_TASK)
     run_dir = tmp_path / "term"
     p = subprocess.Popen(
         [sys.executable, "-m", "dirl_cli", "train", str(task_file), "--out", str(run_dir)],
@@ -187,9 +200,6 @@ def test_sigterm_saves_like_ctrl_c(task_file, tmp_path):
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate(timeout=60)
     m = json.loads((run_dir / "manifest.json").read_text())
-    if p.returncode == 0:  # finished before the signal arrived
-        assert m["status"] == "complete"
-        return
     assert p.returncode == 130 and "--resume" in err and m["status"] == "interrupted"
     assert not (run_dir / "lock").exists()
     assert train(run_dir=run_dir, resume=True)["status"] == "complete"

@@ -20,6 +20,7 @@ WALL_COLOR = "#7f7f7f"
 OBSTACLE_COLOR = "#d62728"
 START_COLOR = "#1f77b4"
 REGION_COLOR = "#2ca02c"
+OFFSET = 0.3  # state units between the drawn lines of two edges (groups)
 
 Region = Sequence[int] | Sequence[Sequence[float]]
 """A room ``(r, c)`` (its centre box) or a box ``((low0, low1), (high0, high1))``."""
@@ -167,8 +168,16 @@ def plot_trajectories(
     if segments:
         seg = np.concatenate(segments)
         grp = np.concatenate(groups)
+        # each group drawn slightly shifted (diagonally, 0.3 apart): edges that retrace one
+        # corridor (there and back) show side by side instead of on top of each other
+        if n_groups > 1:
+            shift = (grp - (n_groups - 1) / 2) * OFFSET
+            seg = seg + shift[:, None, None]
+        # translucent lines: edges along the same corridor stay visible through each other
         ax.add_collection(
-            LineCollection(seg, colors=[colors[k] for k in grp], linewidths=1.2, zorder=4)
+            LineCollection(
+                seg, colors=[colors[k] for k in grp], linewidths=1.6, alpha=0.55, zorder=4
+            )
         )
     if starts:
         p, q = np.asarray(starts), np.asarray(ends)
@@ -176,7 +185,20 @@ def plot_trajectories(
         ax.scatter(q[:, 0], q[:, 1], s=14, c="black", marker="x", linewidths=1, zorder=6)
     if labels:
         handles = [Line2D([], [], color=colors[k], lw=2) for k in range(len(labels))]
-        ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+        handles += [
+            Line2D([], [], color="black", marker="o", markersize=3, lw=0),
+            Line2D([], [], color="black", marker="x", markersize=4, lw=0),
+            Line2D([], [], color=START_COLOR, marker="s", markersize=6, lw=0, alpha=0.8),
+        ]
+        names = [*labels, "rollout start", "rollout end", "start box"]
+        if envdef.obstacles:
+            handles.append(Line2D([], [], color=OBSTACLE_COLOR, marker="s", markersize=6, lw=0))
+            names.append("obstacle")
+        if regions:
+            handles.append(Line2D([], [], color=REGION_COLOR, marker="s", markersize=6, lw=0,
+                                  markerfacecolor="none"))
+            names.append("subgoal region (graph vertex)")
+        ax.legend(handles, names, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     if title:
         ax.set_title(title)
     out = Path(path)

@@ -47,6 +47,11 @@ def bound_words(edges: list[tuple[int, int]], confidence: float = 0.95) -> str:
     """The estimate and the bound of :func:`path_bound`, said as what they are."""
     est, low = path_bound(edges, confidence)
     m = len(edges)
+    if m == 1:
+        return (
+            f"estimated success {est:.3f} (the one edge's estimate); with {confidence:.0%} "
+            f"confidence at least {low:.3f} (its Wilson lower limit)"
+        )
     return (
         f"estimated success {est:.3f} (product of the {m} edges' estimates); with "
         f"{confidence:.0%} confidence at least {low:.3f} (product of the edges' Wilson lower "

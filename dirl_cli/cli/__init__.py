@@ -23,8 +23,10 @@ _NoArgsIsHelp = getattr(_cx, "NoArgsIsHelpError", ())
 class _App(typer.Typer):
     def __call__(self, *args, **kwargs):
         kwargs.setdefault("standalone_mode", False)
+        from dirl_cli.cli.helptext import polish
+
         try:
-            rv = super().__call__(*args, **kwargs)
+            rv = polish(typer.main.get_command(self))(*args, **kwargs)
         except _NoArgsIsHelp:
             sys.exit(0)  # typer has printed the help already
         except _cx.UsageError as e:

@@ -63,7 +63,8 @@ def register(app: typer.Typer) -> None:
     @app.command("check")
     def check_cmd(
         files: Annotated[
-            list[Path], typer.Argument(help="Task files, env files or .spectrl files.")
+            list[Path],
+            typer.Argument(help="Task files, env files or .spectrl files.", metavar="FILE"),
         ],
     ) -> None:
         """Check task, environment and spec files without training."""

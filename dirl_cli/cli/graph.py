@@ -56,6 +56,8 @@ def rich_view(graph, stats, path) -> None:
         )
     console.print(vt)
     et = Table(title="edges (subtasks)")
+    if path:
+        et.add_column("path")  # a mark that survives a pipe, where the bold style does not
     et.add_column("edge")
     et.add_column("target")
     et.add_column("safe trajectories")
@@ -64,6 +66,8 @@ def rich_view(graph, stats, path) -> None:
     on_path = {f"{a}-{b}" for a, b in zip(path or [], (path or [])[1:], strict=False)}
     for e in graph.edges:
         row = [f"u{e.src} -> u{e.dst}", to_text(graph.target(e)), e.safety.text()]
+        if path:
+            row.insert(0, "*" if e.key in on_path else "")
         if stats is not None:
             st = stats.get(e.key)
             row.append(
@@ -82,13 +86,19 @@ def rich_view(graph, stats, path) -> None:
         f"{len(graph.vertices)} vertices, {len(graph.edges)} edges; finals: "
         + ", ".join(f"u{f}" for f in graph.finals)
     )
+    if path:
+        console.print("chosen path: " + " -> ".join(f"u{u}" for u in path) + " (edges marked *)")
 
 
 def register(app: typer.Typer) -> None:
     @app.command("graph")
     def graph_cmd(
         file: Annotated[
-            Path, typer.Argument(help="A task file (.yaml), a .spectrl file, or a run directory.")
+            Path,
+            typer.Argument(
+                help="A task file (.yaml), a .spectrl file, or a run directory.",
+                metavar="FILE_OR_RUN_DIR",
+            ),
         ],
         dot: Annotated[bool, typer.Option("--dot", help="Print Graphviz DOT.")] = False,
         fmt: Annotated[

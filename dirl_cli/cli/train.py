@@ -26,11 +26,15 @@ class _Progress:
         self.task_id = None
         self.graph = None
         self.last_line = 0.0
+        self.t0 = time.perf_counter()
+        self.trained = 0  # edges trained (or loaded from the run) so far
+        self.steps = 0  # env steps of those edges
         base = self
 
         class CB(TrainCallback):
             def on_start(self, run_dir, graph, resumed):
                 base.graph = graph
+                base.t0 = time.perf_counter()
                 base.say(f"run directory: {run_dir}")
                 base.say(
                     f"graph: {len(graph.vertices)} vertices, {len(graph.edges)} edges"
@@ -54,17 +58,27 @@ class _Progress:
 
             def on_edge_end(self, edge, rec):
                 base.stop_bar()
+                base.trained += 1
+                base.steps += int(rec["env_steps"])
                 lo, hi = rec["ci95"]
                 base.say(
                     f"edge u{edge.src} -> u{edge.dst} [{rec['target']}]: p = {rec['estimate']:.3f} "
                     f"[{lo:.3f}, {hi:.3f}] ({rec['successes']}/{rec['episodes']}), "
-                    f"{rec['env_steps']:,} env steps, {rec['wall_s']:.1f} s"
+                    f"{rec['env_steps']:,} env steps, {rec['wall_s']:.1f} s; " + base.overall()
                 )
 
             def on_finish(self, manifest):
                 base.stop_bar()
 
         self.cb = CB()
+
+    def overall(self, steps: int = 0) -> str:
+        """Progress of the whole run: edges trained of those in the graph, steps, elapsed."""
+        known = len(self.graph.edges) if self.graph is not None else 0
+        return (
+            f"overall {self.trained}/{known} edges trained (the search trains only those it "
+            f"needs), {self.steps + steps:,} env steps, {time.perf_counter() - self.t0:.1f} s elapsed"
+        )
 
     def say(self, text: str) -> None:
         if self.quiet:
@@ -101,6 +115,11 @@ class _Progress:
             f", rollout success {succ:.2f}" if succ is not None else ""
         )
         if self.bar is not None and total:
+            known = len(self.graph.edges) if self.graph is not None else 0
+            text += (
+                f" | run: {self.trained}/{known} edges, "
+                f"{self.steps + info.get('env_steps', 0):,} steps"
+            )
             self.bar.update(self.task_id, completed=min(1.0, done / total), info=text)
         elif not self.quiet and not self.tty and time.monotonic() - self.last_line > 10:
             self.last_line = time.monotonic()

@@ -125,7 +125,6 @@ def plot_trajectories(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import LineCollection
     from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
 
     if edges is not None and len(edges) != len(trajectories):
         raise ValueError(f"{len(edges)} edge sequences for {len(trajectories)} trajectories")
@@ -184,24 +183,32 @@ def plot_trajectories(
         ax.scatter(p[:, 0], p[:, 1], s=8, c="black", marker="o", zorder=6, label="_start")
         ax.scatter(q[:, 0], q[:, 1], s=14, c="black", marker="x", linewidths=1, zorder=6)
     if labels:
-        handles = [Line2D([], [], color=colors[k], lw=2) for k in range(len(labels))]
-        handles += [
-            Line2D([], [], color="black", marker="o", markersize=3, lw=0),
-            Line2D([], [], color="black", marker="x", markersize=4, lw=0),
-            Line2D([], [], color=START_COLOR, marker="s", markersize=6, lw=0, alpha=0.8),
-        ]
-        names = [*labels, "rollout start", "rollout end", "start box"]
-        if envdef.obstacles:
-            handles.append(Line2D([], [], color=OBSTACLE_COLOR, marker="s", markersize=6, lw=0))
-            names.append("obstacle")
-        if regions:
-            handles.append(Line2D([], [], color=REGION_COLOR, marker="s", markersize=6, lw=0,
-                                  markerfacecolor="none"))
-            names.append("subgoal region (graph vertex)")
-        ax.legend(handles, names, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+        _legend(ax, envdef, colors, labels, bool(regions))
     if title:
         ax.set_title(title)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, format="png", bbox_inches="tight")
     return out
+
+
+def _legend(ax: Any, envdef: RoomsEnvDef, colors: Sequence[Any], labels: Sequence[str], regions: bool):
+    """Every mark of the picture: a line per edge, the rollout start/end markers, the boxes."""
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=colors[k], lw=2) for k in range(len(labels))]
+    handles += [
+        Line2D([], [], color="black", marker="o", markersize=3, lw=0),
+        Line2D([], [], color="black", marker="x", markersize=4, lw=0),
+        Line2D([], [], color=START_COLOR, marker="s", markersize=6, lw=0, alpha=0.8),
+    ]
+    names = [*labels, "rollout start", "rollout end", "start box"]
+    if envdef.obstacles:
+        handles.append(Line2D([], [], color=OBSTACLE_COLOR, marker="s", markersize=6, lw=0))
+        names.append("obstacle")
+    if regions:
+        handles.append(
+            Line2D([], [], color=REGION_COLOR, marker="s", markersize=6, lw=0, markerfacecolor="none")
+        )
+        names.append("subgoal region (graph vertex)")
+    ax.legend(handles, names, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)

@@ -12,6 +12,9 @@ Convention (also written down at the end of docs/getting-started.md):
 * Each page runs top to bottom in a fresh temporary directory holding copies of envs/ and
   specs/ and a link to examples/. ``dirl ...`` commands run in this process (no start-up
   cost); anything else runs with bash, with this interpreter's bin/ first on PATH.
+* Sample output (the lines after a command) must match what the command prints with every
+  number masked (``tests/docs_samples.py``, which also regenerates the samples at the full
+  budgets: ``python -m tests.docs_samples``).
 * Budgets shrink, visibly (the substitutions are printed): ``dirl train`` gets
   ``--episodes-per-edge`` from TRAIN_BUDGETS, ``dirl eval`` at most EVAL_EPISODES
   ``--episodes``, ``dirl export`` ``--verify 4``. A shrunk ``dirl train`` that finds no
@@ -38,6 +41,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+
+from tests.docs_samples import drift, samples
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -199,8 +204,10 @@ def test_commands_in_docs_run(page: Path, tmp_path, monkeypatch):
     cwd = _workdir(tmp_path)
     monkeypatch.chdir(cwd)
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    page_lines = page.read_text(encoding="utf-8").splitlines()
     ran = 0
     for b in blocks:
+        sample_at = {s.line + 1: s for s in samples(page_lines, b.line)} if b.lang == "console" else {}
         marker = b.marker
         if marker.startswith("skip"):
             continue
@@ -250,6 +257,11 @@ def test_commands_in_docs_run(page: Path, tmp_path, monkeypatch):
             )
             assert code == want, (
                 f"{page.name}:{line}: `{cmd}` exited {code} (expected {want}):\n{out[-4000:]}"
+            )
+            why = drift(sample_at[line], out) if line in sample_at else None
+            assert why is None, (
+                f"{page.name}:{line}: the sample output of `{cmd}` is stale (numbers aside): {why}\n"
+                "regenerate the samples with: python -m tests.docs_samples"
             )
             ran += 1
     print(f"{page.name}: {ran} commands ran")

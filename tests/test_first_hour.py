@@ -203,7 +203,7 @@ def test_train_progress_bound_and_piped_graph_mark_the_path(tmp_path, monkeypatc
     )
     code, out, err = run_cli(["train", "t.yaml", "--out", "run", "--episodes-per-edge", "3000"], capsys)
     assert code == 0, err
-    assert re.search(r"overall 1/2 edges trained .*env steps, [\d.]+ s elapsed", out)
+    assert re.search(r"run: 1/2 edges trained, [\d,]+ env steps, [\d.]+ s elapsed", out)
     assert "with 95% confidence at least" in out and ">=" not in out
     code, out, _ = run_cli(["graph", "run"], capsys)  # captured: not a terminal, no styles
     assert code == 0 and "chosen path: u0 -> " in out
@@ -211,3 +211,22 @@ def test_train_progress_bound_and_piped_graph_mark_the_path(tmp_path, monkeypatc
     assert len(marked) == 1
     code, out, _ = run_cli(["eval", "run", "--episodes", "100"], capsys)
     assert code == 0 and "training: estimated success" in out
+
+
+def test_sample_drift_ignores_numbers_and_catches_words():
+    from tests.docs_samples import Sample, drift, samples
+
+    page = [
+        "```console",
+        "$ dirl eval runs/x",
+        "x: success 0.990 [95% CI 0.98, 1.0] (990/1000 rollouts)",
+        "...",
+        "$ dirl graph runs/x",
+        "```",
+    ]
+    s, g = samples(page, 1)
+    assert (s.cmd, s.lines[-1], g.lines) == ("dirl eval runs/x", "...", [])
+    assert drift(s, "x: success 0.5 [95% CI 0.4, 0.6] (500/1000 rollouts)\nmore\n") is None
+    assert "now prints" in drift(s, "x: rate 0.5 [95% CI 0.4, 0.6] (500/1000 rollouts)\n")
+    assert s.render("a\nb\nc\n") == ["a", "..."]
+    assert Sample(0, "c", 1, ["old"]).render("  ... 1/5 iterations\nnew\n") == ["new"]

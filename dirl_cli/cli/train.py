@@ -37,7 +37,8 @@ class _Progress:
                 base.t0 = time.perf_counter()
                 base.say(f"run directory: {run_dir}")
                 base.say(
-                    f"graph: {len(graph.vertices)} vertices, {len(graph.edges)} edges"
+                    f"graph: {len(graph.vertices)} vertices, {len(graph.edges)} edges "
+                    "(the search trains only the edges it needs)"
                     + (f"; resuming with {resumed} edges already trained" if resumed else "")
                 )
 
@@ -76,8 +77,8 @@ class _Progress:
         """Progress of the whole run: edges trained of those in the graph, steps, elapsed."""
         known = len(self.graph.edges) if self.graph is not None else 0
         return (
-            f"overall {self.trained}/{known} edges trained (the search trains only those it "
-            f"needs), {self.steps + steps:,} env steps, {time.perf_counter() - self.t0:.1f} s elapsed"
+            f"run: {self.trained}/{known} edges trained, {self.steps + steps:,} env steps, "
+            f"{time.perf_counter() - self.t0:.1f} s elapsed"
         )
 
     def say(self, text: str) -> None:

@@ -26,6 +26,8 @@ HEAVY = ("torch", "gymnasium", "mujoco", "gymnasium_robotics")
             "dirl_cli.graph.render",
         ],
         ["dirl_cli.config", "dirl_cli.planning.dijkstra", "dirl_cli.predicates.rooms"],
+        ["dirl_cli.catalog", "dirl_cli.defaults", "dirl_cli.worldview", "dirl_cli.diagnose"],
+        ["dirl_cli.cli"],
     ],
 )
 def test_no_heavy_imports(modules):

@@ -20,40 +20,44 @@ import numpy as np
 ROLLOUTS = 200  # fresh rollouts of a failed edge's policy
 
 
-def door_distances(world: Any, sources: set[tuple[int, int]]) -> dict[tuple[int, int], int]:
-    """Doors crossed on the shortest route from any room in ``sources`` to every reachable room."""
+def _open_doors(world: Any) -> dict[tuple[int, int], list[tuple[int, int]]]:
     adj: dict[tuple[int, int], list[tuple[int, int]]] = {r: [] for r in world.rooms()}
     for a, b, is_open in world.doors():
         if is_open:
             adj[a].append(b)
             adj[b].append(a)
-    dist = {r: 0 for r in sources if r in adj}
-    todo = deque(dist)
+    return adj
+
+
+def _search(world: Any, sources) -> dict[tuple[int, int], tuple[int, tuple[int, int] | None]]:
+    """Room -> (doors crossed, previous room) on a shortest route of open doors from ``sources``."""
+    adj = _open_doors(world)
+    best: dict[tuple[int, int], tuple[int, tuple[int, int] | None]] = {
+        r: (0, None) for r in sorted(sources) if r in adj
+    }
+    todo = deque(best)
     while todo:
         u = todo.popleft()
         for v in adj[u]:
-            if v not in dist:
-                dist[v] = dist[u] + 1
+            if v not in best:
+                best[v] = (best[u][0] + 1, u)
                 todo.append(v)
-    return dist
+    return best
 
 
-def _route(world: Any, src: tuple[int, int], dst: tuple[int, int]) -> list[tuple[int, int]]:
-    prev: dict[tuple[int, int], tuple[int, int] | None] = {src: None}
-    todo = deque([src])
-    while todo:
-        u = todo.popleft()
-        for a, b, is_open in world.doors():
-            if is_open and u in (a, b):
-                v = b if u == a else a
-                if v not in prev:
-                    prev[v] = u
-                    todo.append(v)
-    if dst not in prev:
+def door_distances(world: Any, sources: set[tuple[int, int]]) -> dict[tuple[int, int], int]:
+    """Doors crossed on the shortest route from any room in ``sources`` to every reachable room."""
+    return {r: d for r, (d, _) in _search(world, sources).items()}
+
+
+def _route(world: Any, sources: set[tuple[int, int]], dst: tuple[int, int]) -> list[tuple[int, int]]:
+    """A shortest route of open doors from one of ``sources`` to ``dst`` ([] if there is none)."""
+    found = _search(world, sources)
+    if dst not in found:
         return []
     out = [dst]
-    while prev[out[-1]] is not None:
-        out.append(prev[out[-1]])
+    while found[out[-1]][1] is not None:
+        out.append(found[out[-1]][1])
     return out[::-1]
 
 
@@ -203,7 +207,7 @@ def _rooms_reachability(world, bound, run_dir: Path, edge, rec, cfg) -> list[str
             "between (below)"
         )
     if d >= 2:
-        route = _route(world, sorted(srcs)[0], t)
+        route = _route(world, srcs, t)
         if len(route) > 2:
             mid = route[len(route) // 2]
             lines.append(

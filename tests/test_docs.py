@@ -12,6 +12,9 @@ Convention (also written down at the end of docs/getting-started.md):
 * Each page runs top to bottom in a fresh temporary directory holding copies of envs/ and
   specs/ and a link to examples/. ``dirl ...`` commands run in this process (no start-up
   cost); anything else runs with bash, with this interpreter's bin/ first on PATH.
+* Sample output (the lines after a command) must match what the command prints with every
+  number masked (``tests/docs_samples.py``, which also regenerates the samples at the full
+  budgets: ``python -m tests.docs_samples``).
 * Budgets shrink, visibly (the substitutions are printed): ``dirl train`` gets
   ``--episodes-per-edge`` from TRAIN_BUDGETS, ``dirl eval`` at most EVAL_EPISODES
   ``--episodes``, ``dirl export`` ``--verify 4``. A shrunk ``dirl train`` that finds no
@@ -38,6 +41,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+
+from tests.docs_samples import drift, samples
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -161,6 +166,29 @@ def pages() -> list[Path]:
     return sorted(DOCS.glob("*.md"))
 
 
+def _missing_extra(argv: list[str], cwd: Path) -> str | None:
+    """The pip extra a documented command needs and this install lacks, if any."""
+    import importlib.util
+
+    needs = []
+    for a in argv[1:] if argv and argv[0].startswith("python") else ():
+        if a.endswith(".py") and (cwd / a).is_file():  # a script of the page: what it imports
+            text = (cwd / a).read_text(encoding="utf-8")
+            for module, extra in (("onnxruntime", "onnx"), ("matplotlib", "plot")):
+                if re.search(rf"^\s*(import|from) {module}\b", text, re.M):
+                    needs.append((module, extra))
+    if "--plot" in argv:
+        needs.append(("matplotlib", "plot"))
+    if "onnx" in argv or any("onnx" in a for a in argv[:1]):
+        needs.append(("onnx", "onnx"))
+    if any("fetch" in a for a in argv):
+        needs.append(("mujoco", "fetch"))
+    for module, extra in needs:
+        if importlib.util.find_spec(module) is None:
+            return extra
+    return None
+
+
 def _workdir(tmp: Path) -> Path:
     for name in ("envs", "specs"):
         shutil.copytree(ROOT / name, tmp / name)
@@ -176,8 +204,10 @@ def test_commands_in_docs_run(page: Path, tmp_path, monkeypatch):
     cwd = _workdir(tmp_path)
     monkeypatch.chdir(cwd)
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    page_lines = page.read_text(encoding="utf-8").splitlines()
     ran = 0
     for b in blocks:
+        sample_at = {s.line + 1: s for s in samples(page_lines, b.line)} if b.lang == "console" else {}
         marker = b.marker
         if marker.startswith("skip"):
             continue
@@ -193,6 +223,10 @@ def test_commands_in_docs_run(page: Path, tmp_path, monkeypatch):
         want = int(marker.split()[1]) if marker.startswith("exit ") else 0
         for line, cmd in b.commands:
             argv = shlex.split(cmd)
+            extra = _missing_extra(argv, cwd)
+            if extra:
+                print(f"{page.name}:{line}: skipped, needs the `{extra}` extra")
+                continue
             simple = argv and argv[0] == "dirl" and not re.search(r"[|&;<>$`]", cmd)
             if simple:
                 args, notes = shrink(argv[1:])
@@ -223,6 +257,11 @@ def test_commands_in_docs_run(page: Path, tmp_path, monkeypatch):
             )
             assert code == want, (
                 f"{page.name}:{line}: `{cmd}` exited {code} (expected {want}):\n{out[-4000:]}"
+            )
+            why = drift(sample_at[line], out) if line in sample_at else None
+            assert why is None, (
+                f"{page.name}:{line}: the sample output of `{cmd}` is stale (numbers aside): {why}\n"
+                "regenerate the samples with: python -m tests.docs_samples"
             )
             ran += 1
     print(f"{page.name}: {ran} commands ran")

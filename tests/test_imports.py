@@ -37,6 +37,8 @@ HEAVY = ("torch", "gymnasium", "mujoco", "gymnasium_robotics")
             "dirl_cli.predicates.bind",
             "dirl_cli.predicates.fetch",
         ],
+        ["dirl_cli.catalog", "dirl_cli.defaults", "dirl_cli.worldview", "dirl_cli.diagnose"],
+        ["dirl_cli.cli"],
     ],
 )
 def test_no_heavy_imports(modules):

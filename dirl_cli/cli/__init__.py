@@ -23,8 +23,10 @@ _NoArgsIsHelp = getattr(_cx, "NoArgsIsHelpError", ())
 class _App(typer.Typer):
     def __call__(self, *args, **kwargs):
         kwargs.setdefault("standalone_mode", False)
+        from dirl_cli.cli.helptext import polish
+
         try:
-            rv = super().__call__(*args, **kwargs)
+            rv = polish(typer.main.get_command(self))(*args, **kwargs)
         except _NoArgsIsHelp:
             sys.exit(0)  # typer has printed the help already
         except _cx.UsageError as e:
@@ -61,14 +63,19 @@ app = _App(
 )
 
 from dirl_cli.cli import check as _check  # noqa: E402
+from dirl_cli.cli import envs as _envs  # noqa: E402
 from dirl_cli.cli import evaluate as _evaluate  # noqa: E402
 from dirl_cli.cli import export as _export  # noqa: E402
 from dirl_cli.cli import graph as _graph  # noqa: E402
+from dirl_cli.cli import init as _init  # noqa: E402
+from dirl_cli.cli import show as _show  # noqa: E402
 from dirl_cli.cli import train as _train  # noqa: E402
 
 for _mod in (_graph, _check, _train, _evaluate):
     _mod.register(app)
 _export.register(app)
+for _mod in (_envs, _init, _show):
+    _mod.register(app)
 
 
 @app.callback(invoke_without_command=True)

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from dirl_cli.cli.common import console
+from dirl_cli.cli.common import console, need_extra
 from dirl_cli.errors import DirlError
 
 
@@ -38,11 +38,22 @@ def register(app: typer.Typer) -> None:
             raise DirlError("--horizon must be at least 1")
         if plot is not None and plot.suffix.lower() not in (".png", ".svg", ".pdf"):
             raise DirlError(f"{plot}: --plot needs a .png, .svg or .pdf file name")
+        if plot is not None:
+            need_extra("matplotlib", "plot", "--plot")
         run = load_run(run_dir)
         try:
             n = episodes if episodes is not None else run.bound.task.eval.episodes
             res = evaluate(run, n, seed, horizon, keep=plot is not None)
             data = summary(run, res)
+            from dirl_cli.stats import bound_words, path_bound
+
+            counts = [
+                (run.record.edges[k].successes, run.record.edges[k].episodes)
+                for k in run.path_edges
+            ]
+            if counts:  # a path of trained edges (DiRL): its training estimate and bound
+                est, low = path_bound(counts)
+                data["training"] = {"estimate": est, "bound95": low, "words": bound_words(counts)}
             if plot is not None:
                 from dirl_cli.plots import plot_run
 
@@ -81,6 +92,8 @@ def register(app: typer.Typer) -> None:
                 f"{pe['train_estimate']:.3f}",
             )
         console.print(t)
+        if "training" in data:
+            console.print(f"training: {data['training']['words']}")
         console.print(f"training used {data['train_env_steps']:,} env steps")
         if plot is not None:
             console.print(f"wrote {plot}")

@@ -26,14 +26,19 @@ class _Progress:
         self.task_id = None
         self.graph = None
         self.last_line = 0.0
+        self.t0 = time.perf_counter()
+        self.trained = 0  # edges trained (or loaded from the run) so far
+        self.steps = 0  # env steps of those edges
         base = self
 
         class CB(TrainCallback):
             def on_start(self, run_dir, graph, resumed):
                 base.graph = graph
+                base.t0 = time.perf_counter()
                 base.say(f"run directory: {run_dir}")
                 base.say(
-                    f"graph: {len(graph.vertices)} vertices, {len(graph.edges)} edges"
+                    f"graph: {len(graph.vertices)} vertices, {len(graph.edges)} edges "
+                    "(the search trains only the edges it needs)"
                     + (f"; resuming with {resumed} edges already trained" if resumed else "")
                 )
 
@@ -54,17 +59,27 @@ class _Progress:
 
             def on_edge_end(self, edge, rec):
                 base.stop_bar()
+                base.trained += 1
+                base.steps += int(rec.env_steps)
                 lo, hi = rec.ci95
                 base.say(
                     f"edge u{edge.src} -> u{edge.dst} [{rec.target}]: p = {rec.estimate:.3f} "
                     f"[{lo:.3f}, {hi:.3f}] ({rec.successes}/{rec.episodes}), "
-                    f"{rec.env_steps:,} env steps, {rec.wall_s:.1f} s"
+                    f"{rec.env_steps:,} env steps, {rec.wall_s:.1f} s; " + base.overall()
                 )
 
             def on_finish(self, manifest):
                 base.stop_bar()
 
         self.cb = CB()
+
+    def overall(self, steps: int = 0) -> str:
+        """Progress of the whole run: edges trained of those in the graph, steps, elapsed."""
+        known = len(self.graph.edges) if self.graph is not None else 0
+        return (
+            f"run: {self.trained}/{known} edges trained, {self.steps + steps:,} env steps, "
+            f"{time.perf_counter() - self.t0:.1f} s elapsed"
+        )
 
     def say(self, text: str) -> None:
         if self.quiet:
@@ -101,6 +116,11 @@ class _Progress:
             f", rollout success {succ:.2f}" if succ is not None else ""
         )
         if self.bar is not None and total:
+            known = len(self.graph.edges) if self.graph is not None else 0
+            text += (
+                f" | run: {self.trained}/{known} edges, "
+                f"{self.steps + info.get('env_steps', 0):,} steps"
+            )
             self.bar.update(self.task_id, completed=min(1.0, done / total), info=text)
         elif not self.quiet and not self.tty and time.monotonic() - self.last_line > 10:
             self.last_line = time.monotonic()
@@ -179,6 +199,9 @@ def register(app: typer.Typer) -> None:
             task = override(
                 load_task(task_file), seed=seed, episodes_per_edge=episodes_per_edge, method=method
             )
+            from dirl_cli.envs.registry import require_extra
+
+            require_extra(task.env.kind)  # before a run directory is made
             from dirl_cli.train import default_run_dir
 
             run_dir = out or default_run_dir(task)
@@ -192,10 +215,16 @@ def register(app: typer.Typer) -> None:
                 )
                 sys.exit(130)
         wall = time.perf_counter() - t0
+        from dirl_cli.stats import bound_words
+
         path = " -> ".join(f"u{u}" for u in manifest.path or [])
+        counts = [
+            (manifest.edges[k].successes, manifest.edges[k].episodes)
+            for k in manifest.path_edges or []
+        ]
         console.print(
-            f"done: path {path}; estimated success >= {manifest.path_lower_bound:.3f} "
-            f"(product of edge estimates); {manifest.total_env_steps:,} env steps; {wall:.1f} s",
+            f"done: path {path}; {bound_words(counts)}; "
+            f"{manifest.total_env_steps:,} env steps; {wall:.1f} s",
             markup=False,
             highlight=False,
         )

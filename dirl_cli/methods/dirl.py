@@ -263,9 +263,12 @@ class DiRL:
                 f"{k} (p = {r.estimate:.3f}, {r.successes}/{r.episodes})"
                 for k, r in m.edges.items()
             )
+            from dirl_cli.diagnose import Hooks, explain_failure
+
+            why = explain_failure(b, m, ctx.run_dir, Hooks(edge_task, load_edge_policy))
             raise TrainingError(
                 f"no path to a final vertex: every route has an edge estimated at 0. Edges trained: {failed}. "
-                f"The run is saved in {ctx.run_dir}; try more --episodes-per-edge or a longer train.steps_per_edge"
+                f"The run is saved in {ctx.run_dir}." + (f"\n{why}" if why else "")
             )
         m.status = "complete"
         m.path = result.path

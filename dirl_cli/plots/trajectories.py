@@ -11,10 +11,17 @@ import numpy as np
 
 from dirl_cli.envdefs import FetchEnvDef, RoomsEnvDef
 from dirl_cli.errors import DirlError
-from dirl_cli.plots.rooms import Region, draw_rooms
+from dirl_cli.plots.rooms import (
+    OBSTACLE_COLOR,
+    REGION_COLOR,
+    START_COLOR,
+    Region,
+    draw_rooms,
+)
 from dirl_cli.spec.ast import atoms
 
 SAMPLES = 20
+OFFSET = 0.3  # state units between the drawn lines of two edges (groups)
 
 
 def _pick(res, k: int, rng: np.random.Generator) -> np.ndarray:
@@ -120,7 +127,6 @@ def plot_trajectories(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import LineCollection
     from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
 
     if edges is not None and len(edges) != len(trajectories):
         raise ValueError(f"{len(edges)} edge sequences for {len(trajectories)} trajectories")
@@ -163,19 +169,48 @@ def plot_trajectories(
     if segments:
         seg = np.concatenate(segments)
         grp = np.concatenate(groups)
+        # each group drawn slightly shifted (diagonally, 0.3 apart): edges that retrace one
+        # corridor (there and back) show side by side instead of on top of each other
+        if n_groups > 1:
+            shift = (grp - (n_groups - 1) / 2) * OFFSET
+            seg = seg + shift[:, None, None]
+        # translucent lines: edges along the same corridor stay visible through each other
         ax.add_collection(
-            LineCollection(seg, colors=[colors[k] for k in grp], linewidths=1.2, zorder=4)
+            LineCollection(
+                seg, colors=[colors[k] for k in grp], linewidths=1.6, alpha=0.55, zorder=4
+            )
         )
     if starts:
         p, q = np.asarray(starts), np.asarray(ends)
         ax.scatter(p[:, 0], p[:, 1], s=8, c="black", marker="o", zorder=6, label="_start")
         ax.scatter(q[:, 0], q[:, 1], s=14, c="black", marker="x", linewidths=1, zorder=6)
     if labels:
-        handles = [Line2D([], [], color=colors[k], lw=2) for k in range(len(labels))]
-        ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+        _legend(ax, envdef, colors, labels, bool(regions))
     if title:
         ax.set_title(title)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, format="png", bbox_inches="tight")
     return out
+
+
+def _legend(ax: Any, envdef: RoomsEnvDef, colors: Sequence[Any], labels: Sequence[str], regions: bool):
+    """Every mark of the picture: a line per edge, the rollout start/end markers, the boxes."""
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=colors[k], lw=2) for k in range(len(labels))]
+    handles += [
+        Line2D([], [], color="black", marker="o", markersize=3, lw=0),
+        Line2D([], [], color="black", marker="x", markersize=4, lw=0),
+        Line2D([], [], color=START_COLOR, marker="s", markersize=6, lw=0, alpha=0.8),
+    ]
+    names = [*labels, "rollout start", "rollout end", "start box"]
+    if envdef.obstacles:
+        handles.append(Line2D([], [], color=OBSTACLE_COLOR, marker="s", markersize=6, lw=0))
+        names.append("obstacle")
+    if regions:
+        handles.append(
+            Line2D([], [], color=REGION_COLOR, marker="s", markersize=6, lw=0, markerfacecolor="none")
+        )
+        names.append("subgoal region (graph vertex)")
+    ax.legend(handles, names, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)

@@ -61,6 +61,10 @@ def run_job(job: dict) -> dict:
         seed=job["seed"],
         episodes_per_edge=job["budget"],
     )
+    if job.get("learner"):  # --learner KEY=VALUE settings
+        import dataclasses
+
+        task = dataclasses.replace(task, learner=dataclasses.replace(task.learner, **job["learner"]))
     run_dir = (
         Path(job["out"])
         / "runs"
@@ -194,13 +198,28 @@ def main(argv=None) -> int:
         default=None,
         help="episodes per edge (default: the paper's k values for each world)",
     )
+    ap.add_argument(
+        "--learner",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="learner settings for every job, VALUE in YAML (e.g. giveup_patience=null)",
+    )
     ap.add_argument("--dispatch", default="process", choices=["serial", "process"])
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--no-plots", action="store_true", help="write the CSV only")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    import yaml
+
+    learner = {}
+    for item in args.learner:
+        key, sep, value = item.partition("=")
+        if not sep:
+            ap.error(f"--learner {item!r}: expected KEY=VALUE")
+        learner[key] = yaml.safe_load(value)
     jobs = [
-        {"task": t, "seed": s, "budget": b, "out": str(args.out)}
+        {"task": t, "seed": s, "budget": b, "out": str(args.out), "learner": learner}
         for t in args.tasks
         for b in (args.budgets or PAPER_BUDGETS.get(t.split("/")[0], [30000]))
         for s in args.seeds

@@ -69,6 +69,14 @@ class ARSConfig:
     """Consecutive passing checks needed to stop."""
     min_std: float = 1e-6
     """Observation coordinates whose running std is below this are not rescaled."""
+    giveup_window: int | None = 40
+    """Give up on an edge that no training rollout has succeeded on yet once its closest
+    approach to the target has stalled: the mean, over the last ``giveup_window``
+    iterations, of each iteration's best target value gained less than ``giveup_gain`` of
+    the remaining gap on the mean over the window before. None never gives up."""
+    giveup_gain: float = 0.005
+    """Least gain, as a fraction of the remaining gap (minus the recent window's mean), that
+    counts as progress for ``giveup_window``."""
 
     def problems(self) -> list[tuple[str, str]]:
         """(field, why) for every setting that cannot work; empty when all are fine."""
@@ -91,6 +99,10 @@ class ARSConfig:
             )
         if not 0 <= self.check_trigger <= 1:
             out.append(("check_trigger", "`check_trigger` must be in [0, 1]"))
+        if self.giveup_window is not None and self.giveup_window < 1:
+            out.append(("giveup_window", "`giveup_window` must be at least 1, or null"))
+        if not 0 <= self.giveup_gain < float("inf"):
+            out.append(("giveup_gain", "`giveup_gain` must be a non-negative number"))
         return out
 
     def iterations(self, episodes: int | None = None) -> int:
@@ -219,6 +231,18 @@ def _check(
             return wins, tried
 
 
+def _hopeless(closest: list[float], succeeded: bool, cfg: ARSConfig) -> bool:
+    """No training rollout has succeeded and the closest approach stalled: the mean of
+    ``closest`` (one value per iteration) over the last ``giveup_window`` iterations gained
+    less than ``giveup_gain`` of the gap still left on the mean over the window before."""
+    w = cfg.giveup_window
+    if succeeded or w is None or len(closest) < 2 * w:
+        return False
+    before = sum(closest[-2 * w : -w]) / w
+    recent = sum(closest[-w:]) / w
+    return recent < 0.0 and recent - before < cfg.giveup_gain * -recent
+
+
 def learn(
     task: EdgeTask,
     cfg: ARSConfig,
@@ -249,6 +273,8 @@ def learn(
     need = int(np.ceil((cfg.stop_success or 0.0) * cfg.check_episodes - 1e-9))
     last_check = -cfg.check_every
     passed = 0  # consecutive passing checks
+    closest: list[float] = []  # per iteration: the best target value any rollout reached
+    succeeded = False  # some training rollout has succeeded
     log: list[dict] = []
     for it in range(1, iterations + 1):
         mean, std = stat.mean_std(cfg.min_std)
@@ -260,6 +286,8 @@ def learn(
             env, stacked[0::2], stacked[1::2], mean, std, low, high, states, rng
         )
         stat.push(visited)
+        closest.append(float(env.closest.max()))
+        succeeded = succeeded or bool(success.any())
 
         r_plus, r_minus = returns[:n_dir], returns[n_dir:]
         order = np.argsort(-np.maximum(r_plus, r_minus), kind="stable")[:top]
@@ -276,8 +304,11 @@ def learn(
             "mean_return": float(returns.mean()),
             "success_rate": float(success.mean()),
             "sigma_r": sigma,
+            "closest": closest[-1],
         }
-        stop = False
+        stop = _hopeless(closest, succeeded, cfg)
+        if stop:
+            row["gave_up"] = True
         if (
             cfg.stop_success is not None
             and row["success_rate"] >= cfg.check_trigger
@@ -290,7 +321,7 @@ def learn(
             row["check_success"] = rate
             row["check_episodes"] = tried
             passed = passed + 1 if tried >= cfg.check_episodes and rate >= cfg.stop_success else 0
-            stop = passed >= cfg.check_passes
+            stop = stop or passed >= cfg.check_passes
         row["env_steps"] = env.steps_taken + check_env.steps_taken
         log.append(row)
         if (callback is not None and callback(dict(row)) is False) or stop:

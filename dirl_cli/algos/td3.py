@@ -123,42 +123,96 @@ def _fused_adam() -> dict[str, bool]:
     return {"fused": True} if (major, minor) >= (2, 4) else {}
 
 
-def _critic(in_dim: int, hidden: tuple[int, ...]) -> Any:
-    import torch
+class TwinCritic:
+    """Q1 and Q2 as one network: layer i of both is a (2, in, out) weight and a (2, 1, out)
+    bias, so each layer of the pair is one batched matrix product (``baddbmm``) and one
+    tensor per layer goes through Adam and the soft target update.
 
-    layers: list[Any] = []
-    for width in hidden:
-        layers += [torch.nn.Linear(in_dim, width), torch.nn.ReLU()]
-        in_dim = width
-    layers.append(torch.nn.Linear(in_dim, 1))
-    return torch.nn.Sequential(*layers)
+    Initialised exactly as two ``torch.nn.Sequential`` critics built one after the other
+    from the global torch generator (the layout the learner used before the pair was fused).
+    """
+
+    def __init__(self, in_dim: int, hidden: tuple[int, ...]):
+        import torch
+
+        pair = []
+        for _ in range(2):
+            layers, d = [], in_dim
+            for width in (*hidden, 1):
+                layers.append(torch.nn.Linear(d, width))
+                d = width
+            pair.append(layers)
+        self.weights = [
+            torch.stack([a.weight.detach().T, b.weight.detach().T]).contiguous()
+            for a, b in zip(*pair, strict=True)
+        ]
+        self.biases = [
+            torch.stack([a.bias.detach(), b.bias.detach()])[:, None, :].contiguous()
+            for a, b in zip(*pair, strict=True)
+        ]
+        for t in self.parameters():
+            t.requires_grad_(True)
+
+    def parameters(self) -> list[Any]:
+        return [t for wb in zip(self.weights, self.biases, strict=True) for t in wb]
+
+    def copy(self) -> TwinCritic:
+        """A frozen copy (for the target network)."""
+        twin = copy.copy(self)
+        twin.weights = [w.detach().clone() for w in self.weights]
+        twin.biases = [b.detach().clone() for b in self.biases]
+        return twin
+
+    def __call__(self, x: Any) -> Any:
+        """Q1 and Q2 of the rows of ``x`` (batch, in): shape (2, batch)."""
+        import torch
+
+        h = x.expand(2, *x.shape)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            h = torch.baddbmm(b, h, w)
+            if i < last:
+                h = h.relu()
+        return h.squeeze(2)
+
+    def q1(self, x: Any) -> Any:
+        """Q1 of the rows of ``x``, shape (batch,), with no gradient to the critic's weights."""
+        import torch
+
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            x = torch.addmm(b[0].detach(), x, w[0].detach())
+            if i < last:
+                x = x.relu()
+        return x.squeeze(1)
 
 
 class ReplayBuffer:
-    """A ring buffer of (obs, action, reward, next_obs, terminal) as float32 tensors."""
+    """A ring buffer of (obs, action, reward, next_obs, terminal) rows in one float32 tensor,
+    so a sample is one gather."""
 
     def __init__(self, capacity: int, obs_dim: int, act_dim: int):
         import torch
 
         self.capacity, self.ptr, self.size = capacity, 0, 0
-        self.obs = torch.zeros((capacity, obs_dim))
-        self.act = torch.zeros((capacity, act_dim))
-        self.rew = torch.zeros(capacity)
-        self.next_obs = torch.zeros((capacity, obs_dim))
-        self.term = torch.zeros(capacity)
+        self.sizes = (obs_dim, act_dim, 1, obs_dim, 1)
+        self.data = torch.zeros((capacity, sum(self.sizes)))
+        self.obs, self.act, self.rew, self.next_obs, self.term = (
+            v.squeeze(1) if v.shape[1] == 1 else v for v in self.data.split(self.sizes, 1)
+        )  # column views
 
     def add(self, obs, act, rew, next_obs, term) -> None:
         import torch
 
-        for i0 in range(0, len(obs), self.capacity):  # batches larger than the buffer
-            rows = slice(i0, i0 + self.capacity)
-            k = len(obs[rows])
+        rows = np.concatenate(
+            [np.asarray(x, dtype=np.float32).reshape(len(obs), -1)
+             for x in (obs, act, rew, next_obs, term)], axis=1,
+        )  # fmt: skip
+        for i0 in range(0, len(rows), self.capacity):  # batches larger than the buffer
+            chunk = rows[i0 : i0 + self.capacity]
+            k = len(chunk)
             idx = (self.ptr + np.arange(k)) % self.capacity
-            for buf, x in (
-                (self.obs, obs), (self.act, act), (self.rew, rew),
-                (self.next_obs, next_obs), (self.term, term),
-            ):  # fmt: skip
-                buf[idx] = torch.as_tensor(np.asarray(x[rows], dtype=np.float32))
+            self.data[idx] = torch.from_numpy(chunk)
             self.ptr = (self.ptr + k) % self.capacity
             self.size = min(self.size + k, self.capacity)
 
@@ -166,7 +220,8 @@ class ReplayBuffer:
         import torch
 
         idx = torch.randint(0, self.size, (batch_size,), generator=gen)
-        return self.obs[idx], self.act[idx], self.rew[idx], self.next_obs[idx], self.term[idx]
+        obs, act, rew, next_obs, term = self.data[idx].split(self.sizes, 1)
+        return obs, act, rew.squeeze(1), next_obs, term.squeeze(1)
 
 
 def fit_normalizer(rb: ReplayBuffer, std_floor: float, *actors: Any) -> None:
@@ -236,17 +291,14 @@ def _learn(
     actor = to_torch_module(init_mlp(obs_dim, act_dim, cfg.hidden, low, high, rng))
     with torch.random.fork_rng():  # nn.Linear initialises from the global generator
         torch.manual_seed(seed)
-        qf1 = _critic(obs_dim + act_dim, cfg.hidden)
-        qf2 = _critic(obs_dim + act_dim, cfg.hidden)
-    actor_target, qf1_target, qf2_target = (copy.deepcopy(m) for m in (actor, qf1, qf2))
-    for m in (actor_target, qf1_target, qf2_target):
-        m.requires_grad_(False)
-    q_params = [*qf1.parameters(), *qf2.parameters()]
+        critic = TwinCritic(obs_dim + act_dim, cfg.hidden)
+    actor_target, critic_target = copy.deepcopy(actor), critic.copy()
+    actor_target.requires_grad_(False)
     fused = _fused_adam()
-    q_optimizer = torch.optim.Adam(q_params, lr=cfg.critic_lr, **fused)
+    q_optimizer = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr, **fused)
     actor_optimizer = torch.optim.Adam(actor.parameters(), lr=cfg.actor_lr, **fused)
-    online = [*actor.parameters(), *q_params]
-    targets = [*actor_target.parameters(), *qf1_target.parameters(), *qf2_target.parameters()]
+    online = [*actor.parameters(), *critic.parameters()]
+    targets = [*actor_target.parameters(), *critic_target.parameters()]
     t_center = torch.as_tensor(center, dtype=torch.float32)
     t_scale = torch.as_tensor(scale, dtype=torch.float32)
     t_low, t_high = actor.act_low, actor.act_high
@@ -260,25 +312,21 @@ def _learn(
             noise = torch.randn(act.shape, generator=gen) * cfg.policy_noise
             noise = noise.clamp(-cfg.noise_clip, cfg.noise_clip) * t_scale
             next_act = torch.maximum(torch.minimum(actor_target(next_obs) + noise, t_high), t_low)
-            x_next = q_input(next_obs, next_act)
-            q_next = torch.min(qf1_target(x_next), qf2_target(x_next)).squeeze(1)
+            q_next = critic_target(q_input(next_obs, next_act)).min(0).values
             y = rew + (1.0 - term) * cfg.gamma * q_next
-        x = q_input(obs, act)
-        q_loss = F.mse_loss(qf1(x).squeeze(1), y) + F.mse_loss(qf2(x).squeeze(1), y)
+        # the sum of the two critics' mean squared errors
+        q_loss = (critic(q_input(obs, act)) - y).square().mean(1).sum()
         q_optimizer.zero_grad()
         q_loss.backward()
         q_optimizer.step()
 
         if step % cfg.policy_delay == 0:
-            qf1.requires_grad_(False)  # the actor loss needs no critic gradients
-            actor_loss = -qf1(q_input(obs, actor(obs))).mean()
+            actor_loss = -critic.q1(q_input(obs, actor(obs))).mean()
             actor_optimizer.zero_grad()
             actor_loss.backward()
             actor_optimizer.step()
-            qf1.requires_grad_(True)
             with torch.no_grad():  # target <- target + tau (online - target)
-                for target, param in zip(targets, online, strict=True):
-                    target.lerp_(param, cfg.tau)
+                torch._foreach_lerp_(targets, online, cfg.tau)
 
     rb = ReplayBuffer(cfg.buffer_size, obs_dim, act_dim)
     envs: dict[int, EdgeVecEnv] = {}

@@ -85,7 +85,9 @@ class EdgeVecEnv:
     ``done`` episodes stay done (their reward is 0 and their state is frozen) until the next
     reset. ``success[i]`` is True once episode ``i`` reached the target while its prefix was
     safe; ``steps_taken`` counts the environment steps really simulated (done episodes are
-    not stepped), summed over every reset of this object.
+    not stepped), summed over every reset of this object. ``closest[i]`` is the highest
+    target value episode ``i`` has seen (start state included): how close it came to the
+    target region, whatever its safety.
     """
 
     def __init__(self, task: EdgeTask, n: int):
@@ -115,10 +117,11 @@ class EdgeVecEnv:
         else:  # b1 then b2 needs at least one b2 state after the (non-empty) b1 part
             self.ok = np.zeros(n, dtype=bool)
         self.unsafe = ~(self.psi | self.ok)  # no continuation of the prefix can be safe
+        self.closest = _q(task.target, self.obs)
         if task.needs_step:
             self.success = np.zeros(n, dtype=bool)
         else:
-            self.success = self.ok & (_q(task.target, self.obs) > 0)
+            self.success = self.ok & (self.closest > 0)
         self.done = self.success | (self.unsafe if task.end_on_violation else False)
         if ready is not None:
             self.success &= ready
@@ -158,6 +161,7 @@ class EdgeVecEnv:
         self.psi = np.where(active, psi, self.psi)
         self.ok = np.where(active, ok, self.ok)
         self.unsafe = np.where(active, unsafe, self.unsafe)
+        np.maximum(self.closest, hit, out=self.closest, where=active)
         self.success |= success
         done = self.done | success
         if self.t >= task.horizon:

@@ -276,7 +276,6 @@ def _learn(
     episodes: int,
 ) -> LearnResult:
     import torch
-    import torch.nn.functional as F
 
     t_start = time.perf_counter()
     sim = task.sim

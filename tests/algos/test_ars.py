@@ -199,3 +199,41 @@ def test_runs_the_whole_budget_when_no_check_passes():
     assert [row["iteration"] for row in res.log if "check_success" in row] == [1, 4, 7]
     assert all(row["check_episodes"] == 60 for row in res.log if "check_success" in row)  # aborted
     assert res.env_steps == task.sim.stepped
+
+
+def test_hopeless_needs_a_stalled_closest_approach_and_no_success():
+    cfg = ARSConfig(giveup_window=3, giveup_gain=0.1)
+    flat = [-5.0] * 6
+    assert ars._hopeless(flat, False, cfg)
+    assert not ars._hopeless(flat[:5], False, cfg)  # two full windows needed
+    assert not ars._hopeless(flat, True, cfg)  # some rollout succeeded once
+    assert not ars._hopeless(flat, False, dataclasses.replace(cfg, giveup_window=None))
+    # the last window's mean gained 0.6 on a gap of 4.1: more than 10 %, keep going
+    assert not ars._hopeless([-5.0] * 3 + [-4.4] * 3, False, cfg)
+    assert ars._hopeless([-5.0] * 3 + [-4.7] * 3, False, cfg)  # 0.3 < 0.1 * 4.7
+    assert not ars._hopeless([-1.0] * 3 + [0.5] * 3, False, cfg)  # reached it (unsafely)
+
+
+def test_gives_up_on_an_out_of_reach_target_early():
+    task = next_room_edge(0, horizon=4)  # 4 steps cannot reach the next room
+    cfg = ARSConfig()
+    res = learn(task, cfg, np.random.default_rng(0), episodes=60 * 300)
+    w = cfg.giveup_window
+    assert res.log[-1].get("gave_up") is True
+    assert 2 * w <= len(res.log) < 200  # measured: 174 of the 300 iterations
+    assert not any(row["success_rate"] for row in res.log)
+    assert sum("gave_up" in row for row in res.log) == 1
+    full = learn(
+        next_room_edge(0, horizon=4),
+        dataclasses.replace(cfg, giveup_window=None),
+        np.random.default_rng(0),
+        episodes=60 * 300,
+    )
+    assert len(full.log) == 300 and "gave_up" not in full.log[-1]
+    assert full.log[: len(res.log) - 1] == res.log[:-1]  # the test only watches
+
+
+def test_give_up_settings_are_checked():
+    assert {f for f, _ in ARSConfig(giveup_window=0).problems()} == {"giveup_window"}
+    assert {f for f, _ in ARSConfig(giveup_gain=-1.0).problems()} == {"giveup_gain"}
+    assert ARSConfig(giveup_window=None).problems() == []

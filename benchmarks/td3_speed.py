@@ -4,7 +4,9 @@ Each round trains the same rooms edge (2 x 2 rooms, reach (1, 0), 20-step episod
 paper's TD3 settings (256 x 256 networks, batch 256, one gradient step per env step) once with
 ``dirl_cli/algos/td3.py`` as it is at ``--baseline`` and once with the working tree's, and
 prints gradient steps per second of update time (the learner's own ``train_s``), so both see
-the same load on a shared machine.
+the same load on a shared machine. With ``--cpu`` (the default) the learner's clock is the
+process's CPU time (``time.process_time``, torch on one thread), which other processes on a
+busy machine disturb far less than wall time.
 
     python benchmarks/td3_speed.py --baseline HEAD --rounds 3 --episodes 150
 """
@@ -60,10 +62,15 @@ def edge(rng: np.random.Generator):
     )
 
 
-def rate(module, episodes: int, seed: int) -> tuple[float, float]:
+def rate(module, episodes: int, seed: int, cpu: bool, **cfg) -> tuple[float, float]:
     """(gradient steps/s during updates, success of the last 100 training episodes)."""
+    import time
+    import types
+
+    clock = time.process_time if cpu else time.perf_counter
+    module.time = types.SimpleNamespace(perf_counter=clock)  # the learner's only use of time
     rng = np.random.default_rng(seed)
-    res = module.learn(edge(rng), module.TD3Config(), rng, episodes=episodes)
+    res = module.learn(edge(rng), module.TD3Config(**cfg), rng, episodes=episodes)
     last = res.log[-1]
     return last["gradient_steps"] / last["train_s"], last["success_rate"]
 
@@ -74,22 +81,26 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--episodes", type=int, default=150, help="training episodes per run")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--bf16", action="store_true", help="also time the tree with bf16=True")
+    ap.add_argument("--wall", action="store_true", help="time with the wall clock, not CPU time")
     args = ap.parse_args()
 
     from dirl_cli.algos import td3 as current
 
-    versions = {args.baseline: load_revision(args.baseline), "working tree": current}
+    versions = {args.baseline: (load_revision(args.baseline), {}), "working tree": (current, {})}
+    if args.bf16:
+        versions["tree, bf16"] = (current, {"bf16": True})
     rates: dict[str, list[float]] = {name: [] for name in versions}
     for r in range(args.rounds):
-        for name, module in versions.items():
-            steps_s, success = rate(module, args.episodes, args.seed)
+        for name, (module, cfg) in versions.items():
+            steps_s, success = rate(module, args.episodes, args.seed, not args.wall, **cfg)
             rates[name].append(steps_s)
-            print(f"round {r}  {name:12s} {steps_s:7.1f} gradient steps/s  "
+            print(f"round {r}  {name:14s} {steps_s:7.1f} gradient steps/{'s' if args.wall else 'CPU s'}  "
                   f"(training success, last 100 episodes: {success:.2f})", flush=True)  # fmt: skip
     base = statistics.median(rates[args.baseline])
     for name, xs in rates.items():
         med = statistics.median(xs)
-        print(f"{name:12s} median {med:7.1f} gradient steps/s  ({med / base:.2f} x baseline)")
+        print(f"{name:14s} median {med:7.1f} gradient steps/s  ({med / base:.2f} x baseline)")
     return 0
 
 

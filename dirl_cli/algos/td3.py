@@ -79,6 +79,9 @@ class TD3Config:
     """Lower bound of each normalisation std (coordinates nearly constant in the warm-up)."""
     torch_threads: int = 1
     """Torch intra-op threads (capped at os.cpu_count()); 1 was fastest on 2 cores."""
+    bf16: bool = False
+    """Run the updates' matrix products in bfloat16 (CPU autocast; weights, Adam and losses
+    stay float32). Pays only on CPUs with bfloat16 units (AMX, AVX512-BF16)."""
 
     def problems(self) -> list[tuple[str, str]]:
         """(field, why) for every setting that cannot work; empty when all are fine."""
@@ -305,22 +308,26 @@ def _learn(
     def q_input(obs: Any, act: Any) -> Any:
         return torch.cat([(obs - actor.obs_mean) / actor.obs_std, (act - t_center) / t_scale], 1)
 
+    def autocast() -> Any:
+        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16)
+
     def update(step: int) -> None:
         obs, act, rew, next_obs, term = rb.sample(cfg.batch_size, gen)
-        with torch.no_grad():
+        with torch.no_grad(), autocast():
             noise = torch.randn(act.shape, generator=gen) * cfg.policy_noise
             noise = noise.clamp(-cfg.noise_clip, cfg.noise_clip) * t_scale
             next_act = torch.maximum(torch.minimum(actor_target(next_obs) + noise, t_high), t_low)
             q_next = critic_target(q_input(next_obs, next_act)).min(0).values
-            y = rew + (1.0 - term) * cfg.gamma * q_next
-        # the sum of the two critics' mean squared errors
-        q_loss = (critic(q_input(obs, act)) - y).square().mean(1).sum()
+            y = rew + (1.0 - term) * cfg.gamma * q_next.float()
+        with autocast():  # the sum of the two critics' mean squared errors
+            q_loss = (critic(q_input(obs, act)).float() - y).square().mean(1).sum()
         q_optimizer.zero_grad()
         q_loss.backward()
         q_optimizer.step()
 
         if step % cfg.policy_delay == 0:
-            actor_loss = -critic.q1(q_input(obs, actor(obs))).mean()
+            with autocast():
+                actor_loss = -critic.q1(q_input(obs, actor(obs))).float().mean()
             actor_optimizer.zero_grad()
             actor_loss.backward()
             actor_optimizer.step()

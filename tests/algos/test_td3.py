@@ -143,3 +143,32 @@ def test_learns_a_rooms_edge():
     res = learn(task, SMALL, rng, episodes=160)
     assert res.log[-1]["gradient_steps"] > 1000
     assert success_rate(task, res.policy, 300, np.random.default_rng(1)) >= 0.9
+
+
+def test_batched_twin_critic_is_two_critics():
+    """The fused pair computes what two separately built critics do, from the same init."""
+    x = torch.randn(64, 7)
+    torch.manual_seed(3)
+    twin = td3.TwinCritic(7, (16, 16))
+    torch.manual_seed(3)
+    pair = [torch.nn.Sequential(torch.nn.Linear(7, 16), torch.nn.ReLU(), torch.nn.Linear(16, 16),
+                                torch.nn.ReLU(), torch.nn.Linear(16, 1)) for _ in range(2)]  # fmt: skip
+    with torch.no_grad():
+        q = twin(x)
+        assert q.shape == (2, 64)
+        torch.testing.assert_close(q[0], pair[0](x).squeeze(1))
+        torch.testing.assert_close(q[1], pair[1](x).squeeze(1))
+        torch.testing.assert_close(twin.q1(x), q[0])
+    target = twin.copy()
+    assert all(not t.requires_grad for t in target.parameters())
+    twin.q1(x.requires_grad_()).sum().backward()
+    assert all(t.grad is None for t in twin.parameters())  # the actor loss leaves Q alone
+    assert x.grad is not None
+
+
+@pytest.mark.slow
+def test_learns_a_rooms_edge_in_bf16():
+    rng = np.random.default_rng(0)
+    task = rooms_edge(rng)
+    res = learn(task, dataclasses.replace(SMALL, bf16=True), rng, episodes=160)
+    assert success_rate(task, res.policy, 300, np.random.default_rng(1)) >= 0.9

@@ -22,6 +22,19 @@ updated policy is rolled out ``check_episodes`` times (in batches, abandoned as 
 step, checks included, is counted. The original code instead spent 100 rollouts per
 iteration to keep the best policy so far; measured here that nearly triples the steps
 and returns no better policy than the last one, so it is not done.
+
+Giving up (``giveup_window`` w, ``giveup_gain`` g): an edge whose target is out of reach
+(behind a closed door, too far for the horizon) would spend its whole budget. Each
+iteration records its closest approach c_t, the highest target value any of its rollouts
+reached (:attr:`EdgeVecEnv.closest`); while no training rollout has ever succeeded, ARS
+stops once the mean of c over the last w iterations is still negative and has gained less
+than g times its distance from 0 on the mean over the w iterations before. The test only
+watches: until it fires the run is the same, random stream included. On every shipped
+rooms task, seeds 0-4, it gave up on all 26 edges that never succeeded, after 80-86 of
+their 500 iterations, and on no other edge: paths and success were unchanged. The edge
+that came closest to being cut is the obstacle edge (reach (2, 0) around (1, 0)), whose
+smallest relative gain before its first success (iteration 133) was 0.031 at w = 40,
+six times g (docs/benchmarks.md).
 """
 
 from __future__ import annotations

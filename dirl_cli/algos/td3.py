@@ -22,6 +22,16 @@ Torch runs with ``cfg.torch_threads`` intra-op threads (a process-wide setting, 
 on return). On the 2-core development machine one thread is fastest: with two, the
 first Fetch edge trained at 22 instead of 74 gradient steps/s (OpenMP threads spinning
 against each other on small 256 x 256 products), and never faster in any measurement.
+
+Per gradient step (profiled with cProfile on a rooms edge at the paper's sizes): the
+matrix products and their backward pass are ~70 % of an update, Python-level overhead
+~30 % (~2 ms of ~6.5 ms, measured at batch 8). So the twin critics are one batched
+network (:class:`TwinCritic`), the replay buffer is one tensor sampled with one gather,
+and the soft target update is one ``_foreach_lerp_``; measured with
+``benchmarks/td3_speed.py`` (old and new interleaved, CPU time) that is 1.03-1.06x the
+separate critics, within the shared machine's noise. ``bf16`` (off by default) runs the
+updates' products in bfloat16: 1.28x (median of 4 rounds) on this machine's AMX CPU;
+its effect on Fetch success is not measured, only that it learns the rooms test edge.
 """
 
 from __future__ import annotations

@@ -22,6 +22,19 @@ updated policy is rolled out ``check_episodes`` times (in batches, abandoned as 
 step, checks included, is counted. The original code instead spent 100 rollouts per
 iteration to keep the best policy so far; measured here that nearly triples the steps
 and returns no better policy than the last one, so it is not done.
+
+Giving up (``giveup_window`` w, ``giveup_gain`` g): an edge whose target is out of reach
+(behind a closed door, too far for the horizon) would spend its whole budget. Each
+iteration records its closest approach c_t, the highest target value any of its rollouts
+reached (:attr:`EdgeVecEnv.closest`); while no training rollout has ever succeeded, ARS
+stops once the mean of c over the last w iterations is still negative and has gained less
+than g times its distance from 0 on the mean over the w iterations before. The test only
+watches: until it fires the run is the same, random stream included. On every shipped
+rooms task, seeds 0-4, it gave up on all 26 edges that never succeeded, after 80-86 of
+their 500 iterations, and on no other edge: paths and success were unchanged. The edge
+that came closest to being cut is the obstacle edge (reach (2, 0) around (1, 0)), whose
+smallest relative gain before its first success (iteration 133) was 0.031 at w = 40,
+six times g (docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -32,7 +45,7 @@ import numpy as np
 
 from dirl_cli.algos.base import DEFAULT_EPISODES, LearnCallback, LearnResult
 from dirl_cli.algos.nets import MLPPolicy, init_mlp
-from dirl_cli.checks import at_least, positive, unit, widths
+from dirl_cli.checks import at_least, non_negative, positive, unit, widths
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv, roll_out
 
 
@@ -72,6 +85,14 @@ class ARSConfig:
     """Consecutive passing checks needed to stop."""
     min_std: float = 1e-6
     """Observation coordinates whose running std is below this are not rescaled."""
+    giveup_window: int | None = field(default=40, metadata=at_least(1))
+    """Give up on an edge that no training rollout has succeeded on yet once its closest
+    approach to the target has stalled: the mean, over the last ``giveup_window``
+    iterations, of each iteration's best target value gained less than ``giveup_gain`` of
+    the remaining gap on the mean over the window before. None never gives up."""
+    giveup_gain: float = field(default=0.005, metadata=non_negative())
+    """Least gain, as a fraction of the remaining gap (minus the recent window's mean), that
+    counts as progress for ``giveup_window``."""
 
     def cross_problems(self) -> list[tuple[str, str]]:
         """Combinations of settings that cannot work (see :func:`dirl_cli.checks.problems`)."""
@@ -186,6 +207,18 @@ def evaluate_success(
     return wins / episodes, steps
 
 
+def _hopeless(closest: list[float], succeeded: bool, cfg: ARSConfig) -> bool:
+    """No training rollout has succeeded and the closest approach stalled: the mean of
+    ``closest`` (one value per iteration) over the last ``giveup_window`` iterations gained
+    less than ``giveup_gain`` of the gap still left on the mean over the window before."""
+    w = cfg.giveup_window
+    if succeeded or w is None or len(closest) < 2 * w:
+        return False
+    before = sum(closest[-2 * w : -w]) / w
+    recent = sum(closest[-w:]) / w
+    return recent < 0.0 and recent - before < cfg.giveup_gain * -recent
+
+
 def learn(
     task: EdgeTask,
     cfg: ARSConfig,
@@ -214,6 +247,8 @@ def learn(
     need = int(np.ceil((cfg.stop_success or 0.0) * cfg.check_episodes - 1e-9))
     last_check = -cfg.check_every
     passed = 0  # consecutive passing checks
+    closest: list[float] = []  # per iteration: the best target value any rollout reached
+    succeeded = False  # some training rollout has succeeded
     log: list[dict] = []
     for it in range(1, iterations + 1):
         mean, std = stat.mean_std(cfg.min_std)
@@ -225,6 +260,8 @@ def learn(
             env, stacked[0::2], stacked[1::2], mean, std, low, high, states, rng
         )
         stat.push(visited)
+        closest.append(float(env.closest.max()))
+        succeeded = succeeded or bool(success.any())
 
         r_plus, r_minus = returns[:n_dir], returns[n_dir:]
         order = np.argsort(-np.maximum(r_plus, r_minus), kind="stable")[:top]
@@ -241,8 +278,11 @@ def learn(
             "mean_return": float(returns.mean()),
             "success_rate": float(success.mean()),
             "sigma_r": sigma,
+            "closest": closest[-1],
         }
-        stop = False
+        stop = _hopeless(closest, succeeded, cfg)
+        if stop:
+            row["gave_up"] = True
         if (
             cfg.stop_success is not None
             and row["success_rate"] >= cfg.check_trigger
@@ -257,7 +297,7 @@ def learn(
             row["check_success"] = rate
             row["check_episodes"] = tried
             passed = passed + 1 if tried >= cfg.check_episodes and rate >= cfg.stop_success else 0
-            stop = passed >= cfg.check_passes
+            stop = stop or passed >= cfg.check_passes
         row["env_steps"] = env.steps_taken + check_env.steps_taken
         log.append(row)
         if (callback is not None and callback(dict(row)) is False) or stop:

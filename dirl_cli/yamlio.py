@@ -46,9 +46,7 @@ except ImportError:  # pragma: no cover
     from yaml.loader import Loader as _Parser  # the pure-Python reader/scanner/parser
 
 _TAG = "tag:yaml.org,2002:"
-_SCALAR_TAGS = {
-    _TAG + t for t in ("null", "bool", "int", "float", "str", "binary", "timestamp")
-}
+_SCALAR_TAGS = {_TAG + t for t in ("null", "bool", "int", "float", "str", "binary", "timestamp")}
 _NUMBER_TAGS = {_TAG + "int", _TAG + "float"}
 _MERGE = _TAG + "merge"
 _CONVERSION_ERRORS = (
@@ -142,7 +140,9 @@ def load_yaml(path: str | Path, text: str | None = None) -> Located:
     if text is None:
         text = read_text_bounded(path)
     elif len(text) > MAX_BYTES:
-        raise ConfigError(f"too large for a YAML file (more than {MAX_BYTES} characters)", path=path)
+        raise ConfigError(
+            f"too large for a YAML file (more than {MAX_BYTES} characters)", path=path
+        )
     try:
         data, tree = _Builder(text).build()
     except _Refused as e:
@@ -157,7 +157,9 @@ def load_yaml(path: str | Path, text: str | None = None) -> Located:
         ) from None
     except yaml.reader.ReaderError as e:
         line, col = _line_col(text, e.position)
-        raise ConfigError(f"invalid YAML: {e.reason}", path=path, line=line, col=col, source=text) from None
+        raise ConfigError(
+            f"invalid YAML: {e.reason}", path=path, line=line, col=col, source=text
+        ) from None
     except yaml.YAMLError as e:
         raise ConfigError(f"invalid YAML: {e}", path=path) from None
     except UnicodeEncodeError:
@@ -289,7 +291,9 @@ class _Builder:
             try:
                 hash(data)
             except TypeError:
-                raise _Refused("this mapping key cannot be used as a key", event.start_mark) from None
+                raise _Refused(
+                    "this mapping key cannot be used as a key", event.start_mark
+                ) from None
             top.key, top.key_mark = data, mark
             return
         if top.key is _MERGE_KEY:
@@ -327,8 +331,9 @@ class _Builder:
     def _alias(self, event) -> tuple[Any, Any, int]:
         name = event.anchor
         if name in self.open:
-            raise _Refused(f"alias `*{name}` is inside its own anchor `&{name}` (recursive)",
-                           event.start_mark)
+            raise _Refused(
+                f"alias `*{name}` is inside its own anchor `&{name}` (recursive)", event.start_mark
+            )
         if name not in self.anchors:
             raise _Refused(f"alias `*{name}` has no anchor `&{name}` before it", event.start_mark)
         data, tree, size = self.anchors[name]
@@ -379,5 +384,3 @@ def _short(tag: str) -> str:
 
 def _clip(s: str, n: int = 40) -> str:
     return s if len(s) <= n else s[:n] + "..."
-
-

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from dirl_cli.errors import CheckpointError
+from dirl_cli.jsonio import read_json
 
 FORMAT = "dirl-run/1"
 
@@ -177,14 +178,7 @@ def read_manifest(run_dir: Path) -> dict[str, Any]:
         raise CheckpointError(
             f"{mpath}: missing; {run_dir} is not a dirl run directory (or training never started)"
         )
-    try:
-        manifest = json.loads(mpath.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as e:
-        raise CheckpointError(
-            f"{mpath}:{e.lineno}:{e.colno}: corrupted manifest ({e.msg})"
-        ) from None
-    except UnicodeDecodeError:
-        raise CheckpointError(f"{mpath}: corrupted manifest (not UTF-8 text)") from None
+    manifest = read_json(mpath)  # bounded: size, nesting, located decode errors
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         got = manifest.get("format") if isinstance(manifest, dict) else None
         raise CheckpointError(f"{mpath}: unsupported run format {got!r} (expected {FORMAT!r})")

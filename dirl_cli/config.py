@@ -20,11 +20,22 @@ import math
 from dataclasses import dataclass, field
 from importlib import import_module
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from dirl_cli.dataclass_yaml import fill, to_plain
+from dirl_cli.alias_budget import check_alias_budget
+from dirl_cli.dataclass_yaml import Range, fill, to_plain
 from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
 from dirl_cli.errors import ConfigError, did_you_mean
+from dirl_cli.limits import (
+    EPISODES_WHY,
+    MAX_EPISODES,
+    MAX_ROLLOUTS,
+    MAX_SEED,
+    MAX_STEPS,
+    ROLLOUTS_WHY,
+    STATES_PER_COORD,
+    STEPS_WHY,
+)
 from dirl_cli.spec.ast import Atom, Spec, rebuild
 from dirl_cli.spec.parser import parse_predicate, parse_spec
 from dirl_cli.yamlio import Located, load_yaml
@@ -47,13 +58,13 @@ class TrainConfig:
 
     algo: str = "ars"
     """Edge learner: `ars` (Augmented Random Search, V2-t) or `td3`."""
-    episodes_per_edge: int = 30000
+    episodes_per_edge: Annotated[int, Range(1, MAX_EPISODES, why=EPISODES_WHY)] = 30000
     """Training budget of one edge, in episodes (the paper's k); early stopping may use fewer."""
-    steps_per_edge: int = 21
+    steps_per_edge: Annotated[int, Range(1, MAX_STEPS, why=STEPS_WHY)] = 21
     """Step limit of one edge episode (the paper says 20; its code runs 21, which we keep)."""
-    estimate_episodes: int = 500
+    estimate_episodes: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 500
     """Fresh rollouts that estimate an edge's success probability (and store reach states)."""
-    violation_penalty: float = 0.0
+    violation_penalty: Annotated[float, Range(-1e9, 1e9)] = 0.0
     """Extra reward added once at the step an episode's safety is lost for good. The episode
     then ends and that step's reward is charged for each remaining step, as if the agent
     stayed there (measured: more reliable than any one-off penalty; see docs/benchmarks.md)."""
@@ -67,9 +78,9 @@ class TrainConfig:
 class EvalConfig:
     """How `dirl eval` judges the final path policy."""
 
-    episodes: int = 1000
+    episodes: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 1000
     """Rollouts from the start distribution."""
-    horizon: int | None = None
+    horizon: Annotated[int, Range(1, MAX_STEPS, why=STEPS_WHY)] | None = None
     """Steps per rollout (paper: 150 for 9 rooms, 180 for 16 rooms, 200 for Fetch); default:
     steps_per_edge x (edges on the longest path) ."""
 
@@ -247,6 +258,9 @@ def spec_origin(loc: Located, keys: tuple, text: str):
 
 def _expand_aliases(spec, aliases: dict[str, Any], loc: Located):
     """Replace zero-argument atoms named like an alias by the alias's predicate."""
+    check_alias_budget(
+        spec, aliases, lambda msg, name: loc.error(msg, *(("predicates", name) if name else ()))
+    )
 
     def expand(p, stack=()):
         if not isinstance(p, Atom) or p.args or p.name not in aliases:
@@ -299,8 +313,8 @@ def load_task(path: str | Path) -> TaskConfig:
     train, learner = _load_train(data, loc)
     ev = _load_eval(data, loc)
     seed = data.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise loc.error("`seed` must be a non-negative integer", "seed")
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= MAX_SEED:
+        raise loc.error("`seed` must be a non-negative integer below 2**63", "seed")
     name = data.get("name") or _default_name(path)
     return TaskConfig(
         path=path,
@@ -390,14 +404,19 @@ def _load_train(data: dict, loc: Located) -> tuple[TrainConfig, Any]:
         raise loc.error(
             f"unknown algorithm `{train.algo}`{did_you_mean(train.algo, LEARNERS)}", "train", "algo"
         )
-    for name in ("episodes_per_edge", "steps_per_edge", "estimate_episodes"):
-        if getattr(train, name) < 1:
-            raise loc.error(f"`{name}` must be at least 1", "train", name)
     learner = fill(
         learner_config_class(train.algo), getattr(train, train.algo), loc, ("train", train.algo)
     )
     for field_name, why in learner.problems():
         raise loc.error(why, "train", train.algo, field_name)
+    states = (train.steps_per_edge + 1) * 2 * getattr(learner, "directions", 0)
+    if states > STATES_PER_COORD:  # ARS keeps every state of an iteration's rollouts
+        raise loc.error(
+            f"`steps_per_edge` x 2 x `directions` = {states:,} states per ARS iteration; "
+            f"at most {STATES_PER_COORD:,} (each a float64 per observation coordinate)",
+            "train",
+            "steps_per_edge",
+        )
     given = (getattr(train, train.algo) or {}).get("episodes")
     if given is not None and given != train.episodes_per_edge:
         raise loc.error(
@@ -414,10 +433,14 @@ def _load_train(data: dict, loc: Located) -> tuple[TrainConfig, Any]:
 
 def _load_eval(data: dict, loc: Located) -> EvalConfig:
     ev = fill(EvalConfig, data.get("eval"), loc, ("eval",))
-    if ev.episodes < 1:
-        raise loc.error("`episodes` must be at least 1", "eval", "episodes")
-    if ev.horizon is not None and ev.horizon < 1:
-        raise loc.error("`horizon` must be at least 1", "eval", "horizon")
+    states = ev.episodes * ((ev.horizon or 0) + 1)
+    if states > STATES_PER_COORD:  # eval keeps every trajectory for the plots
+        raise loc.error(
+            f"`episodes` x (`horizon` + 1) = {states:,} states; at most {STATES_PER_COORD:,} "
+            "(eval keeps every trajectory, a float64 per observation coordinate)",
+            "eval",
+            "horizon",
+        )
     return ev
 
 

@@ -2,19 +2,91 @@
 
 Every error names the file, the line and column of the offending key or value, and what
 was expected. Supported field types: bool, int, float, str, ``X | None``, tuples (fixed or
-``tuple[X, ...]``), ``dict[str, X]``, ``Literal``-like choices via metadata, and nested
-dataclasses.
+``tuple[X, ...]``), ``dict[str, X]``, nested dataclasses, and ``Annotated[X, Range(..)]`` /
+``Annotated[X, Len(..)]`` for bounds checked at load time::
+
+    directions: Annotated[int, Range(1, 10_000)] = 30
+    hidden: Annotated[tuple[Annotated[int, Range(1, MAX_WIDTH)], ...], Len(1, 16)] = (30, 30)
+
+Every float is finite (NaN and infinities are refused whatever the bounds), and a number too
+large for a float is refused, not turned into an OverflowError.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
-from typing import Any, get_args, get_origin, get_type_hints
+from typing import Annotated, Any, get_args, get_origin, get_type_hints
 
-from dirl_cli.errors import did_you_mean
+from dirl_cli.errors import ConfigError, did_you_mean
 from dirl_cli.yamlio import Located
+
+
+def _num(x: float) -> str:
+    if isinstance(x, int):
+        if abs(x) >= 10**15:
+            return f"a {len(str(abs(x)))}-digit integer"
+        return f"{x:,}" if abs(x) >= 10_000 else str(x)
+    return f"{x:g}"
+
+
+def _setting(keys: tuple) -> str:
+    names = [k for k in keys if isinstance(k, str)]
+    name = f"`{names[-1]}`" if names else "the value"
+    return f"each value of {name}" if keys and not isinstance(keys[-1], str) else name
+
+
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """Bounds of a number: ``lo <= x <= hi`` (``open_lo``/``open_hi``: strict); ``why`` says
+    where a size bound comes from and is appended to the message."""
+
+    lo: float | None = None
+    hi: float | None = None
+    open_lo: bool = False
+    open_hi: bool = False
+    why: str = ""
+
+    def check(self, value: Any, loc: Located, keys: tuple) -> None:
+        if value is None:
+            return
+        low = self.lo is not None and (value <= self.lo if self.open_lo else value < self.lo)
+        high = self.hi is not None and (value >= self.hi if self.open_hi else value > self.hi)
+        if not (low or high):
+            return
+        name = _setting(keys)
+        if isinstance(value, float) and self.lo is not None and self.hi is not None:
+            a, b = "(" if self.open_lo else "[", ")" if self.open_hi else "]"
+            bound = f"in {a}{_num(self.lo)}, {_num(self.hi)}{b}"
+        elif low:
+            bound = f"{'greater than' if self.open_lo else 'at least'} {_num(self.lo)}"
+        else:
+            bound = f"{'less than' if self.open_hi else 'at most'} {_num(self.hi)}"
+        why = f" ({self.why})" if self.why and high else ""
+        raise loc.error(f"{name} must be {bound}, got {_num(value)}{why}", *keys)
+
+
+@dataclasses.dataclass(frozen=True)
+class Len:
+    """Bounds of the number of items of a list or mapping."""
+
+    lo: int = 0
+    hi: int | None = None
+    why: str = ""
+
+    def check(self, value: Any, loc: Located, keys: tuple) -> None:
+        if value is None:
+            return
+        n = len(value)
+        if n < self.lo:
+            raise loc.error(f"{_setting(keys)} needs at least {self.lo} item(s), got {n}", *keys)
+        if self.hi is not None and n > self.hi:
+            why = f" ({self.why})" if self.why else ""
+            raise loc.error(
+                f"{_setting(keys)} has {n:,} items; at most {self.hi:,} are allowed{why}", *keys
+            )
 
 
 def field_docs(cls) -> dict[str, str]:
@@ -45,6 +117,8 @@ def field_docs(cls) -> dict[str, str]:
 
 def _type_name(tp) -> str:
     origin = get_origin(tp)
+    if origin is Annotated:
+        return _type_name(get_args(tp)[0])
     if tp is bool:
         return "true or false"
     if tp is int:
@@ -72,19 +146,15 @@ def convert(value: Any, tp, loc: Located, keys: tuple) -> Any:
     origin = get_origin(tp)
     if tp is Any:
         return value
+    if origin is Annotated:
+        base, *bounds = get_args(tp)
+        out = convert(value, base, loc, keys)
+        for b in bounds:
+            if isinstance(b, Range | Len):
+                b.check(out, loc, keys)
+        return out
     if origin in (typing.Union, types.UnionType):
-        args = get_args(tp)
-        if value is None and type(None) in args:
-            return None
-        errors = []
-        for a in args:
-            if a is type(None):
-                continue
-            try:
-                return convert(value, a, loc, keys)
-            except Exception as e:  # try the next alternative
-                errors.append(e)
-        raise loc.error(f"expected {_type_name(tp)}, got {_describe(value)}", *keys)
+        return _union(value, tp, loc, keys)
     if tp in (bool, int, float, str):
         return _scalar(value, tp, loc, keys)
     if origin is tuple:
@@ -111,15 +181,39 @@ def convert(value: Any, tp, loc: Located, keys: tuple) -> Any:
     raise TypeError(f"unsupported field type {tp!r}")  # pragma: no cover
 
 
+def _union(value: Any, tp, loc: Located, keys: tuple) -> Any:
+    args = get_args(tp)
+    if value is None and type(None) in args:
+        return None
+    alts = [a for a in args if a is not type(None)]
+    if len(alts) == 1:  # `X | None`: X's own message (a bound, a nested key)
+        return convert(value, alts[0], loc, keys)
+    for a in alts:
+        try:
+            return convert(value, a, loc, keys)
+        except ConfigError:  # the value is not this alternative; try the next
+            continue
+    raise loc.error(f"expected {_type_name(tp)}, got {_describe(value)}", *keys)
+
+
 def _scalar(value: Any, tp, loc: Located, keys: tuple) -> Any:
     if tp is bool and isinstance(value, bool):
         return value
     if tp is int and isinstance(value, int) and not isinstance(value, bool):
         return value
-    if tp is int and isinstance(value, float) and value.is_integer():
+    if tp is int and isinstance(value, float) and math.isfinite(value) and value.is_integer():
         return int(value)
     if tp is float and isinstance(value, int | float) and not isinstance(value, bool):
-        return float(value)
+        try:
+            out = float(value)
+        except OverflowError:
+            raise loc.error(
+                f"{_setting(keys)} is too large for a number ({len(str(abs(value)))} digits)",
+                *keys,
+            ) from None
+        if not math.isfinite(out):
+            raise loc.error(f"{_setting(keys)} must be a finite number, got {value}", *keys)
+        return out
     if tp is str and isinstance(value, str):
         return value
     raise loc.error(f"expected {_type_name(tp)}, got {_describe(value)}", *keys)
@@ -131,12 +225,18 @@ def _describe(value: Any) -> str:
     if isinstance(value, bool):
         return f"`{str(value).lower()}`"
     if isinstance(value, str):
-        return f"the string {value!r}"
+        return f"the string {_clip(repr(value))}"
     if isinstance(value, list):
         return "a list"
     if isinstance(value, dict):
         return "a mapping"
-    return f"`{value}`"
+    if isinstance(value, int) and abs(value) >= 10**40:
+        return f"an integer of {len(str(abs(value)))} digits"
+    return f"`{_clip(str(value))}`"
+
+
+def _clip(s: str, n: int = 60) -> str:
+    return s if len(s) <= n else s[: n - 3] + "..."
 
 
 def fill(cls, data: Any, loc: Located, keys: tuple = (), skip: set[str] | None = None):
@@ -145,7 +245,7 @@ def fill(cls, data: Any, loc: Located, keys: tuple = (), skip: set[str] | None =
         data = {}
     if not isinstance(data, dict):
         raise loc.error(f"expected a mapping of settings, got {_describe(data)}", *keys)
-    hints = get_type_hints(cls)
+    hints = get_type_hints(cls, include_extras=True)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     skip = skip or set()
     kwargs = {}

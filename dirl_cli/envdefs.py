@@ -1,32 +1,44 @@
 """Typed environment definitions, filled from the env files in ``envs/``.
 
-Pure data (no numpy, gymnasium or mujoco): ``dirl check`` validates against these without
+Pure data (no numpy, gymnasium or mujoco); each number's bounds are ``Range``/``Len``
+annotations checked at load time. ``dirl check`` validates against these without
 building a simulator. The loader lives in :mod:`dirl_cli.config`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any
+
+from dirl_cli.dataclass_yaml import Len, Range
+from dirl_cli.limits import MAX_STEPS, STEPS_WHY
+
+_Count = Annotated[int, Range(0, 10_000, why="a grid has at most 10,000 rooms")]
+_Room = tuple[_Count, _Count]
+_Coord = Annotated[float, Range(-100.0, 100.0)]  # metres; Fetch's table is ~1 m across
 
 
 @dataclass(frozen=True)
 class RoomsEnvDef:
     """A grid of rooms joined by doors (paper, appendix "Case Study: Rooms Environment")."""
 
-    grid: tuple[int, int]
+    grid: tuple[_Count, _Count]
     """(rows, cols) of rooms; room (0, 0) is the bottom-left one."""
-    blocked_doors: tuple[tuple[tuple[int, int], tuple[int, int]], ...] = ()
+    blocked_doors: Annotated[
+        tuple[tuple[_Room, _Room], ...], Len(0, 20_000, why="a 100 x 100 grid has 19,800 doors")
+    ] = ()
     """Closed doors, each a pair of adjacent rooms; every other door is open."""
-    start_room: tuple[int, int] = (0, 0)
+    start_room: _Room = (0, 0)
     """Episodes start uniformly in the centre box of this room."""
-    room_size: float = 8.0
+    room_size: Annotated[float, Range(0.0, 1e6, open_lo=True)] = 8.0
     """Side of a room's free square."""
-    wall: float = 2.0
+    wall: Annotated[float, Range(0.0, 1e6, open_lo=True)] = 2.0
     """Thickness of the walls between rooms (the grid period is room_size + wall)."""
-    door: tuple[float, float] = (3.0, 5.0)
+    door: tuple[Annotated[float, Range(0.0, 1e6)], Annotated[float, Range(0.0, 1e6)]] = (3.0, 5.0)
     """Door span, as offsets along the wall from the room's corner."""
-    obstacles: tuple[tuple[int, int], ...] = ()
+    obstacles: Annotated[
+        tuple[_Room, ...], Len(0, 10_000, why="a grid has at most 10,000 rooms")
+    ] = ()
     """Rooms whose centre box is drawn as an obstacle in pictures (no effect on dynamics)."""
     kind: str = "rooms"
     name: str = "rooms"
@@ -42,11 +54,15 @@ class FetchEnvDef:
 
     gym_id: str = "FetchPickAndPlace-v4"
     """The gymnasium-robotics environment id."""
-    goals: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    goals: Annotated[dict[str, tuple[_Coord, _Coord, _Coord]], Len(0, 1000)] = field(
+        default_factory=dict
+    )
     """Fixed goal points usable as ``ObjAt(name)``."""
-    goal_eps: dict[str, float] = field(default_factory=dict)
+    goal_eps: dict[str, Annotated[float, Range(0.0, 100.0, open_lo=True)]] = field(
+        default_factory=dict
+    )
     """Per-goal tolerance of ``ObjAt(name)`` (default 0.05)."""
-    max_episode_steps: int = 200
+    max_episode_steps: Annotated[int, Range(1, MAX_STEPS, why=STEPS_WHY)] = 200
     """Underlying env's time limit is disabled; dirl's horizons apply."""
     kind: str = "fetch"
     name: str = "fetch"

@@ -27,70 +27,84 @@ and returns no better policy than the last one, so it is not done.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
 
 from dirl_cli.algos.base import LearnCallback, LearnResult
 from dirl_cli.algos.nets import MLPPolicy, init_mlp
+from dirl_cli.dataclass_yaml import Len, Range
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
+from dirl_cli.limits import (
+    ARRAY_BUDGET,
+    EPISODES_WHY,
+    MAX_DIRECTIONS,
+    MAX_EPISODES,
+    MAX_LAYERS,
+    MAX_ROLLOUTS,
+    MAX_WIDTH,
+    ROLLOUTS_WHY,
+    WIDTH_WHY,
+    gib,
+    mlp_weights,
+)
 
 
 @dataclass
 class ARSConfig:
     """Hyperparameters of ARS V2-t (defaults: the DiRL paper's rooms experiments)."""
 
-    directions: int = 30
+    directions: Annotated[int, Range(1, MAX_DIRECTIONS)] = 30
     """Perturbation directions N per iteration; each is rolled out as +delta and -delta."""
-    top: int = 15
+    top: Annotated[int, Range(1, MAX_DIRECTIONS)] = 15
     """Directions b used in the update, the best by max(r+, r-)."""
-    noise: float = 0.05
+    noise: Annotated[float, Range(0, 100, open_lo=True)] = 0.05
     """Perturbation scale nu."""
-    step_size: float = 0.3
+    step_size: Annotated[float, Range(0, 100, open_lo=True)] = 0.3
     """alpha. The update moves along the perturbations nu delta, not the unit directions
     delta, so the textbook step is alpha * nu = 0.015 / (b sigma_R): what the original code
     effectively used (the textbook 0.3 diverges on rooms edges). Measured on 9-rooms edges,
     1.0 (textbook 0.05) needs about 3x fewer steps and 2.0 fails."""
-    hidden: tuple[int, ...] = (30, 30)
+    hidden: Annotated[
+        tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...], Len(1, MAX_LAYERS)
+    ] = (30, 30)
     """Hidden layer sizes of the MLP policy (ReLU hidden, tanh output)."""
-    episodes: int = 30000
+    episodes: Annotated[int, Range(1, MAX_EPISODES, why=EPISODES_WHY)] = 30000
     """Training episodes per edge (the paper's k): iterations = episodes // (2 directions).
     Check rollouts come on top (and are counted in env_steps)."""
-    stop_success: float | None = 0.995
+    stop_success: Annotated[float, Range(0, 1, open_lo=True)] | None = 0.995
     """Stop early once a check of the unperturbed policy succeeds this often (0.995 of 500
     rollouts: plain rooms edges plateau near 99.5%, so 1.0 would rarely stop); None never
     checks and always runs every iteration."""
-    check_trigger: float = 0.2
+    check_trigger: Annotated[float, Range(0, 1)] = 0.2
     """Check when this fraction of an iteration's perturbed rollouts succeeded."""
-    check_every: int = 5
+    check_every: Annotated[int, Range(1, MAX_EPISODES)] = 5
     """At most one check per this many iterations."""
-    check_episodes: int = 500
+    check_episodes: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 500
     """Rollouts of the unperturbed policy in an early-stop check (counted in env_steps)."""
-    check_passes: int = 1
+    check_passes: Annotated[int, Range(1, 1000)] = 1
     """Consecutive passing checks needed to stop."""
-    min_std: float = 1e-6
+    min_std: Annotated[float, Range(0, 1e6)] = 1e-6
     """Observation coordinates whose running std is below this are not rescaled."""
 
     def problems(self) -> list[tuple[str, str]]:
-        """(field, why) for every setting that cannot work; empty when all are fine."""
+        """(field, why) for settings that cannot work together (each field's own range is
+        checked at load time by its ``Range`` annotation); empty when all are fine."""
         out = []
-        for name in ("directions", "top", "check_every", "check_episodes", "check_passes"):
-            if getattr(self, name) < 1:
-                out.append((name, f"`{name}` must be at least 1"))
         if self.top > self.directions:
             out.append(
                 ("top", f"`top` ({self.top}) cannot exceed `directions` ({self.directions})")
             )
-        for name in ("noise", "step_size"):
-            if not 0 < getattr(self, name) < float("inf"):
-                out.append((name, f"`{name}` must be a positive number"))
-        if not self.hidden or any(h < 1 for h in self.hidden):
-            out.append(("hidden", "`hidden` must list at least one layer width, each >= 1"))
-        if self.stop_success is not None and not 0 < self.stop_success <= 1:
+        need = 2 * self.directions * mlp_weights(self.hidden) * 8
+        if need > ARRAY_BUDGET:
             out.append(
-                ("stop_success", "`stop_success` must be in (0, 1], or null to never stop early")
+                (
+                    "hidden",
+                    f"`hidden` {list(self.hidden)} with {self.directions} directions needs "
+                    f"{gib(need)} for the perturbed weights (2 x directions float64 copies); "
+                    f"at most {gib(ARRAY_BUDGET)}",
+                )
             )
-        if not 0 <= self.check_trigger <= 1:
-            out.append(("check_trigger", "`check_trigger` must be in [0, 1]"))
         return out
 
     def iterations(self, episodes: int | None = None) -> int:

@@ -30,85 +30,88 @@ import copy
 import os
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 
 from dirl_cli.algos.base import LearnCallback, LearnResult
 from dirl_cli.algos.nets import MLPPolicy, init_mlp, to_torch_module
+from dirl_cli.dataclass_yaml import Len, Range
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
+from dirl_cli.limits import (
+    ARRAY_BUDGET,
+    BUFFER_WHY,
+    MAX_BATCH,
+    MAX_BUFFER,
+    MAX_EPISODES,
+    MAX_LAYERS,
+    MAX_ROLLOUTS,
+    MAX_WIDTH,
+    ROLLOUTS_WHY,
+    WIDTH_WHY,
+    gib,
+    mlp_weights,
+)
 
 
 @dataclass
 class TD3Config:
     """Hyperparameters of :func:`learn` (defaults: the paper's Fetch settings)."""
 
-    gamma: float = 0.95
+    gamma: Annotated[float, Range(0, 1)] = 0.95
     """Discount factor."""
-    actor_lr: float = 1e-4
+    actor_lr: Annotated[float, Range(0, 10, open_lo=True)] = 1e-4
     """Adam learning rate of the actor."""
-    critic_lr: float = 1e-3
+    critic_lr: Annotated[float, Range(0, 10, open_lo=True)] = 1e-3
     """Adam learning rate of the twin critics."""
-    tau: float = 0.005
+    tau: Annotated[float, Range(0, 1, open_lo=True)] = 0.005
     """Soft target update rate: target <- (1 - tau) target + tau online."""
-    buffer_size: int = 200_000
+    buffer_size: Annotated[int, Range(1, MAX_BUFFER, why=BUFFER_WHY)] = 200_000
     """Replay buffer capacity (transitions); the oldest are overwritten."""
-    train_every: int = 100
+    train_every: Annotated[int, Range(1, MAX_EPISODES)] = 100
     """Environment steps between training phases."""
-    gradient_steps: int = 100
+    gradient_steps: Annotated[int, Range(0, MAX_EPISODES)] = 100
     """Critic updates per training phase."""
-    batch_size: int = 256
+    batch_size: Annotated[int, Range(1, MAX_BATCH)] = 256
     """Transitions per gradient step."""
-    exploration_noise: float = 0.15
+    exploration_noise: Annotated[float, Range(0, 100)] = 0.15
     """Std of the Gaussian action noise, in units of half the action range."""
-    hidden: tuple[int, ...] = (256, 256)
+    hidden: Annotated[
+        tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...], Len(1, MAX_LAYERS)
+    ] = (256, 256)
     """Hidden layer widths of the actor and of each critic."""
-    learning_starts: int = 1000
+    learning_starts: Annotated[int, Range(0, MAX_EPISODES)] = 1000
     """Warm-up: environment steps with uniform random actions before any training."""
-    policy_noise: float = 0.2
+    policy_noise: Annotated[float, Range(0, 100)] = 0.2
     """Std of the target policy smoothing noise, in units of half the action range."""
-    noise_clip: float = 0.5
+    noise_clip: Annotated[float, Range(0, 100)] = 0.5
     """Clip of the target policy smoothing noise, in units of half the action range."""
-    policy_delay: int = 2
+    policy_delay: Annotated[int, Range(1, MAX_EPISODES)] = 2
     """Actor and target updates once every this many critic updates."""
-    n_envs: int = 1
+    n_envs: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 1
     """Edge episodes collected in lockstep; training still happens every ``train_every`` steps."""
     normalize_obs: bool = True
     """Normalise observations with mean/std fixed from the warm-up experience."""
-    obs_std_floor: float = 1e-2
+    obs_std_floor: Annotated[float, Range(0, 1e6, open_lo=True)] = 1e-2
     """Lower bound of each normalisation std (coordinates nearly constant in the warm-up)."""
-    torch_threads: int = 1
+    torch_threads: Annotated[int, Range(1, 1024)] = 1
     """Torch intra-op threads (capped at os.cpu_count()); 1 was fastest on 2 cores."""
 
     def problems(self) -> list[tuple[str, str]]:
-        """(field, why) for every setting that cannot work; empty when all are fine."""
-        out = []
-        for name in (
-            "buffer_size",
-            "train_every",
-            "batch_size",
-            "policy_delay",
-            "n_envs",
-            "torch_threads",
-        ):
-            if getattr(self, name) < 1:
-                out.append((name, f"`{name}` must be at least 1"))
-        for name in ("gradient_steps", "learning_starts"):
-            if getattr(self, name) < 0:
-                out.append((name, f"`{name}` must be at least 0"))
-        if not 0 <= self.gamma <= 1:
-            out.append(("gamma", "`gamma` must be in [0, 1]"))
-        if not 0 < self.tau <= 1:
-            out.append(("tau", "`tau` must be in (0, 1]"))
-        for name in ("actor_lr", "critic_lr"):
-            if not 0 < getattr(self, name) < float("inf"):
-                out.append((name, f"`{name}` must be a positive number"))
-        for name in ("exploration_noise", "policy_noise", "noise_clip"):
-            if not 0 <= getattr(self, name) < float("inf"):
-                out.append((name, f"`{name}` must be a non-negative number"))
-        if not self.hidden or any(h < 1 for h in self.hidden):
-            out.append(("hidden", "`hidden` must list at least one layer width, each >= 1"))
-        return out
+        """(field, why) for settings that cannot work together (each field's own range is
+        checked at load time by its ``Range`` annotation); empty when all are fine."""
+        # actor, two critics and their targets, float32, each with a gradient and two Adam
+        # moments for the trained ones: at most 6 x 4 copies of each weight
+        need = 6 * 4 * mlp_weights(self.hidden) * 4
+        if need > ARRAY_BUDGET:
+            return [
+                (
+                    "hidden",
+                    f"`hidden` {list(self.hidden)} needs {gib(need)} for the networks and "
+                    f"their optimiser state; at most {gib(ARRAY_BUDGET)}",
+                )
+            ]
+        return []
 
 
 # ---------------------------------------------------------------------------------------

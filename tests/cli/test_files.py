@@ -197,7 +197,8 @@ def test_every_shipped_file_checks():
         ("{ars: {directions: 0}}", "`directions` must be at least 1"),
         ("{ars: {top: 40}}", "cannot exceed `directions`"),
         ("{ars: {stop_success: 1.5}}", "`stop_success` must be in (0, 1]"),
-        ("{ars: {hidden: [0]}}", "`hidden` must list"),
+        ("{ars: {hidden: [0]}}", "each value of `hidden` must be at least 1"),
+        ("{ars: {hidden: []}}", "`hidden` needs at least 1 item"),
     ],
 )
 def test_learner_settings_that_cannot_work_are_refused(tmp_path, train, words):

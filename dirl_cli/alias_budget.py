@@ -43,9 +43,12 @@ def _measure(ast: Any, aliases: dict[str, Any]) -> tuple[int, int, list[tuple[in
     return nodes, depth, refs
 
 
-def check_alias_budget(spec: Any, aliases: dict[str, Any], error: Callable[..., Exception]) -> None:
-    """Raise ``error(message, name)`` (``name`` an alias, or None for the spec) for a cycle or
-    an alias (or the spec) that expands beyond the bounds."""
+def check_alias_budget(
+    spec: Any, aliases: dict[str, Any], error: Callable[..., Exception]
+) -> list[str]:
+    """The aliases in an order where each comes after those it names; raises
+    ``error(message, name)`` (``name`` an alias, or None for the spec) for a cycle or an
+    alias (or the spec) that expands beyond the bounds."""
     local = {name: _measure(ast, aliases) for name, ast in aliases.items()}
     done: dict[str, tuple[int, int]] = {}
 
@@ -88,3 +91,4 @@ def check_alias_budget(spec: Any, aliases: dict[str, Any], error: Callable[..., 
             path.append(r)
             its.append(iter(local[r][2]))
     total(None, _measure(spec, aliases))
+    return list(done)  # insertion order is post-order: every alias after those it names

@@ -36,9 +36,10 @@ from dirl_cli.limits import (
     STATES_PER_COORD,
     STEPS_WHY,
 )
+from dirl_cli.paths import check_path_text, probe
 from dirl_cli.spec.ast import Atom, Spec, rebuild
 from dirl_cli.spec.parser import parse_predicate, parse_spec
-from dirl_cli.yamlio import Located, load_yaml
+from dirl_cli.yamlio import MAX_BYTES, Located, load_yaml
 
 # learner name -> "module:ConfigClass" (imported only when that learner is configured)
 LEARNERS: dict[str, str] = {
@@ -203,17 +204,20 @@ def _check_rooms(d: RoomsEnvDef, loc: Located) -> None:
 
 def find_env_file(name: str, task_path: Path, loc: Located) -> Path:
     """``env: NAME``: a path relative to the task file, else envs/NAME.yaml upwards."""
+    check_path_text(name, loc, "env")
     cands = []
     p = Path(name)
     if p.suffix in (".yaml", ".yml") or "/" in name:
-        cands.append((task_path.parent / p).resolve())
+        cands.append(task_path.parent / p)
     else:
         for parent in [task_path.parent.resolve(), *task_path.parent.resolve().parents]:
             cands.append(parent / "envs" / f"{name}.yaml")
         cands.append(Path.cwd() / "envs" / f"{name}.yaml")
     for c in cands:
-        if c.is_file():
-            return c
+        resolved, is_file = probe(c, loc, "env")
+        if is_file:
+            return resolved
+    cands = [probe(c, loc, "env")[0] for c in cands]
     known = sorted({f.stem for c in cands for f in c.parent.glob("*.yaml")} if cands else set())
     raise loc.error(
         f"environment `{name}` not found (looked for envs/{name}.yaml from the task file upwards)"
@@ -257,21 +261,20 @@ def spec_origin(loc: Located, keys: tuple, text: str):
 
 
 def _expand_aliases(spec, aliases: dict[str, Any], loc: Located):
-    """Replace zero-argument atoms named like an alias by the alias's predicate."""
-    check_alias_budget(
+    """Replace zero-argument atoms named like an alias by the alias's predicate. Each alias is
+    expanded once, after the aliases it names (bounded first: no cycle, size or depth bomb)."""
+    order = check_alias_budget(
         spec, aliases, lambda msg, name: loc.error(msg, *(("predicates", name) if name else ()))
     )
+    done: dict[str, Any] = {}
 
-    def expand(p, stack=()):
+    def expand(p):
         if not isinstance(p, Atom) or p.args or p.name not in aliases:
             return p
-        if p.name in stack:
-            chain = " -> ".join([*stack, p.name])
-            raise loc.error(
-                f"predicate alias `{p.name}` refers to itself ({chain})", "predicates", p.name
-            )
-        return rebuild(aliases[p.name], leaf=lambda q: expand(q, (*stack, p.name)))
+        return done[p.name]
 
+    for name in order:
+        done[name] = rebuild(aliases[name], leaf=expand)
     return rebuild(spec, leaf=expand)
 
 
@@ -288,10 +291,11 @@ _TASK_KEYS = [
 ]
 
 
-def load_task(path: str | Path) -> TaskConfig:
-    """Read and resolve a task file: env file, spec, aliases, learner config."""
+def load_task(path: str | Path, loc: Located | None = None) -> TaskConfig:
+    """Read and resolve a task file: env file, spec, aliases, learner config (``loc``: the
+    file already parsed, so it is not parsed twice)."""
     path = Path(path)
-    loc = load_yaml(path)
+    loc = loc if loc is not None else load_yaml(path)
     data = loc.data
     if not isinstance(data, dict):
         raise loc.error("a task file must be a mapping with at least `env` and `spec`")
@@ -364,12 +368,15 @@ def _load_spec(data: dict, loc: Located, path: Path):
         return text, relocate(parse_spec(text, origin=origin), origin), path, loc.text
     if not isinstance(data["spec_file"], str):
         raise loc.error("`spec_file` must be a path", "spec_file")
-    sp = (path.parent / data["spec_file"]).resolve()
-    if not sp.is_file():
+    check_path_text(data["spec_file"], loc, "spec_file")
+    sp, is_file = probe(path.parent / data["spec_file"], loc, "spec_file")
+    if not is_file:
         raise loc.error(
             f"spec file `{data['spec_file']}` not found next to the task file", "spec_file"
         )
     try:
+        if sp.stat().st_size > MAX_BYTES:
+            raise loc.error(f"spec file `{data['spec_file']}` is larger than 4 MiB", "spec_file")
         text = sp.read_text(encoding="utf-8")
     except UnicodeDecodeError:
         raise loc.error(f"spec file `{data['spec_file']}` is not UTF-8 text", "spec_file") from None

@@ -7,14 +7,32 @@ code 1; anything else is a bug and keeps its traceback.
 from __future__ import annotations
 
 import difflib
+import re
 from collections.abc import Iterable
 from pathlib import Path
 
+# control characters (an ESC starts a terminal escape sequence), bidirectional overrides and
+# lone surrogates (unprintable): never written to a terminal as they are
+_UNSAFE = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069\ud800-\udfff]")
+
+
+def _escape(m: re.Match) -> str:
+    c = ord(m.group())
+    return f"\\x{c:02x}" if c < 0x100 else f"\\u{c:04x}"
+
+
+def sanitize(text: str) -> str:
+    """``text`` with every character that could drive or garble a terminal written as an
+    escape (``\\x1b``); newlines are kept, tabs become spaces. Idempotent."""
+    return _UNSAFE.sub(_escape, text.replace("\t", " "))
+
 
 class DirlError(Exception):
-    """Root of every error caused by user input (files, flags, checkpoints)."""
+    """Root of every error caused by user input (files, flags, checkpoints). The message is
+    sanitised: text quoted from a file cannot reach the terminal raw."""
 
     def __init__(self, message: str):
+        message = sanitize(str(message))
         super().__init__(message)
         self.message = message
 
@@ -33,12 +51,23 @@ def did_you_mean(word: str, choices: Iterable[str]) -> str:
     return ""
 
 
+CARET_WIDTH = 100
+"""Characters of the offending line shown around the caret."""
+
+
 def caret_block(text: str, line: int, col: int) -> str:
-    """The offending line of ``text`` (1-based ``line``/``col``) with a caret under ``col``."""
+    """The offending line of ``text`` (1-based ``line``/``col``) with a caret under ``col``;
+    a long line is cut to a window around ``col``, unprintable characters are escaped."""
     lines = text.splitlines() or [""]
     line = max(1, min(line, len(lines)))
-    src = lines[line - 1].replace("\t", " ")
-    return f"    {src}\n    {' ' * max(col - 1, 0)}^"
+    src = lines[line - 1]
+    col = max(1, min(col, len(src) + 1))
+    lo = max(0, col - 1 - CARET_WIDTH // 2)
+    hi = lo + CARET_WIDTH
+    head, tail = sanitize(src[lo : col - 1]), sanitize(src[col - 1 : hi])
+    pre = "..." if lo > 0 else ""
+    post = "..." if hi < len(src) else ""
+    return f"    {pre}{head}{tail}{post}\n    {' ' * (len(pre) + len(head))}^"
 
 
 class LocatedError(DirlError):
@@ -57,7 +86,7 @@ class LocatedError(DirlError):
         self.line = line
         self.col = col
         self.source = source
-        self.reason = message
+        self.reason = sanitize(message)
         where = self.path
         if line is not None:
             where += f":{line}"

@@ -10,7 +10,7 @@ import sys
 
 import typer
 
-from dirl_cli.errors import DirlError
+from dirl_cli.errors import DirlError, sanitize
 
 try:  # typer >= 0.26 vendors click
     from typer._click import exceptions as _cx
@@ -29,7 +29,7 @@ class _App(typer.Typer):
             sys.exit(0)  # typer has printed the help already
         except _cx.UsageError as e:
             cmd = e.ctx.command_path if e.ctx is not None else "dirl"
-            sys.stderr.write(f"error: {e.format_message()} (see `{cmd} --help`)\n")
+            sys.stderr.write(sanitize(f"error: {e.format_message()} (see `{cmd} --help`)") + "\n")
             sys.exit(1)
         except typer.Abort:
             sys.stderr.write("interrupted\n")
@@ -44,7 +44,7 @@ class _App(typer.Typer):
             sys.exit(1)
         except OSError as e:  # a path we cannot create, read or write
             where = f"{e.filename}: " if e.filename else ""
-            sys.stderr.write(f"error: {where}{e.strerror or e}\n")
+            sys.stderr.write(sanitize(f"error: {where}{e.strerror or e}") + "\n")
             sys.exit(1)
         if isinstance(rv, int) and rv:
             sys.exit(rv)

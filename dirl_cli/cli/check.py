@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from dirl_cli.cli.common import console, err_console, read_text
-from dirl_cli.errors import DirlError
+from dirl_cli.errors import DirlError, sanitize
 
 
 def check_file(path: Path) -> list[str]:
@@ -26,15 +26,17 @@ def check_file(path: Path) -> list[str]:
             env = env_from_yaml(loc)
             reg = predicate_registry(env)
             console.print(
-                f"ok {path}: `{env.kind}` environment; predicates: "
-                + ", ".join(d.signature() for d in reg.decls())
+                sanitize(
+                    f"ok {path}: `{env.kind}` environment; predicates: "
+                    + ", ".join(d.signature() for d in reg.decls())
+                )
             )
             return []
         from dirl_cli.config import load_task
         from dirl_cli.envs.registry import predicate_registry
         from dirl_cli.predicates.bind import check_spec
 
-        task = load_task(path)
+        task = load_task(path, loc)  # parsed once
         problems = check_spec(
             task.spec,
             predicate_registry(task.env),
@@ -46,15 +48,19 @@ def check_file(path: Path) -> list[str]:
             return [str(p) for p in problems]
         g = build_graph(task.spec)
         console.print(
-            f"ok {path}: env {task.env.name} ({task.env.kind}), {len(g.vertices)} vertices, "
-            f"{len(g.edges)} edges, algo {task.train.algo}"
+            sanitize(
+                f"ok {path}: env {task.env.name} ({task.env.kind}), {len(g.vertices)} vertices, "
+                f"{len(g.edges)} edges, algo {task.train.algo}"
+            )
         )
         return []
     from dirl_cli.spec import parse_spec
 
     g = build_graph(parse_spec(read_text(path), path=path))
     console.print(
-        f"ok {path}: {len(g.vertices)} vertices, {len(g.edges)} edges (no environment checked)"
+        sanitize(
+            f"ok {path}: {len(g.vertices)} vertices, {len(g.edges)} edges (no environment checked)"
+        )
     )
     return []
 

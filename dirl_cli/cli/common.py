@@ -6,7 +6,7 @@ from pathlib import Path
 
 from rich.console import Console
 
-from dirl_cli.errors import ConfigError, DirlError
+from dirl_cli.errors import DirlError
 
 # markup off: user text (task names, predicates, paths) is printed as it is
 console = Console(soft_wrap=True, markup=False, highlight=False)
@@ -18,10 +18,9 @@ def read_text(path: Path) -> str:
         raise DirlError(f"{path}: no such file")
     if path.is_dir():
         raise DirlError(f"{path}: is a directory")
-    try:
-        return path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise ConfigError("not a UTF-8 text file", path=path) from None
+    from dirl_cli.yamlio import read_text_bounded
+
+    return read_text_bounded(path, what="text file")
 
 
 def is_run_dir(path: Path) -> bool:

@@ -1,0 +1,501 @@
+"""Hostile inputs for the loading layer, one per seed, deterministic.
+
+``case(seed)`` returns a :class:`Case`: the files to write (relative paths -> text) and
+the one to hand to ``dirl check``. The classes (chosen by ``seed % len(CLASSES)``) are the
+ones the fuzzing audit of issue 9 broke the loader with: token soups, mutations of every
+shipped file in ``specs/`` and ``envs/``, alias bombs, deep nesting, adversarial numbers
+and bad paths. No generated file names a Python module other than the shipped example's.
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+SHIPPED = sorted(
+    p.relative_to(ROOT).as_posix()
+    for p in [
+        *ROOT.glob("specs/**/*.yaml"),
+        *ROOT.glob("specs/**/*.spectrl"),
+        *ROOT.glob("envs/*.yaml"),
+    ]
+)
+
+
+@dataclass
+class Case:
+    kind: str
+    target: str  # relative path of the file `dirl check` gets
+    files: dict[str, str] = field(default_factory=dict)
+    links: dict[str, str] = field(default_factory=dict)  # symlink name -> what it points to
+
+
+def _read(rel: str) -> str:
+    return (ROOT / rel).read_text(encoding="utf-8")
+
+
+# ---------------------------------------------------------------- vocabularies
+
+NUMBERS = [
+    ".nan",
+    ".NaN",
+    ".inf",
+    "-.inf",
+    "+.inf",
+    "1.0e308",
+    "1.0e+309",
+    "-1.0e+309",
+    "9" * 400,
+    "-" + "9" * 400,
+    "9" * 999,
+    "9" * 1001,
+    "0x" + "f" * 300,
+    "0o777",
+    "0b1011",
+    "1_000_000",
+    "190:20:30",
+    "1" + ":59" * 300,
+    "-0",
+    "0",
+    "-1",
+    "1",
+    "2",
+    "1.0e-320",
+    "2147483648",
+    "9223372036854775808",
+    "-9223372036854775809",
+    "!!int 'x'",
+    "!!float 'y'",
+    "!!int '1.5'",
+    "!!timestamp 'junk'",
+    "!!timestamp '2001-13-45'",
+    "!!binary '@@@'",
+    "!!bool 'maybe'",
+    "!!null 'x'",
+    "!!str 3",
+    "true",
+    "~",
+    "'1'",
+    "[]",
+    "{}",
+    "1.5",
+    "0.5",
+    "1e12",
+    "1.0e12",
+    "4096",
+    "4097",
+    "100000",
+    "100001",
+    "10000000000",
+    "1.0e+100",
+    "0.0",
+    "-0.5",
+    "[1, 2]",
+    "!!float '.nan'",
+    "!!python/object/apply:os.system ['true']",
+    "!!set {a: null}",
+    "!!omap [a: 1]",
+    "&n 3",
+    "*undefined",
+]
+KEYS = [
+    "env",
+    "spec",
+    "spec_file",
+    "predicates",
+    "train",
+    "eval",
+    "seed",
+    "name",
+    "description",
+    "algo",
+    "episodes_per_edge",
+    "steps_per_edge",
+    "estimate_episodes",
+    "violation_penalty",
+    "ars",
+    "td3",
+    "directions",
+    "top",
+    "noise",
+    "step_size",
+    "hidden",
+    "episodes",
+    "stop_success",
+    "check_trigger",
+    "check_every",
+    "check_episodes",
+    "check_passes",
+    "min_std",
+    "gamma",
+    "buffer_size",
+    "batch_size",
+    "obs_std_floor",
+    "n_envs",
+    "horizon",
+    "kind",
+    "grid",
+    "blocked_doors",
+    "start_room",
+    "room_size",
+    "wall",
+    "door",
+    "obstacles",
+    "goals",
+    "goal_eps",
+    "max_episode_steps",
+    "<<",
+]
+SPEC_TOKENS = [
+    "reach",
+    "avoid",
+    "ObjAt",
+    "near",
+    "away",
+    "slow",
+    "(",
+    ")",
+    ",",
+    ";",
+    "or",
+    "ensuring",
+    "achieve",
+    "&",
+    "|",
+    "!",
+    "not",
+    "true",
+    "false",
+    "0",
+    "1",
+    "2",
+    "-1",
+    "1e999",
+    "0.5",
+    "p0",
+    "p1",
+    "top_left",
+    "\\",
+    '"',
+    "'",
+    "#",
+    "\n",
+    " ",
+]
+YAML_TOKENS = [
+    "{",
+    "}",
+    "[",
+    "]",
+    ":",
+    ": ",
+    "- ",
+    ",",
+    "\n",
+    "\n  ",
+    "\n    ",
+    "&a ",
+    "*a",
+    "&b ",
+    "*b",
+    "? ",
+    "!!int ",
+    "!!str ",
+    "!!map ",
+    "!!seq ",
+    "---\n",
+    "...\n",
+    "|\n  ",
+    ">\n  ",
+    '"',
+    "'",
+    "#",
+    "%YAML 1.1\n",
+    "%TAG ! tag:x,2000:\n",
+    "\t",
+    "\\",
+    "\x00",
+    "\x1b[31m",
+    "\u202e",
+    "\ufeff",
+    "\ud7ff",
+    "é",
+    "\x85",
+    "\r",
+    "\u2028",
+]
+ENV_NAMES = ["rooms9", "rooms16-open", "rooms16-blocked", "fetch", "pointmass"]
+NUMERIC_FIELDS = {
+    "train": ["episodes_per_edge", "steps_per_edge", "estimate_episodes", "violation_penalty"],
+    "train.ars": [
+        "directions",
+        "top",
+        "noise",
+        "step_size",
+        "episodes",
+        "stop_success",
+        "check_trigger",
+        "check_every",
+        "check_episodes",
+        "check_passes",
+        "min_std",
+    ],
+    "train.td3": [
+        "gamma",
+        "actor_lr",
+        "critic_lr",
+        "tau",
+        "buffer_size",
+        "train_every",
+        "gradient_steps",
+        "batch_size",
+        "exploration_noise",
+        "learning_starts",
+        "policy_noise",
+        "noise_clip",
+        "policy_delay",
+        "n_envs",
+        "obs_std_floor",
+        "torch_threads",
+    ],
+    "eval": ["episodes", "horizon"],
+    "": ["seed"],
+}
+ROOMS_FIELDS = ["room_size", "wall", "door", "grid", "start_room", "obstacles", "blocked_doors"]
+
+
+def _task(env: str, spec: str, extra: str = "") -> str:
+    return f"env: {env}\nspec: {spec!r}\n{extra}"
+
+
+# ---------------------------------------------------------------- the classes
+
+
+def token_soup(r: random.Random) -> Case:
+    if r.random() < 0.5:  # a YAML-shaped soup
+        parts = []
+        for _ in range(r.randint(1, 60)):
+            x = r.random()
+            if x < 0.35:
+                parts.append(r.choice(KEYS))
+            elif x < 0.55:
+                parts.append(r.choice(NUMBERS))
+            elif x < 0.65:
+                parts.append(" ".join(r.choices(SPEC_TOKENS, k=r.randint(1, 8))))
+            else:
+                parts.append(r.choice(YAML_TOKENS))
+        text = "".join(parts)
+        if r.random() < 0.5:
+            text = f"env: {r.choice(ENV_NAMES)}\n" + text
+        return Case("token_soup", "soup.yaml", {"soup.yaml": text})
+    spec = " ".join(r.choices(SPEC_TOKENS, k=r.randint(1, 40)))
+    if r.random() < 0.5:
+        return Case("token_soup", "soup.spectrl", {"soup.spectrl": spec})
+    return Case("token_soup", "soup.yaml", {"soup.yaml": _task(r.choice(ENV_NAMES), spec)})
+
+
+def _mutate(text: str, r: random.Random) -> str:
+    for _ in range(r.randint(1, 6)):
+        n = len(text)
+        i = r.randrange(n + 1)
+        j = min(n, i + r.randint(0, 40))
+        op = r.randrange(9)
+        if op == 0:  # delete a span
+            text = text[:i] + text[j:]
+        elif op == 1:  # duplicate a span
+            text = text[:j] + text[i:j] + text[j:]
+        elif op == 2:
+            text = text[:i] + r.choice(YAML_TOKENS) + text[i:]
+        elif op == 3:
+            text = text[:i] + r.choice(NUMBERS) + text[j:]
+        elif op == 4:
+            text = text[:i] + r.choice(SPEC_TOKENS) + text[i:]
+        elif op == 5:  # swap two lines
+            lines = text.split("\n")
+            a, b = r.randrange(len(lines)), r.randrange(len(lines))
+            lines[a], lines[b] = lines[b], lines[a]
+            text = "\n".join(lines)
+        elif op == 6:
+            text = text[: r.randrange(n + 1)]  # truncate
+        elif op == 7 and n:  # flip a character
+            text = text[:i] + chr(r.randrange(0x20, 0x7F)) + text[i + 1 :]
+        else:  # a number in the file replaced by an adversarial one
+            import re
+
+            nums = list(re.finditer(r"-?\d+(\.\d+)?", text))
+            if nums:
+                m = r.choice(nums)
+                text = text[: m.start()] + r.choice(NUMBERS) + text[m.end() :]
+    return text
+
+
+def mutation(r: random.Random) -> Case:
+    rel = r.choice(SHIPPED)
+    text = _mutate(_read(rel), r)
+    if rel.startswith("envs/"):
+        if r.random() < 0.5:  # checked on its own
+            return Case("mutation", "envs/mutant.yaml", {"envs/mutant.yaml": text})
+        task = _task("envs/mutant.yaml", "reach(1, 0)")  # or through a task file
+        return Case("mutation", "task.yaml", {"envs/mutant.yaml": text, "task.yaml": task})
+    name = "mutant" + Path(rel).suffix
+    return Case("mutation", name, {name: text})
+
+
+def alias_bomb(r: random.Random) -> Case:
+    k = r.randrange(6)
+    width, depth = r.randint(2, 12), r.randint(3, 30)
+    if k == 0:  # billion laughs: a 2-element list doubled `width` times per level
+        anchors = ["[x, y]"] + [
+            "[" + ", ".join([f"*a{i - 1}"] * width) + "]" for i in range(1, depth)
+        ]
+        defs = "".join(f"  - &a{i} {v}\n" for i, v in enumerate(anchors))
+        use = r.choice(["description", "hidden", "eval", "predicates", "seed"])
+        inner = f"*a{depth - 1}"
+        if use == "hidden":
+            text = _task("rooms9", "reach(1, 0)", f"train: {{ars: {{hidden: {inner}}}}}\n")
+        else:
+            text = _task("rooms9", "reach(1, 0)", f"{use}: {inner}\n")
+        text = "name: x\nx_defs:\n" + defs + text if r.random() < 0.5 else "defs:\n" + defs
+    elif k == 1:  # recursive aliases
+        text = r.choice(
+            [
+                _task("rooms9", "reach(1, 0)") + "train: &a {ars: *a}\n",
+                "kind: rooms\ngrid: &a [1, *a]\n",
+                _task("rooms9", "reach(1, 0)") + "predicates: &p {q: *p}\n",
+                "kind: rooms\ngrid: [3, 3]\nobstacles: &o [[0, 0], *o]\n",
+            ]
+        )
+    elif k == 2:  # predicate alias bombs
+        preds = ['p0: "reach(1, 0)"'] + [
+            f'p{i}: "' + " & ".join([f"p{i - 1}"] * min(width, 4)) + '"' for i in range(1, depth)
+        ]
+        text = _task("rooms9", f"p{depth - 1}") + "predicates: {" + ", ".join(preds) + "}\n"
+    elif k == 3:  # long alias chains (predicates and YAML)
+        n = r.randint(100, 2000)
+        preds = ['p0: "reach(1, 0)"'] + [f'p{i}: "p{i - 1}"' for i in range(1, n)]
+        if r.random() < 0.3:
+            preds[0] = f'p0: "p{n - 1}"'  # a cycle
+        text = _task("rooms9", f"p{n - 1}") + "predicates: {" + ", ".join(preds) + "}\n"
+    elif k == 4:  # merge-key bomb
+        lines = ["m0: &m0 {x: 1}"] + [
+            f"m{i}: &m{i} {{<<: [" + ", ".join([f"*m{i - 1}"] * width) + f"], k{i}: {i}}}"
+            for i in range(1, depth)
+        ]
+        text = "kind: rooms\ngrid: [3, 3]\n" + "\n".join(lines).replace("m0:", "d0:", 1) + "\n"
+    else:  # an alias expanding into a numeric field
+        text = _task("rooms9", "reach(1, 0)") + (
+            "seed: &s " + r.choice(NUMBERS) + "\neval: {episodes: *s, horizon: *s}\n"
+        )
+    return Case("alias_bomb", "bomb.yaml", {"bomb.yaml": text})
+
+
+def deep_nesting(r: random.Random) -> Case:
+    n = r.choice([50, 63, 64, 65, 100, 1000, 10_000, 100_000])
+    k = r.randrange(6)
+    if k == 0:
+        text = "a: " + "[" * n + "]" * (n if r.random() < 0.5 else 0)
+    elif k == 1:
+        text = "a: " + "{b: " * n + "1" + "}" * n
+    elif k == 2:  # block mappings, indented
+        text = "".join("  " * i + f"k{i}:\n" for i in range(min(n, 3000))) + "  " * n + "v\n"
+    elif k == 3:  # deeply parenthesised spec
+        m = min(n, 5000)
+        text = _task("rooms9", "(" * m + "reach(1, 0)" + ")" * m)
+    elif k == 4:  # a long conjunction
+        m = min(n, 5000)
+        text = _task("rooms9", "achieve (" + " & ".join(["reach(1, 0)"] * m) + ")")
+    else:  # long sequence of subtasks
+        m = min(n, 3000)
+        text = _task("rooms9", "; ".join(["reach(1, 0)", "reach(0, 0)"] * m))
+    return Case("deep_nesting", "deep.yaml", {"deep.yaml": text})
+
+
+def adversarial_number(r: random.Random) -> Case:
+    if r.random() < 0.3:  # in an env file
+        base = _read("envs/rooms9.yaml") if r.random() < 0.7 else _read("envs/fetch.yaml")
+        key = r.choice(ROOMS_FIELDS if "kind: rooms" in base else ["max_episode_steps"])
+        val = r.choice(NUMBERS)
+        if key == "door":
+            val = f"[{val}, {r.choice(NUMBERS)}]"
+        elif key in ("grid", "start_room"):
+            val = f"[{val}, 3]"
+        elif key in ("obstacles", "blocked_doors"):
+            val = f"[[{val}, 0]]" if key == "obstacles" else f"[[[0, 0], [{val}, 0]]]"
+        text = base + f"\n{key}: {val}\n"
+        if "kind: fetch" in base and r.random() < 0.6:
+            g = ", ".join(r.choice(NUMBERS) for _ in range(3))
+            text = (
+                base.split("goals:")[0]
+                + f"goals: {{g: [{g}]}}\ngoal_eps: {{g: {r.choice(NUMBERS)}}}\n"
+            )
+        return Case("adversarial_number", "envs/num.yaml", {"envs/num.yaml": text})
+    section = r.choice(list(NUMERIC_FIELDS))
+    key = r.choice(NUMERIC_FIELDS[section])
+    val = r.choice(NUMBERS)
+    if section == "":
+        extra = f"{key}: {val}\n"
+    elif section == "train.td3":
+        extra = f"train:\n  algo: td3\n  td3:\n    {key}: {val}\n"
+    elif section == "train.ars":
+        if r.random() < 0.3:
+            key, val = (
+                "hidden",
+                "[" + ", ".join(r.choice(NUMBERS) for _ in range(r.randint(0, 3))) + "]",
+            )
+        extra = f"train:\n  ars:\n    {key}: {val}\n"
+    else:
+        extra = f"{section}:\n  {key}: {val}\n"
+    spec = r.choice(["reach(1, 0)", "reach(2, 0); reach(2, 2)", f"reach({r.choice(NUMBERS)}, 0)"])
+    return Case("adversarial_number", "num.yaml", {"num.yaml": _task("rooms9", spec, extra)})
+
+
+def bad_path(r: random.Random) -> Case:
+    k = r.randrange(8)
+    links: dict[str, str] = {}
+    key = r.choice(["env", "spec_file"])
+    if k == 0:
+        val = '"rooms\\0nine"'
+    elif k == 1:
+        val = r.choice(['"rooms\\ud800"', '"\\udcff.yaml"', '"a/\\udc80/b.spectrl"'])
+    elif k == 2:  # a symlink loop
+        links = {"envs/loop1.yaml": "loop2.yaml", "envs/loop2.yaml": "loop1.yaml"}
+        val = "envs/loop1.yaml" if key == "env" else "envs/loop2.yaml"
+    elif k == 3:
+        val = r.choice(["/", ".", "..", "envs", "/dev/null", "/nonexistent/x.yaml", "~/x.yaml"])
+    elif k == 4:
+        val = "x" * r.choice([255, 256, 4096, 5000]) + ".yaml"
+    elif k == 5:
+        val = "/".join([".."] * r.randint(1, 40)) + "/etc/hostname"
+    elif k == 6:
+        val = r.choice(['"\\x1b[2J\\x1b[31mred"', '"\\u202egnp.yaml"', '"a\\tb"', '"\\r\\n"'])
+    else:
+        val = r.choice(["[a, b]", "{a: 1}", "3", "~", "true", "!!binary 'aGk='"])
+    if key == "env":
+        text = f"env: {val}\nspec: reach(1, 0)\n"
+    else:
+        text = f"env: rooms9\nspec_file: {val}\n"
+    return Case("bad_path", "path.yaml", {"path.yaml": text}, links)
+
+
+CLASSES = [token_soup, mutation, alias_bomb, deep_nesting, adversarial_number, bad_path]
+
+
+def case(seed: int) -> Case:
+    r = random.Random(seed)
+    return CLASSES[seed % len(CLASSES)](r)
+
+
+def write(c: Case, where: Path) -> Path:
+    """Write the case's files under ``where`` (which holds a copy of ``envs/``); returns the
+    target path."""
+    for rel, text in c.files.items():
+        p = where / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_bytes(text.encode("utf-8", "surrogatepass"))
+    for rel, dest in c.links.items():
+        p = where / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.symlink_to(dest)
+    return where / c.target

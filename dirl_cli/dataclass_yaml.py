@@ -147,12 +147,7 @@ def convert(value: Any, tp, loc: Located, keys: tuple) -> Any:
     if tp is Any:
         return value
     if origin is Annotated:
-        base, *bounds = get_args(tp)
-        out = convert(value, base, loc, keys)
-        for b in bounds:
-            if isinstance(b, Range | Len):
-                b.check(out, loc, keys)
-        return out
+        return _annotated(value, tp, loc, keys)
     if origin in (typing.Union, types.UnionType):
         return _union(value, tp, loc, keys)
     if tp in (bool, int, float, str):
@@ -179,6 +174,19 @@ def convert(value: Any, tp, loc: Located, keys: tuple) -> Any:
     if dataclasses.is_dataclass(tp):
         return fill(tp, value, loc, keys)
     raise TypeError(f"unsupported field type {tp!r}")  # pragma: no cover
+
+
+def _annotated(value: Any, tp, loc: Located, keys: tuple) -> Any:
+    base, *bounds = get_args(tp)
+    if isinstance(value, list | dict):  # count before converting every item
+        for b in bounds:
+            if isinstance(b, Len):
+                b.check(value, loc, keys)
+    out = convert(value, base, loc, keys)
+    for b in bounds:
+        if isinstance(b, Range | Len):
+            b.check(out, loc, keys)
+    return out
 
 
 def _union(value: Any, tp, loc: Located, keys: tuple) -> Any:

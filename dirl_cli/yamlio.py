@@ -18,6 +18,7 @@ Positions are kept as a tree parallel to the data and looked up on demand
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,6 +48,7 @@ except ImportError:  # pragma: no cover
 
 _TAG = "tag:yaml.org,2002:"
 _SCALAR_TAGS = {_TAG + t for t in ("null", "bool", "int", "float", "str", "binary", "timestamp")}
+_PLAIN_INT = re.compile(r"-?(?:0|[1-9][0-9]{0,17})")  # YAML 1.1 decimal ints, no `_`
 _NUMBER_TAGS = {_TAG + "int", _TAG + "float"}
 _MERGE = _TAG + "merge"
 _CONVERSION_ERRORS = (
@@ -351,6 +353,11 @@ class _Builder:
     def _scalar(self, event, mark) -> tuple[Any, Any, int]:
         self._count(1, event.start_mark)
         tag = event.tag
+        if tag is None and event.style is None and _PLAIN_INT.fullmatch(event.value):
+            value = int(event.value)  # fast path: what the resolver and constructor would give
+            if event.anchor is not None:
+                self.anchors[event.anchor] = (value, mark, 1)
+            return value, mark, 1
         if tag is None or tag == "!":
             tag = self.resolver.resolve(ScalarNode, event.value, event.implicit)
         if tag == _MERGE:

@@ -1,6 +1,8 @@
 """Run generated inputs through the real ``dirl`` entry point (``dirl_cli.cli:app``, the
 console script's object), in process, and judge each run: no traceback, exit code 0, 1 or
-2, at most :data:`HANG_S` seconds; the process's peak RSS is watched across runs."""
+2, at most :data:`HANG_S` seconds of CPU (wall time on the shared 2-core machine is noisy;
+a run is also stopped after :data:`WALL_S` seconds of wall time); the process's peak RSS is
+watched across runs."""
 
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ from pathlib import Path
 from tests.fuzz import generate
 
 HANG_S = 20.0
+WALL_S = 120.0
 ROOT = generate.ROOT
 
 
@@ -34,7 +37,7 @@ class Outcome:
     seed: int
     kind: str
     code: int | None  # None: an uncaught exception or a hang
-    seconds: float
+    seconds: float  # CPU seconds
     stderr: str
     problem: str = ""  # "traceback: ...", "hang", "exit code N"
 
@@ -60,7 +63,7 @@ class Tally:
             "hangs": sum(o.problem == "hang" for o in self.outcomes),
             "bad_exit_codes": sum(o.problem.startswith("exit code") for o in self.outcomes),
             "accepted": sum(o.code == 0 and not o.problem for o in self.outcomes),
-            "max_seconds": round(max((o.seconds for o in self.outcomes), default=0.0), 3),
+            "max_cpu_seconds": round(max((o.seconds for o in self.outcomes), default=0.0), 3),
             "peak_rss_mib": round(self.peak_rss_mib, 1),
             "by_class": kinds,
         }
@@ -75,8 +78,9 @@ def run_cli(args: list[str], hang_s: float = HANG_S) -> tuple[int | None, str, s
     from dirl_cli.cli import app
 
     out, err = io.StringIO(), io.StringIO()
-    old = signal.signal(signal.SIGALRM, _alarm)
-    signal.setitimer(signal.ITIMER_REAL, hang_s)
+    old = signal.signal(signal.SIGALRM, _alarm), signal.signal(signal.SIGPROF, _alarm)
+    signal.setitimer(signal.ITIMER_PROF, hang_s)  # CPU time of this process
+    signal.setitimer(signal.ITIMER_REAL, max(hang_s, WALL_S))
     code: int | None = 0
     problem = ""
     try:
@@ -86,13 +90,15 @@ def run_cli(args: list[str], hang_s: float = HANG_S) -> tuple[int | None, str, s
         code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
     except Hang:
         code, problem = None, "hang"
-    except BaseException as e:  # noqa: BLE001 - exactly what the fuzzer looks for
+    except BaseException as e:  # exactly what the fuzzer looks for
         code = None
         problem = "traceback: " + "".join(traceback.format_exception_only(e)).strip()[:300]
         problem += "\n" + "".join(traceback.format_tb(e.__traceback__)[-3:])
     finally:
+        signal.setitimer(signal.ITIMER_PROF, 0)
         signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+        signal.signal(signal.SIGALRM, old[0])
+        signal.signal(signal.SIGPROF, old[1])
     if not problem and code not in (0, 1, 2):
         problem = f"exit code {code}"
     if not problem and "Traceback (most recent call last)" in err.getvalue() + out.getvalue():
@@ -111,9 +117,9 @@ def check_case(seed: int, cases: Path) -> Outcome:
     c = generate.case(seed)
     where = cases / f"c{seed}"
     target = generate.write(c, where)
-    t0 = time.monotonic()
+    t0 = time.process_time()
     code, _, err, problem = run_cli(["check", str(target)])
-    dt = time.monotonic() - t0
+    dt = time.process_time() - t0
     shutil.rmtree(where, ignore_errors=True)
     return Outcome(seed, c.kind, code, dt, err[-500:], problem)
 

@@ -1,0 +1,159 @@
+"""Hostile inputs through the real `dirl check` / `dirl train` entry point (issue 9).
+
+The default run checks a slice of the generated inputs in process and a few in
+subprocesses; ``pytest -m fuzz tests/fuzz`` runs the full set (``DIRL_FUZZ_N``, default
+10,000; ``DIRL_FUZZ_REPORT=path.json`` writes the tally).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+
+from tests.fuzz import generate, runner
+
+SLICE = 300
+MAX_RSS_MIB = 1024
+
+
+def _assert_clean(tally: runner.Tally) -> None:
+    bad = [f"seed {o.seed} ({o.kind}): {o.problem}" for o in tally.bad]
+    assert not bad, "\n".join(bad[:10])
+    assert tally.peak_rss_mib < MAX_RSS_MIB, tally.summary()
+
+
+def test_generator_is_deterministic_and_covers_every_class():
+    assert generate.case(7) == generate.case(7)
+    kinds = {generate.case(s).kind for s in range(len(generate.CLASSES))}
+    assert kinds == {c.__name__ for c in generate.CLASSES}
+    mutated = {generate.case(s).files.get("envs/mutant.yaml") for s in range(1, 600, 6)}
+    assert len(mutated) > 10  # mutations differ
+
+
+def test_fuzz_slice_through_dirl_check(tmp_path):
+    cases = runner.workspace(tmp_path)
+    tally = runner.run_many(range(SLICE), cases)
+    _assert_clean(tally)
+    s = tally.summary()
+    assert s["max_cpu_seconds"] < runner.HANG_S
+    assert 0 < s["accepted"] < SLICE  # the slice both passes and refuses inputs
+    for name, k in s["by_class"].items():
+        assert k["refused"] > 0, name
+
+
+@pytest.mark.parametrize("seed", range(len(generate.CLASSES)))
+def test_fuzz_subprocess(tmp_path, seed):
+    """One input of each class through the installed console entry point in a subprocess."""
+    cases = runner.workspace(tmp_path)
+    seed += 6 * 17  # inputs the in-process slice does not already cover first
+    c = generate.case(seed)
+    target = generate.write(c, cases / "c")
+    env = {**os.environ, "PYTHONPATH": str(generate.ROOT)}
+    t0 = time.monotonic()
+    r = subprocess.run(
+        [sys.executable, "-m", "dirl_cli", "check", str(target)],
+        capture_output=True,
+        text=True,
+        errors="replace",
+        timeout=60,
+        env=env,
+        cwd=generate.ROOT,
+    )
+    assert time.monotonic() - t0 < 60
+    assert r.returncode in (0, 1, 2), r.stderr
+    assert "Traceback" not in r.stderr + r.stdout, r.stderr
+    assert "\x1b" not in r.stderr + r.stdout  # no escape sequence reaches the terminal
+
+
+_OK = re.compile(r"^ok .*: env \S+ \(rooms\), \d+ vertices, (\d+) edges", re.M)
+
+
+def _shrunk(path):
+    """The accepted task file with a tiny training budget (ARS, 4 directions, 8 units)."""
+    from dirl_cli.yamlio import load_yaml
+
+    data = load_yaml(path).data
+    train = data.get("train") or {}
+    ars = train.get("ars") or {}
+    ars.update(directions=2, top=1, hidden=[8], check_episodes=10)
+    train.update(algo="ars", ars=ars, estimate_episodes=10, steps_per_edge=10)
+    train.pop("td3", None)
+    data["train"] = train
+    data.pop("eval", None)
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+
+
+def train_accepted(seeds, cases, limit: int) -> list[str]:
+    """Run `dirl train` (budget-shrunk) on up to ``limit`` accepted rooms task files; returns
+    the problems."""
+    problems, trained = [], 0
+    for s in seeds:
+        c = generate.case(s)
+        target = generate.write(c, cases / f"t{s}")
+        code, out, _, problem = runner.run_cli(["check", str(target)])
+        m = _OK.search(out)
+        if code != 0 or problem or not m or int(m.group(1)) > 8 or target.suffix != ".yaml":
+            continue
+        _shrunk(target)
+        code, out, err, problem = runner.run_cli(
+            [
+                "train",
+                str(target),
+                "--out",
+                str(cases / f"run{s}"),
+                "--episodes-per-edge",
+                "8",
+                "--quiet",
+            ],
+            hang_s=120,
+        )
+        if problem or code not in (0, 1):
+            problems.append(f"seed {s}: {problem or code} {err[-300:]}")
+        trained += 1
+        if trained == limit:
+            break
+    assert trained == limit, f"only {trained} accepted rooms tasks to train"
+    return problems
+
+
+def test_fuzz_train_on_accepted_inputs(tmp_path):
+    cases = runner.workspace(tmp_path)
+    seeds = [s for s in range(1, 3000, 6)]  # mutations of shipped files
+    assert not train_accepted(seeds, cases, limit=2)
+
+
+def _report(summary: dict) -> None:
+    if os.environ.get("DIRL_FUZZ_REPORT"):
+        with open(os.environ["DIRL_FUZZ_REPORT"], "w") as f:
+            json.dump(summary, f, indent=2)
+
+
+@pytest.mark.fuzz
+def test_fuzz_full(tmp_path):
+    n = int(os.environ.get("DIRL_FUZZ_N", "10000"))
+    cases = runner.workspace(tmp_path)
+    t0 = time.monotonic()
+    tally = runner.Tally()
+    for lo in range(0, n, 500):  # the report is rewritten as the run goes
+        runner.run_many(range(lo, min(n, lo + 500)), cases, tally)
+        _report({**tally.summary(), "wall_seconds": round(time.monotonic() - t0, 1)})
+    train_problems = train_accepted(range(1, 60_000, 6), cases, limit=20)
+    summary = {
+        **tally.summary(),
+        "wall_seconds": round(time.monotonic() - t0, 1),
+        "trained": 20,
+        "train_problems": train_problems,
+        "peak_rss_mib": round(max(tally.peak_rss_mib, runner.rss_mib()), 1),
+    }
+    _report(summary)
+    print(json.dumps(summary, indent=2))
+    _assert_clean(tally)
+    assert summary["peak_rss_mib"] < MAX_RSS_MIB
+    assert not train_problems

@@ -10,6 +10,7 @@ import typer
 
 from dirl_cli.cli.common import console
 from dirl_cli.errors import DirlError
+from dirl_cli.limits import MAX_ROLLOUTS, MAX_STEPS
 
 
 def register(app: typer.Typer) -> None:
@@ -18,11 +19,18 @@ def register(app: typer.Typer) -> None:
         run_dir: Annotated[Path, typer.Argument(help="A run directory written by `dirl train`.")],
         episodes: Annotated[
             int | None,
-            typer.Option("--episodes", help="Rollouts (default: the task's eval.episodes)."),
+            typer.Option(
+                "--episodes",
+                max=MAX_ROLLOUTS,
+                help="Rollouts (default: the task's eval.episodes).",
+            ),
         ] = None,
         seed: Annotated[int, typer.Option("--seed", help="Seed of the evaluation rollouts.")] = 0,
         horizon: Annotated[
-            int | None, typer.Option("--horizon", help="Steps per rollout (default: the task's).")
+            int | None,
+            typer.Option(
+                "--horizon", max=MAX_STEPS, help="Steps per rollout (default: the task's)."
+            ),
         ] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
         plot: Annotated[

@@ -12,6 +12,7 @@ import typer
 
 from dirl_cli.cli.common import console, err_console
 from dirl_cli.errors import DirlError
+from dirl_cli.limits import MAX_EPISODES, MAX_SEED
 
 
 class _Progress:
@@ -122,11 +123,13 @@ def register(app: typer.Typer) -> None:
             Path | None, typer.Option("--out", help="Run directory (default runs/<task>-<time>/).")
         ] = None,
         seed: Annotated[
-            int | None, typer.Option("--seed", help="Override the task's seed.")
+            int | None, typer.Option("--seed", max=MAX_SEED, help="Override the task's seed.")
         ] = None,
         episodes_per_edge: Annotated[
             int | None,
-            typer.Option("--episodes-per-edge", help="Override train.episodes_per_edge."),
+            typer.Option(
+                "--episodes-per-edge", max=MAX_EPISODES, help="Override train.episodes_per_edge."
+            ),
         ] = None,
         resume: Annotated[
             Path | None, typer.Option("--resume", help="Finish an interrupted run directory.")

@@ -269,6 +269,10 @@ class _Builder:
                 value = self._alias(event)
             else:  # ScalarEvent
                 value = self._scalar(event, mark)
+            if value[0] is _MERGE_KEY and not (
+                stack and stack[-1].is_map and stack[-1].key is _NO_KEY
+            ):
+                raise _Refused("`<<` (a merge key) can only be a mapping key", event.start_mark)
             if not stack:
                 root = value[:2]
                 continue

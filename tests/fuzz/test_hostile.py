@@ -234,3 +234,34 @@ def test_a_programming_error_in_a_union_is_not_an_expected_type():
 def test_sanitize_is_idempotent_and_keeps_text():
     assert sanitize("a\x1b[31mb\nc\u202e") == "a\\x1b[31mb\nc\\u202e"
     assert sanitize(sanitize("\x07\x9b\ud800")) == sanitize("\x07\x9b\ud800")
+
+
+# ------------------------------------------------------------ the loader itself
+
+
+def test_aliases_and_merge_keys_keep_yaml_semantics_and_positions():
+    loc = yamlio.load_yaml("m.yaml", "b: &b {x: 1, y: [2, 3]}\nc: {<<: *b, x: 5}\nd: *b\n")
+    assert loc.data == {"b": {"x": 1, "y": [2, 3]}, "c": {"x": 5, "y": [2, 3]}, "d": loc.data["b"]}
+    assert loc.where("c", "x") == (2, 16)  # the explicit key wins
+    assert loc.where("c", "y", 1) == (1, 21)  # merged: where the anchor wrote it
+    assert loc.where("d") == (3, 4)  # an alias's own position is where it is used
+    assert loc.where("d", "x", key=True) == (1, 8)
+    assert loc.where("nothing", "here") == (1, 1)
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("a: [<<]", "1:5: `<<` (a merge key) can only be a mapping key"),
+        ("a: {<<: 3}", "a merge key `<<` takes a mapping"),
+        ("? [1]\n: 2", "1:3: a mapping key must be a plain value"),
+        ("a: 1\n---\nb: 2", "2:1: a file holds one YAML document"),
+        ("a: *q", "1:4: alias `*q` has no anchor"),
+        ("a: !!set {x}", "1:4: the YAML tag `!!set` is not supported"),
+        ("a: 1" + ":5" * 600, "1:4: a number of 1201 characters (at most 1000)"),
+    ],
+)
+def test_loader_refusals_are_located(text, words):
+    with pytest.raises(ConfigError) as info:
+        yamlio.load_yaml("l.yaml", text)
+    assert words in str(info.value), str(info.value)

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from dirl_cli.errors import CheckpointError
+from dirl_cli.jsonio import read_json
 from dirl_cli.record import FORMAT, RunManifest  # noqa: F401  (FORMAT: re-exported)
 
 
@@ -180,14 +181,7 @@ def read_manifest(run_dir: Path) -> RunManifest:
         raise CheckpointError(
             f"{mpath}: missing; {run_dir} is not a dirl run directory (or training never started)"
         )
-    try:
-        data = json.loads(mpath.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as e:
-        raise CheckpointError(
-            f"{mpath}:{e.lineno}:{e.colno}: corrupted manifest ({e.msg})"
-        ) from None
-    except UnicodeDecodeError:
-        raise CheckpointError(f"{mpath}: corrupted manifest (not UTF-8 text)") from None
+    data = read_json(mpath)  # bounded: size, nesting, located decode errors
     return RunManifest.from_json(data, mpath)
 
 

@@ -18,18 +18,30 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from dirl_cli.checks import at_least, problems
-from dirl_cli.dataclass_yaml import fill, to_plain
+from dirl_cli.alias_budget import check_alias_budget
+from dirl_cli.checks import problems
+from dirl_cli.dataclass_yaml import Range, fill, to_plain
 from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
 from dirl_cli.errors import did_you_mean
+from dirl_cli.limits import (
+    EPISODES_WHY,
+    MAX_EPISODES,
+    MAX_ROLLOUTS,
+    MAX_SEED,
+    MAX_STEPS,
+    ROLLOUTS_WHY,
+    STATES_PER_COORD,
+    STEPS_WHY,
+)
+from dirl_cli.paths import check_path_text, probe
 from dirl_cli.registry import LEARNERS, METHODS
 from dirl_cli.spec.ast import Atom, Spec, rebuild
 from dirl_cli.spec.parser import parse_predicate, parse_spec
-from dirl_cli.yamlio import Located, load_yaml
+from dirl_cli.yamlio import MAX_BYTES, Located, load_yaml
 
 
 @dataclass
@@ -42,13 +54,13 @@ class TrainConfig:
     algo: str = "ars"
     """Learner (`dirl_cli.algos.LEARNERS`): `ars` (Augmented Random Search, V2-t) or `td3`;
     its settings go under `train.<algo>` (e.g. `train.ars: {directions: 30}`)."""
-    episodes_per_edge: int = field(default=30000, metadata=at_least(1))
+    episodes_per_edge: Annotated[int, Range(1, MAX_EPISODES, why=EPISODES_WHY)] = 30000
     """Training budget of one edge, in episodes (the paper's k); early stopping may use fewer."""
-    steps_per_edge: int = field(default=21, metadata=at_least(1))
+    steps_per_edge: Annotated[int, Range(1, MAX_STEPS, why=STEPS_WHY)] = 21
     """Step limit of one edge episode (the paper says 20; its code runs 21, which we keep)."""
-    estimate_episodes: int = field(default=500, metadata=at_least(1))
+    estimate_episodes: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 500
     """Fresh rollouts that estimate an edge's success probability (and store reach states)."""
-    violation_penalty: float = 0.0
+    violation_penalty: Annotated[float, Range(-1e9, 1e9)] = 0.0
     """Extra reward added once at the step an episode's safety is lost for good. The episode
     then ends and that step's reward is charged for each remaining step, as if the agent
     stayed there (measured: more reliable than any one-off penalty; see docs/benchmarks.md)."""
@@ -58,9 +70,9 @@ class TrainConfig:
 class EvalConfig:
     """How `dirl eval` judges the final path policy."""
 
-    episodes: int = field(default=1000, metadata=at_least(1))
+    episodes: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 1000
     """Rollouts from the start distribution."""
-    horizon: int | None = field(default=None, metadata=at_least(1))
+    horizon: Annotated[int, Range(1, MAX_STEPS, why=STEPS_WHY)] | None = None
     """Steps per rollout (paper: 150 for 9 rooms, 180 for 16 rooms, 200 for Fetch); default:
     steps_per_edge x (edges on the longest path) ."""
 
@@ -183,22 +195,25 @@ def _check_rooms(d: RoomsEnvDef, loc: Located) -> None:
 def find_env_file(name: str, task_path: Path, loc: Located) -> Path:
     """``env: NAME``: a path relative to the task file, else envs/NAME.yaml upwards, else the
     world of that name shipped with dirl."""
+    check_path_text(name, loc, "env")
     cands = []
     p = Path(name)
     is_path = p.suffix in (".yaml", ".yml") or "/" in name
     if is_path:
-        cands.append((task_path.parent / p).resolve())
+        cands.append(task_path.parent / p)
     else:
         for parent in [task_path.parent.resolve(), *task_path.parent.resolve().parents]:
             cands.append(parent / "envs" / f"{name}.yaml")
         cands.append(Path.cwd() / "envs" / f"{name}.yaml")
     for c in cands:
-        if c.is_file():
-            return c
+        resolved, is_file = probe(c, loc, "env")
+        if is_file:
+            return resolved
     from dirl_cli.catalog import shipped_env, shipped_envs
 
     if not is_path and shipped_env(name) is not None:  # a world shipped with dirl
         return shipped_env(name)
+    cands = [probe(c, loc, "env")[0] for c in cands]
     known = {f.stem for c in cands for f in c.parent.glob("*.yaml")} | set(shipped_envs())
     raise loc.error(
         f"environment `{name}` not found (looked for envs/{name}.yaml from the task file upwards"
@@ -243,18 +258,20 @@ def spec_origin(loc: Located, keys: tuple, text: str):
 
 
 def _expand_aliases(spec, aliases: dict[str, Any], loc: Located):
-    """Replace zero-argument atoms named like an alias by the alias's predicate."""
+    """Replace zero-argument atoms named like an alias by the alias's predicate. Each alias is
+    expanded once, after the aliases it names (bounded first: no cycle, size or depth bomb)."""
+    order = check_alias_budget(
+        spec, aliases, lambda msg, name: loc.error(msg, *(("predicates", name) if name else ()))
+    )
+    done: dict[str, Any] = {}
 
-    def expand(p, stack=()):
+    def expand(p):
         if not isinstance(p, Atom) or p.args or p.name not in aliases:
             return p
-        if p.name in stack:
-            chain = " -> ".join([*stack, p.name])
-            raise loc.error(
-                f"predicate alias `{p.name}` refers to itself ({chain})", "predicates", p.name
-            )
-        return rebuild(aliases[p.name], leaf=lambda q: expand(q, (*stack, p.name)))
+        return done[p.name]
 
+    for name in order:
+        done[name] = rebuild(aliases[name], leaf=expand)
     return rebuild(spec, leaf=expand)
 
 
@@ -271,10 +288,11 @@ _TASK_KEYS = [
 ]
 
 
-def load_task(path: str | Path) -> TaskConfig:
-    """Read and resolve a task file: env file, spec, aliases, learner config."""
+def load_task(path: str | Path, loc: Located | None = None) -> TaskConfig:
+    """Read and resolve a task file: env file, spec, aliases, learner config (``loc``: the
+    file already parsed, so it is not parsed twice)."""
     path = Path(path)
-    loc = load_yaml(path)
+    loc = loc if loc is not None else load_yaml(path)
     data = loc.data
     if not isinstance(data, dict):
         raise loc.error("a task file must be a mapping with at least `env` and `spec`")
@@ -296,8 +314,8 @@ def load_task(path: str | Path) -> TaskConfig:
     train, learner, method_cfg = _load_train(data, loc, env.kind)
     ev = _load_eval(data, loc)
     seed = data.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise loc.error("`seed` must be a non-negative integer", "seed")
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= MAX_SEED:
+        raise loc.error("`seed` must be a non-negative integer below 2**63", "seed")
     name = data.get("name") or _default_name(path)
     return TaskConfig(
         path=path,
@@ -348,12 +366,15 @@ def _load_spec(data: dict, loc: Located, path: Path):
         return text, relocate(parse_spec(text, origin=origin), origin), path, loc.text
     if not isinstance(data["spec_file"], str):
         raise loc.error("`spec_file` must be a path", "spec_file")
-    sp = (path.parent / data["spec_file"]).resolve()
-    if not sp.is_file():
+    check_path_text(data["spec_file"], loc, "spec_file")
+    sp, is_file = probe(path.parent / data["spec_file"], loc, "spec_file")
+    if not is_file:
         raise loc.error(
             f"spec file `{data['spec_file']}` not found next to the task file", "spec_file"
         )
     try:
+        if sp.stat().st_size > MAX_BYTES:
+            raise loc.error(f"spec file `{data['spec_file']}` is larger than 4 MiB", "spec_file")
         text = sp.read_text(encoding="utf-8")
     except UnicodeDecodeError:
         raise loc.error(f"spec file `{data['spec_file']}` is not UTF-8 text", "spec_file") from None
@@ -428,6 +449,14 @@ def _load_train(data: dict, loc: Located, kind: str) -> tuple[TrainConfig, Any, 
     learner = fill_checked(
         LEARNERS[train.algo].config_class(), section, loc, ("train", train.algo)
     )
+    states = (train.steps_per_edge + 1) * 2 * getattr(learner, "directions", 0)
+    if states > STATES_PER_COORD:  # ARS keeps every state of an iteration's rollouts
+        raise loc.error(
+            f"`steps_per_edge` x 2 x `directions` = {states:,} states per ARS iteration; "
+            f"at most {STATES_PER_COORD:,} (each a float64 per observation coordinate)",
+            "train",
+            "steps_per_edge",
+        )
     mcls = METHODS[train.method].config_class()
     method_cfg = (
         None
@@ -438,7 +467,16 @@ def _load_train(data: dict, loc: Located, kind: str) -> tuple[TrainConfig, Any, 
 
 
 def _load_eval(data: dict, loc: Located) -> EvalConfig:
-    return fill_checked(EvalConfig, data.get("eval"), loc, ("eval",))
+    ev = fill_checked(EvalConfig, data.get("eval"), loc, ("eval",))
+    states = ev.episodes * ((ev.horizon or 0) + 1)
+    if states > STATES_PER_COORD:  # eval keeps every trajectory for the plots
+        raise loc.error(
+            f"`episodes` x (`horizon` + 1) = {states:,} states; at most {STATES_PER_COORD:,} "
+            "(eval keeps every trajectory, a float64 per observation coordinate)",
+            "eval",
+            "horizon",
+        )
+    return ev
 
 
 def _default_name(path: Path) -> str:

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Annotated
 
 import numpy as np
 import pytest
 
 from dirl_cli.algos import LEARNERS, learner
-from dirl_cli.checks import at_least, problems
+from dirl_cli.checks import problems
 from dirl_cli.cli import app
 from dirl_cli.config import load_task
+from dirl_cli.dataclass_yaml import Range
 from dirl_cli.errors import ConfigError, DirlError
 from dirl_cli.methods import METHODS, method
 from dirl_cli.methods.base import Method
@@ -99,7 +101,7 @@ def test_cli_unknown_method_is_one_line(tmp_path, capsys):
 class ToyConfig:
     """A method's settings, as a new method would declare them."""
 
-    rounds: int = dataclasses.field(default=3, metadata=at_least(1))
+    rounds: Annotated[int, Range(1, 1000)] = 3
 
 
 class StandStill:

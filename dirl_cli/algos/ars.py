@@ -39,14 +39,27 @@ six times g (docs/benchmarks.md).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
 
 from dirl_cli.algos.base import DEFAULT_EPISODES, LearnCallback, LearnResult
 from dirl_cli.algos.nets import MLPPolicy, init_mlp
-from dirl_cli.checks import at_least, non_negative, positive, unit, widths
+from dirl_cli.dataclass_yaml import Len, Range
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv, roll_out
+from dirl_cli.limits import (
+    ARRAY_BUDGET,
+    MAX_DIRECTIONS,
+    MAX_EPISODES,
+    MAX_LAYERS,
+    MAX_ROLLOUTS,
+    MAX_WIDTH,
+    ROLLOUTS_WHY,
+    WIDTH_WHY,
+    gib,
+    mlp_weights,
+)
 
 
 @dataclass
@@ -56,49 +69,63 @@ class ARSConfig:
     The training budget is not a setting here: it is ``train.episodes_per_edge``, passed to
     :func:`learn` as ``episodes`` (iterations = episodes // (2 directions))."""
 
-    directions: int = field(default=30, metadata=at_least(1))
+    directions: Annotated[int, Range(1, MAX_DIRECTIONS)] = 30
     """Perturbation directions N per iteration; each is rolled out as +delta and -delta."""
-    top: int = field(default=15, metadata=at_least(1))
+    top: Annotated[int, Range(1, MAX_DIRECTIONS)] = 15
     """Directions b used in the update, the best by max(r+, r-)."""
-    noise: float = field(default=0.05, metadata=positive())
+    noise: Annotated[float, Range(0, 100, open_lo=True)] = 0.05
     """Perturbation scale nu."""
-    step_size: float = field(default=0.3, metadata=positive())
+    step_size: Annotated[float, Range(0, 100, open_lo=True)] = 0.3
     """alpha. The update moves along the perturbations nu delta, not the unit directions
     delta, so the textbook step is alpha * nu = 0.015 / (b sigma_R): what the original code
     effectively used (the textbook 0.3 diverges on rooms edges). Measured on 9-rooms edges,
     1.0 (textbook 0.05) needs about 3x fewer steps and 2.0 fails."""
-    hidden: tuple[int, ...] = field(default=(30, 30), metadata=widths())
+    hidden: Annotated[
+        tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...], Len(1, MAX_LAYERS)
+    ] = (30, 30)
     """Hidden layer sizes of the MLP policy (ReLU hidden, tanh output)."""
-    stop_success: float | None = field(
-        default=0.995, metadata=unit(open_low=True, none="never stop early")
-    )
+    stop_success: Annotated[float, Range(0, 1, open_lo=True)] | None = 0.995
     """Stop early once a check of the unperturbed policy succeeds this often (0.995 of 500
     rollouts: plain rooms edges plateau near 99.5%, so 1.0 would rarely stop); None never
     checks and always runs every iteration."""
-    check_trigger: float = field(default=0.2, metadata=unit())
+    check_trigger: Annotated[float, Range(0, 1)] = 0.2
     """Check when this fraction of an iteration's perturbed rollouts succeeded."""
-    check_every: int = field(default=5, metadata=at_least(1))
+    check_every: Annotated[int, Range(1, MAX_EPISODES)] = 5
     """At most one check per this many iterations."""
-    check_episodes: int = field(default=500, metadata=at_least(1))
+    check_episodes: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 500
     """Rollouts of the unperturbed policy in an early-stop check (counted in env_steps)."""
-    check_passes: int = field(default=1, metadata=at_least(1))
+    check_passes: Annotated[int, Range(1, 1000)] = 1
     """Consecutive passing checks needed to stop."""
-    min_std: float = 1e-6
+    min_std: Annotated[float, Range(0, 1e6)] = 1e-6
     """Observation coordinates whose running std is below this are not rescaled."""
-    giveup_window: int | None = field(default=40, metadata=at_least(1))
+    giveup_window: Annotated[int, Range(1, MAX_EPISODES)] | None = 40
     """Give up on an edge that no training rollout has succeeded on yet once its closest
     approach to the target has stalled: the mean, over the last ``giveup_window``
     iterations, of each iteration's best target value gained less than ``giveup_gain`` of
     the remaining gap on the mean over the window before. None never gives up."""
-    giveup_gain: float = field(default=0.005, metadata=non_negative())
+    giveup_gain: Annotated[float, Range(0, 1e6)] = 0.005
     """Least gain, as a fraction of the remaining gap (minus the recent window's mean), that
     counts as progress for ``giveup_window``."""
 
     def cross_problems(self) -> list[tuple[str, str]]:
-        """Combinations of settings that cannot work (see :func:`dirl_cli.checks.problems`)."""
+        """(field, why) for settings that cannot work together (each field's own range is
+        checked at load time by its ``Range`` annotation); empty when all are fine."""
+        out = []
         if self.top > self.directions:
-            return [("top", f"`top` ({self.top}) cannot exceed `directions` ({self.directions})")]
-        return []
+            out.append(
+                ("top", f"`top` ({self.top}) cannot exceed `directions` ({self.directions})")
+            )
+        need = 2 * self.directions * mlp_weights(self.hidden) * 8
+        if need > ARRAY_BUDGET:
+            out.append(
+                (
+                    "hidden",
+                    f"`hidden` {list(self.hidden)} with {self.directions} directions needs "
+                    f"{gib(need)} for the perturbed weights (2 x directions float64 copies); "
+                    f"at most {gib(ARRAY_BUDGET)}",
+                )
+            )
+        return out
 
     def iterations(self, episodes: int = DEFAULT_EPISODES) -> int:
         """ARS iterations that spend ``episodes`` training rollouts."""

@@ -39,60 +39,92 @@ from __future__ import annotations
 import copy
 import os
 import time
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
+from typing import Annotated, Any
 
 import numpy as np
 
 from dirl_cli.algos.base import LearnCallback, LearnResult
 from dirl_cli.algos.nets import MLPPolicy, init_mlp, to_torch_module
-from dirl_cli.checks import at_least, non_negative, positive, unit, widths
+from dirl_cli.dataclass_yaml import Len, Range
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
+from dirl_cli.limits import (
+    ARRAY_BUDGET,
+    BUFFER_WHY,
+    MAX_BATCH,
+    MAX_BUFFER,
+    MAX_EPISODES,
+    MAX_LAYERS,
+    MAX_ROLLOUTS,
+    MAX_WIDTH,
+    ROLLOUTS_WHY,
+    WIDTH_WHY,
+    gib,
+    mlp_weights,
+)
 
 
 @dataclass
 class TD3Config:
     """Hyperparameters of :func:`learn` (defaults: the paper's Fetch settings)."""
 
-    gamma: float = field(default=0.95, metadata=unit())
+    gamma: Annotated[float, Range(0, 1)] = 0.95
     """Discount factor."""
-    actor_lr: float = field(default=1e-4, metadata=positive())
+    actor_lr: Annotated[float, Range(0, 10, open_lo=True)] = 1e-4
     """Adam learning rate of the actor."""
-    critic_lr: float = field(default=1e-3, metadata=positive())
+    critic_lr: Annotated[float, Range(0, 10, open_lo=True)] = 1e-3
     """Adam learning rate of the twin critics."""
-    tau: float = field(default=0.005, metadata=unit(open_low=True))
+    tau: Annotated[float, Range(0, 1, open_lo=True)] = 0.005
     """Soft target update rate: target <- (1 - tau) target + tau online."""
-    buffer_size: int = field(default=200_000, metadata=at_least(1))
+    buffer_size: Annotated[int, Range(1, MAX_BUFFER, why=BUFFER_WHY)] = 200_000
     """Replay buffer capacity (transitions); the oldest are overwritten."""
-    train_every: int = field(default=100, metadata=at_least(1))
+    train_every: Annotated[int, Range(1, MAX_EPISODES)] = 100
     """Environment steps between training phases."""
-    gradient_steps: int = field(default=100, metadata=at_least(0))
+    gradient_steps: Annotated[int, Range(0, MAX_EPISODES)] = 100
     """Critic updates per training phase."""
-    batch_size: int = field(default=256, metadata=at_least(1))
+    batch_size: Annotated[int, Range(1, MAX_BATCH)] = 256
     """Transitions per gradient step."""
-    exploration_noise: float = field(default=0.15, metadata=non_negative())
+    exploration_noise: Annotated[float, Range(0, 100)] = 0.15
     """Std of the Gaussian action noise, in units of half the action range."""
-    hidden: tuple[int, ...] = field(default=(256, 256), metadata=widths())
+    hidden: Annotated[
+        tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...], Len(1, MAX_LAYERS)
+    ] = (256, 256)
     """Hidden layer widths of the actor and of each critic."""
-    learning_starts: int = field(default=1000, metadata=at_least(0))
+    learning_starts: Annotated[int, Range(0, MAX_EPISODES)] = 1000
     """Warm-up: environment steps with uniform random actions before any training."""
-    policy_noise: float = field(default=0.2, metadata=non_negative())
+    policy_noise: Annotated[float, Range(0, 100)] = 0.2
     """Std of the target policy smoothing noise, in units of half the action range."""
-    noise_clip: float = field(default=0.5, metadata=non_negative())
+    noise_clip: Annotated[float, Range(0, 100)] = 0.5
     """Clip of the target policy smoothing noise, in units of half the action range."""
-    policy_delay: int = field(default=2, metadata=at_least(1))
+    policy_delay: Annotated[int, Range(1, MAX_EPISODES)] = 2
     """Actor and target updates once every this many critic updates."""
-    n_envs: int = field(default=1, metadata=at_least(1))
+    n_envs: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 1
     """Edge episodes collected in lockstep; training still happens every ``train_every`` steps."""
     normalize_obs: bool = True
     """Normalise observations with mean/std fixed from the warm-up experience."""
-    obs_std_floor: float = 1e-2
+    obs_std_floor: Annotated[float, Range(0, 1e6, open_lo=True)] = 1e-2
     """Lower bound of each normalisation std (coordinates nearly constant in the warm-up)."""
-    torch_threads: int = field(default=1, metadata=at_least(1))
+    torch_threads: Annotated[int, Range(1, 1024)] = 1
     """Torch intra-op threads (capped at os.cpu_count()); 1 was fastest on 2 cores."""
     bf16: bool = False
     """Run the updates' matrix products in bfloat16 (CPU autocast; weights, Adam and losses
     stay float32). Pays only on CPUs with bfloat16 units (AMX, AVX512-BF16)."""
+
+    def cross_problems(self) -> list[tuple[str, str]]:
+        """(field, why) for settings that cannot work together (each field's own range is
+        checked at load time by its ``Range`` annotation); empty when all are fine."""
+        # actor, two critics and their targets, float32, each with a gradient and two Adam
+        # moments for the trained ones: at most 6 x 4 copies of each weight
+        need = 6 * 4 * mlp_weights(self.hidden) * 4
+        if need > ARRAY_BUDGET:
+            return [
+                (
+                    "hidden",
+                    f"`hidden` {list(self.hidden)} needs {gib(need)} for the networks and "
+                    f"their optimiser state; at most {gib(ARRAY_BUDGET)}",
+                )
+            ]
+        return []
 
 
 # ---------------------------------------------------------------------------------------

@@ -1,0 +1,1 @@
+"""Methods: a specification -> learning problems -> a policy (DiRL, SPECTRL, TLTL)."""

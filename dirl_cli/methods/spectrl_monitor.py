@@ -205,9 +205,7 @@ class TaskMonitor:
         self.max_depth = int(self.depth.max())
         # each state's slots: progress edges first, deepest target first, the loop last, so
         # that equal scores (or none) take the greediest step
-        self.edges = sorted(
-            edges, key=lambda e: (e.src, e.src == e.dst, -int(self.depth[e.dst]))
-        )
+        self.edges = sorted(edges, key=lambda e: (e.src, e.src == e.dst, -int(self.depth[e.dst])))
         self.finals = {ren[q]: rho for q, rho in part.finals.items()}
         assert all(not rho.preds for rho in self.finals.values())
         P, K, E = len(self.preds), self.n_regs, len(self.edges)
@@ -330,4 +328,3 @@ class ShapedReward:
         fin = self.monitor.is_final[self.q]
         rho = self.monitor.final_reward(self.q, self.v)
         return np.where(fin, rho, self.min_reward + self.best[rows, self.q])
-

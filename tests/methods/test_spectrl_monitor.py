@@ -97,9 +97,7 @@ def test_paper_specs(path, data):
 
 @settings(max_examples=200, deadline=None)
 @given(specs_st(max_leaves=5), traces_st(max_len=7), st.integers(0, 2**31))
-def test_every_single_run_is_sound_and_shaped_reward_is_positive_iff_it_accepts(
-    spec, trace, seed
-):
+def test_every_single_run_is_sound_and_shaped_reward_is_positive_iff_it_accepts(spec, trace, seed):
     """A run driven by arbitrary edge scores accepts only satisfying prefixes, and the shaped
     reward (taken after each prefix) is > 0 exactly when that run accepts."""
     mon, pv, expected = check(spec, trace, seed)
@@ -148,8 +146,11 @@ def test_shaped_reward_ranks_progress():
     mon = TaskMonitor(spec, bound=10.0)
     a, b = atoms(spec)
     rewards = []
-    for a_vals, b_vals in [([-3.0, -2.0], [-5.0, -5.0]), ([-3.0, -1.0], [-5.0, -5.0]),
-                           ([1.0, -1.0], [-5.0, -4.0])]:
+    for a_vals, b_vals in [
+        ([-3.0, -2.0], [-5.0, -5.0]),
+        ([-3.0, -1.0], [-5.0, -5.0]),
+        ([1.0, -1.0], [-5.0, -4.0]),
+    ]:
         pv = pred_table(mon, {a: np.array(a_vals), b: np.array(b_vals)})
         shaped = ShapedReward(mon, 1)
         for t in range(2):

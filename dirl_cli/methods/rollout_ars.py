@@ -1,0 +1,315 @@
+"""ARS V2-t for a reward given once per whole rollout (SPECTRL's and TLTL's learner).
+
+The house's edge ARS (:mod:`dirl_cli.algos.ars`) rewards an edge episode step by step;
+the baselines instead score a whole rollout of H steps: SPECTRL by the shaped reward of
+its task monitor, TLTL by the robustness of the trajectory. A :class:`ProductTask`
+says how: it makes a :class:`Tracker` for n rollouts that turns each observation into the
+policy's input (and which of its networks acts: SPECTRL has one per monitor state),
+reads the policy's extra outputs (SPECTRL's edge scores) and scores the rollouts at the
+end.
+
+All 2N perturbed rollouts of an iteration step together in one batched simulator; the
+policy network of rollout p in monitor state q is the q-th head of the p-th perturbed
+parameter set, gathered per step. The update is the house's (and the reference's
+``ars_discrete``): top b directions by max(r+, r-), sigma_R over their 2b returns,
+theta += alpha nu / (b sigma_R) sum (r+ - r-) delta. Inputs are normalised per coordinate
+by the running mean and std of every training input (the house's ``_RunningStat``).
+
+Steps: every simulated step is counted: the 2N x H steps of each training iteration and
+the ``eval_episodes`` x H steps of each evaluation of the current policy, because the
+evaluations select the returned policy (the best by success, then mean return, as the
+reference) and DiRL counts its selection rollouts too. Each evaluation is a learning-curve
+point (env steps so far, success on fresh rollouts judged by the spec's Boolean monitor).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from dirl_cli.algos.ars import _RunningStat
+from dirl_cli.algos.nets import init_mlp
+from dirl_cli.spec.ast import Spec, atoms
+from dirl_cli.spec.semantics import satisfied_by_prefix
+
+
+@dataclass
+class RolloutARSConfig:
+    """Hyperparameters of ARS on whole-rollout rewards (defaults: SPECTRL, 9 rooms)."""
+
+    iterations: int = 1000
+    """ARS iterations; each rolls out 2 x directions episodes of the task's horizon."""
+    directions: int = 30
+    """Perturbation directions N per iteration, each rolled out as +delta and -delta."""
+    top: int = 8
+    """Directions b used in the update, the best by max(r+, r-)."""
+    noise: float = 0.05
+    """Perturbation scale nu."""
+    step_size: float = 0.3
+    """alpha (the update moves along nu delta: theta += alpha nu / (b sigma_R) ...)."""
+    hidden: tuple[int, ...] = (30, 30)
+    """Hidden layer widths of each network (ReLU; tanh output)."""
+    eval_every: int = 10
+    """Evaluate the current policy every this many iterations (and after the last)."""
+    eval_episodes: int = 100
+    """Fresh rollouts per evaluation (counted in env_steps: they select the policy)."""
+    stop_success: float | None = None
+    """Stop once an evaluation reaches this success rate; None runs every iteration."""
+    min_std: float = 1e-6
+    """Input coordinates whose running std is below this are not rescaled."""
+
+    def problems(self) -> list[tuple[str, str]]:
+        """(field, why) for every setting that cannot work."""
+        out = []
+        for name in ("iterations", "directions", "top", "eval_every", "eval_episodes"):
+            if getattr(self, name) < 1:
+                out.append((name, f"`{name}` must be at least 1"))
+        if self.top > self.directions:
+            out.append(
+                ("top", f"`top` ({self.top}) cannot exceed `directions` ({self.directions})")
+            )
+        for name in ("noise", "step_size"):
+            if not 0 < getattr(self, name) < float("inf"):
+                out.append((name, f"`{name}` must be a positive number"))
+        if not self.hidden or any(h < 1 for h in self.hidden):
+            out.append(("hidden", "`hidden` must list at least one layer width, each >= 1"))
+        if self.stop_success is not None and not 0 < self.stop_success <= 1:
+            out.append(("stop_success", "`stop_success` must be in (0, 1], or null"))
+        return out
+
+
+class Tracker(Protocol):
+    def inputs(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(policy inputs (n, in_dim), network index (n,)) for the current observations."""
+        ...
+
+    def observe(self, obs: np.ndarray, extra: np.ndarray) -> None:
+        """Read the observations with the policy's extra outputs (n, extra_dim)."""
+        ...
+
+    def returns(self) -> np.ndarray:
+        """The score (n,) of each rollout, after the last observation was read."""
+        ...
+
+
+class ProductTask(Protocol):
+    sim: Any
+    spec: Spec
+    fns: dict
+    horizon: int
+    in_dim: int
+    extra_dim: int
+    heads: int
+
+    def tracker(self, n: int) -> Tracker: ...
+
+
+def judge(spec: Spec, fns: dict, traj: np.ndarray) -> np.ndarray:
+    """The spec's Boolean monitor on each trajectory (n, L, d): some prefix satisfies it."""
+    n, L, d = traj.shape
+    flat = traj.reshape(-1, d)
+    vals = {a: (fns[a](flat) > 0).reshape(n, L) for a in atoms(spec)}
+    return np.array(
+        [satisfied_by_prefix(spec, {a: v[i] for a, v in vals.items()}, length=L) for i in range(n)],
+        dtype=bool,
+    )
+
+
+@dataclass
+class HeadMLP:
+    """``heads`` MLPs on the same input; row i of a batch uses network ``head[i]``.
+
+    Output: ``act_dim`` actions (tanh scaled to [low, high]) then the extra outputs (tanh).
+    ``weights[l]`` has shape (heads, in, out), ``biases[l]`` (heads, out).
+    """
+
+    weights: list[np.ndarray]
+    biases: list[np.ndarray]
+    in_mean: np.ndarray
+    in_std: np.ndarray
+    act_low: np.ndarray
+    act_high: np.ndarray
+
+    def forward(self, x: np.ndarray, head: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(actions (n, act_dim), extra outputs (n, extra_dim))."""
+        ws = [w[head] for w in self.weights]
+        bs = [b[head][:, None, :] for b in self.biases]
+        return _forward(ws, bs, x, self.in_mean, self.in_std, self.act_low, self.act_high)
+
+    def to_arrays(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """(named arrays, JSON-able architecture), for a tensor file and a manifest."""
+        arrays = {"in_mean": self.in_mean, "in_std": self.in_std}
+        arrays |= {"act_low": self.act_low, "act_high": self.act_high}
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            arrays[f"layers.{i}.weight"], arrays[f"layers.{i}.bias"] = w, b
+        arch = {
+            "kind": "head_mlp",
+            "heads": int(self.weights[0].shape[0]),
+            "dims": [int(self.weights[0].shape[1])] + [int(w.shape[2]) for w in self.weights],
+        }
+        return arrays, arch
+
+
+def _forward(ws, bs, x, mean, std, low, high):
+    """ws[l] (n, in, out), bs[l] (n, 1, out): one network per row."""
+    h = ((x - mean) / std)[:, None, :]
+    for i, (w, b) in enumerate(zip(ws, bs, strict=True)):
+        h = np.matmul(h, w)
+        h += b
+        if i < len(ws) - 1:
+            np.maximum(h, 0.0, out=h)
+    y = np.tanh(h[:, 0, :])
+    k = len(low)
+    return low + (y[:, :k] + 1.0) * 0.5 * (high - low), y[:, k:]
+
+
+class ProductPolicy:
+    """The learned policy as a batched stateful policy: ``reset(obs)``, then ``act(obs)``
+    on every observation (the tracker, e.g. SPECTRL's monitor, reads it on the way)."""
+
+    def __init__(self, net: HeadMLP, task: ProductTask):
+        self.net, self.task = net, task
+        self._tracker: Tracker | None = None
+
+    def reset(self, obs: np.ndarray) -> None:
+        self._tracker = self.task.tracker(len(obs))
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        if self._tracker is None:
+            raise RuntimeError("ProductPolicy.act called before reset")
+        x, head = self._tracker.inputs(obs)
+        action, extra = self.net.forward(x, head)
+        self._tracker.observe(obs, extra)
+        return action
+
+    def returns(self) -> np.ndarray:
+        """The task's score of each rollout so far (SPECTRL: shaped reward, TLTL: robustness)."""
+        if self._tracker is None:
+            raise RuntimeError("ProductPolicy.returns called before reset")
+        return self._tracker.returns()
+
+
+def run_policy(
+    policy: ProductPolicy, n: int, horizon: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """n fresh rollouts of ``horizon`` steps: (trajectories (n, horizon + 1, obs_dim), the
+    task's score of each, with the last state read)."""
+    sim = policy.task.sim
+    obs = sim.reset(sim.initial_states(n, rng))
+    traj = np.empty((n, horizon + 1, obs.shape[1]))
+    traj[:, 0] = obs
+    policy.reset(obs)
+    for t in range(horizon):
+        obs = sim.step(policy.act(obs))
+        traj[:, t + 1] = obs
+    policy.act(obs)  # read the last state; its action is not taken
+    return traj, policy.returns()
+
+
+@dataclass
+class RolloutLearnResult:
+    policy: ProductPolicy
+    env_steps: int
+    curve: list[dict[str, Any]]  # {"iteration", "env_steps", "success", "mean_return"}
+    log: list[dict[str, Any]]  # one row per iteration
+
+
+def _rollout(task: ProductTask, params, mean, std, low, high, states):
+    """One episode per parameter set p (params[2l] (P, heads, in, out), params[2l+1]
+    (P, heads, out)); returns (scores (P,), training inputs (P (H+1), in_dim))."""
+    sim, horizon = task.sim, task.horizon
+    P = len(states)
+    rows = np.arange(P)
+    obs = sim.reset(states)
+    tracker = task.tracker(P)
+    seen = []
+    for t in range(horizon + 1):
+        x, head = tracker.inputs(obs)
+        seen.append(x)
+        ws = [w[rows, head] for w in params[0::2]]
+        bs = [b[rows, head][:, None, :] for b in params[1::2]]
+        action, extra = _forward(ws, bs, x, mean, std, low, high)
+        tracker.observe(obs, extra)  # the monitor reads s_t, the last state s_H included
+        if t < horizon:
+            obs = sim.step(action)
+    return tracker.returns(), np.concatenate(seen)
+
+
+def learn_rollouts(
+    task: ProductTask,
+    cfg: RolloutARSConfig,
+    rng: np.random.Generator,
+    callback: Callable[[dict[str, Any]], bool | None] | None = None,
+) -> RolloutLearnResult:
+    """Train ``task``'s policy; ``callback`` gets every iteration's row (False stops)."""
+    sim = task.sim
+    low = np.asarray(sim.act_low, dtype=np.float64)
+    high = np.asarray(sim.act_high, dtype=np.float64)
+    out_dim = len(low) + task.extra_dim
+    nets = [init_mlp(task.in_dim, out_dim, cfg.hidden, low, high, rng) for _ in range(task.heads)]
+    params: list[np.ndarray] = []
+    for layer in range(len(cfg.hidden) + 1):
+        params.append(np.stack([n.weights[layer].T for n in nets]))  # (heads, in, out)
+        params.append(np.stack([n.biases[layer] for n in nets]))  # (heads, out)
+    stat = _RunningStat(task.in_dim)
+    n_dir, top, nu = cfg.directions, cfg.top, cfg.noise
+    steps = 0
+    log: list[dict[str, Any]] = []
+    curve: list[dict[str, Any]] = []
+    best: tuple[tuple[float, float], HeadMLP] | None = None
+
+    def current() -> HeadMLP:
+        mean, std = stat.mean_std(cfg.min_std)
+        return HeadMLP(
+            [p.copy() for p in params[0::2]], [p.copy() for p in params[1::2]], mean, std, low, high
+        )
+
+    for it in range(1, cfg.iterations + 1):
+        mean, std = stat.mean_std(cfg.min_std)
+        deltas = [rng.standard_normal((n_dir, *p.shape)) for p in params]
+        stacked = [
+            np.concatenate([p + nu * d, p - nu * d]) for p, d in zip(params, deltas, strict=True)
+        ]
+        starts = sim.initial_states(n_dir, rng)
+        returns, seen = _rollout(
+            task, stacked, mean, std, low, high, np.concatenate([starts, starts])
+        )
+        steps += 2 * n_dir * task.horizon
+        stat.push(seen)
+        r_plus, r_minus = returns[:n_dir], returns[n_dir:]
+        order = np.argsort(-np.maximum(r_plus, r_minus), kind="stable")[:top]
+        sigma = float(np.concatenate([r_plus[order], r_minus[order]]).std())
+        if sigma > 0.0:
+            coef = (r_plus[order] - r_minus[order]) * (cfg.step_size * nu / (top * sigma))
+            for p, d in zip(params, deltas, strict=True):
+                p += np.tensordot(coef, d[order], axes=1)
+        row: dict[str, Any] = {
+            "iteration": it,
+            "env_steps": steps,
+            "mean_return": float(returns.mean()),
+            "sigma_r": sigma,
+        }
+        stop = False
+        if it % cfg.eval_every == 0 or it == cfg.iterations:
+            net = current()
+            policy = ProductPolicy(net, task)
+            traj, scores = run_policy(policy, cfg.eval_episodes, task.horizon, rng)
+            steps += cfg.eval_episodes * task.horizon
+            ok = judge(task.spec, task.fns, traj)
+            ret = float(scores.mean())
+            success = float(ok.mean())
+            row.update(env_steps=steps, eval_success=success, eval_return=ret)
+            point = {"iteration": it, "env_steps": steps, "success": success, "mean_return": ret}
+            curve.append(point)
+            key = (success, ret)
+            if best is None or key > best[0]:
+                best = (key, net)
+            stop = cfg.stop_success is not None and success >= cfg.stop_success
+        log.append(row)
+        if (callback is not None and callback(dict(row)) is False) or stop:
+            break
+    final = best[1] if best is not None else current()
+    return RolloutLearnResult(ProductPolicy(final, task), steps, curve, log)

@@ -31,7 +31,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from dirl_cli.algos.ars import _RunningStat
-from dirl_cli.algos.nets import init_mlp
+from dirl_cli.algos.nets import MLPPolicy, init_mlp
 from dirl_cli.spec.ast import Spec, atoms
 from dirl_cli.spec.semantics import satisfied_by_prefix
 
@@ -138,6 +138,15 @@ class HeadMLP:
         ws = [w[head] for w in self.weights]
         bs = [b[head][:, None, :] for b in self.biases]
         return _forward(ws, bs, x, self.in_mean, self.in_std, self.act_low, self.act_high)
+
+    def network(self, head: int = 0) -> MLPPolicy:
+        """Network ``head`` as the house's :class:`MLPPolicy` (obs -> action), the extra
+        outputs dropped: exactly TLTL's policy (one head, no extras), for export."""
+        k = len(self.act_low)
+        ws = [w[head].T.copy() for w in self.weights]
+        bs = [b[head].copy() for b in self.biases]
+        ws[-1], bs[-1] = ws[-1][:k], bs[-1][:k]
+        return MLPPolicy(ws, bs, self.in_mean, self.in_std, self.act_low, self.act_high, "relu")
 
     def to_arrays(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """(named arrays, JSON-able architecture), for a tensor file and a manifest."""

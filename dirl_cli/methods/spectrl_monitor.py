@@ -152,27 +152,39 @@ class _Builder:
         raise TypeError(f"not a specification: {spec!r}")
 
 
-def _masks(exprs: list[MinExpr], n_preds: int, n_regs: int):
-    """(pred mask (m, P+1), reg mask (m, K+1), const (m,)); the extra column is never set."""
-    pm = np.zeros((len(exprs), n_preds + 1), dtype=bool)
-    rm = np.zeros((len(exprs), n_regs + 1), dtype=bool)
-    for i, ex in enumerate(exprs):
-        pm[i, list(ex.preds)] = True
-        rm[i, list(ex.regs)] = True
-    return pm, rm, np.array([ex.const for ex in exprs], dtype=np.float64)
+def _tables(exprs: list[MinExpr], n_preds: int) -> tuple[np.ndarray, np.ndarray]:
+    """(indices (m, W), const (m,)): expression i is min(const[i], z[:, idx[i]]) with z the
+    columns [pred values, registers, +inf]; short expressions are padded with the +inf
+    column (index -1)."""
+    cols = [list(ex.preds) + [n_preds + r for r in ex.regs] for ex in exprs]
+    width = max([1, *map(len, cols)])
+    idx = np.full((len(exprs), width), -1, dtype=np.int64)
+    for i, c in enumerate(cols):
+        idx[i, : len(c)] = c
+    return idx, np.array([ex.const for ex in exprs], dtype=np.float64)
 
 
-def _eval(pm, rm, const, pv: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Row-wise MinExprs: pm (n, ..., P+1) against pv (n, P+1), v (n, K+1) -> (n, ...)."""
-    shape = (pv.shape[0],) + (1,) * (pm.ndim - 2) + (pv.shape[1],)
-    a = np.where(pm, pv.reshape(shape), INF).min(axis=-1)
-    shape = (v.shape[0],) + (1,) * (rm.ndim - 2) + (v.shape[1],)
-    b = np.where(rm, v.reshape(shape), INF).min(axis=-1)
-    return np.minimum(np.minimum(a, b), const)
+def _columns(pv: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """z = [pv, v, +inf] (n, P + K + 1)."""
+    return np.concatenate([pv, v, np.full((len(pv), 1), INF)], axis=1)
 
 
-def _pad(x: np.ndarray) -> np.ndarray:
-    return np.concatenate([x, np.full((x.shape[0], 1), INF)], axis=1)
+def _eval_shared(idx: np.ndarray, const: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """The same m expressions on every row: (n, m). A few column gathers, no reductions
+    over tiny axes (numpy's slow case)."""
+    out = np.minimum(z[:, idx[:, 0]], const)
+    for w in range(1, idx.shape[1]):
+        np.minimum(out, z[:, idx[:, w]], out=out)
+    return out
+
+
+def _eval_rows(idx: np.ndarray, const: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Row-specific expressions: idx (n, ..., W), const (n, ...) -> (n, ...)."""
+    rows = np.arange(len(z)).reshape((-1,) + (1,) * (idx.ndim - 2))
+    out = np.minimum(z[rows, idx[..., 0]], const)
+    for w in range(1, idx.shape[-1]):
+        np.minimum(out, z[rows, idx[..., w]], out=out)
+    return out
 
 
 class TaskMonitor:
@@ -212,14 +224,14 @@ class TaskMonitor:
         self.src = np.array([e.src for e in self.edges])
         self.dst = np.array([e.dst for e in self.edges])
         self.loop = self.src == self.dst
-        self._g = _masks([e.guard for e in self.edges], P, K)
+        self._g = _tables([e.guard for e in self.edges], P)
         ups = []
         for e in self.edges:
             new = {k: MinExpr(regs=(k,)) for k in range(K)}  # untouched registers stay
             new.update(dict(e.updates))
             ups.extend(new[k] for k in range(K))
-        pm, rm, c = _masks(ups, P, K)
-        self._u = (pm.reshape(E, K, P + 1), rm.reshape(E, K, K + 1), c.reshape(E, K))
+        idx, c = _tables(ups, P)
+        self._u = (idx.reshape(E, K, -1), c.reshape(E, K))
         out = [[i for i, e in enumerate(self.edges) if e.src == q] for q in range(Q)]
         self.max_out = max(len(o) for o in out)
         self.out = np.full((Q, self.max_out), -1)
@@ -228,7 +240,7 @@ class TaskMonitor:
         self.is_final = np.zeros(Q, dtype=bool)
         self.is_final[list(self.finals)] = True
         rho = [self.finals.get(q, MinExpr(const=-INF)) for q in range(Q)]
-        self._rho = _masks(rho, P, K)[1:]
+        self._rho = _tables(rho, P)
 
     # ------------------------------------------------------------ batched stepping
 
@@ -245,15 +257,14 @@ class TaskMonitor:
 
     def guards(self, pv: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Guard values (n, E) of every edge; an edge is enabled where its value is > 0."""
-        pm, rm, c = self._g
-        return _eval(pm[None], rm[None], c, _pad(pv), _pad(v))
+        return _eval_shared(*self._g, _columns(pv, v))
 
     def apply(self, edge: np.ndarray, pv: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Registers (n, K) after taking ``edge`` (n,) on reading the states of ``pv``."""
-        pm, rm, c = self._u
         if self.n_regs == 0:
             return v.copy()
-        return _eval(pm[edge], rm[edge], c[edge], _pad(pv), _pad(v))
+        idx, c = self._u
+        return _eval_rows(idx[edge], c[edge], _columns(pv, v))
 
     def enabled(self, q: np.ndarray, pv: np.ndarray, v: np.ndarray) -> np.ndarray:
         """(n, E): edge e leaves q and its guard holds."""
@@ -284,10 +295,10 @@ class TaskMonitor:
 
     def final_reward(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """rho_q(v) (n,): -inf outside final states; a run accepts where this is > 0."""
-        rm, c = self._rho
+        idx, c = self._rho
         n = len(q)
-        no_preds = np.zeros((n, 1), dtype=bool)
-        return _eval(no_preds, rm[q], c[q], np.full((n, 1), INF), _pad(v))
+        # rewards read registers only (offset past the P predicate columns)
+        return _eval_rows(idx[q], c[q], _columns(np.zeros((n, len(self.preds))), v))
 
     def progress(self, q: np.ndarray, v: np.ndarray, pv: np.ndarray) -> np.ndarray:
         """The shaping term of a run in q: max over q's progress edges of the guard value,

@@ -166,3 +166,11 @@ def test_driver_writes_curve_and_summary(tmp_path, capsys):
     assert s["env_steps"] == 3 * 60 * 50 + 100 * 50 and set(s["final"]) == {"50", "150"}
     with pytest.raises(Exception, match="unknown method"):
         train_baseline(ROOT / "specs/rooms9/phi2.yaml", "qrm")
+
+
+def test_tltl_policy_is_an_mlp_policy():
+    task, cfg = make("tltl", "phi2")
+    res = learn_rollouts(task, replace(cfg, iterations=3), np.random.default_rng(0))
+    obs = np.random.default_rng(1).uniform(0, 8, size=(10, 2))
+    res.policy.reset(obs)
+    np.testing.assert_allclose(res.policy.net.network(0).act(obs), res.policy.act(obs))

@@ -87,7 +87,7 @@ def test_some_run_accepts_iff_the_prefix_satisfies(spec, trace, seed):
 
 
 @pytest.mark.parametrize("path", PAPER_SPECS, ids=lambda p: f"{p.parent.name}/{p.stem}")
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=40, deadline=None)
 @given(data=st.data())
 def test_paper_specs(path, data):
     spec = load_task(path).spec

@@ -134,7 +134,10 @@ def train_baseline(
         "config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__},
         "C": C if method == "spectrl" else None,
     }
+    arrays, arch = res.policy.net.to_arrays()
+    summary["architecture"] = arch
     if out_dir is not None:
+        np.savez(out_dir / "policy.npz", **arrays)  # plain arrays: load with allow_pickle=False
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     return summary
 

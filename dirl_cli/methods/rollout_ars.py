@@ -161,6 +161,27 @@ class HeadMLP:
         }
         return arrays, arch
 
+    @classmethod
+    def from_arrays(cls, arrays: Any, arch: dict[str, Any]) -> HeadMLP:
+        """Rebuild from :meth:`to_arrays` output; ``ValueError``/``KeyError`` if malformed."""
+        heads, dims = int(arch["heads"]), [int(d) for d in arch["dims"]]
+        ws, bs = [], []
+        for i in range(len(dims) - 1):
+            w = np.asarray(arrays[f"layers.{i}.weight"], dtype=np.float64)
+            b = np.asarray(arrays[f"layers.{i}.bias"], dtype=np.float64)
+            if w.shape != (heads, dims[i], dims[i + 1]) or b.shape != (heads, dims[i + 1]):
+                raise ValueError(
+                    f"layer {i} has shapes {w.shape}, {b.shape}; expected"
+                    f" {(heads, dims[i], dims[i + 1])}, {(heads, dims[i + 1])}"
+                )
+            ws.append(w)
+            bs.append(b)
+        get = lambda k: np.asarray(arrays[k], dtype=np.float64)  # noqa: E731
+        net = cls(ws, bs, get("in_mean"), get("in_std"), get("act_low"), get("act_high"))
+        if net.in_mean.shape != (dims[0],) or net.in_std.shape != (dims[0],):
+            raise ValueError("input normalisation does not match the input width")
+        return net
+
 
 def _forward(ws, bs, x, mean, std, low, high):
     """ws[l] (n, in, out), bs[l] (n, 1, out): one network per row."""

@@ -164,6 +164,9 @@ def test_driver_writes_curve_and_summary(tmp_path, capsys):
     assert [r["iteration"] for r in rows] == [3]
     s = json.loads((out / "summary.json").read_text())
     assert s["env_steps"] == 3 * 60 * 50 + 100 * 50 and set(s["final"]) == {"50", "150"}
+    with np.load(out / "policy.npz", allow_pickle=False) as z:
+        net = HeadMLP.from_arrays(z, s["architecture"])
+    assert net.weights[0].shape == (1, 2, 50)
     with pytest.raises(Exception, match="unknown method"):
         train_baseline(ROOT / "specs/rooms9/phi2.yaml", "qrm")
 

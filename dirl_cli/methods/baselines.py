@@ -69,20 +69,25 @@ def train_baseline(
     out: str | Path | None = None,
     final_episodes: int = 1000,
     log=print,
+    train_fns: dict | None = None,
 ) -> dict[str, Any]:
     """Train ``method`` on the task file, evaluate on ``final_episodes`` fresh rollouts (at H
-    and at the task's eval horizon) and return the summary (also written under ``out``)."""
+    and at the task's eval horizon) and return the summary (also written under ``out``).
+
+    ``train_fns`` replaces the atoms' quantitative functions in the training reward only
+    (an ablation: success is always judged with the task's own predicates)."""
     if method not in METHODS:
         raise DirlError(f"unknown method `{method}`; choose from {', '.join(METHODS)}")
     task = load_task(task_path)
     bound = bind_task(task)
     horizon = baseline_horizon(bound.graph)
     ref_iters, C = PAPER.get((task.env.name, Path(task_path).stem), (1000, 10.0))
+    fns = bound.fns if train_fns is None else train_fns
     if method == "spectrl":
-        problem: Any = spectrl.SpectrlTask(task.spec, bound.fns, bound.sim, horizon, bound=C)
+        problem: Any = spectrl.SpectrlTask(task.spec, fns, bound.sim, horizon, bound=C)
         cfg = spectrl.default_config()
     else:
-        problem = tltl.TltlTask(task.spec, bound.fns, bound.sim, horizon)
+        problem = tltl.TltlTask(task.spec, fns, bound.sim, horizon)
         cfg = tltl.default_config()
     cfg = replace(cfg, iterations=iterations or ref_iters)
     rng = np.random.default_rng([seed, 11])
@@ -108,7 +113,7 @@ def train_baseline(
             log(f"{method} {Path(task_path).stem} seed {seed}: " + json.dumps(point))
 
     try:
-        res = learn_rollouts(problem, cfg, rng, on_row)
+        res = learn_rollouts(problem, cfg, rng, on_row, judge_fns=bound.fns)
     finally:
         if curve_file is not None:
             curve_file.close()

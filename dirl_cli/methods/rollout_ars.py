@@ -273,8 +273,10 @@ def learn_rollouts(
     cfg: RolloutARSConfig,
     rng: np.random.Generator,
     callback: Callable[[dict[str, Any]], bool | None] | None = None,
+    judge_fns: dict | None = None,
 ) -> RolloutLearnResult:
-    """Train ``task``'s policy; ``callback`` gets every iteration's row (False stops)."""
+    """Train ``task``'s policy; ``callback`` gets every iteration's row (False stops).
+    Evaluations judge success with ``judge_fns`` (default: the task's atom functions)."""
     sim = task.sim
     low = np.asarray(sim.act_low, dtype=np.float64)
     high = np.asarray(sim.act_high, dtype=np.float64)
@@ -328,7 +330,7 @@ def learn_rollouts(
             policy = ProductPolicy(net, task)
             traj, scores = run_policy(policy, cfg.eval_episodes, task.horizon, rng)
             steps += cfg.eval_episodes * task.horizon
-            ok = judge(task.spec, task.fns, traj)
+            ok = judge(task.spec, task.fns if judge_fns is None else judge_fns, traj)
             ret = float(scores.mean())
             success = float(ok.mean())
             row.update(env_steps=steps, eval_success=success, eval_return=ret)

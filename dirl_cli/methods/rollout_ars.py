@@ -276,7 +276,11 @@ def learn_rollouts(
     judge_fns: dict | None = None,
 ) -> RolloutLearnResult:
     """Train ``task``'s policy; ``callback`` gets every iteration's row (False stops).
-    Evaluations judge success with ``judge_fns`` (default: the task's atom functions)."""
+    Evaluations judge success with ``judge_fns`` (default: the task's atom functions).
+    Raises ``ValueError`` for settings that cannot work (:meth:`RolloutARSConfig.problems`)."""
+    problems = cfg.problems()
+    if problems:
+        raise ValueError("; ".join(why for _, why in problems))
     sim = task.sim
     low = np.asarray(sim.act_low, dtype=np.float64)
     high = np.asarray(sim.act_high, dtype=np.float64)

@@ -124,6 +124,9 @@ def test_config_problems():
         "stop_success",
     }
     assert RolloutARSConfig().problems() == []
+    task, _ = make("tltl", "phi2")
+    with pytest.raises(ValueError, match="cannot exceed"):
+        learn_rollouts(task, RolloutARSConfig(top=40), np.random.default_rng(0))
 
 
 def test_spectrl_learns_phi2_quickly():

@@ -27,6 +27,7 @@ from dirl_cli.errors import CheckpointError, DirlError
 from dirl_cli.graph import AbstractGraph, build_graph
 from dirl_cli.predicates import QuantFn
 from dirl_cli.predicates.bind import bind_atoms, check_spec, compile_pred
+from dirl_cli.record import RunManifest
 from dirl_cli.spec.ast import Atom, Pred
 
 
@@ -84,14 +85,33 @@ def bind_task(task: TaskConfig, **sim_kwargs: Any) -> Bound:
     return Bound(task, graph, fns, lambda: make_sim(task.env, **sim_kwargs))
 
 
-def load_run_task(run_dir: Path) -> TaskConfig:
-    """The resolved task saved in a run directory."""
-    tpath = run_dir / "task.yaml"
-    if not tpath.is_file() or not (run_dir / "env.yaml").is_file():
+def load_run_task(run_dir: Path, record: RunManifest, *, trust_code: bool = False) -> TaskConfig:
+    """The resolved task saved in a run directory, checked against its record.
+
+    In this order: task.yaml and env.yaml are the run's own files (no symlink out of the
+    run); a ``kind: gymnasium`` env needs ``trust_code`` (nothing is imported before);
+    both files have the SHA-256 the record holds; they say what the record says (spec,
+    env, settings, graph). See :mod:`dirl_cli.integrity`.
+    """
+    from dirl_cli import checkpoint as ck
+    from dirl_cli import integrity
+
+    run_dir = Path(run_dir)
+    tpath = ck.run_file(run_dir, integrity.TASK_FILE)
+    epath = ck.run_file(run_dir, integrity.ENV_FILE)
+    if not tpath.is_file() or not epath.is_file():
         raise CheckpointError(
             f"{run_dir}: task.yaml or env.yaml is missing; the run directory is damaged"
         )
     try:
-        return load_task(tpath)
+        task = load_task(tpath)
     except DirlError as e:
         raise CheckpointError(f"{run_dir}: the saved task does not load: {e}") from None
+    integrity.require_trust(task.env, epath, trust_code)
+    integrity.check_hashes(run_dir, record)
+    integrity.check_task_matches(run_dir, record, task)
+    if record.graph != task_graph(task).to_json():
+        raise CheckpointError(
+            f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged"
+        )
+    return task

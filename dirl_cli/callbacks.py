@@ -107,29 +107,40 @@ class CallbackList(TrainCallback):
 
 
 class RunSaver(TrainCallback):
-    """Writes a run's files: edge policies, states and logs, manifest.json, curve.jsonl."""
+    """Writes a run's files: edge policies, states and logs, manifest.json, curve.jsonl.
+
+    Every file is written inside the run directory or not at all: a folder of the run
+    (``edges/``, ``logs/``, ...) that is a symlink leading out of it is refused
+    (:func:`~dirl_cli.checkpoint.run_file`), so a resume never writes elsewhere.
+    """
 
     def __init__(self, run_dir: Path):
         self.run_dir = Path(run_dir)
 
+    def path(self, rel: str) -> Path:
+        """``run_dir/rel``, its folder created, refused if it leads out of the run."""
+        p = ck.run_file(self.run_dir, rel)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        return ck.run_file(self.run_dir, rel)
+
     def on_edge_trained(self, edge: Edge, rec: EdgeRecord, files: EdgeFiles) -> None:
-        rec.weights_sha256 = ck.save_tensors(self.run_dir / rec.weights, files.tensors)
-        rec.states_sha256 = ck.save_array(self.run_dir / rec.states, files.states)
+        rec.weights_sha256 = ck.save_tensors(self.path(rec.weights), files.tensors)
+        rec.states_sha256 = ck.save_array(self.path(rec.states), files.states)
         text = "".join(json.dumps(row) + "\n" for row in files.log)
-        ck.atomic_write_text(self.run_dir / rec.log, text)
+        ck.atomic_write_text(self.path(rec.log), text)
 
     def on_checkpoint(self, manifest: RunManifest) -> None:
-        ck.write_json(self.run_dir / "manifest.json", manifest.to_json())
+        ck.write_json(self.path("manifest.json"), manifest.to_json())
 
     def on_curve(self, row: dict[str, Any]) -> None:
         missing = [k for k in CURVE_KEYS if k not in row]
         if missing:
             raise ValueError(f"a learning-curve row needs {', '.join(missing)}")
-        path = self.run_dir / CURVE_FILE
+        path = self.path(CURVE_FILE)
         old = path.read_text(encoding="utf-8") if path.is_file() else ""
         ck.atomic_write_text(path, old + json.dumps(row) + "\n")
 
     def write_task(self, task_yaml: str, env_yaml: str) -> None:
         """The resolved task and env files, written when a run directory is created."""
-        ck.atomic_write_text(self.run_dir / "task.yaml", task_yaml)
-        ck.atomic_write_text(self.run_dir / "env.yaml", env_yaml)
+        ck.atomic_write_text(self.path("task.yaml"), task_yaml)
+        ck.atomic_write_text(self.path("env.yaml"), env_yaml)

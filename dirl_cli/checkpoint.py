@@ -20,10 +20,12 @@ renamed, so an interrupt leaves either the old or the new file, never half of on
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import hashlib
 import json
 import os
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -86,11 +88,13 @@ def load_tensors(path: Path, expected_sha: str | None = None) -> dict[str, Any]:
 
     if not path.is_file():
         raise CheckpointError(
-            f"{path}: missing edge weights file; rerun `dirl train --resume` to retrain it"
+            f"{path}: missing edge weights file; the run directory is damaged (restore the "
+            "file, or train the task again in a new run)"
         )
     if expected_sha is not None and sha256(path) != expected_sha:
         raise CheckpointError(
-            f"{path}: checksum does not match the manifest (the file was changed or truncated)"
+            f"{path}: checksum does not match the manifest (the file was changed or "
+            "truncated); restore it, or train the task again in a new run"
         )
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
@@ -114,10 +118,14 @@ def save_array(path: Path, arr: np.ndarray) -> str:
 
 def load_array(path: Path, expected_sha: str | None = None) -> np.ndarray:
     if not path.is_file():
-        raise CheckpointError(f"{path}: missing states file")
+        raise CheckpointError(
+            f"{path}: missing states file; the run directory is damaged (restore the file, "
+            "or train the task again in a new run)"
+        )
     if expected_sha is not None and sha256(path) != expected_sha:
         raise CheckpointError(
-            f"{path}: checksum does not match the manifest (the file was changed or truncated)"
+            f"{path}: checksum does not match the manifest (the file was changed or "
+            "truncated); restore it, or train the task again in a new run"
         )
     try:
         return np.load(path, allow_pickle=False)
@@ -125,45 +133,107 @@ def load_array(path: Path, expected_sha: str | None = None) -> np.ndarray:
         raise CheckpointError(f"{path}: not a readable array file ({type(e).__name__})") from None
 
 
+LOCK_FILE = "lock"
+
+
 @contextlib.contextmanager
 def run_lock(run_dir: Path):
-    """Hold ``run_dir/lock`` (our pid) while training, so two `dirl train` processes never
-    write one run directory. A lock left by a dead process (a kill) is taken over."""
-    lock = Path(run_dir) / "lock"
-    tmp = Path(run_dir) / f".lock.{os.getpid()}"
-    tmp.write_text(f"{os.getpid()}\n")
+    """Hold an exclusive ``fcntl.flock`` on ``run_dir/lock`` while training, so that two
+    `dirl train` processes never write one run directory.
+
+    The kernel releases the lock when its process dies (a kill, a crash), so a dead
+    trainer never blocks a resume and there is no takeover to race on; the file itself
+    stays (it only carries the holder's pid, for the message). A run whose record says
+    "running" while nobody holds this lock was interrupted (:func:`run_state`).
+    """
+    path = run_file(run_dir, LOCK_FILE)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666 & ~_umask())
     try:
-        for _ in range(2):
+        for attempt in range(5):  # a reader's brief shared probe (run_state) may overlap
             try:
-                os.link(tmp, lock)  # atomic: the lock never exists without its pid
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 break
-            except FileExistsError:
-                try:
-                    pid = int(lock.read_text().strip() or 0)
-                except (OSError, ValueError):
-                    pid = 0
-                if pid and pid != os.getpid() and _alive(pid):
+            except BlockingIOError:
+                if attempt == 4:
+                    pid = _pid_in(fd)
+                    who = f" (pid {pid})" if pid else ""
                     raise CheckpointError(
-                        f"{run_dir}: another `dirl train` (pid {pid}) is using this run directory; "
-                        f"wait for it or stop it first (if it is gone, delete {lock})"
+                        f"{run_dir}: another `dirl train`{who} is using this run directory; "
+                        "wait for it to finish or stop it first"
                     ) from None
-                lock.unlink(missing_ok=True)  # stale: its process is gone
-    finally:
-        tmp.unlink(missing_ok=True)
+                time.sleep(0.05)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    except BaseException:
+        os.close(fd)
+        raise
     try:
         yield
     finally:
-        lock.unlink(missing_ok=True)
+        os.close(fd)  # releases the lock
 
 
-def _alive(pid: int) -> bool:
+def _pid_in(fd: int) -> int:
     try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+        return int(os.pread(fd, 32, 0).decode("ascii", "replace").strip() or 0)
+    except (OSError, ValueError):
+        return 0
+
+
+def lock_holder(run_dir: Path) -> int | None:
+    """The pid of the live process training ``run_dir`` (0 when its pid is unknown), or
+    None when no process holds the run's lock."""
+    path = Path(run_dir) / LOCK_FILE
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError:  # no lock file (never trained here), or a symlink: nobody holds it
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return _pid_in(fd)
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
+        os.close(fd)
+
+
+def run_state(run_dir: Path, record: RunManifest) -> str:
+    """The run's real state: its recorded status, except that a run recorded "running"
+    whose lock no live process holds is "interrupted" (its trainer was killed)."""
+    if record.status == "running" and lock_holder(run_dir) is None:
+        return "interrupted"
+    return record.status
+
+
+def state_hint(run_dir: Path, record: RunManifest) -> str:
+    """What an incomplete run is and what to do about it, for messages."""
+    state = run_state(run_dir, record)
+    if state == "running":
+        pid = lock_holder(run_dir)
+        who = f" (pid {pid})" if pid else ""
+        return f"the run is still training{who}; wait for it to finish"
+    if state in ("interrupted", "crashed"):
+        return f"the run is {state}; `dirl train --resume {run_dir}` finishes it"
+    if state == "failed":
+        return "the run is failed: it found no path to a final vertex"
+    return f"the run is {state}"
+
+
+def run_file(run_dir: Path, rel: str | Path) -> Path:
+    """``run_dir/rel``, refused (CheckpointError) when a symlink on the way leads out of
+    the run directory: dirl reads and writes a run's files only inside the run."""
+    root = Path(run_dir).resolve()
+    path = Path(run_dir) / rel
+    real = path.resolve()
+    if real != root and root not in real.parents:
+        raise CheckpointError(
+            f"{path}: leads out of the run directory (to {real}) through a symlink; "
+            "dirl reads and writes a run's files only inside the run: replace the link "
+            "with the file or folder itself"
+        )
+    return path
 
 
 def read_manifest(run_dir: Path) -> RunManifest:
@@ -176,7 +246,9 @@ def read_manifest(run_dir: Path) -> RunManifest:
             f"{run_dir}: not a directory; pass the run directory that `dirl train` printed"
         )
     mpath = run_dir / "manifest.json"
-    if not mpath.is_file():
+    if mpath.is_file():
+        run_file(run_dir, "manifest.json")
+    else:
         raise CheckpointError(
             f"{mpath}: missing; {run_dir} is not a dirl run directory (or training never started)"
         )

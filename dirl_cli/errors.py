@@ -87,3 +87,11 @@ class CheckpointError(DirlError):
 
 class TrainingError(DirlError):
     """Training finished without a path to a final vertex (all candidate edges failed)."""
+
+
+class UntrustedCodeError(DirlError):
+    """A file from a run directory would import and run Python code; needs ``--trust-code``."""
+
+
+class UsageError(DirlError):
+    """Bad or conflicting command-line options (exit code 2, click's convention)."""

@@ -20,7 +20,7 @@ import numpy as np
 
 from dirl_cli import checkpoint as ck
 from dirl_cli.bind import Bound, bind_task, load_run_task
-from dirl_cli.errors import CheckpointError, DirlError
+from dirl_cli.errors import CheckpointError, DirlError, UsageError
 from dirl_cli.graph.abstract import AbstractGraph
 from dirl_cli.methods import method as get_method
 from dirl_cli.methods.base import RolloutPolicy
@@ -28,6 +28,18 @@ from dirl_cli.record import RunManifest
 from dirl_cli.spec.ast import atoms
 from dirl_cli.spec.semantics import satisfied_by_prefix
 from dirl_cli.stats import wilson_interval
+
+
+class IncompleteRunError(CheckpointError):
+    """A run without a final policy (running, interrupted, crashed or failed)."""
+
+    def __init__(self, message: str, state: str):
+        super().__init__(message)
+        self.state = state
+
+
+# the trajectories of one evaluation batch are held in memory: refuse what cannot fit
+MAX_TRAJECTORY_BYTES = 4 << 30
 
 
 @dataclass
@@ -65,27 +77,27 @@ class LoadedRun:
         self.bound.close()
 
 
-def load_run(run_dir: str | Path, *, require_complete: bool = True, **sim_kwargs: Any) -> LoadedRun:
-    """Read, check and bind a run; load its method's final policy (when complete)."""
+def load_run(
+    run_dir: str | Path,
+    *,
+    require_complete: bool = True,
+    trust_code: bool = False,
+    **sim_kwargs: Any,
+) -> LoadedRun:
+    """Read, check and bind a run; load its method's final policy (when complete).
+
+    ``trust_code`` allows a ``kind: gymnasium`` env saved in the run (it imports and calls
+    Python code); every other check is :func:`~dirl_cli.bind.load_run_task`'s."""
     run_dir = Path(run_dir)
     record = ck.read_manifest(run_dir)
-    task = load_run_task(run_dir)
-    bound = bind_task(task, **sim_kwargs)
-    if record.graph != bound.graph.to_json():
-        raise CheckpointError(
-            f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged"
-        )
-    path, keys = record.path or [], record.path_edges or []
+    task = load_run_task(run_dir, record, trust_code=trust_code)
     if require_complete and not record.complete:
-        status = record.status
-        hint = (
-            f"finish it with `dirl train --resume {run_dir}`"
-            if status in ("running", "interrupted", "crashed")
-            else "it found no path to a final vertex"
+        raise IncompleteRunError(
+            f"{run_dir}: there is no policy to evaluate: {ck.state_hint(run_dir, record)}",
+            ck.run_state(run_dir, record),
         )
-        raise CheckpointError(
-            f"{run_dir}: the run is {status}, there is no policy to evaluate; {hint}"
-        )
+    bound = bind_task(task, **sim_kwargs)
+    path, keys = record.path or [], record.path_edges or []
     graph_edges = {e.key for e in bound.graph.edges}
     if path and (
         path[0] != bound.graph.initial
@@ -196,8 +208,15 @@ def evaluate(
     keep: bool = False,
 ) -> EvalResult:
     if episodes < 1:
-        raise DirlError("--episodes must be at least 1")
+        raise UsageError("--episodes must be at least 1")
     horizon = horizon or default_horizon(run)
+    size = min(batch or episodes, episodes) * (horizon + 1) * (run.bound.sim.obs_dim + 1) * 8
+    if size > MAX_TRAJECTORY_BYTES:
+        raise DirlError(
+            f"{episodes:,} rollouts of horizon {horizon:,} need {size / 2**30:,.1f} GiB of "
+            f"trajectories (at most {MAX_TRAJECTORY_BYTES >> 30} GiB); lower --episodes "
+            "or --horizon"
+        )
     rng = np.random.default_rng([seed, 7])
     traj, stages, lengths = rollout(run, episodes, horizon, rng, batch)
     ok = judge(run, traj, lengths)

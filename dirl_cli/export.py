@@ -49,6 +49,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import os
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -59,7 +60,7 @@ import numpy as np
 import torch
 
 from dirl_cli import checkpoint as ck
-from dirl_cli.errors import DirlError
+from dirl_cli.errors import DirlError, UsageError
 from dirl_cli.spec.ast import And, Atom, Const, Not, Or, Pred
 from dirl_cli.spec.printer import to_text
 
@@ -735,7 +736,7 @@ def export_torchscript(
 ) -> dict[str, Any]:
     """Write ``out_dir/path_policy.pt`` (+ ``manifest.json``); returns the manifest."""
     if dtype not in DTYPES:
-        raise DirlError(f"--dtype must be one of {', '.join(DTYPES)}, got `{dtype}`")
+        raise UsageError(f"--dtype must be one of {', '.join(DTYPES)}, got `{dtype}`")
     ep = prepare(run)
     tdtype = DTYPES[dtype]
     manifest = _common_manifest(ep, "torchscript")
@@ -957,6 +958,15 @@ def export_onnx(run: Any, out_dir: Path, *, verify: int = 32, seed: int = 0) -> 
     return manifest
 
 
+def _check_out_in_run(run_dir: Path, out: Path) -> None:
+    """An output folder inside the run (the default one) must not leave it by a symlink."""
+    lexical = Path(os.path.abspath(out))
+    for base in (Path(os.path.abspath(run_dir)), run_dir.resolve()):
+        if lexical == base or base in lexical.parents:
+            ck.run_file(run_dir, lexical.relative_to(base))
+            return
+
+
 def export_run(
     run_dir: str | Path,
     fmt: str = "torchscript",
@@ -964,20 +974,29 @@ def export_run(
     *,
     dtype: str = "float32",
     verify: int = 32,
+    trust_code: bool = False,
 ) -> tuple[Path, dict[str, Any]]:
-    """Load a complete run and export its path policy; returns (directory, manifest)."""
+    """Load a complete run and export its path policy; returns (directory, manifest).
+
+    The default output folder is ``RUN/export/FORMAT``; an output folder inside the run
+    that a symlink leads out of it is refused (export writes only where it says)."""
     from dirl_cli.evaluate import load_run
 
     if fmt not in FORMATS:
-        raise DirlError(f"--format must be `torchscript` or `onnx`, got `{fmt}`")
+        raise UsageError(f"--format must be `torchscript` or `onnx`, got `{fmt}`")
     if verify < 0:
-        raise DirlError("--verify must be a non-negative number of rollouts")
+        raise UsageError("--verify must be a non-negative number of rollouts")
     if fmt == "onnx":
         _onnx()  # fail before loading anything
         if dtype != "float32":
-            raise DirlError("ONNX models are float32; --dtype applies to TorchScript only")
-    run = load_run(run_dir)
+            raise UsageError("ONNX models are float32; --dtype applies to TorchScript only")
+    run = load_run(run_dir, trust_code=trust_code)
     out = Path(out_dir) if out_dir is not None else Path(run_dir) / "export" / fmt
+    try:
+        _check_out_in_run(Path(run_dir), out)
+    except BaseException:
+        run.close()
+        raise
     try:
         if fmt == "torchscript":
             manifest = export_torchscript(run, out, dtype=dtype, verify=verify)

@@ -33,6 +33,20 @@ _INT = (int,)
 _NUM = (int, float)
 
 
+def _finite_pair(x: Any) -> bool:
+    return (
+        isinstance(x, list)
+        and len(x) == 2
+        and all(isinstance(v, _NUM) and not isinstance(v, bool) for v in x)
+        and all(0.0 <= v <= 1.0 for v in x)  # False for NaN
+        and x[0] <= x[1]
+    )
+
+
+def _is_sha(x: Any) -> bool:
+    return isinstance(x, str) and len(x) == 64 and all(c in "0123456789abcdef" for c in x)
+
+
 @dataclass
 class EdgeRecord:
     """One trained edge: its statistics and the files of its policy, states and log."""
@@ -80,6 +94,20 @@ class EdgeRecord:
         "start_path": (list,),
     }
 
+    # optional fields, checked when present
+    OPTIONAL: ClassVar[dict[str, tuple[type, ...]]] = {
+        "target": (str,),
+        "safety": (str,),
+        "cost": (*_NUM, type(None)),
+        "train_env_steps": _INT,
+        "estimate_env_steps": _INT,
+        "iterations": _INT,
+        "wall_s": _NUM,
+        "start_states": _INT,
+        "reached_states": _INT,
+        "log": (str,),
+    }
+
     @property
     def key(self) -> str:
         return f"{self.src}-{self.dst}"
@@ -101,11 +129,17 @@ class EdgeRecord:
             v = rec.get(name)
             if not isinstance(v, types) or isinstance(v, bool):
                 raise ValueError(f"edge {key}: `{name}` is missing or has the wrong type")
+        for name, types in cls.OPTIONAL.items():
+            v = rec.get(name)
+            if name in rec and (not isinstance(v, types) or isinstance(v, bool)):
+                raise ValueError(f"edge {key}: `{name}` has the wrong type")
+        if not _finite_pair(rec["ci95"]):
+            raise ValueError(f"edge {key}: `ci95` must be two numbers [low, high] in [0, 1]")
         if key != f"{rec['src']}-{rec['dst']}":
             raise ValueError(f"edge record {key!r} describes edge {rec['src']}-{rec['dst']}")
         if not 0.0 <= rec["estimate"] <= 1.0 or not 0 <= rec["successes"] <= rec["episodes"]:
             raise ValueError(f"edge {key}: estimate or success count out of range")
-        if not (_inside(rec["weights"]) and _inside(rec["states"])):
+        if not all(_inside(rec[k]) for k in ("weights", "states") + (("log",) if rec.get("log") else ())):
             raise ValueError(f"edge {key}: file names must stay inside the run directory")
         known = {f.name for f in dataclasses.fields(cls)}
         return cls(**{k: v for k, v in rec.items() if k in known})
@@ -139,6 +173,22 @@ _EDGE_ORDER = [
 ]
 
 
+_OPT = type(None)
+# top-level keys with their JSON types, checked when present (readers format them)
+_TOP_TYPES: dict[str, tuple[type, ...]] = {
+    "name": (str,),
+    "status": (str,),
+    "created": (str,),
+    "env": (dict, _OPT),
+    "versions": (dict, _OPT),
+    "seed": _INT,
+    "start_mode": (str, _OPT),
+    "search_wall_s": (*_NUM, _OPT),
+    "processed": (list, _OPT),
+    "path_lower_bound": (*_NUM, _OPT),
+}
+
+
 @dataclass
 class RunManifest:
     """Everything ``manifest.json`` says about a run."""
@@ -163,6 +213,9 @@ class RunManifest:
     path_edges: list[str] | None = None
     path_lower_bound: float | None = None
     method_data: dict[str, Any] = field(default_factory=dict)
+    # SHA-256 of the run's own task.yaml and env.yaml (None in runs written before them)
+    task_sha256: str | None = None
+    env_sha256: str | None = None
     format: str = FORMAT
 
     @property
@@ -187,6 +240,8 @@ class RunManifest:
             "env": self.env,
             "graph": self.graph,
             "versions": self.versions,
+            **({"task_sha256": self.task_sha256} if self.task_sha256 is not None else {}),
+            **({"env_sha256": self.env_sha256} if self.env_sha256 is not None else {}),
             "seed": self.seed,
             "method": self.method,
             "edges": {k: r.to_json() for k, r in self.edges.items()},
@@ -244,18 +299,24 @@ class RunManifest:
         total = m.get("total_env_steps", 0)
         if not isinstance(total, int) or isinstance(total, bool):
             raise ValueError("`total_env_steps` must be an integer")
+        for k, types in _TOP_TYPES.items():
+            if k in m and (not isinstance(m[k], types) or isinstance(m[k], bool)):
+                raise ValueError(f"`{k}` has the wrong type")
+        for k in ("task_sha256", "env_sha256"):
+            if k in m and not _is_sha(m[k]):
+                raise ValueError(f"`{k}` is not a SHA-256 hex digest")
         method = m.get("method", "dirl")
         data = m.get("method_data", {})
         if not isinstance(method, str) or not isinstance(data, dict):
             raise ValueError("`method` must be a name and `method_data` a mapping")
         return cls(
-            name=str(m.get("name", "")),
+            name=m.get("name", ""),
             spec=m["spec"],
             config=m["config"],
             graph=m["graph"],
             env=m.get("env") or {},
-            status=str(m.get("status", "")),
-            created=str(m.get("created", "")),
+            status=m.get("status", ""),
+            created=m.get("created", ""),
             versions=m.get("versions") or {},
             seed=m.get("seed", 0),
             method=method,
@@ -268,4 +329,6 @@ class RunManifest:
             path_edges=keys if path is not None else m.get("path_edges"),
             path_lower_bound=m.get("path_lower_bound"),
             method_data=data,
+            task_sha256=m.get("task_sha256"),
+            env_sha256=m.get("env_sha256"),
         )

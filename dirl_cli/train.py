@@ -21,8 +21,9 @@ from dirl_cli.bind import bind_task, load_run_task
 from dirl_cli.callbacks import CallbackList, RunSaver, TrainCallback
 from dirl_cli.config import TaskConfig
 from dirl_cli.dataclass_yaml import to_plain
-from dirl_cli.errors import CheckpointError, DirlError, TrainingError, did_you_mean
+from dirl_cli.errors import DirlError, TrainingError, UsageError, did_you_mean
 from dirl_cli.graph import AbstractGraph
+from dirl_cli.integrity import task_file_hashes
 from dirl_cli.methods import method as get_method
 from dirl_cli.methods.base import TrainContext
 from dirl_cli.record import RunManifest
@@ -80,24 +81,43 @@ def override(
         from dirl_cli.methods import METHODS
 
         if method not in METHODS:
-            raise DirlError(f"unknown method `{method}` (--method){did_you_mean(method, METHODS)}")
+            raise UsageError(f"unknown method `{method}` (--method){did_you_mean(method, METHODS)}")
         if METHODS[method].config_class() is not None and task.train.method != method:
-            raise DirlError(
+            raise UsageError(
                 f"--method {method}: this method has settings; set `train.method: {method}` "
                 "and `train.{method}` in the task file instead"
             )
         task = dataclasses.replace(task, train=dataclasses.replace(task.train, method=method))
     if seed is not None:
         if seed < 0:
-            raise DirlError("--seed must be a non-negative integer")
+            raise UsageError("--seed must be a non-negative integer")
         task = dataclasses.replace(task, seed=seed)
     if episodes_per_edge is not None:
         if episodes_per_edge < 1:
-            raise DirlError("--episodes-per-edge must be at least 1")
+            raise UsageError("--episodes-per-edge must be at least 1")
         task = dataclasses.replace(
             task, train=dataclasses.replace(task.train, episodes_per_edge=episodes_per_edge)
         )
     return task
+
+
+_OWN_LEFTOVERS = {"lock", "task.yaml", "env.yaml"}  # a first start killed before its manifest
+
+
+def _check_new_run_dir(run_dir: Path) -> None:
+    if (run_dir / "manifest.json").exists():
+        raise DirlError(
+            f"{run_dir} already holds a run; use `--resume {run_dir}` or another --out"
+        )
+    if run_dir.exists() and not run_dir.is_dir():
+        raise DirlError(f"{run_dir}: --out must be a directory, and this is a file")
+    if run_dir.is_dir():
+        other = sorted(p.name for p in run_dir.iterdir() if p.name not in _OWN_LEFTOVERS)
+        if other:
+            raise DirlError(
+                f"{run_dir}: --out is a folder that is not empty and not a run (it holds "
+                f"{other[0]!r}{' and more' if len(other) > 1 else ''}); give a new or empty folder"
+            )
 
 
 def train(
@@ -107,28 +127,49 @@ def train(
     resume: bool = False,
     callback: TrainCallback | None = None,
     estimate_batch: int | None = None,
+    trust_code: bool = False,
 ) -> RunManifest:
-    """Train (or resume) a run; returns the final record. Raises TrainingError if no path."""
+    """Train (or resume) a run; returns the final record. Raises TrainingError if no path.
+
+    Resuming checks the run first (:func:`~dirl_cli.bind.load_run_task`; ``trust_code``
+    allows a ``kind: gymnasium`` env saved in it). Resuming a complete run checks every
+    saved edge and changes nothing."""
     cb = callback or TrainCallback()
     if resume:
         assert run_dir is not None
+        run_dir = Path(run_dir)
         manifest = ck.read_manifest(run_dir)
-        task = load_run_task(run_dir)
+        task = load_run_task(run_dir, manifest, trust_code=trust_code)
+        if manifest.complete:
+            _verify_complete(task, run_dir, manifest)
+            return manifest
     else:
         assert task is not None
-        run_dir = run_dir or default_run_dir(task)
-        if (run_dir / "manifest.json").exists():
-            raise DirlError(
-                f"{run_dir} already holds a run; use `--resume {run_dir}` or another --out"
-            )
+        run_dir = Path(run_dir or default_run_dir(task))
+        _check_new_run_dir(run_dir)
         manifest = None
         run_dir.mkdir(parents=True, exist_ok=True)
     with ck.run_lock(run_dir):
-        if manifest is None and (run_dir / "manifest.json").exists():  # another run won the race
-            raise DirlError(
-                f"{run_dir} already holds a run; use `--resume {run_dir}` or another --out"
-            )
+        if manifest is None:  # another run may have won the race
+            _check_new_run_dir(run_dir)
+        else:  # re-read under the lock: the record we hold is the one on disk now
+            manifest = ck.read_manifest(run_dir)
+            task = load_run_task(run_dir, manifest, trust_code=trust_code)
         return _train(task, run_dir, manifest, cb, estimate_batch)
+
+
+def _verify_complete(task: TaskConfig, run_dir: Path, manifest: RunManifest) -> None:
+    """Every saved file of a complete run checks out (a resume of it is a no-op)."""
+    method = get_method(manifest.method)
+    verify = getattr(method, "verify", None)
+    bound = bind_task(task)
+    try:
+        if callable(verify):
+            verify(run_dir, manifest, bound)
+        else:
+            method.load_policy(run_dir, manifest, bound)
+    finally:
+        bound.close()
 
 
 def _train(
@@ -144,12 +185,14 @@ def _train(
     if manifest is None:
         saver.write_task(_resolved_task_yaml(task), _env_yaml(task))
         manifest = new_manifest(task, bound.graph)
-    elif manifest.graph != bound.graph.to_json():
-        raise CheckpointError(
-            f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged"
-        )
+        hashes = task_file_hashes(run_dir)
+        manifest.task_sha256, manifest.env_sha256 = hashes["task_sha256"], hashes["env_sha256"]
+    elif manifest.complete:  # finished while we waited for the lock
+        bound.close()
+        return manifest
     callbacks = CallbackList([saver, cb])
     method = get_method(manifest.method)
+    prior = manifest.status
     manifest.status = "running"
     try:
         return method.train(TrainContext(bound, run_dir, manifest, callbacks, estimate_batch))
@@ -159,6 +202,10 @@ def _train(
         raise
     except TrainingError:
         raise  # the method saved its own outcome (a search that found no path)
+    except DirlError:  # a refusal (a damaged saved edge): the run stays as it was
+        manifest.status = prior if prior in ("interrupted", "crashed", "failed") else "crashed"
+        saver.on_checkpoint(manifest)
+        raise
     except Exception:
         manifest.status = "crashed"  # saved edges stay usable by --resume
         saver.on_checkpoint(manifest)

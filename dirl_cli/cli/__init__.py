@@ -1,7 +1,9 @@
 """The ``dirl`` command. One file per command; each is thin: options -> library -> rich output.
 
-Every :class:`~dirl_cli.errors.DirlError` and every bad flag ends as a message on stderr
-and exit code 1 (never a traceback); Ctrl-C exits 130 after training saved what it had.
+Every :class:`~dirl_cli.errors.DirlError` ends as a message on stderr and exit code 1
+(never a traceback); usage errors (bad or missing flags and arguments, conflicting options:
+click's ``UsageError`` and :class:`~dirl_cli.errors.UsageError`) exit 2, click's
+convention; Ctrl-C exits 130 after training saved what it had.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ import sys
 
 import typer
 
-from dirl_cli.errors import DirlError
+from dirl_cli.errors import DirlError, UsageError
 
 try:  # typer >= 0.26 vendors click
     from typer._click import exceptions as _cx
@@ -30,7 +32,7 @@ class _App(typer.Typer):
         except _cx.UsageError as e:
             cmd = e.ctx.command_path if e.ctx is not None else "dirl"
             sys.stderr.write(f"error: {e.format_message()} (see `{cmd} --help`)\n")
-            sys.exit(1)
+            sys.exit(2)
         except typer.Abort:
             sys.stderr.write("interrupted\n")
             sys.exit(130)
@@ -39,6 +41,9 @@ class _App(typer.Typer):
             sys.exit(130)
         except typer.Exit as e:
             sys.exit(e.exit_code)
+        except UsageError as e:
+            sys.stderr.write(f"error: {e}\n")
+            sys.exit(2)
         except DirlError as e:
             sys.stderr.write(f"error: {e}\n")
             sys.exit(1)

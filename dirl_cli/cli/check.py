@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from dirl_cli.cli.common import console, err_console, read_text
+from dirl_cli.cli.common import console, err_console, read_text, say_imports
 from dirl_cli.errors import DirlError
 
 
@@ -24,6 +24,7 @@ def check_file(path: Path) -> list[str]:
             from dirl_cli.envs.registry import check_env, predicate_registry
 
             env = env_from_yaml(loc)
+            say_imports(env, path)
             check_env(env, loc)  # `dirl check` may build the env
             reg = predicate_registry(env)
             console.print(
@@ -36,6 +37,7 @@ def check_file(path: Path) -> list[str]:
         from dirl_cli.predicates.bind import check_spec
 
         task = load_task(path)
+        say_imports(task.env, task.env_path)
         check_env(task.env, load_yaml(task.env_path))
         problems = check_spec(
             task.spec,

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
+import typer
 from rich.console import Console
 
 from dirl_cli.errors import ConfigError, DirlError
@@ -11,6 +13,25 @@ from dirl_cli.errors import ConfigError, DirlError
 # markup off: user text (task names, predicates, paths) is printed as it is
 console = Console(soft_wrap=True, markup=False, highlight=False)
 err_console = Console(stderr=True, soft_wrap=True, markup=False, highlight=False)
+
+
+TrustCode = Annotated[
+    bool,
+    typer.Option(
+        "--trust-code",
+        help="Allow the run's `kind: gymnasium` env, which imports and calls Python code "
+        "named in its env.yaml (only for runs whose author you trust; docs/security.md).",
+    ),
+]
+
+
+def say_imports(env, path) -> None:
+    """One line on stderr when a user's own env file makes dirl import their code."""
+    from dirl_cli.integrity import code_it_runs
+
+    what = code_it_runs(env)
+    if what is not None:
+        err_console.print(f"note: {path}: this `kind: gymnasium` env {what}")
 
 
 def read_text(path: Path) -> str:

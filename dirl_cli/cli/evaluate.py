@@ -8,8 +8,17 @@ from typing import Annotated
 
 import typer
 
-from dirl_cli.cli.common import console
-from dirl_cli.errors import DirlError
+from dirl_cli.cli.common import TrustCode, console, err_console
+from dirl_cli.errors import DirlError, UsageError
+
+
+def _json_error(run_dir: Path, e: DirlError) -> None:
+    from dirl_cli.evaluate import IncompleteRunError
+
+    status = e.state if isinstance(e, IncompleteRunError) else "error"
+    print(json.dumps({"run": str(run_dir), "status": status, "error": str(e)}, indent=2))
+    err_console.print(f"error: {e}")
+    raise typer.Exit(1)
 
 
 def register(app: typer.Typer) -> None:
@@ -28,17 +37,23 @@ def register(app: typer.Typer) -> None:
         plot: Annotated[
             Path | None, typer.Option("--plot", help="Draw sample trajectories to a PNG.")
         ] = None,
+        trust_code: TrustCode = False,
     ) -> None:
         """Estimate how often the learned policy satisfies the specification."""
         from dirl_cli.evaluate import evaluate, load_run, summary
 
         if seed < 0:
-            raise DirlError("--seed must be a non-negative integer")
+            raise UsageError("--seed must be a non-negative integer")
         if horizon is not None and horizon < 1:
-            raise DirlError("--horizon must be at least 1")
+            raise UsageError("--horizon must be at least 1")
         if plot is not None and plot.suffix.lower() not in (".png", ".svg", ".pdf"):
-            raise DirlError(f"{plot}: --plot needs a .png, .svg or .pdf file name")
-        run = load_run(run_dir)
+            raise UsageError(f"{plot}: --plot needs a .png, .svg or .pdf file name")
+        try:
+            run = load_run(run_dir, trust_code=trust_code)
+        except DirlError as e:
+            if as_json and not isinstance(e, UsageError):  # a failed or incomplete run: JSON too
+                _json_error(run_dir, e)
+            raise
         try:
             n = episodes if episodes is not None else run.bound.task.eval.episodes
             res = evaluate(run, n, seed, horizon, keep=plot is not None)
@@ -48,6 +63,10 @@ def register(app: typer.Typer) -> None:
 
                 plot_run(run, res, plot)
                 data["plot"] = str(plot)
+        except DirlError as e:
+            if as_json and not isinstance(e, UsageError):
+                _json_error(run_dir, e)
+            raise
         finally:
             run.close()
         if as_json:

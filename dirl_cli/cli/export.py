@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from dirl_cli.cli.common import console
+from dirl_cli.cli.common import TrustCode, console
 
 
 def register(app: typer.Typer) -> None:
@@ -34,11 +34,14 @@ def register(app: typer.Typer) -> None:
                 help="Rollouts that check the export against dirl's path policy (0: none).",
             ),
         ] = 32,
+        trust_code: TrustCode = False,
     ) -> None:
         """Export the path policy of a trained run for use without dirl."""
         from dirl_cli.export import export_run, stage_summary
 
-        out_dir, manifest = export_run(run_dir, fmt, out, dtype=dtype, verify=verify)
+        out_dir, manifest = export_run(
+            run_dir, fmt, out, dtype=dtype, verify=verify, trust_code=trust_code
+        )
         files = sorted(p.name for p in out_dir.iterdir() if p.is_file())
         from rich.markup import escape
 

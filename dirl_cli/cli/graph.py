@@ -8,21 +8,26 @@ from typing import Annotated
 
 import typer
 
-from dirl_cli.cli.common import console, is_run_dir, read_text, write_output
-from dirl_cli.errors import DirlError
+from dirl_cli.cli.common import TrustCode, console, err_console, is_run_dir, read_text, write_output
+from dirl_cli.errors import DirlError, UsageError
 
 
-def load_graph_source(path: Path):
-    """(graph, stats or None, chosen path or None, title) from a task, .spectrl file or run."""
+def load_graph_source(path: Path, trust_code: bool = False):
+    """(graph, stats or None, chosen path or None, title) from a task, .spectrl file or run.
+
+    A run is checked like every run command checks it (:func:`dirl_cli.bind.load_run_task`);
+    an incomplete one gets a note on stderr saying what it is and what to do."""
     from dirl_cli.bind import task_graph
     from dirl_cli.graph import build_graph
 
     if is_run_dir(path):
+        from dirl_cli import checkpoint as ck
         from dirl_cli.bind import load_run_task
-        from dirl_cli.checkpoint import read_manifest
 
-        record = read_manifest(path)
-        task = load_run_task(path)
+        record = ck.read_manifest(path)
+        task = load_run_task(path, record, trust_code=trust_code)
+        if not record.complete:
+            err_console.print(f"note: {path}: {ck.state_hint(path, record)}")
         stats = {k: r.to_json() for k, r in record.edges.items()}
         return task_graph(task), stats, record.path, record.name or path.name
     if path.is_dir():
@@ -98,15 +103,16 @@ def register(app: typer.Typer) -> None:
             Path | None,
             typer.Option("--render", help="Render to .svg/.png/.pdf with Graphviz `dot`."),
         ] = None,
+        trust_code: TrustCode = False,
     ) -> None:
         """Show the abstract graph of a specification (or of a trained run, with estimates)."""
         from dirl_cli.graph.dot import to_dot
 
         if fmt not in ("rich", "dot", "json"):
-            raise DirlError(f"--format must be `rich`, `dot` or `json`, got `{fmt}`")
+            raise UsageError(f"--format must be `rich`, `dot` or `json`, got `{fmt}`")
         if dot:
             fmt = "dot"
-        graph, stats, path, title = load_graph_source(file)
+        graph, stats, path, title = load_graph_source(file, trust_code)
         if render is not None:
             from dirl_cli.graph.render import render_dot
 
@@ -128,5 +134,5 @@ def register(app: typer.Typer) -> None:
             write_output(json.dumps(data, indent=2) + "\n", out)
         else:
             if out is not None:
-                raise DirlError("-o needs --dot or --format json|dot")
+                raise UsageError("-o needs --dot or --format json|dot")
             rich_view(graph, stats, path)

@@ -10,8 +10,8 @@ from typing import Annotated, Any
 
 import typer
 
-from dirl_cli.cli.common import console, err_console
-from dirl_cli.errors import DirlError
+from dirl_cli.cli.common import TrustCode, console, err_console, say_imports
+from dirl_cli.errors import UsageError
 
 
 class _Progress:
@@ -138,6 +138,7 @@ def register(app: typer.Typer) -> None:
         quiet: Annotated[
             bool, typer.Option("--quiet", "-q", help="Print only the result.")
         ] = False,
+        trust_code: TrustCode = False,
     ) -> None:
         """Learn a policy for a task with DiRL and save it in a run directory."""
         import signal
@@ -158,13 +159,15 @@ def register(app: typer.Typer) -> None:
                 or out is not None
                 or method is not None
             ):
-                raise DirlError(
+                raise UsageError(
                     "--resume takes the run directory alone: the task, seed, budget and method are the run's own"
                 )
             run_dir = resume
             t0 = time.perf_counter()
             try:
-                manifest = train(run_dir=run_dir, resume=True, callback=progress.cb)
+                manifest = train(
+                    run_dir=run_dir, resume=True, callback=progress.cb, trust_code=trust_code
+                )
             except KeyboardInterrupt:
                 progress.stop_bar()
                 err_console.print(
@@ -173,12 +176,18 @@ def register(app: typer.Typer) -> None:
                 sys.exit(130)
         else:
             if task_file is None:
-                raise DirlError(
+                raise UsageError(
                     "give a task file (e.g. `dirl train specs/rooms9/phi5.yaml`) or --resume RUN_DIR"
+                )
+            if trust_code:
+                raise UsageError(
+                    "--trust-code is for --resume RUN_DIR: your own task file's env is "
+                    "imported without it"
                 )
             task = override(
                 load_task(task_file), seed=seed, episodes_per_edge=episodes_per_edge, method=method
             )
+            say_imports(task.env, task.env_path)
             from dirl_cli.train import default_run_dir
 
             run_dir = out or default_run_dir(task)

@@ -364,6 +364,10 @@ class RoomsSim:
     def initial_states(self, n: int, rng: np.random.Generator) -> np.ndarray:
         return self.world.sample_initial(n, rng)
 
+    def states_valid(self, states: np.ndarray) -> np.ndarray:
+        """Bool (n,): the states (n, 2) are free points of this world (checks saved runs)."""
+        return self.world.is_free(states)
+
     def reset(self, states: np.ndarray) -> np.ndarray:
         """Put the batch into ``states`` (n, 2); raises ``ValueError`` for blocked points."""
         s = np.array(states, dtype=np.float64)

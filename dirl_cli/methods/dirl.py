@@ -28,6 +28,7 @@ from dirl_cli.callbacks import EdgeFiles, TrainCallback
 from dirl_cli.envs.edge import EdgeTask, roll_out
 from dirl_cli.errors import CheckpointError, TrainingError
 from dirl_cli.graph import Always, Edge
+from dirl_cli.integrity import check_policy, check_states
 from dirl_cli.methods.base import TrainContext
 from dirl_cli.planning.dijkstra import SearchEvents, search
 from dirl_cli.planning.path_policy import PathPolicy
@@ -75,17 +76,33 @@ def estimate(
     return successes, steps, states
 
 
-def load_edge_policy(run_dir: Path, rec: EdgeRecord):
-    """The saved policy of one edge (the one place a run's policies are loaded)."""
+def load_edge_policy(run_dir: Path, rec: EdgeRecord, sim=None):
+    """The saved policy of one edge (the one place a run's policies are loaded): checksum,
+    recorded architecture (and the simulator's dimensions), finite values, obs_std > 0."""
     from dirl_cli.algos.nets import MLPPolicy
 
-    tensors = ck.load_tensors(run_dir / rec.weights, rec.weights_sha256)
+    path = ck.run_file(run_dir, rec.weights)
+    tensors = ck.load_tensors(path, rec.weights_sha256)
     try:
-        return MLPPolicy.from_state(tensors, rec.architecture)
-    except (KeyError, ValueError, TypeError) as e:
+        policy = MLPPolicy.from_state(tensors, rec.architecture)
+    except (KeyError, ValueError, TypeError, IndexError) as e:
         raise CheckpointError(
-            f"{run_dir / rec.weights}: weights do not fit the recorded architecture ({e})"
+            f"{path}: weights do not fit the recorded architecture ({e}); the run directory "
+            "is damaged"
         ) from None
+    check_policy(path, policy)
+    if sim is not None and (policy.obs_dim, policy.act_dim) != (sim.obs_dim, sim.act_dim):
+        raise CheckpointError(
+            f"{path}: the policy maps {policy.obs_dim} observations to {policy.act_dim} "
+            f"actions, the environment has {sim.obs_dim} and {sim.act_dim}"
+        )
+    return policy
+
+
+def load_edge_states(run_dir: Path, rec: EdgeRecord, sim) -> np.ndarray:
+    """The saved reached states of one edge, checked (shape, dtype, finite, in the world)."""
+    path = ck.run_file(run_dir, rec.states)
+    return check_states(path, ck.load_array(path, rec.states_sha256), rec, sim)
 
 
 class PathRollout:
@@ -149,11 +166,9 @@ class _EdgeTrainer:
         rec = self.m.edges.get(edge.key)
         if rec is None or not rec.done or rec.start_path != path_keys:
             return None
-        try:
-            states = ck.load_array(self.run_dir / rec.states, rec.states_sha256)
-            ck.load_tensors(self.run_dir / rec.weights, rec.weights_sha256)
-        except (CheckpointError, KeyError, TypeError, ValueError):
-            return None  # damaged: retrain this edge
+        # a damaged saved edge is an error, never silently retrained
+        states = load_edge_states(self.run_dir, rec, self.b.sim)
+        self.policies[edge.key] = load_edge_policy(self.run_dir, rec, self.b.sim)
         self.reach[edge.key] = states
         return rec
 
@@ -163,7 +178,9 @@ class _EdgeTrainer:
 
         for e in path:
             if e.key not in self.policies:  # trained before a --resume
-                self.policies[e.key] = load_edge_policy(self.run_dir, self.m.edges[e.key])
+                self.policies[e.key] = load_edge_policy(
+                    self.run_dir, self.m.edges[e.key], self.b.sim
+                )
         targets = [self.b.pred_fn(self.b.graph.target(e)) for e in path]
         return ReplayPrefix(
             self.b.sim,
@@ -287,8 +304,16 @@ class DiRL:
         cb.on_finish(m)
         return m
 
+    def verify(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> None:
+        """Check every saved edge's weights and states (CheckpointError naming the file)."""
+        for rec in manifest.edges.values():
+            if rec.done:
+                load_edge_policy(run_dir, rec, bound.sim)
+                load_edge_states(run_dir, rec, bound.sim)
+        self.load_policy(run_dir, manifest, bound)
+
     def load_policy(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> PathRollout:
         keys = manifest.path_edges or []
-        policies = [load_edge_policy(run_dir, manifest.edges[k]) for k in keys]
+        policies = [load_edge_policy(run_dir, manifest.edges[k], bound.sim) for k in keys]
         targets = [bound.pred_fn(bound.graph.region(v)) for v in (manifest.path or [])[1:]]
         return PathRollout(policies, targets, bound.sim.act_dim)

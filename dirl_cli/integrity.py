@@ -1,0 +1,170 @@
+"""Opening a run directory that may not be yours: trust, integrity and consistency checks.
+
+A run directory is input like any other: it may have been damaged, edited, or written by
+someone else. Everything here raises :class:`~dirl_cli.errors.CheckpointError` (or
+:class:`UntrustedCodeError`) naming the file and what to do; nothing is retrained, altered
+or evaluated silently. See docs/security.md.
+
+* **Trust** (:func:`require_trust`): a ``kind: gymnasium`` env imports a Python module and
+  calls one of its callables, so loading one *from a run directory* needs the user's
+  explicit ``--trust-code`` (Hugging Face's ``trust_remote_code``); the refusal names the
+  modules and the callable. Nothing is imported before this check.
+* **Integrity** (:func:`check_task_files`): ``task.yaml`` and ``env.yaml`` must have the
+  SHA-256 the record holds (runs written before those keys skip this check), and must
+  say what the record says (spec, env definition, settings), so that no command runs a
+  run's policies in another world or shows another spec's graph with old estimates.
+* **Files** (:func:`check_policy`, :func:`check_states`): tensors must be finite and fit
+  the recorded architecture (a positive ``obs_std``), state arrays must have the
+  simulator's shape, a float dtype, finite values inside the world where the simulator
+  can say (``states_valid``), and the recorded count.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dirl_cli import checkpoint as ck
+from dirl_cli.dataclass_yaml import to_plain
+from dirl_cli.envdefs import EnvDef, GymnasiumEnvDef
+from dirl_cli.errors import CheckpointError, UntrustedCodeError
+from dirl_cli.record import EdgeRecord, RunManifest
+
+TASK_FILE, ENV_FILE = "task.yaml", "env.yaml"
+
+
+def code_it_runs(env: EnvDef) -> str | None:
+    """What loading ``env`` imports and calls, in words; None when it runs no file's code."""
+    if not isinstance(env, GymnasiumEnvDef):
+        return None
+    env_id = str(env.env_id)
+    if ":" in env_id:
+        mod, _, attr = env_id.partition(":")
+        what = f"imports module `{mod}` and calls `{attr}`"
+    else:
+        what = f"builds gymnasium id `{env_id}`"
+    if env.kwargs:
+        what += " with kwargs " + ", ".join(f"`{k}`" for k in env.kwargs)
+    return what + f"; it imports predicates module `{env.predicates}`"
+
+
+def require_trust(env: EnvDef, where: Path, trust_code: bool) -> None:
+    """Refuse an env that runs code unless the user passed ``--trust-code``."""
+    what = code_it_runs(env)
+    if what is None or trust_code:
+        return
+    raise UntrustedCodeError(
+        f"{where}: this run's environment is `kind: gymnasium`: loading it {what}. That is "
+        "code named by a file in someone's run directory; nothing was imported. If you "
+        "trust the run and those modules, pass --trust-code"
+    )
+
+
+def task_file_hashes(run_dir: Path) -> dict[str, str]:
+    """The ``task_sha256`` and ``env_sha256`` of a run's task.yaml and env.yaml."""
+    return {
+        "task_sha256": ck.sha256(ck.run_file(run_dir, TASK_FILE)),
+        "env_sha256": ck.sha256(ck.run_file(run_dir, ENV_FILE)),
+    }
+
+
+def check_hashes(run_dir: Path, record: RunManifest) -> None:
+    """task.yaml and env.yaml must have the hashes the record holds (when it holds them)."""
+    for name, want in ((TASK_FILE, record.task_sha256), (ENV_FILE, record.env_sha256)):
+        if want is None:
+            continue  # a run written before dirl recorded them
+        path = ck.run_file(run_dir, name)
+        if ck.sha256(path) != want:
+            raise CheckpointError(
+                f"{path}: changed since training (its SHA-256 is not the one in "
+                "manifest.json); the run's policies were learned for the original file: "
+                "restore it, or train the edited task in a new run"
+            )
+
+
+def check_task_matches(run_dir: Path, record: RunManifest, task: Any) -> None:
+    """The loaded task.yaml/env.yaml say what the record says (spec, env, settings)."""
+    tpath, epath = run_dir / TASK_FILE, run_dir / ENV_FILE
+    if Path(task.env_path).resolve() != epath.resolve():
+        raise CheckpointError(
+            f"{tpath}: `env` must name the run's own env.yaml, not {task.env_path}; "
+            "the run directory is damaged"
+        )
+    if record.spec.strip() != task.spec_text.strip():
+        raise CheckpointError(
+            f"{tpath}: its spec is not the one the run was trained on (manifest.json); "
+            "restore it, or train the new spec in a new run"
+        )
+    env = {"kind": task.env.kind, **to_plain(task.env)}
+    if record.env and record.env != env:
+        changed = sorted(k for k in set(env) | set(record.env) if env.get(k) != record.env.get(k))
+        raise CheckpointError(
+            f"{epath}: not the environment the run was trained in ({', '.join(changed)} "
+            "differ from manifest.json); restore it, or train in a new run"
+        )
+    res = task.resolved()
+    for key in ("train", "eval", "seed"):
+        if key in record.config and record.config[key] != res[key]:
+            raise CheckpointError(
+                f"{tpath}: `{key}` is not what the run was trained with (manifest.json); "
+                "restore it, or train the edited task in a new run"
+            )
+
+
+def check_policy(path: Path, policy: Any) -> None:
+    """A loaded MLP policy: every tensor finite, ``obs_std`` positive, bounds ordered."""
+    arrays = {
+        "obs_mean": policy.obs_mean,
+        "obs_std": policy.obs_std,
+        "act_low": policy.act_low,
+        "act_high": policy.act_high,
+        **{f"layers.{i}.weight": w for i, w in enumerate(policy.weights)},
+        **{f"layers.{i}.bias": b for i, b in enumerate(policy.biases)},
+    }
+    for name, a in arrays.items():
+        if not np.isfinite(a).all():
+            raise CheckpointError(
+                f"{path}: `{name}` holds NaN or infinite values; the weights are damaged "
+                "(restore the file, or train the task again in a new run)"
+            )
+    d = policy.obs_dim
+    if policy.obs_mean.shape != (d,) or policy.obs_std.shape != (d,):
+        raise CheckpointError(f"{path}: obs_mean/obs_std do not have obs_dim = {d} entries")
+    if (policy.obs_std <= 0).any():
+        raise CheckpointError(
+            f"{path}: `obs_std` has a zero or negative entry (it divides the observation); "
+            "the weights are damaged"
+        )
+    a = policy.act_dim
+    if policy.act_low.shape != (a,) or policy.act_high.shape != (a,) or (
+        policy.act_low > policy.act_high
+    ).any():
+        raise CheckpointError(f"{path}: act_low/act_high are not {a} ordered action bounds")
+
+
+def check_states(path: Path, states: Any, rec: EdgeRecord, sim: Any) -> np.ndarray:
+    """A loaded states array of ``rec``: (n, state_dim) floats, finite, in the world."""
+    dim = sim.state_dim
+    where = f"{path}: states of edge {rec.key}"
+    if not isinstance(states, np.ndarray) or states.dtype.kind != "f":
+        got = getattr(states, "dtype", type(states).__name__)
+        raise CheckpointError(f"{where} must be a float array, got {got}")
+    if states.ndim != 2 or states.shape[1] != dim:
+        raise CheckpointError(f"{where} must have shape (n, {dim}), got {states.shape}")
+    n = len(states)
+    if (rec.reached_states and n != rec.reached_states) or (rec.successes and n == 0):
+        raise CheckpointError(
+            f"{where}: {n} rows, but the record says {rec.reached_states or 'some'}"
+        )
+    if not np.isfinite(states).all():
+        raise CheckpointError(f"{where} hold NaN or infinite values")
+    valid = getattr(sim, "states_valid", None)
+    if callable(valid) and n and not np.asarray(valid(states)).all():
+        bad = states[np.flatnonzero(~np.asarray(valid(states)))[0]]
+        raise CheckpointError(
+            f"{where}: state {np.array2string(bad, precision=3)} lies outside the world "
+            "(in a wall or outside the grid)"
+        )
+    return states

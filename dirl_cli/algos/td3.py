@@ -253,7 +253,9 @@ def _learn(
 
     rb = ReplayBuffer(cfg.buffer_size, obs_dim, act_dim)
     envs: dict[int, EdgeVecEnv] = {}
-    env_steps = grad_steps = pending = episodes_done = 0
+    # transitions: steps of edge episodes (they schedule warm-up and training); the env
+    # steps reported are every step simulated, replayed path prefixes included
+    transitions = grad_steps = pending = episodes_done = 0
     trained = False
     recent: list[bool] = []
     log: list[dict[str, Any]] = []
@@ -267,7 +269,7 @@ def _learn(
         t_sim += time.perf_counter() - t0
         while not env.done.all():
             active = ~env.done
-            if env_steps < cfg.learning_starts:
+            if transitions < cfg.learning_starts:
                 actions = rng.uniform(low, high, size=(n, act_dim))
             else:
                 with torch.no_grad():
@@ -284,9 +286,9 @@ def _learn(
             obs = next_obs
 
             k = int(active.sum())
-            pending += max(0, env_steps + k - max(env_steps, cfg.learning_starts))
-            env_steps += k
-            if env_steps >= cfg.learning_starts and pending >= cfg.train_every:
+            pending += max(0, transitions + k - max(transitions, cfg.learning_starts))
+            transitions += k
+            if transitions >= cfg.learning_starts and pending >= cfg.train_every:
                 if not trained and cfg.normalize_obs:
                     fit_normalizer(rb, cfg.obs_std_floor, actor, actor_target)
                 trained = True
@@ -303,7 +305,8 @@ def _learn(
         row = {
             "iteration": episodes_done,
             "iterations": episodes,
-            "env_steps": env_steps,
+            "env_steps": sum(e.steps_taken for e in envs.values()),
+            "transitions": transitions,
             "gradient_steps": grad_steps,
             "success_rate": float(np.mean(recent)),
             "batch_success": float(env.success.mean()),
@@ -315,4 +318,5 @@ def _learn(
         if callback is not None and callback(dict(row)) is False:
             break
 
+    env_steps = sum(e.steps_taken for e in envs.values())
     return LearnResult(policy=actor_to_policy(actor, low, high), env_steps=env_steps, log=log)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dirl_cli.config import TaskConfig, load_task
+from dirl_cli.config import TaskConfig, load_env_file, load_task
 from dirl_cli.envs.registry import make_sim, predicate_registry
 from dirl_cli.errors import CheckpointError, DirlError
 from dirl_cli.graph import AbstractGraph, build_graph
@@ -89,9 +89,9 @@ def load_run_task(run_dir: Path, record: RunManifest, *, trust_code: bool = Fals
     """The resolved task saved in a run directory, checked against its record.
 
     In this order: task.yaml and env.yaml are the run's own files (no symlink out of the
-    run); a ``kind: gymnasium`` env needs ``trust_code`` (nothing is imported before);
-    both files have the SHA-256 the record holds; they say what the record says (spec,
-    env, settings, graph). See :mod:`dirl_cli.integrity`.
+    run); a ``kind: gymnasium`` env.yaml needs ``trust_code`` (nothing is imported before);
+    both files have the SHA-256 the record holds; then the task loads and must say what
+    the record says (spec, env, settings, graph). See :mod:`dirl_cli.integrity`.
     """
     from dirl_cli import checkpoint as ck
     from dirl_cli import integrity
@@ -103,12 +103,16 @@ def load_run_task(run_dir: Path, record: RunManifest, *, trust_code: bool = Fals
         raise CheckpointError(
             f"{run_dir}: task.yaml or env.yaml is missing; the run directory is damaged"
         )
+    try:  # the env file alone first: parsing it imports nothing
+        env = load_env_file(epath)
+    except DirlError as e:
+        raise CheckpointError(f"{run_dir}: the saved env.yaml does not load: {e}") from None
+    integrity.require_trust(env, epath, trust_code)
+    integrity.check_hashes(run_dir, record)
     try:
         task = load_task(tpath)
     except DirlError as e:
         raise CheckpointError(f"{run_dir}: the saved task does not load: {e}") from None
-    integrity.require_trust(task.env, epath, trust_code)
-    integrity.check_hashes(run_dir, record)
     integrity.check_task_matches(run_dir, record, task)
     if record.graph != task_graph(task).to_json():
         raise CheckpointError(

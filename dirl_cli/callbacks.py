@@ -117,6 +117,11 @@ class RunSaver(TrainCallback):
     def __init__(self, run_dir: Path):
         self.run_dir = Path(run_dir)
 
+    def check_paths(self) -> None:
+        """Refuse up front a run whose files or folders lead out of it (before training)."""
+        for rel in ("manifest.json", "task.yaml", "env.yaml", CURVE_FILE, "edges", "states", "logs"):
+            ck.run_file(self.run_dir, rel)
+
     def path(self, rel: str) -> Path:
         """``run_dir/rel``, its folder created, refused if it leads out of the run."""
         p = ck.run_file(self.run_dir, rel)
@@ -124,10 +129,10 @@ class RunSaver(TrainCallback):
         return ck.run_file(self.run_dir, rel)
 
     def on_edge_trained(self, edge: Edge, rec: EdgeRecord, files: EdgeFiles) -> None:
-        rec.weights_sha256 = ck.save_tensors(self.path(rec.weights), files.tensors)
-        rec.states_sha256 = ck.save_array(self.path(rec.states), files.states)
-        text = "".join(json.dumps(row) + "\n" for row in files.log)
-        ck.atomic_write_text(self.path(rec.log), text)
+        weights, states, log = self.path(rec.weights), self.path(rec.states), self.path(rec.log)
+        rec.weights_sha256 = ck.save_tensors(weights, files.tensors)
+        rec.states_sha256 = ck.save_array(states, files.states)
+        ck.atomic_write_text(log, "".join(json.dumps(row) + "\n" for row in files.log))
 
     def on_checkpoint(self, manifest: RunManifest) -> None:
         ck.write_json(self.path("manifest.json"), manifest.to_json())

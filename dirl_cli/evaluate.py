@@ -22,6 +22,7 @@ from dirl_cli import checkpoint as ck
 from dirl_cli.bind import Bound, bind_task, load_run_task
 from dirl_cli.errors import CheckpointError, DirlError, UsageError
 from dirl_cli.graph.abstract import AbstractGraph
+from dirl_cli.integrity import verify_saved
 from dirl_cli.methods import method as get_method
 from dirl_cli.methods.base import RolloutPolicy
 from dirl_cli.record import RunManifest
@@ -108,6 +109,7 @@ def load_run(
             f"{run_dir}/manifest.json: `path` is not a path of the run's graph to a final vertex; the run is damaged"
         )
     try:
+        verify_saved(run_dir, record, bound)
         policy = get_method(record.method).load_policy(run_dir, record, bound)
     except BaseException:
         bound.close()

@@ -144,13 +144,14 @@ def check_policy(path: Path, policy: Any) -> None:
         raise CheckpointError(f"{path}: act_low/act_high are not {a} ordered action bounds")
 
 
-def check_states(path: Path, states: Any, rec: EdgeRecord, sim: Any) -> np.ndarray:
-    """A loaded states array of ``rec``: (n, state_dim) floats, finite, in the world."""
-    dim = sim.state_dim
+def check_states(path: Path, states: Any, rec: EdgeRecord, sim: Any = None) -> np.ndarray:
+    """A loaded states array of ``rec``: (n, state_dim) floats, finite, in the world (the
+    last two where ``sim`` is given and can say)."""
     where = f"{path}: states of edge {rec.key}"
     if not isinstance(states, np.ndarray) or states.dtype.kind != "f":
         got = getattr(states, "dtype", type(states).__name__)
         raise CheckpointError(f"{where} must be a float array, got {got}")
+    dim = sim.state_dim if sim is not None else (states.shape[-1] if states.ndim else 0)
     if states.ndim != 2 or states.shape[1] != dim:
         raise CheckpointError(f"{where} must have shape (n, {dim}), got {states.shape}")
     n = len(states)
@@ -168,3 +169,16 @@ def check_states(path: Path, states: Any, rec: EdgeRecord, sim: Any) -> np.ndarr
             "(in a wall or outside the grid)"
         )
     return states
+
+
+def verify_saved(run_dir: Path, record: RunManifest, bound: Any) -> None:
+    """Every saved file of the run checks out, by its method's ``verify`` (DiRL: each done
+    edge's weights and states; the path policy of a complete run)."""
+    from dirl_cli.methods import method as get_method
+
+    method = get_method(record.method)
+    verify = getattr(method, "verify", None)
+    if callable(verify):
+        verify(run_dir, record, bound)
+    elif record.complete:
+        method.load_policy(run_dir, record, bound)

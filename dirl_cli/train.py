@@ -23,7 +23,7 @@ from dirl_cli.config import TaskConfig
 from dirl_cli.dataclass_yaml import to_plain
 from dirl_cli.errors import DirlError, TrainingError, UsageError, did_you_mean
 from dirl_cli.graph import AbstractGraph
-from dirl_cli.integrity import task_file_hashes
+from dirl_cli.integrity import task_file_hashes, verify_saved
 from dirl_cli.methods import method as get_method
 from dirl_cli.methods.base import TrainContext
 from dirl_cli.record import RunManifest
@@ -160,14 +160,10 @@ def train(
 
 def _verify_complete(task: TaskConfig, run_dir: Path, manifest: RunManifest) -> None:
     """Every saved file of a complete run checks out (a resume of it is a no-op)."""
-    method = get_method(manifest.method)
-    verify = getattr(method, "verify", None)
+    RunSaver(run_dir).check_paths()
     bound = bind_task(task)
     try:
-        if callable(verify):
-            verify(run_dir, manifest, bound)
-        else:
-            method.load_policy(run_dir, manifest, bound)
+        verify_saved(run_dir, manifest, bound)
     finally:
         bound.close()
 
@@ -187,9 +183,16 @@ def _train(
         manifest = new_manifest(task, bound.graph)
         hashes = task_file_hashes(run_dir)
         manifest.task_sha256, manifest.env_sha256 = hashes["task_sha256"], hashes["env_sha256"]
-    elif manifest.complete:  # finished while we waited for the lock
-        bound.close()
-        return manifest
+    else:  # a resume: refuse a damaged run before anything is written
+        try:
+            saver.check_paths()
+            verify_saved(run_dir, manifest, bound)
+        except BaseException:
+            bound.close()
+            raise
+        if manifest.complete:  # finished while we waited for the lock
+            bound.close()
+            return manifest
     callbacks = CallbackList([saver, cb])
     method = get_method(manifest.method)
     prior = manifest.status

@@ -154,18 +154,30 @@ def test_damaged_runs_give_clear_errors(full_run, tmp_path):
 
 
 def test_a_second_trainer_on_the_same_run_is_refused(full_run, tmp_path):
+    import fcntl
     import os
     import shutil
+
+    from dirl_cli.checkpoint import lock_holder, run_lock
 
     src, _ = full_run
     d = tmp_path / "locked"
     shutil.copytree(src, d)
-    (d / "lock").write_text(f"{os.getppid()}\n")  # a live process holds it
-    with pytest.raises(CheckpointError, match="another `dirl train`"):
-        train(run_dir=d, resume=True)
-    (d / "lock").write_text("999999999\n")  # stale: taken over
+    m = json.loads((d / "manifest.json").read_text())
+    m.update(status="interrupted", path=None, path_edges=None)
+    (d / "manifest.json").write_text(json.dumps(m))
+    with run_lock(d):  # a live trainer holds the lock (another open file: flock conflicts)
+        assert lock_holder(d) == os.getpid()
+        with pytest.raises(CheckpointError, match=f"another `dirl train` \\(pid {os.getpid()}\\)"):
+            train(run_dir=d, resume=True)
+    assert lock_holder(d) is None  # released with its file descriptor
+    (d / "lock").write_text("999999999\n")  # what a dead trainer leaves: nobody holds it
     assert train(run_dir=d, resume=True).status == "complete"
-    assert not (d / "lock").exists()
+    fd = os.open(d / "lock", os.O_RDONLY)
+    try:  # free again after the run
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    finally:
+        os.close(fd)
 
 
 def test_sigterm_saves_like_ctrl_c(task_file, tmp_path):
@@ -191,7 +203,9 @@ def test_sigterm_saves_like_ctrl_c(task_file, tmp_path):
         assert m["status"] == "complete"
         return
     assert p.returncode == 130 and "--resume" in err and m["status"] == "interrupted"
-    assert not (run_dir / "lock").exists()
+    from dirl_cli.checkpoint import lock_holder
+
+    assert lock_holder(run_dir) is None
     assert train(run_dir=run_dir, resume=True).status == "complete"
 
 

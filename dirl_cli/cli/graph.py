@@ -22,10 +22,16 @@ def load_graph_source(path: Path, trust_code: bool = False):
 
     if is_run_dir(path):
         from dirl_cli import checkpoint as ck
-        from dirl_cli.bind import load_run_task
+        from dirl_cli.bind import bind_task, load_run_task
+        from dirl_cli.integrity import verify_saved
 
         record = ck.read_manifest(path)
         task = load_run_task(path, record, trust_code=trust_code)
+        bound = bind_task(task)
+        try:  # estimates are shown only from a run whose files check out
+            verify_saved(path, record, bound)
+        finally:
+            bound.close()
         if not record.complete:
             err_console.print(f"note: {path}: {ck.state_hint(path, record)}")
         stats = {k: r.to_json() for k, r in record.edges.items()}

@@ -310,7 +310,8 @@ class DiRL:
             if rec.done:
                 load_edge_policy(run_dir, rec, bound.sim)
                 load_edge_states(run_dir, rec, bound.sim)
-        self.load_policy(run_dir, manifest, bound)
+        if manifest.complete:
+            self.load_policy(run_dir, manifest, bound)
 
     def load_policy(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> PathRollout:
         keys = manifest.path_edges or []

@@ -12,13 +12,13 @@ import pytest
 
 pytest.importorskip("torch")
 
-from dirl_cli.algos import ars, td3  # noqa: E402
-from dirl_cli.algos.nets import init_mlp  # noqa: E402
-from dirl_cli.envdefs import RoomsEnvDef  # noqa: E402
-from dirl_cli.envs.edge import EdgeTask  # noqa: E402
-from dirl_cli.envs.rooms import RoomsSim  # noqa: E402
-from dirl_cli.planning.replay import ReplayPrefix  # noqa: E402
-from dirl_cli.predicates.rooms import REGISTRY as ROOMS  # noqa: E402
+from dirl_cli.algos import ars, td3
+from dirl_cli.algos.nets import init_mlp
+from dirl_cli.envdefs import RoomsEnvDef
+from dirl_cli.envs.edge import EdgeTask
+from dirl_cli.envs.rooms import RoomsSim
+from dirl_cli.planning.replay import ReplayPrefix
+from dirl_cli.predicates.rooms import REGISTRY as ROOMS
 
 ROOMS2 = RoomsEnvDef(grid=(2, 2))
 

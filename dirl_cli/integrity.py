@@ -56,9 +56,10 @@ def require_trust(env: EnvDef, where: Path, trust_code: bool) -> None:
     if what is None or trust_code:
         return
     raise UntrustedCodeError(
-        f"{where}: this run's environment is `kind: gymnasium`: loading it {what}. That is "
-        "code named by a file in someone's run directory; nothing was imported. If you "
-        "trust the run and those modules, pass --trust-code"
+        f"{where}: this run's environment is `kind: gymnasium`: loading it {what}. That "
+        "runs Python code named in the run directory, which anyone could have written; "
+        "nothing has been imported. If you trust the run's author and those modules, "
+        "pass --trust-code"
     )
 
 

@@ -281,7 +281,7 @@ def test_cli(trained, capsys):
     ):
         with pytest.raises(SystemExit) as e:
             app(["export", str(trained["dir"]), "-o", str(out), *args])
-        assert e.value.code == 1
+        assert e.value.code == 2  # usage errors: click's convention
         assert msg in capsys.readouterr().err
 
 

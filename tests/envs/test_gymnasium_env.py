@@ -269,7 +269,7 @@ def _train_and_eval(tmp: Path, name: str, env: Path, capsys) -> tuple[dict, dict
     app(["check", str(task)], standalone_mode=False)
     app(["train", str(task), "--out", str(run), "-q"], standalone_mode=False)
     capsys.readouterr()
-    app(["eval", str(run), "--json"], standalone_mode=False)
+    app(["eval", str(run), "--json", "--trust-code"], standalone_mode=False)
     result = json.loads(capsys.readouterr().out)
     return json.loads((run / "manifest.json").read_text()), result
 
@@ -334,7 +334,7 @@ def test_replay_mode_resume_loads_the_path_policies(tmp_path):
         del m["edges"][k]
     m.update(status="interrupted", path=None)
     write_json(run / "manifest.json", m)
-    again = train(run_dir=run, resume=True)
+    again = train(run_dir=run, resume=True, trust_code=True)
     assert again.start_mode == "replay" and again.path == full.path
     for k in later:
         assert again.edges[k].successes == full.edges[k].successes

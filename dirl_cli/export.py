@@ -49,7 +49,6 @@ from __future__ import annotations
 import io
 import json
 import math
-import os
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -958,15 +957,6 @@ def export_onnx(run: Any, out_dir: Path, *, verify: int = 32, seed: int = 0) -> 
     return manifest
 
 
-def _check_out_in_run(run_dir: Path, out: Path) -> None:
-    """An output folder inside the run (the default one) must not leave it by a symlink."""
-    lexical = Path(os.path.abspath(out))
-    for base in (Path(os.path.abspath(run_dir)), run_dir.resolve()):
-        if lexical == base or base in lexical.parents:
-            ck.run_file(run_dir, lexical.relative_to(base))
-            return
-
-
 def export_run(
     run_dir: str | Path,
     fmt: str = "torchscript",
@@ -981,6 +971,7 @@ def export_run(
     The default output folder is ``RUN/export/FORMAT``; an output folder inside the run
     that a symlink leads out of it is refused (export writes only where it says)."""
     from dirl_cli.evaluate import load_run
+    from dirl_cli.integrity import check_output_folder
 
     if fmt not in FORMATS:
         raise UsageError(f"--format must be `torchscript` or `onnx`, got `{fmt}`")
@@ -993,7 +984,7 @@ def export_run(
     run = load_run(run_dir, trust_code=trust_code)
     out = Path(out_dir) if out_dir is not None else Path(run_dir) / "export" / fmt
     try:
-        _check_out_in_run(Path(run_dir), out)
+        check_output_folder(Path(run_dir), out)
     except BaseException:
         run.close()
         raise

@@ -21,6 +21,7 @@ or evaluated silently. See docs/security.md.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -98,20 +99,32 @@ def check_task_matches(run_dir: Path, record: RunManifest, task: Any) -> None:
             f"{tpath}: its spec is not the one the run was trained on (manifest.json); "
             "restore it, or train the new spec in a new run"
         )
-    env = {"kind": task.env.kind, **to_plain(task.env)}
-    if record.env and record.env != env:
-        changed = sorted(k for k in set(env) | set(record.env) if env.get(k) != record.env.get(k))
+    changed = _changed(record.env, {"kind": task.env.kind, **to_plain(task.env)})
+    if changed:
         raise CheckpointError(
             f"{epath}: not the environment the run was trained in ({', '.join(changed)} "
             "differ from manifest.json); restore it, or train in a new run"
         )
     res = task.resolved()
     for key in ("train", "eval", "seed"):
-        if key in record.config and record.config[key] != res[key]:
+        if key in record.config and _changed(record.config[key], res[key], key):
             raise CheckpointError(
-                f"{tpath}: `{key}` is not what the run was trained with (manifest.json); "
-                "restore it, or train the edited task in a new run"
+                f"{tpath}: `{key}` is not what the run was trained with (manifest.json: "
+                f"{', '.join(_changed(record.config[key], res[key], key))}); restore it, or "
+                "train the edited task in a new run"
             )
+
+
+def _changed(recorded: Any, now: Any, where: str = "") -> list[str]:
+    """Dotted keys whose values differ. A key only one side has is not a change: settings
+    added to dirl after a run was written take their defaults when it is read again."""
+    if isinstance(recorded, dict) and isinstance(now, dict):
+        out: list[str] = []
+        for k in recorded:
+            if k in now:
+                out += _changed(recorded[k], now[k], f"{where}.{k}" if where else str(k))
+        return out
+    return [] if recorded == now else [where or "value"]
 
 
 def check_policy(path: Path, policy: Any) -> None:
@@ -183,3 +196,13 @@ def verify_saved(run_dir: Path, record: RunManifest, bound: Any) -> None:
         verify(run_dir, record, bound)
     elif record.complete:
         method.load_policy(run_dir, record, bound)
+
+
+def check_output_folder(run_dir: Path, out: Path) -> None:
+    """An output folder inside the run (``export/``, the default) must not lead out of it
+    through a symlink; a folder elsewhere is the user's own choice."""
+    lexical = Path(os.path.abspath(out))
+    for base in (Path(os.path.abspath(run_dir)), Path(run_dir).resolve()):
+        if lexical == base or base in lexical.parents:
+            ck.run_file(run_dir, lexical.relative_to(base))
+            return

@@ -234,6 +234,7 @@ def test_old_runs_without_file_hashes_still_load(copy, capsys):
     d = copy()
     m = manifest(d)
     del m["task_sha256"], m["env_sha256"]
+    del m["config"]["train"]["ars"]["min_std"], m["env"]["obstacles"]  # settings added later
     save_manifest(d, m)
     code, _, err = cli(capsys, "eval", d, "--episodes", "5")
     assert code == 0, err

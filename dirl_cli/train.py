@@ -104,6 +104,14 @@ def override(
 _OWN_LEFTOVERS = {"lock", "task.yaml", "env.yaml"}  # a first start killed before its manifest
 
 
+def _own_temp_file(name: str) -> bool:
+    """A temporary file of checkpoint.atomic_write_bytes (``.<name>.<random>.tmp``)."""
+    return name.startswith(".") and name.endswith(".tmp") and name[1:].split(".")[0] in (
+        "task",
+        "env",
+    )
+
+
 def _check_new_run_dir(run_dir: Path) -> None:
     if (run_dir / "manifest.json").exists():
         raise DirlError(
@@ -112,7 +120,11 @@ def _check_new_run_dir(run_dir: Path) -> None:
     if run_dir.exists() and not run_dir.is_dir():
         raise DirlError(f"{run_dir}: --out must be a directory, and this is a file")
     if run_dir.is_dir():
-        other = sorted(p.name for p in run_dir.iterdir() if p.name not in _OWN_LEFTOVERS)
+        other = sorted(
+            p.name
+            for p in run_dir.iterdir()
+            if p.name not in _OWN_LEFTOVERS and not _own_temp_file(p.name)
+        )
         if other:
             raise DirlError(
                 f"{run_dir}: --out is a folder that is not empty and not a run (it holds "

@@ -201,6 +201,12 @@ def register(app: typer.Typer) -> None:
                 )
                 sys.exit(130)
         wall = time.perf_counter() - t0
+        if resume is not None and progress.graph is None:  # nothing was left to train
+            console.print(
+                f"{run_dir} is complete already: its files check out and nothing was changed",
+                markup=False,
+                highlight=False,
+            )
         path = " -> ".join(f"u{u}" for u in manifest.path or [])
         console.print(
             f"done: path {path}; estimated success >= {manifest.path_lower_bound:.3f} "

@@ -139,7 +139,8 @@ class EdgeRecord:
             raise ValueError(f"edge record {key!r} describes edge {rec['src']}-{rec['dst']}")
         if not 0.0 <= rec["estimate"] <= 1.0 or not 0 <= rec["successes"] <= rec["episodes"]:
             raise ValueError(f"edge {key}: estimate or success count out of range")
-        if not all(_inside(rec[k]) for k in ("weights", "states") + (("log",) if rec.get("log") else ())):
+        files = [rec["weights"], rec["states"], *([rec["log"]] if rec.get("log") else [])]
+        if not all(_inside(f) for f in files):
             raise ValueError(f"edge {key}: file names must stay inside the run directory")
         known = {f.name for f in dataclasses.fields(cls)}
         return cls(**{k: v for k, v in rec.items() if k in known})

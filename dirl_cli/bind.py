@@ -21,12 +21,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dirl_cli.config import TaskConfig, load_task
+from dirl_cli.config import TaskConfig, load_env_file, load_task
 from dirl_cli.envs.registry import make_sim, predicate_registry
 from dirl_cli.errors import CheckpointError, DirlError
 from dirl_cli.graph import AbstractGraph, build_graph
 from dirl_cli.predicates import QuantFn
 from dirl_cli.predicates.bind import bind_atoms, check_spec, compile_pred
+from dirl_cli.record import RunManifest
 from dirl_cli.spec.ast import Atom, Pred
 
 
@@ -84,14 +85,37 @@ def bind_task(task: TaskConfig, **sim_kwargs: Any) -> Bound:
     return Bound(task, graph, fns, lambda: make_sim(task.env, **sim_kwargs))
 
 
-def load_run_task(run_dir: Path) -> TaskConfig:
-    """The resolved task saved in a run directory."""
-    tpath = run_dir / "task.yaml"
-    if not tpath.is_file() or not (run_dir / "env.yaml").is_file():
+def load_run_task(run_dir: Path, record: RunManifest, *, trust_code: bool = False) -> TaskConfig:
+    """The resolved task saved in a run directory, checked against its record.
+
+    In this order: task.yaml and env.yaml are the run's own files (no symlink out of the
+    run); a ``kind: gymnasium`` env.yaml needs ``trust_code`` (nothing is imported before);
+    both files have the SHA-256 the record holds; then the task loads and must say what
+    the record says (spec, env, settings, graph). See :mod:`dirl_cli.integrity`.
+    """
+    from dirl_cli import checkpoint as ck
+    from dirl_cli import integrity
+
+    run_dir = Path(run_dir)
+    tpath = ck.run_file(run_dir, integrity.TASK_FILE)
+    epath = ck.run_file(run_dir, integrity.ENV_FILE)
+    if not tpath.is_file() or not epath.is_file():
         raise CheckpointError(
             f"{run_dir}: task.yaml or env.yaml is missing; the run directory is damaged"
         )
+    try:  # the env file alone first: parsing it imports nothing
+        env = load_env_file(epath)
+    except DirlError as e:
+        raise CheckpointError(f"{run_dir}: the saved env.yaml does not load: {e}") from None
+    integrity.require_trust(env, epath, trust_code)
+    integrity.check_hashes(run_dir, record)
     try:
-        return load_task(tpath)
+        task = load_task(tpath)
     except DirlError as e:
         raise CheckpointError(f"{run_dir}: the saved task does not load: {e}") from None
+    integrity.check_task_matches(run_dir, record, task)
+    if record.graph != task_graph(task).to_json():
+        raise CheckpointError(
+            f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged"
+        )
+    return task

@@ -8,9 +8,66 @@ from typing import Annotated
 
 import typer
 
-from dirl_cli.cli.common import console, need_extra
-from dirl_cli.errors import DirlError
+from dirl_cli.cli.common import TrustCode, console, err_console, need_extra
+from dirl_cli.errors import DirlError, UsageError
 from dirl_cli.limits import MAX_ROLLOUTS, MAX_STEPS
+
+
+def _json_error(run_dir: Path, e: DirlError) -> None:
+    from dirl_cli.evaluate import IncompleteRunError
+
+    status = e.state if isinstance(e, IncompleteRunError) else "error"
+    print(json.dumps({"run": str(run_dir), "status": status, "error": str(e)}, indent=2))
+    err_console.print(f"error: {e}")
+    raise typer.Exit(1)
+
+
+def _training_bound(run) -> dict | None:
+    """A path of trained edges (DiRL): its training estimate and 95% bound; else None."""
+    from dirl_cli.stats import bound_words, path_bound
+
+    counts = [
+        (run.record.edges[k].successes, run.record.edges[k].episodes) for k in run.path_edges
+    ]
+    if not counts:
+        return None
+    est, low = path_bound(counts)
+    return {"estimate": est, "bound95": low, "words": bound_words(counts)}
+
+
+def _print_summary(name: str, data: dict) -> None:
+    """The human-readable report of `dirl eval`."""
+    lo, hi = data["ci95"]
+    from rich.markup import escape
+
+    console.print(
+        f"[bold]{escape(str(name))}[/]: success {data['success_rate']:.3f} "
+        f"[95% CI {lo:.3f}, {hi:.3f}] ({data['successes']}/{data['episodes']} rollouts, "
+        f"horizon {data['horizon']}, judged by the spec's monitor)",
+        markup=True,
+    )
+    from rich.table import Table
+
+    t = Table(title="path edges")
+    for col in ("edge", "target", "completed / started", "rate [95% CI]", "training estimate"):
+        t.add_column(col)
+    for pe in data["per_edge"]:
+        rate = (
+            "n/a"
+            if pe["rate"] is None
+            else f"{pe['rate']:.3f} [{pe['ci95'][0]:.3f}, {pe['ci95'][1]:.3f}]"
+        )
+        t.add_row(
+            pe["edge"],
+            pe["target"],
+            f"{pe['completed']}/{pe['started']}",
+            rate,
+            f"{pe['train_estimate']:.3f}",
+        )
+    console.print(t)
+    if "training" in data:
+        console.print(f"training: {data['training']['words']}")
+    console.print(f"training used {data['train_env_steps']:,} env steps")
 
 
 def register(app: typer.Typer) -> None:
@@ -36,72 +93,46 @@ def register(app: typer.Typer) -> None:
         plot: Annotated[
             Path | None, typer.Option("--plot", help="Draw sample trajectories to a PNG.")
         ] = None,
+        trust_code: TrustCode = False,
     ) -> None:
         """Estimate how often the learned policy satisfies the specification."""
         from dirl_cli.evaluate import evaluate, load_run, summary
 
         if seed < 0:
-            raise DirlError("--seed must be a non-negative integer")
+            raise UsageError("--seed must be a non-negative integer")
         if horizon is not None and horizon < 1:
-            raise DirlError("--horizon must be at least 1")
+            raise UsageError("--horizon must be at least 1")
         if plot is not None and plot.suffix.lower() not in (".png", ".svg", ".pdf"):
-            raise DirlError(f"{plot}: --plot needs a .png, .svg or .pdf file name")
+            raise UsageError(f"{plot}: --plot needs a .png, .svg or .pdf file name")
         if plot is not None:
             need_extra("matplotlib", "plot", "--plot")
-        run = load_run(run_dir)
+        try:
+            run = load_run(run_dir, trust_code=trust_code)
+        except DirlError as e:
+            if as_json and not isinstance(e, UsageError):  # a failed or incomplete run: JSON too
+                _json_error(run_dir, e)
+            raise
         try:
             n = episodes if episodes is not None else run.bound.task.eval.episodes
             res = evaluate(run, n, seed, horizon, keep=plot is not None)
             data = summary(run, res)
-            from dirl_cli.stats import bound_words, path_bound
-
-            counts = [
-                (run.record.edges[k].successes, run.record.edges[k].episodes)
-                for k in run.path_edges
-            ]
-            if counts:  # a path of trained edges (DiRL): its training estimate and bound
-                est, low = path_bound(counts)
-                data["training"] = {"estimate": est, "bound95": low, "words": bound_words(counts)}
+            training = _training_bound(run)
+            if training is not None:
+                data["training"] = training
             if plot is not None:
                 from dirl_cli.plots import plot_run
 
                 plot_run(run, res, plot)
                 data["plot"] = str(plot)
+        except DirlError as e:
+            if as_json and not isinstance(e, UsageError):
+                _json_error(run_dir, e)
+            raise
         finally:
             run.close()
         if as_json:
             print(json.dumps(data, indent=2))
             return
-        lo, hi = data["ci95"]
-        from rich.markup import escape
-
-        console.print(
-            f"[bold]{escape(str(run.record.name))}[/]: success {data['success_rate']:.3f} "
-            f"[95% CI {lo:.3f}, {hi:.3f}] ({data['successes']}/{data['episodes']} rollouts, "
-            f"horizon {data['horizon']}, judged by the spec's monitor)",
-            markup=True,
-        )
-        from rich.table import Table
-
-        t = Table(title="path edges")
-        for col in ("edge", "target", "completed / started", "rate [95% CI]", "training estimate"):
-            t.add_column(col)
-        for pe in data["per_edge"]:
-            rate = (
-                "n/a"
-                if pe["rate"] is None
-                else f"{pe['rate']:.3f} [{pe['ci95'][0]:.3f}, {pe['ci95'][1]:.3f}]"
-            )
-            t.add_row(
-                pe["edge"],
-                pe["target"],
-                f"{pe['completed']}/{pe['started']}",
-                rate,
-                f"{pe['train_estimate']:.3f}",
-            )
-        console.print(t)
-        if "training" in data:
-            console.print(f"training: {data['training']['words']}")
-        console.print(f"training used {data['train_env_steps']:,} env steps")
+        _print_summary(run.record.name, data)
         if plot is not None:
             console.print(f"wrote {plot}")

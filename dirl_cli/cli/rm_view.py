@@ -9,12 +9,13 @@ from dirl_cli.cli.common import console, is_run_dir, read_text, write_output
 from dirl_cli.errors import DirlError
 
 
-def load_spec_source(path: Path):
+def load_spec_source(path: Path, trust_code: bool = False):
     """(specification, title) from a task file, a .spectrl file or a run directory."""
     if is_run_dir(path):
+        from dirl_cli import checkpoint as ck
         from dirl_cli.bind import load_run_task
 
-        task = load_run_task(path)
+        task = load_run_task(path, ck.read_manifest(path), trust_code=trust_code)
         return task.spec, task.name
     if path.is_dir():
         raise DirlError(f"{path}: a directory without manifest.json is not a run directory")
@@ -63,12 +64,14 @@ def rich_view(m) -> None:
     )
 
 
-def show_machine(file: Path, fmt: str, out: Path | None, render: Path | None) -> None:
+def show_machine(
+    file: Path, fmt: str, out: Path | None, render: Path | None, trust_code: bool = False
+) -> None:
     """Print, write or render the reward machine of ``file``'s specification."""
     from dirl_cli.rm import compile_machine
     from dirl_cli.rm.dot import to_dot
 
-    spec, title = load_spec_source(file)
+    spec, title = load_spec_source(file, trust_code)
     machine = compile_machine(spec)
     if render is not None:
         from dirl_cli.graph.render import render_dot

@@ -46,7 +46,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from dirl_cli.errors import DirlError
+from dirl_cli.errors import UsageError
 from dirl_cli.export.onnx import export_onnx, onnx_modules
 from dirl_cli.export.path import EXPORT_FORMAT, MANIFEST_FILE, ExportedPath, prepare
 from dirl_cli.export.programs import UnsupportedAtom, atom_program, pred_program
@@ -80,20 +80,30 @@ def export_run(
     *,
     dtype: str = "float32",
     verify: int = 32,
+    trust_code: bool = False,
 ) -> tuple[Path, dict[str, Any]]:
-    """Load a complete run and export its path policy; returns (directory, manifest)."""
+    """Load a complete run and export its path policy; returns (directory, manifest).
+
+    The default output folder is ``RUN/export/FORMAT``; an output folder inside the run
+    that a symlink leads out of it is refused (export writes only where it says)."""
     from dirl_cli.evaluate import load_run
+    from dirl_cli.integrity import check_output_folder
 
     if fmt not in FORMATS:
-        raise DirlError(f"--format must be `torchscript` or `onnx`, got `{fmt}`")
+        raise UsageError(f"--format must be `torchscript` or `onnx`, got `{fmt}`")
     if verify < 0:
-        raise DirlError("--verify must be a non-negative number of rollouts")
+        raise UsageError("--verify must be a non-negative number of rollouts")
     if fmt == "onnx":
         onnx_modules()  # fail before loading anything
         if dtype != "float32":
-            raise DirlError("ONNX models are float32; --dtype applies to TorchScript only")
-    run = load_run(run_dir)
+            raise UsageError("ONNX models are float32; --dtype applies to TorchScript only")
+    run = load_run(run_dir, trust_code=trust_code)
     out = Path(out_dir) if out_dir is not None else Path(run_dir) / "export" / fmt
+    try:
+        check_output_folder(Path(run_dir), out)
+    except BaseException:
+        run.close()
+        raise
     try:
         if fmt == "torchscript":
             manifest = export_torchscript(run, out, dtype=dtype, verify=verify)

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from dirl_cli import checkpoint as ck
-from dirl_cli.errors import DirlError
+from dirl_cli.errors import UsageError
 from dirl_cli.export.path import MANIFEST_FILE, ExportedPath, common_manifest, prepare
 from dirl_cli.export.verify import check_programs, compare, sample_rollouts
 from dirl_cli.predicates.program import Expr, linearize
@@ -187,7 +187,7 @@ def export_torchscript(
 ) -> dict[str, Any]:
     """Write ``out_dir/path_policy.pt`` (+ ``manifest.json``); returns the manifest."""
     if dtype not in DTYPES:
-        raise DirlError(f"--dtype must be one of {', '.join(DTYPES)}, got `{dtype}`")
+        raise UsageError(f"--dtype must be one of {', '.join(DTYPES)}, got `{dtype}`")
     ep = prepare(run)
     tdtype = DTYPES[dtype]
     manifest = common_manifest(ep, "torchscript")

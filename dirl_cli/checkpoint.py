@@ -4,7 +4,8 @@
       manifest.json          spec, resolved config, env definition, graph, versions, seed,
                              per-edge statistics, the chosen path, total env steps, status
       task.yaml  env.yaml    the resolved task and env files (resume reads these)
-      edges/<src>-<dst>.pt   the edge policy: a dict of tensors (torch.save; weights_only load)
+      edges/<src>-<dst>.safetensors  the edge policy: named float64 tensors (safetensors);
+                             runs written before 0.2 hold edges/<src>-<dst>.pt (torch.save)
       states/<src>-<dst>.npy states the edge's successful estimate rollouts reached
       logs/<src>-<dst>.jsonl one line per learner iteration
       curve.jsonl            learning-curve rows (env_steps, success, episodes, ci95, wall_s)
@@ -12,8 +13,10 @@
 The manifest's typed form is :class:`dirl_cli.record.RunManifest`; files are written by
 :class:`dirl_cli.callbacks.RunSaver` while training.
 
-Nothing here unpickles objects: manifests are JSON, tensors load with ``weights_only=True``
-and arrays with ``allow_pickle=False``. Every file is written to a temporary name and
+Nothing here unpickles objects: manifests are JSON, tensors are safetensors (no code can
+ride in them; read into numpy, so training and evaluating a numpy learner never imports
+torch), old ``.pt`` weights load with ``weights_only=True`` and arrays with
+``allow_pickle=False``. Every file is written to a temporary name and
 renamed, so an interrupt leaves either the old or the new file, never half of one.
 """
 
@@ -23,6 +26,7 @@ import contextlib
 import hashlib
 import json
 import os
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -71,19 +75,16 @@ def sha256(path: Path) -> str:
 
 
 def save_tensors(path: Path, tensors: dict[str, Any]) -> str:
-    import io
+    """Write named arrays as safetensors (float64 numpy arrays; torch tensors are converted)."""
+    from safetensors.numpy import save
 
-    import torch
-
-    buf = io.BytesIO()
-    torch.save(tensors, buf)
-    atomic_write_bytes(path, buf.getvalue())
+    arrays = {k: np.ascontiguousarray(np.asarray(v)) for k, v in tensors.items()}
+    atomic_write_bytes(path, save(arrays))
     return sha256(path)
 
 
 def load_tensors(path: Path, expected_sha: str | None = None) -> dict[str, Any]:
-    import torch
-
+    """Named arrays of a weights file: ``.safetensors`` (numpy) or an old ``.pt`` (torch)."""
     if not path.is_file():
         raise CheckpointError(
             f"{path}: missing edge weights file; rerun `dirl train --resume` to retrain it"
@@ -93,8 +94,15 @@ def load_tensors(path: Path, expected_sha: str | None = None) -> dict[str, Any]:
             f"{path}: checksum does not match the manifest (the file was changed or truncated)"
         )
     try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # torch raises many types for corrupt files
+        if path.suffix == ".pt":  # written before safetensors; loading it needs torch
+            import torch
+
+            obj = torch.load(path, map_location="cpu", weights_only=True)
+        else:
+            from safetensors.numpy import load
+
+            obj = load(path.read_bytes())
+    except Exception as e:  # torch and safetensors raise many types for corrupt files
         raise CheckpointError(
             f"{path}: not a readable weights file ({type(e).__name__}: {e})"
         ) from None
@@ -192,7 +200,10 @@ def read_manifest(run_dir: Path) -> RunManifest:
 
 
 def versions() -> dict[str, str]:
+    """Versions of dirl, Python and the numeric libraries (read from package metadata, so
+    that recording torch's version does not import it)."""
     import platform
+    from importlib.metadata import PackageNotFoundError, version
 
     import dirl_cli
 
@@ -201,12 +212,16 @@ def versions() -> dict[str, str]:
         "python": platform.python_version(),
         "numpy": np.__version__,
     }
-    import sys
-
-    for mod in ("torch", "gymnasium", "mujoco", "gymnasium_robotics"):
-        m = sys.modules.get(mod)
-        if m is None and mod == "torch":
-            import torch as m
-        if m is not None:
-            out[mod] = str(getattr(m, "__version__", "?"))
+    for mod, dist in (
+        ("torch", "torch"),
+        ("gymnasium", "gymnasium"),
+        ("mujoco", "mujoco"),
+        ("gymnasium_robotics", "gymnasium-robotics"),
+    ):
+        if mod != "torch" and mod not in sys.modules:
+            continue  # as before: the simulators are recorded when the run used them
+        try:
+            out[mod] = version(dist)
+        except PackageNotFoundError:
+            continue
     return out

@@ -138,12 +138,12 @@ def test_damaged_runs_give_clear_errors(full_run, tmp_path):
     assert r.returncode == 1 and "corrupted manifest" in r.stderr and "Traceback" not in r.stderr
 
     d = copy("weights")
-    (d / "edges" / f"{key}.pt").write_bytes(b"not a torch file")
+    (d / "edges" / f"{key}.safetensors").write_bytes(b"not a weights file")
     with pytest.raises(CheckpointError, match="checksum"):
         load_run(d)
 
     d = copy("missing")
-    (d / "edges" / f"{key}.pt").unlink()
+    (d / "edges" / f"{key}.safetensors").unlink()
     r = dirl("eval", d)
     assert r.returncode == 1 and "missing edge weights" in r.stderr
 

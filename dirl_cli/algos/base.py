@@ -2,7 +2,7 @@
 
 A learner trains one edge policy on an :class:`~dirl_cli.envs.edge.EdgeTask`. It returns
 a policy that maps a batch of observations (numpy, (n, obs_dim)) to actions (n, act_dim)
-and can be saved as a torch state dict, plus the env steps it used and a per-iteration
+and can be saved as named arrays (safetensors), plus the env steps it used and a per-iteration
 log. Learners never print or save: progress goes through ``callback``.
 """
 
@@ -23,7 +23,7 @@ class Policy(Protocol):
         ...
 
     def to_state(self) -> tuple[dict[str, Any], dict[str, Any]]:
-        """(tensors for ``torch.save``, JSON-able architecture) for the run directory."""
+        """(named arrays for a safetensors file, JSON-able architecture) for the run directory."""
         ...
 
 

@@ -4,7 +4,7 @@
 beats torch's per-call overhead); :func:`to_torch_module` builds the equivalent
 ``torch.nn.Module`` for export and for learners that need gradients (TD3 keeps its own
 torch actor and converts with :func:`from_torch_actor`). The saved form is a dict of
-tensors (``torch.save``, loaded with ``weights_only=True``) plus a JSON architecture.
+float64 arrays (a safetensors file; no torch needed) plus a JSON architecture.
 """
 
 from __future__ import annotations
@@ -58,18 +58,17 @@ class MLPPolicy:
             "activation": self.activation,
         }
 
-    def to_state(self) -> tuple[dict[str, Any], dict[str, Any]]:
-        import torch
-
-        tensors: dict[str, Any] = {
-            "obs_mean": torch.as_tensor(self.obs_mean, dtype=torch.float64),
-            "obs_std": torch.as_tensor(self.obs_std, dtype=torch.float64),
-            "act_low": torch.as_tensor(self.act_low, dtype=torch.float64),
-            "act_high": torch.as_tensor(self.act_high, dtype=torch.float64),
+    def to_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """(named float64 arrays, JSON architecture): what a run directory stores."""
+        tensors: dict[str, np.ndarray] = {
+            "obs_mean": np.asarray(self.obs_mean, dtype=np.float64),
+            "obs_std": np.asarray(self.obs_std, dtype=np.float64),
+            "act_low": np.asarray(self.act_low, dtype=np.float64),
+            "act_high": np.asarray(self.act_high, dtype=np.float64),
         }
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            tensors[f"layers.{i}.weight"] = torch.as_tensor(w, dtype=torch.float64)
-            tensors[f"layers.{i}.bias"] = torch.as_tensor(b, dtype=torch.float64)
+            tensors[f"layers.{i}.weight"] = np.asarray(w, dtype=np.float64)
+            tensors[f"layers.{i}.bias"] = np.asarray(b, dtype=np.float64)
         return tensors, self.architecture()
 
     @classmethod

@@ -222,7 +222,7 @@ class _EdgeTrainer:
             start_states=len(start),
             reached_states=len(states),
             architecture=arch,
-            weights=f"edges/{key}.pt",
+            weights=f"edges/{key}.safetensors",
             weights_sha256="",  # filled by the saver
             states=f"states/{key}.npy",
             states_sha256="",

@@ -1,0 +1,93 @@
+"""Rooms (ARS) runs need no torch: weights are safetensors read into numpy; old `.pt` runs load."""
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from dirl_cli.config import load_task
+from dirl_cli.evaluate import evaluate, load_run
+from dirl_cli.train import override, train
+
+ROOT = Path(__file__).resolve().parents[1]
+
+BLOCKER = """import sys
+class _NoTorch:
+    def find_spec(self, name, path=None, target=None):
+        if name == "torch" or name.startswith("torch."):
+            sys.stderr.write(f"TORCH-IMPORT-ATTEMPT {name}\\n")
+            raise ImportError(f"torch is blocked in this test ({name})")
+        return None
+sys.meta_path.insert(0, _NoTorch())
+"""
+
+
+def _dirl(args, env):
+    return subprocess.run(
+        [sys.executable, "-m", "dirl_cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+        timeout=300,
+    )
+
+
+def test_rooms_train_and_eval_with_torch_unimportable(tmp_path):
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(BLOCKER)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(ROOT)])}
+    probe = subprocess.run(
+        [sys.executable, "-c", "import torch"], capture_output=True, text=True, env=env
+    )
+    assert probe.returncode != 0 and "TORCH-IMPORT-ATTEMPT" in probe.stderr  # the blocker works
+    run = tmp_path / "run"
+    r = _dirl(
+        ["train", "specs/rooms9/phi1.yaml", "--episodes-per-edge", "600", "--out", run, "-q"], env
+    )
+    assert r.returncode == 0, r.stderr
+    assert "TORCH-IMPORT-ATTEMPT" not in r.stderr
+    assert sorted(p.suffix for p in (run / "edges").iterdir()) == [".safetensors"] * len(
+        list((run / "edges").iterdir())
+    )
+    r = _dirl(["eval", run, "--episodes", "50"], env)
+    assert r.returncode == 0, r.stderr
+    assert "TORCH-IMPORT-ATTEMPT" not in r.stderr and "success" in r.stdout.lower()
+
+
+def test_a_run_written_with_torch_pt_weights_still_loads(tmp_path):
+    import torch
+
+    task = override(load_task(ROOT / "specs/rooms9/phi1.yaml"), episodes_per_edge=600)
+    new = tmp_path / "new"
+    train(task, new)
+    want = evaluate(load_run(new), 100, seed=5)
+    # rewrite the run as the old format did: torch.save of float64 tensors, `.pt` names
+    old = tmp_path / "old"
+    import shutil
+
+    shutil.copytree(new, old)
+    mpath = old / "manifest.json"
+    m = json.loads(mpath.read_text())
+    from safetensors.numpy import load_file
+
+    for key, rec in m["edges"].items():
+        arrays = load_file(old / rec["weights"])
+        (old / rec["weights"]).unlink()
+        rec["weights"] = f"edges/{key}.pt"
+        torch.save({k: torch.as_tensor(v) for k, v in arrays.items()}, old / rec["weights"])
+        rec["weights_sha256"] = hashlib.sha256((old / rec["weights"]).read_bytes()).hexdigest()
+    mpath.write_text(json.dumps(m))
+    run = load_run(old)
+    got = evaluate(run, 100, seed=5)
+    assert got.successes == want.successes
+    np.testing.assert_array_equal(got.stage_reached, want.stage_reached)
+    obs = np.random.default_rng(0).uniform(0, 3, size=(7, 2))
+    new_run = load_run(new)
+    for a, b in zip(run.policies, new_run.policies, strict=True):
+        np.testing.assert_array_equal(a.act(obs), b.act(obs))

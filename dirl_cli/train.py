@@ -107,8 +107,14 @@ def train(
     resume: bool = False,
     callback: TrainCallback | None = None,
     estimate_batch: int | None = None,
+    workers: int = 1,
 ) -> RunManifest:
-    """Train (or resume) a run; returns the final record. Raises TrainingError if no path."""
+    """Train (or resume) a run; returns the final record. Raises TrainingError if no path.
+
+    ``workers`` > 1 lets the method train that many learning problems at once (DiRL: the
+    edges out of a popped vertex); the result does not depend on it."""
+    if workers < 1:
+        raise DirlError("--workers must be at least 1")
     cb = callback or TrainCallback()
     if resume:
         assert run_dir is not None
@@ -128,7 +134,7 @@ def train(
             raise DirlError(
                 f"{run_dir} already holds a run; use `--resume {run_dir}` or another --out"
             )
-        return _train(task, run_dir, manifest, cb, estimate_batch)
+        return _train(task, run_dir, manifest, cb, estimate_batch, workers)
 
 
 def _train(
@@ -137,6 +143,7 @@ def _train(
     manifest: RunManifest | None,
     cb: TrainCallback,
     estimate_batch: int | None,
+    workers: int = 1,
 ) -> RunManifest:
     assert task is not None
     saver = RunSaver(run_dir)
@@ -152,7 +159,8 @@ def _train(
     method = get_method(manifest.method)
     manifest.status = "running"
     try:
-        return method.train(TrainContext(bound, run_dir, manifest, callbacks, estimate_batch))
+        ctx = TrainContext(bound, run_dir, manifest, callbacks, estimate_batch, workers)
+        return method.train(ctx)
     except KeyboardInterrupt:
         manifest.status = "interrupted"
         saver.on_checkpoint(manifest)

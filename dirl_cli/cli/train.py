@@ -135,6 +135,14 @@ def register(app: typer.Typer) -> None:
             str | None,
             typer.Option("--method", help="Override train.method (today only `dirl`)."),
         ] = None,
+        workers: Annotated[
+            int,
+            typer.Option(
+                "--workers",
+                help="Processes training at once (the edges out of a popped vertex); "
+                "the result is the same for every N.",
+            ),
+        ] = 1,
         quiet: Annotated[
             bool, typer.Option("--quiet", "-q", help="Print only the result.")
         ] = False,
@@ -164,7 +172,9 @@ def register(app: typer.Typer) -> None:
             run_dir = resume
             t0 = time.perf_counter()
             try:
-                manifest = train(run_dir=run_dir, resume=True, callback=progress.cb)
+                manifest = train(
+                    run_dir=run_dir, resume=True, callback=progress.cb, workers=workers
+                )
             except KeyboardInterrupt:
                 progress.stop_bar()
                 err_console.print(
@@ -184,7 +194,7 @@ def register(app: typer.Typer) -> None:
             run_dir = out or default_run_dir(task)
             t0 = time.perf_counter()
             try:
-                manifest = train(task, run_dir, callback=progress.cb)
+                manifest = train(task, run_dir, callback=progress.cb, workers=workers)
             except KeyboardInterrupt:
                 progress.stop_bar()
                 err_console.print(

@@ -60,6 +60,8 @@ class TrainContext:
     manifest: RunManifest
     callback: TrainCallback
     estimate_batch: int | None = None
+    workers: int = 1
+    """Processes a method may train with at once (DiRL: sibling edges; 1: this one only)."""
 
 
 class Method(Protocol):

@@ -10,12 +10,22 @@ goes on. The final policy is the path policy of the chosen path (:class:`PathRol
 Determinism: every edge's random generator is derived from (seed, src, dst), and its start
 states from the (deterministic) best path to its source, so an interrupted run resumed
 with ``--resume`` yields the same policies as an uninterrupted one.
+
+Sibling edges in parallel (``dirl train --workers N``): when a vertex is popped the search
+asks for every edge out of it to a vertex not yet popped, all from the same start states,
+before it pops anything else. The search announces that list (``prefetch``); the first
+uncached edge is trained here and the others in N - 1 worker processes
+(:mod:`dirl_cli.methods.parallel`) at the same time. Results are taken in the search's own
+order, so records, checkpoints and progress events come in the order of ``--workers 1``,
+and since these are exactly the edges the sequential search trains (no speculative
+training), paths, estimates, weight files and env-step totals do not depend on N.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +39,7 @@ from dirl_cli.envs.edge import EdgeTask, roll_out
 from dirl_cli.errors import CheckpointError, TrainingError
 from dirl_cli.graph import Always, Edge
 from dirl_cli.methods.base import TrainContext
+from dirl_cli.methods.parallel import EdgePool
 from dirl_cli.planning.dijkstra import SearchEvents, search
 from dirl_cli.planning.path_policy import PathPolicy
 from dirl_cli.record import EdgeRecord, RunManifest
@@ -138,7 +149,8 @@ class _EdgeTrainer:
         task = self.b.task
         rng = np.random.default_rng([task.seed, 1 << 20])
         self.initial_pool = self.b.sim.initial_states(INITIAL_POOL, rng)
-        self.learn = learner(task.train.algo).learn_fn()
+        self.pool = EdgePool(ctx.run_dir, ctx.workers - 1) if ctx.workers > 1 else None
+        self.pending: dict[str, Any] = {}  # edge key -> Future of a sibling trained in a worker
 
     def start_states(self, path: list[Edge]) -> np.ndarray:
         if not path:
@@ -172,6 +184,25 @@ class _EdgeTrainer:
             self.b.task.train.steps_per_edge,
         )
 
+    def prefetch(self, edges: list[Edge], path: list[Edge]) -> None:
+        """Called by the search before it asks for ``edges`` (the siblings out of one popped
+        vertex, all started from ``path``): with ``workers > 1``, every edge but the first
+        that is not cached starts training in a worker process now. The search then asks for
+        them in its own order and :meth:`edge_probability` waits for each result."""
+        if self.pool is None:
+            return
+        keys = [e.key for e in path]
+        todo = [e for e in edges if not self.is_cached(e, keys)]
+        if len(todo) < 2:
+            return
+        start = self.start_states(path)
+        for e in todo[1:]:
+            self.pending[e.key] = self.pool.submit(e, path, start, self.batch)
+
+    def is_cached(self, edge: Edge, path_keys: list[str]) -> bool:
+        rec = self.m.edges.get(edge.key)
+        return rec is not None and rec.done and rec.start_path == path_keys
+
     def edge_probability(self, edge: Edge, path: list[Edge]) -> float:
         path_keys = [e.key for e in path]
         rec = self.cached(edge, path_keys)
@@ -179,30 +210,37 @@ class _EdgeTrainer:
             self.cb.on_edge_start(edge, 0, True)
             self.cb.on_edge_end(edge, rec)
             return rec.estimate
-        task, cfg = self.b.task, self.b.task.train
+        cfg = self.b.task.train
         start = self.start_states(path)
-        etask = edge_task(self.b, edge, start)
-        if path and not self.b.sim.can_restore:  # replay mode: drive the sim to the source
-            etask.prefix = self.replay_prefix(path)
         self.cb.on_edge_start(edge, cfg.episodes_per_edge, False)
-        t0 = time.perf_counter()
+        fut = self.pending.pop(edge.key, None)
+        if fut is not None and not fut.cancel():
+            out = fut.result()  # trained in a worker (no per-iteration progress from there)
+        else:
+            prefix = self.replay_prefix(path) if path and not self.b.sim.can_restore else None
 
-        def on_iter(info: dict[str, Any]):
-            self.cb.on_iteration(edge, info)
-            return None
+            def on_iter(info: dict[str, Any]):
+                self.cb.on_iteration(edge, info)
+                return None
 
-        result = self.learn(
-            etask, task.learner, edge_rng(task.seed, edge, 0), on_iter,
-            episodes=cfg.episodes_per_edge,
-        )  # fmt: skip
-        succ, est_steps, states = estimate(
-            etask, result.policy, cfg.estimate_episodes, edge_rng(task.seed, edge, 1), self.batch
-        )
-        wall = time.perf_counter() - t0
-        tensors, arch = result.policy.to_state()
-        key, n = edge.key, cfg.estimate_episodes
+            out = train_edge(self.b, edge, start, prefix, self.batch, on_iter)
+        tensors, arch = out.policy.to_state()
+        rec = self.record(edge, path_keys, len(start), out, arch)
+        self.cb.on_edge_trained(edge, rec, EdgeFiles(tensors, out.states, out.log))
+        self.reach[edge.key] = out.states
+        self.policies[edge.key] = out.policy
+        self.m.edges[edge.key] = rec
+        self.m.total_env_steps = self.m.sum_env_steps()
+        self.cb.on_checkpoint(self.m)
+        self.cb.on_edge_end(edge, rec)
+        return rec.estimate
+
+    def record(
+        self, edge: Edge, path_keys: list[str], n_start: int, out: TrainedEdge, arch: dict
+    ) -> EdgeRecord:
+        key, n, succ = edge.key, self.b.task.train.estimate_episodes, out.successes
         lo, hi = wilson_interval(succ, n)
-        rec = EdgeRecord(
+        return EdgeRecord(
             status="done",
             src=edge.src,
             dst=edge.dst,
@@ -213,14 +251,14 @@ class _EdgeTrainer:
             episodes=n,
             ci95=[lo, hi],
             cost=0.0 - math.log(succ / n) if succ else None,  # never -0.0
-            train_env_steps=int(result.env_steps),
-            estimate_env_steps=int(est_steps),
-            env_steps=int(result.env_steps + est_steps),
-            iterations=len(result.log),
-            wall_s=round(wall, 3),
+            train_env_steps=int(out.train_env_steps),
+            estimate_env_steps=int(out.estimate_env_steps),
+            env_steps=int(out.train_env_steps + out.estimate_env_steps),
+            iterations=len(out.log),
+            wall_s=round(out.wall_s, 3),
             start_path=path_keys,
-            start_states=len(start),
-            reached_states=len(states),
+            start_states=n_start,
+            reached_states=len(out.states),
             architecture=arch,
             weights=f"edges/{key}.safetensors",
             weights_sha256="",  # filled by the saver
@@ -228,14 +266,52 @@ class _EdgeTrainer:
             states_sha256="",
             log=f"logs/{key}.jsonl",
         )
-        self.cb.on_edge_trained(edge, rec, EdgeFiles(tensors, states, result.log))
-        self.reach[key] = states
-        self.policies[key] = result.policy
-        self.m.edges[key] = rec
-        self.m.total_env_steps = self.m.sum_env_steps()
-        self.cb.on_checkpoint(self.m)
-        self.cb.on_edge_end(edge, rec)
-        return rec.estimate
+
+
+@dataclass
+class TrainedEdge:
+    """What training one edge returns (from this process or a worker)."""
+
+    policy: Any
+    train_env_steps: int
+    successes: int
+    estimate_env_steps: int
+    states: np.ndarray
+    log: list[dict[str, Any]]
+    wall_s: float
+
+
+def train_edge(
+    b: Bound,
+    edge: Edge,
+    start: np.ndarray,
+    prefix: Any = None,
+    batch: int | None = None,
+    on_iter: Any = None,
+) -> TrainedEdge:
+    """Learn one edge's policy from ``start`` and estimate it on fresh rollouts. Depends only
+    on the task, the edge and ``start`` (random streams from (seed, src, dst)), so it gives
+    the same result in any process and in any order."""
+    task, cfg = b.task, b.task.train
+    etask = edge_task(b, edge, start)
+    etask.prefix = prefix  # replay mode: drive the sim to the source first
+    t0 = time.perf_counter()
+    result = learner(cfg.algo).learn_fn()(
+        etask, task.learner, edge_rng(task.seed, edge, 0), on_iter,
+        episodes=cfg.episodes_per_edge,
+    )  # fmt: skip
+    succ, est_steps, states = estimate(
+        etask, result.policy, cfg.estimate_episodes, edge_rng(task.seed, edge, 1), batch
+    )
+    return TrainedEdge(
+        result.policy,
+        int(result.env_steps),
+        int(succ),
+        int(est_steps),
+        states,
+        result.log,
+        time.perf_counter() - t0,
+    )
 
 
 class DiRL:
@@ -250,7 +326,11 @@ class DiRL:
         cb.on_checkpoint(m)
         cb.on_start(ctx.run_dir, b.graph, m.done_edges())
         t0 = time.perf_counter()
-        result = search(b.graph, trainer.edge_probability, _Events(cb))
+        try:
+            result = search(b.graph, trainer.edge_probability, _Events(cb), trainer.prefetch)
+        finally:
+            if trainer.pool is not None:
+                trainer.pool.close()
         m.search_wall_s = round(time.perf_counter() - t0, 3)
         m.total_env_steps = m.sum_env_steps()
         m.processed = result.processed

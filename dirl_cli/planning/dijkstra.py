@@ -56,9 +56,16 @@ def edge_cost(p: float) -> float:
 
 
 def search(
-    graph: AbstractGraph, edge_probability: EdgeProbability, events: SearchEvents | None = None
+    graph: AbstractGraph,
+    edge_probability: EdgeProbability,
+    events: SearchEvents | None = None,
+    prefetch: Callable[[list[Edge], list[Edge]], None] | None = None,
 ) -> SearchResult:
-    """Run Algorithm 1; returns the chosen path, or ``found=False`` when no final is reachable."""
+    """Run Algorithm 1; returns the chosen path, or ``found=False`` when no final is reachable.
+
+    ``prefetch(edges, path)``, if given, is told the edges out of a popped vertex that the
+    search is about to ask for, in the order it will ask, before the first is asked (so a
+    caller may start training them at once); the search itself does not change."""
     events = events or SearchEvents()
     dist: dict[int, float] = {graph.initial: 0.0}
     best: dict[int, list[Edge]] = {graph.initial: []}
@@ -79,9 +86,10 @@ def search(
             return SearchResult(
                 True, [graph.initial, *[e.dst for e in path]], list(path), d, probs, order
             )
-        for e in graph.outgoing(u):
-            if e.dst in done:
-                continue
+        todo = [e for e in graph.outgoing(u) if e.dst not in done]
+        if prefetch is not None and todo:
+            prefetch(todo, list(path))
+        for e in todo:
             events.edge_started(e, path)
             p = float(edge_probability(e, path))
             probs[e.key] = p

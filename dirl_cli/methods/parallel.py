@@ -1,0 +1,74 @@
+"""Worker processes that train sibling edges for DiRL (``dirl train --workers N``).
+
+Each worker binds the run's own saved task (``task.yaml``/``env.yaml`` in the run
+directory, what ``--resume`` reads) once, when it starts, and then trains the edges it is
+given with :func:`dirl_cli.methods.dirl.train_edge`: the same function, on the same task,
+edge and start states, that the main process runs, so a result does not depend on which
+process trained it. Workers are forked when this process runs a single thread (a fork
+costs nothing; a spawned worker re-imports numpy and dirl, about a second on a busy
+machine, which a short rooms run notices) and spawned otherwise (under Ray, or while a
+progress display thread runs), where forking is unsafe. They start on first use.
+
+A world that cannot restore a state (replay mode) needs the policies of the path to the
+edge's source: they are on disk before the source is popped, and the worker loads them.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import threading
+from concurrent.futures import Future, ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dirl_cli.graph import Edge
+
+_STATE: dict[str, Any] = {}  # per worker process: the bound task and its run directory
+
+
+def _init(run_dir: str) -> None:
+    from dirl_cli.bind import bind_task, load_run_task
+
+    _STATE["run_dir"] = Path(run_dir)
+    _STATE["bound"] = bind_task(load_run_task(Path(run_dir)))
+
+
+def _train(edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None) -> Any:
+    from dirl_cli.methods.dirl import train_edge
+
+    b = _STATE["bound"]
+    prefix = None
+    if path and not b.sim.can_restore:
+        from dirl_cli import checkpoint as ck
+        from dirl_cli.methods.dirl import load_edge_policy
+        from dirl_cli.planning.replay import ReplayPrefix
+
+        run_dir = _STATE["run_dir"]
+        m = ck.read_manifest(run_dir)
+        policies = [load_edge_policy(run_dir, m.edges[e.key]) for e in path]
+        targets = [b.pred_fn(b.graph.target(e)) for e in path]
+        prefix = ReplayPrefix(b.sim, policies, targets, b.task.train.steps_per_edge)
+    return train_edge(b, edge, start, prefix, batch)
+
+
+class EdgePool:
+    """``n`` worker processes for one run directory; :meth:`submit` returns a Future of a
+    :class:`~dirl_cli.methods.dirl.TrainedEdge`."""
+
+    def __init__(self, run_dir: Path, n: int):
+        single = threading.active_count() == 1
+        method = "fork" if single and "fork" in mp.get_all_start_methods() else "spawn"
+        self.executor = ProcessPoolExecutor(
+            max_workers=n,
+            mp_context=mp.get_context(method),
+            initializer=_init,
+            initargs=(str(run_dir),),
+        )
+
+    def submit(self, edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None) -> Future:
+        return self.executor.submit(_train, edge, list(path), start, batch)
+
+    def close(self) -> None:
+        self.executor.shutdown(wait=True, cancel_futures=True)

@@ -64,9 +64,10 @@ from dirl_cli.cli import check as _check  # noqa: E402
 from dirl_cli.cli import evaluate as _evaluate  # noqa: E402
 from dirl_cli.cli import export as _export  # noqa: E402
 from dirl_cli.cli import graph as _graph  # noqa: E402
+from dirl_cli.cli import sweep as _sweep  # noqa: E402
 from dirl_cli.cli import train as _train  # noqa: E402
 
-for _mod in (_graph, _check, _train, _evaluate):
+for _mod in (_graph, _check, _train, _evaluate, _sweep):
     _mod.register(app)
 _export.register(app)
 

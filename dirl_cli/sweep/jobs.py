@@ -1,0 +1,222 @@
+"""Sweep jobs: one (task, method, seed, budget) each, trained and evaluated in a run directory.
+
+A job is a plain, picklable description (:class:`Job`); :func:`run_job` does the work in
+whatever process the backend chose and returns one results row (a dict of
+:data:`~dirl_cli.sweep.results.FIELDS`). It never raises for a job that goes wrong: a
+search that finds no path is a ``no-path`` row, anything else a ``crashed`` row with the
+error, so one bad job never stops a sweep.
+
+Resuming is the run directory's own: a job whose directory holds a run that is not
+complete continues it with ``train(resume=True)`` (saved edges are kept), a complete run
+is only evaluated, and a job whose row file (``OUT/jobs/<id>.json``) says ``ok`` or
+``no-path`` is finished and skipped by the engine.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from dirl_cli.errors import DirlError
+
+FINISHED = ("ok", "no-path")
+"""Row statuses that a rerun would only repeat (a no-path search is deterministic)."""
+
+EVAL_SEED_BASE = 1000
+"""Evaluation rollouts of seed s use seed 1000 + s (fresh starts, never the training ones)."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """One cell of a sweep grid."""
+
+    task_file: str
+    task: str  # the task's label in the results, e.g. rooms9/phi1
+    env: str
+    method: str
+    seed: int
+    budget: int  # train.episodes_per_edge
+    run_dir: str
+    row_file: str
+    eval_episodes: int
+    edges: int
+    workers: int = 1
+
+    @property
+    def id(self) -> str:
+        return Path(self.row_file).stem
+
+
+def task_label(path: Path) -> str:
+    """``specs/rooms9/phi1.yaml`` -> ``rooms9/phi1`` (the folder and the file stem)."""
+    path = Path(path)
+    return f"{path.parent.name}/{path.stem}" if path.parent.name else path.stem
+
+
+def plan_jobs(
+    task_files: list[Path],
+    seeds: list[int],
+    out: Path,
+    *,
+    budgets: list[int] | None = None,
+    methods: list[str] | None = None,
+    eval_episodes: int | None = None,
+    workers: int = 1,
+) -> list[Job]:
+    """The grid task x method x budget x seed, in that order (each task file is loaded and
+    checked first, so a bad file fails the sweep before any job starts). ``budgets`` None:
+    each task's own ``train.episodes_per_edge``; ``methods`` None: each task's own method."""
+    from dirl_cli.bind import task_graph
+    from dirl_cli.config import load_task
+    from dirl_cli.train import override
+
+    if not task_files:
+        raise DirlError("give at least one task file")
+    if not seeds:
+        raise DirlError("--seeds needs at least one seed")
+    for name, vals in (("--seeds", seeds), ("--budgets", budgets or [])):
+        if len(set(vals)) != len(vals):
+            raise DirlError(f"{name} repeats a value")
+    if methods is not None and len(set(methods)) != len(methods):
+        raise DirlError("--methods repeats a method")
+    if eval_episodes is not None and eval_episodes < 1:
+        raise DirlError("--eval-episodes must be at least 1")
+    out = Path(out)
+    jobs: list[Job] = []
+    labels: dict[str, Path] = {}
+    for f in task_files:
+        task = load_task(f)
+        label = task_label(f)
+        if labels.setdefault(label, Path(f)) != Path(f):
+            raise DirlError(f"{f}: two task files have the label {label!r}; rename one")
+        edges = len(task_graph(task).edges)
+        for method in methods or [task.train.method]:
+            for budget in budgets or [task.train.episodes_per_edge]:
+                for seed in seeds:
+                    t = override(task, seed=seed, episodes_per_edge=budget, method=method)
+                    jid = f"{label.replace('/', '-')}-{method}-k{budget}-s{seed}"
+                    jobs.append(
+                        Job(
+                            task_file=str(f),
+                            task=label,
+                            env=task.env_path.stem,
+                            method=method,
+                            seed=seed,
+                            budget=t.train.episodes_per_edge,
+                            run_dir=str(out / "runs" / jid),
+                            row_file=str(out / "jobs" / f"{jid}.json"),
+                            eval_episodes=eval_episodes or t.eval.episodes,
+                            edges=edges,
+                            workers=workers,
+                        )
+                    )
+    return jobs
+
+
+def read_row(job: Job) -> dict[str, Any] | None:
+    """The job's saved row, or None when it has none (or an unreadable one)."""
+    p = Path(job.row_file)
+    try:
+        row = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return row if isinstance(row, dict) and row.get("run_dir") == job.run_dir else None
+
+
+def is_finished(job: Job) -> bool:
+    row = read_row(job)
+    return row is not None and row.get("status") in FINISHED
+
+
+def _base_row(job: Job) -> dict[str, Any]:
+    return {
+        "task": job.task,
+        "method": job.method,
+        "seed": job.seed,
+        "budget": job.budget,
+        "env_steps": 0,
+        "success": "",
+        "ci95_low": "",
+        "ci95_high": "",
+        "episodes": 0,
+        "wall": 0.0,
+        "status": "crashed",
+        "run_dir": job.run_dir,
+        "env": job.env,
+        "edges": job.edges,
+        "train_wall_s": 0.0,
+        "eval_wall_s": 0.0,
+        "path": "",
+        "error": "",
+    }
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """Train (or resume) and evaluate one job; returns its row (also saved to its row file)."""
+    from dirl_cli import checkpoint as ck
+
+    row = _base_row(job)
+    t0 = time.perf_counter()
+    try:
+        _train_and_eval(job, row)
+    except KeyboardInterrupt:
+        raise
+    except Exception as e:  # a crashed job is a row, never a crashed sweep
+        row["status"] = "crashed"
+        row["error"] = f"{type(e).__name__}: {e}".splitlines()[0][:300]
+        row["traceback"] = traceback.format_exc(limit=8)
+    row["wall"] = round(time.perf_counter() - t0, 2)
+    ck.write_json(Path(job.row_file), row)
+    row.pop("traceback", None)
+    return row
+
+
+def _train_and_eval(job: Job, row: dict[str, Any]) -> None:
+    from dirl_cli import checkpoint as ck
+    from dirl_cli.config import load_task
+    from dirl_cli.errors import TrainingError
+    from dirl_cli.evaluate import evaluate, load_run
+    from dirl_cli.train import override, train
+
+    run_dir = Path(job.run_dir)
+    t0 = time.perf_counter()
+    try:
+        if (run_dir / "manifest.json").exists():
+            m = ck.read_manifest(run_dir)
+            if not m.complete:
+                m = train(run_dir=run_dir, resume=True, workers=job.workers)
+        else:
+            task = override(
+                load_task(job.task_file),
+                seed=job.seed,
+                episodes_per_edge=job.budget,
+                method=job.method,
+            )
+            m = train(task, run_dir, workers=job.workers)
+    except TrainingError as e:
+        m = ck.read_manifest(run_dir)
+        row.update(status="no-path", env_steps=m.total_env_steps, error=str(e).split(":")[0])
+        row["train_wall_s"] = round(time.perf_counter() - t0, 2)
+        return
+    row["train_wall_s"] = round(time.perf_counter() - t0, 2)
+    row["env_steps"] = m.total_env_steps
+    t1 = time.perf_counter()
+    run = load_run(run_dir)
+    try:
+        res = evaluate(run, job.eval_episodes, seed=EVAL_SEED_BASE + job.seed)
+    finally:
+        run.close()
+    lo, hi = res.ci95
+    row.update(
+        status="ok",
+        success=res.rate,
+        ci95_low=lo,
+        ci95_high=hi,
+        episodes=res.episodes,
+        eval_wall_s=round(time.perf_counter() - t1, 2),
+        path="-".join(map(str, m.path or [])),
+    )

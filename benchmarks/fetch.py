@@ -1,55 +1,33 @@
-"""Train the paper's three Fetch tasks with TD3 at 1000, 2000 and 4000 episodes per edge;
-report success (1000 eval rollouts), env steps and wall time in a CSV.
+"""Train the paper's three Fetch tasks with TD3 at 1000, 2000 and 4000 episodes per edge
+(`dirl sweep`'s engine); report success (1000 eval rollouts), env steps and wall time in a CSV.
 
     python benchmarks/fetch.py --out benchmarks/out/fetch                  # everything (hours on 2 CPU cores)
     python benchmarks/fetch.py --tasks fetch/pick-and-place --budgets 1000 --seeds 0
+    python benchmarks/fetch.py --backend ray --address auto --seeds 0 1 2 3 4   # a Ray cluster
 
-Jobs run on a local process pool (one per core, one torch thread each) and are appended to
-results.csv as they finish; rerunning skips finished jobs and resumes interrupted runs.
+Rows are written to results.csv as jobs finish; rerunning skips finished jobs and resumes
+interrupted runs.
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-import rooms  # noqa: E402  (shares the job runner and CSV layout)
+import rooms  # noqa: E402  (the shared command line)
 
 TASKS = ["fetch/pick-and-place", "fetch/pick-and-place-static", "fetch/pick-and-place-choice"]
-BUDGETS = [1000, 2000, 4000]
+BUDGETS = {"fetch": [1000, 2000, 4000]}
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "out" / "fetch")
-    ap.add_argument("--tasks", nargs="*", default=TASKS)
-    ap.add_argument("--budgets", nargs="*", type=int, default=BUDGETS)
-    ap.add_argument("--seeds", nargs="*", type=int, default=[0])
-    ap.add_argument("--dispatch", default="process", choices=["serial", "process"])
-    ap.add_argument("--workers", type=int, default=None)
-    args = ap.parse_args(argv)
-    forwarded = [
-        "--out",
-        str(args.out),
-        "--tasks",
-        *args.tasks,
-        "--seeds",
-        *map(str, args.seeds),
-        "--budgets",
-        *map(str, args.budgets),
-        "--dispatch",
-        args.dispatch,
-        "--no-plots",
-    ]
-    if args.workers:
-        forwarded += ["--workers", str(args.workers)]
-    return rooms.main(forwarded)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--seeds" not in argv:
+        argv += ["--seeds", "0"]
+    return rooms.sweep_main(argv, TASKS, BUDGETS, __doc__, ROOT / "benchmarks" / "out" / "fetch")
 
 
 if __name__ == "__main__":

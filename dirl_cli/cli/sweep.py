@@ -91,7 +91,7 @@ def main(argv: list[str]) -> None:
     say = (
         (lambda *_: None)
         if args.quiet
-        else (lambda s: console.print(s, markup=False, highlight=False))
+        else (lambda s: console.print(s, markup=False, highlight=False, soft_wrap=True))
     )
     say(
         f"sweep: {len(jobs)} jobs into {args.out}; backend {chosen}{where}{why}, {backend.slots} at once"
@@ -117,6 +117,7 @@ def main(argv: list[str]) -> None:
         + (f"; plots: {', '.join(p.name for p in res.plots)}" if res.plots else ""),
         markup=False,
         highlight=False,
+        soft_wrap=True,
     )
 
 

@@ -1,0 +1,151 @@
+"""`dirl sweep`: a grid of run directories on Ray or a process pool, one tidy CSV, resumable."""
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from dirl_cli.callbacks import TrainCallback
+from dirl_cli.config import load_task
+from dirl_cli.sweep import FIELDS, make_backend, plan_jobs, run_sweep
+from dirl_cli.train import override, train
+
+ROOT = Path(__file__).resolve().parents[1]
+PHI1, PHI4 = ROOT / "specs/rooms9/phi1.yaml", ROOT / "specs/rooms9/phi4.yaml"
+
+
+def dirl(*args, timeout=300):
+    return subprocess.run(
+        [sys.executable, "-m", "dirl_cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=timeout,
+    )
+
+
+def _rows(out: Path) -> list[dict]:
+    with open(out / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert rows and list(rows[0]) == FIELDS
+    return rows
+
+
+def _mtimes(out: Path) -> dict:
+    return {p: p.stat().st_mtime_ns for p in sorted((out / "runs").rglob("manifest.json"))}
+
+
+def _sweep_twice(tmp_path, backend, *extra):
+    out = tmp_path / backend
+    args = ["sweep", "specs/rooms9/phi1.yaml", "specs/rooms9/phi4.yaml", "--seeds", "0", "1"]
+    args += ["--eval-episodes", "200", "--backend", backend, "--out", out]  # shipped budgets
+    r = dirl(*args, *extra)
+    assert r.returncode == 0, r.stderr
+    assert f"backend {backend}" in r.stdout and "[4/4 done, 0 running, 0 failed]" in r.stdout
+    rows = _rows(out)
+    assert len(rows) == 4 and {r["status"] for r in rows} == {"ok"}
+    assert sorted((r["task"], r["seed"]) for r in rows) == [
+        ("rooms9/phi1", "0"), ("rooms9/phi1", "1"), ("rooms9/phi4", "0"), ("rooms9/phi4", "1"),
+    ]  # fmt: skip
+    for r in rows:
+        assert r["method"] == "dirl" and r["budget"] == "30000" and r["episodes"] == "200"
+        assert 0 <= float(r["ci95_low"]) <= float(r["success"]) <= float(r["ci95_high"]) <= 1
+        assert int(r["env_steps"]) > 0 and float(r["wall"]) > 0
+        m = json.loads((Path(r["run_dir"]) / "manifest.json").read_text())
+        assert m["status"] == "complete" and m["total_env_steps"] == int(r["env_steps"])
+    assert (out / "curves-rooms9.png").is_file() and (
+        out / "sample-complexity-rooms9.png"
+    ).is_file()
+    before = _mtimes(out)
+    r = dirl(*args, *extra)
+    assert r.returncode == 0, r.stderr
+    assert "4 of 4 jobs already finished: skipped" in r.stdout and "4 skipped of 4" in r.stdout
+    assert _mtimes(out) == before  # nothing was trained again
+    assert _rows(out) == rows
+
+
+def test_sweep_on_a_process_pool_then_skips_everything(tmp_path):
+    _sweep_twice(tmp_path, "process", "--jobs", "2")
+
+
+def test_sweep_on_a_local_ray_then_skips_everything(tmp_path):
+    pytest.importorskip("ray")
+    _sweep_twice(tmp_path, "ray", "--jobs", "2")
+
+
+def test_failed_and_crashed_jobs_are_rows_and_a_rerun_retries_only_the_crash(tmp_path, monkeypatch):
+    import dirl_cli.sweep.jobs as jobs_mod
+
+    out = tmp_path / "s"
+    blocked = ROOT / "specs/rooms16-blocked/phi3.yaml"  # at 300 episodes an edge gets p = 0
+    jobs = plan_jobs([PHI1], [0, 1], out, budgets=[3000], eval_episodes=50)
+    jobs += plan_jobs([blocked], [0], out, budgets=[300], eval_episodes=50)
+    real = jobs_mod._train_and_eval
+
+    def flaky(job, row):
+        if job.seed == 1:
+            raise RuntimeError("simulated crash")
+        return real(job, row)
+
+    monkeypatch.setattr(jobs_mod, "_train_and_eval", flaky)
+    res = run_sweep(jobs, out, make_backend("serial"), plots=False)
+    status = {r["task"] + f"/s{r['seed']}": r["status"] for r in res.rows}
+    assert status == {
+        "rooms9/phi1/s0": "ok",
+        "rooms9/phi1/s1": "crashed",
+        "rooms16-blocked/phi3/s0": "no-path",
+    }
+    crashed = next(r for r in res.rows if r["status"] == "crashed")
+    assert "RuntimeError: simulated crash" in crashed["error"] and crashed["success"] == ""
+    nopath = next(r for r in res.rows if r["status"] == "no-path")
+    assert int(nopath["env_steps"]) > 0 and nopath["success"] == ""
+    assert [r["status"] for r in _rows(out)] == ["ok", "crashed", "no-path"]
+    monkeypatch.setattr(jobs_mod, "_train_and_eval", real)
+    ran = []
+    res = run_sweep(
+        jobs, out, make_backend("serial"), plots=False, on_job=lambda j, r, p: ran.append(j.id)
+    )
+    assert ran == [jobs[1].id] and res.skipped == 2
+    assert [r["status"] for r in res.rows] == ["ok", "ok", "no-path"]
+
+
+class _StopAfter(TrainCallback):
+    def on_edge_end(self, edge, record):
+        raise KeyboardInterrupt
+
+
+def test_an_interrupted_job_is_resumed_from_its_run_directory(tmp_path):
+    out = tmp_path / "s"
+    (job,) = plan_jobs([PHI1], [0], out, budgets=[600], eval_episodes=50)
+    task = override(load_task(PHI1), seed=0, episodes_per_edge=600)
+    with pytest.raises(KeyboardInterrupt):
+        train(task, Path(job.run_dir), callback=_StopAfter())
+    cut = json.loads((Path(job.run_dir) / "manifest.json").read_text())
+    assert cut["status"] == "interrupted" and len(cut["edges"]) == 1
+    ((key, first),) = cut["edges"].items()
+    res = run_sweep([job], out, make_backend("serial"), plots=False)
+    assert res.rows[0]["status"] == "ok" and res.skipped == 0
+    done = json.loads((Path(job.run_dir) / "manifest.json").read_text())
+    assert done["edges"][key] == first  # the saved edge was kept, not retrained
+    fresh = train(task, tmp_path / "fresh")
+    assert done["path"] == fresh.path and done["total_env_steps"] == fresh.total_env_steps
+
+
+def test_bad_sweep_input_is_a_one_line_error(tmp_path):
+    cases = [
+        (["specs/rooms9/phi1.yaml", "--out", tmp_path], "--seeds"),
+        (["specs/nope.yaml", "--seeds", "0", "--out", tmp_path], "no such task file"),
+        (["specs/rooms9/phi1.yaml", "--seeds", "0", "0", "--out", tmp_path], "repeats"),
+        (["specs/rooms9/phi1.yaml", "--seeds", "0", "--out", tmp_path, "--backend", "x"], "invalid choice"),
+        (["specs/rooms9/phi1.yaml", "--seeds", "0", "--out", tmp_path, "--backend", "process",
+          "--address", "auto"], "--address"),
+        (["specs/rooms9/phi1.yaml", "--seeds", "0", "--out", tmp_path, "--methods", "dirll"], "did you mean"),
+    ]  # fmt: skip
+    for args, msg in cases:
+        r = dirl("sweep", *args, timeout=120)
+        assert r.returncode == 1, (args, r.stdout, r.stderr)
+        assert msg in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr

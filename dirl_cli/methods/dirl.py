@@ -328,9 +328,12 @@ class DiRL:
         t0 = time.perf_counter()
         try:
             result = search(b.graph, trainer.edge_probability, _Events(cb), trainer.prefetch)
-        finally:
+        except BaseException:
             if trainer.pool is not None:
-                trainer.pool.close()
+                trainer.pool.close(abort=True)
+            raise
+        if trainer.pool is not None:
+            trainer.pool.close()
         m.search_wall_s = round(time.perf_counter() - t0, 3)
         m.total_env_steps = m.sum_env_steps()
         m.processed = result.processed

@@ -29,7 +29,14 @@ _STATE: dict[str, Any] = {}  # per worker process: the bound task and its run di
 
 
 def _init(run_dir: str) -> None:
+    import signal
+
     from dirl_cli.bind import bind_task, load_run_task
+
+    # Ctrl-C is the main process's to handle (it saves the run and closes the pool); a
+    # forked worker must not inherit `dirl train`'s SIGTERM -> KeyboardInterrupt either
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
     _STATE["run_dir"] = Path(run_dir)
     _STATE["bound"] = bind_task(load_run_task(Path(run_dir)))
@@ -70,5 +77,9 @@ class EdgePool:
     def submit(self, edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None) -> Future:
         return self.executor.submit(_train, edge, list(path), start, batch)
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
+        """Shut the workers down; ``abort`` (an interrupt or a crash) stops running edges too."""
+        if abort:
+            for proc in list(getattr(self.executor, "_processes", {}).values()):
+                proc.terminate()
         self.executor.shutdown(wait=True, cancel_futures=True)

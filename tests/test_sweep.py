@@ -149,3 +149,22 @@ def test_bad_sweep_input_is_a_one_line_error(tmp_path):
         assert r.returncode == 1, (args, r.stdout, r.stderr)
         assert msg in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_sweep_help_and_the_summary_table():
+    from dirl_cli.sweep import summary_markdown
+
+    r = dirl("sweep", "--help", timeout=120)
+    assert r.returncode == 0 and "--seeds" in r.stdout and "--backend" in r.stdout
+    base = {"method": "dirl", "edges": 2, "episodes": 1000, "env": "rooms9", "task": "rooms9/phi1"}
+    rows = [
+        {**base, "seed": 0, "budget": 3000, "success": 0.9, "env_steps": 1e5, "train_wall_s": 1.0, "status": "ok"},
+        {**base, "seed": 1, "budget": 3000, "success": "", "env_steps": 2e5, "train_wall_s": 3.0, "status": "no-path"},
+        {**base, "seed": 0, "budget": 6000, "success": 1.0, "env_steps": 3e5, "train_wall_s": 2.0, "status": "ok"},
+        {**base, "seed": 1, "budget": 6000, "status": "pending", "success": "", "env_steps": ""},
+    ]  # fmt: skip
+    md = summary_markdown(rows)
+    # the largest budget's row: one seed run (the pending one is left out)
+    assert "| rooms9/phi1 | dirl | 2 | 6000 | 1 | 1.000 (1.000) | 0.30 M | 2.0 s | 1000 | 0 |" in md
+    # a no-path job counts as success 0 in the curve
+    assert "- rooms9/phi1 (dirl): k=3000: 0.45 @ 0.15M; k=6000: 1.00 @ 0.30M" in md

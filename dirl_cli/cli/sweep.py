@@ -52,7 +52,13 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _on_term(signum, frame):  # a kill stops the sweep like Ctrl-C: runs saved, workers ended
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str]) -> None:
+    import signal
+
     from dirl_cli.sweep import plan_jobs, run_sweep
     from dirl_cli.sweep.backends import make_backend, ray_available
     from dirl_cli.sweep.jobs import is_finished
@@ -97,6 +103,7 @@ def main(argv: list[str]) -> None:
         f"sweep: {len(jobs)} jobs into {args.out}; backend {chosen}{where}{why}, {backend.slots} at once"
     )
     t0 = time.perf_counter()
+    signal.signal(signal.SIGTERM, _on_term)
 
     def on_job(job, row, prog):
         succ = f"success {float(row['success']):.3f}" if row["status"] == "ok" else row["error"]

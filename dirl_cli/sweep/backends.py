@@ -87,6 +87,10 @@ class ProcessBackend:
                     yield job, fut.result()
                 except Exception as e:  # the worker died (BrokenProcessPool, ...)
                     yield job, lost_row(job, e)
+        except BaseException:  # Ctrl-C: no queued job may start; a stopped run resumes later
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+            raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 

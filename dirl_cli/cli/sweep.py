@@ -100,7 +100,7 @@ def main(argv: list[str]) -> None:
         else (lambda s: console.print(s, markup=False, highlight=False, soft_wrap=True))
     )
     say(
-        f"sweep: {len(jobs)} jobs into {args.out}; backend {chosen}{where}{why}, {backend.slots} at once"
+        f"sweep: {len(jobs)} job{'' if len(jobs) == 1 else 's'} into {args.out}; backend {chosen}{where}{why}, {backend.slots} at once"
     )
     t0 = time.perf_counter()
     signal.signal(signal.SIGTERM, _on_term)

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-HEAVY = ("torch", "gymnasium", "mujoco", "gymnasium_robotics")
+HEAVY = ("torch", "gymnasium", "mujoco", "gymnasium_robotics", "ray", "matplotlib")
 
 
 @pytest.mark.parametrize(
@@ -26,6 +26,7 @@ HEAVY = ("torch", "gymnasium", "mujoco", "gymnasium_robotics")
             "dirl_cli.graph.render",
         ],
         ["dirl_cli.config", "dirl_cli.planning.dijkstra", "dirl_cli.predicates.rooms"],
+        ["dirl_cli.sweep", "dirl_cli.cli.sweep", "dirl_cli.methods.dirl", "dirl_cli.algos.ars"],
     ],
 )
 def test_no_heavy_imports(modules):

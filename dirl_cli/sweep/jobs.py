@@ -85,7 +85,7 @@ def plan_jobs(
         raise DirlError("--methods repeats a method")
     if eval_episodes is not None and eval_episodes < 1:
         raise DirlError("--eval-episodes must be at least 1")
-    out = Path(out)
+    out = Path(out).resolve()  # Ray workers (on other nodes, too) need paths that mean the same
     jobs: list[Job] = []
     labels: dict[str, Path] = {}
     for f in task_files:
@@ -101,7 +101,7 @@ def plan_jobs(
                     jid = f"{label.replace('/', '-')}-{method}-k{budget}-s{seed}"
                     jobs.append(
                         Job(
-                            task_file=str(f),
+                            task_file=str(Path(f).resolve()),
                             task=label,
                             env=task.env_path.stem,
                             method=method,

@@ -84,23 +84,18 @@ def main(argv: list[str]) -> None:
     )
     chosen = args.backend or ("ray" if ray_available() else "process")
     backend = make_backend(chosen, args.jobs, args.address, args.workers)
-    where = f" ({getattr(backend, 'where', 'local')})" if chosen == "ray" else ""
-    why = (
-        ""
-        if args.backend
-        else (
-            " (default: ray is installed)"
-            if chosen == "ray"
-            else " (default: ray is not installed)"
-        )
-    )
-    say = (
-        (lambda *_: None)
-        if args.quiet
-        else (lambda s: console.print(s, markup=False, highlight=False, soft_wrap=True))
-    )
+    where = f" ({backend.where})" if chosen == "ray" else ""
+    if args.backend is None:
+        where += " (default: ray is installed)" if chosen == "ray" else " (default: no ray)"
+
+    def say(text: str) -> None:
+        if not args.quiet:
+            console.print(text, markup=False, highlight=False, soft_wrap=True)
+
+    n = len(jobs)
     say(
-        f"sweep: {len(jobs)} job{'' if len(jobs) == 1 else 's'} into {args.out}; backend {chosen}{where}{why}, {backend.slots} at once"
+        f"sweep: {n} job{'' if n == 1 else 's'} into {args.out}; "
+        f"backend {chosen}{where}, {backend.slots} at once"
     )
     t0 = time.perf_counter()
     signal.signal(signal.SIGTERM, _on_term)

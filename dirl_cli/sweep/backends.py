@@ -30,9 +30,9 @@ THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THRE
 
 def lost_row(job: Job, err: BaseException) -> dict[str, Any]:
     """The row of a job whose process never returned."""
-    from dirl_cli.sweep.jobs import _base_row
+    from dirl_cli.sweep.jobs import base_row
 
-    row = _base_row(job)
+    row = base_row(job)
     row["error"] = f"{type(err).__name__}: {err}".splitlines()[0][:300]
     return row
 

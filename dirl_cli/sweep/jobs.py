@@ -132,7 +132,7 @@ def is_finished(job: Job) -> bool:
     return row is not None and row.get("status") in FINISHED
 
 
-def _base_row(job: Job) -> dict[str, Any]:
+def base_row(job: Job) -> dict[str, Any]:
     return {
         "task": job.task,
         "method": job.method,
@@ -159,7 +159,7 @@ def run_job(job: Job) -> dict[str, Any]:
     """Train (or resume) and evaluate one job; returns its row (also saved to its row file)."""
     from dirl_cli import checkpoint as ck
 
-    row = _base_row(job)
+    row = base_row(job)
     t0 = time.perf_counter()
     try:
         _train_and_eval(job, row)

@@ -140,12 +140,17 @@ def train(
     callback: TrainCallback | None = None,
     estimate_batch: int | None = None,
     trust_code: bool = False,
+    workers: int = 1,
 ) -> RunManifest:
     """Train (or resume) a run; returns the final record. Raises TrainingError if no path.
 
     Resuming checks the run first (:func:`~dirl_cli.bind.load_run_task`; ``trust_code``
     allows a ``kind: gymnasium`` env saved in it). Resuming a complete run checks every
-    saved edge and changes nothing."""
+    saved edge and changes nothing. ``workers`` > 1 lets the method train that many
+    learning problems at once (DiRL: the edges out of a popped vertex); the result does
+    not depend on it."""
+    if workers < 1:
+        raise UsageError("--workers must be at least 1")
     cb = callback or TrainCallback()
     if resume:
         assert run_dir is not None
@@ -167,7 +172,7 @@ def train(
         else:  # re-read under the lock: the record we hold is the one on disk now
             manifest = ck.read_manifest(run_dir)
             task = load_run_task(run_dir, manifest, trust_code=trust_code)
-        return _train(task, run_dir, manifest, cb, estimate_batch)
+        return _train(task, run_dir, manifest, cb, estimate_batch, workers)
 
 
 def _verify_complete(task: TaskConfig, run_dir: Path, manifest: RunManifest) -> None:
@@ -186,6 +191,7 @@ def _train(
     manifest: RunManifest | None,
     cb: TrainCallback,
     estimate_batch: int | None,
+    workers: int = 1,
 ) -> RunManifest:
     assert task is not None
     saver = RunSaver(run_dir)
@@ -210,7 +216,8 @@ def _train(
     prior = manifest.status
     manifest.status = "running"
     try:
-        return method.train(TrainContext(bound, run_dir, manifest, callbacks, estimate_batch))
+        ctx = TrainContext(bound, run_dir, manifest, callbacks, estimate_batch, workers)
+        return method.train(ctx)
     except KeyboardInterrupt:
         manifest.status = "interrupted"
         saver.on_checkpoint(manifest)

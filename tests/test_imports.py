@@ -10,7 +10,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "dirl_cli"
 
-HEAVY = ("torch", "gymnasium", "mujoco", "gymnasium_robotics")
+HEAVY = ("torch", "gymnasium", "mujoco", "gymnasium_robotics", "ray", "matplotlib")
 
 
 @pytest.mark.parametrize(
@@ -39,6 +39,7 @@ HEAVY = ("torch", "gymnasium", "mujoco", "gymnasium_robotics")
         ],
         ["dirl_cli.catalog", "dirl_cli.defaults", "dirl_cli.worldview", "dirl_cli.diagnose"],
         ["dirl_cli.cli"],
+        ["dirl_cli.sweep", "dirl_cli.cli.sweep", "dirl_cli.methods.dirl", "dirl_cli.algos.ars"],
     ],
 )
 def test_no_heavy_imports(modules):

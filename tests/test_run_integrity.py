@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch")
+torch = pytest.importorskip("torch")  # the export checks
 
 from dirl_cli.callbacks import TrainCallback  # noqa: E402
 from dirl_cli.cli import app  # noqa: E402
@@ -119,9 +119,11 @@ def set_edge(key: str, **fields):
 def edit_tensors(fn):
     def mutate(d: Path) -> None:
         _, rec = edge(d)
-        t = torch.load(d / rec["weights"], weights_only=True)
+        from dirl_cli.checkpoint import load_tensors, save_tensors
+
+        t = {k: np.array(v) for k, v in load_tensors(d / rec["weights"]).items()}
         fn(t)
-        torch.save(t, d / rec["weights"])
+        save_tensors(d / rec["weights"], t)
         rehash(d)
 
     return mutate
@@ -169,14 +171,14 @@ DAMAGE = {
     "states int": (replace_states(lambda a: a.astype(np.int64)), "float array"),
     "states out of the grid": (replace_states(lambda a: a + 1000.0), "outside the world"),
     "weights of the wrong shape": (
-        edit_tensors(lambda t: t.__setitem__("layers.0.weight", torch.zeros(7, 2, dtype=torch.float64))),
+        edit_tensors(lambda t: t.__setitem__("layers.0.weight", np.zeros((7, 2)))),
         "architecture",
     ),
     "NaN weights": (
-        edit_tensors(lambda t: t["layers.1.bias"].fill_(float("nan"))),
+        edit_tensors(lambda t: t["layers.1.bias"].fill(float("nan"))),
         "NaN or infinite",
     ),
-    "zero obs_std": (edit_tensors(lambda t: t["obs_std"].fill_(0.0)), "obs_std"),
+    "zero obs_std": (edit_tensors(lambda t: t["obs_std"].fill(0.0)), "obs_std"),
     "tampered weights": (
         lambda d: (d / edge(d)[1]["weights"]).write_bytes(
             (d / edge(d)[1]["weights"]).read_bytes()[:-8] + b"12345678"
@@ -260,7 +262,7 @@ def _link_out(d: Path, rel: str, outside: Path) -> None:
     target.symlink_to(outside)
 
 
-@pytest.mark.parametrize("rel", ["edges/0-1.pt", "states", "task.yaml", "env.yaml", "manifest.json"])
+@pytest.mark.parametrize("rel", ["edges/0-1.safetensors", "states", "task.yaml", "env.yaml", "manifest.json"])
 @pytest.mark.parametrize("command", list(COMMANDS))
 def test_a_file_reached_through_a_symlink_out_of_the_run_is_refused(copy, capsys, tmp_path, rel, command):
     d = copy()

@@ -10,6 +10,15 @@ goes on. The final policy is the path policy of the chosen path (:class:`PathRol
 Determinism: every edge's random generator is derived from (seed, src, dst), and its start
 states from the (deterministic) best path to its source, so an interrupted run resumed
 with ``--resume`` yields the same policies as an uninterrupted one.
+
+Sibling edges in parallel (``dirl train --workers N``): when a vertex is popped the search
+asks for every edge out of it to a vertex not yet popped, all from the same start states,
+before it pops anything else. The search announces that list (``prefetch``); the first
+uncached edge is trained here and the others in N - 1 worker processes
+(:mod:`dirl_cli.methods.parallel`) at the same time. Results are taken in the search's own
+order, so records, checkpoints and progress events come in the order of ``--workers 1``,
+and since these are exactly the edges the sequential search trains (no speculative
+training), paths, estimates, weight files and env-step totals do not depend on N.
 """
 
 from __future__ import annotations
@@ -21,88 +30,26 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli import checkpoint as ck
 from dirl_cli.bind import Bound
 from dirl_cli.callbacks import EdgeFiles, TrainCallback
-from dirl_cli.envs.edge import EdgeTask, roll_out
-from dirl_cli.errors import CheckpointError, TrainingError
-from dirl_cli.graph import Always, Edge
-from dirl_cli.integrity import check_policy, check_states
+from dirl_cli.errors import TrainingError
+from dirl_cli.graph import Edge
 from dirl_cli.methods.base import TrainContext
+from dirl_cli.methods.edges import (
+    TrainedEdge,
+    edge_task,
+    load_edge_policy,
+    load_edge_states,
+    train_edge,
+)
+from dirl_cli.methods.parallel import EdgePool
 from dirl_cli.planning.dijkstra import SearchEvents, search
 from dirl_cli.planning.path_policy import PathPolicy
 from dirl_cli.record import EdgeRecord, RunManifest
-from dirl_cli.registry import learner
 from dirl_cli.spec.printer import to_text
 from dirl_cli.stats import wilson_interval
 
 INITIAL_POOL = 5000  # start states drawn from the env's initial distribution
-
-
-def edge_rng(seed: int, edge: Edge, purpose: int) -> np.random.Generator:
-    """Independent, order-free random streams: (seed, src, dst, purpose)."""
-    return np.random.default_rng([seed, edge.src, edge.dst, purpose])
-
-
-def edge_task(bound: Bound, edge: Edge, start_states: np.ndarray) -> EdgeTask:
-    """The learning problem of one edge: reach its target from ``start_states``, safely."""
-    s, cfg = edge.safety, bound.task.train
-    first, second = (s.pred, None) if isinstance(s, Always) else (s.first, s.second)
-    return EdgeTask(
-        sim=bound.sim,
-        start_states=start_states,
-        target=bound.pred_fn(bound.graph.target(edge)),
-        safe_first=bound.pred_fn(first),
-        safe_second=None if second is None else bound.pred_fn(second),
-        horizon=cfg.steps_per_edge,
-        needs_step=edge.src != bound.graph.initial,
-        violation_penalty=cfg.violation_penalty,
-        name=edge.key,
-    )
-
-
-def estimate(
-    task: EdgeTask, policy, episodes: int, rng: np.random.Generator, batch: int | None = None
-):
-    """Success of ``policy`` on ``episodes`` fresh rollouts: (successes, steps, reached states)."""
-    reached: list[np.ndarray] = []
-
-    def keep(env) -> None:
-        if env.success.any():
-            reached.append(task.sim.get_states()[env.success])
-
-    successes, _, steps = roll_out(task, policy, episodes, rng, batch=batch, on_batch=keep)
-    states = np.concatenate(reached) if reached else np.zeros((0, task.sim.state_dim))
-    return successes, steps, states
-
-
-def load_edge_policy(run_dir: Path, rec: EdgeRecord, sim=None):
-    """The saved policy of one edge (the one place a run's policies are loaded): checksum,
-    recorded architecture (and the simulator's dimensions), finite values, obs_std > 0."""
-    from dirl_cli.algos.nets import MLPPolicy
-
-    path = ck.run_file(run_dir, rec.weights)
-    tensors = ck.load_tensors(path, rec.weights_sha256)
-    try:
-        policy = MLPPolicy.from_state(tensors, rec.architecture)
-    except (KeyError, ValueError, TypeError, IndexError) as e:
-        raise CheckpointError(
-            f"{path}: weights do not fit the recorded architecture ({e}); the run directory "
-            "is damaged"
-        ) from None
-    check_policy(path, policy)
-    if sim is not None and (policy.obs_dim, policy.act_dim) != (sim.obs_dim, sim.act_dim):
-        raise CheckpointError(
-            f"{path}: the policy maps {policy.obs_dim} observations to {policy.act_dim} "
-            f"actions, the environment has {sim.obs_dim} and {sim.act_dim}"
-        )
-    return policy
-
-
-def load_edge_states(run_dir: Path, rec: EdgeRecord, sim) -> np.ndarray:
-    """The saved reached states of one edge, checked (shape, dtype, finite, in the world)."""
-    path = ck.run_file(run_dir, rec.states)
-    return check_states(path, ck.load_array(path, rec.states_sha256), rec, sim)
 
 
 class PathRollout:
@@ -155,7 +102,8 @@ class _EdgeTrainer:
         task = self.b.task
         rng = np.random.default_rng([task.seed, 1 << 20])
         self.initial_pool = self.b.sim.initial_states(INITIAL_POOL, rng)
-        self.learn = learner(task.train.algo).learn_fn()
+        self.pool = EdgePool(ctx.run_dir, ctx.workers - 1) if ctx.workers > 1 else None
+        self.pending: dict[str, Any] = {}  # edge key -> Future of a sibling trained in a worker
 
     def start_states(self, path: list[Edge]) -> np.ndarray:
         if not path:
@@ -189,6 +137,25 @@ class _EdgeTrainer:
             self.b.task.train.steps_per_edge,
         )
 
+    def prefetch(self, edges: list[Edge], path: list[Edge]) -> None:
+        """Called by the search before it asks for ``edges`` (the siblings out of one popped
+        vertex, all started from ``path``): with ``workers > 1``, every edge but the first
+        that is not cached starts training in a worker process now. The search then asks for
+        them in its own order and :meth:`edge_probability` waits for each result."""
+        if self.pool is None:
+            return
+        keys = [e.key for e in path]
+        todo = [e for e in edges if not self.is_cached(e, keys)]
+        if len(todo) < 2:
+            return
+        start = self.start_states(path)
+        for e in todo[1:]:
+            self.pending[e.key] = self.pool.submit(e, path, start, self.batch)
+
+    def is_cached(self, edge: Edge, path_keys: list[str]) -> bool:
+        rec = self.m.edges.get(edge.key)
+        return rec is not None and rec.done and rec.start_path == path_keys
+
     def edge_probability(self, edge: Edge, path: list[Edge]) -> float:
         path_keys = [e.key for e in path]
         rec = self.cached(edge, path_keys)
@@ -196,30 +163,37 @@ class _EdgeTrainer:
             self.cb.on_edge_start(edge, 0, True)
             self.cb.on_edge_end(edge, rec)
             return rec.estimate
-        task, cfg = self.b.task, self.b.task.train
+        cfg = self.b.task.train
         start = self.start_states(path)
-        etask = edge_task(self.b, edge, start)
-        if path and not self.b.sim.can_restore:  # replay mode: drive the sim to the source
-            etask.prefix = self.replay_prefix(path)
         self.cb.on_edge_start(edge, cfg.episodes_per_edge, False)
-        t0 = time.perf_counter()
+        fut = self.pending.pop(edge.key, None)
+        if fut is not None and not fut.cancel():
+            out = fut.result()  # trained in a worker (no per-iteration progress from there)
+        else:
+            prefix = self.replay_prefix(path) if path and not self.b.sim.can_restore else None
 
-        def on_iter(info: dict[str, Any]):
-            self.cb.on_iteration(edge, info)
-            return None
+            def on_iter(info: dict[str, Any]):
+                self.cb.on_iteration(edge, info)
+                return None
 
-        result = self.learn(
-            etask, task.learner, edge_rng(task.seed, edge, 0), on_iter,
-            episodes=cfg.episodes_per_edge,
-        )  # fmt: skip
-        succ, est_steps, states = estimate(
-            etask, result.policy, cfg.estimate_episodes, edge_rng(task.seed, edge, 1), self.batch
-        )
-        wall = time.perf_counter() - t0
-        tensors, arch = result.policy.to_state()
-        key, n = edge.key, cfg.estimate_episodes
+            out = train_edge(self.b, edge, start, prefix, self.batch, on_iter)
+        tensors, arch = out.policy.to_state()
+        rec = self.record(edge, path_keys, len(start), out, arch)
+        self.cb.on_edge_trained(edge, rec, EdgeFiles(tensors, out.states, out.log))
+        self.reach[edge.key] = out.states
+        self.policies[edge.key] = out.policy
+        self.m.edges[edge.key] = rec
+        self.m.total_env_steps = self.m.sum_env_steps()
+        self.cb.on_checkpoint(self.m)
+        self.cb.on_edge_end(edge, rec)
+        return rec.estimate
+
+    def record(
+        self, edge: Edge, path_keys: list[str], n_start: int, out: TrainedEdge, arch: dict
+    ) -> EdgeRecord:
+        key, n, succ = edge.key, self.b.task.train.estimate_episodes, out.successes
         lo, hi = wilson_interval(succ, n)
-        rec = EdgeRecord(
+        return EdgeRecord(
             status="done",
             src=edge.src,
             dst=edge.dst,
@@ -230,29 +204,21 @@ class _EdgeTrainer:
             episodes=n,
             ci95=[lo, hi],
             cost=0.0 - math.log(succ / n) if succ else None,  # never -0.0
-            train_env_steps=int(result.env_steps),
-            estimate_env_steps=int(est_steps),
-            env_steps=int(result.env_steps + est_steps),
-            iterations=len(result.log),
-            wall_s=round(wall, 3),
+            train_env_steps=int(out.train_env_steps),
+            estimate_env_steps=int(out.estimate_env_steps),
+            env_steps=int(out.train_env_steps + out.estimate_env_steps),
+            iterations=len(out.log),
+            wall_s=round(out.wall_s, 3),
             start_path=path_keys,
-            start_states=len(start),
-            reached_states=len(states),
+            start_states=n_start,
+            reached_states=len(out.states),
             architecture=arch,
-            weights=f"edges/{key}.pt",
+            weights=f"edges/{key}.safetensors",
             weights_sha256="",  # filled by the saver
             states=f"states/{key}.npy",
             states_sha256="",
             log=f"logs/{key}.jsonl",
         )
-        self.cb.on_edge_trained(edge, rec, EdgeFiles(tensors, states, result.log))
-        self.reach[key] = states
-        self.policies[key] = result.policy
-        self.m.edges[key] = rec
-        self.m.total_env_steps = self.m.sum_env_steps()
-        self.cb.on_checkpoint(self.m)
-        self.cb.on_edge_end(edge, rec)
-        return rec.estimate
 
 
 class DiRL:
@@ -267,7 +233,14 @@ class DiRL:
         cb.on_checkpoint(m)
         cb.on_start(ctx.run_dir, b.graph, m.done_edges())
         t0 = time.perf_counter()
-        result = search(b.graph, trainer.edge_probability, _Events(cb))
+        try:
+            result = search(b.graph, trainer.edge_probability, _Events(cb), trainer.prefetch)
+        except BaseException:
+            if trainer.pool is not None:
+                trainer.pool.close(abort=True)
+            raise
+        if trainer.pool is not None:
+            trainer.pool.close()
         m.search_wall_s = round(time.perf_counter() - t0, 3)
         m.total_env_steps = m.sum_env_steps()
         m.processed = result.processed

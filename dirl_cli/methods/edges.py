@@ -1,0 +1,138 @@
+"""One DiRL edge as a learning problem: its task, random streams, training and estimate.
+
+Shared by the search (:mod:`dirl_cli.methods.dirl`) and its worker processes
+(:mod:`dirl_cli.methods.parallel`): :func:`train_edge` depends only on the bound task, the
+edge and its start states (random streams from (seed, src, dst)), so it gives the same
+result in any process and in any order. Also the one place a run's edge policies and
+states are loaded (:func:`load_edge_policy`, :func:`load_edge_states`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dirl_cli import checkpoint as ck
+from dirl_cli.bind import Bound
+from dirl_cli.envs.edge import EdgeTask, roll_out
+from dirl_cli.errors import CheckpointError
+from dirl_cli.graph import Always, Edge
+from dirl_cli.integrity import check_policy, check_states
+from dirl_cli.record import EdgeRecord
+from dirl_cli.registry import learner
+
+
+def edge_rng(seed: int, edge: Edge, purpose: int) -> np.random.Generator:
+    """Independent, order-free random streams: (seed, src, dst, purpose)."""
+    return np.random.default_rng([seed, edge.src, edge.dst, purpose])
+
+
+def edge_task(bound: Bound, edge: Edge, start_states: np.ndarray) -> EdgeTask:
+    """The learning problem of one edge: reach its target from ``start_states``, safely."""
+    s, cfg = edge.safety, bound.task.train
+    first, second = (s.pred, None) if isinstance(s, Always) else (s.first, s.second)
+    return EdgeTask(
+        sim=bound.sim,
+        start_states=start_states,
+        target=bound.pred_fn(bound.graph.target(edge)),
+        safe_first=bound.pred_fn(first),
+        safe_second=None if second is None else bound.pred_fn(second),
+        horizon=cfg.steps_per_edge,
+        needs_step=edge.src != bound.graph.initial,
+        violation_penalty=cfg.violation_penalty,
+        name=edge.key,
+    )
+
+
+def estimate(
+    task: EdgeTask, policy, episodes: int, rng: np.random.Generator, batch: int | None = None
+):
+    """Success of ``policy`` on ``episodes`` fresh rollouts: (successes, steps, reached states)."""
+    reached: list[np.ndarray] = []
+
+    def keep(env) -> None:
+        if env.success.any():
+            reached.append(task.sim.get_states()[env.success])
+
+    successes, _, steps = roll_out(task, policy, episodes, rng, batch=batch, on_batch=keep)
+    states = np.concatenate(reached) if reached else np.zeros((0, task.sim.state_dim))
+    return successes, steps, states
+
+
+def load_edge_policy(run_dir: Path, rec: EdgeRecord, sim=None):
+    """The saved policy of one edge (the one place a run's policies are loaded): checksum,
+    recorded architecture (and the simulator's dimensions), finite values, obs_std > 0."""
+    from dirl_cli.algos.nets import MLPPolicy
+
+    path = ck.run_file(run_dir, rec.weights)
+    tensors = ck.load_tensors(path, rec.weights_sha256)
+    try:
+        policy = MLPPolicy.from_state(tensors, rec.architecture)
+    except (KeyError, ValueError, TypeError, IndexError) as e:
+        raise CheckpointError(
+            f"{path}: weights do not fit the recorded architecture ({e}); the run directory "
+            "is damaged"
+        ) from None
+    check_policy(path, policy)
+    if sim is not None and (policy.obs_dim, policy.act_dim) != (sim.obs_dim, sim.act_dim):
+        raise CheckpointError(
+            f"{path}: the policy maps {policy.obs_dim} observations to {policy.act_dim} "
+            f"actions, the environment has {sim.obs_dim} and {sim.act_dim}"
+        )
+    return policy
+
+
+def load_edge_states(run_dir: Path, rec: EdgeRecord, sim) -> np.ndarray:
+    """The saved reached states of one edge, checked (shape, dtype, finite, in the world)."""
+    path = ck.run_file(run_dir, rec.states)
+    return check_states(path, ck.load_array(path, rec.states_sha256), rec, sim)
+
+
+@dataclass
+class TrainedEdge:
+    """What training one edge returns (from this process or a worker)."""
+
+    policy: Any
+    train_env_steps: int
+    successes: int
+    estimate_env_steps: int
+    states: np.ndarray
+    log: list[dict[str, Any]]
+    wall_s: float
+
+
+def train_edge(
+    b: Bound,
+    edge: Edge,
+    start: np.ndarray,
+    prefix: Any = None,
+    batch: int | None = None,
+    on_iter: Any = None,
+) -> TrainedEdge:
+    """Learn one edge's policy from ``start`` and estimate it on fresh rollouts. Depends only
+    on the task, the edge and ``start`` (random streams from (seed, src, dst)), so it gives
+    the same result in any process and in any order."""
+    task, cfg = b.task, b.task.train
+    etask = edge_task(b, edge, start)
+    etask.prefix = prefix  # replay mode: drive the sim to the source first
+    t0 = time.perf_counter()
+    result = learner(cfg.algo).learn_fn()(
+        etask, task.learner, edge_rng(task.seed, edge, 0), on_iter,
+        episodes=cfg.episodes_per_edge,
+    )  # fmt: skip
+    succ, est_steps, states = estimate(
+        etask, result.policy, cfg.estimate_episodes, edge_rng(task.seed, edge, 1), batch
+    )
+    return TrainedEdge(
+        result.policy,
+        int(result.env_steps),
+        int(succ),
+        int(est_steps),
+        states,
+        result.log,
+        time.perf_counter() - t0,
+    )

@@ -1,0 +1,88 @@
+"""Worker processes that train sibling edges for DiRL (``dirl train --workers N``).
+
+Each worker binds the run's own saved task (``task.yaml``/``env.yaml`` in the run
+directory, what ``--resume`` reads) once, when it starts, and then trains the edges it is
+given with :func:`dirl_cli.methods.edges.train_edge`: the same function, on the same task,
+edge and start states, that the main process runs, so a result does not depend on which
+process trained it. Workers are forked when this process runs a single thread (a fork
+costs nothing; a spawned worker re-imports numpy and dirl, about a second on a busy
+machine, which a short rooms run notices) and spawned otherwise (under Ray, or while a
+progress display thread runs), where forking is unsafe. They start on first use.
+
+A world that cannot restore a state (replay mode) needs the policies of the path to the
+edge's source: they are on disk before the source is popped, and the worker loads them.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import threading
+from concurrent.futures import Future, ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dirl_cli.graph import Edge
+
+_STATE: dict[str, Any] = {}  # per worker process: the bound task and its run directory
+
+
+def _init(run_dir: str) -> None:
+    import signal
+
+    from dirl_cli import checkpoint as ck
+    from dirl_cli.bind import bind_task, load_run_task
+
+    # Ctrl-C is the main process's to handle (it saves the run and closes the pool); a
+    # forked worker must not inherit `dirl train`'s SIGTERM -> KeyboardInterrupt either
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+    _STATE["run_dir"] = Path(run_dir)
+    # the run's own files, which the main process checked (and chose to trust) before
+    run = Path(run_dir)
+    _STATE["bound"] = bind_task(load_run_task(run, ck.read_manifest(run), trust_code=True))
+
+
+def _train(edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None) -> Any:
+    from dirl_cli.methods.edges import train_edge
+
+    b = _STATE["bound"]
+    prefix = None
+    if path and not b.sim.can_restore:
+        from dirl_cli import checkpoint as ck
+        from dirl_cli.methods.edges import load_edge_policy
+        from dirl_cli.planning.replay import ReplayPrefix
+
+        run_dir = _STATE["run_dir"]
+        m = ck.read_manifest(run_dir)
+        policies = [load_edge_policy(run_dir, m.edges[e.key]) for e in path]
+        targets = [b.pred_fn(b.graph.target(e)) for e in path]
+        prefix = ReplayPrefix(b.sim, policies, targets, b.task.train.steps_per_edge)
+    return train_edge(b, edge, start, prefix, batch)
+
+
+class EdgePool:
+    """``n`` worker processes for one run directory; :meth:`submit` returns a Future of a
+    :class:`~dirl_cli.methods.edges.TrainedEdge`."""
+
+    def __init__(self, run_dir: Path, n: int):
+        single = threading.active_count() == 1
+        method = "fork" if single and "fork" in mp.get_all_start_methods() else "spawn"
+        self.executor = ProcessPoolExecutor(
+            max_workers=n,
+            mp_context=mp.get_context(method),
+            initializer=_init,
+            initargs=(str(run_dir),),
+        )
+
+    def submit(self, edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None) -> Future:
+        return self.executor.submit(_train, edge, list(path), start, batch)
+
+    def close(self, abort: bool = False) -> None:
+        """Shut the workers down; ``abort`` (an interrupt or a crash) stops running edges too."""
+        if abort:
+            for proc in list(getattr(self.executor, "_processes", {}).values()):
+                proc.terminate()
+        self.executor.shutdown(wait=True, cancel_futures=True)

@@ -17,6 +17,8 @@ Events (every one a no-op by default):
 * ``on_checkpoint(manifest)``: the run record changed; the saver writes manifest.json.
 * ``on_curve(row)``: one learning-curve row (env_steps, success, episodes, ci95,
   wall_s); the saver appends it to ``curve.jsonl``.
+* ``on_files(files)``: a method without edge records (QRM, CRM, HRM, R-avi) saves its
+  tensors and arrays; the saver writes them and fills ``files.sha256``.
 * ``on_edge_end(edge, rec)``, ``on_finish(manifest)``.
 """
 
@@ -46,6 +48,16 @@ class EdgeFiles:
     log: list[dict[str, Any]] = field(default_factory=list)
 
 
+@dataclass
+class RunFiles:
+    """Files of a method, by path relative to the run directory (written by :class:`RunSaver`,
+    which fills ``sha256`` with each file's checksum)."""
+
+    tensors: dict[str, dict[str, Any]] = field(default_factory=dict)
+    arrays: dict[str, np.ndarray] = field(default_factory=dict)
+    sha256: dict[str, str] = field(default_factory=dict)
+
+
 class TrainCallback:
     """Progress and saving hooks; all are no-ops here (see the module docstring)."""
 
@@ -62,6 +74,8 @@ class TrainCallback:
     def on_checkpoint(self, manifest: RunManifest) -> None: ...
 
     def on_curve(self, row: dict[str, Any]) -> None: ...
+
+    def on_files(self, files: RunFiles) -> None: ...
 
     def on_edge_end(self, edge: Edge, record: EdgeRecord) -> None: ...
 
@@ -99,6 +113,9 @@ class CallbackList(TrainCallback):
     def on_curve(self, row):
         self._each("on_curve", row)
 
+    def on_files(self, files):
+        self._each("on_files", files)
+
     def on_edge_end(self, edge, record):
         self._each("on_edge_end", edge, record)
 
@@ -128,6 +145,16 @@ class RunSaver(TrainCallback):
         path = self.run_dir / CURVE_FILE
         old = path.read_text(encoding="utf-8") if path.is_file() else ""
         ck.atomic_write_text(path, old + json.dumps(row) + "\n")
+
+    def on_files(self, files: RunFiles) -> None:
+        for rel in [*files.tensors, *files.arrays]:
+            p = Path(rel)
+            if p.is_absolute() or ".." in p.parts:
+                raise ValueError(f"{rel}: a method's file must stay inside the run directory")
+        for rel, tensors in files.tensors.items():
+            files.sha256[rel] = ck.save_tensors(self.run_dir / rel, tensors)
+        for rel, arr in files.arrays.items():
+            files.sha256[rel] = ck.save_array(self.run_dir / rel, arr)
 
     def write_task(self, task_yaml: str, env_yaml: str) -> None:
         """The resolved task and env files, written when a run directory is created."""

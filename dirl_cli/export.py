@@ -977,6 +977,12 @@ def export_run(
         if dtype != "float32":
             raise DirlError("ONNX models are float32; --dtype applies to TorchScript only")
     run = load_run(run_dir)
+    if not run.path:
+        run.close()
+        raise DirlError(
+            f"{run_dir}: method `{run.record.method}` has no path policy to export (its policy "
+            "keeps a reward-machine state; exporting it is not supported)"
+        )
     out = Path(out_dir) if out_dir is not None else Path(run_dir) / "export" / fmt
     try:
         if fmt == "torchscript":

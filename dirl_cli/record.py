@@ -167,7 +167,7 @@ class RunManifest:
 
     @property
     def complete(self) -> bool:
-        return self.status == "complete" and bool(self.path)
+        return self.status == "complete" and (bool(self.path) or self.method != "dirl")
 
     def done_edges(self) -> int:
         return sum(1 for r in self.edges.values() if r.done)

@@ -81,12 +81,13 @@ def override(
 
         if method not in METHODS:
             raise DirlError(f"unknown method `{method}` (--method){did_you_mean(method, METHODS)}")
-        if METHODS[method].config_class() is not None and task.train.method != method:
-            raise DirlError(
-                f"--method {method}: this method has settings; set `train.method: {method}` "
-                "and `train.{method}` in the task file instead"
+        if task.train.method != method:  # a method the file does not configure: its defaults
+            cls = METHODS[method].config_class()
+            task = dataclasses.replace(
+                task,
+                train=dataclasses.replace(task.train, method=method),
+                method_config=None if cls is None else cls(),
             )
-        task = dataclasses.replace(task, train=dataclasses.replace(task.train, method=method))
     if seed is not None:
         if seed < 0:
             raise DirlError("--seed must be a non-negative integer")

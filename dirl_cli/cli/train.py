@@ -133,7 +133,7 @@ def register(app: typer.Typer) -> None:
         ] = None,
         method: Annotated[
             str | None,
-            typer.Option("--method", help="Override train.method (today only `dirl`)."),
+            typer.Option("--method", help="Override train.method: dirl, qrm, crm, hrm or ravi (its default settings)."),
         ] = None,
         quiet: Annotated[
             bool, typer.Option("--quiet", "-q", help="Print only the result.")
@@ -193,9 +193,18 @@ def register(app: typer.Typer) -> None:
                 sys.exit(130)
         wall = time.perf_counter() - t0
         path = " -> ".join(f"u{u}" for u in manifest.path or [])
+        if manifest.path_lower_bound is not None:
+            result = (
+                f"path {path}; estimated success >= {manifest.path_lower_bound:.3f} "
+                "(product of edge estimates)"
+            )
+        else:  # methods without a graph search report their last curve point
+            final = manifest.method_data.get("final_success")
+            result = f"method {manifest.method}" + (
+                "" if final is None else f"; last curve point: success {final:.3f}"
+            )
         console.print(
-            f"done: path {path}; estimated success >= {manifest.path_lower_bound:.3f} "
-            f"(product of edge estimates); {manifest.total_env_steps:,} env steps; {wall:.1f} s",
+            f"done: {result}; {manifest.total_env_steps:,} env steps; {wall:.1f} s",
             markup=False,
             highlight=False,
         )

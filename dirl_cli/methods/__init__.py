@@ -42,6 +42,26 @@ METHODS: dict[str, MethodEntry] = {
     "dirl": MethodEntry(
         "dirl_cli.methods.dirl:DiRL", None, "lazy Dijkstra search over the abstract graph"
     ),
+    "qrm": MethodEntry(
+        "dirl_cli.methods.reward_machines:QRM",
+        "dirl_cli.methods.product:RMConfig",
+        "TD3 on the product with the spec's reward machine",
+    ),
+    "crm": MethodEntry(
+        "dirl_cli.methods.reward_machines:CRM",
+        "dirl_cli.methods.product:RMConfig",
+        "QRM plus counterfactual experience of every machine state",
+    ),
+    "hrm": MethodEntry(
+        "dirl_cli.methods.hrm:HRM",
+        "dirl_cli.methods.hrm:HRMConfig",
+        "options per reward-machine edge (TD3) under a tabular Q controller",
+    ),
+    "ravi": MethodEntry(
+        "dirl_cli.methods.ravi:RAVI",
+        "dirl_cli.methods.ravi:RAVIConfig",
+        "abstract value iteration over the graph's regions, ARS options",
+    ),
 }
 
 

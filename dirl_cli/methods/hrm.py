@@ -1,0 +1,268 @@
+"""HRM (Toro Icarte et al. 2020): options for the edges of the spec's reward machine,
+chosen by a high-level controller.
+
+**Options.** One option per non-loop machine edge u1 -> u2 (edges into the sink included,
+as in the reference; the controller learns not to pick them). All options share one TD3
+agent (:mod:`dirl_cli.methods.td3_agent`; the paper used DDPG, see
+:mod:`dirl_cli.methods.reward_machines` for why TD3) whose input is the features with a
+one-hot of the option appended. An option runs until the machine leaves u1 or the episode
+ends. Every real step (s, a, s') is an experience of *every* option, from its own u1:
+
+    r_o = r_RM(u1, s') + r_max [delta(u1, L(s')) = u2] + r_min [the machine left u1 elsewhere],
+
+terminal when the machine left u1. The end of the episode is a truncation (the critic
+bootstraps), where the reference also paid r_min. ``r_min`` defaults to -1000, the value
+the reference's scripts meant to pass: they spell the flag ``--r_mix``, so the runs the
+DiRL paper plotted used the default 0 (BASELINES.md section 4). ``r_min: 0`` reproduces those.
+
+**Controller.** A tabular Q over (machine state, option), invalid options masked, epsilon-
+greedy (0.1), with the SMDP update Q(u, o) += lr (R + gamma^k max_o' Q(u', o') - Q(u, o)),
+R the discounted machine reward over the option's k steps (no bootstrap when u' is the
+terminal state or the sink). The reference used a DQN on features + one-hot(u); the choice
+is discrete and, at the machine's level, depends only on u, so a table holds the exact
+values a network would approximate, with no hyperparameters beyond a step size. A DQN
+controller was not implemented, so the two were not compared.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dirl_cli.bind import Bound
+from dirl_cli.checks import positive, unit
+from dirl_cli.errors import CheckpointError, TrainingError
+from dirl_cli.methods.base import TrainContext
+from dirl_cli.methods.product import RMConfig, episode_horizon, one_hot, run_product, task_machine
+from dirl_cli.methods.reward_machines import load_actor
+from dirl_cli.methods.td3_agent import TD3Agent
+from dirl_cli.record import RunManifest
+from dirl_cli.rm import LOOP
+from dirl_cli.rm.step import MachineStepper
+
+
+@dataclass
+class HRMConfig(RMConfig):
+    """Settings of HRM: those of QRM/CRM plus the option rewards and the controller's."""
+
+    r_max: float = 1000.0
+    """Option reward added when the machine takes the option's edge."""
+    r_min: float = -1000.0
+    """Option reward added when the machine leaves the option's state by another edge
+    (the reference meant -1000 but ran 0, see the module docstring)."""
+    controller_lr: float = field(default=0.1, metadata=unit(open_low=True))
+    """Step size of the tabular controller's SMDP update."""
+    controller_epsilon: float = field(default=0.1, metadata=unit())
+    """Exploration of the controller while training (the reference's fixed 0.1)."""
+    controller_gamma: float = field(default=0.99, metadata=positive())
+    """Discount of the controller's SMDP target."""
+
+
+def machine_options(stepper: MachineStepper) -> list[tuple[int, int]]:
+    """The options: every non-loop edge (u1, u2) out of a live machine state."""
+    live = set(stepper.live_states.tolist())
+    return [
+        (t.src, t.dst) for t in stepper.machine.transitions if t.kind != LOOP and t.src in live
+    ]
+
+
+class OptionPolicy:
+    """The HRM policy as a RolloutPolicy: each rollout keeps its machine state and the
+    option the controller chose there (greedily), re-chosen whenever the state changes."""
+
+    def __init__(self, actor: Any, stepper: MachineStepper, options, q: np.ndarray):
+        self.actor, self.stepper, self.options, self.q = actor, stepper, options, q
+        self.n_opt = len(options)
+        self._valid = _valid_mask(stepper, options)
+
+    def _choose(self, u: np.ndarray) -> np.ndarray:
+        out = np.full(len(u), -1, dtype=np.int64)
+        live = ~self.stepper.done(u)
+        if live.any():
+            q = np.where(self._valid[u[live]], self.q[u[live]], -np.inf)
+            out[live] = q.argmax(axis=1)
+        return out
+
+    def reset(self, obs: np.ndarray) -> None:
+        self.u = self.stepper.reset(obs)
+        self.o = self._choose(self.u)
+        self.changes = np.zeros(len(obs), dtype=np.int64)
+
+    @property
+    def finished(self) -> np.ndarray:
+        return self.stepper.done(self.u)
+
+    @property
+    def progress(self) -> np.ndarray:
+        return self.changes
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        a = self.actor.act(np.concatenate([obs, one_hot(self.o, self.n_opt)], axis=1))
+        a[self.finished] = 0.0
+        return a
+
+    def observe(self, obs: np.ndarray, stepped: np.ndarray) -> None:
+        rows = np.flatnonzero(stepped)
+        if not len(rows):
+            return
+        u2 = self.stepper.step(self.u[rows], obs[rows])[0]
+        moved = rows[u2 != self.u[rows]]
+        self.u[rows] = u2
+        self.changes[moved] += 1
+        self.o[moved] = self._choose(self.u[moved])
+
+
+def _valid_mask(stepper: MachineStepper, options) -> np.ndarray:
+    valid = np.zeros((stepper.machine.n_states, len(options)), dtype=bool)
+    for i, (src, _) in enumerate(options):
+        valid[src, i] = True
+    return valid
+
+
+class _HRMLearner:
+    def __init__(self, bound: Bound, cfg: HRMConfig):
+        self.bound, self.cfg = bound, cfg
+        self.machine, self.stepper = task_machine(bound)
+        self.options = machine_options(self.stepper)
+        if not self.options:
+            raise TrainingError("the reward machine has no edge to learn an option for")
+        self.horizon = episode_horizon(self.machine, cfg)
+        self.sim = sim = bound.sim
+        self.n_opt = len(self.options)
+        rng = np.random.default_rng([bound.task.seed, 40])
+        self.agent = TD3Agent(
+            sim.obs_dim + self.n_opt, sim.act_dim, sim.act_low, sim.act_high,
+            cfg.td3(self.n_opt), rng, sim.obs_dim,
+        )  # fmt: skip
+        self.q = np.zeros((self.machine.n_states, self.n_opt))
+        self.valid = _valid_mask(self.stepper, self.options)
+        live = {int(u): j for j, u in enumerate(self.stepper.live_states)}
+        self.col = np.array([live[src] for src, _ in self.options])  # option -> live column
+        self.src = np.array([s for s, _ in self.options])
+        self.dst = np.array([d for _, d in self.options])
+        self.env_steps = self.episodes = self.pending = 0
+
+    def _choose(self, u: int, rng: np.random.Generator) -> int:
+        valid = np.flatnonzero(self.valid[u])
+        if rng.random() < self.cfg.controller_epsilon:
+            return int(rng.choice(valid))
+        return int(valid[np.argmax(self.q[u, valid])])
+
+    def _update_q(self, u: int, o: int, ret: float, disc: float, nxt: int | None) -> None:
+        target = ret
+        if nxt is not None:
+            target += disc * float(self.q[nxt, self.valid[nxt]].max())
+        self.q[u, o] += self.cfg.controller_lr * (target - self.q[u, o])
+
+    def _option_rows(self, obs, a, nxt):
+        cfg = self.cfg
+        cf = self.stepper.counterfactual(nxt)
+        v = cf.next_states[0, self.col]
+        r = cf.rewards[0, self.col] + cfg.r_max * (v == self.dst)
+        r = r + cfg.r_min * ((v != self.src) & (v != self.dst))
+        eye = np.eye(self.n_opt)
+        x = np.concatenate([np.repeat(obs, self.n_opt, 0), eye], axis=1)
+        x2 = np.concatenate([np.repeat(nxt, self.n_opt, 0), eye], axis=1)
+        return x, np.repeat(a, self.n_opt, 0), r, x2, v != self.src
+
+    def episode(self, rng: np.random.Generator) -> None:
+        cfg, st, sim = self.cfg, self.stepper, self.sim
+        g = cfg.controller_gamma
+        obs = sim.reset(sim.initial_states(1, rng))
+        u = int(st.reset(obs)[0])
+        o = -1 if st.done(np.array([u]))[0] else self._choose(u, rng)
+        ret, disc, k = 0.0, 1.0, 0
+        for _ in range(self.horizon):
+            if o < 0 or self.env_steps >= cfg.env_steps:
+                break
+            if self.env_steps < cfg.learning_starts:
+                a = rng.uniform(sim.act_low, sim.act_high, size=(1, sim.act_dim))
+            else:
+                x = np.concatenate([obs, one_hot(np.array([o]), self.n_opt)], axis=1)
+                a = self.agent.act(x, rng)
+            nxt = sim.step(a)
+            u2a, r = st.step(np.array([u]), nxt)
+            u2 = int(u2a[0])
+            self.agent.add(*self._option_rows(obs, a, nxt))
+            ret += disc * float(r[0])
+            disc *= g
+            k += 1
+            self.env_steps += 1
+            if self.env_steps > cfg.learning_starts:
+                self.pending += 1
+                if self.pending >= cfg.train_every:
+                    self.agent.train(cfg.gradient_steps)
+                    self.pending = 0
+            if u2 != u:
+                ended = bool(st.done(u2a)[0])
+                self._update_q(u, o, ret, disc, None if ended else u2)
+                o = -1 if ended else self._choose(u2, rng)
+                ret, disc, k = 0.0, 1.0, 0
+            obs, u = nxt, u2
+        if o >= 0 and k > 0:  # truncated inside an option: bootstrap from where it stands
+            self._update_q(u, o, ret, disc, u)
+        self.episodes += 1
+
+    def rollout_policy(self) -> OptionPolicy:
+        return OptionPolicy(self.agent.policy(), self.stepper, self.options, self.q.copy())
+
+    def state(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        import torch
+
+        tensors = self.agent.state()
+        tensors["controller.q"] = torch.as_tensor(self.q, dtype=torch.float64)
+        counters = {"env_steps": self.env_steps, "episodes": self.episodes, "pending": self.pending}
+        return tensors, counters
+
+    def load_state(self, tensors: dict[str, Any], data: dict[str, Any]) -> None:
+        self.agent.load_state(tensors)
+        q = np.asarray(tensors["controller.q"], dtype=np.float64)
+        if q.shape != self.q.shape:
+            raise ValueError("the controller's table does not fit the machine")
+        self.q = q.copy()
+        self.env_steps, self.episodes = int(data["env_steps"]), int(data["episodes"])
+        self.pending = int(data["pending"])
+
+    def final(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        import torch
+
+        tensors, arch = self.agent.policy().to_state()
+        tensors = {f"actor.{k}": v for k, v in tensors.items()}
+        tensors["controller.q"] = torch.as_tensor(self.q, dtype=torch.float64)
+        return tensors, {"architecture": arch, "options": [list(o) for o in self.options]}
+
+
+class HRM:
+    """HRM (module docstring)."""
+
+    name = "hrm"
+
+    def train(self, ctx: TrainContext) -> RunManifest:
+        cfg = ctx.bound.task.method_config or HRMConfig()
+        learner = _HRMLearner(ctx.bound, cfg)
+        extra = {
+            "learner": "td3",
+            "controller": "tabular",
+            "machine_states": learner.machine.n_states,
+            "episode_horizon": learner.horizon,
+            "options": [f"q{a}->q{b}" for a, b in learner.options],
+        }
+        return run_product(ctx, learner, cfg, extra)
+
+    def load_policy(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> OptionPolicy:
+        actor, rec = load_actor(run_dir, manifest, prefix="actor.")
+        _, stepper = task_machine(bound)
+        options = machine_options(stepper)
+        from dirl_cli.methods.product import load_final
+
+        tensors, _ = load_final(run_dir, manifest)
+        q = np.asarray(tensors.get("controller.q"), dtype=np.float64)
+        if [list(o) for o in options] != rec.get("options") or q.shape != (
+            stepper.machine.n_states,
+            len(options),
+        ):
+            raise CheckpointError(f"{run_dir}: the saved options do not fit the task's machine")
+        return OptionPolicy(actor, stepper, options, q)

@@ -1,0 +1,275 @@
+"""What the reward-machine methods (QRM, CRM, HRM) share: the machine of the task, the
+episode horizon, curve points judged by the spec's monitor, and a resumable training loop.
+
+The machine is compiled from the spec (:mod:`dirl_cli.rm`) and stepped on the simulator's
+observations. Training episodes start from the env's start distribution and last at most
+H = m * d + c steps (BASELINES.md section 0: d = letters from the initial machine state to
+the terminal one, m = 20, c = 30), ending early when the machine is terminal or in the
+sink. Every simulated step counts towards the budget ``env_steps``; counterfactual or
+option copies of an experience do not, and neither do the curve's evaluation rollouts.
+
+Every ``eval_every`` env steps (at the end of the episode that crosses the mark) the
+current greedy policy is rolled out ``eval_episodes`` times from the start distribution
+for the task's eval horizon, each rollout judged by the spec's Boolean monitor (as
+``dirl eval`` does), and the point (env_steps, success) goes to ``curve.jsonl``. At the same
+moment the learner's whole state is saved (networks, optimiser moments, replay buffer,
+generators), so ``dirl train --resume`` continues exactly where the last point was taken.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from dirl_cli import checkpoint as ck
+from dirl_cli.algos.td3 import TD3Config
+from dirl_cli.bind import Bound
+from dirl_cli.callbacks import RunFiles
+from dirl_cli.checks import at_least, non_negative, positive, unit, widths
+from dirl_cli.errors import CheckpointError, TrainingError
+from dirl_cli.methods.base import TrainContext
+from dirl_cli.record import RunManifest
+from dirl_cli.rm import RewardMachine, compile_machine
+from dirl_cli.rm.step import MachineStepper
+from dirl_cli.stats import wilson_interval
+
+CHECKPOINT = "checkpoint/learner.pt"
+POLICY = "policy/final.pt"
+
+
+@dataclass
+class RMConfig:
+    """Settings of QRM and CRM (defaults: the reference's rooms DDPG settings, BASELINES.md
+    section 3, except the budget, which is 10x below its 2e6-step floor for 9-rooms)."""
+
+    env_steps: int = field(default=200_000, metadata=at_least(1))
+    """Training budget: real environment steps (the reference's `num_timesteps`)."""
+    horizon_per_target: int = field(default=20, metadata=at_least(1))
+    """m in the episode horizon H = m * d + c (d: letters from the initial machine state to done)."""
+    horizon_extra: int = field(default=30, metadata=at_least(0))
+    """c in H = m * d + c."""
+    eval_every: int = field(default=10_000, metadata=at_least(1))
+    """Env steps between learning-curve points (and checkpoints)."""
+    eval_episodes: int = field(default=50, metadata=at_least(1))
+    """Fresh rollouts per curve point, judged by the spec's monitor (not counted)."""
+    gamma: float = field(default=0.99, metadata=unit())
+    """Discount factor."""
+    actor_lr: float = field(default=1e-4, metadata=positive())
+    """Adam learning rate of the actor."""
+    critic_lr: float = field(default=1e-3, metadata=positive())
+    """Adam learning rate of the twin critics."""
+    tau: float = field(default=0.01, metadata=unit(open_low=True))
+    """Soft target update rate."""
+    hidden: tuple[int, ...] = field(default=(30, 30), metadata=widths())
+    """Hidden layers of the actor and of each critic."""
+    batch_size: int = field(default=100, metadata=at_least(1))
+    """Transitions per gradient step (times the number of copies per step: CRM's machine
+    states, HRM's options)."""
+    buffer_size: int = field(default=1_000_000, metadata=at_least(1))
+    """Replay capacity in real steps (times the copies per step)."""
+    train_every: int = field(default=120, metadata=at_least(1))
+    """Env steps between training phases (the reference's `nb_rollout_steps`)."""
+    gradient_steps: int = field(default=50, metadata=at_least(0))
+    """Gradient steps per training phase."""
+    learning_starts: int = field(default=1000, metadata=at_least(0))
+    """Warm-up: env steps with uniform random actions before any training."""
+    exploration_noise: float = field(default=0.2, metadata=non_negative())
+    """Std of the Gaussian action noise, in units of half the action range (the
+    reference's parameter noise 0.2)."""
+
+    def td3(self, copies: int) -> TD3Config:
+        """The TD3 settings, batch and buffer scaled by ``copies`` experiences per step."""
+        return TD3Config(
+            gamma=self.gamma,
+            actor_lr=self.actor_lr,
+            critic_lr=self.critic_lr,
+            tau=self.tau,
+            buffer_size=self.buffer_size * copies,
+            batch_size=self.batch_size * copies,
+            hidden=tuple(self.hidden),
+            exploration_noise=self.exploration_noise,
+        )
+
+
+def task_machine(bound: Bound) -> tuple[RewardMachine, MachineStepper]:
+    """The task's compiled machine and its stepper; a spec no trajectory satisfies is an error."""
+    machine = compile_machine(bound.task.spec)
+    if machine.terminal is None or machine.distance[machine.initial] is None:
+        raise TrainingError("no trajectory satisfies the specification; there is nothing to learn")
+    return machine, MachineStepper(machine, bound.fns)
+
+
+def episode_horizon(machine: RewardMachine, cfg: RMConfig) -> int:
+    d = machine.distance[machine.initial] or 0
+    return cfg.horizon_per_target * d + cfg.horizon_extra
+
+
+@dataclass
+class _Probe:
+    """What :func:`dirl_cli.evaluate.rollout` and ``judge`` read of a run."""
+
+    bound: Bound
+    policy: Any
+
+    @property
+    def graph(self):
+        return self.bound.graph
+
+
+def judged_success(
+    bound: Bound, policy: Any, episodes: int, rng: np.random.Generator
+) -> tuple[int, int]:
+    """(successes, horizon) of ``policy`` (a RolloutPolicy) on fresh rollouts of the task's
+    eval horizon, each judged by the spec's monitor."""
+    from dirl_cli.evaluate import default_horizon, judge, rollout
+
+    probe = _Probe(bound, policy)
+    horizon = default_horizon(probe)  # type: ignore[arg-type]
+    traj, _, lengths = rollout(probe, episodes, horizon, rng)  # type: ignore[arg-type]
+    return int(judge(probe, traj, lengths).sum()), horizon  # type: ignore[arg-type]
+
+
+def one_hot(index: np.ndarray, width: int) -> np.ndarray:
+    out = np.zeros((len(index), width))
+    ok = (index >= 0) & (index < width)
+    out[np.flatnonzero(ok), index[ok]] = 1.0
+    return out
+
+
+class Learner(Protocol):
+    """A method's training state, driven episode by episode by :func:`run_product`."""
+
+    env_steps: int
+    episodes: int
+
+    def episode(self, rng: np.random.Generator) -> None:
+        """One training episode from the start distribution (updates the counters)."""
+        ...
+
+    def rollout_policy(self) -> Any:
+        """The current greedy policy as a RolloutPolicy."""
+        ...
+
+    def state(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        """(tensors, JSON-able data) to continue exactly."""
+        ...
+
+    def load_state(self, tensors: dict[str, Any], data: dict[str, Any]) -> None: ...
+
+    def final(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        """(tensors, JSON-able data) of the final policy, as ``load_policy`` reads them."""
+        ...
+
+
+@contextlib.contextmanager
+def one_torch_thread():
+    """Torch on one intra-op thread while training (restored after). Measured once on the
+    shared 2-core machine, 3000 QRM steps: 124 s wall with the default threads, 13.5 s
+    with one (the same thread contention algos/td3.py reports)."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
+def run_product(
+    ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, Any]
+) -> RunManifest:
+    """Train ``learner`` to its budget with curve points and checkpoints (module docstring)."""
+    with one_torch_thread():
+        return _run(ctx, learner, cfg, extra)
+
+
+def _run(ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, Any]) -> RunManifest:
+    m, cb, b = ctx.manifest, ctx.callback, ctx.bound
+    rng = np.random.default_rng([b.task.seed, 31])
+    data = m.method_data
+    wall0 = 0.0
+    if "checkpoint" in data:  # resume from the last checkpoint
+        rec = data["checkpoint"]
+        try:
+            tensors = ck.load_tensors(ctx.run_dir / CHECKPOINT, rec["sha256"])
+            learner.load_state(tensors, rec["learner"])
+            rng.bit_generator.state = rec["rng"]
+            wall0 = float(rec["wall_s"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as e:
+            raise CheckpointError(
+                f"{ctx.run_dir / CHECKPOINT}: the checkpoint does not fit this run ({e})"
+            ) from None
+    data.update(extra)
+    cb.on_checkpoint(m)
+    cb.on_start(ctx.run_dir, b.graph, 0)
+    t0 = time.perf_counter() - wall0
+    eval_rng = lambda: np.random.default_rng([b.task.seed, 32, learner.env_steps])  # noqa: E731
+    next_eval = (learner.env_steps // cfg.eval_every + 1) * cfg.eval_every
+    idle = 0
+    while learner.env_steps < cfg.env_steps:
+        before = learner.env_steps
+        learner.episode(rng)
+        idle = idle + 1 if learner.env_steps == before else 0
+        if idle >= 100:
+            raise TrainingError(
+                "100 episodes in a row ended before their first step: the machine is done "
+                "at the start state, so there is nothing to learn"
+            )
+        if learner.env_steps >= next_eval and learner.env_steps < cfg.env_steps:
+            _point(ctx, learner, cfg, eval_rng(), t0)
+            tensors, ldata = learner.state()
+            files = RunFiles(tensors={CHECKPOINT: tensors})
+            cb.on_files(files)
+            data["checkpoint"] = {
+                "sha256": files.sha256[CHECKPOINT],
+                "learner": ldata,
+                "rng": rng.bit_generator.state,
+                "wall_s": round(time.perf_counter() - t0, 3),
+            }
+            m.total_env_steps = learner.env_steps
+            cb.on_checkpoint(m)
+            next_eval = (learner.env_steps // cfg.eval_every + 1) * cfg.eval_every
+    succ = _point(ctx, learner, cfg, eval_rng(), t0)
+    tensors, fdata = learner.final()
+    files = RunFiles(tensors={POLICY: tensors})
+    cb.on_files(files)
+    data["policy"] = {"weights": POLICY, "sha256": files.sha256[POLICY], **fdata}
+    data["final_success"] = succ
+    data.pop("checkpoint", None)
+    m.total_env_steps = learner.env_steps
+    m.search_wall_s = round(time.perf_counter() - t0, 3)
+    m.status = "complete"
+    cb.on_checkpoint(m)
+    cb.on_finish(m)
+    return m
+
+
+def _point(ctx: TrainContext, learner: Learner, cfg: RMConfig, rng, t0: float) -> float:
+    wins, horizon = judged_success(ctx.bound, learner.rollout_policy(), cfg.eval_episodes, rng)
+    n = cfg.eval_episodes
+    ctx.callback.on_curve(
+        {
+            "env_steps": learner.env_steps,
+            "success": wins / n,
+            "episodes": n,
+            "ci95": list(wilson_interval(wins, n)),
+            "wall_s": round(time.perf_counter() - t0, 3),
+            "train_episodes": learner.episodes,
+            "horizon": horizon,
+        }
+    )
+    return wins / n
+
+
+def load_final(run_dir: Path, manifest: RunManifest) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(tensors, data) of a complete run's final policy."""
+    rec = manifest.method_data.get("policy")
+    if not isinstance(rec, dict) or rec.get("weights") != POLICY:
+        raise CheckpointError(f"{run_dir}/manifest.json: no final policy recorded")
+    return ck.load_tensors(run_dir / POLICY, rec.get("sha256")), rec

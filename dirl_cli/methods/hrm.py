@@ -64,9 +64,7 @@ class HRMConfig(RMConfig):
 def machine_options(stepper: MachineStepper) -> list[tuple[int, int]]:
     """The options: every non-loop edge (u1, u2) out of a live machine state."""
     live = set(stepper.live_states.tolist())
-    return [
-        (t.src, t.dst) for t in stepper.machine.transitions if t.kind != LOOP and t.src in live
-    ]
+    return [(t.src, t.dst) for t in stepper.machine.transitions if t.kind != LOOP and t.src in live]
 
 
 class OptionPolicy:

@@ -1,0 +1,384 @@
+"""R-avi (Jothimurugan, Bastani and Alur, AISTATS 2021): abstract value iteration over the
+abstract graph's subgoal regions, alternating with option training (BASELINES.md section 5).
+
+The abstract states are the graph's vertices, each with its region (the initial vertex:
+the start distribution), the options its edges. Each outer iteration
+
+1. trains every edge's option with ARS (:func:`dirl_cli.algos.ars.learn`, on the edge's
+   :class:`~dirl_cli.envs.edge.EdgeTask` as DiRL poses it) from the start distribution D_q
+   of its source region: the states the greedy path reached there so far, or, while there
+   are none, states drawn uniformly from the region (hence a region sampler is needed);
+2. estimates the abstract SMDP from ``smdp_rollouts`` rollouts per option:
+   P(q, e) = mean of gamma^len over the rollouts that reach the target, R(q, e) =
+   ``bonus`` P(q, e) when the target is final (reaching no target is failure, value 0);
+3. runs value iteration, V(q) = max_e R(q, e) + P(q, e) V(dst(e)), V(final) = 0, and walks
+   the greedy path from the initial vertex, running each option ``sample_rollouts`` times
+   from D_src and adding the states that reached the target to D_dst;
+4. evaluates the greedy path's policy (a path policy, as DiRL's) on ``eval_episodes``
+   fresh rollouts, and logs a curve point.
+
+**Success is the spec's**, judged by its monitor on the whole rollout, like every method
+(``curve.jsonl``'s ``success``). The paper plots R-avi's *reach probability of the final
+region* instead, an upper bound: the abstraction does not see the edges' safety
+constraints (obstacles), so a rollout may reach the final region unsafely. Each curve row
+also has that number, ``reach_final`` (the path policy completed its path).
+
+**What R-avi needs.** Disjoint regions (its abstract state is *the* region a state is in)
+and sampling from a region (at iteration 0 only the start region has reached states).
+Both are checked before anything is trained: rooms worlds can sample any region (rejection
+sampling over the world's box); other environments cannot, and a task whose regions
+overlap (9-rooms phi1 starts and ends in room (0, 0)) is refused, with the reason.
+
+**Differences from the reference** (its DiRL adapter is not public): options are DiRL's
+edge tasks (shaped reach + safety reward, success = target reached safely, the task's
+``steps_per_edge``) rather than the AVI code's distance-to-centre return with a bonus,
+ending on any other region; ARS stops early when an option is solved (its checks are
+counted, as for DiRL); and options are retrained from scratch every outer iteration, since
+``algos/ars.py`` takes no initial policy (the reference warm-starts them). Counted env
+steps: ARS (with its checks), SMDP estimation and sampling rollouts; the curve's
+evaluation rollouts are not.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dirl_cli import checkpoint as ck
+from dirl_cli.algos.ars import ARSConfig
+from dirl_cli.algos.ars import learn as ars_learn
+from dirl_cli.bind import Bound
+from dirl_cli.callbacks import EdgeFiles, RunFiles
+from dirl_cli.checks import at_least, positive, unit
+from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
+from dirl_cli.errors import CheckpointError, TrainingError
+from dirl_cli.graph import Edge
+from dirl_cli.methods.base import TrainContext
+from dirl_cli.methods.dirl import INITIAL_POOL, PathRollout, edge_task, load_edge_policy
+from dirl_cli.methods.product import one_torch_thread
+from dirl_cli.record import EdgeRecord, RunManifest
+from dirl_cli.spec.printer import to_text
+from dirl_cli.stats import wilson_interval
+
+POOL_CAP = 5000  # states kept per region's start distribution
+
+
+@dataclass
+class RAVIConfig:
+    """Settings of R-avi (defaults: the reference's, BASELINES.md section 5)."""
+
+    outer_iterations: int = field(default=30, metadata=at_least(1))
+    """Rounds of option training, model estimation and value iteration."""
+    option_episodes: int = field(default=12_000, metadata=at_least(1))
+    """ARS budget per option per round, in episodes (the reference: 200 iterations of 30
+    directions, 12000 rollouts); ARS may stop earlier once the option is solved."""
+    smdp_rollouts: int = field(default=50, metadata=at_least(1))
+    """Rollouts per option that estimate the abstract model."""
+    sample_rollouts: int = field(default=200, metadata=at_least(1))
+    """Rollouts per option on the greedy path that grow the next region's start states."""
+    region_samples: int = field(default=200, metadata=at_least(1))
+    """States drawn uniformly from a region that has no reached states yet."""
+    eval_episodes: int = field(default=50, metadata=at_least(1))
+    """Fresh rollouts per curve point, judged by the spec's monitor (not counted)."""
+    gamma: float = field(default=0.99, metadata=unit())
+    """Discount per step in the abstract model."""
+    bonus: float = field(default=10.0, metadata=positive())
+    """Abstract reward for reaching a final region."""
+    vi_sweeps: int = field(default=500, metadata=at_least(1))
+    """Value-iteration sweeps."""
+
+
+class RoomRegions:
+    """Region membership and uniform sampling in a rooms world (the start distribution for
+    the initial vertex, rejection sampling over the world's box for the others)."""
+
+    def __init__(self, bound: Bound):
+        sim = bound.sim
+        world = getattr(sim, "world", None)
+        if world is None or not hasattr(world, "start_low"):
+            raise TrainingError(
+                f"R-avi needs to sample states from every subgoal region, which env kind "
+                f"`{bound.task.env.kind}` cannot do (only rooms worlds can)"
+            )
+        self.bound, self.sim, self.world = bound, sim, world
+        self.initial = bound.graph.initial
+
+    def contains(self, v: int, s: np.ndarray) -> np.ndarray:
+        if v == self.initial:
+            w = self.world
+            return ((s >= w.start_low) & (s <= w.start_high)).all(axis=1)
+        return self.bound.pred_fn(self.bound.graph.region(v))(s) > 0
+
+    def sample(self, v: int, n: int, rng: np.random.Generator) -> np.ndarray:
+        if v == self.initial:
+            return self.sim.initial_states(n, rng)
+        got: list[np.ndarray] = []
+        have = 0
+        for _ in range(200):
+            s = rng.uniform(self.world.low, self.world.high, size=(20_000, 2))
+            s = s[self.contains(v, s)]
+            got.append(s)
+            have += len(s)
+            if have >= n:
+                return np.concatenate(got)[:n]
+        raise TrainingError(
+            f"R-avi: no states found in the region of u{v} "
+            f"({to_text(self.bound.graph.region(v))}) by sampling the world"
+        )
+
+    def check_disjoint(self, rng: np.random.Generator) -> None:
+        g = self.bound.graph
+        samples = {v.id: self.sample(v.id, 500, rng) for v in g.vertices}
+        for a in g.vertices:
+            for b in g.vertices:
+                if a.id != b.id and self.contains(b.id, samples[a.id]).any():
+                    raise TrainingError(
+                        f"R-avi needs disjoint subgoal regions (its abstract state is the one "
+                        f"region a state is in), but u{a.id} ({self._name(a.id)}) and u{b.id} "
+                        f"({self._name(b.id)}) overlap"
+                    )
+
+    def _name(self, v: int) -> str:
+        if v == self.initial:
+            return "the start distribution"
+        return to_text(self.bound.graph.region(v))
+
+
+def _rollouts(task: EdgeTask, policy, n: int, rng, gamma: float):
+    """n rollouts of an option: (discounted success gamma^len or 0, reached states, steps)."""
+    env = EdgeVecEnv(task, n)
+    obs = env.reset(rng)
+    length = np.zeros(n, dtype=np.int64)
+    while not env.done.all():
+        active = ~env.done
+        obs, _, _, _ = env.step(policy.act(obs))
+        length[active] += 1
+    disc = np.where(env.success, gamma**length, 0.0)
+    return disc, task.sim.get_states()[env.success], env.steps_taken
+
+
+def value_iteration(graph, p: dict[str, float], r: dict[str, float], sweeps: int):
+    """V over the vertices and the greedy edge of each non-final vertex (None: no edge)."""
+    v = dict.fromkeys((u.id for u in graph.vertices), 0.0)
+    best: dict[int, Edge | None] = {}
+    for _ in range(sweeps):
+        changed = False
+        for u in graph.vertices:
+            if u.id in graph.finals:
+                continue
+            out = graph.outgoing(u.id)
+            vals = [r[e.key] + p[e.key] * v[e.dst] for e in out]
+            new = max(vals) if vals else 0.0
+            best[u.id] = out[int(np.argmax(vals))] if vals else None
+            changed |= new != v[u.id]
+            v[u.id] = new
+        if not changed:
+            break
+    return v, best
+
+
+class RAVI:
+    """R-avi (module docstring)."""
+
+    name = "ravi"
+
+    def train(self, ctx: TrainContext) -> RunManifest:
+        with one_torch_thread():
+            return _Trainer(ctx).run()
+
+    def load_policy(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> PathRollout:
+        keys = manifest.path_edges or []
+        policies = [load_edge_policy(run_dir, manifest.edges[k]) for k in keys]
+        targets = [bound.pred_fn(bound.graph.region(v)) for v in (manifest.path or [])[1:]]
+        return PathRollout(policies, targets, bound.sim.act_dim)
+
+
+class _Trainer:
+    def __init__(self, ctx: TrainContext):
+        self.ctx, self.b, self.m, self.cb = ctx, ctx.bound, ctx.manifest, ctx.callback
+        task = self.b.task
+        self.cfg: RAVIConfig = task.method_config or RAVIConfig()
+        self.ars: ARSConfig = task.learner if task.train.algo == "ars" else ARSConfig()
+        self.regions = RoomRegions(self.b)
+        self.regions.check_disjoint(np.random.default_rng([task.seed, 50]))
+        g = self.b.graph
+        self.pools = {v.id: np.zeros((0, self.b.sim.state_dim)) for v in g.vertices}
+        self.pools[g.initial] = self.b.sim.initial_states(
+            INITIAL_POOL, np.random.default_rng([task.seed, 1 << 20])
+        )
+        self.policies: dict[str, Any] = {}
+        self.path: list[Edge] = []  # the last round's greedy path
+        self.last_success = 0.0
+        self.it = 0
+        self.env_steps = 0
+        self.wall0 = 0.0
+
+    def rng(self, *key: int) -> np.random.Generator:
+        return np.random.default_rng([self.b.task.seed, 51, self.it, *key])
+
+    def resume(self) -> None:
+        data = self.m.method_data.get("ravi_state")
+        if not isinstance(data, dict):
+            return
+        try:
+            for v, rec in data["pools"].items():
+                self.pools[int(v)] = ck.load_array(self.ctx.run_dir / rec["file"], rec["sha256"])
+            self.it, self.env_steps = int(data["iteration"]), int(data["env_steps"])
+            self.wall0 = float(data["wall_s"])
+            edges = {e.key: e for e in self.b.graph.edges}
+            self.path = [edges[k] for k in data["path"]]
+            self.last_success = float(data["success"])
+        except (KeyError, TypeError, ValueError) as e:
+            raise CheckpointError(
+                f"{self.ctx.run_dir}: R-avi's saved state does not fit ({e})"
+            ) from None
+
+    def run(self) -> RunManifest:
+        self.resume()
+        m, cb, g, cfg = self.m, self.cb, self.b.graph, self.cfg
+        m.start_mode = "restore"
+        m.method_data.update({"learner": "ars", "outer_iterations": cfg.outer_iterations})
+        cb.on_checkpoint(m)
+        cb.on_start(self.ctx.run_dir, g, 0)
+        t0 = time.perf_counter() - self.wall0
+        path = self.path
+        while self.it < cfg.outer_iterations:
+            p, r = {}, {}
+            for e in g.edges:
+                p[e.key] = self.train_edge(e)
+                r[e.key] = cfg.bonus * p[e.key] if e.dst in g.finals else 0.0
+            values, best = value_iteration(g, p, r, cfg.vi_sweeps)
+            path = self.greedy_path(best)
+            self.sample_along(path)
+            self.it += 1
+            self.path = path
+            self.point(path, values, t0)
+            self.save_state(t0)
+        return self.finish(path, t0)
+
+    def train_edge(self, e: Edge) -> float:
+        cfg, src = self.cfg, e.src
+        start = self.pools[src]
+        if not len(start):
+            start = self.regions.sample(src, cfg.region_samples, self.rng(e.src, e.dst, 0))
+        task = edge_task(self.b, e, start)
+        self.cb.on_edge_start(e, cfg.option_episodes, False)
+        t0 = time.perf_counter()
+        res = ars_learn(
+            task, self.ars, self.rng(e.src, e.dst, 1),
+            lambda info: self.cb.on_iteration(e, info), episodes=cfg.option_episodes,
+        )  # fmt: skip
+        disc, reached, steps = _rollouts(
+            task, res.policy, cfg.smdp_rollouts, self.rng(e.src, e.dst, 2), cfg.gamma
+        )
+        self.env_steps += res.env_steps + steps
+        self.policies[e.key] = res.policy
+        succ, n = int((disc > 0).sum()), cfg.smdp_rollouts
+        tensors, arch = res.policy.to_state()
+        rec = EdgeRecord(
+            status="done", src=e.src, dst=e.dst,
+            target=to_text(self.b.graph.target(e)), safety=e.safety.text(),
+            estimate=succ / n, successes=succ, episodes=n, ci95=list(wilson_interval(succ, n)),
+            cost=0.0 - math.log(succ / n) if succ else None,
+            train_env_steps=int(res.env_steps), estimate_env_steps=int(steps),
+            env_steps=int(res.env_steps + steps), iterations=len(res.log),
+            wall_s=round(time.perf_counter() - t0, 3), start_path=[],
+            start_states=len(start), reached_states=len(reached), architecture=arch,
+            weights=f"edges/{e.key}.pt", weights_sha256="",
+            states=f"states/{e.key}.npy", states_sha256="", log=f"logs/{e.key}.jsonl",
+        )  # fmt: skip
+        self.cb.on_edge_trained(e, rec, EdgeFiles(tensors, reached, res.log))
+        self.m.edges[e.key] = rec
+        self.cb.on_edge_end(e, rec)
+        return float(disc.mean())
+
+    def greedy_path(self, best: dict[int, Edge | None]) -> list[Edge]:
+        g, u, path = self.b.graph, self.b.graph.initial, []
+        while u not in g.finals:
+            e = best.get(u)
+            if e is None or len(path) > len(g.vertices):
+                raise TrainingError(f"R-avi: the greedy policy has no way on from u{u}")
+            path.append(e)
+            u = e.dst
+        return path
+
+    def sample_along(self, path: list[Edge]) -> None:
+        for e in path:
+            start = self.pools[e.src]
+            if not len(start):
+                return  # nothing reached this region yet
+            task = edge_task(self.b, e, start)
+            _, reached, steps = _rollouts(
+                task, self.policies[e.key], self.cfg.sample_rollouts,
+                self.rng(e.src, e.dst, 3), self.cfg.gamma,
+            )  # fmt: skip
+            self.env_steps += steps
+            pool = np.concatenate([self.pools[e.dst], reached])
+            self.pools[e.dst] = pool[-POOL_CAP:]
+
+    def path_policy(self, path: list[Edge]) -> PathRollout:
+        targets = [self.b.pred_fn(self.b.graph.region(e.dst)) for e in path]
+        return PathRollout([self.policies[e.key] for e in path], targets, self.b.sim.act_dim)
+
+    def point(self, path: list[Edge], values: dict[int, float], t0: float) -> None:
+        from dirl_cli.evaluate import default_horizon, judge, rollout
+        from dirl_cli.methods.product import _Probe
+
+        probe = _Probe(self.b, self.path_policy(path))
+        n = self.cfg.eval_episodes
+        horizon = default_horizon(probe)  # type: ignore[arg-type]
+        rng = np.random.default_rng([self.b.task.seed, 52, self.it])
+        traj, stages, lengths = rollout(probe, n, horizon, rng)  # type: ignore[arg-type]
+        wins = int(judge(probe, traj, lengths).sum())  # type: ignore[arg-type]
+        self.cb.on_curve(
+            {
+                "env_steps": self.env_steps,
+                "success": wins / n,
+                "episodes": n,
+                "ci95": list(wilson_interval(wins, n)),
+                "wall_s": round(time.perf_counter() - t0, 3),
+                "iteration": self.it,
+                "reach_final": float((stages[:, -1] >= len(path)).mean()),
+                "path": [self.b.graph.initial, *(e.dst for e in path)],
+                "value": values[self.b.graph.initial],
+                "horizon": horizon,
+            }
+        )
+        self.last_success = wins / n
+
+    def save_state(self, t0: float) -> None:
+        files = RunFiles(arrays={f"ravi/pool-u{v}.npy": p for v, p in self.pools.items()})
+        self.cb.on_files(files)
+        self.m.method_data["ravi_state"] = {
+            "iteration": self.it,
+            "env_steps": self.env_steps,
+            "wall_s": round(time.perf_counter() - t0, 3),
+            "path": [e.key for e in self.path],
+            "success": self.last_success,
+            "pools": {
+                str(v): {"file": f, "sha256": files.sha256[f]}
+                for v, f in ((v, f"ravi/pool-u{v}.npy") for v in self.pools)
+            },
+        }
+        self.m.total_env_steps = self.env_steps
+        self.cb.on_checkpoint(self.m)
+
+    def finish(self, path: list[Edge], t0: float) -> RunManifest:
+        m = self.m
+        if not path:
+            raise TrainingError("R-avi: no round ran, so there is no greedy path")
+        m.path = [self.b.graph.initial, *(e.dst for e in path)]
+        m.path_edges = [e.key for e in path]
+        m.path_lower_bound = None
+        m.total_env_steps = self.env_steps
+        m.search_wall_s = round(time.perf_counter() - t0, 3)
+        m.method_data["final_success"] = self.last_success
+        m.status = "complete"
+        self.cb.on_checkpoint(m)
+        self.cb.on_finish(m)
+        return m

@@ -1,0 +1,110 @@
+"""R-avi: refusals, value iteration, a tiny run on 9-rooms phi2 with eval and exact resume."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dirl_cli.bind import bind_task
+from dirl_cli.callbacks import TrainCallback
+from dirl_cli.config import load_task
+from dirl_cli.errors import TrainingError
+from dirl_cli.evaluate import evaluate, load_run
+from dirl_cli.methods.ravi import RoomRegions, value_iteration
+from dirl_cli.train import override, train
+
+ROOT = Path(__file__).resolve().parents[2]
+PHI2 = ROOT / "specs" / "rooms9" / "phi2.yaml"
+TINY = {"outer_iterations": 2, "option_episodes": 120, "smdp_rollouts": 10,
+        "sample_rollouts": 20, "region_samples": 50, "eval_episodes": 10}  # fmt: skip
+
+
+def tiny_task(seed: int = 0):
+    task = override(load_task(PHI2), method="ravi", seed=seed)
+    return dataclasses.replace(task, method_config=dataclasses.replace(task.method_config, **TINY))
+
+
+def dirl(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "dirl_cli", *map(str, args)],
+        capture_output=True, text=True, cwd=ROOT, timeout=300,
+    )  # fmt: skip
+
+
+def test_refuses_overlapping_regions(tmp_path):
+    out = dirl("train", ROOT / "specs" / "rooms9" / "phi1.yaml", "--method", "ravi",
+               "--out", tmp_path / "run")  # fmt: skip
+    assert out.returncode == 1
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "disjoint subgoal regions" in lines[0]
+    assert "u0 (the start distribution) and u2 (reach(0, 0)) overlap" in lines[0]
+
+
+def test_refuses_an_env_without_a_region_sampler():
+    bound = bind_task(load_task(PHI2))
+    bound._sim = object()  # a simulator with no rooms world
+    with pytest.raises(TrainingError, match="cannot do \\(only rooms worlds can\\)"):
+        RoomRegions(bound)
+
+
+def test_region_samples_lie_in_their_region():
+    bound = bind_task(load_task(PHI2))
+    regions = RoomRegions(bound)
+    rng = np.random.default_rng(0)
+    for v in bound.graph.vertices:
+        s = regions.sample(v.id, 100, rng)
+        assert s.shape == (100, 2) and regions.contains(v.id, s).all()
+    regions.check_disjoint(rng)  # phi2's regions are three different rooms
+    bound.close()
+
+
+def test_value_iteration_takes_the_better_edge():
+    g = bind_task(load_task(PHI2)).graph
+    p = {"0-1": 0.3, "0-2": 0.6}
+    r = {k: 10 * v for k, v in p.items()}
+    v, best = value_iteration(g, p, r, 10)
+    assert best[0].key == "0-2" and v[0] == pytest.approx(6.0)
+
+
+def test_trains_saves_evaluates_and_exports(tmp_path):
+    m = train(tiny_task(), tmp_path / "run")
+    assert m.status == "complete" and m.path and m.path[0] == 0 and m.path[-1] in (1, 2)
+    rows = [json.loads(x) for x in (tmp_path / "run" / "curve.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in rows] == [1, 2]
+    assert all(0 <= r["success"] <= r["reach_final"] + 1e-12 <= 1 for r in rows)
+    # counted: both rounds' ARS and SMDP rollouts (the records hold the last round) + sampling
+    assert rows[-1]["env_steps"] == m.total_env_steps
+    assert m.total_env_steps > rows[0]["env_steps"] + sum(r.env_steps for r in m.edges.values())
+    run = load_run(tmp_path / "run")
+    try:
+        res = evaluate(run, 30, seed=0)
+    finally:
+        run.close()
+    assert res.episodes == 30
+    out = dirl("export", tmp_path / "run", "--verify", "4")
+    assert out.returncode == 0, out.stderr
+
+
+class _StopAfterFirstRound(TrainCallback):
+    def on_curve(self, row):
+        self.row = row
+
+    def on_checkpoint(self, manifest):
+        if "ravi_state" in manifest.method_data and manifest.status == "running":
+            raise KeyboardInterrupt
+
+
+def test_an_interrupted_run_resumes_exactly(tmp_path):
+    task = tiny_task(seed=4)
+    full = train(task, tmp_path / "full")
+    with pytest.raises(KeyboardInterrupt):
+        train(task, tmp_path / "cut", callback=_StopAfterFirstRound())
+    cut = train(run_dir=tmp_path / "cut", resume=True)
+    assert cut.status == "complete" and cut.path == full.path
+    assert cut.total_env_steps == full.total_env_steps
+    for k, rec in full.edges.items():
+        assert cut.edges[k].weights_sha256 == rec.weights_sha256, k

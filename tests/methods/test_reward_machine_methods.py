@@ -1,0 +1,145 @@
+"""QRM, CRM and HRM on 9-rooms phi2 with tiny budgets: train, curve, eval, exact resume."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dirl_cli.bind import bind_task
+from dirl_cli.callbacks import TrainCallback
+from dirl_cli.config import load_task
+from dirl_cli.evaluate import evaluate, load_run
+from dirl_cli.methods.hrm import HRMConfig, _HRMLearner, machine_options
+from dirl_cli.methods.product import RMConfig, episode_horizon, task_machine
+from dirl_cli.methods.reward_machines import MachinePolicy
+from dirl_cli.train import override, train
+
+ROOT = Path(__file__).resolve().parents[2]
+PHI2 = ROOT / "specs" / "rooms9" / "phi2.yaml"
+TINY = {
+    "env_steps": 400,
+    "learning_starts": 100,
+    "eval_every": 150,
+    "eval_episodes": 5,
+    "train_every": 50,
+    "gradient_steps": 5,
+}
+
+
+def tiny_task(method: str, seed: int = 0, **more):
+    task = override(load_task(PHI2), method=method, seed=seed)
+    cfg = dataclasses.replace(task.method_config, **{**TINY, **more})
+    return dataclasses.replace(task, method_config=cfg)
+
+
+def final_tensors(run_dir: Path):
+    import torch
+
+    return torch.load(run_dir / "policy" / "final.pt", weights_only=True)
+
+
+@pytest.mark.parametrize("method", ["qrm", "crm", "hrm"])
+def test_trains_saves_and_evaluates(method, tmp_path):
+    m = train(tiny_task(method), tmp_path / "run")
+    assert m.status == "complete" and m.method == method
+    assert m.total_env_steps == TINY["env_steps"]  # every simulated step, nothing else
+    rows = [json.loads(x) for x in (tmp_path / "run" / "curve.jsonl").read_text().splitlines()]
+    assert [r["env_steps"] for r in rows][-1] == TINY["env_steps"] and len(rows) >= 3
+    assert all(r["episodes"] == 5 and 0 <= r["success"] <= 1 for r in rows)
+    assert "checkpoint" not in m.method_data and m.method_data["policy"]["sha256"]
+    run = load_run(tmp_path / "run")
+    try:
+        res = evaluate(run, 20, seed=1)
+    finally:
+        run.close()
+    assert res.episodes == 20 and res.horizon == 150
+
+
+class _StopAt(TrainCallback):
+    def __init__(self, n: int):
+        self.n, self.seen = n, 0
+
+    def on_curve(self, row):
+        self.seen += 1
+        if self.seen == self.n:
+            raise KeyboardInterrupt
+
+
+@pytest.mark.parametrize("method", ["crm", "hrm"])
+def test_an_interrupted_run_resumes_exactly(method, tmp_path):
+    task = tiny_task(method, seed=2)
+    train(task, tmp_path / "full")
+    with pytest.raises(KeyboardInterrupt):  # after the first checkpoint, at the second point
+        train(task, tmp_path / "cut", callback=_StopAt(2))
+    saved = json.loads((tmp_path / "cut" / "manifest.json").read_text())
+    assert saved["status"] == "interrupted" and "checkpoint" in saved["method_data"]
+    m = train(run_dir=tmp_path / "cut", resume=True)
+    assert m.status == "complete"
+    a, b = final_tensors(tmp_path / "full"), final_tensors(tmp_path / "cut")
+    assert a.keys() == b.keys()
+    for k in a:
+        assert (a[k] == b[k]).all(), k
+    curve = lambda d: [
+        json.loads(x)["success"] for x in (d / "curve.jsonl").read_text().splitlines()
+    ]  # noqa: E731
+    assert curve(tmp_path / "full") == curve(tmp_path / "cut")[: len(curve(tmp_path / "full"))]
+
+
+def test_episode_horizon_is_m_d_plus_c():
+    bound = bind_task(load_task(ROOT / "specs" / "rooms9" / "phi5.yaml"))
+    machine, _ = task_machine(bound)
+    assert episode_horizon(machine, RMConfig()) == 20 * 2 + 30  # 9-rooms phi5: d = 2
+
+
+def test_machine_policy_keeps_the_machine_state():
+    bound = bind_task(load_task(PHI2))
+    _, stepper = task_machine(bound)
+
+    class Zero:
+        def act(self, x):
+            assert x.shape == (2, 2 + len(stepper.live_states))
+            return np.zeros((2, 2))
+
+    pol = MachinePolicy(Zero(), stepper, 2)
+    pol.reset(np.array([[1.0, 1.0], [1.0, 1.0]]))
+    assert not pol.finished.any()
+    pol.observe(np.array([[1.0, 1.0], [24.0, 4.0]]), np.array([True, True]))  # (2, 0) centre
+    assert pol.finished.tolist() == [False, True] and pol.progress.tolist() == [0, 1]
+    assert (pol.act(np.zeros((2, 2))) == 0).all()
+
+
+def test_hrm_option_rewards():
+    task = tiny_task("hrm", r_min=-7.0)
+    bound = bind_task(task)
+    learner = _HRMLearner(bound, task.method_config)
+    assert machine_options(learner.stepper) == [(0, 1)]
+    obs, a = np.array([[4.0, 4.0]]), np.zeros((1, 2))
+    x, _, r, _, term = learner._option_rows(obs, a, np.array([[24.0, 4.0]]))  # reaches (2, 0)
+    assert x.shape == (1, 3) and term.tolist() == [True] and r[0] == 1.0 + 1000.0
+    _, _, r, _, term = learner._option_rows(obs, a, np.array([[4.0, 5.0]]))
+    assert term.tolist() == [False] and r[0] < 0  # the loop: the value of the next target
+    bound.close()
+
+
+def test_hrm_r_min_default_is_the_intended_value():
+    assert HRMConfig().r_min == -1000.0 and HRMConfig().r_max == 1000.0
+
+
+def test_method_flag_takes_the_method_defaults():
+    task = override(load_task(PHI2), method="crm")
+    assert task.train.method == "crm" and task.method_config == RMConfig()
+    assert override(load_task(PHI2), method="hrm").method_config == HRMConfig()
+
+
+def test_export_refuses_a_machine_policy(tmp_path):
+    train(tiny_task("qrm"), tmp_path / "run")
+    out = subprocess.run(
+        [sys.executable, "-m", "dirl_cli", "export", str(tmp_path / "run")],
+        capture_output=True, text=True, cwd=ROOT, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 1
+    assert "no path policy to export" in out.stderr and len(out.stderr.strip().splitlines()) == 1

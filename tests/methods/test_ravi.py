@@ -108,3 +108,12 @@ def test_an_interrupted_run_resumes_exactly(tmp_path):
     assert cut.total_env_steps == full.total_env_steps
     for k, rec in full.edges.items():
         assert cut.edges[k].weights_sha256 == rec.weights_sha256, k
+
+
+def test_refuses_a_region_visited_twice():
+    bound = bind_task(load_task(ROOT / "specs" / "rooms16-open" / "phi5.yaml"))
+    with pytest.raises(
+        TrainingError, match=r"u7 \(reach\(1, 1\)\) and u10 \(reach\(1, 1\)\) overlap"
+    ):
+        RoomRegions(bound).check_disjoint(np.random.default_rng(0))
+    bound.close()

@@ -142,6 +142,14 @@ def _train(
     assert task is not None
     saver = RunSaver(run_dir)
     bound = bind_task(task)
+    method = get_method(task.train.method if manifest is None else manifest.method)
+    check = getattr(method, "check", None)  # a method that cannot run this task says why
+    if check is not None:
+        try:
+            check(bound)
+        except BaseException:
+            bound.close()
+            raise
     if manifest is None:
         saver.write_task(_resolved_task_yaml(task), _env_yaml(task))
         manifest = new_manifest(task, bound.graph)
@@ -150,7 +158,6 @@ def _train(
             f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged"
         )
     callbacks = CallbackList([saver, cb])
-    method = get_method(manifest.method)
     manifest.status = "running"
     try:
         return method.train(TrainContext(bound, run_dir, manifest, callbacks, estimate_batch))

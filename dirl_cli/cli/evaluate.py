@@ -64,6 +64,9 @@ def register(app: typer.Typer) -> None:
         )
         from rich.table import Table
 
+        if not data["per_edge"]:  # a method without a path (QRM, CRM, HRM)
+            console.print(f"training used {data['train_env_steps']:,} env steps")
+            return
         t = Table(title="path edges")
         for col in ("edge", "target", "completed / started", "rate [95% CI]", "training estimate"):
             t.add_column(col)

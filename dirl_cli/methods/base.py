@@ -72,3 +72,6 @@ class Method(Protocol):
     def load_policy(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> RolloutPolicy:
         """The final policy of a complete run (raises CheckpointError if it cannot)."""
         ...
+
+    # Optional: ``check(bound)`` raises a DirlError saying why the method cannot run the
+    # task; ``train.train`` calls it before it writes anything into the run directory.

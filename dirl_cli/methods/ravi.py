@@ -187,6 +187,10 @@ class RAVI:
 
     name = "ravi"
 
+    def check(self, bound: Bound) -> None:
+        """Refuse a task without disjoint regions or an env without a region sampler."""
+        RoomRegions(bound).check_disjoint(np.random.default_rng([bound.task.seed, 50]))
+
     def train(self, ctx: TrainContext) -> RunManifest:
         with one_torch_thread():
             return _Trainer(ctx).run()

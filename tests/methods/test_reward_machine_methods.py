@@ -83,9 +83,10 @@ def test_an_interrupted_run_resumes_exactly(method, tmp_path):
     assert a.keys() == b.keys()
     for k in a:
         assert (a[k] == b[k]).all(), k
-    curve = lambda d: [
-        json.loads(x)["success"] for x in (d / "curve.jsonl").read_text().splitlines()
-    ]  # noqa: E731
+
+    def curve(d):
+        return [json.loads(x)["success"] for x in (d / "curve.jsonl").read_text().splitlines()]
+
     assert curve(tmp_path / "full") == curve(tmp_path / "cut")[: len(curve(tmp_path / "full"))]
 
 

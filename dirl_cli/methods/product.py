@@ -78,6 +78,8 @@ class RMConfig:
     """Gradient steps per training phase."""
     learning_starts: int = field(default=1000, metadata=at_least(0))
     """Warm-up: env steps with uniform random actions before any training."""
+    progress_reward: float = field(default=1.0, metadata=positive())
+    """Reward of a machine progress edge (the reference: 1 in rooms, 50 on Fetch)."""
     exploration_noise: float = field(default=0.2, metadata=non_negative())
     """Std of the Gaussian action noise, in units of half the action range (the
     reference's parameter noise 0.2)."""
@@ -98,7 +100,10 @@ class RMConfig:
 
 def task_machine(bound: Bound) -> tuple[RewardMachine, MachineStepper]:
     """The task's compiled machine and its stepper; a spec no trajectory satisfies is an error."""
-    machine = compile_machine(bound.task.spec)
+    cfg = bound.task.method_config
+    machine = compile_machine(
+        bound.task.spec, progress_reward=getattr(cfg, "progress_reward", 1.0)
+    )
     if machine.terminal is None or machine.distance[machine.initial] is None:
         raise TrainingError("no trajectory satisfies the specification; there is nothing to learn")
     return machine, MachineStepper(machine, bound.fns)

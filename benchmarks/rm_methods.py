@@ -4,6 +4,7 @@ monitor: success, env steps, wall time, and the learning curve of every run.
     python benchmarks/rm_methods.py --methods qrm crm hrm --set env_steps=100000 --seeds 0
     python benchmarks/rm_methods.py --methods ravi --set outer_iterations=5 --seeds 0
     python benchmarks/rm_methods.py --task specs/rooms9/phi3.yaml --methods hrm
+    python benchmarks/rm_methods.py --plot docs/benchmarks/curves-rm-rooms9-phi2.png
 
 ``--set FIELD=VALUE`` sets a field of the method's config (fields a method does not have
 are skipped for it). Runs go to ``benchmarks/out/rm_methods/<task>-<method>-s<seed>/`` and
@@ -74,6 +75,37 @@ def run_one(task_file: Path, method: str, seed: int, sets: dict, episodes: int) 
     }
 
 
+def plot(results: Path, out: Path) -> None:
+    """Curves of every (task, method) in ``results``: mean success over seeds against mean
+    env steps (each run's curve with (0, 0) prepended, cut to the shortest), band +- 1 std."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    rows = [json.loads(x) for x in results.read_text().splitlines() if x.strip()]
+    groups: dict[tuple[str, str], list[list]] = {}
+    for r in rows:
+        groups.setdefault((r["task"], r["method"]), []).append([(0, 0.0), *r["curve"]])
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for (task, method), curves in sorted(groups.items()):
+        k = min(len(c) for c in curves)
+        x = np.array([[p[0] for p in c[:k]] for c in curves], dtype=float).mean(0)
+        y = np.array([[p[1] for p in c[:k]] for c in curves], dtype=float)
+        (line,) = ax.plot(x, y.mean(0), label=f"{method} ({len(curves)} seeds)")
+        ax.fill_between(x, y.mean(0) - y.std(0), y.mean(0) + y.std(0), alpha=0.2,
+                        color=line.get_color())  # fmt: skip
+        ax.set_title(task)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("success (spec's monitor)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.legend()
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", type=Path, default=Path("specs/rooms9/phi2.yaml"))
@@ -82,7 +114,11 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE")
     ap.add_argument("--episodes", type=int, default=500, help="eval rollouts of the final policy")
     ap.add_argument("--json", type=Path, default=OUT / "results.jsonl")
+    ap.add_argument("--plot", type=Path, help="draw the curves in --json to this file and stop")
     args = ap.parse_args()
+    if args.plot is not None:
+        plot(args.json, args.plot)
+        return
     sets = dict(kv.split("=", 1) for kv in args.set)
     sets = {k: _value(v) for k, v in sets.items()}
     for m in args.methods:

@@ -144,3 +144,27 @@ def test_export_refuses_a_machine_policy(tmp_path):
     )  # fmt: skip
     assert out.returncode == 1
     assert "no path policy to export" in out.stderr and len(out.stderr.strip().splitlines()) == 1
+
+
+def test_crm_is_qrm_when_the_machine_has_one_live_state(tmp_path):
+    # 9-rooms phi2: q0 and the terminal state; the only counterfactual row is the real one
+    train(tiny_task("qrm"), tmp_path / "q")
+    train(tiny_task("crm"), tmp_path / "c")
+    a, b = final_tensors(tmp_path / "q"), final_tensors(tmp_path / "c")
+    assert all((a[k] == b[k]).all() for k in a)
+
+
+def test_crm_stores_one_row_per_live_state_and_real_step():
+    from dirl_cli.methods.reward_machines import _ProductTD3
+
+    task = override(load_task(ROOT / "specs" / "rooms9" / "phi5.yaml"), method="crm")
+    task = dataclasses.replace(task, method_config=dataclasses.replace(task.method_config, **TINY))
+    bound = bind_task(task)
+    crm = _ProductTD3(bound, task.method_config, counterfactual=True)
+    qrm = _ProductTD3(bound, task.method_config, counterfactual=False)
+    assert crm.m == 3  # phi5's machine: 4 states, one of them terminal
+    for learner in (crm, qrm):
+        learner.episode(np.random.default_rng(0))
+    assert crm.env_steps == qrm.env_steps == crm.horizon == 70
+    assert crm.agent.rb.size == 3 * crm.env_steps and qrm.agent.rb.size == qrm.env_steps
+    bound.close()

@@ -198,6 +198,11 @@ def _run(ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, An
     m, cb, b = ctx.manifest, ctx.callback, ctx.bound
     rng = np.random.default_rng([b.task.seed, 31])
     data = m.method_data
+    if "policy" in data and "checkpoint" not in data:  # a complete run: nothing to resume
+        m.status = "complete"
+        cb.on_checkpoint(m)
+        cb.on_finish(m)
+        return m
     wall0 = 0.0
     if "checkpoint" in data:  # resume from the last checkpoint
         rec = data["checkpoint"]

@@ -79,6 +79,9 @@ def test_an_interrupted_run_resumes_exactly(method, tmp_path):
     assert saved["status"] == "interrupted" and "checkpoint" in saved["method_data"]
     m = train(run_dir=tmp_path / "cut", resume=True)
     assert m.status == "complete"
+    before = (tmp_path / "cut" / "curve.jsonl").read_text()
+    assert train(run_dir=tmp_path / "cut", resume=True).status == "complete"  # nothing to do
+    assert (tmp_path / "cut" / "curve.jsonl").read_text() == before
     a, b = final_tensors(tmp_path / "full"), final_tensors(tmp_path / "cut")
     assert a.keys() == b.keys()
     for k in a:

@@ -5,6 +5,7 @@ monitor: success, env steps, wall time, and the learning curve of every run.
     python benchmarks/rm_methods.py --methods ravi --set outer_iterations=5 --seeds 0
     python benchmarks/rm_methods.py --task specs/rooms9/phi3.yaml --methods hrm
     python benchmarks/rm_methods.py --plot docs/benchmarks/curves-rm-rooms9-phi2.png
+    python benchmarks/rm_methods.py --table       # markdown table of --json
 
 ``--set FIELD=VALUE`` sets a field of the method's config (fields a method does not have
 are skipped for it). Runs go to ``benchmarks/out/rm_methods/<task>-<method>-s<seed>/`` and
@@ -106,6 +107,31 @@ def plot(results: Path, out: Path) -> None:
     fig.savefig(out, dpi=120)
 
 
+def table(results: Path) -> str:
+    """One markdown row per (task, method): final success per seed, env steps, wall time,
+    and the env steps of the first curve point at success >= 0.9 (per seed)."""
+    rows = [json.loads(x) for x in results.read_text().splitlines() if x.strip()]
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["task"], r["method"]), []).append(r)
+    out = [
+        "| task | method | seeds | success (dirl eval, per seed) | env steps | wall s | "
+        "first curve point >= 0.9 |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for (task, method), rs in groups.items():
+        rs = sorted(rs, key=lambda r: r["seed"])
+        first = [next((f"{x / 1e3:.0f}k" for x, y in r["curve"] if y >= 0.9), "never") for r in rs]
+        seeds = ", ".join(str(r["seed"]) for r in rs)
+        succ = ", ".join(f"{r['success']:.3f}" for r in rs)
+        steps = ", ".join(f"{r['env_steps'] / 1e6:.2f} M" for r in rs)
+        wall = ", ".join(f"{r['wall_s']:.0f}" for r in rs)
+        out.append(
+            f"| {task} | {method} | {seeds} | {succ} | {steps} | {wall} | {', '.join(first)} |"
+        )
+    return "\n".join(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", type=Path, default=Path("specs/rooms9/phi2.yaml"))
@@ -115,7 +141,11 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=500, help="eval rollouts of the final policy")
     ap.add_argument("--json", type=Path, default=OUT / "results.jsonl")
     ap.add_argument("--plot", type=Path, help="draw the curves in --json to this file and stop")
+    ap.add_argument("--table", action="store_true", help="print --json as a markdown table")
     args = ap.parse_args()
+    if args.table:
+        print(table(args.json))
+        return
     if args.plot is not None:
         plot(args.json, args.plot)
         return

@@ -89,19 +89,24 @@ def plot(results: Path, out: Path) -> None:
     groups: dict[tuple[str, str], list[list]] = {}
     for r in rows:
         groups.setdefault((r["task"], r["method"]), []).append([(0, 0.0), *r["curve"]])
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for (task, method), curves in sorted(groups.items()):
-        k = min(len(c) for c in curves)
-        x = np.array([[p[0] for p in c[:k]] for c in curves], dtype=float).mean(0)
-        y = np.array([[p[1] for p in c[:k]] for c in curves], dtype=float)
-        (line,) = ax.plot(x, y.mean(0), label=f"{method} ({len(curves)} seeds)")
-        ax.fill_between(x, y.mean(0) - y.std(0), y.mean(0) + y.std(0), alpha=0.2,
-                        color=line.get_color())  # fmt: skip
+    tasks = sorted({t for t, _ in groups})
+    fig, axes = plt.subplots(1, len(tasks), figsize=(6 * len(tasks), 4), squeeze=False)
+    for ax, task in zip(axes[0], tasks, strict=True):
+        for (t, method), curves in sorted(groups.items()):
+            if t != task:
+                continue
+            k = min(len(c) for c in curves)
+            x = np.array([[p[0] for p in c[:k]] for c in curves], dtype=float).mean(0)
+            y = np.array([[p[1] for p in c[:k]] for c in curves], dtype=float)
+            (line,) = ax.plot(x, y.mean(0), label=f"{method} ({len(curves)} seeds)")
+            ax.fill_between(x, np.clip(y.mean(0) - y.std(0), 0, 1), np.clip(y.mean(0) + y.std(0), 0, 1), alpha=0.2,
+                            color=line.get_color())  # fmt: skip
+        ax.set_xscale("symlog", linthresh=1e4)
         ax.set_title(task)
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel("success (spec's monitor)")
-    ax.set_ylim(-0.02, 1.02)
-    ax.legend()
+        ax.set_xlabel("environment steps (linear to 10k, log beyond)")
+        ax.set_ylabel("success (spec's monitor)")
+        ax.set_ylim(-0.02, 1.02)
+        ax.legend()
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)

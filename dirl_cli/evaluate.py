@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from dirl_cli import checkpoint as ck
+from dirl_cli import rollouts
 from dirl_cli.bind import Bound, bind_task, load_run_task
 from dirl_cli.errors import CheckpointError, DirlError, UsageError
 from dirl_cli.graph.abstract import AbstractGraph
@@ -26,8 +27,6 @@ from dirl_cli.integrity import verify_saved
 from dirl_cli.methods.base import RolloutPolicy
 from dirl_cli.record import RunManifest
 from dirl_cli.registry import method as get_method
-from dirl_cli.spec.ast import atoms
-from dirl_cli.spec.semantics import satisfied_by_prefix
 from dirl_cli.stats import wilson_interval
 
 
@@ -134,65 +133,20 @@ class EvalResult:
 
 
 def default_horizon(run: LoadedRun) -> int:
-    h = run.bound.task.eval.horizon
-    if h is not None:
-        return h
-    g = run.graph
-    depth = {g.initial: 0}
-    for v in g.vertices:  # topological ids
-        for e in g.outgoing(v.id):
-            depth[e.dst] = max(depth.get(e.dst, 0), depth.get(v.id, 0) + 1)
-    return run.bound.task.train.steps_per_edge * max(depth[f] for f in g.finals)
+    """The eval horizon of the run's task (:func:`dirl_cli.rollouts.default_horizon`)."""
+    return rollouts.default_horizon(run.bound)
 
 
 def rollout(
     run: LoadedRun, n: int, horizon: int, rng: np.random.Generator, batch: int | None = None
 ):
-    """Roll the run's policy out from the start distribution, whatever its method.
-
-    Returns (obs (n, H+1, d), progress (n, H+1), lengths (n,)); a rollout the policy has
-    finished is frozen from then on and its length is the step it finished at."""
-    sim, pol = run.bound.sim, run.policy
-    batch = batch or n
-    all_obs, all_stage, all_len = [], [], []
-    for lo in range(0, n, batch):
-        m = min(batch, n - lo)
-        obs = sim.reset(sim.initial_states(m, rng))
-        traj = np.zeros((m, horizon + 1, sim.obs_dim))
-        stages = np.zeros((m, horizon + 1), dtype=np.int64)
-        lengths = np.full(m, horizon, dtype=np.int64)
-        pol.reset(obs)
-        lengths[pol.finished] = 0
-        traj[:, 0], stages[:, 0] = obs, pol.progress
-        for t in range(1, horizon + 1):
-            active = ~pol.finished
-            if not active.any():  # every rollout is finished: freeze the rest
-                traj[:, t:] = traj[:, t - 1 : t]
-                stages[:, t:] = stages[:, t - 1 : t]
-                break
-            obs = sim.step(pol.act(obs), active)
-            pol.observe(obs, active)
-            lengths[active & pol.finished] = t
-            traj[:, t], stages[:, t] = obs, pol.progress
-        all_obs.append(traj)
-        all_stage.append(stages)
-        all_len.append(lengths)
-    return np.concatenate(all_obs), np.concatenate(all_stage), np.concatenate(all_len)
-
-
+    """Roll the run's policy out from the start distribution (:func:`dirl_cli.rollouts.rollout`)."""
+    return rollouts.rollout(run.bound, run.policy, n, horizon, rng, batch)
 
 
 def judge(run: LoadedRun, traj: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """Boolean monitor of the spec on each trajectory (up to its own length)."""
-    spec = run.bound.task.spec
-    n, T1, d = traj.shape
-    flat = traj.reshape(-1, d)
-    vals = {a: (run.bound.fns[a](flat) > 0).reshape(n, T1) for a in atoms(spec)}
-    ok = np.zeros(n, dtype=bool)
-    for i in range(n):
-        L = int(lengths[i]) + 1
-        ok[i] = satisfied_by_prefix(spec, {a: v[i, :L] for a, v in vals.items()}, length=L)
-    return ok
+    """Boolean monitor of the spec on each trajectory (:func:`dirl_cli.rollouts.judge`)."""
+    return rollouts.judge(run.bound, traj, lengths)
 
 
 def evaluate(

@@ -82,12 +82,13 @@ def override(
 
         if method not in METHODS:
             raise UsageError(f"unknown method `{method}` (--method){did_you_mean(method, METHODS)}")
-        if METHODS[method].config_class() is not None and task.train.method != method:
-            raise UsageError(
-                f"--method {method}: this method has settings; set `train.method: {method}` "
-                "and `train.{method}` in the task file instead"
+        if task.train.method != method:  # a method the file does not configure: its defaults
+            cls = METHODS[method].config_class()
+            task = dataclasses.replace(
+                task,
+                train=dataclasses.replace(task.train, method=method),
+                method_config=None if cls is None else cls(),
             )
-        task = dataclasses.replace(task, train=dataclasses.replace(task.train, method=method))
     if seed is not None:
         if seed < 0:
             raise UsageError("--seed must be a non-negative integer")
@@ -196,6 +197,14 @@ def _train(
     assert task is not None
     saver = RunSaver(run_dir)
     bound = bind_task(task)
+    method = get_method(task.train.method if manifest is None else manifest.method)
+    check = getattr(method, "check", None)  # a method that cannot run this task says why
+    if check is not None:
+        try:
+            check(bound)
+        except BaseException:
+            bound.close()
+            raise
     if manifest is None:
         saver.write_task(_resolved_task_yaml(task), _env_yaml(task))
         manifest = new_manifest(task, bound.graph)
@@ -212,7 +221,6 @@ def _train(
             bound.close()
             return manifest
     callbacks = CallbackList([saver, cb])
-    method = get_method(manifest.method)
     prior = manifest.status
     manifest.status = "running"
     try:

@@ -156,7 +156,7 @@ def register(app: typer.Typer) -> None:
         ] = None,
         method: Annotated[
             str | None,
-            typer.Option("--method", help="Override train.method (today only `dirl`)."),
+            typer.Option("--method", help="Override train.method: dirl, qrm, crm, hrm or ravi (its default settings)."),
         ] = None,
         workers: Annotated[
             int,
@@ -248,13 +248,19 @@ def register(app: typer.Typer) -> None:
         from dirl_cli.stats import bound_words
 
         path = " -> ".join(f"u{u}" for u in manifest.path or [])
-        counts = [
-            (manifest.edges[k].successes, manifest.edges[k].episodes)
-            for k in manifest.path_edges or []
-        ]
+        if manifest.path_edges:
+            counts = [
+                (manifest.edges[k].successes, manifest.edges[k].episodes)
+                for k in manifest.path_edges
+            ]
+            result = f"path {path}; {bound_words(counts)}"
+        else:  # methods without a graph search report their last curve point
+            final = manifest.method_data.get("final_success")
+            result = f"method {manifest.method}" + (
+                "" if final is None else f"; last curve point: success {final:.3f}"
+            )
         console.print(
-            f"done: path {path}; {bound_words(counts)}; "
-            f"{manifest.total_env_steps:,} env steps; {wall:.1f} s",
+            f"done: {result}; {manifest.total_env_steps:,} env steps; {wall:.1f} s",
             markup=False,
             highlight=False,
         )

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import re
 import resource
 import shutil
 import signal
@@ -73,6 +74,9 @@ def rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: KiB
 
 
+_OWN_TRACEBACK = re.compile(r"^Traceback \(most recent call last\)", re.M)
+
+
 def run_cli(args: list[str], hang_s: float = HANG_S) -> tuple[int | None, str, str, str]:
     """(exit code or None, stdout, stderr, problem) of ``dirl ARGS`` run in process."""
     from dirl_cli.cli import app
@@ -101,7 +105,9 @@ def run_cli(args: list[str], hang_s: float = HANG_S) -> tuple[int | None, str, s
         signal.signal(signal.SIGPROF, old[1])
     if not problem and code not in (0, 1, 2):
         problem = f"exit code {code}"
-    if not problem and "Traceback (most recent call last)" in err.getvalue() + out.getvalue():
+    # dirl's own traceback would start a line; a user module's (a `kind: gymnasium` env that
+    # fails to import or to build) is shown indented under the one-line dirl error, by design
+    if not problem and _OWN_TRACEBACK.search(err.getvalue() + out.getvalue()):
         problem = "traceback: printed"
     return code, out.getvalue(), err.getvalue(), problem
 

@@ -14,6 +14,8 @@ Events (every one a no-op by default):
   search call what fits, or nothing).
 * ``on_edge_trained(edge, rec, files)``: a policy was learned; the saver writes
   ``files`` (tensors, reached states, log rows) and fills the checksums into ``rec``.
+* ``on_tensors(rel, tensors, hashes)``: a method without edges (SPECTRL, TLTL) saves its
+  policy or learner state; the saver writes ``run_dir/rel`` and puts its sha256 in ``hashes``.
 * ``on_checkpoint(manifest)``: the run record changed; the saver writes manifest.json.
 * ``on_curve(row)``: one learning-curve row (env_steps, success, episodes, ci95,
   wall_s); the saver appends it to ``curve.jsonl``.
@@ -59,6 +61,8 @@ class TrainCallback:
 
     def on_edge_trained(self, edge: Edge, rec: EdgeRecord, files: EdgeFiles) -> None: ...
 
+    def on_tensors(self, rel: str, tensors: dict[str, Any], hashes: dict[str, str]) -> None: ...
+
     def on_checkpoint(self, manifest: RunManifest) -> None: ...
 
     def on_curve(self, row: dict[str, Any]) -> None: ...
@@ -93,6 +97,9 @@ class CallbackList(TrainCallback):
     def on_edge_trained(self, edge, rec, files):
         self._each("on_edge_trained", edge, rec, files)
 
+    def on_tensors(self, rel, tensors, hashes):
+        self._each("on_tensors", rel, tensors, hashes)
+
     def on_checkpoint(self, manifest):
         self._each("on_checkpoint", manifest)
 
@@ -119,7 +126,7 @@ class RunSaver(TrainCallback):
 
     def check_paths(self) -> None:
         """Refuse up front a run whose files or folders lead out of it (before training)."""
-        for rel in ("manifest.json", "task.yaml", "env.yaml", CURVE_FILE, "edges", "states", "logs"):
+        for rel in ("manifest.json", "task.yaml", "env.yaml", CURVE_FILE, "edges", "states", "logs", "policy"):
             ck.run_file(self.run_dir, rel)
 
     def path(self, rel: str) -> Path:
@@ -133,6 +140,9 @@ class RunSaver(TrainCallback):
         rec.weights_sha256 = ck.save_tensors(weights, files.tensors)
         rec.states_sha256 = ck.save_array(states, files.states)
         ck.atomic_write_text(log, "".join(json.dumps(row) + "\n" for row in files.log))
+
+    def on_tensors(self, rel: str, tensors: dict[str, Any], hashes: dict[str, str]) -> None:
+        hashes[rel] = ck.save_tensors(self.path(rel), tensors)
 
     def on_checkpoint(self, manifest: RunManifest) -> None:
         ck.write_json(self.path("manifest.json"), manifest.to_json())

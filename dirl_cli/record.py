@@ -221,7 +221,8 @@ class RunManifest:
 
     @property
     def complete(self) -> bool:
-        return self.status == "complete" and bool(self.path)
+        # a method without a path (SPECTRL, TLTL) is complete once it says so
+        return self.status == "complete" and (bool(self.path) or self.method != "dirl")
 
     def done_edges(self) -> int:
         return sum(1 for r in self.edges.values() if r.done)

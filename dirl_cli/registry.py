@@ -71,6 +71,16 @@ METHODS: dict[str, MethodEntry] = {
     "dirl": MethodEntry(
         "dirl_cli.methods.dirl:DiRL", None, "lazy Dijkstra search over the abstract graph"
     ),
+    "spectrl": MethodEntry(
+        "dirl_cli.methods.spectrl:Spectrl",
+        "dirl_cli.methods.spectrl:SpectrlConfig",
+        "SPECTRL: ARS on the task monitor's shaped reward",
+    ),
+    "tltl": MethodEntry(
+        "dirl_cli.methods.tltl:Tltl",
+        "dirl_cli.methods.tltl:TltlConfig",
+        "TLTL: ARS on the robustness of the whole rollout",
+    ),
 }
 
 

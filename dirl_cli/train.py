@@ -82,12 +82,12 @@ def override(
 
         if method not in METHODS:
             raise UsageError(f"unknown method `{method}` (--method){did_you_mean(method, METHODS)}")
-        if METHODS[method].config_class() is not None and task.train.method != method:
-            raise UsageError(
-                f"--method {method}: this method has settings; set `train.method: {method}` "
-                "and `train.{method}` in the task file instead"
+        mcls = METHODS[method].config_class()
+        if task.train.method != method:  # another method's settings do not carry over
+            cfg = None if mcls is None else mcls()  # this method's defaults
+            task = dataclasses.replace(
+                task, train=dataclasses.replace(task.train, method=method), method_config=cfg
             )
-        task = dataclasses.replace(task, train=dataclasses.replace(task.train, method=method))
     if seed is not None:
         if seed < 0:
             raise UsageError("--seed must be a non-negative integer")

@@ -46,6 +46,9 @@ def _print_summary(name: str, data: dict) -> None:
         f"horizon {data['horizon']}, judged by the spec's monitor)",
         markup=True,
     )
+    if not data["per_edge"]:  # a method without a path policy (SPECTRL, TLTL)
+        console.print(f"training used {data['train_env_steps']:,} env steps")
+        return
     from rich.table import Table
 
     t = Table(title="path edges")

@@ -252,12 +252,28 @@ def register(app: typer.Typer) -> None:
             (manifest.edges[k].successes, manifest.edges[k].episodes)
             for k in manifest.path_edges or []
         ]
+        if manifest.path_edges or manifest.method == "dirl":
+            what = f"path {path}; {bound_words(counts)}"
+        else:  # a method without a path: its last learning-curve point
+            what = f"{manifest.method}; " + _last_curve_point(run_dir)
         console.print(
-            f"done: path {path}; {bound_words(counts)}; "
-            f"{manifest.total_env_steps:,} env steps; {wall:.1f} s",
+            f"done: {what}; {manifest.total_env_steps:,} env steps; {wall:.1f} s",
             markup=False,
             highlight=False,
         )
         console.print(
             f"run saved in {run_dir}; next: dirl eval {run_dir}", markup=False, highlight=False
         )
+
+
+def _last_curve_point(run_dir) -> str:
+    import json
+
+    from dirl_cli.callbacks import CURVE_FILE
+
+    try:
+        lines = (Path(run_dir) / CURVE_FILE).read_text(encoding="utf-8").splitlines()
+        row = json.loads(lines[-1])
+        return f"last curve point: success {row['success']:.3f} on {row['episodes']} rollouts"
+    except (OSError, ValueError, IndexError, KeyError, TypeError):
+        return "no learning-curve point"

@@ -204,16 +204,28 @@ class ProductPolicy:
         self.net, self.task = net, task
         self._tracker: Tracker | None = None
 
+    finished: np.ndarray = np.zeros(0, dtype=bool)
+    """A :class:`~dirl_cli.methods.base.RolloutPolicy`: never done before the horizon."""
+    progress: np.ndarray = np.zeros(0, dtype=np.int64)
+    """The network each rollout last acted with (SPECTRL: its monitor state)."""
+
     def reset(self, obs: np.ndarray) -> None:
         self._tracker = self.task.tracker(len(obs))
+        self.finished = np.zeros(len(obs), dtype=bool)
+        self.progress = np.zeros(len(obs), dtype=np.int64)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         if self._tracker is None:
             raise RuntimeError("ProductPolicy.act called before reset")
         x, head = self._tracker.inputs(obs)
         action, extra = self.net.forward(x, head)
-        self._tracker.observe(obs, extra)
+        self._tracker.observe(obs, extra)  # the monitor reads s_t with this step's edge scores
+        self.progress = np.asarray(head, dtype=np.int64)
         return action
+
+    def observe(self, obs: np.ndarray, stepped: np.ndarray) -> None:
+        """Nothing: the tracker reads each state in :meth:`act` (which is called on every
+        state, as the monitor must see every state before it chooses an edge)."""
 
     def returns(self) -> np.ndarray:
         """The task's score of each rollout so far (SPECTRL: shaped reward, TLTL: robustness)."""
@@ -268,15 +280,39 @@ def _rollout(task: ProductTask, params, mean, std, low, high, states):
     return tracker.returns(), np.concatenate(seen)
 
 
+@dataclass
+class LearnState:
+    """Everything an interrupted :func:`learn_rollouts` needs to go on exactly as if it had
+    not stopped: taken after an evaluation (the generator's state included)."""
+
+    iteration: int
+    env_steps: int
+    params: list[np.ndarray]
+    stat_count: int
+    stat_mean: np.ndarray
+    stat_m2: np.ndarray
+    rng_state: dict[str, Any]
+    best_key: tuple[float, float] | None
+    best: HeadMLP | None
+    curve: list[dict[str, Any]]
+
+
 def learn_rollouts(
     task: ProductTask,
     cfg: RolloutARSConfig,
     rng: np.random.Generator,
     callback: Callable[[dict[str, Any]], bool | None] | None = None,
     judge_fns: dict | None = None,
+    *,
+    resume: LearnState | None = None,
+    on_eval: Callable[[dict[str, Any], LearnState], None] | None = None,
+    max_env_steps: int | None = None,
 ) -> RolloutLearnResult:
     """Train ``task``'s policy; ``callback`` gets every iteration's row (False stops).
     Evaluations judge success with ``judge_fns`` (default: the task's atom functions).
+    ``on_eval(point, state)`` hears of every evaluation with the state to resume from;
+    ``resume`` continues from such a state (the same generator state: the same run).
+    ``max_env_steps``: no iteration starts whose rollouts and evaluation would pass it.
     Raises ``ValueError`` for settings that cannot work (:meth:`RolloutARSConfig.problems`)."""
     problems = cfg.problems()
     if problems:
@@ -285,17 +321,30 @@ def learn_rollouts(
     low = np.asarray(sim.act_low, dtype=np.float64)
     high = np.asarray(sim.act_high, dtype=np.float64)
     out_dim = len(low) + task.extra_dim
-    nets = [init_mlp(task.in_dim, out_dim, cfg.hidden, low, high, rng) for _ in range(task.heads)]
-    params: list[np.ndarray] = []
-    for layer in range(len(cfg.hidden) + 1):
-        params.append(np.stack([n.weights[layer].T for n in nets]))  # (heads, in, out)
-        params.append(np.stack([n.biases[layer] for n in nets]))  # (heads, out)
     stat = _RunningStat(task.in_dim)
-    n_dir, top, nu = cfg.directions, cfg.top, cfg.noise
-    steps = 0
-    log: list[dict[str, Any]] = []
+    params: list[np.ndarray] = []
+    steps, first = 0, 1
     curve: list[dict[str, Any]] = []
     best: tuple[tuple[float, float], HeadMLP] | None = None
+    if resume is None:
+        nets = [
+            init_mlp(task.in_dim, out_dim, cfg.hidden, low, high, rng) for _ in range(task.heads)
+        ]
+        for layer in range(len(cfg.hidden) + 1):
+            params.append(np.stack([n.weights[layer].T for n in nets]))  # (heads, in, out)
+            params.append(np.stack([n.biases[layer] for n in nets]))  # (heads, out)
+    else:
+        params = [np.array(p, dtype=np.float64) for p in resume.params]
+        stat.count, stat.mean, stat.m2 = resume.stat_count, resume.stat_mean, resume.stat_m2
+        rng.bit_generator.state = resume.rng_state
+        steps, first = resume.env_steps, resume.iteration + 1
+        curve = list(resume.curve)
+        if resume.best is not None and resume.best_key is not None:
+            best = (tuple(resume.best_key), resume.best)  # type: ignore[assignment]
+    n_dir, top, nu = cfg.directions, cfg.top, cfg.noise
+    log: list[dict[str, Any]] = []
+    per_iter = 2 * n_dir * task.horizon
+    per_eval = cfg.eval_episodes * task.horizon
 
     def current() -> HeadMLP:
         mean, std = stat.mean_std(cfg.min_std)
@@ -303,7 +352,9 @@ def learn_rollouts(
             [p.copy() for p in params[0::2]], [p.copy() for p in params[1::2]], mean, std, low, high
         )
 
-    for it in range(1, cfg.iterations + 1):
+    for it in range(first, cfg.iterations + 1):
+        if max_env_steps is not None and steps + per_iter + per_eval > max_env_steps:
+            break
         mean, std = stat.mean_std(cfg.min_std)
         deltas = [rng.standard_normal((n_dir, *p.shape)) for p in params]
         stacked = [
@@ -313,7 +364,7 @@ def learn_rollouts(
         returns, seen = _rollout(
             task, stacked, mean, std, low, high, np.concatenate([starts, starts])
         )
-        steps += 2 * n_dir * task.horizon
+        steps += per_iter
         stat.push(seen)
         r_plus, r_minus = returns[:n_dir], returns[n_dir:]
         order = np.argsort(-np.maximum(r_plus, r_minus), kind="stable")[:top]
@@ -329,21 +380,47 @@ def learn_rollouts(
             "sigma_r": sigma,
         }
         stop = False
-        if it % cfg.eval_every == 0 or it == cfg.iterations:
+        last = it == cfg.iterations or (
+            max_env_steps is not None and steps + per_iter + per_eval > max_env_steps
+        )
+        if it % cfg.eval_every == 0 or last:
             net = current()
             policy = ProductPolicy(net, task)
             traj, scores = run_policy(policy, cfg.eval_episodes, task.horizon, rng)
-            steps += cfg.eval_episodes * task.horizon
+            steps += per_eval
             ok = judge(task.spec, task.fns if judge_fns is None else judge_fns, traj)
             ret = float(scores.mean())
             success = float(ok.mean())
             row.update(env_steps=steps, eval_success=success, eval_return=ret)
-            point = {"iteration": it, "env_steps": steps, "success": success, "mean_return": ret}
+            point = {
+                "iteration": it,
+                "env_steps": steps,
+                "success": success,
+                "successes": int(ok.sum()),
+                "episodes": int(len(ok)),
+                "mean_return": ret,
+            }
             curve.append(point)
             key = (success, ret)
             if best is None or key > best[0]:
                 best = (key, net)
             stop = cfg.stop_success is not None and success >= cfg.stop_success
+            if on_eval is not None:
+                on_eval(
+                    dict(point),
+                    LearnState(
+                        it,
+                        steps,
+                        [p.copy() for p in params],
+                        stat.count,
+                        stat.mean.copy(),
+                        stat.m2.copy(),
+                        rng.bit_generator.state,
+                        best[0],
+                        best[1],
+                        list(curve),
+                    ),
+                )
         log.append(row)
         if (callback is not None and callback(dict(row)) is False) or stop:
             break

@@ -10,11 +10,13 @@ outputs one score per out-edge slot, and the monitor takes the best-scored enabl
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 
+from dirl_cli.dataclass_yaml import Range
 from dirl_cli.methods.rollout_ars import RolloutARSConfig
+from dirl_cli.methods.rollout_method import RolloutMethod, RolloutMethodConfig, paper_key
 from dirl_cli.methods.spectrl_monitor import ShapedReward, TaskMonitor
 from dirl_cli.predicates.bind import compile_pred
 from dirl_cli.spec.ast import Spec
@@ -23,6 +25,38 @@ from dirl_cli.spec.ast import Spec
 def default_config() -> RolloutARSConfig:
     """The reference's SPECTRL ARS settings for the rooms tasks (BASELINES.md section 1)."""
     return RolloutARSConfig(directions=30, top=8, noise=0.05, step_size=0.3, hidden=(30, 30))
+
+
+# the reference's local reward bound C per paper task (BASELINES.md section 1)
+PAPER_C: dict[tuple[str, str], float] = {
+    **{("rooms9", f"phi{i + 1}"): c for i, c in enumerate((10.0, 10.0, 9.0, 9.0, 9.0))},
+    **{("rooms16-open", f"phi{i + 1}"): 9.0 for i in range(5)},
+}
+
+
+@dataclass
+class SpectrlConfig(RolloutMethodConfig):
+    """``train.spectrl``: the reference's settings (2 x 30 ReLU per monitor state, N 30,
+    b 8, nu 0.05, alpha 0.3) as defaults."""
+
+    bound: Annotated[float, Range(0, 1e6, open_lo=True)] | None = None
+    """C, the local reward bound; None: the reference's (10 or 9 on the paper's rooms
+    tasks), else 10."""
+    min_reward: Annotated[float, Range(-1e6, 1e6)] = 0.0
+    """C_l, added to the shaped reward of a rollout that ends in a non-final state."""
+
+
+class Spectrl(RolloutMethod):
+    """SPECTRL as a method (``--method spectrl``): see the module docstring."""
+
+    name = "spectrl"
+    config_cls = SpectrlConfig
+
+    def product_task(self, cfg: SpectrlConfig, bound: Any, horizon: int) -> SpectrlTask:
+        c = cfg.bound if cfg.bound is not None else PAPER_C.get(paper_key(bound), 10.0)
+        return SpectrlTask(
+            bound.task.spec, bound.fns, bound.sim, horizon, bound=c, min_reward=cfg.min_reward
+        )
 
 
 @dataclass

@@ -1,0 +1,276 @@
+"""What SPECTRL and TLTL share as methods: settings, horizon, run directory, resume.
+
+Both learn one policy with ARS on whole-rollout rewards (:mod:`dirl_cli.methods.rollout_ars`)
+on episodes of H = m d + c steps (m the edge horizon, d the most edges on a path of the
+spec's abstract graph, c a buffer; BASELINES.md section 0). They differ only in the
+product task (SPECTRL: the task monitor; TLTL: the robustness), made by the subclass.
+
+Run directory: ``policy/final.safetensors`` (the returned policy: the best evaluated one,
+by success then mean score), and, after every evaluation, ``policy/resume.safetensors``
+(the current parameters, the input statistics and the best policy so far) with the rest
+of the learner's state (iteration, env steps, the generator's state, the curve so far) in
+``manifest.method_data["resume"]``. Resume goes on from the last evaluation exactly as an
+uninterrupted run would (the iterations since it are run again, the same ones).
+
+Steps: every simulated step of training rollouts and of the curve's evaluations (which
+select the returned policy) is counted, as DiRL counts its estimate rollouts. Each
+evaluation is a curve row (env steps so far, success of the current policy on
+``eval_episodes`` fresh rollouts of H steps judged by the spec's Boolean monitor).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+
+from dirl_cli import checkpoint as ck
+from dirl_cli.bind import Bound
+from dirl_cli.dataclass_yaml import Len, Range
+from dirl_cli.errors import CheckpointError
+from dirl_cli.graph.abstract import AbstractGraph
+from dirl_cli.limits import MAX_DIRECTIONS, MAX_ROLLOUTS, MAX_STEPS, MAX_WIDTH, ROLLOUTS_WHY
+from dirl_cli.methods.base import TrainContext
+from dirl_cli.methods.rollout_ars import (
+    HeadMLP,
+    LearnState,
+    ProductPolicy,
+    RolloutARSConfig,
+    learn_rollouts,
+)
+from dirl_cli.record import RunManifest
+from dirl_cli.stats import wilson_interval
+
+FINAL = "policy/final.safetensors"
+RESUME = "policy/resume.safetensors"
+
+# the reference's ARS iterations per paper task (env, task file stem); BASELINES.md section 1
+PAPER_ITERATIONS: dict[tuple[str, str], int] = {
+    **{("rooms9", f"phi{i + 1}"): it for i, it in enumerate((1000, 1000, 1500, 1000, 1000))},
+    **{("rooms16-open", f"phi{i + 1}"): it for i, it in enumerate((1500, 1000, 1500, 1500, 1000))},
+}
+
+
+@dataclass
+class RolloutMethodConfig:
+    """Settings shared by SPECTRL and TLTL (``train.spectrl`` / ``train.tltl``)."""
+
+    iterations: Annotated[int, Range(1, 10**7)] | None = None
+    """ARS iterations; None: the reference's for the paper's rooms tasks (1000 or 1500),
+    else 1000, or no limit when ``env_steps`` is set."""
+    env_steps: Annotated[int, Range(1, 10**13)] | None = None
+    """Budget in env steps (training and curve rollouts); no iteration starts that would
+    pass it. None: only ``iterations`` limits the run."""
+    edge_horizon: Annotated[int, Range(1, MAX_STEPS)] = 20
+    """m in H = m d + c."""
+    buffer: Annotated[int, Range(0, MAX_STEPS)] | None = None
+    """c in H = m d + c; None: the reference's (10 for 9-rooms phi1, else 30)."""
+    horizon: Annotated[int, Range(1, MAX_STEPS)] | None = None
+    """H itself, overriding m d + c."""
+    directions: Annotated[int, Range(1, MAX_DIRECTIONS)] = 30
+    top: Annotated[int, Range(1, MAX_DIRECTIONS)] = 8
+    noise: Annotated[float, Range(0, 1e6, open_lo=True)] = 0.05
+    step_size: Annotated[float, Range(0, 1e6, open_lo=True)] = 0.3
+    hidden: Annotated[tuple[Annotated[int, Range(1, MAX_WIDTH)], ...], Len(1, 16)] = (30, 30)
+    eval_every: Annotated[int, Range(1, 10**7)] = 10
+    """Evaluate the current policy (a curve point) every this many iterations."""
+    eval_episodes: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 100
+    stop_success: Annotated[float, Range(0, 1, open_lo=True)] | None = None
+    """Stop once an evaluation reaches this success; None: run the whole budget."""
+
+    def cross_problems(self) -> list[tuple[str, str]]:
+        if self.top > self.directions:
+            return [("top", f"`top` ({self.top}) cannot exceed `directions` ({self.directions})")]
+        return []
+
+
+def longest_path(graph: AbstractGraph) -> int:
+    """d: the most edges on a path from the initial vertex to a final one."""
+    depth = {graph.initial: 0}
+    for v in graph.vertices:  # ids are topological
+        for e in graph.outgoing(v.id):
+            if v.id in depth:
+                depth[e.dst] = max(depth.get(e.dst, 0), depth[v.id] + 1)
+    return max(depth.get(f, 0) for f in graph.finals)
+
+
+def paper_key(bound: Bound) -> tuple[str, str]:
+    return (bound.task.env.name, Path(bound.task.path).stem)
+
+
+def horizon_of(cfg: RolloutMethodConfig, bound: Bound) -> int:
+    """H = m d + c (or the configured H)."""
+    if cfg.horizon is not None:
+        return cfg.horizon
+    c = cfg.buffer
+    if c is None:
+        c = 10 if paper_key(bound) == ("rooms9", "phi1") else 30
+    return cfg.edge_horizon * longest_path(bound.graph) + c
+
+
+def ars_config(cfg: RolloutMethodConfig, bound: Bound) -> RolloutARSConfig:
+    iterations = cfg.iterations
+    if iterations is None:
+        iterations = 10**9 if cfg.env_steps is not None else PAPER_ITERATIONS.get(paper_key(bound), 1000)
+    return RolloutARSConfig(
+        iterations=iterations,
+        directions=cfg.directions,
+        top=cfg.top,
+        noise=cfg.noise,
+        step_size=cfg.step_size,
+        hidden=tuple(cfg.hidden),
+        eval_every=cfg.eval_every,
+        eval_episodes=cfg.eval_episodes,
+        stop_success=cfg.stop_success,
+    )
+
+
+def _net_tensors(prefix: str, net: HeadMLP) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    arrays, arch = net.to_arrays()
+    return {f"{prefix}.{k}": v for k, v in arrays.items()}, arch
+
+
+def _net_from(tensors: dict[str, Any], prefix: str, arch: dict[str, Any]) -> HeadMLP:
+    n = len(prefix) + 1
+    return HeadMLP.from_arrays({k[n:]: v for k, v in tensors.items() if k.startswith(prefix + ".")}, arch)
+
+
+class RolloutMethod:
+    """A method that learns one :class:`ProductPolicy` (subclasses: SPECTRL, TLTL)."""
+
+    name = ""
+    config_cls: type = RolloutMethodConfig
+
+    def product_task(self, cfg: Any, bound: Bound, horizon: int) -> Any:  # pragma: no cover
+        raise NotImplementedError
+
+    def settings(self, bound: Bound) -> Any:
+        cfg = bound.task.method_config
+        return cfg if isinstance(cfg, self.config_cls) else self.config_cls()
+
+    def train(self, ctx: TrainContext) -> RunManifest:
+        b, m, cb, run_dir = ctx.bound, ctx.manifest, ctx.callback, ctx.run_dir
+        cfg = self.settings(b)
+        horizon = horizon_of(cfg, b)
+        ars = ars_config(cfg, b)
+        task = self.product_task(cfg, b, horizon)
+        rng = np.random.default_rng([b.task.seed, 11])
+        resume = self._resume_state(run_dir, m, b) if "resume" in m.method_data else None
+        m.start_mode = "restore"
+        m.method_data.update(horizon=horizon, iterations=ars.iterations, env_steps_budget=cfg.env_steps)
+        cb.on_checkpoint(m)
+        cb.on_start(run_dir, b.graph, 0)
+        t0 = time.perf_counter()
+        wall0 = float(m.method_data.get("wall_s", 0.0))
+
+        def on_eval(point: dict[str, Any], st: LearnState) -> None:
+            wall = round(wall0 + time.perf_counter() - t0, 3)
+            lo, hi = wilson_interval(point["successes"], point["episodes"])
+            cb.on_curve(
+                {
+                    "env_steps": point["env_steps"],
+                    "success": point["success"],
+                    "episodes": point["episodes"],
+                    "ci95": [lo, hi],
+                    "wall_s": wall,
+                    "iteration": point["iteration"],
+                    "mean_return": point["mean_return"],
+                }
+            )
+            tensors: dict[str, np.ndarray] = {
+                f"params.{i}": p for i, p in enumerate(st.params)
+            }
+            tensors |= {"stat.mean": st.stat_mean, "stat.m2": st.stat_m2}
+            best_arch = None
+            if st.best is not None:
+                bt, best_arch = _net_tensors("best", st.best)
+                tensors |= bt
+            m.method_data["resume"] = {
+                "file": RESUME,
+                "sha256": cb_save(cb, RESUME, tensors),
+                "iteration": st.iteration,
+                "env_steps": st.env_steps,
+                "stat_count": st.stat_count,
+                "rng_state": st.rng_state,
+                "best_key": list(st.best_key) if st.best_key is not None else None,
+                "best_arch": best_arch,
+                "curve": st.curve,
+                "params": len(st.params),
+            }
+            m.method_data["wall_s"] = wall
+            m.total_env_steps = st.env_steps
+            cb.on_checkpoint(m)
+
+        res = learn_rollouts(
+            task, ars, rng, judge_fns=b.fns, resume=resume, on_eval=on_eval,
+            max_env_steps=cfg.env_steps,
+        )
+        if not res.curve:
+            from dirl_cli.errors import TrainingError
+
+            raise TrainingError(
+                f"{self.name}: the budget of {cfg.env_steps:,} env steps is smaller than one "
+                f"iteration and its evaluation ({2 * ars.directions * horizon + ars.eval_episodes * horizon:,})"
+            )
+        tensors, arch = _net_tensors("net", res.policy.net)
+        m.method_data["final"] = {"file": FINAL, "sha256": cb_save(cb, FINAL, tensors), "architecture": arch}
+        m.method_data["wall_s"] = round(wall0 + time.perf_counter() - t0, 3)
+        m.total_env_steps = res.env_steps
+        m.status = "complete"
+        cb.on_checkpoint(m)
+        cb.on_finish(m)
+        return m
+
+    # loading -------------------------------------------------------------------------
+
+    def _tensors(self, run_dir: Path, entry: Any, what: str) -> dict[str, Any]:
+        if not isinstance(entry, dict) or not isinstance(entry.get("sha256"), str):
+            raise CheckpointError(f"{run_dir}/manifest.json: `method_data.{what}` is damaged")
+        return ck.load_tensors(ck.run_file(run_dir, entry["file"] if entry.get("file") in (FINAL, RESUME) else FINAL), entry["sha256"])
+
+    def _resume_state(self, run_dir: Path, m: RunManifest, b: Bound) -> LearnState:
+        d = m.method_data["resume"]
+        t = self._tensors(run_dir, d, "resume")
+        try:
+            params = [np.asarray(t[f"params.{i}"], dtype=np.float64) for i in range(int(d["params"]))]
+            best = _net_from(t, "best", d["best_arch"]) if d.get("best_arch") else None
+            return LearnState(
+                int(d["iteration"]), int(d["env_steps"]), params, int(d["stat_count"]),
+                np.asarray(t["stat.mean"], dtype=np.float64), np.asarray(t["stat.m2"], dtype=np.float64),
+                d["rng_state"], tuple(d["best_key"]) if d.get("best_key") else None, best,
+                list(d["curve"]),
+            )
+        except (KeyError, ValueError, TypeError) as e:
+            raise CheckpointError(f"{run_dir}/{RESUME}: the saved learner state is damaged ({e})") from None
+
+    def verify(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> None:
+        if "resume" in manifest.method_data and not manifest.complete:
+            self._resume_state(run_dir, manifest, bound)
+        if manifest.complete:
+            self.load_policy(run_dir, manifest, bound)
+
+    def load_policy(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> ProductPolicy:
+        d = manifest.method_data.get("final")
+        t = self._tensors(run_dir, d, "final")
+        try:
+            net = _net_from(t, "net", d["architecture"])
+        except (KeyError, ValueError, TypeError) as e:
+            raise CheckpointError(f"{run_dir}/{FINAL}: the policy is damaged ({e})") from None
+        cfg = self.settings(bound)
+        horizon = int(manifest.method_data.get("horizon", horizon_of(cfg, bound)))
+        task = self.product_task(cfg, bound, horizon)
+        if net.weights[0].shape[:2] != (task.heads, task.in_dim):
+            raise CheckpointError(f"{run_dir}/{FINAL}: the policy does not fit the task's inputs")
+        return ProductPolicy(net, task)
+
+
+def cb_save(cb: Any, rel: str, tensors: dict[str, np.ndarray]) -> str:
+    """Save ``tensors`` at ``rel`` in the run through the callbacks' saver; its sha256."""
+    hashes: dict[str, str] = {}
+    cb.on_tensors(rel, tensors, hashes)
+    if rel not in hashes:
+        raise RuntimeError("no RunSaver among the callbacks saved the policy")
+    return hashes[rel]

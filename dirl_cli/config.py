@@ -466,6 +466,21 @@ def _load_train(data: dict, loc: Located, kind: str) -> tuple[TrainConfig, Any, 
     return train, learner, method_cfg
 
 
+def method_settings(task: TaskConfig, method: str) -> Any:
+    """Method ``method``'s settings from the task file's ``train.<method>`` section (its
+    defaults where there is none; None for a method without settings), checked like
+    :func:`load_task` checks the chosen method's (``--method`` naming another method)."""
+    mcls = METHODS[method].config_class()
+    if mcls is None:
+        return None
+    loc = load_yaml(task.path)
+    train = loc.data.get("train") if isinstance(loc.data, dict) else None
+    section = train.get(method) if isinstance(train, dict) else None
+    if section is not None and not isinstance(section, dict):
+        raise loc.error(f"`train.{method}` must be a mapping of settings", "train", method)
+    return fill_checked(mcls, section, loc, ("train", method))
+
+
 def _load_eval(data: dict, loc: Located) -> EvalConfig:
     ev = fill_checked(EvalConfig, data.get("eval"), loc, ("eval",))
     states = ev.episodes * ((ev.horizon or 0) + 1)

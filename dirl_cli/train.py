@@ -82,9 +82,10 @@ def override(
 
         if method not in METHODS:
             raise UsageError(f"unknown method `{method}` (--method){did_you_mean(method, METHODS)}")
-        mcls = METHODS[method].config_class()
-        if task.train.method != method:  # another method's settings do not carry over
-            cfg = None if mcls is None else mcls()  # this method's defaults
+        if task.train.method != method:  # this method's settings from the task file
+            from dirl_cli.config import method_settings
+
+            cfg = method_settings(task, method)
             task = dataclasses.replace(
                 task, train=dataclasses.replace(task.train, method=method), method_config=cfg
             )

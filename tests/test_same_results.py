@@ -69,4 +69,9 @@ def test_same_seed_same_results_as_before_the_refactor(task_file, budget, tmp_pa
     if want_path:  # the learning-curve hook: DiRL writes one row when a run completes
         row = json.loads(curve[0])
         assert len(curve) == 1 and row["env_steps"] == m.total_env_steps
-        assert row["success"] is None and row["path_lower_bound"] == m.path_lower_bound
+        assert row["path_lower_bound"] == m.path_lower_bound
+        # a measured success of the path policy on fresh rollouts, not a product of estimates
+        assert row["episodes"] > 0 and row["success"] == pytest.approx(
+            round(row["success"] * row["episodes"]) / row["episodes"]
+        )
+        assert row["ci95"][0] <= row["success"] <= row["ci95"][1]

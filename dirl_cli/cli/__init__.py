@@ -68,6 +68,7 @@ app = _App(
 )
 
 from dirl_cli.cli import check as _check  # noqa: E402
+from dirl_cli.cli import compare as _compare  # noqa: E402
 from dirl_cli.cli import envs as _envs  # noqa: E402
 from dirl_cli.cli import evaluate as _evaluate  # noqa: E402
 from dirl_cli.cli import export as _export  # noqa: E402
@@ -77,7 +78,7 @@ from dirl_cli.cli import show as _show  # noqa: E402
 from dirl_cli.cli import sweep as _sweep  # noqa: E402
 from dirl_cli.cli import train as _train  # noqa: E402
 
-for _mod in (_graph, _check, _train, _evaluate, _sweep):
+for _mod in (_graph, _check, _train, _evaluate, _sweep, _compare):
     _mod.register(app)
 _export.register(app)
 for _mod in (_envs, _init, _show):

@@ -265,20 +265,38 @@ class DiRL:
         m.path_edges = [e.key for e in result.edges]
         m.path_lower_bound = result.lower_bound
         cb.on_checkpoint(m)
-        # the learning-curve hook: one row per completed run. DiRL's success here would be
-        # the product of edge estimates, not a measured success, so none is claimed.
-        cb.on_curve(
-            {
-                "env_steps": m.total_env_steps,
-                "success": None,
-                "episodes": 0,
-                "ci95": None,
-                "wall_s": m.search_wall_s,
-                "path_lower_bound": m.path_lower_bound,
-            }
-        )
+        cb.on_curve(self.curve_point(ctx, m))
         cb.on_finish(m)
         return m
+
+    def curve_point(self, ctx: TrainContext, m: RunManifest) -> dict[str, Any]:
+        """DiRL's learning-curve row: the path policy's success measured on the task's
+        ``eval.episodes`` fresh rollouts of its eval horizon, judged by the spec's monitor,
+        at the env steps of the whole search. The lazy search has a complete path only
+        when it ends, so a run has one point; a curve is one run per budget k (the
+        paper's way). These rollouts choose nothing and are not counted in env steps."""
+        from types import SimpleNamespace
+
+        from dirl_cli.evaluate import default_horizon, judge, rollout
+
+        b = ctx.bound
+        run = SimpleNamespace(
+            bound=b, graph=b.graph, policy=self.load_policy(ctx.run_dir, m, b)
+        )
+        n, horizon = b.task.eval.episodes, default_horizon(run)  # type: ignore[arg-type]
+        rng = np.random.default_rng([b.task.seed, 1 << 21])
+        traj, _, lengths = rollout(run, n, horizon, rng)  # type: ignore[arg-type]
+        ok = int(judge(run, traj, lengths).sum())  # type: ignore[arg-type]
+        lo, hi = wilson_interval(ok, n)
+        return {
+            "env_steps": m.total_env_steps,
+            "success": ok / n,
+            "episodes": n,
+            "ci95": [lo, hi],
+            "wall_s": m.search_wall_s,
+            "horizon": horizon,
+            "path_lower_bound": m.path_lower_bound,
+        }
 
     def verify(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> None:
         """Check every saved edge's weights and states (CheckpointError naming the file)."""

@@ -45,6 +45,8 @@ class Job:
     eval_episodes: int
     edges: int
     workers: int = 1
+    env_steps: int | None = None
+    """A method's budget in env steps (SPECTRL, TLTL: ``train.<method>.env_steps``)."""
 
     @property
     def id(self) -> str:
@@ -66,10 +68,13 @@ def plan_jobs(
     methods: list[str] | None = None,
     eval_episodes: int | None = None,
     workers: int = 1,
+    env_steps: int | None = None,
 ) -> list[Job]:
     """The grid task x method x budget x seed, in that order (each task file is loaded and
     checked first, so a bad file fails the sweep before any job starts). ``budgets`` None:
-    each task's own ``train.episodes_per_edge``; ``methods`` None: each task's own method."""
+    each task's own ``train.episodes_per_edge``; ``methods`` None: each task's own method.
+    ``env_steps``: the budget in env steps of every method that has one (``env_steps`` in
+    its settings: SPECTRL, TLTL); the job's name then ends in ``-b<steps>``."""
     from dirl_cli.bind import task_graph
     from dirl_cli.config import load_task
     from dirl_cli.train import override
@@ -98,7 +103,9 @@ def plan_jobs(
             for budget in budgets or [task.train.episodes_per_edge]:
                 for seed in seeds:
                     t = override(task, seed=seed, episodes_per_edge=budget, method=method)
-                    jid = f"{label.replace('/', '-')}-{method}-k{budget}-s{seed}"
+                    steps = env_steps if has_env_steps(t) else None
+                    cap = "" if steps is None else f"-b{steps}"
+                    jid = f"{label.replace('/', '-')}-{method}-k{budget}{cap}-s{seed}"
                     jobs.append(
                         Job(
                             task_file=str(Path(f).resolve()),
@@ -112,9 +119,25 @@ def plan_jobs(
                             eval_episodes=eval_episodes or t.eval.episodes,
                             edges=edges,
                             workers=workers,
+                            env_steps=steps,
                         )
                     )
     return jobs
+
+
+def has_env_steps(task: Any) -> bool:
+    """Whether the task's method takes a budget in env steps."""
+    return task.method_config is not None and hasattr(task.method_config, "env_steps")
+
+
+def with_env_steps(task: Any, env_steps: int | None) -> Any:
+    """The task with its method's env-step budget set (unchanged without one)."""
+    if env_steps is None or not has_env_steps(task):
+        return task
+    import dataclasses
+
+    cfg = dataclasses.replace(task.method_config, env_steps=env_steps)
+    return dataclasses.replace(task, method_config=cfg)
 
 
 def read_row(job: Job) -> dict[str, Any] | None:
@@ -196,7 +219,7 @@ def _train_and_eval(job: Job, row: dict[str, Any]) -> None:
                 episodes_per_edge=job.budget,
                 method=job.method,
             )
-            m = train(task, run_dir, workers=job.workers)
+            m = train(with_env_steps(task, job.env_steps), run_dir, workers=job.workers)
     except TrainingError as e:
         m = ck.read_manifest(run_dir)
         row.update(status="no-path", env_steps=m.total_env_steps, error=str(e).split(":")[0])

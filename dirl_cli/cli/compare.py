@@ -1,0 +1,166 @@
+"""``dirl compare TASK... --methods dirl,spectrl,tltl --seeds 0-4 [--budget STEPS] --out DIR``.
+
+A thin caller of the sweep engine (:mod:`dirl_cli.sweep`): the grid method x seed x task
+(DiRL once per ``--dirl-budgets`` k), run on its backends, resumable (finished runs are
+skipped), then ``OUT/curves.csv`` (every run's curve points and final evaluation,
+:mod:`dirl_cli.sweep.compare`) and ``OUT/compare-<env>.png``. ``--plot`` redraws the
+plots from an existing ``curves.csv`` without running anything.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import typer
+
+from dirl_cli.cli.common import console
+from dirl_cli.errors import DirlError, UsageError
+
+USAGE = """Compare methods on the same tasks: train and evaluate every method x seed x task (each
+a run directory under OUT/runs/, finished ones skipped), then write OUT/curves.csv (one row
+per curve point of every run, and one per final evaluation) and OUT/compare-<env>.png
+(success against env steps, mean and band over seeds, one panel per task). --budget caps
+the env steps of the methods that take one (spectrl, tltl); DiRL runs once per k of
+--dirl-budgets (default: each task's own train.episodes_per_edge)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):
+        raise UsageError(f"{message} (see `dirl compare --help`)")
+
+
+def int_list(text: str, what: str) -> list[int]:
+    """``0-4`` or ``0,2,5`` (or both: ``0-2,7``) as a list of non-negative integers."""
+    out: list[int] = []
+    for part in text.split(","):
+        lo, dash, hi = part.strip().partition("-")
+        try:
+            a = int(lo)
+            b = int(hi) if dash else a
+        except ValueError:
+            raise UsageError(f"{what}: `{part}` is not a number or a range like 0-4") from None
+        if a < 0 or b < a:
+            raise UsageError(f"{what}: `{part}` is not a non-negative range")
+        if b - a > 10_000:
+            raise UsageError(f"{what}: `{part}` is too long a range")
+        out.extend(range(a, b + 1))
+    return out
+
+
+def parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="dirl compare", description=USAGE, formatter_class=argparse.RawTextHelpFormatter
+    )
+    p.add_argument("tasks", nargs="*", type=Path, metavar="TASK", help="task files (YAML)")
+    p.add_argument("--methods", default="dirl,spectrl,tltl", help="comma-separated methods")
+    p.add_argument("--seeds", default="0", help="seeds: 0-4 or 0,1,2 (default 0)")
+    p.add_argument("--budget", type=int, help="env steps per run of spectrl/tltl (default: theirs)")
+    p.add_argument("--dirl-budgets", help="DiRL's episodes per edge k, comma-separated")
+    p.add_argument("--out", type=Path, required=True, help="comparison directory")
+    p.add_argument("--backend", choices=["ray", "process", "serial"], help="where runs go")
+    p.add_argument("--jobs", type=int, help="runs at once (default: CPU count)")
+    p.add_argument("--eval-episodes", type=int, help="final eval rollouts (default: the task's)")
+    p.add_argument("--plot", action="store_true", help="only redraw the plots from OUT/curves.csv")
+    p.add_argument("--quiet", "-q", action="store_true", help="print only the summary")
+    return p
+
+
+def main(argv: list[str]) -> None:
+    from dirl_cli.sweep.compare import CURVES, read_curves, write_compare_plots
+
+    args = parser().parse_args(argv)
+    if args.plot:
+        rows = read_curves(args.out / CURVES)
+        if not rows:
+            raise DirlError(f"{args.out / CURVES}: the curve table has no rows")
+        plots = write_compare_plots(rows, args.out)
+        console.print("wrote " + ", ".join(str(p) for p in plots), markup=False, highlight=False)
+        return
+    if not args.tasks:
+        raise UsageError("give at least one task file (or --plot to redraw from OUT/curves.csv)")
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    if not methods:
+        raise UsageError("--methods names no method")
+    seeds = int_list(args.seeds, "--seeds")
+    dirl_k = int_list(args.dirl_budgets, "--dirl-budgets") if args.dirl_budgets else None
+    if dirl_k is not None and 0 in dirl_k:
+        raise UsageError("--dirl-budgets must be at least 1")
+    if args.budget is not None and args.budget < 1:
+        raise UsageError("--budget must be at least 1 env step")
+    for t in args.tasks:
+        if not t.is_file():
+            raise DirlError(f"{t}: no such task file")
+    from dirl_cli.sweep import plan_jobs, run_sweep
+    from dirl_cli.sweep.backends import make_backend
+    from dirl_cli.sweep.compare import curve_rows, write_curves
+    from dirl_cli.sweep.jobs import is_finished
+
+    jobs = []
+    for m in methods:
+        jobs += plan_jobs(
+            args.tasks,
+            seeds,
+            args.out,
+            methods=[m],
+            budgets=dirl_k if m == "dirl" else None,
+            eval_episodes=args.eval_episodes,
+            env_steps=args.budget,
+        )
+    backend = make_backend(args.backend, args.jobs)
+
+    def say(text: str) -> None:
+        if not args.quiet:
+            console.print(text, markup=False, highlight=False, soft_wrap=True)
+
+    skipped = sum(1 for j in jobs if is_finished(j))
+    say(
+        f"compare: {len(jobs)} runs into {args.out} ({skipped} finished already: reused); "
+        f"backend {backend.name}, {backend.slots} at once"
+    )
+    t0 = time.perf_counter()
+
+    def on_job(job, row, prog):
+        succ = f"success {float(row['success']):.3f}" if row["status"] == "ok" else row["error"]
+        say(
+            f"[{prog.done}/{prog.total}] {job.id}: {row['status']}; {succ}; "
+            f"{int(row['env_steps']):,} env steps; {float(row['wall']):.1f} s  "
+            f"[{time.perf_counter() - t0:.0f} s]"
+        )
+
+    res = run_sweep(jobs, args.out, backend, on_job=on_job, plots=False)
+    rows = curve_rows(res.rows)
+    write_curves(args.out / CURVES, rows)
+    plots = write_compare_plots(rows, args.out) if rows else []
+    ok = sum(r["status"] == "ok" for r in res.rows)
+    console.print(
+        f"done: {ok} ok, {len(res.failed)} not ok, {res.skipped} reused of {len(res.rows)}; "
+        f"{len(rows)} curve rows in {args.out / CURVES}"
+        + (f"; plots: {', '.join(p.name for p in plots)}" if plots else ""),
+        markup=False,
+        highlight=False,
+        soft_wrap=True,
+    )
+
+
+def register(app: typer.Typer) -> None:
+    @app.command(
+        "compare",
+        context_settings={
+            "ignore_unknown_options": True,
+            "allow_extra_args": True,
+            "help_option_names": [],
+        },
+        add_help_option=False,
+    )
+    def compare_cmd(ctx: typer.Context) -> None:
+        """Compare methods (DiRL, SPECTRL, TLTL, ...) on the same tasks: learning curves
+        over seeds in one CSV and Figure-3-style plots (see `dirl compare --help`)."""
+        import sys
+
+        argv = list(ctx.args)
+        if "-h" in argv or "--help" in argv:
+            parser().print_help(sys.stdout)
+            return
+        main(argv)

@@ -11,11 +11,11 @@ with the house's predicates) means the same; only the training reward differs.
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from dirl_cli.config import load_task
-from dirl_cli.methods.baselines import train_baseline
 from dirl_cli.predicates.rooms import CentreBoxValue
 from dirl_cli.train import bind_task
 
@@ -35,10 +35,57 @@ class LinfBoxValue:
 
 
 def main(task_path: str, method: str, seed: str, out: str) -> None:
-    bound = bind_task(load_task(task_path))
-    fns = {a: LinfBoxValue(f) if isinstance(f, CentreBoxValue) else f for a, f in bound.fns.items()}
-    s = train_baseline(task_path, method, int(seed), out=out, train_fns=fns)
-    print({k: s[k] for k in ("method", "seed", "env_steps", "final")})
+    """Train ``method`` (spectrl or tltl, the registry's method with its default settings)
+    with the L-inf values in its training reward only, in run directory ``out``; success
+    on the curve (and at the end, 1000 fresh rollouts) is judged with the house's
+    predicates. The run directory is a normal one, but ``dirl eval`` on it would feed the
+    house's values to SPECTRL's registers, so the final evaluation is done here."""
+    from dirl_cli.callbacks import CallbackList, RunSaver
+    from dirl_cli.methods.base import TrainContext
+    from dirl_cli.methods.rollout_ars import judge, run_policy
+    from dirl_cli.registry import method as get_method
+    from dirl_cli.train import _env_yaml, _resolved_task_yaml, new_manifest, override
+
+    task = override(load_task(task_path), seed=int(seed), method=method)
+    bound = bind_task(task)
+    linf = {
+        a: LinfBoxValue(f) if isinstance(f, CentreBoxValue) else f for a, f in bound.fns.items()
+    }
+    base = get_method(method)
+
+    class Ablation(type(base)):
+        def product_task(self, cfg, b, horizon):
+            t = super().product_task(cfg, b, horizon)
+            return type(t)(
+                **{
+                    **{k: getattr(t, k) for k in ("spec", "sim", "horizon")},
+                    "fns": linf,
+                    **(
+                        {"bound": t.bound, "min_reward": t.min_reward}
+                        if method == "spectrl"
+                        else {}
+                    ),
+                }
+            )
+
+    run_dir = Path(out)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    saver = RunSaver(run_dir)
+    saver.write_task(_resolved_task_yaml(task), _env_yaml(task))
+    m = new_manifest(task, bound.graph)
+    abl = Ablation()
+    m = abl.train(TrainContext(bound, run_dir, m, CallbackList([saver])))
+    policy = abl.load_policy(run_dir, m, bound)
+    traj, _ = run_policy(policy, 1000, policy.task.horizon, np.random.default_rng([int(seed), 7]))
+    ok = judge(task.spec, bound.fns, traj)
+    print(
+        {
+            "method": method,
+            "seed": int(seed),
+            "env_steps": m.total_env_steps,
+            "final": float(ok.mean()),
+        }
+    )
 
 
 if __name__ == "__main__":

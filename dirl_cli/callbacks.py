@@ -126,7 +126,16 @@ class RunSaver(TrainCallback):
 
     def check_paths(self) -> None:
         """Refuse up front a run whose files or folders lead out of it (before training)."""
-        for rel in ("manifest.json", "task.yaml", "env.yaml", CURVE_FILE, "edges", "states", "logs", "policy"):
+        for rel in (
+            "manifest.json",
+            "task.yaml",
+            "env.yaml",
+            CURVE_FILE,
+            "edges",
+            "states",
+            "logs",
+            "policy",
+        ):
             ck.run_file(self.run_dir, rel)
 
     def path(self, rel: str) -> Path:

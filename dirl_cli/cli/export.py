@@ -45,6 +45,19 @@ def register(app: typer.Typer) -> None:
         files = sorted(p.name for p in out_dir.iterdir() if p.is_file())
         from rich.markup import escape
 
+        if "stages" not in manifest:  # a stateless policy (TLTL): one network
+            v = manifest.get("verified")
+            console.print(
+                f"{manifest['name']}: {fmt} export of the {manifest['method']} policy in "
+                f"{out_dir}"
+                + (f"; checked on {v['observations']:,} observations, max action error "
+                   f"{v['max_action_error']:.2e}" if v else ""),
+                markup=False,
+                highlight=False,
+            )
+            console.print("wrote " + ", ".join(files), markup=False, highlight=False)
+            return
+
         console.print(
             f"[bold]{escape(str(manifest['name']))}[/]: {fmt} export of path "
             + " -> ".join(f"u{u}" for u in manifest["path"])

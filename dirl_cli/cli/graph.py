@@ -34,6 +34,13 @@ def load_graph_source(path: Path, trust_code: bool = False):
             bound.close()
         if not record.complete:
             err_console.print(f"note: {path}: {ck.state_hint(path, record)}")
+        if record.method != "dirl" and not record.edges:
+            err_console.print(
+                f"note: {path}: method {record.method} trains no edges of this graph; shown "
+                "is the spec's abstract graph, without estimates (its policy: `dirl eval`)",
+                markup=False,
+                highlight=False,
+            )
         stats = {k: r.to_json() for k, r in record.edges.items()}
         return task_graph(task), stats, record.path, record.name or path.name
     if path.is_dir():

@@ -397,7 +397,7 @@ def learn_rollouts(
                 "env_steps": steps,
                 "success": success,
                 "successes": int(ok.sum()),
-                "episodes": int(len(ok)),
+                "episodes": len(ok),
                 "mean_return": ret,
             }
             curve.append(point)

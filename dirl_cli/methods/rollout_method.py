@@ -114,7 +114,9 @@ def horizon_of(cfg: RolloutMethodConfig, bound: Bound) -> int:
 def ars_config(cfg: RolloutMethodConfig, bound: Bound) -> RolloutARSConfig:
     iterations = cfg.iterations
     if iterations is None:
-        iterations = 10**9 if cfg.env_steps is not None else PAPER_ITERATIONS.get(paper_key(bound), 1000)
+        iterations = (
+            10**9 if cfg.env_steps is not None else PAPER_ITERATIONS.get(paper_key(bound), 1000)
+        )
     return RolloutARSConfig(
         iterations=iterations,
         directions=cfg.directions,
@@ -135,7 +137,9 @@ def _net_tensors(prefix: str, net: HeadMLP) -> tuple[dict[str, np.ndarray], dict
 
 def _net_from(tensors: dict[str, Any], prefix: str, arch: dict[str, Any]) -> HeadMLP:
     n = len(prefix) + 1
-    return HeadMLP.from_arrays({k[n:]: v for k, v in tensors.items() if k.startswith(prefix + ".")}, arch)
+    return HeadMLP.from_arrays(
+        {k[n:]: v for k, v in tensors.items() if k.startswith(prefix + ".")}, arch
+    )
 
 
 class RolloutMethod:
@@ -160,7 +164,9 @@ class RolloutMethod:
         rng = np.random.default_rng([b.task.seed, 11])
         resume = self._resume_state(run_dir, m, b) if "resume" in m.method_data else None
         m.start_mode = "restore"
-        m.method_data.update(horizon=horizon, iterations=ars.iterations, env_steps_budget=cfg.env_steps)
+        m.method_data.update(
+            horizon=horizon, iterations=ars.iterations, env_steps_budget=cfg.env_steps
+        )
         cb.on_checkpoint(m)
         cb.on_start(run_dir, b.graph, 0)
         t0 = time.perf_counter()
@@ -169,20 +175,7 @@ class RolloutMethod:
         def on_eval(point: dict[str, Any], st: LearnState) -> None:
             wall = round(wall0 + time.perf_counter() - t0, 3)
             lo, hi = wilson_interval(point["successes"], point["episodes"])
-            cb.on_curve(
-                {
-                    "env_steps": point["env_steps"],
-                    "success": point["success"],
-                    "episodes": point["episodes"],
-                    "ci95": [lo, hi],
-                    "wall_s": wall,
-                    "iteration": point["iteration"],
-                    "mean_return": point["mean_return"],
-                }
-            )
-            tensors: dict[str, np.ndarray] = {
-                f"params.{i}": p for i, p in enumerate(st.params)
-            }
+            tensors: dict[str, np.ndarray] = {f"params.{i}": p for i, p in enumerate(st.params)}
             tensors |= {"stat.mean": st.stat_mean, "stat.m2": st.stat_m2}
             best_arch = None
             if st.best is not None:
@@ -202,10 +195,26 @@ class RolloutMethod:
             }
             m.method_data["wall_s"] = wall
             m.total_env_steps = st.env_steps
-            cb.on_checkpoint(m)
+            cb.on_checkpoint(m)  # the state to resume from first, then the curve row
+            cb.on_curve(
+                {
+                    "env_steps": point["env_steps"],
+                    "success": point["success"],
+                    "episodes": point["episodes"],
+                    "ci95": [lo, hi],
+                    "wall_s": wall,
+                    "iteration": point["iteration"],
+                    "mean_return": point["mean_return"],
+                }
+            )
 
         res = learn_rollouts(
-            task, ars, rng, judge_fns=b.fns, resume=resume, on_eval=on_eval,
+            task,
+            ars,
+            rng,
+            judge_fns=b.fns,
+            resume=resume,
+            on_eval=on_eval,
             max_env_steps=cfg.env_steps,
         )
         if not res.curve:
@@ -216,7 +225,11 @@ class RolloutMethod:
                 f"iteration and its evaluation ({2 * ars.directions * horizon + ars.eval_episodes * horizon:,})"
             )
         tensors, arch = _net_tensors("net", res.policy.net)
-        m.method_data["final"] = {"file": FINAL, "sha256": cb_save(cb, FINAL, tensors), "architecture": arch}
+        m.method_data["final"] = {
+            "file": FINAL,
+            "sha256": cb_save(cb, FINAL, tensors),
+            "architecture": arch,
+        }
         m.method_data["wall_s"] = round(wall0 + time.perf_counter() - t0, 3)
         m.total_env_steps = res.env_steps
         m.status = "complete"
@@ -229,22 +242,35 @@ class RolloutMethod:
     def _tensors(self, run_dir: Path, entry: Any, what: str) -> dict[str, Any]:
         if not isinstance(entry, dict) or not isinstance(entry.get("sha256"), str):
             raise CheckpointError(f"{run_dir}/manifest.json: `method_data.{what}` is damaged")
-        return ck.load_tensors(ck.run_file(run_dir, entry["file"] if entry.get("file") in (FINAL, RESUME) else FINAL), entry["sha256"])
+        return ck.load_tensors(
+            ck.run_file(run_dir, entry["file"] if entry.get("file") in (FINAL, RESUME) else FINAL),
+            entry["sha256"],
+        )
 
     def _resume_state(self, run_dir: Path, m: RunManifest, b: Bound) -> LearnState:
         d = m.method_data["resume"]
         t = self._tensors(run_dir, d, "resume")
         try:
-            params = [np.asarray(t[f"params.{i}"], dtype=np.float64) for i in range(int(d["params"]))]
+            params = [
+                np.asarray(t[f"params.{i}"], dtype=np.float64) for i in range(int(d["params"]))
+            ]
             best = _net_from(t, "best", d["best_arch"]) if d.get("best_arch") else None
             return LearnState(
-                int(d["iteration"]), int(d["env_steps"]), params, int(d["stat_count"]),
-                np.asarray(t["stat.mean"], dtype=np.float64), np.asarray(t["stat.m2"], dtype=np.float64),
-                d["rng_state"], tuple(d["best_key"]) if d.get("best_key") else None, best,
+                int(d["iteration"]),
+                int(d["env_steps"]),
+                params,
+                int(d["stat_count"]),
+                np.asarray(t["stat.mean"], dtype=np.float64),
+                np.asarray(t["stat.m2"], dtype=np.float64),
+                d["rng_state"],
+                tuple(d["best_key"]) if d.get("best_key") else None,
+                best,
                 list(d["curve"]),
             )
         except (KeyError, ValueError, TypeError) as e:
-            raise CheckpointError(f"{run_dir}/{RESUME}: the saved learner state is damaged ({e})") from None
+            raise CheckpointError(
+                f"{run_dir}/{RESUME}: the saved learner state is damaged ({e})"
+            ) from None
 
     def verify(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> None:
         if "resume" in manifest.method_data and not manifest.complete:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -11,7 +10,6 @@ import pytest
 
 from dirl_cli.config import load_task
 from dirl_cli.methods import spectrl, tltl
-from dirl_cli.methods.baselines import baseline_horizon, main, train_baseline
 from dirl_cli.methods.rollout_ars import (
     HeadMLP,
     ProductPolicy,
@@ -20,6 +18,8 @@ from dirl_cli.methods.rollout_ars import (
     learn_rollouts,
     run_policy,
 )
+from dirl_cli.methods.rollout_method import horizon_of
+from dirl_cli.methods.spectrl import SpectrlConfig
 from dirl_cli.train import bind_task
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -50,7 +50,7 @@ class CountingSim:
 
 def make(method: str, name: str, sim=None):
     b = bound_of(name)
-    h = baseline_horizon(b.graph)
+    h = horizon_of(SpectrlConfig(), b)
     sim = sim or b.sim
     if method == "spectrl":
         return spectrl.SpectrlTask(b.task.spec, b.fns, sim, h, bound=10.0), spectrl.default_config()
@@ -58,7 +58,8 @@ def make(method: str, name: str, sim=None):
 
 
 def test_horizons_follow_the_reference_rule():
-    assert [baseline_horizon(bound_of(f"phi{i}").graph) for i in (2, 3, 4, 5)] == [50, 70, 50, 70]
+    got = [horizon_of(SpectrlConfig(), bound_of(f"phi{i}")) for i in (1, 2, 3, 4, 5)]
+    assert got == [50, 50, 70, 50, 70]  # BASELINES.md section 0 (phi1: c = 10)
 
 
 @pytest.mark.parametrize("method", ["spectrl", "tltl"])
@@ -145,33 +146,6 @@ def test_tltl_learns_phi2():
     res = learn_rollouts(task, cfg, np.random.default_rng([0, 11]))
     traj, _ = run_policy(res.policy, 300, task.horizon, np.random.default_rng(5))
     assert judge(task.spec, task.fns, traj).mean() >= 0.7
-
-
-def test_driver_writes_curve_and_summary(tmp_path, capsys):
-    out = tmp_path / "run"
-    rc = main(
-        [
-            str(ROOT / "specs/rooms9/phi2.yaml"),
-            "--method",
-            "tltl",
-            "--iterations",
-            "3",
-            "--final-episodes",
-            "20",
-            "--out",
-            str(out),
-        ]
-    )
-    assert rc == 0
-    rows = [json.loads(x) for x in (out / "curve.jsonl").read_text().splitlines()]
-    assert [r["iteration"] for r in rows] == [3]
-    s = json.loads((out / "summary.json").read_text())
-    assert s["env_steps"] == 3 * 60 * 50 + 100 * 50 and set(s["final"]) == {"50", "150"}
-    with np.load(out / "policy.npz", allow_pickle=False) as z:
-        net = HeadMLP.from_arrays(z, s["architecture"])
-    assert net.weights[0].shape == (1, 2, 50)
-    with pytest.raises(Exception, match="unknown method"):
-        train_baseline(ROOT / "specs/rooms9/phi2.yaml", "qrm")
 
 
 def test_tltl_policy_is_an_mlp_policy():

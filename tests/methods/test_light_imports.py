@@ -10,7 +10,6 @@ MODULES = [
     "dirl_cli.methods.rollout_ars",
     "dirl_cli.methods.spectrl",
     "dirl_cli.methods.tltl",
-    "dirl_cli.methods.baselines",
 ]
 
 

@@ -1,0 +1,188 @@
+"""SPECTRL and TLTL as methods: train, save, resume after an interrupt, eval, graph, export,
+and `dirl compare` on a tiny grid (every budget tiny: these check plumbing, not learning)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dirl_cli import checkpoint as ck
+from dirl_cli.callbacks import TrainCallback
+from dirl_cli.config import load_task
+from dirl_cli.errors import CheckpointError, UsageError
+from dirl_cli.evaluate import evaluate, load_run
+from dirl_cli.train import override, train
+
+ROOT = Path(__file__).resolve().parents[2]
+
+TINY = """\
+name: tiny
+env: {env}
+spec: reach(2, 0) or reach(0, 2)
+train:
+  episodes_per_edge: 300
+  estimate_episodes: 50
+  spectrl: {{iterations: 8, eval_every: 2, eval_episodes: 20, directions: 4, top: 2}}
+  tltl: {{iterations: 8, eval_every: 2, eval_episodes: 20, directions: 4, top: 2}}
+eval: {{episodes: 50, horizon: 60}}
+"""
+
+
+@pytest.fixture
+def tiny(tmp_path) -> Path:
+    p = tmp_path / "tiny.yaml"
+    p.write_text(TINY.format(env=ROOT / "envs" / "rooms9.yaml"))
+    return p
+
+
+def dirl(*args, timeout=300):
+    return subprocess.run(
+        [sys.executable, "-m", "dirl_cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=timeout,
+    )
+
+
+class StopAfter(TrainCallback):
+    """Ctrl-C after the n-th curve point (the run is saved by then)."""
+
+    def __init__(self, n: int):
+        self.n, self.seen = n, 0
+
+    def on_curve(self, row):
+        self.seen += 1
+        if self.seen == self.n:
+            raise KeyboardInterrupt
+
+
+def _final(run_dir: Path) -> dict:
+    m = ck.read_manifest(run_dir)
+    return ck.load_tensors(run_dir / m.method_data["final"]["file"])
+
+
+@pytest.mark.parametrize("method", ["spectrl", "tltl"])
+def test_train_interrupt_resume_is_the_uninterrupted_run(method, tiny, tmp_path):
+    task = override(load_task(tiny), method=method)
+    assert task.method_config.iterations == 8  # train.<method> read from the file
+    whole = train(task, tmp_path / "whole")
+    assert whole.complete and whole.method == method
+    with pytest.raises(KeyboardInterrupt):
+        train(task, tmp_path / "cut", callback=StopAfter(2))
+    cut = ck.read_manifest(tmp_path / "cut")
+    assert cut.status == "interrupted" and cut.method_data["resume"]["iteration"] == 4
+    res = dirl("train", "--resume", tmp_path / "cut")
+    assert res.returncode == 0, res.stderr
+    again = ck.read_manifest(tmp_path / "cut")
+    assert again.complete and again.total_env_steps == whole.total_env_steps
+    a, b = _final(tmp_path / "whole"), _final(tmp_path / "cut")
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    curve = lambda d: [json.loads(x) for x in (d / "curve.jsonl").read_text().splitlines()]  # noqa: E731
+    cw, cc = curve(tmp_path / "whole"), curve(tmp_path / "cut")
+    assert [r["env_steps"] for r in cw] == [r["env_steps"] for r in cc]
+    assert [r["success"] for r in cw] == [r["success"] for r in cc]
+    # steps: 8 iterations of 2 x 4 rollouts and 4 evaluations of 20, H = 20 d + 30 = 50
+    assert whole.total_env_steps == 8 * 8 * 50 + 4 * 20 * 50 == cw[-1]["env_steps"]
+    assert all(r["episodes"] == 20 and r["ci95"][0] <= r["success"] <= r["ci95"][1] for r in cw)
+
+
+@pytest.mark.parametrize("method", [pytest.param("spectrl", marks=pytest.mark.slow), "tltl"])
+def test_cli_train_eval_graph(method, tiny, tmp_path):
+    run = tmp_path / "run"
+    res = dirl("train", tiny, "--method", method, "--out", run)
+    assert res.returncode == 0, res.stderr
+    assert f"done: {method}; last curve point" in res.stdout
+    res = dirl("eval", run, "--json", "--episodes", "30")
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert out["episodes"] == 30 and 0.0 <= out["success_rate"] <= 1.0
+    res = dirl("graph", run)
+    assert res.returncode == 0, res.stderr
+    assert f"method {method}" in res.stderr  # it says the run has no edges of its own
+
+
+@pytest.mark.slow
+def test_export_tltl_is_a_plain_mlp_and_spectrl_refuses(tiny, tmp_path):
+    pytest.importorskip("torch")
+    for method in ("tltl", "spectrl"):
+        assert dirl("train", tiny, "--method", method, "--out", tmp_path / method).returncode == 0
+    res = dirl("export", tmp_path / "tltl", "--verify", "8")
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "tltl" / "export" / "torchscript" / "policy.pt").is_file()
+    res = dirl("export", tmp_path / "spectrl")
+    assert res.returncode == 1
+    assert "monitor" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_damaged_policy_is_refused(tiny, tmp_path):
+    run = tmp_path / "run"
+    train(override(load_task(tiny), method="tltl"), run)
+    f = run / ck.read_manifest(run).method_data["final"]["file"]
+    data = bytearray(f.read_bytes())
+    data[-1] ^= 1
+    f.write_bytes(bytes(data))
+    with pytest.raises(CheckpointError):
+        load_run(run)
+
+
+def test_settings_are_checked(tmp_path):
+    p = tmp_path / "bad.yaml"
+    p.write_text(
+        f"env: {ROOT / 'envs' / 'rooms9.yaml'}\nspec: reach(2, 0)\n"
+        "train:\n  method: tltl\n  tltl: {directions: 4, top: 9}\n"
+    )
+    res = dirl("train", p, "--out", tmp_path / "r")
+    assert res.returncode == 1 and "cannot exceed" in res.stderr
+
+
+def test_eval_policy_keeps_monitor_state(tiny, tmp_path):
+    run = tmp_path / "run"
+    train(override(load_task(tiny), method="spectrl"), run)
+    loaded = load_run(run)
+    try:
+        res = evaluate(loaded, 40, seed=3)
+        again = evaluate(loaded, 40, seed=3)
+    finally:
+        loaded.close()
+    assert res.successes == again.successes and res.episodes == 40
+
+
+def test_compare_tiny_grid_reuses_runs_and_replots(tiny, tmp_path):
+    out = tmp_path / "cmp"
+    args = ["compare", tiny, "--methods", "dirl,spectrl,tltl", "--seeds", "0-1"]
+    args += ["--budget", "3000", "--out", out, "--backend", "serial", "--eval-episodes", "20"]
+    res = dirl(*args)
+    assert res.returncode == 0, res.stderr
+    with open(out / "curves.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    for m in ("dirl", "spectrl", "tltl"):
+        mine = [r for r in rows if r["method"] == m]
+        assert {r["seed"] for r in mine} == {"0", "1"} and any(r["kind"] == "final" for r in mine)
+    base = [r for r in rows if r["method"] == "tltl" and r["kind"] == "curve"]
+    assert base and max(int(r["env_steps"]) for r in base) <= 3000  # the budget holds
+    assert (out / "compare-rooms9.png").stat().st_size > 0
+    stamps = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("manifest.json")}
+    res = dirl(*args)
+    assert res.returncode == 0 and "(6 finished already: reused)" in res.stdout
+    assert stamps == {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("manifest.json")}
+    (out / "compare-rooms9.png").unlink()
+    res = dirl("compare", "--plot", "--out", out)
+    assert res.returncode == 0 and (out / "compare-rooms9.png").is_file()
+
+
+def test_seed_ranges():
+    from dirl_cli.cli.compare import int_list
+
+    assert int_list("0-4", "--seeds") == [0, 1, 2, 3, 4]
+    assert int_list("0-1,7", "--seeds") == [0, 1, 7]
+    with pytest.raises(UsageError):
+        int_list("3-1", "--seeds")
+    with pytest.raises(UsageError):
+        int_list("a", "--seeds")

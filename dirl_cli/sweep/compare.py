@@ -177,7 +177,8 @@ def _draw(ax, method: str, rs: list[dict[str, Any]], colour: str) -> None:
         xs, mean, std = mean_curve(list(per_run.values()))
         n = len(per_run)
         ax.plot(xs, mean, color=colour, label=f"{method} ({n} seed{'s' if n > 1 else ''})")
-        ax.fill_between(xs, mean - std, np.minimum(mean + std, 1.0), color=colour, alpha=0.2)
+        lo, hi = np.maximum(mean - std, 0.0), np.minimum(mean + std, 1.0)
+        ax.fill_between(xs, lo, hi, color=colour, alpha=0.2)
         return
     xs, ys, es = [], [], []
     for b in budgets:

@@ -7,8 +7,9 @@ needs no knowledge of the method: it resets the policy on a batch of start obser
 steps the simulator with ``act`` until the horizon (or until every rollout is
 ``finished``), and judges each trajectory with the spec's Boolean monitor.
 
-For the next methods: SPECTRL and TLTL learn one policy with ARS on whole-rollout rewards
-(their RolloutPolicy keeps a monitor state, updated in ``observe``); QRM, CRM and HRM
+Other methods: SPECTRL and TLTL (:mod:`dirl_cli.methods.rollout_method`) learn one policy
+with ARS on whole-rollout rewards (SPECTRL's RolloutPolicy keeps the task monitor's state,
+which reads each state in ``act``, before it chooses an edge); QRM, CRM and HRM
 learn with TD3 on a product with a reward machine (the machine state is the policy's
 state); R-avi plans over the abstract graph. Each reports progress with
 ``ctx.callback.on_curve(row)`` (rows of env_steps, success, episodes, ci95, wall_s,

@@ -43,6 +43,14 @@ class _Progress:
                     + (f"; resuming with {resumed} edges already trained" if resumed else "")
                 )
 
+            def on_curve(self, row):
+                base.curve_rows = getattr(base, "curve_rows", 0) + 1
+                if "iteration" in row and base.curve_rows % 10 == 0:  # SPECTRL, TLTL
+                    base.say(
+                        f"iteration {row['iteration']}: success {row['success']:.3f} on "
+                        f"{row['episodes']} fresh rollouts; {row['env_steps']:,} env steps"
+                    )
+
             def on_vertex(self, u, cost, queue):
                 prob = math.exp(-cost) if math.isfinite(cost) else 0.0
                 base.say(
@@ -206,7 +214,7 @@ def register(app: typer.Typer) -> None:
             except KeyboardInterrupt:
                 progress.stop_bar()
                 err_console.print(
-                    f"interrupted; saved edges are kept. Resume with: dirl train --resume {run_dir}"
+                    f"interrupted; what was saved is kept. Resume with: dirl train --resume {run_dir}"
                 )
                 sys.exit(130)
         else:
@@ -235,7 +243,7 @@ def register(app: typer.Typer) -> None:
             except KeyboardInterrupt:
                 progress.stop_bar()
                 err_console.print(
-                    f"interrupted; saved edges are kept. Resume with: dirl train --resume {run_dir}"
+                    f"interrupted; what was saved is kept. Resume with: dirl train --resume {run_dir}"
                 )
                 sys.exit(130)
         wall = time.perf_counter() - t0

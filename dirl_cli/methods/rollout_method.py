@@ -240,12 +240,14 @@ class RolloutMethod:
     # loading -------------------------------------------------------------------------
 
     def _tensors(self, run_dir: Path, entry: Any, what: str) -> dict[str, Any]:
-        if not isinstance(entry, dict) or not isinstance(entry.get("sha256"), str):
+        want = FINAL if what == "final" else RESUME
+        if (
+            not isinstance(entry, dict)
+            or not isinstance(entry.get("sha256"), str)
+            or entry.get("file") != want
+        ):
             raise CheckpointError(f"{run_dir}/manifest.json: `method_data.{what}` is damaged")
-        return ck.load_tensors(
-            ck.run_file(run_dir, entry["file"] if entry.get("file") in (FINAL, RESUME) else FINAL),
-            entry["sha256"],
-        )
+        return ck.load_tensors(ck.run_file(run_dir, want), entry["sha256"])
 
     def _resume_state(self, run_dir: Path, m: RunManifest, b: Bound) -> LearnState:
         d = m.method_data["resume"]
@@ -288,7 +290,11 @@ class RolloutMethod:
         cfg = self.settings(bound)
         horizon = int(manifest.method_data.get("horizon", horizon_of(cfg, bound)))
         task = self.product_task(cfg, bound, horizon)
-        if net.weights[0].shape[:2] != (task.heads, task.in_dim):
+        out_dim = bound.sim.act_dim + task.extra_dim
+        if (
+            net.weights[0].shape[:2] != (task.heads, task.in_dim)
+            or net.weights[-1].shape[2] != out_dim
+        ):
             raise CheckpointError(f"{run_dir}/{FINAL}: the policy does not fit the task's inputs")
         return ProductPolicy(net, task)
 

@@ -186,3 +186,16 @@ def test_seed_ranges():
         int_list("3-1", "--seeds")
     with pytest.raises(UsageError):
         int_list("a", "--seeds")
+
+
+def test_damaged_resume_state_is_refused(tiny, tmp_path):
+    run = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        train(override(load_task(tiny), method="spectrl"), run, callback=StopAfter(1))
+    f = run / "policy" / "resume.safetensors"
+    data = bytearray(f.read_bytes())
+    data[-1] ^= 1
+    f.write_bytes(bytes(data))
+    res = dirl("train", "--resume", run)
+    assert res.returncode == 1 and "resume.safetensors" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1

@@ -5,7 +5,7 @@
 #             10000, 30000 (one point per k, the paper's way).
 #   16 rooms: baselines capped at 5 M env steps (>= 3.4x DiRL's largest, 1.46 M on phi5),
 #             DiRL at k = 6000, 24000, 72000; then phi3..phi5 again at the reference's
-#             iterations (9.9-13.5 M env steps) into OUT/rooms16-open-ref.
+#             iterations (11.6-15.8 M env steps with evaluations) into OUT/rooms16-open-ref.
 # Usage (from the repo root): bash benchmarks/paper_compare.sh [OUT]; then
 #   python benchmarks/summarize_compare.py OUT/rooms9/curves.csv
 set -euo pipefail

@@ -3,7 +3,7 @@
 # 16 rooms (all doors open) phi1..phi5, 3 seeds, through `dirl compare` (finished runs reused).
 #   9 rooms:  baselines at the reference's iterations (3.5-7.35 M env steps), DiRL at k = 3000,
 #             10000, 30000 (one point per k, the paper's way).
-#   16 rooms: baselines capped at 5 M env steps (>= 3.4x DiRL's largest, 1.46 M on phi5),
+#   16 rooms: baselines capped at 5 M env steps (3.3x DiRL's largest mean, 1.5 M on phi5; 2x its largest single run, 2.5 M),
 #             DiRL at k = 6000, 24000, 72000; then phi3..phi5 again at the reference's
 #             iterations (11.6-15.8 M env steps with evaluations) into OUT/rooms16-open-ref.
 # Usage (from the repo root): bash benchmarks/paper_compare.sh [OUT]; then

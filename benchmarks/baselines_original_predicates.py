@@ -29,8 +29,8 @@ class LinfBoxValue:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         b = self.box
         s0, s1 = obs[..., 0], obs[..., 1]
-        m0 = np.minimum(s0 - b.low0, b.high0 - s0)
-        m1 = np.minimum(s1 - b.low1, b.high1 - s1)
+        m0 = np.minimum(s0 - b.low[0], b.high[0] - s0)
+        m1 = np.minimum(s1 - b.low[1], b.high[1] - s1)
         return b.sign * np.minimum(m0, m1)
 
 

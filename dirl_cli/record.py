@@ -221,6 +221,7 @@ class RunManifest:
 
     @property
     def complete(self) -> bool:
+        # a method without a path (SPECTRL, TLTL, QRM, CRM, HRM) is complete once it says so
         return self.status == "complete" and (bool(self.path) or self.method != "dirl")
 
     def done_edges(self) -> int:

@@ -91,6 +91,16 @@ METHODS: dict[str, MethodEntry] = {
         "dirl_cli.methods.ravi:RAVIConfig",
         "abstract value iteration over the graph's regions, ARS options",
     ),
+    "spectrl": MethodEntry(
+        "dirl_cli.methods.spectrl:Spectrl",
+        "dirl_cli.methods.spectrl:SpectrlConfig",
+        "SPECTRL: ARS on the task monitor's shaped reward",
+    ),
+    "tltl": MethodEntry(
+        "dirl_cli.methods.tltl:Tltl",
+        "dirl_cli.methods.tltl:TltlConfig",
+        "TLTL: ARS on the robustness of the whole rollout",
+    ),
 }
 
 

@@ -82,12 +82,12 @@ def override(
 
         if method not in METHODS:
             raise UsageError(f"unknown method `{method}` (--method){did_you_mean(method, METHODS)}")
-        if task.train.method != method:  # a method the file does not configure: its defaults
-            cls = METHODS[method].config_class()
+        if task.train.method != method:  # this method's settings from the task file
+            from dirl_cli.config import method_settings
+
+            cfg = method_settings(task, method)
             task = dataclasses.replace(
-                task,
-                train=dataclasses.replace(task.train, method=method),
-                method_config=None if cls is None else cls(),
+                task, train=dataclasses.replace(task.train, method=method), method_config=cfg
             )
     if seed is not None:
         if seed < 0:

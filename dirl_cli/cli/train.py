@@ -43,6 +43,14 @@ class _Progress:
                     + (f"; resuming with {resumed} edges already trained" if resumed else "")
                 )
 
+            def on_curve(self, row):
+                base.curve_rows = getattr(base, "curve_rows", 0) + 1
+                if "iteration" in row and base.curve_rows % 10 == 0:  # SPECTRL, TLTL
+                    base.say(
+                        f"iteration {row['iteration']}: success {row['success']:.3f} on "
+                        f"{row['episodes']} fresh rollouts; {row['env_steps']:,} env steps"
+                    )
+
             def on_vertex(self, u, cost, queue):
                 prob = math.exp(-cost) if math.isfinite(cost) else 0.0
                 base.say(
@@ -206,7 +214,7 @@ def register(app: typer.Typer) -> None:
             except KeyboardInterrupt:
                 progress.stop_bar()
                 err_console.print(
-                    f"interrupted; saved edges are kept. Resume with: dirl train --resume {run_dir}"
+                    f"interrupted; what was saved is kept. Resume with: dirl train --resume {run_dir}"
                 )
                 sys.exit(130)
         else:
@@ -235,7 +243,7 @@ def register(app: typer.Typer) -> None:
             except KeyboardInterrupt:
                 progress.stop_bar()
                 err_console.print(
-                    f"interrupted; saved edges are kept. Resume with: dirl train --resume {run_dir}"
+                    f"interrupted; what was saved is kept. Resume with: dirl train --resume {run_dir}"
                 )
                 sys.exit(130)
         wall = time.perf_counter() - t0
@@ -248,22 +256,32 @@ def register(app: typer.Typer) -> None:
         from dirl_cli.stats import bound_words
 
         path = " -> ".join(f"u{u}" for u in manifest.path or [])
-        if manifest.path_edges:
-            counts = [
-                (manifest.edges[k].successes, manifest.edges[k].episodes)
-                for k in manifest.path_edges
-            ]
-            result = f"path {path}; {bound_words(counts)}"
-        else:  # methods without a graph search report their last curve point
-            final = manifest.method_data.get("final_success")
-            result = f"method {manifest.method}" + (
-                "" if final is None else f"; last curve point: success {final:.3f}"
-            )
+        counts = [
+            (manifest.edges[k].successes, manifest.edges[k].episodes)
+            for k in manifest.path_edges or []
+        ]
+        if manifest.path_edges or manifest.method == "dirl":
+            what = f"path {path}; {bound_words(counts)}"
+        else:  # a method without a path: its last learning-curve point
+            what = f"{manifest.method}; " + _last_curve_point(run_dir)
         console.print(
-            f"done: {result}; {manifest.total_env_steps:,} env steps; {wall:.1f} s",
+            f"done: {what}; {manifest.total_env_steps:,} env steps; {wall:.1f} s",
             markup=False,
             highlight=False,
         )
         console.print(
             f"run saved in {run_dir}; next: dirl eval {run_dir}", markup=False, highlight=False
         )
+
+
+def _last_curve_point(run_dir) -> str:
+    import json
+
+    from dirl_cli.callbacks import CURVE_FILE
+
+    try:
+        lines = (Path(run_dir) / CURVE_FILE).read_text(encoding="utf-8").splitlines()
+        row = json.loads(lines[-1])
+        return f"last curve point: success {row['success']:.3f} on {row['episodes']} rollouts"
+    except (OSError, ValueError, IndexError, KeyError, TypeError):
+        return "no learning-curve point"

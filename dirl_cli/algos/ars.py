@@ -246,6 +246,29 @@ def _hopeless(closest: list[float], succeeded: bool, cfg: ARSConfig) -> bool:
     return recent < 0.0 and recent - before < cfg.giveup_gain * -recent
 
 
+def v2t_update(
+    params: list[np.ndarray],
+    deltas: list[np.ndarray],
+    returns: np.ndarray,
+    top: int,
+    step_size: float,
+    nu: float,
+) -> float:
+    """One ARS V2-t step, in place: of the N directions (``returns`` holds the N returns of
+    +delta, then the N of -delta), the ``top`` best by max(r+, r-) move ``params`` along
+    nu * delta by ``step_size / (top * sigma_R)``, sigma_R the std of their 2 * top returns.
+    Returns sigma_R (0: no step). ``deltas[i]`` has the directions on its first axis."""
+    n_dir = len(returns) // 2
+    r_plus, r_minus = returns[:n_dir], returns[n_dir:]
+    order = np.argsort(-np.maximum(r_plus, r_minus), kind="stable")[:top]
+    sigma = float(np.concatenate([r_plus[order], r_minus[order]]).std())
+    if sigma > 0.0:
+        coef = (r_plus[order] - r_minus[order]) * (step_size * nu / (top * sigma))
+        for p, d in zip(params, deltas, strict=True):
+            p += np.tensordot(coef, d[order], axes=1)
+    return sigma
+
+
 def learn(
     task: EdgeTask,
     cfg: ARSConfig,
@@ -290,13 +313,7 @@ def learn(
         closest.append(float(env.closest.max()))
         succeeded = succeeded or bool(success.any())
 
-        r_plus, r_minus = returns[:n_dir], returns[n_dir:]
-        order = np.argsort(-np.maximum(r_plus, r_minus), kind="stable")[:top]
-        sigma = float(np.concatenate([r_plus[order], r_minus[order]]).std())
-        if sigma > 0.0:
-            coef = (r_plus[order] - r_minus[order]) * (cfg.step_size * nu / (top * sigma))
-            for p, d in zip(params, deltas, strict=True):
-                p += np.tensordot(coef, d[order], axes=1)
+        sigma = v2t_update(params, deltas, returns, top, cfg.step_size, nu)
 
         row = {
             "iteration": it,

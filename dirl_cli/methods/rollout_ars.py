@@ -30,7 +30,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from dirl_cli.algos.ars import _RunningStat
+from dirl_cli.algos.ars import _RunningStat, v2t_update
 from dirl_cli.algos.nets import MLPPolicy, init_mlp
 from dirl_cli.spec.ast import Spec, atoms
 from dirl_cli.spec.semantics import satisfied_by_prefix
@@ -366,13 +366,7 @@ def learn_rollouts(
         )
         steps += per_iter
         stat.push(seen)
-        r_plus, r_minus = returns[:n_dir], returns[n_dir:]
-        order = np.argsort(-np.maximum(r_plus, r_minus), kind="stable")[:top]
-        sigma = float(np.concatenate([r_plus[order], r_minus[order]]).std())
-        if sigma > 0.0:
-            coef = (r_plus[order] - r_minus[order]) * (cfg.step_size * nu / (top * sigma))
-            for p, d in zip(params, deltas, strict=True):
-                p += np.tensordot(coef, d[order], axes=1)
+        sigma = v2t_update(params, deltas, returns, top, cfg.step_size, nu)
         row: dict[str, Any] = {
             "iteration": it,
             "env_steps": steps,

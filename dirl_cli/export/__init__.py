@@ -46,7 +46,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from dirl_cli.errors import DirlError, UsageError
+from dirl_cli.errors import UsageError
 from dirl_cli.export.onnx import export_onnx, onnx_modules
 from dirl_cli.export.path import EXPORT_FORMAT, MANIFEST_FILE, ExportedPath, prepare
 from dirl_cli.export.programs import UnsupportedAtom, atom_program, pred_program
@@ -102,12 +102,6 @@ def export_run(
 
     refuse_unless_exportable(_ck.read_manifest(Path(run_dir)).method)
     run = load_run(run_dir, trust_code=trust_code)
-    if not run.path:
-        run.close()
-        raise DirlError(
-            f"{run_dir}: method `{run.record.method}` has no path policy to export (its policy "
-            "keeps a reward-machine state; exporting it is not supported)"
-        )
     out = Path(out_dir) if out_dir is not None else Path(run_dir) / "export" / fmt
     if run.record.method in STATELESS:  # one network, no path: a plain MLP export
         try:

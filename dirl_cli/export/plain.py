@@ -25,6 +25,12 @@ REFUSED = {
     "spectrl": "a SPECTRL policy switches networks by its task monitor (monitor state and "
     "registers, updated by guarded transitions); dirl cannot export that machine: evaluate "
     "the run with `dirl eval`",
+    **dict.fromkeys(
+        ("qrm", "crm", "hrm"),
+        "the policy of a reward-machine method keeps the machine's state (one network "
+        "input per machine state, switched by the machine's transitions); dirl cannot export "
+        "that machine: evaluate the run with `dirl eval`",
+    ),
 }
 
 

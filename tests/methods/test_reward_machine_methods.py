@@ -146,7 +146,7 @@ def test_export_refuses_a_machine_policy(tmp_path):
         capture_output=True, text=True, cwd=ROOT, timeout=300,
     )  # fmt: skip
     assert out.returncode == 1
-    assert "no path policy to export" in out.stderr and len(out.stderr.strip().splitlines()) == 1
+    assert "keeps the machine's state" in out.stderr and len(out.stderr.strip().splitlines()) == 1
 
 
 def test_crm_is_qrm_when_the_machine_has_one_live_state(tmp_path):

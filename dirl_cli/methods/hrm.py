@@ -36,7 +36,14 @@ from dirl_cli.bind import Bound
 from dirl_cli.dataclass_yaml import Range
 from dirl_cli.errors import CheckpointError, TrainingError
 from dirl_cli.methods.base import TrainContext
-from dirl_cli.methods.product import RMConfig, episode_horizon, one_hot, run_product, task_machine
+from dirl_cli.methods.product import (
+    RMConfig,
+    count_step,
+    episode_horizon,
+    one_hot,
+    run_product,
+    task_machine,
+)
 from dirl_cli.methods.reward_machines import load_actor
 from dirl_cli.methods.td3_agent import TD3Agent
 from dirl_cli.record import RunManifest
@@ -188,12 +195,7 @@ class _HRMLearner:
             ret += disc * float(r[0])
             disc *= g
             k += 1
-            self.env_steps += 1
-            if self.env_steps > cfg.learning_starts:
-                self.pending += 1
-                if self.pending >= cfg.train_every:
-                    self.agent.train(cfg.gradient_steps)
-                    self.pending = 0
+            count_step(self, cfg)
             if u2 != u:
                 ended = bool(st.done(u2a)[0])
                 self._update_q(u, o, ret, disc, None if ended else u2)

@@ -139,6 +139,17 @@ def judged_success(
     return judged(bound, policy, episodes, rng)
 
 
+def count_step(learner: Any, cfg: RMConfig) -> None:
+    """One real env step of a TD3 learner (``env_steps``, ``pending``, ``agent``): counted,
+    and once past the warm-up every ``train_every``-th step trains the agent."""
+    learner.env_steps += 1
+    if learner.env_steps > cfg.learning_starts:
+        learner.pending += 1
+        if learner.pending >= cfg.train_every:
+            learner.agent.train(cfg.gradient_steps)
+            learner.pending = 0
+
+
 def one_hot(index: np.ndarray, width: int) -> np.ndarray:
     out = np.zeros((len(index), width))
     ok = (index >= 0) & (index < width)

@@ -35,6 +35,7 @@ from dirl_cli.errors import CheckpointError
 from dirl_cli.methods.base import TrainContext
 from dirl_cli.methods.product import (
     RMConfig,
+    count_step,
     episode_horizon,
     load_final,
     run_product,
@@ -120,12 +121,7 @@ class _ProductTD3:
             else:
                 self.agent.add(self._x(obs, u), a, r, self._x(nxt, u2), st.done(u2))
             obs, u = nxt, u2
-            self.env_steps += 1
-            if self.env_steps > cfg.learning_starts:
-                self.pending += 1
-                if self.pending >= cfg.train_every:
-                    self.agent.train(cfg.gradient_steps)
-                    self.pending = 0
+            count_step(self, cfg)
         self.episodes += 1
 
     def rollout_policy(self) -> MachinePolicy:

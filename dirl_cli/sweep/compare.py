@@ -17,15 +17,12 @@ the mean env steps and mean ``final`` success over seeds at each k, error bars +
 from __future__ import annotations
 
 import csv
-import io
 import json
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from dirl_cli import checkpoint as ck
 
 CURVES = "curves.csv"
 CURVE_FIELDS = [
@@ -88,12 +85,9 @@ def curve_rows(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def write_curves(path: Path, rows: list[dict[str, Any]]) -> None:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=CURVE_FIELDS, extrasaction="ignore", lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: r.get(k, "") for k in CURVE_FIELDS})
-    ck.atomic_write_text(Path(path), buf.getvalue())
+    from dirl_cli.sweep.results import write_csv
+
+    write_csv(path, rows, CURVE_FIELDS)
 
 
 def read_curves(path: Path) -> list[dict[str, str]]:

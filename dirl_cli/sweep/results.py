@@ -42,13 +42,14 @@ FIELDS = [
 ]
 
 
-def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    """Write the whole table atomically (readers never see half a file)."""
+def write_csv(path: Path, rows: list[dict[str, Any]], fields: list[str] = FIELDS) -> None:
+    """Write the whole table atomically (readers never see half a file); a missing value is
+    an empty cell, keys outside ``fields`` are left out."""
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=FIELDS, extrasaction="ignore", lineterminator="\n")
+    w = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore", lineterminator="\n")
     w.writeheader()
     for r in rows:
-        w.writerow({k: r.get(k, "") for k in FIELDS})
+        w.writerow({k: r.get(k, "") for k in fields})
     ck.atomic_write_text(Path(path), buf.getvalue())
 
 

@@ -10,6 +10,7 @@ record ``interrupted`` or ``crashed``; the saved edges stay usable by ``--resume
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from datetime import datetime
 from pathlib import Path
@@ -153,6 +154,7 @@ def train(
     if workers < 1:
         raise UsageError("--workers must be at least 1")
     cb = callback or TrainCallback()
+    created = False  # whether this call made run_dir
     if resume:
         assert run_dir is not None
         run_dir = Path(run_dir)
@@ -166,14 +168,28 @@ def train(
         run_dir = Path(run_dir or default_run_dir(task))
         _check_new_run_dir(run_dir)
         manifest = None
+        created = not run_dir.exists()
         run_dir.mkdir(parents=True, exist_ok=True)
-    with ck.run_lock(run_dir):
-        if manifest is None:  # another run may have won the race
-            _check_new_run_dir(run_dir)
-        else:  # re-read under the lock: the record we hold is the one on disk now
-            manifest = ck.read_manifest(run_dir)
-            task = load_run_task(run_dir, manifest, trust_code=trust_code)
-        return _train(task, run_dir, manifest, cb, estimate_batch, workers)
+    try:
+        with ck.run_lock(run_dir):
+            if manifest is None:  # another run may have won the race
+                _check_new_run_dir(run_dir)
+            else:  # re-read under the lock: the record we hold is the one on disk now
+                manifest = ck.read_manifest(run_dir)
+                task = load_run_task(run_dir, manifest, trust_code=trust_code)
+            return _train(task, run_dir, manifest, cb, estimate_batch, workers)
+    except DirlError:
+        if manifest is None and created:  # refused before anything was saved: no folder
+            _remove_if_only_lock(run_dir)
+        raise
+
+
+def _remove_if_only_lock(run_dir: Path) -> None:
+    """Remove a run folder this process made that holds nothing but its lock file."""
+    with contextlib.suppress(OSError):
+        if [p.name for p in run_dir.iterdir()] == [ck.LOCK_FILE]:
+            (run_dir / ck.LOCK_FILE).unlink()
+            run_dir.rmdir()
 
 
 def _verify_complete(task: TaskConfig, run_dir: Path, manifest: RunManifest) -> None:

@@ -158,6 +158,20 @@ class _RunningStat:
         std = np.sqrt(self.m2 / self.count)
         return self.mean.copy(), np.where(std < min_std, 1.0, std)
 
+    def to_array(self) -> np.ndarray:
+        """[count, mean..., m2...]: the whole statistic, for :attr:`LearnResult.state`."""
+        return np.concatenate([[float(self.count)], self.mean, self.m2])
+
+    @classmethod
+    def from_array(cls, a: np.ndarray, dim: int) -> _RunningStat:
+        a = np.asarray(a, dtype=np.float64)
+        if a.shape != (1 + 2 * dim,) or not np.isfinite(a).all() or a[0] < 0:
+            raise ValueError(f"an observation statistic of {dim} coordinates has shape "
+                             f"({1 + 2 * dim},), finite, with a count >= 0")  # fmt: skip
+        stat = cls(dim)
+        stat.count, stat.mean, stat.m2 = int(a[0]), a[1 : 1 + dim].copy(), a[1 + dim :].copy()
+        return stat
+
 
 def _rollout_stacked(
     env: EdgeVecEnv,
@@ -275,8 +289,15 @@ def learn(
     rng: np.random.Generator,
     callback: LearnCallback | None = None,
     episodes: int = DEFAULT_EPISODES,
+    init: LearnResult | None = None,
 ) -> LearnResult:
     """Train an edge policy with ARS V2-t on a budget of ``episodes`` training rollouts.
+
+    ``init``: the result of an earlier ``learn`` on a task with the same observation and
+    action spaces and ``cfg.hidden``; training continues from its policy's weights and its
+    running observation statistics (``init.state["obs_stat"]``) instead of a fresh policy
+    (R-avi's warm start). The budget, early stop and giving up start afresh. Without it
+    nothing changes (the fresh initialisation draws from ``rng`` as before).
 
     ``callback`` gets each iteration's log row (iteration, iterations, env_steps,
     mean_return, success_rate of the perturbed rollouts, sigma_r, and check_success /
@@ -286,12 +307,17 @@ def learn(
     sim = task.sim
     low = np.asarray(sim.act_low, dtype=np.float64)
     high = np.asarray(sim.act_high, dtype=np.float64)
-    init = init_mlp(sim.obs_dim, sim.act_dim, cfg.hidden, low, high, rng)
+    if init is None:
+        start = init_mlp(sim.obs_dim, sim.act_dim, cfg.hidden, low, high, rng)
+        stat = _RunningStat(sim.obs_dim)
+    else:
+        start, stat = _warm_start(init, sim.obs_dim, sim.act_dim, cfg)
     # theta, in the forward pass's layout: [W0^T, b0, W1^T, b1, ...], weights as (in, out)
-    params = [p for w, b in zip(init.weights, init.biases, strict=True) for p in (w.T.copy(), b)]
+    params = [
+        p for w, b in zip(start.weights, start.biases, strict=True) for p in (w.T.copy(), b.copy())
+    ]
     n_dir, top, nu = cfg.directions, min(cfg.top, cfg.directions), cfg.noise
     iterations = cfg.iterations(episodes)
-    stat = _RunningStat(sim.obs_dim)
     env = EdgeVecEnv(task, 2 * n_dir)  # the training rollouts
     check_env = EdgeVecEnv(task, 2 * n_dir)  # checks of the unperturbed policy
     need = int(np.ceil((cfg.stop_success or 0.0) * cfg.check_episodes - 1e-9))
@@ -347,4 +373,23 @@ def learn(
         if (callback is not None and callback(dict(row)) is False) or stop:
             break
     policy = _policy(params, *stat.mean_std(cfg.min_std), low, high)
-    return LearnResult(policy=policy, env_steps=env.steps_taken + check_env.steps_taken, log=log)
+    steps = env.steps_taken + check_env.steps_taken
+    return LearnResult(policy=policy, env_steps=steps, log=log, state={"obs_stat": stat.to_array()})
+
+
+def _warm_start(
+    init: LearnResult, obs_dim: int, act_dim: int, cfg: ARSConfig
+) -> tuple[MLPPolicy, _RunningStat]:
+    """``init``'s policy and running statistics, checked against this task and ``cfg``."""
+    pol = init.policy
+    if not isinstance(pol, MLPPolicy) or pol.activation != "relu":
+        raise ValueError("ARS continues only from an ARS policy (a ReLU MLPPolicy)")
+    if (pol.obs_dim, tuple(pol.hidden), pol.act_dim) != (obs_dim, tuple(cfg.hidden), act_dim):
+        raise ValueError(
+            f"the initial policy is {pol.obs_dim} -> {pol.hidden} -> {pol.act_dim}, this "
+            f"task's is {obs_dim} -> {list(cfg.hidden)} -> {act_dim}"
+        )
+    state = init.state or {}
+    if "obs_stat" not in state:
+        raise ValueError("the initial result carries no observation statistics (obs_stat)")
+    return pol, _RunningStat.from_array(state["obs_stat"], obs_dim)

@@ -37,6 +37,9 @@ class LearnResult:
     policy: Policy
     env_steps: int  # every env step the learner simulated (selection rollouts included)
     log: list[dict[str, Any]] = field(default_factory=list)  # one JSON-able row per iteration
+    state: dict[str, np.ndarray] | None = None
+    """What a learner needs besides the policy to continue training (ARS: ``obs_stat``,
+    its running observation statistics); None for a learner that cannot continue."""
 
 
 DEFAULT_EPISODES = 30000

@@ -21,9 +21,19 @@ from dirl_cli.errors import DirlError, UsageError
 USAGE = """Compare methods on the same tasks: train and evaluate every method x seed x task (each
 a run directory under OUT/runs/, finished ones skipped), then write OUT/curves.csv (one row
 per curve point of every run, and one per final evaluation) and OUT/compare-<env>.png
-(success against env steps, mean and band over seeds, one panel per task). --budget caps
-the env steps of the methods that take one (spectrl, tltl); DiRL runs once per k of
---dirl-budgets (default: each task's own train.episodes_per_edge)."""
+(success against env steps, mean and band over seeds, one panel per task). Rows already in
+OUT's tables from other runs (other methods, earlier sweeps) are kept. DiRL runs once per k
+of --dirl-budgets (default: each task's own train.episodes_per_edge).
+
+--budget caps the env steps of every method that takes a budget (spectrl, tltl, qrm, crm,
+hrm, ravi; not dirl), per task if you like: comma-separated entries, VALUE for every task
+or TASK=VALUE for one (TASK: rooms9/phi1, or phi1 for every task of that name). VALUE is
+env steps (5000000 or 5e6) or auto:F, F times DiRL's mean env steps at its largest k for
+that task, measured in OUT (DiRL's runs, this sweep's or earlier ones, go first). E.g.
+  --budget auto:3                      3x DiRL's largest budget, on every task
+  --budget 2e6,phi5=auto:3             2 M env steps, but 3x DiRL's on phi5
+Under a budget, qrm/crm/hrm log a curve point every 1/15 of it, and ravi runs rounds
+until the budget (the round that crosses it finishes) instead of its outer_iterations."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -56,7 +66,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("tasks", nargs="*", type=Path, metavar="TASK", help="task files (YAML)")
     p.add_argument("--methods", default="dirl,spectrl,tltl", help="comma-separated methods")
     p.add_argument("--seeds", default="0", help="seeds: 0-4 or 0,1,2 (default 0)")
-    p.add_argument("--budget", type=int, help="env steps per run of spectrl/tltl (default: theirs)")
+    p.add_argument(
+        "--budget", help="env steps per run of the baselines: N, auto:F or TASK=..., (see above)"
+    )
     p.add_argument("--dirl-budgets", help="DiRL's episodes per edge k, comma-separated")
     p.add_argument("--out", type=Path, required=True, help="comparison directory")
     p.add_argument("--backend", choices=["ray", "process", "serial"], help="where runs go")
@@ -87,37 +99,83 @@ def main(argv: list[str]) -> None:
     dirl_k = int_list(args.dirl_budgets, "--dirl-budgets") if args.dirl_budgets else None
     if dirl_k is not None and 0 in dirl_k:
         raise UsageError("--dirl-budgets must be at least 1")
-    if args.budget is not None and args.budget < 1:
-        raise UsageError("--budget must be at least 1 env step")
+    from dirl_cli.sweep.compare import Budget
+
+    budget = Budget(args.budget) if args.budget is not None else None
     for t in args.tasks:
         if not t.is_file():
             raise DirlError(f"{t}: no such task file")
-    from dirl_cli.sweep import plan_jobs, run_sweep
-    from dirl_cli.sweep.backends import make_backend
-    from dirl_cli.sweep.compare import curve_rows, write_curves
-    from dirl_cli.sweep.jobs import is_finished
+    from dirl_cli.sweep import plan_jobs
+    from dirl_cli.sweep.jobs import task_label
 
-    jobs = []
-    for m in methods:
-        jobs += plan_jobs(
-            args.tasks,
-            seeds,
-            args.out,
-            methods=[m],
-            budgets=dirl_k if m == "dirl" else None,
-            eval_episodes=args.eval_episodes,
-            env_steps=args.budget,
-        )
-    backend = make_backend(args.backend, args.jobs)
+    labels = [task_label(t) for t in args.tasks]
+    if budget is not None:
+        budget.check_tasks(labels)
+
+    def plan(ms: list[str], steps) -> list:
+        jobs = []
+        for m in ms:
+            jobs += plan_jobs(
+                args.tasks,
+                seeds,
+                args.out,
+                methods=[m],
+                budgets=dirl_k if m == "dirl" else None,
+                eval_episodes=args.eval_episodes,
+                env_steps=steps,
+            )
+        return jobs
 
     def say(text: str) -> None:
         if not args.quiet:
             console.print(text, markup=False, highlight=False, soft_wrap=True)
 
+    old_results, old_curves = _old_tables(args.out)
+    if budget is not None and budget.needs_dirl:  # DiRL first: auto:F needs its steps
+        first = plan([m for m in methods if m == "dirl"], None)
+        rows = _sweep(first, args, old_results, old_curves, say) if first else old_curves
+        rest = [m for m in methods if m != "dirl"]
+        steps = budget.resolve(labels, rows)
+        say("budgets: " + ", ".join(f"{k} {v:,}" for k, v in steps.items()))
+        if rest:
+            _sweep(plan(rest, steps), args, *_old_tables(args.out), say)
+        return
+    steps = budget.resolve(labels, []) if budget is not None else None
+    _sweep(plan(methods, steps), args, old_results, old_curves, say)
+
+
+def _old_tables(out: Path) -> tuple[list[dict], list[dict]]:
+    """OUT/results.csv and OUT/curves.csv as they are (empty where absent)."""
+    from dirl_cli.sweep import RESULTS
+    from dirl_cli.sweep.compare import CURVES, read_curves
+    from dirl_cli.sweep.results import read_csv
+
+    results = read_csv(out / RESULTS) if (out / RESULTS).is_file() else []
+    curves = read_curves(out / CURVES) if (out / CURVES).is_file() else []
+    return results, curves
+
+
+def _sweep(jobs: list, args, old_results: list[dict], old_curves: list[dict], say) -> list[dict]:
+    """Run ``jobs`` into OUT, keeping the other runs' rows of its tables; returns the new
+    curve table."""
+    from dirl_cli.sweep import run_sweep
+    from dirl_cli.sweep.backends import make_backend
+    from dirl_cli.sweep.compare import (
+        CURVES,
+        curve_rows,
+        merge_rows,
+        write_compare_plots,
+        write_curves,
+    )
+    from dirl_cli.sweep.jobs import is_finished
+
+    backend = make_backend(args.backend, args.jobs)
+    mine = {j.run_dir for j in jobs}
+    keep = [r for r in old_results if r.get("run_dir") not in mine]
     skipped = sum(1 for j in jobs if is_finished(j))
     say(
         f"compare: {len(jobs)} runs into {args.out} ({skipped} finished already: reused); "
-        f"backend {backend.name}, {backend.slots} at once"
+        f"{len(keep)} rows of other runs kept; backend {backend.name}, {backend.slots} at once"
     )
     t0 = time.perf_counter()
 
@@ -129,8 +187,8 @@ def main(argv: list[str]) -> None:
             f"[{time.perf_counter() - t0:.0f} s]"
         )
 
-    res = run_sweep(jobs, args.out, backend, on_job=on_job, plots=False)
-    rows = curve_rows(res.rows)
+    res = run_sweep(jobs, args.out, backend, on_job=on_job, plots=False, keep=keep)
+    rows = merge_rows(old_curves, curve_rows(res.rows))
     write_curves(args.out / CURVES, rows)
     plots = write_compare_plots(rows, args.out) if rows else []
     ok = sum(r["status"] == "ok" for r in res.rows)
@@ -142,6 +200,7 @@ def main(argv: list[str]) -> None:
         highlight=False,
         soft_wrap=True,
     )
+    return rows
 
 
 def register(app: typer.Typer) -> None:

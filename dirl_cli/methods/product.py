@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any, Protocol
 
@@ -99,6 +99,11 @@ class RMConfig:
     exploration_noise: Annotated[float, Range(0, 1e9)] = 0.2
     """Std of the Gaussian action noise, in units of half the action range (the
     reference's parameter noise 0.2)."""
+
+    def budgeted(self, env_steps: int) -> RMConfig:
+        """These settings under a budget of ``env_steps`` (``dirl compare --budget``), with a
+        curve point every 1/15 of it, so that every budget gives a curve of ~15 points."""
+        return replace(self, env_steps=env_steps, eval_every=max(1, -(-env_steps // 15)))
 
     def td3(self, copies: int) -> TD3Config:
         """The TD3 settings, batch and buffer scaled by ``copies`` experiences per step."""

@@ -32,18 +32,21 @@ overlap (9-rooms phi1 starts and ends in room (0, 0)) is refused, with the reaso
 **Differences from the reference** (its DiRL adapter is not public): options are DiRL's
 edge tasks (shaped reach + safety reward, success = target reached safely, the task's
 ``steps_per_edge``) rather than the AVI code's distance-to-centre return with a bonus,
-ending on any other region; ARS stops early when an option is solved (its checks are
-counted, as for DiRL); and options are retrained from scratch every outer iteration, since
-``algos/ars.py`` takes no initial policy (the reference warm-starts them). Counted env
-steps: ARS (with its checks), SMDP estimation and sampling rollouts; the curve's
-evaluation rollouts are not.
+ending on any other region; and ARS stops early when an option is solved (its checks are
+counted, as for DiRL). As in the reference, every option's ARS continues from its policy
+of the round before (weights and running observation statistics, ``warm_start``; the
+budget, early stop and giving up start afresh each round). Counted env steps: ARS (with
+its checks), SMDP estimation and sampling rollouts; the curve's evaluation rollouts are
+not. ``env_steps`` caps the counted steps: no round starts once they reach it, so the
+round that crosses it finishes and the run ends a little past it (``stopped`` in the
+record says which limit ended it).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -52,6 +55,8 @@ import numpy as np
 from dirl_cli import checkpoint as ck
 from dirl_cli.algos.ars import ARSConfig
 from dirl_cli.algos.ars import learn as ars_learn
+from dirl_cli.algos.base import LearnResult
+from dirl_cli.algos.nets import MLPPolicy
 from dirl_cli.bind import Bound
 from dirl_cli.callbacks import EdgeFiles, RunFiles
 from dirl_cli.dataclass_yaml import Range
@@ -67,13 +72,14 @@ from dirl_cli.spec.printer import to_text
 from dirl_cli.stats import wilson_interval
 
 POOL_CAP = 5000  # states kept per region's start distribution
+MAX_ROUNDS = 10_000  # outer_iterations' upper bound
 
 
 @dataclass
 class RAVIConfig:
     """Settings of R-avi (defaults: the reference's, BASELINES.md section 5)."""
 
-    outer_iterations: Annotated[int, Range(1, 10_000)] = 30
+    outer_iterations: Annotated[int, Range(1, MAX_ROUNDS)] = 30
     """Rounds of option training, model estimation and value iteration."""
     option_episodes: Annotated[int, Range(1, MAX_EPISODES, why=EPISODES_WHY)] = 12_000
     """ARS budget per option per round, in episodes (the reference: 200 iterations of 30
@@ -92,6 +98,17 @@ class RAVIConfig:
     """Abstract reward for reaching a final region."""
     vi_sweeps: Annotated[int, Range(1, 1_000_000)] = 500
     """Value-iteration sweeps."""
+    warm_start: bool = True
+    """Continue each option's ARS from its last round's policy (the reference's way);
+    false retrains every option from scratch each round."""
+    env_steps: Annotated[int, Range(1, MAX_EPISODES, why=EPISODES_WHY)] | None = None
+    """Budget in counted env steps: no round starts once it is reached (the round that
+    crosses it finishes). None: only ``outer_iterations`` limits the run."""
+
+    def budgeted(self, env_steps: int) -> RAVIConfig:
+        """These settings under a budget of ``env_steps`` (``dirl compare --budget``): the
+        budget, not the round count, ends the run."""
+        return replace(self, env_steps=env_steps, outer_iterations=MAX_ROUNDS)
 
 
 class RoomRegions:
@@ -217,6 +234,7 @@ class _Trainer:
             INITIAL_POOL, np.random.default_rng([task.seed, 1 << 20])
         )
         self.policies: dict[str, Any] = {}
+        self.learned: dict[str, LearnResult] = {}  # each option's last ARS result (warm start)
         self.path: list[Edge] = []  # the last round's greedy path
         self.last_success = 0.0
         self.it = 0
@@ -238,6 +256,11 @@ class _Trainer:
             edges = {e.key: e for e in self.b.graph.edges}
             self.path = [edges[k] for k in data["path"]]
             self.last_success = float(data["success"])
+            for k, rec in data.get("warm", {}).items():
+                t = ck.load_tensors(self.ctx.run_dir / rec["file"], rec["sha256"])
+                stat = np.asarray(t.pop("obs_stat"))
+                pol = MLPPolicy.from_state(t, rec["architecture"])
+                self.learned[edges[k].key] = LearnResult(pol, 0, state={"obs_stat": stat})
         except (KeyError, TypeError, ValueError) as e:
             raise CheckpointError(
                 f"{self.ctx.run_dir}: R-avi's saved state does not fit ({e})"
@@ -247,12 +270,15 @@ class _Trainer:
         self.resume()
         m, cb, g, cfg = self.m, self.cb, self.b.graph, self.cfg
         m.start_mode = "restore"
-        m.method_data.update({"learner": "ars", "outer_iterations": cfg.outer_iterations})
+        m.method_data.update(
+            {"learner": "ars", "outer_iterations": cfg.outer_iterations,
+             "warm_start": cfg.warm_start, "env_steps_budget": cfg.env_steps}
+        )  # fmt: skip
         cb.on_checkpoint(m)
         cb.on_start(self.ctx.run_dir, g, 0)
         t0 = time.perf_counter() - self.wall0
         path = self.path
-        while self.it < cfg.outer_iterations:
+        while self.it < cfg.outer_iterations and not self.spent():
             p, r = {}, {}
             for e in g.edges:
                 p[e.key] = self.train_edge(e)
@@ -266,6 +292,9 @@ class _Trainer:
             self.save_state(t0)
         return self.finish(path, t0)
 
+    def spent(self) -> bool:
+        return self.cfg.env_steps is not None and self.env_steps >= self.cfg.env_steps
+
     def train_edge(self, e: Edge) -> float:
         cfg, src = self.cfg, e.src
         start = self.pools[src]
@@ -277,7 +306,9 @@ class _Trainer:
         res = ars_learn(
             task, self.ars, self.rng(e.src, e.dst, 1),
             lambda info: self.cb.on_iteration(e, info), episodes=cfg.option_episodes,
+            init=self.learned.get(e.key) if cfg.warm_start else None,
         )  # fmt: skip
+        self.learned[e.key] = res
         disc, reached, steps = _rollouts(
             task, res.policy, cfg.smdp_rollouts, self.rng(e.src, e.dst, 2), cfg.gamma
         )
@@ -357,7 +388,16 @@ class _Trainer:
 
     def save_state(self, t0: float) -> None:
         files = RunFiles(arrays={f"ravi/pool-u{v}.npy": p for v, p in self.pools.items()})
+        warm: dict[str, dict[str, Any]] = {}
+        if self.cfg.warm_start:  # what the next round's ARS continues from
+            for k, res in self.learned.items():
+                tensors, arch = res.policy.to_state()
+                f = f"ravi/warm-{k}.safetensors"
+                files.tensors[f] = tensors | {"obs_stat": (res.state or {})["obs_stat"]}
+                warm[k] = {"file": f, "architecture": arch}
         self.cb.on_files(files)
+        for rec in warm.values():
+            rec["sha256"] = files.sha256[rec["file"]]
         self.m.method_data["ravi_state"] = {
             "iteration": self.it,
             "env_steps": self.env_steps,
@@ -368,6 +408,7 @@ class _Trainer:
                 str(v): {"file": f, "sha256": files.sha256[f]}
                 for v, f in ((v, f"ravi/pool-u{v}.npy") for v in self.pools)
             },
+            "warm": warm,
         }
         self.m.total_env_steps = self.env_steps
         self.cb.on_checkpoint(self.m)
@@ -382,6 +423,7 @@ class _Trainer:
         m.total_env_steps = self.env_steps
         m.search_wall_s = round(time.perf_counter() - t0, 3)
         m.method_data["final_success"] = self.last_success
+        m.method_data["stopped"] = "env_steps" if self.spent() else "outer_iterations"
         m.status = "complete"
         self.cb.on_checkpoint(m)
         self.cb.on_finish(m)

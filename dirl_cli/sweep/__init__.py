@@ -90,8 +90,12 @@ def run_sweep(
     *,
     on_job: Callable[[Job, dict[str, Any], Progress], None] | None = None,
     plots: bool = True,
+    keep: list[dict[str, Any]] | None = None,
 ) -> SweepResult:
     """Run every job not yet finished on ``backend``; returns all rows in grid order.
+
+    ``keep``: rows of other runs (an earlier sweep into the same ``out``) that
+    ``OUT/results.csv`` keeps ahead of this sweep's; they are not in the result.
 
     ``on_job(job, row, progress)`` hears of each job that ends (skipped jobs are counted in
     ``progress.skipped`` and ``progress.done`` from the start)."""
@@ -111,14 +115,15 @@ def run_sweep(
     prog.skipped = prog.done = len(jobs) - len(todo)
     prog.failed = sum(r["status"] != "ok" for r in rows.values() if r["status"] != "pending")
     csv_path = out / RESULTS
-    write_csv(csv_path, [rows[i] for i in ids])
+    keep = list(keep or [])
+    write_csv(csv_path, keep + [rows[i] for i in ids])
     try:
         for job, row in backend.run(todo):
             rows[job.id] = row
             prog.slots = max(1, backend.slots)  # a cluster's size is known once joined
             prog.done += 1
             prog.failed += row["status"] != "ok"
-            write_csv(csv_path, [rows[i] for i in ids])
+            write_csv(csv_path, keep + [rows[i] for i in ids])
             if on_job is not None:
                 on_job(job, row, prog)
     finally:

@@ -7,11 +7,18 @@ when the search ends) and ``final`` for the sweep's evaluation of the returned p
 (the task's ``eval.episodes`` fresh rollouts at its eval horizon, the same for every
 method). Success is always judged by the spec's Boolean monitor.
 
-``compare-<env>.png`` (Figure 3's layout): one panel per task, success against env steps.
-A method with one run per seed (the baselines) is a line, the mean over seeds of its
-``curve`` rows, each run's curve starting at (0, 0) and read as a step function, cut at
-the shortest run's last point, with a +-1 std band. DiRL (several budgets k) is points:
-the mean env steps and mean ``final`` success over seeds at each k, error bars +-1 std.
+``compare-<env>.png`` (Figure 3's layout): one panel per task, success against env steps,
+one colour per method (:data:`COLOURS`). A baseline (every method but DiRL) is a line, the
+mean over its runs of their ``curve`` rows, each run's curve starting at (0, 0) and read as
+a step function, cut at the shortest run's last point, with a +-1 std band. DiRL (several
+budgets k) is points: the mean env steps and mean ``final`` success over seeds at each k,
+error bars +-1 std. R-avi's curve is the spec's success like every method's; its
+``reach_final`` (the paper's upper bound) stays in ``curve.jsonl`` and is not drawn.
+
+Rerunning ``dirl compare`` into the same directory merges (:func:`merge_rows`): the rows
+of the runs it redoes are rebuilt from their run directories, every other row stays, so a
+comparison can grow by methods without losing earlier ones (whose run directories may be
+gone).
 """
 
 from __future__ import annotations
@@ -84,6 +91,114 @@ def curve_rows(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+def merge_rows(old: list[dict[str, Any]], new: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``old`` rows (an earlier table of the same directory) that ``new`` does not redo,
+    then ``new``: an old row goes when ``new`` has a row of the same run and kind (a run
+    whose directory is gone keeps its old curve rows)."""
+    redone = {(r["run_dir"], r.get("kind", "")) for r in new}
+    return [r for r in old if (r["run_dir"], r.get("kind", "")) not in redone] + new
+
+
+class Budget:
+    """``dirl compare --budget``: env steps per run of every method that takes a budget,
+    per task. Comma-separated entries, each ``VALUE`` (every task without its own entry) or
+    ``TASK=VALUE`` (TASK a task label such as ``rooms9/phi1``, or its file stem ``phi1``
+    for every task of that name); VALUE is a number of env steps (``5000000``, ``5e6``) or
+    ``auto:F``, F times DiRL's mean env steps at its largest k for that task (mean over
+    seeds, the runs in the same comparison directory, so DiRL runs first)."""
+
+    def __init__(self, text: str):
+        from dirl_cli.errors import UsageError
+
+        self.text = text
+        self.default: tuple[str, float] | None = None
+        self.per_task: dict[str, tuple[str, float]] = {}
+        for part in (p.strip() for p in text.split(",")):
+            task, eq, value = part.rpartition("=")
+            if not part or (eq and not task.strip()):
+                raise UsageError(f"--budget: `{part}` is not VALUE or TASK=VALUE")
+            v = self._value(value.strip(), part)
+            key = task.strip()
+            if not eq:
+                if self.default is not None:
+                    raise UsageError("--budget gives more than one value for all tasks")
+                self.default = v
+            elif self.per_task.setdefault(key, v) != v:
+                raise UsageError(f"--budget gives task `{key}` two values")
+
+    @staticmethod
+    def _value(text: str, part: str) -> tuple[str, float]:
+        from dirl_cli.errors import UsageError
+
+        kind, colon, num = text.partition(":")
+        try:
+            x = float(num if colon else text)
+        except ValueError:
+            x = float("nan")
+        if colon and kind != "auto":
+            raise UsageError(f"--budget: `{part}`: write auto:F (F times DiRL's env steps)")
+        if not (x > 0 and x < 1e13):  # also catches nan
+            raise UsageError(f"--budget: `{part}` is not a positive number below 1e13")
+        if not colon and (x != int(x) or x < 1):
+            raise UsageError(f"--budget: `{part}` is not a whole number of env steps")
+        return ("auto", x) if colon else ("steps", x)
+
+    @property
+    def needs_dirl(self) -> bool:
+        vals = [*self.per_task.values(), *([self.default] if self.default else [])]
+        return any(k == "auto" for k, _ in vals)
+
+    def entry(self, label: str) -> tuple[str, float] | None:
+        stem = label.rpartition("/")[2]
+        return self.per_task.get(label, self.per_task.get(stem, self.default))
+
+    def check_tasks(self, labels: list[str]) -> None:
+        """Every ``TASK=`` entry names one of the tasks (a typo is an error, not a no-op)."""
+        from dirl_cli.errors import UsageError
+
+        names = set(labels) | {x.rpartition("/")[2] for x in labels}
+        for key in self.per_task:
+            if key not in names:
+                import difflib
+
+                near = difflib.get_close_matches(key, sorted(names), n=1)
+                hint = f"; did you mean `{near[0]}`?" if near else ""
+                raise UsageError(f"--budget: `{key}` is none of the tasks compared{hint}")
+
+    def resolve(self, labels: list[str], rows: list[dict[str, Any]]) -> dict[str, int]:
+        """Env steps per task label (tasks with no entry left out); ``rows``: the curve
+        table that holds DiRL's runs, for ``auto:F``."""
+        from dirl_cli.errors import UsageError
+
+        out: dict[str, int] = {}
+        for label in labels:
+            e = self.entry(label)
+            if e is None:
+                continue
+            kind, x = e
+            if kind == "steps":
+                out[label] = int(x)
+                continue
+            mean = dirl_mean_steps(rows, label)
+            if mean is None:
+                raise UsageError(
+                    f"--budget auto:{x:g} for {label}: the comparison directory has no DiRL "
+                    "run of that task (add dirl to --methods, or give a number)"
+                )
+            out[label] = max(1, int(np.ceil(x * mean[1])))
+        return out
+
+
+def dirl_mean_steps(rows: list[dict[str, Any]], task: str) -> tuple[int, float] | None:
+    """(k, mean env steps over seeds) of DiRL's final rows at its largest k for ``task``."""
+    fin = [r for r in rows if r["method"] == "dirl" and r["task"] == task and r["kind"] == "final"]
+    if not fin:
+        return None
+    k = max(int(_num(r["budget"])) for r in fin)
+    steps = [_num(r["env_steps"]) for r in fin if int(_num(r["budget"])) == k]
+    return k, float(np.mean(steps))
+
+
 def write_curves(path: Path, rows: list[dict[str, Any]]) -> None:
     from dirl_cli.sweep.results import write_csv
 
@@ -126,6 +241,19 @@ def _num(v: Any) -> float:
         return 0.0
 
 
+POINT_METHODS = ("dirl",)
+"""Methods drawn as points, one per budget k (their runs end when their search does)."""
+COLOURS = {"dirl": "C0", "spectrl": "C1", "tltl": "C2", "qrm": "C3", "crm": "C4",
+           "hrm": "C5", "ravi": "C6"}  # fmt: skip
+"""One colour per method, the same in every plot."""
+
+
+def method_colours(methods: list[str]) -> dict[str, str]:
+    """Each method's colour: its own in :data:`COLOURS`, the rest C7, C8, ... in order."""
+    extra = iter(f"C{i}" for i in range(7, 100))
+    return {m: COLOURS.get(m) or next(extra) for m in methods}
+
+
 def write_compare_plots(rows: list[dict[str, Any]], out: Path) -> list[Path]:
     """``compare-<env>.png`` per env (see the module docstring); returns the files."""
     from dirl_cli.sweep.plots import _figure
@@ -139,7 +267,7 @@ def write_compare_plots(rows: list[dict[str, Any]], out: Path) -> list[Path]:
         methods = sorted({r["method"] for r in env_rows})
         fig = _figure((3.6 * len(tasks), 3.2))
         axes = fig.subplots(1, len(tasks), squeeze=False)[0]
-        colours = {m: f"C{i}" for i, m in enumerate(methods)}
+        colours = method_colours(methods)
         for ax, task in zip(axes, tasks, strict=True):
             for method in methods:
                 rs = [r for r in env_rows if r["task"] == task and r["method"] == method]
@@ -158,28 +286,30 @@ def write_compare_plots(rows: list[dict[str, Any]], out: Path) -> list[Path]:
 
 
 def _draw(ax, method: str, rs: list[dict[str, Any]], colour: str) -> None:
-    budgets = sorted({int(_num(r["budget"])) for r in rs})
-    finals = [r for r in rs if r["kind"] == "final"]
-    per_run: dict[tuple[int, int], list[tuple[float, float]]] = defaultdict(list)
-    for r in rs:
-        if r["kind"] == "curve":
-            per_run[(int(_num(r["budget"])), int(_num(r["seed"])))].append(
-                (_num(r["env_steps"]), _num(r["success"]))
-            )
-    one_run_per_seed = len(budgets) == 1 and all(len(v) > 1 for v in per_run.values())
-    if one_run_per_seed and per_run:
-        xs, mean, std = mean_curve(list(per_run.values()))
-        n = len(per_run)
-        ax.plot(xs, mean, color=colour, label=f"{method} ({n} seed{'s' if n > 1 else ''})")
-        lo, hi = np.maximum(mean - std, 0.0), np.minimum(mean + std, 1.0)
-        ax.fill_between(xs, lo, hi, color=colour, alpha=0.2)
+    if method in POINT_METHODS:
+        _draw_points(ax, method, rs, colour)
         return
+    per_run: dict[str, list[tuple[float, float]]] = defaultdict(list)
+    for r in rs:  # a run is its directory: two budgets of one seed are two runs
+        if r["kind"] == "curve":
+            per_run[r["run_dir"]].append((_num(r["env_steps"]), _num(r["success"])))
+    if not per_run:  # no curve (a run that logs none): its final evaluations as points
+        _draw_points(ax, method, rs, colour)
+        return
+    xs, mean, std = mean_curve(list(per_run.values()))
+    n = len(per_run)
+    ax.plot(xs, mean, color=colour, label=f"{method} ({n} run{'s' if n > 1 else ''})")
+    lo, hi = np.maximum(mean - std, 0.0), np.minimum(mean + std, 1.0)
+    ax.fill_between(xs, lo, hi, color=colour, alpha=0.2)
+
+
+def _draw_points(ax, method: str, rs: list[dict[str, Any]], colour: str) -> None:
+    finals = [r for r in rs if r["kind"] == "final"]
     xs, ys, es = [], [], []
-    for b in budgets:
+    for b in sorted({int(_num(r["budget"])) for r in finals}):
         pts = [r for r in finals if int(_num(r["budget"])) == b]
-        if pts:
-            xs.append(np.mean([_num(r["env_steps"]) for r in pts]))
-            ys.append(np.mean([_num(r["success"]) for r in pts]))
-            es.append(np.std([_num(r["success"]) for r in pts]))
+        xs.append(np.mean([_num(r["env_steps"]) for r in pts]))
+        ys.append(np.mean([_num(r["success"]) for r in pts]))
+        es.append(np.std([_num(r["success"]) for r in pts]))
     if xs:
         ax.errorbar(xs, ys, yerr=es, marker="o", capsize=3, color=colour, label=f"{method} (k)")

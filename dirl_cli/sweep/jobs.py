@@ -46,7 +46,8 @@ class Job:
     edges: int
     workers: int = 1
     env_steps: int | None = None
-    """A method's budget in env steps (SPECTRL, TLTL: ``train.<method>.env_steps``)."""
+    """A method's budget in env steps (``train.<method>.env_steps``: SPECTRL, TLTL, QRM,
+    CRM, HRM, R-avi)."""
 
     @property
     def id(self) -> str:
@@ -68,13 +69,15 @@ def plan_jobs(
     methods: list[str] | None = None,
     eval_episodes: int | None = None,
     workers: int = 1,
-    env_steps: int | None = None,
+    env_steps: int | dict[str, int] | None = None,
 ) -> list[Job]:
     """The grid task x method x budget x seed, in that order (each task file is loaded and
     checked first, so a bad file fails the sweep before any job starts). ``budgets`` None:
     each task's own ``train.episodes_per_edge``; ``methods`` None: each task's own method.
     ``env_steps``: the budget in env steps of every method that has one (``env_steps`` in
-    its settings: SPECTRL, TLTL); the job's name then ends in ``-b<steps>``."""
+    its settings: SPECTRL, TLTL, QRM, CRM, HRM, R-avi), one for all tasks or one per task
+    label (a task left out keeps its method's own); the job's name then ends in
+    ``-b<steps>``."""
     from dirl_cli.bind import task_graph
     from dirl_cli.config import load_task
     from dirl_cli.train import override
@@ -103,7 +106,8 @@ def plan_jobs(
             for budget in budgets or [task.train.episodes_per_edge]:
                 for seed in seeds:
                     t = override(task, seed=seed, episodes_per_edge=budget, method=method)
-                    steps = env_steps if has_env_steps(t) else None
+                    cap = env_steps.get(label) if isinstance(env_steps, dict) else env_steps
+                    steps = cap if has_env_steps(t) else None
                     cap = "" if steps is None else f"-b{steps}"
                     jid = f"{label.replace('/', '-')}-{method}-k{budget}{cap}-s{seed}"
                     jobs.append(
@@ -131,12 +135,19 @@ def has_env_steps(task: Any) -> bool:
 
 
 def with_env_steps(task: Any, env_steps: int | None) -> Any:
-    """The task with its method's env-step budget set (unchanged without one)."""
+    """The task with its method's env-step budget set (unchanged without one): the
+    settings' own ``budgeted(env_steps)`` where they have one (QRM/CRM/HRM: a curve point
+    every 1/15 of the budget; R-avi: the budget, not the round count, ends the run), else
+    just ``env_steps`` (SPECTRL, TLTL)."""
     if env_steps is None or not has_env_steps(task):
         return task
     import dataclasses
 
-    cfg = dataclasses.replace(task.method_config, env_steps=env_steps)
+    budgeted = getattr(task.method_config, "budgeted", None)
+    if budgeted is not None:
+        cfg = budgeted(env_steps)
+    else:
+        cfg = dataclasses.replace(task.method_config, env_steps=env_steps)
     return dataclasses.replace(task, method_config=cfg)
 
 

@@ -2,11 +2,13 @@
 
     python benchmarks/summarize_compare.py benchmarks/results/paper_compare/rooms9/curves.csv
 
-Per task and method: final success (the sweep's evaluation of the returned policy, the
+Per task and method (every method in the table: DiRL, SPECTRL, TLTL, QRM, CRM, HRM,
+R-avi; a method that refused a task, as R-avi does 9-rooms phi1, has no rows): final success (the sweep's evaluation of the returned policy, the
 task's eval.episodes fresh rollouts at its eval horizon) as mean (min) over seeds, env
-steps, the env steps at which each seed's curve first reaches 0.7 (mean over the seeds
+steps, the env steps at which each run's curve first reaches 0.7 (mean over the seeds
 that do; how many do), and the baselines' mean curve at DiRL's steps (DiRL's largest k,
-mean over seeds) next to DiRL's own success there.
+mean over seeds) next to DiRL's own success there. Success is always the spec's (R-avi's
+``reach_final`` is not in curves.csv).
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ def main(path: str) -> None:
             for r in rs:
                 src = "final" if method == "dirl" else "curve"
                 if r["kind"] == src:
-                    runs[r["seed"]].append((float(r["env_steps"]), float(r["success"] or 0)))
+                    runs[r["run_dir"]].append((float(r["env_steps"]), float(r["success"] or 0)))
             first = [min((x for x, y in pts if y >= 0.7), default=None) for pts in runs.values()]
             hit = [x for x in first if x is not None]
             at = ""

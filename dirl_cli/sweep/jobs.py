@@ -3,8 +3,9 @@
 A job is a plain, picklable description (:class:`Job`); :func:`run_job` does the work in
 whatever process the backend chose and returns one results row (a dict of
 :data:`~dirl_cli.sweep.results.FIELDS`). It never raises for a job that goes wrong: a
-search that finds no path is a ``no-path`` row, anything else a ``crashed`` row with the
-error, so one bad job never stops a sweep.
+search that finds no path is a ``no-path`` row, a method that refuses the task before
+training (nothing saved) a ``refused`` row with its reason, anything else a ``crashed`` row
+with the error, so one bad job never stops a sweep.
 
 Resuming is the run directory's own: a job whose directory holds a run that is not
 complete continues it with ``train(resume=True)`` (saved edges are kept), a complete run
@@ -23,8 +24,9 @@ from typing import Any
 
 from dirl_cli.errors import DirlError, UsageError
 
-FINISHED = ("ok", "no-path")
-"""Row statuses that a rerun would only repeat (a no-path search is deterministic)."""
+FINISHED = ("ok", "no-path", "refused")
+"""Row statuses that a rerun would only repeat (a no-path search is deterministic, and so
+is a method's refusal of a task, e.g. R-avi's of overlapping regions)."""
 
 EVAL_SEED_BASE = 1000
 """Evaluation rollouts of seed s use seed 1000 + s (fresh starts, never the training ones)."""
@@ -232,6 +234,9 @@ def _train_and_eval(job: Job, row: dict[str, Any]) -> None:
             )
             m = train(with_env_steps(task, job.env_steps), run_dir, workers=job.workers)
     except TrainingError as e:
+        if not (run_dir / "manifest.json").exists():  # the method refused the task
+            row.update(status="refused", error=str(e).splitlines()[0][:300])
+            return
         m = ck.read_manifest(run_dir)
         row.update(status="no-path", env_steps=m.total_env_steps, error=str(e).split(":")[0])
         row["train_wall_s"] = round(time.perf_counter() - t0, 2)

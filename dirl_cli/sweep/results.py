@@ -4,9 +4,10 @@ One row per job, the columns :data:`FIELDS`: the job (task, method, seed, budget
 cost (env_steps: every step simulated in training, estimates included; wall, train_wall_s,
 eval_wall_s in seconds), what it achieved (success on ``episodes`` fresh evaluation rollouts
 judged by the spec's monitor, with its 95% Wilson interval ci95_low/ci95_high), its
-``status`` (``ok``, ``no-path``, ``crashed``, or ``pending`` while not run) and its
-``run_dir``. Then env, edges (of the abstract graph), path and error. Rows that have no
-success (no-path, crashed, pending) leave success and the interval empty.
+``status`` (``ok``, ``no-path``, ``refused`` (the method cannot run the task; ``error``
+says why), ``crashed``, or ``pending`` while not run) and its ``run_dir``. Then env, edges
+(of the abstract graph), path and error. Rows that have no success (no-path, refused,
+crashed, pending) leave success and the interval empty.
 """
 
 from __future__ import annotations

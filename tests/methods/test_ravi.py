@@ -42,6 +42,16 @@ def test_refuses_overlapping_regions(tmp_path):
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "disjoint subgoal regions" in lines[0]
     assert "u0 (the start distribution) and u2 (reach(0, 0)) overlap" in lines[0]
+    assert not (tmp_path / "run").exists()  # refused before anything was saved: no folder
+
+
+def test_a_sweep_job_it_refuses_is_a_refused_row(tmp_path):
+    from dirl_cli.sweep.jobs import is_finished, plan_jobs, run_job
+
+    (job,) = plan_jobs([ROOT / "specs" / "rooms9" / "phi1.yaml"], [0], tmp_path, methods=["ravi"])
+    row = run_job(job)
+    assert row["status"] == "refused" and "disjoint subgoal regions" in row["error"]
+    assert is_finished(job) and not Path(job.run_dir).exists()
 
 
 def test_refuses_an_env_without_a_region_sampler():

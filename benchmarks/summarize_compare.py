@@ -3,9 +3,9 @@
     python benchmarks/summarize_compare.py benchmarks/results/paper_compare/rooms9/curves.csv
 
 Per task and method (every method in the table: DiRL, SPECTRL, TLTL, QRM, CRM, HRM,
-R-avi; a method that refused a task, as R-avi does 9-rooms phi1, has no rows): final success (the sweep's evaluation of the returned policy, the
-task's eval.episodes fresh rollouts at its eval horizon) as mean (min) over seeds, env
-steps, the env steps at which each run's curve first reaches 0.7 (mean over the seeds
+R-avi; a method that refused a task, as R-avi does 9-rooms phi1, has no rows): final
+success (the sweep's evaluation of the returned policy, the task's eval.episodes fresh
+rollouts at its eval horizon) as mean (min) over seeds, env steps, the env steps at which each run's curve first reaches 0.7 (mean over the seeds
 that do; how many do), and the baselines' mean curve at DiRL's steps (DiRL's largest k,
 mean over seeds) next to DiRL's own success there. Success is always the spec's (R-avi's
 ``reach_final`` is not in curves.csv).

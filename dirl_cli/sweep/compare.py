@@ -8,9 +8,10 @@ when the search ends) and ``final`` for the sweep's evaluation of the returned p
 method). Success is always judged by the spec's Boolean monitor.
 
 ``compare-<env>.png`` (Figure 3's layout): one panel per task, success against env steps,
-one colour per method (:data:`COLOURS`). A baseline (every method but DiRL) is a line, the
-mean over its runs of their ``curve`` rows, each run's curve starting at (0, 0) and read as
-a step function, cut at the shortest run's last point, with a +-1 std band. DiRL (several
+one colour per method (:data:`COLOURS`), one legend for all panels. A baseline (every
+method but DiRL) is a line, the mean over its runs of their ``curve`` rows, each run's curve
+starting at (0, 0) and read (and drawn) as a step function, cut at the shortest run's last
+point, with a +-1 std band. DiRL (several
 budgets k) is points: the mean env steps and mean ``final`` success over seeds at each k,
 error bars +-1 std. R-avi's curve is the spec's success like every method's; its
 ``reach_final`` (the paper's upper bound) stays in ``curve.jsonl`` and is not drawn.
@@ -277,8 +278,13 @@ def write_compare_plots(rows: list[dict[str, Any]], out: Path) -> list[Path]:
             ax.set_ylim(-0.05, 1.05)
             ax.grid(alpha=0.3)
         axes[0].set_ylabel("success (fresh rollouts)")
-        axes[0].legend(fontsize=8, loc="lower right")
-        fig.tight_layout()
+        legend: dict[str, Any] = {}  # every method of any panel, once, in the figure's legend
+        for ax in axes:
+            for h, label in zip(*ax.get_legend_handles_labels(), strict=True):
+                legend.setdefault(label, h)
+        width = fig.get_size_inches()[0]
+        fig.legend(list(legend.values()), list(legend), fontsize=8, loc="center right")
+        fig.tight_layout(rect=(0, 0, 1 - 1.3 / width, 1))
         path = out / f"compare-{env}.png"
         fig.savefig(path, dpi=110)
         written.append(path)
@@ -297,10 +303,9 @@ def _draw(ax, method: str, rs: list[dict[str, Any]], colour: str) -> None:
         _draw_points(ax, method, rs, colour)
         return
     xs, mean, std = mean_curve(list(per_run.values()))
-    n = len(per_run)
-    ax.plot(xs, mean, color=colour, label=f"{method} ({n} run{'s' if n > 1 else ''})")
+    ax.plot(xs, mean, color=colour, label=method, drawstyle="steps-post")  # as computed
     lo, hi = np.maximum(mean - std, 0.0), np.minimum(mean + std, 1.0)
-    ax.fill_between(xs, lo, hi, color=colour, alpha=0.2)
+    ax.fill_between(xs, lo, hi, color=colour, alpha=0.2, step="post")
 
 
 def _draw_points(ax, method: str, rs: list[dict[str, Any]], colour: str) -> None:

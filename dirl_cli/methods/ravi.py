@@ -5,7 +5,8 @@ The abstract states are the graph's vertices, each with its region (the initial 
 the start distribution), the options its edges. Each outer iteration
 
 1. trains every edge's option with ARS (:func:`dirl_cli.algos.ars.learn`, on the edge's
-   :class:`~dirl_cli.envs.edge.EdgeTask` as DiRL poses it) from the start distribution D_q
+   :class:`~dirl_cli.envs.edge.EdgeTask` as DiRL poses it, continuing from the option's
+   policy of the round before: ``warm_start``) from the start distribution D_q
    of its source region: the states the greedy path reached there so far, or, while there
    are none, states drawn uniformly from the region (hence a region sampler is needed);
 2. estimates the abstract SMDP from ``smdp_rollouts`` rollouts per option:

@@ -105,6 +105,35 @@ def test_same_seed_same_weights():
     assert not np.array_equal(a.policy.weights[0], c.policy.weights[0])
 
 
+def test_init_continues_the_run_exactly():
+    """5 + 5 iterations with init= (one generator throughout) are the 10-iteration run:
+    the weights and the running observation statistics carry over, nothing else differs."""
+    cfg = ARSConfig(stop_success=None)
+    whole = learn(next_room_edge(0), cfg, np.random.default_rng(5), episodes=600)
+    rng = np.random.default_rng(5)
+    first = learn(next_room_edge(0), cfg, rng, episodes=300)
+    second = learn(next_room_edge(0), cfg, rng, episodes=300, init=first)
+    assert first.state["obs_stat"][0] < second.state["obs_stat"][0] == whole.state["obs_stat"][0]
+    for a, b in zip(whole.policy.weights + whole.policy.biases,
+                    second.policy.weights + second.policy.biases, strict=True):  # fmt: skip
+        assert np.array_equal(a, b)
+    assert np.array_equal(whole.policy.obs_std, second.policy.obs_std)
+    assert [r["mean_return"] for r in whole.log[5:]] == [r["mean_return"] for r in second.log]
+    # the initial result is not changed by continuing from it
+    again = learn(next_room_edge(0), cfg, np.random.default_rng(5), episodes=300)
+    assert np.array_equal(again.policy.weights[0], first.policy.weights[0])
+
+
+def test_init_must_fit_the_task_and_settings():
+    cfg = ARSConfig(stop_success=None)
+    first = learn(next_room_edge(0), cfg, np.random.default_rng(0), episodes=60)
+    with pytest.raises(ValueError, match="initial policy is 2 -> \\[30, 30\\]"):
+        learn(next_room_edge(0), ARSConfig(hidden=(8,)), np.random.default_rng(0), init=first)
+    bare = dataclasses.replace(first, state=None)
+    with pytest.raises(ValueError, match="no observation statistics"):
+        learn(next_room_edge(0), ARSConfig(), np.random.default_rng(0), init=bare)
+
+
 def test_every_simulated_step_is_counted():
     task = next_room_edge(0)
     res = learn(

@@ -3,8 +3,9 @@
 A job is a plain, picklable description (:class:`Job`); :func:`run_job` does the work in
 whatever process the backend chose and returns one results row (a dict of
 :data:`~dirl_cli.sweep.results.FIELDS`). It never raises for a job that goes wrong: a
-search that finds no path is a ``no-path`` row, anything else a ``crashed`` row with the
-error, so one bad job never stops a sweep.
+search that finds no path is a ``no-path`` row, a method that refuses the task before
+training (nothing saved) a ``refused`` row with its reason, anything else a ``crashed`` row
+with the error, so one bad job never stops a sweep.
 
 Resuming is the run directory's own: a job whose directory holds a run that is not
 complete continues it with ``train(resume=True)`` (saved edges are kept), a complete run
@@ -23,8 +24,9 @@ from typing import Any
 
 from dirl_cli.errors import DirlError, UsageError
 
-FINISHED = ("ok", "no-path")
-"""Row statuses that a rerun would only repeat (a no-path search is deterministic)."""
+FINISHED = ("ok", "no-path", "refused")
+"""Row statuses that a rerun would only repeat (a no-path search is deterministic, and so
+is a method's refusal of a task, e.g. R-avi's of overlapping regions)."""
 
 EVAL_SEED_BASE = 1000
 """Evaluation rollouts of seed s use seed 1000 + s (fresh starts, never the training ones)."""
@@ -46,7 +48,8 @@ class Job:
     edges: int
     workers: int = 1
     env_steps: int | None = None
-    """A method's budget in env steps (SPECTRL, TLTL: ``train.<method>.env_steps``)."""
+    """A method's budget in env steps (``train.<method>.env_steps``: SPECTRL, TLTL, QRM,
+    CRM, HRM, R-avi)."""
 
     @property
     def id(self) -> str:
@@ -68,13 +71,15 @@ def plan_jobs(
     methods: list[str] | None = None,
     eval_episodes: int | None = None,
     workers: int = 1,
-    env_steps: int | None = None,
+    env_steps: int | dict[str, int] | None = None,
 ) -> list[Job]:
     """The grid task x method x budget x seed, in that order (each task file is loaded and
     checked first, so a bad file fails the sweep before any job starts). ``budgets`` None:
     each task's own ``train.episodes_per_edge``; ``methods`` None: each task's own method.
     ``env_steps``: the budget in env steps of every method that has one (``env_steps`` in
-    its settings: SPECTRL, TLTL); the job's name then ends in ``-b<steps>``."""
+    its settings: SPECTRL, TLTL, QRM, CRM, HRM, R-avi), one for all tasks or one per task
+    label (a task left out keeps its method's own); the job's name then ends in
+    ``-b<steps>``."""
     from dirl_cli.bind import task_graph
     from dirl_cli.config import load_task
     from dirl_cli.train import override
@@ -103,7 +108,8 @@ def plan_jobs(
             for budget in budgets or [task.train.episodes_per_edge]:
                 for seed in seeds:
                     t = override(task, seed=seed, episodes_per_edge=budget, method=method)
-                    steps = env_steps if has_env_steps(t) else None
+                    cap = env_steps.get(label) if isinstance(env_steps, dict) else env_steps
+                    steps = cap if has_env_steps(t) else None
                     cap = "" if steps is None else f"-b{steps}"
                     jid = f"{label.replace('/', '-')}-{method}-k{budget}{cap}-s{seed}"
                     jobs.append(
@@ -131,12 +137,19 @@ def has_env_steps(task: Any) -> bool:
 
 
 def with_env_steps(task: Any, env_steps: int | None) -> Any:
-    """The task with its method's env-step budget set (unchanged without one)."""
+    """The task with its method's env-step budget set (unchanged without one): the
+    settings' own ``budgeted(env_steps)`` where they have one (QRM/CRM/HRM: a curve point
+    every 1/15 of the budget; R-avi: the budget, not the round count, ends the run), else
+    just ``env_steps`` (SPECTRL, TLTL)."""
     if env_steps is None or not has_env_steps(task):
         return task
     import dataclasses
 
-    cfg = dataclasses.replace(task.method_config, env_steps=env_steps)
+    budgeted = getattr(task.method_config, "budgeted", None)
+    if budgeted is not None:
+        cfg = budgeted(env_steps)
+    else:
+        cfg = dataclasses.replace(task.method_config, env_steps=env_steps)
     return dataclasses.replace(task, method_config=cfg)
 
 
@@ -221,6 +234,9 @@ def _train_and_eval(job: Job, row: dict[str, Any]) -> None:
             )
             m = train(with_env_steps(task, job.env_steps), run_dir, workers=job.workers)
     except TrainingError as e:
+        if not (run_dir / "manifest.json").exists():  # the method refused the task
+            row.update(status="refused", error=str(e).splitlines()[0][:300])
+            return
         m = ck.read_manifest(run_dir)
         row.update(status="no-path", env_steps=m.total_env_steps, error=str(e).split(":")[0])
         row["train_wall_s"] = round(time.perf_counter() - t0, 2)

@@ -35,6 +35,30 @@ their 500 iterations, and on no other edge: paths and success were unchanged. Th
 that came closest to being cut is the obstacle edge (reach (2, 0) around (1, 0)), whose
 smallest relative gain before its first success (iteration 133) was 0.031 at w = 40,
 six times g (docs/benchmarks.md).
+
+Plateau (``plateau_window`` W, ``plateau_noise`` z, ``plateau_gain`` g, ``plateau_floor``):
+an edge that does succeed but never passes the early-stop check (its policy levels off
+near 0.92-0.95, say) would also spend its whole budget. With s_t the fraction of iteration
+t's perturbed rollouts that succeeded, m1 and m2 the means of s over the window of W
+iterations before last and the last one, and se = sqrt((var1 + var2) / W) the standard
+error of m2 - m1 from the windows' sample variances, ARS stops once m2 >= ``plateau_floor``
+and even the optimistic gain m2 - m1 + z se is below g (1 - m2), g of the failure rate
+still left: another W iterations would, at best, remove less than g of the failures. The
+floor keeps the rule off edges whose perturbed rollouts rarely succeed although the policy
+itself does (the obstacle edge: its perturbations clip the obstacle) and off the ramp
+before learning takes off. Like giving up, the test only watches, and the edge's cost is
+still estimated on fresh rollouts of the returned (last) policy. The constants were chosen
+by replaying the rule on the per-iteration logs of every shipped rooms task, seeds 0-4, run
+with the rule off (docs/benchmarks.md, "Plateaued edges"): with W = 80, z = 2, g = 0.2 and
+floor 0.5 it cuts the 4 edges that ran their full 500 iterations on a plateau (0.90-0.93
+training success) after 172-237 iterations, and none of the 142 that passed the check.
+The binding one is a slow riser (16-rooms blocked seed 3, edge 7-9: 0.955 to 0.99 over
+350 iterations, passing at 450), whose smallest optimistic gain was 0.40 of its gap, twice
+g; in replay W = 40 cut it at iteration 145 (training success 0.95), and on synthetic
+rises like it (60 Bernoulli rollouts per iteration, 50 noise draws) W = 80 stops 5 of
+50, W = 60 25 of 50. Every other
+edge that passed the check did so within 178 iterations, before two windows fill with the
+floor met (the obstacle edge's window means stay below 0.02).
 """
 
 from __future__ import annotations
@@ -106,6 +130,18 @@ class ARSConfig:
     giveup_gain: Annotated[float, Range(0, 1e6)] = 0.005
     """Least gain, as a fraction of the remaining gap (minus the recent window's mean), that
     counts as progress for ``giveup_window``."""
+    plateau_window: Annotated[int, Range(2, MAX_EPISODES)] | None = 80
+    """Stop an edge whose training success rate has levelled off: compare the mean success
+    rate of the perturbed rollouts over the last ``plateau_window`` iterations with the
+    window before (see ``plateau_gain``). None never stops on a plateau."""
+    plateau_noise: Annotated[float, Range(0, 100)] = 2.0
+    """z: the gain between the two windows counts as at most gain + z standard errors."""
+    plateau_gain: Annotated[float, Range(0, 1)] = 0.2
+    """Stop once that optimistic gain is below this fraction of the recent failure rate
+    (1 - the recent window's mean)."""
+    plateau_floor: Annotated[float, Range(0, 1)] = 0.5
+    """The plateau test applies only while the recent window's mean success rate is at
+    least this."""
 
     def cross_problems(self) -> list[tuple[str, str]]:
         """(field, why) for settings that cannot work together (each field's own range is
@@ -246,6 +282,22 @@ def _hopeless(closest: list[float], succeeded: bool, cfg: ARSConfig) -> bool:
     return recent < 0.0 and recent - before < cfg.giveup_gain * -recent
 
 
+def _plateaued(rates: list[float], cfg: ARSConfig) -> bool:
+    """The training success rate (one value per iteration) has levelled off: over the last
+    ``plateau_window`` iterations its mean m2 is at least ``plateau_floor`` and gained on
+    the window before, even counted ``plateau_noise`` standard errors high, less than
+    ``plateau_gain`` of 1 - m2."""
+    w = cfg.plateau_window
+    if w is None or len(rates) < 2 * w:
+        return False
+    before, recent = np.asarray(rates[-2 * w : -w]), np.asarray(rates[-w:])
+    m1, m2 = float(before.mean()), float(recent.mean())
+    if m2 < cfg.plateau_floor:
+        return False
+    se = float(np.sqrt((before.var(ddof=1) + recent.var(ddof=1)) / w))
+    return m2 - m1 + cfg.plateau_noise * se < cfg.plateau_gain * (1.0 - m2)
+
+
 def v2t_update(
     params: list[np.ndarray],
     deltas: list[np.ndarray],
@@ -298,6 +350,7 @@ def learn(
     last_check = -cfg.check_every
     passed = 0  # consecutive passing checks
     closest: list[float] = []  # per iteration: the best target value any rollout reached
+    rates: list[float] = []  # per iteration: the fraction of its rollouts that succeeded
     succeeded = False  # some training rollout has succeeded
     log: list[dict] = []
     for it in range(1, iterations + 1):
@@ -324,9 +377,12 @@ def learn(
             "sigma_r": sigma,
             "closest": closest[-1],
         }
+        rates.append(row["success_rate"])
         stop = _hopeless(closest, succeeded, cfg)
         if stop:
             row["gave_up"] = True
+        elif _plateaued(rates, cfg):
+            row["plateaued"] = stop = True
         if (
             cfg.stop_success is not None
             and row["success_rate"] >= cfg.check_trigger

@@ -240,3 +240,62 @@ def test_give_up_settings_are_checked():
     assert {f for f, _ in problems(ARSConfig(giveup_window=0))} == {"giveup_window"}
     assert {f for f, _ in problems(ARSConfig(giveup_gain=-1.0))} == {"giveup_gain"}
     assert problems(ARSConfig(giveup_window=None)) == []
+
+
+def _noisy(levels, seed=0):
+    """Training success rates around ``levels``: each iteration 60 Bernoulli rollouts."""
+    rng = np.random.default_rng(seed)
+    return [float(rng.binomial(60, p) / 60) for p in levels]
+
+
+def test_plateau_stops_on_a_flat_success_rate_not_on_a_slow_rise():
+    cfg = ARSConfig()  # the shipped W = 80, z = 2, g = 0.2, floor 0.5
+    w = cfg.plateau_window
+
+    def first_stop(rates):
+        return next((t for t in range(1, len(rates) + 1) if ars._plateaued(rates[:t], cfg)), None)
+
+    flat = _noisy([0.92] * 500)  # levelled off at 0.92: stops once two windows are full
+    t = first_stop(flat)
+    assert t is not None and 2 * w <= t < 3 * w
+    assert not ars._plateaued(flat[: 2 * w - 1], cfg)  # two full windows needed
+    assert not ars._plateaued(flat, dataclasses.replace(cfg, plateau_window=None))
+    # a slow rise like 16-rooms blocked seed 3's edge 7-9: 0.955 -> 0.99 over 350 iterations
+    rise = _noisy(np.linspace(0.955, 0.99, 350))  # (about 1 noise draw in 10 would stop)
+    assert first_stop(rise) is None
+    # and a steeper one from 0.5: no stop while it still climbs
+    assert first_stop(_noisy(np.linspace(0.5, 0.95, 300))) is None
+    # below the floor the rule never fires, however flat (the obstacle edge's perturbed
+    # rollouts succeed ~5 % of the time while its policy succeeds every time)
+    assert first_stop(_noisy([0.05] * 500)) is None
+    # exact arithmetic: m1 = 0.9, m2 = 0.91, se = 0: gain 0.01 < 0.2 * 0.09 stops; 0.02 does not
+    two = dataclasses.replace(cfg, plateau_window=3)
+    assert ars._plateaued([0.9] * 3 + [0.91] * 3, two)
+    assert not ars._plateaued([0.9] * 3 + [0.92] * 3, two)
+
+
+def test_plateau_only_watches_until_it_stops():
+    task = next_room_edge(0)
+    cfg = ARSConfig(stop_success=None, plateau_window=5, plateau_gain=1.0, plateau_floor=0.0)
+    res = learn(task, cfg, np.random.default_rng(0), episodes=60 * 100)
+    assert res.log[-1].get("plateaued") is True and len(res.log) < 100
+    assert sum("plateaued" in row for row in res.log) == 1
+    full = learn(
+        next_room_edge(0),
+        dataclasses.replace(cfg, plateau_window=None),
+        np.random.default_rng(0),
+        episodes=60 * 100,
+    )
+    assert len(full.log) == 100
+    assert full.log[: len(res.log) - 1] == res.log[:-1]
+    assert res.log[-1] == {k: v for k, v in full.log[len(res.log) - 1].items()} | {"plateaued": True}
+
+
+def test_plateau_settings_are_checked():
+    from dirl_cli.checks import problems
+
+    assert {f for f, _ in problems(ARSConfig(plateau_window=1))} == {"plateau_window"}
+    assert {f for f, _ in problems(ARSConfig(plateau_gain=1.5))} == {"plateau_gain"}
+    assert {f for f, _ in problems(ARSConfig(plateau_floor=-0.1))} == {"plateau_floor"}
+    assert {f for f, _ in problems(ARSConfig(plateau_noise=-1.0))} == {"plateau_noise"}
+    assert problems(ARSConfig(plateau_window=None)) == []

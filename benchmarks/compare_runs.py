@@ -1,9 +1,13 @@
-"""Compare two rooms.py grids run with ARS's give-up on and off: success, env steps, paths,
-and the edges given up (which, after how many of their iterations).
+"""Compare two rooms.py grids run with one of ARS's early-stopping rules on and off (giving
+up on hopeless edges, stopping plateaued ones): success, env steps, paths, and the edges
+each rule ended (which, after how many of their iterations, at what estimate).
 
     python benchmarks/rooms.py --tasks ... --budgets 30000 --out ON
     python benchmarks/rooms.py --tasks ... --budgets 30000 --out OFF --learner giveup_window=null
     python benchmarks/compare_runs.py ON OFF
+
+(rooms.py now runs on `dirl sweep`: the OFF grid is a task file per task with the rule's
+setting null, e.g. `train.ars.plateau_window: null`.)
 """
 
 from __future__ import annotations
@@ -41,7 +45,7 @@ def main(on: Path, off: Path) -> int:
               f"| {ea / 1e6:.2f} M | {eb / 1e6:.2f} M | {ea / eb:.2f} | {same}/{len(a)} |")  # fmt: skip
     differ = [k for k in ra if k not in rb or ra[k]["success"] != rb[k]["success"]]
     print(f"\nall paths equal: {same_all}; runs whose eval success differs: {differ or 'none'}")
-    cut = []
+    cut: dict[str, list[str]] = {"gave_up": [], "plateaued": []}
     for man_path in sorted(on.glob("runs/*/manifest.json")):
         run = man_path.parent
         edges = json.loads(man_path.read_text())["edges"]
@@ -50,16 +54,30 @@ def main(on: Path, off: Path) -> int:
             print(f"{run.name}: other edges trained: {sorted(set(edges) ^ set(other))}")
         for key, rec in edges.items():
             rows = log_rows(run, rec)
-            if rows[-1].get("gave_up"):
-                cut.append(f"{run.name} {key} at {len(rows)}/{rows[-1]['iterations']}")
-                if other.get(key, {}).get("estimate") != rec["estimate"]:
-                    print(f"{run.name} {key}: estimate {rec['estimate']} against "
-                          f"{other.get(key, {}).get('estimate')} without giving up")  # fmt: skip
-            elif other.get(key, {}).get("estimate") != rec["estimate"]:
-                print(f"{run.name} {key}: not given up, yet its estimate differs")
-    print(f"edges given up: {len(cut)}")
-    for line in cut:
-        print(f"- {line}")
+            was = other.get(key, {})
+            rule = next((r for r in cut if rows[-1].get(r)), None)
+            if rule is not None:
+                its = rows[-1]["iterations"]
+                cut[rule].append(
+                    f"{run.name} {key} at {len(rows)}/{its} ({len(rows) / its:.2f} of the budget; "
+                    f"off: {was.get('iterations')}), estimate {rec['estimate']:.3f} "
+                    f"(off {was.get('estimate', float('nan')):.3f}), env steps "
+                    f"{rec['env_steps'] / 1e3:.0f}k (off {was.get('env_steps', 0) / 1e3:.0f}k)"
+                )
+            elif was.get("estimate") != rec["estimate"]:
+                print(f"{run.name} {key}: not cut, yet its estimate differs")
+    for rule, lines in cut.items():
+        print(f"edges {rule.replace('_', ' ')}: {len(lines)}")
+        for line in lines:
+            print(f"- {line}")
+    for k in sorted(ra):
+        if k in rb and ra[k]["success"] != rb[k]["success"]:
+            a, b = ra[k], rb[k]
+            print(f"{k[0]} seed {k[1]}: success {float(a['success']):.3f} "
+                  f"[{float(a['ci_lo']):.3f}, {float(a['ci_hi']):.3f}] against "
+                  f"{float(b['success']):.3f} [{float(b['ci_lo']):.3f}, {float(b['ci_hi']):.3f}], "
+                  f"env steps {int(a['env_steps']) / 1e6:.2f} M against "
+                  f"{int(b['env_steps']) / 1e6:.2f} M, path {a['path']} against {b['path']}")  # fmt: skip
     return 0
 
 

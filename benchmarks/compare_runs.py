@@ -65,7 +65,11 @@ def main(on: Path, off: Path) -> int:
                     f"{rec['env_steps'] / 1e3:.0f}k (off {was.get('env_steps', 0) / 1e3:.0f}k)"
                 )
             elif was.get("estimate") != rec["estimate"]:
-                print(f"{run.name} {key}: not cut, yet its estimate differs")
+                upstream = [e for e in rec["start_path"] if log_rows(run, edges[e])[-1].get("plateaued")]
+                why = f" (its start states differ: {', '.join(upstream)} was cut)" if upstream else ""
+                print(f"{run.name} {key}: not cut, yet its estimate differs: {rec['estimate']:.3f} "
+                      f"against {was.get('estimate')}, {rec['iterations']} iterations against "
+                      f"{was.get('iterations')}{why}")  # fmt: skip
     for rule, lines in cut.items():
         print(f"edges {rule.replace('_', ' ')}: {len(lines)}")
         for line in lines:
@@ -74,8 +78,8 @@ def main(on: Path, off: Path) -> int:
         if k in rb and ra[k]["success"] != rb[k]["success"]:
             a, b = ra[k], rb[k]
             print(f"{k[0]} seed {k[1]}: success {float(a['success']):.3f} "
-                  f"[{float(a['ci_lo']):.3f}, {float(a['ci_hi']):.3f}] against "
-                  f"{float(b['success']):.3f} [{float(b['ci_lo']):.3f}, {float(b['ci_hi']):.3f}], "
+                  f"[{float(a['ci95_low']):.3f}, {float(a['ci95_high']):.3f}] against "
+                  f"{float(b['success']):.3f} [{float(b['ci95_low']):.3f}, {float(b['ci95_high']):.3f}], "
                   f"env steps {int(a['env_steps']) / 1e6:.2f} M against "
                   f"{int(b['env_steps']) / 1e6:.2f} M, path {a['path']} against {b['path']}")  # fmt: skip
     return 0

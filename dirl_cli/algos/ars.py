@@ -49,16 +49,17 @@ itself does (the obstacle edge: its perturbations clip the obstacle) and off the
 before learning takes off. Like giving up, the test only watches, and the edge's cost is
 still estimated on fresh rollouts of the returned (last) policy. The constants were chosen
 by replaying the rule on the per-iteration logs of every shipped rooms task, seeds 0-4, run
-with the rule off (docs/benchmarks.md, "Plateaued edges"): with W = 80, z = 2, g = 0.2 and
-floor 0.5 it cuts the 4 edges that ran their full 500 iterations on a plateau (0.90-0.93
-training success) after 172-237 iterations, and none of the 142 that passed the check.
+with the rule off (docs/benchmarks.md, "Plateaued edges"): with W = 80, z = 3, g = 0.2 and
+floor 0.5 it cuts the 4 edges that ran their full 500 iterations on a plateau (0.90-0.92
+training success) after 172-260 iterations, and none of the 142 that passed the check.
 The binding one is a slow riser (16-rooms blocked seed 3, edge 7-9: 0.955 to 0.99 over
-350 iterations, passing at 450), whose smallest optimistic gain was 0.40 of its gap, twice
-g; in replay W = 40 cut it at iteration 145 (training success 0.95), and on synthetic
-rises like it (60 Bernoulli rollouts per iteration, 50 noise draws) W = 80 stops 5 of
-50, W = 60 25 of 50. Every other
-edge that passed the check did so within 178 iterations, before two windows fill with the
-floor met (the obstacle edge's window means stay below 0.02).
+350 iterations, passing at 450), whose smallest optimistic gain was 0.57 of its gap, 2.9
+times g; in replay W = 40 (z = 2) cut it at iteration 145 (training success 0.95). On
+synthetic rises like it (60 Bernoulli rollouts per iteration, 50 noise draws) the chosen
+constants stop 1 of 50 (z = 2: 5; W = 60, z = 2: 25) and flat plateaus at 0.90 and 0.92
+all 50, at iteration 160-162 (median). Every other edge that passed the check did so
+within 178 iterations, before two windows fill with the floor met (the obstacle edge's
+window means stay below 0.02).
 """
 
 from __future__ import annotations
@@ -134,7 +135,7 @@ class ARSConfig:
     """Stop an edge whose training success rate has levelled off: compare the mean success
     rate of the perturbed rollouts over the last ``plateau_window`` iterations with the
     window before (see ``plateau_gain``). None never stops on a plateau."""
-    plateau_noise: Annotated[float, Range(0, 100)] = 2.0
+    plateau_noise: Annotated[float, Range(0, 100)] = 3.0
     """z: the gain between the two windows counts as at most gain + z standard errors."""
     plateau_gain: Annotated[float, Range(0, 1)] = 0.2
     """Stop once that optimistic gain is below this fraction of the recent failure rate

@@ -249,7 +249,7 @@ def _noisy(levels, seed=0):
 
 
 def test_plateau_stops_on_a_flat_success_rate_not_on_a_slow_rise():
-    cfg = ARSConfig()  # the shipped W = 80, z = 2, g = 0.2, floor 0.5
+    cfg = ARSConfig()  # the shipped W = 80, z = 3, g = 0.2, floor 0.5
     w = cfg.plateau_window
 
     def first_stop(rates):
@@ -261,7 +261,7 @@ def test_plateau_stops_on_a_flat_success_rate_not_on_a_slow_rise():
     assert not ars._plateaued(flat[: 2 * w - 1], cfg)  # two full windows needed
     assert not ars._plateaued(flat, dataclasses.replace(cfg, plateau_window=None))
     # a slow rise like 16-rooms blocked seed 3's edge 7-9: 0.955 -> 0.99 over 350 iterations
-    rise = _noisy(np.linspace(0.955, 0.99, 350))  # (about 1 noise draw in 10 would stop)
+    rise = _noisy(np.linspace(0.955, 0.99, 350))  # (1 noise draw in 50 would stop)
     assert first_stop(rise) is None
     # and a steeper one from 0.5: no stop while it still climbs
     assert first_stop(_noisy(np.linspace(0.5, 0.95, 300))) is None

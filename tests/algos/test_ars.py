@@ -288,7 +288,7 @@ def test_plateau_only_watches_until_it_stops():
     )
     assert len(full.log) == 100
     assert full.log[: len(res.log) - 1] == res.log[:-1]
-    assert res.log[-1] == {k: v for k, v in full.log[len(res.log) - 1].items()} | {"plateaued": True}
+    assert res.log[-1] == full.log[len(res.log) - 1] | {"plateaued": True}
 
 
 def test_plateau_settings_are_checked():

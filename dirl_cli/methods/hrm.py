@@ -210,10 +210,8 @@ class _HRMLearner:
         return OptionPolicy(self.agent.policy(), self.stepper, self.options, self.q.copy())
 
     def state(self) -> tuple[dict[str, Any], dict[str, Any]]:
-        import torch
-
         tensors = self.agent.state()
-        tensors["controller.q"] = torch.as_tensor(self.q, dtype=torch.float64)
+        tensors["controller.q"] = self.q.copy()
         counters = {"env_steps": self.env_steps, "episodes": self.episodes, "pending": self.pending}
         return tensors, counters
 
@@ -227,11 +225,9 @@ class _HRMLearner:
         self.pending = int(data["pending"])
 
     def final(self) -> tuple[dict[str, Any], dict[str, Any]]:
-        import torch
-
         tensors, arch = self.agent.policy().to_state()
         tensors = {f"actor.{k}": v for k, v in tensors.items()}
-        tensors["controller.q"] = torch.as_tensor(self.q, dtype=torch.float64)
+        tensors["controller.q"] = self.q.copy()
         return tensors, {"architecture": arch, "options": [list(o) for o in self.options]}
 
 

@@ -200,9 +200,9 @@ def one_torch_thread():
 def run_product(
     ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, Any]
 ) -> RunManifest:
-    """Train ``learner`` to its budget with curve points and checkpoints (module docstring)."""
-    with one_torch_thread():
-        return _run(ctx, learner, cfg, extra)
+    """Train ``learner`` to its budget with curve points and checkpoints (module docstring).
+    The learners' TD3 is numpy (methods/td3_agent.py), so no torch thread setting here."""
+    return _run(ctx, learner, cfg, extra)
 
 
 def _run(ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, Any]) -> RunManifest:

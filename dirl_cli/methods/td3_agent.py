@@ -1,13 +1,27 @@
-"""TD3 as a steppable agent, for methods that own their rollout loop (QRM, CRM, HRM).
+"""TD3 as a steppable agent in numpy, for methods that own their rollout loop (QRM, CRM, HRM).
 
 :func:`dirl_cli.algos.td3.learn` trains on an :class:`~dirl_cli.envs.edge.EdgeTask` and
 runs its own episodes; the reward-machine methods step a product of the simulator and a
 machine instead, and add more than one experience per real step (CRM's counterfactuals,
 HRM's option experiences). So this module keeps TD3's update (twin critics with the
 minimum as target, target policy smoothing, delayed actor updates, soft targets) behind
-``act`` / ``add`` / ``train``, built from the pieces of ``algos/td3.py`` (its replay buffer,
-critic, Adam settings and actor conversion), with a complete state for exact resumption:
-networks, optimiser moments, the replay buffer and the torch generator.
+``act`` / ``add`` / ``train``, with a complete state for exact resumption: networks,
+optimiser moments, the replay buffer and the random generator.
+
+Why numpy and not torch: these networks are tiny (2 x 30 ReLU, batch 100, or 100 x the
+machine's states for CRM/HRM), so an update is ~40 small operations whose cost is the
+per-operation overhead, which is several microseconds in torch (autograd, dispatch) and
+about one in numpy. The forward and backward passes are written out by hand; every
+network's parameters live in ONE flat float32 vector (each layer's weight and bias are
+views into it), so Adam, the soft target update and the gradient reset are a few
+whole-vector operations. The update is the same algorithm as ``algos/td3.py`` (Fetch's
+TD3, which stays torch: at 256 x 256 it is arithmetic-bound) and is checked against
+torch autograd + ``torch.optim.Adam`` in ``tests/methods/test_td3_agent.py``.
+``TD3Config.torch_threads`` and ``bf16`` mean nothing here.
+
+Layout: weights are (out, in) as in torch and :class:`~dirl_cli.algos.nets.MLPPolicy`.
+The twin critics are one stack: layer i of Q1 and Q2 is a (2, out, in) weight and a
+(2, out) bias, so each layer of the pair is one batched matrix product.
 
 Observation normalisation: only the first ``norm_dims`` coordinates (the environment's
 features) are normalised, with mean/std fixed once from the warm-up experience; the
@@ -17,26 +31,113 @@ constant in the warm-up would otherwise be divided by the std floor).
 
 from __future__ import annotations
 
-import copy
 from typing import Any
 
 import numpy as np
 
-from dirl_cli.algos.nets import MLPPolicy, init_mlp, to_torch_module
-from dirl_cli.algos.td3 import ReplayBuffer, TD3Config, _fused_adam, actor_to_policy
+from dirl_cli.algos.nets import MLPPolicy, init_mlp
+from dirl_cli.algos.td3 import TD3Config
+
+F32 = np.float32
+BETA1, BETA2, EPS = 0.9, 0.999, 1e-8  # torch.optim.Adam's defaults
 
 
-def _critic(in_dim: int, hidden: tuple[int, ...]) -> Any:
-    """One Q network as a torch module (the agent keeps Q1 and Q2 as two modules, so that
-    its saved state is two plain state dicts)."""
-    import torch
+# ---------------------------------------------------------------------------------------
+# Flat parameter vectors
 
-    layers: list[Any] = []
-    for width in hidden:
-        layers += [torch.nn.Linear(in_dim, width), torch.nn.ReLU()]
-        in_dim = width
-    layers.append(torch.nn.Linear(in_dim, 1))
-    return torch.nn.Sequential(*layers)
+
+def layer_views(flat: np.ndarray, dims: list[int], stack: int = 0):
+    """[(W, b)] views into ``flat`` for an MLP with layer sizes ``dims``: W (out, in) and b
+    (out,), or with ``stack`` > 0 W (stack, out, in) and b (stack, out)."""
+    views, at, lead = [], 0, (stack,) if stack else ()
+    for d_in, d_out in zip(dims[:-1], dims[1:], strict=True):
+        k = stack or 1
+        n_w, n_b = k * d_out * d_in, k * d_out
+        w = flat[at : at + n_w].reshape(*lead, d_out, d_in)
+        b = flat[at + n_w : at + n_w + n_b].reshape(*lead, d_out)
+        views.append((w, b))
+        at += n_w + n_b
+    if at != flat.size:
+        raise ValueError(f"a flat vector of {flat.size} values for {at} parameters")
+    return views
+
+
+def n_params(dims: list[int], stack: int = 0) -> int:
+    k = stack or 1
+    return sum(k * (i * o + o) for i, o in zip(dims[:-1], dims[1:], strict=True))
+
+
+class Adam:
+    """torch.optim.Adam (no weight decay, no amsgrad) on one flat float32 vector."""
+
+    def __init__(self, params: np.ndarray, lr: float):
+        self.params, self.lr, self.steps = params, lr, 0
+        self.m, self.v = np.zeros_like(params), np.zeros_like(params)
+        self._tmp = np.empty_like(params)
+
+    def step(self, grad: np.ndarray) -> None:
+        self.steps += 1
+        m, v, tmp = self.m, self.v, self._tmp
+        m *= F32(BETA1)  # m <- b1 m + (1 - b1) g
+        np.multiply(grad, F32(1.0 - BETA1), out=tmp)
+        m += tmp
+        v *= F32(BETA2)  # v <- b2 v + (1 - b2) g^2
+        np.multiply(grad, grad, out=tmp)
+        tmp *= F32(1.0 - BETA2)
+        v += tmp
+        bc1, bc2 = 1.0 - BETA1**self.steps, 1.0 - BETA2**self.steps
+        np.sqrt(v, out=tmp)  # p <- p - lr / bc1 * m / (sqrt(v) / sqrt(bc2) + eps)
+        tmp /= F32(np.sqrt(bc2))
+        tmp += F32(EPS)
+        np.divide(m, tmp, out=tmp)
+        tmp *= F32(-self.lr / bc1)
+        self.params += tmp
+
+
+# ---------------------------------------------------------------------------------------
+# Replay buffer
+
+
+class ReplayBuffer:
+    """A ring buffer of (obs, action, reward, next_obs, terminal) rows in one float32 array,
+    so a sample is one gather (the numpy twin of ``algos.td3.ReplayBuffer``)."""
+
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int):
+        self.capacity, self.ptr, self.size = capacity, 0, 0
+        self.sizes = (obs_dim, act_dim, 1, obs_dim, 1)
+        self.data = np.zeros((capacity, sum(self.sizes)), dtype=F32)
+        self.cuts = np.cumsum(self.sizes)[:-1].tolist()
+
+    def add(self, obs, act, rew, next_obs, term) -> None:
+        n = len(obs)
+        cols = (obs, act, rew, next_obs, term)
+        if self.ptr + n <= self.capacity:  # the usual case: rows written in place
+            rows = self.data[self.ptr : self.ptr + n]
+            for x, lo, hi in zip(cols, [0, *self.cuts], [*self.cuts, rows.shape[1]], strict=True):
+                rows[:, lo:hi] = np.asarray(x).reshape(n, hi - lo)
+            self.ptr = (self.ptr + n) % self.capacity
+            self.size = min(self.size + n, self.capacity)
+            return
+        rows = np.concatenate(
+            [np.asarray(x, dtype=F32).reshape(n, -1) for x in cols], axis=1
+        )
+        for i0 in range(0, n, self.capacity):  # wrapping, or batches larger than the buffer
+            chunk = rows[i0 : i0 + self.capacity]
+            k = len(chunk)
+            idx = (self.ptr + np.arange(k)) % self.capacity
+            self.data[idx] = chunk
+            self.ptr = (self.ptr + k) % self.capacity
+            self.size = min(self.size + k, self.capacity)
+
+    def sample(self, batch_size: int, gen: np.random.Generator) -> list[np.ndarray]:
+        """(obs, act, rew, next_obs, term) of ``batch_size`` rows drawn with replacement."""
+        idx = gen.integers(0, self.size, batch_size)
+        obs, act, rew, next_obs, term = np.split(self.data.take(idx, axis=0), self.cuts, axis=1)
+        return [obs, act, rew[:, 0], next_obs, term[:, 0]]
+
+
+# ---------------------------------------------------------------------------------------
+# The agent
 
 
 class TD3Agent:
@@ -52,69 +153,113 @@ class TD3Agent:
         rng: np.random.Generator,
         norm_dims: int,
     ):
-        import torch
-
         self.cfg, self.norm_dims = cfg, norm_dims
+        self.obs_dim, self.act_dim = obs_dim, act_dim
         self.low = np.asarray(low, dtype=np.float64)
         self.high = np.asarray(high, dtype=np.float64)
         self.center, self.scale = (self.high + self.low) / 2.0, (self.high - self.low) / 2.0
+        self.low32, self.high32 = self.low.astype(F32), self.high.astype(F32)
+        self.span32 = (self.high32 - self.low32) * F32(0.5)  # d action / d tanh
+        self.center32, self.scale32 = self.center.astype(F32), self.scale.astype(F32)
         seed = int(rng.integers(0, 2**62))
-        self.gen = torch.Generator().manual_seed(seed)
-        self.actor = to_torch_module(init_mlp(obs_dim, act_dim, cfg.hidden, low, high, rng))
-        with torch.random.fork_rng():  # nn.Linear initialises from the global generator
-            torch.manual_seed(seed)
-            self.qf1 = _critic(obs_dim + act_dim, cfg.hidden)
-            self.qf2 = _critic(obs_dim + act_dim, cfg.hidden)
-        self.actor_t, self.qf1_t, self.qf2_t = (
-            copy.deepcopy(m) for m in (self.actor, self.qf1, self.qf2)
-        )
-        for m in (self.actor_t, self.qf1_t, self.qf2_t):
-            m.requires_grad_(False)
-        self.q_params = [*self.qf1.parameters(), *self.qf2.parameters()]
-        self.q_opt = torch.optim.Adam(self.q_params, lr=cfg.critic_lr, **_fused_adam())
-        self.a_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, **_fused_adam())
-        self.online = [*self.actor.parameters(), *self.q_params]
-        self.targets = [
-            *self.actor_t.parameters(), *self.qf1_t.parameters(), *self.qf2_t.parameters()
-        ]  # fmt: skip
-        self.t_center = torch.as_tensor(self.center, dtype=torch.float32)
-        self.t_scale = torch.as_tensor(self.scale, dtype=torch.float32)
+        self.gen = np.random.Generator(np.random.PCG64(seed))  # replay sampling, smoothing noise
+
+        self.a_dims = [obs_dim, *cfg.hidden, act_dim]
+        self.q_dims = [obs_dim + act_dim, *cfg.hidden, 1]
+        init = init_mlp(obs_dim, act_dim, cfg.hidden, low, high, rng)  # as algos/td3.py
+        self.pa = np.zeros(n_params(self.a_dims), dtype=F32)
+        for (w, b), w0, b0 in zip(self.actor_layers(self.pa), init.weights, init.biases, strict=True):
+            w[:], b[:] = w0, b0
+        self.pq = np.zeros(n_params(self.q_dims, 2), dtype=F32)
+        for w, b in self.critic_layers(self.pq):  # torch.nn.Linear's default fan-in uniform
+            bound = 1.0 / np.sqrt(w.shape[-1])
+            w[:] = self.gen.uniform(-bound, bound, size=w.shape)
+            b[:] = self.gen.uniform(-bound, bound, size=b.shape)
+        self.pa_t, self.pq_t = self.pa.copy(), self.pq.copy()
+        self.a_opt, self.q_opt = Adam(self.pa, cfg.actor_lr), Adam(self.pq, cfg.critic_lr)
+        self.ga, self.gq = np.zeros_like(self.pa), np.zeros_like(self.pq)
+        self.obs_mean = np.zeros(obs_dim, dtype=F32)
+        self.obs_std = np.ones(obs_dim, dtype=F32)
+        self._views()
         self.rb = ReplayBuffer(cfg.buffer_size, obs_dim, act_dim)
         self.grad_steps = 0
         self.normalized = False
+
+    def actor_layers(self, flat: np.ndarray):
+        return layer_views(flat, self.a_dims)
+
+    def critic_layers(self, flat: np.ndarray):
+        return layer_views(flat, self.q_dims, stack=2)
+
+    def _views(self) -> None:
+        """The layer views of every flat vector (rebuilt only if a vector is replaced)."""
+        self.actor = self.actor_layers(self.pa)
+        self.actor_t = self.actor_layers(self.pa_t)
+        self.critic = self.critic_layers(self.pq)
+        self.critic_t = self.critic_layers(self.pq_t)
+        self.actor_g = self.actor_layers(self.ga)
+        self.critic_g = self.critic_layers(self.gq)
+
+    # ------------------------------------------------------------------ networks
+
+    def _actor(self, layers, obs: np.ndarray, keep: list | None = None) -> np.ndarray:
+        """Actions (float32) of the actor ``layers`` for ``obs``; with ``keep``, the hidden
+        activations and the tanh output are appended to it (for the backward pass)."""
+        x = (obs - self.obs_mean) / self.obs_std
+        last = len(layers) - 1
+        for i, (w, b) in enumerate(layers):
+            if keep is not None:
+                keep.append(x)
+            x = x @ w.T
+            x += b
+            if i < last:
+                np.maximum(x, F32(0.0), out=x)
+        np.tanh(x, out=x)
+        if keep is not None:
+            keep.append(x)
+        return self.low32 + (x + F32(1.0)) * self.span32
+
+    def _q_input(self, obs: np.ndarray, act: np.ndarray) -> np.ndarray:
+        return np.concatenate(
+            [(obs - self.obs_mean) / self.obs_std, (act - self.center32) / self.scale32], axis=1
+        )
+
+    def _critic(self, layers, x: np.ndarray, keep: list | None = None) -> np.ndarray:
+        """Q1 and Q2 of the rows of ``x`` (batch, in), shape (2, batch); ``keep`` collects
+        each layer's input (the first is ``x`` itself, shared by both critics)."""
+        h = x
+        last = len(layers) - 1
+        for i, (w, b) in enumerate(layers):
+            if keep is not None:
+                keep.append(h)
+            h = np.matmul(h, w.transpose(0, 2, 1))  # (2, batch, out)
+            h += b[:, None, :]
+            if i < last:
+                np.maximum(h, F32(0.0), out=h)
+        return h[:, :, 0]
 
     # ------------------------------------------------------------------ acting, storing
 
     def act(self, obs: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
         """Actions for ``obs`` (n, obs_dim); with ``rng``, plus the exploration noise."""
-        import torch
-
-        with torch.no_grad():
-            a = self.actor(torch.as_tensor(obs, dtype=torch.float32)).double().numpy()
+        a = self._actor(self.actor, np.asarray(obs, dtype=F32)).astype(np.float64)
         if rng is not None:
             a = a + rng.normal(0.0, self.cfg.exploration_noise, size=a.shape) * self.scale
             a = np.clip(a, self.low, self.high)
         return a
 
     def add(self, obs, act, rew, next_obs, term) -> None:
-        self.rb.add(obs, act, rew, next_obs, np.asarray(term, dtype=np.float64))
+        self.rb.add(obs, act, rew, next_obs, term)
 
     def fit_normalizer(self) -> None:
         """Fix the feature columns' mean/std to those of the buffer (once, after warm-up)."""
         d = self.norm_dims
-        seen = self.rb.obs[: self.rb.size, :d]
-        for m in (self.actor, self.actor_t):
-            m.obs_mean[:d] = seen.mean(0)
-            m.obs_std[:d] = seen.std(0, correction=0).clamp_min(self.cfg.obs_std_floor)
+        seen = self.rb.data[: self.rb.size, :d]
+        self.obs_mean[:d] = seen.mean(0, dtype=np.float64)
+        self.obs_std[:d] = np.maximum(seen.std(0, dtype=np.float64), self.cfg.obs_std_floor)
         self.normalized = True
 
     # ------------------------------------------------------------------ learning
-
-    def _q_input(self, obs: Any, act: Any) -> Any:
-        import torch
-
-        a = self.actor
-        return torch.cat([(obs - a.obs_mean) / a.obs_std, (act - self.t_center) / self.t_scale], 1)
 
     def train(self, steps: int) -> None:
         """``steps`` critic updates (and every ``policy_delay``-th an actor update)."""
@@ -125,91 +270,168 @@ class TD3Agent:
             self._update()
 
     def _update(self) -> None:
-        import torch
-        import torch.nn.functional as F
-
         cfg = self.cfg
         obs, act, rew, next_obs, term = self.rb.sample(cfg.batch_size, self.gen)
-        with torch.no_grad():
-            noise = torch.randn(act.shape, generator=self.gen) * cfg.policy_noise
-            noise = noise.clamp(-cfg.noise_clip, cfg.noise_clip) * self.t_scale
-            hi, lo = self.actor.act_high, self.actor.act_low
-            next_act = torch.maximum(torch.minimum(self.actor_t(next_obs) + noise, hi), lo)
-            x_next = self._q_input(next_obs, next_act)
-            q_next = torch.min(self.qf1_t(x_next), self.qf2_t(x_next)).squeeze(1)
-            y = rew + (1.0 - term) * cfg.gamma * q_next
+        noise = self.gen.standard_normal(act.shape, dtype=F32) * F32(cfg.policy_noise)
+        np.clip(noise, -cfg.noise_clip, cfg.noise_clip, out=noise)
+        noise *= self.scale32
+        next_act = self._actor(self.actor_t, next_obs) + noise
+        np.clip(next_act, self.low32, self.high32, out=next_act)
+        q_next = self._critic(self.critic_t, self._q_input(next_obs, next_act)).min(0)
+        y = rew + (F32(1.0) - term) * F32(cfg.gamma) * q_next
         x = self._q_input(obs, act)
-        q_loss = F.mse_loss(self.qf1(x).squeeze(1), y) + F.mse_loss(self.qf2(x).squeeze(1), y)
-        self.q_opt.zero_grad()
-        q_loss.backward()
-        self.q_opt.step()
+        self.critic_step(x, y)
         if self.grad_steps % cfg.policy_delay == 0:
-            self.qf1.requires_grad_(False)
-            actor_loss = -self.qf1(self._q_input(obs, self.actor(obs))).mean()
-            self.a_opt.zero_grad()
-            actor_loss.backward()
-            self.a_opt.step()
-            self.qf1.requires_grad_(True)
-            with torch.no_grad():
-                for target, param in zip(self.targets, self.online, strict=True):
-                    target.lerp_(param, cfg.tau)
+            self.actor_step(obs)
+            tau = F32(cfg.tau)  # target <- target + tau (online - target)
+            for target, online in ((self.pa_t, self.pa), (self.pq_t, self.pq)):
+                diff = online - target
+                diff *= tau
+                target += diff
+
+    def critic_grad(self, x: np.ndarray, y: np.ndarray) -> float:
+        """Gradient of the sum of both critics' mean squared errors on (x, y) into ``gq``;
+        returns the loss."""
+        keep: list[np.ndarray] = []
+        err = self._critic(self.critic, x, keep) - y  # (2, batch)
+        loss = float(np.square(err, dtype=np.float64).mean(1).sum())
+        g = (err * F32(2.0 / len(y)))[:, :, None]  # d loss / d output, (2, batch, 1)
+        for i in range(len(self.critic) - 1, -1, -1):
+            (w, _), (gw, gb), h = self.critic[i], self.critic_g[i], keep[i]
+            np.matmul(g.transpose(0, 2, 1), h, out=gw)
+            g.sum(1, out=gb)
+            if i:
+                g = np.matmul(g, w)
+                g *= h > 0
+        return loss
+
+    def critic_step(self, x: np.ndarray, y: np.ndarray) -> None:
+        self.critic_grad(x, y)
+        self.q_opt.step(self.gq)
+
+    def actor_grad(self, obs: np.ndarray) -> float:
+        """Gradient of -mean Q1(obs, actor(obs)) with respect to the actor into ``ga`` (the
+        critic is held fixed); returns the loss."""
+        keep: list[np.ndarray] = []
+        act = self._actor(self.actor, obs, keep)
+        h = self._q_input(obs, act)
+        q1 = [(w[0], b[0]) for w, b in self.critic]
+        inputs = []
+        for i, (w, b) in enumerate(q1):
+            inputs.append(h)
+            h = h @ w.T
+            h += b
+            if i < len(q1) - 1:
+                np.maximum(h, F32(0.0), out=h)
+        loss = -float(h.mean(dtype=np.float64))
+        g = np.full((len(obs), 1), F32(-1.0 / len(obs)), dtype=F32)
+        for i in range(len(q1) - 1, -1, -1):
+            g = g @ q1[i][0]
+            if i:
+                g *= inputs[i] > 0
+        g = g[:, self.obs_dim :] / self.scale32  # d loss / d action
+        g *= self.span32
+        tanh = keep[-1]
+        g *= F32(1.0) - tanh * tanh  # d loss / d pre-tanh output
+        for i in range(len(self.actor) - 1, -1, -1):
+            (w, _), (gw, gb), h = self.actor[i], self.actor_g[i], keep[i]
+            np.matmul(g.T, h, out=gw)
+            g.sum(0, out=gb)
+            if i:
+                g = g @ w
+                g *= h > 0
+        return loss
+
+    def actor_step(self, obs: np.ndarray) -> None:
+        self.actor_grad(obs)
+        self.a_opt.step(self.ga)
 
     def policy(self) -> MLPPolicy:
-        """The deterministic actor as a numpy :class:`MLPPolicy`."""
-        return actor_to_policy(self.actor, self.low, self.high)
+        """The deterministic actor as a numpy :class:`MLPPolicy` (float64 copies of the
+        float32 weights, as ``algos.td3.actor_to_policy`` makes them)."""
+        return MLPPolicy(
+            weights=[w.astype(np.float64) for w, _ in self.actor],
+            biases=[b.astype(np.float64) for _, b in self.actor],
+            obs_mean=self.obs_mean.astype(np.float64),
+            obs_std=self.obs_std.astype(np.float64),
+            act_low=self.low.copy(),
+            act_high=self.high.copy(),
+            activation="relu",
+        )
 
     # ------------------------------------------------------------------ state
 
-    _MODULES = ("actor", "qf1", "qf2", "actor_t", "qf1_t", "qf2_t")
+    _VECTORS = ("pa", "pa_t", "pq", "pq_t")
+    TORCH_KEYS = ("gen", "qf1.0.weight", "q_opt.0.exp_avg")  # the torch agent's format
 
-    def state(self) -> dict[str, Any]:
-        """Every tensor needed to continue exactly (a flat dict for ``torch.save``)."""
-        import torch
-
-        out: dict[str, Any] = {}
-        for name in self._MODULES:
-            for k, v in getattr(self, name).state_dict().items():
-                out[f"{name}.{k}"] = v.clone()
-        for name in ("q_opt", "a_opt"):
-            for i, st in getattr(self, name).state_dict()["state"].items():
-                for k, v in st.items():
-                    out[f"{name}.{i}.{k}"] = torch.as_tensor(v).clone()
-        n = self.rb.size
-        for k in ("obs", "act", "rew", "next_obs", "term"):
-            out[f"rb.{k}"] = getattr(self.rb, k)[:n].clone()
-        out["rb.ptr_size"] = torch.tensor([self.rb.ptr, self.rb.size], dtype=torch.int64)
-        out["gen"] = self.gen.get_state()
-        out["counters"] = torch.tensor([self.grad_steps, int(self.normalized)], dtype=torch.int64)
+    def state(self) -> dict[str, np.ndarray]:
+        """Every array needed to continue exactly: a flat dict of contiguous numpy arrays
+        (what a safetensors checkpoint holds)."""
+        out = {f"td3.{k}": getattr(self, k).copy() for k in self._VECTORS}
+        for name in ("a_opt", "q_opt"):
+            opt = getattr(self, name)
+            out[f"td3.{name}.m"], out[f"td3.{name}.v"] = opt.m.copy(), opt.v.copy()
+        out["td3.obs_mean"], out["td3.obs_std"] = self.obs_mean.copy(), self.obs_std.copy()
+        out["td3.rb"] = self.rb.data[: self.rb.size].copy()
+        out["td3.counters"] = np.array(
+            [self.rb.ptr, self.rb.size, self.grad_steps, int(self.normalized),
+             self.a_opt.steps, self.q_opt.steps], dtype=np.int64,
+        )  # fmt: skip
+        out["td3.gen"] = _pcg64_to_array(self.gen)
         return out
 
     def load_state(self, t: dict[str, Any]) -> None:
-        """Restore :meth:`state` (raises KeyError or RuntimeError when it does not fit); the
-        arrays may be numpy (a safetensors checkpoint) or torch tensors."""
-        import torch
+        """Restore :meth:`state`; raises ValueError or KeyError when it does not fit (a
+        checkpoint of the torch agent of earlier versions cannot be continued exactly)."""
+        if any(k in t for k in self.TORCH_KEYS):
+            raise ValueError(
+                "written by the torch TD3 agent of an earlier dirl, which cannot be continued "
+                "exactly; train the task again in a new run"
+            )
+        t = {k: np.asarray(v) for k, v in t.items()}
 
-        t = {k: torch.as_tensor(v) for k, v in t.items()}
-        for name in self._MODULES:
-            mod = getattr(self, name)
-            keys = mod.state_dict().keys()
-            mod.load_state_dict({k: t[f"{name}.{k}"] for k in keys})
-        for name in ("q_opt", "a_opt"):
+        def fit(key: str, like: np.ndarray, n_rows: int | None = None) -> np.ndarray:
+            a = t[key]
+            shape = like.shape if n_rows is None else (n_rows, *like.shape[1:])
+            if a.shape != shape or a.dtype != like.dtype:
+                raise ValueError(f"`{key}` is {a.dtype}{list(a.shape)}, expected {like.dtype}"
+                                 f"{list(shape)}")  # fmt: skip
+            return a
+
+        for k in self._VECTORS:
+            getattr(self, k)[:] = fit(f"td3.{k}", getattr(self, k))
+        for name in ("a_opt", "q_opt"):
             opt = getattr(self, name)
-            sd = opt.state_dict()
-            params = [i for g in sd["param_groups"] for i in g["params"]]
-            prefix = f"{name}."
-            if any(k.startswith(prefix) for k in t):
-                sd["state"] = {
-                    i: {k: t[f"{prefix}{i}.{k}"] for k in ("step", "exp_avg", "exp_avg_sq")}
-                    for i in params
-                }
-                opt.load_state_dict(sd)
-        ptr, size = (int(x) for x in t["rb.ptr_size"])
-        for k in ("obs", "act", "rew", "next_obs", "term"):
-            buf = getattr(self.rb, k)
-            if t[f"rb.{k}"].shape[1:] != buf.shape[1:] or size > len(buf):
-                raise RuntimeError(f"replay buffer `{k}` does not fit")
-            buf[:size] = t[f"rb.{k}"]
+            opt.m[:], opt.v[:] = fit(f"td3.{name}.m", opt.m), fit(f"td3.{name}.v", opt.v)
+        self.obs_mean[:] = fit("td3.obs_mean", self.obs_mean)
+        self.obs_std[:] = fit("td3.obs_std", self.obs_std)
+        c = fit("td3.counters", np.zeros(6, dtype=np.int64))
+        ptr, size = int(c[0]), int(c[1])
+        if not (0 <= size <= self.rb.capacity and 0 <= ptr < self.rb.capacity):
+            raise ValueError(f"a replay buffer of {size} rows does not fit {self.rb.capacity}")
+        self.rb.data[:size] = fit("td3.rb", self.rb.data, size)
         self.rb.ptr, self.rb.size = ptr, size
-        self.gen.set_state(t["gen"])
-        grad_steps, normalized = (int(x) for x in t["counters"])
-        self.grad_steps, self.normalized = grad_steps, bool(normalized)
+        self.grad_steps, self.normalized = int(c[2]), bool(c[3])
+        self.a_opt.steps, self.q_opt.steps = int(c[4]), int(c[5])
+        _array_to_pcg64(self.gen, fit("td3.gen", np.zeros(6, dtype=np.uint64)))
+
+
+def _pcg64_to_array(gen: np.random.Generator) -> np.ndarray:
+    """A PCG64 generator's state as six uint64 (its 128-bit state and increment, halves)."""
+    st = gen.bit_generator.state
+    s, inc = st["state"]["state"], st["state"]["inc"]
+    mask = (1 << 64) - 1
+    return np.array(
+        [s >> 64, s & mask, inc >> 64, inc & mask, st["has_uint32"], st["uinteger"]],
+        dtype=np.uint64,
+    )
+
+
+def _array_to_pcg64(gen: np.random.Generator, a: np.ndarray) -> None:
+    v = [int(x) for x in a]
+    gen.bit_generator.state = {
+        "bit_generator": "PCG64",
+        "state": {"state": (v[0] << 64) | v[1], "inc": (v[2] << 64) | v[3]},
+        "has_uint32": v[4],
+        "uinteger": v[5],
+    }

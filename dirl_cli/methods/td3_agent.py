@@ -161,6 +161,7 @@ class TD3Agent:
         self.low32, self.high32 = self.low.astype(F32), self.high.astype(F32)
         self.span32 = (self.high32 - self.low32) * F32(0.5)  # d action / d tanh
         self.center32, self.scale32 = self.center.astype(F32), self.scale.astype(F32)
+        self.tanh_gain = self.span32 / self.scale32  # d (scaled action) / d tanh
         seed = int(rng.integers(0, 2**62))
         self.gen = np.random.Generator(np.random.PCG64(seed))  # replay sampling, smoothing noise
 
@@ -184,6 +185,7 @@ class TD3Agent:
         self.rb = ReplayBuffer(cfg.buffer_size, obs_dim, act_dim)
         self.grad_steps = 0
         self.normalized = False
+        self._ones_row = np.ones((1, cfg.batch_size), dtype=F32)
 
     def actor_layers(self, flat: np.ndarray):
         return layer_views(flat, self.a_dims)
@@ -202,10 +204,16 @@ class TD3Agent:
 
     # ------------------------------------------------------------------ networks
 
-    def _actor(self, layers, obs: np.ndarray, keep: list | None = None) -> np.ndarray:
-        """Actions (float32) of the actor ``layers`` for ``obs``; with ``keep``, the hidden
-        activations and the tanh output are appended to it (for the backward pass)."""
-        x = (obs - self.obs_mean) / self.obs_std
+    def _norm(self, obs: np.ndarray) -> np.ndarray:
+        """The actor's and critics' view of observations: (obs - mean) / std (float32)."""
+        x = obs - self.obs_mean
+        x /= self.obs_std
+        return x
+
+    def _actor(self, layers, x: np.ndarray, keep: list | None = None) -> np.ndarray:
+        """Actions (float32) of the actor ``layers`` for normalised observations ``x``; with
+        ``keep``, each layer's input and the tanh output are appended to it (for the
+        backward pass)."""
         last = len(layers) - 1
         for i, (w, b) in enumerate(layers):
             if keep is not None:
@@ -219,10 +227,11 @@ class TD3Agent:
             keep.append(x)
         return self.low32 + (x + F32(1.0)) * self.span32
 
-    def _q_input(self, obs: np.ndarray, act: np.ndarray) -> np.ndarray:
-        return np.concatenate(
-            [(obs - self.obs_mean) / self.obs_std, (act - self.center32) / self.scale32], axis=1
-        )
+    def _q_input(self, x: np.ndarray, act: np.ndarray) -> np.ndarray:
+        """The critics' input: normalised observations ``x`` and actions scaled to [-1, 1]."""
+        a = act - self.center32
+        a /= self.scale32
+        return np.concatenate([x, a], axis=1)
 
     def _critic(self, layers, x: np.ndarray, keep: list | None = None) -> np.ndarray:
         """Q1 and Q2 of the rows of ``x`` (batch, in), shape (2, batch); ``keep`` collects
@@ -242,7 +251,7 @@ class TD3Agent:
 
     def act(self, obs: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
         """Actions for ``obs`` (n, obs_dim); with ``rng``, plus the exploration noise."""
-        a = self._actor(self.actor, np.asarray(obs, dtype=F32)).astype(np.float64)
+        a = self._actor(self.actor, self._norm(np.asarray(obs, dtype=F32))).astype(np.float64)
         if rng is not None:
             a = a + rng.normal(0.0, self.cfg.exploration_noise, size=a.shape) * self.scale
             a = np.clip(a, self.low, self.high)
@@ -275,46 +284,57 @@ class TD3Agent:
         noise = self.gen.standard_normal(act.shape, dtype=F32) * F32(cfg.policy_noise)
         np.clip(noise, -cfg.noise_clip, cfg.noise_clip, out=noise)
         noise *= self.scale32
-        next_act = self._actor(self.actor_t, next_obs) + noise
+        x_next = self._norm(next_obs)
+        next_act = self._actor(self.actor_t, x_next)
+        next_act += noise
         np.clip(next_act, self.low32, self.high32, out=next_act)
-        q_next = self._critic(self.critic_t, self._q_input(next_obs, next_act)).min(0)
-        y = rew + (F32(1.0) - term) * F32(cfg.gamma) * q_next
-        x = self._q_input(obs, act)
-        self.critic_step(x, y)
+        q_next = self._critic(self.critic_t, self._q_input(x_next, next_act)).min(0)
+        q_next *= F32(cfg.gamma)
+        y = F32(1.0) - term
+        y *= q_next
+        y += rew
+        x = self._norm(obs)
+        self.critic_step(self._q_input(x, act), y)
         if self.grad_steps % cfg.policy_delay == 0:
-            self.actor_step(obs)
+            self.actor_step(x)
             tau = F32(cfg.tau)  # target <- target + tau (online - target)
             for target, online in ((self.pa_t, self.pa), (self.pq_t, self.pq)):
                 diff = online - target
                 diff *= tau
                 target += diff
 
-    def critic_grad(self, x: np.ndarray, y: np.ndarray) -> float:
-        """Gradient of the sum of both critics' mean squared errors on (x, y) into ``gq``;
-        returns the loss."""
+    def _ones(self, n: int) -> np.ndarray:
+        """A (1, n) row of ones: ``ones @ g`` sums over the batch, ~4x faster than
+        ``g.sum`` at these sizes."""
+        if self._ones_row.shape[1] != n:
+            self._ones_row = np.ones((1, n), dtype=F32)
+        return self._ones_row
+
+    def critic_grad(self, x: np.ndarray, y: np.ndarray) -> None:
+        """Gradient of the sum of both critics' mean squared errors on critic inputs ``x``
+        and targets ``y`` into ``gq``."""
         keep: list[np.ndarray] = []
         err = self._critic(self.critic, x, keep) - y  # (2, batch)
-        loss = float(np.square(err, dtype=np.float64).mean(1).sum())
-        g = (err * F32(2.0 / len(y)))[:, :, None]  # d loss / d output, (2, batch, 1)
+        err *= F32(2.0 / len(y))
+        g, ones = err[:, :, None], self._ones(len(y))  # d loss / d output, (2, batch, 1)
         for i in range(len(self.critic) - 1, -1, -1):
             (w, _), (gw, gb), h = self.critic[i], self.critic_g[i], keep[i]
             np.matmul(g.transpose(0, 2, 1), h, out=gw)
-            g.sum(1, out=gb)
+            np.matmul(ones, g, out=gb[:, None, :])  # the bias gradient: a sum over the batch
             if i:
                 g = np.matmul(g, w)
                 g *= h > 0
-        return loss
 
     def critic_step(self, x: np.ndarray, y: np.ndarray) -> None:
         self.critic_grad(x, y)
         self.q_opt.step(self.gq)
 
-    def actor_grad(self, obs: np.ndarray) -> float:
-        """Gradient of -mean Q1(obs, actor(obs)) with respect to the actor into ``ga`` (the
-        critic is held fixed); returns the loss."""
+    def actor_grad(self, x: np.ndarray) -> None:
+        """Gradient of -mean Q1(x, actor(x)) on normalised observations ``x`` with respect
+        to the actor into ``ga`` (the critic is held fixed)."""
         keep: list[np.ndarray] = []
-        act = self._actor(self.actor, obs, keep)
-        h = self._q_input(obs, act)
+        act = self._actor(self.actor, x, keep)
+        h = self._q_input(x, act)
         q1 = [(w[0], b[0]) for w, b in self.critic]
         inputs = []
         for i, (w, b) in enumerate(q1):
@@ -323,27 +343,24 @@ class TD3Agent:
             h += b
             if i < len(q1) - 1:
                 np.maximum(h, F32(0.0), out=h)
-        loss = -float(h.mean(dtype=np.float64))
-        g = np.full((len(obs), 1), F32(-1.0 / len(obs)), dtype=F32)
-        for i in range(len(q1) - 1, -1, -1):
+        g = np.full((len(x), 1), F32(-1.0 / len(x)), dtype=F32)
+        for i in range(len(q1) - 1, 0, -1):
             g = g @ q1[i][0]
-            if i:
-                g *= inputs[i] > 0
-        g = g[:, self.obs_dim :] / self.scale32  # d loss / d action
-        g *= self.span32
-        tanh = keep[-1]
+            g *= inputs[i] > 0
+        g = g @ q1[0][0][:, self.obs_dim :]  # d loss / d scaled action: its columns only
+        g *= self.tanh_gain  # d loss / d tanh output
+        tanh, ones = keep[-1], self._ones(len(x))
         g *= F32(1.0) - tanh * tanh  # d loss / d pre-tanh output
         for i in range(len(self.actor) - 1, -1, -1):
             (w, _), (gw, gb), h = self.actor[i], self.actor_g[i], keep[i]
             np.matmul(g.T, h, out=gw)
-            g.sum(0, out=gb)
+            np.matmul(ones, g, out=gb[None, :])
             if i:
                 g = g @ w
                 g *= h > 0
-        return loss
 
-    def actor_step(self, obs: np.ndarray) -> None:
-        self.actor_grad(obs)
+    def actor_step(self, x: np.ndarray) -> None:
+        self.actor_grad(x)
         self.a_opt.step(self.ga)
 
     def policy(self) -> MLPPolicy:

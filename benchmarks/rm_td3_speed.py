@@ -86,7 +86,7 @@ def main() -> None:
                 rates[name].append(args.steps / timed(agent.train, args.steps))
                 k = 2000
                 acts[name].append(
-                    1e6 * timed(lambda n, a=agent: [a.act(one) for _ in range(n)], k) / k
+                    1e6 * timed(lambda n, a=agent, o=one: [a.act(o) for _ in range(n)], k) / k
                 )
         med = {k: statistics.median(v) for k, v in rates.items()}
         print(

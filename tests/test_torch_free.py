@@ -1,4 +1,4 @@
-"""Rooms (ARS) runs need no torch: weights are safetensors read into numpy; old `.pt` runs load."""
+"""Rooms (ARS) and QRM runs need no torch: weights are safetensors read into numpy; old `.pt` runs load."""
 
 import hashlib
 import json
@@ -91,3 +91,36 @@ def test_a_run_written_with_torch_pt_weights_still_loads(tmp_path):
     new_run = load_run(new)
     for a, b in zip(run.policies, new_run.policies, strict=True):
         np.testing.assert_array_equal(a.act(obs), b.act(obs))
+
+
+QRM_TINY = """env: rooms9
+spec: reach(2, 0) or reach(0, 2)
+train:
+  method: qrm
+  qrm: {env_steps: 400, learning_starts: 100, eval_every: 200, eval_episodes: 5,
+        train_every: 50, gradient_steps: 5}
+seed: 0
+"""
+
+
+def test_qrm_train_and_eval_with_torch_unimportable(tmp_path):
+    """The reward-machine methods' TD3 is numpy: training (checkpoints included) and eval
+    of a QRM run never import torch."""
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(BLOCKER)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(ROOT)])}
+    probe = subprocess.run(
+        [sys.executable, "-c", "import torch"], capture_output=True, text=True, env=env
+    )
+    assert probe.returncode != 0 and "TORCH-IMPORT-ATTEMPT" in probe.stderr  # the blocker works
+    task = tmp_path / "qrm.yaml"
+    task.write_text(QRM_TINY)
+    run = tmp_path / "run"
+    r = _dirl(["train", task, "--out", run, "-q"], env)
+    assert r.returncode == 0, r.stderr
+    assert "TORCH-IMPORT-ATTEMPT" not in r.stderr
+    assert json.loads((run / "manifest.json").read_text())["status"] == "complete"
+    r = _dirl(["eval", run, "--episodes", "20"], env)
+    assert r.returncode == 0, r.stderr
+    assert "TORCH-IMPORT-ATTEMPT" not in r.stderr and "success" in r.stdout.lower()

@@ -31,6 +31,7 @@ constant in the warm-up would otherwise be divided by the std floor).
 
 from __future__ import annotations
 
+import itertools
 from typing import Any
 
 import numpy as np
@@ -50,7 +51,7 @@ def layer_views(flat: np.ndarray, dims: list[int], stack: int = 0):
     """[(W, b)] views into ``flat`` for an MLP with layer sizes ``dims``: W (out, in) and b
     (out,), or with ``stack`` > 0 W (stack, out, in) and b (stack, out)."""
     views, at, lead = [], 0, (stack,) if stack else ()
-    for d_in, d_out in zip(dims[:-1], dims[1:], strict=True):
+    for d_in, d_out in itertools.pairwise(dims):
         k = stack or 1
         n_w, n_b = k * d_out * d_in, k * d_out
         w = flat[at : at + n_w].reshape(*lead, d_out, d_in)
@@ -64,7 +65,7 @@ def layer_views(flat: np.ndarray, dims: list[int], stack: int = 0):
 
 def n_params(dims: list[int], stack: int = 0) -> int:
     k = stack or 1
-    return sum(k * (i * o + o) for i, o in zip(dims[:-1], dims[1:], strict=True))
+    return sum(k * (i * o + o) for i, o in itertools.pairwise(dims))
 
 
 class Adam:
@@ -118,9 +119,7 @@ class ReplayBuffer:
             self.ptr = (self.ptr + n) % self.capacity
             self.size = min(self.size + n, self.capacity)
             return
-        rows = np.concatenate(
-            [np.asarray(x, dtype=F32).reshape(n, -1) for x in cols], axis=1
-        )
+        rows = np.concatenate([np.asarray(x, dtype=F32).reshape(n, -1) for x in cols], axis=1)
         for i0 in range(0, n, self.capacity):  # wrapping, or batches larger than the buffer
             chunk = rows[i0 : i0 + self.capacity]
             k = len(chunk)
@@ -169,7 +168,9 @@ class TD3Agent:
         self.q_dims = [obs_dim + act_dim, *cfg.hidden, 1]
         init = init_mlp(obs_dim, act_dim, cfg.hidden, low, high, rng)  # as algos/td3.py
         self.pa = np.zeros(n_params(self.a_dims), dtype=F32)
-        for (w, b), w0, b0 in zip(self.actor_layers(self.pa), init.weights, init.biases, strict=True):
+        for (w, b), w0, b0 in zip(
+            self.actor_layers(self.pa), init.weights, init.biases, strict=True
+        ):
             w[:], b[:] = w0, b0
         self.pq = np.zeros(n_params(self.q_dims, 2), dtype=F32)
         for w, b in self.critic_layers(self.pq):  # torch.nn.Linear's default fan-in uniform

@@ -64,7 +64,7 @@ def test_gradients_and_adam_steps_equal_torch():
     agent.fit_normalizer()
     # perturb the critic so that ReLUs are mixed and the gradients are not tiny
     agent.pq += np.random.default_rng(5).normal(0, 0.1, agent.pq.shape).astype(np.float32)
-    obs, act, rew, nxt, term = agent.rb.sample(64, np.random.default_rng(2))
+    obs, act, rew, _, term = agent.rb.sample(64, np.random.default_rng(2))
     y = (rew + (1 - term) * 0.9 * np.random.default_rng(3).normal(size=64)).astype(np.float32)
     mean, std = torch.tensor(agent.obs_mean), torch.tensor(agent.obs_std)
     center, scale = torch.tensor(agent.center32), torch.tensor(agent.scale32)
@@ -81,11 +81,11 @@ def test_gradients_and_adam_steps_equal_torch():
     # one critic step (two of Adam, so the moments and bias correction are exercised)
     q_params = [t for wb in (*q1, *q2) for t in wb]
     q_opt = torch.optim.Adam(q_params, lr=2e-3)
-    for step in range(2):
+    for _ in range(2):
         x = q_in(to(obs), to(act))
-        loss = torch.nn.functional.mse_loss(_mlp(q1, x).squeeze(1), to(y)) + torch.nn.functional.mse_loss(
-            _mlp(q2, x).squeeze(1), to(y)
-        )
+        loss = torch.nn.functional.mse_loss(
+            _mlp(q1, x).squeeze(1), to(y)
+        ) + torch.nn.functional.mse_loss(_mlp(q2, x).squeeze(1), to(y))
         q_opt.zero_grad()
         loss.backward()
         agent.critic_grad(agent._q_input(agent._norm(obs), act), y)
@@ -165,14 +165,16 @@ def test_a_saved_state_resumes_bit_exactly(tmp_path):
     for k in want:
         assert want[k].dtype == got[k].dtype and np.array_equal(want[k], got[k]), k
     obs = whole.rb.data[:10, :OBS]
-    assert np.array_equal(whole.act(obs, np.random.default_rng(0)), fresh.act(obs, np.random.default_rng(0)))
+    assert np.array_equal(
+        whole.act(obs, np.random.default_rng(0)), fresh.act(obs, np.random.default_rng(0))
+    )
 
 
 def test_a_state_that_does_not_fit_is_refused():
     state = _agent().state()
     other = TD3Agent(OBS, ACT, LOW, HIGH, TD3Config(hidden=(20,), buffer_size=500),
                      np.random.default_rng(0), NORM)  # fmt: skip
-    with pytest.raises(ValueError, match="td3.pa"):
+    with pytest.raises(ValueError, match=r"td3\.pa"):
         other.load_state(state)
     with pytest.raises(ValueError, match="torch TD3 agent"):
         _agent().load_state({"qf1.0.weight": np.zeros((30, 10), np.float32), **state})

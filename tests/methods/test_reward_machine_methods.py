@@ -171,3 +171,28 @@ def test_crm_stores_one_row_per_live_state_and_real_step():
     assert crm.env_steps == qrm.env_steps == crm.horizon == 70
     assert crm.agent.rb.size == 3 * crm.env_steps and qrm.agent.rb.size == qrm.env_steps
     bound.close()
+
+
+def test_a_checkpoint_of_the_torch_agent_is_refused(tmp_path):
+    """Runs interrupted before the numpy TD3Agent hold the torch agent's state (keys like
+    ``qf1.0.weight``, ``gen``); resuming one is a one-line CheckpointError naming the file."""
+    from dirl_cli import checkpoint as ck
+    from dirl_cli.errors import CheckpointError
+
+    task = tiny_task("qrm", seed=2)
+    with pytest.raises(KeyboardInterrupt):
+        train(task, tmp_path / "cut", callback=_StopAt(2))
+    mpath, path = (
+        tmp_path / "cut" / "manifest.json",
+        tmp_path / "cut" / "checkpoint" / "learner.safetensors",
+    )
+    old = {
+        "qf1.0.weight": np.zeros((30, 9), np.float32),
+        "q_opt.0.exp_avg": np.zeros((30, 9), np.float32),
+        "gen": np.zeros(5056, np.uint8),
+    }
+    m = json.loads(mpath.read_text())
+    m["method_data"]["checkpoint"]["sha256"] = ck.save_tensors(path, old)
+    mpath.write_text(json.dumps(m))
+    with pytest.raises(CheckpointError, match="learner.safetensors: .*torch TD3 agent.*again"):
+        train(run_dir=tmp_path / "cut", resume=True)

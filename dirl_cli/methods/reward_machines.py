@@ -106,21 +106,23 @@ class _ProductTD3:
         cfg, st, sim = self.cfg, self.stepper, self.sim
         obs = sim.reset(sim.initial_states(1, rng))
         u = st.reset(obs)
+        x = self._x(obs, u)  # the agent's observation: features and machine state
         for _ in range(self.horizon):
             if st.done(u)[0] or self.env_steps >= cfg.env_steps:
                 break
             if self.env_steps < cfg.learning_starts:
                 a = rng.uniform(sim.act_low, sim.act_high, size=(1, sim.act_dim))
             else:
-                a = self.agent.act(self._x(obs, u), rng)
+                a = self.agent.act(x, rng)
             nxt = sim.step(a)
             u2, r = st.step(u, nxt)
+            x2 = self._x(nxt, u2)
             if self.crm:
                 e = st.experiences(obs, a, nxt)
                 self.agent.add(e.obs, e.actions, e.rewards, e.next_obs, e.done)
             else:
-                self.agent.add(self._x(obs, u), a, r, self._x(nxt, u2), st.done(u2))
-            obs, u = nxt, u2
+                self.agent.add(x, a, r, x2, st.done(u2))
+            obs, u, x = nxt, u2, x2
             count_step(self, cfg)
         self.episodes += 1
 

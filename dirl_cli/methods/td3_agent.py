@@ -255,7 +255,7 @@ class TD3Agent:
         a = self._actor(self.actor, self._norm(np.asarray(obs, dtype=F32))).astype(np.float64)
         if rng is not None:
             a = a + rng.normal(0.0, self.cfg.exploration_noise, size=a.shape) * self.scale
-            a = np.clip(a, self.low, self.high)
+            np.minimum(np.maximum(a, self.low, out=a), self.high, out=a)  # np.clip, ~5x faster
         return a
 
     def add(self, obs, act, rew, next_obs, term) -> None:
@@ -283,12 +283,14 @@ class TD3Agent:
         cfg = self.cfg
         obs, act, rew, next_obs, term = self.rb.sample(cfg.batch_size, self.gen)
         noise = self.gen.standard_normal(act.shape, dtype=F32) * F32(cfg.policy_noise)
-        np.clip(noise, -cfg.noise_clip, cfg.noise_clip, out=noise)
+        np.minimum(
+            np.maximum(noise, F32(-cfg.noise_clip), out=noise), F32(cfg.noise_clip), out=noise
+        )
         noise *= self.scale32
         x_next = self._norm(next_obs)
         next_act = self._actor(self.actor_t, x_next)
         next_act += noise
-        np.clip(next_act, self.low32, self.high32, out=next_act)
+        np.minimum(np.maximum(next_act, self.low32, out=next_act), self.high32, out=next_act)
         q_next = self._critic(self.critic_t, self._q_input(x_next, next_act)).min(0)
         q_next *= F32(cfg.gamma)
         y = F32(1.0) - term

@@ -11,8 +11,8 @@ OBS, ACT, NORM = 8, 2, 5  # 5 features + a 3-wide one-hot, as QRM's product obse
 LOW, HIGH = np.array([-1.0, -0.5]), np.array([1.0, 2.0])
 
 
-def _agent(seed=0, **kw):
-    cfg = TD3Config(hidden=(30, 30), batch_size=64, buffer_size=500, **kw)
+def _agent(seed=0, buffer_size=500, **kw):
+    cfg = TD3Config(hidden=(30, 30), batch_size=64, buffer_size=buffer_size, **kw)
     return TD3Agent(OBS, ACT, LOW, HIGH, cfg, np.random.default_rng(seed), NORM)
 
 
@@ -149,15 +149,16 @@ def test_the_same_seed_gives_bit_identical_runs():
 def test_a_saved_state_resumes_bit_exactly(tmp_path):
     from dirl_cli import checkpoint as ck
 
-    whole = _agent(3)
-    _run(whole, 6)  # 30 gradient steps; the buffer (500) wraps
-    cut = _agent(3)
-    _run(cut, 3)
+    whole = _agent(3, buffer_size=130)
+    _run(whole, 7)  # 35 gradient steps, 280 rows: the buffer wraps twice
+    cut = _agent(3, buffer_size=130)
+    _run(cut, 4)  # saved after the first wrap
+    assert cut.rb.size == 130 and cut.rb.ptr == 30
     path = tmp_path / "agent.safetensors"
     ck.save_tensors(path, cut.state())
-    fresh = _agent(3)
+    fresh = _agent(3, buffer_size=130)
     fresh.load_state(ck.load_tensors(path))
-    for r in range(3, 6):
+    for r in range(4, 7):
         _fill(fresh, 40, seed=4 + r)
         fresh.train(5)
     want, got = whole.state(), fresh.state()

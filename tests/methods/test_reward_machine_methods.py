@@ -194,5 +194,5 @@ def test_a_checkpoint_of_the_torch_agent_is_refused(tmp_path):
     m = json.loads(mpath.read_text())
     m["method_data"]["checkpoint"]["sha256"] = ck.save_tensors(path, old)
     mpath.write_text(json.dumps(m))
-    with pytest.raises(CheckpointError, match="learner.safetensors: .*torch TD3 agent.*again"):
+    with pytest.raises(CheckpointError, match=r"learner\.safetensors: .*torch TD3 agent.*again"):
         train(run_dir=tmp_path / "cut", resume=True)

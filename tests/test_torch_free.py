@@ -37,7 +37,8 @@ def _dirl(args, env):
     )
 
 
-def test_rooms_train_and_eval_with_torch_unimportable(tmp_path):
+def _no_torch_env(tmp_path):
+    """An environment whose Python cannot import torch (checked before it is used)."""
     site = tmp_path / "site"
     site.mkdir()
     (site / "sitecustomize.py").write_text(BLOCKER)
@@ -46,6 +47,11 @@ def test_rooms_train_and_eval_with_torch_unimportable(tmp_path):
         [sys.executable, "-c", "import torch"], capture_output=True, text=True, env=env
     )
     assert probe.returncode != 0 and "TORCH-IMPORT-ATTEMPT" in probe.stderr  # the blocker works
+    return env
+
+
+def test_rooms_train_and_eval_with_torch_unimportable(tmp_path):
+    env = _no_torch_env(tmp_path)
     run = tmp_path / "run"
     r = _dirl(
         ["train", "specs/rooms9/phi1.yaml", "--episodes-per-edge", "600", "--out", run, "-q"], env
@@ -106,14 +112,7 @@ seed: 0
 def test_qrm_train_and_eval_with_torch_unimportable(tmp_path):
     """The reward-machine methods' TD3 is numpy: training (checkpoints included) and eval
     of a QRM run never import torch."""
-    site = tmp_path / "site"
-    site.mkdir()
-    (site / "sitecustomize.py").write_text(BLOCKER)
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(ROOT)])}
-    probe = subprocess.run(
-        [sys.executable, "-c", "import torch"], capture_output=True, text=True, env=env
-    )
-    assert probe.returncode != 0 and "TORCH-IMPORT-ATTEMPT" in probe.stderr  # the blocker works
+    env = _no_torch_env(tmp_path)
     task = tmp_path / "qrm.yaml"
     task.write_text(QRM_TINY)
     run = tmp_path / "run"

@@ -127,6 +127,15 @@ def test_every_method_has_its_own_colour(tmp_path):
             rows += [dict(r, env="rooms9") for r in kind_rows]
     (path,) = write_compare_plots(rows, tmp_path)
     assert path.name == "compare-rooms9.png" and path.stat().st_size > 0
+    (close,) = write_compare_plots(rows, tmp_path, xmax=400)
+    assert close.name == "compare-rooms9-to-400.png" and close.read_bytes() != path.read_bytes()
+
+
+def test_xmax_needs_plot(tmp_path):
+    from dirl_cli.cli.compare import main
+
+    with pytest.raises(UsageError, match="--xmax only goes with --plot"):
+        main(["specs/rooms9/phi2.yaml", "--out", str(tmp_path), "--xmax", "1e6"])
 
 
 def test_compare_auto_budget_merges_into_an_existing_comparison(tmp_path):

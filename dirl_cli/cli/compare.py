@@ -75,21 +75,34 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, help="runs at once (default: CPU count)")
     p.add_argument("--eval-episodes", type=int, help="final eval rollouts (default: the task's)")
     p.add_argument("--plot", action="store_true", help="only redraw the plots from OUT/curves.csv")
+    p.add_argument(
+        "--xmax",
+        type=float,
+        help="with --plot: end every panel's x axis at this many env steps (a close-up, "
+        "written as compare-<env>-to-<xmax>.png beside the full plots)",
+    )
     p.add_argument("--quiet", "-q", action="store_true", help="print only the summary")
     return p
 
 
-def main(argv: list[str]) -> None:
+def _redraw(out: Path, xmax: float | None) -> None:
     from dirl_cli.sweep.compare import CURVES, read_curves, write_compare_plots
+
+    rows = read_curves(out / CURVES)
+    if not rows:
+        raise DirlError(f"{out / CURVES}: the curve table has no rows")
+    plots = write_compare_plots(rows, out, xmax=xmax)
+    console.print("wrote " + ", ".join(str(p) for p in plots), markup=False, highlight=False)
+
+
+def main(argv: list[str]) -> None:
 
     args = parser().parse_args(argv)
     if args.plot:
-        rows = read_curves(args.out / CURVES)
-        if not rows:
-            raise DirlError(f"{args.out / CURVES}: the curve table has no rows")
-        plots = write_compare_plots(rows, args.out)
-        console.print("wrote " + ", ".join(str(p) for p in plots), markup=False, highlight=False)
+        _redraw(args.out, args.xmax)
         return
+    if args.xmax is not None:
+        raise UsageError("--xmax only goes with --plot (redraw OUT's plots as a close-up)")
     if not args.tasks:
         raise UsageError("give at least one task file (or --plot to redraw from OUT/curves.csv)")
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]

@@ -255,8 +255,12 @@ def method_colours(methods: list[str]) -> dict[str, str]:
     return {m: COLOURS.get(m) or next(extra) for m in methods}
 
 
-def write_compare_plots(rows: list[dict[str, Any]], out: Path) -> list[Path]:
-    """``compare-<env>.png`` per env (see the module docstring); returns the files."""
+def write_compare_plots(
+    rows: list[dict[str, Any]], out: Path, xmax: float | None = None
+) -> list[Path]:
+    """``compare-<env>.png`` per env (see the module docstring); returns the files. With
+    ``xmax``, every panel's x axis ends there and the files are ``compare-<env>-to-<xmax>.png``
+    (a close-up of the first steps, where the curves of short-budget methods lie)."""
     from dirl_cli.sweep.plots import _figure
 
     out = Path(out)
@@ -276,6 +280,8 @@ def write_compare_plots(rows: list[dict[str, Any]], out: Path) -> list[Path]:
             ax.set_title(task)
             ax.set_xlabel("env steps")
             ax.set_ylim(-0.05, 1.05)
+            if xmax is not None:
+                ax.set_xlim(0, xmax)
             ax.grid(alpha=0.3)
         axes[0].set_ylabel("success (fresh rollouts)")
         legend: dict[str, Any] = {}  # every method of any panel, once, in the figure's legend
@@ -285,7 +291,7 @@ def write_compare_plots(rows: list[dict[str, Any]], out: Path) -> list[Path]:
         width = fig.get_size_inches()[0]
         fig.legend(list(legend.values()), list(legend), fontsize=8, loc="center right")
         fig.tight_layout(rect=(0, 0, 1 - 1.3 / width, 1))
-        path = out / f"compare-{env}.png"
+        path = out / (f"compare-{env}.png" if xmax is None else f"compare-{env}-to-{int(xmax)}.png")
         fig.savefig(path, dpi=110)
         written.append(path)
     return written

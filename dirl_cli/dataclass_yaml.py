@@ -101,13 +101,31 @@ class Len:
         return None
 
 
+@dataclasses.dataclass(frozen=True)
+class OneOf:
+    """The allowed values of a string setting."""
+
+    values: tuple[str, ...]
+
+    def check(self, value: Any, loc: Located, keys: tuple) -> None:
+        why = self.problem(value, _setting(keys))
+        if why is not None:
+            raise loc.error(why, *keys)
+
+    def problem(self, value: Any, name: str) -> str | None:
+        """What is wrong with ``value`` for the setting ``name``, or None."""
+        if value is None or value in self.values:
+            return None
+        return f"{name} must be one of {', '.join(self.values)}, got {value!r}"
+
+
 def bound_problems(tp: Any, value: Any, name: str) -> list[str]:
     """The ``Range``/``Len`` bounds declared in type ``tp`` that ``value`` breaks (for values
     built in Python rather than read from YAML, where :func:`convert` checks them)."""
     origin = get_origin(tp)
     if origin is Annotated:
         inner, *marks = get_args(tp)
-        out = [w for m in marks if isinstance(m, Range | Len) for w in [m.problem(value, name)] if w]
+        out = [w for m in marks if isinstance(m, Range | Len | OneOf) for w in [m.problem(value, name)] if w]
         return out + bound_problems(inner, value, name)
     if origin in (typing.Union, types.UnionType):
         if value is None:
@@ -218,7 +236,7 @@ def _annotated(value: Any, tp, loc: Located, keys: tuple) -> Any:
                 b.check(value, loc, keys)
     out = convert(value, base, loc, keys)
     for b in bounds:
-        if isinstance(b, Range | Len):
+        if isinstance(b, Range | Len | OneOf):
             b.check(out, loc, keys)
     return out
 

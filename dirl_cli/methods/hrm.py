@@ -33,9 +33,19 @@ from typing import Annotated, Any
 import numpy as np
 
 from dirl_cli.bind import Bound
-from dirl_cli.dataclass_yaml import Range
+from dirl_cli.dataclass_yaml import Len, OneOf, Range
 from dirl_cli.errors import CheckpointError, TrainingError
+from dirl_cli.limits import (
+    BUFFER_WHY,
+    MAX_BATCH,
+    MAX_BUFFER,
+    MAX_EPISODES,
+    MAX_LAYERS,
+    MAX_WIDTH,
+    WIDTH_WHY,
+)
 from dirl_cli.methods.base import TrainContext
+from dirl_cli.methods.hrm_dqn import DQNChooser, DQNController
 from dirl_cli.methods.product import (
     RMConfig,
     count_step,
@@ -45,7 +55,7 @@ from dirl_cli.methods.product import (
     task_machine,
 )
 from dirl_cli.methods.reward_machines import load_actor
-from dirl_cli.methods.td3_agent import TD3Agent
+from dirl_cli.methods.td3_agent import TD3Agent, n_params
 from dirl_cli.record import RunManifest
 from dirl_cli.rm import LOOP
 from dirl_cli.rm.step import MachineStepper
@@ -60,12 +70,31 @@ class HRMConfig(RMConfig):
     r_min: float = -1000.0
     """Option reward added when the machine leaves the option's state by another edge
     (the reference meant -1000 but ran 0, see the module docstring)."""
+    controller: Annotated[str, OneOf(("tabular", "dqn"))] = "tabular"
+    """The high-level controller: a Q table over (machine state, option), or a DQN on the
+    features and a one-hot of the machine state (the reference's; module docstring)."""
     controller_lr: Annotated[float, Range(0, 1, open_lo=True)] = 0.1
     """Step size of the tabular controller's SMDP update."""
     controller_epsilon: Annotated[float, Range(0, 1)] = 0.1
     """Exploration of the controller while training (the reference's fixed 0.1)."""
     controller_gamma: Annotated[float, Range(0, 1, open_lo=True)] = 0.99
     """Discount of the controller's SMDP target."""
+    dqn_lr: Annotated[float, Range(0, 1e9, open_lo=True)] = 1e-3
+    """Adam learning rate of the DQN controller."""
+    dqn_hidden: Annotated[
+        tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...], Len(1, MAX_LAYERS)
+    ] = (30, 30)
+    """Hidden ReLU layers of the DQN controller."""
+    dqn_buffer: Annotated[int, Range(1, MAX_BUFFER, why=BUFFER_WHY)] = 50_000
+    """Replay capacity of the DQN controller, in decisions."""
+    dqn_batch: Annotated[int, Range(1, MAX_BATCH)] = 32
+    """Decisions per update of the DQN controller."""
+    dqn_learning_starts: Annotated[int, Range(1, MAX_EPISODES)] = 100
+    """Decisions stored before the DQN controller's first update (then one per decision)."""
+    dqn_target_every: Annotated[int, Range(1, MAX_EPISODES)] = 100
+    """Updates between copies of the DQN controller into its target network."""
+    dqn_grad_clip: Annotated[float, Range(0, 1e9, open_lo=True)] = 10.0
+    """Norm to which each of the DQN controller's gradient tensors is clipped."""
 
 
 def machine_options(stepper: MachineStepper) -> list[tuple[int, int]]:
@@ -76,24 +105,23 @@ def machine_options(stepper: MachineStepper) -> list[tuple[int, int]]:
 
 class OptionPolicy:
     """The HRM policy as a RolloutPolicy: each rollout keeps its machine state and the
-    option the controller chose there (greedily), re-chosen whenever the state changes."""
+    option the controller chose there (greedily, from the observation at that moment),
+    re-chosen whenever the state changes. ``choose(obs, u)`` gives options for live states."""
 
-    def __init__(self, actor: Any, stepper: MachineStepper, options, q: np.ndarray):
-        self.actor, self.stepper, self.options, self.q = actor, stepper, options, q
+    def __init__(self, actor: Any, stepper: MachineStepper, options, choose):
+        self.actor, self.stepper, self.options, self.choose = actor, stepper, options, choose
         self.n_opt = len(options)
-        self._valid = _valid_mask(stepper, options)
 
-    def _choose(self, u: np.ndarray) -> np.ndarray:
+    def _choose(self, obs: np.ndarray, u: np.ndarray) -> np.ndarray:
         out = np.full(len(u), -1, dtype=np.int64)
         live = ~self.stepper.done(u)
         if live.any():
-            q = np.where(self._valid[u[live]], self.q[u[live]], -np.inf)
-            out[live] = q.argmax(axis=1)
+            out[live] = self.choose(obs[live], u[live])
         return out
 
     def reset(self, obs: np.ndarray) -> None:
         self.u = self.stepper.reset(obs)
-        self.o = self._choose(self.u)
+        self.o = self._choose(obs, self.u)
         self.changes = np.zeros(len(obs), dtype=np.int64)
 
     @property
@@ -117,7 +145,17 @@ class OptionPolicy:
         moved = rows[u2 != self.u[rows]]
         self.u[rows] = u2
         self.changes[moved] += 1
-        self.o[moved] = self._choose(self.u[moved])
+        self.o[moved] = self._choose(obs[moved], self.u[moved])
+
+
+class TableChooser:
+    """The greedy choice of a Q table over (machine state, option), invalid options masked."""
+
+    def __init__(self, q: np.ndarray, valid: np.ndarray):
+        self.q, self.valid = q, valid
+
+    def __call__(self, obs: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return np.where(self.valid[u], self.q[u], -np.inf).argmax(axis=1)
 
 
 def _valid_mask(stepper: MachineStepper, options) -> np.ndarray:
@@ -144,17 +182,32 @@ class _HRMLearner:
         )  # fmt: skip
         self.q = np.zeros((self.machine.n_states, self.n_opt))
         self.valid = _valid_mask(self.stepper, self.options)
+        self.dqn = None
+        if cfg.controller == "dqn":
+            self.dqn = DQNController(
+                sim.obs_dim, self.valid, cfg, np.random.default_rng([bound.task.seed, 41])
+            )
         live = {int(u): j for j, u in enumerate(self.stepper.live_states)}
         self.col = np.array([live[src] for src, _ in self.options])  # option -> live column
         self.src = np.array([s for s, _ in self.options])
         self.dst = np.array([d for _, d in self.options])
         self.env_steps = self.episodes = self.pending = 0
 
-    def _choose(self, u: int, rng: np.random.Generator) -> int:
+    def _choose(self, obs: np.ndarray, u: int, rng: np.random.Generator) -> int:
         valid = np.flatnonzero(self.valid[u])
         if rng.random() < self.cfg.controller_epsilon:
             return int(rng.choice(valid))
+        if self.dqn is not None:
+            return int(self.dqn.choose(obs, np.array([u]))[0])
         return int(valid[np.argmax(self.q[u, valid])])
+
+    def _learn(self, start, u: int, o: int, ret: float, disc: float, obs, u2: int, ended: bool):
+        """The controller's update for option ``o`` chosen at (``start``, ``u``) that ran to
+        (``obs``, ``u2``) with return ``ret`` and discount ``disc`` (``ended``: no bootstrap)."""
+        if self.dqn is not None:
+            self.dqn.add(start, u, o, ret, disc, obs, u2, ended)
+        else:
+            self._update_q(u, o, ret, disc, None if ended else u2)
 
     def _update_q(self, u: int, o: int, ret: float, disc: float, nxt: int | None) -> None:
         target = ret
@@ -178,8 +231,8 @@ class _HRMLearner:
         g = cfg.controller_gamma
         obs = sim.reset(sim.initial_states(1, rng))
         u = int(st.reset(obs)[0])
-        o = -1 if st.done(np.array([u]))[0] else self._choose(u, rng)
-        ret, disc, k = 0.0, 1.0, 0
+        o = -1 if st.done(np.array([u]))[0] else self._choose(obs, u, rng)
+        ret, disc, k, start = 0.0, 1.0, 0, obs
         for _ in range(self.horizon):
             if o < 0 or self.env_steps >= cfg.env_steps:
                 break
@@ -198,37 +251,54 @@ class _HRMLearner:
             count_step(self, cfg)
             if u2 != u:
                 ended = bool(st.done(u2a)[0])
-                self._update_q(u, o, ret, disc, None if ended else u2)
-                o = -1 if ended else self._choose(u2, rng)
-                ret, disc, k = 0.0, 1.0, 0
+                self._learn(start, u, o, ret, disc, nxt, u2, ended)
+                o = -1 if ended else self._choose(nxt, u2, rng)
+                ret, disc, k, start = 0.0, 1.0, 0, nxt
             obs, u = nxt, u2
         if o >= 0 and k > 0:  # truncated inside an option: bootstrap from where it stands
-            self._update_q(u, o, ret, disc, u)
+            self._learn(start, u, o, ret, disc, obs, u, False)
         self.episodes += 1
 
     def rollout_policy(self) -> OptionPolicy:
-        return OptionPolicy(self.agent.policy(), self.stepper, self.options, self.q.copy())
+        return OptionPolicy(self.agent.policy(), self.stepper, self.options, self.chooser())
+
+    def chooser(self):
+        """The controller's current greedy choice."""
+        if self.dqn is not None:
+            return DQNChooser(self.dqn.p, self.dqn.dims, self.valid)
+        return TableChooser(self.q.copy(), self.valid)
 
     def state(self) -> tuple[dict[str, Any], dict[str, Any]]:
         tensors = self.agent.state()
-        tensors["controller.q"] = self.q.copy()
+        if self.dqn is None:
+            tensors["controller.q"] = self.q.copy()
+        else:
+            tensors.update(self.dqn.state())
         counters = {"env_steps": self.env_steps, "episodes": self.episodes, "pending": self.pending}
         return tensors, counters
 
     def load_state(self, tensors: dict[str, Any], data: dict[str, Any]) -> None:
         self.agent.load_state(tensors)
-        q = np.asarray(tensors["controller.q"], dtype=np.float64)
-        if q.shape != self.q.shape:
-            raise ValueError("the controller's table does not fit the machine")
-        self.q = q.copy()
+        if self.dqn is not None:
+            self.dqn.load_state(tensors)
+        else:
+            q = np.asarray(tensors["controller.q"], dtype=np.float64)
+            if q.shape != self.q.shape:
+                raise ValueError("the controller's table does not fit the machine")
+            self.q = q.copy()
         self.env_steps, self.episodes = int(data["env_steps"]), int(data["episodes"])
         self.pending = int(data["pending"])
 
     def final(self) -> tuple[dict[str, Any], dict[str, Any]]:
         tensors, arch = self.agent.policy().to_state()
         tensors = {f"actor.{k}": v for k, v in tensors.items()}
-        tensors["controller.q"] = self.q.copy()
-        return tensors, {"architecture": arch, "options": [list(o) for o in self.options]}
+        rec: dict[str, Any] = {"architecture": arch, "options": [list(o) for o in self.options]}
+        if self.dqn is None:
+            tensors["controller.q"] = self.q.copy()
+        else:
+            tensors["controller.dqn"] = self.dqn.p.copy()
+            rec["controller"] = {"kind": "dqn", "dims": list(self.dqn.dims)}
+        return tensors, rec
 
 
 class HRM:
@@ -241,7 +311,7 @@ class HRM:
         learner = _HRMLearner(ctx.bound, cfg)
         extra = {
             "learner": "td3",
-            "controller": "tabular",
+            "controller": cfg.controller,
             "machine_states": learner.machine.n_states,
             "episode_horizon": learner.horizon,
             "options": [f"q{a}->q{b}" for a, b in learner.options],
@@ -249,16 +319,32 @@ class HRM:
         return run_product(ctx, learner, cfg, extra)
 
     def load_policy(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> OptionPolicy:
+        from dirl_cli.methods.product import load_final
+
         actor, rec = load_actor(run_dir, manifest, prefix="actor.")
         _, stepper = task_machine(bound)
         options = machine_options(stepper)
-        from dirl_cli.methods.product import load_final
-
-        tensors, _ = load_final(run_dir, manifest)
-        q = np.asarray(tensors.get("controller.q"), dtype=np.float64)
-        if [list(o) for o in options] != rec.get("options") or q.shape != (
-            stepper.machine.n_states,
-            len(options),
-        ):
+        if [list(o) for o in options] != rec.get("options"):
             raise CheckpointError(f"{run_dir}: the saved options do not fit the task's machine")
-        return OptionPolicy(actor, stepper, options, q)
+        tensors, _ = load_final(run_dir, manifest)
+        valid = _valid_mask(stepper, options)
+        ctl = rec.get("controller")
+        if ctl is None:  # tabular (every run before the DQN controller)
+            q = np.asarray(tensors.get("controller.q"), dtype=np.float64)
+            if q.shape != valid.shape:
+                raise CheckpointError(f"{run_dir}: the saved controller does not fit the task")
+            return OptionPolicy(actor, stepper, options, TableChooser(q, valid))
+        dims = ctl.get("dims") if isinstance(ctl, dict) else None
+        params = tensors.get("controller.dqn")
+        if (
+            not isinstance(dims, list)
+            or ctl.get("kind") != "dqn"
+            or len(dims) < 2
+            or not all(isinstance(d, int) and 0 < d <= MAX_WIDTH for d in dims[1:-1])
+            or dims[0] != bound.sim.obs_dim + stepper.machine.n_states
+            or dims[-1] != len(options)
+            or params is None
+            or np.asarray(params).shape != (n_params(dims, 1),)
+        ):
+            raise CheckpointError(f"{run_dir}: the saved controller does not fit the task")
+        return OptionPolicy(actor, stepper, options, DQNChooser(params, dims, valid))

@@ -95,6 +95,35 @@ class Adam:
         self.params += tmp
 
 
+def stack_forward(layers, x: np.ndarray, keep: list | None = None) -> np.ndarray:
+    """Outputs (stack, batch, out) of a stack of ReLU MLPs with a linear last layer, for
+    float32 inputs ``x`` (batch, in) shared by the stack; ``keep`` collects each layer's
+    input (the first is ``x`` itself). ``layers``: :func:`layer_views` with ``stack``."""
+    h = x
+    last = len(layers) - 1
+    for i, (w, b) in enumerate(layers):
+        if keep is not None:
+            keep.append(h)
+        h = np.matmul(h, w.transpose(0, 2, 1))  # (stack, batch, out)
+        h += b[:, None, :]
+        if i < last:
+            np.maximum(h, F32(0.0), out=h)
+    return h
+
+
+def stack_backward(layers, grads, keep: list, g: np.ndarray, ones: np.ndarray) -> None:
+    """Backward pass of :func:`stack_forward`: from ``g`` = d loss / d output (stack, batch,
+    out) and the inputs ``keep`` it recorded, write each layer's weight and bias gradient
+    into the views ``grads`` (``ones``: a (1, batch) row of ones)."""
+    for i in range(len(layers) - 1, -1, -1):
+        (w, _), (gw, gb), h = layers[i], grads[i], keep[i]
+        np.matmul(g.transpose(0, 2, 1), h, out=gw)
+        np.matmul(ones, g, out=gb[:, None, :])  # the bias gradient: a sum over the batch
+        if i:
+            g = np.matmul(g, w)
+            g *= h > 0
+
+
 # ---------------------------------------------------------------------------------------
 # Replay buffer
 
@@ -237,16 +266,7 @@ class TD3Agent:
     def _critic(self, layers, x: np.ndarray, keep: list | None = None) -> np.ndarray:
         """Q1 and Q2 of the rows of ``x`` (batch, in), shape (2, batch); ``keep`` collects
         each layer's input (the first is ``x`` itself, shared by both critics)."""
-        h = x
-        last = len(layers) - 1
-        for i, (w, b) in enumerate(layers):
-            if keep is not None:
-                keep.append(h)
-            h = np.matmul(h, w.transpose(0, 2, 1))  # (2, batch, out)
-            h += b[:, None, :]
-            if i < last:
-                np.maximum(h, F32(0.0), out=h)
-        return h[:, :, 0]
+        return stack_forward(layers, x, keep)[:, :, 0]
 
     # ------------------------------------------------------------------ acting, storing
 
@@ -319,14 +339,8 @@ class TD3Agent:
         keep: list[np.ndarray] = []
         err = self._critic(self.critic, x, keep) - y  # (2, batch)
         err *= F32(2.0 / len(y))
-        g, ones = err[:, :, None], self._ones(len(y))  # d loss / d output, (2, batch, 1)
-        for i in range(len(self.critic) - 1, -1, -1):
-            (w, _), (gw, gb), h = self.critic[i], self.critic_g[i], keep[i]
-            np.matmul(g.transpose(0, 2, 1), h, out=gw)
-            np.matmul(ones, g, out=gb[:, None, :])  # the bias gradient: a sum over the batch
-            if i:
-                g = np.matmul(g, w)
-                g *= h > 0
+        # d loss / d output, (2, batch, 1)
+        stack_backward(self.critic, self.critic_g, keep, err[:, :, None], self._ones(len(y)))
 
     def critic_step(self, x: np.ndarray, y: np.ndarray) -> None:
         self.critic_grad(x, y)

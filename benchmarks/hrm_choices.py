@@ -1,0 +1,60 @@
+"""What an HRM run's final controller chooses at the machine's initial state: the fraction
+of its greedy choices of each option from fresh start states of the task's environment.
+
+    python benchmarks/hrm_choices.py benchmarks/out/rm_methods/rooms9-phi5-hrm-s0 --states 1000
+
+One JSON line per run: the controller kind, how many start states left the machine in its
+initial state after the first observation, and the share of each option chosen there
+(a tabular controller chooses the same option everywhere; a DQN's choice may depend on
+where the rollout starts).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from dirl_cli.evaluate import load_run
+
+
+def choices(run_dir: Path, n: int, seed: int) -> dict:
+    run = load_run(run_dir)
+    try:
+        policy, sim = run.policy, run.bound.sim
+        if run.record.method != "hrm":
+            raise SystemExit(f"{run_dir}: an {run.record.method} run, not an HRM one")
+        obs = sim.reset(sim.initial_states(n, np.random.default_rng(seed)))
+        policy.reset(obs)
+        q0 = policy.stepper.machine.initial
+        at = policy.u == q0
+        picked = policy.o[at]
+        share = {
+            f"q{a}->q{b}": round(float(np.mean(picked == i)), 4)
+            for i, (a, b) in enumerate(policy.options)
+            if a == q0
+        }
+        ctl = run.record.method_data.get("controller", "tabular")
+        return {"run": str(run_dir), "controller": ctl, "states": n, "at_q0": int(at.sum()),
+                "share_at_q0": share}  # fmt: skip
+    finally:
+        run.close()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", type=Path)
+    ap.add_argument("--states", type=int, default=1000, help="fresh start states per run")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    for r in args.runs:
+        print(json.dumps(choices(r, args.states, args.seed)))
+
+
+if __name__ == "__main__":
+    main()

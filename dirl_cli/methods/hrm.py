@@ -15,13 +15,17 @@ bootstraps), where the reference also paid r_min. ``r_min`` defaults to -1000, t
 the reference's scripts meant to pass: they spell the flag ``--r_mix``, so the runs the
 DiRL paper plotted used the default 0 (BASELINES.md section 4). ``r_min: 0`` reproduces those.
 
-**Controller.** A tabular Q over (machine state, option), invalid options masked, epsilon-
-greedy (0.1), with the SMDP update Q(u, o) += lr (R + gamma^k max_o' Q(u', o') - Q(u, o)),
-R the discounted machine reward over the option's k steps (no bootstrap when u' is the
-terminal state or the sink). The reference used a DQN on features + one-hot(u); the choice
-is discrete and, at the machine's level, depends only on u, so a table holds the exact
-values a network would approximate, with no hyperparameters beyond a step size. A DQN
-controller was not implemented, so the two were not compared.
+**Controller** (``controller``). ``tabular`` (the default): a Q over (machine state,
+option), invalid options masked, epsilon-greedy (0.1), with the SMDP update
+Q(u, o) += lr (R + gamma^k max_o' Q(u', o') - Q(u, o)), R the discounted machine reward
+over the option's k steps (no bootstrap when u' is the terminal state or the sink). At the
+machine's level the choice depends only on u, so a table holds the values a network would
+approximate, with no hyperparameters beyond a step size. ``dqn``: the reference's DQN on
+the features + one-hot(u) (:mod:`dirl_cli.methods.hrm_dqn`), with the same masking,
+exploration and SMDP target, whose choice may also depend on where in the state space the
+machine state was entered. docs/reward-machine-methods.md compares the two on phi5.
+Either way the rollout policy chooses greedily, from the observation at which the machine
+state changed.
 """
 
 from __future__ import annotations

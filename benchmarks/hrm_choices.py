@@ -5,8 +5,8 @@ of its greedy choices of each option from fresh start states of the task's envir
 
 One JSON line per run: the controller kind, how many start states left the machine in its
 initial state after the first observation, and the share of each option chosen there
-(a tabular controller chooses the same option everywhere; a DQN's choice may depend on
-where the rollout starts).
+and the controller's mean value of each there (a tabular controller chooses the same
+option everywhere; a DQN's choice may depend on where the rollout starts).
 """
 
 from __future__ import annotations
@@ -21,6 +21,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dirl_cli.evaluate import load_run
+from dirl_cli.methods.hrm import TableChooser
+from dirl_cli.methods.hrm_dqn import q_values
 
 
 def choices(run_dir: Path, n: int, seed: int) -> dict:
@@ -39,9 +41,19 @@ def choices(run_dir: Path, n: int, seed: int) -> dict:
             for i, (a, b) in enumerate(policy.options)
             if a == q0
         }
+        ch, u = policy.choose, policy.u[at]
+        if isinstance(ch, TableChooser):
+            q = ch.q[u]
+        else:
+            q = q_values(ch.layers, obs[at].astype(np.float32), u, ch.n_states)
+        mean_q = {
+            f"q{a}->q{b}": round(float(q[:, i].mean()), 2)
+            for i, (a, b) in enumerate(policy.options)
+            if a == q0
+        }
         ctl = run.record.method_data.get("controller", "tabular")
         return {"run": str(run_dir), "controller": ctl, "states": n, "at_q0": int(at.sum()),
-                "share_at_q0": share}  # fmt: skip
+                "share_at_q0": share, "mean_q_at_q0": mean_q}  # fmt: skip
     finally:
         run.close()
 

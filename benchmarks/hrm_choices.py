@@ -5,7 +5,8 @@ of its greedy choices of each option from fresh start states of the task's envir
 
 One JSON line per run: the controller kind, how many start states left the machine in its
 initial state after the first observation, and the share of each option chosen there
-and the controller's mean value of each there (a tabular controller chooses the same
+the controller's mean value of each there, and where greedy rollouts of the final policy
+left the initial state (the state entered and its room) (a tabular controller chooses the same
 option everywhere; a DQN's choice may depend on where the rollout starts).
 """
 
@@ -23,9 +24,40 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from dirl_cli.evaluate import load_run
 from dirl_cli.methods.hrm import TableChooser
 from dirl_cli.methods.hrm_dqn import q_values
+from dirl_cli.rollouts import rollout
 
 
-def choices(run_dir: Path, n: int, seed: int) -> dict:
+def left_q0(run, n: int, seed: int) -> dict:
+    """Where ``n`` greedy rollouts of the task's eval horizon left the initial state: the
+    state entered and, in a rooms env, the room (row, col) of that first step."""
+    bound, policy = run.bound, run.policy
+    obs, _, _ = rollout(bound, policy, n, bound.task.eval.horizon, np.random.default_rng(seed))
+    st, env = policy.stepper, bound.task.env
+    pitch = getattr(env, "room_size", None)
+    pitch = None if pitch is None else pitch + env.wall
+    u, out = st.reset(obs[:, 0]), ["never"] * n
+    for i in np.flatnonzero(u != st.machine.initial):
+        out[i] = f"q{u[i]} at the start"
+    for t in range(1, obs.shape[1]):
+        at = u == st.machine.initial
+        if not at.any():
+            break
+        rows = np.flatnonzero(at)
+        v = st.step(u[rows], obs[rows, t])[0]
+        for i, w in zip(rows, v, strict=True):
+            if w != st.machine.initial:
+                room = (
+                    ""
+                    if pitch is None
+                    else f" in room {tuple(int(c) for c in obs[i, t, :2] // pitch)}"
+                )
+                out[i] = f"q{w}{room}"
+        u[rows] = v
+    keys, counts = np.unique(out, return_counts=True)
+    return {k: round(int(c) / n, 4) for k, c in zip(keys, counts, strict=True)}
+
+
+def choices(run_dir: Path, n: int, seed: int, rollouts: int) -> dict:
     run = load_run(run_dir)
     try:
         policy, sim = run.policy, run.bound.sim
@@ -53,7 +85,8 @@ def choices(run_dir: Path, n: int, seed: int) -> dict:
         }
         ctl = run.record.method_data.get("controller", "tabular")
         return {"run": str(run_dir), "controller": ctl, "states": n, "at_q0": int(at.sum()),
-                "share_at_q0": share, "mean_q_at_q0": mean_q}  # fmt: skip
+                "share_at_q0": share, "mean_q_at_q0": mean_q,
+                "left_q0": left_q0(run, rollouts, seed)}  # fmt: skip
     finally:
         run.close()
 
@@ -62,10 +95,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", type=Path)
     ap.add_argument("--states", type=int, default=1000, help="fresh start states per run")
+    ap.add_argument("--rollouts", type=int, default=200, help="greedy rollouts per run")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     for r in args.runs:
-        print(json.dumps(choices(r, args.states, args.seed)))
+        print(json.dumps(choices(r, args.states, args.seed, args.rollouts)))
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ import pytest
 
 from dirl_cli.checkpoint import load_tensors
 from dirl_cli.config import load_task
-from dirl_cli.errors import ConfigError
+from dirl_cli.errors import CheckpointError, ConfigError
 from dirl_cli.evaluate import evaluate, load_run
 from dirl_cli.methods.hrm import HRMConfig, OptionPolicy
 from dirl_cli.methods.hrm_dqn import DQNController
@@ -186,3 +186,16 @@ def test_the_policy_chooses_from_the_observation_where_the_state_changes():
     p.observe(np.array([[6.0, 3.0], [2.0, 4.0]]), np.array([True, True]))
     assert p.o.tolist() == [1, 0] and p.progress.tolist() == [1, 0]
     assert seen[1][0].tolist() == [[6.0, 3.0]] and seen[1][1].tolist() == [1]
+
+
+@pytest.mark.parametrize(
+    "controller", [{"kind": "dqn", "dims": [13, 30, 30, 4]}, {"kind": "dqn"}, {"kind": "mlp"}]
+)
+def test_a_controller_record_that_does_not_fit_is_refused(controller, tmp_path):
+    train(tiny_task("hrm", **DQN), tmp_path / "run")
+    path = tmp_path / "run" / "manifest.json"
+    saved = json.loads(path.read_text())
+    saved["method_data"]["policy"]["controller"] = controller
+    path.write_text(json.dumps(saved))
+    with pytest.raises(CheckpointError, match="the saved controller does not fit the task"):
+        load_run(tmp_path / "run")

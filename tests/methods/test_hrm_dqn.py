@@ -199,3 +199,12 @@ def test_a_controller_record_that_does_not_fit_is_refused(controller, tmp_path):
     path.write_text(json.dumps(saved))
     with pytest.raises(CheckpointError, match="the saved controller does not fit the task"):
         load_run(tmp_path / "run")
+
+
+def test_the_controller_setting_is_checked_on_a_config_built_in_python():
+    from dirl_cli.checks import problems
+
+    assert problems(HRMConfig(controller="dqn")) == []
+    assert problems(HRMConfig(controller="table")) == [
+        ("controller", "`controller` must be one of tabular, dqn, got 'table'")
+    ]

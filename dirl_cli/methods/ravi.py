@@ -121,8 +121,9 @@ class RoomRegions:
         world = getattr(sim, "world", None)
         if world is None or not hasattr(world, "start_low"):
             raise TrainingError(
-                f"R-avi needs to sample states from every subgoal region, which env kind "
-                f"`{bound.task.env.kind}` cannot do (only rooms worlds can)"
+                f"{bound.task.path}: R-avi needs to sample states from every subgoal region, "
+                f"which env kind `{bound.task.env.kind}` cannot do (only rooms worlds can); "
+                "use another --method (dirl, qrm, crm, hrm, spectrl, tltl)"
             )
         self.bound, self.sim, self.world = bound, sim, world
         self.initial = bound.graph.initial
@@ -146,8 +147,9 @@ class RoomRegions:
             if have >= n:
                 return np.concatenate(got)[:n]
         raise TrainingError(
-            f"R-avi: no states found in the region of u{v} "
-            f"({to_text(self.bound.graph.region(v))}) by sampling the world"
+            f"{self.bound.task.path}: R-avi found no states in the region of u{v} "
+            f"({to_text(self.bound.graph.region(v))}) by sampling the world (4 M uniform "
+            "draws); an empty or tiny region cannot be an abstract state: use --method dirl"
         )
 
     def check_disjoint(self, rng: np.random.Generator) -> None:
@@ -157,9 +159,10 @@ class RoomRegions:
             for b in g.vertices:
                 if a.id != b.id and self.contains(b.id, samples[a.id]).any():
                     raise TrainingError(
-                        f"R-avi needs disjoint subgoal regions (its abstract state is the one "
-                        f"region a state is in), but u{a.id} ({self._name(a.id)}) and u{b.id} "
-                        f"({self._name(b.id)}) overlap"
+                        f"{self.bound.task.path}: R-avi needs disjoint subgoal regions (its "
+                        f"abstract state is the one region a state is in), but u{a.id} "
+                        f"({self._name(a.id)}) and u{b.id} ({self._name(b.id)}) overlap; "
+                        "use another --method, or a spec whose subgoal regions are disjoint"
                     )
 
     def _name(self, v: int) -> str:

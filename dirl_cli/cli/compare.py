@@ -205,8 +205,10 @@ def _sweep(jobs: list, args, old_results: list[dict], old_curves: list[dict], sa
     write_curves(args.out / CURVES, rows)
     plots = write_compare_plots(rows, args.out) if rows else []
     ok = sum(r["status"] == "ok" for r in res.rows)
+    refused = sum(r["status"] == "refused" for r in res.rows)  # a method that cannot run a task
     console.print(
-        f"done: {ok} ok, {len(res.failed)} not ok, {res.skipped} reused of {len(res.rows)}; "
+        f"done: {ok} ok, {refused} refused, {len(res.failed) - refused} not ok, "
+        f"{res.skipped} reused of {len(res.rows)}; "
         f"{len(rows)} curve rows in {args.out / CURVES}"
         + (f"; plots: {', '.join(p.name for p in plots)}" if plots else ""),
         markup=False,

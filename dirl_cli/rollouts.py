@@ -16,6 +16,7 @@ import numpy as np
 from dirl_cli.bind import Bound
 from dirl_cli.spec.ast import atoms
 from dirl_cli.spec.semantics import satisfied_by_prefix
+from dirl_cli.stats import wilson_interval
 
 
 def default_horizon(bound: Bound) -> int:
@@ -71,8 +72,6 @@ def rollout(
     return np.concatenate(all_obs), np.concatenate(all_stage), np.concatenate(all_len)
 
 
-
-
 def judge(bound: Bound, traj: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     """Boolean monitor of the spec on each trajectory (up to its own length)."""
     spec = bound.task.spec
@@ -94,3 +93,16 @@ def judged_success(
     horizon = default_horizon(bound)
     traj, _, lengths = rollout(bound, policy, episodes, horizon, rng)
     return int(judge(bound, traj, lengths).sum()), horizon
+
+
+def curve_row(env_steps: int, wins: int, n: int, wall_s: float, **extra: Any) -> dict[str, Any]:
+    """One learning-curve row (``callbacks.on_curve``): success of ``wins`` in ``n`` fresh
+    rollouts with its 95% Wilson interval, then the method's own ``extra`` fields."""
+    return {
+        "env_steps": env_steps,
+        "success": wins / n,
+        "episodes": n,
+        "ci95": list(wilson_interval(wins, n)),
+        "wall_s": wall_s,
+        **extra,
+    }

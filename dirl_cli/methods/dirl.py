@@ -221,37 +221,6 @@ class _EdgeTrainer:
         )
 
 
-def _successes(b: Bound, policy: PathRollout, n: int, horizon: int, rng) -> int:
-    """Rollouts (of n) whose trajectory, up to where the path policy finished, satisfies
-    the spec by the Boolean monitor (as ``dirl eval`` rolls out and judges)."""
-    from dirl_cli.spec.ast import atoms
-    from dirl_cli.spec.semantics import satisfied_by_prefix
-
-    sim = b.sim
-    obs = sim.reset(sim.initial_states(n, rng))
-    traj = np.zeros((n, horizon + 1, sim.obs_dim))
-    traj[:, 0] = obs
-    lengths = np.full(n, horizon, dtype=np.int64)
-    policy.reset(obs)
-    lengths[policy.finished] = 0
-    for t in range(1, horizon + 1):
-        active = ~policy.finished
-        if not active.any():
-            break
-        obs = sim.step(policy.act(obs), active)
-        policy.observe(obs, active)
-        lengths[active & policy.finished] = t
-        traj[:, t] = obs
-    spec, flat = b.task.spec, traj.reshape(-1, sim.obs_dim)
-    vals = {a: (b.fns[a](flat) > 0).reshape(n, horizon + 1) for a in atoms(spec)}
-    return sum(
-        satisfied_by_prefix(
-            spec, {a: v[i, : lengths[i] + 1] for a, v in vals.items()}, length=int(lengths[i]) + 1
-        )
-        for i in range(n)
-    )
-
-
 class DiRL:
     """The DiRL method (see the module docstring)."""
 
@@ -306,27 +275,21 @@ class DiRL:
         at the env steps of the whole search. The lazy search has a complete path only
         when it ends, so a run has one point; a curve is one run per budget k (the
         paper's way). These rollouts choose nothing and are not counted in env steps."""
+        from dirl_cli.rollouts import curve_row, judged_success
+
         b = ctx.bound
         policy = self.load_policy(ctx.run_dir, m, b)
-        n, horizon = b.task.eval.episodes, b.task.eval.horizon
-        if horizon is None:  # as dirl eval's default: steps_per_edge x the longest path
-            depth = {b.graph.initial: 0}
-            for v in b.graph.vertices:  # topological ids
-                for e in b.graph.outgoing(v.id):
-                    depth[e.dst] = max(depth.get(e.dst, 0), depth.get(v.id, 0) + 1)
-            horizon = b.task.train.steps_per_edge * max(depth[f] for f in b.graph.finals)
+        n = b.task.eval.episodes
         rng = np.random.default_rng([b.task.seed, 1 << 21])
-        ok = _successes(b, policy, n, horizon, rng)
-        lo, hi = wilson_interval(ok, n)
-        return {
-            "env_steps": m.total_env_steps,
-            "success": ok / n,
-            "episodes": n,
-            "ci95": [lo, hi],
-            "wall_s": m.search_wall_s,
-            "horizon": horizon,
-            "path_lower_bound": m.path_lower_bound,
-        }
+        ok, horizon = judged_success(b, policy, n, rng)
+        return curve_row(
+            m.total_env_steps,
+            ok,
+            n,
+            m.search_wall_s,
+            horizon=horizon,
+            path_lower_bound=m.path_lower_bound,
+        )
 
     def verify(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> None:
         """Check every saved edge's weights and states (CheckpointError naming the file)."""

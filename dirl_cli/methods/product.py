@@ -50,7 +50,6 @@ from dirl_cli.methods.base import TrainContext
 from dirl_cli.record import RunManifest
 from dirl_cli.rm import RewardMachine, compile_machine
 from dirl_cli.rm.step import MachineStepper
-from dirl_cli.stats import wilson_interval
 
 CHECKPOINT = "checkpoint/learner.safetensors"
 POLICY = "policy/final.safetensors"
@@ -122,9 +121,7 @@ class RMConfig:
 def task_machine(bound: Bound) -> tuple[RewardMachine, MachineStepper]:
     """The task's compiled machine and its stepper; a spec no trajectory satisfies is an error."""
     cfg = bound.task.method_config
-    machine = compile_machine(
-        bound.task.spec, progress_reward=getattr(cfg, "progress_reward", 1.0)
-    )
+    machine = compile_machine(bound.task.spec, progress_reward=getattr(cfg, "progress_reward", 1.0))
     if machine.terminal is None or machine.distance[machine.initial] is None:
         raise TrainingError("no trajectory satisfies the specification; there is nothing to learn")
     return machine, MachineStepper(machine, bound.fns)
@@ -133,15 +130,6 @@ def task_machine(bound: Bound) -> tuple[RewardMachine, MachineStepper]:
 def episode_horizon(machine: RewardMachine, cfg: RMConfig) -> int:
     d = machine.distance[machine.initial] or 0
     return cfg.horizon_per_target * d + cfg.horizon_extra
-
-
-def judged_success(
-    bound: Bound, policy: Any, episodes: int, rng: np.random.Generator
-) -> tuple[int, int]:
-    """(successes, horizon) of ``policy`` on fresh rollouts judged by the spec's monitor."""
-    from dirl_cli.rollouts import judged_success as judged
-
-    return judged(bound, policy, episodes, rng)
 
 
 def count_step(learner: Any, cfg: RMConfig) -> None:
@@ -277,18 +265,15 @@ def _run(ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, An
 
 
 def _point(ctx: TrainContext, learner: Learner, cfg: RMConfig, rng, t0: float) -> float:
+    from dirl_cli.rollouts import curve_row, judged_success
+
     wins, horizon = judged_success(ctx.bound, learner.rollout_policy(), cfg.eval_episodes, rng)
     n = cfg.eval_episodes
+    wall = round(time.perf_counter() - t0, 3)
     ctx.callback.on_curve(
-        {
-            "env_steps": learner.env_steps,
-            "success": wins / n,
-            "episodes": n,
-            "ci95": list(wilson_interval(wins, n)),
-            "wall_s": round(time.perf_counter() - t0, 3),
-            "train_episodes": learner.episodes,
-            "horizon": horizon,
-        }
+        curve_row(
+            learner.env_steps, wins, n, wall, train_episodes=learner.episodes, horizon=horizon
+        )
     )
     return wins / n
 

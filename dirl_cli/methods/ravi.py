@@ -366,7 +366,7 @@ class _Trainer:
         return PathRollout([self.policies[e.key] for e in path], targets, self.b.sim.act_dim)
 
     def point(self, path: list[Edge], values: dict[int, float], t0: float) -> None:
-        from dirl_cli.rollouts import default_horizon, judge, rollout
+        from dirl_cli.rollouts import curve_row, default_horizon, judge, rollout
 
         pol = self.path_policy(path)
         n = self.cfg.eval_episodes
@@ -375,18 +375,17 @@ class _Trainer:
         traj, stages, lengths = rollout(self.b, pol, n, horizon, rng)
         wins = int(judge(self.b, traj, lengths).sum())
         self.cb.on_curve(
-            {
-                "env_steps": self.env_steps,
-                "success": wins / n,
-                "episodes": n,
-                "ci95": list(wilson_interval(wins, n)),
-                "wall_s": round(time.perf_counter() - t0, 3),
-                "iteration": self.it,
-                "reach_final": float((stages[:, -1] >= len(path)).mean()),
-                "path": [self.b.graph.initial, *(e.dst for e in path)],
-                "value": values[self.b.graph.initial],
-                "horizon": horizon,
-            }
+            curve_row(
+                self.env_steps,
+                wins,
+                n,
+                round(time.perf_counter() - t0, 3),
+                iteration=self.it,
+                reach_final=float((stages[:, -1] >= len(path)).mean()),
+                path=[self.b.graph.initial, *(e.dst for e in path)],
+                value=values[self.b.graph.initial],
+                horizon=horizon,
+            )
         )
         self.last_success = wins / n
 

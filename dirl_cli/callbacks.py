@@ -34,10 +34,11 @@ from typing import Any
 import numpy as np
 
 from dirl_cli import checkpoint as ck
+from dirl_cli import layout
 from dirl_cli.graph import AbstractGraph, Edge
 from dirl_cli.record import EdgeRecord, RunManifest
 
-CURVE_FILE = "curve.jsonl"
+CURVE_FILE = layout.CURVE
 CURVE_KEYS = ("env_steps", "success", "episodes", "ci95", "wall_s")
 
 
@@ -131,35 +132,34 @@ class CallbackList(TrainCallback):
 
 
 class RunSaver(TrainCallback):
-    """Writes a run's files: edge policies, states and logs, manifest.json, curve.jsonl.
+    """Writes a run's files: edge policies, states and logs, manifest.json, curve.jsonl,
+    a method's tensors and arrays.
 
-    Every file is written inside the run directory or not at all: a folder of the run
-    (``edges/``, ``logs/``, ...) that is a symlink leading out of it is refused
-    (:func:`~dirl_cli.checkpoint.run_file`), so a resume never writes elsewhere.
+    Every file is written inside the run directory or not at all, through one path
+    (:meth:`path`): a method's file must lie in one of the method's declared ``folders``
+    (:mod:`dirl_cli.layout`), and a folder of the run that is a symlink leading out of it
+    is refused (:func:`~dirl_cli.checkpoint.run_file`), so a resume never writes elsewhere.
     """
 
-    def __init__(self, run_dir: Path):
+    def __init__(self, run_dir: Path, folders: tuple[str, ...] = tuple(layout.FOLDERS)):
         self.run_dir = Path(run_dir)
+        self.folders = tuple(folders)
 
     def check_paths(self) -> None:
         """Refuse up front a run whose files or folders lead out of it (before training)."""
-        for rel in (
-            "manifest.json",
-            "task.yaml",
-            "env.yaml",
-            CURVE_FILE,
-            "edges",
-            "states",
-            "logs",
-            "policy",
-        ):
-            ck.run_file(self.run_dir, rel)
+        layout.check_paths(self.run_dir, self.folders)
 
     def path(self, rel: str) -> Path:
-        """``run_dir/rel``, its folder created, refused if it leads out of the run."""
-        p = ck.run_file(self.run_dir, rel)
+        """``run_dir/rel`` (a run file, or a file in one of the method's folders), its
+        folder created, refused if it leads out of the run."""
+        if rel not in layout.FILES and not layout.in_folders(rel, self.folders):
+            raise ValueError(
+                f"{rel}: a method's file must lie in one of its folders "
+                f"({', '.join(self.folders) or 'none declared'}) inside the run directory"
+            )
+        p = layout.run_path(self.run_dir, rel)
         p.parent.mkdir(parents=True, exist_ok=True)
-        return ck.run_file(self.run_dir, rel)
+        return layout.run_path(self.run_dir, rel)
 
     def on_edge_trained(self, edge: Edge, rec: EdgeRecord, files: EdgeFiles) -> None:
         weights, states, log = self.path(rec.weights), self.path(rec.states), self.path(rec.log)
@@ -168,10 +168,12 @@ class RunSaver(TrainCallback):
         ck.atomic_write_text(log, "".join(json.dumps(row) + "\n" for row in files.log))
 
     def on_tensors(self, rel: str, tensors: dict[str, Any], hashes: dict[str, str]) -> None:
-        hashes[rel] = ck.save_tensors(self.path(rel), tensors)
+        files = RunFiles(tensors={rel: tensors})
+        self.on_files(files)
+        hashes[rel] = files.sha256[rel]
 
     def on_checkpoint(self, manifest: RunManifest) -> None:
-        ck.write_json(self.path("manifest.json"), manifest.to_json())
+        ck.write_json(self.path(layout.MANIFEST), manifest.to_json())
 
     def on_curve(self, row: dict[str, Any]) -> None:
         missing = [k for k in CURVE_KEYS if k not in row]
@@ -182,16 +184,13 @@ class RunSaver(TrainCallback):
         ck.atomic_write_text(path, old + json.dumps(row) + "\n")
 
     def on_files(self, files: RunFiles) -> None:
-        for rel in [*files.tensors, *files.arrays]:
-            p = Path(rel)
-            if p.is_absolute() or ".." in p.parts:
-                raise ValueError(f"{rel}: a method's file must stay inside the run directory")
+        paths = {rel: self.path(rel) for rel in [*files.tensors, *files.arrays]}
         for rel, tensors in files.tensors.items():
-            files.sha256[rel] = ck.save_tensors(self.run_dir / rel, tensors)
+            files.sha256[rel] = ck.save_tensors(paths[rel], tensors)
         for rel, arr in files.arrays.items():
-            files.sha256[rel] = ck.save_array(self.run_dir / rel, arr)
+            files.sha256[rel] = ck.save_array(paths[rel], arr)
 
     def write_task(self, task_yaml: str, env_yaml: str) -> None:
         """The resolved task and env files, written when a run directory is created."""
-        ck.atomic_write_text(self.path("task.yaml"), task_yaml)
-        ck.atomic_write_text(self.path("env.yaml"), env_yaml)
+        ck.atomic_write_text(self.path(layout.TASK), task_yaml)
+        ck.atomic_write_text(self.path(layout.ENV), env_yaml)

@@ -14,7 +14,7 @@ its checks by declaring them, never by writing another loader.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, get_type_hints
+from typing import Any, Protocol, get_type_hints, runtime_checkable
 
 from dirl_cli.dataclass_yaml import bound_problems
 
@@ -27,7 +27,15 @@ def problems(cfg: Any) -> list[tuple[str, str]]:
         for f in dataclasses.fields(cfg)
         for why in bound_problems(hints.get(f.name, Any), getattr(cfg, f.name), f"`{f.name}`")
     ]
-    cross = getattr(cfg, "cross_problems", None)
-    if callable(cross):
-        out.extend(cross())
+    if isinstance(cfg, CrossChecked):
+        out.extend(cfg.cross_problems())
     return out
+
+
+@runtime_checkable
+class CrossChecked(Protocol):
+    """A config dataclass with checks that only a combination of its fields can tell."""
+
+    def cross_problems(self) -> list[tuple[str, str]]:
+        """(field, why) for every combination of settings that cannot work."""
+        ...

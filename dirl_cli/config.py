@@ -38,7 +38,7 @@ from dirl_cli.limits import (
     STEPS_WHY,
 )
 from dirl_cli.paths import check_path_text, probe
-from dirl_cli.registry import LEARNERS, METHODS
+from dirl_cli.registry import DEFAULT_METHOD, LEARNERS, METHODS
 from dirl_cli.spec.ast import Atom, Spec, rebuild
 from dirl_cli.spec.parser import parse_predicate, parse_spec
 from dirl_cli.yamlio import MAX_BYTES, Located, load_yaml
@@ -48,9 +48,9 @@ from dirl_cli.yamlio import MAX_BYTES, Located, load_yaml
 class TrainConfig:
     """How every edge is learned and estimated."""
 
-    method: str = "dirl"
-    """How the spec becomes learning problems and a policy (`dirl_cli.methods.METHODS`;
-    today `dirl`, the lazy graph search)."""
+    method: str = DEFAULT_METHOD
+    """How the spec becomes learning problems and a policy (`dirl_cli.registry.METHODS`;
+    default `dirl`, the lazy graph search)."""
     algo: str = "ars"
     """Learner (`dirl_cli.algos.LEARNERS`): `ars` (Augmented Random Search, V2-t) or `td3`;
     its settings go under `train.<algo>` (e.g. `train.ars: {directions: 30}`)."""

@@ -86,6 +86,7 @@ def _start_states(bound: Any, run_dir: Path, rec: Any, rng) -> np.ndarray | None
     """The states the edge was trained from: the start distribution, or where the best path
     to its source ended (stored in the run directory)."""
     from dirl_cli import checkpoint as ck
+    from dirl_cli import layout
 
     path = rec.start_path or []
     if not path:
@@ -93,7 +94,7 @@ def _start_states(bound: Any, run_dir: Path, rec: Any, rng) -> np.ndarray | None
     prev = ck.read_manifest(run_dir).edges.get(path[-1])
     if prev is None:
         return None
-    return ck.load_array(run_dir / prev.states, prev.states_sha256)
+    return ck.load_array(layout.run_path(run_dir, prev.states), prev.states_sha256)
 
 
 def _rollouts(bound: Any, edge: Any, rec: Any, run_dir: Path, hooks: Hooks):
@@ -121,9 +122,13 @@ def _rollouts(bound: Any, edge: Any, rec: Any, run_dir: Path, hooks: Hooks):
 
 
 def _training_best(run_dir: Path, rec: Any) -> float | None:
+    from dirl_cli import layout
+    from dirl_cli.errors import CheckpointError
+
     try:
-        rows = [json.loads(line) for line in (run_dir / rec.log).read_text().splitlines() if line]
-    except (OSError, ValueError):
+        log = layout.run_path(run_dir, rec.log)
+        rows = [json.loads(line) for line in log.read_text().splitlines() if line]
+    except (OSError, ValueError, CheckpointError):
         return None
     rates = [r["success_rate"] for r in rows if isinstance(r.get("success_rate"), int | float)]
     return max(rates) if rates else None

@@ -24,7 +24,7 @@ from dirl_cli.bind import Bound, bind_task, load_run_task
 from dirl_cli.errors import CheckpointError, DirlError, UsageError
 from dirl_cli.graph.abstract import AbstractGraph
 from dirl_cli.integrity import verify_saved
-from dirl_cli.methods.base import RolloutPolicy
+from dirl_cli.methods.base import Method, RolloutPolicy
 from dirl_cli.record import RunManifest
 from dirl_cli.registry import method as get_method
 from dirl_cli.stats import wilson_interval
@@ -50,6 +50,8 @@ class LoadedRun:
     record: RunManifest
     bound: Bound
     policy: RolloutPolicy
+    method: Method | None = None
+    """The run's method (None: a policy evaluated on its own, without path policies)."""
 
     @property
     def graph(self) -> AbstractGraph:
@@ -66,7 +68,7 @@ class LoadedRun:
     @property
     def policies(self) -> list[Any]:
         """The edge policies of the path (methods with a path policy; empty otherwise)."""
-        return list(getattr(self.policy, "policies", []))
+        return [] if self.method is None else self.method.path_policies(self.policy)
 
     def close(self) -> None:
         self.bound.close()
@@ -103,12 +105,12 @@ def load_run(
             f"{run_dir}/manifest.json: `path` is not a path of the run's graph to a final vertex; the run is damaged"
         )
     try:
-        verify_saved(run_dir, record, bound)
-        policy = get_method(record.method).load_policy(run_dir, record, bound)
+        method = get_method(record.method)
+        policy = verify_saved(run_dir, record, bound, method)
     except BaseException:
         bound.close()
         raise
-    return LoadedRun(run_dir, record, bound, policy)
+    return LoadedRun(run_dir, record, bound, policy, method)
 
 
 @dataclass

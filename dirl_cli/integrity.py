@@ -185,17 +185,18 @@ def check_states(path: Path, states: Any, rec: EdgeRecord, sim: Any = None) -> n
     return states
 
 
-def verify_saved(run_dir: Path, record: RunManifest, bound: Any) -> None:
-    """Every saved file of the run checks out, by its method's ``verify`` (DiRL: each done
-    edge's weights and states; the path policy of a complete run)."""
-    from dirl_cli.registry import method as get_method
+def verify_saved(run_dir: Path, record: RunManifest, bound: Any, method: Any) -> Any:
+    """Every saved file of the run checks out: the folders its method declares lead
+    nowhere out of the run, the method's ``verify`` passes (DiRL: each done edge's weights
+    and states), and a complete run's final policy loads; returns that policy (None for
+    an incomplete run). ``method`` is the run's :class:`~dirl_cli.methods.base.Method`
+    (the caller imports it: the registry is plain data and imports no method)."""
+    from dirl_cli import layout
+    from dirl_cli.registry import method_entry
 
-    method = get_method(record.method)
-    verify = getattr(method, "verify", None)
-    if callable(verify):
-        verify(run_dir, record, bound)
-    elif record.complete:
-        method.load_policy(run_dir, record, bound)
+    layout.check_paths(run_dir, method_entry(record.method).folders)
+    method.verify(run_dir, record, bound)
+    return method.load_policy(run_dir, record, bound) if record.complete else None
 
 
 def check_output_folder(run_dir: Path, out: Path) -> None:

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from dirl_cli.errors import CheckpointError
+from dirl_cli.registry import DEFAULT_METHOD
 
 FORMAT = "dirl-run/1"
 
@@ -203,7 +204,7 @@ class RunManifest:
     created: str = ""
     versions: dict[str, str] = field(default_factory=dict)
     seed: int = 0
-    method: str = "dirl"
+    method: str = DEFAULT_METHOD
     edges: dict[str, EdgeRecord] = field(default_factory=dict)
     path: list[int] | None = None
     total_env_steps: int = 0
@@ -221,8 +222,14 @@ class RunManifest:
 
     @property
     def complete(self) -> bool:
-        # a method without a path (SPECTRL, TLTL, QRM, CRM, HRM) is complete once it says so
-        return self.status == "complete" and (bool(self.path) or self.method != "dirl")
+        # a method whose policy follows a path (registry entry ``path``) needs one; any
+        # other is complete once it says so
+        if self.status != "complete":
+            return False
+        from dirl_cli.registry import METHODS
+
+        entry = METHODS.get(self.method)
+        return bool(self.path) or entry is None or not entry.path
 
     def done_edges(self) -> int:
         return sum(1 for r in self.edges.values() if r.done)
@@ -307,7 +314,7 @@ class RunManifest:
         for k in ("task_sha256", "env_sha256"):
             if k in m and not _is_sha(m[k]):
                 raise ValueError(f"`{k}` is not a SHA-256 hex digest")
-        method = m.get("method", "dirl")
+        method = m.get("method", DEFAULT_METHOD)
         data = m.get("method_data", {})
         if not isinstance(method, str) or not isinstance(data, dict):
             raise ValueError("`method` must be a name and `method_data` a mapping")

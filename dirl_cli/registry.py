@@ -10,15 +10,17 @@ learners and methods themselves sit above the binding layer.
 Adding a learner is one file ``algos/NAME.py`` (a ``learn`` function, see
 :class:`~dirl_cli.algos.base.Learner`, and a config dataclass whose fields declare their
 ranges with :mod:`dirl_cli.checks`) plus one line in :data:`LEARNERS`. Adding a method is
-one file ``methods/NAME.py`` (a class satisfying :class:`~dirl_cli.methods.base.Method`,
-and optionally a config dataclass) plus one line in :data:`METHODS`.
+one file ``methods/NAME.py`` (a subclass of :class:`~dirl_cli.methods.base.MethodBase`,
+and optionally a config dataclass) plus one entry in :data:`METHODS`, which says as plain
+data what the runtime needs to know about the method without importing it (its run
+folders, budget, export, plot colour); no module outside the method knows it by name.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from importlib import import_module
-from typing import Any
+from typing import Any, Protocol
 
 from dirl_cli.errors import ConfigError, did_you_mean
 
@@ -44,13 +46,53 @@ class LearnerEntry:
         return _load(self.config)
 
 
+BUDGETS = ("episodes_per_edge", "env_steps")
+"""How a method takes a budget: DiRL-like, in episodes per learning problem (``train.
+episodes_per_edge``, ``dirl compare --dirl-budgets``; one run per budget, drawn as points);
+or in env steps (its settings' ``env_steps``, ``dirl compare --budget``; one run draws a
+curve)."""
+
+
+class BudgetedSettings(Protocol):
+    """The settings of a method whose entry says ``budget: "env_steps"``."""
+
+    env_steps: int | None
+
+    def budgeted(self, env_steps: int) -> Any:
+        """These settings under a budget of ``env_steps`` (``dirl compare --budget``)."""
+        ...
+
+
 @dataclass(frozen=True)
 class MethodEntry:
-    """Where a method lives: ``module:Class`` and its config dataclass (None: no settings)."""
+    """A method, as plain data (nothing is imported until :meth:`create`): where it lives,
+    and what the runtime needs to know about it without running it."""
 
     cls: str
+    """``module:Class`` of the method (a :class:`~dirl_cli.methods.base.Method`)."""
     config: str | None
+    """``module:Class`` of its settings dataclass (``train.<name>``); None: no settings."""
     summary: str
+    """One line for help texts."""
+    colour: str = ""
+    """Its colour in every comparison plot (matplotlib's ``C0``.. cycle; empty: the next
+    colour no other method has)."""
+    folders: tuple[str, ...] = ()
+    """The run-directory folders it writes (:data:`dirl_cli.layout.FOLDERS`)."""
+    budget: str | None = None
+    """How it takes a budget (:data:`BUDGETS`); None: it takes none."""
+    path: bool = False
+    """Its final policy follows a path of the abstract graph (``manifest.path``), which a
+    complete run must have; its edges carry estimates."""
+    export: str | None = None
+    """``"path"``: ``dirl export`` writes its path policy; ``"network"``: its one stateless
+    network; None: refused with :attr:`no_export`."""
+    no_export: str = ""
+    """Why ``dirl export`` refuses its runs, in one line (when ``export`` is None)."""
+    torch_free: bool = True
+    """It trains and evaluates a rooms task without importing torch."""
+    graph_note: str = ""
+    """What the progress display says about the abstract graph when training starts."""
 
     def create(self) -> Any:
         """An instance of the method (imports its module)."""
@@ -58,6 +100,11 @@ class MethodEntry:
 
     def config_class(self) -> type | None:
         return None if self.config is None else _load(self.config)
+
+    @property
+    def drawn_as_points(self) -> bool:
+        """One point per budget in a comparison (a run ends when its search does)."""
+        return self.budget == "episodes_per_edge"
 
 
 LEARNERS: dict[str, LearnerEntry] = {
@@ -67,41 +114,66 @@ LEARNERS: dict[str, LearnerEntry] = {
     "td3": LearnerEntry("dirl_cli.algos.td3:learn", "dirl_cli.algos.td3:TD3Config", "TD3"),
 }
 
+_MACHINE_STATE = (
+    "the policy of a reward-machine method keeps the machine's state (one network input "
+    "per machine state, switched by the machine's transitions); dirl cannot export that "
+    "machine: evaluate the run with `dirl eval`"
+)
+
 METHODS: dict[str, MethodEntry] = {
     "dirl": MethodEntry(
-        "dirl_cli.methods.dirl:DiRL", None, "lazy Dijkstra search over the abstract graph"
+        "dirl_cli.methods.dirl:DiRL", None, "lazy Dijkstra search over the abstract graph",
+        colour="C0", folders=("edges", "states", "logs"), budget="episodes_per_edge",
+        path=True, export="path",
+        graph_note="the search trains only the edges it needs",
     ),
     "qrm": MethodEntry(
         "dirl_cli.methods.reward_machines:QRM",
         "dirl_cli.methods.product:RMConfig",
         "TD3 on the product with the spec's reward machine",
+        colour="C3", budget="env_steps", folders=("policy", "checkpoint"), no_export=_MACHINE_STATE,
     ),
     "crm": MethodEntry(
         "dirl_cli.methods.reward_machines:CRM",
         "dirl_cli.methods.product:RMConfig",
         "QRM plus counterfactual experience of every machine state",
+        colour="C4", budget="env_steps", folders=("policy", "checkpoint"), no_export=_MACHINE_STATE,
     ),
     "hrm": MethodEntry(
         "dirl_cli.methods.hrm:HRM",
         "dirl_cli.methods.hrm:HRMConfig",
         "options per reward-machine edge (TD3) under a tabular Q controller",
+        colour="C5", budget="env_steps", folders=("policy", "checkpoint"), no_export=_MACHINE_STATE,
     ),
     "ravi": MethodEntry(
         "dirl_cli.methods.ravi:RAVI",
         "dirl_cli.methods.ravi:RAVIConfig",
         "abstract value iteration over the graph's regions, ARS options",
+        colour="C6", budget="env_steps", folders=("edges", "states", "logs", "ravi"),
+        path=True, export="path",
+        graph_note="every round trains every edge's option",
     ),
     "spectrl": MethodEntry(
         "dirl_cli.methods.spectrl:Spectrl",
         "dirl_cli.methods.spectrl:SpectrlConfig",
         "SPECTRL: ARS on the task monitor's shaped reward",
+        colour="C1", budget="env_steps", folders=("policy",),
+        no_export="a SPECTRL policy switches networks by its task monitor (monitor state "
+        "and registers, updated by guarded transitions); dirl cannot export that machine: "
+        "evaluate the run with `dirl eval`",
     ),
     "tltl": MethodEntry(
         "dirl_cli.methods.tltl:Tltl",
         "dirl_cli.methods.tltl:TltlConfig",
         "TLTL: ARS on the robustness of the whole rollout",
+        colour="C2", budget="env_steps", folders=("policy",), export="network",
     ),
-}
+}  # fmt: skip
+
+DEFAULT_METHOD = "dirl"
+"""``train.method`` of a task that names none (and of runs written before methods)."""
+BUDGET_REFERENCE = "dirl"
+"""The method whose mean env steps ``dirl compare --budget auto:F`` scales by F."""
 
 
 def learner(name: str) -> LearnerEntry:
@@ -112,8 +184,13 @@ def learner(name: str) -> LearnerEntry:
         raise ConfigError(f"unknown algorithm `{name}`{did_you_mean(name, LEARNERS)}") from None
 
 
-def method(name: str) -> Any:
-    """An instance of method ``name``; an unknown name gets a did-you-mean."""
+def method_entry(name: str) -> MethodEntry:
+    """The registry entry of method ``name``; an unknown name gets a did-you-mean."""
     if name not in METHODS:
         raise ConfigError(f"unknown method `{name}`{did_you_mean(name, METHODS)}")
-    return METHODS[name].create()
+    return METHODS[name]
+
+
+def method(name: str) -> Any:
+    """An instance of method ``name`` (a :class:`~dirl_cli.methods.base.Method`)."""
+    return method_entry(name).create()

@@ -25,9 +25,10 @@ from dirl_cli.dataclass_yaml import to_plain
 from dirl_cli.errors import DirlError, TrainingError, UsageError, did_you_mean
 from dirl_cli.graph import AbstractGraph
 from dirl_cli.integrity import task_file_hashes, verify_saved
-from dirl_cli.methods.base import TrainContext
+from dirl_cli.methods.base import Method, TrainContext
 from dirl_cli.record import RunManifest
 from dirl_cli.registry import method as get_method
+from dirl_cli.registry import method_entry
 
 __all__ = ["TrainCallback", "default_run_dir", "new_manifest", "override", "train"]
 
@@ -194,10 +195,10 @@ def _remove_if_only_lock(run_dir: Path) -> None:
 
 def _verify_complete(task: TaskConfig, run_dir: Path, manifest: RunManifest) -> None:
     """Every saved file of a complete run checks out (a resume of it is a no-op)."""
-    RunSaver(run_dir).check_paths()
+    RunSaver(run_dir, method_entry(manifest.method).folders).check_paths()
     bound = bind_task(task)
     try:
-        verify_saved(run_dir, manifest, bound)
+        verify_saved(run_dir, manifest, bound, get_method(manifest.method))
     finally:
         bound.close()
 
@@ -211,16 +212,17 @@ def _train(
     workers: int = 1,
 ) -> RunManifest:
     assert task is not None
-    saver = RunSaver(run_dir)
+    name = task.train.method if manifest is None else manifest.method
+    saver = RunSaver(run_dir, method_entry(name).folders)
+    if manifest is not None:  # a resume: refuse a run that leads out of itself first
+        saver.check_paths()
     bound = bind_task(task)
-    method = get_method(task.train.method if manifest is None else manifest.method)
-    check = getattr(method, "check", None)  # a method that cannot run this task says why
-    if check is not None:
-        try:
-            check(bound)
-        except BaseException:
-            bound.close()
-            raise
+    method: Method = get_method(name)
+    try:
+        method.check(bound)  # a method that cannot run this task says why
+    except BaseException:
+        bound.close()
+        raise
     if manifest is None:
         saver.write_task(_resolved_task_yaml(task), _env_yaml(task))
         manifest = new_manifest(task, bound.graph)
@@ -228,8 +230,7 @@ def _train(
         manifest.task_sha256, manifest.env_sha256 = hashes["task_sha256"], hashes["env_sha256"]
     else:  # a resume: refuse a damaged run before anything is written
         try:
-            saver.check_paths()
-            verify_saved(run_dir, manifest, bound)
+            verify_saved(run_dir, manifest, bound, method)
         except BaseException:
             bound.close()
             raise

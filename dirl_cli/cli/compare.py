@@ -112,7 +112,11 @@ def main(argv: list[str]) -> None:
     dirl_k = int_list(args.dirl_budgets, "--dirl-budgets") if args.dirl_budgets else None
     if dirl_k is not None and 0 in dirl_k:
         raise UsageError("--dirl-budgets must be at least 1")
+    from dirl_cli.registry import BUDGET_REFERENCE, METHODS
     from dirl_cli.sweep.compare import Budget
+
+    def per_edge(m: str) -> bool:  # a method with DiRL's budget: episodes per edge, k
+        return m in METHODS and METHODS[m].budget == "episodes_per_edge"
 
     budget = Budget(args.budget) if args.budget is not None else None
     for t in args.tasks:
@@ -133,7 +137,7 @@ def main(argv: list[str]) -> None:
                 seeds,
                 args.out,
                 methods=[m],
-                budgets=dirl_k if m == "dirl" else None,
+                budgets=dirl_k if per_edge(m) else None,
                 eval_episodes=args.eval_episodes,
                 env_steps=steps,
             )
@@ -145,9 +149,9 @@ def main(argv: list[str]) -> None:
 
     old_results, old_curves = _old_tables(args.out)
     if budget is not None and budget.needs_dirl:  # DiRL first: auto:F needs its steps
-        first = plan([m for m in methods if m == "dirl"], None)
+        first = plan([m for m in methods if m == BUDGET_REFERENCE], None)
         rows = _sweep(first, args, old_results, old_curves, say) if first else old_curves
-        rest = [m for m in methods if m != "dirl"]
+        rest = [m for m in methods if m != BUDGET_REFERENCE]
         steps = budget.resolve(labels, rows)
         say("budgets: " + ", ".join(f"{k} {v:,}" for k, v in steps.items()))
         if rest:

@@ -24,17 +24,18 @@ def load_graph_source(path: Path, trust_code: bool = False):
         from dirl_cli import checkpoint as ck
         from dirl_cli.bind import bind_task, load_run_task
         from dirl_cli.integrity import verify_saved
+        from dirl_cli.registry import method, method_entry
 
         record = ck.read_manifest(path)
         task = load_run_task(path, record, trust_code=trust_code)
         bound = bind_task(task)
         try:  # estimates are shown only from a run whose files check out
-            verify_saved(path, record, bound)
+            verify_saved(path, record, bound, method(record.method))
         finally:
             bound.close()
         if not record.complete:
             err_console.print(f"note: {path}: {ck.state_hint(path, record)}")
-        if record.method != "dirl" and not record.edges:
+        if not method_entry(record.method).path and not record.edges:
             err_console.print(
                 f"note: {path}: method {record.method} trains no edges of this graph; shown "
                 "is the spec's abstract graph, without estimates (its policy: `dirl eval`)",

@@ -1,4 +1,4 @@
-"""``dirl train TASK``: run DiRL, with live progress and a resumable run directory."""
+"""``dirl train TASK``: run the task's method, with live progress and a resumable run directory."""
 
 from __future__ import annotations
 
@@ -13,6 +13,14 @@ import typer
 from dirl_cli.cli.common import TrustCode, console, err_console, say_imports
 from dirl_cli.errors import UsageError
 from dirl_cli.limits import MAX_EPISODES, MAX_SEED
+from dirl_cli.registry import METHODS, method_entry
+
+
+_METHOD_HELP = (
+    "Override train.method (the task file's train.<method> settings, else its defaults): "
+    + "; ".join(f"{name}: {entry.summary}" for name, entry in METHODS.items())
+    + "."
+)
 
 
 class _Progress:
@@ -21,6 +29,8 @@ class _Progress:
     def __init__(self, quiet: bool):
         from dirl_cli.callbacks import TrainCallback
 
+        self.graph_note = ""  # what the run's method says about the graph (its registry entry)
+        self.curve_rows = 0
         self.quiet = quiet
         self.tty = console.is_terminal
         self.bar = None
@@ -38,13 +48,13 @@ class _Progress:
                 base.t0 = time.perf_counter()
                 base.say(f"run directory: {run_dir}")
                 base.say(
-                    f"graph: {len(graph.vertices)} vertices, {len(graph.edges)} edges "
-                    "(the search trains only the edges it needs)"
+                    f"graph: {len(graph.vertices)} vertices, {len(graph.edges)} edges"
+                    + (f" ({base.graph_note})" if base.graph_note else "")
                     + (f"; resuming with {resumed} edges already trained" if resumed else "")
                 )
 
             def on_curve(self, row):
-                base.curve_rows = getattr(base, "curve_rows", 0) + 1
+                base.curve_rows += 1
                 if "iteration" in row and base.curve_rows % 10 == 0:  # SPECTRL, TLTL
                     base.say(
                         f"iteration {row['iteration']}: success {row['success']:.3f} on "
@@ -164,7 +174,7 @@ def register(app: typer.Typer) -> None:
         ] = None,
         method: Annotated[
             str | None,
-            typer.Option("--method", help="Override train.method: dirl, qrm, crm, hrm or ravi (its default settings)."),
+            typer.Option("--method", help=_METHOD_HELP),
         ] = None,
         workers: Annotated[
             int,
@@ -179,7 +189,7 @@ def register(app: typer.Typer) -> None:
         ] = False,
         trust_code: TrustCode = False,
     ) -> None:
-        """Learn a policy for a task with DiRL and save it in a run directory."""
+        """Learn a policy for a task with its method (train.method, default dirl) and save it in a run directory."""
         import signal
 
         from dirl_cli.config import load_task
@@ -202,6 +212,9 @@ def register(app: typer.Typer) -> None:
                     "--resume takes the run directory alone: the task, seed, budget and method are the run's own"
                 )
             run_dir = resume
+            from dirl_cli import checkpoint as ck
+
+            progress.graph_note = method_entry(ck.read_manifest(run_dir).method).graph_note
             t0 = time.perf_counter()
             try:
                 manifest = train(
@@ -236,6 +249,7 @@ def register(app: typer.Typer) -> None:
             say_imports(task.env, task.env_path)
             from dirl_cli.train import default_run_dir
 
+            progress.graph_note = method_entry(task.train.method).graph_note
             run_dir = out or default_run_dir(task)
             t0 = time.perf_counter()
             try:
@@ -260,7 +274,7 @@ def register(app: typer.Typer) -> None:
             (manifest.edges[k].successes, manifest.edges[k].episodes)
             for k in manifest.path_edges or []
         ]
-        if manifest.path_edges or manifest.method == "dirl":
+        if manifest.path_edges or method_entry(manifest.method).path:
             what = f"path {path}; {bound_words(counts)}"
         else:  # a method without a path: its last learning-curve point
             what = f"{manifest.method}; " + _last_curve_point(run_dir)

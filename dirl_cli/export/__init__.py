@@ -98,12 +98,12 @@ def export_run(
         if dtype != "float32":
             raise UsageError("ONNX models are float32; --dtype applies to TorchScript only")
     from dirl_cli import checkpoint as _ck
-    from dirl_cli.export.plain import STATELESS, export_plain, refuse_unless_exportable
+    from dirl_cli.export.plain import export_plain, refuse_unless_exportable
 
-    refuse_unless_exportable(_ck.read_manifest(Path(run_dir)).method)
+    how = refuse_unless_exportable(_ck.read_manifest(Path(run_dir)).method)
     run = load_run(run_dir, trust_code=trust_code)
     out = Path(out_dir) if out_dir is not None else Path(run_dir) / "export" / fmt
-    if run.record.method in STATELESS:  # one network, no path: a plain MLP export
+    if how == "network":  # one network, no path: a plain MLP export
         try:
             check_output_folder(Path(run_dir), out)
             return out, export_plain(run, out, fmt, dtype, verify)

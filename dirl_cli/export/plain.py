@@ -1,10 +1,10 @@
-"""Export of a stateless policy (TLTL's one network): ``policy.pt`` (TorchScript, obs ->
-action) or ``policy.onnx``, with ``manifest.json``.
+"""Export of a stateless policy (a method whose registry entry says ``export:
+"network"``, TLTL: one network): ``policy.pt`` (TorchScript, obs -> action) or
+``policy.onnx``, with ``manifest.json``.
 
-SPECTRL's policy is not exported: it switches networks by its task monitor, whose state
-and real-valued registers change with guarded transitions chosen by the policy's extra
-outputs; that machine is not a torch module here, so ``dirl export`` refuses it in one
-line (evaluate it with ``dirl eval``).
+A method whose entry says ``export: None`` (SPECTRL: networks switched by its task
+monitor; QRM, CRM, HRM: the reward machine's state) is refused in one line, the entry's
+``no_export`` (:func:`refuse_unless_exportable`).
 """
 
 from __future__ import annotations
@@ -19,20 +19,6 @@ import numpy as np
 
 from dirl_cli import checkpoint as ck
 from dirl_cli.errors import DirlError, UsageError
-
-STATELESS = ("tltl",)
-REFUSED = {
-    "spectrl": "a SPECTRL policy switches networks by its task monitor (monitor state and "
-    "registers, updated by guarded transitions); dirl cannot export that machine: evaluate "
-    "the run with `dirl eval`",
-    **dict.fromkeys(
-        ("qrm", "crm", "hrm"),
-        "the policy of a reward-machine method keeps the machine's state (one network "
-        "input per machine state, switched by the machine's transitions); dirl cannot export "
-        "that machine: evaluate the run with `dirl eval`",
-    ),
-}
-
 
 def export_plain(run: Any, out_dir: Path, fmt: str, dtype: str, verify: int) -> dict[str, Any]:
     """Write the run's one network; verify it on ``verify`` x 50 observations of rollouts."""
@@ -95,6 +81,12 @@ def export_plain(run: Any, out_dir: Path, fmt: str, dtype: str, verify: int) -> 
     return manifest
 
 
-def refuse_unless_exportable(method: str) -> None:
-    if method in REFUSED:
-        raise DirlError(f"dirl export: {REFUSED[method]}")
+def refuse_unless_exportable(method: str) -> str:
+    """How runs of ``method`` export (its entry's ``export``); a one-line DirlError where
+    they do not."""
+    from dirl_cli.registry import method_entry
+
+    entry = method_entry(method)
+    if entry.export is None:
+        raise DirlError(f"dirl export: {entry.no_export or f'method {method} cannot be exported'}")
+    return entry.export

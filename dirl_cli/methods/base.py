@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -66,15 +66,52 @@ class TrainContext:
 
 
 class Method(Protocol):
+    """Everything the runtime asks of a method. What it needs to know *without* running
+    the method (its run folders, budget, export, plot colour) is plain data in its
+    registry entry (:class:`dirl_cli.registry.MethodEntry`); the rest is here.
+    :class:`MethodBase` gives the defaults."""
+
     name: str
 
+    def check(self, bound: Bound) -> None:
+        """Raise a DirlError saying why the method cannot run this task; ``train.train``
+        calls it before it writes anything into the run directory."""
+        ...
+
     def train(self, ctx: TrainContext) -> RunManifest:
-        """Train or resume in ``ctx.run_dir``; raise TrainingError when nothing works."""
+        """Train or resume in ``ctx.run_dir``; raise TrainingError when nothing works.
+        Every file goes through ``ctx.callback`` into the entry's ``folders``."""
+        ...
+
+    def verify(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> None:
+        """Check the run's saved files other than the final policy (CheckpointError naming
+        the file): before a resume, and before any command uses a run
+        (:func:`dirl_cli.integrity.verify_saved`, which then loads the final policy of a
+        complete run with :meth:`load_policy`, once)."""
         ...
 
     def load_policy(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> RolloutPolicy:
         """The final policy of a complete run (raises CheckpointError if it cannot)."""
         ...
 
-    # Optional: ``check(bound)`` raises a DirlError saying why the method cannot run the
-    # task; ``train.train`` calls it before it writes anything into the run directory.
+    def path_policies(self, policy: RolloutPolicy) -> list[Any]:
+        """The edge policies along the path of a policy ``load_policy`` returned (what
+        ``dirl export`` writes for a method whose entry says ``export: path``); empty
+        for a method without a path."""
+        ...
+
+
+class MethodBase:
+    """Defaults of :class:`Method`: no check, nothing to verify besides the final policy,
+    no path policies. A method overrides what it has."""
+
+    name = ""
+
+    def check(self, bound: Bound) -> None:
+        return None
+
+    def verify(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> None:
+        return None
+
+    def path_policies(self, policy: RolloutPolicy) -> list[Any]:
+        return []

@@ -30,11 +30,12 @@ from typing import Any
 
 import numpy as np
 
+from dirl_cli import layout
 from dirl_cli.bind import Bound
 from dirl_cli.callbacks import EdgeFiles, TrainCallback
 from dirl_cli.errors import TrainingError
 from dirl_cli.graph import Edge
-from dirl_cli.methods.base import TrainContext
+from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.edges import (
     TrainedEdge,
     edge_task,
@@ -213,15 +214,15 @@ class _EdgeTrainer:
             start_states=n_start,
             reached_states=len(out.states),
             architecture=arch,
-            weights=f"edges/{key}.safetensors",
+            weights=layout.edge_weights(key),
             weights_sha256="",  # filled by the saver
-            states=f"states/{key}.npy",
+            states=layout.edge_states(key),
             states_sha256="",
-            log=f"logs/{key}.jsonl",
+            log=layout.edge_log(key),
         )
 
 
-class DiRL:
+class DiRL(MethodBase):
     """The DiRL method (see the module docstring)."""
 
     name = "dirl"
@@ -265,11 +266,16 @@ class DiRL:
         m.path_edges = [e.key for e in result.edges]
         m.path_lower_bound = result.lower_bound
         cb.on_checkpoint(m)
-        cb.on_curve(self.curve_point(ctx, m))
+        policy = PathRollout(
+            [trainer.policies[k] for k in m.path_edges],
+            [b.pred_fn(b.graph.region(v)) for v in m.path[1:]],
+            b.sim.act_dim,
+        )
+        cb.on_curve(self.curve_point(ctx, m, policy))
         cb.on_finish(m)
         return m
 
-    def curve_point(self, ctx: TrainContext, m: RunManifest) -> dict[str, Any]:
+    def curve_point(self, ctx: TrainContext, m: RunManifest, policy: PathRollout) -> dict[str, Any]:
         """DiRL's learning-curve row: the path policy's success measured on the task's
         ``eval.episodes`` fresh rollouts of its eval horizon, judged by the spec's monitor,
         at the env steps of the whole search. The lazy search has a complete path only
@@ -278,7 +284,6 @@ class DiRL:
         from dirl_cli.rollouts import curve_row, judged_success
 
         b = ctx.bound
-        policy = self.load_policy(ctx.run_dir, m, b)
         n = b.task.eval.episodes
         rng = np.random.default_rng([b.task.seed, 1 << 21])
         ok, horizon = judged_success(b, policy, n, rng)
@@ -297,8 +302,9 @@ class DiRL:
             if rec.done:
                 load_edge_policy(run_dir, rec, bound.sim)
                 load_edge_states(run_dir, rec, bound.sim)
-        if manifest.complete:
-            self.load_policy(run_dir, manifest, bound)
+
+    def path_policies(self, policy: PathRollout) -> list[Any]:
+        return list(policy.policies)
 
     def load_policy(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> PathRollout:
         keys = manifest.path_edges or []

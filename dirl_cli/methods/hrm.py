@@ -48,7 +48,7 @@ from dirl_cli.limits import (
     MAX_WIDTH,
     WIDTH_WHY,
 )
-from dirl_cli.methods.base import TrainContext
+from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.hrm_dqn import DQNChooser, DQNController
 from dirl_cli.methods.product import (
     RMConfig,
@@ -305,7 +305,7 @@ class _HRMLearner:
         return tensors, rec
 
 
-class HRM:
+class HRM(MethodBase):
     """HRM (module docstring)."""
 
     name = "hrm"

@@ -18,7 +18,6 @@ generators), so ``dirl train --resume`` continues exactly where the last point w
 
 from __future__ import annotations
 
-import contextlib
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -27,6 +26,7 @@ from typing import Annotated, Any, Protocol
 import numpy as np
 
 from dirl_cli import checkpoint as ck
+from dirl_cli import layout
 from dirl_cli.algos.td3 import TD3Config
 from dirl_cli.bind import Bound
 from dirl_cli.callbacks import RunFiles
@@ -51,8 +51,8 @@ from dirl_cli.record import RunManifest
 from dirl_cli.rm import RewardMachine, compile_machine
 from dirl_cli.rm.step import MachineStepper
 
-CHECKPOINT = "checkpoint/learner.safetensors"
-POLICY = "policy/final.safetensors"
+CHECKPOINT = layout.CHECKPOINT
+POLICY = layout.FINAL_POLICY
 
 
 @dataclass
@@ -175,21 +175,6 @@ class Learner(Protocol):
         ...
 
 
-@contextlib.contextmanager
-def one_torch_thread():
-    """Torch on one intra-op thread while training (restored after). Measured once on the
-    shared 2-core machine, 3000 QRM steps: 124 s wall with the default threads, 13.5 s
-    with one (the same thread contention algos/td3.py reports)."""
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(threads)
-
-
 def run_product(
     ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, Any]
 ) -> RunManifest:
@@ -211,7 +196,7 @@ def _run(ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, An
     if "checkpoint" in data:  # resume from the last checkpoint
         rec = data["checkpoint"]
         try:
-            tensors = ck.load_tensors(ctx.run_dir / CHECKPOINT, rec["sha256"])
+            tensors = ck.load_tensors(layout.run_path(ctx.run_dir, CHECKPOINT), rec["sha256"])
             learner.load_state(tensors, rec["learner"])
             rng.bit_generator.state = rec["rng"]
             wall0 = float(rec["wall_s"])
@@ -236,7 +221,7 @@ def _run(ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, An
                 "at the start state, so there is nothing to learn"
             )
         if learner.env_steps >= next_eval and learner.env_steps < cfg.env_steps:
-            _point(ctx, learner, cfg, eval_rng(), t0)
+            row, _ = _point(ctx, learner, cfg, eval_rng(), t0)
             tensors, ldata = learner.state()
             files = RunFiles(tensors={CHECKPOINT: tensors})
             cb.on_files(files)
@@ -248,8 +233,10 @@ def _run(ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, An
             }
             m.total_env_steps = learner.env_steps
             cb.on_checkpoint(m)
+            cb.on_curve(row)  # after the checkpoint that covers it: a resume never repeats it
             next_eval = (learner.env_steps // cfg.eval_every + 1) * cfg.eval_every
-    succ = _point(ctx, learner, cfg, eval_rng(), t0)
+    row, succ = _point(ctx, learner, cfg, eval_rng(), t0)
+    cb.on_curve(row)
     tensors, fdata = learner.final()
     files = RunFiles(tensors={POLICY: tensors})
     cb.on_files(files)
@@ -264,18 +251,19 @@ def _run(ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, An
     return m
 
 
-def _point(ctx: TrainContext, learner: Learner, cfg: RMConfig, rng, t0: float) -> float:
+def _point(
+    ctx: TrainContext, learner: Learner, cfg: RMConfig, rng, t0: float
+) -> tuple[dict[str, Any], float]:
+    """The curve row of the current policy, and its success."""
     from dirl_cli.rollouts import curve_row, judged_success
 
     wins, horizon = judged_success(ctx.bound, learner.rollout_policy(), cfg.eval_episodes, rng)
     n = cfg.eval_episodes
     wall = round(time.perf_counter() - t0, 3)
-    ctx.callback.on_curve(
-        curve_row(
-            learner.env_steps, wins, n, wall, train_episodes=learner.episodes, horizon=horizon
-        )
+    row = curve_row(
+        learner.env_steps, wins, n, wall, train_episodes=learner.episodes, horizon=horizon
     )
-    return wins / n
+    return row, wins / n
 
 
 def load_final(run_dir: Path, manifest: RunManifest) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -283,4 +271,4 @@ def load_final(run_dir: Path, manifest: RunManifest) -> tuple[dict[str, Any], di
     rec = manifest.method_data.get("policy")
     if not isinstance(rec, dict) or rec.get("weights") != POLICY:
         raise CheckpointError(f"{run_dir}/manifest.json: no final policy recorded")
-    return ck.load_tensors(run_dir / POLICY, rec.get("sha256")), rec
+    return ck.load_tensors(layout.run_path(run_dir, POLICY), rec.get("sha256")), rec

@@ -54,6 +54,7 @@ from typing import Annotated, Any
 import numpy as np
 
 from dirl_cli import checkpoint as ck
+from dirl_cli import layout
 from dirl_cli.algos.ars import ARSConfig
 from dirl_cli.algos.ars import learn as ars_learn
 from dirl_cli.algos.base import LearnResult
@@ -65,9 +66,8 @@ from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
 from dirl_cli.errors import CheckpointError, TrainingError
 from dirl_cli.graph import Edge
 from dirl_cli.limits import EPISODES_WHY, MAX_EPISODES, MAX_ROLLOUTS, ROLLOUTS_WHY
-from dirl_cli.methods.base import TrainContext
+from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.dirl import INITIAL_POOL, PathRollout, edge_task, load_edge_policy
-from dirl_cli.methods.product import one_torch_thread
 from dirl_cli.record import EdgeRecord, RunManifest
 from dirl_cli.spec.printer import to_text
 from dirl_cli.stats import wilson_interval
@@ -204,7 +204,7 @@ def value_iteration(graph, p: dict[str, float], r: dict[str, float], sweeps: int
     return v, best
 
 
-class RAVI:
+class RAVI(MethodBase):
     """R-avi (module docstring)."""
 
     name = "ravi"
@@ -214,8 +214,10 @@ class RAVI:
         RoomRegions(bound).check_disjoint(np.random.default_rng([bound.task.seed, 50]))
 
     def train(self, ctx: TrainContext) -> RunManifest:
-        with one_torch_thread():
-            return _Trainer(ctx).run()
+        return _Trainer(ctx).run()
+
+    def path_policies(self, policy: PathRollout) -> list[Any]:
+        return list(policy.policies)
 
     def load_policy(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> PathRollout:
         keys = manifest.path_edges or []
@@ -254,14 +256,14 @@ class _Trainer:
             return
         try:
             for v, rec in data["pools"].items():
-                self.pools[int(v)] = ck.load_array(self.ctx.run_dir / rec["file"], rec["sha256"])
+                self.pools[int(v)] = ck.load_array(self._file(rec["file"]), rec["sha256"])
             self.it, self.env_steps = int(data["iteration"]), int(data["env_steps"])
             self.wall0 = float(data["wall_s"])
             edges = {e.key: e for e in self.b.graph.edges}
             self.path = [edges[k] for k in data["path"]]
             self.last_success = float(data["success"])
             for k, rec in data.get("warm", {}).items():
-                t = ck.load_tensors(self.ctx.run_dir / rec["file"], rec["sha256"])
+                t = ck.load_tensors(self._file(rec["file"]), rec["sha256"])
                 stat = np.asarray(t.pop("obs_stat"))
                 pol = MLPPolicy.from_state(t, rec["architecture"])
                 self.learned[edges[k].key] = LearnResult(pol, 0, state={"obs_stat": stat})
@@ -269,6 +271,10 @@ class _Trainer:
             raise CheckpointError(
                 f"{self.ctx.run_dir}: R-avi's saved state does not fit ({e})"
             ) from None
+
+    def _file(self, rel: object):
+        """A file of R-avi's saved state, as the record names it: inside the run's ravi/."""
+        return layout.method_file(self.ctx.run_dir, rel, ("ravi",))
 
     def run(self) -> RunManifest:
         self.resume()
@@ -292,8 +298,9 @@ class _Trainer:
             self.sample_along(path)
             self.it += 1
             self.path = path
-            self.point(path, values, t0)
+            row = self.point(path, values, t0)
             self.save_state(t0)
+            self.cb.on_curve(row)  # after the checkpoint that covers it
         return self.finish(path, t0)
 
     def spent(self) -> bool:
@@ -329,8 +336,8 @@ class _Trainer:
             env_steps=int(res.env_steps + steps), iterations=len(res.log),
             wall_s=round(time.perf_counter() - t0, 3), start_path=[],
             start_states=len(start), reached_states=len(reached), architecture=arch,
-            weights=f"edges/{e.key}.safetensors", weights_sha256="",
-            states=f"states/{e.key}.npy", states_sha256="", log=f"logs/{e.key}.jsonl",
+            weights=layout.edge_weights(e.key), weights_sha256="",
+            states=layout.edge_states(e.key), states_sha256="", log=layout.edge_log(e.key),
         )  # fmt: skip
         self.cb.on_edge_trained(e, rec, EdgeFiles(tensors, reached, res.log))
         self.m.edges[e.key] = rec
@@ -365,7 +372,8 @@ class _Trainer:
         targets = [self.b.pred_fn(self.b.graph.region(e.dst)) for e in path]
         return PathRollout([self.policies[e.key] for e in path], targets, self.b.sim.act_dim)
 
-    def point(self, path: list[Edge], values: dict[int, float], t0: float) -> None:
+    def point(self, path: list[Edge], values: dict[int, float], t0: float) -> dict[str, Any]:
+        """The curve row of the greedy path's policy (``last_success`` is its success)."""
         from dirl_cli.rollouts import curve_row, default_horizon, judge, rollout
 
         pol = self.path_policy(path)
@@ -374,28 +382,26 @@ class _Trainer:
         rng = np.random.default_rng([self.b.task.seed, 52, self.it])
         traj, stages, lengths = rollout(self.b, pol, n, horizon, rng)
         wins = int(judge(self.b, traj, lengths).sum())
-        self.cb.on_curve(
-            curve_row(
-                self.env_steps,
-                wins,
-                n,
-                round(time.perf_counter() - t0, 3),
-                iteration=self.it,
-                reach_final=float((stages[:, -1] >= len(path)).mean()),
-                path=[self.b.graph.initial, *(e.dst for e in path)],
-                value=values[self.b.graph.initial],
-                horizon=horizon,
-            )
-        )
         self.last_success = wins / n
+        return curve_row(
+            self.env_steps,
+            wins,
+            n,
+            round(time.perf_counter() - t0, 3),
+            iteration=self.it,
+            reach_final=float((stages[:, -1] >= len(path)).mean()),
+            path=[self.b.graph.initial, *(e.dst for e in path)],
+            value=values[self.b.graph.initial],
+            horizon=horizon,
+        )
 
     def save_state(self, t0: float) -> None:
-        files = RunFiles(arrays={f"ravi/pool-u{v}.npy": p for v, p in self.pools.items()})
+        files = RunFiles(arrays={layout.region_pool(v): p for v, p in self.pools.items()})
         warm: dict[str, dict[str, Any]] = {}
         if self.cfg.warm_start:  # what the next round's ARS continues from
             for k, res in self.learned.items():
                 tensors, arch = res.policy.to_state()
-                f = f"ravi/warm-{k}.safetensors"
+                f = layout.warm_start(k)
                 files.tensors[f] = tensors | {"obs_stat": (res.state or {})["obs_stat"]}
                 warm[k] = {"file": f, "architecture": arch}
         self.cb.on_files(files)
@@ -409,7 +415,7 @@ class _Trainer:
             "success": self.last_success,
             "pools": {
                 str(v): {"file": f, "sha256": files.sha256[f]}
-                for v, f in ((v, f"ravi/pool-u{v}.npy") for v in self.pools)
+                for v, f in ((v, layout.region_pool(v)) for v in self.pools)
             },
             "warm": warm,
         }

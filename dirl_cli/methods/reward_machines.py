@@ -32,7 +32,7 @@ import numpy as np
 from dirl_cli.algos.nets import MLPPolicy
 from dirl_cli.bind import Bound
 from dirl_cli.errors import CheckpointError
-from dirl_cli.methods.base import TrainContext
+from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.product import (
     RMConfig,
     count_step,
@@ -154,7 +154,7 @@ def load_actor(run_dir: Path, manifest: RunManifest, prefix: str = "") -> tuple[
         ) from None
 
 
-class _ProductMethod:
+class _ProductMethod(MethodBase):
     name = "qrm"
     counterfactual = False
 

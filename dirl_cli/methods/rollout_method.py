@@ -21,19 +21,20 @@ evaluation is a curve row (env steps so far, success of the current policy on
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
 
 from dirl_cli import checkpoint as ck
+from dirl_cli import layout
 from dirl_cli.bind import Bound
 from dirl_cli.dataclass_yaml import Len, Range
 from dirl_cli.errors import CheckpointError
 from dirl_cli.graph.abstract import AbstractGraph
 from dirl_cli.limits import MAX_DIRECTIONS, MAX_ROLLOUTS, MAX_STEPS, MAX_WIDTH, ROLLOUTS_WHY
-from dirl_cli.methods.base import TrainContext
+from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.rollout_ars import (
     HeadMLP,
     LearnState,
@@ -44,8 +45,8 @@ from dirl_cli.methods.rollout_ars import (
 from dirl_cli.record import RunManifest
 from dirl_cli.stats import wilson_interval
 
-FINAL = "policy/final.safetensors"
-RESUME = "policy/resume.safetensors"
+FINAL = layout.FINAL_POLICY
+RESUME = layout.RESUME_POLICY
 
 # the reference's ARS iterations per paper task (env, task file stem); BASELINES.md section 1
 PAPER_ITERATIONS: dict[tuple[str, str], int] = {
@@ -80,6 +81,10 @@ class RolloutMethodConfig:
     eval_episodes: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 100
     stop_success: Annotated[float, Range(0, 1, open_lo=True)] | None = None
     """Stop once an evaluation reaches this success; None: run the whole budget."""
+
+    def budgeted(self, env_steps: int) -> RolloutMethodConfig:
+        """These settings under a budget of ``env_steps`` (``dirl compare --budget``)."""
+        return replace(self, env_steps=env_steps)
 
     def cross_problems(self) -> list[tuple[str, str]]:
         if self.top > self.directions:
@@ -142,7 +147,7 @@ def _net_from(tensors: dict[str, Any], prefix: str, arch: dict[str, Any]) -> Hea
     )
 
 
-class RolloutMethod:
+class RolloutMethod(MethodBase):
     """A method that learns one :class:`ProductPolicy` (subclasses: SPECTRL, TLTL)."""
 
     name = ""
@@ -247,7 +252,7 @@ class RolloutMethod:
             or entry.get("file") != want
         ):
             raise CheckpointError(f"{run_dir}/manifest.json: `method_data.{what}` is damaged")
-        return ck.load_tensors(ck.run_file(run_dir, want), entry["sha256"])
+        return ck.load_tensors(layout.run_path(run_dir, want), entry["sha256"])
 
     def _resume_state(self, run_dir: Path, m: RunManifest, b: Bound) -> LearnState:
         d = m.method_data["resume"]
@@ -277,8 +282,6 @@ class RolloutMethod:
     def verify(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> None:
         if "resume" in manifest.method_data and not manifest.complete:
             self._resume_state(run_dir, manifest, bound)
-        if manifest.complete:
-            self.load_policy(run_dir, manifest, bound)
 
     def load_policy(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> ProductPolicy:
         d = manifest.method_data.get("final")

@@ -8,12 +8,12 @@ when the search ends) and ``final`` for the sweep's evaluation of the returned p
 method). Success is always judged by the spec's Boolean monitor.
 
 ``compare-<env>.png`` (Figure 3's layout): one panel per task, success against env steps,
-one colour per method (:data:`COLOURS`), one legend for all panels. A baseline (every
-method but DiRL) is a line, the mean over its runs of their ``curve`` rows, each run's curve
-starting at (0, 0) and read (and drawn) as a step function, cut at the shortest run's last
-point, with a +-1 std band. DiRL (several
-budgets k) is points: the mean env steps and mean ``final`` success over seeds at each k,
-error bars +-1 std. R-avi's curve is the spec's success like every method's; its
+one colour per method (its registry entry's ``colour``), one legend for all panels. A method
+with an env-step budget (every baseline) is a line, the mean over its runs of their ``curve``
+rows, each run's curve starting at (0, 0) and read (and drawn) as a step function, cut at the
+shortest run's last point, with a +-1 std band. A method budgeted in episodes per edge (DiRL,
+several budgets k) is points: the mean env steps and mean ``final`` success over seeds at each
+k, error bars +-1 std. R-avi's curve is the spec's success like every method's; its
 ``reach_final`` (the paper's upper bound) stays in ``curve.jsonl`` and is not drawn.
 
 Rerunning ``dirl compare`` into the same directory merges (:func:`merge_rows`): the rows
@@ -192,7 +192,13 @@ class Budget:
 
 def dirl_mean_steps(rows: list[dict[str, Any]], task: str) -> tuple[int, float] | None:
     """(k, mean env steps over seeds) of DiRL's final rows at its largest k for ``task``."""
-    fin = [r for r in rows if r["method"] == "dirl" and r["task"] == task and r["kind"] == "final"]
+    from dirl_cli.registry import BUDGET_REFERENCE
+
+    fin = [
+        r
+        for r in rows
+        if r["method"] == BUDGET_REFERENCE and r["task"] == task and r["kind"] == "final"
+    ]
     if not fin:
         return None
     k = max(int(_num(r["budget"])) for r in fin)
@@ -242,17 +248,22 @@ def _num(v: Any) -> float:
         return 0.0
 
 
-POINT_METHODS = ("dirl",)
-"""Methods drawn as points, one per budget k (their runs end when their search does)."""
-COLOURS = {"dirl": "C0", "spectrl": "C1", "tltl": "C2", "qrm": "C3", "crm": "C4",
-           "hrm": "C5", "ravi": "C6"}  # fmt: skip
-"""One colour per method, the same in every plot."""
+def drawn_as_points(method: str) -> bool:
+    """Whether ``method`` is drawn as points, one per budget k (its registry entry: its
+    runs end when its search does); an unknown method (a row of an older table) is a line."""
+    from dirl_cli.registry import METHODS
+
+    return method in METHODS and METHODS[method].drawn_as_points
 
 
 def method_colours(methods: list[str]) -> dict[str, str]:
-    """Each method's colour: its own in :data:`COLOURS`, the rest C7, C8, ... in order."""
-    extra = iter(f"C{i}" for i in range(7, 100))
-    return {m: COLOURS.get(m) or next(extra) for m in methods}
+    """Each method's colour: its own (its registry entry's ``colour``, the same in every
+    plot), the rest the next colours no entry has, in order."""
+    from dirl_cli.registry import METHODS
+
+    own = {m: e.colour for m, e in METHODS.items() if e.colour}
+    extra = iter(c for c in (f"C{i}" for i in range(100)) if c not in own.values())
+    return {m: own.get(m) or next(extra) for m in methods}
 
 
 def write_compare_plots(
@@ -298,7 +309,7 @@ def write_compare_plots(
 
 
 def _draw(ax, method: str, rs: list[dict[str, Any]], colour: str) -> None:
-    if method in POINT_METHODS:
+    if drawn_as_points(method):
         _draw_points(ax, method, rs, colour)
         return
     per_run: dict[str, list[tuple[float, float]]] = defaultdict(list)

@@ -132,25 +132,25 @@ def plan_jobs(
 
 
 def has_env_steps(task: Any) -> bool:
-    """Whether the task's method takes a budget in env steps."""
-    return task.method_config is not None and hasattr(task.method_config, "env_steps")
+    """Whether the task's method takes a budget in env steps (its registry entry)."""
+    from dirl_cli.registry import method_entry
+
+    return method_entry(task.train.method).budget == "env_steps"
 
 
 def with_env_steps(task: Any, env_steps: int | None) -> Any:
     """The task with its method's env-step budget set (unchanged without one): the
-    settings' own ``budgeted(env_steps)`` where they have one (QRM/CRM/HRM: a curve point
-    every 1/15 of the budget; R-avi: the budget, not the round count, ends the run), else
-    just ``env_steps`` (SPECTRL, TLTL)."""
+    settings' ``budgeted(env_steps)`` (:class:`~dirl_cli.registry.BudgetedSettings`;
+    QRM/CRM/HRM: a curve point every 1/15 of the budget; R-avi: the budget, not the round
+    count, ends the run; SPECTRL, TLTL: just ``env_steps``)."""
     if env_steps is None or not has_env_steps(task):
         return task
     import dataclasses
 
-    budgeted = getattr(task.method_config, "budgeted", None)
-    if budgeted is not None:
-        cfg = budgeted(env_steps)
-    else:
-        cfg = dataclasses.replace(task.method_config, env_steps=env_steps)
-    return dataclasses.replace(task, method_config=cfg)
+    from dirl_cli.registry import BudgetedSettings
+
+    cfg: BudgetedSettings = task.method_config
+    return dataclasses.replace(task, method_config=cfg.budgeted(env_steps))
 
 
 def read_row(job: Job) -> dict[str, Any] | None:

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from dirl_cli import checkpoint as ck
+from dirl_cli.registry import DEFAULT_METHOD
 
 FIELDS = [
     "task",
@@ -72,7 +73,7 @@ def summary_markdown(rows: list[dict[str, Any]]) -> str:
     by: dict[tuple[str, str, int], list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
         if r.get("status") != "pending":
-            by[(r["task"], r.get("method", "dirl"), int(r["budget"]))].append(r)
+            by[(r["task"], r.get("method", DEFAULT_METHOD), int(r["budget"]))].append(r)
     keys = sorted({(t, m) for t, m, _ in by}, key=lambda tm: (tm[0].split("/")[0], tm))
     out = [
         "| task | method | edges | k (episodes/edge cap) | seeds | success mean (min) | "

@@ -301,6 +301,64 @@ def test_resume_never_writes_through_a_symlinked_logs_folder(tmp_path, capsys):
     assert list(outside.iterdir()) == [] and not (d / "edges").exists()
 
 
+class _StopAtSecondCurvePoint(TrainCallback):
+    """Ctrl-C at the second curve point: the first checkpoint is saved by then."""
+
+    def __init__(self):
+        self.points = 0
+
+    def on_curve(self, row):
+        self.points += 1
+        if self.points == 2:
+            raise KeyboardInterrupt
+
+
+RM_TASK = TASK.replace(
+    "train:\n",
+    "train:\n  method: qrm\n  qrm: {env_steps: 600, eval_every: 200, eval_episodes: 5, "
+    "learning_starts: 100, train_every: 100, gradient_steps: 5, hidden: [8, 8]}\n",
+)
+RAVI_TASK = TASK.replace("reach(1, 0)", "reach(2, 0) or reach(0, 2)").replace(
+    "train:\n",
+    "train:\n  method: ravi\n  ars: {directions: 4, top: 2}\n  ravi: {outer_iterations: 3, "
+    "option_episodes: 150, smdp_rollouts: 5, sample_rollouts: 10, region_samples: 10, "
+    "eval_episodes: 5}\n",
+)
+
+
+def _interrupted(tmp_path, text: str) -> Path:
+    (tmp_path / "task.yaml").write_text(text)
+    d = tmp_path / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        train(load_task(tmp_path / "task.yaml"), d, callback=_StopAtSecondCurvePoint())
+    assert manifest(d)["status"] == "interrupted"
+    return d
+
+
+def test_a_reward_machine_resume_never_writes_through_a_symlinked_checkpoint(tmp_path, capsys):
+    d = _interrupted(tmp_path, RM_TASK)
+    assert "checkpoint" in manifest(d)["method_data"]
+    outside = tmp_path / "outside"
+    shutil.move(d / "checkpoint", outside)  # the folder's files, now outside the run
+    (d / "checkpoint").symlink_to(outside)
+    before = {p.name: sha(p) for p in outside.iterdir()}
+    code, _, err = cli(capsys, "train", "--resume", d, "--quiet")
+    assert code == 1 and "leads out of the run directory" in err, err
+    assert {p.name: sha(p) for p in outside.iterdir()} == before
+
+
+def test_ravi_reads_no_recorded_file_outside_its_folder(tmp_path, capsys):
+    d = _interrupted(tmp_path, RAVI_TASK)
+    m = manifest(d)
+    pool = next(iter(m["method_data"]["ravi_state"]["pools"].values()))
+    outside = tmp_path / "outside.npy"
+    shutil.copy(d / pool["file"], outside)
+    pool["file"] = os.path.relpath(outside, d)  # the same bytes, reached out of the run
+    save_manifest(d, m)
+    code, _, err = cli(capsys, "train", "--resume", d, "--quiet")
+    assert code == 1 and "not inside the run's ravi/" in err, err
+
+
 # ------------------------------------------------------------------ trust
 
 

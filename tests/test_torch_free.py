@@ -66,6 +66,23 @@ def test_rooms_train_and_eval_with_torch_unimportable(tmp_path):
     assert "TORCH-IMPORT-ATTEMPT" not in r.stderr and "success" in r.stdout.lower()
 
 
+def test_ravi_trains_and_evaluates_with_torch_unimportable(tmp_path):
+    """R-avi trains its options with numpy ARS: nothing of it needs torch."""
+    env = _no_torch_env(tmp_path)
+    task = tmp_path / "phi2.yaml"  # specs/rooms9/phi2.yaml on a tiny budget
+    task.write_text(
+        f"env: {ROOT / 'envs/rooms9.yaml'}\nspec: reach(2, 0) or reach(0, 2)\n"
+        "train:\n  method: ravi\n  ars: {directions: 4, top: 2}\n"
+        "  ravi: {outer_iterations: 1, option_episodes: 150, smdp_rollouts: 5, "
+        "sample_rollouts: 10, region_samples: 10, eval_episodes: 5}\n"
+    )
+    run = tmp_path / "run"
+    r = _dirl(["train", task, "--out", run, "-q"], env)
+    assert r.returncode == 0 and "TORCH-IMPORT-ATTEMPT" not in r.stderr, r.stderr
+    r = _dirl(["eval", run, "--episodes", "5"], env)
+    assert r.returncode == 0 and "TORCH-IMPORT-ATTEMPT" not in r.stderr, r.stderr
+
+
 def test_a_run_written_with_torch_pt_weights_still_loads(tmp_path):
     import torch
 

@@ -70,9 +70,9 @@ def write_output(text: str, out: Path | None) -> None:
 
 def need_extra(module: str, extra: str, what: str) -> None:
     """A one-line error naming the pip extra when an optional dependency is missing."""
-    from importlib.util import find_spec
+    from dirl_cli.extras import missing
 
-    if find_spec(module) is None:
+    if missing(module):
         raise DirlError(
             f"{what} needs {module}, which the core install leaves out: "
             f'pip install "dirl[{extra}]"'

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import typer
 
-from dirl_cli.cli.common import console
+from dirl_cli.cli.common import console, err_console
 from dirl_cli.errors import DirlError, UsageError
 
 USAGE = """Compare methods on the same tasks: train and evaluate every method x seed x task (each
@@ -86,8 +86,10 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _redraw(out: Path, xmax: float | None) -> None:
+    from dirl_cli.cli.common import need_extra
     from dirl_cli.sweep.compare import CURVES, read_curves, write_compare_plots
 
+    need_extra("matplotlib", "plot", "--plot")
     rows = read_curves(out / CURVES)
     if not rows:
         raise DirlError(f"{out / CURVES}: the curve table has no rows")
@@ -207,7 +209,12 @@ def _sweep(jobs: list, args, old_results: list[dict], old_curves: list[dict], sa
     res = run_sweep(jobs, args.out, backend, on_job=on_job, plots=False, keep=keep)
     rows = merge_rows(old_curves, curve_rows(res.rows))
     write_curves(args.out / CURVES, rows)
-    plots = write_compare_plots(rows, args.out) if rows else []
+    from dirl_cli.extras import plots_skipped
+
+    note = plots_skipped() if rows else None
+    if note:
+        err_console.print(f"note: {note}", markup=False, highlight=False)
+    plots = write_compare_plots(rows, args.out) if rows and note is None else []
     ok = sum(r["status"] == "ok" for r in res.rows)
     refused = sum(r["status"] == "refused" for r in res.rows)  # a method that cannot run a task
     console.print(

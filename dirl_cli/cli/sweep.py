@@ -13,7 +13,7 @@ from pathlib import Path
 
 import typer
 
-from dirl_cli.cli.common import console
+from dirl_cli.cli.common import console, err_console
 from dirl_cli.errors import DirlError, UsageError
 
 USAGE = """Train and evaluate a grid of runs (task x method x budget x seed), each a normal run
@@ -112,6 +112,8 @@ def main(argv: list[str]) -> None:
     if skipped:
         say(f"{skipped} of {len(jobs)} jobs already finished: skipped")
     res = run_sweep(jobs, args.out, backend, on_job=on_job, plots=not args.no_plots)
+    if res.note:
+        err_console.print(f"note: {res.note}", markup=False, highlight=False)
     ok = sum(r["status"] == "ok" for r in res.rows)
     console.print(
         f"done: {ok} ok, {len(res.failed)} not ok, {res.skipped} skipped of {len(res.rows)}; "

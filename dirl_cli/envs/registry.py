@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from importlib import import_module
-from importlib.util import find_spec
 from typing import Any
 
 from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
@@ -29,7 +28,9 @@ def require_extra(kind: str) -> None:
     if kind not in _EXTRAS:
         return
     extra, modules, why = _EXTRAS[kind]
-    missing = [m for m in modules if find_spec(m) is None]
+    from dirl_cli.extras import missing as not_installed
+
+    missing = not_installed(*modules)
     if missing:
         names = " and ".join(m.replace("_", "-") for m in missing)
         raise DirlError(

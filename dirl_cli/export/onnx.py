@@ -30,7 +30,7 @@ def onnx_modules():
         from onnx import TensorProto, helper, numpy_helper
     except ImportError:
         raise DirlError(
-            "ONNX export needs the optional `onnx` extra: pip install -e '.[onnx]' "
+            'ONNX export needs the optional `onnx` extra: pip install "dirl[onnx]" '
             "(or pip install onnx onnxruntime)"
         ) from None
     return onnx, TensorProto, helper, numpy_helper

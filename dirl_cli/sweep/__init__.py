@@ -62,6 +62,8 @@ class SweepResult:
     skipped: int
     csv: Path
     plots: list[Path] = field(default_factory=list)
+    note: str | None = None
+    """Why no plots were drawn (matplotlib missing), in one line; None otherwise."""
 
     @property
     def failed(self) -> list[dict[str, Any]]:
@@ -130,8 +132,13 @@ def run_sweep(
         backend.close()
     ordered = [rows[i] for i in ids]
     written: list[Path] = []
+    note = None
     if plots and any(r["status"] != "pending" for r in ordered):
-        from dirl_cli.sweep.plots import write_plots
+        from dirl_cli.extras import plots_skipped
 
-        written = write_plots(ordered, out)
-    return SweepResult(ordered, prog.skipped, csv_path, written)
+        note = plots_skipped()
+        if note is None:
+            from dirl_cli.sweep.plots import write_plots
+
+            written = write_plots(ordered, out)
+    return SweepResult(ordered, prog.skipped, csv_path, written, note)

@@ -16,7 +16,6 @@ Each job pins BLAS/OpenMP to one thread, so ``jobs`` processes share the cores e
 
 from __future__ import annotations
 
-import importlib.util
 import os
 from collections.abc import Iterator
 from typing import Any, Protocol
@@ -156,7 +155,9 @@ class RayBackend:
 
 
 def ray_available() -> bool:
-    return importlib.util.find_spec("ray") is not None
+    from dirl_cli.extras import missing
+
+    return not missing("ray")
 
 
 def make_backend(
@@ -176,7 +177,7 @@ def make_backend(
     if name == "ray":
         if not ray_available():
             raise DirlError(
-                "--backend ray: ray is not installed (pip install 'dirl[ray]'), "
+                '--backend ray: ray is not installed (pip install "dirl[ray]"), '
                 "or use --backend process"
             )
         return RayBackend(jobs or os.cpu_count() or 1, address, workers)

@@ -145,3 +145,20 @@ def test_eval_rolls_any_rollout_policy(tmp_path):
     assert res.successes == 0 and (res.lengths == 7).all()  # standing in room (0, 0)
     assert np.allclose(res.trajectories[:, 0], res.trajectories[:, -1])
     run.close()
+
+
+def test_a_methods_settings_import_no_binding_layer():
+    """``config.load_task`` loads a method's config class: importing it must not import
+    the binding layer (bind -> config would be an import cycle hidden by the entry point)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\nfrom dirl_cli.registry import METHODS\n"
+        "for name, e in METHODS.items():\n"
+        "    e.config_class()\n"
+        "    bad = [m for m in ('dirl_cli.bind', 'dirl_cli.config', 'dirl_cli.train') if m in sys.modules]\n"
+        "    print(name, ','.join(bad))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert [line.split(" ")[1:] for line in out.stdout.splitlines()] == [[""]] * len(METHODS)

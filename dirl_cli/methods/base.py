@@ -21,13 +21,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from dirl_cli.bind import Bound
 from dirl_cli.callbacks import TrainCallback
 from dirl_cli.record import RunManifest
+
+if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
+    from dirl_cli.bind import Bound
 
 
 class RolloutPolicy(Protocol):

@@ -26,12 +26,11 @@ from __future__ import annotations
 import math
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from dirl_cli import layout
-from dirl_cli.bind import Bound
 from dirl_cli.callbacks import EdgeFiles, TrainCallback
 from dirl_cli.errors import TrainingError
 from dirl_cli.graph import Edge
@@ -49,6 +48,9 @@ from dirl_cli.planning.path_policy import PathPolicy
 from dirl_cli.record import EdgeRecord, RunManifest
 from dirl_cli.spec.printer import to_text
 from dirl_cli.stats import wilson_interval
+
+if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
+    from dirl_cli.bind import Bound
 
 INITIAL_POOL = 5000  # start states drawn from the env's initial distribution
 

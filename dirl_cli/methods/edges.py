@@ -12,18 +12,20 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from dirl_cli import checkpoint as ck
-from dirl_cli.bind import Bound
 from dirl_cli.envs.edge import EdgeTask, roll_out
 from dirl_cli.errors import CheckpointError
 from dirl_cli.graph import Always, Edge
 from dirl_cli.integrity import check_policy, check_states
 from dirl_cli.record import EdgeRecord
 from dirl_cli.registry import learner
+
+if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
+    from dirl_cli.bind import Bound
 
 
 def edge_rng(seed: int, edge: Edge, purpose: int) -> np.random.Generator:
@@ -51,6 +53,7 @@ def edge_task(bound: Bound, edge: Edge, start_states: np.ndarray) -> EdgeTask:
 def estimate(
     task: EdgeTask, policy, episodes: int, rng: np.random.Generator, batch: int | None = None
 ):
+
     """Success of ``policy`` on ``episodes`` fresh rollouts: (successes, steps, reached states)."""
     reached: list[np.ndarray] = []
 

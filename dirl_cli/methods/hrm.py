@@ -32,11 +32,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 
-from dirl_cli.bind import Bound
 from dirl_cli.dataclass_yaml import Len, OneOf, Range
 from dirl_cli.errors import CheckpointError, TrainingError
 from dirl_cli.limits import (
@@ -63,6 +62,9 @@ from dirl_cli.methods.td3_agent import TD3Agent, n_params
 from dirl_cli.record import RunManifest
 from dirl_cli.rm import LOOP
 from dirl_cli.rm.step import MachineStepper
+
+if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
+    from dirl_cli.bind import Bound
 
 
 @dataclass

@@ -21,14 +21,13 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Annotated, Any, Protocol
+from typing import TYPE_CHECKING, Annotated, Any, Protocol
 
 import numpy as np
 
 from dirl_cli import checkpoint as ck
 from dirl_cli import layout
 from dirl_cli.algos.td3 import TD3Config
-from dirl_cli.bind import Bound
 from dirl_cli.callbacks import RunFiles
 from dirl_cli.dataclass_yaml import Len, Range
 from dirl_cli.errors import CheckpointError, TrainingError
@@ -50,6 +49,9 @@ from dirl_cli.methods.base import TrainContext
 from dirl_cli.record import RunManifest
 from dirl_cli.rm import RewardMachine, compile_machine
 from dirl_cli.rm.step import MachineStepper
+
+if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
+    from dirl_cli.bind import Bound
 
 CHECKPOINT = layout.CHECKPOINT
 POLICY = layout.FINAL_POLICY

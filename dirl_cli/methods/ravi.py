@@ -49,7 +49,7 @@ import math
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 
@@ -59,7 +59,6 @@ from dirl_cli.algos.ars import ARSConfig
 from dirl_cli.algos.ars import learn as ars_learn
 from dirl_cli.algos.base import LearnResult
 from dirl_cli.algos.nets import MLPPolicy
-from dirl_cli.bind import Bound
 from dirl_cli.callbacks import EdgeFiles, RunFiles
 from dirl_cli.dataclass_yaml import Range
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
@@ -71,6 +70,9 @@ from dirl_cli.methods.dirl import INITIAL_POOL, PathRollout, edge_task, load_edg
 from dirl_cli.record import EdgeRecord, RunManifest
 from dirl_cli.spec.printer import to_text
 from dirl_cli.stats import wilson_interval
+
+if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
+    from dirl_cli.bind import Bound
 
 POOL_CAP = 5000  # states kept per region's start distribution
 MAX_ROUNDS = 10_000  # outer_iterations' upper bound

@@ -25,12 +25,11 @@ noise of the same scale, and its critic L2 penalty is not used.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from dirl_cli.algos.nets import MLPPolicy
-from dirl_cli.bind import Bound
 from dirl_cli.errors import CheckpointError
 from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.product import (
@@ -44,6 +43,9 @@ from dirl_cli.methods.product import (
 from dirl_cli.methods.td3_agent import TD3Agent
 from dirl_cli.record import RunManifest
 from dirl_cli.rm.step import MachineStepper
+
+if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
+    from dirl_cli.bind import Bound
 
 
 class MachinePolicy:

@@ -23,13 +23,12 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 
 from dirl_cli import checkpoint as ck
 from dirl_cli import layout
-from dirl_cli.bind import Bound
 from dirl_cli.dataclass_yaml import Len, Range
 from dirl_cli.errors import CheckpointError
 from dirl_cli.graph.abstract import AbstractGraph
@@ -44,6 +43,9 @@ from dirl_cli.methods.rollout_ars import (
 )
 from dirl_cli.record import RunManifest
 from dirl_cli.stats import wilson_interval
+
+if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
+    from dirl_cli.bind import Bound
 
 FINAL = layout.FINAL_POLICY
 RESUME = layout.RESUME_POLICY

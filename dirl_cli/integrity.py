@@ -28,12 +28,13 @@ from typing import Any
 import numpy as np
 
 from dirl_cli import checkpoint as ck
+from dirl_cli import layout
 from dirl_cli.dataclass_yaml import to_plain
 from dirl_cli.envdefs import EnvDef, GymnasiumEnvDef
 from dirl_cli.errors import CheckpointError, UntrustedCodeError
 from dirl_cli.record import EdgeRecord, RunManifest
 
-TASK_FILE, ENV_FILE = "task.yaml", "env.yaml"
+TASK_FILE, ENV_FILE = layout.TASK, layout.ENV
 
 
 def code_it_runs(env: EnvDef) -> str | None:
@@ -191,7 +192,6 @@ def verify_saved(run_dir: Path, record: RunManifest, bound: Any, method: Any) ->
     and states), and a complete run's final policy loads; returns that policy (None for
     an incomplete run). ``method`` is the run's :class:`~dirl_cli.methods.base.Method`
     (the caller imports it: the registry is plain data and imports no method)."""
-    from dirl_cli import layout
     from dirl_cli.registry import method_entry
 
     layout.check_paths(run_dir, method_entry(record.method).folders)

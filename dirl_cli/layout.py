@@ -32,6 +32,8 @@ CURVE = "curve.jsonl"
 LOCK = ck.LOCK_FILE
 FILES = (MANIFEST, TASK, ENV, CURVE)
 """The files of every run (besides ``lock``, which is opened without following links)."""
+EXPORT = "export"
+"""Where ``dirl export`` writes by default (``export/<format>/``; not a method's folder)."""
 
 FOLDERS: dict[str, str] = {
     "edges": "one policy per trained edge",

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from dirl_cli.errors import CheckpointError
-from dirl_cli.registry import DEFAULT_METHOD
+from dirl_cli.registry import DEFAULT_METHOD, METHODS
 
 FORMAT = "dirl-run/1"
 
@@ -226,8 +226,6 @@ class RunManifest:
         # other is complete once it says so
         if self.status != "complete":
             return False
-        from dirl_cli.registry import METHODS
-
         entry = METHODS.get(self.method)
         return bool(self.path) or entry is None or not entry.path
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import yaml
 
 from dirl_cli import checkpoint as ck
+from dirl_cli import layout
 from dirl_cli.bind import bind_task, load_run_task
 from dirl_cli.callbacks import CallbackList, RunSaver, TrainCallback
 from dirl_cli.config import TaskConfig
@@ -104,7 +105,7 @@ def override(
     return task
 
 
-_OWN_LEFTOVERS = {"lock", "task.yaml", "env.yaml"}  # a first start killed before its manifest
+_OWN_LEFTOVERS = {layout.LOCK, layout.TASK, layout.ENV}  # a first start killed before its manifest
 
 
 def _own_temp_file(name: str) -> bool:
@@ -116,7 +117,7 @@ def _own_temp_file(name: str) -> bool:
 
 
 def _check_new_run_dir(run_dir: Path) -> None:
-    if (run_dir / "manifest.json").exists():
+    if (run_dir / layout.MANIFEST).exists():
         raise DirlError(
             f"{run_dir} already holds a run; use `--resume {run_dir}` or another --out"
         )

@@ -437,6 +437,6 @@ def test_onnx_extra_missing_is_a_clear_error(trained, monkeypatch):
     from dirl_cli.export import export_run
 
     monkeypatch.setitem(sys.modules, "onnx", None)  # as if the `onnx` extra were not installed
-    with pytest.raises(DirlError, match=r"pip install -e '\.\[onnx\]'"):
+    with pytest.raises(DirlError, match=r'pip install "dirl\[onnx\]"'):
         export_run(trained["dir"], "onnx", trained["tmp"] / "no-onnx")
     assert not (trained["tmp"] / "no-onnx").exists()

@@ -82,12 +82,27 @@ def test_without_matplotlib_sweep_and_compare_skip_their_plots(tmp_path, task):
     assert refused_in_one_line(p, "plot"), p.stderr
     p = run_without(tmp_path, no_plot, "show", "rooms9", "--plot", tmp_path / "w.png")
     assert refused_in_one_line(p, "plot"), p.stderr
-    # the others: onnx export, the ray backend
+
+
+def test_without_onnx_an_onnx_export_is_refused_in_one_line(tmp_path, task):
+    from dirl_cli.config import load_task
+    from dirl_cli.train import train
+
+    run = tmp_path / "run"
+    train(load_task(task), run)
     p = run_without(tmp_path, ("onnx", "onnxruntime"), "export", run, "--format", "onnx")
     assert refused_in_one_line(p, "onnx"), p.stderr
-    p = run_without(tmp_path, ("ray",), "sweep", task, *common[:2], "--backend", "ray",
-                    "--out", tmp_path / "ray")  # fmt: skip
+    assert not (run / "export").exists()
+    p = run_without(tmp_path, ("onnx", "onnxruntime"), "export", run, "--verify", "1")
+    assert p.returncode == 0 or refused_in_one_line(p, "onnx"), p.stderr  # TorchScript
+
+
+def test_without_ray_the_ray_backend_is_refused_in_one_line(tmp_path, task):
+    args = ["sweep", task, "--seeds", "0", "--out", tmp_path / "ray"]
+    p = run_without(tmp_path, ("ray",), *args, "--backend", "ray")
     assert refused_in_one_line(p, "ray"), p.stderr
+    p = run_without(tmp_path, ("ray",), *args, "--eval-episodes", "5", "--no-plots")
+    assert p.returncode == 0 and "backend process" in p.stdout, p.stderr  # the default falls back
 
 
 def test_without_mujoco_a_fetch_task_is_refused_in_one_line(tmp_path):

@@ -157,12 +157,12 @@ def test_show_plot_of_an_env_without_render_says_so(tmp_path, capsys):
 def test_missing_extras_name_the_extra(monkeypatch, tmp_path, capsys):
     import dirl_cli.cli.common as common
     import dirl_cli.envs.registry as registry
+    import dirl_cli.extras as extras
 
-    monkeypatch.setattr(registry, "find_spec", lambda name: None)
+    monkeypatch.setattr(extras, "find_spec", lambda name: None)  # nothing optional installed
     with pytest.raises(DirlError, match=r'pip install "dirl\[fetch\]"'):
         registry.require_extra("fetch")
     registry.require_extra("rooms")  # nothing needed
-    monkeypatch.setattr(importlib.util, "find_spec", lambda name: None)
     with pytest.raises(DirlError, match=r'pip install "dirl\[plot\]"'):
         common.need_extra("matplotlib", "plot", "--plot")
 

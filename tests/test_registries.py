@@ -43,7 +43,7 @@ def test_every_learner_loads_and_its_defaults_pass_their_checks(name):
 def test_every_method_satisfies_the_protocol(name):
     m = method(name)
     assert m.name == name
-    for attr in ("train", "load_policy"):  # the Method protocol
+    for attr in ("check", "train", "verify", "load_policy", "path_policies"):  # the Method seam
         proto = getattr(Method, attr).__code__.co_varnames[: getattr(Method, attr).__code__.co_argcount]
         impl = getattr(type(m), attr).__code__
         assert impl.co_varnames[: impl.co_argcount] == proto, attr
@@ -162,3 +162,16 @@ def test_a_methods_settings_import_no_binding_layer():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert [line.split(" ")[1:] for line in out.stdout.splitlines()] == [[""]] * len(METHODS)
+
+
+@pytest.mark.parametrize("name", sorted(METHODS))
+def test_every_method_entry_declares_valid_plain_data(name):
+    from dirl_cli import layout
+    from dirl_cli.registry import BUDGETS
+
+    e = METHODS[name]
+    assert e.folders and set(e.folders) <= set(layout.FOLDERS)
+    assert e.budget in (*BUDGETS, None)
+    assert e.export in ("path", "network", None)
+    assert (e.export is None) == bool(e.no_export) and "\n" not in e.no_export
+    assert e.colour and [m for m, o in METHODS.items() if o.colour == e.colour] == [name]

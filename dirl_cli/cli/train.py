@@ -17,9 +17,8 @@ from dirl_cli.registry import METHODS, method_entry
 
 
 _METHOD_HELP = (
-    "Override train.method (the task file's train.<method> settings, else its defaults): "
-    + "; ".join(f"{name}: {entry.summary}" for name, entry in METHODS.items())
-    + "."
+    f"Override train.method: {', '.join(METHODS)} (the task file's train.<method> "
+    "settings, else the method's defaults)."
 )
 
 
@@ -291,11 +290,13 @@ def register(app: typer.Typer) -> None:
 def _last_curve_point(run_dir) -> str:
     import json
 
-    from dirl_cli.callbacks import CURVE_FILE
+    from dirl_cli import layout
+    from dirl_cli.errors import CheckpointError
 
     try:
-        lines = (Path(run_dir) / CURVE_FILE).read_text(encoding="utf-8").splitlines()
+        curve = layout.run_path(Path(run_dir), layout.CURVE)
+        lines = curve.read_text(encoding="utf-8").splitlines()
         row = json.loads(lines[-1])
         return f"last curve point: success {row['success']:.3f} on {row['episodes']} rollouts"
-    except (OSError, ValueError, IndexError, KeyError, TypeError):
+    except (OSError, ValueError, IndexError, KeyError, TypeError, CheckpointError):
         return "no learning-curve point"

@@ -46,6 +46,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from dirl_cli import layout
 from dirl_cli.errors import UsageError
 from dirl_cli.export.onnx import export_onnx, onnx_modules
 from dirl_cli.export.path import EXPORT_FORMAT, MANIFEST_FILE, ExportedPath, prepare
@@ -102,7 +103,7 @@ def export_run(
 
     how = refuse_unless_exportable(_ck.read_manifest(Path(run_dir)).method)
     run = load_run(run_dir, trust_code=trust_code)
-    out = Path(out_dir) if out_dir is not None else Path(run_dir) / "export" / fmt
+    out = Path(out_dir) if out_dir is not None else Path(run_dir) / layout.EXPORT / fmt
     if how == "network":  # one network, no path: a plain MLP export
         try:
             check_output_folder(Path(run_dir), out)

@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from dirl_cli import layout
+
 CURVES = "curves.csv"
 CURVE_FIELDS = [
     "task",
@@ -57,7 +59,7 @@ def curve_rows(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
         if r.get("status") not in ("ok", "no-path"):
             continue
         base = {k: r[k] for k in ("task", "method", "seed", "budget", "env", "run_dir")}
-        path = Path(r["run_dir"]) / "curve.jsonl"
+        path = layout.run_path(Path(r["run_dir"]), layout.CURVE)
         lines = path.read_text(encoding="utf-8").splitlines() if path.is_file() else []
         for line in lines:
             p = json.loads(line)

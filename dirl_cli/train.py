@@ -18,6 +18,7 @@ from pathlib import Path
 import yaml
 
 from dirl_cli import checkpoint as ck
+from dirl_cli import layout
 from dirl_cli.bind import bind_task, load_run_task
 from dirl_cli.callbacks import CallbackList, RunSaver, TrainCallback
 from dirl_cli.config import TaskConfig
@@ -25,9 +26,10 @@ from dirl_cli.dataclass_yaml import to_plain
 from dirl_cli.errors import DirlError, TrainingError, UsageError, did_you_mean
 from dirl_cli.graph import AbstractGraph
 from dirl_cli.integrity import task_file_hashes, verify_saved
-from dirl_cli.methods.base import TrainContext
+from dirl_cli.methods.base import Method, TrainContext
 from dirl_cli.record import RunManifest
 from dirl_cli.registry import method as get_method
+from dirl_cli.registry import method_entry
 
 __all__ = ["TrainCallback", "default_run_dir", "new_manifest", "override", "train"]
 
@@ -103,7 +105,7 @@ def override(
     return task
 
 
-_OWN_LEFTOVERS = {"lock", "task.yaml", "env.yaml"}  # a first start killed before its manifest
+_OWN_LEFTOVERS = {layout.LOCK, layout.TASK, layout.ENV}  # a first start killed before its manifest
 
 
 def _own_temp_file(name: str) -> bool:
@@ -115,7 +117,7 @@ def _own_temp_file(name: str) -> bool:
 
 
 def _check_new_run_dir(run_dir: Path) -> None:
-    if (run_dir / "manifest.json").exists():
+    if (run_dir / layout.MANIFEST).exists():
         raise DirlError(
             f"{run_dir} already holds a run; use `--resume {run_dir}` or another --out"
         )
@@ -194,10 +196,10 @@ def _remove_if_only_lock(run_dir: Path) -> None:
 
 def _verify_complete(task: TaskConfig, run_dir: Path, manifest: RunManifest) -> None:
     """Every saved file of a complete run checks out (a resume of it is a no-op)."""
-    RunSaver(run_dir).check_paths()
+    RunSaver(run_dir, method_entry(manifest.method).folders).check_paths()
     bound = bind_task(task)
     try:
-        verify_saved(run_dir, manifest, bound)
+        verify_saved(run_dir, manifest, bound, get_method(manifest.method))
     finally:
         bound.close()
 
@@ -211,16 +213,17 @@ def _train(
     workers: int = 1,
 ) -> RunManifest:
     assert task is not None
-    saver = RunSaver(run_dir)
+    name = task.train.method if manifest is None else manifest.method
+    saver = RunSaver(run_dir, method_entry(name).folders)
+    if manifest is not None:  # a resume: refuse a run that leads out of itself first
+        saver.check_paths()
     bound = bind_task(task)
-    method = get_method(task.train.method if manifest is None else manifest.method)
-    check = getattr(method, "check", None)  # a method that cannot run this task says why
-    if check is not None:
-        try:
-            check(bound)
-        except BaseException:
-            bound.close()
-            raise
+    method: Method = get_method(name)
+    try:
+        method.check(bound)  # a method that cannot run this task says why
+    except BaseException:
+        bound.close()
+        raise
     if manifest is None:
         saver.write_task(_resolved_task_yaml(task), _env_yaml(task))
         manifest = new_manifest(task, bound.graph)
@@ -228,8 +231,7 @@ def _train(
         manifest.task_sha256, manifest.env_sha256 = hashes["task_sha256"], hashes["env_sha256"]
     else:  # a resume: refuse a damaged run before anything is written
         try:
-            saver.check_paths()
-            verify_saved(run_dir, manifest, bound)
+            verify_saved(run_dir, manifest, bound, method)
         except BaseException:
             bound.close()
             raise

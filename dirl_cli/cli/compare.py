@@ -15,7 +15,7 @@ from pathlib import Path
 
 import typer
 
-from dirl_cli.cli.common import console
+from dirl_cli.cli.common import console, err_console
 from dirl_cli.errors import DirlError, UsageError
 
 USAGE = """Compare methods on the same tasks: train and evaluate every method x seed x task (each
@@ -86,8 +86,10 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _redraw(out: Path, xmax: float | None) -> None:
+    from dirl_cli.cli.common import need_extra
     from dirl_cli.sweep.compare import CURVES, read_curves, write_compare_plots
 
+    need_extra("matplotlib", "plot", "--plot")
     rows = read_curves(out / CURVES)
     if not rows:
         raise DirlError(f"{out / CURVES}: the curve table has no rows")
@@ -112,7 +114,11 @@ def main(argv: list[str]) -> None:
     dirl_k = int_list(args.dirl_budgets, "--dirl-budgets") if args.dirl_budgets else None
     if dirl_k is not None and 0 in dirl_k:
         raise UsageError("--dirl-budgets must be at least 1")
+    from dirl_cli.registry import BUDGET_REFERENCE, METHODS
     from dirl_cli.sweep.compare import Budget
+
+    def per_edge(m: str) -> bool:  # a method with DiRL's budget: episodes per edge, k
+        return m in METHODS and METHODS[m].budget == "episodes_per_edge"
 
     budget = Budget(args.budget) if args.budget is not None else None
     for t in args.tasks:
@@ -133,7 +139,7 @@ def main(argv: list[str]) -> None:
                 seeds,
                 args.out,
                 methods=[m],
-                budgets=dirl_k if m == "dirl" else None,
+                budgets=dirl_k if per_edge(m) else None,
                 eval_episodes=args.eval_episodes,
                 env_steps=steps,
             )
@@ -145,9 +151,9 @@ def main(argv: list[str]) -> None:
 
     old_results, old_curves = _old_tables(args.out)
     if budget is not None and budget.needs_dirl:  # DiRL first: auto:F needs its steps
-        first = plan([m for m in methods if m == "dirl"], None)
+        first = plan([m for m in methods if m == BUDGET_REFERENCE], None)
         rows = _sweep(first, args, old_results, old_curves, say) if first else old_curves
-        rest = [m for m in methods if m != "dirl"]
+        rest = [m for m in methods if m != BUDGET_REFERENCE]
         steps = budget.resolve(labels, rows)
         say("budgets: " + ", ".join(f"{k} {v:,}" for k, v in steps.items()))
         if rest:
@@ -203,7 +209,12 @@ def _sweep(jobs: list, args, old_results: list[dict], old_curves: list[dict], sa
     res = run_sweep(jobs, args.out, backend, on_job=on_job, plots=False, keep=keep)
     rows = merge_rows(old_curves, curve_rows(res.rows))
     write_curves(args.out / CURVES, rows)
-    plots = write_compare_plots(rows, args.out) if rows else []
+    from dirl_cli.extras import plots_skipped
+
+    note = plots_skipped() if rows else None
+    if note:
+        err_console.print(f"note: {note}", markup=False, highlight=False)
+    plots = write_compare_plots(rows, args.out) if rows and note is None else []
     ok = sum(r["status"] == "ok" for r in res.rows)
     refused = sum(r["status"] == "refused" for r in res.rows)  # a method that cannot run a task
     console.print(

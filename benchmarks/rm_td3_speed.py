@@ -29,13 +29,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dirl_cli.algos.td3 import TD3Config  # noqa: E402
-from dirl_cli.methods.td3_agent import TD3Agent  # noqa: E402
+from dirl_cli.algos.td3_agent import TD3Agent  # noqa: E402
 
 
 def load_revision(rev: str):
-    """``dirl_cli.methods.td3_agent`` as it is at git revision ``rev``, as a separate module."""
+    """``dirl_cli.algos.td3_agent`` as it is at git revision ``rev``, as a separate module."""
     text = subprocess.run(
-        ["git", "-C", str(ROOT), "show", f"{rev}:dirl_cli/methods/td3_agent.py"],
+        ["git", "-C", str(ROOT), "show", f"{rev}:dirl_cli/algos/td3_agent.py"],
         check=True, capture_output=True, text=True,
     ).stdout  # fmt: skip
     path = Path(tempfile.mkdtemp()) / "td3_agent_baseline.py"

@@ -3,7 +3,7 @@ chosen by a high-level controller.
 
 **Options.** One option per non-loop machine edge u1 -> u2 (edges into the sink included,
 as in the reference; the controller learns not to pick them). All options share one TD3
-agent (:mod:`dirl_cli.methods.td3_agent`; the paper used DDPG, see
+agent (:mod:`dirl_cli.algos.td3_agent`; the paper used DDPG, see
 :mod:`dirl_cli.methods.reward_machines` for why TD3) whose input is the features with a
 one-hot of the option appended. An option runs until the machine leaves u1 or the episode
 ends. Every real step (s, a, s') is an experience of *every* option, from its own u1:
@@ -21,7 +21,7 @@ Q(u, o) += lr (R + gamma^k max_o' Q(u', o') - Q(u, o)), R the discounted machine
 over the option's k steps (no bootstrap when u' is the terminal state or the sink). At the
 machine's level the choice depends only on u, so a table holds the values a network would
 approximate, with no hyperparameters beyond a step size. ``dqn``: the reference's DQN on
-the features + one-hot(u) (:mod:`dirl_cli.methods.hrm_dqn`), with the same masking,
+the features + one-hot(u) (:mod:`dirl_cli.algos.hrm_dqn`), with the same masking,
 exploration and SMDP target, whose choice may also depend on where in the state space the
 machine state was entered. docs/reward-machine-methods.md compares the two on phi5.
 Either way the rollout policy chooses greedily, from the observation at which the machine
@@ -49,7 +49,7 @@ from dirl_cli.limits import (
     WIDTH_WHY,
 )
 from dirl_cli.methods.base import TrainContext
-from dirl_cli.methods.hrm_dqn import DQNChooser, DQNController
+from dirl_cli.algos.hrm_dqn import DQNChooser, DQNController
 from dirl_cli.methods.product import (
     RMConfig,
     count_step,
@@ -59,7 +59,7 @@ from dirl_cli.methods.product import (
     task_machine,
 )
 from dirl_cli.methods.reward_machines import load_actor
-from dirl_cli.methods.td3_agent import TD3Agent, n_params
+from dirl_cli.algos.td3_agent import TD3Agent, n_params
 from dirl_cli.record import RunManifest
 from dirl_cli.rm import LOOP
 from dirl_cli.rm.step import MachineStepper

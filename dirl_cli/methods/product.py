@@ -194,7 +194,7 @@ def run_product(
     ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, Any]
 ) -> RunManifest:
     """Train ``learner`` to its budget with curve points and checkpoints (module docstring).
-    The learners' TD3 is numpy (methods/td3_agent.py), so no torch thread setting here."""
+    The learners' TD3 is numpy (algos/td3_agent.py), so no torch thread setting here."""
     return _run(ctx, learner, cfg, extra)
 
 

@@ -14,7 +14,7 @@ into the sink 0 (:mod:`dirl_cli.rm`). A transition is terminal when the machine 
   of live states, as in the reference. (The reference adds only the states reachable after
   the previous step; every live state is a superset.)
 
-The learner is dirl's TD3 (:mod:`dirl_cli.methods.td3_agent`), not the paper's DDPG: TD3 is
+The learner is dirl's TD3 (:mod:`dirl_cli.algos.td3_agent`), not the paper's DDPG: TD3 is
 the house's tuned off-policy learner for continuous actions, and is DDPG with three fixes
 (twin critics, target smoothing, delayed actor updates). Other settings are the
 reference's (2 x 30 networks, lr 1e-4 / 1e-3, tau 0.01, batch 100, 50 gradient steps per
@@ -41,7 +41,7 @@ from dirl_cli.methods.product import (
     run_product,
     task_machine,
 )
-from dirl_cli.methods.td3_agent import TD3Agent
+from dirl_cli.algos.td3_agent import TD3Agent
 from dirl_cli.record import RunManifest
 from dirl_cli.rm.step import MachineStepper
 

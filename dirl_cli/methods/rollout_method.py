@@ -1,6 +1,6 @@
 """What SPECTRL and TLTL share as methods: settings, horizon, run directory, resume.
 
-Both learn one policy with ARS on whole-rollout rewards (:mod:`dirl_cli.methods.rollout_ars`)
+Both learn one policy with ARS on whole-rollout rewards (:mod:`dirl_cli.algos.rollout_ars`)
 on episodes of H = m d + c steps (m the edge horizon, d the most edges on a path of the
 spec's abstract graph, c a buffer; BASELINES.md section 0). They differ only in the
 product task (SPECTRL: the task monitor; TLTL: the robustness), made by the subclass.
@@ -34,7 +34,7 @@ from dirl_cli.errors import CheckpointError
 from dirl_cli.graph.abstract import AbstractGraph
 from dirl_cli.limits import MAX_DIRECTIONS, MAX_ROLLOUTS, MAX_STEPS, MAX_WIDTH, ROLLOUTS_WHY
 from dirl_cli.methods.base import TrainContext
-from dirl_cli.methods.rollout_ars import (
+from dirl_cli.algos.rollout_ars import (
     HeadMLP,
     LearnState,
     ProductPolicy,

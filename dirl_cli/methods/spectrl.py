@@ -15,7 +15,7 @@ from typing import Annotated, Any
 import numpy as np
 
 from dirl_cli.dataclass_yaml import Range
-from dirl_cli.methods.rollout_ars import RolloutARSConfig
+from dirl_cli.algos.rollout_ars import RolloutARSConfig
 from dirl_cli.methods.rollout_method import RolloutMethod, RolloutMethodConfig, paper_key
 from dirl_cli.methods.spectrl_monitor import ShapedReward, TaskMonitor
 from dirl_cli.predicates.bind import compile_pred

@@ -11,7 +11,7 @@ import numpy as np
 
 from dirl_cli.dataclass_yaml import Len, Range
 from dirl_cli.limits import MAX_DIRECTIONS, MAX_WIDTH
-from dirl_cli.methods.rollout_ars import RolloutARSConfig
+from dirl_cli.algos.rollout_ars import RolloutARSConfig
 from dirl_cli.methods.rollout_method import RolloutMethod, RolloutMethodConfig
 from dirl_cli.methods.tltl_robustness import trajectory_robustness
 from dirl_cli.predicates.bind import compile_pred

@@ -10,7 +10,7 @@ import pytest
 
 from dirl_cli.config import load_task
 from dirl_cli.methods import spectrl, tltl
-from dirl_cli.methods.rollout_ars import (
+from dirl_cli.algos.rollout_ars import (
     HeadMLP,
     ProductPolicy,
     RolloutARSConfig,

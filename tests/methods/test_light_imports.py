@@ -7,7 +7,7 @@ HEAVY = ("torch", "gymnasium", "mujoco", "gymnasium_robotics")
 MODULES = [
     "dirl_cli.methods.spectrl_monitor",
     "dirl_cli.methods.tltl_robustness",
-    "dirl_cli.methods.rollout_ars",
+    "dirl_cli.algos.rollout_ars",
     "dirl_cli.methods.spectrl",
     "dirl_cli.methods.tltl",
 ]

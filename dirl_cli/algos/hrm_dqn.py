@@ -16,7 +16,7 @@ decision once ``dqn_learning_starts`` decisions are stored, a copy into the targ
 every ``dqn_target_every`` updates. Exploration (epsilon-greedy) stays with the caller.
 
 The network, its forward and backward passes and Adam are those of the TD3 agent
-(:mod:`dirl_cli.methods.td3_agent`): one flat float32 parameter vector, a stack of one
+(:mod:`dirl_cli.algos.td3_agent`): one flat float32 parameter vector, a stack of one
 MLP, so this file holds only what a DQN adds. Features are fed as they are (the reference
 did not normalise the controller's input either).
 """
@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.methods.td3_agent import (
+from dirl_cli.algos.td3_agent import (
     F32,
     Adam,
     ReplayBuffer,

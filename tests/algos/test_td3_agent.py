@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from dirl_cli.algos.td3 import TD3Config
-from dirl_cli.methods.td3_agent import TD3Agent
+from dirl_cli.algos.td3_agent import TD3Agent
 
 OBS, ACT, NORM = 8, 2, 5  # 5 features + a 3-wide one-hot, as QRM's product observation
 LOW, HIGH = np.array([-1.0, -0.5]), np.array([1.0, 2.0])

@@ -34,10 +34,15 @@ from dirl_cli.algos.td3_agent import TD3Agent  # noqa: E402
 
 def load_revision(rev: str):
     """``dirl_cli.algos.td3_agent`` as it is at git revision ``rev``, as a separate module."""
-    text = subprocess.run(
-        ["git", "-C", str(ROOT), "show", f"{rev}:dirl_cli/algos/td3_agent.py"],
-        check=True, capture_output=True, text=True,
-    ).stdout  # fmt: skip
+    for where in ("algos", "methods"):  # methods/ before the learners moved to algos/
+        got = subprocess.run(
+            ["git", "-C", str(ROOT), "show", f"{rev}:dirl_cli/{where}/td3_agent.py"],
+            capture_output=True, text=True,
+        )  # fmt: skip
+        if got.returncode == 0:
+            break
+    got.check_returncode()
+    text = got.stdout
     path = Path(tempfile.mkdtemp()) / "td3_agent_baseline.py"
     path.write_text(text)
     spec = importlib.util.spec_from_file_location("td3_agent_baseline", path)

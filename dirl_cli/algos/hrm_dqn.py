@@ -15,9 +15,9 @@ with a Huber loss on Q(s, u, o) - y and each parameter tensor's gradient clipped
 decision once ``dqn_learning_starts`` decisions are stored, a copy into the target network
 every ``dqn_target_every`` updates. Exploration (epsilon-greedy) stays with the caller.
 
-The network, its forward and backward passes and Adam are those of the TD3 agent
-(:mod:`dirl_cli.algos.td3_agent`): one flat float32 parameter vector, a stack of one
-MLP, so this file holds only what a DQN adds. Features are fed as they are (the reference
+The network, its forward and backward passes and Adam are the numpy pieces the TD3 agent
+uses too (:mod:`dirl_cli.algos.numpy_nn`): one flat float32 parameter vector, a stack of
+one MLP, so this file holds only what a DQN adds. Features are fed as they are (the reference
 did not normalise the controller's input either).
 """
 
@@ -27,13 +27,14 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.algos.td3_agent import (
+from dirl_cli.algos.numpy_nn import (
     F32,
     Adam,
     ReplayBuffer,
-    _array_to_pcg64,
-    _pcg64_to_array,
+    array_to_pcg64,
+    fitted,
     layer_views,
+    pcg64_to_array,
     n_params,
     stack_backward,
     stack_forward,
@@ -134,19 +135,14 @@ class DQNController:
             "dqn.counters": np.array(
                 [self.rb.ptr, self.rb.size, self.updates, self.opt.steps], dtype=np.int64
             ),
-            "dqn.gen": _pcg64_to_array(self.gen),
+            "dqn.gen": pcg64_to_array(self.gen),
         }
 
     def load_state(self, t: dict[str, Any]) -> None:
         """Restore :meth:`state`; ValueError or KeyError when it does not fit."""
 
         def fit(key: str, like: np.ndarray, n_rows: int | None = None) -> np.ndarray:
-            a = np.asarray(t[key])
-            shape = like.shape if n_rows is None else (n_rows, *like.shape[1:])
-            if a.shape != shape or a.dtype != like.dtype:
-                raise ValueError(f"`{key}` is {a.dtype}{list(a.shape)}, expected {like.dtype}"
-                                 f"{list(shape)}")  # fmt: skip
-            return a
+            return fitted(t, key, like, n_rows)
 
         c = fit("dqn.counters", np.zeros(4, dtype=np.int64))
         ptr, size = int(c[0]), int(c[1])
@@ -157,7 +153,7 @@ class DQNController:
         self.rb.data[:size] = fit("dqn.rb", self.rb.data, size)
         self.rb.ptr, self.rb.size = ptr, size
         self.updates, self.opt.steps = int(c[2]), int(c[3])
-        _array_to_pcg64(self.gen, fit("dqn.gen", np.zeros(6, dtype=np.uint64)))
+        array_to_pcg64(self.gen, fit("dqn.gen", np.zeros(6, dtype=np.uint64)))
 
 
 class DQNChooser:

@@ -59,7 +59,8 @@ from dirl_cli.methods.product import (
     task_machine,
 )
 from dirl_cli.methods.reward_machines import load_actor
-from dirl_cli.algos.td3_agent import TD3Agent, n_params
+from dirl_cli.algos.numpy_nn import n_params
+from dirl_cli.algos.td3_agent import TD3Agent
 from dirl_cli.record import RunManifest
 from dirl_cli.rm import LOOP
 from dirl_cli.rm.step import MachineStepper

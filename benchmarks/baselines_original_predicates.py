@@ -40,9 +40,9 @@ def main(task_path: str, method: str, seed: str, out: str) -> None:
     on the curve (and at the end, 1000 fresh rollouts) is judged with the house's
     predicates. The run directory is a normal one, but ``dirl eval`` on it would feed the
     house's values to SPECTRL's registers, so the final evaluation is done here."""
+    from dirl_cli.algos.rollout_ars import judge, run_policy
     from dirl_cli.callbacks import CallbackList, RunSaver
     from dirl_cli.methods.base import TrainContext
-    from dirl_cli.algos.rollout_ars import judge, run_policy
     from dirl_cli.registry import method as get_method
     from dirl_cli.train import _env_yaml, _resolved_task_yaml, new_manifest, override
 

@@ -21,9 +21,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from dirl_cli.algos.hrm_dqn import q_values
 from dirl_cli.evaluate import load_run
 from dirl_cli.methods.hrm import TableChooser
-from dirl_cli.algos.hrm_dqn import q_values
 from dirl_cli.rollouts import rollout
 
 

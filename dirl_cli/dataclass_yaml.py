@@ -15,6 +15,7 @@ large for a float is refused, not turned into an OverflowError.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import types
 import typing
@@ -144,7 +145,6 @@ def bound_problems(tp: Any, value: Any, name: str) -> list[str]:
 def field_docs(cls) -> dict[str, str]:
     """One-line docstrings written under each field (``x: int = 1`` then ``\"\"\"doc\"\"\"``)."""
     import ast
-    import inspect
     import textwrap
 
     try:
@@ -330,6 +330,32 @@ def fill(cls, data: Any, loc: Located, keys: tuple = (), skip: set[str] | None =
         where = ".".join(str(x) for x in keys) or "the top level"
         raise loc.error(f"missing required key `{missing[0]}` in {where}", *keys)
     return cls(**kwargs)
+
+
+def new_defaults(**defaults: Any):
+    """A class decorator, under ``@dataclass``, that gives inherited fields new defaults and
+    keeps their declared types (bounds included) and places::
+
+        @dataclass
+        @new_defaults(top=8, hidden=(30, 30))
+        class RolloutARSConfig(ARSUpdate): ...
+    """
+
+    def apply(cls: type) -> type:
+        hints: dict[str, Any] = {}
+        for base in cls.__mro__[1:]:
+            if dataclasses.is_dataclass(base):
+                hints = {**get_type_hints(base, include_extras=True), **hints}
+        own = dict(inspect.get_annotations(cls))
+        for name, value in defaults.items():
+            if name not in hints or name in own:
+                raise TypeError(f"{cls.__name__}: `{name}` is not an inherited field")
+            own[name] = hints[name]
+            setattr(cls, name, value)
+        cls.__annotations__ = own
+        return cls
+
+    return apply
 
 
 def to_plain(obj: Any) -> Any:

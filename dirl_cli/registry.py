@@ -73,32 +73,32 @@ METHODS: dict[str, MethodEntry] = {
     ),
     "qrm": MethodEntry(
         "dirl_cli.methods.reward_machines:QRM",
-        "dirl_cli.methods.product:RMConfig",
+        "dirl_cli.method_config:RMConfig",
         "TD3 on the product with the spec's reward machine",
     ),
     "crm": MethodEntry(
         "dirl_cli.methods.reward_machines:CRM",
-        "dirl_cli.methods.product:RMConfig",
+        "dirl_cli.method_config:RMConfig",
         "QRM plus counterfactual experience of every machine state",
     ),
     "hrm": MethodEntry(
         "dirl_cli.methods.hrm:HRM",
-        "dirl_cli.methods.hrm:HRMConfig",
+        "dirl_cli.method_config:HRMConfig",
         "options per reward-machine edge (TD3) under a tabular Q controller",
     ),
     "ravi": MethodEntry(
         "dirl_cli.methods.ravi:RAVI",
-        "dirl_cli.methods.ravi:RAVIConfig",
+        "dirl_cli.method_config:RAVIConfig",
         "abstract value iteration over the graph's regions, ARS options",
     ),
     "spectrl": MethodEntry(
         "dirl_cli.methods.spectrl:Spectrl",
-        "dirl_cli.methods.spectrl:SpectrlConfig",
+        "dirl_cli.method_config:SpectrlConfig",
         "SPECTRL: ARS on the task monitor's shaped reward",
     ),
     "tltl": MethodEntry(
         "dirl_cli.methods.tltl:Tltl",
-        "dirl_cli.methods.tltl:TltlConfig",
+        "dirl_cli.method_config:TltlConfig",
         "TLTL: ARS on the robustness of the whole rollout",
     ),
 }

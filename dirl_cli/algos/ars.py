@@ -88,11 +88,9 @@ from dirl_cli.limits import (
 
 
 @dataclass
-class ARSConfig:
-    """Hyperparameters of ARS V2-t (defaults: the DiRL paper's rooms experiments).
-
-    The training budget is not a setting here: it is ``train.episodes_per_edge``, passed to
-    :func:`learn` as ``episodes`` (iterations = episodes // (2 directions))."""
+class ARSUpdate:
+    """The settings of the V2-t update and its policy network, shared by every ARS here
+    (edges: :class:`ARSConfig`; whole rollouts: ``algos.rollout_ars.RolloutARSConfig``)."""
 
     directions: Annotated[int, Range(1, MAX_DIRECTIONS)] = 30
     """Perturbation directions N per iteration; each is rolled out as +delta and -delta."""
@@ -109,6 +107,22 @@ class ARSConfig:
         tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...], Len(1, MAX_LAYERS)
     ] = (30, 30)
     """Hidden layer sizes of the MLP policy (ReLU hidden, tanh output)."""
+
+    def cross_problems(self) -> list[tuple[str, str]]:
+        """(field, why) for settings that cannot work together (each field's own range is
+        checked at load time by its ``Range`` annotation); empty when all are fine."""
+        if self.top > self.directions:
+            return [("top", f"`top` ({self.top}) cannot exceed `directions` ({self.directions})")]
+        return []
+
+
+@dataclass
+class ARSConfig(ARSUpdate):
+    """Hyperparameters of ARS V2-t on one edge (defaults: the DiRL paper's rooms experiments).
+
+    The training budget is not a setting here: it is ``train.episodes_per_edge``, passed to
+    :func:`learn` as ``episodes`` (iterations = episodes // (2 directions))."""
+
     stop_success: Annotated[float, Range(0, 1, open_lo=True)] | None = 0.995
     """Stop early once a check of the unperturbed policy succeeds this often (0.995 of 500
     rollouts: plain rooms edges plateau near 99.5%, so 1.0 would rarely stop); None never
@@ -147,11 +161,7 @@ class ARSConfig:
     def cross_problems(self) -> list[tuple[str, str]]:
         """(field, why) for settings that cannot work together (each field's own range is
         checked at load time by its ``Range`` annotation); empty when all are fine."""
-        out = []
-        if self.top > self.directions:
-            out.append(
-                ("top", f"`top` ({self.top}) cannot exceed `directions` ({self.directions})")
-            )
+        out = super().cross_problems()
         need = 2 * self.directions * mlp_weights(self.hidden) * 8
         if need > ARRAY_BUDGET:
             out.append(

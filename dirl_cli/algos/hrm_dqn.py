@@ -34,8 +34,8 @@ from dirl_cli.algos.numpy_nn import (
     array_to_pcg64,
     fitted,
     layer_views,
-    pcg64_to_array,
     n_params,
+    pcg64_to_array,
     stack_backward,
     stack_forward,
 )

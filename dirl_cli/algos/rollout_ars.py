@@ -26,59 +26,36 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Annotated, Any, Protocol
 
 import numpy as np
 
-from dirl_cli.algos.ars import _RunningStat, v2t_update
+from dirl_cli.algos.ars import ARSUpdate, _RunningStat, v2t_update
 from dirl_cli.algos.nets import MLPPolicy, init_mlp
+from dirl_cli.checks import problems
+from dirl_cli.dataclass_yaml import Range, new_defaults
+from dirl_cli.limits import MAX_ROLLOUTS, ROLLOUTS_WHY
 from dirl_cli.spec.ast import Spec, atoms
 from dirl_cli.spec.semantics import satisfied_by_prefix
 
 
 @dataclass
-class RolloutARSConfig:
-    """Hyperparameters of ARS on whole-rollout rewards (defaults: SPECTRL, 9 rooms)."""
+@new_defaults(top=8)
+class RolloutARSConfig(ARSUpdate):
+    """Hyperparameters of ARS on whole-rollout rewards: the V2-t update's (defaults: SPECTRL,
+    9 rooms) and the run's length, evaluations and stop."""
 
-    iterations: int = 1000
+    iterations: Annotated[int, Range(1, 10**7)] = 1000
     """ARS iterations; each rolls out 2 x directions episodes of the task's horizon."""
-    directions: int = 30
-    """Perturbation directions N per iteration, each rolled out as +delta and -delta."""
-    top: int = 8
-    """Directions b used in the update, the best by max(r+, r-)."""
-    noise: float = 0.05
-    """Perturbation scale nu."""
-    step_size: float = 0.3
-    """alpha (the update moves along nu delta: theta += alpha nu / (b sigma_R) ...)."""
-    hidden: tuple[int, ...] = (30, 30)
-    """Hidden layer widths of each network (ReLU; tanh output)."""
-    eval_every: int = 10
-    """Evaluate the current policy every this many iterations (and after the last)."""
-    eval_episodes: int = 100
+    eval_every: Annotated[int, Range(1, 10**7)] = 10
+    """Evaluate the current policy (a curve point) every this many iterations (and after
+    the last)."""
+    eval_episodes: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 100
     """Fresh rollouts per evaluation (counted in env_steps: they select the policy)."""
-    stop_success: float | None = None
+    stop_success: Annotated[float, Range(0, 1, open_lo=True)] | None = None
     """Stop once an evaluation reaches this success rate; None runs every iteration."""
-    min_std: float = 1e-6
+    min_std: Annotated[float, Range(0, 1e6)] = 1e-6
     """Input coordinates whose running std is below this are not rescaled."""
-
-    def problems(self) -> list[tuple[str, str]]:
-        """(field, why) for every setting that cannot work."""
-        out = []
-        for name in ("iterations", "directions", "top", "eval_every", "eval_episodes"):
-            if getattr(self, name) < 1:
-                out.append((name, f"`{name}` must be at least 1"))
-        if self.top > self.directions:
-            out.append(
-                ("top", f"`top` ({self.top}) cannot exceed `directions` ({self.directions})")
-            )
-        for name in ("noise", "step_size"):
-            if not 0 < getattr(self, name) < float("inf"):
-                out.append((name, f"`{name}` must be a positive number"))
-        if not self.hidden or any(h < 1 for h in self.hidden):
-            out.append(("hidden", "`hidden` must list at least one layer width, each >= 1"))
-        if self.stop_success is not None and not 0 < self.stop_success <= 1:
-            out.append(("stop_success", "`stop_success` must be in (0, 1], or null"))
-        return out
 
 
 class Tracker(Protocol):
@@ -313,10 +290,10 @@ def learn_rollouts(
     ``on_eval(point, state)`` hears of every evaluation with the state to resume from;
     ``resume`` continues from such a state (the same generator state: the same run).
     ``max_env_steps``: no iteration starts whose rollouts and evaluation would pass it.
-    Raises ``ValueError`` for settings that cannot work (:meth:`RolloutARSConfig.problems`)."""
-    problems = cfg.problems()
-    if problems:
-        raise ValueError("; ".join(why for _, why in problems))
+    Raises ``ValueError`` for settings that cannot work (:func:`dirl_cli.checks.problems`)."""
+    found = problems(cfg)
+    if found:
+        raise ValueError("; ".join(why for _, why in found))
     sim = task.sim
     low = np.asarray(sim.act_low, dtype=np.float64)
     high = np.asarray(sim.act_high, dtype=np.float64)

@@ -65,8 +65,9 @@ from dirl_cli.limits import (
 
 
 @dataclass
-class TD3Config:
-    """Hyperparameters of :func:`learn` (defaults: the paper's Fetch settings)."""
+class TD3Update:
+    """TD3's own settings, whoever runs its episodes (:func:`learn` on an edge, the numpy
+    agent of the reward-machine methods); defaults: the paper's Fetch settings."""
 
     gamma: Annotated[float, Range(0, 1)] = 0.95
     """Discount factor."""
@@ -98,17 +99,10 @@ class TD3Config:
     """Clip of the target policy smoothing noise, in units of half the action range."""
     policy_delay: Annotated[int, Range(1, MAX_EPISODES)] = 2
     """Actor and target updates once every this many critic updates."""
-    n_envs: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 1
-    """Edge episodes collected in lockstep; training still happens every ``train_every`` steps."""
     normalize_obs: bool = True
     """Normalise observations with mean/std fixed from the warm-up experience."""
     obs_std_floor: Annotated[float, Range(0, 1e6, open_lo=True)] = 1e-2
     """Lower bound of each normalisation std (coordinates nearly constant in the warm-up)."""
-    torch_threads: Annotated[int, Range(1, 1024)] = 1
-    """Torch intra-op threads (capped at os.cpu_count()); 1 was fastest on 2 cores."""
-    bf16: bool = False
-    """Run the updates' matrix products in bfloat16 (CPU autocast; weights, Adam and losses
-    stay float32). Pays only on CPUs with bfloat16 units (AMX, AVX512-BF16)."""
 
     def cross_problems(self) -> list[tuple[str, str]]:
         """(field, why) for settings that cannot work together (each field's own range is
@@ -125,6 +119,20 @@ class TD3Config:
                 )
             ]
         return []
+
+
+@dataclass
+class TD3Config(TD3Update):
+    """Hyperparameters of :func:`learn` (defaults: the paper's Fetch settings): TD3's own
+    and how this torch learner runs its edge episodes."""
+
+    n_envs: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 1
+    """Edge episodes collected in lockstep; training still happens every ``train_every`` steps."""
+    torch_threads: Annotated[int, Range(1, 1024)] = 1
+    """Torch intra-op threads (capped at os.cpu_count()); 1 was fastest on 2 cores."""
+    bf16: bool = False
+    """Run the updates' matrix products in bfloat16 (CPU autocast; weights, Adam and losses
+    stay float32). Pays only on CPUs with bfloat16 units (AMX, AVX512-BF16)."""
 
 
 # ---------------------------------------------------------------------------------------

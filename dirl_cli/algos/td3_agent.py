@@ -15,7 +15,7 @@ and backward passes are written out by hand on flat parameter vectors
 (:mod:`dirl_cli.algos.numpy_nn`). The update is the same algorithm as ``algos/td3.py`` (Fetch's
 TD3, which stays torch: at 256 x 256 it is arithmetic-bound) and is checked against
 torch autograd + ``torch.optim.Adam`` in ``tests/algos/test_td3_agent.py``.
-``TD3Config.torch_threads`` and ``bf16`` mean nothing here.
+Its settings are :class:`~dirl_cli.algos.td3.TD3Update` (no torch threads, no bf16).
 
 Layout: weights are (out, in) as in torch and :class:`~dirl_cli.algos.nets.MLPPolicy`.
 The twin critics are one stack: layer i of Q1 and Q2 is a (2, out, in) weight and a
@@ -46,7 +46,7 @@ from dirl_cli.algos.numpy_nn import (
     stack_backward,
     stack_forward,
 )
-from dirl_cli.algos.td3 import TD3Config
+from dirl_cli.algos.td3 import TD3Update
 
 # ---------------------------------------------------------------------------------------
 # The agent
@@ -61,7 +61,7 @@ class TD3Agent:
         act_dim: int,
         low: np.ndarray,
         high: np.ndarray,
-        cfg: TD3Config,
+        cfg: TD3Update,
         rng: np.random.Generator,
         norm_dims: int,
     ):

@@ -30,28 +30,22 @@ state changed.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
 import numpy as np
 
+from dirl_cli.algos.hrm_dqn import DQNChooser, DQNController
+from dirl_cli.algos.numpy_nn import n_params
+from dirl_cli.algos.td3_agent import TD3Agent
 from dirl_cli.bind import Bound
-from dirl_cli.dataclass_yaml import Len, OneOf, Range
 from dirl_cli.errors import CheckpointError, TrainingError
 from dirl_cli.limits import (
-    BUFFER_WHY,
-    MAX_BATCH,
-    MAX_BUFFER,
-    MAX_EPISODES,
-    MAX_LAYERS,
     MAX_WIDTH,
-    WIDTH_WHY,
 )
+from dirl_cli.method_config import HRMConfig
 from dirl_cli.methods.base import TrainContext
-from dirl_cli.algos.hrm_dqn import DQNChooser, DQNController
 from dirl_cli.methods.product import (
-    RMConfig,
     count_step,
     episode_horizon,
     one_hot,
@@ -59,47 +53,9 @@ from dirl_cli.methods.product import (
     task_machine,
 )
 from dirl_cli.methods.reward_machines import load_actor
-from dirl_cli.algos.numpy_nn import n_params
-from dirl_cli.algos.td3_agent import TD3Agent
 from dirl_cli.record import RunManifest
 from dirl_cli.rm import LOOP
 from dirl_cli.rm.step import MachineStepper
-
-
-@dataclass
-class HRMConfig(RMConfig):
-    """Settings of HRM: those of QRM/CRM plus the option rewards and the controller's."""
-
-    r_max: float = 1000.0
-    """Option reward added when the machine takes the option's edge."""
-    r_min: float = -1000.0
-    """Option reward added when the machine leaves the option's state by another edge
-    (the reference meant -1000 but ran 0, see the module docstring)."""
-    controller: Annotated[str, OneOf(("tabular", "dqn"))] = "tabular"
-    """The high-level controller: a Q table over (machine state, option), or a DQN on the
-    features and a one-hot of the machine state (the reference's; module docstring)."""
-    controller_lr: Annotated[float, Range(0, 1, open_lo=True)] = 0.1
-    """Step size of the tabular controller's SMDP update."""
-    controller_epsilon: Annotated[float, Range(0, 1)] = 0.1
-    """Exploration of the controller while training (the reference's fixed 0.1)."""
-    controller_gamma: Annotated[float, Range(0, 1, open_lo=True)] = 0.99
-    """Discount of the controller's SMDP target."""
-    dqn_lr: Annotated[float, Range(0, 1e9, open_lo=True)] = 1e-3
-    """Adam learning rate of the DQN controller."""
-    dqn_hidden: Annotated[
-        tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...], Len(1, MAX_LAYERS)
-    ] = (30, 30)
-    """Hidden ReLU layers of the DQN controller."""
-    dqn_buffer: Annotated[int, Range(1, MAX_BUFFER, why=BUFFER_WHY)] = 50_000
-    """Replay capacity of the DQN controller, in decisions."""
-    dqn_batch: Annotated[int, Range(1, MAX_BATCH)] = 32
-    """Decisions per update of the DQN controller."""
-    dqn_learning_starts: Annotated[int, Range(1, MAX_EPISODES)] = 100
-    """Decisions stored before the DQN controller's first update (then one per decision)."""
-    dqn_target_every: Annotated[int, Range(1, MAX_EPISODES)] = 100
-    """Updates between copies of the DQN controller into its target network."""
-    dqn_grad_clip: Annotated[float, Range(0, 1e9, open_lo=True)] = 10.0
-    """Norm to which each of the DQN controller's gradient tensors is clipped."""
 
 
 def machine_options(stepper: MachineStepper) -> list[tuple[int, int]]:

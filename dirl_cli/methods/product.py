@@ -20,32 +20,16 @@ from __future__ import annotations
 
 import contextlib
 import time
-from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Annotated, Any, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
 from dirl_cli import checkpoint as ck
-from dirl_cli.algos.td3 import TD3Config
 from dirl_cli.bind import Bound
 from dirl_cli.callbacks import RunFiles
-from dirl_cli.dataclass_yaml import Len, Range
 from dirl_cli.errors import CheckpointError, TrainingError
-from dirl_cli.limits import (
-    BUFFER_WHY,
-    EPISODES_WHY,
-    MAX_BATCH,
-    MAX_BUFFER,
-    MAX_EPISODES,
-    MAX_LAYERS,
-    MAX_ROLLOUTS,
-    MAX_STEPS,
-    MAX_WIDTH,
-    ROLLOUTS_WHY,
-    STEPS_WHY,
-    WIDTH_WHY,
-)
+from dirl_cli.method_config import RMConfig
 from dirl_cli.methods.base import TrainContext
 from dirl_cli.record import RunManifest
 from dirl_cli.rm import RewardMachine, compile_machine
@@ -53,69 +37,6 @@ from dirl_cli.rm.step import MachineStepper
 
 CHECKPOINT = "checkpoint/learner.safetensors"
 POLICY = "policy/final.safetensors"
-
-
-@dataclass
-class RMConfig:
-    """Settings of QRM and CRM (defaults: the reference's rooms DDPG settings, BASELINES.md
-    section 3, except the budget, which is 10x below its 2e6-step floor for 9-rooms)."""
-
-    env_steps: Annotated[int, Range(1, MAX_EPISODES, why=EPISODES_WHY)] = 200_000
-    """Training budget: real environment steps (the reference's `num_timesteps`)."""
-    horizon_per_target: Annotated[int, Range(1, MAX_STEPS, why=STEPS_WHY)] = 20
-    """m in the episode horizon H = m * d + c (d: letters from the initial machine state to done)."""
-    horizon_extra: Annotated[int, Range(0, MAX_STEPS, why=STEPS_WHY)] = 30
-    """c in H = m * d + c."""
-    eval_every: Annotated[int, Range(1, MAX_EPISODES)] = 10_000
-    """Env steps between learning-curve points (and checkpoints)."""
-    eval_episodes: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 50
-    """Fresh rollouts per curve point, judged by the spec's monitor (not counted)."""
-    gamma: Annotated[float, Range(0, 1)] = 0.99
-    """Discount factor."""
-    actor_lr: Annotated[float, Range(0, 1e9, open_lo=True)] = 1e-4
-    """Adam learning rate of the actor."""
-    critic_lr: Annotated[float, Range(0, 1e9, open_lo=True)] = 1e-3
-    """Adam learning rate of the twin critics."""
-    tau: Annotated[float, Range(0, 1, open_lo=True)] = 0.01
-    """Soft target update rate."""
-    hidden: Annotated[
-        tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...], Len(1, MAX_LAYERS)
-    ] = (30, 30)
-    """Hidden layers of the actor and of each critic."""
-    batch_size: Annotated[int, Range(1, MAX_BATCH)] = 100
-    """Transitions per gradient step (times the number of copies per step: CRM's machine
-    states, HRM's options)."""
-    buffer_size: Annotated[int, Range(1, MAX_BUFFER, why=BUFFER_WHY)] = 1_000_000
-    """Replay capacity in real steps (times the copies per step)."""
-    train_every: Annotated[int, Range(1, MAX_EPISODES)] = 120
-    """Env steps between training phases (the reference's `nb_rollout_steps`)."""
-    gradient_steps: Annotated[int, Range(0, MAX_EPISODES)] = 50
-    """Gradient steps per training phase."""
-    learning_starts: Annotated[int, Range(0, MAX_EPISODES)] = 1000
-    """Warm-up: env steps with uniform random actions before any training."""
-    progress_reward: Annotated[float, Range(0, 1e9, open_lo=True)] = 1.0
-    """Reward of a machine progress edge (the reference: 1 in rooms, 50 on Fetch)."""
-    exploration_noise: Annotated[float, Range(0, 1e9)] = 0.2
-    """Std of the Gaussian action noise, in units of half the action range (the
-    reference's parameter noise 0.2)."""
-
-    def budgeted(self, env_steps: int) -> RMConfig:
-        """These settings under a budget of ``env_steps`` (``dirl compare --budget``), with a
-        curve point every 1/15 of it, so that every budget gives a curve of ~15 points."""
-        return replace(self, env_steps=env_steps, eval_every=max(1, -(-env_steps // 15)))
-
-    def td3(self, copies: int) -> TD3Config:
-        """The TD3 settings, batch and buffer scaled by ``copies`` experiences per step."""
-        return TD3Config(
-            gamma=self.gamma,
-            actor_lr=self.actor_lr,
-            critic_lr=self.critic_lr,
-            tau=self.tau,
-            buffer_size=self.buffer_size * copies,
-            batch_size=self.batch_size * copies,
-            hidden=tuple(self.hidden),
-            exploration_noise=self.exploration_noise,
-        )
 
 
 def task_machine(bound: Bound) -> tuple[RewardMachine, MachineStepper]:

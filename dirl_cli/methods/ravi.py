@@ -47,9 +47,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
 import numpy as np
 
@@ -60,11 +59,10 @@ from dirl_cli.algos.base import LearnResult
 from dirl_cli.algos.nets import MLPPolicy
 from dirl_cli.bind import Bound
 from dirl_cli.callbacks import EdgeFiles, RunFiles
-from dirl_cli.dataclass_yaml import Range
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
 from dirl_cli.errors import CheckpointError, TrainingError
 from dirl_cli.graph import Edge
-from dirl_cli.limits import EPISODES_WHY, MAX_EPISODES, MAX_ROLLOUTS, ROLLOUTS_WHY
+from dirl_cli.method_config import RAVIConfig
 from dirl_cli.methods.base import TrainContext
 from dirl_cli.methods.dirl import INITIAL_POOL, PathRollout, edge_task, load_edge_policy
 from dirl_cli.methods.product import one_torch_thread
@@ -73,43 +71,6 @@ from dirl_cli.spec.printer import to_text
 from dirl_cli.stats import wilson_interval
 
 POOL_CAP = 5000  # states kept per region's start distribution
-MAX_ROUNDS = 10_000  # outer_iterations' upper bound
-
-
-@dataclass
-class RAVIConfig:
-    """Settings of R-avi (defaults: the reference's, BASELINES.md section 5)."""
-
-    outer_iterations: Annotated[int, Range(1, MAX_ROUNDS)] = 30
-    """Rounds of option training, model estimation and value iteration."""
-    option_episodes: Annotated[int, Range(1, MAX_EPISODES, why=EPISODES_WHY)] = 12_000
-    """ARS budget per option per round, in episodes (the reference: 200 iterations of 30
-    directions, 12000 rollouts); ARS may stop earlier once the option is solved."""
-    smdp_rollouts: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 50
-    """Rollouts per option that estimate the abstract model."""
-    sample_rollouts: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 200
-    """Rollouts per option on the greedy path that grow the next region's start states."""
-    region_samples: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 200
-    """States drawn uniformly from a region that has no reached states yet."""
-    eval_episodes: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 50
-    """Fresh rollouts per curve point, judged by the spec's monitor (not counted)."""
-    gamma: Annotated[float, Range(0, 1)] = 0.99
-    """Discount per step in the abstract model."""
-    bonus: Annotated[float, Range(0, 1e9, open_lo=True)] = 10.0
-    """Abstract reward for reaching a final region."""
-    vi_sweeps: Annotated[int, Range(1, 1_000_000)] = 500
-    """Value-iteration sweeps."""
-    warm_start: bool = True
-    """Continue each option's ARS from its last round's policy (the reference's way);
-    false retrains every option from scratch each round."""
-    env_steps: Annotated[int, Range(1, MAX_EPISODES, why=EPISODES_WHY)] | None = None
-    """Budget in counted env steps: no round starts once it is reached (the round that
-    crosses it finishes). None: only ``outer_iterations`` limits the run."""
-
-    def budgeted(self, env_steps: int) -> RAVIConfig:
-        """These settings under a budget of ``env_steps`` (``dirl compare --budget``): the
-        budget, not the round count, ends the run."""
-        return replace(self, env_steps=env_steps, outer_iterations=MAX_ROUNDS)
 
 
 class RoomRegions:

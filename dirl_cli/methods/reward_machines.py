@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from dirl_cli.algos.nets import MLPPolicy
+from dirl_cli.algos.td3_agent import TD3Agent
 from dirl_cli.bind import Bound
 from dirl_cli.errors import CheckpointError
 from dirl_cli.methods.base import TrainContext
@@ -41,7 +42,6 @@ from dirl_cli.methods.product import (
     run_product,
     task_machine,
 )
-from dirl_cli.algos.td3_agent import TD3Agent
 from dirl_cli.record import RunManifest
 from dirl_cli.rm.step import MachineStepper
 

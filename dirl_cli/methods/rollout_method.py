@@ -21,19 +21,13 @@ evaluation is a curve row (env steps so far, success of the current policy on
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import replace
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
 import numpy as np
 
 from dirl_cli import checkpoint as ck
-from dirl_cli.bind import Bound
-from dirl_cli.dataclass_yaml import Len, Range
-from dirl_cli.errors import CheckpointError
-from dirl_cli.graph.abstract import AbstractGraph
-from dirl_cli.limits import MAX_DIRECTIONS, MAX_ROLLOUTS, MAX_STEPS, MAX_WIDTH, ROLLOUTS_WHY
-from dirl_cli.methods.base import TrainContext
 from dirl_cli.algos.rollout_ars import (
     HeadMLP,
     LearnState,
@@ -41,6 +35,11 @@ from dirl_cli.algos.rollout_ars import (
     RolloutARSConfig,
     learn_rollouts,
 )
+from dirl_cli.bind import Bound
+from dirl_cli.errors import CheckpointError
+from dirl_cli.graph.abstract import AbstractGraph
+from dirl_cli.method_config import RolloutMethodConfig
+from dirl_cli.methods.base import TrainContext
 from dirl_cli.record import RunManifest
 from dirl_cli.stats import wilson_interval
 
@@ -52,39 +51,6 @@ PAPER_ITERATIONS: dict[tuple[str, str], int] = {
     **{("rooms9", f"phi{i + 1}"): it for i, it in enumerate((1000, 1000, 1500, 1000, 1000))},
     **{("rooms16-open", f"phi{i + 1}"): it for i, it in enumerate((1500, 1000, 1500, 1500, 1000))},
 }
-
-
-@dataclass
-class RolloutMethodConfig:
-    """Settings shared by SPECTRL and TLTL (``train.spectrl`` / ``train.tltl``)."""
-
-    iterations: Annotated[int, Range(1, 10**7)] | None = None
-    """ARS iterations; None: the reference's for the paper's rooms tasks (1000 or 1500),
-    else 1000, or no limit when ``env_steps`` is set."""
-    env_steps: Annotated[int, Range(1, 10**13)] | None = None
-    """Budget in env steps (training and curve rollouts); no iteration starts that would
-    pass it. None: only ``iterations`` limits the run."""
-    edge_horizon: Annotated[int, Range(1, MAX_STEPS)] = 20
-    """m in H = m d + c."""
-    buffer: Annotated[int, Range(0, MAX_STEPS)] | None = None
-    """c in H = m d + c; None: the reference's (10 for 9-rooms phi1, else 30)."""
-    horizon: Annotated[int, Range(1, MAX_STEPS)] | None = None
-    """H itself, overriding m d + c."""
-    directions: Annotated[int, Range(1, MAX_DIRECTIONS)] = 30
-    top: Annotated[int, Range(1, MAX_DIRECTIONS)] = 8
-    noise: Annotated[float, Range(0, 1e6, open_lo=True)] = 0.05
-    step_size: Annotated[float, Range(0, 1e6, open_lo=True)] = 0.3
-    hidden: Annotated[tuple[Annotated[int, Range(1, MAX_WIDTH)], ...], Len(1, 16)] = (30, 30)
-    eval_every: Annotated[int, Range(1, 10**7)] = 10
-    """Evaluate the current policy (a curve point) every this many iterations."""
-    eval_episodes: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 100
-    stop_success: Annotated[float, Range(0, 1, open_lo=True)] | None = None
-    """Stop once an evaluation reaches this success; None: run the whole budget."""
-
-    def cross_problems(self) -> list[tuple[str, str]]:
-        if self.top > self.directions:
-            return [("top", f"`top` ({self.top}) cannot exceed `directions` ({self.directions})")]
-        return []
 
 
 def longest_path(graph: AbstractGraph) -> int:
@@ -117,17 +83,7 @@ def ars_config(cfg: RolloutMethodConfig, bound: Bound) -> RolloutARSConfig:
         iterations = (
             10**9 if cfg.env_steps is not None else PAPER_ITERATIONS.get(paper_key(bound), 1000)
         )
-    return RolloutARSConfig(
-        iterations=iterations,
-        directions=cfg.directions,
-        top=cfg.top,
-        noise=cfg.noise,
-        step_size=cfg.step_size,
-        hidden=tuple(cfg.hidden),
-        eval_every=cfg.eval_every,
-        eval_episodes=cfg.eval_episodes,
-        stop_success=cfg.stop_success,
-    )
+    return replace(cfg, iterations=iterations, hidden=tuple(cfg.hidden))
 
 
 def _net_tensors(prefix: str, net: HeadMLP) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

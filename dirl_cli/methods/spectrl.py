@@ -10,13 +10,13 @@ outputs one score per out-edge slot, and the monitor takes the best-scored enabl
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Annotated, Any
+from typing import Any
 
 import numpy as np
 
-from dirl_cli.dataclass_yaml import Range
 from dirl_cli.algos.rollout_ars import RolloutARSConfig
-from dirl_cli.methods.rollout_method import RolloutMethod, RolloutMethodConfig, paper_key
+from dirl_cli.method_config import SpectrlConfig
+from dirl_cli.methods.rollout_method import RolloutMethod, paper_key
 from dirl_cli.methods.spectrl_monitor import ShapedReward, TaskMonitor
 from dirl_cli.predicates.bind import compile_pred
 from dirl_cli.spec.ast import Spec
@@ -32,18 +32,6 @@ PAPER_C: dict[tuple[str, str], float] = {
     **{("rooms9", f"phi{i + 1}"): c for i, c in enumerate((10.0, 10.0, 9.0, 9.0, 9.0))},
     **{("rooms16-open", f"phi{i + 1}"): 9.0 for i in range(5)},
 }
-
-
-@dataclass
-class SpectrlConfig(RolloutMethodConfig):
-    """``train.spectrl``: the reference's settings (2 x 30 ReLU per monitor state, N 30,
-    b 8, nu 0.05, alpha 0.3) as defaults."""
-
-    bound: Annotated[float, Range(0, 1e6, open_lo=True)] | None = None
-    """C, the local reward bound; None: the reference's (10 or 9 on the paper's rooms
-    tasks), else 10."""
-    min_reward: Annotated[float, Range(-1e6, 1e6)] = 0.0
-    """C_l, added to the shaped reward of a rollout that ends in a non-final state."""
 
 
 class Spectrl(RolloutMethod):

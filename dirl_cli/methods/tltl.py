@@ -5,14 +5,13 @@ the robustness of the spec over its whole rollout (:mod:`dirl_cli.methods.tltl_r
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Annotated, Any
+from typing import Any
 
 import numpy as np
 
-from dirl_cli.dataclass_yaml import Len, Range
-from dirl_cli.limits import MAX_DIRECTIONS, MAX_WIDTH
 from dirl_cli.algos.rollout_ars import RolloutARSConfig
-from dirl_cli.methods.rollout_method import RolloutMethod, RolloutMethodConfig
+from dirl_cli.method_config import TltlConfig
+from dirl_cli.methods.rollout_method import RolloutMethod
 from dirl_cli.methods.tltl_robustness import trajectory_robustness
 from dirl_cli.predicates.bind import compile_pred
 from dirl_cli.spec.ast import Spec
@@ -25,16 +24,6 @@ def default_config() -> RolloutARSConfig:
     """The reference's TLTL ARS settings for 9 rooms (BASELINES.md section 2). Deviation: the
     reference takes sigma_R over all 2N returns; here over the top b's, as ARS V2-t."""
     return RolloutARSConfig(directions=30, top=10, noise=0.04, step_size=0.3, hidden=(50, 50))
-
-
-@dataclass
-class TltlConfig(RolloutMethodConfig):
-    """``train.tltl``: the reference's 9-rooms settings (2 x 50 ReLU, N 30, b 10, nu 0.04,
-    alpha 0.3) as defaults."""
-
-    top: Annotated[int, Range(1, MAX_DIRECTIONS)] = 10
-    noise: Annotated[float, Range(0, 1e6, open_lo=True)] = 0.04
-    hidden: Annotated[tuple[Annotated[int, Range(1, MAX_WIDTH)], ...], Len(1, 16)] = (50, 50)
 
 
 class Tltl(RolloutMethod):

@@ -6,12 +6,12 @@ import json
 import numpy as np
 import pytest
 
+from dirl_cli.algos.hrm_dqn import DQNController
 from dirl_cli.checkpoint import load_tensors
 from dirl_cli.config import load_task
 from dirl_cli.errors import CheckpointError, ConfigError
 from dirl_cli.evaluate import evaluate, load_run
 from dirl_cli.methods.hrm import HRMConfig, OptionPolicy
-from dirl_cli.algos.hrm_dqn import DQNController
 from dirl_cli.train import train
 from tests.methods.test_reward_machine_methods import _StopAt, final_tensors, tiny_task
 

@@ -8,8 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dirl_cli.config import load_task
-from dirl_cli.methods import spectrl, tltl
 from dirl_cli.algos.rollout_ars import (
     HeadMLP,
     ProductPolicy,
@@ -18,6 +16,9 @@ from dirl_cli.algos.rollout_ars import (
     learn_rollouts,
     run_policy,
 )
+from dirl_cli.checks import problems
+from dirl_cli.config import load_task
+from dirl_cli.methods import spectrl, tltl
 from dirl_cli.methods.rollout_method import horizon_of
 from dirl_cli.methods.spectrl import SpectrlConfig
 from dirl_cli.train import bind_task
@@ -117,14 +118,14 @@ def test_policy_must_be_reset():
 
 def test_config_problems():
     bad = RolloutARSConfig(iterations=0, top=40, noise=0.0, hidden=(), stop_success=1.5)
-    assert {f for f, _ in bad.problems()} == {
+    assert {f for f, _ in problems(bad)} == {
         "iterations",
         "top",
         "noise",
         "hidden",
         "stop_success",
     }
-    assert RolloutARSConfig().problems() == []
+    assert problems(RolloutARSConfig()) == []
     task, _ = make("tltl", "phi2")
     with pytest.raises(ValueError, match="cannot exceed"):
         learn_rollouts(task, RolloutARSConfig(top=40), np.random.default_rng(0))

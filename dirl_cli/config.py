@@ -1,4 +1,5 @@
-"""Task files and environment files: YAML -> typed dataclasses, with located errors.
+"""Task files: YAML -> typed dataclasses, with located errors (env files:
+:mod:`dirl_cli.envfile`; positions of a spec inside a file: :mod:`dirl_cli.specpos`).
 
 A task file::
 
@@ -16,8 +17,6 @@ Only ``env`` and the spec are required.
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any
@@ -25,7 +24,8 @@ from typing import Annotated, Any
 from dirl_cli.alias_budget import check_alias_budget
 from dirl_cli.checks import problems
 from dirl_cli.dataclass_yaml import Range, fill, to_plain
-from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
+from dirl_cli.envdefs import EnvDef
+from dirl_cli.envfile import env_from_yaml, find_env_file, load_env_file
 from dirl_cli.errors import did_you_mean
 from dirl_cli.limits import (
     EPISODES_WHY,
@@ -41,7 +41,21 @@ from dirl_cli.paths import check_path_text, probe
 from dirl_cli.registry import LEARNERS, METHODS
 from dirl_cli.spec.ast import Atom, Spec, rebuild
 from dirl_cli.spec.parser import parse_predicate, parse_spec
+from dirl_cli.specpos import relocate, spec_origin
 from dirl_cli.yamlio import MAX_BYTES, Located, load_yaml
+
+__all__ = [  # the env file and spec position readers stay importable from here
+    "EvalConfig",
+    "TaskConfig",
+    "TrainConfig",
+    "env_from_yaml",
+    "find_env_file",
+    "load_env_file",
+    "load_task",
+    "method_settings",
+    "relocate",
+    "spec_origin",
+]
 
 
 @dataclass
@@ -116,145 +130,7 @@ class TaskConfig:
         }
 
 
-# ------------------------------------------------------------------ environment files
-
-_ENV_KINDS = {"rooms": RoomsEnvDef, "fetch": FetchEnvDef, "gymnasium": GymnasiumEnvDef}
-
-
-def load_env_file(path: str | Path) -> EnvDef:
-    loc = load_yaml(path)
-    return env_from_yaml(loc)
-
-
-def env_from_yaml(loc: Located) -> EnvDef:
-    data = loc.data
-    if not isinstance(data, dict):
-        raise loc.error("an environment file must be a mapping with at least `kind`")
-    kind = data.get("kind")
-    if kind is not None and not isinstance(kind, str):
-        raise loc.error(f"`kind` must be a name, one of: {', '.join(_ENV_KINDS)}", "kind")
-    if kind is None:
-        raise loc.error(f"missing `kind`; expected one of: {', '.join(_ENV_KINDS)}")
-    if kind not in _ENV_KINDS:
-        raise loc.error(
-            f"unknown environment kind `{kind}`{did_you_mean(str(kind), _ENV_KINDS)}", "kind"
-        )
-    cls = _ENV_KINDS[kind]
-    defn = fill(cls, data, loc, skip={"kind", "description", "name"})
-    defn = dataclasses.replace(defn, name=str(data.get("name") or Path(loc.path).stem))
-    if isinstance(defn, RoomsEnvDef):
-        _check_rooms(defn, loc)
-    if isinstance(defn, GymnasiumEnvDef):  # light checks only: no module imported, no env built
-        from dirl_cli.envs.registry import check_gymnasium_def
-
-        check_gymnasium_def(defn, loc)
-    return defn
-
-
-def _check_rooms(d: RoomsEnvDef, loc: Located) -> None:
-    rows, cols = d.grid
-    if rows < 1 or cols < 1:
-        raise loc.error("`grid` needs at least one row and one column", "grid")
-    if rows * cols > 10_000:
-        raise loc.error(
-            f"`grid` of {rows} x {cols} rooms is too large (at most 10000 rooms)", "grid"
-        )
-    for key in ("room_size", "wall"):
-        if not math.isfinite(getattr(d, key)):
-            raise loc.error(f"`{key}` must be a finite number", key)
-    if not all(math.isfinite(x) for x in d.door):
-        raise loc.error("`door` must be two finite numbers", "door")
-
-    def in_grid(room, *keys):
-        r, c = room
-        if not (0 <= r < rows and 0 <= c < cols):
-            raise loc.error(f"room ({r}, {c}) is outside the {rows} x {cols} grid", *keys)
-
-    in_grid(d.start_room, "start_room")
-    for i, (a, b) in enumerate(d.blocked_doors):
-        in_grid(a, "blocked_doors", i, 0)
-        in_grid(b, "blocked_doors", i, 1)
-        if abs(a[0] - b[0]) + abs(a[1] - b[1]) != 1:
-            raise loc.error(
-                f"rooms {a} and {b} are not adjacent, so there is no door between them",
-                "blocked_doors",
-                i,
-            )
-    for i, room in enumerate(d.obstacles):
-        in_grid(room, "obstacles", i)
-    from dirl_cli.envs.rooms import envdef_errors
-
-    for problem in envdef_errors(d):  # the geometry limits the exact collision test needs
-        key = problem.split(" ", 1)[0].rstrip(":")
-        raise loc.error(problem, key if key in ("room_size", "wall", "door", "grid") else ())
-
-
 # ------------------------------------------------------------------ task files
-
-
-def find_env_file(name: str, task_path: Path, loc: Located) -> Path:
-    """``env: NAME``: a path relative to the task file, else envs/NAME.yaml upwards, else the
-    world of that name shipped with dirl."""
-    check_path_text(name, loc, "env")
-    cands = []
-    p = Path(name)
-    is_path = p.suffix in (".yaml", ".yml") or "/" in name
-    if is_path:
-        cands.append(task_path.parent / p)
-    else:
-        for parent in [task_path.parent.resolve(), *task_path.parent.resolve().parents]:
-            cands.append(parent / "envs" / f"{name}.yaml")
-        cands.append(Path.cwd() / "envs" / f"{name}.yaml")
-    for c in cands:
-        resolved, is_file = probe(c, loc, "env")
-        if is_file:
-            return resolved
-    from dirl_cli.catalog import shipped_env, shipped_envs
-
-    if not is_path and shipped_env(name) is not None:  # a world shipped with dirl
-        return shipped_env(name)
-    cands = [probe(c, loc, "env")[0] for c in cands]
-    known = {f.stem for c in cands for f in c.parent.glob("*.yaml")} | set(shipped_envs())
-    raise loc.error(
-        f"environment `{name}` not found (looked for envs/{name}.yaml from the task file upwards"
-        f" and among the worlds shipped with dirl: `dirl envs` lists them)"
-        f"{did_you_mean(name, known)}",
-        "env",
-    )
-
-
-def spec_origin(loc: Located, keys: tuple, text: str):
-    """Map (line, col) inside a spec string of a YAML value back to the YAML file."""
-    file_lines = loc.text.splitlines()
-    vline, vcol = loc.where(*keys)
-    spec_lines = text.splitlines() or [""]
-    starts: list[tuple[int, int] | None] = []
-    search_from = (vline or 1) - 1
-    for sl in spec_lines:
-        found = None
-        probe = sl.strip()
-        for fi in range(search_from, len(file_lines)):
-            hay = file_lines[fi]
-            lo = (vcol - 1) if (fi == (vline or 1) - 1 and vcol) else 0
-            idx = hay.find(sl, lo) if sl else -1
-            if idx < 0 and probe:
-                idx2 = hay.find(probe, lo)
-                if idx2 >= 0:
-                    idx = idx2 - (len(sl) - len(sl.lstrip()))
-            if idx >= 0:
-                found = (fi + 1, idx)
-                search_from = fi + 1
-                break
-        starts.append(found)
-
-    def origin(line: int, col: int):
-        k = line - 1
-        if 0 <= k < len(starts) and starts[k] is not None:
-            fl, off = starts[k]
-            return str(loc.path), fl, off + col, loc.text
-        return str(loc.path), vline, vcol, loc.text
-
-    return origin
 
 
 def _expand_aliases(spec, aliases: dict[str, Any], loc: Located):
@@ -335,18 +211,6 @@ def load_task(path: str | Path, loc: Located | None = None) -> TaskConfig:
         spec_source=spec_source,
         method_config=method_cfg,
     )
-
-
-def relocate(node, origin):
-    """Rewrite every AST position from spec-text coordinates to file coordinates."""
-
-    def pos(n):
-        if n.line is None:
-            return {"line": None, "col": None}
-        _, line, col, _ = origin(n.line, n.col or 1)
-        return {"line": line, "col": col}
-
-    return rebuild(node, pos=pos)
 
 
 def _load_spec(data: dict, loc: Located, path: Path):

@@ -11,9 +11,10 @@ from dirl_cli.errors import DirlError, did_you_mean
 
 
 def _defaults_block(kind: str) -> list[str]:
-    from dirl_cli.defaults import LEARNER, TRAIN
+    from dirl_cli.envs.registry import ENV_KINDS
 
-    train = dict(TRAIN.get(kind, {}))
+    measured = ENV_KINDS.get(kind)
+    train = dict(measured.train) if measured else {}
     algo = train.get("algo", "ars")
     lines = [
         "# Everything below is optional: these are the defaults for this world (the best",
@@ -21,7 +22,7 @@ def _defaults_block(kind: str) -> list[str]:
         "# train:",
     ]
     lines += [f"#   {k}: {v}" for k, v in train.items()]
-    learner = LEARNER.get((kind, algo))
+    learner = measured.learners.get(algo) if measured else None
     if learner:
         body = ", ".join(f"{k}: {v}" for k, v in learner.items())
         lines.append(f"#   {algo}: {{{body}}}")

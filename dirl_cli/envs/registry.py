@@ -1,7 +1,13 @@
-"""Environment kinds: where each kind's predicates and simulator live (imported lazily)."""
+"""Environment kinds: one table, :data:`ENV_KINDS`, of what dirl knows about each ``kind:``
+of an env file: its definition dataclass, its simulator and predicates (imported only when
+used), the pip extra its simulator needs, its checks and its measured default settings.
+The env file loader, the binder, ``dirl check``, ``dirl init`` and the task defaults read
+this table; adding a kind is one entry here plus its files.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from importlib import import_module
 from importlib.util import find_spec
 from typing import Any
@@ -10,55 +16,103 @@ from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
 from dirl_cli.errors import DirlError
 from dirl_cli.predicates import PredicateRegistry
 
-_PREDICATES = {
-    "rooms": "dirl_cli.predicates.rooms:REGISTRY",
-    "fetch": "dirl_cli.predicates.fetch:REGISTRY",
-}
-_SIMS = {
-    "rooms": "dirl_cli.envs.rooms:RoomsSim",
-    "fetch": "dirl_cli.envs.fetch:FetchSim",
-}
-
-
-# env kind -> (the pip extra that brings its simulator, the modules it needs)
-_EXTRAS = {"fetch": ("fetch", ("mujoco", "gymnasium_robotics"), "the Fetch arm needs MuJoCo")}
-
-
-def require_extra(kind: str) -> None:
-    """A one-line error naming the pip extra when an env kind's simulator is not installed."""
-    if kind not in _EXTRAS:
-        return
-    extra, modules, why = _EXTRAS[kind]
-    missing = [m for m in modules if find_spec(m) is None]
-    if missing:
-        names = " and ".join(m.replace("_", "-") for m in missing)
-        raise DirlError(
-            f"{why}: {names} not installed; install the extra with: pip install \"dirl[{extra}]\""
-        )
-
 
 def _load(ref: str) -> Any:
     module, _, attr = ref.partition(":")
     return getattr(import_module(module), attr)
 
 
+@dataclass(frozen=True)
+class EnvKind:
+    """What one env kind is made of (``module:attr`` references, imported when used)."""
+
+    definition: type
+    """The dataclass an env file of this kind fills (:mod:`dirl_cli.envdefs`)."""
+    sim: str
+    """The simulator: called as ``sim(env, **kwargs)``, a :class:`~dirl_cli.envs.base.VecSim`."""
+    predicates: str
+    """The atomic predicates: a :class:`~dirl_cli.predicates.PredicateRegistry`, or a function
+    of the env definition that returns one (predicates the env file names)."""
+    check_file: str | None = None
+    """Light checks when the env file is read, ``check(defn, loc)``: no simulator built."""
+    check_built: str | None = None
+    """What only building the environment shows (``dirl check``), ``check(defn, loc)``."""
+    extra: tuple[str, tuple[str, ...], str] | None = None
+    """(the pip extra that brings the simulator, the modules it needs, why)."""
+    train: dict[str, Any] = field(default_factory=dict)
+    """Measured ``train:`` settings of a task that leaves them out (docs/benchmarks.md)."""
+    learners: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Measured ``train.<learner>`` settings per learner, under the file's own."""
+
+
+ENV_KINDS: dict[str, EnvKind] = {
+    "rooms": EnvKind(
+        RoomsEnvDef,
+        sim="dirl_cli.envs.rooms:RoomsSim",
+        predicates="dirl_cli.predicates.rooms:REGISTRY",
+        check_file="dirl_cli.envfile:check_rooms",
+        # every shipped rooms task and the benchmark grid (k = 30000 is a cap: ARS stops an
+        # edge once it is solved); step size 1.0, not the paper's 0.3
+        train={"algo": "ars", "episodes_per_edge": 30000, "steps_per_edge": 21, "estimate_episodes": 500},
+        learners={"ars": {"step_size": 1.0, "directions": 30, "top": 15, "noise": 0.05}},
+    ),
+    "fetch": EnvKind(
+        FetchEnvDef,
+        sim="dirl_cli.envs.fetch:FetchSim",
+        predicates="dirl_cli.predicates.fetch:REGISTRY",
+        extra=("fetch", ("mujoco", "gymnasium_robotics"), "the Fetch arm needs MuJoCo"),
+        # TD3 at the paper's largest k, 40-step edges, 1000-rollout estimates (the shipped
+        # Fetch tasks); TD3Config's own defaults are the measured Fetch settings
+        train={"algo": "td3", "episodes_per_edge": 4000, "steps_per_edge": 40, "estimate_episodes": 1000},
+        learners={"td3": {}},
+    ),
+    "gymnasium": EnvKind(
+        GymnasiumEnvDef,
+        sim="dirl_cli.envs.gymnasium_env:GymnasiumSim",
+        predicates="dirl_cli.envs.gymnasium_env:predicate_registry",
+        check_file="dirl_cli.envs.registry:check_gymnasium_def",
+        check_built="dirl_cli.envs.gymnasium_env:check_envdef",
+        # none measured: the plain TrainConfig defaults
+    ),
+}  # fmt: skip
+
+
+def env_kind(env: EnvDef | str) -> EnvKind:
+    """The table entry of an env definition (or of a kind name known to be in the table)."""
+    return ENV_KINDS[env if isinstance(env, str) else env.kind]
+
+
+def require_extra(kind: str) -> None:
+    """A one-line error naming the pip extra when an env kind's simulator is not installed."""
+    extra = ENV_KINDS[kind].extra if kind in ENV_KINDS else None
+    if extra is None:
+        return
+    name, modules, why = extra
+    missing = [m for m in modules if find_spec(m) is None]
+    if missing:
+        names = " and ".join(m.replace("_", "-") for m in missing)
+        raise DirlError(
+            f"{why}: {names} not installed; install the extra with: pip install \"dirl[{name}]\""
+        )
+
+
 def predicate_registry(env: EnvDef) -> PredicateRegistry:
     """The atomic predicates an environment understands."""
-    if isinstance(env, GymnasiumEnvDef):
-        from dirl_cli.envs.gymnasium_env import predicate_registry as gym_registry
-
-        return gym_registry(env)
-    return _load(_PREDICATES[env.kind])
+    found = _load(env_kind(env).predicates)
+    return found if isinstance(found, PredicateRegistry) else found(env)
 
 
 def make_sim(env: EnvDef, **kwargs: Any):
     """A :class:`~dirl_cli.envs.base.VecSim` for the environment."""
-    if isinstance(env, GymnasiumEnvDef):
-        from dirl_cli.envs.gymnasium_env import GymnasiumSim
-
-        return GymnasiumSim(env, **kwargs)
     require_extra(env.kind)
-    return _load(_SIMS[env.kind])(env, **kwargs)
+    return _load(env_kind(env).sim)(env, **kwargs)
+
+
+def check_env_file(env: EnvDef, loc) -> None:
+    """The kind's light checks of a definition just read from ``loc`` (no simulator built)."""
+    ref = env_kind(env).check_file
+    if ref is not None:
+        _load(ref)(env, loc)
 
 
 def check_gymnasium_def(defn: GymnasiumEnvDef, loc) -> None:
@@ -74,17 +128,20 @@ def check_gymnasium_def(defn: GymnasiumEnvDef, loc) -> None:
 def check_env(env: EnvDef, loc) -> None:
     """What only building the environment shows (``dirl check``; a gymnasium env file's
     module, REGISTRY, env id and spaces), located at the offending key of ``loc``."""
-    if isinstance(env, GymnasiumEnvDef):
-        from dirl_cli.envs.gymnasium_env import check_envdef
-
-        check_envdef(env, loc)
+    ref = env_kind(env).check_built
+    if ref is not None:
+        _load(ref)(env, loc)
 
 
 __all__ = [
+    "ENV_KINDS",
+    "EnvKind",
     "FetchEnvDef",
     "RoomsEnvDef",
     "check_env",
+    "check_env_file",
     "check_gymnasium_def",
+    "env_kind",
     "make_sim",
     "predicate_registry",
     "require_extra",

@@ -1,0 +1,110 @@
+"""Environment files: YAML -> the env definition dataclass of its ``kind`` (the kinds:
+:data:`dirl_cli.envs.registry.ENV_KINDS`), with located errors, and where a task file's
+``env:`` names one."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+from dirl_cli.dataclass_yaml import fill
+from dirl_cli.envdefs import EnvDef, RoomsEnvDef
+from dirl_cli.envs.registry import ENV_KINDS, check_env_file
+from dirl_cli.errors import did_you_mean
+from dirl_cli.paths import check_path_text, probe
+from dirl_cli.yamlio import Located, load_yaml
+
+
+def load_env_file(path: str | Path) -> EnvDef:
+    loc = load_yaml(path)
+    return env_from_yaml(loc)
+
+
+def env_from_yaml(loc: Located) -> EnvDef:
+    data = loc.data
+    if not isinstance(data, dict):
+        raise loc.error("an environment file must be a mapping with at least `kind`")
+    kind = data.get("kind")
+    if kind is not None and not isinstance(kind, str):
+        raise loc.error(f"`kind` must be a name, one of: {', '.join(ENV_KINDS)}", "kind")
+    if kind is None:
+        raise loc.error(f"missing `kind`; expected one of: {', '.join(ENV_KINDS)}")
+    if kind not in ENV_KINDS:
+        raise loc.error(
+            f"unknown environment kind `{kind}`{did_you_mean(str(kind), ENV_KINDS)}", "kind"
+        )
+    defn = fill(ENV_KINDS[kind].definition, data, loc, skip={"kind", "description", "name"})
+    defn = dataclasses.replace(defn, name=str(data.get("name") or Path(loc.path).stem))
+    check_env_file(defn, loc)  # light checks only: no module imported, no env built
+    return defn
+
+
+def check_rooms(d: RoomsEnvDef, loc: Located) -> None:
+    """A rooms world's grid, rooms, doors and geometry, located at the offending key."""
+    rows, cols = d.grid
+    if rows < 1 or cols < 1:
+        raise loc.error("`grid` needs at least one row and one column", "grid")
+    if rows * cols > 10_000:
+        raise loc.error(
+            f"`grid` of {rows} x {cols} rooms is too large (at most 10000 rooms)", "grid"
+        )
+    for key in ("room_size", "wall"):
+        if not math.isfinite(getattr(d, key)):
+            raise loc.error(f"`{key}` must be a finite number", key)
+    if not all(math.isfinite(x) for x in d.door):
+        raise loc.error("`door` must be two finite numbers", "door")
+
+    def in_grid(room, *keys):
+        r, c = room
+        if not (0 <= r < rows and 0 <= c < cols):
+            raise loc.error(f"room ({r}, {c}) is outside the {rows} x {cols} grid", *keys)
+
+    in_grid(d.start_room, "start_room")
+    for i, (a, b) in enumerate(d.blocked_doors):
+        in_grid(a, "blocked_doors", i, 0)
+        in_grid(b, "blocked_doors", i, 1)
+        if abs(a[0] - b[0]) + abs(a[1] - b[1]) != 1:
+            raise loc.error(
+                f"rooms {a} and {b} are not adjacent, so there is no door between them",
+                "blocked_doors",
+                i,
+            )
+    for i, room in enumerate(d.obstacles):
+        in_grid(room, "obstacles", i)
+    from dirl_cli.envs.rooms import envdef_errors
+
+    for problem in envdef_errors(d):  # the geometry limits the exact collision test needs
+        key = problem.split(" ", 1)[0].rstrip(":")
+        raise loc.error(problem, key if key in ("room_size", "wall", "door", "grid") else ())
+
+
+def find_env_file(name: str, task_path: Path, loc: Located) -> Path:
+    """``env: NAME``: a path relative to the task file, else envs/NAME.yaml upwards, else the
+    world of that name shipped with dirl."""
+    check_path_text(name, loc, "env")
+    cands = []
+    p = Path(name)
+    is_path = p.suffix in (".yaml", ".yml") or "/" in name
+    if is_path:
+        cands.append(task_path.parent / p)
+    else:
+        for parent in [task_path.parent.resolve(), *task_path.parent.resolve().parents]:
+            cands.append(parent / "envs" / f"{name}.yaml")
+        cands.append(Path.cwd() / "envs" / f"{name}.yaml")
+    for c in cands:
+        resolved, is_file = probe(c, loc, "env")
+        if is_file:
+            return resolved
+    from dirl_cli.catalog import shipped_env, shipped_envs
+
+    if not is_path and shipped_env(name) is not None:  # a world shipped with dirl
+        return shipped_env(name)
+    cands = [probe(c, loc, "env")[0] for c in cands]
+    known = {f.stem for c in cands for f in c.parent.glob("*.yaml")} | set(shipped_envs())
+    raise loc.error(
+        f"environment `{name}` not found (looked for envs/{name}.yaml from the task file upwards"
+        f" and among the worlds shipped with dirl: `dirl envs` lists them)"
+        f"{did_you_mean(name, known)}",
+        "env",
+    )

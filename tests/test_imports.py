@@ -194,3 +194,143 @@ def test_export_imports_neither_the_trainer_nor_a_simulator():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "", f"dirl_cli.export imported {out.stdout.strip()}"
+
+
+# ------------------------------------------------------------------ entry points
+
+# the functions of a registry module that import what its table names, and the table
+# fields they import; entry points a registry *resolves* count as imports of its callers
+_RESOLVERS = {
+    ("dirl_cli.registry", "method"): "method classes",
+    ("dirl_cli.envs.registry", "make_sim"): "simulators",
+    ("dirl_cli.envs.registry", "predicate_registry"): "predicates",
+    ("dirl_cli.envs.registry", "check_env_file"): "file checks",
+    ("dirl_cli.envs.registry", "check_env"): "build checks",
+}
+_ENTRY_METHODS = {"create": "method classes", "config_class": "configs", "learn_fn": "learners"}
+
+# (module, kind of entry point) left out of the graph, each with why; every one must still
+# be there (test_known_entry_point_cycles_are_still_there), so a fixed one is removed here
+KNOWN_CYCLES = {
+    ("dirl_cli.integrity", "method classes"): (
+        "integrity.verify_saved looks the run's method up itself, while bind and the "
+        "methods import integrity: the caller should pass the method in (issue 17)"
+    ),
+}
+
+
+def _entry_targets() -> dict[str, set[str]]:
+    """What each kind of entry point resolves to: the modules named by the registries."""
+    from dirl_cli.envs.registry import ENV_KINDS
+    from dirl_cli.registry import LEARNERS, METHODS
+
+    def mod(ref: str | None) -> set[str]:
+        return {ref.partition(":")[0]} if ref else set()
+
+    out: dict[str, set[str]] = {}
+    for e in METHODS.values():
+        out.setdefault("method classes", set()).update(mod(e.cls))
+        out.setdefault("configs", set()).update(mod(e.config))
+    for e in LEARNERS.values():
+        out.setdefault("learners", set()).update(mod(e.learn))
+        out["configs"].update(mod(e.config))
+    for k in ENV_KINDS.values():
+        out.setdefault("simulators", set()).update(mod(k.sim))
+        out.setdefault("predicates", set()).update(mod(k.predicates))
+        out.setdefault("file checks", set()).update(mod(k.check_file))
+        out.setdefault("build checks", set()).update(mod(k.check_built))
+    return out
+
+
+def _entry_edges(mods: dict[str, Path], known: bool = False) -> dict[str, set[str]]:
+    """module -> the modules it imports through a registry's entry points: a call of a
+    resolving function (``registry.method``, ``envs.registry.make_sim`` ...) or of an entry's
+    ``create`` / ``config_class`` / ``learn_fn``, anywhere in the module; without
+    ``known``, not those of :data:`KNOWN_CYCLES`."""
+    targets = _entry_targets()
+    out: dict[str, set[str]] = {}
+    for name, f in mods.items():
+        if name in ("dirl_cli.registry", "dirl_cli.envs.registry"):
+            continue  # the tables themselves: their callers resolve
+        tree = ast.parse(f.read_text(), str(f))
+        local = {
+            a.asname or a.name: _RESOLVERS[node.module, a.name]
+            for node in ast.walk(tree)
+            if isinstance(node, ast.ImportFrom)
+            for a in node.names
+            if (node.module, a.name) in _RESOLVERS
+        }
+        kinds = set()
+        for node in ast.walk(tree):
+            if not isinstance(node, ast.Call):
+                continue
+            fn = node.func
+            if isinstance(fn, ast.Name) and fn.id in local:
+                kinds.add(local[fn.id])
+            elif isinstance(fn, ast.Attribute) and fn.attr in _ENTRY_METHODS:
+                kinds.add(_ENTRY_METHODS[fn.attr])
+        if not known:
+            kinds = {k for k in kinds if (name, k) not in KNOWN_CYCLES}
+        found = {t for k in kinds for t in targets[k] if t in mods and t != name}
+        if found:
+            out[name] = found
+    return out
+
+
+def test_entry_points_are_seen():
+    """The scan finds the resolvers this test depends on (a renamed one would hide edges)."""
+    edges = _entry_edges(_modules())
+    assert "dirl_cli.method_config" in edges["dirl_cli.config"]
+    assert "dirl_cli.methods.dirl" in edges["dirl_cli.train"]
+    assert "dirl_cli.envs.rooms" in edges["dirl_cli.bind"]
+    assert "dirl_cli.algos.ars" in edges["dirl_cli.methods.edges"]
+
+
+def _graph(known: bool = False) -> dict[str, set[str]]:
+    mods = _modules()
+    files = {m: {t for t, _ in ts} for m, ts in _imports(mods).items()}
+    for m, ts in _entry_edges(mods, known).items():
+        files.setdefault(m, set()).update(ts)
+    return files
+
+
+def test_known_entry_point_cycles_are_still_there():
+    """Each allowance of KNOWN_CYCLES still names a resolver that closes a circle."""
+    mods = _modules()
+    with_known, without = _entry_edges(mods, known=True), _entry_edges(mods)
+    for (module, kind), why in KNOWN_CYCLES.items():
+        extra = with_known.get(module, set()) - without.get(module, set())
+        assert extra, f"{module} resolves no {kind} any more: remove it from KNOWN_CYCLES"
+        graph = _graph()
+        graph[module] = graph.get(module, set()) | extra
+        assert _cycle(graph), f"{module} -> {kind} closes no circle: remove it ({why})"
+
+
+def test_imports_and_entry_points_form_a_dag():
+    """No circle among the files when an entry point a module resolves (a method, learner,
+    config class, simulator ... named by a registry) counts as an import of that module:
+    a lazy import is still an import, and a circle through it is a layering error."""
+    files = _graph()
+    assert _cycle(files) is None, " -> ".join(_cycle(files) or [])
+
+
+@pytest.mark.parametrize("method", sorted(__import__("dirl_cli.registry").registry.METHODS))
+def test_loading_a_task_imports_no_method(method, tmp_path):
+    """`config.load_task` of a rooms task whose train.method is METHOD, in a fresh
+    process: no module of dirl_cli.methods, no binding or training, nothing heavy."""
+    src = (PACKAGE.parent / "specs" / "rooms9" / "phi2.yaml").read_text()
+    task = tmp_path / "specs" / "rooms9" / "t.yaml"
+    task.parent.mkdir(parents=True)
+    task.write_text(src.replace("train:\n", f"train:\n  method: {method}\n", 1))
+    code = (
+        "import sys\n"
+        "from dirl_cli.config import load_task\n"
+        f"t = load_task({str(task)!r})\n"
+        f"assert t.train.method == {method!r}, t.train.method\n"
+        "bad = [m for m in sys.modules if m.startswith('dirl_cli.methods')\n"
+        "       or m in ('dirl_cli.bind', 'dirl_cli.train')\n"
+        f"       or m.split('.')[0] in {HEAVY!r}]\n"
+        "print(','.join(sorted(bad)))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "", f"loading a {method} task imported {out.stdout.strip()}"

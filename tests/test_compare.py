@@ -25,29 +25,18 @@ from dirl_cli.sweep.compare import (
 from dirl_cli.sweep.jobs import with_env_steps
 from dirl_cli.sweep.results import FIELDS
 from dirl_cli.train import override
+from tests.conftest import dirl, write_task
 
 ROOT = Path(__file__).resolve().parents[1]
 PHI2 = ROOT / "specs" / "rooms9" / "phi2.yaml"
 
-TINY = """\
-name: tiny
-env: {env}
-spec: reach(2, 0) or reach(0, 2)
-train:
-  episodes_per_edge: 240
-  estimate_episodes: 40
-  ravi: {{outer_iterations: 3, option_episodes: 120, smdp_rollouts: 10, sample_rollouts: 20,
-          region_samples: 50, eval_episodes: 10}}
-  qrm: {{eval_episodes: 5, learning_starts: 200, train_every: 100, gradient_steps: 2}}
-eval: {{episodes: 20, horizon: 60}}
-"""
-
-
-def dirl(*args, timeout=300):
-    return subprocess.run(
-        [sys.executable, "-m", "dirl_cli", *map(str, args)],
-        capture_output=True, text=True, cwd=ROOT, timeout=timeout,
-    )  # fmt: skip
+TINY = {  # the train section of a tiny 9-rooms task
+    "episodes_per_edge": 240,
+    "estimate_episodes": 40,
+    "ravi": {"outer_iterations": 3, "option_episodes": 120, "smdp_rollouts": 10,
+             "sample_rollouts": 20, "region_samples": 50, "eval_episodes": 10},
+    "qrm": {"eval_episodes": 5, "learning_starts": 200, "train_every": 100, "gradient_steps": 2},
+}  # fmt: skip
 
 
 def final(task, method, k, steps, seed=0, run="r"):
@@ -141,9 +130,7 @@ def test_xmax_needs_plot(tmp_path):
 def test_compare_auto_budget_merges_into_an_existing_comparison(tmp_path):
     """DiRL first, then R-avi and QRM at auto:0.5 of DiRL's env steps, into a directory
     whose tables already hold another method's rows (which must survive)."""
-    task = tmp_path / "tmp" / "tiny.yaml"
-    task.parent.mkdir()
-    task.write_text(TINY.format(env=ROOT / "envs" / "rooms9.yaml"))
+    task = write_task(tmp_path / "tmp" / "tiny.yaml", TINY, evaluate={"episodes": 20, "horizon": 60})
     out = tmp_path / "cmp"
     out.mkdir()
     old = final("tmp/tiny", "spectrl", 240, 777, run="/gone/run")

@@ -12,7 +12,8 @@ pytest.importorskip("gymnasium_robotics")  # the `fetch` extra
 pytest.importorskip("mujoco")
 
 from dirl_cli.config import load_task
-from dirl_cli.train import TrainCallback, train
+from dirl_cli.train import train
+from tests.conftest import StopAfter
 
 ROOT = Path(__file__).resolve().parents[1]
 # Tautological targets keep the tiny budget's result certain; the plumbing is real.
@@ -30,17 +31,12 @@ eval:
 """
 
 
-class _Stop(TrainCallback):
-    def on_edge_end(self, edge, record):
-        raise KeyboardInterrupt
-
-
 def test_fetch_train_interrupt_resume_eval(tmp_path):
     task_file = tmp_path / "smoke.yaml"
     task_file.write_text(TASK)
     run_dir = tmp_path / "run"
     with pytest.raises(KeyboardInterrupt):
-        train(load_task(task_file), run_dir, callback=_Stop())
+        train(load_task(task_file), run_dir, callback=StopAfter(1, "on_edge_end"))
     assert json.loads((run_dir / "manifest.json").read_text())["status"] == "interrupted"
     cli = [sys.executable, "-m", "dirl_cli"]
     r = subprocess.run(

@@ -8,49 +8,61 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import HEAVY, imported_heavy
+
 PACKAGE = Path(__file__).resolve().parents[1] / "dirl_cli"
 
-HEAVY = ("torch", "gymnasium", "mujoco", "gymnasium_robotics", "ray", "matplotlib")
 
 
-@pytest.mark.parametrize(
-    "modules",
-    [
-        ["dirl_cli"],
-        [
-            "dirl_cli.spec",
-            "dirl_cli.spec.ast",
-            "dirl_cli.spec.parser",
-            "dirl_cli.spec.printer",
-            "dirl_cli.spec.semantics",
-            "dirl_cli.graph",
-            "dirl_cli.graph.abstract",
-            "dirl_cli.graph.build",
-            "dirl_cli.graph.dot",
-            "dirl_cli.graph.semantics",
-            "dirl_cli.graph.render",
-        ],
-        ["dirl_cli.config", "dirl_cli.planning.dijkstra", "dirl_cli.predicates.rooms"],
-        [
-            "dirl_cli.predicates",
-            "dirl_cli.predicates.program",
-            "dirl_cli.predicates.bind",
-            "dirl_cli.predicates.fetch",
-        ],
-        ["dirl_cli.catalog", "dirl_cli.defaults", "dirl_cli.worldview", "dirl_cli.diagnose"],
-        ["dirl_cli.cli"],
-        ["dirl_cli.sweep", "dirl_cli.cli.sweep", "dirl_cli.methods.dirl", "dirl_cli.algos.ars"],
+LIGHT = {
+    "the package": ["dirl_cli"],
+    "spec and graph": [
+        "dirl_cli.spec",
+        "dirl_cli.spec.ast",
+        "dirl_cli.spec.parser",
+        "dirl_cli.spec.printer",
+        "dirl_cli.spec.semantics",
+        "dirl_cli.graph",
+        "dirl_cli.graph.abstract",
+        "dirl_cli.graph.build",
+        "dirl_cli.graph.dot",
+        "dirl_cli.graph.semantics",
+        "dirl_cli.graph.render",
     ],
-)
-def test_no_heavy_imports(modules):
-    code = (
-        "import sys\n"
-        + "".join(f"import {m}\n" for m in modules)
-        + f"heavy = [m for m in {HEAVY!r} if m in sys.modules]\n"
-        + "print(','.join(heavy))\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "", f"{modules} imported {out.stdout.strip()}"
+    "task files, the search": ["dirl_cli.config", "dirl_cli.planning.dijkstra"],
+    "predicates": [
+        "dirl_cli.predicates",
+        "dirl_cli.predicates.program",
+        "dirl_cli.predicates.bind",
+        "dirl_cli.predicates.fetch",
+    ],
+    "catalog and views": [
+        "dirl_cli.catalog", "dirl_cli.defaults", "dirl_cli.worldview", "dirl_cli.diagnose"
+    ],
+    "commands": ["dirl_cli.cli"],
+    "sweeps, DiRL, ARS": [
+        "dirl_cli.sweep", "dirl_cli.cli.sweep", "dirl_cli.methods.dirl", "dirl_cli.algos.ars"
+    ],
+    "the rooms world": ["dirl_cli.envs.rooms", "dirl_cli.predicates.rooms"],
+    "the Fetch modules (MuJoCo only when stepped)": [
+        "dirl_cli.envs.fetch", "dirl_cli.predicates.fetch", "dirl_cli.algos.td3"
+    ],
+    "SPECTRL and TLTL (numpy)": [
+        "dirl_cli.methods.spectrl_monitor",
+        "dirl_cli.methods.tltl_robustness",
+        "dirl_cli.algos.rollout_ars",
+        "dirl_cli.methods.spectrl",
+        "dirl_cli.methods.tltl",
+    ],
+    "reward machines": ["dirl_cli.rm", "dirl_cli.rm.build", "dirl_cli.rm.step", "dirl_cli.rm.dot"],
+}  # fmt: skip
+"""Groups of modules that import none of HEAVY (torch, gymnasium, mujoco, ray, matplotlib)."""
+
+
+@pytest.mark.parametrize("group", sorted(LIGHT))
+def test_no_heavy_imports(group):
+    heavy = imported_heavy(LIGHT[group])
+    assert heavy == [], f"{group}: {LIGHT[group]} imported {heavy}"
 
 
 def test_graph_of_a_gymnasium_task_builds_no_env():

@@ -23,10 +23,10 @@ import pytest
 
 torch = pytest.importorskip("torch")  # the export checks
 
-from dirl_cli.callbacks import TrainCallback  # noqa: E402
 from dirl_cli.cli import app  # noqa: E402
 from dirl_cli.config import load_task  # noqa: E402
 from dirl_cli.train import train  # noqa: E402
+from tests.conftest import StopAfter  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 TASK = f"""name: tiny
@@ -283,16 +283,11 @@ def test_export_never_writes_through_a_symlinked_export_folder(copy, capsys, tmp
     assert list(outside.iterdir()) == []
 
 
-class _StopAtStart(TrainCallback):
-    def on_start(self, run_dir, graph, resumed):
-        raise KeyboardInterrupt
-
-
 def test_resume_never_writes_through_a_symlinked_logs_folder(tmp_path, capsys):
     (tmp_path / "tiny.yaml").write_text(TASK)
     d = tmp_path / "cut"
     with pytest.raises(KeyboardInterrupt):
-        train(load_task(tmp_path / "tiny.yaml"), d, callback=_StopAtStart())
+        train(load_task(tmp_path / "tiny.yaml"), d, callback=StopAfter(1, "on_start"))
     assert manifest(d)["status"] == "interrupted" and not manifest(d)["edges"]
     outside = tmp_path / "outside"
     _link_out(d, "logs", outside)

@@ -2,29 +2,17 @@
 
 import csv
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from dirl_cli.callbacks import TrainCallback
 from dirl_cli.config import load_task
 from dirl_cli.sweep import FIELDS, make_backend, plan_jobs, run_sweep
 from dirl_cli.train import override, train
+from tests.conftest import StopAfter, dirl
 
 ROOT = Path(__file__).resolve().parents[1]
 PHI1, PHI4 = ROOT / "specs/rooms9/phi1.yaml", ROOT / "specs/rooms9/phi4.yaml"
-
-
-def dirl(*args, timeout=300):
-    return subprocess.run(
-        [sys.executable, "-m", "dirl_cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=timeout,
-    )
 
 
 def _rows(out: Path) -> list[dict]:
@@ -112,17 +100,12 @@ def test_failed_and_crashed_jobs_are_rows_and_a_rerun_retries_only_the_crash(tmp
     assert [r["status"] for r in res.rows] == ["ok", "ok", "no-path"]
 
 
-class _StopAfter(TrainCallback):
-    def on_edge_end(self, edge, record):
-        raise KeyboardInterrupt
-
-
 def test_an_interrupted_job_is_resumed_from_its_run_directory(tmp_path):
     out = tmp_path / "s"
     (job,) = plan_jobs([PHI1], [0], out, budgets=[600], eval_episodes=50)
     task = override(load_task(PHI1), seed=0, episodes_per_edge=600)
     with pytest.raises(KeyboardInterrupt):
-        train(task, Path(job.run_dir), callback=_StopAfter())
+        train(task, Path(job.run_dir), callback=StopAfter(1, "on_edge_end"))
     cut = json.loads((Path(job.run_dir) / "manifest.json").read_text())
     assert cut["status"] == "interrupted" and len(cut["edges"]) == 1
     ((key, first),) = cut["edges"].items()

@@ -2,66 +2,25 @@
 
 import hashlib
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 
 from dirl_cli.config import load_task
 from dirl_cli.evaluate import evaluate, load_run
 from dirl_cli.train import override, train
-
-ROOT = Path(__file__).resolve().parents[1]
-
-BLOCKER = """import sys
-class _NoTorch:
-    def find_spec(self, name, path=None, target=None):
-        if name == "torch" or name.startswith("torch."):
-            sys.stderr.write(f"TORCH-IMPORT-ATTEMPT {name}\\n")
-            raise ImportError(f"torch is blocked in this test ({name})")
-        return None
-sys.meta_path.insert(0, _NoTorch())
-"""
-
-
-def _dirl(args, env):
-    return subprocess.run(
-        [sys.executable, "-m", "dirl_cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        env=env,
-        timeout=300,
-    )
-
-
-def _no_torch_env(tmp_path):
-    """An environment whose Python cannot import torch (checked before it is used)."""
-    site = tmp_path / "site"
-    site.mkdir()
-    (site / "sitecustomize.py").write_text(BLOCKER)
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(ROOT)])}
-    probe = subprocess.run(
-        [sys.executable, "-c", "import torch"], capture_output=True, text=True, env=env
-    )
-    assert probe.returncode != 0 and "TORCH-IMPORT-ATTEMPT" in probe.stderr  # the blocker works
-    return env
+from tests.conftest import ROOT, dirl, no_torch_env
 
 
 def test_rooms_train_and_eval_with_torch_unimportable(tmp_path):
-    env = _no_torch_env(tmp_path)
+    env = no_torch_env(tmp_path)
     run = tmp_path / "run"
-    r = _dirl(
-        ["train", "specs/rooms9/phi1.yaml", "--episodes-per-edge", "600", "--out", run, "-q"], env
-    )
+    r = dirl("train", "specs/rooms9/phi1.yaml", "--episodes-per-edge", "600", "--out", run, "-q", env=env)
     assert r.returncode == 0, r.stderr
     assert "TORCH-IMPORT-ATTEMPT" not in r.stderr
     assert sorted(p.suffix for p in (run / "edges").iterdir()) == [".safetensors"] * len(
         list((run / "edges").iterdir())
     )
-    r = _dirl(["eval", run, "--episodes", "50"], env)
+    r = dirl("eval", run, "--episodes", "50", env=env)
     assert r.returncode == 0, r.stderr
     assert "TORCH-IMPORT-ATTEMPT" not in r.stderr and "success" in r.stdout.lower()
 
@@ -112,14 +71,14 @@ seed: 0
 def test_qrm_train_and_eval_with_torch_unimportable(tmp_path):
     """The reward-machine methods' TD3 is numpy: training (checkpoints included) and eval
     of a QRM run never import torch."""
-    env = _no_torch_env(tmp_path)
+    env = no_torch_env(tmp_path)
     task = tmp_path / "qrm.yaml"
     task.write_text(QRM_TINY)
     run = tmp_path / "run"
-    r = _dirl(["train", task, "--out", run, "-q"], env)
+    r = dirl("train", task, "--out", run, "-q", env=env)
     assert r.returncode == 0, r.stderr
     assert "TORCH-IMPORT-ATTEMPT" not in r.stderr
     assert json.loads((run / "manifest.json").read_text())["status"] == "complete"
-    r = _dirl(["eval", run, "--episodes", "20"], env)
+    r = dirl("eval", run, "--episodes", "20", env=env)
     assert r.returncode == 0, r.stderr
     assert "TORCH-IMPORT-ATTEMPT" not in r.stderr and "success" in r.stdout.lower()

@@ -11,6 +11,7 @@ from dirl_cli.config import load_task
 from dirl_cli.errors import CheckpointError
 from dirl_cli.evaluate import evaluate, load_run
 from dirl_cli.train import TrainCallback, train
+from tests.conftest import StopAfter, dirl
 
 ROOT = Path(__file__).resolve().parents[1]
 TASK = f"""env: {ROOT / "envs" / "rooms9.yaml"}
@@ -37,16 +38,6 @@ def full_run(task_file, tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("runs") / "full"
     manifest = train(load_task(task_file), run_dir)
     return run_dir, manifest
-
-
-def dirl(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "dirl_cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=300,
-    )
 
 
 def test_train_writes_an_inspectable_run(full_run):
@@ -85,21 +76,11 @@ def test_eval_success_floor(full_run):
     assert data["episodes"] == 200 and data["ci95"][0] <= data["success_rate"] <= data["ci95"][1]
 
 
-class _StopAfter(TrainCallback):
-    def __init__(self, edges: int):
-        self.left = edges
-
-    def on_edge_end(self, edge, record):
-        self.left -= 1
-        if self.left == 0:
-            raise KeyboardInterrupt
-
-
 def test_interrupt_then_resume_equals_uninterrupted(full_run, task_file, tmp_path):
     _full_dir, full = full_run
     run_dir = tmp_path / "cut"
     with pytest.raises(KeyboardInterrupt):
-        train(load_task(task_file), run_dir, callback=_StopAfter(1))
+        train(load_task(task_file), run_dir, callback=StopAfter(1, "on_edge_end"))
     cut = json.loads((run_dir / "manifest.json").read_text())
     assert cut["status"] == "interrupted" and len(cut["edges"]) == 1
     trained = []

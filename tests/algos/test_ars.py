@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import types
+from typing import Annotated, Union, get_args, get_origin, get_type_hints
 
 import numpy as np
 import pytest
@@ -12,6 +14,8 @@ from dirl_cli.algos import ars
 from dirl_cli.algos.ars import ARSConfig, evaluate_success, learn
 from dirl_cli.algos.base import DEFAULT_EPISODES
 from dirl_cli.algos.nets import MLPPolicy
+from dirl_cli.checks import problems
+from dirl_cli.dataclass_yaml import Range
 from dirl_cli.envdefs import RoomsEnvDef
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
 from dirl_cli.envs.rooms import RoomsSim
@@ -62,7 +66,26 @@ def test_config_defaults_are_the_papers():
     )
     assert cfg.iterations() == DEFAULT_EPISODES // 60  # the budget: train.episodes_per_edge
     assert cfg.iterations(600) == 10
-    assert all(f.name in ARSConfig.__dataclass_fields__ for f in dataclasses.fields(cfg))
+    names = [f.name for f in dataclasses.fields(cfg)]
+    assert "episodes" not in names and "iterations" not in names  # no second budget
+    assert names[:5] == ["directions", "top", "noise", "step_size", "hidden"]  # ARSUpdate's
+
+
+def test_every_number_of_the_config_declares_its_range():
+    """A task file's `train.ars` is checked field by field at load time: every int or float
+    setting carries a Range (an Optional one too), so none is accepted unchecked."""
+    hints = get_type_hints(ARSConfig, include_extras=True)
+    for f in dataclasses.fields(ARSConfig):
+        tp = hints[f.name]
+        union = get_origin(tp) in (Union, types.UnionType)
+        options = [a for a in get_args(tp) if a is not type(None)] if union else [tp]
+        for opt in options:
+            base = get_args(opt)[0] if get_origin(opt) is Annotated else opt
+            if base in (int, float):
+                assert get_origin(opt) is Annotated and any(
+                    isinstance(m, Range) for m in opt.__metadata__
+                ), f"ARSConfig.{f.name} declares no Range"
+    assert {f for f, _ in problems(ARSConfig(directions=0))} == {"directions", "top"}
 
 
 def test_solves_the_next_room_edge():

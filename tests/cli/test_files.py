@@ -1,26 +1,15 @@
 """Bad input of every kind: one located message, exit code 1, no traceback."""
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from dirl_cli.config import load_task
 from dirl_cli.errors import ConfigError, DirlError, SpecError, SpecSyntaxError
+from tests.conftest import dirl
 
 ROOT = Path(__file__).resolve().parents[2]
 ENVS = ROOT / "envs"
-
-
-def dirl(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, "-m", "dirl_cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        cwd=cwd or ROOT,
-        timeout=120,
-    )
 
 
 def write(tmp_path, text, name="task.yaml"):

@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -139,13 +135,3 @@ def test_batch_size_follows_reset(sim):
         sim.step(np.zeros((4, 4)))
     with pytest.raises(ValueError, match="states must have shape"):
         sim.reset(states[:, :10])
-
-
-def test_importing_fetch_modules_is_light():
-    code = (
-        "import sys, dirl_cli.envs.fetch, dirl_cli.predicates.fetch, dirl_cli.algos.td3;"
-        "heavy = ('mujoco', 'gymnasium', 'gymnasium_robotics', 'torch');"
-        "heavy = [m for m in heavy if m in sys.modules];"
-        "assert not heavy, heavy"
-    )
-    subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).parents[2])

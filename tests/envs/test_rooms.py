@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -531,12 +529,3 @@ def test_gym_env_needs_reset():
     env = RoomsEnv(NINE)
     with pytest.raises(gym.error.ResetNeeded):
         env.step(np.zeros(2))
-
-
-def test_importing_the_world_does_not_import_gymnasium():
-    code = (
-        "import sys, dirl_cli, dirl_cli.envs.rooms, dirl_cli.predicates.rooms;"
-        "assert 'gymnasium' not in sys.modules, 'gymnasium imported';"
-        "assert 'matplotlib' not in sys.modules, 'matplotlib imported'"
-    )
-    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)

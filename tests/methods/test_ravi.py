@@ -1,9 +1,6 @@
 """R-avi: refusals, value iteration, a tiny run on 9-rooms phi2 with eval and exact resume."""
 
-import dataclasses
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,24 +12,13 @@ from dirl_cli.config import load_task
 from dirl_cli.errors import TrainingError
 from dirl_cli.evaluate import evaluate, load_run
 from dirl_cli.methods.ravi import RoomRegions, value_iteration
-from dirl_cli.train import override, train
+from dirl_cli.train import train
+from tests.conftest import dirl, tiny_task
 
 ROOT = Path(__file__).resolve().parents[2]
 PHI2 = ROOT / "specs" / "rooms9" / "phi2.yaml"
 TINY = {"outer_iterations": 2, "option_episodes": 120, "smdp_rollouts": 10,
         "sample_rollouts": 20, "region_samples": 50, "eval_episodes": 10}  # fmt: skip
-
-
-def tiny_task(seed: int = 0):
-    task = override(load_task(PHI2), method="ravi", seed=seed)
-    return dataclasses.replace(task, method_config=dataclasses.replace(task.method_config, **TINY))
-
-
-def dirl(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "dirl_cli", *map(str, args)],
-        capture_output=True, text=True, cwd=ROOT, timeout=300,
-    )  # fmt: skip
 
 
 def test_refuses_overlapping_regions(tmp_path):
@@ -81,7 +67,7 @@ def test_value_iteration_takes_the_better_edge():
 
 
 def test_trains_saves_evaluates_and_exports(tmp_path):
-    m = train(tiny_task(), tmp_path / "run")
+    m = train(tiny_task("ravi", TINY), tmp_path / "run")
     assert m.status == "complete" and m.path and m.path[0] == 0 and m.path[-1] in (1, 2)
     rows = [json.loads(x) for x in (tmp_path / "run" / "curve.jsonl").read_text().splitlines()]
     assert [r["iteration"] for r in rows] == [1, 2]
@@ -109,7 +95,7 @@ class _StopAfterFirstRound(TrainCallback):
 
 
 def test_an_interrupted_run_resumes_exactly(tmp_path):
-    task = tiny_task(seed=4)
+    task = tiny_task("ravi", TINY, seed=4)
     full = train(task, tmp_path / "full")
     with pytest.raises(KeyboardInterrupt):
         train(task, tmp_path / "cut", callback=_StopAfterFirstRound())

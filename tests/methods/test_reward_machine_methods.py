@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 from dirl_cli.bind import bind_task
-from dirl_cli.callbacks import TrainCallback
 from dirl_cli.config import load_task
 from dirl_cli.evaluate import evaluate, load_run
 from dirl_cli.methods.hrm import HRMConfig, _HRMLearner, machine_options
 from dirl_cli.methods.product import RMConfig, episode_horizon, task_machine
 from dirl_cli.methods.reward_machines import MachinePolicy
 from dirl_cli.train import override, train
+from tests.conftest import StopAfter, tiny_task, write_task
 
 ROOT = Path(__file__).resolve().parents[2]
 PHI2 = ROOT / "specs" / "rooms9" / "phi2.yaml"
@@ -30,10 +30,8 @@ TINY = {
 }
 
 
-def tiny_task(method: str, seed: int = 0, **more):
-    task = override(load_task(PHI2), method=method, seed=seed)
-    cfg = dataclasses.replace(task.method_config, **{**TINY, **more})
-    return dataclasses.replace(task, method_config=cfg)
+def rm_task(method: str, seed: int = 0, **more):
+    return tiny_task(method, {**TINY, **more}, seed)
 
 
 def final_tensors(run_dir: Path):
@@ -42,39 +40,44 @@ def final_tensors(run_dir: Path):
     return load_tensors(run_dir / "policy" / "final.safetensors")
 
 
+NEXT_ROOM = {  # enough to learn the next room up (measured, seed 0: 50/50 for all three)
+    "env_steps": 4000,
+    "eval_every": 1000,
+    "eval_episodes": 50,
+    "learning_starts": 300,
+    "train_every": 50,
+    "gradient_steps": 25,
+}
+
+
 @pytest.mark.parametrize("method", ["qrm", "crm", "hrm"])
-def test_trains_saves_and_evaluates(method, tmp_path):
-    m = train(tiny_task(method), tmp_path / "run")
+def test_learns_the_next_room_saves_and_evaluates(method, tmp_path):
+    """`reach(1, 0)` in 4000 env steps: the last curve point and a fresh `dirl eval` of 50
+    rollouts both succeed every time (measured: QRM, CRM and HRM 50/50 at seed 0; at 3000
+    steps QRM and CRM reach only 25/50)."""
+    tf = write_task(tmp_path / "next.yaml", {}, spec="reach(1, 0)", evaluate={"episodes": 50, "horizon": 40})
+    m = train(tiny_task(method, NEXT_ROOM, task_file=tf), tmp_path / "run")
     assert m.status == "complete" and m.method == method
-    assert m.total_env_steps == TINY["env_steps"]  # every simulated step, nothing else
+    assert m.total_env_steps == NEXT_ROOM["env_steps"]  # every simulated step, nothing else
     rows = [json.loads(x) for x in (tmp_path / "run" / "curve.jsonl").read_text().splitlines()]
-    assert [r["env_steps"] for r in rows][-1] == TINY["env_steps"] and len(rows) >= 3
-    assert all(r["episodes"] == 5 and 0 <= r["success"] <= 1 for r in rows)
+    assert len(rows) == 4 and rows[-1]["env_steps"] == 4000  # a point per 1000 steps, and the end
+    assert all(r["episodes"] == 50 for r in rows) and rows[0]["success"] == 0.0
+    assert rows[-1]["success"] == 1.0
     assert "checkpoint" not in m.method_data and m.method_data["policy"]["sha256"]
     run = load_run(tmp_path / "run")
     try:
-        res = evaluate(run, 20, seed=1)
+        res = evaluate(run, 50, seed=1)
     finally:
         run.close()
-    assert res.episodes == 20 and res.horizon == 150
-
-
-class _StopAt(TrainCallback):
-    def __init__(self, n: int):
-        self.n, self.seen = n, 0
-
-    def on_curve(self, row):
-        self.seen += 1
-        if self.seen == self.n:
-            raise KeyboardInterrupt
+    assert (res.episodes, res.successes, res.horizon) == (50, 50, 40)
 
 
 @pytest.mark.parametrize("method", ["crm", "hrm"])
 def test_an_interrupted_run_resumes_exactly(method, tmp_path):
-    task = tiny_task(method, seed=2)
+    task = rm_task(method, seed=2)
     train(task, tmp_path / "full")
     with pytest.raises(KeyboardInterrupt):  # after the first checkpoint, at the second point
-        train(task, tmp_path / "cut", callback=_StopAt(2))
+        train(task, tmp_path / "cut", callback=StopAfter(2))
     saved = json.loads((tmp_path / "cut" / "manifest.json").read_text())
     assert saved["status"] == "interrupted" and "checkpoint" in saved["method_data"]
     m = train(run_dir=tmp_path / "cut", resume=True)
@@ -117,7 +120,7 @@ def test_machine_policy_keeps_the_machine_state():
 
 
 def test_hrm_option_rewards():
-    task = tiny_task("hrm", r_min=-7.0)
+    task = rm_task("hrm", r_min=-7.0)
     bound = bind_task(task)
     learner = _HRMLearner(bound, task.method_config)
     assert machine_options(learner.stepper) == [(0, 1)]
@@ -140,7 +143,7 @@ def test_method_flag_takes_the_method_defaults():
 
 
 def test_export_refuses_a_machine_policy(tmp_path):
-    train(tiny_task("qrm"), tmp_path / "run")
+    train(rm_task("qrm"), tmp_path / "run")
     out = subprocess.run(
         [sys.executable, "-m", "dirl_cli", "export", str(tmp_path / "run")],
         capture_output=True, text=True, cwd=ROOT, timeout=300,
@@ -151,8 +154,8 @@ def test_export_refuses_a_machine_policy(tmp_path):
 
 def test_crm_is_qrm_when_the_machine_has_one_live_state(tmp_path):
     # 9-rooms phi2: q0 and the terminal state; the only counterfactual row is the real one
-    train(tiny_task("qrm"), tmp_path / "q")
-    train(tiny_task("crm"), tmp_path / "c")
+    train(rm_task("qrm"), tmp_path / "q")
+    train(rm_task("crm"), tmp_path / "c")
     a, b = final_tensors(tmp_path / "q"), final_tensors(tmp_path / "c")
     assert all((a[k] == b[k]).all() for k in a)
 
@@ -179,9 +182,9 @@ def test_a_checkpoint_of_the_torch_agent_is_refused(tmp_path):
     from dirl_cli import checkpoint as ck
     from dirl_cli.errors import CheckpointError
 
-    task = tiny_task("qrm", seed=2)
+    task = rm_task("qrm", seed=2)
     with pytest.raises(KeyboardInterrupt):
-        train(task, tmp_path / "cut", callback=_StopAt(2))
+        train(task, tmp_path / "cut", callback=StopAfter(2))
     mpath, path = (
         tmp_path / "cut" / "manifest.json",
         tmp_path / "cut" / "checkpoint" / "learner.safetensors",

@@ -5,62 +5,29 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from dirl_cli import checkpoint as ck
-from dirl_cli.callbacks import TrainCallback
 from dirl_cli.config import load_task
 from dirl_cli.errors import CheckpointError, UsageError
 from dirl_cli.evaluate import evaluate, load_run
 from dirl_cli.train import override, train
+from tests.conftest import StopAfter, dirl, write_task
 
 ROOT = Path(__file__).resolve().parents[2]
 
-TINY = """\
-name: tiny
-env: {env}
-spec: reach(2, 0) or reach(0, 2)
-train:
-  episodes_per_edge: 300
-  estimate_episodes: 50
-  spectrl: {{iterations: 8, eval_every: 2, eval_episodes: 20, directions: 4, top: 2}}
-  tltl: {{iterations: 8, eval_every: 2, eval_episodes: 20, directions: 4, top: 2}}
-eval: {{episodes: 50, horizon: 60}}
-"""
+ARS = {"iterations": 8, "eval_every": 2, "eval_episodes": 20, "directions": 4, "top": 2}
 
 
 @pytest.fixture
 def tiny(tmp_path) -> Path:
-    p = tmp_path / "tiny.yaml"
-    p.write_text(TINY.format(env=ROOT / "envs" / "rooms9.yaml"))
-    return p
-
-
-def dirl(*args, timeout=300):
-    return subprocess.run(
-        [sys.executable, "-m", "dirl_cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=timeout,
+    return write_task(
+        tmp_path / "tiny.yaml",
+        {"episodes_per_edge": 300, "estimate_episodes": 50, "spectrl": ARS, "tltl": ARS},
     )
-
-
-class StopAfter(TrainCallback):
-    """Ctrl-C after the n-th curve point (the run is saved by then)."""
-
-    def __init__(self, n: int):
-        self.n, self.seen = n, 0
-
-    def on_curve(self, row):
-        self.seen += 1
-        if self.seen == self.n:
-            raise KeyboardInterrupt
 
 
 def _final(run_dir: Path) -> dict:

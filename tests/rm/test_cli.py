@@ -6,7 +6,8 @@ import re
 from dirl_cli.rm import compile_machine
 from dirl_cli.rm.dot import to_dot
 from dirl_cli.spec import parse_spec
-from tests.cli.test_files import dirl, write
+from tests.cli.test_files import write
+from tests.conftest import dirl
 
 
 def test_dot_marks_terminal_sink_and_edge_kinds():

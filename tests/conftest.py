@@ -74,6 +74,17 @@ def tiny_task(method: str, settings: dict[str, Any], seed: int = 0, task_file: P
     return dataclasses.replace(task, method_config=cfg)
 
 
+def evaluate_run(run_dir: Path, episodes: int, seed: int = 0, **kwargs: Any):
+    """``dirl eval``'s result for a run directory (its simulator closed afterwards)."""
+    from dirl_cli.evaluate import evaluate, load_run
+
+    run = load_run(run_dir)
+    try:
+        return evaluate(run, episodes, seed=seed, **kwargs)
+    finally:
+        run.close()
+
+
 TORCH_BLOCKER = """import sys
 class _NoTorch:
     def find_spec(self, name, path=None, target=None):

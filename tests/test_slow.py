@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 
 from dirl_cli.config import load_task
-from dirl_cli.evaluate import evaluate, load_run
 from dirl_cli.train import override, train
+from tests.conftest import evaluate_run
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
@@ -23,11 +23,7 @@ pytestmark = pytest.mark.slow
 
 def success(task, run_dir: Path, episodes: int = 1000) -> float:
     train(task, run_dir)
-    run = load_run(run_dir)
-    try:
-        return evaluate(run, episodes, seed=0).rate
-    finally:
-        run.bound.sim.close()
+    return evaluate_run(run_dir, episodes, seed=0).rate
 
 
 def test_rooms9_phi5_benchmark_cell(tmp_path):

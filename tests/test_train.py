@@ -9,9 +9,9 @@ import pytest
 
 from dirl_cli.config import load_task
 from dirl_cli.errors import CheckpointError
-from dirl_cli.evaluate import evaluate, load_run
+from dirl_cli.evaluate import load_run
 from dirl_cli.train import TrainCallback, train
-from tests.conftest import StopAfter, dirl
+from tests.conftest import StopAfter, dirl, evaluate_run
 
 ROOT = Path(__file__).resolve().parents[1]
 TASK = f"""env: {ROOT / "envs" / "rooms9.yaml"}
@@ -66,8 +66,7 @@ def test_train_writes_an_inspectable_run(full_run):
 
 def test_eval_success_floor(full_run):
     run_dir, _ = full_run
-    run = load_run(run_dir)
-    res = evaluate(run, 300, seed=0)
+    res = evaluate_run(run_dir, 300, seed=0)
     assert res.rate >= 0.8, res.rate
     r = dirl("eval", run_dir, "--json", "--episodes", "200")
     assert r.returncode == 0, r.stderr

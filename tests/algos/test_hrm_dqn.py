@@ -10,35 +10,32 @@ from dirl_cli.algos.hrm_dqn import DQNController
 from dirl_cli.checkpoint import load_tensors
 from dirl_cli.config import load_task
 from dirl_cli.errors import CheckpointError, ConfigError
-from dirl_cli.evaluate import evaluate, load_run
+from dirl_cli.evaluate import load_run
 from dirl_cli.methods.hrm import HRMConfig, OptionPolicy
 from dirl_cli.train import train
-from tests.methods.test_reward_machine_methods import _StopAt, final_tensors, tiny_task
+from tests.conftest import StopAfter, evaluate_run
+from tests.methods.test_reward_machine_methods import final_tensors, rm_task
 
 # few enough decisions in 400 steps that the warm-up must be short for updates to happen
 DQN = {"controller": "dqn", "dqn_learning_starts": 2, "dqn_target_every": 3, "dqn_batch": 4}
 
 
 def test_dqn_controller_trains_saves_and_evaluates(tmp_path):
-    m = train(tiny_task("hrm", **DQN), tmp_path / "run")
+    m = train(rm_task("hrm", **DQN), tmp_path / "run")
     assert m.status == "complete" and m.method_data["controller"] == "dqn"
     rec = m.method_data["policy"]
     assert rec["controller"]["kind"] == "dqn" and rec["controller"]["dims"][1:-1] == [30, 30]
     t = final_tensors(tmp_path / "run")
     assert "controller.dqn" in t and "controller.q" not in t
-    run = load_run(tmp_path / "run")
-    try:
-        res = evaluate(run, 10, seed=1)
-    finally:
-        run.close()
+    res = evaluate_run(tmp_path / "run", 10, seed=1)
     assert res.episodes == 10
 
 
 def test_dqn_controller_resumes_exactly(tmp_path):
-    task = tiny_task("hrm", seed=2, **DQN)
+    task = rm_task("hrm", seed=2, **DQN)
     full = train(task, tmp_path / "full")
     with pytest.raises(KeyboardInterrupt):
-        train(task, tmp_path / "cut", callback=_StopAt(2))
+        train(task, tmp_path / "cut", callback=StopAfter(2))
     saved = json.loads((tmp_path / "cut" / "manifest.json").read_text())
     assert saved["status"] == "interrupted" and "checkpoint" in saved["method_data"]
     ckpt = load_tensors(tmp_path / "cut" / "checkpoint" / "learner.safetensors")
@@ -192,7 +189,7 @@ def test_the_policy_chooses_from_the_observation_where_the_state_changes():
     "controller", [{"kind": "dqn", "dims": [13, 30, 30, 4]}, {"kind": "dqn"}, {"kind": "mlp"}]
 )
 def test_a_controller_record_that_does_not_fit_is_refused(controller, tmp_path):
-    train(tiny_task("hrm", **DQN), tmp_path / "run")
+    train(rm_task("hrm", **DQN), tmp_path / "run")
     path = tmp_path / "run" / "manifest.json"
     saved = json.loads(path.read_text())
     saved["method_data"]["policy"]["controller"] = controller

@@ -10,10 +10,9 @@ from dirl_cli.bind import bind_task
 from dirl_cli.callbacks import TrainCallback
 from dirl_cli.config import load_task
 from dirl_cli.errors import TrainingError
-from dirl_cli.evaluate import evaluate, load_run
 from dirl_cli.methods.ravi import RoomRegions, value_iteration
 from dirl_cli.train import train
-from tests.conftest import dirl, tiny_task
+from tests.conftest import dirl, evaluate_run, tiny_task
 
 ROOT = Path(__file__).resolve().parents[2]
 PHI2 = ROOT / "specs" / "rooms9" / "phi2.yaml"
@@ -75,11 +74,7 @@ def test_trains_saves_evaluates_and_exports(tmp_path):
     # counted: both rounds' ARS and SMDP rollouts (the records hold the last round) + sampling
     assert rows[-1]["env_steps"] == m.total_env_steps
     assert m.total_env_steps > rows[0]["env_steps"] + sum(r.env_steps for r in m.edges.values())
-    run = load_run(tmp_path / "run")
-    try:
-        res = evaluate(run, 30, seed=0)
-    finally:
-        run.close()
+    res = evaluate_run(tmp_path / "run", 30, seed=0)
     assert res.episodes == 30
     out = dirl("export", tmp_path / "run", "--verify", "4")
     assert out.returncode == 0, out.stderr

@@ -11,12 +11,11 @@ import pytest
 
 from dirl_cli.bind import bind_task
 from dirl_cli.config import load_task
-from dirl_cli.evaluate import evaluate, load_run
 from dirl_cli.methods.hrm import HRMConfig, _HRMLearner, machine_options
 from dirl_cli.methods.product import RMConfig, episode_horizon, task_machine
 from dirl_cli.methods.reward_machines import MachinePolicy
 from dirl_cli.train import override, train
-from tests.conftest import StopAfter, tiny_task, write_task
+from tests.conftest import StopAfter, evaluate_run, tiny_task, write_task
 
 ROOT = Path(__file__).resolve().parents[2]
 PHI2 = ROOT / "specs" / "rooms9" / "phi2.yaml"
@@ -64,11 +63,7 @@ def test_learns_the_next_room_saves_and_evaluates(method, tmp_path):
     assert all(r["episodes"] == 50 for r in rows) and rows[0]["success"] == 0.0
     assert rows[-1]["success"] == 1.0
     assert "checkpoint" not in m.method_data and m.method_data["policy"]["sha256"]
-    run = load_run(tmp_path / "run")
-    try:
-        res = evaluate(run, 50, seed=1)
-    finally:
-        run.close()
+    res = evaluate_run(tmp_path / "run", 50, seed=1)
     assert (res.episodes, res.successes, res.horizon) == (50, 50, 40)
 
 

@@ -8,18 +8,13 @@ this table; adding a kind is one entry here plus its files.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from importlib import import_module
 from importlib.util import find_spec
 from typing import Any
 
 from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
 from dirl_cli.errors import DirlError
 from dirl_cli.predicates import PredicateRegistry
-
-
-def _load(ref: str) -> Any:
-    module, _, attr = ref.partition(":")
-    return getattr(import_module(module), attr)
+from dirl_cli.registry import _load  # `module:attr` -> the object, as for methods and learners
 
 
 @dataclass(frozen=True)

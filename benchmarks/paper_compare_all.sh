@@ -4,8 +4,8 @@
 # `dirl compare`, INTO the comparison directories of benchmarks/paper_compare.sh (DiRL,
 # SPECTRL, TLTL), whose rows are kept: curves.csv and results.csv gain the new runs, and
 # the plots are redrawn with all seven methods. Finished runs are reused on a rerun.
-#   9 rooms:  every method capped at the reference's QRM/CRM/HRM budgets (BASELINES.md
-#             section 3: 2, 2, 3.2, 1.5, 3.2 M env steps; 7-21x DiRL's largest mean).
+#   9 rooms:  every method capped at the reference code's QRM/CRM/HRM budgets
+#             (2, 2, 3.2, 1.5, 3.2 M env steps; 7-21x DiRL's largest mean).
 #   16 rooms: capped at 5 M env steps, as SPECTRL and TLTL there (3.3x DiRL's largest mean on
 #             phi5, more on the others); the reference's RM budgets are 3.3, 5.2, 9, 17, 21 M.
 # R-avi refuses 9 rooms phi1 and 16 rooms phi5 (overlapping regions: a `refused` row, no

@@ -127,7 +127,7 @@ class HRMConfig(RMConfig):
 
 @dataclass
 class RAVIConfig:
-    """Settings of R-avi (defaults: the reference's, BASELINES.md section 5)."""
+    """Settings of R-avi (defaults: the reference code's)."""
 
     outer_iterations: Annotated[int, Range(1, MAX_ROUNDS)] = 30
     """Rounds of option training, model estimation and value iteration."""

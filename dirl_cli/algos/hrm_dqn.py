@@ -1,4 +1,4 @@
-"""HRM's controller as a DQN over options (the reference's, BASELINES.md section 4), in numpy.
+"""HRM's controller as a DQN over options (the reference code's), in numpy.
 
 The input is the environment's features with a one-hot of the machine state u appended;
 the output is one Q-value per option, and options whose edge does not leave u are masked

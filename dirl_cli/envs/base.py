@@ -4,7 +4,7 @@ A :class:`VecSim` steps a batch of ``n`` independent copies of a world in lockst
 *state* is everything needed to restore a copy exactly (the paper's Assumption 1) as a
 flat float64 vector; its *observation* is what policies and predicates see. For the rooms
 world both are the 2-D position; for Fetch the state is MuJoCo's integration state plus
-the goal, and the observation is the 31 values of ORIGINAL.md.
+the goal, and the observation is the 31 values of the original code's Fetch observation.
 """
 
 from __future__ import annotations

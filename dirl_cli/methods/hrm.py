@@ -13,7 +13,7 @@ ends. Every real step (s, a, s') is an experience of *every* option, from its ow
 terminal when the machine left u1. The end of the episode is a truncation (the critic
 bootstraps), where the reference also paid r_min. ``r_min`` defaults to -1000, the value
 the reference's scripts meant to pass: they spell the flag ``--r_mix``, so the runs the
-DiRL paper plotted used the default 0 (BASELINES.md section 4). ``r_min: 0`` reproduces those.
+DiRL paper plotted used the default 0. ``r_min: 0`` reproduces those.
 
 **Controller** (``controller``). ``tabular`` (the default): a Q over (machine state,
 option), invalid options masked, epsilon-greedy (0.1), with the SMDP update

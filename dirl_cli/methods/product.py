@@ -3,8 +3,8 @@ episode horizon, curve points judged by the spec's monitor, and a resumable trai
 
 The machine is compiled from the spec (:mod:`dirl_cli.rm`) and stepped on the simulator's
 observations. Training episodes start from the env's start distribution and last at most
-H = m * d + c steps (BASELINES.md section 0: d = letters from the initial machine state to
-the terminal one, m = 20, c = 30), ending early when the machine is terminal or in the
+H = m * d + c steps (the reference code's rule: d = letters from the initial machine
+state to the terminal one, m = 20, c = 30), ending early when the machine is terminal or in the
 sink. Every simulated step counts towards the budget ``env_steps``; counterfactual or
 option copies of an experience do not, and neither do the curve's evaluation rollouts.
 

@@ -1,5 +1,6 @@
 """R-avi (Jothimurugan, Bastani and Alur, AISTATS 2021): abstract value iteration over the
-abstract graph's subgoal regions, alternating with option training (BASELINES.md section 5).
+abstract graph's subgoal regions, alternating with option training
+(docs/reward-machine-methods.md).
 
 The abstract states are the graph's vertices, each with its region (the initial vertex:
 the start distribution), the options its edges. Each outer iteration

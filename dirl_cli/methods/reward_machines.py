@@ -7,7 +7,7 @@ pay a constant, self-loops the quantitative value at s' of the state's next targ
 into the sink 0 (:mod:`dirl_cli.rm`). A transition is terminal when the machine ends.
 
 * **QRM** stores the real experience only. In the fork the DiRL paper ran, "QRM" is plain
-  DDPG on this cross product (BASELINES.md section 3), which is what this is.
+  DDPG on this cross product (docs/reward-machine-methods.md), which is what this is.
 * **CRM** ("QRM+CR") adds, for every real step (s, a, s'), the counterfactual experience of
   every live machine state u, (s + u, a, r_u(s'), s' + delta(u, L(s')), done), from
   :meth:`~dirl_cli.rm.step.MachineStepper.experiences`; batch and buffer grow by the number

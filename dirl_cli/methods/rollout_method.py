@@ -2,7 +2,7 @@
 
 Both learn one policy with ARS on whole-rollout rewards (:mod:`dirl_cli.algos.rollout_ars`)
 on episodes of H = m d + c steps (m the edge horizon, d the most edges on a path of the
-spec's abstract graph, c a buffer; BASELINES.md section 0). They differ only in the
+spec's abstract graph, c a buffer: the reference code's rule). They differ only in the
 product task (SPECTRL: the task monitor; TLTL: the robustness), made by the subclass.
 
 Run directory: ``policy/final.safetensors`` (the returned policy: the best evaluated one,
@@ -46,7 +46,7 @@ from dirl_cli.stats import wilson_interval
 FINAL = "policy/final.safetensors"
 RESUME = "policy/resume.safetensors"
 
-# the reference's ARS iterations per paper task (env, task file stem); BASELINES.md section 1
+# the reference code's ARS iterations per paper task (env, task file stem)
 PAPER_ITERATIONS: dict[tuple[str, str], int] = {
     **{("rooms9", f"phi{i + 1}"): it for i, it in enumerate((1000, 1000, 1500, 1000, 1000))},
     **{("rooms16-open", f"phi{i + 1}"): it for i, it in enumerate((1500, 1000, 1500, 1500, 1000))},

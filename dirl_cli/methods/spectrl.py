@@ -23,11 +23,11 @@ from dirl_cli.spec.ast import Spec
 
 
 def default_config() -> RolloutARSConfig:
-    """The reference's SPECTRL ARS settings for the rooms tasks (BASELINES.md section 1)."""
+    """The reference code's SPECTRL ARS settings for the rooms tasks."""
     return RolloutARSConfig(directions=30, top=8, noise=0.05, step_size=0.3, hidden=(30, 30))
 
 
-# the reference's local reward bound C per paper task (BASELINES.md section 1)
+# the reference code's local reward bound C per paper task
 PAPER_C: dict[tuple[str, str], float] = {
     **{("rooms9", f"phi{i + 1}"): c for i, c in enumerate((10.0, 10.0, 9.0, 9.0, 9.0))},
     **{("rooms16-open", f"phi{i + 1}"): 9.0 for i in range(5)},

@@ -9,7 +9,7 @@ state although b holds).
 
 Every guard, update and reward here is the min of some predicate values, some registers and
 a constant (:class:`MinExpr`), so one monitor step of a whole batch is a handful of masked
-numpy reductions. The compiler follows the SPECTRL paper (BASELINES.md section 1):
+numpy reductions. The compiler follows the SPECTRL paper's construction:
 
 * ``achieve b``: 0 -> 0 true; 0 -> 1 if b, r := b; 1 -> 1 true; final 1 with rho = r.
 * ``phi ensuring b``: phi's monitor plus a register m (starts at C); every edge also

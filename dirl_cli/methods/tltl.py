@@ -21,7 +21,7 @@ SCORE_BOUND = 1e6
 
 
 def default_config() -> RolloutARSConfig:
-    """The reference's TLTL ARS settings for 9 rooms (BASELINES.md section 2). Deviation: the
+    """The reference code's TLTL ARS settings for 9 rooms. Deviation: the
     reference takes sigma_R over all 2N returns; here over the top b's, as ARS V2-t."""
     return RolloutARSConfig(directions=30, top=10, noise=0.04, step_size=0.3, hidden=(50, 50))
 

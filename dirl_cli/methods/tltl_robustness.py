@@ -1,7 +1,7 @@
 """TLTL's reward: the quantitative semantics (robustness) of a spec over whole rollouts.
 
-The robustness of an interval [i, j] of a finite trajectory (BASELINES.md section 2,
-the reference's ``quantitative_semantics_dp``):
+The robustness of an interval [i, j] of a finite trajectory (as the reference code's
+``quantitative_semantics_dp`` computes it):
 
 * rho(achieve b, [i,j])     = max_{i<=t<=j} b(s_t)
 * rho(phi ensuring b, [i,j]) = min(rho(phi, [i,j]), min_{i<=t<=j} b(s_t))

@@ -1,4 +1,4 @@
-"""Atomic predicates of the Fetch world (paper, "Case Study: Fetch"; values of ORIGINAL.md).
+"""Atomic predicates of the Fetch world (paper, "Case Study: Fetch"; the original code's values).
 
 Each predicate maps observations ``(..., 31)`` of :class:`~dirl_cli.envs.fetch.FetchSim`
 to its quantitative value, positive exactly when it holds. Layout used: grip position

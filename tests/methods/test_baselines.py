@@ -60,7 +60,7 @@ def make(method: str, name: str, sim=None):
 
 def test_horizons_follow_the_reference_rule():
     got = [horizon_of(SpectrlConfig(), bound_of(f"phi{i}")) for i in (1, 2, 3, 4, 5)]
-    assert got == [50, 50, 70, 50, 70]  # BASELINES.md section 0 (phi1: c = 10)
+    assert got == [50, 50, 70, 50, 70]  # H = 20 d + c, the reference code's rule (phi1: c = 10)
 
 
 @pytest.mark.parametrize("method", ["spectrl", "tltl"])

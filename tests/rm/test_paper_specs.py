@@ -1,4 +1,4 @@
-"""The machines of the paper's tasks, and the reference's hand-written ones (BASELINES.md §3).
+"""The machines of the paper's tasks, and the reference code's hand-written ones.
 
 The hand-written machines are compared on the letters a rooms trajectory can produce: at
 most one centre box at a time (the boxes are disjoint), every ``avoid`` true except the
@@ -20,7 +20,7 @@ from dirl_cli.spec.semantics import holds
 
 SPECS = Path(__file__).resolve().parents[2] / "specs"
 
-# BASELINES.md §3 labels: room centre boxes (rooms16) and the obstacles x, y
+# the reference code's labels: room centre boxes (rooms16) and the obstacles x, y
 ROOM = {
     "a": (2, 0), "b": (0, 2), "c": (2, 2), "d": (2, 1), "e": (3, 2), "f": (3, 1), "g": (1, 1),
     "h": (3, 3), "i": (1, 3), "j": (0, 3), "k": (0, 1), "o": (0, 0), "x": (1, 0), "y": (2, 3),

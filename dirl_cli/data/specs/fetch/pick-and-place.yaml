@@ -8,8 +8,8 @@ train:
   episodes_per_edge: 4000    # the paper's largest k (1000, 2000, 4000)
   steps_per_edge: 40
   estimate_episodes: 1000
-  # The reward-machine baselines (--method qrm | crm | hrm) at the reference's Fetch settings
-  # (BASELINES.md section 3): its budget, gamma 0.95, 50 gradient steps every 100 env steps,
+  # The reward-machine baselines (--method qrm | crm | hrm) at the reference code's Fetch
+  # settings: its budget, gamma 0.95, 50 gradient steps every 100 env steps,
   # progress edges paying 50; episodes of 40 d + 30 steps, as every method's here.
   qrm: &rm {env_steps: 220000, eval_every: 20000, gamma: 0.95, train_every: 100,
             progress_reward: 50, horizon_per_target: 40}

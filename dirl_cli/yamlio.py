@@ -41,7 +41,7 @@ MAX_NODES = 1_000_000
 MAX_NUMBER_CHARS = 1000
 """Longest number literal (longer ones only serve to make int conversion quadratic)."""
 
-try:  # libyaml's event parser when installed (same events, ~10x faster)
+try:  # libyaml's event parser when installed (the same events, faster)
     from yaml.cyaml import CParser as _Parser
 except ImportError:  # pragma: no cover
     from yaml.loader import Loader as _Parser  # the pure-Python reader/scanner/parser

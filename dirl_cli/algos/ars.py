@@ -14,14 +14,14 @@ training (V2); the statistics change between iterations, never inside one.
 All 2 x directions rollouts of an iteration run together in one :class:`EdgeVecEnv`, and
 each step is one batched forward pass of the stacked perturbed weights: layer i of all
 P policies is a (P, in, out) array, and ``matmul`` of the (P, 1, in) rows with it is the
-layer (faster here than einsum or the (P, out, in) column form; float32 gains nothing).
+layer.
 
 Early stop: once ``check_trigger`` of an iteration's perturbed rollouts succeed, the
 updated policy is rolled out ``check_episodes`` times (in batches, abandoned as soon as
 ``stop_success`` is out of reach) and training stops when it passes. Every simulated
 step, checks included, is counted. The original code instead spent 100 rollouts per
-iteration to keep the best policy so far; measured here that nearly triples the steps
-and returns no better policy than the last one, so it is not done.
+iteration to keep the best policy so far; that is not done (it cost steps and returned
+no better policy).
 
 Giving up (``giveup_window`` w, ``giveup_gain`` g): an edge whose target is out of reach
 (behind a closed door, too far for the horizon) would spend its whole budget. Each
@@ -29,37 +29,25 @@ iteration records its closest approach c_t, the highest target value any of its 
 reached (:attr:`EdgeVecEnv.closest`); while no training rollout has ever succeeded, ARS
 stops once the mean of c over the last w iterations is still negative and has gained less
 than g times its distance from 0 on the mean over the w iterations before. The test only
-watches: until it fires the run is the same, random stream included. On every shipped
-rooms task, seeds 0-4, it gave up on all 26 edges that never succeeded, after 80-86 of
-their 500 iterations, and on no other edge: paths and success were unchanged. The edge
-that came closest to being cut is the obstacle edge (reach (2, 0) around (1, 0)), whose
-smallest relative gain before its first success (iteration 133) was 0.031 at w = 40,
-six times g (docs/benchmarks.md).
+watches: until it fires the run is the same, random stream included.
 
 Plateau (``plateau_window`` W, ``plateau_noise`` z, ``plateau_gain`` g, ``plateau_floor``):
 an edge that does succeed but never passes the early-stop check (its policy levels off
-near 0.92-0.95, say) would also spend its whole budget. With s_t the fraction of iteration
-t's perturbed rollouts that succeeded, m1 and m2 the means of s over the window of W
-iterations before last and the last one, and se = sqrt((var1 + var2) / W) the standard
-error of m2 - m1 from the windows' sample variances, ARS stops once m2 >= ``plateau_floor``
-and even the optimistic gain m2 - m1 + z se is below g (1 - m2), g of the failure rate
-still left: another W iterations would, at best, remove less than g of the failures. The
-floor keeps the rule off edges whose perturbed rollouts rarely succeed although the policy
-itself does (the obstacle edge: its perturbations clip the obstacle) and off the ramp
-before learning takes off. Like giving up, the test only watches, and the edge's cost is
-still estimated on fresh rollouts of the returned (last) policy. The constants were chosen
-by replaying the rule on the per-iteration logs of every shipped rooms task, seeds 0-4, run
-with the rule off (docs/benchmarks.md, "Plateaued edges"): with W = 80, z = 3, g = 0.2 and
-floor 0.5 it cuts the 4 edges that ran their full 500 iterations on a plateau (0.90-0.92
-training success) after 172-260 iterations, and none of the 142 that passed the check.
-The binding one is a slow riser (16-rooms blocked seed 3, edge 7-9: 0.955 to 0.99 over
-350 iterations, passing at 450), whose smallest optimistic gain was 0.57 of its gap, 2.9
-times g; in replay W = 40 (z = 2) cut it at iteration 145 (training success 0.95). On
-synthetic rises like it (60 Bernoulli rollouts per iteration, 50 noise draws) the chosen
-constants stop 1 of 50 (z = 2: 5; W = 60, z = 2: 25) and flat plateaus at 0.90 and 0.92
-all 50, at iteration 160-162 (median). Every other edge that passed the check did so
-within 178 iterations, before two windows fill with the floor met (the obstacle edge's
-window means stay below 0.02).
+below ``stop_success``) would also spend its whole budget. With s_t the fraction of
+iteration t's perturbed rollouts that succeeded, m1 and m2 the means of s over the window
+of W iterations before last and the last one, and se = sqrt((var1 + var2) / W) the
+standard error of m2 - m1 from the windows' sample variances, ARS stops once
+m2 >= ``plateau_floor`` and even the optimistic gain m2 - m1 + z se is below g (1 - m2),
+g of the failure rate still left: another W iterations would, at best, remove less than g
+of the failures. The floor keeps the rule off edges whose perturbed rollouts rarely
+succeed although the policy itself does (the obstacle edge: its perturbations clip the
+obstacle) and off the ramp before learning takes off. Like giving up, the test only
+watches, and the edge's cost is still estimated on fresh rollouts of the returned (last)
+policy.
+
+How the defaults were chosen, and what these rules cost and save on every shipped rooms
+task: docs/benchmarks.md ("Choices behind these numbers", "Giving up on hopeless edges",
+"Stopping plateaued edges").
 """
 
 from __future__ import annotations
@@ -101,8 +89,8 @@ class ARSUpdate:
     step_size: Annotated[float, Range(0, 100, open_lo=True)] = 0.3
     """alpha. The update moves along the perturbations nu delta, not the unit directions
     delta, so the textbook step is alpha * nu = 0.015 / (b sigma_R): what the original code
-    effectively used (the textbook 0.3 diverges on rooms edges). Measured on 9-rooms edges,
-    1.0 (textbook 0.05) needs about 3x fewer steps and 2.0 fails."""
+    effectively used (the textbook 0.3 diverges on rooms edges). Rooms tasks use 1.0
+    (docs/benchmarks.md, "ARS step size")."""
     hidden: Annotated[
         tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...], Len(1, MAX_LAYERS)
     ] = (30, 30)

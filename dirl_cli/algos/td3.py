@@ -13,25 +13,15 @@ normalisation, ReLU hidden layers, tanh scaled to the action bounds), so the res
 that numpy policy, copied from the trained actor. The normalisation statistics are
 fixed once, from the warm-up experience, and shared by the critics.
 
-One episode at a time is the default (``n_envs=1``): on the first Fetch
-edge, collection with 4 or 8 copies was only ~1-2 % faster overall (torch updates take
-~85 % of the time) and, at 300 episodes, learned no better (success 0.92 vs 0.76 averaged
-over 4 seeds; see benchmarks/fetch_td3.py).
-
+One episode at a time is the default (``n_envs=1``); collecting several in lockstep
+was not faster overall (torch updates take most of the time) and learned no better.
 Torch runs with ``cfg.torch_threads`` intra-op threads (a process-wide setting, restored
-on return). On the 2-core development machine one thread is fastest: with two, the
-first Fetch edge trained at 22 instead of 74 gradient steps/s (OpenMP threads spinning
-against each other on small 256 x 256 products), and never faster in any measurement.
-
-Per gradient step (profiled with cProfile on a rooms edge at the paper's sizes): the
-matrix products and their backward pass are ~70 % of an update, Python-level overhead
-~30 % (~2 ms of ~6.5 ms, measured at batch 8). So the twin critics are one batched
-network (:class:`TwinCritic`), the replay buffer is one tensor sampled with one gather,
-and the soft target update is one ``_foreach_lerp_``; measured with
-``benchmarks/td3_speed.py`` (old and new interleaved, CPU time) that is 1.03-1.06x the
-separate critics, within the shared machine's noise. ``bf16`` (off by default) runs the
-updates' products in bfloat16: 1.28x (median of 4 rounds) on this machine's AMX CPU;
-its effect on Fetch success is not measured, only that it learns the rooms test edge.
+on return); one thread is the default, the fastest on the 2-core development machine.
+The twin critics are one batched network (:class:`TwinCritic`), the replay buffer is one
+tensor sampled with one gather, and the soft target update is one ``_foreach_lerp_``
+(fewer Python-level calls per gradient step). ``bf16`` (off by default) runs the updates'
+products in bfloat16; its effect on Fetch success is not measured, only that it learns
+the rooms test edge. Measurements of all of these: docs/benchmarks.md ("Fetch (TD3)").
 """
 
 from __future__ import annotations

@@ -19,12 +19,9 @@ can succeed): by default the episode ends there and that step's reward is charge
 each remaining step too, as if the agent had stayed where it broke safety
 (``absorb_violation``). Ending without that charge *rewards* violating, since the
 remaining steps' negative reach rewards are skipped; the charge fixes it in the reward's
-own units, with no constant to tune. Measured on the 9-rooms obstacle edge, 24 seeds
-(``python benchmarks/ars_edge.py --sweep-safety --seeds $(seq -s' ' 0 23) --jobs 2``):
-absorbing learns it as fast and as reliably as the best tuned one-off penalty (-100);
-a one-off penalty of -50 or none never learns it (a cliff set by the reward scale), -1000
-swamps sigma_R and is twice as slow, and letting the episode go on with a per-step
-penalty (``end_on_violation=False``, ``unsafe_penalty``) is slower and less reliable.
+own units, with no constant to tune, and on the 9-rooms obstacle edge it learned at least
+as reliably as any one-off penalty or a per-step penalty (docs/benchmarks.md, "Safety in
+the shaped reward").
 ``violation_penalty`` (once, at that step) and ``unsafe_penalty`` (every later step of
 an episode that goes on) are there for experiments; both default to 0.
 """

@@ -29,10 +29,9 @@ restored state; the original run's observation at that moment was computed one
 sub-step earlier (the same staleness), so the two differ by at most one sub-step of
 motion (2 ms); every later observation matches.
 
-Speed on one core of the 2-core development machine: ~1400-1800 steps/s per copy
-(0.55-0.7 ms, almost all of it ``mj_step`` with 20 sub-steps), against ~830 steps/s for
-``env.step``; copies are stepped one after another, so a batch costs its active copies.
-A copy's ``MjData`` takes ~0.6 MB once used (1000 copies: ~0.6 GB).
+Copies are stepped one after another (almost all of a step is ``mj_step`` with 20
+sub-steps), so a batch costs its active copies; its speed and memory per copy:
+docs/benchmarks.md ("Fetch (TD3)").
 """
 
 from __future__ import annotations

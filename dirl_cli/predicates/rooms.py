@@ -10,9 +10,9 @@ the signed margin along axis i, is
 * elsewhere: minus the L1 distance to the box, ``min(m_0, 0) + min(m_1, 0)``.
 
 It is continuous, and positive exactly in the *open* box: points on the box's boundary
-have value 0, so they do not reach it. The L1 part outside is deliberate (measured on a small prototype by the
-original's authors): with the L-infinity margin everywhere, once the agent
-is level with the box along one axis its error along the other is invisible to the reward
+have value 0, so they do not reach it. The L1 part outside is deliberate (measured on a
+small prototype by the original's authors): with the L-infinity margin everywhere, once
+the agent is level with the box along one axis its error along the other is invisible to the reward
 and ARS stalls beside the obstacle on the 9-rooms edge to (2, 0); with the L1 distance it
 learns that edge.
 

@@ -200,4 +200,5 @@ class SpectrlConfig(RolloutMethodConfig):
 @new_defaults(top=10, noise=0.04, hidden=(50, 50))
 class TltlConfig(RolloutMethodConfig):
     """``train.tltl``: the reference's 9-rooms settings (2 x 50 ReLU, N 30, b 10, nu 0.04,
-    alpha 0.3) as defaults."""
+    alpha 0.3) as defaults. Deviation: the reference takes sigma_R over all 2N returns;
+    here over the top b's, as ARS V2-t."""

@@ -9,7 +9,7 @@ outputs one score per out-edge slot, and the monitor takes the best-scored enabl
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -23,8 +23,8 @@ from dirl_cli.spec.ast import Spec
 
 
 def default_config() -> RolloutARSConfig:
-    """The reference code's SPECTRL ARS settings for the rooms tasks."""
-    return RolloutARSConfig(directions=30, top=8, noise=0.05, step_size=0.3, hidden=(30, 30))
+    """The reference code's SPECTRL ARS settings for the rooms tasks: the defaults of ``train.spectrl``, 1000 iterations."""
+    return replace(SpectrlConfig(), iterations=1000)
 
 
 # the reference code's local reward bound C per paper task

@@ -4,7 +4,7 @@ the robustness of the spec over its whole rollout (:mod:`dirl_cli.methods.tltl_r
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -21,9 +21,9 @@ SCORE_BOUND = 1e6
 
 
 def default_config() -> RolloutARSConfig:
-    """The reference code's TLTL ARS settings for 9 rooms. Deviation: the
-    reference takes sigma_R over all 2N returns; here over the top b's, as ARS V2-t."""
-    return RolloutARSConfig(directions=30, top=10, noise=0.04, step_size=0.3, hidden=(50, 50))
+    """The reference code's TLTL ARS settings for 9 rooms: ``train.tltl``'s defaults, 1000
+    iterations."""
+    return replace(TltlConfig(), iterations=1000)
 
 
 class Tltl(RolloutMethod):

@@ -23,7 +23,8 @@ from dirl_cli.spec.ast import Spec
 
 
 def default_config() -> RolloutARSConfig:
-    """The reference code's SPECTRL ARS settings for the rooms tasks: the defaults of ``train.spectrl``, 1000 iterations."""
+    """The reference code's SPECTRL ARS settings for the rooms tasks: ``train.spectrl``'s
+    defaults, 1000 iterations."""
     return replace(SpectrlConfig(), iterations=1000)
 
 

@@ -36,7 +36,7 @@ def env_from_yaml(loc: Located) -> EnvDef:
         )
     defn = fill(ENV_KINDS[kind].definition, data, loc, skip={"kind", "description", "name"})
     defn = dataclasses.replace(defn, name=str(data.get("name") or Path(loc.path).stem))
-    check_env_file(defn, loc)  # light checks only: no module imported, no env built
+    check_env_file(defn, loc)  # light checks only: no simulator built
     return defn
 
 

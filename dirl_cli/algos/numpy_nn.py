@@ -166,7 +166,9 @@ def array_to_pcg64(gen: np.random.Generator, a: np.ndarray) -> None:
     }
 
 
-def fitted(state: dict[str, Any], key: str, like: np.ndarray, n_rows: int | None = None) -> np.ndarray:
+def fitted(
+    state: dict[str, Any], key: str, like: np.ndarray, n_rows: int | None = None
+) -> np.ndarray:
     """``state[key]`` as an array of ``like``'s dtype and shape (with ``n_rows`` rows, when
     given); ValueError naming the key when it does not fit, KeyError when it is missing."""
     a = np.asarray(state[key])

@@ -160,7 +160,8 @@ class TD3Agent:
         a = self._actor(self.actor, self._norm(np.asarray(obs, dtype=F32))).astype(np.float64)
         if rng is not None:
             a = a + rng.normal(0.0, self.cfg.exploration_noise, size=a.shape) * self.scale
-            np.minimum(np.maximum(a, self.low, out=a), self.high, out=a)  # np.clip, but faster (docs/benchmarks.md)
+            # np.clip, but faster (docs/benchmarks.md)
+            np.minimum(np.maximum(a, self.low, out=a), self.high, out=a)
         return a
 
     def add(self, obs, act, rew, next_obs, term) -> None:

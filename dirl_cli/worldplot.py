@@ -51,7 +51,9 @@ def plot_rooms(envdef: RoomsEnvDef, marks: Any, out: Path, title: str) -> Path:
     return _save(fig, out)
 
 
-def plot_fetch(envdef: FetchEnvDef, out: Path, title: str) -> Path:
+def plot_fetch(envdef: FetchEnvDef, marks: Any, out: Path, title: str) -> Path:
+    """The goals, the block's start region and the gripper's start, seen from above
+    (``marks``: rooms only)."""
     from matplotlib.patches import Circle, Rectangle
 
     fig = _figure()
@@ -89,7 +91,8 @@ def plot_fetch(envdef: FetchEnvDef, out: Path, title: str) -> Path:
     return _save(fig, out)
 
 
-def plot_gymnasium(envdef: GymnasiumEnvDef, out: Path, title: str) -> Path:
+def plot_gymnasium(envdef: GymnasiumEnvDef, marks: Any, out: Path, title: str) -> Path:
+    """The env's own ``render()`` after a reset (``marks``: rooms only)."""
     import numpy as np
 
     from dirl_cli.envs.gymnasium_env import _located, _Problem, env_factory
@@ -123,11 +126,11 @@ def plot_gymnasium(envdef: GymnasiumEnvDef, out: Path, title: str) -> Path:
 
 
 def plot_world(envdef: Any, marks: Any, out: Path, title: str) -> Path:
-    """Draw ``envdef`` (with a task's rooms marks, if any) to ``out``."""
-    if isinstance(envdef, RoomsEnvDef):
-        return plot_rooms(envdef, marks, out, title)
-    if isinstance(envdef, FetchEnvDef):
-        return plot_fetch(envdef, out, title)
-    if isinstance(envdef, GymnasiumEnvDef):
-        return plot_gymnasium(envdef, out, title)
-    raise DirlError(f"--plot cannot draw `{envdef.kind}` environments")
+    """Draw ``envdef`` (with a task's rooms marks, if any) to ``out``, as its env kind's
+    ``plot_world`` says (:data:`dirl_cli.envs.registry.ENV_KINDS`)."""
+    from dirl_cli.envs.registry import world_plotter
+
+    plot = world_plotter(envdef)
+    if plot is None:
+        raise DirlError(f"--plot cannot draw `{envdef.kind}` environments")
+    return plot(envdef, marks, out, title)

@@ -218,6 +218,8 @@ _RESOLVERS = {
     ("dirl_cli.envs.registry", "predicate_registry"): "predicates",
     ("dirl_cli.envs.registry", "check_env_file"): "file checks",
     ("dirl_cli.envs.registry", "check_env"): "build checks",
+    ("dirl_cli.envs.registry", "world_plotter"): "world plots",
+    ("dirl_cli.envs.registry", "run_plotter"): "run plots",
 }
 _ENTRY_METHODS = {"create": "method classes", "config_class": "configs", "learn_fn": "learners"}
 
@@ -251,6 +253,8 @@ def _entry_targets() -> dict[str, set[str]]:
         out.setdefault("predicates", set()).update(mod(k.predicates))
         out.setdefault("file checks", set()).update(mod(k.check_file))
         out.setdefault("build checks", set()).update(mod(k.check_built))
+        out.setdefault("world plots", set()).update(mod(k.plot_world))
+        out.setdefault("run plots", set()).update(mod(k.plot_run))
     return out
 
 

@@ -38,6 +38,11 @@ class EnvKind:
     """Measured ``train:`` settings of a task that leaves them out (docs/benchmarks.md)."""
     learners: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Measured ``train.<learner>`` settings per learner, under the file's own."""
+    plot_world: str | None = None
+    """How ``dirl show --plot`` draws a world: ``plot(defn, marks, out, title) -> out``."""
+    plot_run: str | None = None
+    """How ``dirl eval --plot`` draws a run's sampled rollouts: ``plot(run, result,
+    indices, edge labels, title, out, satisfied) -> out``; None: not supported."""
 
 
 ENV_KINDS: dict[str, EnvKind] = {
@@ -50,6 +55,8 @@ ENV_KINDS: dict[str, EnvKind] = {
         # edge once it is solved); step size 1.0, not the paper's 0.3
         train={"algo": "ars", "episodes_per_edge": 30000, "steps_per_edge": 21, "estimate_episodes": 500},
         learners={"ars": {"step_size": 1.0, "directions": 30, "top": 15, "noise": 0.05}},
+        plot_world="dirl_cli.worldplot:plot_rooms",
+        plot_run="dirl_cli.plots.trajectories:plot_rooms_run",
     ),
     "fetch": EnvKind(
         FetchEnvDef,
@@ -60,6 +67,8 @@ ENV_KINDS: dict[str, EnvKind] = {
         # Fetch tasks); TD3Config's own defaults are the measured Fetch settings
         train={"algo": "td3", "episodes_per_edge": 4000, "steps_per_edge": 40, "estimate_episodes": 1000},
         learners={"td3": {}},
+        plot_world="dirl_cli.worldplot:plot_fetch",
+        plot_run="dirl_cli.plots.trajectories:plot_fetch_run",
     ),
     "gymnasium": EnvKind(
         GymnasiumEnvDef,
@@ -67,6 +76,7 @@ ENV_KINDS: dict[str, EnvKind] = {
         predicates="dirl_cli.envs.gymnasium_env:predicate_registry",
         check_file="dirl_cli.envs.registry:check_gymnasium_def",
         check_built="dirl_cli.envs.gymnasium_env:check_envdef",
+        plot_world="dirl_cli.worldplot:plot_gymnasium",
         # none measured: the plain TrainConfig defaults
     ),
 }  # fmt: skip
@@ -110,6 +120,18 @@ def check_env_file(env: EnvDef, loc) -> None:
         _load(ref)(env, loc)
 
 
+def world_plotter(env: EnvDef) -> Any:
+    """The kind's ``plot_world`` function (imported now), or None when it has none."""
+    ref = env_kind(env).plot_world
+    return None if ref is None else _load(ref)
+
+
+def run_plotter(env: EnvDef) -> Any:
+    """The kind's ``plot_run`` function (imported now), or None when it has none."""
+    ref = env_kind(env).plot_run
+    return None if ref is None else _load(ref)
+
+
 def check_gymnasium_def(defn: GymnasiumEnvDef, loc) -> None:
     """Light checks of a `kind: gymnasium` env file: no module imported, no env built."""
     if not defn.env_id:
@@ -140,4 +162,6 @@ __all__ = [
     "make_sim",
     "predicate_registry",
     "require_extra",
+    "run_plotter",
+    "world_plotter",
 ]

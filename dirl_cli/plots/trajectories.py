@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.envdefs import FetchEnvDef, RoomsEnvDef
+from dirl_cli.envdefs import RoomsEnvDef
 from dirl_cli.errors import DirlError
 from dirl_cli.plots.rooms import (
     OBSTACLE_COLOR,
@@ -41,25 +41,32 @@ def plot_run(run: Any, res: Any, out: Path, samples: int = SAMPLES) -> Path:
         f"{run.record.name}: success {res.rate:.3f} ({res.successes}/{res.episodes}); "
         f"{len(idx)} sample rollouts"
     )
-    if isinstance(env, RoomsEnvDef):
-        trajs, edges = [], []
-        for i in idx:
-            L = int(res.lengths[i]) + 1
-            trajs.append(res.trajectories[i, :L, :2])
-            edges.append(np.minimum(res.stages[i, : L - 1], len(labels) - 1))
-        regions = []
-        for j, v in enumerate(run.path[1:], start=1):
-            for a in atoms(run.graph.region(v)):
-                if a.name == "reach" and len(a.args) == 2:
-                    regions.append((f"u{v}" if j else "", (int(a.args[0]), int(a.args[1]))))
-        plot_trajectories(env, trajs, out, edges=edges, labels=labels, regions=regions, title=title)
-        return out
-    if isinstance(env, FetchEnvDef):
-        return _plot_fetch(res, idx, labels, title, out, ok)
-    raise DirlError(f"--plot is not supported for `{env.kind}` environments yet")
+    from dirl_cli.envs.registry import run_plotter
+
+    plot = run_plotter(env)
+    if plot is None:
+        raise DirlError(f"--plot is not supported for `{env.kind}` environments yet")
+    return plot(run, res, idx, labels, title, out, ok)
 
 
-def _plot_fetch(res, idx, labels, title, out: Path, ok) -> Path:
+def plot_rooms_run(run: Any, res: Any, idx, labels, title, out: Path, ok) -> Path:
+    """The sampled rollouts over the rooms map, coloured by edge, the path's targets marked."""
+    env = run.bound.task.env
+    trajs, edges = [], []
+    for i in idx:
+        L = int(res.lengths[i]) + 1
+        trajs.append(res.trajectories[i, :L, :2])
+        edges.append(np.minimum(res.stages[i, : L - 1], len(labels) - 1))
+    regions = []
+    for j, v in enumerate(run.path[1:], start=1):
+        for a in atoms(run.graph.region(v)):
+            if a.name == "reach" and len(a.args) == 2:
+                regions.append((f"u{v}" if j else "", (int(a.args[0]), int(a.args[1]))))
+    plot_trajectories(env, trajs, out, edges=edges, labels=labels, regions=regions, title=title)
+    return out
+
+
+def plot_fetch_run(run: Any, res: Any, idx, labels, title, out: Path, ok) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

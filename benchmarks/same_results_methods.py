@@ -1,25 +1,21 @@
-"""Same seed, same results: a fingerprint of every shipped task x every method on a tiny budget.
+"""Same seed, same results, for every method: train a few tasks with each of the seven
+methods on tiny budgets in two source trees and compare what the runs saved.
 
-Trains each (task, method) pair through the real CLI (``python -m dirl_cli train``) in the
-source tree given by ``--tree`` (default: this checkout), with a budget small enough that the
-whole grid takes a few minutes, and prints one JSON object: for each pair the sha256 of
-every weights/array file of the run (``*.safetensors``, ``*.npy``), the manifest's numbers
-(path, total env steps, per-edge counts, the method's data without wall times) and the
-learning-curve rows without ``wall_s``. Two trees that give the same JSON produced
-bit-identical runs. A refactor is checked by running it on the old tree and the new one:
+    git archive REV | tar -x -C /tmp/base
+    python benchmarks/same_results_methods.py /tmp/base          # the base tree against this one
+    python benchmarks/same_results_methods.py --run > rows.jsonl  # this tree's rows only
 
-    git archive OLD | tar -x -C /tmp/old
-    python benchmarks/same_results_methods.py --tree /tmp/old > old.json
-    python benchmarks/same_results_methods.py > new.json
-    python benchmarks/same_results_methods.py --diff old.json new.json
-
-The tiny budgets are not meant to learn anything; they exercise every code path that
-draws random numbers, trains and saves.
+A row per (task, method): the sha256 of every file the run saved (weights, states, pools,
+resolved task and env files; not the logs), the manifest without its times and versions,
+and the curve rows without their wall times. Two trees give the same results when every
+weight, state and pool file and every manifest and curve number is the same; a resolved
+task.yaml may differ where settings were added (the row says which keys).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import os
@@ -28,125 +24,116 @@ import sys
 import tempfile
 from pathlib import Path
 
-import yaml
-
-HERE = Path(__file__).resolve().parents[1]
-
-TASKS = [
-    "specs/rooms9/phi1.yaml",
-    "specs/rooms9/phi2.yaml",
-    "specs/rooms9/phi4.yaml",
-    "specs/rooms16-open/phi2.yaml",
-    "specs/rooms16-blocked/phi3.yaml",
-    "specs/pointmass/two-goals.yaml",
-]
-
-# Per method: the `train:` keys that make its run tiny (the method's own section included).
-TINY: dict[str, dict] = {
-    "dirl": {"episodes_per_edge": 1200, "estimate_episodes": 100},
-    "spectrl": {"spectrl": {"iterations": 4, "eval_every": 2, "eval_episodes": 20}},
-    "tltl": {"tltl": {"iterations": 4, "eval_every": 2, "eval_episodes": 20}},
-    "qrm": {"qrm": {"env_steps": 1500, "eval_every": 500, "eval_episodes": 10,
-                    "learning_starts": 200, "train_every": 100, "gradient_steps": 10}},
-    "crm": {"crm": {"env_steps": 1500, "eval_every": 500, "eval_episodes": 10,
-                    "learning_starts": 200, "train_every": 100, "gradient_steps": 10}},
-    "hrm": {"hrm": {"env_steps": 1500, "eval_every": 500, "eval_episodes": 10,
-                    "learning_starts": 200, "train_every": 100, "gradient_steps": 10}},
-    "ravi": {"ravi": {"outer_iterations": 2, "option_episodes": 600, "smdp_rollouts": 10,
-                      "sample_rollouts": 20, "region_samples": 20, "eval_episodes": 10}},
-}
-
-VOLATILE = ("wall", "time", "created", "versions", "finished", "started", "sha256_of_task")
+ROOT = Path(__file__).resolve().parents[1]
+TASKS = ["specs/rooms9/phi1.yaml", "specs/rooms9/phi2.yaml", "specs/pointmass/two-goals.yaml"]
+METHODS = ["dirl", "spectrl", "tltl", "qrm", "crm", "hrm", "ravi"]
+DIRL_BUDGET = 1500  # episodes per edge
+TD3 = {"env_steps": 3000, "eval_every": 1000, "eval_episodes": 10, "learning_starts": 300,
+       "train_every": 100, "gradient_steps": 10, "batch_size": 32}  # fmt: skip
+ARS = {"iterations": 6, "eval_every": 3, "eval_episodes": 20, "directions": 6, "top": 3}
+SMALL = {
+    "spectrl": ARS,
+    "tltl": ARS,
+    "qrm": TD3,
+    "crm": TD3,
+    "hrm": TD3,
+    "ravi": {"outer_iterations": 2, "option_episodes": 300, "smdp_rollouts": 10,
+             "sample_rollouts": 20, "region_samples": 20, "eval_episodes": 10, "vi_sweeps": 50},
+}  # fmt: skip
+TIMES = {"created", "versions", "wall_s"}
 
 
-def _strip(obj):
-    """``obj`` without keys that change between identical runs (times, versions)."""
-    if isinstance(obj, dict):
-        return {k: _strip(v) for k, v in obj.items() if not any(w in k for w in VOLATILE)}
-    if isinstance(obj, list):
-        return [_strip(v) for v in obj]
-    return obj
+def _plain(o):
+    """A manifest or curve row without what differs from run to run (times, versions)."""
+    if isinstance(o, dict):
+        return {k: _plain(v) for k, v in o.items() if k not in TIMES and not k.endswith("_s")}
+    if isinstance(o, list):
+        return [_plain(v) for v in o]
+    return o
 
 
-def _task_file(tree: Path, task: str, method: str, out: Path) -> Path:
-    doc = yaml.safe_load((tree / task).read_text(encoding="utf-8"))
-    env = doc["env"]
-    if isinstance(env, str) and env.endswith(".yaml") and not Path(env).is_absolute():
-        doc["env"] = str((tree / task).parent / env)  # a path relative to the shipped task
-    train = dict(doc.get("train") or {})
-    train["method"] = method
-    for k, v in TINY[method].items():
-        train[k] = {**(train.get(k) or {}), **v} if isinstance(v, dict) else v
-    doc["train"] = train
-    doc["eval"] = {**(doc.get("eval") or {}), "episodes": 50}
-    doc["seed"] = 0
-    path = out / f"{Path(task).parent.name}-{Path(task).stem}-{method}.yaml"
-    path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
-    return path
+def run(task_file: str, method: str) -> dict:
+    from dirl_cli.config import load_task
+    from dirl_cli.train import override, train
 
-
-def _fingerprint(run: Path) -> dict:
-    files = {}
-    for p in sorted(run.rglob("*")):
-        if p.is_file() and p.suffix in (".safetensors", ".npy"):
-            files[str(p.relative_to(run))] = hashlib.sha256(p.read_bytes()).hexdigest()
-    m = json.loads((run / "manifest.json").read_text(encoding="utf-8"))
-    keep = {k: m.get(k) for k in ("status", "path", "path_edges", "total_env_steps", "edges",
-                                  "method_data")}
-    curve = []
-    if (run / "curve.jsonl").is_file():
-        curve = [json.loads(line) for line in (run / "curve.jsonl").read_text().splitlines()]
-    return {"files": files, "manifest": _strip(keep), "curve": _strip(curve)}
-
-
-def run_grid(tree: Path, tasks: list[str], methods: list[str]) -> dict:
-    result = {}
-    env = {**os.environ, "PYTHONPATH": str(tree)}
+    budget = DIRL_BUDGET if method == "dirl" else None
+    task = override(load_task(Path(task_file)), seed=0, method=method, episodes_per_edge=budget)
+    if method in SMALL:
+        cfg = dataclasses.replace(task.method_config, **SMALL[method])
+        task = dataclasses.replace(task, method_config=cfg)
+    row: dict = {"task": task_file, "method": method}
     with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        for task in tasks:
-            for method in methods:
-                key = f"{task}::{method}"
-                tf = _task_file(tree, task, method, tmp)
-                run = tmp / f"run-{tf.stem}"
-                p = subprocess.run(
-                    [sys.executable, "-m", "dirl_cli", "train", str(tf), "--out", str(run), "-q"],
-                    cwd=tree, env=env, capture_output=True, text=True,
-                )
-                if not (run / "manifest.json").is_file():
-                    result[key] = {"exit": p.returncode, "error": p.stderr.strip()[-300:]}
-                else:
-                    result[key] = {"exit": p.returncode, **_fingerprint(run)}
-                print(f"{key}: exit {p.returncode}", file=sys.stderr, flush=True)
-    return result
+        rd = Path(tmp) / "run"
+        try:
+            train(task, rd)
+        except Exception as e:  # a refused task is a result too
+            row["error"] = f"{type(e).__name__}: {e}"
+        row["files"] = {
+            str(p.relative_to(rd)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(rd.rglob("*"))
+            if p.is_file() and p.name not in ("manifest.json", "lock", "curve.jsonl")
+            and "logs" not in p.relative_to(rd).parts
+        }  # fmt: skip
+        if (rd / "manifest.json").exists():
+            m = _plain(json.loads((rd / "manifest.json").read_text()))
+            m["config"]["env_file"] = Path(m["config"]["env_file"]).name  # differs by tree
+            row["manifest"] = m
+        if (rd / "curve.jsonl").exists():
+            lines = (rd / "curve.jsonl").read_text().splitlines()
+            row["curve"] = [_plain(json.loads(x)) for x in lines]
+    return row
 
 
-def diff(a: dict, b: dict) -> int:
-    bad = 0
-    for key in sorted(set(a) | set(b)):
-        if a.get(key) != b.get(key):
-            bad += 1
-            print(f"DIFFERENT {key}")
-            for part in ("exit", "error", "files", "manifest", "curve"):
-                if (a.get(key) or {}).get(part) != (b.get(key) or {}).get(part):
-                    print(f"  {part}: {str((a.get(key) or {}).get(part))[:300]}")
-                    print(f"  {' ' * len(part)}  {str((b.get(key) or {}).get(part))[:300]}")
-    print(f"{len(set(a) | set(b)) - bad} identical, {bad} different")
-    return 1 if bad else 0
+def rows_of(tree: Path) -> list[dict]:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), "--run"],
+        cwd=tree, env=env, capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    return [json.loads(x) for x in out.stdout.splitlines() if x.strip()]
+
+
+def differences(a: dict, b: dict) -> list[str]:
+    out = [f"file {f}" for f in sorted(set(a["files"]) | set(b["files"]))
+           if a["files"].get(f) != b["files"].get(f)]  # fmt: skip
+    out += [k for k in ("error", "curve") if a.get(k) != b.get(k)]
+    ma, mb = a.get("manifest") or {}, b.get("manifest") or {}
+    out += [f"manifest.{k}" for k in sorted(set(ma) | set(mb)) if ma.get(k) != mb.get(k)]
+    return out
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--tree", type=Path, default=HERE, help="source tree to run (default: this one)")
-    ap.add_argument("--tasks", nargs="*", default=TASKS)
-    ap.add_argument("--methods", nargs="*", default=list(TINY))
-    ap.add_argument("--diff", nargs=2, type=Path, metavar=("OLD", "NEW"))
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("base", nargs="?", type=Path, help="the other source tree")
+    ap.add_argument("--run", action="store_true", help="print this tree's rows (JSON lines)")
     args = ap.parse_args()
-    if args.diff:
-        old, new = (json.loads(p.read_text(encoding="utf-8")) for p in args.diff)
-        return diff(old, new)
-    print(json.dumps(run_grid(args.tree.resolve(), args.tasks, args.methods), indent=1))
-    return 0
+    if args.run or args.base is None:
+        for t in TASKS:
+            for m in METHODS:
+                print(json.dumps(run(t, m)), flush=True)
+        return 0
+    base, here = rows_of(args.base.resolve()), rows_of(ROOT)
+    same_numbers = 0
+    for a, b in zip(base, here, strict=True):
+        diff = differences(a, b)
+        same = all(d in ("file task.yaml", "manifest.config", "manifest.task_sha256") for d in diff)
+        note = ", ".join(diff) or "identical"
+        if diff and same:  # only the resolved settings differ: added keys are fine, values not
+            ta, tb = a["manifest"]["config"], b["manifest"]["config"]
+            sa, sb = ta["train"].get(a["method"]) or {}, tb["train"].get(b["method"]) or {}
+            changed = [k for k in sa if k in sb and sa[k] != sb[k]]
+            changed += [k for k in ta if k != "train" and ta[k] != tb.get(k)]
+            changed += [
+                k for k in ta["train"] if k != a["method"] and ta["train"][k] != tb["train"].get(k)
+            ]
+            same = not changed
+            note = f"resolved settings gain {sorted(set(sb) - set(sa))}" + (
+                f"; changed: {changed}" if changed else ""
+            )
+        same_numbers += same
+        print(f"{'same' if same else 'DIFFERENT'}  {a['task']} {a['method']}: {note}")
+    print(f"{same_numbers}/{len(base)} runs with the same weights, states, curves and numbers")
+    return 0 if same_numbers == len(base) else 1
 
 
 if __name__ == "__main__":

@@ -129,25 +129,25 @@ METHODS: dict[str, MethodEntry] = {
     ),
     "qrm": MethodEntry(
         "dirl_cli.methods.reward_machines:QRM",
-        "dirl_cli.methods.product:RMConfig",
+        "dirl_cli.method_config:RMConfig",
         "TD3 on the product with the spec's reward machine",
         colour="C3", budget="env_steps", folders=("policy", "checkpoint"), no_export=_MACHINE_STATE,
     ),
     "crm": MethodEntry(
         "dirl_cli.methods.reward_machines:CRM",
-        "dirl_cli.methods.product:RMConfig",
+        "dirl_cli.method_config:RMConfig",
         "QRM plus counterfactual experience of every machine state",
         colour="C4", budget="env_steps", folders=("policy", "checkpoint"), no_export=_MACHINE_STATE,
     ),
     "hrm": MethodEntry(
         "dirl_cli.methods.hrm:HRM",
-        "dirl_cli.methods.hrm:HRMConfig",
+        "dirl_cli.method_config:HRMConfig",
         "options per reward-machine edge (TD3) under a tabular Q controller",
         colour="C5", budget="env_steps", folders=("policy", "checkpoint"), no_export=_MACHINE_STATE,
     ),
     "ravi": MethodEntry(
         "dirl_cli.methods.ravi:RAVI",
-        "dirl_cli.methods.ravi:RAVIConfig",
+        "dirl_cli.method_config:RAVIConfig",
         "abstract value iteration over the graph's regions, ARS options",
         colour="C6", budget="env_steps", folders=("edges", "states", "logs", "ravi"),
         path=True, export="path",
@@ -155,7 +155,7 @@ METHODS: dict[str, MethodEntry] = {
     ),
     "spectrl": MethodEntry(
         "dirl_cli.methods.spectrl:Spectrl",
-        "dirl_cli.methods.spectrl:SpectrlConfig",
+        "dirl_cli.method_config:SpectrlConfig",
         "SPECTRL: ARS on the task monitor's shaped reward",
         colour="C1", budget="env_steps", folders=("policy",),
         no_export="a SPECTRL policy switches networks by its task monitor (monitor state "
@@ -164,7 +164,7 @@ METHODS: dict[str, MethodEntry] = {
     ),
     "tltl": MethodEntry(
         "dirl_cli.methods.tltl:Tltl",
-        "dirl_cli.methods.tltl:TltlConfig",
+        "dirl_cli.method_config:TltlConfig",
         "TLTL: ARS on the robustness of the whole rollout",
         colour="C2", budget="env_steps", folders=("policy",), export="network",
     ),

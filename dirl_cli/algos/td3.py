@@ -13,25 +13,15 @@ normalisation, ReLU hidden layers, tanh scaled to the action bounds), so the res
 that numpy policy, copied from the trained actor. The normalisation statistics are
 fixed once, from the warm-up experience, and shared by the critics.
 
-One episode at a time is the default (``n_envs=1``): on the first Fetch
-edge, collection with 4 or 8 copies was only ~1-2 % faster overall (torch updates take
-~85 % of the time) and, at 300 episodes, learned no better (success 0.92 vs 0.76 averaged
-over 4 seeds; see benchmarks/fetch_td3.py).
-
+One episode at a time is the default (``n_envs=1``); collecting several in lockstep
+was not faster overall (torch updates take most of the time) and learned no better.
 Torch runs with ``cfg.torch_threads`` intra-op threads (a process-wide setting, restored
-on return). On the 2-core development machine one thread is fastest: with two, the
-first Fetch edge trained at 22 instead of 74 gradient steps/s (OpenMP threads spinning
-against each other on small 256 x 256 products), and never faster in any measurement.
-
-Per gradient step (profiled with cProfile on a rooms edge at the paper's sizes): the
-matrix products and their backward pass are ~70 % of an update, Python-level overhead
-~30 % (~2 ms of ~6.5 ms, measured at batch 8). So the twin critics are one batched
-network (:class:`TwinCritic`), the replay buffer is one tensor sampled with one gather,
-and the soft target update is one ``_foreach_lerp_``; measured with
-``benchmarks/td3_speed.py`` (old and new interleaved, CPU time) that is 1.03-1.06x the
-separate critics, within the shared machine's noise. ``bf16`` (off by default) runs the
-updates' products in bfloat16: 1.28x (median of 4 rounds) on this machine's AMX CPU;
-its effect on Fetch success is not measured, only that it learns the rooms test edge.
+on return); one thread is the default, the fastest on the 2-core development machine.
+The twin critics are one batched network (:class:`TwinCritic`), the replay buffer is one
+tensor sampled with one gather, and the soft target update is one ``_foreach_lerp_``
+(fewer Python-level calls per gradient step). ``bf16`` (off by default) runs the updates'
+products in bfloat16; its effect on Fetch success is not measured, only that it learns
+the rooms test edge. Measurements of all of these: docs/benchmarks.md ("Fetch (TD3)").
 """
 
 from __future__ import annotations
@@ -65,8 +55,9 @@ from dirl_cli.limits import (
 
 
 @dataclass
-class TD3Config:
-    """Hyperparameters of :func:`learn` (defaults: the paper's Fetch settings)."""
+class TD3Update:
+    """TD3's own settings, whoever runs its episodes (:func:`learn` on an edge, the numpy
+    agent of the reward-machine methods); defaults: the paper's Fetch settings."""
 
     gamma: Annotated[float, Range(0, 1)] = 0.95
     """Discount factor."""
@@ -98,17 +89,10 @@ class TD3Config:
     """Clip of the target policy smoothing noise, in units of half the action range."""
     policy_delay: Annotated[int, Range(1, MAX_EPISODES)] = 2
     """Actor and target updates once every this many critic updates."""
-    n_envs: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 1
-    """Edge episodes collected in lockstep; training still happens every ``train_every`` steps."""
     normalize_obs: bool = True
     """Normalise observations with mean/std fixed from the warm-up experience."""
     obs_std_floor: Annotated[float, Range(0, 1e6, open_lo=True)] = 1e-2
     """Lower bound of each normalisation std (coordinates nearly constant in the warm-up)."""
-    torch_threads: Annotated[int, Range(1, 1024)] = 1
-    """Torch intra-op threads (capped at os.cpu_count()); 1 was fastest on 2 cores."""
-    bf16: bool = False
-    """Run the updates' matrix products in bfloat16 (CPU autocast; weights, Adam and losses
-    stay float32). Pays only on CPUs with bfloat16 units (AMX, AVX512-BF16)."""
 
     def cross_problems(self) -> list[tuple[str, str]]:
         """(field, why) for settings that cannot work together (each field's own range is
@@ -125,6 +109,20 @@ class TD3Config:
                 )
             ]
         return []
+
+
+@dataclass
+class TD3Config(TD3Update):
+    """Hyperparameters of :func:`learn` (defaults: the paper's Fetch settings): TD3's own
+    and how this torch learner runs its edge episodes."""
+
+    n_envs: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 1
+    """Edge episodes collected in lockstep; training still happens every ``train_every`` steps."""
+    torch_threads: Annotated[int, Range(1, 1024)] = 1
+    """Torch intra-op threads (capped at os.cpu_count()); 1 was fastest on 2 cores."""
+    bf16: bool = False
+    """Run the updates' matrix products in bfloat16 (CPU autocast; weights, Adam and losses
+    stay float32). Pays only on CPUs with bfloat16 units (AMX, AVX512-BF16)."""
 
 
 # ---------------------------------------------------------------------------------------

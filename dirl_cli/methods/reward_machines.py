@@ -7,14 +7,14 @@ pay a constant, self-loops the quantitative value at s' of the state's next targ
 into the sink 0 (:mod:`dirl_cli.rm`). A transition is terminal when the machine ends.
 
 * **QRM** stores the real experience only. In the fork the DiRL paper ran, "QRM" is plain
-  DDPG on this cross product (BASELINES.md section 3), which is what this is.
+  DDPG on this cross product (docs/reward-machine-methods.md), which is what this is.
 * **CRM** ("QRM+CR") adds, for every real step (s, a, s'), the counterfactual experience of
   every live machine state u, (s + u, a, r_u(s'), s' + delta(u, L(s')), done), from
   :meth:`~dirl_cli.rm.step.MachineStepper.experiences`; batch and buffer grow by the number
   of live states, as in the reference. (The reference adds only the states reachable after
   the previous step; every live state is a superset.)
 
-The learner is dirl's TD3 (:mod:`dirl_cli.methods.td3_agent`), not the paper's DDPG: TD3 is
+The learner is dirl's TD3 (:mod:`dirl_cli.algos.td3_agent`), not the paper's DDPG: TD3 is
 the house's tuned off-policy learner for continuous actions, and is DDPG with three fixes
 (twin critics, target smoothing, delayed actor updates). Other settings are the
 reference's (2 x 30 networks, lr 1e-4 / 1e-3, tau 0.01, batch 100, 50 gradient steps per
@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dirl_cli.algos.nets import MLPPolicy
+from dirl_cli.algos.td3_agent import TD3Agent
 from dirl_cli.errors import CheckpointError
 from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.product import (
@@ -40,7 +41,6 @@ from dirl_cli.methods.product import (
     run_product,
     task_machine,
 )
-from dirl_cli.methods.td3_agent import TD3Agent
 from dirl_cli.record import RunManifest
 from dirl_cli.rm.step import MachineStepper
 

@@ -8,9 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dirl_cli.config import load_task
-from dirl_cli.methods import spectrl, tltl
-from dirl_cli.methods.rollout_ars import (
+from dirl_cli.algos.rollout_ars import (
     HeadMLP,
     ProductPolicy,
     RolloutARSConfig,
@@ -18,6 +16,9 @@ from dirl_cli.methods.rollout_ars import (
     learn_rollouts,
     run_policy,
 )
+from dirl_cli.checks import problems
+from dirl_cli.config import load_task
+from dirl_cli.methods import spectrl, tltl
 from dirl_cli.methods.rollout_method import horizon_of
 from dirl_cli.methods.spectrl import SpectrlConfig
 from dirl_cli.train import bind_task
@@ -59,7 +60,7 @@ def make(method: str, name: str, sim=None):
 
 def test_horizons_follow_the_reference_rule():
     got = [horizon_of(SpectrlConfig(), bound_of(f"phi{i}")) for i in (1, 2, 3, 4, 5)]
-    assert got == [50, 50, 70, 50, 70]  # BASELINES.md section 0 (phi1: c = 10)
+    assert got == [50, 50, 70, 50, 70]  # H = 20 d + c, the reference code's rule (phi1: c = 10)
 
 
 @pytest.mark.parametrize("method", ["spectrl", "tltl"])
@@ -117,14 +118,14 @@ def test_policy_must_be_reset():
 
 def test_config_problems():
     bad = RolloutARSConfig(iterations=0, top=40, noise=0.0, hidden=(), stop_success=1.5)
-    assert {f for f, _ in bad.problems()} == {
+    assert {f for f, _ in problems(bad)} == {
         "iterations",
         "top",
         "noise",
         "hidden",
         "stop_success",
     }
-    assert RolloutARSConfig().problems() == []
+    assert problems(RolloutARSConfig()) == []
     task, _ = make("tltl", "phi2")
     with pytest.raises(ValueError, match="cannot exceed"):
         learn_rollouts(task, RolloutARSConfig(top=40), np.random.default_rng(0))

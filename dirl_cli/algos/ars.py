@@ -70,7 +70,7 @@ from typing import Annotated
 import numpy as np
 
 from dirl_cli.algos.base import DEFAULT_EPISODES, LearnCallback, LearnResult
-from dirl_cli.algos.nets import MLPPolicy, init_mlp
+from dirl_cli.algos.nets import MLPPolicy, heading, init_mlp
 from dirl_cli.dataclass_yaml import Len, Range
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv, roll_out
 from dirl_cli.limits import (
@@ -220,6 +220,7 @@ def _rollout_stacked(
     high: np.ndarray,
     states: np.ndarray,
     rng: np.random.Generator,
+    head: str = "box",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One episode per perturbed policy p, all stepped together.
 
@@ -249,7 +250,8 @@ def _rollout_stacked(
             x += b
             if i < last:
                 np.maximum(x, 0.0, out=x)
-        action = mid + np.tanh(x[:, 0, :]) * half
+        u = np.tanh(x[:, 0, :])
+        action = heading(u) if head == "heading" else mid + u * half
         obs, reward, done, _ = env.step(action)
         returns += reward
         visited[t + 1] = obs
@@ -264,7 +266,7 @@ def _stack(p: np.ndarray, d: np.ndarray) -> np.ndarray:
     return out if p.ndim == 2 else out[:, None, :]
 
 
-def _policy(params: list[np.ndarray], mean, std, low, high) -> MLPPolicy:
+def _policy(params: list[np.ndarray], mean, std, low, high, head: str = "box") -> MLPPolicy:
     """The MLPPolicy of ``params`` = [W0^T, b0, W1^T, b1, ...] (weights stored (in, out))."""
     return MLPPolicy(
         weights=[p.T.copy() for p in params[0::2]],
@@ -274,7 +276,14 @@ def _policy(params: list[np.ndarray], mean, std, low, high) -> MLPPolicy:
         act_low=np.asarray(low, dtype=np.float64),
         act_high=np.asarray(high, dtype=np.float64),
         activation="relu",
+        head=head,
     )
+
+
+def policy_head(sim) -> str:
+    """The policy head a simulator asks for (its ``policy_head``; ``box`` when it names none,
+    see :data:`dirl_cli.algos.nets.HEADS`)."""
+    return str(getattr(sim, "policy_head", "box"))
 
 
 def evaluate_success(
@@ -364,7 +373,8 @@ def learn(
         start = init_mlp(sim.obs_dim, sim.act_dim, cfg.hidden, low, high, rng)
         stat = _RunningStat(sim.obs_dim)
     else:
-        start, stat = _warm_start(init, sim.obs_dim, sim.act_dim, cfg)
+        start, stat = _warm_start(init, sim.obs_dim, sim.act_dim, cfg, policy_head(sim))
+    head = policy_head(sim)
     # theta, in the forward pass's layout: [W0^T, b0, W1^T, b1, ...], weights as (in, out)
     params = [
         p for w, b in zip(start.weights, start.biases, strict=True) for p in (w.T.copy(), b.copy())
@@ -387,10 +397,10 @@ def learn(
         idx = rng.integers(0, len(task.start_states), size=n_dir)
         states = task.start_states[np.concatenate([idx, idx])]  # each +- pair shares a start
         returns, success, visited = _rollout_stacked(
-            env, stacked[0::2], stacked[1::2], mean, std, low, high, states, rng
+            env, stacked[0::2], stacked[1::2], mean, std, low, high, states, rng, head
         )
         stat.push(visited)
-        closest.append(float(env.closest.max()))
+        closest.append(float(env.progress.max()))
         succeeded = succeeded or bool(success.any())
 
         sigma = v2t_update(params, deltas, returns, top, cfg.step_size, nu)
@@ -416,7 +426,7 @@ def learn(
             and it - last_check >= cfg.check_every
         ):
             last_check = it
-            policy = _policy(params, *stat.mean_std(cfg.min_std), low, high)
+            policy = _policy(params, *stat.mean_std(cfg.min_std), low, high, head)
             wins, tried, _ = roll_out(
                 task, policy, cfg.check_episodes, rng, env=check_env, need=need
             )
@@ -429,18 +439,20 @@ def learn(
         log.append(row)
         if (callback is not None and callback(dict(row)) is False) or stop:
             break
-    policy = _policy(params, *stat.mean_std(cfg.min_std), low, high)
+    policy = _policy(params, *stat.mean_std(cfg.min_std), low, high, head)
     steps = env.steps_taken + check_env.steps_taken
     return LearnResult(policy=policy, env_steps=steps, log=log, state={"obs_stat": stat.to_array()})
 
 
 def _warm_start(
-    init: LearnResult, obs_dim: int, act_dim: int, cfg: ARSConfig
+    init: LearnResult, obs_dim: int, act_dim: int, cfg: ARSConfig, head: str = "box"
 ) -> tuple[MLPPolicy, _RunningStat]:
     """``init``'s policy and running statistics, checked against this task and ``cfg``."""
     pol = init.policy
     if not isinstance(pol, MLPPolicy) or pol.activation != "relu":
         raise ValueError("ARS continues only from an ARS policy (a ReLU MLPPolicy)")
+    if pol.head != head:
+        raise ValueError(f"the initial policy's head is {pol.head!r}, this task's is {head!r}")
     if (pol.obs_dim, tuple(pol.hidden), pol.act_dim) != (obs_dim, tuple(cfg.hidden), act_dim):
         raise ValueError(
             f"the initial policy is {pol.obs_dim} -> {pol.hidden} -> {pol.act_dim}, this "

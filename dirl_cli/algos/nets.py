@@ -15,6 +15,30 @@ from typing import Any
 import numpy as np
 
 ACTIVATIONS = ("relu", "tanh")
+HEADS = ("box", "heading")
+"""How the network's tanh output u in [-1, 1]^k becomes an action: ``box`` scales it to
+the action bounds; ``heading`` (2 actions: a speed ``v`` and a heading ``a1 = theta/(pi/2)``,
+the rooms world's, moving by ``(v cos theta, v sin theta)``) reads it as the displacement
+itself, clipped to the unit disc, and returns the (v, a1) that moves by it (:func:`heading`).
+With ``box`` a move along the second axis needs ``a1`` at +-1, and bending it one way
+needs ``a1`` just inside +1 while the other way needs the sign of both actions flipped:
+going round an obstacle sideways takes a jump in the action that ARS does not find
+(docs/benchmarks.md, "Unseen tasks"). With ``heading`` every move is a continuous output."""
+
+
+def heading(u: np.ndarray) -> np.ndarray:
+    """(n, 2) displacements (clipped to the unit disc) -> (n, 2) actions (v, theta/(pi/2))
+    with ``(v cos theta, v sin theta)`` the displacement: v >= 0 exactly when u0 >= 0."""
+    u = np.asarray(u, dtype=np.float64)
+    r = np.sqrt(u[..., 0] ** 2 + u[..., 1] ** 2)
+    c = u * np.minimum(1.0, 1.0 / np.maximum(r, 1.0))[..., None]
+    s = np.where(c[..., 0] < 0.0, -1.0, 1.0)
+    x, y = s * c[..., 0], s * c[..., 1]  # x >= 0
+    theta = np.arctan2(y, x)
+    out = np.empty_like(c)
+    out[..., 0] = s * np.minimum(r, 1.0)
+    out[..., 1] = theta * (2.0 / np.pi)
+    return out
 
 
 @dataclass
@@ -28,6 +52,7 @@ class MLPPolicy:
     act_low: np.ndarray
     act_high: np.ndarray
     activation: str = "relu"
+    head: str = "box"  # see HEADS
 
     @property
     def obs_dim(self) -> int:
@@ -47,16 +72,21 @@ class MLPPolicy:
             x = x @ w.T + b
             if i < len(self.weights) - 1:
                 x = np.maximum(x, 0.0) if self.activation == "relu" else np.tanh(x)
+        if self.head == "heading":
+            return heading(np.tanh(x))
         return self.act_low + (np.tanh(x) + 1.0) * 0.5 * (self.act_high - self.act_low)
 
     def architecture(self) -> dict[str, Any]:
-        return {
+        arch = {
             "kind": "mlp",
             "obs_dim": self.obs_dim,
             "act_dim": self.act_dim,
             "hidden": self.hidden,
             "activation": self.activation,
         }
+        if self.head != "box":  # older runs have no head: box
+            arch["head"] = self.head
+        return arch
 
     def to_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """(named float64 arrays, JSON architecture): what a run directory stores."""
@@ -89,9 +119,12 @@ class MLPPolicy:
             act_low=np.asarray(tensors["act_low"], dtype=np.float64),
             act_high=np.asarray(tensors["act_high"], dtype=np.float64),
             activation=str(arch.get("activation", "relu")),
+            head=str(arch.get("head", "box")),
         )
         if pol.activation not in ACTIVATIONS:
             raise ValueError(f"unknown activation {pol.activation!r}")
+        if pol.head not in HEADS or (pol.head == "heading" and pol.act_dim != 2):
+            raise ValueError(f"unknown head {pol.head!r} for {pol.act_dim} actions")
         dims = [pol.obs_dim, *pol.hidden, pol.act_dim]
         if dims != [int(arch["obs_dim"]), *map(int, arch["hidden"]), int(arch["act_dim"])]:
             raise ValueError("layer shapes do not match the architecture")
@@ -154,6 +187,7 @@ def to_torch_module(policy: MLPPolicy):
                 layers.append(lin)
             self.layers = torch.nn.ModuleList(layers)
             self.relu = policy.activation == "relu"
+            self.heading = policy.head == "heading"
 
         def forward(self, obs: torch.Tensor) -> torch.Tensor:
             x = (obs - self.obs_mean) / self.obs_std
@@ -162,6 +196,14 @@ def to_torch_module(policy: MLPPolicy):
                 x = layer(x)
                 if i < n - 1:
                     x = torch.relu(x) if self.relu else torch.tanh(x)
+            if self.heading:  # :func:`heading`
+                u = torch.tanh(x)
+                r = torch.sqrt(u[:, 0] ** 2 + u[:, 1] ** 2)
+                c = u * (1.0 / torch.clamp(r, min=1.0)).unsqueeze(1)
+                s = torch.where(c[:, 0] < 0.0, -torch.ones_like(r), torch.ones_like(r))
+                theta = torch.atan2(s * c[:, 1], s * c[:, 0])
+                return torch.stack([s * torch.clamp(r, max=1.0), theta * (2.0 / 3.141592653589793)], 1)
             return self.act_low + (torch.tanh(x) + 1.0) * 0.5 * (self.act_high - self.act_low)
 
     return _TorchMLP()
+

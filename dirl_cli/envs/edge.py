@@ -60,6 +60,9 @@ class EdgeTask:
     violation_penalty: float = 0.0  # added once, at the step safety is lost for good
     unsafe_penalty: float = 0.0  # added on every later step of an episode that goes on unsafe
     name: str = "edge"
+    # The reach part of the reward, when it is not the target's value (rooms: the value
+    # shaped along the route, envs/rooms_route.py); success is judged by ``target`` alone.
+    reach_reward: QuantFn | None = None
     # Sims that cannot restore states: prefix(states, rng) -> (obs, ready, env steps) drives the
     # batch towards ``states`` by replaying the path to the source (planning/replay.py); copies
     # that are not ready start done and failed. None: ``sim.reset(states)``.
@@ -88,7 +91,8 @@ class EdgeVecEnv:
     safe; ``steps_taken`` counts the environment steps really simulated (done episodes are
     not stepped), summed over every reset of this object. ``closest[i]`` is the highest
     target value episode ``i`` has seen (start state included): how close it came to the
-    target region, whatever its safety.
+    target region, whatever its safety; ``progress[i]`` the same for the reach reward
+    (equal to ``closest`` unless the task shapes it along a route).
     """
 
     def __init__(self, task: EdgeTask, n: int):
@@ -119,6 +123,9 @@ class EdgeVecEnv:
             self.ok = np.zeros(n, dtype=bool)
         self.unsafe = ~(self.psi | self.ok)  # no continuation of the prefix can be safe
         self.closest = _q(task.target, self.obs)
+        self.progress = (
+            self.closest.copy() if task.reach_reward is None else _q(task.reach_reward, self.obs)
+        )
         if task.needs_step:
             self.success = np.zeros(n, dtype=bool)
         else:
@@ -147,7 +154,8 @@ class EdgeVecEnv:
             r_safe = np.minimum(np.where(self.psi, np.maximum(v1, v2), v2), 0.0)
         psi = self.psi & b1
         hit = _q(task.target, obs)
-        reward = hit + r_safe
+        reach = hit if task.reach_reward is None else _q(task.reach_reward, obs)
+        reward = reach + r_safe
         unsafe = ~(psi | ok)
         lost = unsafe & ~self.unsafe
         if task.end_on_violation and task.absorb_violation:  # as if it stayed there
@@ -163,6 +171,7 @@ class EdgeVecEnv:
         self.ok = np.where(active, ok, self.ok)
         self.unsafe = np.where(active, unsafe, self.unsafe)
         np.maximum(self.closest, hit, out=self.closest, where=active)
+        np.maximum(self.progress, reach, out=self.progress, where=active)
         self.success |= success
         done = self.done | success
         if self.t >= task.horizon:

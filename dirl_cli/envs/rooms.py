@@ -340,6 +340,7 @@ class RoomsSim:
     act_dim = 2
     state_dim = 2
     can_restore = True
+    policy_head = "heading"  # ARS policies output a displacement (algos/nets.py, HEADS)
 
     def __init__(self, world: RoomsWorld | RoomsEnvDef):
         self.world = world if isinstance(world, RoomsWorld) else RoomsWorld(world)

@@ -67,10 +67,30 @@ def _onnx_policy(g: _Graph, policy: Any, obs: str, out: str) -> str:
         x = g.op("Gemm", x, g.const(w), g.const(b), transB=1)
         if i < n - 1:
             x = g.op("Relu" if policy.activation == "relu" else "Tanh", x)
+    if getattr(policy, "head", "box") == "heading":
+        return _onnx_heading(g, g.op("Tanh", x), out)
     low = np.asarray(policy.act_low, dtype=np.float64)
     half = 0.5 * (np.asarray(policy.act_high, dtype=np.float64) - low)
     y = g.op("Mul", g.op("Add", g.op("Tanh", x), g.const(1.0)), g.const(half))
     return g.op("Add", g.const(low), y, out=out)
+
+
+def _onnx_heading(g: _Graph, u: str, out: str) -> str:
+    """:func:`dirl_cli.algos.nets.heading` as ONNX nodes (atan2 of x >= 0 via Atan)."""
+    col = [g.const(np.array([0]), np.int64), g.const(np.array([1]), np.int64)]
+    u0, u1 = (g.op("Gather", u, c, axis=1) for c in col)  # (n, 1) each
+    r = g.op("Sqrt", g.op("Add", g.op("Mul", u0, u0), g.op("Mul", u1, u1)))
+    k = g.op("Div", g.const(1.0), g.op("Max", r, g.const(1.0)))
+    c0, c1 = g.op("Mul", u0, k), g.op("Mul", u1, k)
+    neg = g.op("Less", c0, g.const(0.0))
+    s = g.op("Where", neg, g.const(-1.0), g.const(1.0))
+    x, y = g.op("Mul", s, c0), g.op("Mul", s, c1)
+    ratio = g.op("Div", y, g.op("Max", x, g.const(1e-30)))
+    side = g.op("Mul", g.op("Sign", y), g.const(np.pi / 2))
+    theta = g.op("Where", g.op("Greater", x, g.const(0.0)), g.op("Atan", ratio), side)
+    v = g.op("Mul", s, g.op("Min", r, g.const(1.0)))
+    a1 = g.op("Mul", theta, g.const(2.0 / np.pi))
+    return g.op("Concat", v, a1, axis=1, out=out)
 
 
 _ONNX_OPS = {

@@ -35,17 +35,37 @@ def edge_task(bound: Bound, edge: Edge, start_states: np.ndarray) -> EdgeTask:
     """The learning problem of one edge: reach its target from ``start_states``, safely."""
     s, cfg = edge.safety, bound.task.train
     first, second = (s.pred, None) if isinstance(s, Always) else (s.first, s.second)
+    target = bound.pred_fn(bound.graph.target(edge))
+    safe_first = bound.pred_fn(first)
+    safe_second = None if second is None else bound.pred_fn(second)
     return EdgeTask(
         sim=bound.sim,
         start_states=start_states,
-        target=bound.pred_fn(bound.graph.target(edge)),
-        safe_first=bound.pred_fn(first),
-        safe_second=None if second is None else bound.pred_fn(second),
+        target=target,
+        safe_first=safe_first,
+        safe_second=safe_second,
+        reach_reward=route_reward(bound, target, safe_first, safe_second),
         horizon=cfg.steps_per_edge,
         needs_step=edge.src != bound.graph.initial,
         violation_penalty=cfg.violation_penalty,
         name=edge.key,
     )
+
+
+def route_reward(bound: Bound, target, safe_first, safe_second):
+    """The rooms edge reward shaped along the route (envs/rooms_route.py) when the edge needs
+    a detour and ``train.route_reward`` is on; None otherwise (the target's own value)."""
+    from dirl_cli.envs.rooms import RoomsSim
+
+    if not getattr(bound.task.train, "route_reward", True) or not isinstance(bound.sim, RoomsSim):
+        return None
+    from dirl_cli.envs.rooms_route import route_shaped
+
+    safe = safe_first
+    if safe_second is not None:
+        def safe(x):  # b1 then b2: a point of either part is safe ground
+            return np.maximum(safe_first(x), safe_second(x))
+    return route_shaped(bound.sim.world, target, safe)
 
 
 def estimate(

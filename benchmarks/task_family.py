@@ -27,20 +27,20 @@ import random
 from collections import deque
 from pathlib import Path
 
-WORLDS = {
-    "rooms9": ((3, 3), []),
-    "rooms16-open": ((4, 4), []),
-    "rooms16-blocked": ((4, 4), [((0, 1), (1, 1)), ((0, 2), (1, 2)), ((1, 3), (2, 3)), ((2, 2), (3, 2))]),
-}
+ROOT = Path(__file__).resolve().parents[1]
+WORLDS = ("rooms9", "rooms16-open", "rooms16-blocked")  # the env files of dirl_cli/data/envs
 DIRS = {"up": (1, 0), "down": (-1, 0), "right": (0, 1), "left": (0, -1)}
 START = (0, 0)
 
 
 class World:
     def __init__(self, name: str):
-        (self.rows, self.cols), blocked = WORLDS[name]
+        from dirl_cli.config import load_env_file
+
+        env = load_env_file(ROOT / "dirl_cli" / "data" / "envs" / f"{name}.yaml")
+        self.rows, self.cols = (int(x) for x in env.grid)
         self.name = name
-        self.blocked = {frozenset(p) for p in blocked}
+        self.blocked = {frozenset(tuple(int(x) for x in r) for r in p) for p in env.blocked_doors}
 
     def inside(self, r):
         return 0 <= r[0] < self.rows and 0 <= r[1] < self.cols

@@ -64,6 +64,13 @@ class TrainConfig:
     """Extra reward added once at the step an episode's safety is lost for good. The episode
     then ends and that step's reward is charged for each remaining step, as if the agent
     stayed there (measured: more reliable than any one-off penalty; see docs/benchmarks.md)."""
+    edge_retries: Annotated[int, Range(0, 100)] = 2
+    """Fresh-seed restarts of an edge whose learner gave up before any training rollout
+    succeeded, each with the budget left (rooms: only while its target is reachable by open
+    doors through its safe set)."""
+    route_reward: bool = True
+    """Rooms: shape an edge's reach reward along the route through the doors and around its
+    safe set's boxes where the straight way is blocked (`dirl_cli/envs/rooms_route.py`)."""
 
 
 @dataclass

@@ -75,6 +75,10 @@ class EdgeRecord:
     start_states: int = 0
     reached_states: int = 0
     log: str = ""
+    stop: str = ""  # which rule stopped the learner, in words
+    retries: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    """Learner runs given up and restarted with a fresh seed before the last one:
+    {attempt, stop, iterations, env_steps} each."""
 
     # the fields every record must carry, with their JSON types (checked by from_json)
     REQUIRED: ClassVar[dict[str, tuple[type, ...]]] = {
@@ -106,6 +110,8 @@ class EdgeRecord:
         "start_states": _INT,
         "reached_states": _INT,
         "log": (str,),
+        "stop": (str,),
+        "retries": (list,),
     }
 
     @property
@@ -117,8 +123,13 @@ class EdgeRecord:
         return self.status == "done"
 
     def to_json(self) -> dict[str, Any]:
-        """The record as written in ``manifest.json`` (the key order of ``dirl-run/1``)."""
-        return {k: getattr(self, k) for k in _EDGE_ORDER}
+        """The record as written in ``manifest.json`` (the key order of ``dirl-run/1``; ``stop``
+        and ``retries`` only when set, so older records write back as they were)."""
+        out = {k: getattr(self, k) for k in _EDGE_ORDER}
+        for k in ("stop", "retries"):
+            if not out[k]:
+                del out[k]
+        return out
 
     @classmethod
     def from_json(cls, key: str, rec: Any) -> EdgeRecord:
@@ -171,6 +182,8 @@ _EDGE_ORDER = [
     "states",
     "states_sha256",
     "log",
+    "stop",
+    "retries",
 ]
 
 

@@ -76,6 +76,10 @@ class _Progress:
                     f"[{lo:.3f}, {hi:.3f}] ({rec.successes}/{rec.episodes}), "
                     f"{rec.env_steps:,} env steps, {rec.wall_s:.1f} s; " + base.overall()
                 )
+                for r in rec.retries:
+                    base.say(f"  attempt {r['attempt'] + 1}: {r['stop']}; retried with a fresh seed")
+                if rec.stop and (rec.retries or not rec.stop.startswith("passed")):
+                    base.say(f"  learner: {rec.stop}")
 
             def on_finish(self, manifest):
                 base.stop_bar()

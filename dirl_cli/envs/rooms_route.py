@@ -46,27 +46,24 @@ def _grid(world: RoomsWorld, h: float) -> tuple[np.ndarray, np.ndarray]:
     return world.low[0] + h * np.arange(n0), world.low[1] + h * np.arange(n1)
 
 
-def detour_field(
-    world: RoomsWorld,
-    target: Callable[[np.ndarray], np.ndarray],
-    safe: Callable[[np.ndarray], np.ndarray] | None,
-    h: float = STEP,
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """(detour per grid point (n0, n1), NaN where blocked or cut off; the grid's axes),
-    or None when no point needs a detour (the shaped value is then the target's)."""
+def _route_steps(world: RoomsWorld, target, safe, h: float):
+    """Grid steps from every grid point to the closed target region through free, safe
+    grid points (-1: cut off), the target's values there, and the grid's axes; None when
+    no free grid point lies in the target region."""
     x0, x1 = _grid(world, h)
     pts = np.stack(np.meshgrid(x0, x1, indexing="ij"), axis=-1).reshape(-1, 2)
-    ok = world.is_free(pts)
+    free = world.is_free(pts)
+    ok = free.copy()
     if safe is not None:
         ok &= np.asarray(safe(pts), dtype=np.float64) > 0
     tval = np.asarray(target(pts), dtype=np.float64)
-    ok |= world.is_free(pts) & (tval >= 0)  # the closed target region itself
+    ok |= free & (tval >= 0)  # the closed target region itself
     shape = (len(x0), len(x1))
     ok = ok.reshape(shape)
     goal = (tval >= 0).reshape(shape) & ok
     if not goal.any():
         return None
-    steps = np.full(shape, -1, dtype=np.int64)  # grid steps to the goal, -1 unreached
+    steps = np.full(shape, -1, dtype=np.int64)
     todo = deque(zip(*np.nonzero(goal), strict=True))
     steps[goal] = 0
     n0, n1 = shape
@@ -77,14 +74,51 @@ def detour_field(
             if 0 <= a < n0 and 0 <= b < n1 and ok[a, b] and steps[a, b] < 0:
                 steps[a, b] = d
                 todo.append((a, b))
+    return steps, tval.reshape(shape), np.array([x0[0], x1[0], h])
+
+
+def detour_field(
+    world: RoomsWorld,
+    target: Callable[[np.ndarray], np.ndarray],
+    safe: Callable[[np.ndarray], np.ndarray] | None,
+    h: float = STEP,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(detour per grid point (n0, n1), NaN where blocked or cut off; (origin0, origin1, h)),
+    or None when no point needs a detour (the shaped value is then the target's)."""
+    found = _route_steps(world, target, safe, h)
+    if found is None:
+        return None
+    steps, tgrid, origin = found
     reached = steps >= 0
-    detour = np.full(shape, np.nan)
-    tgrid = tval.reshape(shape)
+    detour = np.full(steps.shape, np.nan)
     # geo + target, the extra length: exactly 0 where the straight staircase is free
     detour[reached] = np.maximum(steps[reached] * h + np.minimum(tgrid[reached], 0.0), 0.0)
     if not np.nanmax(detour, initial=0.0) > 0:
         return None
-    return detour, np.array([x0[0], x1[0], h])
+    return detour, origin
+
+
+def reachable(
+    world: RoomsWorld,
+    target: Callable[[np.ndarray], np.ndarray],
+    safe: Callable[[np.ndarray], np.ndarray] | None,
+    states: np.ndarray,
+    h: float = STEP,
+) -> np.ndarray:
+    """Bool (n,): the grid route reaches the target from a grid corner of each state's cell
+    (all True when the target holds no grid point: the grid cannot tell)."""
+    s = np.asarray(states, dtype=np.float64).reshape(-1, 2)
+    found = _route_steps(world, target, safe, h)
+    if found is None:
+        return np.ones(len(s), dtype=bool)
+    steps, _, origin = found
+    top = np.array(steps.shape) - 2
+    cell = np.clip(np.floor((s - origin[:2]) / h).astype(np.int64), 0, top)
+    i, j = cell[:, 0], cell[:, 1]
+    return (
+        (steps[i, j] >= 0) | (steps[i + 1, j] >= 0) | (steps[i, j + 1] >= 0)
+        | (steps[i + 1, j + 1] >= 0)
+    )
 
 
 class RouteShaped:

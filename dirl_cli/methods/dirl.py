@@ -218,6 +218,8 @@ class _EdgeTrainer:
             states=f"states/{key}.npy",
             states_sha256="",
             log=f"logs/{key}.jsonl",
+            stop=out.stop,
+            retries=out.retries or [],
         )
 
 

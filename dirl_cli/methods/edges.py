@@ -57,15 +57,50 @@ def route_reward(bound: Bound, target, safe_first, safe_second):
     a detour and ``train.route_reward`` is on; None otherwise (the target's own value)."""
     from dirl_cli.envs.rooms import RoomsSim
 
-    if not getattr(bound.task.train, "route_reward", True) or not isinstance(bound.sim, RoomsSim):
+    if not bound.task.train.route_reward or not isinstance(bound.sim, RoomsSim):
         return None
     from dirl_cli.envs.rooms_route import route_shaped
 
-    safe = safe_first
-    if safe_second is not None:
-        def safe(x):  # b1 then b2: a point of either part is safe ground
-            return np.maximum(safe_first(x), safe_second(x))
-    return route_shaped(bound.sim.world, target, safe)
+    return route_shaped(bound.sim.world, target, _safe_ground(safe_first, safe_second))
+
+
+def _safe_ground(safe_first, safe_second):
+    if safe_second is None:
+        return safe_first
+
+    def safe(x):  # b1 then b2: a point of either part is safe ground
+        return np.maximum(safe_first(x), safe_second(x))
+
+    return safe
+
+
+def can_reach(bound: Bound, etask: EdgeTask) -> bool:
+    """False when the world shows that no start state can reach the edge's target through its
+    safe set (rooms: closed doors, the safe set's boxes); True otherwise, or when unknown."""
+    from dirl_cli.envs.rooms import RoomsSim
+
+    if not isinstance(bound.sim, RoomsSim):
+        return True
+    from dirl_cli.envs.rooms_route import reachable
+
+    safe = _safe_ground(etask.safe_first, etask.safe_second)
+    return bool(reachable(bound.sim.world, etask.target, safe, etask.start_states).any())
+
+
+def stop_reason(log: list[dict[str, Any]], iterations: int) -> str:
+    """Which rule ended a learner's run, from its last log row, in words."""
+    if not log:
+        return "no iterations"
+    last, it = log[-1], int(log[-1].get("iteration", len(log)))
+    if last.get("gave_up"):
+        return f"gave up at iteration {it} of {iterations} (no progress towards the target)"
+    if last.get("plateaued"):
+        return (f"plateau at iteration {it} of {iterations} (training success "
+                f"{last.get('success_rate', 0.0):.3f})")  # fmt: skip
+    chk = last.get("check_success")
+    if chk is not None and it < iterations:
+        return f"passed the check at iteration {it} of {iterations} ({chk:.3f})"
+    return f"used its budget ({it} iterations)"
 
 
 def estimate(
@@ -123,6 +158,8 @@ class TrainedEdge:
     states: np.ndarray
     log: list[dict[str, Any]]
     wall_s: float
+    stop: str = ""  # which rule stopped the (last) learner run
+    retries: list[dict[str, Any]] | None = None  # the runs before the last one, when retried
 
 
 def train_edge(
@@ -140,19 +177,46 @@ def train_edge(
     etask = edge_task(b, edge, start)
     etask.prefix = prefix  # replay mode: drive the sim to the source first
     t0 = time.perf_counter()
-    result = learner(cfg.algo).learn_fn()(
-        etask, task.learner, edge_rng(task.seed, edge, 0), on_iter,
-        episodes=cfg.episodes_per_edge,
-    )  # fmt: skip
+    learn = learner(cfg.algo).learn_fn()
+    budget, attempt, steps, log, retries = cfg.episodes_per_edge, 0, 0, [], []
+    per_iter = _episodes_per_iteration(task.learner)
+    while True:
+        rng = edge_rng(task.seed, edge, 0) if attempt == 0 else edge_rng(task.seed, edge, 1 + attempt)
+        result = learn(etask, task.learner, rng, on_iter, episodes=budget)
+        steps += int(result.env_steps)
+        rows = result.log if attempt == 0 else [{**r, "attempt": attempt} for r in result.log]
+        log += rows
+        iterations = max(1, budget // per_iter) if per_iter else len(result.log)
+        stop = stop_reason(result.log, iterations)
+        budget -= len(result.log) * per_iter if per_iter else budget
+        never = not any(r.get("success_rate", 0) > 0 for r in result.log)
+        gave_up = bool(result.log) and bool(result.log[-1].get("gave_up"))
+        if not (gave_up and never and attempt < cfg.edge_retries and budget >= 2 * per_iter > 0):
+            break
+        if not can_reach(b, etask):
+            stop += "; not retried: the target cannot be reached through the safe set"
+            break
+        retries.append({"attempt": attempt, "stop": stop, "iterations": len(result.log),
+                        "env_steps": int(result.env_steps)})  # fmt: skip
+        attempt += 1
     succ, est_steps, states = estimate(
         etask, result.policy, cfg.estimate_episodes, edge_rng(task.seed, edge, 1), batch
     )
     return TrainedEdge(
         result.policy,
-        int(result.env_steps),
+        steps,
         int(succ),
         int(est_steps),
         states,
-        result.log,
+        log,
         time.perf_counter() - t0,
+        stop=stop,
+        retries=retries or None,
     )
+
+
+def _episodes_per_iteration(learner_cfg: Any) -> int:
+    """Training episodes one iteration of the learner spends (ARS: 2 x directions); 0 when
+    the learner has no such unit (its budget is then not split across retries)."""
+    directions = getattr(learner_cfg, "directions", None)
+    return 2 * int(directions) if isinstance(directions, int) and directions > 0 else 0

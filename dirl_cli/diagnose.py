@@ -61,17 +61,6 @@ def door_distances(world: Any, sources: set[tuple[int, int]]) -> dict[tuple[int,
     return {r: d for r, (d, _) in _search(world, sources).items()}
 
 
-def _route(world: Any, sources: set[tuple[int, int]], dst: tuple[int, int]) -> list[tuple[int, int]]:
-    """A shortest route of open doors from one of ``sources`` to ``dst`` ([] if there is none)."""
-    found = _search(world, sources)
-    if dst not in found:
-        return []
-    out = [dst]
-    while found[out[-1]][1] is not None:
-        out.append(found[out[-1]][1])
-    return out[::-1]
-
-
 def _target_rooms(graph: Any, edge: Any) -> list[tuple[int, int]]:
     from dirl_cli.spec.ast import atoms
 
@@ -137,6 +126,12 @@ def explain_edge(bound: Any, run_dir: Path, key: str, rec: Any, hooks: Hooks) ->
     edge = next(e for e in graph.edges if e.key == key)
     cfg = bound.task.train
     out = [f"edge u{edge.src} -> u{edge.dst} [{rec.target}] never succeeded:"]
+    from dirl_cli.regions import empty_regions
+
+    report = empty_regions(bound.task)
+    if report is not None and any(r.vertex == edge.dst for r in report.empty):
+        out.append(f"  its target is empty: no state satisfies `{rec.target}`; change the spec")
+        return out
     best_rate = _training_best(run_dir, rec)
     if best_rate is not None:
         ever = "some" if best_rate > 0 else "no"
@@ -215,9 +210,9 @@ def _rooms_reachability(world, bound, run_dir: Path, edge, rec, cfg) -> list[str
             "between (below)"
         )
     if d >= 2:
-        route = _route(world, srcs, t)
-        if len(route) > 2:
-            mid = route[len(route) // 2]
+        split = _checked_split(world, bound, edge, srcs, t)
+        if split is not None:
+            mid, route = split
             lines.append(
                 f"  try: split the edge with a room on the way, e.g. `reach({mid[0]}, {mid[1]}); "
                 f"reach({t[0]}, {t[1]})` (route: {' -> '.join(str(r) for r in route)})"
@@ -229,6 +224,66 @@ def _rooms_reachability(world, bound, run_dir: Path, edge, rec, cfg) -> list[str
         "rollouts ever reached the target"
     )
     return lines
+
+
+def _shortest_routes(world: Any, srcs: set, dst, limit: int = 64) -> list[list[tuple[int, int]]]:
+    """Shortest routes of open doors from a room of ``srcs`` to ``dst`` (at most ``limit``)."""
+    dist = door_distances(world, {dst})
+    adj = _open_doors(world)
+    starts = [s for s in sorted(srcs) if s in dist]
+    if not starts:
+        return []
+    best = min(dist[s] for s in starts)
+    out: list[list[tuple[int, int]]] = []
+
+    def walk(route):
+        if len(out) >= limit:
+            return
+        u = route[-1]
+        if u == dst:
+            out.append(list(route))
+            return
+        for v in sorted(adj[u]):
+            if dist.get(v) == dist[u] - 1:
+                walk(route + [v])
+
+    for s in starts:
+        if dist[s] == best:
+            walk([s])
+    return out
+
+
+def _checked_split(world: Any, bound: Any, edge: Any, srcs: set, t) -> tuple[Any, list] | None:
+    """A room on a shortest open-door route to ``t`` whose centre box the edge's safe set
+    allows, with the suggested split checked: it parses, its subgoal region (inside the
+    safe set) is not empty, and both halves are reachable through open doors. None when no
+    room passes."""
+    from dirl_cli.graph import Always
+    from dirl_cli.spec import parse_spec
+
+    s = edge.safety
+    parts = [s.pred] if isinstance(s, Always) else [s.first, s.second]
+    fns = [bound.pred_fn(p) for p in parts]
+    for route in _shortest_routes(world, srcs, t):
+        inner = route[1:-1]
+        middle = (len(inner) - 1) / 2  # nearest the middle first, then nearest the target
+        for k in sorted(range(len(inner)), key=lambda k: (abs(k - middle), -k)):
+            mid = inner[k]
+            lo, hi = world.centre_box(mid)
+            g = np.linspace(0.05, 0.95, 7)
+            pts = lo + (hi - lo) * np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+            safe = np.max([np.asarray(f(pts), dtype=np.float64) for f in fns], axis=0) > 0
+            if not safe.any():
+                continue  # the subgoal would lie where the spec forbids
+            text = f"reach({mid[0]}, {mid[1]}); reach({t[0]}, {t[1]})"
+            try:
+                parse_spec(text)
+            except Exception:
+                continue
+            if mid not in door_distances(world, srcs) or t not in door_distances(world, {mid}):
+                continue
+            return mid, route
+    return None
 
 
 def explain_failure(bound: Any, manifest: Any, run_dir: Path, hooks: Hooks) -> str:

@@ -189,7 +189,8 @@ def test_failed_edges_are_diagnosed(tmp_path, monkeypatch, capsys):
     assert "unreachable: no route of open doors leads from room (0, 0) to room (1, 1)" in err
     (tmp_path / "far.yaml").write_text("env: rooms9\nspec: reach(0, 1); reach(1, 1)\n")
     code, _, err = run_cli(["train", "far.yaml", "--out", "r2", "-q", "--episodes-per-edge", "3000"], capsys)
-    assert code == 1 and "rollouts ended in room (0, 1)" in err
+    # the route-shaped reward leads it through (0, 0) to (1, 0), where 21 steps end
+    assert code == 1 and "rollouts ended in room (1, 0)" in err
     assert "room (1, 1) is 3 door(s) from room (0, 1)" in err and "train.steps_per_edge:" in err
     assert "reach(1, 0); reach(1, 1)" in err  # a room on the way, as a subgoal
 

@@ -51,6 +51,14 @@ def check_file(path: Path) -> list[str]:
         )
         if problems:
             return [str(p) for p in problems]
+        from dirl_cli.regions import empty_regions
+
+        report = empty_regions(task)
+        if report is not None and report.empty:
+            if report.blocks_every_path:
+                return [f"{path}: " + "; ".join(report.lines())]
+            for line in report.lines():
+                err_console.print(f"warning: {path}: {line}", markup=False, highlight=False)
         g = build_graph(task.spec)
         console.print(
             sanitize(

@@ -238,6 +238,7 @@ def register(app: typer.Typer) -> None:
 
             require_extra(task.env.kind)  # before a run directory is made
             say_imports(task.env, task.env_path)
+            _check_regions(task)
             from dirl_cli.train import default_run_dir
 
             run_dir = out or default_run_dir(task)
@@ -276,6 +277,20 @@ def register(app: typer.Typer) -> None:
         console.print(
             f"run saved in {run_dir}; next: dirl eval {run_dir}", markup=False, highlight=False
         )
+
+
+def _check_regions(task) -> None:
+    """Warn about subgoals no state satisfies; refuse a task that cannot succeed for them."""
+    from dirl_cli.errors import TrainingError
+    from dirl_cli.regions import empty_regions
+
+    report = empty_regions(task)
+    if report is None or not report.empty:
+        return
+    if report.blocks_every_path:
+        raise TrainingError(f"{task.path}: " + "; ".join(report.lines()))
+    for line in report.lines():
+        err_console.print(f"warning: {task.path}: {line}", markup=False, highlight=False)
 
 
 def _last_curve_point(run_dir) -> str:

@@ -46,6 +46,13 @@ def _grid(world: RoomsWorld, h: float) -> tuple[np.ndarray, np.ndarray]:
     return world.low[0] + h * np.arange(n0), world.low[1] + h * np.arange(n1)
 
 
+def aligned(world: RoomsWorld, h: float = STEP) -> bool:
+    """The grid of spacing ``h`` holds every room, wall and door coordinate (then it sees
+    every door and box exactly)."""
+    vals = (world.room_size, world.wall, *world.door)
+    return all(abs(v / h - round(v / h)) < 1e-9 for v in vals)
+
+
 def _route_steps(world: RoomsWorld, target, safe, h: float):
     """Grid steps from every grid point to the closed target region through free, safe
     grid points (-1: cut off), the target's values there, and the grid's axes; None when
@@ -103,15 +110,19 @@ def reachable(
     target: Callable[[np.ndarray], np.ndarray],
     safe: Callable[[np.ndarray], np.ndarray] | None,
     states: np.ndarray,
+    max_length: float | None = None,
     h: float = STEP,
 ) -> np.ndarray:
-    """Bool (n,): the grid route reaches the target from a grid corner of each state's cell
-    (all True when the target holds no grid point: the grid cannot tell)."""
+    """Bool (n,): the grid route reaches the target from a grid corner of each state's cell,
+    in an L1 length of at most ``max_length`` (plus one cell) when given (all True when the
+    target holds no grid point: the grid cannot tell)."""
     s = np.asarray(states, dtype=np.float64).reshape(-1, 2)
-    found = _route_steps(world, target, safe, h)
+    found = _route_steps(world, target, safe, h) if aligned(world, h) else None
     if found is None:
         return np.ones(len(s), dtype=bool)
     steps, _, origin = found
+    if max_length is not None:
+        steps = np.where(steps * h <= max_length + 2 * h, steps, -1)
     top = np.array(steps.shape) - 2
     cell = np.clip(np.floor((s - origin[:2]) / h).astype(np.int64), 0, top)
     i, j = cell[:, 0], cell[:, 1]

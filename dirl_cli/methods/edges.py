@@ -76,15 +76,18 @@ def _safe_ground(safe_first, safe_second):
 
 def can_reach(bound: Bound, etask: EdgeTask) -> bool:
     """False when the world shows that no start state can reach the edge's target through its
-    safe set (rooms: closed doors, the safe set's boxes); True otherwise, or when unknown."""
-    from dirl_cli.envs.rooms import RoomsSim
+    safe set within the horizon (rooms: closed doors, the safe set's boxes, and a step of at
+    most 1, so at most ``sqrt(2) * horizon`` of L1 route); True otherwise, or when unknown."""
+    from dirl_cli.envs.rooms import MAX_STEP, RoomsSim
 
     if not isinstance(bound.sim, RoomsSim):
         return True
     from dirl_cli.envs.rooms_route import reachable
 
     safe = _safe_ground(etask.safe_first, etask.safe_second)
-    return bool(reachable(bound.sim.world, etask.target, safe, etask.start_states).any())
+    longest = float(np.sqrt(2.0)) * MAX_STEP * etask.horizon
+    ok = reachable(bound.sim.world, etask.target, safe, etask.start_states, longest)
+    return bool(ok.any())
 
 
 def stop_reason(log: list[dict[str, Any]], iterations: int) -> str:
@@ -194,7 +197,7 @@ def train_edge(
         if not (gave_up and never and attempt < cfg.edge_retries and budget >= 2 * per_iter > 0):
             break
         if not can_reach(b, etask):
-            stop += "; not retried: the target cannot be reached through the safe set"
+            stop += "; not retried: no route through the safe set reaches the target within the horizon"
             break
         retries.append({"attempt": attempt, "stop": stop, "iterations": len(result.log),
                         "env_steps": int(result.env_steps)})  # fmt: skip

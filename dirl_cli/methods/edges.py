@@ -183,6 +183,9 @@ def train_edge(
     learn = learner(cfg.algo).learn_fn()
     budget, attempt, steps, log, retries = cfg.episodes_per_edge, 0, 0, [], []
     per_iter = _episodes_per_iteration(task.learner)
+    out_of_reach = not can_reach(b, etask)
+    if out_of_reach:  # one iteration makes the (untrained) policy the estimate rolls out
+        budget = max(1, per_iter)
     while True:
         rng = edge_rng(task.seed, edge, 0) if attempt == 0 else edge_rng(task.seed, edge, 1 + attempt)
         result = learn(etask, task.learner, rng, on_iter, episodes=budget)
@@ -191,13 +194,14 @@ def train_edge(
         log += rows
         iterations = max(1, budget // per_iter) if per_iter else len(result.log)
         stop = stop_reason(result.log, iterations)
+        if out_of_reach:
+            stop = (f"not trained: no route through the safe set reaches the target within "
+                    f"{etask.horizon} steps")  # fmt: skip
+            break
         budget -= len(result.log) * per_iter if per_iter else budget
         never = not any(r.get("success_rate", 0) > 0 for r in result.log)
         gave_up = bool(result.log) and bool(result.log[-1].get("gave_up"))
         if not (gave_up and never and attempt < cfg.edge_retries and budget >= 2 * per_iter > 0):
-            break
-        if not can_reach(b, etask):
-            stop += "; not retried: no route through the safe set reaches the target within the horizon"
             break
         retries.append({"attempt": attempt, "stop": stop, "iterations": len(result.log),
                         "env_steps": int(result.env_steps)})  # fmt: skip

@@ -44,7 +44,7 @@ def test_an_edge_that_gave_up_is_retried_with_a_fresh_seed_and_the_budget_left(t
     assert rec.stop
 
 
-def test_no_retry_where_no_route_reaches_the_target(tmp_path):
+def test_an_edge_no_route_reaches_is_not_trained(tmp_path):
     (tmp_path / "envs").mkdir()
     (tmp_path / "envs" / "shut.yaml").write_text(
         "kind: rooms\ngrid: [2, 2]\nblocked_doors: [[[0, 1], [1, 1]], [[1, 0], [1, 1]]]\n"
@@ -55,7 +55,8 @@ def test_no_retry_where_no_route_reaches_the_target(tmp_path):
     except Exception:
         pass
     rec = read_manifest(tmp_path / "run").edges["0-1"]
-    assert rec.retries == [] and "not retried" in rec.stop and rec.iterations == 6
+    assert rec.retries == [] and rec.iterations == 1 and rec.successes == 0
+    assert rec.stop == "not trained: no route through the safe set reaches the target within 21 steps"
 
 
 def test_without_retries_the_first_run_is_kept(tmp_path):

@@ -1,5 +1,5 @@
 """Same seed, same results: runs pinned to what the code before the house refactor
-(commit ce43193) produced, seed 0, on a small budget.
+(commit ce43193) produced, seed 0, on a small budget (rooms rows: re-pinned at issue 22).
 
 Each row was recorded at ce43193 with ``train(override(load_task(TASK), seed=0,
 episodes_per_edge=BUDGET), run_dir)``: the chosen path (None: the search found none),
@@ -23,17 +23,21 @@ from dirl_cli.train import override, train
 ROOT = Path(__file__).resolve().parents[1]
 
 PINNED = {
+    # the three rooms rows re-pinned on purpose at issue 22 (rooms edges: a reach reward
+    # shaped along the route, ARS's heading head, edges no route reaches left untrained);
+    # the point-mass row is still ce43193's
     ("specs/rooms9/phi1.yaml", 3000): (
         [0, 1, 2],
-        {"0-1": [500, 500, 58129, 48115, 10014], "1-2": [500, 500, 36699, 26322, 10377]},
+        {"0-1": [500, 500, 52442, 42256, 10186], "1-2": [500, 500, 36742, 26339, 10403]},
     ),
-    ("specs/rooms9/phi4.yaml", 3000): (None, {"0-1": [0, 500, 65333, 54833, 10500]}),
+    ("specs/rooms9/phi4.yaml", 3000): ([0, 1], {"0-1": [500, 500, 72071, 62000, 10071]}),
     ("specs/rooms16-open/phi2.yaml", 3000): (
-        [0, 2, 3],
+        [0, 1, 3],
         {
-            "0-1": [0, 500, 65333, 54833, 10500],
-            "0-2": [450, 500, 79733, 69865, 9868],
-            "2-3": [500, 500, 49941, 39814, 10127],
+            "0-1": [500, 500, 72071, 62000, 10071],
+            "0-2": [500, 500, 43192, 33249, 9943],
+            "1-3": [500, 500, 35696, 25196, 10500],
+            "2-3": [500, 500, 45928, 35928, 10000],
         },
     ),
     ("specs/pointmass/two-goals.yaml", 3000): (

@@ -30,6 +30,7 @@ class _Progress:
         self.t0 = time.perf_counter()
         self.trained = 0  # edges trained (or loaded from the run) so far
         self.steps = 0  # env steps of those edges
+        self.seen: dict[str, int] = {}  # edge key -> env steps counted (a retry adds the rest)
         base = self
 
         class CB(TrainCallback):
@@ -68,8 +69,9 @@ class _Progress:
 
             def on_edge_end(self, edge, rec):
                 base.stop_bar()
-                base.trained += 1
-                base.steps += int(rec.env_steps)
+                base.trained += edge.key not in base.seen
+                base.steps += int(rec.env_steps) - base.seen.get(edge.key, 0)
+                base.seen[edge.key] = int(rec.env_steps)
                 lo, hi = rec.ci95
                 base.say(
                     f"edge u{edge.src} -> u{edge.dst} [{rec.target}]: p = {rec.estimate:.3f} "
@@ -103,8 +105,12 @@ class _Progress:
             console.print(text, markup=False, highlight=False)
 
     def start_bar(self, edge, budget) -> None:
+        if edge.key in self.seen:
+            self.say(f"retrying edge u{edge.src} -> u{edge.dst} with a fresh seed (its learner gave up "
+                     "before any success and the run would fail)")  # fmt: skip
         if self.quiet or not self.tty:
-            self.say(f"training edge u{edge.src} -> u{edge.dst} (budget {budget:,} episodes)")
+            if edge.key not in self.seen:
+                self.say(f"training edge u{edge.src} -> u{edge.dst} (budget {budget:,} episodes)")
             return
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 

@@ -37,9 +37,11 @@ from dirl_cli.graph import Edge
 from dirl_cli.methods.base import TrainContext
 from dirl_cli.methods.edges import (
     TrainedEdge,
+    after_retry,
     edge_task,
     load_edge_policy,
     load_edge_states,
+    retry_budget,
     train_edge,
 )
 from dirl_cli.methods.parallel import EdgePool
@@ -80,6 +82,14 @@ class PathRollout:
         self.path.advance(obs, self.stage, self.in_stage)
 
 
+def read_log(run_dir: Path, rec: EdgeRecord) -> list[dict[str, Any]]:
+    """An edge's saved per-iteration log rows."""
+    import json
+
+    text = (run_dir / rec.log).read_text()
+    return [json.loads(line) for line in text.splitlines() if line]
+
+
 class _Events(SearchEvents):
     def __init__(self, cb: TrainCallback):
         self.cb = cb
@@ -104,6 +114,16 @@ class _EdgeTrainer:
         self.initial_pool = self.b.sim.initial_states(INITIAL_POOL, rng)
         self.pool = EdgePool(ctx.run_dir, ctx.workers - 1) if ctx.workers > 1 else None
         self.pending: dict[str, Any] = {}  # edge key -> Future of a sibling trained in a worker
+        self.retry: dict[str, int] = {}  # edge key -> training episodes its retry may spend
+
+    def retry_given_up(self) -> bool:
+        """Before a failed search fails the run: mark every edge whose learner gave up before
+        any success, with budget left, for a fresh-seed retry; False when there is none, or
+        when the last search did not ask for an edge marked before (it does not need it)."""
+        if self.retry:
+            return False
+        self.retry = {k: n for k, r in self.m.edges.items() if (n := retry_budget(self.b, r))}
+        return bool(self.retry)
 
     def start_states(self, path: list[Edge]) -> np.ndarray:
         if not path:
@@ -137,6 +157,9 @@ class _EdgeTrainer:
             self.b.task.train.steps_per_edge,
         )
 
+    def prefix(self, path: list[Edge]):
+        return self.replay_prefix(path) if path and not self.b.sim.can_restore else None
+
     def prefetch(self, edges: list[Edge], path: list[Edge]) -> None:
         """Called by the search before it asks for ``edges`` (the siblings out of one popped
         vertex, all started from ``path``): with ``workers > 1``, every edge but the first
@@ -158,19 +181,26 @@ class _EdgeTrainer:
 
     def edge_probability(self, edge: Edge, path: list[Edge]) -> float:
         path_keys = [e.key for e in path]
-        rec = self.cached(edge, path_keys)
+        episodes = self.retry.pop(edge.key, None)
+        rec = self.cached(edge, path_keys) if episodes is None else None
         if rec is not None:
             self.cb.on_edge_start(edge, 0, True)
             self.cb.on_edge_end(edge, rec)
             return rec.estimate
         cfg = self.b.task.train
         start = self.start_states(path)
-        self.cb.on_edge_start(edge, cfg.episodes_per_edge, False)
+        self.cb.on_edge_start(edge, episodes or cfg.episodes_per_edge, False)
         fut = self.pending.pop(edge.key, None)
-        if fut is not None and not fut.cancel():
+        if episodes is not None:  # a retry, here: its log goes after the earlier runs'
+            old = self.m.edges[edge.key]
+            out = train_edge(self.b, edge, start, self.prefix(path), self.batch,
+                             lambda info: self.cb.on_iteration(edge, info),
+                             attempt=len(old.retries) + 1, episodes=episodes)  # fmt: skip
+            out = after_retry(old, read_log(self.run_dir, old), out)
+        elif fut is not None and not fut.cancel():
             out = fut.result()  # trained in a worker (no per-iteration progress from there)
         else:
-            prefix = self.replay_prefix(path) if path and not self.b.sim.can_restore else None
+            prefix = self.prefix(path)
 
             def on_iter(info: dict[str, Any]):
                 self.cb.on_iteration(edge, info)
@@ -211,6 +241,7 @@ class _EdgeTrainer:
             wall_s=round(out.wall_s, 3),
             start_path=path_keys,
             start_states=n_start,
+            retries=out.retries or [],
             reached_states=len(out.states),
             architecture=arch,
             weights=f"edges/{key}.safetensors",
@@ -219,7 +250,6 @@ class _EdgeTrainer:
             states_sha256="",
             log=f"logs/{key}.jsonl",
             stop=out.stop,
-            retries=out.retries or [],
         )
 
 
@@ -237,6 +267,8 @@ class DiRL:
         t0 = time.perf_counter()
         try:
             result = search(b.graph, trainer.edge_probability, _Events(cb), trainer.prefetch)
+            while not result.found and trainer.retry_given_up():  # retried before failing
+                result = search(b.graph, trainer.edge_probability, _Events(cb), trainer.prefetch)
         except BaseException:
             if trainer.pool is not None:
                 trainer.pool.close(abort=True)

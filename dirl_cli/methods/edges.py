@@ -161,8 +161,8 @@ class TrainedEdge:
     states: np.ndarray
     log: list[dict[str, Any]]
     wall_s: float
-    stop: str = ""  # which rule stopped the (last) learner run
-    retries: list[dict[str, Any]] | None = None  # the runs before the last one, when retried
+    stop: str = ""  # which rule stopped the learner
+    retries: list[dict[str, Any]] | None = None  # earlier learner runs of a retried edge
 
 
 def train_edge(
@@ -172,54 +172,82 @@ def train_edge(
     prefix: Any = None,
     batch: int | None = None,
     on_iter: Any = None,
+    attempt: int = 0,
+    episodes: int | None = None,
 ) -> TrainedEdge:
     """Learn one edge's policy from ``start`` and estimate it on fresh rollouts. Depends only
-    on the task, the edge and ``start`` (random streams from (seed, src, dst)), so it gives
-    the same result in any process and in any order."""
+    on the task, the edge, ``start`` and ``attempt`` (random streams from (seed, src, dst);
+    a retry, ``attempt`` k > 0, learns from a stream of its own on ``episodes``, the budget
+    left), so it gives the same result in any process and in any order.
+
+    An edge whose target the world shows out of reach (:func:`can_reach`) is not trained:
+    one learner iteration makes the policy that the estimate rolls out."""
     task, cfg = b.task, b.task.train
     etask = edge_task(b, edge, start)
     etask.prefix = prefix  # replay mode: drive the sim to the source first
     t0 = time.perf_counter()
-    learn = learner(cfg.algo).learn_fn()
-    budget, attempt, steps, log, retries = cfg.episodes_per_edge, 0, 0, [], []
+    budget = cfg.episodes_per_edge if episodes is None else episodes
     per_iter = _episodes_per_iteration(task.learner)
     out_of_reach = not can_reach(b, etask)
-    if out_of_reach:  # one iteration makes the (untrained) policy the estimate rolls out
+    if out_of_reach:
         budget = max(1, per_iter)
-    while True:
-        rng = edge_rng(task.seed, edge, 0) if attempt == 0 else edge_rng(task.seed, edge, 1 + attempt)
-        result = learn(etask, task.learner, rng, on_iter, episodes=budget)
-        steps += int(result.env_steps)
-        rows = result.log if attempt == 0 else [{**r, "attempt": attempt} for r in result.log]
-        log += rows
-        iterations = max(1, budget // per_iter) if per_iter else len(result.log)
-        stop = stop_reason(result.log, iterations)
-        if out_of_reach:
-            stop = (f"not trained: no route through the safe set reaches the target within "
-                    f"{etask.horizon} steps")  # fmt: skip
-            break
-        budget -= len(result.log) * per_iter if per_iter else budget
-        never = not any(r.get("success_rate", 0) > 0 for r in result.log)
-        gave_up = bool(result.log) and bool(result.log[-1].get("gave_up"))
-        if not (gave_up and never and attempt < cfg.edge_retries and budget >= 2 * per_iter > 0):
-            break
-        retries.append({"attempt": attempt, "stop": stop, "iterations": len(result.log),
-                        "env_steps": int(result.env_steps)})  # fmt: skip
-        attempt += 1
+    rng = edge_rng(task.seed, edge, 0 if attempt == 0 else 1 + attempt)
+    result = learner(cfg.algo).learn_fn()(etask, task.learner, rng, on_iter, episodes=budget)
+    iterations = max(1, budget // per_iter) if per_iter else len(result.log)
+    stop = stop_reason(result.log, iterations)
+    if out_of_reach:
+        stop = f"not trained: no route through the safe set reaches the target within {etask.horizon} steps"
     succ, est_steps, states = estimate(
         etask, result.policy, cfg.estimate_episodes, edge_rng(task.seed, edge, 1), batch
     )
+    log = result.log if attempt == 0 else [{**r, "attempt": attempt} for r in result.log]
     return TrainedEdge(
         result.policy,
-        steps,
+        int(result.env_steps),
         int(succ),
         int(est_steps),
         states,
         log,
         time.perf_counter() - t0,
         stop=stop,
-        retries=retries or None,
     )
+
+
+def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge) -> TrainedEdge:
+    """The retried edge as one result: ``out`` (the new learner run and its estimate) with
+    the earlier runs' steps (their estimates included: they were spent), log rows and
+    :attr:`EdgeRecord.retries` entry in front."""
+    before = old.retries + [{
+        "attempt": len(old.retries),
+        "stop": old.stop,
+        "iterations": old.iterations - sum(r["iterations"] for r in old.retries),
+        "env_steps": old.env_steps - sum(r["env_steps"] for r in old.retries),
+    }]  # fmt: skip
+    return TrainedEdge(
+        out.policy,
+        old.env_steps + out.train_env_steps,
+        out.successes,
+        out.estimate_env_steps,
+        out.states,
+        old_log + out.log,
+        old.wall_s + out.wall_s,
+        stop=out.stop,
+        retries=before,
+    )
+
+
+def retry_budget(b: Bound, rec: EdgeRecord) -> int:
+    """Training episodes a retry of the edge of ``rec`` may still spend: 0 unless its learner
+    gave up before any training rollout succeeded, with retries (``train.edge_retries``) and
+    at least two iterations of budget left."""
+    cfg = b.task.train
+    per_iter = _episodes_per_iteration(b.task.learner)
+    if not per_iter or rec.successes or not rec.stop.startswith("gave up"):
+        return 0
+    if len(rec.retries) >= cfg.edge_retries:
+        return 0
+    left = cfg.episodes_per_edge - rec.iterations * per_iter
+    return left if left >= 2 * per_iter else 0
 
 
 def _episodes_per_iteration(learner_cfg: Any) -> int:

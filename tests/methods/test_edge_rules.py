@@ -124,3 +124,11 @@ def test_checked_split_picks_a_safe_room_on_a_shortest_route(tmp_path):
     assert mid != (1, 1) and mid in route and len(route) == 5
     lo, hi = world.centre_box(mid)
     assert np.all(hi > lo)
+
+
+def test_a_run_that_finds_a_path_retries_nothing(tmp_path):
+    # (0, 1) is one door away and solved at once; the far (2, 0) gives up and is not needed
+    task = _task(tmp_path, "reach(2, 0) or reach(0, 1)", train_extra=QUICK_GIVEUP)
+    m = train(task, tmp_path / "run")
+    assert m.path == [0, 2]
+    assert m.edges["0-1"].stop.startswith("gave up") and m.edges["0-1"].retries == []

@@ -80,7 +80,9 @@ def _edge_notes(run: Path) -> list[str]:
         stop = e.get("stop", "")
         if e.get("retries"):
             tries = "; ".join(t["stop"] for t in e["retries"])
-            out.append(f"edge {k} [{e['target']}] retried {len(e['retries'])}x ({tries}); then {stop}, p = {e['estimate']:.3f}")
+            out.append(
+                f"edge {k} [{e['target']}] retried {len(e['retries'])}x ({tries}); then {stop}, p = {e['estimate']:.3f}"
+            )
         elif stop.startswith(("not trained", "plateau")):
             out.append(f"edge {k} [{e['target']}]: {stop}, p = {e['estimate']:.3f}")
     return out

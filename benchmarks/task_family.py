@@ -74,7 +74,7 @@ class World:
     def moves(self, r):
         """(kind, text, end room) of every move of the random family from room r."""
         out = []
-        for name, d in DIRS.items():
+        for _name, d in DIRS.items():
             a = self.step(r, d)
             if not self.open(r, a):
                 continue
@@ -83,7 +83,7 @@ class World:
             if self.open(a, b):
                 out.append(("straight", f"reach{b}", b))
                 out.append(("obstacle", f"(reach{b} ensuring avoid{a})", b))
-            for name2, d2 in DIRS.items():
+            for _name2, d2 in DIRS.items():
                 if d2[0] * d[0] + d2[1] * d[1] != 0:
                     continue
                 c = self.step(a, d2)
@@ -108,9 +108,7 @@ def random_task(rng: random.Random) -> tuple[str, str, str]:
                 continue
             parts.append(f"({m1[1]} or {m2[1]})")
             kinds.append(f"choice({m1[0]}/{m2[0]})")
-            joint = [
-                m for m in world.moves(m1[2]) if m[0] == "single" and world.open(m2[2], m[2])
-            ]
+            joint = [m for m in world.moves(m1[2]) if m[0] == "single" and world.open(m2[2], m[2])]
             if not joint:
                 break
             m = rng.choice(joint)
@@ -155,7 +153,7 @@ def shape_tasks() -> list[tuple[str, str, str, str]]:
                         if kind not in done:
                             done.add(kind)
                             out.append((f"{wname}-{kind}-{dname}-{a[0]}{a[1]}", wname,
-                                        "; ".join(prefix + [last]), f"{kind} {dname} from {a}"))  # fmt: skip
+                                        "; ".join([*prefix, last]), f"{kind} {dname} from {a}"))  # fmt: skip
                 for tname, t in DIRS.items():
                     if t[0] * d[0] + t[1] * d[1] != 0 or f"turn-{tname}" in done:
                         continue
@@ -163,19 +161,19 @@ def shape_tasks() -> list[tuple[str, str, str, str]]:
                     if w.open(a, m) and w.open(m, c):
                         done.add(f"turn-{tname}")
                         out.append((f"{wname}-turning-{dname}-{tname}-{a[0]}{a[1]}", wname,
-                                    "; ".join(prefix + [f"reach{c}"]),
+                                    "; ".join([*prefix, f"reach{c}"]),
                                     f"turning {dname} then {tname} from {a}"))  # fmt: skip
     return out
 
 
 def write(path: Path, world: str, spec: str, description: str) -> None:
-    path.write_text(
-        f"env: {world}\nspec: \"{spec}\"\ndescription: \"{description}\"\nseed: 0\n"
-    )
+    path.write_text(f'env: {world}\nspec: "{spec}"\ndescription: "{description}"\nseed: 0\n')
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("family", choices=["random", "shapes"])
     ap.add_argument("--n", type=int, default=30, help="random: number of tasks")
     ap.add_argument("--seed", type=int, default=0, help="random: the generator's seed")

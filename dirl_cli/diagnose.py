@@ -245,7 +245,7 @@ def _shortest_routes(world: Any, srcs: set, dst, limit: int = 64) -> list[list[t
             return
         for v in sorted(adj[u]):
             if dist.get(v) == dist[u] - 1:
-                walk(route + [v])
+                walk([*route, v])
 
     for s in starts:
         if dist[s] == best:

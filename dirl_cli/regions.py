@@ -30,7 +30,8 @@ class RegionReport:
     def lines(self) -> list[str]:
         out = [
             f"subgoal u{r.vertex}: no state satisfies `{r.text}` (its predicates' boxes do "
-            "not overlap), so every edge into it fails" for r in self.empty
+            "not overlap), so every edge into it fails"
+            for r in self.empty
         ]
         if self.empty and self.blocks_every_path:
             out.append("every route of the spec's graph passes an empty subgoal: the task cannot succeed; "

@@ -202,8 +202,8 @@ def to_torch_module(policy: MLPPolicy):
                 c = u * (1.0 / torch.clamp(r, min=1.0)).unsqueeze(1)
                 s = torch.where(c[:, 0] < 0.0, -torch.ones_like(r), torch.ones_like(r))
                 theta = torch.atan2(s * c[:, 1], s * c[:, 0])
-                return torch.stack([s * torch.clamp(r, max=1.0), theta * (2.0 / 3.141592653589793)], 1)
+                v = s * torch.clamp(r, max=1.0)
+                return torch.stack([v, theta * (2.0 / 3.141592653589793)], 1)
             return self.act_low + (torch.tanh(x) + 1.0) * 0.5 * (self.act_high - self.act_low)
 
     return _TorchMLP()
-

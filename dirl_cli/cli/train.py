@@ -79,7 +79,8 @@ class _Progress:
                     f"{rec.env_steps:,} env steps, {rec.wall_s:.1f} s; " + base.overall()
                 )
                 for r in rec.retries:
-                    base.say(f"  attempt {r['attempt'] + 1}: {r['stop']}; retried with a fresh seed")
+                    n, why = r["attempt"] + 1, r["stop"]
+                    base.say(f"  attempt {n}: {why}; retried with a fresh seed")
                 if rec.stop and (rec.retries or not rec.stop.startswith("passed")):
                     base.say(f"  learner: {rec.stop}")
 

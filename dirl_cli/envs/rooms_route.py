@@ -127,7 +127,9 @@ def reachable(
     cell = np.clip(np.floor((s - origin[:2]) / h).astype(np.int64), 0, top)
     i, j = cell[:, 0], cell[:, 1]
     return (
-        (steps[i, j] >= 0) | (steps[i + 1, j] >= 0) | (steps[i, j + 1] >= 0)
+        (steps[i, j] >= 0)
+        | (steps[i + 1, j] >= 0)
+        | (steps[i, j + 1] >= 0)
         | (steps[i + 1, j + 1] >= 0)
     )
 

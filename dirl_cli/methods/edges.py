@@ -217,12 +217,13 @@ def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge
     """The retried edge as one result: ``out`` (the new learner run and its estimate) with
     the earlier runs' steps (their estimates included: they were spent), log rows and
     :attr:`EdgeRecord.retries` entry in front."""
-    before = old.retries + [{
+    last = {
         "attempt": len(old.retries),
         "stop": old.stop,
         "iterations": old.iterations - sum(r["iterations"] for r in old.retries),
         "env_steps": old.env_steps - sum(r["env_steps"] for r in old.retries),
-    }]  # fmt: skip
+    }
+    before = [*old.retries, last]
     return TrainedEdge(
         out.policy,
         old.env_steps + out.train_env_steps,

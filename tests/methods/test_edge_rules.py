@@ -56,7 +56,9 @@ def test_an_edge_no_route_reaches_is_not_trained(tmp_path):
         pass
     rec = read_manifest(tmp_path / "run").edges["0-1"]
     assert rec.retries == [] and rec.iterations == 1 and rec.successes == 0
-    assert rec.stop == "not trained: no route through the safe set reaches the target within 21 steps"
+    assert (
+        rec.stop == "not trained: no route through the safe set reaches the target within 21 steps"
+    )
 
 
 def test_without_retries_the_first_run_is_kept(tmp_path):
@@ -70,9 +72,15 @@ def test_without_retries_the_first_run_is_kept(tmp_path):
 
 
 def test_stop_reasons_name_the_rule_and_iteration():
-    assert stop_reason([{"iteration": 9, "gave_up": True}], 50).startswith("gave up at iteration 9 of 50")
-    assert "plateau at iteration 90" in stop_reason([{"iteration": 90, "plateaued": True, "success_rate": 0.9}], 500)
-    assert stop_reason([{"iteration": 12, "check_success": 1.0}], 500).startswith("passed the check at iteration 12")
+    assert stop_reason([{"iteration": 9, "gave_up": True}], 50).startswith(
+        "gave up at iteration 9 of 50"
+    )
+    assert "plateau at iteration 90" in stop_reason(
+        [{"iteration": 90, "plateaued": True, "success_rate": 0.9}], 500
+    )
+    assert stop_reason([{"iteration": 12, "check_success": 1.0}], 500).startswith(
+        "passed the check at iteration 12"
+    )
     assert stop_reason([{"iteration": 500}], 500) == "used its budget (500 iterations)"
 
 
@@ -81,15 +89,26 @@ def test_empty_subgoals_are_found_from_the_boxes(tmp_path):
     assert [(r.vertex, r.text) for r in rep.empty] == [(2, "reach(1, 0) & avoid(1, 0)")]
     assert rep.blocks_every_path
     rep = empty_regions(_task(tmp_path, "(reach(0, 1) & reach(0, 2)) or reach(2, 0)"))
-    assert [r.text for r in rep.empty] == ["reach(0, 1) & reach(0, 2)"] and not rep.blocks_every_path
+    assert [r.text for r in rep.empty] == [
+        "reach(0, 1) & reach(0, 2)"
+    ] and not rep.blocks_every_path
     # boxes that touch only on a boundary, and a box inside a room's avoid-free part, are fine
-    assert empty_regions(_task(tmp_path, "reach(1, 0) & avoid(1, 1); reach(2, 0) | !reach(2, 0)")).empty == []
+    assert (
+        empty_regions(
+            _task(tmp_path, "reach(1, 0) & avoid(1, 1); reach(2, 0) | !reach(2, 0)")
+        ).empty
+        == []
+    )
 
 
 def test_check_and_train_report_empty_subgoals(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "bad.yaml").write_text('env: rooms9\nspec: "reach(1, 0); reach(1, 0) & avoid(1, 0)"\n')
-    (tmp_path / "warn.yaml").write_text('env: rooms9\nspec: "(reach(0, 1) & reach(0, 2)) or reach(1, 0)"\n')
+    (tmp_path / "bad.yaml").write_text(
+        'env: rooms9\nspec: "reach(1, 0); reach(1, 0) & avoid(1, 0)"\n'
+    )
+    (tmp_path / "warn.yaml").write_text(
+        'env: rooms9\nspec: "(reach(0, 1) & reach(0, 2)) or reach(1, 0)"\n'
+    )
     code, out, err = run_cli(["check", "bad.yaml", "warn.yaml"], capsys)
     assert code == 1
     assert "error: bad.yaml: subgoal u2: no state satisfies `reach(1, 0) & avoid(1, 0)`" in err
@@ -105,7 +124,9 @@ def test_split_advice_never_puts_a_subgoal_in_a_forbidden_box(tmp_path, monkeypa
     (tmp_path / "obst.yaml").write_text(
         'env: rooms9\nspec: "reach(2, 0) ensuring avoid(1, 0)"\ntrain: {steps_per_edge: 5}\n'
     )
-    code, _, err = run_cli(["train", "obst.yaml", "--out", "r", "-q", "--episodes-per-edge", "600"], capsys)
+    code, _, err = run_cli(
+        ["train", "obst.yaml", "--out", "r", "-q", "--episodes-per-edge", "600"], capsys
+    )
     assert code == 1 and "never succeeded" in err
     assert "reach(1, 0); reach(2, 0)" not in err  # (1, 0)'s centre box is the obstacle
 

@@ -44,7 +44,10 @@ t's perturbed rollouts that succeeded, m1 and m2 the means of s over the window 
 iterations before last and the last one, and se = sqrt((var1 + var2) / W) the standard
 error of m2 - m1 from the windows' sample variances, ARS stops once m2 >= ``plateau_floor``
 and even the optimistic gain m2 - m1 + z se is below g (1 - m2), g of the failure rate
-still left: another W iterations would, at best, remove less than g of the failures. The
+still left: another W iterations would, at best, remove less than g of the failures. It
+also waits while the mean return of the last window beats the one before by more than z of
+its standard errors: progress on the (route-shaped) reward that the success rate does not
+show yet. The
 floor keeps the rule off edges whose perturbed rollouts rarely succeed although the policy
 itself does (the obstacle edge: its perturbations clip the obstacle) and off the ramp
 before learning takes off. Like giving up, the test only watches, and the edge's cost is
@@ -307,11 +310,14 @@ def _hopeless(closest: list[float], succeeded: bool, cfg: ARSConfig) -> bool:
     return recent < 0.0 and recent - before < cfg.giveup_gain * -recent
 
 
-def _plateaued(rates: list[float], cfg: ARSConfig) -> bool:
+def _plateaued(
+    rates: list[float], cfg: ARSConfig, returns: list[float] | None = None
+) -> bool:
     """The training success rate (one value per iteration) has levelled off: over the last
     ``plateau_window`` iterations its mean m2 is at least ``plateau_floor`` and gained on
     the window before, even counted ``plateau_noise`` standard errors high, less than
-    ``plateau_gain`` of 1 - m2."""
+    ``plateau_gain`` of 1 - m2; and the mean return (``returns``, one per iteration, when
+    given) is not still rising by more than ``plateau_noise`` standard errors."""
     w = cfg.plateau_window
     if w is None or len(rates) < 2 * w:
         return False
@@ -320,7 +326,13 @@ def _plateaued(rates: list[float], cfg: ARSConfig) -> bool:
     if m2 < cfg.plateau_floor:
         return False
     se = float(np.sqrt((before.var(ddof=1) + recent.var(ddof=1)) / w))
-    return m2 - m1 + cfg.plateau_noise * se < cfg.plateau_gain * (1.0 - m2)
+    if m2 - m1 + cfg.plateau_noise * se >= cfg.plateau_gain * (1.0 - m2):
+        return False
+    if returns is None or len(returns) < 2 * w:
+        return True
+    r1, r2 = np.asarray(returns[-2 * w : -w]), np.asarray(returns[-w:])
+    se_r = float(np.sqrt((r1.var(ddof=1) + r2.var(ddof=1)) / w))
+    return float(r2.mean() - r1.mean()) <= cfg.plateau_noise * se_r  # progress has stalled too
 
 
 def v2t_update(
@@ -389,6 +401,7 @@ def learn(
     passed = 0  # consecutive passing checks
     closest: list[float] = []  # per iteration: the best target value any rollout reached
     rates: list[float] = []  # per iteration: the fraction of its rollouts that succeeded
+    mean_returns: list[float] = []  # per iteration: the mean return of its rollouts
     succeeded = False  # some training rollout has succeeded
     log: list[dict] = []
     for it in range(1, iterations + 1):
@@ -416,10 +429,11 @@ def learn(
             "closest": closest[-1],
         }
         rates.append(row["success_rate"])
+        mean_returns.append(row["mean_return"])
         stop = _hopeless(closest, succeeded, cfg)
         if stop:
             row["gave_up"] = True
-        elif _plateaued(rates, cfg):
+        elif _plateaued(rates, cfg, mean_returns):
             row["plateaued"] = stop = True
         if (
             cfg.stop_success is not None

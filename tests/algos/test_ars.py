@@ -303,6 +303,17 @@ def test_plateau_stops_on_a_flat_success_rate_not_on_a_slow_rise():
     assert not ars._plateaued([0.9] * 3 + [0.92] * 3, two)
 
 
+def test_plateau_waits_while_the_return_still_rises():
+    cfg = ARSConfig()
+    w = cfg.plateau_window
+    flat = _noisy([0.92] * (2 * w))
+    rng = np.random.default_rng(3)
+    level = list(rng.normal(-5.0, 0.5, 2 * w))
+    rising = list(np.linspace(-8.0, -4.0, 2 * w) + rng.normal(0.0, 0.5, 2 * w))
+    assert ars._plateaued(flat, cfg) and ars._plateaued(flat, cfg, level)
+    assert not ars._plateaued(flat, cfg, rising)  # the shaped return is still improving
+
+
 def test_plateau_only_watches_until_it_stops():
     task = next_room_edge(0)
     cfg = ARSConfig(stop_success=None, plateau_window=5, plateau_gain=1.0, plateau_floor=0.0)

@@ -9,7 +9,7 @@ the shaped reward.
 
 The reward of a step s -> s' is the paper's R_reach + R_safe,
 
-    R_reach = [[target]]_q(s'),
+    R_reach = [[target]]_q(s')   (or the task's ``reach_reward``: rooms, along the route),
     R_safe  = min(0, [[b]]_q(s'))                       for always b,
               min(0, [[b1 or b2]]_q(s')) while psi,      for b1 then b2,
               min(0, [[b2]]_q(s'))       once not psi.

@@ -8,7 +8,9 @@ Each row: task, episodes_per_edge, seed 0, the chosen path (null: no path), tota
 steps and per edge [successes, estimate episodes, env_steps, train_env_steps,
 estimate_env_steps]. The budgets are small (3000 episodes per edge; 10000 where 3000 finds
 no path), so the whole check takes about a minute on 2 cores. tests/test_same_results.py
-pins four of these rows in the default test run.
+pins four of these rows in the default test run. Since issue 22 (the route-shaped reach
+reward, ARS's heading head, unreachable edges left untrained) the rooms rows differ on
+purpose; the test pins the new ones.
 """
 
 from __future__ import annotations

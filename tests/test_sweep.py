@@ -119,8 +119,8 @@ class _StopAfter(TrainCallback):
 
 def test_an_interrupted_job_is_resumed_from_its_run_directory(tmp_path):
     out = tmp_path / "s"
-    (job,) = plan_jobs([PHI1], [0], out, budgets=[600], eval_episodes=50)
-    task = override(load_task(PHI1), seed=0, episodes_per_edge=600)
+    (job,) = plan_jobs([PHI1], [0], out, budgets=[1200], eval_episodes=50)
+    task = override(load_task(PHI1), seed=0, episodes_per_edge=1200)
     with pytest.raises(KeyboardInterrupt):
         train(task, Path(job.run_dir), callback=_StopAfter())
     cut = json.loads((Path(job.run_dir) / "manifest.json").read_text())

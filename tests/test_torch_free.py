@@ -54,7 +54,7 @@ def test_rooms_train_and_eval_with_torch_unimportable(tmp_path):
     env = _no_torch_env(tmp_path)
     run = tmp_path / "run"
     r = _dirl(
-        ["train", "specs/rooms9/phi1.yaml", "--episodes-per-edge", "600", "--out", run, "-q"], env
+        ["train", "specs/rooms9/phi1.yaml", "--episodes-per-edge", "1200", "--out", run, "-q"], env
     )
     assert r.returncode == 0, r.stderr
     assert "TORCH-IMPORT-ATTEMPT" not in r.stderr
@@ -69,7 +69,7 @@ def test_rooms_train_and_eval_with_torch_unimportable(tmp_path):
 def test_a_run_written_with_torch_pt_weights_still_loads(tmp_path):
     import torch
 
-    task = override(load_task(ROOT / "specs/rooms9/phi1.yaml"), episodes_per_edge=600)
+    task = override(load_task(ROOT / "specs/rooms9/phi1.yaml"), episodes_per_edge=1200)
     new = tmp_path / "new"
     train(task, new)
     want = evaluate(load_run(new), 100, seed=5)

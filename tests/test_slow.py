@@ -47,6 +47,15 @@ def test_defaults_only_return_trip_then_obstacle(tmp_path, seed):
     assert success(task, tmp_path / "run") >= 0.9
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("name", ["t1", "t2", "t3a", "t3b", "t5"])
+def test_issue22_unseen_tasks_defaults_only(tmp_path, name, seed):
+    # a give-up that lost a task, a sideways obstacle edge, turning two-door moves and an
+    # obstacle task that plateaued (docs/benchmarks.md, "Unseen tasks")
+    task = override(load_task(ROOT / "benchmarks" / "unseen_tasks" / f"issue22-{name}.yaml"), seed=seed)
+    assert success(task, tmp_path / "run") >= (0.97 if name == "t5" else 0.95)
+
+
 def test_fetch_pick_and_place_k1000(tmp_path):
     pytest.importorskip("gymnasium_robotics")  # the `fetch` extra
     pytest.importorskip("mujoco")

@@ -102,8 +102,8 @@ def test_failed_and_crashed_jobs_are_rows_and_a_rerun_retries_only_the_crash(tmp
 
 def test_an_interrupted_job_is_resumed_from_its_run_directory(tmp_path):
     out = tmp_path / "s"
-    (job,) = plan_jobs([PHI1], [0], out, budgets=[600], eval_episodes=50)
-    task = override(load_task(PHI1), seed=0, episodes_per_edge=600)
+    (job,) = plan_jobs([PHI1], [0], out, budgets=[1200], eval_episodes=50)
+    task = override(load_task(PHI1), seed=0, episodes_per_edge=1200)
     with pytest.raises(KeyboardInterrupt):
         train(task, Path(job.run_dir), callback=StopAfter(1, "on_edge_end"))
     cut = json.loads((Path(job.run_dir) / "manifest.json").read_text())

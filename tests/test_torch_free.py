@@ -14,7 +14,7 @@ from tests.conftest import ROOT, dirl, no_torch_env
 def test_rooms_train_and_eval_with_torch_unimportable(tmp_path):
     env = no_torch_env(tmp_path)
     run = tmp_path / "run"
-    r = dirl("train", "specs/rooms9/phi1.yaml", "--episodes-per-edge", "600", "--out", run, "-q", env=env)
+    r = dirl("train", "specs/rooms9/phi1.yaml", "--episodes-per-edge", "1200", "--out", run, "-q", env=env)
     assert r.returncode == 0, r.stderr
     assert "TORCH-IMPORT-ATTEMPT" not in r.stderr
     assert sorted(p.suffix for p in (run / "edges").iterdir()) == [".safetensors"] * len(
@@ -45,7 +45,7 @@ def test_ravi_trains_and_evaluates_with_torch_unimportable(tmp_path):
 def test_a_run_written_with_torch_pt_weights_still_loads(tmp_path):
     import torch
 
-    task = override(load_task(ROOT / "specs/rooms9/phi1.yaml"), episodes_per_edge=600)
+    task = override(load_task(ROOT / "specs/rooms9/phi1.yaml"), episodes_per_edge=1200)
     new = tmp_path / "new"
     train(task, new)
     want = evaluate(load_run(new), 100, seed=5)

@@ -26,7 +26,8 @@ no better policy).
 Giving up (``giveup_window`` w, ``giveup_gain`` g): an edge whose target is out of reach
 (behind a closed door, too far for the horizon) would spend its whole budget. Each
 iteration records its closest approach c_t, the highest target value any of its rollouts
-reached (:attr:`EdgeVecEnv.closest`); while no training rollout has ever succeeded, ARS
+reached (:attr:`EdgeVecEnv.progress`: along the route where the edge's reward follows one,
+so an edge still getting nearer round a corner is not given up); while no training rollout has ever succeeded, ARS
 stops once the mean of c over the last w iterations is still negative and has gained less
 than g times its distance from 0 on the mean over the w iterations before. The test only
 watches: until it fires the run is the same, random stream included.
@@ -39,7 +40,9 @@ of W iterations before last and the last one, and se = sqrt((var1 + var2) / W) t
 standard error of m2 - m1 from the windows' sample variances, ARS stops once
 m2 >= ``plateau_floor`` and even the optimistic gain m2 - m1 + z se is below g (1 - m2),
 g of the failure rate still left: another W iterations would, at best, remove less than g
-of the failures. The floor keeps the rule off edges whose perturbed rollouts rarely
+of the failures. It also waits while the mean return of the last window beats the one before by more
+than z of its standard errors: progress on the (route-shaped) reward that the success
+rate does not show yet. The floor keeps the rule off edges whose perturbed rollouts rarely
 succeed although the policy itself does (the obstacle edge: its perturbations clip the
 obstacle) and off the ramp before learning takes off. Like giving up, the test only
 watches, and the edge's cost is still estimated on fresh rollouts of the returned (last)
@@ -58,7 +61,7 @@ from typing import Annotated
 import numpy as np
 
 from dirl_cli.algos.base import DEFAULT_EPISODES, LearnCallback, LearnResult
-from dirl_cli.algos.nets import MLPPolicy, init_mlp
+from dirl_cli.algos.nets import MLPPolicy, heading, init_mlp
 from dirl_cli.dataclass_yaml import Len, Range
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv, roll_out
 from dirl_cli.limits import (
@@ -218,6 +221,7 @@ def _rollout_stacked(
     high: np.ndarray,
     states: np.ndarray,
     rng: np.random.Generator,
+    head: str = "box",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One episode per perturbed policy p, all stepped together.
 
@@ -247,7 +251,8 @@ def _rollout_stacked(
             x += b
             if i < last:
                 np.maximum(x, 0.0, out=x)
-        action = mid + np.tanh(x[:, 0, :]) * half
+        u = np.tanh(x[:, 0, :])
+        action = heading(u) if head == "heading" else mid + u * half
         obs, reward, done, _ = env.step(action)
         returns += reward
         visited[t + 1] = obs
@@ -262,7 +267,7 @@ def _stack(p: np.ndarray, d: np.ndarray) -> np.ndarray:
     return out if p.ndim == 2 else out[:, None, :]
 
 
-def _policy(params: list[np.ndarray], mean, std, low, high) -> MLPPolicy:
+def _policy(params: list[np.ndarray], mean, std, low, high, head: str = "box") -> MLPPolicy:
     """The MLPPolicy of ``params`` = [W0^T, b0, W1^T, b1, ...] (weights stored (in, out))."""
     return MLPPolicy(
         weights=[p.T.copy() for p in params[0::2]],
@@ -272,7 +277,14 @@ def _policy(params: list[np.ndarray], mean, std, low, high) -> MLPPolicy:
         act_low=np.asarray(low, dtype=np.float64),
         act_high=np.asarray(high, dtype=np.float64),
         activation="relu",
+        head=head,
     )
+
+
+def policy_head(sim) -> str:
+    """The policy head a simulator asks for (its ``policy_head``; ``box`` when it names none,
+    see :data:`dirl_cli.algos.nets.HEADS`)."""
+    return str(getattr(sim, "policy_head", "box"))
 
 
 def evaluate_success(
@@ -295,11 +307,14 @@ def _hopeless(closest: list[float], succeeded: bool, cfg: ARSConfig) -> bool:
     return recent < 0.0 and recent - before < cfg.giveup_gain * -recent
 
 
-def _plateaued(rates: list[float], cfg: ARSConfig) -> bool:
+def _plateaued(
+    rates: list[float], cfg: ARSConfig, returns: list[float] | None = None
+) -> bool:
     """The training success rate (one value per iteration) has levelled off: over the last
     ``plateau_window`` iterations its mean m2 is at least ``plateau_floor`` and gained on
     the window before, even counted ``plateau_noise`` standard errors high, less than
-    ``plateau_gain`` of 1 - m2."""
+    ``plateau_gain`` of 1 - m2; and the mean return (``returns``, one per iteration, when
+    given) is not still rising by more than ``plateau_noise`` standard errors."""
     w = cfg.plateau_window
     if w is None or len(rates) < 2 * w:
         return False
@@ -308,7 +323,13 @@ def _plateaued(rates: list[float], cfg: ARSConfig) -> bool:
     if m2 < cfg.plateau_floor:
         return False
     se = float(np.sqrt((before.var(ddof=1) + recent.var(ddof=1)) / w))
-    return m2 - m1 + cfg.plateau_noise * se < cfg.plateau_gain * (1.0 - m2)
+    if m2 - m1 + cfg.plateau_noise * se >= cfg.plateau_gain * (1.0 - m2):
+        return False
+    if returns is None or len(returns) < 2 * w:
+        return True
+    r1, r2 = np.asarray(returns[-2 * w : -w]), np.asarray(returns[-w:])
+    se_r = float(np.sqrt((r1.var(ddof=1) + r2.var(ddof=1)) / w))
+    return float(r2.mean() - r1.mean()) <= cfg.plateau_noise * se_r  # progress has stalled too
 
 
 def v2t_update(
@@ -362,7 +383,8 @@ def learn(
         start = init_mlp(sim.obs_dim, sim.act_dim, cfg.hidden, low, high, rng)
         stat = _RunningStat(sim.obs_dim)
     else:
-        start, stat = _warm_start(init, sim.obs_dim, sim.act_dim, cfg)
+        start, stat = _warm_start(init, sim.obs_dim, sim.act_dim, cfg, policy_head(sim))
+    head = policy_head(sim)
     # theta, in the forward pass's layout: [W0^T, b0, W1^T, b1, ...], weights as (in, out)
     params = [
         p for w, b in zip(start.weights, start.biases, strict=True) for p in (w.T.copy(), b.copy())
@@ -376,6 +398,7 @@ def learn(
     passed = 0  # consecutive passing checks
     closest: list[float] = []  # per iteration: the best target value any rollout reached
     rates: list[float] = []  # per iteration: the fraction of its rollouts that succeeded
+    mean_returns: list[float] = []  # per iteration: the mean return of its rollouts
     succeeded = False  # some training rollout has succeeded
     log: list[dict] = []
     for it in range(1, iterations + 1):
@@ -385,10 +408,10 @@ def learn(
         idx = rng.integers(0, len(task.start_states), size=n_dir)
         states = task.start_states[np.concatenate([idx, idx])]  # each +- pair shares a start
         returns, success, visited = _rollout_stacked(
-            env, stacked[0::2], stacked[1::2], mean, std, low, high, states, rng
+            env, stacked[0::2], stacked[1::2], mean, std, low, high, states, rng, head
         )
         stat.push(visited)
-        closest.append(float(env.closest.max()))
+        closest.append(float(env.progress.max()))
         succeeded = succeeded or bool(success.any())
 
         sigma = v2t_update(params, deltas, returns, top, cfg.step_size, nu)
@@ -403,10 +426,11 @@ def learn(
             "closest": closest[-1],
         }
         rates.append(row["success_rate"])
+        mean_returns.append(row["mean_return"])
         stop = _hopeless(closest, succeeded, cfg)
         if stop:
             row["gave_up"] = True
-        elif _plateaued(rates, cfg):
+        elif _plateaued(rates, cfg, mean_returns):
             row["plateaued"] = stop = True
         if (
             cfg.stop_success is not None
@@ -414,7 +438,7 @@ def learn(
             and it - last_check >= cfg.check_every
         ):
             last_check = it
-            policy = _policy(params, *stat.mean_std(cfg.min_std), low, high)
+            policy = _policy(params, *stat.mean_std(cfg.min_std), low, high, head)
             wins, tried, _ = roll_out(
                 task, policy, cfg.check_episodes, rng, env=check_env, need=need
             )
@@ -427,18 +451,20 @@ def learn(
         log.append(row)
         if (callback is not None and callback(dict(row)) is False) or stop:
             break
-    policy = _policy(params, *stat.mean_std(cfg.min_std), low, high)
+    policy = _policy(params, *stat.mean_std(cfg.min_std), low, high, head)
     steps = env.steps_taken + check_env.steps_taken
     return LearnResult(policy=policy, env_steps=steps, log=log, state={"obs_stat": stat.to_array()})
 
 
 def _warm_start(
-    init: LearnResult, obs_dim: int, act_dim: int, cfg: ARSConfig
+    init: LearnResult, obs_dim: int, act_dim: int, cfg: ARSConfig, head: str = "box"
 ) -> tuple[MLPPolicy, _RunningStat]:
     """``init``'s policy and running statistics, checked against this task and ``cfg``."""
     pol = init.policy
     if not isinstance(pol, MLPPolicy) or pol.activation != "relu":
         raise ValueError("ARS continues only from an ARS policy (a ReLU MLPPolicy)")
+    if pol.head != head:
+        raise ValueError(f"the initial policy's head is {pol.head!r}, this task's is {head!r}")
     if (pol.obs_dim, tuple(pol.hidden), pol.act_dim) != (obs_dim, tuple(cfg.hidden), act_dim):
         raise ValueError(
             f"the initial policy is {pol.obs_dim} -> {pol.hidden} -> {pol.act_dim}, this "

@@ -39,6 +39,7 @@ class _Progress:
         self.t0 = time.perf_counter()
         self.trained = 0  # edges trained (or loaded from the run) so far
         self.steps = 0  # env steps of those edges
+        self.seen: dict[str, int] = {}  # edge key -> env steps counted (a retry adds the rest)
         base = self
 
         class CB(TrainCallback):
@@ -77,14 +78,20 @@ class _Progress:
 
             def on_edge_end(self, edge, rec):
                 base.stop_bar()
-                base.trained += 1
-                base.steps += int(rec.env_steps)
+                base.trained += edge.key not in base.seen
+                base.steps += int(rec.env_steps) - base.seen.get(edge.key, 0)
+                base.seen[edge.key] = int(rec.env_steps)
                 lo, hi = rec.ci95
                 base.say(
                     f"edge u{edge.src} -> u{edge.dst} [{rec.target}]: p = {rec.estimate:.3f} "
                     f"[{lo:.3f}, {hi:.3f}] ({rec.successes}/{rec.episodes}), "
                     f"{rec.env_steps:,} env steps, {rec.wall_s:.1f} s; " + base.overall()
                 )
+                for r in rec.retries:
+                    n, why = r["attempt"] + 1, r["stop"]
+                    base.say(f"  attempt {n}: {why}; retried with a fresh seed")
+                if rec.stop and (rec.retries or not rec.stop.startswith("passed")):
+                    base.say(f"  learner: {rec.stop}")
 
             def on_finish(self, manifest):
                 base.stop_bar()
@@ -108,8 +115,12 @@ class _Progress:
             console.print(text, markup=False, highlight=False)
 
     def start_bar(self, edge, budget) -> None:
+        if edge.key in self.seen:
+            self.say(f"retrying edge u{edge.src} -> u{edge.dst} with a fresh seed (its learner gave up "
+                     "before any success and the run would fail)")  # fmt: skip
         if self.quiet or not self.tty:
-            self.say(f"training edge u{edge.src} -> u{edge.dst} (budget {budget:,} episodes)")
+            if edge.key not in self.seen:
+                self.say(f"training edge u{edge.src} -> u{edge.dst} (budget {budget:,} episodes)")
             return
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -246,6 +257,7 @@ def register(app: typer.Typer) -> None:
 
             require_extra(task.env.kind)  # before a run directory is made
             say_imports(task.env, task.env_path)
+            _check_regions(task)
             from dirl_cli.train import default_run_dir
 
             progress.graph_note = method_entry(task.train.method).graph_note
@@ -285,6 +297,20 @@ def register(app: typer.Typer) -> None:
         console.print(
             f"run saved in {run_dir}; next: dirl eval {run_dir}", markup=False, highlight=False
         )
+
+
+def _check_regions(task) -> None:
+    """Warn about subgoals no state satisfies; refuse a task that cannot succeed for them."""
+    from dirl_cli.errors import TrainingError
+    from dirl_cli.regions import empty_regions
+
+    report = empty_regions(task)
+    if report is None or not report.empty:
+        return
+    if report.blocks_every_path:
+        raise TrainingError(f"{task.path}: " + "; ".join(report.lines()))
+    for line in report.lines():
+        err_console.print(f"warning: {task.path}: {line}", markup=False, highlight=False)
 
 
 def _last_curve_point(run_dir) -> str:

@@ -37,17 +37,75 @@ def edge_task(bound: Bound, edge: Edge, start_states: np.ndarray) -> EdgeTask:
     """The learning problem of one edge: reach its target from ``start_states``, safely."""
     s, cfg = edge.safety, bound.task.train
     first, second = (s.pred, None) if isinstance(s, Always) else (s.first, s.second)
+    target = bound.pred_fn(bound.graph.target(edge))
+    safe_first = bound.pred_fn(first)
+    safe_second = None if second is None else bound.pred_fn(second)
     return EdgeTask(
         sim=bound.sim,
         start_states=start_states,
-        target=bound.pred_fn(bound.graph.target(edge)),
-        safe_first=bound.pred_fn(first),
-        safe_second=None if second is None else bound.pred_fn(second),
+        target=target,
+        safe_first=safe_first,
+        safe_second=safe_second,
+        reach_reward=route_reward(bound, target, safe_first, safe_second),
         horizon=cfg.steps_per_edge,
         needs_step=edge.src != bound.graph.initial,
         violation_penalty=cfg.violation_penalty,
         name=edge.key,
     )
+
+
+def route_reward(bound: Bound, target, safe_first, safe_second):
+    """The rooms edge reward shaped along the route (envs/rooms_route.py) when the edge needs
+    a detour and ``train.route_reward`` is on; None otherwise (the target's own value)."""
+    from dirl_cli.envs.rooms import RoomsSim
+
+    if not bound.task.train.route_reward or not isinstance(bound.sim, RoomsSim):
+        return None
+    from dirl_cli.envs.rooms_route import route_shaped
+
+    return route_shaped(bound.sim.world, target, _safe_ground(safe_first, safe_second))
+
+
+def _safe_ground(safe_first, safe_second):
+    if safe_second is None:
+        return safe_first
+
+    def safe(x):  # b1 then b2: a point of either part is safe ground
+        return np.maximum(safe_first(x), safe_second(x))
+
+    return safe
+
+
+def can_reach(bound: Bound, etask: EdgeTask) -> bool:
+    """False when the world shows that no start state can reach the edge's target through its
+    safe set within the horizon (rooms: closed doors, the safe set's boxes, and a step of at
+    most 1, so at most ``sqrt(2) * horizon`` of L1 route); True otherwise, or when unknown."""
+    from dirl_cli.envs.rooms import MAX_STEP, RoomsSim
+
+    if not isinstance(bound.sim, RoomsSim):
+        return True
+    from dirl_cli.envs.rooms_route import reachable
+
+    safe = _safe_ground(etask.safe_first, etask.safe_second)
+    longest = float(np.sqrt(2.0)) * MAX_STEP * etask.horizon
+    ok = reachable(bound.sim.world, etask.target, safe, etask.start_states, longest)
+    return bool(ok.any())
+
+
+def stop_reason(log: list[dict[str, Any]], iterations: int) -> str:
+    """Which rule ended a learner's run, from its last log row, in words."""
+    if not log:
+        return "no iterations"
+    last, it = log[-1], int(log[-1].get("iteration", len(log)))
+    if last.get("gave_up"):
+        return f"gave up at iteration {it} of {iterations} (no progress towards the target)"
+    if last.get("plateaued"):
+        return (f"plateau at iteration {it} of {iterations} (training success "
+                f"{last.get('success_rate', 0.0):.3f})")  # fmt: skip
+    chk = last.get("check_success")
+    if chk is not None and it < iterations:
+        return f"passed the check at iteration {it} of {iterations} ({chk:.3f})"
+    return f"used its budget ({it} iterations)"
 
 
 def estimate(
@@ -106,6 +164,8 @@ class TrainedEdge:
     states: np.ndarray
     log: list[dict[str, Any]]
     wall_s: float
+    stop: str = ""  # which rule stopped the learner
+    retries: list[dict[str, Any]] | None = None  # earlier learner runs of a retried edge
 
 
 def train_edge(
@@ -115,27 +175,87 @@ def train_edge(
     prefix: Any = None,
     batch: int | None = None,
     on_iter: Any = None,
+    attempt: int = 0,
+    episodes: int | None = None,
 ) -> TrainedEdge:
     """Learn one edge's policy from ``start`` and estimate it on fresh rollouts. Depends only
-    on the task, the edge and ``start`` (random streams from (seed, src, dst)), so it gives
-    the same result in any process and in any order."""
+    on the task, the edge, ``start`` and ``attempt`` (random streams from (seed, src, dst);
+    a retry, ``attempt`` k > 0, learns from a stream of its own on ``episodes``, the budget
+    left), so it gives the same result in any process and in any order.
+
+    An edge whose target the world shows out of reach (:func:`can_reach`) is not trained:
+    one learner iteration makes the policy that the estimate rolls out."""
     task, cfg = b.task, b.task.train
     etask = edge_task(b, edge, start)
     etask.prefix = prefix  # replay mode: drive the sim to the source first
     t0 = time.perf_counter()
-    result = learner(cfg.algo).learn_fn()(
-        etask, task.learner, edge_rng(task.seed, edge, 0), on_iter,
-        episodes=cfg.episodes_per_edge,
-    )  # fmt: skip
+    budget = cfg.episodes_per_edge if episodes is None else episodes
+    per_iter = _episodes_per_iteration(task.learner)
+    out_of_reach = not can_reach(b, etask)
+    if out_of_reach:
+        budget = max(1, per_iter)
+    rng = edge_rng(task.seed, edge, 0 if attempt == 0 else 1 + attempt)
+    result = learner(cfg.algo).learn_fn()(etask, task.learner, rng, on_iter, episodes=budget)
+    iterations = max(1, budget // per_iter) if per_iter else len(result.log)
+    stop = stop_reason(result.log, iterations)
+    if out_of_reach:
+        stop = f"not trained: no route through the safe set reaches the target within {etask.horizon} steps"
     succ, est_steps, states = estimate(
         etask, result.policy, cfg.estimate_episodes, edge_rng(task.seed, edge, 1), batch
     )
+    log = result.log if attempt == 0 else [{**r, "attempt": attempt} for r in result.log]
     return TrainedEdge(
         result.policy,
         int(result.env_steps),
         int(succ),
         int(est_steps),
         states,
-        result.log,
+        log,
         time.perf_counter() - t0,
+        stop=stop,
     )
+
+
+def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge) -> TrainedEdge:
+    """The retried edge as one result: ``out`` (the new learner run and its estimate) with
+    the earlier runs' steps (their estimates included: they were spent), log rows and
+    :attr:`EdgeRecord.retries` entry in front."""
+    last = {
+        "attempt": len(old.retries),
+        "stop": old.stop,
+        "iterations": old.iterations - sum(r["iterations"] for r in old.retries),
+        "env_steps": old.env_steps - sum(r["env_steps"] for r in old.retries),
+    }
+    before = [*old.retries, last]
+    return TrainedEdge(
+        out.policy,
+        old.env_steps + out.train_env_steps,
+        out.successes,
+        out.estimate_env_steps,
+        out.states,
+        old_log + out.log,
+        old.wall_s + out.wall_s,
+        stop=out.stop,
+        retries=before,
+    )
+
+
+def retry_budget(b: Bound, rec: EdgeRecord) -> int:
+    """Training episodes a retry of the edge of ``rec`` may still spend: 0 unless its learner
+    gave up before any training rollout succeeded, with retries (``train.edge_retries``) and
+    at least two iterations of budget left."""
+    cfg = b.task.train
+    per_iter = _episodes_per_iteration(b.task.learner)
+    if not per_iter or rec.successes or not rec.stop.startswith("gave up"):
+        return 0
+    if len(rec.retries) >= cfg.edge_retries:
+        return 0
+    left = cfg.episodes_per_edge - rec.iterations * per_iter
+    return left if left >= 2 * per_iter else 0
+
+
+def _episodes_per_iteration(learner_cfg: Any) -> int:
+    """Training episodes one iteration of the learner spends (ARS: 2 x directions); 0 when
+    the learner has no such unit (its budget is then not split across retries)."""
+    directions = getattr(learner_cfg, "directions", None)
+    return 2 * int(directions) if isinstance(directions, int) and directions > 0 else 0

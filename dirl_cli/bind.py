@@ -16,12 +16,14 @@ it never imports ``train``, a method or a learner.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from dirl_cli.config import TaskConfig, load_env_file, load_task
+from dirl_cli.envs.identity import recorded_name
 from dirl_cli.envs.registry import make_sim, predicate_registry
 from dirl_cli.errors import CheckpointError, DirlError
 from dirl_cli.graph import AbstractGraph, build_graph
@@ -113,6 +115,9 @@ def load_run_task(run_dir: Path, record: RunManifest, *, trust_code: bool = Fals
         task = load_task(tpath)
     except DirlError as e:
         raise CheckpointError(f"{run_dir}: the saved task does not load: {e}") from None
+    name = recorded_name(epath.read_text(encoding="utf-8"), record.env, task.env.name)
+    if name != task.env.name:  # a run whose env.yaml was copied without its name
+        task = dataclasses.replace(task, env=dataclasses.replace(task.env, name=name))
     integrity.check_task_matches(run_dir, record, task)
     if record.graph != task_graph(task).to_json():
         raise CheckpointError(

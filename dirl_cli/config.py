@@ -214,6 +214,10 @@ def find_env_file(name: str, task_path: Path, loc: Located) -> Path:
     if not is_path and shipped_env(name) is not None:  # a world shipped with dirl
         return shipped_env(name)
     cands = [probe(c, loc, "env")[0] for c in cands]
+    if is_path:  # a path: say where it points, and what is beside it
+        from dirl_cli.envs.identity import missing_env_path
+
+        raise loc.error(missing_env_path(name, cands[0], task_path), "env")
     known = {f.stem for c in cands for f in c.parent.glob("*.yaml")} | set(shipped_envs())
     raise loc.error(
         f"environment `{name}` not found (looked for envs/{name}.yaml from the task file upwards"

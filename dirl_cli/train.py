@@ -52,7 +52,11 @@ def _resolved_task_yaml(task: TaskConfig) -> str:
 
 
 def _env_yaml(task: TaskConfig) -> str:
-    return task.env_path.read_text(encoding="utf-8")
+    """The run's copy of the env file, with the env's name written in: a file without
+    ``name:`` is named after its stem, and the copy (``env.yaml``) must keep that name."""
+    from dirl_cli.envs.identity import named_env_text
+
+    return named_env_text(task.env_path.read_text(encoding="utf-8"), task.env.name)
 
 
 def new_manifest(task: TaskConfig, graph: AbstractGraph) -> RunManifest:

@@ -140,7 +140,7 @@ def env_from_yaml(loc: Located) -> EnvDef:
             f"unknown environment kind `{kind}`{did_you_mean(str(kind), _ENV_KINDS)}", "kind"
         )
     cls = _ENV_KINDS[kind]
-    defn = fill(cls, data, loc, skip={"kind", "description", "name"})
+    defn = fill(cls, data, loc, skip={"kind", "description", "name", *WORLD_DEFAULTS})
     defn = dataclasses.replace(defn, name=str(data.get("name") or Path(loc.path).stem))
     if isinstance(defn, RoomsEnvDef):
         _check_rooms(defn, loc)
@@ -311,6 +311,7 @@ def load_task(path: str | Path, loc: Located | None = None) -> TaskConfig:
         raise loc.error("`env` must be a string naming a file in envs/", "env")
     env_path = find_env_file(data["env"], path, loc)
     env = load_env_file(env_path)
+    data = _with_world_defaults(data, env_path, env.kind)
 
     spec_text, spec, spec_path, spec_source = _load_spec(data, loc, path)
     aliases_raw = data.get("predicates") or {}
@@ -496,6 +497,42 @@ def _load_eval(data: dict, loc: Located) -> EvalConfig:
             "horizon",
         )
     return ev
+
+
+WORLD_DEFAULTS = ("train", "eval")
+"""Sections an env file may hold for the tasks of its world (a task's own keys win)."""
+
+
+def _with_world_defaults(data: dict, env_path: Path, kind: str) -> dict:
+    """The task's mapping with its env file's ``train:``/``eval:`` under its own, key by key
+    (a learner's section too); each section is checked first where the env file says it."""
+    env_loc = load_yaml(env_path)
+    world = env_loc.data if isinstance(env_loc.data, dict) else {}
+    if not any(world.get(k) is not None for k in WORLD_DEFAULTS):
+        return data
+    out = dict(data)
+    for key in WORLD_DEFAULTS:
+        base = world.get(key)
+        if base is None:
+            continue
+        if not isinstance(base, dict):
+            raise env_loc.error(f"`{key}` must be a mapping of settings for the world's tasks", key)
+        if key == "train":
+            _load_train({"train": base}, env_loc, kind)
+        else:
+            _load_eval({"eval": base}, env_loc)
+        own = data.get(key)
+        if own is None:
+            out[key] = dict(base)
+        elif isinstance(own, dict):
+            merged = dict(base)
+            for k, v in own.items():
+                if isinstance(v, dict) and isinstance(merged.get(k), dict):
+                    merged[k] = {**merged[k], **v}
+                else:
+                    merged[k] = v
+            out[key] = merged
+    return out
 
 
 def _default_name(path: Path) -> str:

@@ -84,7 +84,28 @@ class GymnasiumEnvDef:
     kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments passed to ``gymnasium.make`` (or the class)."""
     predicates: str = ""
-    """Python module that registers the env's atomic predicates."""
+    """Python module that registers the env's atomic predicates (optional with ``atoms``)."""
+    atoms: Any = None
+    """Declarative atomic predicates: name -> ``ball``/``box``/``halfspace``/``not``/``all``/
+    ``any`` over named observation coordinates (:mod:`dirl_cli.predicates.declarative`)."""
+    observation: Any = None
+    """Which parts of the observation dirl sees, in order: ``[{key, index, names}, ...]``
+    (:mod:`dirl_cli.envs.wrappers`); a Dict observation without it is flattened whole."""
+    wrappers: Any = ()
+    """gymnasium wrappers by name, innermost first: ``[{name: TimeLimit, max_episode_steps: 100}]``."""
+    reset_options: dict[str, Any] = field(default_factory=dict)
+    """``options`` passed to every ``reset`` (e.g. PointMaze's ``reset_cell``)."""
+    state: str = "auto"
+    """How states are saved: ``auto`` (the predicates module's or the env's
+    get_state/set_state, else MuJoCo's physics state, else replay), ``mujoco``,
+    ``methods`` or ``replay``."""
+    state_attributes: tuple[str, ...] | None = None
+    """With MuJoCo states: the unwrapped env's attributes saved beside the physics (default:
+    its numeric numpy arrays, e.g. a maze's ``goal``)."""
+    pool: Annotated[int, Range(1, 4096)] = 64
+    """Env copies built at most when states can be restored (more rollouts share them)."""
+    plot: Any = None
+    """``{x: DIM, y: DIM}``: the two observation coordinates pictures draw."""
     kind: str = "gymnasium"
     name: str = "gymnasium"
 

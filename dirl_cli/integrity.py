@@ -40,6 +40,10 @@ def code_it_runs(env: EnvDef) -> str | None:
     """What loading ``env`` imports and calls, in words; None when it runs no file's code."""
     if not isinstance(env, GymnasiumEnvDef):
         return None
+    from dirl_cli.envs.wrappers import names_code
+
+    if not names_code(env):  # a registered id, wrappers by name, declared atoms: data only
+        return None
     env_id = str(env.env_id)
     if ":" in env_id:
         mod, _, attr = env_id.partition(":")
@@ -48,7 +52,7 @@ def code_it_runs(env: EnvDef) -> str | None:
         what = f"builds gymnasium id `{env_id}`"
     if env.kwargs:
         what += " with kwargs " + ", ".join(f"`{k}`" for k in env.kwargs)
-    return what + f"; it imports predicates module `{env.predicates}`"
+    return what + (f"; it imports predicates module `{env.predicates}`" if env.predicates else "")
 
 
 def require_trust(env: EnvDef, where: Path, trust_code: bool) -> None:

@@ -49,8 +49,11 @@ from typing import Any
 import numpy as np
 
 from dirl_cli.envdefs import GymnasiumEnvDef
+from dirl_cli.envs import wrappers as yw
+from dirl_cli.envs.wrappers import Selector, YamlProblem
 from dirl_cli.errors import ConfigError, DirlError, did_you_mean
 from dirl_cli.predicates import PredicateRegistry
+from dirl_cli.predicates.declarative import AtomProblem, registry_from_atoms
 
 _SEED_HIGH = 2**31 - 1
 
@@ -59,16 +62,21 @@ class _Problem(Exception):
     """A problem with one key of a gymnasium env file (located by the caller when it can);
     ``detail`` is the user's own traceback when their code raised."""
 
-    def __init__(self, key: str, message: str, detail: str = ""):
+    def __init__(self, key: str | tuple, message: str, detail: str = ""):
         super().__init__(message)
-        self.key = key
+        self.keys = key if isinstance(key, tuple) else (key,)
+        self.key = ".".join(str(k) for k in self.keys)
         self.message = message
         self.detail = detail
+
+    @classmethod
+    def of(cls, e: YamlProblem | AtomProblem) -> _Problem:
+        return cls(tuple(e.keys) or ("env_id",), e.message)
 
 
 def _located(defn: GymnasiumEnvDef, problem: _Problem, loc: Any = None) -> DirlError:
     if loc is not None:
-        err = loc.error(problem.message, problem.key)
+        err = loc.error(problem.message, *problem.keys)
     else:
         err = ConfigError(f"environment `{defn.name}`: `{problem.key}`: {problem.message}")
     if problem.detail:  # the one-line message first, then the user's traceback under it
@@ -118,11 +126,16 @@ def import_user_module(name: str, key: str) -> ModuleType:
         ) from e
 
 
-def load_predicates_module(defn: GymnasiumEnvDef) -> ModuleType:
-    """The env's predicates module, checked for a ``REGISTRY``."""
+def load_predicates_module(defn: GymnasiumEnvDef) -> ModuleType | None:
+    """The env's predicates module, checked for a ``REGISTRY`` (None: the env file declares
+    its predicates under ``atoms:`` and names no module)."""
     if not defn.predicates:
+        if defn.atoms:
+            return None
         raise _Problem(
-            "predicates", "name a Python module that defines REGISTRY (the atomic predicates)"
+            "predicates",
+            "name a Python module that defines REGISTRY (the atomic predicates), or declare "
+            "them under `atoms:`",
         )
     mod = import_user_module(defn.predicates, "predicates")
     reg = getattr(mod, "REGISTRY", None)
@@ -172,25 +185,51 @@ def env_factory(defn: GymnasiumEnvDef) -> Callable[[], Any]:
             )
         env_id = attr
     if env_id not in gym.envs.registry:
-        raise _Problem(
-            "env_id",
-            f"`{env_id}` is not a registered gymnasium id"
-            f"{did_you_mean(env_id, list(gym.envs.registry))}",
-        )
+        hint = yw.registered_hint(env_id) or did_you_mean(env_id, list(gym.envs.registry))
+        raise _Problem("env_id", f"`{env_id}` is not a registered gymnasium id{hint}")
     spec = dataclasses.replace(gym.spec(env_id), max_episode_steps=None)
     return lambda: gym.make(spec, disable_env_checker=True, **kwargs)
 
 
-def _spaces(env: Any, env_id: str) -> tuple[int, int, np.ndarray, np.ndarray, Any]:
+def time_limit(defn: GymnasiumEnvDef) -> int | None:
+    """``max_episode_steps`` of a ``TimeLimit`` the env file names (dirl counts the steps of
+    each of its episodes itself, so that restoring a state restarts the count)."""
+    limit = None
+    for name, kwargs in yw.parse_wrappers(defn.wrappers):
+        if name == "TimeLimit":
+            steps = kwargs.get("max_episode_steps")
+            if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+                raise YamlProblem("`TimeLimit` needs `max_episode_steps`, a positive integer", "wrappers")
+            limit = steps if limit is None else min(limit, steps)
+    return limit
+
+
+def wrapped_factory(defn: GymnasiumEnvDef) -> Callable[[], Any]:
+    """:func:`env_factory` with the env file's wrappers around each copy (``TimeLimit``
+    left to dirl: :func:`time_limit`)."""
+    make = env_factory(defn)
+    time_limit(defn)
+    if not yw.parse_wrappers(defn.wrappers):
+        return make
+    others = dataclasses.replace(
+        defn,
+        wrappers=[w for w in defn.wrappers if (w if isinstance(w, str) else w.get("name")) != "TimeLimit"],
+    )
+
+    def build():
+        return yw.apply_wrappers(make(), others)
+
+    return build
+
+
+def _spaces(env: Any, env_id: str, defn: GymnasiumEnvDef | None = None):
     from gymnasium import spaces
 
     obs_space, act_space = env.observation_space, env.action_space
-    if not isinstance(obs_space, spaces.Box) or len(obs_space.shape) != 1:
-        raise _Problem(
-            "env_id",
-            f"`{env_id}` has observation space {obs_space}; dirl needs a flat Box "
-            "(wrap the env, e.g. with gymnasium.wrappers.FlattenObservation)",
-        )
+    try:
+        selector = Selector(obs_space, defn.observation if defn is not None else None)
+    except YamlProblem as e:
+        raise _Problem.of(e) from None
     if not isinstance(act_space, spaces.Box) or len(act_space.shape) != 1:
         raise _Problem(
             "env_id",
@@ -205,41 +244,86 @@ def _spaces(env: Any, env_id: str) -> tuple[int, int, np.ndarray, np.ndarray, An
             f"`{env_id}` has unbounded actions {act_space}; dirl's policies need finite "
             "bounds (wrap the env, e.g. with gymnasium.wrappers.ClipAction)",
         )
-    return int(obs_space.shape[0]), int(act_space.shape[0]), low, high, act_space.dtype
+    return selector, int(act_space.shape[0]), low, high, act_space.dtype
 
 
-def state_functions(module: ModuleType, env: Any):
-    """``(get, set)`` acting on one env copy, or None when the env cannot restore a state."""
+class _States:
+    """How one env's states are saved: ``mode`` is ``module`` (the predicates module's
+    get_state/set_state), ``methods`` (the unwrapped env's), ``mujoco`` (its physics,
+    :mod:`dirl_cli.envs.mujoco_state`) or ``replay`` (none)."""
+
+    def __init__(self, mode: str, get=None, set_=None, mujoco=None):
+        self.mode, self.get, self.set, self.mujoco = mode, get, set_, mujoco
+
+
+def state_functions(module: ModuleType | None, env: Any, defn: GymnasiumEnvDef | None = None):
+    """``(get, set)`` acting on one env copy, or None when the env cannot restore a state
+    (``set`` returns the observation; MuJoCo states: see :func:`states_of`)."""
+    st = states_of(module, env, defn)
+    return None if st.mode in ("replay", "mujoco") else (st.get, st.set)
+
+
+def states_of(module: ModuleType | None, env: Any, defn: GymnasiumEnvDef | None = None) -> _States:
+    """The way ``env``'s states are saved, following the env file's ``state:``."""
+    want = defn.state if defn is not None else "auto"
     raw = env.unwrapped
-    if getattr(raw, "can_restore", True) is False:
-        return None
-    if hasattr(module, "get_state"):
-        return (lambda e: module.get_state(e.unwrapped)), (
-            lambda e, s: module.set_state(e.unwrapped, s)
-        )
-    if callable(getattr(raw, "get_state", None)) and callable(getattr(raw, "set_state", None)):
-        return (lambda e: e.unwrapped.get_state()), (lambda e, s: e.unwrapped.set_state(s))
-    return None
+    if want == "replay" or getattr(raw, "can_restore", True) is False:
+        return _States("replay")
+    if want in ("auto", "methods"):
+        if module is not None and hasattr(module, "get_state"):
+            return _States(
+                "module",
+                lambda e: module.get_state(e.unwrapped),
+                lambda e, s: module.set_state(e.unwrapped, s),
+            )
+        if callable(getattr(raw, "get_state", None)) and callable(getattr(raw, "set_state", None)):
+            return _States(
+                "methods", lambda e: e.unwrapped.get_state(), lambda e, s: e.unwrapped.set_state(s)
+            )
+        if want == "methods":
+            raise _Problem(
+                "state",
+                f"`state: methods`, but `{type(raw).__name__}` has no get_state()/set_state() "
+                "(and the predicates module defines none)",
+            )
+    from dirl_cli.envs.mujoco_state import MujocoState, find_physics
+
+    found = find_physics(raw)
+    if isinstance(found, str):
+        if want == "mujoco":
+            raise _Problem(
+                "state", f"`state: mujoco`, but {found}; use `state: auto` (replay mode)"
+            )
+        return _States("replay")
+    attrs = defn.state_attributes if defn is not None else None
+    try:
+        env.reset(seed=0, options=dict(defn.reset_options) if defn and defn.reset_options else None)
+        return _States("mujoco", mujoco=MujocoState(env, attrs))  # attributes set by reset too
+    except ValueError as e:
+        raise _Problem("state_attributes", str(e)) from None
 
 
 def _key(defn: GymnasiumEnvDef) -> str:
-    return repr((defn.env_id, sorted((defn.kwargs or {}).items()), defn.predicates))
+    return repr(dataclasses.replace(defn, name="", plot=None, pool=1))
 
 
-_PASSED: set[str] = set()  # definitions already checked in this process
+_PASSED: dict[str, list[str]] = {}  # definitions already checked in this process -> obs names
 
 
 def check_envdef(defn: GymnasiumEnvDef, loc: Any = None) -> None:
     """Everything ``dirl check`` verifies: the module and its REGISTRY, the env id, a built env's
-    spaces. Errors are located at the offending key of the env file when ``loc`` is given.
-    A definition that passed once is not built again in the same process."""
+    spaces, the observation parts and the declared atoms. Errors are located at the offending
+    key of the env file when ``loc`` is given. A definition that passed once is not built
+    again in the same process."""
     if _key(defn) in _PASSED:
         return
     try:
-        load_predicates_module(defn)
-        make = env_factory(defn)
+        module = load_predicates_module(defn)
+        make = wrapped_factory(defn)
         try:
             env = make()
+        except _Problem:
+            raise
         except Exception as e:  # the user's env raised
             raise _Problem(
                 "env_id",
@@ -248,22 +332,46 @@ def check_envdef(defn: GymnasiumEnvDef, loc: Any = None) -> None:
                 user_traceback(e),
             ) from e
         try:
-            _spaces(env, defn.env_id)
+            selector = _spaces(env, defn.env_id, defn)[0]
+            states_of(module, env, defn)
         finally:
             env.close()
+        if defn.atoms:
+            registry_from_atoms(defn.atoms, selector.names, selector.dim)
+    except (YamlProblem, AtomProblem) as e:
+        raise _located(defn, _Problem.of(e), loc) from None
     except _Problem as p:
         raise _located(defn, p, loc) from p.__cause__
-    _PASSED.add(_key(defn))
+    _PASSED[_key(defn)] = selector.names
+
+
+def observation_names(defn: GymnasiumEnvDef) -> list[str]:
+    """The names of the coordinates dirl sees (the env is checked once per process)."""
+    check_envdef(defn)
+    return list(_PASSED[_key(defn)])
 
 
 def predicate_registry(defn: GymnasiumEnvDef) -> PredicateRegistry:
-    """The REGISTRY of the env's predicates module (the env itself is checked once per process)."""
-    check_envdef(defn)
-    return load_predicates_module(defn).REGISTRY
+    """The env's atomic predicates: the predicates module's REGISTRY, plus the atoms the env
+    file declares (the env itself is checked once per process)."""
+    names = observation_names(defn)
+    module = load_predicates_module(defn)
+    if not defn.atoms:
+        return module.REGISTRY
+    reg = PredicateRegistry(module.REGISTRY.kind if module is not None else "gymnasium")
+    if module is not None:
+        for decl in module.REGISTRY.decls():
+            reg.add(decl)
+    return registry_from_atoms(defn.atoms, names, len(names), reg)
 
 
 class GymnasiumSim:
     """``n`` copies of a gymnasium env stepped in lockstep (implements VecSim).
+
+    When states can be restored, at most ``envdef.pool`` env instances are built, however
+    many copies a batch has: a copy lives in a state row while it is not on an instance,
+    and is put back on one (``set``) when it steps. In replay mode every copy needs its own
+    instance (a state cannot be moved); instances are kept across resets either way.
 
     Args:
         envdef: The env file's definition.
@@ -275,33 +383,49 @@ class GymnasiumSim:
     def __init__(self, envdef: GymnasiumEnvDef, n: int = 1, restore: bool | None = None):
         try:
             self.module = load_predicates_module(envdef)
-            self._make = env_factory(envdef)
+            self._make = wrapped_factory(envdef)
+            self._limit = time_limit(envdef)
             template = self._make()
-            self.obs_dim, self.act_dim, self.act_low, self.act_high, self._act_dtype = _spaces(
-                template, envdef.env_id
+            self.built = 1
+            self._select, self.act_dim, self.act_low, self.act_high, self._act_dtype = _spaces(
+                template, envdef.env_id, envdef
             )
+            states = states_of(self.module, template, envdef)
+        except (YamlProblem, AtomProblem) as e:
+            raise _located(envdef, _Problem.of(e)) from None
         except _Problem as p:
             raise _located(envdef, p) from p.__cause__
         self.envdef = envdef
-        self.obs_names = list(getattr(self.module, "OBSERVATION", None) or []) or None
-        fns = state_functions(self.module, template)
-        if restore is True and fns is None:
+        self.obs_dim = self._select.dim
+        named = list(getattr(self.module, "OBSERVATION", None) or []) if self.module else []
+        self.obs_names = named or (
+            self._select.names if envdef.observation is not None else None
+        )
+        if restore is True and states.mode == "replay":
             raise ConfigError(
                 f"environment `{envdef.name}`: `{envdef.env_id}` cannot save and restore "
-                "states (no get_state/set_state)"
+                "states (no get_state/set_state, no MuJoCo physics)"
             )
-        self.can_restore = fns is not None and restore is not False
-        self._get, self._set = fns if self.can_restore else (None, None)
-        template.reset(seed=0)
+        self.can_restore = states.mode != "replay" and restore is not False
+        self.state_mode = states.mode if self.can_restore else "replay"
+        self._states = states
+        self._wrapped_obs = _observation_chain(template)
+        template.reset(seed=0, options=self._options())
         self._envs = [template]
-        if self.can_restore:
-            self.state_dim = int(np.asarray(self._get(template), dtype=np.float64).size)
+        self._pool = int(envdef.pool) if self.can_restore else None
+        if self.state_mode == "mujoco":
+            self.state_dim = states.mujoco.size + self.obs_dim  # [physics, extras, observation]
+        elif self.can_restore:
+            self.state_dim = int(np.asarray(states.get(template), dtype=np.float64).size)
         else:
             self.state_dim = 2 + self.obs_dim  # [seed, steps, *observation]
         self._obs = np.zeros((0, self.obs_dim))
         self._seed = np.zeros(0)
         self._steps = np.zeros(0)
         self._ended = np.zeros(0, dtype=bool)
+        self._rows = np.zeros((0, self.state_dim))  # restore mode: copies off an instance
+        self._on: list[int] = [-1]  # instance -> the copy it holds (-1: none)
+        self._where = np.zeros(0, dtype=np.int64)  # copy -> its instance (-1: in _rows)
         self._resize(n)
 
     @property
@@ -312,37 +436,99 @@ class GymnasiumSim:
     def start_mode(self) -> str:
         return "restore" if self.can_restore else "replay"
 
+    def _options(self) -> dict[str, Any] | None:
+        return dict(self.envdef.reset_options) if self.envdef.reset_options else None
+
+    def _build(self) -> Any:
+        env = self._make()
+        self.built += 1
+        env.reset(seed=len(self._envs), options=self._options())
+        self._envs.append(env)
+        self._on.append(-1)
+        return env
+
     def _resize(self, n: int) -> None:
-        while len(self._envs) < n:
-            env = self._make()
-            env.reset(seed=len(self._envs))
-            self._envs.append(env)
+        want = n if self._pool is None else min(n, self._pool)
+        while len(self._envs) < max(want, 1):
+            self._build()
         if n != self.n:
             self._obs = np.zeros((n, self.obs_dim))
             self._seed = np.zeros(n)
             self._steps = np.zeros(n)
             self._ended = np.zeros(n, dtype=bool)
+            self._rows = np.zeros((n, self.state_dim))
+            self._where = np.full(n, -1, dtype=np.int64)
+            self._on = [-1] * len(self._envs)
 
     def _observation(self, obs: Any) -> np.ndarray:
-        o = np.asarray(obs, dtype=np.float64).reshape(-1)
+        o = self._select(obs)
         if o.shape != (self.obs_dim,):
             raise ValueError(
                 f"{self.envdef.env_id}: observation of shape {o.shape}, expected ({self.obs_dim},)"
             )
         return o
 
+    # -- restore mode: copies on and off instances -----------------------------------------
+
+    def _save(self, env: Any) -> np.ndarray:
+        if self.state_mode == "mujoco":
+            return self._states.mujoco.get(env)
+        return np.asarray(self._states.get(env), dtype=np.float64).reshape(-1)
+
+    def _put(self, env: Any, row: np.ndarray) -> np.ndarray:
+        """Restore ``row`` on ``env``; the observation dirl sees."""
+        if self.state_mode == "mujoco":
+            self._states.mujoco.set(env, row[: self._states.mujoco.size])
+            return row[self._states.mujoco.size :].copy()
+        obs = self._states.set(env, row)
+        if obs is None:
+            raise TypeError(f"{self.envdef.env_id}: set_state must return the observation")
+        return self._observation(self._wrapped_obs(obs))
+
+    def _row(self, i: int) -> np.ndarray:
+        """Copy ``i``'s state row (read from its instance when it is on one)."""
+        p = int(self._where[i])
+        if p < 0:
+            return self._rows[i]
+        row = self._save(self._envs[p])
+        if self.state_mode == "mujoco":
+            row = np.concatenate([row, self._obs[i]])
+        return row
+
+    def _evict(self, p: int) -> None:
+        held = self._on[p]
+        if held >= 0:
+            self._rows[held] = self._row(held)
+            self._where[held] = -1
+            self._on[p] = -1
+
+    def _hold(self, i: int) -> Any:
+        """The instance copy ``i`` is on, putting it on one if it is not."""
+        p = int(self._where[i])
+        if p >= 0:
+            return self._envs[p]
+        p = i % len(self._envs)
+        self._evict(p)
+        self._put(self._envs[p], self._rows[i])  # the observation is already in _obs[i]
+        self._on[p], self._where[i] = i, p
+        return self._envs[p]
+
     # -- VecSim --------------------------------------------------------------------------
 
     def initial_states(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` states of the env's own ``reset(seed=...)``, the seeds drawn from ``rng``."""
         if not self._envs:
-            self._envs.append(self._make())
+            self._build()
+        if self.can_restore:
+            self._evict(0)
         env = self._envs[0]
         out = np.empty((n, self.state_dim))
         for i, seed in enumerate(rng.integers(0, _SEED_HIGH, size=n)):
-            obs, _ = env.reset(seed=int(seed))
-            if self.can_restore:
-                out[i] = np.asarray(self._get(env), dtype=np.float64).reshape(-1)
+            obs, _ = env.reset(seed=int(seed), options=self._options())
+            if self.state_mode == "mujoco":
+                out[i] = np.concatenate([self._save(env), self._observation(obs)])
+            elif self.can_restore:
+                out[i] = self._save(env)
             else:
                 out[i, 0], out[i, 1] = seed, 0.0
                 out[i, 2:] = self._observation(obs)
@@ -359,15 +545,23 @@ class GymnasiumSim:
             )
         n = len(states)
         self._resize(n)
-        for i, (env, row) in enumerate(zip(self._envs, states, strict=False)):
-            if self.can_restore:
-                obs = self._set(env, row)
-                if obs is None:
-                    raise TypeError(f"{self.envdef.env_id}: set_state must return the observation")
-            else:
-                obs, _ = env.reset(seed=int(row[0]))
+        if self.can_restore:
+            self._on = [-1] * len(self._envs)
+            self._where[:] = -1
+            self._rows[:] = states
+            if self.state_mode == "mujoco":  # the row holds the observation: put it on lazily
+                self._obs[:] = states[:, self._states.mujoco.size :]
+            else:  # set_state gives the observation
+                for i in range(n):
+                    p = i % len(self._envs)
+                    self._evict(p)
+                    self._obs[i] = self._put(self._envs[p], states[i])
+                    self._on[p], self._where[i] = i, p
+        else:
+            for i, (env, row) in enumerate(zip(self._envs, states, strict=False)):
+                obs, _ = env.reset(seed=int(row[0]), options=self._options())
                 self._seed[i] = row[0]
-            self._obs[i] = self._observation(obs)
+                self._obs[i] = self._observation(obs)
         self._steps[:] = 0
         self._ended[:] = False
         return self._obs.copy()
@@ -379,21 +573,17 @@ class GymnasiumSim:
         go = ~self._ended if active is None else (np.asarray(active, dtype=bool) & ~self._ended)
         a = a.astype(self._act_dtype, copy=False)
         for i in np.flatnonzero(go):
-            obs, _, terminated, truncated, _ = self._envs[i].step(a[i])
+            env = self._hold(i) if self.can_restore else self._envs[i]
+            obs, _, terminated, truncated, _ = env.step(a[i])
             self._obs[i] = self._observation(obs)
             self._steps[i] += 1
-            if terminated or truncated:
+            if terminated or truncated or (self._limit is not None and self._steps[i] >= self._limit):
                 self._ended[i] = True
         return self._obs.copy()
 
     def get_states(self) -> np.ndarray:
         if self.can_restore:
-            return np.stack(
-                [
-                    np.asarray(self._get(e), dtype=np.float64).reshape(-1)
-                    for e in self._envs[: self.n]
-                ]
-            )
+            return np.stack([self._row(i) for i in range(self.n)])
         return np.concatenate([self._seed[:, None], self._steps[:, None], self._obs], axis=1)
 
     def origins(self, states: np.ndarray) -> np.ndarray:
@@ -408,4 +598,26 @@ class GymnasiumSim:
         for env in self._envs:
             env.close()
         self._envs = []
+        self._on = []
         self._obs = np.zeros((0, self.obs_dim))
+
+
+def _observation_chain(env: Any) -> Callable[[Any], Any]:
+    """The unwrapped env's observation as the wrapped env would return it (through every
+    observation wrapper, innermost first): what ``set_state`` on the unwrapped env gives."""
+    import gymnasium as gym
+
+    chain = []
+    e = env
+    while isinstance(e, gym.Wrapper):
+        if isinstance(e, gym.ObservationWrapper):
+            chain.append(e)
+        e = e.env
+    chain.reverse()
+
+    def through(obs: Any) -> Any:
+        for w in chain:
+            obs = w.observation(obs)
+        return obs
+
+    return through

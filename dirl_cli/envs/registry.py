@@ -65,10 +65,21 @@ def check_gymnasium_def(defn: GymnasiumEnvDef, loc) -> None:
     """Light checks of a `kind: gymnasium` env file: no module imported, no env built."""
     if not defn.env_id:
         raise loc.error("`env_id` must name a gymnasium id or `module:Class`", "env_id")
-    if not defn.predicates:
+    if not defn.predicates and not defn.atoms:
         raise loc.error(
-            "`predicates` must name a Python module that registers the predicates", "predicates"
+            "`predicates` must name a Python module that registers the predicates, or "
+            "`atoms` declare them",
+            "predicates",
         )
+    from dirl_cli.envs.wrappers import YamlProblem, check_yaml, declared_names
+    from dirl_cli.predicates.declarative import AtomProblem, check_atoms
+
+    try:
+        check_yaml(defn)
+        if defn.atoms is not None:
+            check_atoms(defn.atoms, declared_names(defn.observation))
+    except (YamlProblem, AtomProblem) as e:
+        raise loc.error(e.message, *e.keys) from None
 
 
 def check_env(env: EnvDef, loc) -> None:

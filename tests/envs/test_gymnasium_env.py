@@ -236,8 +236,17 @@ def test_check_dict_observation(tmp_path, monkeypatch):
     path = env_file(
         tmp_path, "dict", "kind: gymnasium\nenv_id: stopper_mod:DictObs\npredicates: stopper_mod\n"
     )
-    with pytest.raises(DirlError, match=r"needs a flat Box.*FlattenObservation"):
-        predicate_registry(load_env_file(path))
+    sim = GymnasiumSim(load_env_file(path))  # a Dict of Boxes is flattened whole
+    assert sim.obs_dim == 1
+    sim.close()
+    bad = env_file(
+        tmp_path,
+        "dict2",
+        "kind: gymnasium\nenv_id: stopper_mod:DictObs\npredicates: stopper_mod\n"
+        "observation: [{key: y}]\n",
+    )
+    with pytest.raises(DirlError, match=r"has no key `y`.*its keys: x"):
+        predicate_registry(load_env_file(bad))
 
 
 def test_check_ok_lists_predicates(capsys):

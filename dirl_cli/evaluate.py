@@ -167,7 +167,7 @@ def evaluate(
             f"trajectories (at most {MAX_TRAJECTORY_BYTES >> 30} GiB); lower --episodes "
             "or --horizon"
         )
-    rng = np.random.default_rng([seed, 7])
+    rng = rollouts.eval_rng(seed)
     traj, stages, lengths = rollout(run, episodes, horizon, rng, batch)
     ok = judge(run, traj, lengths)
     res = EvalResult(

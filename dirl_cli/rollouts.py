@@ -85,14 +85,29 @@ def judge(bound: Bound, traj: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     return ok
 
 
+def eval_rng(seed: int) -> np.random.Generator:
+    """The random stream of ``dirl eval --seed SEED``'s rollouts."""
+    return np.random.default_rng([seed, 7])
+
+
+def judged(
+    bound: Bound, policy: Any, episodes: int, rng: np.random.Generator, horizon: int | None = None
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """(satisfied (episodes,), stage reached at the end (episodes,), horizon) of ``policy``
+    on ``episodes`` fresh rollouts (the task's eval horizon by default), each judged by the
+    spec's monitor."""
+    horizon = horizon or default_horizon(bound)
+    traj, stages, lengths = rollout(bound, policy, episodes, horizon, rng)
+    return judge(bound, traj, lengths), stages[:, -1], horizon
+
+
 def judged_success(
     bound: Bound, policy: Any, episodes: int, rng: np.random.Generator
 ) -> tuple[int, int]:
     """(successes, horizon) of ``policy`` on ``episodes`` fresh rollouts of the task's eval
     horizon, each judged by the spec's monitor."""
-    horizon = default_horizon(bound)
-    traj, _, lengths = rollout(bound, policy, episodes, horizon, rng)
-    return int(judge(bound, traj, lengths).sum()), horizon
+    ok, _, horizon = judged(bound, policy, episodes, rng)
+    return int(ok.sum()), horizon
 
 
 def curve_row(env_steps: int, wins: int, n: int, wall_s: float, **extra: Any) -> dict[str, Any]:

@@ -89,30 +89,41 @@ def plot_fetch(envdef: FetchEnvDef, out: Path, title: str) -> Path:
     return _save(fig, out)
 
 
-def plot_gymnasium(envdef: GymnasiumEnvDef, out: Path, title: str) -> Path:
+def plot_gymnasium(envdef: GymnasiumEnvDef, out: Path, title: str, atoms: Any = ()) -> Path:
+    import dataclasses
+
     import numpy as np
 
+    if envdef.plot is not None:  # the env file names two coordinates to draw on
+        from dirl_cli.plots.gym_world import plot_world as plot_gym_world
+
+        return plot_gym_world(envdef, atoms or (), out, title)
     from dirl_cli.envs.gymnasium_env import _located, _Problem, env_factory
 
+    defn = dataclasses.replace(envdef, kwargs={**envdef.kwargs, "render_mode": "rgb_array"})
     try:
-        make = env_factory(envdef)
+        make = env_factory(defn)
     except _Problem as p:
         raise _located(envdef, p) from None
-    env = make()
-    frame = None
+    frame, why = None, "its render() gives no rgb_array image"
+    import warnings
+
     try:
-        base = env.unwrapped
-        if getattr(base, "render_mode", None) is None and "rgb_array" in base.metadata.get("render_modes", []):
-            base.render_mode = "rgb_array"
-        env.reset(seed=0)
-        if getattr(base, "render_mode", None) == "rgb_array":
-            frame = env.render()
-    finally:
-        env.close()
+        with warnings.catch_warnings():  # a renderer without a display warns, then raises
+            warnings.simplefilter("ignore")
+            env = make()
+            try:
+                env.reset(seed=0)
+                frame = env.render()
+            finally:
+                env.close()
+    except Exception as e:  # an env without an rgb_array render mode, or whose renderer fails
+        why = f"rendering it with render_mode='rgb_array' failed: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
     if not isinstance(frame, np.ndarray) or frame.ndim != 3:
         raise DirlError(
-            f"environment `{envdef.name}` ({envdef.env_id}) has no rgb_array render(), so there is "
-            "nothing to draw; `dirl show` without --plot prints its predicates"
+            f"environment `{envdef.name}` ({envdef.env_id}): {why}, so there is nothing to "
+            "draw; name two observation coordinates with `plot: {x: DIM, y: DIM}` in its env "
+            "file to draw on them, or use `dirl show` without --plot"
         )
     fig = _figure()
     ax = fig.add_subplot()
@@ -129,5 +140,5 @@ def plot_world(envdef: Any, marks: Any, out: Path, title: str) -> Path:
     if isinstance(envdef, FetchEnvDef):
         return plot_fetch(envdef, out, title)
     if isinstance(envdef, GymnasiumEnvDef):
-        return plot_gymnasium(envdef, out, title)
+        return plot_gymnasium(envdef, out, title, marks)
     raise DirlError(f"--plot cannot draw `{envdef.kind}` environments")

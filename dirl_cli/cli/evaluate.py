@@ -99,6 +99,13 @@ def register(app: typer.Typer) -> None:
         plot: Annotated[
             Path | None, typer.Option("--plot", help="Draw sample trajectories to a PNG.")
         ] = None,
+        fresh: Annotated[
+            bool,
+            typer.Option(
+                "--fresh",
+                help="Roll out again even when training already judged these rollouts.",
+            ),
+        ] = False,
         trust_code: TrustCode = False,
     ) -> None:
         """Estimate how often the learned policy satisfies the specification."""
@@ -120,8 +127,20 @@ def register(app: typer.Typer) -> None:
             raise
         try:
             n = episodes if episodes is not None else run.bound.task.eval.episodes
-            res = evaluate(run, n, seed, horizon, keep=plot is not None)
+            if plot is not None:
+                from dirl_cli.plots import check_plottable
+
+                check_plottable(run)  # before any rollout
+            res = None
+            if not fresh and plot is None:
+                from dirl_cli.evaluate import default_horizon
+                from dirl_cli.judged_at_training import reused
+
+                res = reused(run, n, seed, horizon or default_horizon(run))
+            if res is None:
+                res = evaluate(run, n, seed, horizon, keep=plot is not None)
             data = summary(run, res)
+            data["reused_from_training"] = bool(res.extra.get("reused"))
             training = _training_bound(run)
             if training is not None:
                 data["training"] = training
@@ -140,5 +159,10 @@ def register(app: typer.Typer) -> None:
             print(json.dumps(data, indent=2))
             return
         _print_summary(run.record.name, data)
+        if data["reused_from_training"]:
+            console.print(
+                "(these are the rollouts judged at the end of training: same policy, episodes, "
+                "horizon and seed; --fresh rolls them out again)"
+            )
         if plot is not None:
             console.print(f"wrote {plot}")

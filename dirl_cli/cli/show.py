@@ -78,6 +78,10 @@ def register(app: typer.Typer) -> None:
                 from dirl_cli.worldview import task_marks
 
                 marks = task_marks(task, graph)
+            elif env.kind == "gymnasium":  # the task's atoms, drawn where they are regions
+                from dirl_cli.spec.ast import atoms
+
+                marks = sorted(atoms(task.spec), key=str)
         console.print(title)
         if isinstance(env, RoomsEnvDef):
             from dirl_cli.worldview import legend, rooms_map

@@ -43,7 +43,25 @@ class _Progress:
                     + (f"; resuming with {resumed} edges already trained" if resumed else "")
                 )
 
+            def on_checkpoint(self, manifest):
+                if manifest.status == "complete" and not getattr(base, "judging", False):
+                    base.judging = True  # the final rollouts, judged by the spec's monitor
+                    base.stop_bar()
+                    base.say(
+                        f"judging the final policy on {manifest.config.get('eval', {}).get('episodes', '')} "
+                        "fresh rollouts (eval.episodes) by the spec's monitor ..."
+                    )
+
             def on_curve(self, row):
+                if "iteration" not in row and getattr(base, "judging", False):
+                    lo, hi = row["ci95"]
+                    wins = round(row["success"] * row["episodes"])
+                    base.say(
+                        f"judged: success {row['success']:.3f} [95% CI {lo:.3f}, {hi:.3f}] "
+                        f"({wins}/{row['episodes']} rollouts"
+                        + (f", horizon {row['horizon']}" if "horizon" in row else "")
+                        + f"); {time.perf_counter() - base.t0:.1f} s elapsed"
+                    )
                 base.curve_rows = getattr(base, "curve_rows", 0) + 1
                 if "iteration" in row and base.curve_rows % 10 == 0:  # SPECTRL, TLTL
                     base.say(

@@ -336,13 +336,16 @@ def check_envdef(defn: GymnasiumEnvDef, loc: Any = None) -> None:
             states_of(module, env, defn)
         finally:
             env.close()
+        named = list(getattr(module, "OBSERVATION", None) or []) if module is not None else []
+        use = named if defn.observation is None and len(named) == selector.dim else selector.names
+        use = [str(n) for n in use]
         if defn.atoms:
-            registry_from_atoms(defn.atoms, selector.names, selector.dim)
+            registry_from_atoms(defn.atoms, use, selector.dim)
     except (YamlProblem, AtomProblem) as e:
         raise _located(defn, _Problem.of(e), loc) from None
     except _Problem as p:
         raise _located(defn, p, loc) from p.__cause__
-    _PASSED[_key(defn)] = selector.names
+    _PASSED[_key(defn)] = use
 
 
 def observation_names(defn: GymnasiumEnvDef) -> list[str]:

@@ -275,20 +275,22 @@ class DiRL:
         at the env steps of the whole search. The lazy search has a complete path only
         when it ends, so a run has one point; a curve is one run per budget k (the
         paper's way). These rollouts choose nothing and are not counted in env steps."""
-        from dirl_cli.rollouts import curve_row, judged_success
+        from dirl_cli.rollouts import curve_row, eval_rng, judged
 
         b = ctx.bound
         policy = self.load_policy(ctx.run_dir, m, b)
         n = b.task.eval.episodes
-        rng = np.random.default_rng([b.task.seed, 1 << 21])
-        ok, horizon = judged_success(b, policy, n, rng)
+        # the rollouts of `dirl eval RUN` (its --seed 0), which then reuses this row
+        ok, reached, horizon = judged(b, policy, n, eval_rng(0))
         return curve_row(
             m.total_env_steps,
-            ok,
+            int(ok.sum()),
             n,
             m.search_wall_s,
             horizon=horizon,
             path_lower_bound=m.path_lower_bound,
+            eval_seed=0,
+            stage_reached=np.bincount(reached, minlength=len(m.path_edges) + 1).tolist(),
         )
 
     def verify(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> None:

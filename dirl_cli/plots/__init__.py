@@ -10,7 +10,7 @@ from dirl_cli.plots.rooms import (
     WALL_COLOR,
     draw_rooms,
 )
-from dirl_cli.plots.trajectories import SAMPLES, plot_run, plot_trajectories
+from dirl_cli.plots.trajectories import SAMPLES, check_plottable, plot_run, plot_trajectories
 
 __all__ = [
     "OBSTACLE_COLOR",

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.envdefs import FetchEnvDef, RoomsEnvDef
+from dirl_cli.envdefs import FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
 from dirl_cli.errors import DirlError
 from dirl_cli.plots.rooms import (
     OBSTACLE_COLOR,
@@ -56,7 +56,23 @@ def plot_run(run: Any, res: Any, out: Path, samples: int = SAMPLES) -> Path:
         return out
     if isinstance(env, FetchEnvDef):
         return _plot_fetch(res, idx, labels, title, out, ok)
+    if isinstance(env, GymnasiumEnvDef):
+        from dirl_cli.plots.gym_world import plot_run as plot_gym_run
+
+        return plot_gym_run(run, res, idx, labels, title, out)
     raise DirlError(f"--plot is not supported for `{env.kind}` environments yet")
+
+
+def check_plottable(run: Any) -> None:
+    """A one-line DirlError when :func:`plot_run` could not draw this run (said before any
+    rollout is drawn)."""
+    env = run.bound.task.env
+    if isinstance(env, GymnasiumEnvDef):
+        from dirl_cli.plots.gym_world import axes
+
+        axes(env)
+    elif not isinstance(env, RoomsEnvDef | FetchEnvDef):
+        raise DirlError(f"--plot is not supported for `{env.kind}` environments yet")
 
 
 def _plot_fetch(res, idx, labels, title, out: Path, ok) -> Path:

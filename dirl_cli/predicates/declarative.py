@@ -236,3 +236,40 @@ def _describe(form: dict[str, Any]) -> str:
         f, f"{f} of predicates"
     )
 
+
+
+def shapes(value: Any, names: Sequence[str], name: str, args: Sequence[Any]) -> list[tuple]:
+    """The regions atom ``name(args)`` is made of, for pictures: ``("ball", dims, center,
+    radius)`` and ``("box", dims, low, high)`` (dims as positions) of its form and of the
+    members of an ``all``/``any``; none for half-spaces and negations."""
+    if not isinstance(value, dict) or name not in value:
+        return []
+    for n, params, _, form in _entries({name: value[name]}):
+        comp = _Compiler(names, None, params)
+        values = dict(zip(params, (float(a) for a in args), strict=True))
+        out: list[tuple] = []
+
+        def visit(body: Any, where: tuple) -> None:
+            (f,) = [k for k in body if k in FORMS]
+            v = body[f]
+            if f in ("all", "any"):
+                for i, p in enumerate(v):
+                    visit(p, (*where, f, i))
+            elif f == "ball":
+                dims = comp.dims(v["dims"], where)
+                centre = comp.numbers(v["center"], len(dims), values, where)
+                out.append(("ball", dims, centre, comp.number(v["radius"], values, where)))
+            elif f == "box":
+                dims = comp.dims(v["dims"], where)
+                out.append(
+                    (
+                        "box",
+                        dims,
+                        comp.numbers(v["low"], len(dims), values, where),
+                        comp.numbers(v["high"], len(dims), values, where),
+                    )
+                )
+
+        visit(form, (n,))
+        return out
+    return []

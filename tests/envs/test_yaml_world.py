@@ -175,9 +175,15 @@ def test_a_yaml_only_world_needs_no_trust_and_a_module_does():
 
 @needs_robotics
 def test_unregistered_id_hints_the_package(tmp_path, capsys):
+    import subprocess
+    import sys
+
     p = write(tmp_path, "maze", "kind: gymnasium\nenv_id: PointMaze_UMaze-v3\natoms: {a: {box: {dims: [0], low: [0], high: [1]}}}\n")
-    code, out = cli(capsys, "check", p)
-    assert code == 1 and "did you mean `gymnasium_robotics:PointMaze_UMaze-v3`" in out, out
+    # a fresh process: in this one another test may have imported gymnasium_robotics already
+    r = subprocess.run(
+        [sys.executable, "-m", "dirl_cli", "check", str(p)], capture_output=True, text=True, cwd=ROOT
+    )
+    assert r.returncode == 1 and "did you mean `gymnasium_robotics:PointMaze_UMaze-v3`" in r.stderr, r.stderr
 
 
 MUJOCO_ENVS = [

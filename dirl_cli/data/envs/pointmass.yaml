@@ -16,3 +16,4 @@ kwargs:
   friction: 0.5
   accel: 0.5
 predicates: dirl_cli.examples.pointmass.predicates
+plot: {x: x, y: y}

@@ -1,6 +1,6 @@
 # gymnasium-robotics' PointMaze U-maze, in YAML alone (docs/environments.md): no Python of
 # ours. The maze is 3 x 3 free cells of side 1 around a wall; the ball starts in the
-# bottom-left cell (-1, -1). dirl sees (x, y, vx, vy); at(cx, cy) holds within 0.3 of a point.
+# bottom-left cell (-1, -1). dirl sees (x, y, vx, vy); at(cx, cy) holds within 0.4 of a point.
 # Needs the fetch extra: pip install "dirl[fetch]".
 kind: gymnasium
 name: pointmaze-umaze
@@ -13,13 +13,13 @@ observation:
 atoms:
   at:
     params: [cx, cy]
-    doc: the ball is within 0.3 of (cx, cy)
-    ball: {dims: [x, y], center: [cx, cy], radius: 0.3}
+    doc: the ball is within 0.4 of (cx, cy)
+    ball: {dims: [x, y], center: [cx, cy], radius: 0.4}
 plot: {x: x, y: y}
 # The world's defaults for its tasks (a task's own `train:`/`eval:` keys win).
 train:
   algo: ars
-  steps_per_edge: 60
+  steps_per_edge: 80
   episodes_per_edge: 30000
   estimate_episodes: 500
   ars: {step_size: 1.0, directions: 30, top: 15, noise: 0.05}

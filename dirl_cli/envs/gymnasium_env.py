@@ -230,11 +230,16 @@ def _spaces(env: Any, env_id: str, defn: GymnasiumEnvDef | None = None):
         selector = Selector(obs_space, defn.observation if defn is not None else None)
     except YamlProblem as e:
         raise _Problem.of(e) from None
+    if isinstance(act_space, spaces.Discrete):  # a score per action in [-1, 1]; argmax acts
+        n = int(act_space.n)
+        if n < 2:
+            raise _Problem("env_id", f"`{env_id}` has {n} action; nothing to choose")
+        return selector, n, -np.ones(n), np.ones(n), ("discrete", int(act_space.start))
     if not isinstance(act_space, spaces.Box) or len(act_space.shape) != 1:
         raise _Problem(
             "env_id",
             f"`{env_id}` has action space {act_space}; dirl's learners need a flat "
-            "Box of continuous actions",
+            "Box of continuous actions or a Discrete one",
         )
     low = np.asarray(act_space.low, dtype=np.float64)
     high = np.asarray(act_space.high, dtype=np.float64)
@@ -260,7 +265,7 @@ def state_functions(module: ModuleType | None, env: Any, defn: GymnasiumEnvDef |
     """``(get, set)`` acting on one env copy, or None when the env cannot restore a state
     (``set`` returns the observation; MuJoCo states: see :func:`states_of`)."""
     st = states_of(module, env, defn)
-    return None if st.mode in ("replay", "mujoco") else (st.get, st.set)
+    return None if st.mujoco is not None or st.mode == "replay" else (st.get, st.set)
 
 
 def states_of(module: ModuleType | None, env: Any, defn: GymnasiumEnvDef | None = None) -> _States:
@@ -288,6 +293,21 @@ def states_of(module: ModuleType | None, env: Any, defn: GymnasiumEnvDef | None 
             )
     from dirl_cli.envs.mujoco_state import MujocoState, find_physics
 
+    opts = dict(defn.reset_options) if defn and defn.reset_options else None
+    if want == "attributes":
+        if not defn.state_attributes:
+            raise _Problem(
+                "state",
+                "`state: attributes` saves the unwrapped env's attributes listed in "
+                "`state_attributes` (e.g. `[state]`); list them",
+            )
+        try:
+            env.reset(seed=0, options=opts)
+            return _States(
+                "attributes", mujoco=MujocoState(env, defn.state_attributes, physics=False)
+            )
+        except ValueError as e:
+            raise _Problem("state_attributes", str(e)) from None
     found = find_physics(raw)
     if isinstance(found, str):
         if want == "mujoco":
@@ -297,7 +317,7 @@ def states_of(module: ModuleType | None, env: Any, defn: GymnasiumEnvDef | None 
         return _States("replay")
     attrs = defn.state_attributes if defn is not None else None
     try:
-        env.reset(seed=0, options=dict(defn.reset_options) if defn and defn.reset_options else None)
+        env.reset(seed=0, options=opts)
         return _States("mujoco", mujoco=MujocoState(env, attrs))  # attributes set by reset too
     except ValueError as e:
         raise _Problem("state_attributes", str(e)) from None
@@ -399,6 +419,8 @@ class GymnasiumSim:
         except _Problem as p:
             raise _located(envdef, p) from p.__cause__
         self.envdef = envdef
+        self.discrete = isinstance(self._act_dtype, tuple)
+        """Discrete actions: the policy's ``act_dim`` outputs score the actions (argmax)."""
         self.obs_dim = self._select.dim
         named = list(getattr(self.module, "OBSERVATION", None) or []) if self.module else []
         self.obs_names = named or (
@@ -410,13 +432,15 @@ class GymnasiumSim:
                 "states (no get_state/set_state, no MuJoCo physics)"
             )
         self.can_restore = states.mode != "replay" and restore is not False
-        self.state_mode = states.mode if self.can_restore else "replay"
+        if not self.can_restore:
+            states = _States("replay")
+        self.state_mode = states.mode
         self._states = states
         self._wrapped_obs = _observation_chain(template)
         template.reset(seed=0, options=self._options())
         self._envs = [template]
         self._pool = int(envdef.pool) if self.can_restore else None
-        if self.state_mode == "mujoco":
+        if states.mujoco is not None:
             self.state_dim = states.mujoco.size + self.obs_dim  # [physics, extras, observation]
         elif self.can_restore:
             self.state_dim = int(np.asarray(states.get(template), dtype=np.float64).size)
@@ -474,13 +498,13 @@ class GymnasiumSim:
     # -- restore mode: copies on and off instances -----------------------------------------
 
     def _save(self, env: Any) -> np.ndarray:
-        if self.state_mode == "mujoco":
+        if self._states.mujoco is not None:
             return self._states.mujoco.get(env)
         return np.asarray(self._states.get(env), dtype=np.float64).reshape(-1)
 
     def _put(self, env: Any, row: np.ndarray) -> np.ndarray:
         """Restore ``row`` on ``env``; the observation dirl sees."""
-        if self.state_mode == "mujoco":
+        if self._states.mujoco is not None:
             self._states.mujoco.set(env, row[: self._states.mujoco.size])
             return row[self._states.mujoco.size :].copy()
         obs = self._states.set(env, row)
@@ -494,7 +518,7 @@ class GymnasiumSim:
         if p < 0:
             return self._rows[i]
         row = self._save(self._envs[p])
-        if self.state_mode == "mujoco":
+        if self._states.mujoco is not None:
             row = np.concatenate([row, self._obs[i]])
         return row
 
@@ -528,7 +552,7 @@ class GymnasiumSim:
         out = np.empty((n, self.state_dim))
         for i, seed in enumerate(rng.integers(0, _SEED_HIGH, size=n)):
             obs, _ = env.reset(seed=int(seed), options=self._options())
-            if self.state_mode == "mujoco":
+            if self._states.mujoco is not None:
                 out[i] = np.concatenate([self._save(env), self._observation(obs)])
             elif self.can_restore:
                 out[i] = self._save(env)
@@ -552,7 +576,7 @@ class GymnasiumSim:
             self._on = [-1] * len(self._envs)
             self._where[:] = -1
             self._rows[:] = states
-            if self.state_mode == "mujoco":  # the row holds the observation: put it on lazily
+            if self._states.mujoco is not None:  # the row holds the observation: put it on lazily
                 self._obs[:] = states[:, self._states.mujoco.size :]
             else:  # set_state gives the observation
                 for i in range(n):
@@ -574,7 +598,10 @@ class GymnasiumSim:
         if a.shape != (self.n, self.act_dim):
             raise ValueError(f"actions must have shape ({self.n}, {self.act_dim}), got {a.shape}")
         go = ~self._ended if active is None else (np.asarray(active, dtype=bool) & ~self._ended)
-        a = a.astype(self._act_dtype, copy=False)
+        if self.discrete:  # the policy scores each action; the best one is taken
+            a = np.argmax(a, axis=1) + self._act_dtype[1]
+        else:
+            a = a.astype(self._act_dtype, copy=False)
         for i in np.flatnonzero(go):
             env = self._hold(i) if self.can_restore else self._envs[i]
             obs, _, terminated, truncated, _ = env.step(a[i])

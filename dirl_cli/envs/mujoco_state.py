@@ -11,6 +11,10 @@ quantities (site positions) are those of the restored state.
 The model and data are the unwrapped env's ``model``/``data`` (gymnasium's MuJoCo envs,
 gymnasium-robotics), or those of one of its attributes (an env built around an inner
 MuJoCo env). :func:`find_physics` says why when there are none.
+
+Without MuJoCo (``physics=False``, the env file's ``state: attributes``) the state is the
+listed attributes alone: enough for an env whose step reads nothing else (CartPole's
+``state``, say).
 """
 
 from __future__ import annotations
@@ -53,17 +57,20 @@ def find_physics(raw: Any) -> tuple[Any, Any] | str:
 class MujocoState:
     """get/set of one env's physics plus its extra attributes, as one flat float row."""
 
-    def __init__(self, env: Any, attributes: tuple[str, ...] | None = None):
-        import mujoco
-
+    def __init__(self, env: Any, attributes: tuple[str, ...] | None = None, physics: bool = True):
         raw = env.unwrapped
-        found = find_physics(raw)
-        if isinstance(found, str):
-            raise ValueError(found)
-        self._mj = mujoco
-        self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
-        model, _ = found
-        self.physics_size = int(mujoco.mj_stateSize(model, self._spec))
+        self.physics_size = 0
+        if physics:
+            import mujoco
+
+            found = find_physics(raw)
+            if isinstance(found, str):
+                raise ValueError(found)
+            self._mj = mujoco
+            self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
+            model, _ = found
+            self.physics_size = int(mujoco.mj_stateSize(model, self._spec))
+        self.physics = physics
         if attributes is None:
             attributes = tuple(
                 k
@@ -88,9 +95,10 @@ class MujocoState:
 
     def get(self, env: Any) -> np.ndarray:
         raw = env.unwrapped
-        model, data = find_physics(raw)
         out = np.empty(self.size)
-        self._mj.mj_getState(model, data, out[: self.physics_size], self._spec)
+        if self.physics:
+            model, data = find_physics(raw)
+            self._mj.mj_getState(model, data, out[: self.physics_size], self._spec)
         at = self.physics_size
         for name in self.attributes:
             a = np.asarray(getattr(raw, name), dtype=np.float64).reshape(-1)
@@ -100,10 +108,13 @@ class MujocoState:
 
     def set(self, env: Any, row: np.ndarray) -> None:
         raw = env.unwrapped
-        model, data = find_physics(raw)
         row = np.asarray(row, dtype=np.float64)
-        self._mj.mj_setState(model, data, np.ascontiguousarray(row[: self.physics_size]), self._spec)
-        self._mj.mj_forward(model, data)
+        if self.physics:
+            model, data = find_physics(raw)
+            self._mj.mj_setState(
+                model, data, np.ascontiguousarray(row[: self.physics_size]), self._spec
+            )
+            self._mj.mj_forward(model, data)
         at = self.physics_size
         for name in self.attributes:
             shape, dtype = self._shapes[name]

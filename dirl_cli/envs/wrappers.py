@@ -181,10 +181,11 @@ def check_yaml(defn: Any) -> None:
     """Every check of the YAML-only keys that needs no gymnasium."""
     parse_observation(defn.observation)
     parse_wrappers(defn.wrappers)
-    if defn.state not in ("auto", "mujoco", "methods", "replay"):
+    modes = ["auto", "mujoco", "attributes", "methods", "replay"]
+    if defn.state not in modes:
         raise YamlProblem(
-            f"`state: {defn.state}` is not one of auto, mujoco, methods, replay"
-            f"{did_you_mean(str(defn.state), ['auto', 'mujoco', 'methods', 'replay'])}",
+            f"`state: {defn.state}` is not one of {', '.join(modes)}"
+            f"{did_you_mean(str(defn.state), modes)}",
             "state",
         )
     if defn.plot is not None:

@@ -95,6 +95,11 @@ def common_manifest(ep: ExportedPath, fmt: str) -> dict[str, Any]:
             "low": np.asarray(sim.act_low, dtype=float).tolist(),
             "high": np.asarray(sim.act_high, dtype=float).tolist(),
             "complete": "zeros once the path is complete",
+            **(
+                {"discrete": "one score per action of the env's Discrete space: take the argmax"}
+                if getattr(sim, "discrete", False)
+                else {}
+            ),
         },
         "switching": SWITCHING,
         "versions": ck.versions(),

@@ -25,7 +25,7 @@ Forms (each value positive exactly where the predicate holds, and distance-like)
 * ``not F`` (minus), ``all [F, ...]`` (min) and ``any [F, ...]`` (max).
 
 ``dims`` are names from the env file's ``observation:`` (or positions); every number may
-be a parameter's name. Each atom binds to one :class:`~dirl_cli.predicates.program.Program`,
+be a parameter's name (``-p``: its opposite). Each atom binds to one :class:`~dirl_cli.predicates.program.Program`,
 so training, TorchScript and ONNX export read the same expression and need no code of the
 env's. Imports numpy only.
 """
@@ -80,6 +80,8 @@ class _Compiler:
 
     def number(self, v: Any, args: dict[str, float] | None, where: tuple) -> float:
         if isinstance(v, str):
+            if v.startswith("-") and v[1:] in self.params:  # a parameter's opposite
+                return -1.0 if args is None else -float(args[v[1:]])
             if v not in self.params:
                 raise AtomProblem(
                     f"`{v}` is neither a number nor a parameter of this atom"

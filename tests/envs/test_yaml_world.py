@@ -282,3 +282,59 @@ def test_pointmaze_yaml_world_trains_a_tiny_task(tmp_path, capsys):
     assert code == 0 and "success" in out, out
     code, out = cli(capsys, "export", tmp_path / "run", "--output", tmp_path / "p.pt", "--verify", "5")
     assert code == 0, out
+
+
+MOUNTAINCAR = """\
+kind: gymnasium
+env_id: MountainCar-v0
+state: attributes
+state_attributes: [state]
+observation: [{names: [x, v]}]
+atoms:
+  right_of: {params: [p], halfspace: {dims: [x], normal: [1], offset: p}}
+  left_of: {params: [p], halfspace: {dims: [x], normal: [-1], offset: -p}}
+"""
+
+
+def test_discrete_actions_are_scored_and_argmaxed(tmp_path):
+    sim = GymnasiumSim(load_env_file(write(tmp_path, "mc", MOUNTAINCAR)))
+    assert sim.discrete and sim.act_dim == 3 and sim.state_mode == "attributes"
+    np.testing.assert_array_equal(sim.act_low, -1.0)
+    starts = sim.initial_states(4, np.random.default_rng(0))
+    sim.reset(starts)
+    scores = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, 1.0, 0], [0.2, 0.1, 0.9]])
+    obs = sim.step(scores)
+    env = gym.make("MountainCar-v0").unwrapped
+    for i, action in enumerate([0, 2, 1, 2]):
+        env.reset()
+        env.state = starts[i, :2].copy()
+        want, *_ = env.step(action)
+        np.testing.assert_allclose(obs[i], want, rtol=1e-6)
+    mid = sim.get_states()
+    first = [sim.step(scores) for _ in range(5)]
+    sim.reset(mid)
+    assert all(np.array_equal(a, sim.step(scores)) for a in first)
+    sim.close()
+
+
+def test_a_discrete_task_trains_evaluates_and_exports(tmp_path, capsys):
+    pytest.importorskip("torch")
+    (tmp_path / "envs").mkdir()
+    write(tmp_path / "envs", "mc", MOUNTAINCAR)
+    task = write(
+        tmp_path,
+        "t",
+        "env: mc\nspec: right_of(-0.5)\n"
+        "train: {episodes_per_edge: 120, steps_per_edge: 30, estimate_episodes: 20}\n"
+        "eval: {episodes: 10}\n",
+    )
+    code, out = cli(capsys, "train", task, "--out", tmp_path / "run", "--quiet")
+    assert code == 0, out
+    code, out = cli(capsys, "eval", tmp_path / "run", "--fresh")
+    assert code == 0 and "success" in out, out
+    code, out = cli(capsys, "export", tmp_path / "run", "--output", tmp_path / "x", "--verify", "4")
+    assert code == 0, out
+    import json
+
+    meta = json.loads((tmp_path / "x" / "manifest.json").read_text())
+    assert "argmax" in meta["action"]["discrete"]

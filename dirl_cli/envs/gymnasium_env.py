@@ -168,7 +168,15 @@ def env_factory(defn: GymnasiumEnvDef) -> Callable[[], Any]:
     kwargs = dict(defn.kwargs or {})
     if ":" in env_id:
         mod_name, _, attr = env_id.partition(":")
-        mod = import_user_module(mod_name, "env_id")
+        if mod_name in yw.PLUGINS and "-v" in attr:  # an installed package registering ids
+            from importlib.util import find_spec
+
+            if find_spec(mod_name) is None:
+                extra = ' (pip install "dirl[fetch]")' if mod_name == "gymnasium_robotics" else ""
+                raise _Problem("env_id", f"`{mod_name}` is not installed{extra}")
+            mod = yw.import_plugin(mod_name)
+        else:
+            mod = import_user_module(mod_name, "env_id")
         target = getattr(mod, attr, None)
         if target is not None:
             if not callable(target):
@@ -436,7 +444,8 @@ class GymnasiumSim:
             states = _States("replay")
         self.state_mode = states.mode
         self._states = states
-        self._wrapped_obs = _observation_chain(template)
+        ours = [w for w, _ in yw.parse_wrappers(envdef.wrappers) if w != "TimeLimit"]
+        self._wrapped_obs = _observation_chain(template, len(ours))
         template.reset(seed=0, options=self._options())
         self._envs = [template]
         self._pool = int(envdef.pool) if self.can_restore else None
@@ -458,6 +467,11 @@ class GymnasiumSim:
     @property
     def n(self) -> int:
         return len(self._obs)
+
+    @property
+    def preferred_batch(self) -> int | None:
+        """Rollouts per batch that step without moving copies between instances."""
+        return self._pool
 
     @property
     def start_mode(self) -> str:
@@ -632,14 +646,16 @@ class GymnasiumSim:
         self._obs = np.zeros((0, self.obs_dim))
 
 
-def _observation_chain(env: Any) -> Callable[[Any], Any]:
-    """The unwrapped env's observation as the wrapped env would return it (through every
-    observation wrapper, innermost first): what ``set_state`` on the unwrapped env gives."""
+def _observation_chain(env: Any, layers: int) -> Callable[[Any], Any]:
+    """``set_state``'s observation (that of the env the class, function or id builds) as
+    the env file's wrappers (the outer ``layers`` of ``env``) pass it on."""
     import gymnasium as gym
 
     chain = []
     e = env
-    while isinstance(e, gym.Wrapper):
+    for _ in range(layers):
+        if not isinstance(e, gym.Wrapper):
+            break
         if isinstance(e, gym.ObservationWrapper):
             chain.append(e)
         e = e.env

@@ -220,9 +220,24 @@ def names_code(defn: Any) -> bool:
 # ------------------------------------------------------------------ when building
 
 
+def import_plugin(name: str) -> Any:
+    """Import a package of :data:`PLUGINS` (quietly: gymnasium-robotics prints a notice about
+    Adroit reward versions on import) and register its ids."""
+    import contextlib
+    import importlib
+    import io
+
+    import gymnasium as gym
+
+    with contextlib.redirect_stderr(io.StringIO()):
+        mod = importlib.import_module(name)
+    if hasattr(gym, "register_envs"):
+        gym.register_envs(mod)
+    return mod
+
+
 def registered_hint(env_id: str) -> str:
     """``; did you mean `PACKAGE:ID`?`` when an installed plugin registers ``env_id``."""
-    import importlib
     from importlib.util import find_spec
 
     import gymnasium as gym
@@ -231,9 +246,7 @@ def registered_hint(env_id: str) -> str:
         if find_spec(pkg) is None:
             continue
         try:
-            mod = importlib.import_module(pkg)
-            if hasattr(gym, "register_envs"):
-                gym.register_envs(mod)
+            import_plugin(pkg)
         except Exception:  # a broken plugin gives no hint
             continue
         if env_id in gym.envs.registry:

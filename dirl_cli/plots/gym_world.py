@@ -93,6 +93,13 @@ def _limits(points: np.ndarray, regions) -> tuple[tuple[float, float], tuple[flo
     return (min(xs) - pad, max(xs) + pad), (min(ys) - pad, max(ys) + pad)
 
 
+def _aspect(ax, lim) -> None:
+    """Equal scales when the two coordinates are alike (positions), else each its own."""
+    w, h = lim[0][1] - lim[0][0], lim[1][1] - lim[1][0]
+    if 1 / 3 <= w / h <= 3:
+        ax.set_aspect("equal", adjustable="box")
+
+
 def _figure():
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -132,7 +139,7 @@ def plot_run(run: Any, res: Any, idx: Sequence[int], labels: list[str], title: s
     ax.set_ylim(*lim[1])
     ax.set_xlabel(names[ix])
     ax.set_ylabel(names[iy])
-    ax.set_aspect("equal", adjustable="box")
+    _aspect(ax, lim)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title(title, fontsize=9)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -162,7 +169,7 @@ def plot_world(envdef: GymnasiumEnvDef, atoms: Iterable[Any], out: Path, title: 
     ax.set_ylim(*lim[1])
     ax.set_xlabel(names[ix])
     ax.set_ylabel(names[iy])
-    ax.set_aspect("equal", adjustable="box")
+    _aspect(ax, lim)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title(title, fontsize=9)
     out.parent.mkdir(parents=True, exist_ok=True)

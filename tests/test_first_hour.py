@@ -35,10 +35,24 @@ def run_cli(args, capsys):
 
 
 def test_every_named_world_and_example_ships_in_the_package():
-    assert set(shipped_envs()) == {"rooms9", "rooms16-open", "rooms16-blocked", "fetch", "pointmass"}
+    assert set(shipped_envs()) == {
+        "rooms9",
+        "rooms16-open",
+        "rooms16-blocked",
+        "fetch",
+        "pointmass",
+        "pointmaze-umaze",
+        "mountaincar",
+    }
     for path in shipped_envs().values():
         assert "dirl_cli/data/envs" in path.as_posix()
-    assert {"rooms9/phi5", "fetch/pick-and-place", "pointmass/two-goals"} <= set(shipped_tasks())
+    assert {
+        "rooms9/phi5",
+        "fetch/pick-and-place",
+        "pointmass/two-goals",
+        "pointmaze-umaze/corners",
+        "mountaincar/swing",
+    } <= set(shipped_tasks())
     # the checkout's envs/ and specs/ are the same files, not copies
     assert (ROOT / "envs" / "rooms9.yaml").resolve() == shipped_envs()["rooms9"].resolve()
 
@@ -150,8 +164,18 @@ def test_show_plot_writes_a_picture(target, tmp_path, capsys):
 
 @pytest.mark.skipif(importlib.util.find_spec("matplotlib") is None, reason="the `plot` extra")
 def test_show_plot_of_an_env_without_render_says_so(tmp_path, capsys):
-    code, _, err = run_cli(["show", "pointmass", "--plot", tmp_path / "p.png"], capsys)
-    assert code == 1 and "no rgb_array render()" in err and len(err.strip().splitlines()) == 1
+    env = tmp_path / "pm.yaml"
+    env.write_text(
+        "".join(
+            line
+            for line in (ROOT / "envs" / "pointmass.yaml").read_text().splitlines(True)
+            if not line.startswith("plot:")
+        )
+    )
+    code, _, err = run_cli(["show", env, "--plot", tmp_path / "p.png"], capsys)
+    assert code == 1 and "no render modes" in err and len(err.strip().splitlines()) == 1
+    code, _, err = run_cli(["show", "pointmass", "--plot", tmp_path / "q.png"], capsys)
+    assert code == 0 and (tmp_path / "q.png").is_file(), err  # drawn on its `plot: {x, y}`
 
 
 def test_missing_extras_name_the_extra(monkeypatch, tmp_path, capsys):

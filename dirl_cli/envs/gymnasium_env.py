@@ -19,18 +19,25 @@ the observation (positive exactly when the predicate holds). Optionally also:
 * ``get_state(env) -> np.ndarray`` and ``set_state(env, state) -> observation`` (``env`` is
   the unwrapped env), for envs you cannot change.
 
-**Saving and restoring states** (the paper's Assumption 1): the module's ``get_state`` /
-``set_state`` when it has them, else the unwrapped env's own ``get_state()`` /
-``set_state(state)`` methods (``set_state`` returns the observation). An env without them,
-or one whose unwrapped env has ``can_restore = False``, runs in *replay* mode: dirl then
-reaches a vertex's region by re-running the best path policy from a fresh start
+**Saving and restoring states** (the paper's Assumption 1), as the env file's ``state:``
+says (default ``auto``): the module's ``get_state`` / ``set_state`` when it has them, else
+the unwrapped env's own ``get_state()`` / ``set_state(state)`` methods (``set_state``
+returns the observation of the env the class, function or id builds), else the whole
+MuJoCo physics plus the env's numeric attributes (:mod:`dirl_cli.envs.mujoco_state`); such
+a state row ends with the observation. An env with none of these, or one whose unwrapped
+env has ``can_restore = False``, runs in *replay* mode: dirl then reaches a vertex's
+region by re-running the best path policy from a fresh start
 (:mod:`dirl_cli.planning.replay`, the paper's Limitations section). Its states are rows
 ``[seed, steps, *observation]``: the reset seed the copy started from, the steps it took
 since, and where it is now; ``reset`` accepts only fresh rows (``steps == 0``), and
 :meth:`GymnasiumSim.origins` turns any row back into the fresh row it started from.
 
-Observations must be a flat ``Box``; actions a ``Box`` with finite bounds. Episodes have no
-time limit here (dirl's horizons apply): a registered env's ``TimeLimit`` is left out, and a
+The env file may also pick and name the observation's parts, name gymnasium wrappers and
+declare atoms (:mod:`dirl_cli.envs.wrappers`, :mod:`dirl_cli.predicates.declarative`).
+Observations are ``Box`` parts; actions a ``Box`` with finite bounds or ``Discrete`` (the
+policy scores each action, the argmax is taken). Episodes have no time limit here
+(dirl's horizons apply): a registered env's ``TimeLimit`` is left out, one inside a built
+env is switched off (an env file's ``TimeLimit`` is counted per episode by dirl), and a
 copy whose env reports ``terminated`` (or ``truncated``) is frozen at its last observation
 until the next reset.
 """
@@ -217,17 +224,33 @@ def wrapped_factory(defn: GymnasiumEnvDef) -> Callable[[], Any]:
     left to dirl: :func:`time_limit`)."""
     make = env_factory(defn)
     time_limit(defn)
-    if not yw.parse_wrappers(defn.wrappers):
-        return make
     others = dataclasses.replace(
         defn,
-        wrappers=[w for w in defn.wrappers if (w if isinstance(w, str) else w.get("name")) != "TimeLimit"],
+        wrappers=[
+            w
+            for w in (defn.wrappers or ())
+            if (w if isinstance(w, str) else w.get("name")) != "TimeLimit"
+        ],
     )
 
     def build():
-        return yw.apply_wrappers(make(), others)
+        return yw.apply_wrappers(_without_time_limit(make()), others)
 
     return build
+
+
+def _without_time_limit(env: Any) -> Any:
+    """``env`` with every ``TimeLimit`` in its wrapper chain switched off: its counter is
+    the instance's, not an episode's, once instances are shared and states restored (the
+    env file's own ``TimeLimit`` is counted per episode by dirl)."""
+    import gymnasium as gym
+
+    e = env
+    while isinstance(e, gym.Wrapper):
+        if isinstance(e, gym.wrappers.TimeLimit):
+            e._max_episode_steps = sys.maxsize
+        e = e.env
+    return env
 
 
 def _spaces(env: Any, env_id: str, defn: GymnasiumEnvDef | None = None):

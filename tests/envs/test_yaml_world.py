@@ -338,3 +338,30 @@ def test_a_discrete_task_trains_evaluates_and_exports(tmp_path, capsys):
 
     meta = json.loads((tmp_path / "x" / "manifest.json").read_text())
     assert "argmax" in meta["action"]["discrete"]
+
+
+LIMITED = '''
+import gymnasium as gym
+from dirl_cli.examples.pointmass import PointMassEnv
+
+def make():
+    return gym.wrappers.TimeLimit(PointMassEnv(), max_episode_steps=3)
+'''
+
+
+def test_a_factorys_time_limit_is_switched_off(tmp_path, monkeypatch):
+    """Shared instances would count every copy's steps: an env's own TimeLimit is off."""
+    (tmp_path / "limited_mod.py").write_text(LIMITED)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    p = write(
+        tmp_path,
+        "lim",
+        "kind: gymnasium\nenv_id: limited_mod:make\n"
+        "predicates: dirl_cli.examples.pointmass.predicates\npool: 2\n",
+    )
+    sim = GymnasiumSim(load_env_file(p))
+    sim.reset(sim.initial_states(5, np.random.default_rng(0)))
+    for _ in range(10):
+        sim.step(np.full((5, 2), 0.1))
+    assert not sim._ended.any() and np.all(sim._steps == 10)
+    sim.close()

@@ -34,7 +34,8 @@ class _Observation(gym.ObservationWrapper):
 
 
 def make(reset_cell: tuple[int, int] = (3, 1)) -> gym.Env:
-    """PointMaze_UMaze-v3 without a time limit, continuing, the ball starting in ``reset_cell``."""
+    """PointMaze_UMaze-v3, continuing, the ball starting in ``reset_cell`` (dirl switches the
+    id's own ``TimeLimit`` off: its horizons apply)."""
     import contextlib
     import io
 
@@ -46,7 +47,6 @@ def make(reset_cell: tuple[int, int] = (3, 1)) -> gym.Env:
         "PointMaze_UMaze-v3",
         continuing_task=True,
         reset_target=False,
-        max_episode_steps=None,
         disable_env_checker=True,
     )
     return _Observation(env, reset_cell)

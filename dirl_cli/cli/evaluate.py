@@ -138,6 +138,14 @@ def register(app: typer.Typer) -> None:
 
                 res = reused(run, n, seed, horizon or default_horizon(run))
             if res is None:
+                from dirl_cli.evaluate import default_horizon
+
+                err_console.print(
+                    f"rolling out {n:,} episodes of horizon {horizon or default_horizon(run):,} "
+                    "(judged by the spec's monitor) ...",
+                    markup=False,
+                    highlight=False,
+                )
                 res = evaluate(run, n, seed, horizon, keep=plot is not None)
             data = summary(run, res)
             data["reused_from_training"] = bool(res.extra.get("reused"))

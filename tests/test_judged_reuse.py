@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip("gymnasium")
 
-from dirl_cli.cli import app  # noqa: E402
+from dirl_cli.cli import app
 
 TASK = """env: pointmass
 spec: near(3, 0)
@@ -87,12 +87,14 @@ def test_eval_plot_refused_before_any_rollout(run, capsys, tmp_path, monkeypatch
     import hashlib
     import shutil
 
-    code, out, err = cli(capsys, "eval", run, "--trust-code", "--plot", tmp_path / "p.png")
+    code, _, err = cli(capsys, "eval", run, "--trust-code", "--plot", tmp_path / "p.png")
     assert code == 0 and (tmp_path / "p.png").stat().st_size > 0, err  # drawn on (x, y)
     d = tmp_path / "run"
     shutil.copytree(run, d)
     env = d / "env.yaml"
-    env.write_text("".join(l for l in env.read_text().splitlines(True) if not l.startswith("plot:")))
+    env.write_text(
+        "".join(line for line in env.read_text().splitlines(True) if not line.startswith("plot:"))
+    )
     m = json.loads((d / "manifest.json").read_text())
     m["env_sha256"] = hashlib.sha256(env.read_bytes()).hexdigest()
     m["env"]["plot"] = None
@@ -103,7 +105,7 @@ def test_eval_plot_refused_before_any_rollout(run, capsys, tmp_path, monkeypatch
     real = ev.rollout
     monkeypatch.setattr(ev, "rollout", lambda *a, **k: calls.append(1) or real(*a, **k))
     t = time.perf_counter()
-    code, out, err = cli(capsys, "eval", d, "--trust-code", "--plot", tmp_path / "q.png")
+    code, _, err = cli(capsys, "eval", d, "--trust-code", "--plot", tmp_path / "q.png")
     assert code == 1 and calls == [] and "add `plot: {x: DIM, y: DIM}`" in err, err
     assert err.strip().count("\n") == 0 and time.perf_counter() - t < 30
 
@@ -120,5 +122,11 @@ def test_show_plot_without_render_is_one_line(tmp_path, capsys):
     assert code == 1
     assert err.strip().count("\n") == 0 and "Traceback" not in err
     assert "`plot: {x: DIM, y: DIM}`" in err
-    code, out, err = cli(capsys, "show", root / "specs" / "pointmass" / "two-goals.yaml", "--plot", tmp_path / "y.png")
+    code, _, err = cli(
+        capsys,
+        "show",
+        root / "specs" / "pointmass" / "two-goals.yaml",
+        "--plot",
+        tmp_path / "y.png",
+    )
     assert code == 0 and (tmp_path / "y.png").stat().st_size > 0, err

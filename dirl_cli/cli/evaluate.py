@@ -140,12 +140,14 @@ def register(app: typer.Typer) -> None:
             if res is None:
                 from dirl_cli.evaluate import default_horizon
 
-                err_console.print(
-                    f"rolling out {n:,} episodes of horizon {horizon or default_horizon(run):,} "
-                    "(judged by the spec's monitor) ...",
-                    markup=False,
-                    highlight=False,
-                )
+                if err_console.is_terminal:  # progress for a person (logs keep the result)
+                    h = horizon or default_horizon(run)
+                    err_console.print(
+                        f"rolling out {n:,} episodes of horizon {h:,} (judged by the spec's "
+                        "monitor) ...",
+                        markup=False,
+                        highlight=False,
+                    )
                 res = evaluate(run, n, seed, horizon, keep=plot is not None)
             data = summary(run, res)
             data["reused_from_training"] = bool(res.extra.get("reused"))

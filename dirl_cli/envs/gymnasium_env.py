@@ -214,7 +214,9 @@ def time_limit(defn: GymnasiumEnvDef) -> int | None:
         if name == "TimeLimit":
             steps = kwargs.get("max_episode_steps")
             if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-                raise YamlProblem("`TimeLimit` needs `max_episode_steps`, a positive integer", "wrappers")
+                raise YamlProblem(
+                    "`TimeLimit` needs `max_episode_steps`, a positive integer", "wrappers"
+                )
             limit = steps if limit is None else min(limit, steps)
     return limit
 
@@ -454,9 +456,7 @@ class GymnasiumSim:
         """Discrete actions: the policy's ``act_dim`` outputs score the actions (argmax)."""
         self.obs_dim = self._select.dim
         named = list(getattr(self.module, "OBSERVATION", None) or []) if self.module else []
-        self.obs_names = named or (
-            self._select.names if envdef.observation is not None else None
-        )
+        self.obs_names = named or (self._select.names if envdef.observation is not None else None)
         if restore is True and states.mode == "replay":
             raise ConfigError(
                 f"environment `{envdef.name}`: `{envdef.env_id}` cannot save and restore "
@@ -644,7 +644,11 @@ class GymnasiumSim:
             obs, _, terminated, truncated, _ = env.step(a[i])
             self._obs[i] = self._observation(obs)
             self._steps[i] += 1
-            if terminated or truncated or (self._limit is not None and self._steps[i] >= self._limit):
+            if (
+                terminated
+                or truncated
+                or (self._limit is not None and self._steps[i] >= self._limit)
+            ):
                 self._ended[i] = True
         return self._obs.copy()
 

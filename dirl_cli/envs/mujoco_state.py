@@ -49,9 +49,7 @@ def find_physics(raw: Any) -> tuple[Any, Any] | str:
     for value in vars(raw).values():
         if _is_physics(value):
             return value.model, value.data
-    return (
-        f"`{type(raw).__name__}` has no MuJoCo `model`/`data` (nor has any of its attributes)"
-    )
+    return f"`{type(raw).__name__}` has no MuJoCo `model`/`data` (nor has any of its attributes)"
 
 
 class MujocoState:
@@ -75,9 +73,7 @@ class MujocoState:
             attributes = tuple(
                 k
                 for k, v in vars(raw).items()
-                if isinstance(v, np.ndarray)
-                and v.dtype.kind in "fiub"
-                and 0 < v.size <= MAX_EXTRA
+                if isinstance(v, np.ndarray) and v.dtype.kind in "fiub" and 0 < v.size <= MAX_EXTRA
             )
         self.attributes = tuple(attributes)
         self._shapes: dict[str, tuple[tuple[int, ...], Any]] = {}

@@ -87,12 +87,13 @@ def _index(value: Any, where: tuple) -> tuple[int, ...] | slice | None:
             return slice(int(lo) if lo.strip() else None, int(hi) if hi.strip() else None)
         except ValueError:
             raise YamlProblem(
-                f"`index: {value}` is not a slice; write `a:b` (like `0:2`) or a list of "
-                "positions",
+                f"`index: {value}` is not a slice; write `a:b` (like `0:2`) or a list of positions",
                 *where,
             ) from None
-    if isinstance(value, list) and value and all(
-        isinstance(i, int) and not isinstance(i, bool) for i in value
+    if (
+        isinstance(value, list)
+        and value
+        and all(isinstance(i, int) and not isinstance(i, bool) for i in value)
     ):
         return tuple(value)
     raise YamlProblem("`index` must be a position, a list of positions or `a:b`", *where)
@@ -155,7 +156,9 @@ def parse_wrappers(value: Any) -> list[tuple[str, dict[str, Any]]]:
     if value is None or value == ():
         return []
     if not isinstance(value, list):
-        raise YamlProblem("`wrappers` must be a list of `{name: WRAPPER, ...arguments}`", "wrappers")
+        raise YamlProblem(
+            "`wrappers` must be a list of `{name: WRAPPER, ...arguments}`", "wrappers"
+        )
     out = []
     for i, item in enumerate(value):
         if isinstance(item, str):
@@ -201,7 +204,9 @@ def check_yaml(defn: Any) -> None:
                     axis,
                 )
             if not isinstance(d, str | int) or isinstance(d, bool):
-                raise YamlProblem("each of `plot.x`, `plot.y` is a name or a position", "plot", axis)
+                raise YamlProblem(
+                    "each of `plot.x`, `plot.y` is a name or a position", "plot", axis
+                )
 
 
 def names_code(defn: Any) -> bool:

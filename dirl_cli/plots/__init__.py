@@ -18,6 +18,7 @@ __all__ = [
     "SAMPLES",
     "START_COLOR",
     "WALL_COLOR",
+    "check_plottable",
     "draw_rooms",
     "plot_run",
     "plot_trajectories",

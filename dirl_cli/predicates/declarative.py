@@ -49,7 +49,7 @@ from dirl_cli.predicates.program import (
     obs,
 )
 
-__all__ = ["AtomProblem", "FORMS", "check_atoms", "registry_from_atoms"]
+__all__ = ["FORMS", "AtomProblem", "check_atoms", "registry_from_atoms"]
 
 FORMS = ("ball", "box", "halfspace", "not", "all", "any")
 MAX_ATOMS = 1000
@@ -181,9 +181,7 @@ def _entries(value: Any):
         if not isinstance(name, str) or not name.isidentifier():
             raise AtomProblem(f"`{name}` is not a predicate name (letters, digits, `_`)", name)
         if not isinstance(body, dict):
-            raise AtomProblem(
-                f"`{name}` must be a mapping with one of: {', '.join(FORMS)}", name
-            )
+            raise AtomProblem(f"`{name}` must be a mapping with one of: {', '.join(FORMS)}", name)
         params = body.get("params", [])
         if not isinstance(params, list) or not all(
             isinstance(p, str) and p.isidentifier() for p in params
@@ -226,9 +224,9 @@ def registry_from_atoms(
                 return e.message
             return None
 
-        reg.register(name, [(p, NUMBER) for p in params], doc=doc or _describe(form), validate=validate)(
-            bind
-        )
+        reg.register(
+            name, [(p, NUMBER) for p in params], doc=doc or _describe(form), validate=validate
+        )(bind)
     return reg
 
 
@@ -239,39 +237,31 @@ def _describe(form: dict[str, Any]) -> str:
     )
 
 
-
 def shapes(value: Any, names: Sequence[str], name: str, args: Sequence[Any]) -> list[tuple]:
     """The regions atom ``name(args)`` is made of, for pictures: ``("ball", dims, center,
     radius)`` and ``("box", dims, low, high)`` (dims as positions) of its form and of the
     members of an ``all``/``any``; none for half-spaces and negations."""
     if not isinstance(value, dict) or name not in value:
         return []
-    for n, params, _, form in _entries({name: value[name]}):
-        comp = _Compiler(names, None, params)
-        values = dict(zip(params, (float(a) for a in args), strict=True))
-        out: list[tuple] = []
+    ((n, params, _, form),) = list(_entries({name: value[name]}))
+    comp = _Compiler(names, None, params)
+    values = dict(zip(params, (float(a) for a in args), strict=True))
+    out: list[tuple] = []
 
-        def visit(body: Any, where: tuple) -> None:
-            (f,) = [k for k in body if k in FORMS]
-            v = body[f]
-            if f in ("all", "any"):
-                for i, p in enumerate(v):
-                    visit(p, (*where, f, i))
-            elif f == "ball":
-                dims = comp.dims(v["dims"], where)
-                centre = comp.numbers(v["center"], len(dims), values, where)
-                out.append(("ball", dims, centre, comp.number(v["radius"], values, where)))
-            elif f == "box":
-                dims = comp.dims(v["dims"], where)
-                out.append(
-                    (
-                        "box",
-                        dims,
-                        comp.numbers(v["low"], len(dims), values, where),
-                        comp.numbers(v["high"], len(dims), values, where),
-                    )
-                )
+    def visit(body: Any, where: tuple) -> None:
+        (f,) = [k for k in body if k in FORMS]
+        v = body[f]
+        if f in ("all", "any"):
+            for i, p in enumerate(v):
+                visit(p, (*where, f, i))
+        elif f == "ball":
+            dims = comp.dims(v["dims"], where)
+            centre = comp.numbers(v["center"], len(dims), values, where)
+            out.append(("ball", dims, centre, comp.number(v["radius"], values, where)))
+        elif f == "box":
+            dims = comp.dims(v["dims"], where)
+            low = comp.numbers(v["low"], len(dims), values, where)
+            out.append(("box", dims, low, comp.numbers(v["high"], len(dims), values, where)))
 
-        visit(form, (n,))
-        return out
-    return []
+    visit(form, (n,))
+    return out

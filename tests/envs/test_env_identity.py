@@ -14,10 +14,10 @@ import pytest
 
 pytest.importorskip("torch")  # export
 
-from dirl_cli.cli import app  # noqa: E402
-from dirl_cli.config import load_env_file, load_task  # noqa: E402
-from dirl_cli.envs.identity import named_env_text  # noqa: E402
-from dirl_cli.train import train  # noqa: E402
+from dirl_cli.cli import app
+from dirl_cli.config import load_env_file, load_task
+from dirl_cli.envs.identity import named_env_text
+from dirl_cli.train import train
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -116,7 +116,11 @@ def test_declared_atoms_export_as_programs(tmp_path):
         ("observation: [{index: '0:9'}]\n", "observation", "reaches past the 3 coordinates"),
         ("observation: [{index: 'a-b'}]\n", "observation", "is not a slice"),
         ("wrappers: [{name: TimeLimt}]\n", "wrappers", "did you mean `TimeLimit`"),
-        ("wrappers: [{name: TransformObservation}]\n", "wrappers", "not a wrapper an env file can name"),
+        (
+            "wrappers: [{name: TransformObservation}]\n",
+            "wrappers",
+            "not a wrapper an env file can name",
+        ),
         (
             "observation: [{names: [a, b, c]}]\natoms: {up: {ball: {dims: [a, q], center: [0, 0], radius: 1}}}\n",
             "atoms",
@@ -127,8 +131,16 @@ def test_declared_atoms_export_as_programs(tmp_path):
             "atoms",
             "neither a number nor a parameter",
         ),
-        ("atoms: {up: {ball: {dims: [0], center: [0], radius: 1}, box: {}}}\n", "atoms", "exactly one of"),
-        ("state: mujoco\natoms: {up: {box: {dims: [0], low: [0], high: [1]}}}\n", "state", "no MuJoCo"),
+        (
+            "atoms: {up: {ball: {dims: [0], center: [0], radius: 1}, box: {}}}\n",
+            "atoms",
+            "exactly one of",
+        ),
+        (
+            "state: mujoco\natoms: {up: {box: {dims: [0], low: [0], high: [1]}}}\n",
+            "state",
+            "no MuJoCo",
+        ),
     ],
 )
 def test_yaml_mistakes_are_located(body, where, message, tmp_path, capsys):
@@ -145,7 +157,10 @@ def test_yaml_mistakes_are_located(body, where, message, tmp_path, capsys):
 
 def test_world_defaults_are_inherited_and_a_task_wins(tmp_path):
     (tmp_path / "envs").mkdir()
-    env = PENDULUM + "train: {steps_per_edge: 33, ars: {directions: 4, top: 4}}\neval: {episodes: 7}\n"
+    env = (
+        PENDULUM
+        + "train: {steps_per_edge: 33, ars: {directions: 4, top: 4}}\neval: {episodes: 7}\n"
+    )
     write(tmp_path / "envs", "pend", env)
     task = write(tmp_path, "t", "env: pend\nspec: up\n")
     t = load_task(task)
@@ -164,7 +179,10 @@ def test_a_yaml_only_world_needs_no_trust_and_a_module_does():
 
     atoms = {"up": {"box": {"dims": [0], "low": [0], "high": [1]}}}
     assert code_it_runs(GymnasiumEnvDef(env_id="Pendulum-v1", atoms=atoms)) is None
-    assert code_it_runs(GymnasiumEnvDef(env_id="gymnasium_robotics:PointMaze_UMaze-v3", atoms=atoms)) is None
+    assert (
+        code_it_runs(GymnasiumEnvDef(env_id="gymnasium_robotics:PointMaze_UMaze-v3", atoms=atoms))
+        is None
+    )
     assert "imports module `os`" in code_it_runs(GymnasiumEnvDef(env_id="os:system", atoms=atoms))
     assert "gymnasium_robotics" in code_it_runs(
         GymnasiumEnvDef(env_id="gymnasium_robotics:maze_v4", atoms=atoms)
@@ -178,12 +196,21 @@ def test_unregistered_id_hints_the_package(tmp_path, capsys):
     import subprocess
     import sys
 
-    p = write(tmp_path, "maze", "kind: gymnasium\nenv_id: PointMaze_UMaze-v3\natoms: {a: {box: {dims: [0], low: [0], high: [1]}}}\n")
+    p = write(
+        tmp_path,
+        "maze",
+        "kind: gymnasium\nenv_id: PointMaze_UMaze-v3\natoms: {a: {box: {dims: [0], low: [0], high: [1]}}}\n",
+    )
     # a fresh process: in this one another test may have imported gymnasium_robotics already
     r = subprocess.run(
-        [sys.executable, "-m", "dirl_cli", "check", str(p)], capture_output=True, text=True, cwd=ROOT
+        [sys.executable, "-m", "dirl_cli", "check", str(p)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
     )
-    assert r.returncode == 1 and "did you mean `gymnasium_robotics:PointMaze_UMaze-v3`" in r.stderr, r.stderr
+    assert (
+        r.returncode == 1 and "did you mean `gymnasium_robotics:PointMaze_UMaze-v3`" in r.stderr
+    ), r.stderr
 
 
 MUJOCO_ENVS = [
@@ -280,7 +307,9 @@ def test_pointmaze_yaml_world_trains_a_tiny_task(tmp_path, capsys):
     assert code == 0, out
     code, out = cli(capsys, "eval", tmp_path / "run")  # no --trust-code: no module named
     assert code == 0 and "success" in out, out
-    code, out = cli(capsys, "export", tmp_path / "run", "--output", tmp_path / "p.pt", "--verify", "5")
+    code, out = cli(
+        capsys, "export", tmp_path / "run", "--output", tmp_path / "p.pt", "--verify", "5"
+    )
     assert code == 0, out
 
 
@@ -340,13 +369,13 @@ def test_a_discrete_task_trains_evaluates_and_exports(tmp_path, capsys):
     assert "argmax" in meta["action"]["discrete"]
 
 
-LIMITED = '''
+LIMITED = """
 import gymnasium as gym
 from dirl_cli.examples.pointmass import PointMassEnv
 
 def make():
     return gym.wrappers.TimeLimit(PointMassEnv(), max_episode_steps=3)
-'''
+"""
 
 
 def test_a_factorys_time_limit_is_switched_off(tmp_path, monkeypatch):

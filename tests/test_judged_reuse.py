@@ -118,7 +118,7 @@ def test_show_plot_without_render_is_one_line(tmp_path, capsys):
         "kind: gymnasium\nenv_id: dirl_cli.examples.pointmass:PointMassEnv\n"
         "predicates: dirl_cli.examples.pointmass.predicates\n"
     )
-    code, out, err = cli(capsys, "show", env, "--plot", tmp_path / "x.png")
+    code, _, err = cli(capsys, "show", env, "--plot", tmp_path / "x.png")
     assert code == 1
     assert err.strip().count("\n") == 0 and "Traceback" not in err
     assert "`plot: {x: DIM, y: DIM}`" in err

@@ -123,4 +123,8 @@ def load_run_task(run_dir: Path, record: RunManifest, *, trust_code: bool = Fals
         raise CheckpointError(
             f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged"
         )
+    if record.start_mode == "replay" and getattr(task.env, "state", None) not in (None, "replay"):
+        # trained in replay mode (its states are replay rows): reopened in replay mode, even
+        # where this dirl could restore the env's states (MuJoCo physics, say)
+        task = dataclasses.replace(task, env=dataclasses.replace(task.env, state="replay"))
     return task

@@ -394,3 +394,35 @@ def test_a_factorys_time_limit_is_switched_off(tmp_path, monkeypatch):
         sim.step(np.full((5, 2), 0.1))
     assert not sim._ended.any() and np.all(sim._steps == 10)
     sim.close()
+
+
+@needs_robotics
+def test_a_run_trained_in_replay_mode_reopens_in_replay_mode(tmp_path, capsys):
+    """A MuJoCo env trained in replay mode (as dirl did before it restored MuJoCo states)
+    keeps replay rows: it is reopened in replay mode, not with MuJoCo states."""
+    import hashlib
+    import json
+
+    pytest.importorskip("torch")
+    (tmp_path / "envs").mkdir()
+    env = (ROOT / "envs" / "pointmaze-umaze.yaml").read_text()
+    write(tmp_path / "envs", "maze", env.replace("name: pointmaze-umaze\n", "state: replay\n"))
+    task = write(
+        tmp_path,
+        "t",
+        "env: maze\nspec: at(-1, -1)\n"
+        "train: {episodes_per_edge: 120, steps_per_edge: 5, estimate_episodes: 20}\n"
+        "eval: {episodes: 10}\n",
+    )
+    code, out = cli(capsys, "train", task, "--out", tmp_path / "run", "--quiet")
+    assert code == 0, out
+    run = tmp_path / "run"
+    m = json.loads((run / "manifest.json").read_text())
+    assert m["start_mode"] == "replay"
+    text = (run / "env.yaml").read_text().replace("state: replay\n", "")
+    (run / "env.yaml").write_text(text)  # what such a run's env file said: no `state:`
+    m["env"]["state"] = "auto"
+    m["env_sha256"] = hashlib.sha256((run / "env.yaml").read_bytes()).hexdigest()
+    (run / "manifest.json").write_text(json.dumps(m))
+    code, out = cli(capsys, "eval", run, "--fresh")
+    assert code == 0 and "success" in out, out

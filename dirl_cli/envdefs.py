@@ -102,7 +102,7 @@ class GymnasiumEnvDef:
     state_attributes: tuple[str, ...] | None = None
     """With MuJoCo states: the unwrapped env's attributes saved beside the physics (default:
     its numeric numpy arrays, e.g. a maze's ``goal``)."""
-    pool: Annotated[int, Range(1, 4096)] = 64
+    pool: Annotated[int, Range(1, 4096)] = 16
     """Env copies built at most when states can be restored (more rollouts share them)."""
     plot: Any = None
     """``{x: DIM, y: DIM}``: the two observation coordinates pictures draw."""

@@ -40,11 +40,11 @@ WRAPPERS = (
     "RescaleObservation",
     "DtypeObservation",
     "ReshapeObservation",
-    "TimeAwareObservation",
     "RepeatAction",
-    "DelayObservation",
 )
-"""The gymnasium.wrappers an env file may name (each takes only data arguments)."""
+"""The gymnasium.wrappers an env file may name: each takes only data arguments and keeps no
+state of its own between steps (a restored state is then the whole state; ``TimeLimit``'s
+count is dirl's)."""
 
 PLUGINS = ("gymnasium_robotics", "ale_py", "minigrid", "highway_env", "shimmy")
 """Installed packages that register gymnasium ids on import; a bare id not registered by

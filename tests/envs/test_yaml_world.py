@@ -410,8 +410,9 @@ def test_a_run_trained_in_replay_mode_reopens_in_replay_mode(tmp_path, capsys):
     task = write(
         tmp_path,
         "t",
-        "env: maze\nspec: at(-1, -1)\n"
-        "train: {episodes_per_edge: 120, steps_per_edge: 5, estimate_episodes: 20}\n"
+        "env: maze\nspec: at(-1, -1)\n"  # replay mode builds an instance per copy: few copies
+        "train: {episodes_per_edge: 8, steps_per_edge: 5, estimate_episodes: 10,"
+        " ars: {directions: 2, top: 1, check_episodes: 10}}\n"
         "eval: {episodes: 10}\n",
     )
     code, out = cli(capsys, "train", task, "--out", tmp_path / "run", "--quiet")

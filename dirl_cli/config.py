@@ -310,8 +310,9 @@ def load_task(path: str | Path, loc: Located | None = None) -> TaskConfig:
     if not isinstance(data["env"], str):
         raise loc.error("`env` must be a string naming a file in envs/", "env")
     env_path = find_env_file(data["env"], path, loc)
-    env = load_env_file(env_path)
-    data = _with_world_defaults(data, env_path, env.kind)
+    env_loc = load_yaml(env_path)
+    env = env_from_yaml(env_loc)
+    data = _with_world_defaults(data, env_loc, env.kind)
 
     spec_text, spec, spec_path, spec_source = _load_spec(data, loc, path)
     aliases_raw = data.get("predicates") or {}
@@ -503,10 +504,9 @@ WORLD_DEFAULTS = ("train", "eval")
 """Sections an env file may hold for the tasks of its world (a task's own keys win)."""
 
 
-def _with_world_defaults(data: dict, env_path: Path, kind: str) -> dict:
+def _with_world_defaults(data: dict, env_loc: Located, kind: str) -> dict:
     """The task's mapping with its env file's ``train:``/``eval:`` under its own, key by key
     (a learner's section too); each section is checked first where the env file says it."""
-    env_loc = load_yaml(env_path)
     world = env_loc.data if isinstance(env_loc.data, dict) else {}
     if not any(world.get(k) is not None for k in WORLD_DEFAULTS):
         return data

@@ -25,7 +25,7 @@ from dirl_cli.alias_budget import check_alias_budget
 from dirl_cli.checks import problems
 from dirl_cli.dataclass_yaml import Range, fill, to_plain
 from dirl_cli.envdefs import EnvDef
-from dirl_cli.envfile import env_from_yaml, find_env_file, load_env_file
+from dirl_cli.envfile import WORLD_DEFAULTS, env_from_yaml, find_env_file, load_env_file
 from dirl_cli.errors import did_you_mean
 from dirl_cli.limits import (
     EPISODES_WHY,
@@ -189,7 +189,9 @@ def load_task(path: str | Path, loc: Located | None = None) -> TaskConfig:
     if not isinstance(data["env"], str):
         raise loc.error("`env` must be a string naming a file in envs/", "env")
     env_path = find_env_file(data["env"], path, loc)
-    env = load_env_file(env_path)
+    env_loc = load_yaml(env_path)
+    env = env_from_yaml(env_loc)
+    data = _with_world_defaults(data, env_loc, env.kind)
 
     spec_text, spec, spec_path, spec_source = _load_spec(data, loc, path)
     aliases_raw = data.get("predicates") or {}
@@ -363,6 +365,37 @@ def _load_eval(data: dict, loc: Located) -> EvalConfig:
             "horizon",
         )
     return ev
+
+
+def _with_world_defaults(data: dict, env_loc: Located, kind: str) -> dict:
+    """The task's mapping with its env file's ``train:``/``eval:`` under its own, key by key
+    (a learner's section too); each section is checked first where the env file says it."""
+    world = env_loc.data if isinstance(env_loc.data, dict) else {}
+    if not any(world.get(k) is not None for k in WORLD_DEFAULTS):
+        return data
+    out = dict(data)
+    for key in WORLD_DEFAULTS:
+        base = world.get(key)
+        if base is None:
+            continue
+        if not isinstance(base, dict):
+            raise env_loc.error(f"`{key}` must be a mapping of settings for the world's tasks", key)
+        if key == "train":
+            _load_train({"train": base}, env_loc, kind)
+        else:
+            _load_eval({"eval": base}, env_loc)
+        own = data.get(key)
+        if own is None:
+            out[key] = dict(base)
+        elif isinstance(own, dict):
+            merged = dict(base)
+            for k, v in own.items():
+                if isinstance(v, dict) and isinstance(merged.get(k), dict):
+                    merged[k] = {**merged[k], **v}
+                else:
+                    merged[k] = v
+            out[key] = merged
+    return out
 
 
 def _default_name(path: Path) -> str:

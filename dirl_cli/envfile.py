@@ -16,6 +16,10 @@ from dirl_cli.paths import check_path_text, probe
 from dirl_cli.yamlio import Located, load_yaml
 
 
+WORLD_DEFAULTS = ("train", "eval")
+"""Sections an env file may hold for the tasks of its world (a task's own keys win)."""
+
+
 def load_env_file(path: str | Path) -> EnvDef:
     loc = load_yaml(path)
     return env_from_yaml(loc)
@@ -34,7 +38,7 @@ def env_from_yaml(loc: Located) -> EnvDef:
         raise loc.error(
             f"unknown environment kind `{kind}`{did_you_mean(str(kind), ENV_KINDS)}", "kind"
         )
-    defn = fill(ENV_KINDS[kind].definition, data, loc, skip={"kind", "description", "name"})
+    defn = fill(ENV_KINDS[kind].definition, data, loc, skip={"kind", "description", "name", *WORLD_DEFAULTS})
     defn = dataclasses.replace(defn, name=str(data.get("name") or Path(loc.path).stem))
     check_env_file(defn, loc)  # light checks only: no simulator built
     return defn
@@ -101,6 +105,10 @@ def find_env_file(name: str, task_path: Path, loc: Located) -> Path:
     if not is_path and shipped_env(name) is not None:  # a world shipped with dirl
         return shipped_env(name)
     cands = [probe(c, loc, "env")[0] for c in cands]
+    if is_path:  # a path: say where it points, and what is beside it
+        from dirl_cli.envs.identity import missing_env_path
+
+        raise loc.error(missing_env_path(name, cands[0], task_path), "env")
     known = {f.stem for c in cands for f in c.parent.glob("*.yaml")} | set(shipped_envs())
     raise loc.error(
         f"environment `{name}` not found (looked for envs/{name}.yaml from the task file upwards"

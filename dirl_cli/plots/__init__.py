@@ -10,7 +10,7 @@ from dirl_cli.plots.rooms import (
     WALL_COLOR,
     draw_rooms,
 )
-from dirl_cli.plots.trajectories import SAMPLES, plot_run, plot_trajectories
+from dirl_cli.plots.trajectories import SAMPLES, check_plottable, plot_run, plot_trajectories
 
 __all__ = [
     "OBSTACLE_COLOR",
@@ -18,6 +18,7 @@ __all__ = [
     "SAMPLES",
     "START_COLOR",
     "WALL_COLOR",
+    "check_plottable",
     "draw_rooms",
     "plot_run",
     "plot_trajectories",

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.envdefs import RoomsEnvDef
+from dirl_cli.envdefs import GymnasiumEnvDef, RoomsEnvDef
 from dirl_cli.errors import DirlError
 from dirl_cli.plots.rooms import (
     OBSTACLE_COLOR,
@@ -64,6 +64,27 @@ def plot_rooms_run(run: Any, res: Any, idx, labels, title, out: Path, ok) -> Pat
                 regions.append((f"u{v}" if j else "", (int(a.args[0]), int(a.args[1]))))
     plot_trajectories(env, trajs, out, edges=edges, labels=labels, regions=regions, title=title)
     return out
+
+
+def plot_gymnasium_run(run: Any, res: Any, idx, labels, title, out: Path, ok) -> Path:
+    """The sampled rollouts on the env file's ``plot:`` coordinates, declared regions drawn."""
+    from dirl_cli.plots.gym_world import plot_run as plot_gym_run
+
+    return plot_gym_run(run, res, idx, labels, title, out)
+
+
+def check_plottable(run: Any) -> None:
+    """A one-line DirlError when :func:`plot_run` could not draw this run (said before any
+    rollout is drawn)."""
+    from dirl_cli.envs.registry import run_plotter
+
+    env = run.bound.task.env
+    if isinstance(env, GymnasiumEnvDef):
+        from dirl_cli.plots.gym_world import axes
+
+        axes(env)
+    elif run_plotter(env) is None:
+        raise DirlError(f"--plot is not supported for `{env.kind}` environments yet")
 
 
 def plot_fetch_run(run: Any, res: Any, idx, labels, title, out: Path, ok) -> Path:

@@ -13,12 +13,9 @@ import dataclasses
 from collections.abc import Callable, Iterator
 from typing import Any
 
+from dirl_cli.limits import SPEC_MAX_DEPTH as MAX_DEPTH
+from dirl_cli.limits import SPEC_MAX_NODES as MAX_NODES
 from dirl_cli.spec.ast import Atom
-
-MAX_NODES = 10_000
-"""Nodes of one predicate or specification with every alias expanded."""
-MAX_DEPTH = 100
-"""Nesting depth of an expanded predicate (the AST passes are recursive)."""
 
 
 def _children(node: Any) -> Iterator[Any]:

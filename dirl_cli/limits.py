@@ -31,6 +31,18 @@ BUFFER_WHY = "10 M transitions of a 25-dim Fetch observation are 2.2 GB of float
 MAX_BATCH = 1_000_000
 MAX_SEED = 2**63 - 1
 
+SPEC_MAX_CHARS = 128 * 1024
+"""Longest specification or predicate text, comments included (the shipped specs are under
+200 characters)."""
+SPEC_MAX_TOKENS = 50_000
+"""Names, numbers and symbols of one specification text: a time bound, lark parses about
+25,000 a second; 10,000 nodes of `reach(2, 0) &` are 70,000 characters but 40,000 tokens."""
+SPEC_MAX_NODES = 10_000
+"""Nodes of one predicate or specification, every alias expanded."""
+SPEC_MAX_DEPTH = 100
+"""Nesting depth of a predicate or specification, every alias expanded: every pass over the
+AST (printing, semantics, graph and reward-machine building) recurses on it."""
+
 
 def gib(nbytes: float) -> str:
     return f"{nbytes / GIB:.1f} GiB"

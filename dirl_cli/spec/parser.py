@@ -3,26 +3,34 @@
 The grammar (``grammar.lark``, packaged) is compiled once with LALR. Syntax errors become
 :class:`~dirl_cli.errors.SpecSyntaxError` carrying ``file:line:col``, the offending line and
 a caret; a wrong sort of operand (``(a ; b) | c``) is reported the same way.
+
+Every entry point (task files, bare ``.spectrl`` files, predicate aliases) goes through
+here, so the limits of :mod:`dirl_cli.limits` are applied here: text longer than
+``SPEC_MAX_CHARS`` is refused before lark sees it, the parse tree is turned into the AST
+with an explicit stack (no recursion on the user's nesting), and an AST of more than
+``SPEC_MAX_NODES`` nodes or deeper than ``SPEC_MAX_DEPTH`` is refused at the node that
+crosses the bound.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
-from lark import Lark, Token, Transformer, Tree, v_args
+from lark import Lark, Token, Tree
 from lark.exceptions import (
     LarkError,
     UnexpectedCharacters,
     UnexpectedEOF,
     UnexpectedInput,
     UnexpectedToken,
-    VisitError,
 )
 
 from dirl_cli.errors import SpecSyntaxError
+from dirl_cli.limits import SPEC_MAX_CHARS, SPEC_MAX_DEPTH, SPEC_MAX_NODES, SPEC_MAX_TOKENS
 from dirl_cli.spec.ast import (
     PRED_TYPES,
     SPEC_TYPES,
@@ -139,8 +147,9 @@ def _as_spec(node) -> Spec:
     return Achieve(node, line=node.line, col=node.col)  # a bare predicate means achieve b
 
 
-@v_args(meta=True)
-class _ToAst(Transformer):
+class _ToAst:
+    """One method per grammar rule: (meta, children already converted) -> AST node."""
+
     def ptrue(self, meta, _):
         return Const(True, line=meta.line, col=meta.column)
 
@@ -219,6 +228,81 @@ def _number(tok: Token) -> int | float:
         return float(text)
 
 
+_RULES = _ToAst()
+
+
+def _to_ast(tree: Tree):
+    """The AST of a lark tree, built bottom-up with an explicit stack."""
+    done: list = []
+    todo: list = [(tree, False)]
+    while todo:
+        node, expanded = todo.pop()
+        if not isinstance(node, Tree):
+            done.append(node)  # a token, or None for an absent optional part
+        elif expanded:
+            k = len(node.children)
+            children = done[len(done) - k :] if k else []
+            del done[len(done) - k :]
+            done.append(getattr(_RULES, node.data)(node.meta, children))
+        else:
+            todo.append((node, True))
+            todo.extend((c, False) for c in reversed(node.children))
+    return done[0]
+
+
+_CHILDREN = ("arg", "left", "right", "pred", "spec", "first", "second")  # AST fields
+
+
+def _check_size(ast, text: str, path, origin) -> None:
+    """Refuse an AST beyond the node and depth limits, at the node that crosses them."""
+    nodes = 0
+    todo = [(ast, 1)]
+    while todo:
+        n, d = todo.pop()
+        nodes += 1
+        if nodes > SPEC_MAX_NODES:
+            _raise(
+                f"the specification has more than {SPEC_MAX_NODES:,} operators and predicates"
+                " (the limit); split the task",
+                n.line or 1,
+                n.col,
+                text,
+                path,
+                origin,
+            )
+        if d > SPEC_MAX_DEPTH:
+            _raise(
+                f"the specification nests more than {SPEC_MAX_DEPTH} levels deep here (the"
+                " limit; a chain `a; b; ...` or `a | b | ...` nests a level per operator):"
+                " split the task",
+                n.line or 1,
+                n.col,
+                text,
+                path,
+                origin,
+            )
+        todo.extend((c, d + 1) for f in _CHILDREN if (c := getattr(n, f, None)) is not None)
+
+
+_TOKEN = re.compile(r"#[^\n]*|[A-Za-z0-9_.]+|\S")
+
+
+def _token_beyond(text: str, limit: int) -> int | None:
+    """Offset of the token after the first ``limit`` ones (comments skipped), else None."""
+    count = 0
+    for m in _TOKEN.finditer(text):
+        if text[m.start()] != "#":
+            count += 1
+            if count > limit:
+                return m.start()
+    return None
+
+
+def _position(text: str, offset: int) -> tuple[int, int]:
+    line = text.count("\n", 0, offset) + 1
+    return line, offset - (text.rfind("\n", 0, offset) + 1) + 1
+
+
 def _raise(message: str, line: int | None, col: int | None, text: str, path, origin) -> None:
     if origin is not None and line is not None:
         fpath, fline, fcol, fsource = origin(line, col or 1)
@@ -231,14 +315,33 @@ def _parse(text: str, path: str | Path | None, origin: Origin | None):
         raise SpecSyntaxError(f"expected specification text, got {type(text).__name__}", path=path)
     if all(not ln.split("#", 1)[0].strip() for ln in text.splitlines()):
         _raise("the specification is empty; write e.g. `achieve goal`", 1, 1, text, path, origin)
+    if len(text) > SPEC_MAX_CHARS:
+        line, col = _position(text, SPEC_MAX_CHARS)
+        _raise(
+            f"the specification is longer than {SPEC_MAX_CHARS:,} characters (the limit);"
+            " split the task",
+            line,
+            col,
+            text,
+            path,
+            origin,
+        )
+    many = _token_beyond(text, SPEC_MAX_TOKENS)
+    if many is not None:
+        line, col = _position(text, many)
+        _raise(
+            f"the specification has more than {SPEC_MAX_TOKENS:,} names, numbers and symbols"
+            " (the limit); split the task",
+            line,
+            col,
+            text,
+            path,
+            origin,
+        )
     try:
-        tree = _lark().parse(text)
-        return _ToAst().transform(tree)
-    except VisitError as e:
-        err = e.orig_exc
-        if isinstance(err, _SortError):
-            _raise(err.message, err.line, err.col, text, path, origin)
-        raise
+        ast = _to_ast(_lark().parse(text))
+    except _SortError as err:
+        _raise(err.message, err.line, err.col, text, path, origin)
     except UnexpectedToken as e:
         expected = describe_expected(_plausible(set(e.expected), text, e.pos_in_stream))
         if e.token.type == "$END":
@@ -276,8 +379,8 @@ def _parse(text: str, path: str | Path | None, origin: Origin | None):
         )
     except LarkError as e:  # pragma: no cover - defensive: never leak lark's types
         _raise(f"cannot parse: {e}", None, None, text, path, origin)
-    except RecursionError:
-        _raise("the specification is nested too deeply", 1, 1, text, path, origin)
+    _check_size(ast, text, path, origin)
+    return ast
 
 
 def _bad_character(e: UnexpectedCharacters, text: str) -> str:

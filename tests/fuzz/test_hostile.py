@@ -265,3 +265,47 @@ def test_loader_refusals_are_located(text, words):
     with pytest.raises(ConfigError) as info:
         yamlio.load_yaml("l.yaml", text)
     assert words in str(info.value), str(info.value)
+
+
+def _right_nested(levels: int) -> str:
+    return "achieve a" + " ; (achieve a" * levels + ")" * levels
+
+
+SPEC_CASES = [
+    ("right-nested 250", _right_nested(250), "nests more than 100 levels deep"),
+    ("right-nested 1000", _right_nested(1000), "nests more than 100 levels deep"),
+    ("right-nested 5000", _right_nested(5000), "nests more than 100 levels deep"),
+    ("negations 5000", "!" * 5000 + "a", "nests more than 100 levels deep"),
+    ("sequence of 150", "; ".join(["achieve a"] * 150), "nests more than 100 levels deep"),
+    ("60k tokens", "achieve (" + " | ".join(["a"] * 30_000) + ")", "more than 50,000 names"),
+    ("200 KiB", "achieve a\n" + "# padding\n" * 20_000, "longer than 131,072 characters"),
+    ("parentheses 30000", "(" * 30_000 + "a" + ")" * 30_000, "more than 50,000 names"),
+]
+
+
+@pytest.mark.parametrize("text, words", [c[1:] for c in SPEC_CASES], ids=[c[0] for c in SPEC_CASES])
+@pytest.mark.parametrize(
+    "command", [["check"], ["graph"], ["graph", "--rm"], ["show", "T"], ["check", "T"]]
+)
+def test_spec_limits_hold_on_every_entry(tmp_path, text, words, command):
+    """The spec limits hold for a bare .spectrl file through every command that reads one,
+    and for a task file's `spec_file`: a located one-line error, never lark's or Python's
+    recursion (T: the task file naming the .spectrl file)."""
+    cases = runner.workspace(tmp_path)
+    p = cases / "x.spectrl"
+    p.write_text(text)
+    (cases / "t.yaml").write_text("env: rooms9\nspec_file: x.spectrl\n")
+    args = [str(cases / "t.yaml") if a == "T" else a for a in command]
+    t0 = time.process_time()
+    code, _, err, problem = runner.run_cli([*args] if "T" in command else [*args, str(p)])
+    assert time.process_time() - t0 < 10
+    assert (code, problem) == (1, ""), err
+    assert err.startswith(f"error: {p}:") and words in err.splitlines()[0], err
+
+
+def test_spec_limits_hold_in_task_files(tmp_path):
+    code, _, err = check(tmp_path, f'env: rooms9\nspec: "{_right_nested(300)}"\n')
+    assert code == 1 and "task.yaml:2:" in err and "nests more than 100 levels" in err, err
+    ok = _right_nested(45).replace("achieve a", "achieve reach(1, 0)")
+    code, _, err = check(tmp_path, f'env: rooms9\nspec: "{ok}"\n')
+    assert code == 0, err

@@ -10,23 +10,25 @@ from dirl_cli.errors import DirlError
 
 
 def load_spec_source(path: Path, trust_code: bool = False):
-    """(specification, title) from a task file, a .spectrl file or a run directory."""
+    """(specification, title, the file its positions refer to, that file's text) from a
+    task file, a .spectrl file or a run directory."""
     if is_run_dir(path):
         from dirl_cli import checkpoint as ck
         from dirl_cli.bind import load_run_task
 
         task = load_run_task(path, ck.read_manifest(path), trust_code=trust_code)
-        return task.spec, task.name
+        return task.spec, task.name, task.spec_path, task.spec_source
     if path.is_dir():
         raise DirlError(f"{path}: a directory without manifest.json is not a run directory")
     if path.suffix in (".yaml", ".yml"):
         from dirl_cli.config import load_task
 
         task = load_task(path)
-        return task.spec, task.name
+        return task.spec, task.name, task.spec_path, task.spec_source
     from dirl_cli.spec import parse_spec
 
-    return parse_spec(read_text(path), path=path), path.stem
+    text = read_text(path)
+    return parse_spec(text, path=path), path.stem, path, text
 
 
 def rich_view(m) -> None:
@@ -71,8 +73,8 @@ def show_machine(
     from dirl_cli.rm import compile_machine
     from dirl_cli.rm.dot import to_dot
 
-    spec, title = load_spec_source(file, trust_code)
-    machine = compile_machine(spec)
+    spec, title, spec_path, source = load_spec_source(file, trust_code)
+    machine = compile_machine(spec, path=spec_path, source=source)
     if render is not None:
         from dirl_cli.graph.render import render_dot
 

@@ -121,7 +121,13 @@ class RMConfig:
 def task_machine(bound: Bound) -> tuple[RewardMachine, MachineStepper]:
     """The task's compiled machine and its stepper; a spec no trajectory satisfies is an error."""
     cfg = bound.task.method_config
-    machine = compile_machine(bound.task.spec, progress_reward=getattr(cfg, "progress_reward", 1.0))
+    task = bound.task
+    machine = compile_machine(
+        task.spec,
+        progress_reward=getattr(cfg, "progress_reward", 1.0),
+        path=task.spec_path,
+        source=task.spec_source,
+    )
     if machine.terminal is None or machine.distance[machine.initial] is None:
         raise TrainingError("no trajectory satisfies the specification; there is nothing to learn")
     return machine, MachineStepper(machine, bound.fns)

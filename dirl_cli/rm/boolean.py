@@ -54,18 +54,6 @@ def first_atom(pred: Pred) -> Atom | None:
     return first_atom(pred.left) or first_atom(pred.right)
 
 
-def satisfiable(pred: Pred) -> bool:
-    """Some valuation of the atoms makes ``pred`` true (Shannon expansion)."""
-    if isinstance(pred, Const):
-        return pred.value
-    pred = fold(pred)
-    if isinstance(pred, Const):
-        return pred.value
-    atom = first_atom(pred)
-    assert atom is not None
-    return satisfiable(cofactor(pred, atom, True)) or satisfiable(cofactor(pred, atom, False))
-
-
 def compatible(c: Cube, d: Cube) -> bool:
     return not (c[0] & d[1]) and not (c[1] & d[0])
 

@@ -106,3 +106,87 @@ def test_limits_are_clean_errors(monkeypatch):
     monkeypatch.setattr(build, "MAX_STATES", 2)
     with pytest.raises(DirlError, match="more than 2 states"):
         compile_machine(spec)
+
+
+def _work(spec) -> int:
+    """Counted work units of one compilation."""
+    from dirl_cli.rm import build
+
+    seen = []
+
+    class Counting(build._Budget):
+        def __init__(self):
+            super().__init__()
+            seen.append(self)
+
+    real, build._Budget = build._Budget, Counting
+    try:
+        compile_machine(spec)
+    finally:
+        build._Budget = real
+    return seen[0].work
+
+
+def test_shipped_machines_are_unchanged():
+    """Every shipped task's machine is the one the first (unbudgeted) compiler built,
+    recorded in tests/rm/data/shipped_machines.json."""
+    import json
+    from pathlib import Path
+
+    from dirl_cli.catalog import shipped_tasks
+    from dirl_cli.config import load_task
+    from dirl_cli.spec.printer import to_text
+
+    want = json.loads((Path(__file__).parent / "data" / "shipped_machines.json").read_text())
+    tasks = shipped_tasks()
+    assert sorted(want) == sorted(tasks)
+    for name, path in tasks.items():
+        spec = load_task(path).spec
+        assert to_text(spec) == want[name]["spec"]
+        assert compile_machine(spec).to_json() == want[name]["machine"], name
+
+
+def test_a_choice_of_many_targets_stops_at_the_terminal_state():
+    # a cube with one target true is terminal: n + 1 cubes, not 2^n (and n^2 state pairs)
+    spec = parse_spec(" or ".join(f"achieve a{i}" for i in range(40)))
+    m = compile_machine(spec)
+    assert (m.n_states, m.terminal, m.sink) == (2, 1, None)
+    assert _work(spec) < 20_000
+
+
+def test_a_sequence_costs_about_quadratic_work_at_most():
+    def seq(n):
+        return parse_spec("; ".join(f"achieve r{i % 3}" for i in range(n)))
+
+    w24, w48, w96 = (_work(seq(n)) for n in (24, 48, 96))
+    assert compile_machine(seq(96)).n_states == 97
+    assert w48 < 4.5 * w24 and w96 < 4.5 * w48, (w24, w48, w96)
+    assert w96 < 400_000
+
+
+def test_a_machine_beyond_the_budget_is_a_located_error(tmp_path):
+    import time
+
+    import pytest
+
+    from dirl_cli.errors import DirlError, SpecError
+
+    text = "; ".join(f"(achieve r{i} ensuring a{i})" for i in range(7))
+    spec = parse_spec(text, path=tmp_path / "x.spectrl")
+    t0 = time.process_time()
+    with pytest.raises(SpecError) as e:
+        compile_machine(spec, path=tmp_path / "x.spectrl", source=text)
+    assert time.process_time() - t0 < 10
+    msg = str(e.value)
+    assert msg.startswith(f"{tmp_path / 'x.spectrl'}:1:1: `r0 ensuring a0 ; r1 ensuring a1")
+    assert "more than 1,000,000 steps of work" in msg and "--method dirl" in msg
+    # the smallest part that is too large is named, with its place when there is no file
+    inner = parse_spec("achieve z; (" + text + ")")
+    with pytest.raises(DirlError, match=r"^`r0 ensuring a0 ; r1 .* at line 1 col 13: "):
+        compile_machine(inner)
+    def balanced(lo, hi):
+        return f"a{lo}" if hi == lo + 1 else f"({balanced(lo, (lo + hi) // 2)} | {balanced((lo + hi) // 2, hi)})"
+
+    many = parse_spec(balanced(0, 600))
+    with pytest.raises(DirlError, match="more than 512 distinct atoms"):
+        compile_machine(many)

@@ -6,8 +6,9 @@ someone else. Everything here raises :class:`~dirl_cli.errors.CheckpointError` (
 or evaluated silently. See docs/security.md.
 
 * **Trust** (:func:`require_trust`): a ``kind: gymnasium`` env imports a Python module and
-  calls one of its callables, so loading one *from a run directory* needs the user's
-  explicit ``--trust-code`` (Hugging Face's ``trust_remote_code``); the refusal names the
+  calls one of its callables, and any env field of :data:`CODE_FIELDS` in any kind (a
+  Fetch ``gym_id`` ``module:Env-v0``) names a module to import, so loading one *from a run
+  directory* needs the user's explicit ``--trust-code`` (Hugging Face's ``trust_remote_code``); the refusal names the
   modules and the callable. Nothing is imported before this check.
 * **Integrity** (:func:`check_task_files`): ``task.yaml`` and ``env.yaml`` must have the
   SHA-256 the record holds (runs written before those keys skip this check), and must
@@ -21,6 +22,7 @@ or evaluated silently. See docs/security.md.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 from typing import Any
@@ -36,19 +38,82 @@ from dirl_cli.record import EdgeRecord, RunManifest
 TASK_FILE, ENV_FILE = "task.yaml", "env.yaml"
 
 
+CODE_FIELDS = frozenset(
+    {
+        "env_id",
+        "gym_id",
+        "entry_point",
+        "entry_points",
+        "wrapper",
+        "wrappers",
+        "factory",
+        "factories",
+        "module",
+        "modules",
+        "predicates",
+        "callable",
+    }
+)
+"""Env-file fields whose strings name Python code (a module, ``module:callable``, a gym id
+``module:Env-v0`` whose module part gymnasium imports), in any env kind and nested at any
+depth below such a field."""
+_IDS = frozenset({"env_id", "gym_id"})  # a plain gym id names a registered env, no module
+
+
+def _code_strings(value: Any, out: list[str]) -> None:
+    todo = [value]
+    while todo:
+        v = todo.pop()
+        if isinstance(v, str):
+            if v:
+                out.append(v)
+        elif isinstance(v, dict):
+            todo.extend(v.values())
+        elif isinstance(v, list | tuple):
+            todo.extend(v)
+        elif dataclasses.is_dataclass(v) and not isinstance(v, type):
+            todo.extend(getattr(v, f.name) for f in dataclasses.fields(v))
+
+
+def _names_code(env: EnvDef) -> list[tuple[str, str]]:
+    """(field, string) for every string of ``env`` that names code to import."""
+    found: list[tuple[str, str]] = []
+    todo: list[Any] = [env]
+    while todo:
+        obj = todo.pop()
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if f.name in CODE_FIELDS:
+                strings: list[str] = []
+                _code_strings(v, strings)
+                found += [
+                    (f.name, s) for s in strings if f.name not in _IDS or ":" in s
+                ]
+            elif dataclasses.is_dataclass(v) and not isinstance(v, type):
+                todo.append(v)
+    return found
+
+
 def code_it_runs(env: EnvDef) -> str | None:
     """What loading ``env`` imports and calls, in words; None when it runs no file's code."""
-    if not isinstance(env, GymnasiumEnvDef):
-        return None
-    env_id = str(env.env_id)
-    if ":" in env_id:
-        mod, _, attr = env_id.partition(":")
-        what = f"imports module `{mod}` and calls `{attr}`"
+    if isinstance(env, GymnasiumEnvDef):
+        env_id = str(env.env_id)
+        if ":" in env_id:
+            mod, _, attr = env_id.partition(":")
+            what = f"imports module `{mod}` and calls `{attr}`"
+        else:
+            what = f"builds gymnasium id `{env_id}`"
+        if env.kwargs:
+            what += " with kwargs " + ", ".join(f"`{k}`" for k in env.kwargs)
+        what += f"; it imports predicates module `{env.predicates}`"
+        rest = [(k, v) for k, v in _names_code(env) if k not in ("env_id", "predicates")]
     else:
-        what = f"builds gymnasium id `{env_id}`"
-    if env.kwargs:
-        what += " with kwargs " + ", ".join(f"`{k}`" for k in env.kwargs)
-    return what + f"; it imports predicates module `{env.predicates}`"
+        what, rest = "", _names_code(env)
+    for key, text in rest:
+        mod, colon, attr = text.partition(":")
+        part = f"`{key}` makes it import module `{mod}`" + (f" (for `{attr}`)" if colon else "")
+        what = f"{what}; {part}" if what else part
+    return what or None
 
 
 def require_trust(env: EnvDef, where: Path, trust_code: bool) -> None:
@@ -57,7 +122,7 @@ def require_trust(env: EnvDef, where: Path, trust_code: bool) -> None:
     if what is None or trust_code:
         return
     raise UntrustedCodeError(
-        f"{where}: this run's environment is `kind: gymnasium`: loading it {what}. That "
+        f"{where}: this run's environment is `kind: {env.kind}`: loading it {what}. That "
         "runs Python code named in the run directory, which anyone could have written; "
         "nothing has been imported. If you trust the run's author and those modules, "
         "pass --trust-code"

@@ -36,7 +36,7 @@ def say_imports(env, path) -> None:
             p = p.resolve().relative_to(Path.cwd().resolve())
         except ValueError:
             pass
-        err_console.print(f"note: {p}: this `kind: gymnasium` env {what}", markup=False, highlight=False)
+        err_console.print(f"note: {p}: this `kind: {env.kind}` env {what}", markup=False, highlight=False)
 
 
 def read_text(path: Path) -> str:

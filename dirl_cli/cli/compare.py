@@ -15,7 +15,7 @@ from pathlib import Path
 
 import typer
 
-from dirl_cli.cli.common import console
+from dirl_cli.cli.common import console, need_extra
 from dirl_cli.errors import DirlError, UsageError
 
 USAGE = """Compare methods on the same tasks: train and evaluate every method x seed x task (each
@@ -86,11 +86,16 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _redraw(out: Path, xmax: float | None) -> None:
+    import math
+
+    if xmax is not None and not (math.isfinite(xmax) and xmax > 0):
+        raise UsageError(f"--xmax must be a positive number of env steps, got {xmax:g}")
     from dirl_cli.sweep.compare import CURVES, read_curves, write_compare_plots
 
     rows = read_curves(out / CURVES)
     if not rows:
         raise DirlError(f"{out / CURVES}: the curve table has no rows")
+    need_extra("matplotlib", "plot", "--plot")
     plots = write_compare_plots(rows, out, xmax=xmax)
     console.print("wrote " + ", ".join(str(p) for p in plots), markup=False, highlight=False)
 
@@ -108,10 +113,14 @@ def main(argv: list[str]) -> None:
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     if not methods:
         raise UsageError("--methods names no method")
+    if len(set(methods)) != len(methods):
+        raise UsageError("--methods repeats a method")
     seeds = int_list(args.seeds, "--seeds")
     dirl_k = int_list(args.dirl_budgets, "--dirl-budgets") if args.dirl_budgets else None
     if dirl_k is not None and 0 in dirl_k:
         raise UsageError("--dirl-budgets must be at least 1")
+    if dirl_k is not None and len(set(dirl_k)) != len(dirl_k):
+        raise UsageError("--dirl-budgets repeats a value")
     from dirl_cli.sweep.compare import Budget
 
     budget = Budget(args.budget) if args.budget is not None else None
@@ -143,6 +152,10 @@ def main(argv: list[str]) -> None:
         if not args.quiet:
             console.print(text, markup=False, highlight=False, soft_wrap=True)
 
+    # every job checked before any starts (an auto:F budget is known after DiRL's runs,
+    # within --budget's own bound)
+    known = {k: v for k, v in budget.resolve(labels, [], auto=False).items()} if budget else None
+    plan(methods, known)
     old_results, old_curves = _old_tables(args.out)
     if budget is not None and budget.needs_dirl:  # DiRL first: auto:F needs its steps
         first = plan([m for m in methods if m == "dirl"], None)
@@ -203,7 +216,13 @@ def _sweep(jobs: list, args, old_results: list[dict], old_curves: list[dict], sa
     res = run_sweep(jobs, args.out, backend, on_job=on_job, plots=False, keep=keep)
     rows = merge_rows(old_curves, curve_rows(res.rows))
     write_curves(args.out / CURVES, rows)
-    plots = write_compare_plots(rows, args.out) if rows else []
+    try:
+        if rows:
+            need_extra("matplotlib", "plot", "the comparison plots")
+        plots = write_compare_plots(rows, args.out) if rows else []
+    except DirlError as e:  # the table is written; the plots are what cannot be drawn
+        console.print(f"note: no plots: {e}", markup=False, highlight=False, soft_wrap=True)
+        plots = []
     ok = sum(r["status"] == "ok" for r in res.rows)
     refused = sum(r["status"] == "refused" for r in res.rows)  # a method that cannot run a task
     console.print(

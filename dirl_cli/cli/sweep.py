@@ -111,7 +111,14 @@ def main(argv: list[str]) -> None:
     skipped = sum(1 for j in jobs if is_finished(j))
     if skipped:
         say(f"{skipped} of {len(jobs)} jobs already finished: skipped")
-    res = run_sweep(jobs, args.out, backend, on_job=on_job, plots=not args.no_plots)
+    plots = not args.no_plots
+    if plots:
+        from importlib.util import find_spec
+
+        if find_spec("matplotlib") is None:
+            say('note: no plots: they need matplotlib: pip install "dirl[plot]" (or --no-plots)')
+            plots = False
+    res = run_sweep(jobs, args.out, backend, on_job=on_job, plots=plots)
     ok = sum(r["status"] == "ok" for r in res.rows)
     console.print(
         f"done: {ok} ok, {len(res.failed)} not ok, {res.skipped} skipped of {len(res.rows)}; "

@@ -166,9 +166,12 @@ class Budget:
                 hint = f"; did you mean `{near[0]}`?" if near else ""
                 raise UsageError(f"--budget: `{key}` is none of the tasks compared{hint}")
 
-    def resolve(self, labels: list[str], rows: list[dict[str, Any]]) -> dict[str, int]:
+    def resolve(
+        self, labels: list[str], rows: list[dict[str, Any]], auto: bool = True
+    ) -> dict[str, int]:
         """Env steps per task label (tasks with no entry left out); ``rows``: the curve
-        table that holds DiRL's runs, for ``auto:F``."""
+        table that holds DiRL's runs, for ``auto:F`` (``auto`` False: those tasks left out
+        too)."""
         from dirl_cli.errors import UsageError
 
         out: dict[str, int] = {}
@@ -179,6 +182,8 @@ class Budget:
             kind, x = e
             if kind == "steps":
                 out[label] = int(x)
+                continue
+            if not auto:
                 continue
             mean = dirl_mean_steps(rows, label)
             if mean is None:
@@ -206,16 +211,63 @@ def write_curves(path: Path, rows: list[dict[str, Any]]) -> None:
     write_csv(path, rows, CURVE_FIELDS)
 
 
+MAX_CURVES_BYTES = 64 * 1024 * 1024
+"""Largest curves.csv read (a 7-method, 5-seed, 100-task comparison is under 5 MB)."""
+_INT_COLUMNS = {"seed": 2**63 - 1, "budget": 10**13}
+_FLOAT_COLUMNS = {"env_steps": 1e15, "success": 1.0}
+_OPTIONAL_COLUMNS = {"ci95_low": 1.0, "ci95_high": 1.0, "episodes": 1e12, "wall_s": 1e12}
+_TEXT_COLUMNS = ("task", "method", "env", "run_dir")
+
+
 def read_curves(path: Path) -> list[dict[str, str]]:
+    """The rows of a curves.csv, each checked (a foreign folder's table is input like any
+    other): a bad row is an error naming the file, the line and the column."""
+    import math
+
     from dirl_cli.errors import DirlError
 
     try:
-        with open(path, newline="", encoding="utf-8") as f:
-            rows = list(csv.DictReader(f))
+        with open(path, "rb") as f:
+            raw = f.read(MAX_CURVES_BYTES + 1)
     except OSError as e:
         raise DirlError(f"{path}: cannot read the curve table ({e.strerror})") from None
-    if rows and not set(CURVE_FIELDS) <= set(rows[0]):
-        missing = sorted(set(CURVE_FIELDS) - set(rows[0]))
+    if len(raw) > MAX_CURVES_BYTES:
+        raise DirlError(f"{path}: the curve table is larger than 64 MiB; not reading it")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise DirlError(f"{path}: the curve table is not UTF-8 text") from None
+    reader = csv.DictReader(text.splitlines())
+    rows = []
+    try:
+        for row in reader:
+            where = f"{path}:{reader.line_num}"
+            if None in row or None in row.values():
+                raise DirlError(f"{where}: the row has another number of cells than the header")
+            rows.append(row)
+            for col in _TEXT_COLUMNS:
+                if col in row and (not row[col] or len(row[col]) > 1000):
+                    raise DirlError(f"{where}: `{col}` must be a non-empty text of at most 1000 characters")
+            if "kind" in row and row["kind"] not in ("curve", "final"):
+                raise DirlError(f"{where}: `kind` must be `curve` or `final`, got {row['kind'][:40]!r}")
+            for col, top in (*_INT_COLUMNS.items(), *_FLOAT_COLUMNS.items(), *_OPTIONAL_COLUMNS.items()):
+                if col not in row or (row[col] == "" and col in _OPTIONAL_COLUMNS):
+                    continue
+                try:
+                    x = float(row[col])
+                except ValueError:
+                    x = math.nan
+                ok = math.isfinite(x) and 0 <= x <= top and (col not in _INT_COLUMNS or x == int(x))
+                if not ok:
+                    what = "a whole number" if col in _INT_COLUMNS else "a finite number"
+                    raise DirlError(
+                        f"{where}: `{col}` must be {what} in [0, {top:g}], got "
+                        f"{row[col][:40]!r}; fix or delete the row"
+                    )
+    except csv.Error as e:
+        raise DirlError(f"{path}:{reader.line_num}: not a CSV table ({e})") from None
+    if reader.fieldnames is not None and not set(CURVE_FIELDS) <= set(reader.fieldnames):
+        missing = sorted(set(CURVE_FIELDS) - set(reader.fieldnames))
         raise DirlError(f"{path}: not a `dirl compare` curve table (no column {missing[0]!r})")
     return rows
 
@@ -261,40 +313,84 @@ def write_compare_plots(
     """``compare-<env>.png`` per env (see the module docstring); returns the files. With
     ``xmax``, every panel's x axis ends there and the files are ``compare-<env>-to-<xmax>.png``
     (a close-up of the first steps, where the curves of short-budget methods lie)."""
-    from dirl_cli.sweep.plots import _figure
+    from dirl_cli.errors import DirlError
+    from dirl_cli.sweep.plots import file_part
 
     out = Path(out)
+    envs = sorted({r["env"] for r in rows})
+    pages = {
+        env: _pages(sorted({r["task"] for r in rows if r["env"] == env}, key=lambda t: (len(t), t)))
+        for env in envs
+    }
+    n = sum(len(p) for p in pages.values())
+    methods = {r["method"] for r in rows}
+    if len(methods) > MAX_METHODS:
+        raise DirlError(
+            f"the curve table has {len(methods):,} methods; a comparison figure shows at most"
+            f" {MAX_METHODS}: compare fewer methods per folder"
+        )
+    if n > MAX_PAGES:
+        raise DirlError(
+            f"the curve table has {sum(len(t) for p in pages.values() for t in p):,} tasks in"
+            f" {len(envs):,} environments, {n:,} figures of {TASKS_PER_PAGE} panels; dirl"
+            f" compare draws at most {MAX_PAGES}: compare fewer tasks per folder"
+        )
     out.mkdir(parents=True, exist_ok=True)
+    names: dict[str, str] = {}  # file name part -> env: two envs never share a file
     written = []
-    for env in sorted({r["env"] for r in rows}):
-        env_rows = [r for r in rows if r["env"] == env]
-        tasks = sorted({r["task"] for r in env_rows}, key=lambda t: (len(t), t))
-        methods = sorted({r["method"] for r in env_rows})
-        fig = _figure((3.6 * len(tasks), 3.2))
-        axes = fig.subplots(1, len(tasks), squeeze=False)[0]
-        colours = method_colours(methods)
-        for ax, task in zip(axes, tasks, strict=True):
-            for method in methods:
-                rs = [r for r in env_rows if r["task"] == task and r["method"] == method]
-                _draw(ax, method, rs, colours[method])
-            ax.set_title(task)
-            ax.set_xlabel("env steps")
-            ax.set_ylim(-0.05, 1.05)
-            if xmax is not None:
-                ax.set_xlim(0, xmax)
-            ax.grid(alpha=0.3)
-        axes[0].set_ylabel("success (fresh rollouts)")
-        legend: dict[str, Any] = {}  # every method of any panel, once, in the figure's legend
-        for ax in axes:
-            for h, label in zip(*ax.get_legend_handles_labels(), strict=True):
-                legend.setdefault(label, h)
-        width = fig.get_size_inches()[0]
-        fig.legend(list(legend.values()), list(legend), fontsize=8, loc="center right")
-        fig.tight_layout(rect=(0, 0, 1 - 1.3 / width, 1))
-        path = out / (f"compare-{env}.png" if xmax is None else f"compare-{env}-to-{int(xmax)}.png")
-        fig.savefig(path, dpi=110)
-        written.append(path)
+    for env in envs:
+        base = file_part(env)
+        while names.setdefault(base, env) != env:
+            base += "_"
+        for page, tasks in enumerate(pages[env], 1):
+            name = base if page == 1 else f"{base}-p{page}"
+            env_rows = [r for r in rows if r["env"] == env]
+            written.append(_compare_figure(env_rows, tasks, out, name, xmax))
     return written
+
+
+TASKS_PER_PAGE = 12
+"""Panels of one comparison figure; more tasks of an env go to further pages (-p2, ...)."""
+MAX_PAGES = 24
+"""Figures one call draws (about a second each)."""
+MAX_METHODS = 20
+"""Methods of one comparison (one colour and legend entry each)."""
+
+
+def _pages(tasks: list[str]) -> list[list[str]]:
+    return [tasks[i : i + TASKS_PER_PAGE] for i in range(0, len(tasks), TASKS_PER_PAGE)]
+
+
+def _compare_figure(env_rows, tasks, out: Path, name: str, xmax: float | None) -> Path:
+    from dirl_cli.sweep.plots import _figure
+
+    chosen = set(tasks)
+    env_rows = [r for r in env_rows if r["task"] in chosen]
+    methods = sorted({r["method"] for r in env_rows})
+    fig = _figure((3.6 * len(tasks), 3.2))
+    axes = fig.subplots(1, len(tasks), squeeze=False)[0]
+    colours = method_colours(methods)
+    for ax, task in zip(axes, tasks, strict=True):
+        for method in methods:
+            rs = [r for r in env_rows if r["task"] == task and r["method"] == method]
+            _draw(ax, method, rs, colours[method])
+        ax.set_title(task)
+        ax.set_xlabel("env steps")
+        ax.set_ylim(-0.05, 1.05)
+        if xmax is not None:
+            ax.set_xlim(0, xmax)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("success (fresh rollouts)")
+    legend: dict[str, Any] = {}  # every method of any panel, once, in the figure's legend
+    for ax in axes:
+        for h, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            legend.setdefault(label, h)
+    width = fig.get_size_inches()[0]
+    fig.legend(list(legend.values()), list(legend), fontsize=8, loc="center right")
+    fig.tight_layout(rect=(0, 0, 1 - 1.3 / width, 1))
+    path = out / (f"compare-{name}.png" if xmax is None else f"compare-{name}-to-{int(xmax)}.png")
+    fig.savefig(path, dpi=110)
+    return path
 
 
 def _draw(ax, method: str, rs: list[dict[str, Any]], colour: str) -> None:

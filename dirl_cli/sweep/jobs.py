@@ -95,6 +95,15 @@ def plan_jobs(
         raise UsageError("--methods repeats a method")
     if eval_episodes is not None and eval_episodes < 1:
         raise UsageError("--eval-episodes must be at least 1")
+    from dirl_cli.limits import MAX_SEED
+
+    bad = [x for x in seeds if not 0 <= x <= MAX_SEED]
+    if bad:
+        raise UsageError(f"--seeds: {bad[0]} is not a seed (0 to 2**63 - 1, as `dirl train --seed`)")
+    resolved = [Path(f).resolve() for f in task_files]
+    for i, f in enumerate(resolved):
+        if f in resolved[:i]:
+            raise UsageError(f"{task_files[i]}: the same task file is given twice")
     out = Path(out).resolve()  # Ray workers (on other nodes, too) need paths that mean the same
     jobs: list[Job] = []
     labels: dict[str, Path] = {}
@@ -110,6 +119,8 @@ def plan_jobs(
                     t = override(task, seed=seed, episodes_per_edge=budget, method=method)
                     cap = env_steps.get(label) if isinstance(env_steps, dict) else env_steps
                     steps = cap if has_env_steps(t) else None
+                    if seed == max(seeds):  # the other seeds' runs differ in the seed alone
+                        check_saved_task(with_env_steps(t, steps), eval_episodes, f)
                     cap = "" if steps is None else f"-b{steps}"
                     jid = f"{label.replace('/', '-')}-{method}-k{budget}{cap}-s{seed}"
                     jobs.append(
@@ -129,6 +140,36 @@ def plan_jobs(
                         )
                     )
     return jobs
+
+
+def check_saved_task(task: Any, eval_episodes: int | None, task_file: Path) -> None:
+    """The task.yaml a job's run would write loads back: its settings, with this command's
+    seed, budget, method, env steps and eval episodes, are within the ranges ``dirl train``
+    declares (else the job would train to the end and its run refuse its own task.yaml)."""
+    import dataclasses
+    import tempfile
+
+    from dirl_cli.config import load_task
+    from dirl_cli.errors import LocatedError
+    from dirl_cli.train import _resolved_task_yaml
+
+    if eval_episodes is not None:
+        task = dataclasses.replace(task, eval=dataclasses.replace(task.eval, episodes=eval_episodes))
+    with tempfile.TemporaryDirectory(prefix="dirl-check-") as tmp:
+        saved = Path(tmp) / "task.yaml"
+        saved.write_text(_resolved_task_yaml(task), encoding="utf-8")
+        (Path(tmp) / "env.yaml").write_text(
+            task.env_path.read_text(encoding="utf-8"), encoding="utf-8"
+        )
+        try:
+            load_task(saved)
+        except LocatedError as e:
+            raise UsageError(
+                f"{task_file}: with method {task.train.method}, budget "
+                f"{task.train.episodes_per_edge}, seed {task.seed}"
+                + ("" if eval_episodes is None else f", {eval_episodes} eval episodes")
+                + f" the run's task would be refused: {e.reason} (check the command's options)"
+            ) from None
 
 
 def has_env_steps(task: Any) -> bool:

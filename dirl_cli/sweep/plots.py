@@ -26,6 +26,16 @@ def _num(v: Any) -> float:
         return 0.0
 
 
+def file_part(text: str) -> str:
+    """``text`` as part of a file name: letters, digits, ``_``, ``-`` and inner dots kept,
+    every other character (``/``, ``..`` included) replaced, so a value read from a table
+    never names a file outside the folder a plot is written to."""
+    import re
+
+    safe = re.sub(r"[^A-Za-z0-9_.-]", "_", str(text))[:80].strip(".")
+    return re.sub(r"\.{2,}", "_", safe) or "_"
+
+
 def _figure(size: tuple[float, float]):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -74,7 +84,7 @@ def _curves(env: str, rows: list[dict[str, Any]], out: Path) -> Path:
             ax.legend(fontsize=8)
     axes[0].set_ylabel("success (eval rollouts)")
     fig.tight_layout()
-    path = out / f"curves-{env}.png"
+    path = out / f"curves-{file_part(env)}.png"
     fig.savefig(path, dpi=110)
     return path
 
@@ -112,6 +122,6 @@ def _sample_complexity(
         ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    path = out / f"sample-complexity-{env}.png"
+    path = out / f"sample-complexity-{file_part(env)}.png"
     fig.savefig(path, dpi=110)
     return path

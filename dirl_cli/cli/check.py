@@ -51,6 +51,7 @@ def check_file(path: Path) -> list[str]:
         )
         if problems:
             return [str(p) for p in problems]
+        _check_method(task)
         g = build_graph(task.spec)
         console.print(
             sanitize(
@@ -68,6 +69,28 @@ def check_file(path: Path) -> list[str]:
         )
     )
     return []
+
+
+def _check_method(task) -> None:
+    """The method's own check of the task (QRM/CRM/HRM: the machine compiles within its
+    budget and the replay sizes fit; R-avi: disjoint regions), as `dirl train` runs it,
+    where the env's simulator is installed."""
+    from dirl_cli.bind import bind_task
+    from dirl_cli.envs.registry import require_extra
+    from dirl_cli.registry import method as get_method
+
+    check = getattr(get_method(task.train.method), "check", None)
+    if check is None:
+        return
+    try:
+        require_extra(task.env.kind)
+    except DirlError:
+        return  # `dirl train` says what to install
+    bound = bind_task(task)
+    try:
+        check(bound)
+    finally:
+        bound.close()
 
 
 def register(app: typer.Typer) -> None:

@@ -52,6 +52,7 @@ from dirl_cli.methods.base import TrainContext
 from dirl_cli.methods.hrm_dqn import DQNChooser, DQNController
 from dirl_cli.methods.product import (
     RMConfig,
+    check_replay_size,
     count_step,
     episode_horizon,
     one_hot,
@@ -309,6 +310,12 @@ class HRM:
     """HRM (module docstring)."""
 
     name = "hrm"
+
+    def check(self, bound: Bound) -> None:
+        """The machine compiles within its budget and the replay sizes fit (before a run)."""
+        cfg = bound.task.method_config or HRMConfig()
+        n = len(machine_options(task_machine(bound)[1]))
+        check_replay_size(bound, cfg, "hrm", n, "options", n)
 
     def train(self, ctx: TrainContext) -> RunManifest:
         cfg = ctx.bound.task.method_config or HRMConfig()

@@ -133,6 +133,31 @@ def task_machine(bound: Bound) -> tuple[RewardMachine, MachineStepper]:
     return machine, MachineStepper(machine, bound.fns)
 
 
+def check_replay_size(
+    bound: Bound, cfg: RMConfig, method: str, copies: int, copies_are: str, inputs: int
+) -> None:
+    """Refuse settings whose replay buffer or training batch, scaled by ``copies``
+    experiences per real step (CRM: the live machine states; HRM: the options), would need
+    more than :data:`~dirl_cli.limits.ARRAY_BUDGET` in one array, before anything is
+    allocated; ``inputs``: the coordinates the learner's input adds to the observation
+    (the machine state's one-hot, or the option's)."""
+    from dirl_cli.limits import ARRAY_BUDGET, gib
+
+    sim = bound.sim
+    row = 2 * (sim.obs_dim + inputs) + sim.act_dim + 2  # float32 (obs, act, rew, next, term)
+    for name, n, extra in (
+        ("buffer_size", cfg.buffer_size, 0),
+        ("batch_size", cfg.batch_size, 4 * sum(cfg.hidden)),  # and each layer's activations
+    ):
+        need = n * copies * (row + extra) * 4
+        if need > ARRAY_BUDGET:
+            raise TrainingError(
+                f"{bound.task.path}: {method} keeps `train.{method}.{name}` x {copies_are} ="
+                f" {n:,} x {copies:,} = {n * copies:,} rows of {row + extra} float32 in one"
+                f" array, {gib(need)}; at most {gib(ARRAY_BUDGET)}: lower `{name}`"
+            )
+
+
 def episode_horizon(machine: RewardMachine, cfg: RMConfig) -> int:
     d = machine.distance[machine.initial] or 0
     return cfg.horizon_per_target * d + cfg.horizon_extra

@@ -35,6 +35,7 @@ from dirl_cli.errors import CheckpointError
 from dirl_cli.methods.base import TrainContext
 from dirl_cli.methods.product import (
     RMConfig,
+    check_replay_size,
     count_step,
     episode_horizon,
     load_final,
@@ -157,6 +158,13 @@ def load_actor(run_dir: Path, manifest: RunManifest, prefix: str = "") -> tuple[
 class _ProductMethod:
     name = "qrm"
     counterfactual = False
+
+    def check(self, bound: Bound) -> None:
+        """The machine compiles within its budget and the replay sizes fit (before a run)."""
+        cfg = bound.task.method_config or RMConfig()
+        m = len(task_machine(bound)[1].live_states)
+        copies = m if self.counterfactual else 1
+        check_replay_size(bound, cfg, self.name, copies, "live machine states", m)
 
     def train(self, ctx: TrainContext) -> RunManifest:
         cfg = ctx.bound.task.method_config or RMConfig()

@@ -13,9 +13,11 @@ train:
   estimate_episodes: 1000
   # The reward-machine baselines (--method qrm | crm | hrm) at the reference's Fetch settings
   # (BASELINES.md section 3): its budget, gamma 0.95, 50 gradient steps every 100 env steps,
-  # progress edges paying 50; episodes of 40 d + 30 steps, as every method's here.
+  # progress edges paying 50; episodes of 40 d + 30 steps, as every method's here. The
+  # replay buffer holds the whole budget (CRM keeps 7 copies of each step, HRM 11: a 10^6
+  # buffer would be above dirl's 2 GiB bound for one array).
   qrm: &rm {env_steps: 420000, eval_every: 20000, gamma: 0.95, train_every: 100,
-            progress_reward: 50, horizon_per_target: 40}
+            progress_reward: 50, horizon_per_target: 40, buffer_size: 420000}
   crm: *rm
   hrm: {<<: *rm, controller_gamma: 0.95}
 eval:

@@ -159,6 +159,12 @@ def check_task_matches(run_dir: Path, record: RunManifest, task: Any) -> None:
             f"{tpath}: `env` must name the run's own env.yaml, not {task.env_path}; "
             "the run directory is damaged"
         )
+    if record.method != task.train.method:
+        raise CheckpointError(
+            f"{tpath}: the run's method is {record.method!r} (manifest.json), but its task says"
+            f" `train.method: {task.train.method}`; the run directory is damaged (restore the"
+            " file, or train the task again in a new run)"
+        )
     if record.spec.strip() != task.spec_text.strip():
         raise CheckpointError(
             f"{tpath}: its spec is not the one the run was trained on (manifest.json); "

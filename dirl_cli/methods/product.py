@@ -50,6 +50,7 @@ from dirl_cli.methods.base import TrainContext
 from dirl_cli.record import RunManifest
 from dirl_cli.rm import RewardMachine, compile_machine
 from dirl_cli.rm.step import MachineStepper
+from dirl_cli.tensorcheck import check_tensors
 
 CHECKPOINT = "checkpoint/learner.safetensors"
 POLICY = "policy/final.safetensors"
@@ -242,7 +243,8 @@ def _run(ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, An
     if "checkpoint" in data:  # resume from the last checkpoint
         rec = data["checkpoint"]
         try:
-            tensors = ck.load_tensors(ctx.run_dir / CHECKPOINT, rec["sha256"])
+            path = ctx.run_dir / CHECKPOINT
+            tensors = check_tensors(path, ck.load_tensors(path, rec["sha256"]))
             learner.load_state(tensors, rec["learner"])
             rng.bit_generator.state = rec["rng"]
             wall0 = float(rec["wall_s"])
@@ -314,4 +316,4 @@ def load_final(run_dir: Path, manifest: RunManifest) -> tuple[dict[str, Any], di
     rec = manifest.method_data.get("policy")
     if not isinstance(rec, dict) or rec.get("weights") != POLICY:
         raise CheckpointError(f"{run_dir}/manifest.json: no final policy recorded")
-    return ck.load_tensors(run_dir / POLICY, rec.get("sha256")), rec
+    return check_tensors(run_dir / POLICY, ck.load_tensors(run_dir / POLICY, rec.get("sha256"))), rec

@@ -71,6 +71,7 @@ from dirl_cli.methods.product import one_torch_thread
 from dirl_cli.record import EdgeRecord, RunManifest
 from dirl_cli.spec.printer import to_text
 from dirl_cli.stats import wilson_interval
+from dirl_cli.tensorcheck import check_pool, check_tensors
 
 POOL_CAP = 5000  # states kept per region's start distribution
 MAX_ROUNDS = 10_000  # outer_iterations' upper bound
@@ -254,14 +255,16 @@ class _Trainer:
             return
         try:
             for v, rec in data["pools"].items():
-                self.pools[int(v)] = ck.load_array(self.ctx.run_dir / rec["file"], rec["sha256"])
+                path = self.ctx.run_dir / rec["file"]
+                self.pools[int(v)] = check_pool(path, ck.load_array(path, rec["sha256"]), self.b.sim)
             self.it, self.env_steps = int(data["iteration"]), int(data["env_steps"])
             self.wall0 = float(data["wall_s"])
             edges = {e.key: e for e in self.b.graph.edges}
             self.path = [edges[k] for k in data["path"]]
             self.last_success = float(data["success"])
             for k, rec in data.get("warm", {}).items():
-                t = ck.load_tensors(self.ctx.run_dir / rec["file"], rec["sha256"])
+                path = self.ctx.run_dir / rec["file"]
+                t = check_tensors(path, ck.load_tensors(path, rec["sha256"]))
                 stat = np.asarray(t.pop("obs_stat"))
                 pol = MLPPolicy.from_state(t, rec["architecture"])
                 self.learned[edges[k].key] = LearnResult(pol, 0, state={"obs_stat": stat})

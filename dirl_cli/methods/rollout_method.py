@@ -43,6 +43,7 @@ from dirl_cli.methods.rollout_ars import (
 )
 from dirl_cli.record import RunManifest
 from dirl_cli.stats import wilson_interval
+from dirl_cli.tensorcheck import check_tensors
 
 FINAL = "policy/final.safetensors"
 RESUME = "policy/resume.safetensors"
@@ -247,7 +248,8 @@ class RolloutMethod:
             or entry.get("file") != want
         ):
             raise CheckpointError(f"{run_dir}/manifest.json: `method_data.{what}` is damaged")
-        return ck.load_tensors(ck.run_file(run_dir, want), entry["sha256"])
+        path = ck.run_file(run_dir, want)
+        return check_tensors(path, ck.load_tensors(path, entry["sha256"]))
 
     def _resume_state(self, run_dir: Path, m: RunManifest, b: Bound) -> LearnState:
         d = m.method_data["resume"]

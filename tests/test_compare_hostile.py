@@ -89,7 +89,7 @@ def test_a_curves_csv_with_too_many_tasks_is_refused_quickly(tmp_path):
     t0 = time.process_time()
     code, _, err, problem = runner.run_cli(["compare", "--plot", "--out", str(out)])
     assert time.process_time() - t0 < 10
-    assert (code, problem) == (1, "") and "1,001 tasks" in err and "at most 24" in err, err
+    assert (code, problem) == (1, "") and "1,001 tasks" in err and "at most 3" in err, err
     assert not list(out.glob("*.png"))
 
 

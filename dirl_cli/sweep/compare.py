@@ -351,8 +351,8 @@ def write_compare_plots(
 
 TASKS_PER_PAGE = 12
 """Panels of one comparison figure; more tasks of an env go to further pages (-p2, ...)."""
-MAX_PAGES = 24
-"""Figures one call draws (about a second each)."""
+MAX_PAGES = 3
+"""Figures one call draws (each of 12 panels about 2 s of CPU)."""
 MAX_METHODS = 20
 """Methods of one comparison (one colour and legend entry each)."""
 

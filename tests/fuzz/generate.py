@@ -1,10 +1,13 @@
 """Hostile inputs for the loading layer, one per seed, deterministic.
 
 ``case(seed)`` returns a :class:`Case`: the files to write (relative paths -> text) and
-the one to hand to ``dirl check``. The classes (chosen by ``seed % len(CLASSES)``) are the
-ones the fuzzing audit of issue 9 broke the loader with: token soups, mutations of every
-shipped file in ``specs/`` and ``envs/``, alias bombs, deep nesting, adversarial numbers
-and bad paths. No generated file names a Python module other than the shipped example's.
+the one to hand to ``dirl check`` (or the command line to run). The classes (chosen by
+``seed % len(CLASSES)``) are the ones the fuzzing audit of issue 9 broke the loader with:
+token soups, mutations of every shipped file in ``specs/`` and ``envs/``, alias bombs, deep
+nesting, adversarial numbers and bad paths; and issue 19's: specs that stress the
+reward-machine compiler, deep and large bare ``.spectrl`` files, foreign ``dirl compare``
+folders and ``dirl compare``/``dirl sweep`` argument vectors. No generated file names a
+Python module other than the shipped example's.
 """
 
 from __future__ import annotations
@@ -30,6 +33,9 @@ class Case:
     target: str  # relative path of the file `dirl check` gets
     files: dict[str, str] = field(default_factory=dict)
     links: dict[str, str] = field(default_factory=dict)  # symlink name -> what it points to
+    args: list[str] | None = None
+    """The command line (``{target}``: the target's path, ``{dir}``: the case's folder);
+    None: ``dirl check {target}``."""
 
 
 def _read(rel: str) -> str:
@@ -479,7 +485,147 @@ def bad_path(r: random.Random) -> Case:
     return Case("bad_path", "path.yaml", {"path.yaml": text}, links)
 
 
-CLASSES = [token_soup, mutation, alias_bomb, deep_nesting, adversarial_number, bad_path]
+def _atom(r: random.Random) -> str:
+    return f"{r.choice(['reach', 'avoid'])}({r.randrange(3)}, {r.randrange(3)})"
+
+
+def rm_stress(r: random.Random) -> Case:
+    """Specs whose reward machines are large or costly to compile."""
+    n = r.choice([2, 3, 5, 8, 10, 12, 16, 24, 40, 60, 96, 99])
+    k = r.randrange(6)
+    if k == 0:  # a choice of many targets
+        spec = " or ".join(f"achieve {_atom(r)}" for _ in range(n))
+    elif k == 1:  # constrained segments
+        spec = "; ".join(f"(achieve {_atom(r)} ensuring {_atom(r)})" for _ in range(min(n, 12)))
+    elif k == 2:  # a plain sequence
+        spec = "; ".join(_atom(r) for _ in range(n))
+    elif k == 3:  # choices of sequences
+        spec = " or ".join(
+            "(" + "; ".join(_atom(r) for _ in range(r.randint(1, 6))) + ")" for _ in range(min(n, 16))
+        )
+    elif k == 4:  # a wide predicate
+        op = r.choice([" | ", " & "])
+        spec = "achieve (" + op.join(_atom(r) for _ in range(min(n, 90))) + ")"
+    else:  # segments ensuring disjunctions
+        spec = "; ".join(
+            f"(achieve {_atom(r)} ensuring ({_atom(r)} | {_atom(r)}))" for _ in range(min(n, 10))
+        )
+    if r.random() < 0.5:
+        return Case("rm_stress", "rm.spectrl", {"rm.spectrl": spec}, args=["graph", "--rm", "{target}", "--format", "json"])
+    method = r.choice(["qrm", "crm", "hrm"])
+    extra = f"train: {{method: {method}}}\n"
+    if r.random() < 0.3:
+        extra = f"train: {{method: {method}, {method}: {{buffer_size: {r.choice([10**5, 10**6, 10**7])}}}}}\n"
+    return Case("rm_stress", "rm.yaml", {"rm.yaml": _task("rooms9", spec, extra)})
+
+
+def deep_spectrl(r: random.Random) -> Case:
+    """Bare .spectrl files: deep right-nesting, long chains, many tokens, many bytes."""
+    n = r.choice([50, 99, 100, 101, 200, 250, 1000, 5000, 20_000])
+    k = r.randrange(7)
+    if k == 0:
+        text = "achieve a" + " ; (achieve a" * n + ")" * n
+    elif k == 1:
+        text = "achieve a" + " or (achieve b" * n + ")" * n
+    elif k == 2:
+        text = "(" * n + "achieve a" + " ensuring b)" * n
+    elif k == 3:
+        text = "achieve " + "!" * n + "a"
+    elif k == 4:
+        text = "achieve (" + " | ".join(f"p{i}" for i in range(n * 3)) + ")"
+    elif k == 5:
+        text = "achieve a\n" + "# comment\n" * (n * 20)
+    else:
+        text = "achieve (" + "(" * n + "a" + ")" * r.choice([n, n - 1, n + 1]) + ")"
+    cmd = r.choice([["check"], ["graph"], ["graph", "--rm"], ["graph", "--format", "json"]])
+    return Case("deep_spectrl", "x.spectrl", {"x.spectrl": text}, args=[*cmd, "{target}"])
+
+
+CURVE_HEADER = "task,method,seed,budget,kind,env_steps,success,ci95_low,ci95_high,episodes,wall_s,env,run_dir"
+CELL_VALUES = ["nan", "inf", "-inf", "-1", "1e400", "9" * 30, "", "x", "0.5", "1", "0",
+               "1e13", "NaN", " 1", "\x00", "\u202e", "../../../../tmp/evil", "a/b", "..",
+               "curve", "final", "dirl", "qrm", "1.5", "-0"]  # fmt: skip
+
+
+def compare_folder(r: random.Random) -> Case:
+    """A foreign `dirl compare` folder: a curves.csv with hostile rows, then `--plot`."""
+    n_tasks = r.choice([1, 2, 3, 13, 30, 200, 1001])
+    rows = []
+    for i in range(r.choice([1, 3, 10, n_tasks])):
+        row = [f"rooms9/t{i % n_tasks}", r.choice(["dirl", "qrm", "crm"]), str(i % 3), "100",
+               r.choice(["curve", "final"]), str(100 * i), "0.5", "", "", "10", "1.0",
+               "rooms9", f"r{i}"]  # fmt: skip
+        if r.random() < 0.5:
+            j = r.randrange(len(row))
+            row[j] = r.choice(CELL_VALUES)
+        if r.random() < 0.1:
+            row = row[: r.randrange(len(row))]
+        rows.append(",".join(f'"{c}"' if "," in c else c for c in row))
+    header = CURVE_HEADER
+    if r.random() < 0.1:
+        header = header.replace("budget", "budgets")
+    text = header + "\n" + "\n".join(rows) + "\n"
+    if r.random() < 0.05:
+        text = "\ufeff" + text
+    args = ["compare", "--plot", "--out", "{dir}/cmp"]
+    if r.random() < 0.4:
+        args += ["--xmax", r.choice(["nan", "inf", "-1", "0", "1e6", "1e400", "5"])]
+    return Case("compare_folder", "cmp/curves.csv", {"cmp/curves.csv": text}, args=args)
+
+
+def argv(r: random.Random) -> Case:
+    """`dirl compare` / `dirl sweep` argument vectors (jobs are never started: the fuzz
+    runner stops a command that gets as far as running them)."""
+    task = str(ROOT / "specs" / "rooms9" / "phi1.yaml")
+    other = str(ROOT / "specs" / "rooms9" / "phi2.yaml")
+    tasks = r.choice([[task], [task, task], [task, other], ["{dir}/nope.yaml"], ["{dir}"], []])
+    big = ["9223372036854775807", "9223372036854775808", "1e14", "100000000000000", "-1",
+           "nan", "inf", "0", "5", "0-4", "0-100000", "5,5", "", "x", "1.5", "007"]  # fmt: skip
+    if r.random() < 0.5:
+        args = ["compare", *tasks]
+        for opt, vals in (
+            ("--seeds", big),
+            ("--dirl-budgets", big),
+            ("--eval-episodes", big),
+            ("--budget", ["auto:nan", "auto:inf", "auto:3", "1e14", "5e12", "phi1=auto:3",
+                          "nope=5", "5,5", "=5", "auto:-1", "1000"]),
+            ("--methods", ["qrm,qrm", "dirl", "nope", "", ",", "spectrl,tltl", "dirl,dirl"]),
+            ("--jobs", big),
+            ("--backend", ["serial", "process", "ray", "nope"]),
+        ):
+            if r.random() < 0.35:
+                args += [opt, r.choice(vals)]
+        if r.random() < 0.15:
+            args += ["--plot", "--xmax", r.choice(big)]
+    else:
+        args = ["sweep", *tasks]
+        for opt, vals in (
+            ("--seeds", big),
+            ("--budgets", big),
+            ("--eval-episodes", big),
+            ("--methods", ["qrm", "nope", "dirl"]),
+            ("--workers", big),
+            ("--jobs", big),
+        ):
+            if r.random() < 0.4 or opt == "--seeds":
+                args += [opt, *r.choices(vals, k=r.randint(1, 3))]
+        args += ["--no-plots"] if r.random() < 0.5 else []
+    args += ["--out", "{dir}/out", "--backend", "serial"] if "--backend" not in args else ["--out", "{dir}/out"]
+    return Case("argv", ".", {}, args=args)
+
+
+CLASSES = [
+    token_soup,
+    mutation,
+    alias_bomb,
+    deep_nesting,
+    adversarial_number,
+    bad_path,
+    rm_stress,
+    deep_spectrl,
+    compare_folder,
+    argv,
+]
 
 
 def case(seed: int) -> Case:
@@ -490,6 +636,7 @@ def case(seed: int) -> Case:
 def write(c: Case, where: Path) -> Path:
     """Write the case's files under ``where`` (which holds a copy of ``envs/``); returns the
     target path."""
+    where.mkdir(parents=True, exist_ok=True)
     for rel, text in c.files.items():
         p = where / rel
         p.parent.mkdir(parents=True, exist_ok=True)

@@ -65,6 +65,7 @@ class Tally:
             "bad_exit_codes": sum(o.problem.startswith("exit code") for o in self.outcomes),
             "accepted": sum(o.code == 0 and not o.problem for o in self.outcomes),
             "max_cpu_seconds": round(max((o.seconds for o in self.outcomes), default=0.0), 3),
+            "over_10s_cpu": sum(o.seconds > 10 for o in self.outcomes),
             "peak_rss_mib": round(self.peak_rss_mib, 1),
             "by_class": kinds,
         }
@@ -119,12 +120,40 @@ def workspace(tmp: Path) -> Path:
     return tmp / "cases"
 
 
+class WouldRunJobs(BaseException):
+    """Raised instead of running a sweep's jobs: a command that gets this far accepted its
+    arguments (exit code 0 for the tally); the fuzzer never trains."""
+
+
+@contextlib.contextmanager
+def no_jobs():
+    import dirl_cli.sweep as sweep
+
+    def refuse(*args, **kwargs):
+        raise WouldRunJobs()
+
+    real, sweep.run_sweep = sweep.run_sweep, refuse
+    try:
+        yield
+    finally:
+        sweep.run_sweep = real
+
+
+def case_args(c: generate.Case, target: Path, where: Path) -> list[str]:
+    if c.args is None:
+        return ["check", str(target)]
+    return [a.replace("{target}", str(target)).replace("{dir}", str(where)) for a in c.args]
+
+
 def check_case(seed: int, cases: Path) -> Outcome:
     c = generate.case(seed)
     where = cases / f"c{seed}"
     target = generate.write(c, where)
     t0 = time.process_time()
-    code, _, err, problem = run_cli(["check", str(target)])
+    with no_jobs():
+        code, _, err, problem = run_cli(case_args(c, target, where))
+    if problem.startswith("traceback: ") and "WouldRunJobs" in problem.splitlines()[0]:
+        code, problem = 0, ""
     dt = time.process_time() - t0
     shutil.rmtree(where, ignore_errors=True)
     return Outcome(seed, c.kind, code, dt, err[-500:], problem)

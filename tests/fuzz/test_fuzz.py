@@ -1,4 +1,6 @@
-"""Hostile inputs through the real `dirl check` / `dirl train` entry point (issue 9).
+"""Hostile inputs through the real `dirl` entry point (issues 9 and 19): `dirl check`, `dirl
+train`, `dirl graph [--rm]`, `dirl compare --plot` on foreign folders and `dirl compare` /
+`dirl sweep` argument vectors (stopped before any job runs).
 
 The default run checks a slice of the generated inputs in process and a few in
 subprocesses; ``pytest -m fuzz tests/fuzz`` runs the full set (``DIRL_FUZZ_N``, default
@@ -33,7 +35,8 @@ def test_generator_is_deterministic_and_covers_every_class():
     assert generate.case(7) == generate.case(7)
     kinds = {generate.case(s).kind for s in range(len(generate.CLASSES))}
     assert kinds == {c.__name__ for c in generate.CLASSES}
-    mutated = {generate.case(s).files.get("envs/mutant.yaml") for s in range(1, 600, 6)}
+    step = len(generate.CLASSES)
+    mutated = {generate.case(s).files.get("envs/mutant.yaml") for s in range(1, 100 * step, step)}
     assert len(mutated) > 10  # mutations differ
 
 
@@ -48,17 +51,20 @@ def test_fuzz_slice_through_dirl_check(tmp_path):
         assert k["refused"] > 0, name
 
 
-@pytest.mark.parametrize("seed", range(len(generate.CLASSES)))
+@pytest.mark.parametrize(
+    "seed", [k for k, c in enumerate(generate.CLASSES) if c is not generate.argv]
+)
 def test_fuzz_subprocess(tmp_path, seed):
-    """One input of each class through the installed console entry point in a subprocess."""
+    """One input of each class through the installed console entry point in a subprocess
+    (not the argument vectors: an accepted one would start its jobs)."""
     cases = runner.workspace(tmp_path)
-    seed += 6 * 17  # inputs the in-process slice does not already cover first
+    seed += len(generate.CLASSES) * 17  # inputs the in-process slice does not cover first
     c = generate.case(seed)
     target = generate.write(c, cases / "c")
     env = {**os.environ, "PYTHONPATH": str(generate.ROOT)}
     t0 = time.monotonic()
     r = subprocess.run(
-        [sys.executable, "-m", "dirl_cli", "check", str(target)],
+        [sys.executable, "-m", "dirl_cli", *runner.case_args(c, target, cases / "c")],
         capture_output=True,
         text=True,
         errors="replace",
@@ -125,7 +131,7 @@ def train_accepted(seeds, cases, limit: int) -> list[str]:
 
 def test_fuzz_train_on_accepted_inputs(tmp_path):
     cases = runner.workspace(tmp_path)
-    seeds = [s for s in range(1, 3000, 6)]  # mutations of shipped files
+    seeds = range(1, 500 * len(generate.CLASSES), len(generate.CLASSES))  # mutated shipped files
     assert not train_accepted(seeds, cases, limit=2)
 
 
@@ -144,7 +150,8 @@ def test_fuzz_full(tmp_path):
     for lo in range(0, n, 500):  # the report is rewritten as the run goes
         runner.run_many(range(lo, min(n, lo + 500)), cases, tally)
         _report({**tally.summary(), "wall_seconds": round(time.monotonic() - t0, 1)})
-    train_problems = train_accepted(range(1, 60_000, 6), cases, limit=20)
+    step = len(generate.CLASSES)
+    train_problems = train_accepted(range(1, 10_000 * step, step), cases, limit=20)
     summary = {
         **tally.summary(),
         "wall_seconds": round(time.monotonic() - t0, 1),

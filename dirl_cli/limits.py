@@ -30,6 +30,8 @@ MAX_BUFFER = 10_000_000
 BUFFER_WHY = "10 M transitions of a 25-dim Fetch observation are 2.2 GB of float32"
 MAX_BATCH = 1_000_000
 MAX_SEED = 2**63 - 1
+MAX_PROCESSES = 1024
+"""Processes one command starts at once (`--workers`, `--jobs`)."""
 
 SPEC_MAX_CHARS = 128 * 1024
 """Longest specification or predicate text, comments included (the shipped specs are under

@@ -105,3 +105,15 @@ def test_plot_names_never_leave_the_folder_and_tasks_go_to_pages(tmp_path):
     assert all(p.parent == out.relative_to(tmp_path) for p in pngs), pngs
     names = {p.name for p in pngs}
     assert {"compare-rooms9.png", "compare-rooms9-p2.png"} <= names and len(names) == 3, names
+
+
+@pytest.mark.parametrize(
+    "args",
+    [["sweep", T, "--seeds", "0", "--workers", "5000"], ["sweep", T, "--seeds", "0", "--jobs", "99999999999"],
+     ["compare", T, "--jobs", "0"], ["train", T, "--workers", "5000"]],
+)  # fmt: skip
+def test_process_counts_are_bounded(tmp_path, args):
+    code, _, err, problem = runner.run_cli([*args, "--out", str(tmp_path / "out")])
+    assert (code, problem) == (2, ""), err
+    assert "1024" in err or "at least 1" in err, err
+    assert not (tmp_path / "out" / "runs").exists()

@@ -12,7 +12,7 @@ import typer
 
 from dirl_cli.cli.common import TrustCode, console, err_console, say_imports
 from dirl_cli.errors import UsageError
-from dirl_cli.limits import MAX_EPISODES, MAX_SEED
+from dirl_cli.limits import MAX_EPISODES, MAX_PROCESSES, MAX_SEED
 
 
 class _Progress:
@@ -170,6 +170,7 @@ def register(app: typer.Typer) -> None:
             int,
             typer.Option(
                 "--workers",
+                max=MAX_PROCESSES,
                 help="Processes training at once (the edges out of a popped vertex); "
                 "the result is the same for every N.",
             ),

@@ -169,8 +169,12 @@ def make_backend(
         from dirl_cli.errors import did_you_mean
 
         raise UsageError(f"unknown backend `{name}` (--backend){did_you_mean(name, BACKENDS)}")
-    if jobs is not None and jobs < 1:
-        raise UsageError("--jobs must be at least 1")
+    from dirl_cli.limits import MAX_PROCESSES
+
+    if jobs is not None and not 1 <= jobs <= MAX_PROCESSES:
+        raise UsageError(f"--jobs must be from 1 to {MAX_PROCESSES}")
+    if not 1 <= workers <= MAX_PROCESSES:
+        raise UsageError(f"--workers must be from 1 to {MAX_PROCESSES}")
     if address is not None and name != "ray":
         raise UsageError(f"--address joins a Ray cluster; it needs --backend ray, not {name}")
     if name == "ray":

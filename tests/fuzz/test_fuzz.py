@@ -143,19 +143,27 @@ def _report(summary: dict) -> None:
 
 @pytest.mark.fuzz
 def test_fuzz_full(tmp_path):
+    """``DIRL_FUZZ_N`` inputs from seed ``DIRL_FUZZ_START`` (default 0: shards of one run
+    take disjoint ranges), then ``dirl train`` on ``DIRL_FUZZ_TRAIN`` (default 20) accepted
+    rooms tasks."""
     n = int(os.environ.get("DIRL_FUZZ_N", "10000"))
+    start = int(os.environ.get("DIRL_FUZZ_START", "0"))
+    n_train = int(os.environ.get("DIRL_FUZZ_TRAIN", "20"))
     cases = runner.workspace(tmp_path)
     t0 = time.monotonic()
     tally = runner.Tally()
-    for lo in range(0, n, 500):  # the report is rewritten as the run goes
-        runner.run_many(range(lo, min(n, lo + 500)), cases, tally)
+    for lo in range(start, start + n, 500):  # the report is rewritten as the run goes
+        runner.run_many(range(lo, min(start + n, lo + 500)), cases, tally)
         _report({**tally.summary(), "wall_seconds": round(time.monotonic() - t0, 1)})
     step = len(generate.CLASSES)
-    train_problems = train_accepted(range(1, 10_000 * step, step), cases, limit=20)
+    train_problems = (
+        train_accepted(range(1, 10_000 * step, step), cases, limit=n_train) if n_train else []
+    )
     summary = {
         **tally.summary(),
+        "seeds": [start, start + n],
         "wall_seconds": round(time.monotonic() - t0, 1),
-        "trained": 20,
+        "trained": n_train,
         "train_problems": train_problems,
         "peak_rss_mib": round(max(tally.peak_rss_mib, runner.rss_mib()), 1),
     }

@@ -8,8 +8,9 @@ or evaluated silently. See docs/security.md.
 * **Trust** (:func:`require_trust`): a ``kind: gymnasium`` env imports a Python module and
   calls one of its callables, and any env field of :data:`CODE_FIELDS` in any kind (a
   Fetch ``gym_id`` ``module:Env-v0``) names a module to import, so loading one *from a run
-  directory* needs the user's explicit ``--trust-code`` (Hugging Face's ``trust_remote_code``); the refusal names the
-  modules and the callable. Nothing is imported before this check.
+  directory* needs the user's explicit ``--trust-code`` (Hugging Face's
+  ``trust_remote_code``); the refusal names the modules and the callable. Nothing is
+  imported before this check.
 * **Integrity** (:func:`check_task_files`): ``task.yaml`` and ``env.yaml`` must have the
   SHA-256 the record holds (runs written before those keys skip this check), and must
   say what the record says (spec, env definition, settings), so that no command runs a

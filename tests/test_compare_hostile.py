@@ -37,7 +37,9 @@ ARGS = [
 ]
 
 
-@pytest.mark.parametrize("args, code, words", ARGS, ids=[" ".join(a[0][:1] + a[0][2:]) for a in ARGS])
+@pytest.mark.parametrize(
+    "args, code, words", ARGS, ids=[" ".join(a[0][:1] + a[0][2:]) for a in ARGS]
+)
 def test_bad_arguments_are_refused_before_any_job(tmp_path, args, code, words):
     out = tmp_path / "out"
     t0 = time.process_time()

@@ -16,12 +16,12 @@ import pytest
 
 pytest.importorskip("torch")
 
-from dirl_cli.train import override, train  # noqa: E402
-from tests.methods import test_ravi, test_reward_machine_methods as rmm  # noqa: E402
-from tests.test_run_integrity import cli  # noqa: E402
+from dirl_cli.train import override, train
+from tests.methods import test_ravi
+from tests.methods import test_reward_machine_methods as rmm
+from tests.test_run_integrity import cli
 
 ROOT = Path(__file__).resolve().parents[1]
-ROLLOUT_TASK = ROOT / "tests" / "methods" / "test_rollout_methods.py"
 
 
 def _rollout_task(tmp: Path, method: str):
@@ -50,7 +50,11 @@ def runs(tmp_path_factory):
         train(rmm.tiny_task("crm", seed=2), base / "crm-cut", callback=rmm._StopAt(2))
     out["crm-cut"] = base / "crm-cut"
     with pytest.raises(KeyboardInterrupt):
-        train(test_ravi.tiny_task(seed=4), base / "ravi-cut", callback=test_ravi._StopAfterFirstRound())
+        train(
+            test_ravi.tiny_task(seed=4),
+            base / "ravi-cut",
+            callback=test_ravi._StopAfterFirstRound(),
+        )
     out["ravi-cut"] = base / "ravi-cut"
     return out
 

@@ -11,9 +11,9 @@ import pytest
 
 pytest.importorskip("torch")
 
-from dirl_cli.config import load_task  # noqa: E402
-from dirl_cli.train import train  # noqa: E402
-from tests.test_run_integrity import (  # noqa: E402
+from dirl_cli.config import load_task
+from dirl_cli.train import train
+from tests.test_run_integrity import (
     COMMANDS,
     ROOT,
     cli,
@@ -46,7 +46,9 @@ def run(tmp_path_factory):
 
 @pytest.mark.parametrize("command", list(COMMANDS))
 @pytest.mark.parametrize("kind", list(ENVS))
-def test_no_env_kind_imports_code_from_a_foreign_run(run, tmp_path, monkeypatch, capsys, kind, command):
+def test_no_env_kind_imports_code_from_a_foreign_run(
+    run, tmp_path, monkeypatch, capsys, kind, command
+):
     import shutil
 
     mod = f"dirl_marker_{kind}_{command}"

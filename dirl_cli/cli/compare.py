@@ -100,16 +100,8 @@ def _redraw(out: Path, xmax: float | None) -> None:
     console.print("wrote " + ", ".join(str(p) for p in plots), markup=False, highlight=False)
 
 
-def main(argv: list[str]) -> None:
-
-    args = parser().parse_args(argv)
-    if args.plot:
-        _redraw(args.out, args.xmax)
-        return
-    if args.xmax is not None:
-        raise UsageError("--xmax only goes with --plot (redraw OUT's plots as a close-up)")
-    if not args.tasks:
-        raise UsageError("give at least one task file (or --plot to redraw from OUT/curves.csv)")
+def _grid(args) -> tuple[list[str], list[int], list[int] | None]:
+    """(methods, seeds, DiRL's k values or None) of the command line, each without repeats."""
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     if not methods:
         raise UsageError("--methods names no method")
@@ -121,6 +113,20 @@ def main(argv: list[str]) -> None:
         raise UsageError("--dirl-budgets must be at least 1")
     if dirl_k is not None and len(set(dirl_k)) != len(dirl_k):
         raise UsageError("--dirl-budgets repeats a value")
+    return methods, seeds, dirl_k
+
+
+def main(argv: list[str]) -> None:
+
+    args = parser().parse_args(argv)
+    if args.plot:
+        _redraw(args.out, args.xmax)
+        return
+    if args.xmax is not None:
+        raise UsageError("--xmax only goes with --plot (redraw OUT's plots as a close-up)")
+    if not args.tasks:
+        raise UsageError("give at least one task file (or --plot to redraw from OUT/curves.csv)")
+    methods, seeds, dirl_k = _grid(args)
     from dirl_cli.sweep.compare import Budget
 
     budget = Budget(args.budget) if args.budget is not None else None

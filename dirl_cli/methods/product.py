@@ -316,4 +316,6 @@ def load_final(run_dir: Path, manifest: RunManifest) -> tuple[dict[str, Any], di
     rec = manifest.method_data.get("policy")
     if not isinstance(rec, dict) or rec.get("weights") != POLICY:
         raise CheckpointError(f"{run_dir}/manifest.json: no final policy recorded")
-    return check_tensors(run_dir / POLICY, ck.load_tensors(run_dir / POLICY, rec.get("sha256"))), rec
+    return check_tensors(
+        run_dir / POLICY, ck.load_tensors(run_dir / POLICY, rec.get("sha256"))
+    ), rec

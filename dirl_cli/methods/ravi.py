@@ -256,7 +256,9 @@ class _Trainer:
         try:
             for v, rec in data["pools"].items():
                 path = self.ctx.run_dir / rec["file"]
-                self.pools[int(v)] = check_pool(path, ck.load_array(path, rec["sha256"]), self.b.sim)
+                self.pools[int(v)] = check_pool(
+                    path, ck.load_array(path, rec["sha256"]), self.b.sim
+                )
             self.it, self.env_steps = int(data["iteration"]), int(data["env_steps"])
             self.wall0 = float(data["wall_s"])
             edges = {e.key: e for e in self.b.graph.edges}

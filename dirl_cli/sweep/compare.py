@@ -247,10 +247,18 @@ def read_curves(path: Path) -> list[dict[str, str]]:
             rows.append(row)
             for col in _TEXT_COLUMNS:
                 if col in row and (not row[col] or len(row[col]) > 1000):
-                    raise DirlError(f"{where}: `{col}` must be a non-empty text of at most 1000 characters")
+                    raise DirlError(
+                        f"{where}: `{col}` must be a non-empty text of at most 1000 characters"
+                    )
             if "kind" in row and row["kind"] not in ("curve", "final"):
-                raise DirlError(f"{where}: `kind` must be `curve` or `final`, got {row['kind'][:40]!r}")
-            for col, top in (*_INT_COLUMNS.items(), *_FLOAT_COLUMNS.items(), *_OPTIONAL_COLUMNS.items()):
+                raise DirlError(
+                    f"{where}: `kind` must be `curve` or `final`, got {row['kind'][:40]!r}"
+                )
+            for col, top in (
+                *_INT_COLUMNS.items(),
+                *_FLOAT_COLUMNS.items(),
+                *_OPTIONAL_COLUMNS.items(),
+            ):
                 if col not in row or (row[col] == "" and col in _OPTIONAL_COLUMNS):
                     continue
                 try:

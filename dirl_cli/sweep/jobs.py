@@ -62,6 +62,32 @@ def task_label(path: Path) -> str:
     return f"{path.parent.name}/{path.stem}" if path.parent.name else path.stem
 
 
+def _check_grid(task_files, seeds, budgets, methods, eval_episodes) -> None:
+    """The grid's own arguments: present, in range, no value twice."""
+    from dirl_cli.limits import MAX_SEED
+
+    if not task_files:
+        raise UsageError("give at least one task file")
+    if not seeds:
+        raise UsageError("--seeds needs at least one seed")
+    for name, vals in (("--seeds", seeds), ("--budgets", budgets or [])):
+        if len(set(vals)) != len(vals):
+            raise UsageError(f"{name} repeats a value")
+    if methods is not None and len(set(methods)) != len(methods):
+        raise UsageError("--methods repeats a method")
+    if eval_episodes is not None and eval_episodes < 1:
+        raise UsageError("--eval-episodes must be at least 1")
+    bad = [x for x in seeds if not 0 <= x <= MAX_SEED]
+    if bad:
+        raise UsageError(
+            f"--seeds: {bad[0]} is not a seed (0 to 2**63 - 1, as `dirl train --seed`)"
+        )
+    resolved = [Path(f).resolve() for f in task_files]
+    for i, f in enumerate(resolved):
+        if f in resolved[:i]:
+            raise UsageError(f"{task_files[i]}: the same task file is given twice")
+
+
 def plan_jobs(
     task_files: list[Path],
     seeds: list[int],
@@ -84,26 +110,7 @@ def plan_jobs(
     from dirl_cli.config import load_task
     from dirl_cli.train import override
 
-    if not task_files:
-        raise UsageError("give at least one task file")
-    if not seeds:
-        raise UsageError("--seeds needs at least one seed")
-    for name, vals in (("--seeds", seeds), ("--budgets", budgets or [])):
-        if len(set(vals)) != len(vals):
-            raise UsageError(f"{name} repeats a value")
-    if methods is not None and len(set(methods)) != len(methods):
-        raise UsageError("--methods repeats a method")
-    if eval_episodes is not None and eval_episodes < 1:
-        raise UsageError("--eval-episodes must be at least 1")
-    from dirl_cli.limits import MAX_SEED
-
-    bad = [x for x in seeds if not 0 <= x <= MAX_SEED]
-    if bad:
-        raise UsageError(f"--seeds: {bad[0]} is not a seed (0 to 2**63 - 1, as `dirl train --seed`)")
-    resolved = [Path(f).resolve() for f in task_files]
-    for i, f in enumerate(resolved):
-        if f in resolved[:i]:
-            raise UsageError(f"{task_files[i]}: the same task file is given twice")
+    _check_grid(task_files, seeds, budgets, methods, eval_episodes)
     out = Path(out).resolve()  # Ray workers (on other nodes, too) need paths that mean the same
     jobs: list[Job] = []
     labels: dict[str, Path] = {}
@@ -154,7 +161,9 @@ def check_saved_task(task: Any, eval_episodes: int | None, task_file: Path) -> N
     from dirl_cli.train import _resolved_task_yaml
 
     if eval_episodes is not None:
-        task = dataclasses.replace(task, eval=dataclasses.replace(task.eval, episodes=eval_episodes))
+        task = dataclasses.replace(
+            task, eval=dataclasses.replace(task.eval, episodes=eval_episodes)
+        )
     with tempfile.TemporaryDirectory(prefix="dirl-check-") as tmp:
         saved = Path(tmp) / "task.yaml"
         saved.write_text(_resolved_task_yaml(task), encoding="utf-8")

@@ -501,7 +501,8 @@ def rm_stress(r: random.Random) -> Case:
         spec = "; ".join(_atom(r) for _ in range(n))
     elif k == 3:  # choices of sequences
         spec = " or ".join(
-            "(" + "; ".join(_atom(r) for _ in range(r.randint(1, 6))) + ")" for _ in range(min(n, 16))
+            "(" + "; ".join(_atom(r) for _ in range(r.randint(1, 6))) + ")"
+            for _ in range(min(n, 16))
         )
     elif k == 4:  # a wide predicate
         op = r.choice([" | ", " & "])
@@ -511,7 +512,12 @@ def rm_stress(r: random.Random) -> Case:
             f"(achieve {_atom(r)} ensuring ({_atom(r)} | {_atom(r)}))" for _ in range(min(n, 10))
         )
     if r.random() < 0.5:
-        return Case("rm_stress", "rm.spectrl", {"rm.spectrl": spec}, args=["graph", "--rm", "{target}", "--format", "json"])
+        return Case(
+            "rm_stress",
+            "rm.spectrl",
+            {"rm.spectrl": spec},
+            args=["graph", "--rm", "{target}", "--format", "json"],
+        )
     method = r.choice(["qrm", "crm", "hrm"])
     extra = f"train: {{method: {method}}}\n"
     if r.random() < 0.3:
@@ -541,7 +547,9 @@ def deep_spectrl(r: random.Random) -> Case:
     return Case("deep_spectrl", "x.spectrl", {"x.spectrl": text}, args=[*cmd, "{target}"])
 
 
-CURVE_HEADER = "task,method,seed,budget,kind,env_steps,success,ci95_low,ci95_high,episodes,wall_s,env,run_dir"
+CURVE_HEADER = (
+    "task,method,seed,budget,kind,env_steps,success,ci95_low,ci95_high,episodes,wall_s,env,run_dir"
+)
 CELL_VALUES = ["nan", "inf", "-inf", "-1", "1e400", "9" * 30, "", "x", "0.5", "1", "0",
                "1e13", "NaN", " 1", "\x00", "\u202e", "../../../../tmp/evil", "a/b", "..",
                "curve", "final", "dirl", "qrm", "1.5", "-0"]  # fmt: skip
@@ -587,8 +595,22 @@ def argv(r: random.Random) -> Case:
             ("--seeds", big),
             ("--dirl-budgets", big),
             ("--eval-episodes", big),
-            ("--budget", ["auto:nan", "auto:inf", "auto:3", "1e14", "5e12", "phi1=auto:3",
-                          "nope=5", "5,5", "=5", "auto:-1", "1000"]),
+            (
+                "--budget",
+                [
+                    "auto:nan",
+                    "auto:inf",
+                    "auto:3",
+                    "1e14",
+                    "5e12",
+                    "phi1=auto:3",
+                    "nope=5",
+                    "5,5",
+                    "=5",
+                    "auto:-1",
+                    "1000",
+                ],
+            ),
             ("--methods", ["qrm,qrm", "dirl", "nope", "", ",", "spectrl,tltl", "dirl,dirl"]),
             ("--jobs", big),
             ("--backend", ["serial", "process", "ray", "nope"]),
@@ -610,7 +632,11 @@ def argv(r: random.Random) -> Case:
             if r.random() < 0.4 or opt == "--seeds":
                 args += [opt, *r.choices(vals, k=r.randint(1, 3))]
         args += ["--no-plots"] if r.random() < 0.5 else []
-    args += ["--out", "{dir}/out", "--backend", "serial"] if "--backend" not in args else ["--out", "{dir}/out"]
+    args += (
+        ["--out", "{dir}/out", "--backend", "serial"]
+        if "--backend" not in args
+        else ["--out", "{dir}/out"]
+    )
     return Case("argv", ".", {}, args=args)
 
 

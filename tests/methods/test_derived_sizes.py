@@ -23,7 +23,9 @@ STEPS = "; ".join(f"reach({i % 3}, {(i // 3) % 3})" for i in range(1, 24))
     ],
 )  # fmt: skip
 @pytest.mark.parametrize("command", ["check", "train"])
-def test_a_derived_size_beyond_the_bound_is_refused_first(tmp_path, method, setting, words, command):
+def test_a_derived_size_beyond_the_bound_is_refused_first(
+    tmp_path, method, setting, words, command
+):
     task = tmp_path / "t.yaml"
     task.write_text(
         f"env: {ROOT / 'envs' / 'rooms9.yaml'}\nspec: {STEPS}\n"
@@ -37,15 +39,15 @@ def test_a_derived_size_beyond_the_bound_is_refused_first(tmp_path, method, sett
 
 
 def test_shipped_tasks_fit_every_rm_method():
+    from dirl_cli.bind import bind_task
     from dirl_cli.catalog import shipped_tasks
     from dirl_cli.config import load_task
     from dirl_cli.envs.registry import require_extra
     from dirl_cli.errors import DirlError
-    from dirl_cli.bind import bind_task
     from dirl_cli.registry import method
     from dirl_cli.train import override
 
-    for name, path in shipped_tasks().items():
+    for path in shipped_tasks().values():
         task = load_task(path)
         try:
             require_extra(task.env.kind)

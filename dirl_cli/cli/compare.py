@@ -15,7 +15,7 @@ from pathlib import Path
 
 import typer
 
-from dirl_cli.cli.common import console, err_console
+from dirl_cli.cli.common import console, err_console, need_extra
 from dirl_cli.errors import DirlError, UsageError
 
 USAGE = """Compare methods on the same tasks: train and evaluate every method x seed x task (each
@@ -86,15 +86,35 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _redraw(out: Path, xmax: float | None) -> None:
-    from dirl_cli.cli.common import need_extra
+    import math
+
+    if xmax is not None and not (math.isfinite(xmax) and xmax > 0):
+        raise UsageError(f"--xmax must be a positive number of env steps, got {xmax:g}")
     from dirl_cli.sweep.compare import CURVES, read_curves, write_compare_plots
 
     need_extra("matplotlib", "plot", "--plot")
     rows = read_curves(out / CURVES)
     if not rows:
         raise DirlError(f"{out / CURVES}: the curve table has no rows")
+    need_extra("matplotlib", "plot", "--plot")
     plots = write_compare_plots(rows, out, xmax=xmax)
     console.print("wrote " + ", ".join(str(p) for p in plots), markup=False, highlight=False)
+
+
+def _grid(args) -> tuple[list[str], list[int], list[int] | None]:
+    """(methods, seeds, DiRL's k values or None) of the command line, each without repeats."""
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    if not methods:
+        raise UsageError("--methods names no method")
+    if len(set(methods)) != len(methods):
+        raise UsageError("--methods repeats a method")
+    seeds = int_list(args.seeds, "--seeds")
+    dirl_k = int_list(args.dirl_budgets, "--dirl-budgets") if args.dirl_budgets else None
+    if dirl_k is not None and 0 in dirl_k:
+        raise UsageError("--dirl-budgets must be at least 1")
+    if dirl_k is not None and len(set(dirl_k)) != len(dirl_k):
+        raise UsageError("--dirl-budgets repeats a value")
+    return methods, seeds, dirl_k
 
 
 def main(argv: list[str]) -> None:
@@ -107,13 +127,7 @@ def main(argv: list[str]) -> None:
         raise UsageError("--xmax only goes with --plot (redraw OUT's plots as a close-up)")
     if not args.tasks:
         raise UsageError("give at least one task file (or --plot to redraw from OUT/curves.csv)")
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    if not methods:
-        raise UsageError("--methods names no method")
-    seeds = int_list(args.seeds, "--seeds")
-    dirl_k = int_list(args.dirl_budgets, "--dirl-budgets") if args.dirl_budgets else None
-    if dirl_k is not None and 0 in dirl_k:
-        raise UsageError("--dirl-budgets must be at least 1")
+    methods, seeds, dirl_k = _grid(args)
     from dirl_cli.registry import BUDGET_REFERENCE, METHODS
     from dirl_cli.sweep.compare import Budget
 
@@ -149,6 +163,10 @@ def main(argv: list[str]) -> None:
         if not args.quiet:
             console.print(text, markup=False, highlight=False, soft_wrap=True)
 
+    # every job checked before any starts (an auto:F budget is known after DiRL's runs,
+    # within --budget's own bound)
+    known = {k: v for k, v in budget.resolve(labels, [], auto=False).items()} if budget else None
+    plan(methods, known)
     old_results, old_curves = _old_tables(args.out)
     if budget is not None and budget.needs_dirl:  # DiRL first: auto:F needs its steps
         first = plan([m for m in methods if m == BUDGET_REFERENCE], None)
@@ -214,7 +232,12 @@ def _sweep(jobs: list, args, old_results: list[dict], old_curves: list[dict], sa
     note = plots_skipped() if rows else None
     if note:
         err_console.print(f"note: {note}", markup=False, highlight=False)
-    plots = write_compare_plots(rows, args.out) if rows and note is None else []
+    plots = []
+    if rows and note is None:
+        try:
+            plots = write_compare_plots(rows, args.out)
+        except DirlError as e:  # the table is written; the plots are what cannot be drawn
+            console.print(f"note: no plots: {e}", markup=False, highlight=False, soft_wrap=True)
     ok = sum(r["status"] == "ok" for r in res.rows)
     refused = sum(r["status"] == "refused" for r in res.rows)  # a method that cannot run a task
     console.print(

@@ -45,6 +45,7 @@ from dirl_cli.limits import (
 from dirl_cli.method_config import HRMConfig
 from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.product import (
+    check_replay_size,
     count_step,
     episode_horizon,
     one_hot,
@@ -268,6 +269,12 @@ class HRM(MethodBase):
     """HRM (module docstring)."""
 
     name = "hrm"
+
+    def check(self, bound: Bound) -> None:
+        """The machine compiles within its budget and the replay sizes fit (before a run)."""
+        cfg = bound.task.method_config or HRMConfig()
+        n = len(machine_options(task_machine(bound)[1]))
+        check_replay_size(bound, cfg, "hrm", n, "options", n)
 
     def train(self, ctx: TrainContext) -> RunManifest:
         cfg = ctx.bound.task.method_config or HRMConfig()

@@ -33,6 +33,7 @@ from dirl_cli.methods.base import TrainContext
 from dirl_cli.record import RunManifest
 from dirl_cli.rm import RewardMachine, compile_machine
 from dirl_cli.rm.step import MachineStepper
+from dirl_cli.tensorcheck import check_tensors
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
     from dirl_cli.bind import Bound
@@ -44,10 +45,41 @@ POLICY = layout.FINAL_POLICY
 def task_machine(bound: Bound) -> tuple[RewardMachine, MachineStepper]:
     """The task's compiled machine and its stepper; a spec no trajectory satisfies is an error."""
     cfg = bound.task.method_config
-    machine = compile_machine(bound.task.spec, progress_reward=getattr(cfg, "progress_reward", 1.0))
+    task = bound.task
+    machine = compile_machine(
+        task.spec,
+        progress_reward=getattr(cfg, "progress_reward", 1.0),
+        path=task.spec_path,
+        source=task.spec_source,
+    )
     if machine.terminal is None or machine.distance[machine.initial] is None:
         raise TrainingError("no trajectory satisfies the specification; there is nothing to learn")
     return machine, MachineStepper(machine, bound.fns)
+
+
+def check_replay_size(
+    bound: Bound, cfg: RMConfig, method: str, copies: int, copies_are: str, inputs: int
+) -> None:
+    """Refuse settings whose replay buffer or training batch, scaled by ``copies``
+    experiences per real step (CRM: the live machine states; HRM: the options), would need
+    more than :data:`~dirl_cli.limits.ARRAY_BUDGET` in one array, before anything is
+    allocated; ``inputs``: the coordinates the learner's input adds to the observation
+    (the machine state's one-hot, or the option's)."""
+    from dirl_cli.limits import ARRAY_BUDGET, gib
+
+    sim = bound.sim
+    row = 2 * (sim.obs_dim + inputs) + sim.act_dim + 2  # float32 (obs, act, rew, next, term)
+    for name, n, extra in (
+        ("buffer_size", cfg.buffer_size, 0),
+        ("batch_size", cfg.batch_size, 4 * sum(cfg.hidden)),  # and each layer's activations
+    ):
+        need = n * copies * (row + extra) * 4
+        if need > ARRAY_BUDGET:
+            raise TrainingError(
+                f"{bound.task.path}: {method} keeps `train.{method}.{name}` x {copies_are} ="
+                f" {n:,} x {copies:,} = {n * copies:,} rows of {row + extra} float32 in one"
+                f" array, {gib(need)}; at most {gib(ARRAY_BUDGET)}: lower `{name}`"
+            )
 
 
 def episode_horizon(machine: RewardMachine, cfg: RMConfig) -> int:
@@ -119,7 +151,8 @@ def _run(ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, An
     if "checkpoint" in data:  # resume from the last checkpoint
         rec = data["checkpoint"]
         try:
-            tensors = ck.load_tensors(layout.run_path(ctx.run_dir, CHECKPOINT), rec["sha256"])
+            path = layout.run_path(ctx.run_dir, CHECKPOINT)
+            tensors = check_tensors(path, ck.load_tensors(path, rec["sha256"]))
             learner.load_state(tensors, rec["learner"])
             rng.bit_generator.state = rec["rng"]
             wall0 = float(rec["wall_s"])
@@ -194,4 +227,5 @@ def load_final(run_dir: Path, manifest: RunManifest) -> tuple[dict[str, Any], di
     rec = manifest.method_data.get("policy")
     if not isinstance(rec, dict) or rec.get("weights") != POLICY:
         raise CheckpointError(f"{run_dir}/manifest.json: no final policy recorded")
-    return ck.load_tensors(layout.run_path(run_dir, POLICY), rec.get("sha256")), rec
+    path = layout.run_path(run_dir, POLICY)
+    return check_tensors(path, ck.load_tensors(path, rec.get("sha256"))), rec

@@ -69,6 +69,7 @@ from dirl_cli.methods.dirl import INITIAL_POOL, PathRollout, edge_task, load_edg
 from dirl_cli.record import EdgeRecord, RunManifest
 from dirl_cli.spec.printer import to_text
 from dirl_cli.stats import wilson_interval
+from dirl_cli.tensorcheck import check_pool, check_tensors
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
     from dirl_cli.bind import Bound
@@ -220,14 +221,18 @@ class _Trainer:
             return
         try:
             for v, rec in data["pools"].items():
-                self.pools[int(v)] = ck.load_array(self._file(rec["file"]), rec["sha256"])
+                path = self._file(rec["file"])
+                self.pools[int(v)] = check_pool(
+                    path, ck.load_array(path, rec["sha256"]), self.b.sim
+                )
             self.it, self.env_steps = int(data["iteration"]), int(data["env_steps"])
             self.wall0 = float(data["wall_s"])
             edges = {e.key: e for e in self.b.graph.edges}
             self.path = [edges[k] for k in data["path"]]
             self.last_success = float(data["success"])
             for k, rec in data.get("warm", {}).items():
-                t = ck.load_tensors(self._file(rec["file"]), rec["sha256"])
+                path = self._file(rec["file"])
+                t = check_tensors(path, ck.load_tensors(path, rec["sha256"]))
                 stat = np.asarray(t.pop("obs_stat"))
                 pol = MLPPolicy.from_state(t, rec["architecture"])
                 self.learned[edges[k].key] = LearnResult(pol, 0, state={"obs_stat": stat})

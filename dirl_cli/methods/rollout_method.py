@@ -42,6 +42,7 @@ from dirl_cli.method_config import RolloutMethodConfig
 from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.record import RunManifest
 from dirl_cli.stats import wilson_interval
+from dirl_cli.tensorcheck import check_tensors
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
     from dirl_cli.bind import Bound
@@ -206,7 +207,8 @@ class RolloutMethod(MethodBase):
             or entry.get("file") != want
         ):
             raise CheckpointError(f"{run_dir}/manifest.json: `method_data.{what}` is damaged")
-        return ck.load_tensors(layout.run_path(run_dir, want), entry["sha256"])
+        path = layout.run_path(run_dir, want)
+        return check_tensors(path, ck.load_tensors(path, entry["sha256"]))
 
     def _resume_state(self, run_dir: Path, m: RunManifest, b: Bound) -> LearnState:
         d = m.method_data["resume"]

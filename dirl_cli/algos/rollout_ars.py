@@ -35,6 +35,8 @@ from dirl_cli.algos.nets import MLPPolicy, init_mlp
 from dirl_cli.checks import problems
 from dirl_cli.dataclass_yaml import Range, new_defaults
 from dirl_cli.limits import MAX_ROLLOUTS, ROLLOUTS_WHY
+
+MAX_ITERATIONS = 10**7  # the declared bound of `iterations`; a run under an env-step budget takes it
 from dirl_cli.spec.ast import Spec, atoms
 from dirl_cli.spec.semantics import satisfied_by_prefix
 
@@ -45,7 +47,7 @@ class RolloutARSConfig(ARSUpdate):
     """Hyperparameters of ARS on whole-rollout rewards: the V2-t update's (defaults: SPECTRL,
     9 rooms) and the run's length, evaluations and stop."""
 
-    iterations: Annotated[int, Range(1, 10**7)] = 1000
+    iterations: Annotated[int, Range(1, MAX_ITERATIONS)] = 1000
     """ARS iterations; each rolls out 2 x directions episodes of the task's horizon."""
     eval_every: Annotated[int, Range(1, 10**7)] = 10
     """Evaluate the current policy (a curve point) every this many iterations (and after

@@ -98,7 +98,9 @@ class _Progress:
             def on_edge_end(self, edge, rec):
                 base.stop_bar()
                 base.trained += edge.key not in base.seen
-                base.steps += int(rec.env_steps) - base.seen.get(edge.key, 0)
+                before = base.seen.get(edge.key, 0)  # a retry's record counts the attempts before
+                grown = int(rec.env_steps) >= before
+                base.steps += int(rec.env_steps) - before if grown else int(rec.env_steps)
                 base.seen[edge.key] = int(rec.env_steps)
                 lo, hi = rec.ci95
                 base.say(
@@ -134,9 +136,8 @@ class _Progress:
             console.print(text, markup=False, highlight=False)
 
     def start_bar(self, edge, budget) -> None:
-        if edge.key in self.seen:
-            self.say(f"retrying edge u{edge.src} -> u{edge.dst} with a fresh seed (its learner gave up "
-                     "before any success and the run would fail)")  # fmt: skip
+        if edge.key in self.seen:  # a DiRL retry (the edge's end says why) or an R-avi round
+            self.say(f"training edge u{edge.src} -> u{edge.dst} again (budget {budget:,} episodes)")
         if self.quiet or not self.tty:
             if edge.key not in self.seen:
                 self.say(f"training edge u{edge.src} -> u{edge.dst} (budget {budget:,} episodes)")

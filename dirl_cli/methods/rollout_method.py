@@ -30,6 +30,7 @@ import numpy as np
 from dirl_cli import checkpoint as ck
 from dirl_cli import layout
 from dirl_cli.algos.rollout_ars import (
+    MAX_ITERATIONS,
     HeadMLP,
     LearnState,
     ProductPolicy,
@@ -85,7 +86,9 @@ def ars_config(cfg: RolloutMethodConfig, bound: Bound) -> RolloutARSConfig:
     iterations = cfg.iterations
     if iterations is None:
         iterations = (
-            10**9 if cfg.env_steps is not None else PAPER_ITERATIONS.get(paper_key(bound), 1000)
+            MAX_ITERATIONS
+            if cfg.env_steps is not None
+            else PAPER_ITERATIONS.get(paper_key(bound), 1000)
         )
     return replace(cfg, iterations=iterations, hidden=tuple(cfg.hidden))
 

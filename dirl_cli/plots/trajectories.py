@@ -36,6 +36,8 @@ def plot_run(run: Any, res: Any, out: Path, samples: int = SAMPLES) -> Path:
     rng = np.random.default_rng(0)
     idx = _pick(res, samples, rng)
     labels = [f"edge {k}: {run.record.edges[k].target}" for k in run.path_edges]
+    if not labels:  # a method without a path of edges: one group of rollouts
+        labels = [f"{run.record.method} rollouts"]
     ok = res.extra.get("satisfied")
     title = (
         f"{run.record.name}: success {res.rate:.3f} ({res.successes}/{res.episodes}); "

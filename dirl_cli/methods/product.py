@@ -100,6 +100,14 @@ class RMConfig:
     exploration_noise: Annotated[float, Range(0, 1e9)] = 0.2
     """Std of the Gaussian action noise, in units of half the action range (the
     reference's parameter noise 0.2)."""
+    violation_penalty: Annotated[float, Range(-1e12, 0)] | None = None
+    """Reward of every edge into the machine's sink (the step the spec is violated for
+    good; the reference: 0). None: the lowest penalty with which no violating episode
+    scores above a satisfying one (:func:`auto_violation_penalty`); 0: the reference's."""
+    loop_reward_bound: Annotated[float, Range(0, 1e9, open_lo=True)] | None = None
+    """B, the largest |loop reward| the world pays, which the automatic violation penalty
+    is built on. None: rooms, the grid's L1 extent (no point is farther from a box);
+    elsewhere 10."""
 
     def budgeted(self, env_steps: int) -> RMConfig:
         """These settings under a budget of ``env_steps`` (``dirl compare --budget``), with a
@@ -121,12 +129,51 @@ class RMConfig:
 
 
 def task_machine(bound: Bound) -> tuple[RewardMachine, MachineStepper]:
-    """The task's compiled machine and its stepper; a spec no trajectory satisfies is an error."""
+    """The task's compiled machine, with its violation penalty, and its stepper; a spec no
+    trajectory satisfies is an error."""
     cfg = bound.task.method_config
     machine = compile_machine(bound.task.spec, progress_reward=getattr(cfg, "progress_reward", 1.0))
     if machine.terminal is None or machine.distance[machine.initial] is None:
         raise TrainingError("no trajectory satisfies the specification; there is nothing to learn")
+    if isinstance(cfg, RMConfig):
+        machine = replace(machine, sink_reward=violation_penalty(machine, cfg, bound.task.env))
     return machine, MachineStepper(machine, bound.fns)
+
+
+def loop_reward_bound(cfg: RMConfig, env: Any) -> float:
+    """B: ``cfg.loop_reward_bound``, else for a rooms grid its L1 extent (every atom's value,
+    hence every loop reward, lies in [-B, B] on the grid), else 10."""
+    if cfg.loop_reward_bound is not None:
+        return float(cfg.loop_reward_bound)
+    if getattr(env, "kind", "") == "rooms":
+        return float(env.period) * float(env.grid[0] + env.grid[1])
+    return 10.0
+
+
+def auto_violation_penalty(
+    machine: RewardMachine, horizon: int, gamma: float, bound: float
+) -> float:
+    """The sink reward P below which no episode of at most ``horizon`` rewards that ends in
+    the sink has a higher discounted return than one that ends in the terminal state, when
+    every loop (and live loss) reward lies in [-bound, bound]:
+
+    a satisfying episode earns at least -bound * G (G = sum of gamma^t over the horizon); a
+    violating one at most bound * G + K * progress_reward (K: the most progress edges on a
+    path of the machine) + gamma^(horizon-1) P. So P = -(2 bound G + K p + 1) / gamma^horizon.
+    """
+    g = float(horizon) if gamma == 1.0 else (1.0 - gamma**horizon) / (1.0 - gamma)
+    k = max((d for d in machine.distance if d is not None), default=0)
+    k = max(k, sum(1 for t in machine.transitions if t.kind == "progress"))
+    return -(2.0 * bound * g + k * machine.progress_reward + 1.0) / max(gamma**horizon, 1e-300)
+
+
+def violation_penalty(machine: RewardMachine, cfg: RMConfig, env: Any) -> float:
+    """The sink reward of a run: ``cfg.violation_penalty``, or the automatic one."""
+    if cfg.violation_penalty is not None:
+        return float(cfg.violation_penalty)
+    return auto_violation_penalty(
+        machine, episode_horizon(machine, cfg), cfg.gamma, loop_reward_bound(cfg, env)
+    )
 
 
 def episode_horizon(machine: RewardMachine, cfg: RMConfig) -> int:

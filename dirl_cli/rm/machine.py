@@ -15,7 +15,11 @@ Transitions have one of three kinds, and pay:
 * ``progress`` (u -> v, the letter did useful work: some continuation reaches the
   terminal state from v but not from u): :attr:`RewardMachine.progress_reward`;
 * ``loss`` (u -> v, every continuation that works from v already worked from u: the letter
-  only removed options, e.g. a lost safety constraint): 0. Every edge into the sink is a loss.
+  only removed options, e.g. a lost safety constraint): into the sink,
+  :attr:`RewardMachine.sink_reward` (a violation penalty, 0 unless the method sets one:
+  :func:`dirl_cli.methods.product.task_machine`); into a live state v, v's loop reward
+  (what staying in v would pay), so losing an option is never a bonus over the loops around
+  it. Every edge into the sink is a loss.
 """
 
 from __future__ import annotations
@@ -56,6 +60,7 @@ class RewardMachine:
     targets: tuple[Pred | None, ...]  # per state: the loop reward's predicate
     distance: tuple[int | None, ...]  # per state: fewest letters to the terminal state
     progress_reward: float = 1.0
+    sink_reward: float = 0.0  # paid on every edge into the sink
 
     def outgoing(self, u: int) -> tuple[Transition, ...]:
         return tuple(t for t in self.transitions if t.src == u)
@@ -106,6 +111,7 @@ class RewardMachine:
             "terminal": self.terminal,
             "sink": self.sink,
             "progress_reward": self.progress_reward,
+            "sink_reward": self.sink_reward,
             "transitions": [
                 {
                     "src": t.src,
@@ -121,7 +127,7 @@ class RewardMachine:
     def reward_text(self, t: Transition) -> str:
         if t.kind == PROGRESS:
             return f"{self.progress_reward:g}"
-        if t.kind == LOSS:
-            return "0"
-        target = self.targets[t.src]
+        if t.kind == LOSS and t.dst == self.sink:
+            return f"{self.sink_reward:g}"
+        target = self.targets[t.dst if t.kind == LOSS else t.src]
         return "0" if target is None else f"q({to_text(target)})"

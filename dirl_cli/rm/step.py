@@ -5,7 +5,8 @@ functions (:func:`dirl_cli.predicates.bind.bind_atoms`); an atom holds iff its v
 > 0 (the sign rule). Loop rewards are the quantitative value of the state's target,
 computed from those same atom values by :func:`dirl_cli.spec.semantics.quantitative`
 (the rules of :func:`dirl_cli.predicates.bind.compile_pred`: min, max, minus, +-inf,
-without evaluating an atom twice).
+without evaluating an atom twice); a loss into a live state pays that state's loop reward,
+an edge into the sink the machine's ``sink_reward`` (:mod:`dirl_cli.rm.machine`).
 
 The machine reads every state of a trajectory, the first one included: :meth:`reset`
 reads s_0 (no reward: no action was taken), :meth:`step` reads s_{t+1} after an action.
@@ -154,13 +155,16 @@ class MachineStepper:
         nxt, kind = self.step_labels(states, self._labels(values, n))
         rewards = np.zeros(n, dtype=np.float64)
         rewards[kind == 1] = self.machine.progress_reward
+        sink = -1 if self.machine.sink is None else self.machine.sink
+        rewards[(kind == 2) & (nxt == sink)] = self.machine.sink_reward
         states = np.asarray(states, dtype=np.int64)
-        loops = kind == 0
-        for u in np.unique(states[loops]):
+        # a loop pays its state's target; a loss into a live state v pays v's (as v's loop)
+        paying = np.where(kind == 0, states, np.where((kind == 2) & (nxt != sink), nxt, -1))
+        for u in np.unique(paying[paying >= 0]):
             target = self.machine.targets[u]
             if target is None:
                 continue
-            rows = np.flatnonzero(loops & (states == u))
+            rows = np.flatnonzero(paying == u)
             rewards[rows] = quantitative(target, {a: v[rows] for a, v in values.items()}, len(rows))
         return nxt, rewards
 

@@ -1,5 +1,7 @@
 """Batched stepping and counterfactual experiences against the per-letter reference."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -23,10 +25,13 @@ FNS = {a: (lambda obs, i=i: obs[:, i]) for i, a in enumerate(ATOMS)}
 def reference_step(machine, u, ob):
     values = {a: np.array([ob[i]]) for i, a in enumerate(ATOMS)}
     t = machine.next_state(u, machine.letter(a for a in ATOMS if values[a][0] > 0))
+    paying = u if t.kind == LOOP else t.dst  # a live loss pays its new state's loop reward
     if t.kind == PROGRESS:
         r = machine.progress_reward
-    elif t.kind == LOOP and machine.targets[u] is not None:
-        r = float(quantitative(machine.targets[u], values)[0])
+    elif t.dst == machine.sink and u != machine.sink:
+        r = machine.sink_reward
+    elif machine.targets[paying] is not None:
+        r = float(quantitative(machine.targets[paying], values)[0])
     else:
         r = 0.0
     return t.dst, r
@@ -36,7 +41,7 @@ def reference_step(machine, u, ob):
 @given(specs_st(), st.integers(0, 2**32 - 1), st.sampled_from([0, 16]))
 def test_batched_step_matches_the_reference(spec, seed, table_atoms):
     """Both ways of stepping (letter table, cube matching) against the per-letter reference."""
-    m = compile_machine(spec, progress_reward=2.5)
+    m = replace(compile_machine(spec, progress_reward=2.5), sink_reward=-7.0)
     stepper = MachineStepper(m, FNS, table_atoms=table_atoms)
     assert (stepper._table is not None) == (table_atoms >= len(m.atoms))
     rng = np.random.default_rng(seed)
@@ -77,9 +82,10 @@ def test_rooms9_phi5_with_the_real_predicates():
     nxt, rew = stepper.step(np.zeros(9, dtype=np.int64), centres)
     got = {room: (int(u), float(r)) for room, u, r in zip(rooms, nxt, rew, strict=True)}
     # (2, 0) and (0, 2) are progress; the obstacle room (1, 0) loses the (2, 0) branch,
-    # which moves to the state that waits for (0, 2) alone, with reward 0
+    # which moves to the state that waits for (0, 2) alone, paying that state's loop reward
+    # (from (14, 4), the box [3, 5] x [23, 25] is 9 + 19 = 28 away in L1)
     assert got[(2, 0)] == (1, 1.0) and got[(0, 2)] == (1, 1.0)
-    assert got[(1, 0)] == (2, 0.0)
+    assert got[(1, 0)] == (2, -28.0)
     # elsewhere the loop pays the best target's value: from (4, 4) both boxes, [23, 25] x
     # [3, 5] and [3, 5] x [23, 25], are 19 away in L1, and avoid(1, 0) is +9 there
     assert got[(0, 0)] == (0, -19.0)

@@ -53,7 +53,11 @@ RESUME = layout.RESUME_POLICY
 # the reference's ARS iterations per paper task (env, task file stem); BASELINES.md section 1
 PAPER_ITERATIONS: dict[tuple[str, str], int] = {
     **{("rooms9", f"phi{i + 1}"): it for i, it in enumerate((1000, 1000, 1500, 1000, 1000))},
-    **{("rooms16-open", f"phi{i + 1}"): it for i, it in enumerate((1500, 1000, 1500, 1500, 1000))},
+    **{
+        (world, f"phi{i + 1}"): it
+        for world in ("rooms16-open", "rooms16-blocked")  # the reference runs both alike
+        for i, it in enumerate((1500, 1000, 1500, 1500, 1000))
+    },
 }
 
 
@@ -88,6 +92,11 @@ class RolloutMethodConfig:
         """These settings under a budget of ``env_steps`` (``dirl compare --budget``)."""
         return replace(self, env_steps=env_steps)
 
+    def resolved(self, key: tuple[str, str]) -> RolloutMethodConfig:
+        """These settings with every per-task default (None) filled in for the paper task
+        ``key`` (world, spec name); a method with such defaults overrides this."""
+        return self
+
     def cross_problems(self) -> list[tuple[str, str]]:
         if self.top > self.directions:
             return [("top", f"`top` ({self.top}) cannot exceed `directions` ({self.directions})")]
@@ -119,6 +128,7 @@ def horizon_of(cfg: RolloutMethodConfig, bound: Bound) -> int:
 
 
 def ars_config(cfg: RolloutMethodConfig, bound: Bound) -> RolloutARSConfig:
+    cfg = cfg.resolved(paper_key(bound))
     iterations = cfg.iterations
     if iterations is None:
         iterations = (

@@ -30,7 +30,7 @@ def default_config() -> RolloutARSConfig:
 # the reference's local reward bound C per paper task (BASELINES.md section 1)
 PAPER_C: dict[tuple[str, str], float] = {
     **{("rooms9", f"phi{i + 1}"): c for i, c in enumerate((10.0, 10.0, 9.0, 9.0, 9.0))},
-    **{("rooms16-open", f"phi{i + 1}"): 9.0 for i in range(5)},
+    **{(w, f"phi{i + 1}"): 9.0 for w in ("rooms16-open", "rooms16-blocked") for i in range(5)},
 }
 
 

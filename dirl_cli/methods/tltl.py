@@ -4,7 +4,7 @@ the robustness of the spec over its whole rollout (:mod:`dirl_cli.methods.tltl_r
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Annotated, Any
 
 import numpy as np
@@ -27,14 +27,33 @@ def default_config() -> RolloutARSConfig:
     return RolloutARSConfig(directions=30, top=10, noise=0.04, step_size=0.3, hidden=(50, 50))
 
 
+# the reference's ARS exploration noise nu and step size alpha per world (BASELINES.md section 2)
+PAPER_NOISE_STEP: dict[str, tuple[float, float]] = {
+    "rooms9": (0.04, 0.3),
+    "rooms16-open": (0.03, 0.4),
+    "rooms16-blocked": (0.03, 0.4),
+}
+
+
 @dataclass
 class TltlConfig(RolloutMethodConfig):
-    """``train.tltl``: the reference's 9-rooms settings (2 x 50 ReLU, N 30, b 10, nu 0.04,
-    alpha 0.3) as defaults."""
+    """``train.tltl``: the reference's settings (2 x 50 ReLU, N 30, b 10; nu 0.04 and
+    alpha 0.3 on 9 rooms, 0.03 and 0.4 on 16 rooms) as defaults."""
 
     top: Annotated[int, Range(1, MAX_DIRECTIONS)] = 10
-    noise: Annotated[float, Range(0, 1e6, open_lo=True)] = 0.04
+    noise: Annotated[float, Range(0, 1e6, open_lo=True)] | None = None
+    """nu; None: the reference's for the world (0.04 on 9 rooms, 0.03 on 16 rooms), else 0.04."""
+    step_size: Annotated[float, Range(0, 1e6, open_lo=True)] | None = None
+    """alpha; None: the reference's for the world (0.3 on 9 rooms, 0.4 on 16 rooms), else 0.3."""
     hidden: Annotated[tuple[Annotated[int, Range(1, MAX_WIDTH)], ...], Len(1, 16)] = (50, 50)
+
+    def resolved(self, key: tuple[str, str]) -> TltlConfig:
+        nu, alpha = PAPER_NOISE_STEP.get(key[0], (0.04, 0.3))
+        return replace(
+            self,
+            noise=nu if self.noise is None else self.noise,
+            step_size=alpha if self.step_size is None else self.step_size,
+        )
 
 
 class Tltl(RolloutMethod):

@@ -199,3 +199,24 @@ def test_damaged_resume_state_is_refused(tiny, tmp_path):
     res = dirl("train", "--resume", run)
     assert res.returncode == 1 and "resume.safetensors" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_the_references_settings_per_world():
+    """TLTL's nu/alpha and SPECTRL/TLTL's iterations and C follow the reference on every
+    paper rooms task, 16-rooms blocked included; explicit settings win."""
+    from types import SimpleNamespace
+
+    from dirl_cli.methods.rollout_method import ars_config
+    from dirl_cli.methods.spectrl import PAPER_C
+    from dirl_cli.methods.tltl import TltlConfig
+
+    def fake(world, spec):
+        return SimpleNamespace(task=SimpleNamespace(env=SimpleNamespace(name=world), path=f"{spec}.yaml"))
+
+    for world, want in (("rooms9", (0.04, 0.3)), ("rooms16-open", (0.03, 0.4)), ("rooms16-blocked", (0.03, 0.4))):
+        ars = ars_config(TltlConfig(), fake(world, "phi3"))
+        assert (ars.noise, ars.step_size, ars.iterations) == (*want, 1500)
+    assert (ars_config(TltlConfig(), fake("pointmass", "x")).noise) == 0.04
+    ars = ars_config(TltlConfig(noise=0.1, step_size=0.2), fake("rooms16-open", "phi2"))
+    assert (ars.noise, ars.step_size, ars.iterations) == (0.1, 0.2, 1000)
+    assert PAPER_C[("rooms16-blocked", "phi3")] == 9.0

@@ -148,10 +148,18 @@ METHODS: dict[str, MethodEntry] = {
     "ravi": MethodEntry(
         "dirl_cli.methods.ravi:RAVI",
         "dirl_cli.methods.ravi:RAVIConfig",
-        "abstract value iteration over the graph's regions, ARS options",
+        "abstract value iteration over the graph's regions, ARS options (the reference's ARS)",
         colour="C6", budget="env_steps", folders=("edges", "states", "logs", "ravi"),
         path=True, export="path",
         graph_note="every round trains every edge's option",
+    ),
+    "ravi-plus": MethodEntry(
+        "dirl_cli.methods.ravi:RAVIPlus",
+        "dirl_cli.methods.ravi:RAVIPlusConfig",
+        "R-avi with the task's ARS and DiRL's stopping rules (stronger than the paper's)",
+        colour="C8", budget="env_steps", folders=("edges", "states", "logs", "ravi"),
+        path=True, export="path",
+        graph_note="every round trains every edge's option (solved ones stop early)",
     ),
     "spectrl": MethodEntry(
         "dirl_cli.methods.spectrl:Spectrl",

@@ -195,7 +195,11 @@ def test_ravi_budget_is_logged_in_the_record(tmp_path):
     task = override(load_task(PHI2), method="ravi")
     tiny = dict(option_episodes=120, smdp_rollouts=10, sample_rollouts=20, region_samples=50,
                 eval_episodes=10)  # fmt: skip
-    cfg = dataclasses.replace(task.method_config, **tiny).budgeted(1)
+    # one ARS iteration counts at most 2 N H = 2 * 30 * 21 = 1260 steps: the budget pays for
+    # the first option's two and its estimate, not for the second option
+    cfg = dataclasses.replace(task.method_config, **tiny).budgeted(3000)
     m = train(dataclasses.replace(task, method_config=cfg), tmp_path / "run")
-    assert m.method_data["stopped"] == "env_steps" and m.method_data["env_steps_budget"] == 1
+    assert m.method_data["stopped"] == "env_steps" and m.method_data["env_steps_budget"] == 3000
     assert m.method_data["ravi_state"]["iteration"] == 1
+    assert 3000 - (1260 + 21) <= m.total_env_steps <= 3000  # stopped inside the round
+    assert len(m.edges) == 1 and m.path_edges == list(m.edges)

@@ -26,14 +26,15 @@ OUT's tables from other runs (other methods, earlier sweeps) are kept. DiRL runs
 of --dirl-budgets (default: each task's own train.episodes_per_edge).
 
 --budget caps the env steps of every method that takes a budget (spectrl, tltl, qrm, crm,
-hrm, ravi; not dirl), per task if you like: comma-separated entries, VALUE for every task
+hrm, ravi, ravi-plus; not dirl), per task if you like: comma-separated entries, VALUE for every task
 or TASK=VALUE for one (TASK: rooms9/phi1, or phi1 for every task of that name). VALUE is
 env steps (5000000 or 5e6) or auto:F, F times DiRL's mean env steps at its largest k for
 that task, measured in OUT (DiRL's runs, this sweep's or earlier ones, go first). E.g.
   --budget auto:3                      3x DiRL's largest budget, on every task
   --budget 2e6,phi5=auto:3             2 M env steps, but 3x DiRL's on phi5
 Under a budget, qrm/crm/hrm log a curve point every 1/15 of it, and ravi runs rounds
-until the budget (the round that crosses it finishes) instead of its outer_iterations."""
+until the budget (stopping inside the round that reaches it) instead of its
+outer_iterations. No method counts more than its budget."""
 
 
 class _Parser(argparse.ArgumentParser):

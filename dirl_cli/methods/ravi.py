@@ -30,17 +30,31 @@ Both are checked before anything is trained: rooms worlds can sample any region 
 sampling over the world's box); other environments cannot, and a task whose regions
 overlap (9-rooms phi1 starts and ends in room (0, 0)) is refused, with the reason.
 
+**Two variants** (``variant``). ``reference`` (``--method ravi``, the one the paper compares
+against): the AVI code's ARS settings (N 30, b 15, nu 0.05, alpha 0.3, 200 iterations per
+option per round) whatever the task file's ``train.ars`` says, and none of DiRL's
+stopping rules (no early-stop checks, no giving up, no plateau stop), so every option
+retrains its full budget every round, the retraining cost the paper names as R-avi's
+reason not to scale. ``strengthened`` (``--method ravi-plus``): the task file's ARS
+(``train.ars``: on the shipped rooms tasks step 1.0 and DiRL's early stop, give-up and
+plateau rules), so an option that is solved stops early; stronger and cheaper than the
+paper's R-avi.
+
 **Differences from the reference** (its DiRL adapter is not public): options are DiRL's
 edge tasks (shaped reach + safety reward, success = target reached safely, the task's
 ``steps_per_edge``) rather than the AVI code's distance-to-centre return with a bonus,
-ending on any other region; and ARS stops early when an option is solved (its checks are
-counted, as for DiRL). As in the reference, every option's ARS continues from its policy
+ending on any other region. As in the reference, every option's ARS continues from its policy
 of the round before (weights and running observation statistics, ``warm_start``; the
 budget, early stop and giving up start afresh each round). Counted env steps: ARS (with
 its checks), SMDP estimation and sampling rollouts; the curve's evaluation rollouts are
-not. ``env_steps`` caps the counted steps: no round starts once they reach it, so the
-round that crosses it finishes and the run ends a little past it (``stopped`` in the
-record says which limit ended it).
+not. ``env_steps`` caps the counted steps: no ARS iteration starts that could pass it
+(with one estimate rollout's H steps to spare), the option's estimate then takes as many
+of its ``smdp_rollouts`` as the budget still pays for, and the round ends there: options
+it did not reach keep their last round's estimate (an option never trained is not
+chosen), value iteration picks the path, and no start states are sampled for a round that
+will not run. So a run never counts more than ``env_steps`` and ends at most one ARS
+iteration (2 N H steps, plus a check's rollouts when ARS checks) short of it (``stopped``
+in the record says which limit ended it).
 """
 
 from __future__ import annotations
@@ -60,7 +74,7 @@ from dirl_cli.algos.ars import learn as ars_learn
 from dirl_cli.algos.base import LearnResult
 from dirl_cli.algos.nets import MLPPolicy
 from dirl_cli.callbacks import EdgeFiles, RunFiles
-from dirl_cli.dataclass_yaml import Range
+from dirl_cli.dataclass_yaml import OneOf, Range
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
 from dirl_cli.errors import CheckpointError, TrainingError
 from dirl_cli.graph import Edge
@@ -78,9 +92,22 @@ POOL_CAP = 5000  # states kept per region's start distribution
 MAX_ROUNDS = 10_000  # outer_iterations' upper bound
 
 
+VARIANTS = ("reference", "strengthened")
+
+REFERENCE_ARS = ARSConfig(
+    directions=30, top=15, noise=0.05, step_size=0.3, hidden=(30, 30),
+    stop_success=None, giveup_window=None, plateau_window=None,
+)  # fmt: skip
+"""The AVI reference's ARS (BASELINES.md section 5), with none of DiRL's stopping rules."""
+
+
 @dataclass
 class RAVIConfig:
     """Settings of R-avi (defaults: the reference's, BASELINES.md section 5)."""
+
+    variant: Annotated[str, OneOf(VARIANTS)] = "reference"
+    """``reference``: the AVI code's ARS settings and no early stopping (module docstring);
+    ``strengthened``: the task file's ``train.ars`` with DiRL's stopping rules."""
 
     outer_iterations: Annotated[int, Range(1, MAX_ROUNDS)] = 30
     """Rounds of option training, model estimation and value iteration."""
@@ -112,6 +139,15 @@ class RAVIConfig:
         """These settings under a budget of ``env_steps`` (``dirl compare --budget``): the
         budget, not the round count, ends the run."""
         return replace(self, env_steps=env_steps, outer_iterations=MAX_ROUNDS)
+
+
+@dataclass
+class RAVIPlusConfig(RAVIConfig):
+    """Settings of the strengthened R-avi (``--method ravi-plus``): R-avi's, with the task
+    file's ARS and DiRL's stopping rules."""
+
+    variant: Annotated[str, OneOf(VARIANTS)] = "strengthened"
+    """As R-avi's; ``ravi-plus`` defaults to ``strengthened``."""
 
 
 class RoomRegions:
@@ -228,12 +264,21 @@ class RAVI(MethodBase):
         return PathRollout(policies, targets, bound.sim.act_dim)
 
 
+class RAVIPlus(RAVI):
+    """The strengthened R-avi (``--method ravi-plus``; module docstring)."""
+
+    name = "ravi-plus"
+
+
 class _Trainer:
     def __init__(self, ctx: TrainContext):
         self.ctx, self.b, self.m, self.cb = ctx, ctx.bound, ctx.manifest, ctx.callback
         task = self.b.task
         self.cfg: RAVIConfig = task.method_config or RAVIConfig()
-        self.ars: ARSConfig = task.learner if task.train.algo == "ars" else ARSConfig()
+        if self.cfg.variant == "reference":
+            self.ars: ARSConfig = REFERENCE_ARS
+        else:
+            self.ars = task.learner if task.train.algo == "ars" else ARSConfig()
         self.regions = RoomRegions(self.b)
         self.regions.check_disjoint(np.random.default_rng([task.seed, 50]))
         g = self.b.graph
@@ -243,6 +288,8 @@ class _Trainer:
         )
         self.policies: dict[str, Any] = {}
         self.learned: dict[str, LearnResult] = {}  # each option's last ARS result (warm start)
+        self.estimates: dict[str, float] = {}  # each option's last SMDP estimate
+        self.cut = False  # a round ended early: the budget could not pay for its next option
         self.path: list[Edge] = []  # the last round's greedy path
         self.last_success = 0.0
         self.it = 0
@@ -264,6 +311,7 @@ class _Trainer:
             edges = {e.key: e for e in self.b.graph.edges}
             self.path = [edges[k] for k in data["path"]]
             self.last_success = float(data["success"])
+            self.estimates = {str(k): float(v) for k, v in data.get("estimates", {}).items()}
             for k, rec in data.get("warm", {}).items():
                 t = ck.load_tensors(self._file(rec["file"]), rec["sha256"])
                 stat = np.asarray(t.pop("obs_stat"))
@@ -293,11 +341,18 @@ class _Trainer:
         while self.it < cfg.outer_iterations and not self.spent():
             p, r = {}, {}
             for e in g.edges:
-                p[e.key] = self.train_edge(e)
+                got = self.train_edge(e)
+                if got is None:
+                    self.cut = True
+                else:
+                    self.estimates[e.key] = got
+                # the budget ended this round before e: its last round's estimate, if any
+                p[e.key] = self.estimates.get(e.key, 0.0)
                 r[e.key] = cfg.bonus * p[e.key] if e.dst in g.finals else 0.0
             values, best = value_iteration(g, p, r, cfg.vi_sweeps)
             path = self.greedy_path(best)
-            self.sample_along(path)
+            if not self.spent():  # the next round's start states; none when none follows
+                self.sample_along(path)
             self.it += 1
             self.path = path
             row = self.point(path, values, t0)
@@ -306,28 +361,50 @@ class _Trainer:
         return self.finish(path, t0)
 
     def spent(self) -> bool:
-        return self.cfg.env_steps is not None and self.env_steps >= self.cfg.env_steps
+        """The budget is used up: reached, or too small for the rest of a round."""
+        return self.cut or (self.cfg.env_steps is not None and self.env_steps >= self.cfg.env_steps)
 
-    def train_edge(self, e: Edge) -> float:
+    def left(self) -> float:
+        """Counted env steps left in the budget (inf without one)."""
+        return math.inf if self.cfg.env_steps is None else self.cfg.env_steps - self.env_steps
+
+    def train_edge(self, e: Edge) -> float | None:
+        """Train and estimate one option; None when the budget cannot pay for one ARS
+        iteration and its estimate (the round ends there: module docstring)."""
         cfg, src = self.cfg, e.src
         start = self.pools[src]
         if not len(start):
             start = self.regions.sample(src, cfg.region_samples, self.rng(e.src, e.dst, 0))
         task = edge_task(self.b, e, start)
+        # the most one ARS iteration can count (its rollouts, and a check when it has one),
+        # and what the estimate needs: no iteration starts that could pass the budget
+        per_iter = 2 * self.ars.directions * task.horizon
+        if self.ars.stop_success is not None:
+            per_iter += self.ars.check_episodes * task.horizon
+        reserve = task.horizon  # at least one estimate rollout
+        if self.left() < per_iter + reserve:
+            return None
         self.cb.on_edge_start(e, cfg.option_episodes, False)
         t0 = time.perf_counter()
+        left = self.left()
+
+        def on_iteration(info: dict[str, Any]) -> bool | None:
+            if self.cb.on_iteration(e, info) is False:
+                return False
+            return False if info["env_steps"] + per_iter + reserve > left else None
+
         res = ars_learn(
-            task, self.ars, self.rng(e.src, e.dst, 1),
-            lambda info: self.cb.on_iteration(e, info), episodes=cfg.option_episodes,
+            task, self.ars, self.rng(e.src, e.dst, 1), on_iteration,
+            episodes=cfg.option_episodes,
             init=self.learned.get(e.key) if cfg.warm_start else None,
         )  # fmt: skip
         self.learned[e.key] = res
-        disc, reached, steps = _rollouts(
-            task, res.policy, cfg.smdp_rollouts, self.rng(e.src, e.dst, 2), cfg.gamma
-        )
+        # the estimate's rollouts, fewer when the budget ends here (each counts <= H steps)
+        n = int(min(cfg.smdp_rollouts, (left - res.env_steps) // task.horizon))
+        disc, reached, steps = _rollouts(task, res.policy, n, self.rng(e.src, e.dst, 2), cfg.gamma)
         self.env_steps += res.env_steps + steps
         self.policies[e.key] = res.policy
-        succ, n = int((disc > 0).sum()), cfg.smdp_rollouts
+        succ = int((disc > 0).sum())
         tensors, arch = res.policy.to_state()
         rec = EdgeRecord(
             status="done", src=e.src, dst=e.dst,
@@ -350,6 +427,9 @@ class _Trainer:
         g, u, path = self.b.graph, self.b.graph.initial, []
         while u not in g.finals:
             e = best.get(u)
+            if e is not None and e.key not in self.policies:  # untrained (budget): the best trained
+                trained = [t for t in g.outgoing(u) if t.key in self.policies]
+                e = max(trained, key=lambda t: self.estimates.get(t.key, 0.0), default=None)
             if e is None or len(path) > len(g.vertices):
                 raise TrainingError(f"R-avi: the greedy policy has no way on from u{u}")
             path.append(e)
@@ -362,10 +442,12 @@ class _Trainer:
             if not len(start):
                 return  # nothing reached this region yet
             task = edge_task(self.b, e, start)
+            n = int(min(self.cfg.sample_rollouts, self.left() // task.horizon))
+            if n < 1:
+                return
             _, reached, steps = _rollouts(
-                task, self.policies[e.key], self.cfg.sample_rollouts,
-                self.rng(e.src, e.dst, 3), self.cfg.gamma,
-            )  # fmt: skip
+                task, self.policies[e.key], n, self.rng(e.src, e.dst, 3), self.cfg.gamma
+            )
             self.env_steps += steps
             pool = np.concatenate([self.pools[e.dst], reached])
             self.pools[e.dst] = pool[-POOL_CAP:]
@@ -415,6 +497,7 @@ class _Trainer:
             "wall_s": round(time.perf_counter() - t0, 3),
             "path": [e.key for e in self.path],
             "success": self.last_success,
+            "estimates": dict(self.estimates),
             "pools": {
                 str(v): {"file": f, "sha256": files.sha256[f]}
                 for v, f in ((v, layout.region_pool(v)) for v in self.pools)

@@ -312,7 +312,9 @@ def learn_rollouts(
     Evaluations judge success with ``judge_fns`` (default: the task's atom functions).
     ``on_eval(point, state)`` hears of every evaluation with the state to resume from;
     ``resume`` continues from such a state (the same generator state: the same run).
-    ``max_env_steps``: no iteration starts whose rollouts and evaluation would pass it.
+    ``max_env_steps``: no iteration's rollouts and evaluation pass it; the last iteration
+    it pays for runs as many directions as fit (at least one), so a run ends less than one
+    direction's 2 H steps short of it.
     Raises ``ValueError`` for settings that cannot work (:meth:`RolloutARSConfig.problems`)."""
     problems = cfg.problems()
     if problems:
@@ -353,20 +355,23 @@ def learn_rollouts(
         )
 
     for it in range(first, cfg.iterations + 1):
+        n_it = n_dir  # directions this iteration: fewer in the last one a budget pays for
         if max_env_steps is not None and steps + per_iter + per_eval > max_env_steps:
-            break
+            n_it = (max_env_steps - steps - per_eval) // (2 * task.horizon)
+            if n_it < 1:
+                break
         mean, std = stat.mean_std(cfg.min_std)
-        deltas = [rng.standard_normal((n_dir, *p.shape)) for p in params]
+        deltas = [rng.standard_normal((n_it, *p.shape)) for p in params]
         stacked = [
             np.concatenate([p + nu * d, p - nu * d]) for p, d in zip(params, deltas, strict=True)
         ]
-        starts = sim.initial_states(n_dir, rng)
+        starts = sim.initial_states(n_it, rng)
         returns, seen = _rollout(
             task, stacked, mean, std, low, high, np.concatenate([starts, starts])
         )
-        steps += per_iter
+        steps += 2 * n_it * task.horizon
         stat.push(seen)
-        sigma = v2t_update(params, deltas, returns, top, cfg.step_size, nu)
+        sigma = v2t_update(params, deltas, returns, min(top, n_it), cfg.step_size, nu)
         row: dict[str, Any] = {
             "iteration": it,
             "env_steps": steps,
@@ -375,7 +380,7 @@ def learn_rollouts(
         }
         stop = False
         last = it == cfg.iterations or (
-            max_env_steps is not None and steps + per_iter + per_eval > max_env_steps
+            max_env_steps is not None and steps + 2 * task.horizon + per_eval > max_env_steps
         )
         if it % cfg.eval_every == 0 or last:
             net = current()

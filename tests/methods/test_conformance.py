@@ -62,6 +62,8 @@ TINY: dict[str, dict] = {
     "hrm": {"hrm": RM},
     "ravi": {"ravi": {"outer_iterations": 2, "option_episodes": 150, "smdp_rollouts": 5,
                       "sample_rollouts": 10, "region_samples": 10, "eval_episodes": 5}},
+    "ravi-plus": {"ravi-plus": {"outer_iterations": 2, "option_episodes": 150, "smdp_rollouts": 5,
+                                "sample_rollouts": 10, "region_samples": 10, "eval_episodes": 5}},
 }  # fmt: skip
 """What makes each shipped method's run tiny; a method not listed runs on its defaults."""
 

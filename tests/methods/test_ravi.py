@@ -127,3 +127,20 @@ def test_refuses_a_region_visited_twice():
     ):
         RoomRegions(bound).check_disjoint(np.random.default_rng(0))
     bound.close()
+
+
+def test_the_two_variants_use_their_own_ars():
+    """`ravi` trains with the AVI reference's ARS (step 0.3, no stopping rules) whatever the
+    task file says; `ravi-plus` with the task file's (phi2: step 1.0, DiRL's rules)."""
+    from dirl_cli.methods.base import TrainContext
+    from dirl_cli.methods.ravi import REFERENCE_ARS, RAVIPlusConfig, _Trainer
+
+    seen = {}
+    for method in ("ravi", "ravi-plus"):
+        task = override(load_task(PHI2), method=method)
+        assert isinstance(task.method_config, RAVIPlusConfig) == (method == "ravi-plus")
+        ctx = TrainContext(bound=bind_task(task), manifest=None, callback=None, run_dir=None)
+        seen[method] = _Trainer(ctx).ars
+    assert seen["ravi"] == REFERENCE_ARS and seen["ravi"].step_size == 0.3
+    assert seen["ravi"].stop_success is seen["ravi"].giveup_window is seen["ravi"].plateau_window is None
+    assert seen["ravi-plus"] == load_task(PHI2).learner and seen["ravi-plus"].step_size == 1.0

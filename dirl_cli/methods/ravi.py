@@ -132,8 +132,8 @@ class RAVIConfig:
     """Continue each option's ARS from its last round's policy (the reference's way);
     false retrains every option from scratch each round."""
     env_steps: Annotated[int, Range(1, MAX_EPISODES, why=EPISODES_WHY)] | None = None
-    """Budget in counted env steps: no round starts once it is reached (the round that
-    crosses it finishes). None: only ``outer_iterations`` limits the run."""
+    """Budget in counted env steps, never passed: the run stops inside the round that
+    reaches it (module docstring). None: only ``outer_iterations`` limits the run."""
 
     def budgeted(self, env_steps: int) -> RAVIConfig:
         """These settings under a budget of ``env_steps`` (``dirl compare --budget``): the
@@ -312,6 +312,7 @@ class _Trainer:
             self.path = [edges[k] for k in data["path"]]
             self.last_success = float(data["success"])
             self.estimates = {str(k): float(v) for k, v in data.get("estimates", {}).items()}
+            self.cut = bool(data.get("cut", False))
             for k, rec in data.get("warm", {}).items():
                 t = ck.load_tensors(self._file(rec["file"]), rec["sha256"])
                 stat = np.asarray(t.pop("obs_stat"))
@@ -498,6 +499,7 @@ class _Trainer:
             "path": [e.key for e in self.path],
             "success": self.last_success,
             "estimates": dict(self.estimates),
+            "cut": self.cut,
             "pools": {
                 str(v): {"file": f, "sha256": files.sha256[f]}
                 for v, f in ((v, layout.region_pool(v)) for v in self.pools)

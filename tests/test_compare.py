@@ -189,10 +189,13 @@ def test_compare_auto_budget_merges_into_an_existing_comparison(tmp_path):
     }
 
 
-def test_ravi_budget_is_logged_in_the_record(tmp_path):
+@pytest.mark.parametrize("method", ["ravi", "ravi-plus"])
+def test_ravi_budget_is_logged_in_the_record(tmp_path, method):
+    """Both variants stop inside the round that reaches the budget, never past it
+    (ravi-plus's early-stop checks, 500 rollouts, do not fit: it trains without them)."""
     from dirl_cli.train import train
 
-    task = override(load_task(PHI2), method="ravi")
+    task = override(load_task(PHI2), method=method)
     tiny = dict(option_episodes=120, smdp_rollouts=10, sample_rollouts=20, region_samples=50,
                 eval_episodes=10)  # fmt: skip
     # one ARS iteration counts at most 2 N H = 2 * 30 * 21 = 1260 steps: the budget pays for

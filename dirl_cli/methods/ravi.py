@@ -52,9 +52,10 @@ not. ``env_steps`` caps the counted steps: no ARS iteration starts that could pa
 of its ``smdp_rollouts`` as the budget still pays for, and the round ends there: options
 it did not reach keep their last round's estimate (an option never trained is not
 chosen), value iteration picks the path, and no start states are sampled for a round that
-will not run. So a run never counts more than ``env_steps`` and ends at most one ARS
-iteration (2 N H steps, plus a check's rollouts when ARS checks) short of it (``stopped``
-in the record says which limit ended it).
+will not run. With ARS's early-stop checks (``ravi-plus``), an iteration that could pass
+the budget only by its check is run, with the option's remaining ones, without checks. So a
+run never counts more than ``env_steps`` and ends at most one ARS iteration (2 N H steps)
+and one estimate rollout short of it (``stopped`` in the record says which limit ended it).
 """
 
 from __future__ import annotations
@@ -379,26 +380,46 @@ class _Trainer:
         task = edge_task(self.b, e, start)
         # the most one ARS iteration can count (its rollouts, and a check when it has one),
         # and what the estimate needs: no iteration starts that could pass the budget
-        per_iter = 2 * self.ars.directions * task.horizon
-        if self.ars.stop_success is not None:
-            per_iter += self.ars.check_episodes * task.horizon
-        reserve = task.horizon  # at least one estimate rollout
+        ars, reserve = self.ars, task.horizon  # reserve: at least one estimate rollout
+        per_plain = 2 * ars.directions * task.horizon
+        per_iter = per_plain + (0 if ars.stop_success is None else ars.check_episodes * task.horizon)
+        if self.left() < per_iter + reserve:  # no room for a check: train without checks
+            ars, per_iter = replace(ars, stop_success=None), per_plain
         if self.left() < per_iter + reserve:
             return None
         self.cb.on_edge_start(e, cfg.option_episodes, False)
         t0 = time.perf_counter()
         left = self.left()
 
-        def on_iteration(info: dict[str, Any]) -> bool | None:
-            if self.cb.on_iteration(e, info) is False:
-                return False
-            return False if info["env_steps"] + per_iter + reserve > left else None
+        by_budget: list[bool] = []
+
+        def until(spent: int, most: int):  # the ARS callback: stop before passing the budget
+            def on_iteration(info: dict[str, Any]) -> bool | None:
+                if self.cb.on_iteration(e, info) is False:
+                    return False
+                if spent + info["env_steps"] + most + reserve > left:
+                    by_budget.append(True)
+                    return False
+                return None
+
+            return on_iteration
 
         res = ars_learn(
-            task, self.ars, self.rng(e.src, e.dst, 1), on_iteration,
+            task, ars, self.rng(e.src, e.dst, 1), until(0, per_iter),
             episodes=cfg.option_episodes,
             init=self.learned.get(e.key) if cfg.warm_start else None,
         )  # fmt: skip
+        if by_budget and ars.stop_success is not None:
+            # no room for another iteration with a check: the last ones run without checks
+            plain = replace(ars, stop_success=None)
+            episodes = cfg.option_episodes - 2 * plain.directions * len(res.log)
+            if left - res.env_steps >= per_plain + reserve and episodes >= 2 * plain.directions:
+                more = ars_learn(
+                    task, plain, self.rng(e.src, e.dst, 4), until(res.env_steps, per_plain),
+                    episodes=episodes, init=res,
+                )  # fmt: skip
+                res = LearnResult(more.policy, res.env_steps + more.env_steps,
+                                  res.log + more.log, more.state)  # fmt: skip
         self.learned[e.key] = res
         # the estimate's rollouts, fewer when the budget ends here (each counts <= H steps)
         n = int(min(cfg.smdp_rollouts, (left - res.env_steps) // task.horizon))

@@ -158,8 +158,9 @@ def auto_violation_penalty(
     every loop (and live loss) reward lies in [-bound, bound]:
 
     a satisfying episode earns at least -bound * G (G = sum of gamma^t over the horizon); a
-    violating one at most bound * G + K * progress_reward (K: the most progress edges on a
-    path of the machine) + gamma^(horizon-1) P. So P = -(2 bound G + K p + 1) / gamma^horizon.
+    violating one at most bound * G + K * progress_reward (K: the machine's progress edges,
+    at least as many as one episode takes) + gamma^(horizon-1) P. So
+    P = -(2 bound G + K p + 1) / gamma^horizon.
     """
     g = float(horizon) if gamma == 1.0 else (1.0 - gamma**horizon) / (1.0 - gamma)
     k = max((d for d in machine.distance if d is not None), default=0)

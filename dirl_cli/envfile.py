@@ -15,7 +15,6 @@ from dirl_cli.errors import did_you_mean
 from dirl_cli.paths import check_path_text, probe
 from dirl_cli.yamlio import Located, load_yaml
 
-
 WORLD_DEFAULTS = ("train", "eval")
 """Sections an env file may hold for the tasks of its world (a task's own keys win)."""
 

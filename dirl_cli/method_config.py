@@ -69,6 +69,15 @@ class RMConfig(TD3Update):
     """Fresh rollouts per curve point, judged by the spec's monitor (not counted)."""
     progress_reward: Annotated[float, Range(0, 1e9, open_lo=True)] = 1.0
     """Reward of a machine progress edge (the reference: 1 in rooms, 50 on Fetch)."""
+    violation_penalty: Annotated[float, Range(-1e12, 0)] | None = None
+    """Reward of every edge into the machine's sink (the step the spec is violated for
+    good; the reference: 0). None: the lowest penalty with which no violating episode
+    scores above a satisfying one (:func:`dirl_cli.methods.product.auto_violation_penalty`);
+    0: the reference's."""
+    loop_reward_bound: Annotated[float, Range(0, 1e9, open_lo=True)] | None = None
+    """B, the largest |loop reward| the world pays, which the automatic violation penalty
+    is built on. None: rooms, the grid's L1 extent (no point is farther from a box);
+    elsewhere 10."""
 
     def budgeted(self, env_steps: int) -> RMConfig:
         """These settings under a budget of ``env_steps`` (``dirl compare --budget``), with a
@@ -125,9 +134,17 @@ class HRMConfig(RMConfig):
 # R-avi
 
 
+RAVI_VARIANTS = ("reference", "strengthened")
+
+
 @dataclass
 class RAVIConfig:
     """Settings of R-avi (defaults: the reference code's)."""
+
+    variant: Annotated[str, OneOf(RAVI_VARIANTS)] = "reference"
+    """``reference``: the AVI code's ARS settings and no early stopping
+    (:mod:`dirl_cli.methods.ravi`); ``strengthened``: the task file's ``train.ars`` with
+    DiRL's stopping rules."""
 
     outer_iterations: Annotated[int, Range(1, MAX_ROUNDS)] = 30
     """Rounds of option training, model estimation and value iteration."""
@@ -161,6 +178,15 @@ class RAVIConfig:
         return replace(self, env_steps=env_steps, outer_iterations=MAX_ROUNDS)
 
 
+@dataclass
+class RAVIPlusConfig(RAVIConfig):
+    """Settings of the strengthened R-avi (``--method ravi-plus``): R-avi's, with the task
+    file's ARS and DiRL's stopping rules."""
+
+    variant: Annotated[str, OneOf(RAVI_VARIANTS)] = "strengthened"
+    """As R-avi's; ``ravi-plus`` defaults to ``strengthened``."""
+
+
 # ---------------------------------------------------------------------------------------
 # SPECTRL, TLTL
 
@@ -187,6 +213,11 @@ class RolloutMethodConfig(RolloutARSConfig):
         """These settings under a budget of ``env_steps`` (``dirl compare --budget``)."""
         return replace(self, env_steps=env_steps)
 
+    def resolved(self, key: tuple[str, str]) -> RolloutMethodConfig:
+        """These settings with every per-task default (None) filled in for the paper task
+        ``key`` (world, spec name); a method with such defaults overrides this."""
+        return self
+
 
 @dataclass
 class SpectrlConfig(RolloutMethodConfig):
@@ -200,9 +231,30 @@ class SpectrlConfig(RolloutMethodConfig):
     """C_l, added to the shaped reward of a rollout that ends in a non-final state."""
 
 
+PAPER_NOISE_STEP: dict[str, tuple[float, float]] = {
+    "rooms9": (0.04, 0.3),
+    "rooms16-open": (0.03, 0.4),
+    "rooms16-blocked": (0.03, 0.4),
+}
+"""The TLTL reference code's ARS exploration noise nu and step size alpha per world."""
+
+
 @dataclass
-@new_defaults(top=10, noise=0.04, hidden=(50, 50))
+@new_defaults(top=10, hidden=(50, 50))
 class TltlConfig(RolloutMethodConfig):
-    """``train.tltl``: the reference's 9-rooms settings (2 x 50 ReLU, N 30, b 10, nu 0.04,
-    alpha 0.3) as defaults. Deviation: the reference takes sigma_R over all 2N returns;
-    here over the top b's, as ARS V2-t."""
+    """``train.tltl``: the reference's settings (2 x 50 ReLU, N 30, b 10; nu 0.04 and
+    alpha 0.3 on 9 rooms, 0.03 and 0.4 on 16 rooms) as defaults. Deviation: the reference
+    takes sigma_R over all 2N returns; here over the top b's, as ARS V2-t."""
+
+    noise: Annotated[float, Range(0, 1e6, open_lo=True)] | None = None
+    """nu; None: the reference's for the world (0.04 on 9 rooms, 0.03 on 16 rooms), else 0.04."""
+    step_size: Annotated[float, Range(0, 1e6, open_lo=True)] | None = None
+    """alpha; None: the reference's for the world (0.3 on 9 rooms, 0.4 on 16 rooms), else 0.3."""
+
+    def resolved(self, key: tuple[str, str]) -> TltlConfig:
+        nu, alpha = PAPER_NOISE_STEP.get(key[0], (0.04, 0.3))
+        return replace(
+            self,
+            noise=nu if self.noise is None else self.noise,
+            step_size=alpha if self.step_size is None else self.step_size,
+        )

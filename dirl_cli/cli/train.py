@@ -15,7 +15,6 @@ from dirl_cli.errors import UsageError
 from dirl_cli.limits import MAX_EPISODES, MAX_PROCESSES, MAX_SEED
 from dirl_cli.registry import METHODS, method_entry
 
-
 _METHOD_HELP = (
     f"Override train.method: {', '.join(METHODS)} (the task file's train.<method> "
     "settings, else the method's defaults)."

@@ -20,6 +20,7 @@ import numpy as np
 from dirl_cli import checkpoint as ck
 from dirl_cli.errors import DirlError, UsageError
 
+
 def export_plain(run: Any, out_dir: Path, fmt: str, dtype: str, verify: int) -> dict[str, Any]:
     """Write the run's one network; verify it on ``verify`` x 50 observations of rollouts."""
     import torch

@@ -54,7 +54,11 @@ RESUME = layout.RESUME_POLICY
 # the reference code's ARS iterations per paper task (env, task file stem)
 PAPER_ITERATIONS: dict[tuple[str, str], int] = {
     **{("rooms9", f"phi{i + 1}"): it for i, it in enumerate((1000, 1000, 1500, 1000, 1000))},
-    **{("rooms16-open", f"phi{i + 1}"): it for i, it in enumerate((1500, 1000, 1500, 1500, 1000))},
+    **{
+        (world, f"phi{i + 1}"): it
+        for world in ("rooms16-open", "rooms16-blocked")  # the reference runs both alike
+        for i, it in enumerate((1500, 1000, 1500, 1500, 1000))
+    },
 }
 
 
@@ -83,6 +87,7 @@ def horizon_of(cfg: RolloutMethodConfig, bound: Bound) -> int:
 
 
 def ars_config(cfg: RolloutMethodConfig, bound: Bound) -> RolloutARSConfig:
+    cfg = cfg.resolved(paper_key(bound))
     iterations = cfg.iterations
     if iterations is None:
         iterations = (

@@ -23,8 +23,7 @@ SCORE_BOUND = 1e6
 def default_config() -> RolloutARSConfig:
     """The reference code's TLTL ARS settings for 9 rooms: ``train.tltl``'s defaults, 1000
     iterations."""
-    return replace(TltlConfig(), iterations=1000)
-
+    return replace(TltlConfig().resolved(("rooms9", "")), iterations=1000)
 
 class Tltl(RolloutMethod):
     """TLTL as a method (``--method tltl``): one stateless policy, exportable as a plain MLP."""

@@ -129,7 +129,10 @@ def _work(spec) -> int:
 
 def test_shipped_machines_are_unchanged():
     """Every shipped task's machine is the one the first (unbudgeted) compiler built,
-    recorded in tests/rm/data/shipped_machines.json."""
+    recorded in tests/rm/data/shipped_machines.json, but for the reward of a loss edge into
+    a live state (that state's loop reward since the violation penalty, issue 20; checked
+    equal in everything else when the record was updated) and ``sink_reward`` (0 here: a
+    method sets it)."""
     import json
     from pathlib import Path
 

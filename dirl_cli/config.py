@@ -336,6 +336,10 @@ def _load_train(data: dict, loc: Located, kind: str) -> tuple[TrainConfig, Any, 
         if mcls is None
         else fill_checked(mcls, raw.get(train.method), loc, ("train", train.method))
     )
+    for name, entry in METHODS.items():  # the other methods' sections: a typo is found now,
+        other = entry.config_class()  # not when `--method` picks it (light classes only)
+        if name != train.method and other is not None and raw.get(name) is not None:
+            fill_checked(other, raw[name], loc, ("train", name))
     return train, learner, method_cfg
 
 

@@ -17,6 +17,7 @@ import pytest
 pytest.importorskip("torch")
 
 from dirl_cli.train import override, train
+from tests.conftest import StopAfter, tiny_task, write_task
 from tests.methods import test_ravi
 from tests.methods import test_reward_machine_methods as rmm
 from tests.test_run_integrity import cli
@@ -26,10 +27,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _rollout_task(tmp: Path, method: str):
     from dirl_cli.config import load_task
-    from tests.methods.test_rollout_methods import TINY
+    from tests.methods.test_rollout_methods import ARS
 
-    p = tmp / "tiny.yaml"
-    p.write_text(TINY.format(env=ROOT / "envs" / "rooms9.yaml"))
+    p = write_task(
+        tmp / "tiny.yaml",
+        {"episodes_per_edge": 300, "estimate_episodes": 50, "spectrl": ARS, "tltl": ARS},
+    )
     return override(load_task(p), method=method)
 
 
@@ -40,18 +43,18 @@ def runs(tmp_path_factory):
     out = {}
     for m in ("qrm", "crm", "hrm"):
         out[m] = base / m
-        train(rmm.tiny_task(m), out[m])
+        train(rmm.rm_task(m), out[m])
     for m in ("spectrl", "tltl"):
         out[m] = base / m
         train(_rollout_task(base, m), out[m])
     out["ravi"] = base / "ravi"
-    train(test_ravi.tiny_task(), out["ravi"])
+    train(tiny_task("ravi", test_ravi.TINY), out["ravi"])
     with pytest.raises(KeyboardInterrupt):
-        train(rmm.tiny_task("crm", seed=2), base / "crm-cut", callback=rmm._StopAt(2))
+        train(rmm.rm_task("crm", seed=2), base / "crm-cut", callback=StopAfter(2))
     out["crm-cut"] = base / "crm-cut"
     with pytest.raises(KeyboardInterrupt):
         train(
-            test_ravi.tiny_task(seed=4),
+            tiny_task("ravi", test_ravi.TINY, seed=4),
             base / "ravi-cut",
             callback=test_ravi._StopAfterFirstRound(),
         )

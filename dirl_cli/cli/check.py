@@ -64,17 +64,16 @@ def check_file(path: Path) -> list[str]:
         console.print(
             sanitize(
                 f"ok {path}: env {task.env.name} ({task.env.kind}), {len(g.vertices)} vertices, "
-                f"{len(g.edges)} edges, algo {task.train.algo}"
+                f"{len(g.edges)} edge{'' if len(g.edges) == 1 else 's'}, algo {task.train.algo}"
             )
         )
         return []
     from dirl_cli.spec import parse_spec
 
     g = build_graph(parse_spec(read_text(path), path=path))
+    edges = f"{len(g.edges)} edge{'' if len(g.edges) == 1 else 's'}"
     console.print(
-        sanitize(
-            f"ok {path}: {len(g.vertices)} vertices, {len(g.edges)} edges (no environment checked)"
-        )
+        sanitize(f"ok {path}: {len(g.vertices)} vertices, {edges} (no environment checked)")
     )
     return []
 

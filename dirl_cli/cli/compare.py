@@ -250,6 +250,9 @@ def _sweep(jobs: list, args, old_results: list[dict], old_curves: list[dict], sa
         highlight=False,
         soft_wrap=True,
     )
+    from dirl_cli.cli.sweep import raise_if_crashed
+
+    raise_if_crashed(res.rows, res.csv)
     return rows
 
 

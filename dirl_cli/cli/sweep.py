@@ -123,6 +123,20 @@ def main(argv: list[str]) -> None:
         highlight=False,
         soft_wrap=True,
     )
+    raise_if_crashed(res.rows, res.csv)
+
+
+def raise_if_crashed(rows: list[dict], table: Path) -> None:
+    """Exit 1 when a job crashed (a no-path search or a refusal is a result; a crash is not)."""
+    from dirl_cli.sweep.jobs import FINISHED
+
+    bad = [r for r in rows if r["status"] not in FINISHED and r["status"] != "pending"]
+    if bad:
+        raise DirlError(
+            f"{len(bad)} of {len(rows)} jobs did not finish ({bad[0]['task']} {bad[0]['method']} "
+            f"seed {bad[0]['seed']}: {bad[0]['status']}; the error column of {table} says why); "
+            "rerun the same command to retry them"
+        )
 
 
 def register(app: typer.Typer) -> None:

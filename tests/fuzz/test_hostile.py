@@ -133,7 +133,7 @@ def test_a_long_alias_chain_is_accepted(tmp_path):
         tmp_path, 'env: rooms9\nspec: p499\npredicates: {p0: "reach(1, 0)", ' + chain + "}\n"
     )
     assert code == 0, err
-    assert "2 vertices, 1 edges" in out
+    assert "2 vertices, 1 edge" in out
 
 
 def test_escape_sequences_are_never_echoed(tmp_path):

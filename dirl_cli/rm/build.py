@@ -111,10 +111,13 @@ class _Nfa:
     trans: list[list[tuple[Pred, int]]] = field(default_factory=list)
     # the `achieve` whose target each waiting state waits for (None: a done state)
     owner: list[Achieve | None] = field(default_factory=list)
+    # the states with a transition into each state
+    into: list[set[int]] = field(default_factory=list)
 
     def new(self, node: Achieve | None) -> int:
         self.trans.append([])
         self.owner.append(node)
+        self.into.append(set())
         return len(self.trans) - 1
 
     def build(self, spec: Spec) -> tuple[list[int], set[int], set[int]]:
@@ -123,6 +126,7 @@ class _Nfa:
             w, d = self.new(spec), self.new(None)
             self.trans[w] = [(Const(True), w), (fold(spec.pred), d)]
             self.trans[d] = [(Const(True), d)]
+            self.into[w], self.into[d] = {w}, {w, d}
             return [w, d], {w}, {d}
         if isinstance(spec, Ensuring):
             qs, init, acc = self.build(spec.spec)
@@ -132,9 +136,14 @@ class _Nfa:
         if isinstance(spec, Seq):
             q1, i1, f1 = self.build(spec.first)
             q2, i2, f2 = self.build(spec.second)
-            for q in q1:
+            # a subtree's states are numbered consecutively, and only they lead into its
+            # accepting states until an enclosing operator is built
+            lo, hi = q1[0], q1[-1]
+            for q in sorted({p for f in f1 for p in self.into[f] if lo <= p <= hi}):
                 extra = [(g, i) for g, t in self.trans[q] if t in f1 for i in sorted(i2)]
                 self.trans[q] = self.trans[q] + extra
+                for i in i2:
+                    self.into[i].add(q)
             return q1 + q2, i1, f2
         if isinstance(spec, Choice):
             q1, i1, f1 = self.build(spec.left)
@@ -165,10 +174,13 @@ class _Subsets:
     """The subset construction over the automaton's guarded transitions.
 
     The simulation preorder is computed on demand, for the pairs of states that meet in a
-    set and the pairs their conditions lead to (a greatest fixpoint over those pairs only),
-    after two exact shortcuts: a state simulated by another one is at least as far from
-    acceptance, and every state simulates itself. A plain sequence of n steps so examines
-    O(n) pairs per set instead of all O(n^2) pairs of the automaton, repeatedly."""
+    set, after two exact shortcuts: a state simulated by another one is at least as far
+    from acceptance, and every state simulates itself. A pair is first tried by a proof
+    that grows only where it must (a later stage of a sequence answers an earlier one's
+    letters by its own loop: the pair alone is the proof); failing that, the greatest
+    fixpoint over the pairs it leads to decides, not exploring past a pair that fails
+    whatever those pairs are. A plain sequence of n steps so examines O(1) pairs per set,
+    not the O(n^2) pairs of "a later stage simulates an earlier one"."""
 
     def __init__(self, nfa: _Nfa, accepting: set[int], atoms_: list[Atom], budget: _Budget):
         self.nfa, self.accepting, self.budget = nfa, accepting, budget
@@ -232,42 +244,89 @@ class _Subsets:
         v = self._trivial(q, r)
         if v is not None:
             return v
+        options: dict[tuple[int, int], list] = {}  # the proof's, reused by the fixpoint
+        proof = self._prove(q, r, options)
+        if proof is not None:
+            self.known.update(dict.fromkeys(proof, True))
+            return True
+        return self._fixpoint(q, r, options)
+
+    def _options(self, pair: tuple[int, int], options: dict) -> list:
+        """Per transition a -g-> a2 of the pair (a, b): g and the transitions of b that
+        may answer it, as (h, None) when b2 is known to simulate a2, else (h, (a2, b2))
+        (memoised in ``options``)."""
+        if pair in options:
+            return options[pair]
+        a, b = pair
+        self.budget.spend(1 + len(self.edges[a]) * len(self.edges[b]), pair)
+        need = []
+        for g, a2 in self.edges[a]:
+            cands = []
+            for h, b2 in self.edges[b]:
+                if guards_intersect(g, h):
+                    v = self._trivial(a2, b2)
+                    if v is not False:
+                        cands.append((h, None if v else (a2, b2)))
+            need.append((g, cands))
+        options[pair] = need
+        return need
+
+    @staticmethod
+    def _answered(need: list, ok) -> bool:
+        """Every transition's letters covered by the answers whose pair ``ok`` accepts."""
+        for g, cands in need:
+            cover = [c for h, x in cands if x is None or ok(x) for c in h]
+            if not all(covered(c, cover) for c in g):
+                return False
+        return True
+
+    def _prove(self, q: int, r: int, options: dict) -> set | None:
+        """A set of pairs holding (q, r) in which every pair's transitions are answered by
+        known pairs or pairs of the set (a post-fixpoint, so each of its pairs is in the
+        largest relation), growing only where the pairs already in it do not answer; None
+        when that search meets a pair it cannot answer (the exact fixpoint decides)."""
+        proof, todo = {(q, r)}, [(q, r)]
+        while todo:
+            need = self._options(todo.pop(), options)
+            for g, cands in need:
+                cover = [c for h, x in cands if x is None or x in proof for c in h]
+                if all(covered(c, cover) for c in g):
+                    continue
+                new = {x for _, x in cands if x is not None and x not in proof}
+                cover = [c for h, _ in cands for c in h]
+                if not new or not all(covered(c, cover) for c in g):
+                    return None
+                proof |= new
+                todo.extend(new)
+        return proof
+
+    def _fixpoint(self, q: int, r: int, options: dict) -> bool:
+        """The exact value of (q, r): the largest relation over the pairs it leads to. A
+        pair whose transitions stay unanswered with every open pair counted as simulating
+        is false at once, and the pairs it leads to are not explored."""
         conds: dict[tuple[int, int], list] = {}
         users: dict[tuple[int, int], list] = {}
+        value: dict[tuple[int, int], bool] = {}
         todo = [(q, r)]
         while todo:
             pair = todo.pop()
             if pair in conds:
                 continue
-            a, b = pair
-            self.budget.spend(1 + len(self.edges[a]) * len(self.edges[b]), pair)
-            need = []
-            for g, a2 in self.edges[a]:
-                cands = []
-                for h, b2 in self.edges[b]:
-                    if not guards_intersect(g, h):
-                        continue
-                    v = self._trivial(a2, b2)
-                    if v is False:
-                        continue
-                    cands.append((h, None if v else (a2, b2)))
-                    if v is None:
-                        users.setdefault((a2, b2), []).append(pair)
-                        todo.append((a2, b2))
-                need.append((g, cands))
-            conds[pair] = need
-        value = dict.fromkeys(conds, True)
+            need = conds[pair] = self._options(pair, options)
+            value[pair] = self._answered(need, lambda x: True)
+            if not value[pair]:
+                continue
+            for _, cands in need:
+                for _, x in cands:
+                    if x is not None:
+                        users.setdefault(x, []).append(pair)
+                        todo.append(x)
         queue = list(conds)
         while queue:
             pair = queue.pop()
-            if not value[pair]:
-                continue
-            for g, cands in conds[pair]:
-                cover = [c for h, x in cands if x is None or value[x] for c in h]
-                if not all(covered(c, cover) for c in g):
-                    value[pair] = False
-                    queue.extend(users.get(pair, ()))
-                    break
+            if value[pair] and not self._answered(conds[pair], value.__getitem__):
+                value[pair] = False
+                queue.extend(users.get(pair, ()))
         self.known.update(value)
         return value[(q, r)]
 
@@ -566,13 +625,17 @@ def _distances(n: int, transitions: list[Transition], terminal: int | None) -> t
     dist: list[int | None] = [None] * n
     if terminal is None:
         return tuple(dist)
+    preds: list[list[int]] = [[] for _ in range(n)]
+    for t in transitions:
+        preds[t.dst].append(t.src)
     dist[terminal] = 0
     frontier = [terminal]
     while frontier:
         nxt = []
-        for t in transitions:
-            if t.dst in frontier and dist[t.src] is None:
-                dist[t.src] = dist[t.dst] + 1  # type: ignore[operator]
-                nxt.append(t.src)
+        for v in frontier:
+            for u in preds[v]:
+                if dist[u] is None:
+                    dist[u] = dist[v] + 1  # type: ignore[operator]
+                    nxt.append(u)
         frontier = nxt
     return tuple(dist)

@@ -164,6 +164,19 @@ def test_a_sequence_costs_about_quadratic_work_at_most():
     assert w96 < 400_000
 
 
+def test_a_sequence_costs_about_linear_work():
+    # a later stage answers an earlier one's letters by its own loop: O(1) pairs per set
+    shapes = [
+        lambda n: "; ".join(f"achieve r{i % 3}" for i in range(n)),
+        lambda n: "; ".join(f"(achieve r{i % 3} ensuring s)" for i in range(n)),
+        lambda n: "(" + "; ".join(f"achieve r{i % 3}" for i in range(n)) + ") ensuring s",
+    ]
+    for shape in shapes:
+        w24, w48, w96 = (_work(parse_spec(shape(n))) for n in (24, 48, 96))
+        assert w48 < 2.2 * w24 and w96 < 2.2 * w48, (shape(3), w24, w48, w96)
+        assert w96 < 10_000, (shape(3), w96)
+
+
 def test_a_machine_beyond_the_budget_is_a_located_error(tmp_path):
     import time
 

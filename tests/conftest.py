@@ -30,6 +30,28 @@ def dirl(
     )  # fmt: skip
 
 
+RUN_COMMANDS = {
+    "eval": ["eval", "{run}", "--episodes", "5"],
+    "export": ["export", "{run}", "--verify", "0"],
+    "graph": ["graph", "{run}", "--format", "json"],
+    "resume": ["train", "--resume", "{run}", "--quiet"],
+}
+"""The commands that open a run directory (``{run}``: its path), as ``cli`` arguments."""
+
+
+def cli(capsys: Any, *args: Any) -> tuple[int, str, str]:
+    """Run ``dirl ARGS`` in this process: (exit code, stdout, stderr)."""
+    from dirl_cli.cli import app
+
+    try:
+        app([str(a) for a in args])
+        code = 0
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else 1
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
 class StopAfter(TrainCallback):
     """Ctrl-C at the n-th call of ``event``, a :class:`TrainCallback` hook (``on_curve``:
     after the n-th curve point, saved by then; ``on_edge_end``, ``on_start`` ...)."""

@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip("gymnasium")
 
-from dirl_cli.cli import app
+from tests.conftest import cli
 
 TASK = """env: pointmass
 spec: near(3, 0)
@@ -20,15 +20,6 @@ train: {episodes_per_edge: 600, steps_per_edge: 15, estimate_episodes: 50}
 eval: {episodes: 40, horizon: 30}
 """
 
-
-def cli(capsys, *args) -> tuple[int, str, str]:
-    try:
-        app([str(a) for a in args])
-        code = 0
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 @pytest.fixture(scope="module")

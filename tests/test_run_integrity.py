@@ -23,10 +23,9 @@ import pytest
 
 torch = pytest.importorskip("torch")  # the export checks
 
-from dirl_cli.cli import app  # noqa: E402
 from dirl_cli.config import load_task  # noqa: E402
 from dirl_cli.train import train  # noqa: E402
-from tests.conftest import StopAfter  # noqa: E402
+from tests.conftest import RUN_COMMANDS, StopAfter, cli  # noqa: E402,F401
 
 ROOT = Path(__file__).resolve().parents[1]
 TASK = f"""name: tiny
@@ -40,23 +39,8 @@ eval:
   horizon: 40
 seed: 3
 """
-COMMANDS = {
-    "eval": ["eval", "{run}", "--episodes", "5"],
-    "export": ["export", "{run}", "--verify", "0"],
-    "graph": ["graph", "{run}", "--format", "json"],
-    "resume": ["train", "--resume", "{run}", "--quiet"],
-}
+COMMANDS = RUN_COMMANDS
 
-
-def cli(capsys, *args) -> tuple[int, str, str]:
-    """Run `dirl ARGS` in this process: (exit code, stdout, stderr)."""
-    try:
-        app([str(a) for a in args])
-        code = 0
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 def sha(path: Path) -> str:

@@ -135,10 +135,15 @@ def plot_run(run: Any, res: Any, idx: Sequence[int], labels: list[str], title: s
     ax.scatter(*pts[0], color="k", s=10, label="start")
     for j, lab in enumerate(labels):
         ax.plot([], [], color=f"C{j % 10}", label=lab)
+    return _finish(fig, ax, lim, (names[ix], names[iy]), title, out)
+
+
+def _finish(fig: Any, ax: Any, lim: Any, xy: tuple[str, str], title: str, out: Path) -> Path:
+    """Limits, axis names, aspect, legend and title; the figure saved to ``out``."""
     ax.set_xlim(*lim[0])
     ax.set_ylim(*lim[1])
-    ax.set_xlabel(names[ix])
-    ax.set_ylabel(names[iy])
+    ax.set_xlabel(xy[0])
+    ax.set_ylabel(xy[1])
     _aspect(ax, lim)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title(title, fontsize=9)
@@ -165,13 +170,4 @@ def plot_world(envdef: GymnasiumEnvDef, atoms: Iterable[Any], out: Path, title: 
     ax = fig.add_subplot()
     _draw(ax, regions, lim)
     ax.scatter(pts[:, 0], pts[:, 1], color="k", s=6, label="50 start states")
-    ax.set_xlim(*lim[0])
-    ax.set_ylim(*lim[1])
-    ax.set_xlabel(names[ix])
-    ax.set_ylabel(names[iy])
-    _aspect(ax, lim)
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    ax.set_title(title, fontsize=9)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, bbox_inches="tight")
-    return out
+    return _finish(fig, ax, lim, (names[ix], names[iy]), title, out)

@@ -14,10 +14,11 @@ import pytest
 
 pytest.importorskip("torch")  # export
 
-from dirl_cli.cli import app
 from dirl_cli.config import load_env_file, load_task
 from dirl_cli.envs.identity import named_env_text
 from dirl_cli.train import train
+from tests.conftest import RUN_COMMANDS
+from tests.conftest import cli as run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -36,22 +37,13 @@ train: {{episodes_per_edge: 600, steps_per_edge: 15, estimate_episodes: 20}}
 eval: {{episodes: 10, horizon: 40}}
 seed: 1
 """
-COMMANDS = {
-    "eval": ["eval", "{run}", "--episodes", "5"],
-    "graph": ["graph", "{run}", "--format", "json"],
-    "export": ["export", "{run}", "--verify", "0"],
-    "resume": ["train", "--resume", "{run}", "--quiet"],
-}
+COMMANDS = RUN_COMMANDS
 
 
 def cli(capsys, *args) -> tuple[int, str]:
-    try:
-        app([str(a) for a in args])
-        code = 0
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
-    out = capsys.readouterr()
-    return code, out.out + out.err
+    """``dirl ARGS`` in this process: (exit code, stdout and stderr together)."""
+    code, out, err = run_cli(capsys, *args)
+    return code, out + err
 
 
 @pytest.fixture(scope="module", params=sorted(WORLDS))

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dirl_cli.cli import app
 from dirl_cli.config import load_env_file, load_task
 from dirl_cli.errors import DirlError
+from tests.conftest import cli as run_cli
 
 gym = pytest.importorskip("gymnasium")
 
@@ -43,13 +43,9 @@ def write(tmp: Path, name: str, body: str) -> Path:
 
 
 def cli(capsys, *args) -> tuple[int, str]:
-    try:
-        app([str(a) for a in args])
-        code = 0
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
-    out = capsys.readouterr()
-    return code, out.out + out.err
+    """``dirl ARGS`` in this process: (exit code, stdout and stderr together)."""
+    code, out, err = run_cli(capsys, *args)
+    return code, out + err
 
 
 PENDULUM = """\

@@ -113,8 +113,8 @@ def test_refuses_a_region_visited_twice():
 def test_the_two_variants_use_their_own_ars():
     """`ravi` trains with the AVI reference's ARS (step 0.3, no stopping rules) whatever the
     task file says; `ravi-plus` with the task file's (phi2: step 1.0, DiRL's rules)."""
-    from dirl_cli.methods.base import TrainContext
     from dirl_cli.method_config import RAVIPlusConfig
+    from dirl_cli.methods.base import TrainContext
     from dirl_cli.methods.ravi import REFERENCE_ARS, _Trainer
 
     seen = {}

@@ -35,10 +35,12 @@ import numpy as np
 
 from dirl_cli import checkpoint as ck
 from dirl_cli import layout
+from dirl_cli.errors import CheckpointError
 from dirl_cli.graph import AbstractGraph, Edge
 from dirl_cli.record import EdgeRecord, RunManifest
 
 CURVE_FILE = layout.CURVE
+MAX_CURVE_BYTES = 64 * 1024 * 1024
 CURVE_KEYS = ("env_steps", "success", "episodes", "ci95", "wall_s")
 
 
@@ -148,6 +150,27 @@ class RunSaver(TrainCallback):
     def check_paths(self) -> None:
         """Refuse up front a run whose files or folders lead out of it (before training)."""
         layout.check_paths(self.run_dir, self.folders)
+
+    def check_curve(self) -> None:
+        """Refuse a resume onto a damaged ``curve.jsonl`` (rows are appended to it): every
+        line a JSON object, the last one ended."""
+        path = layout.run_path(self.run_dir, CURVE_FILE)
+        if not path.exists() and not path.is_symlink():
+            return
+        fix = "the run is damaged: restore the file, or train the task again in a new run"
+        try:
+            if not path.is_file() or path.stat().st_size > MAX_CURVE_BYTES:
+                raise CheckpointError(f"{path}: not a learning curve of at most 64 MiB; {fix}")
+            text = path.read_bytes().decode("utf-8")
+        except (OSError, UnicodeDecodeError) as e:
+            raise CheckpointError(f"{path}: unreadable learning curve ({e}); {fix}") from None
+        for n, line in enumerate(text.splitlines(keepends=True), 1):
+            try:
+                row = json.loads(line)
+            except ValueError:
+                row = None
+            if not isinstance(row, dict) or not line.endswith("\n"):
+                raise CheckpointError(f"{path}:{n}: not a learning-curve row (one JSON object a line); {fix}")
 
     def path(self, rel: str) -> Path:
         """``run_dir/rel`` (a run file, or a file in one of the method's folders), its

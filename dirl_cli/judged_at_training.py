@@ -16,9 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.callbacks import CURVE_FILE
-
-MAX_CURVE_BYTES = 64 * 1024 * 1024
+from dirl_cli.callbacks import CURVE_FILE, MAX_CURVE_BYTES
 
 
 def _last_row(run_dir) -> dict[str, Any] | None:

@@ -77,7 +77,8 @@ def _rehash(d: Path, rel: str) -> None:
                 walk(v)
 
     walk(m)
-    if rel.startswith("checkpoint/"):  # QRM/CRM/HRM record their one checkpoint file by hash
+    if rel.startswith("checkpoint/") and "checkpoint" in m.get("method_data", {}):
+        # QRM/CRM/HRM record their one checkpoint file by hash until the run is complete
         m["method_data"]["checkpoint"]["sha256"] = sha
     (d / "manifest.json").write_text(json.dumps(m, indent=2))
 

@@ -1,0 +1,382 @@
+"""The damaged-run harness over every method's run (issue 19).
+
+One tiny complete run and one interrupted run per method (9-rooms phi2, the tiny settings of
+``tests/methods/test_conformance.py``); each case copies it, applies one kind of damage and
+runs one command (`dirl eval --episodes 5`, `dirl graph`, `dirl export`, `dirl train
+--resume`) in this process. Every case must end either
+
+- with exit code 1 and a one-line ``error:`` message (a located YAML error may add the line
+  it points at and a caret), never a traceback, or
+- with exit code 0 and the undamaged run's result (the same output; for a resume, the same
+  policies and record as the undamaged resume), where the damage does not touch what the
+  command reads (garbage in curve.jsonl for `eval`, say): never a number computed from
+  damaged content;
+
+and no file outside the run may change (a symlink out of the run leaves its target as it
+was). The damage kinds are generic over the method's files: the run files every run holds
+(``layout.FILES``) and the files inside its declared folders (``METHODS[m].folders``).
+Tensor damage is rehashed, so the checksum checks pass and the content checks must catch it.
+
+The default run takes a slice (a few kinds, one file each, every method and command); the
+full grid (every kind x every file x every method x every command) is ``slow``: its figures
+are in docs/security.md.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip("torch")  # export
+
+from dirl_cli import layout  # noqa: E402
+from dirl_cli.config import load_task  # noqa: E402
+from dirl_cli.registry import METHODS  # noqa: E402
+from dirl_cli.train import train  # noqa: E402
+from tests.methods.test_conformance import InterruptAfterSave, fingerprint, task_text, tree  # noqa: E402
+from tests.test_method_files import _damage_tensor, _rehash  # noqa: E402
+from tests.test_run_integrity import _link_out, cli  # noqa: E402
+
+NAMES = list(METHODS)
+COMMANDS = {
+    "eval": ["eval", "{run}", "--episodes", "5", "--json"],
+    "graph": ["graph", "{run}", "--format", "json"],
+    "export": ["export", "{run}", "--verify", "0"],
+    "resume": ["train", "--resume", "{run}", "--quiet"],
+}
+
+
+class MethodRuns:
+    """A method's complete run (eval, graph, export) and interrupted run (resume), and the
+    undamaged result of each command on a copy."""
+
+    def __init__(self, base: Path, method: str):
+        self.method = method
+        base.mkdir(parents=True)
+        task_file = base / "task.yaml"
+        task_file.write_text(task_text("rooms", method))
+        self.full, self.stopped = base / "full", base / "stopped"
+        train(load_task(task_file), self.full)
+        with pytest.raises(KeyboardInterrupt):
+            train(load_task(task_file), self.stopped, callback=InterruptAfterSave())
+        self.expected: dict[str, tuple] = {}
+
+    def source(self, command: str) -> Path:
+        return self.stopped if command == "resume" else self.full
+
+    def files(self, command: str) -> list[str]:
+        """The run files and the method's files of the command's run (not the lock)."""
+        return [rel for rel in tree(self.source(command)) if rel != layout.LOCK]
+
+    def method_files(self, command: str) -> list[str]:
+        folders = METHODS[self.method].folders
+        return [rel for rel in self.files(command) if layout.in_folders(rel, folders)]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    cache: dict[str, MethodRuns] = {}
+
+    def get(method: str) -> MethodRuns:
+        if method not in cache:
+            cache[method] = MethodRuns(tmp_path_factory.mktemp("harness") / method, method)
+        return cache[method]
+
+    return get
+
+
+# ------------------------------------------------------------------ the damage kinds
+# Each takes (run, target) and damages the copy; target is a file of the run (file kinds),
+# a tensor file (tensor kinds) or None (the kinds that edit one known file).
+
+
+def _manifest(d: Path) -> dict:
+    return json.loads((d / layout.MANIFEST).read_text())
+
+
+def _save_manifest(d: Path, m: dict) -> None:
+    (d / layout.MANIFEST).write_text(json.dumps(m, indent=2))
+
+
+def _sha(p: Path) -> str:
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+def truncate(d: Path, rel: str) -> None:
+    data = (d / rel).read_bytes()
+    (d / rel).write_bytes(data[: len(data) // 2])
+
+
+def empty(d: Path, rel: str) -> None:
+    (d / rel).write_bytes(b"")
+
+
+def garbage(d: Path, rel: str) -> None:
+    size = max(16, (d / rel).stat().st_size)
+    (d / rel).write_bytes(np.random.default_rng(0).bytes(size))
+
+
+def delete(d: Path, rel: str) -> None:
+    (d / rel).unlink()
+
+
+def directory(d: Path, rel: str) -> None:
+    (d / rel).unlink()
+    (d / rel).mkdir()
+    (d / rel / "inside").write_text("a folder where a file was")
+
+
+def symlink_out(d: Path, rel: str) -> None:
+    _link_out(d, rel, d.parent / "outside" / rel.replace("/", "_"))
+
+
+def _tensor(how: str):
+    def damage(d: Path, rel: str) -> None:
+        path = d / rel
+        if rel.endswith(".npy"):
+            a = np.load(path, allow_pickle=False)
+            if how == "shape":
+                a = np.zeros((*a.shape[:-1], a.shape[-1] + 1) if a.ndim else (2,))
+            elif how in ("nan", "inf"):
+                a = a.astype(np.float64)
+                if a.size == 0:
+                    a = np.zeros((1, *a.shape[1:]) if a.ndim else (1,))
+                a.flat[0] = np.nan if how == "nan" else np.inf
+            else:
+                a = a.astype(how)
+            np.save(path, a, allow_pickle=False)
+        elif how == "shape":
+            from safetensors.numpy import load, save
+
+            t = load(path.read_bytes())
+            key = next(k for k, v in t.items() if v.ndim)
+            t[key] = np.zeros((*t[key].shape[:-1], t[key].shape[-1] + 1), t[key].dtype)
+            path.write_bytes(save(t))
+        else:
+            _damage_tensor(path, how)
+        _rehash(d, rel)
+
+    return damage
+
+
+def _set(**fields):
+    def damage(d: Path, _: None) -> None:
+        _save_manifest(d, {**_manifest(d), **fields})
+
+    return damage
+
+
+def other_method(d: Path, _: None) -> None:
+    m = _manifest(d)
+    m["method"] = "qrm" if m["method"] == "dirl" else "dirl"
+    _save_manifest(d, m)
+
+
+def missing_edge(d: Path, _: None) -> None:
+    _save_manifest(d, {**_manifest(d), "path": [0, 99], "path_edges": ["0-99"]})
+
+
+def dotdot_path(d: Path, _: None) -> None:
+    """The first recorded file of the manifest names a copy of itself outside the run."""
+    m = _manifest(d)
+    found = []
+
+    def walk(x):
+        if isinstance(x, dict):
+            for k, v in x.items():
+                if isinstance(v, str) and (d / v).is_file() and "/" in v and not found:
+                    outside = d.parent / "outside" / Path(v).name
+                    outside.parent.mkdir(exist_ok=True)
+                    shutil.copy(d / v, outside)
+                    x[k] = os.path.relpath(outside, d)
+                    found.append(v)
+                else:
+                    walk(v)
+        elif isinstance(x, list):
+            for v in x:
+                walk(v)
+
+    walk(m)
+    assert found, "no recorded file in the manifest"
+    _save_manifest(d, m)
+
+
+def _yaml_edit(name: str, edit, rehash: bool):
+    def damage(d: Path, _: None) -> None:
+        doc = yaml.safe_load((d / name).read_text())
+        edit(doc)
+        (d / name).write_text(yaml.safe_dump(doc, sort_keys=False))
+        if rehash:
+            m = _manifest(d)
+            m[f"{Path(name).stem}_sha256"] = _sha(d / name)
+            _save_manifest(d, m)
+
+    return damage
+
+
+def _horizon(doc: dict) -> None:
+    doc.setdefault("eval", {})["horizon"] = 10**12
+
+
+def _spec(doc: dict) -> None:
+    doc["spec"] = "reach(0, 1)"
+
+
+def _room_size(doc: dict) -> None:
+    doc["room_size"] = 12
+
+
+def curve_garbage(d: Path, _: None) -> None:
+    with open(d / layout.CURVE, "ab") as f:
+        f.write(b'{"env_steps": NaN, "success": "x"\n\x00\xff garbage\n')
+
+
+FILE_KINDS = {"truncate": truncate, "empty": empty, "garbage": garbage, "delete": delete,
+              "directory": directory, "symlink out": symlink_out}  # fmt: skip
+TENSOR_KINDS = {f"tensor {how}": _tensor(how)
+                for how in ("nan", "inf", "float16", "int64", "shape")}  # fmt: skip
+ONE_KINDS = {
+    "manifest method": other_method,
+    "manifest status": _set(status="bogus"),
+    "manifest total_env_steps -1": _set(total_env_steps=-1),
+    "manifest total_env_steps NaN": _set(total_env_steps=float("nan")),
+    "manifest path to a missing edge": missing_edge,
+    "manifest unknown key": _set(zzz_unknown={"a": 1}),
+    "manifest seed a string": _set(seed="zero"),
+    "manifest edges a list": _set(edges=[]),
+    "manifest method_data a string": _set(method_data="x"),
+    "manifest file path ../": dotdot_path,
+    "task.yaml horizon": _yaml_edit(layout.TASK, _horizon, False),
+    "task.yaml horizon, rehashed": _yaml_edit(layout.TASK, _horizon, True),
+    "task.yaml spec, rehashed": _yaml_edit(layout.TASK, _spec, True),
+    "env.yaml room_size": _yaml_edit(layout.ENV, _room_size, False),
+    "env.yaml room_size, rehashed": _yaml_edit(layout.ENV, _room_size, True),
+    "curve.jsonl garbage": curve_garbage,
+}
+KINDS = {**FILE_KINDS, **TENSOR_KINDS, **ONE_KINDS}
+# Harmless damage (exit 0 with the undamaged result is right): an unknown manifest key
+# (ignored), curve.jsonl garbage and damage to files a command does not read (the curve
+# and the logs for eval/graph/export; a complete run's files a finished resume never opens).
+
+
+def targets(r: MethodRuns, kind: str, command: str, every: bool) -> list[str | None]:
+    if kind in ONE_KINDS:
+        return [None]
+    if kind in TENSOR_KINDS:
+        files = [f for f in r.method_files(command) if f.endswith((".npy", ".safetensors"))]
+    else:
+        files = r.files(command)
+    return files if every else files[:1] + r.method_files(command)[:1]
+
+
+# ------------------------------------------------------------------ one case
+
+
+def _undamaged(r: MethodRuns, command: str, base: Path, run_cli) -> tuple:
+    if command not in r.expected:
+        r.expected[command] = _run(r, command, base / "undamaged", None, None, run_cli)
+        assert r.expected[command][0] in (0, 1), r.expected[command]
+    return r.expected[command]
+
+
+def _run(r: MethodRuns, command: str, case: Path, kind: str | None, target: str | None, run_cli):
+    """(exit code, the result when it succeeded, stderr), the files outside the run
+    checked unchanged."""
+    d = case / "run"
+    shutil.copytree(r.source(command), d, symlinks=True)
+    if kind is not None:
+        KINDS[kind](d, target)
+    outside = case / "outside"
+    before = tree(outside) if outside.exists() else {}
+    code, out, err = run_cli(*[a.format(run=d) for a in COMMANDS[command]])
+    after = tree(outside) if outside.exists() else {}
+    assert after == before, f"{kind} {target} {command}: a file outside the run changed"
+    assert "Traceback" not in err, err
+    return code, (_result(command, d, out) if code == 0 else None), err
+
+
+def _result(command: str, d: Path, out: str):
+    """What a command that succeeded gave: eval's numbers (whether they were rolled out
+    again or reused from training aside), the graph, the exported tensors and record, the
+    resumed run's policies and record."""
+    if command == "eval":
+        got = json.loads(out.replace(str(d), "{run}"))
+        return {k: v for k, v in got.items() if k != "reused_from_training"}
+    if command == "graph":
+        return json.loads(out.replace(str(d), "{run}"))
+    if command == "resume":
+        return fingerprint(d)
+    import torch
+
+    got = {}
+    for p in sorted((d / layout.EXPORT).rglob("*")):
+        rel = str(p.relative_to(d))
+        if p.suffix == ".pt":
+            got[rel] = {k: v.tolist() for k, v in torch.jit.load(p).state_dict().items()}
+        elif p.suffix == ".json":
+            doc = json.loads(p.read_text().replace(str(d), "{run}"))
+            got[rel] = {k: v for k, v in doc.items() if k != "versions"}
+        elif p.is_file():
+            got[rel] = _sha(p)
+    return got
+
+
+def check_case(r: MethodRuns, command: str, kind: str, target: str | None, tmp: Path, run_cli) -> str:
+    """One case's outcome: "refused" (exit 1, one line) or "harmless" (exit 0, the
+    undamaged result); a failed assertion otherwise."""
+    want = _undamaged(r, command, tmp, run_cli)
+    case = tmp / f"case-{abs(hash((kind, target, command)))}"
+    code, result, err = _run(r, command, case, kind, target, run_cli)
+    what = f"{r.method} {command} {kind} {target}"
+    if code == 0:
+        assert want[0] == 0, f"{what}: exit 0 where the undamaged run refuses: {err}"
+        assert result == want[1], f"{what}: a result from damaged content"
+        return "harmless"
+    assert code == 1, f"{what}: exit {code}: {err}"
+    assert err.startswith("error: "), f"{what}: {err}"
+    assert err.count("\n") == 1 or err.rstrip().endswith("^"), f"{what}: {err}"
+    return "refused"
+
+
+@pytest.fixture
+def harness(runs, tmp_path, capsys):
+    def run_cli(*args):
+        return cli(capsys, *args)
+
+    def case(method: str, command: str, kind: str, every: bool = False) -> list[str]:
+        r = runs(method)
+        return [
+            check_case(r, command, kind, t, tmp_path / f"{i}", run_cli)
+            for i, t in enumerate(targets(r, kind, command, every))
+        ]
+
+    return case
+
+
+FAST = ("truncate", "symlink out", "tensor nan", "manifest method", "task.yaml spec, rehashed")
+
+
+@pytest.mark.parametrize("command", list(COMMANDS))
+@pytest.mark.parametrize("kind", FAST)
+@pytest.mark.parametrize("method", NAMES)
+def test_a_damaged_run_is_refused_or_unchanged(harness, method, kind, command):
+    assert harness(method, command, kind)
+
+
+def test_the_grid_has_twenty_kinds_over_every_method():
+    assert len(KINDS) >= 20 and len(NAMES) == 7
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", list(COMMANDS))
+@pytest.mark.parametrize("kind", list(KINDS))
+@pytest.mark.parametrize("method", NAMES)
+def test_every_damage_of_every_file_is_refused_or_unchanged(harness, method, kind, command):
+    assert harness(method, command, kind, every=True)

@@ -317,8 +317,8 @@ class RunManifest:
             if missing:
                 raise ValueError(f"path edge {missing[0]} has no record")
         total = m.get("total_env_steps", 0)
-        if not isinstance(total, int) or isinstance(total, bool):
-            raise ValueError("`total_env_steps` must be an integer")
+        if not isinstance(total, int) or isinstance(total, bool) or total < 0:
+            raise ValueError("`total_env_steps` must be a non-negative integer")
         for k, types in _TOP_TYPES.items():
             if k in m and (not isinstance(m[k], types) or isinstance(m[k], bool)):
                 raise ValueError(f"`{k}` has the wrong type")

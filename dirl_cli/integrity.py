@@ -36,6 +36,7 @@ from dirl_cli.dataclass_yaml import to_plain
 from dirl_cli.envdefs import EnvDef, GymnasiumEnvDef
 from dirl_cli.errors import CheckpointError, UntrustedCodeError
 from dirl_cli.record import EdgeRecord, RunManifest
+from dirl_cli.tensorcheck import FLOATS
 
 TASK_FILE, ENV_FILE = layout.TASK, layout.ENV
 
@@ -244,7 +245,7 @@ def check_states(path: Path, states: Any, rec: EdgeRecord, sim: Any = None) -> n
     """A loaded states array of ``rec``: (n, state_dim) floats, finite, in the world (the
     last two where ``sim`` is given and can say)."""
     where = f"{path}: states of edge {rec.key}"
-    if not isinstance(states, np.ndarray) or states.dtype.kind != "f":
+    if not isinstance(states, np.ndarray) or states.dtype not in FLOATS:
         got = getattr(states, "dtype", type(states).__name__)
         raise CheckpointError(f"{where} must be a float array, got {got}")
     dim = sim.state_dim if sim is not None else (states.shape[-1] if states.ndim else 0)

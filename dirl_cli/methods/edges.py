@@ -21,6 +21,7 @@ from dirl_cli.envs.edge import EdgeTask, roll_out
 from dirl_cli.errors import CheckpointError
 from dirl_cli.graph import Always, Edge
 from dirl_cli.integrity import check_policy, check_states
+from dirl_cli.tensorcheck import check_tensors
 from dirl_cli.record import EdgeRecord
 from dirl_cli.registry import learner
 
@@ -130,7 +131,7 @@ def load_edge_policy(run_dir: Path, rec: EdgeRecord, sim=None):
     from dirl_cli.algos.nets import MLPPolicy
 
     path = ck.run_file(run_dir, rec.weights)
-    tensors = ck.load_tensors(path, rec.weights_sha256)
+    tensors = check_tensors(path, ck.load_tensors(path, rec.weights_sha256))
     try:
         policy = MLPPolicy.from_state(tensors, rec.architecture)
     except (KeyError, ValueError, TypeError, IndexError) as e:

@@ -133,6 +133,10 @@ class MLPPolicy:
                 raise ValueError(
                     f"layer {i} has shape {w.shape}, expected {(dims[i + 1], dims[i])}"
                 )
+        if pol.obs_mean.shape != (dims[0],) or pol.obs_std.shape != (dims[0],):
+            raise ValueError(f"obs_mean/obs_std do not have obs_dim = {dims[0]} entries")
+        if pol.act_low.shape != (dims[-1],) or pol.act_high.shape != (dims[-1],):
+            raise ValueError(f"act_low/act_high do not have act_dim = {dims[-1]} entries")
         return pol
 
 

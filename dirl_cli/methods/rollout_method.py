@@ -95,6 +95,20 @@ def _net_tensors(prefix: str, net: HeadMLP) -> tuple[dict[str, np.ndarray], dict
     return {f"{prefix}.{k}": v for k, v in arrays.items()}, arch
 
 
+def _check_param_shapes(params: list[np.ndarray], mean: Any, m2: Any) -> None:
+    """ARS's flat parameters are (weight (heads, in, out), bias (heads, out)) pairs, each
+    layer's input the last one's output, and the input statistics one per input."""
+    if not params or len(params) % 2 or params[0].ndim != 3:
+        raise ValueError("the parameters are not weight and bias pairs")
+    width = params[0].shape[1]
+    for w, b in zip(params[::2], params[1::2], strict=True):
+        if w.ndim != 3 or w.shape[:2] != (params[0].shape[0], width) or b.shape != (w.shape[0], w.shape[2]):
+            raise ValueError(f"a layer has shapes {w.shape}, {b.shape}")
+        width = w.shape[2]
+    if np.shape(mean) != (params[0].shape[1],) or np.shape(m2) != np.shape(mean):
+        raise ValueError("the input statistics do not match the input width")
+
+
 def _net_from(tensors: dict[str, Any], prefix: str, arch: dict[str, Any]) -> HeadMLP:
     n = len(prefix) + 1
     return HeadMLP.from_arrays(
@@ -218,6 +232,7 @@ class RolloutMethod(MethodBase):
                 np.asarray(t[f"params.{i}"], dtype=np.float64) for i in range(int(d["params"]))
             ]
             best = _net_from(t, "best", d["best_arch"]) if d.get("best_arch") else None
+            _check_param_shapes(params, t["stat.mean"], t["stat.m2"])
             return LearnState(
                 int(d["iteration"]),
                 int(d["env_steps"]),
@@ -253,6 +268,8 @@ class RolloutMethod(MethodBase):
         if (
             net.weights[0].shape[:2] != (task.heads, task.in_dim)
             or net.weights[-1].shape[2] != out_dim
+            or net.act_low.shape != (bound.sim.act_dim,)
+            or net.act_high.shape != (bound.sim.act_dim,)
         ):
             raise CheckpointError(f"{run_dir}/{FINAL}: the policy does not fit the task's inputs")
         return ProductPolicy(net, task)

@@ -17,20 +17,21 @@ import pytest
 pytest.importorskip("torch")
 
 from dirl_cli.train import override, train
+from tests.conftest import StopAfter
 from tests.methods import test_ravi
-from tests.methods import test_reward_machine_methods as rmm
+from tests.methods.test_conformance import task_text
 from tests.test_run_integrity import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _rollout_task(tmp: Path, method: str):
+def _task(base: Path, method: str, seed: int = 1):
+    """The tiny 9-rooms phi2 task of the conformance tests, trained by ``method``."""
     from dirl_cli.config import load_task
-    from tests.methods.test_rollout_methods import TINY
 
-    p = tmp / "tiny.yaml"
-    p.write_text(TINY.format(env=ROOT / "envs" / "rooms9.yaml"))
-    return override(load_task(p), method=method)
+    p = base / f"{method}.yaml"
+    p.write_text(task_text("rooms", method))
+    return override(load_task(p), seed=seed)
 
 
 @pytest.fixture(scope="module")
@@ -38,20 +39,15 @@ def runs(tmp_path_factory):
     """A complete tiny run of each method but DiRL, and interrupted ones to resume."""
     base = tmp_path_factory.mktemp("methods")
     out = {}
-    for m in ("qrm", "crm", "hrm"):
+    for m in ("qrm", "crm", "hrm", "spectrl", "tltl", "ravi"):
         out[m] = base / m
-        train(rmm.tiny_task(m), out[m])
-    for m in ("spectrl", "tltl"):
-        out[m] = base / m
-        train(_rollout_task(base, m), out[m])
-    out["ravi"] = base / "ravi"
-    train(test_ravi.tiny_task(), out["ravi"])
+        train(_task(base, m), out[m])
     with pytest.raises(KeyboardInterrupt):
-        train(rmm.tiny_task("crm", seed=2), base / "crm-cut", callback=rmm._StopAt(2))
+        train(_task(base, "crm", seed=2), base / "crm-cut", callback=StopAfter(2))
     out["crm-cut"] = base / "crm-cut"
     with pytest.raises(KeyboardInterrupt):
         train(
-            test_ravi.tiny_task(seed=4),
+            _task(base, "ravi", seed=4),
             base / "ravi-cut",
             callback=test_ravi._StopAfterFirstRound(),
         )

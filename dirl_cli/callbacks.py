@@ -170,7 +170,9 @@ class RunSaver(TrainCallback):
             except ValueError:
                 row = None
             if not isinstance(row, dict) or not line.endswith("\n"):
-                raise CheckpointError(f"{path}:{n}: not a learning-curve row (one JSON object a line); {fix}")
+                raise CheckpointError(
+                    f"{path}:{n}: not a learning-curve row (one JSON object a line); {fix}"
+                )
 
     def path(self, rel: str) -> Path:
         """``run_dir/rel`` (a run file, or a file in one of the method's folders), its

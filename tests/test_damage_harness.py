@@ -40,7 +40,12 @@ from dirl_cli import layout  # noqa: E402
 from dirl_cli.config import load_task  # noqa: E402
 from dirl_cli.registry import METHODS  # noqa: E402
 from dirl_cli.train import train  # noqa: E402
-from tests.methods.test_conformance import InterruptAfterSave, fingerprint, task_text, tree  # noqa: E402
+from tests.methods.test_conformance import (  # noqa: E402
+    InterruptAfterSave,
+    fingerprint,
+    task_text,
+    tree,
+)
 from tests.test_method_files import _damage_tensor, _rehash  # noqa: E402
 from tests.test_run_integrity import _link_out, cli  # noqa: E402
 
@@ -391,7 +396,8 @@ def report():
         for outcome, _ in OUTCOMES:
             counts[outcome] = counts.get(outcome, 0) + 1
         bad = [what for outcome, what in OUTCOMES if outcome not in OK]
-        Path(path).write_text(json.dumps({"cases": len(OUTCOMES), "counts": counts, "bad": bad}, indent=1))
+        doc = {"cases": len(OUTCOMES), "counts": counts, "bad": bad}
+        Path(path).write_text(json.dumps(doc, indent=1))
 
 
 @pytest.fixture

@@ -102,7 +102,8 @@ def _check_param_shapes(params: list[np.ndarray], mean: Any, m2: Any) -> None:
         raise ValueError("the parameters are not weight and bias pairs")
     width = params[0].shape[1]
     for w, b in zip(params[::2], params[1::2], strict=True):
-        if w.ndim != 3 or w.shape[:2] != (params[0].shape[0], width) or b.shape != (w.shape[0], w.shape[2]):
+        heads = params[0].shape[0]
+        if w.ndim != 3 or w.shape[:2] != (heads, width) or b.shape != (heads, w.shape[2]):
             raise ValueError(f"a layer has shapes {w.shape}, {b.shape}")
         width = w.shape[2]
     if np.shape(mean) != (params[0].shape[1],) or np.shape(m2) != np.shape(mean):

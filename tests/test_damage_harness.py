@@ -272,13 +272,15 @@ ONE_KINDS = {
 }
 KINDS = {**FILE_KINDS, **TENSOR_KINDS, **ONE_KINDS}
 # Harmless damage (exit 0 with the undamaged result is right): an unknown manifest key
-# (ignored), curve.jsonl garbage and damage to files a command does not read (the curve
-# and the logs for eval/graph/export; a complete run's files a finished resume never opens).
+# (ignored) and damage to files a command does not read: the curve (eval then rolls out
+# again rather than reuse the training's judgement) and the logs for eval, graph and export,
+# the tensors for graph, the checkpoint a complete QRM/CRM/HRM run keeps but no longer records.
 
 
 def targets(r: MethodRuns, kind: str, command: str, every: bool) -> list[str | None]:
-    if kind == "manifest file path ../":  # QRM, CRM, HRM record no file by its path
-        return [None] if _recorded_file(r.source(command), _manifest(r.source(command))) else []
+    if kind == "manifest file path ../":  # an interrupted QRM/CRM/HRM run names no file
+        d = r.source(command)
+        return [None] if _recorded_file(d, _manifest(d)) else []
     if kind in ONE_KINDS:
         return [None]
     if kind in TENSOR_KINDS:

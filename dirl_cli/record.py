@@ -318,7 +318,7 @@ class RunManifest:
                 raise ValueError(f"path edge {missing[0]} has no record")
         total = m.get("total_env_steps", 0)
         if not isinstance(total, int) or isinstance(total, bool) or total < 0:
-            raise ValueError("`total_env_steps` must be a non-negative integer")
+            raise ValueError("`total_env_steps` must be an integer >= 0")
         for k, types in _TOP_TYPES.items():
             if k in m and (not isinstance(m[k], types) or isinstance(m[k], bool)):
                 raise ValueError(f"`{k}` has the wrong type")

@@ -50,6 +50,7 @@ def test_round_trip_keeps_method_data():
         (lambda m: m["edges"]["0-1"].update(successes=3), "out of range"),
         (lambda m: m["edges"]["0-1"].update(dst=2), "describes edge 0-2"),
         (lambda m: m.update(total_env_steps=1.5), "must be an integer"),
+        (lambda m: m.update(total_env_steps=-1), "must be an integer >= 0"),
         (lambda m: m.update(method=3), "`method` must be a name"),
     ],
 )

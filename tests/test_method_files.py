@@ -17,23 +17,21 @@ import pytest
 pytest.importorskip("torch")
 
 from dirl_cli.train import override, train
-from tests.conftest import StopAfter, tiny_task, write_task
+from tests.conftest import StopAfter
 from tests.methods import test_ravi
-from tests.methods import test_reward_machine_methods as rmm
+from tests.methods.test_conformance import task_text
 from tests.test_run_integrity import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _rollout_task(tmp: Path, method: str):
+def _task(base: Path, method: str, seed: int = 1):
+    """The tiny 9-rooms phi2 task of the conformance tests, trained by ``method``."""
     from dirl_cli.config import load_task
-    from tests.methods.test_rollout_methods import ARS
 
-    p = write_task(
-        tmp / "tiny.yaml",
-        {"episodes_per_edge": 300, "estimate_episodes": 50, "spectrl": ARS, "tltl": ARS},
-    )
-    return override(load_task(p), method=method)
+    p = base / f"{method}.yaml"
+    p.write_text(task_text("rooms", method))
+    return override(load_task(p), seed=seed)
 
 
 @pytest.fixture(scope="module")
@@ -41,20 +39,15 @@ def runs(tmp_path_factory):
     """A complete tiny run of each method but DiRL, and interrupted ones to resume."""
     base = tmp_path_factory.mktemp("methods")
     out = {}
-    for m in ("qrm", "crm", "hrm"):
+    for m in ("qrm", "crm", "hrm", "spectrl", "tltl", "ravi"):
         out[m] = base / m
-        train(rmm.rm_task(m), out[m])
-    for m in ("spectrl", "tltl"):
-        out[m] = base / m
-        train(_rollout_task(base, m), out[m])
-    out["ravi"] = base / "ravi"
-    train(tiny_task("ravi", test_ravi.TINY), out["ravi"])
+        train(_task(base, m), out[m])
     with pytest.raises(KeyboardInterrupt):
-        train(rmm.rm_task("crm", seed=2), base / "crm-cut", callback=StopAfter(2))
+        train(_task(base, "crm", seed=2), base / "crm-cut", callback=StopAfter(2))
     out["crm-cut"] = base / "crm-cut"
     with pytest.raises(KeyboardInterrupt):
         train(
-            tiny_task("ravi", test_ravi.TINY, seed=4),
+            _task(base, "ravi", seed=4),
             base / "ravi-cut",
             callback=test_ravi._StopAfterFirstRound(),
         )
@@ -80,7 +73,8 @@ def _rehash(d: Path, rel: str) -> None:
                 walk(v)
 
     walk(m)
-    if rel.startswith("checkpoint/"):  # QRM/CRM/HRM record their one checkpoint file by hash
+    if rel.startswith("checkpoint/") and "checkpoint" in m.get("method_data", {}):
+        # QRM/CRM/HRM record their one checkpoint file by hash until the run is complete
         m["method_data"]["checkpoint"]["sha256"] = sha
     (d / "manifest.json").write_text(json.dumps(m, indent=2))
 

@@ -151,13 +151,19 @@ class RunSaver(TrainCallback):
         """Refuse up front a run whose files or folders lead out of it (before training)."""
         layout.check_paths(self.run_dir, self.folders)
 
-    def check_curve(self) -> None:
+    def check_curve(self, recorded: int | None = None) -> None:
         """Refuse a resume onto a damaged ``curve.jsonl`` (rows are appended to it): every
-        line a JSON object, the last one ended."""
+        line a JSON object, the last one ended, and at least the ``recorded`` rows the run
+        record counted (fewer: rows were lost)."""
         path = layout.run_path(self.run_dir, CURVE_FILE)
-        if not path.exists() and not path.is_symlink():
-            return
         fix = "the run is damaged: restore the file, or train the task again in a new run"
+        if not path.exists() and not path.is_symlink():
+            if recorded:
+                raise CheckpointError(
+                    f"{path}: missing, but the run record counts {recorded} learning-curve "
+                    f"rows; {fix}"
+                )
+            return
         try:
             if not path.is_file() or path.stat().st_size > MAX_CURVE_BYTES:
                 raise CheckpointError(f"{path}: not a learning curve of at most 64 MiB; {fix}")
@@ -173,6 +179,12 @@ class RunSaver(TrainCallback):
                 raise CheckpointError(
                     f"{path}:{n}: not a learning-curve row (one JSON object a line); {fix}"
                 )
+        n = text.count("\n")
+        if recorded is not None and n < recorded:
+            raise CheckpointError(
+                f"{path}: {n} learning-curve rows, but the run record counts {recorded} "
+                f"(rows were lost); {fix}"
+            )
 
     def path(self, rel: str) -> Path:
         """``run_dir/rel`` (a run file, or a file in one of the method's folders), its
@@ -198,7 +210,12 @@ class RunSaver(TrainCallback):
         hashes[rel] = files.sha256[rel]
 
     def on_checkpoint(self, manifest: RunManifest) -> None:
+        manifest.curve_rows = self._curve_rows()
         ck.write_json(self.path(layout.MANIFEST), manifest.to_json())
+
+    def _curve_rows(self) -> int:
+        path = self.path(CURVE_FILE)
+        return path.read_bytes().count(b"\n") if path.is_file() else 0
 
     def on_curve(self, row: dict[str, Any]) -> None:
         missing = [k for k in CURVE_KEYS if k not in row]

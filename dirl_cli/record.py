@@ -231,6 +231,9 @@ class RunManifest:
     # SHA-256 of the run's own task.yaml and env.yaml (None in runs written before them)
     task_sha256: str | None = None
     env_sha256: str | None = None
+    curve_rows: int | None = None
+    """Rows in ``curve.jsonl`` when this record was written (a resume refuses a curve that
+    has fewer: rows were lost); None in runs written before it was kept."""
     format: str = FORMAT
 
     @property
@@ -268,7 +271,14 @@ class RunManifest:
             "path": self.path,
             "total_env_steps": self.total_env_steps,
         }
-        for k in ("start_mode", "search_wall_s", "processed", "path_edges", "path_lower_bound"):
+        for k in (
+            "start_mode",
+            "search_wall_s",
+            "processed",
+            "path_edges",
+            "path_lower_bound",
+            "curve_rows",
+        ):
             v = getattr(self, k)
             if v is not None:
                 out[k] = v
@@ -325,6 +335,9 @@ class RunManifest:
         for k in ("task_sha256", "env_sha256"):
             if k in m and not _is_sha(m[k]):
                 raise ValueError(f"`{k}` is not a SHA-256 hex digest")
+        rows = m.get("curve_rows")
+        if rows is not None and (not isinstance(rows, int) or isinstance(rows, bool) or rows < 0):
+            raise ValueError("`curve_rows` must be an integer >= 0")
         method = m.get("method", DEFAULT_METHOD)
         data = m.get("method_data", {})
         if not isinstance(method, str) or not isinstance(data, dict):
@@ -351,4 +364,5 @@ class RunManifest:
             method_data=data,
             task_sha256=m.get("task_sha256"),
             env_sha256=m.get("env_sha256"),
+            curve_rows=rows,
         )

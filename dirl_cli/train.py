@@ -221,7 +221,7 @@ def _train(
     saver = RunSaver(run_dir, method_entry(name).folders)
     if manifest is not None:  # a resume: refuse a run that leads out of itself first
         saver.check_paths()
-        saver.check_curve()
+        saver.check_curve(manifest.curve_rows)
     bound = bind_task(task)
     method: Method = get_method(name)
     try:

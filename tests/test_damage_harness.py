@@ -350,11 +350,7 @@ def _result(command: str, d: Path, out: str):
 
 OUTCOMES: list[tuple[str, str]] = []
 """Every case's (outcome, what) in this session (written out by DIRL_HARNESS_REPORT)."""
-OK = ("refused", "harmless", "known gap")
-KNOWN_GAP = {("resume", "delete", layout.CURVE), ("resume", "empty", layout.CURVE)}
-"""Not fixed: a resume after curve.jsonl was deleted or emptied succeeds with the right
-policies and record, but its learning curve lacks the rows before the interruption (the
-record does not say how many rows the curve held; docs/security.md)."""
+OK = ("refused", "harmless")
 
 
 def check_case(
@@ -372,8 +368,6 @@ def check_case(
         outcome = "traceback"
     elif code == 0 and want[0] == 0 and result == want[1]:
         outcome = "harmless"
-    elif code == 0 and (command, kind, target) in KNOWN_GAP:
-        outcome = "known gap"
     elif code == 0:
         outcome = "wrong result"
     elif code == 1 and err.startswith("error: ") and (

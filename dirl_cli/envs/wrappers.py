@@ -171,7 +171,7 @@ def parse_wrappers(value: Any) -> list[tuple[str, dict[str, Any]]]:
         if name not in WRAPPERS:
             raise YamlProblem(
                 f"`{name}` is not a wrapper an env file can name{did_you_mean(name, WRAPPERS)}"
-                f" (one of: {', '.join(WRAPPERS)}; others need a `module:function` factory)",
+                " (others need a `module:function` factory)",
                 "wrappers",
                 i,
                 "name",

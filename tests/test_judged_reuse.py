@@ -21,7 +21,6 @@ eval: {episodes: 40, horizon: 30}
 """
 
 
-
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     base = tmp_path_factory.mktemp("judged")

@@ -288,6 +288,17 @@ def test_pool_is_bounded_and_reused(tmp_path):
     sim.close()
 
 
+def _train_eval_export(capsys, task, tmp_path, export_to, verify, *eval_args):
+    """`dirl train` the task into tmp_path/run, `dirl eval` it, `dirl export --verify` it:
+    each exits 0 (eval prints a success rate)."""
+    code, out = cli(capsys, "train", task, "--out", tmp_path / "run", "--quiet")
+    assert code == 0, out
+    code, out = cli(capsys, "eval", tmp_path / "run", *eval_args)
+    assert code == 0 and "success" in out, out
+    code, out = cli(capsys, "export", tmp_path / "run", "--output", export_to, "--verify", verify)
+    assert code == 0, out
+
+
 @needs_robotics
 def test_pointmaze_yaml_world_trains_a_tiny_task(tmp_path, capsys):
     """The shipped YAML-only PointMaze world: check, a one-edge task, eval, export."""
@@ -299,14 +310,7 @@ def test_pointmaze_yaml_world_trains_a_tiny_task(tmp_path, capsys):
         "train: {episodes_per_edge: 120, steps_per_edge: 5, estimate_episodes: 20}\n"
         "eval: {episodes: 10}\n",
     )
-    code, out = cli(capsys, "train", task, "--out", tmp_path / "run", "--quiet")
-    assert code == 0, out
-    code, out = cli(capsys, "eval", tmp_path / "run")  # no --trust-code: no module named
-    assert code == 0 and "success" in out, out
-    code, out = cli(
-        capsys, "export", tmp_path / "run", "--output", tmp_path / "p.pt", "--verify", "5"
-    )
-    assert code == 0, out
+    _train_eval_export(capsys, task, tmp_path, tmp_path / "p.pt", "5")  # no --trust-code
 
 
 MOUNTAINCAR = """\
@@ -353,12 +357,7 @@ def test_a_discrete_task_trains_evaluates_and_exports(tmp_path, capsys):
         "train: {episodes_per_edge: 120, steps_per_edge: 30, estimate_episodes: 20}\n"
         "eval: {episodes: 10}\n",
     )
-    code, out = cli(capsys, "train", task, "--out", tmp_path / "run", "--quiet")
-    assert code == 0, out
-    code, out = cli(capsys, "eval", tmp_path / "run", "--fresh")
-    assert code == 0 and "success" in out, out
-    code, out = cli(capsys, "export", tmp_path / "run", "--output", tmp_path / "x", "--verify", "4")
-    assert code == 0, out
+    _train_eval_export(capsys, task, tmp_path, tmp_path / "x", "4", "--fresh")
     import json
 
     meta = json.loads((tmp_path / "x" / "manifest.json").read_text())

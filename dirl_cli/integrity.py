@@ -97,6 +97,11 @@ def _names_code(env: EnvDef) -> list[tuple[str, str]]:
     return found
 
 
+def code_modules(env: EnvDef) -> list[str]:
+    """The Python modules ``env`` names (a factory's, a plugin's, a predicates module)."""
+    return sorted({text.partition(":")[0] for _, text in _names_code(env) if text})
+
+
 def code_it_runs(env: EnvDef) -> str | None:
     """What loading ``env`` imports and calls, in words; None when it runs no file's code."""
     if isinstance(env, GymnasiumEnvDef):

@@ -80,6 +80,11 @@ class EdgeRecord:
     retries: list[dict[str, Any]] = dataclasses.field(default_factory=list)
     """Learner runs given up and restarted with a fresh seed before the last one:
     {attempt, stop, iterations, env_steps} each."""
+    store_key: str = ""
+    """The edge's key (its last attempt's): the name of its record in an edge store."""
+    reused_env_steps: int = 0
+    """Of ``env_steps``, those spent by a run before this one: the edge (or its last
+    attempt) was read from the edge store, and this is that record's own cost."""
 
     # the fields every record must carry, with their JSON types (checked by from_json)
     REQUIRED: ClassVar[dict[str, tuple[type, ...]]] = {
@@ -113,6 +118,8 @@ class EdgeRecord:
         "log": (str,),
         "stop": (str,),
         "retries": (list,),
+        "store_key": (str,),
+        "reused_env_steps": _INT,
     }
 
     @property
@@ -124,10 +131,11 @@ class EdgeRecord:
         return self.status == "done"
 
     def to_json(self) -> dict[str, Any]:
-        """The record as written in ``manifest.json`` (the key order of ``dirl-run/1``; ``stop``
-        and ``retries`` only when set, so older records write back as they were)."""
+        """The record as written in ``manifest.json`` (the key order of ``dirl-run/1``; ``stop``,
+        ``retries``, ``store_key`` and ``reused_env_steps`` only when set, so older records
+        write back as they were)."""
         out = {k: getattr(self, k) for k in _EDGE_ORDER}
-        for k in ("stop", "retries"):
+        for k in ("stop", "retries", "store_key", "reused_env_steps"):
             if not out[k]:
                 del out[k]
         return out
@@ -151,6 +159,10 @@ class EdgeRecord:
             raise ValueError(f"edge record {key!r} describes edge {rec['src']}-{rec['dst']}")
         if not 0.0 <= rec["estimate"] <= 1.0 or not 0 <= rec["successes"] <= rec["episodes"]:
             raise ValueError(f"edge {key}: estimate or success count out of range")
+        if "store_key" in rec and rec["store_key"] and not _is_sha(rec["store_key"]):
+            raise ValueError(f"edge {key}: `store_key` is not a SHA-256 hex digest")
+        if not 0 <= rec.get("reused_env_steps", 0) <= rec["env_steps"]:
+            raise ValueError(f"edge {key}: `reused_env_steps` must be between 0 and `env_steps`")
         files = [rec["weights"], rec["states"], *([rec["log"]] if rec.get("log") else [])]
         if not all(_inside(f) for f in files):
             raise ValueError(f"edge {key}: file names must stay inside the run directory")
@@ -185,6 +197,8 @@ _EDGE_ORDER = [
     "log",
     "stop",
     "retries",
+    "store_key",
+    "reused_env_steps",
 ]
 
 
@@ -201,6 +215,7 @@ _TOP_TYPES: dict[str, tuple[type, ...]] = {
     "search_wall_s": (*_NUM, _OPT),
     "processed": (list, _OPT),
     "path_lower_bound": (*_NUM, _OPT),
+    "trained_env_steps": _INT,
 }
 
 
@@ -221,6 +236,10 @@ class RunManifest:
     edges: dict[str, EdgeRecord] = field(default_factory=dict)
     path: list[int] | None = None
     total_env_steps: int = 0
+    trained_env_steps: int | None = None
+    """Env steps this run spent itself: ``total_env_steps`` less the steps of the edges it
+    read from the edge store (counted in the total at their original cost); set by the
+    methods that train edges (DiRL), absent elsewhere."""
     # set once training starts / ends (absent from the JSON while None)
     start_mode: str | None = None
     search_wall_s: float | None = None
@@ -251,6 +270,13 @@ class RunManifest:
     def sum_env_steps(self) -> int:
         return sum(r.env_steps for r in self.edges.values())
 
+    def count_env_steps(self) -> None:
+        """``total_env_steps`` from the edges; ``trained_env_steps`` without reused steps."""
+        self.total_env_steps = self.sum_env_steps()
+        self.trained_env_steps = self.total_env_steps - sum(
+            r.reused_env_steps for r in self.edges.values()
+        )
+
     def to_json(self) -> dict[str, Any]:
         """The manifest as written to ``manifest.json``."""
         out: dict[str, Any] = {
@@ -270,6 +296,11 @@ class RunManifest:
             "edges": {k: r.to_json() for k, r in self.edges.items()},
             "path": self.path,
             "total_env_steps": self.total_env_steps,
+            **(
+                {"trained_env_steps": self.trained_env_steps}
+                if self.trained_env_steps is not None
+                else {}
+            ),
         }
         for k in (
             "start_mode",
@@ -332,6 +363,9 @@ class RunManifest:
         for k, types in _TOP_TYPES.items():
             if k in m and (not isinstance(m[k], types) or isinstance(m[k], bool)):
                 raise ValueError(f"`{k}` has the wrong type")
+        trained = m.get("trained_env_steps")
+        if trained is not None and not 0 <= trained <= total:
+            raise ValueError("`trained_env_steps` must be between 0 and `total_env_steps`")
         for k in ("task_sha256", "env_sha256"):
             if k in m and not _is_sha(m[k]):
                 raise ValueError(f"`{k}` is not a SHA-256 hex digest")
@@ -356,6 +390,7 @@ class RunManifest:
             edges=edges,
             path=path,
             total_env_steps=total,
+            trained_env_steps=trained,
             start_mode=m.get("start_mode"),
             search_wall_s=m.get("search_wall_s"),
             processed=m.get("processed"),

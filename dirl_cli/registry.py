@@ -93,6 +93,9 @@ class MethodEntry:
     """It trains and evaluates a rooms task without importing torch."""
     graph_note: str = ""
     """What the progress display says about the abstract graph when training starts."""
+    edge_store: bool = False
+    """It reads and writes the edge store (``dirl train --store``): its edges are learned
+    from nothing but their key (``dirl_cli.store``); every other method never sees one."""
 
     def create(self) -> Any:
         """An instance of the method (imports its module)."""
@@ -125,7 +128,7 @@ METHODS: dict[str, MethodEntry] = {
         "dirl_cli.methods.dirl:DiRL", None, "lazy Dijkstra search over the abstract graph",
         colour="C0", folders=("edges", "states", "logs"), budget="episodes_per_edge",
         path=True, export="path",
-        graph_note="the search trains only the edges it needs",
+        graph_note="the search trains only the edges it needs", edge_store=True,
     ),
     "qrm": MethodEntry(
         "dirl_cli.methods.reward_machines:QRM",

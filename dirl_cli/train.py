@@ -14,6 +14,7 @@ import contextlib
 import dataclasses
 from datetime import datetime
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -149,8 +150,13 @@ def train(
     estimate_batch: int | None = None,
     trust_code: bool = False,
     workers: int = 1,
+    store: Any = None,
 ) -> RunManifest:
     """Train (or resume) a run; returns the final record. Raises TrainingError if no path.
+
+    ``store`` (a :class:`~dirl_cli.store.EdgeStore`, or None) is the edge store a method
+    whose registry entry says ``edge_store`` (DiRL) reads edges from and writes them to;
+    any other method never sees it. A resume uses the run's own edges first.
 
     Resuming checks the run first (:func:`~dirl_cli.bind.load_run_task`; ``trust_code``
     allows a ``kind: gymnasium`` env saved in it). Resuming a complete run checks every
@@ -183,7 +189,7 @@ def train(
             else:  # re-read under the lock: the record we hold is the one on disk now
                 manifest = ck.read_manifest(run_dir)
                 task = load_run_task(run_dir, manifest, trust_code=trust_code)
-            return _train(task, run_dir, manifest, cb, estimate_batch, workers)
+            return _train(task, run_dir, manifest, cb, estimate_batch, workers, store)
     except DirlError:
         if manifest is None and created:  # refused before anything was saved: no folder
             _remove_if_only_lock(run_dir)
@@ -215,6 +221,7 @@ def _train(
     cb: TrainCallback,
     estimate_batch: int | None,
     workers: int = 1,
+    store: Any = None,
 ) -> RunManifest:
     assert task is not None
     name = task.train.method if manifest is None else manifest.method
@@ -247,7 +254,9 @@ def _train(
     prior = manifest.status
     manifest.status = "running"
     try:
-        ctx = TrainContext(bound, run_dir, manifest, callbacks, estimate_batch, workers)
+        if not method_entry(name).edge_store:
+            store = None
+        ctx = TrainContext(bound, run_dir, manifest, callbacks, estimate_batch, workers, store)
         return method.train(ctx)
     except KeyboardInterrupt:
         manifest.status = "interrupted"

@@ -65,6 +65,9 @@ class TrainContext:
     estimate_batch: int | None = None
     workers: int = 1
     """Processes a method may train with at once (DiRL: sibling edges; 1: this one only)."""
+    store: Any = None
+    """The edge store (:class:`dirl_cli.store.EdgeStore`) a method that trains edges asks
+    before training one (registry entry ``edge_store``); None: no store."""
 
 
 class Method(Protocol):

@@ -7,9 +7,14 @@ its success on fresh rollouts, and hands the policy, states and statistics to th
 callback, which saves them (:class:`~dirl_cli.callbacks.RunSaver`) before the search
 goes on. The final policy is the path policy of the chosen path (:class:`PathRollout`).
 
-Determinism: every edge's random generator is derived from (seed, src, dst), and its start
-states from the (deterministic) best path to its source, so an interrupted run resumed
-with ``--resume`` yields the same policies as an uninterrupted one.
+Determinism: every edge's random generator is derived from its key (``edges.edge_key``:
+its world, target, safety, the keys of the edges whose reached states it starts from, the
+learner and its settings, the seed), and its start states from the (deterministic) best
+path to its source, so an interrupted run resumed with ``--resume`` yields the same
+policies as an uninterrupted one, and an edge read from the edge store
+(:mod:`dirl_cli.store`, ``ctx.store``) is the edge this run would have trained: a run
+whose edges come from the store is bit-identical to the run that trained them. The run's
+own saved edges come first (a resume), then the store, then training.
 
 Sibling edges in parallel (``dirl train --workers N``): when a vertex is popped the search
 asks for every edge out of it to a vertex not yet popped, all from the same start states,
@@ -38,11 +43,14 @@ from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.edges import (
     TrainedEdge,
     after_retry,
+    edge_key,
     edge_task,
+    from_store,
     load_edge_policy,
     load_edge_states,
     retry_budget,
     train_edge,
+    train_once,
 )
 from dirl_cli.methods.parallel import EdgePool
 from dirl_cli.planning.dijkstra import SearchEvents, search
@@ -50,6 +58,7 @@ from dirl_cli.planning.path_policy import PathPolicy
 from dirl_cli.record import EdgeRecord, RunManifest
 from dirl_cli.spec.printer import to_text
 from dirl_cli.stats import wilson_interval
+from dirl_cli.store import EdgeKey, digest, world_identity
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
     from dirl_cli.bind import Bound
@@ -115,7 +124,13 @@ class _EdgeTrainer:
         task = self.b.task
         rng = np.random.default_rng([task.seed, 1 << 20])
         self.initial_pool = self.b.sim.initial_states(INITIAL_POOL, rng)
-        self.pool = EdgePool(ctx.run_dir, ctx.workers - 1) if ctx.workers > 1 else None
+        self.store = ctx.store
+        mode = "restore" if self.b.sim.can_restore else "replay"
+        self.world = digest(world_identity(task.env, mode))
+        self.keys: dict[str, EdgeKey] = {}  # edge key -> the key of its policy and states
+        self.pool = (
+            EdgePool(ctx.run_dir, ctx.workers - 1, self.store) if ctx.workers > 1 else None
+        )
         self.pending: dict[str, Any] = {}  # edge key -> Future of a sibling trained in a worker
         self.retry: dict[str, int] = {}  # edge key -> training episodes its retry may spend
 
@@ -133,14 +148,38 @@ class _EdgeTrainer:
             return self.initial_pool
         return self.reach[path[-1].key]
 
-    def cached(self, edge: Edge, path_keys: list[str]) -> EdgeRecord | None:
+    def key(self, edge: Edge, path: list[Edge]) -> EdgeKey:
+        """The edge's key from the start states ``path`` reached (its first attempt's)."""
+        return edge_key(self.b, edge, [self.keys[e.key] for e in path], self.world, self.batch)
+
+    def record_key(self, edge: Edge, path: list[Edge], rec: EdgeRecord) -> EdgeKey:
+        """The key of a saved edge's policy and states: its recorded ``store_key`` (a retry's
+        key is its last attempt's); a record without one (a run written before the store)
+        makes the edge and every edge after it unstorable."""
+        k = self.key(edge, path)
+        if not rec.store_key:
+            return EdgeKey(k.inputs, k.key, k.base, storable=False)
+        if rec.store_key == k.key:
+            return k
+        from dirl_cli.methods.edges import _episodes_per_iteration
+
+        per_iter = _episodes_per_iteration(self.b.task.learner)
+        for n in range(1, len(rec.retries) + 1):  # attempt n had the budget left after n runs
+            spent = sum(r["iterations"] for r in rec.retries[:n])
+            r = k.retry(n, self.b.task.train.episodes_per_edge - spent * per_iter)
+            if r.key == rec.store_key:
+                return r
+        return EdgeKey(k.inputs, rec.store_key, k.base, storable=False)
+
+    def cached(self, edge: Edge, path: list[Edge]) -> EdgeRecord | None:
         rec = self.m.edges.get(edge.key)
-        if rec is None or not rec.done or rec.start_path != path_keys:
+        if rec is None or not rec.done or rec.start_path != [e.key for e in path]:
             return None
         # a damaged saved edge is an error, never silently retrained
         states = load_edge_states(self.run_dir, rec, self.b.sim)
         self.policies[edge.key] = load_edge_policy(self.run_dir, rec, self.b.sim)
         self.reach[edge.key] = states
+        self.keys[edge.key] = self.record_key(edge, path, rec)
         return rec
 
     def replay_prefix(self, path: list[Edge]):
@@ -171,12 +210,20 @@ class _EdgeTrainer:
         if self.pool is None:
             return
         keys = [e.key for e in path]
-        todo = [e for e in edges if not self.is_cached(e, keys)]
+        todo = [e for e in edges if not self.is_cached(e, keys) and not self.in_store(e, path)]
         if len(todo) < 2:
             return
         start = self.start_states(path)
         for e in todo[1:]:
-            self.pending[e.key] = self.pool.submit(e, path, start, self.batch)
+            k = self.key(e, path)
+            self.pending[e.key] = self.pool.submit(e, path, start, self.batch, k)
+
+    def in_store(self, edge: Edge, path: list[Edge]) -> bool:
+        """Whether the store holds a record of the edge (checked in full when it is asked for)."""
+        if self.store is None:
+            return False
+        k = self.key(edge, path)
+        return k.storable and self.store.has(k.key)
 
     def is_cached(self, edge: Edge, path_keys: list[str]) -> bool:
         rec = self.m.edges.get(edge.key)
@@ -185,38 +232,47 @@ class _EdgeTrainer:
     def edge_probability(self, edge: Edge, path: list[Edge]) -> float:
         path_keys = [e.key for e in path]
         episodes = self.retry.pop(edge.key, None)
-        rec = self.cached(edge, path_keys) if episodes is None else None
+        rec = self.cached(edge, path) if episodes is None else None
         if rec is not None:
             self.cb.on_edge_start(edge, 0, True)
             self.cb.on_edge_end(edge, rec)
             return rec.estimate
         cfg = self.b.task.train
         start = self.start_states(path)
-        self.cb.on_edge_start(edge, episodes or cfg.episodes_per_edge, False)
+        key = self.key(edge, path)
+        old = self.m.edges[edge.key] if episodes is not None else None
+        if old is not None:  # a retry: a record of its own, on the streams of the first attempt
+            key = key.retry(len(old.retries) + 1, episodes)
         fut = self.pending.pop(edge.key, None)
-        if episodes is not None:  # a retry, here: its log goes after the earlier runs'
-            old = self.m.edges[edge.key]
-            out = train_edge(self.b, edge, start, self.prefix(path), self.batch,
-                             lambda info: self.cb.on_iteration(edge, info),
-                             attempt=len(old.retries) + 1, episodes=episodes)  # fmt: skip
-            out = after_retry(old, read_log(self.run_dir, old), out)
+        out = from_store(self.store, key, self.b) if fut is None else None
+        self.cb.on_edge_start(edge, episodes or cfg.episodes_per_edge, out is not None)
+
+        def on_iter(info: dict[str, Any]):
+            self.cb.on_iteration(edge, info)
+            return None
+
+        if out is not None:
+            pass
+        elif old is not None:  # a retry, here: its log goes after the earlier runs'
+            out = train_once(self.store, key, self.b, edge, lambda: train_edge(
+                self.b, edge, start, self.prefix(path), self.batch, on_iter,
+                attempt=len(old.retries) + 1, episodes=episodes, key=key))  # fmt: skip
         elif fut is not None and not fut.cancel():
             out = fut.result()  # trained in a worker (no per-iteration progress from there)
         else:
-            prefix = self.prefix(path)
-
-            def on_iter(info: dict[str, Any]):
-                self.cb.on_iteration(edge, info)
-                return None
-
-            out = train_edge(self.b, edge, start, prefix, self.batch, on_iter)
+            out = train_once(self.store, key, self.b, edge, lambda: train_edge(
+                self.b, edge, start, self.prefix(path), self.batch, on_iter, key=key))  # fmt: skip
+        if old is not None:
+            out = after_retry(old, read_log(self.run_dir, old), out)
         tensors, arch = out.policy.to_state()
         rec = self.record(edge, path_keys, len(start), out, arch)
+        rec.store_key = key.key
         self.cb.on_edge_trained(edge, rec, EdgeFiles(tensors, out.states, out.log))
         self.reach[edge.key] = out.states
         self.policies[edge.key] = out.policy
+        self.keys[edge.key] = key
         self.m.edges[edge.key] = rec
-        self.m.total_env_steps = self.m.sum_env_steps()
+        self.m.count_env_steps()
         self.cb.on_checkpoint(self.m)
         self.cb.on_edge_end(edge, rec)
         return rec.estimate
@@ -253,6 +309,7 @@ class _EdgeTrainer:
             states_sha256="",
             log=layout.edge_log(key),
             stop=out.stop,
+            reused_env_steps=int(out.reused_env_steps),
         )
 
 
@@ -265,6 +322,7 @@ class DiRL(MethodBase):
         b, m, cb = ctx.bound, ctx.manifest, ctx.callback
         trainer = _EdgeTrainer(ctx)
         m.start_mode = "restore" if b.sim.can_restore else "replay"
+        m.count_env_steps()
         cb.on_checkpoint(m)
         cb.on_start(ctx.run_dir, b.graph, m.done_edges())
         t0 = time.perf_counter()
@@ -279,7 +337,7 @@ class DiRL(MethodBase):
         if trainer.pool is not None:
             trainer.pool.close()
         m.search_wall_s = round(time.perf_counter() - t0, 3)
-        m.total_env_steps = m.sum_env_steps()
+        m.count_env_steps()
         m.processed = result.processed
         if not result.found:
             m.status = "failed"
@@ -323,6 +381,12 @@ class DiRL(MethodBase):
         n = b.task.eval.episodes
         # the rollouts of `dirl eval RUN` (its --seed 0), which then reuses this row
         ok, reached, horizon = judged(b, policy, n, eval_rng(0))
+        reused = [r for r in m.edges.values() if r.reused_env_steps]
+        warm = (  # a run that reused store edges: its env steps count them at their cost
+            {"trained_env_steps": m.trained_env_steps, "reused_edges": len(reused)}
+            if reused
+            else {}
+        )
         return curve_row(
             m.total_env_steps,
             int(ok.sum()),
@@ -332,6 +396,7 @@ class DiRL(MethodBase):
             path_lower_bound=m.path_lower_bound,
             eval_seed=0,
             stage_reached=np.bincount(reached, minlength=len(m.path_edges) + 1).tolist(),
+            **warm,
         )
 
     def verify(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> None:

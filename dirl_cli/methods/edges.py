@@ -2,9 +2,10 @@
 
 Shared by the search (:mod:`dirl_cli.methods.dirl`) and its worker processes
 (:mod:`dirl_cli.methods.parallel`): :func:`train_edge` depends only on the bound task, the
-edge and its start states (random streams from (seed, src, dst)), so it gives the same
-result in any process and in any order. Also the one place a run's edge policies and
-states are loaded (:func:`load_edge_policy`, :func:`load_edge_states`).
+edge and its start states (random streams from the edge's key, :func:`edge_key`), so it
+gives the same result in any process, in any order and in any spec that has the edge.
+:func:`train_once` asks the edge store (:mod:`dirl_cli.store`) first. Also the one place a
+run's edge policies and states are loaded (:func:`load_edge_policy`, :func:`load_edge_states`).
 """
 
 from __future__ import annotations
@@ -24,14 +25,59 @@ from dirl_cli.integrity import check_policy, check_states
 from dirl_cli.tensorcheck import check_tensors
 from dirl_cli.record import EdgeRecord
 from dirl_cli.registry import learner
+from dirl_cli.spec.printer import to_text
+from dirl_cli.store import EdgeKey, EdgeStore, StoredEdge, key_words, make_key
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
     from dirl_cli.bind import Bound
 
 
-def edge_rng(seed: int, edge: Edge, purpose: int) -> np.random.Generator:
-    """Independent, order-free random streams: (seed, src, dst, purpose)."""
-    return np.random.default_rng([seed, edge.src, edge.dst, purpose])
+def edge_rng(key: EdgeKey, purpose: int) -> np.random.Generator:
+    """Independent, order-free random streams: the edge's key (its first attempt's) and
+    ``purpose``; the seed is one of the key's inputs."""
+    return np.random.default_rng([*key_words(key.base), purpose])
+
+
+TRAIN_SETTINGS = (
+    "episodes_per_edge",
+    "steps_per_edge",
+    "estimate_episodes",
+    "violation_penalty",
+    "edge_retries",
+    "route_reward",
+)
+"""``train.*`` settings that change how an edge is trained or estimated (every setting of
+the learner, ``train.<algo>``, does too)."""
+
+
+def edge_key(
+    b: Bound,
+    edge: Edge,
+    start: list[EdgeKey],
+    world: str,
+    batch: int | None = None,
+) -> EdgeKey:
+    """The key of ``edge`` started from the states the path of edges keyed ``start`` reached
+    (none: the initial distribution) in the world of identity digest ``world``: its
+    canonical target and safety, the learner and its settings, the train settings that
+    change an edge (:data:`TRAIN_SETTINGS`), the estimate's batch and the seed."""
+    from dirl_cli.dataclass_yaml import to_plain
+    from dirl_cli.store import EDGE_VERSION, FORMAT
+
+    cfg, task = b.task.train, b.task
+    inputs = {
+        "format": FORMAT,
+        "edge_version": EDGE_VERSION,
+        "world": world,
+        "target": to_text(b.graph.target(edge)),
+        "safety": edge.safety.text(),
+        "start": [k.key for k in start],
+        "learner": {"name": cfg.algo, "settings": to_plain(task.learner)},
+        "train": {k: getattr(cfg, k) for k in TRAIN_SETTINGS},
+        "estimate_batch": batch,
+        "seed": task.seed,
+    }
+    return make_key(inputs, all(k.storable for k in start))
 
 
 def edge_task(bound: Bound, edge: Edge, start_states: np.ndarray) -> EdgeTask:
@@ -167,6 +213,8 @@ class TrainedEdge:
     wall_s: float
     stop: str = ""  # which rule stopped the learner
     retries: list[dict[str, Any]] | None = None  # earlier learner runs of a retried edge
+    reused: bool = False  # read from the edge store, not trained by this run
+    reused_env_steps: int = 0  # of the steps above, those a store record spent (its own cost)
 
 
 def train_edge(
@@ -178,11 +226,14 @@ def train_edge(
     on_iter: Any = None,
     attempt: int = 0,
     episodes: int | None = None,
+    *,
+    key: EdgeKey,
 ) -> TrainedEdge:
     """Learn one edge's policy from ``start`` and estimate it on fresh rollouts. Depends only
-    on the task, the edge, ``start`` and ``attempt`` (random streams from (seed, src, dst);
-    a retry, ``attempt`` k > 0, learns from a stream of its own on ``episodes``, the budget
-    left), so it gives the same result in any process and in any order.
+    on the task, the edge, ``start`` and ``attempt`` (random streams from ``key``, the
+    edge's :func:`edge_key`; a retry, ``attempt`` k > 0, learns from a stream of its own on
+    ``episodes``, the budget left), so it gives the same result in any process and in any
+    order.
 
     An edge whose target the world shows out of reach (:func:`can_reach`) is not trained:
     one learner iteration makes the policy that the estimate rolls out."""
@@ -195,14 +246,14 @@ def train_edge(
     out_of_reach = not can_reach(b, etask)
     if out_of_reach:
         budget = max(1, per_iter)
-    rng = edge_rng(task.seed, edge, 0 if attempt == 0 else 1 + attempt)
+    rng = edge_rng(key, 0 if attempt == 0 else 1 + attempt)
     result = learner(cfg.algo).learn_fn()(etask, task.learner, rng, on_iter, episodes=budget)
     iterations = max(1, budget // per_iter) if per_iter else len(result.log)
     stop = stop_reason(result.log, iterations)
     if out_of_reach:
         stop = f"not trained: no route through the safe set reaches the target within {etask.horizon} steps"
     succ, est_steps, states = estimate(
-        etask, result.policy, cfg.estimate_episodes, edge_rng(task.seed, edge, 1), batch
+        etask, result.policy, cfg.estimate_episodes, edge_rng(key, 1), batch
     )
     log = result.log if attempt == 0 else [{**r, "attempt": attempt} for r in result.log]
     return TrainedEdge(
@@ -215,6 +266,67 @@ def train_edge(
         time.perf_counter() - t0,
         stop=stop,
     )
+
+
+def reused(stored: StoredEdge) -> TrainedEdge:
+    """A store record as what training its edge returned (its policy rebuilt from its
+    checked tensors, its steps at their original cost)."""
+    from dirl_cli.algos.nets import MLPPolicy
+
+    return TrainedEdge(
+        MLPPolicy.from_state(stored.tensors, stored.architecture),
+        stored.train_env_steps,
+        stored.successes,
+        stored.estimate_env_steps,
+        stored.states,
+        stored.log,
+        stored.wall_s,
+        stop=stored.stop,
+        reused=True,
+        reused_env_steps=stored.env_steps,
+    )
+
+
+def from_store(store: EdgeStore | None, key: EdgeKey, b: Bound) -> TrainedEdge | None:
+    """The edge of ``key`` from the store (checked in full), or None."""
+    if store is None or not key.storable:
+        return None
+    got = store.get(key, b.sim)
+    return None if got is None else reused(got)
+
+
+def train_once(
+    store: EdgeStore | None, key: EdgeKey, b: Bound, edge: Edge, train: Any
+) -> TrainedEdge:
+    """``train()`` (a :class:`TrainedEdge`) unless the store has the edge of ``key``; under
+    the key's lock, so that processes needing the same edge train it once: the others
+    wait, then read the record the first one wrote."""
+    if store is None or not key.storable:
+        return train()
+    with store.lock(key.key):
+        hit = from_store(store, key, b)
+        if hit is not None:
+            return hit
+        out = train()
+        tensors, arch = out.policy.to_state()
+        stats = {
+            "successes": out.successes,
+            "episodes": b.task.train.estimate_episodes,
+            "train_env_steps": out.train_env_steps,
+            "estimate_env_steps": out.estimate_env_steps,
+            "iterations": len(out.log),
+            "wall_s": round(out.wall_s, 3),
+            "stop": out.stop,
+        }
+        about = {
+            "world": b.task.env.name,
+            "task": b.task.name,
+            "edge": edge.key,
+            "learner": b.task.train.algo,
+            "seed": b.task.seed,
+        }
+        store.put(key, tensors, arch, out.states, out.log, stats, about)
+    return out
 
 
 def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge) -> TrainedEdge:
@@ -238,6 +350,8 @@ def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge
         old.wall_s + out.wall_s,
         stop=out.stop,
         retries=before,
+        reused=out.reused,
+        reused_env_steps=old.reused_env_steps + out.reused_env_steps,
     )
 
 

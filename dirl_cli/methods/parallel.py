@@ -11,6 +11,8 @@ progress display thread runs), where forking is unsafe. They start on first use.
 
 A world that cannot restore a state (replay mode) needs the policies of the path to the
 edge's source: they are on disk before the source is popped, and the worker loads them.
+A worker asks the run's edge store (if any) first and writes what it trains into it,
+under the edge key's lock, like the main process (:func:`~dirl_cli.methods.edges.train_once`).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from dirl_cli.graph import Edge
 _STATE: dict[str, Any] = {}  # per worker process: the bound task and its run directory
 
 
-def _init(run_dir: str) -> None:
+def _init(run_dir: str, store: Any = None) -> None:
     import signal
 
     from dirl_cli import checkpoint as ck
@@ -40,13 +42,16 @@ def _init(run_dir: str) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
     _STATE["run_dir"] = Path(run_dir)
+    _STATE["store"] = store
     # the run's own files, which the main process checked (and chose to trust) before
     run = Path(run_dir)
     _STATE["bound"] = bind_task(load_run_task(run, ck.read_manifest(run), trust_code=True))
 
 
-def _train(edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None) -> Any:
-    from dirl_cli.methods.edges import train_edge
+def _train(
+    edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None, key: Any
+) -> Any:
+    from dirl_cli.methods.edges import train_edge, train_once
 
     b = _STATE["bound"]
     prefix = None
@@ -60,25 +65,30 @@ def _train(edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None) -
         policies = [load_edge_policy(run_dir, m.edges[e.key]) for e in path]
         targets = [b.pred_fn(b.graph.target(e)) for e in path]
         prefix = ReplayPrefix(b.sim, policies, targets, b.task.train.steps_per_edge)
-    return train_edge(b, edge, start, prefix, batch)
+    store = _STATE.get("store")
+    return train_once(
+        store, key, b, edge, lambda: train_edge(b, edge, start, prefix, batch, key=key)
+    )
 
 
 class EdgePool:
     """``n`` worker processes for one run directory; :meth:`submit` returns a Future of a
     :class:`~dirl_cli.methods.edges.TrainedEdge`."""
 
-    def __init__(self, run_dir: Path, n: int):
+    def __init__(self, run_dir: Path, n: int, store: Any = None):
         single = threading.active_count() == 1
         method = "fork" if single and "fork" in mp.get_all_start_methods() else "spawn"
         self.executor = ProcessPoolExecutor(
             max_workers=n,
             mp_context=mp.get_context(method),
             initializer=_init,
-            initargs=(str(run_dir),),
+            initargs=(str(run_dir), store),
         )
 
-    def submit(self, edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None) -> Future:
-        return self.executor.submit(_train, edge, list(path), start, batch)
+    def submit(
+        self, edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None, key: Any
+    ) -> Future:
+        return self.executor.submit(_train, edge, list(path), start, batch, key)
 
     def close(self, abort: bool = False) -> None:
         """Shut the workers down; ``abort`` (an interrupt or a crash) stops running edges too."""

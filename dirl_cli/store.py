@@ -1,0 +1,619 @@
+"""The edge store: DiRL edge policies kept across runs, addressed by what determines them.
+
+An edge's training depends only on its world, its target and safety predicates, the
+states it starts from (the edges on the path that reached them), its learner and train
+settings and the seed. :func:`edge_inputs` writes those down as one JSON object;
+its SHA-256 is the edge's **key**, and the edge's random streams derive from the key
+(:func:`key_words`), so the same edge in two specs is trained the same way, and a record
+trained by one task is the edge another task needs.
+
+    STORE/
+      dirl-edge-store.json           marker: this folder is an edge store (format)
+      <k[:2]>/<key>/record.json      estimate, steps, stop, log size, the key's inputs in
+                                     clear, sha256 of every file below (written last)
+      <k[:2]>/<key>/policy.safetensors   the policy's tensors
+      <k[:2]>/<key>/states.npy       the states its estimate rollouts reached
+      <k[:2]>/<key>/log.jsonl        one line per learner iteration
+      <k[:2]>/<key>.lock             the key's lock (fcntl.flock; held while training)
+
+Consistency (docs/edge-store.md): a record is written into a temporary folder beside it
+and renamed into place when complete, so a reader sees a whole record or none; the key's
+lock makes two processes that need the same edge train it once (the second waits, then
+reads the record). A record is input like a run directory (docs/security.md): JSON read
+with bounds, tensors through safetensors and the same content checks, every file's hash
+checked, its inputs hashed again to its own name. A damaged or foreign record is refused
+with a one-line warning and the edge is trained again (the record replaced).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import shutil
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from dirl_cli import checkpoint as ck
+from dirl_cli.errors import CheckpointError, DirlError
+
+try:  # POSIX; elsewhere locks are O_EXCL files with a heartbeat
+    import fcntl
+except ImportError:  # pragma: no cover - Windows
+    fcntl = None  # type: ignore[assignment]
+
+FORMAT = "dirl-edge/1"
+"""The record format (``record.json``'s ``format``)."""
+EDGE_VERSION = 1
+"""Bumped whenever training an edge changes (its learner, reward, estimate, random streams):
+every key changes with it, so no record of an older dirl is reused."""
+MARKER = "dirl-edge-store.json"
+ENV_VAR = "DIRL_STORE"
+"""Where the default store is (a path), or ``off`` for none."""
+OFF = ("", "off", "none", "no", "0", "false")
+FILES = ("policy.safetensors", "states.npy", "log.jsonl")
+MAX_LOG_BYTES = 64 * 1024 * 1024
+STALE_S = 600.0
+"""A lock file without fcntl whose holder has not touched it for this long is stale."""
+TEMP_GRACE_S = 3600.0
+"""``dirl store gc`` leaves temporary folders younger than this (a writer may own them)."""
+_FIX = "it is retrained and the record replaced"
+
+
+def default_dir() -> Path | None:
+    """The default store: ``$DIRL_STORE`` (``off``: none), else ``$XDG_CACHE_HOME/dirl/edges``,
+    else ``~/.cache/dirl/edges``."""
+    env = os.environ.get(ENV_VAR)
+    if env is not None:
+        return None if env.strip().lower() in OFF else Path(env).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    base = Path(xdg) if xdg and os.path.isabs(xdg) else Path.home() / ".cache"
+    return base / "dirl" / "edges"
+
+
+# ------------------------------------------------------------------ keys
+
+
+def canonical(obj: Any) -> bytes:
+    """The one JSON text of ``obj`` that is hashed (sorted keys, no spaces, no NaN)."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+
+
+def digest(obj: Any) -> str:
+    return hashlib.sha256(canonical(obj)).hexdigest()
+
+
+def key_words(key: str) -> list[int]:
+    """The key's first four 32-bit words: the seed material of the edge's random streams."""
+    raw = bytes.fromhex(key[:32])
+    return [int.from_bytes(raw[i : i + 4], "big") for i in range(0, 16, 4)]
+
+
+def _module_files(name: str) -> list[Path]:
+    """The source files of module ``name`` (all ``.py`` files of a package), found without
+    importing anything new: the module is imported by the time a simulator exists."""
+    import importlib.util
+
+    mod = sys.modules.get(name)
+    origin = getattr(mod, "__file__", None) if mod is not None else None
+    if origin is None:
+        try:
+            spec = importlib.util.find_spec(name) if "." not in name else None
+        except (ImportError, ValueError):
+            spec = None
+        origin = spec.origin if spec is not None and spec.has_location else None
+    if not origin:
+        return []
+    p = Path(origin)
+    if p.name != "__init__.py":
+        return [p]
+    files = sorted(q for q in p.parent.rglob("*.py") if q.is_file())
+    return files[:5000]
+
+
+def code_digest(modules: list[str]) -> dict[str, str]:
+    """sha256 over each named module's source files (``""``: no file found, e.g. builtin)."""
+    out: dict[str, str] = {}
+    for name in sorted(set(modules)):
+        h = hashlib.sha256()
+        files = _module_files(name)
+        root = files[0].parent if files else None
+        for f in files:
+            h.update(str(f.relative_to(root) if root else f.name).encode() + b"\0")
+            try:
+                h.update(f.read_bytes())
+            except OSError:
+                h.update(b"unreadable")
+        out[name] = h.hexdigest() if files else ""
+    return out
+
+
+def world_identity(env: Any, start_mode: str) -> dict[str, Any]:
+    """What makes a world the same world: its definition (without its name, which labels
+    it), the sha256 of every Python module it loads (a factory, a plugin, a predicates
+    module: editing one invalidates its edges), the simulator libraries' versions, and
+    whether states are restored or replayed."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    from dirl_cli.dataclass_yaml import to_plain
+    from dirl_cli.integrity import code_modules
+
+    definition = {k: v for k, v in to_plain(env).items() if k not in ("name", "description")}
+    libs: dict[str, str] = {}
+    if env.kind != "rooms":
+        for dist in ("gymnasium", "gymnasium-robotics", "mujoco"):
+            try:
+                libs[dist] = version(dist)
+            except PackageNotFoundError:
+                continue
+    return {
+        "kind": env.kind,
+        "definition": definition,
+        "code": code_digest(code_modules(env)),
+        "libraries": libs,
+        "start_mode": start_mode,
+    }
+
+
+@dataclass(frozen=True)
+class EdgeKey:
+    """One edge's key: ``inputs`` (what is hashed), ``key`` (the record's name), ``base``
+    (the key of its first attempt: the random streams'), ``storable`` (False when a start
+    state came from an edge that has no key, in a run written before the store)."""
+
+    inputs: dict[str, Any]
+    key: str
+    base: str
+    storable: bool = True
+
+    def retry(self, attempt: int, episodes: int) -> EdgeKey:
+        """The key of a fresh-seed retry: its own record, the same streams' base."""
+        inputs = {**self.inputs, "attempt": attempt, "episodes": episodes}
+        return EdgeKey(inputs, digest(inputs), self.base, self.storable)
+
+
+def make_key(inputs: dict[str, Any], storable: bool = True) -> EdgeKey:
+    key = digest(inputs)
+    return EdgeKey(inputs, key, key, storable)
+
+
+# ------------------------------------------------------------------ records
+
+
+@dataclass
+class StoredEdge:
+    """A record read back: what training the edge returned, and its files' contents."""
+
+    key: str
+    tensors: dict[str, Any]
+    architecture: dict[str, Any]
+    states: np.ndarray
+    log: list[dict[str, Any]]
+    successes: int
+    episodes: int
+    train_env_steps: int
+    estimate_env_steps: int
+    wall_s: float
+    stop: str
+    about: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def env_steps(self) -> int:
+        return self.train_env_steps + self.estimate_env_steps
+
+
+_INT_FIELDS = ("successes", "episodes", "train_env_steps", "estimate_env_steps", "reached_states")
+
+
+def _warn_stderr(text: str) -> None:
+    sys.stderr.write(f"warning: {text}\n")
+
+
+class EdgeStore:
+    """An edge store at ``root`` (created on first write). ``warn`` gets every one-line
+    warning (a damaged record, a store that cannot be written)."""
+
+    def __init__(self, root: Path | str, warn: Callable[[str], None] | None = None):
+        self.root = Path(root).expanduser()
+        self.warn = warn or _warn_stderr
+        self._warned: set[str] = set()
+
+    def __repr__(self) -> str:
+        return f"EdgeStore({str(self.root)!r})"
+
+    def __getstate__(self) -> dict[str, Any]:  # to worker processes: the path alone
+        return {"root": str(self.root)}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(state["root"])
+
+    # -- paths
+    def record_dir(self, key: str) -> Path:
+        return self.root / key[:2] / key
+
+    def lock_path(self, key: str) -> Path:
+        return self.root / key[:2] / f"{key}.lock"
+
+    def has(self, key: str) -> bool:
+        """Whether a record of ``key`` is there (not checked: :meth:`get` checks)."""
+        return (self.record_dir(key) / "record.json").is_file()
+
+    def _say(self, key: str, text: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            self.warn(text)
+
+    # -- reading
+    def get(self, key: EdgeKey, sim: Any) -> StoredEdge | None:
+        """The record of ``key`` checked in full, or None: absent, or refused (damaged,
+        foreign) with one warning (the caller trains the edge and :meth:`put` replaces it)."""
+        d = self.record_dir(key.key)
+        if not d.exists() and not d.is_symlink():
+            return None
+        try:
+            rec = self._read(d, key, sim)
+        except CheckpointError as e:
+            self._say(key.key, f"edge store: {e}; {_FIX}")
+            return None
+        except OSError as e:
+            self._say(key.key, f"edge store: {d}: unreadable ({e.strerror or e}); {_FIX}")
+            return None
+        with contextlib.suppress(OSError):  # last use, for `dirl store gc --older-than`
+            os.utime(d / "record.json")
+        return rec
+
+    def _inside(self, path: Path) -> None:
+        root = self.root.resolve()
+        real = path.resolve()
+        if path.is_symlink() or root not in real.parents:
+            raise CheckpointError(
+                f"{path}: a symlink (to {real}); a store record holds only its own files"
+            )
+
+    def _read(self, d: Path, key: EdgeKey, sim: Any) -> StoredEdge:
+        from dirl_cli.algos.nets import MLPPolicy
+        from dirl_cli.integrity import check_policy, check_states
+        from dirl_cli.jsonio import read_json
+        from dirl_cli.tensorcheck import check_tensors
+
+        self._inside(d)
+        rpath = d / "record.json"
+        if not rpath.is_file() and not rpath.is_symlink():
+            raise CheckpointError(f"{d}: no record.json (an incomplete or damaged record)")
+        self._inside(rpath)
+        data = read_json(rpath, "edge record")
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            got = data.get("format") if isinstance(data, dict) else None
+            raise CheckpointError(f"{rpath}: not an edge record of format {FORMAT} ({got!r})")
+        inputs = data.get("inputs")
+        if data.get("key") != d.name or not isinstance(inputs, dict) or digest(inputs) != d.name:
+            raise CheckpointError(
+                f"{rpath}: a foreign record (its key or inputs do not hash to its name {d.name[:12]})"
+            )
+        if inputs != key.inputs:
+            raise CheckpointError(f"{rpath}: its inputs are not this edge's")
+        for k in _INT_FIELDS:
+            v = data.get(k)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                raise CheckpointError(f"{rpath}: `{k}` is missing or not a count")
+        if not 0 <= data["successes"] <= data["episodes"]:
+            raise CheckpointError(f"{rpath}: more successes than episodes")
+        if data["episodes"] != inputs.get("train", {}).get("estimate_episodes"):
+            raise CheckpointError(f"{rpath}: `episodes` is not the estimate's")
+        wall, stop, arch = data.get("wall_s"), data.get("stop"), data.get("architecture")
+        if not isinstance(wall, int | float) or isinstance(wall, bool) or not np.isfinite(wall):
+            raise CheckpointError(f"{rpath}: `wall_s` is not a number")
+        if not isinstance(stop, str) or not isinstance(arch, dict):
+            raise CheckpointError(f"{rpath}: `stop` or `architecture` has the wrong type")
+        hashes = data.get("files")
+        if not isinstance(hashes, dict) or sorted(hashes) != sorted(FILES):
+            raise CheckpointError(f"{rpath}: `files` must list {', '.join(FILES)}")
+        paths = {}
+        for name in FILES:
+            p = d / name
+            if p.is_symlink() or not p.is_file():
+                raise CheckpointError(f"{p}: missing, or not a plain file")
+            self._inside(p)
+            if ck.sha256(p) != hashes[name]:
+                raise CheckpointError(
+                    f"{p}: checksum does not match its record (the file was changed or truncated)"
+                )
+            paths[name] = p
+        wpath = paths["policy.safetensors"]
+        tensors = check_tensors(wpath, ck.load_tensors(wpath))
+        try:
+            policy = MLPPolicy.from_state(tensors, arch)
+        except (KeyError, ValueError, TypeError, IndexError) as e:
+            raise CheckpointError(f"{wpath}: weights do not fit the recorded architecture ({e})") from None
+        check_policy(wpath, policy)
+        if sim is not None and (policy.obs_dim, policy.act_dim) != (sim.obs_dim, sim.act_dim):
+            raise CheckpointError(f"{wpath}: the policy does not fit this world's dimensions")
+        spath = paths["states.npy"]
+        fake = SimpleNamespace(
+            key=d.name[:12], reached_states=data["reached_states"], successes=data["successes"]
+        )
+        states = check_states(spath, ck.load_array(spath), fake, sim)  # type: ignore[arg-type]
+        if len(states) != data["reached_states"]:
+            raise CheckpointError(f"{spath}: {len(states)} rows, the record says {data['reached_states']}")
+        log = _read_log(paths["log.jsonl"])
+        about = data.get("about") if isinstance(data.get("about"), dict) else {}
+        return StoredEdge(
+            key=d.name,
+            tensors=tensors,
+            architecture=arch,
+            states=states,
+            log=log,
+            successes=data["successes"],
+            episodes=data["episodes"],
+            train_env_steps=data["train_env_steps"],
+            estimate_env_steps=data["estimate_env_steps"],
+            wall_s=float(wall),
+            stop=stop,
+            about=about,
+        )
+
+    # -- writing
+    def put(
+        self,
+        key: EdgeKey,
+        tensors: dict[str, Any],
+        architecture: dict[str, Any],
+        states: np.ndarray,
+        log: list[dict[str, Any]],
+        stats: dict[str, Any],
+        about: dict[str, Any],
+    ) -> bool:
+        """Write the record of ``key`` (replacing a damaged one); False, after a warning,
+        when the store cannot be written (the run goes on without it)."""
+        try:
+            self._put(key, tensors, architecture, states, log, stats, about)
+            return True
+        except (OSError, ValueError) as e:
+            what = getattr(e, "strerror", None) or e
+            self._say("put:" + key.key, f"edge store: cannot write {self.record_dir(key.key)} ({what}); the run goes on without it")
+            return False
+
+    def _put(self, key, tensors, architecture, states, log, stats, about) -> None:
+        self._mark()
+        shard = self.root / key.key[:2]
+        shard.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{key.key}-", dir=shard))
+        try:
+            files = {
+                "policy.safetensors": ck.save_tensors(tmp / "policy.safetensors", tensors),
+                "states.npy": ck.save_array(tmp / "states.npy", states),
+            }
+            ck.atomic_write_text(tmp / "log.jsonl", "".join(json.dumps(r) + "\n" for r in log))
+            files["log.jsonl"] = ck.sha256(tmp / "log.jsonl")
+            record = {
+                "format": FORMAT,
+                "key": key.key,
+                **stats,
+                "reached_states": len(states),
+                "architecture": architecture,
+                "files": files,
+                "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "about": about,
+                "inputs": key.inputs,
+            }
+            ck.write_json(tmp / "record.json", record)
+            os.chmod(tmp, 0o777 & ~ck._umask())
+            final = self.record_dir(key.key)
+            if final.exists() or final.is_symlink():  # refused on read: set it aside first
+                old = shard / f".old-{key.key}-{os.getpid()}-{time.monotonic_ns()}"
+                os.rename(final, old)
+                _remove(old)
+            os.rename(tmp, final)
+        except BaseException:
+            _remove(tmp)
+            raise
+
+    def _mark(self) -> None:
+        marker = self.root / MARKER
+        if not marker.is_file():
+            self.root.mkdir(parents=True, exist_ok=True)
+            ck.write_json(marker, {"format": FORMAT, "what": "dirl edge store"})
+
+    # -- the lock of a key
+    @contextlib.contextmanager
+    def lock(self, key: str) -> Iterator[None]:
+        """Hold ``key``'s lock: one process trains an edge; the others wait, then read it.
+        A store that cannot hold a lock file (read-only) is used without one, after a warning."""
+        path = self.lock_path(key)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            release = _flock(path) if fcntl is not None else _file_lock(path)
+        except OSError as e:
+            self._say("lock:" + key, f"edge store: cannot lock {path} ({e.strerror or e}); going on without the lock")
+            yield
+            return
+        try:
+            yield
+        finally:
+            release()
+
+    # -- listing, size, cleaning
+    def check_root(self) -> None:
+        """A folder that exists must be an edge store (its marker) or empty."""
+        if not self.root.exists():
+            return
+        if not self.root.is_dir():
+            raise DirlError(f"{self.root}: not a folder; --store takes an edge store folder")
+        if not (self.root / MARKER).is_file() and any(self.root.iterdir()):
+            raise DirlError(
+                f"{self.root}: not an edge store (no {MARKER}); give the folder `dirl train "
+                "--store` wrote, or an empty one"
+            )
+
+    def records(self) -> Iterator[Path]:
+        if not self.root.is_dir():
+            return
+        for shard in sorted(self.root.iterdir()):
+            if len(shard.name) != 2 or shard.is_symlink() or not shard.is_dir():
+                continue
+            for d in sorted(shard.iterdir()):
+                if len(d.name) == 64 and not d.name.startswith(".") and d.is_dir():
+                    yield d
+
+    def leftovers(self) -> Iterator[Path]:
+        """Temporary and set-aside folders of writers, and lock files."""
+        if not self.root.is_dir():
+            return
+        for shard in sorted(self.root.iterdir()):
+            if len(shard.name) != 2 or shard.is_symlink() or not shard.is_dir():
+                continue
+            for p in sorted(shard.iterdir()):
+                if p.name.startswith((".tmp-", ".old-")) or p.name.endswith(".lock"):
+                    yield p
+
+
+def _read_log(path: Path) -> list[dict[str, Any]]:
+    if path.stat().st_size > MAX_LOG_BYTES:
+        raise CheckpointError(f"{path}: larger than {MAX_LOG_BYTES >> 20} MiB")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise CheckpointError(f"{path}: not UTF-8 text") from None
+    rows = []
+    for n, line in enumerate(text.splitlines(), 1):
+        try:
+            row = json.loads(line) if len(line) < 1 << 20 else None
+        except (ValueError, RecursionError):
+            row = None
+        if not isinstance(row, dict):
+            raise CheckpointError(f"{path}:{n}: not a log row (one JSON object a line)")
+        rows.append(row)
+    return rows
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        with contextlib.suppress(OSError):
+            path.unlink()
+
+
+def _flock(path: Path) -> Callable[[], None]:
+    """An exclusive flock on ``path`` (waits for the holder); the file may have been removed
+    by `dirl store gc` between open and lock, so the lock counts only on the file still there."""
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666 & ~ck._umask())
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            try:
+                same = os.stat(path, follow_symlinks=False).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+        except BaseException:
+            os.close(fd)
+            raise
+        if same:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            return lambda: os.close(fd)
+        os.close(fd)
+
+
+def _file_lock(path: Path, stale_s: float = STALE_S, poll_s: float = 0.2) -> Callable[[], None]:
+    """Where there is no fcntl: ``O_CREAT | O_EXCL`` on ``path``; the holder touches it every
+    ``stale_s / 10``, and a file nobody touched for ``stale_s`` (a crashed holder) is taken over."""
+    while True:
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666 & ~ck._umask())
+            break
+        except FileExistsError:
+            try:
+                age = time.time() - path.stat().st_mtime
+            except FileNotFoundError:
+                continue
+            if age > stale_s:
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
+                continue
+            time.sleep(poll_s)
+    os.write(fd, f"{os.getpid()}\n".encode())
+    os.close(fd)
+    stop = threading.Event()
+
+    def beat() -> None:
+        while not stop.wait(stale_s / 10):
+            with contextlib.suppress(OSError):
+                os.utime(path)
+
+    t = threading.Thread(target=beat, daemon=True)
+    t.start()
+
+    def release() -> None:
+        stop.set()
+        t.join()
+        with contextlib.suppress(OSError):
+            path.unlink()
+
+    return release
+
+
+def lock_is_held(path: Path) -> bool:
+    """Whether a live process holds the lock file ``path``."""
+    if fcntl is None:
+        try:
+            return time.time() - path.stat().st_mtime <= STALE_S
+        except FileNotFoundError:
+            return False
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError:
+        return False
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    finally:
+        os.close(fd)
+
+
+def remove_stale_lock(path: Path) -> bool:
+    """Remove the lock file ``path`` unless a live process holds it (taken while removing,
+    so no writer gets it in between); True when removed."""
+    if fcntl is None:
+        if lock_is_held(path):
+            return False
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+        return True
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError:
+        return False
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return False
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+        return True
+    finally:
+        os.close(fd)
+
+
+def dir_size(path: Path) -> int:
+    total = 0
+    for p in path.rglob("*") if path.is_dir() else [path]:
+        with contextlib.suppress(OSError):
+            if p.is_file() and not p.is_symlink():
+                total += p.stat().st_size
+    return total

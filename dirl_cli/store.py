@@ -617,3 +617,118 @@ def dir_size(path: Path) -> int:
             if p.is_file() and not p.is_symlink():
                 total += p.stat().st_size
     return total
+
+
+# ------------------------------------------------------------------ ls, du, gc
+
+
+@dataclass
+class Listed:
+    """One record as ``dirl store ls`` shows it (read without checking its tensors)."""
+
+    path: Path
+    size: int
+    age_s: float
+    data: dict[str, Any] | None
+    problem: str = ""
+
+
+def _quick_check(d: Path) -> tuple[dict[str, Any] | None, str]:
+    """A record's JSON and the hashes of its files (no simulator: the tensors' content is
+    checked when a run reads the record); (data, "") or (None, why it is damaged)."""
+    from dirl_cli.jsonio import read_json
+
+    try:
+        if d.is_symlink():
+            return None, "a symlink"
+        data = read_json(d / "record.json", "edge record")
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            return None, "not an edge record"
+        inputs = data.get("inputs")
+        if data.get("key") != d.name or not isinstance(inputs, dict) or digest(inputs) != d.name:
+            return None, "foreign (its inputs do not hash to its name)"
+        hashes = data.get("files")
+        if not isinstance(hashes, dict) or sorted(hashes) != sorted(FILES):
+            return None, "no file list"
+        for name in FILES:
+            p = d / name
+            if p.is_symlink() or not p.is_file() or ck.sha256(p) != hashes[name]:
+                return None, f"{name} is missing or changed"
+        return data, ""
+    except (CheckpointError, OSError, ValueError, TypeError) as e:
+        return None, str(e).split(": ", 1)[-1][:80]
+
+
+def list_records(store: EdgeStore, check: bool = True) -> list[Listed]:
+    now = time.time()
+    out = []
+    for d in store.records():
+        try:
+            age = now - (d / "record.json").stat().st_mtime
+        except OSError:
+            age = now - d.lstat().st_mtime
+        data, problem = _quick_check(d) if check else (None, "")
+        out.append(Listed(d, dir_size(d), max(0.0, age), data, problem))
+    return out
+
+
+@dataclass
+class Cleaned:
+    """What ``dirl store gc`` removed (or would remove, with ``dry_run``)."""
+
+    records: list[Path] = field(default_factory=list)
+    damaged: list[Path] = field(default_factory=list)
+    temporary: list[Path] = field(default_factory=list)
+    locks: list[Path] = field(default_factory=list)
+    bytes: int = 0
+
+
+def collect(store: EdgeStore, older_than_s: float | None, dry_run: bool = False) -> Cleaned:
+    """Remove records unused for ``older_than_s`` (None: none by age), damaged records,
+    temporary folders of writers that died (older than :data:`TEMP_GRACE_S`, their key's
+    lock free) and lock files nobody holds."""
+    out = Cleaned()
+    now = time.time()
+    for item in list_records(store):
+        if item.problem:
+            if not lock_is_held(store.lock_path(item.path.name)):
+                out.damaged.append(item.path)
+                out.bytes += item.size
+        elif older_than_s is not None and item.age_s > older_than_s:
+            out.records.append(item.path)
+            out.bytes += item.size
+    for p in store.leftovers():
+        if p.name.endswith(".lock"):
+            continue
+        key = p.name.split("-")[1] if p.name.count("-") >= 2 else ""
+        try:
+            age = now - p.lstat().st_mtime
+        except OSError:
+            continue
+        if age > TEMP_GRACE_S and not (key and lock_is_held(store.lock_path(key))):
+            out.temporary.append(p)
+            out.bytes += dir_size(p)
+    if dry_run:
+        out.locks = [p for p in store.leftovers() if p.name.endswith(".lock") and not lock_is_held(p)]
+        return out
+    for p in out.records + out.damaged:
+        key = p.name
+        with store.lock(key):  # no reader or writer of the key in between
+            _remove(p)
+    for p in out.temporary:
+        _remove(p)
+    for p in list(store.leftovers()):
+        if p.name.endswith(".lock") and remove_stale_lock(p):
+            out.locks.append(p)
+    return out
+
+
+def parse_age(text: str) -> float:
+    """``30d``, ``12h``, ``90m``, ``45s``, ``2w`` -> seconds (ValueError otherwise)."""
+    import re
+
+    m = re.fullmatch(r"\s*(\d+(?:\.\d+)?)\s*([smhdw])\s*", text or "")
+    if not m:
+        raise ValueError(text)
+    unit = {"s": 1, "m": 60, "h": 3600, "d": 86400, "w": 7 * 86400}[m.group(2)]
+    return float(m.group(1)) * unit

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import pytest
 import yaml
 
 from dirl_cli.callbacks import TrainCallback
@@ -18,6 +19,14 @@ from dirl_cli.callbacks import TrainCallback
 ROOT = Path(__file__).resolve().parents[1]
 PHI2 = ROOT / "specs" / "rooms9" / "phi2.yaml"
 HEAVY = ("torch", "gymnasium", "mujoco", "gymnasium_robotics", "ray", "matplotlib")
+
+
+@pytest.fixture(autouse=True)
+def _no_default_edge_store(monkeypatch):
+    """No test writes to the user's cache, and none reuses another's edges: the default edge
+    store is off (``DIRL_STORE=off``, inherited by child processes); a test that wants a
+    store passes ``--store`` (or sets ``DIRL_STORE``) itself."""
+    monkeypatch.setenv("DIRL_STORE", "off")
 
 
 def dirl(

@@ -1,7 +1,8 @@
-"""Same seed, same results: runs pinned to what the code before the house refactor
-(commit ce43193) produced, seed 0, on a small budget (rooms rows: re-pinned at issue 22).
+"""Same seed, same results: runs pinned to what the code produced, seed 0, on a small
+budget (first recorded before the house refactor, commit ce43193; the rooms rows re-pinned
+at issue 22, every row at issue 21: edge random streams from the edge's key).
 
-Each row was recorded at ce43193 with ``train(override(load_task(TASK), seed=0,
+Each row was recorded with ``train(override(load_task(TASK), seed=0,
 episodes_per_edge=BUDGET), run_dir)``: the chosen path (None: the search found none),
 and per edge [successes, estimate episodes, env_steps, train_env_steps,
 estimate_env_steps]. A change to the search, a learner, the edge episodes, the random
@@ -23,29 +24,29 @@ from dirl_cli.train import override, train
 ROOT = Path(__file__).resolve().parents[1]
 
 PINNED = {
-    # the three rooms rows re-pinned on purpose at issue 22 (rooms edges: a reach reward
-    # shaped along the route, ARS's heading head, edges no route reaches left untrained);
-    # the point-mass row is still ce43193's
+    # every row re-pinned on purpose at issue 21: an edge's random streams derive from its
+    # edge-store key (world, target, safety, start edges' keys, learner, settings, seed),
+    # no longer from (seed, src, dst); before that the rooms rows were issue 22's and the
+    # point-mass row ce43193's
     ("specs/rooms9/phi1.yaml", 3000): (
         [0, 1, 2],
-        {"0-1": [500, 500, 52442, 42256, 10186], "1-2": [500, 500, 36742, 26339, 10403]},
+        {"0-1": [500, 500, 41190, 31044, 10146], "1-2": [500, 500, 39004, 29240, 9764]},
     ),
-    ("specs/rooms9/phi4.yaml", 3000): ([0, 1], {"0-1": [500, 500, 72071, 62000, 10071]}),
+    ("specs/rooms9/phi4.yaml", 3000): ([0, 1], {"0-1": [500, 500, 63581, 53581, 10000]}),
     ("specs/rooms16-open/phi2.yaml", 3000): (
-        [0, 1, 3],
+        [0, 2, 3],
         {
-            "0-1": [500, 500, 72071, 62000, 10071],
-            "0-2": [500, 500, 43192, 33249, 9943],
-            "1-3": [500, 500, 35696, 25196, 10500],
-            "2-3": [500, 500, 45928, 35928, 10000],
+            "0-1": [0, 500, 62922, 52422, 10500],
+            "0-2": [500, 500, 56067, 45935, 10132],
+            "2-3": [500, 500, 36958, 26458, 10500],
         },
     ),
     ("specs/pointmass/two-goals.yaml", 3000): (
         [0, 1, 3],
         {
-            "0-1": [500, 500, 17664, 13717, 3947],
-            "0-2": [498, 500, 25002, 21192, 3810],
-            "1-3": [500, 500, 14289, 10734, 3555],
+            "0-1": [499, 500, 34788, 31965, 2823],
+            "0-2": [487, 500, 35905, 33169, 2736],
+            "1-3": [500, 500, 22922, 20233, 2689],
         },
     ),
 }

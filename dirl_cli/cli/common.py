@@ -77,3 +77,66 @@ def need_extra(module: str, extra: str, what: str) -> None:
             f"{what} needs {module}, which the core install leaves out: "
             f'pip install "dirl[{extra}]"'
         )
+
+
+StoreDir = Annotated[
+    Path | None,
+    typer.Option(
+        "--store",
+        help="Edge store folder: DiRL reuses the edges it holds and adds the ones it trains "
+        "(default: $DIRL_STORE, else $XDG_CACHE_HOME/dirl/edges or ~/.cache/dirl/edges; "
+        "docs/edge-store.md).",
+        show_default=False,
+    ),
+]
+NoStore = Annotated[
+    bool, typer.Option("--no-store", help="Use no edge store: train every edge.")
+]
+
+
+def edge_store(store: Path | None, no_store: bool, method: str | None = None):
+    """The edge store of ``--store DIR`` / ``--no-store`` / the default (``dirl_cli.store``),
+    or None; with ``method``, a method that uses no store gets None (and one line when the
+    user named a store for it)."""
+    from dirl_cli.errors import UsageError
+    from dirl_cli.registry import METHODS
+    from dirl_cli.store import ENV_VAR, EdgeStore, default_dir
+
+    if store is not None and no_store:
+        raise UsageError("--store and --no-store exclude each other")
+    if method is not None and method in METHODS and not METHODS[method].edge_store:
+        if store is not None:
+            err_console.print(
+                f"note: --store is not used: method {method} trains no edges from their keys "
+                "(only dirl reuses edges)",
+                markup=False,
+                highlight=False,
+            )
+        return None
+    if no_store:
+        return None
+    root = store if store is not None else default_dir()
+    if root is None:
+        return None
+
+    def warn(text: str) -> None:
+        err_console.print(f"warning: {text}", markup=False, highlight=False)
+
+    s = EdgeStore(root, warn=warn)
+    try:
+        s.check_root()
+    except DirlError as e:
+        hint = "" if store is not None else f" (the default store; set {ENV_VAR} or pass --store)"
+        raise DirlError(f"{e}{hint}") from None
+    return s
+
+
+def note_unused_store(store: Path | None, jobs: list) -> None:
+    """One line when ``--store`` was given and no job's method uses the edge store."""
+    if store is not None and not any(j.store for j in jobs):
+        err_console.print(
+            "note: --store is not used: none of these methods trains edges from their keys "
+            "(only dirl reuses edges)",
+            markup=False,
+            highlight=False,
+        )

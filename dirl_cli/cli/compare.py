@@ -82,6 +82,13 @@ def parser() -> argparse.ArgumentParser:
         help="with --plot: end every panel's x axis at this many env steps (a close-up, "
         "written as compare-<env>-to-<xmax>.png beside the full plots)",
     )
+    p.add_argument(
+        "--store",
+        type=Path,
+        help="edge store folder for every DiRL job (a shared path on a Ray cluster; default: "
+        "$DIRL_STORE, else ~/.cache/dirl/edges); jobs that need the same edge train it once",
+    )
+    p.add_argument("--no-store", action="store_true", help="no edge store: train every edge")
     p.add_argument("--quiet", "-q", action="store_true", help="print only the summary")
     return p
 
@@ -145,6 +152,9 @@ def main(argv: list[str]) -> None:
     labels = [task_label(t) for t in args.tasks]
     if budget is not None:
         budget.check_tasks(labels)
+    from dirl_cli.cli.common import edge_store, note_unused_store
+
+    store = edge_store(args.store, args.no_store)
 
     def plan(ms: list[str], steps) -> list:
         jobs = []
@@ -157,6 +167,7 @@ def main(argv: list[str]) -> None:
                 budgets=dirl_k if per_edge(m) else None,
                 eval_episodes=args.eval_episodes,
                 env_steps=steps,
+                store=store.root if store is not None else None,
             )
         return jobs
 
@@ -167,7 +178,7 @@ def main(argv: list[str]) -> None:
     # every job checked before any starts (an auto:F budget is known after DiRL's runs,
     # within --budget's own bound)
     known = {k: v for k, v in budget.resolve(labels, [], auto=False).items()} if budget else None
-    plan(methods, known)
+    note_unused_store(args.store, plan(methods, known))
     old_results, old_curves = _old_tables(args.out)
     if budget is not None and budget.needs_dirl:  # DiRL first: auto:F needs its steps
         first = plan([m for m in methods if m == BUDGET_REFERENCE], None)

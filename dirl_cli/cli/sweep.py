@@ -48,6 +48,13 @@ def parser() -> argparse.ArgumentParser:
         "--eval-episodes", type=int, help="eval rollouts (default: the task's eval.episodes)"
     )
     p.add_argument("--no-plots", action="store_true", help="write the CSV only")
+    p.add_argument(
+        "--store",
+        type=Path,
+        help="edge store folder for every DiRL job (a shared path on a Ray cluster; default: "
+        "$DIRL_STORE, else ~/.cache/dirl/edges); jobs that need the same edge train it once",
+    )
+    p.add_argument("--no-store", action="store_true", help="no edge store: train every edge")
     p.add_argument("--quiet", "-q", action="store_true", help="print only the summary")
     return p
 
@@ -73,6 +80,9 @@ def main(argv: list[str]) -> None:
     for t in args.tasks:
         if not t.is_file():
             raise DirlError(f"{t}: no such task file")
+    from dirl_cli.cli.common import edge_store, note_unused_store
+
+    store = edge_store(args.store, args.no_store)
     jobs = plan_jobs(
         args.tasks,
         args.seeds,
@@ -81,7 +91,9 @@ def main(argv: list[str]) -> None:
         methods=args.methods,
         eval_episodes=args.eval_episodes,
         workers=args.workers,
+        store=store.root if store is not None else None,
     )
+    note_unused_store(args.store, jobs)
     chosen = args.backend or ("ray" if ray_available() else "process")
     backend = make_backend(chosen, args.jobs, args.address, args.workers)
     where = f" ({backend.where})" if chosen == "ray" else ""

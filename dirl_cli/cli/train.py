@@ -10,7 +10,15 @@ from typing import Annotated, Any
 
 import typer
 
-from dirl_cli.cli.common import TrustCode, console, err_console, say_imports
+from dirl_cli.cli.common import (
+    NoStore,
+    StoreDir,
+    TrustCode,
+    console,
+    edge_store,
+    err_console,
+    say_imports,
+)
 from dirl_cli.errors import UsageError
 from dirl_cli.limits import MAX_EPISODES, MAX_PROCESSES, MAX_SEED
 from dirl_cli.registry import METHODS, method_entry
@@ -37,7 +45,8 @@ class _Progress:
         self.graph = None
         self.last_line = 0.0
         self.t0 = time.perf_counter()
-        self.trained = 0  # edges trained (or loaded from the run) so far
+        self.trained = 0  # edges trained (or loaded from the run or the edge store) so far
+        self.from_store = 0  # of those, edges read from the edge store
         self.steps = 0  # env steps of those edges
         self.seen: dict[str, int] = {}  # edge key -> env steps counted (a retry adds the rest)
         base = self
@@ -97,15 +106,22 @@ class _Progress:
             def on_edge_end(self, edge, rec):
                 base.stop_bar()
                 base.trained += edge.key not in base.seen
+                base.from_store += edge.key not in base.seen and bool(rec.reused_env_steps)
                 before = base.seen.get(edge.key, 0)  # a retry's record counts the attempts before
                 grown = int(rec.env_steps) >= before
                 base.steps += int(rec.env_steps) - before if grown else int(rec.env_steps)
                 base.seen[edge.key] = int(rec.env_steps)
                 lo, hi = rec.ci95
+                cost = (
+                    f"reused from the edge store (record {rec.store_key[:12]}): "
+                    f"{rec.reused_env_steps:,} env steps saved"
+                    if rec.reused_env_steps and not rec.retries
+                    else f"{rec.env_steps:,} env steps, {rec.wall_s:.1f} s"
+                )
                 base.say(
                     f"edge u{edge.src} -> u{edge.dst} [{rec.target}]: p = {rec.estimate:.3f} "
                     f"[{lo:.3f}, {hi:.3f}] ({rec.successes}/{rec.episodes}), "
-                    f"{rec.env_steps:,} env steps, {rec.wall_s:.1f} s; " + base.overall()
+                    f"{cost}; " + base.overall()
                 )
                 for r in rec.retries:
                     n, why = r["attempt"] + 1, r["stop"]
@@ -121,9 +137,10 @@ class _Progress:
     def overall(self, steps: int = 0) -> str:
         """Progress of the whole run: edges trained of those in the graph, steps, elapsed."""
         known = len(self.graph.edges) if self.graph is not None else 0
+        reused = f" ({self.from_store} from the edge store)" if self.from_store else ""
         return (
-            f"run: {self.trained}/{known} edges trained, {self.steps + steps:,} env steps, "
-            f"{time.perf_counter() - self.t0:.1f} s elapsed"
+            f"run: {self.trained}/{known} edges trained{reused}, {self.steps + steps:,} env "
+            f"steps, {time.perf_counter() - self.t0:.1f} s elapsed"
         )
 
     def say(self, text: str) -> None:
@@ -217,6 +234,8 @@ def register(app: typer.Typer) -> None:
         quiet: Annotated[
             bool, typer.Option("--quiet", "-q", help="Print only the result.")
         ] = False,
+        store: StoreDir = None,
+        no_store: NoStore = False,
         trust_code: TrustCode = False,
     ) -> None:
         """Learn a policy for a task with its method (train.method, default dirl) and save it in a run directory."""
@@ -244,7 +263,9 @@ def register(app: typer.Typer) -> None:
             run_dir = resume
             from dirl_cli import checkpoint as ck
 
-            progress.graph_note = method_entry(ck.read_manifest(run_dir).method).graph_note
+            run_method = ck.read_manifest(run_dir).method
+            progress.graph_note = method_entry(run_method).graph_note
+            edges = edge_store(store, no_store, run_method)
             t0 = time.perf_counter()
             try:
                 manifest = train(
@@ -253,6 +274,7 @@ def register(app: typer.Typer) -> None:
                     callback=progress.cb,
                     trust_code=trust_code,
                     workers=workers,
+                    store=edges,
                 )
             except KeyboardInterrupt:
                 progress.stop_bar()
@@ -281,10 +303,11 @@ def register(app: typer.Typer) -> None:
             from dirl_cli.train import default_run_dir
 
             progress.graph_note = method_entry(task.train.method).graph_note
+            edges = edge_store(store, no_store, task.train.method)
             run_dir = out or default_run_dir(task)
             t0 = time.perf_counter()
             try:
-                manifest = train(task, run_dir, callback=progress.cb, workers=workers)
+                manifest = train(task, run_dir, callback=progress.cb, workers=workers, store=edges)
             except KeyboardInterrupt:
                 progress.stop_bar()
                 err_console.print(
@@ -309,11 +332,15 @@ def register(app: typer.Typer) -> None:
             what = f"path {path}; {bound_words(counts)}"
         else:  # a method without a path: its last learning-curve point
             what = f"{manifest.method}; " + _last_curve_point(run_dir)
-        console.print(
-            f"done: {what}; {manifest.total_env_steps:,} env steps; {wall:.1f} s",
-            markup=False,
-            highlight=False,
-        )
+        steps = f"{manifest.total_env_steps:,} env steps"
+        reused = [r for r in manifest.edges.values() if r.reused_env_steps]
+        if reused and manifest.trained_env_steps is not None:
+            saved = sum(r.reused_env_steps for r in reused)
+            steps += (
+                f" ({manifest.trained_env_steps:,} trained by this run; {len(reused)} "
+                f"edge{'' if len(reused) == 1 else 's'} reused from the edge store saved {saved:,})"
+            )
+        console.print(f"done: {what}; {steps}; {wall:.1f} s", markup=False, highlight=False)
         console.print(
             f"run saved in {run_dir}; next: dirl eval {run_dir}", markup=False, highlight=False
         )

@@ -50,6 +50,9 @@ class Job:
     env_steps: int | None = None
     """A method's budget in env steps (``train.<method>.env_steps``: SPECTRL, TLTL, QRM,
     CRM, HRM, R-avi)."""
+    store: str | None = None
+    """The edge store folder (absolute; a shared path on a Ray cluster) of a method that
+    uses one (DiRL); None: none. Jobs that need the same edge train it once."""
 
     @property
     def id(self) -> str:
@@ -98,6 +101,7 @@ def plan_jobs(
     eval_episodes: int | None = None,
     workers: int = 1,
     env_steps: int | dict[str, int] | None = None,
+    store: Path | str | None = None,
 ) -> list[Job]:
     """The grid task x method x budget x seed, in that order (each task file is loaded and
     checked first, so a bad file fails the sweep before any job starts). ``budgets`` None:
@@ -105,8 +109,9 @@ def plan_jobs(
     ``env_steps``: the budget in env steps of every method that has one (``env_steps`` in
     its settings: SPECTRL, TLTL, QRM, CRM, HRM, R-avi), one for all tasks or one per task
     label (a task left out keeps its method's own); the job's name then ends in
-    ``-b<steps>``."""
+    ``-b<steps>``. ``store``: the edge store folder of the jobs whose method uses one."""
     from dirl_cli.bind import task_graph
+    from dirl_cli.registry import method_entry
     from dirl_cli.config import load_task
     from dirl_cli.train import override
 
@@ -144,6 +149,11 @@ def plan_jobs(
                             edges=edges,
                             workers=workers,
                             env_steps=steps,
+                            store=(
+                                str(Path(store).expanduser().resolve())
+                                if store is not None and method_entry(method).edge_store
+                                else None
+                            ),
                         )
                     )
     return jobs
@@ -269,12 +279,17 @@ def _train_and_eval(job: Job, row: dict[str, Any]) -> None:
     from dirl_cli.train import override, train
 
     run_dir = Path(job.run_dir)
+    store = None
+    if job.store is not None:
+        from dirl_cli.store import EdgeStore
+
+        store = EdgeStore(job.store)
     t0 = time.perf_counter()
     try:
         if (run_dir / "manifest.json").exists():
             m = ck.read_manifest(run_dir)
             if not m.complete:
-                m = train(run_dir=run_dir, resume=True, workers=job.workers)
+                m = train(run_dir=run_dir, resume=True, workers=job.workers, store=store)
         else:
             task = override(
                 load_task(job.task_file),
@@ -282,7 +297,9 @@ def _train_and_eval(job: Job, row: dict[str, Any]) -> None:
                 episodes_per_edge=job.budget,
                 method=job.method,
             )
-            m = train(with_env_steps(task, job.env_steps), run_dir, workers=job.workers)
+            m = train(
+                with_env_steps(task, job.env_steps), run_dir, workers=job.workers, store=store
+            )
     except TrainingError as e:
         if not (run_dir / "manifest.json").exists():  # the method refused the task
             row.update(status="refused", error=str(e).splitlines()[0][:300])

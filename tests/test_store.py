@@ -1,0 +1,515 @@
+"""The edge store (dirl_cli/store.py): same results warm or cold, partial reuse, damaged
+and foreign records, the lock per key across processes, `dirl store ls/du/gc`, and every
+method other than DiRL untouched by a store."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from dirl_cli import store as store_mod
+from dirl_cli.checkpoint import read_manifest
+from dirl_cli.config import load_task
+from dirl_cli.registry import METHODS
+from dirl_cli.store import EdgeStore
+from dirl_cli.train import override, train
+from tests.conftest import ROOT, cli
+
+SPECS = ROOT / "specs"
+BUDGET = 1200  # episodes per edge: every edge here is solved or plateaus well within it
+
+
+def tiny(task_file: Path, budget: int = BUDGET, seed: int = 0):
+    return override(load_task(task_file), episodes_per_edge=budget, seed=seed)
+
+
+def run_files(run_dir: Path) -> dict[str, str]:
+    """sha256 of every edge policy, states and log file of a run."""
+    return {
+        str(p.relative_to(run_dir)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for folder in ("edges", "states", "logs")
+        for p in sorted((run_dir / folder).glob("*"))
+    }
+
+
+def result(run_dir: Path) -> tuple:
+    """What a run learned: path, per-edge estimates and steps, the judged curve row."""
+    m = read_manifest(run_dir)
+    edges = {
+        k: (r.successes, r.episodes, r.env_steps, r.start_path, r.store_key)
+        for k, r in m.edges.items()
+    }
+    row = json.loads((run_dir / "curve.jsonl").read_text().splitlines()[0])
+    return m.path, edges, m.total_env_steps, row["success"], row["stage_reached"]
+
+
+def warnings_of(store: EdgeStore) -> list[str]:
+    seen: list[str] = []
+    store.warn = seen.append
+    return seen
+
+
+# ------------------------------------------------------------------ same results
+
+
+def test_warm_run_is_bit_identical_to_the_cold_run(tmp_path):
+    task = tiny(SPECS / "rooms9" / "phi2.yaml")
+    store = EdgeStore(tmp_path / "store")
+    cold = train(task, tmp_path / "cold", store=store)
+    warm = train(task, tmp_path / "warm", store=store)
+    assert run_files(tmp_path / "cold") == run_files(tmp_path / "warm")
+    assert result(tmp_path / "cold") == result(tmp_path / "warm")
+    assert cold.trained_env_steps == cold.total_env_steps > 0
+    assert warm.trained_env_steps == 0 and warm.total_env_steps == cold.total_env_steps
+    for k, rec in warm.edges.items():
+        assert rec.reused_env_steps == rec.env_steps == cold.edges[k].env_steps
+        assert rec.store_key == cold.edges[k].store_key and store.has(rec.store_key)
+    row = json.loads((tmp_path / "warm" / "curve.jsonl").read_text())
+    assert row["trained_env_steps"] == 0 and row["reused_edges"] == len(warm.edges)
+    assert "reused_edges" not in json.loads((tmp_path / "cold" / "curve.jsonl").read_text())
+    # a store changes nothing: the same run without one
+    train(task, tmp_path / "none")
+    assert run_files(tmp_path / "none") == run_files(tmp_path / "cold")
+    assert result(tmp_path / "none") == result(tmp_path / "cold")
+    # the warm run is a normal run: eval, resume (a no-op) and its checks need no store
+    shutil.rmtree(tmp_path / "store")
+    code, out, err = cli_run(["eval", tmp_path / "warm", "--episodes", "20"])
+    assert code == 0, err
+    assert train(run_dir=tmp_path / "warm", resume=True).path == warm.path
+
+
+def cli_run(args):
+    proc = subprocess.run(
+        [sys.executable, "-m", "dirl_cli", *map(str, args)],
+        capture_output=True, text=True, cwd=ROOT, timeout=300,
+    )  # fmt: skip
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def test_16_rooms_phi1_to_phi5_in_sequence_reuse_every_shared_edge(tmp_path):
+    """The issue's sequence on the shipped tasks (small budget): phi1..phi5 trained in order
+    with one store; phi5 then equals its cold run bit for bit, and the sequence trains
+    about what phi5 alone does (the full-budget figures: benchmarks/store_sequence.py)."""
+    store = EdgeStore(tmp_path / "store")
+    trained = []
+    for i in range(1, 6):
+        m = train(tiny(SPECS / "rooms16-open" / f"phi{i}.yaml"), tmp_path / f"seq{i}", store=store)
+        trained.append(m.trained_env_steps)
+    cold = train(tiny(SPECS / "rooms16-open" / "phi5.yaml"), tmp_path / "cold5")
+    assert run_files(tmp_path / "seq5") == run_files(tmp_path / "cold5")
+    assert result(tmp_path / "seq5") == result(tmp_path / "cold5")
+    assert sum(trained) <= 1.1 * cold.total_env_steps
+    assert trained[0] > 0 and trained[4] < cold.total_env_steps  # phi5 reused phi1..phi4's
+
+
+def test_partial_reuse_equals_the_cold_run(tmp_path):
+    """phi3 after phi2 (its first segments) reuses those edges and trains the rest: the
+    run equals phi3's cold run."""
+    store = EdgeStore(tmp_path / "store")
+    train(tiny(SPECS / "rooms9" / "phi2.yaml"), tmp_path / "phi2", store=store)
+    part = train(tiny(SPECS / "rooms9" / "phi3.yaml"), tmp_path / "warm", store=store)
+    train(tiny(SPECS / "rooms9" / "phi3.yaml"), tmp_path / "cold")
+    assert run_files(tmp_path / "warm") == run_files(tmp_path / "cold")
+    assert result(tmp_path / "warm") == result(tmp_path / "cold")
+    reused = [k for k, r in part.edges.items() if r.reused_env_steps]
+    assert reused and len(reused) < len(part.edges)
+    assert part.trained_env_steps == part.total_env_steps - sum(
+        part.edges[k].reused_env_steps for k in reused
+    )
+
+
+def test_a_changed_setting_or_seed_is_another_edge(tmp_path):
+    store = EdgeStore(tmp_path / "store")
+    base = tiny(SPECS / "rooms9" / "phi1.yaml")
+    a = train(base, tmp_path / "a", store=store)
+    other_seed = train(override(base, seed=1), tmp_path / "b", store=store)
+    ars = dataclasses.replace(base.learner, top=14)
+    other_ars = train(dataclasses.replace(base, learner=ars), tmp_path / "c", store=store)
+    est = dataclasses.replace(base.train, estimate_episodes=400)
+    other_est = train(dataclasses.replace(base, train=est), tmp_path / "d", store=store)
+    for m in (other_seed, other_ars, other_est):
+        assert m.trained_env_steps == m.total_env_steps  # nothing reused
+        assert {r.store_key for r in m.edges.values()}.isdisjoint(
+            r.store_key for r in a.edges.values()
+        )
+
+
+def test_resume_uses_the_runs_own_edges_then_the_store(tmp_path):
+    from tests.conftest import StopAfter
+
+    task = tiny(SPECS / "rooms9" / "phi2.yaml")
+    store = EdgeStore(tmp_path / "store")
+    train(task, tmp_path / "cold", store=store)
+    with pytest.raises(KeyboardInterrupt):  # stopped after its first edge (no store)
+        train(task, tmp_path / "part", callback=StopAfter(1, "on_edge_end"))
+    first = read_manifest(tmp_path / "part").edges
+    m = train(run_dir=tmp_path / "part", resume=True, store=store)
+    own = [k for k in first]
+    assert all(not m.edges[k].reused_env_steps for k in own)  # the run's own edge first
+    assert any(r.reused_env_steps for k, r in m.edges.items() if k not in own)
+    assert run_files(tmp_path / "part") == run_files(tmp_path / "cold")
+    assert result(tmp_path / "part") == result(tmp_path / "cold")
+
+
+def test_workers_use_the_store(tmp_path):
+    task = tiny(SPECS / "rooms9" / "phi2.yaml")
+    store = EdgeStore(tmp_path / "store")
+    cold = train(task, tmp_path / "cold", store=store, workers=2)
+    warm = train(task, tmp_path / "warm", store=store, workers=2)
+    assert run_files(tmp_path / "cold") == run_files(tmp_path / "warm")
+    assert cold.trained_env_steps == cold.total_env_steps and warm.trained_env_steps == 0
+    assert len(list(store.records())) == len(cold.edges)
+
+
+# ------------------------------------------------------------------ keys
+
+
+def fetch_keys(task_file: Path, n: int) -> list[str]:
+    """The keys of the first ``n`` edges of the task's only path, from the start."""
+    from dirl_cli.bind import bind_task
+    from dirl_cli.methods.edges import edge_key
+    from dirl_cli.store import digest, world_identity
+
+    b = bind_task(load_task(task_file))
+    world = digest(world_identity(b.task.env, "restore"))
+    keys, u = [], b.graph.initial
+    for _ in range(n):
+        (e,) = b.graph.outgoing(u)
+        keys.append(edge_key(b, e, keys, world))
+        u = e.dst
+    return [k.key for k in keys]
+
+
+def test_fetch_pick_and_place_tasks_share_their_first_three_edges():
+    a = fetch_keys(SPECS / "fetch" / "pick-and-place.yaml", 4)
+    b = fetch_keys(SPECS / "fetch" / "pick-and-place-static.yaml", 4)
+    assert a[:3] == b[:3] and a[3] != b[3]
+
+
+def test_the_key_depends_on_the_world_and_the_code_it_loads(tmp_path):
+    from dirl_cli.config import load_env_file
+    from dirl_cli.store import digest, world_identity
+
+    env9 = load_env_file(ROOT / "envs" / "rooms9.yaml")
+    renamed = dataclasses.replace(env9, name="my-rooms")
+    moved = dataclasses.replace(env9, start_room=(1, 1))
+    assert digest(world_identity(env9, "restore")) == digest(world_identity(renamed, "restore"))
+    assert digest(world_identity(env9, "restore")) != digest(world_identity(moved, "restore"))
+    assert digest(world_identity(env9, "restore")) != digest(world_identity(env9, "replay"))
+    mod = tmp_path / "storekeymod.py"
+    mod.write_text("X = 1\n")
+    sys.path.insert(0, str(tmp_path))
+    try:
+        before = store_mod.code_digest(["storekeymod"])
+        mod.write_text("X = 2\n")
+        assert store_mod.code_digest(["storekeymod"]) != before
+    finally:
+        sys.path.remove(str(tmp_path))
+
+
+# ------------------------------------------------------------------ damaged records
+
+
+def _one_record(store: EdgeStore) -> Path:
+    return next(iter(store.records()))
+
+
+def _truncate(d: Path, outside: Path) -> None:
+    p = d / "policy.safetensors"
+    p.write_bytes(p.read_bytes()[:50])
+
+
+def _flip(d: Path, outside: Path) -> None:
+    p = d / "states.npy"
+    raw = bytearray(p.read_bytes())
+    raw[-3] ^= 0xFF
+    p.write_bytes(bytes(raw))
+
+
+def _rehashed_nan(d: Path, outside: Path) -> None:
+    """NaN weights with the record's hashes fixed up: only the content check catches it."""
+    import numpy as np
+    from safetensors.numpy import load, save
+
+    p = d / "policy.safetensors"
+    t = load(p.read_bytes())
+    t["layers.0.weight"] = np.full_like(t["layers.0.weight"], np.nan)
+    p.write_bytes(save(t))
+    rec = json.loads((d / "record.json").read_text())
+    rec["files"]["policy.safetensors"] = hashlib.sha256(p.read_bytes()).hexdigest()
+    (d / "record.json").write_text(json.dumps(rec))
+
+
+def _foreign(d: Path, outside: Path) -> None:
+    """Another edge's record under this one's name."""
+    other = [q for q in d.parent.parent.glob("*/*") if q.is_dir() and q.name != d.name][0]
+    shutil.rmtree(d)
+    shutil.copytree(other, d)
+
+
+def _symlink_out(d: Path, outside: Path) -> None:
+    target = outside / "states.npy"
+    shutil.copy(d / "states.npy", target)
+    (d / "states.npy").unlink()
+    (d / "states.npy").symlink_to(target)
+
+
+def _dir_symlink(d: Path, outside: Path) -> None:
+    shutil.copytree(d, outside / "rec")
+    shutil.rmtree(d)
+    d.symlink_to(outside / "rec", target_is_directory=True)
+
+
+def _garbage_json(d: Path, outside: Path) -> None:
+    (d / "record.json").write_text("[" * 100_000)
+
+
+DAMAGE = {
+    "truncated": _truncate,
+    "flipped": _flip,
+    "rehashed-nan": _rehashed_nan,
+    "foreign": _foreign,
+    "symlink-file": _symlink_out,
+    "symlink-dir": _dir_symlink,
+    "deep-json": _garbage_json,
+}
+
+
+@pytest.fixture(scope="module")
+def trained_store(tmp_path_factory):
+    base = tmp_path_factory.mktemp("storebase")
+    task = tiny(SPECS / "rooms9" / "phi2.yaml")
+    train(task, base / "cold", store=EdgeStore(base / "store"))
+    return base
+
+
+@pytest.mark.parametrize("kind", sorted(DAMAGE))
+def test_a_damaged_record_is_refused_with_a_warning_and_retrained(kind, tmp_path, trained_store):
+    shutil.copytree(trained_store / "store", tmp_path / "store", symlinks=True)
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    store = EdgeStore(tmp_path / "store")
+    said = warnings_of(store)
+    d = sorted(store.records())[0]
+    DAMAGE[kind](d, outside)
+    before_outside = sorted(p.name for p in outside.rglob("*"))
+    m = train(tiny(SPECS / "rooms9" / "phi2.yaml"), tmp_path / "run", store=store)
+    assert len(said) == 1 and d.name[:12] in said[0] and "retrained" in said[0]
+    assert "\n" not in said[0] and "Traceback" not in said[0]
+    assert run_files(tmp_path / "run") == run_files(trained_store / "cold")
+    rec = [r for r in m.edges.values() if r.store_key == d.name][0]
+    assert rec.reused_env_steps == 0  # trained again
+    assert not d.is_symlink() and store.get(_KEYS[d.name], None) is not None  # replaced
+    assert sorted(p.name for p in outside.rglob("*")) == before_outside  # nothing outside
+
+
+_KEYS: dict = {}  # key name -> EdgeKey, of every key a store was asked for
+
+
+@pytest.fixture(autouse=True)
+def _collect_keys(monkeypatch):
+    """Remember every key a store is asked for (to read a record back by its name)."""
+    real = EdgeStore.get
+
+    def get(self, key, sim):
+        _KEYS[key.key] = key
+        return real(self, key, sim)
+
+    monkeypatch.setattr(EdgeStore, "get", get)
+
+
+def test_a_damaged_record_in_dirl_train_is_one_warning_line(tmp_path, trained_store):
+    shutil.copytree(trained_store / "store", tmp_path / "store")
+    d = sorted(EdgeStore(tmp_path / "store").records())[0]
+    _truncate(d, tmp_path)
+    code, out, err = cli_run(
+        ["train", SPECS / "rooms9" / "phi2.yaml", "--episodes-per-edge", BUDGET,
+         "--out", tmp_path / "run", "--store", tmp_path / "store"]
+    )  # fmt: skip
+    assert code == 0, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("warning: edge store: ") and d.name in lines[0]
+    assert "reused from the edge store" in out and "trained by this run" in out
+
+
+# ------------------------------------------------------------------ the lock
+
+
+CHILD = """
+import sys, json
+from pathlib import Path
+from dirl_cli.config import load_task
+from dirl_cli.store import EdgeStore
+from dirl_cli.train import override, train
+task = override(load_task(sys.argv[1]), episodes_per_edge=int(sys.argv[2]))
+m = train(task, Path(sys.argv[3]), store=EdgeStore(sys.argv[4]))
+print(json.dumps({"trained": m.trained_env_steps, "total": m.total_env_steps}))
+"""
+
+
+def test_two_processes_that_need_the_same_edges_train_each_once(tmp_path):
+    task = SPECS / "rooms9" / "phi2.yaml"
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", CHILD, str(task), str(BUDGET), str(tmp_path / f"run{i}"),
+             str(tmp_path / "store")],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        for i in range(2)
+    ]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert all(p.returncode == 0 for p in procs), outs
+    got = [json.loads(o.strip().splitlines()[-1]) for o, _ in outs]
+    train(tiny(task), tmp_path / "cold")
+    cold = read_manifest(tmp_path / "cold").total_env_steps
+    assert got[0]["total"] == got[1]["total"] == cold
+    assert got[0]["trained"] + got[1]["trained"] == cold  # every edge trained once
+    assert run_files(tmp_path / "run0") == run_files(tmp_path / "run1") == run_files(
+        tmp_path / "cold"
+    )
+
+
+def test_file_locks_without_fcntl_wait_and_take_over_stale_ones(tmp_path, monkeypatch):
+    monkeypatch.setattr(store_mod, "fcntl", None)
+    store = EdgeStore(tmp_path / "store")
+    key = "ab" * 32
+    order: list[str] = []
+    with store.lock(key):
+        t = threading.Thread(target=lambda: _hold(store, key, order))
+        t.start()
+        time.sleep(0.5)
+        order.append("first done")
+    t.join(10)
+    assert order == ["first done", "second"]
+    assert not store.lock_path(key).exists()
+    # a crashed holder's lock file, untouched for longer than the stale limit
+    store.lock_path(key).write_text("12345\n")
+    old = time.time() - store_mod.STALE_S - 5
+    os.utime(store.lock_path(key), (old, old))
+    t0 = time.perf_counter()
+    with store.lock(key):
+        pass
+    assert time.perf_counter() - t0 < 5
+
+
+def _hold(store, key, order):
+    with store.lock(key):
+        order.append("second")
+
+
+# ------------------------------------------------------------------ ls, du, gc
+
+
+def test_store_ls_du_gc(tmp_path, trained_store, capsys):
+    shutil.copytree(trained_store / "store", tmp_path / "store")
+    s = tmp_path / "store"
+    records = sorted(EdgeStore(s).records())
+    code, out, err = cli(capsys, "store", "ls", "--store", s)
+    assert code == 0 and len(out.splitlines()) == len(records) == 2
+    assert all("rooms9" in line and "ars" in line and "seed 0" in line for line in out.splitlines())
+    assert "reach(2, 0)" in out and "/500)" in out and "env steps" in out
+    code, out, err = cli(capsys, "store", "du", "--store", s)
+    assert code == 0 and "2 records" in out
+    # leftovers of a writer that died, a damaged record, a stale lock
+    tmp = s / records[0].name[:2] / f".tmp-{records[0].name}-dead"
+    tmp.mkdir()
+    (tmp / "policy.safetensors").write_bytes(b"x")
+    old = time.time() - store_mod.TEMP_GRACE_S - 10
+    os.utime(tmp, (old, old))
+    _flip(records[1], tmp_path)
+    EdgeStore(s).lock_path(records[0].name).write_text("1\n")
+    code, out, err = cli(capsys, "store", "gc", "--store", s, "--dry-run")
+    assert code == 0 and "would remove 0 unused and 1 damaged" in out and tmp.exists()
+    code, out, err = cli(capsys, "store", "gc", "--store", s)
+    assert code == 0 and "removed 0 unused and 1 damaged record, 1 temporary folder" in out
+    assert not tmp.exists() and not records[1].exists() and records[0].exists()
+    assert not list(s.glob("*/*.lock"))
+    code, out, err = cli(capsys, "store", "gc", "--store", s, "--older-than", "0s")
+    assert code == 0 and not records[0].exists()
+    code, out, err = cli(capsys, "store", "ls", "--store", s)
+    assert code == 0 and "no records" in out
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["store", "gc", "--older-than", "3 fortnights"], "not a duration"),
+        (["store", "ls", "--store", "{tmp}/missing"], "no such edge store"),
+        (["store", "du", "--store", "{tmp}/file"], "not a folder"),
+        (["store", "gc", "--store", "{tmp}/folder"], "not an edge store"),
+        (["train", str(SPECS / "rooms9" / "phi1.yaml"), "--store", "{tmp}/x", "--no-store"],
+         "exclude each other"),
+        (["train", str(SPECS / "rooms9" / "phi1.yaml"), "--store", "{tmp}/folder"],
+         "not an edge store"),
+    ],
+)  # fmt: skip
+def test_bad_store_flags_and_paths_are_one_line_errors(args, message, tmp_path, capsys, monkeypatch):
+    (tmp_path / "file").write_text("x")
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "folder" / "mine.txt").write_text("keep me")
+    monkeypatch.setenv("DIRL_STORE", str(tmp_path / "default"))
+    code, out, err = cli(capsys, *[a.format(tmp=tmp_path) for a in args])
+    assert code in (1, 2) and message in err and len(err.strip().splitlines()) == 1
+    assert "Traceback" not in err and (tmp_path / "folder" / "mine.txt").exists()
+    if args[0] == "store":
+        assert code == 1
+
+
+def test_the_default_store_is_in_the_users_cache(tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv("DIRL_STORE")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    assert store_mod.default_dir() == tmp_path / "cache" / "dirl" / "edges"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert store_mod.default_dir() == tmp_path / "home" / ".cache" / "dirl" / "edges"
+    monkeypatch.setenv("DIRL_STORE", "off")
+    assert store_mod.default_dir() is None
+    monkeypatch.setenv("DIRL_STORE", str(tmp_path / "mine"))
+    code, out, err = cli(
+        capsys, "train", SPECS / "rooms9" / "phi1.yaml", "--episodes-per-edge", BUDGET,
+        "--out", tmp_path / "run", "--quiet",
+    )  # fmt: skip
+    assert code == 0, err
+    assert len(list(EdgeStore(tmp_path / "mine").records())) == len(
+        read_manifest(tmp_path / "run").edges
+    )
+
+
+# ------------------------------------------------------------------ other methods
+
+
+@pytest.mark.parametrize("method", [m for m in METHODS if not METHODS[m].edge_store])
+def test_a_store_never_changes_another_methods_run(method, tmp_path, capsys):
+    from tests.methods.test_conformance import task_text
+
+    task_file = tmp_path / "task.yaml"
+    task_file.write_text(task_text("rooms", method))
+    store = EdgeStore(tmp_path / "store")
+    with_store = train(load_task(task_file), tmp_path / "with", store=store)
+    without = train(load_task(task_file), tmp_path / "without")
+    assert not (tmp_path / "store").exists()  # never written, never created
+    assert with_store.trained_env_steps is None and with_store.total_env_steps == without.total_env_steps
+
+    def files(run: Path) -> dict[str, str]:
+        return {
+            str(p.relative_to(run)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(run.rglob("*"))
+            if p.is_file() and p.name not in ("manifest.json", "curve.jsonl", "lock")
+        }
+
+    assert files(tmp_path / "with") == files(tmp_path / "without")
+    code, out, err = cli(
+        capsys, "train", task_file, "--out", tmp_path / "cli", "--store", tmp_path / "store", "-q"
+    )
+    assert code == 0 and err.count("--store is not used") == 1
+    assert not (tmp_path / "store").exists()

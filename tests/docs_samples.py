@@ -30,9 +30,13 @@ ELLIPSIS = "..."
 HEARTBEAT = re.compile(r"^\s+\.\.\. ")  # `dirl train`'s timed progress lines (every 10 s)
 
 
+HEX = re.compile(r"\b(?=[0-9a-f]*[0-9])(?=[0-9a-f]*[a-f])[0-9a-f]{8,64}\b")
+"""A hex digest (an edge store key): it changes with every number that went into it."""
+
+
 def mask(line: str) -> str:
-    """A line with every number replaced by ``#`` and trailing blanks dropped."""
-    return NUMBER.sub("#", line).rstrip()
+    """A line with every number and hex digest replaced by ``#``, trailing blanks dropped."""
+    return NUMBER.sub("#", HEX.sub("#", line)).rstrip()
 
 
 @dataclass
@@ -143,6 +147,9 @@ def regenerate(page: Path, check: bool = False) -> list[str]:
 
 
 def main(argv: list[str]) -> int:
+    # no default edge store: a page's runs must not reuse edges of this machine's cache
+    # (a page that shows the store names its own folder with --store)
+    os.environ["DIRL_STORE"] = "off"
     root = Path(__file__).resolve().parents[1]
     check = "--check" in argv
     stale = []

@@ -49,6 +49,7 @@ DOCS = ROOT / "docs"
 
 TRAIN_BUDGETS = {  # task file -> --episodes-per-edge the test uses (the docs show the full budgets)
     "specs/rooms9/phi5.yaml": 12000,  # the obstacle edge needs ~8k episodes
+    "my-phi5.yaml": 12000,  # getting-started's edited phi5: the same budget reuses phi5's edges
     "specs/pointmass/two-goals.yaml": 1200,
 }
 DEFAULT_TRAIN_BUDGET = 6000  # rooms edges stop early once solved

@@ -8,7 +8,10 @@ For each world and seed: every task's cold run (its env steps and judged success
 sequence phi1, phi2, ..., phi5 into one empty store (each run's trained_env_steps, what it
 spent itself, and its judged success), and whether the sequence's phi5 is bit-identical to
 phi5's cold run (path, every edge policy, states and log file, the judged curve row). One
-markdown row per world and seed: the sequence's trained steps against phi5 alone.
+markdown row per world and seed: the sequence's trained steps against phi5 alone, and
+against the distinct edges of the five cold runs (each edge key's cost counted once: what
+the sequence must train at least; 16-rooms phi5 contains phi1..phi4, 9-rooms phi1 and phi2
+have edges phi5 does not).
 """
 
 from __future__ import annotations
@@ -47,10 +50,11 @@ def one(world: str, seed: int, budget: int, tmp: Path) -> dict:
             load_task(ROOT / "specs" / world / f"phi{i}.yaml"), seed=seed, episodes_per_edge=budget
         )
 
-    cold, seq = {}, {}
+    cold, seq, distinct = {}, {}, {}
     for i in range(1, 6):
         m = train(task(i), tmp / f"cold{i}")
         cold[i] = {"steps": m.total_env_steps, **judged(tmp / f"cold{i}")}
+        distinct.update({r.store_key: r.env_steps for r in m.edges.values()})
     store = EdgeStore(tmp / "store")
     for i in range(1, 6):
         m = train(task(i), tmp / f"seq{i}", store=store)
@@ -66,6 +70,7 @@ def one(world: str, seed: int, budget: int, tmp: Path) -> dict:
         and read_manifest(tmp / "seq5").path == read_manifest(tmp / "cold5").path
     )
     return {"world": world, "seed": seed, "budget": budget, "cold": cold, "sequence": seq,
+            "distinct_edges": len(distinct), "distinct_steps": sum(distinct.values()),
             "phi5_bit_identical": same}  # fmt: skip
 
 
@@ -78,8 +83,9 @@ def main(argv: list[str]) -> int:
     args = ap.parse_args(argv)
     rows = []
     print("| world | seed | cold phi1..phi5 env steps (M) | sequence trained (M) | "
-          "phi5 alone (M) | ratio | success cold = sequence | phi5 bit-identical |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|")
+          "phi5 alone (M) | ratio | distinct edges of the five (M) | ratio | "
+          "success cold = sequence | phi5 bit-identical |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for world in args.worlds:
         for seed in args.seeds:
             with tempfile.TemporaryDirectory(prefix="dirl-store-seq-") as tmp:
@@ -91,8 +97,10 @@ def main(argv: list[str]) -> int:
             same_success = all(
                 r["cold"][i]["success"] == r["sequence"][i]["success"] for i in range(1, 6)
             )
+            union = r["distinct_steps"]
             print(f"| {world} | {seed} | {cold / 1e6:.2f} | {trained / 1e6:.3f} | "
-                  f"{alone / 1e6:.3f} | {trained / alone:.3f} | {same_success} | "
+                  f"{alone / 1e6:.3f} | {trained / alone:.3f} | {union / 1e6:.3f} "
+                  f"({r['distinct_edges']}) | {trained / union:.3f} | {same_success} | "
                   f"{r['phi5_bit_identical']} |", flush=True)  # fmt: skip
     if args.out is not None:
         args.out.write_text("".join(json.dumps(r) + "\n" for r in rows))

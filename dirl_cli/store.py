@@ -280,11 +280,10 @@ class EdgeStore:
                 f"{path}: a symlink (to {real}); a store record holds only its own files"
             )
 
-    def _read(self, d: Path, key: EdgeKey, sim: Any) -> StoredEdge:
-        from dirl_cli.algos.nets import MLPPolicy
-        from dirl_cli.integrity import check_policy, check_states
+    def _record(self, d: Path, key: EdgeKey) -> tuple[dict[str, Any], dict[str, Path]]:
+        """``record.json`` of ``d`` checked (format, its key, its inputs, counts, types) and
+        the paths of its files, each a plain file inside the store with its recorded hash."""
         from dirl_cli.jsonio import read_json
-        from dirl_cli.tensorcheck import check_tensors
 
         self._inside(d)
         rpath = d / "record.json"
@@ -329,12 +328,23 @@ class EdgeStore:
                     f"{p}: checksum does not match its record (the file was changed or truncated)"
                 )
             paths[name] = p
+        return data, paths
+
+    def _read(self, d: Path, key: EdgeKey, sim: Any) -> StoredEdge:
+        from dirl_cli.algos.nets import MLPPolicy
+        from dirl_cli.integrity import check_policy, check_states
+        from dirl_cli.tensorcheck import check_tensors
+
+        data, paths = self._record(d, key)
+        arch, wall, stop = data["architecture"], data["wall_s"], data["stop"]
         wpath = paths["policy.safetensors"]
         tensors = check_tensors(wpath, ck.load_tensors(wpath))
         try:
             policy = MLPPolicy.from_state(tensors, arch)
         except (KeyError, ValueError, TypeError, IndexError) as e:
-            raise CheckpointError(f"{wpath}: weights do not fit the recorded architecture ({e})") from None
+            raise CheckpointError(
+                f"{wpath}: weights do not fit the recorded architecture ({e})"
+            ) from None
         check_policy(wpath, policy)
         if sim is not None and (policy.obs_dim, policy.act_dim) != (sim.obs_dim, sim.act_dim):
             raise CheckpointError(f"{wpath}: the policy does not fit this world's dimensions")
@@ -344,7 +354,9 @@ class EdgeStore:
         )
         states = check_states(spath, ck.load_array(spath), fake, sim)  # type: ignore[arg-type]
         if len(states) != data["reached_states"]:
-            raise CheckpointError(f"{spath}: {len(states)} rows, the record says {data['reached_states']}")
+            raise CheckpointError(
+                f"{spath}: {len(states)} rows, the record says {data['reached_states']}"
+            )
         log = _read_log(paths["log.jsonl"])
         about = data.get("about") if isinstance(data.get("about"), dict) else {}
         return StoredEdge(
@@ -380,7 +392,10 @@ class EdgeStore:
             return True
         except (OSError, ValueError) as e:
             what = getattr(e, "strerror", None) or e
-            self._say("put:" + key.key, f"edge store: cannot write {self.record_dir(key.key)} ({what}); the run goes on without it")
+            self._say(
+                "put:" + key.key,
+                f"edge store: cannot write {self.record_dir(key.key)} ({what}); the run goes on without it",
+            )
             return False
 
     def _put(self, key, tensors, architecture, states, log, stats, about) -> None:
@@ -434,7 +449,10 @@ class EdgeStore:
             path.parent.mkdir(parents=True, exist_ok=True)
             release = _flock(path) if fcntl is not None else _file_lock(path)
         except OSError as e:
-            self._say("lock:" + key, f"edge store: cannot lock {path} ({e.strerror or e}); going on without the lock")
+            self._say(
+                "lock:" + key,
+                f"edge store: cannot lock {path} ({e.strerror or e}); going on without the lock",
+            )
             yield
             return
         try:
@@ -508,7 +526,9 @@ def _flock(path: Path) -> Callable[[], None]:
     """An exclusive flock on ``path`` (waits for the holder); the file may have been removed
     by `dirl store gc` between open and lock, so the lock counts only on the file still there."""
     while True:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666 & ~ck._umask())
+        fd = os.open(
+            path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666 & ~ck._umask()
+        )
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
             try:
@@ -709,7 +729,9 @@ def collect(store: EdgeStore, older_than_s: float | None, dry_run: bool = False)
             out.temporary.append(p)
             out.bytes += dir_size(p)
     if dry_run:
-        out.locks = [p for p in store.leftovers() if p.name.endswith(".lock") and not lock_is_held(p)]
+        out.locks = [
+            p for p in store.leftovers() if p.name.endswith(".lock") and not lock_is_held(p)
+        ]
         return out
     for p in out.records + out.damaged:
         key = p.name

@@ -83,7 +83,7 @@ def test_warm_run_is_bit_identical_to_the_cold_run(tmp_path):
     assert result(tmp_path / "none") == result(tmp_path / "cold")
     # the warm run is a normal run: eval, resume (a no-op) and its checks need no store
     shutil.rmtree(tmp_path / "store")
-    code, out, err = cli_run(["eval", tmp_path / "warm", "--episodes", "20"])
+    code, _out, err = cli_run(["eval", tmp_path / "warm", "--episodes", "20"])
     assert code == 0, err
     assert train(run_dir=tmp_path / "warm", resume=True).path == warm.path
 
@@ -252,7 +252,7 @@ def _rehashed_nan(d: Path, outside: Path) -> None:
 
 def _foreign(d: Path, outside: Path) -> None:
     """Another edge's record under this one's name."""
-    other = [q for q in d.parent.parent.glob("*/*") if q.is_dir() and q.name != d.name][0]
+    other = next(q for q in d.parent.parent.glob("*/*") if q.is_dir() and q.name != d.name)
     shutil.rmtree(d)
     shutil.copytree(other, d)
 
@@ -307,7 +307,7 @@ def test_a_damaged_record_is_refused_with_a_warning_and_retrained(kind, tmp_path
     assert len(said) == 1 and d.name[:12] in said[0] and "retrained" in said[0]
     assert "\n" not in said[0] and "Traceback" not in said[0]
     assert run_files(tmp_path / "run") == run_files(trained_store / "cold")
-    rec = [r for r in m.edges.values() if r.store_key == d.name][0]
+    rec = next(r for r in m.edges.values() if r.store_key == d.name)
     assert rec.reused_env_steps == 0  # trained again
     assert not d.is_symlink() and store.get(_KEYS[d.name], None) is not None  # replaced
     assert sorted(p.name for p in outside.rglob("*")) == before_outside  # nothing outside
@@ -361,10 +361,20 @@ def test_two_processes_that_need_the_same_edges_train_each_once(tmp_path):
     task = SPECS / "rooms9" / "phi2.yaml"
     procs = [
         subprocess.Popen(
-            [sys.executable, "-c", CHILD, str(task), str(BUDGET), str(tmp_path / f"run{i}"),
-             str(tmp_path / "store")],
-            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-c",
+                CHILD,
+                str(task),
+                str(BUDGET),
+                str(tmp_path / f"run{i}"),
+                str(tmp_path / "store"),
+            ],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         for i in range(2)
     ]
     outs = [p.communicate(timeout=300) for p in procs]
@@ -374,8 +384,8 @@ def test_two_processes_that_need_the_same_edges_train_each_once(tmp_path):
     cold = read_manifest(tmp_path / "cold").total_env_steps
     assert got[0]["total"] == got[1]["total"] == cold
     assert got[0]["trained"] + got[1]["trained"] == cold  # every edge trained once
-    assert run_files(tmp_path / "run0") == run_files(tmp_path / "run1") == run_files(
-        tmp_path / "cold"
+    assert (
+        run_files(tmp_path / "run0") == run_files(tmp_path / "run1") == run_files(tmp_path / "cold")
     )
 
 
@@ -414,11 +424,11 @@ def test_store_ls_du_gc(tmp_path, trained_store, capsys):
     shutil.copytree(trained_store / "store", tmp_path / "store")
     s = tmp_path / "store"
     records = sorted(EdgeStore(s).records())
-    code, out, err = cli(capsys, "store", "ls", "--store", s)
+    code, out, _err = cli(capsys, "store", "ls", "--store", s)
     assert code == 0 and len(out.splitlines()) == len(records) == 2
     assert all("rooms9" in line and "ars" in line and "seed 0" in line for line in out.splitlines())
     assert "reach(2, 0)" in out and "/500)" in out and "env steps" in out
-    code, out, err = cli(capsys, "store", "du", "--store", s)
+    code, out, _err = cli(capsys, "store", "du", "--store", s)
     assert code == 0 and "2 records" in out
     # leftovers of a writer that died, a damaged record, a stale lock
     tmp = s / records[0].name[:2] / f".tmp-{records[0].name}-dead"
@@ -428,15 +438,15 @@ def test_store_ls_du_gc(tmp_path, trained_store, capsys):
     os.utime(tmp, (old, old))
     _flip(records[1], tmp_path)
     EdgeStore(s).lock_path(records[0].name).write_text("1\n")
-    code, out, err = cli(capsys, "store", "gc", "--store", s, "--dry-run")
+    code, out, _err = cli(capsys, "store", "gc", "--store", s, "--dry-run")
     assert code == 0 and "would remove 0 unused and 1 damaged" in out and tmp.exists()
-    code, out, err = cli(capsys, "store", "gc", "--store", s)
+    code, out, _err = cli(capsys, "store", "gc", "--store", s)
     assert code == 0 and "removed 0 unused and 1 damaged record, 1 temporary folder" in out
     assert not tmp.exists() and not records[1].exists() and records[0].exists()
     assert not list(s.glob("*/*.lock"))
-    code, out, err = cli(capsys, "store", "gc", "--store", s, "--older-than", "0s")
+    code, _out, _err = cli(capsys, "store", "gc", "--store", s, "--older-than", "0s")
     assert code == 0 and not records[0].exists()
-    code, out, err = cli(capsys, "store", "ls", "--store", s)
+    code, out, _err = cli(capsys, "store", "ls", "--store", s)
     assert code == 0 and "no records" in out
 
 
@@ -453,12 +463,14 @@ def test_store_ls_du_gc(tmp_path, trained_store, capsys):
          "not an edge store"),
     ],
 )  # fmt: skip
-def test_bad_store_flags_and_paths_are_one_line_errors(args, message, tmp_path, capsys, monkeypatch):
+def test_bad_store_flags_and_paths_are_one_line_errors(
+    args, message, tmp_path, capsys, monkeypatch
+):
     (tmp_path / "file").write_text("x")
     (tmp_path / "folder").mkdir()
     (tmp_path / "folder" / "mine.txt").write_text("keep me")
     monkeypatch.setenv("DIRL_STORE", str(tmp_path / "default"))
-    code, out, err = cli(capsys, *[a.format(tmp=tmp_path) for a in args])
+    code, _out, err = cli(capsys, *[a.format(tmp=tmp_path) for a in args])
     assert code in (1, 2) and message in err and len(err.strip().splitlines()) == 1
     assert "Traceback" not in err and (tmp_path / "folder" / "mine.txt").exists()
     if args[0] == "store":
@@ -475,7 +487,7 @@ def test_the_default_store_is_in_the_users_cache(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("DIRL_STORE", "off")
     assert store_mod.default_dir() is None
     monkeypatch.setenv("DIRL_STORE", str(tmp_path / "mine"))
-    code, out, err = cli(
+    code, _out, err = cli(
         capsys, "train", SPECS / "rooms9" / "phi1.yaml", "--episodes-per-edge", BUDGET,
         "--out", tmp_path / "run", "--quiet",
     )  # fmt: skip
@@ -498,7 +510,10 @@ def test_a_store_never_changes_another_methods_run(method, tmp_path, capsys):
     with_store = train(load_task(task_file), tmp_path / "with", store=store)
     without = train(load_task(task_file), tmp_path / "without")
     assert not (tmp_path / "store").exists()  # never written, never created
-    assert with_store.trained_env_steps is None and with_store.total_env_steps == without.total_env_steps
+    assert (
+        with_store.trained_env_steps is None
+        and with_store.total_env_steps == without.total_env_steps
+    )
 
     def files(run: Path) -> dict[str, str]:
         return {
@@ -508,7 +523,7 @@ def test_a_store_never_changes_another_methods_run(method, tmp_path, capsys):
         }
 
     assert files(tmp_path / "with") == files(tmp_path / "without")
-    code, out, err = cli(
+    code, _out, err = cli(
         capsys, "train", task_file, "--out", tmp_path / "cli", "--store", tmp_path / "store", "-q"
     )
     assert code == 0 and err.count("--store is not used") == 1

@@ -24,7 +24,9 @@ def _open(store: Path | None, must_exist: bool = True):
         raise DirlError(f"no edge store: {ENV_VAR} is off; pass --store DIR")
     s = EdgeStore(root)
     if store is not None and must_exist and not s.root.exists():
-        raise DirlError(f"{s.root}: no such edge store (give the folder `dirl train --store` wrote)")
+        raise DirlError(
+            f"{s.root}: no such edge store (give the folder `dirl train --store` wrote)"
+        )
     s.check_root()
     return s
 

@@ -22,11 +22,11 @@ from dirl_cli.envs.edge import EdgeTask, roll_out
 from dirl_cli.errors import CheckpointError
 from dirl_cli.graph import Always, Edge
 from dirl_cli.integrity import check_policy, check_states
-from dirl_cli.tensorcheck import check_tensors
 from dirl_cli.record import EdgeRecord
 from dirl_cli.registry import learner
 from dirl_cli.spec.printer import to_text
 from dirl_cli.store import EdgeKey, EdgeStore, StoredEdge, key_words, make_key
+from dirl_cli.tensorcheck import check_tensors
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
     from dirl_cli.bind import Bound

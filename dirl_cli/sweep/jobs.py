@@ -111,8 +111,8 @@ def plan_jobs(
     label (a task left out keeps its method's own); the job's name then ends in
     ``-b<steps>``. ``store``: the edge store folder of the jobs whose method uses one."""
     from dirl_cli.bind import task_graph
-    from dirl_cli.registry import method_entry
     from dirl_cli.config import load_task
+    from dirl_cli.registry import method_entry
     from dirl_cli.train import override
 
     _check_grid(task_files, seeds, budgets, methods, eval_episodes)

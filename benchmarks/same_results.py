@@ -10,7 +10,8 @@ estimate_env_steps]. The budgets are small (3000 episodes per edge; 10000 where 
 no path), so the whole check takes about a minute on 2 cores. tests/test_same_results.py
 pins four of these rows in the default test run. Since issue 22 (the route-shaped reach
 reward, ARS's heading head, unreachable edges left untrained) the rooms rows differ on
-purpose; the test pins the new ones.
+purpose, and since issue 21 (edge random streams from the edge's key) every row does; the
+test pins the new ones.
 """
 
 from __future__ import annotations

@@ -528,3 +528,29 @@ def test_a_store_never_changes_another_methods_run(method, tmp_path, capsys):
     )
     assert code == 0 and err.count("--store is not used") == 1
     assert not (tmp_path / "store").exists()
+
+
+# ------------------------------------------------------------------ the run record's new keys
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda m: m.update(trained_env_steps=m["total_env_steps"] + 1), "trained_env_steps"),
+        (lambda m: m.update(trained_env_steps=-1), "trained_env_steps"),
+        (lambda m: m.update(trained_env_steps="all"), "trained_env_steps"),
+        (lambda m: next(iter(m["edges"].values())).update(store_key="abc"), "store_key"),
+        (lambda m: next(iter(m["edges"].values())).update(reused_env_steps=10**9), "reused_env_steps"),
+        (lambda m: next(iter(m["edges"].values())).update(reused_env_steps=True), "reused_env_steps"),
+    ],
+)  # fmt: skip
+def test_the_manifests_store_keys_are_checked(change, message, trained_store, tmp_path):
+    from dirl_cli.errors import CheckpointError
+    from dirl_cli.record import RunManifest
+
+    m = json.loads((trained_store / "cold" / "manifest.json").read_text())
+    assert m["trained_env_steps"] == m["total_env_steps"]
+    assert all(len(e["store_key"]) == 64 and "reused_env_steps" not in e for e in m["edges"].values())
+    change(m)
+    with pytest.raises(CheckpointError, match=message):
+        RunManifest.from_json(m, "manifest.json")

@@ -138,17 +138,25 @@ def code_digest(modules: list[str]) -> dict[str, str]:
     return out
 
 
-def world_identity(env: Any, start_mode: str) -> dict[str, Any]:
+STATE_FIELDS = ("state", "state_attributes", "pool")
+"""Env-file fields that say how states are saved and how many copies hold them, not how
+the world moves: left out of the identity the random streams derive from."""
+
+
+def world_identity(env: Any, start_mode: str, streams: bool = False) -> dict[str, Any]:
     """What makes a world the same world: its definition (without its name, which labels
     it), the sha256 of every Python module it loads (a factory, a plugin, a predicates
     module: editing one invalidates its edges), the simulator libraries' versions, and
-    whether states are restored or replayed."""
+    whether states are restored or replayed. ``streams``: the identity edge random streams
+    derive from, the same for a world whose states are restored and for the same world
+    replayed (:data:`STATE_FIELDS` left out, ``restore``), so both learn the same policies."""
     from importlib.metadata import PackageNotFoundError, version
 
     from dirl_cli.dataclass_yaml import to_plain
     from dirl_cli.integrity import code_modules
 
-    definition = {k: v for k, v in to_plain(env).items() if k not in ("name", "description")}
+    drop = ("name", "description", *(STATE_FIELDS if streams else ()))
+    definition = {k: v for k, v in to_plain(env).items() if k not in drop}
     libs: dict[str, str] = {}
     if env.kind != "rooms":
         for dist in ("gymnasium", "gymnasium-robotics", "mujoco"):
@@ -161,30 +169,35 @@ def world_identity(env: Any, start_mode: str) -> dict[str, Any]:
         "definition": definition,
         "code": code_digest(code_modules(env)),
         "libraries": libs,
-        "start_mode": start_mode,
+        "start_mode": "restore" if streams else start_mode,
     }
 
 
 @dataclass(frozen=True)
 class EdgeKey:
-    """One edge's key: ``inputs`` (what is hashed), ``key`` (the record's name), ``base``
-    (the key of its first attempt: the random streams'), ``storable`` (False when a start
-    state came from an edge that has no key, in a run written before the store)."""
+    """One edge's key: ``inputs`` (what is hashed), ``key`` (the record's name),
+    ``stream`` (what its random streams derive from: the key of its first attempt as if
+    the world restored states; a replay-mode edge learns what the restore-mode edge does),
+    ``storable`` (False when a start state came from an edge that has no key, in a run
+    written before the store)."""
 
     inputs: dict[str, Any]
     key: str
-    base: str
+    stream: str
     storable: bool = True
 
     def retry(self, attempt: int, episodes: int) -> EdgeKey:
-        """The key of a fresh-seed retry: its own record, the same streams' base."""
+        """The key of a fresh-seed retry: its own record, the first attempt's streams."""
         inputs = {**self.inputs, "attempt": attempt, "episodes": episodes}
-        return EdgeKey(inputs, digest(inputs), self.base, self.storable)
+        return EdgeKey(inputs, digest(inputs), self.stream, self.storable)
 
 
-def make_key(inputs: dict[str, Any], storable: bool = True) -> EdgeKey:
+def make_key(
+    inputs: dict[str, Any], stream_inputs: dict[str, Any], storable: bool = True
+) -> EdgeKey:
     key = digest(inputs)
-    return EdgeKey(inputs, key, key, storable)
+    stream = key if stream_inputs == inputs else digest(stream_inputs)
+    return EdgeKey(inputs, key, stream, storable)
 
 
 # ------------------------------------------------------------------ records

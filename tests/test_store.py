@@ -182,10 +182,11 @@ def fetch_keys(task_file: Path, n: int) -> list[str]:
 
     b = bind_task(load_task(task_file))
     world = digest(world_identity(b.task.env, "restore"))
+    streams = digest(world_identity(b.task.env, "restore", streams=True))
     keys, u = [], b.graph.initial
     for _ in range(n):
         (e,) = b.graph.outgoing(u)
-        keys.append(edge_key(b, e, keys, world))
+        keys.append(edge_key(b, e, keys, world, None, streams))
         u = e.dst
     return [k.key for k in keys]
 
@@ -206,6 +207,10 @@ def test_the_key_depends_on_the_world_and_the_code_it_loads(tmp_path):
     assert digest(world_identity(env9, "restore")) == digest(world_identity(renamed, "restore"))
     assert digest(world_identity(env9, "restore")) != digest(world_identity(moved, "restore"))
     assert digest(world_identity(env9, "restore")) != digest(world_identity(env9, "replay"))
+    # the streams do not depend on how states are saved (rooms: stream world = key world)
+    assert digest(world_identity(env9, "replay", streams=True)) == digest(
+        world_identity(env9, "restore")
+    )
     mod = tmp_path / "storekeymod.py"
     mod.write_text("X = 1\n")
     sys.path.insert(0, str(tmp_path))

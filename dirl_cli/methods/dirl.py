@@ -127,6 +127,7 @@ class _EdgeTrainer:
         self.store = ctx.store
         mode = "restore" if self.b.sim.can_restore else "replay"
         self.world = digest(world_identity(task.env, mode))
+        self.stream_world = digest(world_identity(task.env, mode, streams=True))
         self.keys: dict[str, EdgeKey] = {}  # edge key -> the key of its policy and states
         self.pool = (
             EdgePool(ctx.run_dir, ctx.workers - 1, self.store) if ctx.workers > 1 else None
@@ -150,7 +151,8 @@ class _EdgeTrainer:
 
     def key(self, edge: Edge, path: list[Edge]) -> EdgeKey:
         """The edge's key from the start states ``path`` reached (its first attempt's)."""
-        return edge_key(self.b, edge, [self.keys[e.key] for e in path], self.world, self.batch)
+        start = [self.keys[e.key] for e in path]
+        return edge_key(self.b, edge, start, self.world, self.batch, self.stream_world)
 
     def record_key(self, edge: Edge, path: list[Edge], rec: EdgeRecord) -> EdgeKey:
         """The key of a saved edge's policy and states: its recorded ``store_key`` (a retry's
@@ -158,7 +160,7 @@ class _EdgeTrainer:
         makes the edge and every edge after it unstorable."""
         k = self.key(edge, path)
         if not rec.store_key:
-            return EdgeKey(k.inputs, k.key, k.base, storable=False)
+            return EdgeKey(k.inputs, k.key, k.stream, storable=False)
         if rec.store_key == k.key:
             return k
         from dirl_cli.methods.edges import _episodes_per_iteration
@@ -169,7 +171,7 @@ class _EdgeTrainer:
             r = k.retry(n, self.b.task.train.episodes_per_edge - spent * per_iter)
             if r.key == rec.store_key:
                 return r
-        return EdgeKey(k.inputs, rec.store_key, k.base, storable=False)
+        return EdgeKey(k.inputs, rec.store_key, k.stream, storable=False)
 
     def cached(self, edge: Edge, path: list[Edge]) -> EdgeRecord | None:
         rec = self.m.edges.get(edge.key)

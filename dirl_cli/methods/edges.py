@@ -33,9 +33,9 @@ if TYPE_CHECKING:  # annotations only: a method module never imports the binding
 
 
 def edge_rng(key: EdgeKey, purpose: int) -> np.random.Generator:
-    """Independent, order-free random streams: the edge's key (its first attempt's) and
-    ``purpose``; the seed is one of the key's inputs."""
-    return np.random.default_rng([*key_words(key.base), purpose])
+    """Independent, order-free random streams: the edge's key (its first attempt's, as if
+    the world restored states) and ``purpose``; the seed is one of the key's inputs."""
+    return np.random.default_rng([*key_words(key.stream), purpose])
 
 
 TRAIN_SETTINGS = (
@@ -56,11 +56,15 @@ def edge_key(
     start: list[EdgeKey],
     world: str,
     batch: int | None = None,
+    stream_world: str | None = None,
 ) -> EdgeKey:
     """The key of ``edge`` started from the states the path of edges keyed ``start`` reached
     (none: the initial distribution) in the world of identity digest ``world``: its
     canonical target and safety, the learner and its settings, the train settings that
-    change an edge (:data:`TRAIN_SETTINGS`), the estimate's batch and the seed."""
+    change an edge (:data:`TRAIN_SETTINGS`), the estimate's batch and the seed. Its random
+    streams come from the same inputs with ``stream_world`` (the world's identity as if it
+    restored states; default ``world``) and the start edges' streams: a replay-mode run
+    learns what a restore-mode run of the same world learns, in records of its own."""
     from dirl_cli.dataclass_yaml import to_plain
     from dirl_cli.store import EDGE_VERSION, FORMAT
 
@@ -77,7 +81,8 @@ def edge_key(
         "estimate_batch": batch,
         "seed": task.seed,
     }
-    return make_key(inputs, all(k.storable for k in start))
+    streams = {**inputs, "world": stream_world or world, "start": [k.stream for k in start]}
+    return make_key(inputs, streams, all(k.storable for k in start))
 
 
 def edge_task(bound: Bound, edge: Edge, start_states: np.ndarray) -> EdgeTask:

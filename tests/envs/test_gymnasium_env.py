@@ -285,9 +285,11 @@ def _train_and_eval(tmp: Path, name: str, env: Path, capsys) -> tuple[dict, dict
 
 def test_pointmass_end_to_end_restore_and_replay(tmp_path, capsys):
     restore, r_eval = _train_and_eval(tmp_path, "restore", POINTMASS, capsys)
-    replay, p_eval = _train_and_eval(
-        tmp_path, "replay", pointmass_env(tmp_path, "pm-replay", restorable=False), capsys
-    )
+    # the same world with its states replayed (`state: replay`): the same edge random
+    # streams (an edge's streams derive from its world, not from how its states are saved)
+    env = pointmass_env(tmp_path, "pm-replay")
+    env.write_text(env.read_text() + "state: replay\n")
+    replay, p_eval = _train_and_eval(tmp_path, "replay", env, capsys)
     assert restore["start_mode"] == "restore" and replay["start_mode"] == "replay"
     assert restore["status"] == replay["status"] == "complete"
     assert r_eval["success_rate"] > 0.5

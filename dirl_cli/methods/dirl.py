@@ -253,18 +253,14 @@ class _EdgeTrainer:
             self.cb.on_iteration(edge, info)
             return None
 
-        if out is not None:
-            pass
-        elif old is not None:  # a retry, here: its log goes after the earlier runs'
+        if out is None and fut is not None and not fut.cancel():
+            out = fut.result()  # trained in a worker (no per-iteration progress from there)
+        elif out is None:  # trained here (a retry: on the budget left, its own stream)
+            attempt = 0 if old is None else len(old.retries) + 1
             out = train_once(self.store, key, self.b, edge, lambda: train_edge(
                 self.b, edge, start, self.prefix(path), self.batch, on_iter,
-                attempt=len(old.retries) + 1, episodes=episodes, key=key))  # fmt: skip
-        elif fut is not None and not fut.cancel():
-            out = fut.result()  # trained in a worker (no per-iteration progress from there)
-        else:
-            out = train_once(self.store, key, self.b, edge, lambda: train_edge(
-                self.b, edge, start, self.prefix(path), self.batch, on_iter, key=key))  # fmt: skip
-        if old is not None:
+                attempt=attempt, episodes=episodes, key=key))  # fmt: skip
+        if old is not None:  # a retry's log goes after the earlier runs'
             out = after_retry(old, read_log(self.run_dir, old), out)
         tensors, arch = out.policy.to_state()
         rec = self.record(edge, path_keys, len(start), out, arch)

@@ -556,7 +556,9 @@ def test_the_manifests_store_keys_are_checked(change, message, trained_store, tm
 
     m = json.loads((trained_store / "cold" / "manifest.json").read_text())
     assert m["trained_env_steps"] == m["total_env_steps"]
-    assert all(len(e["store_key"]) == 64 and "reused_env_steps" not in e for e in m["edges"].values())
+    assert all(
+        len(e["store_key"]) == 64 and "reused_env_steps" not in e for e in m["edges"].values()
+    )
     change(m)
     with pytest.raises(CheckpointError, match=message):
         RunManifest.from_json(m, "manifest.json")

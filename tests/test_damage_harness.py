@@ -257,6 +257,7 @@ ONE_KINDS = {
     "manifest status": _set(status="bogus"),
     "manifest total_env_steps -1": _set(total_env_steps=-1),
     "manifest total_env_steps NaN": _set(total_env_steps=float("nan")),
+    "manifest trained_env_steps above the total": _set(trained_env_steps=10**15),
     "manifest path to a missing edge": missing_edge,
     "manifest unknown key": _set(zzz_unknown={"a": 1}),
     "manifest seed a string": _set(seed="zero"),

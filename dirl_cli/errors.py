@@ -123,4 +123,4 @@ class UntrustedCodeError(DirlError):
 
 
 class UsageError(DirlError):
-    """Bad or conflicting command-line options (exit code 2, click's convention)."""
+    """Bad or conflicting command-line options (exit code 1, as every bad input)."""

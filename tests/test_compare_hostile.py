@@ -18,22 +18,22 @@ T = str(ROOT / "specs" / "rooms9" / "phi1.yaml")
 BIG = "100000000000000"  # 1e14, as an integer
 
 ARGS = [
-    (["compare", T, "--seeds", "9223372036854775808"], 2, "--seeds: 9223372036854775808"),
-    (["compare", T, "--dirl-budgets", BIG, "--methods", "dirl"], 2, "`episodes_per_edge` must be"),
-    (["compare", T, "--eval-episodes", "100000000000"], 2, "`episodes` must be at most"),
-    (["compare", T, "--methods", "qrm,qrm"], 2, "--methods repeats a method"),
-    (["compare", T, "--dirl-budgets", "5,5"], 2, "--dirl-budgets repeats a value"),
-    (["compare", T, T], 2, "the same task file is given twice"),
-    (["compare", T, "--budget", "5000000000000", "--methods", "qrm"], 2, "`env_steps` must be"),
-    (["sweep", T, T, "--seeds", "0"], 2, "the same task file is given twice"),
-    (["sweep", T, "--seeds", "9223372036854775808"], 2, "--seeds: 9223372036854775808"),
-    (["sweep", T, "--seeds", "0", "--budgets", BIG], 2, "`episodes_per_edge` must be"),
-    (["sweep", T, "--seeds", "0", "--eval-episodes", "100000000000"], 2, "`episodes` must be"),
-    (["sweep", T, "--seeds", "0", "0"], 2, "--seeds repeats a value"),
-    (["sweep", T, "--seeds", "0", "--methods", "qrm", "qrm"], 2, "--methods repeats a method"),
-    (["compare", "--plot", "--xmax", "nan"], 2, "--xmax must be a positive number"),
-    (["compare", "--plot", "--xmax", "inf"], 2, "--xmax must be a positive number"),
-    (["compare", "--plot", "--xmax", "-5"], 2, "--xmax must be a positive number"),
+    (["compare", T, "--seeds", "9223372036854775808"], 1, "--seeds: 9223372036854775808"),
+    (["compare", T, "--dirl-budgets", BIG, "--methods", "dirl"], 1, "`episodes_per_edge` must be"),
+    (["compare", T, "--eval-episodes", "100000000000"], 1, "`episodes` must be at most"),
+    (["compare", T, "--methods", "qrm,qrm"], 1, "--methods repeats a method"),
+    (["compare", T, "--dirl-budgets", "5,5"], 1, "--dirl-budgets repeats a value"),
+    (["compare", T, T], 1, "the same task file is given twice"),
+    (["compare", T, "--budget", "5000000000000", "--methods", "qrm"], 1, "`env_steps` must be"),
+    (["sweep", T, T, "--seeds", "0"], 1, "the same task file is given twice"),
+    (["sweep", T, "--seeds", "9223372036854775808"], 1, "--seeds: 9223372036854775808"),
+    (["sweep", T, "--seeds", "0", "--budgets", BIG], 1, "`episodes_per_edge` must be"),
+    (["sweep", T, "--seeds", "0", "--eval-episodes", "100000000000"], 1, "`episodes` must be"),
+    (["sweep", T, "--seeds", "0", "0"], 1, "--seeds repeats a value"),
+    (["sweep", T, "--seeds", "0", "--methods", "qrm", "qrm"], 1, "--methods repeats a method"),
+    (["compare", "--plot", "--xmax", "nan"], 1, "--xmax must be a positive number"),
+    (["compare", "--plot", "--xmax", "inf"], 1, "--xmax must be a positive number"),
+    (["compare", "--plot", "--xmax", "-5"], 1, "--xmax must be a positive number"),
 ]
 
 
@@ -116,6 +116,6 @@ def test_plot_names_never_leave_the_folder_and_tasks_go_to_pages(tmp_path):
 )  # fmt: skip
 def test_process_counts_are_bounded(tmp_path, args):
     code, _, err, problem = runner.run_cli([*args, "--out", str(tmp_path / "out")])
-    assert (code, problem) == (2, ""), err
+    assert (code, problem) == (1, ""), err
     assert "1024" in err or "at least 1" in err, err
     assert not (tmp_path / "out" / "runs").exists()

@@ -285,7 +285,7 @@ def test_cli(trained, capsys):
             continue  # the `onnx` extra is not installed: that check comes after it
         with pytest.raises(SystemExit) as e:
             app(["export", str(trained["dir"]), "-o", str(out), *args])
-        assert e.value.code == 2  # usage errors: click's convention
+        assert e.value.code == 1  # usage errors exit 1, as every bad input
         assert msg in capsys.readouterr().err
 
 

@@ -94,7 +94,7 @@ def test_cli_unknown_method_is_one_line(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         app(["train", str(p), "--method", "dril", "--out", str(tmp_path / "r")])
     err = capsys.readouterr().err
-    assert e.value.code == 2 and "did you mean `dirl`" in err and "Traceback" not in err
+    assert e.value.code == 1 and "did you mean `dirl`" in err and "Traceback" not in err
 
 
 @dataclasses.dataclass

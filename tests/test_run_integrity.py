@@ -422,7 +422,7 @@ def test_out_into_a_foreign_folder_is_refused(tmp_path, capsys):
 def test_trust_code_without_resume_is_a_usage_error(tmp_path, capsys):
     (tmp_path / "tiny.yaml").write_text(TASK)
     code, _, err = cli(capsys, "train", tmp_path / "tiny.yaml", "--trust-code")
-    assert code == 2 and "--trust-code is for --resume" in err
+    assert code == 1 and "--trust-code is for --resume" in err
 
 
 def _spawn(*args) -> subprocess.Popen:

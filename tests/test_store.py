@@ -477,7 +477,7 @@ def test_bad_store_flags_and_paths_are_one_line_errors(
     (tmp_path / "folder" / "mine.txt").write_text("keep me")
     monkeypatch.setenv("DIRL_STORE", str(tmp_path / "default"))
     code, _out, err = cli(capsys, *[a.format(tmp=tmp_path) for a in args])
-    assert code in (1, 2) and message in err and len(err.strip().splitlines()) == 1
+    assert code == 1 and message in err and len(err.strip().splitlines()) == 1
     assert "Traceback" not in err and (tmp_path / "folder" / "mine.txt").exists()
     if args[0] == "store":
         assert code == 1

@@ -129,8 +129,7 @@ def test_bad_sweep_input_is_a_one_line_error(tmp_path):
     ]  # fmt: skip
     for args, msg in cases:
         r = dirl("sweep", *args, timeout=120)
-        usage = msg != "no such task file"  # a usage error exits 2 (click's convention)
-        assert r.returncode == (2 if usage else 1), (args, r.stdout, r.stderr)
+        assert r.returncode == 1, (args, r.stdout, r.stderr)  # usage errors too
         assert msg in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr
 

@@ -45,5 +45,5 @@ def test_workers_must_be_positive(tmp_path):
          "--out", str(tmp_path / "r")],
         capture_output=True, text=True, cwd=ROOT, timeout=120,
     )  # fmt: skip
-    assert r.returncode == 2 and "--workers must be at least 1" in r.stderr  # a usage error
+    assert r.returncode == 1 and "--workers must be at least 1" in r.stderr  # a usage error
     assert "Traceback" not in r.stderr

@@ -1,9 +1,10 @@
 """The ``dirl`` command. One file per command; each is thin: options -> library -> rich output.
 
 Every :class:`~dirl_cli.errors.DirlError` ends as a message on stderr and exit code 1
-(never a traceback); usage errors (bad or missing flags and arguments, conflicting options:
-click's ``UsageError`` and :class:`~dirl_cli.errors.UsageError`) exit 2, click's
-convention; Ctrl-C exits 130 after training saved what it had.
+(never a traceback), and so do usage errors (bad or missing flags and arguments,
+conflicting options: click's ``UsageError`` and :class:`~dirl_cli.errors.UsageError`), whose
+message also points to the command's ``--help``; Ctrl-C exits 130 after training saved what
+it had.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ class _App(typer.Typer):
         except _cx.UsageError as e:
             cmd = e.ctx.command_path if e.ctx is not None else "dirl"
             sys.stderr.write(sanitize(f"error: {e.format_message()} (see `{cmd} --help`)") + "\n")
-            sys.exit(2)
+            sys.exit(1)
         except typer.Abort:
             sys.stderr.write("interrupted\n")
             sys.exit(130)
@@ -45,7 +46,7 @@ class _App(typer.Typer):
             sys.exit(e.exit_code)
         except UsageError as e:
             sys.stderr.write(f"error: {e}\n")
-            sys.exit(2)
+            sys.exit(1)
         except DirlError as e:
             sys.stderr.write(f"error: {e}\n")
             sys.exit(1)

@@ -148,15 +148,15 @@ def test_cli_check_spectrl_needs_no_env(tmp_path):
 
 def test_cli_usage_errors_exit_2():
     r = dirl("graph", "specs/rooms9/phi5.yaml", "--frmat", "json")
-    assert r.returncode == 2 and "Traceback" not in r.stderr and "--frmat" in r.stderr
+    assert r.returncode == 1 and "Traceback" not in r.stderr and "--frmat" in r.stderr
     r = dirl("graph", "specs/rooms9/phi5.yaml", "--format", "xml")
-    assert r.returncode == 2 and "--format" in r.stderr
+    assert r.returncode == 1 and "--format" in r.stderr
     r = dirl("frobnicate")
-    assert r.returncode == 2
+    assert r.returncode == 1
     r = dirl("train", "specs/rooms9/phi5.yaml", "--resume", "runs/x")  # conflicting options
-    assert r.returncode == 2 and "--resume takes the run directory alone" in r.stderr
+    assert r.returncode == 1 and "--resume takes the run directory alone" in r.stderr
     r = dirl("eval")  # a missing argument
-    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.returncode == 1 and "Traceback" not in r.stderr
 
 
 def test_cli_graph_json_and_dot(tmp_path):

@@ -104,7 +104,7 @@ def run_cli(args: list[str], hang_s: float = HANG_S) -> tuple[int | None, str, s
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old[0])
         signal.signal(signal.SIGPROF, old[1])
-    if not problem and code not in (0, 1, 2):
+    if not problem and code not in (0, 1):
         problem = f"exit code {code}"
     # dirl's own traceback would start a line; a user module's (a `kind: gymnasium` env that
     # fails to import or to build) is shown indented under the one-line dirl error, by design

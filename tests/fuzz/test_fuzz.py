@@ -73,7 +73,7 @@ def test_fuzz_subprocess(tmp_path, seed):
         cwd=generate.ROOT,
     )
     assert time.monotonic() - t0 < 60
-    assert r.returncode in (0, 1, 2), r.stderr
+    assert r.returncode in (0, 1), r.stderr
     assert "Traceback" not in r.stderr + r.stdout, r.stderr
     assert "\x1b" not in r.stderr + r.stdout  # no escape sequence reaches the terminal
 

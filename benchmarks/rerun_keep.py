@@ -3,15 +3,16 @@
     python benchmarks/rerun_keep.py OUT SRC [SRC ...]
 
 Each SRC is a `dirl compare --out` directory. For every row of its results.csv the run's
-resolved settings (task.yaml, env.yaml), manifest.json and curve.jsonl are copied to
+resolved settings (task.yaml, env.yaml), manifest.json (gzipped) and curve.jsonl are copied to
 OUT/<env>/<task>/<method>/s<seed>[/k<k>] (k for DiRL, one run per episodes-per-edge budget);
-weights, ARS states, checkpoints and logs are not, except the option logs (logs/*.jsonl) of
+weights, ARS states, checkpoints and logs are not, except the option logs (logs/*.jsonl, gzipped) of
 an R-avi run that finished no round inside its budget: its row says 0 env steps (R-avi
-records its steps at the end of a round), the logs show what it spent. The task files the runs were resolved
-from go to OUT/tasks/<env>/<task>.yaml. OUT/results.csv and OUT/curves.csv are the SRC
-tables merged, their `run_dir` rewritten relative to OUT. A run found in two SRC folders
-(DiRL runs again where a later comparison needed its budget) is kept once, from the first
-SRC, after checking that both copies counted the same env steps and success; a mismatch
+records its steps at the end of a round), the logs show what it spent. The task files the
+runs were resolved from go to OUT/tasks/<env>/<task>.yaml. OUT/results.csv and
+OUT/curves.csv are the SRC tables merged, their `run_dir` rewritten relative to OUT. A run
+found in two SRC folders (a comparison folder that started from another's tables, or DiRL
+run again where a later comparison needed its budget) is kept once, from the first SRC,
+after checking that both copies counted the same env steps and success; a mismatch
 stops the script. benchmarks/rerun_tables.py reads OUT.
 """
 
@@ -22,7 +23,16 @@ import shutil
 import sys
 from pathlib import Path
 
-KEPT = ("task.yaml", "env.yaml", "manifest.json", "curve.jsonl")
+KEPT = ("task.yaml", "env.yaml", "curve.jsonl")
+ZIPPED = ("manifest.json",)
+
+
+def gzip_copy(src: Path, dest: Path) -> None:
+    """``dest`` = gzip of ``src``, the same bytes on every run (no name, mtime 0)."""
+    import gzip
+
+    with open(dest, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", filename="", mtime=0) as z:
+        z.write(src.read_bytes())
 
 
 def kept_dir(row: dict[str, str]) -> str:
@@ -75,8 +85,14 @@ def main(out: Path, sources: list[Path]) -> None:
             for name in KEPT:
                 if (run / name).is_file():
                     shutil.copyfile(run / name, dest / name)
-            if r["status"] == "no-path" and r["method"].startswith("ravi") and (run / "logs").is_dir():
-                shutil.copytree(run / "logs", dest / "logs", dirs_exist_ok=True)
+            for name in ZIPPED:
+                if (run / name).is_file():
+                    gzip_copy(run / name, dest / f"{name}.gz")
+            ravi_nothing = r["status"] == "no-path" and r["method"].startswith("ravi")
+            if ravi_nothing and (run / "logs").is_dir():
+                (dest / "logs").mkdir(exist_ok=True)
+                for log in sorted((run / "logs").glob("*.jsonl")):
+                    gzip_copy(log, dest / "logs" / f"{log.name}.gz")
             manifest = run / "manifest.json"
             if manifest.is_file():
                 import json
@@ -93,7 +109,9 @@ def main(out: Path, sources: list[Path]) -> None:
             curves[key] = [c | {"run_dir": key} for c in by_run.get(r["run_dir"], [])]
     if rfields is None or cfields is None:
         sys.exit("no comparison directory given")
-    order = sorted(results, key=lambda k: [int(p[1:]) if p[1:].isdigit() else p for p in k.split("/")])
+    order = sorted(
+        results, key=lambda k: [int(p[1:]) if p[1:].isdigit() else p for p in k.split("/")]
+    )
     write(out / "results.csv", rfields, [results[k] for k in order])
     write(out / "curves.csv", cfields, [c for k in order for c in curves[k]])
     size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())

@@ -56,10 +56,12 @@ def logged_steps(folder: Path, row: dict) -> int:
     """The env steps an R-avi run that finished no round spent, from its option logs. A log
     holds one or more trainings of its option (the iteration count starts again at each):
     each one's last count, summed over the trainings and options."""
+    import gzip
+
     total = 0
-    for log in sorted((folder / row["run_dir"] / "logs").glob("*.jsonl")):
+    for log in sorted((folder / row["run_dir"] / "logs").glob("*.jsonl.gz")):
         prev = None
-        for line in log.read_text(encoding="utf-8").splitlines():
+        for line in gzip.decompress(log.read_bytes()).decode("utf-8").splitlines():
             point = json.loads(line)
             if prev is not None and point["iteration"] <= prev["iteration"]:
                 total += int(prev["env_steps"])
@@ -72,13 +74,18 @@ def success(r: dict) -> float:
     return float(r["success"] or 0) if r["status"] == "ok" else 0.0
 
 
-def first_and_at(rs: list[dict], curves: list[dict], dx: float | None) -> tuple[str, str]:
-    """A baseline's "first >= 0.7 at (seeds)" and "curve at DiRL's steps" cells."""
+def first_and_at(
+    rs: list[dict], steps: list[float], curves: list[dict], dx: float | None
+) -> tuple[str, str]:
+    """A baseline's "first >= 0.7 at (seeds)" and "curve at DiRL's steps" cells; a run
+    without a curve (no policy) is 0 up to its steps."""
     dirs = {r["run_dir"] for r in rs}
     runs: dict[str, list[tuple[float, float]]] = defaultdict(list)
     for c in curves:
         if c["run_dir"] in dirs and c["kind"] == "curve":
             runs[c["run_dir"]].append((float(c["env_steps"]), float(c["success"])))
+    for r, s in zip(rs, steps, strict=True):
+        runs.setdefault(r["run_dir"], [(s, 0.0)])
     firsts = [min((x for x, y in p if y >= 0.7), default=None) for p in runs.values()]
     hit = [x for x in firsts if x is not None]
     first = f"{_m(st.mean(hit))} ({len(hit)}/{len(rs)})" if hit else "never"
@@ -89,10 +96,12 @@ def first_and_at(rs: list[dict], curves: list[dict], dx: float | None) -> tuple[
     return first, at
 
 
-def method_rows(folder: Path, dirl_results: list[dict]) -> tuple[list[str], list[str], list]:
-    """The main table's lines, DiRL's per-k lines, and (run, steps, ratio) of every
+def method_rows(
+    folder: Path, dirl_results: list[dict], env: str
+) -> tuple[list[str], list[str], list]:
+    """``env``'s main table lines, DiRL's per-k lines, and (run, steps, ratio) of every
     baseline run that returned a policy."""
-    results = read_csv(folder / "results.csv")
+    results = [r for r in read_csv(folder / "results.csv") if r["env"] == env]
     curves = read_curves(folder / "curves.csv")
     tasks = sorted({r["task"] for r in results}, key=lambda t: (t.split("/")[0], t))
     table, per_k, ratios = [], [], []
@@ -131,7 +140,7 @@ def method_rows(folder: Path, dirl_results: list[dict]) -> tuple[list[str], list
                 first = f"{_m(st.mean(hit))} ({len(hit)}/{len(rs)})" if hit else "never"
                 at = f"{st.mean(succ):.2f} (its own)"
             else:
-                first, at = first_and_at(rs, curves, dx)
+                first, at = first_and_at(rs, steps, curves, dx)
             mark = f" ({len(unrecorded)} from logs)" if unrecorded else ""
             table.append(
                 f"| {task} | {method} | {len(rs)} | {fin} | {_m(st.mean(steps))}{mark} | {ratio}"
@@ -151,20 +160,23 @@ def method_rows(folder: Path, dirl_results: list[dict]) -> tuple[list[str], list
 
 
 def report(folder: Path, dirl_results: list[dict], equal: bool) -> str:
-    table, per_k, ratios = method_rows(folder, dirl_results)
-    out = [HEAD, "|---" * 8 + "|", *table]
-    if per_k:
-        out += ["", HEAD_K, "|---" * 6 + "|", *per_k]
+    out: list[str] = []
+    ratios: list = []
+    for env in sorted({r["env"] for r in read_csv(folder / "results.csv")}, key=env_order):
+        table, per_k, more = method_rows(folder, dirl_results, env)
+        ratios += more
+        out += [f"### {env}", "", HEAD, "|---" * 8 + "|", *table, ""]
+        if per_k:
+            out += [HEAD_K, "|---" * 6 + "|", *per_k, ""]
     if equal and ratios:
         xs = [x for _, _, x in ratios]
         out += [
-            "",
             f"Every baseline run's env steps / DiRL's: {min(xs):.4f} to {max(xs):.4f}"
             f" ({len(xs)} runs that returned a policy).",
         ]
         outside: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
         for r, s, x in ratios:
-            if not 0.98 <= x <= 1.0 + 1e-9:
+            if not 0.98 <= x <= 1.00001:  # the budget is DiRL's mean rounded: 1 step over
                 outside[(r["task"], r["method"])].append((s, x))
         for (task, method), sx in outside.items():
             steps, xs = [s for s, _ in sx], [x for _, x in sx]
@@ -173,6 +185,26 @@ def report(folder: Path, dirl_results: list[dict], equal: bool) -> str:
                 f" {int(min(steps)):,}-{int(max(steps)):,} env steps ({min(xs):.4f}-{max(xs):.4f})"
             )
     return "\n".join(out)
+
+
+def throughput(folder: Path) -> str:
+    """Median env steps per second of training (env steps / train wall) per env and
+    method, over the runs that returned a policy: what made the rest of the grid
+    unaffordable on the machine of the time (load-dependent; the README names it)."""
+    by: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for r in read_csv(folder / "results.csv"):
+        if r["status"] == "ok" and float(r["train_wall_s"] or 0) > 0:
+            by[(r["env"], r["method"])].append(float(r["env_steps"]) / float(r["train_wall_s"]))
+    out = ["| env | method | runs | env steps per second of training (median) |", "|---" * 4 + "|"]
+    for (env, method), xs in sorted(by.items(), key=lambda kv: (env_order(kv[0][0]), kv[0][1])):
+        out.append(f"| {env} | {method} | {len(xs)} | {st.median(xs):,.0f} |")
+    return "\n".join(out)
+
+
+def env_order(env: str) -> tuple[int, str]:
+    """rooms9 before rooms16-*: by the number in the name, then the name."""
+    digits = "".join(c for c in env if c.isdigit())
+    return (int(digits) if digits else 0, env)
 
 
 def folders(root: Path) -> list[Path]:
@@ -189,6 +221,7 @@ def main() -> None:
         name = f.relative_to(a.folder).as_posix()
         print(f"## {'equal budgets (auto:1)' if name == '.' else name}\n")
         print(report(f, dirl_results, equal=name == ".") + "\n")
+        print(throughput(f) + "\n")
         if a.figures:
             from dirl_cli.sweep.compare import write_compare_plots
 

@@ -1,0 +1,17 @@
+# Either the top-left or the bottom-right room.
+# Paper: appendix "Case Study: Rooms Environment", 9-Rooms phi2.
+env: rooms9
+spec: reach(2, 0) or reach(0, 2)
+description: "Either the top-left or the bottom-right room."
+train:
+  algo: ars
+  episodes_per_edge: 30000   # the paper's largest k for 9 rooms: a cap, ARS stops early once an edge is solved
+  steps_per_edge: 21         # the paper says 20; its code runs 21 (the obstacle edge needs 20+ steps)
+  estimate_episodes: 500
+  # step_size 1.0, not the paper's 0.3: measured on the obstacle edge, 24/24 seeds solve it
+  # within 30000 episodes at 1.0 against 19/24 at 0.3 (docs/benchmarks.md)
+  ars: {directions: 30, top: 15, noise: 0.05, step_size: 1.0}
+eval:
+  episodes: 1000
+  horizon: 150
+seed: 0

@@ -1,0 +1,21 @@
+# Three segments: then to (1, 3) through (1, 1) or (3, 3), avoiding the obstacle in (2, 3).
+# Paper: appendix "Case Study: Rooms Environment", 16-Rooms (some doors open) phi4; its graph has 12 edges.
+env: rooms16-blocked
+spec: |
+  ((reach(2, 0) ensuring avoid(1, 0)) or reach(0, 2));
+  reach(2, 2);
+  ((reach(2, 1) or reach(3, 2)); reach(3, 1));
+  ((reach(1, 1) or reach(3, 3)); (reach(1, 3) ensuring avoid(2, 3)))
+description: "Three segments: then to (1, 3) through (1, 1) or (3, 3), avoiding the obstacle in (2, 3)."
+train:
+  algo: ars
+  episodes_per_edge: 30000   # ARS stops early once an edge is solved
+  steps_per_edge: 21
+  estimate_episodes: 500
+  # step_size 1.0, not the paper's 0.3: measured on the obstacle edge, 24/24 seeds solve it
+  # within 30000 episodes at 1.0 against 19/24 at 0.3 (docs/benchmarks.md)
+  ars: {directions: 30, top: 15, noise: 0.05, step_size: 1.0}
+eval:
+  episodes: 1000
+  horizon: 180
+seed: 0

@@ -1,0 +1,18 @@
+# Half a segment: the choice between (2, 0) around the obstacle and (0, 2).
+# Paper: appendix "Case Study: Rooms Environment", 16-Rooms (all doors open) phi1; its graph has 2 edges.
+env: rooms16-open
+spec: |
+  (reach(2, 0) ensuring avoid(1, 0)) or reach(0, 2)
+description: "Half a segment: the choice between (2, 0) around the obstacle and (0, 2)."
+train:
+  algo: ars
+  episodes_per_edge: 30000   # ARS stops early once an edge is solved
+  steps_per_edge: 21
+  estimate_episodes: 500
+  # step_size 1.0, not the paper's 0.3: measured on the obstacle edge, 24/24 seeds solve it
+  # within 30000 episodes at 1.0 against 19/24 at 0.3 (docs/benchmarks.md)
+  ars: {directions: 30, top: 15, noise: 0.05, step_size: 1.0}
+eval:
+  episodes: 1000
+  horizon: 180
+seed: 0

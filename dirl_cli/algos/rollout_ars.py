@@ -292,8 +292,9 @@ def learn_rollouts(
     ``on_eval(point, state)`` hears of every evaluation with the state to resume from;
     ``resume`` continues from such a state (the same generator state: the same run).
     ``max_env_steps``: no iteration's rollouts and evaluation pass it; the last iteration
-    it pays for runs as many directions as fit (at least one), so a run ends less than one
-    direction's 2 H steps short of it.
+    it pays for runs as many directions as fit (at least one) and evaluates, so a run ends
+    less than one direction's 2 H steps short of it (an evaluation due when what it would
+    leave cannot pay for another evaluation and a direction moves to that last iteration).
     Raises ``ValueError`` for settings that cannot work (:func:`dirl_cli.checks.problems`)."""
     found = problems(cfg)
     if found:
@@ -358,10 +359,13 @@ def learn_rollouts(
             "sigma_r": sigma,
         }
         stop = False
-        last = it == cfg.iterations or (
-            max_env_steps is not None and steps + 2 * task.horizon + per_eval > max_env_steps
-        )
-        if it % cfg.eval_every == 0 or last:
+        # the budget left after an evaluation here; below one direction, this is the last one
+        left = None if max_env_steps is None else max_env_steps - steps - per_eval
+        last = it == cfg.iterations or (left is not None and left < 2 * task.horizon)
+        # a scheduled evaluation that would leave less than another evaluation and a direction
+        # moves to the next iteration, the last, which spends what is left on directions
+        defer = left is not None and not last and left < per_eval + 2 * task.horizon
+        if (it % cfg.eval_every == 0 and not defer) or last:
             net = current()
             policy = ProductPolicy(net, task)
             traj, scores = run_policy(policy, cfg.eval_episodes, task.horizon, rng)

@@ -305,7 +305,11 @@ class _Trainer:
                 p[e.key] = self.estimates.get(e.key, 0.0)
                 r[e.key] = cfg.bonus * p[e.key] if e.dst in g.finals else 0.0
             values, best = value_iteration(g, p, r, cfg.vi_sweeps)
-            path = self.greedy_path(best)
+            try:
+                path = self.greedy_path(best)
+            except TrainingError:
+                self.failed(t0)
+                raise
             if not self.spent():  # the next round's start states; none when none follows
                 self.sample_along(path)
             self.it += 1
@@ -483,9 +487,21 @@ class _Trainer:
         self.m.total_env_steps = self.env_steps
         self.cb.on_checkpoint(self.m)
 
+    def failed(self, t0: float) -> None:
+        """Save the outcome of a run that ends without a greedy path: its counted env steps
+        (every option it trained), status ``failed``."""
+        m = self.m
+        m.path, m.path_edges, m.path_lower_bound = None, None, None
+        m.total_env_steps = self.env_steps
+        m.search_wall_s = round(time.perf_counter() - t0, 3)
+        m.status = "failed"
+        self.cb.on_checkpoint(m)
+        self.cb.on_finish(m)
+
     def finish(self, path: list[Edge], t0: float) -> RunManifest:
         m = self.m
         if not path:
+            self.failed(t0)
             raise TrainingError("R-avi: no round ran, so there is no greedy path")
         m.path = [self.b.graph.initial, *(e.dst for e in path)]
         m.path_edges = [e.key for e in path]

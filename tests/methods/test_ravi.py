@@ -1,6 +1,7 @@
 """R-avi: refusals, value iteration, a tiny run on 9-rooms phi2 with eval and exact resume."""
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -126,3 +127,19 @@ def test_the_two_variants_use_their_own_ars():
     assert seen["ravi"] == REFERENCE_ARS and seen["ravi"].step_size == 0.3
     assert seen["ravi"].stop_success is seen["ravi"].giveup_window is seen["ravi"].plateau_window is None
     assert seen["ravi-plus"] == load_task(PHI2).learner and seen["ravi-plus"].step_size == 1.0
+
+
+def test_a_budget_that_ends_before_a_path_exists_saves_the_steps_it_spent(tmp_path):
+    # 9-rooms phi3 at 150,000 env steps: the first option alone uses the budget, so no
+    # greedy path leads on from u1; the run is saved as failed with every counted step
+    spec = ROOT / "specs" / "rooms9" / "phi3.yaml"
+    task = override(load_task(spec), method="ravi")
+    task = replace(task, method_config=task.method_config.budgeted(150_000))
+    run = tmp_path / "run"
+    with pytest.raises(TrainingError, match="no way on"):
+        train(task, run)
+    m = json.loads((run / "manifest.json").read_text())
+    assert m["status"] == "failed" and m["path"] is None
+    assert 140_000 < m["total_env_steps"] <= 150_000
+    res = dirl("eval", run)
+    assert res.returncode == 1 and "failed" in res.stderr and "Traceback" not in res.stderr

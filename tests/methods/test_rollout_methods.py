@@ -187,3 +187,20 @@ def test_the_references_settings_per_world():
     ars = ars_config(TltlConfig(noise=0.1, step_size=0.2), fake("rooms16-open", "phi2"))
     assert (ars.noise, ars.step_size, ars.iterations) == (0.1, 0.2, 1000)
     assert PAPER_C[("rooms16-blocked", "phi3")] == 9.0
+
+
+
+@pytest.mark.parametrize("method", ["spectrl", "tltl"])
+def test_a_budget_is_spent_to_within_one_direction(method, tmp_path):
+    # H = 30: an iteration costs 2 x 4 x 30 = 240 steps, an evaluation 20 x 30 = 600. Each
+    # budget ends just after a scheduled evaluation (eval_every 2) with less than another
+    # evaluation and a direction left: that evaluation moves to the last iteration, which
+    # spends the rest, instead of the run ending up to 660 steps short
+    h = 30
+    ars = {"iterations": 200, "eval_every": 2, "eval_episodes": 20, "directions": 4, "top": 2,
+           "horizon": h}  # fmt: skip
+    for budget in (2 * 240 + 600 + 500, 4 * 240 + 2 * 600 + 620, 6_000):
+        cfg = {**ars, "env_steps": budget}
+        task = load_task(write_task(tmp_path / f"t{budget}.yaml", {method: cfg}))
+        m = train(override(task, method=method), tmp_path / f"run{budget}")
+        assert budget - 2 * h < m.total_env_steps <= budget, (budget, m.total_env_steps)

@@ -31,7 +31,9 @@ import contextlib
 import hashlib
 import json
 import os
+import re
 import shutil
+import stat
 import sys
 import tempfile
 import threading
@@ -228,8 +230,42 @@ class StoredEdge:
 _INT_FIELDS = ("successes", "episodes", "train_env_steps", "estimate_env_steps", "reached_states")
 
 
+_HEX = frozenset("0123456789abcdef")
+_OWN_IN_SHARD = re.compile(r"[0-9a-f]{64}(\.lock)?|\.(tmp|old)-[0-9a-f]{64}-.*")
+
+
+def _is_regular(path: Path) -> bool:
+    """Whether ``path`` is a regular file itself (lstat: not a symlink, FIFO, device, folder)."""
+    try:
+        return stat.S_ISREG(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
+def _is_real_dir(path: Path) -> bool:
+    try:
+        return stat.S_ISDIR(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
+def _own_entry(p: Path) -> bool:
+    """Whether a top-level entry of a store folder is one dirl writes: the marker (or its
+    temporary file), or a shard folder holding only records, locks and temporary folders."""
+    name = p.name
+    if name == MARKER or (name.startswith(f".{MARKER}.") and name.endswith(".tmp")):
+        return True
+    if len(name) != 2 or not set(name) <= _HEX or not _is_real_dir(p):
+        return False
+    return all(_OWN_IN_SHARD.fullmatch(q.name) for q in p.iterdir())
+
+
 def _warn_stderr(text: str) -> None:
     sys.stderr.write(f"warning: {text}\n")
+
+
+class Refused(OSError):
+    """A store entry that is not what dirl writes there (a symlink, a file for a folder)."""
 
 
 class EdgeStore:
@@ -240,6 +276,7 @@ class EdgeStore:
         self.root = Path(root).expanduser()
         self.warn = warn or _warn_stderr
         self._warned: set[str] = set()
+        self.readonly = False
 
     def __repr__(self) -> str:
         return f"EdgeStore({str(self.root)!r})"
@@ -271,6 +308,9 @@ class EdgeStore:
         """The record of ``key`` checked in full, or None: absent, or refused (damaged,
         foreign) with one warning (the caller trains the edge and :meth:`put` replaces it)."""
         d = self.record_dir(key.key)
+        if os.path.lexists(d.parent) and not _is_real_dir(d.parent):
+            self._say("shard:" + str(d.parent), self._refusal(d.parent))
+            return None
         if not d.exists() and not d.is_symlink():
             return None
         try:
@@ -400,9 +440,14 @@ class EdgeStore:
     ) -> bool:
         """Write the record of ``key`` (replacing a damaged one); False, after a warning,
         when the store cannot be written (the run goes on without it)."""
+        if self.readonly:
+            return False
         try:
             self._put(key, tensors, architecture, states, log, stats, about)
             return True
+        except Refused as e:
+            self._say("shard:" + str(self.record_dir(key.key).parent), str(e))
+            return False
         except (OSError, ValueError) as e:
             what = getattr(e, "strerror", None) or e
             self._say(
@@ -412,9 +457,7 @@ class EdgeStore:
             return False
 
     def _put(self, key, tensors, architecture, states, log, stats, about) -> None:
-        self._mark()
-        shard = self.root / key.key[:2]
-        shard.mkdir(parents=True, exist_ok=True)
+        shard = self._shard(key.key)
         tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{key.key}-", dir=shard))
         try:
             files = {
@@ -447,10 +490,44 @@ class EdgeStore:
             raise
 
     def _mark(self) -> None:
+        """Write the marker (atomically) unless it is there: before any lock or record, so a
+        folder dirl created is never left without one."""
         marker = self.root / MARKER
-        if not marker.is_file():
-            self.root.mkdir(parents=True, exist_ok=True)
-            ck.write_json(marker, {"format": FORMAT, "what": "dirl edge store"})
+        if _is_regular(marker):
+            return
+        if os.path.lexists(marker):
+            raise OSError(f"{marker} is not a regular file")
+        self.root.mkdir(parents=True, exist_ok=True)
+        ck.write_json(marker, {"format": FORMAT, "what": "dirl edge store"})
+
+    def open_for_writing(self) -> bool:
+        """Create the store's folder and marker now (before any training); False when the
+        store is there but cannot be written (it is read, not written: one warning); an
+        OSError when it cannot be created at all."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        if _is_regular(self.root / MARKER) and not os.access(self.root, os.W_OK | os.X_OK):
+            self.readonly = True
+            self.warn(f"edge store: {self.root} is read-only: its records are read, none is written")
+            return False
+        self._mark()
+        return True
+
+    def _shard(self, key: str) -> Path:
+        """The key's shard folder, a real folder inside the store (created; marker first);
+        OSError naming it when it is a symlink or not a folder (nothing is written through it)."""
+        self._mark()
+        shard = self.root / key[:2]
+        if os.path.lexists(shard) and not _is_real_dir(shard):
+            raise Refused(self._refusal(shard))
+        shard.mkdir(exist_ok=True)
+        return shard
+
+    def _refusal(self, shard: Path) -> str:
+        what = "a symlink" if shard.is_symlink() else "not a folder"
+        return (
+            f"edge store: {shard} is {what}; nothing is read or written through it: its "
+            "edges are trained without the store (remove it)"
+        )
 
     # -- the lock of a key
     @contextlib.contextmanager
@@ -458,9 +535,21 @@ class EdgeStore:
         """Hold ``key``'s lock: one process trains an edge; the others wait, then read it.
         A store that cannot hold a lock file (read-only) is used without one, after a warning."""
         path = self.lock_path(key)
+        if self.readonly:
+            yield
+            return
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
+            shard = self._shard(key)
+            if os.path.lexists(path) and not _is_regular(path):  # a symlink, folder, FIFO
+                self._say("lockfix:" + key, f"edge store: {path}: not a regular file; replaced")
+                old = shard / f".old-{key}-{os.getpid()}-{time.monotonic_ns()}"
+                os.rename(path, old)
+                _remove(old)
             release = _flock(path) if fcntl is not None else _file_lock(path)
+        except Refused as e:
+            self._say("shard:" + str(path.parent), str(e))
+            yield
+            return
         except OSError as e:
             self._say(
                 "lock:" + key,
@@ -475,12 +564,34 @@ class EdgeStore:
 
     # -- listing, size, cleaning
     def check_root(self) -> None:
-        """A folder that exists must be an edge store (its marker) or empty."""
+        """A folder that exists must be an edge store of this format (its marker), or hold
+        only what dirl writes into a store (a store whose first writer stopped before its
+        marker: adopted), or be empty."""
+        from dirl_cli.jsonio import read_json
+
         if not self.root.exists():
             return
         if not self.root.is_dir():
             raise DirlError(f"{self.root}: not a folder; --store takes an edge store folder")
-        if not (self.root / MARKER).is_file() and any(self.root.iterdir()):
+        marker = self.root / MARKER
+        if os.path.lexists(marker):
+            if not _is_regular(marker):
+                raise DirlError(f"{marker}: not a regular file; remove it, or give another folder")
+            try:
+                data = read_json(marker, "edge store marker")
+            except (CheckpointError, OSError) as e:
+                raise DirlError(
+                    f"{marker}: damaged ({str(e).split(': ', 1)[-1][:80]}); remove it "
+                    "(the records are checked one by one), or give another folder"
+                ) from None
+            got = data.get("format") if isinstance(data, dict) else None
+            if got != FORMAT:
+                raise DirlError(
+                    f"{self.root}: an edge store of format {got!r}, not {FORMAT} (written by "
+                    "another dirl); use that dirl, or give another folder"
+                )
+            return
+        if not all(_own_entry(p) for p in self.root.iterdir()):
             raise DirlError(
                 f"{self.root}: not an edge store (no {MARKER}); give the folder `dirl train "
                 "--store` wrote, or an empty one"
@@ -644,11 +755,16 @@ def remove_stale_lock(path: Path) -> bool:
 
 
 def dir_size(path: Path) -> int:
+    """Bytes of the regular files under ``path``; no symlink is followed."""
+    if not _is_real_dir(path):
+        return os.lstat(path).st_size if _is_regular(path) else 0
     total = 0
-    for p in path.rglob("*") if path.is_dir() else [path]:
-        with contextlib.suppress(OSError):
-            if p.is_file() and not p.is_symlink():
-                total += p.stat().st_size
+    for top, _dirs, files in os.walk(path):  # followlinks=False
+        for name in files:
+            with contextlib.suppress(OSError):
+                st = os.lstat(os.path.join(top, name))
+                if stat.S_ISREG(st.st_mode):
+                    total += st.st_size
     return total
 
 
@@ -743,7 +859,9 @@ def collect(store: EdgeStore, older_than_s: float | None, dry_run: bool = False)
             out.bytes += dir_size(p)
     if dry_run:
         out.locks = [
-            p for p in store.leftovers() if p.name.endswith(".lock") and not lock_is_held(p)
+            p
+            for p in store.leftovers()
+            if p.name.endswith(".lock") and (not _is_regular(p) or not lock_is_held(p))
         ]
         return out
     for p in out.records + out.damaged:
@@ -753,8 +871,16 @@ def collect(store: EdgeStore, older_than_s: float | None, dry_run: bool = False)
     for p in out.temporary:
         _remove(p)
     for p in list(store.leftovers()):
-        if p.name.endswith(".lock") and remove_stale_lock(p):
-            out.locks.append(p)
+        if not p.name.endswith(".lock"):
+            continue
+        try:
+            if not _is_regular(p):  # a symlink or folder: no lock of dirl's (never followed)
+                _remove(p)
+                out.locks.append(p)
+            elif remove_stale_lock(p):
+                out.locks.append(p)
+        except OSError as e:
+            store.warn(f"edge store: cannot remove {p} ({e.strerror or e})")
     return out
 
 

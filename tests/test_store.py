@@ -351,48 +351,55 @@ def test_a_damaged_record_in_dirl_train_is_one_warning_line(tmp_path, trained_st
 # ------------------------------------------------------------------ the lock
 
 
-CHILD = """
-import sys, json
-from pathlib import Path
-from dirl_cli.config import load_task
-from dirl_cli.store import EdgeStore
-from dirl_cli.train import override, train
-task = override(load_task(sys.argv[1]), episodes_per_edge=int(sys.argv[2]))
-m = train(task, Path(sys.argv[3]), store=EdgeStore(sys.argv[4]))
-print(json.dumps({"trained": m.trained_env_steps, "total": m.total_env_steps}))
-"""
-
-
-def test_two_processes_that_need_the_same_edges_train_each_once(tmp_path):
+def test_two_dirl_train_processes_on_a_fresh_store_train_each_edge_once(tmp_path):
+    """Both start before either wrote a record: the second finds a folder holding only a
+    lock (and the marker, written first), never "not an edge store"."""
     task = SPECS / "rooms9" / "phi2.yaml"
     procs = [
         subprocess.Popen(
-            [
-                sys.executable,
-                "-c",
-                CHILD,
-                str(task),
-                str(BUDGET),
-                str(tmp_path / f"run{i}"),
-                str(tmp_path / "store"),
-            ],
-            cwd=ROOT,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+            [sys.executable, "-m", "dirl_cli", "train", str(task), "--episodes-per-edge",
+             str(BUDGET), "--out", str(tmp_path / f"run{i}"), "--store", str(tmp_path / "store")],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
         for i in range(2)
     ]
     outs = [p.communicate(timeout=300) for p in procs]
     assert all(p.returncode == 0 for p in procs), outs
-    got = [json.loads(o.strip().splitlines()[-1]) for o, _ in outs]
+    got = [read_manifest(tmp_path / f"run{i}") for i in range(2)]
     train(tiny(task), tmp_path / "cold")
     cold = read_manifest(tmp_path / "cold").total_env_steps
-    assert got[0]["total"] == got[1]["total"] == cold
-    assert got[0]["trained"] + got[1]["trained"] == cold  # every edge trained once
+    assert got[0].total_env_steps == got[1].total_env_steps == cold
+    assert got[0].trained_env_steps + got[1].trained_env_steps == cold  # each edge once
     assert (
         run_files(tmp_path / "run0") == run_files(tmp_path / "run1") == run_files(tmp_path / "cold")
     )
+
+
+def test_a_store_interrupted_in_its_first_edge_stays_usable(tmp_path, capsys):
+    """Ctrl-C while the first edge of a fresh store trains: its marker is there already (it
+    is written before any lock); and a folder holding only dirl's lock and temporary files
+    without a marker (what an older dirl left) is adopted, by `dirl train` and `dirl store`."""
+    from tests.conftest import StopAfter
+
+    task = tiny(SPECS / "rooms9" / "phi2.yaml")
+    with pytest.raises(KeyboardInterrupt):
+        train(task, tmp_path / "cut", store=EdgeStore(tmp_path / "S"),
+              callback=StopAfter(1, "on_iteration"))  # fmt: skip
+    assert (tmp_path / "S" / store_mod.MARKER).is_file()
+    assert not list(EdgeStore(tmp_path / "S").records())
+    old = tmp_path / "old"  # a lock and a dead writer's temporary folder, no marker
+    (old / "fd").mkdir(parents=True)
+    (old / "fd" / ("fd" + "5" * 62 + ".lock")).write_text("123\n")
+    (old / "fd" / (".tmp-" + "fd" + "5" * 62 + "-x1")).mkdir()
+    for root in (tmp_path / "S", old):
+        code, out, err = cli(capsys, "store", "ls", "--store", root)
+        assert code == 0 and "no records" in out, err
+        code, out, err = cli(capsys, "train", SPECS / "rooms9" / "phi2.yaml", "--episodes-per-edge",
+                             BUDGET, "--out", tmp_path / f"after-{root.name}", "--store", root)  # fmt: skip
+        assert code == 0, err
+        assert (root / store_mod.MARKER).is_file() and len(list(EdgeStore(root).records())) == 2
+        code, out, err = cli(capsys, "store", "ls", "--store", root)
+        assert code == 0 and len(out.strip().splitlines()) == 2, err
 
 
 def test_file_locks_without_fcntl_wait_and_take_over_stale_ones(tmp_path, monkeypatch):

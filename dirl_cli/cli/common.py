@@ -128,6 +128,18 @@ def edge_store(store: Path | None, no_store: bool, method: str | None = None):
     except DirlError as e:
         hint = "" if store is not None else f" (the default store; set {ENV_VAR} or pass --store)"
         raise DirlError(f"{e}{hint}") from None
+    try:
+        s.open_for_writing()
+    except OSError as e:
+        why = e.strerror or str(e)
+        if store is not None:
+            raise DirlError(
+                f"{s.root}: cannot be used as an edge store ({why}); give a folder you can "
+                "write, or --no-store"
+            ) from None
+        warn(f"edge store: the default store {s.root} cannot be created ({why}); training "
+             f"without it (set {ENV_VAR} to another folder, or off)")
+        return None
     return s
 
 

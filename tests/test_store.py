@@ -319,6 +319,49 @@ def test_a_damaged_record_is_refused_with_a_warning_and_retrained(kind, tmp_path
     assert sorted(p.name for p in outside.rglob("*")) == before_outside  # nothing outside
 
 
+def test_a_symlinked_shard_is_never_read_or_written_through(tmp_path, trained_store):
+    shutil.copytree(trained_store / "store", tmp_path / "store", symlinks=True)
+    store = EdgeStore(tmp_path / "store")
+    said = warnings_of(store)
+    shard = sorted(store.records())[0].parent
+    outside = tmp_path / "outside"
+    shutil.copytree(shard, outside / shard.name)
+    shutil.rmtree(shard)
+    shard.symlink_to(outside / shard.name, target_is_directory=True)
+    before = sorted((str(p), p.stat().st_mtime_ns) for p in outside.rglob("*"))
+    train(tiny(SPECS / "rooms9" / "phi2.yaml"), tmp_path / "run", store=store)
+    assert run_files(tmp_path / "run") == run_files(trained_store / "cold")
+    assert sorted((str(p), p.stat().st_mtime_ns) for p in outside.rglob("*")) == before
+    mine = [w for w in said if str(shard) in w]
+    assert len(mine) == 1 and "symlink" in mine[0] and "\n" not in mine[0]
+
+
+def test_lock_entries_that_are_not_files_are_replaced_and_gc_removes_them(
+    tmp_path, trained_store, capsys
+):
+    shutil.copytree(trained_store / "store", tmp_path / "store", symlinks=True)
+    store = EdgeStore(tmp_path / "store")
+    said = warnings_of(store)
+    d1, d2 = sorted(store.records())[:2]
+    planted = tmp_path / "planted.lock"
+    for d in (d1, d2):
+        store.lock_path(d.name).unlink(missing_ok=True)
+    store.lock_path(d1.name).symlink_to(planted)
+    store.lock_path(d2.name).mkdir()
+    with store.lock(d1.name), store.lock(d2.name):
+        assert store_mod.lock_is_held(store.lock_path(d1.name))
+        assert store.lock_path(d2.name).is_file()
+    assert not planted.exists() and len(said) == 2 and all("replaced" in w for w in said)
+    store.lock_path(d1.name).unlink()
+    store.lock_path(d1.name).symlink_to(planted)
+    store.lock_path(d2.name).unlink()
+    store.lock_path(d2.name).mkdir()
+    code, out, err = cli(capsys, "store", "gc", "--store", tmp_path / "store")
+    assert code == 0 and "2 stale locks" in out, err
+    assert not os.path.lexists(store.lock_path(d1.name)) and not planted.exists()
+    assert not os.path.lexists(store.lock_path(d2.name))
+
+
 _KEYS: dict = {}  # key name -> EdgeKey, of every key a store was asked for
 
 

@@ -260,6 +260,31 @@ def _own_entry(p: Path) -> bool:
     return all(_OWN_IN_SHARD.fullmatch(q.name) for q in p.iterdir())
 
 
+MAX_WALL_S = 1e7
+"""Longest training a record may say it took (115 days)."""
+TRAIN_STEPS_FACTOR = 4
+"""A learner's env steps stay within this many times its budget of episodes of full
+length (its check rollouts on top: the shipped learners stay under 1.1x)."""
+
+
+def _check_bounds(rpath: Path, data: dict[str, Any], inputs: dict[str, Any]) -> None:
+    """The record's counts within what its inputs allow: the estimate's steps within its
+    episodes of full length (a replayed start path counted), the learner's within
+    :data:`TRAIN_STEPS_FACTOR` times its budget, one log row per iteration at most per episode."""
+    t = inputs.get("train") if isinstance(inputs.get("train"), dict) else {}
+    steps, budget = t.get("steps_per_edge"), inputs.get("episodes", t.get("episodes_per_edge"))
+    if not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in (steps, budget)):
+        raise CheckpointError(f"{rpath}: its inputs have no step or episode budget")
+    legs = len(inputs.get("start") or []) + 1
+    iters = data.get("iterations")
+    if not isinstance(iters, int) or isinstance(iters, bool) or not 0 <= iters <= budget:
+        raise CheckpointError(f"{rpath}: `iterations` is not a count up to the budget ({budget:,})")
+    if data["estimate_env_steps"] > data["episodes"] * steps * legs:
+        raise CheckpointError(f"{rpath}: `estimate_env_steps` exceeds its episodes x steps")
+    if data["train_env_steps"] > TRAIN_STEPS_FACTOR * budget * steps * legs:
+        raise CheckpointError(f"{rpath}: `train_env_steps` exceeds {TRAIN_STEPS_FACTOR}x its budget")
+
+
 def _warn_stderr(text: str) -> None:
     sys.stderr.write(f"warning: {text}\n")
 
@@ -325,6 +350,11 @@ class EdgeStore:
             os.utime(d / "record.json")
         return rec
 
+    def refuse(self, key: str, why: str) -> None:
+        """A record read back that fails a check only its caller can make: one warning (the
+        caller trains the edge, and :meth:`put` replaces the record)."""
+        self._say(key, f"edge store: {why}; {_FIX}")
+
     def _inside(self, path: Path) -> None:
         root = self.root.resolve()
         real = path.resolve()
@@ -362,11 +392,18 @@ class EdgeStore:
             raise CheckpointError(f"{rpath}: more successes than episodes")
         if data["episodes"] != inputs.get("train", {}).get("estimate_episodes"):
             raise CheckpointError(f"{rpath}: `episodes` is not the estimate's")
+        if data["reached_states"] != data["successes"]:
+            raise CheckpointError(f"{rpath}: {data['reached_states']} reached states for "
+                                  f"{data['successes']} successes (one per success)")
+        _check_bounds(rpath, data, inputs)
         wall, stop, arch = data.get("wall_s"), data.get("stop"), data.get("architecture")
-        if not isinstance(wall, int | float) or isinstance(wall, bool) or not np.isfinite(wall):
-            raise CheckpointError(f"{rpath}: `wall_s` is not a number")
+        if (not isinstance(wall, int | float) or isinstance(wall, bool)
+                or not 0 <= wall <= MAX_WALL_S):  # fmt: skip
+            raise CheckpointError(f"{rpath}: `wall_s` is not a number of seconds in [0, 1e7]")
         if not isinstance(stop, str) or not isinstance(arch, dict):
             raise CheckpointError(f"{rpath}: `stop` or `architecture` has the wrong type")
+        if len(stop) > 200 or not stop.isprintable():
+            raise CheckpointError(f"{rpath}: `stop` is not one printable line of at most 200 characters")
         hashes = data.get("files")
         if not isinstance(hashes, dict) or sorted(hashes) != sorted(FILES):
             raise CheckpointError(f"{rpath}: `files` must list {', '.join(FILES)}")
@@ -411,6 +448,10 @@ class EdgeStore:
                 f"{spath}: {len(states)} rows, the record says {data['reached_states']}"
             )
         log = _read_log(paths["log.jsonl"])
+        if len(log) != data["iterations"]:
+            raise CheckpointError(
+                f"{paths['log.jsonl']}: {len(log)} rows, the record says {data['iterations']}"
+            )
         about = data.get("about") if isinstance(data.get("about"), dict) else {}
         return StoredEdge(
             key=d.name,

@@ -280,7 +280,37 @@ def _garbage_json(d: Path, outside: Path) -> None:
     (d / "record.json").write_text("[" * 100_000)
 
 
+def _forged(d: Path, outside: Path) -> None:
+    """Another edge's policy, states and log under this key, every hash and count made
+    consistent: only the check of the states against this edge's target catches it."""
+    other = next(q for q in d.parent.parent.glob("*/*") if q.is_dir() and q.name != d.name)
+    mine, theirs = (json.loads((x / "record.json").read_text()) for x in (d, other))
+    for name in store_mod.FILES:
+        shutil.copy(other / name, d / name)
+    for k in ("successes", "reached_states", "iterations", "train_env_steps",
+              "estimate_env_steps", "files", "architecture", "stop"):  # fmt: skip
+        mine[k] = theirs[k]
+    (d / "record.json").write_text(json.dumps(mine))
+
+
+def _edit_record(**change):
+    def edit(d: Path, outside: Path) -> None:
+        rec = json.loads((d / "record.json").read_text())
+        for k, f in change.items():
+            rec[k] = f(rec[k])
+        (d / "record.json").write_text(json.dumps(rec))
+
+    return edit
+
+
 DAMAGE = {
+    "forged": _forged,
+    "huge-steps": _edit_record(train_env_steps=lambda v: 2**80),
+    "huge-estimate-steps": _edit_record(estimate_env_steps=lambda v: v * 1000),
+    "too-many-iterations": _edit_record(iterations=lambda v: 10**9),
+    "states-not-successes": _edit_record(successes=lambda v: v - 1),
+    "negative-wall": _edit_record(wall_s=lambda v: -1.0),
+    "ansi-stop": _edit_record(stop=lambda v: "ok\n\x1b[31mfake: done: success 1.000\x1b[0m"),
     "truncated": _truncate,
     "flipped": _flip,
     "rehashed-nan": _rehashed_nan,

@@ -246,7 +246,7 @@ class _EdgeTrainer:
         if old is not None:  # a retry: a record of its own, on the streams of the first attempt
             key = key.retry(len(old.retries) + 1, episodes)
         fut = self.pending.pop(edge.key, None)
-        out = from_store(self.store, key, self.b) if fut is None else None
+        out = from_store(self.store, key, self.b, edge) if fut is None else None
         self.cb.on_edge_start(edge, episodes or cfg.episodes_per_edge, out is not None)
 
         def on_iter(info: dict[str, Any]):

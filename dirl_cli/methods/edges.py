@@ -292,12 +292,42 @@ def reused(stored: StoredEdge) -> TrainedEdge:
     )
 
 
-def from_store(store: EdgeStore | None, key: EdgeKey, b: Bound) -> TrainedEdge | None:
-    """The edge of ``key`` from the store (checked in full), or None."""
+def from_store(
+    store: EdgeStore | None, key: EdgeKey, b: Bound, edge: Edge
+) -> TrainedEdge | None:
+    """The edge of ``key`` from the store (checked in full, its reached states against the
+    edge's target and safety), or None."""
     if store is None or not key.storable:
         return None
     got = store.get(key, b.sim)
-    return None if got is None else reused(got)
+    if got is None:
+        return None
+    why = reached_states_problem(b, edge, got.states)
+    if why:
+        store.refuse(key.key, f"{store.record_dir(key.key)}/states.npy: {why}")
+        return None
+    return reused(got)
+
+
+def reached_states_problem(b: Bound, edge: Edge, states: np.ndarray) -> str:
+    """Why ``states`` cannot be where the edge's successful rollouts ended ("" when they
+    can): each satisfies the target and the safety that held at its end. Checked where a
+    world's observations are its states (rooms); elsewhere predicates read observations
+    the states do not give without the simulator."""
+    from dirl_cli.envs.rooms import RoomsSim
+
+    if not isinstance(b.sim, RoomsSim) or not len(states):
+        return ""
+    s = edge.safety
+    first, second = (s.pred, None) if isinstance(s, Always) else (s.first, s.second)
+    if not (np.asarray(b.pred_fn(b.graph.target(edge))(states)) > 0).all():
+        return f"a reached state is not in the edge's target {to_text(b.graph.target(edge))}"
+    safe = np.asarray(b.pred_fn(first)(states)) > 0
+    if second is not None:
+        safe |= np.asarray(b.pred_fn(second)(states)) > 0
+    if not safe.all():
+        return f"a reached state breaks the edge's safety ({s.text()})"
+    return ""
 
 
 def train_once(
@@ -309,7 +339,7 @@ def train_once(
     if store is None or not key.storable:
         return train()
     with store.lock(key.key):
-        hit = from_store(store, key, b)
+        hit = from_store(store, key, b, edge)
         if hit is not None:
             return hit
         out = train()

@@ -370,9 +370,11 @@ class EdgeStore:
 
         self._inside(d)
         rpath = d / "record.json"
-        if not rpath.is_file() and not rpath.is_symlink():
+        if not os.path.lexists(rpath):
             raise CheckpointError(f"{d}: no record.json (an incomplete or damaged record)")
         self._inside(rpath)
+        if not _is_regular(rpath):
+            raise CheckpointError(f"{rpath}: not a regular file")
         data = read_json(rpath, "edge record")
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             got = data.get("format") if isinstance(data, dict) else None
@@ -410,8 +412,8 @@ class EdgeStore:
         paths = {}
         for name in FILES:
             p = d / name
-            if p.is_symlink() or not p.is_file():
-                raise CheckpointError(f"{p}: missing, or not a plain file")
+            if not _is_regular(p):
+                raise CheckpointError(f"{p}: missing, or not a regular file")
             self._inside(p)
             if ck.sha256(p) != hashes[name]:
                 raise CheckpointError(
@@ -831,6 +833,8 @@ def _quick_check(d: Path) -> tuple[dict[str, Any] | None, str]:
     try:
         if d.is_symlink():
             return None, "a symlink"
+        if not _is_regular(d / "record.json"):
+            return None, "record.json is missing or not a regular file"
         data = read_json(d / "record.json", "edge record")
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             return None, "not an edge record"
@@ -842,7 +846,7 @@ def _quick_check(d: Path) -> tuple[dict[str, Any] | None, str]:
             return None, "no file list"
         for name in FILES:
             p = d / name
-            if p.is_symlink() or not p.is_file() or ck.sha256(p) != hashes[name]:
+            if not _is_regular(p) or ck.sha256(p) != hashes[name]:
                 return None, f"{name} is missing or changed"
         return data, ""
     except (CheckpointError, OSError, ValueError, TypeError) as e:

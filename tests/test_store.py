@@ -392,6 +392,32 @@ def test_lock_entries_that_are_not_files_are_replaced_and_gc_removes_them(
     assert not os.path.lexists(store.lock_path(d2.name))
 
 
+@pytest.mark.parametrize("where", ["record.json", "states.npy"])
+def test_a_fifo_in_a_record_is_refused_never_read(where, tmp_path, trained_store):
+    """`dirl store ls/du/gc` and a reader check with lstat before opening: a FIFO where a
+    file belongs is damage, never a hang."""
+    shutil.copytree(trained_store / "store", tmp_path / "store", symlinks=True)
+    d = sorted(EdgeStore(tmp_path / "store").records())[0]
+    (d / where).unlink()
+    os.mkfifo(d / where)
+    for cmd in ("ls", "du", "gc"):
+        proc = subprocess.run(
+            [sys.executable, "-m", "dirl_cli", "store", cmd, "--store", str(tmp_path / "store")],
+            capture_output=True, text=True, cwd=ROOT, timeout=60,
+        )  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        if cmd == "ls":
+            assert f"{d.name[:12]}  damaged" in proc.stdout
+    assert not os.path.lexists(d)  # gc removed the damaged record
+
+
+def test_a_fifo_marker_is_one_error_line(tmp_path, capsys):
+    (tmp_path / "S").mkdir()
+    os.mkfifo(tmp_path / "S" / store_mod.MARKER)
+    code, _out, err = cli(capsys, "store", "ls", "--store", tmp_path / "S")
+    assert code == 1 and "not a regular file" in err and len(err.strip().splitlines()) == 1
+
+
 _KEYS: dict = {}  # key name -> EdgeKey, of every key a store was asked for
 
 

@@ -145,6 +145,22 @@ def test_a_changed_setting_or_seed_is_another_edge(tmp_path):
         )
 
 
+def test_edge_retries_is_not_in_a_first_attempts_key(tmp_path):
+    """`edge_retries` only decides whether to retry (a retry's key has its attempt and
+    budget): a task that differs in it alone trains the same first attempts and reuses them."""
+    from dirl_cli.methods.edges import TRAIN_SETTINGS
+
+    assert "edge_retries" not in TRAIN_SETTINGS
+    base = tiny(SPECS / "rooms9" / "phi1.yaml")
+    no_retry = dataclasses.replace(base, train=dataclasses.replace(base.train, edge_retries=0))
+    cold = train(no_retry, tmp_path / "cold")
+    store = EdgeStore(tmp_path / "store")
+    a = train(base, tmp_path / "a", store=store)
+    assert run_files(tmp_path / "a") == run_files(tmp_path / "cold")
+    b = train(no_retry, tmp_path / "b", store=store)
+    assert b.trained_env_steps == 0 and b.total_env_steps == a.total_env_steps
+
+
 def test_resume_uses_the_runs_own_edges_then_the_store(tmp_path):
     from tests.conftest import StopAfter
 

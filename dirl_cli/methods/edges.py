@@ -43,11 +43,16 @@ TRAIN_SETTINGS = (
     "steps_per_edge",
     "estimate_episodes",
     "violation_penalty",
-    "edge_retries",
     "route_reward",
 )
-"""``train.*`` settings that change how an edge is trained or estimated (every setting of
-the learner, ``train.<algo>``, does too)."""
+"""``train.*`` settings that change how an edge's first attempt is trained or estimated
+(every setting of the learner, ``train.<algo>``, does too). Not ``edge_retries``: it only
+decides whether to retry, and a retry's key has its attempt and budget; ``route_reward``
+counts only in rooms worlds (:func:`route_reward`)."""
+STREAM_CONSTANTS = {"edge_retries": 2, "route_reward": True}
+"""Values the random streams derive from in place of settings that are not in the key
+(``edge_retries``; ``route_reward`` outside rooms): the values those streams had when the
+settings were part of the key, so the results of a default task stay what they were."""
 
 
 def edge_key(
@@ -81,7 +86,10 @@ def edge_key(
         "estimate_batch": batch,
         "seed": task.seed,
     }
-    streams = {**inputs, "world": stream_world or world, "start": [k.stream for k in start]}
+    if task.env.kind != "rooms":  # route shaping is a rooms reward: elsewhere no input
+        del inputs["train"]["route_reward"]
+    streams = {**inputs, "world": stream_world or world, "start": [k.stream for k in start],
+               "train": {**STREAM_CONSTANTS, **inputs["train"]}}  # fmt: skip
     return make_key(inputs, streams, all(k.storable for k in start))
 
 

@@ -434,6 +434,18 @@ def test_a_fifo_marker_is_one_error_line(tmp_path, capsys):
     assert code == 1 and "not a regular file" in err and len(err.strip().splitlines()) == 1
 
 
+def test_text_from_a_record_reaches_the_terminal_sanitized(tmp_path, trained_store, capsys):
+    shutil.copytree(trained_store / "store", tmp_path / "store", symlinks=True)
+    d = sorted(EdgeStore(tmp_path / "store").records())[0]
+    rec = json.loads((d / "record.json").read_text())  # `about` is not hashed: anyone edits it
+    rec["about"]["world"] = "\x1b[2J\x1b[31mPWNED\x1b]0;title\x07\nfake line"
+    (d / "record.json").write_text(json.dumps(rec))
+    code, out, err = cli(capsys, "store", "ls", "--store", tmp_path / "store")
+    assert code == 0, err
+    assert "\x1b" not in out and "\x07" not in out and "PWNED" in out
+    assert len(out.strip().splitlines()) == len(list(EdgeStore(tmp_path / "store").records()))
+
+
 _KEYS: dict = {}  # key name -> EdgeKey, of every key a store was asked for
 
 

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from dirl_cli.cli.common import StoreDir, console
-from dirl_cli.errors import DirlError
+from dirl_cli.errors import DirlError, sanitize
 
 store_app = typer.Typer(
     help="The edge store: DiRL edges kept across runs (docs/edge-store.md).",
@@ -47,6 +47,8 @@ def _age(s: float) -> str:
 
 
 def _say(text: str) -> None:
+    """One line to the terminal; text read from a record cannot drive it."""
+    text = sanitize(text).replace("\n", " ").replace("\r", " ")
     console.print(text, markup=False, highlight=False, soft_wrap=True)
 
 

@@ -19,7 +19,7 @@ from dirl_cli.cli.common import (
     err_console,
     say_imports,
 )
-from dirl_cli.errors import UsageError
+from dirl_cli.errors import UsageError, sanitize
 from dirl_cli.limits import MAX_EPISODES, MAX_PROCESSES, MAX_SEED
 from dirl_cli.registry import METHODS, method_entry
 
@@ -27,6 +27,11 @@ _METHOD_HELP = (
     f"Override train.method: {', '.join(METHODS)} (the task file's train.<method> "
     "settings, else the method's defaults)."
 )
+
+
+def _one_line(text: str) -> str:
+    """Text from a record (a stop reason) as one terminal-safe line."""
+    return sanitize(str(text)).replace("\n", " ").replace("\r", " ")[:300]
 
 
 class _Progress:
@@ -124,10 +129,11 @@ class _Progress:
                     f"{cost}; " + base.overall()
                 )
                 for r in rec.retries:
-                    n, why = r["attempt"] + 1, r["stop"]
+                    n, why = r["attempt"] + 1, _one_line(r["stop"])
                     base.say(f"  attempt {n}: {why}; retried with a fresh seed")
                 if rec.stop and (rec.retries or not rec.stop.startswith("passed")):
-                    base.say(f"  learner: {rec.stop}")
+                    whose = " (the record's)" if rec.reused_env_steps and not rec.retries else ""
+                    base.say(f"  learner{whose}: {_one_line(rec.stop)}")
 
             def on_finish(self, manifest):
                 base.stop_bar()
@@ -146,6 +152,7 @@ class _Progress:
     def say(self, text: str) -> None:
         if self.quiet:
             return
+        text = sanitize(text)  # a stop reason or target read from a record or a store
         if self.bar is not None:
             self.bar.console.print(text, markup=False, highlight=False)
         else:

@@ -601,6 +601,11 @@ def test_store_ls_du_gc(tmp_path, trained_store, capsys):
          "exclude each other"),
         (["train", str(SPECS / "rooms9" / "phi1.yaml"), "--store", "{tmp}/folder"],
          "not an edge store"),
+        (["train", str(SPECS / "rooms9" / "phi1.yaml"), "--store", "{tmp}/file/sub",
+          "--out", "{tmp}/run"], "cannot be used as an edge store"),
+        (["train", str(SPECS / "rooms9" / "phi1.yaml"), "--store", "{tmp}/newer",
+          "--out", "{tmp}/run"], "format 'dirl-edge/99'"),
+        (["store", "ls", "--store", "{tmp}/garbled"], "damaged"),
     ],
 )  # fmt: skip
 def test_bad_store_flags_and_paths_are_one_line_errors(
@@ -609,9 +614,14 @@ def test_bad_store_flags_and_paths_are_one_line_errors(
     (tmp_path / "file").write_text("x")
     (tmp_path / "folder").mkdir()
     (tmp_path / "folder" / "mine.txt").write_text("keep me")
+    for name, text in (("newer", '{"format": "dirl-edge/99"}'), ("garbled", "{not json")):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / store_mod.MARKER).write_text(text)
     monkeypatch.setenv("DIRL_STORE", str(tmp_path / "default"))
     code, _out, err = cli(capsys, *[a.format(tmp=tmp_path) for a in args])
     assert code == 1 and message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "run").exists()  # refused before any training
+    assert (tmp_path / "newer" / store_mod.MARKER).read_text() == '{"format": "dirl-edge/99"}'
     assert "Traceback" not in err and (tmp_path / "folder" / "mine.txt").exists()
     if args[0] == "store":
         assert code == 1

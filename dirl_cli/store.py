@@ -285,6 +285,10 @@ def _check_bounds(rpath: Path, data: dict[str, Any], inputs: dict[str, Any]) -> 
         raise CheckpointError(f"{rpath}: `train_env_steps` exceeds {TRAIN_STEPS_FACTOR}x its budget")
 
 
+def _note_stderr(text: str) -> None:
+    sys.stderr.write(f"{text}\n")
+
+
 def _warn_stderr(text: str) -> None:
     sys.stderr.write(f"warning: {text}\n")
 
@@ -300,6 +304,8 @@ class EdgeStore:
     def __init__(self, root: Path | str, warn: Callable[[str], None] | None = None):
         self.root = Path(root).expanduser()
         self.warn = warn or _warn_stderr
+        self.note: Callable[[str], None] = _note_stderr
+        """Gets what the store does that a user waits for (another process's lock)."""
         self._warned: set[str] = set()
         self.readonly = False
 
@@ -574,7 +580,9 @@ class EdgeStore:
 
     # -- the lock of a key
     @contextlib.contextmanager
-    def lock(self, key: str) -> Iterator[None]:
+    def lock(
+        self, key: str, waiting: Callable[[int | None], None] | None = None
+    ) -> Iterator[None]:
         """Hold ``key``'s lock: one process trains an edge; the others wait, then read it.
         A store that cannot hold a lock file (read-only) is used without one, after a warning."""
         path = self.lock_path(key)
@@ -588,7 +596,10 @@ class EdgeStore:
                 old = shard / f".old-{key}-{os.getpid()}-{time.monotonic_ns()}"
                 os.rename(path, old)
                 _remove(old)
-            release = _flock(path) if fcntl is not None else _file_lock(path)
+            if fcntl is not None:
+                release = _flock(path, waiting)
+            else:
+                release = _file_lock(path, waiting=waiting)
         except Refused as e:
             self._say("shard:" + str(path.parent), str(e))
             yield
@@ -689,7 +700,16 @@ def _remove(path: Path) -> None:
             path.unlink()
 
 
-def _flock(path: Path) -> Callable[[], None]:
+def _holder(fd: int) -> int | None:
+    """The pid a lock file's holder wrote into it (None: unreadable)."""
+    try:
+        text = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+        return int(text) if text.isdigit() else None
+    except OSError:
+        return None
+
+
+def _flock(path: Path, waiting: Callable[[int | None], None] | None = None) -> Callable[[], None]:
     """An exclusive flock on ``path`` (waits for the holder); the file may have been removed
     by `dirl store gc` between open and lock, so the lock counts only on the file still there."""
     while True:
@@ -697,7 +717,13 @@ def _flock(path: Path) -> Callable[[], None]:
             path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666 & ~ck._umask()
         )
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                if waiting is not None:
+                    waiting(_holder(fd))
+                    waiting = None
+                fcntl.flock(fd, fcntl.LOCK_EX)
             try:
                 same = os.stat(path, follow_symlinks=False).st_ino == os.fstat(fd).st_ino
             except FileNotFoundError:
@@ -712,7 +738,12 @@ def _flock(path: Path) -> Callable[[], None]:
         os.close(fd)
 
 
-def _file_lock(path: Path, stale_s: float = STALE_S, poll_s: float = 0.2) -> Callable[[], None]:
+def _file_lock(
+    path: Path,
+    stale_s: float = STALE_S,
+    poll_s: float = 0.2,
+    waiting: Callable[[int | None], None] | None = None,
+) -> Callable[[], None]:
     """Where there is no fcntl: ``O_CREAT | O_EXCL`` on ``path``; the holder touches it every
     ``stale_s / 10``, and a file nobody touched for ``stale_s`` (a crashed holder) is taken over."""
     while True:
@@ -728,6 +759,9 @@ def _file_lock(path: Path, stale_s: float = STALE_S, poll_s: float = 0.2) -> Cal
                 with contextlib.suppress(FileNotFoundError):
                     path.unlink()
                 continue
+            if waiting is not None:
+                waiting(None)
+                waiting = None
             time.sleep(poll_s)
     os.write(fd, f"{os.getpid()}\n".encode())
     os.close(fd)

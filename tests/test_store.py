@@ -557,6 +557,46 @@ def _hold(store, key, order):
         order.append("second")
 
 
+@pytest.mark.parametrize("no_fcntl", [False, True])
+def test_a_process_waiting_on_anothers_lock_says_so(no_fcntl, tmp_path, monkeypatch):
+    if no_fcntl:
+        monkeypatch.setattr(store_mod, "fcntl", None)
+    store = EdgeStore(tmp_path / "store")
+    key = "ab" * 32
+    said: list = []
+    with store.lock(key, said.append):
+        assert said == []  # free: taken at once, nothing said
+        other = EdgeStore(tmp_path / "store")
+        t = threading.Thread(target=lambda: other.lock(key, said.append).__enter__())
+        t.start()
+        deadline = time.monotonic() + 10
+        while not said and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert said == [None if no_fcntl else os.getpid()]  # the holder's pid
+    t.join(timeout=10)
+    assert not t.is_alive()
+
+
+def test_waiting_for_an_edge_prints_a_line_not_training(tmp_path, monkeypatch):
+    from dirl_cli.methods import edges as edges_mod
+
+    store = EdgeStore(tmp_path / "store")
+    notes: list = []
+    store.note = notes.append
+    real = store.lock
+
+    @contextlib.contextmanager
+    def held(key, waiting=None):
+        waiting(4242)  # as when another process holds the key's lock
+        with real(key):
+            yield
+
+    monkeypatch.setattr(store, "lock", held)
+    monkeypatch.setattr(edges_mod.EdgeStore, "put", lambda *a, **k: True)
+    train(tiny(SPECS / "rooms9" / "phi1.yaml"), tmp_path / "run", store=store)
+    assert notes and all(n.startswith("waiting for edge u") and "pid 4242" in n for n in notes)
+
+
 # ------------------------------------------------------------------ ls, du, gc
 
 

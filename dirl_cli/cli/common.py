@@ -123,6 +123,7 @@ def edge_store(store: Path | None, no_store: bool, method: str | None = None):
         err_console.print(f"warning: {text}", markup=False, highlight=False)
 
     s = EdgeStore(root, warn=warn)
+    s.note = lambda text: err_console.print(text, markup=False, highlight=False)
     try:
         s.check_root()
     except DirlError as e:

@@ -346,7 +346,13 @@ def train_once(
     wait, then read the record the first one wrote."""
     if store is None or not key.storable:
         return train()
-    with store.lock(key.key):
+
+    def waiting(pid: int | None) -> None:
+        who = f"pid {pid}" if pid else "another process"
+        store.note(f"waiting for edge u{edge.src} -> u{edge.dst} [{to_text(b.graph.target(edge))}]: "
+                   f"it is being trained by {who} (its record is then reused)")  # fmt: skip
+
+    with store.lock(key.key, waiting):
         hit = from_store(store, key, b, edge)
         if hit is not None:
             return hit

@@ -765,3 +765,55 @@ def test_a_retried_edge_is_a_record_per_attempt_and_reused_whole(tmp_path):
     assert run_files(tmp_path / "cold") == run_files(tmp_path / "warm")
     assert warm.store_key == cold.store_key and warm.retries == cold.retries
     assert warm.reused_env_steps == warm.env_steps == cold.env_steps  # every attempt reused
+
+
+def test_compare_and_sweep_tables_mark_runs_that_reused_store_edges(tmp_path):
+    """curves.csv and results.csv carry trained_env_steps and reused_edges (empty for a
+    method without a store); env_steps stays the total; the readers take old tables too."""
+    import csv
+
+    from dirl_cli.sweep.compare import CURVE_FIELDS, read_curves
+    from tests.conftest import dirl, write_task
+    from tests.test_compare import TINY
+
+    task = write_task(tmp_path / "tmp" / "tiny.yaml", TINY, evaluate={"episodes": 20, "horizon": 60})
+    rows = {}
+    for out in ("cold", "warm"):
+        res = dirl("compare", task, "--methods", "dirl", "--seeds", "0", "--out",
+                   tmp_path / out, "--store", tmp_path / "S", "--backend", "serial",
+                   "--eval-episodes", "10", "-q")  # fmt: skip
+        assert res.returncode == 0, res.stderr
+        rows[out] = read_curves(tmp_path / out / "curves.csv")
+        with open(tmp_path / out / "results.csv", newline="") as f:
+            rows[out + "-results"] = list(csv.DictReader(f))
+    for table in ("", "-results"):
+        cold = {r["method"]: r for r in rows["cold" + table] if r.get("kind", "final") == "final"}
+        warm = {r["method"]: r for r in rows["warm" + table] if r.get("kind", "final") == "final"}
+        assert cold["dirl"]["reused_edges"] == "0"
+        assert cold["dirl"]["trained_env_steps"] == cold["dirl"]["env_steps"]
+        assert int(warm["dirl"]["reused_edges"]) > 0 and warm["dirl"]["trained_env_steps"] == "0"
+        assert warm["dirl"]["env_steps"] == cold["dirl"]["env_steps"]
+    # a method without a store (its job has none): both columns empty
+    from dirl_cli.sweep.compare import curve_rows
+    from dirl_cli.sweep.jobs import store_counts
+
+    m = read_manifest(Path(rows["warm"][0]["run_dir"]))
+    assert store_counts(m, None) == {"trained_env_steps": "", "reused_edges": ""}
+    plain = {**rows["warm-results"][0], "trained_env_steps": "", "reused_edges": ""}
+    assert all(r["reused_edges"] == r["trained_env_steps"] == "" for r in curve_rows([plain]))
+    # readers: summarize_compare on the wider table; an old table without the columns
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "summarize_compare.py"),
+                          str(tmp_path / "warm" / "curves.csv")],
+                         capture_output=True, text=True, cwd=ROOT, timeout=120)  # fmt: skip
+    assert res.returncode == 0 and "dirl" in res.stdout, res.stderr
+    old = tmp_path / "old.csv"
+    with open(old, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CURVE_FIELDS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows["warm"])
+    assert len(read_curves(old)) == len(rows["warm"])
+    res = dirl("compare", task, "--methods", "dirl", "--seeds", "0", "--out",
+               tmp_path / "warm", "--store", tmp_path / "S", "--backend", "serial",
+               "--eval-episodes", "10", "-q")  # a resume: every job done, rows kept  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert read_curves(tmp_path / "warm" / "curves.csv") == rows["warm"]

@@ -50,6 +50,11 @@ CURVE_FIELDS = [
     "env",
     "run_dir",
 ]
+STORE_FIELDS = ["trained_env_steps", "reused_edges"]
+"""Written after :data:`CURVE_FIELDS` (and :data:`dirl_cli.sweep.results.FIELDS`): a run
+with an edge store, the env steps it trained itself and the edges it reused from the store
+(``env_steps`` counts those at their cost); empty for a method without a store. Optional
+when read (tables written before them)."""
 
 
 def curve_rows(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -59,6 +64,7 @@ def curve_rows(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
         if r.get("status") not in ("ok", "no-path"):
             continue
         base = {k: r[k] for k in ("task", "method", "seed", "budget", "env", "run_dir")}
+        store = {k: r.get(k, "") for k in STORE_FIELDS}
         path = layout.run_path(Path(r["run_dir"]), layout.CURVE)
         lines = path.read_text(encoding="utf-8").splitlines() if path.is_file() else []
         for line in lines:
@@ -66,8 +72,15 @@ def curve_rows(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
             if p.get("success") is None:  # a row without a measured success
                 continue
             lo, hi = p.get("ci95") or ("", "")
+            if "reused_edges" in p:  # the point's own counts
+                own = {k: p[k] for k in STORE_FIELDS}
+            elif store["reused_edges"] in (0, "0"):  # a store run that reused nothing
+                own = {"trained_env_steps": p["env_steps"], "reused_edges": 0}
+            else:
+                own = {k: "" for k in STORE_FIELDS}
             out.append(
                 base
+                | own
                 | {
                     "kind": "curve",
                     "env_steps": p["env_steps"],
@@ -81,6 +94,7 @@ def curve_rows(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
         ok = r["status"] == "ok"
         out.append(
             base
+            | store
             | {
                 "kind": "final",
                 "env_steps": r["env_steps"],
@@ -216,14 +230,21 @@ def dirl_mean_steps(rows: list[dict[str, Any]], task: str) -> tuple[int, float] 
 def write_curves(path: Path, rows: list[dict[str, Any]]) -> None:
     from dirl_cli.sweep.results import write_csv
 
-    write_csv(path, rows, CURVE_FIELDS)
+    write_csv(path, rows, CURVE_FIELDS + STORE_FIELDS)
 
 
 MAX_CURVES_BYTES = 64 * 1024 * 1024
 """Largest curves.csv read (a 7-method, 5-seed, 100-task comparison is under 5 MB)."""
 _INT_COLUMNS = {"seed": 2**63 - 1, "budget": 10**13}
 _FLOAT_COLUMNS = {"env_steps": 1e15, "success": 1.0}
-_OPTIONAL_COLUMNS = {"ci95_low": 1.0, "ci95_high": 1.0, "episodes": 1e12, "wall_s": 1e12}
+_OPTIONAL_COLUMNS = {
+    "ci95_low": 1.0,
+    "ci95_high": 1.0,
+    "episodes": 1e12,
+    "wall_s": 1e12,
+    "trained_env_steps": 1e15,
+    "reused_edges": 1e6,
+}
 _TEXT_COLUMNS = ("task", "method", "env", "run_dir")
 
 

@@ -248,7 +248,17 @@ def base_row(job: Job) -> dict[str, Any]:
         "eval_wall_s": 0.0,
         "path": "",
         "error": "",
+        "trained_env_steps": "",
+        "reused_edges": "",
     }
+
+
+def store_counts(m: Any, store: Any) -> dict[str, Any]:
+    """``trained_env_steps`` and ``reused_edges`` of a run with an edge store (empty without)."""
+    if store is None or m.trained_env_steps is None:
+        return {"trained_env_steps": "", "reused_edges": ""}
+    reused = sum(1 for r in m.edges.values() if r.reused_env_steps)
+    return {"trained_env_steps": m.trained_env_steps, "reused_edges": reused}
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -306,10 +316,12 @@ def _train_and_eval(job: Job, row: dict[str, Any]) -> None:
             return
         m = ck.read_manifest(run_dir)
         row.update(status="no-path", env_steps=m.total_env_steps, error=str(e).split(":")[0])
+        row.update(store_counts(m, store))
         row["train_wall_s"] = round(time.perf_counter() - t0, 2)
         return
     row["train_wall_s"] = round(time.perf_counter() - t0, 2)
     row["env_steps"] = m.total_env_steps
+    row.update(store_counts(m, store))
     t1 = time.perf_counter()
     run = load_run(run_dir)
     try:

@@ -2,7 +2,8 @@
 
 One row per job, the columns :data:`FIELDS`: the job (task, method, seed, budget), what it
 cost (env_steps: every step simulated in training, estimates included; wall, train_wall_s,
-eval_wall_s in seconds), what it achieved (success on ``episodes`` fresh evaluation rollouts
+eval_wall_s in seconds; with an edge store, trained_env_steps: those the run trained itself,
+and reused_edges: the edges it reused, empty for a method without a store), what it achieved (success on ``episodes`` fresh evaluation rollouts
 judged by the spec's monitor, with its 95% Wilson interval ci95_low/ci95_high), its
 ``status`` (``ok``, ``no-path``, ``refused`` (the method cannot run the task; ``error``
 says why), ``crashed``, or ``pending`` while not run) and its ``run_dir``. Then env, edges
@@ -41,6 +42,8 @@ FIELDS = [
     "eval_wall_s",
     "path",
     "error",
+    "trained_env_steps",
+    "reused_edges",
 ]
 
 

@@ -282,7 +282,9 @@ def _check_bounds(rpath: Path, data: dict[str, Any], inputs: dict[str, Any]) -> 
     if data["estimate_env_steps"] > data["episodes"] * steps * legs:
         raise CheckpointError(f"{rpath}: `estimate_env_steps` exceeds its episodes x steps")
     if data["train_env_steps"] > TRAIN_STEPS_FACTOR * budget * steps * legs:
-        raise CheckpointError(f"{rpath}: `train_env_steps` exceeds {TRAIN_STEPS_FACTOR}x its budget")
+        raise CheckpointError(
+            f"{rpath}: `train_env_steps` exceeds {TRAIN_STEPS_FACTOR}x its budget"
+        )
 
 
 def _note_stderr(text: str) -> None:
@@ -401,8 +403,10 @@ class EdgeStore:
         if data["episodes"] != inputs.get("train", {}).get("estimate_episodes"):
             raise CheckpointError(f"{rpath}: `episodes` is not the estimate's")
         if data["reached_states"] != data["successes"]:
-            raise CheckpointError(f"{rpath}: {data['reached_states']} reached states for "
-                                  f"{data['successes']} successes (one per success)")
+            raise CheckpointError(
+                f"{rpath}: {data['reached_states']} reached states for "
+                f"{data['successes']} successes (one per success)"
+            )
         _check_bounds(rpath, data, inputs)
         wall, stop, arch = data.get("wall_s"), data.get("stop"), data.get("architecture")
         if (not isinstance(wall, int | float) or isinstance(wall, bool)
@@ -411,8 +415,13 @@ class EdgeStore:
         if not isinstance(stop, str) or not isinstance(arch, dict):
             raise CheckpointError(f"{rpath}: `stop` or `architecture` has the wrong type")
         if len(stop) > 200 or not stop.isprintable():
-            raise CheckpointError(f"{rpath}: `stop` is not one printable line of at most 200 characters")
-        hashes = data.get("files")
+            raise CheckpointError(
+                f"{rpath}: `stop` is not one printable line of at most 200 characters"
+            )
+        return data, self._files(d, rpath, data.get("files"))
+
+    def _files(self, d: Path, rpath: Path, hashes: Any) -> dict[str, Path]:
+        """The record's files, each a regular file inside the store with its recorded hash."""
         if not isinstance(hashes, dict) or sorted(hashes) != sorted(FILES):
             raise CheckpointError(f"{rpath}: `files` must list {', '.join(FILES)}")
         paths = {}
@@ -426,7 +435,7 @@ class EdgeStore:
                     f"{p}: checksum does not match its record (the file was changed or truncated)"
                 )
             paths[name] = p
-        return data, paths
+        return paths
 
     def _read(self, d: Path, key: EdgeKey, sim: Any) -> StoredEdge:
         from dirl_cli.algos.nets import MLPPolicy
@@ -556,7 +565,9 @@ class EdgeStore:
         self.root.mkdir(parents=True, exist_ok=True)
         if _is_regular(self.root / MARKER) and not os.access(self.root, os.W_OK | os.X_OK):
             self.readonly = True
-            self.warn(f"edge store: {self.root} is read-only: its records are read, none is written")
+            self.warn(
+                f"edge store: {self.root} is read-only: its records are read, none is written"
+            )
             return False
         self._mark()
         return True
@@ -949,18 +960,26 @@ def collect(store: EdgeStore, older_than_s: float | None, dry_run: bool = False)
             _remove(p)
     for p in out.temporary:
         _remove(p)
+    out.locks = _remove_free_locks(store)
+    return out
+
+
+def _remove_free_locks(store: EdgeStore) -> list[Path]:
+    """Remove the lock files nobody holds, and lock entries that are no regular file (a
+    symlink is removed, never followed); one warning for an entry that cannot go."""
+    gone = []
     for p in list(store.leftovers()):
         if not p.name.endswith(".lock"):
             continue
         try:
-            if not _is_regular(p):  # a symlink or folder: no lock of dirl's (never followed)
+            if not _is_regular(p):
                 _remove(p)
-                out.locks.append(p)
+                gone.append(p)
             elif remove_stale_lock(p):
-                out.locks.append(p)
+                gone.append(p)
         except OSError as e:
             store.warn(f"edge store: cannot remove {p} ({e.strerror or e})")
-    return out
+    return gone
 
 
 def parse_age(text: str) -> float:

@@ -153,7 +153,7 @@ def test_edge_retries_is_not_in_a_first_attempts_key(tmp_path):
     assert "edge_retries" not in TRAIN_SETTINGS
     base = tiny(SPECS / "rooms9" / "phi1.yaml")
     no_retry = dataclasses.replace(base, train=dataclasses.replace(base.train, edge_retries=0))
-    cold = train(no_retry, tmp_path / "cold")
+    train(no_retry, tmp_path / "cold")
     store = EdgeStore(tmp_path / "store")
     a = train(base, tmp_path / "a", store=store)
     assert run_files(tmp_path / "a") == run_files(tmp_path / "cold")
@@ -484,10 +484,16 @@ def test_two_dirl_train_processes_on_a_fresh_store_train_each_edge_once(tmp_path
     task = SPECS / "rooms9" / "phi2.yaml"
     procs = [
         subprocess.Popen(
-            [sys.executable, "-m", "dirl_cli", "train", str(task), "--episodes-per-edge",
-             str(BUDGET), "--out", str(tmp_path / f"run{i}"), "--store", str(tmp_path / "store")],
-            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+            [
+                *(sys.executable, "-m", "dirl_cli", "train", str(task)),
+                *("--episodes-per-edge", str(BUDGET), "--out", str(tmp_path / f"run{i}")),
+                *("--store", str(tmp_path / "store")),
+            ],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         for i in range(2)
     ]
     outs = [p.communicate(timeout=300) for p in procs]

@@ -138,8 +138,10 @@ def edge_store(store: Path | None, no_store: bool, method: str | None = None):
                 f"{s.root}: cannot be used as an edge store ({why}); give a folder you can "
                 "write, or --no-store"
             ) from None
-        warn(f"edge store: the default store {s.root} cannot be created ({why}); training "
-             f"without it (set {ENV_VAR} to another folder, or off)")
+        warn(
+            f"edge store: the default store {s.root} cannot be created ({why}); training "
+            f"without it (set {ENV_VAR} to another folder, or off)"
+        )
         return None
     return s
 

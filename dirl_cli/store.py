@@ -31,7 +31,9 @@ import contextlib
 import hashlib
 import json
 import os
+import re
 import shutil
+import stat
 import sys
 import tempfile
 import threading
@@ -228,8 +230,73 @@ class StoredEdge:
 _INT_FIELDS = ("successes", "episodes", "train_env_steps", "estimate_env_steps", "reached_states")
 
 
+_HEX = frozenset("0123456789abcdef")
+_OWN_IN_SHARD = re.compile(r"[0-9a-f]{64}(\.lock)?|\.(tmp|old)-[0-9a-f]{64}-.*")
+
+
+def _is_regular(path: Path) -> bool:
+    """Whether ``path`` is a regular file itself (lstat: not a symlink, FIFO, device, folder)."""
+    try:
+        return stat.S_ISREG(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
+def _is_real_dir(path: Path) -> bool:
+    try:
+        return stat.S_ISDIR(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
+def _own_entry(p: Path) -> bool:
+    """Whether a top-level entry of a store folder is one dirl writes: the marker (or its
+    temporary file), or a shard folder holding only records, locks and temporary folders."""
+    name = p.name
+    if name == MARKER or (name.startswith(f".{MARKER}.") and name.endswith(".tmp")):
+        return True
+    if len(name) != 2 or not set(name) <= _HEX or not _is_real_dir(p):
+        return False
+    return all(_OWN_IN_SHARD.fullmatch(q.name) for q in p.iterdir())
+
+
+MAX_WALL_S = 1e7
+"""Longest training a record may say it took (115 days)."""
+TRAIN_STEPS_FACTOR = 4
+"""A learner's env steps stay within this many times its budget of episodes of full
+length (its check rollouts on top: the shipped learners stay under 1.1x)."""
+
+
+def _check_bounds(rpath: Path, data: dict[str, Any], inputs: dict[str, Any]) -> None:
+    """The record's counts within what its inputs allow: the estimate's steps within its
+    episodes of full length (a replayed start path counted), the learner's within
+    :data:`TRAIN_STEPS_FACTOR` times its budget, one log row per iteration at most per episode."""
+    t = inputs.get("train") if isinstance(inputs.get("train"), dict) else {}
+    steps, budget = t.get("steps_per_edge"), inputs.get("episodes", t.get("episodes_per_edge"))
+    if not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in (steps, budget)):
+        raise CheckpointError(f"{rpath}: its inputs have no step or episode budget")
+    legs = len(inputs.get("start") or []) + 1
+    iters = data.get("iterations")
+    if not isinstance(iters, int) or isinstance(iters, bool) or not 0 <= iters <= budget:
+        raise CheckpointError(f"{rpath}: `iterations` is not a count up to the budget ({budget:,})")
+    if data["estimate_env_steps"] > data["episodes"] * steps * legs:
+        raise CheckpointError(f"{rpath}: `estimate_env_steps` exceeds its episodes x steps")
+    if data["train_env_steps"] > TRAIN_STEPS_FACTOR * budget * steps * legs:
+        raise CheckpointError(
+            f"{rpath}: `train_env_steps` exceeds {TRAIN_STEPS_FACTOR}x its budget"
+        )
+
+
+def _note_stderr(text: str) -> None:
+    sys.stderr.write(f"{text}\n")
+
+
 def _warn_stderr(text: str) -> None:
     sys.stderr.write(f"warning: {text}\n")
+
+
+class Refused(OSError):
+    """A store entry that is not what dirl writes there (a symlink, a file for a folder)."""
 
 
 class EdgeStore:
@@ -239,7 +306,10 @@ class EdgeStore:
     def __init__(self, root: Path | str, warn: Callable[[str], None] | None = None):
         self.root = Path(root).expanduser()
         self.warn = warn or _warn_stderr
+        self.note: Callable[[str], None] = _note_stderr
+        """Gets what the store does that a user waits for (another process's lock)."""
         self._warned: set[str] = set()
+        self.readonly = False
 
     def __repr__(self) -> str:
         return f"EdgeStore({str(self.root)!r})"
@@ -271,6 +341,9 @@ class EdgeStore:
         """The record of ``key`` checked in full, or None: absent, or refused (damaged,
         foreign) with one warning (the caller trains the edge and :meth:`put` replaces it)."""
         d = self.record_dir(key.key)
+        if os.path.lexists(d.parent) and not _is_real_dir(d.parent):
+            self._say("shard:" + str(d.parent), self._refusal(d.parent))
+            return None
         if not d.exists() and not d.is_symlink():
             return None
         try:
@@ -284,6 +357,11 @@ class EdgeStore:
         with contextlib.suppress(OSError):  # last use, for `dirl store gc --older-than`
             os.utime(d / "record.json")
         return rec
+
+    def refuse(self, key: str, why: str) -> None:
+        """A record read back that fails a check only its caller can make: one warning (the
+        caller trains the edge, and :meth:`put` replaces the record)."""
+        self._say(key, f"edge store: {why}; {_FIX}")
 
     def _inside(self, path: Path) -> None:
         root = self.root.resolve()
@@ -300,9 +378,11 @@ class EdgeStore:
 
         self._inside(d)
         rpath = d / "record.json"
-        if not rpath.is_file() and not rpath.is_symlink():
+        if not os.path.lexists(rpath):
             raise CheckpointError(f"{d}: no record.json (an incomplete or damaged record)")
         self._inside(rpath)
+        if not _is_regular(rpath):
+            raise CheckpointError(f"{rpath}: not a regular file")
         data = read_json(rpath, "edge record")
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             got = data.get("format") if isinstance(data, dict) else None
@@ -322,26 +402,40 @@ class EdgeStore:
             raise CheckpointError(f"{rpath}: more successes than episodes")
         if data["episodes"] != inputs.get("train", {}).get("estimate_episodes"):
             raise CheckpointError(f"{rpath}: `episodes` is not the estimate's")
+        if data["reached_states"] != data["successes"]:
+            raise CheckpointError(
+                f"{rpath}: {data['reached_states']} reached states for "
+                f"{data['successes']} successes (one per success)"
+            )
+        _check_bounds(rpath, data, inputs)
         wall, stop, arch = data.get("wall_s"), data.get("stop"), data.get("architecture")
-        if not isinstance(wall, int | float) or isinstance(wall, bool) or not np.isfinite(wall):
-            raise CheckpointError(f"{rpath}: `wall_s` is not a number")
+        if (not isinstance(wall, int | float) or isinstance(wall, bool)
+                or not 0 <= wall <= MAX_WALL_S):  # fmt: skip
+            raise CheckpointError(f"{rpath}: `wall_s` is not a number of seconds in [0, 1e7]")
         if not isinstance(stop, str) or not isinstance(arch, dict):
             raise CheckpointError(f"{rpath}: `stop` or `architecture` has the wrong type")
-        hashes = data.get("files")
+        if len(stop) > 200 or not stop.isprintable():
+            raise CheckpointError(
+                f"{rpath}: `stop` is not one printable line of at most 200 characters"
+            )
+        return data, self._files(d, rpath, data.get("files"))
+
+    def _files(self, d: Path, rpath: Path, hashes: Any) -> dict[str, Path]:
+        """The record's files, each a regular file inside the store with its recorded hash."""
         if not isinstance(hashes, dict) or sorted(hashes) != sorted(FILES):
             raise CheckpointError(f"{rpath}: `files` must list {', '.join(FILES)}")
         paths = {}
         for name in FILES:
             p = d / name
-            if p.is_symlink() or not p.is_file():
-                raise CheckpointError(f"{p}: missing, or not a plain file")
+            if not _is_regular(p):
+                raise CheckpointError(f"{p}: missing, or not a regular file")
             self._inside(p)
             if ck.sha256(p) != hashes[name]:
                 raise CheckpointError(
                     f"{p}: checksum does not match its record (the file was changed or truncated)"
                 )
             paths[name] = p
-        return data, paths
+        return paths
 
     def _read(self, d: Path, key: EdgeKey, sim: Any) -> StoredEdge:
         from dirl_cli.algos.nets import MLPPolicy
@@ -371,6 +465,10 @@ class EdgeStore:
                 f"{spath}: {len(states)} rows, the record says {data['reached_states']}"
             )
         log = _read_log(paths["log.jsonl"])
+        if len(log) != data["iterations"]:
+            raise CheckpointError(
+                f"{paths['log.jsonl']}: {len(log)} rows, the record says {data['iterations']}"
+            )
         about = data.get("about") if isinstance(data.get("about"), dict) else {}
         return StoredEdge(
             key=d.name,
@@ -400,9 +498,14 @@ class EdgeStore:
     ) -> bool:
         """Write the record of ``key`` (replacing a damaged one); False, after a warning,
         when the store cannot be written (the run goes on without it)."""
+        if self.readonly:
+            return False
         try:
             self._put(key, tensors, architecture, states, log, stats, about)
             return True
+        except Refused as e:
+            self._say("shard:" + str(self.record_dir(key.key).parent), str(e))
+            return False
         except (OSError, ValueError) as e:
             what = getattr(e, "strerror", None) or e
             self._say(
@@ -412,9 +515,7 @@ class EdgeStore:
             return False
 
     def _put(self, key, tensors, architecture, states, log, stats, about) -> None:
-        self._mark()
-        shard = self.root / key.key[:2]
-        shard.mkdir(parents=True, exist_ok=True)
+        shard = self._shard(key.key)
         tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{key.key}-", dir=shard))
         try:
             files = {
@@ -447,20 +548,73 @@ class EdgeStore:
             raise
 
     def _mark(self) -> None:
+        """Write the marker (atomically) unless it is there: before any lock or record, so a
+        folder dirl created is never left without one."""
         marker = self.root / MARKER
-        if not marker.is_file():
-            self.root.mkdir(parents=True, exist_ok=True)
-            ck.write_json(marker, {"format": FORMAT, "what": "dirl edge store"})
+        if _is_regular(marker):
+            return
+        if os.path.lexists(marker):
+            raise OSError(f"{marker} is not a regular file")
+        self.root.mkdir(parents=True, exist_ok=True)
+        ck.write_json(marker, {"format": FORMAT, "what": "dirl edge store"})
+
+    def open_for_writing(self) -> bool:
+        """Create the store's folder and marker now (before any training); False when the
+        store is there but cannot be written (it is read, not written: one warning); an
+        OSError when it cannot be created at all."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        if _is_regular(self.root / MARKER) and not os.access(self.root, os.W_OK | os.X_OK):
+            self.readonly = True
+            self.warn(
+                f"edge store: {self.root} is read-only: its records are read, none is written"
+            )
+            return False
+        self._mark()
+        return True
+
+    def _shard(self, key: str) -> Path:
+        """The key's shard folder, a real folder inside the store (created; marker first);
+        OSError naming it when it is a symlink or not a folder (nothing is written through it)."""
+        self._mark()
+        shard = self.root / key[:2]
+        if os.path.lexists(shard) and not _is_real_dir(shard):
+            raise Refused(self._refusal(shard))
+        shard.mkdir(exist_ok=True)
+        return shard
+
+    def _refusal(self, shard: Path) -> str:
+        what = "a symlink" if shard.is_symlink() else "not a folder"
+        return (
+            f"edge store: {shard} is {what}; nothing is read or written through it: its "
+            "edges are trained without the store (remove it)"
+        )
 
     # -- the lock of a key
     @contextlib.contextmanager
-    def lock(self, key: str) -> Iterator[None]:
+    def lock(
+        self, key: str, waiting: Callable[[int | None], None] | None = None
+    ) -> Iterator[None]:
         """Hold ``key``'s lock: one process trains an edge; the others wait, then read it.
         A store that cannot hold a lock file (read-only) is used without one, after a warning."""
         path = self.lock_path(key)
+        if self.readonly:
+            yield
+            return
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            release = _flock(path) if fcntl is not None else _file_lock(path)
+            shard = self._shard(key)
+            if os.path.lexists(path) and not _is_regular(path):  # a symlink, folder, FIFO
+                self._say("lockfix:" + key, f"edge store: {path}: not a regular file; replaced")
+                old = shard / f".old-{key}-{os.getpid()}-{time.monotonic_ns()}"
+                os.rename(path, old)
+                _remove(old)
+            if fcntl is not None:
+                release = _flock(path, waiting)
+            else:
+                release = _file_lock(path, waiting=waiting)
+        except Refused as e:
+            self._say("shard:" + str(path.parent), str(e))
+            yield
+            return
         except OSError as e:
             self._say(
                 "lock:" + key,
@@ -475,12 +629,34 @@ class EdgeStore:
 
     # -- listing, size, cleaning
     def check_root(self) -> None:
-        """A folder that exists must be an edge store (its marker) or empty."""
+        """A folder that exists must be an edge store of this format (its marker), or hold
+        only what dirl writes into a store (a store whose first writer stopped before its
+        marker: adopted), or be empty."""
+        from dirl_cli.jsonio import read_json
+
         if not self.root.exists():
             return
         if not self.root.is_dir():
             raise DirlError(f"{self.root}: not a folder; --store takes an edge store folder")
-        if not (self.root / MARKER).is_file() and any(self.root.iterdir()):
+        marker = self.root / MARKER
+        if os.path.lexists(marker):
+            if not _is_regular(marker):
+                raise DirlError(f"{marker}: not a regular file; remove it, or give another folder")
+            try:
+                data = read_json(marker, "edge store marker")
+            except (CheckpointError, OSError) as e:
+                raise DirlError(
+                    f"{marker}: damaged ({str(e).split(': ', 1)[-1][:80]}); remove it "
+                    "(the records are checked one by one), or give another folder"
+                ) from None
+            got = data.get("format") if isinstance(data, dict) else None
+            if got != FORMAT:
+                raise DirlError(
+                    f"{self.root}: an edge store of format {got!r}, not {FORMAT} (written by "
+                    "another dirl); use that dirl, or give another folder"
+                )
+            return
+        if not all(_own_entry(p) for p in self.root.iterdir()):
             raise DirlError(
                 f"{self.root}: not an edge store (no {MARKER}); give the folder `dirl train "
                 "--store` wrote, or an empty one"
@@ -535,7 +711,16 @@ def _remove(path: Path) -> None:
             path.unlink()
 
 
-def _flock(path: Path) -> Callable[[], None]:
+def _holder(fd: int) -> int | None:
+    """The pid a lock file's holder wrote into it (None: unreadable)."""
+    try:
+        text = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+        return int(text) if text.isdigit() else None
+    except OSError:
+        return None
+
+
+def _flock(path: Path, waiting: Callable[[int | None], None] | None = None) -> Callable[[], None]:
     """An exclusive flock on ``path`` (waits for the holder); the file may have been removed
     by `dirl store gc` between open and lock, so the lock counts only on the file still there."""
     while True:
@@ -543,7 +728,13 @@ def _flock(path: Path) -> Callable[[], None]:
             path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666 & ~ck._umask()
         )
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                if waiting is not None:
+                    waiting(_holder(fd))
+                    waiting = None
+                fcntl.flock(fd, fcntl.LOCK_EX)
             try:
                 same = os.stat(path, follow_symlinks=False).st_ino == os.fstat(fd).st_ino
             except FileNotFoundError:
@@ -558,7 +749,12 @@ def _flock(path: Path) -> Callable[[], None]:
         os.close(fd)
 
 
-def _file_lock(path: Path, stale_s: float = STALE_S, poll_s: float = 0.2) -> Callable[[], None]:
+def _file_lock(
+    path: Path,
+    stale_s: float = STALE_S,
+    poll_s: float = 0.2,
+    waiting: Callable[[int | None], None] | None = None,
+) -> Callable[[], None]:
     """Where there is no fcntl: ``O_CREAT | O_EXCL`` on ``path``; the holder touches it every
     ``stale_s / 10``, and a file nobody touched for ``stale_s`` (a crashed holder) is taken over."""
     while True:
@@ -574,6 +770,9 @@ def _file_lock(path: Path, stale_s: float = STALE_S, poll_s: float = 0.2) -> Cal
                 with contextlib.suppress(FileNotFoundError):
                     path.unlink()
                 continue
+            if waiting is not None:
+                waiting(None)
+                waiting = None
             time.sleep(poll_s)
     os.write(fd, f"{os.getpid()}\n".encode())
     os.close(fd)
@@ -644,11 +843,16 @@ def remove_stale_lock(path: Path) -> bool:
 
 
 def dir_size(path: Path) -> int:
+    """Bytes of the regular files under ``path``; no symlink is followed."""
+    if not _is_real_dir(path):
+        return os.lstat(path).st_size if _is_regular(path) else 0
     total = 0
-    for p in path.rglob("*") if path.is_dir() else [path]:
-        with contextlib.suppress(OSError):
-            if p.is_file() and not p.is_symlink():
-                total += p.stat().st_size
+    for top, _dirs, files in os.walk(path):  # followlinks=False
+        for name in files:
+            with contextlib.suppress(OSError):
+                st = os.lstat(os.path.join(top, name))
+                if stat.S_ISREG(st.st_mode):
+                    total += st.st_size
     return total
 
 
@@ -674,6 +878,8 @@ def _quick_check(d: Path) -> tuple[dict[str, Any] | None, str]:
     try:
         if d.is_symlink():
             return None, "a symlink"
+        if not _is_regular(d / "record.json"):
+            return None, "record.json is missing or not a regular file"
         data = read_json(d / "record.json", "edge record")
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             return None, "not an edge record"
@@ -685,7 +891,7 @@ def _quick_check(d: Path) -> tuple[dict[str, Any] | None, str]:
             return None, "no file list"
         for name in FILES:
             p = d / name
-            if p.is_symlink() or not p.is_file() or ck.sha256(p) != hashes[name]:
+            if not _is_regular(p) or ck.sha256(p) != hashes[name]:
                 return None, f"{name} is missing or changed"
         return data, ""
     except (CheckpointError, OSError, ValueError, TypeError) as e:
@@ -743,7 +949,9 @@ def collect(store: EdgeStore, older_than_s: float | None, dry_run: bool = False)
             out.bytes += dir_size(p)
     if dry_run:
         out.locks = [
-            p for p in store.leftovers() if p.name.endswith(".lock") and not lock_is_held(p)
+            p
+            for p in store.leftovers()
+            if p.name.endswith(".lock") and (not _is_regular(p) or not lock_is_held(p))
         ]
         return out
     for p in out.records + out.damaged:
@@ -752,10 +960,26 @@ def collect(store: EdgeStore, older_than_s: float | None, dry_run: bool = False)
             _remove(p)
     for p in out.temporary:
         _remove(p)
-    for p in list(store.leftovers()):
-        if p.name.endswith(".lock") and remove_stale_lock(p):
-            out.locks.append(p)
+    out.locks = _remove_free_locks(store)
     return out
+
+
+def _remove_free_locks(store: EdgeStore) -> list[Path]:
+    """Remove the lock files nobody holds, and lock entries that are no regular file (a
+    symlink is removed, never followed); one warning for an entry that cannot go."""
+    gone = []
+    for p in list(store.leftovers()):
+        if not p.name.endswith(".lock"):
+            continue
+        try:
+            if not _is_regular(p):
+                _remove(p)
+                gone.append(p)
+            elif remove_stale_lock(p):
+                gone.append(p)
+        except OSError as e:
+            store.warn(f"edge store: cannot remove {p} ({e.strerror or e})")
+    return gone
 
 
 def parse_age(text: str) -> float:

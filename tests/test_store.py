@@ -145,6 +145,22 @@ def test_a_changed_setting_or_seed_is_another_edge(tmp_path):
         )
 
 
+def test_edge_retries_is_not_in_a_first_attempts_key(tmp_path):
+    """`edge_retries` only decides whether to retry (a retry's key has its attempt and
+    budget): a task that differs in it alone trains the same first attempts and reuses them."""
+    from dirl_cli.methods.edges import TRAIN_SETTINGS
+
+    assert "edge_retries" not in TRAIN_SETTINGS
+    base = tiny(SPECS / "rooms9" / "phi1.yaml")
+    no_retry = dataclasses.replace(base, train=dataclasses.replace(base.train, edge_retries=0))
+    train(no_retry, tmp_path / "cold")
+    store = EdgeStore(tmp_path / "store")
+    a = train(base, tmp_path / "a", store=store)
+    assert run_files(tmp_path / "a") == run_files(tmp_path / "cold")
+    b = train(no_retry, tmp_path / "b", store=store)
+    assert b.trained_env_steps == 0 and b.total_env_steps == a.total_env_steps
+
+
 def test_resume_uses_the_runs_own_edges_then_the_store(tmp_path):
     from tests.conftest import StopAfter
 
@@ -280,7 +296,37 @@ def _garbage_json(d: Path, outside: Path) -> None:
     (d / "record.json").write_text("[" * 100_000)
 
 
+def _forged(d: Path, outside: Path) -> None:
+    """Another edge's policy, states and log under this key, every hash and count made
+    consistent: only the check of the states against this edge's target catches it."""
+    other = next(q for q in d.parent.parent.glob("*/*") if q.is_dir() and q.name != d.name)
+    mine, theirs = (json.loads((x / "record.json").read_text()) for x in (d, other))
+    for name in store_mod.FILES:
+        shutil.copy(other / name, d / name)
+    for k in ("successes", "reached_states", "iterations", "train_env_steps",
+              "estimate_env_steps", "files", "architecture", "stop"):  # fmt: skip
+        mine[k] = theirs[k]
+    (d / "record.json").write_text(json.dumps(mine))
+
+
+def _edit_record(**change):
+    def edit(d: Path, outside: Path) -> None:
+        rec = json.loads((d / "record.json").read_text())
+        for k, f in change.items():
+            rec[k] = f(rec[k])
+        (d / "record.json").write_text(json.dumps(rec))
+
+    return edit
+
+
 DAMAGE = {
+    "forged": _forged,
+    "huge-steps": _edit_record(train_env_steps=lambda v: 2**80),
+    "huge-estimate-steps": _edit_record(estimate_env_steps=lambda v: v * 1000),
+    "too-many-iterations": _edit_record(iterations=lambda v: 10**9),
+    "states-not-successes": _edit_record(successes=lambda v: v - 1),
+    "negative-wall": _edit_record(wall_s=lambda v: -1.0),
+    "ansi-stop": _edit_record(stop=lambda v: "ok\n\x1b[31mfake: done: success 1.000\x1b[0m"),
     "truncated": _truncate,
     "flipped": _flip,
     "rehashed-nan": _rehashed_nan,
@@ -319,6 +365,87 @@ def test_a_damaged_record_is_refused_with_a_warning_and_retrained(kind, tmp_path
     assert sorted(p.name for p in outside.rglob("*")) == before_outside  # nothing outside
 
 
+def test_a_symlinked_shard_is_never_read_or_written_through(tmp_path, trained_store):
+    shutil.copytree(trained_store / "store", tmp_path / "store", symlinks=True)
+    store = EdgeStore(tmp_path / "store")
+    said = warnings_of(store)
+    shard = sorted(store.records())[0].parent
+    outside = tmp_path / "outside"
+    shutil.copytree(shard, outside / shard.name)
+    shutil.rmtree(shard)
+    shard.symlink_to(outside / shard.name, target_is_directory=True)
+    before = sorted((str(p), p.stat().st_mtime_ns) for p in outside.rglob("*"))
+    train(tiny(SPECS / "rooms9" / "phi2.yaml"), tmp_path / "run", store=store)
+    assert run_files(tmp_path / "run") == run_files(trained_store / "cold")
+    assert sorted((str(p), p.stat().st_mtime_ns) for p in outside.rglob("*")) == before
+    mine = [w for w in said if str(shard) in w]
+    assert len(mine) == 1 and "symlink" in mine[0] and "\n" not in mine[0]
+
+
+def test_lock_entries_that_are_not_files_are_replaced_and_gc_removes_them(
+    tmp_path, trained_store, capsys
+):
+    shutil.copytree(trained_store / "store", tmp_path / "store", symlinks=True)
+    store = EdgeStore(tmp_path / "store")
+    said = warnings_of(store)
+    d1, d2 = sorted(store.records())[:2]
+    planted = tmp_path / "planted.lock"
+    for d in (d1, d2):
+        store.lock_path(d.name).unlink(missing_ok=True)
+    store.lock_path(d1.name).symlink_to(planted)
+    store.lock_path(d2.name).mkdir()
+    with store.lock(d1.name), store.lock(d2.name):
+        assert store_mod.lock_is_held(store.lock_path(d1.name))
+        assert store.lock_path(d2.name).is_file()
+    assert not planted.exists() and len(said) == 2 and all("replaced" in w for w in said)
+    store.lock_path(d1.name).unlink()
+    store.lock_path(d1.name).symlink_to(planted)
+    store.lock_path(d2.name).unlink()
+    store.lock_path(d2.name).mkdir()
+    code, out, err = cli(capsys, "store", "gc", "--store", tmp_path / "store")
+    assert code == 0 and "2 stale locks" in out, err
+    assert not os.path.lexists(store.lock_path(d1.name)) and not planted.exists()
+    assert not os.path.lexists(store.lock_path(d2.name))
+
+
+@pytest.mark.parametrize("where", ["record.json", "states.npy"])
+def test_a_fifo_in_a_record_is_refused_never_read(where, tmp_path, trained_store):
+    """`dirl store ls/du/gc` and a reader check with lstat before opening: a FIFO where a
+    file belongs is damage, never a hang."""
+    shutil.copytree(trained_store / "store", tmp_path / "store", symlinks=True)
+    d = sorted(EdgeStore(tmp_path / "store").records())[0]
+    (d / where).unlink()
+    os.mkfifo(d / where)
+    for cmd in ("ls", "du", "gc"):
+        proc = subprocess.run(
+            [sys.executable, "-m", "dirl_cli", "store", cmd, "--store", str(tmp_path / "store")],
+            capture_output=True, text=True, cwd=ROOT, timeout=60,
+        )  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        if cmd == "ls":
+            assert f"{d.name[:12]}  damaged" in proc.stdout
+    assert not os.path.lexists(d)  # gc removed the damaged record
+
+
+def test_a_fifo_marker_is_one_error_line(tmp_path, capsys):
+    (tmp_path / "S").mkdir()
+    os.mkfifo(tmp_path / "S" / store_mod.MARKER)
+    code, _out, err = cli(capsys, "store", "ls", "--store", tmp_path / "S")
+    assert code == 1 and "not a regular file" in err and len(err.strip().splitlines()) == 1
+
+
+def test_text_from_a_record_reaches_the_terminal_sanitized(tmp_path, trained_store, capsys):
+    shutil.copytree(trained_store / "store", tmp_path / "store", symlinks=True)
+    d = sorted(EdgeStore(tmp_path / "store").records())[0]
+    rec = json.loads((d / "record.json").read_text())  # `about` is not hashed: anyone edits it
+    rec["about"]["world"] = "\x1b[2J\x1b[31mPWNED\x1b]0;title\x07\nfake line"
+    (d / "record.json").write_text(json.dumps(rec))
+    code, out, err = cli(capsys, "store", "ls", "--store", tmp_path / "store")
+    assert code == 0, err
+    assert "\x1b" not in out and "\x07" not in out and "PWNED" in out
+    assert len(out.strip().splitlines()) == len(list(EdgeStore(tmp_path / "store").records()))
+
+
 _KEYS: dict = {}  # key name -> EdgeKey, of every key a store was asked for
 
 
@@ -351,30 +478,16 @@ def test_a_damaged_record_in_dirl_train_is_one_warning_line(tmp_path, trained_st
 # ------------------------------------------------------------------ the lock
 
 
-CHILD = """
-import sys, json
-from pathlib import Path
-from dirl_cli.config import load_task
-from dirl_cli.store import EdgeStore
-from dirl_cli.train import override, train
-task = override(load_task(sys.argv[1]), episodes_per_edge=int(sys.argv[2]))
-m = train(task, Path(sys.argv[3]), store=EdgeStore(sys.argv[4]))
-print(json.dumps({"trained": m.trained_env_steps, "total": m.total_env_steps}))
-"""
-
-
-def test_two_processes_that_need_the_same_edges_train_each_once(tmp_path):
+def test_two_dirl_train_processes_on_a_fresh_store_train_each_edge_once(tmp_path):
+    """Both start before either wrote a record: the second finds a folder holding only a
+    lock (and the marker, written first), never "not an edge store"."""
     task = SPECS / "rooms9" / "phi2.yaml"
     procs = [
         subprocess.Popen(
             [
-                sys.executable,
-                "-c",
-                CHILD,
-                str(task),
-                str(BUDGET),
-                str(tmp_path / f"run{i}"),
-                str(tmp_path / "store"),
+                *(sys.executable, "-m", "dirl_cli", "train", str(task)),
+                *("--episodes-per-edge", str(BUDGET), "--out", str(tmp_path / f"run{i}")),
+                *("--store", str(tmp_path / "store")),
             ],
             cwd=ROOT,
             stdout=subprocess.PIPE,
@@ -385,14 +498,41 @@ def test_two_processes_that_need_the_same_edges_train_each_once(tmp_path):
     ]
     outs = [p.communicate(timeout=300) for p in procs]
     assert all(p.returncode == 0 for p in procs), outs
-    got = [json.loads(o.strip().splitlines()[-1]) for o, _ in outs]
+    got = [read_manifest(tmp_path / f"run{i}") for i in range(2)]
     train(tiny(task), tmp_path / "cold")
     cold = read_manifest(tmp_path / "cold").total_env_steps
-    assert got[0]["total"] == got[1]["total"] == cold
-    assert got[0]["trained"] + got[1]["trained"] == cold  # every edge trained once
+    assert got[0].total_env_steps == got[1].total_env_steps == cold
+    assert got[0].trained_env_steps + got[1].trained_env_steps == cold  # each edge once
     assert (
         run_files(tmp_path / "run0") == run_files(tmp_path / "run1") == run_files(tmp_path / "cold")
     )
+
+
+def test_a_store_interrupted_in_its_first_edge_stays_usable(tmp_path, capsys):
+    """Ctrl-C while the first edge of a fresh store trains: its marker is there already (it
+    is written before any lock); and a folder holding only dirl's lock and temporary files
+    without a marker (what an older dirl left) is adopted, by `dirl train` and `dirl store`."""
+    from tests.conftest import StopAfter
+
+    task = tiny(SPECS / "rooms9" / "phi2.yaml")
+    with pytest.raises(KeyboardInterrupt):
+        train(task, tmp_path / "cut", store=EdgeStore(tmp_path / "S"),
+              callback=StopAfter(1, "on_iteration"))  # fmt: skip
+    assert (tmp_path / "S" / store_mod.MARKER).is_file()
+    assert not list(EdgeStore(tmp_path / "S").records())
+    old = tmp_path / "old"  # a lock and a dead writer's temporary folder, no marker
+    (old / "fd").mkdir(parents=True)
+    (old / "fd" / ("fd" + "5" * 62 + ".lock")).write_text("123\n")
+    (old / "fd" / (".tmp-" + "fd" + "5" * 62 + "-x1")).mkdir()
+    for root in (tmp_path / "S", old):
+        code, out, err = cli(capsys, "store", "ls", "--store", root)
+        assert code == 0 and "no records" in out, err
+        code, out, err = cli(capsys, "train", SPECS / "rooms9" / "phi2.yaml", "--episodes-per-edge",
+                             BUDGET, "--out", tmp_path / f"after-{root.name}", "--store", root)  # fmt: skip
+        assert code == 0, err
+        assert (root / store_mod.MARKER).is_file() and len(list(EdgeStore(root).records())) == 2
+        code, out, err = cli(capsys, "store", "ls", "--store", root)
+        assert code == 0 and len(out.strip().splitlines()) == 2, err
 
 
 def test_file_locks_without_fcntl_wait_and_take_over_stale_ones(tmp_path, monkeypatch):
@@ -421,6 +561,46 @@ def test_file_locks_without_fcntl_wait_and_take_over_stale_ones(tmp_path, monkey
 def _hold(store, key, order):
     with store.lock(key):
         order.append("second")
+
+
+@pytest.mark.parametrize("no_fcntl", [False, True])
+def test_a_process_waiting_on_anothers_lock_says_so(no_fcntl, tmp_path, monkeypatch):
+    if no_fcntl:
+        monkeypatch.setattr(store_mod, "fcntl", None)
+    store = EdgeStore(tmp_path / "store")
+    key = "ab" * 32
+    said: list = []
+    with store.lock(key, said.append):
+        assert said == []  # free: taken at once, nothing said
+        other = EdgeStore(tmp_path / "store")
+        t = threading.Thread(target=lambda: other.lock(key, said.append).__enter__())
+        t.start()
+        deadline = time.monotonic() + 10
+        while not said and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert said == [None if no_fcntl else os.getpid()]  # the holder's pid
+    t.join(timeout=10)
+    assert not t.is_alive()
+
+
+def test_waiting_for_an_edge_prints_a_line_not_training(tmp_path, monkeypatch):
+    from dirl_cli.methods import edges as edges_mod
+
+    store = EdgeStore(tmp_path / "store")
+    notes: list = []
+    store.note = notes.append
+    real = store.lock
+
+    @contextlib.contextmanager
+    def held(key, waiting=None):
+        waiting(4242)  # as when another process holds the key's lock
+        with real(key):
+            yield
+
+    monkeypatch.setattr(store, "lock", held)
+    monkeypatch.setattr(edges_mod.EdgeStore, "put", lambda *a, **k: True)
+    train(tiny(SPECS / "rooms9" / "phi1.yaml"), tmp_path / "run", store=store)
+    assert notes and all(n.startswith("waiting for edge u") and "pid 4242" in n for n in notes)
 
 
 # ------------------------------------------------------------------ ls, du, gc
@@ -467,6 +647,11 @@ def test_store_ls_du_gc(tmp_path, trained_store, capsys):
          "exclude each other"),
         (["train", str(SPECS / "rooms9" / "phi1.yaml"), "--store", "{tmp}/folder"],
          "not an edge store"),
+        (["train", str(SPECS / "rooms9" / "phi1.yaml"), "--store", "{tmp}/file/sub",
+          "--out", "{tmp}/run"], "cannot be used as an edge store"),
+        (["train", str(SPECS / "rooms9" / "phi1.yaml"), "--store", "{tmp}/newer",
+          "--out", "{tmp}/run"], "format 'dirl-edge/99'"),
+        (["store", "ls", "--store", "{tmp}/garbled"], "damaged"),
     ],
 )  # fmt: skip
 def test_bad_store_flags_and_paths_are_one_line_errors(
@@ -475,9 +660,14 @@ def test_bad_store_flags_and_paths_are_one_line_errors(
     (tmp_path / "file").write_text("x")
     (tmp_path / "folder").mkdir()
     (tmp_path / "folder" / "mine.txt").write_text("keep me")
+    for name, text in (("newer", '{"format": "dirl-edge/99"}'), ("garbled", "{not json")):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / store_mod.MARKER).write_text(text)
     monkeypatch.setenv("DIRL_STORE", str(tmp_path / "default"))
     code, _out, err = cli(capsys, *[a.format(tmp=tmp_path) for a in args])
     assert code == 1 and message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "run").exists()  # refused before any training
+    assert (tmp_path / "newer" / store_mod.MARKER).read_text() == '{"format": "dirl-edge/99"}'
     assert "Traceback" not in err and (tmp_path / "folder" / "mine.txt").exists()
     if args[0] == "store":
         assert code == 1
@@ -581,3 +771,55 @@ def test_a_retried_edge_is_a_record_per_attempt_and_reused_whole(tmp_path):
     assert run_files(tmp_path / "cold") == run_files(tmp_path / "warm")
     assert warm.store_key == cold.store_key and warm.retries == cold.retries
     assert warm.reused_env_steps == warm.env_steps == cold.env_steps  # every attempt reused
+
+
+def test_compare_and_sweep_tables_mark_runs_that_reused_store_edges(tmp_path):
+    """curves.csv and results.csv carry trained_env_steps and reused_edges (empty for a
+    method without a store); env_steps stays the total; the readers take old tables too."""
+    import csv
+
+    from dirl_cli.sweep.compare import CURVE_FIELDS, read_curves
+    from tests.conftest import dirl, write_task
+    from tests.test_compare import TINY
+
+    task = write_task(tmp_path / "tmp" / "tiny.yaml", TINY, evaluate={"episodes": 20, "horizon": 60})
+    rows = {}
+    for out in ("cold", "warm"):
+        res = dirl("compare", task, "--methods", "dirl", "--seeds", "0", "--out",
+                   tmp_path / out, "--store", tmp_path / "S", "--backend", "serial",
+                   "--eval-episodes", "10", "-q")  # fmt: skip
+        assert res.returncode == 0, res.stderr
+        rows[out] = read_curves(tmp_path / out / "curves.csv")
+        with open(tmp_path / out / "results.csv", newline="") as f:
+            rows[out + "-results"] = list(csv.DictReader(f))
+    for table in ("", "-results"):
+        cold = {r["method"]: r for r in rows["cold" + table] if r.get("kind", "final") == "final"}
+        warm = {r["method"]: r for r in rows["warm" + table] if r.get("kind", "final") == "final"}
+        assert cold["dirl"]["reused_edges"] == "0"
+        assert cold["dirl"]["trained_env_steps"] == cold["dirl"]["env_steps"]
+        assert int(warm["dirl"]["reused_edges"]) > 0 and warm["dirl"]["trained_env_steps"] == "0"
+        assert warm["dirl"]["env_steps"] == cold["dirl"]["env_steps"]
+    # a method without a store (its job has none): both columns empty
+    from dirl_cli.sweep.compare import curve_rows
+    from dirl_cli.sweep.jobs import store_counts
+
+    m = read_manifest(Path(rows["warm"][0]["run_dir"]))
+    assert store_counts(m, None) == {"trained_env_steps": "", "reused_edges": ""}
+    plain = {**rows["warm-results"][0], "trained_env_steps": "", "reused_edges": ""}
+    assert all(r["reused_edges"] == r["trained_env_steps"] == "" for r in curve_rows([plain]))
+    # readers: summarize_compare on the wider table; an old table without the columns
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "summarize_compare.py"),
+                          str(tmp_path / "warm" / "curves.csv")],
+                         capture_output=True, text=True, cwd=ROOT, timeout=120)  # fmt: skip
+    assert res.returncode == 0 and "dirl" in res.stdout, res.stderr
+    old = tmp_path / "old.csv"
+    with open(old, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CURVE_FIELDS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows["warm"])
+    assert len(read_curves(old)) == len(rows["warm"])
+    res = dirl("compare", task, "--methods", "dirl", "--seeds", "0", "--out",
+               tmp_path / "warm", "--store", tmp_path / "S", "--backend", "serial",
+               "--eval-episodes", "10", "-q")  # a resume: every job done, rows kept  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert read_curves(tmp_path / "warm" / "curves.csv") == rows["warm"]

@@ -43,11 +43,16 @@ TRAIN_SETTINGS = (
     "steps_per_edge",
     "estimate_episodes",
     "violation_penalty",
-    "edge_retries",
     "route_reward",
 )
-"""``train.*`` settings that change how an edge is trained or estimated (every setting of
-the learner, ``train.<algo>``, does too)."""
+"""``train.*`` settings that change how an edge's first attempt is trained or estimated
+(every setting of the learner, ``train.<algo>``, does too). Not ``edge_retries``: it only
+decides whether to retry, and a retry's key has its attempt and budget; ``route_reward``
+counts only in rooms worlds (:func:`route_reward`)."""
+STREAM_CONSTANTS = {"edge_retries": 2, "route_reward": True}
+"""Values the random streams derive from in place of settings that are not in the key
+(``edge_retries``; ``route_reward`` outside rooms): the values those streams had when the
+settings were part of the key, so the results of a default task stay what they were."""
 
 
 def edge_key(
@@ -81,7 +86,10 @@ def edge_key(
         "estimate_batch": batch,
         "seed": task.seed,
     }
-    streams = {**inputs, "world": stream_world or world, "start": [k.stream for k in start]}
+    if task.env.kind != "rooms":  # route shaping is a rooms reward: elsewhere no input
+        del inputs["train"]["route_reward"]
+    streams = {**inputs, "world": stream_world or world, "start": [k.stream for k in start],
+               "train": {**STREAM_CONSTANTS, **inputs["train"]}}  # fmt: skip
     return make_key(inputs, streams, all(k.storable for k in start))
 
 
@@ -292,12 +300,42 @@ def reused(stored: StoredEdge) -> TrainedEdge:
     )
 
 
-def from_store(store: EdgeStore | None, key: EdgeKey, b: Bound) -> TrainedEdge | None:
-    """The edge of ``key`` from the store (checked in full), or None."""
+def from_store(
+    store: EdgeStore | None, key: EdgeKey, b: Bound, edge: Edge
+) -> TrainedEdge | None:
+    """The edge of ``key`` from the store (checked in full, its reached states against the
+    edge's target and safety), or None."""
     if store is None or not key.storable:
         return None
     got = store.get(key, b.sim)
-    return None if got is None else reused(got)
+    if got is None:
+        return None
+    why = reached_states_problem(b, edge, got.states)
+    if why:
+        store.refuse(key.key, f"{store.record_dir(key.key)}/states.npy: {why}")
+        return None
+    return reused(got)
+
+
+def reached_states_problem(b: Bound, edge: Edge, states: np.ndarray) -> str:
+    """Why ``states`` cannot be where the edge's successful rollouts ended ("" when they
+    can): each satisfies the target and the safety that held at its end. Checked where a
+    world's observations are its states (rooms); elsewhere predicates read observations
+    the states do not give without the simulator."""
+    from dirl_cli.envs.rooms import RoomsSim
+
+    if not isinstance(b.sim, RoomsSim) or not len(states):
+        return ""
+    s = edge.safety
+    first, second = (s.pred, None) if isinstance(s, Always) else (s.first, s.second)
+    if not (np.asarray(b.pred_fn(b.graph.target(edge))(states)) > 0).all():
+        return f"a reached state is not in the edge's target {to_text(b.graph.target(edge))}"
+    safe = np.asarray(b.pred_fn(first)(states)) > 0
+    if second is not None:
+        safe |= np.asarray(b.pred_fn(second)(states)) > 0
+    if not safe.all():
+        return f"a reached state breaks the edge's safety ({s.text()})"
+    return ""
 
 
 def train_once(
@@ -308,8 +346,14 @@ def train_once(
     wait, then read the record the first one wrote."""
     if store is None or not key.storable:
         return train()
-    with store.lock(key.key):
-        hit = from_store(store, key, b)
+
+    def waiting(pid: int | None) -> None:
+        who = f"pid {pid}" if pid else "another process"
+        store.note(f"waiting for edge u{edge.src} -> u{edge.dst} [{to_text(b.graph.target(edge))}]: "
+                   f"it is being trained by {who} (its record is then reused)")  # fmt: skip
+
+    with store.lock(key.key, waiting):
+        hit = from_store(store, key, b, edge)
         if hit is not None:
             return hit
         out = train()

@@ -56,11 +56,12 @@ def test_every_row_traces_to_its_settings_and_curve(folder):
     assert results
     for r in results:
         run = folder / r["run_dir"]
+        if r["status"] == "refused":  # no files (git keeps no empty folder): its row says why
+            assert r["error"] and not (run.is_dir() and any(run.iterdir())), run
+            continue
         files = {p.name for p in run.iterdir()}
         allowed = RUN_FILES | ({"logs"} if r["status"] == "no-path" else set())
         assert files <= allowed, f"{run}: {files - allowed} kept (weights or states?)"
-        if r["status"] == "refused":
-            continue
         m = json.loads(gzip.decompress((run / "manifest.json.gz").read_bytes()))
         assert (m["method"], m["seed"], m["total_env_steps"]) == (
             r["method"], int(r["seed"]), int(r["env_steps"])

@@ -94,6 +94,17 @@ NoStore = Annotated[
 ]
 
 
+def add_store_options(p) -> None:
+    """``--store DIR`` and ``--no-store`` on an argparse parser (``dirl sweep``, ``dirl compare``)."""
+    p.add_argument(
+        "--store",
+        type=Path,
+        help="edge store folder for every DiRL job (a shared path on a Ray cluster; default: "
+        "$DIRL_STORE, else ~/.cache/dirl/edges); jobs that need the same edge train it once",
+    )
+    p.add_argument("--no-store", action="store_true", help="no edge store: train every edge")
+
+
 def edge_store(store: Path | None, no_store: bool, method: str | None = None):
     """The edge store of ``--store DIR`` / ``--no-store`` / the default (``dirl_cli.store``),
     or None; with ``method``, a method that uses no store gets None (and one line when the

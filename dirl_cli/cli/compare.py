@@ -15,7 +15,7 @@ from pathlib import Path
 
 import typer
 
-from dirl_cli.cli.common import console, err_console, need_extra
+from dirl_cli.cli.common import add_store_options, console, err_console, need_extra
 from dirl_cli.errors import DirlError, UsageError
 
 USAGE = """Compare methods on the same tasks: train and evaluate every method x seed x task (each
@@ -82,13 +82,7 @@ def parser() -> argparse.ArgumentParser:
         help="with --plot: end every panel's x axis at this many env steps (a close-up, "
         "written as compare-<env>-to-<xmax>.png beside the full plots)",
     )
-    p.add_argument(
-        "--store",
-        type=Path,
-        help="edge store folder for every DiRL job (a shared path on a Ray cluster; default: "
-        "$DIRL_STORE, else ~/.cache/dirl/edges); jobs that need the same edge train it once",
-    )
-    p.add_argument("--no-store", action="store_true", help="no edge store: train every edge")
+    add_store_options(p)
     p.add_argument("--quiet", "-q", action="store_true", help="print only the summary")
     return p
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import typer
 
-from dirl_cli.cli.common import console, err_console
+from dirl_cli.cli.common import add_store_options, console, err_console
 from dirl_cli.errors import DirlError, UsageError
 
 USAGE = """Train and evaluate a grid of runs (task x method x budget x seed), each a normal run
@@ -48,13 +48,7 @@ def parser() -> argparse.ArgumentParser:
         "--eval-episodes", type=int, help="eval rollouts (default: the task's eval.episodes)"
     )
     p.add_argument("--no-plots", action="store_true", help="write the CSV only")
-    p.add_argument(
-        "--store",
-        type=Path,
-        help="edge store folder for every DiRL job (a shared path on a Ray cluster; default: "
-        "$DIRL_STORE, else ~/.cache/dirl/edges); jobs that need the same edge train it once",
-    )
-    p.add_argument("--no-store", action="store_true", help="no edge store: train every edge")
+    add_store_options(p)
     p.add_argument("--quiet", "-q", action="store_true", help="print only the summary")
     return p
 

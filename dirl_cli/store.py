@@ -795,6 +795,26 @@ def _file_lock(
     return release
 
 
+@contextlib.contextmanager
+def _try_flock(path: Path) -> Iterator[bool | None]:
+    """The lock file ``path`` taken without waiting and without following a link: True while
+    held here, False when another process holds it, None when it cannot be opened."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError:
+        yield None
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        yield True
+    finally:
+        os.close(fd)  # releases the lock
+
+
 def lock_is_held(path: Path) -> bool:
     """Whether a live process holds the lock file ``path``."""
     if fcntl is None:
@@ -802,19 +822,8 @@ def lock_is_held(path: Path) -> bool:
             return time.time() - path.stat().st_mtime <= STALE_S
         except FileNotFoundError:
             return False
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
-    except OSError:
-        return False
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            return True
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        return False
-    finally:
-        os.close(fd)
+    with _try_flock(path) as got:
+        return got is False
 
 
 def remove_stale_lock(path: Path) -> bool:
@@ -826,20 +835,12 @@ def remove_stale_lock(path: Path) -> bool:
         with contextlib.suppress(FileNotFoundError):
             path.unlink()
         return True
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
-    except OSError:
-        return False
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
+    with _try_flock(path) as got:
+        if not got:
             return False
         with contextlib.suppress(FileNotFoundError):
             path.unlink()
         return True
-    finally:
-        os.close(fd)
 
 
 def dir_size(path: Path) -> int:

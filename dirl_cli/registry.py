@@ -96,6 +96,9 @@ class MethodEntry:
     edge_store: bool = False
     """It reads and writes the edge store (``dirl train --store``): its edges are learned
     from nothing but their key (``dirl_cli.store``); every other method never sees one."""
+    parallel_edges: bool = False
+    """It trains sibling edges in worker processes (``dirl train --workers N``); every other
+    method trains one policy at a time, and ``--workers`` gets one note line."""
 
     def create(self) -> Any:
         """An instance of the method (imports its module)."""
@@ -129,6 +132,7 @@ METHODS: dict[str, MethodEntry] = {
         colour="C0", folders=("edges", "states", "logs"), budget="episodes_per_edge",
         path=True, export="path",
         graph_note="the search trains only the edges it needs", edge_store=True,
+        parallel_edges=True,
     ),
     "qrm": MethodEntry(
         "dirl_cli.methods.reward_machines:QRM",

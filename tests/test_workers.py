@@ -5,7 +5,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from dirl_cli.config import load_task
+from dirl_cli.registry import METHODS
 from dirl_cli.train import override, train
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,3 +50,20 @@ def test_workers_must_be_positive(tmp_path):
     )  # fmt: skip
     assert r.returncode == 1 and "--workers must be at least 1" in r.stderr  # a usage error
     assert "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("method", sorted(METHODS))
+def test_workers_is_dirls_alone_and_a_note_for_every_other_method(method, tmp_path, capsys):
+    """Only a method that trains sibling edges uses --workers; every other one says so in
+    one line (on a new run and on --resume) and trains as with --workers 1."""
+    from tests.conftest import cli
+    from tests.methods.test_conformance import task_text
+
+    task_file = tmp_path / "task.yaml"
+    task_file.write_text(task_text("rooms", method))
+    run = tmp_path / "run"
+    code, _out, err = cli(capsys, "train", task_file, "--out", run, "--workers", "2", "-q")
+    said = 0 if METHODS[method].parallel_edges else 1
+    assert code == 0 and err.count("--workers is not used") == said, err
+    code, _out, err = cli(capsys, "train", "--resume", run, "--workers", "2", "-q")
+    assert code == 0 and err.count("--workers is not used") == said, err

@@ -272,6 +272,7 @@ def register(app: typer.Typer) -> None:
 
             run_method = ck.read_manifest(run_dir).method
             progress.graph_note = method_entry(run_method).graph_note
+            _note_unused_workers(workers, run_method)
             edges = edge_store(store, no_store, run_method)
             t0 = time.perf_counter()
             try:
@@ -310,6 +311,7 @@ def register(app: typer.Typer) -> None:
             from dirl_cli.train import default_run_dir
 
             progress.graph_note = method_entry(task.train.method).graph_note
+            _note_unused_workers(workers, task.train.method)
             edges = edge_store(store, no_store, task.train.method)
             run_dir = out or default_run_dir(task)
             t0 = time.perf_counter()
@@ -350,6 +352,18 @@ def register(app: typer.Typer) -> None:
         console.print(f"done: {what}; {steps}; {wall:.1f} s", markup=False, highlight=False)
         console.print(
             f"run saved in {run_dir}; next: dirl eval {run_dir}", markup=False, highlight=False
+        )
+
+
+def _note_unused_workers(workers: int, method: str) -> None:
+    """One line when ``--workers N`` (N > 1) goes to a method that trains one policy at a
+    time: the run is the same as with ``--workers 1``."""
+    if workers > 1 and not METHODS[method].parallel_edges:
+        err_console.print(
+            f"note: --workers is not used: method {method} trains one policy at a time "
+            "(only dirl trains sibling edges in worker processes)",
+            markup=False,
+            highlight=False,
         )
 
 

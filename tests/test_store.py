@@ -113,9 +113,9 @@ def test_16_rooms_phi1_to_phi5_in_sequence_reuse_every_shared_edge(tmp_path):
     assert trained[0] > 0 and trained[4] < cold.total_env_steps  # phi5 reused phi1..phi4's
 
 
-def test_partial_reuse_equals_the_cold_run(tmp_path):
+def test_partial_reuse_equals_the_cold_run(tmp_path, capsys):
     """phi3 after phi2 (its first segments) reuses those edges and trains the rest: the
-    run equals phi3's cold run."""
+    run equals phi3's cold run; `dirl store ls` says where each edge starts."""
     store = EdgeStore(tmp_path / "store")
     train(tiny(SPECS / "rooms9" / "phi2.yaml"), tmp_path / "phi2", store=store)
     part = train(tiny(SPECS / "rooms9" / "phi3.yaml"), tmp_path / "warm", store=store)
@@ -127,6 +127,11 @@ def test_partial_reuse_equals_the_cold_run(tmp_path):
     assert part.trained_env_steps == part.total_env_steps - sum(
         part.edges[k].reused_env_steps for k in reused
     )
+    code, out, _err = cli(capsys, "store", "ls", "--store", tmp_path / "store")
+    lines = out.splitlines()
+    first = [x for x in lines if "from the initial states" in x]
+    later = [x for x in lines if "  after reach(" in x]
+    assert code == 0 and first and later and len(first) + len(later) == len(lines)
 
 
 def test_a_changed_setting_or_seed_is_another_edge(tmp_path):

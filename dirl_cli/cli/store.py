@@ -54,7 +54,8 @@ def _say(text: str) -> None:
 
 @store_app.command("ls")
 def ls_cmd(store: StoreDir = None) -> None:
-    """One line per record: key, world, target, safety, learner, seed, estimate, steps, size, age."""
+    """One line per record: key, world, target, safety, where it starts, learner, seed,
+    estimate, steps, size, age."""
     from dirl_cli.store import list_records
 
     s = _open(store)
@@ -62,6 +63,19 @@ def ls_cmd(store: StoreDir = None) -> None:
     if not items:
         _say(f"{s.root}: no records")
         return
+    targets = {
+        it.path.name: (it.data or {}).get("inputs", {}).get("target", "?")
+        for it in items
+        if not it.problem
+    }
+
+    def start(keys: list) -> str:
+        """Where the edge starts: the targets of the edges whose reached states it starts
+        from, in order (a key not in this store by its first 12 characters)."""
+        if not keys:
+            return "from the initial states"
+        return "after " + " -> ".join(targets.get(str(k), str(k)[:12]) for k in keys)
+
     for it in items:
         if it.problem:
             _say(f"{it.path.name[:12]}  damaged: {it.problem}  {_size(it.size)}")
@@ -71,7 +85,8 @@ def ls_cmd(store: StoreDir = None) -> None:
         attempt = f" (retry {inp['attempt']})" if "attempt" in inp else ""
         _say(
             f"{it.path.name[:12]}  {about.get('world', '?')}  {inp.get('target', '?')}  "
-            f"ensuring {inp.get('safety', '?')}  {inp.get('learner', {}).get('name', '?')}  "
+            f"ensuring {inp.get('safety', '?')}  {start(inp.get('start') or [])}  "
+            f"{inp.get('learner', {}).get('name', '?')}  "
             f"seed {inp.get('seed', '?')}{attempt}  p = {d['successes'] / max(1, d['episodes']):.3f} "
             f"({d['successes']}/{d['episodes']})  "
             f"{d['train_env_steps'] + d['estimate_env_steps']:,} env steps  "

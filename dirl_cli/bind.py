@@ -24,7 +24,7 @@ from typing import Any
 
 from dirl_cli.config import TaskConfig, load_env_file, load_task
 from dirl_cli.envs.identity import recorded_name
-from dirl_cli.envs.registry import make_sim, predicate_registry
+from dirl_cli.envs.registry import check_env, env_kind, make_sim, predicate_registry
 from dirl_cli.errors import CheckpointError, DirlError
 from dirl_cli.graph import AbstractGraph, build_graph
 from dirl_cli.predicates import QuantFn
@@ -76,6 +76,10 @@ def bind_task(task: TaskConfig, **sim_kwargs: Any) -> Bound:
     The simulator is not built here: ``Bound.sim`` calls ``make_sim(task.env, **sim_kwargs)``
     when first used. Raises the first :class:`~dirl_cli.errors.SpecError` of the spec.
     """
+    if env_kind(task.env).check_built is not None:  # its errors then name the env file's line
+        from dirl_cli.yamlio import load_yaml
+
+        check_env(task.env, load_yaml(task.env_path))
     registry = predicate_registry(task.env)
     problems = check_spec(
         task.spec, registry, task.env, path=task.spec_path, source=task.spec_source

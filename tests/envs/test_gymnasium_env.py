@@ -228,6 +228,14 @@ def test_check_errors_name_file_key_and_suggest(case, tmp_path, capsys):
         app(["check", str(path)])
     err = capsys.readouterr().err
     assert ex.value.code == 1 and msg in err and f"{path}:{line}:" in err and "^" in err
+    # and so does `dirl train` of a task on it, before any run directory is made
+    task = tmp_path / "task.yaml"
+    task.write_text(f"env: {path}\nspec: achieve near(1, 1)\n")
+    with pytest.raises(SystemExit) as ex:
+        app(["train", str(task), "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert ex.value.code == 1 and msg in err and f"{path}:{line}:" in err and "^" in err, err
+    assert "<spec>" not in err and not (tmp_path / "run").exists()
 
 
 def test_check_dict_observation(tmp_path, monkeypatch):

@@ -126,12 +126,28 @@ def test_bad_sweep_input_is_a_one_line_error(tmp_path):
         (["specs/rooms9/phi1.yaml", "--seeds", "0", "--out", tmp_path, "--backend", "process",
           "--address", "auto"], "--address"),
         (["specs/rooms9/phi1.yaml", "--seeds", "0", "--out", tmp_path, "--methods", "dirll"], "did you mean"),
+        (["specs/rooms9/phi1.yaml", "--seeds", "0-x", "--out", tmp_path], "not a number or a range"),
+        (["specs/rooms9/phi1.yaml", "--seeds", "0", "--budgets", "0,10", "--out", tmp_path], "at least 1"),
+        (["specs/rooms9/phi1.yaml", "--seeds", "0-1", "1", "--out", tmp_path], "repeats"),
     ]  # fmt: skip
     for args, msg in cases:
         r = dirl("sweep", *args, timeout=120)
         assert r.returncode == 1, (args, r.stdout, r.stderr)  # usage errors too
         assert msg in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_sweep_lists_take_spaces_commas_and_ranges_as_compare_does():
+    from dirl_cli.cli.sweep import parse_args
+
+    spaced = parse_args(["t.yaml", "--seeds", "0", "1", "2", "--budgets", "3000", "10000",
+                         "--methods", "dirl", "qrm", "--out", "D"])  # fmt: skip
+    compact = parse_args(["t.yaml", "--seeds", "0-2", "--budgets", "3000,10000",
+                          "--methods", "dirl,qrm", "--out", "D"])  # fmt: skip
+    mixed = parse_args(["t.yaml", "--seeds", "0,1", "2", "--methods", "dirl,", "qrm", "--out", "D"])
+    assert spaced.seeds == compact.seeds == mixed.seeds == [0, 1, 2]
+    assert spaced.budgets == compact.budgets == [3000, 10000]
+    assert spaced.methods == compact.methods == mixed.methods == ["dirl", "qrm"]
 
 
 def test_sweep_help_and_the_summary_table():

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from dirl_cli.errors import DirlError
+from dirl_cli.errors import DirlError, UsageError
 
 # markup off: user text (task names, predicates, paths) is printed as it is
 console = Console(soft_wrap=True, markup=False, highlight=False)
@@ -166,3 +166,21 @@ def note_unused_store(store: Path | None, jobs: list) -> None:
             markup=False,
             highlight=False,
         )
+
+
+def int_list(text: str, what: str) -> list[int]:
+    """``0-4`` or ``0,2,5`` (or both: ``0-2,7``) as a list of non-negative integers."""
+    out: list[int] = []
+    for part in text.split(","):
+        lo, dash, hi = part.strip().partition("-")
+        try:
+            a = int(lo)
+            b = int(hi) if dash else a
+        except ValueError:
+            raise UsageError(f"{what}: `{part}` is not a number or a range like 0-4") from None
+        if a < 0 or b < a:
+            raise UsageError(f"{what}: `{part}` is not a non-negative range")
+        if b - a > 10_000:
+            raise UsageError(f"{what}: `{part}` is too long a range")
+        out.extend(range(a, b + 1))
+    return out

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import typer
 
-from dirl_cli.cli.common import add_store_options, console, err_console, need_extra
+from dirl_cli.cli.common import add_store_options, console, err_console, int_list, need_extra
 from dirl_cli.errors import DirlError, UsageError
 
 USAGE = """Compare methods on the same tasks: train and evaluate every method x seed x task (each
@@ -40,24 +40,6 @@ outer_iterations. No method counts more than its budget."""
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):
         raise UsageError(f"{message} (see `dirl compare --help`)")
-
-
-def int_list(text: str, what: str) -> list[int]:
-    """``0-4`` or ``0,2,5`` (or both: ``0-2,7``) as a list of non-negative integers."""
-    out: list[int] = []
-    for part in text.split(","):
-        lo, dash, hi = part.strip().partition("-")
-        try:
-            a = int(lo)
-            b = int(hi) if dash else a
-        except ValueError:
-            raise UsageError(f"{what}: `{part}` is not a number or a range like 0-4") from None
-        if a < 0 or b < a:
-            raise UsageError(f"{what}: `{part}` is not a non-negative range")
-        if b - a > 10_000:
-            raise UsageError(f"{what}: `{part}` is too long a range")
-        out.extend(range(a, b + 1))
-    return out
 
 
 def parser() -> argparse.ArgumentParser:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import typer
 
-from dirl_cli.cli.common import add_store_options, console, err_console
+from dirl_cli.cli.common import add_store_options, console, err_console, int_list
 from dirl_cli.errors import DirlError, UsageError
 
 USAGE = """Train and evaluate a grid of runs (task x method x budget x seed), each a normal run
@@ -32,11 +32,22 @@ class _Parser(argparse.ArgumentParser):
 def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="dirl sweep", description=USAGE, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("tasks", nargs="+", type=Path, metavar="TASK", help="task files (YAML)")
-    p.add_argument("--seeds", nargs="+", type=int, required=True, help="seeds, e.g. 0 1 2")
     p.add_argument(
-        "--budgets", nargs="+", type=int, help="episodes per edge (default: each task's own)"
+        "--seeds",
+        nargs="+",
+        required=True,
+        help="seeds: 0 1 2, or 0-4 and 0,2 as dirl compare takes them",
     )
-    p.add_argument("--methods", nargs="+", help="methods (default: each task's train.method)")
+    p.add_argument(
+        "--budgets",
+        nargs="+",
+        help="episodes per edge: 3000 10000 or 3000,10000 (default: each task's own)",
+    )
+    p.add_argument(
+        "--methods",
+        nargs="+",
+        help="methods: dirl qrm or dirl,qrm (default: each task's train.method)",
+    )
     p.add_argument("--out", type=Path, required=True, help="sweep directory")
     p.add_argument("--backend", choices=["ray", "process", "serial"], help="where jobs run")
     p.add_argument("--address", help="join the Ray cluster at this address (--backend ray)")
@@ -53,6 +64,21 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    """The arguments, with --seeds, --budgets and --methods as lists: each takes spaces,
+    commas and (numbers) ranges alike, so `--seeds 0-4 --methods dirl,qrm` as dirl
+    compare takes them works here too."""
+    args = parser().parse_args(argv)
+    args.seeds = [s for tok in args.seeds for s in int_list(tok, "--seeds")]
+    if args.budgets:
+        args.budgets = [b for tok in args.budgets for b in int_list(tok, "--budgets")]
+        if any(b < 1 for b in args.budgets):
+            raise UsageError("--budgets must be at least 1")
+    if args.methods:
+        args.methods = [m.strip() for tok in args.methods for m in tok.split(",") if m.strip()]
+    return args
+
+
 def _on_term(signum, frame):  # a kill stops the sweep like Ctrl-C: runs saved, workers ended
     raise KeyboardInterrupt
 
@@ -64,11 +90,7 @@ def main(argv: list[str]) -> None:
     from dirl_cli.sweep.backends import make_backend, ray_available
     from dirl_cli.sweep.jobs import is_finished
 
-    args = parser().parse_args(argv)
-    if any(s < 0 for s in args.seeds):
-        raise UsageError("--seeds must be non-negative integers")
-    if args.budgets and any(b < 1 for b in args.budgets):
-        raise UsageError("--budgets must be at least 1")
+    args = parse_args(argv)
     if args.workers < 1:
         raise UsageError("--workers must be at least 1")
     for t in args.tasks:

@@ -6,8 +6,8 @@ Each SRC is a `dirl compare --out` directory. For every row of its results.csv t
 resolved settings (task.yaml, env.yaml), manifest.json (gzipped) and curve.jsonl are copied to
 OUT/<env>/<task>/<method>/s<seed>[/k<k>] (k for DiRL, one run per episodes-per-edge budget);
 weights, ARS states, checkpoints and logs are not, except the option logs (logs/*.jsonl, gzipped) of
-an R-avi run that finished no round inside its budget: its row says 0 env steps (R-avi
-records its steps at the end of a round), the logs show what it spent. The task files the
+an R-avi run whose row says 0 env steps (R-avi code before it recorded the steps of a run that
+finished no round inside its budget): the logs show what it spent. The task files the
 runs were resolved from go to OUT/tasks/<env>/<task>.yaml. OUT/results.csv and
 OUT/curves.csv are the SRC tables merged, their `run_dir` rewritten relative to OUT. A run
 found in two SRC folders (a comparison folder that started from another's tables, or DiRL
@@ -56,9 +56,41 @@ def write(path: Path, fields: list[str], rows: list[dict[str, str]]) -> None:
         w.writerows(rows)
 
 
-def main(out: Path, sources: list[Path]) -> None:
+def keep_run(run: Path, out: Path, key: str, r: dict[str, str]) -> None:
+    """Copy one run's kept files to OUT/key, and its task file to OUT/tasks once."""
+    import json
+
     import yaml
 
+    dest = out / key
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in KEPT:
+        if (run / name).is_file():
+            shutil.copyfile(run / name, dest / name)
+    for name in ZIPPED:
+        if (run / name).is_file():
+            gzip_copy(run / name, dest / f"{name}.gz")
+    ravi_nothing = (  # R-avi code before it recorded the steps of a run without a round
+        r["status"] == "no-path" and r["method"].startswith("ravi")
+        and int(r["env_steps"] or 0) == 0
+    )  # fmt: skip
+    if ravi_nothing and (run / "logs").is_dir():
+        (dest / "logs").mkdir(exist_ok=True)
+        for log in sorted((run / "logs").glob("*.jsonl")):
+            gzip_copy(log, dest / "logs" / f"{log.name}.gz")
+    manifest = run / "manifest.json"
+    if manifest.is_file():
+        cfg = json.loads(manifest.read_text(encoding="utf-8")).get("config", {})
+        task_file = Path(cfg.get("task_file", ""))
+        env, task = r["task"].split("/", 1)
+        tdest = out / "tasks" / env / f"{task}.yaml"
+        if task_file.is_file() and not tdest.is_file():
+            tdest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(task_file, tdest)
+            yaml.safe_load(tdest.read_text(encoding="utf-8"))  # a task file, not garbage
+
+
+def main(out: Path, sources: list[Path]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict[str, str]] = {}
     curves: dict[str, list[dict[str, str]]] = {}
@@ -79,32 +111,7 @@ def main(out: Path, sources: list[Path]) -> None:
                 if not same:
                     sys.exit(f"{key}: {src} differs from the first copy ({r} vs {old})")
                 continue
-            run = Path(r["run_dir"])
-            dest = out / key
-            dest.mkdir(parents=True, exist_ok=True)
-            for name in KEPT:
-                if (run / name).is_file():
-                    shutil.copyfile(run / name, dest / name)
-            for name in ZIPPED:
-                if (run / name).is_file():
-                    gzip_copy(run / name, dest / f"{name}.gz")
-            ravi_nothing = r["status"] == "no-path" and r["method"].startswith("ravi")
-            if ravi_nothing and (run / "logs").is_dir():
-                (dest / "logs").mkdir(exist_ok=True)
-                for log in sorted((run / "logs").glob("*.jsonl")):
-                    gzip_copy(log, dest / "logs" / f"{log.name}.gz")
-            manifest = run / "manifest.json"
-            if manifest.is_file():
-                import json
-
-                cfg = json.loads(manifest.read_text(encoding="utf-8")).get("config", {})
-                task_file = Path(cfg.get("task_file", ""))
-                env, task = r["task"].split("/", 1)
-                tdest = out / "tasks" / env / f"{task}.yaml"
-                if task_file.is_file() and not tdest.is_file():
-                    tdest.parent.mkdir(parents=True, exist_ok=True)
-                    shutil.copyfile(task_file, tdest)
-                    yaml.safe_load(tdest.read_text(encoding="utf-8"))  # a task file, not garbage
+            keep_run(Path(r["run_dir"]), out, key, r)
             results[key] = r | {"run_dir": key}
             curves[key] = [c | {"run_dir": key} for c in by_run.get(r["run_dir"], [])]
     if rfields is None or cfields is None:

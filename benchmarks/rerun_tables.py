@@ -11,11 +11,11 @@ counted as `no path`; a method that refuses the task is `refused`); mean env ste
 ratio to DiRL's mean env steps at its largest k (the main folder's DiRL runs; mean, and the
 range over seeds); the env steps at which each run's curve first reaches 0.7 (mean over the
 seeds that do; DiRL: its final evaluation at its steps); and the method's mean curve at
-DiRL's mean steps. An R-avi run that finished no round inside its budget returned no policy
-and its row records 0 env steps (R-avi records its steps when a round ends): its steps are
-read from its kept option logs ("n from logs"). Then DiRL at every k, and the spread of every
-equal-budget run's env steps around DiRL's, naming the runs outside [0.98, 1] by task
-and method. With
+DiRL's mean steps. An R-avi run that finished no round inside its budget returned no policy;
+its row records the env steps it spent (code before the fix of that: 0, and its steps are
+read from its kept option logs, "n from logs"). Then DiRL at every k, and the spread of every
+equal-budget run's env steps around DiRL's (those without a policy included), naming the
+runs outside [0.98, 1] by task and method. With
 --figures, dirl compare's figure per environment (compare-<env>.png) into DIR (a
 subfolder's into DIR/<subfolder>).
 """
@@ -100,7 +100,7 @@ def method_rows(
     folder: Path, dirl_results: list[dict], env: str
 ) -> tuple[list[str], list[str], list]:
     """``env``'s main table lines, DiRL's per-k lines, and (run, steps, ratio) of every
-    baseline run that returned a policy."""
+    baseline run that returned a policy or recorded the steps it spent without one."""
     results = [r for r in read_csv(folder / "results.csv") if r["env"] == env]
     curves = read_curves(folder / "curves.csv")
     tasks = sorted({r["task"] for r in results}, key=lambda t: (t.split("/")[0], t))
@@ -132,9 +132,9 @@ def method_rows(
             if dx:
                 rr = [s / dx for s in steps]
                 ratio = f"{st.mean(rr):.3f} ({min(rr):.3f}-{max(rr):.3f})"
-                if method != "dirl":
+                if method != "dirl":  # a run without a policy counts when it recorded its steps
                     ratios += [(r, s, x) for r, s, x in zip(rs, steps, rr, strict=True)
-                               if r["status"] == "ok"]  # fmt: skip
+                               if r["status"] == "ok" or r not in unrecorded]  # fmt: skip
             if method == "dirl":
                 hit = [s for s, y in zip(steps, succ, strict=True) if y >= 0.7]
                 first = f"{_m(st.mean(hit))} ({len(hit)}/{len(rs)})" if hit else "never"
@@ -170,9 +170,10 @@ def report(folder: Path, dirl_results: list[dict], equal: bool) -> str:
             out += [HEAD_K, "|---" * 6 + "|", *per_k, ""]
     if equal and ratios:
         xs = [x for _, _, x in ratios]
+        nopol = sum(r["status"] != "ok" for r, _, _ in ratios)
         out += [
             f"Every baseline run's env steps / DiRL's: {min(xs):.4f} to {max(xs):.4f}"
-            f" ({len(xs)} runs that returned a policy).",
+            f" ({len(xs)} runs, {nopol} of them without a policy).",
         ]
         outside: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
         for r, s, x in ratios:

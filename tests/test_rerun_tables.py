@@ -15,7 +15,6 @@ from collections import defaultdict
 from pathlib import Path
 
 import pytest
-import yaml
 
 from tests.conftest import ROOT
 
@@ -82,42 +81,28 @@ def test_every_row_traces_to_its_settings_and_curve(folder):
         assert (KEPT / "tasks" / env / f"{task}.yaml").is_file()
 
 
-def evaluation_and_direction(run: Path, method: str) -> float:
-    """SPECTRL/TLTL's last-step slack under a budget: one evaluation and one direction,
-    (eval_episodes + 2) H, with H from two curve points eval_every iterations apart."""
-    cfg = yaml.safe_load((run / "task.yaml").read_text(encoding="utf-8"))["train"][method]
-    lines = (run / "curve.jsonl").read_text(encoding="utf-8").splitlines()
-    x1, x2 = (json.loads(x)["env_steps"] for x in lines[:2])
-    h = (x2 - x1) / (2 * cfg["directions"] * cfg["eval_every"] + cfg["eval_episodes"])
-    return (cfg["eval_episodes"] + 2) * h
-
-
 def test_equal_budgets_are_within_two_percent_of_dirls_steps():
-    """Every run that returned a policy counts at most DiRL's mean steps (one over where the
-    mean was rounded up) and at least 98% of them; SPECTRL and TLTL may stop up to one
-    evaluation and one direction short (docs/benchmarks.md, the equal-budget rule)."""
+    """`--budget auto:1`, the paper's equal-budget rule, for every method: each baseline run
+    (one that returned no policy too; it records the steps it spent) counts at most DiRL's
+    mean steps at its largest k (one over, where the mean was rounded up) and at least 98%
+    of them."""
     results = rows(KEPT / "results.csv")
     dirl = defaultdict(list)
     for r in results:
         if r["method"] == "dirl":
             dirl[r["task"]].append(r)
-    checked, short = 0, set()
+    checked = defaultdict(int)
     for r in results:
-        if r["method"] == "dirl" or r["status"] != "ok":
+        if r["method"] == "dirl" or r["status"] == "refused":
             continue
+        assert r["status"] in ("ok", "no-path"), (r["run_dir"], r["status"])
         k = max(int(d["budget"]) for d in dirl[r["task"]])
         steps = [int(d["env_steps"]) for d in dirl[r["task"]] if int(d["budget"]) == k]
-        budget = sum(steps) / len(steps)
-        ratio = int(r["env_steps"]) / budget
-        assert ratio <= 1.0 + 1e-5, (r["run_dir"], ratio)
-        if ratio < 0.98:
-            assert r["method"] in ("spectrl", "tltl"), (r["run_dir"], ratio)
-            slack = evaluation_and_direction(KEPT / r["run_dir"], r["method"])
-            assert budget - int(r["env_steps"]) < slack, (r["run_dir"], ratio, slack)
-            short.add((r["task"], r["method"]))
-        checked += 1
-    assert checked > 200
-    assert len(short) <= 4, short
+        ratio = int(r["env_steps"]) / (sum(steps) / len(steps))
+        assert 0.98 <= ratio <= 1.0 + 1e-5, (r["run_dir"], ratio)
+        checked[r["method"]] += 1
+    assert set(checked) == {"spectrl", "tltl", "qrm", "crm", "hrm", "ravi", "ravi-plus"}
+    assert sum(checked.values()) > 300
 
 
 def test_the_script_draws_the_figures_from_a_small_copy(tmp_path):

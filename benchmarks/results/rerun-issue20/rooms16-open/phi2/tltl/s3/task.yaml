@@ -1,4 +1,4 @@
-# resolved from /work/wt/fair/dirl_cli/data/specs/rooms16-open/phi2.yaml by dirl; `dirl train --resume` reads this file
+# resolved from /work/wt/integ/dirl_cli/data/specs/rooms16-open/phi2.yaml by dirl; `dirl train --resume` reads this file
 name: rooms16-open-phi2
 env: env.yaml
 spec: '((reach(2, 0) ensuring avoid(1, 0)) or reach(0, 2));
@@ -26,7 +26,7 @@ train:
     eval_episodes: 100
     stop_success: null
     min_std: 1.0e-06
-    env_steps: 257407
+    env_steps: 242627
     edge_horizon: 20
     buffer: null
     horizon: null

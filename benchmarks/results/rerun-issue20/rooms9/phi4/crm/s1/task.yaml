@@ -1,4 +1,4 @@
-# resolved from /work/wt/fair/dirl_cli/data/specs/rooms9/phi4.yaml by dirl; `dirl train --resume` reads this file
+# resolved from /work/wt/integ/dirl_cli/data/specs/rooms9/phi4.yaml by dirl; `dirl train --resume` reads this file
 name: rooms9-phi4
 env: env.yaml
 spec: reach(2, 0) ensuring avoid(1, 0)
@@ -30,10 +30,10 @@ train:
     policy_delay: 2
     normalize_obs: true
     obs_std_floor: 0.01
-    env_steps: 132327
+    env_steps: 181561
     horizon_per_target: 20
     horizon_extra: 30
-    eval_every: 8822
+    eval_every: 12105
     eval_episodes: 50
     progress_reward: 1.0
     violation_penalty: null

@@ -1,4 +1,4 @@
-# resolved from /work/wt/fair/dirl_cli/data/specs/rooms9/phi5.yaml by dirl; `dirl train --resume` reads this file
+# resolved from /work/wt/integ/dirl_cli/data/specs/rooms9/phi5.yaml by dirl; `dirl train --resume` reads this file
 name: rooms9-phi5
 env: env.yaml
 spec: ((reach(2, 0) ensuring avoid(1, 0)) or reach(0, 2)); reach(2, 2)
@@ -23,7 +23,7 @@ train:
     bonus: 10.0
     vi_sweeps: 500
     warm_start: true
-    env_steps: 230487
+    env_steps: 285913
   ars:
     directions: 30
     top: 15

@@ -1,4 +1,4 @@
-# resolved from /work/wt/fair/dirl_cli/data/specs/rooms9/phi5.yaml by dirl; `dirl train --resume` reads this file
+# resolved from /work/wt/integ/dirl_cli/data/specs/rooms9/phi5.yaml by dirl; `dirl train --resume` reads this file
 name: rooms9-phi5
 env: env.yaml
 spec: ((reach(2, 0) ensuring avoid(1, 0)) or reach(0, 2)); reach(2, 2)
@@ -24,7 +24,7 @@ train:
     eval_episodes: 100
     stop_success: null
     min_std: 1.0e-06
-    env_steps: 230487
+    env_steps: 285913
     edge_horizon: 20
     buffer: null
     horizon: null

@@ -1,4 +1,4 @@
-# resolved from /work/wt/fair/dirl_cli/data/specs/rooms16-blocked/phi2.yaml by dirl; `dirl train --resume` reads this file
+# resolved from /work/wt/integ/dirl_cli/data/specs/rooms16-blocked/phi2.yaml by dirl; `dirl train --resume` reads this file
 name: rooms16-blocked-phi2
 env: env.yaml
 spec: '((reach(2, 0) ensuring avoid(1, 0)) or reach(0, 2));

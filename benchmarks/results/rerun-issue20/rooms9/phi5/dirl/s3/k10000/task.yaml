@@ -1,4 +1,4 @@
-# resolved from /work/wt/fair/dirl_cli/data/specs/rooms9/phi5.yaml by dirl; `dirl train --resume` reads this file
+# resolved from /work/wt/integ/dirl_cli/data/specs/rooms9/phi5.yaml by dirl; `dirl train --resume` reads this file
 name: rooms9-phi5
 env: env.yaml
 spec: ((reach(2, 0) ensuring avoid(1, 0)) or reach(0, 2)); reach(2, 2)

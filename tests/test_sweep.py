@@ -129,6 +129,7 @@ def test_bad_sweep_input_is_a_one_line_error(tmp_path):
         (["specs/rooms9/phi1.yaml", "--seeds", "0-x", "--out", tmp_path], "not a number or a range"),
         (["specs/rooms9/phi1.yaml", "--seeds", "0", "--budgets", "0,10", "--out", tmp_path], "at least 1"),
         (["specs/rooms9/phi1.yaml", "--seeds", "0-1", "1", "--out", tmp_path], "repeats"),
+        (["specs/rooms9/phi1.yaml", "--seeds", "0", "--methods", ",", "--out", tmp_path], "names no method"),
     ]  # fmt: skip
     for args, msg in cases:
         r = dirl("sweep", *args, timeout=120)

@@ -74,8 +74,10 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
         args.budgets = [b for tok in args.budgets for b in int_list(tok, "--budgets")]
         if any(b < 1 for b in args.budgets):
             raise UsageError("--budgets must be at least 1")
-    if args.methods:
+    if args.methods is not None:
         args.methods = [m.strip() for tok in args.methods for m in tok.split(",") if m.strip()]
+        if not args.methods:
+            raise UsageError("--methods names no method")
     return args
 
 

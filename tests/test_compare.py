@@ -25,7 +25,7 @@ from dirl_cli.sweep.compare import (
 from dirl_cli.sweep.jobs import with_env_steps
 from dirl_cli.sweep.results import FIELDS
 from dirl_cli.train import override
-from tests.conftest import dirl, write_task
+from tests.conftest import cli, dirl, write_task
 
 ROOT = Path(__file__).resolve().parents[1]
 PHI2 = ROOT / "specs" / "rooms9" / "phi2.yaml"
@@ -124,7 +124,35 @@ def test_xmax_needs_plot(tmp_path):
     from dirl_cli.cli.compare import main
 
     with pytest.raises(UsageError, match="--xmax only goes with --plot"):
-        main(["specs/rooms9/phi2.yaml", "--out", str(tmp_path), "--xmax", "1e6"])
+        main([Path("specs/rooms9/phi2.yaml")], tmp_path, xmax=1e6)
+
+
+def test_bad_compare_flags_are_one_line_usage_errors(capsys, tmp_path):
+    task = ROOT / "specs" / "rooms9" / "phi2.yaml"
+    cases = [
+        ([task], "Missing option '--out'"),
+        ([task, "--out", tmp_path, "--xmax", "1e6"], "--xmax only goes with --plot"),
+        (["--out", tmp_path, "--plot", "--xmax", "abc"], "--xmax"),
+        (["--out", tmp_path, "--plot", "--xmax", "-1"], "--xmax must be a positive number"),
+        (["--out", tmp_path], "give at least one task file"),
+        ([task, "--out", tmp_path, "--backend", "x"], "is not one of"),
+        ([task, "--out", tmp_path, "--methods", ","], "names no method"),
+        ([task, "--out", tmp_path, "--methods", "dirl,dirl"], "repeats a method"),
+        ([task, "--out", tmp_path, "--seeds", "0-x"], "not a number or a range"),
+        ([task, "--out", tmp_path, "--dirl-budgets", "0,3"], "at least 1"),
+        ([task, "--out", tmp_path, "--dirl-budgets", "3,3"], "repeats a value"),
+        ([task, "--out", tmp_path, "--jobs", "x"], "--jobs"),
+        ([task, "--out", tmp_path, "--store", tmp_path, "--no-store"], "exclude each other"),
+        ([task, "--out", tmp_path, "--seeds", "0", "1"], "1: no such task file"),
+        ([task, "--out", tmp_path, "--bogus"], "--bogus"),
+    ]  # fmt: skip
+    for args, msg in cases:
+        code, out, err = cli(capsys, "compare", *args)
+        assert code == 1, (args, out, err)
+        assert msg in err and err.startswith("error: "), (args, err)
+        assert len(err.strip().splitlines()) == 1, err
+    code, out, _ = cli(capsys, "compare", "--help")
+    assert code == 0 and "--dirl-budgets" in out and "auto:3" in out
 
 
 def test_compare_auto_budget_merges_into_an_existing_comparison(tmp_path):

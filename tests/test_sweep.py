@@ -9,7 +9,7 @@ import pytest
 from dirl_cli.config import load_task
 from dirl_cli.sweep import FIELDS, make_backend, plan_jobs, run_sweep
 from dirl_cli.train import override, train
-from tests.conftest import StopAfter, dirl
+from tests.conftest import StopAfter, cli, dirl
 
 ROOT = Path(__file__).resolve().parents[1]
 PHI1, PHI4 = ROOT / "specs/rooms9/phi1.yaml", ROOT / "specs/rooms9/phi4.yaml"
@@ -122,7 +122,7 @@ def test_bad_sweep_input_is_a_one_line_error(tmp_path):
         (["specs/rooms9/phi1.yaml", "--out", tmp_path], "--seeds"),
         (["specs/nope.yaml", "--seeds", "0", "--out", tmp_path], "no such task file"),
         (["specs/rooms9/phi1.yaml", "--seeds", "0", "0", "--out", tmp_path], "repeats"),
-        (["specs/rooms9/phi1.yaml", "--seeds", "0", "--out", tmp_path, "--backend", "x"], "invalid choice"),
+        (["specs/rooms9/phi1.yaml", "--seeds", "0", "--out", tmp_path, "--backend", "x"], "is not one of"),
         (["specs/rooms9/phi1.yaml", "--seeds", "0", "--out", tmp_path, "--backend", "process",
           "--address", "auto"], "--address"),
         (["specs/rooms9/phi1.yaml", "--seeds", "0", "--out", tmp_path, "--methods", "dirll"], "did you mean"),
@@ -138,17 +138,55 @@ def test_bad_sweep_input_is_a_one_line_error(tmp_path):
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 
-def test_sweep_lists_take_spaces_commas_and_ranges_as_compare_does():
-    from dirl_cli.cli.sweep import parse_args
+def _sweep_args(monkeypatch, capsys, *args):
+    """The arguments ``dirl sweep ARGS`` hands to the sweep (none is run)."""
+    import dirl_cli.cli.sweep as cmd
 
-    spaced = parse_args(["t.yaml", "--seeds", "0", "1", "2", "--budgets", "3000", "10000",
-                         "--methods", "dirl", "qrm", "--out", "D"])  # fmt: skip
-    compact = parse_args(["t.yaml", "--seeds", "0-2", "--budgets", "3000,10000",
-                          "--methods", "dirl,qrm", "--out", "D"])  # fmt: skip
-    mixed = parse_args(["t.yaml", "--seeds", "0,1", "2", "--methods", "dirl,", "qrm", "--out", "D"])
-    assert spaced.seeds == compact.seeds == mixed.seeds == [0, 1, 2]
-    assert spaced.budgets == compact.budgets == [3000, 10000]
-    assert spaced.methods == compact.methods == mixed.methods == ["dirl", "qrm"]
+    got = {}
+    monkeypatch.setattr(cmd, "main", lambda tasks, seeds, out, **kw: got.update(kw, seeds=seeds))
+    code, _, err = cli(capsys, "sweep", *args)
+    assert code == 0, err
+    return got
+
+
+def test_sweep_lists_take_spaces_commas_and_ranges_as_compare_does(monkeypatch, capsys):
+    spaced = _sweep_args(monkeypatch, capsys, "t.yaml", "--seeds", "0", "1", "2", "--budgets",
+                         "3000", "10000", "--methods", "dirl", "qrm", "--out", "D")  # fmt: skip
+    compact = _sweep_args(monkeypatch, capsys, "t.yaml", "--seeds", "0-2", "--budgets",
+                          "3000,10000", "--methods", "dirl,qrm", "--out", "D")  # fmt: skip
+    mixed = _sweep_args(monkeypatch, capsys, "t.yaml", "--seeds", "0,1", "2", "--methods",
+                        "dirl,", "qrm", "--out", "D")  # fmt: skip
+    assert spaced["seeds"] == compact["seeds"] == mixed["seeds"] == [0, 1, 2]
+    assert spaced["budgets"] == compact["budgets"] == [3000, 10000]
+    assert spaced["methods"] == compact["methods"] == mixed["methods"] == ["dirl", "qrm"]
+    assert mixed["budgets"] is None and mixed["plots"] and not mixed["quiet"]
+    # a task file after a list is a task file, not a list value, when an option comes between
+    late = _sweep_args(monkeypatch, capsys, "--seeds", "0", "1", "-q", "a.yaml", "--out", "D")
+    assert late["seeds"] == [0, 1] and late["quiet"]
+
+
+def test_bad_sweep_flags_are_one_line_usage_errors(capsys, tmp_path):
+    task = ROOT / "specs" / "rooms9" / "phi1.yaml"
+    cases = [
+        (["--out", tmp_path, "--seeds"], "--seeds takes at least one value"),
+        (["--seeds", "--out", tmp_path], "--seeds takes at least one value"),
+        (["--seeds", "0", "--out", tmp_path, "--budgets"], "--budgets takes at least one value"),
+        (["--seeds", "0", "--out", tmp_path, "--jobs", "x"], "--jobs"),
+        (["--seeds", "0", "--out", tmp_path, "--jobs", "0"], "--jobs must be from 1"),
+        (["--seeds", "0", "--out", tmp_path, "--workers", "0"], "--workers must be at least 1"),
+        (["--seeds", "0", "--out", tmp_path, "--eval-episodes", "1.5"], "--eval-episodes"),
+        (["--seeds", "0", "--out", tmp_path, "--bogus"], "--bogus"),
+        (["--seeds", "-1", "--out", tmp_path], "`-1` is not a number"),
+        (["--seeds", "0", "1", task, "--out", tmp_path], "is not a number or a range"),
+        (["--seeds", "0", "--out", tmp_path, "--store", tmp_path, "--no-store"], "exclude each other"),
+    ]  # fmt: skip
+    for args, msg in cases:
+        code, out, err = cli(capsys, "sweep", task, *args)
+        assert code == 1, (args, out, err)
+        assert msg in err and err.startswith("error: "), (args, err)
+        assert len(err.strip().splitlines()) == 1, err
+    code, _, err = cli(capsys, "sweep", "--seeds", "0", "--out", tmp_path)
+    assert code == 1 and "Missing argument 'TASK...'" in err and "sweep --help`" in err
 
 
 def test_sweep_help_and_the_summary_table():

@@ -13,6 +13,7 @@ import sys
 
 import typer
 
+from dirl_cli.cli.helptext import DirlTyper
 from dirl_cli.errors import DirlError, UsageError, sanitize
 
 try:  # typer >= 0.26 vendors click
@@ -23,13 +24,11 @@ except ImportError:  # pragma: no cover - older typer on top of click
 _NoArgsIsHelp = getattr(_cx, "NoArgsIsHelpError", ())
 
 
-class _App(typer.Typer):
+class _App(DirlTyper):
     def __call__(self, *args, **kwargs):
         kwargs.setdefault("standalone_mode", False)
-        from dirl_cli.cli.helptext import polish
-
         try:
-            rv = polish(typer.main.get_command(self))(*args, **kwargs)
+            rv = typer.main.get_command(self)(*args, **kwargs)
         except _NoArgsIsHelp:
             sys.exit(0)  # typer has printed the help already
         except _cx.UsageError as e:

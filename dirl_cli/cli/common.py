@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 from rich.console import Console
 
+from dirl_cli.cli.helptext import DirlCommand
 from dirl_cli.errors import DirlError, UsageError
 
 # markup off: user text (task names, predicates, paths) is printed as it is
@@ -36,7 +38,9 @@ def say_imports(env, path) -> None:
             p = p.resolve().relative_to(Path.cwd().resolve())
         except ValueError:
             pass
-        err_console.print(f"note: {p}: this `kind: {env.kind}` env {what}", markup=False, highlight=False)
+        err_console.print(
+            f"note: {p}: this `kind: {env.kind}` env {what}", markup=False, highlight=False
+        )
 
 
 def read_text(path: Path) -> str:
@@ -74,8 +78,7 @@ def need_extra(module: str, extra: str, what: str) -> None:
 
     if missing(module):
         raise DirlError(
-            f"{what} needs {module}, which the core install leaves out: "
-            f'pip install "dirl[{extra}]"'
+            f'{what} needs {module}, which the core install leaves out: pip install "dirl[{extra}]"'
         )
 
 
@@ -89,20 +92,7 @@ StoreDir = Annotated[
         show_default=False,
     ),
 ]
-NoStore = Annotated[
-    bool, typer.Option("--no-store", help="Use no edge store: train every edge.")
-]
-
-
-def add_store_options(p) -> None:
-    """``--store DIR`` and ``--no-store`` on an argparse parser (``dirl sweep``, ``dirl compare``)."""
-    p.add_argument(
-        "--store",
-        type=Path,
-        help="edge store folder for every DiRL job (a shared path on a Ray cluster; default: "
-        "$DIRL_STORE, else ~/.cache/dirl/edges); jobs that need the same edge train it once",
-    )
-    p.add_argument("--no-store", action="store_true", help="no edge store: train every edge")
+NoStore = Annotated[bool, typer.Option("--no-store", help="Use no edge store: train every edge.")]
 
 
 def edge_store(store: Path | None, no_store: bool, method: str | None = None):
@@ -184,3 +174,85 @@ def int_list(text: str, what: str) -> list[int]:
             raise UsageError(f"{what}: `{part}` is too long a range")
         out.extend(range(a, b + 1))
     return out
+
+
+# The options `dirl sweep` and `dirl compare` share (a grid of jobs run on a backend). Each
+# is declared once here; a command adds its own beside them.
+GridTasks = Annotated[
+    list[Path], typer.Argument(metavar="TASK", help="Task files (YAML).", show_default=False)
+]
+GridBackend = Annotated[
+    Literal["ray", "process", "serial"] | None,
+    typer.Option(
+        "--backend",
+        help="Where the jobs run (default: ray if it is installed, else process).",
+        show_default=False,
+    ),
+]
+GridJobs = Annotated[
+    int | None,
+    typer.Option(
+        "--jobs", help="Jobs at once on this machine (default: CPU count).", show_default=False
+    ),
+]
+GridEvalEpisodes = Annotated[
+    int | None,
+    typer.Option(
+        "--eval-episodes",
+        help="Final eval rollouts of each job (default: the task's eval.episodes).",
+        show_default=False,
+    ),
+]
+GridStoreDir = Annotated[
+    Path | None,
+    typer.Option(
+        "--store",
+        help="Edge store folder for every DiRL job (a shared path on a Ray cluster; default: "
+        "$DIRL_STORE, else ~/.cache/dirl/edges); jobs that need the same edge train it once.",
+        show_default=False,
+    ),
+]
+GridQuiet = Annotated[bool, typer.Option("--quiet", "-q", help="Print only the summary.")]
+
+
+_NUMBER = re.compile(r"-\d+|-\d*\.\d+")
+
+
+def join_spaced(args: list[str], names: tuple[str, ...]) -> list[str]:
+    """``--seeds 0 1 2`` as ``--seeds 0,1,2`` for each option in ``names``: it takes the
+    values that follow it, up to the next option (a negative number is a value); without
+    one it is a usage error."""
+    out: list[str] = []
+    i = 0
+    while i < len(args):
+        a = args[i]
+        out.append(a)
+        i += 1
+        if a == "--":
+            out += args[i:]
+            break
+        if a in names:
+            values = []
+            while i < len(args) and (not args[i].startswith("-") or _NUMBER.fullmatch(args[i])):
+                values.append(args[i])
+                i += 1
+            if not values:
+                raise UsageError(f"{a} takes at least one value")
+            out.append(",".join(values))
+    return out
+
+
+def spaced_lists(*names: str) -> type[DirlCommand]:
+    """A command class (``cls=``) whose options ``names`` take a list of values after them,
+    spaces and commas alike (``--seeds 0 1 2``, ``--seeds 0,1,2``); the command receives
+    them comma-joined."""
+
+    class SpacedLists(DirlCommand):
+        def parse_args(self, ctx, args: list[str]) -> list[str]:
+            try:
+                joined = join_spaced(list(args), names)
+            except UsageError as e:
+                raise UsageError(f"{e} (see `{ctx.command_path} --help`)") from None
+            return super().parse_args(ctx, joined)
+
+    return SpacedLists

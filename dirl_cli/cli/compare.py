@@ -9,13 +9,26 @@ plots from an existing ``curves.csv`` without running anything.
 
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
-from dirl_cli.cli.common import add_store_options, console, err_console, int_list, need_extra
+from dirl_cli.cli.common import (
+    GridBackend,
+    GridEvalEpisodes,
+    GridJobs,
+    GridQuiet,
+    GridStoreDir,
+    GridTasks,
+    NoStore,
+    console,
+    err_console,
+    int_list,
+    need_extra,
+)
+from dirl_cli.cli.helptext import prose
 from dirl_cli.errors import DirlError, UsageError
 
 USAGE = """Compare methods on the same tasks: train and evaluate every method x seed x task (each
@@ -37,36 +50,10 @@ until the budget (stopping inside the round that reaches it) instead of its
 outer_iterations. No method counts more than its budget."""
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):
-        raise UsageError(f"{message} (see `dirl compare --help`)")
-
-
-def parser() -> argparse.ArgumentParser:
-    p = _Parser(
-        prog="dirl compare", description=USAGE, formatter_class=argparse.RawTextHelpFormatter
-    )
-    p.add_argument("tasks", nargs="*", type=Path, metavar="TASK", help="task files (YAML)")
-    p.add_argument("--methods", default="dirl,spectrl,tltl", help="comma-separated methods")
-    p.add_argument("--seeds", default="0", help="seeds: 0-4 or 0,1,2 (default 0)")
-    p.add_argument(
-        "--budget", help="env steps per run of the baselines: N, auto:F or TASK=..., (see above)"
-    )
-    p.add_argument("--dirl-budgets", help="DiRL's episodes per edge k, comma-separated")
-    p.add_argument("--out", type=Path, required=True, help="comparison directory")
-    p.add_argument("--backend", choices=["ray", "process", "serial"], help="where runs go")
-    p.add_argument("--jobs", type=int, help="runs at once (default: CPU count)")
-    p.add_argument("--eval-episodes", type=int, help="final eval rollouts (default: the task's)")
-    p.add_argument("--plot", action="store_true", help="only redraw the plots from OUT/curves.csv")
-    p.add_argument(
-        "--xmax",
-        type=float,
-        help="with --plot: end every panel's x axis at this many env steps (a close-up, "
-        "written as compare-<env>-to-<xmax>.png beside the full plots)",
-    )
-    add_store_options(p)
-    p.add_argument("--quiet", "-q", action="store_true", help="print only the summary")
-    return p
+SHORT = (
+    "Compare methods (DiRL, SPECTRL, TLTL, ...) on the same tasks: learning curves over seeds "
+    "in one CSV and Figure-3-style plots (see `dirl compare --help`)."
+)
 
 
 def _redraw(out: Path, xmax: float | None) -> None:
@@ -85,15 +72,17 @@ def _redraw(out: Path, xmax: float | None) -> None:
     console.print("wrote " + ", ".join(str(p) for p in plots), markup=False, highlight=False)
 
 
-def _grid(args) -> tuple[list[str], list[int], list[int] | None]:
+def _grid(
+    methods_text: str, seeds_text: str, dirl_budgets: str | None
+) -> tuple[list[str], list[int], list[int] | None]:
     """(methods, seeds, DiRL's k values or None) of the command line, each without repeats."""
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    methods = [m.strip() for m in methods_text.split(",") if m.strip()]
     if not methods:
         raise UsageError("--methods names no method")
     if len(set(methods)) != len(methods):
         raise UsageError("--methods repeats a method")
-    seeds = int_list(args.seeds, "--seeds")
-    dirl_k = int_list(args.dirl_budgets, "--dirl-budgets") if args.dirl_budgets else None
+    seeds = int_list(seeds_text, "--seeds")
+    dirl_k = int_list(dirl_budgets, "--dirl-budgets") if dirl_budgets else None
     if dirl_k is not None and 0 in dirl_k:
         raise UsageError("--dirl-budgets must be at least 1")
     if dirl_k is not None and len(set(dirl_k)) != len(dirl_k):
@@ -101,72 +90,91 @@ def _grid(args) -> tuple[list[str], list[int], list[int] | None]:
     return methods, seeds, dirl_k
 
 
-def main(argv: list[str]) -> None:
-
-    args = parser().parse_args(argv)
-    if args.plot:
-        _redraw(args.out, args.xmax)
+def main(
+    tasks: list[Path],
+    out: Path,
+    *,
+    methods: str = "dirl,spectrl,tltl",
+    seeds: str = "0",
+    budget: str | None = None,
+    dirl_budgets: str | None = None,
+    backend: str | None = None,
+    jobs: int | None = None,
+    eval_episodes: int | None = None,
+    plot: bool = False,
+    xmax: float | None = None,
+    store: Path | None = None,
+    no_store: bool = False,
+    quiet: bool = False,
+) -> None:
+    """Run the comparison (or, with ``plot``, only redraw its plots) as the command line says."""
+    if plot:
+        _redraw(out, xmax)
         return
-    if args.xmax is not None:
+    if xmax is not None:
         raise UsageError("--xmax only goes with --plot (redraw OUT's plots as a close-up)")
-    if not args.tasks:
+    if not tasks:
         raise UsageError("give at least one task file (or --plot to redraw from OUT/curves.csv)")
-    methods, seeds, dirl_k = _grid(args)
+    method_list, seed_list, dirl_k = _grid(methods, seeds, dirl_budgets)
     from dirl_cli.registry import BUDGET_REFERENCE, METHODS
     from dirl_cli.sweep.compare import Budget
 
     def per_edge(m: str) -> bool:  # a method with DiRL's budget: episodes per edge, k
         return m in METHODS and METHODS[m].budget == "episodes_per_edge"
 
-    budget = Budget(args.budget) if args.budget is not None else None
-    for t in args.tasks:
+    limit = Budget(budget) if budget is not None else None
+    for t in tasks:
         if not t.is_file():
             raise DirlError(f"{t}: no such task file")
     from dirl_cli.sweep import plan_jobs
+    from dirl_cli.sweep.backends import make_backend
     from dirl_cli.sweep.jobs import task_label
 
-    labels = [task_label(t) for t in args.tasks]
-    if budget is not None:
-        budget.check_tasks(labels)
+    labels = [task_label(t) for t in tasks]
+    if limit is not None:
+        limit.check_tasks(labels)
     from dirl_cli.cli.common import edge_store, note_unused_store
 
-    store = edge_store(args.store, args.no_store)
+    edges = edge_store(store, no_store)
 
     def plan(ms: list[str], steps) -> list:
-        jobs = []
+        planned = []
         for m in ms:
-            jobs += plan_jobs(
-                args.tasks,
-                seeds,
-                args.out,
+            planned += plan_jobs(
+                tasks,
+                seed_list,
+                out,
                 methods=[m],
                 budgets=dirl_k if per_edge(m) else None,
-                eval_episodes=args.eval_episodes,
+                eval_episodes=eval_episodes,
                 env_steps=steps,
-                store=store.root if store is not None else None,
+                store=edges.root if edges is not None else None,
             )
-        return jobs
+        return planned
+
+    def runs():  # the backend, made for each round of runs
+        return make_backend(backend, jobs)
 
     def say(text: str) -> None:
-        if not args.quiet:
+        if not quiet:
             console.print(text, markup=False, highlight=False, soft_wrap=True)
 
     # every job checked before any starts (an auto:F budget is known after DiRL's runs,
     # within --budget's own bound)
-    known = {k: v for k, v in budget.resolve(labels, [], auto=False).items()} if budget else None
-    note_unused_store(args.store, plan(methods, known))
-    old_results, old_curves = _old_tables(args.out)
-    if budget is not None and budget.needs_dirl:  # DiRL first: auto:F needs its steps
-        first = plan([m for m in methods if m == BUDGET_REFERENCE], None)
-        rows = _sweep(first, args, old_results, old_curves, say) if first else old_curves
-        rest = [m for m in methods if m != BUDGET_REFERENCE]
-        steps = budget.resolve(labels, rows)
+    known = {k: v for k, v in limit.resolve(labels, [], auto=False).items()} if limit else None
+    note_unused_store(store, plan(method_list, known))
+    old_results, old_curves = _old_tables(out)
+    if limit is not None and limit.needs_dirl:  # DiRL first: auto:F needs its steps
+        first = plan([m for m in method_list if m == BUDGET_REFERENCE], None)
+        rows = _sweep(first, out, runs, old_results, old_curves, say) if first else old_curves
+        rest = [m for m in method_list if m != BUDGET_REFERENCE]
+        steps = limit.resolve(labels, rows)
         say("budgets: " + ", ".join(f"{k} {v:,}" for k, v in steps.items()))
         if rest:
-            _sweep(plan(rest, steps), args, *_old_tables(args.out), say)
+            _sweep(plan(rest, steps), out, runs, *_old_tables(out), say)
         return
-    steps = budget.resolve(labels, []) if budget is not None else None
-    _sweep(plan(methods, steps), args, old_results, old_curves, say)
+    steps = limit.resolve(labels, []) if limit is not None else None
+    _sweep(plan(method_list, steps), out, runs, old_results, old_curves, say)
 
 
 def _old_tables(out: Path) -> tuple[list[dict], list[dict]]:
@@ -180,11 +188,12 @@ def _old_tables(out: Path) -> tuple[list[dict], list[dict]]:
     return results, curves
 
 
-def _sweep(jobs: list, args, old_results: list[dict], old_curves: list[dict], say) -> list[dict]:
-    """Run ``jobs`` into OUT, keeping the other runs' rows of its tables; returns the new
-    curve table."""
+def _sweep(
+    jobs: list, out: Path, runs, old_results: list[dict], old_curves: list[dict], say
+) -> list[dict]:
+    """Run ``jobs`` into ``out`` on the backend ``runs()`` makes, keeping the other runs' rows
+    of its tables; returns the new curve table."""
     from dirl_cli.sweep import run_sweep
-    from dirl_cli.sweep.backends import make_backend
     from dirl_cli.sweep.compare import (
         CURVES,
         curve_rows,
@@ -194,12 +203,12 @@ def _sweep(jobs: list, args, old_results: list[dict], old_curves: list[dict], sa
     )
     from dirl_cli.sweep.jobs import is_finished
 
-    backend = make_backend(args.backend, args.jobs)
+    backend = runs()
     mine = {j.run_dir for j in jobs}
     keep = [r for r in old_results if r.get("run_dir") not in mine]
     skipped = sum(1 for j in jobs if is_finished(j))
     say(
-        f"compare: {len(jobs)} runs into {args.out} ({skipped} finished already: reused); "
+        f"compare: {len(jobs)} runs into {out} ({skipped} finished already: reused); "
         f"{len(keep)} rows of other runs kept; backend {backend.name}, {backend.slots} at once"
     )
     t0 = time.perf_counter()
@@ -212,9 +221,9 @@ def _sweep(jobs: list, args, old_results: list[dict], old_curves: list[dict], sa
             f"[{time.perf_counter() - t0:.0f} s]"
         )
 
-    res = run_sweep(jobs, args.out, backend, on_job=on_job, plots=False, keep=keep)
+    res = run_sweep(jobs, out, backend, on_job=on_job, plots=False, keep=keep)
     rows = merge_rows(old_curves, curve_rows(res.rows))
-    write_curves(args.out / CURVES, rows)
+    write_curves(out / CURVES, rows)
     from dirl_cli.extras import plots_skipped
 
     note = plots_skipped() if rows else None
@@ -223,7 +232,7 @@ def _sweep(jobs: list, args, old_results: list[dict], old_curves: list[dict], sa
     plots = []
     if rows and note is None:
         try:
-            plots = write_compare_plots(rows, args.out)
+            plots = write_compare_plots(rows, out)
         except DirlError as e:  # the table is written; the plots are what cannot be drawn
             console.print(f"note: no plots: {e}", markup=False, highlight=False, soft_wrap=True)
     ok = sum(r["status"] == "ok" for r in res.rows)
@@ -231,7 +240,7 @@ def _sweep(jobs: list, args, old_results: list[dict], old_curves: list[dict], sa
     console.print(
         f"done: {ok} ok, {refused} refused, {len(res.failed) - refused} not ok, "
         f"{res.skipped} reused of {len(res.rows)}; "
-        f"{len(rows)} curve rows in {args.out / CURVES}"
+        f"{len(rows)} curve rows in {out / CURVES}"
         + (f"; plots: {', '.join(p.name for p in plots)}" if plots else ""),
         markup=False,
         highlight=False,
@@ -244,22 +253,72 @@ def _sweep(jobs: list, args, old_results: list[dict], old_curves: list[dict], sa
 
 
 def register(app: typer.Typer) -> None:
-    @app.command(
-        "compare",
-        context_settings={
-            "ignore_unknown_options": True,
-            "allow_extra_args": True,
-            "help_option_names": [],
-        },
-        add_help_option=False,
-    )
-    def compare_cmd(ctx: typer.Context) -> None:
-        """Compare methods (DiRL, SPECTRL, TLTL, ...) on the same tasks: learning curves
-        over seeds in one CSV and Figure-3-style plots (see `dirl compare --help`)."""
-        import sys
-
-        argv = list(ctx.args)
-        if "-h" in argv or "--help" in argv:
-            parser().print_help(sys.stdout)
-            return
-        main(argv)
+    @app.command("compare", help=prose(USAGE), short_help=SHORT)
+    def compare_cmd(
+        out: Annotated[
+            Path, typer.Option("--out", help="Comparison directory.", show_default=False)
+        ],
+        tasks: GridTasks = None,
+        methods: Annotated[
+            str,
+            typer.Option("--methods", metavar="M,...", help="Comma-separated methods."),
+        ] = "dirl,spectrl,tltl",
+        seeds: Annotated[
+            str,
+            typer.Option(
+                "--seeds", metavar="S", help="Seeds: 0-4 or 0,1,2 (default 0).", show_default=False
+            ),
+        ] = "0",
+        budget: Annotated[
+            str | None,
+            typer.Option(
+                "--budget",
+                metavar="B",
+                help="Env steps per run of the baselines: N, auto:F or TASK=..., (see above).",
+                show_default=False,
+            ),
+        ] = None,
+        dirl_budgets: Annotated[
+            str | None,
+            typer.Option(
+                "--dirl-budgets",
+                metavar="K,...",
+                help="DiRL's episodes per edge k, comma-separated.",
+                show_default=False,
+            ),
+        ] = None,
+        backend: GridBackend = None,
+        jobs: GridJobs = None,
+        eval_episodes: GridEvalEpisodes = None,
+        plot: Annotated[
+            bool, typer.Option("--plot", help="Only redraw the plots from OUT/curves.csv.")
+        ] = False,
+        xmax: Annotated[
+            float | None,
+            typer.Option(
+                "--xmax",
+                help="With --plot: end every panel's x axis at this many env steps (a close-up, "
+                "written as compare-<env>-to-<xmax>.png beside the full plots).",
+                show_default=False,
+            ),
+        ] = None,
+        store: GridStoreDir = None,
+        no_store: NoStore = False,
+        quiet: GridQuiet = False,
+    ) -> None:
+        main(
+            tasks or [],
+            out,
+            methods=methods,
+            seeds=seeds,
+            budget=budget,
+            dirl_budgets=dirl_budgets,
+            backend=backend,
+            jobs=jobs,
+            eval_episodes=eval_episodes,
+            plot=plot,
+            xmax=xmax,
+            store=store,
+            no_store=no_store,
+            quiet=quiet,
+        )

@@ -8,9 +8,10 @@ from typing import Annotated
 import typer
 
 from dirl_cli.cli.common import StoreDir, console
+from dirl_cli.cli.helptext import DirlTyper
 from dirl_cli.errors import DirlError, sanitize
 
-store_app = typer.Typer(
+store_app = DirlTyper(
     help="The edge store: DiRL edges kept across runs (docs/edge-store.md).",
     no_args_is_help=True,
 )

@@ -1,19 +1,32 @@
 """``dirl sweep TASK... --seeds S... [--budgets K...] [--methods M...] --out DIR``.
 
-Lists after an option (``--seeds 0 1``) are not something click parses, so this command
-hands its arguments to :mod:`argparse` (its ``--help`` is argparse's); every mistake is
-still a one-line ``error:`` and exit code 1.
+``--seeds``, ``--budgets`` and ``--methods`` take lists after them, spaces, commas and
+(numbers) ranges alike (``--seeds 0 1 2``, ``--seeds 0-2``, ``--methods dirl,qrm``); every
+mistake is a one-line ``error:`` and exit code 1.
 """
 
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
-from dirl_cli.cli.common import add_store_options, console, err_console, int_list
+from dirl_cli.cli.common import (
+    GridBackend,
+    GridEvalEpisodes,
+    GridJobs,
+    GridQuiet,
+    GridStoreDir,
+    GridTasks,
+    NoStore,
+    console,
+    err_console,
+    int_list,
+    spaced_lists,
+)
+from dirl_cli.cli.helptext import prose
 from dirl_cli.errors import DirlError, UsageError
 
 USAGE = """Train and evaluate a grid of runs (task x method x budget x seed), each a normal run
@@ -23,109 +36,94 @@ plots. Rerunning into the same OUT skips finished jobs and resumes interrupted o
 Backends: ray (a local Ray, or the cluster at --address; pip install 'dirl[ray]'), process
 (a local process pool) or serial. Default: ray if it is installed, else process."""
 
+SHORT = (
+    "Train and evaluate a grid of runs (tasks x methods x budgets x seeds) on Ray or local "
+    "processes; one results CSV and plots (see `dirl sweep --help`)."
+)
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):
-        raise UsageError(f"{message} (see `dirl sweep --help`)")
-
-
-def parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="dirl sweep", description=USAGE, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("tasks", nargs="+", type=Path, metavar="TASK", help="task files (YAML)")
-    p.add_argument(
-        "--seeds",
-        nargs="+",
-        required=True,
-        help="seeds: 0 1 2, or 0-4 and 0,2 as dirl compare takes them",
-    )
-    p.add_argument(
-        "--budgets",
-        nargs="+",
-        help="episodes per edge: 3000 10000 or 3000,10000 (default: each task's own)",
-    )
-    p.add_argument(
-        "--methods",
-        nargs="+",
-        help="methods: dirl qrm or dirl,qrm (default: each task's train.method)",
-    )
-    p.add_argument("--out", type=Path, required=True, help="sweep directory")
-    p.add_argument("--backend", choices=["ray", "process", "serial"], help="where jobs run")
-    p.add_argument("--address", help="join the Ray cluster at this address (--backend ray)")
-    p.add_argument("--jobs", type=int, help="jobs at once on this machine (default: CPU count)")
-    p.add_argument(
-        "--workers", type=int, default=1, help="processes per job (dirl train --workers)"
-    )
-    p.add_argument(
-        "--eval-episodes", type=int, help="eval rollouts (default: the task's eval.episodes)"
-    )
-    p.add_argument("--no-plots", action="store_true", help="write the CSV only")
-    add_store_options(p)
-    p.add_argument("--quiet", "-q", action="store_true", help="print only the summary")
-    return p
+LISTS = ("--seeds", "--budgets", "--methods")
+"""The options that take a list after them (``--seeds 0 1 2``)."""
 
 
-def parse_args(argv: list[str]) -> argparse.Namespace:
-    """The arguments, with --seeds, --budgets and --methods as lists: each takes spaces,
-    commas and (numbers) ranges alike, so `--seeds 0-4 --methods dirl,qrm` as dirl
-    compare takes them works here too."""
-    args = parser().parse_args(argv)
-    args.seeds = [s for tok in args.seeds for s in int_list(tok, "--seeds")]
-    if args.budgets:
-        args.budgets = [b for tok in args.budgets for b in int_list(tok, "--budgets")]
-        if any(b < 1 for b in args.budgets):
-            raise UsageError("--budgets must be at least 1")
-    if args.methods is not None:
-        args.methods = [m.strip() for tok in args.methods for m in tok.split(",") if m.strip()]
-        if not args.methods:
+def grid_lists(
+    seeds: str, budgets: str | None, methods: str | None
+) -> tuple[list[int], list[int] | None, list[str] | None]:
+    """(seeds, budgets or None, methods or None) of the comma-joined option values; each
+    takes commas and (numbers) ranges, so `--seeds 0-4 --methods dirl,qrm` as dirl compare
+    takes them works here too."""
+    seed_list = int_list(seeds, "--seeds")
+    budget_list = int_list(budgets, "--budgets") if budgets else None
+    if budget_list and any(b < 1 for b in budget_list):
+        raise UsageError("--budgets must be at least 1")
+    method_list = None
+    if methods is not None:
+        method_list = [m.strip() for m in methods.split(",") if m.strip()]
+        if not method_list:
             raise UsageError("--methods names no method")
-    return args
+    return seed_list, budget_list, method_list
 
 
 def _on_term(signum, frame):  # a kill stops the sweep like Ctrl-C: runs saved, workers ended
     raise KeyboardInterrupt
 
 
-def main(argv: list[str]) -> None:
+def main(
+    tasks: list[Path],
+    seeds: list[int],
+    out: Path,
+    *,
+    budgets: list[int] | None = None,
+    methods: list[str] | None = None,
+    backend: str | None = None,
+    address: str | None = None,
+    jobs: int | None = None,
+    workers: int = 1,
+    eval_episodes: int | None = None,
+    plots: bool = True,
+    store: Path | None = None,
+    no_store: bool = False,
+    quiet: bool = False,
+) -> None:
+    """Plan the grid, run it on the backend, print each job's line and the summary."""
     import signal
 
     from dirl_cli.sweep import plan_jobs, run_sweep
     from dirl_cli.sweep.backends import make_backend, ray_available
     from dirl_cli.sweep.jobs import is_finished
 
-    args = parse_args(argv)
-    if args.workers < 1:
+    if workers < 1:
         raise UsageError("--workers must be at least 1")
-    for t in args.tasks:
+    for t in tasks:
         if not t.is_file():
             raise DirlError(f"{t}: no such task file")
     from dirl_cli.cli.common import edge_store, note_unused_store
 
-    store = edge_store(args.store, args.no_store)
-    jobs = plan_jobs(
-        args.tasks,
-        args.seeds,
-        args.out,
-        budgets=args.budgets,
-        methods=args.methods,
-        eval_episodes=args.eval_episodes,
-        workers=args.workers,
-        store=store.root if store is not None else None,
+    edges = edge_store(store, no_store)
+    grid = plan_jobs(
+        tasks,
+        seeds,
+        out,
+        budgets=budgets,
+        methods=methods,
+        eval_episodes=eval_episodes,
+        workers=workers,
+        store=edges.root if edges is not None else None,
     )
-    note_unused_store(args.store, jobs)
-    chosen = args.backend or ("ray" if ray_available() else "process")
-    backend = make_backend(chosen, args.jobs, args.address, args.workers)
-    where = f" ({backend.where})" if chosen == "ray" else ""
-    if args.backend is None:
+    note_unused_store(store, grid)
+    chosen = backend or ("ray" if ray_available() else "process")
+    runner = make_backend(chosen, jobs, address, workers)
+    where = f" ({runner.where})" if chosen == "ray" else ""
+    if backend is None:
         where += " (default: ray is installed)" if chosen == "ray" else " (default: no ray)"
 
     def say(text: str) -> None:
-        if not args.quiet:
+        if not quiet:
             console.print(text, markup=False, highlight=False, soft_wrap=True)
 
-    n = len(jobs)
+    n = len(grid)
     say(
-        f"sweep: {n} job{'' if n == 1 else 's'} into {args.out}; "
-        f"backend {chosen}{where}, {backend.slots} at once"
+        f"sweep: {n} job{'' if n == 1 else 's'} into {out}; "
+        f"backend {chosen}{where}, {runner.slots} at once"
     )
     t0 = time.perf_counter()
     signal.signal(signal.SIGTERM, _on_term)
@@ -138,10 +136,10 @@ def main(argv: list[str]) -> None:
             f"{float(row['wall']):.1f} s  [{time.perf_counter() - t0:.0f} s]"
         )
 
-    skipped = sum(1 for j in jobs if is_finished(j))
+    skipped = sum(1 for j in grid if is_finished(j))
     if skipped:
-        say(f"{skipped} of {len(jobs)} jobs already finished: skipped")
-    res = run_sweep(jobs, args.out, backend, on_job=on_job, plots=not args.no_plots)
+        say(f"{skipped} of {len(grid)} jobs already finished: skipped")
+    res = run_sweep(grid, out, runner, on_job=on_job, plots=plots)
     if res.note:
         err_console.print(f"note: {res.note}", markup=False, highlight=False)
     ok = sum(r["status"] == "ok" for r in res.rows)
@@ -170,22 +168,75 @@ def raise_if_crashed(rows: list[dict], table: Path) -> None:
 
 
 def register(app: typer.Typer) -> None:
-    @app.command(
-        "sweep",
-        context_settings={
-            "ignore_unknown_options": True,
-            "allow_extra_args": True,
-            "help_option_names": [],
-        },
-        add_help_option=False,
-    )
-    def sweep_cmd(ctx: typer.Context) -> None:
-        """Train and evaluate a grid of runs (tasks x methods x budgets x seeds) on Ray or
-        local processes; one results CSV and plots (see `dirl sweep --help`)."""
-        import sys
-
-        argv = list(ctx.args)
-        if "-h" in argv or "--help" in argv:
-            parser().print_help(sys.stdout)
-            return
-        main(argv)
+    @app.command("sweep", cls=spaced_lists(*LISTS), help=prose(USAGE), short_help=SHORT)
+    def sweep_cmd(
+        tasks: GridTasks,
+        seeds: Annotated[
+            str,
+            typer.Option(
+                "--seeds",
+                metavar="S...",
+                help="Seeds: 0 1 2, or 0-4 and 0,2 as dirl compare takes them.",
+                show_default=False,
+            ),
+        ],
+        out: Annotated[Path, typer.Option("--out", help="Sweep directory.", show_default=False)],
+        budgets: Annotated[
+            str | None,
+            typer.Option(
+                "--budgets",
+                metavar="K...",
+                help="Episodes per edge: 3000 10000 or 3000,10000 (default: each task's own).",
+                show_default=False,
+            ),
+        ] = None,
+        methods: Annotated[
+            str | None,
+            typer.Option(
+                "--methods",
+                metavar="M...",
+                help="Methods: dirl qrm or dirl,qrm (default: each task's train.method).",
+                show_default=False,
+            ),
+        ] = None,
+        backend: GridBackend = None,
+        address: Annotated[
+            str | None,
+            typer.Option(
+                "--address",
+                help="Join the Ray cluster at this address (--backend ray).",
+                show_default=False,
+            ),
+        ] = None,
+        jobs: GridJobs = None,
+        workers: Annotated[
+            int,
+            typer.Option(
+                "--workers",
+                help="Processes per job (dirl train --workers).",
+                show_default=False,
+            ),
+        ] = 1,
+        eval_episodes: GridEvalEpisodes = None,
+        no_plots: Annotated[bool, typer.Option("--no-plots", help="Write the CSV only.")] = False,
+        store: GridStoreDir = None,
+        no_store: NoStore = False,
+        quiet: GridQuiet = False,
+    ) -> None:
+        seed_list, budget_list, method_list = grid_lists(seeds, budgets, methods)
+        main(
+            tasks,
+            seed_list,
+            out,
+            budgets=budget_list,
+            methods=method_list,
+            backend=backend,
+            address=address,
+            jobs=jobs,
+            workers=workers,
+            eval_episodes=eval_episodes,
+            plots=not no_plots,
+            store=store,
+            no_store=no_store,
+            quiet=quiet,
+        )

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -24,7 +25,7 @@ from dirl_cli.bind import bind_task, load_run_task
 from dirl_cli.callbacks import CallbackList, RunSaver, TrainCallback
 from dirl_cli.config import TaskConfig
 from dirl_cli.dataclass_yaml import to_plain
-from dirl_cli.errors import DirlError, TrainingError, UsageError, did_you_mean
+from dirl_cli.errors import CheckpointError, DirlError, TrainingError, UsageError, did_you_mean
 from dirl_cli.graph import AbstractGraph
 from dirl_cli.integrity import task_file_hashes, verify_saved
 from dirl_cli.methods.base import Method, TrainContext
@@ -32,7 +33,14 @@ from dirl_cli.record import RunManifest
 from dirl_cli.registry import method as get_method
 from dirl_cli.registry import method_entry
 
-__all__ = ["TrainCallback", "default_run_dir", "new_manifest", "override", "train"]
+__all__ = [
+    "TrainCallback",
+    "default_run_dir",
+    "last_curve_point",
+    "new_manifest",
+    "override",
+    "train",
+]
 
 
 def default_run_dir(task: TaskConfig) -> Path:
@@ -194,6 +202,17 @@ def train(
         if manifest is None and created:  # refused before anything was saved: no folder
             _remove_if_only_lock(run_dir)
         raise
+
+
+def last_curve_point(run_dir: Path) -> dict[str, Any] | None:
+    """The last point of a run's learning curve, or None where the run has none (or its
+    curve file cannot be read)."""
+    try:
+        curve = layout.run_path(Path(run_dir), layout.CURVE)
+        row = json.loads(curve.read_text(encoding="utf-8").splitlines()[-1])
+    except (OSError, ValueError, IndexError, CheckpointError):
+        return None
+    return row if isinstance(row, dict) else None
 
 
 def _remove_if_only_lock(run_dir: Path) -> None:

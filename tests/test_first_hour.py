@@ -192,13 +192,18 @@ def test_missing_extras_name_the_extra(monkeypatch, tmp_path, capsys):
 
 
 def test_help_reads_as_words(capsys):
-    for cmd in ([], ["train"], ["eval"], ["graph"], ["check"], ["export"], ["show"], ["init"]):
+    commands = ([], ["train"], ["eval"], ["graph"], ["check"], ["export"], ["show"], ["init"],
+                ["sweep"], ["compare"], ["store"], ["store", "gc"], ["envs"])  # fmt: skip
+    for cmd in commands:
         code, out, _ = run_cli([*cmd, "--help"], capsys)
         assert code == 0
         for bad in ("<bool>", "<list", "{run_dir}", "{file", "<path>"):
             assert bad not in out, (cmd, bad)
     assert "RUN_DIR" in run_cli(["eval", "--help"], capsys)[1]
     assert "FILE..." in run_cli(["check", "--help"], capsys)[1]
+    sweep = run_cli(["sweep", "-h"], capsys)[1]
+    assert "[OPTIONS] TASK..." in sweep and "RAY|PROCESS|SERIAL" in sweep and "'dirl[ray]'" in sweep
+    assert "[OPTIONS] [TASK...]" in run_cli(["compare", "--help"], capsys)[1]
 
 
 def test_failed_edges_are_diagnosed(tmp_path, monkeypatch, capsys):

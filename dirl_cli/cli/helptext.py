@@ -66,11 +66,14 @@ def _name_params(params: list) -> None:
 
 
 class DirlCommand(TyperCommand):
-    """A ``dirl`` command whose help names its parameters in words."""
+    """A ``dirl`` command whose help names its parameters in words; its line in its group's
+    list is the first paragraph of its help, as one line (rich wraps it)."""
 
     def __init__(self, *args: Any, params: list | None = None, **kwargs: Any) -> None:
         super().__init__(*args, params=params, **kwargs)
         _name_params(self.params)
+        if self.short_help is None and self.help:
+            self.short_help = " ".join(self.help.split("\n\n")[0].split())
 
     def get_help_option(self, ctx):
         opt = super().get_help_option(ctx)

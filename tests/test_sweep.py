@@ -177,6 +177,7 @@ def test_bad_sweep_flags_are_one_line_usage_errors(capsys, tmp_path):
         (["--seeds", "0", "--out", tmp_path, "--eval-episodes", "1.5"], "--eval-episodes"),
         (["--seeds", "0", "--out", tmp_path, "--bogus"], "--bogus"),
         (["--seeds", "-1", "--out", tmp_path], "`-1` is not a number"),
+        (["--seeds", "0", "--budgets", "", "--out", tmp_path], "is not a number"),
         (["--seeds", "0", "1", task, "--out", tmp_path], "is not a number or a range"),
         (["--seeds", "0", "--out", tmp_path, "--store", tmp_path, "--no-store"], "exclude each other"),
     ]  # fmt: skip

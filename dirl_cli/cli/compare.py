@@ -50,6 +50,8 @@ until the budget (stopping inside the round that reaches it) instead of its
 outer_iterations. No method counts more than its budget."""
 
 
+METHODS_DEFAULT = "dirl,spectrl,tltl"
+
 SHORT = (
     "Compare methods (DiRL, SPECTRL, TLTL, ...) on the same tasks: learning curves over seeds "
     "in one CSV and Figure-3-style plots (see `dirl compare --help`)."
@@ -94,7 +96,7 @@ def main(
     tasks: list[Path],
     out: Path,
     *,
-    methods: str = "dirl,spectrl,tltl",
+    methods: str = METHODS_DEFAULT,
     seeds: str = "0",
     budget: str | None = None,
     dirl_budgets: str | None = None,
@@ -262,7 +264,7 @@ def register(app: typer.Typer) -> None:
         methods: Annotated[
             str,
             typer.Option("--methods", metavar="M,...", help="Comma-separated methods."),
-        ] = "dirl,spectrl,tltl",
+        ] = METHODS_DEFAULT,
         seeds: Annotated[
             str,
             typer.Option(

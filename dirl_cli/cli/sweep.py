@@ -52,7 +52,7 @@ def grid_lists(
     takes commas and (numbers) ranges, so `--seeds 0-4 --methods dirl,qrm` as dirl compare
     takes them works here too."""
     seed_list = int_list(seeds, "--seeds")
-    budget_list = int_list(budgets, "--budgets") if budgets else None
+    budget_list = int_list(budgets, "--budgets") if budgets is not None else None
     if budget_list and any(b < 1 for b in budget_list):
         raise UsageError("--budgets must be at least 1")
     method_list = None

@@ -6,10 +6,11 @@ a caret; a wrong sort of operand (``(a ; b) | c``) is reported the same way.
 
 Every entry point (task files, bare ``.spectrl`` files, predicate aliases) goes through
 here, so the limits of :mod:`dirl_cli.limits` are applied here: text longer than
-``SPEC_MAX_CHARS`` is refused before lark sees it, the parse tree is turned into the AST
-with an explicit stack (no recursion on the user's nesting), and an AST of more than
-``SPEC_MAX_NODES`` nodes or deeper than ``SPEC_MAX_DEPTH`` is refused at the node that
-crosses the bound.
+``SPEC_MAX_CHARS`` or with more than ``SPEC_MAX_TOKENS`` tokens is refused before lark sees
+it, lark's ``Transformer_NonRecursive`` turns the parse tree into the AST, and an AST of more
+than ``SPEC_MAX_NODES`` nodes or deeper than ``SPEC_MAX_DEPTH`` is refused at the node that
+crosses the bound (hand-written below: lark has no node or depth limit, and the error must be
+located at that node).
 """
 
 from __future__ import annotations
@@ -20,13 +21,14 @@ from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
-from lark import Lark, Token, Tree
+from lark import Lark, Token, Transformer_NonRecursive, Tree, v_args
 from lark.exceptions import (
     LarkError,
     UnexpectedCharacters,
     UnexpectedEOF,
     UnexpectedInput,
     UnexpectedToken,
+    VisitError,
 )
 
 from dirl_cli.errors import SpecSyntaxError
@@ -147,8 +149,13 @@ def _as_spec(node) -> Spec:
     return Achieve(node, line=node.line, col=node.col)  # a bare predicate means achieve b
 
 
-class _ToAst:
-    """One method per grammar rule: (meta, children already converted) -> AST node."""
+@v_args(meta=True)
+class _ToAst(Transformer_NonRecursive):
+    """One method per grammar rule: (meta, children already converted) -> AST node; lark's
+    non-recursive transformer walks the tree, so the user's nesting costs no Python stack."""
+
+    def __init__(self):
+        super().__init__(visit_tokens=False)
 
     def ptrue(self, meta, _):
         return Const(True, line=meta.line, col=meta.column)
@@ -228,33 +235,20 @@ def _number(tok: Token) -> int | float:
         return float(text)
 
 
-_RULES = _ToAst()
-
-
 def _to_ast(tree: Tree):
-    """The AST of a lark tree, built bottom-up with an explicit stack."""
-    done: list = []
-    todo: list = [(tree, False)]
-    while todo:
-        node, expanded = todo.pop()
-        if not isinstance(node, Tree):
-            done.append(node)  # a token, or None for an absent optional part
-        elif expanded:
-            k = len(node.children)
-            children = done[len(done) - k :] if k else []
-            del done[len(done) - k :]
-            done.append(getattr(_RULES, node.data)(node.meta, children))
-        else:
-            todo.append((node, True))
-            todo.extend((c, False) for c in reversed(node.children))
-    return done[0]
+    """The AST of a lark tree; a wrong sort of operand comes out as :class:`_SortError`."""
+    try:
+        return _ToAst().transform(tree)
+    except VisitError as err:  # lark wraps what a rule raises; the sort error is ours
+        raise err.orig_exc from None
 
 
 _CHILDREN = ("arg", "left", "right", "pred", "spec", "first", "second")  # AST fields
 
 
 def _check_size(ast, text: str, path, origin) -> None:
-    """Refuse an AST beyond the node and depth limits, at the node that crosses them."""
+    """Refuse an AST beyond the node and depth limits, at the node that crosses them (by
+    hand: lark has neither limit, and the error names the node)."""
     nodes = 0
     todo = [(ast, 1)]
     while todo:
@@ -288,7 +282,8 @@ _TOKEN = re.compile(r"#[^\n]*|[A-Za-z0-9_.]+|\S")
 
 
 def _token_beyond(text: str, limit: int) -> int | None:
-    """Offset of the token after the first ``limit`` ones (comments skipped), else None."""
+    """Offset of the token after the first ``limit`` ones (comments skipped), else None (by
+    hand: counted before lark runs, whose time grows with the tokens)."""
     count = 0
     for m in _TOKEN.finditer(text):
         if text[m.start()] != "#":

@@ -152,12 +152,25 @@ def test_fuzz_arbitrary_text(text):
         pass
 
 
-def test_deep_nesting_is_an_error_not_a_crash():
-    text = "(" * 3000 + "a" + ")" * 3000
-    try:
-        parse_spec(text)
-    except SpecSyntaxError:
-        pass
+def test_deep_parentheses_parse_without_recursion():
+    # parentheses add no AST level: 5,000 of them are `a`, built without Python recursion
+    text = "(" * 5000 + "a" + ")" * 5000
+    assert parse_spec(text) == parse_spec("a")
+
+
+def test_deep_nesting_is_the_located_limit_error_not_a_crash():
+    from dirl_cli.limits import SPEC_MAX_DEPTH
+
+    # 5,000 nested negations: refused at the first node past the depth limit, not RecursionError
+    text = "!(" * 5000 + "a" + ")" * 5000
+    with pytest.raises(SpecSyntaxError) as err:
+        parse_spec(text, path="deep.spectrl")
+    e = err.value
+    assert f"nests more than {SPEC_MAX_DEPTH} levels deep" in str(e)
+    # the first `!` is level 1, so the next `!` after SPEC_MAX_DEPTH of them (2 characters each)
+    assert (e.path, e.line, e.col) == ("deep.spectrl", 1, 2 * SPEC_MAX_DEPTH + 1)
+    ok = "!(" * (SPEC_MAX_DEPTH - 1) + "a" + ")" * (SPEC_MAX_DEPTH - 1)  # exactly at the limit
+    assert parse_spec(ok) is not None
 
 
 @settings(max_examples=100)

@@ -6,9 +6,11 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from dirl_cli.checkpoint import read_manifest
 from dirl_cli.config import load_task
+from dirl_cli.errors import TrainingError
 from dirl_cli.methods.edges import stop_reason
 from dirl_cli.regions import empty_regions
 from dirl_cli.train import train
@@ -28,10 +30,8 @@ def _task(tmp_path, spec, env="rooms9", train_extra=""):
 def test_an_edge_that_gave_up_is_retried_with_a_fresh_seed_and_the_budget_left(tmp_path):
     # (2, 0) is 2 doors up: no rollout gets there in the first 6 iterations
     task = _task(tmp_path, "reach(2, 0)", train_extra=QUICK_GIVEUP)
-    try:
+    with pytest.raises(TrainingError, match="no path to a final vertex"):  # all 3 runs give up
         train(task, tmp_path / "run")
-    except Exception:
-        pass  # the edge may well fail: the retries are what is checked
     m = read_manifest(tmp_path / "run")
     rec = m.edges["0-1"]
     assert [r["attempt"] for r in rec.retries] == [0, 1]  # edge_retries: 2
@@ -50,10 +50,8 @@ def test_an_edge_no_route_reaches_is_not_trained(tmp_path):
         "kind: rooms\ngrid: [2, 2]\nblocked_doors: [[[0, 1], [1, 1]], [[1, 0], [1, 1]]]\n"
     )
     task = _task(tmp_path, "reach(1, 1)", env="shut", train_extra=QUICK_GIVEUP)
-    try:
+    with pytest.raises(TrainingError, match="unreachable: no route of open doors leads from room"):
         train(task, tmp_path / "run")
-    except Exception:
-        pass
     rec = read_manifest(tmp_path / "run").edges["0-1"]
     assert rec.retries == [] and rec.iterations == 1 and rec.successes == 0
     assert (
@@ -63,10 +61,8 @@ def test_an_edge_no_route_reaches_is_not_trained(tmp_path):
 
 def test_without_retries_the_first_run_is_kept(tmp_path):
     task = _task(tmp_path, "reach(2, 0)", train_extra="edge_retries: 0, " + QUICK_GIVEUP)
-    try:
+    with pytest.raises(TrainingError, match="no path to a final vertex"):
         train(task, tmp_path / "run")
-    except Exception:
-        pass
     rec = read_manifest(tmp_path / "run").edges["0-1"]
     assert rec.retries == [] and rec.iterations == 6 and rec.stop.startswith("gave up")
 

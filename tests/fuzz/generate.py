@@ -13,8 +13,14 @@ Python module other than the shipped example's.
 from __future__ import annotations
 
 import random
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from types import UnionType
+from typing import Annotated, Union, get_args, get_origin, get_type_hints
+
+from dirl_cli.dataclass_yaml import Len, Range
+from dirl_cli.limits import MAX_SEED
+from dirl_cli.registry import LEARNERS
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted(
@@ -106,7 +112,7 @@ NUMBERS = [
     "&n 3",
     "*undefined",
 ]
-KEYS = [
+FILE_KEYS = [  # the task file's and the env files' keys; the settings' names come from SETTINGS
     "env",
     "spec",
     "spec_file",
@@ -116,31 +122,6 @@ KEYS = [
     "seed",
     "name",
     "description",
-    "algo",
-    "episodes_per_edge",
-    "steps_per_edge",
-    "estimate_episodes",
-    "violation_penalty",
-    "ars",
-    "td3",
-    "directions",
-    "top",
-    "noise",
-    "step_size",
-    "hidden",
-    "episodes",
-    "stop_success",
-    "check_trigger",
-    "check_every",
-    "check_episodes",
-    "check_passes",
-    "min_std",
-    "gamma",
-    "buffer_size",
-    "batch_size",
-    "obs_std_floor",
-    "n_envs",
-    "horizon",
     "kind",
     "grid",
     "blocked_doors",
@@ -233,42 +214,76 @@ YAML_TOKENS = [
     "\u2028",
 ]
 ENV_NAMES = ["rooms9", "rooms16-open", "rooms16-blocked", "fetch", "pointmass"]
-NUMERIC_FIELDS = {
-    "train": ["episodes_per_edge", "steps_per_edge", "estimate_episodes", "violation_penalty"],
-    "train.ars": [
-        "directions",
-        "top",
-        "noise",
-        "step_size",
-        "episodes",
-        "stop_success",
-        "check_trigger",
-        "check_every",
-        "check_episodes",
-        "check_passes",
-        "min_std",
-    ],
-    "train.td3": [
-        "gamma",
-        "actor_lr",
-        "critic_lr",
-        "tau",
-        "buffer_size",
-        "train_every",
-        "gradient_steps",
-        "batch_size",
-        "exploration_noise",
-        "learning_starts",
-        "policy_noise",
-        "noise_clip",
-        "policy_delay",
-        "n_envs",
-        "obs_std_floor",
-        "torch_threads",
-    ],
-    "eval": ["episodes", "horizon"],
-    "": ["seed"],
-}
+def _marks(tp) -> tuple[type | None, Range | None, Len | None, Range | None]:
+    """A field's type, declared bounds and base type: (base, Range, Len, the items' Range)."""
+    base = rng = size = item = None
+    for t in [tp, *(get_args(tp) if get_origin(tp) in (Union, UnionType) else ())]:
+        inner, marks = (get_args(t)[0], get_args(t)[1:]) if get_origin(t) is Annotated else (t, ())
+        base = base or (inner if inner in (int, float) else None)
+        rng = rng or next((m for m in marks if isinstance(m, Range)), None)
+        size = size or next((m for m in marks if isinstance(m, Len)), None)
+        if get_origin(inner) is tuple and get_args(inner):
+            item = _marks(get_args(inner)[0])[1]
+    return base, rng, size, item
+
+
+def _yaml_number(x: float) -> str:
+    """``x`` as YAML 1.1 reads it back as a number (a float needs a dot before its `e`)."""
+    if isinstance(x, int):
+        return str(x)
+    mant, e, exp = repr(float(x)).partition("e")
+    return (mant if "." in mant else mant + ".0") + e + exp
+
+
+def _edges(rng: Range | None, base: type | None) -> list[str]:
+    """Values at and just beyond the bounds of ``rng`` (a float field: also a hair beyond)."""
+    out: list[str] = []
+    for bound, step in ((rng.lo, -1), (rng.hi, 1)) if rng is not None else ():
+        if bound is not None:
+            out += [_yaml_number(bound), _yaml_number(bound + step)]
+            if base is float:
+                out.append(_yaml_number(float(bound) + step * max(1.0, abs(bound)) * 1e-12))
+    return out
+
+
+def _values(tp) -> list[str]:
+    """Hostile values of one setting: the shared numbers, and its declared bounds' edges."""
+    base, rng, size, item = _marks(tp)
+    if size is None:
+        return NUMBERS + _edges(rng, base)
+    ok = _yaml_number(item.lo if item is not None and item.lo is not None else 1)
+    counts = (size.lo - 1, size.lo, size.hi or 0, (size.hi or 0) + 1)
+    lists = ["[" + ", ".join([ok] * n) + "]" for n in counts if n >= 0]
+    return [f"[{v}]" for v in NUMBERS + _edges(item, int)] + lists
+
+
+def _train_sections() -> dict[str, type]:
+    """``train``, ``eval`` and every learner's and method's ``train.<name>``, as classes."""
+    from dirl_cli.config import EvalConfig, TrainConfig
+    from dirl_cli.registry import LEARNERS, METHODS
+
+    out: dict[str, type] = {"train": TrainConfig, "eval": EvalConfig}
+    out.update({f"train.{n}": e.config_class() for n, e in LEARNERS.items()})
+    out.update({f"train.{n}": e.config_class() for n, e in METHODS.items() if e.config})
+    return out
+
+
+def _settings() -> list[tuple[str, str, list[str]]]:
+    """(section, key, hostile values) of every field of the task file's config classes, so
+    that a new field is fuzzed without being listed here."""
+    out = [("", "seed", [*NUMBERS, str(MAX_SEED), str(MAX_SEED + 1)])]
+    for section, cls in _train_sections().items():
+        hints = get_type_hints(cls, include_extras=True)
+        out += [(section, f.name, _values(hints[f.name])) for f in fields(cls) if f.init]
+    return out
+
+
+SETTINGS = _settings()
+KEYS = FILE_KEYS + sorted(
+    {n for sec, key, _ in SETTINGS for n in (key, sec.rpartition(".")[2]) if n} - set(FILE_KEYS)
+)
+
+
 ROOMS_FIELDS = ["room_size", "wall", "door", "grid", "start_room", "obstacles", "blocked_doors"]
 
 
@@ -418,8 +433,16 @@ def deep_nesting(r: random.Random) -> Case:
     return Case("deep_nesting", "deep.yaml", {"deep.yaml": text})
 
 
-def adversarial_number(r: random.Random) -> Case:
-    if r.random() < 0.3:  # in an env file
+def _task_turn(turn: int) -> int:
+    """How many task-file cases come before the adversarial case of ``turn`` (3 of every 10
+    write an env file), so that consecutive task-file cases walk through every setting."""
+    return turn // 10 * 7 + turn % 10 - 3
+
+
+def adversarial_number(r: random.Random, turn: int = 0) -> Case:
+    """A hostile number in an env file (3 of every 10 turns) or in one task-file setting,
+    the next of :data:`SETTINGS` each turn."""
+    if turn % 10 < 3:  # in an env file
         base = _read("envs/rooms9.yaml") if r.random() < 0.7 else _read("envs/fetch.yaml")
         key = r.choice(ROOMS_FIELDS if "kind: rooms" in base else ["max_episode_steps"])
         val = r.choice(NUMBERS)
@@ -437,22 +460,14 @@ def adversarial_number(r: random.Random) -> Case:
                 + f"goals: {{g: [{g}]}}\ngoal_eps: {{g: {r.choice(NUMBERS)}}}\n"
             )
         return Case("adversarial_number", "envs/num.yaml", {"envs/num.yaml": text})
-    section = r.choice(list(NUMERIC_FIELDS))
-    key = r.choice(NUMERIC_FIELDS[section])
-    val = r.choice(NUMBERS)
-    if section == "":
-        extra = f"{key}: {val}\n"
-    elif section == "train.td3":
-        extra = f"train:\n  algo: td3\n  td3:\n    {key}: {val}\n"
-    elif section == "train.ars":
-        if r.random() < 0.3:
-            key, val = (
-                "hidden",
-                "[" + ", ".join(r.choice(NUMBERS) for _ in range(r.randint(0, 3))) + "]",
-            )
-        extra = f"train:\n  ars:\n    {key}: {val}\n"
-    else:
-        extra = f"{section}:\n  {key}: {val}\n"
+    section, key, values = SETTINGS[_task_turn(turn) % len(SETTINGS)]
+    val = r.choice(values)
+    if section in ("", "train", "eval"):
+        extra = f"{key}: {val}\n" if not section else f"{section}:\n  {key}: {val}\n"
+    else:  # a learner's or a method's section, chosen so that it is the one read
+        name = section.removeprefix("train.")
+        chooser = "algo" if name in LEARNERS else "method"
+        extra = f"train:\n  {chooser}: {name}\n  {name}:\n    {key}: {val}\n"
     spec = r.choice(["reach(1, 0)", "reach(2, 0); reach(2, 2)", f"reach({r.choice(NUMBERS)}, 0)"])
     return Case("adversarial_number", "num.yaml", {"num.yaml": _task("rooms9", spec, extra)})
 
@@ -656,7 +671,10 @@ CLASSES = [
 
 def case(seed: int) -> Case:
     r = random.Random(seed)
-    return CLASSES[seed % len(CLASSES)](r)
+    kind = CLASSES[seed % len(CLASSES)]
+    if kind is adversarial_number:  # walks the settings: turn k is its k-th case
+        return kind(r, seed // len(CLASSES))
+    return kind(r)
 
 
 def write(c: Case, where: Path) -> Path:

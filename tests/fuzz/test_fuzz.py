@@ -172,3 +172,35 @@ def test_fuzz_full(tmp_path):
     _assert_clean(tally)
     assert summary["peak_rss_mib"] < MAX_RSS_MIB
     assert not train_problems
+
+
+def test_generator_reaches_every_setting_of_the_task_file():
+    """Every field of the train, eval, learner and method config classes gets a hostile value
+    within the full run's seeds (``DIRL_FUZZ_N``'s default, 10,000), a new field included."""
+    from dataclasses import fields
+
+    from dirl_cli.config import EvalConfig, TrainConfig
+    from dirl_cli.registry import LEARNERS, METHODS
+
+    classes = {"train": TrainConfig, "eval": EvalConfig}
+    classes |= {f"train.{n}": e.config_class() for n, e in (LEARNERS | METHODS).items() if e.config}
+    want = {(sec, f.name) for sec, cls in classes.items() for f in fields(cls) if f.init}
+    want.add(("", "seed"))
+    assert ("train.ars", "giveup_window") in want and ("train", "edge_retries") in want
+    step, k = len(generate.CLASSES), generate.CLASSES.index(generate.adversarial_number)
+    written = set()
+    for seed in range(k, 10_000, step):
+        text = generate.case(seed).files.get("num.yaml")
+        if text is None:
+            continue  # an env file
+        tail = text.split("\n", 2)[2]  # after `env:` and `spec:`
+        m = re.fullmatch(r"train:\n  (?:algo|method): (\S+)\n  \1:\n    (\w+): .*\n", tail, re.S)
+        if m:
+            written.add((f"train.{m[1]}", m[2]))
+        elif m := re.fullmatch(r"(train|eval):\n  (\w+): .*\n", tail, re.S):
+            written.add((m[1], m[2]))
+        else:
+            m = re.fullmatch(r"(\w+): .*\n", tail, re.S)
+            written.add(("", m[1]))
+    assert want <= written, sorted(want - written)
+    assert written <= want, sorted(written - want)  # no setting the config refuses by name

@@ -142,31 +142,6 @@ def bound_problems(tp: Any, value: Any, name: str) -> list[str]:
     return []
 
 
-def field_docs(cls) -> dict[str, str]:
-    """One-line docstrings written under each field (``x: int = 1`` then ``\"\"\"doc\"\"\"``)."""
-    import ast
-    import textwrap
-
-    try:
-        src = textwrap.dedent(inspect.getsource(cls))
-    except (OSError, TypeError):  # pragma: no cover
-        return {}
-    tree = ast.parse(src)
-    docs: dict[str, str] = {}
-    body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
-    for i, node in enumerate(body):
-        if (
-            isinstance(node, ast.AnnAssign)
-            and isinstance(node.target, ast.Name)
-            and i + 1 < len(body)
-        ):
-            nxt = body[i + 1]
-            if isinstance(nxt, ast.Expr) and isinstance(getattr(nxt, "value", None), ast.Constant):
-                if isinstance(nxt.value.value, str):
-                    docs[node.target.id] = " ".join(nxt.value.value.split())
-    return docs
-
-
 def _type_name(tp) -> str:
     origin = get_origin(tp)
     if origin is Annotated:

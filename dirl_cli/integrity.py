@@ -11,7 +11,7 @@ or evaluated silently. See docs/security.md.
   directory* needs the user's explicit ``--trust-code`` (Hugging Face's
   ``trust_remote_code``); the refusal names the modules and the callable. Nothing is
   imported before this check.
-* **Integrity** (:func:`check_task_files`): ``task.yaml`` and ``env.yaml`` must have the
+* **Integrity** (:func:`check_hashes`, :func:`check_task_matches`): ``task.yaml`` and ``env.yaml`` must have the
   SHA-256 the record holds (runs written before those keys skip this check), and must
   say what the record says (spec, env definition, settings), so that no command runs a
   run's policies in another world or shows another spec's graph with old estimates.

@@ -1,7 +1,7 @@
 """Paths named inside files (``env:``, ``spec_file:``): checked before the OS sees them.
 
 A NUL byte, a character the file system cannot encode (a lone surrogate from a YAML
-``"\\ud800"`` escape) or a symlink loop becomes a located :class:`ConfigError`, never a
+``"\\ud800"`` escape) or a symlink loop becomes a located :class:`~dirl_cli.errors.ConfigError`, never a
 ValueError, UnicodeEncodeError or RuntimeError.
 """
 

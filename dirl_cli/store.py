@@ -2,7 +2,7 @@
 
 An edge's training depends only on its world, its target and safety predicates, the
 states it starts from (the edges on the path that reached them), its learner and train
-settings and the seed. :func:`edge_inputs` writes those down as one JSON object;
+settings and the seed. :func:`dirl_cli.methods.edges.edge_key` writes those down as one JSON object;
 its SHA-256 is the edge's **key**, and the edge's random streams derive from the key
 (:func:`key_words`), so the same edge in two specs is trained the same way, and a record
 trained by one task is the edge another task needs.

@@ -1,6 +1,6 @@
 """Pictures of a world before training (``dirl show --plot``): matplotlib, Agg canvas, no pyplot.
 
-Rooms: the floor plan of :func:`dirl_cli.plotting.draw_rooms` with the spec's regions
+Rooms: the floor plan of :func:`dirl_cli.plots.rooms.draw_rooms` with the spec's regions
 labelled by graph vertex. Fetch: a top view of the table with the block's start region, the
 random goal's region and the fixed goals. Any other gymnasium env: one frame of its own
 ``render()`` (``render_mode="rgb_array"``), or a one-line error when it has none.

@@ -26,7 +26,7 @@ no better policy).
 Giving up (``giveup_window`` w, ``giveup_gain`` g): an edge whose target is out of reach
 (behind a closed door, too far for the horizon) would spend its whole budget. Each
 iteration records its closest approach c_t, the highest target value any of its rollouts
-reached (:attr:`EdgeVecEnv.progress`: along the route where the edge's reward follows one,
+reached (:attr:`~dirl_cli.envs.edge.EdgeVecEnv.progress`: along the route where the edge's reward follows one,
 so an edge still getting nearer round a corner is not given up); while no training rollout has ever succeeded, ARS
 stops once the mean of c over the last w iterations is still negative and has gained less
 than g times its distance from 0 on the mean over the w iterations before. The test only

@@ -157,7 +157,7 @@ class DQNController:
 
 
 class DQNChooser:
-    """The greedy choice of a saved controller network (for :class:`OptionPolicy`)."""
+    """The greedy choice of a saved controller network (for :class:`~dirl_cli.methods.hrm.OptionPolicy`)."""
 
     def __init__(self, params: np.ndarray, dims: list[int], valid: np.ndarray):
         self.params = np.asarray(params, dtype=F32).copy()

@@ -3,7 +3,7 @@
 :class:`MLPPolicy` runs in numpy (rollouts are tiny batched matrix products, where numpy
 beats torch's per-call overhead); :func:`to_torch_module` builds the equivalent
 ``torch.nn.Module`` for export and for learners that need gradients (TD3 keeps its own
-torch actor and converts with :func:`from_torch_actor`). The saved form is a dict of
+torch actor and converts with :func:`dirl_cli.algos.td3.actor_to_policy`). The saved form is a dict of
 float64 arrays (a safetensors file; no torch needed) plus a JSON architecture.
 """
 

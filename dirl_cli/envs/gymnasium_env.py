@@ -294,13 +294,6 @@ class _States:
         self.mode, self.get, self.set, self.mujoco = mode, get, set_, mujoco
 
 
-def state_functions(module: ModuleType | None, env: Any, defn: GymnasiumEnvDef | None = None):
-    """``(get, set)`` acting on one env copy, or None when the env cannot restore a state
-    (``set`` returns the observation; MuJoCo states: see :func:`states_of`)."""
-    st = states_of(module, env, defn)
-    return None if st.mujoco is not None or st.mode == "replay" else (st.get, st.set)
-
-
 def states_of(module: ModuleType | None, env: Any, defn: GymnasiumEnvDef | None = None) -> _States:
     """The way ``env``'s states are saved, following the env file's ``state:``."""
     want = defn.state if defn is not None else "auto"

@@ -153,7 +153,7 @@ class PathPolicyModule(torch.nn.Module):
 
 
 def build_module(ep: ExportedPath, dtype: torch.dtype = torch.float32, metadata: str = "{}"):
-    """The scripted :class:`PathPolicyModule`; raises the first :class:`UnsupportedAtom`."""
+    """The scripted :class:`PathPolicyModule`; raises the first :class:`~dirl_cli.export.programs.UnsupportedAtom`."""
     for why in ep.unsupported:
         if why is not None:
             raise why

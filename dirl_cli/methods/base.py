@@ -1,7 +1,7 @@
 """The method seam: ``Method.train(ctx) -> RunManifest`` and ``Method.load_policy``.
 
 A method trains (or resumes) inside a run directory and returns the run record; it saves
-only through ``ctx.callback`` (:mod:`dirl_cli.callbacks`: the :class:`RunSaver` there
+only through ``ctx.callback`` (:mod:`dirl_cli.callbacks`: the :class:`~dirl_cli.callbacks.RunSaver` there
 writes every file). Its final policy is a :class:`RolloutPolicy`, so that ``dirl eval``
 needs no knowledge of the method: it resets the policy on a batch of start observations,
 steps the simulator with ``act`` until the horizon (or until every rollout is

@@ -50,7 +50,7 @@ class Spectrl(RolloutMethod):
 
 @dataclass
 class SpectrlTask:
-    """The product MDP of ``sim`` and the monitor of ``spec`` (a :class:`ProductTask`)."""
+    """The product MDP of ``sim`` and the monitor of ``spec`` (a :class:`~dirl_cli.algos.rollout_ars.ProductTask`)."""
 
     spec: Spec
     fns: dict

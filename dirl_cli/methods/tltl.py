@@ -37,7 +37,7 @@ class Tltl(RolloutMethod):
 
 @dataclass
 class TltlTask:
-    """Rollouts of a Markov policy scored by their robustness (a :class:`ProductTask`)."""
+    """Rollouts of a Markov policy scored by their robustness (a :class:`~dirl_cli.algos.rollout_ars.ProductTask`)."""
 
     spec: Spec
     fns: dict

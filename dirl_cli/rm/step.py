@@ -8,8 +8,9 @@ computed from those same atom values by :func:`dirl_cli.spec.semantics.quantitat
 without evaluating an atom twice); a loss into a live state pays that state's loop reward,
 an edge into the sink the machine's ``sink_reward`` (:mod:`dirl_cli.rm.machine`).
 
-The machine reads every state of a trajectory, the first one included: :meth:`reset`
-reads s_0 (no reward: no action was taken), :meth:`step` reads s_{t+1} after an action.
+The machine reads every state of a trajectory, the first one included:
+:meth:`MachineStepper.reset` reads s_0 (no reward: no action was taken),
+:meth:`MachineStepper.step` reads s_{t+1} after an action.
 """
 
 from __future__ import annotations

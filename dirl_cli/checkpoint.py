@@ -4,8 +4,7 @@
       manifest.json          spec, resolved config, env definition, graph, versions, seed,
                              per-edge statistics, the chosen path, total env steps, status
       task.yaml  env.yaml    the resolved task and env files (resume reads these)
-      edges/<src>-<dst>.safetensors  the edge policy: named float64 tensors (safetensors);
-                             runs written before 0.2 hold edges/<src>-<dst>.pt (torch.save)
+      edges/<src>-<dst>.safetensors  the edge policy: named float64 tensors (safetensors)
       states/<src>-<dst>.npy states the edge's successful estimate rollouts reached
       logs/<src>-<dst>.jsonl one line per learner iteration
       curve.jsonl            learning-curve rows (env_steps, success, episodes, ci95, wall_s)
@@ -15,9 +14,8 @@ The manifest's typed form is :class:`dirl_cli.record.RunManifest`; files are wri
 
 Nothing here unpickles objects: manifests are JSON, tensors are safetensors (no code can
 ride in them; read into numpy, so training and evaluating a numpy learner never imports
-torch), old ``.pt`` weights load with ``weights_only=True`` and arrays with
-``allow_pickle=False``. Every file is written to a temporary name and
-renamed, so an interrupt leaves either the old or the new file, never half of one.
+torch) and arrays load with ``allow_pickle=False``. Every file is written to a temporary
+name and renamed, so an interrupt leaves either the old or the new file, never half of one.
 """
 
 from __future__ import annotations
@@ -86,28 +84,28 @@ def save_tensors(path: Path, tensors: dict[str, Any]) -> str:
     return sha256(path)
 
 
-def load_tensors(path: Path, expected_sha: str | None = None) -> dict[str, Any]:
-    """Named arrays of a weights file: ``.safetensors`` (numpy) or an old ``.pt`` (torch)."""
+def _checked_file(path: Path, what: str, expected_sha: str | None) -> None:
+    """``path`` is a file with the manifest's checksum (when it holds one)."""
     if not path.is_file():
         raise CheckpointError(
-            f"{path}: missing edge weights file; the run directory is damaged (restore the "
-            "file, or train the task again in a new run)"
+            f"{path}: missing {what} file; the run directory is damaged (restore the file, "
+            "or train the task again in a new run)"
         )
     if expected_sha is not None and sha256(path) != expected_sha:
         raise CheckpointError(
             f"{path}: checksum does not match the manifest (the file was changed or "
             "truncated); restore it, or train the task again in a new run"
         )
+
+
+def load_tensors(path: Path, expected_sha: str | None = None) -> dict[str, Any]:
+    """Named arrays of a ``.safetensors`` weights file, read into numpy."""
+    _checked_file(path, "edge weights", expected_sha)
     try:
-        if path.suffix == ".pt":  # written before safetensors; loading it needs torch
-            import torch
+        from safetensors.numpy import load
 
-            obj = torch.load(path, map_location="cpu", weights_only=True)
-        else:
-            from safetensors.numpy import load
-
-            obj = load(path.read_bytes())
-    except Exception as e:  # torch and safetensors raise many types for corrupt files
+        obj = load(path.read_bytes())
+    except Exception as e:  # safetensors raises many types for corrupt files
         raise CheckpointError(
             f"{path}: not a readable weights file ({type(e).__name__}: {e})"
         ) from None
@@ -126,16 +124,7 @@ def save_array(path: Path, arr: np.ndarray) -> str:
 
 
 def load_array(path: Path, expected_sha: str | None = None) -> np.ndarray:
-    if not path.is_file():
-        raise CheckpointError(
-            f"{path}: missing states file; the run directory is damaged (restore the file, "
-            "or train the task again in a new run)"
-        )
-    if expected_sha is not None and sha256(path) != expected_sha:
-        raise CheckpointError(
-            f"{path}: checksum does not match the manifest (the file was changed or "
-            "truncated); restore it, or train the task again in a new run"
-        )
+    _checked_file(path, "states", expected_sha)
     try:
         return np.load(path, allow_pickle=False)
     except Exception as e:

@@ -29,8 +29,6 @@ _FIX = "the file was changed or damaged; restore it, or train the task again in 
 
 
 def _array(value: Any) -> np.ndarray:
-    if hasattr(value, "detach"):  # a torch tensor of an old .pt file
-        value = value.detach().cpu().numpy()
     return np.asarray(value)
 
 

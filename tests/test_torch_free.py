@@ -1,12 +1,14 @@
-"""Rooms (ARS) and QRM runs need no torch: weights are safetensors read into numpy; old `.pt` runs load."""
+"""Rooms (ARS) and QRM runs need no torch: weights are safetensors read into numpy; a torch
+pickle in their place is refused."""
 
 import hashlib
 import json
 
-import numpy as np
+import pytest
 
 from dirl_cli.config import load_task
-from dirl_cli.evaluate import evaluate, load_run
+from dirl_cli.errors import CheckpointError
+from dirl_cli.evaluate import load_run
 from dirl_cli.train import override, train
 from tests.conftest import ROOT, dirl, no_torch_env
 
@@ -42,37 +44,26 @@ def test_ravi_trains_and_evaluates_with_torch_unimportable(tmp_path):
     assert r.returncode == 0 and "TORCH-IMPORT-ATTEMPT" not in r.stderr, r.stderr
 
 
-def test_a_run_written_with_torch_pt_weights_still_loads(tmp_path):
+def test_torch_pickled_weights_are_refused_in_one_line(tmp_path):
     import torch
 
     task = override(load_task(ROOT / "specs/rooms9/phi1.yaml"), episodes_per_edge=1200)
-    new = tmp_path / "new"
-    train(task, new)
-    want = evaluate(load_run(new), 100, seed=5)
-    # rewrite the run as the old format did: torch.save of float64 tensors, `.pt` names
-    old = tmp_path / "old"
-    import shutil
-
-    shutil.copytree(new, old)
-    mpath = old / "manifest.json"
+    run = tmp_path / "run"
+    train(task, run)
+    # a weights file that is a torch pickle, not safetensors, with a matching checksum
+    mpath = run / "manifest.json"
     m = json.loads(mpath.read_text())
     from safetensors.numpy import load_file
 
-    for key, rec in m["edges"].items():
-        arrays = load_file(old / rec["weights"])
-        (old / rec["weights"]).unlink()
-        rec["weights"] = f"edges/{key}.pt"
-        torch.save({k: torch.as_tensor(v) for k, v in arrays.items()}, old / rec["weights"])
-        rec["weights_sha256"] = hashlib.sha256((old / rec["weights"]).read_bytes()).hexdigest()
+    key, rec = next(iter(m["edges"].items()))
+    arrays = load_file(run / rec["weights"])
+    (run / rec["weights"]).unlink()
+    rec["weights"] = f"edges/{key}.pt"
+    torch.save({k: torch.as_tensor(v) for k, v in arrays.items()}, run / rec["weights"])
+    rec["weights_sha256"] = hashlib.sha256((run / rec["weights"]).read_bytes()).hexdigest()
     mpath.write_text(json.dumps(m))
-    run = load_run(old)
-    got = evaluate(run, 100, seed=5)
-    assert got.successes == want.successes
-    np.testing.assert_array_equal(got.stage_reached, want.stage_reached)
-    obs = np.random.default_rng(0).uniform(0, 3, size=(7, 2))
-    new_run = load_run(new)
-    for a, b in zip(run.policies, new_run.policies, strict=True):
-        np.testing.assert_array_equal(a.act(obs), b.act(obs))
+    with pytest.raises(CheckpointError, match=r"\.pt: not a readable weights file"):
+        load_run(run)
 
 
 QRM_TINY = """env: rooms9

@@ -44,7 +44,7 @@ def main(task_path: str, method: str, seed: str, out: str) -> None:
     from dirl_cli.callbacks import CallbackList, RunSaver
     from dirl_cli.methods.base import TrainContext
     from dirl_cli.registry import method as get_method
-    from dirl_cli.train import _env_yaml, _resolved_task_yaml, new_manifest, override
+    from dirl_cli.train import env_yaml, new_manifest, override, resolved_task_yaml
 
     task = override(load_task(task_path), seed=int(seed), method=method)
     bound = bind_task(task)
@@ -71,7 +71,7 @@ def main(task_path: str, method: str, seed: str, out: str) -> None:
     run_dir = Path(out)
     run_dir.mkdir(parents=True, exist_ok=True)
     saver = RunSaver(run_dir)
-    saver.write_task(_resolved_task_yaml(task), _env_yaml(task))
+    saver.write_task(resolved_task_yaml(task), env_yaml(task))
     m = new_manifest(task, bound.graph)
     abl = Ablation()
     m = abl.train(TrainContext(bound, run_dir, m, CallbackList([saver])))

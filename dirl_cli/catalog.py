@@ -43,23 +43,22 @@ def shipped_task(name: str) -> Path:
     return tasks[key]
 
 
-def description(path: Path) -> str:
-    """The ``description:`` line of an env or task file (empty when it has none)."""
+def _top_key(path: Path, key: str) -> str:
+    """The top-level ``key:`` of a YAML file, as text ("" when it has none or is unreadable)."""
     import yaml
 
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, yaml.YAMLError):
         return ""
-    return str(data.get("description") or "") if isinstance(data, dict) else ""
+    return str(data.get(key) or "") if isinstance(data, dict) else ""
+
+
+def description(path: Path) -> str:
+    """The ``description:`` line of an env or task file (empty when it has none)."""
+    return _top_key(path, "description")
 
 
 def kind(path: Path) -> str:
     """The ``kind:`` of an env file ("" when unreadable)."""
-    import yaml
-
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
-        return ""
-    return str(data.get("kind") or "") if isinstance(data, dict) else ""
+    return _top_key(path, "kind")

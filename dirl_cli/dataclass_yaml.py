@@ -39,8 +39,21 @@ def _setting(keys: tuple) -> str:
     return f"each value of {name}" if keys and not isinstance(keys[-1], str) else name
 
 
+class _Bound:
+    """A declared bound: :meth:`problem` says what a value breaks, :meth:`check` raises it
+    located at the value's key."""
+
+    def problem(self, value: Any, name: str) -> str | None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def check(self, value: Any, loc: Located, keys: tuple) -> None:
+        why = self.problem(value, _setting(keys))
+        if why is not None:
+            raise loc.error(why, *keys)
+
+
 @dataclasses.dataclass(frozen=True)
-class Range:
+class Range(_Bound):
     """Bounds of a number: ``lo <= x <= hi`` (``open_lo``/``open_hi``: strict); ``why`` says
     where a size bound comes from and is appended to the message."""
 
@@ -49,11 +62,6 @@ class Range:
     open_lo: bool = False
     open_hi: bool = False
     why: str = ""
-
-    def check(self, value: Any, loc: Located, keys: tuple) -> None:
-        why = self.problem(value, _setting(keys))
-        if why is not None:
-            raise loc.error(why, *keys)
 
     def problem(self, value: Any, name: str) -> str | None:
         """What is wrong with ``value`` for the setting ``name``, or None."""
@@ -77,17 +85,12 @@ class Range:
 
 
 @dataclasses.dataclass(frozen=True)
-class Len:
+class Len(_Bound):
     """Bounds of the number of items of a list or mapping."""
 
     lo: int = 0
     hi: int | None = None
     why: str = ""
-
-    def check(self, value: Any, loc: Located, keys: tuple) -> None:
-        why = self.problem(value, _setting(keys))
-        if why is not None:
-            raise loc.error(why, *keys)
 
     def problem(self, value: Any, name: str) -> str | None:
         """What is wrong with the size of ``value`` for the setting ``name``, or None."""
@@ -103,15 +106,10 @@ class Len:
 
 
 @dataclasses.dataclass(frozen=True)
-class OneOf:
+class OneOf(_Bound):
     """The allowed values of a string setting."""
 
     values: tuple[str, ...]
-
-    def check(self, value: Any, loc: Located, keys: tuple) -> None:
-        why = self.problem(value, _setting(keys))
-        if why is not None:
-            raise loc.error(why, *keys)
 
     def problem(self, value: Any, name: str) -> str | None:
         """What is wrong with ``value`` for the setting ``name``, or None."""

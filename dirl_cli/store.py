@@ -662,26 +662,24 @@ class EdgeStore:
                 "--store` wrote, or an empty one"
             )
 
-    def records(self) -> Iterator[Path]:
+    def _shard_entries(self) -> Iterator[Path]:
+        """Every entry of every two-character shard folder, in order."""
         if not self.root.is_dir():
             return
         for shard in sorted(self.root.iterdir()):
-            if len(shard.name) != 2 or shard.is_symlink() or not shard.is_dir():
-                continue
-            for d in sorted(shard.iterdir()):
-                if len(d.name) == 64 and not d.name.startswith(".") and d.is_dir():
-                    yield d
+            if len(shard.name) == 2 and not shard.is_symlink() and shard.is_dir():
+                yield from sorted(shard.iterdir())
+
+    def records(self) -> Iterator[Path]:
+        for d in self._shard_entries():
+            if len(d.name) == 64 and not d.name.startswith(".") and d.is_dir():
+                yield d
 
     def leftovers(self) -> Iterator[Path]:
         """Temporary and set-aside folders of writers, and lock files."""
-        if not self.root.is_dir():
-            return
-        for shard in sorted(self.root.iterdir()):
-            if len(shard.name) != 2 or shard.is_symlink() or not shard.is_dir():
-                continue
-            for p in sorted(shard.iterdir()):
-                if p.name.startswith((".tmp-", ".old-")) or p.name.endswith(".lock"):
-                    yield p
+        for p in self._shard_entries():
+            if p.name.startswith((".tmp-", ".old-")) or p.name.endswith(".lock"):
+                yield p
 
 
 def _read_log(path: Path) -> list[dict[str, Any]]:

@@ -39,7 +39,7 @@ def default_run_dir(task: TaskConfig) -> Path:
     return Path("runs") / f"{task.name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
 
 
-def _resolved_task_yaml(task: TaskConfig) -> str:
+def resolved_task_yaml(task: TaskConfig) -> str:
     res = task.resolved()
     doc = {
         "name": res["name"],
@@ -54,7 +54,7 @@ def _resolved_task_yaml(task: TaskConfig) -> str:
     return header + yaml.safe_dump(doc, sort_keys=False)
 
 
-def _env_yaml(task: TaskConfig) -> str:
+def env_yaml(task: TaskConfig) -> str:
     """The run's copy of the env file, with the env's name written in: a file without
     ``name:`` is named after its stem, and the copy (``env.yaml``) must keep that name."""
     from dirl_cli.envs.identity import named_env_text
@@ -237,7 +237,7 @@ def _train(
         bound.close()
         raise
     if manifest is None:
-        saver.write_task(_resolved_task_yaml(task), _env_yaml(task))
+        saver.write_task(resolved_task_yaml(task), env_yaml(task))
         manifest = new_manifest(task, bound.graph)
         hashes = task_file_hashes(run_dir)
         manifest.task_sha256, manifest.env_sha256 = hashes["task_sha256"], hashes["env_sha256"]

@@ -102,13 +102,10 @@ def plot_gymnasium(envdef: GymnasiumEnvDef, marks: Any, out: Path, title: str) -
         from dirl_cli.plots.gym_world import plot_world as plot_gym_world
 
         return plot_gym_world(envdef, marks or (), out, title)
-    from dirl_cli.envs.gymnasium_env import _located, _Problem, env_factory
+    from dirl_cli.envs.gymnasium_env import located_factory
 
     defn = dataclasses.replace(envdef, kwargs={**envdef.kwargs, "render_mode": "rgb_array"})
-    try:
-        make = env_factory(defn)
-    except _Problem as p:
-        raise _located(envdef, p) from None
+    make = located_factory(defn)
     frame, why = None, "its render() gives no rgb_array image"
     import warnings
 

@@ -170,7 +170,7 @@ class ARSConfig(ARSUpdate):
         return max(1, episodes // (2 * self.directions))
 
 
-class _RunningStat:
+class RunningStat:
     """Per-coordinate mean and variance of a stream of batches (Chan et al.'s merge)."""
 
     def __init__(self, dim: int):
@@ -201,7 +201,7 @@ class _RunningStat:
         return np.concatenate([[float(self.count)], self.mean, self.m2])
 
     @classmethod
-    def from_array(cls, a: np.ndarray, dim: int) -> _RunningStat:
+    def from_array(cls, a: np.ndarray, dim: int) -> RunningStat:
         a = np.asarray(a, dtype=np.float64)
         if a.shape != (1 + 2 * dim,) or not np.isfinite(a).all() or a[0] < 0:
             raise ValueError(f"an observation statistic of {dim} coordinates has shape "
@@ -381,7 +381,7 @@ def learn(
     high = np.asarray(sim.act_high, dtype=np.float64)
     if init is None:
         start = init_mlp(sim.obs_dim, sim.act_dim, cfg.hidden, low, high, rng)
-        stat = _RunningStat(sim.obs_dim)
+        stat = RunningStat(sim.obs_dim)
     else:
         start, stat = _warm_start(init, sim.obs_dim, sim.act_dim, cfg, policy_head(sim))
     head = policy_head(sim)
@@ -458,7 +458,7 @@ def learn(
 
 def _warm_start(
     init: LearnResult, obs_dim: int, act_dim: int, cfg: ARSConfig, head: str = "box"
-) -> tuple[MLPPolicy, _RunningStat]:
+) -> tuple[MLPPolicy, RunningStat]:
     """``init``'s policy and running statistics, checked against this task and ``cfg``."""
     pol = init.policy
     if not isinstance(pol, MLPPolicy) or pol.activation != "relu":
@@ -473,4 +473,4 @@ def _warm_start(
     state = init.state or {}
     if "obs_stat" not in state:
         raise ValueError("the initial result carries no observation statistics (obs_stat)")
-    return pol, _RunningStat.from_array(state["obs_stat"], obs_dim)
+    return pol, RunningStat.from_array(state["obs_stat"], obs_dim)

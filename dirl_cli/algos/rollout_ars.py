@@ -13,7 +13,7 @@ policy network of rollout p in monitor state q is the q-th head of the p-th pert
 parameter set, gathered per step. The update is the house's (and the reference's
 ``ars_discrete``): top b directions by max(r+, r-), sigma_R over their 2b returns,
 theta += alpha nu / (b sigma_R) sum (r+ - r-) delta. Inputs are normalised per coordinate
-by the running mean and std of every training input (the house's ``_RunningStat``).
+by the running mean and std of every training input (the house's ``RunningStat``).
 
 Steps: every simulated step is counted: the 2N x H steps of each training iteration and
 the ``eval_episodes`` x H steps of each evaluation of the current policy, because the
@@ -30,7 +30,7 @@ from typing import Annotated, Any, Protocol
 
 import numpy as np
 
-from dirl_cli.algos.ars import ARSUpdate, _RunningStat, v2t_update
+from dirl_cli.algos.ars import ARSUpdate, RunningStat, v2t_update
 from dirl_cli.algos.nets import MLPPolicy, init_mlp
 from dirl_cli.checks import problems
 from dirl_cli.dataclass_yaml import Range, new_defaults
@@ -303,7 +303,7 @@ def learn_rollouts(
     low = np.asarray(sim.act_low, dtype=np.float64)
     high = np.asarray(sim.act_high, dtype=np.float64)
     out_dim = len(low) + task.extra_dim
-    stat = _RunningStat(task.in_dim)
+    stat = RunningStat(task.in_dim)
     params: list[np.ndarray] = []
     steps, first = 0, 1
     curve: list[dict[str, Any]] = []

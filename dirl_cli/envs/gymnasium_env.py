@@ -91,6 +91,14 @@ def _located(defn: GymnasiumEnvDef, problem: _Problem, loc: Any = None) -> DirlE
     return err
 
 
+def located_factory(defn: GymnasiumEnvDef) -> Callable[[], Any]:
+    """:func:`env_factory`, a problem with the env file raised as a located error."""
+    try:
+        return env_factory(defn)
+    except _Problem as p:
+        raise _located(defn, p) from None
+
+
 def user_traceback(e: BaseException) -> str:
     """The traceback of ``e`` from the user's own code on: the frames of dirl and of the
     import machinery before it are left out."""

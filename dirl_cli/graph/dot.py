@@ -17,10 +17,22 @@ from dirl_cli.spec.ast import Const
 from dirl_cli.spec.printer import to_text
 
 
-def _q(s: str) -> str:
+def quote(s: str) -> str:
     """A DOT string literal; real newlines become DOT's centred line breaks."""
     body = s.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n")
     return '"' + body + '"'
+
+
+def preamble(name: str) -> list[str]:
+    """The first lines of a left-to-right digraph ``name`` with an invisible ``start`` node
+    (shared with the reward machine's DOT)."""
+    return [
+        f"digraph {quote(name)} {{",
+        "  rankdir=LR;",
+        '  node [shape=circle, fontname="Helvetica"];',
+        '  edge [fontname="Helvetica", fontsize=10];',
+        "  start [shape=point, style=invis];",
+    ]
 
 
 def edge_label(graph: AbstractGraph, e) -> str:
@@ -43,18 +55,12 @@ def to_dot(
     on_path = set()
     if path:
         on_path = {f"{a}-{b}" for a, b in pairwise(path)}
-    lines = [
-        f"digraph {_q(name)} {{",
-        "  rankdir=LR;",
-        '  node [shape=circle, fontname="Helvetica"];',
-        '  edge [fontname="Helvetica", fontsize=10];',
-        "  start [shape=point, style=invis];",
-    ]
+    lines = preamble(name)
     for v in graph.vertices:
         shape = "doublecircle" if v.id in finals else "circle"
         region = "S (initial)" if v.id == graph.initial else to_text(v.region)
         lines.append(
-            f"  u{v.id} [shape={shape}, label={_q(f'u{v.id}')}, tooltip={_q(region)}, xlabel={_q(region)}];"
+            f"  u{v.id} [shape={shape}, label={quote(f'u{v.id}')}, tooltip={quote(region)}, xlabel={quote(region)}];"
         )
     lines.append(f"  start -> u{graph.initial};")
     for e in graph.edges:
@@ -72,7 +78,7 @@ def to_dot(
                     label += f" [{lo:.3f}, {hi:.3f}]"
         if e.key in on_path:
             attrs += ["style=bold", "penwidth=2.5"]
-        attrs.insert(0, f"label={_q(label)}")
+        attrs.insert(0, f"label={quote(label)}")
         lines.append(f"  u{e.src} -> u{e.dst} [{', '.join(attrs)}];")
     lines.append("}")
     return "\n".join(lines) + "\n"

@@ -163,9 +163,9 @@ class _EdgeTrainer:
             return EdgeKey(k.inputs, k.key, k.stream, storable=False)
         if rec.store_key == k.key:
             return k
-        from dirl_cli.methods.edges import _episodes_per_iteration
+        from dirl_cli.methods.edges import episodes_per_iteration
 
-        per_iter = _episodes_per_iteration(self.b.task.learner)
+        per_iter = episodes_per_iteration(self.b.task.learner)
         for n in range(1, len(rec.retries) + 1):  # attempt n had the budget left after n runs
             spent = sum(r["iterations"] for r in rec.retries[:n])
             r = k.retry(n, self.b.task.train.episodes_per_edge - spent * per_iter)

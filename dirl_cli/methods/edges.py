@@ -255,7 +255,7 @@ def train_edge(
     etask.prefix = prefix  # replay mode: drive the sim to the source first
     t0 = time.perf_counter()
     budget = cfg.episodes_per_edge if episodes is None else episodes
-    per_iter = _episodes_per_iteration(task.learner)
+    per_iter = episodes_per_iteration(task.learner)
     out_of_reach = not can_reach(b, etask)
     if out_of_reach:
         budget = max(1, per_iter)
@@ -409,7 +409,7 @@ def retry_budget(b: Bound, rec: EdgeRecord) -> int:
     gave up before any training rollout succeeded, with retries (``train.edge_retries``) and
     at least two iterations of budget left."""
     cfg = b.task.train
-    per_iter = _episodes_per_iteration(b.task.learner)
+    per_iter = episodes_per_iteration(b.task.learner)
     if not per_iter or rec.successes or not rec.stop.startswith("gave up"):
         return 0
     if len(rec.retries) >= cfg.edge_retries:
@@ -418,7 +418,7 @@ def retry_budget(b: Bound, rec: EdgeRecord) -> int:
     return left if left >= 2 * per_iter else 0
 
 
-def _episodes_per_iteration(learner_cfg: Any) -> int:
+def episodes_per_iteration(learner_cfg: Any) -> int:
     """Training episodes one iteration of the learner spends (ARS: 2 x directions); 0 when
     the learner has no such unit (its budget is then not split across retries)."""
     directions = getattr(learner_cfg, "directions", None)

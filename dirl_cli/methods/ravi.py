@@ -71,7 +71,7 @@ import numpy as np
 
 from dirl_cli import checkpoint as ck
 from dirl_cli import layout
-from dirl_cli.algos.ars import ARSConfig, _RunningStat
+from dirl_cli.algos.ars import ARSConfig, RunningStat
 from dirl_cli.algos.ars import learn as ars_learn
 from dirl_cli.algos.base import LearnResult
 from dirl_cli.algos.nets import MLPPolicy
@@ -270,7 +270,7 @@ class _Trainer:
                 t = check_tensors(path, ck.load_tensors(path, rec["sha256"]))
                 stat = np.asarray(t.pop("obs_stat"))
                 pol = MLPPolicy.from_state(t, rec["architecture"])
-                _RunningStat.from_array(stat, pol.obs_dim)  # the shape ARS will read it in
+                RunningStat.from_array(stat, pol.obs_dim)  # the shape ARS will read it in
                 self.learned[edges[k].key] = LearnResult(pol, 0, state={"obs_stat": stat})
         except (KeyError, TypeError, ValueError) as e:
             raise CheckpointError(

@@ -7,7 +7,7 @@ state is a double circle, the sink a grey box. Every transition is labelled
 
 from __future__ import annotations
 
-from dirl_cli.graph.dot import _q
+from dirl_cli.graph.dot import preamble, quote
 from dirl_cli.rm.machine import LOSS, PROGRESS, RewardMachine
 from dirl_cli.spec.printer import to_text
 
@@ -23,25 +23,19 @@ def state_note(m: RewardMachine, u: int) -> str:
 
 
 def to_dot(m: RewardMachine, *, name: str = "reward machine") -> str:
-    lines = [
-        f"digraph {_q(name)} {{",
-        "  rankdir=LR;",
-        '  node [shape=circle, fontname="Helvetica"];',
-        '  edge [fontname="Helvetica", fontsize=10];',
-        "  start [shape=point, style=invis];",
-    ]
+    lines = preamble(name)
     for u in range(m.n_states):
-        attrs = [f"label={_q(f'q{u}')}", f"xlabel={_q(state_note(m, u))}"]
+        attrs = [f"label={quote(f'q{u}')}", f"xlabel={quote(state_note(m, u))}"]
         if u == m.terminal:
             attrs.insert(0, "shape=doublecircle")
         elif u == m.sink:
-            attrs = ["shape=box", "style=filled", "fillcolor=lightgrey", f"label={_q(f'q{u} sink')}"]
-            attrs.append(f"xlabel={_q(state_note(m, u))}")
+            attrs = ["shape=box", "style=filled", "fillcolor=lightgrey", f"label={quote(f'q{u} sink')}"]
+            attrs.append(f"xlabel={quote(state_note(m, u))}")
         lines.append(f"  q{u} [{', '.join(attrs)}];")
     lines.append(f"  start -> q{m.initial};")
     for t in m.transitions:
         label = f"{to_text(m.guard_pred(t))} / {m.reward_text(t)}"
-        attrs = [f"label={_q(label)}"]
+        attrs = [f"label={quote(label)}"]
         if t.kind == PROGRESS:
             attrs.append("style=bold")
         elif t.kind == LOSS:

@@ -404,12 +404,12 @@ def _pages(tasks: list[str]) -> list[list[str]]:
 
 
 def _compare_figure(env_rows, tasks, out: Path, name: str, xmax: float | None) -> Path:
-    from dirl_cli.sweep.plots import _figure
+    from dirl_cli.sweep.plots import new_figure
 
     chosen = set(tasks)
     env_rows = [r for r in env_rows if r["task"] in chosen]
     methods = sorted({r["method"] for r in env_rows})
-    fig = _figure((3.6 * len(tasks), 3.2))
+    fig = new_figure((3.6 * len(tasks), 3.2))
     axes = fig.subplots(1, len(tasks), squeeze=False)[0]
     colours = method_colours(methods)
     for ax, task in zip(axes, tasks, strict=True):

@@ -168,7 +168,7 @@ def check_saved_task(task: Any, eval_episodes: int | None, task_file: Path) -> N
 
     from dirl_cli.config import load_task
     from dirl_cli.errors import LocatedError
-    from dirl_cli.train import _resolved_task_yaml
+    from dirl_cli.train import resolved_task_yaml
 
     if eval_episodes is not None:
         task = dataclasses.replace(
@@ -176,7 +176,7 @@ def check_saved_task(task: Any, eval_episodes: int | None, task_file: Path) -> N
         )
     with tempfile.TemporaryDirectory(prefix="dirl-check-") as tmp:
         saved = Path(tmp) / "task.yaml"
-        saved.write_text(_resolved_task_yaml(task), encoding="utf-8")
+        saved.write_text(resolved_task_yaml(task), encoding="utf-8")
         (Path(tmp) / "env.yaml").write_text(
             task.env_path.read_text(encoding="utf-8"), encoding="utf-8"
         )

@@ -36,7 +36,7 @@ def file_part(text: str) -> str:
     return re.sub(r"\.{2,}", "_", safe) or "_"
 
 
-def _figure(size: tuple[float, float]):
+def new_figure(size: tuple[float, float]):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -63,7 +63,7 @@ def write_plots(
 def _curves(env: str, rows: list[dict[str, Any]], out: Path) -> Path:
     tasks = sorted({r["task"] for r in rows})
     methods = sorted({r["method"] for r in rows})
-    fig = _figure((4 * len(tasks), 3.2))
+    fig = new_figure((4 * len(tasks), 3.2))
     axes = fig.subplots(1, len(tasks), squeeze=False)[0]
     for ax, task in zip(axes, tasks, strict=True):
         for method in methods:
@@ -92,7 +92,7 @@ def _curves(env: str, rows: list[dict[str, Any]], out: Path) -> Path:
 def _sample_complexity(
     env: str, rows: list[dict[str, Any]], out: Path, thresholds: tuple[float, ...]
 ) -> Path:
-    fig = _figure((4.5, 3.5))
+    fig = new_figure((4.5, 3.5))
     ax = fig.add_subplot()
     methods = sorted({r["method"] for r in rows})
     for method in methods:

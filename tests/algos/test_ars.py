@@ -231,14 +231,14 @@ def test_batched_rollout_matches_each_policy():
 def test_running_stat_matches_numpy():
     rng = np.random.default_rng(0)
     batches = [rng.normal(3.0, 2.0, (k, 3)) for k in (1, 7, 50, 0, 13)]
-    stat = ars._RunningStat(3)
+    stat = ars.RunningStat(3)
     for b in batches:
         stat.push(b)
     allx = np.concatenate(batches)
     mean, std = stat.mean_std(1e-6)
     np.testing.assert_allclose(mean, allx.mean(axis=0))
     np.testing.assert_allclose(std, allx.std(axis=0))
-    const = ars._RunningStat(2)
+    const = ars.RunningStat(2)
     const.push(np.tile([1.0, 2.0], (5, 1)))
     assert np.array_equal(const.mean_std(1e-6)[1], np.ones(2))  # constant coordinates: unscaled
 

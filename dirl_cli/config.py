@@ -77,7 +77,7 @@ class TrainConfig:
     violation_penalty: Annotated[float, Range(-1e9, 1e9)] = 0.0
     """Extra reward added once at the step an episode's safety is lost for good. The episode
     then ends and that step's reward is charged for each remaining step, as if the agent
-    stayed there (measured: more reliable than any one-off penalty; see docs/benchmarks.md)."""
+    stayed there (measured: docs/benchmarks.md, "Safety in the shaped reward")."""
     edge_retries: Annotated[int, Range(0, 100)] = 2
     """Fresh-seed restarts of an edge whose learner gave up before any training rollout
     succeeded, each with the budget left (rooms: only while its target is reachable by open

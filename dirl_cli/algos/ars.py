@@ -48,9 +48,7 @@ obstacle) and off the ramp before learning takes off. Like giving up, the test o
 watches, and the edge's cost is still estimated on fresh rollouts of the returned (last)
 policy.
 
-How the defaults were chosen, and what these rules cost and save on every shipped rooms
-task: docs/benchmarks.md ("Choices behind these numbers", "Giving up on hopeless edges",
-"Stopping plateaued edges").
+Measured: docs/benchmarks.md, "Giving up on hopeless edges", "Stopping plateaued edges".
 """
 
 from __future__ import annotations
@@ -92,8 +90,7 @@ class ARSUpdate:
     step_size: Annotated[float, Range(0, 100, open_lo=True)] = 0.3
     """alpha. The update moves along the perturbations nu delta, not the unit directions
     delta, so the textbook step is alpha * nu = 0.015 / (b sigma_R): what the original code
-    effectively used (the textbook 0.3 diverges on rooms edges). Rooms tasks use 1.0
-    (docs/benchmarks.md, "ARS step size")."""
+    effectively used. Rooms tasks use 1.0 (measured: docs/benchmarks.md, "ARS step size")."""
     hidden: Annotated[
         tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...], Len(1, MAX_LAYERS)
     ] = (30, 30)

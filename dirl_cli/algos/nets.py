@@ -23,7 +23,8 @@ itself, clipped to the unit disc, and returns the (v, a1) that moves by it (:fun
 With ``box`` a move along the second axis needs ``a1`` at +-1, and bending it one way
 needs ``a1`` just inside +1 while the other way needs the sign of both actions flipped:
 going round an obstacle sideways takes a jump in the action that ARS does not find
-(docs/benchmarks.md, "Unseen tasks"). With ``heading`` every move is a continuous output."""
+(measured: docs/benchmarks.md, "Unseen tasks"). With ``heading`` every move is a
+continuous output."""
 
 
 def heading(u: np.ndarray) -> np.ndarray:

@@ -13,15 +13,12 @@ normalisation, ReLU hidden layers, tanh scaled to the action bounds), so the res
 that numpy policy, copied from the trained actor. The normalisation statistics are
 fixed once, from the warm-up experience, and shared by the critics.
 
-One episode at a time is the default (``n_envs=1``); collecting several in lockstep
-was not faster overall (torch updates take most of the time) and learned no better.
-Torch runs with ``cfg.torch_threads`` intra-op threads (a process-wide setting, restored
-on return); one thread is the default, the fastest on the 2-core development machine.
-The twin critics are one batched network (:class:`TwinCritic`), the replay buffer is one
-tensor sampled with one gather, and the soft target update is one ``_foreach_lerp_``
-(fewer Python-level calls per gradient step). ``bf16`` (off by default) runs the updates'
-products in bfloat16; its effect on Fetch success is not measured, only that it learns
-the rooms test edge. Measurements of all of these: docs/benchmarks.md ("Fetch (TD3)").
+Experience comes one episode at a time by default (``n_envs=1``). Torch runs with
+``cfg.torch_threads`` intra-op threads (a process-wide setting, restored on return). The
+twin critics are one batched network (:class:`TwinCritic`), the replay buffer is one
+tensor sampled with one gather, and the soft target update is one ``_foreach_lerp_``.
+``bf16`` (off by default) runs the updates' products in bfloat16. Measured:
+docs/benchmarks.md, "Fetch (TD3)".
 """
 
 from __future__ import annotations

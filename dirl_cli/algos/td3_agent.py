@@ -11,9 +11,8 @@ optimiser moments, the replay buffer and the random generator.
 Why numpy and not torch: these networks are tiny (2 x 30 ReLU, batch 100, or 100 x the
 machine's states for CRM/HRM), so an update is a few dozen small operations whose cost is
 the per-operation overhead, lower in numpy than in torch (measured:
-docs/reward-machine-methods.md). The forward
-and backward passes are written out by hand on flat parameter vectors
-(:mod:`dirl_cli.algos.numpy_nn`). The update is the same algorithm as ``algos/td3.py`` (Fetch's
+docs/reward-machine-methods.md). The forward and backward passes are written out by hand on
+flat parameter vectors (:mod:`dirl_cli.algos.numpy_nn`). The update is the same algorithm as ``algos/td3.py`` (Fetch's
 TD3, which stays torch: at 256 x 256 it is arithmetic-bound) and is checked against
 torch autograd + ``torch.optim.Adam`` in ``tests/algos/test_td3_agent.py``.
 Its settings are :class:`~dirl_cli.algos.td3.TD3Update` (no torch threads, no bf16).
@@ -160,7 +159,7 @@ class TD3Agent:
         a = self._actor(self.actor, self._norm(np.asarray(obs, dtype=F32))).astype(np.float64)
         if rng is not None:
             a = a + rng.normal(0.0, self.cfg.exploration_noise, size=a.shape) * self.scale
-            # np.clip, but faster (docs/benchmarks.md)
+            # np.clip (measured: docs/benchmarks.md, "The reward-machine methods' numpy TD3")
             np.minimum(np.maximum(a, self.low, out=a), self.high, out=a)
         return a
 
@@ -213,8 +212,8 @@ class TD3Agent:
                 target += diff
 
     def _ones(self, n: int) -> np.ndarray:
-        """A (1, n) row of ones: ``ones @ g`` sums over the batch, faster than
-        ``g.sum`` at these sizes (docs/benchmarks.md)."""
+        """A (1, n) row of ones: ``ones @ g`` sums over the batch (measured faster than
+        ``g.sum``: docs/benchmarks.md, "The reward-machine methods' numpy TD3")."""
         if self._ones_row.shape[1] != n:
             self._ones_row = np.ones((1, n), dtype=F32)
         return self._ones_row

@@ -19,9 +19,8 @@ can succeed): by default the episode ends there and that step's reward is charge
 each remaining step too, as if the agent had stayed where it broke safety
 (``absorb_violation``). Ending without that charge *rewards* violating, since the
 remaining steps' negative reach rewards are skipped; the charge fixes it in the reward's
-own units, with no constant to tune, and on the 9-rooms obstacle edge it learned at least
-as reliably as any one-off penalty or a per-step penalty (docs/benchmarks.md, "Safety in
-the shaped reward").
+own units, with no constant to tune (measured: docs/benchmarks.md, "Safety in the shaped
+reward").
 ``violation_penalty`` (once, at that step) and ``unsafe_penalty`` (every later step of
 an episode that goes on) are there for experiments; both default to 0.
 """

@@ -30,8 +30,7 @@ sub-step earlier (the same staleness), so the two differ by at most one sub-step
 motion (2 ms); every later observation matches.
 
 Copies are stepped one after another (almost all of a step is ``mj_step`` with 20
-sub-steps), so a batch costs its active copies; its speed and memory per copy:
-docs/benchmarks.md ("Fetch (TD3)").
+sub-steps), so a batch costs its active copies (measured: docs/benchmarks.md, "Fetch (TD3)").
 """
 
 from __future__ import annotations

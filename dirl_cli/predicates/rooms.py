@@ -10,11 +10,8 @@ the signed margin along axis i, is
 * elsewhere: minus the L1 distance to the box, ``min(m_0, 0) + min(m_1, 0)``.
 
 It is continuous, and positive exactly in the *open* box: points on the box's boundary
-have value 0, so they do not reach it. The L1 part outside is deliberate (measured on a
-small prototype by the original's authors): with the L-infinity margin everywhere, once
-the agent is level with the box along one axis its error along the other is invisible to the reward
-and ARS stalls beside the obstacle on the 9-rooms edge to (2, 0); with the L1 distance it
-learns that edge.
+have value 0, so they do not reach it. Outside, the L1 distance keeps both axes' errors in
+the reward (measured: docs/benchmarks.md, "Reach shaping").
 
 ``avoid`` is minus ``reach`` (the original's avoid was positive everywhere, a bug): it
 holds exactly outside the *closed* box, so touching the box's boundary counts as hitting

@@ -76,7 +76,7 @@ MAX_STATES = 4096
 """Subset-construction states before giving up."""
 MAX_WORK = 1_000_000
 """Shannon-expansion nodes (letters' cubes) plus relation pairs and transition pairs
-examined: about 1.5 s of CPU (docs/benchmarks.md)."""
+examined (measured: docs/benchmarks.md, "Reward-machine compilation under a budget")."""
 MAX_SECONDS = 6.0
 """CPU seconds of one compilation: the backstop of the counted bounds."""
 MAX_ATOMS = 512

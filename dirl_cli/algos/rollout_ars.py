@@ -35,10 +35,10 @@ from dirl_cli.algos.nets import MLPPolicy, init_mlp
 from dirl_cli.checks import problems
 from dirl_cli.dataclass_yaml import Range, new_defaults
 from dirl_cli.limits import MAX_ROLLOUTS, ROLLOUTS_WHY
-
-MAX_ITERATIONS = 10**7  # the declared bound of `iterations`; a run under an env-step budget takes it
 from dirl_cli.spec.ast import Spec, atoms
 from dirl_cli.spec.semantics import satisfied_by_prefix
+
+MAX_ITERATIONS = 10**7  # the declared bound of `iterations`; a run under an env-step budget takes it
 
 
 @dataclass

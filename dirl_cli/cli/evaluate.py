@@ -76,6 +76,55 @@ def _print_summary(name: str, data: dict) -> None:
     console.print(f"training used {data['train_env_steps']:,} env steps")
 
 
+def _check_options(seed: int, horizon: int | None, plot: Path | None) -> None:
+    """`dirl eval`'s options that typer does not bound, refused before the run is read."""
+    if seed < 0:
+        raise UsageError("--seed must be a non-negative integer")
+    if horizon is not None and horizon < 1:
+        raise UsageError("--horizon must be at least 1")
+    if plot is not None and plot.suffix.lower() not in (".png", ".svg", ".pdf"):
+        raise UsageError(f"{plot}: --plot needs a .png, .svg or .pdf file name")
+    if plot is not None:
+        need_extra("matplotlib", "plot", "--plot")
+
+
+def _judge(run, n: int, seed: int, horizon: int | None, fresh: bool, plot: Path | None) -> dict:
+    """The summary of ``n`` rollouts of ``run`` (those judged at training when they are the
+    same and neither ``fresh`` nor ``plot`` asks for new ones), drawn to ``plot``."""
+    from dirl_cli.evaluate import default_horizon, evaluate, summary
+
+    if plot is not None:
+        from dirl_cli.plots import check_plottable
+
+        check_plottable(run)  # before any rollout
+    res = None
+    if not fresh and plot is None:
+        from dirl_cli.judged_at_training import reused
+
+        res = reused(run, n, seed, horizon or default_horizon(run))
+    if res is None:
+        if err_console.is_terminal:  # progress for a person (logs keep the result)
+            h = horizon or default_horizon(run)
+            err_console.print(
+                f"rolling out {n:,} episodes of horizon {h:,} (judged by the spec's "
+                "monitor) ...",
+                markup=False,
+                highlight=False,
+            )
+        res = evaluate(run, n, seed, horizon, keep=plot is not None)
+    data = summary(run, res)
+    data["reused_from_training"] = bool(res.extra.get("reused"))
+    training = _training_bound(run)
+    if training is not None:
+        data["training"] = training
+    if plot is not None:
+        from dirl_cli.plots import plot_run
+
+        plot_run(run, res, plot)
+        data["plot"] = str(plot)
+    return data
+
+
 def register(app: typer.Typer) -> None:
     @app.command("eval")
     def eval_cmd(
@@ -109,16 +158,9 @@ def register(app: typer.Typer) -> None:
         trust_code: TrustCode = False,
     ) -> None:
         """Estimate how often the learned policy satisfies the specification."""
-        from dirl_cli.evaluate import evaluate, load_run, summary
+        from dirl_cli.evaluate import load_run
 
-        if seed < 0:
-            raise UsageError("--seed must be a non-negative integer")
-        if horizon is not None and horizon < 1:
-            raise UsageError("--horizon must be at least 1")
-        if plot is not None and plot.suffix.lower() not in (".png", ".svg", ".pdf"):
-            raise UsageError(f"{plot}: --plot needs a .png, .svg or .pdf file name")
-        if plot is not None:
-            need_extra("matplotlib", "plot", "--plot")
+        _check_options(seed, horizon, plot)
         try:
             run = load_run(run_dir, trust_code=trust_code)
         except DirlError as e:
@@ -127,38 +169,7 @@ def register(app: typer.Typer) -> None:
             raise
         try:
             n = episodes if episodes is not None else run.bound.task.eval.episodes
-            if plot is not None:
-                from dirl_cli.plots import check_plottable
-
-                check_plottable(run)  # before any rollout
-            res = None
-            if not fresh and plot is None:
-                from dirl_cli.evaluate import default_horizon
-                from dirl_cli.judged_at_training import reused
-
-                res = reused(run, n, seed, horizon or default_horizon(run))
-            if res is None:
-                from dirl_cli.evaluate import default_horizon
-
-                if err_console.is_terminal:  # progress for a person (logs keep the result)
-                    h = horizon or default_horizon(run)
-                    err_console.print(
-                        f"rolling out {n:,} episodes of horizon {h:,} (judged by the spec's "
-                        "monitor) ...",
-                        markup=False,
-                        highlight=False,
-                    )
-                res = evaluate(run, n, seed, horizon, keep=plot is not None)
-            data = summary(run, res)
-            data["reused_from_training"] = bool(res.extra.get("reused"))
-            training = _training_bound(run)
-            if training is not None:
-                data["training"] = training
-            if plot is not None:
-                from dirl_cli.plots import plot_run
-
-                plot_run(run, res, plot)
-                data["plot"] = str(plot)
+            data = _judge(run, n, seed, horizon, fresh, plot)
         except DirlError as e:
             if as_json and not isinstance(e, UsageError):
                 _json_error(run_dir, e)

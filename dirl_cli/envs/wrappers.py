@@ -274,6 +274,87 @@ def apply_wrappers(env: Any, defn: Any) -> Any:
     return env
 
 
+def _whole_names(space: Any) -> list[str]:
+    """The coordinate names of a whole observation space (no ``observation:`` parts)."""
+    from gymnasium import spaces
+
+    if isinstance(space, spaces.Box) and len(space.shape) == 1:
+        return [f"obs[{i}]" for i in range(space.shape[0])]
+    if isinstance(space, spaces.Dict) and all(
+        isinstance(s, spaces.Box) for s in space.spaces.values()
+    ):
+        return [
+            f"{k}[{i}]" for k, sub in space.spaces.items() for i in range(int(np.prod(sub.shape)))
+        ]
+    if isinstance(space, spaces.Box):
+        return [f"obs[{i}]" for i in range(int(np.prod(space.shape)))]
+    raise YamlProblem(
+        f"the observation space is {space}; dirl needs Box parts (name them "
+        "with `observation:`)",
+        "env_id",
+    )
+
+
+def _part_space(space: Any, p: Any, where: tuple) -> Any:
+    """The Box an ``observation:`` part reads: its ``key`` of a Dict space, else the space."""
+    from gymnasium import spaces
+
+    if isinstance(space, spaces.Dict):
+        if p.key is None:
+            keys = list(space.spaces)
+            raise YamlProblem(
+                f"the observation is a Dict; name a `key` (one of: {', '.join(keys)})",
+                *where,
+            )
+        if p.key not in space.spaces:
+            keys = list(space.spaces)
+            raise YamlProblem(
+                f"the observation has no key `{p.key}`{did_you_mean(p.key, keys)}"
+                f" (its keys: {', '.join(keys)})",
+                *where,
+                "key",
+            )
+        sub = space.spaces[p.key]
+    else:
+        if p.key is not None:
+            raise YamlProblem(
+                f"the observation is a {type(space).__name__}, not a Dict: it "
+                "has no keys (leave `key` out)",
+                *where,
+                "key",
+            )
+        sub = space
+    if not isinstance(sub, spaces.Box):
+        raise YamlProblem(
+            f"`{p.key or 'observation'}` is {sub}; dirl reads Box parts only", *where
+        )
+    return sub
+
+
+def _part_index(p: Any, sub: Any, where: tuple) -> np.ndarray:
+    """The flat coordinates of ``sub`` an ``observation:`` part selects (``index``)."""
+    size = int(np.prod(sub.shape))
+    idx = np.arange(size)
+    if p.index is not None:
+        sl = p.index
+        past = YamlProblem(
+            f"`index` reaches past the {size} coordinates of `{p.key or 'observation'}`",
+            *where,
+            "index",
+        )
+        if isinstance(sl, slice) and any(
+            b is not None and not -size <= b <= size for b in (sl.start, sl.stop)
+        ):
+            raise past
+        try:
+            idx = idx[p.index] if isinstance(p.index, slice) else idx[list(p.index)]
+        except IndexError:
+            raise past from None
+    if len(idx) == 0:
+        raise YamlProblem("`index` selects no coordinate", *where, "index")
+    return idx
+
+
 class Selector:
     """The flat float vector dirl sees, from one observation of the (wrapped) env."""
 
@@ -288,89 +369,20 @@ class Selector:
         )
         names: list[str] = []
         self._parts: list[tuple[str | None, Any]] = []
-        if parts is None:
-            if isinstance(space, spaces.Box) and len(space.shape) == 1:
-                names = [f"obs[{i}]" for i in range(space.shape[0])]
-            elif isinstance(space, spaces.Dict) and all(
-                isinstance(s, spaces.Box) for s in space.spaces.values()
-            ):
-                for k, sub in space.spaces.items():
-                    names += [f"{k}[{i}]" for i in range(int(np.prod(sub.shape)))]
-            elif isinstance(space, spaces.Box):
-                names = [f"obs[{i}]" for i in range(int(np.prod(space.shape)))]
-            else:
+        for i, p in enumerate(parts or ()):
+            where = ("observation", i)
+            idx = _part_index(p, _part_space(space, p, where), where)
+            label = p.key or "obs"
+            if p.names is not None and len(p.names) != len(idx):
                 raise YamlProblem(
-                    f"the observation space is {space}; dirl needs Box parts (name them "
-                    "with `observation:`)",
-                    "env_id",
+                    f"`names` has {len(p.names)} names for {len(idx)} coordinates",
+                    *where,
+                    "names",
                 )
-        else:
-            for i, p in enumerate(parts):
-                where = ("observation", i)
-                if self._dict:
-                    if p.key is None:
-                        keys = list(space.spaces)
-                        raise YamlProblem(
-                            f"the observation is a Dict; name a `key` (one of: {', '.join(keys)})",
-                            *where,
-                        )
-                    if p.key not in space.spaces:
-                        keys = list(space.spaces)
-                        raise YamlProblem(
-                            f"the observation has no key `{p.key}`{did_you_mean(p.key, keys)}"
-                            f" (its keys: {', '.join(keys)})",
-                            *where,
-                            "key",
-                        )
-                    sub = space.spaces[p.key]
-                else:
-                    if p.key is not None:
-                        raise YamlProblem(
-                            f"the observation is a {type(space).__name__}, not a Dict: it "
-                            "has no keys (leave `key` out)",
-                            *where,
-                            "key",
-                        )
-                    sub = space
-                if not isinstance(sub, spaces.Box):
-                    raise YamlProblem(
-                        f"`{p.key or 'observation'}` is {sub}; dirl reads Box parts only", *where
-                    )
-                size = int(np.prod(sub.shape))
-                idx = np.arange(size)
-                if p.index is not None:
-                    sl = p.index
-                    if isinstance(sl, slice) and any(
-                        b is not None and not -size <= b <= size for b in (sl.start, sl.stop)
-                    ):
-                        raise YamlProblem(
-                            f"`index` reaches past the {size} coordinates of "
-                            f"`{p.key or 'observation'}`",
-                            *where,
-                            "index",
-                        )
-                    try:
-                        idx = idx[p.index] if isinstance(p.index, slice) else idx[list(p.index)]
-                    except IndexError:
-                        raise YamlProblem(
-                            f"`index` reaches past the {size} coordinates of "
-                            f"`{p.key or 'observation'}`",
-                            *where,
-                            "index",
-                        ) from None
-                if len(idx) == 0:
-                    raise YamlProblem("`index` selects no coordinate", *where, "index")
-                label = p.key or "obs"
-                if p.names is not None and len(p.names) != len(idx):
-                    raise YamlProblem(
-                        f"`names` has {len(p.names)} names for {len(idx)} coordinates",
-                        *where,
-                        "names",
-                    )
-                names += list(p.names or [f"{label}[{j}]" for j in idx])
-                self._parts.append((p.key, idx))
-        self.names = names
-        self.dim = len(names)
+            names += list(p.names or [f"{label}[{j}]" for j in idx])
+            self._parts.append((p.key, idx))
+        self.names = names if parts is not None else _whole_names(space)
+        self.dim = len(self.names)
 
     def __call__(self, obs: Any) -> np.ndarray:
         if not self._parts:

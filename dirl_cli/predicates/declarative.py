@@ -144,6 +144,10 @@ class _Compiler:
                 raise AtomProblem(f"`{f}` takes a non-empty list of predicates", *w)
             parts = [self.form(p, args, (*w, i), depth + 1) for i, p in enumerate(value)]
             return fold(minimum if f == "all" else maximum, parts)
+        return self.shape(f, value, args, w)
+
+    def shape(self, f: str, value: Any, args, w: tuple) -> Expr:
+        """A ``ball``, ``box`` or ``halfspace`` form (its mapping ``value``) as an expression."""
         if not isinstance(value, dict):
             raise AtomProblem(f"`{f}` takes a mapping {{{', '.join(_FIELDS[f])}}}", *w)
         for k in value:

@@ -3,6 +3,7 @@ in the sink scores above one that ends in the terminal state (discounted, within
 methods' episode horizon), for any loop rewards in the world's bound."""
 
 from dataclasses import replace
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -114,7 +115,7 @@ def discounted(stepper, path):
 
 def line(*corners, step=2.2):
     pts = [np.array(corners[0], dtype=float)]
-    for a, b in zip(corners, corners[1:], strict=False):
+    for a, b in pairwise(corners):
         a, b = np.array(a, dtype=float), np.array(b, dtype=float)
         n = int(np.ceil(np.abs(b - a).sum() / step))
         pts += [a + (b - a) * (i + 1) / n for i in range(n)]

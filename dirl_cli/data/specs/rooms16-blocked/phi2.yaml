@@ -10,8 +10,7 @@ train:
   episodes_per_edge: 30000   # ARS stops early once an edge is solved
   steps_per_edge: 21
   estimate_episodes: 500
-  # step_size 1.0, not the paper's 0.3: measured on the obstacle edge, 24/24 seeds solve it
-  # within 30000 episodes at 1.0 against 19/24 at 0.3 (docs/benchmarks.md)
+  # step_size 1.0, not the paper's 0.3 (measured: docs/benchmarks.md, "ARS step size")
   ars: {directions: 30, top: 15, noise: 0.05, step_size: 1.0}
 eval:
   episodes: 1000

@@ -1,6 +1,6 @@
 """Pictures of a world before training (``dirl show --plot``): matplotlib, Agg canvas, no pyplot.
 
-Rooms: the floor plan of :func:`dirl_cli.plotting.draw_rooms` with the spec's regions
+Rooms: the floor plan of :func:`dirl_cli.plots.rooms.draw_rooms` with the spec's regions
 labelled by graph vertex. Fetch: a top view of the table with the block's start region, the
 random goal's region and the fixed goals. Any other gymnasium env: one frame of its own
 ``render()`` (``render_mode="rgb_array"``), or a one-line error when it has none.
@@ -102,13 +102,10 @@ def plot_gymnasium(envdef: GymnasiumEnvDef, marks: Any, out: Path, title: str) -
         from dirl_cli.plots.gym_world import plot_world as plot_gym_world
 
         return plot_gym_world(envdef, marks or (), out, title)
-    from dirl_cli.envs.gymnasium_env import _located, _Problem, env_factory
+    from dirl_cli.envs.gymnasium_env import located_factory
 
     defn = dataclasses.replace(envdef, kwargs={**envdef.kwargs, "render_mode": "rgb_array"})
-    try:
-        make = env_factory(defn)
-    except _Problem as p:
-        raise _located(envdef, p) from None
+    make = located_factory(defn)
     frame, why = None, "its render() gives no rgb_array image"
     import warnings
 

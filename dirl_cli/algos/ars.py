@@ -26,7 +26,7 @@ no better policy).
 Giving up (``giveup_window`` w, ``giveup_gain`` g): an edge whose target is out of reach
 (behind a closed door, too far for the horizon) would spend its whole budget. Each
 iteration records its closest approach c_t, the highest target value any of its rollouts
-reached (:attr:`EdgeVecEnv.progress`: along the route where the edge's reward follows one,
+reached (:attr:`~dirl_cli.envs.edge.EdgeVecEnv.progress`: along the route where the edge's reward follows one,
 so an edge still getting nearer round a corner is not given up); while no training rollout has ever succeeded, ARS
 stops once the mean of c over the last w iterations is still negative and has gained less
 than g times its distance from 0 on the mean over the w iterations before. The test only
@@ -48,9 +48,7 @@ obstacle) and off the ramp before learning takes off. Like giving up, the test o
 watches, and the edge's cost is still estimated on fresh rollouts of the returned (last)
 policy.
 
-How the defaults were chosen, and what these rules cost and save on every shipped rooms
-task: docs/benchmarks.md ("Choices behind these numbers", "Giving up on hopeless edges",
-"Stopping plateaued edges").
+Measured: docs/benchmarks.md, "Giving up on hopeless edges", "Stopping plateaued edges".
 """
 
 from __future__ import annotations
@@ -92,8 +90,7 @@ class ARSUpdate:
     step_size: Annotated[float, Range(0, 100, open_lo=True)] = 0.3
     """alpha. The update moves along the perturbations nu delta, not the unit directions
     delta, so the textbook step is alpha * nu = 0.015 / (b sigma_R): what the original code
-    effectively used (the textbook 0.3 diverges on rooms edges). Rooms tasks use 1.0
-    (docs/benchmarks.md, "ARS step size")."""
+    effectively used. Rooms tasks use 1.0 (measured: docs/benchmarks.md, "ARS step size")."""
     hidden: Annotated[
         tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...], Len(1, MAX_LAYERS)
     ] = (30, 30)
@@ -170,7 +167,7 @@ class ARSConfig(ARSUpdate):
         return max(1, episodes // (2 * self.directions))
 
 
-class _RunningStat:
+class RunningStat:
     """Per-coordinate mean and variance of a stream of batches (Chan et al.'s merge)."""
 
     def __init__(self, dim: int):
@@ -201,7 +198,7 @@ class _RunningStat:
         return np.concatenate([[float(self.count)], self.mean, self.m2])
 
     @classmethod
-    def from_array(cls, a: np.ndarray, dim: int) -> _RunningStat:
+    def from_array(cls, a: np.ndarray, dim: int) -> RunningStat:
         a = np.asarray(a, dtype=np.float64)
         if a.shape != (1 + 2 * dim,) or not np.isfinite(a).all() or a[0] < 0:
             raise ValueError(f"an observation statistic of {dim} coordinates has shape "
@@ -381,7 +378,7 @@ def learn(
     high = np.asarray(sim.act_high, dtype=np.float64)
     if init is None:
         start = init_mlp(sim.obs_dim, sim.act_dim, cfg.hidden, low, high, rng)
-        stat = _RunningStat(sim.obs_dim)
+        stat = RunningStat(sim.obs_dim)
     else:
         start, stat = _warm_start(init, sim.obs_dim, sim.act_dim, cfg, policy_head(sim))
     head = policy_head(sim)
@@ -458,7 +455,7 @@ def learn(
 
 def _warm_start(
     init: LearnResult, obs_dim: int, act_dim: int, cfg: ARSConfig, head: str = "box"
-) -> tuple[MLPPolicy, _RunningStat]:
+) -> tuple[MLPPolicy, RunningStat]:
     """``init``'s policy and running statistics, checked against this task and ``cfg``."""
     pol = init.policy
     if not isinstance(pol, MLPPolicy) or pol.activation != "relu":
@@ -473,4 +470,4 @@ def _warm_start(
     state = init.state or {}
     if "obs_stat" not in state:
         raise ValueError("the initial result carries no observation statistics (obs_stat)")
-    return pol, _RunningStat.from_array(state["obs_stat"], obs_dim)
+    return pol, RunningStat.from_array(state["obs_stat"], obs_dim)

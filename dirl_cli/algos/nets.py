@@ -3,7 +3,7 @@
 :class:`MLPPolicy` runs in numpy (rollouts are tiny batched matrix products, where numpy
 beats torch's per-call overhead); :func:`to_torch_module` builds the equivalent
 ``torch.nn.Module`` for export and for learners that need gradients (TD3 keeps its own
-torch actor and converts with :func:`from_torch_actor`). The saved form is a dict of
+torch actor and converts with :func:`dirl_cli.algos.td3.actor_to_policy`). The saved form is a dict of
 float64 arrays (a safetensors file; no torch needed) plus a JSON architecture.
 """
 
@@ -23,7 +23,8 @@ itself, clipped to the unit disc, and returns the (v, a1) that moves by it (:fun
 With ``box`` a move along the second axis needs ``a1`` at +-1, and bending it one way
 needs ``a1`` just inside +1 while the other way needs the sign of both actions flipped:
 going round an obstacle sideways takes a jump in the action that ARS does not find
-(docs/benchmarks.md, "Unseen tasks"). With ``heading`` every move is a continuous output."""
+(measured: docs/benchmarks.md, "Unseen tasks"). With ``heading`` every move is a
+continuous output."""
 
 
 def heading(u: np.ndarray) -> np.ndarray:

@@ -91,6 +91,14 @@ def _located(defn: GymnasiumEnvDef, problem: _Problem, loc: Any = None) -> DirlE
     return err
 
 
+def located_factory(defn: GymnasiumEnvDef) -> Callable[[], Any]:
+    """:func:`env_factory`, a problem with the env file raised as a located error."""
+    try:
+        return env_factory(defn)
+    except _Problem as p:
+        raise _located(defn, p) from None
+
+
 def user_traceback(e: BaseException) -> str:
     """The traceback of ``e`` from the user's own code on: the frames of dirl and of the
     import machinery before it are left out."""
@@ -292,13 +300,6 @@ class _States:
 
     def __init__(self, mode: str, get=None, set_=None, mujoco=None):
         self.mode, self.get, self.set, self.mujoco = mode, get, set_, mujoco
-
-
-def state_functions(module: ModuleType | None, env: Any, defn: GymnasiumEnvDef | None = None):
-    """``(get, set)`` acting on one env copy, or None when the env cannot restore a state
-    (``set`` returns the observation; MuJoCo states: see :func:`states_of`)."""
-    st = states_of(module, env, defn)
-    return None if st.mujoco is not None or st.mode == "replay" else (st.get, st.set)
 
 
 def states_of(module: ModuleType | None, env: Any, defn: GymnasiumEnvDef | None = None) -> _States:

@@ -46,3 +46,54 @@ class VecSim(Protocol):
     def close(self) -> None:
         """Release simulator resources."""
         ...
+
+
+# What a simulator may offer beyond stepping. Each is a small protocol a simulator
+# implements by having the member; a consumer asks with ``abilities.get(sim, Ability)``
+# (:mod:`dirl_cli.envs.abilities`), which gives the simulator itself or None, never a guess.
+
+
+@runtime_checkable
+class StateValidity(Protocol):
+    """It can say which states lie inside the world (saved runs are checked with it)."""
+
+    def states_valid(self, states: np.ndarray) -> np.ndarray:
+        """Bool (n,): each state of ``states`` (n, state_dim) is a point of the world."""
+        ...
+
+
+@runtime_checkable
+class StateOrigins(Protocol):
+    """Its states cannot be restored, only replayed to: it says where each was reached from."""
+
+    def origins(self, states: np.ndarray) -> np.ndarray:
+        """The start states (n, state_dim) from which replaying reaches ``states``."""
+        ...
+
+
+@runtime_checkable
+class ObservationNames(Protocol):
+    """It names its observation coordinates (exported beside a policy)."""
+
+    obs_names: tuple[str, ...] | None
+
+
+@runtime_checkable
+class DiscreteActions(Protocol):
+    """Its actions may be discrete: a policy scores each action and the best one is taken."""
+
+    discrete: bool
+
+
+@runtime_checkable
+class PolicyHead(Protocol):
+    """It asks for a policy head other than a box (:data:`dirl_cli.algos.nets.HEADS`)."""
+
+    policy_head: str
+
+
+@runtime_checkable
+class PreferredBatch(Protocol):
+    """It runs best in batches of a given size (a pool of env copies: no swapping)."""
+
+    preferred_batch: int | None

@@ -42,6 +42,14 @@ class EnvKind:
     plot_run: str | None = None
     """How ``dirl eval --plot`` draws a run's sampled rollouts: ``plot(run, result,
     indices, edge labels, title, out, satisfied) -> out``; None: not supported."""
+    abilities: dict[str, str] = field(default_factory=dict)
+    """The world abilities the kind declares (:mod:`dirl_cli.envs.abilities`): an ability's
+    class name -> a factory ``module:attr`` called with the env definition, returning the
+    implementation or None where that definition lacks it."""
+    libraries: tuple[str, ...] = ()
+    """Distributions whose versions are part of the world's identity (edge-store keys)."""
+    hint: str = ""
+    """A line ``dirl init`` writes about the kind's predicates ("" for none)."""
 
 
 ENV_KINDS: dict[str, EnvKind] = {

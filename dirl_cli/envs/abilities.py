@@ -1,0 +1,252 @@
+"""What a world may offer beyond stepping, declared: small protocols, and one question.
+
+A consumer never asks which kind a world is; it asks for the ability it needs::
+
+    shaping = abilities.get(bound, RouteShaping)   # the implementation, or None
+    if shaping is not None:
+        reward = shaping.route_reward(target, safe)
+
+``get`` takes a simulator, a bound task, a task config or an env definition:
+
+* **simulator abilities** (:mod:`dirl_cli.envs.base`: :class:`StateValidity`,
+  :class:`StateOrigins`, :class:`ObservationNames`, :class:`DiscreteActions`,
+  :class:`PolicyHead`, :class:`PreferredBatch`) are members of the simulator: ``get(sim,
+  A)`` is the simulator itself when it has them;
+* **world abilities** (below) are declared by the env kind: its ``ENV_KINDS`` entry maps
+  each ability's name to a factory ``module:attr`` called with the env definition, which
+  returns the implementation, or None where this definition does not have it (e.g. a
+  gymnasium world that declares no walls). Nothing is imported for a kind until asked.
+
+Which fields of an env definition name code is declared beside the fields themselves
+(:func:`code_field`, read by :func:`code_fields`), so the trust check
+(:mod:`dirl_cli.integrity`) covers any new kind without a table to edit.
+
+No module outside a kind's own package names a kind; ``tests/test_world_seam.py`` checks it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar, runtime_checkable
+
+from dirl_cli.envs.base import (
+    DiscreteActions,
+    ObservationNames,
+    PolicyHead,
+    PreferredBatch,
+    StateOrigins,
+    StateValidity,
+)
+from dirl_cli.envs.codefields import CODE, code_field, code_fields
+
+if TYPE_CHECKING:
+    import numpy as np
+
+PredFn = Callable[["np.ndarray"], "np.ndarray"]
+"""A quantitative predicate: observations (..., obs_dim) -> values (...), positive inside."""
+
+A = TypeVar("A")
+
+
+# ---- world abilities: declared per env kind, built from the env definition -------------
+
+
+@runtime_checkable
+class RouteShaping(Protocol):
+    """A shaped distance along the route to a region, where the straight way is blocked
+    (rooms: through the open doors and around the safe set's boxes)."""
+
+    def route_reward(self, target: PredFn, safe: PredFn | None) -> PredFn | None:
+        """The reach value of an edge with this target and safe set, shaped along the
+        route: the target's value inside it, lower outside by the detour the route makes;
+        None where the route is the straight way everywhere (the target's own value)."""
+        ...
+
+
+@runtime_checkable
+class Reachability(Protocol):
+    """Whether a region can be reached within a horizon (rooms: closed doors, the safe set
+    and the largest step)."""
+
+    def reachable(
+        self, target: PredFn, safe: PredFn | None, starts: np.ndarray, horizon: int
+    ) -> np.ndarray:
+        """Bool (n,): from each start state some route through ``safe`` may reach
+        ``target`` within ``horizon`` steps. True where the world cannot tell: only a False
+        is a proof."""
+        ...
+
+
+@runtime_checkable
+class RegionSampling(Protocol):
+    """States can be drawn anywhere in the world and the start set is known (R-avi draws
+    start states of every region by rejection from these)."""
+
+    def in_start(self, states: np.ndarray) -> np.ndarray:
+        """Bool (n,): each state lies in the support of the start distribution."""
+        ...
+
+    def uniform_states(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` states drawn uniformly over a box that holds every state of the world."""
+        ...
+
+
+@runtime_checkable
+class RegionEmptiness(Protocol):
+    """Whether no state satisfies a region, decided before training."""
+
+    def region_empty(self, region: Any, value: PredFn) -> bool | None:
+        """True when no state of the world satisfies ``region`` (a spec predicate, bound
+        to ``value``), False when some does, None when this world cannot decide it."""
+        ...
+
+
+@runtime_checkable
+class TextMap(Protocol):
+    """The world as text (``dirl show``), with a task's regions marked."""
+
+    def text_map(self, task: Any = None, graph: Any = None) -> str:
+        """The map; with a task and its graph, the regions marked on it."""
+        ...
+
+    def legend(self, task: Any, graph: Any, regions: dict[str, str]) -> str:
+        """What the marks mean; ``regions``: vertex label -> its region in words."""
+        ...
+
+
+@runtime_checkable
+class WorldPicture(Protocol):
+    """The world as a picture (walls included), with a task's regions drawn."""
+
+    def draw(self, out: Path, title: str, task: Any = None, graph: Any = None) -> Path:
+        """Save the picture to ``out`` (.png/.svg/.pdf); return ``out``."""
+        ...
+
+
+@runtime_checkable
+class TimeScale(Protocol):
+    """The world's time scale: how many steps one edge typically needs."""
+
+    def steps_per_edge(self) -> int:
+        """Steps per edge rollout that the world's edges need (a default, measured)."""
+        ...
+
+
+@runtime_checkable
+class ValueBound(Protocol):
+    """A bound on every atom's value over the whole world."""
+
+    def atom_bound(self) -> float:
+        """B > 0: every atomic predicate's value lies in [-B, B] at every state."""
+        ...
+
+
+@runtime_checkable
+class EdgeAdvice(Protocol):
+    """Why an edge failed, in the world's own words (``dirl train``'s diagnosis)."""
+
+    def closest(self, best: float, where: np.ndarray, finals: np.ndarray) -> str:
+        """How close fresh rollouts came: ``best``, the best target value; ``where``, the
+        observation where it was reached; ``finals``, every rollout's last observation."""
+        ...
+
+    def advice(self, bound: Any, edge: Any, starts: np.ndarray) -> list[str]:
+        """Lines about the edge from ``starts`` (reachable? how far? what to try?); empty
+        when the world has nothing to say."""
+        ...
+
+
+WORLD_ABILITIES: tuple[type, ...] = (
+    RouteShaping,
+    Reachability,
+    RegionSampling,
+    RegionEmptiness,
+    TextMap,
+    WorldPicture,
+    TimeScale,
+    ValueBound,
+    EdgeAdvice,
+)
+"""Abilities an env kind declares in its ``ENV_KINDS`` entry (by class name)."""
+
+SIM_ABILITIES: tuple[type, ...] = (
+    StateValidity,
+    StateOrigins,
+    ObservationNames,
+    DiscreteActions,
+    PolicyHead,
+    PreferredBatch,
+)
+"""Abilities a simulator has as members (:mod:`dirl_cli.envs.base`)."""
+
+
+def _definition(subject: Any) -> Any:
+    """The env definition of a bound task, a task config or an env definition; else None."""
+    for path in (("task", "env"), ("env",), ()):
+        obj = subject
+        for name in path:
+            obj = getattr(obj, name, None)
+        if dataclasses.is_dataclass(obj) and not isinstance(obj, type) and hasattr(obj, "kind"):
+            return obj
+    return None
+
+
+def get(subject: Any, ability: type[A]) -> A | None:
+    """``subject``'s implementation of ``ability``, or None when it has none.
+
+    A simulator ability: the subject itself when it has the members. A world ability: the
+    env kind's declared factory called with the env definition of ``subject`` (a bound
+    task, a task config or a definition)."""
+    if ability in SIM_ABILITIES:
+        return subject if isinstance(subject, ability) else None
+    if ability not in WORLD_ABILITIES:
+        raise TypeError(f"{ability!r} is not a declared world or simulator ability")
+    defn = _definition(subject)
+    if defn is None:
+        return None
+    from dirl_cli.envs.registry import ENV_KINDS, _load
+
+    entry = ENV_KINDS.get(defn.kind)
+    ref = None if entry is None else entry.abilities.get(ability.__name__)
+    if ref is None:
+        return None
+    found = _load(ref)(defn)
+    if found is not None and not isinstance(found, ability):
+        raise TypeError(f"{ref} returned {type(found).__name__}, not a {ability.__name__}")
+    return found
+
+
+def declared(kind: str) -> tuple[str, ...]:
+    """The world abilities env kind ``kind`` declares (names), whether or not every one of
+    its definitions has them."""
+    from dirl_cli.envs.registry import ENV_KINDS
+
+    return tuple(sorted(ENV_KINDS[kind].abilities))
+
+
+__all__ = [
+    "CODE",
+    "SIM_ABILITIES",
+    "WORLD_ABILITIES",
+    "DiscreteActions",
+    "EdgeAdvice",
+    "ObservationNames",
+    "PolicyHead",
+    "PreferredBatch",
+    "Reachability",
+    "RegionEmptiness",
+    "RegionSampling",
+    "RouteShaping",
+    "StateOrigins",
+    "StateValidity",
+    "TextMap",
+    "TimeScale",
+    "ValueBound",
+    "WorldPicture",
+    "code_field",
+    "code_fields",
+    "declared",
+    "get",
+]

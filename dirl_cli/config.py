@@ -84,7 +84,7 @@ class TrainConfig:
     doors through its safe set)."""
     route_reward: bool = True
     """Rooms: shape an edge's reach reward along the route through the doors and around its
-    safe set's boxes where the straight way is blocked (`dirl_cli/envs/rooms_route.py`)."""
+    safe set's boxes where the straight way is blocked (`dirl_cli/envs/rooms/route.py`)."""
 
 
 @dataclass

@@ -1,67 +1,28 @@
 """Typed environment definitions, filled from the env files in ``envs/``.
 
 Pure data (no numpy, gymnasium or mujoco); each number's bounds are ``Range``/``Len``
-annotations checked at load time. ``dirl check`` validates against these without
+annotations checked at load time, and each field whose strings name Python code says so
+(:func:`~dirl_cli.codefields.code_field`). A kind with its own package keeps its
+definition there (rooms); :class:`EnvDef` is what every kind's definition has. ``dirl check`` validates against these without
 building a simulator. The loader lives in :mod:`dirl_cli.config`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Annotated, Any
+from typing import Annotated, Any, Protocol
 
+from dirl_cli.codefields import code_field
 from dirl_cli.dataclass_yaml import Len, Range
 
-_Count = Annotated[int, Range(0, 10_000, why="a grid has at most 10,000 rooms")]
-_Room = tuple[_Count, _Count]
 _Coord = Annotated[float, Range(-100.0, 100.0)]  # metres; Fetch's table is ~1 m across
-
-
-@dataclass(frozen=True)
-class RoomsEnvDef:
-    """A grid of rooms joined by doors (paper, appendix "Case Study: Rooms Environment")."""
-
-    grid: tuple[_Count, _Count]
-    """(rows, cols) of rooms; room (0, 0) is the bottom-left one."""
-    blocked_doors: Annotated[
-        tuple[tuple[_Room, _Room], ...], Len(0, 20_000, why="a 100 x 100 grid has 19,800 doors")
-    ] = ()
-    """Closed doors, each a pair of adjacent rooms; every other door is open."""
-    start_room: _Room = (0, 0)
-    """Episodes start uniformly in the centre box of this room."""
-    room_size: Annotated[float, Range(0.0, 1e6, open_lo=True)] = 8.0
-    """Side of a room's free square."""
-    wall: Annotated[float, Range(0.0, 1e6, open_lo=True)] = 2.0
-    """Thickness of the walls between rooms (the grid period is room_size + wall)."""
-    door: tuple[Annotated[float, Range(0.0, 1e6)], Annotated[float, Range(0.0, 1e6)]] = (3.0, 5.0)
-    """Door span, as offsets along the wall from the room's corner."""
-    obstacles: Annotated[
-        tuple[_Room, ...], Len(0, 10_000, why="a grid has at most 10,000 rooms")
-    ] = ()
-    """Rooms whose centre box is drawn as an obstacle in pictures (no effect on dynamics)."""
-    kind: str = "rooms"
-    name: str = "rooms"
-
-    @property
-    def period(self) -> float:
-        return self.room_size + self.wall
-
-    def centre_box(self, room: tuple[int, int]) -> tuple[tuple[float, float], tuple[float, float]]:
-        """The 2 x 2 centre box of ``room``, ``(low, high)``: its corner plus
-        ``room_size/2 -/+ 1`` per axis. Pure geometry: the room is not checked against the grid.
-        """
-        half = float(self.room_size) / 2.0
-        corner = [float(self.period) * float(int(x)) for x in room]
-        low = (corner[0] + (half - 1.0), corner[1] + (half - 1.0))
-        high = (corner[0] + (half + 1.0), corner[1] + (half + 1.0))
-        return low, high
 
 
 @dataclass(frozen=True)
 class FetchEnvDef:
     """gymnasium-robotics FetchPickAndPlace with named fixed goals (paper, "Case Study: Fetch")."""
 
-    gym_id: str = "FetchPickAndPlace-v4"
+    gym_id: str = code_field("id", default="FetchPickAndPlace-v4")
     """The gymnasium-robotics environment id."""
     goals: Annotated[dict[str, tuple[_Coord, _Coord, _Coord]], Len(0, 1000)] = field(
         default_factory=dict
@@ -79,11 +40,11 @@ class FetchEnvDef:
 class GymnasiumEnvDef:
     """Any gymnasium environment plus a module registering its atomic predicates."""
 
-    env_id: str
+    env_id: str = code_field("id")
     """A registered gymnasium id, or ``module:Class``."""
     kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments passed to ``gymnasium.make`` (or the class)."""
-    predicates: str = ""
+    predicates: str = code_field(default="")
     """Python module that registers the env's atomic predicates (optional with ``atoms``)."""
     atoms: Any = None
     """Declarative atomic predicates: name -> ``ball``/``box``/``halfspace``/``not``/``all``/
@@ -91,7 +52,7 @@ class GymnasiumEnvDef:
     observation: Any = None
     """Which parts of the observation dirl sees, in order: ``[{key, index, names}, ...]``
     (:mod:`dirl_cli.envs.wrappers`); a Dict observation without it is flattened whole."""
-    wrappers: Any = ()
+    wrappers: Any = code_field(default=())  # noqa: RUF009 (a field with metadata)
     """gymnasium wrappers by name, innermost first: ``[{name: TimeLimit, max_episode_steps: 100}]``."""
     reset_options: dict[str, Any] = field(default_factory=dict)
     """``options`` passed to every ``reset`` (e.g. PointMaze's ``reset_cell``)."""
@@ -110,4 +71,11 @@ class GymnasiumEnvDef:
     name: str = "gymnasium"
 
 
-EnvDef = RoomsEnvDef | FetchEnvDef | GymnasiumEnvDef
+class EnvDef(Protocol):
+    """What every env kind's definition dataclass has (the kinds and their definitions:
+    :data:`dirl_cli.envs.registry.ENV_KINDS`)."""
+
+    kind: str
+    """The env kind, a key of ``ENV_KINDS``."""
+    name: str
+    """The world's name (its env file's stem unless the file says)."""

@@ -5,11 +5,10 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 
 from dirl_cli.dataclass_yaml import fill
-from dirl_cli.envdefs import EnvDef, RoomsEnvDef
+from dirl_cli.envdefs import EnvDef
 from dirl_cli.envs.registry import ENV_KINDS, check_env_file
 from dirl_cli.errors import did_you_mean
 from dirl_cli.paths import check_path_text, probe
@@ -41,45 +40,6 @@ def env_from_yaml(loc: Located) -> EnvDef:
     defn = dataclasses.replace(defn, name=str(data.get("name") or Path(loc.path).stem))
     check_env_file(defn, loc)  # light checks only: no simulator built
     return defn
-
-
-def check_rooms(d: RoomsEnvDef, loc: Located) -> None:
-    """A rooms world's grid, rooms, doors and geometry, located at the offending key."""
-    rows, cols = d.grid
-    if rows < 1 or cols < 1:
-        raise loc.error("`grid` needs at least one row and one column", "grid")
-    if rows * cols > 10_000:
-        raise loc.error(
-            f"`grid` of {rows} x {cols} rooms is too large (at most 10000 rooms)", "grid"
-        )
-    for key in ("room_size", "wall"):
-        if not math.isfinite(getattr(d, key)):
-            raise loc.error(f"`{key}` must be a finite number", key)
-    if not all(math.isfinite(x) for x in d.door):
-        raise loc.error("`door` must be two finite numbers", "door")
-
-    def in_grid(room, *keys):
-        r, c = room
-        if not (0 <= r < rows and 0 <= c < cols):
-            raise loc.error(f"room ({r}, {c}) is outside the {rows} x {cols} grid", *keys)
-
-    in_grid(d.start_room, "start_room")
-    for i, (a, b) in enumerate(d.blocked_doors):
-        in_grid(a, "blocked_doors", i, 0)
-        in_grid(b, "blocked_doors", i, 1)
-        if abs(a[0] - b[0]) + abs(a[1] - b[1]) != 1:
-            raise loc.error(
-                f"rooms {a} and {b} are not adjacent, so there is no door between them",
-                "blocked_doors",
-                i,
-            )
-    for i, room in enumerate(d.obstacles):
-        in_grid(room, "obstacles", i)
-    from dirl_cli.envs.rooms import envdef_errors
-
-    for problem in envdef_errors(d):  # the geometry limits the exact collision test needs
-        key = problem.split(" ", 1)[0].rstrip(":")
-        raise loc.error(problem, key if key in ("room_size", "wall", "door", "grid") else ())
 
 
 def find_env_file(name: str, task_path: Path, loc: Located) -> Path:

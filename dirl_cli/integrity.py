@@ -6,8 +6,9 @@ someone else. Everything here raises :class:`~dirl_cli.errors.CheckpointError` (
 or evaluated silently. See docs/security.md.
 
 * **Trust** (:func:`require_trust`): a ``kind: gymnasium`` env imports a Python module and
-  calls one of its callables, and any env field of :data:`CODE_FIELDS` in any kind (a
-  Fetch ``gym_id`` ``module:Env-v0``) names a module to import, so loading one *from a run
+  calls one of its callables, and any env field declared as naming code in any kind
+  (:func:`~dirl_cli.codefields.code_field`: a Fetch ``gym_id`` ``module:Env-v0``)
+  names a module to import, so loading one *from a run
   directory* needs the user's explicit ``--trust-code`` (Hugging Face's
   ``trust_remote_code``); the refusal names the modules and the callable. Nothing is
   imported before this check.
@@ -32,6 +33,7 @@ import numpy as np
 
 from dirl_cli import checkpoint as ck
 from dirl_cli import layout
+from dirl_cli.codefields import code_fields
 from dirl_cli.dataclass_yaml import to_plain
 from dirl_cli.envdefs import EnvDef, GymnasiumEnvDef
 from dirl_cli.errors import CheckpointError, UntrustedCodeError
@@ -39,28 +41,6 @@ from dirl_cli.record import EdgeRecord, RunManifest
 from dirl_cli.tensorcheck import FLOATS
 
 TASK_FILE, ENV_FILE = layout.TASK, layout.ENV
-
-
-CODE_FIELDS = frozenset(
-    {
-        "env_id",
-        "gym_id",
-        "entry_point",
-        "entry_points",
-        "wrapper",
-        "wrappers",
-        "factory",
-        "factories",
-        "module",
-        "modules",
-        "predicates",
-        "callable",
-    }
-)
-"""Env-file fields whose strings name Python code (a module, ``module:callable``, a gym id
-``module:Env-v0`` whose module part gymnasium imports), in any env kind and nested at any
-depth below such a field."""
-_IDS = frozenset({"env_id", "gym_id"})  # a plain gym id names a registered env, no module
 
 
 def _code_strings(value: Any, out: list[str]) -> None:
@@ -79,18 +59,21 @@ def _code_strings(value: Any, out: list[str]) -> None:
 
 
 def _names_code(env: EnvDef) -> list[tuple[str, str]]:
-    """(field, string) for every string of ``env`` that names code to import."""
+    """(field, string) for every string of ``env`` that names code to import: the strings at
+    any depth below a field its dataclass declares with ``code_field`` (an ``id`` field's
+    only where it has a ``module:`` part; a plain gym id names a registered env)."""
     found: list[tuple[str, str]] = []
     todo: list[Any] = [env]
     while todo:
         obj = todo.pop()
+        declared = code_fields(type(obj))
         for f in dataclasses.fields(obj):
             v = getattr(obj, f.name)
-            if f.name in CODE_FIELDS:
+            if f.name in declared:
                 strings: list[str] = []
                 _code_strings(v, strings)
                 found += [
-                    (f.name, s) for s in strings if f.name not in _IDS or ":" in s
+                    (f.name, s) for s in strings if declared[f.name] != "id" or ":" in s
                 ]
             elif dataclasses.is_dataclass(v) and not isinstance(v, type):
                 todo.append(v)
@@ -263,9 +246,11 @@ def check_states(path: Path, states: Any, rec: EdgeRecord, sim: Any = None) -> n
         )
     if not np.isfinite(states).all():
         raise CheckpointError(f"{where} hold NaN or infinite values")
-    valid = getattr(sim, "states_valid", None)
-    if callable(valid) and n and not np.asarray(valid(states)).all():
-        bad = states[np.flatnonzero(~np.asarray(valid(states)))[0]]
+    from dirl_cli.envs.abilities import StateValidity, get
+
+    validity = get(sim, StateValidity)
+    if validity is not None and n and not np.asarray(validity.states_valid(states)).all():
+        bad = states[np.flatnonzero(~np.asarray(validity.states_valid(states)))[0]]
         raise CheckpointError(
             f"{where}: state {np.array2string(bad, precision=3)} lies outside the world "
             "(in a wall or outside the grid)"

@@ -1,19 +1,16 @@
-"""Subgoal regions that no state satisfies, found before training (rooms: decided exactly).
+"""Subgoal regions that no state satisfies, found before training.
 
 A vertex region of the abstract graph (an edge's target) is a Boolean combination of the
-world's atoms. In the rooms world every atom is about an axis-aligned box (``reach``: the
-open centre box; ``avoid``: outside the closed one), so a region's truth is constant on
-each cell, edge and corner of the grid cut by the boxes' coordinates: testing one point
-of each (the coordinates themselves and the midpoints between them, on free ground)
-decides whether the region is empty. Other worlds are not checked (nothing is said).
+world's atoms; a world that can decide whether one is empty says so through its
+:class:`~dirl_cli.envs.abilities.RegionEmptiness` (rooms: exactly, since every atom is about
+an axis-aligned box). Worlds without it are not checked (nothing is said), nor regions it
+cannot decide.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Any
-
-import numpy as np
 
 
 @dataclass(frozen=True)
@@ -39,42 +36,24 @@ class RegionReport:
         return out
 
 
-def _candidates(world: Any) -> np.ndarray:
-    """One point of every cell, edge and corner of the grid cut by every room's and centre
-    box's coordinates, on free ground."""
-    axes = []
-    for k, n in enumerate((world.rows, world.cols)):
-        xs = {0.0}
-        for i in range(n):
-            lo = world.period * i
-            c_lo, c_hi = world.centre_box((i, i))
-            xs |= {lo, lo + world.room_size, float(c_lo[k]), float(c_hi[k])}
-        xs = np.array(sorted(xs))
-        axes.append(np.union1d(xs, 0.5 * (xs[1:] + xs[:-1])))
-    pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 2)
-    return pts[world.is_free(pts)]
-
-
 def empty_regions(task: Any) -> RegionReport | None:
-    """The vertex regions of ``task``'s graph that no state satisfies (rooms worlds), or None
-    where the world is not one this can decide."""
-    from dirl_cli.envdefs import RoomsEnvDef
+    """The vertex regions of ``task``'s graph that no state satisfies, or None where the
+    world cannot decide emptiness (it has no :class:`RegionEmptiness`)."""
+    from dirl_cli.envs.abilities import RegionEmptiness, get
 
-    if not isinstance(task.env, RoomsEnvDef):
+    emptiness = get(task, RegionEmptiness)
+    if emptiness is None:
         return None
     from dirl_cli.bind import bind_task
-    from dirl_cli.envs.rooms import RoomsWorld
     from dirl_cli.spec.printer import to_text
 
     bound = bind_task(task)  # binds the atoms; builds no simulator
     graph = bound.graph
-    pts = _candidates(RoomsWorld(task.env))
     empty = []
     for v in graph.vertices:
         if v.id == graph.initial:
             continue
-        values = np.asarray(bound.pred_fn(v.region)(pts), dtype=np.float64)
-        if not (values > 0).any():
+        if emptiness.region_empty(v.region, bound.pred_fn(v.region)):
             empty.append(EmptyRegion(v.id, to_text(v.region)))
     bad = {r.vertex for r in empty}
     seen, todo = {graph.initial}, [graph.initial]

@@ -45,7 +45,10 @@ def rollout(
     Returns (obs (n, H+1, d), progress (n, H+1), lengths (n,)); a rollout the policy has
     finished is frozen from then on and its length is the step it finished at."""
     sim = bound.sim
-    batch = batch or getattr(sim, "preferred_batch", None) or n  # a pool's size: no swapping
+    from dirl_cli.envs.abilities import PreferredBatch, get
+
+    preferred = get(sim, PreferredBatch)
+    batch = batch or (preferred.preferred_batch if preferred is not None else None) or n  # a pool's size: no swapping
     all_obs, all_stage, all_len = [], [], []
     for lo in range(0, n, batch):
         m = min(batch, n - lo)

@@ -50,10 +50,11 @@ def starter_text(env: str, example: str | None = None) -> str:
         "# dirl check THIS_FILE, dirl train THIS_FILE. The language: docs/language.md.",
         f"env: {env}    # {description(envs[env])}",
     ]
-    if env_kind == "rooms":
-        lines.append(
-            "# predicates: reach(row, col), avoid(row, col); room (0, 0) is bottom-left."
-        )
+    from dirl_cli.envs.registry import ENV_KINDS
+
+    entry = ENV_KINDS.get(env_kind)
+    if entry is not None and entry.hint:  # a line about the kind's predicates
+        lines.append(entry.hint)
     spec = data["spec"].strip() if data else ""
     if "\n" in spec:
         lines.append("spec: |")
@@ -63,7 +64,7 @@ def starter_text(env: str, example: str | None = None) -> str:
     if data and data.get("predicates"):
         lines.append("predicates:")
         lines += [f"  {k}: {json.dumps(str(v))}" for k, v in data["predicates"].items()]
-    if data and data.get("train") and kind(envs[env]) not in ("rooms", "fetch"):
+    if data and data.get("train") and not (entry is not None and entry.train):
         lines.append("# this world has no measured defaults: the example's settings")
         for key in ("train", "eval"):
             if data.get(key):

@@ -155,17 +155,17 @@ def world_identity(env: Any, start_mode: str, streams: bool = False) -> dict[str
     from importlib.metadata import PackageNotFoundError, version
 
     from dirl_cli.dataclass_yaml import to_plain
+    from dirl_cli.envs.registry import env_kind
     from dirl_cli.integrity import code_modules
 
     drop = ("name", "description", *(STATE_FIELDS if streams else ()))
     definition = {k: v for k, v in to_plain(env).items() if k not in drop}
     libs: dict[str, str] = {}
-    if env.kind != "rooms":
-        for dist in ("gymnasium", "gymnasium-robotics", "mujoco"):
-            try:
-                libs[dist] = version(dist)
-            except PackageNotFoundError:
-                continue
+    for dist in env_kind(env).libraries:  # the simulator libraries the kind declares
+        try:
+            libs[dist] = version(dist)
+        except PackageNotFoundError:
+            continue
     return {
         "kind": env.kind,
         "definition": definition,

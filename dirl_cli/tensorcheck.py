@@ -73,9 +73,11 @@ def check_pool(path: Path, pool: Any, sim: Any) -> np.ndarray:
         )
     if not np.isfinite(pool).all():
         raise CheckpointError(f"{path}: the start-state pool holds NaN or infinite values; {_FIX}")
-    valid = getattr(sim, "states_valid", None)
-    if callable(valid) and len(pool) and not np.asarray(valid(pool)).all():
-        bad = pool[np.flatnonzero(~np.asarray(valid(pool)))[0]]
+    from dirl_cli.envs.abilities import StateValidity, get
+
+    validity = get(sim, StateValidity)
+    if validity is not None and len(pool) and not np.asarray(validity.states_valid(pool)).all():
+        bad = pool[np.flatnonzero(~np.asarray(validity.states_valid(pool)))[0]]
         raise CheckpointError(
             f"{path}: start state {np.array2string(bad, precision=3)} lies outside the world "
             f"(in a wall or outside the grid); {_FIX}"

@@ -1,7 +1,7 @@
 """Pictures of a world before training (``dirl show --plot``): matplotlib, Agg canvas, no pyplot.
 
-Rooms: the floor plan of :func:`dirl_cli.plotting.draw_rooms` with the spec's regions
-labelled by graph vertex. Fetch: a top view of the table with the block's start region, the
+Each env kind's :class:`~dirl_cli.envs.abilities.WorldPicture` draws it (rooms: the floor
+plan with the spec's regions labelled by graph vertex, in its own package). Fetch: a top view of the table with the block's start region, the
 random goal's region and the fixed goals. Any other gymnasium env: one frame of its own
 ``render()`` (``render_mode="rgb_array"``), or a one-line error when it has none.
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from dirl_cli.envdefs import FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
+from dirl_cli.envdefs import FetchEnvDef, GymnasiumEnvDef
 from dirl_cli.errors import DirlError
 
 # gymnasium-robotics FetchPickAndPlace (v4) geometry, metres, world frame: the table body
@@ -38,17 +38,6 @@ def _save(fig, out: Path) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, bbox_inches="tight")
     return out
-
-
-def plot_rooms(envdef: RoomsEnvDef, marks: Any, out: Path, title: str) -> Path:
-    from dirl_cli.plots.rooms import draw_rooms
-
-    regions = [(" ".join(labels), room) for room, labels in sorted(marks.reach.items())] if marks else []
-    fig = _figure()
-    ax = fig.add_subplot()
-    draw_rooms(ax, envdef, regions)
-    ax.set_title(title, fontsize=9)
-    return _save(fig, out)
 
 
 def plot_fetch(envdef: FetchEnvDef, marks: Any, out: Path, title: str) -> Path:
@@ -137,12 +126,38 @@ def plot_gymnasium(envdef: GymnasiumEnvDef, marks: Any, out: Path, title: str) -
     return _save(fig, out)
 
 
-def plot_world(envdef: Any, marks: Any, out: Path, title: str) -> Path:
-    """Draw ``envdef`` (with a task's rooms marks, if any) to ``out``, as its env kind's
-    ``plot_world`` says (:data:`dirl_cli.envs.registry.ENV_KINDS`)."""
-    from dirl_cli.envs.registry import world_plotter
+class FetchPicture:
+    """Fetch's :class:`~dirl_cli.envs.abilities.WorldPicture` (:func:`plot_fetch`)."""
 
-    plot = world_plotter(envdef)
-    if plot is None:
+    def __init__(self, envdef: FetchEnvDef):
+        self.envdef = envdef
+
+    def draw(self, out: Path, title: str, task: Any = None, graph: Any = None) -> Path:
+        return plot_fetch(self.envdef, None, out, title)
+
+
+class GymnasiumPicture:
+    """A gymnasium world's :class:`~dirl_cli.envs.abilities.WorldPicture`
+    (:func:`plot_gymnasium`, a task's atoms drawn where they are regions)."""
+
+    def __init__(self, envdef: GymnasiumEnvDef):
+        self.envdef = envdef
+
+    def draw(self, out: Path, title: str, task: Any = None, graph: Any = None) -> Path:
+        marks = None
+        if task is not None:
+            from dirl_cli.spec.ast import atoms
+
+            marks = sorted(atoms(task.spec), key=str)
+        return plot_gymnasium(self.envdef, marks, out, title)
+
+
+def plot_world(envdef: Any, out: Path, title: str, task: Any = None, graph: Any = None) -> Path:
+    """Draw ``envdef`` (with a task's regions, if any) to ``out``: the world's
+    :class:`~dirl_cli.envs.abilities.WorldPicture`."""
+    from dirl_cli.envs.abilities import WorldPicture, get
+
+    picture = get(envdef, WorldPicture)
+    if picture is None:
         raise DirlError(f"--plot cannot draw `{envdef.kind}` environments")
-    return plot(envdef, marks, out, title)
+    return picture.draw(out, title, task, graph)

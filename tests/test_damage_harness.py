@@ -36,18 +36,18 @@ import yaml
 
 pytest.importorskip("torch")  # export
 
-from dirl_cli import layout  # noqa: E402
-from dirl_cli.config import load_task  # noqa: E402
-from dirl_cli.registry import METHODS  # noqa: E402
-from dirl_cli.train import train  # noqa: E402
-from tests.methods.test_conformance import (  # noqa: E402
+from dirl_cli import layout
+from dirl_cli.config import load_task
+from dirl_cli.registry import METHODS
+from dirl_cli.train import train
+from tests.methods.test_conformance import (
     InterruptAfterSave,
     fingerprint,
     task_text,
     tree,
 )
-from tests.test_method_files import _damage_tensor, _rehash  # noqa: E402
-from tests.test_run_integrity import _link_out, cli  # noqa: E402
+from tests.test_method_files import _damage_tensor, _rehash
+from tests.test_run_integrity import _link_out, cli
 
 NAMES = list(METHODS)
 COMMANDS = {
@@ -312,13 +312,13 @@ def _run(r: MethodRuns, command: str, case: Path, kind: str | None, target: str 
     before = tree(outside) if outside.exists() else {}
     try:
         code, out, err = run_cli(*[a.format(run=d) for a in COMMANDS[command]])
-    except Exception as e:  # noqa: BLE001 - what the user would see as a traceback
+    except Exception as e:
         code, out, err = None, "", f"Traceback: {type(e).__name__}: {e}"
     changed = (tree(outside) if outside.exists() else {}) != before
     if code == 0:
         try:
             return code, _result(command, d, out), err, changed
-        except Exception as e:  # noqa: BLE001 - a damaged file left behind by a success
+        except Exception as e:
             return code, f"unreadable result: {type(e).__name__}: {e}", err, changed
     return code, None, err, changed
 

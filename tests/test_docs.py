@@ -371,7 +371,8 @@ def test_file_formats_names_every_field():
     from dirl_cli.algos.ars import ARSConfig
     from dirl_cli.algos.td3 import TD3Config
     from dirl_cli.config import _TASK_KEYS, EvalConfig, TrainConfig
-    from dirl_cli.envdefs import FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
+    from dirl_cli.envdefs import FetchEnvDef, GymnasiumEnvDef
+    from dirl_cli.envs.rooms.envdef import RoomsEnvDef
 
     text = (DOCS / "file-formats.md").read_text(encoding="utf-8")
     missing = [

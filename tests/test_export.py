@@ -335,9 +335,9 @@ def _check_all_backends(program, fn, obs):
 
 def test_rooms_programs_with_connectives():
     from dirl_cli.config import load_env_file
+    from dirl_cli.envs.rooms.predicates import REGISTRY
     from dirl_cli.export.programs import pred_program
     from dirl_cli.predicates.bind import bind_atoms, compile_pred
-    from dirl_cli.predicates.rooms import REGISTRY
     from dirl_cli.spec.parser import parse_predicate
 
     env = load_env_file(ROOT / "envs" / "rooms9.yaml")

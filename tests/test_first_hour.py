@@ -220,8 +220,8 @@ def test_failed_edges_are_diagnosed(tmp_path, monkeypatch, capsys):
 
 
 def test_door_distances_follow_open_doors_only():
-    from dirl_cli.diagnose import door_distances
-    from dirl_cli.envs.rooms import RoomsWorld
+    from dirl_cli.envs.rooms.advice import door_distances
+    from dirl_cli.envs.rooms.sim import RoomsWorld
 
     world = RoomsWorld(load_task(ROOT / "specs" / "rooms9" / "phi5.yaml").env)
     d = door_distances(world, {(0, 2)})

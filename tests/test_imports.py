@@ -37,13 +37,15 @@ LIGHT = {
         "dirl_cli.predicates.fetch",
     ],
     "catalog and views": [
-        "dirl_cli.catalog", "dirl_cli.defaults", "dirl_cli.worldview", "dirl_cli.diagnose"
+        "dirl_cli.catalog", "dirl_cli.defaults", "dirl_cli.envs.rooms.worldview", "dirl_cli.diagnose"
     ],
     "commands": ["dirl_cli.cli"],
     "sweeps, DiRL, ARS": [
         "dirl_cli.sweep", "dirl_cli.cli.sweep", "dirl_cli.methods.dirl", "dirl_cli.algos.ars"
     ],
-    "the rooms world": ["dirl_cli.envs.rooms", "dirl_cli.predicates.rooms"],
+    "the rooms world": [
+        "dirl_cli.envs.rooms.sim", "dirl_cli.envs.rooms.predicates", "dirl_cli.envs.rooms.abilities"
+    ],
     "the Fetch modules (MuJoCo only when stepped)": [
         "dirl_cli.envs.fetch", "dirl_cli.predicates.fetch", "dirl_cli.algos.td3"
     ],
@@ -218,7 +220,7 @@ _RESOLVERS = {
     ("dirl_cli.envs.registry", "predicate_registry"): "predicates",
     ("dirl_cli.envs.registry", "check_env_file"): "file checks",
     ("dirl_cli.envs.registry", "check_env"): "build checks",
-    ("dirl_cli.envs.registry", "world_plotter"): "world plots",
+    ("dirl_cli.envs.abilities", "get"): "world abilities",
     ("dirl_cli.envs.registry", "run_plotter"): "run plots",
 }
 _ENTRY_METHODS = {"create": "method classes", "config_class": "configs", "learn_fn": "learners"}
@@ -248,7 +250,8 @@ def _entry_targets() -> dict[str, set[str]]:
         out.setdefault("predicates", set()).update(mod(k.predicates))
         out.setdefault("file checks", set()).update(mod(k.check_file))
         out.setdefault("build checks", set()).update(mod(k.check_built))
-        out.setdefault("world plots", set()).update(mod(k.plot_world))
+        for ref in k.abilities.values():
+            out.setdefault("world abilities", set()).update(mod(ref))
         out.setdefault("run plots", set()).update(mod(k.plot_run))
     return out
 
@@ -293,7 +296,7 @@ def test_entry_points_are_seen():
     edges = _entry_edges(_modules())
     assert "dirl_cli.method_config" in edges["dirl_cli.config"]
     assert "dirl_cli.methods.dirl" in edges["dirl_cli.train"]
-    assert "dirl_cli.envs.rooms" in edges["dirl_cli.bind"]
+    assert "dirl_cli.envs.rooms.sim" in edges["dirl_cli.bind"]
     assert "dirl_cli.algos.ars" in edges["dirl_cli.methods.edges"]
 
 

@@ -11,8 +11,8 @@ import pytest
 
 pytest.importorskip("matplotlib")  # the `plot` extra
 
-from dirl_cli.envdefs import RoomsEnvDef
-from dirl_cli.plots import OBSTACLE_COLOR, START_COLOR, draw_rooms, plot_trajectories
+from dirl_cli.envs.rooms.envdef import RoomsEnvDef
+from dirl_cli.envs.rooms.plots import OBSTACLE_COLOR, START_COLOR, draw_rooms, plot_trajectories
 
 ROOT = Path(__file__).resolve().parents[1]
 NINE = RoomsEnvDef(
@@ -101,9 +101,9 @@ def test_plot_trajectories_errors(tmp_path):
 
 def test_plotting_imports_matplotlib_lazily_and_never_pyplot(tmp_path):
     code = (
-        "import sys; import dirl_cli.plots as p;"
+        "import sys; import dirl_cli.plots, dirl_cli.envs.rooms.plots as p;"
         "assert 'matplotlib' not in sys.modules;"
-        "from dirl_cli.envdefs import RoomsEnvDef;"
+        "from dirl_cli.envs.rooms.envdef import RoomsEnvDef;"
         f"p.plot_trajectories(RoomsEnvDef(grid=(2, 2)), [], {str(tmp_path / 'x.png')!r});"
         "assert 'matplotlib.pyplot' not in sys.modules"
     )

@@ -25,7 +25,7 @@ torch = pytest.importorskip("torch")  # the export checks
 
 from dirl_cli.config import load_task  # noqa: E402
 from dirl_cli.train import train  # noqa: E402
-from tests.conftest import RUN_COMMANDS, StopAfter, cli  # noqa: E402,F401
+from tests.conftest import RUN_COMMANDS, StopAfter, cli  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 TASK = f"""name: tiny
@@ -334,7 +334,7 @@ def _os_system_env(marker: Path) -> str:
         "kind: gymnasium\n"
         "env_id: os:system\n"
         f"kwargs: {{command: touch {marker}}}\n"
-        "predicates: dirl_cli.predicates.rooms\n"
+        "predicates: dirl_cli.envs.rooms.predicates\n"
     )
 
 

@@ -284,7 +284,10 @@ def _policy(params: list[np.ndarray], mean, std, low, high, head: str = "box") -
 def policy_head(sim) -> str:
     """The policy head a simulator asks for (its ``policy_head``; ``box`` when it names none,
     see :data:`dirl_cli.algos.nets.HEADS`)."""
-    return str(getattr(sim, "policy_head", "box"))
+    from dirl_cli.envs.abilities import PolicyHead, get
+
+    head = get(sim, PolicyHead)
+    return "box" if head is None else str(head.policy_head)
 
 
 def evaluate_success(

@@ -35,12 +35,13 @@ def check_file(path: Path) -> list[str]:
             )
             return []
         from dirl_cli.config import load_task
-        from dirl_cli.envs.registry import check_env, predicate_registry
+        from dirl_cli.envs.registry import check_env, env_kind, predicate_registry
         from dirl_cli.predicates.bind import check_spec
 
         task = load_task(path, loc)  # parsed once
         say_imports(task.env, task.env_path)
-        if task.env.kind == "gymnasium":  # building it shows more; located in its own file
+        # what only building the env shows (a kind's check_built), located in its own file
+        if env_kind(task.env).check_built is not None:
             check_env(task.env, load_yaml(task.env_path))
         problems = check_spec(
             task.spec,

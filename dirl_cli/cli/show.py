@@ -58,13 +58,13 @@ def register(app: typer.Typer) -> None:
         ] = None,
     ) -> None:
         """Show a world before training: a map with doors and obstacles, and a task's regions."""
-        from dirl_cli.envdefs import RoomsEnvDef
+        from dirl_cli.envs.abilities import TextMap, get
         from dirl_cli.envs.registry import predicate_registry
 
         if plot is not None and plot.suffix.lower() not in (".png", ".svg", ".pdf"):
             raise DirlError(f"{plot}: --plot needs a .png, .svg or .pdf file name")
         env, task, title = resolve(target)
-        marks, regions = None, {}
+        graph, regions = None, {}
         if task is not None:
             from dirl_cli.graph import build_graph
             from dirl_cli.spec.printer import to_text
@@ -74,20 +74,11 @@ def register(app: typer.Typer) -> None:
                 f"u{v.id}": "every state (the start)" if v.id == graph.initial else to_text(v.region)
                 for v in graph.vertices
             }
-            if isinstance(env, RoomsEnvDef):
-                from dirl_cli.worldview import task_marks
-
-                marks = task_marks(task, graph)
-            elif env.kind == "gymnasium":  # the task's atoms, drawn where they are regions
-                from dirl_cli.spec.ast import atoms
-
-                marks = sorted(atoms(task.spec), key=str)
         console.print(title)
-        if isinstance(env, RoomsEnvDef):
-            from dirl_cli.worldview import legend, rooms_map
-
-            console.print(rooms_map(env, marks))
-            console.print(legend(marks, regions))
+        text_map = get(env, TextMap)
+        if text_map is not None:
+            console.print(text_map.text_map(task, graph))
+            console.print(text_map.legend(task, graph, regions))
         else:
             from dirl_cli.dataclass_yaml import to_plain
 
@@ -103,5 +94,5 @@ def register(app: typer.Typer) -> None:
             need_extra("matplotlib", "plot", "--plot")
             from dirl_cli.worldplot import plot_world
 
-            plot_world(env, marks, plot, title)
+            plot_world(env, plot, title, task, graph)
             console.print(f"wrote {plot}")

@@ -9,7 +9,7 @@ A consumer never asks which kind a world is; it asks for the ability it needs::
 ``get`` takes a simulator, a bound task, a task config or an env definition:
 
 * **simulator abilities** (:mod:`dirl_cli.envs.base`: :class:`StateValidity`,
-  :class:`StateOrigins`, :class:`ObservationNames`, :class:`DiscreteActions`,
+  :class:`StateOrigins`, :class:`ObservedStates`, :class:`ObservationNames`, :class:`DiscreteActions`,
   :class:`PolicyHead`, :class:`PreferredBatch`) are members of the simulator: ``get(sim,
   A)`` is the simulator itself when it has them;
 * **world abilities** (below) are declared by the env kind: its ``ENV_KINDS`` entry maps
@@ -31,15 +31,16 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, TypeVar, runtime_checkable
 
+from dirl_cli.codefields import CODE, code_field, code_fields
 from dirl_cli.envs.base import (
     DiscreteActions,
     ObservationNames,
+    ObservedStates,
     PolicyHead,
     PreferredBatch,
     StateOrigins,
     StateValidity,
 )
-from dirl_cli.envs.codefields import CODE, code_field, code_fields
 
 if TYPE_CHECKING:
     import numpy as np
@@ -174,6 +175,7 @@ WORLD_ABILITIES: tuple[type, ...] = (
 SIM_ABILITIES: tuple[type, ...] = (
     StateValidity,
     StateOrigins,
+    ObservedStates,
     ObservationNames,
     DiscreteActions,
     PolicyHead,
@@ -233,6 +235,7 @@ __all__ = [
     "DiscreteActions",
     "EdgeAdvice",
     "ObservationNames",
+    "ObservedStates",
     "PolicyHead",
     "PreferredBatch",
     "Reachability",

@@ -72,6 +72,13 @@ class StateOrigins(Protocol):
 
 
 @runtime_checkable
+class ObservedStates(Protocol):
+    """Its observation is its state (a saved state can be judged by the predicates)."""
+
+    states_observed: bool
+
+
+@runtime_checkable
 class ObservationNames(Protocol):
     """It names its observation coordinates (exported beside a policy)."""
 

@@ -58,7 +58,7 @@ class EdgeTask:
     unsafe_penalty: float = 0.0  # added on every later step of an episode that goes on unsafe
     name: str = "edge"
     # The reach part of the reward, when it is not the target's value (rooms: the value
-    # shaped along the route, envs/rooms_route.py); success is judged by ``target`` alone.
+    # shaped along the route, envs/rooms/route.py); success is judged by ``target`` alone.
     reach_reward: QuantFn | None = None
     # Sims that cannot restore states: prefix(states, rng) -> (obs, ready, env steps) drives the
     # batch towards ``states`` by replaying the path to the source (planning/replay.py); copies

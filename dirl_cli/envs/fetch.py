@@ -249,3 +249,14 @@ def _mat2euler(flat: np.ndarray) -> np.ndarray:
     if cy > np.finfo(np.float64).eps * 4.0:
         return np.array([-np.arctan2(m12, m22), -np.arctan2(-m02, cy), -np.arctan2(m01, m00)])
     return np.array([0.0, -np.arctan2(-m02, cy), -np.arctan2(-m10, m11)])
+
+
+class FetchTimeScale:
+    """Fetch's :class:`~dirl_cli.envs.abilities.TimeScale`: 40 steps per edge, the shipped
+    Fetch tasks' measured setting (docs/benchmarks.md, "Fetch (TD3)")."""
+
+    def __init__(self, envdef: FetchEnvDef):
+        self.envdef = envdef
+
+    def steps_per_edge(self) -> int:
+        return 40

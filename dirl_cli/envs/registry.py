@@ -10,7 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef, RoomsEnvDef
+from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef
+from dirl_cli.envs.rooms.envdef import RoomsEnvDef
 from dirl_cli.errors import DirlError
 from dirl_cli.predicates import PredicateRegistry
 from dirl_cli.registry import _load  # `module:attr` -> the object, as for methods and learners
@@ -37,8 +38,6 @@ class EnvKind:
     """Measured ``train:`` settings of a task that leaves them out (docs/benchmarks.md)."""
     learners: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Measured ``train.<learner>`` settings per learner, under the file's own."""
-    plot_world: str | None = None
-    """How ``dirl show --plot`` draws a world: ``plot(defn, marks, out, title) -> out``."""
     plot_run: str | None = None
     """How ``dirl eval --plot`` draws a run's sampled rollouts: ``plot(run, result,
     indices, edge labels, title, out, satisfied) -> out``; None: not supported."""
@@ -52,18 +51,26 @@ class EnvKind:
     """A line ``dirl init`` writes about the kind's predicates ("" for none)."""
 
 
+SIMULATOR_LIBRARIES = ("gymnasium", "gymnasium-robotics", "mujoco")
+"""The distributions a gymnasium or MuJoCo world's identity records the versions of."""
+
 ENV_KINDS: dict[str, EnvKind] = {
     "rooms": EnvKind(
         RoomsEnvDef,
-        sim="dirl_cli.envs.rooms:RoomsSim",
-        predicates="dirl_cli.predicates.rooms:REGISTRY",
-        check_file="dirl_cli.envfile:check_rooms",
+        sim="dirl_cli.envs.rooms.sim:RoomsSim",
+        predicates="dirl_cli.envs.rooms.predicates:REGISTRY",
+        check_file="dirl_cli.envs.rooms.abilities:check_file",
         # every shipped rooms task and the benchmark grid (k = 30000 is a cap: ARS stops an
         # edge once it is solved); step size 1.0, not the paper's 0.3
         train={"algo": "ars", "episodes_per_edge": 30000, "steps_per_edge": 21, "estimate_episodes": 500},
         learners={"ars": {"step_size": 1.0, "directions": 30, "top": 15, "noise": 0.05}},
-        plot_world="dirl_cli.worldplot:plot_rooms",
-        plot_run="dirl_cli.plots.trajectories:plot_rooms_run",
+        plot_run="dirl_cli.envs.rooms.plots:plot_rooms_run",
+        abilities=dict.fromkeys(
+            ("RouteShaping", "Reachability", "RegionSampling", "RegionEmptiness", "TextMap",
+             "WorldPicture", "TimeScale", "ValueBound", "EdgeAdvice"),
+            "dirl_cli.envs.rooms.abilities:of",
+        ),
+        hint="# predicates: reach(row, col), avoid(row, col); room (0, 0) is bottom-left.",
     ),
     "fetch": EnvKind(
         FetchEnvDef,
@@ -74,8 +81,10 @@ ENV_KINDS: dict[str, EnvKind] = {
         # Fetch tasks); TD3Config's own defaults are the measured Fetch settings
         train={"algo": "td3", "episodes_per_edge": 4000, "steps_per_edge": 40, "estimate_episodes": 1000},
         learners={"td3": {}},
-        plot_world="dirl_cli.worldplot:plot_fetch",
         plot_run="dirl_cli.plots.trajectories:plot_fetch_run",
+        abilities={"WorldPicture": "dirl_cli.worldplot:FetchPicture",
+                   "TimeScale": "dirl_cli.envs.fetch:FetchTimeScale"},
+        libraries=SIMULATOR_LIBRARIES,
     ),
     "gymnasium": EnvKind(
         GymnasiumEnvDef,
@@ -83,8 +92,9 @@ ENV_KINDS: dict[str, EnvKind] = {
         predicates="dirl_cli.envs.gymnasium_env:predicate_registry",
         check_file="dirl_cli.envs.registry:check_gymnasium_def",
         check_built="dirl_cli.envs.gymnasium_env:check_envdef",
-        plot_world="dirl_cli.worldplot:plot_gymnasium",
         plot_run="dirl_cli.plots.trajectories:plot_gymnasium_run",
+        abilities={"WorldPicture": "dirl_cli.worldplot:GymnasiumPicture"},
+        libraries=SIMULATOR_LIBRARIES,
         # none measured: the plain TrainConfig defaults
     ),
 }  # fmt: skip
@@ -128,12 +138,6 @@ def check_env_file(env: EnvDef, loc) -> None:
     ref = env_kind(env).check_file
     if ref is not None:
         _load(ref)(env, loc)
-
-
-def world_plotter(env: EnvDef) -> Any:
-    """The kind's ``plot_world`` function (imported now), or None when it has none."""
-    ref = env_kind(env).plot_world
-    return None if ref is None else _load(ref)
 
 
 def run_plotter(env: EnvDef) -> Any:
@@ -184,5 +188,4 @@ __all__ = [
     "predicate_registry",
     "require_extra",
     "run_plotter",
-    "world_plotter",
 ]

@@ -69,10 +69,19 @@ def prepare(run: Any) -> ExportedPath:
                 "target_program": None if node is None else to_json(node),
             }
         )
-    names = getattr(b.sim, "obs_names", None)
-    names = None if names is None else [str(x) for x in names]
+    from dirl_cli.envs.abilities import ObservationNames, get
+
+    named = get(b.sim, ObservationNames)
+    names = None if named is None or named.obs_names is None else [str(x) for x in named.obs_names]
     mode = run.record.start_mode or ("restore" if b.sim.can_restore else "replay")
     return ExportedPath(run, stages, programs, unsupported, names, mode)
+
+
+def _discrete(sim: Any) -> bool:
+    from dirl_cli.envs.abilities import DiscreteActions, get
+
+    d = get(sim, DiscreteActions)
+    return d is not None and bool(d.discrete)
 
 
 def common_manifest(ep: ExportedPath, fmt: str) -> dict[str, Any]:
@@ -97,7 +106,7 @@ def common_manifest(ep: ExportedPath, fmt: str) -> dict[str, Any]:
             "complete": "zeros once the path is complete",
             **(
                 {"discrete": "one score per action of the env's Discrete space: take the argmax"}
-                if getattr(sim, "discrete", False)
+                if _discrete(sim)
                 else {}
             ),
         },

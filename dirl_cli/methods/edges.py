@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dirl_cli import checkpoint as ck
+from dirl_cli.envs.abilities import ObservedStates, Reachability, RouteShaping, get
 from dirl_cli.envs.edge import EdgeTask, roll_out
 from dirl_cli.errors import CheckpointError
 from dirl_cli.graph import Always, Edge
@@ -48,10 +49,10 @@ TRAIN_SETTINGS = (
 """``train.*`` settings that change how an edge's first attempt is trained or estimated
 (every setting of the learner, ``train.<algo>``, does too). Not ``edge_retries``: it only
 decides whether to retry, and a retry's key has its attempt and budget; ``route_reward``
-counts only in rooms worlds (:func:`route_reward`)."""
+counts only in worlds that can shape a route (:func:`route_reward`)."""
 STREAM_CONSTANTS = {"edge_retries": 2, "route_reward": True}
 """Values the random streams derive from in place of settings that are not in the key
-(``edge_retries``; ``route_reward`` outside rooms): the values those streams had when the
+(``edge_retries``; ``route_reward`` where the world cannot shape a route): the values those streams had when the
 settings were part of the key, so the results of a default task stay what they were."""
 
 
@@ -86,7 +87,7 @@ def edge_key(
         "estimate_batch": batch,
         "seed": task.seed,
     }
-    if task.env.kind != "rooms":  # route shaping is a rooms reward: elsewhere no input
+    if get(task.env, RouteShaping) is None:  # a world that cannot shape: no input
         del inputs["train"]["route_reward"]
     streams = {**inputs, "world": stream_world or world, "start": [k.stream for k in start],
                "train": {**STREAM_CONSTANTS, **inputs["train"]}}  # fmt: skip
@@ -115,15 +116,15 @@ def edge_task(bound: Bound, edge: Edge, start_states: np.ndarray) -> EdgeTask:
 
 
 def route_reward(bound: Bound, target, safe_first, safe_second):
-    """The rooms edge reward shaped along the route (envs/rooms_route.py) when the edge needs
-    a detour and ``train.route_reward`` is on; None otherwise (the target's own value)."""
-    from dirl_cli.envs.rooms import RoomsSim
-
-    if not bound.task.train.route_reward or not isinstance(bound.sim, RoomsSim):
+    """The edge reward shaped along the route (the world's :class:`RouteShaping`; rooms:
+    through the doors) when the world can shape it, the edge needs a detour and
+    ``train.route_reward`` is on; None otherwise (the target's own value)."""
+    if not bound.task.train.route_reward:
         return None
-    from dirl_cli.envs.rooms_route import route_shaped
-
-    return route_shaped(bound.sim.world, target, _safe_ground(safe_first, safe_second))
+    shaping = get(bound, RouteShaping)
+    if shaping is None:
+        return None
+    return shaping.route_reward(target, _safe_ground(safe_first, safe_second))
 
 
 def _safe_ground(safe_first, safe_second):
@@ -138,18 +139,14 @@ def _safe_ground(safe_first, safe_second):
 
 def can_reach(bound: Bound, etask: EdgeTask) -> bool:
     """False when the world shows that no start state can reach the edge's target through its
-    safe set within the horizon (rooms: closed doors, the safe set's boxes, and a step of at
-    most 1, so at most ``sqrt(2) * horizon`` of L1 route); True otherwise, or when unknown."""
-    from dirl_cli.envs.rooms import MAX_STEP, RoomsSim
-
-    if not isinstance(bound.sim, RoomsSim):
+    safe set within the horizon (the world's :class:`Reachability`; rooms: closed doors, the
+    safe set's boxes and the largest step); True otherwise, or when unknown."""
+    reach = get(bound, Reachability)
+    if reach is None:
         return True
-    from dirl_cli.envs.rooms_route import reachable
-
     safe = _safe_ground(etask.safe_first, etask.safe_second)
-    longest = float(np.sqrt(2.0)) * MAX_STEP * etask.horizon
-    ok = reachable(bound.sim.world, etask.target, safe, etask.start_states, longest)
-    return bool(ok.any())
+    ok = reach.reachable(etask.target, safe, etask.start_states, etask.horizon)
+    return bool(np.asarray(ok).any())
 
 
 def stop_reason(log: list[dict[str, Any]], iterations: int) -> str:
@@ -320,11 +317,10 @@ def from_store(
 def reached_states_problem(b: Bound, edge: Edge, states: np.ndarray) -> str:
     """Why ``states`` cannot be where the edge's successful rollouts ended ("" when they
     can): each satisfies the target and the safety that held at its end. Checked where a
-    world's observations are its states (rooms); elsewhere predicates read observations
-    the states do not give without the simulator."""
-    from dirl_cli.envs.rooms import RoomsSim
-
-    if not isinstance(b.sim, RoomsSim) or not len(states):
+    world's observations are its states (:class:`ObservedStates`); elsewhere predicates read
+    observations the states do not give without the simulator."""
+    seen = get(b.sim, ObservedStates)
+    if seen is None or not seen.states_observed or not len(states):
         return ""
     s = edge.safety
     first, second = (s.pred, None) if isinstance(s, Always) else (s.first, s.second)

@@ -86,13 +86,15 @@ def check_replay_size(
             )
 
 def loop_reward_bound(cfg: RMConfig, env: Any) -> float:
-    """B: ``cfg.loop_reward_bound``, else for a rooms grid its L1 extent (every atom's value,
-    hence every loop reward, lies in [-B, B] on the grid), else 10."""
+    """B: ``cfg.loop_reward_bound``, else the world's bound on every atom's value (its
+    :class:`~dirl_cli.envs.abilities.ValueBound`; rooms: the grid's L1 extent), so every
+    loop reward lies in [-B, B], else 10."""
     if cfg.loop_reward_bound is not None:
         return float(cfg.loop_reward_bound)
-    if getattr(env, "kind", "") == "rooms":
-        return float(env.period) * float(env.grid[0] + env.grid[1])
-    return 10.0
+    from dirl_cli.envs.abilities import ValueBound, get
+
+    bound = get(env, ValueBound)
+    return 10.0 if bound is None else float(bound.atom_bound())
 
 
 def auto_violation_penalty(

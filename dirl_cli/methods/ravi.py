@@ -99,26 +99,28 @@ REFERENCE_ARS = ARSConfig(
 stopping rules."""
 
 
-class RoomRegions:
-    """Region membership and uniform sampling in a rooms world (the start distribution for
-    the initial vertex, rejection sampling over the world's box for the others)."""
+class SampledRegions:
+    """Region membership and uniform sampling in a world that can sample its states (its
+    :class:`~dirl_cli.envs.abilities.RegionSampling`: the start distribution for the initial
+    vertex, rejection sampling over the world's box for the others)."""
 
     def __init__(self, bound: Bound):
-        sim = bound.sim
-        world = getattr(sim, "world", None)
-        if world is None or not hasattr(world, "start_low"):
+        from dirl_cli.envs.abilities import RegionSampling, get
+
+        world = get(bound, RegionSampling)
+        if world is None:
             raise TrainingError(
                 f"{bound.task.path}: R-avi needs to sample states from every subgoal region, "
-                f"which env kind `{bound.task.env.kind}` cannot do (only rooms worlds can); "
-                "use another --method (dirl, qrm, crm, hrm, spectrl, tltl)"
+                f"which env kind `{bound.task.env.kind}` cannot do (only worlds that declare "
+                "RegionSampling can, as rooms worlds do); use another --method (dirl, qrm, "
+                "crm, hrm, spectrl, tltl)"
             )
-        self.bound, self.sim, self.world = bound, sim, world
+        self.bound, self.sim, self.world = bound, bound.sim, world
         self.initial = bound.graph.initial
 
     def contains(self, v: int, s: np.ndarray) -> np.ndarray:
         if v == self.initial:
-            w = self.world
-            return ((s >= w.start_low) & (s <= w.start_high)).all(axis=1)
+            return self.world.in_start(s)
         return self.bound.pred_fn(self.bound.graph.region(v))(s) > 0
 
     def sample(self, v: int, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -127,7 +129,7 @@ class RoomRegions:
         got: list[np.ndarray] = []
         have = 0
         for _ in range(200):
-            s = rng.uniform(self.world.low, self.world.high, size=(20_000, 2))
+            s = self.world.uniform_states(20_000, rng)
             s = s[self.contains(v, s)]
             got.append(s)
             have += len(s)
@@ -198,7 +200,7 @@ class RAVI(MethodBase):
 
     def check(self, bound: Bound) -> None:
         """Refuse a task without disjoint regions or an env without a region sampler."""
-        RoomRegions(bound).check_disjoint(np.random.default_rng([bound.task.seed, 50]))
+        SampledRegions(bound).check_disjoint(np.random.default_rng([bound.task.seed, 50]))
 
     def train(self, ctx: TrainContext) -> RunManifest:
         return _Trainer(ctx).run()
@@ -228,7 +230,7 @@ class _Trainer:
             self.ars: ARSConfig = REFERENCE_ARS
         else:
             self.ars = task.learner if task.train.algo == "ars" else ARSConfig()
-        self.regions = RoomRegions(self.b)
+        self.regions = SampledRegions(self.b)
         self.regions.check_disjoint(np.random.default_rng([task.seed, 50]))
         g = self.b.graph
         self.pools = {v.id: np.zeros((0, self.b.sim.state_dim)) for v in g.vertices}

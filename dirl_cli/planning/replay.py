@@ -55,8 +55,10 @@ class ReplayPrefix:
         """Replay towards ``states`` (n, state_dim): (observations, ready (n,) bool, env steps)."""
         sim, pp = self.sim, self.path
         n = len(states)
-        origins = getattr(sim, "origins", None)
-        starts = origins(states) if callable(origins) else sim.initial_states(n, rng)
+        from dirl_cli.envs.abilities import StateOrigins, get
+
+        origins = get(sim, StateOrigins)
+        starts = origins.origins(states) if origins is not None else sim.initial_states(n, rng)
         obs = sim.reset(starts)
         stage, in_stage = pp.start(n)
         pp.advance(obs, stage, in_stage)

@@ -1,25 +1,10 @@
-"""Pictures (matplotlib, imported lazily; no pyplot): :mod:`~dirl_cli.plots.rooms` draws the
-rooms map, :mod:`~dirl_cli.plots.trajectories` evaluated rollouts over it (or Fetch's in 3-D)."""
+"""Pictures (matplotlib, imported lazily; no pyplot): :mod:`~dirl_cli.plots.trajectories`
+draws evaluated rollouts through each env kind's ``plot_run`` (the rooms map and its rollouts
+are in :mod:`dirl_cli.envs.rooms.plots`), :mod:`~dirl_cli.plots.gym_world` a gymnasium world
+on two coordinates."""
 
 from __future__ import annotations
 
-from dirl_cli.plots.rooms import (
-    OBSTACLE_COLOR,
-    REGION_COLOR,
-    START_COLOR,
-    WALL_COLOR,
-    draw_rooms,
-)
-from dirl_cli.plots.trajectories import SAMPLES, check_plottable, plot_run, plot_trajectories
+from dirl_cli.plots.trajectories import SAMPLES, check_plottable, plot_run
 
-__all__ = [
-    "OBSTACLE_COLOR",
-    "REGION_COLOR",
-    "SAMPLES",
-    "START_COLOR",
-    "WALL_COLOR",
-    "check_plottable",
-    "draw_rooms",
-    "plot_run",
-    "plot_trajectories",
-]
+__all__ = ["SAMPLES", "check_plottable", "plot_run"]

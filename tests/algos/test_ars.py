@@ -16,10 +16,10 @@ from dirl_cli.algos.base import DEFAULT_EPISODES
 from dirl_cli.algos.nets import MLPPolicy
 from dirl_cli.checks import problems
 from dirl_cli.dataclass_yaml import Range
-from dirl_cli.envdefs import RoomsEnvDef
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
-from dirl_cli.envs.rooms import RoomsSim
-from dirl_cli.predicates.rooms import REGISTRY
+from dirl_cli.envs.rooms.envdef import RoomsEnvDef
+from dirl_cli.envs.rooms.predicates import REGISTRY
+from dirl_cli.envs.rooms.sim import RoomsSim
 
 ROOMS2 = RoomsEnvDef(grid=(2, 2))
 NINE = RoomsEnvDef(

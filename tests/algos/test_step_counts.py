@@ -14,11 +14,11 @@ pytest.importorskip("torch")
 
 from dirl_cli.algos import ars, td3
 from dirl_cli.algos.nets import init_mlp
-from dirl_cli.envdefs import RoomsEnvDef
 from dirl_cli.envs.edge import EdgeTask
-from dirl_cli.envs.rooms import RoomsSim
+from dirl_cli.envs.rooms.envdef import RoomsEnvDef
+from dirl_cli.envs.rooms.predicates import REGISTRY as ROOMS
+from dirl_cli.envs.rooms.sim import RoomsSim
 from dirl_cli.planning.replay import ReplayPrefix
-from dirl_cli.predicates.rooms import REGISTRY as ROOMS
 
 ROOMS2 = RoomsEnvDef(grid=(2, 2))
 

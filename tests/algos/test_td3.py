@@ -13,10 +13,10 @@ torch = pytest.importorskip("torch")
 from dirl_cli.algos import td3  # noqa: E402
 from dirl_cli.algos.nets import MLPPolicy, init_mlp, to_torch_module  # noqa: E402
 from dirl_cli.algos.td3 import TD3Config, actor_to_policy, learn  # noqa: E402
-from dirl_cli.envdefs import RoomsEnvDef  # noqa: E402
 from dirl_cli.envs.edge import EdgeTask, roll_out  # noqa: E402
-from dirl_cli.envs.rooms import RoomsSim  # noqa: E402
-from dirl_cli.predicates.rooms import REGISTRY as ROOMS  # noqa: E402
+from dirl_cli.envs.rooms.envdef import RoomsEnvDef  # noqa: E402
+from dirl_cli.envs.rooms.predicates import REGISTRY as ROOMS  # noqa: E402
+from dirl_cli.envs.rooms.sim import RoomsSim  # noqa: E402
 
 ROOMS2 = RoomsEnvDef(grid=(2, 2))
 # small and quick, same algorithm: 1 gradient step per env step as in the paper

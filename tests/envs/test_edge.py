@@ -212,9 +212,9 @@ def test_infinite_predicates_are_clipped():
 
 
 def test_steps_taken_on_the_rooms_world():
-    from dirl_cli.envdefs import RoomsEnvDef
-    from dirl_cli.envs.rooms import RoomsSim
-    from dirl_cli.predicates.rooms import REGISTRY
+    from dirl_cli.envs.rooms.envdef import RoomsEnvDef
+    from dirl_cli.envs.rooms.predicates import REGISTRY
+    from dirl_cli.envs.rooms.sim import RoomsSim
 
     envdef = RoomsEnvDef(grid=(2, 2))
     sim = RoomsSim(envdef)

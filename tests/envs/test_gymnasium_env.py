@@ -320,10 +320,10 @@ def test_pointmass_end_to_end_restore_and_replay(tmp_path, capsys):
 
 def test_replay_prefix_without_origins():
     """A sim without origins(): fresh initial states; copies that miss the region are not ready."""
-    from dirl_cli.envdefs import RoomsEnvDef
-    from dirl_cli.envs.rooms import RoomsSim
+    from dirl_cli.envs.rooms.envdef import RoomsEnvDef
+    from dirl_cli.envs.rooms.predicates import REGISTRY
+    from dirl_cli.envs.rooms.sim import RoomsSim
     from dirl_cli.planning.replay import ReplayPrefix
-    from dirl_cli.predicates.rooms import REGISTRY
 
     sim = RoomsSim(RoomsEnvDef(grid=(2, 1)))
     up = type("Up", (), {"act": staticmethod(lambda obs: np.tile([1.0, 0.0], (len(obs), 1)))})()

@@ -11,9 +11,9 @@ import yaml
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from dirl_cli.envdefs import RoomsEnvDef
 from dirl_cli.envs.base import VecSim
-from dirl_cli.envs.rooms import RoomsSim, RoomsWorld, centre_box, envdef_errors
+from dirl_cli.envs.rooms.envdef import RoomsEnvDef
+from dirl_cli.envs.rooms.sim import RoomsSim, RoomsWorld, centre_box, envdef_errors
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -487,14 +487,14 @@ def test_env_files(name):
 def test_gym_env_passes_check_env():
     from gymnasium.utils.env_checker import check_env
 
-    from dirl_cli.envs.rooms_gym import RoomsEnv
+    from dirl_cli.envs.rooms.gym_env import RoomsEnv
 
     env = RoomsEnv(NINE)
     check_env(env, skip_render_check=True)
 
 
 def test_gym_env_api():
-    from dirl_cli.envs.rooms_gym import RoomsEnv
+    from dirl_cli.envs.rooms.gym_env import RoomsEnv
 
     env = RoomsEnv(NINE)
     obs, info = env.reset(seed=3)
@@ -524,7 +524,7 @@ def test_gym_env_api():
 def test_gym_env_needs_reset():
     import gymnasium as gym
 
-    from dirl_cli.envs.rooms_gym import RoomsEnv
+    from dirl_cli.envs.rooms.gym_env import RoomsEnv
 
     env = RoomsEnv(NINE)
     with pytest.raises(gym.error.ResetNeeded):

@@ -133,8 +133,8 @@ def test_split_advice_never_puts_a_subgoal_in_a_forbidden_box(tmp_path, monkeypa
 
 def test_checked_split_picks_a_safe_room_on_a_shortest_route(tmp_path):
     from dirl_cli.bind import bind_task
-    from dirl_cli.diagnose import _checked_split
-    from dirl_cli.envs.rooms import RoomsWorld
+    from dirl_cli.envs.rooms.advice import _checked_split
+    from dirl_cli.envs.rooms.sim import RoomsWorld
 
     b = bind_task(_task(tmp_path, "reach(0, 2) ensuring avoid(0, 1)", env="rooms16-open"))
     world = RoomsWorld(b.task.env)

@@ -11,7 +11,7 @@ from dirl_cli.bind import bind_task
 from dirl_cli.callbacks import TrainCallback
 from dirl_cli.config import load_task
 from dirl_cli.errors import TrainingError
-from dirl_cli.methods.ravi import RoomRegions, value_iteration
+from dirl_cli.methods.ravi import SampledRegions, value_iteration
 from dirl_cli.train import override, train
 from tests.conftest import dirl, evaluate_run, tiny_task
 
@@ -40,16 +40,19 @@ def test_a_sweep_job_it_refuses_is_a_refused_row(tmp_path):
     assert is_finished(job) and not Path(job.run_dir).exists()
 
 
-def test_refuses_an_env_without_a_region_sampler():
+def test_refuses_an_env_without_a_region_sampler(monkeypatch):
+    from dirl_cli.envs.registry import ENV_KINDS
+
     bound = bind_task(load_task(PHI2))
-    bound._sim = object()  # a simulator with no rooms world
-    with pytest.raises(TrainingError, match="cannot do \\(only rooms worlds can\\)"):
-        RoomRegions(bound)
+    # a world whose kind declares no RegionSampling
+    monkeypatch.delitem(ENV_KINDS[bound.task.env.kind].abilities, "RegionSampling")
+    with pytest.raises(TrainingError, match="cannot do \\(only worlds that declare RegionSampling"):
+        SampledRegions(bound)
 
 
 def test_region_samples_lie_in_their_region():
     bound = bind_task(load_task(PHI2))
-    regions = RoomRegions(bound)
+    regions = SampledRegions(bound)
     rng = np.random.default_rng(0)
     for v in bound.graph.vertices:
         s = regions.sample(v.id, 100, rng)
@@ -107,7 +110,7 @@ def test_refuses_a_region_visited_twice():
     with pytest.raises(
         TrainingError, match=r"u7 \(reach\(1, 1\)\) and u10 \(reach\(1, 1\)\) overlap"
     ):
-        RoomRegions(bound).check_disjoint(np.random.default_rng(0))
+        SampledRegions(bound).check_disjoint(np.random.default_rng(0))
     bound.close()
 
 

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dirl_cli.envdefs import RoomsEnvDef
+from dirl_cli.envs.rooms.envdef import RoomsEnvDef
+from dirl_cli.envs.rooms.predicates import REGISTRY, CentreBoxValue
 from dirl_cli.predicates import INT, AtomDecl
-from dirl_cli.predicates.rooms import REGISTRY, CentreBoxValue
 
 NINE = RoomsEnvDef(
     grid=(3, 3), blocked_doors=(((0, 1), (1, 1)), ((0, 2), (1, 2)), ((1, 1), (2, 1)))

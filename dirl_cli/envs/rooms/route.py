@@ -33,7 +33,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dirl_cli.envs.rooms import RoomsWorld
+from dirl_cli.envs.rooms.sim import RoomsWorld
 
 STEP = 0.5
 """Grid spacing h: a divisor of the default room, wall and door coordinates, so the

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from dirl_cli.envdefs import RoomsEnvDef
+from dirl_cli.envs.rooms.envdef import RoomsEnvDef
 
 Room = tuple[int, int]
 CELL = 11  # characters inside a room, across
@@ -50,7 +50,7 @@ def _centre(text: str) -> str:
 
 def rooms_map(envdef: RoomsEnvDef, marks: RoomMarks | None = None) -> str:
     """A text floor plan: top row first, ``| |`` and ``---`` walls with gaps at open doors."""
-    from dirl_cli.envs.rooms import RoomsWorld
+    from dirl_cli.envs.rooms.sim import RoomsWorld
 
     world = RoomsWorld(envdef)
     marks = marks or RoomMarks()

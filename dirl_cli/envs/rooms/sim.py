@@ -29,7 +29,7 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 
-from dirl_cli.envdefs import RoomsEnvDef
+from dirl_cli.envs.rooms.envdef import RoomsEnvDef
 
 Room = tuple[int, int]
 Box = tuple[np.ndarray, np.ndarray]  # (low, high), each of shape (2,)
@@ -340,6 +340,7 @@ class RoomsSim:
     act_dim = 2
     state_dim = 2
     can_restore = True
+    states_observed = True  # the position is both
     policy_head = "heading"  # ARS policies output a displacement (algos/nets.py, HEADS)
 
     def __init__(self, world: RoomsWorld | RoomsEnvDef):

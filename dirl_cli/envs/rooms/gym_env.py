@@ -14,8 +14,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from dirl_cli.envdefs import RoomsEnvDef
-from dirl_cli.envs.rooms import RoomsWorld
+from dirl_cli.envs.rooms.envdef import RoomsEnvDef
+from dirl_cli.envs.rooms.sim import RoomsWorld
 
 
 class RoomsEnv(gym.Env[np.ndarray, np.ndarray]):

@@ -49,6 +49,8 @@ class EnvKind:
     """Distributions whose versions are part of the world's identity (edge-store keys)."""
     hint: str = ""
     """A line ``dirl init`` writes about the kind's predicates ("" for none)."""
+    paper: dict[str, Any] = field(default_factory=dict)
+    """The DiRL paper's settings where they differ, for reference only (never applied)."""
 
 
 SIMULATOR_LIBRARIES = ("gymnasium", "gymnasium-robotics", "mujoco")
@@ -71,6 +73,12 @@ ENV_KINDS: dict[str, EnvKind] = {
             "dirl_cli.envs.rooms.abilities:of",
         ),
         hint="# predicates: reach(row, col), avoid(row, col); room (0, 0) is bottom-left.",
+        paper={
+            "algo": "ars",
+            "steps_per_edge": 20,  # its code runs 21
+            "ars": {"step_size": 0.3, "directions": 30, "top": 15, "noise": 0.05},
+            "episodes_per_edge": "3000..30000 (9 rooms), 6000..72000 (16 rooms)",
+        },
     ),
     "fetch": EnvKind(
         FetchEnvDef,
@@ -85,6 +93,7 @@ ENV_KINDS: dict[str, EnvKind] = {
         abilities={"WorldPicture": "dirl_cli.worldplot:FetchPicture",
                    "TimeScale": "dirl_cli.envs.fetch:FetchTimeScale"},
         libraries=SIMULATOR_LIBRARIES,
+        paper={"algo": "td3", "episodes_per_edge": "1000, 2000, 4000"},
     ),
     "gymnasium": EnvKind(
         GymnasiumEnvDef,

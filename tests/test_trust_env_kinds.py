@@ -1,7 +1,9 @@
-"""The trust model covers every env kind: any env-file field that names code (a gym id with
-a module part, an entry point, a predicates module) is refused from a run folder without
-`--trust-code`, before anything is imported. A marker module creates a file when imported;
-no command may create it."""
+"""The trust model covers every env kind: any env-file field its definition declares as
+naming code (``code_field``: a gym id with a module part, a predicates module, the toy
+kind's ``plugin``) is refused from a run folder without `--trust-code`, before anything is
+imported. A marker module creates a file when imported; no command may create it.
+(tests/envs/test_kind_conformance.py runs the check over every declared field of every
+kind.)"""
 
 from __future__ import annotations
 
@@ -12,7 +14,9 @@ import pytest
 pytest.importorskip("torch")
 
 from dirl_cli.config import load_task
+from dirl_cli.envs.registry import ENV_KINDS
 from dirl_cli.train import train
+from tests.envs import toy_world
 from tests.test_run_integrity import (
     COMMANDS,
     ROOT,
@@ -33,7 +37,15 @@ ENVS = {
     "fetch": ("kind: fetch\ngym_id: {mod}:FetchPickAndPlace-v4\n", "`gym_id` makes it import module `{mod}`"),
     "gymnasium": ("kind: gymnasium\nenv_id: {mod}:Env\npredicates: {mod}\n", "imports module `{mod}` and calls `Env`"),
     "rooms": ("kind: rooms\ngrid: [3, 3]\nentry_point: {mod}:Rooms\n", "unknown key `entry_point`"),
+    "toy": ("kind: toy\nplugin: {mod}:Thing\n", "`plugin` makes it import module `{mod}`"),
 }  # fmt: skip
+
+
+@pytest.fixture(scope="module", autouse=True)
+def toy_registered():
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(ENV_KINDS, toy_world.KIND, toy_world.ENTRY)  # a kind added by one entry
+        yield
 
 
 @pytest.fixture(scope="module")

@@ -77,6 +77,8 @@ class EdgeRecord:
     reached_states: int = 0
     log: str = ""
     stop: str = ""  # which rule stopped the learner, in words
+    stop_rule: str = ""
+    """That rule (a :class:`~dirl_cli.algos.base.StopRule` value); "" in older records."""
     retries: list[dict[str, Any]] = dataclasses.field(default_factory=list)
     """Learner runs given up and restarted with a fresh seed before the last one:
     {attempt, stop, iterations, env_steps} each."""
@@ -117,6 +119,7 @@ class EdgeRecord:
         "reached_states": _INT,
         "log": (str,),
         "stop": (str,),
+        "stop_rule": (str,),
         "retries": (list,),
         "store_key": (str,),
         "reused_env_steps": _INT,
@@ -132,10 +135,10 @@ class EdgeRecord:
 
     def to_json(self) -> dict[str, Any]:
         """The record as written in ``manifest.json`` (the key order of ``dirl-run/1``; ``stop``,
-        ``retries``, ``store_key`` and ``reused_env_steps`` only when set, so older records
+        ``stop_rule``, ``retries``, ``store_key`` and ``reused_env_steps`` only when set, so older records
         write back as they were)."""
         out = {k: getattr(self, k) for k in _EDGE_ORDER}
-        for k in ("stop", "retries", "store_key", "reused_env_steps"):
+        for k in ("stop", "stop_rule", "retries", "store_key", "reused_env_steps"):
             if not out[k]:
                 del out[k]
         return out
@@ -196,6 +199,7 @@ _EDGE_ORDER = [
     "states_sha256",
     "log",
     "stop",
+    "stop_rule",
     "retries",
     "store_key",
     "reused_env_steps",

@@ -37,6 +37,10 @@ class LearnerEntry:
     learn: str
     config: str
     summary: str
+    policy: str
+    """``module:Class`` of the policy its ``learn`` returns: a run's edge policies are rebuilt
+    with its ``from_state(tensors, architecture)`` and checked as
+    :func:`dirl_cli.integrity.check_policy` says (an MLP's arrays)."""
 
     def learn_fn(self) -> Any:
         """The learner's ``learn`` function (imports its module)."""
@@ -44,6 +48,10 @@ class LearnerEntry:
 
     def config_class(self) -> type:
         return _load(self.config)
+
+    def policy_class(self) -> type:
+        """The class of the policies it returns (imports its module)."""
+        return _load(self.policy)
 
 
 BUDGETS = ("episodes_per_edge", "env_steps")
@@ -115,9 +123,13 @@ class MethodEntry:
 
 LEARNERS: dict[str, LearnerEntry] = {
     "ars": LearnerEntry(
-        "dirl_cli.algos.ars:learn", "dirl_cli.algos.ars:ARSConfig", "Augmented Random Search V2-t"
+        "dirl_cli.algos.ars:learn", "dirl_cli.algos.ars:ARSConfig", "Augmented Random Search V2-t",
+        policy="dirl_cli.algos.nets:MLPPolicy",
     ),
-    "td3": LearnerEntry("dirl_cli.algos.td3:learn", "dirl_cli.algos.td3:TD3Config", "TD3"),
+    "td3": LearnerEntry(
+        "dirl_cli.algos.td3:learn", "dirl_cli.algos.td3:TD3Config", "TD3",
+        policy="dirl_cli.algos.nets:MLPPolicy",
+    ),
 }
 
 _MACHINE_STATE = (

@@ -169,6 +169,11 @@ class ARSConfig(ARSUpdate):
         """ARS iterations that spend ``episodes`` training rollouts."""
         return max(1, episodes // (2 * self.directions))
 
+    def episodes_per_iteration(self) -> int:
+        """Training rollouts of one iteration: 2 x directions (the learner seam's
+        :class:`~dirl_cli.algos.base.IterationUnit`)."""
+        return 2 * int(self.directions)
+
 
 class _RunningStat:
     """Per-coordinate mean and variance of a stream of batches (Chan et al.'s merge)."""

@@ -4,13 +4,20 @@ A learner trains one edge policy on an :class:`~dirl_cli.envs.edge.EdgeTask`. It
 a policy that maps a batch of observations (numpy, (n, obs_dim)) to actions (n, act_dim)
 and can be saved as named arrays (safetensors), plus the env steps it used and a per-iteration
 log. Learners never print or save: progress goes through ``callback``.
+
+What the runtime relies on is declared here: the policy class a learner returns (its
+``registry.LEARNERS`` entry's ``policy``, rebuilt from a run with ``from_state``), the
+training episodes one iteration (one log row) spends (:class:`IterationUnit`, which every
+learner's settings implement: the budget a retry may still spend), and which rule stopped
+it (:class:`StopRule`, a log row's ``gave_up``/``plateaued``/``check_success``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from enum import Enum
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -25,6 +32,54 @@ class Policy(Protocol):
     def to_state(self) -> tuple[dict[str, Any], dict[str, Any]]:
         """(named arrays for a safetensors file, JSON-able architecture) for the run directory."""
         ...
+
+
+@runtime_checkable
+class IterationUnit(Protocol):
+    """A learner's settings say how many training episodes one iteration (one log row)
+    spends, so an edge's budget can be split across retries whatever its learner."""
+
+    def episodes_per_iteration(self) -> int:
+        """Training episodes per iteration (ARS: 2 x directions; TD3: its lockstep episodes)."""
+        ...
+
+
+class StopRule(str, Enum):
+    """Which rule ended a learner's run on an edge. Each value is the opening words of the
+    reason as printed and recorded (``EdgeRecord.stop``)."""
+
+    NO_ITERATIONS = "no iterations"
+    GAVE_UP = "gave up"
+    PLATEAU = "plateau"
+    PASSED_CHECK = "passed the check"
+    BUDGET = "used its budget"
+    NOT_TRAINED = "not trained"
+
+    @classmethod
+    def of_words(cls, text: str) -> StopRule | None:
+        """The rule of a reason recorded in words only (an edge-store record, a run written
+        before ``stop_rule`` was recorded): the rule its words open with; None for none."""
+        return next((r for r in cls if text.startswith(r.value)), None)
+
+    @classmethod
+    def of_record(cls, rec: Any) -> StopRule | None:
+        """The rule that stopped the learner of an edge record: its ``stop_rule``, else (a
+        run written before the rule was recorded) the rule its ``stop`` words open with;
+        None for a rule this dirl does not know."""
+        if rec.stop_rule:
+            return next((r for r in cls if r.value == rec.stop_rule), None)
+        return cls.of_words(rec.stop)
+
+
+@dataclass(frozen=True)
+class StopReason:
+    """Which rule stopped a learner (:attr:`rule`) and the sentence saying so (:attr:`text`)."""
+
+    rule: StopRule
+    text: str
+
+    def __str__(self) -> str:
+        return self.text
 
 
 # callback(info) with info = {"iteration": i, "iterations": total, "env_steps": s, ...};

@@ -124,6 +124,11 @@ class TD3Config(TD3Update):
     """Run the updates' matrix products in bfloat16 (CPU autocast; weights, Adam and losses
     stay float32). Pays only on CPUs with bfloat16 units (AMX, AVX512-BF16)."""
 
+    def episodes_per_iteration(self) -> int:
+        """Edge episodes per log row: the ``n_envs`` run in lockstep (the learner seam's
+        :class:`~dirl_cli.algos.base.IterationUnit`)."""
+        return int(self.n_envs)
+
 
 # ---------------------------------------------------------------------------------------
 # Networks and replay buffer

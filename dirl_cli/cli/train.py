@@ -109,6 +109,8 @@ class _Progress:
                 base.update_bar(edge, info)
 
             def on_edge_end(self, edge, rec):
+                from dirl_cli.algos.base import StopRule
+
                 base.stop_bar()
                 base.trained += edge.key not in base.seen
                 base.from_store += edge.key not in base.seen and bool(rec.reused_env_steps)
@@ -131,7 +133,7 @@ class _Progress:
                 for r in rec.retries:
                     n, why = r["attempt"] + 1, _one_line(r["stop"])
                     base.say(f"  attempt {n}: {why}; retried with a fresh seed")
-                if rec.stop and (rec.retries or not rec.stop.startswith("passed")):
+                if rec.stop and (rec.retries or StopRule.of_record(rec) is not StopRule.PASSED_CHECK):
                     whose = " (the record's)" if rec.reused_env_steps and not rec.retries else ""
                     base.say(f"  learner{whose}: {_one_line(rec.stop)}")
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 import time
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -179,7 +180,7 @@ class _EdgeTrainer:
             return None
         # a damaged saved edge is an error, never silently retrained
         states = load_edge_states(self.run_dir, rec, self.b.sim)
-        self.policies[edge.key] = load_edge_policy(self.run_dir, rec, self.b.sim)
+        self.policies[edge.key] = load_edge_policy(self.run_dir, rec, self.b.sim, algo=self.b.task.train.algo)
         self.reach[edge.key] = states
         self.keys[edge.key] = self.record_key(edge, path, rec)
         return rec
@@ -191,7 +192,7 @@ class _EdgeTrainer:
         for e in path:
             if e.key not in self.policies:  # trained before a --resume
                 self.policies[e.key] = load_edge_policy(
-                    self.run_dir, self.m.edges[e.key], self.b.sim
+                    self.run_dir, self.m.edges[e.key], self.b.sim, algo=self.b.task.train.algo
                 )
         targets = [self.b.pred_fn(self.b.graph.target(e)) for e in path]
         return ReplayPrefix(
@@ -307,6 +308,7 @@ class _EdgeTrainer:
             states_sha256="",
             log=layout.edge_log(key),
             stop=out.stop,
+            stop_rule=out.stop_rule.value if out.stop_rule is not None else "",
             reused_env_steps=int(out.reused_env_steps),
         )
 
@@ -348,7 +350,7 @@ class DiRL(MethodBase):
             )
             from dirl_cli.diagnose import Hooks, explain_failure
 
-            why = explain_failure(b, m, ctx.run_dir, Hooks(edge_task, load_edge_policy))
+            why = explain_failure(b, m, ctx.run_dir, Hooks(edge_task, partial(load_edge_policy, algo=b.task.train.algo)))
             raise TrainingError(
                 f"no path to a final vertex: every route has an edge estimated at 0. Edges trained: {failed}. "
                 f"The run is saved in {ctx.run_dir}." + (f"\n{why}" if why else "")
@@ -401,7 +403,7 @@ class DiRL(MethodBase):
         """Check every saved edge's weights and states (CheckpointError naming the file)."""
         for rec in manifest.edges.values():
             if rec.done:
-                load_edge_policy(run_dir, rec, bound.sim)
+                load_edge_policy(run_dir, rec, bound.sim, algo=bound.task.train.algo)
                 load_edge_states(run_dir, rec, bound.sim)
 
     def path_policies(self, policy: PathRollout) -> list[Any]:
@@ -409,6 +411,7 @@ class DiRL(MethodBase):
 
     def load_policy(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> PathRollout:
         keys = manifest.path_edges or []
-        policies = [load_edge_policy(run_dir, manifest.edges[k], bound.sim) for k in keys]
+        algo = bound.task.train.algo
+        policies = [load_edge_policy(run_dir, manifest.edges[k], bound.sim, algo=algo) for k in keys]
         targets = [bound.pred_fn(bound.graph.region(v)) for v in (manifest.path or [])[1:]]
         return PathRollout(policies, targets, bound.sim.act_dim)

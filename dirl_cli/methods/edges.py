@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dirl_cli import checkpoint as ck
+from dirl_cli.algos.base import IterationUnit, StopReason, StopRule
 from dirl_cli.envs.abilities import ObservedStates, Reachability, RouteShaping, get
 from dirl_cli.envs.edge import EdgeTask, roll_out
 from dirl_cli.errors import CheckpointError
@@ -149,20 +150,20 @@ def can_reach(bound: Bound, etask: EdgeTask) -> bool:
     return bool(np.asarray(ok).any())
 
 
-def stop_reason(log: list[dict[str, Any]], iterations: int) -> str:
-    """Which rule ended a learner's run, from its last log row, in words."""
+def stop_reason(log: list[dict[str, Any]], iterations: int) -> StopReason:
+    """Which rule ended a learner's run, from its last log row: the rule and its words."""
     if not log:
-        return "no iterations"
+        return StopReason(StopRule.NO_ITERATIONS, "no iterations")
     last, it = log[-1], int(log[-1].get("iteration", len(log)))
     if last.get("gave_up"):
-        return f"gave up at iteration {it} of {iterations} (no progress towards the target)"
+        return StopReason(StopRule.GAVE_UP, f"gave up at iteration {it} of {iterations} (no progress towards the target)")
     if last.get("plateaued"):
-        return (f"plateau at iteration {it} of {iterations} (training success "
-                f"{last.get('success_rate', 0.0):.3f})")  # fmt: skip
+        return StopReason(StopRule.PLATEAU, f"plateau at iteration {it} of {iterations} (training success "
+                          f"{last.get('success_rate', 0.0):.3f})")  # fmt: skip
     chk = last.get("check_success")
     if chk is not None and it < iterations:
-        return f"passed the check at iteration {it} of {iterations} ({chk:.3f})"
-    return f"used its budget ({it} iterations)"
+        return StopReason(StopRule.PASSED_CHECK, f"passed the check at iteration {it} of {iterations} ({chk:.3f})")
+    return StopReason(StopRule.BUDGET, f"used its budget ({it} iterations)")
 
 
 def estimate(
@@ -181,15 +182,14 @@ def estimate(
     return successes, steps, states
 
 
-def load_edge_policy(run_dir: Path, rec: EdgeRecord, sim=None):
-    """The saved policy of one edge (the one place a run's policies are loaded): checksum,
-    recorded architecture (and the simulator's dimensions), finite values, obs_std > 0."""
-    from dirl_cli.algos.nets import MLPPolicy
-
+def load_edge_policy(run_dir: Path, rec: EdgeRecord, sim=None, *, algo: str):
+    """The saved policy of one edge (the one place a run's policies are loaded), of the
+    class learner ``algo`` declares (``LearnerEntry.policy``): checksum, recorded
+    architecture (and the simulator's dimensions), finite values, obs_std > 0."""
     path = ck.run_file(run_dir, rec.weights)
     tensors = check_tensors(path, ck.load_tensors(path, rec.weights_sha256))
     try:
-        policy = MLPPolicy.from_state(tensors, rec.architecture)
+        policy = learner(algo).policy_class().from_state(tensors, rec.architecture)
     except (KeyError, ValueError, TypeError, IndexError) as e:
         raise CheckpointError(
             f"{path}: weights do not fit the recorded architecture ({e}); the run directory "
@@ -221,7 +221,8 @@ class TrainedEdge:
     states: np.ndarray
     log: list[dict[str, Any]]
     wall_s: float
-    stop: str = ""  # which rule stopped the learner
+    stop: str = ""  # which rule stopped the learner, in words
+    stop_rule: StopRule | None = None  # that rule
     retries: list[dict[str, Any]] | None = None  # earlier learner runs of a retried edge
     reused: bool = False  # read from the edge store, not trained by this run
     reused_env_steps: int = 0  # of the steps above, those a store record spent (its own cost)
@@ -261,7 +262,10 @@ def train_edge(
     iterations = max(1, budget // per_iter) if per_iter else len(result.log)
     stop = stop_reason(result.log, iterations)
     if out_of_reach:
-        stop = f"not trained: no route through the safe set reaches the target within {etask.horizon} steps"
+        stop = StopReason(
+            StopRule.NOT_TRAINED,
+            f"not trained: no route through the safe set reaches the target within {etask.horizon} steps",
+        )
     succ, est_steps, states = estimate(
         etask, result.policy, cfg.estimate_episodes, edge_rng(key, 1), batch
     )
@@ -274,17 +278,16 @@ def train_edge(
         states,
         log,
         time.perf_counter() - t0,
-        stop=stop,
+        stop=stop.text,
+        stop_rule=stop.rule,
     )
 
 
-def reused(stored: StoredEdge) -> TrainedEdge:
+def reused(stored: StoredEdge, algo: str) -> TrainedEdge:
     """A store record as what training its edge returned (its policy rebuilt from its
     checked tensors, its steps at their original cost)."""
-    from dirl_cli.algos.nets import MLPPolicy
-
     return TrainedEdge(
-        MLPPolicy.from_state(stored.tensors, stored.architecture),
+        learner(algo).policy_class().from_state(stored.tensors, stored.architecture),
         stored.train_env_steps,
         stored.successes,
         stored.estimate_env_steps,
@@ -292,6 +295,7 @@ def reused(stored: StoredEdge) -> TrainedEdge:
         stored.log,
         stored.wall_s,
         stop=stored.stop,
+        stop_rule=StopRule.of_words(stored.stop),  # a store record keeps the words only
         reused=True,
         reused_env_steps=stored.env_steps,
     )
@@ -311,7 +315,7 @@ def from_store(
     if why:
         store.refuse(key.key, f"{store.record_dir(key.key)}/states.npy: {why}")
         return None
-    return reused(got)
+    return reused(got, b.task.train.algo)
 
 
 def reached_states_problem(b: Bound, edge: Edge, states: np.ndarray) -> str:
@@ -394,6 +398,7 @@ def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge
         old_log + out.log,
         old.wall_s + out.wall_s,
         stop=out.stop,
+        stop_rule=out.stop_rule,
         retries=before,
         reused=out.reused,
         reused_env_steps=old.reused_env_steps + out.reused_env_steps,
@@ -403,10 +408,11 @@ def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge
 def retry_budget(b: Bound, rec: EdgeRecord) -> int:
     """Training episodes a retry of the edge of ``rec`` may still spend: 0 unless its learner
     gave up before any training rollout succeeded, with retries (``train.edge_retries``) and
-    at least two iterations of budget left."""
+    at least two iterations of budget left (whatever the learner: its settings say what an
+    iteration spends, :class:`~dirl_cli.algos.base.IterationUnit`)."""
     cfg = b.task.train
     per_iter = _episodes_per_iteration(b.task.learner)
-    if not per_iter or rec.successes or not rec.stop.startswith("gave up"):
+    if not per_iter or rec.successes or StopRule.of_record(rec) is not StopRule.GAVE_UP:
         return 0
     if len(rec.retries) >= cfg.edge_retries:
         return 0
@@ -415,7 +421,11 @@ def retry_budget(b: Bound, rec: EdgeRecord) -> int:
 
 
 def _episodes_per_iteration(learner_cfg: Any) -> int:
-    """Training episodes one iteration of the learner spends (ARS: 2 x directions); 0 when
-    the learner has no such unit (its budget is then not split across retries)."""
-    directions = getattr(learner_cfg, "directions", None)
-    return 2 * int(directions) if isinstance(directions, int) and directions > 0 else 0
+    """Training episodes one iteration of the learner spends (ARS: 2 x directions; TD3: its
+    lockstep episodes), as its settings declare (:class:`IterationUnit`)."""
+    if not isinstance(learner_cfg, IterationUnit):
+        raise TypeError(
+            f"{type(learner_cfg).__name__} does not say what one iteration spends: every "
+            "learner's settings implement episodes_per_iteration() (algos/base.py)"
+        )
+    return max(0, int(learner_cfg.episodes_per_iteration()))

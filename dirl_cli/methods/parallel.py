@@ -62,7 +62,7 @@ def _train(
 
         run_dir = _STATE["run_dir"]
         m = ck.read_manifest(run_dir)
-        policies = [load_edge_policy(run_dir, m.edges[e.key]) for e in path]
+        policies = [load_edge_policy(run_dir, m.edges[e.key], algo=b.task.train.algo) for e in path]
         targets = [b.pred_fn(b.graph.target(e)) for e in path]
         prefix = ReplayPrefix(b.sim, policies, targets, b.task.train.steps_per_edge)
     store = _STATE.get("store")

@@ -210,7 +210,7 @@ class RAVI(MethodBase):
 
     def load_policy(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> PathRollout:
         keys = manifest.path_edges or []
-        policies = [load_edge_policy(run_dir, manifest.edges[k]) for k in keys]
+        policies = [load_edge_policy(run_dir, manifest.edges[k], algo="ars") for k in keys]
         targets = [bound.pred_fn(bound.graph.region(v)) for v in (manifest.path or [])[1:]]
         return PathRollout(policies, targets, bound.sim.act_dim)
 

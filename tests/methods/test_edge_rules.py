@@ -72,16 +72,21 @@ def test_without_retries_the_first_run_is_kept(tmp_path):
 
 
 def test_stop_reasons_name_the_rule_and_iteration():
-    assert stop_reason([{"iteration": 9, "gave_up": True}], 50).startswith(
-        "gave up at iteration 9 of 50"
-    )
-    assert "plateau at iteration 90" in stop_reason(
-        [{"iteration": 90, "plateaued": True, "success_rate": 0.9}], 500
-    )
-    assert stop_reason([{"iteration": 12, "check_success": 1.0}], 500).startswith(
-        "passed the check at iteration 12"
-    )
-    assert stop_reason([{"iteration": 500}], 500) == "used its budget (500 iterations)"
+    from dirl_cli.algos.base import StopReason, StopRule
+
+    cases = [
+        ([{"iteration": 9, "gave_up": True}], 50, StopRule.GAVE_UP,
+         "gave up at iteration 9 of 50 (no progress towards the target)"),
+        ([{"iteration": 90, "plateaued": True, "success_rate": 0.9}], 500, StopRule.PLATEAU,
+         "plateau at iteration 90 of 500 (training success 0.900)"),
+        ([{"iteration": 12, "check_success": 1.0}], 500, StopRule.PASSED_CHECK,
+         "passed the check at iteration 12 of 500 (1.000)"),
+        ([{"iteration": 500}], 500, StopRule.BUDGET, "used its budget (500 iterations)"),
+        ([], 500, StopRule.NO_ITERATIONS, "no iterations"),
+    ]  # fmt: skip
+    for log, iterations, rule, text in cases:
+        assert stop_reason(log, iterations) == StopReason(rule, text)
+        assert StopRule.of_words(text) is rule  # what a record without its rule says
 
 
 def test_empty_subgoals_are_found_from_the_boxes(tmp_path):
@@ -153,3 +158,34 @@ def test_a_run_that_finds_a_path_retries_nothing(tmp_path):
     m = train(task, tmp_path / "run")
     assert m.path == [0, 2]
     assert m.edges["0-1"].stop.startswith("gave up") and m.edges["0-1"].retries == []
+
+
+def test_every_learner_that_gives_up_is_retried_and_its_rule_recorded(tmp_path, monkeypatch):
+    """A learner with no `directions` (its settings say what an iteration spends) is retried
+    as ARS is; the record says which rule stopped it, beside the words."""
+    from dirl_cli.algos.base import StopRule
+    from dirl_cli.registry import LEARNERS
+    from tests.algos import quitter
+
+    monkeypatch.setitem(LEARNERS, "quitter", quitter.ENTRY)
+    task = _task(tmp_path, "reach(2, 0)", train_extra="algo: quitter, episodes_per_edge: 100, "
+                 "estimate_episodes: 10, quitter: {lockstep: 10, patience: 3}")  # fmt: skip
+    try:
+        train(task, tmp_path / "run")
+    except Exception:
+        pass  # the edge fails: the retries are what is checked
+    rec = read_manifest(tmp_path / "run").edges["0-1"]
+    assert [r["attempt"] for r in rec.retries] == [0, 1]  # edge_retries: 2
+    assert rec.retries[0]["stop"] == "gave up at iteration 3 of 10 (no progress towards the target)"
+    assert rec.retries[1]["stop"] == "gave up at iteration 3 of 7 (no progress towards the target)"
+    assert rec.stop_rule == StopRule.GAVE_UP.value and StopRule.of_record(rec) is StopRule.GAVE_UP
+
+
+def test_every_learner_declares_its_policy_and_iteration_unit():
+    from dirl_cli.algos.base import IterationUnit
+    from dirl_cli.registry import LEARNERS
+
+    for name, entry in LEARNERS.items():
+        cfg = entry.config_class()()
+        assert isinstance(cfg, IterationUnit) and cfg.episodes_per_iteration() > 0, name
+        assert callable(entry.policy_class().from_state), name

@@ -80,11 +80,14 @@ class TrainConfig:
     stayed there (measured: more reliable than any one-off penalty; see docs/benchmarks.md)."""
     edge_retries: Annotated[int, Range(0, 100)] = 2
     """Fresh-seed restarts of an edge whose learner gave up before any training rollout
-    succeeded, each with the budget left (rooms: only while its target is reachable by open
-    doors through its safe set)."""
+    succeeded, each with the budget left, whatever the learner (only while its target is
+    reachable, where the world can tell: its ``Reachability``; rooms: by open doors through
+    its safe set)."""
     route_reward: bool = True
-    """Rooms: shape an edge's reach reward along the route through the doors and around its
-    safe set's boxes where the straight way is blocked (`dirl_cli/envs/rooms/route.py`)."""
+    """In a world that can shape a route (its ``RouteShaping``; rooms: through the doors and
+    around the safe set's boxes, `dirl_cli/envs/rooms/route.py`), shape an edge's reach
+    reward along the route where the straight way is blocked; elsewhere it has no effect
+    (and is not part of an edge's key)."""
 
 
 @dataclass

@@ -142,7 +142,7 @@ def _check_ability(name: str, impl, bound, tmp_path: Path) -> None:
         steps = impl.steps_per_edge()
         assert isinstance(steps, int) and steps > 0
         measured = ENV_KINDS[bound.task.env.kind].train.get("steps_per_edge")
-        if measured is not None and bound.task.env.kind != TOY:
+        if measured is not None:
             assert steps == measured, "the time scale is the kind's measured default"
     elif name == "ValueBound":
         b = impl.atom_bound()

@@ -68,7 +68,9 @@ def violations(source: str, where: str, kinds: set[str]) -> list[str]:
     """Every place ``source`` names the rooms kind in code, or compares with a kind name."""
     tree = ast.parse(source, where)
     prose = {  # docstrings, of modules, classes, functions and attributes: bare strings
-        id(n.value) for n in ast.walk(tree) if isinstance(n, ast.Expr) and isinstance(n.value, ast.Constant)
+        id(n.value)
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Expr) and isinstance(n.value, ast.Constant)
     }
     out = []
     for node in ast.walk(tree):
@@ -77,7 +79,11 @@ def violations(source: str, where: str, kinds: set[str]) -> list[str]:
             if ROOM_NAME.search(name) or ROOMS_MODULE.search(name.replace("/", ".")):
                 out.append(f"{where}:{line}: names `{name}`")
         if isinstance(node, ast.Import):
-            out += [f"{where}:{line}: imports `{a.name}`" for a in node.names if ROOMS_MODULE.search(a.name)]
+            out += [
+                f"{where}:{line}: imports `{a.name}`"
+                for a in node.names
+                if ROOMS_MODULE.search(a.name)
+            ]
         if (
             isinstance(node, ast.Constant)
             and isinstance(node.value, str)
@@ -85,7 +91,9 @@ def violations(source: str, where: str, kinds: set[str]) -> list[str]:
             and ROOMS_MODULE.search(node.value)
         ):
             out.append(f"{where}:{line}: names module `{node.value[:60]}`")
-        out += [f"{where}:{c.lineno}: kind name {c.value!r} in code" for c in _kind_strings(node, kinds)]
+        out += [
+            f"{where}:{c.lineno}: kind name {c.value!r} in code" for c in _kind_strings(node, kinds)
+        ]
     return out
 
 
@@ -95,7 +103,9 @@ def test_no_module_outside_the_rooms_package_names_rooms():
     for f in sorted(PACKAGE.rglob("*.py")):
         if OWN in f.parents or f == TABLE:
             continue
-        found += violations(f.read_text(encoding="utf-8"), str(f.relative_to(PACKAGE.parent)), kinds)
+        found += violations(
+            f.read_text(encoding="utf-8"), str(f.relative_to(PACKAGE.parent)), kinds
+        )
     assert not found, "\n".join(found)
 
 

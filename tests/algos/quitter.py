@@ -44,6 +44,8 @@ def learn(task, cfg: QuitterConfig, rng, callback=None, episodes: int = 1000) ->
 
 
 ENTRY = LearnerEntry(
-    "tests.algos.quitter:learn", "tests.algos.quitter:QuitterConfig", "gives up",
+    "tests.algos.quitter:learn",
+    "tests.algos.quitter:QuitterConfig",
+    "gives up",
     policy="dirl_cli.algos.nets:MLPPolicy",
 )

@@ -218,7 +218,9 @@ def test_every_declared_code_field_needs_trust(task_file, tmp_path):
         mod = f"dirl_marker_{name}"
         value = f"{mod}:Env-v0" if what == "id" else f"{mod}:Thing"
         old = getattr(env, name)
-        bad = dataclasses.replace(env, **{name: [value] if isinstance(old, list | tuple) else value})
+        bad = dataclasses.replace(
+            env, **{name: [value] if isinstance(old, list | tuple) else value}
+        )
         assert mod in code_modules(bad), name
         with pytest.raises(UntrustedCodeError, match="pass --trust-code"):
             require_trust(bad, tmp_path, trust_code=False)

@@ -84,7 +84,9 @@ REGISTRY = PredicateRegistry(KIND)
 @REGISTRY.register("near", (("x", NUMBER), ("y", NUMBER)), doc="Be within 0.5 of (x, y) per axis.")
 def near(args: tuple[Any, ...], defn: ToyEnvDef) -> QuantFn:
     x, y = float(args[0]), float(args[1])
-    return Program(box_margin((0, 1), (x - HALF, y - HALF), (x + HALF, y + HALF)), f"near({x:g}, {y:g})")
+    return Program(
+        box_margin((0, 1), (x - HALF, y - HALF), (x + HALF, y + HALF)), f"near({x:g}, {y:g})"
+    )
 
 
 def check_file(defn: ToyEnvDef, loc: Any) -> None:
@@ -171,7 +173,9 @@ class ToyAbilities:
         return f"came within {-best:.2f} of the target square, at ({where[0]:.1f}, {where[1]:.1f})"
 
     def advice(self, bound: Any, edge: Any, starts: np.ndarray) -> list[str]:
-        return [f"  the straight way is free: try a larger train.steps_per_edge (now {bound.task.train.steps_per_edge})"]
+        return [
+            f"  the straight way is free: try a larger train.steps_per_edge (now {bound.task.train.steps_per_edge})"
+        ]
 
     def _grid(self) -> np.ndarray:
         g = np.linspace(0.0, self.size, int(4 * self.size) + 1)

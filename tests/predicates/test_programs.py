@@ -11,8 +11,8 @@ import pytest
 
 from dirl_cli.config import load_env_file
 from dirl_cli.envdefs import FetchEnvDef
-from dirl_cli.predicates import fetch as F
 from dirl_cli.envs.rooms import predicates as R
+from dirl_cli.predicates import fetch as F
 from dirl_cli.predicates.bind import bind_atoms
 from dirl_cli.predicates.program import (
     OPS,

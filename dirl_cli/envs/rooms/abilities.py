@@ -40,7 +40,6 @@ def candidates(world: Any) -> np.ndarray:
     return pts[world.is_free(pts)]
 
 
-
 class RoomsAbilities:
     """Every world ability of one rooms layout: route shaping and reachability through the
     doors, region sampling over the grid, exact emptiness of box regions, the text map, the
@@ -171,5 +170,3 @@ def check_file(d: RoomsEnvDef, loc: Any) -> None:
     for problem in envdef_errors(d):  # the geometry limits the exact collision test needs
         key = problem.split(" ", 1)[0].rstrip(":")
         raise loc.error(problem, key if key in ("room_size", "wall", "door", "grid") else ())
-
-

@@ -175,5 +175,3 @@ def _checked_split(world: Any, bound: Any, edge: Any, srcs: set, t) -> tuple[Any
                 continue
             return mid, route
     return None
-
-

@@ -14,9 +14,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from dirl_cli.predicates.rooms import CentreBoxValue
 
 from dirl_cli.config import load_task
-from dirl_cli.predicates.rooms import CentreBoxValue
 from dirl_cli.train import bind_task
 
 

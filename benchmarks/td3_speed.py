@@ -44,10 +44,11 @@ def load_revision(rev: str):
 
 
 def edge(rng: np.random.Generator):
+    from dirl_cli.predicates.rooms import REGISTRY
+
     from dirl_cli.envdefs import RoomsEnvDef
     from dirl_cli.envs.edge import EdgeTask
     from dirl_cli.envs.rooms import RoomsSim
-    from dirl_cli.predicates.rooms import REGISTRY
 
     envdef = RoomsEnvDef(grid=(2, 2))
     sim = RoomsSim(envdef)

@@ -2,9 +2,10 @@
 
 A task file with only ``env:`` and ``spec:`` trains with the ``train`` and ``learners``
 settings of its env kind (:data:`dirl_cli.envs.registry.ENV_KINDS`); keys the file gives
-win, one by one. The numbers are measured (docs/benchmarks.md; the shipped task files set
-the same values, so their results do not depend on the table); a task file that sets the
-paper's values reproduces the paper.
+win, one by one. The numbers come from docs/benchmarks.md (the shipped task files set the
+same values, so their results do not depend on the table). The paper's own values, where
+they differ, are kept in each entry's ``paper`` for reference; set them in a task file to
+reproduce the paper exactly.
 """
 
 from __future__ import annotations

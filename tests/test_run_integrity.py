@@ -334,7 +334,7 @@ def _os_system_env(marker: Path) -> str:
         "kind: gymnasium\n"
         "env_id: os:system\n"
         f"kwargs: {{command: touch {marker}}}\n"
-        "predicates: dirl_cli.predicates.rooms\n"
+        "predicates: dirl_cli.envs.rooms.predicates\n"
     )
 
 

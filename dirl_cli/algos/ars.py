@@ -166,6 +166,11 @@ class ARSConfig(ARSUpdate):
         """ARS iterations that spend ``episodes`` training rollouts."""
         return max(1, episodes // (2 * self.directions))
 
+    def episodes_per_iteration(self) -> int:
+        """Training rollouts of one iteration: 2 x directions (the learner seam's
+        :class:`~dirl_cli.algos.base.IterationUnit`)."""
+        return 2 * int(self.directions)
+
 
 class RunningStat:
     """Per-coordinate mean and variance of a stream of batches (Chan et al.'s merge)."""
@@ -281,7 +286,10 @@ def _policy(params: list[np.ndarray], mean, std, low, high, head: str = "box") -
 def policy_head(sim) -> str:
     """The policy head a simulator asks for (its ``policy_head``; ``box`` when it names none,
     see :data:`dirl_cli.algos.nets.HEADS`)."""
-    return str(getattr(sim, "policy_head", "box"))
+    from dirl_cli.envs.abilities import PolicyHead, get
+
+    head = get(sim, PolicyHead)
+    return "box" if head is None else str(head.policy_head)
 
 
 def evaluate_success(

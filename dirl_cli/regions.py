@@ -38,7 +38,7 @@ class RegionReport:
 
 def empty_regions(task: Any) -> RegionReport | None:
     """The vertex regions of ``task``'s graph that no state satisfies, or None where the
-    world cannot decide emptiness (it has no :class:`RegionEmptiness`)."""
+    world cannot decide emptiness (it has no :class:`~dirl_cli.envs.abilities.RegionEmptiness`)."""
     from dirl_cli.envs.abilities import RegionEmptiness, get
 
     emptiness = get(task, RegionEmptiness)

@@ -1,6 +1,6 @@
 """A single rooms world as a gymnasium environment (imports gymnasium; import it lazily).
 
-The batched simulator the learners use is :class:`dirl_cli.envs.rooms.RoomsSim`; this class
+The batched simulator the learners use is :class:`dirl_cli.envs.rooms.sim.RoomsSim`; this class
 is for users and tools that expect the gymnasium API. It has no reward and never ends an
 episode on its own: dirl's edges and horizons decide that. Nothing is registered with
 gymnasium's registry; build it directly, or with :func:`make_env`.

@@ -2,7 +2,7 @@
 
 ``dirl show`` prints :func:`rooms_map`; pictures are in :mod:`dirl_cli.worldplot`. Pure
 geometry from the env definition: no simulator is built, numpy only through
-:class:`~dirl_cli.envs.rooms.RoomsWorld`.
+:class:`~dirl_cli.envs.rooms.sim.RoomsWorld`.
 """
 
 from __future__ import annotations

@@ -236,3 +236,148 @@ class RunSaver(TrainCallback):
         """The resolved task and env files, written when a run directory is created."""
         ck.atomic_write_text(self.path(layout.TASK), task_yaml)
         ck.atomic_write_text(self.path(layout.ENV), env_yaml)
+
+
+TENSORBOARD_MODULE = "tensorboard"
+"""The module that brings the event writer (the ``tensorboard`` extra); it imports no torch."""
+
+
+def numbers(row: dict[str, Any]) -> dict[str, float]:
+    """The scalars of a log or curve row as TensorBoard shows them: every number but the
+    x-axis (``env_steps``) and a row's constant ``iterations``; an interval ``[lo, hi]``
+    as ``key/low`` and ``key/high``; flags (booleans) and text left out."""
+    out: dict[str, float] = {}
+    for k, v in row.items():
+        if k in ("env_steps", "iterations") or isinstance(v, bool):
+            continue
+        if isinstance(v, (int, float)):
+            out[k] = float(v)
+        elif (
+            isinstance(v, (list, tuple))
+            and len(v) == 2
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
+        ):
+            out[f"{k}/low"], out[f"{k}/high"] = float(v[0]), float(v[1])
+    return out
+
+
+def edge_tag(edge: Edge) -> str:
+    """The TensorBoard group of one DiRL edge's learner curves."""
+    return f"edge u{edge.src}->u{edge.dst}"
+
+
+def edge_log_steps(rec: EdgeRecord, log: list[dict[str, Any]]) -> list[int]:
+    """The x of each row of an edge's log: its env steps, after the env steps of the
+    attempts before it (a retried edge's log is its attempts' logs one after another, each
+    counting from 0), so an edge's curve runs forward."""
+    bounds, offsets, done, spent = [], [], 0, 0
+    for r in rec.retries:
+        done += int(r["iterations"])
+        bounds.append(done)
+        offsets.append(spent)
+        spent += int(r["env_steps"])
+    steps = []
+    for i, row in enumerate(log):
+        attempt = next((a for a, b in enumerate(bounds) if i < b), len(bounds))
+        base = offsets[attempt] if attempt < len(offsets) else spent
+        steps.append(base + int(row.get("env_steps", 0)))
+    return steps
+
+
+class TensorBoardWriter(TrainCallback):
+    """Writes a run's curves as TensorBoard event files in ``logdir`` while it trains
+    (``dirl train --tensorboard DIR``: ``logdir`` is ``DIR/<run name>``), env steps on x:
+
+    * ``edge uS->uD/<field>``: each learner log row of a DiRL (or R-avi) edge, as its
+      iterations happen (the rows of ``logs/<edge>.jsonl``: success_rate, mean_return,
+      closest, sigma_r, ...), x the edge's own env steps;
+    * ``search/edge uS->uD`` (with ``/low``, ``/high``): each edge's estimate and 95%
+      interval when the search learns it, and ``search/vertex uN``: the estimate of the
+      best path to a vertex when the search pops it, x the run's env steps so far;
+      ``search/path``: the chosen path's lower bound when the search ends;
+    * ``curve/<field>``: each row of ``curve.jsonl`` (every method: the judged success,
+      its interval, episodes, ...), x the row's env steps.
+
+    The writer is the ``tensorboard`` package's own (no torch, no TensorFlow); the caller
+    checks the extra is installed first (:func:`dirl_cli.extras.missing`).
+    """
+
+    def __init__(self, logdir: Path):
+        from tensorboard.compat.proto import event_pb2, summary_pb2
+        from tensorboard.summary.writer.event_file_writer import EventFileWriter
+
+        self.logdir = Path(logdir)
+        self.logdir.mkdir(parents=True, exist_ok=True)
+        self._event, self._summary = event_pb2.Event, summary_pb2.Summary
+        self._w = EventFileWriter(str(self.logdir), flush_secs=5)
+        self.steps = 0  # the run's env steps at its last checkpoint
+        self.written: dict[str, int] = {}  # edge key -> log rows written
+        self.live: dict[str, int] = {}  # edge key -> rows written live in the current attempt
+        self.offset: dict[str, int] = {}  # edge key -> env steps of its earlier attempts
+        self.closed = False
+        import atexit
+
+        atexit.register(self.close)  # an interrupted run keeps what it wrote
+
+    def scalars(self, values: dict[str, float], step: int) -> None:
+        import time
+
+        s = self._summary(
+            value=[self._summary.Value(tag=t, simple_value=v) for t, v in values.items()]
+        )
+        self._w.add_event(self._event(wall_time=time.time(), step=int(step), summary=s))
+
+    def on_edge_start(self, edge, budget, cached):
+        self.live[edge.key] = 0
+
+    def on_iteration(self, edge, info):
+        step = self.offset.get(edge.key, 0) + int(info.get("env_steps", 0))
+        tag = edge_tag(edge)
+        self.scalars({f"{tag}/{k}": v for k, v in numbers(info).items()}, step)
+        self.live[edge.key] = self.live.get(edge.key, 0) + 1
+        self.written[edge.key] = self.written.get(edge.key, 0) + 1
+
+    def on_edge_trained(self, edge, rec, files):
+        # rows not heard live: trained in a worker, read from the edge store, or an earlier
+        # attempt trained before a resume
+        before = len(files.log) - self.live.get(edge.key, 0)
+        first = self.written.get(edge.key, 0) - self.live.get(edge.key, 0)
+        steps = edge_log_steps(rec, files.log)
+        tag = edge_tag(edge)
+        for i in range(max(first, 0), before):
+            self.scalars({f"{tag}/{k}": v for k, v in numbers(files.log[i]).items()}, steps[i])
+        self.written[edge.key] = len(files.log)
+        self.live[edge.key] = 0
+
+    def on_checkpoint(self, manifest):
+        self.steps = int(manifest.total_env_steps or 0)
+        if manifest.status == "complete" and manifest.path_lower_bound is not None:
+            self.scalars({"search/path": float(manifest.path_lower_bound)}, self.steps)
+
+    def on_vertex(self, u, cost, queue):
+        import math
+
+        prob = math.exp(-cost) if math.isfinite(cost) else 0.0
+        self.scalars({f"search/vertex u{u}": prob}, self.steps)
+
+    def on_edge_end(self, edge, record):
+        self.offset[edge.key] = int(record.env_steps)
+        tag = f"search/{edge_tag(edge)}"
+        lo, hi = record.ci95
+        self.scalars(
+            {tag: float(record.estimate), f"{tag}/low": float(lo), f"{tag}/high": float(hi)},
+            self.steps,
+        )
+        self._w.flush()
+
+    def on_curve(self, row):
+        self.scalars({f"curve/{k}": v for k, v in numbers(row).items()}, int(row["env_steps"]))
+        self._w.flush()
+
+    def on_finish(self, manifest):
+        self.close()
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self._w.close()

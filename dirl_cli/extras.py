@@ -1,7 +1,8 @@
 """Optional extras: whether one is importable, and the one line saying how to get it.
 
 The core install leaves out matplotlib (``plot``: pictures), onnx (``onnx``: ONNX export),
-ray (``ray``: the Ray sweep backend) and mujoco with gymnasium-robotics (``fetch``: the
+ray (``ray``: the Ray sweep backend), tensorboard (``tensorboard``: ``--tensorboard``
+event files) and mujoco with gymnasium-robotics (``fetch``: the
 Fetch arm). A command that needs one asks :func:`missing` before it does anything, and
 either refuses in one line (the user asked for that extra's output) or skips the part
 that needs it with a note (plots at the end of ``dirl sweep`` and ``dirl compare``).
@@ -19,6 +20,7 @@ EXTRA_OF = {
     "ray": "ray",
     "mujoco": "fetch",
     "gymnasium_robotics": "fetch",
+    "tensorboard": "tensorboard",
 }
 """The pip extra that brings each optional module."""
 
@@ -49,3 +51,13 @@ def plots_skipped(what: str = "plots") -> str | None:
     if not gone:
         return None
     return f"{what} skipped: matplotlib is not installed; {install_hint(gone)} draws them"
+
+
+def require(what: str, *modules: str) -> None:
+    """Refuse ``what`` in one line (a :class:`~dirl_cli.errors.UsageError`) when one of
+    ``modules`` is not installed, naming the extra that brings it."""
+    gone = missing(*modules)
+    if gone:
+        from dirl_cli.errors import UsageError
+
+        raise UsageError(f"{what} needs {', '.join(gone)}: {install_hint(gone)}")

@@ -93,6 +93,16 @@ NoStore = Annotated[
     bool, typer.Option("--no-store", help="Use no edge store: train every edge.")
 ]
 
+TensorBoardDir = Annotated[
+    Path | None,
+    typer.Option(
+        "--tensorboard",
+        help="Also write the run's curves as TensorBoard event files in DIR/<run name> while "
+        'it trains (`tensorboard --logdir DIR`; needs pip install "dirl[tensorboard]").',
+        show_default=False,
+    ),
+]
+
 
 def add_store_options(p) -> None:
     """``--store DIR`` and ``--no-store`` on an argparse parser (``dirl sweep``, ``dirl compare``)."""

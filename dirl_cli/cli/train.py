@@ -13,6 +13,7 @@ import typer
 from dirl_cli.cli.common import (
     NoStore,
     StoreDir,
+    TensorBoardDir,
     TrustCode,
     console,
     edge_store,
@@ -244,6 +245,7 @@ def register(app: typer.Typer) -> None:
         store: StoreDir = None,
         no_store: NoStore = False,
         trust_code: TrustCode = False,
+        tensorboard: TensorBoardDir = None,
     ) -> None:
         """Learn a policy for a task with its method (train.method, default dirl) and save it in a run directory."""
         import signal
@@ -256,6 +258,10 @@ def register(app: typer.Typer) -> None:
 
         signal.signal(signal.SIGTERM, _on_term)
         progress = _Progress(quiet)
+        if tensorboard is not None:
+            from dirl_cli.extras import require
+
+            require("--tensorboard", "tensorboard")
         if resume is not None:
             if (
                 task_file is not None
@@ -279,7 +285,7 @@ def register(app: typer.Typer) -> None:
                 manifest = train(
                     run_dir=run_dir,
                     resume=True,
-                    callback=progress.cb,
+                    callback=_with_tensorboard(progress.cb, tensorboard, run_dir),
                     trust_code=trust_code,
                     workers=workers,
                     store=edges,
@@ -316,7 +322,13 @@ def register(app: typer.Typer) -> None:
             run_dir = out or default_run_dir(task)
             t0 = time.perf_counter()
             try:
-                manifest = train(task, run_dir, callback=progress.cb, workers=workers, store=edges)
+                manifest = train(
+                    task,
+                    run_dir,
+                    callback=_with_tensorboard(progress.cb, tensorboard, run_dir),
+                    workers=workers,
+                    store=edges,
+                )
             except KeyboardInterrupt:
                 progress.stop_bar()
                 err_console.print(
@@ -353,6 +365,16 @@ def register(app: typer.Typer) -> None:
         console.print(
             f"run saved in {run_dir}; next: dirl eval {run_dir}", markup=False, highlight=False
         )
+
+
+def _with_tensorboard(cb, logdir: Path | None, run_dir: Path):
+    """The progress callback, and a TensorBoard writer into ``logdir/<run name>`` when
+    ``--tensorboard`` was given."""
+    if logdir is None:
+        return cb
+    from dirl_cli.callbacks import CallbackList, TensorBoardWriter
+
+    return CallbackList([cb, TensorBoardWriter(Path(logdir) / Path(run_dir).resolve().name)])
 
 
 def _note_unused_workers(workers: int, method: str) -> None:

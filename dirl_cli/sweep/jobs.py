@@ -53,6 +53,9 @@ class Job:
     store: str | None = None
     """The edge store folder (absolute; a shared path on a Ray cluster) of a method that
     uses one (DiRL); None: none. Jobs that need the same edge train it once."""
+    tensorboard: str | None = None
+    """``--tensorboard DIR`` (absolute): the job writes its curves as TensorBoard event files
+    in ``DIR/<job id>`` while it trains; None: none."""
 
     @property
     def id(self) -> str:
@@ -102,6 +105,7 @@ def plan_jobs(
     workers: int = 1,
     env_steps: int | dict[str, int] | None = None,
     store: Path | str | None = None,
+    tensorboard: Path | str | None = None,
 ) -> list[Job]:
     """The grid task x method x budget x seed, in that order (each task file is loaded and
     checked first, so a bad file fails the sweep before any job starts). ``budgets`` None:
@@ -109,7 +113,8 @@ def plan_jobs(
     ``env_steps``: the budget in env steps of every method that has one (``env_steps`` in
     its settings: SPECTRL, TLTL, QRM, CRM, HRM, R-avi), one for all tasks or one per task
     label (a task left out keeps its method's own); the job's name then ends in
-    ``-b<steps>``. ``store``: the edge store folder of the jobs whose method uses one."""
+    ``-b<steps>``. ``store``: the edge store folder of the jobs whose method uses one.
+    ``tensorboard``: the folder every job writes its TensorBoard run into."""
     from dirl_cli.bind import task_graph
     from dirl_cli.config import load_task
     from dirl_cli.registry import method_entry
@@ -153,6 +158,11 @@ def plan_jobs(
                                 str(Path(store).expanduser().resolve())
                                 if store is not None and method_entry(method).edge_store
                                 else None
+                            ),
+                            tensorboard=(
+                                None
+                                if tensorboard is None
+                                else str(Path(tensorboard).expanduser().resolve())
                             ),
                         )
                     )
@@ -294,12 +304,19 @@ def _train_and_eval(job: Job, row: dict[str, Any]) -> None:
         from dirl_cli.store import EdgeStore
 
         store = EdgeStore(job.store)
+    cb = None
+    if job.tensorboard is not None:
+        from dirl_cli.callbacks import TensorBoardWriter
+
+        cb = TensorBoardWriter(Path(job.tensorboard) / job.id)
     t0 = time.perf_counter()
     try:
         if (run_dir / "manifest.json").exists():
             m = ck.read_manifest(run_dir)
             if not m.complete:
-                m = train(run_dir=run_dir, resume=True, workers=job.workers, store=store)
+                m = train(
+                    run_dir=run_dir, resume=True, workers=job.workers, store=store, callback=cb
+                )
         else:
             task = override(
                 load_task(job.task_file),
@@ -308,7 +325,11 @@ def _train_and_eval(job: Job, row: dict[str, Any]) -> None:
                 method=job.method,
             )
             m = train(
-                with_env_steps(task, job.env_steps), run_dir, workers=job.workers, store=store
+                with_env_steps(task, job.env_steps),
+                run_dir,
+                workers=job.workers,
+                store=store,
+                callback=cb,
             )
     except TrainingError as e:
         if not (run_dir / "manifest.json").exists():  # the method refused the task

@@ -308,9 +308,13 @@ def test_trains_and_evaluates_with_torch_unimportable(runs, method, tmp_path):
     (site / "sitecustomize.py").write_text(TORCH_BLOCKER)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(ROOT)])}
     run = tmp_path / "run"
-    for args in (["train", r.task_file, "--out", run, "-q"], ["eval", run, "--episodes", "3"]):
+    from importlib.util import find_spec
+
+    tb = ["--tensorboard", tmp_path / "tb"] if find_spec("tensorboard") else []  # torch-free too
+    for args in (["train", r.task_file, "--out", run, "-q", *tb], ["eval", run, "--episodes", "3"]):
         p = subprocess.run(
             [sys.executable, "-c", RUN_CLI, *map(str, args)],
             capture_output=True, text=True, cwd=ROOT, env=env, timeout=300,
         )  # fmt: skip
         assert p.returncode == 0, p.stderr
+    assert not tb or list((tmp_path / "tb").rglob("events.out.tfevents.*"))

@@ -52,12 +52,3 @@ def plots_skipped(what: str = "plots") -> str | None:
         return None
     return f"{what} skipped: matplotlib is not installed; {install_hint(gone)} draws them"
 
-
-def require(what: str, *modules: str) -> None:
-    """Refuse ``what`` in one line (a :class:`~dirl_cli.errors.UsageError`) when one of
-    ``modules`` is not installed, naming the extra that brings it."""
-    gone = missing(*modules)
-    if gone:
-        from dirl_cli.errors import UsageError
-
-        raise UsageError(f"{what} needs {', '.join(gone)}: {install_hint(gone)}")

@@ -18,6 +18,7 @@ from dirl_cli.cli.common import (
     console,
     edge_store,
     err_console,
+    need_extra,
     say_imports,
 )
 from dirl_cli.errors import UsageError, sanitize
@@ -259,9 +260,7 @@ def register(app: typer.Typer) -> None:
         signal.signal(signal.SIGTERM, _on_term)
         progress = _Progress(quiet)
         if tensorboard is not None:
-            from dirl_cli.extras import require
-
-            require("--tensorboard", "tensorboard")
+            need_extra("tensorboard", "tensorboard", "--tensorboard")
         if resume is not None:
             if (
                 task_file is not None

@@ -1,0 +1,40 @@
+"""``dirl report RUN``: one self-contained HTML page of a run, or of a compare or sweep folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from dirl_cli.cli.common import TrustCode, console, need_extra
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("report")
+    def report_cmd(
+        source: Annotated[
+            Path,
+            typer.Argument(
+                help="A run directory (`dirl train`), or a `dirl compare` / `dirl sweep` folder."
+            ),
+        ],
+        out: Annotated[
+            Path | None,
+            typer.Option("--out", "-o", help="The HTML file (default: SOURCE/report.html)."),
+        ] = None,
+        trust_code: TrustCode = False,
+    ) -> None:
+        """Write one HTML page that opens offline: spec, graph with estimates, learning curves, rollouts on the world, settings and provenance (docs/report.md)."""
+        from dirl_cli.errors import DirlError, UsageError
+
+        if not source.is_dir():
+            raise DirlError(f"{source}: not a run directory or a compare/sweep folder")
+        need_extra("matplotlib", "plot", "dirl report")
+        target = out if out is not None else source / "report.html"
+        if target.suffix.lower() not in (".html", ".htm"):
+            raise UsageError(f"{target}: --out needs an .html file name")
+        from dirl_cli.report import write_report
+
+        write_report(source, target, trust_code=trust_code)
+        console.print(f"wrote {target}", markup=False, highlight=False)

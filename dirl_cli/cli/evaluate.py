@@ -99,6 +99,14 @@ def register(app: typer.Typer) -> None:
         plot: Annotated[
             Path | None, typer.Option("--plot", help="Draw sample trajectories to a PNG.")
         ] = None,
+        video: Annotated[
+            Path | None,
+            typer.Option(
+                "--video",
+                help="Animate sample rollouts on the world's picture to a GIF (rooms; "
+                "gymnasium worlds with `plot:` coordinates).",
+            ),
+        ] = None,
         fresh: Annotated[
             bool,
             typer.Option(
@@ -119,6 +127,10 @@ def register(app: typer.Typer) -> None:
             raise UsageError(f"{plot}: --plot needs a .png, .svg or .pdf file name")
         if plot is not None:
             need_extra("matplotlib", "plot", "--plot")
+        if video is not None and video.suffix.lower() != ".gif":
+            raise UsageError(f"{video}: --video needs a .gif file name")
+        if video is not None:
+            need_extra("matplotlib", "plot", "--video")
         try:
             run = load_run(run_dir, trust_code=trust_code)
         except DirlError as e:
@@ -131,8 +143,13 @@ def register(app: typer.Typer) -> None:
                 from dirl_cli.plots import check_plottable
 
                 check_plottable(run)  # before any rollout
+            if video is not None:
+                from dirl_cli.plots.video import check_animatable
+
+                check_animatable(run)
+            keep = plot is not None or video is not None
             res = None
-            if not fresh and plot is None:
+            if not fresh and not keep:
                 from dirl_cli.evaluate import default_horizon
                 from dirl_cli.judged_at_training import reused
 
@@ -148,7 +165,7 @@ def register(app: typer.Typer) -> None:
                         markup=False,
                         highlight=False,
                     )
-                res = evaluate(run, n, seed, horizon, keep=plot is not None)
+                res = evaluate(run, n, seed, horizon, keep=keep)
             data = summary(run, res)
             data["reused_from_training"] = bool(res.extra.get("reused"))
             training = _training_bound(run)
@@ -159,6 +176,11 @@ def register(app: typer.Typer) -> None:
 
                 plot_run(run, res, plot)
                 data["plot"] = str(plot)
+            if video is not None:
+                from dirl_cli.plots.video import write_video
+
+                write_video(run, res, video)
+                data["video"] = str(video)
         except DirlError as e:
             if as_json and not isinstance(e, UsageError):
                 _json_error(run_dir, e)
@@ -176,3 +198,5 @@ def register(app: typer.Typer) -> None:
             )
         if plot is not None:
             console.print(f"wrote {plot}")
+        if video is not None:
+            console.print(f"wrote {video}")

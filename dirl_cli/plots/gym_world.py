@@ -2,8 +2,9 @@
 
 ``plot: {x: x, y: y}`` names the coordinates (names from ``observation:``, or positions).
 Trajectories are drawn on them, coloured by path edge; the regions of declared atoms
-(``atoms:``) that are balls or boxes over exactly those two coordinates are drawn too (a
-box over one of them as a band). Without ``plot:`` there is nothing to draw on, which
+(``atoms:``) that are balls, boxes or half-spaces over those two coordinates are drawn too (a
+box over one of them as a band; a half-space clipped to the drawn range, which covers the
+start states, the trajectories and every region's boundary). Without ``plot:`` there is nothing to draw on, which
 :func:`axes` says in one line before anything is rolled out.
 """
 
@@ -60,15 +61,48 @@ def _regions(envdef: GymnasiumEnvDef, names: list[str], atoms: Iterable[Any], ix
                     k = 0 if d == ix else 1
                     lo[k], hi[k] = low, high
                 out.append((label, "box", lo, hi))
+            elif kind == "halfspace" and set(dims) <= {ix, iy}:
+                normal = [0.0, 0.0]
+                for d, w in zip(dims, sh[2], strict=True):
+                    normal[0 if d == ix else 1] += float(w)
+                if any(normal):
+                    out.append((label, "halfspace", normal, float(sh[3])))
     return out
 
 
+def clip_halfplane(
+    limits: tuple[tuple[float, float], tuple[float, float]], normal: Sequence[float], offset: float
+) -> np.ndarray:
+    """The corners of the drawn rectangle ``limits`` cut to ``normal . p >= offset``
+    (Sutherland-Hodgman against one line); an empty (0, 2) array when none of it is."""
+    (x0, x1), (y0, y1) = limits
+    poly = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+    n = np.asarray(normal, dtype=float)
+    out = []
+    for i, p in enumerate(poly):
+        q = poly[(i + 1) % len(poly)]
+        fp, fq = float(n @ p) - offset, float(n @ q) - offset
+        if fp >= 0:
+            out.append(p)
+        if (fp > 0 and fq < 0) or (fp < 0 and fq > 0):  # a corner on the line is kept once
+            t = fp / (fp - fq)
+            out.append((p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])))
+    return np.asarray(out, dtype=float).reshape(-1, 2)
+
+
 def _draw(ax, regions, limits) -> None:
-    from matplotlib.patches import Circle, Rectangle
+    from matplotlib.patches import Circle, Polygon, Rectangle
 
     (x0, x1), (y0, y1) = limits
     for label, kind, a, b in regions:
-        if kind == "ball":
+        if kind == "halfspace":
+            corners = clip_halfplane(limits, a, b)
+            if len(corners) >= 3:
+                ax.add_patch(Polygon(corners, closed=True, facecolor="#2ca02c", alpha=0.15,
+                                     edgecolor="#2ca02c", hatch="//"))  # fmt: skip
+                cx, cy = corners.mean(axis=0)
+                ax.annotate(label, (cx, cy), fontsize=7, ha="center")
+        elif kind == "ball":
             ax.add_patch(Circle(tuple(a), b, color="#2ca02c", alpha=0.25))
             ax.annotate(label, tuple(a), fontsize=7, ha="center", va="center")
         else:
@@ -83,7 +117,18 @@ def _draw(ax, regions, limits) -> None:
 def _limits(points: np.ndarray, regions) -> tuple[tuple[float, float], tuple[float, float]]:
     xs, ys = list(points[:, 0]), list(points[:, 1])
     for _, kind, a, b in regions:
-        if kind == "ball":
+        if kind == "halfspace":  # the boundary line near the points, so both sides show
+            n = np.asarray(a, dtype=float)
+            c = np.array([np.mean(points[:, 0]), np.mean(points[:, 1])])
+            foot = c - (float(n @ c) - b) / float(n @ n) * n
+            if n[1] == 0:  # a vertical boundary: only its x matters
+                xs.append(foot[0])
+            elif n[0] == 0:
+                ys.append(foot[1])
+            else:
+                xs.append(foot[0])
+                ys.append(foot[1])
+        elif kind == "ball":
             xs += [a[0] - b, a[0] + b]
             ys += [a[1] - b, a[1] + b]
         else:

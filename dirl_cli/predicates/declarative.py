@@ -239,8 +239,8 @@ def _describe(form: dict[str, Any]) -> str:
 
 def shapes(value: Any, names: Sequence[str], name: str, args: Sequence[Any]) -> list[tuple]:
     """The regions atom ``name(args)`` is made of, for pictures: ``("ball", dims, center,
-    radius)`` and ``("box", dims, low, high)`` (dims as positions) of its form and of the
-    members of an ``all``/``any``; none for half-spaces and negations."""
+    radius)``, ``("box", dims, low, high)`` and ``("halfspace", dims, normal, offset)`` (dims
+    as positions) of its form and of the members of an ``all``/``any``; none for negations."""
     if not isinstance(value, dict) or name not in value:
         return []
     ((n, params, _, form),) = list(_entries({name: value[name]}))
@@ -262,6 +262,10 @@ def shapes(value: Any, names: Sequence[str], name: str, args: Sequence[Any]) -> 
             dims = comp.dims(v["dims"], where)
             low = comp.numbers(v["low"], len(dims), values, where)
             out.append(("box", dims, low, comp.numbers(v["high"], len(dims), values, where)))
+        elif f == "halfspace":
+            dims = comp.dims(v["dims"], where)
+            normal = comp.numbers(v["normal"], len(dims), values, where)
+            out.append(("halfspace", dims, normal, comp.number(v["offset"], values, where)))
 
     visit(form, (n,))
     return out

@@ -17,7 +17,7 @@ from dirl_cli.cli import app
 
 pytest.importorskip("tensorboard")
 
-from tensorboard.backend.event_processing.event_accumulator import (  # noqa: E402
+from tensorboard.backend.event_processing.event_accumulator import (
     EventAccumulator,
 )
 
@@ -109,3 +109,26 @@ def test_without_the_extra_one_line(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert e.value.code == 1 and err.count("\n") == 1, err
     assert 'pip install "dirl[tensorboard]"' in err and not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("command", ["sweep", "compare"])
+def test_sweep_and_compare_pass_it_to_every_job(tmp_path, command):
+    doc = {"env": str(ROOT / "envs" / "rooms9.yaml"), "spec": "reach(2, 0)", "name": "tbs",
+           "train": {"ars": {"directions": 4, "top": 2}, **TINY["dirl"]},
+           "eval": {"episodes": 5}, "seed": 1}  # fmt: skip
+    task = tmp_path / "task.yaml"
+    task.write_text(yaml.safe_dump(doc, sort_keys=False))
+    out, tb = tmp_path / "out", tmp_path / "tb"
+    try:
+        app([command, str(task), "--seeds", "0,1", "--out", str(out), "--backend", "serial",
+             "--no-store", "-q", "--tensorboard", str(tb), "--methods", "dirl"])  # fmt: skip
+    except SystemExit as e:
+        assert e.code in (0, None)
+    runs = sorted(p.name for p in (out / "runs").iterdir())
+    assert len(runs) == 2 and sorted(p.name for p in tb.iterdir()) == runs
+    for name in runs:
+        acc = EventAccumulator(str(tb / name))
+        acc.Reload()
+        rows = curve_rows(out / "runs" / name)
+        got = [(e.step, e.value) for e in acc.Scalars("curve/success")]
+        assert got == [(r["env_steps"], f32(r["success"])) for r in rows]

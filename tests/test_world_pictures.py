@@ -39,8 +39,8 @@ def test_clip_halfplane():
 def test_halfspace_atoms_are_regions_and_the_axes_cover_them():
     from dirl_cli.envfile import load_env_file as load_env
     from dirl_cli.plots.gym_world import _limits, _regions, axes
-    from dirl_cli.spec.parser import parse_spec as parse
     from dirl_cli.spec.ast import atoms
+    from dirl_cli.spec.parser import parse_spec as parse
 
     env = load_env(ROOT / "envs" / "mountaincar.yaml")
     ix, iy, names = axes(env)

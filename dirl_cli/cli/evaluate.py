@@ -76,6 +76,33 @@ def _print_summary(name: str, data: dict) -> None:
     console.print(f"training used {data['train_env_steps']:,} env steps")
 
 
+def _check_pictures(plot: Path | None, video: Path | None) -> None:
+    """--plot and --video: their file names, and the plot extra (before the run is read)."""
+    if plot is not None and plot.suffix.lower() not in (".png", ".svg", ".pdf"):
+        raise UsageError(f"{plot}: --plot needs a .png, .svg or .pdf file name")
+    if plot is not None:
+        need_extra("matplotlib", "plot", "--plot")
+    if video is not None and video.suffix.lower() != ".gif":
+        raise UsageError(f"{video}: --video needs a .gif file name")
+    if video is not None:
+        need_extra("matplotlib", "plot", "--video")
+
+
+def _check_animatable(run, video: Path | None) -> None:
+    if video is not None:
+        from dirl_cli.plots.video import check_animatable
+
+        check_animatable(run)  # before any rollout
+
+
+def _write_video(run, res, video: Path | None, data: dict) -> None:
+    if video is not None:
+        from dirl_cli.plots.video import write_video
+
+        write_video(run, res, video)
+        data["video"] = str(video)
+
+
 def register(app: typer.Typer) -> None:
     @app.command("eval")
     def eval_cmd(
@@ -123,14 +150,7 @@ def register(app: typer.Typer) -> None:
             raise UsageError("--seed must be a non-negative integer")
         if horizon is not None and horizon < 1:
             raise UsageError("--horizon must be at least 1")
-        if plot is not None and plot.suffix.lower() not in (".png", ".svg", ".pdf"):
-            raise UsageError(f"{plot}: --plot needs a .png, .svg or .pdf file name")
-        if plot is not None:
-            need_extra("matplotlib", "plot", "--plot")
-        if video is not None and video.suffix.lower() != ".gif":
-            raise UsageError(f"{video}: --video needs a .gif file name")
-        if video is not None:
-            need_extra("matplotlib", "plot", "--video")
+        _check_pictures(plot, video)
         try:
             run = load_run(run_dir, trust_code=trust_code)
         except DirlError as e:
@@ -143,10 +163,7 @@ def register(app: typer.Typer) -> None:
                 from dirl_cli.plots import check_plottable
 
                 check_plottable(run)  # before any rollout
-            if video is not None:
-                from dirl_cli.plots.video import check_animatable
-
-                check_animatable(run)
+            _check_animatable(run, video)
             keep = plot is not None or video is not None
             res = None
             if not fresh and not keep:
@@ -176,11 +193,7 @@ def register(app: typer.Typer) -> None:
 
                 plot_run(run, res, plot)
                 data["plot"] = str(plot)
-            if video is not None:
-                from dirl_cli.plots.video import write_video
-
-                write_video(run, res, video)
-                data["video"] = str(video)
+            _write_video(run, res, video, data)
         except DirlError as e:
             if as_json and not isinstance(e, UsageError):
                 _json_error(run_dir, e)

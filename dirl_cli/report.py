@@ -206,14 +206,15 @@ def _edge_curves(run_dir: Path, record: Any) -> str:
             log = _jsonl(layout.run_path(run_dir, rec.log))
         except (OSError, ValueError):
             log = []
-        x = [r.get("env_steps", 0) for r in log]
+        log = [r for r in log if _num(r.get("env_steps")) is not None]
+        x = [r["env_steps"] for r in log]
         for field, style in (("success_rate", "-"), ("check_success", "o")):
             pts = [(a, _num(r.get(field))) for a, r in zip(x, log, strict=True)]
             pts = [(a, b) for a, b in pts if b is not None]
             if pts:
                 ax.plot(*zip(*pts, strict=True), style, label=field, markersize=3)
         ax.set_ylim(-0.05, 1.05)
-        ax.set_title(f"u{rec.src} -> u{rec.dst}: {rec.target}"[:60], fontsize=8)
+        ax.set_title(f"u{rec.src} -> u{rec.dst}: {rec.target}"[:60], fontsize=8, parse_math=False)
         ax.set_xlabel("env steps (edge)", fontsize=7)
         ax.tick_params(labelsize=7)
         closest = [(a, _num(r.get("closest"))) for a, r in zip(x, log, strict=True)]
@@ -231,9 +232,7 @@ def _edge_curves(run_dir: Path, record: Any) -> str:
 def _run_curve(rows: list[dict[str, Any]]) -> str:
     """The run's learning curve (``curve.jsonl``): judged success with its interval
     against env steps."""
-    pts = [(r["env_steps"], r["success"], *r["ci95"]) for r in rows
-           if _num(r.get("env_steps")) is not None and _num(r.get("success")) is not None
-           and isinstance(r.get("ci95"), list) and len(r["ci95"]) == 2]  # fmt: skip
+    pts = [(r["env_steps"], r["success"], *r["ci95"]) for r in rows if _judged_row(r)]
     if not pts:
         return ""
     fig = _figure((6, 3))
@@ -254,12 +253,12 @@ def _trajectories(run_dir: Path, trust_code: bool) -> str:
     import tempfile
 
     from dirl_cli.errors import DirlError
-    from dirl_cli.evaluate import evaluate, load_run
+    from dirl_cli.evaluate import IncompleteRunError, evaluate, load_run
     from dirl_cli.plots import check_plottable, plot_run
 
-    try:
+    try:  # a damaged run is an error (one line), as in every command that opens a run
         run = load_run(run_dir, trust_code=trust_code)
-    except DirlError as e:
+    except IncompleteRunError as e:
         return f'<p class="note">no rollouts: {esc(str(e).splitlines()[0])}</p>'
     try:
         check_plottable(run)
@@ -279,6 +278,15 @@ def _trajectories(run_dir: Path, trust_code: bool) -> str:
     )
 
 
+def _judged_row(row: dict[str, Any]) -> bool:
+    """Whether a curve row has the numbers the summary shows."""
+    ci = row.get("ci95")
+    return (
+        all(_num(row.get(k)) is not None for k in ("success", "episodes", "env_steps"))
+        and isinstance(ci, list) and len(ci) == 2 and all(_num(x) is not None for x in ci)
+    )  # fmt: skip
+
+
 def run_report(run_dir: Path, trust_code: bool = False) -> str:
     """The HTML page of one run directory."""
     from dirl_cli import checkpoint as ck
@@ -291,7 +299,7 @@ def run_report(run_dir: Path, trust_code: bool = False) -> str:
     layout.check_paths(run_dir, method_entry(m.method).folders)
     curve_path = layout.run_path(run_dir, layout.CURVE)
     curve = _jsonl(curve_path) if curve_path.is_file() else []
-    judged = curve[-1] if curve else None
+    judged = curve[-1] if curve and _judged_row(curve[-1]) else None
     sections = []
     summary = [
         ("method", m.method), ("status", m.status), ("seed", m.seed),
@@ -301,7 +309,7 @@ def run_report(run_dir: Path, trust_code: bool = False) -> str:
         summary.append(("chosen path", " -> ".join(f"u{u}" for u in m.path)))
     if m.path_lower_bound is not None:
         summary.append(("path estimate (lower bound)", f"{m.path_lower_bound:.4f}"))
-    if judged is not None and isinstance(judged.get("ci95"), list):
+    if judged is not None:
         lo, hi = judged["ci95"]
         wins = round(float(judged["success"]) * float(judged["episodes"]))
         summary.append((

@@ -121,6 +121,28 @@ def test_headless_chromium_loads_every_section_under_2s(pages, page, expected, t
     assert len(colours) > 50  # text, tables and pictures drawn, not a blank page
 
 
+def test_a_damaged_run_is_one_line_and_an_interrupted_one_a_page(pages, tmp_path, capsys):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(pages["dirl"].parent / "run-dirl", run)
+    weights = next((run / "edges").iterdir())
+    weights.write_bytes(weights.read_bytes()[:-8])
+    with pytest.raises(SystemExit) as e:
+        app(["report", str(run)])
+    err = capsys.readouterr().err
+    assert e.value.code == 1 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert not (run / "report.html").exists()
+    stopped = tmp_path / "stopped"
+    shutil.copytree(pages["dirl"].parent / "run-dirl", stopped)
+    m = json.loads((stopped / "manifest.json").read_text())
+    m["status"] = "interrupted"
+    (stopped / "manifest.json").write_text(json.dumps(m))
+    dirl("report", stopped)
+    text = (stopped / "report.html").read_text()
+    assert sections(text) == list(RUN_SECTIONS) and "no rollouts:" in text
+
+
 def test_not_a_run_is_one_line(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         app(["report", str(tmp_path / "nothing")])

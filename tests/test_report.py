@@ -1,5 +1,5 @@
 """``dirl report``: one self-contained HTML page per run (DiRL, a baseline without edges)
-and per ``dirl compare`` folder; every string from the run escaped; and, where Debian's
+and per ``dirl compare`` and ``dirl sweep`` folder; every string from the run escaped; and, where Debian's
 Chromium is installed (/usr/bin/chromium), the page loaded headless: every section in
 the DOM, no request leaves the page, load under 2 s, a screenshot that is not blank."""
 
@@ -61,6 +61,10 @@ def pages(tmp_path_factory) -> dict[str, Path]:
          "--no-store", "--backend", "serial", "-q")  # fmt: skip
     dirl("report", cmp)
     out["compare"] = cmp / "report.html"
+    sweep = base / "sweep"
+    dirl("sweep", task, "--seeds", "0", "--out", sweep, "--no-store", "--backend", "serial", "-q")
+    dirl("report", sweep, "-o", base / "sweep.html")
+    out["sweep"] = base / "sweep.html"
     return out
 
 
@@ -70,6 +74,7 @@ def sections(text: str) -> list[str]:
 
 @pytest.mark.parametrize(("page", "expected"), [
     ("dirl", RUN_SECTIONS), ("qrm", RUN_SECTIONS), ("compare", FOLDER_SECTIONS),
+    ("sweep", FOLDER_SECTIONS),
 ])  # fmt: skip
 def test_page_is_self_contained_with_every_section(pages, page, expected):
     text = pages[page].read_text()
@@ -100,6 +105,7 @@ def test_compare_page_has_the_results_table(pages):
 @pytest.mark.skipif(not CHROMIUM.exists(), reason="no /usr/bin/chromium (apt-get install chromium)")
 @pytest.mark.parametrize(("page", "expected"), [
     ("dirl", RUN_SECTIONS), ("qrm", RUN_SECTIONS), ("compare", FOLDER_SECTIONS),
+    ("sweep", FOLDER_SECTIONS),
 ])  # fmt: skip
 def test_headless_chromium_loads_every_section_under_2s(pages, page, expected, tmp_path):
     flags = ["--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",

@@ -98,7 +98,9 @@ def test_video_of_a_rooms_run(rooms_run, tmp_path):
         horizon = default_horizon(run)
     finally:
         run.close()
-    assert 10 < len(fs) <= min(horizon + 1, 200)  # a frame a step, up to the longest rollout
+    from dirl_cli.plots.video import MAX_FRAMES
+
+    assert 10 < len(fs) <= min(horizon + 1, MAX_FRAMES + 1)  # up to the longest rollout
     assert not np.array_equal(fs[0], fs[-1])  # the rollouts move
 
 
@@ -115,12 +117,21 @@ def test_video_usage(rooms_run, tmp_path, capsys, name, err, monkeypatch):
     assert e.value.code == 1 and err in out and out.count("\n") == 1, out
 
 
-def test_fetch_is_not_animated_in_one_line():
-    from dirl_cli.envdefs import FetchEnvDef
+def test_frame_steps():
+    from dirl_cli.plots.video import frame_steps
+
+    assert frame_steps(5, 60) == [0, 1, 2, 3, 4]
+    assert frame_steps(370, 60) == list(range(0, 370, 7)) + [369]
+    assert frame_steps(1, 60) == [0]
+
+
+def test_a_world_without_a_picture_is_not_animated_in_one_line():
+    from dirl_cli.envdefs import GymnasiumEnvDef
     from dirl_cli.plots.video import check_animatable
 
-    run = SimpleNamespace(bound=SimpleNamespace(task=SimpleNamespace(env=FetchEnvDef())))
-    with pytest.raises(DirlError, match="not animated"):
+    env = GymnasiumEnvDef(name="acro", env_id="Acrobot-v1")  # no `plot:` coordinates
+    run = SimpleNamespace(bound=SimpleNamespace(task=SimpleNamespace(env=env)))
+    with pytest.raises(DirlError, match="--video draws a gymnasium world"):
         check_animatable(run)
 
 

@@ -89,6 +89,8 @@ class TrainProgress(TrainCallback):
         self.update_bar(edge, info)
 
     def on_edge_end(self, edge, rec):
+        from dirl_cli.algos.base import StopRule
+
         self.stop_bar()
         self.trained += edge.key not in self.seen
         self.from_store += edge.key not in self.seen and bool(rec.reused_env_steps)
@@ -111,7 +113,7 @@ class TrainProgress(TrainCallback):
         for r in rec.retries:
             n, why = r["attempt"] + 1, _one_line(r["stop"])
             self.say(f"  attempt {n}: {why}; retried with a fresh seed")
-        if rec.stop and (rec.retries or not rec.stop.startswith("passed")):
+        if rec.stop and (rec.retries or StopRule.of_record(rec) is not StopRule.PASSED_CHECK):
             whose = " (the record's)" if rec.reused_env_steps and not rec.retries else ""
             self.say(f"  learner{whose}: {_one_line(rec.stop)}")
 

@@ -162,7 +162,8 @@ def plot_run(run: Any, res: Any, idx: Sequence[int], labels: list[str], title: s
     ix, iy, names = axes(env)
     regions = _regions(env, names, atoms(run.bound.task.spec), ix, iy)
     pts = np.concatenate([res.trajectories[i, : int(res.lengths[i]) + 1][:, [ix, iy]] for i in idx])
-    lim = _limits(pts, regions)
+    whole = res.extra.get("plot_points")  # an animation's frame: the axes of the whole rollouts
+    lim = _limits(pts if whole is None else np.asarray(whole)[:, [ix, iy]], regions)
     fig = _figure()
     ax = fig.add_subplot()
     _draw(ax, regions, lim)

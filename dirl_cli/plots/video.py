@@ -1,120 +1,99 @@
 """``dirl eval --video FILE.gif``: an animation of sample rollouts on the world's picture.
 
-Each frame is the world's picture (the rooms map with its doors, obstacle and subgoals; a
-gymnasium world's ``plot:`` coordinates with its declared balls, boxes and half-spaces)
-with every sampled rollout drawn up to that step, its current state marked. Frames are
-drawn with matplotlib (Agg) and written as a looping GIF with Pillow, which matplotlib
-already depends on: the ``plot`` extra is all it needs. The Fetch arm is not animated (its
-picture is 3-D; MuJoCo's own off-screen rendering is not used).
+Each frame is the picture ``dirl eval --plot`` draws (the env kind's own ``plot_run``: the
+rooms map with its doors, obstacle and subgoals; a gymnasium world's ``plot:`` coordinates
+with its declared balls, boxes and half-spaces; Fetch's gripper and block paths in 3-D)
+of the sampled rollouts cut at that step, so the animation shows what the picture shows,
+through the same seam. A gymnasium world's axes are those of the whole rollouts in every
+frame. Frames are written as a looping GIF with Pillow, which matplotlib already depends
+on: the ``plot`` extra is all it needs. MuJoCo's own off-screen rendering is not used.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from dirl_cli.envdefs import GymnasiumEnvDef, RoomsEnvDef
 from dirl_cli.errors import DirlError
 
-MAX_FRAMES = 200
-"""Frames of one animation at most (a longer horizon is drawn every few steps)."""
-FPS = 10
+MAX_FRAMES = 60
+"""Frames of one animation at most (a longer rollout is drawn every few steps)."""
+FPS = 8
 SAMPLES = 8
-"""Rollouts animated (the first of ``dirl eval --plot``'s sample)."""
+"""Rollouts animated."""
+HOLD_MS = 2000
+"""How long the last frame (the rollouts' ends) stays before the loop starts again."""
 
 
 def check_animatable(run: Any) -> None:
-    """A one-line DirlError when :func:`write_video` cannot draw this run's world (said
-    before any rollout)."""
-    env = run.bound.task.env
-    if isinstance(env, RoomsEnvDef):
-        return
-    if isinstance(env, GymnasiumEnvDef):
-        from dirl_cli.plots.gym_world import axes
+    """A one-line DirlError when the run's world has no picture to animate on (said
+    before any rollout): the same check as ``--plot``'s."""
+    from dirl_cli.plots.trajectories import check_plottable
 
-        axes(env)  # a gymnasium world needs `plot:` coordinates
-        return
-    raise DirlError(
-        f"--video draws rooms worlds and gymnasium worlds with `plot:` coordinates; "
-        f"`{env.kind}` environments are not animated (use --plot for a picture)"
-    )
+    try:
+        check_plottable(run)
+    except DirlError as e:
+        raise DirlError(str(e).replace("--plot", "--video")) from None
 
 
-def _background(run: Any, ax: Any, points: np.ndarray):
-    """Draw the world on ``ax``; returns (xy of a state array (..., obs_dim), limits)."""
-    env = run.bound.task.env
-    if isinstance(env, RoomsEnvDef):
-        from dirl_cli.plots.rooms import draw_rooms
-        from dirl_cli.spec.ast import atoms
-
-        regions = []
-        for v in run.path[1:]:
-            for a in atoms(run.graph.region(v)):
-                if a.name == "reach" and len(a.args) == 2:
-                    regions.append((f"u{v}", (int(a.args[0]), int(a.args[1]))))
-        draw_rooms(ax, env, regions)
-        return (lambda s: s[..., :2][..., ::-1]), None  # rooms pictures plot (s1, s0)
-    from dirl_cli.plots.gym_world import _aspect, _draw, _limits, _regions, axes
-    from dirl_cli.spec.ast import atoms
-
-    ix, iy, names = axes(env)
-    regions = _regions(env, names, atoms(run.bound.task.spec), ix, iy)
-    lim = _limits(points[:, [ix, iy]], regions)
-    _draw(ax, regions, lim)
-    ax.set_xlim(*lim[0])
-    ax.set_ylim(*lim[1])
-    ax.set_xlabel(names[ix])
-    ax.set_ylabel(names[iy])
-    _aspect(ax, lim)
-    return (lambda s: s[..., [ix, iy]]), lim
+def frame_steps(longest: int, frames: int = MAX_FRAMES) -> list[int]:
+    """The steps drawn: every ``ceil(longest / frames)``-th state, the last one always."""
+    step = max(1, -(-longest // frames))
+    times = list(range(0, longest, step))
+    if not times or times[-1] != longest - 1:
+        times.append(longest - 1)
+    return times
 
 
 def write_video(run: Any, res: Any, out: Path, samples: int = SAMPLES) -> Path:
     """The first ``samples`` rollouts of ``res`` (kept trajectories) animated into the GIF
     ``out``; returns ``out``."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
     from PIL import Image
+
+    from dirl_cli.envs.registry import run_plotter
 
     if res.trajectories is None:
         raise DirlError("internal: evaluation kept no trajectories to animate")
     check_animatable(run)
+    plot = run_plotter(run.bound.task.env)
     idx = np.arange(min(samples, res.episodes))
-    lengths = [int(res.lengths[i]) + 1 for i in idx]
-    points = np.concatenate([res.trajectories[i, :n] for i, n in zip(idx, lengths, strict=True)])
-    fig = Figure(figsize=(6, 6), dpi=80)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    xy, _ = _background(run, ax, points)
+    labels = [f"edge {k}: {run.record.edges[k].target}" for k in run.path_edges]
+    if not labels:  # a method without a path of edges: one group of rollouts
+        labels = [f"{run.record.method} rollouts"]
     ok = res.extra.get("satisfied")
-    trajs = [xy(res.trajectories[i, :n]) for i, n in zip(idx, lengths, strict=True)]
-    lines = [ax.plot([], [], color=f"C{k % 10}", linewidth=1.2, zorder=5)[0] for k in range(len(idx))]
-    heads = [ax.plot([], [], "o", color=f"C{k % 10}", markersize=5, zorder=6)[0] for k in range(len(idx))]
-    horizon = max(lengths)
-    step = max(1, -(-horizon // MAX_FRAMES))
-    times = list(range(0, horizon, step))
-    if times[-1] != horizon - 1:
-        times.append(horizon - 1)
-    title = ax.set_title("", fontsize=9)
+    longest = int(res.lengths[idx].max()) + 1
+    whole = {**res.extra, "plot_points": _points(run, res, idx)}
     frames = []
-    for t in times:
-        for k, p in enumerate(trajs):
-            q = p[: min(t, len(p) - 1) + 1]
-            lines[k].set_data(q[:, 0], q[:, 1])
-            heads[k].set_data(q[-1:, 0], q[-1:, 1])
-        done = "" if t < horizon - 1 else (
-            f"; {int(np.sum(ok[idx]))}/{len(idx)} satisfy the spec" if ok is not None else ""
-        )  # fmt: skip
-        title.set_text(f"{run.record.name}: step {t} of {horizon - 1}, {len(idx)} rollouts{done}")
-        fig.canvas.draw()
-        rgba = np.asarray(fig.canvas.buffer_rgba())
-        frames.append(Image.fromarray(rgba[..., :3].copy()))
+    with tempfile.TemporaryDirectory() as tmp:
+        for t in frame_steps(longest):
+            cut = dataclasses.replace(res, lengths=np.minimum(res.lengths, t), extra=whole)
+            title = f"{run.record.name}: step {t} of {longest - 1}, {len(idx)} rollouts"
+            if t == longest - 1 and ok is not None:
+                title += f"; {int(np.sum(ok[idx]))} satisfy the spec"
+            png = plot(run, cut, idx, labels, title, Path(tmp) / f"{t}.png", ok)
+            with Image.open(png) as im:
+                frames.append(im.convert("RGB"))
+    w = max(f.width for f in frames)
+    h = max(f.height for f in frames)
+    canvas = []
+    for f in frames:  # a tight bounding box may differ by a few pixels between frames
+        c = Image.new("RGB", (w, h), "white")
+        c.paste(f, (0, 0))
+        canvas.append(c)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    durations = [1000 // FPS] * len(frames)
-    durations[-1] = 2000  # the end state held before the loop starts again
-    frames[0].save(out, format="GIF", save_all=True, append_images=frames[1:],
+    durations = [1000 // FPS] * len(canvas)
+    durations[-1] = HOLD_MS
+    canvas[0].save(out, format="GIF", save_all=True, append_images=canvas[1:],
                    duration=durations, loop=0)  # fmt: skip
     return out
+
+
+def _points(run: Any, res: Any, idx: np.ndarray) -> np.ndarray:
+    """Every state of the animated rollouts (a picture whose axes follow its points takes
+    them from here, so every frame has the axes of the last)."""
+    return np.concatenate([res.trajectories[i, : int(res.lengths[i]) + 1] for i in idx])

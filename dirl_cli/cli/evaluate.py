@@ -130,8 +130,7 @@ def register(app: typer.Typer) -> None:
             Path | None,
             typer.Option(
                 "--video",
-                help="Animate sample rollouts on the world's picture to a GIF (rooms; "
-                "gymnasium worlds with `plot:` coordinates).",
+                help="Animate sample rollouts to a GIF: the --plot picture, step by step.",
             ),
         ] = None,
         fresh: Annotated[

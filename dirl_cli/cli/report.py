@@ -25,7 +25,13 @@ def register(app: typer.Typer) -> None:
         ] = None,
         trust_code: TrustCode = False,
     ) -> None:
-        """Write one HTML page that opens offline: spec, graph with estimates, learning curves, rollouts on the world, settings and provenance (docs/report.md)."""
+        """Write one offline HTML page of a run or of a compare/sweep folder.
+
+        A run's page: the spec, the graph with each edge's estimate, interval and env steps
+        and the chosen path, the learning curves, sample rollouts on the world, the judged
+        success, the settings and provenance; a folder's: its curves and results table
+        (docs/report.md).
+        """
         from dirl_cli.errors import DirlError, UsageError
 
         if not source.is_dir():

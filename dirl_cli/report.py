@@ -174,8 +174,9 @@ def graph_picture(graph: dict[str, Any], edges: dict[str, Any], path_edges: Sequ
         else:
             label = "not trained"
         (x0, y0), (x1, y1) = pos[s], pos[d]
-        ax.annotate(label, ((x0 + x1) / 2, (y0 + y1) / 2 + 0.25), ha="center", va="bottom",
-                    fontsize=7, color="#d62728" if on_path else "#333")  # fmt: skip
+        ax.annotate(label, ((x0 + x1) / 2, (y0 + y1) / 2), ha="center", va="center",
+                    fontsize=7, color="#d62728" if on_path else "#333", zorder=5,
+                    bbox={"facecolor": "white", "alpha": 0.85, "edgecolor": "none", "pad": 1})  # fmt: skip
     for v, (x, y) in pos.items():
         ax.scatter([x], [y], s=600, c="#fff", edgecolors="#222", linewidths=1.5, zorder=3)
         if v in finals:

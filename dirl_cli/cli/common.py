@@ -94,6 +94,16 @@ StoreDir = Annotated[
 ]
 NoStore = Annotated[bool, typer.Option("--no-store", help="Use no edge store: train every edge.")]
 
+TensorBoardDir = Annotated[
+    Path | None,
+    typer.Option(
+        "--tensorboard",
+        help="Also write the run's curves as TensorBoard event files in DIR/<run name> while "
+        'it trains (`tensorboard --logdir DIR`; needs pip install "dirl[tensorboard]").',
+        show_default=False,
+    ),
+]
+
 
 def edge_store(store: Path | None, no_store: bool, method: str | None = None):
     """The edge store of ``--store DIR`` / ``--no-store`` / the default (``dirl_cli.store``),

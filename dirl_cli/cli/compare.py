@@ -23,6 +23,7 @@ from dirl_cli.cli.common import (
     GridStoreDir,
     GridTasks,
     NoStore,
+    TensorBoardDir,
     console,
     err_console,
     int_list,
@@ -107,6 +108,7 @@ def main(
     xmax: float | None = None,
     store: Path | None = None,
     no_store: bool = False,
+    tensorboard: Path | None = None,
     quiet: bool = False,
 ) -> None:
     """Run the comparison (or, with ``plot``, only redraw its plots) as the command line says."""
@@ -135,7 +137,10 @@ def main(
     labels = [task_label(t) for t in tasks]
     if limit is not None:
         limit.check_tasks(labels)
-    from dirl_cli.cli.common import edge_store, note_unused_store
+    from dirl_cli.cli.common import edge_store, need_extra, note_unused_store
+
+    if tensorboard is not None:
+        need_extra("tensorboard", "tensorboard", "--tensorboard")
 
     edges = edge_store(store, no_store)
 
@@ -151,6 +156,7 @@ def main(
                 eval_episodes=eval_episodes,
                 env_steps=steps,
                 store=edges.root if edges is not None else None,
+                tensorboard=tensorboard,
             )
         return planned
 
@@ -306,6 +312,7 @@ def register(app: typer.Typer) -> None:
         ] = None,
         store: GridStoreDir = None,
         no_store: NoStore = False,
+        tensorboard: TensorBoardDir = None,
         quiet: GridQuiet = False,
     ) -> None:
         main(
@@ -322,5 +329,6 @@ def register(app: typer.Typer) -> None:
             xmax=xmax,
             store=store,
             no_store=no_store,
+            tensorboard=tensorboard,
             quiet=quiet,
         )

@@ -26,9 +26,7 @@ def _training_bound(run) -> dict | None:
     """A path of trained edges (DiRL): its training estimate and 95% bound; else None."""
     from dirl_cli.stats import bound_words, path_bound
 
-    counts = [
-        (run.record.edges[k].successes, run.record.edges[k].episodes) for k in run.path_edges
-    ]
+    counts = [(run.record.edges[k].successes, run.record.edges[k].episodes) for k in run.path_edges]
     if not counts:
         return None
     est, low = path_bound(counts)
@@ -76,8 +74,9 @@ def _print_summary(name: str, data: dict) -> None:
     console.print(f"training used {data['train_env_steps']:,} env steps")
 
 
-def _check_options(seed: int, horizon: int | None, plot: Path | None) -> None:
-    """`dirl eval`'s options that typer does not bound, refused before the run is read."""
+def _check_options(seed: int, horizon: int | None, plot: Path | None, video: Path | None) -> None:
+    """`dirl eval`'s options that typer does not bound, refused before the run is read
+    (--plot and --video: their file names and the plot extra)."""
     if seed < 0:
         raise UsageError("--seed must be a non-negative integer")
     if horizon is not None and horizon < 1:
@@ -86,19 +85,31 @@ def _check_options(seed: int, horizon: int | None, plot: Path | None) -> None:
         raise UsageError(f"{plot}: --plot needs a .png, .svg or .pdf file name")
     if plot is not None:
         need_extra("matplotlib", "plot", "--plot")
+    if video is not None and video.suffix.lower() != ".gif":
+        raise UsageError(f"{video}: --video needs a .gif file name")
+    if video is not None:
+        need_extra("matplotlib", "plot", "--video")
 
 
-def _judge(run, n: int, seed: int, horizon: int | None, fresh: bool, plot: Path | None) -> dict:
+def _judge(
+    run, n: int, seed: int, horizon: int | None, fresh: bool, plot: Path | None, video: Path | None
+) -> dict:
     """The summary of ``n`` rollouts of ``run`` (those judged at training when they are the
-    same and neither ``fresh`` nor ``plot`` asks for new ones), drawn to ``plot``."""
+    same and neither ``fresh``, ``plot`` nor ``video`` asks for new ones), drawn to ``plot``
+    and animated to ``video``."""
     from dirl_cli.evaluate import default_horizon, evaluate, summary
 
     if plot is not None:
         from dirl_cli.plots import check_plottable
 
         check_plottable(run)  # before any rollout
+    if video is not None:
+        from dirl_cli.plots.video import check_animatable
+
+        check_animatable(run)  # before any rollout
+    keep = plot is not None or video is not None
     res = None
-    if not fresh and plot is None:
+    if not fresh and not keep:
         from dirl_cli.judged_at_training import reused
 
         res = reused(run, n, seed, horizon or default_horizon(run))
@@ -106,12 +117,11 @@ def _judge(run, n: int, seed: int, horizon: int | None, fresh: bool, plot: Path 
         if err_console.is_terminal:  # progress for a person (logs keep the result)
             h = horizon or default_horizon(run)
             err_console.print(
-                f"rolling out {n:,} episodes of horizon {h:,} (judged by the spec's "
-                "monitor) ...",
+                f"rolling out {n:,} episodes of horizon {h:,} (judged by the spec's monitor) ...",
                 markup=False,
                 highlight=False,
             )
-        res = evaluate(run, n, seed, horizon, keep=plot is not None)
+        res = evaluate(run, n, seed, horizon, keep=keep)
     data = summary(run, res)
     data["reused_from_training"] = bool(res.extra.get("reused"))
     training = _training_bound(run)
@@ -122,6 +132,11 @@ def _judge(run, n: int, seed: int, horizon: int | None, fresh: bool, plot: Path 
 
         plot_run(run, res, plot)
         data["plot"] = str(plot)
+    if video is not None:
+        from dirl_cli.plots.video import write_video
+
+        write_video(run, res, video)
+        data["video"] = str(video)
     return data
 
 
@@ -148,6 +163,13 @@ def register(app: typer.Typer) -> None:
         plot: Annotated[
             Path | None, typer.Option("--plot", help="Draw sample trajectories to a PNG.")
         ] = None,
+        video: Annotated[
+            Path | None,
+            typer.Option(
+                "--video",
+                help="Animate sample rollouts to a GIF: the --plot picture, step by step.",
+            ),
+        ] = None,
         fresh: Annotated[
             bool,
             typer.Option(
@@ -160,7 +182,7 @@ def register(app: typer.Typer) -> None:
         """Estimate how often the learned policy satisfies the specification."""
         from dirl_cli.evaluate import load_run
 
-        _check_options(seed, horizon, plot)
+        _check_options(seed, horizon, plot, video)
         try:
             run = load_run(run_dir, trust_code=trust_code)
         except DirlError as e:
@@ -169,7 +191,7 @@ def register(app: typer.Typer) -> None:
             raise
         try:
             n = episodes if episodes is not None else run.bound.task.eval.episodes
-            data = _judge(run, n, seed, horizon, fresh, plot)
+            data = _judge(run, n, seed, horizon, fresh, plot, video)
         except DirlError as e:
             if as_json and not isinstance(e, UsageError):
                 _json_error(run_dir, e)
@@ -187,3 +209,5 @@ def register(app: typer.Typer) -> None:
             )
         if plot is not None:
             console.print(f"wrote {plot}")
+        if video is not None:
+            console.print(f"wrote {video}")

@@ -21,6 +21,7 @@ from dirl_cli.cli.common import (
     GridStoreDir,
     GridTasks,
     NoStore,
+    TensorBoardDir,
     console,
     err_console,
     int_list,
@@ -82,6 +83,7 @@ def main(
     plots: bool = True,
     store: Path | None = None,
     no_store: bool = False,
+    tensorboard: Path | None = None,
     quiet: bool = False,
 ) -> None:
     """Plan the grid, run it on the backend, print each job's line and the summary."""
@@ -96,7 +98,10 @@ def main(
     for t in tasks:
         if not t.is_file():
             raise DirlError(f"{t}: no such task file")
-    from dirl_cli.cli.common import edge_store, note_unused_store
+    from dirl_cli.cli.common import edge_store, need_extra, note_unused_store
+
+    if tensorboard is not None:
+        need_extra("tensorboard", "tensorboard", "--tensorboard")
 
     edges = edge_store(store, no_store)
     grid = plan_jobs(
@@ -108,6 +113,7 @@ def main(
         eval_episodes=eval_episodes,
         workers=workers,
         store=edges.root if edges is not None else None,
+        tensorboard=tensorboard,
     )
     note_unused_store(store, grid)
     chosen = backend or ("ray" if ray_available() else "process")
@@ -221,6 +227,7 @@ def register(app: typer.Typer) -> None:
         no_plots: Annotated[bool, typer.Option("--no-plots", help="Write the CSV only.")] = False,
         store: GridStoreDir = None,
         no_store: NoStore = False,
+        tensorboard: TensorBoardDir = None,
         quiet: GridQuiet = False,
     ) -> None:
         seed_list, budget_list, method_list = grid_lists(seeds, budgets, methods)
@@ -238,5 +245,6 @@ def register(app: typer.Typer) -> None:
             plots=not no_plots,
             store=store,
             no_store=no_store,
+            tensorboard=tensorboard,
             quiet=quiet,
         )

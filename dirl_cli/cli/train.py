@@ -12,10 +12,12 @@ import typer
 from dirl_cli.cli.common import (
     NoStore,
     StoreDir,
+    TensorBoardDir,
     TrustCode,
     console,
     edge_store,
     err_console,
+    need_extra,
     say_imports,
 )
 from dirl_cli.errors import UsageError
@@ -68,6 +70,7 @@ def register(app: typer.Typer) -> None:
         store: StoreDir = None,
         no_store: NoStore = False,
         trust_code: TrustCode = False,
+        tensorboard: TensorBoardDir = None,
     ) -> None:
         """Learn a policy for a task with its method (train.method, default dirl) and save it in a run directory."""
         import signal
@@ -79,6 +82,8 @@ def register(app: typer.Typer) -> None:
 
         signal.signal(signal.SIGTERM, _on_term)
         progress = TrainProgress(quiet)
+        if tensorboard is not None:
+            need_extra("tensorboard", "tensorboard", "--tensorboard")
         if resume is not None:
             given = (task_file, seed, episodes_per_edge, out, method)
             if any(x is not None for x in given):
@@ -86,7 +91,7 @@ def register(app: typer.Typer) -> None:
                     "--resume takes the run directory alone: the task, seed, budget and method are the run's own"
                 )
             run_dir = resume
-            start = _resume_run(resume, progress, workers, store, no_store, trust_code)
+            start = _resume_run(resume, progress, workers, store, no_store, trust_code, tensorboard)
         else:
             if task_file is None:
                 raise UsageError(
@@ -98,8 +103,9 @@ def register(app: typer.Typer) -> None:
                     "imported without it"
                 )
             run_dir, start = _new_run(
-                task_file, seed, episodes_per_edge, method, out, progress, workers, store, no_store
-            )
+                task_file, seed, episodes_per_edge, method, out, progress, workers, store, no_store,
+                tensorboard,
+            )  # fmt: skip
         t0 = time.perf_counter()
         try:
             manifest = start()
@@ -124,7 +130,19 @@ def register(app: typer.Typer) -> None:
         )
 
 
-def _resume_run(run_dir: Path, progress, workers: int, store, no_store: bool, trust_code: bool):
+def _with_tensorboard(cb, logdir: Path | None, run_dir: Path):
+    """The progress callback, and a TensorBoard writer into ``logdir/<run name>`` when
+    ``--tensorboard`` was given."""
+    if logdir is None:
+        return cb
+    from dirl_cli.callbacks import CallbackList, TensorBoardWriter
+
+    return CallbackList([cb, TensorBoardWriter(Path(logdir) / Path(run_dir).resolve().name)])
+
+
+def _resume_run(
+    run_dir: Path, progress, workers: int, store, no_store: bool, trust_code: bool, tensorboard
+):
     """What finishes the interrupted run ``run_dir``: a call that returns its record."""
     from dirl_cli import checkpoint as ck
     from dirl_cli.train import train
@@ -136,14 +154,16 @@ def _resume_run(run_dir: Path, progress, workers: int, store, no_store: bool, tr
     return lambda: train(
         run_dir=run_dir,
         resume=True,
-        callback=progress,
+        callback=_with_tensorboard(progress, tensorboard, run_dir),
         trust_code=trust_code,
         workers=workers,
         store=edges,
     )
 
 
-def _new_run(task_file, seed, episodes_per_edge, method, out, progress, workers, store, no_store):
+def _new_run(
+    task_file, seed, episodes_per_edge, method, out, progress, workers, store, no_store, tensorboard
+):
     """(run directory, a call that trains the task into it and returns its record), once the
     task file is read and checked (its extra installed, its subgoals reachable)."""
     from dirl_cli.config import load_task
@@ -160,7 +180,13 @@ def _new_run(task_file, seed, episodes_per_edge, method, out, progress, workers,
     _note_unused_workers(workers, task.train.method)
     edges = edge_store(store, no_store, task.train.method)
     run_dir = out or default_run_dir(task)
-    return run_dir, lambda: train(task, run_dir, callback=progress, workers=workers, store=edges)
+    return run_dir, lambda: train(
+        task,
+        run_dir,
+        callback=_with_tensorboard(progress, tensorboard, run_dir),
+        workers=workers,
+        store=edges,
+    )
 
 
 def _result_words(manifest, run_dir: Path) -> str:

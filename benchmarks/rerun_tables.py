@@ -10,12 +10,13 @@ the task's 1000 fresh rollouts at its eval horizon; a run that returned no polic
 counted as `no path`; a method that refuses the task is `refused`); mean env steps; their
 ratio to DiRL's mean env steps at its largest k (the main folder's DiRL runs; mean, and the
 range over seeds); the env steps at which each run's curve first reaches 0.7 (mean over the
-seeds that do; DiRL: its final evaluation at its steps); and the method's mean curve at
-DiRL's mean steps. An R-avi run that finished no round inside its budget returned no policy;
-its row records the env steps it spent (code before the fix of that: 0, and its steps are
-read from its kept option logs, "n from logs"). Then DiRL at every k, and the spread of every
-equal-budget run's env steps around DiRL's (those without a policy included), naming the
-runs outside [0.98, 1] by task and method. With
+seeds that do; DiRL: its final evaluation at its steps); and the mean over the method's
+runs of each run's curve read as a step function at DiRL's mean steps (a run holds its last
+point's value after it; a run without a policy is 0). An R-avi run that finished no round
+inside its budget returned no policy; its row records the env steps it spent (code before
+the fix of that: 0, and its steps are read from its kept option logs, "n from logs"). Then
+DiRL at every k, and the spread of every equal-budget run's env steps around DiRL's (those
+without a policy included), naming the runs outside [0.98, 1] by task and method. With
 --figures, dirl compare's figure per environment (compare-<env>.png) into DIR (a
 subfolder's into DIR/<subfolder>).
 """
@@ -91,8 +92,8 @@ def first_and_at(
     first = f"{_m(st.mean(hit))} ({len(hit)}/{len(rs)})" if hit else "never"
     at = ""
     if dx and runs:
-        xs, mean, _ = mean_curve(list(runs.values()))
-        at = f"{mean[max(0, int((xs <= dx).sum()) - 1)]:.2f}"
+        _, mean, _ = mean_curve(list(runs.values()), at=dx)
+        at = f"{mean[0]:.2f}"
     return first, at
 
 

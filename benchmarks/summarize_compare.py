@@ -55,9 +55,8 @@ def main(path: str) -> None:
             if method == "dirl" and dx is not None:
                 at = f"{st.mean(succ):.2f} (its own, {dx / 1e6:.2f} M)"
             elif dx is not None and runs:
-                xs, mean, _ = mean_curve(list(runs.values()))
-                i = max(0, int((xs <= dx).sum()) - 1)
-                at = f"{mean[i]:.2f}"
+                _, mean, _ = mean_curve(list(runs.values()), at=dx)
+                at = f"{mean[0]:.2f}"
             reach = f"{st.mean(hit) / 1e6:.2f} M ({len(hit)}/{len(first)})" if hit else "never"
             print(
                 f"| {task} | {method} | {len(fin)} | {st.mean(succ):.3f} ({min(succ):.3f}) | "

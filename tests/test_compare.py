@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from dirl_cli.config import load_task
@@ -18,6 +19,7 @@ from dirl_cli.sweep.compare import (
     CURVE_FIELDS,
     Budget,
     dirl_mean_steps,
+    mean_curve,
     merge_rows,
     method_colours,
     write_compare_plots,
@@ -42,6 +44,24 @@ TINY = {  # the train section of a tiny 9-rooms task
 def final(task, method, k, steps, seed=0, run="r"):
     return {"task": task, "method": method, "seed": seed, "budget": k, "kind": "final",
             "env_steps": steps, "success": 1.0, "run_dir": f"{run}{seed}-{k}"}  # fmt: skip
+
+
+def test_mean_curve_reads_every_run_at_the_x_asked_for():
+    # runs of unequal lengths: the figure's curve is cut where the shortest run ends,
+    # but a value read at x takes each run's step function there, held after its last point
+    runs = [[(10.0, 0.5), (20.0, 1.0)], [(5.0, 0.2)], [(10.0, 0.0), (30.0, 0.6)]]
+    xs, mean, _ = mean_curve(runs)
+    assert list(xs) == [0.0, 5.0]  # cut at the shortest run's last x
+    _, at, std = mean_curve(runs, at=[0.0, 4.0, 10.0, 25.0, 40.0])
+    assert np.allclose(at, [0.0, 0.0, (0.5 + 0.2 + 0.0) / 3, (1.0 + 0.2) / 3, (1 + 0.2 + 0.6) / 3])
+    assert np.isclose(std[-1], np.std([1.0, 0.2, 0.6]))
+    # R-avi's single-point runs (9-rooms phi2, ravi): each seed's one curve point, 1.0, a
+    # little before DiRL's mean steps; the cut curve read there gave 0.2, the runs give 1.0
+    ravi = [[(x, 1.0)] for x in (109_871.0, 109_900.0, 109_950.0, 109_984.0, 109_980.0)]
+    _, at, _ = mean_curve(ravi, at=110_007.0)
+    assert at.tolist() == [1.0]
+    _, at, _ = mean_curve(ravi, at=109_899.0)
+    assert at.tolist() == [0.2]
 
 
 def test_budget_values_and_entries():

@@ -309,17 +309,25 @@ def read_curves(path: Path) -> list[dict[str, str]]:
     return rows
 
 
-def mean_curve(runs: list[list[tuple[float, float]]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def mean_curve(
+    runs: list[list[tuple[float, float]]], at: Any = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(x, mean, std) over runs, each a list of (env_steps, success) read as a step function
-    from (0, 0), on the union of their x up to the shortest run's last x."""
+    from (0, 0): each run's value at x is its last point at or before x (a run holds its
+    last value after its last point). Without ``at``, x is the union of the runs' x up to
+    the shortest run's last x (the figure's curve, cut where a run ends); with ``at`` (a
+    number or a sequence of them), x is ``at``, every run read there in full."""
     runs = [sorted([(0.0, 0.0), *r]) for r in runs if r]
-    end = min(r[-1][0] for r in runs)
-    xs = np.unique(np.concatenate([[x for x, _ in r if x <= end] for r in runs]))
+    if at is not None:
+        xs = np.atleast_1d(np.asarray(at, dtype=float))
+    else:
+        end = min(r[-1][0] for r in runs)
+        xs = np.unique(np.concatenate([[x for x, _ in r if x <= end] for r in runs]))
     ys = []
     for r in runs:
         rx = np.array([x for x, _ in r])
         ry = np.array([y for _, y in r])
-        ys.append(ry[np.searchsorted(rx, xs, side="right") - 1])
+        ys.append(ry[np.maximum(np.searchsorted(rx, xs, side="right") - 1, 0)])
     y = np.array(ys)
     return xs, y.mean(axis=0), y.std(axis=0)
 

@@ -181,7 +181,7 @@ class RAVIConfig:
 @dataclass
 class RAVIPlusConfig(RAVIConfig):
     """Settings of the strengthened R-avi (``--method ravi-plus``): R-avi's, with the task
-    file's ARS and DiRL's stopping rules."""
+    file's ARS, DiRL's stopping rules and DiRL's retries (``train.edge_retries``)."""
 
     variant: Annotated[str, OneOf(RAVI_VARIANTS)] = "strengthened"
     """As R-avi's; ``ravi-plus`` defaults to ``strengthened``."""

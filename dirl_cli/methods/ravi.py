@@ -38,8 +38,11 @@ stopping rules (no early-stop checks, no giving up, no plateau stop), so every o
 retrains its full budget every round, the retraining cost the paper names as R-avi's
 reason not to scale. ``strengthened`` (``--method ravi-plus``): the task file's ARS
 (``train.ars``: on the shipped rooms tasks step 1.0 and DiRL's early stop, give-up and
-plateau rules), so an option that is solved stops early; stronger and cheaper than the
-paper's R-avi.
+plateau rules), so an option that is solved stops early, and DiRL's retries
+(``train.edge_retries``): when a round's value iteration finds no path of positive value,
+each option whose ARS gave up before any estimate rollout succeeded is trained again from
+scratch, on a fresh stream and the round's episodes left, and value iteration runs again
+(:meth:`_Trainer.retry_given_up`); stronger and cheaper than the paper's R-avi.
 
 **Differences from the reference** (its DiRL adapter is not public): options are DiRL's
 edge tasks (shaped reach + safety reward, success = target reached safely, the task's
@@ -82,6 +85,7 @@ from dirl_cli.graph import Edge
 from dirl_cli.method_config import RAVIConfig
 from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.dirl import INITIAL_POOL, PathRollout, edge_task, load_edge_policy
+from dirl_cli.methods.edges import stop_reason
 from dirl_cli.record import EdgeRecord, RunManifest
 from dirl_cli.spec.printer import to_text
 from dirl_cli.stats import wilson_interval
@@ -239,6 +243,7 @@ class _Trainer:
         self.learned: dict[str, LearnResult] = {}  # each option's last ARS result (warm start)
         self.estimates: dict[str, float] = {}  # each option's last SMDP estimate
         self.cut = False  # a round ended early: the budget could not pay for its next option
+        self.round: dict[str, dict[str, Any]] = {}  # this round's options: for retries
         self.path: list[Edge] = []  # the last round's greedy path
         self.last_success = 0.0
         self.it = 0
@@ -295,6 +300,7 @@ class _Trainer:
         path = self.path
         while self.it < cfg.outer_iterations and not self.spent():
             p, r = {}, {}
+            self.round = {}
             for e in g.edges:
                 got = self.train_edge(e)
                 if got is None:
@@ -305,6 +311,8 @@ class _Trainer:
                 p[e.key] = self.estimates.get(e.key, 0.0)
                 r[e.key] = cfg.bonus * p[e.key] if e.dst in g.finals else 0.0
             values, best = value_iteration(g, p, r, cfg.vi_sweeps)
+            while values[g.initial] <= 0 and self.retry_given_up(p, r):
+                values, best = value_iteration(g, p, r, cfg.vi_sweeps)  # the search again
             try:
                 path = self.greedy_path(best)
             except TrainingError:
@@ -327,10 +335,43 @@ class _Trainer:
         """Counted env steps left in the budget (inf without one)."""
         return math.inf if self.cfg.env_steps is None else self.cfg.env_steps - self.env_steps
 
-    def train_edge(self, e: Edge) -> float | None:
+    def retry_given_up(self, p: dict[str, float], r: dict[str, float]) -> bool:
+        """DiRL's retry rule (``train.edge_retries``, :func:`dirl_cli.methods.edges.retry_budget`),
+        ``ravi-plus`` only: when value iteration finds no path of positive value from the
+        initial vertex, every option of this round whose ARS gave up before any estimate
+        rollout succeeded, with at least two ARS iterations of its round's budget left and
+        fewer than ``edge_retries`` retries this round, is trained again from scratch on a
+        fresh stream with the episodes left, and estimated again (``p``, ``r`` updated);
+        False when none is. The budget's rules hold as for any option training."""
+        if self.cfg.variant == "reference" or self.spent():
+            return False
+        g, per_iter = self.b.graph, 2 * self.ars.directions
+        retried = False
+        for e in g.edges:
+            got = self.round.get(e.key)
+            if got is None or got["successes"] or not got["gave_up"]:
+                continue
+            left = self.cfg.option_episodes - got["episodes"]
+            if got["attempt"] >= self.b.task.train.edge_retries or left < 2 * per_iter:
+                continue
+            est = self.train_edge(e, attempt=got["attempt"] + 1, episodes=left)
+            if est is None:  # the budget cannot pay for it: the round ends
+                self.cut = True
+                return retried
+            self.estimates[e.key] = est
+            p[e.key] = est
+            r[e.key] = self.cfg.bonus * est if e.dst in g.finals else 0.0
+            retried = True
+        return retried
+
+    def train_edge(self, e: Edge, attempt: int = 0, episodes: int | None = None) -> float | None:
         """Train and estimate one option; None when the budget cannot pay for one ARS
-        iteration and its estimate (the round ends there: module docstring)."""
+        iteration and its estimate (the round ends there: module docstring). A retry,
+        ``attempt`` k > 0 (:meth:`retry_given_up`), learns from scratch on ``episodes``
+        from streams of its own, and its record adds the earlier attempts'."""
         cfg, src = self.cfg, e.src
+        budget = cfg.option_episodes if episodes is None else episodes
+        more = () if attempt == 0 else (attempt,)  # the retry's streams
         start = self.pools[src]
         if not len(start):
             start = self.regions.sample(src, cfg.region_samples, self.rng(e.src, e.dst, 0))
@@ -344,7 +385,7 @@ class _Trainer:
             ars, per_iter = replace(ars, stop_success=None), per_plain
         if self.left() < per_iter + reserve:
             return None
-        self.cb.on_edge_start(e, cfg.option_episodes, False)
+        self.cb.on_edge_start(e, budget, False)
         t0 = time.perf_counter()
         left = self.left()
 
@@ -362,25 +403,27 @@ class _Trainer:
             return on_iteration
 
         res = ars_learn(
-            task, ars, self.rng(e.src, e.dst, 1), until(0, per_iter),
-            episodes=cfg.option_episodes,
-            init=self.learned.get(e.key) if cfg.warm_start else None,
+            task, ars, self.rng(e.src, e.dst, 1, *more), until(0, per_iter),
+            episodes=budget,
+            init=self.learned.get(e.key) if cfg.warm_start and not attempt else None,
         )  # fmt: skip
         if by_budget and ars.stop_success is not None:
             # no room for another iteration with a check: the last ones run without checks
             plain = replace(ars, stop_success=None)
-            episodes = cfg.option_episodes - 2 * plain.directions * len(res.log)
-            if left - res.env_steps >= per_plain + reserve and episodes >= 2 * plain.directions:
-                more = ars_learn(
-                    task, plain, self.rng(e.src, e.dst, 4), until(res.env_steps, per_plain),
-                    episodes=episodes, init=res,
+            rest = budget - 2 * plain.directions * len(res.log)
+            if left - res.env_steps >= per_plain + reserve and rest >= 2 * plain.directions:
+                then = ars_learn(
+                    task, plain, self.rng(e.src, e.dst, 4, *more),
+                    until(res.env_steps, per_plain), episodes=rest, init=res,
                 )  # fmt: skip
-                res = LearnResult(more.policy, res.env_steps + more.env_steps,
-                                  res.log + more.log, more.state)  # fmt: skip
+                res = LearnResult(then.policy, res.env_steps + then.env_steps,
+                                  res.log + then.log, then.state)  # fmt: skip
         self.learned[e.key] = res
         # the estimate's rollouts, fewer when the budget ends here (each counts <= H steps)
         n = int(min(cfg.smdp_rollouts, (left - res.env_steps) // task.horizon))
-        disc, reached, steps = _rollouts(task, res.policy, n, self.rng(e.src, e.dst, 2), cfg.gamma)
+        disc, reached, steps = _rollouts(
+            task, res.policy, n, self.rng(e.src, e.dst, 2, *more), cfg.gamma
+        )
         self.env_steps += res.env_steps + steps
         self.policies[e.key] = res.policy
         succ = int((disc > 0).sum())
@@ -397,7 +440,29 @@ class _Trainer:
             weights=layout.edge_weights(e.key), weights_sha256="",
             states=layout.edge_states(e.key), states_sha256="", log=layout.edge_log(e.key),
         )  # fmt: skip
-        self.cb.on_edge_trained(e, rec, EdgeFiles(tensors, reached, res.log))
+        log = res.log
+        before = self.round.get(e.key) if attempt else None
+        if before is not None:  # a retry: the earlier attempts' steps and log rows in front
+            old: EdgeRecord = before["record"]
+            rec.retries = [*old.retries, {
+                "attempt": attempt - 1, "stop": before["stop"],
+                "iterations": old.iterations - sum(x["iterations"] for x in old.retries),
+                "env_steps": old.env_steps - sum(x["env_steps"] for x in old.retries),
+            }]  # fmt: skip
+            rec.stop = stop_reason(res.log, max(1, budget // (2 * ars.directions)))
+            rec.env_steps += old.env_steps
+            rec.train_env_steps += old.train_env_steps
+            rec.estimate_env_steps += old.estimate_env_steps
+            rec.iterations += old.iterations
+            rec.wall_s = round(rec.wall_s + old.wall_s, 3)
+            log = before["log"] + [{**x, "attempt": attempt} for x in res.log]
+        self.round[e.key] = {
+            "attempt": attempt, "successes": succ, "record": rec, "log": log,
+            "gave_up": bool(res.log and res.log[-1].get("gave_up")),
+            "stop": stop_reason(res.log, max(1, budget // (2 * ars.directions))),
+            "episodes": cfg.option_episodes - budget + 2 * ars.directions * len(res.log),
+        }  # fmt: skip
+        self.cb.on_edge_trained(e, rec, EdgeFiles(tensors, reached, log))
         self.m.edges[e.key] = rec
         self.cb.on_edge_end(e, rec)
         return float(disc.mean())

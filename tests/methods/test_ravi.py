@@ -143,3 +143,27 @@ def test_a_budget_that_ends_before_a_path_exists_saves_the_steps_it_spent(tmp_pa
     assert 140_000 < m["total_env_steps"] <= 150_000
     res = dirl("eval", run)
     assert res.returncode == 1 and "failed" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_ravi_plus_retries_options_that_gave_up_when_no_path_has_value(tmp_path):
+    """DiRL's retry rule (train.edge_retries): a round whose value iteration finds no path
+    of positive value retrains, from scratch and on the episodes left, every option whose
+    ARS gave up before any estimate rollout succeeded, at most edge_retries times."""
+    settings = {**TINY, "outer_iterations": 1, "option_episodes": 600}
+    task = tiny_task("ravi-plus", settings)
+    # an ARS that cannot move and gives up after 4 iterations (240 of the 600 episodes)
+    task = replace(task, learner=replace(task.learner, giveup_window=2, giveup_gain=1e6, step_size=0.0))
+    m = train(task, tmp_path / "on")
+    for rec in m.edges.values():
+        assert rec.successes == 0
+        # 240 + 240 + the 120 left (two iterations: no give-up window fits)
+        assert [r["attempt"] for r in rec.retries] == [0, 1] and rec.iterations == 10
+        assert [r["stop"][:7] for r in rec.retries] == ["gave up", "gave up"]
+        assert rec.stop == "used its budget (2 iterations)"
+        log = [json.loads(x) for x in (tmp_path / "on" / rec.log).read_text().splitlines()]
+        assert [x.get("attempt", 0) for x in log] == [0] * 4 + [1] * 4 + [2] * 2
+    steps = sum(rec.env_steps for rec in m.edges.values())
+    assert m.total_env_steps >= steps > 3 * 4 * 60 * 21  # every attempt's steps are counted
+    off = train(replace(task, train=replace(task.train, edge_retries=0)), tmp_path / "off")
+    assert all(not r.retries and r.iterations == 4 for r in off.edges.values())
+    assert off.total_env_steps < m.total_env_steps

@@ -151,7 +151,7 @@ class _HRMLearner:
             self.dqn = DQNController(
                 sim.obs_dim, self.valid, cfg, np.random.default_rng([bound.task.seed, 41])
             )
-        live = {int(u): j for j, u in enumerate(self.stepper.live_states)}
+        self.live = live = {int(u): j for j, u in enumerate(self.stepper.live_states)}
         self.col = np.array([live[src] for src, _ in self.options])  # option -> live column
         self.src = np.array([s for s, _ in self.options])
         self.dst = np.array([d for _, d in self.options])
@@ -179,9 +179,11 @@ class _HRMLearner:
             target += disc * float(self.q[nxt, self.valid[nxt]].max())
         self.q[u, o] += self.cfg.controller_lr * (target - self.q[u, o])
 
-    def _option_rows(self, obs, a, nxt):
+    def _option_rows(self, obs, a, nxt, cf=None):
+        """Every option's experience of the real step (obs, a, nxt); ``cf``: the step's
+        counterfactual, when it was computed already."""
         cfg = self.cfg
-        cf = self.stepper.counterfactual(nxt)
+        cf = self.stepper.counterfactual(nxt) if cf is None else cf
         v = cf.next_states[0, self.col]
         r = cf.rewards[0, self.col] + cfg.r_max * (v == self.dst)
         r = r + cfg.r_min * ((v != self.src) & (v != self.dst))
@@ -206,9 +208,11 @@ class _HRMLearner:
                 x = np.concatenate([obs, one_hot(np.array([o]), self.n_opt)], axis=1)
                 a = self.agent.act(x, rng)
             nxt = sim.step(a)
-            u2a, r = st.step(np.array([u]), nxt)
+            cf = st.counterfactual(nxt)  # the real step is the column of its machine state
+            j = self.live[u]
+            u2a, r = cf.next_states[:, j], cf.rewards[:, j]
             u2 = int(u2a[0])
-            self.agent.add(*self._option_rows(obs, a, nxt))
+            self.agent.add(*self._option_rows(obs, a, nxt, cf))
             ret += disc * float(r[0])
             disc *= g
             k += 1

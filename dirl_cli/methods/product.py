@@ -174,8 +174,15 @@ def run_product(
     ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, Any]
 ) -> RunManifest:
     """Train ``learner`` to its budget with curve points and checkpoints (module docstring).
-    The learners' TD3 is numpy (algos/td3_agent.py), so no torch thread setting here."""
-    return _run(ctx, learner, cfg, extra)
+    The learners' TD3 is numpy (algos/td3_agent.py): its matrix products are small (2 x 30
+    layers, batches of 100 x the copies per step), so BLAS runs them on one thread here;
+    spread over a machine's cores each costs more in thread hand-offs than it saves, and
+    on a loaded machine many times more (docs/benchmarks.md, "The reward-machine methods'
+    speed")."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run(ctx, learner, cfg, extra)
 
 
 def _run(ctx: TrainContext, learner: Learner, cfg: RMConfig, extra: dict[str, Any]) -> RunManifest:

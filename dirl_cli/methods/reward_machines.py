@@ -95,6 +95,7 @@ class _ProductTD3:
         sim = bound.sim
         self.sim, self.d = sim, sim.obs_dim
         self.m = len(self.stepper.live_states)
+        self.column = {int(u): j for j, u in enumerate(self.stepper.live_states)}
         rng = np.random.default_rng([bound.task.seed, 30])
         copies = self.m if counterfactual else 1
         self.agent = TD3Agent(
@@ -118,12 +119,16 @@ class _ProductTD3:
             else:
                 a = self.agent.act(x, rng)
             nxt = sim.step(a)
-            u2, r = st.step(u, nxt)
-            x2 = self._x(nxt, u2)
-            if self.crm:
-                e = st.experiences(obs, a, nxt)
+            if self.crm:  # the real step is the counterfactual of its own machine state
+                cf = st.counterfactual(nxt)
+                j = self.column[u[0]]
+                u2, r = cf.next_states[:, j], cf.rewards[:, j]
+                x2 = self._x(nxt, u2)
+                e = st.experiences(obs, a, nxt, cf)
                 self.agent.add(e.obs, e.actions, e.rewards, e.next_obs, e.done)
             else:
+                u2, r = st.step(u, nxt)
+                x2 = self._x(nxt, u2)
                 self.agent.add(x, a, r, x2, st.done(u2))
             obs, u, x = nxt, u2, x2
             count_step(self, cfg)

@@ -153,20 +153,45 @@ class MachineStepper:
         n = len(obs)
         values = self.values(obs)
         nxt, kind = self.step_labels(states, self._labels(values, n))
-        rewards = np.zeros(n, dtype=np.float64)
+        return nxt, self._rewards(states, nxt, kind, values, n, None)
+
+    def _rewards(
+        self,
+        states: np.ndarray,
+        nxt: np.ndarray,
+        kind: np.ndarray,
+        values: dict[Atom, np.ndarray],
+        n: int,
+        row_of: np.ndarray | None,
+    ) -> np.ndarray:
+        """The reward of each transition states -> nxt of kind ``kind``, whose letter was read
+        at observation ``row_of[i]`` (None: i) of the n whose atom ``values`` are given. Each
+        loop reward is the target's quantitative value, computed once per target on all n
+        observations (elementwise, so each entry is what it is on its row alone)."""
+        rewards = np.zeros(len(states), dtype=np.float64)
         rewards[kind == 1] = self.machine.progress_reward
         sink = -1 if self.machine.sink is None else self.machine.sink
         rewards[(kind == 2) & (nxt == sink)] = self.machine.sink_reward
         states = np.asarray(states, dtype=np.int64)
         # a loop pays its state's target; a loss into a live state v pays v's (as v's loop)
         paying = np.where(kind == 0, states, np.where((kind == 2) & (nxt != sink), nxt, -1))
-        for u in np.unique(paying[paying >= 0]):
+        pay = paying >= 0
+        if not pay.any():
+            return rewards
+        loop = np.zeros((self.machine.n_states, n))  # each paying state's value per observation
+        has = np.zeros(self.machine.n_states, dtype=bool)
+        done: dict[int, np.ndarray] = {}  # id(target) -> its value on the n observations
+        for u in np.unique(paying[pay]):
             target = self.machine.targets[u]
             if target is None:
                 continue
-            rows = np.flatnonzero(paying == u)
-            rewards[rows] = quantitative(target, {a: v[rows] for a, v in values.items()}, len(rows))
-        return nxt, rewards
+            q = done.get(id(target))
+            if q is None:
+                q = done[id(target)] = quantitative(target, values, n)
+            loop[u], has[u] = q, True
+        rows = np.flatnonzero(pay & has[np.maximum(paying, 0)])
+        rewards[rows] = loop[paying[rows], rows if row_of is None else row_of[rows]]
+        return rewards
 
     def one_hot(self, states: np.ndarray) -> np.ndarray:
         """(n, m) float: column j is 1 where the state is ``live_states[j]``; the terminal
@@ -175,14 +200,20 @@ class MachineStepper:
         return (states[:, None] == self.live_states[None, :]).astype(np.float64)
 
     def experiences(
-        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        next_obs: np.ndarray,
+        cf: Counterfactual | None = None,
     ) -> Experiences:
         """CRM's rows for real steps (s, a, s'), n of them: one per step and live machine
         state u, (s + u, a, r_u(s'), s' + delta(u, L(s')), done), step-major (row
-        i * m + j is step i from state ``live_states[j]``)."""
+        i * m + j is step i from state ``live_states[j]``); ``cf``: the steps'
+        :meth:`counterfactual`, when it was computed already."""
         obs, next_obs = np.asarray(obs, dtype=np.float64), np.asarray(next_obs, dtype=np.float64)
         actions = np.asarray(actions)
-        cf = self.counterfactual(next_obs)
+        if cf is None:
+            cf = self.counterfactual(next_obs)
         n, m = len(obs), len(cf.states)
         here = np.tile(self.one_hot(cf.states), (n, 1))
         there = self.one_hot(cf.next_states.reshape(-1))
@@ -196,12 +227,21 @@ class MachineStepper:
 
     def counterfactual(self, next_obs: np.ndarray) -> Counterfactual:
         """CRM's counterfactual experiences: every live machine state u, as if the machine
-        had been in u when the environment reached ``next_obs`` (n, d)."""
+        had been in u when the environment reached ``next_obs`` (n, d). The atoms are
+        evaluated once per observation (not once per live state), and column j is what
+        :meth:`step` from ``live_states[j]`` gives there."""
         next_obs = np.asarray(next_obs, dtype=np.float64)
         n, m = len(next_obs), len(self.live_states)
+        values = self.values(next_obs)
+        labels = self._labels(values, n)
         states = np.tile(self.live_states, n)
-        obs = np.repeat(next_obs, m, axis=0)
-        nxt, rew = self.step(states, obs)
+        row_of = np.repeat(np.arange(n), m)
+        if self._table is not None:
+            letters = (labels.astype(np.int64) @ self._weights)[row_of]
+            nxt, kind = self._table[0][states, letters], self._table[1][states, letters]
+        else:
+            nxt, kind = self.step_labels(states, labels[row_of])
+        rew = self._rewards(states, nxt, kind, values, n, row_of)
         return Counterfactual(
             states=self.live_states.copy(),
             next_states=nxt.reshape(n, m),

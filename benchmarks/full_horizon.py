@@ -73,7 +73,6 @@ class Recorder:
         self.batch, self.blocked = [], []
 
 
-
 CURRENT: list[Recorder] = []  # the recorder of the run in progress
 
 

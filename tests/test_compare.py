@@ -50,7 +50,7 @@ def test_mean_curve_reads_every_run_at_the_x_asked_for():
     # runs of unequal lengths: the figure's curve is cut where the shortest run ends,
     # but a value read at x takes each run's step function there, held after its last point
     runs = [[(10.0, 0.5), (20.0, 1.0)], [(5.0, 0.2)], [(10.0, 0.0), (30.0, 0.6)]]
-    xs, mean, _ = mean_curve(runs)
+    xs, _, _ = mean_curve(runs)
     assert list(xs) == [0.0, 5.0]  # cut at the shortest run's last x
     _, at, std = mean_curve(runs, at=[0.0, 4.0, 10.0, 25.0, 40.0])
     assert np.allclose(at, [0.0, 0.0, (0.5 + 0.2 + 0.0) / 3, (1.0 + 0.2) / 3, (1 + 0.2 + 0.6) / 3])

@@ -451,7 +451,8 @@ class _Trainer:
                 "iterations": old.iterations - sum(x["iterations"] for x in old.retries),
                 "env_steps": old.env_steps - sum(x["env_steps"] for x in old.retries),
             }]  # fmt: skip
-            rec.stop = stop_reason(res.log, max(1, budget // (2 * ars.directions)))
+            stop = stop_reason(res.log, max(1, budget // (2 * ars.directions)))
+            rec.stop, rec.stop_rule = stop.text, stop.rule.value
             rec.env_steps += old.env_steps
             rec.train_env_steps += old.train_env_steps
             rec.estimate_env_steps += old.estimate_env_steps
@@ -461,7 +462,7 @@ class _Trainer:
         self.round[e.key] = {
             "attempt": attempt, "successes": succ, "record": rec, "log": log,
             "gave_up": bool(res.log and res.log[-1].get("gave_up")),
-            "stop": stop_reason(res.log, max(1, budget // (2 * ars.directions))),
+            "stop": stop_reason(res.log, max(1, budget // (2 * ars.directions))).text,
             "episodes": cfg.option_episodes - budget + 2 * ars.directions * len(res.log),
         }  # fmt: skip
         self.cb.on_edge_trained(e, rec, EdgeFiles(tensors, reached, log))

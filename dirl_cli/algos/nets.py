@@ -194,7 +194,11 @@ def to_torch_module(policy: MLPPolicy):
             self.heading = policy.head == "heading"
 
         def forward(self, obs: torch.Tensor) -> torch.Tensor:
-            x = (obs - self.obs_mean) / self.obs_std
+            return self.body((obs - self.obs_mean) / self.obs_std)
+
+        def body(self, x: torch.Tensor) -> torch.Tensor:
+            """The action of already normalised observations ``(obs - obs_mean) / obs_std``
+            (TD3 normalises a batch once for its actor and critics)."""
             n = len(self.layers)
             for i, layer in enumerate(self.layers):
                 x = layer(x)

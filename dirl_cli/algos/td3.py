@@ -27,6 +27,7 @@ the rooms test edge. Measurements of all of these: docs/benchmarks.md ("Fetch (T
 from __future__ import annotations
 
 import copy
+import functools
 import os
 import time
 from dataclasses import dataclass
@@ -129,6 +130,87 @@ class TD3Config(TD3Update):
 # Networks and replay buffer
 
 
+ONEDNN_PRODUCTS = False
+"""Run the networks' float32 matrix products through oneDNN instead of torch's default
+CPU BLAS (MKL). On the AMD development machine MKL's sgemm reaches ~116 GFLOP/s (its
+AVX2 kernels) and oneDNN's ~240 (AVX-512), so a gradient step takes ~0.6x the time
+(docs/benchmarks.md, "Fetch (TD3)"); the sums are blocked differently, so seeded runs are
+not bit-identical to MKL's. Off until Fetch success at k = 1000 is measured with it (a
+learner setting would change every TD3 edge key, so this is a module switch). Where
+oneDNN's linear is missing from the torch build, MKL runs whatever this says."""
+
+
+@functools.cache
+def _onednn_linear() -> Any:
+    """``(linear, twin)`` through oneDNN with their own backward, or None where this torch
+    has no oneDNN linear. ``linear(x, w, b, relu)`` = ``act(x @ w.T + b)`` (``w``: (out, in));
+    ``twin(h0, h1, w, b, relu)`` = the two critics' layer (``w``: (2, in, out), ``b``: (2, 1,
+    out)) on their inputs, as two outputs, so the weight gradient is one (2, in, out) tensor."""
+    import torch
+
+    try:
+        lp = torch.ops.mkldnn._linear_pointwise
+        lp(torch.ones(2, 3), torch.ones(4, 3), None, "none", [], "")
+    except (AttributeError, RuntimeError):
+        return None
+    relu_grad = torch.ops.aten.threshold_backward
+
+    def mm(x: Any, w: Any) -> Any:  # x @ w.T
+        return lp(x, w, None, "none", [], "")
+
+    def fwd(x: Any, w: Any, b: Any, relu: bool) -> Any:
+        return lp(x, w, b, "relu" if relu else "none", [], "")
+
+    class Linear(torch.autograd.Function):
+        @staticmethod
+        def forward(ctx, x, w, b, relu):
+            y = fwd(x, w, b, relu)
+            ctx.save_for_backward(x, w, y if relu else None)
+            return y
+
+        @staticmethod
+        def backward(ctx, g):
+            x, w, y = ctx.saved_tensors
+            if y is not None:
+                g = relu_grad(g, y, 0.0)
+            need_x, need_w, need_b, _ = ctx.needs_input_grad
+            return (
+                mm(g, w.t()) if need_x else None,
+                mm(g.t(), x.t()) if need_w else None,
+                g.sum(0) if need_b else None,
+                None,
+            )
+
+    class Twin(torch.autograd.Function):
+        @staticmethod
+        def forward(ctx, h0, h1, w, b, relu):
+            y = [fwd(h, w[c].t(), b[c, 0], relu) for c, h in enumerate((h0, h1))]
+            ctx.save_for_backward(h0, h1, w, *(y if relu else ()))
+            return y[0], y[1]
+
+        @staticmethod
+        def backward(ctx, g0, g1):
+            h0, h1, w, *y = ctx.saved_tensors
+            g = [g0, g1]
+            if y:
+                g = [relu_grad(gc, yc, 0.0) for gc, yc in zip(g, y, strict=True)]
+            need_h0, need_h1, need_w, need_b, _ = ctx.needs_input_grad
+            return (
+                mm(g[0], w[0]) if need_h0 else None,
+                mm(g[1], w[1]) if need_h1 else None,
+                torch.stack([mm(h0.t(), g[0].t()), mm(h1.t(), g[1].t())]) if need_w else None,
+                torch.stack([gc.sum(0, keepdim=True) for gc in g]) if need_b else None,
+                None,
+            )
+
+    return Linear.apply, Twin.apply
+
+
+def _products() -> Any:
+    """The oneDNN linear when :data:`ONEDNN_PRODUCTS` asks for it and it exists, else None."""
+    return _onednn_linear() if ONEDNN_PRODUCTS else None
+
+
 def _fused_adam() -> dict[str, bool]:
     """``fused=True`` (faster CPU Adam) where torch has it (2.4 and later)."""
     import torch
@@ -146,8 +228,10 @@ class TwinCritic:
     from the global torch generator (the layout the learner used before the pair was fused).
     """
 
-    def __init__(self, in_dim: int, hidden: tuple[int, ...]):
+    def __init__(self, in_dim: int, hidden: tuple[int, ...], linear: Any = None):
         import torch
+
+        self.linear = linear  # None: the batched products of torch's BLAS; else _onednn_linear
 
         pair = []
         for _ in range(2):
@@ -181,8 +265,13 @@ class TwinCritic:
         """Q1 and Q2 of the rows of ``x`` (batch, in): shape (2, batch)."""
         import torch
 
-        h = x.expand(2, *x.shape)
         last = len(self.weights) - 1
+        if self.linear is not None:  # one oneDNN product per critic and layer
+            h = (x, x)
+            for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+                h = self.linear[1](*h, w, b, i < last)
+            return torch.cat(h, 1).T
+        h = x.expand(2, *x.shape)
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             h = torch.baddbmm(b, h, w)
             if i < last:
@@ -195,6 +284,9 @@ class TwinCritic:
 
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            if self.linear is not None:
+                x = self.linear[0](x, w[0].detach().t(), b[0, 0].detach(), i < last)
+                continue
             x = torch.addmm(b[0].detach(), x, w[0].detach())
             if i < last:
                 x = x.relu()
@@ -234,7 +326,7 @@ class ReplayBuffer:
         import torch
 
         idx = torch.randint(0, self.size, (batch_size,), generator=gen)
-        obs, act, rew, next_obs, term = self.data[idx].split(self.sizes, 1)
+        obs, act, rew, next_obs, term = self.data.index_select(0, idx).split(self.sizes, 1)
         return obs, act, rew.squeeze(1), next_obs, term.squeeze(1)
 
 
@@ -300,11 +392,12 @@ def _learn(
     seed = int(rng.integers(0, 2**62))
     gen = torch.Generator().manual_seed(seed)  # replay sampling and smoothing noise
 
+    linear = None if cfg.bf16 else _products()  # bf16: autocast's products
     # Actor: the MLPPolicy architecture in torch; twin critics Q(norm(obs), action in [-1, 1]).
     actor = to_torch_module(init_mlp(obs_dim, act_dim, cfg.hidden, low, high, rng))
     with torch.random.fork_rng():  # nn.Linear initialises from the global generator
         torch.manual_seed(seed)
-        critic = TwinCritic(obs_dim + act_dim, cfg.hidden)
+        critic = TwinCritic(obs_dim + act_dim, cfg.hidden, linear=linear)
     actor_target, critic_target = copy.deepcopy(actor), critic.copy()
     actor_target.requires_grad_(False)
     fused = _fused_adam()
@@ -316,29 +409,41 @@ def _learn(
     t_scale = torch.as_tensor(scale, dtype=torch.float32)
     t_low, t_high = actor.act_low, actor.act_high
 
-    def q_input(obs: Any, act: Any) -> Any:
-        return torch.cat([(obs - actor.obs_mean) / actor.obs_std, (act - t_center) / t_scale], 1)
-
     def autocast() -> Any:
         return torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16)
 
+    def actor_body(net: Any, x: Any) -> Any:  # the actor of normalised observations
+        if linear is None:
+            return net.body(x)
+        last = len(net.layers) - 1
+        for i, layer in enumerate(net.layers):
+            x = linear[0](x, layer.weight, layer.bias, i < last)
+        return t_low + (torch.tanh(x) + 1.0) * 0.5 * (t_high - t_low)
+
     def update(step: int) -> None:
+        # each batch is normalised once, for the actors and the critics (the targets'
+        # statistics are the online actor's: both are fitted from the same warm-up)
         obs, act, rew, next_obs, term = rb.sample(cfg.batch_size, gen)
+        obs_n = (obs - actor.obs_mean) / actor.obs_std
         with torch.no_grad(), autocast():
+            next_n = (next_obs - actor.obs_mean) / actor.obs_std
             noise = torch.randn(act.shape, generator=gen) * cfg.policy_noise
             noise = noise.clamp(-cfg.noise_clip, cfg.noise_clip) * t_scale
-            next_act = torch.maximum(torch.minimum(actor_target(next_obs) + noise, t_high), t_low)
-            q_next = critic_target(q_input(next_obs, next_act)).min(0).values
-            y = rew + (1.0 - term) * cfg.gamma * q_next.float()
+            next_act = actor_body(actor_target, next_n) + noise
+            next_act = torch.maximum(torch.minimum(next_act, t_high), t_low)
+            q_next = critic_target(torch.cat([next_n, (next_act - t_center) / t_scale], 1))
+            y = rew + (1.0 - term) * cfg.gamma * q_next.min(0).values.float()
         with autocast():  # the sum of the two critics' mean squared errors
-            q_loss = (critic(q_input(obs, act)).float() - y).square().mean(1).sum()
+            q = critic(torch.cat([obs_n, (act - t_center) / t_scale], 1))
+            q_loss = (q.float() - y).square().mean(1).sum()
         q_optimizer.zero_grad()
         q_loss.backward()
         q_optimizer.step()
 
         if step % cfg.policy_delay == 0:
             with autocast():
-                actor_loss = -critic.q1(q_input(obs, actor(obs))).float().mean()
+                pi = (actor_body(actor, obs_n) - t_center) / t_scale
+                actor_loss = -critic.q1(torch.cat([obs_n, pi], 1)).float().mean()
             actor_optimizer.zero_grad()
             actor_loss.backward()
             actor_optimizer.step()

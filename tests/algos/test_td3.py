@@ -169,3 +169,51 @@ def test_learns_a_rooms_edge_in_bf16():
     task = rooms_edge(rng)
     res = learn(task, dataclasses.replace(SMALL, bf16=True), rng, episodes=160)
     assert success_rate(task, res.policy, 300, np.random.default_rng(1)) >= 0.9
+
+
+onednn = pytest.mark.skipif(td3._onednn_linear() is None, reason="no oneDNN linear in this torch")
+
+
+@onednn
+def test_onednn_products_compute_the_same_networks():
+    """The oneDNN path (td3.ONEDNN_PRODUCTS) computes the critics, Q1 and the actor's layers
+    and their gradients as torch's BLAS does, up to float rounding."""
+    linear, _ = td3._onednn_linear()
+    x = torch.randn(64, 7)
+    torch.manual_seed(3)
+    blas = td3.TwinCritic(7, (16, 16))
+    torch.manual_seed(3)
+    dnn = td3.TwinCritic(7, (16, 16), linear=td3._onednn_linear())
+    q_blas, q_dnn = blas(x), dnn(x)
+    torch.testing.assert_close(q_dnn, q_blas)
+    target = torch.randn(2, 64)
+    (q_blas - target).square().sum().backward()
+    (q_dnn - target).square().sum().backward()
+    for a, b in zip(blas.parameters(), dnn.parameters(), strict=True):
+        torch.testing.assert_close(b.grad, a.grad, rtol=1e-4, atol=1e-5)
+    xa, xb = x.clone().requires_grad_(), x.clone().requires_grad_()
+    blas.q1(xa).sum().backward()
+    dnn.q1(xb).sum().backward()
+    torch.testing.assert_close(xb.grad, xa.grad)
+
+    w, b = torch.randn(5, 7, requires_grad=True), torch.randn(5, requires_grad=True)
+    xa, xb = x.clone().requires_grad_(), x.clone().requires_grad_()
+    torch.relu(torch.nn.functional.linear(xa, w, b)).square().sum().backward()
+    grads = [t.grad.clone() for t in (xa, w, b)]
+    w.grad = b.grad = None
+    linear(xb, w, b, True).square().sum().backward()
+    for got, want in zip((xb.grad, w.grad, b.grad), grads, strict=True):
+        torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-5)
+
+
+@onednn
+def test_onednn_products_learn_a_rooms_edge(monkeypatch):
+    monkeypatch.setattr(td3, "ONEDNN_PRODUCTS", True)
+    rng = np.random.default_rng(0)
+    task = rooms_edge(rng)
+    res = learn(task, SMALL, rng, episodes=160)
+    assert success_rate(task, res.policy, 300, np.random.default_rng(1)) >= 0.9
+    monkeypatch.setattr(td3, "ONEDNN_PRODUCTS", False)  # the default: not the same numbers
+    rng = np.random.default_rng(0)
+    blas = learn(rooms_edge(rng), SMALL, rng, episodes=160).policy
+    assert not np.array_equal(blas.weights[0], res.policy.weights[0])

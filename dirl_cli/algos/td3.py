@@ -132,12 +132,12 @@ class TD3Config(TD3Update):
 
 ONEDNN_PRODUCTS = False
 """Run the networks' float32 matrix products through oneDNN instead of torch's default
-CPU BLAS (MKL). On the AMD development machine MKL's sgemm reaches ~116 GFLOP/s (its
-AVX2 kernels) and oneDNN's ~240 (AVX-512), so a gradient step takes ~0.6x the time
-(docs/benchmarks.md, "Fetch (TD3)"); the sums are blocked differently, so seeded runs are
-not bit-identical to MKL's. Off until Fetch success at k = 1000 is measured with it (a
-learner setting would change every TD3 edge key, so this is a module switch). Where
-oneDNN's linear is missing from the torch build, MKL runs whatever this says."""
+CPU BLAS (MKL). On the AMD development machine MKL's sgemm reaches ~118 GFLOP/s and
+oneDNN's ~260 (1024 x 1024; MKL about half at every size timed), so a gradient step takes
+~0.6x the time (docs/benchmarks.md, "Fetch (TD3)"); the sums are blocked differently, so
+seeded runs are not bit-identical to MKL's. Off until Fetch success at k = 1000 is
+measured with it (a learner setting would change every TD3 edge key, so this is a module
+switch). Where oneDNN's linear is missing from the torch build, MKL runs whatever this says."""
 
 
 @functools.cache
@@ -151,7 +151,7 @@ def _onednn_linear() -> Any:
     try:
         lp = torch.ops.mkldnn._linear_pointwise
         lp(torch.ones(2, 3), torch.ones(4, 3), None, "none", [], "")
-    except (AttributeError, RuntimeError):
+    except (AttributeError, NotImplementedError, RuntimeError):
         return None
     relu_grad = torch.ops.aten.threshold_backward
 
@@ -207,7 +207,8 @@ def _onednn_linear() -> Any:
 
 
 def _products() -> Any:
-    """The oneDNN linear when :data:`ONEDNN_PRODUCTS` asks for it and it exists, else None."""
+    """:func:`_onednn_linear`'s pair when :data:`ONEDNN_PRODUCTS` asks for it and it exists,
+    else None (torch's BLAS)."""
     return _onednn_linear() if ONEDNN_PRODUCTS else None
 
 
@@ -231,7 +232,7 @@ class TwinCritic:
     def __init__(self, in_dim: int, hidden: tuple[int, ...], linear: Any = None):
         import torch
 
-        self.linear = linear  # None: the batched products of torch's BLAS; else _onednn_linear
+        self.linear = linear  # None: batched products of torch's BLAS; else _onednn_linear()
 
         pair = []
         for _ in range(2):

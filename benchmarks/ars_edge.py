@@ -40,7 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from dirl_cli.predicates.rooms import REGISTRY
 
 from dirl_cli.algos.ars import ARSConfig, evaluate_success, learn
-from dirl_cli.envdefs import RoomsEnvDef
+from dirl_cli.envs.defs import RoomsEnvDef
 from dirl_cli.envs.edge import EdgeTask
 from dirl_cli.envs.rooms import RoomsSim
 

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from dirl_cli.config import load_task
+from dirl_cli.lifecycle.train import bind_task
 from dirl_cli.methods.spectrl_monitor import ShapedReward, TaskMonitor
 from dirl_cli.methods.tltl_robustness import trajectory_robustness
-from dirl_cli.train import bind_task
+from dirl_cli.task.config import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 from dirl_cli.predicates.rooms import CentreBoxValue
 
-from dirl_cli.config import load_task
-from dirl_cli.train import bind_task
+from dirl_cli.lifecycle.train import bind_task
+from dirl_cli.task.config import load_task
 
 
 class LinfBoxValue:
@@ -41,10 +41,10 @@ def main(task_path: str, method: str, seed: str, out: str) -> None:
     predicates. The run directory is a normal one, but ``dirl eval`` on it would feed the
     house's values to SPECTRL's registers, so the final evaluation is done here."""
     from dirl_cli.algos.rollout_ars import judge, run_policy
-    from dirl_cli.callbacks import CallbackList, RunSaver
+    from dirl_cli.core.registry import method as get_method
+    from dirl_cli.lifecycle.train import env_yaml, new_manifest, override, resolved_task_yaml
     from dirl_cli.methods.base import TrainContext
-    from dirl_cli.registry import method as get_method
-    from dirl_cli.train import env_yaml, new_manifest, override, resolved_task_yaml
+    from dirl_cli.run.callbacks import CallbackList, RunSaver
 
     task = override(load_task(task_path), seed=int(seed), method=method)
     bound = bind_task(task)

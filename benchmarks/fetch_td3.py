@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from dirl_cli.algos.td3 import TD3Config, learn
-from dirl_cli.envdefs import FetchEnvDef
+from dirl_cli.envs.defs import FetchEnvDef
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv, roll_out
 from dirl_cli.envs.fetch import FetchSim
 from dirl_cli.predicates.fetch import REGISTRY

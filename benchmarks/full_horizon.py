@@ -30,13 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
-from dirl_cli.bind import bind_task
-from dirl_cli.config import load_task
 from dirl_cli.envs.rooms import RoomsSim
-from dirl_cli.evaluate import evaluate, load_run
+from dirl_cli.lifecycle.evaluate import evaluate, load_run
+from dirl_cli.lifecycle.train import override, train
 from dirl_cli.spec.ast import atoms
 from dirl_cli.spec.semantics import monitor
-from dirl_cli.train import override, train
+from dirl_cli.task.bind import bind_task
+from dirl_cli.task.config import load_task
 
 
 class Recorder:

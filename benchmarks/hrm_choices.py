@@ -22,9 +22,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dirl_cli.algos.hrm_dqn import q_values
-from dirl_cli.evaluate import load_run
+from dirl_cli.lifecycle.evaluate import load_run
 from dirl_cli.methods.hrm import TableChooser
-from dirl_cli.rollouts import rollout
+from dirl_cli.task.rollouts import rollout
 
 
 def left_q0(run, n: int, seed: int) -> dict:

@@ -11,10 +11,10 @@ import sys
 
 import numpy as np
 
-from dirl_cli.evaluate import load_run
+from dirl_cli.lifecycle.evaluate import load_run
 from dirl_cli.rm import compile_machine
 from dirl_cli.rm.step import MachineStepper
-from dirl_cli.rollouts import judge, rollout
+from dirl_cli.task.rollouts import judge, rollout
 
 
 def main(run_dirs: list[str], n: int = 500, horizon: int = 150) -> None:

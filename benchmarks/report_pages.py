@@ -14,7 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from dirl_cli.report import FOLDER_SECTIONS, RUN_SECTIONS, is_folder, write_report
+from dirl_cli.views.report import FOLDER_SECTIONS, RUN_SECTIONS, is_folder, write_report
 
 CHROMIUM = "/usr/bin/chromium"
 

@@ -27,10 +27,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from dirl_cli.config import load_task
-from dirl_cli.evaluate import evaluate, load_run
+from dirl_cli.lifecycle.evaluate import evaluate, load_run
+from dirl_cli.lifecycle.train import override, train
 from dirl_cli.methods import METHODS
-from dirl_cli.train import override, train
+from dirl_cli.task.config import load_task
 
 OUT = Path(__file__).resolve().parent / "out" / "rm_methods"
 

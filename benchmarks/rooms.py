@@ -28,7 +28,7 @@ TASKS = [f"{env}/phi{i}" for env in PAPER_BUDGETS for i in range(1, 6)]
 
 def sweep_main(argv, tasks: list[str], budgets: dict[str, list[int]], doc: str, out: Path) -> int:
     """The shared command line of the benchmark scripts: plan per world, run, summarise."""
-    from dirl_cli.errors import DirlError
+    from dirl_cli.core.errors import DirlError
     from dirl_cli.sweep import make_backend, plan_jobs, run_sweep, summary_markdown
 
     ap = argparse.ArgumentParser(

@@ -27,10 +27,10 @@ RECORDED = Path(__file__).with_name("same_results_ce43193.jsonl")
 
 
 def run(task_file: str, budget: int) -> dict:
-    from dirl_cli.checkpoint import read_manifest
-    from dirl_cli.config import load_task
-    from dirl_cli.errors import TrainingError
-    from dirl_cli.train import override, train
+    from dirl_cli.core.errors import TrainingError
+    from dirl_cli.lifecycle.train import override, train
+    from dirl_cli.run.checkpoint import read_manifest
+    from dirl_cli.task.config import load_task
 
     task = override(load_task(ROOT / task_file), seed=0, episodes_per_edge=budget)
     with tempfile.TemporaryDirectory() as tmp:

@@ -16,10 +16,10 @@ import sys
 import time
 from pathlib import Path
 
-from dirl_cli.config import load_task
-from dirl_cli.errors import TrainingError
+from dirl_cli.core.errors import TrainingError
+from dirl_cli.lifecycle.train import override, train
 from dirl_cli.store import EdgeStore
-from dirl_cli.train import override, train
+from dirl_cli.task.config import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -55,7 +55,7 @@ def main(argv):
             m = train(task(name, K, N), out / label, store=st)
         except TrainingError as e:
             print(label, "no path:", str(e).splitlines()[0][:200])
-            from dirl_cli.checkpoint import read_manifest
+            from dirl_cli.run.checkpoint import read_manifest
 
             m = read_manifest(out / label)
         wall = time.perf_counter() - t0

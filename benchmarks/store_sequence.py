@@ -40,10 +40,10 @@ def judged(run: Path) -> dict:
 
 
 def one(world: str, seed: int, budget: int, tmp: Path) -> dict:
-    from dirl_cli.checkpoint import read_manifest
-    from dirl_cli.config import load_task
+    from dirl_cli.lifecycle.train import override, train
+    from dirl_cli.run.checkpoint import read_manifest
     from dirl_cli.store import EdgeStore
-    from dirl_cli.train import override, train
+    from dirl_cli.task.config import load_task
 
     def task(i: int):
         return override(

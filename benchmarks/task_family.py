@@ -35,7 +35,7 @@ START = (0, 0)
 
 class World:
     def __init__(self, name: str):
-        from dirl_cli.config import load_env_file
+        from dirl_cli.task.config import load_env_file
 
         env = load_env_file(ROOT / "dirl_cli" / "data" / "envs" / f"{name}.yaml")
         self.rows, self.cols = (int(x) for x in env.grid)

@@ -46,7 +46,7 @@ def load_revision(rev: str):
 def edge(rng: np.random.Generator):
     from dirl_cli.predicates.rooms import REGISTRY
 
-    from dirl_cli.envdefs import RoomsEnvDef
+    from dirl_cli.envs.defs import RoomsEnvDef
     from dirl_cli.envs.edge import EdgeTask
     from dirl_cli.envs.rooms import RoomsSim
 

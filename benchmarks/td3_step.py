@@ -140,7 +140,7 @@ def train(module, episodes: int, seed: int, **cfg):
     """(CPU s per gradient step of the updates, the trained policy)."""
     from fetch_td3 import first_edge
 
-    from dirl_cli.envdefs import FetchEnvDef
+    from dirl_cli.envs.defs import FetchEnvDef
     from dirl_cli.envs.fetch import FetchSim
 
     module.time = types.SimpleNamespace(perf_counter=time.process_time)  # its only use of time

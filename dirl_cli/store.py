@@ -46,8 +46,8 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli import checkpoint as ck
-from dirl_cli.errors import CheckpointError, DirlError
+from dirl_cli.core.errors import CheckpointError, DirlError
+from dirl_cli.run import checkpoint as ck
 
 try:  # POSIX; elsewhere locks are O_EXCL files with a heartbeat
     import fcntl
@@ -154,9 +154,9 @@ def world_identity(env: Any, start_mode: str, streams: bool = False) -> dict[str
     replayed (:data:`STATE_FIELDS` left out, ``restore``), so both learn the same policies."""
     from importlib.metadata import PackageNotFoundError, version
 
-    from dirl_cli.dataclass_yaml import to_plain
     from dirl_cli.envs.registry import env_kind
-    from dirl_cli.integrity import code_modules
+    from dirl_cli.files.dataclass_yaml import to_plain
+    from dirl_cli.run.integrity import code_modules
 
     drop = ("name", "description", *(STATE_FIELDS if streams else ()))
     definition = {k: v for k, v in to_plain(env).items() if k not in drop}
@@ -374,7 +374,7 @@ class EdgeStore:
     def _record(self, d: Path, key: EdgeKey) -> tuple[dict[str, Any], dict[str, Path]]:
         """``record.json`` of ``d`` checked (format, its key, its inputs, counts, types) and
         the paths of its files, each a plain file inside the store with its recorded hash."""
-        from dirl_cli.jsonio import read_json
+        from dirl_cli.files.jsonio import read_json
 
         self._inside(d)
         rpath = d / "record.json"
@@ -439,8 +439,8 @@ class EdgeStore:
 
     def _read(self, d: Path, key: EdgeKey, sim: Any) -> StoredEdge:
         from dirl_cli.algos.nets import MLPPolicy
-        from dirl_cli.integrity import check_policy, check_states
-        from dirl_cli.tensorcheck import check_tensors
+        from dirl_cli.run.integrity import check_policy, check_states
+        from dirl_cli.run.tensorcheck import check_tensors
 
         data, paths = self._record(d, key)
         arch, wall, stop = data["architecture"], data["wall_s"], data["stop"]
@@ -632,7 +632,7 @@ class EdgeStore:
         """A folder that exists must be an edge store of this format (its marker), or hold
         only what dirl writes into a store (a store whose first writer stopped before its
         marker: adopted), or be empty."""
-        from dirl_cli.jsonio import read_json
+        from dirl_cli.files.jsonio import read_json
 
         if not self.root.exists():
             return
@@ -872,7 +872,7 @@ class Listed:
 def _quick_check(d: Path) -> tuple[dict[str, Any] | None, str]:
     """A record's JSON and the hashes of its files (no simulator: the tensors' content is
     checked when a run reads the record); (data, "") or (None, why it is damaged)."""
-    from dirl_cli.jsonio import read_json
+    from dirl_cli.files.jsonio import read_json
 
     try:
         if d.is_symlink():

@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 import yaml
 
-from dirl_cli.callbacks import TrainCallback
+from dirl_cli.run.callbacks import TrainCallback
 
 ROOT = Path(__file__).resolve().parents[1]
 PHI2 = ROOT / "specs" / "rooms9" / "phi2.yaml"
@@ -97,8 +97,8 @@ def write_task(
 def tiny_task(method: str, settings: dict[str, Any], seed: int = 0, task_file: Path = PHI2):
     """A shipped task (9-rooms phi2) trained by ``method`` with its settings changed by
     ``settings``."""
-    from dirl_cli.config import load_task
-    from dirl_cli.train import override
+    from dirl_cli.lifecycle.train import override
+    from dirl_cli.task.config import load_task
 
     task = override(load_task(task_file), method=method, seed=seed)
     cfg = dataclasses.replace(task.method_config, **settings)
@@ -107,7 +107,7 @@ def tiny_task(method: str, settings: dict[str, Any], seed: int = 0, task_file: P
 
 def evaluate_run(run_dir: Path, episodes: int, seed: int = 0, **kwargs: Any):
     """``dirl eval``'s result for a run directory (its simulator closed afterwards)."""
-    from dirl_cli.evaluate import evaluate, load_run
+    from dirl_cli.lifecycle.evaluate import evaluate, load_run
 
     run = load_run(run_dir)
     try:

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dirl_cli.config import load_task
-from dirl_cli.errors import UsageError
+from dirl_cli.core.errors import UsageError
+from dirl_cli.lifecycle.train import override
 from dirl_cli.sweep.compare import (
     CURVE_FIELDS,
     Budget,
@@ -26,7 +26,7 @@ from dirl_cli.sweep.compare import (
 )
 from dirl_cli.sweep.jobs import with_env_steps
 from dirl_cli.sweep.results import FIELDS
-from dirl_cli.train import override
+from dirl_cli.task.config import load_task
 from tests.conftest import cli, dirl, write_task
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -228,7 +228,7 @@ def test_compare_auto_budget_merges_into_an_existing_comparison(tmp_path):
 def test_ravi_budget_is_logged_in_the_record(tmp_path, method):
     """Both variants stop inside the round that reaches the budget, never past it
     (ravi-plus's early-stop checks, 500 rollouts, do not fit: it trains without them)."""
-    from dirl_cli.train import train
+    from dirl_cli.lifecycle.train import train
 
     task = override(load_task(PHI2), method=method)
     tiny = dict(option_episodes=120, smdp_rollouts=10, sample_rollouts=20, region_samples=50,

@@ -36,10 +36,10 @@ import yaml
 
 pytest.importorskip("torch")  # export
 
-from dirl_cli import layout
-from dirl_cli.config import load_task
-from dirl_cli.registry import METHODS
-from dirl_cli.train import train
+from dirl_cli.core.registry import METHODS
+from dirl_cli.lifecycle.train import train
+from dirl_cli.run import layout
+from dirl_cli.task.config import load_task
 from tests.methods.test_conformance import (
     InterruptAfterSave,
     fingerprint,
@@ -425,7 +425,7 @@ def test_a_damaged_run_is_refused_or_unchanged(harness, method, kind, command):
 
 
 def test_the_grid_has_twenty_kinds_over_every_method():
-    from dirl_cli.registry import METHODS
+    from dirl_cli.core.registry import METHODS
 
     assert len(KINDS) >= 20 and sorted(NAMES) == sorted(METHODS) and len(NAMES) >= 7
 

@@ -331,7 +331,7 @@ def test_render_without_graphviz(monkeypatch, tmp_path, capsys):
 
 
 def test_render_bad_name_and_graphviz_failure(monkeypatch, tmp_path):
-    from dirl_cli.errors import DirlError
+    from dirl_cli.core.errors import DirlError
     from dirl_cli.graph import render
 
     with pytest.raises(DirlError, match=r"needs a \.svg, \.png or \.pdf"):
@@ -370,9 +370,9 @@ def _field_names(cls) -> list[str]:
 def test_file_formats_names_every_field():
     from dirl_cli.algos.ars import ARSConfig
     from dirl_cli.algos.td3 import TD3Config
-    from dirl_cli.config import _TASK_KEYS, EvalConfig, TrainConfig
-    from dirl_cli.envdefs import FetchEnvDef, GymnasiumEnvDef
+    from dirl_cli.envs.defs import FetchEnvDef, GymnasiumEnvDef
     from dirl_cli.envs.rooms.envdef import RoomsEnvDef
+    from dirl_cli.task.config import _TASK_KEYS, EvalConfig, TrainConfig
 
     text = (DOCS / "file-formats.md").read_text(encoding="utf-8")
     missing = [
@@ -397,8 +397,8 @@ def test_file_formats_names_every_field():
 
 
 def test_file_formats_names_every_manifest_key(tmp_path):
-    from dirl_cli.config import load_task
-    from dirl_cli.train import override, train
+    from dirl_cli.lifecycle.train import override, train
+    from dirl_cli.task.config import load_task
 
     task = override(
         load_task(ROOT / "specs" / "rooms9" / "phi2.yaml"), episodes_per_edge=DEFAULT_TRAIN_BUDGET

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dirl_cli.errors import DirlError
+from dirl_cli.core.errors import DirlError
 
 torch = pytest.importorskip("torch")
 
@@ -149,10 +149,10 @@ def run_without_dirl(script: str, *args: str, cwd: Path) -> dict:
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """A complete two-edge rooms run, its evaluation and dirl's actions along it."""
-    from dirl_cli.config import load_task
-    from dirl_cli.evaluate import evaluate, load_run
+    from dirl_cli.lifecycle.evaluate import evaluate, load_run
+    from dirl_cli.lifecycle.train import train
     from dirl_cli.planning.path_policy import PathPolicy
-    from dirl_cli.train import train
+    from dirl_cli.task.config import load_task
 
     tmp = tmp_path_factory.mktemp("export")
     task_file = tmp / "task.yaml"
@@ -334,11 +334,11 @@ def _check_all_backends(program, fn, obs):
 
 
 def test_rooms_programs_with_connectives():
-    from dirl_cli.config import load_env_file
     from dirl_cli.envs.rooms.predicates import REGISTRY
     from dirl_cli.export.programs import pred_program
     from dirl_cli.predicates.bind import bind_atoms, compile_pred
     from dirl_cli.spec.parser import parse_predicate
+    from dirl_cli.task.config import load_env_file
 
     env = load_env_file(ROOT / "envs" / "rooms9.yaml")
     rng = np.random.default_rng(0)
@@ -357,7 +357,7 @@ def test_rooms_programs_with_connectives():
 
 
 def test_fetch_programs():
-    from dirl_cli.envdefs import FetchEnvDef
+    from dirl_cli.envs.defs import FetchEnvDef
     from dirl_cli.export.programs import pred_program
     from dirl_cli.predicates.bind import bind_atoms, compile_pred
     from dirl_cli.predicates.fetch import REGISTRY

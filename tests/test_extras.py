@@ -85,8 +85,8 @@ def test_without_matplotlib_sweep_and_compare_skip_their_plots(tmp_path, task):
 
 
 def test_without_onnx_an_onnx_export_is_refused_in_one_line(tmp_path, task):
-    from dirl_cli.config import load_task
-    from dirl_cli.train import train
+    from dirl_cli.lifecycle.train import train
+    from dirl_cli.task.config import load_task
 
     run = tmp_path / "run"
     train(load_task(task), run)

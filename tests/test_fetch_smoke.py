@@ -11,8 +11,8 @@ import pytest
 pytest.importorskip("gymnasium_robotics")  # the `fetch` extra
 pytest.importorskip("mujoco")
 
-from dirl_cli.config import load_task
-from dirl_cli.train import train
+from dirl_cli.lifecycle.train import train
+from dirl_cli.task.config import load_task
 from tests.conftest import StopAfter
 
 ROOT = Path(__file__).resolve().parents[1]

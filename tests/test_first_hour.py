@@ -10,13 +10,13 @@ from pathlib import Path
 import pytest
 import yaml
 
-from dirl_cli.catalog import shipped_envs, shipped_tasks
-from dirl_cli.config import TrainConfig, load_task
-from dirl_cli.dataclass_yaml import fill
-from dirl_cli.defaults import with_defaults
-from dirl_cli.errors import ConfigError, DirlError
-from dirl_cli.stats import bound_words, path_bound, wilson_interval
-from dirl_cli.yamlio import load_yaml
+from dirl_cli.core.errors import ConfigError, DirlError
+from dirl_cli.core.stats import bound_words, path_bound, wilson_interval
+from dirl_cli.files.dataclass_yaml import fill
+from dirl_cli.files.yamlio import load_yaml
+from dirl_cli.task.catalog import shipped_envs, shipped_tasks
+from dirl_cli.task.config import TrainConfig, load_task
+from dirl_cli.task.defaults import with_defaults
 
 ROOT = Path(__file__).resolve().parents[1]
 RETURN_TRIP = "reach(0, 2); reach(0, 0); (reach(2, 0) ensuring avoid(1, 0)); reach(2, 2)"
@@ -92,7 +92,7 @@ def test_shipped_task_files_train_exactly_as_before(name):
     path = shipped_tasks()[name]
     loc = load_yaml(path)
     kind = load_task(path).env.kind
-    from dirl_cli.registry import LEARNERS, METHODS
+    from dirl_cli.core.registry import LEARNERS, METHODS
 
     skip = set(LEARNERS) | set(METHODS)  # learner and method sections are filled apart
     raw = loc.data.get("train") or {}
@@ -180,8 +180,8 @@ def test_show_plot_of_an_env_without_render_says_so(tmp_path, capsys):
 
 def test_missing_extras_name_the_extra(monkeypatch, tmp_path, capsys):
     import dirl_cli.cli.common as common
+    import dirl_cli.core.extras as extras
     import dirl_cli.envs.registry as registry
-    import dirl_cli.extras as extras
 
     monkeypatch.setattr(extras, "find_spec", lambda name: None)  # nothing optional installed
     with pytest.raises(DirlError, match=r'pip install "dirl\[fetch\]"'):

@@ -29,7 +29,7 @@ LIGHT = {
         "dirl_cli.graph.semantics",
         "dirl_cli.graph.render",
     ],
-    "task files, the search": ["dirl_cli.config", "dirl_cli.planning.dijkstra"],
+    "task files, the search": ["dirl_cli.task.config", "dirl_cli.planning.dijkstra"],
     "predicates": [
         "dirl_cli.predicates",
         "dirl_cli.predicates.program",
@@ -37,7 +37,7 @@ LIGHT = {
         "dirl_cli.predicates.fetch",
     ],
     "catalog and views": [
-        "dirl_cli.catalog", "dirl_cli.defaults", "dirl_cli.envs.rooms.worldview", "dirl_cli.diagnose"
+        "dirl_cli.task.catalog", "dirl_cli.task.defaults", "dirl_cli.envs.rooms.worldview", "dirl_cli.methods.diagnose"
     ],
     "commands": ["dirl_cli.cli"],
     "sweeps, DiRL, ARS": [
@@ -89,12 +89,12 @@ def test_graph_of_a_gymnasium_task_builds_no_env():
 
 @pytest.mark.parametrize(
     "module",
-    ["dirl_cli.evaluate", "dirl_cli.bind", "dirl_cli.export", "dirl_cli.cli.graph", "dirl_cli.cli.export"],
+    ["dirl_cli.lifecycle.evaluate", "dirl_cli.task.bind", "dirl_cli.export", "dirl_cli.cli.graph", "dirl_cli.cli.export"],
 )
 def test_readers_do_not_import_the_trainer(module):
-    code = f"import sys\nimport {module}\nprint('dirl_cli.train' in sys.modules)\n"
+    code = f"import sys\nimport {module}\nprint('dirl_cli.lifecycle.train' in sys.modules)\n"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False", f"{module} imports dirl_cli.train"
+    assert out.stdout.strip() == "False", f"{module} imports dirl_cli.lifecycle.train"
 
 
 def _modules() -> dict[str, Path]:
@@ -159,8 +159,37 @@ def _cycle(adj: dict[str, set[str]]) -> list[str] | None:
 
 
 def _layer(module: str) -> str:
-    """A subpackage (dirl_cli.envs) or a top-level module (dirl_cli.train)."""
+    """A subpackage (dirl_cli.envs) or a top-level module (dirl_cli.__main__)."""
     return ".".join(module.split(".")[:2])
+
+
+_BELOW_METHODS = {"core", "spec", "graph", "predicates", "rm", "files", "envs", "algos",
+                  "planning", "plots", "run", "task", "store"}  # fmt: skip
+ALLOWED: dict[str, set[str]] = {
+    "core": set(),
+    "spec": {"core"},
+    "graph": {"core", "spec"},
+    "predicates": {"core", "spec"},
+    "files": {"core", "spec"},
+    "rm": {"core", "spec", "graph", "predicates"},
+    "envs": {"core", "spec", "graph", "predicates", "files"},
+    "examples": {"core", "predicates", "envs"},
+    "algos": {"core", "spec", "files", "envs"},
+    "planning": {"core", "spec", "graph", "predicates", "envs", "algos"},
+    "plots": {"core", "spec", "graph", "predicates", "files", "envs"},
+    "run": {"core", "spec", "graph", "predicates", "files", "envs"},
+    "task": {"core", "spec", "graph", "predicates", "files", "envs", "algos", "run"},
+    "store": {"core", "spec", "graph", "files", "envs", "algos", "run"},
+    "methods": _BELOW_METHODS - {"methods"},
+    "lifecycle": _BELOW_METHODS | {"methods"},
+    "export": _BELOW_METHODS | {"methods", "lifecycle"},
+    "sweep": _BELOW_METHODS | {"methods", "lifecycle"},
+    "views": _BELOW_METHODS | {"methods", "lifecycle", "export", "sweep"},
+    "cli": _BELOW_METHODS | {"methods", "lifecycle", "export", "sweep", "views"},
+    "__main__": {"cli"},
+}
+"""The arrows between dirl_cli's packages, lowest first: a package imports only those it
+names here (docs/architecture.md draws them). A new package needs its line."""
 
 
 def test_cycle_finder_finds_cycles():
@@ -179,6 +208,24 @@ def test_imports_form_a_dag():
     for m, ts in files.items():
         layers.setdefault(_layer(m), set()).update(_layer(t) for t in ts if _layer(t) != _layer(m))
     assert _cycle(layers) is None, " -> ".join(_cycle(layers) or [])
+
+
+def test_packages_import_only_the_allowed_arrows():
+    """Every import between two packages (module-level or in a function) is an arrow of
+    ALLOWED, the table itself is a DAG, and dirl_cli's root holds only the package's face
+    and its entry point."""
+    assert _cycle({k: set(v) for k, v in ALLOWED.items()}) is None
+    root = sorted(f.name for f in PACKAGE.glob("*.py"))
+    assert root == ["__init__.py", "__main__.py"], root
+    wrong = []
+    for m, ts in _imports(_modules()).items():
+        src = m.split(".")[1] if m != "dirl_cli" else "dirl_cli"
+        assert src == "dirl_cli" or src in ALLOWED, f"{m}: package {src} has no line in ALLOWED"
+        for t, _ in ts:
+            dst = t.split(".")[1] if t != "dirl_cli" else "dirl_cli"
+            if dst != src and src != "dirl_cli" and dst not in ALLOWED[src]:
+                wrong.append(f"{m} imports {t} ({src} -> {dst} is not allowed)")
+    assert not wrong, "\n".join(sorted(wrong))
 
 
 def test_spec_and_graph_import_no_heavy_package_anywhere():
@@ -204,7 +251,7 @@ def test_spec_and_graph_import_no_heavy_package_anywhere():
 def test_export_imports_neither_the_trainer_nor_a_simulator():
     code = (
         "import sys, dirl_cli.export, dirl_cli.plots\n"
-        "print(','.join(m for m in ('dirl_cli.train', 'gymnasium', 'mujoco') if m in sys.modules))\n"
+        "print(','.join(m for m in ('dirl_cli.lifecycle.train', 'gymnasium', 'mujoco') if m in sys.modules))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "", f"dirl_cli.export imported {out.stdout.strip()}"
@@ -215,7 +262,7 @@ def test_export_imports_neither_the_trainer_nor_a_simulator():
 # the functions of a registry module that import what its table names, and the table
 # fields they import; entry points a registry *resolves* count as imports of its callers
 _RESOLVERS = {
-    ("dirl_cli.registry", "method"): "method classes",
+    ("dirl_cli.core.registry", "method"): "method classes",
     ("dirl_cli.envs.registry", "make_sim"): "simulators",
     ("dirl_cli.envs.registry", "predicate_registry"): "predicates",
     ("dirl_cli.envs.registry", "check_env_file"): "file checks",
@@ -232,8 +279,8 @@ KNOWN_CYCLES: dict[tuple[str, str], str] = {}
 
 def _entry_targets() -> dict[str, set[str]]:
     """What each kind of entry point resolves to: the modules named by the registries."""
+    from dirl_cli.core.registry import LEARNERS, METHODS
     from dirl_cli.envs.registry import ENV_KINDS
-    from dirl_cli.registry import LEARNERS, METHODS
 
     def mod(ref: str | None) -> set[str]:
         return {ref.partition(":")[0]} if ref else set()
@@ -264,7 +311,7 @@ def _entry_edges(mods: dict[str, Path], known: bool = False) -> dict[str, set[st
     targets = _entry_targets()
     out: dict[str, set[str]] = {}
     for name, f in mods.items():
-        if name in ("dirl_cli.registry", "dirl_cli.envs.registry"):
+        if name in ("dirl_cli.core.registry", "dirl_cli.envs.registry"):
             continue  # the tables themselves: their callers resolve
         tree = ast.parse(f.read_text(), str(f))
         local = {
@@ -294,9 +341,9 @@ def _entry_edges(mods: dict[str, Path], known: bool = False) -> dict[str, set[st
 def test_entry_points_are_seen():
     """The scan finds the resolvers this test depends on (a renamed one would hide edges)."""
     edges = _entry_edges(_modules())
-    assert "dirl_cli.method_config" in edges["dirl_cli.config"]
-    assert "dirl_cli.methods.dirl" in edges["dirl_cli.train"]
-    assert "dirl_cli.envs.rooms.sim" in edges["dirl_cli.bind"]
+    assert "dirl_cli.task.method_config" in edges["dirl_cli.task.config"]
+    assert "dirl_cli.methods.dirl" in edges["dirl_cli.lifecycle.train"]
+    assert "dirl_cli.envs.rooms.sim" in edges["dirl_cli.task.bind"]
     assert "dirl_cli.algos.ars" in edges["dirl_cli.methods.edges"]
 
 
@@ -328,7 +375,7 @@ def test_imports_and_entry_points_form_a_dag():
     assert _cycle(files) is None, " -> ".join(_cycle(files) or [])
 
 
-@pytest.mark.parametrize("method", sorted(__import__("dirl_cli.registry").registry.METHODS))
+@pytest.mark.parametrize("method", sorted(__import__("dirl_cli.core.registry").core.registry.METHODS))
 def test_loading_a_task_imports_no_method(method, tmp_path):
     """`config.load_task` of a rooms task whose train.method is METHOD, in a fresh
     process: no module of dirl_cli.methods, no binding or training, nothing heavy."""
@@ -338,11 +385,11 @@ def test_loading_a_task_imports_no_method(method, tmp_path):
     task.write_text(src.replace("train:\n", f"train:\n  method: {method}\n", 1))
     code = (
         "import sys\n"
-        "from dirl_cli.config import load_task\n"
+        "from dirl_cli.task.config import load_task\n"
         f"t = load_task({str(task)!r})\n"
         f"assert t.train.method == {method!r}, t.train.method\n"
         "bad = [m for m in sys.modules if m.startswith('dirl_cli.methods')\n"
-        "       or m in ('dirl_cli.bind', 'dirl_cli.train')\n"
+        "       or m in ('dirl_cli.task.bind', 'dirl_cli.lifecycle.train')\n"
         f"       or m.split('.')[0] in {HEAVY!r}]\n"
         "print(','.join(sorted(bad)))\n"
     )

@@ -25,8 +25,8 @@ eval: {episodes: 40, horizon: 30}
 def run(tmp_path_factory):
     base = tmp_path_factory.mktemp("judged")
     (base / "t.yaml").write_text(TASK)
-    from dirl_cli.config import load_task
-    from dirl_cli.train import train
+    from dirl_cli.lifecycle.train import train
+    from dirl_cli.task.config import load_task
 
     assert train(load_task(base / "t.yaml"), base / "run").complete
     return base / "run"
@@ -89,7 +89,7 @@ def test_eval_plot_refused_before_any_rollout(run, capsys, tmp_path, monkeypatch
     m["env_sha256"] = hashlib.sha256(env.read_bytes()).hexdigest()
     m["env"]["plot"] = None
     (d / "manifest.json").write_text(json.dumps(m))
-    import dirl_cli.evaluate as ev
+    import dirl_cli.lifecycle.evaluate as ev
 
     calls = []
     real = ev.rollout

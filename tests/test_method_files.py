@@ -16,7 +16,7 @@ import pytest
 
 pytest.importorskip("torch")
 
-from dirl_cli.train import override, train
+from dirl_cli.lifecycle.train import override, train
 from tests.conftest import StopAfter
 from tests.methods import test_ravi
 from tests.methods.test_conformance import task_text
@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _task(base: Path, method: str, seed: int = 1):
     """The tiny 9-rooms phi2 task of the conformance tests, trained by ``method``."""
-    from dirl_cli.config import load_task
+    from dirl_cli.task.config import load_task
 
     p = base / f"{method}.yaml"
     p.write_text(task_text("rooms", method))

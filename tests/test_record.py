@@ -6,8 +6,8 @@ import copy
 
 import pytest
 
-from dirl_cli.errors import CheckpointError
-from dirl_cli.record import FORMAT, EdgeRecord, RunManifest
+from dirl_cli.core.errors import CheckpointError
+from dirl_cli.run.record import FORMAT, EdgeRecord, RunManifest
 
 EDGE = {
     "status": "done", "src": 0, "dst": 1, "target": "reach(1, 0)", "safety": "true",

@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 
 from dirl_cli.algos import LEARNERS, learner
-from dirl_cli.checks import problems
 from dirl_cli.cli import app
-from dirl_cli.config import load_task
-from dirl_cli.dataclass_yaml import Range
-from dirl_cli.errors import ConfigError, DirlError
+from dirl_cli.core.errors import ConfigError, DirlError
+from dirl_cli.files.checks import problems
+from dirl_cli.files.dataclass_yaml import Range
+from dirl_cli.lifecycle.train import override
 from dirl_cli.methods import METHODS, method
 from dirl_cli.methods.base import Method
-from dirl_cli.train import override
+from dirl_cli.task.config import load_task
 
 TASK = "env: rooms9\nspec: reach(1, 0)\n"
 
@@ -133,9 +133,9 @@ def test_a_new_method_is_one_registry_line(tmp_path, monkeypatch):
 
 
 def test_eval_rolls_any_rollout_policy(tmp_path):
-    from dirl_cli.bind import bind_task
-    from dirl_cli.evaluate import LoadedRun, evaluate
-    from dirl_cli.train import new_manifest
+    from dirl_cli.lifecycle.evaluate import LoadedRun, evaluate
+    from dirl_cli.lifecycle.train import new_manifest
+    from dirl_cli.task.bind import bind_task
 
     task = load_task(write(tmp_path, TASK))
     bound = bind_task(task)
@@ -154,10 +154,10 @@ def test_a_methods_settings_import_no_binding_layer():
     import sys
 
     code = (
-        "import sys\nfrom dirl_cli.registry import METHODS\n"
+        "import sys\nfrom dirl_cli.core.registry import METHODS\n"
         "for name, e in METHODS.items():\n"
         "    e.config_class()\n"
-        "    bad = [m for m in ('dirl_cli.bind', 'dirl_cli.config', 'dirl_cli.train') if m in sys.modules]\n"
+        "    bad = [m for m in ('dirl_cli.task.bind', 'dirl_cli.task.config', 'dirl_cli.lifecycle.train') if m in sys.modules]\n"
         "    print(name, ','.join(bad))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -166,8 +166,8 @@ def test_a_methods_settings_import_no_binding_layer():
 
 @pytest.mark.parametrize("name", sorted(METHODS))
 def test_every_method_entry_declares_valid_plain_data(name):
-    from dirl_cli import layout
-    from dirl_cli.registry import BUDGETS
+    from dirl_cli.core.registry import BUDGETS
+    from dirl_cli.run import layout
 
     e = METHODS[name]
     assert e.folders and set(e.folders) <= set(layout.FOLDERS)

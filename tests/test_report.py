@@ -14,7 +14,7 @@ import pytest
 import yaml
 
 from dirl_cli.cli import app
-from dirl_cli.report import FOLDER_SECTIONS, RUN_SECTIONS
+from dirl_cli.views.report import FOLDER_SECTIONS, RUN_SECTIONS
 
 pytest.importorskip("matplotlib")
 

@@ -23,8 +23,8 @@ import pytest
 
 torch = pytest.importorskip("torch")  # the export checks
 
-from dirl_cli.config import load_task  # noqa: E402
-from dirl_cli.train import train  # noqa: E402
+from dirl_cli.lifecycle.train import train  # noqa: E402
+from dirl_cli.task.config import load_task  # noqa: E402
 from tests.conftest import RUN_COMMANDS, StopAfter, cli  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -103,7 +103,7 @@ def set_edge(key: str, **fields):
 def edit_tensors(fn):
     def mutate(d: Path) -> None:
         _, rec = edge(d)
-        from dirl_cli.checkpoint import load_tensors, save_tensors
+        from dirl_cli.run.checkpoint import load_tensors, save_tensors
 
         t = {k: np.array(v) for k, v in load_tensors(d / rec["weights"]).items()}
         fn(t)

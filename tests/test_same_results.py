@@ -16,10 +16,10 @@ from pathlib import Path
 
 import pytest
 
-from dirl_cli.checkpoint import read_manifest
-from dirl_cli.config import load_task
-from dirl_cli.errors import TrainingError
-from dirl_cli.train import override, train
+from dirl_cli.core.errors import TrainingError
+from dirl_cli.lifecycle.train import override, train
+from dirl_cli.run.checkpoint import read_manifest
+from dirl_cli.task.config import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
 

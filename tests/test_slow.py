@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from dirl_cli.config import load_task
-from dirl_cli.train import override, train
+from dirl_cli.lifecycle.train import override, train
+from dirl_cli.task.config import load_task
 from tests.conftest import evaluate_run
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -19,11 +19,11 @@ from pathlib import Path
 import pytest
 
 from dirl_cli import store as store_mod
-from dirl_cli.checkpoint import read_manifest
-from dirl_cli.config import load_task
-from dirl_cli.registry import METHODS
+from dirl_cli.core.registry import METHODS
+from dirl_cli.lifecycle.train import override, train
+from dirl_cli.run.checkpoint import read_manifest
 from dirl_cli.store import EdgeStore
-from dirl_cli.train import override, train
+from dirl_cli.task.config import load_task
 from tests.conftest import ROOT, cli
 
 SPECS = ROOT / "specs"
@@ -198,9 +198,9 @@ def test_workers_use_the_store(tmp_path):
 
 def fetch_keys(task_file: Path, n: int) -> list[str]:
     """The keys of the first ``n`` edges of the task's only path, from the start."""
-    from dirl_cli.bind import bind_task
     from dirl_cli.methods.edges import edge_key
     from dirl_cli.store import digest, world_identity
+    from dirl_cli.task.bind import bind_task
 
     b = bind_task(load_task(task_file))
     world = digest(world_identity(b.task.env, "restore"))
@@ -220,8 +220,8 @@ def test_fetch_pick_and_place_tasks_share_their_first_three_edges():
 
 
 def test_the_key_depends_on_the_world_and_the_code_it_loads(tmp_path):
-    from dirl_cli.config import load_env_file
     from dirl_cli.store import digest, world_identity
+    from dirl_cli.task.config import load_env_file
 
     env9 = load_env_file(ROOT / "envs" / "rooms9.yaml")
     renamed = dataclasses.replace(env9, name="my-rooms")
@@ -746,8 +746,8 @@ def test_a_store_never_changes_another_methods_run(method, tmp_path, capsys):
     ],
 )  # fmt: skip
 def test_the_manifests_store_keys_are_checked(change, message, trained_store, tmp_path):
-    from dirl_cli.errors import CheckpointError
-    from dirl_cli.record import RunManifest
+    from dirl_cli.core.errors import CheckpointError
+    from dirl_cli.run.record import RunManifest
 
     m = json.loads((trained_store / "cold" / "manifest.json").read_text())
     assert m["trained_env_steps"] == m["total_env_steps"]
@@ -762,7 +762,7 @@ def test_the_manifests_store_keys_are_checked(change, message, trained_store, tm
 def test_a_retried_edge_is_a_record_per_attempt_and_reused_whole(tmp_path):
     """An edge that gave up is retried (train.edge_retries): each attempt is a record of its
     own (the first attempt's streams, the budget left), and a warm run reuses all three."""
-    from dirl_cli.errors import TrainingError
+    from dirl_cli.core.errors import TrainingError
     from tests.methods.test_edge_rules import QUICK_GIVEUP, _task
 
     task = _task(tmp_path, "reach(2, 0)", train_extra=QUICK_GIVEUP)

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from dirl_cli.config import load_task
+from dirl_cli.lifecycle.train import override, train
 from dirl_cli.sweep import FIELDS, make_backend, plan_jobs, run_sweep
-from dirl_cli.train import override, train
+from dirl_cli.task.config import load_task
 from tests.conftest import StopAfter, cli, dirl
 
 ROOT = Path(__file__).resolve().parents[1]

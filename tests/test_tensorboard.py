@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import yaml
 
-from dirl_cli.checkpoint import read_manifest
 from dirl_cli.cli import app
+from dirl_cli.run.checkpoint import read_manifest
 
 pytest.importorskip("tensorboard")
 
@@ -98,7 +98,7 @@ def test_dirl_edge_curves_equal_logs_and_search_estimates(tmp_path):
 
 
 def test_without_the_extra_one_line(tmp_path, monkeypatch, capsys):
-    import dirl_cli.extras as extras
+    import dirl_cli.core.extras as extras
 
     real = extras.missing
     monkeypatch.setattr(extras, "missing", lambda *ms: [m for m in ms if m == "tensorboard"]

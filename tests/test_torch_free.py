@@ -6,10 +6,10 @@ import json
 
 import pytest
 
-from dirl_cli.config import load_task
-from dirl_cli.errors import CheckpointError
-from dirl_cli.evaluate import load_run
-from dirl_cli.train import override, train
+from dirl_cli.core.errors import CheckpointError
+from dirl_cli.lifecycle.evaluate import load_run
+from dirl_cli.lifecycle.train import override, train
+from dirl_cli.task.config import load_task
 from tests.conftest import ROOT, dirl, no_torch_env
 
 

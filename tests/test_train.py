@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from dirl_cli.config import load_task
-from dirl_cli.errors import CheckpointError
-from dirl_cli.evaluate import load_run
-from dirl_cli.train import TrainCallback, train
+from dirl_cli.core.errors import CheckpointError
+from dirl_cli.lifecycle.evaluate import load_run
+from dirl_cli.lifecycle.train import TrainCallback, train
+from dirl_cli.task.config import load_task
 from tests.conftest import StopAfter, dirl, evaluate_run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -138,7 +138,7 @@ def test_a_second_trainer_on_the_same_run_is_refused(full_run, tmp_path):
     import os
     import shutil
 
-    from dirl_cli.checkpoint import lock_holder, run_lock
+    from dirl_cli.run.checkpoint import lock_holder, run_lock
 
     src, _ = full_run
     d = tmp_path / "locked"
@@ -193,7 +193,7 @@ def test_sigterm_saves_like_ctrl_c(tmp_path):
     _, err = p.communicate(timeout=60)
     m = json.loads((run_dir / "manifest.json").read_text())
     assert p.returncode == 130 and "--resume" in err and m["status"] == "interrupted"
-    from dirl_cli.checkpoint import lock_holder
+    from dirl_cli.run.checkpoint import lock_holder
 
     assert lock_holder(run_dir) is None
     assert train(run_dir=run_dir, resume=True).status == "complete"

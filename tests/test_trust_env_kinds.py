@@ -13,9 +13,9 @@ import pytest
 
 pytest.importorskip("torch")
 
-from dirl_cli.config import load_task
 from dirl_cli.envs.registry import ENV_KINDS
-from dirl_cli.train import train
+from dirl_cli.lifecycle.train import train
+from dirl_cli.task.config import load_task
 from tests.envs import toy_world
 from tests.test_run_integrity import (
     COMMANDS,
@@ -73,8 +73,8 @@ def test_no_env_kind_imports_code_from_a_foreign_run(
     text, words = ENVS[kind]
     (d / "env.yaml").write_text(text.format(mod=mod))
     if kind != "rooms":  # the attacker records the env and the hashes of what they wrote
-        from dirl_cli.config import load_env_file
-        from dirl_cli.dataclass_yaml import to_plain
+        from dirl_cli.files.dataclass_yaml import to_plain
+        from dirl_cli.task.config import load_env_file
 
         env = load_env_file(d / "env.yaml")
         m = manifest(d)

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from dirl_cli.config import load_task
-from dirl_cli.registry import METHODS
-from dirl_cli.train import override, train
+from dirl_cli.core.registry import METHODS
+from dirl_cli.lifecycle.train import override, train
+from dirl_cli.task.config import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
 

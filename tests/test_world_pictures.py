@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from dirl_cli.cli import app
-from dirl_cli.errors import DirlError
+from dirl_cli.core.errors import DirlError
 
 pytest.importorskip("matplotlib")
 
@@ -37,10 +37,10 @@ def test_clip_halfplane():
 
 
 def test_halfspace_atoms_are_regions_and_the_axes_cover_them():
-    from dirl_cli.envfile import load_env_file as load_env
     from dirl_cli.plots.gym_world import _limits, _regions, axes
     from dirl_cli.spec.ast import atoms
     from dirl_cli.spec.parser import parse_spec as parse
+    from dirl_cli.task.envfile import load_env_file as load_env
 
     env = load_env(ROOT / "envs" / "mountaincar.yaml")
     ix, iy, names = axes(env)
@@ -91,7 +91,7 @@ def test_video_of_a_rooms_run(rooms_run, tmp_path):
     except SystemExit as e:
         assert e.code in (0, None)
     fs = frames(gif)
-    from dirl_cli.evaluate import default_horizon, load_run
+    from dirl_cli.lifecycle.evaluate import default_horizon, load_run
 
     run = load_run(rooms_run)
     try:
@@ -107,7 +107,7 @@ def test_video_of_a_rooms_run(rooms_run, tmp_path):
 @pytest.mark.parametrize(("name", "err"), [("x.mp4", "needs a .gif"), ("x.gif", None)])
 def test_video_usage(rooms_run, tmp_path, capsys, name, err, monkeypatch):
     if err is None:  # without matplotlib: one line naming the extra
-        import dirl_cli.extras as extras
+        import dirl_cli.core.extras as extras
 
         monkeypatch.setattr(extras, "missing", lambda *ms: list(ms))
         err = 'pip install "dirl[plot]"'
@@ -126,7 +126,7 @@ def test_frame_steps():
 
 
 def test_a_world_without_a_picture_is_not_animated_in_one_line():
-    from dirl_cli.envdefs import GymnasiumEnvDef
+    from dirl_cli.envs.defs import GymnasiumEnvDef
     from dirl_cli.plots.video import check_animatable
 
     env = GymnasiumEnvDef(name="acro", env_id="Acrobot-v1")  # no `plot:` coordinates

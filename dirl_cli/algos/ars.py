@@ -60,9 +60,7 @@ import numpy as np
 
 from dirl_cli.algos.base import DEFAULT_EPISODES, LearnCallback, LearnResult
 from dirl_cli.algos.nets import MLPPolicy, heading, init_mlp
-from dirl_cli.dataclass_yaml import Len, Range
-from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv, roll_out
-from dirl_cli.limits import (
+from dirl_cli.core.limits import (
     ARRAY_BUDGET,
     MAX_DIRECTIONS,
     MAX_EPISODES,
@@ -74,6 +72,8 @@ from dirl_cli.limits import (
     gib,
     mlp_weights,
 )
+from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv, roll_out
+from dirl_cli.files.dataclass_yaml import Len, Range
 
 
 @dataclass

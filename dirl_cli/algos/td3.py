@@ -34,9 +34,7 @@ import numpy as np
 
 from dirl_cli.algos.base import LearnCallback, LearnResult
 from dirl_cli.algos.nets import MLPPolicy, init_mlp, to_torch_module
-from dirl_cli.dataclass_yaml import Len, Range
-from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
-from dirl_cli.limits import (
+from dirl_cli.core.limits import (
     ARRAY_BUDGET,
     BUFFER_WHY,
     MAX_BATCH,
@@ -50,6 +48,8 @@ from dirl_cli.limits import (
     gib,
     mlp_weights,
 )
+from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
+from dirl_cli.files.dataclass_yaml import Len, Range
 
 
 @dataclass

@@ -1,8 +1,8 @@
 """The ``dirl`` command. One file per command; each is thin: options -> library -> rich output.
 
-Every :class:`~dirl_cli.errors.DirlError` ends as a message on stderr and exit code 1
+Every :class:`~dirl_cli.core.errors.DirlError` ends as a message on stderr and exit code 1
 (never a traceback), and so do usage errors (bad or missing flags and arguments,
-conflicting options: click's ``UsageError`` and :class:`~dirl_cli.errors.UsageError`), whose
+conflicting options: click's ``UsageError`` and :class:`~dirl_cli.core.errors.UsageError`), whose
 message also points to the command's ``--help``; Ctrl-C exits 130 after training saved what
 it had.
 """
@@ -14,7 +14,7 @@ import sys
 import typer
 
 from dirl_cli.cli.helptext import DirlTyper
-from dirl_cli.errors import DirlError, UsageError, sanitize
+from dirl_cli.core.errors import DirlError, UsageError, sanitize
 
 try:  # typer >= 0.26 vendors click
     from typer._click import exceptions as _cx

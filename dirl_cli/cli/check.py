@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from dirl_cli.cli.common import console, err_console, read_text, say_imports
-from dirl_cli.errors import DirlError, sanitize
+from dirl_cli.core.errors import DirlError, sanitize
 
 
 def check_file(path: Path) -> list[str]:
@@ -16,12 +16,12 @@ def check_file(path: Path) -> list[str]:
     from dirl_cli.graph import build_graph
 
     if path.suffix in (".yaml", ".yml"):
-        from dirl_cli.yamlio import load_yaml
+        from dirl_cli.files.yamlio import load_yaml
 
         loc = load_yaml(path)
         if isinstance(loc.data, dict) and "kind" in loc.data and "spec" not in loc.data:
-            from dirl_cli.config import env_from_yaml
             from dirl_cli.envs.registry import check_env, predicate_registry
+            from dirl_cli.task.config import env_from_yaml
 
             env = env_from_yaml(loc)
             say_imports(env, path)
@@ -34,9 +34,9 @@ def check_file(path: Path) -> list[str]:
                 )
             )
             return []
-        from dirl_cli.config import load_task
         from dirl_cli.envs.registry import check_env, env_kind, predicate_registry
         from dirl_cli.predicates.bind import check_spec
+        from dirl_cli.task.config import load_task
 
         task = load_task(path, loc)  # parsed once
         say_imports(task.env, task.env_path)
@@ -53,7 +53,7 @@ def check_file(path: Path) -> list[str]:
         if problems:
             return [str(p) for p in problems]
         _check_method(task)
-        from dirl_cli.regions import empty_regions
+        from dirl_cli.task.regions import empty_regions
 
         report = empty_regions(task)
         if report is not None and report.empty:
@@ -83,9 +83,9 @@ def _check_method(task) -> None:
     """The method's own check of the task (QRM/CRM/HRM: the machine compiles within its
     budget and the replay sizes fit; R-avi: disjoint regions), as `dirl train` runs it,
     where the env's simulator is installed."""
-    from dirl_cli.bind import bind_task
+    from dirl_cli.core.registry import method as get_method
     from dirl_cli.envs.registry import require_extra
-    from dirl_cli.registry import method as get_method
+    from dirl_cli.task.bind import bind_task
 
     check = getattr(get_method(task.train.method), "check", None)
     if check is None:

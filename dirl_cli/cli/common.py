@@ -10,7 +10,7 @@ import typer
 from rich.console import Console
 
 from dirl_cli.cli.helptext import DirlCommand
-from dirl_cli.errors import DirlError, UsageError
+from dirl_cli.core.errors import DirlError, UsageError
 
 # markup off: user text (task names, predicates, paths) is printed as it is
 console = Console(soft_wrap=True, markup=False, highlight=False)
@@ -29,7 +29,7 @@ TrustCode = Annotated[
 
 def say_imports(env, path) -> None:
     """One line on stderr when a user's own env file makes dirl import their code."""
-    from dirl_cli.integrity import code_it_runs
+    from dirl_cli.run.integrity import code_it_runs
 
     what = code_it_runs(env)
     if what is not None:
@@ -48,7 +48,7 @@ def read_text(path: Path) -> str:
         raise DirlError(f"{path}: no such file")
     if path.is_dir():
         raise DirlError(f"{path}: is a directory")
-    from dirl_cli.yamlio import read_text_bounded
+    from dirl_cli.files.yamlio import read_text_bounded
 
     return read_text_bounded(path, what="text file")
 
@@ -63,7 +63,7 @@ def write_output(text: str, out: Path | None) -> None:
 
         sys.stdout.write(text)
         return
-    from dirl_cli.checkpoint import atomic_write_text
+    from dirl_cli.run.checkpoint import atomic_write_text
 
     try:
         atomic_write_text(out, text)
@@ -74,7 +74,7 @@ def write_output(text: str, out: Path | None) -> None:
 
 def need_extra(module: str, extra: str, what: str) -> None:
     """A one-line error naming the pip extra when an optional dependency is missing."""
-    from dirl_cli.extras import missing
+    from dirl_cli.core.extras import missing
 
     if missing(module):
         raise DirlError(
@@ -109,8 +109,8 @@ def edge_store(store: Path | None, no_store: bool, method: str | None = None):
     """The edge store of ``--store DIR`` / ``--no-store`` / the default (``dirl_cli.store``),
     or None; with ``method``, a method that uses no store gets None (and one line when the
     user named a store for it)."""
-    from dirl_cli.errors import UsageError
-    from dirl_cli.registry import METHODS
+    from dirl_cli.core.errors import UsageError
+    from dirl_cli.core.registry import METHODS
     from dirl_cli.store import ENV_VAR, EdgeStore, default_dir
 
     if store is not None and no_store:

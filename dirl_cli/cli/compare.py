@@ -30,7 +30,7 @@ from dirl_cli.cli.common import (
     need_extra,
 )
 from dirl_cli.cli.helptext import prose
-from dirl_cli.errors import DirlError, UsageError
+from dirl_cli.core.errors import DirlError, UsageError
 
 USAGE = """Compare methods on the same tasks: train and evaluate every method x seed x task (each
 a run directory under OUT/runs/, finished ones skipped), then write OUT/curves.csv (one row
@@ -120,7 +120,7 @@ def main(
     if not tasks:
         raise UsageError("give at least one task file (or --plot to redraw from OUT/curves.csv)")
     method_list, seed_list, dirl_k = _grid(methods, seeds, dirl_budgets)
-    from dirl_cli.registry import BUDGET_REFERENCE, METHODS
+    from dirl_cli.core.registry import BUDGET_REFERENCE, METHODS
     from dirl_cli.sweep.compare import Budget
 
     def per_edge(m: str) -> bool:  # a method with DiRL's budget: episodes per edge, k
@@ -232,7 +232,7 @@ def _sweep(
     res = run_sweep(jobs, out, backend, on_job=on_job, plots=False, keep=keep)
     rows = merge_rows(old_curves, curve_rows(res.rows))
     write_curves(out / CURVES, rows)
-    from dirl_cli.extras import plots_skipped
+    from dirl_cli.core.extras import plots_skipped
 
     note = plots_skipped() if rows else None
     if note:

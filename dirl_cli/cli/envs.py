@@ -18,7 +18,7 @@ def register(app: typer.Typer) -> None:
         ] = False,
     ) -> None:
         """List the worlds (`env: NAME` in a task file) and, with --tasks, the example tasks."""
-        from dirl_cli.catalog import description, kind, shipped_envs, shipped_tasks
+        from dirl_cli.task.catalog import description, kind, shipped_envs, shipped_tasks
 
         shipped = shipped_envs()
         local = {p.stem: p for p in sorted(Path("envs").glob("*.yaml"))}

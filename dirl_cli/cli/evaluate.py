@@ -9,12 +9,12 @@ from typing import Annotated
 import typer
 
 from dirl_cli.cli.common import TrustCode, console, err_console, need_extra
-from dirl_cli.errors import DirlError, UsageError
-from dirl_cli.limits import MAX_ROLLOUTS, MAX_STEPS
+from dirl_cli.core.errors import DirlError, UsageError
+from dirl_cli.core.limits import MAX_ROLLOUTS, MAX_STEPS
 
 
 def _json_error(run_dir: Path, e: DirlError) -> None:
-    from dirl_cli.evaluate import IncompleteRunError
+    from dirl_cli.lifecycle.evaluate import IncompleteRunError
 
     status = e.state if isinstance(e, IncompleteRunError) else "error"
     print(json.dumps({"run": str(run_dir), "status": status, "error": str(e)}, indent=2))
@@ -24,7 +24,7 @@ def _json_error(run_dir: Path, e: DirlError) -> None:
 
 def _training_bound(run) -> dict | None:
     """A path of trained edges (DiRL): its training estimate and 95% bound; else None."""
-    from dirl_cli.stats import bound_words, path_bound
+    from dirl_cli.core.stats import bound_words, path_bound
 
     counts = [(run.record.edges[k].successes, run.record.edges[k].episodes) for k in run.path_edges]
     if not counts:
@@ -97,7 +97,7 @@ def _judge(
     """The summary of ``n`` rollouts of ``run`` (those judged at training when they are the
     same and neither ``fresh``, ``plot`` nor ``video`` asks for new ones), drawn to ``plot``
     and animated to ``video``."""
-    from dirl_cli.evaluate import default_horizon, evaluate, summary
+    from dirl_cli.lifecycle.evaluate import default_horizon, evaluate, summary
 
     if plot is not None:
         from dirl_cli.plots import check_plottable
@@ -110,7 +110,7 @@ def _judge(
     keep = plot is not None or video is not None
     res = None
     if not fresh and not keep:
-        from dirl_cli.judged_at_training import reused
+        from dirl_cli.lifecycle.judged_at_training import reused
 
         res = reused(run, n, seed, horizon or default_horizon(run))
     if res is None:
@@ -180,7 +180,7 @@ def register(app: typer.Typer) -> None:
         trust_code: TrustCode = False,
     ) -> None:
         """Estimate how often the learned policy satisfies the specification."""
-        from dirl_cli.evaluate import load_run
+        from dirl_cli.lifecycle.evaluate import load_run
 
         _check_options(seed, horizon, plot, video)
         try:

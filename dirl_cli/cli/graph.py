@@ -9,22 +9,22 @@ from typing import Annotated
 import typer
 
 from dirl_cli.cli.common import TrustCode, console, err_console, is_run_dir, read_text, write_output
-from dirl_cli.errors import DirlError, UsageError
+from dirl_cli.core.errors import DirlError, UsageError
 
 
 def load_graph_source(path: Path, trust_code: bool = False):
     """(graph, stats or None, chosen path or None, title) from a task, .spectrl file or run.
 
-    A run is checked like every run command checks it (:func:`dirl_cli.bind.load_run_task`);
+    A run is checked like every run command checks it (:func:`dirl_cli.task.bind.load_run_task`);
     an incomplete one gets a note on stderr saying what it is and what to do."""
-    from dirl_cli.bind import task_graph
     from dirl_cli.graph import build_graph
+    from dirl_cli.task.bind import task_graph
 
     if is_run_dir(path):
-        from dirl_cli import checkpoint as ck
-        from dirl_cli.bind import bind_task, load_run_task
-        from dirl_cli.integrity import verify_saved
-        from dirl_cli.registry import method, method_entry
+        from dirl_cli.core.registry import method, method_entry
+        from dirl_cli.run import checkpoint as ck
+        from dirl_cli.run.integrity import verify_saved
+        from dirl_cli.task.bind import bind_task, load_run_task
 
         record = ck.read_manifest(path)
         task = load_run_task(path, record, trust_code=trust_code)
@@ -47,7 +47,7 @@ def load_graph_source(path: Path, trust_code: bool = False):
     if path.is_dir():
         raise DirlError(f"{path}: a directory without manifest.json is not a run directory")
     if path.suffix in (".yaml", ".yml"):
-        from dirl_cli.config import load_task
+        from dirl_cli.task.config import load_task
 
         task = load_task(path)
         return task_graph(task), None, None, task.name

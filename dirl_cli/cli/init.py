@@ -28,7 +28,7 @@ def register(app: typer.Typer) -> None:
         force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")] = False,
     ) -> None:
         """Write a starter task file: a world, a spec to edit, and the defaults as comments."""
-        from dirl_cli.starter import write_starter
+        from dirl_cli.task.starter import write_starter
 
         path = write_starter(file, env, example, force)
         console.print(f"wrote {path}; next: dirl show {path}, then dirl train {path}")

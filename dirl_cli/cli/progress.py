@@ -7,9 +7,9 @@ import math
 import time
 from typing import Any
 
-from dirl_cli.callbacks import TrainCallback
 from dirl_cli.cli.common import console
-from dirl_cli.errors import sanitize
+from dirl_cli.core.errors import sanitize
+from dirl_cli.run.callbacks import TrainCallback
 
 
 def _one_line(text: str) -> str:
@@ -18,7 +18,7 @@ def _one_line(text: str) -> str:
 
 
 class TrainProgress(TrainCallback):
-    """The callback ``dirl train`` hands to :func:`dirl_cli.train.train`: rich display on a
+    """The callback ``dirl train`` hands to :func:`dirl_cli.lifecycle.train.train`: rich display on a
     terminal; plain lines otherwise; nothing with --quiet."""
 
     def __init__(self, quiet: bool):

@@ -32,7 +32,7 @@ def register(app: typer.Typer) -> None:
         success, the settings and provenance; a folder's: its curves and results table
         (docs/report.md).
         """
-        from dirl_cli.errors import DirlError, UsageError
+        from dirl_cli.core.errors import DirlError, UsageError
 
         if not source.is_dir():
             raise DirlError(f"{source}: not a run directory or a compare/sweep folder")
@@ -40,7 +40,7 @@ def register(app: typer.Typer) -> None:
         target = out if out is not None else source / "report.html"
         if target.suffix.lower() not in (".html", ".htm"):
             raise UsageError(f"{target}: --out needs an .html file name")
-        from dirl_cli.report import write_report
+        from dirl_cli.views.report import write_report
 
         write_report(source, target, trust_code=trust_code)
         console.print(f"wrote {target}", markup=False, highlight=False)

@@ -6,22 +6,22 @@ import json
 from pathlib import Path
 
 from dirl_cli.cli.common import console, is_run_dir, read_text, write_output
-from dirl_cli.errors import DirlError
+from dirl_cli.core.errors import DirlError
 
 
 def load_spec_source(path: Path, trust_code: bool = False):
     """(specification, title, the file its positions refer to, that file's text) from a
     task file, a .spectrl file or a run directory."""
     if is_run_dir(path):
-        from dirl_cli import checkpoint as ck
-        from dirl_cli.bind import load_run_task
+        from dirl_cli.run import checkpoint as ck
+        from dirl_cli.task.bind import load_run_task
 
         task = load_run_task(path, ck.read_manifest(path), trust_code=trust_code)
         return task.spec, task.name, task.spec_path, task.spec_source
     if path.is_dir():
         raise DirlError(f"{path}: a directory without manifest.json is not a run directory")
     if path.suffix in (".yaml", ".yml"):
-        from dirl_cli.config import load_task
+        from dirl_cli.task.config import load_task
 
         task = load_task(path)
         return task.spec, task.name, task.spec_path, task.spec_source

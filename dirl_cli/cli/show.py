@@ -8,13 +8,13 @@ from typing import Annotated
 import typer
 
 from dirl_cli.cli.common import console, need_extra
-from dirl_cli.errors import DirlError
+from dirl_cli.core.errors import DirlError
 
 
 def resolve(target: str):
     """(env definition, task or None, title) for an env name/file, a task file or an example."""
-    from dirl_cli.catalog import shipped_env, shipped_tasks
-    from dirl_cli.config import load_env_file, load_task
+    from dirl_cli.task.catalog import shipped_env, shipped_tasks
+    from dirl_cli.task.config import load_env_file, load_task
 
     path = Path(target)
     if not path.exists():
@@ -23,8 +23,8 @@ def resolve(target: str):
         elif target.removesuffix(".yaml") in shipped_tasks():
             path = shipped_tasks()[target.removesuffix(".yaml")]
         else:
-            from dirl_cli.catalog import shipped_envs
-            from dirl_cli.errors import did_you_mean
+            from dirl_cli.core.errors import did_you_mean
+            from dirl_cli.task.catalog import shipped_envs
 
             names = [*shipped_envs(), *shipped_tasks()]
             raise DirlError(
@@ -32,7 +32,7 @@ def resolve(target: str):
             )
     if path.is_dir():
         raise DirlError(f"{path}: is a directory; give an env file, a task file or a world name")
-    from dirl_cli.yamlio import load_yaml
+    from dirl_cli.files.yamlio import load_yaml
 
     loc = load_yaml(path)
     if isinstance(loc.data, dict) and "kind" in loc.data and "spec" not in loc.data:
@@ -80,7 +80,7 @@ def register(app: typer.Typer) -> None:
             console.print(text_map.text_map(task, graph))
             console.print(text_map.legend(task, graph, regions))
         else:
-            from dirl_cli.dataclass_yaml import to_plain
+            from dirl_cli.files.dataclass_yaml import to_plain
 
             console.print(f"`{env.kind}` environment:")
             for k, v in to_plain(env).items():
@@ -92,7 +92,7 @@ def register(app: typer.Typer) -> None:
         console.print("predicates: " + ", ".join(d.signature() for d in decls))
         if plot is not None:
             need_extra("matplotlib", "plot", "--plot")
-            from dirl_cli.worldplot import plot_world
+            from dirl_cli.plots.world import plot_world
 
             plot_world(env, plot, title, task, graph)
             console.print(f"wrote {plot}")

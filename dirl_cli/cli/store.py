@@ -9,7 +9,7 @@ import typer
 
 from dirl_cli.cli.common import StoreDir, console
 from dirl_cli.cli.helptext import DirlTyper
-from dirl_cli.errors import DirlError, sanitize
+from dirl_cli.core.errors import DirlError, sanitize
 
 store_app = DirlTyper(
     help="The edge store: DiRL edges kept across runs (docs/edge-store.md).",

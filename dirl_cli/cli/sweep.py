@@ -28,7 +28,7 @@ from dirl_cli.cli.common import (
     spaced_lists,
 )
 from dirl_cli.cli.helptext import prose
-from dirl_cli.errors import DirlError, UsageError
+from dirl_cli.core.errors import DirlError, UsageError
 
 USAGE = """Train and evaluate a grid of runs (task x method x budget x seed), each a normal run
 directory under OUT/runs/; write OUT/results.csv (one tidy row per job) and the benchmark

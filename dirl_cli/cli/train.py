@@ -20,9 +20,9 @@ from dirl_cli.cli.common import (
     need_extra,
     say_imports,
 )
-from dirl_cli.errors import UsageError
-from dirl_cli.limits import MAX_EPISODES, MAX_PROCESSES, MAX_SEED
-from dirl_cli.registry import METHODS, method_entry
+from dirl_cli.core.errors import UsageError
+from dirl_cli.core.limits import MAX_EPISODES, MAX_PROCESSES, MAX_SEED
+from dirl_cli.core.registry import METHODS, method_entry
 
 _METHOD_HELP = (
     f"Override train.method: {', '.join(METHODS)} (the task file's train.<method> "
@@ -135,7 +135,7 @@ def _with_tensorboard(cb, logdir: Path | None, run_dir: Path):
     ``--tensorboard`` was given."""
     if logdir is None:
         return cb
-    from dirl_cli.callbacks import CallbackList, TensorBoardWriter
+    from dirl_cli.run.callbacks import CallbackList, TensorBoardWriter
 
     return CallbackList([cb, TensorBoardWriter(Path(logdir) / Path(run_dir).resolve().name)])
 
@@ -144,8 +144,8 @@ def _resume_run(
     run_dir: Path, progress, workers: int, store, no_store: bool, trust_code: bool, tensorboard
 ):
     """What finishes the interrupted run ``run_dir``: a call that returns its record."""
-    from dirl_cli import checkpoint as ck
-    from dirl_cli.train import train
+    from dirl_cli.lifecycle.train import train
+    from dirl_cli.run import checkpoint as ck
 
     run_method = ck.read_manifest(run_dir).method
     progress.graph_note = method_entry(run_method).graph_note
@@ -166,9 +166,9 @@ def _new_run(
 ):
     """(run directory, a call that trains the task into it and returns its record), once the
     task file is read and checked (its extra installed, its subgoals reachable)."""
-    from dirl_cli.config import load_task
     from dirl_cli.envs.registry import require_extra
-    from dirl_cli.train import default_run_dir, override, train
+    from dirl_cli.lifecycle.train import default_run_dir, override, train
+    from dirl_cli.task.config import load_task
 
     task = override(
         load_task(task_file), seed=seed, episodes_per_edge=episodes_per_edge, method=method
@@ -191,7 +191,7 @@ def _new_run(
 
 def _result_words(manifest, run_dir: Path) -> str:
     """The run's result (its path and bound, or its last curve point) and its env steps."""
-    from dirl_cli.stats import bound_words
+    from dirl_cli.core.stats import bound_words
 
     path = " -> ".join(f"u{u}" for u in manifest.path or [])
     counts = [
@@ -226,8 +226,8 @@ def _note_unused_workers(workers: int, method: str) -> None:
 
 def _check_regions(task) -> None:
     """Warn about subgoals no state satisfies; refuse a task that cannot succeed for them."""
-    from dirl_cli.errors import TrainingError
-    from dirl_cli.regions import empty_regions
+    from dirl_cli.core.errors import TrainingError
+    from dirl_cli.task.regions import empty_regions
 
     report = empty_regions(task)
     if report is None or not report.empty:
@@ -239,7 +239,7 @@ def _check_regions(task) -> None:
 
 
 def _last_curve_point(run_dir) -> str:
-    from dirl_cli.train import last_curve_point
+    from dirl_cli.lifecycle.train import last_curve_point
 
     row = last_curve_point(run_dir)
     try:

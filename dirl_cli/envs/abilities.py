@@ -19,7 +19,7 @@ A consumer never asks which kind a world is; it asks for the ability it needs::
 
 Which fields of an env definition name code is declared beside the fields themselves
 (:func:`code_field`, read by :func:`code_fields`), so the trust check
-(:mod:`dirl_cli.integrity`) covers any new kind without a table to edit.
+(:mod:`dirl_cli.run.integrity`) covers any new kind without a table to edit.
 
 No module outside a kind's own package names a kind; ``tests/test_world_seam.py`` checks it.
 """
@@ -31,7 +31,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, TypeVar, runtime_checkable
 
-from dirl_cli.codefields import CODE, code_field, code_fields
+from dirl_cli.core.codefields import CODE, code_field, code_fields
 from dirl_cli.envs.base import (
     DiscreteActions,
     ObservationNames,

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.envdefs import FetchEnvDef
+from dirl_cli.envs.defs import FetchEnvDef
 
 OBS_DIM = 31
 ACT_DIM = 4

@@ -55,10 +55,10 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.envdefs import GymnasiumEnvDef
+from dirl_cli.core.errors import ConfigError, DirlError, did_you_mean
 from dirl_cli.envs import wrappers as yw
+from dirl_cli.envs.defs import GymnasiumEnvDef
 from dirl_cli.envs.wrappers import Selector, YamlProblem
-from dirl_cli.errors import ConfigError, DirlError, did_you_mean
 from dirl_cli.predicates import PredicateRegistry
 from dirl_cli.predicates.declarative import AtomProblem, registry_from_atoms
 

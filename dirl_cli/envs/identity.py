@@ -13,7 +13,7 @@ from typing import Any
 
 import yaml
 
-from dirl_cli.yamlio import load_yaml
+from dirl_cli.files.yamlio import load_yaml
 
 __all__ = ["missing_env_path", "named_env_text", "recorded_name"]
 
@@ -79,7 +79,7 @@ def _shown(path: Path) -> str:
 def missing_env_path(name: str, resolved: Path, task_path: Path) -> str:
     """The message for ``env: PATH`` naming no file: the clean path looked at, the folder
     it is relative to, and the env files beside it."""
-    from dirl_cli.errors import did_you_mean
+    from dirl_cli.core.errors import did_you_mean
 
     folder = resolved.parent
     beside = sorted(p.name for p in folder.glob("*.y*ml")) if folder.is_dir() else []

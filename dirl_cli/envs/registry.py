@@ -10,11 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from dirl_cli.envdefs import EnvDef, FetchEnvDef, GymnasiumEnvDef
+from dirl_cli.core.errors import DirlError
+from dirl_cli.core.registry import _load  # `module:attr` -> the object, as for methods and learners
+from dirl_cli.envs.defs import EnvDef, FetchEnvDef, GymnasiumEnvDef
 from dirl_cli.envs.rooms.envdef import RoomsEnvDef
-from dirl_cli.errors import DirlError
 from dirl_cli.predicates import PredicateRegistry
-from dirl_cli.registry import _load  # `module:attr` -> the object, as for methods and learners
 
 
 @dataclass(frozen=True)
@@ -22,7 +22,7 @@ class EnvKind:
     """What one env kind is made of (``module:attr`` references, imported when used)."""
 
     definition: type
-    """The dataclass an env file of this kind fills (:mod:`dirl_cli.envdefs`)."""
+    """The dataclass an env file of this kind fills (:mod:`dirl_cli.envs.defs`)."""
     sim: str
     """The simulator: called as ``sim(env, **kwargs)``, a :class:`~dirl_cli.envs.base.VecSim`."""
     predicates: str
@@ -90,7 +90,7 @@ ENV_KINDS: dict[str, EnvKind] = {
         train={"algo": "td3", "episodes_per_edge": 4000, "steps_per_edge": 40, "estimate_episodes": 1000},
         learners={"td3": {}},
         plot_run="dirl_cli.plots.trajectories:plot_fetch_run",
-        abilities={"WorldPicture": "dirl_cli.worldplot:FetchPicture",
+        abilities={"WorldPicture": "dirl_cli.plots.world:FetchPicture",
                    "TimeScale": "dirl_cli.envs.fetch:FetchTimeScale"},
         libraries=SIMULATOR_LIBRARIES,
         paper={"algo": "td3", "episodes_per_edge": "1000, 2000, 4000"},
@@ -102,7 +102,7 @@ ENV_KINDS: dict[str, EnvKind] = {
         check_file="dirl_cli.envs.registry:check_gymnasium_def",
         check_built="dirl_cli.envs.gymnasium_env:check_envdef",
         plot_run="dirl_cli.plots.trajectories:plot_gymnasium_run",
-        abilities={"WorldPicture": "dirl_cli.worldplot:GymnasiumPicture"},
+        abilities={"WorldPicture": "dirl_cli.plots.world:GymnasiumPicture"},
         libraries=SIMULATOR_LIBRARIES,
         # none measured: the plain TrainConfig defaults
     ),
@@ -120,7 +120,7 @@ def require_extra(kind: str) -> None:
     if extra is None:
         return
     name, modules, why = extra
-    from dirl_cli.extras import missing as not_installed
+    from dirl_cli.core.extras import missing as not_installed
 
     missing = not_installed(*modules)
     if missing:

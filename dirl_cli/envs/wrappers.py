@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.errors import did_you_mean
+from dirl_cli.core.errors import did_you_mean
 
 WRAPPERS = (
     "TimeLimit",

@@ -31,7 +31,7 @@ connectives join them (``&`` min, ``|`` max, ``!`` neg, ``true``/``false`` +-inf
 program is then run by the torch interpreter (:mod:`~dirl_cli.export.torchscript`) and the
 ONNX one (:mod:`~dirl_cli.export.onnx`), and written into the manifest in its JSON form.
 Nothing here knows a predicate by name or by observation offset. An atom without a program
-cannot be exported to TorchScript (a :class:`~dirl_cli.errors.DirlError` names it); the
+cannot be exported to TorchScript (a :class:`~dirl_cli.core.errors.DirlError` names it); the
 ONNX export then keeps its edge policies and leaves that target's model out. Every
 program is checked against its numpy predicate on the observations of sample rollouts
 (:mod:`~dirl_cli.export.verify`) before anything is written.
@@ -46,12 +46,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from dirl_cli import layout
-from dirl_cli.errors import UsageError
+from dirl_cli.core.errors import UsageError
 from dirl_cli.export.onnx import export_onnx, onnx_modules
 from dirl_cli.export.path import EXPORT_FORMAT, MANIFEST_FILE, ExportedPath, prepare
 from dirl_cli.export.programs import UnsupportedAtom, atom_program, pred_program
 from dirl_cli.export.torchscript import DTYPES, TORCHSCRIPT_FILE, build_module, export_torchscript
+from dirl_cli.run import layout
 
 FORMATS = ("torchscript", "onnx")
 
@@ -87,8 +87,8 @@ def export_run(
 
     The default output folder is ``RUN/export/FORMAT``; an output folder inside the run
     that a symlink leads out of it is refused (export writes only where it says)."""
-    from dirl_cli.evaluate import load_run
-    from dirl_cli.integrity import check_output_folder
+    from dirl_cli.lifecycle.evaluate import load_run
+    from dirl_cli.run.integrity import check_output_folder
 
     if fmt not in FORMATS:
         raise UsageError(f"--format must be `torchscript` or `onnx`, got `{fmt}`")
@@ -98,8 +98,8 @@ def export_run(
         onnx_modules()  # fail before loading anything
         if dtype != "float32":
             raise UsageError("ONNX models are float32; --dtype applies to TorchScript only")
-    from dirl_cli import checkpoint as _ck
     from dirl_cli.export.plain import export_plain, refuse_unless_exportable
+    from dirl_cli.run import checkpoint as _ck
 
     how = refuse_unless_exportable(_ck.read_manifest(Path(run_dir)).method)
     run = load_run(run_dir, trust_code=trust_code)

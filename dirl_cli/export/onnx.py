@@ -14,11 +14,11 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli import checkpoint as ck
-from dirl_cli.errors import DirlError
+from dirl_cli.core.errors import DirlError
 from dirl_cli.export.path import MANIFEST_FILE, ExportedPath, common_manifest, prepare
 from dirl_cli.export.verify import check_programs, sample_rollouts
 from dirl_cli.predicates.program import Expr, compile_numpy, linearize, obs_dims
+from dirl_cli.run import checkpoint as ck
 
 ONNX_OPSET = 17
 ONNX_IR_VERSION = 8  # what opset 17 needs; old runtimes load it too

@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli import checkpoint as ck
 from dirl_cli.export.programs import UnsupportedAtom, pred_program
 from dirl_cli.predicates.program import Expr, to_json
+from dirl_cli.run import checkpoint as ck
 from dirl_cli.spec.printer import to_text
 
 EXPORT_FORMAT = "dirl-export/1"

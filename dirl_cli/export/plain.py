@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli import checkpoint as ck
-from dirl_cli.errors import DirlError, UsageError
+from dirl_cli.core.errors import DirlError, UsageError
+from dirl_cli.run import checkpoint as ck
 
 
 def export_plain(run: Any, out_dir: Path, fmt: str, dtype: str, verify: int) -> dict[str, Any]:
@@ -44,7 +44,7 @@ def export_plain(run: Any, out_dir: Path, fmt: str, dtype: str, verify: int) -> 
         "spec": run.record.spec,
     }
     if verify > 0:
-        from dirl_cli.evaluate import rollout
+        from dirl_cli.lifecycle.evaluate import rollout
 
         rng = np.random.default_rng(0)
         traj, _, _ = rollout(run, verify, 50, rng)
@@ -85,7 +85,7 @@ def export_plain(run: Any, out_dir: Path, fmt: str, dtype: str, verify: int) -> 
 def refuse_unless_exportable(method: str) -> str:
     """How runs of ``method`` export (its entry's ``export``); a one-line DirlError where
     they do not."""
-    from dirl_cli.registry import method_entry
+    from dirl_cli.core.registry import method_entry
 
     entry = method_entry(method)
     if entry.export is None:

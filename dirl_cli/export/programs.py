@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from dirl_cli.errors import DirlError
+from dirl_cli.core.errors import DirlError
 from dirl_cli.predicates.program import Expr, const, maximum, minimum, program_of
 from dirl_cli.spec.ast import And, Atom, Const, Not, Or, Pred
 from dirl_cli.spec.printer import to_text

@@ -17,11 +17,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from dirl_cli import checkpoint as ck
-from dirl_cli.errors import UsageError
+from dirl_cli.core.errors import UsageError
 from dirl_cli.export.path import MANIFEST_FILE, ExportedPath, common_manifest, prepare
 from dirl_cli.export.verify import check_programs, compare, sample_rollouts
 from dirl_cli.predicates.program import Expr, linearize
+from dirl_cli.run import checkpoint as ck
 
 TORCHSCRIPT_FILE = "path_policy.pt"
 DTYPES = {"float32": torch.float32, "float64": torch.float64}

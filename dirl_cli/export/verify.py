@@ -8,14 +8,14 @@ from typing import Any
 import numpy as np
 import torch
 
-from dirl_cli.errors import DirlError
+from dirl_cli.core.errors import DirlError
 from dirl_cli.export.path import ExportedPath
 from dirl_cli.predicates.program import compile_numpy
 
 
 def sample_rollouts(run: Any, episodes: int, seed: int = 0):
     """Rollouts of dirl's own path policy: (obs (n, H+1, d), stages (n, H+1), actions, lengths)."""
-    from dirl_cli.evaluate import default_horizon, rollout
+    from dirl_cli.lifecycle.evaluate import default_horizon, rollout
     from dirl_cli.planning.path_policy import PathPolicy
 
     horizon = default_horizon(run)

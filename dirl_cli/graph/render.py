@@ -3,7 +3,7 @@
 ``dot`` writes the picture to its standard output; the bytes are then written to a
 temporary file next to the target and renamed, so a failed render never leaves half a
 picture behind. Every failure (no ``dot``, a bad file name, a Graphviz error, a hang) is a
-:class:`~dirl_cli.errors.DirlError` with a message that says what to do.
+:class:`~dirl_cli.core.errors.DirlError` with a message that says what to do.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from dirl_cli.errors import DirlError
+from dirl_cli.core.errors import DirlError
 
 FORMATS = {".svg": "svg", ".png": "png", ".pdf": "pdf"}
 TIMEOUT_S = 60

@@ -1,7 +1,7 @@
 """The method seam: ``Method.train(ctx) -> RunManifest`` and ``Method.load_policy``.
 
 A method trains (or resumes) inside a run directory and returns the run record; it saves
-only through ``ctx.callback`` (:mod:`dirl_cli.callbacks`: the :class:`~dirl_cli.callbacks.RunSaver` there
+only through ``ctx.callback`` (:mod:`dirl_cli.run.callbacks`: the :class:`~dirl_cli.run.callbacks.RunSaver` there
 writes every file). Its final policy is a :class:`RolloutPolicy`, so that ``dirl eval``
 needs no knowledge of the method: it resets the policy on a batch of start observations,
 steps the simulator with ``act`` until the horizon (or until every rollout is
@@ -25,11 +25,11 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from dirl_cli.callbacks import TrainCallback
-from dirl_cli.record import RunManifest
+from dirl_cli.run.callbacks import TrainCallback
+from dirl_cli.run.record import RunManifest
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
-    from dirl_cli.bind import Bound
+    from dirl_cli.task.bind import Bound
 
 
 class RolloutPolicy(Protocol):
@@ -73,7 +73,7 @@ class TrainContext:
 class Method(Protocol):
     """Everything the runtime asks of a method. What it needs to know *without* running
     the method (its run folders, budget, export, plot colour) is plain data in its
-    registry entry (:class:`dirl_cli.registry.MethodEntry`); the rest is here.
+    registry entry (:class:`dirl_cli.core.registry.MethodEntry`); the rest is here.
     :class:`MethodBase` gives the defaults."""
 
     name: str
@@ -91,7 +91,7 @@ class Method(Protocol):
     def verify(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> None:
         """Check the run's saved files other than the final policy (CheckpointError naming
         the file): before a resume, and before any command uses a run
-        (:func:`dirl_cli.integrity.verify_saved`, which then loads the final policy of a
+        (:func:`dirl_cli.run.integrity.verify_saved`, which then loads the final policy of a
         complete run with :meth:`load_policy`, once)."""
         ...
 

@@ -4,7 +4,7 @@ The search (``planning.dijkstra``) asks ``edge_probability(edge, path)`` for an 
 its source is popped; here that trains the edge's policy with the configured learner
 (:mod:`dirl_cli.algos`) from the states the best path to the source reached, estimates
 its success on fresh rollouts, and hands the policy, states and statistics to the
-callback, which saves them (:class:`~dirl_cli.callbacks.RunSaver`) before the search
+callback, which saves them (:class:`~dirl_cli.run.callbacks.RunSaver`) before the search
 goes on. The final policy is the path policy of the chosen path (:class:`PathRollout`).
 
 Determinism: every edge's random generator is derived from its key (``edges.edge_key``:
@@ -36,9 +36,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dirl_cli import layout
-from dirl_cli.callbacks import EdgeFiles, TrainCallback
-from dirl_cli.errors import TrainingError
+from dirl_cli.core.errors import TrainingError
+from dirl_cli.core.stats import wilson_interval
 from dirl_cli.graph import Edge
 from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.edges import (
@@ -56,13 +55,14 @@ from dirl_cli.methods.edges import (
 from dirl_cli.methods.parallel import EdgePool
 from dirl_cli.planning.dijkstra import SearchEvents, search
 from dirl_cli.planning.path_policy import PathPolicy
-from dirl_cli.record import EdgeRecord, RunManifest
+from dirl_cli.run import layout
+from dirl_cli.run.callbacks import EdgeFiles, TrainCallback
+from dirl_cli.run.record import EdgeRecord, RunManifest
 from dirl_cli.spec.printer import to_text
-from dirl_cli.stats import wilson_interval
 from dirl_cli.store import EdgeKey, digest, world_identity
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
-    from dirl_cli.bind import Bound
+    from dirl_cli.task.bind import Bound
 
 INITIAL_POOL = 5000  # start states drawn from the env's initial distribution
 
@@ -348,7 +348,7 @@ class DiRL(MethodBase):
                 f"{k} (p = {r.estimate:.3f}, {r.successes}/{r.episodes})"
                 for k, r in m.edges.items()
             )
-            from dirl_cli.diagnose import Hooks, explain_failure
+            from dirl_cli.methods.diagnose import Hooks, explain_failure
 
             why = explain_failure(b, m, ctx.run_dir, Hooks(edge_task, partial(load_edge_policy, algo=b.task.train.algo)))
             raise TrainingError(
@@ -375,7 +375,7 @@ class DiRL(MethodBase):
         at the env steps of the whole search. The lazy search has a complete path only
         when it ends, so a run has one point; a curve is one run per budget k (the
         paper's way). These rollouts choose nothing and are not counted in env steps."""
-        from dirl_cli.rollouts import curve_row, eval_rng, judged
+        from dirl_cli.task.rollouts import curve_row, eval_rng, judged
 
         b = ctx.bound
         n = b.task.eval.episodes

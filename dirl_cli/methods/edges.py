@@ -17,21 +17,21 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dirl_cli import checkpoint as ck
 from dirl_cli.algos.base import IterationUnit, StopReason, StopRule
+from dirl_cli.core.errors import CheckpointError
+from dirl_cli.core.registry import learner
 from dirl_cli.envs.abilities import ObservedStates, Reachability, RouteShaping, get
 from dirl_cli.envs.edge import EdgeTask, roll_out
-from dirl_cli.errors import CheckpointError
 from dirl_cli.graph import Always, Edge
-from dirl_cli.integrity import check_policy, check_states
-from dirl_cli.record import EdgeRecord
-from dirl_cli.registry import learner
+from dirl_cli.run import checkpoint as ck
+from dirl_cli.run.integrity import check_policy, check_states
+from dirl_cli.run.record import EdgeRecord
+from dirl_cli.run.tensorcheck import check_tensors
 from dirl_cli.spec.printer import to_text
 from dirl_cli.store import EdgeKey, EdgeStore, StoredEdge, key_words, make_key
-from dirl_cli.tensorcheck import check_tensors
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
-    from dirl_cli.bind import Bound
+    from dirl_cli.task.bind import Bound
 
 
 def edge_rng(key: EdgeKey, purpose: int) -> np.random.Generator:
@@ -72,7 +72,7 @@ def edge_key(
     streams come from the same inputs with ``stream_world`` (the world's identity as if it
     restored states; default ``world``) and the start edges' streams: a replay-mode run
     learns what a restore-mode run of the same world learns, in records of its own."""
-    from dirl_cli.dataclass_yaml import to_plain
+    from dirl_cli.files.dataclass_yaml import to_plain
     from dirl_cli.store import EDGE_VERSION, FORMAT
 
     cfg, task = b.task.train, b.task

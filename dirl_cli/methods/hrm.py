@@ -38,11 +38,10 @@ import numpy as np
 from dirl_cli.algos.hrm_dqn import DQNChooser, DQNController
 from dirl_cli.algos.numpy_nn import n_params
 from dirl_cli.algos.td3_agent import TD3Agent
-from dirl_cli.errors import CheckpointError, TrainingError
-from dirl_cli.limits import (
+from dirl_cli.core.errors import CheckpointError, TrainingError
+from dirl_cli.core.limits import (
     MAX_WIDTH,
 )
-from dirl_cli.method_config import HRMConfig
 from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.product import (
     check_replay_size,
@@ -53,12 +52,13 @@ from dirl_cli.methods.product import (
     task_machine,
 )
 from dirl_cli.methods.reward_machines import load_actor
-from dirl_cli.record import RunManifest
 from dirl_cli.rm import LOOP
 from dirl_cli.rm.step import MachineStepper
+from dirl_cli.run.record import RunManifest
+from dirl_cli.task.method_config import HRMConfig
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
-    from dirl_cli.bind import Bound
+    from dirl_cli.task.bind import Bound
 
 
 def machine_options(stepper: MachineStepper) -> list[tuple[int, int]]:

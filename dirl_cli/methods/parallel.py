@@ -33,8 +33,8 @@ _STATE: dict[str, Any] = {}  # per worker process: the bound task and its run di
 def _init(run_dir: str, store: Any = None) -> None:
     import signal
 
-    from dirl_cli import checkpoint as ck
-    from dirl_cli.bind import bind_task, load_run_task
+    from dirl_cli.run import checkpoint as ck
+    from dirl_cli.task.bind import bind_task, load_run_task
 
     # Ctrl-C is the main process's to handle (it saves the run and closes the pool); a
     # forked worker must not inherit `dirl train`'s SIGTERM -> KeyboardInterrupt either
@@ -56,9 +56,9 @@ def _train(
     b = _STATE["bound"]
     prefix = None
     if path and not b.sim.can_restore:
-        from dirl_cli import checkpoint as ck
         from dirl_cli.methods.edges import load_edge_policy
         from dirl_cli.planning.replay import ReplayPrefix
+        from dirl_cli.run import checkpoint as ck
 
         run_dir = _STATE["run_dir"]
         m = ck.read_manifest(run_dir)

@@ -25,19 +25,19 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from dirl_cli import checkpoint as ck
-from dirl_cli import layout
-from dirl_cli.callbacks import RunFiles
-from dirl_cli.errors import CheckpointError, TrainingError
-from dirl_cli.method_config import RMConfig
+from dirl_cli.core.errors import CheckpointError, TrainingError
 from dirl_cli.methods.base import TrainContext
-from dirl_cli.record import RunManifest
 from dirl_cli.rm import RewardMachine, compile_machine
 from dirl_cli.rm.step import MachineStepper
-from dirl_cli.tensorcheck import check_tensors
+from dirl_cli.run import checkpoint as ck
+from dirl_cli.run import layout
+from dirl_cli.run.callbacks import RunFiles
+from dirl_cli.run.record import RunManifest
+from dirl_cli.run.tensorcheck import check_tensors
+from dirl_cli.task.method_config import RMConfig
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
-    from dirl_cli.bind import Bound
+    from dirl_cli.task.bind import Bound
 
 CHECKPOINT = layout.CHECKPOINT
 POLICY = layout.FINAL_POLICY
@@ -66,10 +66,10 @@ def check_replay_size(
 ) -> None:
     """Refuse settings whose replay buffer or training batch, scaled by ``copies``
     experiences per real step (CRM: the live machine states; HRM: the options), would need
-    more than :data:`~dirl_cli.limits.ARRAY_BUDGET` in one array, before anything is
+    more than :data:`~dirl_cli.core.limits.ARRAY_BUDGET` in one array, before anything is
     allocated; ``inputs``: the coordinates the learner's input adds to the observation
     (the machine state's one-hot, or the option's)."""
-    from dirl_cli.limits import ARRAY_BUDGET, gib
+    from dirl_cli.core.limits import ARRAY_BUDGET, gib
 
     sim = bound.sim
     row = 2 * (sim.obs_dim + inputs) + sim.act_dim + 2  # float32 (obs, act, rew, next, term)
@@ -260,7 +260,7 @@ def _point(
     ctx: TrainContext, learner: Learner, cfg: RMConfig, rng, t0: float
 ) -> tuple[dict[str, Any], float]:
     """The curve row of the current policy, and its success."""
-    from dirl_cli.rollouts import curve_row, judged_success
+    from dirl_cli.task.rollouts import curve_row, judged_success
 
     wins, horizon = judged_success(ctx.bound, learner.rollout_policy(), cfg.eval_episodes, rng)
     n = cfg.eval_episodes

@@ -72,27 +72,27 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dirl_cli import checkpoint as ck
-from dirl_cli import layout
 from dirl_cli.algos.ars import ARSConfig, RunningStat
 from dirl_cli.algos.ars import learn as ars_learn
 from dirl_cli.algos.base import LearnResult
 from dirl_cli.algos.nets import MLPPolicy
-from dirl_cli.callbacks import EdgeFiles, RunFiles
+from dirl_cli.core.errors import CheckpointError, TrainingError
+from dirl_cli.core.stats import wilson_interval
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
-from dirl_cli.errors import CheckpointError, TrainingError
 from dirl_cli.graph import Edge
-from dirl_cli.method_config import RAVIConfig
 from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.dirl import INITIAL_POOL, PathRollout, edge_task, load_edge_policy
 from dirl_cli.methods.edges import stop_reason
-from dirl_cli.record import EdgeRecord, RunManifest
+from dirl_cli.run import checkpoint as ck
+from dirl_cli.run import layout
+from dirl_cli.run.callbacks import EdgeFiles, RunFiles
+from dirl_cli.run.record import EdgeRecord, RunManifest
+from dirl_cli.run.tensorcheck import check_pool, check_tensors
 from dirl_cli.spec.printer import to_text
-from dirl_cli.stats import wilson_interval
-from dirl_cli.tensorcheck import check_pool, check_tensors
+from dirl_cli.task.method_config import RAVIConfig
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
-    from dirl_cli.bind import Bound
+    from dirl_cli.task.bind import Bound
 
 POOL_CAP = 5000  # states kept per region's start distribution
 REFERENCE_ARS = ARSConfig(
@@ -505,7 +505,7 @@ class _Trainer:
 
     def point(self, path: list[Edge], values: dict[int, float], t0: float) -> dict[str, Any]:
         """The curve row of the greedy path's policy (``last_success`` is its success)."""
-        from dirl_cli.rollouts import curve_row, default_horizon, judge, rollout
+        from dirl_cli.task.rollouts import curve_row, default_horizon, judge, rollout
 
         pol = self.path_policy(path)
         n = self.cfg.eval_episodes

@@ -31,7 +31,7 @@ import numpy as np
 
 from dirl_cli.algos.nets import MLPPolicy
 from dirl_cli.algos.td3_agent import TD3Agent
-from dirl_cli.errors import CheckpointError
+from dirl_cli.core.errors import CheckpointError
 from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.product import (
     RMConfig,
@@ -42,11 +42,11 @@ from dirl_cli.methods.product import (
     run_product,
     task_machine,
 )
-from dirl_cli.record import RunManifest
 from dirl_cli.rm.step import MachineStepper
+from dirl_cli.run.record import RunManifest
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
-    from dirl_cli.bind import Bound
+    from dirl_cli.task.bind import Bound
 
 
 class MachinePolicy:

@@ -27,8 +27,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dirl_cli import checkpoint as ck
-from dirl_cli import layout
 from dirl_cli.algos.rollout_ars import (
     MAX_ITERATIONS,
     HeadMLP,
@@ -37,16 +35,18 @@ from dirl_cli.algos.rollout_ars import (
     RolloutARSConfig,
     learn_rollouts,
 )
-from dirl_cli.errors import CheckpointError
+from dirl_cli.core.errors import CheckpointError
+from dirl_cli.core.stats import wilson_interval
 from dirl_cli.graph.abstract import AbstractGraph
-from dirl_cli.method_config import RolloutMethodConfig
 from dirl_cli.methods.base import MethodBase, TrainContext
-from dirl_cli.record import RunManifest
-from dirl_cli.stats import wilson_interval
-from dirl_cli.tensorcheck import check_tensors
+from dirl_cli.run import checkpoint as ck
+from dirl_cli.run import layout
+from dirl_cli.run.record import RunManifest
+from dirl_cli.run.tensorcheck import check_tensors
+from dirl_cli.task.method_config import RolloutMethodConfig
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
-    from dirl_cli.bind import Bound
+    from dirl_cli.task.bind import Bound
 
 FINAL = layout.FINAL_POLICY
 RESUME = layout.RESUME_POLICY
@@ -201,7 +201,7 @@ class RolloutMethod(MethodBase):
             max_env_steps=cfg.env_steps,
         )
         if not res.curve:
-            from dirl_cli.errors import TrainingError
+            from dirl_cli.core.errors import TrainingError
 
             raise TrainingError(
                 f"{self.name}: the budget of {cfg.env_steps:,} env steps is smaller than one "

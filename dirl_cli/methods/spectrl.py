@@ -15,11 +15,11 @@ from typing import Any
 import numpy as np
 
 from dirl_cli.algos.rollout_ars import RolloutARSConfig
-from dirl_cli.method_config import SpectrlConfig
 from dirl_cli.methods.rollout_method import RolloutMethod, paper_key
 from dirl_cli.methods.spectrl_monitor import ShapedReward, TaskMonitor
 from dirl_cli.predicates.bind import compile_pred
 from dirl_cli.spec.ast import Spec
+from dirl_cli.task.method_config import SpectrlConfig
 
 
 def default_config() -> RolloutARSConfig:

@@ -10,11 +10,11 @@ from typing import Any
 import numpy as np
 
 from dirl_cli.algos.rollout_ars import RolloutARSConfig
-from dirl_cli.method_config import TltlConfig
 from dirl_cli.methods.rollout_method import RolloutMethod
 from dirl_cli.methods.tltl_robustness import trajectory_robustness
 from dirl_cli.predicates.bind import compile_pred
 from dirl_cli.spec.ast import Spec
+from dirl_cli.task.method_config import TltlConfig
 
 SCORE_BOUND = 1e6
 """Robustness is clipped to +-this (``true``/``false`` predicates are +-inf)."""

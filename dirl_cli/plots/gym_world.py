@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.envdefs import GymnasiumEnvDef
-from dirl_cli.errors import DirlError
+from dirl_cli.core.errors import DirlError
+from dirl_cli.envs.defs import GymnasiumEnvDef
 
 
 def axes(envdef: GymnasiumEnvDef) -> tuple[int, int, list[str]]:

@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.envdefs import GymnasiumEnvDef
-from dirl_cli.errors import DirlError
+from dirl_cli.core.errors import DirlError
+from dirl_cli.envs.defs import GymnasiumEnvDef
 
 SAMPLES = 20
 

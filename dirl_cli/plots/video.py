@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.errors import DirlError
+from dirl_cli.core.errors import DirlError
 
 MAX_FRAMES = 60
 """Frames of one animation at most (a longer rollout is drawn every few steps)."""

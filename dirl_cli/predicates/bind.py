@@ -1,7 +1,7 @@
 """Resolve the atoms of a specification against an environment's predicate registry.
 
 :func:`check_spec` reports unknown names, wrong arity and wrong argument kinds as
-:class:`~dirl_cli.errors.SpecError` at the atom's place; :func:`compile_pred` turns a
+:class:`~dirl_cli.core.errors.SpecError` at the atom's place; :func:`compile_pred` turns a
 predicate into one vectorised quantitative function (min for ``&``, max for ``|``, minus
 for ``!``; ``true``/``false`` are +-inf).
 """
@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.errors import SpecError, did_you_mean
+from dirl_cli.core.errors import SpecError, did_you_mean
 from dirl_cli.predicates import (
     INT,
     NAME,

@@ -36,7 +36,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from dirl_cli.errors import did_you_mean
+from dirl_cli.core.errors import did_you_mean
 from dirl_cli.predicates import NUMBER, PredicateRegistry
 from dirl_cli.predicates.program import (
     Expr,

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.errors import did_you_mean
+from dirl_cli.core.errors import did_you_mean
 from dirl_cli.predicates import NAME_OR_VECTOR, PredicateRegistry, QuantFn
 from dirl_cli.predicates.program import Expr, Program, norm, obs
 

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.errors import DirlError
+from dirl_cli.core.errors import DirlError
 
 BINARY = ("add", "sub", "mul", "min", "max")
 UNARY = ("neg", "abs", "sqrt")

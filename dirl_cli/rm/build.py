@@ -46,7 +46,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dirl_cli.errors import DirlError, SpecError
+from dirl_cli.core.errors import DirlError, SpecError
 from dirl_cli.rm.boolean import (
     Cube,
     cofactor,
@@ -487,7 +487,7 @@ def compile_machine(
 ) -> RewardMachine:
     """The reward machine of a specification (see the module docstring). A specification
     whose machine would take more than the bounds above to compile is a
-    :class:`~dirl_cli.errors.SpecError` at the part of it that is too large (``path`` and
+    :class:`~dirl_cli.core.errors.SpecError` at the part of it that is too large (``path`` and
     ``source``: the file the spec's positions refer to, and its text)."""
     if not math.isfinite(progress_reward):
         raise ValueError(f"progress_reward must be finite, got {progress_reward}")

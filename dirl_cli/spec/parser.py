@@ -1,11 +1,11 @@
 """SPECTRL text -> AST, with errors that point at the place and say what was expected.
 
 The grammar (``grammar.lark``, packaged) is compiled once with LALR. Syntax errors become
-:class:`~dirl_cli.errors.SpecSyntaxError` carrying ``file:line:col``, the offending line and
+:class:`~dirl_cli.core.errors.SpecSyntaxError` carrying ``file:line:col``, the offending line and
 a caret; a wrong sort of operand (``(a ; b) | c``) is reported the same way.
 
 Every entry point (task files, bare ``.spectrl`` files, predicate aliases) goes through
-here, so the limits of :mod:`dirl_cli.limits` are applied here: text longer than
+here, so the limits of :mod:`dirl_cli.core.limits` are applied here: text longer than
 ``SPEC_MAX_CHARS`` or with more than ``SPEC_MAX_TOKENS`` tokens is refused before lark sees
 it, lark's ``Transformer_NonRecursive`` turns the parse tree into the AST, and an AST of more
 than ``SPEC_MAX_NODES`` nodes or deeper than ``SPEC_MAX_DEPTH`` is refused at the node that
@@ -31,8 +31,8 @@ from lark.exceptions import (
     VisitError,
 )
 
-from dirl_cli.errors import SpecSyntaxError
-from dirl_cli.limits import SPEC_MAX_CHARS, SPEC_MAX_DEPTH, SPEC_MAX_NODES, SPEC_MAX_TOKENS
+from dirl_cli.core.errors import SpecSyntaxError
+from dirl_cli.core.limits import SPEC_MAX_CHARS, SPEC_MAX_DEPTH, SPEC_MAX_NODES, SPEC_MAX_TOKENS
 from dirl_cli.spec.ast import (
     PRED_TYPES,
     SPEC_TYPES,

@@ -134,7 +134,7 @@ def run_sweep(
     written: list[Path] = []
     note = None
     if plots and any(r["status"] != "pending" for r in ordered):
-        from dirl_cli.extras import plots_skipped
+        from dirl_cli.core.extras import plots_skipped
 
         note = plots_skipped()
         if note is None:

@@ -20,7 +20,7 @@ import os
 from collections.abc import Iterator
 from typing import Any, Protocol
 
-from dirl_cli.errors import DirlError, UsageError
+from dirl_cli.core.errors import DirlError, UsageError
 from dirl_cli.sweep.jobs import Job, run_job
 
 BACKENDS = ("ray", "process", "serial")
@@ -155,7 +155,7 @@ class RayBackend:
 
 
 def ray_available() -> bool:
-    from dirl_cli.extras import missing
+    from dirl_cli.core.extras import missing
 
     return not missing("ray")
 
@@ -167,10 +167,10 @@ def make_backend(
     if name is None:
         name = "ray" if ray_available() else "process"
     if name not in BACKENDS:
-        from dirl_cli.errors import did_you_mean
+        from dirl_cli.core.errors import did_you_mean
 
         raise UsageError(f"unknown backend `{name}` (--backend){did_you_mean(name, BACKENDS)}")
-    from dirl_cli.limits import MAX_PROCESSES
+    from dirl_cli.core.limits import MAX_PROCESSES
 
     if jobs is not None and not 1 <= jobs <= MAX_PROCESSES:
         raise UsageError(f"--jobs must be from 1 to {MAX_PROCESSES}")

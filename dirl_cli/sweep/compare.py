@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli import layout
+from dirl_cli.run import layout
 
 CURVES = "curves.csv"
 CURVE_FIELDS = [
@@ -125,7 +125,7 @@ class Budget:
     seeds, the runs in the same comparison directory, so DiRL runs first)."""
 
     def __init__(self, text: str):
-        from dirl_cli.errors import UsageError
+        from dirl_cli.core.errors import UsageError
 
         self.text = text
         self.default: tuple[str, float] | None = None
@@ -145,7 +145,7 @@ class Budget:
 
     @staticmethod
     def _value(text: str, part: str) -> tuple[str, float]:
-        from dirl_cli.errors import UsageError
+        from dirl_cli.core.errors import UsageError
 
         kind, colon, num = text.partition(":")
         try:
@@ -171,7 +171,7 @@ class Budget:
 
     def check_tasks(self, labels: list[str]) -> None:
         """Every ``TASK=`` entry names one of the tasks (a typo is an error, not a no-op)."""
-        from dirl_cli.errors import UsageError
+        from dirl_cli.core.errors import UsageError
 
         names = set(labels) | {x.rpartition("/")[2] for x in labels}
         for key in self.per_task:
@@ -188,7 +188,7 @@ class Budget:
         """Env steps per task label (tasks with no entry left out); ``rows``: the curve
         table that holds DiRL's runs, for ``auto:F`` (``auto`` False: those tasks left out
         too)."""
-        from dirl_cli.errors import UsageError
+        from dirl_cli.core.errors import UsageError
 
         out: dict[str, int] = {}
         for label in labels:
@@ -213,7 +213,7 @@ class Budget:
 
 def dirl_mean_steps(rows: list[dict[str, Any]], task: str) -> tuple[int, float] | None:
     """(k, mean env steps over seeds) of DiRL's final rows at its largest k for ``task``."""
-    from dirl_cli.registry import BUDGET_REFERENCE
+    from dirl_cli.core.registry import BUDGET_REFERENCE
 
     fin = [
         r
@@ -253,7 +253,7 @@ def read_curves(path: Path) -> list[dict[str, str]]:
     other): a bad row is an error naming the file, the line and the column."""
     import math
 
-    from dirl_cli.errors import DirlError
+    from dirl_cli.core.errors import DirlError
 
     try:
         with open(path, "rb") as f:
@@ -342,7 +342,7 @@ def _num(v: Any) -> float:
 def drawn_as_points(method: str) -> bool:
     """Whether ``method`` is drawn as points, one per budget k (its registry entry: its
     runs end when its search does); an unknown method (a row of an older table) is a line."""
-    from dirl_cli.registry import METHODS
+    from dirl_cli.core.registry import METHODS
 
     return method in METHODS and METHODS[method].drawn_as_points
 
@@ -350,7 +350,7 @@ def drawn_as_points(method: str) -> bool:
 def method_colours(methods: list[str]) -> dict[str, str]:
     """Each method's colour: its own (its registry entry's ``colour``, the same in every
     plot), the rest the next colours no entry has, in order."""
-    from dirl_cli.registry import METHODS
+    from dirl_cli.core.registry import METHODS
 
     own = {m: e.colour for m, e in METHODS.items() if e.colour}
     extra = iter(c for c in (f"C{i}" for i in range(100)) if c not in own.values())
@@ -363,7 +363,7 @@ def write_compare_plots(
     """``compare-<env>.png`` per env (see the module docstring); returns the files. With
     ``xmax``, every panel's x axis ends there and the files are ``compare-<env>-to-<xmax>.png``
     (a close-up of the first steps, where the curves of short-budget methods lie)."""
-    from dirl_cli.errors import DirlError
+    from dirl_cli.core.errors import DirlError
     from dirl_cli.sweep.plots import file_part
 
     out = Path(out)

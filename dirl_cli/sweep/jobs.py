@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from dirl_cli.errors import DirlError, UsageError
+from dirl_cli.core.errors import DirlError, UsageError
 
 FINISHED = ("ok", "no-path", "refused")
 """Row statuses that a rerun would only repeat (a no-path search is deterministic, and so
@@ -70,7 +70,7 @@ def task_label(path: Path) -> str:
 
 def _check_grid(task_files, seeds, budgets, methods, eval_episodes) -> None:
     """The grid's own arguments: present, in range, no value twice."""
-    from dirl_cli.limits import MAX_SEED
+    from dirl_cli.core.limits import MAX_SEED
 
     if not task_files:
         raise UsageError("give at least one task file")
@@ -115,10 +115,10 @@ def plan_jobs(
     label (a task left out keeps its method's own); the job's name then ends in
     ``-b<steps>``. ``store``: the edge store folder of the jobs whose method uses one.
     ``tensorboard``: the folder every job writes its TensorBoard run into."""
-    from dirl_cli.bind import task_graph
-    from dirl_cli.config import load_task
-    from dirl_cli.registry import method_entry
-    from dirl_cli.train import override
+    from dirl_cli.core.registry import method_entry
+    from dirl_cli.lifecycle.train import override
+    from dirl_cli.task.bind import task_graph
+    from dirl_cli.task.config import load_task
 
     _check_grid(task_files, seeds, budgets, methods, eval_episodes)
     out = Path(out).resolve()  # Ray workers (on other nodes, too) need paths that mean the same
@@ -176,9 +176,9 @@ def check_saved_task(task: Any, eval_episodes: int | None, task_file: Path) -> N
     import dataclasses
     import tempfile
 
-    from dirl_cli.config import load_task
-    from dirl_cli.errors import LocatedError
-    from dirl_cli.train import resolved_task_yaml
+    from dirl_cli.core.errors import LocatedError
+    from dirl_cli.lifecycle.train import resolved_task_yaml
+    from dirl_cli.task.config import load_task
 
     if eval_episodes is not None:
         task = dataclasses.replace(
@@ -203,21 +203,21 @@ def check_saved_task(task: Any, eval_episodes: int | None, task_file: Path) -> N
 
 def has_env_steps(task: Any) -> bool:
     """Whether the task's method takes a budget in env steps (its registry entry)."""
-    from dirl_cli.registry import method_entry
+    from dirl_cli.core.registry import method_entry
 
     return method_entry(task.train.method).budget == "env_steps"
 
 
 def with_env_steps(task: Any, env_steps: int | None) -> Any:
     """The task with its method's env-step budget set (unchanged without one): the
-    settings' ``budgeted(env_steps)`` (:class:`~dirl_cli.registry.BudgetedSettings`;
+    settings' ``budgeted(env_steps)`` (:class:`~dirl_cli.core.registry.BudgetedSettings`;
     QRM/CRM/HRM: a curve point every 1/15 of the budget; R-avi: the budget, not the round
     count, ends the run; SPECTRL, TLTL: just ``env_steps``)."""
     if env_steps is None or not has_env_steps(task):
         return task
     import dataclasses
 
-    from dirl_cli.registry import BudgetedSettings
+    from dirl_cli.core.registry import BudgetedSettings
 
     cfg: BudgetedSettings = task.method_config
     return dataclasses.replace(task, method_config=cfg.budgeted(env_steps))
@@ -273,7 +273,7 @@ def store_counts(m: Any, store: Any) -> dict[str, Any]:
 
 def run_job(job: Job) -> dict[str, Any]:
     """Train (or resume) and evaluate one job; returns its row (also saved to its row file)."""
-    from dirl_cli import checkpoint as ck
+    from dirl_cli.run import checkpoint as ck
 
     row = base_row(job)
     t0 = time.perf_counter()
@@ -292,11 +292,11 @@ def run_job(job: Job) -> dict[str, Any]:
 
 
 def _train_and_eval(job: Job, row: dict[str, Any]) -> None:
-    from dirl_cli import checkpoint as ck
-    from dirl_cli.config import load_task
-    from dirl_cli.errors import TrainingError
-    from dirl_cli.evaluate import evaluate, load_run
-    from dirl_cli.train import override, train
+    from dirl_cli.core.errors import TrainingError
+    from dirl_cli.lifecycle.evaluate import evaluate, load_run
+    from dirl_cli.lifecycle.train import override, train
+    from dirl_cli.run import checkpoint as ck
+    from dirl_cli.task.config import load_task
 
     run_dir = Path(job.run_dir)
     store = None
@@ -306,7 +306,7 @@ def _train_and_eval(job: Job, row: dict[str, Any]) -> None:
         store = EdgeStore(job.store)
     cb = None
     if job.tensorboard is not None:
-        from dirl_cli.callbacks import TensorBoardWriter
+        from dirl_cli.run.callbacks import TensorBoardWriter
 
         cb = TensorBoardWriter(Path(job.tensorboard) / job.id)
     t0 = time.perf_counter()

@@ -20,8 +20,8 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from dirl_cli import checkpoint as ck
-from dirl_cli.registry import DEFAULT_METHOD
+from dirl_cli.core.registry import DEFAULT_METHOD
+from dirl_cli.run import checkpoint as ck
 
 FIELDS = [
     "task",

@@ -11,8 +11,8 @@ import numpy as np
 
 from dirl_cli.algos.base import LearnResult
 from dirl_cli.algos.nets import MLPPolicy
-from dirl_cli.dataclass_yaml import Range
-from dirl_cli.registry import LearnerEntry
+from dirl_cli.core.registry import LearnerEntry
+from dirl_cli.files.dataclass_yaml import Range
 
 
 @dataclass

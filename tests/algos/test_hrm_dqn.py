@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from dirl_cli.algos.hrm_dqn import DQNController
-from dirl_cli.checkpoint import load_tensors
-from dirl_cli.config import load_task
-from dirl_cli.errors import CheckpointError, ConfigError
-from dirl_cli.evaluate import load_run
+from dirl_cli.core.errors import CheckpointError, ConfigError
+from dirl_cli.lifecycle.evaluate import load_run
+from dirl_cli.lifecycle.train import train
 from dirl_cli.methods.hrm import HRMConfig, OptionPolicy
-from dirl_cli.train import train
+from dirl_cli.run.checkpoint import load_tensors
+from dirl_cli.task.config import load_task
 from tests.conftest import StopAfter, evaluate_run
 from tests.methods.test_reward_machine_methods import final_tensors, rm_task
 
@@ -199,7 +199,7 @@ def test_a_controller_record_that_does_not_fit_is_refused(controller, tmp_path):
 
 
 def test_the_controller_setting_is_checked_on_a_config_built_in_python():
-    from dirl_cli.checks import problems
+    from dirl_cli.files.checks import problems
 
     assert problems(HRMConfig(controller="dqn")) == []
     assert problems(HRMConfig(controller="table")) == [

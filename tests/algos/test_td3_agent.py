@@ -147,7 +147,7 @@ def test_the_same_seed_gives_bit_identical_runs():
 
 
 def test_a_saved_state_resumes_bit_exactly(tmp_path):
-    from dirl_cli import checkpoint as ck
+    from dirl_cli.run import checkpoint as ck
 
     whole = _agent(3, buffer_size=130)
     _run(whole, 7)  # 35 gradient steps, 280 rows: the buffer wraps twice

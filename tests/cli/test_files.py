@@ -4,8 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from dirl_cli.config import load_task
-from dirl_cli.errors import ConfigError, DirlError, SpecError, SpecSyntaxError
+from dirl_cli.core.errors import ConfigError, DirlError, SpecError, SpecSyntaxError
+from dirl_cli.task.config import load_task
 from tests.conftest import dirl
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -117,7 +117,7 @@ def test_alias_cycle(tmp_path):
     ],
 )
 def test_env_file_errors(tmp_path, env_text, words):
-    from dirl_cli.config import load_env_file
+    from dirl_cli.task.config import load_env_file
 
     p = write(tmp_path, env_text, "env.yaml")
     with pytest.raises(ConfigError) as info:
@@ -210,7 +210,7 @@ def test_learner_settings_that_cannot_work_are_refused(tmp_path, train, words):
     ],
 )
 def test_env_values_that_cannot_work(tmp_path, env_text, words):
-    from dirl_cli.config import load_env_file
+    from dirl_cli.task.config import load_env_file
 
     with pytest.raises(ConfigError, match=words):
         load_env_file(write(tmp_path, env_text, "env.yaml"))

@@ -14,9 +14,9 @@ import pytest
 
 pytest.importorskip("torch")  # export
 
-from dirl_cli.config import load_env_file, load_task
 from dirl_cli.envs.identity import named_env_text
-from dirl_cli.train import train
+from dirl_cli.lifecycle.train import train
+from dirl_cli.task.config import load_env_file, load_task
 from tests.conftest import RUN_COMMANDS
 from tests.conftest import cli as run_cli
 

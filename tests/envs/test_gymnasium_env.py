@@ -13,11 +13,11 @@ import pytest
 pytest.importorskip("gymnasium")
 
 from dirl_cli.cli import app
-from dirl_cli.config import load_env_file
+from dirl_cli.core.errors import ConfigError, DirlError
 from dirl_cli.envs.base import VecSim
 from dirl_cli.envs.gymnasium_env import GymnasiumSim, check_envdef, predicate_registry
-from dirl_cli.errors import ConfigError, DirlError
-from dirl_cli.yamlio import load_yaml
+from dirl_cli.files.yamlio import load_yaml
+from dirl_cli.task.config import load_env_file
 
 ROOT = Path(__file__).resolve().parents[2]
 POINTMASS = ROOT / "envs" / "pointmass.yaml"
@@ -165,7 +165,7 @@ def test_terminated_copies_freeze_and_no_state_functions(tmp_path, monkeypatch):
 
 
 def test_registered_id_has_no_time_limit():
-    from dirl_cli.envdefs import GymnasiumEnvDef
+    from dirl_cli.envs.defs import GymnasiumEnvDef
 
     defn = GymnasiumEnvDef(
         env_id="MountainCarContinuous-v0", predicates="examples.pointmass.predicates"
@@ -339,9 +339,9 @@ def test_replay_prefix_without_origins():
 
 def test_replay_mode_resume_loads_the_path_policies(tmp_path):
     """--resume in replay mode: the replayed path's policies come from the run directory."""
-    from dirl_cli.checkpoint import read_manifest, write_json
-    from dirl_cli.config import load_task
-    from dirl_cli.train import train
+    from dirl_cli.lifecycle.train import train
+    from dirl_cli.run.checkpoint import read_manifest, write_json
+    from dirl_cli.task.config import load_task
 
     task = tmp_path / "task.yaml"
     task.write_text(TASK.format(env=pointmass_env(tmp_path, "pm-replay", restorable=False)))

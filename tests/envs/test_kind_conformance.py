@@ -18,15 +18,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dirl_cli.bind import bind_task
-from dirl_cli.codefields import code_fields
-from dirl_cli.config import load_task
+from dirl_cli.core.codefields import code_fields
+from dirl_cli.core.errors import UntrustedCodeError
+from dirl_cli.core.extras import missing
 from dirl_cli.envs import abilities
 from dirl_cli.envs.registry import ENV_KINDS
-from dirl_cli.errors import UntrustedCodeError
-from dirl_cli.extras import missing
 from dirl_cli.graph import Always
-from dirl_cli.integrity import code_it_runs, code_modules, require_trust
+from dirl_cli.run.integrity import code_it_runs, code_modules, require_trust
+from dirl_cli.task.bind import bind_task
+from dirl_cli.task.config import load_task
 from tests.conftest import cli
 from tests.envs import toy_world
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from dirl_cli.algos.nets import MLPPolicy, heading, init_mlp
-from dirl_cli.config import load_task
 from dirl_cli.envs.rooms.predicates import CentreBoxValue
 from dirl_cli.envs.rooms.route import reachable, route_shaped
 from dirl_cli.envs.rooms.sim import RoomsWorld
+from dirl_cli.task.config import load_task
 
 ROOT = Path(__file__).resolve().parents[2]
 

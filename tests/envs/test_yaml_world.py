@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dirl_cli.config import load_env_file, load_task
-from dirl_cli.errors import DirlError
+from dirl_cli.core.errors import DirlError
+from dirl_cli.task.config import load_env_file, load_task
 from tests.conftest import cli as run_cli
 
 gym = pytest.importorskip("gymnasium")
@@ -170,8 +170,8 @@ def test_world_defaults_are_inherited_and_a_task_wins(tmp_path):
 
 
 def test_a_yaml_only_world_needs_no_trust_and_a_module_does():
-    from dirl_cli.envdefs import GymnasiumEnvDef
-    from dirl_cli.integrity import code_it_runs
+    from dirl_cli.envs.defs import GymnasiumEnvDef
+    from dirl_cli.run.integrity import code_it_runs
 
     atoms = {"up": {"box": {"dims": [0], "low": [0], "high": [1]}}}
     assert code_it_runs(GymnasiumEnvDef(env_id="Pendulum-v1", atoms=atoms)) is None

@@ -17,9 +17,9 @@ from typing import Annotated, Any
 
 import numpy as np
 
-from dirl_cli.codefields import code_field
-from dirl_cli.dataclass_yaml import Range
+from dirl_cli.core.codefields import code_field
 from dirl_cli.envs.registry import EnvKind
+from dirl_cli.files.dataclass_yaml import Range
 from dirl_cli.predicates import NUMBER, PredicateRegistry, QuantFn
 from dirl_cli.predicates.program import Program, box_margin
 

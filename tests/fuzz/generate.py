@@ -18,9 +18,9 @@ from pathlib import Path
 from types import UnionType
 from typing import Annotated, Union, get_args, get_origin, get_type_hints
 
-from dirl_cli.dataclass_yaml import Len, Range
-from dirl_cli.limits import MAX_SEED
-from dirl_cli.registry import LEARNERS
+from dirl_cli.core.limits import MAX_SEED
+from dirl_cli.core.registry import LEARNERS
+from dirl_cli.files.dataclass_yaml import Len, Range
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted(
@@ -259,8 +259,8 @@ def _values(tp) -> list[str]:
 
 def _train_sections() -> dict[str, type]:
     """``train``, ``eval`` and every learner's and method's ``train.<name>``, as classes."""
-    from dirl_cli.config import EvalConfig, TrainConfig
-    from dirl_cli.registry import LEARNERS, METHODS
+    from dirl_cli.core.registry import LEARNERS, METHODS
+    from dirl_cli.task.config import EvalConfig, TrainConfig
 
     out: dict[str, type] = {"train": TrainConfig, "eval": EvalConfig}
     out.update({f"train.{n}": e.config_class() for n, e in LEARNERS.items()})

@@ -83,7 +83,7 @@ _OK = re.compile(r"^ok .*: env \S+ \(rooms\), \d+ vertices, (\d+) edges", re.M)
 
 def _shrunk(path):
     """The accepted task file with a tiny training budget (ARS, 4 directions, 8 units)."""
-    from dirl_cli.yamlio import load_yaml
+    from dirl_cli.files.yamlio import load_yaml
 
     data = load_yaml(path).data
     train = data.get("train") or {}
@@ -179,8 +179,8 @@ def test_generator_reaches_every_setting_of_the_task_file():
     within the full run's seeds (``DIRL_FUZZ_N``'s default, 10,000), a new field included."""
     from dataclasses import fields
 
-    from dirl_cli.config import EvalConfig, TrainConfig
-    from dirl_cli.registry import LEARNERS, METHODS
+    from dirl_cli.core.registry import LEARNERS, METHODS
+    from dirl_cli.task.config import EvalConfig, TrainConfig
 
     classes = {"train": TrainConfig, "eval": EvalConfig}
     classes |= {f"train.{n}": e.config_class() for n, e in (LEARNERS | METHODS).items() if e.config}

@@ -10,9 +10,9 @@ from typing import Annotated
 
 import pytest
 
-from dirl_cli import yamlio
-from dirl_cli.dataclass_yaml import Len, Range, fill
-from dirl_cli.errors import ConfigError, sanitize
+from dirl_cli.core.errors import ConfigError, sanitize
+from dirl_cli.files import yamlio
+from dirl_cli.files.dataclass_yaml import Len, Range, fill
 from tests.fuzz import runner
 
 TASK = "env: rooms9\nspec: reach(2, 0); reach(0, 0)\n"

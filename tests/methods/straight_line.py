@@ -3,7 +3,7 @@ ones, each judged by the spec's monitor on fresh rollouts.
 
 It is the worked example of docs/architecture.md ("Adding a method"): a real method,
 resumable after every candidate, that uses only the seam (:class:`MethodBase`,
-``ctx.callback``, :mod:`dirl_cli.layout`). Registered by one line,
+``ctx.callback``, :mod:`dirl_cli.run.layout`). Registered by one line,
 ``METHODS["straight"] = ENTRY`` (tests/methods/test_conformance.py does it).
 """
 
@@ -16,16 +16,16 @@ from typing import Annotated
 
 import numpy as np
 
-from dirl_cli import checkpoint as ck
-from dirl_cli import layout
-from dirl_cli.bind import Bound
-from dirl_cli.callbacks import RunFiles
-from dirl_cli.dataclass_yaml import Range
-from dirl_cli.errors import CheckpointError
+from dirl_cli.core.errors import CheckpointError
+from dirl_cli.core.registry import MethodEntry
+from dirl_cli.files.dataclass_yaml import Range
 from dirl_cli.methods.base import MethodBase, TrainContext
-from dirl_cli.record import RunManifest
-from dirl_cli.registry import MethodEntry
-from dirl_cli.rollouts import curve_row, judged_success
+from dirl_cli.run import checkpoint as ck
+from dirl_cli.run import layout
+from dirl_cli.run.callbacks import RunFiles
+from dirl_cli.run.record import RunManifest
+from dirl_cli.task.bind import Bound
+from dirl_cli.task.rollouts import curve_row, judged_success
 
 SEARCH = "policy/search.safetensors"  # the best action so far (resume)
 FINAL = "policy/final.safetensors"

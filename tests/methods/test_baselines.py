@@ -16,12 +16,12 @@ from dirl_cli.algos.rollout_ars import (
     learn_rollouts,
     run_policy,
 )
-from dirl_cli.checks import problems
-from dirl_cli.config import load_task
+from dirl_cli.files.checks import problems
+from dirl_cli.lifecycle.train import bind_task
 from dirl_cli.methods import spectrl, tltl
 from dirl_cli.methods.rollout_method import horizon_of
 from dirl_cli.methods.spectrl import SpectrlConfig
-from dirl_cli.train import bind_task
+from dirl_cli.task.config import load_task
 
 ROOT = Path(__file__).resolve().parents[2]
 

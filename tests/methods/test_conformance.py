@@ -26,15 +26,15 @@ from pathlib import Path
 import pytest
 import yaml
 
-from dirl_cli import layout
-from dirl_cli.callbacks import TrainCallback
-from dirl_cli.checkpoint import read_manifest
 from dirl_cli.cli import app
-from dirl_cli.config import load_task
-from dirl_cli.errors import CheckpointError, DirlError
-from dirl_cli.evaluate import evaluate, load_run
-from dirl_cli.registry import METHODS
-from dirl_cli.train import train
+from dirl_cli.core.errors import CheckpointError, DirlError
+from dirl_cli.core.registry import METHODS
+from dirl_cli.lifecycle.evaluate import evaluate, load_run
+from dirl_cli.lifecycle.train import train
+from dirl_cli.run import layout
+from dirl_cli.run.callbacks import TrainCallback
+from dirl_cli.run.checkpoint import read_manifest
+from dirl_cli.task.config import load_task
 from tests.methods import straight_line
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -294,7 +294,7 @@ class _NoTorch:
 sys.meta_path.insert(0, _NoTorch())
 """
 RUN_CLI = (
-    "import sys; from dirl_cli.registry import METHODS; "
+    "import sys; from dirl_cli.core.registry import METHODS; "
     "from tests.methods.straight_line import ENTRY; METHODS['straight'] = ENTRY; "
     "from dirl_cli.cli import app; app(sys.argv[1:])"
 )

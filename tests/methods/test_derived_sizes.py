@@ -39,13 +39,13 @@ def test_a_derived_size_beyond_the_bound_is_refused_first(
 
 
 def test_shipped_tasks_fit_every_rm_method():
-    from dirl_cli.bind import bind_task
-    from dirl_cli.catalog import shipped_tasks
-    from dirl_cli.config import load_task
+    from dirl_cli.core.errors import DirlError
+    from dirl_cli.core.registry import method
     from dirl_cli.envs.registry import require_extra
-    from dirl_cli.errors import DirlError
-    from dirl_cli.registry import method
-    from dirl_cli.train import override
+    from dirl_cli.lifecycle.train import override
+    from dirl_cli.task.bind import bind_task
+    from dirl_cli.task.catalog import shipped_tasks
+    from dirl_cli.task.config import load_task
 
     for path in shipped_tasks().values():
         task = load_task(path)

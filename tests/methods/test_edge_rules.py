@@ -8,12 +8,12 @@ import json
 import numpy as np
 import pytest
 
-from dirl_cli.checkpoint import read_manifest
-from dirl_cli.config import load_task
-from dirl_cli.errors import TrainingError
+from dirl_cli.core.errors import TrainingError
+from dirl_cli.lifecycle.train import train
 from dirl_cli.methods.edges import stop_reason
-from dirl_cli.regions import empty_regions
-from dirl_cli.train import train
+from dirl_cli.run.checkpoint import read_manifest
+from dirl_cli.task.config import load_task
+from dirl_cli.task.regions import empty_regions
 from tests.test_first_hour import run_cli
 
 # an edge that gives up after 6 iterations unless it succeeds by then
@@ -133,9 +133,9 @@ def test_split_advice_never_puts_a_subgoal_in_a_forbidden_box(tmp_path, monkeypa
 
 
 def test_checked_split_picks_a_safe_room_on_a_shortest_route(tmp_path):
-    from dirl_cli.bind import bind_task
     from dirl_cli.envs.rooms.advice import _checked_split
     from dirl_cli.envs.rooms.sim import RoomsWorld
+    from dirl_cli.task.bind import bind_task
 
     b = bind_task(_task(tmp_path, "reach(0, 2) ensuring avoid(0, 1)", env="rooms16-open"))
     world = RoomsWorld(b.task.env)
@@ -160,7 +160,7 @@ def test_every_learner_that_gives_up_is_retried_and_its_rule_recorded(tmp_path, 
     """A learner with no `directions` (its settings say what an iteration spends) is retried
     as ARS is; the record says which rule stopped it, beside the words."""
     from dirl_cli.algos.base import StopRule
-    from dirl_cli.registry import LEARNERS
+    from dirl_cli.core.registry import LEARNERS
     from tests.algos import quitter
 
     monkeypatch.setitem(LEARNERS, "quitter", quitter.ENTRY)
@@ -179,7 +179,7 @@ def test_every_learner_that_gives_up_is_retried_and_its_rule_recorded(tmp_path, 
 
 def test_every_learner_declares_its_policy_and_iteration_unit():
     from dirl_cli.algos.base import IterationUnit
-    from dirl_cli.registry import LEARNERS
+    from dirl_cli.core.registry import LEARNERS
 
     for name, entry in LEARNERS.items():
         cfg = entry.config_class()()

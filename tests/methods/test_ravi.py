@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dirl_cli.bind import bind_task
-from dirl_cli.callbacks import TrainCallback
-from dirl_cli.config import load_task
-from dirl_cli.errors import TrainingError
+from dirl_cli.core.errors import TrainingError
+from dirl_cli.lifecycle.train import override, train
 from dirl_cli.methods.ravi import SampledRegions, value_iteration
-from dirl_cli.train import override, train
+from dirl_cli.run.callbacks import TrainCallback
+from dirl_cli.task.bind import bind_task
+from dirl_cli.task.config import load_task
 from tests.conftest import dirl, evaluate_run, tiny_task
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -117,9 +117,9 @@ def test_refuses_a_region_visited_twice():
 def test_the_two_variants_use_their_own_ars():
     """`ravi` trains with the AVI reference's ARS (step 0.3, no stopping rules) whatever the
     task file says; `ravi-plus` with the task file's (phi2: step 1.0, DiRL's rules)."""
-    from dirl_cli.method_config import RAVIPlusConfig
     from dirl_cli.methods.base import TrainContext
     from dirl_cli.methods.ravi import REFERENCE_ARS, _Trainer
+    from dirl_cli.task.method_config import RAVIPlusConfig
 
     seen = {}
     for method in ("ravi", "ravi-plus"):

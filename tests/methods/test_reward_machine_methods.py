@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dirl_cli.bind import bind_task
-from dirl_cli.config import load_task
+from dirl_cli.lifecycle.train import override, train
 from dirl_cli.methods.hrm import HRMConfig, _HRMLearner, machine_options
 from dirl_cli.methods.product import RMConfig, episode_horizon, task_machine
 from dirl_cli.methods.reward_machines import MachinePolicy
-from dirl_cli.train import override, train
+from dirl_cli.task.bind import bind_task
+from dirl_cli.task.config import load_task
 from tests.conftest import StopAfter, evaluate_run, tiny_task, write_task
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -34,7 +34,7 @@ def rm_task(method: str, seed: int = 0, **more):
 
 
 def final_tensors(run_dir: Path):
-    from dirl_cli.checkpoint import load_tensors
+    from dirl_cli.run.checkpoint import load_tensors
 
     return load_tensors(run_dir / "policy" / "final.safetensors")
 
@@ -174,8 +174,8 @@ def test_crm_stores_one_row_per_live_state_and_real_step():
 def test_a_checkpoint_of_the_torch_agent_is_refused(tmp_path):
     """Runs interrupted before the numpy TD3Agent hold the torch agent's state (keys like
     ``qf1.0.weight``, ``gen``); resuming one is a one-line CheckpointError naming the file."""
-    from dirl_cli import checkpoint as ck
-    from dirl_cli.errors import CheckpointError
+    from dirl_cli.core.errors import CheckpointError
+    from dirl_cli.run import checkpoint as ck
 
     task = rm_task("qrm", seed=2)
     with pytest.raises(KeyboardInterrupt):

@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dirl_cli import checkpoint as ck
-from dirl_cli.config import load_task
-from dirl_cli.errors import CheckpointError, UsageError
-from dirl_cli.evaluate import evaluate, load_run
-from dirl_cli.train import override, train
+from dirl_cli.core.errors import CheckpointError, UsageError
+from dirl_cli.lifecycle.evaluate import evaluate, load_run
+from dirl_cli.lifecycle.train import override, train
+from dirl_cli.run import checkpoint as ck
+from dirl_cli.task.config import load_task
 from tests.conftest import StopAfter, dirl, write_task
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -23,12 +23,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dirl_cli.config import load_task
 from dirl_cli.methods.spectrl_monitor import ShapedReward, TaskMonitor
 from dirl_cli.spec import parse_spec
 from dirl_cli.spec.ast import atoms
 from dirl_cli.spec.semantics import monitor as boolean_monitor
 from dirl_cli.spec.semantics import quantitative
+from dirl_cli.task.config import load_task
 from tests.strategies import specs_st, traces_st
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -18,7 +18,6 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dirl_cli.config import load_task
 from dirl_cli.methods.tltl_robustness import (
     prefix_robustness,
     robustness,
@@ -28,6 +27,7 @@ from dirl_cli.spec import parse_spec
 from dirl_cli.spec.ast import Achieve, Choice, Ensuring, Seq, atoms
 from dirl_cli.spec.semantics import monitor as boolean_monitor
 from dirl_cli.spec.semantics import quantitative
+from dirl_cli.task.config import load_task
 from tests.methods.test_spectrl_monitor import nonzero_values
 from tests.strategies import specs_st, traces_st
 
@@ -91,7 +91,7 @@ def test_batched_rows_are_independent():
 
 def test_speed_rooms9_phi5():
     """60 rollouts of 70 steps of 9-rooms phi5: well under the time of the rollouts."""
-    from dirl_cli.train import bind_task
+    from dirl_cli.lifecycle.train import bind_task
 
     root = Path(__file__).resolve().parents[2]
     bound = bind_task(load_task(root / "specs/rooms9/phi5.yaml"))

@@ -6,10 +6,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from dirl_cli.core.stats import wilson_interval
 from dirl_cli.graph import build_graph
 from dirl_cli.planning.dijkstra import SearchEvents, edge_cost, search
 from dirl_cli.spec import parse_spec
-from dirl_cli.stats import wilson_interval
 from tests.strategies import specs_st
 
 FIG1 = build_graph(parse_spec("((reach(2,0) ensuring avoid(1,0)) or reach(0,2)); reach(2,2)"))

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dirl_cli.envdefs import FetchEnvDef
+from dirl_cli.envs.defs import FetchEnvDef
 from dirl_cli.predicates import NAME_OR_VECTOR
 from dirl_cli.predicates.fetch import REGISTRY
 
@@ -170,9 +170,9 @@ def test_validate_accepts(arg):
 
 def test_spec_atoms_check_against_the_env_file():
     """Through the parser and the binder, with the shipped envs/fetch.yaml."""
-    from dirl_cli.config import load_env_file
     from dirl_cli.predicates.bind import check_spec
     from dirl_cli.spec.parser import parse_spec
+    from dirl_cli.task.config import load_env_file
 
     env = load_env_file(ROOT / "envs" / "fetch.yaml")
     assert env.goals == {k: tuple(v) for k, v in GOALS.items()}

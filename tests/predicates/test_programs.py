@@ -9,8 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dirl_cli.config import load_env_file
-from dirl_cli.envdefs import FetchEnvDef
+from dirl_cli.envs.defs import FetchEnvDef
 from dirl_cli.envs.rooms import predicates as R
 from dirl_cli.predicates import fetch as F
 from dirl_cli.predicates.bind import bind_atoms
@@ -28,6 +27,7 @@ from dirl_cli.predicates.program import (
     to_json,
 )
 from dirl_cli.spec.parser import parse_predicate
+from dirl_cli.task.config import load_env_file
 
 ROOT = Path(__file__).resolve().parents[2]
 

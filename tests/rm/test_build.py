@@ -97,7 +97,7 @@ def test_machine_shape_invariants(spec):
 def test_limits_are_clean_errors(monkeypatch):
     import pytest
 
-    from dirl_cli.errors import DirlError
+    from dirl_cli.core.errors import DirlError
     from dirl_cli.rm import build
 
     spec = parse_spec("((a ensuring !c) or b); c; (a ensuring b)")
@@ -136,9 +136,9 @@ def test_shipped_machines_are_unchanged():
     import json
     from pathlib import Path
 
-    from dirl_cli.catalog import shipped_tasks
-    from dirl_cli.config import load_task
     from dirl_cli.spec.printer import to_text
+    from dirl_cli.task.catalog import shipped_tasks
+    from dirl_cli.task.config import load_task
 
     want = json.loads((Path(__file__).parent / "data" / "shipped_machines.json").read_text())
     tasks = shipped_tasks()
@@ -185,7 +185,7 @@ def test_a_machine_beyond_the_budget_is_a_located_error(tmp_path):
 
     import pytest
 
-    from dirl_cli.errors import DirlError, SpecError
+    from dirl_cli.core.errors import DirlError, SpecError
 
     text = "; ".join(f"(achieve r{i} ensuring a{i})" for i in range(7))
     spec = parse_spec(text, path=tmp_path / "x.spectrl")

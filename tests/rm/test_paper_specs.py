@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dirl_cli.config import load_task
 from dirl_cli.rm import LOSS, PROGRESS, compile_machine
 from dirl_cli.spec import parse_predicate
 from dirl_cli.spec.ast import Atom, atoms
 from dirl_cli.spec.semantics import holds
+from dirl_cli.task.config import load_task
 
 SPECS = Path(__file__).resolve().parents[2] / "specs"
 

@@ -7,7 +7,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dirl_cli.config import load_task
 from dirl_cli.envs.registry import predicate_registry
 from dirl_cli.predicates.bind import bind_atoms
 from dirl_cli.rm import LOOP, PROGRESS, compile_machine
@@ -15,6 +14,7 @@ from dirl_cli.rm.step import MachineStepper
 from dirl_cli.spec import parse_spec
 from dirl_cli.spec.ast import Atom
 from dirl_cli.spec.semantics import quantitative
+from dirl_cli.task.config import load_task
 from tests.strategies import ATOM_NAMES, specs_st
 
 ATOMS = [Atom(n) for n in ATOM_NAMES]

@@ -11,7 +11,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dirl_cli.config import load_task
 from dirl_cli.envs.registry import predicate_registry
 from dirl_cli.methods.product import (
     RMConfig,
@@ -23,6 +22,7 @@ from dirl_cli.methods.product import (
 from dirl_cli.predicates.bind import bind_atoms
 from dirl_cli.rm import LOSS, PROGRESS, compile_machine
 from dirl_cli.rm.step import MachineStepper
+from dirl_cli.task.config import load_task
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted(ROOT.glob("specs/**/*.yaml")) + sorted(

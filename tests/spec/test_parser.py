@@ -2,7 +2,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dirl_cli.errors import DirlError, SpecSyntaxError
+from dirl_cli.core.errors import DirlError, SpecSyntaxError
 from dirl_cli.spec import parse_predicate, parse_spec, to_text
 from dirl_cli.spec.ast import Achieve, And, Atom, Choice, Const, Ensuring, Not, Or, Seq
 from tests.strategies import atoms_st, preds_st, specs_st
@@ -159,7 +159,7 @@ def test_deep_parentheses_parse_without_recursion():
 
 
 def test_deep_nesting_is_the_located_limit_error_not_a_crash():
-    from dirl_cli.limits import SPEC_MAX_DEPTH
+    from dirl_cli.core.limits import SPEC_MAX_DEPTH
 
     # 5,000 nested negations: refused at the first node past the depth limit, not RecursionError
     text = "!(" * 5000 + "a" + ")" * 5000

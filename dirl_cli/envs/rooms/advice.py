@@ -1,5 +1,5 @@
 """A rooms edge that failed, in the world's words (its
-:class:`~dirl_cli.envs.abilities.EdgeAdvice`, which :mod:`dirl_cli.diagnose` asks for): the
+:class:`~dirl_cli.envs.abilities.EdgeAdvice`, which :mod:`dirl_cli.methods.diagnose` asks for): the
 room fresh rollouts got stuck in, whether the target is reachable through the open doors of
 the env file, how many steps the route needs, and a room to split the edge at.
 """

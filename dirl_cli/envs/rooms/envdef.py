@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Annotated
 
-from dirl_cli.dataclass_yaml import Len, Range
+from dirl_cli.files.dataclass_yaml import Len, Range
 
 _Count = Annotated[int, Range(0, 10_000, why="a grid has at most 10,000 rooms")]
 _Room = tuple[_Count, _Count]

@@ -1,7 +1,7 @@
 """Atomic predicates of the rooms world: ``reach(row, col)`` and ``avoid(row, col)``.
 
 Both talk about the 2 x 2 centre box of a room (paper, appendix "Case Study: Rooms
-Environment"; :meth:`dirl_cli.envdefs.RoomsEnvDef.centre_box`).
+Environment"; :meth:`dirl_cli.envs.defs.RoomsEnvDef.centre_box`).
 
 ``reach``'s quantitative value at a point s, with ``m_i = min(s_i - low_i, high_i - s_i)``
 the signed margin along axis i, is

@@ -1,6 +1,6 @@
 """See a world before training: a text map of a rooms layout, with a spec's regions.
 
-``dirl show`` prints :func:`rooms_map`; pictures are in :mod:`dirl_cli.worldplot`. Pure
+``dirl show`` prints :func:`rooms_map`; pictures are in :mod:`dirl_cli.plots.world`. Pure
 geometry from the env definition: no simulator is built, numpy only through
 :class:`~dirl_cli.envs.rooms.sim.RoomsWorld`.
 """

@@ -49,6 +49,7 @@ from dirl_cli.methods.edges import (
     load_edge_policy,
     load_edge_states,
     retry_budget,
+    retry_key,
     train_edge,
     train_once,
 )
@@ -163,12 +164,8 @@ class _EdgeTrainer:
             return EdgeKey(k.inputs, k.key, k.stream, storable=False)
         if rec.store_key == k.key:
             return k
-        from dirl_cli.methods.edges import _episodes_per_iteration
-
-        per_iter = _episodes_per_iteration(self.b.task.learner)
-        for n in range(1, len(rec.retries) + 1):  # attempt n had the budget left after n runs
-            spent = sum(r["iterations"] for r in rec.retries[:n])
-            r = k.retry(n, self.b.task.train.episodes_per_edge - spent * per_iter)
+        for n in range(1, len(rec.retries) + 1):  # attempt n had a budget of its own
+            r = retry_key(k, n, self.b.task.train.episodes_per_edge)
             if r.key == rec.store_key:
                 return r
         return EdgeKey(k.inputs, rec.store_key, k.stream, storable=False)
@@ -244,7 +241,7 @@ class _EdgeTrainer:
         key = self.key(edge, path)
         old = self.m.edges[edge.key] if episodes is not None else None
         if old is not None:  # a retry: a record of its own, on the streams of the first attempt
-            key = key.retry(len(old.retries) + 1, episodes)
+            key = retry_key(key, len(old.retries) + 1, episodes)
         fut = self.pending.pop(edge.key, None)
         out = from_store(self.store, key, self.b, edge) if fut is None else None
         self.cb.on_edge_start(edge, episodes or cfg.episodes_per_edge, out is not None)
@@ -255,7 +252,7 @@ class _EdgeTrainer:
 
         if out is None and fut is not None and not fut.cancel():
             out = fut.result()  # trained in a worker (no per-iteration progress from there)
-        elif out is None:  # trained here (a retry: on the budget left, its own stream)
+        elif out is None:  # trained here (a retry: a budget and a stream of its own)
             attempt = 0 if old is None else len(old.retries) + 1
             out = train_once(self.store, key, self.b, edge, lambda: train_edge(
                 self.b, edge, start, self.prefix(path), self.batch, on_iter,

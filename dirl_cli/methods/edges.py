@@ -245,7 +245,7 @@ def train_edge(
     """Learn one edge's policy from ``start`` and estimate it on fresh rollouts. Depends only
     on the task, the edge, ``start`` and ``attempt`` (random streams from ``key``, the
     edge's :func:`edge_key`; a retry, ``attempt`` k > 0, learns from a stream of its own on
-    ``episodes``, the budget left), so it gives the same result in any process and in any
+    ``episodes``, at a larger noise, :func:`retry_learner`), so it gives the same result in any process and in any
     order.
 
     An edge whose target the world shows out of reach (:func:`can_reach`) is not trained:
@@ -260,7 +260,8 @@ def train_edge(
     if out_of_reach:
         budget = max(1, per_iter)
     rng = edge_rng(key, 0 if attempt == 0 else 1 + attempt)
-    result = learner(cfg.algo).learn_fn()(etask, task.learner, rng, on_iter, episodes=budget)
+    learner_cfg = retry_learner(task.learner, attempt)
+    result = learner(cfg.algo).learn_fn()(etask, learner_cfg, rng, on_iter, episodes=budget)
     iterations = max(1, budget // per_iter) if per_iter else len(result.log)
     stop = stop_reason(result.log, iterations)
     if out_of_reach:
@@ -404,18 +405,47 @@ def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge
     )
 
 
+RETRY_NOISE = 2.0
+"""A retry k (k = 1, 2, ...) explores with the learner's ``noise`` times ``RETRY_NOISE**k``.
+A first try that froze (its policy's output saturated on a move the world rejects, in a
+doorway, repeated to the end: no perturbation of the original size changes it) is not
+freed by a fresh stream at the same noise; at twice the noise the freezing first tries of
+``(reach(1, 1) ensuring avoid(1, 0))`` succeed (docs/benchmarks.md, "Retries")."""
+
+
 def retry_budget(b: Bound, rec: EdgeRecord) -> int:
-    """Training episodes a retry of the edge of ``rec`` may still spend: 0 unless its learner
-    gave up before any training rollout succeeded, with retries (``train.edge_retries``) and
-    at least two iterations of budget left."""
+    """Training episodes a retry of the edge of ``rec`` may spend: 0 unless its learner gave
+    up before any training rollout succeeded and retries are left (``train.edge_retries``);
+    else a whole ``train.episodes_per_edge`` of its own (a retry does not share the budget
+    the earlier tries spent)."""
     cfg = b.task.train
     per_iter = _episodes_per_iteration(b.task.learner)
     if not per_iter or rec.successes or not rec.stop.startswith("gave up"):
         return 0
     if len(rec.retries) >= cfg.edge_retries:
         return 0
-    left = cfg.episodes_per_edge - rec.iterations * per_iter
-    return left if left >= 2 * per_iter else 0
+    return cfg.episodes_per_edge
+
+
+def retry_key(key: EdgeKey, attempt: int, episodes: int) -> EdgeKey:
+    """The key of retry ``attempt`` on ``episodes``: its own record (its noise scale among
+    its inputs), the first attempt's streams."""
+    from dirl_cli.store import digest
+
+    k = key.retry(attempt, episodes)
+    inputs = {**k.inputs, "noise_scale": RETRY_NOISE**attempt}
+    return EdgeKey(inputs, digest(inputs), k.stream, k.storable)
+
+
+def retry_learner(learner_cfg: Any, attempt: int) -> Any:
+    """The learner settings of try ``attempt``: its ``noise`` scaled by ``RETRY_NOISE**attempt``
+    (settings without one are kept)."""
+    import dataclasses
+
+    noise = getattr(learner_cfg, "noise", None)
+    if not attempt or not isinstance(noise, float) or not dataclasses.is_dataclass(learner_cfg):
+        return learner_cfg
+    return dataclasses.replace(learner_cfg, noise=noise * RETRY_NOISE**attempt)
 
 
 def _episodes_per_iteration(learner_cfg: Any) -> int:

@@ -1,0 +1,128 @@
+"""Train and evaluate rooms tasks over seeds; one JSON line per task x seed.
+
+    nice -n 10 python benchmarks/rooms_reach.py shipped --seeds 0-4 > OUT/shipped.jsonl
+    nice -n 10 python benchmarks/rooms_reach.py TASK.yaml ... --seeds 0-2 > OUT/family.jsonl
+    python benchmarks/rooms_reach.py --compare BEFORE.jsonl AFTER.jsonl
+
+``shipped``: every task file under dirl_cli/data/specs/rooms*. Each row: task, seed,
+whether ``dirl check`` refused it (``refused``: its first line), the training's status,
+the path, total env steps, the success of 1000 evaluation rollouts (``dirl eval``'s
+defaults; null when training found no path), and per trained edge [successes, estimate
+episodes, env steps, steps per edge, weights sha256]. No edge store: every edge is
+trained. ``--compare`` prints, per task x seed, the two rows' success and env steps and
+whether every edge record is identical.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def seeds(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        lo, _, hi = part.partition("-")
+        out += list(range(int(lo), int(hi or lo) + 1))
+    return out
+
+
+def run(task_file: Path, seed: int) -> dict:
+    from dirl_cli.checkpoint import read_manifest
+    from dirl_cli.config import load_task
+    from dirl_cli.errors import DirlError, TrainingError
+    from dirl_cli.evaluate import evaluate, load_run
+    from dirl_cli.train import override, train
+
+    task = override(load_task(task_file), seed=seed)
+    row: dict = {"task": str(task_file.relative_to(ROOT) if task_file.is_relative_to(ROOT)
+                              else task_file), "seed": seed}  # fmt: skip
+    refused = _refused(task)
+    row["refused"] = refused
+    with tempfile.TemporaryDirectory() as tmp:
+        run_dir = Path(tmp) / "run"
+        try:
+            train(task, run_dir)
+        except TrainingError:
+            pass  # a failed search is a result too
+        except DirlError as e:  # refused before training
+            row.update(status="refused", path=None, total_env_steps=0, success=None, edges={},
+                       error=str(e).splitlines()[0])  # fmt: skip
+            return row
+        m = read_manifest(run_dir)
+        success = None
+        if m.complete:
+            loaded = load_run(run_dir)
+            try:
+                success = evaluate(loaded, 1000, seed=0).rate
+            finally:
+                loaded.bound.close()
+    edges = {
+        k: [r.successes, r.episodes, r.env_steps, getattr(r, "steps_per_edge", None),
+            r.weights_sha256]  # fmt: skip
+        for k, r in m.edges.items()
+    }
+    row.update(status=m.status, path=m.path, total_env_steps=m.total_env_steps,
+               success=success, edges=edges)  # fmt: skip
+    return row
+
+
+def _refused(task) -> str | None:
+    """The first line of what ``dirl check`` refuses in the task, or None (it passes)."""
+    try:
+        from dirl_cli.cli.check import problems
+    except ImportError:
+        return None
+    found = problems(task)
+    return found[0] if found else None
+
+
+def compare(before: Path, after: Path) -> int:
+    def rows(p: Path) -> dict:
+        return {(r["task"], r["seed"]): r for r in map(json.loads, p.read_text().splitlines())}
+
+    a, b = rows(before), rows(after)
+    worse = 0
+    print("| task | seed | success before | after | env steps before | after | edges |")
+    print("|---|---|---|---|---|---|---|")
+    for k in sorted(a):
+        if k not in b:
+            continue
+        x, y = a[k], b[k]
+        same = "identical" if x["edges"] == {e: v[:3] + v[4:] for e, v in y["edges"].items()} \
+            or x["edges"] == y["edges"] else "differ"  # fmt: skip
+        sx, sy = x["success"] or 0.0, y["success"] or 0.0
+        worse += sy < sx - 1e-12 or y["total_env_steps"] > x["total_env_steps"]
+        print(f"| {k[0]} | {k[1]} | {sx:.3f} | {sy:.3f} | {x['total_env_steps']:,} | "
+              f"{y['total_env_steps']:,} | {same} |")  # fmt: skip
+    print(f"\n{worse} of {len(a)} runs worse (lower success or more env steps)")
+    return 0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("tasks", nargs="*", help="task files, or `shipped`")
+    ap.add_argument("--seeds", default="0-2", type=seeds, help="e.g. 0-4 or 0,2")
+    ap.add_argument("--compare", nargs=2, type=Path, metavar=("BEFORE", "AFTER"))
+    args = ap.parse_args()
+    if args.compare:
+        return compare(*args.compare)
+    files: list[Path] = []
+    for t in args.tasks:
+        if t == "shipped":
+            files += sorted((ROOT / "dirl_cli" / "data" / "specs").glob("rooms*/*.yaml"))
+        else:
+            files.append(Path(t).resolve())
+    for f in files:
+        for s in args.seeds:
+            print(json.dumps(run(f, s)), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

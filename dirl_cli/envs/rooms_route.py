@@ -176,3 +176,32 @@ def route_shaped(
     if field is None:
         return None
     return RouteShaped(target, *field)
+
+
+def route_lengths(
+    world: RoomsWorld,
+    target: Callable[[np.ndarray], np.ndarray],
+    safe: Callable[[np.ndarray], np.ndarray] | None,
+    states: np.ndarray,
+    h: float = STEP,
+) -> np.ndarray | None:
+    """Float (n,): the L1 length of the shortest free, safe staircase from each state to the
+    target (through a grid corner of its cell: the corner's route plus the L1 way to it;
+    inf where no corner's route reaches the target); None where the grid cannot tell (the
+    world is not aligned with it, or no free grid point lies in the target)."""
+    s = np.asarray(states, dtype=np.float64).reshape(-1, 2)
+    found = _route_steps(world, target, safe, h) if aligned(world, h) else None
+    if found is None:
+        return None
+    steps, _, origin = found
+    top = np.array(steps.shape) - 2
+    cell = np.clip(np.floor((s - origin[:2]) / h).astype(np.int64), 0, top)
+    best = np.full(len(s), np.inf)
+    for di in (0, 1):
+        for dj in (0, 1):
+            i, j = cell[:, 0] + di, cell[:, 1] + dj
+            corner = origin[:2] + h * np.stack([i, j], axis=1)
+            k = steps[i, j]
+            length = np.where(k >= 0, k * h + np.abs(s - corner).sum(axis=1), np.inf)
+            best = np.minimum(best, length)
+    return best

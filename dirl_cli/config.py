@@ -85,6 +85,12 @@ class TrainConfig:
     route_reward: bool = True
     """Rooms: shape an edge's reach reward along the route through the doors and around its
     safe set's boxes where the straight way is blocked (`dirl_cli/envs/rooms/route.py`)."""
+    route_horizon: bool = False
+    """Where the world knows its routes (rooms): an edge whose shortest route from its start
+    states needs more than 1.1 x `steps_per_edge` steps at full speed gets 1.3 x the route's
+    steps as its own step limit, recorded per edge (`steps_per_edge` in the run's edge
+    record); other edges keep `steps_per_edge`. On by default in rooms unless the task file
+    sets `steps_per_edge`."""
 
 
 @dataclass

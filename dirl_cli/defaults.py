@@ -28,6 +28,8 @@ def with_defaults(kind: str, train: Any) -> Any:
     measured = ENV_KINDS.get(kind)
     out = copy.deepcopy(measured.train) if measured else {}
     out.update(train)
+    if "steps_per_edge" in train and "route_horizon" not in train:
+        out.pop("route_horizon", None)  # a task that sets its step limit keeps it on every edge
     algo = out.get("algo", "ars")
     learner = measured.learners.get(algo) if measured and isinstance(algo, str) else None
     if learner:

@@ -136,7 +136,8 @@ class EvalResult:
 
 def default_horizon(run: LoadedRun) -> int:
     """The eval horizon of the run's task (:func:`dirl_cli.rollouts.default_horizon`)."""
-    return rollouts.default_horizon(run.bound)
+    steps = {k: r.steps_per_edge for k, r in run.record.edges.items() if r.steps_per_edge}
+    return rollouts.default_horizon(run.bound, steps)
 
 
 def rollout(

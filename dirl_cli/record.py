@@ -85,6 +85,9 @@ class EdgeRecord:
     reused_env_steps: int = 0
     """Of ``env_steps``, those spent by a run before this one: the edge (or its last
     attempt) was read from the edge store, and this is that record's own cost."""
+    steps_per_edge: int = 0
+    """The edge's step limit (``train.steps_per_edge``, or its route's with
+    ``train.route_horizon``); 0 in runs written before it was recorded."""
 
     # the fields every record must carry, with their JSON types (checked by from_json)
     REQUIRED: ClassVar[dict[str, tuple[type, ...]]] = {
@@ -120,6 +123,7 @@ class EdgeRecord:
         "retries": (list,),
         "store_key": (str,),
         "reused_env_steps": _INT,
+        "steps_per_edge": _INT,
     }
 
     @property
@@ -132,10 +136,10 @@ class EdgeRecord:
 
     def to_json(self) -> dict[str, Any]:
         """The record as written in ``manifest.json`` (the key order of ``dirl-run/1``; ``stop``,
-        ``retries``, ``store_key`` and ``reused_env_steps`` only when set, so older records
-        write back as they were)."""
+        ``retries``, ``store_key``, ``reused_env_steps`` and ``steps_per_edge`` only when set,
+        so older records write back as they were)."""
         out = {k: getattr(self, k) for k in _EDGE_ORDER}
-        for k in ("stop", "retries", "store_key", "reused_env_steps"):
+        for k in ("stop", "retries", "store_key", "reused_env_steps", "steps_per_edge"):
             if not out[k]:
                 del out[k]
         return out
@@ -199,6 +203,7 @@ _EDGE_ORDER = [
     "retries",
     "store_key",
     "reused_env_steps",
+    "steps_per_edge",
 ]
 
 

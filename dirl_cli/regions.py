@@ -9,7 +9,7 @@ cannot decide.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 
@@ -20,9 +20,23 @@ class EmptyRegion:
 
 
 @dataclass(frozen=True)
+class ImpossibleEdge:
+    src: int
+    dst: int
+    text: str  # the edge's target, and its safety when it has one
+    why: str  # in the world's words (the doors, the safe set, the steps)
+
+
+@dataclass(frozen=True)
 class RegionReport:
     empty: list[EmptyRegion]
     blocks_every_path: bool  # no route from the initial vertex to a final one avoids them
+    impossible: list[ImpossibleEdge] = field(default_factory=list)
+
+    @property
+    def found(self) -> bool:
+        """Some subgoal is empty or some edge cannot succeed."""
+        return bool(self.empty or self.impossible)
 
     def lines(self) -> list[str]:
         out = [
@@ -30,38 +44,154 @@ class RegionReport:
             "not overlap), so every edge into it fails"
             for r in self.empty
         ]
-        if self.empty and self.blocks_every_path:
-            out.append("every route of the spec's graph passes an empty subgoal: the task cannot succeed; "
-                       "change the spec (`dirl show` draws the rooms and their boxes)")  # fmt: skip
+        out += [f"edge u{e.src} -> u{e.dst} `{e.text}` cannot succeed: {e.why}" for e in self.impossible]
+        if self.found and self.blocks_every_path:
+            out.append("every route of the spec's graph passes an empty subgoal or an edge that cannot "
+                       "succeed: the task cannot succeed; change the spec or the env file (`dirl show` "
+                       "draws the world and its boxes)")  # fmt: skip
         return out
 
 
+def edge_ground(bound: Any, edge: Any):
+    """(target, safe ground) of ``edge``, bound: its target's value, and the value of the
+    states its safety allows at some point (either part of ``b1 then b2``)."""
+    import numpy as np
+
+    from dirl_cli.graph import Always
+
+    s = edge.safety
+    parts = [s.pred] if isinstance(s, Always) else [s.first, s.second]
+    fns = [bound.pred_fn(p) for p in parts]
+    target = bound.pred_fn(bound.graph.target(edge))
+    if len(fns) == 1:
+        return target, fns[0]
+
+    def safe(x):  # b1 then b2: a point of either part is safe ground
+        return np.maximum(fns[0](x), fns[1](x))
+
+    return target, safe
+
+
+START_SAMPLES = 64
+"""Start states drawn for each edge whose reach is checked before training."""
+REGION_DRAWS = 200_000
+"""Uniform draws over the world from which a subgoal's states are kept (rejection)."""
+
+
+def _edge_starts(bound: Any, edge: Any, sampling: Any, rng) -> Any:
+    """States an edge may start from: the start distribution's for an edge out of the
+    initial vertex, else states of its source region (inside the world's free space)."""
+    import numpy as np
+
+    from dirl_cli.envs.abilities import StateValidity, get
+
+    graph = bound.graph
+    if edge.src == graph.initial:
+        return bound.sim.initial_states(START_SAMPLES, rng)
+    if sampling is None:
+        return None
+    pts = sampling.uniform_states(REGION_DRAWS, rng)
+    keep = np.asarray(bound.pred_fn(graph.region(edge.src))(pts), dtype=np.float64) > 0
+    valid = get(bound.sim, StateValidity)
+    if valid is not None:
+        keep &= np.asarray(valid.states_valid(pts), dtype=bool)
+    return pts[keep][:START_SAMPLES] if keep.any() else None
+
+
+def impossible_edges(bound: Any, empty: set[int]) -> list[ImpossibleEdge]:
+    """The edges of ``bound``'s graph the world shows cannot succeed before any training
+    (its :class:`RouteLength`): no route from the states the edge starts from reaches its
+    target through its safe set, or, where the task sets its step limit
+    (``train.route_horizon`` off), none within ``train.steps_per_edge`` steps. Edges into an
+    empty subgoal (``empty``) are left to that report."""
+    import numpy as np
+
+    from dirl_cli.envs.abilities import Reachability, RegionSampling, RouteLength, get
+    from dirl_cli.graph import Always
+    from dirl_cli.envs.edge import horizon_for
+    from dirl_cli.spec.printer import to_text
+
+    routes = get(bound, RouteLength)
+    if routes is None:
+        return []
+    reach = get(bound, Reachability)
+    sampling = get(bound, RegionSampling)
+    cfg = bound.task.train
+    rng = np.random.default_rng(0)
+    out = []
+    for edge in bound.graph.edges:
+        if edge.dst in empty or edge.src in empty:
+            continue
+        starts = _edge_starts(bound, edge, sampling, rng)
+        if starts is None or not len(starts):
+            continue
+        target, safe = edge_ground(bound, edge)
+        text = to_text(bound.graph.target(edge))
+        parts = [edge.safety.pred] if isinstance(edge.safety, Always) else [edge.safety.first, edge.safety.second]
+        if any(to_text(p) != "true" for p in parts):
+            text += f" ensuring {edge.safety.text()}"
+        need = routes.route_steps(target, safe, starts)
+        if need is None:
+            continue
+        need = np.asarray(need, dtype=np.float64)
+        if not np.isfinite(need).any():
+            why = routes.why_unreachable(target, safe, starts) or "no route reaches its target"
+            out.append(ImpossibleEdge(edge.src, edge.dst, text, why))
+            continue
+        if cfg.route_horizon or reach is None:
+            continue
+        if not np.asarray(reach.reachable(target, safe, starts, cfg.steps_per_edge)).any():
+            n = horizon_for(float(need[np.isfinite(need)].max()), 0)
+            out.append(ImpossibleEdge(edge.src, edge.dst, text,
+                f"its route takes at least {float(need[np.isfinite(need)].min()):.0f} steps at full "
+                f"speed, beyond train.steps_per_edge = {cfg.steps_per_edge}; {n} steps would reach "
+                f"it (train.steps_per_edge: {n}){_split(routes, target, safe, starts, cfg.steps_per_edge, text)}"))  # fmt: skip
+    return out
+
+
+def _split(routes: Any, target, safe, starts, steps: int, text: str) -> str:
+    """``, or split it: `...``` with subgoals whose legs each fit ``steps`` (checked by the
+    world's routes), or "" when none is found."""
+    way = routes.waypoints(target, safe, starts, steps)
+    if not way:
+        return ""
+    head, _, guard = text.partition(" ensuring ")
+    spec = "; ".join([*way, head])
+    return f", or split the edge into `({spec}) ensuring {guard}`" if guard else f", or split the edge into `{spec}`"
+
+
 def empty_regions(task: Any) -> RegionReport | None:
-    """The vertex regions of ``task``'s graph that no state satisfies, or None where the
-    world cannot decide emptiness (it has no :class:`RegionEmptiness`)."""
-    from dirl_cli.envs.abilities import RegionEmptiness, get
+    """What the world shows about ``task``'s graph before training: the vertex regions no
+    state satisfies (its :class:`RegionEmptiness`) and the edges that cannot succeed
+    (:func:`impossible_edges`), or None where the world can decide neither."""
+    from dirl_cli.envs.abilities import RegionEmptiness, RouteLength, get
 
     emptiness = get(task, RegionEmptiness)
-    if emptiness is None:
+    if emptiness is None and get(task, RouteLength) is None:
         return None
     from dirl_cli.bind import bind_task
     from dirl_cli.spec.printer import to_text
 
-    bound = bind_task(task)  # binds the atoms; builds no simulator
-    graph = bound.graph
-    empty = []
-    for v in graph.vertices:
-        if v.id == graph.initial:
-            continue
-        if emptiness.region_empty(v.region, bound.pred_fn(v.region)):
-            empty.append(EmptyRegion(v.id, to_text(v.region)))
-    bad = {r.vertex for r in empty}
-    seen, todo = {graph.initial}, [graph.initial]
-    while todo:
-        u = todo.pop()
-        for e in graph.outgoing(u):
-            if e.dst not in bad and e.dst not in seen:
-                seen.add(e.dst)
-                todo.append(e.dst)
-    blocked = not any(f in seen for f in graph.finals)
-    return RegionReport(empty, blocked)
+    bound = bind_task(task)  # binds the atoms; builds no simulator unless an edge is checked
+    try:
+        graph = bound.graph
+        empty = []
+        for v in graph.vertices:
+            if v.id == graph.initial or emptiness is None:
+                continue
+            if emptiness.region_empty(v.region, bound.pred_fn(v.region)):
+                empty.append(EmptyRegion(v.id, to_text(v.region)))
+        bad = {r.vertex for r in empty}
+        impossible = impossible_edges(bound, bad)
+        cut = {(e.src, e.dst) for e in impossible}
+        seen, todo = {graph.initial}, [graph.initial]
+        while todo:
+            u = todo.pop()
+            for e in graph.outgoing(u):
+                if e.dst not in bad and (e.src, e.dst) not in cut and e.dst not in seen:
+                    seen.add(e.dst)
+                    todo.append(e.dst)
+        blocked = not any(f in seen for f in graph.finals)
+        return RegionReport(empty, blocked, impossible)
+    finally:
+        bound.close()

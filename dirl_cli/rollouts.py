@@ -19,17 +19,21 @@ from dirl_cli.spec.semantics import satisfied_by_prefix
 from dirl_cli.stats import wilson_interval
 
 
-def default_horizon(bound: Bound) -> int:
-    """The task's eval horizon: ``eval.horizon``, else steps_per_edge x the longest path."""
+def default_horizon(bound: Bound, edge_steps: dict[str, int] | None = None) -> int:
+    """The task's eval horizon: ``eval.horizon``, else the steps of the longest path, each
+    edge at its own step limit (``edge_steps``: edge key -> steps, as recorded) or
+    ``train.steps_per_edge`` (then steps_per_edge x the longest path)."""
     h = bound.task.eval.horizon
     if h is not None:
         return h
-    g = bound.graph
+    g, steps = bound.graph, bound.task.train.steps_per_edge
+    edge_steps = edge_steps or {}
     depth = {g.initial: 0}
     for v in g.vertices:  # topological ids
         for e in g.outgoing(v.id):
-            depth[e.dst] = max(depth.get(e.dst, 0), depth.get(v.id, 0) + 1)
-    return bound.task.train.steps_per_edge * max(depth[f] for f in g.finals)
+            n = max(steps, edge_steps.get(e.key, 0))
+            depth[e.dst] = max(depth.get(e.dst, 0), depth.get(v.id, 0) + n)
+    return max(depth[f] for f in g.finals)
 
 
 def rollout(

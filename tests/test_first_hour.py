@@ -209,9 +209,12 @@ def test_failed_edges_are_diagnosed(tmp_path, monkeypatch, capsys):
     )
     (tmp_path / "shut.yaml").write_text("env: shut\nspec: reach(1, 1)\n")
     code, _, err = run_cli(["train", "shut.yaml", "--out", "r1", "-q", "--episodes-per-edge", "600"], capsys)
-    assert code == 1 and "no rollout reached the target" in err
-    assert "unreachable: no route of open doors leads from room (0, 0) to room (1, 1)" in err
-    (tmp_path / "far.yaml").write_text("env: rooms9\nspec: reach(0, 1); reach(1, 1)\n")
+    # refused before any training, with the closed doors named
+    assert code == 1 and "cannot succeed: no route of open doors leads to room (1, 1)" in err
+    assert "(0, 1)-(1, 1), (1, 0)-(1, 1)) is closed" in err and not (tmp_path / "r1").exists()
+    (tmp_path / "far.yaml").write_text(
+        "env: rooms9\nspec: reach(0, 1); reach(1, 1)\ntrain: {steps_per_edge: 21}\n"
+    )
     code, _, err = run_cli(["train", "far.yaml", "--out", "r2", "-q", "--episodes-per-edge", "3000"], capsys)
     # the route-shaped reward leads it through (0, 0) to (1, 0), where 21 steps end
     assert code == 1 and "rollouts ended in room (1, 0)" in err

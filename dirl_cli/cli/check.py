@@ -56,9 +56,9 @@ def check_file(path: Path) -> list[str]:
         from dirl_cli.regions import empty_regions
 
         report = empty_regions(task)
-        if report is not None and report.empty:
+        if report is not None and report.found:
             if report.blocks_every_path:
-                return [f"{path}: " + "; ".join(report.lines())]
+                return [f"{path}: {line}" for line in report.lines()]
             for line in report.lines():
                 err_console.print(f"warning: {path}: {line}", markup=False, highlight=False)
         g = build_graph(task.spec)

@@ -373,10 +373,10 @@ def _check_regions(task) -> None:
     from dirl_cli.regions import empty_regions
 
     report = empty_regions(task)
-    if report is None or not report.empty:
+    if report is None or not report.found:
         return
     if report.blocks_every_path:
-        raise TrainingError(f"{task.path}: " + "; ".join(report.lines()))
+        raise TrainingError("\n".join(f"{task.path}: {line}" for line in report.lines()))
     for line in report.lines():
         err_console.print(f"warning: {task.path}: {line}", markup=False, highlight=False)
 

@@ -81,6 +81,33 @@ class Reachability(Protocol):
 
 
 @runtime_checkable
+class RouteLength(Protocol):
+    """How long the way to a region is, and what stands in it (rooms: the open doors, the
+    safe set's boxes): what sets an edge's horizon and names an impossible edge before any
+    training."""
+
+    def route_steps(self, target: PredFn, safe: PredFn | None, starts: np.ndarray) -> np.ndarray | None:
+        """Float (n,): the steps of the largest move the shortest free route through ``safe``
+        from each start state to ``target`` takes (inf: no route at all); None where the
+        world cannot tell."""
+        ...
+
+    def why_unreachable(self, target: PredFn, safe: PredFn | None, starts: np.ndarray) -> str:
+        """Why no route leads from any of ``starts`` to ``target`` through ``safe``, in the
+        world's words (the closed doors, a safe set that excludes the start); "" when some
+        route does or the world cannot tell."""
+        ...
+
+    def waypoints(
+        self, target: PredFn, safe: PredFn | None, starts: np.ndarray, steps: int
+    ) -> list[str] | None:
+        """Subgoals (atoms of the spec language, in order) that split the route from
+        ``starts`` to ``target`` into legs of at most ``steps`` steps each, every subgoal
+        inside ``safe``; None when no such split is found."""
+        ...
+
+
+@runtime_checkable
 class RegionSampling(Protocol):
     """States can be drawn anywhere in the world and the start set is known (R-avi draws
     start states of every region by rejection from these)."""
@@ -162,6 +189,7 @@ class EdgeAdvice(Protocol):
 WORLD_ABILITIES: tuple[type, ...] = (
     RouteShaping,
     Reachability,
+    RouteLength,
     RegionSampling,
     RegionEmptiness,
     TextMap,
@@ -240,6 +268,7 @@ __all__ = [
     "PreferredBatch",
     "Reachability",
     "RegionEmptiness",
+    "RouteLength",
     "RegionSampling",
     "RouteShaping",
     "StateOrigins",

@@ -35,10 +35,31 @@ from typing import Any
 import numpy as np
 
 from dirl_cli.envs.base import VecSim
+from dirl_cli.limits import MAX_STEPS
 from dirl_cli.predicates import QuantFn
 
 # Rewards are built from predicate values; +-inf (``true``/``false``) are clipped to this.
 REWARD_CLIP = 1e3
+
+
+ROUTE_FIT = 1.1
+"""An edge whose route takes at most this times ``train.steps_per_edge`` steps at full
+speed keeps that horizon (the 9-rooms obstacle edge, 22 route steps, trains at 21: 24/24
+seeds, docs/benchmarks.md)."""
+ROUTE_PACE = 1.3
+"""A longer edge gets this times its route's steps: learned rollouts do not follow the
+route at full speed (the 16-rooms-blocked 3-door U-turn, 28 route steps: 0/9 runs at 21
+steps, 5/6 first tries at 34, 6/6 at 37; docs/benchmarks.md, "An edge's horizon from its
+route")."""
+
+
+def horizon_for(need: float, set_horizon: int) -> int:
+    """The step limit of an edge whose route takes ``need`` steps at full speed: the set one
+    while the route fits it (:data:`ROUTE_FIT`), else :data:`ROUTE_PACE` x ``need``."""
+    if not np.isfinite(need) or need <= ROUTE_FIT * set_horizon:
+        return set_horizon
+    return min(MAX_STEPS, int(np.ceil(ROUTE_PACE * need)))
+
 
 
 @dataclass

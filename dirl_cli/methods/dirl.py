@@ -43,6 +43,7 @@ from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.edges import (
     TrainedEdge,
     after_retry,
+    edge_horizon,
     edge_key,
     edge_task,
     from_store,
@@ -135,6 +136,7 @@ class _EdgeTrainer:
         )
         self.pending: dict[str, Any] = {}  # edge key -> Future of a sibling trained in a worker
         self.retry: dict[str, int] = {}  # edge key -> training episodes its retry may spend
+        self.horizons: dict[tuple, int] = {}  # (edge key, path keys) -> the edge's step limit
 
     def retry_given_up(self) -> bool:
         """Before a failed search fails the run: mark every edge whose learner gave up before
@@ -153,7 +155,15 @@ class _EdgeTrainer:
     def key(self, edge: Edge, path: list[Edge]) -> EdgeKey:
         """The edge's key from the start states ``path`` reached (its first attempt's)."""
         start = [self.keys[e.key] for e in path]
-        return edge_key(self.b, edge, start, self.world, self.batch, self.stream_world)
+        horizon = self.steps(edge, path) if self.b.task.train.route_horizon else None
+        return edge_key(self.b, edge, start, self.world, self.batch, self.stream_world, horizon)
+
+    def steps(self, edge: Edge, path: list[Edge]) -> int:
+        """The edge's step limit from the start states ``path`` reached (:func:`edge_horizon`)."""
+        at = (edge.key, tuple(e.key for e in path))
+        if at not in self.horizons:
+            self.horizons[at] = edge_horizon(self.b, edge, self.start_states(path))
+        return self.horizons[at]
 
     def record_key(self, edge: Edge, path: list[Edge], rec: EdgeRecord) -> EdgeKey:
         """The key of a saved edge's policy and states: its recorded ``store_key`` (a retry's
@@ -262,6 +272,7 @@ class _EdgeTrainer:
         tensors, arch = out.policy.to_state()
         rec = self.record(edge, path_keys, len(start), out, arch)
         rec.store_key = key.key
+        rec.steps_per_edge = self.steps(edge, path)
         self.cb.on_edge_trained(edge, rec, EdgeFiles(tensors, out.states, out.log))
         self.reach[edge.key] = out.states
         self.policies[edge.key] = out.policy
@@ -370,12 +381,13 @@ class DiRL(MethodBase):
         at the env steps of the whole search. The lazy search has a complete path only
         when it ends, so a run has one point; a curve is one run per budget k (the
         paper's way). These rollouts choose nothing and are not counted in env steps."""
-        from dirl_cli.rollouts import curve_row, eval_rng, judged
+        from dirl_cli.rollouts import curve_row, default_horizon, eval_rng, judged
 
         b = ctx.bound
         n = b.task.eval.episodes
         # the rollouts of `dirl eval RUN` (its --seed 0), which then reuses this row
-        ok, reached, horizon = judged(b, policy, n, eval_rng(0))
+        steps = {k: r.steps_per_edge for k, r in m.edges.items() if r.steps_per_edge}
+        ok, reached, horizon = judged(b, policy, n, eval_rng(0), default_horizon(b, steps))
         reused = [r for r in m.edges.values() if r.reused_env_steps]
         warm = (  # a run that reused store edges: its env steps count them at their cost
             {"trained_env_steps": m.trained_env_steps, "reused_edges": len(reused)}

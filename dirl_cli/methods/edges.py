@@ -18,12 +18,20 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dirl_cli import checkpoint as ck
-from dirl_cli.envs.abilities import ObservedStates, Reachability, RouteShaping, get
-from dirl_cli.envs.edge import EdgeTask, roll_out
+from dirl_cli.envs.abilities import (
+    ObservedStates,
+    Reachability,
+    RegionEmptiness,
+    RouteLength,
+    RouteShaping,
+    get,
+)
+from dirl_cli.envs.edge import EdgeTask, horizon_for, roll_out
 from dirl_cli.errors import CheckpointError
 from dirl_cli.graph import Always, Edge
 from dirl_cli.integrity import check_policy, check_states
 from dirl_cli.record import EdgeRecord
+from dirl_cli.regions import edge_ground
 from dirl_cli.registry import learner
 from dirl_cli.spec.printer import to_text
 from dirl_cli.store import EdgeKey, EdgeStore, StoredEdge, key_words, make_key
@@ -63,6 +71,7 @@ def edge_key(
     world: str,
     batch: int | None = None,
     stream_world: str | None = None,
+    horizon: int | None = None,
 ) -> EdgeKey:
     """The key of ``edge`` started from the states the path of edges keyed ``start`` reached
     (none: the initial distribution) in the world of identity digest ``world``: its
@@ -70,7 +79,9 @@ def edge_key(
     change an edge (:data:`TRAIN_SETTINGS`), the estimate's batch and the seed. Its random
     streams come from the same inputs with ``stream_world`` (the world's identity as if it
     restored states; default ``world``) and the start edges' streams: a replay-mode run
-    learns what a restore-mode run of the same world learns, in records of its own."""
+    learns what a restore-mode run of the same world learns, in records of its own.
+    ``horizon``: the edge's own step limit (:func:`edge_horizon`), in place of
+    ``train.steps_per_edge``, so that an edge keeps its key wherever the two agree."""
     from dirl_cli.dataclass_yaml import to_plain
     from dirl_cli.store import EDGE_VERSION, FORMAT
 
@@ -89,18 +100,22 @@ def edge_key(
     }
     if get(task.env, RouteShaping) is None:  # a world that cannot shape: no input
         del inputs["train"]["route_reward"]
+    if horizon is not None:
+        inputs["train"]["steps_per_edge"] = horizon
     streams = {**inputs, "world": stream_world or world, "start": [k.stream for k in start],
                "train": {**STREAM_CONSTANTS, **inputs["train"]}}  # fmt: skip
     return make_key(inputs, streams, all(k.storable for k in start))
 
 
-def edge_task(bound: Bound, edge: Edge, start_states: np.ndarray) -> EdgeTask:
-    """The learning problem of one edge: reach its target from ``start_states``, safely."""
-    s, cfg = edge.safety, bound.task.train
-    first, second = (s.pred, None) if isinstance(s, Always) else (s.first, s.second)
-    target = bound.pred_fn(bound.graph.target(edge))
-    safe_first = bound.pred_fn(first)
-    safe_second = None if second is None else bound.pred_fn(second)
+def edge_task(
+    bound: Bound, edge: Edge, start_states: np.ndarray, horizon: int | None = None
+) -> EdgeTask:
+    """The learning problem of one edge: reach its target from ``start_states``, safely, in
+    ``horizon`` steps (default: :func:`edge_horizon`)."""
+    cfg = bound.task.train
+    target, safe_first, safe_second = _edge_fns(bound, edge)
+    if horizon is None:
+        horizon = edge_horizon(bound, edge, start_states)
     return EdgeTask(
         sim=bound.sim,
         start_states=start_states,
@@ -108,11 +123,45 @@ def edge_task(bound: Bound, edge: Edge, start_states: np.ndarray) -> EdgeTask:
         safe_first=safe_first,
         safe_second=safe_second,
         reach_reward=route_reward(bound, target, safe_first, safe_second),
-        horizon=cfg.steps_per_edge,
+        horizon=horizon,
         needs_step=edge.src != bound.graph.initial,
         violation_penalty=cfg.violation_penalty,
         name=edge.key,
     )
+
+
+def _edge_fns(bound: Bound, edge: Edge):
+    """(target, first safe part, second safe part or None) of ``edge``, bound."""
+    s = edge.safety
+    first, second = (s.pred, None) if isinstance(s, Always) else (s.first, s.second)
+    target = bound.pred_fn(bound.graph.target(edge))
+    return target, bound.pred_fn(first), None if second is None else bound.pred_fn(second)
+
+
+def route_need(bound: Bound, edge: Edge, starts: np.ndarray) -> float | None:
+    """The most steps, at full speed, that the shortest route through the edge's safe set
+    takes from any of ``starts`` that has one (the world's :class:`RouteLength`); inf when
+    none has one; None where the world cannot tell."""
+    routes = get(bound, RouteLength)
+    if routes is None:
+        return None
+    target, safe = edge_ground(bound, edge)
+    need = routes.route_steps(target, safe, starts)
+    if need is None:
+        return None
+    need = np.asarray(need, dtype=np.float64)
+    finite = need[np.isfinite(need)]
+    return float(finite.max()) if len(finite) else float("inf")
+
+
+def edge_horizon(bound: Bound, edge: Edge, starts: np.ndarray) -> int:
+    """The edge's step limit: ``train.steps_per_edge``, or with ``train.route_horizon`` where
+    the world knows its routes, what the route from ``starts`` needs (:func:`horizon_for`)."""
+    cfg = bound.task.train
+    if not cfg.route_horizon:
+        return cfg.steps_per_edge
+    need = route_need(bound, edge, starts)
+    return cfg.steps_per_edge if need is None else horizon_for(need, cfg.steps_per_edge)
 
 
 def route_reward(bound: Bound, target, safe_first, safe_second):
@@ -223,6 +272,7 @@ class TrainedEdge:
     wall_s: float
     stop: str = ""  # which rule stopped the learner
     retries: list[dict[str, Any]] | None = None  # earlier learner runs of a retried edge
+    horizon: int = 0  # the edge's step limit (0: not known, a store record)
     reused: bool = False  # read from the edge store, not trained by this run
     reused_env_steps: int = 0  # of the steps above, those a store record spent (its own cost)
 
@@ -253,7 +303,8 @@ def train_edge(
     t0 = time.perf_counter()
     budget = cfg.episodes_per_edge if episodes is None else episodes
     per_iter = _episodes_per_iteration(task.learner)
-    out_of_reach = not can_reach(b, etask)
+    why_not = untrainable(b, edge, etask)
+    out_of_reach = bool(why_not)
     if out_of_reach:
         budget = max(1, per_iter)
     rng = edge_rng(key, 0 if attempt == 0 else 1 + attempt)
@@ -262,7 +313,7 @@ def train_edge(
     iterations = max(1, budget // per_iter) if per_iter else len(result.log)
     stop = stop_reason(result.log, iterations)
     if out_of_reach:
-        stop = f"not trained: no route through the safe set reaches the target within {etask.horizon} steps"
+        stop = f"not trained: {why_not}"
     succ, est_steps, states = estimate(
         etask, result.policy, cfg.estimate_episodes, edge_rng(key, 1), batch
     )
@@ -276,7 +327,26 @@ def train_edge(
         log,
         time.perf_counter() - t0,
         stop=stop,
+        horizon=etask.horizon,
     )
+
+
+def untrainable(b: Bound, edge: Edge, etask: EdgeTask) -> str:
+    """Why the world shows the edge cannot succeed from its start states ("" when it may):
+    its target is empty (:class:`RegionEmptiness`), or no route reaches it through the safe
+    set within the horizon (:func:`can_reach`; with the horizon that would, where one does)."""
+    emptiness = get(b, RegionEmptiness)
+    region = b.graph.target(edge)
+    if emptiness is not None and emptiness.region_empty(region, etask.target):
+        return f"no state satisfies its target {to_text(region)}"
+    if can_reach(b, etask):
+        return ""
+    need = route_need(b, edge, etask.start_states)
+    words = f"no route through the safe set reaches the target within {etask.horizon} steps"
+    if need is not None and np.isfinite(need):
+        n = horizon_for(need, 0)
+        return f"{words}; {n} steps would reach it (train.steps_per_edge: {n})"
+    return words
 
 
 def reused(stored: StoredEdge) -> TrainedEdge:
@@ -396,6 +466,7 @@ def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge
         old.wall_s + out.wall_s,
         stop=out.stop,
         retries=before,
+        horizon=out.horizon,
         reused=out.reused,
         reused_env_steps=old.reused_env_steps + out.reused_env_steps,
     )

@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
-
 from dirl_cli.checkpoint import read_manifest
 from dirl_cli.config import load_task
 from dirl_cli.methods.edges import stop_reason
 from dirl_cli.regions import empty_regions
+from dirl_cli.spec import parse_spec
 from dirl_cli.train import train
 from tests.test_first_hour import run_cli
 
@@ -150,24 +149,37 @@ def test_split_advice_never_puts_a_subgoal_in_a_forbidden_box(tmp_path, monkeypa
     code, _, err = run_cli(
         ["train", "obst.yaml", "--out", "r", "-q", "--episodes-per-edge", "600"], capsys
     )
-    assert code == 1 and "never succeeded" in err
+    # refused before any training, with the horizon that reaches it (22 route steps x 1.3)
+    assert code == 1 and "cannot succeed" in err and "29 steps would reach it" in err
+    assert not (tmp_path / "r").exists()
     assert "reach(1, 0); reach(2, 0)" not in err  # (1, 0)'s centre box is the obstacle
 
 
-def test_checked_split_picks_a_safe_room_on_a_shortest_route(tmp_path):
+def test_split_subgoals_are_safe_rooms_on_the_route_with_every_leg_in_reach(tmp_path):
     from dirl_cli.bind import bind_task
-    from dirl_cli.envs.rooms.advice import _checked_split
+    from dirl_cli.envs.rooms.reach import RoomsRoutes, box_points
     from dirl_cli.envs.rooms.sim import RoomsWorld
+    from dirl_cli.methods.edges import edge_ground
 
     b = bind_task(_task(tmp_path, "reach(0, 2) ensuring avoid(0, 1)", env="rooms16-open"))
-    world = RoomsWorld(b.task.env)
-    edge = b.graph.edges[0]
-    assert _checked_split(world, b, edge, {(0, 0)}, (0, 2)) is None  # the only way is (0, 1)
-    b = bind_task(_task(tmp_path, "reach(2, 2) ensuring avoid(1, 1)", env="rooms16-open"))
-    mid, route = _checked_split(world, b, b.graph.edges[0], {(0, 0)}, (2, 2))
-    assert mid != (1, 1) and mid in route and len(route) == 5
-    lo, hi = world.centre_box(mid)
-    assert np.all(hi > lo)
+    routes, world = RoomsRoutes(RoomsWorld(b.task.env)), RoomsWorld(b.task.env)
+    start = box_points(world, (0, 0))
+    target, safe = edge_ground(b, b.graph.edges[0])
+    assert routes.waypoints(target, safe, start, 21) == []  # round the box: one leg
+    assert routes.waypoints(target, safe, start, 5) is None  # the only room between is avoided
+    # the 6-door way of 9 rooms, (0, 2) -> (2, 2): legs of two doors, through safe rooms
+    b = bind_task(_task(tmp_path, "reach(2, 2) ensuring avoid(1, 0)"))
+    routes, world = RoomsRoutes(RoomsWorld(b.task.env)), RoomsWorld(b.task.env)
+    target, safe = edge_ground(b, b.graph.edges[0])
+    start = box_points(world, (0, 2))
+    way = routes.waypoints(target, safe, start, 21)
+    assert way == ["reach(0, 0)", "reach(1, 1)"]
+    legs = [start, box_points(world, (0, 0)), box_points(world, (1, 1))]
+    from dirl_cli.envs.rooms.predicates import reach
+
+    goals = [reach(parse_spec(w).pred.args, b.task.env) for w in way] + [target]
+    for here, goal in zip(legs, goals, strict=True):
+        assert routes.route_steps(goal, safe, here).max() <= 1.1 * 21
 
 
 def test_a_run_that_finds_a_path_retries_nothing(tmp_path):

@@ -65,6 +65,22 @@ class RoomsAbilities:
         longest = float(np.sqrt(2.0)) * MAX_STEP * horizon
         return reachable(self.world, target, safe, starts, longest)
 
+    # RouteLength: the grid route's length, why none exists, subgoals that split it
+    def route_steps(self, target, safe, starts: np.ndarray) -> np.ndarray | None:
+        from dirl_cli.envs.rooms.reach import RoomsRoutes
+
+        return RoomsRoutes(self.world).route_steps(target, safe, starts)
+
+    def why_unreachable(self, target, safe, starts: np.ndarray) -> str:
+        from dirl_cli.envs.rooms.reach import RoomsRoutes
+
+        return RoomsRoutes(self.world).why_unreachable(target, safe, starts)
+
+    def waypoints(self, target, safe, starts: np.ndarray, steps: int) -> list[str] | None:
+        from dirl_cli.envs.rooms.reach import RoomsRoutes
+
+        return RoomsRoutes(self.world).waypoints(target, safe, starts, steps)
+
     # RegionSampling
     def in_start(self, states: np.ndarray) -> np.ndarray:
         w = self.world

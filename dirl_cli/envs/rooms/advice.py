@@ -60,16 +60,29 @@ class RoomsAdvice:
 
     def closest(self, best: float, where: np.ndarray, finals: np.ndarray) -> str:
         world = self.world
-        r, c = (int(x) for x in world.room_of(np.asarray(where)[None, :2])[0])
-        ends = Counter(tuple(int(x) for x in rc) for rc in world.room_of(finals[:, :2]))
-        (er, ec), n_end = ends.most_common(1)[0]
+        at = place(world, np.asarray(where)[:2])
+        ends = Counter(place(world, p) for p in np.asarray(finals)[:, :2])
+        end, n_end = ends.most_common(1)[0]
         return (
-            f"came within {-best:.2f} (L1) of the target box, in room ({r}, {c}); "
-            f"{n_end}/{len(finals)} rollouts ended in room ({er}, {ec})"
+            f"came within {-best:.2f} (L1) of the target box, in {at}; "
+            f"{n_end}/{len(finals)} rollouts ended in {end}"
         )
 
     def advice(self, bound: Any, edge: Any, starts: np.ndarray) -> list[str]:
         return _reachability(self.world, bound, edge, starts, bound.task.train)
+
+
+def place(world: Any, point: np.ndarray) -> str:
+    """Where a free point lies, in words: ``room (r, c)`` or ``the doorway (a)-(b)``."""
+    p = np.asarray(point, dtype=np.float64).reshape(1, 2)
+    r, c = (int(x) for x in world.room_of(p)[0])
+    if r >= 0:
+        return f"room ({r}, {c})"
+    for a, b, is_open in world.doors():
+        lo, hi = world.door_box(a, b)
+        if is_open and bool(np.all((p[0] >= lo) & (p[0] <= hi))):
+            return f"the doorway {a}-{b}"
+    return "a wall"
 
 
 def _reachability(world, bound, edge, start: np.ndarray, cfg) -> list[str]:
@@ -91,22 +104,31 @@ def _reachability(world, bound, edge, start: np.ndarray, cfg) -> list[str]:
     t = min(targets, key=lambda x: dist[x])
     d = dist[t]
     need = max(0.0, d * world.period - (world.room_size / 4) * 2)  # centre box to centre box
+    from dirl_cli.envs.edge import ROUTE_FIT, horizon_for
+    from dirl_cli.envs.rooms.reach import RoomsRoutes
+
+    target, safe = _edge_ground(bound, edge)
+    steps = RoomsRoutes(world).route_steps(target, safe, start)
+    finite = steps[np.isfinite(steps)] if steps is not None else np.zeros(0)
+    route = float(finite.max()) if len(finite) else None
+    horizon = cfg.steps_per_edge
+    if route is not None:
+        need = route
+        if cfg.route_horizon:
+            horizon = horizon_for(route, cfg.steps_per_edge)
     lines = [
-        f"  reachable: room {t} is {d} door(s) from room {src_txt}; the move is at most 1 per "
-        f"axis a step, so it takes at least ~{need:.0f} steps (train.steps_per_edge = {cfg.steps_per_edge})"
+        f"  reachable: room {t} is {d} door(s) from room {src_txt}; its route takes ~{need:.0f} "
+        f"steps at full speed (the edge's step limit: {horizon})"
     ]
-    if cfg.steps_per_edge < need * 1.1:
-        lines.append(
-            f"  try: train.steps_per_edge: {int(np.ceil(need * 1.3))} or more, or a subgoal in "
-            "between (below)"
-        )
+    if route is not None and route > ROUTE_FIT * horizon:
+        n = horizon_for(route, 0)  # the horizon the route sets, as `dirl train` would
+        lines.append(f"  try: train.steps_per_edge: {n} or more, or subgoals in between (below)")
     if d >= 2:
-        split = _checked_split(world, bound, edge, srcs, t)
-        if split is not None:
-            mid, route = split
+        way = RoomsRoutes(world).waypoints(target, safe, start, cfg.steps_per_edge)
+        if way:
             lines.append(
-                f"  try: split the edge with a room on the way, e.g. `reach({mid[0]}, {mid[1]}); "
-                f"reach({t[0]}, {t[1]})` (route: {' -> '.join(str(r) for r in route)})"
+                f"  try: split the edge into legs of at most {cfg.steps_per_edge} steps, each "
+                f"checked on the route: `{_split_text(bound, edge, way)}`"
             )
     if cfg.algo == "ars" and bound.task.learner.step_size < 1.0:
         lines.append("  try: train.ars.step_size: 1.0 (measured best on rooms, docs/benchmarks.md)")
@@ -117,63 +139,28 @@ def _reachability(world, bound, edge, start: np.ndarray, cfg) -> list[str]:
     return lines
 
 
-def _shortest_routes(world: Any, srcs: set, dst, limit: int = 64) -> list[list[tuple[int, int]]]:
-    """Shortest routes of open doors from a room of ``srcs`` to ``dst`` (at most ``limit``)."""
-    dist = door_distances(world, {dst})
-    adj = _open_doors(world)
-    starts = [s for s in sorted(srcs) if s in dist]
-    if not starts:
-        return []
-    best = min(dist[s] for s in starts)
-    out: list[list[tuple[int, int]]] = []
-
-    def walk(route):
-        if len(out) >= limit:
-            return
-        u = route[-1]
-        if u == dst:
-            out.append(list(route))
-            return
-        for v in sorted(adj[u]):
-            if dist.get(v) == dist[u] - 1:
-                walk([*route, v])
-
-    for s in starts:
-        if dist[s] == best:
-            walk([s])
-    return out
-
-
-def _checked_split(world: Any, bound: Any, edge: Any, srcs: set, t) -> tuple[Any, list] | None:
-    """A room on a shortest open-door route to ``t`` whose centre box the edge's safe set
-    allows, with the suggested split checked: it parses, its subgoal region (inside the
-    safe set) is not empty, and both halves are reachable through open doors. None when no
-    room passes."""
+def _edge_ground(bound: Any, edge: Any):
+    """(target, safe ground) of ``edge``: its target's value, and the states its safety
+    allows at some point (either part of ``b1 then b2``)."""
     from dirl_cli.graph import Always
-    from dirl_cli.spec import parse_spec
 
     s = edge.safety
     parts = [s.pred] if isinstance(s, Always) else [s.first, s.second]
     fns = [bound.pred_fn(p) for p in parts]
-    for route in _shortest_routes(world, srcs, t):
-        inner = route[1:-1]
-        middle = (len(inner) - 1) / 2  # nearest the middle first, then nearest the target
-        for k in sorted(range(len(inner)), key=lambda k: (abs(k - middle), -k)):
-            mid = inner[k]
-            lo, hi = world.centre_box(mid)
-            g = np.linspace(0.05, 0.95, 7)
-            pts = lo + (hi - lo) * np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
-            safe = np.max([np.asarray(f(pts), dtype=np.float64) for f in fns], axis=0) > 0
-            if not safe.any():
-                continue  # the subgoal would lie where the spec forbids
-            text = f"reach({mid[0]}, {mid[1]}); reach({t[0]}, {t[1]})"
-            try:
-                parse_spec(text)
-            except Exception:
-                continue
-            if mid not in door_distances(world, srcs) or t not in door_distances(world, {mid}):
-                continue
-            return mid, route
-    return None
+
+    def safe(x):
+        return np.max([np.asarray(f(x), dtype=np.float64) for f in fns], axis=0)
+
+    return bound.pred_fn(bound.graph.target(edge)), safe
 
 
+def _split_text(bound: Any, edge: Any, way: list[str]) -> str:
+    """The edge as a sequence through the subgoals ``way``, under the edge's safety."""
+    from dirl_cli.graph import Always
+    from dirl_cli.spec.printer import to_text
+
+    seq = "; ".join([*way, to_text(bound.graph.target(edge))])
+    s = edge.safety
+    if isinstance(s, Always) and to_text(s.pred) != "true":
+        return f"({seq}) ensuring {to_text(s.pred)}"
+    return seq

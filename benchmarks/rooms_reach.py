@@ -73,13 +73,16 @@ def run(task_file: Path, seed: int) -> dict:
 
 
 def _refused(task) -> str | None:
-    """The first line of what ``dirl check`` refuses in the task, or None (it passes)."""
+    """The first line of what ``dirl check`` refuses in the task (every route of its graph
+    passes an empty subgoal or an edge that cannot succeed), or None (it passes)."""
     try:
-        from dirl_cli.cli.check import problems
+        from dirl_cli.regions import empty_regions
     except ImportError:
         return None
-    found = problems(task)
-    return found[0] if found else None
+    report = empty_regions(task)
+    if report is None or not getattr(report, "blocks_every_path", False):
+        return None
+    return report.lines()[0]
 
 
 def compare(before: Path, after: Path) -> int:
@@ -94,8 +97,10 @@ def compare(before: Path, after: Path) -> int:
         if k not in b:
             continue
         x, y = a[k], b[k]
-        same = "identical" if x["edges"] == {e: v[:3] + v[4:] for e, v in y["edges"].items()} \
-            or x["edges"] == y["edges"] else "differ"  # fmt: skip
+        def plain(edges):  # successes, episodes, env steps, weights: not the recorded steps
+            return {e: v[:3] + v[4:] for e, v in edges.items()}
+
+        same = "identical" if plain(x["edges"]) == plain(y["edges"]) else "differ"
         sx, sy = x["success"] or 0.0, y["success"] or 0.0
         worse += sy < sx - 1e-12 or y["total_env_steps"] > x["total_env_steps"]
         print(f"| {k[0]} | {k[1]} | {sx:.3f} | {sy:.3f} | {x['total_env_steps']:,} | "

@@ -351,7 +351,11 @@ class DiRL(MethodBase):
             cb.on_checkpoint(m)
             cb.on_finish(m)
             failed = ", ".join(
-                f"{k} (p = {r.estimate:.3f}, {r.successes}/{r.episodes})"
+                f"{k} (p = {r.estimate:.3f}, {r.successes}/{r.episodes}"
+                + (f"; tried {len(r.retries) + 1} times, each retry with a fresh seed, a budget "
+                   "of its own and twice the noise" if r.retries else "")
+                + (f"; not trained: {r.stop[len('not trained: '):]}" if r.stop.startswith("not trained") else "")
+                + ")"
                 for k, r in m.edges.items()
             )
             from dirl_cli.diagnose import Hooks, explain_failure

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
 from dirl_cli.checkpoint import read_manifest
 from dirl_cli.config import load_task
 from dirl_cli.methods.edges import stop_reason
@@ -188,3 +190,25 @@ def test_a_run_that_finds_a_path_retries_nothing(tmp_path):
     m = train(task, tmp_path / "run")
     assert m.path == [0, 2]
     assert m.edges["0-1"].stop.startswith("gave up") and m.edges["0-1"].retries == []
+
+
+def test_quiet_failure_says_the_edge_was_retried(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "q.yaml").write_text(
+        'env: rooms9\nspec: reach(2, 0)\ntrain: {episodes_per_edge: 3000, estimate_episodes: 50, '
+        "ars: {giveup_window: 1, giveup_gain: 1.0e+6, plateau_window: null}}\n"
+    )
+    code, _, err = run_cli(["train", "q.yaml", "--out", "r", "-q", "--no-store"], capsys)
+    assert code == 1
+    assert "0-1 (p = 0.000, 0/50; tried 3 times, each retry with a fresh seed" in err.splitlines()[0]
+
+
+def test_a_doorway_is_named_as_a_doorway():
+    from dirl_cli.config import load_env_file
+    from dirl_cli.envs.rooms.advice import place
+    from dirl_cli.envs.rooms.sim import RoomsWorld
+    from tests.test_first_hour import ROOT
+
+    world = RoomsWorld(load_env_file(ROOT / "envs" / "rooms9.yaml"))
+    assert place(world, np.array([14.4, 8.85])) == "the doorway (1, 0)-(1, 1)"
+    assert place(world, np.array([4.0, 4.0])) == "room (0, 0)"

@@ -211,7 +211,7 @@ def test_failed_edges_are_diagnosed(tmp_path, monkeypatch, capsys):
     code, _, err = run_cli(["train", "shut.yaml", "--out", "r1", "-q", "--episodes-per-edge", "600"], capsys)
     # refused before any training, with the closed doors named
     assert code == 1 and "cannot succeed: no route of open doors leads to room (1, 1)" in err
-    assert "(0, 1)-(1, 1), (1, 0)-(1, 1)) is closed" in err and not (tmp_path / "r1").exists()
+    assert "is closed ((0, 1)-(1, 1), (1, 0)-(1, 1))" in err and not (tmp_path / "r1").exists()
     (tmp_path / "far.yaml").write_text(
         "env: rooms9\nspec: reach(0, 1); reach(1, 1)\ntrain: {steps_per_edge: 21}\n"
     )

@@ -174,8 +174,13 @@ class _EdgeTrainer:
             return EdgeKey(k.inputs, k.key, k.stream, storable=False)
         if rec.store_key == k.key:
             return k
-        for n in range(1, len(rec.retries) + 1):  # attempt n had a budget of its own
-            r = retry_key(k, n, self.b.task.train.episodes_per_edge)
+        from dirl_cli.methods.edges import _episodes_per_iteration
+
+        per_iter = _episodes_per_iteration(self.b.task.learner)
+        full = self.b.task.train.episodes_per_edge
+        for n in range(1, len(rec.retries) + 1):  # retry 1: the budget left; later: their own
+            left = full - rec.retries[0]["iterations"] * per_iter
+            r = retry_key(k, n, left if n == 1 else full)
             if r.key == rec.store_key:
                 return r
         return EdgeKey(k.inputs, rec.store_key, k.stream, storable=False)

@@ -473,46 +473,53 @@ def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge
 
 
 RETRY_NOISE = 2.0
-"""A retry k (k = 1, 2, ...) explores with the learner's ``noise`` times ``RETRY_NOISE**k``.
-A first try that froze (its policy's output saturated on a move the world rejects, in a
-doorway, repeated to the end: no perturbation of the original size changes it) is not
-freed by a fresh stream at the same noise; at twice the noise the freezing first tries of
-``(reach(1, 1) ensuring avoid(1, 0))`` succeed (docs/benchmarks.md, "Retries")."""
+"""Retry k >= 2 explores with the learner's ``noise`` times ``RETRY_NOISE**(k - 1)``. A first
+try that froze (its policy's output saturated on a move the world rejects, in a doorway,
+repeated to the end: no perturbation of the original size changes it) is seldom freed by a
+fresh stream at the same noise; at twice the noise the freezing tries of ``(reach(1, 1)
+ensuring avoid(1, 0))`` succeed (docs/benchmarks.md, "Retries that can succeed"). The
+first retry keeps the first try's noise and the budget it left, as before, so the runs
+that needed one retry stay what they were."""
 
 
 def retry_budget(b: Bound, rec: EdgeRecord) -> int:
     """Training episodes a retry of the edge of ``rec`` may spend: 0 unless its learner gave
     up before any training rollout succeeded and retries are left (``train.edge_retries``);
-    else a whole ``train.episodes_per_edge`` of its own (a retry does not share the budget
-    the earlier tries spent)."""
+    the first retry has the budget the first try left (at least two iterations of it), each
+    later one a whole ``train.episodes_per_edge`` of its own."""
     cfg = b.task.train
     per_iter = _episodes_per_iteration(b.task.learner)
     if not per_iter or rec.successes or not rec.stop.startswith("gave up"):
         return 0
     if len(rec.retries) >= cfg.edge_retries:
         return 0
-    return cfg.episodes_per_edge
+    if rec.retries:  # retry 2, 3, ...: a budget of its own
+        return cfg.episodes_per_edge
+    left = cfg.episodes_per_edge - rec.iterations * per_iter
+    return left if left >= 2 * per_iter else 0
 
 
 def retry_key(key: EdgeKey, attempt: int, episodes: int) -> EdgeKey:
-    """The key of retry ``attempt`` on ``episodes``: its own record (its noise scale among
-    its inputs), the first attempt's streams."""
+    """The key of retry ``attempt`` on ``episodes``: its own record (from retry 2 on, its
+    noise scale among its inputs), the first attempt's streams."""
     from dirl_cli.store import digest
 
     k = key.retry(attempt, episodes)
-    inputs = {**k.inputs, "noise_scale": RETRY_NOISE**attempt}
+    if attempt < 2:
+        return k
+    inputs = {**k.inputs, "noise_scale": RETRY_NOISE ** (attempt - 1)}
     return EdgeKey(inputs, digest(inputs), k.stream, k.storable)
 
 
 def retry_learner(learner_cfg: Any, attempt: int) -> Any:
-    """The learner settings of try ``attempt``: its ``noise`` scaled by ``RETRY_NOISE**attempt``
-    (settings without one are kept)."""
+    """The learner settings of try ``attempt``: from retry 2 on, its ``noise`` scaled by
+    ``RETRY_NOISE**(attempt - 1)`` (settings without one are kept)."""
     import dataclasses
 
     noise = getattr(learner_cfg, "noise", None)
-    if not attempt or not isinstance(noise, float) or not dataclasses.is_dataclass(learner_cfg):
+    if attempt < 2 or not isinstance(noise, float) or not dataclasses.is_dataclass(learner_cfg):
         return learner_cfg
-    return dataclasses.replace(learner_cfg, noise=noise * RETRY_NOISE**attempt)
+    return dataclasses.replace(learner_cfg, noise=noise * RETRY_NOISE ** (attempt - 1))
 
 
 def _episodes_per_iteration(learner_cfg: Any) -> int:

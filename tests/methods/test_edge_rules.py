@@ -26,45 +26,48 @@ def _task(tmp_path, spec, env="rooms9", train_extra=""):
     return load_task(f)
 
 
-def test_an_edge_that_gave_up_is_retried_with_a_budget_and_noise_of_its_own(tmp_path):
-    # (2, 0) is 2 doors up: no rollout gets there in the first 6 iterations
-    task = _task(tmp_path, "reach(2, 0)", train_extra=QUICK_GIVEUP)
+def test_an_edge_that_gave_up_is_retried_first_on_the_budget_left_then_on_its_own(tmp_path):
+    # (2, 0) is 2 doors up: no rollout gets there in the first 2 iterations
+    quick = "ars: {giveup_window: 1, giveup_gain: 1.0e+6, plateau_window: null}"
+    task = _task(tmp_path, "reach(2, 0)", train_extra=quick)
     try:
         train(task, tmp_path / "run")
     except Exception:
-        pass  # the edge may well fail: the retries are what is checked
+        pass  # the edge fails: the retries are what is checked
     m = read_manifest(tmp_path / "run")
     rec = m.edges["0-1"]
-    assert rec.retries[0]["attempt"] == 0
-    assert rec.retries[0]["stop"].startswith("gave up at iteration 6 of 50")
+    assert [r["attempt"] for r in rec.retries] == [0, 1]  # edge_retries: 2
+    assert rec.retries[0]["stop"].startswith("gave up at iteration 2 of 50")
+    assert rec.retries[1]["stop"].startswith("gave up at iteration 2 of 48")  # the rest
     rows = [json.loads(x) for x in (tmp_path / "run" / rec.log).read_text().splitlines()]
-    assert [r.get("attempt", 0) for r in rows[:7]] == [0] * 6 + [1]
-    assert rows[6]["iterations"] == 50  # the retry has a whole budget of its own
+    assert [r.get("attempt", 0) for r in rows] == [0] * 2 + [1] * 2 + [2] * len(rows[4:])
+    assert rows[4]["iterations"] == 50  # the second retry has a whole budget of its own
     assert rec.train_env_steps == sum(r["env_steps"] for r in rec.retries) + rows[-1]["env_steps"]
     assert rec.stop
 
 
-def test_a_retry_explores_with_a_larger_noise():
+def test_a_later_retry_explores_with_a_larger_noise():
     from dirl_cli.algos.ars import ARSConfig
     from dirl_cli.methods.edges import RETRY_NOISE, retry_learner
 
     cfg = ARSConfig(noise=0.05)
-    assert retry_learner(cfg, 0) is cfg
-    assert retry_learner(cfg, 1).noise == 0.05 * RETRY_NOISE
-    assert retry_learner(cfg, 2).noise == 0.05 * RETRY_NOISE**2
-    assert retry_learner(cfg, 1).directions == cfg.directions
+    assert retry_learner(cfg, 0) is cfg and retry_learner(cfg, 1) is cfg
+    assert retry_learner(cfg, 2).noise == 0.05 * RETRY_NOISE
+    assert retry_learner(cfg, 3).noise == 0.05 * RETRY_NOISE**2
+    assert retry_learner(cfg, 2).directions == cfg.directions
 
 
-def test_a_first_try_frozen_in_a_doorway_is_saved_by_its_retry(tmp_path):
+def test_a_first_try_frozen_in_a_doorway_is_saved_by_a_retry(tmp_path):
     """Seed 1 of the turn inside the avoided room: the first try's policy walks diagonally
     into the door (1, 0)-(1, 1), proposes a move the world rejects and repeats it to the end
-    (gave up); the retry, at twice the noise, reaches the target."""
+    (gave up), and so does the first retry; the second, at twice the noise on a budget of
+    its own, reaches the target (before, it used the little budget left and failed)."""
     f = tmp_path / "t.yaml"
     f.write_text('env: rooms9\nspec: "(reach(1, 1) ensuring avoid(1, 0))"\nseed: 1\n')
     m = train(load_task(f), tmp_path / "run")
     rec = m.edges["0-1"]
-    assert [r["attempt"] for r in rec.retries] == [0]
-    assert rec.retries[0]["stop"].startswith("gave up")
+    assert [r["attempt"] for r in rec.retries] == [0, 1]
+    assert all(r["stop"].startswith("gave up") for r in rec.retries)
     assert rec.successes >= 495
 
 

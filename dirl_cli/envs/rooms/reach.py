@@ -101,9 +101,8 @@ class RoomsRoutes:
                 (room,) = seen
                 return (f"the start room {room} is sealed: its doors {doors} are closed, so room "
                         f"{where} cannot be reached")  # fmt: skip
-            reach = ", ".join(str(r) for r in sorted(seen))
-            return (f"no route of open doors leads to room {where}: from rooms {reach} every "
-                    f"door out ({doors}) is closed")  # fmt: skip
+            return (f"no route of open doors leads to room {where}: every door out of the "
+                    f"{len(seen)} rooms the start reaches is closed ({doors})")  # fmt: skip
         return (f"the edge's safe set cuts every route of open doors to room {where} (its boxes "
                 "lie across the way)")
 

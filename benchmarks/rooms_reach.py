@@ -3,14 +3,17 @@
     nice -n 10 python benchmarks/rooms_reach.py shipped --seeds 0-4 > OUT/shipped.jsonl
     nice -n 10 python benchmarks/rooms_reach.py TASK.yaml ... --seeds 0-2 > OUT/family.jsonl
     python benchmarks/rooms_reach.py --compare BEFORE.jsonl AFTER.jsonl
+    python benchmarks/rooms_reach.py --summary OUT/family.jsonl
 
 ``shipped``: every task file under dirl_cli/data/specs/rooms*. Each row: task, seed,
 whether ``dirl check`` refused it (``refused``: its first line), the training's status,
 the path, total env steps, the success of 1000 evaluation rollouts (``dirl eval``'s
 defaults; null when training found no path), and per trained edge [successes, estimate
 episodes, env steps, steps per edge, weights sha256]. No edge store: every edge is
-trained. ``--compare`` prints, per task x seed, the two rows' success and env steps and
-whether every edge record is identical.
+trained, unless ``--store`` names one the runs share (the same records: an edge's key
+holds everything that decides it). ``--compare`` prints, per task x seed, the two rows' success and env steps and
+whether every edge record is identical; ``--summary`` one line per task: its spec, the
+success of each seed, the mean env steps and the step limits its edges had.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ def seeds(text: str) -> list[int]:
     return out
 
 
-def run(task_file: Path, seed: int) -> dict:
+def run(task_file: Path, seed: int, store_dir: Path | None = None) -> dict:
     from dirl_cli.checkpoint import read_manifest
     from dirl_cli.config import load_task
     from dirl_cli.errors import DirlError, TrainingError
@@ -46,8 +49,13 @@ def run(task_file: Path, seed: int) -> dict:
     row["refused"] = refused
     with tempfile.TemporaryDirectory() as tmp:
         run_dir = Path(tmp) / "run"
+        store = None
+        if store_dir is not None:
+            from dirl_cli.store import EdgeStore
+
+            store = EdgeStore(store_dir)
         try:
-            train(task, run_dir)
+            train(task, run_dir, store=store)
         except TrainingError:
             pass  # a failed search is a result too
         except DirlError as e:  # refused before training
@@ -109,14 +117,45 @@ def compare(before: Path, after: Path) -> int:
     return 0
 
 
+def summary(path: Path) -> int:
+    import yaml
+
+    rows = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+    by: dict[str, list] = {}
+    for r in rows:
+        by.setdefault(r["task"], []).append(r)
+    print("| task | spec | success per seed | mean env steps | edge step limits |")
+    print("|---|---|---|---|---|")
+    low = []
+    for task, rs in by.items():
+        p = Path(task) if Path(task).is_absolute() else ROOT / task
+        spec = yaml.safe_load(p.read_text())["spec"] if p.exists() else "?"
+        succ = [r["success"] for r in rs]
+        low += [s for s in succ if s is not None]
+        shown = ", ".join("refused" if r["status"] == "refused" else
+                          ("failed" if s is None else f"{s:.3f}") for r, s in zip(rs, succ))  # fmt: skip
+        steps = sum(r["total_env_steps"] for r in rs) / len(rs)
+        limits = sorted({v[3] for r in rs for v in r["edges"].values() if v[3]})
+        print(f"| {p.stem} | `{spec}` | {shown} | {steps:,.0f} | {', '.join(map(str, limits))} |")
+    runs = len(rows)
+    good = sum(1 for r in rows if (r["success"] or 0) >= 0.9)
+    print(f"\n{good} of {runs} runs at >= 0.9; lowest success {min(low) if low else float('nan'):.3f}")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("tasks", nargs="*", help="task files, or `shipped`")
     ap.add_argument("--seeds", default="0-2", type=seeds, help="e.g. 0-4 or 0,2")
     ap.add_argument("--compare", nargs=2, type=Path, metavar=("BEFORE", "AFTER"))
+    ap.add_argument("--summary", type=Path, metavar="ROWS")
+    ap.add_argument("--store", type=Path, help="an edge store the runs share (the same results, "
+                    "each reused edge at its own cost; default: none, every edge trained)")
     args = ap.parse_args()
     if args.compare:
         return compare(*args.compare)
+    if args.summary:
+        return summary(args.summary)
     files: list[Path] = []
     for t in args.tasks:
         if t == "shipped":
@@ -125,7 +164,7 @@ def main() -> int:
             files.append(Path(t).resolve())
     for f in files:
         for s in args.seeds:
-            print(json.dumps(run(f, s)), flush=True)
+            print(json.dumps(run(f, s, args.store)), flush=True)
     return 0
 
 

@@ -78,10 +78,11 @@ class TrainConfig:
     """Extra reward added once at the step an episode's safety is lost for good. The episode
     then ends and that step's reward is charged for each remaining step, as if the agent
     stayed there (measured: more reliable than any one-off penalty; see docs/benchmarks.md)."""
-    edge_retries: Annotated[int, Range(0, 100)] = 2
+    edge_retries: Annotated[int, Range(0, 100)] = 3
     """Fresh-seed restarts of an edge whose learner gave up before any training rollout
-    succeeded, each with the budget left (rooms: only while its target is reachable by open
-    doors through its safe set)."""
+    succeeded (rooms: only while its target is reachable by open doors through its safe
+    set): the first two on the budget the earlier tries left, each later one on a budget
+    of its own at twice the previous noise (`dirl_cli/methods/edges.py`, `retry_budget`)."""
     route_reward: bool = True
     """Rooms: shape an edge's reach reward along the route through the doors and around its
     safe set's boxes where the straight way is blocked (`dirl_cli/envs/rooms/route.py`)."""

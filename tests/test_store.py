@@ -761,7 +761,8 @@ def test_the_manifests_store_keys_are_checked(change, message, trained_store, tm
 
 def test_a_retried_edge_is_a_record_per_attempt_and_reused_whole(tmp_path):
     """An edge that gave up is retried (train.edge_retries): each attempt is a record of its
-    own (the first attempt's streams, a budget of its own), and a warm run reuses both."""
+    own (the first attempt's streams; the budget left, then one of its own), and a warm run
+    reuses all four."""
     from dirl_cli.errors import TrainingError
     from tests.methods.test_edge_rules import QUICK_GIVEUP, _task
 
@@ -771,8 +772,8 @@ def test_a_retried_edge_is_a_record_per_attempt_and_reused_whole(tmp_path):
         with contextlib.suppress(TrainingError):  # the edge may well fail: retries are checked
             train(task, tmp_path / run, store=store)
     cold, warm = (read_manifest(tmp_path / r).edges["0-1"] for r in ("cold", "warm"))
-    assert [r["attempt"] for r in cold.retries] == [0]  # the retry, at twice the noise, succeeds
-    assert len(list(store.records())) == 2  # attempts 0, 1
+    assert [r["attempt"] for r in cold.retries] == [0, 1, 2]  # edge_retries: 3
+    assert len(list(store.records())) == 4  # attempts 0, 1, 2, 3
     assert run_files(tmp_path / "cold") == run_files(tmp_path / "warm")
     assert warm.store_key == cold.store_key and warm.retries == cold.retries
     assert warm.reused_env_steps == warm.env_steps == cold.env_steps  # every attempt reused

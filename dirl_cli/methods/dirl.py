@@ -49,6 +49,7 @@ from dirl_cli.methods.edges import (
     from_store,
     load_edge_policy,
     load_edge_states,
+    own_budget,
     retry_budget,
     retry_key,
     train_edge,
@@ -178,9 +179,11 @@ class _EdgeTrainer:
 
         per_iter = _episodes_per_iteration(self.b.task.learner)
         full = self.b.task.train.episodes_per_edge
-        for n in range(1, len(rec.retries) + 1):  # retry 1: the budget left; later: their own
-            left = full - rec.retries[0]["iterations"] * per_iter
-            r = retry_key(k, n, left if n == 1 else full)
+        for n in range(1, len(rec.retries) + 1):  # the budget left, or one of its own
+            spent = sum(r["iterations"] for r in rec.retries[:n])
+            left = full - spent * per_iter
+            shared = not own_budget(n) and left >= 2 * per_iter
+            r = retry_key(k, n, left if shared else full)
             if r.key == rec.store_key:
                 return r
         return EdgeKey(k.inputs, rec.store_key, k.stream, storable=False)
@@ -357,8 +360,7 @@ class DiRL(MethodBase):
             cb.on_finish(m)
             failed = ", ".join(
                 f"{k} (p = {r.estimate:.3f}, {r.successes}/{r.episodes}"
-                + (f"; tried {len(r.retries) + 1} times, each retry with a fresh seed, a budget "
-                   "of its own and twice the noise" if r.retries else "")
+                + (f"; tried {len(r.retries) + 1} times, each retry with a fresh seed" if r.retries else "")
                 + (f"; not trained: {r.stop[len('not trained: '):]}" if r.stop.startswith("not trained") else "")
                 + ")"
                 for k, r in m.edges.items()

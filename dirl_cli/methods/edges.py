@@ -472,54 +472,65 @@ def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge
     )
 
 
+SHARED_RETRIES = 2
+"""Retries 1 and 2 learn on the budget the earlier tries left, at the learner's own noise
+(as before: the shipped runs that needed them stay bit for bit what they were)."""
 RETRY_NOISE = 2.0
-"""Retry k >= 2 explores with the learner's ``noise`` times ``RETRY_NOISE**(k - 1)``. A first
+"""A retry k > :data:`SHARED_RETRIES` learns on a whole ``train.episodes_per_edge`` of its
+own, exploring with the learner's ``noise`` times ``RETRY_NOISE**(k - SHARED_RETRIES)``. A
 try that froze (its policy's output saturated on a move the world rejects, in a doorway,
-repeated to the end: no perturbation of the original size changes it) is seldom freed by a
-fresh stream at the same noise; at twice the noise the freezing tries of ``(reach(1, 1)
-ensuring avoid(1, 0))`` succeed (docs/benchmarks.md, "Retries that can succeed"). The
-first retry keeps the first try's noise and the budget it left, as before, so the runs
-that needed one retry stay what they were."""
+repeated to the end: no perturbation of the original size changes it) is seldom freed by
+a fresh stream at the same noise; at twice the noise the frozen tries of ``(reach(1, 1)
+ensuring avoid(1, 0))`` succeed (docs/benchmarks.md, "Retries that can succeed")."""
 
 
 def retry_budget(b: Bound, rec: EdgeRecord) -> int:
-    """Training episodes a retry of the edge of ``rec`` may spend: 0 unless its learner gave
-    up before any training rollout succeeded and retries are left (``train.edge_retries``);
-    the first retry has the budget the first try left (at least two iterations of it), each
-    later one a whole ``train.episodes_per_edge`` of its own."""
+    """Training episodes a retry of the edge of ``rec`` may spend: 0 unless no estimate
+    rollout succeeded, its learner gave up (or, on a retry, spent the budget the tries
+    share) and retries are left (``train.edge_retries``); the first two retries have the
+    budget the earlier tries left (at least two iterations of it), each later one a whole
+    ``train.episodes_per_edge`` of its own."""
     cfg = b.task.train
     per_iter = _episodes_per_iteration(b.task.learner)
-    if not per_iter or rec.successes or not rec.stop.startswith("gave up"):
+    spent = rec.retries and rec.stop.startswith("used its budget")
+    if not per_iter or rec.successes or not (rec.stop.startswith("gave up") or spent):
         return 0
     if len(rec.retries) >= cfg.edge_retries:
         return 0
-    if rec.retries:  # retry 2, 3, ...: a budget of its own
+    if len(rec.retries) >= SHARED_RETRIES:  # retry 3, 4, ...: a budget of its own
         return cfg.episodes_per_edge
     left = cfg.episodes_per_edge - rec.iterations * per_iter
-    return left if left >= 2 * per_iter else 0
+    if left >= 2 * per_iter:
+        return left
+    return cfg.episodes_per_edge if cfg.edge_retries > SHARED_RETRIES else 0
+
+
+def own_budget(attempt: int) -> bool:
+    """Whether try ``attempt`` learns on a budget (and noise) of its own."""
+    return attempt > SHARED_RETRIES
 
 
 def retry_key(key: EdgeKey, attempt: int, episodes: int) -> EdgeKey:
-    """The key of retry ``attempt`` on ``episodes``: its own record (from retry 2 on, its
-    noise scale among its inputs), the first attempt's streams."""
+    """The key of retry ``attempt`` on ``episodes``: its own record (with a budget of its
+    own, its noise scale among its inputs), the first attempt's streams."""
     from dirl_cli.store import digest
 
     k = key.retry(attempt, episodes)
-    if attempt < 2:
+    if not own_budget(attempt):
         return k
-    inputs = {**k.inputs, "noise_scale": RETRY_NOISE ** (attempt - 1)}
+    inputs = {**k.inputs, "noise_scale": RETRY_NOISE ** (attempt - SHARED_RETRIES)}
     return EdgeKey(inputs, digest(inputs), k.stream, k.storable)
 
 
 def retry_learner(learner_cfg: Any, attempt: int) -> Any:
-    """The learner settings of try ``attempt``: from retry 2 on, its ``noise`` scaled by
-    ``RETRY_NOISE**(attempt - 1)`` (settings without one are kept)."""
+    """The learner settings of try ``attempt``: with a budget of its own, its ``noise``
+    scaled by ``RETRY_NOISE**(attempt - SHARED_RETRIES)`` (settings without one are kept)."""
     import dataclasses
 
     noise = getattr(learner_cfg, "noise", None)
-    if attempt < 2 or not isinstance(noise, float) or not dataclasses.is_dataclass(learner_cfg):
+    if not own_budget(attempt) or not isinstance(noise, float) or not dataclasses.is_dataclass(learner_cfg):
         return learner_cfg
-    return dataclasses.replace(learner_cfg, noise=noise * RETRY_NOISE ** (attempt - 1))
+    return dataclasses.replace(learner_cfg, noise=noise * RETRY_NOISE ** (attempt - SHARED_RETRIES))
 
 
 def _episodes_per_iteration(learner_cfg: Any) -> int:

@@ -36,12 +36,13 @@ def test_an_edge_that_gave_up_is_retried_first_on_the_budget_left_then_on_its_ow
         pass  # the edge fails: the retries are what is checked
     m = read_manifest(tmp_path / "run")
     rec = m.edges["0-1"]
-    assert [r["attempt"] for r in rec.retries] == [0, 1]  # edge_retries: 2
+    assert [r["attempt"] for r in rec.retries] == [0, 1, 2]  # edge_retries: 3
     assert rec.retries[0]["stop"].startswith("gave up at iteration 2 of 50")
     assert rec.retries[1]["stop"].startswith("gave up at iteration 2 of 48")  # the rest
+    assert rec.retries[2]["stop"].startswith("gave up at iteration 2 of 46")
     rows = [json.loads(x) for x in (tmp_path / "run" / rec.log).read_text().splitlines()]
-    assert [r.get("attempt", 0) for r in rows] == [0] * 2 + [1] * 2 + [2] * len(rows[4:])
-    assert rows[4]["iterations"] == 50  # the second retry has a whole budget of its own
+    assert [r.get("attempt", 0) for r in rows] == [0] * 2 + [1] * 2 + [2] * 2 + [3] * len(rows[6:])
+    assert rows[6]["iterations"] == 50  # the third retry has a whole budget of its own
     assert rec.train_env_steps == sum(r["env_steps"] for r in rec.retries) + rows[-1]["env_steps"]
     assert rec.stop
 
@@ -51,23 +52,25 @@ def test_a_later_retry_explores_with_a_larger_noise():
     from dirl_cli.methods.edges import RETRY_NOISE, retry_learner
 
     cfg = ARSConfig(noise=0.05)
-    assert retry_learner(cfg, 0) is cfg and retry_learner(cfg, 1) is cfg
-    assert retry_learner(cfg, 2).noise == 0.05 * RETRY_NOISE
-    assert retry_learner(cfg, 3).noise == 0.05 * RETRY_NOISE**2
-    assert retry_learner(cfg, 2).directions == cfg.directions
+    assert all(retry_learner(cfg, k) is cfg for k in (0, 1, 2))  # the shared budget
+    assert retry_learner(cfg, 3).noise == 0.05 * RETRY_NOISE
+    assert retry_learner(cfg, 4).noise == 0.05 * RETRY_NOISE**2
+    assert retry_learner(cfg, 3).directions == cfg.directions
 
 
 def test_a_first_try_frozen_in_a_doorway_is_saved_by_a_retry(tmp_path):
     """Seed 1 of the turn inside the avoided room: the first try's policy walks diagonally
     into the door (1, 0)-(1, 1), proposes a move the world rejects and repeats it to the end
-    (gave up), and so does the first retry; the second, at twice the noise on a budget of
-    its own, reaches the target (before, it used the little budget left and failed)."""
+    (gave up), the first retry gives up too and the second spends the budget left (as
+    before, when the run failed there); the third, at twice the noise on a budget of its
+    own, reaches the target."""
     f = tmp_path / "t.yaml"
     f.write_text('env: rooms9\nspec: "(reach(1, 1) ensuring avoid(1, 0))"\nseed: 1\n')
     m = train(load_task(f), tmp_path / "run")
     rec = m.edges["0-1"]
-    assert [r["attempt"] for r in rec.retries] == [0, 1]
-    assert all(r["stop"].startswith("gave up") for r in rec.retries)
+    assert [r["attempt"] for r in rec.retries] == [0, 1, 2]
+    assert [r["stop"].split(" at")[0].split(" (")[0] for r in rec.retries] == [
+        "gave up", "gave up", "used its budget"]
     assert rec.successes >= 495
 
 
@@ -203,7 +206,7 @@ def test_quiet_failure_says_the_edge_was_retried(tmp_path, monkeypatch, capsys):
     )
     code, _, err = run_cli(["train", "q.yaml", "--out", "r", "-q", "--no-store"], capsys)
     assert code == 1
-    assert "0-1 (p = 0.000, 0/50; tried 3 times, each retry with a fresh seed" in err.splitlines()[0]
+    assert "0-1 (p = 0.000, 0/50; tried 4 times" in err.splitlines()[0]
 
 
 def test_a_doorway_is_named_as_a_doorway():

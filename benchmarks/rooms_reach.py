@@ -72,7 +72,7 @@ def run(task_file: Path, seed: int, store_dir: Path | None = None) -> dict:
                 loaded.bound.close()
     edges = {
         k: [r.successes, r.episodes, r.env_steps, getattr(r, "steps_per_edge", None),
-            r.weights_sha256]  # fmt: skip
+            r.weights_sha256]
         for k, r in m.edges.items()
     }
     row.update(status=m.status, path=m.path, total_env_steps=m.total_env_steps,
@@ -133,7 +133,7 @@ def summary(path: Path) -> int:
         succ = [r["success"] for r in rs]
         low += [s for s in succ if s is not None]
         shown = ", ".join("refused" if r["status"] == "refused" else
-                          ("failed" if s is None else f"{s:.3f}") for r, s in zip(rs, succ))  # fmt: skip
+                          ("failed" if s is None else f"{s:.3f}") for r, s in zip(rs, succ, strict=True))  # fmt: skip
         steps = sum(r["total_env_steps"] for r in rs) / len(rs)
         limits = sorted({v[3] for r in rs for v in r["edges"].values() if v[3]})
         print(f"| {p.stem} | `{spec}` | {shown} | {steps:,.0f} | {', '.join(map(str, limits))} |")

@@ -80,18 +80,21 @@ class TrainConfig:
     stayed there (measured: more reliable than any one-off penalty; see docs/benchmarks.md)."""
     edge_retries: Annotated[int, Range(0, 100)] = 3
     """Fresh-seed restarts of an edge whose learner gave up before any training rollout
-    succeeded (rooms: only while its target is reachable by open doors through its safe
-    set): the first two on the budget the earlier tries left, each later one on a budget
-    of its own at twice the previous noise (`dirl_cli/methods/edges.py`, `retry_budget`)."""
+    succeeded, whatever the learner (only while its target is reachable, where the world can
+    tell: its ``Reachability``; rooms: by open doors through its safe set): the first two on
+    the budget the earlier tries left, each later one on a budget of its own at twice the
+    previous noise (`dirl_cli/methods/edges.py`, `retry_budget`)."""
     route_reward: bool = True
-    """Rooms: shape an edge's reach reward along the route through the doors and around its
-    safe set's boxes where the straight way is blocked (`dirl_cli/envs/rooms/route.py`)."""
+    """In a world that can shape a route (its ``RouteShaping``; rooms: through the doors and
+    around the safe set's boxes, `dirl_cli/envs/rooms/route.py`), shape an edge's reach
+    reward along the route where the straight way is blocked; elsewhere it has no effect
+    (and is not part of an edge's key)."""
     route_horizon: bool = False
-    """Where the world knows its routes (rooms): an edge whose shortest route from its start
-    states needs more than 1.1 x `steps_per_edge` steps at full speed gets 1.3 x the route's
-    steps as its own step limit, recorded per edge (`steps_per_edge` in the run's edge
-    record); other edges keep `steps_per_edge`. On by default in rooms unless the task file
-    sets `steps_per_edge`."""
+    """Where the world knows its routes (its ``RouteLength``; rooms): an edge whose shortest
+    route from its start states needs more than 1.1 x `steps_per_edge` steps at full speed
+    gets 1.3 x the route's steps as its own step limit, recorded per edge (`steps_per_edge`
+    in the run's edge record); other edges keep `steps_per_edge`. On by default in rooms
+    unless the task file sets `steps_per_edge`."""
 
 
 @dataclass

@@ -77,6 +77,8 @@ class EdgeRecord:
     reached_states: int = 0
     log: str = ""
     stop: str = ""  # which rule stopped the learner, in words
+    stop_rule: str = ""
+    """That rule (a :class:`~dirl_cli.algos.base.StopRule` value); "" in older records."""
     retries: list[dict[str, Any]] = dataclasses.field(default_factory=list)
     """Learner runs given up and restarted with a fresh seed before the last one:
     {attempt, stop, iterations, env_steps} each."""
@@ -120,6 +122,7 @@ class EdgeRecord:
         "reached_states": _INT,
         "log": (str,),
         "stop": (str,),
+        "stop_rule": (str,),
         "retries": (list,),
         "store_key": (str,),
         "reused_env_steps": _INT,
@@ -136,10 +139,10 @@ class EdgeRecord:
 
     def to_json(self) -> dict[str, Any]:
         """The record as written in ``manifest.json`` (the key order of ``dirl-run/1``; ``stop``,
-        ``retries``, ``store_key``, ``reused_env_steps`` and ``steps_per_edge`` only when set,
-        so older records write back as they were)."""
+        ``stop_rule``, ``retries``, ``store_key``, ``reused_env_steps`` and ``steps_per_edge``
+        only when set, so older records write back as they were)."""
         out = {k: getattr(self, k) for k in _EDGE_ORDER}
-        for k in ("stop", "retries", "store_key", "reused_env_steps", "steps_per_edge"):
+        for k in ("stop", "stop_rule", "retries", "store_key", "reused_env_steps", "steps_per_edge"):
             if not out[k]:
                 del out[k]
         return out
@@ -200,6 +203,7 @@ _EDGE_ORDER = [
     "states_sha256",
     "log",
     "stop",
+    "stop_rule",
     "retries",
     "store_key",
     "reused_env_steps",

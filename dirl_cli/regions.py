@@ -107,8 +107,8 @@ def impossible_edges(bound: Any, empty: set[int]) -> list[ImpossibleEdge]:
     import numpy as np
 
     from dirl_cli.envs.abilities import Reachability, RegionSampling, RouteLength, get
-    from dirl_cli.graph import Always
     from dirl_cli.envs.edge import horizon_for
+    from dirl_cli.graph import Always
     from dirl_cli.spec.printer import to_text
 
     routes = get(bound, RouteLength)

@@ -22,7 +22,6 @@ from dirl_cli.envs.edge import ROUTE_FIT
 from dirl_cli.envs.rooms.route import STEP, _grid, aligned, route_lengths
 from dirl_cli.envs.rooms.sim import MAX_STEP
 
-
 Room = tuple[int, int]
 
 

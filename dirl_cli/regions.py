@@ -38,13 +38,17 @@ class RegionReport:
         """Some subgoal is empty or some edge cannot succeed."""
         return bool(self.empty or self.impossible)
 
-    def lines(self) -> list[str]:
+    def lines(self, edges: bool = True) -> list[str]:
+        """The report, one line per problem; ``edges=False`` leaves out the edges that cannot
+        succeed (`dirl train` warns only of empty subgoals while some route can succeed: the
+        search leaves such an edge untrained, and `dirl check` names it)."""
         out = [
             f"subgoal u{r.vertex}: no state satisfies `{r.text}` (its predicates' boxes do "
             "not overlap), so every edge into it fails"
             for r in self.empty
         ]
-        out += [f"edge u{e.src} -> u{e.dst} `{e.text}` cannot succeed: {e.why}" for e in self.impossible]
+        if edges:
+            out += [f"edge u{e.src} -> u{e.dst} `{e.text}` cannot succeed: {e.why}" for e in self.impossible]
         if self.found and self.blocks_every_path:
             out.append("every route of the spec's graph passes an empty subgoal or an edge that cannot "
                        "succeed: the task cannot succeed; change the spec or the env file (`dirl show` "

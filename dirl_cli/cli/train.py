@@ -379,7 +379,7 @@ def _check_regions(task) -> None:
         return
     if report.blocks_every_path:
         raise TrainingError("\n".join(f"{task.path}: {line}" for line in report.lines()))
-    for line in report.lines():
+    for line in report.lines(edges=False):
         err_console.print(f"warning: {task.path}: {line}", markup=False, highlight=False)
 
 

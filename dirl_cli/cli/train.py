@@ -230,11 +230,11 @@ def _check_regions(task) -> None:
     from dirl_cli.task.regions import empty_regions
 
     report = empty_regions(task)
-    if report is None or not report.empty:
+    if report is None or not report.found:
         return
     if report.blocks_every_path:
-        raise TrainingError(f"{task.path}: " + "; ".join(report.lines()))
-    for line in report.lines():
+        raise TrainingError("\n".join(f"{task.path}: {line}" for line in report.lines()))
+    for line in report.lines(edges=False):
         err_console.print(f"warning: {task.path}: {line}", markup=False, highlight=False)
 
 

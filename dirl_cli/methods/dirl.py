@@ -43,12 +43,15 @@ from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.edges import (
     TrainedEdge,
     after_retry,
+    edge_horizon,
     edge_key,
     edge_task,
     from_store,
     load_edge_policy,
     load_edge_states,
+    own_budget,
     retry_budget,
+    retry_key,
     train_edge,
     train_once,
 )
@@ -135,6 +138,7 @@ class _EdgeTrainer:
         )
         self.pending: dict[str, Any] = {}  # edge key -> Future of a sibling trained in a worker
         self.retry: dict[str, int] = {}  # edge key -> training episodes its retry may spend
+        self.horizons: dict[tuple, int] = {}  # (edge key, path keys) -> the edge's step limit
 
     def retry_given_up(self) -> bool:
         """Before a failed search fails the run: mark every edge whose learner gave up before
@@ -153,7 +157,15 @@ class _EdgeTrainer:
     def key(self, edge: Edge, path: list[Edge]) -> EdgeKey:
         """The edge's key from the start states ``path`` reached (its first attempt's)."""
         start = [self.keys[e.key] for e in path]
-        return edge_key(self.b, edge, start, self.world, self.batch, self.stream_world)
+        horizon = self.steps(edge, path) if self.b.task.train.route_horizon else None
+        return edge_key(self.b, edge, start, self.world, self.batch, self.stream_world, horizon)
+
+    def steps(self, edge: Edge, path: list[Edge]) -> int:
+        """The edge's step limit from the start states ``path`` reached (:func:`edge_horizon`)."""
+        at = (edge.key, tuple(e.key for e in path))
+        if at not in self.horizons:
+            self.horizons[at] = edge_horizon(self.b, edge, self.start_states(path))
+        return self.horizons[at]
 
     def record_key(self, edge: Edge, path: list[Edge], rec: EdgeRecord) -> EdgeKey:
         """The key of a saved edge's policy and states: its recorded ``store_key`` (a retry's
@@ -167,9 +179,12 @@ class _EdgeTrainer:
         from dirl_cli.methods.edges import episodes_per_iteration
 
         per_iter = episodes_per_iteration(self.b.task.learner)
-        for n in range(1, len(rec.retries) + 1):  # attempt n had the budget left after n runs
+        full = self.b.task.train.episodes_per_edge
+        for n in range(1, len(rec.retries) + 1):  # the budget left, or one of its own
             spent = sum(r["iterations"] for r in rec.retries[:n])
-            r = k.retry(n, self.b.task.train.episodes_per_edge - spent * per_iter)
+            left = full - spent * per_iter
+            shared = not own_budget(n) and left >= 2 * per_iter
+            r = retry_key(k, n, left if shared else full)
             if r.key == rec.store_key:
                 return r
         return EdgeKey(k.inputs, rec.store_key, k.stream, storable=False)
@@ -245,7 +260,7 @@ class _EdgeTrainer:
         key = self.key(edge, path)
         old = self.m.edges[edge.key] if episodes is not None else None
         if old is not None:  # a retry: a record of its own, on the streams of the first attempt
-            key = key.retry(len(old.retries) + 1, episodes)
+            key = retry_key(key, len(old.retries) + 1, episodes)
         fut = self.pending.pop(edge.key, None)
         out = from_store(self.store, key, self.b, edge) if fut is None else None
         self.cb.on_edge_start(edge, episodes or cfg.episodes_per_edge, out is not None)
@@ -256,7 +271,7 @@ class _EdgeTrainer:
 
         if out is None and fut is not None and not fut.cancel():
             out = fut.result()  # trained in a worker (no per-iteration progress from there)
-        elif out is None:  # trained here (a retry: on the budget left, its own stream)
+        elif out is None:  # trained here (a retry: a budget and a stream of its own)
             attempt = 0 if old is None else len(old.retries) + 1
             out = train_once(self.store, key, self.b, edge, lambda: train_edge(
                 self.b, edge, start, self.prefix(path), self.batch, on_iter,
@@ -266,6 +281,7 @@ class _EdgeTrainer:
         tensors, arch = out.policy.to_state()
         rec = self.record(edge, path_keys, len(start), out, arch)
         rec.store_key = key.key
+        rec.steps_per_edge = self.steps(edge, path)
         self.cb.on_edge_trained(edge, rec, EdgeFiles(tensors, out.states, out.log))
         self.reach[edge.key] = out.states
         self.policies[edge.key] = out.policy
@@ -345,7 +361,10 @@ class DiRL(MethodBase):
             cb.on_checkpoint(m)
             cb.on_finish(m)
             failed = ", ".join(
-                f"{k} (p = {r.estimate:.3f}, {r.successes}/{r.episodes})"
+                f"{k} (p = {r.estimate:.3f}, {r.successes}/{r.episodes}"
+                + (f"; tried {len(r.retries) + 1} times, each retry with a fresh seed" if r.retries else "")
+                + (f"; not trained: {r.stop[len('not trained: '):]}" if r.stop.startswith("not trained") else "")
+                + ")"
                 for k, r in m.edges.items()
             )
             from dirl_cli.methods.diagnose import Hooks, explain_failure
@@ -375,12 +394,13 @@ class DiRL(MethodBase):
         at the env steps of the whole search. The lazy search has a complete path only
         when it ends, so a run has one point; a curve is one run per budget k (the
         paper's way). These rollouts choose nothing and are not counted in env steps."""
-        from dirl_cli.task.rollouts import curve_row, eval_rng, judged
+        from dirl_cli.task.rollouts import curve_row, default_horizon, eval_rng, judged
 
         b = ctx.bound
         n = b.task.eval.episodes
         # the rollouts of `dirl eval RUN` (its --seed 0), which then reuses this row
-        ok, reached, horizon = judged(b, policy, n, eval_rng(0))
+        steps = {k: r.steps_per_edge for k, r in m.edges.items() if r.steps_per_edge}
+        ok, reached, horizon = judged(b, policy, n, eval_rng(0), default_horizon(b, steps))
         reused = [r for r in m.edges.values() if r.reused_env_steps]
         warm = (  # a run that reused store edges: its env steps count them at their cost
             {"trained_env_steps": m.trained_env_steps, "reused_edges": len(reused)}

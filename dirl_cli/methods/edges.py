@@ -20,8 +20,15 @@ import numpy as np
 from dirl_cli.algos.base import IterationUnit, StopReason, StopRule
 from dirl_cli.core.errors import CheckpointError
 from dirl_cli.core.registry import learner
-from dirl_cli.envs.abilities import ObservedStates, Reachability, RouteShaping, get
-from dirl_cli.envs.edge import EdgeTask, roll_out
+from dirl_cli.envs.abilities import (
+    ObservedStates,
+    Reachability,
+    RegionEmptiness,
+    RouteLength,
+    RouteShaping,
+    get,
+)
+from dirl_cli.envs.edge import EdgeTask, horizon_for, roll_out
 from dirl_cli.graph import Always, Edge
 from dirl_cli.run import checkpoint as ck
 from dirl_cli.run.integrity import check_policy, check_states
@@ -29,6 +36,7 @@ from dirl_cli.run.record import EdgeRecord
 from dirl_cli.run.tensorcheck import check_tensors
 from dirl_cli.spec.printer import to_text
 from dirl_cli.store import EdgeKey, EdgeStore, StoredEdge, key_words, make_key
+from dirl_cli.task.regions import edge_ground
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
     from dirl_cli.task.bind import Bound
@@ -64,6 +72,7 @@ def edge_key(
     world: str,
     batch: int | None = None,
     stream_world: str | None = None,
+    horizon: int | None = None,
 ) -> EdgeKey:
     """The key of ``edge`` started from the states the path of edges keyed ``start`` reached
     (none: the initial distribution) in the world of identity digest ``world``: its
@@ -71,7 +80,9 @@ def edge_key(
     change an edge (:data:`TRAIN_SETTINGS`), the estimate's batch and the seed. Its random
     streams come from the same inputs with ``stream_world`` (the world's identity as if it
     restored states; default ``world``) and the start edges' streams: a replay-mode run
-    learns what a restore-mode run of the same world learns, in records of its own."""
+    learns what a restore-mode run of the same world learns, in records of its own.
+    ``horizon``: the edge's own step limit (:func:`edge_horizon`), in place of
+    ``train.steps_per_edge``, so that an edge keeps its key wherever the two agree."""
     from dirl_cli.files.dataclass_yaml import to_plain
     from dirl_cli.store import EDGE_VERSION, FORMAT
 
@@ -90,18 +101,22 @@ def edge_key(
     }
     if get(task.env, RouteShaping) is None:  # a world that cannot shape: no input
         del inputs["train"]["route_reward"]
+    if horizon is not None:
+        inputs["train"]["steps_per_edge"] = horizon
     streams = {**inputs, "world": stream_world or world, "start": [k.stream for k in start],
                "train": {**STREAM_CONSTANTS, **inputs["train"]}}  # fmt: skip
     return make_key(inputs, streams, all(k.storable for k in start))
 
 
-def edge_task(bound: Bound, edge: Edge, start_states: np.ndarray) -> EdgeTask:
-    """The learning problem of one edge: reach its target from ``start_states``, safely."""
-    s, cfg = edge.safety, bound.task.train
-    first, second = (s.pred, None) if isinstance(s, Always) else (s.first, s.second)
-    target = bound.pred_fn(bound.graph.target(edge))
-    safe_first = bound.pred_fn(first)
-    safe_second = None if second is None else bound.pred_fn(second)
+def edge_task(
+    bound: Bound, edge: Edge, start_states: np.ndarray, horizon: int | None = None
+) -> EdgeTask:
+    """The learning problem of one edge: reach its target from ``start_states``, safely, in
+    ``horizon`` steps (default: :func:`edge_horizon`)."""
+    cfg = bound.task.train
+    target, safe_first, safe_second = _edge_fns(bound, edge)
+    if horizon is None:
+        horizon = edge_horizon(bound, edge, start_states)
     return EdgeTask(
         sim=bound.sim,
         start_states=start_states,
@@ -109,11 +124,45 @@ def edge_task(bound: Bound, edge: Edge, start_states: np.ndarray) -> EdgeTask:
         safe_first=safe_first,
         safe_second=safe_second,
         reach_reward=route_reward(bound, target, safe_first, safe_second),
-        horizon=cfg.steps_per_edge,
+        horizon=horizon,
         needs_step=edge.src != bound.graph.initial,
         violation_penalty=cfg.violation_penalty,
         name=edge.key,
     )
+
+
+def _edge_fns(bound: Bound, edge: Edge):
+    """(target, first safe part, second safe part or None) of ``edge``, bound."""
+    s = edge.safety
+    first, second = (s.pred, None) if isinstance(s, Always) else (s.first, s.second)
+    target = bound.pred_fn(bound.graph.target(edge))
+    return target, bound.pred_fn(first), None if second is None else bound.pred_fn(second)
+
+
+def route_need(bound: Bound, edge: Edge, starts: np.ndarray) -> float | None:
+    """The most steps, at full speed, that the shortest route through the edge's safe set
+    takes from any of ``starts`` that has one (the world's :class:`RouteLength`); inf when
+    none has one; None where the world cannot tell."""
+    routes = get(bound, RouteLength)
+    if routes is None:
+        return None
+    target, safe = edge_ground(bound, edge)
+    need = routes.route_steps(target, safe, starts)
+    if need is None:
+        return None
+    need = np.asarray(need, dtype=np.float64)
+    finite = need[np.isfinite(need)]
+    return float(finite.max()) if len(finite) else float("inf")
+
+
+def edge_horizon(bound: Bound, edge: Edge, starts: np.ndarray) -> int:
+    """The edge's step limit: ``train.steps_per_edge``, or with ``train.route_horizon`` where
+    the world knows its routes, what the route from ``starts`` needs (:func:`horizon_for`)."""
+    cfg = bound.task.train
+    if not cfg.route_horizon:
+        return cfg.steps_per_edge
+    need = route_need(bound, edge, starts)
+    return cfg.steps_per_edge if need is None else horizon_for(need, cfg.steps_per_edge)
 
 
 def route_reward(bound: Bound, target, safe_first, safe_second):
@@ -224,6 +273,7 @@ class TrainedEdge:
     stop: str = ""  # which rule stopped the learner, in words
     stop_rule: StopRule | None = None  # that rule
     retries: list[dict[str, Any]] | None = None  # earlier learner runs of a retried edge
+    horizon: int = 0  # the edge's step limit (0: not known, a store record)
     reused: bool = False  # read from the edge store, not trained by this run
     reused_env_steps: int = 0  # of the steps above, those a store record spent (its own cost)
 
@@ -243,7 +293,7 @@ def train_edge(
     """Learn one edge's policy from ``start`` and estimate it on fresh rollouts. Depends only
     on the task, the edge, ``start`` and ``attempt`` (random streams from ``key``, the
     edge's :func:`edge_key`; a retry, ``attempt`` k > 0, learns from a stream of its own on
-    ``episodes``, the budget left), so it gives the same result in any process and in any
+    ``episodes``, at a larger noise, :func:`retry_learner`), so it gives the same result in any process and in any
     order.
 
     An edge whose target the world shows out of reach (:func:`can_reach`) is not trained:
@@ -254,18 +304,17 @@ def train_edge(
     t0 = time.perf_counter()
     budget = cfg.episodes_per_edge if episodes is None else episodes
     per_iter = episodes_per_iteration(task.learner)
-    out_of_reach = not can_reach(b, etask)
+    why_not = untrainable(b, edge, etask)
+    out_of_reach = bool(why_not)
     if out_of_reach:
         budget = max(1, per_iter)
     rng = edge_rng(key, 0 if attempt == 0 else 1 + attempt)
-    result = learner(cfg.algo).learn_fn()(etask, task.learner, rng, on_iter, episodes=budget)
+    learner_cfg = retry_learner(task.learner, attempt)
+    result = learner(cfg.algo).learn_fn()(etask, learner_cfg, rng, on_iter, episodes=budget)
     iterations = max(1, budget // per_iter) if per_iter else len(result.log)
     stop = stop_reason(result.log, iterations)
     if out_of_reach:
-        stop = StopReason(
-            StopRule.NOT_TRAINED,
-            f"not trained: no route through the safe set reaches the target within {etask.horizon} steps",
-        )
+        stop = StopReason(StopRule.NOT_TRAINED, f"not trained: {why_not}")
     succ, est_steps, states = estimate(
         etask, result.policy, cfg.estimate_episodes, edge_rng(key, 1), batch
     )
@@ -280,7 +329,26 @@ def train_edge(
         time.perf_counter() - t0,
         stop=stop.text,
         stop_rule=stop.rule,
+        horizon=etask.horizon,
     )
+
+
+def untrainable(b: Bound, edge: Edge, etask: EdgeTask) -> str:
+    """Why the world shows the edge cannot succeed from its start states ("" when it may):
+    its target is empty (:class:`RegionEmptiness`), or no route reaches it through the safe
+    set within the horizon (:func:`can_reach`; with the horizon that would, where one does)."""
+    emptiness = get(b, RegionEmptiness)
+    region = b.graph.target(edge)
+    if emptiness is not None and emptiness.region_empty(region, etask.target):
+        return f"no state satisfies its target {to_text(region)}"
+    if can_reach(b, etask):
+        return ""
+    need = route_need(b, edge, etask.start_states)
+    words = f"no route through the safe set reaches the target within {etask.horizon} steps"
+    if need is not None and np.isfinite(need):
+        n = horizon_for(need, 0)
+        return f"{words}; {n} steps would reach it (train.steps_per_edge: {n})"
+    return words
 
 
 def reused(stored: StoredEdge, algo: str) -> TrainedEdge:
@@ -400,24 +468,73 @@ def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge
         stop=out.stop,
         stop_rule=out.stop_rule,
         retries=before,
+        horizon=out.horizon,
         reused=out.reused,
         reused_env_steps=old.reused_env_steps + out.reused_env_steps,
     )
 
 
+SHARED_RETRIES = 2
+"""Retries 1 and 2 learn on the budget the earlier tries left, at the learner's own noise
+(as before: the shipped runs that needed them stay bit for bit what they were)."""
+RETRY_NOISE = 2.0
+"""A retry k > :data:`SHARED_RETRIES` learns on a whole ``train.episodes_per_edge`` of its
+own, exploring with the learner's ``noise`` times ``RETRY_NOISE**(k - SHARED_RETRIES)``. A
+try that froze (its policy's output saturated on a move the world rejects, in a doorway,
+repeated to the end: no perturbation of the original size changes it) is seldom freed by
+a fresh stream at the same noise; at twice the noise the frozen tries of ``(reach(1, 1)
+ensuring avoid(1, 0))`` succeed (docs/benchmarks.md, "Retries that can succeed")."""
+
+
 def retry_budget(b: Bound, rec: EdgeRecord) -> int:
-    """Training episodes a retry of the edge of ``rec`` may still spend: 0 unless its learner
-    gave up before any training rollout succeeded, with retries (``train.edge_retries``) and
-    at least two iterations of budget left (whatever the learner: its settings say what an
-    iteration spends, :class:`~dirl_cli.algos.base.IterationUnit`)."""
+    """Training episodes a retry of the edge of ``rec`` may spend: 0 unless no estimate
+    rollout succeeded, its learner gave up (or, on a retry, spent the budget the tries
+    share) and retries are left (``train.edge_retries``); the first two retries have the
+    budget the earlier tries left (at least two iterations of it, whatever the learner: its
+    settings say what an iteration spends, :class:`~dirl_cli.algos.base.IterationUnit`),
+    each later one a whole ``train.episodes_per_edge`` of its own."""
     cfg = b.task.train
     per_iter = episodes_per_iteration(b.task.learner)
-    if not per_iter or rec.successes or StopRule.of_record(rec) is not StopRule.GAVE_UP:
+    rule = StopRule.of_record(rec)
+    spent = bool(rec.retries) and rule is StopRule.BUDGET
+    if not per_iter or rec.successes or not (rule is StopRule.GAVE_UP or spent):
         return 0
     if len(rec.retries) >= cfg.edge_retries:
         return 0
+    if len(rec.retries) >= SHARED_RETRIES:  # retry 3, 4, ...: a budget of its own
+        return cfg.episodes_per_edge
     left = cfg.episodes_per_edge - rec.iterations * per_iter
-    return left if left >= 2 * per_iter else 0
+    if left >= 2 * per_iter:
+        return left
+    return cfg.episodes_per_edge if cfg.edge_retries > SHARED_RETRIES else 0
+
+
+def own_budget(attempt: int) -> bool:
+    """Whether try ``attempt`` learns on a budget (and noise) of its own."""
+    return attempt > SHARED_RETRIES
+
+
+def retry_key(key: EdgeKey, attempt: int, episodes: int) -> EdgeKey:
+    """The key of retry ``attempt`` on ``episodes``: its own record (with a budget of its
+    own, its noise scale among its inputs), the first attempt's streams."""
+    from dirl_cli.store import digest
+
+    k = key.retry(attempt, episodes)
+    if not own_budget(attempt):
+        return k
+    inputs = {**k.inputs, "noise_scale": RETRY_NOISE ** (attempt - SHARED_RETRIES)}
+    return EdgeKey(inputs, digest(inputs), k.stream, k.storable)
+
+
+def retry_learner(learner_cfg: Any, attempt: int) -> Any:
+    """The learner settings of try ``attempt``: with a budget of its own, its ``noise``
+    scaled by ``RETRY_NOISE**(attempt - SHARED_RETRIES)`` (settings without one are kept)."""
+    import dataclasses
+
+    noise = getattr(learner_cfg, "noise", None)
+    if not own_budget(attempt) or not isinstance(noise, float) or not dataclasses.is_dataclass(learner_cfg):
+        return learner_cfg
+    return dataclasses.replace(learner_cfg, noise=noise * RETRY_NOISE ** (attempt - SHARED_RETRIES))
 
 
 def episodes_per_iteration(learner_cfg: Any) -> int:

@@ -77,17 +77,24 @@ class TrainConfig:
     violation_penalty: Annotated[float, Range(-1e9, 1e9)] = 0.0
     """Extra reward added once at the step an episode's safety is lost for good. The episode
     then ends and that step's reward is charged for each remaining step, as if the agent
-    stayed there (measured: docs/benchmarks.md, "Safety in the shaped reward")."""
-    edge_retries: Annotated[int, Range(0, 100)] = 2
+    stayed there (measured: more reliable than any one-off penalty; see docs/benchmarks.md)."""
+    edge_retries: Annotated[int, Range(0, 100)] = 3
     """Fresh-seed restarts of an edge whose learner gave up before any training rollout
-    succeeded, each with the budget left, whatever the learner (only while its target is
-    reachable, where the world can tell: its ``Reachability``; rooms: by open doors through
-    its safe set)."""
+    succeeded, whatever the learner (only while its target is reachable, where the world can
+    tell: its ``Reachability``; rooms: by open doors through its safe set): the first two on
+    the budget the earlier tries left, each later one on a budget of its own at twice the
+    previous noise (`dirl_cli/methods/edges.py`, `retry_budget`)."""
     route_reward: bool = True
     """In a world that can shape a route (its ``RouteShaping``; rooms: through the doors and
     around the safe set's boxes, `dirl_cli/envs/rooms/route.py`), shape an edge's reach
     reward along the route where the straight way is blocked; elsewhere it has no effect
     (and is not part of an edge's key)."""
+    route_horizon: bool = False
+    """Where the world knows its routes (its ``RouteLength``; rooms): an edge whose shortest
+    route from its start states needs more than 1.1 x `steps_per_edge` steps at full speed
+    gets 1.3 x the route's steps as its own step limit, recorded per edge (`steps_per_edge`
+    in the run's edge record); other edges keep `steps_per_edge`. On by default in rooms
+    unless the task file sets `steps_per_edge`."""
 
 
 @dataclass

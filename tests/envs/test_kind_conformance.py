@@ -119,6 +119,14 @@ def _check_ability(name: str, impl, bound, tmp_path: Path) -> None:
         assert ok.any(), "the tiny task's target is reachable"
         never = np.asarray(impl.reachable(target, safe, starts, 0))
         assert never.shape == (len(starts),)
+    elif name == "RouteLength":
+        steps = impl.route_steps(target, safe, starts)
+        if steps is not None:  # the tiny task's target has a route, so no reason is given
+            steps = np.asarray(steps, dtype=np.float64)
+            assert steps.shape == (len(starts),) and np.isfinite(steps).any() and (steps >= 0).all()
+            assert impl.why_unreachable(target, safe, starts) == ""
+            way = impl.waypoints(target, safe, starts, bound.task.train.steps_per_edge)
+            assert way is None or all(isinstance(w, str) for w in way)
     elif name == "RegionSampling":
         rng = np.random.default_rng(1)
         drawn = impl.uniform_states(100, rng)

@@ -3,6 +3,7 @@ empty subgoals found before training, and checked split advice."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 
 import numpy as np
@@ -12,6 +13,7 @@ from dirl_cli.core.errors import TrainingError
 from dirl_cli.lifecycle.train import train
 from dirl_cli.methods.edges import stop_reason
 from dirl_cli.run.checkpoint import read_manifest
+from dirl_cli.spec import parse_spec
 from dirl_cli.task.config import load_task
 from dirl_cli.task.regions import empty_regions
 from tests.test_first_hour import run_cli
@@ -27,21 +29,50 @@ def _task(tmp_path, spec, env="rooms9", train_extra=""):
     return load_task(f)
 
 
-def test_an_edge_that_gave_up_is_retried_with_a_fresh_seed_and_the_budget_left(tmp_path):
-    # (2, 0) is 2 doors up: no rollout gets there in the first 6 iterations
-    task = _task(tmp_path, "reach(2, 0)", train_extra=QUICK_GIVEUP)
-    with pytest.raises(TrainingError, match="no path to a final vertex"):  # all 3 runs give up
-        train(task, tmp_path / "run")
+def test_an_edge_that_gave_up_is_retried_first_on_the_budget_left_then_on_its_own(tmp_path):
+    # (2, 0) is 2 doors up: no rollout gets there in the first 2 iterations
+    quick = "ars: {giveup_window: 1, giveup_gain: 1.0e+6, plateau_window: null}"
+    task = _task(tmp_path, "reach(2, 0)", train_extra=quick)
+    with contextlib.suppress(TrainingError):  # whether a late retry passes is not the point:
+        train(task, tmp_path / "run")  # the retries' records are what is checked
     m = read_manifest(tmp_path / "run")
     rec = m.edges["0-1"]
-    assert [r["attempt"] for r in rec.retries] == [0, 1]  # edge_retries: 2
-    assert rec.retries[0]["stop"].startswith("gave up at iteration 6 of 50")
-    assert rec.retries[1]["stop"].startswith("gave up at iteration 6 of 44")  # the rest
+    assert [r["attempt"] for r in rec.retries] == [0, 1, 2]  # edge_retries: 3
+    assert rec.retries[0]["stop"].startswith("gave up at iteration 2 of 50")
+    assert rec.retries[1]["stop"].startswith("gave up at iteration 2 of 48")  # the rest
+    assert rec.retries[2]["stop"].startswith("gave up at iteration 2 of 46")
     rows = [json.loads(x) for x in (tmp_path / "run" / rec.log).read_text().splitlines()]
-    assert [r.get("attempt", 0) for r in rows] == [0] * 6 + [1] * 6 + [2] * len(rows[12:])
-    assert rows[12]["iterations"] == 50 - 12  # the third run has the budget left
+    assert [r.get("attempt", 0) for r in rows] == [0] * 2 + [1] * 2 + [2] * 2 + [3] * len(rows[6:])
+    assert rows[6]["iterations"] == 50  # the third retry has a whole budget of its own
     assert rec.train_env_steps == sum(r["env_steps"] for r in rec.retries) + rows[-1]["env_steps"]
     assert rec.stop
+
+
+def test_a_later_retry_explores_with_a_larger_noise():
+    from dirl_cli.algos.ars import ARSConfig
+    from dirl_cli.methods.edges import RETRY_NOISE, retry_learner
+
+    cfg = ARSConfig(noise=0.05)
+    assert all(retry_learner(cfg, k) is cfg for k in (0, 1, 2))  # the shared budget
+    assert retry_learner(cfg, 3).noise == 0.05 * RETRY_NOISE
+    assert retry_learner(cfg, 4).noise == 0.05 * RETRY_NOISE**2
+    assert retry_learner(cfg, 3).directions == cfg.directions
+
+
+def test_a_first_try_frozen_in_a_doorway_is_saved_by_a_retry(tmp_path):
+    """Seed 1 of the turn inside the avoided room: the first try's policy walks diagonally
+    into the door (1, 0)-(1, 1), proposes a move the world rejects and repeats it to the end
+    (gave up), the first retry gives up too and the second spends the budget left (as
+    before, when the run failed there); the third, at twice the noise on a budget of its
+    own, reaches the target."""
+    f = tmp_path / "t.yaml"
+    f.write_text('env: rooms9\nspec: "(reach(1, 1) ensuring avoid(1, 0))"\nseed: 1\n')
+    m = train(load_task(f), tmp_path / "run")
+    rec = m.edges["0-1"]
+    assert [r["attempt"] for r in rec.retries] == [0, 1, 2]
+    assert [r["stop"].split(" at")[0].split(" (")[0] for r in rec.retries] == [
+        "gave up", "gave up", "used its budget"]
+    assert rec.successes >= 495
 
 
 def test_an_edge_no_route_reaches_is_not_trained(tmp_path):
@@ -128,24 +159,37 @@ def test_split_advice_never_puts_a_subgoal_in_a_forbidden_box(tmp_path, monkeypa
     code, _, err = run_cli(
         ["train", "obst.yaml", "--out", "r", "-q", "--episodes-per-edge", "600"], capsys
     )
-    assert code == 1 and "never succeeded" in err
+    # refused before any training, with the horizon that reaches it (22 route steps x 1.3)
+    assert code == 1 and "cannot succeed" in err and "29 steps would reach it" in err
+    assert not (tmp_path / "r").exists()
     assert "reach(1, 0); reach(2, 0)" not in err  # (1, 0)'s centre box is the obstacle
 
 
-def test_checked_split_picks_a_safe_room_on_a_shortest_route(tmp_path):
-    from dirl_cli.envs.rooms.advice import _checked_split
+def test_split_subgoals_are_safe_rooms_on_the_route_with_every_leg_in_reach(tmp_path):
+    from dirl_cli.envs.rooms.reach import RoomsRoutes, box_points
     from dirl_cli.envs.rooms.sim import RoomsWorld
+    from dirl_cli.methods.edges import edge_ground
     from dirl_cli.task.bind import bind_task
 
     b = bind_task(_task(tmp_path, "reach(0, 2) ensuring avoid(0, 1)", env="rooms16-open"))
-    world = RoomsWorld(b.task.env)
-    edge = b.graph.edges[0]
-    assert _checked_split(world, b, edge, {(0, 0)}, (0, 2)) is None  # the only way is (0, 1)
-    b = bind_task(_task(tmp_path, "reach(2, 2) ensuring avoid(1, 1)", env="rooms16-open"))
-    mid, route = _checked_split(world, b, b.graph.edges[0], {(0, 0)}, (2, 2))
-    assert mid != (1, 1) and mid in route and len(route) == 5
-    lo, hi = world.centre_box(mid)
-    assert np.all(hi > lo)
+    routes, world = RoomsRoutes(RoomsWorld(b.task.env)), RoomsWorld(b.task.env)
+    start = box_points(world, (0, 0))
+    target, safe = edge_ground(b, b.graph.edges[0])
+    assert routes.waypoints(target, safe, start, 21) == []  # round the box: one leg
+    assert routes.waypoints(target, safe, start, 5) is None  # the only room between is avoided
+    # the 6-door way of 9 rooms, (0, 2) -> (2, 2): legs of two doors, through safe rooms
+    b = bind_task(_task(tmp_path, "reach(2, 2) ensuring avoid(1, 0)"))
+    routes, world = RoomsRoutes(RoomsWorld(b.task.env)), RoomsWorld(b.task.env)
+    target, safe = edge_ground(b, b.graph.edges[0])
+    start = box_points(world, (0, 2))
+    way = routes.waypoints(target, safe, start, 21)
+    assert way == ["reach(0, 0)", "reach(1, 1)"]
+    legs = [start, box_points(world, (0, 0)), box_points(world, (1, 1))]
+    from dirl_cli.envs.rooms.predicates import reach
+
+    goals = [reach(parse_spec(w).pred.args, b.task.env) for w in way] + [target]
+    for here, goal in zip(legs, goals, strict=True):
+        assert routes.route_steps(goal, safe, here).max() <= 1.1 * 21
 
 
 def test_a_run_that_finds_a_path_retries_nothing(tmp_path):
@@ -154,6 +198,28 @@ def test_a_run_that_finds_a_path_retries_nothing(tmp_path):
     m = train(task, tmp_path / "run")
     assert m.path == [0, 2]
     assert m.edges["0-1"].stop.startswith("gave up") and m.edges["0-1"].retries == []
+
+
+def test_quiet_failure_says_the_edge_was_retried(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "q.yaml").write_text(
+        'env: rooms9\nspec: reach(2, 0)\ntrain: {episodes_per_edge: 3000, estimate_episodes: 50, '
+        "ars: {giveup_window: 1, giveup_gain: 1.0e+6, plateau_window: null}}\n"
+    )
+    code, _, err = run_cli(["train", "q.yaml", "--out", "r", "-q", "--no-store"], capsys)
+    assert code == 1
+    assert "0-1 (p = 0.000, 0/50; tried 4 times" in err.splitlines()[0]
+
+
+def test_a_doorway_is_named_as_a_doorway():
+    from dirl_cli.envs.rooms.advice import place
+    from dirl_cli.envs.rooms.sim import RoomsWorld
+    from dirl_cli.task.config import load_env_file
+    from tests.test_first_hour import ROOT
+
+    world = RoomsWorld(load_env_file(ROOT / "envs" / "rooms9.yaml"))
+    assert place(world, np.array([14.4, 8.85])) == "the doorway (1, 0)-(1, 1)"
+    assert place(world, np.array([4.0, 4.0])) == "room (0, 0)"
 
 
 def test_every_learner_that_gives_up_is_retried_and_its_rule_recorded(tmp_path, monkeypatch):
@@ -166,14 +232,13 @@ def test_every_learner_that_gives_up_is_retried_and_its_rule_recorded(tmp_path, 
     monkeypatch.setitem(LEARNERS, "quitter", quitter.ENTRY)
     task = _task(tmp_path, "reach(2, 0)", train_extra="algo: quitter, episodes_per_edge: 100, "
                  "estimate_episodes: 10, quitter: {lockstep: 10, patience: 3}")  # fmt: skip
-    try:
-        train(task, tmp_path / "run")
-    except Exception:
-        pass  # the edge fails: the retries are what is checked
+    with contextlib.suppress(TrainingError):  # whether a late retry passes is not the point:
+        train(task, tmp_path / "run")  # the retries' records are what is checked
     rec = read_manifest(tmp_path / "run").edges["0-1"]
-    assert [r["attempt"] for r in rec.retries] == [0, 1]  # edge_retries: 2
+    assert [r["attempt"] for r in rec.retries] == [0, 1, 2]  # edge_retries: 3
     assert rec.retries[0]["stop"] == "gave up at iteration 3 of 10 (no progress towards the target)"
     assert rec.retries[1]["stop"] == "gave up at iteration 3 of 7 (no progress towards the target)"
+    assert rec.retries[2]["stop"] == "gave up at iteration 3 of 4 (no progress towards the target)"
     assert rec.stop_rule == StopRule.GAVE_UP.value and StopRule.of_record(rec) is StopRule.GAVE_UP
 
 

@@ -165,10 +165,14 @@ class RunSaver(TrainCallback):
                 )
             return
         try:
-            if not path.is_file() or path.stat().st_size > MAX_CURVE_BYTES:
-                raise CheckpointError(f"{path}: not a learning curve of at most 64 MiB; {fix}")
-            text = path.read_bytes().decode("utf-8")
-        except (OSError, UnicodeDecodeError) as e:
+            from dirl_cli import safeio
+
+            text = safeio.read_bytes(path, MAX_CURVE_BYTES).decode("utf-8")
+        except OSError as e:
+            raise CheckpointError(
+                f"{path}: not a learning curve of at most 64 MiB ({e.strerror or e}); {fix}"
+            ) from None
+        except UnicodeDecodeError as e:
             raise CheckpointError(f"{path}: unreadable learning curve ({e}); {fix}") from None
         for n, line in enumerate(text.splitlines(keepends=True), 1):
             try:

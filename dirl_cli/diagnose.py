@@ -116,7 +116,10 @@ def _training_best(run_dir: Path, rec: Any) -> float | None:
 
     try:
         log = layout.run_path(run_dir, rec.log)
-        rows = [json.loads(line) for line in log.read_text().splitlines() if line]
+        from dirl_cli import safeio
+
+        text = safeio.read_bytes(log, 64 << 20).decode("utf-8")
+        rows = [json.loads(line) for line in text.splitlines() if line]
     except (OSError, ValueError, CheckpointError):
         return None
     rates = [r["success_rate"] for r in rows if isinstance(r.get("success_rate"), int | float)]

@@ -27,6 +27,14 @@ def sanitize(text: str) -> str:
     return _UNSAFE.sub(_escape, text.replace("\t", " "))
 
 
+def one_line(text: object, limit: int | None = None) -> str:
+    """``text`` (a name, a field read from a run, a store or a task) made safe to print as
+    part of one line: :func:`sanitize`, and line breaks written as ``\\n`` too, so it cannot
+    fake another line of output; cut to ``limit`` characters when given."""
+    out = sanitize(str(text)).replace("\n", "\\n")
+    return out if limit is None or len(out) <= limit else out[: limit - 3] + "..."
+
+
 class DirlError(Exception):
     """Root of every error caused by user input (files, flags, checkpoints). The message is
     sanitised: text quoted from a file cannot reach the terminal raw."""

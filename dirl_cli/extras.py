@@ -5,7 +5,11 @@ ray (``ray``: the Ray sweep backend) and mujoco with gymnasium-robotics (``fetch
 Fetch arm). A command that needs one asks :func:`missing` before it does anything, and
 either refuses in one line (the user asked for that extra's output) or skips the part
 that needs it with a note (plots at the end of ``dirl sweep`` and ``dirl compare``).
-Nothing is imported to find out.
+An extra counts as there only when it imports: :func:`missing` asks ``find_spec`` first
+(nothing is imported for an extra that is not installed), then imports the module, guarded
+and once per process, so an installed extra that is broken (a matplotlib built for another
+numpy) is the same one line as a missing one, naming the import's error, never a traceback
+at the end of a command.
 """
 
 from __future__ import annotations
@@ -23,17 +27,40 @@ EXTRA_OF = {
 """The pip extra that brings each optional module."""
 
 
-def missing(*modules: str) -> list[str]:
-    """The modules of ``modules`` that are not installed (or that an import hook refuses)."""
-    out = []
-    for m in modules:
+_PROBLEM: dict[str, str] = {}
+"""Each module asked about in this process: "" (it imports), or why it is not there."""
+
+
+def problem(module: str) -> str:
+    """"" when ``module`` imports; else "not installed" or "installed but does not import
+    (ERROR)". Found out once per process: ``find_spec``, then a guarded import."""
+    if module not in _PROBLEM:
         try:
-            found = find_spec(m) is not None
+            found = find_spec(module) is not None
         except (ImportError, ValueError):  # a parent package missing, a refusing finder
             found = False
-        if not found:
-            out.append(m)
-    return out
+        why = "" if found else "not installed"
+        if found:
+            import importlib
+
+            try:
+                importlib.import_module(module)
+            except Exception as e:  # noqa: BLE001 - any error of a broken install
+                text = " ".join(str(e).split())[:160]
+                why = f"installed but does not import ({type(e).__name__}: {text})"
+        _PROBLEM[module] = why
+    return _PROBLEM[module]
+
+
+def missing(*modules: str) -> list[str]:
+    """The modules of ``modules`` that are not installed, that an import hook refuses, or
+    that are installed but fail to import (:func:`problem` says which)."""
+    return [m for m in modules if problem(m)]
+
+
+def why_missing(modules: list[str]) -> str:
+    """``matplotlib is not installed`` / ``... is installed but does not import (...)``."""
+    return "; ".join(f"{m} is {problem(m) or 'not installed'}" for m in modules)
 
 
 def install_hint(modules: list[str]) -> str:
@@ -48,4 +75,4 @@ def plots_skipped(what: str = "plots") -> str | None:
     gone = missing("matplotlib")
     if not gone:
         return None
-    return f"{what} skipped: matplotlib is not installed; {install_hint(gone)} draws them"
+    return f"{what} skipped: {why_missing(gone)}; {install_hint(gone)} draws them"

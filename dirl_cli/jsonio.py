@@ -4,6 +4,7 @@ problem as a :class:`~dirl_cli.errors.CheckpointError` with the file's line and 
 
 from __future__ import annotations
 
+import errno
 import json
 import re
 from pathlib import Path
@@ -16,28 +17,40 @@ MAX_JSON_BYTES = 64 * 1024 * 1024
 MAX_JSON_DEPTH = 64
 """Deepest nesting of arrays and objects (a manifest nests at most 6 levels)."""
 
-_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.DOTALL)
-_BRACKET = re.compile(r"[\[\]{}]")
+MAX_JSON_VALUES = 8_000_000
+"""Most arrays, objects and separators (``[``, ``{``, ``,``) in one file: what a parse may
+allocate is bounded by this count, not by the file's size (``[{},{},...]`` of 64 MiB would
+be 21 M dicts, 1.4 GB), counted before anything is parsed (a manifest has a few thousand)."""
+
+_TOKEN = re.compile(r'[\[\]{}"\\]')
 
 
 def _too_deep(text: str, limit: int) -> int | None:
-    """Offset of the first bracket nested deeper than ``limit`` (strings skipped), else None."""
+    """Offset of the first bracket nested deeper than ``limit`` (strings skipped), else None:
+    one pass over the brackets, quotes and backslashes alone (each match is one character,
+    so the pass takes constant memory however long a string is)."""
     depth = 0
-    pos = 0
-    for s in _STRING.finditer(text):
-        depth, hit = _scan(text, pos, s.start(), depth, limit)
-        if hit is not None:
-            return hit
-        pos = s.end()
-    return _scan(text, pos, len(text), depth, limit)[1]
-
-
-def _scan(text: str, lo: int, hi: int, depth: int, limit: int) -> tuple[int, int | None]:
-    for m in _BRACKET.finditer(text, lo, hi):
-        depth += 1 if m.group() in "[{" else -1
-        if depth > limit:
-            return depth, m.start()
-    return depth, None
+    in_string = False
+    skip = -1
+    for m in _TOKEN.finditer(text):
+        i = m.start()
+        if i == skip:  # the character after a backslash
+            continue
+        c = text[i]
+        if in_string:
+            if c == "\\":
+                skip = i + 1
+            elif c == '"':
+                in_string = False
+        elif c == '"':
+            in_string = True
+        elif c in "[{":
+            depth += 1
+            if depth > limit:
+                return i
+        elif c in "]}":
+            depth -= 1
+    return None
 
 
 def _line_col(text: str, offset: int) -> tuple[int, int]:
@@ -45,25 +58,32 @@ def _line_col(text: str, offset: int) -> tuple[int, int]:
     return line, offset - (text.rfind("\n", 0, offset) + 1) + 1
 
 
-def read_json(path: Path, what: str = "manifest") -> Any:
-    """The JSON value in ``path``; a damaged, oversized or too deeply nested file is a
-    :class:`CheckpointError` naming the file and the place."""
+def read_json(path: Path, what: str = "manifest", limit: int = MAX_JSON_BYTES) -> Any:
+    """The JSON value in the regular file ``path``; a damaged, oversized (its size checked
+    before it is read: at most ``limit`` bytes), too deeply nested or too many-valued file
+    is a :class:`CheckpointError` naming the file and the place."""
+    from dirl_cli import safeio
+
     try:
-        with open(path, "rb") as f:
-            raw = f.read(MAX_JSON_BYTES + 1)
+        raw = safeio.read_bytes(path, limit)
     except (OSError, ValueError) as e:
+        if getattr(e, "errno", None) == errno.EFBIG:
+            raise CheckpointError(
+                f"{path}: corrupted {what} (larger than {limit // (1024 * 1024)} MiB)"
+            ) from None
         raise CheckpointError(
             f"{path}: cannot read the {what} ({getattr(e, 'strerror', None) or e})"
         ) from None
-    if len(raw) > MAX_JSON_BYTES:
-        raise CheckpointError(
-            f"{path}: corrupted {what} (larger than {MAX_JSON_BYTES // (1024 * 1024)} MiB)"
-        )
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise CheckpointError(f"{path}: corrupted {what} (not UTF-8 text)") from None
-    deep = _too_deep(text, MAX_JSON_DEPTH)
+    values = text.count("[") + text.count("{") + text.count(",")
+    if values > MAX_JSON_VALUES:
+        raise CheckpointError(
+            f"{path}: corrupted {what} (more than {MAX_JSON_VALUES:,} values and separators)"
+        )
+    deep = _too_deep(text, MAX_JSON_DEPTH) if values > MAX_JSON_DEPTH else None
     if deep is not None:
         line, col = _line_col(text, deep)
         raise CheckpointError(
@@ -73,5 +93,7 @@ def read_json(path: Path, what: str = "manifest") -> Any:
         return json.loads(text)
     except json.JSONDecodeError as e:
         raise CheckpointError(f"{path}:{e.lineno}:{e.colno}: corrupted {what} ({e.msg})") from None
+    except RecursionError:  # unreachable after the depth check; kept as a refusal
+        raise CheckpointError(f"{path}: corrupted {what} (nested too deeply)") from None
     except ValueError as e:  # an integer of more than 4300 digits
         raise CheckpointError(f"{path}: corrupted {what} ({e})") from None

@@ -65,6 +65,8 @@ ENV_VAR = "DIRL_STORE"
 OFF = ("", "off", "none", "no", "0", "false")
 FILES = ("policy.safetensors", "states.npy", "log.jsonl")
 MAX_LOG_BYTES = 64 * 1024 * 1024
+MAX_RECORD_BYTES = 16 * 1024 * 1024
+"""Largest ``record.json`` read (a record is a few kB: its inputs and counts)."""
 STALE_S = 600.0
 """A lock file without fcntl whose holder has not touched it for this long is stale."""
 TEMP_GRACE_S = 3600.0
@@ -287,6 +289,39 @@ def _check_bounds(rpath: Path, data: dict[str, Any], inputs: dict[str, Any]) -> 
         )
 
 
+def _check_header(path: Path, name: str, data: dict[str, Any], sim: Any = None) -> None:
+    """A record file's size and header fit the record (``policy.safetensors``: the tensors
+    of its architecture; ``states.npy``: its reached states, of the world's width where
+    ``sim`` is given; ``log.jsonl``: at most :data:`MAX_LOG_BYTES`), read before its data."""
+    from dirl_cli import safeio
+    from dirl_cli.algos.nets import MLPPolicy
+
+    if name == "log.jsonl":
+        if safeio.file_size(path) > MAX_LOG_BYTES:
+            raise CheckpointError(f"{path}: larger than {MAX_LOG_BYTES >> 20} MiB")
+        return
+    if name == "policy.safetensors":
+        shapes = MLPPolicy.shapes(data.get("architecture"))
+        if shapes is None:
+            raise CheckpointError(f"{path}: the record's `architecture` is not an MLP's")
+        with contextlib.closing(ck._open_data(path, "edge weights")) as f:
+            ck._check_shapes(path, ck.tensor_header(f, path), shapes)
+        return
+    cols = sim.state_dim if sim is not None else None
+    with contextlib.closing(ck._open_data(path, "states")) as f:
+        _npy_fits(f, path, data["reached_states"], cols)
+
+
+def _npy_fits(f: Any, path: Path, rows: int, cols: int | None) -> None:
+    """The ``.npy`` header of ``f`` says rows x cols (the world's width where known)."""
+    shape, _dtype = ck.array_header(f, path)
+    if len(shape) != 2 or shape[0] != rows or (cols is not None and shape[1] != cols):
+        raise CheckpointError(
+            f"{path}: states of shape {shape}, the record says {rows} rows"
+            + (f" of {cols} coordinates" if cols is not None else "")
+        )
+
+
 def _note_stderr(text: str) -> None:
     sys.stderr.write(f"{text}\n")
 
@@ -344,7 +379,11 @@ class EdgeStore:
         if os.path.lexists(d.parent) and not _is_real_dir(d.parent):
             self._say("shard:" + str(d.parent), self._refusal(d.parent))
             return None
-        if not d.exists() and not d.is_symlink():
+        if not os.path.lexists(d):
+            return None
+        if not _is_real_dir(d):  # lstat: a symlink (to itself, elsewhere), a file, a FIFO
+            what = "a symlink" if os.path.islink(d) else "not a folder"
+            self._say(key.key, f"edge store: {d}: {what}, not a record folder; {_FIX}")
             return None
         try:
             rec = self._read(d, key, sim)
@@ -364,14 +403,18 @@ class EdgeStore:
         self._say(key, f"edge store: {why}; {_FIX}")
 
     def _inside(self, path: Path) -> None:
-        root = self.root.resolve()
-        real = path.resolve()
+        try:
+            root, real = self.root.resolve(), path.resolve()
+        except (OSError, RuntimeError):  # a symlink loop
+            raise CheckpointError(f"{path}: a symlink loop; a store record holds only its own files") from None
         if path.is_symlink() or root not in real.parents:
             raise CheckpointError(
                 f"{path}: a symlink (to {real}); a store record holds only its own files"
             )
 
-    def _record(self, d: Path, key: EdgeKey) -> tuple[dict[str, Any], dict[str, Path]]:
+    def _record(
+        self, d: Path, key: EdgeKey, sim: Any = None
+    ) -> tuple[dict[str, Any], dict[str, Path]]:
         """``record.json`` of ``d`` checked (format, its key, its inputs, counts, types) and
         the paths of its files, each a plain file inside the store with its recorded hash."""
         from dirl_cli.jsonio import read_json
@@ -383,7 +426,7 @@ class EdgeStore:
         self._inside(rpath)
         if not _is_regular(rpath):
             raise CheckpointError(f"{rpath}: not a regular file")
-        data = read_json(rpath, "edge record")
+        data = read_json(rpath, "edge record", MAX_RECORD_BYTES)
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             got = data.get("format") if isinstance(data, dict) else None
             raise CheckpointError(f"{rpath}: not an edge record of format {FORMAT} ({got!r})")
@@ -418,10 +461,14 @@ class EdgeStore:
             raise CheckpointError(
                 f"{rpath}: `stop` is not one printable line of at most 200 characters"
             )
-        return data, self._files(d, rpath, data.get("files"))
+        return data, self._files(d, rpath, data.get("files"), data, sim)
 
-    def _files(self, d: Path, rpath: Path, hashes: Any) -> dict[str, Path]:
-        """The record's files, each a regular file inside the store with its recorded hash."""
+    def _files(
+        self, d: Path, rpath: Path, hashes: Any, data: dict[str, Any], sim: Any = None
+    ) -> dict[str, Path]:
+        """The record's files, each a regular file inside the store whose header fits the
+        record (checked first: no data byte of a file that cannot fit is read or hashed)
+        with its recorded hash."""
         if not isinstance(hashes, dict) or sorted(hashes) != sorted(FILES):
             raise CheckpointError(f"{rpath}: `files` must list {', '.join(FILES)}")
         paths = {}
@@ -430,6 +477,7 @@ class EdgeStore:
             if not _is_regular(p):
                 raise CheckpointError(f"{p}: missing, or not a regular file")
             self._inside(p)
+            _check_header(p, name, data, sim)
             if ck.sha256(p) != hashes[name]:
                 raise CheckpointError(
                     f"{p}: checksum does not match its record (the file was changed or truncated)"
@@ -442,10 +490,10 @@ class EdgeStore:
         from dirl_cli.integrity import check_policy, check_states
         from dirl_cli.tensorcheck import check_tensors
 
-        data, paths = self._record(d, key)
+        data, paths = self._record(d, key, sim)
         arch, wall, stop = data["architecture"], data["wall_s"], data["stop"]
         wpath = paths["policy.safetensors"]
-        tensors = check_tensors(wpath, ck.load_tensors(wpath))
+        tensors = check_tensors(wpath, ck.load_tensors(wpath, shapes=MLPPolicy.shapes(arch)))
         try:
             policy = MLPPolicy.from_state(tensors, arch)
         except (KeyError, ValueError, TypeError, IndexError) as e:
@@ -459,7 +507,8 @@ class EdgeStore:
         fake = SimpleNamespace(
             key=d.name[:12], reached_states=data["reached_states"], successes=data["successes"]
         )
-        states = check_states(spath, ck.load_array(spath), fake, sim)  # type: ignore[arg-type]
+        cols = sim.state_dim if sim is not None else None
+        states = check_states(spath, ck.load_array(spath, None, data["reached_states"], cols), fake, sim)  # type: ignore[arg-type]
         if len(states) != data["reached_states"]:
             raise CheckpointError(
                 f"{spath}: {len(states)} rows, the record says {data['reached_states']}"
@@ -602,8 +651,9 @@ class EdgeStore:
             return
         try:
             shard = self._shard(key)
-            if os.path.lexists(path) and not _is_regular(path):  # a symlink, folder, FIFO
-                self._say("lockfix:" + key, f"edge store: {path}: not a regular file; replaced")
+            odd = _odd_lock(path)
+            if odd:  # a symlink, folder, FIFO, or a hard link to a file elsewhere
+                self._say("lockfix:" + key, f"edge store: {path}: {odd}; replaced")
                 old = shard / f".old-{key}-{os.getpid()}-{time.monotonic_ns()}"
                 os.rename(path, old)
                 _remove(old)
@@ -669,7 +719,9 @@ class EdgeStore:
             if len(shard.name) != 2 or shard.is_symlink() or not shard.is_dir():
                 continue
             for d in sorted(shard.iterdir()):
-                if len(d.name) == 64 and not d.name.startswith(".") and d.is_dir():
+                if len(d.name) == 64 and not d.name.startswith(".") and (
+                    _is_real_dir(d) or d.is_symlink()  # a linked record: listed as damaged
+                ):
                     yield d
 
     def leftovers(self) -> Iterator[Path]:
@@ -685,10 +737,12 @@ class EdgeStore:
 
 
 def _read_log(path: Path) -> list[dict[str, Any]]:
-    if path.stat().st_size > MAX_LOG_BYTES:
+    from dirl_cli import safeio
+
+    if safeio.file_size(path) > MAX_LOG_BYTES:
         raise CheckpointError(f"{path}: larger than {MAX_LOG_BYTES >> 20} MiB")
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = safeio.read_bytes(path, MAX_LOG_BYTES).decode("utf-8")
     except UnicodeDecodeError:
         raise CheckpointError(f"{path}: not UTF-8 text") from None
     rows = []
@@ -711,6 +765,21 @@ def _remove(path: Path) -> None:
             path.unlink()
 
 
+def _odd_lock(path: Path) -> str:
+    """Why the lock entry ``path`` is not a lock file dirl may write ("" when it is, or is
+    absent): not a regular file, or a file with another name (a hard link), which is
+    removed (its other name's file is left as it is) rather than written."""
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return ""
+    if not stat.S_ISREG(st.st_mode):
+        return "not a regular file"
+    if st.st_nlink != 1:
+        return f"a hard link ({st.st_nlink} names for one file), never written"
+    return ""
+
+
 def _holder(fd: int) -> int | None:
     """The pid a lock file's holder wrote into it (None: unreadable)."""
     try:
@@ -723,10 +792,10 @@ def _holder(fd: int) -> int | None:
 def _flock(path: Path, waiting: Callable[[int | None], None] | None = None) -> Callable[[], None]:
     """An exclusive flock on ``path`` (waits for the holder); the file may have been removed
     by `dirl store gc` between open and lock, so the lock counts only on the file still there."""
+    from dirl_cli import safeio
+
     while True:
-        fd = os.open(
-            path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666 & ~ck._umask()
-        )
+        fd = safeio.open_lock(path, 0o666 & ~ck._umask())
         try:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -743,8 +812,11 @@ def _flock(path: Path, waiting: Callable[[int | None], None] | None = None) -> C
             os.close(fd)
             raise
         if same:
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            try:
+                safeio.write_pid(fd, path)
+            except BaseException:
+                os.close(fd)
+                raise
             return lambda: os.close(fd)
         os.close(fd)
 
@@ -800,7 +872,7 @@ def _try_flock(path: Path) -> Iterator[bool | None]:
     """The lock file ``path`` taken without waiting and without following a link: True while
     held here, False when another process holds it, None when it cannot be opened."""
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
     except OSError:
         yield None
         return
@@ -809,6 +881,9 @@ def _try_flock(path: Path) -> Iterator[bool | None]:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             yield False
+            return
+        except OSError:
+            yield None
             return
         yield True
     finally:
@@ -881,7 +956,7 @@ def _quick_check(d: Path) -> tuple[dict[str, Any] | None, str]:
             return None, "a symlink"
         if not _is_regular(d / "record.json"):
             return None, "record.json is missing or not a regular file"
-        data = read_json(d / "record.json", "edge record")
+        data = read_json(d / "record.json", "edge record", MAX_RECORD_BYTES)
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             return None, "not an edge record"
         inputs = data.get("inputs")
@@ -921,6 +996,8 @@ class Cleaned:
     temporary: list[Path] = field(default_factory=list)
     locks: list[Path] = field(default_factory=list)
     bytes: int = 0
+    kept: list[tuple[Path, str]] = field(default_factory=list)
+    """What could not be removed (a read-only or immutable store), and why."""
 
 
 def collect(store: EdgeStore, older_than_s: float | None, dry_run: bool = False) -> Cleaned:
@@ -962,7 +1039,21 @@ def collect(store: EdgeStore, older_than_s: float | None, dry_run: bool = False)
     for p in out.temporary:
         _remove(p)
     out.locks = _remove_free_locks(store)
+    for group in (out.records, out.damaged, out.temporary, out.locks):
+        for p in list(group):
+            if os.path.lexists(p):  # rmtree and unlink failed quietly: say so, not "removed"
+                group.remove(p)
+                out.kept.append((p, _why_kept(p)))
+                out.bytes -= dir_size(p) if group is not out.locks else 0
     return out
+
+
+def _why_kept(path: Path) -> str:
+    """Why ``path`` could not be removed, in words (its folder's write permission)."""
+    parent = path.parent if not _is_real_dir(path) else path
+    if not os.access(path.parent, os.W_OK) or not os.access(parent, os.W_OK):
+        return "permission denied: the store is read-only"
+    return "it could not be removed (an immutable file or a busy folder)"
 
 
 def _remove_free_locks(store: EdgeStore) -> list[Path]:

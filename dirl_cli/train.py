@@ -205,8 +205,11 @@ def _remove_if_only_lock(run_dir: Path) -> None:
 
 
 def _verify_complete(task: TaskConfig, run_dir: Path, manifest: RunManifest) -> None:
-    """Every saved file of a complete run checks out (a resume of it is a no-op)."""
-    RunSaver(run_dir, method_entry(manifest.method).folders).check_paths()
+    """Every saved file of a complete run checks out, its learning curve too (a resume of
+    it is a no-op)."""
+    saver = RunSaver(run_dir, method_entry(manifest.method).folders)
+    saver.check_paths()
+    saver.check_curve(manifest.curve_rows)
     bound = bind_task(task)
     try:
         verify_saved(run_dir, manifest, bound, get_method(manifest.method))

@@ -116,9 +116,13 @@ class Located:
 
 def read_text_bounded(path: Path, what: str = "YAML file", limit: int = MAX_BYTES) -> str:
     """A UTF-8 text file of at most ``limit`` bytes, or a :class:`ConfigError` saying why not."""
+    from dirl_cli import safeio
+
     try:
-        with open(path, "rb") as f:
+        with safeio.opened(path) as f:  # a FIFO or device: refused, never a hang
             raw = f.read(limit + 1)
+    except safeio.NotRegular as e:
+        raise ConfigError(f"{e.strerror}, expected a {what}", path=path) from None
     except FileNotFoundError:
         raise ConfigError("file not found", path=path) from None
     except IsADirectoryError:

@@ -113,3 +113,29 @@ def test_without_mujoco_a_fetch_task_is_refused_in_one_line(tmp_path):
     assert not (tmp_path / "run").exists()
     p = run_without(tmp_path, blocked, "show", "fetch", "--plot", tmp_path / "f.png")
     assert "Traceback" not in p.stderr and p.returncode in (0, 1), p.stderr
+
+
+def test_an_installed_but_broken_extra_is_one_line_not_a_traceback(tmp_path, task):
+    """matplotlib found (find_spec) but failing to import, as one built for another numpy:
+    `dirl compare` skips its plots naming the import's error, `--plot` refuses in one line."""
+    broken = tmp_path / "broken" / "matplotlib"
+    broken.mkdir(parents=True)
+    (broken / "__init__.py").write_text(
+        'raise ImportError("numpy.core.multiarray failed to import")\n'
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(broken.parent), str(ROOT)])}
+
+    def run(*args) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [sys.executable, "-m", "dirl_cli", *map(str, args)],
+            capture_output=True, text=True, cwd=tmp_path, env=env, timeout=300,
+        )  # fmt: skip
+
+    cmp = tmp_path / "cmp"
+    common = ["--seeds", "0", "--backend", "serial", "--eval-episodes", "5"]
+    p = run("compare", task, "--methods", "dirl", *common, "--out", cmp)
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
+    assert "plots skipped: matplotlib is installed but does not import (ImportError:" in p.stderr
+    assert (cmp / "curves.csv").is_file() and not list(cmp.glob("*.png"))
+    p = run("compare", "--plot", "--out", cmp)
+    assert refused_in_one_line(p, "plot") and "does not import" in p.stderr, p.stderr

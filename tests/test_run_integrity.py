@@ -462,3 +462,77 @@ def test_sigkill_then_resume_is_the_uninterrupted_run(tiny, tmp_path, capsys):
     p.send_signal(signal.SIGKILL)
     p.communicate(timeout=60)
     assert (d / "manifest.json").read_bytes() == before  # still complete, not "running"
+
+
+# ------------------------------------------------------------------ links and special files
+
+
+def _resume_in_a_subprocess(d: Path) -> subprocess.CompletedProcess:
+    """`dirl train --resume` in its own process, so that a hang fails the test at 60 s."""
+    return subprocess.run(
+        [sys.executable, "-m", "dirl_cli", "train", "--resume", str(d), "--quiet"],
+        capture_output=True, text=True, cwd=ROOT, timeout=60,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("how", ["hard link", "fifo", "self link"])
+def test_an_interrupted_runs_odd_lock_is_refused_and_nothing_outside_changes(
+    tmp_path, capsys, how
+):
+    """The run's `lock` is written (the holder's pid): a hard link to a file elsewhere is
+    refused, never truncated; a FIFO or a link to itself is refused, never a hang."""
+    d = _interrupted(tmp_path, RM_TASK)
+    outside = tmp_path / "precious.txt"
+    outside.write_text("keep me\n")
+    (d / "lock").unlink(missing_ok=True)
+    if how == "hard link":
+        os.link(outside, d / "lock")
+    elif how == "fifo":
+        os.mkfifo(d / "lock")
+    else:
+        (d / "lock").symlink_to("lock")
+    proc = _resume_in_a_subprocess(d)
+    assert proc.returncode == 1 and proc.stderr.startswith("error: "), proc.stderr
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert outside.read_text() == "keep me\n"
+    for command in ("eval", "graph"):  # the commands that only probe the lock
+        code, _, err = cli(capsys, *[a.format(run=d) for a in COMMANDS[command]])
+        assert "Traceback" not in err and outside.read_text() == "keep me\n"
+
+
+SPECTRL_TASK = TASK.replace(
+    "train:\n", "train:\n  method: spectrl\n  spectrl: {iterations: 4, eval_every: 2, eval_episodes: 10, directions: 4, top: 2}\n"
+)
+
+
+@pytest.mark.parametrize("text", [RM_TASK, SPECTRL_TASK], ids=["qrm", "spectrl"])
+def test_resume_of_a_complete_run_with_a_fifo_curve_is_refused_not_a_hang(tmp_path, text):
+    (tmp_path / "task.yaml").write_text(text)
+    d = tmp_path / "run"
+    train(load_task(tmp_path / "task.yaml"), d)
+    (d / "curve.jsonl").unlink()
+    os.mkfifo(d / "curve.jsonl")
+    proc = _resume_in_a_subprocess(d)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    assert proc.returncode == 1 and proc.stderr.startswith("error: "), proc.stderr
+    assert "curve.jsonl" in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+
+
+# ------------------------------------------------------------------ text to the terminal
+
+HOSTILE_NAME = "tiny\x1b[2J\x1b[31m\r\nsuccess 1.000 [95% CI 1.000, 1.000]\x07\u202etxt.exe"
+
+
+@pytest.mark.parametrize("command", ["eval", "export"])
+def test_a_runs_name_reaches_the_terminal_sanitized(copy, capsys, command):
+    """`dirl eval` (text) and `dirl export` print the manifest's `name`: escapes, CR/LF, BEL
+    and U+202E are written as escapes, so no line of output can be faked."""
+    d = copy()
+    save_manifest(d, {**manifest(d), "name": HOSTILE_NAME})
+    code, out, err = cli(capsys, *[a.format(run=d) for a in COMMANDS[command]])
+    assert code == 0, err
+    for bad in ("\x1b", "\x07", "\r", "\u202e"):
+        assert bad not in out and bad not in err, (bad, out)
+    first = out.splitlines()[0]
+    assert first.startswith("tiny\\x1b[2J") and "\\nsuccess 1.000" in first, first
+    assert sum(line.lstrip().startswith("success") for line in out.splitlines()) == 0

@@ -314,6 +314,37 @@ def _forged(d: Path, outside: Path) -> None:
     (d / "record.json").write_text(json.dumps(mine))
 
 
+def _self_symlink(d: Path, outside: Path) -> None:
+    """A record folder that is a symlink to itself (every resolve of it loops)."""
+    shutil.rmtree(d)
+    d.symlink_to(d.name)
+
+
+def _huge_record(d: Path, outside: Path) -> None:
+    """A 30 MB string in record.json: refused by the file's size, before it is read."""
+    rec = json.loads((d / "record.json").read_text())
+    rec["about"]["world"] = "x" * (30 << 20)
+    (d / "record.json").write_text(json.dumps(rec))
+
+
+def _huge_policy(d: Path, outside: Path) -> None:
+    """policy.safetensors grown to 3 GiB (sparse): refused by its size, never hashed."""
+    with open(d / "policy.safetensors", "r+b") as f:
+        f.truncate(3 << 30)
+
+
+def _many_states(d: Path, outside: Path) -> None:
+    """states.npy whose header says 10^8 rows (1.6 GB, sparse), rehashed as if consistent:
+    its header is checked against the record's row count before a byte of data is read."""
+    import numpy as np
+
+    p = d / "states.npy"
+    header = {"descr": "<f8", "fortran_order": False, "shape": (10**8, 2)}
+    with open(p, "wb") as f:
+        np.lib.format.write_array_header_1_0(f, header)
+        f.truncate(f.tell() + 16 * 10**8)
+
+
 def _edit_record(**change):
     def edit(d: Path, outside: Path) -> None:
         rec = json.loads((d / "record.json").read_text())
@@ -338,6 +369,10 @@ DAMAGE = {
     "foreign": _foreign,
     "symlink-file": _symlink_out,
     "symlink-dir": _dir_symlink,
+    "self-symlink-dir": _self_symlink,
+    "huge-record-json": _huge_record,
+    "huge-policy": _huge_policy,
+    "many-states": _many_states,
     "deep-json": _garbage_json,
 }
 
@@ -430,6 +465,67 @@ def test_a_fifo_in_a_record_is_refused_never_read(where, tmp_path, trained_store
         if cmd == "ls":
             assert f"{d.name[:12]}  damaged" in proc.stdout
     assert not os.path.lexists(d)  # gc removed the damaged record
+
+
+@pytest.mark.parametrize("kind", ["huge-policy", "many-states", "huge-record-json"])
+def test_oversized_record_files_are_refused_before_they_are_read(
+    kind, tmp_path, trained_store, monkeypatch
+):
+    """Sizes and headers before content: the refusal reads no data byte of the oversized
+    file (never hashed, never loaded) and stays far below 1 GiB."""
+    import tracemalloc
+
+    from dirl_cli import checkpoint as ck
+
+    shutil.copytree(trained_store / "store", tmp_path / "store", symlinks=True)
+    store = EdgeStore(tmp_path / "store")
+    said = warnings_of(store)
+    d = sorted(store.records())[0]
+    DAMAGE[kind](d, tmp_path)
+    big = {"huge-policy": "policy.safetensors", "many-states": "states.npy"}.get(kind)
+    touched: list[str] = []
+    real_sha = ck.sha256
+    monkeypatch.setattr(ck, "sha256", lambda p: touched.append(Path(p).name) or real_sha(p))
+    tracemalloc.start()
+    t0 = time.monotonic()
+    got = store.get(_KEYS[d.name], None)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert got is None and len(said) == 1 and "\n" not in said[0], said
+    assert big not in touched and time.monotonic() - t0 < 10
+    assert peak < 64 << 20, peak
+
+
+def test_a_hard_linked_lock_is_never_written(tmp_path, trained_store):
+    """A `<key>.lock` hard-linked to a file elsewhere: the link is replaced by a lock of its
+    own (one warning); the other file keeps its content."""
+    shutil.copytree(trained_store / "store", tmp_path / "store", symlinks=True)
+    store = EdgeStore(tmp_path / "store")
+    said = warnings_of(store)
+    d = sorted(store.records())[0]
+    outside = tmp_path / "precious.txt"
+    outside.write_text("keep me\n")
+    lock = store.lock_path(d.name)
+    lock.unlink(missing_ok=True)
+    os.link(outside, lock)
+    with store.lock(d.name):
+        assert store_mod.lock_is_held(lock) and os.stat(lock).st_nlink == 1
+    assert outside.read_text() == "keep me\n"
+    assert len(said) == 1 and "hard link" in said[0] and "replaced" in said[0], said
+    m = train(tiny(SPECS / "rooms9" / "phi2.yaml"), tmp_path / "run", store=store)
+    assert m.status == "complete" and outside.read_text() == "keep me\n"
+
+
+def test_a_self_linked_record_folder_is_listed_damaged_and_gc_removes_it(
+    tmp_path, trained_store, capsys
+):
+    shutil.copytree(trained_store / "store", tmp_path / "store", symlinks=True)
+    d = sorted(EdgeStore(tmp_path / "store").records())[0]
+    _self_symlink(d, tmp_path)
+    code, out, err = cli(capsys, "store", "ls", "--store", tmp_path / "store")
+    assert code == 0 and f"{d.name[:12]}  damaged" in out, (out, err)
+    code, out, err = cli(capsys, "store", "gc", "--store", tmp_path / "store")
+    assert code == 0 and not os.path.lexists(d), (out, err)
 
 
 def test_a_fifo_marker_is_one_error_line(tmp_path, capsys):

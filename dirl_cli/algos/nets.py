@@ -101,6 +101,23 @@ class MLPPolicy:
             tensors[f"layers.{i}.bias"] = np.asarray(b, dtype=np.float64)
         return tensors, self.architecture()
 
+    @staticmethod
+    def shapes(arch: Any) -> dict[str, tuple[int, ...]] | None:
+        """The name and shape of every tensor :meth:`to_state` writes for ``arch`` (None for
+        an architecture that is not one: :meth:`from_state` says why)."""
+        try:
+            dims = [int(arch["obs_dim"]), *map(int, arch["hidden"]), int(arch["act_dim"])]
+        except (KeyError, TypeError, ValueError):
+            return None
+        if len(dims) > 64 or not all(0 < d <= 1 << 20 for d in dims):
+            return None
+        out = {"obs_mean": (dims[0],), "obs_std": (dims[0],)}
+        out |= {"act_low": (dims[-1],), "act_high": (dims[-1],)}
+        for i in range(len(dims) - 1):
+            out[f"layers.{i}.weight"] = (dims[i + 1], dims[i])
+            out[f"layers.{i}.bias"] = (dims[i + 1],)
+        return out
+
     @classmethod
     def from_state(cls, tensors: dict[str, Any], arch: dict[str, Any]) -> MLPPolicy:
         """Rebuild from :meth:`to_state` output; raises ``KeyError``/``ValueError`` if malformed."""

@@ -11,8 +11,22 @@ from rich.console import Console
 from dirl_cli.errors import DirlError, UsageError
 
 # markup off: user text (task names, predicates, paths) is printed as it is
-console = Console(soft_wrap=True, markup=False, highlight=False)
-err_console = Console(stderr=True, soft_wrap=True, markup=False, highlight=False)
+
+
+class SafeConsole(Console):
+    """A console that writes no text raw: every string it renders (a printed line, a table
+    cell) goes through :func:`dirl_cli.errors.sanitize` first, so text read from a run, a
+    store or a task (ANSI escapes, CR, BEL, bidirectional overrides) cannot drive the
+    terminal in any command. Fields printed inside one line use ``errors.one_line`` too."""
+
+    def render_str(self, text: str, **kwargs):  # type: ignore[override]
+        from dirl_cli.errors import sanitize
+
+        return super().render_str(sanitize(text), **kwargs)
+
+
+console = SafeConsole(soft_wrap=True, markup=False, highlight=False)
+err_console = SafeConsole(stderr=True, soft_wrap=True, markup=False, highlight=False)
 
 
 TrustCode = Annotated[
@@ -70,13 +84,13 @@ def write_output(text: str, out: Path | None) -> None:
 
 def need_extra(module: str, extra: str, what: str) -> None:
     """A one-line error naming the pip extra when an optional dependency is missing."""
-    from dirl_cli.extras import missing
+    from dirl_cli.extras import missing, problem
 
     if missing(module):
-        raise DirlError(
-            f"{what} needs {module}, which the core install leaves out: "
-            f'pip install "dirl[{extra}]"'
+        why = "which the core install leaves out" if problem(module) == "not installed" else (
+            f"which is {problem(module)}"
         )
+        raise DirlError(f'{what} needs {module}, {why}: pip install "dirl[{extra}]"')
 
 
 StoreDir = Annotated[

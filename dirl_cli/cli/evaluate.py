@@ -40,8 +40,10 @@ def _print_summary(name: str, data: dict) -> None:
     lo, hi = data["ci95"]
     from rich.markup import escape
 
+    from dirl_cli.errors import one_line
+
     console.print(
-        f"[bold]{escape(str(name))}[/]: success {data['success_rate']:.3f} "
+        f"[bold]{escape(one_line(name, 200))}[/]: success {data['success_rate']:.3f} "
         f"[95% CI {lo:.3f}, {hi:.3f}] ({data['successes']}/{data['episodes']} rollouts, "
         f"horizon {data['horizon']}, judged by the spec's monitor)",
         markup=True,
@@ -64,8 +66,8 @@ def _print_summary(name: str, data: dict) -> None:
             else f"{pe['rate']:.3f} [{pe['ci95'][0]:.3f}, {pe['ci95'][1]:.3f}]"
         )
         t.add_row(
-            pe["edge"],
-            pe["target"],
+            one_line(pe["edge"], 200),
+            one_line(pe["target"], 200),
             f"{pe['completed']}/{pe['started']}",
             rate,
             f"{pe['train_estimate']:.3f}",

@@ -42,14 +42,19 @@ def register(app: typer.Typer) -> None:
         out_dir, manifest = export_run(
             run_dir, fmt, out, dtype=dtype, verify=verify, trust_code=trust_code
         )
-        files = sorted(p.name for p in out_dir.iterdir() if p.is_file())
         from rich.markup import escape
+
+        from dirl_cli.errors import one_line
+
+        files = sorted(one_line(p.name) for p in out_dir.iterdir() if p.is_file())
+
+        name = one_line(manifest["name"], 200)
 
         if "stages" not in manifest:  # a stateless policy (TLTL): one network
             v = manifest.get("verified")
             console.print(
-                f"{manifest['name']}: {fmt} export of the {manifest['method']} policy in "
-                f"{out_dir}"
+                f"{name}: {fmt} export of the {one_line(manifest['method'], 40)} policy in "
+                f"{one_line(out_dir)}"
                 + (f"; checked on {v['observations']:,} observations, max action error "
                    f"{v['max_action_error']:.2e}" if v else ""),
                 markup=False,
@@ -59,17 +64,18 @@ def register(app: typer.Typer) -> None:
             return
 
         console.print(
-            f"[bold]{escape(str(manifest['name']))}[/]: {fmt} export of path "
+            f"[bold]{escape(name)}[/]: {fmt} export of path "
             + " -> ".join(f"u{u}" for u in manifest["path"])
-            + f" in {escape(str(out_dir))}",
+            + f" in {escape(one_line(out_dir))}",
             markup=True,
         )
         for line in stage_summary(manifest["stages"]):
-            console.print(f"  {line}", markup=False, highlight=False)
+            console.print(f"  {one_line(line)}", markup=False, highlight=False)
         for st in manifest["stages"]:
             if st.get("target_unsupported"):
                 console.print(
-                    f"  note: stage {st['stage']} has no target model: {st['target_unsupported']}",
+                    f"  note: stage {st['stage']} has no target model: "
+                    + one_line(st["target_unsupported"], 300),
                     markup=False,
                     highlight=False,
                 )

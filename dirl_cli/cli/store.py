@@ -152,7 +152,10 @@ def gc_cmd(
         f"record{'' if len(out.records) + len(out.damaged) == 1 else 's'}, "
         f"{len(out.temporary)} temporary folder{'' if len(out.temporary) == 1 else 's'}, "
         f"{len(out.locks)} stale lock{'' if len(out.locks) == 1 else 's'} ({_size(out.bytes)})"
+        + (f"; could not remove {len(out.kept)}: {out.kept[0][1]}" if out.kept else "")
     )
+    for p, why in out.kept[:20]:
+        _say(f"kept {p} ({why})")
 
 
 def register(app: typer.Typer) -> None:

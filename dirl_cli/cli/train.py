@@ -384,12 +384,12 @@ def _check_regions(task) -> None:
 def _last_curve_point(run_dir) -> str:
     import json
 
-    from dirl_cli import layout
+    from dirl_cli import layout, safeio
     from dirl_cli.errors import CheckpointError
 
     try:
         curve = layout.run_path(Path(run_dir), layout.CURVE)
-        lines = curve.read_text(encoding="utf-8").splitlines()
+        lines = safeio.read_bytes(curve, 64 << 20).decode("utf-8").splitlines()
         row = json.loads(lines[-1])
         return f"last curve point: success {row['success']:.3f} on {row['episodes']} rollouts"
     except (OSError, ValueError, IndexError, KeyError, TypeError, CheckpointError):

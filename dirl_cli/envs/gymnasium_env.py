@@ -203,7 +203,25 @@ def env_factory(defn: GymnasiumEnvDef) -> Callable[[], Any]:
         hint = yw.registered_hint(env_id) or did_you_mean(env_id, list(gym.envs.registry))
         raise _Problem("env_id", f"`{env_id}` is not a registered gymnasium id{hint}")
     spec = dataclasses.replace(gym.spec(env_id), max_episode_steps=None)
-    return lambda: gym.make(spec, disable_env_checker=True, **kwargs)
+    return lambda: _in_private_tmp(lambda: gym.make(spec, disable_env_checker=True, **kwargs))
+
+
+def _in_private_tmp(make: Callable[[], Any]) -> Any:
+    """``make()`` with Python's temporary folder a private one, removed after: an env that
+    writes its model file there (gymnasium-robotics' mazes write ``ant_maze<time>.xml`` into
+    ``$TMPDIR`` and never remove it; MuJoCo has read it by the time the env exists) leaves
+    nothing behind."""
+    import shutil
+    import tempfile
+
+    old = tempfile.tempdir
+    private = tempfile.mkdtemp(prefix="dirl-make-")
+    tempfile.tempdir = private
+    try:
+        return make()
+    finally:
+        tempfile.tempdir = old
+        shutil.rmtree(private, ignore_errors=True)
 
 
 def time_limit(defn: GymnasiumEnvDef) -> int | None:

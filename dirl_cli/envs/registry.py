@@ -94,12 +94,15 @@ def require_extra(kind: str) -> None:
         return
     name, modules, why = extra
     from dirl_cli.extras import missing as not_installed
+    from dirl_cli.extras import problem
 
     missing = not_installed(*modules)
     if missing:
         names = " and ".join(m.replace("_", "-") for m in missing)
+        broken = [problem(m) for m in missing if problem(m) != "not installed"]
+        state = f"{'is' if len(missing) == 1 else 'are'} {broken[0]}" if broken else "not installed"
         raise DirlError(
-            f"{why}: {names} not installed; install the extra with: pip install \"dirl[{name}]\""
+            f"{why}: {names} {state}; install the extra with: pip install \"dirl[{name}]\""
         )
 
 

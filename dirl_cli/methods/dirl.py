@@ -98,7 +98,9 @@ def read_log(run_dir: Path, rec: EdgeRecord) -> list[dict[str, Any]]:
     """An edge's saved per-iteration log rows."""
     import json
 
-    text = (run_dir / rec.log).read_text()
+    from dirl_cli import safeio
+
+    text = safeio.read_bytes(run_dir / rec.log, 64 << 20).decode("utf-8")
     return [json.loads(line) for line in text.splitlines() if line]
 
 

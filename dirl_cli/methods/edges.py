@@ -190,7 +190,8 @@ def load_edge_policy(run_dir: Path, rec: EdgeRecord, sim=None):
     from dirl_cli.algos.nets import MLPPolicy
 
     path = ck.run_file(run_dir, rec.weights)
-    tensors = check_tensors(path, ck.load_tensors(path, rec.weights_sha256))
+    shapes = MLPPolicy.shapes(rec.architecture) if path.suffix != ".pt" else None
+    tensors = check_tensors(path, ck.load_tensors(path, rec.weights_sha256, shapes))
     try:
         policy = MLPPolicy.from_state(tensors, rec.architecture)
     except (KeyError, ValueError, TypeError, IndexError) as e:
@@ -210,7 +211,9 @@ def load_edge_policy(run_dir: Path, rec: EdgeRecord, sim=None):
 def load_edge_states(run_dir: Path, rec: EdgeRecord, sim) -> np.ndarray:
     """The saved reached states of one edge, checked (shape, dtype, finite, in the world)."""
     path = ck.run_file(run_dir, rec.states)
-    return check_states(path, ck.load_array(path, rec.states_sha256), rec, sim)
+    rows = rec.reached_states or None  # runs written before the count: checked below
+    cols = sim.state_dim if sim is not None else None
+    return check_states(path, ck.load_array(path, rec.states_sha256, rows, cols), rec, sim)
 
 
 @dataclass

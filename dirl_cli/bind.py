@@ -114,6 +114,9 @@ def load_run_task(run_dir: Path, record: RunManifest, *, trust_code: bool = Fals
     except DirlError as e:
         raise CheckpointError(f"{run_dir}: the saved env.yaml does not load: {e}") from None
     integrity.require_trust(env, epath, trust_code)
+    from dirl_cli import worldfiles
+
+    worldfiles.require_inside(env, run_dir, trust_code, epath)  # before any file is opened
     integrity.check_hashes(run_dir, record)
     try:
         task = load_task(tpath)
@@ -123,6 +126,7 @@ def load_run_task(run_dir: Path, record: RunManifest, *, trust_code: bool = Fals
     if name != task.env.name:  # a run whose env.yaml was copied without its name
         task = dataclasses.replace(task, env=dataclasses.replace(task.env, name=name))
     integrity.check_task_matches(run_dir, record, task)
+    worldfiles.check_unchanged(record.world_files, task.env, epath)
     if record.graph != task_graph(task).to_json():
         raise CheckpointError(
             f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged"

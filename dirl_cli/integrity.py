@@ -98,8 +98,18 @@ def _names_code(env: EnvDef) -> list[tuple[str, str]]:
 
 
 def code_modules(env: EnvDef) -> list[str]:
-    """The Python modules ``env`` names (a factory's, a plugin's, a predicates module)."""
-    return sorted({text.partition(":")[0] for _, text in _names_code(env) if text})
+    """The Python modules ``env`` names (a factory's, a plugin's, a predicates module, a
+    ``module:attr`` in its kwargs)."""
+    named = [text for _, text in _names_code(env)] + [t for _, t in _kwarg_code(env)]
+    return sorted({text.partition(":")[0] for text in named if text})
+
+
+def _kwarg_code(env: EnvDef) -> list[tuple[str, str]]:
+    """kwargs strings naming code (``GymV26Environment-v0``'s ``env_id: "mod:X-v0"``: its
+    entry point imports ``mod``), as (field, string)."""
+    from dirl_cli.worldfiles import module_refs
+
+    return module_refs(env)
 
 
 def code_it_runs(env: EnvDef) -> str | None:
@@ -111,7 +121,7 @@ def code_it_runs(env: EnvDef) -> str | None:
         # registered id or PLUGIN:Name-vN imports no module the file names
         rest = [
             (k, v) for k, v in _names_code(env) if k not in ("env_id", "predicates", "wrappers")
-        ]
+        ] + _kwarg_code(env)
         if not names_code(env) and not rest:
             return None
         env_id = str(env.env_id)

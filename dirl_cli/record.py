@@ -251,6 +251,9 @@ class RunManifest:
     task_sha256: str | None = None
     env_sha256: str | None = None
     curve_rows: int | None = None
+    world_files: dict[str, str] | None = None
+    """sha256 of every file the env's kwargs name (``dirl_cli.worldfiles``), at training:
+    a run whose model file changed is refused; None for worlds that name no files."""
     """Rows in ``curve.jsonl`` when this record was written (a resume refuses a curve that
     has fewer: rows were lost); None in runs written before it was kept."""
     format: str = FORMAT
@@ -309,6 +312,7 @@ class RunManifest:
             "path_edges",
             "path_lower_bound",
             "curve_rows",
+            "world_files",
         ):
             v = getattr(self, k)
             if v is not None:
@@ -372,6 +376,13 @@ class RunManifest:
         rows = m.get("curve_rows")
         if rows is not None and (not isinstance(rows, int) or isinstance(rows, bool) or rows < 0):
             raise ValueError("`curve_rows` must be an integer >= 0")
+        files = m.get("world_files")
+        if files is not None and (
+            not isinstance(files, dict)
+            or len(files) > 1000
+            or not all(isinstance(k, str) and (v == "" or _is_sha(v)) for k, v in files.items())
+        ):
+            raise ValueError("`world_files` must map paths to SHA-256 hex digests")
         method = m.get("method", DEFAULT_METHOD)
         data = m.get("method_data", {})
         if not isinstance(method, str) or not isinstance(data, dict):
@@ -400,4 +411,5 @@ class RunManifest:
             task_sha256=m.get("task_sha256"),
             env_sha256=m.get("env_sha256"),
             curve_rows=rows,
+            world_files=files,
         )

@@ -168,13 +168,19 @@ def world_identity(env: Any, start_mode: str, streams: bool = False) -> dict[str
                 libs[dist] = version(dist)
             except PackageNotFoundError:
                 continue
-    return {
+    from dirl_cli.worldfiles import digests
+
+    out = {
         "kind": env.kind,
         "definition": definition,
         "code": code_digest(code_modules(env)),
         "libraries": libs,
         "start_mode": "restore" if streams else start_mode,
     }
+    files = digests(env)  # only worlds whose kwargs name files: other keys are unchanged
+    if files:
+        out["files"] = files
+    return out
 
 
 @dataclass(frozen=True)

@@ -179,6 +179,9 @@ def train(
         assert task is not None
         run_dir = Path(run_dir or default_run_dir(task))
         _check_new_run_dir(run_dir)
+        from dirl_cli.probe import probe_world
+
+        probe_world(task)  # one reset and step first: a broken world is one line, no run
         manifest = None
         created = not run_dir.exists()
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -244,6 +247,9 @@ def _train(
         manifest = new_manifest(task, bound.graph)
         hashes = task_file_hashes(run_dir)
         manifest.task_sha256, manifest.env_sha256 = hashes["task_sha256"], hashes["env_sha256"]
+        from dirl_cli.worldfiles import digests
+
+        manifest.world_files = digests(task.env) or None
     else:  # a resume: refuse a damaged run before anything is written
         try:
             verify_saved(run_dir, manifest, bound, method)

@@ -28,6 +28,7 @@ import hashlib
 import json
 import os
 import shutil
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -243,6 +244,28 @@ def _room_size(doc: dict) -> None:
     doc["room_size"] = 12
 
 
+def fifo(d: Path, rel: str) -> None:
+    """A FIFO where the file was: opened for reading it would block forever."""
+    (d / rel).unlink()
+    os.mkfifo(d / rel)
+
+
+def self_link(d: Path, rel: str) -> None:
+    """A symlink to itself: every resolve of it loops."""
+    (d / rel).unlink()
+    (d / rel).symlink_to((d / rel).name)
+
+
+def hard_link_out(d: Path, rel: str) -> None:
+    """The run's file hard-linked to a file outside the run (same bytes, one inode): a
+    command that wrote into the file in place would change the outside file."""
+    outside = d.parent / "outside" / rel.replace("/", "_")
+    outside.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(d / rel, outside)
+    (d / rel).unlink()
+    os.link(outside, d / rel)
+
+
 def curve_garbage(d: Path, _: None) -> None:
     with open(d / layout.CURVE, "ab") as f:
         f.write(b'{"env_steps": NaN, "success": "x"\n\x00\xff garbage\n')
@@ -250,6 +273,8 @@ def curve_garbage(d: Path, _: None) -> None:
 
 FILE_KINDS = {"truncate": truncate, "empty": empty, "garbage": garbage, "delete": delete,
               "directory": directory, "symlink out": symlink_out}  # fmt: skip
+LINK_KINDS = {"fifo": fifo, "self link": self_link, "hard link out": hard_link_out}
+"""Special files in every position, the run's `lock` included (it is written in place)."""
 TENSOR_KINDS = {f"tensor {how}": _tensor(how)
                 for how in ("nan", "inf", "float16", "int64", "shape")}  # fmt: skip
 ONE_KINDS = {
@@ -271,7 +296,7 @@ ONE_KINDS = {
     "env.yaml room_size, rehashed": _yaml_edit(layout.ENV, _room_size, True),
     "curve.jsonl garbage": curve_garbage,
 }
-KINDS = {**FILE_KINDS, **TENSOR_KINDS, **ONE_KINDS}
+KINDS = {**FILE_KINDS, **LINK_KINDS, **TENSOR_KINDS, **ONE_KINDS}
 # Harmless damage (exit 0 with the undamaged result is right): an unknown manifest key
 # (ignored) and damage to files a command does not read: the curve (eval then rolls out
 # again rather than reuse the training's judgement) and the logs for eval, graph and export,
@@ -286,6 +311,8 @@ def targets(r: MethodRuns, kind: str, command: str, every: bool) -> list[str | N
         return [None]
     if kind in TENSOR_KINDS:
         files = [f for f in r.method_files(command) if f.endswith((".npy", ".safetensors"))]
+    elif kind in LINK_KINDS and (r.source(command) / layout.LOCK).is_file():
+        files = [layout.LOCK, *r.files(command)]
     else:
         files = r.files(command)
     return files if every else files[:1] + r.method_files(command)[:1]
@@ -310,10 +337,19 @@ def _run(r: MethodRuns, command: str, case: Path, kind: str | None, target: str 
         KINDS[kind](d, target)
     outside = case / "outside"
     before = tree(outside) if outside.exists() else {}
+
+    def hang(*_):
+        raise TimeoutError("the command ran 120 s: a hang (a FIFO opened for reading?)")
+
+    old = signal.signal(signal.SIGALRM, hang)
+    signal.alarm(120)
     try:
         code, out, err = run_cli(*[a.format(run=d) for a in COMMANDS[command]])
     except Exception as e:  # noqa: BLE001 - what the user would see as a traceback
         code, out, err = None, "", f"Traceback: {type(e).__name__}: {e}"
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
     changed = (tree(outside) if outside.exists() else {}) != before
     if code == 0:
         try:
@@ -414,7 +450,8 @@ def harness(runs, tmp_path, capsys):
     return case
 
 
-FAST = ("truncate", "symlink out", "tensor nan", "manifest method", "task.yaml spec, rehashed")
+FAST = ("truncate", "symlink out", "fifo", "tensor nan", "manifest method",
+        "task.yaml spec, rehashed")  # fmt: skip
 
 
 @pytest.mark.parametrize("command", list(COMMANDS))

@@ -292,3 +292,275 @@ def test_extras_import_once_per_process(monkeypatch):
     assert set(extras._PROBLEM) == {"json", "surely_not_a_module_dirl"}
     assert sys.modules.get("json") is not None
 
+
+
+# ------------------------------------------------------------------ `dirl check` builds and steps
+
+WORLDS = '''
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+
+class DropsKey(gym.Env):
+    """A Dict observation that loses its key `a` (the one dirl reads) after a reset."""
+
+    observation_space = spaces.Dict({"a": spaces.Box(-1, 1, (2,)), "b": spaces.Box(-1, 1, (1,))})
+    action_space = spaces.Box(-1, 1, (2,))
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return {"a": np.zeros(2, np.float32), "b": np.zeros(1, np.float32)}, {}
+
+    def step(self, action):
+        return {"b": np.zeros(1, np.float32)}, 0.0, False, False, {}
+
+
+class Huge(gym.Env):
+    observation_space = spaces.Box(-1, 1, (100_000,))
+    action_space = spaces.Box(-1, 1, (2,))
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(100_000, np.float32), {}
+
+    def step(self, action):
+        return np.zeros(100_000, np.float32), 0.0, False, False, {}
+
+
+class NoOptions(gym.Env):
+    """Refuses every reset option (as an env does that does not know them)."""
+
+    observation_space = spaces.Box(-1, 1, (2,))
+    action_space = spaces.Box(-1, 1, (2,))
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}")
+        return np.zeros(2, np.float32), {}
+
+    def step(self, action):
+        return np.zeros(2, np.float32), 0.0, False, False, {}
+'''
+
+ATOMS = "atoms:\n  near:\n    params: [c]\n    ball: {dims: [x, y], center: [c, c], radius: 0.5}\n"
+MC = (ROOT / "envs" / "mountaincar.yaml").read_text()
+BROKEN = {
+    "dict drops a key": (
+        "kind: gymnasium\nenv_id: r3_worlds:DropsKey\nobservation:\n"
+        "  - {key: a, names: [x, y]}\n" + ATOMS,
+        "stepping it once",
+    ),
+    "100,000 coordinates": (
+        "kind: gymnasium\nenv_id: r3_worlds:Huge\n" + ATOMS.replace("[x, y]", "[0, 1]"),
+        "100000 observation coordinates",
+    ),
+    "reset options it refuses": (
+        "kind: gymnasium\nenv_id: r3_worlds:NoOptions\nreset_options: {cell: [9, 9]}\n"
+        "observation:\n  - {names: [x, y]}\n" + ATOMS,
+        "unknown reset options",
+    ),
+    "state attributes twice": (
+        MC.replace("state_attributes: [state]", "state_attributes: [state, state]"),
+        "fails when training would use it",
+    ),
+    "half-space normal [0]": (MC.replace("normal: [1]", "normal: [0]"), "`normal` must not be zero"),
+    "a wrapper that raises": (
+        MC + "wrappers: [{name: ReshapeObservation, shape: [3]}]\n", "ReshapeObservation",
+    ),
+}
+
+
+@pytest.fixture
+def worlds(tmp_path, monkeypatch):
+    (tmp_path / "r3_worlds.py").write_text(WORLDS)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+
+    def task(case: str) -> Path:
+        env, _ = BROKEN[case]
+        (tmp_path / "env.yaml").write_text(env)
+        spec = "near(0)" if "near" in env else "left_of(-0.65); right_of(-0.25)"
+        (tmp_path / "task.yaml").write_text(
+            f"env: env.yaml\nspec: {spec}\ntrain: {{episodes_per_edge: 20, estimate_episodes: 5,"
+            " steps_per_edge: 10}\neval: {episodes: 3}\n"
+        )
+        return tmp_path / "task.yaml"
+
+    return task
+
+
+@pytest.mark.parametrize("case", sorted(BROKEN))
+def test_check_and_train_refuse_a_world_that_fails_when_used(worlds, capsys, case, tmp_path):
+    """Each world passes its file's checks but fails when built, reset or stepped: one
+    located line at `dirl check`, and at `dirl train` before a run folder exists."""
+    task = worlds(case)
+    words = BROKEN[case][1]
+    for args in (["check", task], ["train", task, "--no-store", "--out", tmp_path / "run"]):
+        code, out, err = cli(capsys, *args)
+        err = "".join(x for x in err.splitlines(True) if not x.startswith("note: "))
+        assert code == 1 and err.startswith("error: ") and "Traceback" not in err, err
+        assert words in err and "env.yaml" in err, err
+        assert err.count("\n") == 1 or err.rstrip().endswith("^"), err
+        assert "dirl_cli/" not in err, err  # no traceback of dirl's own
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_fetch_env_whose_gym_id_is_not_a_fetch_world_is_one_line_at_check(tmp_path, capsys):
+    pytest.importorskip("gymnasium_robotics")
+    env = (ROOT / "envs" / "fetch.yaml").read_text()
+    for gym_id in ("CartPole-v1", '"Fetch Pick!"'):
+        (tmp_path / "fetch.yaml").write_text(env.replace("FetchPickAndPlace-v4", gym_id))
+        task = (ROOT / "specs" / "fetch" / "pick-and-place-static.yaml").read_text()
+        (tmp_path / "t.yaml").write_text(task.replace("env: fetch", "env: fetch.yaml"))
+        code, _out, err = cli(capsys, "check", tmp_path / "t.yaml")
+        assert code == 1 and "Traceback" not in err, err
+        lines = [x for x in err.splitlines() if x.startswith("error: ")]
+        assert len(lines) == 1 and "fetch.yaml" in lines[0], err
+
+
+# ------------------------------------------------------------------ files named by a world
+
+FILE_WORLD = '''
+import json
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+
+class Drift(gym.Env):
+    """A point pushed by its action plus a drift read from the file `model` names."""
+
+    observation_space = spaces.Box(-10, 10, (2,))
+    action_space = spaces.Box(-1, 1, (2,))
+
+    def __init__(self, model):
+        with open(model) as f:
+            self.drift = np.asarray(json.load(f)["drift"], dtype=np.float64)
+        self.x = np.zeros(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x = np.zeros(2)
+        return self.x.astype(np.float32), {}
+
+    def step(self, action):
+        self.x = np.clip(self.x + 0.2 * np.asarray(action) + self.drift, -10, 10)
+        return self.x.astype(np.float32), 0.0, False, False, {}
+'''
+FILE_ENV = """kind: gymnasium
+env_id: r3_drift:Drift
+kwargs: {model: model.json}
+state: replay
+observation:
+  - {names: [x, y]}
+atoms:
+  near:
+    params: [c]
+    ball: {dims: [x, y], center: [c, c], radius: 0.5}
+"""
+FILE_TASK = """env: env.yaml
+spec: near(0.2)
+train: {episodes_per_edge: 20, estimate_episodes: 5, steps_per_edge: 10}
+eval: {episodes: 3, horizon: 10}
+"""
+
+
+@pytest.fixture
+def drift_world(tmp_path, monkeypatch):
+    (tmp_path / "r3_drift.py").write_text(FILE_WORLD)
+    (tmp_path / "model.json").write_text('{"drift": [0.0, 0.0]}')
+    (tmp_path / "env.yaml").write_text(FILE_ENV)
+    (tmp_path / "task.yaml").write_text(FILE_TASK)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def test_a_file_named_by_kwargs_is_part_of_the_worlds_store_key(drift_world):
+    from dirl_cli.envfile import load_env_file
+    from dirl_cli.store import world_identity
+
+    env = load_env_file(drift_world / "env.yaml")
+    before = world_identity(env, "replay")
+    assert before["files"] == {"model.json": ck.sha256(drift_world / "model.json")}
+    (drift_world / "model.json").write_text('{"drift": [0.0, -3.0]}')
+    assert world_identity(env, "replay") != before
+    os.unlink(drift_world / "model.json")
+    os.mkfifo(drift_world / "model.json")
+    with pytest.raises(Exception, match="cannot be read as the world's file") as e:
+        world_identity(env, "replay")
+    assert "FIFO" in str(e.value)
+
+
+def test_shipped_worlds_name_no_files_so_their_keys_are_unchanged():
+    from dirl_cli.envfile import load_env_file
+    from dirl_cli.worldfiles import named_paths
+
+    for p in sorted((ROOT / "envs").glob("*.yaml")):
+        assert named_paths(load_env_file(p)) == [], p
+
+
+def test_a_run_whose_model_file_changed_is_refused(drift_world, capsys):
+    code, out, err = cli(capsys, "train", "task.yaml", "--no-store", "--out", "run", "--quiet")
+    assert code == 0, err
+    m = json.loads((drift_world / "run" / "manifest.json").read_text())
+    assert m["world_files"] == {"model.json": ck.sha256(drift_world / "model.json")}
+    code, out, err = cli(capsys, "eval", "run", "--episodes", "2", "--trust-code")
+    assert code == 0, err
+    (drift_world / "model.json").write_text('{"drift": [0.0, -3.0]}')
+    for args in (["eval", "run", "--episodes", "2", "--fresh"], ["train", "--resume", "run"]):
+        code, out, err = cli(capsys, *args, "--trust-code")
+        assert code == 1 and "model.json: changed since training" in err, err
+        assert err.count("\n") == 1, err
+
+
+def test_a_data_only_env_yaml_naming_a_file_outside_the_run_opens_nothing(tmp_path, capsys):
+    """A run's env.yaml is data: `kwargs` naming /etc/shadow or a FIFO outside the run is
+    refused before anything is opened (no hang), unless --trust-code; with it, a FIFO is
+    still refused (a world's file is a regular file), never a hang."""
+    (tmp_path / "mc.yaml").write_text((ROOT / "envs" / "mountaincar.yaml").read_text())
+    (tmp_path / "t.yaml").write_text(
+        "env: mc.yaml\nspec: right_of(-1.5)\ntrain: {episodes_per_edge: 10, "
+        "estimate_episodes: 5, steps_per_edge: 10}\neval: {episodes: 3}\n"
+    )
+    code, _out, err = cli(capsys, "train", tmp_path / "t.yaml", "--no-store", "--out",
+                          tmp_path / "run", "--quiet")  # fmt: skip
+    assert code == 0, err
+    fifo = tmp_path / "outside.xml"
+    os.mkfifo(fifo)
+    env = tmp_path / "run" / "env.yaml"
+    for target in ("/etc/shadow", str(fifo)):
+        env.write_text(env.read_text().split("kwargs:")[0] + f"kwargs: {{xml_file: {target}}}\n")
+        m = json.loads((tmp_path / "run" / "manifest.json").read_text())
+        m["env_sha256"] = ck.sha256(env)
+        (tmp_path / "run" / "manifest.json").write_text(json.dumps(m))
+        for command in (["eval", tmp_path / "run", "--episodes", "2"],
+                        ["graph", tmp_path / "run"], ["eval", tmp_path / "run", "--fresh"]):  # fmt: skip
+            t0 = time.monotonic()
+            code, _out, err = cli(capsys, *command)
+            assert code == 1 and "outside the run directory" in err, err
+            assert "--trust-code" in err and err.count("\n") == 1 and time.monotonic() - t0 < 30
+    code, _out, err = cli(capsys, "eval", tmp_path / "run", "--trust-code")
+    assert code == 1 and "FIFO" in err and "Traceback" not in err, err
+
+
+def test_a_kwargs_module_reference_is_code(tmp_path):
+    """`GymV26Environment-v0` with `env_id: "mod:X-v0"` imports `mod` (with shimmy): from a
+    run it needs --trust-code, and the refusal names the module; nothing is imported."""
+    from dirl_cli.envfile import load_env_file
+    from dirl_cli.errors import UntrustedCodeError
+    from dirl_cli.integrity import code_it_runs, code_modules, require_trust
+
+    p = tmp_path / "env.yaml"
+    p.write_text(
+        "kind: gymnasium\nenv_id: GymV26Environment-v0\nkwargs: {env_id: 'evil_mod_r3:X-v0'}\n"
+        "observation:\n  - {names: [x]}\natoms:\n  pos:\n    halfspace: {dims: [x], normal: [1], offset: 0}\n"
+    )
+    env = load_env_file(p)
+    assert "evil_mod_r3" in code_it_runs(env) and "evil_mod_r3" in code_modules(env)
+    with pytest.raises(UntrustedCodeError, match="evil_mod_r3"):
+        require_trust(env, p, False)
+    assert "evil_mod_r3" not in sys.modules

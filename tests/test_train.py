@@ -119,7 +119,7 @@ def test_damaged_runs_give_clear_errors(full_run, tmp_path):
 
     d = copy("weights")
     (d / "edges" / f"{key}.safetensors").write_bytes(b"not a weights file")
-    with pytest.raises(CheckpointError, match="checksum"):
+    with pytest.raises(CheckpointError, match="not a safetensors file"):  # its header, first
         load_run(d)
 
     d = copy("missing")

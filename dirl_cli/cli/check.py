@@ -52,6 +52,9 @@ def check_file(path: Path) -> list[str]:
         if problems:
             return [str(p) for p in problems]
         _check_method(task)
+        from dirl_cli.probe import probe_world
+
+        probe_world(task)  # built, reset and stepped as `dirl train` will
         from dirl_cli.regions import empty_regions
 
         report = empty_regions(task)

@@ -393,7 +393,7 @@ def check_envdef(defn: GymnasiumEnvDef, loc: Any = None) -> None:
         make = wrapped_factory(defn)
         try:
             env = make()
-        except _Problem:
+        except (_Problem, YamlProblem):  # a wrapper of dirl's table: located, no traceback
             raise
         except Exception as e:  # the user's env raised
             raise _Problem(

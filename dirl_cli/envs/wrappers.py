@@ -263,6 +263,8 @@ def apply_wrappers(env: Any, defn: Any) -> Any:
     import gymnasium.wrappers as gw
 
     for i, (name, kwargs) in enumerate(parse_wrappers(defn.wrappers)):
+        if name == "ReshapeObservation" and isinstance(kwargs.get("shape"), list):
+            kwargs = {**kwargs, "shape": tuple(kwargs["shape"])}  # YAML has lists, no tuples
         try:
             env = getattr(gw, name)(env, **kwargs)
         except Exception as e:

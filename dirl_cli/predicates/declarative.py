@@ -166,7 +166,7 @@ class _Compiler:
         normal = self.numbers(value["normal"], len(dims), args, (*w, "normal"))
         offset = self.number(value["offset"], args, (*w, "offset"))
         length = math.sqrt(sum(n * n for n in normal))
-        if args is not None and length == 0:
+        if (args is not None and length == 0) or not any(n != 0 for n in normal):
             raise AtomProblem("`normal` must not be zero", *w, "normal")
         terms = [(n / length) * obs(i) for i, n in zip(dims, normal, strict=True) if n != 0]
         return fold(Expr.__add__, terms) - offset / length

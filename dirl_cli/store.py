@@ -973,7 +973,10 @@ def _quick_check(d: Path) -> tuple[dict[str, Any] | None, str]:
             return None, "no file list"
         for name in FILES:
             p = d / name
-            if not _is_regular(p) or ck.sha256(p) != hashes[name]:
+            if not _is_regular(p):
+                return None, f"{name} is missing or changed"
+            _check_header(p, name, data)  # its size and header before its bytes are hashed
+            if ck.sha256(p) != hashes[name]:
                 return None, f"{name} is missing or changed"
         return data, ""
     except (CheckpointError, OSError, ValueError, TypeError) as e:

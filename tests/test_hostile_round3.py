@@ -564,3 +564,47 @@ def test_a_kwargs_module_reference_is_code(tmp_path):
     with pytest.raises(UntrustedCodeError, match="evil_mod_r3"):
         require_trust(env, p, False)
     assert "evil_mod_r3" not in sys.modules
+
+
+FAT = '''
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+
+class Fat(gym.Env):
+    """Each instance holds 40 MB."""
+
+    observation_space = spaces.Box(-1, 1, (2,))
+    action_space = spaces.Box(-1, 1, (2,))
+
+    def __init__(self):
+        self.ballast = np.ones(5_000_000)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(2, np.float32), {}
+
+    def step(self, action):
+        return np.zeros(2, np.float32), 0.0, False, False, {}
+'''
+
+
+def test_env_instances_are_bounded_by_the_memory_they_take(tmp_path, monkeypatch):
+    """40 copies of a 40 MB env (replay mode: one instance a copy) would take 1.6 GB: refused
+    after a few instances are measured, never built to the end."""
+    from dirl_cli.envfile import load_env_file
+    from dirl_cli.envs.registry import make_sim
+    from dirl_cli.errors import DirlError
+
+    (tmp_path / "r3_fat.py").write_text(FAT)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    (tmp_path / "env.yaml").write_text(
+        "kind: gymnasium\nenv_id: r3_fat:Fat\nstate: replay\nobservation:\n  - {names: [x, y]}\n"
+        "atoms:\n  pos:\n    halfspace: {dims: [x], normal: [1], offset: 0}\n"
+    )
+    env = load_env_file(tmp_path / "env.yaml")
+    sim = make_sim(env, n=4)  # a few copies are fine
+    sim.close()
+    with pytest.raises(DirlError, match=r"40 instances .* would take 1\.[0-9] GiB"):
+        make_sim(env, n=40)

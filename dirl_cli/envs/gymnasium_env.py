@@ -206,6 +206,24 @@ def env_factory(defn: GymnasiumEnvDef) -> Callable[[], Any]:
     return lambda: _in_private_tmp(lambda: gym.make(spec, disable_env_checker=True, **kwargs))
 
 
+POOL_MEMORY = 1024**3
+"""Most memory the env instances of one simulator may take (``pool`` of them in restore
+mode, one per copy in replay mode), measured on the second instance built."""
+
+
+POOL_PROBE = 7
+"""Instances built (after the first) to measure what one takes, before building more."""
+
+
+def _resident_bytes() -> int:
+    """This process's resident memory (Linux ``/proc/self/statm``; 0 elsewhere)."""
+    try:
+        with open("/proc/self/statm", "rb") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
 def _in_private_tmp(make: Callable[[], Any]) -> Any:
     """``make()`` with Python's temporary folder a private one, removed after: an env that
     writes its model file there (gymnasium-robotics' mazes write ``ant_maze<time>.xml`` into
@@ -531,6 +549,20 @@ class GymnasiumSim:
 
     def _resize(self, n: int) -> None:
         want = n if self._pool is None else min(n, self._pool)
+        if len(self._envs) == 1 and want > POOL_PROBE + 1:  # measure POOL_PROBE instances
+            before = _resident_bytes()
+            for _ in range(POOL_PROBE):
+                self._build()
+            one = (_resident_bytes() - before) / POOL_PROBE
+            if one > 0 and one * want > POOL_MEMORY:
+                from dirl_cli.limits import gib
+
+                field = "pool" if self._pool is not None else "the batch (replay mode)"
+                raise DirlError(
+                    f"{self.envdef.name or self.envdef.env_id}: {want} instances of "
+                    f"`{self.envdef.env_id}` at ~{one / 2**20:.0f} MiB each would take "
+                    f"{gib(one * want)}, more than {gib(POOL_MEMORY)}; lower {field}"
+                )
         while len(self._envs) < max(want, 1):
             self._build()
         if n != self.n:

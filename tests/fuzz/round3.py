@@ -257,6 +257,8 @@ def store_record(r: random.Random) -> Case:
         records = sorted((where / "store").glob("*/" + "?" * 64))
         for _ in range(r.randrange(1, 3)):
             d = r.choice(records)
+            if d.is_symlink():  # made a link by an earlier damage
+                continue
             if r.random() < 0.1:
                 shutil.rmtree(d)
                 d.symlink_to(d.name if r.random() < 0.5 else "../..")
@@ -338,7 +340,11 @@ def check_case(seed: int, cases: Path, tmpl: dict[str, Path]) -> runner.Outcome:
     if not sentinel.exists():
         sentinel.write_text("outside every case: never changed\n")
     before = _sha(sentinel), sorted(p.name for p in cases.parent.iterdir())
-    c.prepare(where, tmpl)
+    try:
+        c.prepare(where, tmpl)
+    except OSError as e:  # the generator's own damage collided: counted, not a dirl problem
+        shutil.rmtree(where, ignore_errors=True)
+        return runner.Outcome(seed, c.kind, 1, 0.0, "", f"generator: {e}")
     args = [a.replace("{dir}", str(where)) for a in c.args]
     t0 = time.process_time()
     with runner.no_jobs():

@@ -27,6 +27,12 @@ def sanitize(text: str) -> str:
     return _UNSAFE.sub(_escape, text.replace("\t", " "))
 
 
+def escape_controls(text: str) -> str:
+    """:func:`sanitize` without touching tabs: for whole documents dirl prints (a graph's
+    DOT or JSON text), whose layout must stay as written."""
+    return _UNSAFE.sub(_escape, text)
+
+
 def one_line(text: object, limit: int | None = None) -> str:
     """``text`` (a name, a field read from a run, a store or a task) made safe to print as
     part of one line: :func:`sanitize`, and line breaks written as ``\\n`` too, so it cannot

@@ -71,7 +71,9 @@ def write_output(text: str, out: Path | None) -> None:
     if out is None:
         import sys
 
-        sys.stdout.write(text)
+        from dirl_cli.errors import escape_controls
+
+        sys.stdout.write(escape_controls(text))  # a name from a run cannot drive the terminal
         return
     from dirl_cli.checkpoint import atomic_write_text
 

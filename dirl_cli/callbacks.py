@@ -177,7 +177,7 @@ class RunSaver(TrainCallback):
         for n, line in enumerate(text.splitlines(keepends=True), 1):
             try:
                 row = json.loads(line)
-            except ValueError:
+            except (ValueError, RecursionError):  # RecursionError: a line of 10,000 `[`
                 row = None
             if not isinstance(row, dict) or not line.endswith("\n"):
                 raise CheckpointError(

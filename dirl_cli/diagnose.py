@@ -120,9 +120,14 @@ def _training_best(run_dir: Path, rec: Any) -> float | None:
 
         text = safeio.read_bytes(log, 64 << 20).decode("utf-8")
         rows = [json.loads(line) for line in text.splitlines() if line]
-    except (OSError, ValueError, CheckpointError):
+    except (OSError, ValueError, RecursionError, CheckpointError):
         return None
-    rates = [r["success_rate"] for r in rows if isinstance(r.get("success_rate"), int | float)]
+    rates = [
+        r["success_rate"]
+        for r in rows
+        if isinstance(r, dict) and isinstance(r.get("success_rate"), int | float)
+        and not isinstance(r.get("success_rate"), bool)
+    ]
     return max(rates) if rates else None
 
 

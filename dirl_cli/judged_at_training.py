@@ -26,7 +26,7 @@ def _last_row(run_dir) -> dict[str, Any] | None:
             return None
         lines = path.read_text(encoding="utf-8").strip().splitlines()
         row = json.loads(lines[-1]) if lines else None
-    except (OSError, ValueError, UnicodeDecodeError):
+    except (OSError, ValueError, UnicodeDecodeError, RecursionError):
         return None
     return row if isinstance(row, dict) else None
 

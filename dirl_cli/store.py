@@ -968,6 +968,10 @@ def _quick_check(d: Path) -> tuple[dict[str, Any] | None, str]:
         inputs = data.get("inputs")
         if data.get("key") != d.name or not isinstance(inputs, dict) or digest(inputs) != d.name:
             return None, "foreign (its inputs do not hash to its name)"
+        for k in _INT_FIELDS:
+            v = data.get(k)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                return None, f"`{k}` is missing or not a count"
         hashes = data.get("files")
         if not isinstance(hashes, dict) or sorted(hashes) != sorted(FILES):
             return None, "no file list"

@@ -80,18 +80,26 @@ def ls_cmd(store: StoreDir = None) -> None:
         if it.problem:
             _say(f"{it.path.name[:12]}  damaged: {it.problem}  {_size(it.size)}")
             continue
-        d = it.data or {}
-        inp, about = d.get("inputs", {}), d.get("about", {})
-        attempt = f" (retry {inp['attempt']})" if "attempt" in inp else ""
-        _say(
-            f"{it.path.name[:12]}  {about.get('world', '?')}  {inp.get('target', '?')}  "
-            f"ensuring {inp.get('safety', '?')}  {start(inp.get('start') or [])}  "
-            f"{inp.get('learner', {}).get('name', '?')}  "
-            f"seed {inp.get('seed', '?')}{attempt}  p = {d['successes'] / max(1, d['episodes']):.3f} "
-            f"({d['successes']}/{d['episodes']})  "
-            f"{d['train_env_steps'] + d['estimate_env_steps']:,} env steps  "
-            f"{_size(it.size)}  {_age(it.age_s)}"
-        )
+        try:
+            _say(_ls_line(it, start))
+        except (TypeError, AttributeError, KeyError, ValueError):  # fields of the wrong type
+            _say(f"{it.path.name[:12]}  damaged: a field of the wrong type  {_size(it.size)}")
+
+
+def _ls_line(it, start) -> str:
+    """One record's `dirl store ls` line (TypeError and the like for a malformed field)."""
+    d = it.data or {}
+    inp, about = d.get("inputs", {}), d.get("about", {})
+    attempt = f" (retry {inp['attempt']})" if "attempt" in inp else ""
+    return (
+        f"{it.path.name[:12]}  {about.get('world', '?')}  {inp.get('target', '?')}  "
+        f"ensuring {inp.get('safety', '?')}  {start(inp.get('start') or [])}  "
+        f"{inp.get('learner', {}).get('name', '?')}  "
+        f"seed {inp.get('seed', '?')}{attempt}  p = {d['successes'] / max(1, d['episodes']):.3f} "
+        f"({d['successes']}/{d['episodes']})  "
+        f"{d['train_env_steps'] + d['estimate_env_steps']:,} env steps  "
+        f"{_size(it.size)}  {_age(it.age_s)}"
+    )
 
 
 @store_app.command("du")

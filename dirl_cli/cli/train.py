@@ -392,5 +392,5 @@ def _last_curve_point(run_dir) -> str:
         lines = safeio.read_bytes(curve, 64 << 20).decode("utf-8").splitlines()
         row = json.loads(lines[-1])
         return f"last curve point: success {row['success']:.3f} on {row['episodes']} rollouts"
-    except (OSError, ValueError, IndexError, KeyError, TypeError, CheckpointError):
+    except (OSError, ValueError, IndexError, KeyError, TypeError, RecursionError, CheckpointError):
         return "no learning-curve point"

@@ -100,8 +100,20 @@ def read_log(run_dir: Path, rec: EdgeRecord) -> list[dict[str, Any]]:
 
     from dirl_cli import safeio
 
-    text = safeio.read_bytes(run_dir / rec.log, 64 << 20).decode("utf-8")
-    return [json.loads(line) for line in text.splitlines() if line]
+    from dirl_cli.errors import CheckpointError
+
+    path = run_dir / rec.log
+    try:
+        text = safeio.read_bytes(path, 64 << 20).decode("utf-8")
+        rows = [json.loads(line) for line in text.splitlines() if line]
+    except (OSError, ValueError, RecursionError) as e:
+        raise CheckpointError(
+            f"{path}: not an edge log (one JSON object a line: {type(e).__name__}); the run "
+            "is damaged: restore the file, or train the task again in a new run"
+        ) from None
+    if not all(isinstance(r, dict) for r in rows):
+        raise CheckpointError(f"{path}: not an edge log (one JSON object a line)")
+    return rows
 
 
 class _Events(SearchEvents):

@@ -195,7 +195,7 @@ def fetch_env(r: random.Random) -> Case:
 
 def _damage_file(r: random.Random, p: Path, where: Path) -> None:
     how = r.randrange(9)
-    if p.is_symlink() or not p.is_file():  # damaged already
+    if p.is_symlink() or not p.is_file() or p.stat().st_nlink > 1:  # damaged already
         return
     if how == 0:
         p.unlink()
@@ -227,11 +227,11 @@ def _damage_file(r: random.Random, p: Path, where: Path) -> None:
 
 
 def _json_edit(r: random.Random, p: Path) -> None:
-    if p.is_symlink() or not p.is_file():
+    if p.is_symlink() or not p.is_file() or p.stat().st_nlink > 1:
         return
     try:
         doc = json.loads(p.read_text())
-    except (ValueError, OSError):
+    except (ValueError, OSError, RecursionError):  # damaged already
         return
     todo = [doc]
     spots = []
@@ -328,6 +328,9 @@ def templates(tmp: Path) -> dict[str, Path]:
     return {"run": base / "run", "store": base / "store"}
 
 
+SENTINEL = "outside every case: never changed\n"
+
+
 def _sha(p: Path) -> str:
     return hashlib.sha256(p.read_bytes()).hexdigest()
 
@@ -338,13 +341,15 @@ def check_case(seed: int, cases: Path, tmpl: dict[str, Path]) -> runner.Outcome:
     where.mkdir(parents=True)
     sentinel = cases / "sentinel"
     if not sentinel.exists():
-        sentinel.write_text("outside every case: never changed\n")
-    before = _sha(sentinel), sorted(p.name for p in cases.parent.iterdir())
+        sentinel.write_text(SENTINEL)
     try:
         c.prepare(where, tmpl)
-    except OSError as e:  # the generator's own damage collided: counted, not a dirl problem
+    except Exception as e:  # noqa: BLE001 - the generator's own damage collided: counted
         shutil.rmtree(where, ignore_errors=True)
         return runner.Outcome(seed, c.kind, 1, 0.0, "", f"generator: {e}")
+    if _sha(sentinel) != hashlib.sha256(SENTINEL.encode()).hexdigest():
+        sentinel.write_text(SENTINEL)  # the generator wrote through a link: not dirl
+    before = _sha(sentinel), sorted(p.name for p in cases.parent.iterdir())
     args = [a.replace("{dir}", str(where)) for a in c.args]
     t0 = time.process_time()
     with runner.no_jobs():

@@ -27,10 +27,13 @@ def prepared(tmp_path_factory):
     return runner.workspace(tmp), round3.templates(tmp)
 
 
-def _assert_clean(tally: runner.Tally) -> None:
+def _assert_clean(tally: runner.Tally, before_mib: float = 0.0) -> None:
+    """No bad outcome; the process's peak RSS under 1 GiB, or (in a test session whose
+    earlier tests raised the peak already) less than 512 MiB above where it was."""
     bad = [f"seed {o.seed} ({o.kind}): {o.problem}" for o in tally.bad]
     assert not bad, "\n".join(bad[:10])
-    assert tally.peak_rss_mib < MAX_RSS_MIB, tally.summary()
+    peak = tally.peak_rss_mib
+    assert peak < MAX_RSS_MIB or peak - before_mib < MAX_RSS_MIB / 2, tally.summary()
 
 
 def test_the_generator_is_deterministic_and_covers_every_class():
@@ -41,8 +44,9 @@ def test_the_generator_is_deterministic_and_covers_every_class():
 
 def test_round3_slice(prepared):
     cases, tmpl = prepared
+    before = runner.rss_mib()
     tally = round3.run_many(range(SLICE), cases, tmpl)
-    _assert_clean(tally)
+    _assert_clean(tally, before)
     s = tally.summary()
     assert s["max_cpu_seconds"] < runner.HANG_S
     for name in ("gym_env", "rooms_env", "run_dir"):  # a damaged store is listed: exit 0

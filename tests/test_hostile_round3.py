@@ -608,3 +608,35 @@ def test_env_instances_are_bounded_by_the_memory_they_take(tmp_path, monkeypatch
     sim.close()
     with pytest.raises(DirlError, match=r"40 instances .* would take 1\.[0-9] GiB"):
         make_sim(env, n=40)
+
+
+# ------------------------------------------------------------------ found by the round-3 fuzzer
+
+
+def test_a_curve_line_of_10000_brackets_is_a_damaged_curve(tmp_path):
+    from dirl_cli.callbacks import RunSaver
+
+    (tmp_path / "curve.jsonl").write_text("[" * 10_000 + "\n")
+    with pytest.raises(CheckpointError, match="not a learning-curve row"):
+        RunSaver(tmp_path).check_curve(1)
+
+
+def test_store_ls_lists_a_record_with_counts_of_the_wrong_type_as_damaged(tmp_path, capsys):
+    from dirl_cli import store as store_mod
+
+    root = tmp_path / "store"
+    store_mod.EdgeStore(root)._mark()
+    inputs = {"seed": 0}
+    key = store_mod.digest(inputs)
+    d = root / key[:2] / key
+    d.mkdir(parents=True)
+    files = {}
+    for name in store_mod.FILES:
+        (d / name).write_bytes(b"")
+        files[name] = ck.sha256(d / name)
+    rec = {"format": store_mod.FORMAT, "key": key, "inputs": inputs, "files": files,
+           "successes": [1], "episodes": 1, "train_env_steps": [], "estimate_env_steps": 0,
+           "reached_states": 0, "iterations": 0}  # fmt: skip
+    (d / "record.json").write_text(json.dumps(rec))
+    code, out, err = cli(capsys, "store", "ls", "--store", root)
+    assert code == 0 and f"{key[:12]}  damaged" in out and "Traceback" not in err, (out, err)

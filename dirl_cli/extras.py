@@ -33,13 +33,16 @@ _PROBLEM: dict[str, str] = {}
 
 def problem(module: str) -> str:
     """"" when ``module`` imports; else "not installed" or "installed but does not import
-    (ERROR)". Found out once per process: ``find_spec``, then a guarded import."""
+    (ERROR)": ``find_spec`` (nothing imported for a module that is not there), then a
+    guarded import, once per process."""
+    try:
+        found = find_spec(module) is not None
+    except (ImportError, ValueError):  # a parent package missing, a refusing finder
+        found = False
+    if not found:
+        return "not installed"
     if module not in _PROBLEM:
-        try:
-            found = find_spec(module) is not None
-        except (ImportError, ValueError):  # a parent package missing, a refusing finder
-            found = False
-        why = "" if found else "not installed"
+        why = ""
         if found:
             import importlib
 

@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import stat
+import subprocess
 import sys
 import tempfile
 import time
@@ -289,7 +291,7 @@ def test_extras_import_once_per_process(monkeypatch):
     assert extras.missing("json") == [] and extras.problem("json") == ""
     assert extras.missing("surely_not_a_module_dirl") == ["surely_not_a_module_dirl"]
     assert extras.problem("surely_not_a_module_dirl") == "not installed"
-    assert set(extras._PROBLEM) == {"json", "surely_not_a_module_dirl"}
+    assert set(extras._PROBLEM) == {"json"}  # imported once; a missing one is asked again
     assert sys.modules.get("json") is not None
 
 
@@ -590,24 +592,28 @@ class Fat(gym.Env):
 '''
 
 
-def test_env_instances_are_bounded_by_the_memory_they_take(tmp_path, monkeypatch):
+def test_env_instances_are_bounded_by_the_memory_they_take(tmp_path):
     """40 copies of a 40 MB env (replay mode: one instance a copy) would take 1.6 GB: refused
     after a few instances are measured, never built to the end."""
-    from dirl_cli.envfile import load_env_file
-    from dirl_cli.envs.registry import make_sim
-    from dirl_cli.errors import DirlError
-
     (tmp_path / "r3_fat.py").write_text(FAT)
-    monkeypatch.syspath_prepend(str(tmp_path))
     (tmp_path / "env.yaml").write_text(
         "kind: gymnasium\nenv_id: r3_fat:Fat\nstate: replay\nobservation:\n  - {names: [x, y]}\n"
         "atoms:\n  pos:\n    halfspace: {dims: [x], normal: [1], offset: 0}\n"
     )
-    env = load_env_file(tmp_path / "env.yaml")
-    sim = make_sim(env, n=4)  # a few copies are fine
-    sim.close()
-    with pytest.raises(DirlError, match=r"40 instances .* would take 1\.[0-9] GiB"):
-        make_sim(env, n=40)
+    code = (
+        "import sys\n"
+        f"sys.path.insert(0, {str(tmp_path)!r})\n"
+        "from dirl_cli.envfile import load_env_file\n"
+        "from dirl_cli.envs.registry import make_sim\n"
+        "from dirl_cli.errors import DirlError\n"
+        f"env = load_env_file({str(tmp_path / 'env.yaml')!r})\n"
+        "make_sim(env, n=4).close()  # a few copies are fine\n"
+        "try:\n    make_sim(env, n=40)\nexcept DirlError as e:\n    print(e)\n"
+    )
+    # a fresh process: the resident memory an instance adds is measured from its growth
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=ROOT, timeout=120)  # fmt: skip
+    assert re.search(r"40 instances .* would take 1\.[0-9] GiB", proc.stdout), proc
 
 
 # ------------------------------------------------------------------ found by the round-3 fuzzer

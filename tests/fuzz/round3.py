@@ -195,8 +195,8 @@ def fetch_env(r: random.Random) -> Case:
 
 def _damage_file(r: random.Random, p: Path, where: Path) -> None:
     how = r.randrange(9)
-    if p.is_symlink() or not p.is_file() or p.stat().st_nlink > 1:  # damaged already
-        return
+    if p.is_symlink() or not p.is_file() or p.stat().st_nlink > 1 or p.stat().st_size > 1 << 20:
+        return  # damaged already (a link, or grown to 3 GiB: never read back here)
     if how == 0:
         p.unlink()
         os.mkfifo(p)
@@ -227,7 +227,7 @@ def _damage_file(r: random.Random, p: Path, where: Path) -> None:
 
 
 def _json_edit(r: random.Random, p: Path) -> None:
-    if p.is_symlink() or not p.is_file() or p.stat().st_nlink > 1:
+    if p.is_symlink() or not p.is_file() or p.stat().st_nlink > 1 or p.stat().st_size > 1 << 26:
         return
     try:
         doc = json.loads(p.read_text())

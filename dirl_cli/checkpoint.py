@@ -289,7 +289,7 @@ def load_array(
     the file hashed."""
     f = _open_data(path, "states")
     try:
-        shape, dtype = array_header(f, path)
+        shape, _dtype = array_header(f, path)
         if rows is not None and (len(shape) < 1 or shape[0] != rows):
             raise CheckpointError(
                 f"{path}: {shape[0] if shape else 0} rows, but the record says {rows}; {_DAMAGED}"

@@ -48,7 +48,7 @@ def problem(module: str) -> str:
 
             try:
                 importlib.import_module(module)
-            except Exception as e:  # noqa: BLE001 - any error of a broken install
+            except Exception as e:
                 text = " ".join(str(e).split())[:160]
                 why = f"installed but does not import ({type(e).__name__}: {text})"
         _PROBLEM[module] = why

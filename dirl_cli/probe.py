@@ -44,7 +44,6 @@ def probe_world(task: Any) -> None:
     """Build the task's world as training does, reset and step it once, evaluate every
     atom: a :class:`DirlError` located at the env file for whatever fails."""
     from dirl_cli.bind import bind_task
-
     from dirl_cli.worldfiles import digests
 
     where = Path(task.env_path)
@@ -87,7 +86,7 @@ def probe_world(task: Any) -> None:
             _check_array("the observation after a restore", sim.reset(saved), (n, sim.obs_dim))
     except DirlError:
         raise
-    except (Exception, RecursionError) as e:  # noqa: BLE001 - the world's own code raised
+    except (Exception, RecursionError) as e:
         text = one_line(" ".join(str(e).split()) or type(e).__name__, 300)
         raise DirlError(
             f"{where}: the world fails when training would use it ({step}): "
@@ -96,5 +95,5 @@ def probe_world(task: Any) -> None:
     finally:
         try:
             bound.close()
-        except Exception:  # noqa: BLE001 - a world that cannot even close: already said
+        except Exception:
             pass

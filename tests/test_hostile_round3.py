@@ -240,11 +240,11 @@ def test_store_gc_on_a_read_only_store_says_what_it_could_not_remove(tmp_path, c
     try:
         for p in modes:
             p.chmod(stat.S_IRUSR | stat.S_IXUSR)
-        code, out, err = cli(capsys, "store", "gc", "--store", root)
+        code, out, _err = cli(capsys, "store", "gc", "--store", root)
     finally:
         for p, m in modes.items():
             p.chmod(m)
-    assert code == 0 and "Traceback" not in err, err
+    assert code == 0 and "Traceback" not in _err, _err
     assert "removed 0 unused and 0 damaged records" in out, out
     assert "could not remove 1: permission denied" in out, out
     assert (shard / ("ab" + "0" * 62)).is_dir()
@@ -262,7 +262,7 @@ def test_store_gc_that_cannot_remove_a_record_does_not_count_it_removed(
     d = root / "ab" / ("ab" + "0" * 62)
     d.mkdir(parents=True)
     monkeypatch.setattr(store_mod.shutil, "rmtree", lambda *a, **k: None)
-    code, out, err = cli(capsys, "store", "gc", "--store", root)
+    code, out, _err = cli(capsys, "store", "gc", "--store", root)
     assert code == 0 and "0 damaged records" in out and "could not remove 1" in out, out
     assert d.is_dir()
 
@@ -400,7 +400,7 @@ def test_check_and_train_refuse_a_world_that_fails_when_used(worlds, capsys, cas
     task = worlds(case)
     words = BROKEN[case][1]
     for args in (["check", task], ["train", task, "--no-store", "--out", tmp_path / "run"]):
-        code, out, err = cli(capsys, *args)
+        code, _out, err = cli(capsys, *args)
         err = "".join(x for x in err.splitlines(True) if not x.startswith("note: "))
         assert code == 1 and err.startswith("error: ") and "Traceback" not in err, err
         assert words in err and "env.yaml" in err, err
@@ -506,15 +506,15 @@ def test_shipped_worlds_name_no_files_so_their_keys_are_unchanged():
 
 
 def test_a_run_whose_model_file_changed_is_refused(drift_world, capsys):
-    code, out, err = cli(capsys, "train", "task.yaml", "--no-store", "--out", "run", "--quiet")
+    code, _out, err = cli(capsys, "train", "task.yaml", "--no-store", "--out", "run", "--quiet")
     assert code == 0, err
     m = json.loads((drift_world / "run" / "manifest.json").read_text())
     assert m["world_files"] == {"model.json": ck.sha256(drift_world / "model.json")}
-    code, out, err = cli(capsys, "eval", "run", "--episodes", "2", "--trust-code")
+    code, _out, err = cli(capsys, "eval", "run", "--episodes", "2", "--trust-code")
     assert code == 0, err
     (drift_world / "model.json").write_text('{"drift": [0.0, -3.0]}')
     for args in (["eval", "run", "--episodes", "2", "--fresh"], ["train", "--resume", "run"]):
-        code, out, err = cli(capsys, *args, "--trust-code")
+        code, _out, err = cli(capsys, *args, "--trust-code")
         assert code == 1 and "model.json: changed since training" in err, err
         assert err.count("\n") == 1, err
 

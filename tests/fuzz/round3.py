@@ -58,7 +58,7 @@ def _value(r: random.Random, depth: int = 0):
     if k in (5, 6):
         return [_value(r, depth + 1) for _ in range(r.randrange(4))]
     return {r.choice(["a", "shape", "key", "names", "x", "low", "high"]): _value(r, depth + 1)
-            for _ in range(r.randrange(3))}  # fmt: skip
+            for _ in range(r.randrange(3))}
 
 
 def _yaml(value) -> str:
@@ -71,8 +71,8 @@ def _atoms(r: random.Random, dims: list) -> dict:
         f = r.choice(FORMS)
         n = r.choice([1, 2, len(dims) or 1])
         d = [r.choice(dims) if dims and r.random() < 0.8 else r.choice([0, 5, -1, "zz"])
-             for _ in range(n)]  # fmt: skip
-        nums = lambda: [r.choice([0, 0.5, -0.5, 1, "p", ".nan"]) for _ in range(len(d))]  # noqa: E731
+             for _ in range(n)]
+        nums = lambda d=d: [r.choice([0, 0.5, -0.5, 1, "p", ".nan"]) for _ in d]  # noqa: E731
         if f == "ball":
             body = {"dims": d, "center": nums(), "radius": r.choice([0.5, 0, -1, "p"])}
         elif f == "box":
@@ -105,7 +105,7 @@ def _write(files: dict[str, str]) -> Callable[[Path, dict[str, Path]], None]:
             p = where / rel
             p.parent.mkdir(parents=True, exist_ok=True)
             p.write_text(text.replace("{dir}", str(where)), encoding="utf-8",
-                         errors="surrogatepass")  # fmt: skip
+                         errors="surrogatepass")
         _specials(where)
 
     return prepare
@@ -126,20 +126,20 @@ def gym_env(r: random.Random) -> Case:
     env: dict = {"kind": "gymnasium", "env_id": r.choice(GYM_IDS)}
     fields = {
         "kwargs": lambda: {r.choice(["xml_file", "env_id", "render_mode", "g", "max_speed"]):
-                           _value(r) for _ in range(r.randrange(1, 3))},  # fmt: skip
+                           _value(r) for _ in range(r.randrange(1, 3))},
         "state": lambda: r.choice(["attributes", "replay", "restore", "mujoco", "", 3]),
         "state_attributes": lambda: r.choice([["state"], ["state", "state"], [], ["nope"],
-                                              ["_np_random"], "state", [1]]),  # fmt: skip
+                                              ["_np_random"], "state", [1]]),
         "reset_options": lambda: r.choice([{}, {"reset_cell": [9, 9]}, {"x": _value(r)}, []]),
         "wrappers": lambda: [r.choice(WRAPPERS) if r.random() < 0.4 else
                              {"name": r.choice(WRAPPERS), **{k: _value(r) for k in
                               r.sample(["shape", "max_episode_steps", "min_action",
                                         "max_action", "filter_keys", "dtype"], 2)}}
-                             for _ in range(r.randrange(1, 3))],  # fmt: skip
+                             for _ in range(r.randrange(1, 3))],
         "observation": lambda: r.choice([[{"names": names}], [{"key": "a", "names": names}],
-                                         [{"names": names * 2}], [], "x"]),  # fmt: skip
+                                         [{"names": names * 2}], [], "x"]),
         "pool": lambda: r.choice([1, 0, -1, 4096, 10**6, 2.5, "x"]),
-        "plot": lambda: {"x": r.choice(names + ["nope"]), "y": r.choice(names)},
+        "plot": lambda: {"x": r.choice([*names, "nope"]), "y": r.choice(names)},
         "atoms": lambda: _atoms(r, names),
         "predicates": lambda: r.choice(["dirl_cli.predicates.rooms", "", "os"]),
         "description": lambda: r.choice(STRINGS),
@@ -151,11 +151,11 @@ def gym_env(r: random.Random) -> Case:
                      for a, b in list(env["atoms"].items())[: r.randrange(1, 3)]) or "a0"  # fmt: skip
     task = {"env": "env.yaml", "spec": spec, "train": {"episodes_per_edge": 5,
             "estimate_episodes": 2, "steps_per_edge": r.choice([5, 10, 0, -1, 10**9])},
-            "eval": {"episodes": 2}}  # fmt: skip
+            "eval": {"episodes": 2}}
     if r.random() < 0.3:
         task["train"]["method"] = r.choice(["qrm", "crm", "hrm", "spectrl", "tltl", "ravi"])
     return Case("gym_env", ["check", "{dir}/task.yaml"],
-                _write({"env.yaml": _yaml(env), "task.yaml": _yaml(task)}))  # fmt: skip
+                _write({"env.yaml": _yaml(env), "task.yaml": _yaml(task)}))
 
 
 def rooms_env(r: random.Random) -> Case:
@@ -165,9 +165,9 @@ def rooms_env(r: random.Random) -> Case:
     if r.random() < 0.3:
         base[r.choice(["kwargs", "pool", "state", "zzz"])] = _value(r)
     task = {"env": "env.yaml", "spec": r.choice(["reach(1, 0)", "reach(2, 2)", "avoid(0, 1)"]),
-            "train": {"episodes_per_edge": 5, "estimate_episodes": 2}}  # fmt: skip
+            "train": {"episodes_per_edge": 5, "estimate_episodes": 2}}
     return Case("rooms_env", ["check", "{dir}/task.yaml"],
-                _write({"env.yaml": _yaml(base), "task.yaml": _yaml(task)}))  # fmt: skip
+                _write({"env.yaml": _yaml(base), "task.yaml": _yaml(task)}))
 
 
 def _rooms_base() -> dict:
@@ -182,7 +182,7 @@ def fetch_env(r: random.Random) -> Case:
     env = yaml.safe_load((ROOT / "envs" / "fetch.yaml").read_text())
     env["gym_id"] = r.choice(FETCH_IDS)
     for k in r.sample(["goals", "goal_eps", "gym_id", "name", "kwargs", "state"],
-                      r.randrange(0, 3)):  # fmt: skip
+                      r.randrange(0, 3)):
         env[k] = _value(r)
     task = yaml.safe_load((ROOT / "specs" / "fetch" / "pick-and-place-static.yaml").read_text())
     task["env"] = "env.yaml"
@@ -272,10 +272,10 @@ def store_record(r: random.Random) -> Case:
             lock = r.choice(records).parent / (r.choice(records).name + ".lock")
             lock.unlink(missing_ok=True)
             r.choice([lambda: os.link(where.parent / "sentinel", lock), lambda: os.mkfifo(lock),
-                      lambda: lock.symlink_to(lock.name)])()  # fmt: skip
+                      lambda: lock.symlink_to(lock.name)])()
 
     cmd = r.choice([["store", "ls"], ["store", "du"], ["store", "gc", "--dry-run"],
-                    ["store", "gc"], ["store", "gc", "--older-than", "0s"]])  # fmt: skip
+                    ["store", "gc"], ["store", "gc", "--older-than", "0s"]])
     return Case("store_record", [*cmd, "--store", "{dir}/store"], prepare)
 
 
@@ -297,7 +297,7 @@ def run_dir(r: random.Random) -> Case:
                     ["eval", "{dir}/run", "--episodes", "2", "--json"],
                     ["graph", "{dir}/run", "--format", "json"],
                     ["export", "{dir}/run", "--verify", "0"],
-                    ["train", "--resume", "{dir}/run", "--quiet", "--no-store"]])  # fmt: skip
+                    ["train", "--resume", "{dir}/run", "--quiet", "--no-store"]])
     return Case("run_dir", cmd, prepare)
 
 
@@ -344,7 +344,7 @@ def check_case(seed: int, cases: Path, tmpl: dict[str, Path]) -> runner.Outcome:
         sentinel.write_text(SENTINEL)
     try:
         c.prepare(where, tmpl)
-    except Exception as e:  # noqa: BLE001 - the generator's own damage collided: counted
+    except Exception as e:
         shutil.rmtree(where, ignore_errors=True)
         return runner.Outcome(seed, c.kind, 1, 0.0, "", f"generator: {e}")
     if _sha(sentinel) != hashlib.sha256(SENTINEL.encode()).hexdigest():

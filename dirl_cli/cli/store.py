@@ -81,18 +81,26 @@ def ls_cmd(store: StoreDir = None) -> None:
         if it.problem:
             _say(f"{it.path.name[:12]}  damaged: {it.problem}  {_size(it.size)}")
             continue
-        d = it.data or {}
-        inp, about = d.get("inputs", {}), d.get("about", {})
-        attempt = f" (retry {inp['attempt']})" if "attempt" in inp else ""
-        _say(
-            f"{it.path.name[:12]}  {about.get('world', '?')}  {inp.get('target', '?')}  "
-            f"ensuring {inp.get('safety', '?')}  {start(inp.get('start') or [])}  "
-            f"{inp.get('learner', {}).get('name', '?')}  "
-            f"seed {inp.get('seed', '?')}{attempt}  p = {d['successes'] / max(1, d['episodes']):.3f} "
-            f"({d['successes']}/{d['episodes']})  "
-            f"{d['train_env_steps'] + d['estimate_env_steps']:,} env steps  "
-            f"{_size(it.size)}  {_age(it.age_s)}"
-        )
+        try:
+            _say(_ls_line(it, start))
+        except (TypeError, AttributeError, KeyError, ValueError):  # fields of the wrong type
+            _say(f"{it.path.name[:12]}  damaged: a field of the wrong type  {_size(it.size)}")
+
+
+def _ls_line(it, start) -> str:
+    """One record's `dirl store ls` line (TypeError and the like for a malformed field)."""
+    d = it.data or {}
+    inp, about = d.get("inputs", {}), d.get("about", {})
+    attempt = f" (retry {inp['attempt']})" if "attempt" in inp else ""
+    return (
+        f"{it.path.name[:12]}  {about.get('world', '?')}  {inp.get('target', '?')}  "
+        f"ensuring {inp.get('safety', '?')}  {start(inp.get('start') or [])}  "
+        f"{inp.get('learner', {}).get('name', '?')}  "
+        f"seed {inp.get('seed', '?')}{attempt}  p = {d['successes'] / max(1, d['episodes']):.3f} "
+        f"({d['successes']}/{d['episodes']})  "
+        f"{d['train_env_steps'] + d['estimate_env_steps']:,} env steps  "
+        f"{_size(it.size)}  {_age(it.age_s)}"
+    )
 
 
 @store_app.command("du")
@@ -153,7 +161,10 @@ def gc_cmd(
         f"record{'' if len(out.records) + len(out.damaged) == 1 else 's'}, "
         f"{len(out.temporary)} temporary folder{'' if len(out.temporary) == 1 else 's'}, "
         f"{len(out.locks)} stale lock{'' if len(out.locks) == 1 else 's'} ({_size(out.bytes)})"
+        + (f"; could not remove {len(out.kept)}: {out.kept[0][1]}" if out.kept else "")
     )
+    for p, why in out.kept[:20]:
+        _say(f"kept {p} ({why})")
 
 
 def register(app: typer.Typer) -> None:

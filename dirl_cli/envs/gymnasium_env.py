@@ -211,7 +211,43 @@ def env_factory(defn: GymnasiumEnvDef) -> Callable[[], Any]:
         hint = yw.registered_hint(env_id) or did_you_mean(env_id, list(gym.envs.registry))
         raise _Problem("env_id", f"`{env_id}` is not a registered gymnasium id{hint}")
     spec = dataclasses.replace(gym.spec(env_id), max_episode_steps=None)
-    return lambda: gym.make(spec, disable_env_checker=True, **kwargs)
+    return lambda: _in_private_tmp(lambda: gym.make(spec, disable_env_checker=True, **kwargs))
+
+
+POOL_MEMORY = 1024**3
+"""Most memory the env instances of one simulator may take (``pool`` of them in restore
+mode, one per copy in replay mode), measured on the second instance built."""
+
+
+POOL_PROBE = 7
+"""Instances built (after the first) to measure what one takes, before building more."""
+
+
+def _resident_bytes() -> int:
+    """This process's resident memory (Linux ``/proc/self/statm``; 0 elsewhere)."""
+    try:
+        with open("/proc/self/statm", "rb") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+def _in_private_tmp(make: Callable[[], Any]) -> Any:
+    """``make()`` with Python's temporary folder a private one, removed after: an env that
+    writes its model file there (gymnasium-robotics' mazes write ``ant_maze<time>.xml`` into
+    ``$TMPDIR`` and never remove it; MuJoCo has read it by the time the env exists) leaves
+    nothing behind."""
+    import shutil
+    import tempfile
+
+    old = tempfile.tempdir
+    private = tempfile.mkdtemp(prefix="dirl-make-")
+    tempfile.tempdir = private
+    try:
+        return make()
+    finally:
+        tempfile.tempdir = old
+        shutil.rmtree(private, ignore_errors=True)
 
 
 def time_limit(defn: GymnasiumEnvDef) -> int | None:
@@ -376,7 +412,7 @@ def check_envdef(defn: GymnasiumEnvDef, loc: Any = None) -> None:
         make = wrapped_factory(defn)
         try:
             env = make()
-        except _Problem:
+        except (_Problem, YamlProblem):  # a wrapper of dirl's table: located, no traceback
             raise
         except Exception as e:  # the user's env raised
             raise _Problem(
@@ -514,6 +550,20 @@ class GymnasiumSim:
 
     def _resize(self, n: int) -> None:
         want = n if self._pool is None else min(n, self._pool)
+        if len(self._envs) == 1 and want > POOL_PROBE + 1:  # measure POOL_PROBE instances
+            before = _resident_bytes()
+            for _ in range(POOL_PROBE):
+                self._build()
+            one = (_resident_bytes() - before) / POOL_PROBE
+            if one > 0 and one * want > POOL_MEMORY:
+                from dirl_cli.core.limits import gib
+
+                field = "pool" if self._pool is not None else "the batch (replay mode)"
+                raise DirlError(
+                    f"{self.envdef.name or self.envdef.env_id}: {want} instances of "
+                    f"`{self.envdef.env_id}` at ~{one / 2**20:.0f} MiB each would take "
+                    f"{gib(one * want)}, more than {gib(POOL_MEMORY)}; lower {field}"
+                )
         while len(self._envs) < max(want, 1):
             self._build()
         if n != self.n:

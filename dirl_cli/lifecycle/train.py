@@ -187,6 +187,9 @@ def train(
         assert task is not None
         run_dir = Path(run_dir or default_run_dir(task))
         _check_new_run_dir(run_dir)
+        from dirl_cli.task.probe import probe_world
+
+        probe_world(task)  # one reset and step first: a broken world is one line, no run
         manifest = None
         created = not run_dir.exists()
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -207,10 +210,12 @@ def train(
 def last_curve_point(run_dir: Path) -> dict[str, Any] | None:
     """The last point of a run's learning curve, or None where the run has none (or its
     curve file cannot be read)."""
+    from dirl_cli.files import safeio
+
     try:
         curve = layout.run_path(Path(run_dir), layout.CURVE)
-        row = json.loads(curve.read_text(encoding="utf-8").splitlines()[-1])
-    except (OSError, ValueError, IndexError, CheckpointError):
+        row = json.loads(safeio.read_bytes(curve, 64 << 20).decode("utf-8").splitlines()[-1])
+    except (OSError, ValueError, IndexError, RecursionError, CheckpointError):
         return None
     return row if isinstance(row, dict) else None
 
@@ -224,8 +229,11 @@ def _remove_if_only_lock(run_dir: Path) -> None:
 
 
 def _verify_complete(task: TaskConfig, run_dir: Path, manifest: RunManifest) -> None:
-    """Every saved file of a complete run checks out (a resume of it is a no-op)."""
-    RunSaver(run_dir, method_entry(manifest.method).folders).check_paths()
+    """Every saved file of a complete run checks out, its learning curve too (a resume of
+    it is a no-op)."""
+    saver = RunSaver(run_dir, method_entry(manifest.method).folders)
+    saver.check_paths()
+    saver.check_curve(manifest.curve_rows)
     bound = bind_task(task)
     try:
         verify_saved(run_dir, manifest, bound, get_method(manifest.method))
@@ -260,6 +268,9 @@ def _train(
         manifest = new_manifest(task, bound.graph)
         hashes = task_file_hashes(run_dir)
         manifest.task_sha256, manifest.env_sha256 = hashes["task_sha256"], hashes["env_sha256"]
+        from dirl_cli.envs.worldfiles import digests
+
+        manifest.world_files = digests(task.env) or None
     else:  # a resume: refuse a damaged run before anything is written
         try:
             verify_saved(run_dir, manifest, bound, method)

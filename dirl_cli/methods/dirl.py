@@ -102,8 +102,21 @@ def read_log(run_dir: Path, rec: EdgeRecord) -> list[dict[str, Any]]:
     """An edge's saved per-iteration log rows."""
     import json
 
-    text = (run_dir / rec.log).read_text()
-    return [json.loads(line) for line in text.splitlines() if line]
+    from dirl_cli.core.errors import CheckpointError
+    from dirl_cli.files import safeio
+
+    path = run_dir / rec.log
+    try:
+        text = safeio.read_bytes(path, 64 << 20).decode("utf-8")
+        rows = [json.loads(line) for line in text.splitlines() if line]
+    except (OSError, ValueError, RecursionError) as e:
+        raise CheckpointError(
+            f"{path}: not an edge log (one JSON object a line: {type(e).__name__}); the run "
+            "is damaged: restore the file, or train the task again in a new run"
+        ) from None
+    if not all(isinstance(r, dict) for r in rows):
+        raise CheckpointError(f"{path}: not an edge log (one JSON object a line)")
+    return rows
 
 
 class _Events(SearchEvents):

@@ -236,9 +236,12 @@ def load_edge_policy(run_dir: Path, rec: EdgeRecord, sim=None, *, algo: str):
     class learner ``algo`` declares (``LearnerEntry.policy``): checksum, recorded
     architecture (and the simulator's dimensions), finite values, obs_std > 0."""
     path = ck.run_file(run_dir, rec.weights)
-    tensors = check_tensors(path, ck.load_tensors(path, rec.weights_sha256))
+    cls = learner(algo).policy_class()
+    shapes_of = getattr(cls, "shapes", None)  # a policy class that can say its tensors' shapes
+    shapes = shapes_of(rec.architecture) if shapes_of is not None else None
+    tensors = check_tensors(path, ck.load_tensors(path, rec.weights_sha256, shapes))
     try:
-        policy = learner(algo).policy_class().from_state(tensors, rec.architecture)
+        policy = cls.from_state(tensors, rec.architecture)
     except (KeyError, ValueError, TypeError, IndexError) as e:
         raise CheckpointError(
             f"{path}: weights do not fit the recorded architecture ({e}); the run directory "
@@ -256,7 +259,9 @@ def load_edge_policy(run_dir: Path, rec: EdgeRecord, sim=None, *, algo: str):
 def load_edge_states(run_dir: Path, rec: EdgeRecord, sim) -> np.ndarray:
     """The saved reached states of one edge, checked (shape, dtype, finite, in the world)."""
     path = ck.run_file(run_dir, rec.states)
-    return check_states(path, ck.load_array(path, rec.states_sha256), rec, sim)
+    rows = rec.reached_states or None  # runs written before the count: checked below
+    cols = sim.state_dim if sim is not None else None
+    return check_states(path, ck.load_array(path, rec.states_sha256, rows, cols), rec, sim)
 
 
 @dataclass

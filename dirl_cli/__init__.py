@@ -7,3 +7,21 @@ graph), ``predicates`` and ``envs`` (worlds), ``algos`` (edge learners), ``plann
 """
 
 __version__ = "0.1.0"
+
+
+def _quiet_robotics_notice() -> None:
+    """gymnasium-robotics prints a four-line notice about its Adroit environments' rewards
+    on import (from ``farama_notifications``), in every command and worker that imports it,
+    however it is imported (a plugin id, a user's factory); no dirl world uses Adroit, so
+    that notice is dropped before it is read. Nothing else of that package changes."""
+    try:
+        from farama_notifications import notifications
+    except Exception:  # not installed: nothing to quiet
+        return
+    versions = notifications.get("gymnasium_robotics")
+    if isinstance(versions, dict):
+        for v in [v for v, text in versions.items() if "Adroit" in str(text)]:
+            del versions[v]
+
+
+_quiet_robotics_notice()

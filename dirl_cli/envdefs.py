@@ -106,8 +106,19 @@ class GymnasiumEnvDef:
     """Env copies built at most when states can be restored (more rollouts share them)."""
     plot: Any = None
     """``{x: DIM, y: DIM}``: the two observation coordinates pictures draw."""
+    derived: Any = None
+    """Derived coordinates: name -> an arithmetic expression over the observation's named
+    coordinates (``tip: -c1 - (c1*c2 - s1*s2)``), usable in ``atoms`` like a coordinate
+    (:mod:`dirl_cli.predicates.derived`)."""
+    walls: Any = None
+    """Walls over two observation coordinates: ``{dims: [x, y], maze: env | [[1, 0, ...]],
+    cell, boxes: [{low, high}, ...]}`` (:mod:`dirl_cli.envs.gym_walls`)."""
     kind: str = "gymnasium"
     name: str = "gymnasium"
 
+
+OPTIONAL_FIELDS = ("derived", "walls")
+"""Fields of :class:`GymnasiumEnvDef` added after worlds were first stored: one left out
+(None) is not part of a world's identity, so the edges stored before them keep their keys."""
 
 EnvDef = RoomsEnvDef | FetchEnvDef | GymnasiumEnvDef

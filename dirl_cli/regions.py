@@ -58,8 +58,12 @@ def _candidates(world: Any) -> np.ndarray:
 def empty_regions(task: Any) -> RegionReport | None:
     """The vertex regions of ``task``'s graph that no state satisfies (rooms worlds), or None
     where the world is not one this can decide."""
-    from dirl_cli.envdefs import RoomsEnvDef
+    from dirl_cli.envdefs import GymnasiumEnvDef, RoomsEnvDef
 
+    if isinstance(task.env, GymnasiumEnvDef):  # observation bounds and declared walls
+        from dirl_cli.gym_regions import empty_regions as gym_empty
+
+        return gym_empty(task)
     if not isinstance(task.env, RoomsEnvDef):
         return None
     from dirl_cli.bind import bind_task

@@ -155,10 +155,15 @@ def world_identity(env: Any, start_mode: str, streams: bool = False) -> dict[str
     from importlib.metadata import PackageNotFoundError, version
 
     from dirl_cli.dataclass_yaml import to_plain
+    from dirl_cli.envdefs import OPTIONAL_FIELDS
     from dirl_cli.integrity import code_modules
 
     drop = ("name", "description", *(STATE_FIELDS if streams else ()))
-    definition = {k: v for k, v in to_plain(env).items() if k not in drop}
+    definition = {
+        k: v
+        for k, v in to_plain(env).items()
+        if k not in drop and not (k in OPTIONAL_FIELDS and v is None)
+    }
     libs: dict[str, str] = {}
     if env.kind != "rooms":
         for dist in ("gymnasium", "gymnasium-robotics", "mujoco"):

@@ -61,6 +61,7 @@ from dirl_cli.envs.wrappers import Selector, YamlProblem
 from dirl_cli.errors import ConfigError, DirlError, did_you_mean
 from dirl_cli.predicates import PredicateRegistry
 from dirl_cli.predicates.declarative import AtomProblem, registry_from_atoms
+from dirl_cli.predicates.derived import DerivedProblem, compile_derived, located_error
 
 _SEED_HIGH = 2**31 - 1
 
@@ -393,7 +394,18 @@ def check_envdef(defn: GymnasiumEnvDef, loc: Any = None) -> None:
         use = named if defn.observation is None and len(named) == selector.dim else selector.names
         use = [str(n) for n in use]
         if defn.atoms:
-            registry_from_atoms(defn.atoms, use, selector.dim)
+            registry_from_atoms(defn.atoms, use, selector.dim, derived=derived_coordinates(defn, use))
+        if defn.walls is not None:
+            from dirl_cli.envs.gym_walls import WallsProblem, wall_grid
+
+            try:
+                wall_grid(defn, use, selector.dim)
+            except WallsProblem as e:
+                raise _Problem(tuple(e.keys), e.message) from None
+    except DerivedProblem as e:
+        if loc is not None:
+            raise located_error(loc, e.message, e.keys, e.column) from None
+        raise _located(defn, _Problem(tuple(e.keys), e.message)) from None
     except (YamlProblem, AtomProblem) as e:
         raise _located(defn, _Problem.of(e), loc) from None
     except _Problem as p:
@@ -418,7 +430,15 @@ def predicate_registry(defn: GymnasiumEnvDef) -> PredicateRegistry:
     if module is not None:
         for decl in module.REGISTRY.decls():
             reg.add(decl)
-    return registry_from_atoms(defn.atoms, names, len(names), reg)
+    return registry_from_atoms(
+        defn.atoms, names, len(names), reg, derived=derived_coordinates(defn, names)
+    )
+
+
+def derived_coordinates(defn: GymnasiumEnvDef, names: list[str]) -> dict[str, Any]:
+    """The env file's ``derived:`` coordinates as expressions over the observation (named
+    ``names``): :mod:`dirl_cli.predicates.derived`."""
+    return compile_derived(defn.derived, names)
 
 
 class GymnasiumSim:
@@ -694,3 +714,60 @@ def _observation_chain(env: Any, layers: int) -> Callable[[Any], Any]:
         return obs
 
     return through
+
+
+_BOUNDS: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def observation_bounds(defn: GymnasiumEnvDef) -> tuple[np.ndarray, np.ndarray]:
+    """``(low, high)`` of each coordinate dirl sees, from the observation space (infinite
+    where the space is unbounded); the env is built once per process."""
+    if _key(defn) in _BOUNDS:
+        return _BOUNDS[_key(defn)]
+    check_envdef(defn)
+    env = wrapped_factory(defn)()
+    try:
+        selector = _spaces(env, defn.env_id, defn)[0]
+        low, high = selector_bounds(selector)
+    finally:
+        env.close()
+    _BOUNDS[_key(defn)] = (low, high)
+    return low, high
+
+
+def selector_bounds(selector: Selector) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds of the coordinates ``selector`` picks from its space's Box parts."""
+    from gymnasium import spaces
+
+    space = selector.space
+
+    def flat(box: Any) -> tuple[np.ndarray, np.ndarray]:
+        return (
+            np.asarray(box.low, dtype=np.float64).reshape(-1),
+            np.asarray(box.high, dtype=np.float64).reshape(-1),
+        )
+
+    parts = getattr(selector, "_parts", [])
+    if not parts:
+        box = spaces.flatten_space(space) if isinstance(space, spaces.Dict) else space
+        return flat(box)
+    lows, highs = [], []
+    for key, idx in parts:
+        lo, hi = flat(space.spaces[key] if key is not None else space)
+        lows.append(lo[idx])
+        highs.append(hi[idx])
+    return np.concatenate(lows), np.concatenate(highs)
+
+
+def walls_of(defn: GymnasiumEnvDef) -> Any:
+    """The env file's walls as a :class:`~dirl_cli.envs.gym_walls.WallGrid` (None without
+    ``walls:``), located errors for a wrong one."""
+    if defn.walls is None:
+        return None
+    from dirl_cli.envs.gym_walls import WallsProblem, wall_grid
+
+    names = observation_names(defn)
+    try:
+        return wall_grid(defn, names, len(names), observation_bounds(defn))
+    except WallsProblem as e:
+        raise _located(defn, _Problem(tuple(e.keys), e.message)) from None

@@ -146,11 +146,23 @@ def check_gymnasium_def(defn: GymnasiumEnvDef, loc) -> None:
         )
     from dirl_cli.envs.wrappers import YamlProblem, check_yaml, declared_names
     from dirl_cli.predicates.declarative import AtomProblem, check_atoms
+    from dirl_cli.predicates.derived import DerivedProblem, compile_derived, located_error
 
     try:
         check_yaml(defn)
-        if defn.atoms is not None:
-            check_atoms(defn.atoms, declared_names(defn.observation))
+        names = declared_names(defn.observation)
+        derived = compile_derived(defn.derived, names) if names or not defn.predicates else {}
+        if defn.atoms is not None and (derived or not defn.derived):
+            check_atoms(defn.atoms, names, derived=derived)
+        if defn.walls is not None:
+            from dirl_cli.envs.gym_walls import WallsProblem, check_walls_yaml
+
+            try:
+                check_walls_yaml(defn.walls, names)
+            except WallsProblem as e:
+                raise loc.error(e.message, *e.keys) from None
+    except DerivedProblem as e:
+        raise located_error(loc, e.message, e.keys, e.column) from None
     except (YamlProblem, AtomProblem) as e:
         raise loc.error(e.message, *e.keys) from None
 

@@ -43,6 +43,7 @@ from dirl_cli.predicates.program import (
     Program,
     box_margin,
     fold,
+    if_positive,
     maximum,
     minimum,
     norm,
@@ -73,10 +74,17 @@ _FIELDS = {
 
 
 class _Compiler:
-    def __init__(self, names: Sequence[str], obs_dim: int | None, params: Sequence[str]):
+    def __init__(
+        self,
+        names: Sequence[str],
+        obs_dim: int | None,
+        params: Sequence[str],
+        derived: dict[str, Expr] | None = None,
+    ):
         self.names = list(names)
         self.obs_dim = obs_dim
         self.params = list(params)
+        self.derived = dict(derived or {})
 
     def number(self, v: Any, args: dict[str, float] | None, where: tuple) -> float:
         if isinstance(v, str):
@@ -98,29 +106,40 @@ class _Compiler:
             raise AtomProblem(f"must be a list of {n} numbers (one per dim)", *where)
         return [self.number(x, args, (*where, i)) for i, x in enumerate(v)]
 
-    def dims(self, v: Any, where: tuple) -> list[int]:
+    def coords(self, v: Any, where: tuple) -> list[Expr]:
+        """``dims`` as expressions: observation coordinates, or derived ones."""
         if not isinstance(v, list) or not v:
             raise AtomProblem("`dims` must be a non-empty list of coordinate names", *where)
-        out = []
-        for i, d in enumerate(v):
-            if isinstance(d, str):
-                if d not in self.names:
-                    hint = did_you_mean(d, self.names)
-                    if not self.names:
-                        hint = " (name the coordinates with `names:` under `observation:`)"
-                    raise AtomProblem(f"`{d}` names no observation coordinate{hint}", *where, i)
-                out.append(self.names.index(d))
-            elif isinstance(d, int) and not isinstance(d, bool):
-                if d < 0 or (self.obs_dim is not None and d >= self.obs_dim):
-                    raise AtomProblem(
-                        f"position {d} is outside the observation's {self.obs_dim} coordinates",
-                        *where,
-                        i,
-                    )
-                out.append(d)
-            else:
-                raise AtomProblem("each dim is a coordinate name or a position", *where, i)
-        return out
+        return [
+            self.derived[d]
+            if isinstance(d, str) and d in self.derived and d not in self.names
+            else obs(self.dim(d, where, i))
+            for i, d in enumerate(v)
+        ]
+
+    def dims(self, v: Any, where: tuple) -> list[int]:
+        """``dims`` as positions (observation coordinates only)."""
+        if not isinstance(v, list) or not v:
+            raise AtomProblem("`dims` must be a non-empty list of coordinate names", *where)
+        return [self.dim(d, where, i) for i, d in enumerate(v)]
+
+    def dim(self, d: Any, where: tuple, i: int) -> int:
+        if isinstance(d, str):
+            if d not in self.names:
+                hint = did_you_mean(d, self.names + list(self.derived))
+                if not self.names:
+                    hint = " (name the coordinates with `names:` under `observation:`)"
+                raise AtomProblem(f"`{d}` names no observation coordinate{hint}", *where, i)
+            return self.names.index(d)
+        if isinstance(d, int) and not isinstance(d, bool):
+            if d < 0 or (self.obs_dim is not None and d >= self.obs_dim):
+                raise AtomProblem(
+                    f"position {d} is outside the observation's {self.obs_dim} coordinates",
+                    *where,
+                    i,
+                )
+            return d
+        raise AtomProblem("each dim is a coordinate name or a position", *where, i)
 
     def form(self, body: Any, args, where: tuple, depth: int = 0) -> Expr:
         if depth > MAX_FORM_DEPTH:
@@ -152,24 +171,36 @@ class _Compiler:
         for k in _FIELDS[f]:
             if k not in value:
                 raise AtomProblem(f"`{f}` needs `{k}`", *w)
-        dims = self.dims(value["dims"], (*w, "dims"))
+        dims = self.coords(value["dims"], (*w, "dims"))
         if f == "ball":
             centre = self.numbers(value["center"], len(dims), args, (*w, "center"))
             radius = self.number(value["radius"], args, (*w, "radius"))
-            return radius - norm([obs(i) - c for i, c in zip(dims, centre, strict=True)])
+            return radius - norm([d - c for d, c in zip(dims, centre, strict=True)])
         if f == "box":
             low = self.numbers(value["low"], len(dims), args, (*w, "low"))
             high = self.numbers(value["high"], len(dims), args, (*w, "high"))
             if args is not None and any(lo > hi for lo, hi in zip(low, high, strict=True)):
                 raise AtomProblem("`low` must not exceed `high`", *w)
-            return box_margin(dims, low, high)
+            if all(d.op == "obs" for d in dims):
+                return box_margin([int(d.value) for d in dims], low, high)
+            return _box_margin_of(dims, low, high)
         normal = self.numbers(value["normal"], len(dims), args, (*w, "normal"))
         offset = self.number(value["offset"], args, (*w, "offset"))
         length = math.sqrt(sum(n * n for n in normal))
         if args is not None and length == 0:
             raise AtomProblem("`normal` must not be zero", *w, "normal")
-        terms = [(n / length) * obs(i) for i, n in zip(dims, normal, strict=True) if n != 0]
+        terms = [(n / length) * d for d, n in zip(dims, normal, strict=True) if n != 0]
         return fold(Expr.__add__, terms) - offset / length
+
+
+def _box_margin_of(dims: Sequence[Expr], low: Sequence[float], high: Sequence[float]) -> Expr:
+    """:func:`box_margin` over coordinate expressions (derived coordinates among them)."""
+    m = [
+        minimum(d - float(lo), float(hi) - d) for d, lo, hi in zip(dims, low, high, strict=True)
+    ]
+    inner = fold(minimum, m)
+    outer = fold(Expr.__add__, (minimum(mk, 0.0) for mk in m))
+    return if_positive(inner, inner, outer)
 
 
 def _entries(value: Any):
@@ -196,20 +227,30 @@ def _entries(value: Any):
         yield name, params, doc, form
 
 
-def check_atoms(value: Any, names: Sequence[str], obs_dim: int | None = None) -> None:
-    """Every atom's structure, with the parameters standing in (no env needed)."""
+def check_atoms(
+    value: Any,
+    names: Sequence[str],
+    obs_dim: int | None = None,
+    derived: dict[str, Expr] | None = None,
+) -> None:
+    """Every atom's structure, with the parameters standing in (no env needed);
+    ``derived``: the env file's derived coordinates (:mod:`dirl_cli.predicates.derived`)."""
     for name, params, _, form in _entries(value):
-        _Compiler(names, obs_dim, params).form(form, None, (name,))
+        _Compiler(names, obs_dim, params, derived).form(form, None, (name,))
 
 
 def registry_from_atoms(
-    value: Any, names: Sequence[str], obs_dim: int, registry: PredicateRegistry | None = None
+    value: Any,
+    names: Sequence[str],
+    obs_dim: int,
+    registry: PredicateRegistry | None = None,
+    derived: dict[str, Expr] | None = None,
 ) -> PredicateRegistry:
     """The atoms as a registry (added to ``registry`` when given): each binds, for its
-    arguments, to a :class:`Program`."""
+    arguments, to a :class:`Program`; atoms may use the ``derived`` coordinates."""
     reg = registry if registry is not None else PredicateRegistry("gymnasium")
     for name, params, doc, form in _entries(value):
-        comp = _Compiler(names, obs_dim, params)
+        comp = _Compiler(names, obs_dim, params, derived)
         comp.form(form, None, (name,))  # structure errors first, located
 
         def bind(args, envdef, _c=comp, _f=form, _n=name, _p=params):
@@ -254,6 +295,10 @@ def shapes(value: Any, names: Sequence[str], name: str, args: Sequence[Any]) -> 
         if f in ("all", "any"):
             for i, p in enumerate(v):
                 visit(p, (*where, f, i))
+        elif f in ("ball", "box") and not all(
+            isinstance(d, int) or d in comp.names for d in v["dims"]
+        ):
+            return  # over a derived coordinate: not a region of the picture's plane
         elif f == "ball":
             dims = comp.dims(v["dims"], where)
             centre = comp.numbers(v["center"], len(dims), values, where)

@@ -1,0 +1,258 @@
+"""What a `kind: gymnasium` world states in YAML (issue 27): derived coordinates compiled
+into predicate programs (and exported), emptiness from the observation space's bounds,
+walls from a maze map or boxes, each mistake a located one-line error."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dirl_cli.config import load_env_file
+from tests.conftest import cli as run_cli
+
+gym = pytest.importorskip("gymnasium")
+
+from dirl_cli.envs.gymnasium_env import predicate_registry  # noqa: E402
+
+
+def has(*mods: str) -> bool:
+    from importlib.util import find_spec
+
+    return all(find_spec(m) is not None for m in mods)
+
+
+needs_robotics = pytest.mark.skipif(
+    not has("mujoco", "gymnasium_robotics"), reason="gymnasium-robotics (fetch extra) not installed"
+)
+
+
+def cli(capsys, *args) -> tuple[int, str]:
+    code, out, err = run_cli(capsys, *args)
+    return code, out + err
+
+
+def write(tmp: Path, name: str, body: str) -> Path:
+    p = tmp / name
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(textwrap.dedent(body))
+    return p
+
+
+ACROBOT = """\
+kind: gymnasium
+env_id: Acrobot-v1
+state: attributes
+state_attributes: [state]
+observation:
+  - {names: [c1, s1, c2, s2, w1, w2]}
+derived:
+  tip: -c1 - (c1*c2 - s1*s2)
+  half: tip / 2 + 0 * max(abs(w1), w2, -3) + sqrt(c1^2)
+atoms:
+  tip_above: {params: [h], halfspace: {dims: [tip], normal: [1], offset: h}}
+  near: {params: [a, b], ball: {dims: [tip, w1], center: [a, b], radius: 0.5}}
+  band: {params: [a, b], box: {dims: [half, c1], low: [a, a], high: [b, b]}}
+"""
+
+
+def _acrobot_obs(rng, n):
+    t1, t2 = rng.uniform(-np.pi, np.pi, (2, n))
+    w = rng.uniform(-4, 4, (2, n))
+    return t1, t2, np.stack([np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2), w[0], w[1]], axis=1)
+
+
+def test_derived_coordinates_are_the_expressions(tmp_path):
+    env = load_env_file(write(tmp_path, "envs/acro.yaml", ACROBOT))
+    reg = predicate_registry(env)
+    rng = np.random.default_rng(0)
+    t1, t2, o = _acrobot_obs(rng, 200)
+    tip = -np.cos(t1) - np.cos(t1 + t2)  # the tip's height, from the angles themselves
+    np.testing.assert_allclose(reg.get("tip_above").bind((0.5,), env)(o), tip - 0.5, atol=1e-12)
+    near = reg.get("near").bind((1.0, 0.0), env)(o)
+    np.testing.assert_allclose(near, 0.5 - np.hypot(tip - 1.0, o[:, 4]), atol=1e-12)
+    half = tip / 2 + np.abs(o[:, 0])
+    m = np.minimum(np.minimum(half + 1, 1 - half), np.minimum(o[:, 0] + 1, 1 - o[:, 0]))
+    band = reg.get("band").bind((-1.0, 1.0), env)(o)
+    inside = m > 0
+    np.testing.assert_allclose(band[inside], m[inside], atol=1e-12)
+    assert (band[~inside] <= 0).all()
+
+
+def test_a_derived_coordinate_predicate_exports_to_every_backend(tmp_path):
+    pytest.importorskip("torch")
+    from tests.test_export import _check_all_backends
+
+    from dirl_cli.export.programs import pred_program
+    from dirl_cli.predicates.bind import bind_atoms, compile_pred
+    from dirl_cli.spec.parser import parse_predicate
+
+    env = load_env_file(write(tmp_path, "envs/acro.yaml", ACROBOT))
+    reg = predicate_registry(env)
+    o = _acrobot_obs(np.random.default_rng(1), 300)[2]
+    for text in ("tip_above(1.0)", "near(1, 0) & !band(-0.5, 0.5)", "band(0, 2) | tip_above(-1)"):
+        pred = parse_predicate(text)
+        fns = bind_atoms(pred, reg, env)
+        _check_all_backends(pred_program(pred, fns, 6, "gymnasium"), compile_pred(pred, fns), o)
+
+
+@pytest.mark.parametrize(
+    "expr, column, message",
+    [
+        ("-c1 - (c1*c2 - s1*q2)", 18, "`q2` names no observation coordinate"),
+        ("c1 $ 2", 3, "unexpected `$`"),
+        ("c1 *", 4, "ends too early"),
+        ("c1 / c2", 5, "divide only by a number"),
+        ("cos(c1)", 0, "unknown function `cos`"),
+        ("c1 ^ 9", 5, "a power is a whole number from 1 to 8"),
+        ("sqrt(c1, c2)", 0, "`sqrt` takes one argument"),
+        ("c1 / 0", 5, "division by zero"),
+    ],
+)
+def test_a_bad_expression_is_located_in_it(expr, column, message, tmp_path, capsys):
+    text = ACROBOT.replace("  tip: -c1 - (c1*c2 - s1*s2)", f"  tip: {expr}")
+    p = write(tmp_path, "envs/acro.yaml", text)
+    code, out = cli(capsys, "check", p)
+    line = next(i for i, t in enumerate(text.splitlines(), 1) if t.startswith("  tip:"))
+    assert code == 1 and message in out and "Traceback" not in out, out
+    assert f"{p}:{line}:{len('  tip: ') + 1 + column}:" in out, out
+
+
+def test_derived_names_are_checked(tmp_path, capsys):
+    for body, message in (
+        ("derived: {c1: s1}\n", "already an observation coordinate"),
+        ("derived: {a: b, b: c1}\n", "`b` names no observation coordinate nor an earlier"),
+        ("derived: [c1]\n", "`derived` must map names"),
+    ):
+        text = ACROBOT.split("derived:")[0] + body + "atoms: {up: {halfspace: {dims: [c1], normal: [1], offset: 0}}}\n"
+        p = write(tmp_path, "envs/d.yaml", text)
+        code, out = cli(capsys, "check", p)
+        assert code == 1 and message in out and f"{p}:" in out and "Traceback" not in out, out
+
+
+CARTPOLE = """\
+kind: gymnasium
+env_id: CartPole-v1
+state: attributes
+state_attributes: [state]
+observation:
+  - {names: [x, v, theta, omega]}
+atoms:
+  right_of: {params: [p], halfspace: {dims: [x], normal: [1], offset: p}}
+  upright: {params: [a], box: {dims: [theta], low: [-a], high: [a]}}
+"""
+
+
+def test_a_region_beyond_the_observation_bounds_is_named(tmp_path, capsys):
+    write(tmp_path, "envs/cartpole.yaml", CARTPOLE)
+    bad = write(tmp_path, "beyond.yaml", "env: cartpole\nspec: right_of(10)\n")
+    code, out = cli(capsys, "check", bad)
+    assert code == 1 and "`right_of(10)`" in out and "x in [-4.8, 4.8]" in out, out
+    assert "the task cannot succeed" in out and "Traceback" not in out
+    # an empty subgoal on one branch only: a warning, and the check passes
+    side = write(tmp_path, "side.yaml", "env: cartpole\nspec: right_of(0.5); (right_of(10) or upright(0.1))\n")
+    code, out = cli(capsys, "check", side)
+    assert code == 0 and "warning" in out and "right_of(10)" in out, out
+    fine = write(tmp_path, "fine.yaml", "env: cartpole\nspec: right_of(4.5) ensuring upright(0.15)\n")
+    code, out = cli(capsys, "check", fine)
+    assert code == 0 and "warning" not in out, out
+    # `dirl train` refuses it before training
+    code, out = cli(capsys, "train", bad, "--out", tmp_path / "run")
+    assert code == 1 and "right_of(10)" in out and not (tmp_path / "run" / "edges").exists(), out
+
+
+def test_the_intervals_are_sound():
+    from dirl_cli.predicates.derived import compile_derived
+    from dirl_cli.predicates.intervals import bounds
+
+    names = ["a", "b", "c"]
+    exprs = compile_derived(
+        {"p": "a*b - c^2", "q": "max(abs(a - 1), sqrt(b*b + 1)) - min(c, a, -b)", "r": "-(p * q) / 3"},
+        names,
+    )
+    from dirl_cli.predicates.program import Program
+
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        lo = rng.uniform(-3, 1, 3)
+        hi = lo + rng.uniform(0, 3, 3)
+        pts = rng.uniform(lo, hi, (2000, 3))
+        for e in exprs.values():
+            v = Program(e)(pts)
+            b = bounds(e, lo, hi)
+            assert b[0] - 1e-9 <= v.min() and v.max() <= b[1] + 1e-9
+
+
+MAZE = """\
+kind: gymnasium
+env_id: gymnasium_robotics:PointMaze_Medium-v3
+kwargs: {continuing_task: true, reset_target: false}
+observation:
+  - {key: observation, names: [x, y, vx, vy]}
+atoms:
+  at: {params: [cx, cy], ball: {dims: [x, y], center: [cx, cy], radius: 0.4}}
+plot: {x: x, y: y}
+walls: {dims: [x, y], maze: env}
+"""
+
+
+@needs_robotics
+def test_maze_walls_from_the_envs_own_map(tmp_path, capsys):
+    write(tmp_path, "envs/maze.yaml", MAZE)
+    ok = write(tmp_path, "ok.yaml", "env: maze\nspec: at(2.5, -2.5); at(-2.5, -1.5)\n")
+    assert cli(capsys, "check", ok)[0] == 0
+    wall = write(tmp_path, "wall.yaml", "env: maze\nspec: at(0.5, -2.5)\n")  # row 6, column 4: a wall
+    code, out = cli(capsys, "check", wall)
+    assert code == 1 and "inside a wall of the maze" in out, out
+    out_of = write(tmp_path, "out.yaml", "env: maze\nspec: at(2.5, -2.5); at(20, 20)\n")
+    code, out = cli(capsys, "check", out_of)
+    assert code == 1 and "`at(20, 20)`" in out and "outside the world" in out, out
+    assert "x in [-4, 4], y in [-4, 4]" in out
+
+
+def test_walls_as_boxes(tmp_path, capsys):
+    from dirl_cli.envs.gymnasium_env import walls_of
+
+    body = CARTPOLE + "walls: {dims: [x, theta], boxes: [{low: [1, -1], high: [2, 1]}]}\n"
+    env = load_env_file(write(tmp_path, "envs/cartpole.yaml", body))
+    grid = walls_of(env)
+    x, a = float(np.float32(4.8)), float(np.float32(0.41887903))  # the observation space's
+    assert grid.extent == ((-x, -a), (x, a))
+    assert grid.is_free(np.array([[0.0, 0.0], [1.5, 0.0], [2.5, 0.1]])).tolist() == [True, False, True]
+    inside = write(tmp_path, "in.yaml", "env: cartpole\nspec: right_of(1.2) & !right_of(1.8)\n")
+    code, out = cli(capsys, "check", inside)
+    assert code == 1 and "inside the declared walls" in out, out
+    assert cli(capsys, "check", write(tmp_path, "past.yaml", "env: cartpole\nspec: right_of(2.2)\n"))[0] == 0
+
+
+@pytest.mark.parametrize(
+    "walls, where, message",
+    [
+        ("walls: {dims: [x, q], boxes: [{low: [0, 0], high: [1, 1]}]}", "walls", "`q` names no observation coordinate"),
+        ("walls: {dims: [x, theta], boxes: [{low: [2, 0], high: [1, 1]}]}", "walls", "`low` must be below `high`"),
+        ("walls: {dims: [x, theta]}", "walls", "give `maze`"),
+        ("walls: {dims: [x, theta], mazes: env}", "walls", "did you mean `maze`"),
+        ("walls: {dims: [x, theta], maze: [[1, 0], [1]]}", "walls", "row 1 has 1 cells"),
+        ("walls: {dims: [x, theta], maze: env}", "walls", "takes no `maze_map`"),
+    ],
+)
+def test_bad_walls_are_located(walls, where, message, tmp_path, capsys):
+    text = CARTPOLE + walls + "\n"
+    p = write(tmp_path, "envs/w.yaml", text)
+    code, out = cli(capsys, "check", p)
+    line = next(i for i, t in enumerate(text.splitlines(), 1) if t.startswith(where))
+    assert code == 1 and message in out and f"{p}:{line}:" in out and "Traceback" not in out, out
+
+
+def test_a_world_without_the_new_fields_keeps_its_identity(tmp_path):
+    from dirl_cli.store import world_identity
+
+    env = load_env_file(write(tmp_path, "envs/cartpole.yaml", CARTPOLE))
+    ident = world_identity(env, "restore")
+    assert "derived" not in ident["definition"] and "walls" not in ident["definition"]
+    walled = load_env_file(
+        write(tmp_path, "envs/c2.yaml", CARTPOLE + "walls: {dims: [x, theta], boxes: [{low: [1, -1], high: [2, 1]}]}\n")
+    )
+    assert world_identity(walled, "restore")["definition"]["walls"]

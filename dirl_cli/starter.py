@@ -73,12 +73,49 @@ def starter_text(env: str, example: str | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def is_env_path(env: str) -> bool:
+    """``--env`` names the user's own env file (a path), not a shipped world."""
+    return env.endswith((".yaml", ".yml")) or "/" in env
+
+
+def user_env_starter(task_path: Path, env_file: str) -> str:
+    """A new task file for the user's own env file ``env_file``: checked (built once), its
+    predicates listed, and a first spec over the first of them to edit."""
+    import os
+
+    from dirl_cli.envs.registry import check_env, predicate_registry
+    from dirl_cli.envfile import env_from_yaml
+    from dirl_cli.yamlio import load_yaml
+
+    src = Path(env_file)
+    loc = load_yaml(src)
+    defn = env_from_yaml(loc)
+    check_env(defn, loc)
+    decls = list(predicate_registry(defn).decls())
+    rel = os.path.relpath(src.resolve(), task_path.resolve().parent)
+    lines = [
+        "# A dirl task. Edit `spec`, then: dirl probe THIS_FILE (random rollouts: each",
+        "# coordinate's range, each atom's values), dirl check THIS_FILE, dirl train THIS_FILE.",
+        f"env: {json.dumps(rel)}    # your `{defn.kind}` world",
+        "# predicates: " + ", ".join(d.signature() for d in decls),
+    ]
+    first = decls[0] if decls else None
+    if first is not None:
+        args = ", ".join("0" for _ in first.params)
+        lines.append(f"spec: {first.name}({args})" if first.params else f"spec: {first.name}")
+    lines += _defaults_block(defn.kind)
+    return "\n".join(lines) + "\n"
+
+
 def write_starter(path: Path, env: str, example: str | None, force: bool) -> Path:
     if path.suffix not in (".yaml", ".yml"):
         path = path.with_name(path.name + ".yaml")
     if path.exists() and not force:
         raise DirlError(f"{path} already exists (--force overwrites it)")
-    text = starter_text(env, example)
+    if is_env_path(env) and example is None:
+        text = user_env_starter(path, env)
+    else:
+        text = starter_text(env, example)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text, encoding="utf-8")
     return path

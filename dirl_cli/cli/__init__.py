@@ -75,6 +75,7 @@ from dirl_cli.cli import evaluate as _evaluate  # noqa: E402
 from dirl_cli.cli import export as _export  # noqa: E402
 from dirl_cli.cli import graph as _graph  # noqa: E402
 from dirl_cli.cli import init as _init  # noqa: E402
+from dirl_cli.cli import probe as _probe  # noqa: E402
 from dirl_cli.cli import show as _show  # noqa: E402
 from dirl_cli.cli import store as _store  # noqa: E402
 from dirl_cli.cli import sweep as _sweep  # noqa: E402
@@ -83,7 +84,7 @@ from dirl_cli.cli import train as _train  # noqa: E402
 for _mod in (_graph, _check, _train, _evaluate, _sweep, _compare):
     _mod.register(app)
 _export.register(app)
-for _mod in (_envs, _init, _show, _store):
+for _mod in (_envs, _init, _probe, _show, _store):
     _mod.register(app)
 
 

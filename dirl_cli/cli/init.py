@@ -17,7 +17,7 @@ def register(app: typer.Typer) -> None:
             Path, typer.Argument(help="The task file to write (.yaml is added if missing).", metavar="FILE")
         ],
         env: Annotated[
-            str, typer.Option("--env", help="A world shipped with dirl (`dirl envs`).", metavar="NAME")
+            str, typer.Option("--env", help="A world shipped with dirl (`dirl envs`), or your own env file (a .yaml path).", metavar="NAME|FILE")
         ] = "rooms9",
         example: Annotated[
             str | None,

@@ -517,6 +517,12 @@ class GymnasiumSim:
         return self._pool
 
     @property
+    def ended(self) -> np.ndarray:
+        """Bool (n,): the copies their env has ended (terminated or truncated) since the
+        last reset; they stay frozen until the next one."""
+        return self._ended.copy()
+
+    @property
     def start_mode(self) -> str:
         return "restore" if self.can_restore else "replay"
 

@@ -86,6 +86,12 @@ ENV_KINDS: dict[str, EnvKind] = {
         plot_world="dirl_cli.worldplot:plot_gymnasium",
         plot_run="dirl_cli.plots.trajectories:plot_gymnasium_run",
         # none measured: the plain TrainConfig defaults
+        abilities={
+            "RegionEmptiness": "dirl_cli.envs.gym_abilities:emptiness",
+            "TimeScale": "dirl_cli.envs.gym_abilities:time_scale",
+            "RouteShaping": "dirl_cli.envs.gym_abilities:route",
+            "Reachability": "dirl_cli.envs.gym_abilities:reachability",
+        },
     ),
 }  # fmt: skip
 

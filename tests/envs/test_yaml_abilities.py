@@ -256,3 +256,88 @@ def test_a_world_without_the_new_fields_keeps_its_identity(tmp_path):
         write(tmp_path, "envs/c2.yaml", CARTPOLE + "walls: {dims: [x, theta], boxes: [{low: [1, -1], high: [2, 1]}]}\n")
     )
     assert world_identity(walled, "restore")["definition"]["walls"]
+
+
+def test_probe_reports_ranges_atoms_and_a_time_scale(tmp_path, capsys):
+    write(tmp_path, "envs/cartpole.yaml", CARTPOLE)
+    task = write(tmp_path, "t.yaml", "env: cartpole\nspec: (right_of(0.5) ensuring upright(0.15)); right_of(2)\n")
+    code, out = cli(capsys, "probe", task, "--episodes", "8", "--steps", "60")
+    assert code == 0, out
+    assert "the env ended 8 of 8 rollouts early" in out  # a falling pole ends CartPole
+    assert "x  " in out and "bounds [-4.8, 4.8]" in out
+    assert "right_of(2): [" in out and "never true" in out.split("right_of(2)")[1].splitlines()[0]
+    assert "suggested steps_per_edge: 200 (CartPole-v1's max_episode_steps, 500, capped at 200)" in out
+    code, out = cli(capsys, "probe", tmp_path / "envs" / "cartpole.yaml", "--episodes", "2", "--steps", "5")
+    assert code == 0 and "atoms of the spec" not in out, out
+    bad = write(tmp_path, "bad.yaml", "env: cartpole\nspec: right_of(1, 2)\n")
+    code, out = cli(capsys, "probe", bad)
+    assert code == 1 and "Traceback" not in out and "bad.yaml" in out, out
+
+
+def test_init_accepts_the_users_own_env_file(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    write(tmp_path, "worlds/acro.yaml", ACROBOT)
+    code, out = cli(capsys, "init", "tasks/mine", "--env", "worlds/acro.yaml")
+    assert code == 0, out
+    text = (tmp_path / "tasks" / "mine.yaml").read_text()
+    assert 'env: "../worlds/acro.yaml"' in text and "# predicates: band(a: number, b: number)" in text
+    assert cli(capsys, "check", tmp_path / "tasks" / "mine.yaml")[0] == 0
+    code, out = cli(capsys, "init", "x", "--env", "worlds/none.yaml")
+    assert code == 1 and "file not found" in out and "Traceback" not in out
+
+
+def test_the_gymnasium_kind_declares_its_abilities(tmp_path):
+    from dirl_cli.envs import abilities as ab
+    from dirl_cli.spec.parser import parse_predicate
+
+    env = load_env_file(write(tmp_path, "envs/cartpole.yaml", CARTPOLE))
+    assert ab.get(env, ab.TimeScale).steps_per_edge() == 500
+    assert ab.get(env, ab.RouteShaping) is None  # no walls declared
+    empty = ab.get(env, ab.RegionEmptiness)
+    assert empty.region_empty(parse_predicate("right_of(10)"), None) is True
+    assert empty.region_empty(parse_predicate("right_of(1)"), None) is None
+    timed = load_env_file(
+        write(tmp_path, "envs/t.yaml", CARTPOLE + "wrappers: [{name: TimeLimit, max_episode_steps: 40}]\n")
+    )
+    assert ab.get(timed, ab.TimeScale).steps_per_edge() == 40
+
+
+@needs_robotics
+def test_route_shaping_and_reachability_along_the_maze(tmp_path):
+    from dirl_cli.envs import abilities as ab
+    from dirl_cli.predicates.bind import bind_atoms, compile_pred
+    from dirl_cli.spec.parser import parse_predicate
+
+    env = load_env_file(write(tmp_path, "envs/maze.yaml", MAZE))
+    shaping = ab.get(env, ab.RouteShaping)
+    pred = parse_predicate("at(2.5, -2.5)")
+    target = compile_pred(pred, bind_atoms(pred, predicate_registry(env), env))
+    shaped = shaping.route_reward(target, None)
+    assert shaped is not None
+    # (0.5, -1.5) is 2.2 from the target in a straight line, but the wall at row 6,
+    # column 4 and row 5, column 5 make the route longer: the shaped value is lower
+    near = np.array([[0.5, -1.5, 0.0, 0.0]])
+    assert shaped(near)[0] < target(near)[0] - 0.5
+    inside = np.array([[2.5, -2.45, 0.0, 0.0]])
+    assert shaped(inside)[0] == target(inside)[0]  # the target's own value inside it
+    # along the route the shaped value rises: no maximum outside the target
+    path = np.array([[-2.5, -1.5], [-2.5, -2.5], [-1.5, -2.5], [-0.5, -2.5], [-0.5, -1.5],
+                     [0.5, -1.5], [0.5, -0.5], [1.5, -0.5], [2.5, -0.5], [2.5, -1.5], [2.5, -2.2]])
+    vals = shaped(np.concatenate([path, np.zeros((len(path), 2))], axis=1))
+    assert (np.diff(vals) > 0).all(), vals
+    reach = ab.get(env, ab.Reachability)
+    assert reach.reachable(target, None, near, 100).tolist() == [True]
+
+
+def test_the_adroit_notice_is_dropped(tmp_path):
+    import subprocess
+    import sys
+
+    if not has("gymnasium_robotics"):
+        pytest.skip("gymnasium-robotics not installed")
+    root = Path(__file__).resolve().parents[2]
+    r = subprocess.run(
+        [sys.executable, "-c", "import dirl_cli, gymnasium_robotics"],
+        capture_output=True, text=True, cwd=root, env={"PYTHONPATH": str(root), "PATH": ""}, timeout=120,
+    )
+    assert r.returncode == 0 and "Adroit" not in r.stderr + r.stdout, r.stderr

@@ -1,0 +1,144 @@
+"""``dirl probe FILE``: what random rollouts of a world show, before any training (as
+gymnasium's ``check_env`` is for an env).
+
+From the world's start distribution, ``episodes`` rollouts of uniformly random actions
+(Discrete: a uniformly random action) of at most ``steps`` steps each. Reported: how long
+a rollout lasts before the env ends it (terminated or truncated), each coordinate's range
+seen beside the observation space's bounds, and, for a task file, each atom of its spec:
+the range of its value over every observation seen and whether it was ever true (an atom
+never true under random actions is not impossible, but it says the edge must learn to
+get there). The suggested time scale is a rule, stated with the numbers it comes from:
+the world's own time limit when it has one (at most :data:`MAX_SUGGESTED`), else the
+probe's own ``steps``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+MAX_SUGGESTED = 200
+"""The largest ``steps_per_edge`` the probe suggests: an edge is one part of an episode."""
+
+
+@dataclass
+class ProbeReport:
+    world: str
+    episodes: int
+    steps: int
+    lengths: np.ndarray  # steps each rollout took before the env ended it (steps: never)
+    names: list[str]
+    seen_low: np.ndarray
+    seen_high: np.ndarray
+    space_low: np.ndarray
+    space_high: np.ndarray
+    atoms: list[tuple[str, float, float, float]] = field(default_factory=list)
+    """(atom text, least value, greatest value, fraction of observations where it holds)."""
+    time_limit: tuple[int, str] | None = None
+    env_steps: int = 0
+
+    def suggested(self) -> tuple[int, str]:
+        if self.time_limit is not None:
+            steps, where = self.time_limit
+            if steps <= MAX_SUGGESTED:
+                return steps, f"{where}, {steps}"
+            return MAX_SUGGESTED, f"{where}, {steps}, capped at {MAX_SUGGESTED}"
+        return self.steps, f"no time limit: the probe's {self.steps} steps"
+
+    def lines(self) -> list[str]:
+        ended = self.lengths < self.steps
+        out = [
+            f"probe {self.world}: {self.episodes} rollouts of random actions, at most "
+            f"{self.steps} steps each ({self.env_steps:,} env steps)",
+        ]
+        if ended.any():
+            out.append(
+                f"  the env ended {int(ended.sum())} of {self.episodes} rollouts early: after "
+                f"{int(np.median(self.lengths[ended]))} steps (median; fewest "
+                f"{int(self.lengths[ended].min())})"
+            )
+        else:
+            out.append(f"  no rollout was ended by the env within {self.steps} steps")
+        out.append("  coordinates (seen under random actions; the observation space's bounds):")
+        width = max(len(n) for n in self.names) if self.names else 1
+        for n, lo, hi, slo, shi in zip(
+            self.names, self.seen_low, self.seen_high, self.space_low, self.space_high, strict=True
+        ):
+            out.append(f"    {n:<{width}}  [{lo:.4g}, {hi:.4g}]   bounds [{slo:.4g}, {shi:.4g}]")
+        if self.atoms:
+            out.append("  atoms of the spec (value over every observation seen; how often true):")
+            for text, lo, hi, frac in self.atoms:
+                note = "  never true" if hi <= 0 else ""
+                out.append(f"    {text}: [{lo:.4g}, {hi:.4g}], true on {100 * frac:.1f}%{note}")
+        steps, why = self.suggested()
+        out.append(f"  suggested steps_per_edge: {steps} ({why})")
+        return out
+
+
+def probe_world(envdef: Any, atoms: dict[Any, Any] | None, episodes: int, steps: int, seed: int) -> ProbeReport:
+    """Roll out random actions in ``envdef``'s world; ``atoms``: spec atom -> bound function."""
+    from dirl_cli.envs.registry import make_sim
+    from dirl_cli.spec.printer import to_text
+
+    rng = np.random.default_rng(seed)
+    sim = make_sim(envdef)
+    try:
+        states = sim.initial_states(episodes, rng)
+        obs = sim.reset(states)
+        seen = [obs.copy()]
+        lengths = np.full(episodes, steps, dtype=np.int64)
+        alive = np.ones(episodes, dtype=bool)
+        env_steps = 0
+        for t in range(steps):
+            a = rng.uniform(sim.act_low, sim.act_high, size=(episodes, sim.act_dim))
+            new = sim.step(a, alive)
+            env_steps += int(alive.sum())
+            ended = _ended(sim, alive)
+            lengths[alive & ended] = t + 1
+            alive &= ~ended
+            seen.append(new[alive | ended].copy())
+            if not alive.any():
+                break
+        o = np.concatenate(seen)
+        names = list(getattr(sim, "obs_names", None) or [f"obs[{i}]" for i in range(o.shape[1])])
+        low = np.full(o.shape[1], -np.inf)
+        high = np.full(o.shape[1], np.inf)
+        time_limit = None
+        if envdef.kind == "gymnasium":
+            from dirl_cli.envs.gym_abilities import world_time_limit
+            from dirl_cli.envs.gymnasium_env import observation_bounds, observation_names
+
+            low, high = observation_bounds(envdef)
+            names = observation_names(envdef)
+            time_limit = world_time_limit(envdef)
+        rows = []
+        for atom, fn in (atoms or {}).items():
+            v = np.asarray(fn(o), dtype=np.float64)
+            rows.append((to_text(atom), float(v.min()), float(v.max()), float((v > 0).mean())))
+        return ProbeReport(
+            world=envdef.name,
+            episodes=episodes,
+            steps=steps,
+            lengths=lengths,
+            names=[str(n) for n in names],
+            seen_low=o.min(axis=0),
+            seen_high=o.max(axis=0),
+            space_low=np.asarray(low, dtype=np.float64),
+            space_high=np.asarray(high, dtype=np.float64),
+            atoms=rows,
+            time_limit=time_limit,
+            env_steps=env_steps,
+        )
+    finally:
+        sim.close()
+
+
+def _ended(sim: Any, alive: np.ndarray) -> np.ndarray:
+    """Which copies the env has ended (terminated or truncated); none where the simulator
+    does not say."""
+    ended = getattr(sim, "ended", None)
+    if ended is None:
+        return np.zeros_like(alive)
+    return np.asarray(ended, dtype=bool)

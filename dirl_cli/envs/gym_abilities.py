@@ -32,27 +32,23 @@ MAX_RASTER = 200_000
 
 
 class Emptiness:
-    """:class:`~dirl_cli.envs.abilities.RegionEmptiness` of a gymnasium world."""
+    """:class:`~dirl_cli.envs.abilities.RegionEmptiness` and
+    :class:`~dirl_cli.envs.abilities.EmptinessReason` of a gymnasium world: the observation
+    space's bounds and the declared walls (:mod:`dirl_cli.envs.gym_emptiness`)."""
 
     def __init__(self, defn: Any):
         self.defn = defn
 
-    def region_empty(self, region: Any, value: Any) -> bool | None:
-        from dirl_cli.envs.gymnasium_env import predicate_registry
+    def why_empty(self, region: Any, value: Any = None) -> str | None:
         from dirl_cli.envs.gym_emptiness import region_why
+        from dirl_cli.envs.gymnasium_env import predicate_registry
         from dirl_cli.predicates.bind import bind_atoms
 
         fns = bind_atoms(region, predicate_registry(self.defn), self.defn)
-        why = region_why(self.defn, region, fns)
-        return True if why is not None else None
+        return region_why(self.defn, region, fns)
 
-    def why(self, region: Any) -> str | None:
-        """Why ``region`` is empty, in words (None: not shown empty)."""
-        from dirl_cli.envs.gymnasium_env import predicate_registry
-        from dirl_cli.envs.gym_emptiness import region_why
-        from dirl_cli.predicates.bind import bind_atoms
-
-        return region_why(self.defn, region, bind_atoms(region, predicate_registry(self.defn), self.defn))
+    def region_empty(self, region: Any, value: Any = None) -> bool | None:
+        return True if self.why_empty(region, value) is not None else None
 
 
 def emptiness(defn: Any) -> Emptiness:

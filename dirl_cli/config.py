@@ -118,6 +118,7 @@ class TaskConfig:
     method_config: Any = None  # the method's config dataclass (train.<method>), if it has one
     spec_path: Path | None = None  # the file whose coordinates the AST positions are in
     spec_source: str = ""  # that file's text (for carets in errors)
+    time_scale: str = ""  # where `train.steps_per_edge` came from when the world's time scale set it
 
     def resolved(self) -> dict[str, Any]:
         """The resolved configuration, JSON-able, as written into every run directory."""
@@ -192,6 +193,7 @@ def load_task(path: str | Path, loc: Located | None = None) -> TaskConfig:
     env_loc = load_yaml(env_path)
     env = env_from_yaml(env_loc)
     data = _with_world_defaults(data, env_loc, env.kind)
+    data, time_scale = _with_time_scale(data, env)
 
     spec_text, spec, spec_path, spec_source = _load_spec(data, loc, path)
     aliases_raw = data.get("predicates") or {}
@@ -219,7 +221,31 @@ def load_task(path: str | Path, loc: Located | None = None) -> TaskConfig:
         spec_path=spec_path,
         spec_source=spec_source,
         method_config=method_cfg,
+        time_scale=time_scale,
     )
+
+
+def _with_time_scale(data: dict, env: EnvDef) -> tuple[dict, str]:
+    """``train.steps_per_edge`` from the world's :class:`~dirl_cli.envs.abilities.TimeScale`
+    when neither the task, its env file nor its kind's measured defaults set it; with the
+    line that says so ("" when it did not)."""
+    from dirl_cli.envs.registry import ENV_KINDS
+
+    kind = ENV_KINDS.get(env.kind)
+    train = data.get("train")
+    if kind is None or "steps_per_edge" in kind.train:
+        return data, ""
+    if train is not None and (not isinstance(train, dict) or "steps_per_edge" in train):
+        return data, ""
+    from dirl_cli.envs.abilities import TimeScale, get
+
+    scale = get(env, TimeScale)
+    if scale is None:
+        return data, ""
+    steps = int(scale.steps_per_edge())
+    out = dict(data)
+    out["train"] = {**(train or {}), "steps_per_edge": steps}
+    return out, f"train.steps_per_edge: {steps}, the world's time scale ({scale.describe()})"
 
 
 def _load_spec(data: dict, loc: Located, path: Path):

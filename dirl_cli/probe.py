@@ -8,7 +8,8 @@ seen beside the observation space's bounds, and, for a task file, each atom of i
 the range of its value over every observation seen and whether it was ever true (an atom
 never true under random actions is not impossible, but it says the edge must learn to
 get there). The suggested time scale is a rule, stated with the numbers it comes from:
-the world's own time limit when it has one (at most :data:`MAX_SUGGESTED`), else the
+the world's own time limit when it has one (at most 200, what a task that leaves
+``steps_per_edge`` out gets: :class:`~dirl_cli.envs.gym_abilities.WorldTime`), else the
 probe's own ``steps``.
 """
 
@@ -18,10 +19,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
-MAX_SUGGESTED = 200
-"""The largest ``steps_per_edge`` the probe suggests: an edge is one part of an episode."""
-
 
 @dataclass
 class ProbeReport:
@@ -41,10 +38,10 @@ class ProbeReport:
 
     def suggested(self) -> tuple[int, str]:
         if self.time_limit is not None:
-            steps, where = self.time_limit
-            if steps <= MAX_SUGGESTED:
-                return steps, f"{where}, {steps}"
-            return MAX_SUGGESTED, f"{where}, {steps}, capped at {MAX_SUGGESTED}"
+            from dirl_cli.envs.gym_abilities import WorldTime
+
+            scale = WorldTime(*self.time_limit)  # what a task that leaves it out gets
+            return scale.steps_per_edge(), scale.describe()
         return self.steps, f"no time limit: the probe's {self.steps} steps"
 
     def lines(self) -> list[str]:

@@ -307,6 +307,8 @@ def register(app: typer.Typer) -> None:
 
             require_extra(task.env.kind)  # before a run directory is made
             say_imports(task.env, task.env_path)
+            if task.time_scale:  # the world's time scale set steps_per_edge
+                err_console.print(f"note: {task.time_scale}", markup=False, highlight=False)
             _check_regions(task)
             from dirl_cli.train import default_run_dir
 

@@ -144,6 +144,11 @@ class TimeScale(Protocol):
         """Steps per edge rollout that the world's edges need (a default, measured)."""
         ...
 
+    def describe(self) -> str:
+        """Where that number comes from, in words (a task whose settings leave
+        ``steps_per_edge`` out says it: "CartPole-v1's max_episode_steps, 500, capped at 200")."""
+        ...
+
 
 @runtime_checkable
 class ValueBound(Protocol):

@@ -260,3 +260,6 @@ class FetchTimeScale:
 
     def steps_per_edge(self) -> int:
         return 40
+
+    def describe(self) -> str:
+        return "the shipped Fetch tasks' measured 40 steps"

@@ -29,6 +29,9 @@ import numpy as np
 __all__ = ["Emptiness", "RouteOnWalls", "WorldTime", "emptiness", "reachability", "route", "time_scale"]
 
 MAX_RASTER = 200_000
+MAX_STEPS_PER_EDGE = 200
+"""The most steps per edge a world's time limit gives (MountainCar's own limit is 200,
+the steps its shipped task's edges take)."""
 
 
 class Emptiness:
@@ -57,13 +60,18 @@ def emptiness(defn: Any) -> Emptiness:
 
 class WorldTime:
     """:class:`~dirl_cli.envs.abilities.TimeScale` of a gymnasium world: its own time limit
-    (the registered id's ``max_episode_steps``, or the env file's ``TimeLimit``)."""
+    (the registered id's ``max_episode_steps``, or the env file's ``TimeLimit``), at most
+    :data:`MAX_STEPS_PER_EDGE` (an edge is one part of an episode)."""
 
     def __init__(self, steps: int, source: str):
-        self.steps, self.source = int(steps), source
+        self.limit, self.source = int(steps), source
 
     def steps_per_edge(self) -> int:
-        return self.steps
+        return min(self.limit, MAX_STEPS_PER_EDGE)
+
+    def describe(self) -> str:
+        capped = f", capped at {MAX_STEPS_PER_EDGE}" if self.limit > MAX_STEPS_PER_EDGE else ""
+        return f"{self.source}, {self.limit}{capped}"
 
 
 def world_time_limit(defn: Any) -> tuple[int, str] | None:

@@ -291,7 +291,9 @@ def test_the_gymnasium_kind_declares_its_abilities(tmp_path):
     from dirl_cli.spec.parser import parse_predicate
 
     env = load_env_file(write(tmp_path, "envs/cartpole.yaml", CARTPOLE))
-    assert ab.get(env, ab.TimeScale).steps_per_edge() == 500
+    scale = ab.get(env, ab.TimeScale)
+    assert scale.steps_per_edge() == 200
+    assert scale.describe() == "CartPole-v1's max_episode_steps, 500, capped at 200"
     assert ab.get(env, ab.RouteShaping) is None  # no walls declared
     empty = ab.get(env, ab.RegionEmptiness)
     assert empty.region_empty(parse_predicate("right_of(10)"), None) is True
@@ -300,6 +302,24 @@ def test_the_gymnasium_kind_declares_its_abilities(tmp_path):
         write(tmp_path, "envs/t.yaml", CARTPOLE + "wrappers: [{name: TimeLimit, max_episode_steps: 40}]\n")
     )
     assert ab.get(timed, ab.TimeScale).steps_per_edge() == 40
+
+
+def test_the_worlds_time_scale_sets_steps_per_edge_when_nothing_else_does(tmp_path, capsys):
+    from dirl_cli.config import load_task
+
+    write(tmp_path, "envs/cartpole.yaml", CARTPOLE)
+    bare = load_task(write(tmp_path, "bare.yaml", "env: cartpole\nspec: right_of(0.5)\n"))
+    assert bare.train.steps_per_edge == 200 and "CartPole-v1's max_episode_steps" in bare.time_scale
+    own = load_task(
+        write(tmp_path, "own.yaml", "env: cartpole\nspec: right_of(0.5)\ntrain: {steps_per_edge: 30}\n")
+    )
+    assert own.train.steps_per_edge == 30 and own.time_scale == ""
+    write(tmp_path, "envs/cp2.yaml", CARTPOLE + "train: {steps_per_edge: 50}\n")
+    world = load_task(write(tmp_path, "w.yaml", "env: cp2\nspec: right_of(0.5)\n"))
+    assert world.train.steps_per_edge == 50 and world.time_scale == ""
+    never = write(tmp_path, "never.yaml", "env: cartpole\nspec: right_of(10)\n")  # refused at once
+    code, out = cli(capsys, "train", never, "--out", tmp_path / "run")
+    assert code == 1 and "note: train.steps_per_edge: 200, the world's time scale" in out, out
 
 
 @needs_robotics

@@ -107,6 +107,9 @@ class RoomsAbilities:
     def steps_per_edge(self) -> int:
         return STEPS_PER_EDGE
 
+    def describe(self) -> str:
+        return f"the rooms worlds' measured {STEPS_PER_EDGE} steps"
+
     # ValueBound: the grid's L1 extent (no point is farther from a box)
     def atom_bound(self) -> float:
         d = self.defn

@@ -34,8 +34,10 @@ class RegionReport:
             for r in self.empty
         ]
         if self.empty and self.blocks_every_path:
+            see = ("`dirl probe` shows what each coordinate and atom reach" if any(r.why for r in self.empty)
+                   else "`dirl show` draws the rooms and their boxes")
             out.append("every route of the spec's graph passes an empty subgoal: the task cannot succeed; "
-                       "change the spec (`dirl show` draws the rooms and their boxes)")  # fmt: skip
+                       f"change the spec ({see})")  # fmt: skip
         return out
 
 

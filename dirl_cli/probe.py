@@ -7,10 +7,10 @@ a rollout lasts before the env ends it (terminated or truncated), each coordinat
 seen beside the observation space's bounds, and, for a task file, each atom of its spec:
 the range of its value over every observation seen and whether it was ever true (an atom
 never true under random actions is not impossible, but it says the edge must learn to
-get there). The suggested time scale is a rule, stated with the numbers it comes from:
-the world's own time limit when it has one (at most 200, what a task that leaves
-``steps_per_edge`` out gets: :class:`~dirl_cli.envs.gym_abilities.WorldTime`), else the
-probe's own ``steps``.
+get there). The suggested time scale is the world's
+:class:`~dirl_cli.envs.abilities.TimeScale` (what a task that leaves ``steps_per_edge``
+out gets; a gymnasium world: its own time limit, at most 200), stated with where it comes
+from, else the probe's own ``steps``.
 """
 
 from __future__ import annotations
@@ -33,16 +33,14 @@ class ProbeReport:
     space_high: np.ndarray
     atoms: list[tuple[str, float, float, float]] = field(default_factory=list)
     """(atom text, least value, greatest value, fraction of observations where it holds)."""
-    time_limit: tuple[int, str] | None = None
+    time_scale: tuple[int, str] | None = None
+    """The world's :class:`~dirl_cli.envs.abilities.TimeScale`: (steps, where from)."""
     env_steps: int = 0
 
     def suggested(self) -> tuple[int, str]:
-        if self.time_limit is not None:
-            from dirl_cli.envs.gym_abilities import WorldTime
-
-            scale = WorldTime(*self.time_limit)  # what a task that leaves it out gets
-            return scale.steps_per_edge(), scale.describe()
-        return self.steps, f"no time limit: the probe's {self.steps} steps"
+        if self.time_scale is not None:  # what a task that leaves steps_per_edge out gets
+            return self.time_scale
+        return self.steps, f"the world states no time scale: the probe's {self.steps} steps"
 
     def lines(self) -> list[str]:
         ended = self.lengths < self.steps
@@ -99,17 +97,13 @@ def probe_world(envdef: Any, atoms: dict[Any, Any] | None, episodes: int, steps:
             if not alive.any():
                 break
         o = np.concatenate(seen)
-        names = list(getattr(sim, "obs_names", None) or [f"obs[{i}]" for i in range(o.shape[1])])
-        low = np.full(o.shape[1], -np.inf)
-        high = np.full(o.shape[1], np.inf)
-        time_limit = None
-        if envdef.kind == "gymnasium":
-            from dirl_cli.envs.gym_abilities import world_time_limit
-            from dirl_cli.envs.gymnasium_env import observation_bounds, observation_names
+        from dirl_cli.envs.abilities import ObservationBounds, ObservationNames, TimeScale, get
 
-            low, high = observation_bounds(envdef)
-            names = observation_names(envdef)
-            time_limit = world_time_limit(envdef)
+        named = get(sim, ObservationNames)
+        names = list((named.obs_names if named is not None else None) or [f"obs[{i}]" for i in range(o.shape[1])])
+        bounded = get(sim, ObservationBounds)
+        low, high = bounded.obs_bounds if bounded is not None else (np.full(o.shape[1], -np.inf), np.full(o.shape[1], np.inf))
+        scale = get(envdef, TimeScale)
         rows = []
         for atom, fn in (atoms or {}).items():
             v = np.asarray(fn(o), dtype=np.float64)
@@ -125,7 +119,7 @@ def probe_world(envdef: Any, atoms: dict[Any, Any] | None, episodes: int, steps:
             space_low=np.asarray(low, dtype=np.float64),
             space_high=np.asarray(high, dtype=np.float64),
             atoms=rows,
-            time_limit=time_limit,
+            time_scale=None if scale is None else (scale.steps_per_edge(), scale.describe()),
             env_steps=env_steps,
         )
     finally:

@@ -9,7 +9,7 @@ A consumer never asks which kind a world is; it asks for the ability it needs::
 ``get`` takes a simulator, a bound task, a task config or an env definition:
 
 * **simulator abilities** (:mod:`dirl_cli.envs.base`: :class:`StateValidity`,
-  :class:`StateOrigins`, :class:`ObservedStates`, :class:`ObservationNames`, :class:`DiscreteActions`,
+  :class:`StateOrigins`, :class:`ObservedStates`, :class:`ObservationNames`, :class:`ObservationBounds`, :class:`DiscreteActions`,
   :class:`PolicyHead`, :class:`PreferredBatch`) are members of the simulator: ``get(sim,
   A)`` is the simulator itself when it has them;
 * **world abilities** (below) are declared by the env kind: its ``ENV_KINDS`` entry maps
@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any, Protocol, TypeVar, runtime_checkable
 from dirl_cli.codefields import CODE, code_field, code_fields
 from dirl_cli.envs.base import (
     DiscreteActions,
+    ObservationBounds,
     ObservationNames,
     ObservedStates,
     PolicyHead,
@@ -193,6 +194,7 @@ SIM_ABILITIES: tuple[type, ...] = (
     StateOrigins,
     ObservedStates,
     ObservationNames,
+    ObservationBounds,
     DiscreteActions,
     PolicyHead,
     PreferredBatch,
@@ -250,6 +252,7 @@ __all__ = [
     "WORLD_ABILITIES",
     "DiscreteActions",
     "EdgeAdvice",
+    "ObservationBounds",
     "ObservationNames",
     "ObservedStates",
     "PolicyHead",

@@ -86,6 +86,14 @@ class ObservationNames(Protocol):
 
 
 @runtime_checkable
+class ObservationBounds(Protocol):
+    """It declares bounds of its observation coordinates (a gymnasium observation space)."""
+
+    obs_bounds: tuple[np.ndarray, np.ndarray]
+    """``(low, high)``, each (obs_dim,); infinite where a coordinate is unbounded."""
+
+
+@runtime_checkable
 class DiscreteActions(Protocol):
     """Its actions may be discrete: a policy scores each action and the best one is taken."""
 

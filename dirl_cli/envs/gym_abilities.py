@@ -114,6 +114,7 @@ class RouteOnWalls:
 
         self.grid = walls_of(defn)
         self.obs_dim = len(observation_names(defn))
+        self.defn = defn
         (x0, y0), (x1, y1) = self.grid.extent
         cells = np.concatenate([np.diff(self.grid.xs), np.diff(self.grid.ys)])
         h = float(cells[cells > 0].min()) / 4.0
@@ -125,6 +126,12 @@ class RouteOnWalls:
         pts = np.stack(np.meshgrid(self.xs, self.ys, indexing="ij"), axis=-1).reshape(-1, 2)
         self.pts = pts
         self.free = self.grid.is_free(pts).reshape(len(self.xs), len(self.ys))
+
+    @property
+    def rows_end_with_obs(self) -> bool:
+        from dirl_cli.envs.gymnasium_env import rows_end_with_observation
+
+        return rows_end_with_observation(self.defn)
 
     def _obs(self, pts: np.ndarray) -> np.ndarray:
         o = np.zeros((len(pts), self.obs_dim))
@@ -187,7 +194,15 @@ class RouteOnWalls:
         return WallShaped(target, detour, (float(self.xs[0]), float(self.ys[0]), self.h), self.grid.dims)
 
     def reachable(self, target: Any, safe: Any, starts: np.ndarray, horizon: int) -> np.ndarray:
+        """Whether a route along free (and safe) cells joins each start to the target; the
+        horizon is not counted (the world states no top speed). True where a start's
+        position cannot be read from its state row."""
         s = np.asarray(starts, dtype=np.float64)
+        s = s.reshape(len(s), -1) if s.ndim != 2 else s
+        if s.shape[1] != self.obs_dim:
+            if s.shape[1] < self.obs_dim or not self.rows_end_with_obs:
+                return np.ones(len(s), dtype=bool)
+            s = s[:, -self.obs_dim :]  # [physics or seed and steps, ..., observation]
         found = self._geo(target, safe)
         if found is None:
             return np.ones(len(s), dtype=bool)

@@ -517,6 +517,12 @@ class GymnasiumSim:
         return self._pool
 
     @property
+    def obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(low, high)`` of each coordinate dirl sees, from the observation space
+        (:class:`~dirl_cli.envs.base.ObservationBounds`)."""
+        return selector_bounds(self._select)
+
+    @property
     def ended(self) -> np.ndarray:
         """Bool (n,): the copies their env has ended (terminated or truncated) since the
         last reset; they stay frozen until the next one."""
@@ -777,3 +783,22 @@ def walls_of(defn: GymnasiumEnvDef) -> Any:
         return wall_grid(defn, names, len(names), observation_bounds(defn))
     except WallsProblem as e:
         raise _located(defn, _Problem(tuple(e.keys), e.message)) from None
+
+
+_ROW_OBS: dict[str, bool] = {}
+
+
+def rows_end_with_observation(defn: GymnasiumEnvDef) -> bool:
+    """Whether the world's state rows end with the observation dirl sees (MuJoCo and
+    attribute states, replay rows); a module's or the env's own get_state rows need not.
+    The env is built once per process to tell."""
+    if _key(defn) not in _ROW_OBS:
+        check_envdef(defn)
+        module = load_predicates_module(defn)
+        env = wrapped_factory(defn)()
+        try:
+            mode = states_of(module, env, defn).mode
+        finally:
+            env.close()
+        _ROW_OBS[_key(defn)] = mode in ("mujoco", "attributes", "replay")
+    return _ROW_OBS[_key(defn)]

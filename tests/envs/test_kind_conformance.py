@@ -130,6 +130,9 @@ def _check_ability(name: str, impl, bound, tmp_path: Path) -> None:
     elif name == "RegionEmptiness":
         region = graph.target(edge)
         assert impl.region_empty(region, bound.pred_fn(region)) in (False, None)
+    elif name == "EmptinessReason":
+        region = graph.target(edge)
+        assert impl.why_empty(region, bound.pred_fn(region)) is None  # some state satisfies it
     elif name == "TextMap":
         for text in (impl.text_map(), impl.text_map(bound.task, graph)):
             assert isinstance(text, str) and text.strip()
@@ -141,6 +144,7 @@ def _check_ability(name: str, impl, bound, tmp_path: Path) -> None:
     elif name == "TimeScale":
         steps = impl.steps_per_edge()
         assert isinstance(steps, int) and steps > 0
+        assert isinstance(impl.describe(), str) and impl.describe()
         measured = ENV_KINDS[bound.task.env.kind].train.get("steps_per_edge")
         if measured is not None and bound.task.env.kind != TOY:
             assert steps == measured, "the time scale is the kind's measured default"
@@ -181,6 +185,7 @@ def test_simulator_abilities_are_its_members(task_file):
     members = {
         abilities.StateValidity: "states_valid", abilities.StateOrigins: "origins",
         abilities.ObservedStates: "states_observed", abilities.ObservationNames: "obs_names",
+        abilities.ObservationBounds: "obs_bounds",
         abilities.DiscreteActions: "discrete", abilities.PolicyHead: "policy_head",
         abilities.PreferredBatch: "preferred_batch",
     }  # fmt: skip

@@ -162,6 +162,9 @@ class ToyAbilities:
     def steps_per_edge(self) -> int:
         return int(np.ceil(self.size)) + 2
 
+    def describe(self) -> str:
+        return f"the square's side, {self.size:g}, plus 2"
+
     # ValueBound: no point is farther than the diagonal from a square
     def atom_bound(self) -> float:
         return 2.0 * self.size + 2.0

@@ -80,6 +80,30 @@ def _draw(ax, regions, limits) -> None:
             ax.annotate(label, ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2), fontsize=7, ha="center")
 
 
+def wall_boxes(envdef: GymnasiumEnvDef, ix: int, iy: int) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """The env file's walls (``walls:``) as boxes on the plot's coordinates; none when it
+    declares none or they stand on other coordinates."""
+    from dirl_cli.envs.gymnasium_env import walls_of
+
+    grid = walls_of(envdef)
+    if grid is None or set(grid.dims) != {ix, iy}:
+        return []
+    boxes = grid.wall_boxes()
+    if grid.dims == (iy, ix):  # drawn with the axes the other way round
+        boxes = [((a[1], a[0]), (b[1], b[0])) for a, b in boxes]
+    return boxes
+
+
+def _draw_walls(ax, boxes) -> None:
+    from matplotlib.patches import Rectangle
+
+    for k, (lo, hi) in enumerate(boxes):
+        ax.add_patch(
+            Rectangle(lo, hi[0] - lo[0], hi[1] - lo[1], color="0.35", alpha=0.6, linewidth=0,
+                      label="walls" if k == 0 else None)
+        )
+
+
 def _limits(points: np.ndarray, regions) -> tuple[tuple[float, float], tuple[float, float]]:
     xs, ys = list(points[:, 0]), list(points[:, 1])
     for _, kind, a, b in regions:
@@ -117,9 +141,11 @@ def plot_run(run: Any, res: Any, idx: Sequence[int], labels: list[str], title: s
     ix, iy, names = axes(env)
     regions = _regions(env, names, atoms(run.bound.task.spec), ix, iy)
     pts = np.concatenate([res.trajectories[i, : int(res.lengths[i]) + 1][:, [ix, iy]] for i in idx])
-    lim = _limits(pts, regions)
+    walls = wall_boxes(env, ix, iy)
+    lim = _limits(np.concatenate([pts, *(np.array(w) for w in walls)]) if walls else pts, regions)
     fig = _figure()
     ax = fig.add_subplot()
+    _draw_walls(ax, walls)
     _draw(ax, regions, lim)
     ok = res.extra.get("satisfied")
     for i in idx:
@@ -165,9 +191,11 @@ def plot_world(envdef: GymnasiumEnvDef, atoms: Iterable[Any], out: Path, title: 
         sim.close()
     pts = starts[:, [ix, iy]]
     regions = _regions(envdef, names, atoms, ix, iy)
-    lim = _limits(pts, regions)
+    walls = wall_boxes(envdef, ix, iy)
+    lim = _limits(np.concatenate([pts, *(np.array(w) for w in walls)]) if walls else pts, regions)
     fig = _figure()
     ax = fig.add_subplot()
+    _draw_walls(ax, walls)
     _draw(ax, regions, lim)
     ax.scatter(pts[:, 0], pts[:, 1], color="k", s=6, label="50 start states")
     return _finish(fig, ax, lim, (names[ix], names[iy]), title, out)

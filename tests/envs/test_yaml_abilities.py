@@ -361,3 +361,17 @@ def test_the_adroit_notice_is_dropped(tmp_path):
         capture_output=True, text=True, cwd=root, env={"PYTHONPATH": str(root), "PATH": ""}, timeout=120,
     )
     assert r.returncode == 0 and "Adroit" not in r.stderr + r.stdout, r.stderr
+
+
+@needs_robotics
+def test_the_maze_walls_are_in_the_picture(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    from dirl_cli.plots.gym_world import wall_boxes
+
+    env = load_env_file(write(tmp_path, "envs/maze.yaml", MAZE))
+    boxes = wall_boxes(env, 0, 1)
+    assert len(boxes) == 8 * 8 - 26  # PointMaze Medium: 26 free cells of 64
+    assert ((-4.0, -4.0), (-3.0, -3.0)) in boxes  # the bottom-left corner is a wall
+    task = write(tmp_path, "ok.yaml", "env: maze\nspec: at(2.5, -2.5)\n")
+    code, out = cli(capsys, "show", task, "--plot", tmp_path / "maze.png")
+    assert code == 0 and (tmp_path / "maze.png").stat().st_size > 0, out

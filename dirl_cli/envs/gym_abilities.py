@@ -3,8 +3,9 @@
 * every gymnasium world: :class:`RegionEmptiness` from the observation space's bounds (and
   the walls, when declared), :class:`TimeScale` from the registered id's own time limit or
   the env file's ``TimeLimit``;
-* a world with ``walls:`` (:mod:`dirl_cli.envs.gym_walls`): :class:`RouteShaping` and
-  :class:`Reachability` along the free cells of the walls' plane.
+* a world with ``walls:`` (:mod:`dirl_cli.envs.gym_walls`): :class:`Reachability` along
+  the free cells of the walls' plane, and :class:`RouteShaping` there when ``walls.route:
+  true`` (off by default: measured once, on a U-maze edge, it learned slower).
 
 Route shaping on the walls' plane: a raster of points ``h`` apart (a quarter of the
 smallest cell) over the world's extent; a point is usable where it is free, the safe set
@@ -248,9 +249,14 @@ class WallShaped:
 
 
 def route(defn: Any) -> RouteOnWalls | None:
-    """Route shaping on the world's walls (None: the env file declares none)."""
-    return RouteOnWalls(defn) if defn.walls is not None else None
+    """Route shaping on the world's walls when ``walls.route`` asks for it (None otherwise:
+    on the one maze edge measured, ARS learned with the target's own value and not with the
+    shaped one, docs/benchmarks.md)."""
+    from dirl_cli.envs.gym_walls import shapes_route
+
+    return RouteOnWalls(defn) if defn.walls is not None and shapes_route(defn) else None
 
 
 def reachability(defn: Any) -> RouteOnWalls | None:
-    return route(defn)
+    """Reachability along the free cells (None: the env file declares no walls)."""
+    return RouteOnWalls(defn) if defn.walls is not None else None

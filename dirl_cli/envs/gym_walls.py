@@ -10,6 +10,7 @@
       boxes:                # and/or walls as boxes on dims
         - {low: [-1.5, -0.5], high: [0.5, 0.5]}
       extent: {low: [-3, -3], high: [3, 3]}   # the world's edge (a maze's is its map)
+      route: false          # true: shape edge rewards along the free cells (off by default)
 
 A maze map lies as gymnasium-robotics lays it: row 0 on top, cell ``(i, j)`` centred at
 ``x = (j + 1/2) cell - width cell / 2``, ``y = height cell / 2 - (i + 1/2) cell``; ``1`` is a
@@ -33,7 +34,7 @@ from dirl_cli.errors import did_you_mean
 
 __all__ = ["WallGrid", "WallsProblem", "check_walls_yaml", "wall_grid"]
 
-KEYS = ("dims", "maze", "cell", "boxes", "extent")
+KEYS = ("dims", "maze", "cell", "boxes", "extent", "route")
 MAX_CELLS = 250_000
 MAX_BOXES = 10_000
 
@@ -179,9 +180,16 @@ def _parse(value: Any, names: Sequence[str], obs_dim: int | None):
         raise WallsProblem(f"`boxes` is a list of at most {MAX_BOXES} boxes", "boxes")
     boxes = [_lowhigh(b, ("boxes", i)) for i, b in enumerate(boxes)]
     extent = None if value.get("extent") is None else _lowhigh(value["extent"], ("extent",))
+    if not isinstance(value.get("route", False), bool):
+        raise WallsProblem("`route` is true or false", "route")
     if maze is None and extent is None and not boxes:
         raise WallsProblem("`boxes` is empty")
     return dims, maze, cell, boxes, extent
+
+
+def shapes_route(defn: Any) -> bool:
+    """``walls.route``: whether edge rewards follow the route along the free cells."""
+    return isinstance(defn.walls, dict) and defn.walls.get("route") is True
 
 
 def env_maze_map(defn: Any) -> tuple[list[list[Any]], float]:

@@ -236,6 +236,7 @@ def test_walls_as_boxes(tmp_path, capsys):
         ("walls: {dims: [x, theta], mazes: env}", "walls", "did you mean `maze`"),
         ("walls: {dims: [x, theta], maze: [[1, 0], [1]]}", "walls", "row 1 has 1 cells"),
         ("walls: {dims: [x, theta], maze: env}", "walls", "takes no `maze_map`"),
+        ("walls: {dims: [x, theta], boxes: [{low: [0, 0], high: [1, 1]}], route: yes please}", "walls", "`route` is true or false"),
     ],
 )
 def test_bad_walls_are_located(walls, where, message, tmp_path, capsys):
@@ -328,7 +329,9 @@ def test_route_shaping_and_reachability_along_the_maze(tmp_path):
     from dirl_cli.predicates.bind import bind_atoms, compile_pred
     from dirl_cli.spec.parser import parse_predicate
 
-    env = load_env_file(write(tmp_path, "envs/maze.yaml", MAZE))
+    assert ab.get(load_env_file(write(tmp_path, "envs/plain.yaml", MAZE)), ab.RouteShaping) is None
+    routed = MAZE.replace("maze: env}", "maze: env, route: true}")
+    env = load_env_file(write(tmp_path, "envs/maze.yaml", routed))
     shaping = ab.get(env, ab.RouteShaping)
     pred = parse_predicate("at(2.5, -2.5)")
     target = compile_pred(pred, bind_atoms(pred, predicate_registry(env), env))

@@ -1,0 +1,2 @@
+env: umaze-walls
+spec: at(-1, 1)

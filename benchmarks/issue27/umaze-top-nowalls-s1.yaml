@@ -1,0 +1,3 @@
+env: umaze-nowalls
+spec: at(0, 1)
+train: {ars: {step_size: 1.0}}

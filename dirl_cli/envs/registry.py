@@ -103,7 +103,10 @@ ENV_KINDS: dict[str, EnvKind] = {
         check_built="dirl_cli.envs.gymnasium_env:check_envdef",
         plot_run="dirl_cli.plots.trajectories:plot_gymnasium_run",
         libraries=SIMULATOR_LIBRARIES,
-        # none measured: the plain TrainConfig defaults
+        # ARS step 1.0, as for the rooms worlds: measured on Acrobot (0.924 at 0.3 in 4.7 M
+        # env steps, 0.999 at 1.0 in 0.47 M) and PointMaze U (docs/benchmarks.md, issue 27);
+        # steps_per_edge: the world's own time scale (TimeScale); the rest TrainConfig's
+        learners={"ars": {"step_size": 1.0}},
         abilities={
             "WorldPicture": "dirl_cli.worldplot:GymnasiumPicture",
             "RegionEmptiness": "dirl_cli.envs.gym_abilities:emptiness",

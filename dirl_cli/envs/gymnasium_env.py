@@ -362,6 +362,8 @@ def _key(defn: GymnasiumEnvDef) -> str:
 
 
 _PASSED: dict[str, list[str]] = {}  # definitions already checked in this process -> obs names
+_BOUNDS: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # -> the observation space's bounds
+_ROW_OBS: dict[str, bool] = {}  # -> whether its state rows end with the observation
 
 
 def check_envdef(defn: GymnasiumEnvDef, loc: Any = None) -> None:
@@ -387,7 +389,8 @@ def check_envdef(defn: GymnasiumEnvDef, loc: Any = None) -> None:
             ) from e
         try:
             selector = _spaces(env, defn.env_id, defn)[0]
-            states_of(module, env, defn)
+            mode = states_of(module, env, defn).mode
+            bounds = selector_bounds(selector)  # kept: the emptiness check reads them
         finally:
             env.close()
         named = list(getattr(module, "OBSERVATION", None) or []) if module is not None else []
@@ -411,6 +414,8 @@ def check_envdef(defn: GymnasiumEnvDef, loc: Any = None) -> None:
     except _Problem as p:
         raise _located(defn, p, loc) from p.__cause__
     _PASSED[_key(defn)] = use
+    _BOUNDS[_key(defn)] = bounds
+    _ROW_OBS[_key(defn)] = mode in ("mujoco", "attributes", "replay")
 
 
 def observation_names(defn: GymnasiumEnvDef) -> list[str]:
@@ -728,23 +733,11 @@ def _observation_chain(env: Any, layers: int) -> Callable[[Any], Any]:
     return through
 
 
-_BOUNDS: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-
-
 def observation_bounds(defn: GymnasiumEnvDef) -> tuple[np.ndarray, np.ndarray]:
     """``(low, high)`` of each coordinate dirl sees, from the observation space (infinite
-    where the space is unbounded); the env is built once per process."""
-    if _key(defn) in _BOUNDS:
-        return _BOUNDS[_key(defn)]
+    where the space is unbounded); read when the env is checked, once per process."""
     check_envdef(defn)
-    env = wrapped_factory(defn)()
-    try:
-        selector = _spaces(env, defn.env_id, defn)[0]
-        low, high = selector_bounds(selector)
-    finally:
-        env.close()
-    _BOUNDS[_key(defn)] = (low, high)
-    return low, high
+    return _BOUNDS[_key(defn)]
 
 
 def selector_bounds(selector: Selector) -> tuple[np.ndarray, np.ndarray]:
@@ -785,20 +778,9 @@ def walls_of(defn: GymnasiumEnvDef) -> Any:
         raise _located(defn, _Problem(tuple(e.keys), e.message)) from None
 
 
-_ROW_OBS: dict[str, bool] = {}
-
-
 def rows_end_with_observation(defn: GymnasiumEnvDef) -> bool:
     """Whether the world's state rows end with the observation dirl sees (MuJoCo and
     attribute states, replay rows); a module's or the env's own get_state rows need not.
-    The env is built once per process to tell."""
-    if _key(defn) not in _ROW_OBS:
-        check_envdef(defn)
-        module = load_predicates_module(defn)
-        env = wrapped_factory(defn)()
-        try:
-            mode = states_of(module, env, defn).mode
-        finally:
-            env.close()
-        _ROW_OBS[_key(defn)] = mode in ("mujoco", "attributes", "replay")
+    Read when the env is checked, once per process."""
+    check_envdef(defn)
     return _ROW_OBS[_key(defn)]

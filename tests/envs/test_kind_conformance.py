@@ -146,7 +146,7 @@ def _check_ability(name: str, impl, bound, tmp_path: Path) -> None:
         assert isinstance(steps, int) and steps > 0
         assert isinstance(impl.describe(), str) and impl.describe()
         measured = ENV_KINDS[bound.task.env.kind].train.get("steps_per_edge")
-        if measured is not None and bound.task.env.kind != TOY:
+        if measured is not None:
             assert steps == measured, "the time scale is the kind's measured default"
     elif name == "ValueBound":
         b = impl.atom_bound()
@@ -223,7 +223,9 @@ def test_every_declared_code_field_needs_trust(task_file, tmp_path):
         mod = f"dirl_marker_{name}"
         value = f"{mod}:Env-v0" if what == "id" else f"{mod}:Thing"
         old = getattr(env, name)
-        bad = dataclasses.replace(env, **{name: [value] if isinstance(old, list | tuple) else value})
+        bad = dataclasses.replace(
+            env, **{name: [value] if isinstance(old, list | tuple) else value}
+        )
         assert mod in code_modules(bad), name
         with pytest.raises(UntrustedCodeError, match="pass --trust-code"):
             require_trust(bad, tmp_path, trust_code=False)

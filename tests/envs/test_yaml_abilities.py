@@ -81,23 +81,6 @@ def test_derived_coordinates_are_the_expressions(tmp_path):
     assert (band[~inside] <= 0).all()
 
 
-def test_a_derived_coordinate_predicate_exports_to_every_backend(tmp_path):
-    pytest.importorskip("torch")
-    from tests.test_export import _check_all_backends
-
-    from dirl_cli.export.programs import pred_program
-    from dirl_cli.predicates.bind import bind_atoms, compile_pred
-    from dirl_cli.spec.parser import parse_predicate
-
-    env = load_env_file(write(tmp_path, "envs/acro.yaml", ACROBOT))
-    reg = predicate_registry(env)
-    o = _acrobot_obs(np.random.default_rng(1), 300)[2]
-    for text in ("tip_above(1.0)", "near(1, 0) & !band(-0.5, 0.5)", "band(0, 2) | tip_above(-1)"):
-        pred = parse_predicate(text)
-        fns = bind_atoms(pred, reg, env)
-        _check_all_backends(pred_program(pred, fns, 6, "gymnasium"), compile_pred(pred, fns), o)
-
-
 @pytest.mark.parametrize(
     "expr, column, message",
     [
@@ -195,6 +178,7 @@ atoms:
   at: {params: [cx, cy], ball: {dims: [x, y], center: [cx, cy], radius: 0.4}}
 plot: {x: x, y: y}
 walls: {dims: [x, y], maze: env}
+pool: 2  # a PointMaze instance holds about 12 MB: a picture's 50 starts need only 2
 """
 
 

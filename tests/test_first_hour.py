@@ -83,15 +83,20 @@ def test_defaults_only_tasks_get_the_measured_settings(tmp_path):
     own = load_task(tmp_path / "own.yaml")  # keys the file gives win, one by one
     assert own.learner.step_size == 0.3 and own.learner.top == 15 and own.train.steps_per_edge == 25
     (tmp_path / "g.yaml").write_text("env: pointmass\nspec: near(3, 3)\n")
-    assert load_task(tmp_path / "g.yaml").learner.step_size == 0.3  # nothing measured there
+    # measured at issue 27 on Acrobot and PointMaze (docs/benchmarks.md)
+    assert load_task(tmp_path / "g.yaml").learner.step_size == 1.0
 
 
 @pytest.mark.parametrize("name", sorted(shipped_tasks()))
 def test_shipped_task_files_train_exactly_as_before(name):
-    """The defaults table never changes what a shipped task file resolves to."""
+    """The defaults table never changes what a shipped rooms or Fetch task file resolves to
+    (the gymnasium kind's ARS step size changed on purpose at issue 27, measured on
+    third-party worlds; its shipped tasks' results are re-pinned in test_same_results)."""
     path = shipped_tasks()[name]
     loc = load_yaml(path)
     kind = load_task(path).env.kind
+    if kind == "gymnasium":
+        pytest.skip("the gymnasium kind's defaults changed at issue 27 (docs/benchmarks.md)")
     from dirl_cli.registry import LEARNERS, METHODS
 
     skip = set(LEARNERS) | set(METHODS)  # learner and method sections are filled apart

@@ -156,12 +156,17 @@ def world_identity(env: Any, start_mode: str, streams: bool = False) -> dict[str
     replayed (:data:`STATE_FIELDS` left out, ``restore``), so both learn the same policies."""
     from importlib.metadata import PackageNotFoundError, version
 
+    from dirl_cli.envs.defs import OPTIONAL_FIELDS
     from dirl_cli.envs.registry import env_kind
     from dirl_cli.files.dataclass_yaml import to_plain
     from dirl_cli.run.integrity import code_modules
 
     drop = ("name", "description", *(STATE_FIELDS if streams else ()))
-    definition = {k: v for k, v in to_plain(env).items() if k not in drop}
+    definition = {
+        k: v
+        for k, v in to_plain(env).items()
+        if k not in drop and not (k in OPTIONAL_FIELDS and v is None)
+    }
     libs: dict[str, str] = {}
     for dist in env_kind(env).libraries:  # the simulator libraries the kind declares
         try:

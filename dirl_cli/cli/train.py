@@ -175,6 +175,8 @@ def _new_run(
     )
     require_extra(task.env.kind)  # before a run directory is made
     say_imports(task.env, task.env_path)
+    if task.time_scale:  # the world's time scale set steps_per_edge
+        err_console.print(f"note: {task.time_scale}", markup=False, highlight=False)
     _check_regions(task)
     progress.graph_note = method_entry(task.train.method).graph_note
     _note_unused_workers(workers, task.train.method)

@@ -9,7 +9,7 @@ A consumer never asks which kind a world is; it asks for the ability it needs::
 ``get`` takes a simulator, a bound task, a task config or an env definition:
 
 * **simulator abilities** (:mod:`dirl_cli.envs.base`: :class:`StateValidity`,
-  :class:`StateOrigins`, :class:`ObservedStates`, :class:`ObservationNames`, :class:`DiscreteActions`,
+  :class:`StateOrigins`, :class:`ObservedStates`, :class:`ObservationNames`, :class:`ObservationBounds`, :class:`DiscreteActions`,
   :class:`PolicyHead`, :class:`PreferredBatch`) are members of the simulator: ``get(sim,
   A)`` is the simulator itself when it has them;
 * **world abilities** (below) are declared by the env kind: its ``ENV_KINDS`` entry maps
@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any, Protocol, TypeVar, runtime_checkable
 from dirl_cli.core.codefields import CODE, code_field, code_fields
 from dirl_cli.envs.base import (
     DiscreteActions,
+    ObservationBounds,
     ObservationNames,
     ObservedStates,
     PolicyHead,
@@ -132,6 +133,16 @@ class RegionEmptiness(Protocol):
 
 
 @runtime_checkable
+class EmptinessReason(Protocol):
+    """Why a region is empty, in the world's own words (the atom and the bound)."""
+
+    def why_empty(self, region: Any, value: PredFn) -> str | None:
+        """Why no state satisfies ``region`` (e.g. "`right_of(10)` is never true within the
+        observation space's bounds (x in [-4.8, 4.8])"), or None when not shown empty."""
+        ...
+
+
+@runtime_checkable
 class TextMap(Protocol):
     """The world as text (``dirl show``), with a task's regions marked."""
 
@@ -159,6 +170,11 @@ class TimeScale(Protocol):
 
     def steps_per_edge(self) -> int:
         """Steps per edge rollout that the world's edges need (a default, measured)."""
+        ...
+
+    def describe(self) -> str:
+        """Where that number comes from, in words (a task whose settings leave
+        ``steps_per_edge`` out says it: "CartPole-v1's max_episode_steps, 500, capped at 200")."""
         ...
 
 
@@ -192,6 +208,7 @@ WORLD_ABILITIES: tuple[type, ...] = (
     RouteLength,
     RegionSampling,
     RegionEmptiness,
+    EmptinessReason,
     TextMap,
     WorldPicture,
     TimeScale,
@@ -205,6 +222,7 @@ SIM_ABILITIES: tuple[type, ...] = (
     StateOrigins,
     ObservedStates,
     ObservationNames,
+    ObservationBounds,
     DiscreteActions,
     PolicyHead,
     PreferredBatch,
@@ -262,6 +280,8 @@ __all__ = [
     "WORLD_ABILITIES",
     "DiscreteActions",
     "EdgeAdvice",
+    "EmptinessReason",
+    "ObservationBounds",
     "ObservationNames",
     "ObservedStates",
     "PolicyHead",

@@ -61,6 +61,7 @@ from dirl_cli.envs.defs import GymnasiumEnvDef
 from dirl_cli.envs.wrappers import Selector, YamlProblem
 from dirl_cli.predicates import PredicateRegistry
 from dirl_cli.predicates.declarative import AtomProblem, registry_from_atoms
+from dirl_cli.predicates.derived import DerivedProblem, compile_derived, located_error
 
 _SEED_HIGH = 2**31 - 1
 
@@ -398,6 +399,8 @@ def _key(defn: GymnasiumEnvDef) -> str:
 
 
 _PASSED: dict[str, list[str]] = {}  # definitions already checked in this process -> obs names
+_BOUNDS: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # -> the observation space's bounds
+_ROW_OBS: dict[str, bool] = {}  # -> whether its state rows end with the observation
 
 
 def check_envdef(defn: GymnasiumEnvDef, loc: Any = None) -> None:
@@ -423,19 +426,33 @@ def check_envdef(defn: GymnasiumEnvDef, loc: Any = None) -> None:
             ) from e
         try:
             selector = _spaces(env, defn.env_id, defn)[0]
-            states_of(module, env, defn)
+            mode = states_of(module, env, defn).mode
+            bounds = selector_bounds(selector)  # kept: the emptiness check reads them
         finally:
             env.close()
         named = list(getattr(module, "OBSERVATION", None) or []) if module is not None else []
         use = named if defn.observation is None and len(named) == selector.dim else selector.names
         use = [str(n) for n in use]
         if defn.atoms:
-            registry_from_atoms(defn.atoms, use, selector.dim)
+            registry_from_atoms(defn.atoms, use, selector.dim, derived=derived_coordinates(defn, use))
+        if defn.walls is not None:
+            from dirl_cli.envs.gym_walls import WallsProblem, wall_grid
+
+            try:
+                wall_grid(defn, use, selector.dim)
+            except WallsProblem as e:
+                raise _Problem(tuple(e.keys), e.message) from None
+    except DerivedProblem as e:
+        if loc is not None:
+            raise located_error(loc, e.message, e.keys, e.column) from None
+        raise _located(defn, _Problem(tuple(e.keys), e.message)) from None
     except (YamlProblem, AtomProblem) as e:
         raise _located(defn, _Problem.of(e), loc) from None
     except _Problem as p:
         raise _located(defn, p, loc) from p.__cause__
     _PASSED[_key(defn)] = use
+    _BOUNDS[_key(defn)] = bounds
+    _ROW_OBS[_key(defn)] = mode in ("mujoco", "attributes", "replay")
 
 
 def observation_names(defn: GymnasiumEnvDef) -> list[str]:
@@ -455,7 +472,15 @@ def predicate_registry(defn: GymnasiumEnvDef) -> PredicateRegistry:
     if module is not None:
         for decl in module.REGISTRY.decls():
             reg.add(decl)
-    return registry_from_atoms(defn.atoms, names, len(names), reg)
+    return registry_from_atoms(
+        defn.atoms, names, len(names), reg, derived=derived_coordinates(defn, names)
+    )
+
+
+def derived_coordinates(defn: GymnasiumEnvDef, names: list[str]) -> dict[str, Any]:
+    """The env file's ``derived:`` coordinates as expressions over the observation (named
+    ``names``): :mod:`dirl_cli.predicates.derived`."""
+    return compile_derived(defn.derived, names)
 
 
 class GymnasiumSim:
@@ -532,6 +557,18 @@ class GymnasiumSim:
     def preferred_batch(self) -> int | None:
         """Rollouts per batch that step without moving copies between instances."""
         return self._pool
+
+    @property
+    def obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(low, high)`` of each coordinate dirl sees, from the observation space
+        (:class:`~dirl_cli.envs.base.ObservationBounds`)."""
+        return selector_bounds(self._select)
+
+    @property
+    def ended(self) -> np.ndarray:
+        """Bool (n,): the copies their env has ended (terminated or truncated) since the
+        last reset; they stay frozen until the next one."""
+        return self._ended.copy()
 
     @property
     def start_mode(self) -> str:
@@ -745,3 +782,56 @@ def _observation_chain(env: Any, layers: int) -> Callable[[Any], Any]:
         return obs
 
     return through
+
+
+def observation_bounds(defn: GymnasiumEnvDef) -> tuple[np.ndarray, np.ndarray]:
+    """``(low, high)`` of each coordinate dirl sees, from the observation space (infinite
+    where the space is unbounded); read when the env is checked, once per process."""
+    check_envdef(defn)
+    return _BOUNDS[_key(defn)]
+
+
+def selector_bounds(selector: Selector) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds of the coordinates ``selector`` picks from its space's Box parts."""
+    from gymnasium import spaces
+
+    space = selector.space
+
+    def flat(box: Any) -> tuple[np.ndarray, np.ndarray]:
+        return (
+            np.asarray(box.low, dtype=np.float64).reshape(-1),
+            np.asarray(box.high, dtype=np.float64).reshape(-1),
+        )
+
+    parts = getattr(selector, "_parts", [])
+    if not parts:
+        box = spaces.flatten_space(space) if isinstance(space, spaces.Dict) else space
+        return flat(box)
+    lows, highs = [], []
+    for key, idx in parts:
+        lo, hi = flat(space.spaces[key] if key is not None else space)
+        lows.append(lo[idx])
+        highs.append(hi[idx])
+    return np.concatenate(lows), np.concatenate(highs)
+
+
+def walls_of(defn: GymnasiumEnvDef) -> Any:
+    """The env file's walls as a :class:`~dirl_cli.envs.gym_walls.WallGrid` (None without
+    ``walls:``), located errors for a wrong one."""
+    if defn.walls is None:
+        return None
+    from dirl_cli.envs.gym_walls import WallsProblem, wall_grid
+
+    names = observation_names(defn)
+    try:
+        return wall_grid(defn, names, len(names), observation_bounds(defn))
+    except WallsProblem as e:
+        raise _located(defn, _Problem(tuple(e.keys), e.message)) from None
+
+
+def rows_end_with_observation(defn: GymnasiumEnvDef) -> bool:
+    """Whether the world's state rows end with the observation dirl sees (MuJoCo and
+    attribute states, replay rows); a module's or the env's own get_state rows need not.
+    Read when the env is checked, once per process."""
+    check_envdef(defn)
+    return _ROW_OBS[_key(defn)]

@@ -105,9 +105,19 @@ ENV_KINDS: dict[str, EnvKind] = {
         check_file="dirl_cli.envs.registry:check_gymnasium_def",
         check_built="dirl_cli.envs.gymnasium_env:check_envdef",
         plot_run="dirl_cli.plots.trajectories:plot_gymnasium_run",
-        abilities={"WorldPicture": "dirl_cli.plots.world:GymnasiumPicture"},
         libraries=SIMULATOR_LIBRARIES,
-        # none measured: the plain TrainConfig defaults
+        # ARS step 1.0, as for the rooms worlds: measured on Acrobot (0.924 at 0.3 in 4.7 M
+        # env steps, 0.999 at 1.0 in 0.47 M) and PointMaze U (docs/benchmarks.md, issue 27);
+        # steps_per_edge: the world's own time scale (TimeScale); the rest TrainConfig's
+        learners={"ars": {"step_size": 1.0}},
+        abilities={
+            "WorldPicture": "dirl_cli.plots.world:GymnasiumPicture",
+            "RegionEmptiness": "dirl_cli.envs.gym_abilities:emptiness",
+            "EmptinessReason": "dirl_cli.envs.gym_abilities:emptiness",
+            "TimeScale": "dirl_cli.envs.gym_abilities:time_scale",
+            "RouteShaping": "dirl_cli.envs.gym_abilities:route",
+            "Reachability": "dirl_cli.envs.gym_abilities:reachability",
+        },
     ),
 }  # fmt: skip
 
@@ -173,11 +183,23 @@ def check_gymnasium_def(defn: GymnasiumEnvDef, loc) -> None:
         )
     from dirl_cli.envs.wrappers import YamlProblem, check_yaml, declared_names
     from dirl_cli.predicates.declarative import AtomProblem, check_atoms
+    from dirl_cli.predicates.derived import DerivedProblem, compile_derived, located_error
 
     try:
         check_yaml(defn)
-        if defn.atoms is not None:
-            check_atoms(defn.atoms, declared_names(defn.observation))
+        names = declared_names(defn.observation)
+        derived = compile_derived(defn.derived, names) if names or not defn.predicates else {}
+        if defn.atoms is not None and (derived or not defn.derived):
+            check_atoms(defn.atoms, names, derived=derived)
+        if defn.walls is not None:
+            from dirl_cli.envs.gym_walls import WallsProblem, check_walls_yaml
+
+            try:
+                check_walls_yaml(defn.walls, names)
+            except WallsProblem as e:
+                raise loc.error(e.message, *e.keys) from None
+    except DerivedProblem as e:
+        raise located_error(loc, e.message, e.keys, e.column) from None
     except (YamlProblem, AtomProblem) as e:
         raise loc.error(e.message, *e.keys) from None
 

@@ -187,9 +187,9 @@ def train(
         assert task is not None
         run_dir = Path(run_dir or default_run_dir(task))
         _check_new_run_dir(run_dir)
-        from dirl_cli.task.probe import probe_world
+        from dirl_cli.task.trial import trial_step
 
-        probe_world(task)  # one reset and step first: a broken world is one line, no run
+        trial_step(task)  # one reset and step first: a broken world is one line, no run
         manifest = None
         created = not run_dir.exists()
         run_dir.mkdir(parents=True, exist_ok=True)

@@ -17,6 +17,7 @@ from typing import Any
 class EmptyRegion:
     vertex: int
     text: str  # the region's predicate
+    why: str = ""  # the world's reason (its EmptinessReason), "" where it gives none
 
 
 @dataclass(frozen=True)
@@ -43,16 +44,19 @@ class RegionReport:
         succeed (`dirl train` warns only of empty subgoals while some route can succeed: the
         search leaves such an edge untrained, and `dirl check` names it)."""
         out = [
-            f"subgoal u{r.vertex}: no state satisfies `{r.text}` (its predicates' boxes do "
+            f"subgoal u{r.vertex}: no state satisfies `{r.text}`: {r.why}, so every edge into it fails"
+            if r.why
+            else f"subgoal u{r.vertex}: no state satisfies `{r.text}` (its predicates' boxes do "
             "not overlap), so every edge into it fails"
             for r in self.empty
         ]
         if edges:
             out += [f"edge u{e.src} -> u{e.dst} `{e.text}` cannot succeed: {e.why}" for e in self.impossible]
         if self.found and self.blocks_every_path:
+            see = ("`dirl probe` shows what each coordinate and atom reach" if any(r.why for r in self.empty)
+                   else "`dirl show` draws the world and its boxes")
             out.append("every route of the spec's graph passes an empty subgoal or an edge that cannot "
-                       "succeed: the task cannot succeed; change the spec or the env file (`dirl show` "
-                       "draws the world and its boxes)")  # fmt: skip
+                       f"succeed: the task cannot succeed; change the spec or the env file ({see})")  # fmt: skip
         return out
 
 
@@ -168,9 +172,10 @@ def empty_regions(task: Any) -> RegionReport | None:
     """What the world shows about ``task``'s graph before training: the vertex regions no
     state satisfies (its :class:`~dirl_cli.envs.abilities.RegionEmptiness`) and the edges that cannot succeed
     (:func:`impossible_edges`), or None where the world can decide neither."""
-    from dirl_cli.envs.abilities import RegionEmptiness, RouteLength, get
+    from dirl_cli.envs.abilities import EmptinessReason, RegionEmptiness, RouteLength, get
 
     emptiness = get(task, RegionEmptiness)
+    reason = get(task, EmptinessReason)
     if emptiness is None and get(task, RouteLength) is None:
         return None
     from dirl_cli.spec.printer import to_text
@@ -183,8 +188,13 @@ def empty_regions(task: Any) -> RegionReport | None:
         for v in graph.vertices:
             if v.id == graph.initial or emptiness is None:
                 continue
-            if emptiness.region_empty(v.region, bound.pred_fn(v.region)):
-                empty.append(EmptyRegion(v.id, to_text(v.region)))
+            value = bound.pred_fn(v.region)
+            if emptiness.region_empty(v.region, value):
+                text = to_text(v.region)
+                why = (reason.why_empty(v.region, value) if reason is not None else None) or ""
+                if why.startswith(f"`{text}` "):  # the region is that one atom
+                    why = "it " + why[len(text) + 3 :]
+                empty.append(EmptyRegion(v.id, text, why))
         bad = {r.vertex for r in empty}
         impossible = impossible_edges(bound, bad)
         cut = {(e.src, e.dst) for e in impossible}

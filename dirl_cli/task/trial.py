@@ -4,7 +4,7 @@
 A world can pass every check of its file and still fail when it is built and stepped: an
 id its simulator does not know, state attributes it cannot save, reset options it
 refuses, a wrapper that raises, an observation that changes its keys after the first
-reset, more coordinates than any learner can hold. :func:`probe_world` builds the
+reset, more coordinates than any learner can hold. :func:`trial_step` builds the
 simulator the way training does (``bind_task``: the same definition, restore or replay
 mode), resets two copies from the world's start distribution, evaluates every atom of the
 spec on the observations, steps once with the middle of the action bounds, reads the states
@@ -40,7 +40,7 @@ def _check_array(what: str, value: Any, shape: tuple[int, ...]) -> None:
         raise ValueError(f"{what} holds NaN or infinite values")
 
 
-def probe_world(task: Any) -> None:
+def trial_step(task: Any) -> None:
     """Build the task's world as training does, reset and step it once, evaluate every
     atom: a :class:`DirlError` located at the env file for whatever fails."""
     from dirl_cli.envs.worldfiles import digests

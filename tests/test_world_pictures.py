@@ -153,3 +153,31 @@ def test_video_of_a_gymnasium_world_on_its_plot_coordinates(tmp_path):
             assert e.code in (0, None)
     fs = frames(gif)
     assert len(fs) > 2 and not np.array_equal(fs[0], fs[-1])
+
+
+def test_a_maze_world_without_walls_is_drawn_with_its_own_maze():
+    """PointMaze's env file declares no `walls:`; its pictures still show the maze (read from
+    the registered id's maze_map), and the world's definition is left as it is."""
+    pytest.importorskip("gymnasium_robotics")
+    from dirl_cli.plots.gym_world import axes, wall_boxes
+    from dirl_cli.task.config import load_env_file
+
+    root = Path(__file__).resolve().parents[1]
+    env = load_env_file(root / "envs" / "pointmaze-umaze.yaml")
+    assert env.walls is None
+    ix, iy, _ = axes(env)
+    boxes = wall_boxes(env, ix, iy)
+    # the U-maze: 5 x 5 cells of side 1, 16 border cells and the middle wall's 2 inner ones
+    assert len(boxes) == 18
+    assert ((-1.5, -0.5), (-0.5, 0.5)) in boxes and ((0.5, -0.5), (1.5, 0.5)) not in boxes
+    assert env.walls is None  # a picture only: the definition is unchanged
+
+
+def test_a_world_with_no_maze_gets_no_walls_in_its_picture():
+    from dirl_cli.plots.gym_world import axes, wall_boxes
+    from dirl_cli.task.config import load_env_file
+
+    root = Path(__file__).resolve().parents[1]
+    env = load_env_file(root / "envs" / "mountaincar.yaml")
+    ix, iy, _ = axes(env)
+    assert wall_boxes(env, ix, iy) == []

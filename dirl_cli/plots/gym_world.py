@@ -115,11 +115,26 @@ def _draw(ax, regions, limits) -> None:
 
 
 def wall_boxes(envdef: GymnasiumEnvDef, ix: int, iy: int) -> list[tuple[tuple[float, float], tuple[float, float]]]:
-    """The env file's walls (``walls:``) as boxes on the plot's coordinates; none when it
-    declares none or they stand on other coordinates."""
-    from dirl_cli.envs.gymnasium_env import walls_of
+    """The env file's walls (``walls:``) as boxes on the plot's coordinates; none when they
+    stand on other coordinates. A file that declares no walls is drawn with its env's own
+    maze (a ``maze_map`` in its kwargs or its registered id's, as ``walls: {maze: env}``
+    reads it) when it has one: for the picture only, nothing else about the world changes."""
+    import dataclasses
 
-    grid = walls_of(envdef)
+    from dirl_cli.core.errors import DirlError
+    from dirl_cli.envs.gymnasium_env import observation_names, walls_of
+
+    if envdef.walls is None:
+        names = observation_names(envdef)
+        if max(ix, iy) >= len(names):
+            return []
+        maze = {"dims": [names[ix], names[iy]], "maze": "env"}
+        try:
+            grid = walls_of(dataclasses.replace(envdef, walls=maze))
+        except DirlError:  # no maze_map to draw
+            return []
+    else:
+        grid = walls_of(envdef)
     if grid is None or set(grid.dims) != {ix, iy}:
         return []
     boxes = grid.wall_boxes()

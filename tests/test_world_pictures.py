@@ -121,7 +121,7 @@ def test_frame_steps():
     from dirl_cli.plots.video import frame_steps
 
     assert frame_steps(5, 60) == [0, 1, 2, 3, 4]
-    assert frame_steps(370, 60) == list(range(0, 370, 7)) + [369]
+    assert frame_steps(370, 60) == [*range(0, 370, 7), 369]
     assert frame_steps(1, 60) == [0]
 
 

@@ -115,10 +115,7 @@ def main(
     if plot:
         _redraw(out, xmax)
         return
-    if xmax is not None:
-        raise UsageError("--xmax only goes with --plot (redraw OUT's plots as a close-up)")
-    if not tasks:
-        raise UsageError("give at least one task file (or --plot to redraw from OUT/curves.csv)")
+    _check_tasks(tasks, xmax)
     method_list, seed_list, dirl_k = _grid(methods, seeds, dirl_budgets)
     from dirl_cli.core.registry import BUDGET_REFERENCE, METHODS
     from dirl_cli.sweep.compare import Budget
@@ -127,9 +124,6 @@ def main(
         return m in METHODS and METHODS[m].budget == "episodes_per_edge"
 
     limit = Budget(budget) if budget is not None else None
-    for t in tasks:
-        if not t.is_file():
-            raise DirlError(f"{t}: no such task file")
     from dirl_cli.sweep import plan_jobs
     from dirl_cli.sweep.backends import make_backend
     from dirl_cli.sweep.jobs import task_label
@@ -183,6 +177,17 @@ def main(
         return
     steps = limit.resolve(labels, []) if limit is not None else None
     _sweep(plan(method_list, steps), out, runs, old_results, old_curves, say)
+
+
+def _check_tasks(tasks: list[Path], xmax: float | None) -> None:
+    """A comparison's task files exist, and --xmax comes only with --plot."""
+    if xmax is not None:
+        raise UsageError("--xmax only goes with --plot (redraw OUT's plots as a close-up)")
+    if not tasks:
+        raise UsageError("give at least one task file (or --plot to redraw from OUT/curves.csv)")
+    for t in tasks:
+        if not t.is_file():
+            raise DirlError(f"{t}: no such task file")
 
 
 def _old_tables(out: Path) -> tuple[list[dict], list[dict]]:

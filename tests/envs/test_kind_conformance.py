@@ -97,6 +97,16 @@ def _probe(bound, n: int = 64) -> np.ndarray:
     return np.asarray(sim.reset(s))
 
 
+def _check_route_length(impl, target, safe, starts, horizon: int) -> None:
+    steps = impl.route_steps(target, safe, starts)
+    if steps is not None:  # the tiny task's target has a route, so no reason is given
+        steps = np.asarray(steps, dtype=np.float64)
+        assert steps.shape == (len(starts),) and np.isfinite(steps).any() and (steps >= 0).all()
+        assert impl.why_unreachable(target, safe, starts) == ""
+        way = impl.waypoints(target, safe, starts, horizon)
+        assert way is None or all(isinstance(w, str) for w in way)
+
+
 def _check_ability(name: str, impl, bound, tmp_path: Path) -> None:
     """``impl`` behaves as the protocol ``name`` promises, on ``bound``'s task."""
     graph = bound.graph
@@ -120,13 +130,7 @@ def _check_ability(name: str, impl, bound, tmp_path: Path) -> None:
         never = np.asarray(impl.reachable(target, safe, starts, 0))
         assert never.shape == (len(starts),)
     elif name == "RouteLength":
-        steps = impl.route_steps(target, safe, starts)
-        if steps is not None:  # the tiny task's target has a route, so no reason is given
-            steps = np.asarray(steps, dtype=np.float64)
-            assert steps.shape == (len(starts),) and np.isfinite(steps).any() and (steps >= 0).all()
-            assert impl.why_unreachable(target, safe, starts) == ""
-            way = impl.waypoints(target, safe, starts, bound.task.train.steps_per_edge)
-            assert way is None or all(isinstance(w, str) for w in way)
+        _check_route_length(impl, target, safe, starts, bound.task.train.steps_per_edge)
     elif name == "RegionSampling":
         rng = np.random.default_rng(1)
         drawn = impl.uniform_states(100, rng)

@@ -104,8 +104,13 @@ def parse_expression(
         raise DerivedProblem(f"an expression is at most {MAX_CHARS} characters", key)
     if not text.strip():
         raise DerivedProblem("the expression is empty", key)
+    return _Reader(names, earlier, key).walk(_parse(text, key))
+
+
+def _parse(text: str, key: str) -> Tree:
+    """lark's tree of ``text``; its syntax errors as :class:`DerivedProblem` at ``key``."""
     try:
-        tree = _parser().parse(text)
+        return _parser().parse(text)
     except UnexpectedCharacters as e:
         raise DerivedProblem(
             f"unexpected `{text[e.pos_in_stream]}` at column {e.column} of the expression "
@@ -131,88 +136,119 @@ def parse_expression(
         ) from None
     except UnexpectedInput as e:  # any other syntax error lark reports
         raise DerivedProblem(f"cannot parse the expression: {e}", key) from None
-    known = [*names, *earlier]
 
-    def walk(node: Tree | Token) -> Expr:
+
+_PASS_THROUGH = ("unary", "start", "sum", "product", "power", "atom")
+"""Rules whose node stands for its first child."""
+
+
+class _Reader:
+    """A parse tree to an :class:`Expr`: one method per grammar rule (:data:`_RULES`), each
+    raising :class:`DerivedProblem` located at ``key`` and the offending column."""
+
+    def __init__(self, names: Sequence[str], earlier: dict[str, Expr], key: str):
+        self.names = names
+        self.earlier = earlier
+        self.key = key
+        self.known = [*names, *earlier]
+
+    def problem(self, message: str, at: Tree | Token) -> DerivedProblem:
+        return DerivedProblem(message, self.key, column=_col(at))
+
+    def walk(self, node: Tree | Token) -> Expr:
         if isinstance(node, Token):
-            raise DerivedProblem(f"unexpected `{node}`", key, column=_col(node))
-        kind = node.data
-        kids = node.children
-        if kind == "number":
-            v = float(kids[0])
-            if not math.isfinite(v):
-                raise DerivedProblem(f"`{kids[0]}` is not a finite number", key, column=_col(kids[0]))
-            return const(v)
-        if kind == "name":
-            n = str(kids[0])
-            if n in earlier:
-                return earlier[n]
-            if n in names:
-                return obs(list(names).index(n))
-            hint = did_you_mean(n, known)
-            if n in FUNCTIONS:
-                hint = f" (`{n}` is a function: write `{n}(...)`)"
-            elif not names:
-                hint = " (name the coordinates with `names:` under `observation:`)"
-            raise DerivedProblem(
-                f"`{n}` names no observation coordinate nor an earlier derived one{hint}",
-                key,
-                column=_col(kids[0]),
-            )
-        if kind == "call":
-            fname, args = str(kids[0]), [walk(k) for k in kids[1:]]
-            if fname not in FUNCTIONS:
-                raise DerivedProblem(
-                    f"unknown function `{fname}` (the functions: {', '.join(FUNCTIONS)})",
-                    key,
-                    column=_col(kids[0]),
-                )
-            least = FUNCTIONS[fname]
-            if (least == 1 and len(args) != 1) or len(args) < least:
-                want = "one argument" if least == 1 else "two or more arguments"
-                raise DerivedProblem(
-                    f"`{fname}` takes {want}, got {len(args)}", key, column=_col(kids[0])
-                )
-            if fname == "abs":
-                return abs(args[0])
-            if fname == "sqrt":
-                return sqrt(args[0])
-            return fold(minimum if fname == "min" else maximum, args)
-        if kind == "neg":
-            return -walk(kids[0])
-        if kind == "pow":
-            base, p = walk(kids[0]), int(kids[1])
-            if not 1 <= p <= MAX_POWER:
-                raise DerivedProblem(
-                    f"a power is a whole number from 1 to {MAX_POWER}, got {p}",
-                    key,
-                    column=_col(kids[1]),
-                )
-            return fold(Expr.__mul__, [base] * p)
-        a, b = walk(kids[0]), walk(kids[1])
-        if kind == "add":
-            return a + b
-        if kind == "sub":
-            return a - b
-        if kind == "mul":
-            return a * b
-        if kind == "div":
-            if b.op != "const" and not (b.op == "neg" and b.args[0].op == "const"):
-                raise DerivedProblem(
-                    "divide only by a number (a predicate program has no division by a "
-                    "coordinate)",
-                    key,
-                    column=_col(kids[1]),
-                )
-            d = b.value if b.op == "const" else -b.args[0].value
-            if d == 0:
-                raise DerivedProblem("division by zero", key, column=_col(kids[1]))
-            return a * lift(1.0 / d)
-        if kind in ("unary", "start", "sum", "product", "power", "atom"):  # pass-through
-            return walk(kids[0])
-        raise DerivedProblem(f"cannot read `{kind}`", key, column=_col(node))
+            raise self.problem(f"unexpected `{node}`", node)
+        rule = _RULES.get(node.data, _Reader.other)
+        return rule(self, node, node.children)
 
-    return walk(tree)
+    def number(self, node: Tree, kids: list) -> Expr:
+        v = float(kids[0])
+        if not math.isfinite(v):
+            raise self.problem(f"`{kids[0]}` is not a finite number", kids[0])
+        return const(v)
+
+    def name(self, node: Tree, kids: list) -> Expr:
+        n = str(kids[0])
+        if n in self.earlier:
+            return self.earlier[n]
+        if n in self.names:
+            return obs(list(self.names).index(n))
+        hint = did_you_mean(n, self.known)
+        if n in FUNCTIONS:
+            hint = f" (`{n}` is a function: write `{n}(...)`)"
+        elif not self.names:
+            hint = " (name the coordinates with `names:` under `observation:`)"
+        raise self.problem(
+            f"`{n}` names no observation coordinate nor an earlier derived one{hint}", kids[0]
+        )
+
+    def call(self, node: Tree, kids: list) -> Expr:
+        fname, args = str(kids[0]), [self.walk(k) for k in kids[1:]]
+        if fname not in FUNCTIONS:
+            raise self.problem(
+                f"unknown function `{fname}` (the functions: {', '.join(FUNCTIONS)})", kids[0]
+            )
+        least = FUNCTIONS[fname]
+        if (least == 1 and len(args) != 1) or len(args) < least:
+            want = "one argument" if least == 1 else "two or more arguments"
+            raise self.problem(f"`{fname}` takes {want}, got {len(args)}", kids[0])
+        if fname == "abs":
+            return abs(args[0])
+        if fname == "sqrt":
+            return sqrt(args[0])
+        return fold(minimum if fname == "min" else maximum, args)
+
+    def neg(self, node: Tree, kids: list) -> Expr:
+        return -self.walk(kids[0])
+
+    def pow(self, node: Tree, kids: list) -> Expr:
+        base, p = self.walk(kids[0]), int(kids[1])
+        if not 1 <= p <= MAX_POWER:
+            raise self.problem(f"a power is a whole number from 1 to {MAX_POWER}, got {p}", kids[1])
+        return fold(Expr.__mul__, [base] * p)
+
+    def add(self, node: Tree, kids: list) -> Expr:
+        return self.walk(kids[0]) + self.walk(kids[1])
+
+    def sub(self, node: Tree, kids: list) -> Expr:
+        return self.walk(kids[0]) - self.walk(kids[1])
+
+    def mul(self, node: Tree, kids: list) -> Expr:
+        return self.walk(kids[0]) * self.walk(kids[1])
+
+    def div(self, node: Tree, kids: list) -> Expr:
+        a, b = self.walk(kids[0]), self.walk(kids[1])
+        if b.op != "const" and not (b.op == "neg" and b.args[0].op == "const"):
+            raise self.problem(
+                "divide only by a number (a predicate program has no division by a coordinate)",
+                kids[1],
+            )
+        d = b.value if b.op == "const" else -b.args[0].value
+        if d == 0:
+            raise self.problem("division by zero", kids[1])
+        return a * lift(1.0 / d)
+
+    def other(self, node: Tree, kids: list) -> Expr:
+        """A rule none of the others reads: its operands are read first (their problems
+        come first), then a pass-through rule is its first child."""
+        self.walk(kids[0]), self.walk(kids[1])  # as the binary rules read them
+        if node.data in _PASS_THROUGH:
+            return self.walk(kids[0])
+        raise self.problem(f"cannot read `{node.data}`", node)
+
+
+_RULES: dict[str, Any] = {
+    "number": _Reader.number,
+    "name": _Reader.name,
+    "call": _Reader.call,
+    "neg": _Reader.neg,
+    "pow": _Reader.pow,
+    "add": _Reader.add,
+    "sub": _Reader.sub,
+    "mul": _Reader.mul,
+    "div": _Reader.div,
+}
+"""The grammar's rules (its aliases) to the :class:`_Reader` method reading each."""
 
 
 def compile_derived(value: Any, names: Sequence[str]) -> dict[str, Expr]:

@@ -35,57 +35,85 @@ def _square(a: tuple[float, float]) -> tuple[float, float]:
     return 0.0, max(lo * lo, hi * hi)
 
 
+Interval = tuple[float, float]
+
+
+def _add(a: Interval, b: Interval) -> Interval:
+    return a[0] + b[0], a[1] + b[1]
+
+
+def _sub(a: Interval, b: Interval) -> Interval:
+    return a[0] - b[1], a[1] - b[0]
+
+
+def _min(a: Interval, b: Interval) -> Interval:
+    return min(a[0], b[0]), min(a[1], b[1])
+
+
+def _max(a: Interval, b: Interval) -> Interval:
+    return max(a[0], b[0]), max(a[1], b[1])
+
+
+def _neg(a: Interval) -> Interval:
+    return -a[1], -a[0]
+
+
+def _abs(a: Interval) -> Interval:
+    lo, hi = a
+    if lo < 0 < hi:
+        return 0.0, max(-lo, hi)
+    return min(abs(lo), abs(hi)), max(abs(lo), abs(hi))
+
+
+def _sqrt(a: Interval) -> Interval:
+    return math.sqrt(max(a[0], 0.0)), math.sqrt(max(a[1], 0.0))
+
+
+def _if_positive(cond: Interval, then: Interval, other: Interval) -> Interval:
+    if cond[0] > 0:
+        return then
+    if cond[1] <= 0:
+        return other
+    return min(then[0], other[0]), max(then[1], other[1])
+
+
+_OPERATIONS = {
+    "add": _add,
+    "sub": _sub,
+    "mul": _mul,
+    "min": _min,
+    "max": _max,
+    "neg": _neg,
+    "abs": _abs,
+    "sqrt": _sqrt,
+    "if_positive": _if_positive,
+}
+"""Each operation's interval of its result from its arguments' intervals."""
+
+
 def bounds(e: Expr, low: Sequence[float], high: Sequence[float]) -> tuple[float, float]:
     """``(lo, hi)`` of ``e`` over the box ``[low, high]`` of observations."""
     memo: dict[int, tuple[float, float]] = {}
 
-    def go(n: Expr) -> tuple[float, float]:
-        k = id(n)
-        if k in memo:
-            return memo[k]
+    def interval(n: Expr) -> Interval:
         op = n.op
         if op == "obs":
             i = int(n.value)
-            out = (float(low[i]), float(high[i]))
-        elif op == "const":
-            out = (float(n.value), float(n.value))
-        elif op == "mul" and n.args[0] is n.args[1]:
-            out = _square(go(n.args[0]))
-        else:
-            args = [go(a) for a in n.args]
-            if op == "add":
-                (a, b), (c, d) = args
-                out = (a + c, b + d)
-            elif op == "sub":
-                (a, b), (c, d) = args
-                out = (a - d, b - c)
-            elif op == "mul":
-                out = _mul(args[0], args[1])
-            elif op == "min":
-                (a, b), (c, d) = args
-                out = (min(a, c), min(b, d))
-            elif op == "max":
-                (a, b), (c, d) = args
-                out = (max(a, c), max(b, d))
-            elif op == "neg":
-                (a, b), = args
-                out = (-b, -a)
-            elif op == "abs":
-                (a, b), = args
-                out = (0.0, max(-a, b)) if a < 0 < b else (min(abs(a), abs(b)), max(abs(a), abs(b)))
-            elif op == "sqrt":
-                (a, b), = args
-                out = (math.sqrt(max(a, 0.0)), math.sqrt(max(b, 0.0)))
-            elif op == "if_positive":
-                (c, d), then, other = args
-                if c > 0:
-                    out = then
-                elif d <= 0:
-                    out = other
-                else:
-                    out = (min(then[0], other[0]), max(then[1], other[1]))
-            else:
-                raise ValueError(f"unknown operation `{op}`")
+            return float(low[i]), float(high[i])
+        if op == "const":
+            return float(n.value), float(n.value)
+        if op == "mul" and n.args[0] is n.args[1]:
+            return _square(go(n.args[0]))
+        args = [go(a) for a in n.args]
+        if op not in _OPERATIONS:
+            raise ValueError(f"unknown operation `{op}`")
+        return _OPERATIONS[op](*args)
+
+    def go(n: Expr) -> Interval:
+        k = id(n)
+        if k in memo:
+            return memo[k]
+        out = interval(n)
         if math.isnan(out[0]) or math.isnan(out[1]):  # inf - inf: nothing is known
             out = (-math.inf, math.inf)
         memo[k] = out

@@ -228,6 +228,48 @@ _TOP_TYPES: dict[str, tuple[type, ...]] = {
 }
 
 
+def _check_path(path: Any, keys: Any, edges: dict[str, EdgeRecord]) -> None:
+    """``path`` is a list of vertex ids, ``keys`` its edges' keys, each with a record in
+    ``edges``; ValueError otherwise."""
+    if not isinstance(path, list) or not all(
+        isinstance(u, int) and not isinstance(u, bool) for u in path
+    ):
+        raise ValueError("`path` must be a list of vertex ids")
+    if not isinstance(keys, list) or keys != [f"{a}-{b}" for a, b in pairwise(path)]:
+        raise ValueError("`path_edges` does not follow `path`")
+    missing = [k for k in keys if k not in edges]
+    if missing:
+        raise ValueError(f"path edge {missing[0]} has no record")
+
+
+def _checked_top_values(m: dict[str, Any]) -> tuple[int, Any]:
+    """``(total_env_steps, trained_env_steps)`` of the manifest ``m``, after checking those
+    and its other top-level values' types; ValueError otherwise."""
+    total = m.get("total_env_steps", 0)
+    if not isinstance(total, int) or isinstance(total, bool) or total < 0:
+        raise ValueError("`total_env_steps` must be an integer >= 0")
+    for k, types in _TOP_TYPES.items():
+        if k in m and (not isinstance(m[k], types) or isinstance(m[k], bool)):
+            raise ValueError(f"`{k}` has the wrong type")
+    trained = m.get("trained_env_steps")
+    if trained is not None and not 0 <= trained <= total:
+        raise ValueError("`trained_env_steps` must be between 0 and `total_env_steps`")
+    for k in ("task_sha256", "env_sha256"):
+        if k in m and not _is_sha(m[k]):
+            raise ValueError(f"`{k}` is not a SHA-256 hex digest")
+    rows = m.get("curve_rows")
+    if rows is not None and (not isinstance(rows, int) or isinstance(rows, bool) or rows < 0):
+        raise ValueError("`curve_rows` must be an integer >= 0")
+    files = m.get("world_files")
+    if files is not None and (
+        not isinstance(files, dict)
+        or len(files) > 1000
+        or not all(isinstance(k, str) and (v == "" or _is_sha(v)) for k, v in files.items())
+    ):
+        raise ValueError("`world_files` must map paths to SHA-256 hex digests")
+    return total, trained
+
+
 @dataclass
 class RunManifest:
     """Everything ``manifest.json`` says about a run."""
@@ -361,37 +403,8 @@ class RunManifest:
         edges = {k: EdgeRecord.from_json(k, r) for k, r in m["edges"].items()}
         path, keys = m.get("path"), m.get("path_edges")
         if path is not None:
-            if not isinstance(path, list) or not all(
-                isinstance(u, int) and not isinstance(u, bool) for u in path
-            ):
-                raise ValueError("`path` must be a list of vertex ids")
-            if not isinstance(keys, list) or keys != [f"{a}-{b}" for a, b in pairwise(path)]:
-                raise ValueError("`path_edges` does not follow `path`")
-            missing = [k for k in keys if k not in edges]
-            if missing:
-                raise ValueError(f"path edge {missing[0]} has no record")
-        total = m.get("total_env_steps", 0)
-        if not isinstance(total, int) or isinstance(total, bool) or total < 0:
-            raise ValueError("`total_env_steps` must be an integer >= 0")
-        for k, types in _TOP_TYPES.items():
-            if k in m and (not isinstance(m[k], types) or isinstance(m[k], bool)):
-                raise ValueError(f"`{k}` has the wrong type")
-        trained = m.get("trained_env_steps")
-        if trained is not None and not 0 <= trained <= total:
-            raise ValueError("`trained_env_steps` must be between 0 and `total_env_steps`")
-        for k in ("task_sha256", "env_sha256"):
-            if k in m and not _is_sha(m[k]):
-                raise ValueError(f"`{k}` is not a SHA-256 hex digest")
-        rows = m.get("curve_rows")
-        if rows is not None and (not isinstance(rows, int) or isinstance(rows, bool) or rows < 0):
-            raise ValueError("`curve_rows` must be an integer >= 0")
-        files = m.get("world_files")
-        if files is not None and (
-            not isinstance(files, dict)
-            or len(files) > 1000
-            or not all(isinstance(k, str) and (v == "" or _is_sha(v)) for k, v in files.items())
-        ):
-            raise ValueError("`world_files` must map paths to SHA-256 hex digests")
+            _check_path(path, keys, edges)
+        total, trained = _checked_top_values(m)
         method = m.get("method", DEFAULT_METHOD)
         data = m.get("method_data", {})
         if not isinstance(method, str) or not isinstance(data, dict):
@@ -419,6 +432,6 @@ class RunManifest:
             method_data=data,
             task_sha256=m.get("task_sha256"),
             env_sha256=m.get("env_sha256"),
-            curve_rows=rows,
-            world_files=files,
+            curve_rows=m.get("curve_rows"),
+            world_files=m.get("world_files"),
         )

@@ -107,6 +107,25 @@ def _check_route_length(impl, target, safe, starts, horizon: int) -> None:
         assert way is None or all(isinstance(w, str) for w in way)
 
 
+def _check_region_sampling(impl, sim) -> None:
+    rng = np.random.default_rng(1)
+    drawn = impl.uniform_states(100, rng)
+    assert drawn.shape == (100, sim.state_dim)
+    assert np.asarray(impl.in_start(sim.initial_states(50, rng))).all()
+    valid = abilities.get(sim, abilities.StateValidity)
+    if valid is not None:  # the box holds every state, so some draws are in the world
+        assert np.asarray(valid.states_valid(drawn)).any()
+
+
+def _check_time_scale(impl, kind: str) -> None:
+    steps = impl.steps_per_edge()
+    assert isinstance(steps, int) and steps > 0
+    assert isinstance(impl.describe(), str) and impl.describe()
+    measured = ENV_KINDS[kind].train.get("steps_per_edge")
+    if measured is not None:
+        assert steps == measured, "the time scale is the kind's measured default"
+
+
 def _check_ability(name: str, impl, bound, tmp_path: Path) -> None:
     """``impl`` behaves as the protocol ``name`` promises, on ``bound``'s task."""
     graph = bound.graph
@@ -132,13 +151,7 @@ def _check_ability(name: str, impl, bound, tmp_path: Path) -> None:
     elif name == "RouteLength":
         _check_route_length(impl, target, safe, starts, bound.task.train.steps_per_edge)
     elif name == "RegionSampling":
-        rng = np.random.default_rng(1)
-        drawn = impl.uniform_states(100, rng)
-        assert drawn.shape == (100, sim.state_dim)
-        assert np.asarray(impl.in_start(sim.initial_states(50, rng))).all()
-        valid = abilities.get(sim, abilities.StateValidity)
-        if valid is not None:  # the box holds every state, so some draws are in the world
-            assert np.asarray(valid.states_valid(drawn)).any()
+        _check_region_sampling(impl, sim)
     elif name == "RegionEmptiness":
         region = graph.target(edge)
         assert impl.region_empty(region, bound.pred_fn(region)) in (False, None)
@@ -154,12 +167,7 @@ def _check_ability(name: str, impl, bound, tmp_path: Path) -> None:
         out = impl.draw(tmp_path / "world.png", "title", bound.task, graph)
         assert Path(out).stat().st_size > 0
     elif name == "TimeScale":
-        steps = impl.steps_per_edge()
-        assert isinstance(steps, int) and steps > 0
-        assert isinstance(impl.describe(), str) and impl.describe()
-        measured = ENV_KINDS[bound.task.env.kind].train.get("steps_per_edge")
-        if measured is not None:
-            assert steps == measured, "the time scale is the kind's measured default"
+        _check_time_scale(impl, bound.task.env.kind)
     elif name == "ValueBound":
         b = impl.atom_bound()
         assert b > 0 and (np.abs(np.asarray(target(obs))) <= b).all()

@@ -103,9 +103,11 @@ def test_docstrings_name_what_exists():
 
 
 def test_the_check_finds_a_name_that_does_not_exist():
-    here = PKG / "store.py"
+    here = PKG / "store" / "edge_store.py"
     assert resolves("dirl_cli.methods.edges.edge_key", here)
-    assert resolves("key_words", here) and resolves("EdgeStore.records", here)
+    assert resolves("EdgeStore.records", here) and resolves("dirl_cli.store.keys.key_words", here)
+    assert resolves("key_words", PKG / "store" / "keys.py") and not resolves("key_words", here)
     assert not resolves("edge_inputs", here)
     assert not resolves("dirl_cli.plotting.draw_rooms", here)
-    assert not resolves("dirl_cli.store.EdgeStore.no_such_method", here)
+    assert resolves("dirl_cli.store.edge_store.EdgeStore.get", here)
+    assert not resolves("dirl_cli.store.edge_store.EdgeStore.no_such_method", here)

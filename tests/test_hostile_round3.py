@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import stat
 import subprocess
 import sys
@@ -261,7 +262,7 @@ def test_store_gc_that_cannot_remove_a_record_does_not_count_it_removed(
     store_mod.EdgeStore(root)._mark()
     d = root / "ab" / ("ab" + "0" * 62)
     d.mkdir(parents=True)
-    monkeypatch.setattr(store_mod.shutil, "rmtree", lambda *a, **k: None)
+    monkeypatch.setattr(shutil, "rmtree", lambda *a, **k: None)
     code, out, _err = cli(capsys, "store", "gc", "--store", root)
     assert code == 0 and "0 damaged records" in out and "could not remove 1" in out, out
     assert d.is_dir()

@@ -223,7 +223,8 @@ def test_packages_import_only_the_allowed_arrows():
         assert src == "dirl_cli" or src in ALLOWED, f"{m}: package {src} has no line in ALLOWED"
         for t, _ in ts:
             dst = t.split(".")[1] if t != "dirl_cli" else "dirl_cli"
-            if dst != src and src != "dirl_cli" and dst not in ALLOWED[src]:
+            # the face (``__version__`` only) is imported before any submodule anyway
+            if dst != src and "dirl_cli" not in (src, dst) and dst not in ALLOWED[src]:
                 wrong.append(f"{m} imports {t} ({src} -> {dst} is not allowed)")
     assert not wrong, "\n".join(sorted(wrong))
 

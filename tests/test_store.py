@@ -1,4 +1,4 @@
-"""The edge store (dirl_cli/store.py): same results warm or cold, partial reuse, damaged
+"""The edge store (dirl_cli/store/): same results warm or cold, partial reuse, damaged
 and foreign records, the lock per key across processes, `dirl store ls/du/gc`, and every
 method other than DiRL untouched by a store."""
 
@@ -23,7 +23,7 @@ from dirl_cli.core.registry import METHODS
 from dirl_cli.lifecycle.train import override, train
 from dirl_cli.run.checkpoint import read_manifest
 from dirl_cli.store import EdgeStore
-from dirl_cli.store import edge_store as edge_store_mod
+from dirl_cli.store import locks as locks_mod
 from dirl_cli.task.config import load_task
 from tests.conftest import ROOT, cli
 
@@ -638,7 +638,7 @@ def test_a_store_interrupted_in_its_first_edge_stays_usable(tmp_path, capsys):
 
 
 def test_file_locks_without_fcntl_wait_and_take_over_stale_ones(tmp_path, monkeypatch):
-    monkeypatch.setattr(edge_store_mod, "fcntl", None)
+    monkeypatch.setattr(locks_mod, "fcntl", None)
     store = EdgeStore(tmp_path / "store")
     key = "ab" * 32
     order: list[str] = []
@@ -668,7 +668,7 @@ def _hold(store, key, order):
 @pytest.mark.parametrize("no_fcntl", [False, True])
 def test_a_process_waiting_on_anothers_lock_says_so(no_fcntl, tmp_path, monkeypatch):
     if no_fcntl:
-        monkeypatch.setattr(edge_store_mod, "fcntl", None)
+        monkeypatch.setattr(locks_mod, "fcntl", None)
     store = EdgeStore(tmp_path / "store")
     key = "ab" * 32
     said: list = []

@@ -529,6 +529,23 @@ def test_a_self_linked_record_folder_is_listed_damaged_and_gc_removes_it(
     assert code == 0 and not os.path.lexists(d), (out, err)
 
 
+def test_a_record_whose_inputs_name_no_known_learner_is_listed_damaged(tmp_path, trained_store):
+    """The record's policy class is the one its learner declares: a record re-keyed so that
+    its inputs (hashing to its name) name a learner this dirl lacks is damaged, not read."""
+    shutil.copytree(trained_store / "store", tmp_path / "store", symlinks=True)
+    store = EdgeStore(tmp_path / "store")
+    d = sorted(store.records())[0]
+    rec = json.loads((d / "record.json").read_text())
+    rec["inputs"]["learner"]["name"] = "no-such-learner"
+    rec["key"] = store_mod.digest(rec["inputs"])
+    (d / "record.json").write_text(json.dumps(rec))
+    new = store.record_dir(rec["key"])
+    new.parent.mkdir(exist_ok=True)
+    d.rename(new)
+    (listed,) = [x for x in store_mod.list_records(store) if x.path == new]
+    assert listed.data is None and "no learner of this dirl ('no-such-learner')" in listed.problem
+
+
 def test_a_fifo_marker_is_one_error_line(tmp_path, capsys):
     (tmp_path / "S").mkdir()
     os.mkfifo(tmp_path / "S" / store_mod.MARKER)

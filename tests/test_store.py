@@ -1,4 +1,4 @@
-"""The edge store (dirl_cli/store.py): same results warm or cold, partial reuse, damaged
+"""The edge store (dirl_cli/store/): same results warm or cold, partial reuse, damaged
 and foreign records, the lock per key across processes, `dirl store ls/du/gc`, and every
 method other than DiRL untouched by a store."""
 
@@ -23,6 +23,7 @@ from dirl_cli.core.registry import METHODS
 from dirl_cli.lifecycle.train import override, train
 from dirl_cli.run.checkpoint import read_manifest
 from dirl_cli.store import EdgeStore
+from dirl_cli.store import locks as locks_mod
 from dirl_cli.task.config import load_task
 from tests.conftest import ROOT, cli
 
@@ -528,6 +529,23 @@ def test_a_self_linked_record_folder_is_listed_damaged_and_gc_removes_it(
     assert code == 0 and not os.path.lexists(d), (out, err)
 
 
+def test_a_record_whose_inputs_name_no_known_learner_is_listed_damaged(tmp_path, trained_store):
+    """The record's policy class is the one its learner declares: a record re-keyed so that
+    its inputs (hashing to its name) name a learner this dirl lacks is damaged, not read."""
+    shutil.copytree(trained_store / "store", tmp_path / "store", symlinks=True)
+    store = EdgeStore(tmp_path / "store")
+    d = sorted(store.records())[0]
+    rec = json.loads((d / "record.json").read_text())
+    rec["inputs"]["learner"]["name"] = "no-such-learner"
+    rec["key"] = store_mod.digest(rec["inputs"])
+    (d / "record.json").write_text(json.dumps(rec))
+    new = store.record_dir(rec["key"])
+    new.parent.mkdir(exist_ok=True)
+    d.rename(new)
+    (listed,) = [x for x in store_mod.list_records(store) if x.path == new]
+    assert listed.data is None and "no learner of this dirl ('no-such-learner')" in listed.problem
+
+
 def test_a_fifo_marker_is_one_error_line(tmp_path, capsys):
     (tmp_path / "S").mkdir()
     os.mkfifo(tmp_path / "S" / store_mod.MARKER)
@@ -637,7 +655,7 @@ def test_a_store_interrupted_in_its_first_edge_stays_usable(tmp_path, capsys):
 
 
 def test_file_locks_without_fcntl_wait_and_take_over_stale_ones(tmp_path, monkeypatch):
-    monkeypatch.setattr(store_mod, "fcntl", None)
+    monkeypatch.setattr(locks_mod, "fcntl", None)
     store = EdgeStore(tmp_path / "store")
     key = "ab" * 32
     order: list[str] = []
@@ -667,7 +685,7 @@ def _hold(store, key, order):
 @pytest.mark.parametrize("no_fcntl", [False, True])
 def test_a_process_waiting_on_anothers_lock_says_so(no_fcntl, tmp_path, monkeypatch):
     if no_fcntl:
-        monkeypatch.setattr(store_mod, "fcntl", None)
+        monkeypatch.setattr(locks_mod, "fcntl", None)
     store = EdgeStore(tmp_path / "store")
     key = "ab" * 32
     said: list = []

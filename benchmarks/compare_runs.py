@@ -37,7 +37,9 @@ def main(on: Path, off: Path) -> int:
     for t in tasks:
         a = [ra[k] for k in sorted(ra) if k[0] == t]
         b = [rb[k] for k in sorted(rb) if k[0] == t]
-        same = sum(x["path"] == y["path"] and x["status"] == y["status"] for x, y in zip(a, b, strict=True))
+        same = sum(
+            x["path"] == y["path"] and x["status"] == y["status"] for x, y in zip(a, b, strict=True)
+        )
         same_all &= same == len(a) == len(b)
         sa, sb = ([float(x["success"]) for x in rs] for rs in (a, b))
         ea, eb = (st.mean(float(x["env_steps"]) for x in rs) for rs in (a, b))
@@ -65,8 +67,12 @@ def main(on: Path, off: Path) -> int:
                     f"{rec['env_steps'] / 1e3:.0f}k (off {was.get('env_steps', 0) / 1e3:.0f}k)"
                 )
             elif was.get("estimate") != rec["estimate"]:
-                upstream = [e for e in rec["start_path"] if log_rows(run, edges[e])[-1].get("plateaued")]
-                why = f" (its start states differ: {', '.join(upstream)} was cut)" if upstream else ""
+                upstream = [
+                    e for e in rec["start_path"] if log_rows(run, edges[e])[-1].get("plateaued")
+                ]
+                why = (
+                    f" (its start states differ: {', '.join(upstream)} was cut)" if upstream else ""
+                )
                 print(f"{run.name} {key}: not cut, yet its estimate differs: {rec['estimate']:.3f} "
                       f"against {was.get('estimate')}, {rec['iterations']} iterations against "
                       f"{was.get('iterations')}{why}")  # fmt: skip

@@ -77,7 +77,12 @@ def _connected(rows: int, cols: int, closed) -> bool:
         r, c = todo.popleft()
         for dr, dc in DIRS:
             n = (r + dr, c + dc)
-            if 0 <= n[0] < rows and 0 <= n[1] < cols and n not in seen and frozenset(((r, c), n)) not in shut:
+            if (
+                0 <= n[0] < rows
+                and 0 <= n[1] < cols
+                and n not in seen
+                and frozenset(((r, c), n)) not in shut
+            ):
                 seen.add(n)
                 todo.append(n)
     return len(seen) == rows * cols
@@ -86,13 +91,19 @@ def _connected(rows: int, cols: int, closed) -> bool:
 class Layout:
     def __init__(self, env: dict):
         self.rows, self.cols = (int(x) for x in env["grid"])
-        self.shut = {frozenset(tuple(int(x) for x in r) for r in p) for p in env.get("blocked_doors", [])}
+        self.shut = {
+            frozenset(tuple(int(x) for x in r) for r in p) for p in env.get("blocked_doors", [])
+        }
         self.start = tuple(int(x) for x in env.get("start_room", (0, 0)))
 
     def neighbours(self, r):
         for dr, dc in DIRS:
             n = (r[0] + dr, r[1] + dc)
-            if 0 <= n[0] < self.rows and 0 <= n[1] < self.cols and frozenset((r, n)) not in self.shut:
+            if (
+                0 <= n[0] < self.rows
+                and 0 <= n[1] < self.cols
+                and frozenset((r, n)) not in self.shut
+            ):
                 yield n
 
     def doors_from(self, a) -> dict:
@@ -204,7 +215,9 @@ def main() -> int:
     (args.out / "envs").mkdir(parents=True, exist_ok=True)
     worlds = {}
     for name in SHIPPED:
-        worlds[name] = yaml.safe_load((ROOT / "dirl_cli" / "data" / "envs" / f"{name}.yaml").read_text())
+        worlds[name] = yaml.safe_load(
+            (ROOT / "dirl_cli" / "data" / "envs" / f"{name}.yaml").read_text()
+        )
     for name, env in new_worlds(rng).items():
         (args.out / "envs" / f"{name}.yaml").write_text(yaml.safe_dump(env, sort_keys=False))
         worlds[name] = env

@@ -71,8 +71,13 @@ def run(task_file: Path, seed: int, store_dir: Path | None = None) -> dict:
             finally:
                 loaded.bound.close()
     edges = {
-        k: [r.successes, r.episodes, r.env_steps, getattr(r, "steps_per_edge", None),
-            r.weights_sha256]
+        k: [
+            r.successes,
+            r.episodes,
+            r.env_steps,
+            getattr(r, "steps_per_edge", None),
+            r.weights_sha256,
+        ]
         for k, r in m.edges.items()
     }
     row.update(status=m.status, path=m.path, total_env_steps=m.total_env_steps,
@@ -105,6 +110,7 @@ def compare(before: Path, after: Path) -> int:
         if k not in b:
             continue
         x, y = a[k], b[k]
+
         def plain(edges):  # successes, episodes, env steps, weights: not the recorded steps
             return {e: v[:3] + v[4:] for e, v in edges.items()}
 
@@ -139,7 +145,9 @@ def summary(path: Path) -> int:
         print(f"| {p.stem} | `{spec}` | {shown} | {steps:,.0f} | {', '.join(map(str, limits))} |")
     runs = len(rows)
     good = sum(1 for r in rows if (r["success"] or 0) >= 0.9)
-    print(f"\n{good} of {runs} runs at >= 0.9; lowest success {min(low) if low else float('nan'):.3f}")
+    print(
+        f"\n{good} of {runs} runs at >= 0.9; lowest success {min(low) if low else float('nan'):.3f}"
+    )
     return 0
 
 
@@ -149,8 +157,12 @@ def main() -> int:
     ap.add_argument("--seeds", default="0-2", type=seeds, help="e.g. 0-4 or 0,2")
     ap.add_argument("--compare", nargs=2, type=Path, metavar=("BEFORE", "AFTER"))
     ap.add_argument("--summary", type=Path, metavar="ROWS")
-    ap.add_argument("--store", type=Path, help="an edge store the runs share (the same results, "
-                    "each reused edge at its own cost; default: none, every edge trained)")
+    ap.add_argument(
+        "--store",
+        type=Path,
+        help="an edge store the runs share (the same results, "
+        "each reused edge at its own cost; default: none, every edge trained)",
+    )
     args = ap.parse_args()
     if args.compare:
         return compare(*args.compare)

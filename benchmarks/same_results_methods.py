@@ -53,8 +53,12 @@ def _plain(o):
 
 
 def run(task_file: str, method: str) -> dict:
-    from dirl_cli.lifecycle.train import override, train
-    from dirl_cli.task.config import load_task
+    try:  # the package layout since issue 28
+        from dirl_cli.lifecycle.train import override, train
+        from dirl_cli.task.config import load_task
+    except ImportError:  # a tree from before it (the base of a comparison)
+        from dirl_cli.config import load_task
+        from dirl_cli.train import override, train
 
     budget = DIRL_BUDGET if method == "dirl" else None
     task = override(load_task(Path(task_file)), seed=0, method=method, episodes_per_edge=budget)

@@ -178,7 +178,9 @@ def test_bad_compare_flags_are_one_line_usage_errors(capsys, tmp_path):
 def test_compare_auto_budget_merges_into_an_existing_comparison(tmp_path):
     """DiRL first, then R-avi and QRM at auto:0.5 of DiRL's env steps, into a directory
     whose tables already hold another method's rows (which must survive)."""
-    task = write_task(tmp_path / "tmp" / "tiny.yaml", TINY, evaluate={"episodes": 20, "horizon": 60})
+    task = write_task(
+        tmp_path / "tmp" / "tiny.yaml", TINY, evaluate={"episodes": 20, "horizon": 60}
+    )
     out = tmp_path / "cmp"
     out.mkdir()
     old = final("tmp/tiny", "spectrl", 240, 777, run="/gone/run")

@@ -407,8 +407,10 @@ def check_case(
         outcome = "harmless"
     elif code == 0:
         outcome = "wrong result"
-    elif code == 1 and err.startswith("error: ") and (
-        err.count("\n") == 1 or err.rstrip().endswith("^")
+    elif (
+        code == 1
+        and err.startswith("error: ")
+        and (err.count("\n") == 1 or err.rstrip().endswith("^"))
     ):
         outcome = "refused"
     else:

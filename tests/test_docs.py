@@ -208,7 +208,9 @@ def test_commands_in_docs_run(page: Path, tmp_path, monkeypatch):
     page_lines = page.read_text(encoding="utf-8").splitlines()
     ran = 0
     for b in blocks:
-        sample_at = {s.line + 1: s for s in samples(page_lines, b.line)} if b.lang == "console" else {}
+        sample_at = (
+            {s.line + 1: s for s in samples(page_lines, b.line)} if b.lang == "console" else {}
+        )
         marker = b.marker
         if marker.startswith("skip"):
             continue
@@ -372,7 +374,7 @@ def test_file_formats_names_every_field():
     from dirl_cli.algos.td3 import TD3Config
     from dirl_cli.envs.defs import FetchEnvDef, GymnasiumEnvDef
     from dirl_cli.envs.rooms.envdef import RoomsEnvDef
-    from dirl_cli.task.config import _TASK_KEYS, EvalConfig, TrainConfig
+    from dirl_cli.task.config import TASK_KEYS, EvalConfig, TrainConfig
 
     text = (DOCS / "file-formats.md").read_text(encoding="utf-8")
     missing = [
@@ -389,7 +391,7 @@ def test_file_formats_names_every_field():
         for n in _field_names(c)
         if f"`{n}`" not in text
     ]
-    missing += [f"task key {k}" for k in _TASK_KEYS if f"`{k}`" not in text]
+    missing += [f"task key {k}" for k in TASK_KEYS if f"`{k}`" not in text]
     assert not missing, (
         f"docs/file-formats.md does not mention: {', '.join(missing)} (the learners' settings are "
         "listed by name under `ars` / `td3`; the task and env keys have tables)"

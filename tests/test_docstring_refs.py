@@ -98,7 +98,9 @@ def test_docstrings_name_what_exists():
             for m in [*ROLE.finditer(doc), *PLAIN.finditer(doc)]:
                 name = m[2] if m.re is ROLE else m[1]
                 if not resolves(name, path):
-                    bad.append(f"{path.relative_to(PKG.parent)}:{getattr(node, 'lineno', 1)}: {m[0]}")
+                    bad.append(
+                        f"{path.relative_to(PKG.parent)}:{getattr(node, 'lineno', 1)}: {m[0]}"
+                    )
     assert not bad, "\n".join(bad)
 
 

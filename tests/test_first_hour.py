@@ -151,7 +151,9 @@ def test_show_prints_the_rooms_map_with_doors_and_vertex_regions(capsys):
     # row 2 (top) holds u1 (top-left) and u3 (top-right); below it the (1, 1)-(2, 1) door is shut
     assert re.search(r"\|\s+u1\s+\|\s+\|\s+u3\s+\|", lines[top + 3])
     assert lines[top + 4] == "+----   ----+-----------+----   ----+"
-    assert lines[top + 8] == "+----   ----+-----------+-----------+"  # (0,1)-(1,1), (0,2)-(1,2) shut
+    assert (
+        lines[top + 8] == "+----   ----+-----------+-----------+"
+    )  # (0,1)-(1,1), (0,2)-(1,2) shut
     assert "#obst" in lines[top + 6] and "start" in lines[top + 10]
     assert "u2: reach(0, 2)" in out
     code, _, err = run_cli(["show", "rooms99"], capsys)
@@ -162,7 +164,9 @@ def test_show_prints_the_rooms_map_with_doors_and_vertex_regions(capsys):
 @pytest.mark.parametrize("target", ["specs/rooms9/phi5.yaml", "fetch"])
 def test_show_plot_writes_a_picture(target, tmp_path, capsys):
     out = tmp_path / "m.png"
-    code, _, err = run_cli(["show", ROOT / target if "/" in target else target, "--plot", out], capsys)
+    code, _, err = run_cli(
+        ["show", ROOT / target if "/" in target else target, "--plot", out], capsys
+    )
     assert code == 0, err
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -218,14 +222,18 @@ def test_failed_edges_are_diagnosed(tmp_path, monkeypatch, capsys):
         "kind: rooms\ngrid: [2, 2]\nblocked_doors: [[[0, 1], [1, 1]], [[1, 0], [1, 1]]]\n"
     )
     (tmp_path / "shut.yaml").write_text("env: shut\nspec: reach(1, 1)\n")
-    code, _, err = run_cli(["train", "shut.yaml", "--out", "r1", "-q", "--episodes-per-edge", "600"], capsys)
+    code, _, err = run_cli(
+        ["train", "shut.yaml", "--out", "r1", "-q", "--episodes-per-edge", "600"], capsys
+    )
     # refused before any training, with the closed doors named
     assert code == 1 and "cannot succeed: no route of open doors leads to room (1, 1)" in err
     assert "is closed ((0, 1)-(1, 1), (1, 0)-(1, 1))" in err and not (tmp_path / "r1").exists()
     (tmp_path / "far.yaml").write_text(
         "env: rooms9\nspec: reach(0, 1); reach(1, 1)\ntrain: {steps_per_edge: 21}\n"
     )
-    code, _, err = run_cli(["train", "far.yaml", "--out", "r2", "-q", "--episodes-per-edge", "3000"], capsys)
+    code, _, err = run_cli(
+        ["train", "far.yaml", "--out", "r2", "-q", "--episodes-per-edge", "3000"], capsys
+    )
     # the route-shaped reward leads it through (0, 0) to (1, 0), where 21 steps end
     assert code == 1 and "rollouts ended in room (1, 0)" in err
     assert "room (1, 1) is 3 door(s) from room (0, 1)" in err and "train.steps_per_edge:" in err
@@ -246,7 +254,9 @@ def test_train_progress_bound_and_piped_graph_mark_the_path(tmp_path, monkeypatc
     (tmp_path / "t.yaml").write_text(
         "env: rooms9\nspec: reach(2, 0) or reach(0, 2)\ntrain: {estimate_episodes: 200}\n"
     )
-    code, out, err = run_cli(["train", "t.yaml", "--out", "run", "--episodes-per-edge", "3000"], capsys)
+    code, out, err = run_cli(
+        ["train", "t.yaml", "--out", "run", "--episodes-per-edge", "3000"], capsys
+    )
     assert code == 0, err
     assert re.search(r"run: 1/2 edges trained, [\d,]+ env steps, [\d.]+ s elapsed", out)
     assert "with 95% confidence at least" in out and ">=" not in out

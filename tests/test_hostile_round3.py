@@ -296,7 +296,6 @@ def test_extras_import_once_per_process(monkeypatch):
     assert sys.modules.get("json") is not None
 
 
-
 # ------------------------------------------------------------------ `dirl check` builds and steps
 
 WORLDS = '''
@@ -368,9 +367,13 @@ BROKEN = {
         MC.replace("state_attributes: [state]", "state_attributes: [state, state]"),
         "fails when training would use it",
     ),
-    "half-space normal [0]": (MC.replace("normal: [1]", "normal: [0]"), "`normal` must not be zero"),
+    "half-space normal [0]": (
+        MC.replace("normal: [1]", "normal: [0]"),
+        "`normal` must not be zero",
+    ),
     "a wrapper that raises": (
-        MC + "wrappers: [{name: ReshapeObservation, shape: [3]}]\n", "ReshapeObservation",
+        MC + "wrappers: [{name: ReshapeObservation, shape: [3]}]\n",
+        "ReshapeObservation",
     ),
 }
 

@@ -13,7 +13,6 @@ from tests.conftest import HEAVY, imported_heavy
 PACKAGE = Path(__file__).resolve().parents[1] / "dirl_cli"
 
 
-
 LIGHT = {
     "the package": ["dirl_cli"],
     "spec and graph": [
@@ -89,7 +88,13 @@ def test_graph_of_a_gymnasium_task_builds_no_env():
 
 @pytest.mark.parametrize(
     "module",
-    ["dirl_cli.lifecycle.evaluate", "dirl_cli.task.bind", "dirl_cli.export", "dirl_cli.cli.graph", "dirl_cli.cli.export"],
+    [
+        "dirl_cli.lifecycle.evaluate",
+        "dirl_cli.task.bind",
+        "dirl_cli.export",
+        "dirl_cli.cli.graph",
+        "dirl_cli.cli.export",
+    ],
 )
 def test_readers_do_not_import_the_trainer(module):
     code = f"import sys\nimport {module}\nprint('dirl_cli.lifecycle.train' in sys.modules)\n"
@@ -376,7 +381,9 @@ def test_imports_and_entry_points_form_a_dag():
     assert _cycle(files) is None, " -> ".join(_cycle(files) or [])
 
 
-@pytest.mark.parametrize("method", sorted(__import__("dirl_cli.core.registry").core.registry.METHODS))
+@pytest.mark.parametrize(
+    "method", sorted(__import__("dirl_cli.core.registry").core.registry.METHODS)
+)
 def test_loading_a_task_imports_no_method(method, tmp_path):
     """`config.load_task` of a rooms task whose train.method is METHOD, in a fresh
     process: no module of dirl_cli.methods, no binding or training, nothing heavy."""

@@ -44,7 +44,9 @@ def test_every_method_satisfies_the_protocol(name):
     m = method(name)
     assert m.name == name
     for attr in ("check", "train", "verify", "load_policy", "path_policies"):  # the Method seam
-        proto = getattr(Method, attr).__code__.co_varnames[: getattr(Method, attr).__code__.co_argcount]
+        proto = getattr(Method, attr).__code__.co_varnames[
+            : getattr(Method, attr).__code__.co_argcount
+        ]
         impl = getattr(type(m), attr).__code__
         assert impl.co_varnames[: impl.co_argcount] == proto, attr
 

@@ -154,5 +154,3 @@ def test_not_a_run_is_one_line(tmp_path, capsys):
         app(["report", str(tmp_path / "nothing")])
     err = capsys.readouterr().err
     assert e.value.code == 1 and err.count("\n") == 1 and "Traceback" not in err
-
-

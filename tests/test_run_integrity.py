@@ -42,7 +42,6 @@ seed: 3
 COMMANDS = RUN_COMMANDS
 
 
-
 def sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -169,17 +168,26 @@ DAMAGE = {
         ),
         "checksum",
     ),
-    "huge horizon": (edit_text("task.yaml", "horizon: 40", "horizon: 1000000000000", False), "task.yaml: changed since training"),
+    "huge horizon": (
+        edit_text("task.yaml", "horizon: 40", "horizon: 1000000000000", False),
+        "task.yaml: changed since training",
+    ),
     "huge horizon, hash updated": (
         edit_text("task.yaml", "horizon: 40", "horizon: 1000000000000", True),
         ("`eval` is not what the run was trained with", "horizon"),  # or a load-time bound
     ),
-    "room_size 12": (edit_text("env.yaml", "room_size: 8", "room_size: 12", False), "env.yaml: changed since training"),
+    "room_size 12": (
+        edit_text("env.yaml", "room_size: 8", "room_size: 12", False),
+        "env.yaml: changed since training",
+    ),
     "room_size 12, hash updated": (
         edit_text("env.yaml", "room_size: 8", "room_size: 12", True),
         "room_size differ",
     ),
-    "another spec": (edit_text("task.yaml", "reach(1, 0)", "reach(0, 1)", False), "changed since training"),
+    "another spec": (
+        edit_text("task.yaml", "reach(1, 0)", "reach(0, 1)", False),
+        "changed since training",
+    ),
     "another spec, hash updated": (
         edit_text("task.yaml", "reach(1, 0)", "reach(0, 1)", True),
         "its spec is not the one",
@@ -246,9 +254,13 @@ def _link_out(d: Path, rel: str, outside: Path) -> None:
     target.symlink_to(outside)
 
 
-@pytest.mark.parametrize("rel", ["edges/0-1.safetensors", "states", "task.yaml", "env.yaml", "manifest.json"])
+@pytest.mark.parametrize(
+    "rel", ["edges/0-1.safetensors", "states", "task.yaml", "env.yaml", "manifest.json"]
+)
 @pytest.mark.parametrize("command", list(COMMANDS))
-def test_a_file_reached_through_a_symlink_out_of_the_run_is_refused(copy, capsys, tmp_path, rel, command):
+def test_a_file_reached_through_a_symlink_out_of_the_run_is_refused(
+    copy, capsys, tmp_path, rel, command
+):
     d = copy()
     _link_out(d, rel, tmp_path / "elsewhere" / Path(rel).name)
     code, _, err = cli(capsys, *[a.format(run=d) for a in COMMANDS[command]])
@@ -341,7 +353,9 @@ def _os_system_env(marker: Path) -> str:
 @pytest.mark.parametrize("hash_updated", [False, True], ids=["hash-stale", "hash-updated"])
 @pytest.mark.parametrize("trust", [False, True], ids=["untrusted", "trusted"])
 @pytest.mark.parametrize("command", list(COMMANDS))
-def test_a_run_whose_env_runs_code_runs_nothing(copy, capsys, tmp_path, command, trust, hash_updated):
+def test_a_run_whose_env_runs_code_runs_nothing(
+    copy, capsys, tmp_path, command, trust, hash_updated
+):
     d = copy()
     marker = tmp_path / "MARKER"
     (d / "env.yaml").write_text(_os_system_env(marker))
@@ -476,9 +490,7 @@ def _resume_in_a_subprocess(d: Path) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("how", ["hard link", "fifo", "self link"])
-def test_an_interrupted_runs_odd_lock_is_refused_and_nothing_outside_changes(
-    tmp_path, capsys, how
-):
+def test_an_interrupted_runs_odd_lock_is_refused_and_nothing_outside_changes(tmp_path, capsys, how):
     """The run's `lock` is written (the holder's pid): a hard link to a file elsewhere is
     refused, never truncated; a FIFO or a link to itself is refused, never a hang."""
     d = _interrupted(tmp_path, RM_TASK)
@@ -501,7 +513,8 @@ def test_an_interrupted_runs_odd_lock_is_refused_and_nothing_outside_changes(
 
 
 SPECTRL_TASK = TASK.replace(
-    "train:\n", "train:\n  method: spectrl\n  spectrl: {iterations: 4, eval_every: 2, eval_episodes: 10, directions: 4, top: 2}\n"
+    "train:\n",
+    "train:\n  method: spectrl\n  spectrl: {iterations: 4, eval_every: 2, eval_episodes: 10, directions: 4, top: 2}\n",
 )
 
 

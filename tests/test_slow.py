@@ -48,7 +48,9 @@ def test_defaults_only_return_trip_then_obstacle(tmp_path, seed):
 def test_issue22_unseen_tasks_defaults_only(tmp_path, name, seed):
     # a give-up that lost a task, a sideways obstacle edge, turning two-door moves and an
     # obstacle task that plateaued (docs/benchmarks.md, "Unseen tasks")
-    task = override(load_task(ROOT / "benchmarks" / "unseen_tasks" / f"issue22-{name}.yaml"), seed=seed)
+    task = override(
+        load_task(ROOT / "benchmarks" / "unseen_tasks" / f"issue22-{name}.yaml"), seed=seed
+    )
     assert success(task, tmp_path / "run") >= (0.97 if name == "t5" else 0.95)
 
 

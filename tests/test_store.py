@@ -902,7 +902,9 @@ def test_compare_and_sweep_tables_mark_runs_that_reused_store_edges(tmp_path):
     from tests.conftest import dirl, write_task
     from tests.test_compare import TINY
 
-    task = write_task(tmp_path / "tmp" / "tiny.yaml", TINY, evaluate={"episodes": 20, "horizon": 60})
+    task = write_task(
+        tmp_path / "tmp" / "tiny.yaml", TINY, evaluate={"episodes": 20, "horizon": 60}
+    )
     rows = {}
     for out in ("cold", "warm"):
         res = dirl("compare", task, "--methods", "dirl", "--seeds", "0", "--out",

@@ -16,7 +16,16 @@ from tests.conftest import ROOT, dirl, no_torch_env
 def test_rooms_train_and_eval_with_torch_unimportable(tmp_path):
     env = no_torch_env(tmp_path)
     run = tmp_path / "run"
-    r = dirl("train", "specs/rooms9/phi1.yaml", "--episodes-per-edge", "1200", "--out", run, "-q", env=env)
+    r = dirl(
+        "train",
+        "specs/rooms9/phi1.yaml",
+        "--episodes-per-edge",
+        "1200",
+        "--out",
+        run,
+        "-q",
+        env=env,
+    )
     assert r.returncode == 0, r.stderr
     assert "TORCH-IMPORT-ATTEMPT" not in r.stderr
     assert sorted(p.suffix for p in (run / "edges").iterdir()) == [".safetensors"] * len(

@@ -207,7 +207,10 @@ def test_sigterm_saves_like_ctrl_c(tmp_path):
         (lambda m: m.__setitem__("edges", []), "mapping of edge records"),
         (lambda m: next(iter(m["edges"].values())).__setitem__("weights", 5), "wrong type"),
         (lambda m: next(iter(m["edges"].values())).__setitem__("estimate", 1.5), "out of range"),
-        (lambda m: next(iter(m["edges"].values())).__setitem__("states", "../../x.npy"), "inside the run"),
+        (
+            lambda m: next(iter(m["edges"].values())).__setitem__("states", "../../x.npy"),
+            "inside the run",
+        ),
     ],
 )
 def test_hand_edited_manifests_are_refused(full_run, tmp_path, mutate, words):

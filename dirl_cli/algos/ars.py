@@ -312,9 +312,7 @@ def _hopeless(closest: list[float], succeeded: bool, cfg: ARSConfig) -> bool:
     return recent < 0.0 and recent - before < cfg.giveup_gain * -recent
 
 
-def _plateaued(
-    rates: list[float], cfg: ARSConfig, returns: list[float] | None = None
-) -> bool:
+def _plateaued(rates: list[float], cfg: ARSConfig, returns: list[float] | None = None) -> bool:
     """The training success rate (one value per iteration) has levelled off: over the last
     ``plateau_window`` iterations its mean m2 is at least ``plateau_floor`` and gained on
     the window before, even counted ``plateau_noise`` standard errors high, less than

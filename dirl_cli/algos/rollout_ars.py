@@ -38,7 +38,9 @@ from dirl_cli.files.dataclass_yaml import Range, new_defaults
 from dirl_cli.spec.ast import Spec, atoms
 from dirl_cli.spec.semantics import satisfied_by_prefix
 
-MAX_ITERATIONS = 10**7  # the declared bound of `iterations`; a run under an env-step budget takes it
+MAX_ITERATIONS = (
+    10**7
+)  # the declared bound of `iterations`; a run under an env-step budget takes it
 
 
 @dataclass

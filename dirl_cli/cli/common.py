@@ -93,8 +93,10 @@ def need_extra(module: str, extra: str, what: str) -> None:
     from dirl_cli.core.extras import missing, problem
 
     if missing(module):
-        why = "which the core install leaves out" if problem(module) == "not installed" else (
-            f"which is {problem(module)}"
+        why = (
+            "which the core install leaves out"
+            if problem(module) == "not installed"
+            else (f"which is {problem(module)}")
         )
         raise DirlError(f'{what} needs {module}, {why}: pip install "dirl[{extra}]"')
 

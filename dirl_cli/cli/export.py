@@ -55,8 +55,12 @@ def register(app: typer.Typer) -> None:
             console.print(
                 f"{name}: {fmt} export of the {one_line(manifest['method'], 40)} policy in "
                 f"{one_line(out_dir)}"
-                + (f"; checked on {v['observations']:,} observations, max action error "
-                   f"{v['max_action_error']:.2e}" if v else ""),
+                + (
+                    f"; checked on {v['observations']:,} observations, max action error "
+                    f"{v['max_action_error']:.2e}"
+                    if v
+                    else ""
+                ),
                 markup=False,
                 highlight=False,
             )

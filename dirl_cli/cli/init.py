@@ -14,15 +14,25 @@ def register(app: typer.Typer) -> None:
     @app.command("init")
     def init_cmd(
         file: Annotated[
-            Path, typer.Argument(help="The task file to write (.yaml is added if missing).", metavar="FILE")
+            Path,
+            typer.Argument(
+                help="The task file to write (.yaml is added if missing).", metavar="FILE"
+            ),
         ],
         env: Annotated[
-            str, typer.Option("--env", help="A world shipped with dirl (`dirl envs`), or your own env file (a .yaml path).", metavar="NAME|FILE")
+            str,
+            typer.Option(
+                "--env",
+                help="A world shipped with dirl (`dirl envs`), or your own env file (a .yaml path).",
+                metavar="NAME|FILE",
+            ),
         ] = "rooms9",
         example: Annotated[
             str | None,
             typer.Option(
-                "--example", help="Copy an example task's spec (`dirl envs --tasks`), e.g. rooms9/phi5.", metavar="NAME"
+                "--example",
+                help="Copy an example task's spec (`dirl envs --tasks`), e.g. rooms9/phi5.",
+                metavar="NAME",
             ),
         ] = None,
         force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")] = False,

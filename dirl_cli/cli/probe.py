@@ -15,10 +15,21 @@ from dirl_cli.core.errors import sanitize
 def register(app: typer.Typer) -> None:
     @app.command("probe")
     def probe_cmd(
-        file: Annotated[Path, typer.Argument(help="An env file, or a task file (its world and its spec's atoms).", metavar="FILE")],
-        episodes: Annotated[int, typer.Option("--episodes", min=1, max=10_000, help="Random rollouts.")] = 50,
-        steps: Annotated[int, typer.Option("--steps", min=1, max=100_000, help="Steps per rollout at most.")] = 200,
-        seed: Annotated[int, typer.Option("--seed", min=0, help="Seed of the starts and the actions.")] = 0,
+        file: Annotated[
+            Path,
+            typer.Argument(
+                help="An env file, or a task file (its world and its spec's atoms).", metavar="FILE"
+            ),
+        ],
+        episodes: Annotated[
+            int, typer.Option("--episodes", min=1, max=10_000, help="Random rollouts.")
+        ] = 50,
+        steps: Annotated[
+            int, typer.Option("--steps", min=1, max=100_000, help="Steps per rollout at most.")
+        ] = 200,
+        seed: Annotated[
+            int, typer.Option("--seed", min=0, help="Seed of the starts and the actions.")
+        ] = 0,
     ) -> None:
         """Roll out random actions: how long rollouts last, each coordinate's range, each atom's values, a time scale."""
         from dirl_cli.envs.registry import check_env

@@ -54,7 +54,9 @@ def register(app: typer.Typer) -> None:
         ],
         plot: Annotated[
             Path | None,
-            typer.Option("--plot", help="Also draw the world to a .png/.svg/.pdf file.", metavar="FILE"),
+            typer.Option(
+                "--plot", help="Also draw the world to a .png/.svg/.pdf file.", metavar="FILE"
+            ),
         ] = None,
     ) -> None:
         """Show a world before training: a map with doors and obstacles, and a task's regions."""
@@ -71,7 +73,9 @@ def register(app: typer.Typer) -> None:
 
             graph = build_graph(task.spec)
             regions = {
-                f"u{v.id}": "every state (the start)" if v.id == graph.initial else to_text(v.region)
+                f"u{v.id}": "every state (the start)"
+                if v.id == graph.initial
+                else to_text(v.region)
                 for v in graph.vertices
             }
         console.print(title)
@@ -87,7 +91,9 @@ def register(app: typer.Typer) -> None:
                 if k not in ("kind", "name") and v not in ({}, "", None):
                     console.print(f"  {k}: {v}")
             if regions:
-                console.print("graph vertices:\n" + "\n".join(f"  {k}: {v}" for k, v in regions.items()))
+                console.print(
+                    "graph vertices:\n" + "\n".join(f"  {k}: {v}" for k, v in regions.items())
+                )
         decls = predicate_registry(env).decls()
         console.print("predicates: " + ", ".join(d.signature() for d in decls))
         if plot is not None:

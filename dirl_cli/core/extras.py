@@ -34,7 +34,7 @@ _PROBLEM: dict[str, str] = {}
 
 
 def problem(module: str) -> str:
-    """"" when ``module`` imports; else "not installed" or "installed but does not import
+    """ "" when ``module`` imports; else "not installed" or "installed but does not import
     (ERROR)": ``find_spec`` (nothing imported for a module that is not there), then a
     guarded import, once per process."""
     try:

@@ -123,11 +123,15 @@ class MethodEntry:
 
 LEARNERS: dict[str, LearnerEntry] = {
     "ars": LearnerEntry(
-        "dirl_cli.algos.ars:learn", "dirl_cli.algos.ars:ARSConfig", "Augmented Random Search V2-t",
+        "dirl_cli.algos.ars:learn",
+        "dirl_cli.algos.ars:ARSConfig",
+        "Augmented Random Search V2-t",
         policy="dirl_cli.algos.nets:MLPPolicy",
     ),
     "td3": LearnerEntry(
-        "dirl_cli.algos.td3:learn", "dirl_cli.algos.td3:TD3Config", "TD3",
+        "dirl_cli.algos.td3:learn",
+        "dirl_cli.algos.td3:TD3Config",
+        "TD3",
         policy="dirl_cli.algos.nets:MLPPolicy",
     ),
 }

@@ -18,7 +18,6 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
     return (lo, hi)
 
 
-
 def path_bound(edges: list[tuple[int, int]], confidence: float = 0.95) -> tuple[float, float]:
     """(estimate, bound) of a path's success from its edges' (successes, rollouts) counts.
 

@@ -87,7 +87,9 @@ class RouteLength(Protocol):
     safe set's boxes): what sets an edge's horizon and names an impossible edge before any
     training."""
 
-    def route_steps(self, target: PredFn, safe: PredFn | None, starts: np.ndarray) -> np.ndarray | None:
+    def route_steps(
+        self, target: PredFn, safe: PredFn | None, starts: np.ndarray
+    ) -> np.ndarray | None:
         """Float (n,): the steps of the largest move the shortest free route through ``safe``
         from each start state to ``target`` takes (inf: no route at all); None where the
         world cannot tell."""

@@ -82,6 +82,7 @@ OPTIONAL_FIELDS = ("derived", "walls")
 """Fields of :class:`GymnasiumEnvDef` added after worlds were first stored: one left out
 (None) is not part of a world's identity, so the edges stored before them keep their keys."""
 
+
 class EnvDef(Protocol):
     """What every env kind's definition dataclass has (the kinds and their definitions:
     :data:`dirl_cli.envs.registry.ENV_KINDS`)."""

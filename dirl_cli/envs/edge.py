@@ -60,7 +60,6 @@ def horizon_for(need: float, set_horizon: int) -> int:
     return min(MAX_STEPS, int(np.ceil(ROUTE_PACE * need)))
 
 
-
 @dataclass
 class EdgeTask:
     """Everything a learner needs to train the policy of one edge."""

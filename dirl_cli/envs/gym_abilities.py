@@ -27,7 +27,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Emptiness", "RouteOnWalls", "WorldTime", "emptiness", "reachability", "route", "time_scale"]
+__all__ = [
+    "Emptiness",
+    "RouteOnWalls",
+    "WorldTime",
+    "emptiness",
+    "reachability",
+    "route",
+    "time_scale",
+]
 
 MAX_RASTER = 200_000
 MAX_STEPS_PER_EDGE = 200
@@ -192,7 +200,9 @@ class RouteOnWalls:
         detour[reached] = np.maximum(geo[reached] + np.minimum(tval[reached], 0.0), 0.0)
         if not np.nanmax(detour, initial=0.0) > self.h:  # the straight way: the target's value
             return None
-        return WallShaped(target, detour, (float(self.xs[0]), float(self.ys[0]), self.h), self.grid.dims)
+        return WallShaped(
+            target, detour, (float(self.xs[0]), float(self.ys[0]), self.h), self.grid.dims
+        )
 
     def reachable(self, target: Any, safe: Any, starts: np.ndarray, horizon: int) -> np.ndarray:
         """Whether a route along free (and safe) cells joins each start to the target; the
@@ -240,7 +250,12 @@ class WallShaped:
         cell = np.clip(np.floor(u).astype(np.int64), 0, self.top)
         f = np.clip(u - cell, 0.0, 1.0)
         i, j = cell[:, 0], cell[:, 1]
-        w = [(1 - f[:, 0]) * (1 - f[:, 1]), f[:, 0] * (1 - f[:, 1]), (1 - f[:, 0]) * f[:, 1], f[:, 0] * f[:, 1]]
+        w = [
+            (1 - f[:, 0]) * (1 - f[:, 1]),
+            f[:, 0] * (1 - f[:, 1]),
+            (1 - f[:, 0]) * f[:, 1],
+            f[:, 0] * f[:, 1],
+        ]
         idx = [(i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1)]
         num = sum(wk * self.detour[ik] for wk, ik in zip(w, idx, strict=True))
         den = sum(wk * self.valid[ik] for wk, ik in zip(w, idx, strict=True))

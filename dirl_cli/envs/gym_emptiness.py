@@ -83,7 +83,11 @@ def _why(region: Any, program: Any, fns, obs_dim, low, high, names, grid) -> str
     what = "the maze" if grid.source == "maze" else "the walls' extent"
     if lo[a] > hi[a] or lo[b] > hi[b] or bounds(program, lo, hi)[1] <= 0:
         culprit = next(
-            (p for p, e in parts if e is not None and (lo[a] > hi[a] or lo[b] > hi[b] or bounds(e, lo, hi)[1] <= 0)),
+            (
+                p
+                for p, e in parts
+                if e is not None and (lo[a] > hi[a] or lo[b] > hi[b] or bounds(e, lo, hi)[1] <= 0)
+            ),
             None,
         )
         name = f"`{to_text(culprit)}`" if culprit is not None else "it"
@@ -96,7 +100,8 @@ def _why(region: Any, program: Any, fns, obs_dim, low, high, names, grid) -> str
         (
             p
             for p, e in parts
-            if e is not None and all(
+            if e is not None
+            and all(
                 bounds(e, _cell(low, high, a, b, c), _cell(low, high, a, b, c, True))[1] <= 0
                 for c in grid.free_cells()
             )

@@ -114,13 +114,17 @@ def _lowhigh(v: Any, where: tuple) -> tuple[tuple[float, float], tuple[float, fl
 
 def _dims(v: Any, names: Sequence[str], obs_dim: int | None) -> tuple[int, int]:
     if not isinstance(v, list) or len(v) != 2:
-        raise WallsProblem("`dims` names the two observation coordinates the walls stand on", "dims")
+        raise WallsProblem(
+            "`dims` names the two observation coordinates the walls stand on", "dims"
+        )
     out = []
     for i, d in enumerate(v):
         if isinstance(d, str):
             if names and d not in names:
                 raise WallsProblem(
-                    f"`{d}` names no observation coordinate{did_you_mean(d, list(names))}", "dims", i
+                    f"`{d}` names no observation coordinate{did_you_mean(d, list(names))}",
+                    "dims",
+                    i,
                 )
             if not names:
                 raise WallsProblem(
@@ -129,7 +133,9 @@ def _dims(v: Any, names: Sequence[str], obs_dim: int | None) -> tuple[int, int]:
             out.append(list(names).index(d))
         elif isinstance(d, int) and not isinstance(d, bool) and d >= 0:
             if obs_dim is not None and d >= obs_dim:
-                raise WallsProblem(f"position {d} is outside the observation's {obs_dim} coordinates", "dims", i)
+                raise WallsProblem(
+                    f"position {d} is outside the observation's {obs_dim} coordinates", "dims", i
+                )
             out.append(d)
         else:
             raise WallsProblem("each dim is a coordinate name or a position", "dims", i)

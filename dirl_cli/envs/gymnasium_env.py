@@ -434,7 +434,9 @@ def check_envdef(defn: GymnasiumEnvDef, loc: Any = None) -> None:
         use = named if defn.observation is None and len(named) == selector.dim else selector.names
         use = [str(n) for n in use]
         if defn.atoms:
-            registry_from_atoms(defn.atoms, use, selector.dim, derived=derived_coordinates(defn, use))
+            registry_from_atoms(
+                defn.atoms, use, selector.dim, derived=derived_coordinates(defn, use)
+            )
         if defn.walls is not None:
             from dirl_cli.envs.gym_walls import WallsProblem, wall_grid
 

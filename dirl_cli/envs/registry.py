@@ -142,7 +142,7 @@ def require_extra(kind: str) -> None:
         broken = [problem(m) for m in missing if problem(m) != "not installed"]
         state = f"{'is' if len(missing) == 1 else 'are'} {broken[0]}" if broken else "not installed"
         raise DirlError(
-            f"{why}: {names} {state}; install the extra with: pip install \"dirl[{name}]\""
+            f'{why}: {names} {state}; install the extra with: pip install "dirl[{name}]"'
         )
 
 

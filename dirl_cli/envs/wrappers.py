@@ -291,8 +291,7 @@ def _whole_names(space: Any) -> list[str]:
     if isinstance(space, spaces.Box):
         return [f"obs[{i}]" for i in range(int(np.prod(space.shape)))]
     raise YamlProblem(
-        f"the observation space is {space}; dirl needs Box parts (name them "
-        "with `observation:`)",
+        f"the observation space is {space}; dirl needs Box parts (name them with `observation:`)",
         "env_id",
     )
 
@@ -327,9 +326,7 @@ def _part_space(space: Any, p: Any, where: tuple) -> Any:
             )
         sub = space
     if not isinstance(sub, spaces.Box):
-        raise YamlProblem(
-            f"`{p.key or 'observation'}` is {sub}; dirl reads Box parts only", *where
-        )
+        raise YamlProblem(f"`{p.key or 'observation'}` is {sub}; dirl reads Box parts only", *where)
     return sub
 
 

@@ -124,7 +124,13 @@ def bound_problems(tp: Any, value: Any, name: str) -> list[str]:
     origin = get_origin(tp)
     if origin is Annotated:
         inner, *marks = get_args(tp)
-        out = [w for m in marks if isinstance(m, Range | Len | OneOf) for w in [m.problem(value, name)] if w]
+        out = [
+            w
+            for m in marks
+            if isinstance(m, Range | Len | OneOf)
+            for w in [m.problem(value, name)]
+            if w
+        ]
         return out + bound_problems(inner, value, name)
     if origin in (typing.Union, types.UnionType):
         if value is None:
@@ -134,7 +140,11 @@ def bound_problems(tp: Any, value: Any, name: str) -> list[str]:
     if origin is tuple and isinstance(value, tuple | list):
         args = get_args(tp)
         each = [args[0]] * len(value) if len(args) == 2 and args[1] is Ellipsis else list(args)
-        return [w for t, v in zip(each, value, strict=False) for w in bound_problems(t, v, f"each value of {name}")]
+        return [
+            w
+            for t, v in zip(each, value, strict=False)
+            for w in bound_problems(t, v, f"each value of {name}")
+        ]
     if isinstance(value, float) and not math.isfinite(value):
         return [f"{name} must be a finite number, got {value}"]
     return []

@@ -98,9 +98,7 @@ def open_lock(path: Path | str, mode: int = 0o666) -> int:
     symlink (ELOOP), never blocking, and only a regular file with one name (:class:`Linked`
     for a hard link: writing the pid into it would change the other name's file too).
     Nothing is truncated or written here."""
-    fd = os.open(
-        path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, mode
-    )
+    fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, mode)
     try:
         check_lock_fd(fd, path)
         os.set_blocking(fd, True)

@@ -123,17 +123,20 @@ _OWN_LEFTOVERS = {layout.LOCK, layout.TASK, layout.ENV}  # a first start killed 
 
 def _own_temp_file(name: str) -> bool:
     """A temporary file of checkpoint.atomic_write_bytes (``.<name>.<random>.tmp``)."""
-    return name.startswith(".") and name.endswith(".tmp") and name[1:].split(".")[0] in (
-        "task",
-        "env",
+    return (
+        name.startswith(".")
+        and name.endswith(".tmp")
+        and name[1:].split(".")[0]
+        in (
+            "task",
+            "env",
+        )
     )
 
 
 def _check_new_run_dir(run_dir: Path) -> None:
     if (run_dir / layout.MANIFEST).exists():
-        raise DirlError(
-            f"{run_dir} already holds a run; use `--resume {run_dir}` or another --out"
-        )
+        raise DirlError(f"{run_dir} already holds a run; use `--resume {run_dir}` or another --out")
     if run_dir.exists() and not run_dir.is_dir():
         raise DirlError(f"{run_dir}: --out must be a directory, and this is a file")
     if run_dir.is_dir():

@@ -84,7 +84,8 @@ def _training_best(run_dir: Path, rec: Any) -> float | None:
     rates = [
         r["success_rate"]
         for r in rows
-        if isinstance(r, dict) and isinstance(r.get("success_rate"), int | float)
+        if isinstance(r, dict)
+        and isinstance(r.get("success_rate"), int | float)
         and not isinstance(r.get("success_rate"), bool)
     ]
     return max(rates) if rates else None

@@ -146,9 +146,7 @@ class _EdgeTrainer:
         self.world = digest(world_identity(task.env, mode))
         self.stream_world = digest(world_identity(task.env, mode, streams=True))
         self.keys: dict[str, EdgeKey] = {}  # edge key -> the key of its policy and states
-        self.pool = (
-            EdgePool(ctx.run_dir, ctx.workers - 1, self.store) if ctx.workers > 1 else None
-        )
+        self.pool = EdgePool(ctx.run_dir, ctx.workers - 1, self.store) if ctx.workers > 1 else None
         self.pending: dict[str, Any] = {}  # edge key -> Future of a sibling trained in a worker
         self.retry: dict[str, int] = {}  # edge key -> training episodes its retry may spend
         self.horizons: dict[tuple, int] = {}  # (edge key, path keys) -> the edge's step limit
@@ -208,7 +206,9 @@ class _EdgeTrainer:
             return None
         # a damaged saved edge is an error, never silently retrained
         states = load_edge_states(self.run_dir, rec, self.b.sim)
-        self.policies[edge.key] = load_edge_policy(self.run_dir, rec, self.b.sim, algo=self.b.task.train.algo)
+        self.policies[edge.key] = load_edge_policy(
+            self.run_dir, rec, self.b.sim, algo=self.b.task.train.algo
+        )
         self.reach[edge.key] = states
         self.keys[edge.key] = self.record_key(edge, path, rec)
         return rec
@@ -375,14 +375,27 @@ class DiRL(MethodBase):
             cb.on_finish(m)
             failed = ", ".join(
                 f"{k} (p = {r.estimate:.3f}, {r.successes}/{r.episodes}"
-                + (f"; tried {len(r.retries) + 1} times, each retry with a fresh seed" if r.retries else "")
-                + (f"; not trained: {r.stop[len('not trained: '):]}" if r.stop.startswith("not trained") else "")
+                + (
+                    f"; tried {len(r.retries) + 1} times, each retry with a fresh seed"
+                    if r.retries
+                    else ""
+                )
+                + (
+                    f"; not trained: {r.stop[len('not trained: ') :]}"
+                    if r.stop.startswith("not trained")
+                    else ""
+                )
                 + ")"
                 for k, r in m.edges.items()
             )
             from dirl_cli.methods.diagnose import Hooks, explain_failure
 
-            why = explain_failure(b, m, ctx.run_dir, Hooks(edge_task, partial(load_edge_policy, algo=b.task.train.algo)))
+            why = explain_failure(
+                b,
+                m,
+                ctx.run_dir,
+                Hooks(edge_task, partial(load_edge_policy, algo=b.task.train.algo)),
+            )
             raise TrainingError(
                 f"no path to a final vertex: every route has an edge estimated at 0. Edges trained: {failed}. "
                 f"The run is saved in {ctx.run_dir}." + (f"\n{why}" if why else "")
@@ -445,6 +458,8 @@ class DiRL(MethodBase):
     def load_policy(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> PathRollout:
         keys = manifest.path_edges or []
         algo = bound.task.train.algo
-        policies = [load_edge_policy(run_dir, manifest.edges[k], bound.sim, algo=algo) for k in keys]
+        policies = [
+            load_edge_policy(run_dir, manifest.edges[k], bound.sim, algo=algo) for k in keys
+        ]
         targets = [bound.pred_fn(bound.graph.region(v)) for v in (manifest.path or [])[1:]]
         return PathRollout(policies, targets, bound.sim.act_dim)

@@ -205,20 +205,24 @@ def stop_reason(log: list[dict[str, Any]], iterations: int) -> StopReason:
         return StopReason(StopRule.NO_ITERATIONS, "no iterations")
     last, it = log[-1], int(log[-1].get("iteration", len(log)))
     if last.get("gave_up"):
-        return StopReason(StopRule.GAVE_UP, f"gave up at iteration {it} of {iterations} (no progress towards the target)")
+        return StopReason(
+            StopRule.GAVE_UP,
+            f"gave up at iteration {it} of {iterations} (no progress towards the target)",
+        )
     if last.get("plateaued"):
         return StopReason(StopRule.PLATEAU, f"plateau at iteration {it} of {iterations} (training success "
                           f"{last.get('success_rate', 0.0):.3f})")  # fmt: skip
     chk = last.get("check_success")
     if chk is not None and it < iterations:
-        return StopReason(StopRule.PASSED_CHECK, f"passed the check at iteration {it} of {iterations} ({chk:.3f})")
+        return StopReason(
+            StopRule.PASSED_CHECK, f"passed the check at iteration {it} of {iterations} ({chk:.3f})"
+        )
     return StopReason(StopRule.BUDGET, f"used its budget ({it} iterations)")
 
 
 def estimate(
     task: EdgeTask, policy, episodes: int, rng: np.random.Generator, batch: int | None = None
 ):
-
     """Success of ``policy`` on ``episodes`` fresh rollouts: (successes, steps, reached states)."""
     reached: list[np.ndarray] = []
 
@@ -374,9 +378,7 @@ def reused(stored: StoredEdge, algo: str) -> TrainedEdge:
     )
 
 
-def from_store(
-    store: EdgeStore | None, key: EdgeKey, b: Bound, edge: Edge
-) -> TrainedEdge | None:
+def from_store(store: EdgeStore | None, key: EdgeKey, b: Bound, edge: Edge) -> TrainedEdge | None:
     """The edge of ``key`` from the store (checked in full, its reached states against the
     edge's target and safety), or None."""
     if store is None or not key.storable:
@@ -537,7 +539,11 @@ def retry_learner(learner_cfg: Any, attempt: int) -> Any:
     import dataclasses
 
     noise = getattr(learner_cfg, "noise", None)
-    if not own_budget(attempt) or not isinstance(noise, float) or not dataclasses.is_dataclass(learner_cfg):
+    if (
+        not own_budget(attempt)
+        or not isinstance(noise, float)
+        or not dataclasses.is_dataclass(learner_cfg)
+    ):
         return learner_cfg
     return dataclasses.replace(learner_cfg, noise=noise * RETRY_NOISE ** (attempt - SHARED_RETRIES))
 

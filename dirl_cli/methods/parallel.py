@@ -48,9 +48,7 @@ def _init(run_dir: str, store: Any = None) -> None:
     _STATE["bound"] = bind_task(load_run_task(run, ck.read_manifest(run), trust_code=True))
 
 
-def _train(
-    edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None, key: Any
-) -> Any:
+def _train(edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None, key: Any) -> Any:
     from dirl_cli.methods.edges import train_edge, train_once
 
     b = _STATE["bound"]

@@ -85,6 +85,7 @@ def check_replay_size(
                 f" array, {gib(need)}; at most {gib(ARRAY_BUDGET)}: lower `{name}`"
             )
 
+
 def loop_reward_bound(cfg: RMConfig, env: Any) -> float:
     """B: ``cfg.loop_reward_bound``, else the world's bound on every atom's value (its
     :class:`~dirl_cli.envs.abilities.ValueBound`; rooms: the grid's L1 extent), so every

@@ -382,7 +382,9 @@ class _Trainer:
         # and what the estimate needs: no iteration starts that could pass the budget
         ars, reserve = self.ars, task.horizon  # reserve: at least one estimate rollout
         per_plain = 2 * ars.directions * task.horizon
-        per_iter = per_plain + (0 if ars.stop_success is None else ars.check_episodes * task.horizon)
+        per_iter = per_plain + (
+            0 if ars.stop_success is None else ars.check_episodes * task.horizon
+        )
         if self.left() < per_iter + reserve:  # no room for a check: train without checks
             ars, per_iter = replace(ars, stop_success=None), per_plain
         if self.left() < per_iter + reserve:

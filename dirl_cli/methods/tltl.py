@@ -25,6 +25,7 @@ def default_config() -> RolloutARSConfig:
     iterations."""
     return replace(TltlConfig().resolved(("rooms9", "")), iterations=1000)
 
+
 class Tltl(RolloutMethod):
     """TLTL as a method (``--method tltl``): one stateless policy, exportable as a plain MLP."""
 

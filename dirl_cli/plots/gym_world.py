@@ -114,7 +114,9 @@ def _draw(ax, regions, limits) -> None:
             ax.annotate(label, ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2), fontsize=7, ha="center")
 
 
-def wall_boxes(envdef: GymnasiumEnvDef, ix: int, iy: int) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+def wall_boxes(
+    envdef: GymnasiumEnvDef, ix: int, iy: int
+) -> list[tuple[tuple[float, float], tuple[float, float]]]:
     """The env file's walls (``walls:``) as boxes on the plot's coordinates; none when they
     stand on other coordinates. A file that declares no walls is drawn with its env's own
     maze (a ``maze_map`` in its kwargs or its registered id's, as ``walls: {maze: env}``
@@ -148,8 +150,15 @@ def _draw_walls(ax, boxes) -> None:
 
     for k, (lo, hi) in enumerate(boxes):
         ax.add_patch(
-            Rectangle(lo, hi[0] - lo[0], hi[1] - lo[1], color="0.35", alpha=0.6, linewidth=0,
-                      label="walls" if k == 0 else None)
+            Rectangle(
+                lo,
+                hi[0] - lo[0],
+                hi[1] - lo[1],
+                color="0.35",
+                alpha=0.6,
+                linewidth=0,
+                label="walls" if k == 0 else None,
+            )
         )
 
 
@@ -204,7 +213,9 @@ def plot_run(run: Any, res: Any, idx: Sequence[int], labels: list[str], title: s
     whole = res.extra.get("plot_points")  # an animation's frame: the axes of the whole rollouts
     shown = pts if whole is None else np.asarray(whole)[:, [ix, iy]]
     walls = wall_boxes(env, ix, iy)
-    lim = _limits(np.concatenate([shown, *(np.array(w) for w in walls)]) if walls else shown, regions)
+    lim = _limits(
+        np.concatenate([shown, *(np.array(w) for w in walls)]) if walls else shown, regions
+    )
     fig = _figure()
     ax = fig.add_subplot()
     _draw_walls(ax, walls)

@@ -51,25 +51,55 @@ def plot_fetch(envdef: FetchEnvDef, marks: Any, out: Path, title: str) -> Path:
     ax.add_patch(Rectangle((cx - hx, cy - hy), 2 * hx, 2 * hy, facecolor="#d9c7a7", label="table"))
     gx, gy = GRIPPER_START
     ax.add_patch(
-        Rectangle((gx - OBJ_RANGE, gy - OBJ_RANGE), 2 * OBJ_RANGE, 2 * OBJ_RANGE, facecolor="#1f77b4",
-                  alpha=0.3, label="block start region")
+        Rectangle(
+            (gx - OBJ_RANGE, gy - OBJ_RANGE),
+            2 * OBJ_RANGE,
+            2 * OBJ_RANGE,
+            facecolor="#1f77b4",
+            alpha=0.3,
+            label="block start region",
+        )
     )
     ax.add_patch(
-        Rectangle((gx - TARGET_RANGE, gy - TARGET_RANGE), 2 * TARGET_RANGE, 2 * TARGET_RANGE,
-                  facecolor="none", edgecolor="#2ca02c", linestyle="--", linewidth=1.5,
-                  label="random goal `goal` (x, y; z up to 0.45 above the table)")
+        Rectangle(
+            (gx - TARGET_RANGE, gy - TARGET_RANGE),
+            2 * TARGET_RANGE,
+            2 * TARGET_RANGE,
+            facecolor="none",
+            edgecolor="#2ca02c",
+            linestyle="--",
+            linewidth=1.5,
+            label="random goal `goal` (x, y; z up to 0.45 above the table)",
+        )
     )
-    ax.plot([gx], [gy], marker="+", color="k", markersize=10, linestyle="none", label="gripper start")
+    ax.plot(
+        [gx], [gy], marker="+", color="k", markersize=10, linestyle="none", label="gripper start"
+    )
     at: dict[tuple[float, float], list[str]] = {}  # goals above one another share a label
     for name, (x, y, z) in envdef.goals.items():
         eps = envdef.goal_eps.get(name, DEFAULT_EPS)
         ax.add_patch(Circle((x, y), eps, facecolor="#d62728", alpha=0.4))
         at.setdefault((x, y), []).append(f"{name} (z {z:.3f}, within {eps:g})")
     for (x, y), names in at.items():
-        ax.annotate("\n".join(names), (x, y), xytext=(0, -14), textcoords="offset points",
-                    fontsize=6, ha="center", va="top")
+        ax.annotate(
+            "\n".join(names),
+            (x, y),
+            xytext=(0, -14),
+            textcoords="offset points",
+            fontsize=6,
+            ha="center",
+            va="top",
+        )
     if envdef.goals:
-        ax.plot([], [], marker="o", color="#d62728", alpha=0.5, linestyle="none", label="fixed goal ObjAt(name)")
+        ax.plot(
+            [],
+            [],
+            marker="o",
+            color="#d62728",
+            alpha=0.5,
+            linestyle="none",
+            label="fixed goal ObjAt(name)",
+        )
     ax.set_xlim(cx - hx - 0.05, cx + hx + 0.05)
     ax.set_ylim(cy - hy - 0.05, cy + hy + 0.05)
     ax.set_aspect("equal")

@@ -199,9 +199,7 @@ class _Compiler:
 
 def _box_margin_of(dims: Sequence[Expr], low: Sequence[float], high: Sequence[float]) -> Expr:
     """:func:`box_margin` over coordinate expressions (derived coordinates among them)."""
-    m = [
-        minimum(d - float(lo), float(hi) - d) for d, lo, hi in zip(dims, low, high, strict=True)
-    ]
+    m = [minimum(d - float(lo), float(hi) - d) for d, lo, hi in zip(dims, low, high, strict=True)]
     inner = fold(minimum, m)
     outer = fold(Expr.__add__, (minimum(mk, 0.0) for mk in m))
     return if_positive(inner, inner, outer)

@@ -270,7 +270,9 @@ def compile_derived(value: Any, names: Sequence[str]) -> dict[str, Expr]:
                 name,
             )
         if name in FUNCTIONS:
-            raise DerivedProblem(f"`{name}` is a function's name; give the coordinate another", name)
+            raise DerivedProblem(
+                f"`{name}` is a function's name; give the coordinate another", name
+            )
         out[name] = parse_expression(text, names, out, name)
     return out
 

@@ -29,7 +29,12 @@ def to_dot(m: RewardMachine, *, name: str = "reward machine") -> str:
         if u == m.terminal:
             attrs.insert(0, "shape=doublecircle")
         elif u == m.sink:
-            attrs = ["shape=box", "style=filled", "fillcolor=lightgrey", f"label={quote(f'q{u} sink')}"]
+            attrs = [
+                "shape=box",
+                "style=filled",
+                "fillcolor=lightgrey",
+                f"label={quote(f'q{u} sink')}",
+            ]
             attrs.append(f"xlabel={quote(state_note(m, u))}")
         lines.append(f"  q{u} [{', '.join(attrs)}];")
     lines.append(f"  start -> q{m.initial};")

@@ -120,6 +120,13 @@ def _check_sha(f: Any, path: Path, expected_sha: str | None) -> None:
         )
 
 
+def _ints(v: Any) -> bool:
+    """A list of non-negative integers below 2**62 (a header's shape or offsets)."""
+    return isinstance(v, list) and all(
+        isinstance(x, int) and not isinstance(x, bool) and 0 <= x < 1 << 62 for x in v
+    )
+
+
 def tensor_header(f: Any, path: Path) -> dict[str, tuple[str, tuple[int, ...]]]:
     """The (dtype, shape) of every tensor of the open safetensors file ``f``, read from its
     header alone and checked to account for the file's size exactly (no data byte read)."""
@@ -149,10 +156,7 @@ def tensor_header(f: Any, path: Path) -> dict[str, tuple[str, tuple[int, ...]]]:
         if not isinstance(entry, dict):
             raise bad(f"`{name}` has no dtype, shape and offsets")
         dtype, shape, offs = entry.get("dtype"), entry.get("shape"), entry.get("data_offsets")
-        ints = lambda v: isinstance(v, list) and all(  # noqa: E731
-            isinstance(x, int) and not isinstance(x, bool) and 0 <= x < 1 << 62 for x in v
-        )
-        if dtype not in _ST_ITEM or not ints(shape) or not ints(offs) or len(offs) != 2:
+        if dtype not in _ST_ITEM or not _ints(shape) or not _ints(offs) or len(offs) != 2:
             raise bad(f"`{name}` has no dtype, shape and offsets")
         count = 1
         for d in shape:

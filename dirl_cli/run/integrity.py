@@ -72,9 +72,7 @@ def _names_code(env: EnvDef) -> list[tuple[str, str]]:
             if f.name in declared:
                 strings: list[str] = []
                 _code_strings(v, strings)
-                found += [
-                    (f.name, s) for s in strings if declared[f.name] != "id" or ":" in s
-                ]
+                found += [(f.name, s) for s in strings if declared[f.name] != "id" or ":" in s]
             elif dataclasses.is_dataclass(v) and not isinstance(v, type):
                 todo.append(v)
     return found
@@ -233,9 +231,11 @@ def check_policy(path: Path, policy: Any) -> None:
             "the weights are damaged"
         )
     a = policy.act_dim
-    if policy.act_low.shape != (a,) or policy.act_high.shape != (a,) or (
-        policy.act_low > policy.act_high
-    ).any():
+    if (
+        policy.act_low.shape != (a,)
+        or policy.act_high.shape != (a,)
+        or (policy.act_low > policy.act_high).any()
+    ):
         raise CheckpointError(f"{path}: act_low/act_high are not {a} ordered action bounds")
 
 

@@ -142,7 +142,7 @@ class EdgeRecord:
         ``stop_rule``, ``retries``, ``store_key``, ``reused_env_steps`` and ``steps_per_edge``
         only when set, so older records write back as they were)."""
         out = {k: getattr(self, k) for k in _EDGE_ORDER}
-        for k in ("stop", "stop_rule", "retries", "store_key", "reused_env_steps", "steps_per_edge"):
+        for k in _EDGE_WHEN_SET:
             if not out[k]:
                 del out[k]
         return out
@@ -202,13 +202,10 @@ _EDGE_ORDER = [
     "states",
     "states_sha256",
     "log",
-    "stop",
-    "stop_rule",
-    "retries",
-    "store_key",
-    "reused_env_steps",
-    "steps_per_edge",
 ]
+_EDGE_WHEN_SET = ("stop", "stop_rule", "retries", "store_key", "reused_env_steps", "steps_per_edge")
+"""Fields written only when set (:meth:`EdgeRecord.to_json`)."""
+_EDGE_ORDER += _EDGE_WHEN_SET
 
 
 _OPT = type(None)
@@ -377,9 +374,7 @@ class RunManifest:
         """Check and type a parsed ``manifest.json``; raises CheckpointError at ``where``."""
         if not isinstance(m, dict) or m.get("format") != FORMAT:
             got = m.get("format") if isinstance(m, dict) else None
-            raise CheckpointError(
-                f"{where}: unsupported run format {got!r} (expected {FORMAT!r})"
-            )
+            raise CheckpointError(f"{where}: unsupported run format {got!r} (expected {FORMAT!r})")
         for key in ("graph", "edges", "config", "spec"):
             if key not in m:
                 raise CheckpointError(

@@ -178,7 +178,9 @@ class EdgeStore:
         try:
             root, real = self.root.resolve(), path.resolve()
         except (OSError, RuntimeError):  # a symlink loop
-            raise CheckpointError(f"{path}: a symlink loop; a store record holds only its own files") from None
+            raise CheckpointError(
+                f"{path}: a symlink loop; a store record holds only its own files"
+            ) from None
         if path.is_symlink() or root not in real.parents:
             raise CheckpointError(
                 f"{path}: a symlink (to {real}); a store record holds only its own files"
@@ -280,7 +282,9 @@ class EdgeStore:
             key=d.name[:12], reached_states=data["reached_states"], successes=data["successes"]
         )
         cols = sim.state_dim if sim is not None else None
-        states = check_states(spath, ck.load_array(spath, None, data["reached_states"], cols), fake, sim)  # type: ignore[arg-type]
+        states = check_states(
+            spath, ck.load_array(spath, None, data["reached_states"], cols), fake, sim
+        )  # type: ignore[arg-type]
         if len(states) != data["reached_states"]:
             raise CheckpointError(
                 f"{spath}: {len(states)} rows, the record says {data['reached_states']}"
@@ -412,9 +416,7 @@ class EdgeStore:
 
     # -- the lock of a key
     @contextlib.contextmanager
-    def lock(
-        self, key: str, waiting: Callable[[int | None], None] | None = None
-    ) -> Iterator[None]:
+    def lock(self, key: str, waiting: Callable[[int | None], None] | None = None) -> Iterator[None]:
         """Hold ``key``'s lock: one process trains an edge; the others wait, then read it.
         A store that cannot hold a lock file (read-only) is used without one, after a warning."""
         path = self.lock_path(key)
@@ -491,8 +493,12 @@ class EdgeStore:
 
     def records(self) -> Iterator[Path]:
         for d in self._shard_entries():
-            if len(d.name) == 64 and not d.name.startswith(".") and (
-                is_real_dir(d) or d.is_symlink()  # a linked record: listed as damaged
+            if (
+                len(d.name) == 64
+                and not d.name.startswith(".")
+                and (
+                    is_real_dir(d) or d.is_symlink()  # a linked record: listed as damaged
+                )
             ):
                 yield d
 

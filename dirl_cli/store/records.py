@@ -67,7 +67,6 @@ def is_real_dir(path: Path) -> bool:
         return False
 
 
-
 MAX_WALL_S = 1e7
 """Longest training a record may say it took (115 days)."""
 TRAIN_STEPS_FACTOR = 4
@@ -148,7 +147,6 @@ def _npy_fits(f: Any, path: Path, rows: int, cols: int | None) -> None:
             f"{path}: states of shape {shape}, the record says {rows} rows"
             + (f" of {cols} coordinates" if cols is not None else "")
         )
-
 
 
 def read_log(path: Path) -> list[dict[str, Any]]:

@@ -39,7 +39,9 @@ def shipped_task(name: str) -> Path:
     tasks = shipped_tasks()
     key = name.removesuffix(".yaml")
     if key not in tasks:
-        raise DirlError(f"no example task `{name}`{did_you_mean(key, tasks)} (see `dirl envs --tasks`)")
+        raise DirlError(
+            f"no example task `{name}`{did_you_mean(key, tasks)} (see `dirl envs --tasks`)"
+        )
     return tasks[key]
 
 

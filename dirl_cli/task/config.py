@@ -128,7 +128,9 @@ class TaskConfig:
     method_config: Any = None  # the method's config dataclass (train.<method>), if it has one
     spec_path: Path | None = None  # the file whose coordinates the AST positions are in
     spec_source: str = ""  # that file's text (for carets in errors)
-    time_scale: str = ""  # where `train.steps_per_edge` came from when the world's time scale set it
+    time_scale: str = (
+        ""  # where `train.steps_per_edge` came from when the world's time scale set it
+    )
 
     def resolved(self) -> dict[str, Any]:
         """The resolved configuration, JSON-able, as written into every run directory."""
@@ -169,7 +171,7 @@ def _expand_aliases(spec, aliases: dict[str, Any], loc: Located):
     return rebuild(spec, leaf=expand)
 
 
-_TASK_KEYS = [
+TASK_KEYS = [
     "env",
     "spec",
     "spec_file",
@@ -191,8 +193,8 @@ def load_task(path: str | Path, loc: Located | None = None) -> TaskConfig:
     if not isinstance(data, dict):
         raise loc.error("a task file must be a mapping with at least `env` and `spec`")
     for k in data:
-        if k not in _TASK_KEYS:
-            raise loc.error(f"unknown key `{k}`{did_you_mean(str(k), _TASK_KEYS)}", k, key=True)
+        if k not in TASK_KEYS:
+            raise loc.error(f"unknown key `{k}`{did_you_mean(str(k), TASK_KEYS)}", k, key=True)
     if "env" not in data:
         raise loc.error(
             "missing required key `env` (the name of a file in envs/, e.g. `env: rooms9`)"
@@ -355,9 +357,7 @@ def _load_train(data: dict, loc: Located, kind: str) -> tuple[TrainConfig, Any, 
             "episodes",
             key=True,
         )
-    learner = fill_checked(
-        LEARNERS[train.algo].config_class(), section, loc, ("train", train.algo)
-    )
+    learner = fill_checked(LEARNERS[train.algo].config_class(), section, loc, ("train", train.algo))
     states = (train.steps_per_edge + 1) * 2 * getattr(learner, "directions", 0)
     if states > STATES_PER_COORD:  # ARS keeps every state of an iteration's rollouts
         raise loc.error(

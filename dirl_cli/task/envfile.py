@@ -36,7 +36,9 @@ def env_from_yaml(loc: Located) -> EnvDef:
         raise loc.error(
             f"unknown environment kind `{kind}`{did_you_mean(str(kind), ENV_KINDS)}", "kind"
         )
-    defn = fill(ENV_KINDS[kind].definition, data, loc, skip={"kind", "description", "name", *WORLD_DEFAULTS})
+    defn = fill(
+        ENV_KINDS[kind].definition, data, loc, skip={"kind", "description", "name", *WORLD_DEFAULTS}
+    )
     defn = dataclasses.replace(defn, name=str(data.get("name") or Path(loc.path).stem))
     check_env_file(defn, loc)  # light checks only: no simulator built
     return defn

@@ -51,10 +51,16 @@ class RegionReport:
             for r in self.empty
         ]
         if edges:
-            out += [f"edge u{e.src} -> u{e.dst} `{e.text}` cannot succeed: {e.why}" for e in self.impossible]
+            out += [
+                f"edge u{e.src} -> u{e.dst} `{e.text}` cannot succeed: {e.why}"
+                for e in self.impossible
+            ]
         if self.found and self.blocks_every_path:
-            see = ("`dirl probe` shows what each coordinate and atom reach" if any(r.why for r in self.empty)
-                   else "`dirl show` draws the world and its boxes")
+            see = (
+                "`dirl probe` shows what each coordinate and atom reach"
+                if any(r.why for r in self.empty)
+                else "`dirl show` draws the world and its boxes"
+            )
             out.append("every route of the spec's graph passes an empty subgoal or an edge that cannot "
                        f"succeed: the task cannot succeed; change the spec or the env file ({see})")  # fmt: skip
         return out
@@ -135,7 +141,11 @@ def impossible_edges(bound: Any, empty: set[int]) -> list[ImpossibleEdge]:
             continue
         target, safe = edge_ground(bound, edge)
         text = to_text(bound.graph.target(edge))
-        parts = [edge.safety.pred] if isinstance(edge.safety, Always) else [edge.safety.first, edge.safety.second]
+        parts = (
+            [edge.safety.pred]
+            if isinstance(edge.safety, Always)
+            else [edge.safety.first, edge.safety.second]
+        )
         if any(to_text(p) != "true" for p in parts):
             text += f" ensuring {edge.safety.text()}"
         need = routes.route_steps(target, safe, starts)
@@ -165,7 +175,11 @@ def _split(routes: Any, target, safe, starts, steps: int, text: str) -> str:
         return ""
     head, _, guard = text.partition(" ensuring ")
     spec = "; ".join([*way, head])
-    return f", or split the edge into `({spec}) ensuring {guard}`" if guard else f", or split the edge into `{spec}`"
+    return (
+        f", or split the edge into `({spec}) ensuring {guard}`"
+        if guard
+        else f", or split the edge into `{spec}`"
+    )
 
 
 def empty_regions(task: Any) -> RegionReport | None:

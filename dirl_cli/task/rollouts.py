@@ -52,7 +52,9 @@ def rollout(
     from dirl_cli.envs.abilities import PreferredBatch, get
 
     preferred = get(sim, PreferredBatch)
-    batch = batch or (preferred.preferred_batch if preferred is not None else None) or n  # a pool's size: no swapping
+    batch = (
+        batch or (preferred.preferred_batch if preferred is not None else None) or n
+    )  # a pool's size: no swapping
     all_obs, all_stage, all_len = [], [], []
     for lo in range(0, n, batch):
         m = min(batch, n - lo)

@@ -40,7 +40,9 @@ def starter_text(env: str, example: str | None = None) -> str:
         data = yaml.safe_load(shipped_task(example).read_text(encoding="utf-8"))
         env = data["env"]
     elif env not in envs:
-        raise DirlError(f"no world `{env}` shipped with dirl{did_you_mean(env, envs)} (see `dirl envs`)")
+        raise DirlError(
+            f"no world `{env}` shipped with dirl{did_you_mean(env, envs)} (see `dirl envs`)"
+        )
     else:
         same = [p for n, p in shipped_tasks().items() if n.split("/")[0] == env]
         data = yaml.safe_load(same[0].read_text(encoding="utf-8")) if same else None

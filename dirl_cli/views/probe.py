@@ -73,7 +73,9 @@ class ProbeReport:
         return out
 
 
-def probe_world(envdef: Any, atoms: dict[Any, Any] | None, episodes: int, steps: int, seed: int) -> ProbeReport:
+def probe_world(
+    envdef: Any, atoms: dict[Any, Any] | None, episodes: int, steps: int, seed: int
+) -> ProbeReport:
     """Roll out random actions in ``envdef``'s world; ``atoms``: spec atom -> bound function."""
     from dirl_cli.envs.registry import make_sim
     from dirl_cli.spec.printer import to_text
@@ -101,9 +103,16 @@ def probe_world(envdef: Any, atoms: dict[Any, Any] | None, episodes: int, steps:
         from dirl_cli.envs.abilities import ObservationBounds, ObservationNames, TimeScale, get
 
         named = get(sim, ObservationNames)
-        names = list((named.obs_names if named is not None else None) or [f"obs[{i}]" for i in range(o.shape[1])])
+        names = list(
+            (named.obs_names if named is not None else None)
+            or [f"obs[{i}]" for i in range(o.shape[1])]
+        )
         bounded = get(sim, ObservationBounds)
-        low, high = bounded.obs_bounds if bounded is not None else (np.full(o.shape[1], -np.inf), np.full(o.shape[1], np.inf))
+        low, high = (
+            bounded.obs_bounds
+            if bounded is not None
+            else (np.full(o.shape[1], -np.inf), np.full(o.shape[1], np.inf))
+        )
         scale = get(envdef, TimeScale)
         rows = []
         for atom, fn in (atoms or {}).items():

@@ -82,7 +82,9 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[Any]], classes=None) -
     for i, row in enumerate(rows):
         cls = f' class="{esc(classes[i])}"' if classes and classes[i] else ""
         cells = "".join(
-            f'<td class="num">{esc(c)}</td>' if isinstance(c, (int, float)) else f"<td>{esc(c)}</td>"
+            f'<td class="num">{esc(c)}</td>'
+            if isinstance(c, (int, float))
+            else f"<td>{esc(c)}</td>"
             for c in row
         )
         body.append(f"<tr{cls}>{cells}</tr>")

@@ -45,9 +45,12 @@ def test_dqn_controller_resumes_exactly(tmp_path):
     assert a.keys() == b.keys()
     for k in a:
         assert (a[k] == b[k]).all(), k
-    assert full.method_data["final_success"] == json.loads(
-        (tmp_path / "cut" / "manifest.json").read_text()
-    )["method_data"]["final_success"]
+    assert (
+        full.method_data["final_success"]
+        == json.loads((tmp_path / "cut" / "manifest.json").read_text())["method_data"][
+            "final_success"
+        ]
+    )
 
 
 # ------------------------------------------------------------------ the controller alone
@@ -79,7 +82,9 @@ def test_an_update_equals_torch(clip):
     c = _controller(dqn_grad_clip=clip, dqn_target_every=1000)
     _fill(c, 60)
     c.p_t[:] = c.p + np.random.default_rng(3).normal(0, 0.1, c.p.size).astype(np.float32)
-    x, act, ret, x2, boot = (torch.tensor(a) for a in c.rb.sample(c.cfg.dqn_batch, copy.deepcopy(c.gen)))
+    x, act, ret, x2, boot = (
+        torch.tensor(a) for a in c.rb.sample(c.cfg.dqn_batch, copy.deepcopy(c.gen))
+    )
     leaves = [(torch.tensor(w[0], requires_grad=True), torch.tensor(b[0], requires_grad=True))
               for w, b in c.net]  # fmt: skip
     target = [(torch.tensor(w[0]), torch.tensor(b[0])) for w, b in c.net_t]
@@ -148,7 +153,9 @@ def test_a_bad_controller_name_is_a_located_error(tmp_path):
     task.write_text(
         "env: rooms9\nspec: reach(2, 0)\ntrain:\n  method: hrm\n  hrm: {controller: dq}\n"
     )
-    with pytest.raises(ConfigError, match=r"task.yaml:5:21: `controller` must be one of tabular, dqn, got .dq."):
+    with pytest.raises(
+        ConfigError, match=r"task.yaml:5:21: `controller` must be one of tabular, dqn, got .dq."
+    ):
         load_task(task)
 
 

@@ -109,7 +109,11 @@ def test_derived_names_are_checked(tmp_path, capsys):
         ("derived: {a: b, b: c1}\n", "`b` names no observation coordinate nor an earlier"),
         ("derived: [c1]\n", "`derived` must map names"),
     ):
-        text = ACROBOT.split("derived:")[0] + body + "atoms: {up: {halfspace: {dims: [c1], normal: [1], offset: 0}}}\n"
+        text = (
+            ACROBOT.split("derived:")[0]
+            + body
+            + "atoms: {up: {halfspace: {dims: [c1], normal: [1], offset: 0}}}\n"
+        )
         p = write(tmp_path, "envs/d.yaml", text)
         code, out = cli(capsys, "check", p)
         assert code == 1 and message in out and f"{p}:" in out and "Traceback" not in out, out
@@ -135,10 +139,16 @@ def test_a_region_beyond_the_observation_bounds_is_named(tmp_path, capsys):
     assert code == 1 and "`right_of(10)`" in out and "x in [-4.8, 4.8]" in out, out
     assert "the task cannot succeed" in out and "Traceback" not in out
     # an empty subgoal on one branch only: a warning, and the check passes
-    side = write(tmp_path, "side.yaml", "env: cartpole\nspec: right_of(0.5); (right_of(10) or upright(0.1))\n")
+    side = write(
+        tmp_path,
+        "side.yaml",
+        "env: cartpole\nspec: right_of(0.5); (right_of(10) or upright(0.1))\n",
+    )
     code, out = cli(capsys, "check", side)
     assert code == 0 and "warning" in out and "right_of(10)" in out, out
-    fine = write(tmp_path, "fine.yaml", "env: cartpole\nspec: right_of(4.5) ensuring upright(0.15)\n")
+    fine = write(
+        tmp_path, "fine.yaml", "env: cartpole\nspec: right_of(4.5) ensuring upright(0.15)\n"
+    )
     code, out = cli(capsys, "check", fine)
     assert code == 0 and "warning" not in out, out
     # `dirl train` refuses it before training
@@ -152,7 +162,11 @@ def test_the_intervals_are_sound():
 
     names = ["a", "b", "c"]
     exprs = compile_derived(
-        {"p": "a*b - c^2", "q": "max(abs(a - 1), sqrt(b*b + 1)) - min(c, a, -b)", "r": "-(p * q) / 3"},
+        {
+            "p": "a*b - c^2",
+            "q": "max(abs(a - 1), sqrt(b*b + 1)) - min(c, a, -b)",
+            "r": "-(p * q) / 3",
+        },
         names,
     )
     from dirl_cli.predicates.program import Program
@@ -187,7 +201,9 @@ def test_maze_walls_from_the_envs_own_map(tmp_path, capsys):
     write(tmp_path, "envs/maze.yaml", MAZE)
     ok = write(tmp_path, "ok.yaml", "env: maze\nspec: at(2.5, -2.5); at(-2.5, -1.5)\n")
     assert cli(capsys, "check", ok)[0] == 0
-    wall = write(tmp_path, "wall.yaml", "env: maze\nspec: at(0.5, -2.5)\n")  # row 6, column 4: a wall
+    wall = write(
+        tmp_path, "wall.yaml", "env: maze\nspec: at(0.5, -2.5)\n"
+    )  # row 6, column 4: a wall
     code, out = cli(capsys, "check", wall)
     assert code == 1 and "inside a wall of the maze" in out, out
     out_of = write(tmp_path, "out.yaml", "env: maze\nspec: at(2.5, -2.5); at(20, 20)\n")
@@ -204,23 +220,44 @@ def test_walls_as_boxes(tmp_path, capsys):
     grid = walls_of(env)
     x, a = float(np.float32(4.8)), float(np.float32(0.41887903))  # the observation space's
     assert grid.extent == ((-x, -a), (x, a))
-    assert grid.is_free(np.array([[0.0, 0.0], [1.5, 0.0], [2.5, 0.1]])).tolist() == [True, False, True]
+    assert grid.is_free(np.array([[0.0, 0.0], [1.5, 0.0], [2.5, 0.1]])).tolist() == [
+        True,
+        False,
+        True,
+    ]
     inside = write(tmp_path, "in.yaml", "env: cartpole\nspec: right_of(1.2) & !right_of(1.8)\n")
     code, out = cli(capsys, "check", inside)
     assert code == 1 and "inside the declared walls" in out, out
-    assert cli(capsys, "check", write(tmp_path, "past.yaml", "env: cartpole\nspec: right_of(2.2)\n"))[0] == 0
+    assert (
+        cli(capsys, "check", write(tmp_path, "past.yaml", "env: cartpole\nspec: right_of(2.2)\n"))[
+            0
+        ]
+        == 0
+    )
 
 
 @pytest.mark.parametrize(
     "walls, where, message",
     [
-        ("walls: {dims: [x, q], boxes: [{low: [0, 0], high: [1, 1]}]}", "walls", "`q` names no observation coordinate"),
-        ("walls: {dims: [x, theta], boxes: [{low: [2, 0], high: [1, 1]}]}", "walls", "`low` must be below `high`"),
+        (
+            "walls: {dims: [x, q], boxes: [{low: [0, 0], high: [1, 1]}]}",
+            "walls",
+            "`q` names no observation coordinate",
+        ),
+        (
+            "walls: {dims: [x, theta], boxes: [{low: [2, 0], high: [1, 1]}]}",
+            "walls",
+            "`low` must be below `high`",
+        ),
         ("walls: {dims: [x, theta]}", "walls", "give `maze`"),
         ("walls: {dims: [x, theta], mazes: env}", "walls", "did you mean `maze`"),
         ("walls: {dims: [x, theta], maze: [[1, 0], [1]]}", "walls", "row 1 has 1 cells"),
         ("walls: {dims: [x, theta], maze: env}", "walls", "takes no `maze_map`"),
-        ("walls: {dims: [x, theta], boxes: [{low: [0, 0], high: [1, 1]}], route: yes please}", "walls", "`route` is true or false"),
+        (
+            "walls: {dims: [x, theta], boxes: [{low: [0, 0], high: [1, 1]}], route: yes please}",
+            "walls",
+            "`route` is true or false",
+        ),
     ],
 )
 def test_bad_walls_are_located(walls, where, message, tmp_path, capsys):
@@ -238,21 +275,33 @@ def test_a_world_without_the_new_fields_keeps_its_identity(tmp_path):
     ident = world_identity(env, "restore")
     assert "derived" not in ident["definition"] and "walls" not in ident["definition"]
     walled = load_env_file(
-        write(tmp_path, "envs/c2.yaml", CARTPOLE + "walls: {dims: [x, theta], boxes: [{low: [1, -1], high: [2, 1]}]}\n")
+        write(
+            tmp_path,
+            "envs/c2.yaml",
+            CARTPOLE + "walls: {dims: [x, theta], boxes: [{low: [1, -1], high: [2, 1]}]}\n",
+        )
     )
     assert world_identity(walled, "restore")["definition"]["walls"]
 
 
 def test_probe_reports_ranges_atoms_and_a_time_scale(tmp_path, capsys):
     write(tmp_path, "envs/cartpole.yaml", CARTPOLE)
-    task = write(tmp_path, "t.yaml", "env: cartpole\nspec: (right_of(0.5) ensuring upright(0.15)); right_of(2)\n")
+    task = write(
+        tmp_path,
+        "t.yaml",
+        "env: cartpole\nspec: (right_of(0.5) ensuring upright(0.15)); right_of(2)\n",
+    )
     code, out = cli(capsys, "probe", task, "--episodes", "8", "--steps", "60")
     assert code == 0, out
     assert "the env ended 8 of 8 rollouts early" in out  # a falling pole ends CartPole
     assert "x  " in out and "bounds [-4.8, 4.8]" in out
     assert "right_of(2): [" in out and "never true" in out.split("right_of(2)")[1].splitlines()[0]
-    assert "suggested steps_per_edge: 200 (CartPole-v1's max_episode_steps, 500, capped at 200)" in out
-    code, out = cli(capsys, "probe", tmp_path / "envs" / "cartpole.yaml", "--episodes", "2", "--steps", "5")
+    assert (
+        "suggested steps_per_edge: 200 (CartPole-v1's max_episode_steps, 500, capped at 200)" in out
+    )
+    code, out = cli(
+        capsys, "probe", tmp_path / "envs" / "cartpole.yaml", "--episodes", "2", "--steps", "5"
+    )
     assert code == 0 and "atoms of the spec" not in out, out
     bad = write(tmp_path, "bad.yaml", "env: cartpole\nspec: right_of(1, 2)\n")
     code, out = cli(capsys, "probe", bad)
@@ -265,7 +314,9 @@ def test_init_accepts_the_users_own_env_file(tmp_path, capsys, monkeypatch):
     code, out = cli(capsys, "init", "tasks/mine", "--env", "worlds/acro.yaml")
     assert code == 0, out
     text = (tmp_path / "tasks" / "mine.yaml").read_text()
-    assert 'env: "../worlds/acro.yaml"' in text and "# predicates: band(a: number, b: number)" in text
+    assert (
+        'env: "../worlds/acro.yaml"' in text and "# predicates: band(a: number, b: number)" in text
+    )
     assert cli(capsys, "check", tmp_path / "tasks" / "mine.yaml")[0] == 0
     code, out = cli(capsys, "init", "x", "--env", "worlds/none.yaml")
     assert code == 1 and "file not found" in out and "Traceback" not in out
@@ -284,7 +335,11 @@ def test_the_gymnasium_kind_declares_its_abilities(tmp_path):
     assert empty.region_empty(parse_predicate("right_of(10)"), None) is True
     assert empty.region_empty(parse_predicate("right_of(1)"), None) is None
     timed = load_env_file(
-        write(tmp_path, "envs/t.yaml", CARTPOLE + "wrappers: [{name: TimeLimit, max_episode_steps: 40}]\n")
+        write(
+            tmp_path,
+            "envs/t.yaml",
+            CARTPOLE + "wrappers: [{name: TimeLimit, max_episode_steps: 40}]\n",
+        )
     )
     assert ab.get(timed, ab.TimeScale).steps_per_edge() == 40
 
@@ -296,7 +351,11 @@ def test_the_worlds_time_scale_sets_steps_per_edge_when_nothing_else_does(tmp_pa
     bare = load_task(write(tmp_path, "bare.yaml", "env: cartpole\nspec: right_of(0.5)\n"))
     assert bare.train.steps_per_edge == 200 and "CartPole-v1's max_episode_steps" in bare.time_scale
     own = load_task(
-        write(tmp_path, "own.yaml", "env: cartpole\nspec: right_of(0.5)\ntrain: {steps_per_edge: 30}\n")
+        write(
+            tmp_path,
+            "own.yaml",
+            "env: cartpole\nspec: right_of(0.5)\ntrain: {steps_per_edge: 30}\n",
+        )
     )
     assert own.train.steps_per_edge == 30 and own.time_scale == ""
     write(tmp_path, "envs/cp2.yaml", CARTPOLE + "train: {steps_per_edge: 50}\n")
@@ -328,8 +387,21 @@ def test_route_shaping_and_reachability_along_the_maze(tmp_path):
     inside = np.array([[2.5, -2.45, 0.0, 0.0]])
     assert shaped(inside)[0] == target(inside)[0]  # the target's own value inside it
     # along the route the shaped value rises: no maximum outside the target
-    path = np.array([[-2.5, -1.5], [-2.5, -2.5], [-1.5, -2.5], [-0.5, -2.5], [-0.5, -1.5],
-                     [0.5, -1.5], [0.5, -0.5], [1.5, -0.5], [2.5, -0.5], [2.5, -1.5], [2.5, -2.2]])
+    path = np.array(
+        [
+            [-2.5, -1.5],
+            [-2.5, -2.5],
+            [-1.5, -2.5],
+            [-0.5, -2.5],
+            [-0.5, -1.5],
+            [0.5, -1.5],
+            [0.5, -0.5],
+            [1.5, -0.5],
+            [2.5, -0.5],
+            [2.5, -1.5],
+            [2.5, -2.2],
+        ]
+    )
     vals = shaped(np.concatenate([path, np.zeros((len(path), 2))], axis=1))
     assert (np.diff(vals) > 0).all(), vals
     reach = ab.get(env, ab.Reachability)
@@ -345,7 +417,11 @@ def test_the_adroit_notice_is_dropped(tmp_path):
     root = Path(__file__).resolve().parents[2]
     r = subprocess.run(
         [sys.executable, "-c", "import dirl_cli, gymnasium_robotics"],
-        capture_output=True, text=True, cwd=root, env={"PYTHONPATH": str(root), "PATH": ""}, timeout=120,
+        capture_output=True,
+        text=True,
+        cwd=root,
+        env={"PYTHONPATH": str(root), "PATH": ""},
+        timeout=120,
     )
     assert r.returncode == 0 and "Adroit" not in r.stderr + r.stdout, r.stderr
 

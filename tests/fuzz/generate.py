@@ -21,6 +21,7 @@ from typing import Annotated, Union, get_args, get_origin, get_type_hints
 from dirl_cli.core.limits import MAX_SEED
 from dirl_cli.core.registry import LEARNERS
 from dirl_cli.files.dataclass_yaml import Len, Range
+from dirl_cli.task.config import TASK_KEYS
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted(
@@ -113,15 +114,7 @@ NUMBERS = [
     "*undefined",
 ]
 FILE_KEYS = [  # the task file's and the env files' keys; the settings' names come from SETTINGS
-    "env",
-    "spec",
-    "spec_file",
-    "predicates",
-    "train",
-    "eval",
-    "seed",
-    "name",
-    "description",
+    *TASK_KEYS,
     "kind",
     "grid",
     "blocked_doors",
@@ -214,6 +207,8 @@ YAML_TOKENS = [
     "\u2028",
 ]
 ENV_NAMES = ["rooms9", "rooms16-open", "rooms16-blocked", "fetch", "pointmass"]
+
+
 def _marks(tp) -> tuple[type | None, Range | None, Len | None, Range | None]:
     """A field's type, declared bounds and base type: (base, Range, Len, the items' Range)."""
     base = rng = size = item = None

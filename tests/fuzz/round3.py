@@ -57,8 +57,10 @@ def _value(r: random.Random, depth: int = 0):
         return r.choice(["[]", "{}", "[state, state]", "[0]", "[0, 0]"])
     if k in (5, 6):
         return [_value(r, depth + 1) for _ in range(r.randrange(4))]
-    return {r.choice(["a", "shape", "key", "names", "x", "low", "high"]): _value(r, depth + 1)
-            for _ in range(r.randrange(3))}
+    return {
+        r.choice(["a", "shape", "key", "names", "x", "low", "high"]): _value(r, depth + 1)
+        for _ in range(r.randrange(3))
+    }
 
 
 def _yaml(value) -> str:
@@ -70,8 +72,10 @@ def _atoms(r: random.Random, dims: list) -> dict:
     for i in range(r.randrange(1, 3)):
         f = r.choice(FORMS)
         n = r.choice([1, 2, len(dims) or 1])
-        d = [r.choice(dims) if dims and r.random() < 0.8 else r.choice([0, 5, -1, "zz"])
-             for _ in range(n)]
+        d = [
+            r.choice(dims) if dims and r.random() < 0.8 else r.choice([0, 5, -1, "zz"])
+            for _ in range(n)
+        ]
         nums = lambda d=d: [r.choice([0, 0.5, -0.5, 1, "p", ".nan"]) for _ in d]  # noqa: E731
         if f == "ball":
             body = {"dims": d, "center": nums(), "radius": r.choice([0.5, 0, -1, "p"])}
@@ -104,8 +108,9 @@ def _write(files: dict[str, str]) -> Callable[[Path, dict[str, Path]], None]:
         for rel, text in files.items():
             p = where / rel
             p.parent.mkdir(parents=True, exist_ok=True)
-            p.write_text(text.replace("{dir}", str(where)), encoding="utf-8",
-                         errors="surrogatepass")
+            p.write_text(
+                text.replace("{dir}", str(where)), encoding="utf-8", errors="surrogatepass"
+            )
         _specials(where)
 
     return prepare
@@ -125,19 +130,40 @@ def gym_env(r: random.Random) -> Case:
     names = ["x", "v", "w", "z"][: r.choice([1, 2, 3, 4])]
     env: dict = {"kind": "gymnasium", "env_id": r.choice(GYM_IDS)}
     fields = {
-        "kwargs": lambda: {r.choice(["xml_file", "env_id", "render_mode", "g", "max_speed"]):
-                           _value(r) for _ in range(r.randrange(1, 3))},
+        "kwargs": lambda: {
+            r.choice(["xml_file", "env_id", "render_mode", "g", "max_speed"]): _value(r)
+            for _ in range(r.randrange(1, 3))
+        },
         "state": lambda: r.choice(["attributes", "replay", "restore", "mujoco", "", 3]),
-        "state_attributes": lambda: r.choice([["state"], ["state", "state"], [], ["nope"],
-                                              ["_np_random"], "state", [1]]),
+        "state_attributes": lambda: r.choice(
+            [["state"], ["state", "state"], [], ["nope"], ["_np_random"], "state", [1]]
+        ),
         "reset_options": lambda: r.choice([{}, {"reset_cell": [9, 9]}, {"x": _value(r)}, []]),
-        "wrappers": lambda: [r.choice(WRAPPERS) if r.random() < 0.4 else
-                             {"name": r.choice(WRAPPERS), **{k: _value(r) for k in
-                              r.sample(["shape", "max_episode_steps", "min_action",
-                                        "max_action", "filter_keys", "dtype"], 2)}}
-                             for _ in range(r.randrange(1, 3))],
-        "observation": lambda: r.choice([[{"names": names}], [{"key": "a", "names": names}],
-                                         [{"names": names * 2}], [], "x"]),
+        "wrappers": lambda: [
+            r.choice(WRAPPERS)
+            if r.random() < 0.4
+            else {
+                "name": r.choice(WRAPPERS),
+                **{
+                    k: _value(r)
+                    for k in r.sample(
+                        [
+                            "shape",
+                            "max_episode_steps",
+                            "min_action",
+                            "max_action",
+                            "filter_keys",
+                            "dtype",
+                        ],
+                        2,
+                    )
+                },
+            }
+            for _ in range(r.randrange(1, 3))
+        ],
+        "observation": lambda: r.choice(
+            [[{"names": names}], [{"key": "a", "names": names}], [{"names": names * 2}], [], "x"]
+        ),
         "pool": lambda: r.choice([1, 0, -1, 4096, 10**6, 2.5, "x"]),
         "plot": lambda: {"x": r.choice([*names, "nope"]), "y": r.choice(names)},
         "atoms": lambda: _atoms(r, names),
@@ -149,13 +175,23 @@ def gym_env(r: random.Random) -> Case:
     env.setdefault("atoms", _atoms(r, names))
     spec = "; ".join(f"{a}(0.1)" if "p" in str(b.get("params")) else a
                      for a, b in list(env["atoms"].items())[: r.randrange(1, 3)]) or "a0"  # fmt: skip
-    task = {"env": "env.yaml", "spec": spec, "train": {"episodes_per_edge": 5,
-            "estimate_episodes": 2, "steps_per_edge": r.choice([5, 10, 0, -1, 10**9])},
-            "eval": {"episodes": 2}}
+    task = {
+        "env": "env.yaml",
+        "spec": spec,
+        "train": {
+            "episodes_per_edge": 5,
+            "estimate_episodes": 2,
+            "steps_per_edge": r.choice([5, 10, 0, -1, 10**9]),
+        },
+        "eval": {"episodes": 2},
+    }
     if r.random() < 0.3:
         task["train"]["method"] = r.choice(["qrm", "crm", "hrm", "spectrl", "tltl", "ravi"])
-    return Case("gym_env", ["check", "{dir}/task.yaml"],
-                _write({"env.yaml": _yaml(env), "task.yaml": _yaml(task)}))
+    return Case(
+        "gym_env",
+        ["check", "{dir}/task.yaml"],
+        _write({"env.yaml": _yaml(env), "task.yaml": _yaml(task)}),
+    )
 
 
 def rooms_env(r: random.Random) -> Case:
@@ -164,10 +200,16 @@ def rooms_env(r: random.Random) -> Case:
         base[k] = _value(r) if r.random() < 0.5 else r.choice(NUMBERS)
     if r.random() < 0.3:
         base[r.choice(["kwargs", "pool", "state", "zzz"])] = _value(r)
-    task = {"env": "env.yaml", "spec": r.choice(["reach(1, 0)", "reach(2, 2)", "avoid(0, 1)"]),
-            "train": {"episodes_per_edge": 5, "estimate_episodes": 2}}
-    return Case("rooms_env", ["check", "{dir}/task.yaml"],
-                _write({"env.yaml": _yaml(base), "task.yaml": _yaml(task)}))
+    task = {
+        "env": "env.yaml",
+        "spec": r.choice(["reach(1, 0)", "reach(2, 2)", "avoid(0, 1)"]),
+        "train": {"episodes_per_edge": 5, "estimate_episodes": 2},
+    }
+    return Case(
+        "rooms_env",
+        ["check", "{dir}/task.yaml"],
+        _write({"env.yaml": _yaml(base), "task.yaml": _yaml(task)}),
+    )
 
 
 def _rooms_base() -> dict:
@@ -181,8 +223,9 @@ def fetch_env(r: random.Random) -> Case:
 
     env = yaml.safe_load((ROOT / "envs" / "fetch.yaml").read_text())
     env["gym_id"] = r.choice(FETCH_IDS)
-    for k in r.sample(["goals", "goal_eps", "gym_id", "name", "kwargs", "state"],
-                      r.randrange(0, 3)):
+    for k in r.sample(
+        ["goals", "goal_eps", "gym_id", "name", "kwargs", "state"], r.randrange(0, 3)
+    ):
         env[k] = _value(r)
     task = yaml.safe_load((ROOT / "specs" / "fetch" / "pick-and-place-static.yaml").read_text())
     task["env"] = "env.yaml"
@@ -271,11 +314,23 @@ def store_record(r: random.Random) -> Case:
         if r.random() < 0.3:
             lock = r.choice(records).parent / (r.choice(records).name + ".lock")
             lock.unlink(missing_ok=True)
-            r.choice([lambda: os.link(where.parent / "sentinel", lock), lambda: os.mkfifo(lock),
-                      lambda: lock.symlink_to(lock.name)])()
+            r.choice(
+                [
+                    lambda: os.link(where.parent / "sentinel", lock),
+                    lambda: os.mkfifo(lock),
+                    lambda: lock.symlink_to(lock.name),
+                ]
+            )()
 
-    cmd = r.choice([["store", "ls"], ["store", "du"], ["store", "gc", "--dry-run"],
-                    ["store", "gc"], ["store", "gc", "--older-than", "0s"]])
+    cmd = r.choice(
+        [
+            ["store", "ls"],
+            ["store", "du"],
+            ["store", "gc", "--dry-run"],
+            ["store", "gc"],
+            ["store", "gc", "--older-than", "0s"],
+        ]
+    )
     return Case("store_record", [*cmd, "--store", "{dir}/store"], prepare)
 
 
@@ -293,11 +348,15 @@ def run_dir(r: random.Random) -> Case:
             else:
                 _damage_file(r, p, where)
 
-    cmd = r.choice([["eval", "{dir}/run", "--episodes", "2"],
-                    ["eval", "{dir}/run", "--episodes", "2", "--json"],
-                    ["graph", "{dir}/run", "--format", "json"],
-                    ["export", "{dir}/run", "--verify", "0"],
-                    ["train", "--resume", "{dir}/run", "--quiet", "--no-store"]])
+    cmd = r.choice(
+        [
+            ["eval", "{dir}/run", "--episodes", "2"],
+            ["eval", "{dir}/run", "--episodes", "2", "--json"],
+            ["graph", "{dir}/run", "--format", "json"],
+            ["export", "{dir}/run", "--verify", "0"],
+            ["train", "--resume", "{dir}/run", "--quiet", "--no-store"],
+        ]
+    )
     return Case("run_dir", cmd, prepare)
 
 

@@ -71,7 +71,10 @@ def test_a_first_try_frozen_in_a_doorway_is_saved_by_a_retry(tmp_path):
     rec = m.edges["0-1"]
     assert [r["attempt"] for r in rec.retries] == [0, 1, 2]
     assert [r["stop"].split(" at")[0].split(" (")[0] for r in rec.retries] == [
-        "gave up", "gave up", "used its budget"]
+        "gave up",
+        "gave up",
+        "used its budget",
+    ]
     assert rec.successes >= 495
 
 
@@ -203,7 +206,7 @@ def test_a_run_that_finds_a_path_retries_nothing(tmp_path):
 def test_quiet_failure_says_the_edge_was_retried(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "q.yaml").write_text(
-        'env: rooms9\nspec: reach(2, 0)\ntrain: {episodes_per_edge: 3000, estimate_episodes: 50, '
+        "env: rooms9\nspec: reach(2, 0)\ntrain: {episodes_per_edge: 3000, estimate_episodes: 50, "
         "ars: {giveup_window: 1, giveup_gain: 1.0e+6, plateau_window: null}}\n"
     )
     code, _, err = run_cli(["train", "q.yaml", "--out", "r", "-q", "--no-store"], capsys)

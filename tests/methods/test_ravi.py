@@ -128,7 +128,12 @@ def test_the_two_variants_use_their_own_ars():
         ctx = TrainContext(bound=bind_task(task), manifest=None, callback=None, run_dir=None)
         seen[method] = _Trainer(ctx).ars
     assert seen["ravi"] == REFERENCE_ARS and seen["ravi"].step_size == 0.3
-    assert seen["ravi"].stop_success is seen["ravi"].giveup_window is seen["ravi"].plateau_window is None
+    assert (
+        seen["ravi"].stop_success
+        is seen["ravi"].giveup_window
+        is seen["ravi"].plateau_window
+        is None
+    )
     assert seen["ravi-plus"] == load_task(PHI2).learner and seen["ravi-plus"].step_size == 1.0
 
 

@@ -54,7 +54,9 @@ def test_learns_the_next_room_saves_and_evaluates(method, tmp_path):
     """`reach(1, 0)` in 4000 env steps: the last curve point and a fresh `dirl eval` of 50
     rollouts both succeed every time (measured: QRM, CRM and HRM 50/50 at seed 0; at 3000
     steps QRM and CRM reach only 25/50)."""
-    tf = write_task(tmp_path / "next.yaml", {}, spec="reach(1, 0)", evaluate={"episodes": 50, "horizon": 40})
+    tf = write_task(
+        tmp_path / "next.yaml", {}, spec="reach(1, 0)", evaluate={"episodes": 50, "horizon": 40}
+    )
     m = train(tiny_task(method, NEXT_ROOM, task_file=tf), tmp_path / "run")
     assert m.status == "complete" and m.method == method
     assert m.total_env_steps == NEXT_ROOM["env_steps"]  # every simulated step, nothing else

@@ -178,16 +178,21 @@ def test_the_references_settings_per_world():
     from dirl_cli.methods.tltl import TltlConfig
 
     def fake(world, spec):
-        return SimpleNamespace(task=SimpleNamespace(env=SimpleNamespace(name=world), path=f"{spec}.yaml"))
+        return SimpleNamespace(
+            task=SimpleNamespace(env=SimpleNamespace(name=world), path=f"{spec}.yaml")
+        )
 
-    for world, want in (("rooms9", (0.04, 0.3)), ("rooms16-open", (0.03, 0.4)), ("rooms16-blocked", (0.03, 0.4))):
+    for world, want in (
+        ("rooms9", (0.04, 0.3)),
+        ("rooms16-open", (0.03, 0.4)),
+        ("rooms16-blocked", (0.03, 0.4)),
+    ):
         ars = ars_config(TltlConfig(), fake(world, "phi3"))
         assert (ars.noise, ars.step_size, ars.iterations) == (*want, 1500)
     assert (ars_config(TltlConfig(), fake("pointmass", "x")).noise) == 0.04
     ars = ars_config(TltlConfig(noise=0.1, step_size=0.2), fake("rooms16-open", "phi2"))
     assert (ars.noise, ars.step_size, ars.iterations) == (0.1, 0.2, 1000)
     assert PAPER_C[("rooms16-blocked", "phi3")] == 9.0
-
 
 
 @pytest.mark.parametrize("method", ["spectrl", "tltl"])

@@ -103,9 +103,13 @@ def test_prefetch_is_told_exactly_the_edges_asked_next_in_order():
     """`--workers` trains what prefetch announces: it must be what the search then asks for."""
     p, calls = fake({"0-1": 0.5, "0-2": 0.9, "1-3": 0.9, "2-3": 0.0})
     told = []
-    res = search(FIG1, p, prefetch=lambda edges, path: told.append(
-        [(e.key, tuple(x.key for x in path)) for e in edges]
-    ))
+    res = search(
+        FIG1,
+        p,
+        prefetch=lambda edges, path: told.append(
+            [(e.key, tuple(x.key for x in path)) for e in edges]
+        ),
+    )
     assert res.path == [0, 1, 3]
     assert [c for batch in told for c in batch] == calls  # same edges, same paths, same order
     assert [len(b) for b in told] == [2, 1, 1]  # siblings of u0 announced together

@@ -57,7 +57,12 @@ def test_sink_exactly_when_no_continuation_can_satisfy(spec, trace, data):
         assert m.distance[u] is not None
         word = _shortest_word(m, u)
         full = {
-            a: np.concatenate([trace[a], [bool(x >> m.atoms.index(a) & 1) if a in m.atoms else False for x in word]])
+            a: np.concatenate(
+                [
+                    trace[a],
+                    [bool(x >> m.atoms.index(a) & 1) if a in m.atoms else False for x in word],
+                ]
+            )
             for a in ATOMS
         }
         assert monitor(spec, full).any()
@@ -200,8 +205,13 @@ def test_a_machine_beyond_the_budget_is_a_located_error(tmp_path):
     inner = parse_spec("achieve z; (" + text + ")")
     with pytest.raises(DirlError, match=r"^`r0 ensuring a0 ; r1 .* at line 1 col 13: "):
         compile_machine(inner)
+
     def balanced(lo, hi):
-        return f"a{lo}" if hi == lo + 1 else f"({balanced(lo, (lo + hi) // 2)} | {balanced((lo + hi) // 2, hi)})"
+        return (
+            f"a{lo}"
+            if hi == lo + 1
+            else f"({balanced(lo, (lo + hi) // 2)} | {balanced((lo + hi) // 2, hi)})"
+        )
 
     many = parse_spec(balanced(0, 600))
     with pytest.raises(DirlError, match="more than 512 distinct atoms"):

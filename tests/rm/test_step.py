@@ -106,7 +106,15 @@ def test_crm_experiences_are_one_row_per_step_and_live_state():
             v, r = reference_step(m, int(u), next_obs[i])
             hot_u = [float(u == w) for w in stepper.live_states]
             hot_v = [float(v == w) for w in stepper.live_states]  # zeros once ended
-            rows.append((list(obs[i]) + hot_u, list(actions[i]), r, list(next_obs[i]) + hot_v, v in (m.terminal, m.sink)))
+            rows.append(
+                (
+                    list(obs[i]) + hot_u,
+                    list(actions[i]),
+                    r,
+                    list(next_obs[i]) + hot_v,
+                    v in (m.terminal, m.sink),
+                )
+            )
     for j, (o, a, r, o2, d) in enumerate(rows):
         assert list(ex.obs[j]) == o and list(ex.actions[j]) == a
         assert ex.rewards[j] == pytest.approx(r) and list(ex.next_obs[j]) == o2

@@ -25,9 +25,7 @@ from dirl_cli.rm.step import MachineStepper
 from dirl_cli.task.config import load_task
 
 ROOT = Path(__file__).resolve().parents[2]
-SHIPPED = sorted(ROOT.glob("specs/**/*.yaml")) + sorted(
-    ROOT.glob("dirl_cli/data/specs/**/*.yaml")
-)
+SHIPPED = sorted(ROOT.glob("specs/**/*.yaml")) + sorted(ROOT.glob("dirl_cli/data/specs/**/*.yaml"))
 GAMMA = RMConfig().gamma
 
 
@@ -53,7 +51,11 @@ def walk_return(m, steps, horizon, bound, rng):
         elif tr.kind == LOSS and tr.dst == m.sink:
             r = m.sink_reward
         else:
-            r = float(rng.choice([-bound, bound])) if rng.random() < 0.5 else rng.uniform(-bound, bound)
+            r = (
+                float(rng.choice([-bound, bound]))
+                if rng.random() < 0.5
+                else rng.uniform(-bound, bound)
+            )
         ret += GAMMA**t * r
         u = tr.dst
         if u in (m.terminal, m.sink):

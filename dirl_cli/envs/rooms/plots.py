@@ -100,7 +100,9 @@ def plot_rooms(envdef: RoomsEnvDef, marks: Any, out: Path, title: str) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    regions = [(" ".join(labels), room) for room, labels in sorted(marks.reach.items())] if marks else []
+    regions = (
+        [(" ".join(labels), room) for room, labels in sorted(marks.reach.items())] if marks else []
+    )
     fig = Figure(figsize=(6, 6), dpi=120)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
@@ -227,7 +229,9 @@ def plot_trajectories(
     return out
 
 
-def _legend(ax: Any, envdef: RoomsEnvDef, colors: Sequence[Any], labels: Sequence[str], regions: bool):
+def _legend(
+    ax: Any, envdef: RoomsEnvDef, colors: Sequence[Any], labels: Sequence[str], regions: bool
+):
     """Every mark of the picture: a line per edge, the rollout start/end markers, the boxes."""
     from matplotlib.lines import Line2D
 
@@ -243,7 +247,9 @@ def _legend(ax: Any, envdef: RoomsEnvDef, colors: Sequence[Any], labels: Sequenc
         names.append("obstacle")
     if regions:
         handles.append(
-            Line2D([], [], color=REGION_COLOR, marker="s", markersize=6, lw=0, markerfacecolor="none")
+            Line2D(
+                [], [], color=REGION_COLOR, marker="s", markersize=6, lw=0, markerfacecolor="none"
+            )
         )
         names.append("subgoal region (graph vertex)")
     ax.legend(handles, names, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)

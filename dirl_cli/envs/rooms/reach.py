@@ -93,7 +93,9 @@ class RoomsRoutes:
         where = ", ".join(str(r) for r in sorted(goal)) or "the target"
         if goal and not goal & seen:
             closed = sorted(
-                (a, b) for a, b, is_open in w.doors() if not is_open and ((a in seen) != (b in seen))
+                (a, b)
+                for a, b, is_open in w.doors()
+                if not is_open and ((a in seen) != (b in seen))
             )
             doors = ", ".join(_door_text(a, b) for a, b in closed)
             if len(seen) == 1:
@@ -102,8 +104,10 @@ class RoomsRoutes:
                         f"{where} cannot be reached")  # fmt: skip
             return (f"no route of open doors leads to room {where}: every door out of the "
                     f"{len(seen)} rooms the start reaches is closed ({doors})")  # fmt: skip
-        return (f"the edge's safe set cuts every route of open doors to room {where} (its boxes "
-                "lie across the way)")
+        return (
+            f"the edge's safe set cuts every route of open doors to room {where} (its boxes "
+            "lie across the way)"
+        )
 
     def waypoints(self, target, safe, starts: np.ndarray, steps: int) -> list[str] | None:
         w = self.world

@@ -40,11 +40,32 @@ def test_generator_is_deterministic_and_covers_every_class():
     assert len(mutated) > 10  # mutations differ
 
 
+_FRESH_SLICE = """
+import json, sys
+from pathlib import Path
+from tests.fuzz import runner
+tally = runner.run_many(range(int(sys.argv[2])), runner.workspace(Path(sys.argv[1])))
+bad = [f"seed {o.seed} ({o.kind}): {o.problem}" for o in tally.bad]
+print(json.dumps({"bad": bad, "summary": tally.summary()}))
+"""
+
+
 def test_fuzz_slice_through_dirl_check(tmp_path):
-    cases = runner.workspace(tmp_path)
-    tally = runner.run_many(range(SLICE), cases)
-    _assert_clean(tally)
-    s = tally.summary()
+    """The slice in a fresh process of its own, so that its peak memory is its own (a
+    process's peak only grows: in the test process it would be every earlier test's)."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run(
+        [sys.executable, "-c", _FRESH_SLICE, str(tmp_path), str(SLICE)],
+        capture_output=True, text=True, cwd=root, timeout=1200,
+        env={**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])},
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert not got["bad"], "\n".join(got["bad"][:10])
+    s = got["summary"]
+    assert s["peak_rss_mib"] < MAX_RSS_MIB, s
     assert s["max_cpu_seconds"] < runner.HANG_S
     assert 0 < s["accepted"] < SLICE  # the slice both passes and refuses inputs
     for name, k in s["by_class"].items():

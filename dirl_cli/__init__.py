@@ -1,9 +1,13 @@
 """dirl: learn control policies from SPECTRL specifications with DiRL.
 
 Importing this package is cheap: it pulls in neither torch, gymnasium nor mujoco.
-The layers, lowest first: ``spec`` (text -> AST, semantics), ``graph`` (AST -> abstract
-graph), ``predicates`` and ``envs`` (worlds), ``algos`` (edge learners), ``planning``
-(the lazy Dijkstra search), then ``train``/``evaluate``/``checkpoint``/``export`` and ``cli``.
+The packages, lowest first (docs/architecture.md draws their arrows): ``core`` (errors,
+limits, the method and learner tables), ``spec`` (text -> AST, semantics), ``graph`` (AST ->
+abstract graph), ``files`` (hostile files read safely), ``predicates`` and ``envs`` (worlds
+and what they can do), ``algos`` (learners), ``planning`` (the lazy Dijkstra search),
+``run`` (the run directory), ``task`` (task files bound to their world), ``store`` (the edge
+store), ``methods`` (DiRL and the baselines), ``lifecycle`` (train, evaluate), then
+``export``, ``sweep``, ``views`` and ``cli``.
 """
 
 __version__ = "0.1.0"

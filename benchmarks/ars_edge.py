@@ -37,12 +37,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from dirl_cli.predicates.rooms import REGISTRY
-
 from dirl_cli.algos.ars import ARSConfig, evaluate_success, learn
-from dirl_cli.envs.defs import RoomsEnvDef
 from dirl_cli.envs.edge import EdgeTask
-from dirl_cli.envs.rooms import RoomsSim
+from dirl_cli.envs.rooms.envdef import RoomsEnvDef
+from dirl_cli.envs.rooms.predicates import REGISTRY
+from dirl_cli.envs.rooms.sim import RoomsSim
 
 ROOMS9 = RoomsEnvDef(
     grid=(3, 3), blocked_doors=(((0, 1), (1, 1)), ((0, 2), (1, 2)), ((1, 1), (2, 1)))

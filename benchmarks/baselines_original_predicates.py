@@ -1,7 +1,7 @@
 """Ablation: SPECTRL / TLTL trained on the original code's rooms predicate values.
 
 The house's ``reach`` is the L-inf margin inside the box and minus the L1 distance outside
-(dirl_cli/predicates/rooms.py); the original's is the L-inf margin everywhere (minus the
+(dirl_cli/envs/rooms/predicates.py); the original's is the L-inf margin everywhere (minus the
 L-inf distance outside). Both are positive exactly inside the open box, so success (judged
 with the house's predicates) means the same; only the training reward differs.
 
@@ -14,8 +14,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from dirl_cli.predicates.rooms import CentreBoxValue
 
+from dirl_cli.envs.rooms.predicates import CentreBoxValue
 from dirl_cli.lifecycle.train import bind_task
 from dirl_cli.task.config import load_task
 

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dirl_cli.envs.rooms import RoomsSim
+from dirl_cli.envs.rooms.sim import RoomsSim
 from dirl_cli.lifecycle.evaluate import evaluate, load_run
 from dirl_cli.lifecycle.train import override, train
 from dirl_cli.spec.ast import atoms
@@ -98,11 +98,10 @@ def install() -> None:
 
 
 def seeds(text: str) -> list[int]:
-    out: list[int] = []
-    for part in text.split(","):
-        lo, _, hi = part.partition("-")
-        out += list(range(int(lo), int(hi or lo) + 1))
-    return out
+    """``0-4`` or ``0,2`` as dirl's own commands read them."""
+    from dirl_cli.cli.common import int_list
+
+    return int_list(text, "--seeds")
 
 
 def main(argv: list[str]) -> None:

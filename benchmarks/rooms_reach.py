@@ -28,11 +28,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def seeds(text: str) -> list[int]:
-    out: list[int] = []
-    for part in text.split(","):
-        lo, _, hi = part.partition("-")
-        out += list(range(int(lo), int(hi or lo) + 1))
-    return out
+    """``0-4`` or ``0,2`` as dirl's own commands read them."""
+    from dirl_cli.cli.common import int_list
+
+    return int_list(text, "--seeds")
 
 
 def run(task_file: Path, seed: int, store_dir: Path | None = None) -> dict:

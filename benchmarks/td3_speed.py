@@ -44,11 +44,10 @@ def load_revision(rev: str):
 
 
 def edge(rng: np.random.Generator):
-    from dirl_cli.predicates.rooms import REGISTRY
-
-    from dirl_cli.envs.defs import RoomsEnvDef
     from dirl_cli.envs.edge import EdgeTask
-    from dirl_cli.envs.rooms import RoomsSim
+    from dirl_cli.envs.rooms.envdef import RoomsEnvDef
+    from dirl_cli.envs.rooms.predicates import REGISTRY
+    from dirl_cli.envs.rooms.sim import RoomsSim
 
     envdef = RoomsEnvDef(grid=(2, 2))
     sim = RoomsSim(envdef)

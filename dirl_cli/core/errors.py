@@ -41,6 +41,18 @@ def one_line(text: object, limit: int | None = None) -> str:
     return out if limit is None or len(out) <= limit else out[: limit - 3] + "..."
 
 
+class KeyProblem(Exception):
+    """A problem at ``keys`` of an env file, under the class's ``section`` (``atoms``,
+    ``walls``, ...); the caller, which knows the file, turns it into a located error."""
+
+    section: tuple[str, ...] = ()
+
+    def __init__(self, message: str, *keys: object):
+        super().__init__(message)
+        self.message = message
+        self.keys = (*self.section, *keys)
+
+
 class DirlError(Exception):
     """Root of every error caused by user input (files, flags, checkpoints). The message is
     sanitised: text quoted from a file cannot reach the terminal raw."""

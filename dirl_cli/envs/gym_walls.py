@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.core.errors import did_you_mean
+from dirl_cli.core.errors import KeyProblem, did_you_mean
 
 __all__ = ["WallGrid", "WallsProblem", "check_walls_yaml", "wall_grid"]
 
@@ -39,13 +39,10 @@ MAX_CELLS = 250_000
 MAX_BOXES = 10_000
 
 
-class WallsProblem(Exception):
+class WallsProblem(KeyProblem):
     """A problem at ``keys`` of the env file (under ``walls``)."""
 
-    def __init__(self, message: str, *keys: Any):
-        super().__init__(message)
-        self.message = message
-        self.keys = ("walls", *keys)
+    section = ("walls",)
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.core.errors import did_you_mean
+from dirl_cli.core.errors import KeyProblem, did_you_mean
 
 WRAPPERS = (
     "TimeLimit",
@@ -51,13 +51,8 @@ PLUGINS = ("gymnasium_robotics", "ale_py", "minigrid", "highway_env", "shimmy")
 gymnasium is looked up among them for a ``did you mean PACKAGE:ID`` hint."""
 
 
-class YamlProblem(Exception):
+class YamlProblem(KeyProblem):
     """A problem at ``keys`` of the env file (the caller locates it)."""
-
-    def __init__(self, message: str, *keys: Any):
-        super().__init__(message)
-        self.message = message
-        self.keys = keys
 
 
 # ------------------------------------------------------------------ load-time checks

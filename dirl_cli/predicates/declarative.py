@@ -36,7 +36,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from dirl_cli.core.errors import did_you_mean
+from dirl_cli.core.errors import KeyProblem, did_you_mean
 from dirl_cli.predicates import NUMBER, PredicateRegistry
 from dirl_cli.predicates.program import (
     Expr,
@@ -57,13 +57,10 @@ MAX_ATOMS = 1000
 MAX_FORM_DEPTH = 16
 
 
-class AtomProblem(Exception):
+class AtomProblem(KeyProblem):
     """A problem at ``keys`` of the env file (under ``atoms``)."""
 
-    def __init__(self, message: str, *keys: Any):
-        super().__init__(message)
-        self.message = message
-        self.keys = ("atoms", *keys)
+    section = ("atoms",)
 
 
 _FIELDS = {

@@ -29,7 +29,7 @@ from typing import Any
 from lark import Lark, Token, Tree
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
 
-from dirl_cli.core.errors import did_you_mean
+from dirl_cli.core.errors import KeyProblem, did_you_mean
 from dirl_cli.predicates.program import Expr, const, fold, lift, maximum, minimum, obs, sqrt
 
 __all__ = ["MAX_CHARS", "DerivedProblem", "compile_derived", "parse_expression"]
@@ -65,14 +65,14 @@ INT: /\d+/
 """
 
 
-class DerivedProblem(Exception):
+class DerivedProblem(KeyProblem):
     """A problem with a derived coordinate: at ``keys`` of the env file, ``column``
     characters into its expression (0: the expression as a whole)."""
 
+    section = ("derived",)
+
     def __init__(self, message: str, *keys: Any, column: int = 0):
-        super().__init__(message)
-        self.message = message
-        self.keys = ("derived", *keys)
+        super().__init__(message, *keys)
         self.column = column
 
 

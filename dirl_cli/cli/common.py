@@ -68,7 +68,9 @@ def read_text(path: Path) -> str:
 
 
 def is_run_dir(path: Path) -> bool:
-    return path.is_dir() and (path / "manifest.json").exists()
+    from dirl_cli.run.run import Run
+
+    return path.is_dir() and Run(path).has_record
 
 
 def write_output(text: str, out: Path | None) -> None:

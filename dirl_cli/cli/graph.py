@@ -15,26 +15,26 @@ from dirl_cli.core.errors import DirlError, UsageError
 def load_graph_source(path: Path, trust_code: bool = False):
     """(graph, stats or None, chosen path or None, title) from a task, .spectrl file or run.
 
-    A run is checked like every run command checks it (:func:`dirl_cli.task.bind.load_run_task`);
+    A run is checked like every run command checks it (:class:`dirl_cli.run.run.Run`);
     an incomplete one gets a note on stderr saying what it is and what to do."""
     from dirl_cli.graph import build_graph
     from dirl_cli.task.bind import task_graph
 
     if is_run_dir(path):
         from dirl_cli.core.registry import method, method_entry
-        from dirl_cli.run import checkpoint as ck
-        from dirl_cli.run.integrity import verify_saved
-        from dirl_cli.task.bind import bind_task, load_run_task
+        from dirl_cli.run.run import Run
+        from dirl_cli.task.bind import bind_task
 
-        record = ck.read_manifest(path)
-        task = load_run_task(path, record, trust_code=trust_code)
+        run = Run.open(path)
+        record = run.record
+        task = run.task(trust_code=trust_code)
         bound = bind_task(task)
         try:  # estimates are shown only from a run whose files check out
-            verify_saved(path, record, bound, method(record.method))
+            run.verify(bound, method(record.method))
         finally:
             bound.close()
         if not record.complete:
-            err_console.print(f"note: {path}: {ck.state_hint(path, record)}")
+            err_console.print(f"note: {path}: {run.state_hint()}")
         if not method_entry(record.method).path and not record.edges:
             err_console.print(
                 f"note: {path}: method {record.method} trains no edges of this graph; shown "

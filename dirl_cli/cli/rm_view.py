@@ -13,10 +13,9 @@ def load_spec_source(path: Path, trust_code: bool = False):
     """(specification, title, the file its positions refer to, that file's text) from a
     task file, a .spectrl file or a run directory."""
     if is_run_dir(path):
-        from dirl_cli.run import checkpoint as ck
-        from dirl_cli.task.bind import load_run_task
+        from dirl_cli.run.run import Run
 
-        task = load_run_task(path, ck.read_manifest(path), trust_code=trust_code)
+        task = Run.open(path).task(trust_code=trust_code)
         return task.spec, task.name, task.spec_path, task.spec_source
     if path.is_dir():
         raise DirlError(f"{path}: a directory without manifest.json is not a run directory")

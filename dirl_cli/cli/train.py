@@ -145,9 +145,9 @@ def _resume_run(
 ):
     """What finishes the interrupted run ``run_dir``: a call that returns its record."""
     from dirl_cli.lifecycle.train import train
-    from dirl_cli.run import checkpoint as ck
+    from dirl_cli.run.run import Run
 
-    run_method = ck.read_manifest(run_dir).method
+    run_method = Run.open(run_dir).record.method
     progress.graph_note = method_entry(run_method).graph_note
     _note_unused_workers(workers, run_method)
     edges = edge_store(store, no_store, run_method)
@@ -241,9 +241,9 @@ def _check_regions(task) -> None:
 
 
 def _last_curve_point(run_dir) -> str:
-    from dirl_cli.lifecycle.train import last_curve_point
+    from dirl_cli.run.run import Run
 
-    row = last_curve_point(run_dir)
+    row = Run(run_dir).last_curve_row()
     try:
         return f"last curve point: success {row['success']:.3f} on {row['episodes']} rollouts"
     except (KeyError, TypeError, ValueError):  # no point, or one without these numbers

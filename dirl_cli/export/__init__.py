@@ -51,7 +51,7 @@ from dirl_cli.export.onnx import export_onnx, onnx_modules
 from dirl_cli.export.path import EXPORT_FORMAT, MANIFEST_FILE, ExportedPath, prepare
 from dirl_cli.export.programs import UnsupportedAtom, atom_program, pred_program
 from dirl_cli.export.torchscript import DTYPES, TORCHSCRIPT_FILE, build_module, export_torchscript
-from dirl_cli.run import layout
+from dirl_cli.run.run import Run
 
 FORMATS = ("torchscript", "onnx")
 
@@ -88,7 +88,6 @@ def export_run(
     The default output folder is ``RUN/export/FORMAT``; an output folder inside the run
     that a symlink leads out of it is refused (export writes only where it says)."""
     from dirl_cli.lifecycle.evaluate import load_run
-    from dirl_cli.run.integrity import check_output_folder
 
     if fmt not in FORMATS:
         raise UsageError(f"--format must be `torchscript` or `onnx`, got `{fmt}`")
@@ -99,19 +98,19 @@ def export_run(
         if dtype != "float32":
             raise UsageError("ONNX models are float32; --dtype applies to TorchScript only")
     from dirl_cli.export.plain import export_plain, refuse_unless_exportable
-    from dirl_cli.run import checkpoint as _ck
 
-    how = refuse_unless_exportable(_ck.read_manifest(Path(run_dir)).method)
+    saved = Run.open(run_dir)
+    how = refuse_unless_exportable(saved.record.method)
     run = load_run(run_dir, trust_code=trust_code)
-    out = Path(out_dir) if out_dir is not None else Path(run_dir) / layout.EXPORT / fmt
+    out = Path(out_dir) if out_dir is not None else saved.export_folder(fmt)
     if how == "network":  # one network, no path: a plain MLP export
         try:
-            check_output_folder(Path(run_dir), out)
+            saved.check_output_folder(out)
             return out, export_plain(run, out, fmt, dtype, verify)
         finally:
             run.close()
     try:
-        check_output_folder(Path(run_dir), out)
+        saved.check_output_folder(out)
     except BaseException:
         run.close()
         raise

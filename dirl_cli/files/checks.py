@@ -6,27 +6,22 @@ A field's bounds are declared once, on its type: ``Annotated[int, Range(1, 10_00
 value, while the YAML is read, and :func:`problems` checks them again on an instance built
 in Python. What only a combination of fields can tell (``top <= directions``, the memory of
 the networks) a dataclass says in ``cross_problems()``, which :func:`problems` runs too;
-``config.fill_checked`` turns the first problem into an error located at the field's key.
+``dataclass_yaml.fill_checked`` (a file's settings) does both as it fills the dataclass and
+turns the first problem into an error located at the field's key.
 Learner, method and train/eval configs all go through it, so a new config dataclass gets
 its checks by declaring them, never by writing another loader.
 """
 
 from __future__ import annotations
 
-import dataclasses
-from typing import Any, Protocol, get_type_hints, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
-from dirl_cli.files.dataclass_yaml import bound_problems
+from dirl_cli.files.dataclass_yaml import field_problems
 
 
 def problems(cfg: Any) -> list[tuple[str, str]]:
     """(field, why) for every setting of dataclass ``cfg`` that cannot work; empty if fine."""
-    hints = get_type_hints(type(cfg), include_extras=True)
-    out = [
-        (f.name, why)
-        for f in dataclasses.fields(cfg)
-        for why in bound_problems(hints.get(f.name, Any), getattr(cfg, f.name), f"`{f.name}`")
-    ]
+    out = field_problems(cfg)
     if isinstance(cfg, CrossChecked):
         out.extend(cfg.cross_problems())
     return out

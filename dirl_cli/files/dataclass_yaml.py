@@ -315,6 +315,33 @@ def fill(cls, data: Any, loc: Located, keys: tuple = (), skip: set[str] | None =
     return cls(**kwargs)
 
 
+def field_problems(cfg: Any) -> list[tuple[str, str]]:
+    """(field, why) for every field of dataclass ``cfg`` that breaks the bounds its type
+    declares."""
+    hints = get_type_hints(type(cfg), include_extras=True)
+    return [
+        (f.name, why)
+        for f in dataclasses.fields(cfg)
+        for why in bound_problems(hints.get(f.name, Any), getattr(cfg, f.name), f"`{f.name}`")
+    ]
+
+
+def fill_checked(cls, data: Any, loc: Located, keys: tuple, skip: set[str] | None = None):
+    """:func:`fill`, then the bounds of every field (defaults too) and what only a
+    combination of fields can tell (the dataclass's ``cross_problems()``,
+    :class:`~dirl_cli.files.checks.CrossChecked`): the first problem is an error located at
+    its field's key. A setting read from a task file is filled and checked here, in one
+    pass (docs/benchmarks.md, "The walk of a setting")."""
+    obj = fill(cls, data, loc, keys, skip)
+    found = field_problems(obj)
+    cross = getattr(obj, "cross_problems", None)
+    if callable(cross):
+        found += cross()
+    for field_name, why in found:
+        raise loc.error(why, *keys, field_name)
+    return obj
+
+
 def new_defaults(**defaults: Any):
     """A class decorator, under ``@dataclass``, that gives inherited fields new defaults and
     keeps their declared types (bounds included) and places::

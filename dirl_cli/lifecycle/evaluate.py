@@ -23,11 +23,10 @@ from dirl_cli.core.registry import method as get_method
 from dirl_cli.core.stats import wilson_interval
 from dirl_cli.graph.abstract import AbstractGraph
 from dirl_cli.methods.base import Method, RolloutPolicy
-from dirl_cli.run import checkpoint as ck
-from dirl_cli.run.integrity import verify_saved
 from dirl_cli.run.record import RunManifest
+from dirl_cli.run.run import Run
 from dirl_cli.task import rollouts
-from dirl_cli.task.bind import Bound, bind_task, load_run_task
+from dirl_cli.task.bind import Bound, bind_task
 
 
 class IncompleteRunError(CheckpointError):
@@ -84,33 +83,22 @@ def load_run(
     """Read, check and bind a run; load its method's final policy (when complete).
 
     ``trust_code`` allows a ``kind: gymnasium`` env saved in the run (it imports and calls
-    Python code); every other check is :func:`~dirl_cli.task.bind.load_run_task`'s."""
-    run_dir = Path(run_dir)
-    record = ck.read_manifest(run_dir)
-    task = load_run_task(run_dir, record, trust_code=trust_code)
-    if require_complete and not record.complete:
+    Python code); every other check is :meth:`~dirl_cli.run.run.Run.task`'s."""
+    run = Run.open(run_dir)
+    task = run.task(trust_code=trust_code)
+    if require_complete and not run.complete:
         raise IncompleteRunError(
-            f"{run_dir}: there is no policy to evaluate: {ck.state_hint(run_dir, record)}",
-            ck.run_state(run_dir, record),
+            f"{run.dir}: there is no policy to evaluate: {run.state_hint()}", run.state()
         )
     bound = bind_task(task, **sim_kwargs)
-    path, keys = record.path or [], record.path_edges or []
-    graph_edges = {e.key for e in bound.graph.edges}
-    if path and (
-        path[0] != bound.graph.initial
-        or path[-1] not in bound.graph.finals
-        or any(k not in graph_edges for k in keys)
-    ):
-        raise CheckpointError(
-            f"{run_dir}/manifest.json: `path` is not a path of the run's graph to a final vertex; the run is damaged"
-        )
     try:
-        method = get_method(record.method)
-        policy = verify_saved(run_dir, record, bound, method)
+        run.check_path(bound.graph)
+        method = get_method(run.record.method)
+        policy = run.verify(bound, method)
     except BaseException:
         bound.close()
         raise
-    return LoadedRun(run_dir, record, bound, policy, method)
+    return LoadedRun(run.dir, run.record, bound, policy, method)
 
 
 @dataclass

@@ -11,24 +11,11 @@ that does not add up is ignored (the rollouts are then drawn).
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 import numpy as np
 
-from dirl_cli.run.callbacks import CURVE_FILE, MAX_CURVE_BYTES
-
-
-def _last_row(run_dir) -> dict[str, Any] | None:
-    path = run_dir / CURVE_FILE
-    try:
-        if not path.is_file() or path.is_symlink() or path.stat().st_size > MAX_CURVE_BYTES:
-            return None
-        lines = path.read_text(encoding="utf-8").strip().splitlines()
-        row = json.loads(lines[-1]) if lines else None
-    except (OSError, ValueError, UnicodeDecodeError, RecursionError):
-        return None
-    return row if isinstance(row, dict) else None
+from dirl_cli.run.run import Run
 
 
 def reused(run: Any, episodes: int, seed: int, horizon: int) -> Any | None:
@@ -39,7 +26,7 @@ def reused(run: Any, episodes: int, seed: int, horizon: int) -> Any | None:
     m = run.record
     if not m.complete or m.method != "dirl" or not m.path_edges:
         return None
-    row = _last_row(run.run_dir)
+    row = Run(run.run_dir).last_curve_row()
     if row is None or row.get("eval_seed") != seed:
         return None
     if row.get("episodes") != episodes or row.get("horizon") != horizon:

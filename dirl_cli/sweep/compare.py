@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from dirl_cli.run import layout
+from dirl_cli.run.run import Run
 
 CURVES = "curves.csv"
 CURVE_FIELDS = [
@@ -65,7 +65,7 @@ def curve_rows(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
             continue
         base = {k: r[k] for k in ("task", "method", "seed", "budget", "env", "run_dir")}
         store = {k: r.get(k, "") for k in STORE_FIELDS}
-        path = layout.run_path(Path(r["run_dir"]), layout.CURVE)
+        path = Run(r["run_dir"]).curve_file
         lines = path.read_text(encoding="utf-8").splitlines() if path.is_file() else []
         for line in lines:
             p = json.loads(line)

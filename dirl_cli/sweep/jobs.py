@@ -295,7 +295,7 @@ def _train_and_eval(job: Job, row: dict[str, Any]) -> None:
     from dirl_cli.core.errors import TrainingError
     from dirl_cli.lifecycle.evaluate import evaluate, load_run
     from dirl_cli.lifecycle.train import override, train
-    from dirl_cli.run import checkpoint as ck
+    from dirl_cli.run.run import Run
     from dirl_cli.task.config import load_task
 
     run_dir = Path(job.run_dir)
@@ -311,8 +311,8 @@ def _train_and_eval(job: Job, row: dict[str, Any]) -> None:
         cb = TensorBoardWriter(Path(job.tensorboard) / job.id)
     t0 = time.perf_counter()
     try:
-        if (run_dir / "manifest.json").exists():
-            m = ck.read_manifest(run_dir)
+        if Run(run_dir).has_record:
+            m = Run.open(run_dir).record
             if not m.complete:
                 m = train(
                     run_dir=run_dir, resume=True, workers=job.workers, store=store, callback=cb
@@ -332,10 +332,10 @@ def _train_and_eval(job: Job, row: dict[str, Any]) -> None:
                 callback=cb,
             )
     except TrainingError as e:
-        if not (run_dir / "manifest.json").exists():  # the method refused the task
+        if not Run(run_dir).has_record:  # the method refused the task
             row.update(status="refused", error=str(e).splitlines()[0][:300])
             return
-        m = ck.read_manifest(run_dir)
+        m = Run.open(run_dir).record
         row.update(status="no-path", env_steps=m.total_env_steps, error=str(e).split(":")[0])
         row.update(store_counts(m, store))
         row["train_wall_s"] = round(time.perf_counter() - t0, 2)

@@ -16,21 +16,16 @@ it never imports ``train``, a method or a learner.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
-from dirl_cli.core.errors import CheckpointError, DirlError
-from dirl_cli.envs.identity import recorded_name
 from dirl_cli.envs.registry import check_env, env_kind, make_sim, predicate_registry
 from dirl_cli.graph import AbstractGraph, build_graph
 from dirl_cli.predicates import QuantFn
 from dirl_cli.predicates.bind import bind_atoms, check_spec, compile_pred
-from dirl_cli.run.record import RunManifest
 from dirl_cli.spec.ast import Atom, Pred
-from dirl_cli.task.config import TaskConfig, load_env_file, load_task
+from dirl_cli.task.config import TaskConfig
 
 
 @dataclass
@@ -89,50 +84,3 @@ def bind_task(task: TaskConfig, **sim_kwargs: Any) -> Bound:
     graph = task_graph(task)
     fns = bind_atoms(task.spec, registry, task.env)
     return Bound(task, graph, fns, lambda: make_sim(task.env, **sim_kwargs))
-
-
-def load_run_task(run_dir: Path, record: RunManifest, *, trust_code: bool = False) -> TaskConfig:
-    """The resolved task saved in a run directory, checked against its record.
-
-    In this order: task.yaml and env.yaml are the run's own files (no symlink out of the
-    run); a ``kind: gymnasium`` env.yaml needs ``trust_code`` (nothing is imported before);
-    both files have the SHA-256 the record holds; then the task loads and must say what
-    the record says (spec, env, settings, graph). See :mod:`dirl_cli.run.integrity`.
-    """
-    from dirl_cli.run import checkpoint as ck
-    from dirl_cli.run import integrity
-
-    run_dir = Path(run_dir)
-    tpath = ck.run_file(run_dir, integrity.TASK_FILE)
-    epath = ck.run_file(run_dir, integrity.ENV_FILE)
-    if not tpath.is_file() or not epath.is_file():
-        raise CheckpointError(
-            f"{run_dir}: task.yaml or env.yaml is missing; the run directory is damaged"
-        )
-    try:  # the env file alone first: parsing it imports nothing
-        env = load_env_file(epath)
-    except DirlError as e:
-        raise CheckpointError(f"{run_dir}: the saved env.yaml does not load: {e}") from None
-    integrity.require_trust(env, epath, trust_code)
-    from dirl_cli.envs import worldfiles
-
-    worldfiles.require_inside(env, run_dir, trust_code, epath)  # before any file is opened
-    integrity.check_hashes(run_dir, record)
-    try:
-        task = load_task(tpath)
-    except DirlError as e:
-        raise CheckpointError(f"{run_dir}: the saved task does not load: {e}") from None
-    name = recorded_name(epath.read_text(encoding="utf-8"), record.env, task.env.name)
-    if name != task.env.name:  # a run whose env.yaml was copied without its name
-        task = dataclasses.replace(task, env=dataclasses.replace(task.env, name=name))
-    integrity.check_task_matches(run_dir, record, task)
-    worldfiles.check_unchanged(record.world_files, task.env, epath)
-    if record.graph != task_graph(task).to_json():
-        raise CheckpointError(
-            f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged"
-        )
-    if record.start_mode == "replay" and getattr(task.env, "state", None) not in (None, "replay"):
-        # trained in replay mode (its states are replay rows): reopened in replay mode, even
-        # where this dirl could restore the env's states (MuJoCo physics, say)
-        task = dataclasses.replace(task, env=dataclasses.replace(task.env, state="replay"))
-    return task

@@ -35,8 +35,7 @@ from dirl_cli.core.limits import (
 from dirl_cli.core.registry import DEFAULT_METHOD, LEARNERS, METHODS
 from dirl_cli.envs.defs import EnvDef
 from dirl_cli.files.alias_budget import check_alias_budget
-from dirl_cli.files.checks import problems
-from dirl_cli.files.dataclass_yaml import Range, fill, to_plain
+from dirl_cli.files.dataclass_yaml import Range, fill_checked, to_plain
 from dirl_cli.files.paths import check_path_text, probe
 from dirl_cli.files.specpos import relocate, spec_origin
 from dirl_cli.files.yamlio import MAX_BYTES, Located, load_yaml
@@ -312,15 +311,6 @@ def _load_aliases(raw: Any, loc: Located) -> dict[str, Any]:
     return aliases
 
 
-def fill_checked(cls, data: Any, loc: Located, keys: tuple):
-    """Fill config dataclass ``cls`` from ``data`` and check its declared ranges
-    (:mod:`dirl_cli.files.checks`): the first problem is an error located at its key."""
-    obj = fill(cls, data, loc, keys)
-    for field_name, why in problems(obj):
-        raise loc.error(why, *keys, field_name)
-    return obj
-
-
 def _load_train(data: dict, loc: Located, kind: str) -> tuple[TrainConfig, Any, Any]:
     """The train section over the measured defaults of the env ``kind``
     (:mod:`dirl_cli.task.defaults`), the chosen learner's config and the chosen method's config
@@ -329,9 +319,7 @@ def _load_train(data: dict, loc: Located, kind: str) -> tuple[TrainConfig, Any, 
 
     raw = with_defaults(kind, data.get("train"))
     sections = set(LEARNERS) | set(METHODS)
-    train = fill(TrainConfig, raw, loc, ("train",), skip=sections)
-    for field_name, why in problems(train):
-        raise loc.error(why, "train", field_name)
+    train = fill_checked(TrainConfig, raw, loc, ("train",), skip=sections)
     if train.algo not in LEARNERS:
         raise loc.error(
             f"unknown algorithm `{train.algo}`{did_you_mean(train.algo, LEARNERS)}", "train", "algo"

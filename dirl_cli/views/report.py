@@ -192,11 +192,10 @@ def graph_picture(graph: dict[str, Any], edges: dict[str, Any], path_edges: Sequ
     return _png(fig)
 
 
-def _edge_curves(run_dir: Path, record: Any) -> str:
+def _edge_curves(run: Any) -> str:
     """One panel per trained edge: the learner's rollout success (and, where logged, its
     check success and closest approach) against the edge's env steps."""
-    from dirl_cli.run import layout
-
+    record = run.record
     recs = [r for r in record.edges.values() if r.log]
     if not recs:
         return ""
@@ -206,7 +205,7 @@ def _edge_curves(run_dir: Path, record: Any) -> str:
     for i, rec in enumerate(recs):
         ax = fig.add_subplot(rows, cols, i + 1)
         try:
-            log = _jsonl(layout.run_path(run_dir, rec.log))
+            log = _jsonl(run.file(rec.log))
         except (OSError, ValueError):
             log = []
         log = [r for r in log if _num(r.get("env_steps")) is not None]
@@ -292,15 +291,13 @@ def _judged_row(row: dict[str, Any]) -> bool:
 
 def run_report(run_dir: Path, trust_code: bool = False) -> str:
     """The HTML page of one run directory."""
-    from dirl_cli.run import checkpoint as ck
-    from dirl_cli.run import layout
+    from dirl_cli.run.run import Run
 
     run_dir = Path(run_dir)
-    from dirl_cli.core.registry import method_entry
-
-    m = ck.read_manifest(run_dir)
-    layout.check_paths(run_dir, method_entry(m.method).folders)
-    curve_path = layout.run_path(run_dir, layout.CURVE)
+    run = Run.open(run_dir)
+    m = run.record
+    run.check_paths()
+    curve_path = run.curve_file
     curve = _jsonl(curve_path) if curve_path.is_file() else []
     judged = curve[-1] if curve and _judged_row(curve[-1]) else None
     sections = []
@@ -342,7 +339,7 @@ def run_report(run_dir: Path, trust_code: bool = False) -> str:
                 "iterations", "learner stop"], erows, classes)
         if erows else '<p class="note">this method trains no edges</p>',
     ))  # fmt: skip
-    curves = _edge_curves(run_dir, m)
+    curves = _edge_curves(run)
     whole = _run_curve(curve)
     sections.append(_section(
         "curves", "Learning curves",
@@ -351,8 +348,8 @@ def run_report(run_dir: Path, trust_code: bool = False) -> str:
         or '<p class="note">no learning-curve rows</p>',
     ))  # fmt: skip
     sections.append(_section("trajectories", "Sample rollouts", _trajectories(run_dir, trust_code)))
-    task_text = _read_text(layout.run_path(run_dir, layout.TASK))
-    env_text = _read_text(layout.run_path(run_dir, layout.ENV))
+    task_text = _read_text(run.task_file)
+    env_text = _read_text(run.env_file)
     sections.append(_section(
         "settings", "Settings",
         f"<h3>task.yaml</h3><pre>{esc(task_text)}</pre><h3>env.yaml</h3><pre>{esc(env_text)}</pre>",

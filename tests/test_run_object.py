@@ -149,7 +149,7 @@ def test_a_tampered_task_file_is_refused(copy):
 
 def test_a_missing_task_file_is_refused(copy):
     (copy / "env.yaml").unlink()
-    with pytest.raises(CheckpointError, match="task.yaml or env.yaml is missing"):
+    with pytest.raises(CheckpointError, match=r"task\.yaml or env\.yaml is missing"):
         Run.open(copy).task()
 
 

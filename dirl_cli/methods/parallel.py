@@ -33,8 +33,8 @@ _STATE: dict[str, Any] = {}  # per worker process: the bound task and its run di
 def _init(run_dir: str, store: Any = None) -> None:
     import signal
 
-    from dirl_cli.run import checkpoint as ck
-    from dirl_cli.task.bind import bind_task, load_run_task
+    from dirl_cli.run.run import Run
+    from dirl_cli.task.bind import bind_task
 
     # Ctrl-C is the main process's to handle (it saves the run and closes the pool); a
     # forked worker must not inherit `dirl train`'s SIGTERM -> KeyboardInterrupt either
@@ -44,8 +44,7 @@ def _init(run_dir: str, store: Any = None) -> None:
     _STATE["run_dir"] = Path(run_dir)
     _STATE["store"] = store
     # the run's own files, which the main process checked (and chose to trust) before
-    run = Path(run_dir)
-    _STATE["bound"] = bind_task(load_run_task(run, ck.read_manifest(run), trust_code=True))
+    _STATE["bound"] = bind_task(Run.open(run_dir).task(trust_code=True))
 
 
 def _train(edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None, key: Any) -> Any:
@@ -56,10 +55,10 @@ def _train(edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None, k
     if path and not b.sim.can_restore:
         from dirl_cli.methods.edges import load_edge_policy
         from dirl_cli.planning.replay import ReplayPrefix
-        from dirl_cli.run import checkpoint as ck
+        from dirl_cli.run.run import Run
 
         run_dir = _STATE["run_dir"]
-        m = ck.read_manifest(run_dir)
+        m = Run.open(run_dir).record
         policies = [load_edge_policy(run_dir, m.edges[e.key], algo=b.task.train.algo) for e in path]
         targets = [b.pred_fn(b.graph.target(e)) for e in path]
         prefix = ReplayPrefix(b.sim, policies, targets, b.task.train.steps_per_edge)

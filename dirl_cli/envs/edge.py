@@ -21,6 +21,12 @@ each remaining step too, as if the agent had stayed where it broke safety
 remaining steps' negative reach rewards are skipped; the charge fixes it in the reward's
 own units, with no constant to tune (measured: docs/benchmarks.md, "Safety in the shaped
 reward").
+With ``violation_floor`` F set, each remaining step is charged F instead: the least
+reward any step can earn (``train.violation_worst``, :func:`dirl_cli.methods.edges.violation_floor`),
+so a rollout that stays safe longer never scores below one that broke safety earlier, and
+a learner sees how long its rollouts stayed safe (CartPole's ``ensuring upright``: the
+violating step's own reward charges falling no more than standing still; docs/benchmarks.md,
+"CartPole").
 ``violation_penalty`` (once, at that step) and ``unsafe_penalty`` (every later step of
 an episode that goes on) are there for experiments; both default to 0.
 """
@@ -73,6 +79,7 @@ class EdgeTask:
     needs_step: bool  # True when the source vertex is not initial: success needs >= 1 step
     end_on_violation: bool = True  # stop an episode when it can no longer succeed
     absorb_violation: bool = True  # ...and charge its remaining steps the violating step's reward
+    violation_floor: float | None = None  # ...or this, per remaining step (None: that reward)
     violation_penalty: float = 0.0  # added once, at the step safety is lost for good
     unsafe_penalty: float = 0.0  # added on every later step of an episode that goes on unsafe
     name: str = "edge"
@@ -175,7 +182,8 @@ class EdgeVecEnv:
         unsafe = ~(psi | ok)
         lost = unsafe & ~self.unsafe
         if task.end_on_violation and task.absorb_violation:  # as if it stayed there
-            reward += np.where(lost, (task.horizon - self.t) * reward, 0.0)
+            charge = reward if task.violation_floor is None else task.violation_floor
+            reward += np.where(lost, (task.horizon - self.t) * charge, 0.0)
         if task.violation_penalty:
             reward += np.where(lost, task.violation_penalty, 0.0)
         if task.unsafe_penalty:

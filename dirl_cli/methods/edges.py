@@ -21,6 +21,7 @@ from dirl_cli.algos.base import IterationUnit, StopReason, StopRule
 from dirl_cli.core.errors import CheckpointError
 from dirl_cli.core.registry import learner
 from dirl_cli.envs.abilities import (
+    ObservationBounds,
     ObservedStates,
     Reachability,
     RegionEmptiness,
@@ -28,12 +29,15 @@ from dirl_cli.envs.abilities import (
     RouteShaping,
     get,
 )
-from dirl_cli.envs.edge import EdgeTask, horizon_for, roll_out
+from dirl_cli.envs.edge import REWARD_CLIP, EdgeTask, horizon_for, roll_out
+from dirl_cli.envs.gym_emptiness import region_program
 from dirl_cli.graph import Always, Edge
+from dirl_cli.predicates.intervals import bounds
 from dirl_cli.run import checkpoint as ck
 from dirl_cli.run.integrity import check_policy, check_states
 from dirl_cli.run.record import EdgeRecord
 from dirl_cli.run.tensorcheck import check_tensors
+from dirl_cli.spec.ast import Const
 from dirl_cli.spec.printer import to_text
 from dirl_cli.store import EdgeKey, EdgeStore, StoredEdge, key_words, make_key
 from dirl_cli.task.regions import edge_ground
@@ -101,6 +105,8 @@ def edge_key(
     }
     if get(task.env, RouteShaping) is None:  # a world that cannot shape: no input
         del inputs["train"]["route_reward"]
+    if cfg.violation_worst and can_violate(edge):  # an input only where it changes the reward
+        inputs["train"]["violation_worst"] = True
     if horizon is not None:
         inputs["train"]["steps_per_edge"] = horizon
     streams = {**inputs, "world": stream_world or world, "start": [k.stream for k in start],
@@ -117,18 +123,52 @@ def edge_task(
     target, safe_first, safe_second = _edge_fns(bound, edge)
     if horizon is None:
         horizon = edge_horizon(bound, edge, start_states)
+    shaped = route_reward(bound, target, safe_first, safe_second)
     return EdgeTask(
         sim=bound.sim,
         start_states=start_states,
         target=target,
         safe_first=safe_first,
         safe_second=safe_second,
-        reach_reward=route_reward(bound, target, safe_first, safe_second),
+        reach_reward=shaped,
         horizon=horizon,
         needs_step=edge.src != bound.graph.initial,
         violation_penalty=cfg.violation_penalty,
+        violation_floor=violation_floor(bound, edge, shaped) if cfg.violation_worst else None,
         name=edge.key,
     )
+
+
+def _safe_preds(edge: Edge) -> tuple:
+    s = edge.safety
+    return (s.pred,) if isinstance(s, Always) else (s.first, s.second)
+
+
+def can_violate(edge: Edge) -> bool:
+    """False for an edge whose safety is ``true`` (nothing to violate)."""
+    return not all(isinstance(p, Const) and p.value for p in _safe_preds(edge))
+
+
+def violation_floor(bound: Bound, edge: Edge, shaped: Any = None) -> float:
+    """The least reward one step of ``edge`` can earn (``train.violation_worst``): the
+    lowest value of its target plus min(0, the lowest value of its safe set's parts), each
+    over the observation space's bounds (the simulator's :class:`ObservationBounds`;
+    interval arithmetic, :mod:`dirl_cli.predicates.intervals`, sound) and never below
+    -``REWARD_CLIP``, where every predicate value is clipped; -``REWARD_CLIP`` for a part
+    whose value is not a program, an unbounded one, or a reach reward ``shaped`` along a
+    route."""
+    sim = bound.sim
+    box = get(sim, ObservationBounds)
+
+    def lowest(pred) -> float:
+        expr = None if box is None else region_program(pred, bound.fns, sim.obs_dim)
+        if expr is None:
+            return -REWARD_CLIP
+        low, high = box.obs_bounds
+        return float(np.clip(bounds(expr, low, high)[0], -REWARD_CLIP, REWARD_CLIP))
+
+    reach = -REWARD_CLIP if shaped is not None else lowest(bound.graph.target(edge))
+    return reach + min(0.0, *(lowest(p) for p in _safe_preds(edge)))
 
 
 def _edge_fns(bound: Bound, edge: Edge):

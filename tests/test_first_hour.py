@@ -43,6 +43,7 @@ def test_every_named_world_and_example_ships_in_the_package():
         "pointmass",
         "pointmaze-umaze",
         "mountaincar",
+        "cartpole",
     }
     for path in shipped_envs().values():
         assert "dirl_cli/data/envs" in path.as_posix()
@@ -52,6 +53,7 @@ def test_every_named_world_and_example_ships_in_the_package():
         "pointmass/two-goals",
         "pointmaze-umaze/corners",
         "mountaincar/swing",
+        "cartpole/shuttle",
     } <= set(shipped_tasks())
     # the checkout's envs/ and specs/ are the same files, not copies
     assert (ROOT / "envs" / "rooms9.yaml").resolve() == shipped_envs()["rooms9"].resolve()

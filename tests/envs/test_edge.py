@@ -115,6 +115,16 @@ def test_absorbed_violation_charges_the_remaining_steps():
     assert out[0][0][0] == pytest.approx(5 * (-2.5) - 7.0)
 
 
+def test_violation_floor_charges_the_remaining_steps_the_floor():
+    # the violating step earns its own reward once and the floor for each of the 4 left, so
+    # a rollout that stays safe a step longer scores higher
+    _, out = run(task([[SAFE_FAR, UNSAFE]], horizon=5, violation_floor=-9.0))
+    assert out[0][0][0] == pytest.approx(-2.5 + 4 * -9.0)
+    env, late = run(task([[SAFE_FAR, SAFE_FAR, UNSAFE]], horizon=5, violation_floor=-9.0))
+    assert sum(r[0] for r, _, _ in late) == pytest.approx(-3.0 - 2.5 + 3 * -9.0)
+    assert sum(r[0] for r, _, _ in late) > out[0][0][0] and env.steps_taken == 2
+
+
 def test_unsafe_penalty_sticks_when_the_episode_goes_on():
     t = task(
         [[SAFE_FAR, UNSAFE, SAFE_NEAR, SAFE_NEAR]],

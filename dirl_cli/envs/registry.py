@@ -108,9 +108,7 @@ ENV_KINDS: dict[str, EnvKind] = {
         libraries=SIMULATOR_LIBRARIES,
         # ARS step 1.0, as for the rooms worlds: measured on Acrobot (0.924 at 0.3 in 4.7 M
         # env steps, 0.999 at 1.0 in 0.47 M) and PointMaze U (docs/benchmarks.md, issue 27);
-        # steps_per_edge: the world's own time scale (TimeScale); the rest TrainConfig's, but
-        # violation_worst: CartPole's `ensuring upright` never starts without it (issue 27)
-        train={"violation_worst": True},
+        # steps_per_edge: the world's own time scale (TimeScale); the rest TrainConfig's
         learners={"ars": {"step_size": 1.0}},
         abilities={
             "WorldPicture": "dirl_cli.plots.world:GymnasiumPicture",

@@ -21,6 +21,7 @@ from dirl_cli.algos.base import IterationUnit, StopReason, StopRule
 from dirl_cli.core.errors import CheckpointError
 from dirl_cli.core.registry import learner
 from dirl_cli.envs.abilities import (
+    DiscreteActions,
     ObservationBounds,
     ObservedStates,
     Reachability,
@@ -105,7 +106,7 @@ def edge_key(
     }
     if get(task.env, RouteShaping) is None:  # a world that cannot shape: no input
         del inputs["train"]["route_reward"]
-    if cfg.violation_worst and can_violate(edge):  # an input only where it changes the reward
+    if can_violate(edge) and charges_worst(b):  # an input only where it changes the reward
         inputs["train"]["violation_worst"] = True
     if horizon is not None:
         inputs["train"]["steps_per_edge"] = horizon
@@ -134,7 +135,7 @@ def edge_task(
         horizon=horizon,
         needs_step=edge.src != bound.graph.initial,
         violation_penalty=cfg.violation_penalty,
-        violation_floor=violation_floor(bound, edge, shaped) if cfg.violation_worst else None,
+        violation_floor=violation_floor(bound, edge, shaped) if charges_worst(bound) else None,
         name=edge.key,
     )
 
@@ -147,6 +148,16 @@ def _safe_preds(edge: Edge) -> tuple:
 def can_violate(edge: Edge) -> bool:
     """False for an edge whose safety is ``true`` (nothing to violate)."""
     return not all(isinstance(p, Const) and p.value for p in _safe_preds(edge))
+
+
+def charges_worst(bound: Bound) -> bool:
+    """``train.violation_worst``; where it is None, whether the world's actions are
+    Discrete (the simulator's :class:`DiscreteActions`)."""
+    worst = bound.task.train.violation_worst
+    if worst is not None:
+        return bool(worst)
+    discrete = get(bound.sim, DiscreteActions)
+    return discrete is not None and bool(discrete.discrete)
 
 
 def violation_floor(bound: Bound, edge: Edge, shaped: Any = None) -> float:

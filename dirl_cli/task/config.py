@@ -78,13 +78,13 @@ class TrainConfig:
     """Extra reward added once at the step an episode's safety is lost for good. The episode
     then ends and that step's reward is charged for each remaining step, as if the agent
     stayed there (measured: more reliable than any one-off penalty; see docs/benchmarks.md)."""
-    violation_worst: bool = False
+    violation_worst: bool | None = None
     """Charge each remaining step of an episode that lost safety for good the least reward
     any step can earn (the target's and safe set's lowest values over the observation
     space's bounds, `dirl_cli/methods/edges.py`, `violation_floor`) instead of the
-    violating step's own reward, so a rollout that stays safe longer scores higher. On by
-    default in `kind: gymnasium` worlds (CartPole's `ensuring upright` learns only with
-    it); off in rooms."""
+    violating step's own reward, so a rollout that stays safe longer scores higher. None
+    (the default): on in a world whose actions are Discrete (CartPole's `ensuring upright`
+    learns only with it), off elsewhere (an obstacle to skirt learns slower with it)."""
     edge_retries: Annotated[int, Range(0, 100)] = 3
     """Fresh-seed restarts of an edge whose learner gave up before any training rollout
     succeeded, whatever the learner (only while its target is reachable, where the world can

@@ -1,6 +1,6 @@
 """CartPole's `ensuring upright` (issue 27): the shaped reward must say how long a rollout
 stayed safe. With each step after a fall charged the least reward a step can earn
-(``train.violation_worst``, the ``kind: gymnasium`` default) ARS learns the shipped task's
+(``train.violation_worst``, on by default where actions are Discrete) ARS learns the shipped task's
 first edge in a few iterations; with the violating step's own reward (the rooms worlds'
 charge) falling costs no more than standing still, and its policy after 100 iterations never succeeds."""
 
@@ -14,7 +14,13 @@ import pytest
 pytest.importorskip("gymnasium")
 
 from dirl_cli.algos.ars import ARSConfig, evaluate_success, learn  # noqa: E402
-from dirl_cli.methods.edges import can_violate, edge_key, edge_task, violation_floor  # noqa: E402
+from dirl_cli.methods.edges import (  # noqa: E402
+    can_violate,
+    charges_worst,
+    edge_key,
+    edge_task,
+    violation_floor,
+)
 from dirl_cli.task.bind import bind_task  # noqa: E402
 from dirl_cli.task.catalog import shipped_tasks  # noqa: E402
 from dirl_cli.task.config import load_task  # noqa: E402
@@ -28,7 +34,7 @@ def bound():
 
 
 def test_the_floor_is_the_least_reward_over_the_observation_bounds(bound):
-    assert bound.task.train.violation_worst  # the kind's default
+    assert bound.task.train.violation_worst is None and charges_worst(bound)  # Discrete: on
     first = bound.graph.outgoing(bound.graph.initial)[0]
     assert can_violate(first)
     # right_of(0.5) over x in [-4.8, 4.8]: -5.3; upright(0.15) over |theta| <= 0.418: -0.268
@@ -41,6 +47,9 @@ def test_the_setting_is_in_the_key_only_where_the_edge_has_a_safe_set(bound, tmp
     off_task = replace(bound.task, train=replace(bound.task.train, violation_worst=False))
     off = edge_key(replace(bound, task=off_task), first, [], "w")
     assert on.key != off.key
+    point = bind_task(load_task(shipped_tasks()["pointmass/two-goals"]))
+    assert not charges_worst(point)  # continuous actions: the violating step's own reward
+    point.close()
     (tmp_path / "t.yaml").write_text("env: cartpole\nspec: right_of(0.5)\n")
     plain = bind_task(load_task(tmp_path / "t.yaml"))
     edge = plain.graph.outgoing(plain.graph.initial)[0]

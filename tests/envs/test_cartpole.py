@@ -13,17 +13,17 @@ import pytest
 
 pytest.importorskip("gymnasium")
 
-from dirl_cli.algos.ars import ARSConfig, evaluate_success, learn  # noqa: E402
-from dirl_cli.methods.edges import (  # noqa: E402
+from dirl_cli.algos.ars import ARSConfig, evaluate_success, learn
+from dirl_cli.methods.edges import (
     can_violate,
     charges_worst,
     edge_key,
     edge_task,
     violation_floor,
 )
-from dirl_cli.task.bind import bind_task  # noqa: E402
-from dirl_cli.task.catalog import shipped_tasks  # noqa: E402
-from dirl_cli.task.config import load_task  # noqa: E402
+from dirl_cli.task.bind import bind_task
+from dirl_cli.task.catalog import shipped_tasks
+from dirl_cli.task.config import load_task
 
 
 @pytest.fixture(scope="module")
@@ -55,11 +55,16 @@ def test_the_setting_is_in_the_key_only_where_the_edge_has_a_safe_set(bound, tmp
     edge = plain.graph.outgoing(plain.graph.initial)[0]
     assert not can_violate(edge)
     no = replace(plain.task, train=replace(plain.task.train, violation_worst=False))
-    assert edge_key(plain, edge, [], "w").key == edge_key(replace(plain, task=no), edge, [], "w").key
+    assert (
+        edge_key(plain, edge, [], "w").key == edge_key(replace(plain, task=no), edge, [], "w").key
+    )
+    plain.close()
 
 
 def _learn(bound, worst: bool, seed: int = 0):
-    b = replace(bound, task=replace(bound.task, train=replace(bound.task.train, violation_worst=worst)))
+    b = replace(
+        bound, task=replace(bound.task, train=replace(bound.task.train, violation_worst=worst))
+    )
     b._sim = bound.sim
     rng = np.random.default_rng(seed)
     first = b.graph.outgoing(b.graph.initial)[0]

@@ -26,7 +26,7 @@ reward any step can earn (``train.violation_worst``, :func:`dirl_cli.methods.edg
 so a rollout that stays safe longer never scores below one that broke safety earlier, and
 a learner sees how long its rollouts stayed safe (CartPole's ``ensuring upright``: the
 violating step's own reward charges falling no more than standing still; docs/benchmarks.md,
-"CartPole").
+"CartPole: ensuring upright").
 ``violation_penalty`` (once, at that step) and ``unsafe_penalty`` (every later step of
 an episode that goes on) are there for experiments; both default to 0.
 """

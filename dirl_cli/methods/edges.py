@@ -82,7 +82,8 @@ def edge_key(
     """The key of ``edge`` started from the states the path of edges keyed ``start`` reached
     (none: the initial distribution) in the world of identity digest ``world``: its
     canonical target and safety, the learner and its settings, the train settings that
-    change an edge (:data:`TRAIN_SETTINGS`), the estimate's batch and the seed. Its random
+    change an edge (:data:`TRAIN_SETTINGS`, and ``violation_worst`` where it is on and the
+    edge has a safe set to break), the estimate's batch and the seed. Its random
     streams come from the same inputs with ``stream_world`` (the world's identity as if it
     restored states; default ``world``) and the start edges' streams: a replay-mode run
     learns what a restore-mode run of the same world learns, in records of its own.

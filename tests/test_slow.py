@@ -4,7 +4,9 @@
 - a task the shipped files do not contain, with defaults only (no `train:` section): the
   bottom-right room, back to the start, the top-left room around the obstacle, then the
   top-right room, seeds 0-2 (measured: 0.984, 0.985, 0.995);
-- Fetch PickAndPlace at k = 1000 (measured: 0.932 at seed 0; about 10 minutes on 2 cores).
+- Fetch PickAndPlace at k = 1000 (measured: 0.932 at seed 0; about 10 minutes on 2 cores);
+- the shipped CartPole task, defaults only, seeds 0-2 (measured: 0.996, 1.000, 1.000;
+  about 7 s of CPU each).
 """
 
 from __future__ import annotations
@@ -52,6 +54,13 @@ def test_issue22_unseen_tasks_defaults_only(tmp_path, name, seed):
         load_task(ROOT / "benchmarks" / "unseen_tasks" / f"issue22-{name}.yaml"), seed=seed
     )
     assert success(task, tmp_path / "run") >= (0.97 if name == "t5" else 0.95)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_cartpole_shuttle_defaults_only(tmp_path, seed):
+    # issue 27: `ensuring upright` learns with the Discrete worlds' violation charge
+    task = override(load_task(ROOT / "specs" / "cartpole" / "shuttle.yaml"), seed=seed)
+    assert success(task, tmp_path / "run") >= (0.95 if seed == 0 else 0.9)
 
 
 def test_fetch_pick_and_place_k1000(tmp_path):

@@ -36,6 +36,7 @@ import numpy as np
 from dirl_cli.core.limits import MAX_STEPS
 from dirl_cli.envs.base import VecSim
 from dirl_cli.predicates import QuantFn
+from dirl_cli.predicates.bind import ConstValue
 
 # Rewards are built from predicate values; +-inf (``true``/``false``) are clipped to this.
 REWARD_CLIP = 1e3
@@ -94,8 +95,18 @@ class EdgeTask:
 
 
 def _q(fn: QuantFn, obs: np.ndarray) -> np.ndarray:
-    v = np.maximum(np.asarray(fn(obs), dtype=np.float64), -REWARD_CLIP)
+    return _clip(np.asarray(fn(obs), dtype=np.float64))
+
+
+def _clip(value: np.ndarray) -> np.ndarray:
+    v = np.maximum(value, -REWARD_CLIP)
     return np.minimum(v, REWARD_CLIP, out=v)
+
+
+def _const(fn: QuantFn) -> float | None:
+    """The value of a predicate that is the same everywhere (``true``, ``false``), or None."""
+    value = getattr(fn, "value", None) if isinstance(fn, ConstValue) else None
+    return None if value is None else float(value)
 
 
 class EdgeVecEnv:
@@ -115,6 +126,18 @@ class EdgeVecEnv:
         self.task = task
         self.n = n
         self.steps_taken = 0
+        # ``always true`` (most edges): psi, ok and unsafe keep their reset values, so
+        # :meth:`step` skips them; a reach reward that shapes the target's own value is
+        # given it instead of computing it again (docs/benchmarks.md, "Rooms: CPU per env
+        # step")
+        self._always_true = task.safe_second is None and _const(task.safe_first) == np.inf
+        rr = task.reach_reward
+        self._shaped = (
+            rr.given_target
+            if rr is not None and getattr(rr, "target", None) is task.target
+            and callable(getattr(rr, "given_target", None))
+            else None
+        )  # fmt: skip
 
     def reset(self, rng: np.random.Generator, states: np.ndarray | None = None) -> np.ndarray:
         """Start ``n`` episodes from ``states`` (default: uniform draws from the start pool)."""
@@ -159,33 +182,21 @@ class EdgeVecEnv:
         self.steps_taken += int(np.count_nonzero(active))
         obs = task.sim.step(actions, active)
         self.t += 1
-        v1 = _q(task.safe_first, obs)
-        b1 = v1 > 0
-        if task.safe_second is None:
-            ok = self.ok & b1
-            r_safe = np.minimum(v1, 0.0)
+        raw = np.asarray(task.target(obs), dtype=np.float64)
+        hit = _clip(raw)
+        if task.reach_reward is None:
+            reach = hit
+        elif self._shaped is not None:
+            reach = _clip(np.asarray(self._shaped(obs, raw), dtype=np.float64))
         else:
-            v2 = _q(task.safe_second, obs)
-            ok = (v2 > 0) & (self.psi | self.ok)
-            r_safe = np.minimum(np.where(self.psi, np.maximum(v1, v2), v2), 0.0)
-        psi = self.psi & b1
-        hit = _q(task.target, obs)
-        reach = hit if task.reach_reward is None else _q(task.reach_reward, obs)
-        reward = reach + r_safe
-        unsafe = ~(psi | ok)
-        lost = unsafe & ~self.unsafe
-        if task.end_on_violation and task.absorb_violation:  # as if it stayed there
-            reward += np.where(lost, (task.horizon - self.t) * reward, 0.0)
-        if task.violation_penalty:
-            reward += np.where(lost, task.violation_penalty, 0.0)
-        if task.unsafe_penalty:
-            reward += np.where(self.unsafe, task.unsafe_penalty, 0.0)
-        success = active & ok & (hit > 0)
+            reach = _q(task.reach_reward, obs)
+        if self._always_true:  # b1 holds everywhere: psi, ok, unsafe stay; R_safe = 0
+            reward = reach + 0.0  # as reach + min(clip(inf), 0): -0.0 becomes 0.0
+            success = active & self.ok & (hit > 0)
+        else:
+            reward, success = self._safety(obs, active, reach, hit)
         # finished episodes keep their bookkeeping and earn nothing
         np.copyto(reward, 0.0, where=self.done)
-        self.psi = np.where(active, psi, self.psi)
-        self.ok = np.where(active, ok, self.ok)
-        self.unsafe = np.where(active, unsafe, self.unsafe)
         np.maximum(self.closest, hit, out=self.closest, where=active)
         np.maximum(self.progress, reach, out=self.progress, where=active)
         self.success |= success
@@ -197,6 +208,35 @@ class EdgeVecEnv:
         self.done = done
         self.obs = obs
         return obs, reward, done.copy(), self.success.copy()
+
+    def _safety(self, obs, active, reach, hit):
+        """The reward with R_safe and the safety charges, and the steps' successes; updates
+        psi, ok and unsafe of the active episodes."""
+        task = self.task
+        v1 = _q(task.safe_first, obs)
+        b1 = v1 > 0
+        if task.safe_second is None:
+            ok = self.ok & b1
+            r_safe = np.minimum(v1, 0.0)
+        else:
+            v2 = _q(task.safe_second, obs)
+            ok = (v2 > 0) & (self.psi | self.ok)
+            r_safe = np.minimum(np.where(self.psi, np.maximum(v1, v2), v2), 0.0)
+        psi = self.psi & b1
+        reward = reach + r_safe  # never -0.0 (r_safe is 0.0 or below), so adding 0.0 is a no-op
+        unsafe = ~(psi | ok)
+        lost = unsafe & ~self.unsafe
+        if task.end_on_violation and task.absorb_violation and lost.any():  # as if it stayed
+            reward += np.where(lost, (task.horizon - self.t) * reward, 0.0)
+        if task.violation_penalty:
+            reward += np.where(lost, task.violation_penalty, 0.0)
+        if task.unsafe_penalty:
+            reward += np.where(self.unsafe, task.unsafe_penalty, 0.0)
+        success = active & ok & (hit > 0)
+        self.psi = np.where(active, psi, self.psi)
+        self.ok = np.where(active, ok, self.ok)
+        self.unsafe = np.where(active, unsafe, self.unsafe)
+        return reward, success
 
 
 def roll_out(

@@ -101,13 +101,23 @@ def bind_atoms(spec: Spec | Pred, registry: PredicateRegistry, env: Any) -> dict
     return out
 
 
+class ConstValue:
+    """The quantitative function of ``true`` (``value`` +inf) or ``false`` (-inf): the same
+    value for every observation, which a caller may read instead of calling it."""
+
+    def __init__(self, value: float):
+        self.value = float(value)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return np.full(len(obs), self.value)
+
+
 def compile_pred(pred: Pred, fns: dict[Atom, QuantFn]) -> QuantFn:
     """One vectorised quantitative function for a predicate."""
     if isinstance(pred, Atom):
         return fns[pred]
     if isinstance(pred, Const):
-        val = np.inf if pred.value else -np.inf
-        return lambda obs: np.full(len(obs), val)
+        return ConstValue(np.inf if pred.value else -np.inf)
     if isinstance(pred, Not):
         f = compile_pred(pred.arg, fns)
         return lambda obs: -f(obs)

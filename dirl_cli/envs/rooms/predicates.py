@@ -48,6 +48,18 @@ class CentreBoxValue(Program):
         self.sign = float(sign)
         value = box_margin((0, 1), self.low, self.high)
         super().__init__(value if self.sign > 0 else -value, label)
+        self._low, self._high = np.array(self.low), np.array(self.high)
+
+    def __call__(self, o: np.ndarray) -> np.ndarray:
+        """The program's value, both axes' margins in one numpy call each: the same
+        operations on each number as the compiled program, so the same bits, in fewer
+        calls (docs/benchmarks.md, "Rooms: CPU per env step")."""
+        s = np.asarray(o, dtype=np.float64)[..., :2]
+        m = np.minimum(s - self._low, self._high - s)
+        inner = np.minimum(m[..., 0], m[..., 1])
+        out = np.minimum(m, 0.0)
+        out = np.where(inner > 0.0, inner, out[..., 0] + out[..., 1])
+        return out if self.sign > 0 else -out
 
     def __repr__(self) -> str:
         (l0, l1), (h0, h1) = self.low, self.high

@@ -28,7 +28,6 @@ Success is still judged by the target predicate alone; only the reward changes.
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -70,18 +69,47 @@ def _route_steps(world: RoomsWorld, target, safe, h: float):
     goal = (tval >= 0).reshape(shape) & ok
     if not goal.any():
         return None
-    steps = np.full(shape, -1, dtype=np.int64)
-    todo = deque(zip(*np.nonzero(goal), strict=True))
+    return _bfs_steps(ok, goal), tval.reshape(shape), np.array([x0[0], x1[0], h])
+
+
+_BFS_CACHE: dict[bytes, np.ndarray] = {}
+_BFS_CACHE_SIZE = 64
+
+
+def _bfs_steps(ok: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """4-neighbour breadth-first steps from ``goal`` through ``ok`` (-1: not reached), as a
+    read-only array. One wave of the search is a handful of whole-grid numpy operations,
+    and the answer, a function of the two masks alone, is kept for the next edge, check
+    or split that asks the same (docs/benchmarks.md, "Rooms: CPU per env step")."""
+    key = repr(ok.shape).encode() + np.packbits(ok).tobytes() + np.packbits(goal).tobytes()
+    steps = _BFS_CACHE.get(key)
+    if steps is not None:
+        return steps
+    steps = np.full(ok.shape, -1, dtype=np.int64)
     steps[goal] = 0
-    n0, n1 = shape
-    while todo:
-        i, j = todo.popleft()
-        d = steps[i, j] + 1
-        for a, b in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
-            if 0 <= a < n0 and 0 <= b < n1 and ok[a, b] and steps[a, b] < 0:
-                steps[a, b] = d
-                todo.append((a, b))
-    return steps, tval.reshape(shape), np.array([x0[0], x1[0], h])
+    # padded by one blocked row and column each side, so a wave is four shifted slices
+    todo = np.zeros((ok.shape[0] + 2, ok.shape[1] + 2), dtype=bool)
+    front = np.zeros_like(todo)
+    inner, inner_front = todo[1:-1, 1:-1], front[1:-1, 1:-1]
+    np.greater(ok, goal, out=inner)  # ok and not yet reached
+    inner_front[...] = goal
+    d = 0
+    while True:
+        d += 1
+        wave = front[:-2, 1:-1] | front[2:, 1:-1]
+        wave |= front[1:-1, :-2]
+        wave |= front[1:-1, 2:]
+        wave &= inner
+        if not wave.any():
+            break
+        inner ^= wave
+        steps[wave] = d
+        inner_front[...] = wave
+    steps.flags.writeable = False
+    if len(_BFS_CACHE) >= _BFS_CACHE_SIZE:
+        _BFS_CACHE.pop(next(iter(_BFS_CACHE)))
+    _BFS_CACHE[key] = steps
+    return steps
 
 
 def detour_field(
@@ -144,22 +172,45 @@ class RouteShaped:
         self.origin = origin[:2]
         self.h = float(origin[2])
         self.top = np.array(detour.shape) - 2
+        # corners[i * n1 + j] = (detour at the cell's 4 corners, valid at them), in the
+        # order of the bilinear sum below: one gather per call instead of eight
+        e, v = self.detour, self.valid
+        quad = [e[:-1, :-1], e[1:, :-1], e[:-1, 1:], e[1:, 1:]]
+        quad += [v[:-1, :-1], v[1:, :-1], v[:-1, 1:], v[1:, 1:]]
+        n0, n1 = detour.shape
+        self._corners = np.zeros((n0, n1, 2, 4))
+        self._corners[:-1, :-1] = np.stack(quad, axis=-1).reshape(n0 - 1, n1 - 1, 2, 4)
+        self._corners = self._corners.reshape(n0 * n1, 2, 4)
+        self._stride = np.array([n1, 1], dtype=np.int64)
+        self._top = self.top.astype(np.float64)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)
+        return self.given_target(obs, self.target(obs))
+
+    def given_target(self, obs: np.ndarray, target_value: np.ndarray) -> np.ndarray:
+        """The shaped value at ``obs`` whose target value is ``target_value`` (the edge env
+        has it already). Each number goes through the same operations, in the same order,
+        as ``t - (w00 e00 + w10 e10 + w01 e01 + w11 e11) / (w00 v00 + ... + w11 v11)``
+        written out corner by corner, so the values are the same bits."""
+        obs = np.asarray(obs, dtype=np.float64)
         s = obs.reshape(-1, obs.shape[-1])[:, :2]
-        t = np.asarray(self.target(obs), dtype=np.float64).reshape(-1)
+        t = np.asarray(target_value, dtype=np.float64).reshape(-1)
         u = (s - self.origin) / self.h
-        cell = np.clip(np.floor(u).astype(np.int64), 0, self.top)
-        f = np.clip(u - cell, 0.0, 1.0)
-        i, j = cell[:, 0], cell[:, 1]
-        w00 = (1 - f[:, 0]) * (1 - f[:, 1])
-        w10 = f[:, 0] * (1 - f[:, 1])
-        w01 = (1 - f[:, 0]) * f[:, 1]
-        w11 = f[:, 0] * f[:, 1]
-        e, v = self.detour, self.valid
-        num = w00 * e[i, j] + w10 * e[i + 1, j] + w01 * e[i, j + 1] + w11 * e[i + 1, j + 1]
-        den = w00 * v[i, j] + w10 * v[i + 1, j] + w01 * v[i, j + 1] + w11 * v[i + 1, j + 1]
+        cell = np.minimum(np.maximum(np.floor(u), 0.0), self._top)  # whole numbers
+        f = u - cell
+        np.maximum(f, 0.0, out=f)
+        np.minimum(f, 1.0, out=f)
+        g = 1 - f
+        # (1 - f0, f0, 1 - f0, f0) x (1 - f1, 1 - f1, f1, f1): w00, w10, w01, w11
+        w = np.stack([g[:, 0], f[:, 0], g[:, 0], f[:, 0]], axis=1)
+        w *= np.stack([g[:, 1], g[:, 1], f[:, 1], f[:, 1]], axis=1)
+        prod = self._corners[(cell @ self._stride).astype(np.int64)]  # (n, 2, 4)
+        prod *= w[:, None, :]
+        total = prod[..., 0] + prod[..., 1]
+        total += prod[..., 2]
+        total += prod[..., 3]
+        num, den = total[:, 0], total[:, 1]
         extra = np.divide(num, den, out=np.zeros_like(num), where=den > 0)
         out = np.where(t > 0, t, t - extra)
         return out.reshape(np.shape(obs)[:-1])

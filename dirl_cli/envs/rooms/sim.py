@@ -290,7 +290,7 @@ class RoomsWorld:
         """The step of :meth:`step_batch`, plus the interval indices of the result. ``js``
         (the indices of ``s``, known free) saves recomputing them; rows outside ``active``
         stay."""
-        a = np.asarray(actions, dtype=np.float64).clip(-1.0, 1.0)
+        a = np.minimum(np.maximum(np.asarray(actions, dtype=np.float64), -1.0), 1.0)  # clip
         v = a[:, 0]
         theta = a[:, 1] * (np.pi / 2)
         t = np.empty_like(s)

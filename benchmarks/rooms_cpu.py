@@ -1,0 +1,180 @@
+"""Whole-process CPU per env step of rooms tasks, and where it goes (docs/benchmarks.md,
+"Rooms: CPU per env step").
+
+    nice -n 10 python benchmarks/rooms_cpu.py                       # the two tasks, 5 runs
+    nice -n 10 python benchmarks/rooms_cpu.py --base /tmp/base1     # ... and a ratio to a tree
+    nice -n 10 python benchmarks/rooms_cpu.py TASK.yaml --runs 3 --no-parts
+
+Each run is a fresh ``python -m dirl train TASK --no-store -q`` at seed 0 with
+``OMP_NUM_THREADS=1``; its CPU is the child's user + sys time (``os.wait4``), divided by
+the run's env steps (manifest.json). With ``--base`` the two trees' runs alternate, so a
+load on the shared machine falls on both alike; the ratio is of the two medians.
+
+The breakdown (``--parts``, the default) is a second set of runs of the same command in
+one process with process-time timers around the main functions, each part's time exclusive
+of the parts it calls: simulator (``RoomsSim.step``), edge env (``EdgeVecEnv.step`` and
+``reset`` without the simulator), policy (the batched forward pass in ARS's rollouts and
+``MLPPolicy.act``), ARS (``learn`` without its rollouts: noise, update, statistics, checks'
+bookkeeping), estimates (``methods.edges.estimate`` without its rollouts), route fields
+(``route._route_steps``: the grid searches), imports (module loading) and the rest
+(start-up, the search, the records, the final evaluation's own work). The timers add a
+little to every part; the total of these runs is printed beside them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TASKS = ["dirl_cli/data/specs/rooms16-blocked/phi5.yaml", "dirl_cli/data/specs/rooms9/phi5.yaml"]
+PARTS = ["simulator", "edge env", "policy", "ARS", "estimates", "route fields", "imports", "rest"]
+
+
+def env_steps(run_dir: Path) -> int:
+    return int(json.loads((run_dir / "manifest.json").read_text())["total_env_steps"])
+
+
+def child_env(tree: Path) -> dict[str, str]:
+    env = dict(os.environ, PYTHONPATH=str(tree), OMP_NUM_THREADS="1")
+    env.pop("DIRL_STORE", None)
+    return env
+
+
+def timed_run(tree: Path, task: Path, parts: bool) -> dict:
+    """One fresh process: its CPU seconds, env steps, and (``parts``) the breakdown."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "run"
+        args = ["train", str(task), "--out", str(out), "--no-store", "-q", "--seed", "0"]
+        if parts:
+            cmd = [sys.executable, __file__, "--child", str(Path(tmp) / "parts.json"), *args]
+        else:
+            cmd = [sys.executable, "-m", "dirl_cli", *args]
+        proc = subprocess.Popen(cmd, env=child_env(tree), cwd=tmp, stdout=subprocess.DEVNULL)
+        _, status, usage = os.wait4(proc.pid, 0)
+        if os.waitstatus_to_exitcode(status) != 0:
+            sys.exit(f"rooms_cpu.py: {' '.join(cmd)} failed (tree {tree})")
+        row = {"cpu": usage.ru_utime + usage.ru_stime, "steps": env_steps(out)}
+        if parts:
+            row["parts"] = json.loads((Path(tmp) / "parts.json").read_text())
+        return row
+
+
+# ------------------------------------------------------------------ the timed child
+
+
+def child(out: str, argv: list[str]) -> None:
+    """Run ``dirl`` with ``argv`` in this process, timers on; write the parts to ``out``."""
+    import importlib._bootstrap as boot
+    import time
+
+    clock = time.process_time
+    spent = dict.fromkeys(PARTS, 0.0)
+    stack: list[list] = []  # [part, start, time spent in nested parts]
+
+    def enter(part: str) -> None:
+        stack.append([part, clock(), 0.0])
+
+    def leave() -> None:
+        part, start, inner = stack.pop()
+        total = clock() - start
+        spent[part] += total - inner
+        if stack:
+            stack[-1][2] += total
+
+    def wrap(fn, part: str):
+        def timed(*a, **k):
+            enter(part)
+            try:
+                return fn(*a, **k)
+            finally:
+                leave()
+
+        return timed
+
+    boot._find_and_load = wrap(boot._find_and_load, "imports")
+    t0 = clock()
+    import dirl_cli.algos.ars as ars
+    import dirl_cli.algos.nets as nets
+    import dirl_cli.envs.edge as edge
+    import dirl_cli.envs.rooms.route as route
+    import dirl_cli.envs.rooms.sim as sim
+    import dirl_cli.methods.edges as edges
+
+    sim.RoomsSim.step = wrap(sim.RoomsSim.step, "simulator")
+    edge.EdgeVecEnv.step = wrap(edge.EdgeVecEnv.step, "edge env")
+    edge.EdgeVecEnv.reset = wrap(edge.EdgeVecEnv.reset, "edge env")
+    ars._rollout_stacked = wrap(ars._rollout_stacked, "policy")
+    nets.MLPPolicy.act = wrap(nets.MLPPolicy.act, "policy")
+    ars.learn = wrap(ars.learn, "ARS")
+    edges.estimate = wrap(edges.estimate, "estimates")
+    route._route_steps = wrap(route._route_steps, "route fields")
+    from dirl_cli.cli import app
+
+    try:
+        app(argv)
+    except SystemExit as e:
+        if e.code not in (0, None):
+            raise
+    total = clock() - t0
+    spent["rest"] = total - sum(spent.values())
+    spent["total"] = total
+    Path(out).write_text(json.dumps(spent))
+
+
+# ------------------------------------------------------------------ report
+
+
+def us(x: float, steps: int) -> str:
+    return f"{1e6 * x / steps:.2f}"
+
+
+def main() -> None:
+    if len(sys.argv) > 2 and sys.argv[1] == "--child":
+        child(sys.argv[2], sys.argv[3:])
+        return
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("tasks", nargs="*", type=Path, default=[ROOT / t for t in TASKS])
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--base", type=Path, help="a second code tree, run alternately")
+    ap.add_argument("--no-parts", dest="parts", action="store_false")
+    args = ap.parse_args()
+    trees = {"this": ROOT} | ({"base": args.base.resolve()} if args.base else {})
+    for task in args.tasks:
+        task = task.resolve()
+        rows: dict[str, list[dict]] = {name: [] for name in trees}
+        for _ in range(args.runs):
+            for name, tree in trees.items():
+                rows[name].append(timed_run(tree, task, False))
+        print(f"{task.relative_to(ROOT) if task.is_relative_to(ROOT) else task}:")
+        med = {}
+        for name, rs in rows.items():
+            steps = rs[0]["steps"]
+            if any(r["steps"] != steps for r in rs):
+                sys.exit(f"rooms_cpu.py: tree {name} gave different env steps across runs")
+            med[name] = statistics.median(r["cpu"] for r in rs)
+            each = ", ".join(us(r["cpu"], steps) for r in rs)
+            print(f"  {name} ({trees[name]}): {steps:,} env steps, {med[name]:.3f} s CPU, "
+                  f"{us(med[name], steps)} us/step median of {len(rs)} ({each})")  # fmt: skip
+        if "base" in med:
+            print(f"  ratio this / base: {med['this'] / med['base']:.3f}")
+        if not args.parts:
+            continue
+        for name, tree in trees.items():
+            prs = [timed_run(tree, task, True) for _ in range(args.runs)]
+            steps = prs[0]["steps"]
+            cells = []
+            for part in [*PARTS, "total"]:
+                v = statistics.median(r["parts"][part] for r in prs)
+                cells.append(f"{part} {us(v, steps)}")
+            print(f"  {name} parts, us/step (median of {len(prs)}, timers on): " + ", ".join(cells))
+
+
+if __name__ == "__main__":
+    main()

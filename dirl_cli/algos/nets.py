@@ -32,13 +32,12 @@ def heading(u: np.ndarray) -> np.ndarray:
     with ``(v cos theta, v sin theta)`` the displacement: v >= 0 exactly when u0 >= 0."""
     u = np.asarray(u, dtype=np.float64)
     r = np.sqrt(u[..., 0] ** 2 + u[..., 1] ** 2)
-    c = u * np.minimum(1.0, 1.0 / np.maximum(r, 1.0))[..., None]
+    c = u * (1.0 / np.maximum(r, 1.0))[..., None]  # 1 / max(r, 1) <= 1 already
     s = np.where(c[..., 0] < 0.0, -1.0, 1.0)
-    x, y = s * c[..., 0], s * c[..., 1]  # x >= 0
-    theta = np.arctan2(y, x)
+    xy = c * s[..., None]  # x >= 0
     out = np.empty_like(c)
-    out[..., 0] = s * np.minimum(r, 1.0)
-    out[..., 1] = theta * (2.0 / np.pi)
+    np.multiply(s, np.minimum(r, 1.0), out=out[..., 0])
+    np.multiply(np.arctan2(xy[..., 1], xy[..., 0]), 2.0 / np.pi, out=out[..., 1])
     return out
 
 

@@ -126,11 +126,14 @@ class EdgeVecEnv:
         self.task = task
         self.n = n
         self.steps_taken = 0
-        # ``always true`` (most edges): psi, ok and unsafe keep their reset values, so
-        # :meth:`step` skips them; a reach reward that shapes the target's own value is
-        # given it instead of computing it again (docs/benchmarks.md, "Rooms: CPU per env
-        # step")
-        self._always_true = task.safe_second is None and _const(task.safe_first) == np.inf
+        # Safety ``true`` (``always true``, ``true then true``: most edges): every step of an
+        # episode keeps psi true, makes ok true and unsafe false, and R_safe is 0, so
+        # :meth:`step` sets them without evaluating anything; a reach reward that shapes the
+        # target's own value is given it instead of computing it again (docs/benchmarks.md,
+        # "Rooms: CPU per env step")
+        self._always_true = _const(task.safe_first) == np.inf and (
+            task.safe_second is None or _const(task.safe_second) == np.inf
+        )
         rr = task.reach_reward
         self._shaped = (
             rr.given_target
@@ -190,9 +193,10 @@ class EdgeVecEnv:
             reach = _clip(np.asarray(self._shaped(obs, raw), dtype=np.float64))
         else:
             reach = _q(task.reach_reward, obs)
-        if self._always_true:  # b1 holds everywhere: psi, ok, unsafe stay; R_safe = 0
+        if self._always_true:  # psi stays true (from reset), unsafe false, R_safe = 0
             reward = reach + 0.0  # as reach + min(clip(inf), 0): -0.0 becomes 0.0
-            success = active & self.ok & (hit > 0)
+            np.logical_or(self.ok, active, out=self.ok)
+            success = active & (hit > 0)
         else:
             reward, success = self._safety(obs, active, reach, hit)
         # finished episodes keep their bookkeeping and earn nothing

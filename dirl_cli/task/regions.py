@@ -90,6 +90,8 @@ START_SAMPLES = 64
 """Start states drawn for each edge whose reach is checked before training."""
 REGION_DRAWS = 200_000
 """Uniform draws over the world from which a subgoal's states are kept (rejection)."""
+START_CHUNK = 16_384
+"""Draws tested at a time until START_SAMPLES are kept."""
 
 
 def _edge_starts(bound: Any, edge: Any, sampling: Any, rng) -> Any:
@@ -105,11 +107,21 @@ def _edge_starts(bound: Any, edge: Any, sampling: Any, rng) -> Any:
     if sampling is None:
         return None
     pts = sampling.uniform_states(REGION_DRAWS, rng)
-    keep = np.asarray(bound.pred_fn(graph.region(edge.src))(pts), dtype=np.float64) > 0
+    region = bound.pred_fn(graph.region(edge.src))
     valid = get(bound.sim, StateValidity)
-    if valid is not None:
-        keep &= np.asarray(valid.states_valid(pts), dtype=bool)
-    return pts[keep][:START_SAMPLES] if keep.any() else None
+    found, count = [], 0
+    # the first START_SAMPLES draws that are kept, looked for a chunk at a time (the tests
+    # are per state, so the same ones as over all the draws at once)
+    for lo in range(0, len(pts), START_CHUNK):
+        part = pts[lo : lo + START_CHUNK]
+        keep = np.asarray(region(part), dtype=np.float64) > 0
+        if valid is not None:
+            keep &= np.asarray(valid.states_valid(part), dtype=bool)
+        found.append(part[keep])
+        count += int(np.count_nonzero(keep))
+        if count >= START_SAMPLES:
+            break
+    return np.concatenate(found)[:START_SAMPLES] if count else None
 
 
 def impossible_edges(bound: Any, empty: set[int]) -> list[ImpossibleEdge]:

@@ -162,6 +162,9 @@ def reachable(
     )
 
 
+_FIRST, _SECOND = np.array([0, 2, 0, 2]), np.array([1, 1, 3, 3])
+
+
 class RouteShaped:
     """The shaped reach value of one rooms edge (see the module docstring), a QuantFn."""
 
@@ -183,6 +186,9 @@ class RouteShaped:
         self._corners = self._corners.reshape(n0 * n1, 2, 4)
         self._stride = np.array([n1, 1], dtype=np.int64)
         self._top = self.top.astype(np.float64)
+        # cells whose four corners have detour 0: there the sum below is 0 and the value
+        # is the target's own, bit for bit (t - 0.0 == t)
+        self._flat = (self._corners[:, 0, :] == 0.0).all(axis=1)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)
@@ -198,14 +204,19 @@ class RouteShaped:
         t = np.asarray(target_value, dtype=np.float64).reshape(-1)
         u = (s - self.origin) / self.h
         cell = np.minimum(np.maximum(np.floor(u), 0.0), self._top)  # whole numbers
-        f = u - cell
+        index = (cell @ self._stride).astype(np.int64)
+        if (self._flat.take(index) | (t > 0)).all():  # no detour anywhere in the batch
+            return t.reshape(np.shape(obs)[:-1]).copy()
+        gf = np.empty((len(u), 4))  # columns 1 - f0, 1 - f1, f0, f1
+        f = gf[:, 2:]
+        np.subtract(u, cell, out=f)
         np.maximum(f, 0.0, out=f)
         np.minimum(f, 1.0, out=f)
-        g = 1 - f
+        np.subtract(1, f, out=gf[:, :2])
         # (1 - f0, f0, 1 - f0, f0) x (1 - f1, 1 - f1, f1, f1): w00, w10, w01, w11
-        w = np.stack([g[:, 0], f[:, 0], g[:, 0], f[:, 0]], axis=1)
-        w *= np.stack([g[:, 1], g[:, 1], f[:, 1], f[:, 1]], axis=1)
-        prod = self._corners[(cell @ self._stride).astype(np.int64)]  # (n, 2, 4)
+        w = gf.take(_FIRST, axis=1)
+        w *= gf.take(_SECOND, axis=1)
+        prod = self._corners.take(index, axis=0)  # (n, 2, 4)
         prod *= w[:, None, :]
         total = prod[..., 0] + prod[..., 1]
         total += prod[..., 2]

@@ -41,13 +41,16 @@ def env_steps(run_dir: Path) -> int:
     return int(json.loads((run_dir / "manifest.json").read_text())["total_env_steps"])
 
 
-def child_env(tree: Path) -> dict[str, str]:
+def child_env(tree: Path, pycache: Path | None) -> dict[str, str]:
     env = dict(os.environ, PYTHONPATH=str(tree), OMP_NUM_THREADS="1")
     env.pop("DIRL_STORE", None)
+    if pycache is not None:  # bytecode cached as an installed package has it
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = str(pycache / tree.as_posix().strip("/").replace("/", "+"))
     return env
 
 
-def timed_run(tree: Path, task: Path, parts: bool) -> dict:
+def timed_run(tree: Path, task: Path, parts: bool, pycache: Path | None) -> dict:
     """One fresh process: its CPU seconds, env steps, and (``parts``) the breakdown."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
@@ -56,7 +59,8 @@ def timed_run(tree: Path, task: Path, parts: bool) -> dict:
             cmd = [sys.executable, __file__, "--child", str(Path(tmp) / "parts.json"), *args]
         else:
             cmd = [sys.executable, "-m", "dirl_cli", *args]
-        proc = subprocess.Popen(cmd, env=child_env(tree), cwd=tmp, stdout=subprocess.DEVNULL)
+        env = child_env(tree, pycache)
+        proc = subprocess.Popen(cmd, env=env, cwd=tmp, stdout=subprocess.DEVNULL)
         _, status, usage = os.wait4(proc.pid, 0)
         if os.waitstatus_to_exitcode(status) != 0:
             sys.exit(f"rooms_cpu.py: {' '.join(cmd)} failed (tree {tree})")
@@ -144,36 +148,50 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--base", type=Path, help="a second code tree, run alternately")
     ap.add_argument("--no-parts", dest="parts", action="store_false")
+    ap.add_argument(
+        "--no-bytecode",
+        dest="bytecode",
+        action="store_false",
+        help="keep the environment's PYTHONDONTWRITEBYTECODE: every run compiles dirl's modules",
+    )
     args = ap.parse_args()
     trees = {"this": ROOT} | ({"base": args.base.resolve()} if args.base else {})
-    for task in args.tasks:
-        task = task.resolve()
-        rows: dict[str, list[dict]] = {name: [] for name in trees}
-        for _ in range(args.runs):
-            for name, tree in trees.items():
-                rows[name].append(timed_run(tree, task, False))
-        print(f"{task.relative_to(ROOT) if task.is_relative_to(ROOT) else task}:")
-        med = {}
-        for name, rs in rows.items():
-            steps = rs[0]["steps"]
-            if any(r["steps"] != steps for r in rs):
-                sys.exit(f"rooms_cpu.py: tree {name} gave different env steps across runs")
-            med[name] = statistics.median(r["cpu"] for r in rs)
-            each = ", ".join(us(r["cpu"], steps) for r in rs)
-            print(f"  {name} ({trees[name]}): {steps:,} env steps, {med[name]:.3f} s CPU, "
-                  f"{us(med[name], steps)} us/step median of {len(rs)} ({each})")  # fmt: skip
-        if "base" in med:
-            print(f"  ratio this / base: {med['this'] / med['base']:.3f}")
-        if not args.parts:
-            continue
+    with tempfile.TemporaryDirectory() as cache:
+        pycache = Path(cache) if args.bytecode else None
+        for tree in trees.values():  # a first run writes the bytecode; not counted
+            timed_run(tree, ROOT / TASKS[1], False, pycache)
+        for task in args.tasks:
+            report(task.resolve(), trees, args, pycache)
+
+
+def report(task: Path, trees: dict[str, Path], args, pycache: Path | None) -> None:
+    """Print one task's medians, the ratio and (``args.parts``) the breakdown."""
+    rows: dict[str, list[dict]] = {name: [] for name in trees}
+    for _ in range(args.runs):
         for name, tree in trees.items():
-            prs = [timed_run(tree, task, True) for _ in range(args.runs)]
-            steps = prs[0]["steps"]
-            cells = []
-            for part in [*PARTS, "total"]:
-                v = statistics.median(r["parts"][part] for r in prs)
-                cells.append(f"{part} {us(v, steps)}")
-            print(f"  {name} parts, us/step (median of {len(prs)}, timers on): " + ", ".join(cells))
+            rows[name].append(timed_run(tree, task, False, pycache))
+    print(f"{task.relative_to(ROOT) if task.is_relative_to(ROOT) else task}:")
+    med = {}
+    for name, rs in rows.items():
+        steps = rs[0]["steps"]
+        if any(r["steps"] != steps for r in rs):
+            sys.exit(f"rooms_cpu.py: tree {name} gave different env steps across runs")
+        med[name] = statistics.median(r["cpu"] for r in rs)
+        each = ", ".join(us(r["cpu"], steps) for r in rs)
+        print(f"  {name} ({trees[name]}): {steps:,} env steps, {med[name]:.3f} s CPU, "
+              f"{us(med[name], steps)} us/step median of {len(rs)} ({each})")  # fmt: skip
+    if "base" in med:
+        print(f"  ratio this / base: {med['this'] / med['base']:.3f}")
+    if not args.parts:
+        return
+    for name, tree in trees.items():
+        prs = [timed_run(tree, task, True, pycache) for _ in range(args.runs)]
+        steps = prs[0]["steps"]
+        cells = []
+        for part in [*PARTS, "total"]:
+            v = statistics.median(r["parts"][part] for r in prs)
+            cells.append(f"{part} {us(v, steps)}")
+        print(f"  {name} parts, us/step (median of {len(prs)}, timers on): " + ", ".join(cells))
 
 
 if __name__ == "__main__":

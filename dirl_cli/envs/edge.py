@@ -134,6 +134,12 @@ class EdgeVecEnv:
         self._always_true = _const(task.safe_first) == np.inf and (
             task.safe_second is None or _const(task.safe_second) == np.inf
         )
+        # a constant part of the safety is its clipped value, a number (the same for every
+        # episode, so the same numbers as the array of it)
+        self._first, self._second = (
+            None if (c := _const(fn)) is None else min(max(c, -REWARD_CLIP), REWARD_CLIP)
+            for fn in (task.safe_first, task.safe_second)
+        )
         rr = task.reach_reward
         self._shaped = (
             rr.given_target
@@ -190,7 +196,8 @@ class EdgeVecEnv:
         if task.reach_reward is None:
             reach = hit
         elif self._shaped is not None:
-            reach = _clip(np.asarray(self._shaped(obs, raw), dtype=np.float64))
+            shaped = self._shaped(obs, raw)
+            reach = hit if shaped is raw else _clip(np.asarray(shaped, dtype=np.float64))
         else:
             reach = _q(task.reach_reward, obs)
         if self._always_true:  # psi stays true (from reset), unsafe false, R_safe = 0
@@ -207,7 +214,7 @@ class EdgeVecEnv:
         done = self.done | success
         if self.t >= task.horizon:
             done[:] = True
-        elif task.end_on_violation:
+        elif task.end_on_violation and not self._always_true:  # (unsafe stays false)
             done |= self.unsafe
         self.done = done
         self.obs = obs
@@ -217,13 +224,13 @@ class EdgeVecEnv:
         """The reward with R_safe and the safety charges, and the steps' successes; updates
         psi, ok and unsafe of the active episodes."""
         task = self.task
-        v1 = _q(task.safe_first, obs)
+        v1 = self._first if self._first is not None else _q(task.safe_first, obs)
         b1 = v1 > 0
         if task.safe_second is None:
             ok = self.ok & b1
             r_safe = np.minimum(v1, 0.0)
         else:
-            v2 = _q(task.safe_second, obs)
+            v2 = self._second if self._second is not None else _q(task.safe_second, obs)
             ok = (v2 > 0) & (self.psi | self.ok)
             r_safe = np.minimum(np.where(self.psi, np.maximum(v1, v2), v2), 0.0)
         psi = self.psi & b1

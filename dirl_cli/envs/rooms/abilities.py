@@ -35,7 +35,8 @@ def candidates(world: Any) -> np.ndarray:
             c_lo, c_hi = world.centre_box((i, i))
             xs |= {lo, lo + world.room_size, float(c_lo[k]), float(c_hi[k])}
         xs = np.array(sorted(xs))
-        axes.append(np.union1d(xs, 0.5 * (xs[1:] + xs[:-1])))
+        # sorted set, not np.union1d: the same numbers, without importing numpy.ma
+        axes.append(np.array(sorted({*xs.tolist(), *(0.5 * (xs[1:] + xs[:-1])).tolist()})))
     pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 2)
     return pts[world.is_free(pts)]
 

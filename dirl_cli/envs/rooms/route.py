@@ -196,7 +196,8 @@ class RouteShaped:
 
     def given_target(self, obs: np.ndarray, target_value: np.ndarray) -> np.ndarray:
         """The shaped value at ``obs`` whose target value is ``target_value`` (the edge env
-        has it already). Each number goes through the same operations, in the same order,
+        has it already): ``target_value`` itself where no state of the batch takes a detour
+        (do not write to either). Each number goes through the same operations, in the same order,
         as ``t - (w00 e00 + w10 e10 + w01 e01 + w11 e11) / (w00 v00 + ... + w11 v11)``
         written out corner by corner, so the values are the same bits."""
         obs = np.asarray(obs, dtype=np.float64)
@@ -206,7 +207,10 @@ class RouteShaped:
         cell = np.minimum(np.maximum(np.floor(u), 0.0), self._top)  # whole numbers
         index = (cell @ self._stride).astype(np.int64)
         if (self._flat.take(index) | (t > 0)).all():  # no detour anywhere in the batch
-            return t.reshape(np.shape(obs)[:-1]).copy()
+            shape = np.shape(obs)[:-1]
+            if isinstance(target_value, np.ndarray) and target_value.shape == shape:
+                return target_value  # the caller's own array: it knows the value already
+            return t.reshape(shape).copy()
         gf = np.empty((len(u), 4))  # columns 1 - f0, 1 - f1, f0, f1
         f = gf[:, 2:]
         np.subtract(u, cell, out=f)

@@ -88,9 +88,19 @@ def judge(bound: Bound, traj: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     flat = traj.reshape(-1, d)
     vals = {a: (bound.fns[a](flat) > 0).reshape(n, T1) for a in atoms(spec)}
     ok = np.zeros(n, dtype=bool)
+    # The verdict is a function of the atoms' values and the length alone, and rollouts of
+    # one policy repeat them (1000 rollouts of 16-rooms phi5: 5 distinct), so each distinct
+    # one is judged once (docs/benchmarks.md, "Rooms: CPU per env step").
+    table = np.stack(list(vals.values()), axis=-1) if vals else np.zeros((n, T1, 0), bool)
+    seen: dict[tuple[int, bytes], bool] = {}
     for i in range(n):
         L = int(lengths[i]) + 1
-        ok[i] = satisfied_by_prefix(spec, {a: v[i, :L] for a, v in vals.items()}, length=L)
+        key = (L, table[i, :L].tobytes())
+        if key not in seen:
+            seen[key] = satisfied_by_prefix(
+                spec, {a: v[i, :L] for a, v in vals.items()}, length=L
+            )
+        ok[i] = seen[key]
     return ok
 
 

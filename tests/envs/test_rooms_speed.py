@@ -215,3 +215,28 @@ def test_region_starts_chunked_are_the_first_kept_draws(monkeypatch):
         whole = regions._edge_starts(bound, edge, sampling, np.random.default_rng(7))
         monkeypatch.undo()
         assert _same(chunked, whole)
+
+
+def test_judge_once_per_distinct_trace_gives_each_rollouts_verdict():
+    from dirl_cli.spec.ast import atoms
+    from dirl_cli.spec.semantics import satisfied_by_prefix
+    from dirl_cli.task.bind import bind_task
+    from dirl_cli.task.rollouts import judge
+
+    bound = bind_task(load_task(ROOT / "dirl_cli/data/specs/rooms9/phi5.yaml"))
+    world = _world("rooms9")
+    rng = np.random.default_rng(4)
+    centres = np.array([np.mean(world.centre_box(r), axis=0) for r in world.rooms()])
+    # walks that hop between room centres (so atoms hold), some of them repeated
+    walks = centres[rng.integers(0, len(centres), size=(40, 12))]
+    traj = np.concatenate([walks, walks[:15], walks[:5]])
+    lengths = rng.integers(0, 12, size=len(traj))
+    lengths[40:55] = lengths[:15]
+    got = judge(bound, traj, lengths)
+    spec = bound.task.spec
+    want = []
+    for x, n in zip(traj, lengths, strict=True):
+        vals = {a: bound.fns[a](x[: n + 1]) > 0 for a in atoms(spec)}
+        want.append(satisfied_by_prefix(spec, vals, length=int(n) + 1))
+    assert got.tolist() == want
+    assert 0 < sum(want) < len(want)  # both verdicts occur

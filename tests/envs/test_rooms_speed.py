@@ -240,3 +240,40 @@ def test_judge_once_per_distinct_trace_gives_each_rollouts_verdict():
         want.append(satisfied_by_prefix(spec, vals, length=int(n) + 1))
     assert got.tolist() == want
     assert 0 < sum(want) < len(want)  # both verdicts occur
+
+
+def _through_by_hand(w, s, t, js, jt):
+    """The door test as first written: True where the segment may be taken."""
+    ws, wt = w._wall_j[js], w._wall_j[jt]
+    cross = ws != wt
+    room_above = (t > s) == ws
+    line = w._edges_j.take(2 * np.where(ws, js, jt) + room_above)
+    d = t - s
+    ratio = np.divide(d[:, ::-1], d, out=np.zeros_like(d), where=cross)
+    x = s[:, ::-1] + (line - s) * ratio
+    jo = js[:, ::-1]
+    through = ((x >= w._span_lo_j[jo]) & (x <= w._span_hi_j[jo])) | ~cross
+    return through[:, 0] & through[:, 1]
+
+
+def test_moves_through_doors_equal_the_first_door_test():
+    w = _world()
+    rng = np.random.default_rng(6)
+    p, (d0, d1) = w.period, w.door
+    for k in range(60):
+        n = 400
+        s = rng.uniform(w.low, w.high, size=(n, 2))
+        if k % 2:  # on and next to the door spans' and rooms' edges
+            edge = rng.choice([d0, d1, w.room_size, 0.0], size=(n, 2))
+            s = rng.integers(0, 4, size=(n, 2)) * p + edge + rng.choice([0, 1e-9, -1e-9], (n, 2))
+        s = s[w.is_free(s)]
+        a = rng.uniform(-1.2, 1.2, size=(len(s), 2))
+        js = w._index(s)
+        moved, jm = w._move(s, a, js)
+        v, theta = np.clip(a, -1, 1)[:, 0], np.clip(a, -1, 1)[:, 1] * (np.pi / 2)
+        t = s + np.stack([v * np.cos(theta), v * np.sin(theta)], axis=1)
+        jt = w._index(t)
+        ok = w._free(jt) & _through_by_hand(w, s, t, js, jt)
+        assert _same(moved, np.where(ok[:, None], t, s))
+        assert _same(jm, np.where(ok[:, None], jt, js))
+        assert 0 < ok.sum() < len(ok)

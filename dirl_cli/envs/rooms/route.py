@@ -226,7 +226,9 @@ class RouteShaped:
         total += prod[..., 2]
         total += prod[..., 3]
         num, den = total[:, 0], total[:, 1]
-        extra = np.divide(num, den, out=np.zeros_like(num), where=den > 0)
+        # den == 0 only where every corner with weight is blocked, and there num == +0.0
+        # (weights and detours are >= +0.0): 0.0, as a masked divide gives, but cheaper
+        extra = num / np.where(den > 0, den, 1.0)
         out = np.where(t > 0, t, t - extra)
         return out.reshape(np.shape(obs)[:-1])
 

@@ -227,6 +227,7 @@ class RoomsWorld:
         self._edges_j = np.stack([p * band + size, p * (band + 1)], axis=1).ravel()
         self._span_lo_j = p * band + d0  # for a room-band j: its door span
         self._span_hi_j = p * band + d1
+        self._span_j = np.stack([self._span_lo_j, self._span_hi_j], axis=1)  # (low, high)
         # free_j[j0, j1]: the point is in a room or in an open door's corridor.
         r, c = band[:, None], band[None, :]
         m0, m1 = m[:, None], m[None, :]
@@ -258,12 +259,12 @@ class RoomsWorld:
         in_room = self._free(j) & (m < 3).all(axis=1)
         return np.where(in_room[:, None], band, -1).astype(np.int64)
 
-    def _through_doors(
+    def _blocked(
         self, s: np.ndarray, t: np.ndarray, js: np.ndarray, jt: np.ndarray
     ) -> np.ndarray | None:
-        """For segments between free points: bool (n,), False where the segment crosses a
+        """For segments between free points: bool (n,), True where the segment crosses a
         room edge outside the door span; None when no segment meets a room edge."""
-        ws, wt = self._wall_j[js], self._wall_j[jt]
+        ws, wt = self._wall_j.take(js), self._wall_j.take(jt)
         cross = ws != wt  # along this axis one end is in a room band, the other in a wall band
         if not cross.any():  # every segment stays in one room or one corridor (convex boxes)
             return None
@@ -272,13 +273,15 @@ class RoomsWorld:
         room_above = (t > s) == ws
         line = self._edges_j.take(2 * np.where(ws, js, jt) + room_above)
         d = t - s
-        ratio = np.divide(d[:, ::-1], d, out=np.zeros_like(d), where=cross)
+        # d != 0 where the segment crosses; elsewhere any finite ratio will do (unused), and
+        # dividing by 1 there is cheaper than a masked divide
+        ratio = d[:, ::-1] / np.where(cross, d, 1.0)
         # Column k: the other coordinate where the segment meets the line of axis k; it must
         # lie on the closed door span of the start's band along that other axis.
         x = s[:, ::-1] + (line - s) * ratio
-        jo = js[:, ::-1]
-        through = ((x >= self._span_lo_j[jo]) & (x <= self._span_hi_j[jo])) | ~cross
-        return through[:, 0] & through[:, 1]
+        span = self._span_j.take(js[:, ::-1], axis=0)  # (n, 2, low/high)
+        outside = cross > ((x >= span[..., 0]) & (x <= span[..., 1]))  # crossed, off the span
+        return outside[:, 0] | outside[:, 1]
 
     def _move(
         self,
@@ -304,11 +307,15 @@ class RoomsWorld:
             ok &= self._free(js)
         if active is not None:
             ok &= active
-        through = self._through_doors(s, t, js, jt)
-        if through is not None:
-            ok &= through
-        keep = ok[:, None]
-        return np.where(keep, t, s), np.where(keep, jt, js)
+        blocked = self._blocked(s, t, js, jt)
+        if blocked is not None:
+            np.greater(ok, blocked, out=ok)  # ok and not blocked
+        # t and jt are this call's own arrays: the rows that stay get s and js back (one
+        # copyto each costs a quarter of a broadcast np.where at batch 60)
+        stay = ~ok[:, None]
+        np.copyto(t, s, where=stay)
+        np.copyto(jt, js, where=stay)
+        return t, jt
 
     def step_batch(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """One step of every row: states (n, 2), actions (n, 2) -> next states (n, 2).

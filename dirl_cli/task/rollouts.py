@@ -97,9 +97,7 @@ def judge(bound: Bound, traj: np.ndarray, lengths: np.ndarray) -> np.ndarray:
         L = int(lengths[i]) + 1
         key = (L, table[i, :L].tobytes())
         if key not in seen:
-            seen[key] = satisfied_by_prefix(
-                spec, {a: v[i, :L] for a, v in vals.items()}, length=L
-            )
+            seen[key] = satisfied_by_prefix(spec, {a: v[i, :L] for a, v in vals.items()}, length=L)
         ok[i] = seen[key]
     return ok
 

@@ -242,6 +242,9 @@ def _rollout_stacked(
     half = 0.5 * (high - low)
     mid = low + half
     last = len(weights) - 1
+    # ReLU against an array of zeros: the same numbers as against 0.0, about 3x faster at
+    # these sizes (docs/benchmarks.md, "Rooms: CPU per env step")
+    zeros = [np.zeros((n, 1, w.shape[-1])) for w in weights[:-1]]
     done = env.done
     for t in range(horizon):
         active = ~done
@@ -252,7 +255,7 @@ def _rollout_stacked(
             x = np.matmul(x, w)
             x += b
             if i < last:
-                np.maximum(x, 0.0, out=x)
+                np.maximum(x, zeros[i], out=x)
         u = np.tanh(x[:, 0, :])
         action = heading(u) if head == "heading" else mid + u * half
         obs, reward, done, _ = env.step(action)

@@ -12,7 +12,8 @@ load on the shared machine falls on both alike; the ratio is of the two medians.
 
 The breakdown (``--parts``, the default) is a second set of runs of the same command in
 one process with process-time timers around the main functions, each part's time exclusive
-of the parts it calls: simulator (``RoomsSim.step``), edge env (``EdgeVecEnv.step`` and
+of the parts it calls (so "estimates" is their own bookkeeping; "estimates, all in" and
+"final evaluation, all in" are those phases with their rollouts): simulator (``RoomsSim.step``), edge env (``EdgeVecEnv.step`` and
 ``reset`` without the simulator), policy (the batched forward pass in ARS's rollouts and
 ``MLPPolicy.act``), ARS (``learn`` without its rollouts: noise, update, statistics, checks'
 bookkeeping), estimates (``methods.edges.estimate`` without its rollouts), route fields
@@ -35,6 +36,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = ["dirl_cli/data/specs/rooms16-blocked/phi5.yaml", "dirl_cli/data/specs/rooms9/phi5.yaml"]
 PARTS = ["simulator", "edge env", "policy", "ARS", "estimates", "route fields", "imports", "rest"]
+WHOLE = ["estimates, all in", "final evaluation, all in"]  # phases, their rollouts included
 
 
 def env_steps(run_dir: Path) -> int:
@@ -102,6 +104,16 @@ def child(out: str, argv: list[str]) -> None:
 
         return timed
 
+    def whole(fn, name: str):  # the inclusive time of a phase, beside the parts
+        def timed(*a, **k):
+            start = clock()
+            try:
+                return fn(*a, **k)
+            finally:
+                spent[name] = spent.get(name, 0.0) + clock() - start
+
+        return timed
+
     boot._find_and_load = wrap(boot._find_and_load, "imports")
     t0 = clock()
     import dirl_cli.algos.ars as ars
@@ -119,6 +131,10 @@ def child(out: str, argv: list[str]) -> None:
     ars.learn = wrap(ars.learn, "ARS")
     edges.estimate = wrap(edges.estimate, "estimates")
     route._route_steps = wrap(route._route_steps, "route fields")
+    edges.estimate = whole(edges.estimate, "estimates, all in")
+    import dirl_cli.task.rollouts as rollouts
+
+    rollouts.judged = whole(rollouts.judged, "final evaluation, all in")
     from dirl_cli.cli import app
 
     try:
@@ -127,7 +143,7 @@ def child(out: str, argv: list[str]) -> None:
         if e.code not in (0, None):
             raise
     total = clock() - t0
-    spent["rest"] = total - sum(spent.values())
+    spent["rest"] = total - sum(spent[p] for p in PARTS)
     spent["total"] = total
     Path(out).write_text(json.dumps(spent))
 
@@ -188,8 +204,8 @@ def report(task: Path, trees: dict[str, Path], args, pycache: Path | None) -> No
         prs = [timed_run(tree, task, True, pycache) for _ in range(args.runs)]
         steps = prs[0]["steps"]
         cells = []
-        for part in [*PARTS, "total"]:
-            v = statistics.median(r["parts"][part] for r in prs)
+        for part in [*PARTS, "total", *WHOLE]:
+            v = statistics.median(r["parts"].get(part, 0.0) for r in prs)
             cells.append(f"{part} {us(v, steps)}")
         print(f"  {name} parts, us/step (median of {len(prs)}, timers on): " + ", ".join(cells))
 

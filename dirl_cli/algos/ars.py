@@ -356,8 +356,10 @@ def v2t_update(
     sigma = float(np.concatenate([r_plus[order], r_minus[order]]).std())
     if sigma > 0.0:
         coef = (r_plus[order] - r_minus[order]) * (step_size * nu / (top * sigma))
+        row = coef.reshape(1, len(order))
         for p, d in zip(params, deltas, strict=True):
-            p += np.tensordot(coef, d[order], axes=1)
+            # np.tensordot(coef, d[order], axes=1) without its Python overhead: the same dot
+            p += np.dot(row, d[order].reshape(len(order), -1)).reshape(p.shape)
     return sigma
 
 

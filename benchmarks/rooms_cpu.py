@@ -5,21 +5,25 @@
     nice -n 10 python benchmarks/rooms_cpu.py --base /tmp/base1     # ... and a ratio to a tree
     nice -n 10 python benchmarks/rooms_cpu.py TASK.yaml --runs 3 --no-parts
 
-Each run is a fresh ``python -m dirl train TASK --no-store -q`` at seed 0 with
-``OMP_NUM_THREADS=1``; its CPU is the child's user + sys time (``os.wait4``), divided by
-the run's env steps (manifest.json). With ``--base`` the two trees' runs alternate, so a
-load on the shared machine falls on both alike; the ratio is of the two medians.
+Each run is a fresh ``python -m dirl_cli train TASK --no-store -q --seed 0`` with
+``OMP_NUM_THREADS=1`` and dirl's bytecode cached, as an installed package has it (a
+folder of this invocation, written by one uncounted run per tree; ``--no-bytecode`` keeps
+the environment's PYTHONDONTWRITEBYTECODE, and every run compiles dirl's modules). Its CPU
+is the child's user + sys time (``os.wait4``), divided by the run's env steps
+(manifest.json). With ``--base`` the two trees' runs alternate, so a load on the shared
+machine falls on both alike; the ratio is of the two medians.
 
 The breakdown (``--parts``, the default) is a second set of runs of the same command in
-one process with process-time timers around the main functions, each part's time exclusive
-of the parts it calls (so "estimates" is their own bookkeeping; "estimates, all in" and
-"final evaluation, all in" are those phases with their rollouts): simulator (``RoomsSim.step``), edge env (``EdgeVecEnv.step`` and
-``reset`` without the simulator), policy (the batched forward pass in ARS's rollouts and
-``MLPPolicy.act``), ARS (``learn`` without its rollouts: noise, update, statistics, checks'
-bookkeeping), estimates (``methods.edges.estimate`` without its rollouts), route fields
-(``route._route_steps``: the grid searches), imports (module loading) and the rest
-(start-up, the search, the records, the final evaluation's own work). The timers add a
-little to every part; the total of these runs is printed beside them.
+one process with process-time timers around the main functions, each part's time
+exclusive of the parts it calls: simulator (``RoomsSim.step``), edge env
+(``EdgeVecEnv.step`` and ``reset`` without the simulator), policy (the batched forward
+pass in ARS's rollouts and ``MLPPolicy.act``), ARS (``learn`` without its rollouts:
+noise, update, statistics, checks' bookkeeping), estimates (``methods.edges.estimate``
+without its rollouts), route fields (``route._route_steps``: the grid searches), imports
+(module loading) and the rest (start-up, the search, the records, the final evaluation's
+own work). "estimates, all in" and "final evaluation, all in" are those two phases with
+their rollouts. The timers add a little to every part; the total of these runs is
+printed beside them.
 """
 
 from __future__ import annotations

@@ -277,3 +277,17 @@ def test_moves_through_doors_equal_the_first_door_test():
         assert _same(moved, np.where(ok[:, None], t, s))
         assert _same(jm, np.where(ok[:, None], jt, js))
         assert 0 < ok.sum() < len(ok)
+
+
+def test_kept_grid_searches_stay_within_their_budget(monkeypatch):
+    monkeypatch.setattr(route, "_BFS_CACHE", {})
+    monkeypatch.setattr(route, "_BFS_CACHE_BYTES", 3 * 8 * 100)  # three 10 x 10 searches
+    rng = np.random.default_rng(8)
+    for _ in range(10):
+        ok = rng.random((10, 10)) < 0.8
+        goal = np.zeros((10, 10), dtype=bool)
+        goal[0, 0] = ok[0, 0] = True
+        steps = route._bfs_steps(ok, goal)
+        assert _same(steps, _bfs_by_hand(ok, goal))
+        assert sum(v.nbytes for v in route._BFS_CACHE.values()) <= 3 * 8 * 100
+    assert len(route._BFS_CACHE) == 3

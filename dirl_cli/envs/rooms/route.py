@@ -73,7 +73,7 @@ def _route_steps(world: RoomsWorld, target, safe, h: float):
 
 
 _BFS_CACHE: dict[bytes, np.ndarray] = {}
-_BFS_CACHE_SIZE = 64
+_BFS_CACHE_BYTES = 64 * 2**20  # at most this much of kept searches (oldest go first)
 
 
 def _bfs_steps(ok: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -106,9 +106,11 @@ def _bfs_steps(ok: np.ndarray, goal: np.ndarray) -> np.ndarray:
         steps[wave] = d
         inner_front[...] = wave
     steps.flags.writeable = False
-    if len(_BFS_CACHE) >= _BFS_CACHE_SIZE:
-        _BFS_CACHE.pop(next(iter(_BFS_CACHE)))
-    _BFS_CACHE[key] = steps
+    kept = steps.nbytes + sum(v.nbytes for v in _BFS_CACHE.values())
+    while _BFS_CACHE and kept > _BFS_CACHE_BYTES:
+        kept -= _BFS_CACHE.pop(next(iter(_BFS_CACHE))).nbytes
+    if steps.nbytes <= _BFS_CACHE_BYTES:
+        _BFS_CACHE[key] = steps
     return steps
 
 

@@ -105,8 +105,7 @@ def _clip(value: np.ndarray) -> np.ndarray:
 
 def _const(fn: QuantFn) -> float | None:
     """The value of a predicate that is the same everywhere (``true``, ``false``), or None."""
-    value = getattr(fn, "value", None) if isinstance(fn, ConstValue) else None
-    return None if value is None else float(value)
+    return float(fn.value) if isinstance(fn, ConstValue) else None
 
 
 class EdgeVecEnv:

@@ -242,6 +242,9 @@ def _rollout_stacked(
     half = 0.5 * (high - low)
     mid = low + half
     last = len(weights) - 1
+    # ReLU against an array of zeros: the same numbers as against 0.0, about 3x faster at
+    # these sizes (docs/benchmarks.md, "Rooms: CPU per env step")
+    zeros = [np.zeros((n, 1, w.shape[-1])) for w in weights[:-1]]
     done = env.done
     for t in range(horizon):
         active = ~done
@@ -252,7 +255,7 @@ def _rollout_stacked(
             x = np.matmul(x, w)
             x += b
             if i < last:
-                np.maximum(x, 0.0, out=x)
+                np.maximum(x, zeros[i], out=x)
         u = np.tanh(x[:, 0, :])
         action = heading(u) if head == "heading" else mid + u * half
         obs, reward, done, _ = env.step(action)
@@ -353,8 +356,10 @@ def v2t_update(
     sigma = float(np.concatenate([r_plus[order], r_minus[order]]).std())
     if sigma > 0.0:
         coef = (r_plus[order] - r_minus[order]) * (step_size * nu / (top * sigma))
+        row = coef.reshape(1, len(order))
         for p, d in zip(params, deltas, strict=True):
-            p += np.tensordot(coef, d[order], axes=1)
+            # np.tensordot(coef, d[order], axes=1) without its Python overhead: the same dot
+            p += np.dot(row, d[order].reshape(len(order), -1)).reshape(p.shape)
     return sigma
 
 

@@ -49,6 +49,7 @@ import importlib
 import os
 import sys
 import traceback
+import warnings
 from collections.abc import Callable
 from types import ModuleType
 from typing import Any
@@ -580,6 +581,13 @@ class GymnasiumSim:
         return dict(self.envdef.reset_options) if self.envdef.reset_options else None
 
     def _build(self) -> Any:
+        # An instance that ended an episode and then had a state put back on it through its
+        # attributes still holds its env's own end-of-episode bookkeeping (CartPole's
+        # steps_beyond_terminated), so the env warns that it is stepped after terminating;
+        # dirl never steps a copy that ended, so that warning is always about a restored one.
+        warnings.filterwarnings(
+            "ignore", message=r".*calling 'step\(\)' even though this environment"
+        )
         env = self._make()
         self.built += 1
         env.reset(seed=len(self._envs), options=self._options())

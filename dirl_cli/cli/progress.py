@@ -46,6 +46,10 @@ class TrainProgress(TrainCallback):
             + (f" ({self.graph_note})" if self.graph_note else "")
             + (f"; resuming with {resumed} edges already trained" if resumed else "")
         )
+        from dirl_cli.graph.legs import describe
+
+        for line in describe(graph):  # DiRL's long edges, split into legs
+            self.say(line)
 
     def on_checkpoint(self, manifest):
         if manifest.status == "complete" and not self.judging:

@@ -94,6 +94,19 @@ def register(app: typer.Typer) -> None:
                 console.print(
                     "graph vertices:\n" + "\n".join(f"  {k}: {v}" for k, v in regions.items())
                 )
+        if task is not None:
+            from dirl_cli.task.legs import wants_legs
+
+            if wants_legs(task):  # DiRL splits its long edges into legs: say where
+                from dirl_cli.graph.legs import describe
+                from dirl_cli.task.bind import bind_task
+
+                bound = bind_task(task)
+                try:
+                    for line in describe(bound.graph):
+                        console.print(line)
+                finally:
+                    bound.close()
         decls = predicate_registry(env).decls()
         console.print("predicates: " + ", ".join(d.signature() for d in decls))
         if plot is not None:

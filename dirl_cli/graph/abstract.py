@@ -43,6 +43,7 @@ Safety = Always | Then
 class Vertex:
     id: int
     region: Pred  # beta(u) = S_region; ``true`` for the initial vertex
+    leg_of: str = ""  # a waypoint of the spec's edge of this key (graph/legs.py); "" otherwise
 
 
 @dataclass(frozen=True)
@@ -85,7 +86,10 @@ class AbstractGraph:
     def to_json(self) -> dict:
         """``{"vertices", "initial", "finals", "edges": [{"src","dst","target","safety"}]}``."""
         return {
-            "vertices": [{"id": v.id, "region": to_text(v.region)} for v in self.vertices],
+            "vertices": [
+                {"id": v.id, "region": to_text(v.region), **({"leg_of": v.leg_of} if v.leg_of else {})}
+                for v in self.vertices
+            ],
             "initial": self.initial,
             "finals": list(self.finals),
             "edges": [

@@ -446,7 +446,17 @@ class DiRL(MethodBase):
         )
 
     def verify(self, run_dir: Path, manifest: RunManifest, bound: Bound) -> None:
-        """Check every saved edge's weights and states (CheckpointError naming the file)."""
+        """Check every saved edge's weights and states (CheckpointError naming the file), and
+        that the run's graph is the one its task binds to (its edges split into the same legs,
+        :mod:`dirl_cli.task.legs`)."""
+        from dirl_cli.core.errors import CheckpointError
+
+        if manifest.graph and manifest.graph != bound.graph.to_json():
+            raise CheckpointError(
+                f"{run_dir}/manifest.json: the run's graph splits its edges into other legs than "
+                "this dirl does for its task (trained by another version); evaluate it with "
+                "that version, or train the task again in a new run"
+            )
         for rec in manifest.edges.values():
             if rec.done:
                 load_edge_policy(run_dir, rec, bound.sim, algo=bound.task.train.algo)

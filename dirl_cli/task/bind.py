@@ -3,7 +3,8 @@
 Every command that needs more than the text of a task goes through here: ``dirl train``
 (through its method), ``dirl eval``, ``dirl export`` and ``dirl graph RUN``. Binding checks
 every atom of the spec against the environment's predicate registry and compiles the
-predicates; it does not build a simulator. :attr:`Bound.sim` builds one the first time
+predicates; it does not build a simulator (but where DiRL's long edges are split into
+legs, :mod:`dirl_cli.task.legs`, whose start states it draws). :attr:`Bound.sim` builds one the first time
 something needs to step it (a gymnasium env file's module is imported only then, or when
 the env kind's predicates need it), and :meth:`Bound.close` closes it if it was built.
 
@@ -88,7 +89,13 @@ def bind_task(task: TaskConfig, **sim_kwargs: Any) -> Bound:
         raise problems[0]
     graph = task_graph(task)
     fns = bind_atoms(task.spec, registry, task.env)
-    return Bound(task, graph, fns, lambda: make_sim(task.env, **sim_kwargs))
+    bound = Bound(task, graph, fns, lambda: make_sim(task.env, **sim_kwargs))
+    from dirl_cli.task.legs import refine, wants_legs
+
+    if wants_legs(task):  # DiRL's edges too long for one edge, split into legs
+        bound.graph, more = refine(bound)
+        bound.fns.update({a: f for a, f in more.items() if a not in bound.fns})
+    return bound
 
 
 def load_run_task(run_dir: Path, record: RunManifest, *, trust_code: bool = False) -> TaskConfig:
@@ -127,7 +134,9 @@ def load_run_task(run_dir: Path, record: RunManifest, *, trust_code: bool = Fals
         task = dataclasses.replace(task, env=dataclasses.replace(task.env, name=name))
     integrity.check_task_matches(run_dir, record, task)
     worldfiles.check_unchanged(record.world_files, task.env, epath)
-    if record.graph != task_graph(task).to_json():
+    from dirl_cli.graph.legs import without_legs
+
+    if without_legs(record.graph) != task_graph(task).to_json():  # legs: DiRL.verify checks them
         raise CheckpointError(
             f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged"
         )

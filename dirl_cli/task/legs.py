@@ -1,0 +1,84 @@
+"""DiRL's edges refined into legs where the world knows a route longer than one edge learns.
+
+With ``train.route_horizon`` on (a task that does not set ``steps_per_edge``) and a world
+that declares :class:`~dirl_cli.envs.abilities.RouteLength`, an ``Always`` edge whose route
+from the states it starts from takes more than ``ROUTE_FIT x train.steps_per_edge`` steps
+at full speed is split into legs through the world's waypoints
+(:meth:`RouteLength.waypoints`, each leg within that many steps): each leg is an edge of
+its own in DiRL's graph (:func:`dirl_cli.graph.legs.split_edges`: its own policy, key,
+record and estimate; the edge's safety on every leg), so the search, the saved path,
+``--resume``, ``dirl eval``, the edge store and every export backend see ordinary edges.
+A trajectory satisfying the legs satisfies the edge, and the run's success is judged by
+the spec's own monitor, never by the graph. An edge whose waypoints the world cannot give
+keeps one edge at its route's horizon (:func:`~dirl_cli.envs.edge.horizon_for`).
+
+Deterministic: the start states are those :mod:`dirl_cli.task.regions` checks (the start
+distribution's, or states of the source region, from a fixed stream), so the graph of a
+run is the same wherever its task is bound (training, a resume, eval, export); the graph
+the run recorded is checked against it (``DiRL.verify``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+LEG_METHODS = ("dirl",)
+"""Methods that train the graph's edges one by one, and so learn legs as edges."""
+
+
+def wants_legs(task: Any) -> bool:
+    """Whether ``task``'s edges may be split: DiRL, with each edge's horizon from its route."""
+    return task.train.method in LEG_METHODS and bool(task.train.route_horizon)
+
+
+def refine(bound: Any) -> tuple[Any, dict]:
+    """(graph, atoms): ``bound.graph`` with every edge too long for one edge split into legs
+    (unchanged where none is, or :func:`wants_legs` is false), and the bound functions of
+    the waypoints' atoms that the spec does not have."""
+    from dirl_cli.envs.abilities import RegionSampling, RouteLength, get
+    from dirl_cli.envs.edge import ROUTE_FIT
+    from dirl_cli.envs.registry import predicate_registry
+    from dirl_cli.graph import Always
+    from dirl_cli.graph.legs import split_edges
+    from dirl_cli.predicates.bind import bind_atoms, check_spec
+    from dirl_cli.spec.parser import parse_predicate
+    from dirl_cli.task.regions import _edge_starts, edge_ground
+
+    graph, task = bound.graph, bound.task
+    if not wants_legs(task):
+        return graph, {}
+    routes = get(bound, RouteLength)
+    if routes is None:
+        return graph, {}
+    sampling = get(bound, RegionSampling)
+    steps = task.train.steps_per_edge
+    limit = ROUTE_FIT * steps
+    registry = predicate_registry(task.env)
+    rng = np.random.default_rng(0)
+    plans, fns = [], {}
+    for edge in graph.edges:
+        if not isinstance(edge.safety, Always):
+            continue
+        starts = _edge_starts(bound, edge, sampling, rng)
+        if starts is None or not len(starts):
+            continue
+        target, safe = edge_ground(bound, edge)
+        need = routes.route_steps(target, safe, starts)
+        if need is None:
+            continue
+        need = np.asarray(need, dtype=np.float64)
+        finite = need[np.isfinite(need)]
+        if not len(finite) or finite.max() <= limit:
+            continue
+        way = routes.waypoints(target, safe, starts[np.isfinite(need)], steps)
+        if not way:
+            continue
+        preds = [parse_predicate(w) for w in way]
+        if any(check_spec(p, registry, task.env) for p in preds):
+            continue  # a waypoint the world's own predicates refuse: the edge stays one
+        for p in preds:
+            fns.update(bind_atoms(p, registry, task.env))
+        plans.append((edge, preds))
+    return split_edges(graph, plans), fns

@@ -15,7 +15,9 @@ gets) and a ``description:`` of how it was made.
 Kinds (the target's distance in doors is counted through open doors only):
 
 * ``long``: one edge from the start room to a room 3 or 4 doors away;
-* ``long-after``: a move to a neighbour room, then one edge to a room 3 or 4 doors from it;
+* ``longer``: one edge from the start room to a room 5 to 7 doors away (DiRL splits it into
+  legs through the world's waypoints);
+* ``long-after``: a move to a neighbour room, then one edge to a room 3 to 7 doors from it;
 * ``turn``: ``(reach(T) ensuring avoid(M))`` where M is a neighbour of the start room and T
   a neighbour of M in another direction: the route turns inside the avoided room, round its
   centre box;
@@ -134,8 +136,9 @@ def _turns(lay: Layout, a):
 
 
 def tasks(world: str, env: dict, rng: random.Random) -> list[tuple[str, str]]:
-    """(kind, spec) of the tasks drawn in one world: two long edges, one long edge after a
-    move, two turns in an avoided room and one turn after a move (where the world has them)."""
+    """(kind, spec) of the tasks drawn in one world: two long edges (3-4 doors), one longer
+    edge (5-7 doors), one long edge after a move, two turns in an avoided room and one turn
+    after a move (where the world has them)."""
     lay = Layout(env)
     s = lay.start
     dist = lay.doors_from(s)
@@ -143,10 +146,13 @@ def tasks(world: str, env: dict, rng: random.Random) -> list[tuple[str, str]]:
     far = sorted(r for r, d in dist.items() if d in (3, 4))
     for t in rng.sample(far, min(2, len(far))):
         out.append(("long", _room(t)))
+    farther = sorted(r for r, d in dist.items() if 5 <= d <= 7)
+    if farther:
+        out.append(("longer", _room(rng.choice(farther))))
     firsts = sorted(lay.neighbours(s))
     rng.shuffle(firsts)
     for n in firsts:
-        far_n = sorted(r for r, d in lay.doors_from(n).items() if d in (3, 4) and r != s)
+        far_n = sorted(r for r, d in lay.doors_from(n).items() if 3 <= d <= 7 and r != s)
         if far_n:
             out.append(("long-after", f"{_room(n)}; {_room(rng.choice(far_n))}"))
             break

@@ -9,7 +9,7 @@
 whether ``dirl check`` refused it (``refused``: its first line), the training's status,
 the path, total env steps, the success of 1000 evaluation rollouts (``dirl eval``'s
 defaults; null when training found no path), and per trained edge [successes, estimate
-episodes, env steps, steps per edge, weights sha256]. No edge store: every edge is
+episodes, env steps, steps per edge, weights sha256], and the retries of each retried edge. No edge store: every edge is
 trained, unless ``--store`` names one the runs share (the same records: an edge's key
 holds everything that decides it). ``--compare`` prints, per task x seed, the two rows' success and env steps and
 whether every edge record is identical; ``--summary`` one line per task: its spec, the
@@ -80,7 +80,8 @@ def run(task_file: Path, seed: int, store_dir: Path | None = None) -> dict:
         for k, r in m.edges.items()
     }
     row.update(status=m.status, path=m.path, total_env_steps=m.total_env_steps,
-               success=success, edges=edges)  # fmt: skip
+               success=success, edges=edges,
+               retries={k: len(r.retries) for k, r in m.edges.items() if r.retries})  # fmt: skip
     return row
 
 

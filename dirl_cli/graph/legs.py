@@ -6,8 +6,10 @@ every other vertex and edge keeps its id and key) whose region is a waypoint, ea
 the edge's own safety ``Always(b)``. A trajectory that satisfies the legs in turn (stays in
 ``b`` on every leg, reaches each waypoint, then ``v``'s region) stays in ``b`` throughout and
 ends in ``v``'s region: it satisfies the edge, so every path of the split graph is a path
-of the spec's graph and the spec's semantics are unchanged. Only ``Always`` edges are
-split (``b1 then b2`` does not survive a cut at an arbitrary point).
+of the spec's graph and the spec's semantics are unchanged. An edge of ``Then(b1, b2)`` (b1
+on a prefix, then b2 on the non-empty rest) keeps it on its last leg and has ``Always(b1)``
+on the others: b1 on the legs before, then the last leg's b1 prefix and b2 rest, is again
+b1 on a prefix and b2 on the rest.
 
 Each waypoint vertex records the key of the edge it splits (:attr:`Vertex.leg_of`), so a
 saved graph says which of its edges are legs and :func:`without_legs` gives back the spec's
@@ -29,15 +31,14 @@ def split_edges(graph: AbstractGraph, plans: list[tuple[Edge, list[Pred]]]) -> A
     vertices = list(graph.vertices)
     edges = [e for e in graph.edges if e.key not in split]
     for edge, regions in plans:
-        if not isinstance(edge.safety, Always):
-            raise ValueError(f"edge {edge.key}: only an Always edge can be split into legs")
         if graph.edge(edge.src, edge.dst) != edge:
             raise ValueError(f"edge {edge.key} is not an edge of the graph")
+        before = edge.safety if isinstance(edge.safety, Always) else Always(edge.safety.first)
         prev = edge.src
         for region in regions:
             w = Vertex(len(vertices), region, leg_of=edge.key)
             vertices.append(w)
-            edges.append(Edge(prev, w.id, edge.safety))
+            edges.append(Edge(prev, w.id, before))
             prev = w.id
         edges.append(Edge(prev, edge.dst, edge.safety))
     return AbstractGraph(
@@ -93,10 +94,12 @@ def _without_legs(data: dict) -> dict:
         key = v.get("leg_of") if isinstance(v, dict) else None
         if not key or any(f"{e['src']}-{e['dst']}" == key for e in edges):
             continue
-        first = next((e for e in data.get("edges") or [] if e.get("dst") == v.get("id")), None)
         src, dst = (int(x) for x in str(key).split("-"))
+        ways = {w.get("id") for w in verts if isinstance(w, dict) and w.get("leg_of") == key}
+        last = next((e for e in data["edges"] if e.get("src") in ways and e.get("dst") == dst), None)
+        if last is None:
+            raise ValueError(f"the legs of edge {key} do not end at u{dst}")
         edges.append({"src": src, "dst": dst, "target": region.get(dst),
-                      "safety": (first or {}).get("safety"),
-                      "safety_kind": (first or {}).get("safety_kind")})  # fmt: skip
+                      "safety": last.get("safety"), "safety_kind": last.get("safety_kind")})  # fmt: skip
     edges.sort(key=lambda e: (e["src"], e["dst"]))
     return {**data, "vertices": kept, "edges": edges}

@@ -52,6 +52,7 @@ from dirl_cli.methods.edges import (
     own_budget,
     retry_budget,
     retry_key,
+    shared_retries,
     train_edge,
     train_once,
 )
@@ -191,11 +192,12 @@ class _EdgeTrainer:
 
         per_iter = episodes_per_iteration(self.b.task.learner)
         full = self.b.task.train.episodes_per_edge
+        common = shared_retries(self.b.task)
         for n in range(1, len(rec.retries) + 1):  # the budget left, or one of its own
             spent = sum(r["iterations"] for r in rec.retries[:n])
             left = full - spent * per_iter
-            shared = not own_budget(n) and left >= 2 * per_iter
-            r = retry_key(k, n, left if shared else full)
+            shared = not own_budget(n, common) and left >= 2 * per_iter
+            r = retry_key(k, n, left if shared else full, common)
             if r.key == rec.store_key:
                 return r
         return EdgeKey(k.inputs, rec.store_key, k.stream, storable=False)
@@ -273,7 +275,7 @@ class _EdgeTrainer:
         key = self.key(edge, path)
         old = self.m.edges[edge.key] if episodes is not None else None
         if old is not None:  # a retry: a record of its own, on the streams of the first attempt
-            key = retry_key(key, len(old.retries) + 1, episodes)
+            key = retry_key(key, len(old.retries) + 1, episodes, shared_retries(self.b.task))
         fut = self.pending.pop(edge.key, None)
         out = from_store(self.store, key, self.b, edge) if fut is None else None
         self.cb.on_edge_start(edge, episodes or cfg.episodes_per_edge, out is not None)

@@ -318,7 +318,7 @@ def train_edge(
     if out_of_reach:
         budget = max(1, per_iter)
     rng = edge_rng(key, 0 if attempt == 0 else 1 + attempt)
-    learner_cfg = retry_learner(task.learner, attempt)
+    learner_cfg = retry_learner(task.learner, attempt, shared_retries(task))
     result = learner(cfg.algo).learn_fn()(etask, learner_cfg, rng, on_iter, episodes=budget)
     iterations = max(1, budget // per_iter) if per_iter else len(result.log)
     stop = stop_reason(result.log, iterations)
@@ -483,7 +483,10 @@ def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge
 
 SHARED_RETRIES = 2
 """Retries 1 and 2 learn on the budget the earlier tries left, at the learner's own noise
-(as before: the shipped runs that needed them stay bit for bit what they were)."""
+(as before: the shipped runs that needed them stay bit for bit what they were), in a task
+that sets its edges' step limit (``steps_per_edge``); with DiRL's route horizons
+(``train.route_horizon``, a task that does not) every retry has a budget and a noise of its
+own (:func:`shared_retries`)."""
 RETRY_NOISE = 2.0
 """A retry k > :data:`SHARED_RETRIES` learns on a whole ``train.episodes_per_edge`` of its
 own, exploring with the learner's ``noise`` times ``RETRY_NOISE**(k - SHARED_RETRIES)``. A
@@ -491,6 +494,16 @@ try that froze (its policy's output saturated on a move the world rejects, in a 
 repeated to the end: no perturbation of the original size changes it) is seldom freed by
 a fresh stream at the same noise; at twice the noise the frozen tries of ``(reach(1, 1)
 ensuring avoid(1, 0))`` succeed (docs/benchmarks.md, "Retries that can succeed")."""
+
+
+def shared_retries(task: Any) -> int:
+    """How many retries share the first try's budget and noise: :data:`SHARED_RETRIES`, or
+    none for DiRL with each edge's horizon from its route (``train.route_horizon``): there a
+    first try that froze in a doorway is retried at once at twice the noise on a budget of
+    its own (the frozen turns of ``(reach(1, 1) ensuring avoid(1, 0))``: docs/benchmarks.md,
+    "Retries that can succeed")."""
+    cfg = task.train
+    return 0 if cfg.method == "dirl" and cfg.route_horizon else SHARED_RETRIES
 
 
 def retry_budget(b: Bound, rec: EdgeRecord) -> int:
@@ -508,7 +521,7 @@ def retry_budget(b: Bound, rec: EdgeRecord) -> int:
         return 0
     if len(rec.retries) >= cfg.edge_retries:
         return 0
-    if len(rec.retries) >= SHARED_RETRIES:  # retry 3, 4, ...: a budget of its own
+    if len(rec.retries) >= shared_retries(b.task):  # a retry with a budget of its own
         return cfg.episodes_per_edge
     left = cfg.episodes_per_edge - rec.iterations * per_iter
     if left >= 2 * per_iter:
@@ -516,36 +529,37 @@ def retry_budget(b: Bound, rec: EdgeRecord) -> int:
     return cfg.episodes_per_edge if cfg.edge_retries > SHARED_RETRIES else 0
 
 
-def own_budget(attempt: int) -> bool:
-    """Whether try ``attempt`` learns on a budget (and noise) of its own."""
-    return attempt > SHARED_RETRIES
+def own_budget(attempt: int, shared: int = SHARED_RETRIES) -> bool:
+    """Whether try ``attempt`` learns on a budget (and noise) of its own (``shared``: the
+    retries that share the first try's, :func:`shared_retries`)."""
+    return attempt > shared
 
 
-def retry_key(key: EdgeKey, attempt: int, episodes: int) -> EdgeKey:
+def retry_key(key: EdgeKey, attempt: int, episodes: int, shared: int = SHARED_RETRIES) -> EdgeKey:
     """The key of retry ``attempt`` on ``episodes``: its own record (with a budget of its
     own, its noise scale among its inputs), the first attempt's streams."""
     from dirl_cli.store import digest
 
     k = key.retry(attempt, episodes)
-    if not own_budget(attempt):
+    if not own_budget(attempt, shared):
         return k
-    inputs = {**k.inputs, "noise_scale": RETRY_NOISE ** (attempt - SHARED_RETRIES)}
+    inputs = {**k.inputs, "noise_scale": RETRY_NOISE ** (attempt - shared)}
     return EdgeKey(inputs, digest(inputs), k.stream, k.storable)
 
 
-def retry_learner(learner_cfg: Any, attempt: int) -> Any:
+def retry_learner(learner_cfg: Any, attempt: int, shared: int = SHARED_RETRIES) -> Any:
     """The learner settings of try ``attempt``: with a budget of its own, its ``noise``
-    scaled by ``RETRY_NOISE**(attempt - SHARED_RETRIES)`` (settings without one are kept)."""
+    scaled by ``RETRY_NOISE**(attempt - shared)`` (settings without one are kept)."""
     import dataclasses
 
     noise = getattr(learner_cfg, "noise", None)
     if (
-        not own_budget(attempt)
+        not own_budget(attempt, shared)
         or not isinstance(noise, float)
         or not dataclasses.is_dataclass(learner_cfg)
     ):
         return learner_cfg
-    return dataclasses.replace(learner_cfg, noise=noise * RETRY_NOISE ** (attempt - SHARED_RETRIES))
+    return dataclasses.replace(learner_cfg, noise=noise * RETRY_NOISE ** (attempt - shared))
 
 
 def episodes_per_iteration(learner_cfg: Any) -> int:

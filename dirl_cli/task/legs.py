@@ -1,7 +1,7 @@
 """DiRL's edges refined into legs where the world knows a route longer than one edge learns.
 
 With ``train.route_horizon`` on (a task that does not set ``steps_per_edge``) and a world
-that declares :class:`~dirl_cli.envs.abilities.RouteLength`, an ``Always`` edge whose route
+that declares :class:`~dirl_cli.envs.abilities.RouteLength`, an edge whose route
 from the states it starts from takes more than ``ROUTE_FIT x train.steps_per_edge`` steps
 at full speed is split into legs through the world's waypoints
 (:meth:`RouteLength.waypoints`, each leg within that many steps): each leg is an edge of
@@ -59,13 +59,13 @@ def refine(bound: Any) -> tuple[Any, dict]:
     rng = np.random.default_rng(0)
     plans, fns = [], {}
     for edge in graph.edges:
-        if not isinstance(edge.safety, Always):
-            continue
         starts = _edge_starts(bound, edge, sampling, rng)
         if starts is None or not len(starts):
             continue
         target, safe = edge_ground(bound, edge)
         need = routes.route_steps(target, safe, starts)
+        if not isinstance(edge.safety, Always):  # b1 then b2: the legs before the last keep b1
+            safe = bound.pred_fn(edge.safety.first)
         if need is None:
             continue
         need = np.asarray(need, dtype=np.float64)

@@ -13,7 +13,9 @@ episodes, env steps, steps per edge, weights sha256], and the retries of each re
 trained, unless ``--store`` names one the runs share (the same records: an edge's key
 holds everything that decides it). ``--compare`` prints, per task x seed, the two rows' success and env steps and
 whether every edge record is identical; ``--summary`` one line per task: its spec, the
-success of each seed, the mean env steps and the step limits its edges had.
+success of each seed, the mean env steps, the step limits its edges had, the edges of each
+seed's path (more than the spec's where DiRL split an edge into legs) and the retries of all
+its runs.
 """
 
 from __future__ import annotations
@@ -130,8 +132,8 @@ def summary(path: Path) -> int:
     by: dict[str, list] = {}
     for r in rows:
         by.setdefault(r["task"], []).append(r)
-    print("| task | spec | success per seed | mean env steps | edge step limits |")
-    print("|---|---|---|---|---|")
+    print("| task | spec | success per seed | mean env steps | edge step limits | path edges | retries |")
+    print("|---|---|---|---|---|---|---|")
     low = []
     for task, rs in by.items():
         p = Path(task) if Path(task).is_absolute() else ROOT / task
@@ -142,7 +144,10 @@ def summary(path: Path) -> int:
                           ("failed" if s is None else f"{s:.3f}") for r, s in zip(rs, succ, strict=True))  # fmt: skip
         steps = sum(r["total_env_steps"] for r in rs) / len(rs)
         limits = sorted({v[3] for r in rs for v in r["edges"].values() if v[3]})
-        print(f"| {p.stem} | `{spec}` | {shown} | {steps:,.0f} | {', '.join(map(str, limits))} |")
+        hops = ", ".join(str(len(r["path"]) - 1) if r.get("path") else "-" for r in rs)
+        retried = sum(n for r in rs for n in (r.get("retries") or {}).values())
+        print(f"| {p.stem} | `{spec}` | {shown} | {steps:,.0f} | {', '.join(map(str, limits))} | "
+              f"{hops} | {retried} |")  # fmt: skip
     runs = len(rows)
     good = sum(1 for r in rows if (r["success"] or 0) >= 0.9)
     print(

@@ -873,21 +873,25 @@ def test_the_manifests_store_keys_are_checked(change, message, trained_store, tm
         RunManifest.from_json(m, "manifest.json")
 
 
-def test_a_retried_edge_is_a_record_per_attempt_and_reused_whole(tmp_path):
+@pytest.mark.parametrize("steps", ["steps_per_edge: 21, ", ""])
+def test_a_retried_edge_is_a_record_per_attempt_and_reused_whole(tmp_path, steps):
     """An edge that gave up is retried (train.edge_retries): each attempt is a record of its
-    own (the first attempt's streams; the budget left, then one of its own), and a warm run
-    reuses all four."""
+    own (the first attempt's streams; the budget left, then one of its own; with route
+    horizons, ``steps`` empty, each a budget and a noise of its own), and a warm run reuses
+    them all."""
     from dirl_cli.core.errors import TrainingError
     from tests.methods.test_edge_rules import QUICK_GIVEUP, _task
 
-    task = _task(tmp_path, "reach(2, 0)", train_extra=QUICK_GIVEUP)
+    task = _task(tmp_path, "reach(2, 0)", train_extra=steps + QUICK_GIVEUP)
     store = EdgeStore(tmp_path / "store")
     for run in ("cold", "warm"):
         with contextlib.suppress(TrainingError):  # the edge may well fail: retries are checked
             train(task, tmp_path / run, store=store)
     cold, warm = (read_manifest(tmp_path / r).edges["0-1"] for r in ("cold", "warm"))
-    assert [r["attempt"] for r in cold.retries] == [0, 1, 2]  # edge_retries: 3
-    assert len(list(store.records())) == 4  # attempts 0, 1, 2, 3
+    if steps:
+        assert [r["attempt"] for r in cold.retries] == [0, 1, 2]  # edge_retries: 3
+    assert cold.retries  # the first try gave up
+    assert len(list(store.records())) == len(cold.retries) + 1  # one record per attempt
     assert run_files(tmp_path / "cold") == run_files(tmp_path / "warm")
     assert warm.store_key == cold.store_key and warm.retries == cold.retries
     assert warm.reused_env_steps == warm.env_steps == cold.env_steps  # every attempt reused

@@ -36,7 +36,7 @@ from dirl_cli.run.record import EdgeRecord
 from dirl_cli.run.tensorcheck import check_tensors
 from dirl_cli.spec.printer import to_text
 from dirl_cli.store import EdgeKey, EdgeStore, StoredEdge, key_words, make_key
-from dirl_cli.task.regions import edge_ground
+from dirl_cli.task.starts import edge_ground
 
 if TYPE_CHECKING:  # annotations only: a method module never imports the binding layer
     from dirl_cli.task.bind import Bound

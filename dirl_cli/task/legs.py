@@ -44,7 +44,7 @@ def refine(bound: Any) -> tuple[Any, dict]:
     from dirl_cli.graph.legs import split_edges
     from dirl_cli.predicates.bind import bind_atoms, check_spec
     from dirl_cli.spec.parser import parse_predicate
-    from dirl_cli.task.regions import _edge_starts, edge_ground
+    from dirl_cli.task.starts import _edge_starts, edge_ground
 
     graph, task = bound.graph, bound.task
     if not wants_legs(task):

@@ -2,6 +2,8 @@
 satisfies the spec (and its graph), on random specs, waypoints and traces; the spec's graph
 comes back from a saved split graph."""
 
+import itertools
+
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -50,7 +52,7 @@ def test_the_spec_graph_comes_back_from_a_saved_split_graph(split):
         src, dst = map(int, key.split("-"))
         chain = [src, *ws, dst]
         old = g.edge(src, dst)
-        for a, b in zip(chain, chain[1:], strict=False):
+        for a, b in itertools.pairwise(chain):
             e = refined.edge(a, b)
             last = b == dst
             want = old.safety if last or isinstance(old.safety, Always) else Always(old.safety.first)

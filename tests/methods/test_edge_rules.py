@@ -30,8 +30,9 @@ def _task(tmp_path, spec, env="rooms9", train_extra=""):
 
 
 def test_an_edge_that_gave_up_is_retried_first_on_the_budget_left_then_on_its_own(tmp_path):
+    """The rule of a task that sets its step limit (every shipped task)."""
     # (2, 0) is 2 doors up: no rollout gets there in the first 2 iterations
-    quick = "ars: {giveup_window: 1, giveup_gain: 1.0e+6, plateau_window: null}"
+    quick = "steps_per_edge: 21, ars: {giveup_window: 1, giveup_gain: 1.0e+6, plateau_window: null}"
     task = _task(tmp_path, "reach(2, 0)", train_extra=quick)
     with contextlib.suppress(TrainingError):  # whether a late retry passes is not the point:
         train(task, tmp_path / "run")  # the retries' records are what is checked
@@ -48,6 +49,32 @@ def test_an_edge_that_gave_up_is_retried_first_on_the_budget_left_then_on_its_ow
     assert rec.stop
 
 
+def test_with_route_horizons_every_retry_has_a_budget_and_a_larger_noise_of_its_own(tmp_path):
+    """DiRL where each edge's horizon comes from its route (a task that does not set
+    ``steps_per_edge``): no retry shares the first try's budget or noise."""
+    from dirl_cli.methods.edges import shared_retries
+
+    quick = "ars: {giveup_window: 1, giveup_gain: 1.0e+6, plateau_window: null}"
+    task = _task(tmp_path, "reach(2, 0)", train_extra=quick)
+    assert task.train.route_horizon and shared_retries(task) == 0
+    with contextlib.suppress(TrainingError):
+        train(task, tmp_path / "run")
+    m = read_manifest(tmp_path / "run")
+    rec = m.edges["0-1"]
+    assert [r["attempt"] for r in rec.retries] == [0, 1, 2]
+    assert all(r["stop"].startswith("gave up at iteration 2 of 50") for r in rec.retries)
+    store_inputs = json.loads((tmp_path / "run" / "manifest.json").read_text())
+    assert store_inputs["edges"]["0-1"]["store_key"] != ""
+    from dirl_cli.algos.ars import ARSConfig
+    from dirl_cli.methods.edges import RETRY_NOISE, retry_learner
+
+    cfg = ARSConfig(noise=0.05)
+    assert retry_learner(cfg, 0, 0) is cfg
+    assert [retry_learner(cfg, k, 0).noise for k in (1, 2, 3)] == [
+        0.05 * RETRY_NOISE**k for k in (1, 2, 3)
+    ]
+
+
 def test_a_later_retry_explores_with_a_larger_noise():
     from dirl_cli.algos.ars import ARSConfig
     from dirl_cli.methods.edges import RETRY_NOISE, retry_learner
@@ -62,19 +89,15 @@ def test_a_later_retry_explores_with_a_larger_noise():
 def test_a_first_try_frozen_in_a_doorway_is_saved_by_a_retry(tmp_path):
     """Seed 1 of the turn inside the avoided room: the first try's policy walks diagonally
     into the door (1, 0)-(1, 1), proposes a move the world rejects and repeats it to the end
-    (gave up), the first retry gives up too and the second spends the budget left (as
-    before, when the run failed there); the third, at twice the noise on a budget of its
-    own, reaches the target."""
+    (gave up); the first retry, at twice the noise on a budget of its own, reaches the
+    target (with the shared rule of a task that sets ``steps_per_edge`` the first two
+    retries froze too and the third was needed: docs/benchmarks.md)."""
     f = tmp_path / "t.yaml"
     f.write_text('env: rooms9\nspec: "(reach(1, 1) ensuring avoid(1, 0))"\nseed: 1\n')
     m = train(load_task(f), tmp_path / "run")
     rec = m.edges["0-1"]
-    assert [r["attempt"] for r in rec.retries] == [0, 1, 2]
-    assert [r["stop"].split(" at")[0].split(" (")[0] for r in rec.retries] == [
-        "gave up",
-        "gave up",
-        "used its budget",
-    ]
+    assert [r["attempt"] for r in rec.retries] == [0]
+    assert rec.retries[0]["stop"].startswith("gave up")
     assert rec.successes >= 495
 
 
@@ -172,7 +195,7 @@ def test_split_subgoals_are_safe_rooms_on_the_route_with_every_leg_in_reach(tmp_
     from dirl_cli.envs.rooms.reach import RoomsRoutes, box_points
     from dirl_cli.envs.rooms.sim import RoomsWorld
     from dirl_cli.methods.edges import edge_ground
-    from dirl_cli.task.bind import bind_task
+    from dirl_cli.task.bind import bind_task, task_graph
 
     b = bind_task(_task(tmp_path, "reach(0, 2) ensuring avoid(0, 1)", env="rooms16-open"))
     routes, world = RoomsRoutes(RoomsWorld(b.task.env)), RoomsWorld(b.task.env)
@@ -183,8 +206,8 @@ def test_split_subgoals_are_safe_rooms_on_the_route_with_every_leg_in_reach(tmp_
     # the 6-door way of 9 rooms, (0, 2) -> (2, 2): legs of two doors, through safe rooms
     b = bind_task(_task(tmp_path, "reach(2, 2) ensuring avoid(1, 0)"))
     routes, world = RoomsRoutes(RoomsWorld(b.task.env)), RoomsWorld(b.task.env)
-    target, safe = edge_ground(b, b.graph.edges[0])
-    start = box_points(world, (0, 2))
+    target, safe = edge_ground(b, task_graph(b.task).edges[0])  # the spec's edge (the bound
+    start = box_points(world, (0, 2))  # graph has it split into legs through these waypoints)
     way = routes.waypoints(target, safe, start, 21)
     assert way == ["reach(0, 0)", "reach(1, 1)"]
     legs = [start, box_points(world, (0, 0)), box_points(world, (1, 1))]
@@ -234,7 +257,7 @@ def test_every_learner_that_gives_up_is_retried_and_its_rule_recorded(tmp_path, 
 
     monkeypatch.setitem(LEARNERS, "quitter", quitter.ENTRY)
     task = _task(tmp_path, "reach(2, 0)", train_extra="algo: quitter, episodes_per_edge: 100, "
-                 "estimate_episodes: 10, quitter: {lockstep: 10, patience: 3}")  # fmt: skip
+                 "steps_per_edge: 21, estimate_episodes: 10, quitter: {lockstep: 10, patience: 3}")  # fmt: skip
     with contextlib.suppress(TrainingError):  # whether a late retry passes is not the point:
         train(task, tmp_path / "run")  # the retries' records are what is checked
     rec = read_manifest(tmp_path / "run").edges["0-1"]

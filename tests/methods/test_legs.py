@@ -49,7 +49,7 @@ def test_the_six_door_edge_is_split_into_legs_through_checked_waypoints(tmp_path
         # each waypoint's centre box is reachable, and the legs fit one edge's steps
         from dirl_cli.envs.abilities import RegionSampling, RouteLength, get
         from dirl_cli.envs.edge import ROUTE_FIT
-        from dirl_cli.task.regions import _edge_starts, edge_ground
+        from dirl_cli.task.starts import _edge_starts, edge_ground
 
         routes, rng = get(b, RouteLength), np.random.default_rng(0)
         for e in g.edges:
@@ -88,7 +88,7 @@ def test_every_export_backend_exports_and_verifies_the_legs(six, tmp_path, fmt):
     from dirl_cli.export import export_run
 
     _f, run_dir, _m = six
-    out, manifest = export_run(run_dir, fmt, tmp_path / fmt, verify=50)
+    _out, manifest = export_run(run_dir, fmt, tmp_path / fmt, verify=50)
     assert manifest["num_stages"] == 3 and manifest["path"] == [0, 2, 3, 1]
     assert [s["target"] for s in manifest["stages"]] == ["reach(1, 1)", "reach(2, 2)", "reach(3, 3)"]
 

@@ -84,19 +84,25 @@ def without_legs(data: dict) -> dict:
 
 def _without_legs(data: dict) -> dict:
     verts = data.get("vertices") or []
-    if not isinstance(verts, list) or not any(isinstance(v, dict) and v.get("leg_of") for v in verts):
+    if not isinstance(verts, list) or not any(
+        isinstance(v, dict) and v.get("leg_of") for v in verts
+    ):
         return data
     way = {v.get("id") for v in verts if isinstance(v, dict) and v.get("leg_of")}
     kept = [v for v in verts if v.get("id") not in way]
     region = {v.get("id"): v.get("region") for v in kept}
-    edges = [e for e in data.get("edges") or [] if e.get("src") not in way and e.get("dst") not in way]
+    edges = [
+        e for e in data.get("edges") or [] if e.get("src") not in way and e.get("dst") not in way
+    ]
     for v in verts:
         key = v.get("leg_of") if isinstance(v, dict) else None
         if not key or any(f"{e['src']}-{e['dst']}" == key for e in edges):
             continue
         src, dst = (int(x) for x in str(key).split("-"))
         ways = {w.get("id") for w in verts if isinstance(w, dict) and w.get("leg_of") == key}
-        last = next((e for e in data["edges"] if e.get("src") in ways and e.get("dst") == dst), None)
+        last = next(
+            (e for e in data["edges"] if e.get("src") in ways and e.get("dst") == dst), None
+        )
         if last is None:
             raise ValueError(f"the legs of edge {key} do not end at u{dst}")
         edges.append({"src": src, "dst": dst, "target": region.get(dst),

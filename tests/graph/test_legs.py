@@ -55,7 +55,9 @@ def test_the_spec_graph_comes_back_from_a_saved_split_graph(split):
         for a, b in itertools.pairwise(chain):
             e = refined.edge(a, b)
             last = b == dst
-            want = old.safety if last or isinstance(old.safety, Always) else Always(old.safety.first)
+            want = (
+                old.safety if last or isinstance(old.safety, Always) else Always(old.safety.first)
+            )
             assert e.safety == want
     kept = {e.key for e in g.edges} - set(ways)
     assert kept <= {e.key for e in refined.edges}  # every other edge keeps its key

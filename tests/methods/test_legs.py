@@ -90,7 +90,11 @@ def test_every_export_backend_exports_and_verifies_the_legs(six, tmp_path, fmt):
     _f, run_dir, _m = six
     _out, manifest = export_run(run_dir, fmt, tmp_path / fmt, verify=50)
     assert manifest["num_stages"] == 3 and manifest["path"] == [0, 2, 3, 1]
-    assert [s["target"] for s in manifest["stages"]] == ["reach(1, 1)", "reach(2, 2)", "reach(3, 3)"]
+    assert [s["target"] for s in manifest["stages"]] == [
+        "reach(1, 1)",
+        "reach(2, 2)",
+        "reach(3, 3)",
+    ]
 
 
 def test_resume_after_a_leg_equals_the_uninterrupted_run(six, tmp_path):

@@ -33,6 +33,7 @@ def load_graph_source(path: Path, trust_code: bool = False):
             verify_saved(path, record, bound, method(record.method))
         finally:
             bound.close()
+        graph = bound.graph  # the run's: DiRL's long edges split into legs (task/legs.py)
         if not record.complete:
             err_console.print(f"note: {path}: {ck.state_hint(path, record)}")
         if not method_entry(record.method).path and not record.edges:
@@ -43,7 +44,7 @@ def load_graph_source(path: Path, trust_code: bool = False):
                 highlight=False,
             )
         stats = {k: r.to_json() for k, r in record.edges.items()}
-        return task_graph(task), stats, record.path, record.name or path.name
+        return graph, stats, record.path, record.name or path.name
     if path.is_dir():
         raise DirlError(f"{path}: a directory without manifest.json is not a run directory")
     if path.suffix in (".yaml", ".yml"):
@@ -67,6 +68,8 @@ def rich_view(graph, stats, path) -> None:
     vt.add_column("role")
     for v in graph.vertices:
         role = "initial" if v.id == graph.initial else ("final" if v.id in graph.finals else "")
+        if v.leg_of:  # DiRL's waypoint on a long edge of the spec (task/legs.py)
+            role = "waypoint of u{} -> u{}".format(*v.leg_of.split("-"))
         vt.add_row(
             f"u{v.id}", "S (every state)" if v.id == graph.initial else to_text(v.region), role
         )

@@ -104,9 +104,24 @@ class RouteLength(Protocol):
     def waypoints(
         self, target: PredFn, safe: PredFn | None, starts: np.ndarray, steps: int
     ) -> list[str] | None:
-        """Subgoals (atoms of the spec language, in order) that split the route from
-        ``starts`` to ``target`` into legs of at most ``steps`` steps each, every subgoal
-        inside ``safe``; None when no such split is found."""
+        """Subgoals that split the route from ``starts`` to ``target`` into legs that each
+        fit ``steps`` steps; [] when the route already fits; None when no such split is found.
+
+        The contract DiRL relies on (:mod:`dirl_cli.task.legs` trains each leg as an edge of
+        its own when an edge's route exceeds ``ROUTE_FIT x train.steps_per_edge``):
+
+        * each subgoal is the text of a predicate of the world's own atoms (it parses and
+          binds with the env kind's predicate registry, as a spec's atoms do), in order;
+        * no subgoal is empty, and every state of each lies inside ``safe`` (a subgoal never
+          asks for what the edge forbids);
+        * :meth:`route_steps` from every state of ``starts`` to the first subgoal, from
+          every state of each subgoal to the next, and from the last to ``target``, is at
+          most ``ROUTE_FIT x steps`` (:data:`dirl_cli.envs.edge.ROUTE_FIT`) through ``safe``;
+        * deterministic: the same arguments give the same subgoals (a run's graph is
+          rebuilt from its task wherever it is loaded).
+
+        A trajectory that reaches the subgoals in turn inside ``safe`` and then ``target``
+        satisfies the edge, so the split never changes the spec's meaning."""
         ...
 
 

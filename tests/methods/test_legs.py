@@ -71,6 +71,8 @@ def test_legs_are_edges_of_the_run_recorded_shown_and_judged_on_the_spec(six):
     assert evaluate_run(run_dir, 300, seed=0).rate >= 0.9  # the spec's monitor, not the graph
     out = dirl("show", f)
     assert out.returncode == 0 and "is split into 3 legs through u2 `reach(1, 1)`" in out.stdout
+    out = dirl("graph", run_dir)
+    assert out.returncode == 0 and out.stdout.count("waypoint of u0 -> u1") == 2
 
 
 def test_train_output_names_the_legs(tmp_path):

@@ -132,7 +132,10 @@ def summary(path: Path) -> int:
     by: dict[str, list] = {}
     for r in rows:
         by.setdefault(r["task"], []).append(r)
-    print("| task | spec | success per seed | mean env steps | edge step limits | path edges | retries |")
+    cols = (
+        "task | spec | success per seed | mean env steps | edge step limits | path edges | retries"
+    )
+    print(f"| {cols} |")
     print("|---|---|---|---|---|---|---|")
     low = []
     for task, rs in by.items():

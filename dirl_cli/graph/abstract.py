@@ -83,13 +83,17 @@ class AbstractGraph:
                 return e
         raise KeyError(f"no edge {src} -> {dst}")
 
+    @staticmethod
+    def _vertex_json(v: Vertex) -> dict:
+        out = {"id": v.id, "region": to_text(v.region)}
+        if v.leg_of:  # a waypoint vertex (graph/legs.py)
+            out["leg_of"] = v.leg_of
+        return out
+
     def to_json(self) -> dict:
         """``{"vertices", "initial", "finals", "edges": [{"src","dst","target","safety"}]}``."""
         return {
-            "vertices": [
-                {"id": v.id, "region": to_text(v.region), **({"leg_of": v.leg_of} if v.leg_of else {})}
-                for v in self.vertices
-            ],
+            "vertices": [self._vertex_json(v) for v in self.vertices],
             "initial": self.initial,
             "finals": list(self.finals),
             "edges": [

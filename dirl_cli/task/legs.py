@@ -37,6 +37,7 @@ def refine(bound: Any) -> tuple[Any, dict]:
     """(graph, atoms): ``bound.graph`` with every edge too long for one edge split into legs
     (unchanged where none is, or :func:`wants_legs` is false), and the bound functions of
     the waypoints' atoms that the spec does not have."""
+    from dirl_cli.core.errors import DirlError
     from dirl_cli.envs.abilities import RegionSampling, RouteLength, get
     from dirl_cli.envs.edge import ROUTE_FIT
     from dirl_cli.envs.registry import predicate_registry
@@ -75,7 +76,10 @@ def refine(bound: Any) -> tuple[Any, dict]:
         way = routes.waypoints(target, safe, starts[np.isfinite(need)], steps)
         if not way:
             continue
-        preds = [parse_predicate(w) for w in way]
+        try:
+            preds = [parse_predicate(w) for w in way]
+        except DirlError:
+            continue  # not a predicate: the world broke its contract, the edge stays one
         if any(check_spec(p, registry, task.env) for p in preds):
             continue  # a waypoint the world's own predicates refuse: the edge stays one
         for p in preds:

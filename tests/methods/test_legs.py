@@ -153,3 +153,70 @@ def test_a_set_step_limit_or_another_method_keeps_the_spec_graph(tmp_path):
             assert len(b.graph.vertices) == 2 and not any(v.leg_of for v in b.graph.vertices)
         finally:
             b.close()
+
+
+class ToyRoutes:
+    """:class:`~dirl_cli.envs.abilities.RouteLength` for the toy square of
+    ``tests/envs/toy_world.py`` (nothing blocks the straight way; a step moves each
+    coordinate by at most 1): the legs' mechanism asks only for the ability."""
+
+    def __init__(self, defn):
+        from tests.envs.toy_world import ToyAbilities
+
+        self.toy = ToyAbilities(defn)
+
+    def route_steps(self, target, safe, starts):
+        pts = self.toy._grid()
+        inside = pts[np.asarray(target(pts)) > 0]
+        if not len(inside):
+            return np.full(len(starts), np.inf)
+        return np.abs(starts[:, None, :] - inside[None]).max(axis=2).min(axis=1)
+
+    def why_unreachable(self, target, safe, starts):
+        return ""
+
+    def waypoints(self, target, safe, starts, steps):
+        pts = self.toy._grid()
+        end = pts[np.asarray(target(pts)) > 0].mean(axis=0)
+        here = np.round(np.asarray(starts).mean(axis=0) * 2) / 2  # the start square's centre
+        legs = int(np.ceil(np.abs(end - here).max() / (steps - 1)))
+        return [
+            f"near({x:g}, {y:g})"
+            for x, y in (here + (end - here) * k / legs for k in range(1, legs))
+        ]
+
+
+def test_any_world_that_declares_route_length_gets_legs(tmp_path):
+    """The toy kind with :class:`ToyRoutes` and route horizons: `near(9, 9)` 8 steps from
+    the start, 3 steps an edge (legs of 2), is split into legs through its waypoints; a trajectory
+    along them satisfies the spec (the run's success, judged by the spec's monitor)."""
+    import dataclasses
+
+    from dirl_cli.envs.registry import ENV_KINDS
+    from tests.envs import toy_world
+
+    entry = dataclasses.replace(
+        toy_world.ENTRY,
+        abilities={**toy_world.ENTRY.abilities, "RouteLength": "tests.methods.test_legs:ToyRoutes"},
+    )
+    (tmp_path / "toy.yaml").write_text("kind: toy\nname: toy\nsize: 10\n")
+    f = tmp_path / "t.yaml"
+    f.write_text(
+        f"env: {tmp_path / 'toy.yaml'}\nspec: near(9, 9)\nseed: 0\n"
+        "train: {steps_per_edge: 3, route_horizon: true, episodes_per_edge: 2000}\n"
+        "eval: {episodes: 100}\n"
+    )
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(ENV_KINDS, toy_world.KIND, entry)
+        b = bind_task(load_task(f))
+        try:
+            from dirl_cli.spec.printer import to_text
+
+            ways = [to_text(v.region) for v in b.graph.vertices if v.leg_of == "0-1"]
+            assert ways == ["near(2.2, 2.2)", "near(3.9, 3.9)", "near(5.6, 5.6)", "near(7.3, 7.3)"]
+            assert len(b.graph.edges) == 5
+        finally:
+            b.close()
+        m = train(load_task(f), tmp_path / "run")
+        assert m.status == "complete" and len(m.path_edges) == 5
+        assert evaluate_run(tmp_path / "run", 100, seed=0).rate >= 0.9

@@ -74,6 +74,28 @@ class AbstractGraph:
     def target(self, e: Edge) -> Pred:
         return self.vertices[e.dst].region
 
+    def topological(self) -> list[int]:
+        """Vertex ids in topological order, the smallest id first among those ready: the ids
+        themselves in a spec's graph (:mod:`dirl_cli.graph.build` numbers them so); in a
+        graph with legs (:mod:`dirl_cli.graph.legs`, waypoints numbered after the spec's
+        vertices) each waypoint comes after its leg's source and before its successors."""
+        import heapq
+
+        indegree = {v.id: 0 for v in self.vertices}
+        for e in self.edges:
+            indegree[e.dst] += 1
+        ready = [u for u, d in indegree.items() if d == 0]
+        heapq.heapify(ready)
+        out = []
+        while ready:
+            u = heapq.heappop(ready)
+            out.append(u)
+            for e in self.outgoing(u):
+                indegree[e.dst] -= 1
+                if indegree[e.dst] == 0:
+                    heapq.heappush(ready, e.dst)
+        return out
+
     def outgoing(self, u: int) -> tuple[Edge, ...]:
         return tuple(e for e in self.edges if e.src == u)
 

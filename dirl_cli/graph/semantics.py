@@ -45,8 +45,7 @@ def graph_satisfied(graph: AbstractGraph, trace: Trace, length: int | None = Non
     reach[graph.initial][0] = True
     in_region = {v.id: holds(v.region, trace, n) for v in graph.vertices}
     safe = {e.key: _safe_matrix(e.safety, trace, n) for e in graph.edges}
-    for v in graph.vertices:  # ids are in topological order
-        u = v.id
+    for u in graph.topological():
         if not reach[u].any():
             continue
         for e in graph.outgoing(u):

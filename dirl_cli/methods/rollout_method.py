@@ -65,10 +65,10 @@ PAPER_ITERATIONS: dict[tuple[str, str], int] = {
 def longest_path(graph: AbstractGraph) -> int:
     """d: the most edges on a path from the initial vertex to a final one."""
     depth = {graph.initial: 0}
-    for v in graph.vertices:  # ids are topological
-        for e in graph.outgoing(v.id):
-            if v.id in depth:
-                depth[e.dst] = max(depth.get(e.dst, 0), depth[v.id] + 1)
+    for u in graph.topological():
+        for e in graph.outgoing(u):
+            if u in depth:
+                depth[e.dst] = max(depth.get(e.dst, 0), depth[u] + 1)
     return max(depth.get(f, 0) for f in graph.finals)
 
 

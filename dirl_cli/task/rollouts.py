@@ -29,10 +29,10 @@ def default_horizon(bound: Bound, edge_steps: dict[str, int] | None = None) -> i
     g, steps = bound.graph, bound.task.train.steps_per_edge
     edge_steps = edge_steps or {}
     depth = {g.initial: 0}
-    for v in g.vertices:  # topological ids
-        for e in g.outgoing(v.id):
+    for u in g.topological():  # a graph with legs numbers its waypoints last
+        for e in g.outgoing(u):
             n = max(steps, edge_steps.get(e.key, 0))
-            depth[e.dst] = max(depth.get(e.dst, 0), depth.get(v.id, 0) + n)
+            depth[e.dst] = max(depth.get(e.dst, 0), depth.get(u, 0) + n)
     return max(depth[f] for f in g.finals)
 
 

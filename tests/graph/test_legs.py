@@ -59,6 +59,10 @@ def test_the_spec_graph_comes_back_from_a_saved_split_graph(split):
                 old.safety if last or isinstance(old.safety, Always) else Always(old.safety.first)
             )
             assert e.safety == want
+    order = refined.topological()  # waypoints are numbered last, yet come in order
+    assert sorted(order) == [v.id for v in refined.vertices]
+    assert all(order.index(e.src) < order.index(e.dst) for e in refined.edges)
+    assert g.topological() == [v.id for v in g.vertices]  # a spec's graph: its own ids
     kept = {e.key for e in g.edges} - set(ways)
     assert kept <= {e.key for e in refined.edges}  # every other edge keeps its key
 

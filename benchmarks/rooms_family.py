@@ -4,6 +4,7 @@ rooms-kind worlds as well as the shipped ones (issue 29).
     python benchmarks/rooms_family.py --seed 0 --out OUT/family
     nice -n 10 python benchmarks/rooms_reach.py OUT/family/*.yaml --seeds 0-2 > OUT/family.jsonl
     python benchmarks/rooms_family.py --issue --out OUT/issue   # the tasks issue 29 measured
+    python benchmarks/rooms_family.py --shipped-defaults --out OUT/shipped-defaults
 
 Worlds: the shipped rooms9, rooms16-blocked and rooms16-open, and three written here:
 ``rooms25-closed`` (5 x 5, a seeded third of the doors closed, every room still connected),
@@ -209,15 +210,32 @@ def issue(out: Path, rng: random.Random) -> int:
     return 0
 
 
+def shipped_defaults(out: Path) -> int:
+    """Write the shipped rooms specs with every setting taken out (``env``, ``spec``, ``seed``)."""
+    out.mkdir(parents=True, exist_ok=True)
+    files = sorted((ROOT / "dirl_cli" / "data" / "specs").glob("rooms*/*.yaml"))
+    for f in files:
+        d = yaml.safe_load(f.read_text())
+        (out / f"{f.parent.name}-{f.name}").write_text(yaml.safe_dump(
+            {"env": d["env"], "spec": d["spec"], "seed": 0,
+             "description": f"{f.parent.name}/{f.name} at the defaults"}, sort_keys=False))  # fmt: skip
+    print(f"{len(files)} tasks in {out}")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--issue", action="store_true", help="write the tasks issue 29 measured")
+    ap.add_argument("--shipped-defaults", action="store_true",
+                    help="write the shipped rooms specs with no settings")  # fmt: skip
     args = ap.parse_args()
     rng = random.Random(args.seed)
     if args.issue:
         return issue(args.out, rng)
+    if args.shipped_defaults:
+        return shipped_defaults(args.out)
     (args.out / "envs").mkdir(parents=True, exist_ok=True)
     worlds = {}
     for name in SHIPPED:

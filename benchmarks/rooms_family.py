@@ -4,6 +4,7 @@ rooms-kind worlds as well as the shipped ones (issue 29).
     python benchmarks/rooms_family.py --seed 0 --out OUT/family
     nice -n 10 python benchmarks/rooms_reach.py OUT/family/*.yaml --seeds 0-2 > OUT/family.jsonl
     python benchmarks/rooms_family.py --issue --out OUT/issue   # the tasks issue 29 measured
+    python benchmarks/rooms_family.py --shipped-defaults --out OUT/shipped-defaults
 
 Worlds: the shipped rooms9, rooms16-blocked and rooms16-open, and three written here:
 ``rooms25-closed`` (5 x 5, a seeded third of the doors closed, every room still connected),
@@ -15,7 +16,9 @@ gets) and a ``description:`` of how it was made.
 Kinds (the target's distance in doors is counted through open doors only):
 
 * ``long``: one edge from the start room to a room 3 or 4 doors away;
-* ``long-after``: a move to a neighbour room, then one edge to a room 3 or 4 doors from it;
+* ``longer``: one edge from the start room to a room 5 to 7 doors away (DiRL splits it into
+  legs through the world's waypoints);
+* ``long-after``: a move to a neighbour room, then one edge to a room 3 to 7 doors from it;
 * ``turn``: ``(reach(T) ensuring avoid(M))`` where M is a neighbour of the start room and T
   a neighbour of M in another direction: the route turns inside the avoided room, round its
   centre box;
@@ -134,8 +137,9 @@ def _turns(lay: Layout, a):
 
 
 def tasks(world: str, env: dict, rng: random.Random) -> list[tuple[str, str]]:
-    """(kind, spec) of the tasks drawn in one world: two long edges, one long edge after a
-    move, two turns in an avoided room and one turn after a move (where the world has them)."""
+    """(kind, spec) of the tasks drawn in one world: two long edges (3-4 doors), one longer
+    edge (5-7 doors), one long edge after a move, two turns in an avoided room and one turn
+    after a move (where the world has them)."""
     lay = Layout(env)
     s = lay.start
     dist = lay.doors_from(s)
@@ -143,10 +147,13 @@ def tasks(world: str, env: dict, rng: random.Random) -> list[tuple[str, str]]:
     far = sorted(r for r, d in dist.items() if d in (3, 4))
     for t in rng.sample(far, min(2, len(far))):
         out.append(("long", _room(t)))
+    farther = sorted(r for r, d in dist.items() if 5 <= d <= 7)
+    if farther:
+        out.append(("longer", _room(rng.choice(farther))))
     firsts = sorted(lay.neighbours(s))
     rng.shuffle(firsts)
     for n in firsts:
-        far_n = sorted(r for r, d in lay.doors_from(n).items() if d in (3, 4) and r != s)
+        far_n = sorted(r for r, d in lay.doors_from(n).items() if 3 <= d <= 7 and r != s)
         if far_n:
             out.append(("long-after", f"{_room(n)}; {_room(rng.choice(far_n))}"))
             break
@@ -203,15 +210,32 @@ def issue(out: Path, rng: random.Random) -> int:
     return 0
 
 
+def shipped_defaults(out: Path) -> int:
+    """Write the shipped rooms specs with every setting taken out (``env``, ``spec``, ``seed``)."""
+    out.mkdir(parents=True, exist_ok=True)
+    files = sorted((ROOT / "dirl_cli" / "data" / "specs").glob("rooms*/*.yaml"))
+    for f in files:
+        d = yaml.safe_load(f.read_text())
+        (out / f"{f.parent.name}-{f.name}").write_text(yaml.safe_dump(
+            {"env": d["env"], "spec": d["spec"], "seed": 0,
+             "description": f"{f.parent.name}/{f.name} at the defaults"}, sort_keys=False))  # fmt: skip
+    print(f"{len(files)} tasks in {out}")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--issue", action="store_true", help="write the tasks issue 29 measured")
+    ap.add_argument("--shipped-defaults", action="store_true",
+                    help="write the shipped rooms specs with no settings")  # fmt: skip
     args = ap.parse_args()
     rng = random.Random(args.seed)
     if args.issue:
         return issue(args.out, rng)
+    if args.shipped_defaults:
+        return shipped_defaults(args.out)
     (args.out / "envs").mkdir(parents=True, exist_ok=True)
     worlds = {}
     for name in SHIPPED:

@@ -9,11 +9,13 @@
 whether ``dirl check`` refused it (``refused``: its first line), the training's status,
 the path, total env steps, the success of 1000 evaluation rollouts (``dirl eval``'s
 defaults; null when training found no path), and per trained edge [successes, estimate
-episodes, env steps, steps per edge, weights sha256]. No edge store: every edge is
+episodes, env steps, steps per edge, weights sha256], and the retries of each retried edge. No edge store: every edge is
 trained, unless ``--store`` names one the runs share (the same records: an edge's key
 holds everything that decides it). ``--compare`` prints, per task x seed, the two rows' success and env steps and
 whether every edge record is identical; ``--summary`` one line per task: its spec, the
-success of each seed, the mean env steps and the step limits its edges had.
+success of each seed, the mean env steps, the step limits its edges had, the edges of each
+seed's path (more than the spec's where DiRL split an edge into legs) and the retries of all
+its runs.
 """
 
 from __future__ import annotations
@@ -80,7 +82,8 @@ def run(task_file: Path, seed: int, store_dir: Path | None = None) -> dict:
         for k, r in m.edges.items()
     }
     row.update(status=m.status, path=m.path, total_env_steps=m.total_env_steps,
-               success=success, edges=edges)  # fmt: skip
+               success=success, edges=edges,
+               retries={k: len(r.retries) for k, r in m.edges.items() if r.retries})  # fmt: skip
     return row
 
 
@@ -129,8 +132,11 @@ def summary(path: Path) -> int:
     by: dict[str, list] = {}
     for r in rows:
         by.setdefault(r["task"], []).append(r)
-    print("| task | spec | success per seed | mean env steps | edge step limits |")
-    print("|---|---|---|---|---|")
+    cols = (
+        "task | spec | success per seed | mean env steps | edge step limits | path edges | retries"
+    )
+    print(f"| {cols} |")
+    print("|---|---|---|---|---|---|---|")
     low = []
     for task, rs in by.items():
         p = Path(task) if Path(task).is_absolute() else ROOT / task
@@ -141,7 +147,10 @@ def summary(path: Path) -> int:
                           ("failed" if s is None else f"{s:.3f}") for r, s in zip(rs, succ, strict=True))  # fmt: skip
         steps = sum(r["total_env_steps"] for r in rs) / len(rs)
         limits = sorted({v[3] for r in rs for v in r["edges"].values() if v[3]})
-        print(f"| {p.stem} | `{spec}` | {shown} | {steps:,.0f} | {', '.join(map(str, limits))} |")
+        hops = ", ".join(str(len(r["path"]) - 1) if r.get("path") else "-" for r in rs)
+        retried = sum(n for r in rs for n in (r.get("retries") or {}).values())
+        print(f"| {p.stem} | `{spec}` | {shown} | {steps:,.0f} | {', '.join(map(str, limits))} | "
+              f"{hops} | {retried} |")  # fmt: skip
     runs = len(rows)
     good = sum(1 for r in rows if (r["success"] or 0) >= 0.9)
     print(

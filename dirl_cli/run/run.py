@@ -229,7 +229,11 @@ class Run:
             task = dataclasses.replace(task, env=dataclasses.replace(task.env, name=name))
         integrity.check_task_matches(run_dir, record, task)
         worldfiles.check_unchanged(record.world_files, task.env, epath)
-        if record.graph != task_graph(task).to_json():
+        from dirl_cli.graph.legs import without_legs
+
+        if (
+            without_legs(record.graph) != task_graph(task).to_json()
+        ):  # legs: DiRL.verify checks them
             raise CheckpointError(
                 f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged"
             )

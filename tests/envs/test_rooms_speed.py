@@ -201,7 +201,7 @@ def test_constant_safety_shortcuts_give_the_plain_results(first, second):
 
 
 def test_region_starts_chunked_are_the_first_kept_draws(monkeypatch):
-    from dirl_cli.task import regions
+    from dirl_cli.task import starts
     from dirl_cli.task.bind import bind_task
 
     bound = bind_task(load_task(ROOT / "dirl_cli/data/specs/rooms16-blocked/phi5.yaml"))
@@ -210,9 +210,9 @@ def test_region_starts_chunked_are_the_first_kept_draws(monkeypatch):
     sampling = get(bound, RegionSampling)
     edges = [e for e in bound.graph.edges if e.src != bound.graph.initial]
     for edge in edges[:4]:
-        chunked = regions._edge_starts(bound, edge, sampling, np.random.default_rng(7))
-        monkeypatch.setattr(regions, "START_CHUNK", regions.REGION_DRAWS)  # all at once
-        whole = regions._edge_starts(bound, edge, sampling, np.random.default_rng(7))
+        chunked = starts._edge_starts(bound, edge, sampling, np.random.default_rng(7))
+        monkeypatch.setattr(starts, "START_CHUNK", starts.REGION_DRAWS)  # all at once
+        whole = starts._edge_starts(bound, edge, sampling, np.random.default_rng(7))
         monkeypatch.undo()
         assert _same(chunked, whole)
 

@@ -22,6 +22,7 @@ evaluated there). Success is still judged by the target alone.
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 from typing import Any
 
@@ -29,11 +30,13 @@ import numpy as np
 
 __all__ = [
     "Emptiness",
+    "MazeRoutes",
     "RouteOnWalls",
     "WorldTime",
     "emptiness",
     "reachability",
     "route",
+    "routes",
     "time_scale",
 ]
 
@@ -275,3 +278,298 @@ def route(defn: Any) -> RouteOnWalls | None:
 def reachability(defn: Any) -> RouteOnWalls | None:
     """Reachability along the free cells (None: the env file declares no walls)."""
     return RouteOnWalls(defn) if defn.walls is not None else None
+
+
+# ---- route lengths and waypoints on the walls' cells ----------------------------------
+
+PROBE_STEPS = 60
+"""Steps of each constant-action probe that measures the world's top speed and
+acceleration on the walls' plane (:func:`motion`)."""
+CLEARANCE = 0.2
+"""How far (in cells of the route) a straight leg between two waypoints keeps from every
+wall: a leg that grazes a corner closer than this turns there instead."""
+
+_MOTION: dict[str, tuple[float, float] | None] = {}
+
+
+def motion(defn: Any) -> tuple[float, float] | None:
+    """``(v, a)``: the world's top speed (distance per step on the walls' dims) and its
+    acceleration (per step, per step), measured once per process: from the world's first
+    start state, each action coordinate pushed to its bound (each action, for Discrete
+    actions) for :data:`PROBE_STEPS` steps; v is the largest step any probe made, a the
+    largest gain of step length from one step to the next. None when nothing moved or the
+    world cannot be built."""
+    from dirl_cli.envs.gymnasium_env import GymnasiumSim, _key, walls_of
+
+    key = _key(defn)
+    if key in _MOTION:
+        return _MOTION[key]
+    found = None
+    try:
+        grid = walls_of(defn)
+        sim = GymnasiumSim(defn, n=1)
+        try:
+            start = sim.initial_states(1, np.random.default_rng(0))
+            pushes = []
+            for k in range(sim.act_dim):
+                for bound in (1.0,) if sim.discrete else (sim.act_high[k], sim.act_low[k]):
+                    a = np.zeros((1, sim.act_dim))
+                    a[0, k] = bound
+                    pushes.append(a)
+            v = acc = 0.0
+            for a in pushes:
+                pos = [sim.reset(start)[0, list(grid.dims)]]
+                for _ in range(PROBE_STEPS):
+                    pos.append(sim.step(a)[0, list(grid.dims)])
+                    if sim.ended[0]:
+                        break
+                steps = np.linalg.norm(np.diff(np.asarray(pos), axis=0), axis=1)
+                if len(steps):
+                    v = max(v, float(steps.max()))
+                if len(steps) > 1:
+                    acc = max(acc, float(np.diff(steps).max()))
+            if v > 0.0 and acc > 0.0:
+                found = (v, acc)
+        finally:
+            sim.close()
+    except Exception:  # a world that cannot be probed states no route length
+        found = None
+    _MOTION[key] = found
+    return found
+
+
+def leg_steps(length: float, v: float, a: float) -> float:
+    """Steps of a straight leg of ``length`` from rest to rest at top speed ``v`` and
+    acceleration ``a``: accelerating, cruising, braking (``2 sqrt(L / a)`` when too short
+    to reach ``v``)."""
+    if length <= 0.0:
+        return 0.0
+    if length <= v * v / a:
+        return 2.0 * math.sqrt(length / a)
+    return length / v + v / a
+
+
+class MazeRoutes(RouteOnWalls):
+    """:class:`~dirl_cli.envs.abilities.RouteLength` and
+    :class:`~dirl_cli.envs.abilities.EdgeAdvice` on a world's walls, besides reachability.
+
+    The route from a start state is the shortest chain of free (and safe) cells of the
+    walls' grid to a cell that holds a point of the target (:func:`~dirl_cli.envs.gym_walls.cell_route`).
+    Its legs are straight runs between cell centres: from the start, the farthest centre
+    along the route whose segment keeps :data:`CLEARANCE` of a cell from every wall (and
+    whose leg fits the steps asked for), and so on to the target's cell. A leg's steps are
+    :func:`leg_steps` at the world's measured top speed and acceleration (:func:`motion`):
+    the ball stops at each turn. Waypoints are the atoms the env file declares as balls
+    centred on the walls' two dims (``at(cx, cy)``), at the centres where legs meet."""
+
+    def __init__(self, defn: Any):
+        super().__init__(defn)
+        self.side = float(min(np.diff(self.grid.xs).min(), np.diff(self.grid.ys).min()))
+
+    # the cells
+    def _cells(self, target: Any, safe: Any) -> tuple[np.ndarray, np.ndarray] | None:
+        """(goal cells, usable cells), bool over the grid; None when no free point of the
+        raster holds the target."""
+        from dirl_cli.envs.gym_walls import cell_of
+
+        g = self.grid
+        shape = (len(g.xs) - 1, len(g.ys) - 1)
+        o = self._obs(self.pts)
+        t = np.asarray(target(o), dtype=np.float64).reshape(-1) >= 0
+        free = self.free.reshape(-1)
+        i, j = cell_of(g, self.pts)
+        goal = np.zeros(shape, dtype=bool)
+        goal[i[t & free], j[t & free]] = True
+        goal &= ~g.blocked
+        if not goal.any():
+            return None
+        usable = ~g.blocked
+        if safe is not None:
+            cx = 0.5 * (g.xs[1:] + g.xs[:-1])
+            cy = 0.5 * (g.ys[1:] + g.ys[:-1])
+            c = np.stack(np.meshgrid(cx, cy, indexing="ij"), axis=-1).reshape(-1, 2)
+            usable &= np.asarray(safe(self._obs(c)), dtype=np.float64).reshape(shape) > 0
+        return goal, usable | goal
+
+    def _positions(self, starts: np.ndarray) -> np.ndarray | None:
+        s = np.asarray(starts, dtype=np.float64)
+        s = s.reshape(len(s), -1) if s.ndim != 2 else s
+        if s.shape[1] != self.obs_dim:
+            if s.shape[1] < self.obs_dim or not self.rows_end_with_obs:
+                return None
+            s = s[:, -self.obs_dim :]
+        return s[:, list(self.grid.dims)]
+
+    def _legs(
+        self, p0: np.ndarray, route: list[tuple[int, int]], steps: float, vel: tuple[float, float]
+    ) -> list[tuple[float, float]]:
+        """The points where the legs from ``p0`` along ``route`` end (the last: the target's
+        cell centre)."""
+        from dirl_cli.envs.gym_walls import cell_centre, segment_clear
+
+        centres = [cell_centre(self.grid, i, j) for i, j in route]
+        v, a = vel
+        clear = CLEARANCE * self.side
+        out: list[tuple[float, float]] = []
+        cur, k = tuple(float(x) for x in p0), 0
+        while k < len(centres) - 1 or not out:
+            pick = k + 1 if k + 1 < len(centres) else k
+            for m in range(len(centres) - 1, k, -1):
+                far = centres[m]
+                length = math.dist(cur, far)
+                if leg_steps(length, v, a) > steps:
+                    continue
+                if (not out and m == k + 1) or segment_clear(self.grid, cur, far, clear):
+                    pick = m
+                    break
+            out.append(centres[pick])
+            cur, k = centres[pick], pick
+            if k >= len(centres) - 1:
+                break
+        return out
+
+    def _routes(self, target: Any, safe: Any, starts: np.ndarray):
+        """Per start: (its position, its cell route or None); None when the world cannot
+        tell."""
+        from dirl_cli.envs.gym_walls import cell_of, cell_route
+
+        cells = self._cells(target, safe)
+        pos = self._positions(starts)
+        if cells is None or pos is None:
+            return None
+        goal, usable = cells
+        i, j = cell_of(self.grid, pos)
+        memo: dict[tuple[int, int], Any] = {}
+        out = []
+        for p, a, b in zip(pos, i, j, strict=True):
+            c = (int(a), int(b))
+            if c not in memo:
+                memo[c] = None if self.grid.blocked[c] else cell_route(self.grid, c, goal, usable)
+            out.append((p, memo[c]))
+        return out
+
+    # RouteLength
+    def route_steps(self, target: Any, safe: Any, starts: np.ndarray) -> np.ndarray | None:
+        vel = motion(self.defn)
+        found = self._routes(target, safe, starts)
+        if vel is None or found is None:
+            return None
+        out = np.full(len(found), np.inf)
+        for n, (p, route) in enumerate(found):
+            if route is None:
+                continue
+            pts = [tuple(p), *self._legs(p, route, math.inf, vel)]
+            out[n] = sum(leg_steps(math.dist(a, b), *vel) for a, b in itertools.pairwise(pts))
+        return out
+
+    def why_unreachable(self, target: Any, safe: Any, starts: np.ndarray) -> str:
+        found = self._routes(target, safe, starts)
+        if found is None or any(r is not None for _, r in found):
+            return ""
+        fence = " and its safe set" if safe is not None else ""
+        return (
+            "no chain of free cells of the walls (`walls:` in the env file)" + fence
+            + " joins the start states to the target"
+        )  # fmt: skip
+
+    def waypoints(self, target: Any, safe: Any, starts: np.ndarray, steps: int) -> list[str] | None:
+        vel = motion(self.defn)
+        atom = waypoint_atom(self.defn, self.grid.dims)
+        found = self._routes(target, safe, starts)
+        if vel is None or atom is None or found is None:
+            return None
+        routes = [(p, r) for p, r in found if r is not None]
+        if not routes:
+            return None
+        p = np.mean([q for q, _ in routes], axis=0)  # the start states' mean position
+        route = min((r for _, r in routes), key=len)
+        legs = self._legs(p, route, float(steps), vel)
+        return [atom(c) for c in legs[:-1]]
+
+    # EdgeAdvice
+    def closest(self, best: float, where: np.ndarray, finals: np.ndarray) -> str:
+        a, b = self.grid.dims
+        names = self._names()
+        return (
+            f"reached a target value of {best:.3g} at best (positive inside the region), at "
+            f"{names[a]} = {float(where[a]):.2f}, {names[b]} = {float(where[b]):.2f}"
+        )
+
+    def _names(self) -> list[str]:
+        from dirl_cli.envs.gymnasium_env import observation_names
+
+        return list(observation_names(self.defn))
+
+    def advice(self, bound: Any, edge: Any, starts: np.ndarray) -> list[str]:
+        from dirl_cli.spec.printer import to_text
+        from dirl_cli.task.regions import edge_ground
+
+        target, safe = edge_ground(bound, edge)
+        cfg = bound.task.train
+        steps = self.route_steps(target, safe, starts)
+        if steps is None:
+            return []
+        finite = steps[np.isfinite(steps)]
+        if not len(finite):
+            return [f"  unreachable: {self.why_unreachable(target, safe, starts)}; change the spec"]
+        need = float(finite.max())
+        lines = [
+            f"  reachable: its route along the maze's free cells takes ~{need:.0f} steps, "
+            f"stopping at each turn (the edge's step limit: {cfg.steps_per_edge})"
+        ]
+        way = self.waypoints(target, safe, starts, cfg.steps_per_edge)
+        if way:
+            text = to_text(bound.graph.target(edge))
+            lines.append(
+                "  try: split the edge at the route's turns, each leg a straight run checked "
+                f"on the walls: `{'; '.join([*way, text])}`"
+            )
+        elif waypoint_atom(self.defn, self.grid.dims) is None:
+            lines.append(
+                "  no atom of the env file is a ball centred on the walls' dims (e.g. `at: "
+                "{params: [cx, cy], ball: {dims: [x, y], center: [cx, cy], radius: 0.4}}`), so "
+                "no waypoint can be named"
+            )
+        return lines
+
+
+def waypoint_atom(defn: Any, dims: tuple[int, int]) -> Any:
+    """A function ``(cx, cy) -> "name(cx, cy)"`` for the env file's first atom that is a
+    ball centred at its two parameters on the walls' ``dims``; None when it has none."""
+    from dirl_cli.envs.gymnasium_env import observation_names
+
+    names = list(observation_names(defn))
+    for name, body in (defn.atoms or {}).items():
+        if not isinstance(body, dict) or not isinstance(body.get("ball"), dict):
+            continue
+        params = body.get("params") or []
+        ball = body["ball"]
+        bd, centre = ball.get("dims"), ball.get("center")
+        if not (isinstance(bd, list) and isinstance(centre, list) and len(bd) == len(centre) == 2):
+            continue
+        if len(params) != 2 or sorted(map(str, centre)) != sorted(map(str, params)):
+            continue
+        at = [names.index(d) if isinstance(d, str) and d in names else d for d in bd]
+        if sorted(at) != sorted(dims):
+            continue
+        order = [params.index(str(c)) for c in centre]  # centre slot -> parameter
+
+        def text(c: tuple[float, float], _n=name, _at=at, _o=order) -> str:
+            value = {d: c[k] for k, d in enumerate(dims)}
+            args = [0.0, 0.0]
+            for slot, dim in enumerate(_at):
+                args[_o[slot]] = value[dim]
+            return f"{_n}({_num(args[0])}, {_num(args[1])})"
+
+        return text
+    return None
+
+
+def _num(x: float) -> str:
+    r = round(x, 3)
+    return str(int(r)) if r == int(r) else f"{r:g}"
+
+
+def routes(defn: Any) -> MazeRoutes | None:
+    """Route lengths, waypoints and failure advice on the walls (None: no walls)."""
+    return MazeRoutes(defn) if defn.walls is not None else None

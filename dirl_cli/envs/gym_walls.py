@@ -32,7 +32,16 @@ import numpy as np
 
 from dirl_cli.core.errors import KeyProblem, did_you_mean
 
-__all__ = ["WallGrid", "WallsProblem", "check_walls_yaml", "wall_grid"]
+__all__ = [
+    "WallGrid",
+    "WallsProblem",
+    "cell_centre",
+    "cell_of",
+    "cell_route",
+    "check_walls_yaml",
+    "segment_clear",
+    "wall_grid",
+]
 
 KEYS = ("dims", "maze", "cell", "boxes", "extent", "route")
 MAX_CELLS = 250_000
@@ -265,3 +274,86 @@ def wall_grid(
     for (bx0, by0), (bx1, by1) in blocked_boxes:
         blocked |= ((cx >= bx0) & (cx <= bx1))[:, None] & ((cy >= by0) & (cy <= by1))[None, :]
     return WallGrid(dims, xs_a, ys_a, blocked, "maze" if maze is not None else "boxes")
+
+
+# ---- routes along the free cells -------------------------------------------------------
+
+_MOVES = ((1, 0), (-1, 0), (0, 1), (0, -1))
+
+
+def cell_of(grid: WallGrid, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The cell ``(i, j)`` of each point ``(n, 2)`` (clipped to the grid)."""
+    pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+    i = np.clip(np.searchsorted(grid.xs, pts[:, 0], side="right") - 1, 0, len(grid.xs) - 2)
+    j = np.clip(np.searchsorted(grid.ys, pts[:, 1], side="right") - 1, 0, len(grid.ys) - 2)
+    return i, j
+
+
+def cell_centre(grid: WallGrid, i: int, j: int) -> tuple[float, float]:
+    return (
+        0.5 * float(grid.xs[i] + grid.xs[i + 1]),
+        0.5 * float(grid.ys[j] + grid.ys[j + 1]),
+    )
+
+
+def cell_route(
+    grid: WallGrid, start: tuple[int, int], goal: np.ndarray, usable: np.ndarray
+) -> list[tuple[int, int]] | None:
+    """The shortest route of cells from ``start`` to a cell of ``goal`` (bool, the grid's
+    shape) through ``usable`` cells, each step to a cell sharing a side; of routes of the
+    same length (between cell centres) the one with the fewest turns. ``[start]`` when the
+    start cell is a goal; None when no route exists."""
+    import heapq
+
+    if goal[start]:
+        return [start]
+    n0, n1 = usable.shape
+    best: dict[tuple[int, int, int], tuple[float, int]] = {}
+    prev: dict[tuple[int, int, int], tuple[int, int, int] | None] = {}
+    heap: list[tuple[float, int, int, int, int]] = []
+    for d in range(4):
+        key = (start[0], start[1], d)
+        best[key], prev[key] = (0.0, 0), None
+        heap.append((0.0, 0, start[0], start[1], d))
+    heapq.heapify(heap)
+    while heap:
+        dist, turns, i, j, d = heapq.heappop(heap)
+        if best.get((i, j, d), (math.inf, 0)) < (dist, turns):
+            continue
+        if goal[i, j]:
+            out, key = [], (i, j, d)
+            while key is not None:
+                out.append((key[0], key[1]))
+                key = prev[key]
+            route = [out[-1]]
+            for c in reversed(out[:-1]):
+                if c != route[-1]:
+                    route.append(c)
+            return route
+        ci = cell_centre(grid, i, j)
+        for nd, (di, dj) in enumerate(_MOVES):
+            a, b = i + di, j + dj
+            if not (0 <= a < n0 and 0 <= b < n1) or not usable[a, b] or grid.blocked[a, b]:
+                continue
+            cn = cell_centre(grid, a, b)
+            step = abs(cn[0] - ci[0]) + abs(cn[1] - ci[1])
+            cost = (dist + step, turns + (1 if (i, j) != start and nd != d else 0))
+            key = (a, b, nd)
+            if cost < best.get(key, (math.inf, 0)):
+                best[key], prev[key] = cost, (i, j, d)
+                heapq.heappush(heap, (*cost, a, b, nd))
+    return None
+
+
+def segment_clear(grid: WallGrid, p: Sequence[float], q: Sequence[float], clearance: float) -> bool:
+    """Whether every point of the segment ``p``-``q`` is at least ``clearance`` (on each axis
+    and diagonal) from a wall or the world's edge: sampled every ``clearance / 2``."""
+    p, q = np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64)
+    n = max(2, math.ceil(float(np.linalg.norm(q - p)) / max(clearance / 2, 1e-9)) + 1)
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    line = p + t * (q - p)
+    c, r = clearance, clearance / math.sqrt(2.0)
+    offsets = np.array(
+        [[0, 0], [c, 0], [-c, 0], [0, c], [0, -c], [r, r], [r, -r], [-r, r], [-r, -r]]
+    )
+    return bool(grid.is_free((line[:, None, :] + offsets[None, :, :]).reshape(-1, 2)).all())

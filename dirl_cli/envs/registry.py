@@ -108,8 +108,14 @@ ENV_KINDS: dict[str, EnvKind] = {
         libraries=SIMULATOR_LIBRARIES,
         # ARS step 1.0, as for the rooms worlds: measured on Acrobot (0.924 at 0.3 in 4.7 M
         # env steps, 0.999 at 1.0 in 0.47 M) and PointMaze U (docs/benchmarks.md, issue 27);
-        # steps_per_edge: the world's own time scale (TimeScale); the rest TrainConfig's
-        learners={"ars": {"step_size": 1.0}},
+        # steps_per_edge: the world's own time scale (TimeScale); the rest TrainConfig's.
+        # plateau_floor 0.95: the plateau rule stops no edge whose training success is
+        # below 0.95 while budget is left (at ARS's 0.5 it stopped PointMaze and Acrobot
+        # edges at 0.93-0.94 with 119-200 iterations left: docs/benchmarks.md, issue 27)
+        # route_horizon: a world with walls knows its routes (RouteLength): an edge whose
+        # route needs more steps than steps_per_edge gets them
+        train={"route_horizon": True},
+        learners={"ars": {"step_size": 1.0, "plateau_floor": 0.95}},
         abilities={
             "WorldPicture": "dirl_cli.plots.world:GymnasiumPicture",
             "RegionEmptiness": "dirl_cli.envs.gym_abilities:emptiness",
@@ -117,6 +123,8 @@ ENV_KINDS: dict[str, EnvKind] = {
             "TimeScale": "dirl_cli.envs.gym_abilities:time_scale",
             "RouteShaping": "dirl_cli.envs.gym_abilities:route",
             "Reachability": "dirl_cli.envs.gym_abilities:reachability",
+            "RouteLength": "dirl_cli.envs.gym_abilities:routes",
+            "EdgeAdvice": "dirl_cli.envs.gym_abilities:routes",
         },
     ),
 }  # fmt: skip

@@ -256,7 +256,8 @@ def _with_time_scale(data: dict, env: EnvDef) -> tuple[dict, str]:
         return data, ""
     steps = int(scale.steps_per_edge())
     out = dict(data)
-    out["train"] = {**(train or {}), "steps_per_edge": steps}
+    kept = {k: kind.train[k] for k in ("route_horizon",) if k in kind.train}  # a default's steps
+    out["train"] = {**kept, **(train or {}), "steps_per_edge": steps}
     return out, f"train.steps_per_edge: {steps}, the world's time scale ({scale.describe()})"
 
 

@@ -438,3 +438,123 @@ def test_the_maze_walls_are_in_the_picture(tmp_path, capsys):
     task = write(tmp_path, "ok.yaml", "env: maze\nspec: at(2.5, -2.5)\n")
     code, out = cli(capsys, "show", task, "--plot", tmp_path / "maze.png")
     assert code == 0 and (tmp_path / "maze.png").stat().st_size > 0, out
+
+
+ZIG = """\
+kind: gymnasium
+env_id: dirl_cli.examples.pointmass:PointMassEnv
+kwargs: {start: [-2.0, 2.0], start_spread: 0.3}
+observation:
+  - {names: [x, y, vx, vy]}
+atoms:
+  at: {params: [cx, cy], ball: {dims: [x, y], center: [cx, cy], radius: 0.5}}
+  box_at: {params: [a, b], box: {dims: [x, y], low: [a, b], high: [3, 3]}}
+walls:
+  dims: [x, y]
+  cell: 2
+  maze: [[1, 1, 1, 1, 1], [1, 0, 0, 0, 1], [1, 1, 1, 0, 1], [1, 0, 0, 0, 1], [1, 1, 1, 1, 1]]
+"""
+"""A zig-zag corridor of cells of side 2 on the point mass's plane: from the top-left cell
+(-2, 2) right to (2, 2), down to (2, -2), left to (-2, -2)."""
+
+
+def _bound_zig(tmp_path, spec: str, env: str = ZIG):
+    from dirl_cli.task.bind import bind_task
+    from dirl_cli.task.config import load_task
+    from dirl_cli.task.regions import edge_ground
+
+    write(tmp_path, "envs/zig.yaml", env)
+    bound = bind_task(load_task(write(tmp_path, "t.yaml", f"env: zig\nspec: {spec}\n")))
+    edge = bound.graph.edges[0]
+    starts = bound.sim.initial_states(8, np.random.default_rng(0))
+    return bound, edge, starts, *edge_ground(bound, edge)
+
+
+def test_route_length_and_waypoints_along_the_walls(tmp_path):
+    from dirl_cli.envs import abilities as ab
+    from dirl_cli.envs.gym_abilities import leg_steps, motion
+
+    bound, edge, starts, target, safe = _bound_zig(tmp_path, "at(-2, -2)")
+    routes = ab.get(bound, ab.RouteLength)
+    assert isinstance(routes, ab.RouteLength) and isinstance(routes, ab.EdgeAdvice)
+    v, a = motion(bound.task.env)
+    assert v == pytest.approx(1.0, abs=0.01) and a == pytest.approx(0.25)  # 0.5 v + 0.5 a
+    steps = routes.route_steps(target, safe, starts)
+    # three straight legs of 4 (stopping at both turns), each 4 / v + v / a steps
+    assert steps == pytest.approx(np.full(8, 3 * leg_steps(4.0, v, a)), abs=1.5)
+    assert routes.why_unreachable(target, safe, starts) == ""
+    assert routes.waypoints(target, safe, starts, 200) == ["at(2, 2)", "at(2, -2)"]
+    # legs of at most 6 steps: every cell centre on the way is a waypoint
+    assert routes.waypoints(target, safe, starts, 6) == [
+        "at(0, 2)", "at(2, 2)", "at(2, 0)", "at(2, -2)", "at(0, -2)"
+    ]  # fmt: skip
+    lines = routes.advice(bound, edge, starts)
+    assert "stopping at each turn" in lines[0]
+    assert "`at(2, 2); at(2, -2); at(-2, -2)`" in lines[1], lines
+
+
+def test_a_cell_no_route_reaches_is_named(tmp_path):
+    from dirl_cli.envs import abilities as ab
+
+    shut = ZIG.replace("[1, 0, 0, 0, 1], [1, 1, 1, 1, 1]]", "[1, 0, 1, 0, 1], [1, 1, 1, 1, 1]]")
+    bound, edge, starts, target, safe = _bound_zig(tmp_path, "at(-2, -2)", shut)
+    routes = ab.get(bound, ab.RouteLength)
+    assert np.isinf(routes.route_steps(target, safe, starts)).all()
+    assert "no chain of free cells" in routes.why_unreachable(target, safe, starts)
+    assert routes.waypoints(target, safe, starts, 200) is None
+    assert routes.advice(bound, edge, starts)[0].startswith("  unreachable: no chain")
+
+
+def test_without_a_ball_atom_no_waypoint_is_named(tmp_path):
+    from dirl_cli.envs import abilities as ab
+
+    boxes_only = ZIG.replace(
+        "  at: {params: [cx, cy], ball: {dims: [x, y], center: [cx, cy], radius: 0.5}}\n", ""
+    )
+    bound, edge, starts, target, safe = _bound_zig(tmp_path, "box_at(1, -3)", boxes_only)
+    routes = ab.get(bound, ab.RouteLength)
+    assert np.isfinite(routes.route_steps(target, safe, starts)).all()
+    assert routes.waypoints(target, safe, starts, 200) is None
+    assert any("no atom of the env file is a ball" in x for x in routes.advice(bound, edge, starts))
+
+
+@needs_robotics
+def test_the_medium_mazes_waypoints_are_its_turns(tmp_path):
+    """From the top-left cell to the bottom-right one of PointMaze Medium: the waypoints
+    are the four turns issue 27 wrote by hand, the route longer than the world's 200."""
+    from dirl_cli.envs import abilities as ab
+    from dirl_cli.task.bind import bind_task
+    from dirl_cli.task.config import load_task
+    from dirl_cli.task.regions import edge_ground
+
+    write(tmp_path, "envs/maze.yaml", MAZE + "reset_options: {reset_cell: [1, 1]}\n")
+    task = load_task(write(tmp_path, "t.yaml", "env: maze\nspec: at(2.5, -2.5)\n"))
+    bound = bind_task(task)
+    edge = bound.graph.edges[0]
+    target, safe = edge_ground(bound, edge)
+    starts = bound.sim.initial_states(8, np.random.default_rng(0))
+    routes = ab.get(bound, ab.RouteLength)
+    steps = routes.route_steps(target, safe, starts)
+    assert (steps > 1.1 * task.train.steps_per_edge).all()
+    way = routes.waypoints(target, safe, starts, task.train.steps_per_edge)
+    assert way == ["at(-1.5, 0.5)", "at(0.5, 0.5)", "at(0.5, -0.5)", "at(2.5, -0.5)"]
+
+
+def test_the_gymnasium_kinds_defaults_keep_edges_training_below_the_floor(tmp_path):
+    """A task that sets nothing: ARS's plateau rule stops no edge below 0.95 training
+    success, and a world with walls sets long edges' horizons from their routes; a task
+    that sets its steps keeps them on every edge."""
+    from dirl_cli.task.config import load_task
+
+    write(tmp_path, "envs/cartpole.yaml", CARTPOLE)
+    bare = load_task(write(tmp_path, "bare.yaml", "env: cartpole\nspec: right_of(0.5)\n"))
+    assert bare.learner.plateau_floor == 0.95 and bare.learner.step_size == 1.0
+    assert bare.train.route_horizon is True
+    own = load_task(
+        write(
+            tmp_path,
+            "own.yaml",
+            "env: cartpole\nspec: right_of(0.5)\ntrain: {steps_per_edge: 30, ars: {plateau_floor: 0.5}}\n",
+        )
+    )
+    assert own.learner.plateau_floor == 0.5 and own.train.route_horizon is False

@@ -24,6 +24,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
+import warnings
 from typing import Any
 
 import numpy as np
@@ -299,43 +300,49 @@ def motion(defn: Any) -> tuple[float, float] | None:
     actions) for :data:`PROBE_STEPS` steps; v is the largest step any probe made, a the
     largest gain of step length from one step to the next. None when nothing moved or the
     world cannot be built."""
-    from dirl_cli.envs.gymnasium_env import GymnasiumSim, _key, walls_of
+    from dirl_cli.envs.gymnasium_env import _key
 
     key = _key(defn)
     if key in _MOTION:
         return _MOTION[key]
-    found = None
     try:
-        grid = walls_of(defn)
-        sim = GymnasiumSim(defn, n=1)
-        try:
-            start = sim.initial_states(1, np.random.default_rng(0))
-            pushes = []
-            for k in range(sim.act_dim):
-                for bound in (1.0,) if sim.discrete else (sim.act_high[k], sim.act_low[k]):
-                    a = np.zeros((1, sim.act_dim))
-                    a[0, k] = bound
-                    pushes.append(a)
-            v = acc = 0.0
-            for a in pushes:
-                pos = [sim.reset(start)[0, list(grid.dims)]]
-                for _ in range(PROBE_STEPS):
-                    pos.append(sim.step(a)[0, list(grid.dims)])
-                    if sim.ended[0]:
-                        break
-                steps = np.linalg.norm(np.diff(np.asarray(pos), axis=0), axis=1)
-                if len(steps):
-                    v = max(v, float(steps.max()))
-                if len(steps) > 1:
-                    acc = max(acc, float(np.diff(steps).max()))
-            if v > 0.0 and acc > 0.0:
-                found = (v, acc)
-        finally:
-            sim.close()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # an env's notices about steps after its end
+            found = _probe(defn)
     except Exception:  # a world that cannot be probed states no route length
         found = None
     _MOTION[key] = found
     return found
+
+
+def _probe(defn: Any) -> tuple[float, float] | None:
+    from dirl_cli.envs.gymnasium_env import GymnasiumSim, walls_of
+
+    dims = list(walls_of(defn).dims)
+    sim = GymnasiumSim(defn, n=1)
+    try:
+        start = sim.initial_states(1, np.random.default_rng(0))
+        pushes = []
+        for k in range(sim.act_dim):
+            for bound in (1.0,) if sim.discrete else (sim.act_high[k], sim.act_low[k]):
+                a = np.zeros((1, sim.act_dim))
+                a[0, k] = bound
+                pushes.append(a)
+        v = acc = 0.0
+        for a in pushes:
+            pos = [sim.reset(start)[0, dims]]
+            for _ in range(PROBE_STEPS):
+                pos.append(sim.step(a)[0, dims])
+                if sim.ended[0]:
+                    break
+            steps = np.linalg.norm(np.diff(np.asarray(pos), axis=0), axis=1)
+            if len(steps):
+                v = max(v, float(steps.max()))
+            if len(steps) > 1:
+                acc = max(acc, float(np.diff(steps).max()))
+        return (v, acc) if v > 0.0 and acc > 0.0 else None
+    finally:
+        sim.close()
 
 
 def leg_steps(length: float, v: float, a: float) -> float:
@@ -466,11 +473,12 @@ class MazeRoutes(RouteOnWalls):
         found = self._routes(target, safe, starts)
         if found is None or any(r is not None for _, r in found):
             return ""
-        fence = " and its safe set" if safe is not None else ""
-        return (
-            "no chain of free cells of the walls (`walls:` in the env file)" + fence
-            + " joins the start states to the target"
-        )  # fmt: skip
+        walls = "the walls (`walls:` in the env file)"
+        if safe is not None:
+            free = self._routes(target, None, starts)
+            if free is not None and any(r is not None for _, r in free):
+                return f"its safe set cuts every chain of free cells of {walls} to the target"
+        return f"no chain of free cells of {walls} joins the start states to the target"
 
     def waypoints(self, target: Any, safe: Any, starts: np.ndarray, steps: int) -> list[str] | None:
         vel = motion(self.defn)

@@ -228,12 +228,11 @@ def test_walls_as_boxes(tmp_path, capsys):
     inside = write(tmp_path, "in.yaml", "env: cartpole\nspec: right_of(1.2) & !right_of(1.8)\n")
     code, out = cli(capsys, "check", inside)
     assert code == 1 and "inside the declared walls" in out, out
-    assert (
-        cli(capsys, "check", write(tmp_path, "past.yaml", "env: cartpole\nspec: right_of(2.2)\n"))[
-            0
-        ]
-        == 0
-    )
+    # the wall spans every angle the observation bounds allow: past it no free cell leads
+    code, out = cli(capsys, "check", write(tmp_path, "past.yaml", "env: cartpole\nspec: right_of(2.2)\n"))
+    assert code == 1 and "no chain of free cells of the walls" in out, out
+    ok = write(tmp_path, "near.yaml", "env: cartpole\nspec: right_of(0.5)\n")
+    assert cli(capsys, "check", ok)[0] == 0
 
 
 @pytest.mark.parametrize(

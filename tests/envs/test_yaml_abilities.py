@@ -229,7 +229,9 @@ def test_walls_as_boxes(tmp_path, capsys):
     code, out = cli(capsys, "check", inside)
     assert code == 1 and "inside the declared walls" in out, out
     # the wall spans every angle the observation bounds allow: past it no free cell leads
-    code, out = cli(capsys, "check", write(tmp_path, "past.yaml", "env: cartpole\nspec: right_of(2.2)\n"))
+    code, out = cli(
+        capsys, "check", write(tmp_path, "past.yaml", "env: cartpole\nspec: right_of(2.2)\n")
+    )
     assert code == 1 and "no chain of free cells of the walls" in out, out
     ok = write(tmp_path, "near.yaml", "env: cartpole\nspec: right_of(0.5)\n")
     assert cli(capsys, "check", ok)[0] == 0

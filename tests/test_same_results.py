@@ -42,13 +42,15 @@ PINNED = {
         },
     ),
     # re-pinned at issue 27: the gymnasium kind's ARS step size is 1.0 (was 0.3), measured
-    # on Acrobot and PointMaze (docs/benchmarks.md, "Gymnasium worlds in YAML")
+    # on Acrobot and PointMaze (docs/benchmarks.md, "Gymnasium worlds in YAML"); and again
+    # when the kind's plateau_floor became 0.95 and the task lost its `train:` section
+    # (steps_per_edge 21, the default, was 15)
     ("specs/pointmass/two-goals.yaml", 3000): (
         [0, 1, 3],
         {
-            "0-1": [500, 500, 18167, 15860, 2307],
-            "0-2": [412, 500, 34284, 31236, 3048],
-            "1-3": [500, 500, 11894, 9064, 2830],
+            "0-1": [500, 500, 17817, 15241, 2576],
+            "0-2": [484, 500, 34888, 32441, 2447],
+            "1-3": [498, 500, 37817, 35783, 2034],
         },
     ),
 }

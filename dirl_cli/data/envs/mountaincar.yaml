@@ -19,7 +19,3 @@ atoms:
     doc: the car is left of x = p
     halfspace: {dims: [x], normal: [-1], offset: -p}
 plot: {x: x, y: v}
-train:
-  steps_per_edge: 200
-  episodes_per_edge: 6000
-  estimate_episodes: 500

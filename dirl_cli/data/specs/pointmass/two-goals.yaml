@@ -5,11 +5,6 @@ spec: ((near(3, 0) or near(0, -3)) ensuring pit_free); near(3, 3)
 predicates:
   pit_free: away(1.5, 1.5, 1)    # a disc of radius 1 between the start and the corner
 description: "Reach (3, 0) or (0, -3) avoiding the pit, then (3, 3)."
-train:
-  algo: ars
-  episodes_per_edge: 3000   # ARS stops early once an edge is solved
-  steps_per_edge: 15        # top speed is 1 per step; the longest edge is about 6.7 long
-  estimate_episodes: 500
 eval:
   episodes: 1000
   horizon: 60

@@ -16,10 +16,3 @@ atoms:
     doc: the ball is within 0.4 of (cx, cy)
     ball: {dims: [x, y], center: [cx, cy], radius: 0.4}
 plot: {x: x, y: y}
-# The world's defaults for its tasks (a task's own `train:`/`eval:` keys win).
-train:
-  algo: ars
-  steps_per_edge: 80
-  episodes_per_edge: 30000
-  estimate_episodes: 500
-  ars: {step_size: 1.0, directions: 30, top: 15, noise: 0.05}

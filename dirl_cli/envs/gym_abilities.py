@@ -366,7 +366,8 @@ class MazeRoutes(RouteOnWalls):
     along the route whose segment keeps :data:`CLEARANCE` of a cell from every wall (and
     whose leg fits the steps asked for), and so on to the target's cell. A leg's steps are
     :func:`leg_steps` at the world's measured top speed and acceleration (:func:`motion`):
-    the ball stops at each turn. Waypoints are the atoms the env file declares as balls
+    the ball stops at each turn (route lengths cut the legs from the centre of the start's
+    cell, the first leg measured from the state itself). Waypoints are the atoms the env file declares as balls
     centred on the walls' two dims (``at(cx, cy)``), at the centres where legs meet."""
 
     def __init__(self, defn: Any):
@@ -461,11 +462,16 @@ class MazeRoutes(RouteOnWalls):
         found = self._routes(target, safe, starts)
         if vel is None or found is None:
             return None
+        from dirl_cli.envs.gym_walls import cell_centre
+
         out = np.full(len(found), np.inf)
+        legs: dict[tuple[int, int], list[tuple[float, float]]] = {}  # from a cell's centre
         for n, (p, route) in enumerate(found):
             if route is None:
                 continue
-            pts = [tuple(p), *self._legs(p, route, math.inf, vel)]
+            if route[0] not in legs:
+                legs[route[0]] = self._legs(cell_centre(self.grid, *route[0]), route, math.inf, vel)
+            pts = [tuple(p), *legs[route[0]]]  # the first leg from the state's own position
             out[n] = sum(leg_steps(math.dist(a, b), *vel) for a, b in itertools.pairwise(pts))
         return out
 

@@ -1,0 +1,2 @@
+env: medium-route
+spec: at(2.5, -2.5); at(-2.5, -1.5)

@@ -544,6 +544,14 @@ class MazeRoutes(RouteOnWalls):
                 "{params: [cx, cy], ball: {dims: [x, y], center: [cx, cy], radius: 0.4}}`), so "
                 "no waypoint can be named"
             )
+        from dirl_cli.envs.gym_walls import shapes_route
+
+        if not shapes_route(self.defn):
+            lines.append(
+                "  try: `route: true` under `walls:` in the env file (the edge's reward then "
+                "follows this route; PointMaze Medium's long edges learned with it at once, "
+                "docs/benchmarks.md)"
+            )
         return lines
 
 

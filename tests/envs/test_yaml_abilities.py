@@ -492,6 +492,7 @@ def test_route_length_and_waypoints_along_the_walls(tmp_path):
     lines = routes.advice(bound, edge, starts)
     assert "stopping at each turn" in lines[0]
     assert "`at(2, 2); at(2, -2); at(-2, -2)`" in lines[1], lines
+    assert "`route: true` under `walls:`" in lines[2], lines
 
 
 def test_a_cell_no_route_reaches_is_named(tmp_path):

@@ -1,0 +1,2 @@
+env: umaze-walls
+spec: at(0, 1)

@@ -5,7 +5,9 @@
   the env file's ``TimeLimit``;
 * a world with ``walls:`` (:mod:`dirl_cli.envs.gym_walls`): :class:`~dirl_cli.envs.abilities.Reachability` along
   the free cells of the walls' plane, and :class:`~dirl_cli.envs.abilities.RouteShaping` there when ``walls.route:
-  true`` (off by default: measured once, on a U-maze edge, it learned slower).
+  true`` (off by default: it solved PointMaze Medium's long edges, and never learned a
+  short U-maze turn); :class:`~dirl_cli.envs.abilities.RouteLength` and
+  :class:`~dirl_cli.envs.abilities.EdgeAdvice` along the free cells (:class:`MazeRoutes`).
 
 Route shaping on the walls' plane: a raster of points ``h`` apart (a quarter of the
 smallest cell) over the world's extent; a point is usable where it is free, the safe set

@@ -98,15 +98,16 @@ def world_time_limit(defn: Any) -> tuple[int, str] | None:
         return own, "the env file's TimeLimit"
     env_id = str(defn.env_id)
     attr = env_id.partition(":")[2] if ":" in env_id else env_id
+    from dirl_cli.envs import wrappers as yw
+
+    mod = env_id.partition(":")[0] if ":" in env_id else None
+    if mod is not None and mod not in yw.PLUGINS:
+        return None  # `module:Class`: a class states no registered limit (nothing imported)
     try:
         import gymnasium as gym
 
-        if ":" in env_id:
-            from dirl_cli.envs import wrappers as yw
-
-            mod = env_id.partition(":")[0]
-            if mod in yw.PLUGINS:
-                yw.import_plugin(mod)
+        if mod is not None:
+            yw.import_plugin(mod)
         if attr in gym.envs.registry:
             steps = gym.spec(attr).max_episode_steps
             if steps:
@@ -517,10 +518,18 @@ class MazeRoutes(RouteOnWalls):
         return list(observation_names(self.defn))
 
     def advice(self, bound: Any, edge: Any, starts: np.ndarray) -> list[str]:
+        from dirl_cli.graph import Always
         from dirl_cli.spec.printer import to_text
-        from dirl_cli.task.regions import edge_ground
 
-        target, safe = edge_ground(bound, edge)
+        s = edge.safety
+        parts = [
+            bound.pred_fn(p) for p in ([s.pred] if isinstance(s, Always) else [s.first, s.second])
+        ]
+        target = bound.pred_fn(bound.graph.target(edge))
+
+        def safe(x):  # b1 then b2: a point of either part is safe ground
+            return np.max([np.asarray(f(x), dtype=np.float64) for f in parts], axis=0)
+
         cfg = bound.task.train
         steps = self.route_steps(target, safe, starts)
         if steps is None:

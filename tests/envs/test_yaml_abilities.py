@@ -465,7 +465,9 @@ def _bound_zig(tmp_path, spec: str, env: str = ZIG):
     from dirl_cli.task.regions import edge_ground
 
     write(tmp_path, "envs/zig.yaml", env)
-    bound = bind_task(load_task(write(tmp_path, "t.yaml", f"env: zig\nspec: {spec}\n")))
+    # steps_per_edge set: no route horizons, so the edge stays whole (not split into legs)
+    task = f"env: zig\nspec: {spec}\ntrain: {{steps_per_edge: 200}}\n"
+    bound = bind_task(load_task(write(tmp_path, "t.yaml", task)))
     edge = bound.graph.edges[0]
     starts = bound.sim.initial_states(8, np.random.default_rng(0))
     return bound, edge, starts, *edge_ground(bound, edge)
@@ -525,12 +527,20 @@ def test_the_medium_mazes_waypoints_are_its_turns(tmp_path):
     """From the top-left cell to the bottom-right one of PointMaze Medium: the waypoints
     are the four turns issue 27 wrote by hand, the route longer than the world's 200."""
     from dirl_cli.envs import abilities as ab
+    from dirl_cli.spec.printer import to_text
     from dirl_cli.task.bind import bind_task
     from dirl_cli.task.config import load_task
     from dirl_cli.task.regions import edge_ground
 
     write(tmp_path, "envs/maze.yaml", MAZE + "reset_options: {reset_cell: [1, 1]}\n")
-    task = load_task(write(tmp_path, "t.yaml", "env: maze\nspec: at(2.5, -2.5)\n"))
+    # with defaults DiRL splits the edge into legs through these waypoints
+    split = bind_task(load_task(write(tmp_path, "s.yaml", "env: maze\nspec: at(2.5, -2.5)\n")))
+    turns = ["at(-1.5, 0.5)", "at(0.5, 0.5)", "at(0.5, -0.5)", "at(2.5, -0.5)"]
+    assert [to_text(v.region) for v in split.graph.vertices if v.leg_of] == turns
+    # steps_per_edge set: the edge stays whole, its route and waypoints asked for directly
+    task = load_task(
+        write(tmp_path, "t.yaml", "env: maze\nspec: at(2.5, -2.5)\ntrain: {steps_per_edge: 200}\n")
+    )
     bound = bind_task(task)
     edge = bound.graph.edges[0]
     target, safe = edge_ground(bound, edge)
@@ -539,7 +549,7 @@ def test_the_medium_mazes_waypoints_are_its_turns(tmp_path):
     steps = routes.route_steps(target, safe, starts)
     assert (steps > 1.1 * task.train.steps_per_edge).all()
     way = routes.waypoints(target, safe, starts, task.train.steps_per_edge)
-    assert way == ["at(-1.5, 0.5)", "at(0.5, 0.5)", "at(0.5, -0.5)", "at(2.5, -0.5)"]
+    assert way == turns
 
 
 def test_the_gymnasium_kinds_defaults_keep_edges_training_below_the_floor(tmp_path):

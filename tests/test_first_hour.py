@@ -73,7 +73,7 @@ def test_defaults_only_tasks_get_the_measured_settings(tmp_path):
     (tmp_path / "r.yaml").write_text(f"env: rooms9\nspec: {RETURN_TRIP}\n")
     t = load_task(tmp_path / "r.yaml")
     assert (t.train.algo, t.train.episodes_per_edge, t.train.steps_per_edge) == ("ars", 30000, 21)
-    assert t.learner.step_size == 1.0 and t.learner.directions == 30
+    assert t.learner.step_size == 1.0 and (t.learner.directions, t.learner.top) == (12, 6)
     (tmp_path / "f.yaml").write_text("env: fetch\nspec: NearObj; HoldingObj\n")
     f = load_task(tmp_path / "f.yaml")
     assert (f.train.algo, f.train.steps_per_edge, f.train.estimate_episodes) == ("td3", 40, 1000)
@@ -81,7 +81,7 @@ def test_defaults_only_tasks_get_the_measured_settings(tmp_path):
         f"env: rooms9\nspec: {RETURN_TRIP}\ntrain: {{ars: {{step_size: 0.3}}, steps_per_edge: 25}}\n"
     )
     own = load_task(tmp_path / "own.yaml")  # keys the file gives win, one by one
-    assert own.learner.step_size == 0.3 and own.learner.top == 15 and own.train.steps_per_edge == 25
+    assert own.learner.step_size == 0.3 and own.learner.top == 6 and own.train.steps_per_edge == 25
     (tmp_path / "g.yaml").write_text("env: pointmass\nspec: near(3, 3)\n")
     # measured at issue 27 on Acrobot and PointMaze (docs/benchmarks.md)
     assert load_task(tmp_path / "g.yaml").learner.step_size == 1.0
@@ -234,8 +234,10 @@ def test_failed_edges_are_diagnosed(tmp_path, monkeypatch, capsys):
     code, _, err = run_cli(
         ["train", "far.yaml", "--out", "r2", "-q", "--episodes-per-edge", "3000"], capsys
     )
-    # the route-shaped reward leads it through (0, 0) to (1, 0), where 21 steps end
-    assert code == 1 and "rollouts ended in room (1, 0)" in err
+    # the route-shaped reward leads it through (0, 0) towards (1, 0), where 21 steps end (in
+    # the room, or in its doorway: 88/200 rollouts at the rooms' 12 directions, issue 30)
+    assert code == 1 and ("rollouts ended in room (1, 0)" in err
+                          or "rollouts ended in the doorway (0, 0)-(1, 0)" in err)  # fmt: skip
     assert "room (1, 1) is 3 door(s) from room (0, 1)" in err and "train.steps_per_edge:" in err
     assert "reach(1, 0); reach(1, 1)" in err  # a room on the way, as a subgoal
 

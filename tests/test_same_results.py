@@ -1,6 +1,6 @@
 """Same seed, same results: runs pinned to what the code produced, seed 0, on a small
 budget (first recorded before the house refactor, commit ce43193; the rooms rows re-pinned
-at issue 22, every row at issue 21: edge random streams from the edge's key).
+at issue 22 and issue 30, every row at issue 21: edge random streams from the edge's key).
 
 Each row was recorded with ``train(override(load_task(TASK), seed=0,
 episodes_per_edge=BUDGET), run_dir)``: the chosen path (None: the search found none),
@@ -28,17 +28,20 @@ PINNED = {
     # edge-store key (world, target, safety, start edges' keys, learner, settings, seed),
     # no longer from (seed, src, dst); before that the rooms rows were issue 22's and the
     # point-mass row ce43193's
+    # the rooms rows re-pinned at issue 30: the rooms tasks' ARS has 12 directions, top 6
+    # (was 30, 15), docs/benchmarks.md, "Fewer env steps"
     ("specs/rooms9/phi1.yaml", 3000): (
         [0, 1, 2],
-        {"0-1": [500, 500, 41190, 31044, 10146], "1-2": [500, 500, 39004, 29240, 9764]},
+        {"0-1": [500, 500, 32272, 22457, 9815], "1-2": [500, 500, 27399, 17018, 10381]},
     ),
-    ("specs/rooms9/phi4.yaml", 3000): ([0, 1], {"0-1": [500, 500, 63581, 53581, 10000]}),
+    ("specs/rooms9/phi4.yaml", 3000): ([0, 1], {"0-1": [500, 500, 34472, 24545, 9927]}),
     ("specs/rooms16-open/phi2.yaml", 3000): (
-        [0, 2, 3],
+        [0, 1, 3],
         {
-            "0-1": [0, 500, 62922, 52422, 10500],
-            "0-2": [500, 500, 56067, 45935, 10132],
-            "2-3": [500, 500, 36958, 26458, 10500],
+            "0-1": [500, 500, 60208, 50302, 9906],
+            "0-2": [500, 500, 32022, 22039, 9983],
+            "1-3": [500, 500, 30122, 20122, 10000],
+            "2-3": [500, 500, 25323, 14975, 10348],
         },
     ),
     # re-pinned at issue 27: the gymnasium kind's ARS step size is 1.0 (was 0.3), measured

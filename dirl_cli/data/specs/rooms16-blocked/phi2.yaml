@@ -10,8 +10,9 @@ train:
   episodes_per_edge: 30000   # ARS stops early once an edge is solved
   steps_per_edge: 21
   estimate_episodes: 500
-  # step_size 1.0, not the paper's 0.3 (measured: docs/benchmarks.md, "ARS step size")
-  ars: {directions: 30, top: 15, noise: 0.05, step_size: 1.0}
+  # step_size 1.0, not the paper's 0.3 (measured: docs/benchmarks.md, "ARS step size");
+  # 12 directions, top 6, not the paper's 30 and 15 (docs/benchmarks.md, "Fewer env steps")
+  ars: {directions: 12, top: 6, noise: 0.05, step_size: 1.0}
 eval:
   episodes: 1000
   horizon: 180

@@ -5,10 +5,13 @@
 
 Trains each task at each seed (no edge store) and prints, per trained edge: its iterations,
 the steps of its ARS training rollouts (iterations x 2 directions rollouts of at most the
-horizon each), of its early-stop checks (how many, how many rollouts, passed or not), of
-its estimate, and the rule that stopped it; then the run's totals. ``--totals`` prints
-only the per-task sums over the seeds. The three parts add up to the run's
-``total_env_steps`` (checked: a mismatch is printed).
+horizon each), of its early-stop checks (how many, how many rollouts), of its estimate,
+and the rule that stopped it; then per task the mean of each part over the seeds, the mean
+total and each seed's success (the run's judged curve row: 1000 rollouts, eval seed 0, as
+``dirl eval``). ``--totals`` prints only the per-task lines. The three parts add up to the
+run's ``total_env_steps`` (checked: a mismatch is printed). ``--set KEY=VALUE`` changes a
+learner setting (``--set directions=12``) or a train one (``--set train.episodes_per_edge=3000``)
+for an experiment.
 """
 
 from __future__ import annotations
@@ -71,7 +74,9 @@ def with_settings(task, settings: list[str]):
             train = dataclasses.replace(task.train, **{key[6:]: value})
             task = dataclasses.replace(task, train=train)
         else:
-            task = dataclasses.replace(task, learner=dataclasses.replace(task.learner, **{key: value}))
+            task = dataclasses.replace(
+                task, learner=dataclasses.replace(task.learner, **{key: value})
+            )
     return task
 
 
@@ -104,8 +109,13 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("tasks", nargs="+", help="task files, or `shipped`")
     ap.add_argument("--seeds", default="0-4", type=lambda s: int_list(s, "--seeds"))
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="a learner setting (top=8) or train.KEY=VALUE, for experiments")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a learner setting (top=8) or train.KEY=VALUE, for experiments",
+    )
     ap.add_argument("--totals", action="store_true", help="only the per-task sums")
     args = ap.parse_args()
     count_checks()

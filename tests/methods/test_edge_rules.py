@@ -38,12 +38,12 @@ def test_an_edge_that_gave_up_is_retried_first_on_the_budget_left_then_on_its_ow
     m = read_manifest(tmp_path / "run")
     rec = m.edges["0-1"]
     assert [r["attempt"] for r in rec.retries] == [0, 1, 2]  # edge_retries: 3
-    assert rec.retries[0]["stop"].startswith("gave up at iteration 2 of 50")
-    assert rec.retries[1]["stop"].startswith("gave up at iteration 2 of 48")  # the rest
-    assert rec.retries[2]["stop"].startswith("gave up at iteration 2 of 46")
+    assert rec.retries[0]["stop"].startswith("gave up at iteration 2 of 125")
+    assert rec.retries[1]["stop"].startswith("gave up at iteration 2 of 123")  # the rest
+    assert rec.retries[2]["stop"].startswith("gave up at iteration 2 of 121")
     rows = [json.loads(x) for x in (tmp_path / "run" / rec.log).read_text().splitlines()]
     assert [r.get("attempt", 0) for r in rows] == [0] * 2 + [1] * 2 + [2] * 2 + [3] * len(rows[6:])
-    assert rows[6]["iterations"] == 50  # the third retry has a whole budget of its own
+    assert rows[6]["iterations"] == 125  # the third retry has a whole budget of its own
     assert rec.train_env_steps == sum(r["env_steps"] for r in rec.retries) + rows[-1]["env_steps"]
     assert rec.stop
 
@@ -64,9 +64,11 @@ def test_a_first_try_frozen_in_a_doorway_is_saved_by_a_retry(tmp_path):
     into the door (1, 0)-(1, 1), proposes a move the world rejects and repeats it to the end
     (gave up), the first retry gives up too and the second spends the budget left (as
     before, when the run failed there); the third, at twice the noise on a budget of its
-    own, reaches the target."""
+    own, reaches the target. At the paper's 30 directions, top 15 (the rooms default before
+    issue 30; at today's 12 directions this seed's first try succeeds)."""
     f = tmp_path / "t.yaml"
-    f.write_text('env: rooms9\nspec: "(reach(1, 1) ensuring avoid(1, 0))"\nseed: 1\n')
+    f.write_text('env: rooms9\nspec: "(reach(1, 1) ensuring avoid(1, 0))"\nseed: 1\n'
+                 "train: {ars: {directions: 30, top: 15}}\n")  # fmt: skip
     m = train(load_task(f), tmp_path / "run")
     rec = m.edges["0-1"]
     assert [r["attempt"] for r in rec.retries] == [0, 1, 2]

@@ -159,10 +159,10 @@ def test_ravi_plus_retries_options_that_gave_up_when_no_path_has_value(tmp_path)
     ARS gave up before any estimate rollout succeeded, at most edge_retries times."""
     settings = {**TINY, "outer_iterations": 1, "option_episodes": 600}
     task = tiny_task("ravi-plus", settings)
-    # an ARS that cannot move and gives up after 4 iterations (240 of the 600 episodes)
-    task = replace(
-        task, learner=replace(task.learner, giveup_window=2, giveup_gain=1e6, step_size=0.0)
-    )
+    # an ARS that cannot move and gives up after 4 iterations (240 of the 600 episodes; 30
+    # directions, the rooms default before issue 30)
+    still = replace(task.learner, directions=30, top=15, giveup_window=2, giveup_gain=1e6)
+    task = replace(task, learner=replace(still, step_size=0.0))
     m = train(task, tmp_path / "on")
     for rec in m.edges.values():
         assert rec.successes == 0

@@ -48,8 +48,10 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 
 TRAIN_BUDGETS = {  # task file -> --episodes-per-edge the test uses (the docs show the full budgets)
-    "specs/rooms9/phi5.yaml": 12000,  # the obstacle edge needs ~8k episodes
-    "my-phi5.yaml": 12000,  # getting-started's edited phi5: the same budget reuses phi5's edges
+    # the full budget (0.1 M env steps at 12 directions, issue 30): at 12000 the search ends
+    # before it trains u2's edge, which the page's sample shows
+    "specs/rooms9/phi5.yaml": 30000,
+    "my-phi5.yaml": 30000,  # getting-started's edited phi5: the same budget reuses phi5's edges
     "specs/pointmass/two-goals.yaml": 1200,
 }
 DEFAULT_TRAIN_BUDGET = 6000  # rooms edges stop early once solved

@@ -112,7 +112,7 @@ def test_resume_after_a_leg_equals_the_uninterrupted_run(six, tmp_path):
                 trained.append(edge.key)
 
     resumed = train(run_dir=cut_dir, resume=True, callback=Count())
-    assert trained == ["2-3", "3-1"]
+    assert list(dict.fromkeys(trained)) == ["2-3", "3-1"]  # (a retry starts its edge again)
     assert resumed.path == full.path
     for key, rec in full.edges.items():
         assert resumed.edges[key].weights_sha256 == rec.weights_sha256, key

@@ -19,8 +19,8 @@ RETURNS = {
     "train.steps_per_edge": 0,
     "train.episodes_per_edge": 0,
     "train.estimate_episodes": 0,
-    "train.ars.step_size": 4,
-    "train.ars.directions": 4,
+    "train.ars.step_size": 2,
+    "train.ars.directions": 2,
 }
 """The most returns each walk may make (measured; the train.ars ones: docs/benchmarks.md)."""
 

@@ -364,13 +364,15 @@ def train_edge(
     etask.prefix = prefix  # replay mode: drive the sim to the source first
     t0 = time.perf_counter()
     budget = cfg.episodes_per_edge if episodes is None else episodes
-    per_iter = episodes_per_iteration(task.learner)
+    # the try's settings made here, once, and only then asked for their iteration unit and
+    # handed to the learner (docs/benchmarks.md, "The walk of a setting")
+    learner_cfg = retry_learner(task.learner, attempt, shared_retries(task))
+    per_iter = episodes_per_iteration(learner_cfg)
     why_not = untrainable(b, edge, etask)
     out_of_reach = bool(why_not)
     if out_of_reach:
         budget = max(1, per_iter)
     rng = edge_rng(key, 0 if attempt == 0 else 1 + attempt)
-    learner_cfg = retry_learner(task.learner, attempt, shared_retries(task))
     result = learner(cfg.algo).learn_fn()(etask, learner_cfg, rng, on_iter, episodes=budget)
     iterations = max(1, budget // per_iter) if per_iter else len(result.log)
     stop = stop_reason(result.log, iterations)

@@ -75,7 +75,7 @@ def test_defaults_only_tasks_get_the_measured_settings(tmp_path):
     (tmp_path / "r.yaml").write_text(f"env: rooms9\nspec: {RETURN_TRIP}\n")
     t = load_task(tmp_path / "r.yaml")
     assert (t.train.algo, t.train.episodes_per_edge, t.train.steps_per_edge) == ("ars", 30000, 21)
-    assert t.learner.step_size == 1.0 and (t.learner.directions, t.learner.top) == (12, 6)
+    assert t.learner.step_size == 1.0 and (t.learner.directions, t.learner.top) == (30, 15)
     (tmp_path / "f.yaml").write_text("env: fetch\nspec: NearObj; HoldingObj\n")
     f = load_task(tmp_path / "f.yaml")
     assert (f.train.algo, f.train.steps_per_edge, f.train.estimate_episodes) == ("td3", 40, 1000)
@@ -83,7 +83,7 @@ def test_defaults_only_tasks_get_the_measured_settings(tmp_path):
         f"env: rooms9\nspec: {RETURN_TRIP}\ntrain: {{ars: {{step_size: 0.3}}, steps_per_edge: 25}}\n"
     )
     own = load_task(tmp_path / "own.yaml")  # keys the file gives win, one by one
-    assert own.learner.step_size == 0.3 and own.learner.top == 6 and own.train.steps_per_edge == 25
+    assert own.learner.step_size == 0.3 and own.learner.top == 15 and own.train.steps_per_edge == 25
     (tmp_path / "g.yaml").write_text("env: pointmass\nspec: near(3, 3)\n")
     # measured at issue 27 on Acrobot and PointMaze (docs/benchmarks.md)
     assert load_task(tmp_path / "g.yaml").learner.step_size == 1.0

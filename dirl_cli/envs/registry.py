@@ -63,14 +63,16 @@ ENV_KINDS: dict[str, EnvKind] = {
         predicates="dirl_cli.envs.rooms.predicates:REGISTRY",
         check_file="dirl_cli.envs.rooms.abilities:check_file",
         # every shipped rooms task and the benchmark grid (k = 30000 is a cap: ARS stops an
-        # edge once it is solved); step size 1.0, not the paper's 0.3; 12 directions, top 6,
-        # not the paper's 30 and 15 (1.9x fewer env steps on 9-rooms phi5: docs/benchmarks.md,
-        # "Fewer env steps")
+        # edge once it is solved); step size 1.0, not the paper's 0.3. The paper's 30
+        # directions, top 15, stay the default: the shipped (paper's) tasks set 12, top 6 in
+        # their files (1.9x fewer env steps on 9-rooms phi5), but on generated families of
+        # unseen tasks 12 lost 3 of 105 runs that 30 passed (docs/benchmarks.md, "Fewer env
+        # steps")
         # route_horizon: an edge whose route needs more steps gets them (off in a task that
         # sets steps_per_edge, e.g. every shipped one: defaults.with_defaults)
         train={"algo": "ars", "episodes_per_edge": 30000, "steps_per_edge": 21, "estimate_episodes": 500,
                "route_horizon": True},
-        learners={"ars": {"step_size": 1.0, "directions": 12, "top": 6, "noise": 0.05}},
+        learners={"ars": {"step_size": 1.0, "directions": 30, "top": 15, "noise": 0.05}},
         plot_run="dirl_cli.envs.rooms.plots:plot_rooms_run",
         abilities=dict.fromkeys(
             ("RouteShaping", "Reachability", "RouteLength", "RegionSampling", "RegionEmptiness", "TextMap",

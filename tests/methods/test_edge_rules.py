@@ -39,12 +39,12 @@ def test_an_edge_that_gave_up_is_retried_first_on_the_budget_left_then_on_its_ow
     m = read_manifest(tmp_path / "run")
     rec = m.edges["0-1"]
     assert [r["attempt"] for r in rec.retries] == [0, 1, 2]  # edge_retries: 3
-    assert rec.retries[0]["stop"].startswith("gave up at iteration 2 of 125")
-    assert rec.retries[1]["stop"].startswith("gave up at iteration 2 of 123")  # the rest
-    assert rec.retries[2]["stop"].startswith("gave up at iteration 2 of 121")
+    assert rec.retries[0]["stop"].startswith("gave up at iteration 2 of 50")
+    assert rec.retries[1]["stop"].startswith("gave up at iteration 2 of 48")  # the rest
+    assert rec.retries[2]["stop"].startswith("gave up at iteration 2 of 46")
     rows = [json.loads(x) for x in (tmp_path / "run" / rec.log).read_text().splitlines()]
     assert [r.get("attempt", 0) for r in rows] == [0] * 2 + [1] * 2 + [2] * 2 + [3] * len(rows[6:])
-    assert rows[6]["iterations"] == 125  # the third retry has a whole budget of its own
+    assert rows[6]["iterations"] == 50  # the third retry has a whole budget of its own
     assert rec.train_env_steps == sum(r["env_steps"] for r in rec.retries) + rows[-1]["env_steps"]
     assert rec.stop
 
@@ -62,7 +62,7 @@ def test_with_route_horizons_every_retry_has_a_budget_and_a_larger_noise_of_its_
     m = read_manifest(tmp_path / "run")
     rec = m.edges["0-1"]
     assert [r["attempt"] for r in rec.retries] == [0, 1, 2]
-    assert all(r["stop"].startswith("gave up at iteration 2 of 125") for r in rec.retries)
+    assert all(r["stop"].startswith("gave up at iteration 2 of 50") for r in rec.retries)
     store_inputs = json.loads((tmp_path / "run" / "manifest.json").read_text())
     assert store_inputs["edges"]["0-1"]["store_key"] != ""
     from dirl_cli.algos.ars import ARSConfig

@@ -583,8 +583,8 @@ def waypoint_atom(defn: Any, dims: tuple[int, int]) -> Any:
         if len(params) != 2 or sorted(map(str, centre)) != sorted(map(str, params)):
             continue
         at = [names.index(d) if isinstance(d, str) and d in names else d for d in bd]
-        if sorted(at) != sorted(dims):
-            continue
+        if not all(isinstance(d, int) for d in at) or sorted(at) != sorted(dims):
+            continue  # (a ball over a derived coordinate is not a waypoint on the walls' plane)
         order = [params.index(str(c)) for c in centre]  # centre slot -> parameter
 
         def text(c: tuple[float, float], _n=name, _at=at, _o=order) -> str:

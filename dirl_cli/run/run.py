@@ -230,10 +230,12 @@ class Run:
         integrity.check_task_matches(run_dir, record, task)
         worldfiles.check_unchanged(record.world_files, task.env, epath)
         from dirl_cli.graph.legs import without_legs
+        from dirl_cli.task.legs import LEG_METHODS
 
-        if (
-            without_legs(record.graph) != task_graph(task).to_json()
-        ):  # legs: DiRL.verify checks them
+        # a method that splits edges into legs saves them in its graph (DiRL.verify checks
+        # them); any other method's graph is the spec's, exactly
+        graph = without_legs(record.graph) if record.method in LEG_METHODS else record.graph
+        if graph != task_graph(task).to_json():
             raise CheckpointError(
                 f"{run_dir}: the manifest's graph does not match its task.yaml; the run is damaged"
             )

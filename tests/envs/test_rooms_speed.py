@@ -291,3 +291,17 @@ def test_kept_grid_searches_stay_within_their_budget(monkeypatch):
         assert _same(steps, _bfs_by_hand(ok, goal))
         assert sum(v.nbytes for v in route._BFS_CACHE.values()) <= 3 * 8 * 100
     assert len(route._BFS_CACHE) == 3
+
+
+def test_the_route_reward_takes_a_non_finite_state_without_raising():
+    """A NaN or infinite coordinate goes to the grid's edge cells (as the clipped integer
+    cast did before the speed-up): the value is computed, not an IndexError."""
+    from dirl_cli.envs.abilities import RouteShaping, get
+    from dirl_cli.task.bind import bind_task
+
+    bound = bind_task(load_task(ROOT / "dirl_cli/data/specs/rooms16-blocked/phi1.yaml"))
+    target = bound.pred_fn(bound.graph.target(bound.graph.edges[0]))
+    shaped = get(bound, RouteShaping).route_reward(target, None)
+    obs = np.array([[np.nan, 3.0], [1.0, 1.0], [np.inf, -np.inf]])
+    value = shaped(obs)
+    assert value.shape == (3,) and np.isfinite(value[1])

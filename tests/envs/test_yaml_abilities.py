@@ -570,3 +570,26 @@ def test_the_gymnasium_kinds_defaults_keep_edges_training_below_the_floor(tmp_pa
         )
     )
     assert own.learner.plateau_floor == 0.5 and own.train.route_horizon is False
+
+
+def test_a_ball_over_a_derived_coordinate_names_no_waypoint(tmp_path):
+    """Only a ball on the walls' own plane names waypoints: one whose dims include a derived
+    coordinate is passed over (it raised a TypeError inside bind_task once)."""
+    from dirl_cli.envs.gym_abilities import waypoint_atom
+    from dirl_cli.task.config import load_task
+
+    env = ZIG.replace(
+        "atoms:\n  at:",
+        "derived:\n  r: x + y\natoms:\n  near: {params: [cx, cy], ball: {dims: [r, y], "
+        "center: [cx, cy], radius: 0.5}}\n  at:",
+    )
+    write(tmp_path, "envs/zig.yaml", env)
+    task = load_task(write(tmp_path, "t.yaml", "env: zig\nspec: at(-2, -2)\n"))
+    text = waypoint_atom(task.env, (0, 1))
+    assert text is not None and text((2.0, 2.0)) == "at(2, 2)"  # `near` skipped, `at` named
+    only_near = env.replace(
+        "  at: {params: [cx, cy], ball: {dims: [x, y], center: [cx, cy], radius: 0.5}}\n", ""
+    )
+    write(tmp_path, "envs/zig.yaml", only_near)
+    task = load_task(write(tmp_path, "t.yaml", "env: zig\nspec: near(0, 2)\n"))
+    assert waypoint_atom(task.env, (0, 1)) is None

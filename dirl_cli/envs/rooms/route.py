@@ -206,7 +206,8 @@ class RouteShaped:
         s = obs.reshape(-1, obs.shape[-1])[:, :2]
         t = np.asarray(target_value, dtype=np.float64).reshape(-1)
         u = (s - self.origin) / self.h
-        cell = np.minimum(np.maximum(np.floor(u), 0.0), self._top)  # whole numbers
+        # whole numbers (fmax/fmin: a NaN coordinate goes to cell 0, as a clipped cast did)
+        cell = np.fmin(np.fmax(np.floor(u), 0.0), self._top)
         index = (cell @ self._stride).astype(np.int64)
         if (self._flat.take(index) | (t > 0)).all():  # no detour anywhere in the batch
             shape = np.shape(obs)[:-1]

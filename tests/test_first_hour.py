@@ -237,7 +237,7 @@ def test_failed_edges_are_diagnosed(tmp_path, monkeypatch, capsys):
         ["train", "far.yaml", "--out", "r2", "-q", "--episodes-per-edge", "3000"], capsys
     )
     # the route-shaped reward leads it through (0, 0) towards (1, 0), where 21 steps end (in
-    # the room, or in its doorway: 88/200 rollouts at the rooms' 12 directions, issue 30)
+    # the room, or in its doorway, where some rollouts stop)
     assert code == 1 and ("rollouts ended in room (1, 0)" in err
                           or "rollouts ended in the doorway (0, 0)-(1, 0)" in err)  # fmt: skip
     assert "room (1, 1) is 3 door(s) from room (0, 1)" in err and "train.steps_per_edge:" in err

@@ -92,8 +92,8 @@ def test_a_first_try_frozen_in_a_doorway_is_saved_by_a_retry(tmp_path):
     (gave up); the first retry, at twice the noise on a budget of its own, reaches the
     target (with the shared rule of a task that sets ``steps_per_edge`` the first two
     retries froze too and the third was needed: docs/benchmarks.md). At the paper's 30
-    directions, top 15 (the rooms default before issue 30; at today's 12 directions this
-    seed's first try succeeds)."""
+    directions, top 15 (the rooms default; at the shipped tasks' 12 directions this seed's
+    first try succeeds)."""
     f = tmp_path / "t.yaml"
     f.write_text('env: rooms9\nspec: "(reach(1, 1) ensuring avoid(1, 0))"\nseed: 1\n'
                  "train: {ars: {directions: 30, top: 15}}\n")  # fmt: skip

@@ -28,7 +28,7 @@ def load_graph_source(path: Path, trust_code: bool = False):
         run = Run.open(path)
         record = run.record
         task = run.task(trust_code=trust_code)
-        bound = bind_task(task)
+        bound = bind_task(task, recorded=record.graph)
         try:  # estimates are shown only from a run whose files check out
             run.verify(bound, method(record.method))
         finally:

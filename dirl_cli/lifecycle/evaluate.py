@@ -90,7 +90,7 @@ def load_run(
         raise IncompleteRunError(
             f"{run.dir}: there is no policy to evaluate: {run.state_hint()}", run.state()
         )
-    bound = bind_task(task, **sim_kwargs)
+    bound = bind_task(task, recorded=run.record.graph, **sim_kwargs)  # its own legs
     try:
         run.check_path(bound.graph)
         method = get_method(run.record.method)

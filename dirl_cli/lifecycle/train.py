@@ -130,7 +130,7 @@ def _verify_complete(task: TaskConfig, run: Run) -> None:
     """Every saved file of a complete run checks out, its learning curve too (a resume of
     it is a no-op)."""
     run.check_files()
-    bound = bind_task(task)
+    bound = bind_task(task, recorded=run.record.graph)  # its own legs
     try:
         run.verify(bound, get_method(run.record.method))
     finally:
@@ -151,7 +151,7 @@ def _train(
     saver = run.saver(name)
     if resumed:  # a resume: refuse a run that leads out of itself first
         run.check_files()
-    bound = bind_task(task)
+    bound = bind_task(task, recorded=run.record.graph if resumed else None)  # its own legs
     method: Method = get_method(name)
     try:
         method.check(bound)  # a method that cannot run this task says why

@@ -44,7 +44,8 @@ def _init(run_dir: str, store: Any = None) -> None:
     _STATE["run_dir"] = Path(run_dir)
     _STATE["store"] = store
     # the run's own files, which the main process checked (and chose to trust) before
-    _STATE["bound"] = bind_task(Run.open(run_dir).task(trust_code=True))
+    run = Run.open(run_dir)
+    _STATE["bound"] = bind_task(run.task(trust_code=True), recorded=run.record.graph)
 
 
 def _train(edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None, key: Any) -> Any:

@@ -66,11 +66,14 @@ def task_graph(task: TaskConfig) -> AbstractGraph:
     return build_graph(task.spec)
 
 
-def bind_task(task: TaskConfig, **sim_kwargs: Any) -> Bound:
+def bind_task(task: TaskConfig, *, recorded: dict | None = None, **sim_kwargs: Any) -> Bound:
     """Check every atom against the env's predicates, then build graph and functions.
 
     The simulator is not built here: ``Bound.sim`` calls ``make_sim(task.env, **sim_kwargs)``
     when first used. Raises the first :class:`~dirl_cli.core.errors.SpecError` of the spec.
+    ``recorded``: a run's saved graph (its manifest's ``graph``); DiRL's edges are then
+    split into the legs it records (none when it records none), not worked out again, so a
+    run opens as it was trained whatever this dirl's routes would split today.
     """
     if env_kind(task.env).check_built is not None:  # its errors then name the env file's line
         from dirl_cli.files.yamlio import load_yaml
@@ -85,9 +88,12 @@ def bind_task(task: TaskConfig, **sim_kwargs: Any) -> Bound:
     graph = task_graph(task)
     fns = bind_atoms(task.spec, registry, task.env)
     bound = Bound(task, graph, fns, lambda: make_sim(task.env, **sim_kwargs))
-    from dirl_cli.task.legs import refine, wants_legs
+    from dirl_cli.task.legs import LEG_METHODS, recorded_legs, refine, wants_legs
 
-    if wants_legs(task):  # DiRL's edges too long for one edge, split into legs
+    if recorded is not None and task.train.method in LEG_METHODS:
+        bound.graph, more = recorded_legs(bound, recorded)
+        bound.fns.update({a: f for a, f in more.items() if a not in bound.fns})
+    elif wants_legs(task):  # DiRL's edges too long for one edge, split into legs
         bound.graph, more = refine(bound)
         bound.fns.update({a: f for a, f in more.items() if a not in bound.fns})
     return bound

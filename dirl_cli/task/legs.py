@@ -86,3 +86,47 @@ def refine(bound: Any) -> tuple[Any, dict]:
             fns.update(bind_atoms(p, registry, task.env))
         plans.append((edge, preds))
     return split_edges(graph, plans), fns
+
+
+def recorded_legs(bound: Any, recorded: dict) -> tuple[Any, dict]:
+    """The bound graph split into the legs a run's saved graph records (each waypoint
+    vertex's ``leg_of`` and region, in id order), and the waypoints' atoms; the graph as it
+    is when the record has none. A record whose legs do not parse, bind or name an edge of
+    the task's graph is a damaged run (CheckpointError); whether the result is the saved
+    graph exactly is the method's check (``DiRL.verify``)."""
+    from dirl_cli.core.errors import CheckpointError, DirlError
+    from dirl_cli.envs.registry import predicate_registry
+    from dirl_cli.graph.legs import split_edges
+    from dirl_cli.predicates.bind import bind_atoms, check_spec
+    from dirl_cli.spec.parser import parse_predicate
+
+    task, graph = bound.task, bound.graph
+    verts = recorded.get("vertices") if isinstance(recorded, dict) else None
+    chains: dict[str, list[str]] = {}
+    for v in verts if isinstance(verts, list) else []:
+        if isinstance(v, dict) and v.get("leg_of"):
+            chains.setdefault(str(v["leg_of"]), []).append(v.get("region"))
+    if not chains:
+        return graph, {}
+    registry = predicate_registry(task.env)
+    plans, fns = [], {}
+    for key, regions in chains.items():
+        try:
+            src, dst = (int(x) for x in key.split("-"))
+            edge = graph.edge(src, dst)
+            preds = [parse_predicate(str(r)) for r in regions]
+        except (ValueError, KeyError, DirlError) as e:
+            raise CheckpointError(
+                f"manifest.json: the saved graph's legs of edge {key} are not legs of this "
+                f"task's graph ({e}); the run is damaged"
+            ) from None
+        problems = [p for pred in preds for p in check_spec(pred, registry, task.env)]
+        if problems:
+            raise CheckpointError(
+                f"manifest.json: a waypoint of edge {key} does not bind ({problems[0]}); the "
+                "run is damaged"
+            )
+        for p in preds:
+            fns.update(bind_atoms(p, registry, task.env))
+        plans.append((edge, preds))
+    return split_edges(graph, plans), fns

@@ -220,3 +220,28 @@ def test_any_world_that_declares_route_length_gets_legs(tmp_path):
         m = train(load_task(f), tmp_path / "run")
         assert m.status == "complete" and len(m.path_edges) == 5
         assert evaluate_run(tmp_path / "run", 100, seed=0).rate >= 0.9
+
+
+def test_a_run_opens_with_the_legs_it_recorded_not_todays(six, monkeypatch, tmp_path):
+    """A saved run binds the legs its manifest records: a dirl whose routes would split the
+    edge otherwise (here: not at all) still evaluates and resumes it as it was trained."""
+    import shutil
+
+    from dirl_cli.task import legs
+
+    _f, run_dir, m = six
+    d = tmp_path / "copy"
+    shutil.copytree(run_dir, d)
+
+    def no_split(bound):  # today's routes: the edge stays whole
+        return bound.graph, {}
+
+    monkeypatch.setattr(legs, "refine", no_split)
+    loaded = load_run(d)
+    try:
+        assert [v.leg_of for v in loaded.bound.graph.vertices] == ["", "", "0-1", "0-1"]
+    finally:
+        loaded.bound.close()
+    assert evaluate_run(d, 100, seed=0).rate >= 0.9
+    resumed = train(run_dir=d, resume=True)
+    assert resumed.path == m.path and resumed.total_env_steps == m.total_env_steps

@@ -36,6 +36,17 @@ def seeds(text: str) -> list[int]:
     return int_list(text, "--seeds")
 
 
+def task_files(tasks: list[str]) -> list[Path]:
+    """The task files named: ``shipped`` for every shipped rooms task, else a path."""
+    files: list[Path] = []
+    for t in tasks:
+        if t == "shipped":
+            files += sorted((ROOT / "dirl_cli" / "data" / "specs").glob("rooms*/*.yaml"))
+        else:
+            files.append(Path(t).resolve())
+    return files
+
+
 def run(task_file: Path, seed: int, store_dir: Path | None = None) -> dict:
     from dirl_cli.core.errors import DirlError, TrainingError
     from dirl_cli.lifecycle.evaluate import evaluate, load_run
@@ -176,13 +187,7 @@ def main() -> int:
         return compare(*args.compare)
     if args.summary:
         return summary(args.summary)
-    files: list[Path] = []
-    for t in args.tasks:
-        if t == "shipped":
-            files += sorted((ROOT / "dirl_cli" / "data" / "specs").glob("rooms*/*.yaml"))
-        else:
-            files.append(Path(t).resolve())
-    for f in files:
+    for f in task_files(args.tasks):
         for s in args.seeds:
             print(json.dumps(run(f, s, args.store)), flush=True)
     return 0

@@ -119,12 +119,10 @@ def main() -> int:
     ap.add_argument("--totals", action="store_true", help="only the per-task sums")
     args = ap.parse_args()
     count_checks()
-    files: list[Path] = []
-    for t in args.tasks:
-        if t == "shipped":
-            files += sorted((ROOT / "dirl_cli" / "data" / "specs").glob("rooms*/*.yaml"))
-        else:
-            files.append(Path(t).resolve())
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from rooms_reach import task_files
+
+    files = task_files(args.tasks)
     print("| task | seed | edge | iterations | training | checks (rollouts) | check steps "
           "| estimate | stop |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|")

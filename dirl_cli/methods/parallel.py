@@ -62,7 +62,8 @@ def _train(edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None, k
         m = Run.open(run_dir).record
         policies = [load_edge_policy(run_dir, m.edges[e.key], algo=b.task.train.algo) for e in path]
         targets = [b.pred_fn(b.graph.target(e)) for e in path]
-        prefix = ReplayPrefix(b.sim, policies, targets, b.task.train.steps_per_edge)
+        limits = [m.edges[e.key].steps_per_edge or b.task.train.steps_per_edge for e in path]
+        prefix = ReplayPrefix(b.sim, policies, targets, limits)
     store = _STATE.get("store")
     return train_once(
         store, key, b, edge, lambda: train_edge(b, edge, start, prefix, batch, key=key)

@@ -39,15 +39,23 @@ class ReplayPrefix:
         sim: The simulator (a VecSim; ``origins`` is used when it has one).
         policies: The edge policies of the path, in order.
         targets: Each edge's target predicate (quantitative function).
-        horizon: Step limit of each edge (the task's ``steps_per_edge``).
+        horizon: Step limit of each edge: one for all (the task's ``steps_per_edge``) or
+            one per edge of the path (each edge's own, where its route set it).
     """
 
     def __init__(
-        self, sim: Any, policies: Sequence[Policy], targets: Sequence[QuantFn], horizon: int
+        self,
+        sim: Any,
+        policies: Sequence[Policy],
+        targets: Sequence[QuantFn],
+        horizon: int | Sequence[int],
     ):
         self.sim = sim
         self.path = PathPolicy(policies, targets, sim.act_dim)
-        self.horizon = int(horizon)
+        limits = [int(horizon)] * len(policies) if np.ndim(horizon) == 0 else list(horizon)
+        if len(limits) != len(policies):
+            raise ValueError(f"{len(limits)} step limits for a path of {len(policies)} edges")
+        self.limits = np.asarray(limits, dtype=np.int64)
 
     def __call__(
         self, states: np.ndarray, rng: np.random.Generator
@@ -64,7 +72,8 @@ class ReplayPrefix:
         pp.advance(obs, stage, in_stage)
         failed = np.zeros(n, dtype=bool)
         steps = 0
-        for _ in range(self.horizon * pp.stages):
+        last = max(pp.stages - 1, 0)
+        for _ in range(int(self.limits.sum())):
             active = (stage < pp.stages) & ~failed
             if not active.any():
                 break
@@ -72,5 +81,6 @@ class ReplayPrefix:
             steps += int(active.sum())
             in_stage += active
             pp.advance(obs, stage, in_stage)
-            failed |= (stage < pp.stages) & (in_stage >= self.horizon)
+            limit = self.limits[np.minimum(stage, last)]
+            failed |= (stage < pp.stages) & (in_stage >= limit)
         return obs, stage >= pp.stages, steps

@@ -335,6 +335,20 @@ def test_replay_prefix_without_origins():
     assert ready.all() and np.all(target(obs) > 0) and steps >= 8 * 9
     _, ready, _ = ReplayPrefix(sim, [up], [target], horizon=5)(rows, np.random.default_rng(0))
     assert not ready.any()
+    # each edge's own step limit (an edge whose route set a longer one): two edges up, each
+    # given 21 steps, are ready; the first given 5 (it needs about 9) is not
+    three = RoomsSim(RoomsEnvDef(grid=(3, 1)))
+    t1 = REGISTRY.get("reach").bind((1, 0), three.world.envdef)
+    t2 = REGISTRY.get("reach").bind((2, 0), three.world.envdef)
+    long_first = ReplayPrefix(three, [up, up], [t1, t2], horizon=[21, 21])
+    _, ready, _ = long_first(rows, np.random.default_rng(0))
+    assert ready.all()
+    _, ready, _ = ReplayPrefix(three, [up, up], [t1, t2], horizon=[5, 21])(
+        rows, np.random.default_rng(0)
+    )
+    assert not ready.any()
+    with pytest.raises(ValueError, match="2 step limits for a path of 1 edges"):
+        ReplayPrefix(sim, [up], [target], horizon=[21, 21])
 
 
 def test_replay_mode_resume_loads_the_path_policies(tmp_path):

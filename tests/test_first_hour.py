@@ -89,16 +89,17 @@ def test_defaults_only_tasks_get_the_measured_settings(tmp_path):
     assert load_task(tmp_path / "g.yaml").learner.step_size == 1.0
 
 
-@pytest.mark.parametrize("name", sorted(shipped_tasks()))
+@pytest.mark.parametrize(
+    "name", sorted(n for n in shipped_tasks() if n.split("/")[0].startswith(("rooms", "fetch")))
+)
 def test_shipped_task_files_train_exactly_as_before(name):
     """The defaults table never changes what a shipped rooms or Fetch task file resolves to
-    (the gymnasium kind's ARS step size changed on purpose at issue 27, measured on
-    third-party worlds; its shipped tasks' results are re-pinned in test_same_results)."""
+    (the gymnasium kind's defaults changed on purpose at issue 27, measured on third-party
+    worlds; its shipped tasks train on them, their results re-pinned in test_same_results)."""
     path = shipped_tasks()[name]
     loc = load_yaml(path)
     kind = load_task(path).env.kind
-    if kind == "gymnasium":
-        pytest.skip("the gymnasium kind's defaults changed at issue 27 (docs/benchmarks.md)")
+    assert kind in ("rooms", "fetch"), kind
     from dirl_cli.core.registry import LEARNERS, METHODS
 
     skip = set(LEARNERS) | set(METHODS)  # learner and method sections are filled apart

@@ -126,6 +126,18 @@ class RouteLength(Protocol):
 
 
 @runtime_checkable
+class RegionPoints(Protocol):
+    """Observations inside a region, where states cannot be drawn (a gymnasium world's states
+    are its physics rows): what a route from that region starts from, for the legs."""
+
+    def region_starts(self, region: PredFn, n: int) -> np.ndarray | None:
+        """At most ``n`` observation rows (``route_steps`` and ``waypoints`` take them as
+        starts) spread over the free points inside ``region``, deterministic; None when no
+        free point is inside."""
+        ...
+
+
+@runtime_checkable
 class RegionSampling(Protocol):
     """States can be drawn anywhere in the world and the start set is known (R-avi draws
     start states of every region by rejection from these)."""
@@ -223,6 +235,7 @@ WORLD_ABILITIES: tuple[type, ...] = (
     RouteShaping,
     Reachability,
     RouteLength,
+    RegionPoints,
     RegionSampling,
     RegionEmptiness,
     EmptinessReason,

@@ -402,6 +402,16 @@ class MazeRoutes(RouteOnWalls):
             usable &= np.asarray(safe(self._obs(c)), dtype=np.float64).reshape(shape) > 0
         return goal, usable | goal
 
+    def region_starts(self, region: Any, n: int) -> np.ndarray | None:
+        """Observation rows of at most ``n`` free raster points inside ``region``, evenly
+        spread over them in raster order (the other coordinates 0: at rest)."""
+        o = self._obs(self.pts[self.free.reshape(-1)])
+        inside = np.flatnonzero(np.asarray(region(o), dtype=np.float64).reshape(-1) > 0)
+        if not len(inside):
+            return None
+        pick = np.linspace(0, len(inside) - 1, min(n, len(inside))).round().astype(np.int64)
+        return o[inside[np.unique(pick)]]
+
     def _positions(self, starts: np.ndarray) -> np.ndarray | None:
         s = np.asarray(starts, dtype=np.float64)
         s = s.reshape(len(s), -1) if s.ndim != 2 else s

@@ -128,6 +128,7 @@ ENV_KINDS: dict[str, EnvKind] = {
             "RouteShaping": "dirl_cli.envs.gym_abilities:route",
             "Reachability": "dirl_cli.envs.gym_abilities:reachability",
             "RouteLength": "dirl_cli.envs.gym_abilities:routes",
+            "RegionPoints": "dirl_cli.envs.gym_abilities:routes",
             "EdgeAdvice": "dirl_cli.envs.gym_abilities:routes",
         },
     ),

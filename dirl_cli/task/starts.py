@@ -40,13 +40,16 @@ def _edge_starts(bound: Any, edge: Any, sampling: Any, rng) -> Any:
     initial vertex, else states of its source region (inside the world's free space)."""
     import numpy as np
 
-    from dirl_cli.envs.abilities import StateValidity, get
+    from dirl_cli.envs.abilities import RegionPoints, StateValidity, get
 
     graph = bound.graph
     if edge.src == graph.initial:
         return bound.sim.initial_states(START_SAMPLES, rng)
-    if sampling is None:
-        return None
+    if sampling is None:  # a world whose states cannot be drawn may know points of the region
+        points = get(bound, RegionPoints)
+        if points is None:
+            return None
+        return points.region_starts(bound.pred_fn(graph.region(edge.src)), START_SAMPLES)
     pts = sampling.uniform_states(REGION_DRAWS, rng)
     region = bound.pred_fn(graph.region(edge.src))
     valid = get(bound.sim, StateValidity)

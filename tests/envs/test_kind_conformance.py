@@ -126,6 +126,16 @@ def _check_time_scale(impl, kind: str) -> None:
         assert steps == measured, "the time scale is the kind's measured default"
 
 
+def _check_region_states(name: str, impl, bound, edge) -> None:
+    if name == "RegionSampling":
+        _check_region_sampling(impl, bound.sim)
+        return
+    region = bound.pred_fn(bound.graph.target(edge))
+    pts = impl.region_starts(region, 16)
+    if pts is not None:  # observation rows inside the region, at most as many as asked
+        assert 0 < len(pts) <= 16 and (np.asarray(region(pts)) > 0).all()
+
+
 def _check_ability(name: str, impl, bound, tmp_path: Path) -> None:
     """``impl`` behaves as the protocol ``name`` promises, on ``bound``'s task."""
     graph = bound.graph
@@ -150,8 +160,8 @@ def _check_ability(name: str, impl, bound, tmp_path: Path) -> None:
         assert never.shape == (len(starts),)
     elif name == "RouteLength":
         _check_route_length(impl, target, safe, starts, bound.task.train.steps_per_edge)
-    elif name == "RegionSampling":
-        _check_region_sampling(impl, sim)
+    elif name in ("RegionPoints", "RegionSampling"):
+        _check_region_states(name, impl, bound, edge)
     elif name == "RegionEmptiness":
         region = graph.target(edge)
         assert impl.region_empty(region, bound.pred_fn(region)) in (False, None)

@@ -593,3 +593,26 @@ def test_a_ball_over_a_derived_coordinate_names_no_waypoint(tmp_path):
     write(tmp_path, "envs/zig.yaml", only_near)
     task = load_task(write(tmp_path, "t.yaml", "env: zig\nspec: near(0, 2)\n"))
     assert waypoint_atom(task.env, (0, 1)) is None
+
+
+def test_an_edge_out_of_a_later_vertex_is_split_from_points_of_its_region(tmp_path):
+    """A gymnasium world's states cannot be drawn, so the edge out of a later vertex starts
+    from the walls' free points inside its region (RegionPoints): both long edges of the
+    issue's Medium task are split into legs."""
+    from dirl_cli.envs import abilities as ab
+    from dirl_cli.spec.printer import to_text
+    from dirl_cli.task.bind import bind_task
+    from dirl_cli.task.config import load_task
+
+    write(tmp_path, "envs/maze.yaml", MAZE + "reset_options: {reset_cell: [1, 1]}\n")
+    spec = "at(2.5, -2.5); at(-2.5, -1.5)"
+    bound = bind_task(load_task(write(tmp_path, "t.yaml", f"env: maze\nspec: {spec}\n")))
+    points = ab.get(bound, ab.RegionPoints)
+    region = bound.pred_fn(bound.graph.region(1))
+    pts = points.region_starts(region, 64)
+    assert 0 < len(pts) <= 64 and (np.asarray(region(pts)) > 0).all()
+    assert points.region_starts(bound.pred_fn(bound.graph.region(1)), 64).tolist() == pts.tolist()
+    legs = {v.leg_of for v in bound.graph.vertices if v.leg_of}
+    assert legs == {"0-1", "1-2"}
+    last = [to_text(v.region) for v in bound.graph.vertices if v.leg_of == "1-2"]
+    assert last[0] == "at(2.5, -0.5)" and len(last) >= 2

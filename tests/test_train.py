@@ -160,12 +160,13 @@ def test_a_second_trainer_on_the_same_run_is_refused(full_run, tmp_path):
         os.close(fd)
 
 
-# One edge that ARS trains for its whole budget (no early stop): ~0.4 M env steps, seconds
-# of work, so the signal always arrives while it trains.
+# One edge that ARS trains for its whole budget (no early stop): ~1.3 M env steps, seconds
+# of work even at today's speed (at 20000 episodes a run could end within the 0.3 s the
+# test waits), so the signal always arrives while it trains.
 LONG_TASK = f"""env: {ROOT / "envs" / "rooms9.yaml"}
 spec: reach(0, 1)
 train:
-  episodes_per_edge: 20000
+  episodes_per_edge: 60000
   estimate_episodes: 200
   ars: {{stop_success: null}}
 """

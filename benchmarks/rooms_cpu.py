@@ -2,7 +2,7 @@
 "Rooms: CPU per env step").
 
     nice -n 10 python benchmarks/rooms_cpu.py                       # the two tasks, 5 runs
-    nice -n 10 python benchmarks/rooms_cpu.py --base /tmp/base1     # ... and a ratio to a tree
+    nice -n 10 python benchmarks/rooms_cpu.py --base BASE     # ... and a ratio to a tree
     nice -n 10 python benchmarks/rooms_cpu.py TASK.yaml --runs 3 --no-parts
 
 Each run is a fresh ``python -m dirl_cli train TASK --no-store -q --seed 0`` with

@@ -64,7 +64,7 @@ def prepare(run: Any) -> ExportedPath:
                 "target": to_text(target),
                 "safety": edge.safety.text(),
                 "needs_step": k > 0,
-                "max_steps": rec.steps_per_edge or b.task.train.steps_per_edge,
+                "max_steps": rec.step_limit(b.task.train.steps_per_edge),
                 "train_estimate": rec.estimate,
                 "target_program": None if node is None else to_json(node),
             }

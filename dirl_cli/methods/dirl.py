@@ -229,7 +229,7 @@ class _EdgeTrainer:
             self.b.sim,
             [self.policies[e.key] for e in path],
             targets,
-            [self.m.edges[e.key].steps_per_edge or self.b.task.train.steps_per_edge for e in path],
+            [self.m.edges[e.key].step_limit(self.b.task.train.steps_per_edge) for e in path],
         )
 
     def prefix(self, path: list[Edge]):

@@ -62,7 +62,7 @@ def _train(edge: Edge, path: list[Edge], start: np.ndarray, batch: int | None, k
         m = Run.open(run_dir).record
         policies = [load_edge_policy(run_dir, m.edges[e.key], algo=b.task.train.algo) for e in path]
         targets = [b.pred_fn(b.graph.target(e)) for e in path]
-        limits = [m.edges[e.key].steps_per_edge or b.task.train.steps_per_edge for e in path]
+        limits = [m.edges[e.key].step_limit(b.task.train.steps_per_edge) for e in path]
         prefix = ReplayPrefix(b.sim, policies, targets, limits)
     store = _STATE.get("store")
     return train_once(

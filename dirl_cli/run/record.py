@@ -137,6 +137,11 @@ class EdgeRecord:
     def done(self) -> bool:
         return self.status == "done"
 
+    def step_limit(self, steps_per_edge: int) -> int:
+        """The edge's own step limit; ``steps_per_edge`` (the task's) where the record has
+        none (runs written before it was recorded)."""
+        return self.steps_per_edge or steps_per_edge
+
     def to_json(self) -> dict[str, Any]:
         """The record as written in ``manifest.json`` (the key order of ``dirl-run/1``; ``stop``,
         ``stop_rule``, ``retries``, ``store_key``, ``reused_env_steps`` and ``steps_per_edge``

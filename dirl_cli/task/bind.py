@@ -92,8 +92,9 @@ def bind_task(task: TaskConfig, *, recorded: dict | None = None, **sim_kwargs: A
 
     if recorded is not None and task.train.method in LEG_METHODS:
         bound.graph, more = recorded_legs(bound, recorded)
-        bound.fns.update({a: f for a, f in more.items() if a not in bound.fns})
     elif wants_legs(task):  # DiRL's edges too long for one edge, split into legs
         bound.graph, more = refine(bound)
-        bound.fns.update({a: f for a, f in more.items() if a not in bound.fns})
+    else:
+        more = {}
+    bound.fns.update({a: f for a, f in more.items() if a not in bound.fns})
     return bound

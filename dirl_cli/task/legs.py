@@ -42,8 +42,7 @@ def refine(bound: Any) -> tuple[Any, dict]:
     from dirl_cli.envs.edge import ROUTE_FIT
     from dirl_cli.envs.registry import predicate_registry
     from dirl_cli.graph import Always
-    from dirl_cli.graph.legs import split_edges
-    from dirl_cli.predicates.bind import bind_atoms, check_spec
+    from dirl_cli.predicates.bind import check_spec
     from dirl_cli.spec.parser import parse_predicate
     from dirl_cli.task.starts import _edge_starts, edge_ground
 
@@ -58,7 +57,7 @@ def refine(bound: Any) -> tuple[Any, dict]:
     limit = ROUTE_FIT * steps
     registry = predicate_registry(task.env)
     rng = np.random.default_rng(0)
-    plans, fns = [], {}
+    plans = []
     for edge in graph.edges:
         starts = _edge_starts(bound, edge, sampling, rng)
         if starts is None or not len(starts):
@@ -82,10 +81,8 @@ def refine(bound: Any) -> tuple[Any, dict]:
             continue  # not a predicate: the world broke its contract, the edge stays one
         if any(check_spec(p, registry, task.env) for p in preds):
             continue  # a waypoint the world's own predicates refuse: the edge stays one
-        for p in preds:
-            fns.update(bind_atoms(p, registry, task.env))
         plans.append((edge, preds))
-    return split_edges(graph, plans), fns
+    return _split(bound, plans, registry)
 
 
 def recorded_legs(bound: Any, recorded: dict) -> tuple[Any, dict]:
@@ -96,8 +93,7 @@ def recorded_legs(bound: Any, recorded: dict) -> tuple[Any, dict]:
     graph exactly is the method's check (``DiRL.verify``)."""
     from dirl_cli.core.errors import CheckpointError, DirlError
     from dirl_cli.envs.registry import predicate_registry
-    from dirl_cli.graph.legs import split_edges
-    from dirl_cli.predicates.bind import bind_atoms, check_spec
+    from dirl_cli.predicates.bind import check_spec
     from dirl_cli.spec.parser import parse_predicate
 
     task, graph = bound.task, bound.graph
@@ -109,7 +105,7 @@ def recorded_legs(bound: Any, recorded: dict) -> tuple[Any, dict]:
     if not chains:
         return graph, {}
     registry = predicate_registry(task.env)
-    plans, fns = [], {}
+    plans = []
     for key, regions in chains.items():
         try:
             src, dst = (int(x) for x in key.split("-"))
@@ -126,7 +122,18 @@ def recorded_legs(bound: Any, recorded: dict) -> tuple[Any, dict]:
                 f"manifest.json: a waypoint of edge {key} does not bind ({problems[0]}); the "
                 "run is damaged"
             )
-        for p in preds:
-            fns.update(bind_atoms(p, registry, task.env))
         plans.append((edge, preds))
-    return split_edges(graph, plans), fns
+    return _split(bound, plans, registry)
+
+
+def _split(bound: Any, plans: list, registry: Any) -> tuple[Any, dict]:
+    """``bound.graph`` with each planned edge split through its (checked) waypoints, and the
+    bound functions of the waypoints' atoms."""
+    from dirl_cli.graph.legs import split_edges
+    from dirl_cli.predicates.bind import bind_atoms
+
+    fns: dict = {}
+    for _, preds in plans:
+        for p in preds:
+            fns.update(bind_atoms(p, registry, bound.task.env))
+    return split_edges(bound.graph, plans), fns

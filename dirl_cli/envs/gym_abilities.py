@@ -44,6 +44,9 @@ __all__ = [
 ]
 
 MAX_RASTER = 200_000
+OBS_FLOATS = 1 << 20
+"""Observation values built at a time (8 MiB) where a predicate is evaluated over a raster:
+a world of many coordinates never holds its whole raster's observation rows."""
 MAX_STEPS_PER_EDGE = 200
 """The most steps per edge a world's time limit gives (MountainCar's own limit is 200,
 the steps its shipped task's edges take)."""
@@ -155,13 +158,23 @@ class RouteOnWalls:
         o[:, a], o[:, b] = pts[:, 0], pts[:, 1]
         return o
 
+    def _values(self, fn: Any, pts: np.ndarray) -> np.ndarray:
+        """``fn``'s value (n,) at the observation of each of ``pts`` (its other coordinates
+        0), the rows built :data:`OBS_FLOATS` values at a time (a predicate's value at a row
+        depends on that row alone, so the values are the same as over all rows at once)."""
+        step = max(1, OBS_FLOATS // max(self.obs_dim, 1))
+        parts = [
+            np.asarray(fn(self._obs(pts[k : k + step])), dtype=np.float64).reshape(-1)
+            for k in range(0, len(pts), step)
+        ]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
     def _geo(self, target, safe) -> tuple[np.ndarray, np.ndarray] | None:
         shape = self.free.shape
-        o = self._obs(self.pts)
-        tval = np.asarray(target(o), dtype=np.float64).reshape(shape)
+        tval = self._values(target, self.pts).reshape(shape)
         ok = self.free.copy()
         if safe is not None:
-            ok &= np.asarray(safe(o), dtype=np.float64).reshape(shape) > 0
+            ok &= self._values(safe, self.pts).reshape(shape) > 0
         ok |= self.free & (tval >= 0)
         goal = ok & (tval >= 0)
         if not goal.any():
@@ -385,8 +398,7 @@ class MazeRoutes(RouteOnWalls):
 
         g = self.grid
         shape = (len(g.xs) - 1, len(g.ys) - 1)
-        o = self._obs(self.pts)
-        t = np.asarray(target(o), dtype=np.float64).reshape(-1) >= 0
+        t = self._values(target, self.pts) >= 0
         free = self.free.reshape(-1)
         i, j = cell_of(g, self.pts)
         goal = np.zeros(shape, dtype=bool)
@@ -399,18 +411,18 @@ class MazeRoutes(RouteOnWalls):
             cx = 0.5 * (g.xs[1:] + g.xs[:-1])
             cy = 0.5 * (g.ys[1:] + g.ys[:-1])
             c = np.stack(np.meshgrid(cx, cy, indexing="ij"), axis=-1).reshape(-1, 2)
-            usable &= np.asarray(safe(self._obs(c)), dtype=np.float64).reshape(shape) > 0
+            usable &= self._values(safe, c).reshape(shape) > 0
         return goal, usable | goal
 
     def region_starts(self, region: Any, n: int) -> np.ndarray | None:
         """Observation rows of at most ``n`` free raster points inside ``region``, evenly
         spread over them in raster order (the other coordinates 0: at rest)."""
-        o = self._obs(self.pts[self.free.reshape(-1)])
-        inside = np.flatnonzero(np.asarray(region(o), dtype=np.float64).reshape(-1) > 0)
+        free = self.pts[self.free.reshape(-1)]
+        inside = np.flatnonzero(self._values(region, free) > 0)
         if not len(inside):
             return None
         pick = np.linspace(0, len(inside) - 1, min(n, len(inside))).round().astype(np.int64)
-        return o[inside[np.unique(pick)]]
+        return self._obs(free[inside[np.unique(pick)]])
 
     def _positions(self, starts: np.ndarray) -> np.ndarray | None:
         s = np.asarray(starts, dtype=np.float64)

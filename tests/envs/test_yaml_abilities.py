@@ -616,3 +616,29 @@ def test_an_edge_out_of_a_later_vertex_is_split_from_points_of_its_region(tmp_pa
     assert legs == {"0-1", "1-2"}
     last = [to_text(v.region) for v in bound.graph.vertices if v.leg_of == "1-2"]
     assert last[0] == "at(2.5, -0.5)" and len(last) >= 2
+
+
+def test_the_walls_raster_is_evaluated_a_chunk_at_a_time_with_the_same_values(
+    tmp_path, monkeypatch
+):
+    """Predicates over the walls' raster are evaluated on observation rows built a chunk at
+    a time (a world of many coordinates never holds the whole raster's rows): the routes,
+    waypoints and region points are those of one evaluation over every row."""
+    from dirl_cli.envs import abilities as ab
+    from dirl_cli.envs import gym_abilities
+
+    bound, _edge, starts, target, safe = _bound_zig(tmp_path, "at(-2, -2)")
+    routes = ab.get(bound, ab.RouteLength)
+    whole = (
+        routes.route_steps(target, safe, starts),
+        routes.waypoints(target, safe, starts, 6),
+        routes.region_starts(target, 64),
+    )
+    monkeypatch.setattr(gym_abilities, "OBS_FLOATS", 12)  # three rows of four at a time
+    chunked = (
+        routes.route_steps(target, safe, starts),
+        routes.waypoints(target, safe, starts, 6),
+        routes.region_starts(target, 64),
+    )
+    assert np.array_equal(whole[0], chunked[0]) and whole[1] == chunked[1]
+    assert np.array_equal(whole[2], chunked[2]) and len(whole[2]) > 0

@@ -11,8 +11,9 @@ import pytest
 from dirl_cli.algos import LEARNERS, learner
 from dirl_cli.cli import app
 from dirl_cli.core.errors import ConfigError, DirlError
-from dirl_cli.files.checks import problems
-from dirl_cli.files.dataclass_yaml import Range
+from dirl_cli.files.dataclass_yaml import NotAbove, Range, WeightsFit, fill_checked
+from dirl_cli.files.dataclass_yaml import field_problems as problems
+from dirl_cli.files.yamlio import load_yaml
 from dirl_cli.lifecycle.train import override
 from dirl_cli.methods import METHODS, method
 from dirl_cli.methods.base import Method
@@ -82,6 +83,33 @@ def test_declared_ranges_are_checked_in_one_place():
     bad = dataclasses.replace(ARSConfig(), noise=0.0, stop_success=1.5, check_every=0)
     assert [f for f, _ in problems(bad)] == ["noise", "stop_success", "check_every"]
     assert problems(dataclasses.replace(ARSConfig(), stop_success=None)) == []
+
+
+@dataclasses.dataclass
+class Toy:
+    most: int = 4
+    least: Annotated[int, NotAbove("most")] = 2
+    width: Annotated[tuple[int, ...], WeightsFit(1, 8, "for a toy", ("most",))] = (8,)
+
+
+def test_bounds_between_fields_are_declared_beside_the_fields(tmp_path):
+    """A bound another field takes part in is a mark on the field's type, like a range: no
+    learner or method defines a check method of its own, and a new config class gets the
+    mark's check from YAML (located at the field) and in Python alike."""
+    for name in LEARNERS:
+        assert not hasattr(learner(name).config_class(), "cross_problems"), name
+
+    assert problems(Toy()) == []
+    assert [f for f, _ in problems(Toy(most=1))] == ["least"]
+    huge = Toy(width=(40_000, 40_000))
+    assert [f for f, _ in problems(huge)] == ["width"]
+    assert "with 4 most needs" in problems(huge)[0][1]
+    path = tmp_path / "toy.yaml"
+    path.write_text("toy:\n  most: 3\n  least: 5\n")
+    loc = load_yaml(path)
+    with pytest.raises(ConfigError, match=r"`least` \(5\) cannot exceed `most` \(3\)") as e:
+        fill_checked(Toy, loc.data["toy"], loc, ("toy",))
+    assert "toy.yaml:3:10" in str(e.value)
 
 
 def test_method_override(tmp_path):

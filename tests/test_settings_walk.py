@@ -1,7 +1,7 @@
 """The walk of a ``train:`` setting from the YAML text to its use (benchmarks/settings_walk.py)
 returns to no module it left: a setting of the train section is filled and checked in one
-pass of files/dataclass_yaml.py, then goes on to the method and the learner. The learner's
-own settings (``train.ars.*``) are held to what was measured (docs/benchmarks.md)."""
+pass of files/dataclass_yaml.py (the bounds between fields too, declared beside the fields),
+then goes on to the method and the learner."""
 
 from __future__ import annotations
 
@@ -19,10 +19,10 @@ RETURNS = {
     "train.steps_per_edge": 0,
     "train.episodes_per_edge": 0,
     "train.estimate_episodes": 0,
-    "train.ars.step_size": 2,
-    "train.ars.directions": 2,
+    "train.ars.step_size": 0,
+    "train.ars.directions": 0,
 }
-"""The most returns each walk may make (measured; the train.ars ones: docs/benchmarks.md)."""
+"""The most returns each walk may make (measured: docs/benchmarks.md, "The walk of a setting")."""
 
 
 def _script():

@@ -61,7 +61,6 @@ import numpy as np
 from dirl_cli.algos.base import DEFAULT_EPISODES, LearnCallback, LearnResult
 from dirl_cli.algos.nets import MLPPolicy, heading, init_mlp
 from dirl_cli.core.limits import (
-    ARRAY_BUDGET,
     MAX_DIRECTIONS,
     MAX_EPISODES,
     MAX_LAYERS,
@@ -69,11 +68,9 @@ from dirl_cli.core.limits import (
     MAX_WIDTH,
     ROLLOUTS_WHY,
     WIDTH_WHY,
-    gib,
-    mlp_weights,
 )
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv, roll_out
-from dirl_cli.files.dataclass_yaml import Len, Range
+from dirl_cli.files.dataclass_yaml import Len, NotAbove, Range, WeightsFit
 
 
 @dataclass
@@ -83,7 +80,7 @@ class ARSUpdate:
 
     directions: Annotated[int, Range(1, MAX_DIRECTIONS)] = 30
     """Perturbation directions N per iteration; each is rolled out as +delta and -delta."""
-    top: Annotated[int, Range(1, MAX_DIRECTIONS)] = 15
+    top: Annotated[int, Range(1, MAX_DIRECTIONS), NotAbove("directions")] = 15
     """Directions b used in the update, the best by max(r+, r-)."""
     noise: Annotated[float, Range(0, 100, open_lo=True)] = 0.05
     """Perturbation scale nu."""
@@ -92,16 +89,13 @@ class ARSUpdate:
     delta, so the textbook step is alpha * nu = 0.015 / (b sigma_R): what the original code
     effectively used. Rooms tasks use 1.0 (measured: docs/benchmarks.md, "ARS step size")."""
     hidden: Annotated[
-        tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...], Len(1, MAX_LAYERS)
+        tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...],
+        Len(1, MAX_LAYERS),
+        WeightsFit(
+            2, 8, "for the perturbed weights (2 x directions float64 copies)", ("directions",)
+        ),
     ] = (30, 30)
     """Hidden layer sizes of the MLP policy (ReLU hidden, tanh output)."""
-
-    def cross_problems(self) -> list[tuple[str, str]]:
-        """(field, why) for settings that cannot work together (each field's own range is
-        checked at load time by its ``Range`` annotation); empty when all are fine."""
-        if self.top > self.directions:
-            return [("top", f"`top` ({self.top}) cannot exceed `directions` ({self.directions})")]
-        return []
 
 
 @dataclass
@@ -145,22 +139,6 @@ class ARSConfig(ARSUpdate):
     plateau_floor: Annotated[float, Range(0, 1)] = 0.5
     """The plateau test applies only while the recent window's mean success rate is at
     least this."""
-
-    def cross_problems(self) -> list[tuple[str, str]]:
-        """(field, why) for settings that cannot work together (each field's own range is
-        checked at load time by its ``Range`` annotation); empty when all are fine."""
-        out = super().cross_problems()
-        need = 2 * self.directions * mlp_weights(self.hidden) * 8
-        if need > ARRAY_BUDGET:
-            out.append(
-                (
-                    "hidden",
-                    f"`hidden` {list(self.hidden)} with {self.directions} directions needs "
-                    f"{gib(need)} for the perturbed weights (2 x directions float64 copies); "
-                    f"at most {gib(ARRAY_BUDGET)}",
-                )
-            )
-        return out
 
     def iterations(self, episodes: int = DEFAULT_EPISODES) -> int:
         """ARS iterations that spend ``episodes`` training rollouts."""

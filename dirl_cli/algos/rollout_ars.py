@@ -33,8 +33,7 @@ import numpy as np
 from dirl_cli.algos.ars import ARSUpdate, RunningStat, v2t_update
 from dirl_cli.algos.nets import MLPPolicy, init_mlp
 from dirl_cli.core.limits import MAX_ROLLOUTS, ROLLOUTS_WHY
-from dirl_cli.files.checks import problems
-from dirl_cli.files.dataclass_yaml import Range, new_defaults
+from dirl_cli.files.dataclass_yaml import Range, field_problems, new_defaults
 from dirl_cli.spec.ast import Spec, atoms
 from dirl_cli.spec.semantics import satisfied_by_prefix
 
@@ -297,8 +296,9 @@ def learn_rollouts(
     it pays for runs as many directions as fit (at least one) and evaluates, so a run ends
     less than one direction's 2 H steps short of it (an evaluation due when what it would
     leave cannot pay for another evaluation and a direction moves to that last iteration).
-    Raises ``ValueError`` for settings that cannot work (:func:`dirl_cli.files.checks.problems`)."""
-    found = problems(cfg)
+    Raises ``ValueError`` for settings that cannot work
+    (:func:`dirl_cli.files.dataclass_yaml.field_problems`)."""
+    found = field_problems(cfg)
     if found:
         raise ValueError("; ".join(why for _, why in found))
     sim = task.sim

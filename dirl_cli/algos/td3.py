@@ -35,7 +35,6 @@ import numpy as np
 from dirl_cli.algos.base import LearnCallback, LearnResult
 from dirl_cli.algos.nets import MLPPolicy, init_mlp, to_torch_module
 from dirl_cli.core.limits import (
-    ARRAY_BUDGET,
     BUFFER_WHY,
     MAX_BATCH,
     MAX_BUFFER,
@@ -45,11 +44,9 @@ from dirl_cli.core.limits import (
     MAX_WIDTH,
     ROLLOUTS_WHY,
     WIDTH_WHY,
-    gib,
-    mlp_weights,
 )
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
-from dirl_cli.files.dataclass_yaml import Len, Range
+from dirl_cli.files.dataclass_yaml import Len, Range, WeightsFit
 
 
 @dataclass
@@ -75,8 +72,12 @@ class TD3Update:
     """Transitions per gradient step."""
     exploration_noise: Annotated[float, Range(0, 100)] = 0.15
     """Std of the Gaussian action noise, in units of half the action range."""
+    # actor, two critics and their targets, float32, each with a gradient and two Adam
+    # moments for the trained ones: at most 6 x 4 copies of each weight
     hidden: Annotated[
-        tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...], Len(1, MAX_LAYERS)
+        tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...],
+        Len(1, MAX_LAYERS),
+        WeightsFit(6 * 4, 4, "for the networks and their optimiser state"),
     ] = (256, 256)
     """Hidden layer widths of the actor and of each critic."""
     learning_starts: Annotated[int, Range(0, MAX_EPISODES)] = 1000
@@ -91,22 +92,6 @@ class TD3Update:
     """Normalise observations with mean/std fixed from the warm-up experience."""
     obs_std_floor: Annotated[float, Range(0, 1e6, open_lo=True)] = 1e-2
     """Lower bound of each normalisation std (coordinates nearly constant in the warm-up)."""
-
-    def cross_problems(self) -> list[tuple[str, str]]:
-        """(field, why) for settings that cannot work together (each field's own range is
-        checked at load time by its ``Range`` annotation); empty when all are fine."""
-        # actor, two critics and their targets, float32, each with a gradient and two Adam
-        # moments for the trained ones: at most 6 x 4 copies of each weight
-        need = 6 * 4 * mlp_weights(self.hidden) * 4
-        if need > ARRAY_BUDGET:
-            return [
-                (
-                    "hidden",
-                    f"`hidden` {list(self.hidden)} needs {gib(need)} for the networks and "
-                    f"their optimiser state; at most {gib(ARRAY_BUDGET)}",
-                )
-            ]
-        return []
 
 
 @dataclass

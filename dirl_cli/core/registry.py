@@ -9,7 +9,8 @@ learners and methods themselves sit above the binding layer.
 
 Adding a learner is one file ``algos/NAME.py`` (a ``learn`` function, see
 :class:`~dirl_cli.algos.base.Learner`, and a config dataclass whose fields declare their
-ranges with :mod:`dirl_cli.files.checks`) plus one line in :data:`LEARNERS`. Adding a method is
+ranges with :mod:`dirl_cli.files.dataclass_yaml`) plus one line in :data:`LEARNERS`.
+Adding a method is
 one file ``methods/NAME.py`` (a subclass of :class:`~dirl_cli.methods.base.MethodBase`,
 and optionally a config dataclass) plus one entry in :data:`METHODS`, which says as plain
 data what the runtime needs to know about the method without importing it (its run

@@ -3,9 +3,12 @@
 Every error names the file, the line and column of the offending key or value, and what
 was expected. Supported field types: bool, int, float, str, ``X | None``, tuples (fixed or
 ``tuple[X, ...]``), ``dict[str, X]``, nested dataclasses, and ``Annotated[X, Range(..)]`` /
-``Annotated[X, Len(..)]`` for bounds checked at load time::
+``Annotated[X, Len(..)]`` for bounds checked at load time, and ``NotAbove(..)`` /
+``WeightsFit(..)`` for what a field may be given its dataclass's other fields (checked once
+the whole dataclass is filled)::
 
     directions: Annotated[int, Range(1, 10_000)] = 30
+    top: Annotated[int, Range(1, 10_000), NotAbove("directions")] = 15
     hidden: Annotated[tuple[Annotated[int, Range(1, MAX_WIDTH)], ...], Len(1, 16)] = (30, 30)
 
 Every float is finite (NaN and infinities are refused whatever the bounds), and a number too
@@ -22,6 +25,7 @@ import typing
 from typing import Annotated, Any, get_args, get_origin, get_type_hints
 
 from dirl_cli.core.errors import ConfigError, did_you_mean
+from dirl_cli.core.limits import ARRAY_BUDGET, gib, mlp_weights
 from dirl_cli.files.yamlio import Located
 
 
@@ -116,6 +120,71 @@ class OneOf(_Bound):
         if value is None or value in self.values:
             return None
         return f"{name} must be one of {', '.join(self.values)}, got {value!r}"
+
+
+class _Joint:
+    """A declared bound on a field that its dataclass's other fields take part in:
+    :meth:`problem_in` says what the filled dataclass breaks."""
+
+    def problem_in(self, cfg: Any, name: str) -> str | None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+@dataclasses.dataclass(frozen=True)
+class NotAbove(_Joint):
+    """The field is at most the dataclass's field ``other`` (ARS's ``top <= directions``)."""
+
+    other: str
+
+    def problem_in(self, cfg: Any, name: str) -> str | None:
+        """What is wrong with field ``name`` of ``cfg``, or None."""
+        value, other = getattr(cfg, name), getattr(cfg, self.other)
+        if value is None or other is None or value <= other:
+            return None
+        return f"`{name}` ({value}) cannot exceed `{self.other}` ({other})"
+
+
+@dataclasses.dataclass(frozen=True)
+class WeightsFit(_Joint):
+    """The field is an MLP's hidden widths whose weights, ``copies`` copies of ``nbytes``
+    bytes each (times every field named in ``times``), fit one array of
+    :data:`~dirl_cli.core.limits.ARRAY_BUDGET`; ``what`` says what the copies are."""
+
+    copies: int
+    nbytes: int
+    what: str
+    times: tuple[str, ...] = ()
+
+    def problem_in(self, cfg: Any, name: str) -> str | None:
+        """What is wrong with field ``name`` of ``cfg``, or None."""
+        hidden = getattr(cfg, name)
+        need = self.copies * self.nbytes * mlp_weights(hidden)
+        for t in self.times:
+            need *= getattr(cfg, t)
+        if need <= ARRAY_BUDGET:
+            return None
+        given = "".join(f" with {getattr(cfg, t)} {t}" for t in self.times)
+        return (
+            f"`{name}` {list(hidden)}{given} needs {gib(need)} {self.what}; "
+            f"at most {gib(ARRAY_BUDGET)}"
+        )
+
+
+def joint_problems(cfg: Any) -> list[tuple[str, str]]:
+    """(field, why) for every :class:`NotAbove`/:class:`WeightsFit` bound declared on a field
+    of dataclass ``cfg`` that its values break."""
+    hints = get_type_hints(type(cfg), include_extras=True)
+    out = []
+    for f in dataclasses.fields(cfg):
+        tp = hints.get(f.name, Any)
+        if get_origin(tp) in (typing.Union, types.UnionType):  # X | None: X's marks
+            tp = next((a for a in get_args(tp) if a is not type(None)), tp)
+        if get_origin(tp) is not Annotated:
+            continue
+        for mark in get_args(tp)[1:]:
+            if isinstance(mark, _Joint) and (why := mark.problem_in(cfg, f.name)):
+                out.append((f.name, why))
+    return out
 
 
 def bound_problems(tp: Any, value: Any, name: str) -> list[str]:
@@ -317,27 +386,24 @@ def fill(cls, data: Any, loc: Located, keys: tuple = (), skip: set[str] | None =
 
 def field_problems(cfg: Any) -> list[tuple[str, str]]:
     """(field, why) for every field of dataclass ``cfg`` that breaks the bounds its type
-    declares."""
+    declares: its own (``Range``, ``Len``, ``OneOf``), then those its dataclass's other
+    fields take part in (:func:`joint_problems`)."""
     hints = get_type_hints(type(cfg), include_extras=True)
-    return [
+    own = [
         (f.name, why)
         for f in dataclasses.fields(cfg)
         for why in bound_problems(hints.get(f.name, Any), getattr(cfg, f.name), f"`{f.name}`")
     ]
+    return own + joint_problems(cfg)
 
 
 def fill_checked(cls, data: Any, loc: Located, keys: tuple, skip: set[str] | None = None):
-    """:func:`fill`, then the bounds of every field (defaults too) and what only a
-    combination of fields can tell (the dataclass's ``cross_problems()``,
-    :class:`~dirl_cli.files.checks.CrossChecked`): the first problem is an error located at
-    its field's key. A setting read from a task file is filled and checked here, in one
-    pass (docs/benchmarks.md, "The walk of a setting")."""
+    """:func:`fill`, then every bound declared on the fields (defaults too), those the other
+    fields take part in as well (:func:`field_problems`): the first problem is an error
+    located at its field's key. A setting read from a task file is filled and checked here,
+    in one pass (docs/benchmarks.md, "The walk of a setting")."""
     obj = fill(cls, data, loc, keys, skip)
-    found = field_problems(obj)
-    cross = getattr(obj, "cross_problems", None)
-    if callable(cross):
-        found += cross()
-    for field_name, why in found:
+    for field_name, why in field_problems(obj):
         raise loc.error(why, *keys, field_name)
     return obj
 

@@ -9,7 +9,8 @@ looked up by name in :data:`METHODS` (``train.method:`` in a task file, ``dirl t
 Adding a method (SPECTRL, TLTL, QRM/CRM/HRM, R-avi ...) is one file ``methods/NAME.py``
 defining a class that satisfies :class:`~dirl_cli.methods.base.Method`, and one line in :data:`dirl_cli.core.registry.METHODS`.
 Its settings, if it has any, are a config dataclass (``train.NAME: {...}`` in a task file)
-whose fields declare their ranges with :mod:`dirl_cli.files.checks`; ``config.load_task`` fills
+whose fields declare their ranges with :mod:`dirl_cli.files.dataclass_yaml`;
+``config.load_task`` fills
 and checks it, and the method reads it as ``ctx.task.method_config``.
 """
 

@@ -25,9 +25,6 @@ class QuitterConfig:
     def episodes_per_iteration(self) -> int:
         return self.lockstep
 
-    def cross_problems(self) -> list[tuple[str, str]]:
-        return []
-
 
 def learn(task, cfg: QuitterConfig, rng, callback=None, episodes: int = 1000) -> LearnResult:
     d, a = task.sim.obs_dim, task.sim.act_dim

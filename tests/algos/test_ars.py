@@ -18,8 +18,8 @@ from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
 from dirl_cli.envs.rooms.envdef import RoomsEnvDef
 from dirl_cli.envs.rooms.predicates import REGISTRY
 from dirl_cli.envs.rooms.sim import RoomsSim
-from dirl_cli.files.checks import problems
 from dirl_cli.files.dataclass_yaml import Range
+from dirl_cli.files.dataclass_yaml import field_problems as problems
 
 ROOMS2 = RoomsEnvDef(grid=(2, 2))
 NINE = RoomsEnvDef(
@@ -287,7 +287,7 @@ def test_gives_up_on_an_out_of_reach_target_early():
 
 
 def test_give_up_settings_are_checked():
-    from dirl_cli.files.checks import problems
+    from dirl_cli.files.dataclass_yaml import field_problems as problems
 
     assert {f for f, _ in problems(ARSConfig(giveup_window=0))} == {"giveup_window"}
     assert {f for f, _ in problems(ARSConfig(giveup_gain=-1.0))} == {"giveup_gain"}
@@ -355,7 +355,7 @@ def test_plateau_only_watches_until_it_stops():
 
 
 def test_plateau_settings_are_checked():
-    from dirl_cli.files.checks import problems
+    from dirl_cli.files.dataclass_yaml import field_problems as problems
 
     assert {f for f, _ in problems(ARSConfig(plateau_window=1))} == {"plateau_window"}
     assert {f for f, _ in problems(ARSConfig(plateau_gain=1.5))} == {"plateau_gain"}

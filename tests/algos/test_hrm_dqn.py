@@ -206,7 +206,7 @@ def test_a_controller_record_that_does_not_fit_is_refused(controller, tmp_path):
 
 
 def test_the_controller_setting_is_checked_on_a_config_built_in_python():
-    from dirl_cli.files.checks import problems
+    from dirl_cli.files.dataclass_yaml import field_problems as problems
 
     assert problems(HRMConfig(controller="dqn")) == []
     assert problems(HRMConfig(controller="table")) == [

@@ -16,7 +16,7 @@ from dirl_cli.algos.rollout_ars import (
     learn_rollouts,
     run_policy,
 )
-from dirl_cli.files.checks import problems
+from dirl_cli.files.dataclass_yaml import field_problems as problems
 from dirl_cli.lifecycle.train import bind_task
 from dirl_cli.methods import spectrl, tltl
 from dirl_cli.methods.rollout_method import horizon_of

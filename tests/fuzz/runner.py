@@ -47,6 +47,9 @@ class Outcome:
 class Tally:
     outcomes: list[Outcome] = field(default_factory=list)
     peak_rss_mib: float = 0.0
+    rises: list[tuple[float, int, str]] = field(default_factory=list)
+    """(MiB, seed, class) of every input during which the peak RSS rose, so that a bound
+    broken names the inputs that raised the peak."""
 
     @property
     def bad(self) -> list[Outcome]:
@@ -67,6 +70,10 @@ class Tally:
             "max_cpu_seconds": round(max((o.seconds for o in self.outcomes), default=0.0), 3),
             "over_10s_cpu": sum(o.seconds > 10 for o in self.outcomes),
             "peak_rss_mib": round(self.peak_rss_mib, 1),
+            "largest_rises_mib": [
+                {"mib": round(m, 1), "seed": seed, "class": kind}
+                for m, seed, kind in sorted(self.rises, reverse=True)[:5]
+            ],
             "by_class": kinds,
         }
 
@@ -162,6 +169,10 @@ def check_case(seed: int, cases: Path) -> Outcome:
 def run_many(seeds, cases: Path, tally: Tally | None = None) -> Tally:
     tally = tally or Tally()
     for s in seeds:
+        before = rss_mib()
         tally.outcomes.append(check_case(s, cases))
-        tally.peak_rss_mib = max(tally.peak_rss_mib, rss_mib())
+        after = rss_mib()
+        if after > before:
+            tally.rises.append((after - before, s, tally.outcomes[-1].kind))
+        tally.peak_rss_mib = max(tally.peak_rss_mib, after)
     return tally

@@ -43,6 +43,7 @@ from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.edges import (
     TrainedEdge,
     after_retry,
+    better_try,
     edge_horizon,
     edge_key,
     edge_task,
@@ -55,6 +56,7 @@ from dirl_cli.methods.edges import (
     shared_retries,
     train_edge,
     train_once,
+    weak_path_edge,
 )
 from dirl_cli.methods.parallel import EdgePool
 from dirl_cli.planning.dijkstra import SearchEvents, search
@@ -69,6 +71,20 @@ if TYPE_CHECKING:  # annotations only: a method module never imports the binding
     from dirl_cli.task.bind import Bound
 
 INITIAL_POOL = 5000  # start states drawn from the env's initial distribution
+SUPERSEDED = "superseded"
+"""The status of an edge record trained from start states that a retry of an edge before it
+changed (:meth:`_EdgeTrainer.supersede`): never reused, trained again when the search asks."""
+
+
+def count_env_steps(m: RunManifest) -> None:
+    """``total_env_steps`` and ``trained_env_steps``: the edges' and those of the records that
+    a retry superseded and that were trained again (``method_data["superseded"]``)."""
+    m.count_env_steps()
+    gone = m.method_data.get("superseded", [])
+    m.total_env_steps += sum(g["env_steps"] for g in gone)
+    m.trained_env_steps = (m.trained_env_steps or 0) + sum(
+        g["env_steps"] - g["reused_env_steps"] for g in gone
+    )
 
 
 class PathRollout:
@@ -150,6 +166,7 @@ class _EdgeTrainer:
         self.pool = EdgePool(ctx.run_dir, ctx.workers - 1, self.store) if ctx.workers > 1 else None
         self.pending: dict[str, Any] = {}  # edge key -> Future of a sibling trained in a worker
         self.retry: dict[str, int] = {}  # edge key -> training episodes its retry may spend
+        self.weak: set[str] = set()  # of those, the path edges retried for their estimate
         self.horizons: dict[tuple, int] = {}  # (edge key, path keys) -> the edge's step limit
 
     def retry_given_up(self) -> bool:
@@ -158,8 +175,31 @@ class _EdgeTrainer:
         when the last search did not ask for an edge marked before (it does not need it)."""
         if self.retry:
             return False
-        self.retry = {k: n for k, r in self.m.edges.items() if (n := retry_budget(self.b, r))}
+        self.retry = {
+            k: n for k, r in self.m.edges.items() if r.done and (n := retry_budget(self.b, r))
+        }
         return bool(self.retry)
+
+    def retry_weak(self, path: list[Edge]) -> bool:
+        """After a search found ``path``: when its estimated success is below
+        ``train.path_target``, mark the first of its edges that may be retried for it
+        (:func:`weak_path_edge`) for a retry on a budget of its own at a larger noise; False
+        when there is none, or when the last search did not ask for an edge marked before."""
+        if self.retry:
+            return False
+        got = weak_path_edge(self.b, self.m.edges, [e.key for e in path])
+        if got is None:
+            return False
+        self.retry[got[0]] = got[1]
+        self.weak.add(got[0])
+        return True
+
+    def supersede(self, key: str) -> None:
+        """The kept policy of edge ``key`` changed: every done record trained from states its
+        old policy reached is superseded (not reused; trained again when asked for)."""
+        for rec in self.m.edges.values():
+            if rec.done and key in rec.start_path:
+                rec.status = SUPERSEDED
 
     def start_states(self, path: list[Edge]) -> np.ndarray:
         if not path:
@@ -198,6 +238,9 @@ class _EdgeTrainer:
             left = full - spent * per_iter
             shared = not own_budget(n, common) and left >= 2 * per_iter
             r = retry_key(k, n, left if shared else full, common)
+            if r.key == rec.store_key:
+                return r
+            r = retry_key(k, n, full, 0)  # a retry of a weak path edge (retry_weak)
             if r.key == rec.store_key:
                 return r
         return EdgeKey(k.inputs, rec.store_key, k.stream, storable=False)
@@ -274,8 +317,12 @@ class _EdgeTrainer:
         start = self.start_states(path)
         key = self.key(edge, path)
         old = self.m.edges[edge.key] if episodes is not None else None
+        weak = old is not None and edge.key in self.weak
+        self.weak.discard(edge.key)
+        # a weak path edge's retry has a budget and a noise of its own whatever the task
+        shared = 0 if weak else shared_retries(self.b.task)
         if old is not None:  # a retry: a record of its own, on the streams of the first attempt
-            key = retry_key(key, len(old.retries) + 1, episodes, shared_retries(self.b.task))
+            key = retry_key(key, len(old.retries) + 1, episodes, shared)
         fut = self.pending.pop(edge.key, None)
         out = from_store(self.store, key, self.b, edge) if fut is None else None
         self.cb.on_edge_start(edge, episodes or cfg.episodes_per_edge, out is not None)
@@ -290,8 +337,15 @@ class _EdgeTrainer:
             attempt = 0 if old is None else len(old.retries) + 1
             out = train_once(self.store, key, self.b, edge, lambda: train_edge(
                 self.b, edge, start, self.prefix(path), self.batch, on_iter,
-                attempt=attempt, episodes=episodes, key=key))  # fmt: skip
-        if old is not None:  # a retry's log goes after the earlier runs'
+                attempt=attempt, episodes=episodes, key=key, shared=shared))  # fmt: skip
+        if weak:  # the better try is kept; a new policy supersedes the edges after it
+            out, won = better_try(old, read_log(self.run_dir, old), out,
+                                  self.policies[edge.key], self.reach[edge.key])  # fmt: skip
+            if won:
+                self.supersede(edge.key)
+            else:
+                key = self.keys[edge.key]
+        elif old is not None:  # a retry's log goes after the earlier runs'
             out = after_retry(old, read_log(self.run_dir, old), out)
         tensors, arch = out.policy.to_state()
         rec = self.record(edge, path_keys, len(start), out, arch)
@@ -301,8 +355,13 @@ class _EdgeTrainer:
         self.reach[edge.key] = out.states
         self.policies[edge.key] = out.policy
         self.keys[edge.key] = key
+        gone = self.m.edges.get(edge.key)
+        if gone is not None and gone.status == SUPERSEDED:  # its steps were spent
+            self.m.method_data.setdefault("superseded", []).append({
+                "edge": edge.key, "start_path": gone.start_path, "successes": gone.successes,
+                "env_steps": gone.env_steps, "reused_env_steps": gone.reused_env_steps})  # fmt: skip
         self.m.edges[edge.key] = rec
-        self.m.count_env_steps()
+        count_env_steps(self.m)
         self.cb.on_checkpoint(self.m)
         self.cb.on_edge_end(edge, rec)
         return rec.estimate
@@ -353,13 +412,16 @@ class DiRL(MethodBase):
         b, m, cb = ctx.bound, ctx.manifest, ctx.callback
         trainer = _EdgeTrainer(ctx)
         m.start_mode = "restore" if b.sim.can_restore else "replay"
-        m.count_env_steps()
+        count_env_steps(m)
         cb.on_checkpoint(m)
         cb.on_start(ctx.run_dir, b.graph, m.done_edges())
         t0 = time.perf_counter()
         try:
             result = search(b.graph, trainer.edge_probability, _Events(cb), trainer.prefetch)
-            while not result.found and trainer.retry_given_up():  # retried before failing
+            # retried before failing; a path below train.path_target: its weak edge retried
+            while (not result.found and trainer.retry_given_up()) or (
+                result.found and trainer.retry_weak(result.edges)
+            ):
                 result = search(b.graph, trainer.edge_probability, _Events(cb), trainer.prefetch)
         except BaseException:
             if trainer.pool is not None:
@@ -368,7 +430,7 @@ class DiRL(MethodBase):
         if trainer.pool is not None:
             trainer.pool.close()
         m.search_wall_s = round(time.perf_counter() - t0, 3)
-        m.count_env_steps()
+        count_env_steps(m)
         m.processed = result.processed
         if not result.found:
             m.status = "failed"

@@ -350,12 +350,14 @@ def train_edge(
     episodes: int | None = None,
     *,
     key: EdgeKey,
+    shared: int | None = None,
 ) -> TrainedEdge:
     """Learn one edge's policy from ``start`` and estimate it on fresh rollouts. Depends only
     on the task, the edge, ``start`` and ``attempt`` (random streams from ``key``, the
     edge's :func:`edge_key`; a retry, ``attempt`` k > 0, learns from a stream of its own on
     ``episodes``, at a larger noise, :func:`retry_learner`), so it gives the same result in any process and in any
-    order.
+    order. ``shared``: the retries that share the first try's budget and noise (default
+    :func:`shared_retries`; 0 for a retry of a weak path edge, :func:`weak_path_edge`).
 
     An edge whose target the world shows out of reach (:func:`can_reach`) is not trained:
     one learner iteration makes the policy that the estimate rolls out."""
@@ -366,7 +368,8 @@ def train_edge(
     budget = cfg.episodes_per_edge if episodes is None else episodes
     # the try's settings made here, once, and only then asked for their iteration unit and
     # handed to the learner (docs/benchmarks.md, "The walk of a setting")
-    learner_cfg = retry_learner(task.learner, attempt, shared_retries(task))
+    common = shared_retries(task) if shared is None else shared
+    learner_cfg = retry_learner(task.learner, attempt, common)
     per_iter = episodes_per_iteration(learner_cfg)
     why_not = untrainable(b, edge, etask)
     out_of_reach = bool(why_not)
@@ -535,6 +538,57 @@ def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge
     )
 
 
+def better_try(
+    old: EdgeRecord,
+    old_log: list[dict[str, Any]],
+    out: TrainedEdge,
+    policy: Any,
+    states: np.ndarray,
+) -> tuple[TrainedEdge, bool]:
+    """A retry of a weak path edge (:func:`weak_path_edge`) as one result, and whether the new
+    try is the one kept: the try whose estimate succeeded more often (on a tie the earlier),
+    with its policy, states, estimate and stop reason; every try's steps (their estimates
+    included: they were spent) and log rows, the new try's after the earlier runs'; the
+    tries not kept in :attr:`EdgeRecord.retries`, in the order of their attempts, each with
+    its estimate's successes. ``policy`` and ``states``: those of ``old``'s kept try."""
+    attempt = len(old.retries) + 1
+    taken = {r["attempt"] for r in old.retries}
+    kept_before = next(n for n in range(attempt) if n not in taken)  # old's kept try
+    before = {
+        "attempt": kept_before,
+        "stop": old.stop,
+        "iterations": old.iterations - sum(r["iterations"] for r in old.retries),
+        "env_steps": old.env_steps - sum(r["env_steps"] for r in old.retries),
+        "successes": old.successes,
+    }
+    new = {
+        "attempt": attempt,
+        "stop": out.stop,
+        "iterations": len(out.log),
+        "env_steps": out.train_env_steps + out.estimate_env_steps,
+        "successes": out.successes,
+    }
+    won = out.successes > old.successes
+    first, other = (out, before) if won else (old, new)
+    spent = old.env_steps + out.train_env_steps + out.estimate_env_steps
+    estimate_steps = first.estimate_env_steps
+    return TrainedEdge(
+        out.policy if won else policy,
+        spent - estimate_steps,
+        first.successes,
+        estimate_steps,
+        out.states if won else states,
+        old_log + out.log,
+        old.wall_s + out.wall_s,
+        stop=first.stop,
+        stop_rule=out.stop_rule if won else StopRule.of_record(old),
+        retries=sorted([*old.retries, other], key=lambda r: r["attempt"]),
+        horizon=out.horizon,
+        reused=out.reused,
+        reused_env_steps=old.reused_env_steps + out.reused_env_steps,
+    ), won
+
+
 SHARED_RETRIES = 2
 """Retries 1 and 2 learn on the budget the earlier tries left, at the learner's own noise
 (as before: the shipped runs that needed them stay bit for bit what they were), in a task
@@ -581,6 +635,53 @@ def retry_budget(b: Bound, rec: EdgeRecord) -> int:
     if left >= 2 * per_iter:
         return left
     return cfg.episodes_per_edge if cfg.edge_retries > SHARED_RETRIES else 0
+
+
+WEAK_STOPS = (StopRule.BUDGET, StopRule.PLATEAU, StopRule.GAVE_UP)
+"""The rules that stop a learner short of what it was asked for (its budget spent, a
+plateau, giving up): an edge they stopped may learn more on a try of its own. Not a passed
+check (the learner's own bar was met), and not an edge the world shows out of reach."""
+
+
+def path_share(target: float, edges: int) -> float:
+    """The estimate each of a path's ``edges`` edges needs for their product (the path's
+    estimated success, the paper's Theorem 3.2 bound) to reach ``target``."""
+    return float(target) ** (1.0 / max(1, edges))
+
+
+def weak_retry_budget(b: Bound, rec: EdgeRecord, share: float) -> int:
+    """Training episodes a retry of the path edge of ``rec`` may spend because its estimate
+    is below ``share`` (what the path needs of it, :func:`path_share`): a whole
+    ``train.episodes_per_edge`` of its own when its kept try succeeded at all but less often
+    than that, its learner stopped short (:data:`WEAK_STOPS`) and retries are left
+    (``train.edge_retries``); 0 otherwise."""
+    cfg = b.task.train
+    if not episodes_per_iteration(b.task.learner) or len(rec.retries) >= cfg.edge_retries:
+        return 0
+    if not rec.successes or rec.estimate >= share or StopRule.of_record(rec) not in WEAK_STOPS:
+        return 0
+    return cfg.episodes_per_edge
+
+
+def weak_path_edge(
+    b: Bound, records: dict[str, EdgeRecord], path: list[str]
+) -> tuple[str, int] | None:
+    """The edge of the found path ``path`` (edge keys, in order) to retry, and its budget:
+    None when the path's estimated success (the product of its edges' estimates) reaches
+    ``train.path_target``; else the first of its edges that :func:`weak_retry_budget`
+    allows a retry, at the path's share of the target, or None when none is allowed. The
+    first only: a retry that changes an edge's policy changes the start states of every
+    edge after it."""
+    target = b.task.train.path_target
+    estimate = float(np.prod([records[k].estimate for k in path]))
+    if not path or estimate >= target:
+        return None
+    share = path_share(target, len(path))
+    for k in path:
+        episodes = weak_retry_budget(b, records[k], share)
+        if episodes:
+            return k, episodes
+    return None
 
 
 def own_budget(attempt: int, shared: int = SHARED_RETRIES) -> bool:

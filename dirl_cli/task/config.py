@@ -90,6 +90,15 @@ class TrainConfig:
     tell: its ``Reachability``; rooms: by open doors through its safe set): the first two on
     the budget the earlier tries left, each later one on a budget of its own at twice the
     previous noise (`dirl_cli/methods/edges.py`, `retry_budget`)."""
+    path_target: Annotated[float, Range(0, 1)] = 0.95
+    """The success the found path's estimate (the product of its edges' estimates, the
+    paper's Theorem 3.2 bound) should reach. Below it, DiRL retries the first edge of the
+    path whose estimate is below its share of the target (`path_target ** (1 / the path's
+    edges)`) and whose learner stopped short of its own bar (its budget spent, a plateau, or
+    giving up), while `edge_retries` are left: on a whole `episodes_per_edge` of its own at
+    twice the previous try's noise, keeping the better try, and the search runs again
+    (`dirl_cli/methods/edges.py`, `weak_path_edge`). A path that reaches it retries nothing;
+    0 never retries an edge that succeeds."""
     route_reward: bool = True
     """In a world that can shape a route (its ``RouteShaping``; rooms: through the doors and
     around the safe set's boxes, `dirl_cli/envs/rooms/route.py`), shape an edge's reach

@@ -36,6 +36,7 @@ class TrainProgress(TrainCallback):
         self.from_store = 0  # of those, edges read from the edge store
         self.steps = 0  # env steps of those edges
         self.seen: dict[str, int] = {}  # edge key -> env steps counted (a retry adds the rest)
+        self.keys: dict[str, tuple[str, int]] = {}  # edge key -> (store key, tries) counted
 
     def on_start(self, run_dir, graph, resumed):
         self.graph = graph
@@ -99,6 +100,10 @@ class TrainProgress(TrainCallback):
         self.trained += edge.key not in self.seen
         self.from_store += edge.key not in self.seen and bool(rec.reused_env_steps)
         before = self.seen.get(edge.key, 0)  # a retry's record counts the attempts before
+        seen = self.keys.get(edge.key)
+        if rec.store_key and seen and seen[0] != rec.store_key and seen[1] == len(rec.retries):
+            before = 0  # trained again from other start states (a superseded record): all new
+        self.keys[edge.key] = (rec.store_key, len(rec.retries))
         grown = int(rec.env_steps) >= before
         self.steps += int(rec.env_steps) - before if grown else int(rec.env_steps)
         self.seen[edge.key] = int(rec.env_steps)
@@ -116,7 +121,10 @@ class TrainProgress(TrainCallback):
         )
         for r in rec.retries:
             n, why = r["attempt"] + 1, _one_line(r["stop"])
-            self.say(f"  attempt {n}: {why}; retried with a fresh seed")
+            if "successes" in r:  # a weak path edge's tries: the best is kept
+                self.say(f"  attempt {n}: {why}; {r['successes']}/{rec.episodes}, not kept")
+            else:
+                self.say(f"  attempt {n}: {why}; retried with a fresh seed")
         if rec.stop and (rec.retries or StopRule.of_record(rec) is not StopRule.PASSED_CHECK):
             whose = " (the record's)" if rec.reused_env_steps and not rec.retries else ""
             self.say(f"  learner{whose}: {_one_line(rec.stop)}")

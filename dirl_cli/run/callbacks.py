@@ -274,6 +274,13 @@ def edge_log_steps(rec: EdgeRecord, log: list[dict[str, Any]]) -> list[int]:
     """The x of each row of an edge's log: its env steps, after the env steps of the
     attempts before it (a retried edge's log is its attempts' logs one after another, each
     counting from 0), so an edge's curve runs forward."""
+    tries = [int(r["attempt"]) for r in rec.retries]
+    if tries != list(range(len(tries))):  # an earlier try kept (a weak path edge's retry)
+        kept = rec.env_steps - sum(int(r["env_steps"]) for r in rec.retries)
+        cost = {int(r["attempt"]): int(r["env_steps"]) for r in rec.retries}
+        before = {a: sum(cost.get(b, kept) for b in range(a)) for a in range(len(tries) + 1)}
+        return [before.get(int(row.get("attempt", 0)), 0) + int(row.get("env_steps", 0))
+                for row in log]  # fmt: skip
     bounds, offsets, done, spent = [], [], 0, 0
     for r in rec.retries:
         done += int(r["iterations"])

@@ -89,7 +89,8 @@ class TrainConfig:
     succeeded, whatever the learner (only while its target is reachable, where the world can
     tell: its ``Reachability``; rooms: by open doors through its safe set): the first two on
     the budget the earlier tries left, each later one on a budget of its own at twice the
-    previous noise (`dirl_cli/methods/edges.py`, `retry_budget`)."""
+    previous noise (`dirl_cli/methods/edges.py`, `retry_budget`). Also the most retries of an
+    edge of a found path below `path_target`."""
     path_target: Annotated[float, Range(0, 1)] = 0.95
     """The success the found path's estimate (the product of its edges' estimates, the
     paper's Theorem 3.2 bound) should reach. Below it, DiRL retries the first edge of the

@@ -190,3 +190,18 @@ def test_a_run_whose_path_reaches_its_target_is_the_run_without_the_rule(tmp_pat
         assert r.retries == [] and r.store_key == plain.edges[k].store_key
         assert (r.successes, r.env_steps) == (plain.edges[k].successes, plain.edges[k].env_steps)
     assert ran.total_env_steps == plain.total_env_steps
+
+
+def test_an_edge_whose_earlier_try_is_kept_has_its_curve_in_the_order_of_its_tries():
+    from dirl_cli.run.callbacks import edge_log_steps
+
+    # try 0 (kept, 1100 env steps with its estimate), then try 1 (3100), not kept
+    rec = dataclasses.replace(_rec("0-1", 41, "used its budget"), env_steps=4200, retries=[
+        {"attempt": 1, "stop": "used its budget", "iterations": 2, "env_steps": 3100,
+         "successes": 30}])  # fmt: skip
+    log = [{"env_steps": 500}, {"env_steps": 1000}, {"env_steps": 1500, "attempt": 1},
+           {"env_steps": 3000, "attempt": 1}]  # fmt: skip
+    assert edge_log_steps(rec, log) == [500, 1000, 2600, 4100]
+    # tries in order (the given-up rule's, or a retry that was kept): as before
+    rec.retries = [{"attempt": 0, "stop": "gave up", "iterations": 2, "env_steps": 1100}]
+    assert edge_log_steps(rec, log) == [500, 1000, 2600, 4100]

@@ -205,3 +205,18 @@ def test_an_edge_whose_earlier_try_is_kept_has_its_curve_in_the_order_of_its_tri
     # tries in order (the given-up rule's, or a retry that was kept): as before
     rec.retries = [{"attempt": 0, "stop": "gave up", "iterations": 2, "env_steps": 1100}]
     assert edge_log_steps(rec, log) == [500, 1000, 2600, 4100]
+
+
+def test_a_weak_edge_retried_with_workers_is_the_run_of_one_worker(tmp_path):
+    """The superseded sibling edges out of the retried edge's target are trained again in
+    worker processes; the records are those of ``--workers 1``."""
+    f = tmp_path / "w.yaml"
+    f.write_text(_task(tmp_path).text.replace('"reach(1, 0); reach(2, 0)"',
+                                              '"reach(1, 0); (reach(2, 0) or reach(0, 1))"'))  # fmt: skip
+    one = train(load_task(f), tmp_path / "one")
+    two = train(load_task(f), tmp_path / "two", workers=2)
+    assert [g["edge"] for g in one.method_data["superseded"]] == ["1-2", "1-3"]
+    assert one.method_data == two.method_data and one.total_env_steps == two.total_env_steps
+    for k, r in one.edges.items():
+        assert (r.weights_sha256, r.states_sha256) == (two.edges[k].weights_sha256,
+                                                      two.edges[k].states_sha256), k  # fmt: skip

@@ -247,9 +247,9 @@ def _rollout_stacked(
     zeros = [np.zeros((n, 1, w.shape[-1])) for w in weights[:-1]]
     done = env.done
     for t in range(horizon):
-        active = ~done
-        if not active.any():
+        if np.count_nonzero(done) == n:  # every episode is over
             break
+        active = ~done
         x = ((obs - mean) * inv_std)[:, None, :]
         for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
             x = np.matmul(x, w)
@@ -265,11 +265,26 @@ def _rollout_stacked(
     return returns, env.success.copy(), visited[stepped]
 
 
-def _stack(p: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """p + d and p - d for each perturbation d (D, *p.shape), shape (2D, *p.shape); biases
-    come out as (2D, 1, out), ready to add to row vectors."""
-    out = np.concatenate([p + d, p - d])
+def _stack(p: np.ndarray, d: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """p + d and p - d for each perturbation d (D, *p.shape), shape (2D, *p.shape), written
+    into ``out`` when given; biases come out as (2D, 1, out), ready to add to row vectors."""
+    if out is None:
+        out = np.empty((2 * len(d), *p.shape))
+    np.add(p, d, out=out[: len(d)])
+    np.subtract(p, d, out=out[len(d) :])
     return out if p.ndim == 2 else out[:, None, :]
+
+
+def _draw_deltas(
+    rng: np.random.Generator, n_dir: int, params: list[np.ndarray], cuts: np.ndarray
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The directions of one iteration: ``rng.standard_normal((n_dir, *p.shape))`` for each
+    parameter in turn, drawn in one call (the same numbers: a draw fills its array in order,
+    so consecutive draws are one draw cut in pieces). ``cuts``: where each parameter's
+    directions end in the flat draw. Returns (the flat draw, each parameter's directions)."""
+    flat = rng.standard_normal(int(sum(n_dir * p.size for p in params)))
+    parts = np.split(flat, cuts)
+    return flat, [c.reshape(n_dir, *p.shape) for c, p in zip(parts, params, strict=True)]
 
 
 def _policy(params: list[np.ndarray], mean, std, low, high, head: str = "box") -> MLPPolicy:
@@ -409,10 +424,16 @@ def learn(
     mean_returns: list[float] = []  # per iteration: the mean return of its rollouts
     succeeded = False  # some training rollout has succeeded
     log: list[dict] = []
+    cuts = np.cumsum([n_dir * p.size for p in params])[:-1]
+    buffers = [np.empty((2 * n_dir, *p.shape)) for p in params]  # the perturbed weights
     for it in range(1, iterations + 1):
         mean, std = stat.mean_std(cfg.min_std)
-        deltas = [rng.standard_normal((n_dir, *p.shape)) for p in params]
-        stacked = [_stack(p, nu * d) for p, d in zip(params, deltas, strict=True)]
+        flat, deltas = _draw_deltas(rng, n_dir, params, cuts)
+        scaled = np.split(nu * flat, cuts)  # nu delta, every parameter's in one call
+        stacked = [
+            _stack(p, d.reshape(n_dir, *p.shape), out)
+            for p, d, out in zip(params, scaled, buffers, strict=True)
+        ]
         idx = rng.integers(0, len(task.start_states), size=n_dir)
         states = task.start_states[np.concatenate([idx, idx])]  # each +- pair shares a start
         returns, success, visited = _rollout_stacked(

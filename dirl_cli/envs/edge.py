@@ -101,13 +101,19 @@ class EdgeTask:
         return self.sim.act_dim
 
 
+# The constants of the step as 0-d float64 arrays: the same numbers as the Python floats in
+# every operation on float64 arrays, and numpy takes a 0-d array about twice as fast as a
+# Python float at these batch sizes (docs/benchmarks.md, "Rooms: CPU per env step")
+_LO, _HI, _ZERO = np.array(-REWARD_CLIP), np.array(REWARD_CLIP), np.array(0.0)
+
+
 def _q(fn: QuantFn, obs: np.ndarray) -> np.ndarray:
     return _clip(np.asarray(fn(obs), dtype=np.float64))
 
 
 def _clip(value: np.ndarray) -> np.ndarray:
-    v = np.maximum(value, -REWARD_CLIP)
-    return np.minimum(v, REWARD_CLIP, out=v)
+    v = np.maximum(value, _LO)
+    return np.minimum(v, _HI, out=v)
 
 
 def _const(fn: QuantFn) -> float | None:
@@ -207,19 +213,20 @@ class EdgeVecEnv:
         else:
             reach = _q(task.reach_reward, obs)
         if self._always_true:  # psi stays true (from reset), unsafe false, R_safe = 0
-            reward = reach + 0.0  # as reach + min(clip(inf), 0): -0.0 becomes 0.0
+            reward = np.add(reach, _ZERO)  # as reach + min(clip(inf), 0): -0.0 becomes 0.0
             np.logical_or(self.ok, active, out=self.ok)
-            success = active & (hit > 0)
+            success = np.greater(hit, _ZERO)
+            success &= active
         else:
             reward, success = self._safety(obs, active, reach, hit)
         # finished episodes keep their bookkeeping and earn nothing
-        np.copyto(reward, 0.0, where=self.done)
-        np.maximum(self.closest, hit, out=self.closest, where=active)
-        np.maximum(self.progress, reach, out=self.progress, where=active)
+        np.copyto(reward, _ZERO, where=self.done)
+        np.copyto(self.closest, np.maximum(self.closest, hit), where=active)
+        np.copyto(self.progress, np.maximum(self.progress, reach), where=active)
         self.success |= success
         done = self.done | success
         if self.t >= task.horizon:
-            done[:] = True
+            done.fill(True)
         elif task.end_on_violation and not self._always_true:  # (unsafe stays false)
             done |= self.unsafe
         self.done = done
@@ -231,29 +238,32 @@ class EdgeVecEnv:
         psi, ok and unsafe of the active episodes."""
         task = self.task
         v1 = self._first if self._first is not None else _q(task.safe_first, obs)
-        b1 = v1 > 0
+        b1 = v1 > _ZERO
         if task.safe_second is None:
             ok = self.ok & b1
-            r_safe = np.minimum(v1, 0.0)
+            r_safe = np.minimum(v1, _ZERO)
         else:
             v2 = self._second if self._second is not None else _q(task.safe_second, obs)
-            ok = (v2 > 0) & (self.psi | self.ok)
-            r_safe = np.minimum(np.where(self.psi, np.maximum(v1, v2), v2), 0.0)
+            ok = (v2 > _ZERO) & (self.psi | self.ok)
+            r_safe = np.minimum(np.where(self.psi, np.maximum(v1, v2), v2), _ZERO)
         psi = self.psi & b1
         reward = reach + r_safe  # never -0.0 (r_safe is 0.0 or below), so adding 0.0 is a no-op
         unsafe = ~(psi | ok)
         lost = unsafe & ~self.unsafe
-        if task.end_on_violation and task.absorb_violation and lost.any():  # as if it stayed
+        if task.end_on_violation and task.absorb_violation and np.count_nonzero(lost):
             charge = reward if task.violation_floor is None else task.violation_floor
-            reward += np.where(lost, (task.horizon - self.t) * charge, 0.0)
+            reward += np.where(lost, (task.horizon - self.t) * charge, 0.0)  # as if it stayed
         if task.violation_penalty:
             reward += np.where(lost, task.violation_penalty, 0.0)
         if task.unsafe_penalty:
             reward += np.where(self.unsafe, task.unsafe_penalty, 0.0)
-        success = active & ok & (hit > 0)
-        self.psi = np.where(active, psi, self.psi)
-        self.ok = np.where(active, ok, self.ok)
-        self.unsafe = np.where(active, unsafe, self.unsafe)
+        success = np.greater(hit, _ZERO)
+        success &= ok
+        success &= active
+        # the active episodes' new values, in place (psi, ok and unsafe are this object's own)
+        np.copyto(self.psi, psi, where=active)
+        np.copyto(self.ok, ok, where=active)
+        np.copyto(self.unsafe, unsafe, where=active)
         return reward, success
 
 

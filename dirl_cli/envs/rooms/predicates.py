@@ -30,6 +30,8 @@ from dirl_cli.predicates.program import Program, box_margin
 
 REGISTRY = PredicateRegistry("rooms")
 
+_ZERO = np.array(0.0)
+
 _ROOM = (("row", INT), ("col", INT))
 
 
@@ -57,9 +59,15 @@ class CentreBoxValue(Program):
         s = np.asarray(o, dtype=np.float64)[..., :2]
         m = np.minimum(s - self._low, self._high - s)
         inner = np.minimum(m[..., 0], m[..., 1])
-        out = np.minimum(m, 0.0)
-        out = np.where(inner > 0.0, inner, out[..., 0] + out[..., 1])
-        return out if self.sign > 0 else -out
+        out = np.minimum(m, _ZERO)  # a 0-d zero: the same numbers as 0.0, faster
+        out = out[..., 0] + out[..., 1]
+        if not isinstance(out, np.ndarray):  # one point: a numpy scalar
+            out = np.where(inner > 0.0, inner, out)
+            return out if self.sign > 0 else -out
+        # inside (inner > 0) the L-inf margin, else the L1 distance: np.where's choice,
+        # written into the fresh sum
+        np.copyto(out, inner, where=inner > _ZERO)
+        return out if self.sign > 0 else np.negative(out, out=out)
 
     def __repr__(self) -> str:
         (l0, l1), (h0, h1) = self.low, self.high

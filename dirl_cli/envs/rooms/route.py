@@ -165,6 +165,7 @@ def reachable(
 
 
 _FIRST, _SECOND = np.array([0, 2, 0, 2]), np.array([1, 1, 3, 3])
+_ZERO, _ONE = np.array(0.0), np.array(1.0)  # 0-d: the same numbers as floats, faster
 
 
 class RouteShaped:
@@ -176,6 +177,8 @@ class RouteShaped:
         self.valid = (~np.isnan(detour)).astype(np.float64)
         self.origin = origin[:2]
         self.h = float(origin[2])
+        self._h = np.array(self.h)  # 0-d constants: the same numbers as floats, faster
+        self._at_zero = bool((self.origin == 0.0).all() and not np.signbit(self.origin).any())
         self.top = np.array(detour.shape) - 2
         # corners[i * n1 + j] = (detour at the cell's 4 corners, valid at them), in the
         # order of the bilinear sum below: one gather per call instead of eight
@@ -205,21 +208,27 @@ class RouteShaped:
         obs = np.asarray(obs, dtype=np.float64)
         s = obs.reshape(-1, obs.shape[-1])[:, :2]
         t = np.asarray(target_value, dtype=np.float64).reshape(-1)
-        u = (s - self.origin) / self.h
+        # (s - origin) / h; s - 0.0 is s itself, bit for bit, so an origin of 0 skips it
+        u = np.divide(s if self._at_zero else s - self.origin, self._h)
         # whole numbers (fmax/fmin: a NaN coordinate goes to cell 0, as a clipped cast did)
-        cell = np.fmin(np.fmax(np.floor(u), 0.0), self._top)
+        cell = np.floor(u)
+        np.fmax(cell, _ZERO, out=cell)
+        np.fmin(cell, self._top, out=cell)
         index = (cell @ self._stride).astype(np.int64)
-        if (self._flat.take(index) | (t > 0)).all():  # no detour anywhere in the batch
-            shape = np.shape(obs)[:-1]
+        flat = self._flat.take(index)
+        inside = np.greater(t, _ZERO)
+        flat |= inside
+        if np.count_nonzero(flat) == len(flat):  # no detour anywhere in the batch
+            shape = obs.shape[:-1]
             if isinstance(target_value, np.ndarray) and target_value.shape == shape:
                 return target_value  # the caller's own array: it knows the value already
             return t.reshape(shape).copy()
         gf = np.empty((len(u), 4))  # columns 1 - f0, 1 - f1, f0, f1
         f = gf[:, 2:]
         np.subtract(u, cell, out=f)
-        np.maximum(f, 0.0, out=f)
-        np.minimum(f, 1.0, out=f)
-        np.subtract(1, f, out=gf[:, :2])
+        np.maximum(f, _ZERO, out=f)
+        np.minimum(f, _ONE, out=f)
+        np.subtract(_ONE, f, out=gf[:, :2])
         # (1 - f0, f0, 1 - f0, f0) x (1 - f1, 1 - f1, f1, f1): w00, w10, w01, w11
         w = gf.take(_FIRST, axis=1)
         w *= gf.take(_SECOND, axis=1)
@@ -231,9 +240,10 @@ class RouteShaped:
         num, den = total[:, 0], total[:, 1]
         # den == 0 only where every corner with weight is blocked, and there num == +0.0
         # (weights and detours are >= +0.0): 0.0, as a masked divide gives, but cheaper
-        extra = num / np.where(den > 0, den, 1.0)
-        out = np.where(t > 0, t, t - extra)
-        return out.reshape(np.shape(obs)[:-1])
+        extra = num / np.where(den > _ZERO, den, _ONE)
+        out = t - extra  # and t itself inside the target: np.where's choice, in place
+        np.copyto(out, t, where=inside)
+        return out.reshape(obs.shape[:-1])
 
 
 def route_shaped(

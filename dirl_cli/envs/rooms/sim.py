@@ -37,6 +37,8 @@ Box = tuple[np.ndarray, np.ndarray]  # (low, high), each of shape (2,)
 MAX_STEP = 1.0
 """Length of the longest move (speed ``|a0| <= 1``)."""
 
+_ONE, _MINUS_ONE, _HALF_PI = np.array(1.0), np.array(-1.0), np.array(np.pi / 2)
+
 
 def _room(x: Sequence[int]) -> Room:
     r, c = x
@@ -266,8 +268,8 @@ class RoomsWorld:
         room edge outside the door span; None when no segment meets a room edge."""
         ws, wt = self._wall_j.take(js), self._wall_j.take(jt)
         cross = ws != wt  # along this axis one end is in a room band, the other in a wall band
-        if not cross.any():  # every segment stays in one room or one corridor (convex boxes)
-            return None
+        if not np.count_nonzero(cross):  # every segment stays in one room or one corridor
+            return None  # (convex boxes)
         # The crossed line is an edge of the wall end's band: its bottom edge when the room
         # end lies below, else its top edge.
         room_above = (t > s) == ws
@@ -293,12 +295,15 @@ class RoomsWorld:
         """The step of :meth:`step_batch`, plus the interval indices of the result. ``js``
         (the indices of ``s``, known free) saves recomputing them; rows outside ``active``
         stay."""
-        a = np.minimum(np.maximum(np.asarray(actions, dtype=np.float64), -1.0), 1.0)  # clip
-        v = a[:, 0]
-        theta = a[:, 1] * (np.pi / 2)
+        # clip (0-d constants: the same numbers as Python floats, and faster to take)
+        a = np.maximum(np.asarray(actions, dtype=np.float64), _MINUS_ONE)
+        np.minimum(a, _ONE, out=a)
+        theta = np.multiply(a[:, 1], _HALF_PI)
+        # (v cos theta, v sin theta) + s: both products in one call
         t = np.empty_like(s)
-        np.multiply(v, np.cos(theta), out=t[:, 0])
-        np.multiply(v, np.sin(theta), out=t[:, 1])
+        np.cos(theta, out=t[:, 0])
+        np.sin(theta, out=t[:, 1])
+        np.multiply(t, a[:, :1], out=t)
         t += s
         jt = self._index(t)
         ok = self._free(jt)

@@ -15,13 +15,18 @@ located at that node).
 
 from __future__ import annotations
 
+import hashlib
+import json
 import re
 from collections.abc import Callable
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
+import lark
 from lark import Lark, Token, Transformer_NonRecursive, Tree, v_args
+from lark.grammar import Rule
+from lark.lexer import TerminalDef
 from lark.exceptions import (
     LarkError,
     UnexpectedCharacters,
@@ -76,10 +81,73 @@ _SPEC_OPS = ["OR", "SEMI", "ENSURING"]
 _PRED_OPS = ["BAR", "AMP"]
 
 
+_OPTIONS = {"parser": "lalr", "propagate_positions": True, "maybe_placeholders": True}
+TABLE_FILE = "grammar_table.json"
+"""The parser built from ``grammar.lark``, as lark serializes it (plain JSON, shipped beside
+the grammar): loading it takes about 1 ms where building the LALR tables takes about 19
+(docs/benchmarks.md, "Rooms: CPU per env step"). Used only when it was written from this
+very grammar by this very lark version; otherwise the grammar is built as before.
+Rewrite it with :func:`write_grammar_table` after changing the grammar or lark."""
+
+
+def _grammar() -> str:
+    return resources.files("dirl_cli.spec").joinpath("grammar.lark").read_text(encoding="utf-8")
+
+
+def _build(grammar: str) -> Lark:
+    return Lark(grammar, **_OPTIONS)
+
+
 @lru_cache(maxsize=1)
 def _lark() -> Lark:
-    grammar = resources.files("dirl_cli.spec").joinpath("grammar.lark").read_text(encoding="utf-8")
-    return Lark(grammar, parser="lalr", propagate_positions=True, maybe_placeholders=True)
+    grammar = _grammar()
+    try:
+        text = resources.files("dirl_cli.spec").joinpath(TABLE_FILE).read_text(encoding="utf-8")
+        table = json.loads(text)
+    except (OSError, ValueError):  # not shipped, or not JSON: build it
+        return _build(grammar)
+    if not isinstance(table, dict) or table.get("key") != _table_key(grammar):
+        return _build(grammar)  # another grammar or lark version wrote it
+    return Lark._load_from_dict(*_decode(table["data"], table["memo"]))
+
+
+def _table_key(grammar: str) -> dict:
+    """What a table must have been written from: this grammar, these options, this lark."""
+    digest = hashlib.sha256(grammar.encode("utf-8")).hexdigest()
+    return {"grammar_sha256": digest, "options": _OPTIONS, "lark": lark.__version__}
+
+
+def grammar_table() -> str:
+    """The JSON text of :data:`TABLE_FILE` for the grammar and lark of this install."""
+    grammar = _grammar()
+    data, memo = _build(grammar).memo_serialize([TerminalDef, Rule])
+    table = {"key": _table_key(grammar), "data": data, "memo": memo}
+    return json.dumps(table, indent=None, sort_keys=True) + "\n"
+
+
+def write_grammar_table() -> Path:
+    """Write :data:`TABLE_FILE` beside ``grammar.lark`` in this source tree."""
+    path = Path(__file__).with_name(TABLE_FILE)
+    path.write_text(grammar_table(), encoding="utf-8")
+    return path
+
+
+def _decode(data: dict, memo: dict) -> tuple[dict, dict]:
+    """lark's serialized parser from its JSON form: JSON turned the integer keys of the memo,
+    the token list and the parse table into strings, and the tuples of the table's actions
+    and of the rules' ``empty_indices`` into lists; everything else is as lark wrote it."""
+    memo = {int(k): v for k, v in memo.items()}
+    for v in memo.values():
+        opts = v.get("options")
+        if isinstance(opts, dict) and isinstance(opts.get("empty_indices"), list):
+            opts["empty_indices"] = tuple(opts["empty_indices"])
+    table = data["parser"]["parser"]
+    table["tokens"] = {int(k): v for k, v in table["tokens"].items()}
+    table["states"] = {
+        int(state): {int(tok): tuple(action) for tok, action in actions.items()}
+        for state, actions in table["states"].items()
+    }
+    return data, memo
 
 
 def describe_expected(expected: set[str]) -> str:

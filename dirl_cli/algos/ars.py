@@ -318,6 +318,59 @@ def evaluate_success(
     return wins / episodes, steps
 
 
+def check_rollouts(
+    task: EdgeTask,
+    policy: MLPPolicy,
+    episodes: int,
+    rng: np.random.Generator,
+    env: EdgeVecEnv,
+    need: int,
+) -> tuple[int, int]:
+    """The (successes, rollouts) of ``roll_out(task, policy, episodes, rng, env=env,
+    need=need)`` (an early-stop check), with its env steps added to ``env.steps_taken`` and
+    the same draws taken from ``rng``, but the batches after the first stepped together.
+
+    roll_out runs batches of ``env.n`` episodes one after another until ``episodes`` are
+    tried or ``need`` successes are out of reach; each batch's starts are one
+    ``rng.integers`` draw (:meth:`EdgeVecEnv.reset`) and nothing else draws. Here every
+    batch's draw is made in turn, keeping the generator's state after each; the batches run
+    as one stacked batch, the policy evaluated block by block (``act`` of a (batches, n,
+    obs) array: one matrix product of each block per layer, as for a batch alone), and the
+    episodes of a batch are independent rows of the simulator and predicates, so each
+    batch ends as it would have alone. Then the batches are counted in order, stopping
+    where roll_out would have, and the generator is put back to its state after the last
+    batch counted. The first batch runs alone, since most failing checks stop after it.
+    Tasks that start from a replayed prefix (it draws from ``rng``) use roll_out itself."""
+    if task.prefix is not None:
+        wins, tried, _ = roll_out(task, policy, episodes, rng, env=env, need=need)
+        return wins, tried
+    n, pool = env.n, task.start_states
+    batches = -(-episodes // n)  # roll_out's: every batch is n, the last may overshoot
+    wins = tried = ran = 0
+    while ran < batches:
+        k = 1 if ran == 0 else batches - ran
+        draws, after = [], []
+        for _ in range(k):
+            draws.append(rng.integers(0, len(pool), size=n))  # as EdgeVecEnv.reset draws
+            after.append(rng.bit_generator.state)
+        big = EdgeVecEnv(task, k * n)
+        obs = big.reset(rng, pool[np.concatenate(draws)])
+        stepped = np.zeros(k * n, dtype=np.int64)  # each episode's simulated steps
+        while np.count_nonzero(big.done) < k * n:
+            stepped += ~big.done
+            obs = big.step(policy.act(obs.reshape(k, n, -1)).reshape(k * n, -1))[0]
+        for b in range(k):
+            rows = slice(b * n, (b + 1) * n)
+            wins += int(np.count_nonzero(big.success[rows]))
+            tried += n
+            env.steps_taken += int(stepped[rows].sum())
+            ran += 1
+            if tried - wins > episodes - need:  # roll_out stops here
+                rng.bit_generator.state = after[b]
+                return wins, tried
+    return wins, tried
+
+
 def _hopeless(closest: list[float], succeeded: bool, cfg: ARSConfig) -> bool:
     """No training rollout has succeeded and the closest approach stalled: the mean of
     ``closest`` (one value per iteration) over the last ``giveup_window`` iterations gained
@@ -468,9 +521,7 @@ def learn(
         ):
             last_check = it
             policy = _policy(params, *stat.mean_std(cfg.min_std), low, high, head)
-            wins, tried, _ = roll_out(
-                task, policy, cfg.check_episodes, rng, env=check_env, need=need
-            )
+            wins, tried = check_rollouts(task, policy, cfg.check_episodes, rng, check_env, need)
             rate = wins / tried
             row["check_success"] = rate
             row["check_episodes"] = tried

@@ -14,7 +14,7 @@ from dirl_cli.algos import ars
 from dirl_cli.algos.ars import ARSConfig, evaluate_success, learn
 from dirl_cli.algos.base import DEFAULT_EPISODES
 from dirl_cli.algos.nets import MLPPolicy
-from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
+from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv, roll_out
 from dirl_cli.envs.rooms.envdef import RoomsEnvDef
 from dirl_cli.envs.rooms.predicates import REGISTRY
 from dirl_cli.envs.rooms.sim import RoomsSim
@@ -362,3 +362,24 @@ def test_plateau_settings_are_checked():
     assert {f for f, _ in problems(ARSConfig(plateau_floor=-0.1))} == {"plateau_floor"}
     assert {f for f, _ in problems(ARSConfig(plateau_noise=-1.0))} == {"plateau_noise"}
     assert problems(ARSConfig(plateau_window=None)) == []
+
+
+def test_check_rollouts_give_what_roll_out_gives():
+    """The early-stop check with its batches stepped together: the same successes, rollouts,
+    counted env steps and random stream as roll_out's batches one after another, whether
+    it stops after the first batch, a later one or runs them all."""
+    cfg = ARSConfig(directions=12, top=6, step_size=1.0, stop_success=None)
+    task = next_room_edge(3, target=(0, 1))
+    stops = set()
+    for iters in (1, 8, 40):
+        policy = learn(next_room_edge(0, target=(0, 1)), cfg, np.random.default_rng(4),
+                       episodes=24 * iters).policy  # fmt: skip
+        for need in (0, 300, 450, 490, 498):
+            a, b = np.random.default_rng(need), np.random.default_rng(need)
+            env_a, env_b = EdgeVecEnv(task, 24), EdgeVecEnv(task, 24)
+            wins, tried, steps = roll_out(task, policy, 500, a, env=env_a, need=need)
+            assert ars.check_rollouts(task, policy, 500, b, env_b, need) == (wins, tried)
+            assert env_b.steps_taken == env_a.steps_taken == steps
+            assert a.bit_generator.state == b.bit_generator.state
+            stops.add("first" if tried == 24 else "all" if tried >= 500 else "later")
+    assert stops == {"first", "later", "all"}

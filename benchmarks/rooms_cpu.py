@@ -19,11 +19,15 @@ exclusive of the parts it calls: simulator (``RoomsSim.step``), edge env
 (``EdgeVecEnv.step`` and ``reset`` without the simulator), policy (the batched forward
 pass in ARS's rollouts and ``MLPPolicy.act``), ARS (``learn`` without its rollouts:
 noise, update, statistics, checks' bookkeeping), estimates (``methods.edges.estimate``
-without its rollouts), route fields (``route._route_steps``: the grid searches), imports
-(module loading) and the rest (start-up, the search, the records, the final evaluation's
-own work). "estimates, all in" and "final evaluation, all in" are those two phases with
-their rollouts. The timers add a little to every part; the total of these runs is
-printed beside them.
+without its rollouts), route fields (``route._route_steps``: the grid searches), task load
+(``task.config.load_task``), spec grammar (the parser's lark tables), region checks (the
+pre-flight ``dirl train`` check of every subgoal), writing the run (the run directory's
+files: JSON, tensors, arrays, logs), imports (module loading) and the rest (the command
+line, the search, the final evaluation's own work). "interpreter" is the child's CPU
+before the timers start (the interpreter, site, this script's start): its whole-process
+CPU minus the timed total. "estimates, all in" and "final evaluation, all in" are those
+two phases with their rollouts. The timers add a little to every part; the total of these
+runs is printed beside them.
 """
 
 from __future__ import annotations
@@ -39,7 +43,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = ["dirl_cli/data/specs/rooms16-blocked/phi5.yaml", "dirl_cli/data/specs/rooms9/phi5.yaml"]
-PARTS = ["simulator", "edge env", "policy", "ARS", "estimates", "route fields", "imports", "rest"]
+PARTS = [
+    "simulator", "edge env", "policy", "ARS", "estimates", "route fields", "task load",
+    "spec grammar", "region checks", "writing the run", "imports", "rest",
+]  # fmt: skip
 WHOLE = ["estimates, all in", "final evaluation, all in"]  # phases, their rollouts included
 
 
@@ -73,6 +80,8 @@ def timed_run(tree: Path, task: Path, parts: bool, pycache: Path | None) -> dict
         row = {"cpu": usage.ru_utime + usage.ru_stime, "steps": env_steps(out)}
         if parts:
             row["parts"] = json.loads((Path(tmp) / "parts.json").read_text())
+            # before the timers start: the interpreter, site and this script's own start
+            row["parts"]["interpreter"] = row["cpu"] - row["parts"]["total"]
         return row
 
 
@@ -120,6 +129,10 @@ def child(out: str, argv: list[str]) -> None:
 
     boot._find_and_load = wrap(boot._find_and_load, "imports")
     t0 = clock()
+    import dirl_cli.run.checkpoint as ck  # first: its writers are wrapped before use
+
+    for name in ("write_json", "atomic_write_text", "save_tensors", "save_array"):
+        setattr(ck, name, wrap(getattr(ck, name), "writing the run"))
     import dirl_cli.algos.ars as ars
     import dirl_cli.algos.nets as nets
     import dirl_cli.envs.edge as edge
@@ -136,6 +149,13 @@ def child(out: str, argv: list[str]) -> None:
     edges.estimate = wrap(edges.estimate, "estimates")
     route._route_steps = wrap(route._route_steps, "route fields")
     edges.estimate = whole(edges.estimate, "estimates, all in")
+    import dirl_cli.cli.train as cli_train
+    import dirl_cli.spec.parser as parser
+    import dirl_cli.task.config as config
+
+    config.load_task = wrap(config.load_task, "task load")
+    parser._lark = wrap(parser._lark, "spec grammar")
+    cli_train._check_regions = wrap(cli_train._check_regions, "region checks")
     import dirl_cli.task.rollouts as rollouts
 
     rollouts.judged = whole(rollouts.judged, "final evaluation, all in")
@@ -208,7 +228,7 @@ def report(task: Path, trees: dict[str, Path], args, pycache: Path | None) -> No
         prs = [timed_run(tree, task, True, pycache) for _ in range(args.runs)]
         steps = prs[0]["steps"]
         cells = []
-        for part in [*PARTS, "total", *WHOLE]:
+        for part in ["interpreter", *PARTS, "total", *WHOLE]:
             v = statistics.median(r["parts"].get(part, 0.0) for r in prs)
             cells.append(f"{part} {us(v, steps)}")
         print(f"  {name} parts, us/step (median of {len(prs)}, timers on): " + ", ".join(cells))

@@ -164,7 +164,6 @@ def reachable(
     )
 
 
-_FIRST, _SECOND = np.array([0, 2, 0, 2]), np.array([1, 1, 3, 3])
 _ZERO, _ONE = np.array(0.0), np.array(1.0)  # 0-d: the same numbers as floats, faster
 
 
@@ -223,15 +222,16 @@ class RouteShaped:
             if isinstance(target_value, np.ndarray) and target_value.shape == shape:
                 return target_value  # the caller's own array: it knows the value already
             return t.reshape(shape).copy()
-        gf = np.empty((len(u), 4))  # columns 1 - f0, 1 - f1, f0, f1
-        f = gf[:, 2:]
+        gf = np.empty((len(u), 2, 2))  # [axis 0: (1 - f0, f0), axis 1: (1 - f1, f1)]
+        f = gf[:, :, 1]
         np.subtract(u, cell, out=f)
         np.maximum(f, _ZERO, out=f)
         np.minimum(f, _ONE, out=f)
-        np.subtract(_ONE, f, out=gf[:, :2])
-        # (1 - f0, f0, 1 - f0, f0) x (1 - f1, 1 - f1, f1, f1): w00, w10, w01, w11
-        w = gf.take(_FIRST, axis=1)
-        w *= gf.take(_SECOND, axis=1)
+        np.subtract(_ONE, f, out=gf[:, :, 0])
+        # (1 - f1, f1) x (1 - f0, f0), flattened: the products (1 - f0)(1 - f1), f0 (1 - f1),
+        # (1 - f0) f1, f0 f1 (each one multiplication, the same bits either way round): w00,
+        # w10, w01, w11
+        w = np.multiply(gf[:, 1, :, None], gf[:, 0, None, :]).reshape(len(u), 4)
         prod = self._corners.take(index, axis=0)  # (n, 2, 4)
         prod *= w[:, None, :]
         total = prod[..., 0] + prod[..., 1]

@@ -4,6 +4,7 @@
     nice -n 10 python benchmarks/rooms_cpu.py                       # the two tasks, 5 runs
     nice -n 10 python benchmarks/rooms_cpu.py --base BASE     # ... and a ratio to a tree
     nice -n 10 python benchmarks/rooms_cpu.py TASK.yaml --runs 3 --no-parts
+    nice -n 10 python benchmarks/rooms_cpu.py --base BASE --learn-loop --runs 3
 
 Each run is a fresh ``python -m dirl_cli train TASK --no-store -q --seed 0`` with
 ``OMP_NUM_THREADS=1`` and dirl's bytecode cached, as an installed package has it (a
@@ -26,7 +27,13 @@ files: JSON, tensors, arrays, logs), imports (module loading) and the rest (the 
 line, the search, the final evaluation's own work). "interpreter" is the child's CPU
 before the timers start (the interpreter, site, this script's start): its whole-process
 CPU minus the timed total. "estimates, all in" and "final evaluation, all in" are those
-two phases with their rollouts. The timers add a little to every part; the total of these
+two phases with their rollouts; "before training" is the whole process's CPU when the
+first ARS ``learn`` starts (its start-up, interpreter included).
+
+``--learn-loop`` times the ARS learn loop alone: a child runs the task keeping every
+``learn`` call (task, settings, budget, a copy of its generator), replays them all three
+times and reports the best, with a digest of the weights and logs; the trees' digests
+must agree. The timers add a little to every part; the total of these
 runs is printed beside them.
 """
 
@@ -91,6 +98,7 @@ def timed_run(tree: Path, task: Path, parts: bool, pycache: Path | None) -> dict
 def child(out: str, argv: list[str]) -> None:
     """Run ``dirl`` with ``argv`` in this process, timers on; write the parts to ``out``."""
     import importlib._bootstrap as boot
+    import resource
     import time
 
     clock = time.process_time
@@ -146,6 +154,15 @@ def child(out: str, argv: list[str]) -> None:
     ars._rollout_stacked = wrap(ars._rollout_stacked, "policy")
     nets.MLPPolicy.act = wrap(nets.MLPPolicy.act, "policy")
     ars.learn = wrap(ars.learn, "ARS")
+    plain_learn = ars.learn
+
+    def first_learn(*a, **k):  # the whole process's CPU when training starts
+        usage = resource.getrusage(resource.RUSAGE_SELF)
+        spent["before training"] = usage.ru_utime + usage.ru_stime
+        ars.learn = plain_learn
+        return plain_learn(*a, **k)
+
+    ars.learn = first_learn
     edges.estimate = wrap(edges.estimate, "estimates")
     route._route_steps = wrap(route._route_steps, "route fields")
     edges.estimate = whole(edges.estimate, "estimates, all in")
@@ -172,6 +189,77 @@ def child(out: str, argv: list[str]) -> None:
     Path(out).write_text(json.dumps(spent))
 
 
+def learn_child(out: str, argv: list[str]) -> None:
+    """Run ``dirl`` with ``argv``, keeping every ARS ``learn`` call (its task, settings,
+    budget and a copy of its generator), then replay them all 3 times: write the env steps,
+    the best CPU of the 3 and a digest of the results (weights and logs) to ``out``."""
+    import copy
+    import hashlib
+    import time
+
+    import numpy as np
+
+    import dirl_cli.algos.ars as ars
+
+    calls, learn = [], ars.learn
+
+    def keep(task, cfg, rng, *a, **k):
+        calls.append((task, cfg, copy.deepcopy(rng), a, k))
+        return learn(task, cfg, rng, *a, **k)
+
+    ars.learn = keep
+    from dirl_cli.cli import app
+
+    try:
+        app(argv)
+    except SystemExit as e:
+        if e.code not in (0, None):
+            raise
+    digest, times = hashlib.sha256(), []
+    for rep in range(3):
+        cpu = steps = 0
+        for task, cfg, rng, a, k in calls:
+            start = time.process_time()
+            res = learn(task, cfg, copy.deepcopy(rng), *a, **k)
+            cpu += time.process_time() - start
+            steps += res.env_steps
+            if rep == 0:
+                for w in [*res.policy.weights, *res.policy.biases]:
+                    digest.update(np.ascontiguousarray(w).tobytes())
+                digest.update(json.dumps(res.log).encode())
+        times.append(cpu)
+    Path(out).write_text(
+        json.dumps({"steps": steps, "cpu": min(times), "digest": digest.hexdigest()})
+    )
+
+
+def learn_loop(task: Path, trees: dict[str, Path], runs: int, pycache: Path | None) -> None:
+    """The ARS learn loop alone: us per env step (best of 3 replays, median over ``runs``
+    processes per tree, the trees alternating) and whether the results are the same."""
+    rows: dict[str, list[dict]] = {name: [] for name in trees}
+    for _ in range(runs):
+        for name, tree in trees.items():
+            with tempfile.TemporaryDirectory() as tmp:
+                args = ["train", str(task), "--out", f"{tmp}/run", "--no-store", "-q"]
+                cmd = [sys.executable, __file__, "--learn-child", f"{tmp}/loop.json", *args]
+                cmd += ["--seed", "0"]
+                subprocess.run(cmd, env=child_env(tree, pycache), cwd=tmp, check=True,
+                               stdout=subprocess.DEVNULL)  # fmt: skip
+                rows[name].append(json.loads(Path(f"{tmp}/loop.json").read_text()))
+    print(f"{task.relative_to(ROOT) if task.is_relative_to(ROOT) else task} (learn loop):")
+    med = {}
+    for name, rs in rows.items():
+        med[name] = statistics.median(r["cpu"] for r in rs)
+        print(f"  {name}: {rs[0]['steps']:,} env steps, {us(med[name], rs[0]['steps'])} us/step "
+              f"(median of {len(rs)}, each the best of 3 replays)")  # fmt: skip
+    digests = {r["digest"] for rs in rows.values() for r in rs}
+    print(
+        f"  results: {'the same' if len(digests) == 1 else 'DIFFERENT'} ({len(digests)} digest(s))"
+    )
+    if "base" in med:
+        print(f"  ratio this / base: {med['this'] / med['base']:.3f}")
+
+
 # ------------------------------------------------------------------ report
 
 
@@ -183,11 +271,19 @@ def main() -> None:
     if len(sys.argv) > 2 and sys.argv[1] == "--child":
         child(sys.argv[2], sys.argv[3:])
         return
+    if len(sys.argv) > 2 and sys.argv[1] == "--learn-child":
+        learn_child(sys.argv[2], sys.argv[3:])
+        return
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("tasks", nargs="*", type=Path, default=[ROOT / t for t in TASKS])
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--base", type=Path, help="a second code tree, run alternately")
     ap.add_argument("--no-parts", dest="parts", action="store_false")
+    ap.add_argument(
+        "--learn-loop",
+        action="store_true",
+        help="time the ARS learn loop alone (every learn call of the run, replayed)",
+    )
     ap.add_argument(
         "--no-bytecode",
         dest="bytecode",
@@ -201,7 +297,10 @@ def main() -> None:
         for tree in trees.values():  # a first run writes the bytecode; not counted
             timed_run(tree, ROOT / TASKS[1], False, pycache)
         for task in args.tasks:
-            report(task.resolve(), trees, args, pycache)
+            if args.learn_loop:
+                learn_loop(task.resolve(), trees, args.runs, pycache)
+            else:
+                report(task.resolve(), trees, args, pycache)
 
 
 def report(task: Path, trees: dict[str, Path], args, pycache: Path | None) -> None:
@@ -228,7 +327,7 @@ def report(task: Path, trees: dict[str, Path], args, pycache: Path | None) -> No
         prs = [timed_run(tree, task, True, pycache) for _ in range(args.runs)]
         steps = prs[0]["steps"]
         cells = []
-        for part in ["interpreter", *PARTS, "total", *WHOLE]:
+        for part in ["interpreter", *PARTS, "total", *WHOLE, "before training"]:
             v = statistics.median(r["parts"].get(part, 0.0) for r in prs)
             cells.append(f"{part} {us(v, steps)}")
         print(f"  {name} parts, us/step (median of {len(prs)}, timers on): " + ", ".join(cells))

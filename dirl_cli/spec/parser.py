@@ -25,8 +25,6 @@ from pathlib import Path
 
 import lark
 from lark import Lark, Token, Transformer_NonRecursive, Tree, v_args
-from lark.grammar import Rule
-from lark.lexer import TerminalDef
 from lark.exceptions import (
     LarkError,
     UnexpectedCharacters,
@@ -35,6 +33,8 @@ from lark.exceptions import (
     UnexpectedToken,
     VisitError,
 )
+from lark.grammar import Rule
+from lark.lexer import TerminalDef
 
 from dirl_cli.core.errors import SpecSyntaxError
 from dirl_cli.core.limits import SPEC_MAX_CHARS, SPEC_MAX_DEPTH, SPEC_MAX_NODES, SPEC_MAX_TOKENS

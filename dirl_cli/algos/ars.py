@@ -340,7 +340,8 @@ def check_rollouts(
     batch ends as it would have alone. Then the batches are counted in order, stopping
     where roll_out would have, and the generator is put back to its state after the last
     batch counted. The first batch runs alone, since most failing checks stop after it.
-    Tasks that start from a replayed prefix (it draws from ``rng``) use roll_out itself."""
+    Tasks that start from a replayed prefix (it draws from ``rng``) use roll_out itself
+    (measured: docs/benchmarks.md, "Rooms: CPU per env step, second pass")."""
     if task.prefix is not None:
         wins, tried, _ = roll_out(task, policy, episodes, rng, env=env, need=need)
         return wins, tried

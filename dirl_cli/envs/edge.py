@@ -103,7 +103,8 @@ class EdgeTask:
 
 # The constants of the step as 0-d float64 arrays: the same numbers as the Python floats in
 # every operation on float64 arrays, and numpy takes a 0-d array about twice as fast as a
-# Python float at these batch sizes (docs/benchmarks.md, "Rooms: CPU per env step")
+# Python float at these batch sizes (docs/benchmarks.md, "Rooms: CPU per env step, second
+# pass")
 _LO, _HI, _ZERO = np.array(-REWARD_CLIP), np.array(REWARD_CLIP), np.array(0.0)
 
 

@@ -85,8 +85,9 @@ _OPTIONS = {"parser": "lalr", "propagate_positions": True, "maybe_placeholders":
 TABLE_FILE = "grammar_table.json"
 """The parser built from ``grammar.lark``, as lark serializes it (plain JSON, shipped beside
 the grammar): loading it takes about 1 ms where building the LALR tables takes about 19
-(docs/benchmarks.md, "Rooms: CPU per env step"). Used only when it was written from this
-very grammar by this very lark version; otherwise the grammar is built as before.
+(docs/benchmarks.md, "Rooms: CPU per env step, second pass"). Used only when it was
+written from this very grammar by this very lark version; otherwise the grammar is built as
+before.
 Rewrite it with :func:`write_grammar_table` after changing the grammar or lark."""
 
 

@@ -273,11 +273,18 @@ class RoomsWorld:
         # The crossed line is an edge of the wall end's band: its bottom edge when the room
         # end lies below, else its top edge.
         room_above = (t > s) == ws
-        line = self._edges_j.take(2 * np.where(ws, js, jt) + room_above)
+        # the wall end's index (np.where(ws, js, jt), chosen in place), times 2, plus above
+        wall = jt.copy()
+        np.copyto(wall, js, where=ws)
+        np.add(wall, wall, out=wall)
+        wall += room_above
+        line = self._edges_j.take(wall)
         d = t - s
         # d != 0 where the segment crosses; elsewhere any finite ratio will do (unused), and
-        # dividing by 1 there is cheaper than a masked divide
-        ratio = d[:, ::-1] / np.where(cross, d, 1.0)
+        # dividing by 1 there is cheaper than a masked divide (np.where(cross, d, 1.0))
+        across = d.copy()
+        np.copyto(across, _ONE, where=~cross)
+        ratio = d[:, ::-1] / across
         # Column k: the other coordinate where the segment meets the line of axis k; it must
         # lie on the closed door span of the start's band along that other axis.
         x = s[:, ::-1] + (line - s) * ratio

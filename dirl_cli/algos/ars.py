@@ -225,9 +225,9 @@ def _rollout_stacked(
     zeros = [np.zeros((n, 1, w.shape[-1])) for w in weights[:-1]]
     done = env.done
     for t in range(horizon):
-        active = ~done
-        if not active.any():
+        if np.count_nonzero(done) == n:  # every episode is over
             break
+        active = ~done
         x = ((obs - mean) * inv_std)[:, None, :]
         for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
             x = np.matmul(x, w)
@@ -243,11 +243,26 @@ def _rollout_stacked(
     return returns, env.success.copy(), visited[stepped]
 
 
-def _stack(p: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """p + d and p - d for each perturbation d (D, *p.shape), shape (2D, *p.shape); biases
-    come out as (2D, 1, out), ready to add to row vectors."""
-    out = np.concatenate([p + d, p - d])
+def _stack(p: np.ndarray, d: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """p + d and p - d for each perturbation d (D, *p.shape), shape (2D, *p.shape), written
+    into ``out`` when given; biases come out as (2D, 1, out), ready to add to row vectors."""
+    if out is None:
+        out = np.empty((2 * len(d), *p.shape))
+    np.add(p, d, out=out[: len(d)])
+    np.subtract(p, d, out=out[len(d) :])
     return out if p.ndim == 2 else out[:, None, :]
+
+
+def _draw_deltas(
+    rng: np.random.Generator, n_dir: int, params: list[np.ndarray], cuts: np.ndarray
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The directions of one iteration: ``rng.standard_normal((n_dir, *p.shape))`` for each
+    parameter in turn, drawn in one call (the same numbers: a draw fills its array in order,
+    so consecutive draws are one draw cut in pieces). ``cuts``: where each parameter's
+    directions end in the flat draw. Returns (the flat draw, each parameter's directions)."""
+    flat = rng.standard_normal(int(sum(n_dir * p.size for p in params)))
+    parts = np.split(flat, cuts)
+    return flat, [c.reshape(n_dir, *p.shape) for c, p in zip(parts, params, strict=True)]
 
 
 def _policy(params: list[np.ndarray], mean, std, low, high, head: str = "box") -> MLPPolicy:
@@ -279,6 +294,60 @@ def evaluate_success(
     """Success rate of ``policy`` over ``episodes`` fresh rollouts, and the env steps spent."""
     wins, _, steps = roll_out(task, policy, episodes, rng)
     return wins / episodes, steps
+
+
+def check_rollouts(
+    task: EdgeTask,
+    policy: MLPPolicy,
+    episodes: int,
+    rng: np.random.Generator,
+    env: EdgeVecEnv,
+    need: int,
+) -> tuple[int, int]:
+    """The (successes, rollouts) of ``roll_out(task, policy, episodes, rng, env=env,
+    need=need)`` (an early-stop check), with its env steps added to ``env.steps_taken`` and
+    the same draws taken from ``rng``, but the batches after the first stepped together.
+
+    roll_out runs batches of ``env.n`` episodes one after another until ``episodes`` are
+    tried or ``need`` successes are out of reach; each batch's starts are one
+    ``rng.integers`` draw (:meth:`EdgeVecEnv.reset`) and nothing else draws. Here every
+    batch's draw is made in turn, keeping the generator's state after each; the batches run
+    as one stacked batch, the policy evaluated block by block (``act`` of a (batches, n,
+    obs) array: one matrix product of each block per layer, as for a batch alone), and the
+    episodes of a batch are independent rows of the simulator and predicates, so each
+    batch ends as it would have alone. Then the batches are counted in order, stopping
+    where roll_out would have, and the generator is put back to its state after the last
+    batch counted. The first batch runs alone, since most failing checks stop after it.
+    Tasks that start from a replayed prefix (it draws from ``rng``) use roll_out itself
+    (measured: docs/benchmarks.md, "Rooms: CPU per env step, second pass")."""
+    if task.prefix is not None:
+        wins, tried, _ = roll_out(task, policy, episodes, rng, env=env, need=need)
+        return wins, tried
+    n, pool = env.n, task.start_states
+    batches = -(-episodes // n)  # roll_out's: every batch is n, the last may overshoot
+    wins = tried = ran = 0
+    while ran < batches:
+        k = 1 if ran == 0 else batches - ran
+        draws, after = [], []
+        for _ in range(k):
+            draws.append(rng.integers(0, len(pool), size=n))  # as EdgeVecEnv.reset draws
+            after.append(rng.bit_generator.state)
+        big = EdgeVecEnv(task, k * n)
+        obs = big.reset(rng, pool[np.concatenate(draws)])
+        stepped = np.zeros(k * n, dtype=np.int64)  # each episode's simulated steps
+        while np.count_nonzero(big.done) < k * n:
+            stepped += ~big.done
+            obs = big.step(policy.act(obs.reshape(k, n, -1)).reshape(k * n, -1))[0]
+        for b in range(k):
+            rows = slice(b * n, (b + 1) * n)
+            wins += int(np.count_nonzero(big.success[rows]))
+            tried += n
+            env.steps_taken += int(stepped[rows].sum())
+            ran += 1
+            if tried - wins > episodes - need:  # roll_out stops here
+                rng.bit_generator.state = after[b]
+                return wins, tried
+    return wins, tried
 
 
 def _hopeless(closest: list[float], succeeded: bool, cfg: ARSConfig) -> bool:
@@ -387,10 +456,16 @@ def learn(
     mean_returns: list[float] = []  # per iteration: the mean return of its rollouts
     succeeded = False  # some training rollout has succeeded
     log: list[dict] = []
+    cuts = np.cumsum([n_dir * p.size for p in params])[:-1]
+    buffers = [np.empty((2 * n_dir, *p.shape)) for p in params]  # the perturbed weights
     for it in range(1, iterations + 1):
         mean, std = stat.mean_std(cfg.min_std)
-        deltas = [rng.standard_normal((n_dir, *p.shape)) for p in params]
-        stacked = [_stack(p, nu * d) for p, d in zip(params, deltas, strict=True)]
+        flat, deltas = _draw_deltas(rng, n_dir, params, cuts)
+        scaled = np.split(nu * flat, cuts)  # nu delta, every parameter's in one call
+        stacked = [
+            _stack(p, d.reshape(n_dir, *p.shape), out)
+            for p, d, out in zip(params, scaled, buffers, strict=True)
+        ]
         idx = rng.integers(0, len(task.start_states), size=n_dir)
         states = task.start_states[np.concatenate([idx, idx])]  # each +- pair shares a start
         returns, success, visited = _rollout_stacked(
@@ -425,9 +500,7 @@ def learn(
         ):
             last_check = it
             policy = _policy(params, *stat.mean_std(cfg.min_std), low, high, head)
-            wins, tried, _ = roll_out(
-                task, policy, cfg.check_episodes, rng, env=check_env, need=need
-            )
+            wins, tried = check_rollouts(task, policy, cfg.check_episodes, rng, check_env, need)
             rate = wins / tried
             row["check_success"] = rate
             row["check_episodes"] = tried

@@ -15,13 +15,23 @@ Worlds (env files written next to the tasks, as a user would write them: YAML on
   tip's as derived coordinates. Tasks: the elbow above a random height, then (half of
   them) down below another and slow, or the tip above a random height;
 * ``mountaincar``: gymnasium's MountainCar-v0 (Discrete), ``left_of(p)``/``right_of(p)``
-  half-spaces. Tasks: two to four swings alternating left and right, each further out.
+  half-spaces. Tasks: two to four swings alternating left and right, each further out;
+* ``cartpole``: gymnasium's CartPole-v1 (Discrete), ``right_of(p)``/``left_of(p)`` over the
+  cart's position and ``upright(a)`` over the pole's angle (the env file of
+  ``benchmarks/issue27/envs/cartpole.yaml``). Tasks: one to three legs, alternately right of
+  and left of a random distance (0.3 to 1.0) from the centre, first side random, each
+  ``ensuring upright(a)`` at one random tightness ``a`` (0.08 to 0.15; the env itself ends
+  an episode at 0.21). A task is kept only if a hand-written controller (below) does it from
+  20 of CartPole's own start states, each leg within 200 steps (the time scale dirl gives an
+  edge) and the whole within 500 (CartPole-v1's episode); otherwise it is drawn again.
 
 Every task file says only ``env:``, ``spec:`` and a ``description:`` (no ``train:``
 section: the kind's defaults and the world's time scale). ``--run`` trains each task at each
 seed with ``dirl train --no-store`` in this process's interpreter, one after the other, and
 prints one JSON row per run (the judged success on the task's 1000 fresh rollouts, its CI,
-env steps, CPU seconds).
+env steps, CPU seconds, and each edge's status, estimate, stop reason and env steps from the
+run's manifest), flushed as it goes; ``--keep DIR`` keeps the run directories of runs below
+0.95 (or that failed) as ``DIR/TASK-sSEED`` for ``dirl eval``/``dirl report``.
 """
 
 from __future__ import annotations
@@ -30,11 +40,13 @@ import argparse
 import json
 import random
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,6 +104,7 @@ def worlds() -> dict[str, dict]:
             "left_of": {"params": ["p"], "halfspace": {"dims": ["x"], "normal": [-1], "offset": "-p"}},
         },
     }  # fmt: skip
+    out["cartpole"] = yaml.safe_load((ROOT / "benchmarks/issue27/envs/cartpole.yaml").read_text())
     return out
 
 
@@ -150,17 +163,102 @@ def mountaincar_task(rng: random.Random) -> tuple[str, str]:
     return "; ".join(parts), f"{n} swings, each further out, then the flag"
 
 
+def _cartpole_gain() -> np.ndarray:
+    """A discrete-time LQR gain for CartPole-v1 linearised about upright (gymnasium's
+    constants: cart 1.0, pole 0.1, half length 0.5, tau 0.02), by Riccati iteration."""
+    g, mc, mp, half, tau = 9.8, 1.0, 0.1, 0.5, 0.02
+    m = mc + mp
+    den = half * (4 / 3 - mp / m)
+    a = np.zeros((4, 4))
+    b = np.zeros((4, 1))
+    a[0, 1] = a[2, 3] = 1.0
+    a[3, 2], b[3, 0] = g / den, -1 / (m * den)
+    a[1, 2], b[1, 0] = -mp * half * a[3, 2] / m, 1 / m - mp * half * b[3, 0] / m
+    ad, bd = np.eye(4) + tau * a, tau * b
+    q, r = np.diag([100.0, 10.0, 1000.0, 10.0]) * tau, np.array([[tau]])
+    p = q.copy()
+    for _ in range(5000):
+        k = np.linalg.solve(r + bd.T @ p @ bd, bd.T @ p @ ad)
+        p = q + ad.T @ p @ (ad - bd @ k)
+    return k[0]
+
+
+def _cartpole_rollout(legs, a, seed, gain, amax, wn, edge_steps=200):
+    """Steps the hand-written controller takes on ``legs`` (each ``(+1, p)``: right of p,
+    ``(-1, p)``: left of p) with the pole within ``a`` of upright all the way, from
+    CartPole-v1's start state of ``seed``; None if it breaks ``a``, leaves the track or
+    takes more than ``edge_steps`` on a leg. The controller: LQR (``gain``) about a reference
+    that moves smoothly towards 0.15 beyond each leg's bound (acceleration at most ``amax``,
+    a critically damped pull of natural frequency ``wn``), the pole's reference tilted by
+    the reference's acceleration; push right where the LQR force is positive."""
+    import gymnasium as gym
+
+    env = gym.make("CartPole-v1").unwrapped
+    s, _ = env.reset(seed=seed)
+    t, xr, vr = 0, 0.0, 0.0
+    for side, p in legs:
+        goal, t0 = p + 0.15 * side, t
+        while not side * (s[0] - p) >= 0:
+            acc = float(np.clip(wn * wn * (goal - xr) - 2 * wn * vr, -amax, amax))
+            vr += 0.02 * acc
+            xr += 0.02 * vr
+            err = np.array([s[0] - xr, s[1] - vr, s[2] - np.arctan(acc / 9.8), s[3]])
+            s, *_ = env.step(1 if -gain @ err > 0 else 0)
+            t += 1
+            if abs(s[2]) > a or abs(s[0]) > 2.4 or t - t0 > edge_steps:
+                return None
+    return t
+
+
+def cartpole_feasible(legs, a, starts: int = 20, episode: int = 500) -> bool:
+    """Whether the controller of :func:`_cartpole_rollout`, at one of a few settings, does
+    ``legs`` from each of ``starts`` start states within ``episode`` steps in all."""
+    gain = _cartpole_gain()
+    for amax in (0.3, 0.5, 0.8, 1.2):
+        for wn in (2.0, 3.0):
+            steps = []
+            for seed in range(starts):
+                t = _cartpole_rollout(legs, a, seed, gain, amax, wn)
+                if t is None or t > episode:
+                    break
+                steps.append(t)
+            if len(steps) == starts:
+                return True
+    return False
+
+
+def cartpole_task(rng: random.Random) -> tuple[str, str]:
+    while True:
+        n = rng.randint(1, 3)
+        side = rng.choice([1, -1])
+        a = rng.choice([0.08, 0.1, 0.12, 0.15])
+        legs = []
+        for _ in range(n):
+            legs.append((side, side * rng.choice([0.3, 0.5, 0.7, 1.0])))
+            side = -side
+        if cartpole_feasible(legs, a):
+            break
+    parts = [
+        f"({'right_of' if side > 0 else 'left_of'}({_num(p)}) ensuring upright({a}))"
+        for side, p in legs
+    ]
+    return "; ".join(parts), f"{n} leg(s) across the track, the pole within {a} rad of upright"
+
+
 def family(seed: int, per_world: int) -> list[tuple[str, str, str, str]]:
     """(task name, world, spec, description) of the family drawn with ``seed``."""
     rng = random.Random(seed)
     out = []
-    for world in ("umaze", "medium", "acrobot", "mountaincar"):
+    # cartpole last: the other worlds' tasks are those drawn before it was added
+    for world in ("umaze", "medium", "acrobot", "mountaincar", "cartpole"):
         seen: set[str] = set()
         while len([t for t in out if t[1] == world]) < per_world:
             if world in MAZES:
                 spec, why = maze_task(world, rng)
             elif world == "acrobot":
                 spec, why = acrobot_task(rng)
+            elif world == "cartpole":
+                spec, why = cartpole_task(rng)
             else:
                 spec, why = mountaincar_task(rng)
             if spec in seen:
@@ -184,7 +282,18 @@ def write(out: Path, seed: int, per_world: int) -> list[Path]:
     return files
 
 
-def run(files: list[Path], seeds: list[int]) -> None:
+def _edges(manifest: dict) -> dict:
+    """Each edge's status, estimate, stop reason, env steps and retries from a run's manifest."""
+    out = {}
+    for key, e in manifest.get("edges", {}).items():
+        out[key] = {k: e[k] for k in ("status", "estimate", "stop", "env_steps", "iterations")
+                    if k in e}  # fmt: skip
+        if e.get("retries"):
+            out[key]["retries"] = len(e["retries"])
+    return out
+
+
+def run(files: list[Path], seeds: list[int], keep: Path | None = None) -> None:
     for f in files:
         for s in seeds:
             with tempfile.TemporaryDirectory() as tmp:
@@ -201,6 +310,18 @@ def run(files: list[Path], seeds: list[int]) -> None:
                     row.update(
                         success=last["success"], ci95=last["ci95"], env_steps=last["env_steps"]
                     )
+                manifest = Path(tmp) / "run" / "manifest.json"
+                if manifest.exists():
+                    m = json.loads(manifest.read_text())
+                    row.update(path=m.get("path"), edges=_edges(m))
+                if proc.returncode != 0:
+                    row["error"] = (proc.stderr.strip().splitlines() or [""])[-1][:300]
+                if (
+                    keep is not None
+                    and row.get("success", 0.0) < 0.95
+                    and (Path(tmp) / "run").exists()
+                ):
+                    shutil.copytree(Path(tmp) / "run", keep / f"{f.stem}-s{s}", dirs_exist_ok=True)
                 print(json.dumps(row), flush=True)
 
 
@@ -226,6 +347,8 @@ def main() -> None:
     ap.add_argument("--run", action="store_true", help="train every task at every --seeds")
     ap.add_argument("--seeds", default="0-2", help="training seeds: 0-2 or 0,3")
     ap.add_argument("--tasks", default="", help="only these task names (comma separated)")
+    ap.add_argument("--worlds", default="", help="only these worlds' tasks (comma separated)")
+    ap.add_argument("--keep", type=Path, help="keep the run directories of runs below 0.95 here")
     ap.add_argument("--table", type=Path, help="print the markdown table of a --run's rows")
     a = ap.parse_args()
     if a.table:
@@ -237,13 +360,16 @@ def main() -> None:
     if a.tasks:
         keep = set(a.tasks.split(","))
         files = [f for f in files if f.stem in keep]
+    if a.worlds:
+        worlds_kept = set(a.worlds.split(","))
+        files = [f for f in files if f.stem.rsplit("-", 1)[0] in worlds_kept]
     if not a.run:
         for f in files:
             print(f"{f.stem}: {yaml.safe_load(f.read_text())['spec']}")
         return
     lo, _, hi = a.seeds.partition("-")
     seeds = list(range(int(lo), int(hi) + 1)) if hi else [int(x) for x in a.seeds.split(",")]
-    run(files, seeds)
+    run(files, seeds, a.keep)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,60 @@
+"""benchmarks/gym_family.py: the seeded family of tasks on third-party gymnasium worlds."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+import yaml
+
+pytest.importorskip("gymnasium")
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _family_module():
+    spec = importlib.util.spec_from_file_location("gym_family", ROOT / "benchmarks/gym_family.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+gf = _family_module()
+
+
+def test_the_cartpole_witness_does_what_fits_and_refuses_what_does_not():
+    assert gf.cartpole_feasible([(1, 1.0)], 0.15)
+    assert gf.cartpole_feasible([(1, 0.5), (-1, -0.5)], 0.1)
+    # CartPole's start states tilt up to 0.05: a 0.05 tube leaves the controller no room
+    assert not gf.cartpole_feasible([(1, 0.5)], 0.05)
+    # three full-track legs with the pole within 0.08 do not fit 500 steps (200 a leg)
+    assert not gf.cartpole_feasible([(1, 1.0), (-1, -1.0), (1, 1.0)], 0.08)
+
+
+def test_the_family_keeps_the_tasks_drawn_before_cartpole_was_added():
+    tasks = {name: spec for name, _, spec, _ in gf.family(0, 10)}
+    # the rows of docs/benchmarks.md's first slice were trained on these
+    assert tasks["umaze-01"] == "at(0, -1); at(1, -1)"
+    assert tasks["umaze-07"] == "at(-1, 1); at(0, 1); at(1, 0)"
+    assert tasks["mountaincar-01"] == (
+        "left_of(-0.6); right_of(-0.2); left_of(-0.7); right_of(0.0); left_of(-1.1); right_of(0.5)"
+    )
+    carts = [spec for name, spec in tasks.items() if name.startswith("cartpole-")]
+    assert len(carts) == len(set(carts)) == 10
+    for spec in carts:
+        legs = spec.split("; ")
+        assert 1 <= len(legs) <= 3
+        assert all("ensuring upright(" in leg for leg in legs)
+
+
+def test_written_tasks_hold_env_spec_and_description_only(tmp_path):
+    files = gf.write(tmp_path, 0, 2)
+    carts = [f for f in files if f.stem.startswith("cartpole-")]
+    assert len(carts) == 2
+    for f in carts:
+        body = yaml.safe_load(f.read_text())
+        assert set(body) == {"env", "spec", "description"} and body["env"] == "cartpole"
+    env = yaml.safe_load((tmp_path / "envs/cartpole.yaml").read_text())
+    assert env == yaml.safe_load((ROOT / "benchmarks/issue27/envs/cartpole.yaml").read_text())
+    assert "train" not in env

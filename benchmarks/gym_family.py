@@ -4,6 +4,7 @@
     nice -n 10 python benchmarks/gym_family.py --seed 0 --out OUT/family --run --seeds 0-2 \\
         > OUT/family.jsonl                                                # train and judge each
     python benchmarks/gym_family.py --table OUT/family.jsonl             # the markdown table
+    python benchmarks/gym_family.py --by-task OUT/family.jsonl           # a row per task
 
 Worlds (env files written next to the tasks, as a user would write them: YAML only):
 
@@ -339,6 +340,44 @@ def table(rows_file: Path) -> str:
     return "\n".join(lines)
 
 
+def _got(r: dict) -> str:
+    if "success" not in r:
+        return f"no result (exit {r['rc']})"
+    return f"{r['success']:.3f} [{r['ci95'][0]:.3f}, {r['ci95'][1]:.3f}]"
+
+
+def by_task(rows_files: list[Path]) -> str:
+    """One row per task (its seeds side by side) over the rows of ``rows_files``, and the
+    count of runs at or above 0.9 (and of seed-0 runs at or above 0.95)."""
+    rows = [json.loads(x) for f in rows_files for x in f.read_text().splitlines() if x.strip()]
+    seeds = sorted({r["seed"] for r in rows})
+    tasks: dict[str, dict[int, dict]] = {}
+    for r in rows:
+        tasks.setdefault(r["task"], {})[r["seed"]] = r
+    head = " | ".join(f"seed {s}" for s in seeds)
+    lines = [
+        f"| task | spec | {head} | env steps | CPU s |",
+        "|---|---|" + "---|" * len(seeds) + "---|---|",
+    ]
+    for name, by_seed in tasks.items():
+        spec = next(iter(by_seed.values()))["spec"]
+        got = " | ".join(_got(by_seed[s]) if s in by_seed else "not run" for s in seeds)
+        steps = " / ".join(
+            f"{by_seed[s]['env_steps']:,}" if "env_steps" in by_seed.get(s, {}) else "-"
+            for s in seeds
+        )
+        cpu = " / ".join(f"{by_seed[s]['cpu_s']:g}" if s in by_seed else "-" for s in seeds)
+        lines.append(f"| {name} | `{spec}` | {got} | {steps} | {cpu} |")
+    ok = sum(r.get("success", 0.0) >= 0.9 for r in rows)
+    zero = [r for r in rows if r["seed"] == 0]
+    ok0 = sum(r.get("success", 0.0) >= 0.95 for r in zero)
+    lines.append("")
+    lines.append(
+        f"{ok} of {len(rows)} runs >= 0.9 ({len(tasks)} tasks); {ok0} of {len(zero)} seed-0 runs >= 0.95."
+    )
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=0, help="the family's seed")
@@ -350,9 +389,15 @@ def main() -> None:
     ap.add_argument("--worlds", default="", help="only these worlds' tasks (comma separated)")
     ap.add_argument("--keep", type=Path, help="keep the run directories of runs below 0.95 here")
     ap.add_argument("--table", type=Path, help="print the markdown table of a --run's rows")
+    ap.add_argument(
+        "--by-task", type=Path, nargs="+", help="print one row per task (seeds side by side)"
+    )
     a = ap.parse_args()
     if a.table:
         print(table(a.table))
+        return
+    if a.by_task:
+        print(by_task(a.by_task))
         return
     if a.out is None:
         ap.error("--out is required")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 from pathlib import Path
 
 import pytest
@@ -58,3 +59,27 @@ def test_written_tasks_hold_env_spec_and_description_only(tmp_path):
     env = yaml.safe_load((tmp_path / "envs/cartpole.yaml").read_text())
     assert env == yaml.safe_load((ROOT / "benchmarks/issue27/envs/cartpole.yaml").read_text())
     assert "train" not in env
+
+
+def test_the_table_by_task_puts_seeds_side_by_side_and_counts(tmp_path):
+    rows = tmp_path / "rows.jsonl"
+    common = {"task": "cartpole-01", "spec": "right_of(0.5)", "rc": 0, "cpu_s": 3.0}
+    rows.write_text(
+        "\n".join(
+            [
+                json.dumps(
+                    {**common, "seed": 0, "success": 0.94, "ci95": [0.92, 0.95], "env_steps": 10}
+                ),
+                json.dumps(
+                    {**common, "seed": 1, "success": 1.0, "ci95": [0.99, 1.0], "env_steps": 20}
+                ),
+                json.dumps({**common, "seed": 2, "rc": 1, "cpu_s": 9.0}),
+            ]
+        )
+    )
+    out = gf.by_task([rows])
+    assert (
+        "| cartpole-01 | `right_of(0.5)` | 0.940 [0.920, 0.950] | 1.000 [0.990, 1.000] | no result (exit 1) | 10 / 20 / - | 3 / 3 / 9 |"
+        in out
+    )
+    assert out.endswith("2 of 3 runs >= 0.9 (1 tasks); 0 of 1 seed-0 runs >= 0.95.")

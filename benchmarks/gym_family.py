@@ -16,7 +16,10 @@ Worlds (env files written next to the tasks, as a user would write them: YAML on
   tip's as derived coordinates. Tasks: the elbow above a random height, then (half of
   them) down below another and slow, or the tip above a random height;
 * ``mountaincar``: gymnasium's MountainCar-v0 (Discrete), ``left_of(p)``/``right_of(p)``
-  half-spaces. Tasks: two to four swings alternating left and right, each further out;
+  half-spaces. Tasks: two to four swings alternating left and right, each further out
+  (not filtered; ``--witness`` shows that a hand-written controller does each of the
+  ``--seed 0`` family from 20 start states, each leg within 200 steps, never ending the
+  episode at the flag before the last leg);
 * ``cartpole``: gymnasium's CartPole-v1 (Discrete), ``right_of(p)``/``left_of(p)`` over the
   cart's position and ``upright(a)`` over the pole's angle (the env file of
   ``benchmarks/issue27/envs/cartpole.yaml``). Tasks: one to three legs, alternately right of
@@ -40,6 +43,7 @@ from __future__ import annotations
 import argparse
 import json
 import random
+import re
 import resource
 import shutil
 import subprocess
@@ -246,6 +250,49 @@ def cartpole_task(rng: random.Random) -> tuple[str, str]:
     return "; ".join(parts), f"{n} leg(s) across the track, the pole within {a} rad of upright"
 
 
+def mountaincar_feasible(legs, starts: int = 20, edge_steps: int = 200) -> bool:
+    """Whether a hand-written controller does ``legs`` (``(+1, p)``: right of p, ``(-1, p)``:
+    left of p) in MountainCar-v0 from each of ``starts`` start states, each leg within
+    ``edge_steps``, the flag (x >= 0.5, where the env ends the episode) touched only by a
+    last leg right of 0.5 or beyond. The controller pumps: full left while the car moves
+    left (the left wall is harmless), full right while it moves right until its energy
+    v^2/2 + 0.0025/3 sin(3x) reaches what the leg needs (0.0004 above the height of p) and
+    stays 0.0003 below the flag's, nothing after."""
+    import gymnasium as gym
+
+    def height(x: float) -> float:
+        return 0.0025 / 3 * np.sin(3 * x)
+
+    env = gym.make("MountainCar-v0").unwrapped
+    for seed in range(starts):
+        env.reset(seed=seed)
+        x, v = (float(z) for z in env.state)
+        for side, p in legs:
+            cap = 1.0 if p >= 0.5 else height(0.5) - 0.0003
+            if side > 0 and p < 0.5:
+                cap = min(cap, height(p) + 0.0004)
+            for t in range(edge_steps + 1):
+                if side * (x - p) >= 0:
+                    break
+                if t == edge_steps:
+                    return False
+                energy = v * v / 2 + height(x)
+                action = 0 if v < 0 else (2 if energy < cap else 1)
+                obs, _, terminated, _, _ = env.step(action)
+                x, v = float(obs[0]), float(obs[1])
+                if terminated and p < 0.5:
+                    return False
+    return True
+
+
+def witness(spec: str) -> bool:
+    """:func:`cartpole_feasible` or :func:`mountaincar_feasible` of a family task's spec."""
+    legs = [(1 if name == "right_of" else -1, float(p))
+            for name, p in re.findall(r"(right_of|left_of)\((-?[\d.]+)\)", spec)]  # fmt: skip
+    tube = re.search(r"upright\(([\d.]+)\)", spec)
+    return cartpole_feasible(legs, float(tube.group(1))) if tube else mountaincar_feasible(legs)
+
+
 def family(seed: int, per_world: int) -> list[tuple[str, str, str, str]]:
     """(task name, world, spec, description) of the family drawn with ``seed``."""
     rng = random.Random(seed)
@@ -387,6 +434,11 @@ def main() -> None:
     ap.add_argument("--seeds", default="0-2", help="training seeds: 0-2 or 0,3")
     ap.add_argument("--tasks", default="", help="only these task names (comma separated)")
     ap.add_argument("--worlds", default="", help="only these worlds' tasks (comma separated)")
+    ap.add_argument(
+        "--witness",
+        action="store_true",
+        help="print whether the hand-written controller does each CartPole and MountainCar task",
+    )
     ap.add_argument("--keep", type=Path, help="keep the run directories of runs below 0.95 here")
     ap.add_argument("--table", type=Path, help="print the markdown table of a --run's rows")
     ap.add_argument(
@@ -408,6 +460,12 @@ def main() -> None:
     if a.worlds:
         worlds_kept = set(a.worlds.split(","))
         files = [f for f in files if f.stem.rsplit("-", 1)[0] in worlds_kept]
+    if a.witness:
+        for f in files:
+            if f.stem.rsplit("-", 1)[0] in ("cartpole", "mountaincar"):
+                spec = yaml.safe_load(f.read_text())["spec"]
+                print(f"{f.stem}: {'feasible' if witness(spec) else 'not shown'}: {spec}")
+        return
     if not a.run:
         for f in files:
             print(f"{f.stem}: {yaml.safe_load(f.read_text())['spec']}")

@@ -33,6 +33,14 @@ def test_the_cartpole_witness_does_what_fits_and_refuses_what_does_not():
     assert not gf.cartpole_feasible([(1, 1.0), (-1, -1.0), (1, 1.0)], 0.08)
 
 
+def test_the_mountaincar_witness_pumps_without_touching_the_flag_too_soon():
+    # after right_of(0.0) at full throttle the car is committed to the flag; the witness is not
+    assert gf.mountaincar_feasible([(-1, -0.8), (1, 0.0), (-1, -1.1), (1, 0.5)])
+    assert not gf.mountaincar_feasible([(-1, -1.3)])  # the track ends at -1.2
+    assert gf.witness("(left_of(-0.3) ensuring upright(0.15))")
+    assert not gf.witness("left_of(-0.6); left_of(-1.3)")
+
+
 def test_the_family_keeps_the_tasks_drawn_before_cartpole_was_added():
     tasks = {name: spec for name, _, spec, _ in gf.family(0, 10)}
     # the rows of docs/benchmarks.md's first slice were trained on these

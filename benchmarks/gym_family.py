@@ -4,6 +4,7 @@
     nice -n 10 python benchmarks/gym_family.py --seed 0 --out OUT/family --run --seeds 0-2 \\
         > OUT/family.jsonl                                                # train and judge each
     python benchmarks/gym_family.py --table OUT/family.jsonl             # the markdown table
+    python benchmarks/gym_family.py --by-task OUT/family.jsonl           # a row per task
 
 Worlds (env files written next to the tasks, as a user would write them: YAML only):
 
@@ -15,13 +16,26 @@ Worlds (env files written next to the tasks, as a user would write them: YAML on
   tip's as derived coordinates. Tasks: the elbow above a random height, then (half of
   them) down below another and slow, or the tip above a random height;
 * ``mountaincar``: gymnasium's MountainCar-v0 (Discrete), ``left_of(p)``/``right_of(p)``
-  half-spaces. Tasks: two to four swings alternating left and right, each further out.
+  half-spaces. Tasks: two to four swings alternating left and right, each further out
+  (not filtered; ``--witness`` shows that a hand-written controller does each of the
+  ``--seed 0`` family from 20 start states, each leg within 200 steps, never ending the
+  episode at the flag before the last leg);
+* ``cartpole``: gymnasium's CartPole-v1 (Discrete), ``right_of(p)``/``left_of(p)`` over the
+  cart's position and ``upright(a)`` over the pole's angle (the env file of
+  ``benchmarks/issue27/envs/cartpole.yaml``). Tasks: one to three legs, alternately right of
+  and left of a random distance (0.3 to 1.0) from the centre, first side random, each
+  ``ensuring upright(a)`` at one random tightness ``a`` (0.08 to 0.15; the env itself ends
+  an episode at 0.21). A task is kept only if a hand-written controller (below) does it from
+  20 of CartPole's own start states, each leg within 200 steps (the time scale dirl gives an
+  edge) and the whole within 500 (CartPole-v1's episode); otherwise it is drawn again.
 
 Every task file says only ``env:``, ``spec:`` and a ``description:`` (no ``train:``
 section: the kind's defaults and the world's time scale). ``--run`` trains each task at each
 seed with ``dirl train --no-store`` in this process's interpreter, one after the other, and
 prints one JSON row per run (the judged success on the task's 1000 fresh rollouts, its CI,
-env steps, CPU seconds).
+env steps, CPU seconds, and each edge's status, estimate, stop reason and env steps from the
+run's manifest), flushed as it goes; ``--keep DIR`` keeps the run directories of runs below
+0.95 (or that failed) as ``DIR/TASK-sSEED`` for ``dirl eval``/``dirl report``.
 """
 
 from __future__ import annotations
@@ -29,12 +43,15 @@ from __future__ import annotations
 import argparse
 import json
 import random
+import re
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,6 +109,7 @@ def worlds() -> dict[str, dict]:
             "left_of": {"params": ["p"], "halfspace": {"dims": ["x"], "normal": [-1], "offset": "-p"}},
         },
     }  # fmt: skip
+    out["cartpole"] = yaml.safe_load((ROOT / "benchmarks/issue27/envs/cartpole.yaml").read_text())
     return out
 
 
@@ -150,17 +168,145 @@ def mountaincar_task(rng: random.Random) -> tuple[str, str]:
     return "; ".join(parts), f"{n} swings, each further out, then the flag"
 
 
+def _cartpole_gain() -> np.ndarray:
+    """A discrete-time LQR gain for CartPole-v1 linearised about upright (gymnasium's
+    constants: cart 1.0, pole 0.1, half length 0.5, tau 0.02), by Riccati iteration."""
+    g, mc, mp, half, tau = 9.8, 1.0, 0.1, 0.5, 0.02
+    m = mc + mp
+    den = half * (4 / 3 - mp / m)
+    a = np.zeros((4, 4))
+    b = np.zeros((4, 1))
+    a[0, 1] = a[2, 3] = 1.0
+    a[3, 2], b[3, 0] = g / den, -1 / (m * den)
+    a[1, 2], b[1, 0] = -mp * half * a[3, 2] / m, 1 / m - mp * half * b[3, 0] / m
+    ad, bd = np.eye(4) + tau * a, tau * b
+    q, r = np.diag([100.0, 10.0, 1000.0, 10.0]) * tau, np.array([[tau]])
+    p = q.copy()
+    for _ in range(5000):
+        k = np.linalg.solve(r + bd.T @ p @ bd, bd.T @ p @ ad)
+        p = q + ad.T @ p @ (ad - bd @ k)
+    return k[0]
+
+
+def _cartpole_rollout(legs, a, seed, gain, amax, wn, edge_steps=200):
+    """Steps the hand-written controller takes on ``legs`` (each ``(+1, p)``: right of p,
+    ``(-1, p)``: left of p) with the pole within ``a`` of upright all the way, from
+    CartPole-v1's start state of ``seed``; None if it breaks ``a``, leaves the track or
+    takes more than ``edge_steps`` on a leg. The controller: LQR (``gain``) about a reference
+    that moves smoothly towards 0.15 beyond each leg's bound (acceleration at most ``amax``,
+    a critically damped pull of natural frequency ``wn``), the pole's reference tilted by
+    the reference's acceleration; push right where the LQR force is positive."""
+    import gymnasium as gym
+
+    env = gym.make("CartPole-v1").unwrapped
+    s, _ = env.reset(seed=seed)
+    t, xr, vr = 0, 0.0, 0.0
+    for side, p in legs:
+        goal, t0 = p + 0.15 * side, t
+        while not side * (s[0] - p) >= 0:
+            acc = float(np.clip(wn * wn * (goal - xr) - 2 * wn * vr, -amax, amax))
+            vr += 0.02 * acc
+            xr += 0.02 * vr
+            err = np.array([s[0] - xr, s[1] - vr, s[2] - np.arctan(acc / 9.8), s[3]])
+            s, *_ = env.step(1 if -gain @ err > 0 else 0)
+            t += 1
+            if abs(s[2]) > a or abs(s[0]) > 2.4 or t - t0 > edge_steps:
+                return None
+    return t
+
+
+def cartpole_feasible(legs, a, starts: int = 20, episode: int = 500) -> bool:
+    """Whether the controller of :func:`_cartpole_rollout`, at one of a few settings, does
+    ``legs`` from each of ``starts`` start states within ``episode`` steps in all."""
+    gain = _cartpole_gain()
+    for amax in (0.3, 0.5, 0.8, 1.2):
+        for wn in (2.0, 3.0):
+            steps = []
+            for seed in range(starts):
+                t = _cartpole_rollout(legs, a, seed, gain, amax, wn)
+                if t is None or t > episode:
+                    break
+                steps.append(t)
+            if len(steps) == starts:
+                return True
+    return False
+
+
+def cartpole_task(rng: random.Random) -> tuple[str, str]:
+    while True:
+        n = rng.randint(1, 3)
+        side = rng.choice([1, -1])
+        a = rng.choice([0.08, 0.1, 0.12, 0.15])
+        legs = []
+        for _ in range(n):
+            legs.append((side, side * rng.choice([0.3, 0.5, 0.7, 1.0])))
+            side = -side
+        if cartpole_feasible(legs, a):
+            break
+    parts = [
+        f"({'right_of' if side > 0 else 'left_of'}({_num(p)}) ensuring upright({a}))"
+        for side, p in legs
+    ]
+    return "; ".join(parts), f"{n} leg(s) across the track, the pole within {a} rad of upright"
+
+
+def mountaincar_feasible(legs, starts: int = 20, edge_steps: int = 200) -> bool:
+    """Whether a hand-written controller does ``legs`` (``(+1, p)``: right of p, ``(-1, p)``:
+    left of p) in MountainCar-v0 from each of ``starts`` start states, each leg within
+    ``edge_steps``, the flag (x >= 0.5, where the env ends the episode) touched only by a
+    last leg right of 0.5 or beyond. The controller pumps: full left while the car moves
+    left (the left wall is harmless), full right while it moves right until its energy
+    v^2/2 + 0.0025/3 sin(3x) reaches what the leg needs (0.0004 above the height of p) and
+    stays 0.0003 below the flag's, nothing after."""
+    import gymnasium as gym
+
+    def height(x: float) -> float:
+        return 0.0025 / 3 * np.sin(3 * x)
+
+    env = gym.make("MountainCar-v0").unwrapped
+    for seed in range(starts):
+        env.reset(seed=seed)
+        x, v = (float(z) for z in env.state)
+        for side, p in legs:
+            cap = 1.0 if p >= 0.5 else height(0.5) - 0.0003
+            if side > 0 and p < 0.5:
+                cap = min(cap, height(p) + 0.0004)
+            for t in range(edge_steps + 1):
+                if side * (x - p) >= 0:
+                    break
+                if t == edge_steps:
+                    return False
+                energy = v * v / 2 + height(x)
+                action = 0 if v < 0 else (2 if energy < cap else 1)
+                obs, _, terminated, _, _ = env.step(action)
+                x, v = float(obs[0]), float(obs[1])
+                if terminated and p < 0.5:
+                    return False
+    return True
+
+
+def witness(spec: str) -> bool:
+    """:func:`cartpole_feasible` or :func:`mountaincar_feasible` of a family task's spec."""
+    legs = [(1 if name == "right_of" else -1, float(p))
+            for name, p in re.findall(r"(right_of|left_of)\((-?[\d.]+)\)", spec)]  # fmt: skip
+    tube = re.search(r"upright\(([\d.]+)\)", spec)
+    return cartpole_feasible(legs, float(tube.group(1))) if tube else mountaincar_feasible(legs)
+
+
 def family(seed: int, per_world: int) -> list[tuple[str, str, str, str]]:
     """(task name, world, spec, description) of the family drawn with ``seed``."""
     rng = random.Random(seed)
     out = []
-    for world in ("umaze", "medium", "acrobot", "mountaincar"):
+    # cartpole last: the other worlds' tasks are those drawn before it was added
+    for world in ("umaze", "medium", "acrobot", "mountaincar", "cartpole"):
         seen: set[str] = set()
         while len([t for t in out if t[1] == world]) < per_world:
             if world in MAZES:
                 spec, why = maze_task(world, rng)
             elif world == "acrobot":
                 spec, why = acrobot_task(rng)
+            elif world == "cartpole":
+                spec, why = cartpole_task(rng)
             else:
                 spec, why = mountaincar_task(rng)
             if spec in seen:
@@ -184,7 +330,18 @@ def write(out: Path, seed: int, per_world: int) -> list[Path]:
     return files
 
 
-def run(files: list[Path], seeds: list[int]) -> None:
+def _edges(manifest: dict) -> dict:
+    """Each edge's status, estimate, stop reason, env steps and retries from a run's manifest."""
+    out = {}
+    for key, e in manifest.get("edges", {}).items():
+        out[key] = {k: e[k] for k in ("status", "estimate", "stop", "env_steps", "iterations")
+                    if k in e}  # fmt: skip
+        if e.get("retries"):
+            out[key]["retries"] = len(e["retries"])
+    return out
+
+
+def run(files: list[Path], seeds: list[int], keep: Path | None = None) -> None:
     for f in files:
         for s in seeds:
             with tempfile.TemporaryDirectory() as tmp:
@@ -201,6 +358,18 @@ def run(files: list[Path], seeds: list[int]) -> None:
                     row.update(
                         success=last["success"], ci95=last["ci95"], env_steps=last["env_steps"]
                     )
+                manifest = Path(tmp) / "run" / "manifest.json"
+                if manifest.exists():
+                    m = json.loads(manifest.read_text())
+                    row.update(path=m.get("path"), edges=_edges(m))
+                if proc.returncode != 0:
+                    row["error"] = (proc.stderr.strip().splitlines() or [""])[-1][:300]
+                if (
+                    keep is not None
+                    and row.get("success", 0.0) < 0.95
+                    and (Path(tmp) / "run").exists()
+                ):
+                    shutil.copytree(Path(tmp) / "run", keep / f"{f.stem}-s{s}", dirs_exist_ok=True)
                 print(json.dumps(row), flush=True)
 
 
@@ -218,6 +387,44 @@ def table(rows_file: Path) -> str:
     return "\n".join(lines)
 
 
+def _got(r: dict) -> str:
+    if "success" not in r:
+        return f"no result (exit {r['rc']})"
+    return f"{r['success']:.3f} [{r['ci95'][0]:.3f}, {r['ci95'][1]:.3f}]"
+
+
+def by_task(rows_files: list[Path]) -> str:
+    """One row per task (its seeds side by side) over the rows of ``rows_files``, and the
+    count of runs at or above 0.9 (and of seed-0 runs at or above 0.95)."""
+    rows = [json.loads(x) for f in rows_files for x in f.read_text().splitlines() if x.strip()]
+    seeds = sorted({r["seed"] for r in rows})
+    tasks: dict[str, dict[int, dict]] = {}
+    for r in rows:
+        tasks.setdefault(r["task"], {})[r["seed"]] = r
+    head = " | ".join(f"seed {s}" for s in seeds)
+    lines = [
+        f"| task | spec | {head} | env steps | CPU s |",
+        "|---|---|" + "---|" * len(seeds) + "---|---|",
+    ]
+    for name, by_seed in tasks.items():
+        spec = next(iter(by_seed.values()))["spec"]
+        got = " | ".join(_got(by_seed[s]) if s in by_seed else "not run" for s in seeds)
+        steps = " / ".join(
+            f"{by_seed[s]['env_steps']:,}" if "env_steps" in by_seed.get(s, {}) else "-"
+            for s in seeds
+        )
+        cpu = " / ".join(f"{by_seed[s]['cpu_s']:g}" if s in by_seed else "-" for s in seeds)
+        lines.append(f"| {name} | `{spec}` | {got} | {steps} | {cpu} |")
+    ok = sum(r.get("success", 0.0) >= 0.9 for r in rows)
+    zero = [r for r in rows if r["seed"] == 0]
+    ok0 = sum(r.get("success", 0.0) >= 0.95 for r in zero)
+    lines.append("")
+    lines.append(
+        f"{ok} of {len(rows)} runs >= 0.9 ({len(tasks)} tasks); {ok0} of {len(zero)} seed-0 runs >= 0.95."
+    )
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=0, help="the family's seed")
@@ -226,10 +433,23 @@ def main() -> None:
     ap.add_argument("--run", action="store_true", help="train every task at every --seeds")
     ap.add_argument("--seeds", default="0-2", help="training seeds: 0-2 or 0,3")
     ap.add_argument("--tasks", default="", help="only these task names (comma separated)")
+    ap.add_argument("--worlds", default="", help="only these worlds' tasks (comma separated)")
+    ap.add_argument(
+        "--witness",
+        action="store_true",
+        help="print whether the hand-written controller does each CartPole and MountainCar task",
+    )
+    ap.add_argument("--keep", type=Path, help="keep the run directories of runs below 0.95 here")
     ap.add_argument("--table", type=Path, help="print the markdown table of a --run's rows")
+    ap.add_argument(
+        "--by-task", type=Path, nargs="+", help="print one row per task (seeds side by side)"
+    )
     a = ap.parse_args()
     if a.table:
         print(table(a.table))
+        return
+    if a.by_task:
+        print(by_task(a.by_task))
         return
     if a.out is None:
         ap.error("--out is required")
@@ -237,13 +457,22 @@ def main() -> None:
     if a.tasks:
         keep = set(a.tasks.split(","))
         files = [f for f in files if f.stem in keep]
+    if a.worlds:
+        worlds_kept = set(a.worlds.split(","))
+        files = [f for f in files if f.stem.rsplit("-", 1)[0] in worlds_kept]
+    if a.witness:
+        for f in files:
+            if f.stem.rsplit("-", 1)[0] in ("cartpole", "mountaincar"):
+                spec = yaml.safe_load(f.read_text())["spec"]
+                print(f"{f.stem}: {'feasible' if witness(spec) else 'not shown'}: {spec}")
+        return
     if not a.run:
         for f in files:
             print(f"{f.stem}: {yaml.safe_load(f.read_text())['spec']}")
         return
     lo, _, hi = a.seeds.partition("-")
     seeds = list(range(int(lo), int(hi) + 1)) if hi else [int(x) for x in a.seeds.split(",")]
-    run(files, seeds)
+    run(files, seeds, a.keep)
 
 
 if __name__ == "__main__":

@@ -8,11 +8,10 @@ import json
 from importlib import resources
 
 from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from dirl_cli.core.errors import SpecSyntaxError
 from dirl_cli.spec import parser
-from tests.spec.test_parser import _PIECES, _VALID
+from tests.spec.test_parser import edited_texts
 
 REWRITE = "python -c 'from dirl_cli.spec.parser import write_grammar_table as w; w()'"
 
@@ -61,24 +60,6 @@ def _nodes(node):
 
 
 @settings(max_examples=400, deadline=None)
-@given(
-    st.sampled_from(_VALID),
-    st.lists(
-        st.tuples(
-            st.integers(0, 80),
-            st.sampled_from(["insert", "delete", "replace"]),
-            st.sampled_from(_PIECES),
-        ),
-        max_size=4,
-    ),
-)
-def test_the_loaded_parser_parses_as_the_built_one(text, edits):
-    for pos, op, piece in edits:
-        pos = pos % (len(text) + 1)
-        if op == "insert":
-            text = text[:pos] + piece + text[pos:]
-        elif op == "delete":
-            text = text[:pos] + text[pos + 1 :]
-        else:
-            text = text[:pos] + piece + text[pos + 1 :]
+@given(edited_texts())
+def test_the_loaded_parser_parses_as_the_built_one(text):
     assert _outcome(text, parser._lark()) == _outcome(text, _BUILT)

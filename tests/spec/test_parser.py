@@ -111,20 +111,7 @@ _PIECES = [
 ]
 
 
-@settings(max_examples=500)
-@given(
-    st.sampled_from(_VALID),
-    st.lists(
-        st.tuples(
-            st.integers(0, 80),
-            st.sampled_from(["insert", "delete", "replace"]),
-            st.sampled_from(_PIECES),
-        ),
-        min_size=1,
-        max_size=4,
-    ),
-)
-def test_fuzz_parser_raises_only_its_own_errors(text, edits):
+def _edit(text: str, edits: list[tuple[int, str, str]]) -> str:
     for pos, op, piece in edits:
         pos = pos % (len(text) + 1)
         if op == "insert":
@@ -133,6 +120,22 @@ def test_fuzz_parser_raises_only_its_own_errors(text, edits):
             text = text[:pos] + text[pos + 1 :]
         else:
             text = text[:pos] + piece + text[pos + 1 :]
+    return text
+
+
+def edited_texts(min_edits: int = 0):
+    """A valid spec text with up to four pieces inserted, deleted or replaced."""
+    edit = st.tuples(
+        st.integers(0, 80),
+        st.sampled_from(["insert", "delete", "replace"]),
+        st.sampled_from(_PIECES),
+    )
+    return st.builds(_edit, st.sampled_from(_VALID), st.lists(edit, min_size=min_edits, max_size=4))
+
+
+@settings(max_examples=500)
+@given(edited_texts(min_edits=1))
+def test_fuzz_parser_raises_only_its_own_errors(text):
     try:
         spec = parse_spec(text)
     except SpecSyntaxError as e:

@@ -196,10 +196,12 @@ class _EdgeTrainer:
 
     def supersede(self, key: str) -> None:
         """The kept policy of edge ``key`` changed: every done record trained from states its
-        old policy reached is superseded (not reused; trained again when asked for)."""
+        old policy reached is superseded (not reused; trained again when asked for), and so is
+        every step limit worked out from those states (a resumed run works them out afresh)."""
         for rec in self.m.edges.values():
             if rec.done and key in rec.start_path:
                 rec.status = SUPERSEDED
+        self.horizons = {at: h for at, h in self.horizons.items() if key not in at[1]}
 
     def start_states(self, path: list[Edge]) -> np.ndarray:
         if not path:

@@ -182,6 +182,34 @@ def test_a_run_cut_after_the_retry_resumes_to_the_uninterrupted_run(tmp_path):
     assert m.method_data["superseded"] == whole.method_data["superseded"]
 
 
+def test_a_step_limit_from_replaced_states_is_worked_out_again(tmp_path, monkeypatch):
+    """With route horizons (no ``steps_per_edge``) an edge's step limit comes from its start
+    states: after the retry the edge after it takes its limit from the kept try's states,
+    in the whole run as in a run cut after the retry and resumed."""
+    import dirl_cli.methods.dirl as dirl_method
+    from tests.conftest import StopAfter
+
+    plain = dirl_method.edge_horizon
+
+    def by_states(b, edge, states):  # a limit that tells the start states apart
+        extra = int(np.abs(states).sum() * 1000) % 3 if edge.src == 1 else 0
+        return plain(b, edge, states) + extra
+
+    monkeypatch.setattr(dirl_method, "edge_horizon", by_states)
+    f = tmp_path / "t.yaml"
+    f.write_text('env: rooms9\nspec: "reach(1, 0); reach(2, 0)"\n'
+                 "train: {episodes_per_edge: 300, estimate_episodes: 50, "
+                 "ars: {giveup_window: null, plateau_window: null, stop_success: null}}\n")  # fmt: skip
+    assert load_task(f).train.route_horizon
+    whole = train(load_task(f), tmp_path / "whole")
+    assert [g["edge"] for g in whole.method_data["superseded"]] == ["1-2"]
+    with pytest.raises(KeyboardInterrupt):
+        train(load_task(f), tmp_path / "cut", callback=StopAfter(3, "on_edge_end"))
+    m = train(run_dir=tmp_path / "cut", resume=True)
+    for k, r in whole.edges.items():
+        assert m.edges[k].to_json() | {"wall_s": 0} == r.to_json() | {"wall_s": 0}, k
+
+
 def test_a_run_whose_path_reaches_its_target_is_the_run_without_the_rule(tmp_path):
     ran = train(_task(tmp_path, budget=600), tmp_path / "run")
     plain = train(_task(tmp_path, budget=600, target="path_target: 0, "), tmp_path / "plain")

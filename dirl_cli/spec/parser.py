@@ -109,7 +109,10 @@ def _lark() -> Lark:
         return _build(grammar)
     if not isinstance(table, dict) or table.get("key") != _table_key(grammar):
         return _build(grammar)  # another grammar or lark version wrote it
-    return Lark._load_from_dict(*_decode(table["data"], table["memo"]))
+    try:
+        return Lark._load_from_dict(*_decode(table["data"], table["memo"]))
+    except Exception:  # a damaged table (any error lark's loader raises on it): build it
+        return _build(grammar)
 
 
 def _table_key(grammar: str) -> dict:

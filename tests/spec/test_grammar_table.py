@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 from importlib import resources
+from types import SimpleNamespace
 
 from hypothesis import given, settings
 
@@ -32,6 +33,20 @@ def test_the_shipped_table_is_written_from_this_grammar_and_lark():
 def test_a_table_written_for_another_grammar_or_lark_is_not_used(monkeypatch):
     monkeypatch.setattr(parser, "_table_key", lambda grammar: {"lark": "0.0"})
     assert parser._lark.__wrapped__().source_path != "<deserialized>"
+
+
+def test_a_damaged_table_is_not_used(tmp_path, monkeypatch):
+    """A table with the right key whose data is damaged: the parser is built from the grammar,
+    never a traceback from lark's loader."""
+    good = _shipped()
+    (tmp_path / "grammar.lark").write_text(parser._grammar(), encoding="utf-8")
+    monkeypatch.setattr(parser, "resources", SimpleNamespace(files=lambda package: tmp_path))
+    for data, memo in [({}, good["memo"]), (good["data"], {}), ("x", 3), ([[[[]]]], None)]:
+        table = {"key": good["key"], "data": data, "memo": memo}
+        (tmp_path / parser.TABLE_FILE).write_text(json.dumps(table), encoding="utf-8")
+        lark = parser._lark.__wrapped__()
+        assert lark.source_path != "<deserialized>"
+        assert _outcome("achieve reach(1, 0)", lark)[0] == "ok"
 
 
 _BUILT = parser._build(parser._grammar())

@@ -69,6 +69,8 @@ from dirl_cli.core.limits import (
     ROLLOUTS_WHY,
     WIDTH_WHY,
 )
+from dirl_cli.envs.abilities import get
+from dirl_cli.envs.base import ArrayRows
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv, roll_out
 from dirl_cli.files.dataclass_yaml import Len, NotAbove, Range, WeightsFit
 
@@ -318,9 +320,11 @@ def check_rollouts(
     batch ends as it would have alone. Then the batches are counted in order, stopping
     where roll_out would have, and the generator is put back to its state after the last
     batch counted. The first batch runs alone, since most failing checks stop after it.
-    Tasks that start from a replayed prefix (it draws from ``rng``) use roll_out itself
-    (measured: docs/benchmarks.md, "Rooms: CPU per env step, second pass")."""
-    if task.prefix is not None:
+    Tasks that start from a replayed prefix (it draws from ``rng``), and simulators whose
+    rows are not plain arrays (an env instance or a physics state per row: stacking would
+    multiply them; :class:`~dirl_cli.envs.base.ArrayRows`), use roll_out itself, with the same
+    results (measured: docs/benchmarks.md, "Rooms: CPU per env step, second pass")."""
+    if task.prefix is not None or not getattr(get(task.sim, ArrayRows), "array_rows", False):
         wins, tried, _ = roll_out(task, policy, episodes, rng, env=env, need=need)
         return wins, tried
     n, pool = env.n, task.start_states

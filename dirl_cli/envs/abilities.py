@@ -9,9 +9,10 @@ A consumer never asks which kind a world is; it asks for the ability it needs::
 ``get`` takes a simulator, a bound task, a task config or an env definition:
 
 * **simulator abilities** (:mod:`dirl_cli.envs.base`: :class:`StateValidity`,
-  :class:`StateOrigins`, :class:`ObservedStates`, :class:`ObservationNames`, :class:`ObservationBounds`, :class:`DiscreteActions`,
-  :class:`PolicyHead`, :class:`PreferredBatch`) are members of the simulator: ``get(sim,
-  A)`` is the simulator itself when it has them;
+  :class:`StateOrigins`, :class:`ObservedStates`, :class:`ObservationNames`,
+  :class:`ObservationBounds`, :class:`DiscreteActions`, :class:`PolicyHead`,
+  :class:`PreferredBatch`, :class:`ArrayRows`) are members of the simulator: ``get(sim, A)``
+  is the simulator itself when it has them;
 * **world abilities** (below) are declared by the env kind: its ``ENV_KINDS`` entry maps
   each ability's name to a factory ``module:attr`` called with the env definition, which
   returns the implementation, or None where this definition does not have it (e.g. a
@@ -33,6 +34,7 @@ from typing import TYPE_CHECKING, Any, Protocol, TypeVar, runtime_checkable
 
 from dirl_cli.core.codefields import CODE, code_field, code_fields
 from dirl_cli.envs.base import (
+    ArrayRows,
     DiscreteActions,
     ObservationBounds,
     ObservationNames,
@@ -256,6 +258,7 @@ SIM_ABILITIES: tuple[type, ...] = (
     DiscreteActions,
     PolicyHead,
     PreferredBatch,
+    ArrayRows,
 )
 """Abilities a simulator has as members (:mod:`dirl_cli.envs.base`)."""
 

@@ -108,6 +108,14 @@ class PolicyHead(Protocol):
 
 
 @runtime_checkable
+class ArrayRows(Protocol):
+    """Its episodes are rows of arrays it steps at once, no env instance per row: a batch of
+    any size costs only its rows' memory (so a learner may stack several batches)."""
+
+    array_rows: bool
+
+
+@runtime_checkable
 class PreferredBatch(Protocol):
     """It runs best in batches of a given size (a pool of env copies: no swapping)."""
 

@@ -383,3 +383,39 @@ def test_check_rollouts_give_what_roll_out_gives():
             assert a.bit_generator.state == b.bit_generator.state
             stops.add("first" if tried == 24 else "all" if tried >= 500 else "later")
     assert stops == {"first", "later", "all"}
+
+
+class _RowsUndeclared:
+    """A simulator that does not say its rows are plain arrays (as a pool of env instances)."""
+
+    def __init__(self, sim):
+        self._sim = sim
+
+    def __getattr__(self, name):
+        if name == "array_rows":
+            raise AttributeError(name)
+        return getattr(self._sim, name)
+
+
+def test_check_rollouts_stack_only_array_rows(monkeypatch):
+    """A simulator without ArrayRows (an env instance or a physics state per row) is never
+    asked for more rows than the check's own batch: its check is roll_out's, the same
+    numbers."""
+    import dataclasses
+
+    cfg = ARSConfig(directions=12, top=6, step_size=1.0, stop_success=None)
+    policy = learn(next_room_edge(0, target=(0, 1)), cfg, np.random.default_rng(4),
+                   episodes=24 * 8).policy  # fmt: skip
+    task = next_room_edge(3, target=(0, 1))
+    sizes = []
+    real = ars.EdgeVecEnv
+    monkeypatch.setattr(ars, "EdgeVecEnv", lambda t, n: sizes.append(n) or real(t, n))
+    stacked = ars.check_rollouts(task, policy, 500, np.random.default_rng(7), real(task, 24), 0)
+    assert max(sizes) > 24  # rooms: the batches after the first, stacked
+    sizes.clear()
+    plain = dataclasses.replace(task, sim=_RowsUndeclared(task.sim))
+    assert (
+        ars.check_rollouts(plain, policy, 500, np.random.default_rng(7), real(plain, 24), 0)
+        == stacked
+    )
+    assert sizes == []

@@ -217,7 +217,7 @@ def test_simulator_abilities_are_its_members(task_file):
         abilities.ObservedStates: "states_observed", abilities.ObservationNames: "obs_names",
         abilities.ObservationBounds: "obs_bounds",
         abilities.DiscreteActions: "discrete", abilities.PolicyHead: "policy_head",
-        abilities.PreferredBatch: "preferred_batch",
+        abilities.PreferredBatch: "preferred_batch", abilities.ArrayRows: "array_rows",
     }  # fmt: skip
     assert set(members) == set(abilities.SIM_ABILITIES)
     for proto, member in members.items():

@@ -357,6 +357,7 @@ class RoomsSim:
     obs_dim = 2
     obs_names = ("s0", "s1")
     act_dim = 2
+    array_rows = True  # positions in arrays: any batch size (envs.base.ArrayRows)
     state_dim = 2
     can_restore = True
     states_observed = True  # the position is both

@@ -97,7 +97,8 @@ class TrainConfig:
     path whose estimate is below its share of the target (`path_target ** (1 / the path's
     edges)`) and whose learner stopped short of its own bar (its budget spent, a plateau, or
     giving up), while `edge_retries` are left: on a whole `episodes_per_edge` of its own at
-    twice the previous try's noise, keeping the better try, and the search runs again
+    the learner's noise times 2 ** (the tries before it), keeping the better try, and the
+    search runs again
     (`dirl_cli/methods/edges.py`, `weak_path_edge`). A path that reaches it retries nothing;
     0 never retries an edge that succeeds."""
     route_reward: bool = True

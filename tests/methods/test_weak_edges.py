@@ -248,3 +248,20 @@ def test_a_weak_edge_retried_with_workers_is_the_run_of_one_worker(tmp_path):
     for k, r in one.edges.items():
         assert (r.weights_sha256, r.states_sha256) == (two.edges[k].weights_sha256,
                                                       two.edges[k].states_sha256), k  # fmt: skip
+
+
+def test_the_progress_counts_a_superseded_edge_trained_again_whole():
+    """``dirl train``'s running count of env steps: a retry adds what it spent beyond the
+    tries before it; a superseded edge trained again from new states (a fresh record, no
+    tries) adds all of its steps, whatever tries the record it replaces had."""
+    from dirl_cli.cli.progress import TrainProgress
+
+    edge = SimpleNamespace(key="1-2", src=1, dst=2)
+    shown = TrainProgress(quiet=True)
+    first = dataclasses.replace(_rec("1-2", 0, "gave up"), env_steps=1000, store_key="k1")
+    retry = dataclasses.replace(_rec("1-2", 40, "used its budget", retries=1),
+                                env_steps=3500, store_key="k2")  # fmt: skip
+    again = dataclasses.replace(_rec("1-2", 45, "used its budget"), env_steps=5000, store_key="k3")
+    for rec, total in ((first, 1000), (retry, 3500), (again, 8500)):
+        shown.on_edge_end(edge, rec)
+        assert shown.steps == total

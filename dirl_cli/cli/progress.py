@@ -101,10 +101,13 @@ class TrainProgress(TrainCallback):
         self.from_store += edge.key not in self.seen and bool(rec.reused_env_steps)
         before = self.seen.get(edge.key, 0)  # a retry's record counts the attempts before
         seen = self.keys.get(edge.key)
-        if rec.store_key and seen and seen[0] != rec.store_key and (
-            seen[1] == len(rec.retries) or not rec.retries
-        ):  # trained again from other start states (a superseded record, whatever tries the
-            before = 0  # record it replaces had): all new
+        if (
+            rec.store_key
+            and seen
+            and seen[0] != rec.store_key
+            and (seen[1] == len(rec.retries) or not rec.retries)
+        ):  # trained again from other start states (a superseded record): all new, whatever
+            before = 0  # tries the record it replaces had
         self.keys[edge.key] = (rec.store_key, len(rec.retries))
         grown = int(rec.env_steps) >= before
         self.steps += int(rec.env_steps) - before if grown else int(rec.env_steps)

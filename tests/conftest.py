@@ -77,6 +77,18 @@ class StopAfter(TrainCallback):
             raise KeyboardInterrupt
 
 
+class TrainedEdges(TrainCallback):
+    """Records the key of every edge a run starts training (not one read from the run or
+    the edge store), in order; a retry starts its edge again."""
+
+    def __init__(self):
+        self.keys: list[str] = []
+
+    def on_edge_start(self, edge, budget, cached):
+        if not cached:
+            self.keys.append(edge.key)
+
+
 def write_task(
     path: Path,
     train: dict[str, Any],

@@ -9,9 +9,9 @@ import pytest
 
 from dirl_cli.core.errors import CheckpointError
 from dirl_cli.lifecycle.evaluate import load_run
-from dirl_cli.lifecycle.train import TrainCallback, train
+from dirl_cli.lifecycle.train import train
 from dirl_cli.task.config import load_task
-from tests.conftest import StopAfter, dirl, evaluate_run
+from tests.conftest import StopAfter, TrainedEdges, dirl, evaluate_run
 
 ROOT = Path(__file__).resolve().parents[1]
 TASK = f"""env: {ROOT / "envs" / "rooms9.yaml"}
@@ -82,15 +82,9 @@ def test_interrupt_then_resume_equals_uninterrupted(full_run, task_file, tmp_pat
         train(load_task(task_file), run_dir, callback=StopAfter(1, "on_edge_end"))
     cut = json.loads((run_dir / "manifest.json").read_text())
     assert cut["status"] == "interrupted" and len(cut["edges"]) == 1
-    trained = []
-
-    class Count(TrainCallback):
-        def on_edge_start(self, edge, budget, cached):
-            if not cached:
-                trained.append(edge.key)
-
-    resumed = train(run_dir=run_dir, resume=True, callback=Count())
-    assert next(iter(cut["edges"])) not in trained  # the saved edge was not retrained
+    trained = TrainedEdges()
+    resumed = train(run_dir=run_dir, resume=True, callback=trained)
+    assert next(iter(cut["edges"])) not in trained.keys  # the saved edge was not retrained
     assert resumed.path == full.path
     for key, rec in full.edges.items():
         assert resumed.edges[key].weights_sha256 == rec.weights_sha256, key

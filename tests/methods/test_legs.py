@@ -11,10 +11,10 @@ import pytest
 
 from dirl_cli.core.errors import CheckpointError
 from dirl_cli.lifecycle.evaluate import load_run
-from dirl_cli.lifecycle.train import TrainCallback, train
+from dirl_cli.lifecycle.train import train
 from dirl_cli.task.bind import bind_task
 from dirl_cli.task.config import load_task
-from tests.conftest import StopAfter, dirl, evaluate_run
+from tests.conftest import StopAfter, TrainedEdges, dirl, evaluate_run
 
 ROOT = Path(__file__).resolve().parents[2]
 SIX_DOORS = f"""env: {ROOT / "dirl_cli" / "data" / "envs" / "rooms16-blocked.yaml"}
@@ -104,15 +104,9 @@ def test_resume_after_a_leg_equals_the_uninterrupted_run(six, tmp_path):
     cut_dir = tmp_path / "cut"
     with pytest.raises(KeyboardInterrupt):
         train(load_task(f), cut_dir, callback=StopAfter(1, "on_edge_end"))
-    trained = []
-
-    class Count(TrainCallback):
-        def on_edge_start(self, edge, budget, cached):
-            if not cached:
-                trained.append(edge.key)
-
-    resumed = train(run_dir=cut_dir, resume=True, callback=Count())
-    assert list(dict.fromkeys(trained)) == ["2-3", "3-1"]  # (a retry starts its edge again)
+    trained = TrainedEdges()
+    resumed = train(run_dir=cut_dir, resume=True, callback=trained)
+    assert list(dict.fromkeys(trained.keys)) == ["2-3", "3-1"]  # (a retry starts its edge again)
     assert resumed.path == full.path
     for key, rec in full.edges.items():
         assert resumed.edges[key].weights_sha256 == rec.weights_sha256, key

@@ -170,10 +170,9 @@ class WeightsFit(_Joint):
         )
 
 
-def joint_problems(cfg: Any) -> list[tuple[str, str]]:
+def joint_problems(cfg: Any, hints: dict[str, Any]) -> list[tuple[str, str]]:
     """(field, why) for every :class:`NotAbove`/:class:`WeightsFit` bound declared on a field
-    of dataclass ``cfg`` that its values break."""
-    hints = get_type_hints(type(cfg), include_extras=True)
+    of dataclass ``cfg`` (``hints``: its type hints, extras included) that its values break."""
     out = []
     for f in dataclasses.fields(cfg):
         tp = hints.get(f.name, Any)
@@ -394,7 +393,7 @@ def field_problems(cfg: Any) -> list[tuple[str, str]]:
         for f in dataclasses.fields(cfg)
         for why in bound_problems(hints.get(f.name, Any), getattr(cfg, f.name), f"`{f.name}`")
     ]
-    return own + joint_problems(cfg)
+    return own + joint_problems(cfg, hints)
 
 
 def fill_checked(cls, data: Any, loc: Located, keys: tuple, skip: set[str] | None = None):

@@ -510,17 +510,22 @@ def train_once(
     return out
 
 
-def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge) -> TrainedEdge:
-    """The retried edge as one result: ``out`` (the new learner run and its estimate) with
-    the earlier runs' steps (their estimates included: they were spent), log rows and
-    :attr:`EdgeRecord.retries` entry in front."""
-    last = {
-        "attempt": len(old.retries),
+def _record_try(old: EdgeRecord, attempt: int) -> dict[str, Any]:
+    """The :attr:`EdgeRecord.retries` entry of the try whose policy ``old`` holds, as try
+    ``attempt``: its stop reason, and the iterations and env steps the other tries left."""
+    return {
+        "attempt": attempt,
         "stop": old.stop,
         "iterations": old.iterations - sum(r["iterations"] for r in old.retries),
         "env_steps": old.env_steps - sum(r["env_steps"] for r in old.retries),
     }
-    before = [*old.retries, last]
+
+
+def after_retry(old: EdgeRecord, old_log: list[dict[str, Any]], out: TrainedEdge) -> TrainedEdge:
+    """The retried edge as one result: ``out`` (the new learner run and its estimate) with
+    the earlier runs' steps (their estimates included: they were spent), log rows and
+    :attr:`EdgeRecord.retries` entry in front."""
+    before = [*old.retries, _record_try(old, len(old.retries))]
     return TrainedEdge(
         out.policy,
         old.env_steps + out.train_env_steps,
@@ -554,13 +559,7 @@ def better_try(
     attempt = len(old.retries) + 1
     taken = {r["attempt"] for r in old.retries}
     kept_before = next(n for n in range(attempt) if n not in taken)  # old's kept try
-    before = {
-        "attempt": kept_before,
-        "stop": old.stop,
-        "iterations": old.iterations - sum(r["iterations"] for r in old.retries),
-        "env_steps": old.env_steps - sum(r["env_steps"] for r in old.retries),
-        "successes": old.successes,
-    }
+    before = {**_record_try(old, kept_before), "successes": old.successes}
     new = {
         "attempt": attempt,
         "stop": out.stop,

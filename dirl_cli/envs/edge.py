@@ -40,9 +40,15 @@ from typing import Any
 import numpy as np
 
 from dirl_cli.core.limits import MAX_STEPS
-from dirl_cli.envs.base import VecSim
+from dirl_cli.envs.abilities import get
+from dirl_cli.envs.base import ObservedStates, VecSim
 from dirl_cli.predicates import QuantFn
 from dirl_cli.predicates.bind import ConstValue
+
+try:  # numpy's clip ufunc: the same numbers as maximum then minimum (NaN too), in one call
+    from numpy._core.umath import clip as _clip_ufunc
+except ImportError:  # numpy < 2
+    from numpy.core.umath import clip as _clip_ufunc
 
 # Rewards are built from predicate values; +-inf (``true``/``false``) are clipped to this.
 REWARD_CLIP = 1e3
@@ -113,8 +119,7 @@ def _q(fn: QuantFn, obs: np.ndarray) -> np.ndarray:
 
 
 def _clip(value: np.ndarray) -> np.ndarray:
-    v = np.maximum(value, _LO)
-    return np.minimum(v, _HI, out=v)
+    return _clip_ufunc(value, _LO, _HI)  # one call: the same numbers as maximum then minimum
 
 
 def _const(fn: QuantFn) -> float | None:
@@ -153,6 +158,12 @@ class EdgeVecEnv:
             None if (c := _const(fn)) is None else min(max(c, -REWARD_CLIP), REWARD_CLIP)
             for fn in (task.safe_first, task.safe_second)
         )
+        # The observation is the state and inactive rows keep theirs (VecSim.step), so a
+        # done episode's target and reach values are the ones already in closest and
+        # progress: the running maxima need no mask (the same numbers: max(c, v) is c where
+        # v <= c, -0.0 and NaN included, as each value was taken in when it was reached)
+        seen = get(task.sim, ObservedStates)
+        self._frozen = task.prefix is None and bool(getattr(seen, "states_observed", False))
         rr = task.reach_reward
         self._shaped = (
             rr.given_target
@@ -178,8 +189,8 @@ class EdgeVecEnv:
         b1 = _q(task.safe_first, self.obs) > 0
         # psi: b1 held on every state so far. ok: the prefix is in the safe set.
         self.psi = b1
-        if task.safe_second is None:
-            self.ok = b1.copy()
+        if task.safe_second is None:  # always b: ok and psi are the same (see _safety)
+            self.ok = b1
         else:  # b1 then b2 needs at least one b2 state after the (non-empty) b1 part
             self.ok = np.zeros(n, dtype=bool)
         self.unsafe = ~(self.psi | self.ok)  # no continuation of the prefix can be safe
@@ -222,8 +233,12 @@ class EdgeVecEnv:
             reward, success = self._safety(obs, active, reach, hit)
         # finished episodes keep their bookkeeping and earn nothing
         np.copyto(reward, _ZERO, where=self.done)
-        np.copyto(self.closest, np.maximum(self.closest, hit), where=active)
-        np.copyto(self.progress, np.maximum(self.progress, reach), where=active)
+        if self._frozen:
+            np.maximum(self.closest, hit, out=self.closest)
+            np.maximum(self.progress, reach, out=self.progress)
+        else:
+            np.copyto(self.closest, np.maximum(self.closest, hit), where=active)
+            np.copyto(self.progress, np.maximum(self.progress, reach), where=active)
         self.success |= success
         done = self.done | success
         if self.t >= task.horizon:
@@ -241,8 +256,7 @@ class EdgeVecEnv:
         v1 = self._first if self._first is not None else _q(task.safe_first, obs)
         b1 = v1 > _ZERO
         if task.safe_second is None:
-            ok = self.ok & b1
-            r_safe = np.minimum(v1, _ZERO)
+            return self._always(v1, b1, active, reach, hit)
         else:
             v2 = self._second if self._second is not None else _q(task.safe_second, obs)
             ok = (v2 > _ZERO) & (self.psi | self.ok)
@@ -265,6 +279,29 @@ class EdgeVecEnv:
         np.copyto(self.psi, psi, where=active)
         np.copyto(self.ok, ok, where=active)
         np.copyto(self.unsafe, unsafe, where=active)
+        return reward, success
+
+    def _always(self, v1, b1, active, reach, hit):
+        """:meth:`_safety` of ``always b``, in fewer calls: psi and ok start as the same
+        array (b1 at reset) and take the same update (``& b1``), so psi | ok is ok, unsafe is
+        not ok (at reset and after every update, inactive rows included) and the episodes
+        that lose safety are those where ok turns false."""
+        task = self.task
+        ok = self.ok & b1
+        reward = reach + np.minimum(v1, _ZERO)  # never -0.0, as in _safety
+        lost = np.greater(self.ok, ok)  # unsafe & ~self.unsafe
+        if task.end_on_violation and task.absorb_violation and np.count_nonzero(lost):
+            charge = reward if task.violation_floor is None else task.violation_floor
+            reward += np.where(lost, (task.horizon - self.t) * charge, 0.0)  # as if it stayed
+        if task.violation_penalty:
+            reward += np.where(lost, task.violation_penalty, 0.0)
+        if task.unsafe_penalty:
+            reward += np.where(self.unsafe, task.unsafe_penalty, 0.0)
+        success = np.greater(hit, _ZERO)
+        success &= ok
+        success &= active
+        np.copyto(self.ok, ok, where=active)  # psi too: the same array
+        np.logical_not(self.ok, out=self.unsafe)
         return reward, success
 
 

@@ -165,6 +165,12 @@ def reachable(
 
 
 _ZERO, _ONE = np.array(0.0), np.array(1.0)  # 0-d: the same numbers as floats, faster
+_TINY = np.array(np.nextafter(0.0, 1.0))  # the least positive float64 (a subnormal)
+
+try:  # numpy's clip ufunc: the same numbers as maximum then minimum (NaN too), in one call
+    from numpy._core.umath import clip as _clip
+except ImportError:  # numpy < 2
+    from numpy.core.umath import clip as _clip
 
 
 class RouteShaped:
@@ -188,7 +194,7 @@ class RouteShaped:
         self._corners = np.zeros((n0, n1, 2, 4))
         self._corners[:-1, :-1] = np.stack(quad, axis=-1).reshape(n0 - 1, n1 - 1, 2, 4)
         self._corners = self._corners.reshape(n0 * n1, 2, 4)
-        self._stride = np.array([n1, 1], dtype=np.int64)
+        self._stride = np.array([n1, 1], dtype=np.float64)
         self._top = self.top.astype(np.float64)
         # cells whose four corners have detour 0: there the sum below is 0 and the value
         # is the target's own, bit for bit (t - 0.0 == t)
@@ -213,7 +219,7 @@ class RouteShaped:
         cell = np.floor(u)
         np.fmax(cell, _ZERO, out=cell)
         np.fmin(cell, self._top, out=cell)
-        index = (cell @ self._stride).astype(np.int64)
+        index = cell.dot(self._stride).astype(np.int64)  # whole numbers: exact in float64
         flat = self._flat.take(index)
         inside = np.greater(t, _ZERO)
         flat |= inside
@@ -225,8 +231,7 @@ class RouteShaped:
         gf = np.empty((len(u), 2, 2))  # [axis 0: (1 - f0, f0), axis 1: (1 - f1, f1)]
         f = gf[:, :, 1]
         np.subtract(u, cell, out=f)
-        np.maximum(f, _ZERO, out=f)
-        np.minimum(f, _ONE, out=f)
+        _clip(f, _ZERO, _ONE, out=f)  # one call: the same numbers as maximum then minimum
         np.subtract(_ONE, f, out=gf[:, :, 0])
         # (1 - f1, f1) x (1 - f0, f0), flattened: the products (1 - f0)(1 - f1), f0 (1 - f1),
         # (1 - f0) f1, f0 f1 (each one multiplication, the same bits either way round): w00,
@@ -238,9 +243,10 @@ class RouteShaped:
         total += prod[..., 2]
         total += prod[..., 3]
         num, den = total[:, 0], total[:, 1]
-        # den == 0 only where every corner with weight is blocked, and there num == +0.0
-        # (weights and detours are >= +0.0): 0.0, as a masked divide gives, but cheaper
-        extra = num / np.where(den > _ZERO, den, _ONE)
+        # den == +0.0 only where every corner with weight is blocked, and there num == +0.0
+        # (weights and detours are >= +0.0): 0.0, as a masked divide gives, but cheaper:
+        # den > 0 is at least the least subnormal, so the maximum changes only den == 0
+        extra = num / np.maximum(den, _TINY)
         out = t - extra  # and t itself inside the target: np.where's choice, in place
         np.copyto(out, t, where=inside)
         return out.reshape(obs.shape[:-1])

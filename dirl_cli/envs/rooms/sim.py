@@ -39,6 +39,11 @@ MAX_STEP = 1.0
 
 _ONE, _MINUS_ONE, _HALF_PI = np.array(1.0), np.array(-1.0), np.array(np.pi / 2)
 
+try:  # numpy's clip ufunc: one call where maximum then minimum take two, the same numbers
+    from numpy._core.umath import clip as _clip
+except ImportError:  # numpy < 2
+    from numpy.core.umath import clip as _clip
+
 
 def _room(x: Sequence[int]) -> Room:
     r, c = x
@@ -240,6 +245,7 @@ class RoomsWorld:
         free |= (m0 == 1) & (m1 == 3) & self._right[rr, cc]
         self._free_flat = (free & inside).ravel()
         self._stride = np.array([len(j), 1])  # (j0, j1) -> index into _free_flat
+        self._build_pair_tables()
 
     def _index(self, s: np.ndarray) -> np.ndarray:
         """Interval index j of each coordinate of the points s (n, 2), shape (n, 2)."""
@@ -261,50 +267,45 @@ class RoomsWorld:
         in_room = self._free(j) & (m < 3).all(axis=1)
         return np.where(in_room[:, None], band, -1).astype(np.int64)
 
-    def _blocked(
-        self, s: np.ndarray, t: np.ndarray, js: np.ndarray, jt: np.ndarray
-    ) -> np.ndarray | None:
-        """For segments between free points: bool (n,), True where the segment crosses a
-        room edge outside the door span; None when no segment meets a room edge."""
-        ws, wt = self._wall_j.take(js), self._wall_j.take(jt)
-        cross = ws != wt  # along this axis one end is in a room band, the other in a wall band
-        if not np.count_nonzero(cross):  # every segment stays in one room or one corridor
-            return None  # (convex boxes)
-        # The crossed line is an edge of the wall end's band: its bottom edge when the room
-        # end lies below, else its top edge.
-        room_above = (t > s) == ws
-        # the wall end's index (np.where(ws, js, jt), chosen in place), times 2, plus above
-        wall = jt.copy()
-        np.copyto(wall, js, where=ws)
-        np.add(wall, wall, out=wall)
-        wall += room_above
-        line = self._edges_j.take(wall)
-        d = t - s
-        # d != 0 where the segment crosses; elsewhere any finite ratio will do (unused), and
-        # dividing by 1 there is cheaper than a masked divide (np.where(cross, d, 1.0))
-        across = d.copy()
-        np.copyto(across, _ONE, where=~cross)
-        ratio = d[:, ::-1] / across
-        # Column k: the other coordinate where the segment meets the line of axis k; it must
-        # lie on the closed door span of the start's band along that other axis.
-        x = s[:, ::-1] + (line - s) * ratio
-        span = self._span_j.take(js[:, ::-1], axis=0)  # (n, 2, low/high)
-        outside = cross > ((x >= span[..., 0]) & (x <= span[..., 1]))  # crossed, off the span
-        return outside[:, 0] | outside[:, 1]
+    def _build_pair_tables(self) -> None:
+        """Tables of a segment along one axis, indexed by ``js * L + jt`` (the interval
+        indices of its ends, L intervals): whether it crosses a room edge (one end in a room
+        band, the other in a wall band), the line it crosses (the wall end's band edge: the
+        bottom one when the room end lies below, else the top one; ends in different
+        intervals are ordered as their indices, so ``t > s`` is ``jt > js``), and what its
+        length along the axis is divided by: the length itself where it crosses (added 0.0:
+        the same number, never 0 there), 3.0 added elsewhere (|length| <= a step + rounding,
+        so never 0; the ratio is not used there). The span table gives a start's door span
+        by its index times L, as the start's indices are kept (:meth:`_move`)."""
+        L = len(self._wall_j)
+        a, b = np.divmod(np.arange(L * L), L)
+        ws, wt = self._wall_j[a], self._wall_j[b]
+        cross = ws != wt
+        wall = np.where(ws, a, b) * 2 + ((b > a) == ws)
+        self._cross_pair = cross
+        self._line_pair = np.where(cross, self._edges_j.take(wall), 0.0)
+        self._fill_pair = np.where(cross, 0.0, 3.0)
+        self._span_L = np.zeros((L * L, 2))
+        self._span_L[np.arange(L) * L] = self._span_j
+        self._L = np.array(L)  # 0-d: multiplies an index array without converting a scalar
 
     def _move(
         self,
         s: np.ndarray,
         actions: np.ndarray,
-        js: np.ndarray | None = None,
+        jsL: np.ndarray | None = None,
         active: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The step of :meth:`step_batch`, plus the interval indices of the result. ``js``
-        (the indices of ``s``, known free) saves recomputing them; rows outside ``active``
-        stay."""
-        # clip (0-d constants: the same numbers as Python floats, and faster to take)
-        a = np.maximum(np.asarray(actions, dtype=np.float64), _MINUS_ONE)
-        np.minimum(a, _ONE, out=a)
+        """The step of :meth:`step_batch`, plus the interval indices of the result times L
+        (the pair tables' stride). ``jsL`` (those of ``s``, known free) saves recomputing
+        them; rows outside ``active`` stay.
+
+        The same numbers and decisions as the plain test (tests/envs/test_rooms_speed.py
+        checks it): a segment between free points is blocked where it crosses a room edge
+        (along axis k) at a point whose other coordinate, ``s_o + (line - s_k) d_o / d_k``,
+        lies off the closed door span of the start's band along the other axis."""
+        # clip (one ufunc: the same numbers as maximum then minimum, NaN included)
+        a = _clip(np.asarray(actions, dtype=np.float64), _MINUS_ONE, _ONE)
         theta = np.multiply(a[:, 1], _HALF_PI)
         # (v cos theta, v sin theta) + s: both products in one call
         t = np.empty_like(s)
@@ -312,22 +313,37 @@ class RoomsWorld:
         np.sin(theta, out=t[:, 1])
         np.multiply(t, a[:, :1], out=t)
         t += s
-        jt = self._index(t)
-        ok = self._free(jt)
-        if js is None:
+        jt = self._breaks.searchsorted(t.ravel(), "right").reshape(t.shape)
+        jtL = np.multiply(jt, self._L)
+        ok = self._free_flat.take(np.add(jtL[:, 0], jt[:, 1]))
+        if jsL is None:
             js = self._index(s)
             ok &= self._free(js)
+            jsL = np.multiply(js, self._L)
         if active is not None:
             ok &= active
-        blocked = self._blocked(s, t, js, jt)
-        if blocked is not None:
-            np.greater(ok, blocked, out=ok)  # ok and not blocked
-        # t and jt are this call's own arrays: the rows that stay get s and js back (one
+        pair = np.add(jsL, jt)
+        cross = self._cross_pair.take(pair)
+        if np.count_nonzero(cross):  # else every segment stays in one room or one corridor
+            d = t - s
+            ratio = np.divide(d[:, ::-1], np.add(d, self._fill_pair.take(pair)))
+            # column k: the other coordinate where the segment meets axis k's line
+            x = self._line_pair.take(pair)
+            x -= s
+            x *= ratio
+            x += s[:, ::-1]
+            span = self._span_L.take(jsL[:, ::-1], axis=0)  # (n, 2, low/high)
+            inside = np.greater_equal(x, span[..., 0])
+            inside &= np.less_equal(x, span[..., 1])
+            outside = np.greater(cross, inside, out=inside)  # crossed, off the span
+            np.greater(ok, outside[:, 0], out=ok)  # ok and not blocked
+            np.greater(ok, outside[:, 1], out=ok)
+        # t and jtL are this call's own arrays: the rows that stay get s and jsL back (one
         # copyto each costs a quarter of a broadcast np.where at batch 60)
         stay = ~ok[:, None]
         np.copyto(t, s, where=stay)
-        np.copyto(jt, js, where=stay)
-        return t, jt
+        np.copyto(jtL, jsL, where=stay)
+        return t, jtL
 
     def step_batch(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """One step of every row: states (n, 2), actions (n, 2) -> next states (n, 2).
@@ -368,7 +384,7 @@ class RoomsSim:
         self.act_low = -np.ones(2)
         self.act_high = np.ones(2)
         self._states: np.ndarray | None = None
-        self._j: np.ndarray | None = None  # interval indices of the states (world._index)
+        self._j: np.ndarray | None = None  # interval indices of the states times L (world._move)
 
     def initial_states(self, n: int, rng: np.random.Generator) -> np.ndarray:
         return self.world.sample_initial(n, rng)
@@ -387,7 +403,7 @@ class RoomsSim:
         if bad.any():
             p = s[np.flatnonzero(bad)[0]]
             raise ValueError(f"state ({p[0]:g}, {p[1]:g}) is inside a wall or outside the grid")
-        self._states, self._j = s, j
+        self._states, self._j = s, np.multiply(j, self.world._L)
         return s.copy()
 
     def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:

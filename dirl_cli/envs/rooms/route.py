@@ -191,14 +191,19 @@ class RouteShaped:
         quad = [e[:-1, :-1], e[1:, :-1], e[:-1, 1:], e[1:, 1:]]
         quad += [v[:-1, :-1], v[1:, :-1], v[:-1, 1:], v[1:, 1:]]
         n0, n1 = detour.shape
-        self._corners = np.zeros((n0, n1, 2, 4))
-        self._corners[:-1, :-1] = np.stack(quad, axis=-1).reshape(n0 - 1, n1 - 1, 2, 4)
-        self._corners = self._corners.reshape(n0 * n1, 2, 4)
+        corners = np.zeros((n0, n1, 2, 4))
+        corners[:-1, :-1] = np.stack(quad, axis=-1).reshape(n0 - 1, n1 - 1, 2, 4)
+        corners = corners.reshape(n0 * n1, 2, 4)
+        # laid out (e / v, corner, cell): a gather along the last axis gives (2, 4, n),
+        # every row of it contiguous (numpy's strided and broadcast forms of the same
+        # products cost several times as much at batch 24)
+        self._corners = np.ascontiguousarray(corners.transpose(1, 2, 0))
         self._stride = np.array([n1, 1], dtype=np.float64)
-        self._top = self.top.astype(np.float64)
+        self._top = self.top.astype(np.float64)[:, None]
+        self._origin = self.origin[:, None]
         # cells whose four corners have detour 0: there the sum below is 0 and the value
         # is the target's own, bit for bit (t - 0.0 == t)
-        self._flat = (self._corners[:, 0, :] == 0.0).all(axis=1)
+        self._flat = (corners[:, 0, :] == 0.0).all(axis=1)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)
@@ -213,13 +218,16 @@ class RouteShaped:
         obs = np.asarray(obs, dtype=np.float64)
         s = obs.reshape(-1, obs.shape[-1])[:, :2]
         t = np.asarray(target_value, dtype=np.float64).reshape(-1)
-        # (s - origin) / h; s - 0.0 is s itself, bit for bit, so an origin of 0 skips it
-        u = np.divide(s if self._at_zero else s - self.origin, self._h)
+        n = len(t)
+        # (s - origin) / h, one row per axis; s - 0.0 is s itself, bit for bit, so an
+        # origin of 0 skips it
+        u = np.empty((2, n))
+        np.divide(s.T if self._at_zero else s.T - self._origin, self._h, out=u)
         # whole numbers (fmax/fmin: a NaN coordinate goes to cell 0, as a clipped cast did)
         cell = np.floor(u)
         np.fmax(cell, _ZERO, out=cell)
         np.fmin(cell, self._top, out=cell)
-        index = cell.dot(self._stride).astype(np.int64)  # whole numbers: exact in float64
+        index = self._stride.dot(cell).astype(np.int64)  # whole numbers: exact in float64
         flat = self._flat.take(index)
         inside = np.greater(t, _ZERO)
         flat |= inside
@@ -228,21 +236,21 @@ class RouteShaped:
             if isinstance(target_value, np.ndarray) and target_value.shape == shape:
                 return target_value  # the caller's own array: it knows the value already
             return t.reshape(shape).copy()
-        gf = np.empty((len(u), 2, 2))  # [axis 0: (1 - f0, f0), axis 1: (1 - f1, f1)]
-        f = gf[:, :, 1]
+        gf = np.empty((2, 2, n))  # [axis, (1 - f, f)]
+        f = gf[:, 1]
         np.subtract(u, cell, out=f)
         _clip(f, _ZERO, _ONE, out=f)  # one call: the same numbers as maximum then minimum
-        np.subtract(_ONE, f, out=gf[:, :, 0])
-        # (1 - f1, f1) x (1 - f0, f0), flattened: the products (1 - f0)(1 - f1), f0 (1 - f1),
+        np.subtract(_ONE, f, out=gf[:, 0])
+        # (1 - f1, f1) x (1 - f0, f0): the products (1 - f0)(1 - f1), f0 (1 - f1),
         # (1 - f0) f1, f0 f1 (each one multiplication, the same bits either way round): w00,
         # w10, w01, w11
-        w = np.multiply(gf[:, 1, :, None], gf[:, 0, None, :]).reshape(len(u), 4)
-        prod = self._corners.take(index, axis=0)  # (n, 2, 4)
-        prod *= w[:, None, :]
-        total = prod[..., 0] + prod[..., 1]
-        total += prod[..., 2]
-        total += prod[..., 3]
-        num, den = total[:, 0], total[:, 1]
+        w = np.multiply(gf[1, :, None], gf[0, None, :]).reshape(4, n)
+        prod = self._corners.take(index, axis=2)  # (e / v, corner, n)
+        prod *= w
+        total = prod[:, 0] + prod[:, 1]
+        total += prod[:, 2]
+        total += prod[:, 3]
+        num, den = total[0], total[1]
         # den == +0.0 only where every corner with weight is blocked, and there num == +0.0
         # (weights and detours are >= +0.0): 0.0, as a masked divide gives, but cheaper:
         # den > 0 is at least the least subnormal, so the maximum changes only den == 0

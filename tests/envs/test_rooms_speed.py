@@ -269,14 +269,17 @@ def test_moves_through_doors_equal_the_first_door_test():
         s = s[w.is_free(s)]
         a = rng.uniform(-1.2, 1.2, size=(len(s), 2))
         js = w._index(s)
-        moved, jm = w._move(s, a, js * w._L)  # the indices times L, as RoomsSim keeps them
+        # one row per axis, the indices times L, as RoomsSim keeps them
+        moved, jm = w._move(s.T.copy(), a, (js * w._L).T.copy())
+        moved, jm = moved.T, jm.T
         v, theta = np.clip(a, -1, 1)[:, 0], np.clip(a, -1, 1)[:, 1] * (np.pi / 2)
         t = s + np.stack([v * np.cos(theta), v * np.sin(theta)], axis=1)
         jt = w._index(t)
         ok = w._free(jt) & _through_by_hand(w, s, t, js, jt)
         assert _same(moved, np.where(ok[:, None], t, s))
         assert _same(jm, np.where(ok[:, None], jt, js) * w._L)
-        assert _same(w._move(s, a)[0], moved)  # the start's indices computed
+        assert _same(w._move(s.T.copy(), a)[0].T, moved)  # the start's indices computed
+        assert _same(w.step_batch(s, a), moved)
         assert 0 < ok.sum() < len(ok)
 
 

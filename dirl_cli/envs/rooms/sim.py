@@ -285,8 +285,9 @@ class RoomsWorld:
         self._cross_pair = cross
         self._line_pair = np.where(cross, self._edges_j.take(wall), 0.0)
         self._fill_pair = np.where(cross, 0.0, 3.0)
-        self._span_L = np.zeros((L * L, 2))
-        self._span_L[np.arange(L) * L] = self._span_j
+        self._span_lo_L, self._span_hi_L = np.zeros(L * L), np.zeros(L * L)
+        self._span_lo_L[np.arange(L) * L] = self._span_lo_j
+        self._span_hi_L[np.arange(L) * L] = self._span_hi_j
         self._L = np.array(L)  # 0-d: multiplies an index array without converting a scalar
 
     def _move(
@@ -296,9 +297,12 @@ class RoomsWorld:
         jsL: np.ndarray | None = None,
         active: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The step of :meth:`step_batch`, plus the interval indices of the result times L
-        (the pair tables' stride). ``jsL`` (those of ``s``, known free) saves recomputing
-        them; rows outside ``active`` stay.
+        """The step of :meth:`step_batch` with the states laid out one row per axis,
+        ``s`` (2, n), and the interval indices of the result times L (the pair tables'
+        stride), also (2, n). ``jsL`` (those of ``s``, known free) saves recomputing them;
+        rows outside ``active`` stay. In this layout every operation runs along contiguous
+        rows and the other axis is the rows reversed (numpy takes a reversed or strided
+        column of an (n, 2) array at several times the cost, at batch 24).
 
         The same numbers and decisions as the plain test (tests/envs/test_rooms_speed.py
         checks it): a segment between free points is blocked where it crosses a room edge
@@ -309,38 +313,38 @@ class RoomsWorld:
         theta = np.multiply(a[:, 1], _HALF_PI)
         # (v cos theta, v sin theta) + s: both products in one call
         t = np.empty_like(s)
-        np.cos(theta, out=t[:, 0])
-        np.sin(theta, out=t[:, 1])
-        np.multiply(t, a[:, :1], out=t)
+        np.cos(theta, out=t[0])
+        np.sin(theta, out=t[1])
+        np.multiply(t, a[:, 0], out=t)
         t += s
         jt = self._breaks.searchsorted(t.ravel(), "right").reshape(t.shape)
         jtL = np.multiply(jt, self._L)
-        ok = self._free_flat.take(np.add(jtL[:, 0], jt[:, 1]))
+        ok = self._free_flat.take(np.add(jtL[0], jt[1]))
         if jsL is None:
-            js = self._index(s)
-            ok &= self._free(js)
+            js = self._breaks.searchsorted(s.ravel(), "right").reshape(s.shape)
             jsL = np.multiply(js, self._L)
+            ok &= self._free_flat.take(np.add(jsL[0], js[1]))
         if active is not None:
             ok &= active
         pair = np.add(jsL, jt)
         cross = self._cross_pair.take(pair)
         if np.count_nonzero(cross):  # else every segment stays in one room or one corridor
             d = t - s
-            ratio = np.divide(d[:, ::-1], np.add(d, self._fill_pair.take(pair)))
-            # column k: the other coordinate where the segment meets axis k's line
+            ratio = np.divide(d[::-1], np.add(d, self._fill_pair.take(pair)))
+            # row k: the other coordinate where the segment meets axis k's line
             x = self._line_pair.take(pair)
             x -= s
             x *= ratio
-            x += s[:, ::-1]
-            span = self._span_L.take(jsL[:, ::-1], axis=0)  # (n, 2, low/high)
-            inside = np.greater_equal(x, span[..., 0])
-            inside &= np.less_equal(x, span[..., 1])
+            x += s[::-1]
+            other = jsL[::-1]  # the start's band along the other axis, times L
+            inside = np.greater_equal(x, self._span_lo_L.take(other))
+            inside &= np.less_equal(x, self._span_hi_L.take(other))
             outside = np.greater(cross, inside, out=inside)  # crossed, off the span
-            np.greater(ok, outside[:, 0], out=ok)  # ok and not blocked
-            np.greater(ok, outside[:, 1], out=ok)
+            np.greater(ok, outside[0], out=ok)  # ok and not blocked
+            np.greater(ok, outside[1], out=ok)
         # t and jtL are this call's own arrays: the rows that stay get s and jsL back (one
         # copyto each costs a quarter of a broadcast np.where at batch 60)
-        stay = ~ok[:, None]
+        stay = ~ok
         np.copyto(t, s, where=stay)
         np.copyto(jtL, jsL, where=stay)
         return t, jtL
@@ -353,7 +357,7 @@ class RoomsWorld:
         move from a point that is not free).
         """
         s = np.asarray(states, dtype=np.float64).reshape(-1, 2)
-        return self._move(s, np.asarray(actions).reshape(-1, 2))[0]
+        return self._move(np.ascontiguousarray(s.T), np.asarray(actions).reshape(-1, 2))[0].T.copy()
 
     def sample_initial(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` states drawn uniformly from the start room's centre box, shape (n, 2)."""
@@ -383,8 +387,10 @@ class RoomsSim:
         self.world = world if isinstance(world, RoomsWorld) else RoomsWorld(world)
         self.act_low = -np.ones(2)
         self.act_high = np.ones(2)
+        # the states one row per axis (2, n) and their interval indices times L, as
+        # RoomsWorld._move takes and gives them
         self._states: np.ndarray | None = None
-        self._j: np.ndarray | None = None  # interval indices of the states times L (world._move)
+        self._j: np.ndarray | None = None
 
     def initial_states(self, n: int, rng: np.random.Generator) -> np.ndarray:
         return self.world.sample_initial(n, rng)
@@ -403,24 +409,25 @@ class RoomsSim:
         if bad.any():
             p = s[np.flatnonzero(bad)[0]]
             raise ValueError(f"state ({p[0]:g}, {p[1]:g}) is inside a wall or outside the grid")
-        self._states, self._j = s, np.multiply(j, self.world._L)
+        self._states = np.ascontiguousarray(s.T)
+        self._j = np.ascontiguousarray(np.multiply(j, self.world._L).T)
         return s.copy()
 
     def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
         if self._states is None:
             raise RuntimeError("RoomsSim.step called before reset")
         a = np.asarray(actions, dtype=np.float64)
-        if a.shape != self._states.shape:
-            raise ValueError(f"actions must have shape {self._states.shape}, got {a.shape}")
+        if a.shape != self._states.shape[::-1]:
+            raise ValueError(f"actions must have shape {self._states.shape[::-1]}, got {a.shape}")
         if active is not None:
             active = np.asarray(active, dtype=bool)
         self._states, self._j = self.world._move(self._states, a, self._j, active)
-        return self._states.copy()
+        return self._states.T.copy()
 
     def get_states(self) -> np.ndarray:
         if self._states is None:
             raise RuntimeError("RoomsSim.get_states called before reset")
-        return self._states.copy()
+        return self._states.T.copy()
 
     def close(self) -> None:
         self._states = self._j = None

@@ -9,6 +9,7 @@ it had.
 
 from __future__ import annotations
 
+import gc
 import sys
 
 import typer
@@ -25,7 +26,17 @@ _NoArgsIsHelp = getattr(_cx, "NoArgsIsHelpError", ())
 
 
 class _App(DirlTyper):
+    _gc_frozen = False
+
     def __call__(self, *args, **kwargs):
+        if not _App._gc_frozen:
+            # What is alive now (the modules, typer's and dirl's tables) lives as long as
+            # the process: moved out of the collector's generations once, the collections
+            # that training's allocations trigger no longer walk it (a 9-rooms run spent
+            # about 0.06 s of its CPU in them; docs/benchmarks.md, "Rooms: CPU per env step,
+            # third pass")
+            gc.freeze()
+            _App._gc_frozen = True
         kwargs.setdefault("standalone_mode", False)
         try:
             rv = typer.main.get_command(self)(*args, **kwargs)

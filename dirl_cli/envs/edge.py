@@ -40,8 +40,7 @@ from typing import Any
 import numpy as np
 
 from dirl_cli.core.limits import MAX_STEPS
-from dirl_cli.envs.abilities import get
-from dirl_cli.envs.base import ObservedStates, VecSim
+from dirl_cli.envs.base import VecSim
 from dirl_cli.predicates import QuantFn
 from dirl_cli.predicates.bind import ConstValue
 
@@ -162,8 +161,8 @@ class EdgeVecEnv:
         # done episode's target and reach values are the ones already in closest and
         # progress: the running maxima need no mask (the same numbers: max(c, v) is c where
         # v <= c, -0.0 and NaN included, as each value was taken in when it was reached)
-        seen = get(task.sim, ObservedStates)
-        self._frozen = task.prefix is None and bool(getattr(seen, "states_observed", False))
+        # (envs.base.ObservedStates, asked for as abilities.get does for a simulator)
+        self._frozen = task.prefix is None and bool(getattr(task.sim, "states_observed", False))
         rr = task.reach_reward
         self._shaped = (
             rr.given_target

@@ -17,15 +17,16 @@ under the edge key's lock, like the main process (:func:`~dirl_cli.methods.edges
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import threading
-from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from dirl_cli.graph import Edge
+
+if TYPE_CHECKING:
+    from concurrent.futures import Future
 
 _STATE: dict[str, Any] = {}  # per worker process: the bound task and its run directory
 
@@ -75,6 +76,10 @@ class EdgePool:
     :class:`~dirl_cli.methods.edges.TrainedEdge`."""
 
     def __init__(self, run_dir: Path, n: int, store: Any = None):
+        # imported here: a run without workers (the default) does not load them
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
         single = threading.active_count() == 1
         method = "fork" if single and "fork" in mp.get_all_start_methods() else "spawn"
         self.executor = ProcessPoolExecutor(

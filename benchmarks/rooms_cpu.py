@@ -11,8 +11,8 @@ Each run is a fresh ``python -m dirl_cli train TASK --no-store -q --seed 0`` wit
 folder of this invocation, written by one uncounted run per tree; ``--no-bytecode`` keeps
 the environment's PYTHONDONTWRITEBYTECODE, and every run compiles dirl's modules). Its CPU
 is the child's user + sys time (``os.wait4``), divided by the run's env steps
-(manifest.json). With ``--base`` the two trees' runs alternate, so a load on the shared
-machine falls on both alike; the ratio is of the two medians.
+(manifest.json). With ``--base`` the two trees' runs alternate (the breakdown's timed runs
+too), so a load on the shared machine falls on both alike; the ratio is of the two medians.
 
 The breakdown (``--parts``, the default) is a second set of runs of the same command in
 one process with process-time timers around the main functions, each part's time
@@ -323,8 +323,11 @@ def report(task: Path, trees: dict[str, Path], args, pycache: Path | None) -> No
         print(f"  ratio this / base: {med['this'] / med['base']:.3f}")
     if not args.parts:
         return
-    for name, tree in trees.items():
-        prs = [timed_run(tree, task, True, pycache) for _ in range(args.runs)]
+    parts: dict[str, list[dict]] = {name: [] for name in trees}
+    for _ in range(args.runs):  # the trees alternate here too
+        for name, tree in trees.items():
+            parts[name].append(timed_run(tree, task, True, pycache))
+    for name, prs in parts.items():
         steps = prs[0]["steps"]
         cells = []
         for part in ["interpreter", *PARTS, "total", *WHOLE, "before training"]:

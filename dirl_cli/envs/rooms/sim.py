@@ -234,7 +234,6 @@ class RoomsWorld:
         self._edges_j = np.stack([p * band + size, p * (band + 1)], axis=1).ravel()
         self._span_lo_j = p * band + d0  # for a room-band j: its door span
         self._span_hi_j = p * band + d1
-        self._span_j = np.stack([self._span_lo_j, self._span_hi_j], axis=1)  # (low, high)
         # free_j[j0, j1]: the point is in a room or in an open door's corridor.
         r, c = band[:, None], band[None, :]
         m0, m1 = m[:, None], m[None, :]
@@ -301,8 +300,8 @@ class RoomsWorld:
         ``s`` (2, n), and the interval indices of the result times L (the pair tables'
         stride), also (2, n). ``jsL`` (those of ``s``, known free) saves recomputing them;
         rows outside ``active`` stay. In this layout every operation runs along contiguous
-        rows and the other axis is the rows reversed (numpy takes a reversed or strided
-        column of an (n, 2) array at several times the cost, at batch 24).
+        rows and the other axis is the rows reversed (a reversed or strided column of an
+        (n, 2) array costs numpy more per call at batch 24).
 
         The same numbers and decisions as the plain test (tests/envs/test_rooms_speed.py
         checks it): a segment between free points is blocked where it crosses a room edge

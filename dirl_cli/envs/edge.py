@@ -157,11 +157,11 @@ class EdgeVecEnv:
             None if (c := _const(fn)) is None else min(max(c, -REWARD_CLIP), REWARD_CLIP)
             for fn in (task.safe_first, task.safe_second)
         )
-        # The observation is the state and inactive rows keep theirs (VecSim.step), so a
+        # Where the observation is the state (envs.base.ObservedStates, read as
+        # abilities.get reads a simulator's) and inactive rows keep theirs (VecSim.step), a
         # done episode's target and reach values are the ones already in closest and
         # progress: the running maxima need no mask (the same numbers: max(c, v) is c where
         # v <= c, -0.0 and NaN included, as each value was taken in when it was reached)
-        # (envs.base.ObservedStates, asked for as abilities.get does for a simulator)
         self._frozen = task.prefix is None and bool(getattr(task.sim, "states_observed", False))
         rr = task.reach_reward
         self._shaped = (

@@ -33,8 +33,8 @@ class _App(DirlTyper):
             # What is alive now (the modules, typer's and dirl's tables) lives as long as
             # the process: moved out of the collector's generations once, the collections
             # that training's allocations trigger no longer walk it (a 9-rooms run spent
-            # about 0.06 s of its CPU in them; docs/benchmarks.md, "Rooms: CPU per env step,
-            # third pass")
+            # about 0.06 s of its CPU in them, half with this; docs/benchmarks.md,
+            # "Rooms: CPU per env step, third pass")
             gc.freeze()
             _App._gc_frozen = True
         kwargs.setdefault("standalone_mode", False)

@@ -40,14 +40,10 @@ from typing import Any
 import numpy as np
 
 from dirl_cli.core.limits import MAX_STEPS
+from dirl_cli.core.numeric import clip_ufunc as _clip_ufunc
 from dirl_cli.envs.base import VecSim
 from dirl_cli.predicates import QuantFn
 from dirl_cli.predicates.bind import ConstValue
-
-try:  # numpy's clip ufunc: the same numbers as maximum then minimum (NaN too), in one call
-    from numpy._core.umath import clip as _clip_ufunc
-except ImportError:  # numpy < 2
-    from numpy.core.umath import clip as _clip_ufunc
 
 # Rewards are built from predicate values; +-inf (``true``/``false``) are clipped to this.
 REWARD_CLIP = 1e3

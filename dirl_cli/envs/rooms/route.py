@@ -32,6 +32,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from dirl_cli.core.numeric import clip_ufunc as _clip
 from dirl_cli.envs.rooms.sim import RoomsWorld
 
 STEP = 0.5
@@ -166,11 +167,6 @@ def reachable(
 
 _ZERO, _ONE = np.array(0.0), np.array(1.0)  # 0-d: the same numbers as floats, faster
 _TINY = np.array(np.nextafter(0.0, 1.0))  # the least positive float64 (a subnormal)
-
-try:  # numpy's clip ufunc: the same numbers as maximum then minimum (NaN too), in one call
-    from numpy._core.umath import clip as _clip
-except ImportError:  # numpy < 2
-    from numpy.core.umath import clip as _clip
 
 
 class RouteShaped:

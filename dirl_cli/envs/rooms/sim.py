@@ -29,6 +29,7 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 
+from dirl_cli.core.numeric import clip_ufunc as _clip
 from dirl_cli.envs.rooms.envdef import RoomsEnvDef
 
 Room = tuple[int, int]
@@ -38,11 +39,6 @@ MAX_STEP = 1.0
 """Length of the longest move (speed ``|a0| <= 1``)."""
 
 _ONE, _MINUS_ONE, _HALF_PI = np.array(1.0), np.array(-1.0), np.array(np.pi / 2)
-
-try:  # numpy's clip ufunc: one call where maximum then minimum take two, the same numbers
-    from numpy._core.umath import clip as _clip
-except ImportError:  # numpy < 2
-    from numpy.core.umath import clip as _clip
 
 
 def _room(x: Sequence[int]) -> Room:

@@ -135,6 +135,12 @@ LEARNERS: dict[str, LearnerEntry] = {
         "TD3",
         policy="dirl_cli.algos.nets:MLPPolicy",
     ),
+    "dqn": LearnerEntry(
+        "dirl_cli.algos.dqn:learn",
+        "dirl_cli.algos.dqn:DQNConfig",
+        "Double DQN (Discrete actions)",
+        policy="dirl_cli.algos.nets:MLPPolicy",
+    ),
 }
 
 _MACHINE_STATE = (

@@ -38,6 +38,7 @@ import numpy as np
 
 from dirl_cli.core.errors import TrainingError
 from dirl_cli.core.stats import wilson_interval
+from dirl_cli.envs.abilities import DiscreteActions, get
 from dirl_cli.graph import Edge
 from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.edges import (
@@ -57,6 +58,7 @@ from dirl_cli.methods.edges import (
     train_edge,
     train_once,
     weak_path_edge,
+    weak_retry_learner,
 )
 from dirl_cli.methods.parallel import EdgePool
 from dirl_cli.planning.dijkstra import SearchEvents, search
@@ -242,7 +244,7 @@ class _EdgeTrainer:
             r = retry_key(k, n, left if shared else full, common)
             if r.key == rec.store_key:
                 return r
-            r = retry_key(k, n, full, 0)  # a retry of a weak path edge (retry_weak)
+            r = retry_key(k, n, full, 0, weak_retry_learner(self.b))  # of a weak path edge
             if r.key == rec.store_key:
                 return r
         return EdgeKey(k.inputs, rec.store_key, k.stream, storable=False)
@@ -323,8 +325,9 @@ class _EdgeTrainer:
         self.weak.discard(edge.key)
         # a weak path edge's retry has a budget and a noise of its own whatever the task
         shared = 0 if weak else shared_retries(self.b.task)
+        other = weak_retry_learner(self.b) if weak else None
         if old is not None:  # a retry: a record of its own, on the streams of the first attempt
-            key = retry_key(key, len(old.retries) + 1, episodes, shared)
+            key = retry_key(key, len(old.retries) + 1, episodes, shared, other)
         fut = self.pending.pop(edge.key, None)
         out = from_store(self.store, key, self.b, edge) if fut is None else None
         self.cb.on_edge_start(edge, episodes or cfg.episodes_per_edge, out is not None)
@@ -339,7 +342,7 @@ class _EdgeTrainer:
             attempt = 0 if old is None else len(old.retries) + 1
             out = train_once(self.store, key, self.b, edge, lambda: train_edge(
                 self.b, edge, start, self.prefix(path), self.batch, on_iter,
-                attempt=attempt, episodes=episodes, key=key, shared=shared))  # fmt: skip
+                attempt=attempt, episodes=episodes, key=key, shared=shared, other=other))  # fmt: skip
         if weak:  # the better try is kept; a new policy supersedes the edges after it
             out, won = better_try(old, read_log(self.run_dir, old), out,
                                   self.policies[edge.key], self.reach[edge.key])  # fmt: skip
@@ -409,6 +412,18 @@ class DiRL(MethodBase):
     """The DiRL method (see the module docstring)."""
 
     name = "dirl"
+
+    def check(self, bound: Bound) -> None:
+        """Refuse a learner that cannot drive the world's actions (before a run)."""
+        if bound.task.train.algo != "dqn":
+            return
+        discrete = get(bound.sim, DiscreteActions)
+        if discrete is None or not discrete.discrete:
+            raise TrainingError(
+                f"{bound.task.path}: `train.algo: dqn` learns worlds with Discrete actions; "
+                f"the actions of env `{bound.task.env.name}` are continuous: use "
+                "`train.algo: ars` or `td3`"
+            )
 
     def train(self, ctx: TrainContext) -> RunManifest:
         b, m, cb = ctx.bound, ctx.manifest, ctx.callback

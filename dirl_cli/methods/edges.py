@@ -351,6 +351,7 @@ def train_edge(
     *,
     key: EdgeKey,
     shared: int | None = None,
+    other: tuple[str, Any] | None = None,
 ) -> TrainedEdge:
     """Learn one edge's policy from ``start`` and estimate it on fresh rollouts. Depends only
     on the task, the edge, ``start`` and ``attempt`` (random streams from ``key``, the
@@ -358,6 +359,8 @@ def train_edge(
     ``episodes``, at a larger noise, :func:`retry_learner`), so it gives the same result in any process and in any
     order. ``shared``: the retries that share the first try's budget and noise (default
     :func:`shared_retries`; 0 for a retry of a weak path edge, :func:`weak_path_edge`).
+    ``other``: a (name, settings) learner that learns this try in place of the task's
+    (:func:`weak_retry_learner`).
 
     An edge whose target the world shows out of reach (:func:`can_reach`) is not trained:
     one learner iteration makes the policy that the estimate rolls out."""
@@ -369,14 +372,15 @@ def train_edge(
     # the try's settings made here, once, and only then asked for their iteration unit and
     # handed to the learner (docs/benchmarks.md, "The walk of a setting")
     common = shared_retries(task) if shared is None else shared
-    learner_cfg = retry_learner(task.learner, attempt, common)
+    algo = cfg.algo if other is None else other[0]
+    learner_cfg = retry_learner(task.learner, attempt, common) if other is None else other[1]
     per_iter = episodes_per_iteration(learner_cfg)
     why_not = untrainable(b, edge, etask)
     out_of_reach = bool(why_not)
     if out_of_reach:
         budget = max(1, per_iter)
     rng = edge_rng(key, 0 if attempt == 0 else 1 + attempt)
-    result = learner(cfg.algo).learn_fn()(etask, learner_cfg, rng, on_iter, episodes=budget)
+    result = learner(algo).learn_fn()(etask, learner_cfg, rng, on_iter, episodes=budget)
     iterations = max(1, budget // per_iter) if per_iter else len(result.log)
     stop = stop_reason(result.log, iterations)
     if out_of_reach:
@@ -689,16 +693,44 @@ def own_budget(attempt: int, shared: int = SHARED_RETRIES) -> bool:
     return attempt > shared
 
 
-def retry_key(key: EdgeKey, attempt: int, episodes: int, shared: int = SHARED_RETRIES) -> EdgeKey:
+def retry_key(
+    key: EdgeKey,
+    attempt: int,
+    episodes: int,
+    shared: int = SHARED_RETRIES,
+    other: tuple[str, Any] | None = None,
+) -> EdgeKey:
     """The key of retry ``attempt`` on ``episodes``: its own record (with a budget of its
-    own, its noise scale among its inputs), the first attempt's streams."""
+    own, its noise scale among its inputs; learning with ``other``, a (name, settings)
+    learner in place of the task's, that learner among them instead), the first attempt's
+    streams."""
+    from dirl_cli.files.dataclass_yaml import to_plain
     from dirl_cli.store import digest
 
     k = key.retry(attempt, episodes)
-    if not own_budget(attempt, shared):
+    if other is not None:
+        inputs = {**k.inputs, "learner": {"name": other[0], "settings": to_plain(other[1])}}
+    elif not own_budget(attempt, shared):
         return k
-    inputs = {**k.inputs, "noise_scale": RETRY_NOISE ** (attempt - shared)}
+    else:
+        inputs = {**k.inputs, "noise_scale": RETRY_NOISE ** (attempt - shared)}
     return EdgeKey(inputs, digest(inputs), k.stream, k.storable)
+
+
+def weak_retry_learner(b: Bound) -> tuple[str, Any] | None:
+    """The learner a weak path edge's retry (:func:`weak_path_edge`) uses instead of the
+    task's: Double DQN with its defaults (:class:`~dirl_cli.algos.dqn.DQNConfig`) on a
+    world with Discrete actions whose task learns with ARS; None (the task's learner, at a
+    larger noise) elsewhere. ARS ends near 0.85 on Acrobot's swing-up with its whole
+    budget, its policy swinging between 0.67 and 0.94 from one iteration to the next,
+    where DQN passes the 0.995 check in a sixth of the env steps (docs/benchmarks.md, "A
+    value learner for Discrete worlds")."""
+    if b.task.train.algo != "ars":
+        return None
+    discrete = get(b.sim, DiscreteActions)
+    if discrete is None or not discrete.discrete:
+        return None
+    return "dqn", learner("dqn").config_class()()
 
 
 def retry_learner(learner_cfg: Any, attempt: int, shared: int = SHARED_RETRIES) -> Any:

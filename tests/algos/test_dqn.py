@@ -1,0 +1,119 @@
+"""The Double DQN edge learner (issue 27: a learner for Discrete worlds where ARS is not
+enough): it learns a CartPole edge, its seeded runs repeat, its policy keeps the greedy
+action through the MLPPolicy head, it refuses continuous worlds, and a weak path edge of a
+Discrete world is retried with it."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("gymnasium")
+torch = pytest.importorskip("torch")
+
+from dirl_cli.algos.ars import evaluate_success
+from dirl_cli.algos.dqn import DQNConfig, greedy_policy, learn
+from dirl_cli.core.errors import TrainingError
+from dirl_cli.lifecycle.train import train
+from dirl_cli.methods.dirl import DiRL
+from dirl_cli.methods.edges import edge_task, weak_retry_learner
+from dirl_cli.run.checkpoint import read_manifest
+from dirl_cli.spec.printer import to_text
+from dirl_cli.task.bind import bind_task
+from dirl_cli.task.catalog import shipped_tasks
+from dirl_cli.task.config import load_task
+
+SMALL = DQNConfig(
+    hidden=(32,), learning_starts=200, eps_steps=2000, check_every=2, check_episodes=50,
+    stop_success=0.9, target_every=50,
+)  # fmt: skip
+
+
+def _cartpole(tmp_path, spec: str = "right_of(0.1)", train_line: str = ""):
+    f = tmp_path / "t.yaml"
+    f.write_text(f"env: cartpole\nspec: {spec}\n{train_line}")
+    b = bind_task(load_task(f))
+    return b, b.graph.outgoing(b.graph.initial)[0]
+
+
+def test_it_learns_a_cartpole_edge_and_stops_at_the_check(tmp_path):
+    b, edge = _cartpole(tmp_path)
+    task = edge_task(b, edge, b.sim.initial_states(200, np.random.default_rng(0)))
+    res = learn(task, SMALL, np.random.default_rng(1), episodes=800)
+    b.close()
+    last = res.log[-1]
+    assert last["check_success"] >= 0.9 and last["iteration"] < last["iterations"]
+    rate, _ = evaluate_success(res.policy, task, 200, np.random.default_rng(2))
+    assert rate >= 0.85
+    assert res.env_steps == res.log[-1]["env_steps"] > 0
+
+
+def test_a_seeded_run_repeats_bit_for_bit(tmp_path):
+    b, edge = _cartpole(tmp_path)
+    task = edge_task(b, edge, b.sim.initial_states(50, np.random.default_rng(0)))
+    cfg = replace(SMALL, stop_success=None)
+    a = learn(task, cfg, np.random.default_rng(3), episodes=64)
+    c = learn(task, cfg, np.random.default_rng(3), episodes=64)
+    b.close()
+    assert a.env_steps == c.env_steps and a.log == c.log
+    for x, y in zip(a.policy.weights + a.policy.biases, c.policy.weights + c.policy.biases, strict=True):
+        assert np.array_equal(x, y)
+
+
+def test_the_policy_keeps_the_greedy_action():
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(4, 16), torch.nn.ReLU(), torch.nn.Linear(16, 3))
+    with torch.no_grad():
+        net[2].bias += torch.tensor([50.0, 50.2, 49.9])  # large, nearly equal Q-values
+    rng = np.random.default_rng(0)
+    mean, std = rng.normal(size=4), rng.uniform(0.5, 2.0, size=4)
+    pol = greedy_policy(net, mean, std, -np.ones(3), np.ones(3), rng.normal(size=(256, 4)))
+    obs = rng.normal(scale=3.0, size=(2000, 4))  # beyond the probe's spread too
+    with torch.no_grad():
+        q = net(torch.as_tensor((obs - mean) / std, dtype=torch.float32)).numpy()
+    scores = pol.act(obs)
+    assert np.all(np.abs(scores) < 1.0)  # tanh never rounds a score to +-1 here
+    agree = (scores.argmax(1) == q.argmax(1)).mean()
+    assert agree > 0.999  # float32 against float64: only exact near-ties may differ
+
+
+def test_it_refuses_a_world_of_continuous_actions(tmp_path):
+    b = bind_task(load_task(shipped_tasks()["pointmass/two-goals"]))
+    edge = b.graph.outgoing(b.graph.initial)[0]
+    task = edge_task(b, edge, b.sim.initial_states(10, np.random.default_rng(0)))
+    with pytest.raises(ValueError, match="Discrete actions only"):
+        learn(task, SMALL, np.random.default_rng(0), episodes=8)
+    f = tmp_path / "t.yaml"
+    f.write_text(
+        f"env: {b.task.env_path}\nspec: {json.dumps(to_text(b.task.spec))}\ntrain: {{algo: dqn}}\n"
+    )
+    b.close()
+    dq = bind_task(load_task(f))
+    with pytest.raises(TrainingError, match=r"t\.yaml: `train\.algo: dqn` learns worlds with Discrete"):
+        DiRL().check(dq)
+    dq.close()
+
+
+def test_a_weak_path_edge_of_a_discrete_world_is_retried_with_dqn(tmp_path):
+    # ARS with one iteration leaves the edge below path_target; its retry learns with DQN
+    b, _ = _cartpole(tmp_path, "left_of(-0.08)", "train: {episodes_per_edge: 60}\n")
+    assert weak_retry_learner(b)[0] == "dqn"
+    run = tmp_path / "run"
+    m = train(b.task, run)
+    b.close()
+    rec = read_manifest(run).edges["0-1"]
+    rows = [json.loads(line) for line in (run / "logs" / "0-1.jsonl").read_text().splitlines()]
+    assert rec.retries and rec.retries[0]["attempt"] == 0
+    retried = [r for r in rows if r.get("attempt") == 1]
+    assert retried and all("epsilon" in r for r in retried)  # DQN's rows
+    assert not any("epsilon" in r for r in rows if "attempt" not in r)  # ARS's first try
+    assert m.total_env_steps >= sum(r["env_steps"] for r in rec.retries)
+
+
+def test_a_continuous_world_keeps_the_ars_retry():
+    b = bind_task(load_task(shipped_tasks()["pointmass/two-goals"]))
+    assert weak_retry_learner(b) is None
+    b.close()

@@ -65,7 +65,8 @@ class TrainConfig:
     """How the spec becomes learning problems and a policy (`dirl_cli.core.registry.METHODS`;
     default `dirl`, the lazy graph search)."""
     algo: str = "ars"
-    """Learner (`dirl_cli.algos.LEARNERS`): `ars` (Augmented Random Search, V2-t) or `td3`;
+    """Learner (`dirl_cli.algos.LEARNERS`): `ars` (Augmented Random Search, V2-t), `td3`, or
+    `dqn` (Double DQN, Discrete actions only);
     its settings go under `train.<algo>` (e.g. `train.ars: {directions: 30}`)."""
     episodes_per_edge: Annotated[int, Range(1, MAX_EPISODES, why=EPISODES_WHY)] = 30000
     """Training budget of one edge, in episodes (the paper's k); early stopping may use fewer."""

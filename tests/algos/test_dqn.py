@@ -10,10 +10,9 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import torch
 
 pytest.importorskip("gymnasium")
-torch = pytest.importorskip("torch")
-
 from dirl_cli.algos.ars import evaluate_success
 from dirl_cli.algos.dqn import DQNConfig, greedy_policy, learn
 from dirl_cli.core.errors import TrainingError
@@ -59,7 +58,9 @@ def test_a_seeded_run_repeats_bit_for_bit(tmp_path):
     c = learn(task, cfg, np.random.default_rng(3), episodes=64)
     b.close()
     assert a.env_steps == c.env_steps and a.log == c.log
-    for x, y in zip(a.policy.weights + a.policy.biases, c.policy.weights + c.policy.biases, strict=True):
+    for x, y in zip(
+        a.policy.weights + a.policy.biases, c.policy.weights + c.policy.biases, strict=True
+    ):
         assert np.array_equal(x, y)
 
 
@@ -91,10 +92,15 @@ def test_it_refuses_a_world_of_continuous_actions(tmp_path):
         f"env: {b.task.env_path}\nspec: {json.dumps(to_text(b.task.spec))}\ntrain: {{algo: dqn}}\n"
     )
     b.close()
-    dq = bind_task(load_task(f))
-    with pytest.raises(TrainingError, match=r"t\.yaml: `train\.algo: dqn` learns worlds with Discrete"):
-        DiRL().check(dq)
-    dq.close()
+    rooms = tmp_path / "r.yaml"
+    rooms.write_text("env: rooms9\nspec: reach(1, 0)\ntrain: {algo: dqn}\n")
+    for task_file in (f, rooms):  # a gymnasium Box world and the rooms kind
+        dq = bind_task(load_task(task_file))
+        with pytest.raises(
+            TrainingError, match=r"\.yaml: `train\.algo: dqn` learns worlds with Discrete"
+        ):
+            DiRL().check(dq)
+        dq.close()
 
 
 def test_a_weak_path_edge_of_a_discrete_world_is_retried_with_dqn(tmp_path):

@@ -59,8 +59,9 @@ from dirl_cli.files.dataclass_yaml import Len, Range, WeightsFit
 
 @dataclass
 class DQNConfig:
-    """Hyperparameters of :func:`learn` (defaults: measured on Acrobot, CartPole and
-    MountainCar edges, docs/benchmarks.md, "A value learner for Discrete worlds")."""
+    """Hyperparameters of :func:`learn` (defaults: chosen on Acrobot's swing-up edge and
+    measured there and on MountainCar's first swing, docs/benchmarks.md, "A value learner
+    for Discrete worlds")."""
 
     hidden: Annotated[
         tuple[Annotated[int, Range(1, MAX_WIDTH, why=WIDTH_WHY)], ...],

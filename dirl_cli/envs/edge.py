@@ -260,13 +260,7 @@ class EdgeVecEnv:
         reward = reach + r_safe  # never -0.0 (r_safe is 0.0 or below), so adding 0.0 is a no-op
         unsafe = ~(psi | ok)
         lost = unsafe & ~self.unsafe
-        if task.end_on_violation and task.absorb_violation and np.count_nonzero(lost):
-            charge = reward if task.violation_floor is None else task.violation_floor
-            reward += np.where(lost, (task.horizon - self.t) * charge, 0.0)  # as if it stayed
-        if task.violation_penalty:
-            reward += np.where(lost, task.violation_penalty, 0.0)
-        if task.unsafe_penalty:
-            reward += np.where(self.unsafe, task.unsafe_penalty, 0.0)
+        reward = self._charged(reward, lost)
         success = np.greater(hit, _ZERO)
         success &= ok
         success &= active
@@ -276,15 +270,10 @@ class EdgeVecEnv:
         np.copyto(self.unsafe, unsafe, where=active)
         return reward, success
 
-    def _always(self, v1, b1, active, reach, hit):
-        """:meth:`_safety` of ``always b``, in fewer calls: psi and ok start as the same
-        array (b1 at reset) and take the same update (``& b1``), so psi | ok is ok, unsafe is
-        not ok (at reset and after every update, inactive rows included) and the episodes
-        that lose safety are those where ok turns false."""
+    def _charged(self, reward: np.ndarray, lost: np.ndarray) -> np.ndarray:
+        """``reward`` (in place) with the charges of the episodes that lose safety for good
+        at this step (``lost``) and of those already unsafe."""
         task = self.task
-        ok = self.ok & b1
-        reward = reach + np.minimum(v1, _ZERO)  # never -0.0, as in _safety
-        lost = np.greater(self.ok, ok)  # unsafe & ~self.unsafe
         if task.end_on_violation and task.absorb_violation and np.count_nonzero(lost):
             charge = reward if task.violation_floor is None else task.violation_floor
             reward += np.where(lost, (task.horizon - self.t) * charge, 0.0)  # as if it stayed
@@ -292,6 +281,17 @@ class EdgeVecEnv:
             reward += np.where(lost, task.violation_penalty, 0.0)
         if task.unsafe_penalty:
             reward += np.where(self.unsafe, task.unsafe_penalty, 0.0)
+        return reward
+
+    def _always(self, v1, b1, active, reach, hit):
+        """:meth:`_safety` of ``always b``, in fewer calls: psi and ok start as the same
+        array (b1 at reset) and take the same update (``& b1``), so psi | ok is ok, unsafe is
+        not ok (at reset and after every update, inactive rows included) and the episodes
+        that lose safety are those where ok turns false."""
+        ok = self.ok & b1
+        reward = reach + np.minimum(v1, _ZERO)  # never -0.0, as in _safety
+        lost = np.greater(self.ok, ok)  # unsafe & ~self.unsafe
+        reward = self._charged(reward, lost)
         success = np.greater(hit, _ZERO)
         success &= ok
         success &= active

@@ -132,22 +132,12 @@ class TD3Config(TD3Update):
 # Networks and replay buffer
 
 
-ONEDNN_PRODUCTS = False
-"""Run the networks' float32 matrix products through oneDNN instead of torch's default
-CPU BLAS (MKL). On the AMD development machine MKL's sgemm reaches ~118 GFLOP/s and
-oneDNN's ~260 (1024 x 1024; MKL about half at every size timed), so a gradient step takes
-~0.6x the time (docs/benchmarks.md, "Fetch (TD3)"); the sums are blocked differently, so
-seeded runs are not bit-identical to MKL's. Off until Fetch success at k = 1000 is
-measured with it (a learner setting would change every TD3 edge key, so this is a module
-switch). Where oneDNN's linear is missing from the torch build, MKL runs whatever this says."""
-
-
 @functools.cache
-def _onednn_linear() -> Any:
-    """``(linear, twin)`` through oneDNN with their own backward, or None where this torch
-    has no oneDNN linear. ``linear(x, w, b, relu)`` = ``act(x @ w.T + b)`` (``w``: (out, in));
-    ``twin(h0, h1, w, b, relu)`` = the two critics' layer (``w``: (2, in, out), ``b``: (2, 1,
-    out)) on their inputs, as two outputs, so the weight gradient is one (2, in, out) tensor."""
+def _onednn() -> Any:
+    """oneDNN's linear (``torch.ops.mkldnn._linear_pointwise``), or None where this torch
+    build has none. On the AMD development machine it runs the float32 products of a
+    gradient step at about twice the rate of torch's default CPU BLAS (MKL):
+    docs/benchmarks.md, "A gradient step against its FLOP bound"."""
     import torch
 
     try:
@@ -155,63 +145,164 @@ def _onednn_linear() -> Any:
         lp(torch.ones(2, 3), torch.ones(4, 3), None, "none", [], "")
     except (AttributeError, NotImplementedError, RuntimeError):
         return None
-    relu_grad = torch.ops.aten.threshold_backward
-
-    def mm(x: Any, w: Any) -> Any:  # x @ w.T
-        return lp(x, w, None, "none", [], "")
-
-    def fwd(x: Any, w: Any, b: Any, relu: bool) -> Any:
-        return lp(x, w, b, "relu" if relu else "none", [], "")
-
-    class Linear(torch.autograd.Function):
-        @staticmethod
-        def forward(ctx, x, w, b, relu):
-            y = fwd(x, w, b, relu)
-            ctx.save_for_backward(x, w, y if relu else None)
-            return y
-
-        @staticmethod
-        def backward(ctx, g):
-            x, w, y = ctx.saved_tensors
-            if y is not None:
-                g = relu_grad(g, y, 0.0)
-            need_x, need_w, need_b, _ = ctx.needs_input_grad
-            return (
-                mm(g, w.t()) if need_x else None,
-                mm(g.t(), x.t()) if need_w else None,
-                g.sum(0) if need_b else None,
-                None,
-            )
-
-    class Twin(torch.autograd.Function):
-        @staticmethod
-        def forward(ctx, h0, h1, w, b, relu):
-            y = [fwd(h, w[c].t(), b[c, 0], relu) for c, h in enumerate((h0, h1))]
-            ctx.save_for_backward(h0, h1, w, *(y if relu else ()))
-            return y[0], y[1]
-
-        @staticmethod
-        def backward(ctx, g0, g1):
-            h0, h1, w, *y = ctx.saved_tensors
-            g = [g0, g1]
-            if y:
-                g = [relu_grad(gc, yc, 0.0) for gc, yc in zip(g, y, strict=True)]
-            need_h0, need_h1, need_w, need_b, _ = ctx.needs_input_grad
-            return (
-                mm(g[0], w[0]) if need_h0 else None,
-                mm(g[1], w[1]) if need_h1 else None,
-                torch.stack([mm(h0.t(), g[0].t()), mm(h1.t(), g[1].t())]) if need_w else None,
-                torch.stack([gc.sum(0, keepdim=True) for gc in g]) if need_b else None,
-                None,
-            )
-
-    return Linear.apply, Twin.apply
+    return lp
 
 
-def _products() -> Any:
-    """:func:`_onednn_linear`'s pair when :data:`ONEDNN_PRODUCTS` asks for it and it exists,
-    else None (torch's BLAS)."""
-    return _onednn_linear() if ONEDNN_PRODUCTS else None
+class Products:
+    """The three matrix products of a layer ``y = act(x @ w.T + b)`` (``w``: (out, in), the
+    ``nn.Linear`` layout) and of its backward pass, in float32 through oneDNN (torch's BLAS
+    where the build has no oneDNN linear), or with ``bf16`` in bfloat16 (inputs rounded to
+    bfloat16, sums in float32, results rounded to bfloat16). Layers at most
+    :attr:`THIN` wide (the critics' last, the actor's) stay float32: at one to a few
+    output columns the products are cheap and bfloat16 pays nothing.
+
+    A *twin* layer (the two critics' layer i as one tensor: ``w`` (2, out, in), ``b``
+    (2, 1, out)) takes inputs (2, batch, in), or (batch, in) that both critics share, and is
+    one batched product (``bmm``); float32 through oneDNN runs its two halves one after the
+    other (oneDNN's linear has no batched form; torch's float32 ``bmm`` is MKL's)."""
+
+    THIN = 16
+
+    def __init__(self, bf16: bool = False):
+        import torch
+
+        self.low = torch.bfloat16 if bf16 else torch.float32
+        self.lp = _onednn()
+
+    def dtype(self, out: int) -> Any:
+        """The dtype of a layer's products (and of its input and output activations)."""
+        import torch
+
+        return torch.float32 if out <= self.THIN else self.low
+
+    def _dnn(self, x: Any, out: int) -> bool:
+        import torch
+
+        return self.lp is not None and x.dtype == torch.float32 and out > self.THIN
+
+    def forward(self, x: Any, w: Any, b: Any, relu: bool) -> Any:
+        import torch
+
+        act = "relu" if relu else "none"
+        if w.dim() == 3:
+            if x.dim() == 2:
+                x = x.expand(2, *x.shape)
+            if self._dnn(x, w.shape[1]):
+                return torch.stack([self.lp(x[c], w[c], b[c, 0], act, [], "") for c in (0, 1)])
+            y = torch.baddbmm(b, x, w.transpose(1, 2))
+        elif self._dnn(x, w.shape[0]):
+            return self.lp(x, w, b, act, [], "")
+        else:
+            y = torch.addmm(b, x, w.t())
+        return y.relu_() if relu else y
+
+    def grad_input(self, g: Any, w: Any) -> Any:
+        """``g @ w``: the gradient of the layer's input from its output's ``g``."""
+        import torch
+
+        if w.dim() == 3:
+            if self._dnn(g, w.shape[1]):
+                return torch.stack([self.lp(g[c], w[c].t(), None, "none", [], "") for c in (0, 1)])
+            return torch.bmm(g, w)
+        if self._dnn(g, w.shape[0]):
+            return self.lp(g, w.t(), None, "none", [], "")
+        return torch.mm(g, w)
+
+    def grad_weight(self, g: Any, x: Any) -> Any:
+        """``g.T @ x``: the gradient of the layer's (out, in) weight (twin: (2, out, in))."""
+        import torch
+
+        if g.dim() == 3:
+            if x.dim() == 2:
+                x = x.expand(2, *x.shape)
+            if self._dnn(g, g.shape[2]):
+                return torch.stack(
+                    [self.lp(g[c].t(), x[c].t(), None, "none", [], "") for c in (0, 1)]
+                )
+            return torch.bmm(g.transpose(1, 2), x)
+        if self._dnn(g, g.shape[1]):
+            return self.lp(g.t(), x.t(), None, "none", [], "")
+        return torch.mm(g.t(), x)
+
+
+class MLP:
+    """Forward and backward passes of a ReLU network written out, without autograd: the
+    layers' float32 weights ``ws`` ((out, in), the ``nn.Linear`` layout; twin layers: (2,
+    out, in), see :class:`Products`) and biases ``bs`` are plain tensors that Adam and the
+    soft target update change in place.
+
+    :meth:`cast` takes the weights in each layer's product dtype (once per network and use:
+    bfloat16 copies, or the float32 tensors themselves); :meth:`forward` returns every
+    layer's input and the output (pre-activation of the last layer); :meth:`backward`
+    the weight and bias gradients (float32) and, if asked, the input's."""
+
+    def __init__(self, ws: list[Any], bs: list[Any], products: Products):
+        import torch
+
+        self.ws, self.bs, self.p = ws, bs, products
+        self.dtypes = [products.dtype(w.shape[-2]) for w in ws]
+        self.twin = ws[0].dim() == 3
+        # the layers in a lower precision: one copy each, refreshed by cast()
+        self.low = [i for i, d in enumerate(self.dtypes) if d != torch.float32]
+        self.low_src = [t for i in self.low for t in (ws[i], bs[i])]
+        self.low_dst = [t.to(self.dtypes[i]) for i in self.low for t in (ws[i], bs[i])]
+        self.wb = list(zip(ws, bs, strict=True))
+        for j, i in enumerate(self.low):
+            self.wb[i] = (self.low_dst[2 * j], self.low_dst[2 * j + 1])
+
+    def params(self) -> list[Any]:
+        return [t for wb in zip(self.ws, self.bs, strict=True) for t in wb]
+
+    def cast(self) -> list[tuple[Any, Any]]:
+        """Each layer's (weight, bias) in its product dtype: the float32 tensors themselves,
+        and one bfloat16 copy of the others, overwritten by the next call."""
+        import torch
+
+        if self.low:
+            torch._foreach_copy_(self.low_dst, self.low_src)
+        return self.wb
+
+    def first(self) -> MLP:
+        """Q1 of a twin network: its tensors are views of the pair's (trained with them)."""
+        return MLP([w[0] for w in self.ws], [b[0, 0] for b in self.bs], self.p)
+
+    def forward(self, x: Any, wb: list[tuple[Any, Any]]) -> list[Any]:
+        """``[x_0, ..., x_{L-1}, y]``: each layer's input (after the previous ReLU) and the
+        last layer's output, each in the dtype of the products that use it."""
+        hs, last = [], len(wb) - 1
+        for i, (w, b) in enumerate(wb):
+            x = x.to(self.dtypes[i])
+            hs.append(x)
+            x = self.p.forward(x, w, b, i < last)
+        hs.append(x)
+        return hs
+
+    def backward(
+        self,
+        hs: list[Any],
+        g: Any,
+        wb: list[tuple[Any, Any]],
+        weights: bool = True,
+        input_grad: bool = False,
+    ) -> tuple[list[Any], Any]:
+        """(gradients of [w_0, b_0, w_1, ...] in float32, or [] without ``weights``; the
+        input's gradient or None) from ``g``, the gradient of the output ``hs[-1]``."""
+        import torch
+
+        grads: list[Any] = []
+        rows = 1 if self.twin else 0  # the batch axis, summed for the bias
+        for i in range(len(wb) - 1, -1, -1):
+            w = wb[i][0]
+            g = g.to(self.dtypes[i])
+            if weights:
+                gw = self.p.grad_weight(g, hs[i]).float()
+                grads += [g.sum(rows, keepdim=self.twin, dtype=torch.float32), gw]  # reversed
+            if i == 0 and not input_grad:
+                break
+            g = self.p.grad_input(g, w)
+            if i > 0:  # through the ReLU that made hs[i]
+                g = torch.ops.aten.threshold_backward(g, hs[i], 0.0)
+        return grads[::-1], (g if input_grad else None)
 
 
 def _fused_adam() -> dict[str, bool]:
@@ -222,78 +313,147 @@ def _fused_adam() -> dict[str, bool]:
     return {"fused": True} if (major, minor) >= (2, 4) else {}
 
 
-class TwinCritic:
-    """Q1 and Q2 as one network: layer i of both is a (2, in, out) weight and a (2, 1, out)
-    bias, so each layer of the pair is one batched matrix product (``baddbmm``) and one
-    tensor per layer goes through Adam and the soft target update.
+class Adam:
+    """``torch.optim.Adam(params, lr, fused=True)`` (its defaults otherwise) stepped with
+    the gradients given, as that optimiser's own ``step`` computes it: one
+    ``_foreach_add_`` of the step counts and one ``_fused_adam_``, without the optimiser's
+    per-call bookkeeping (~0.1 ms a step on this machine). Where torch has no fused Adam
+    (before 2.4), torch's optimiser itself."""
 
-    Initialised exactly as two ``torch.nn.Sequential`` critics built one after the other
-    from the global torch generator (the layout the learner used before the pair was fused).
-    """
-
-    def __init__(self, in_dim: int, hidden: tuple[int, ...], linear: Any = None):
+    def __init__(self, params: list[Any], lr: float):
         import torch
 
-        self.linear = linear  # None: batched products of torch's BLAS; else _onednn_linear()
+        self.params, self.lr = params, lr
+        self.fused = bool(_fused_adam()) and hasattr(torch, "_fused_adam_")
+        if not self.fused:
+            self.opt = torch.optim.Adam(params, lr=lr)
+            return
+        self.exp_avgs = [torch.zeros_like(t) for t in params]
+        self.exp_avg_sqs = [torch.zeros_like(t) for t in params]
+        self.steps = [torch.tensor(0.0) for _ in params]
 
-        pair = []
-        for _ in range(2):
-            layers, d = [], in_dim
-            for width in (*hidden, 1):
-                layers.append(torch.nn.Linear(d, width))
-                d = width
-            pair.append(layers)
-        self.weights = [
-            torch.stack([a.weight.detach().T, b.weight.detach().T]).contiguous()
-            for a, b in zip(*pair, strict=True)
-        ]
-        self.biases = [
-            torch.stack([a.bias.detach(), b.bias.detach()])[:, None, :].contiguous()
-            for a, b in zip(*pair, strict=True)
-        ]
-        for t in self.parameters():
-            t.requires_grad_(True)
-
-    def parameters(self) -> list[Any]:
-        return [t for wb in zip(self.weights, self.biases, strict=True) for t in wb]
-
-    def copy(self) -> TwinCritic:
-        """A frozen copy (for the target network)."""
-        twin = copy.copy(self)
-        twin.weights = [w.detach().clone() for w in self.weights]
-        twin.biases = [b.detach().clone() for b in self.biases]
-        return twin
-
-    def __call__(self, x: Any) -> Any:
-        """Q1 and Q2 of the rows of ``x`` (batch, in): shape (2, batch)."""
+    def step(self, grads: list[Any]) -> None:
         import torch
 
-        last = len(self.weights) - 1
-        if self.linear is not None:  # one oneDNN product per critic and layer
-            h = (x, x)
-            for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-                h = self.linear[1](*h, w, b, i < last)
-            return torch.cat(h, 1).T
-        h = x.expand(2, *x.shape)
-        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            h = torch.baddbmm(b, h, w)
-            if i < last:
-                h = h.relu()
-        return h.squeeze(2)
+        if not self.fused:
+            for t, g in zip(self.params, grads, strict=True):
+                t.grad = g
+            self.opt.step()
+            return
+        torch._foreach_add_(self.steps, 1)
+        torch._fused_adam_(self.params, grads, self.exp_avgs, self.exp_avg_sqs, [], self.steps,
+                           lr=self.lr, beta1=0.9, beta2=0.999, weight_decay=0.0, eps=1e-8,
+                           amsgrad=False, maximize=False)  # fmt: skip
 
-    def q1(self, x: Any) -> Any:
-        """Q1 of the rows of ``x``, shape (batch,), with no gradient to the critic's weights."""
+
+def twin_critic_weights(in_dim: int, hidden: tuple[int, ...]) -> tuple[list[Any], list[Any]]:
+    """(weights, biases) of the twin critics, layer i of both as one (2, out, in) weight and
+    one (2, 1, out) bias, initialised as two ``torch.nn.Sequential`` critics built one after
+    the other from the global torch generator (the initialisation the learner always had)."""
+    import torch
+
+    pair = []
+    for _ in range(2):
+        layers, d = [], in_dim
+        for width in (*hidden, 1):
+            layers.append(torch.nn.Linear(d, width))
+            d = width
+        pair.append(layers)
+    ws = [torch.stack([a.weight.detach(), b.weight.detach()]) for a, b in zip(*pair, strict=True)]
+    bs = [torch.stack([a.bias.detach(), b.bias.detach()])[:, None, :].contiguous()
+          for a, b in zip(*pair, strict=True)]  # fmt: skip
+    return ws, bs
+
+
+class TD3Step:
+    """One TD3 gradient step on a sampled batch: the twin critics' regression to the
+    clipped double-Q target with target policy smoothing, and every ``policy_delay`` steps
+    the actor's ascent on Q1 and the soft target update. The gradients are written out
+    (:class:`MLP`), the same function autograd would differentiate; Adam is torch's fused
+    one (:class:`Adam`), the target update one ``_foreach_lerp_``.
+
+    ``actor`` and ``actor_target``: modules of :func:`~dirl_cli.algos.nets.to_torch_module`
+    (their layers are trained in place); the twin critics live here (``critic``,
+    ``critic_target``; ``q1``: views of Q1's half of ``critic``)."""
+
+    def __init__(self, actor: Any, actor_target: Any, obs_dim: int, act_dim: int,
+                 cfg: TD3Config, center: np.ndarray, scale: np.ndarray, seed: int):  # fmt: skip
         import torch
 
-        last = len(self.weights) - 1
-        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            if self.linear is not None:
-                x = self.linear[0](x, w[0].detach().t(), b[0, 0].detach(), i < last)
-                continue
-            x = torch.addmm(b[0].detach(), x, w[0].detach())
-            if i < last:
-                x = x.relu()
-        return x.squeeze(1)
+        self.cfg, self.obs_dim = cfg, obs_dim
+        self.products = p = Products(cfg.bf16)
+        layers = lambda m: ([x.weight.data for x in m.layers], [x.bias.data for x in m.layers])  # noqa: E731
+        self.actor_module = actor
+        self.actor = MLP(*layers(actor), p)
+        self.actor_target = MLP(*layers(actor_target), p)
+        with torch.random.fork_rng():  # nn.Linear initialises from the global generator
+            torch.manual_seed(seed)
+            self.critic = MLP(*twin_critic_weights(obs_dim + act_dim, tuple(cfg.hidden)), p)
+        self.critic_target = MLP([w.clone() for w in self.critic.ws],
+                                 [b.clone() for b in self.critic.bs], p)  # fmt: skip
+        self.q1 = self.critic.first()
+        critic_params = self.critic.params()
+        self.q_optimizer = Adam(critic_params, cfg.critic_lr)
+        self.actor_optimizer = Adam(self.actor.params(), cfg.actor_lr)
+        self.online = [*self.actor.params(), *critic_params]
+        self.targets = [*self.actor_target.params(), *self.critic_target.params()]
+        self.center = torch.as_tensor(center, dtype=torch.float32)
+        self.scale = torch.as_tensor(scale, dtype=torch.float32)
+        self.low, self.high = actor.act_low, actor.act_high
+        self.half_range = 0.5 * (self.high - self.low)
+
+    @staticmethod
+    def q(critic: MLP, x: Any) -> Any:
+        """Q1 and Q2 of the rows of ``x`` (batch, in) by the twin ``critic``: (2, batch)."""
+        return critic.forward(x, critic.cast())[-1].squeeze(2)
+
+    def _act(self, net: MLP, wb: Any, x: Any) -> tuple[list[Any], Any, Any]:
+        """(activations, tanh of the output, actions in the bounds) of normalised rows."""
+        hs = net.forward(x, wb)
+        t = hs[-1].float().tanh()
+        return hs, t, self.low + (t + 1.0) * self.half_range
+
+    def __call__(self, step: int, obs: Any, act: Any, rew: Any, next_obs: Any, term: Any,
+                 gen: Any) -> None:  # fmt: skip
+        """Gradient step number ``step`` (from 1) on the batch (``gen``: the smoothing noise)."""
+        import torch
+
+        cfg, mean, std = self.cfg, self.actor_module.obs_mean, self.actor_module.obs_std
+        with torch.no_grad():
+            # each batch is normalised once, for the actors and the critics (the targets'
+            # statistics are the online actor's: both are fitted from the same warm-up)
+            obs_n = (obs - mean) / std
+            next_n = (next_obs - mean) / std
+            noise = torch.randn(act.shape, generator=gen) * cfg.policy_noise
+            noise = noise.clamp(-cfg.noise_clip, cfg.noise_clip) * self.scale
+            _, _, next_act = self._act(self.actor_target, self.actor_target.cast(), next_n)
+            next_act = torch.maximum(torch.minimum(next_act + noise, self.high), self.low)
+            x_next = torch.cat([next_n, (next_act - self.center) / self.scale], 1)
+            q_next = self.q(self.critic_target, x_next)
+            y = rew + (1.0 - term) * cfg.gamma * torch.minimum(q_next[0], q_next[1])
+
+            # the sum of the two critics' mean squared errors
+            x = torch.cat([obs_n, (act - self.center) / self.scale], 1)
+            wb = self.critic.cast()
+            hs = self.critic.forward(x, wb)
+            g_q = (hs[-1] - y[:, None]) * (2.0 / len(y))  # (2, batch, 1)
+            grads, _ = self.critic.backward(hs, g_q, wb)
+            self.q_optimizer.step(grads)
+
+            if step % cfg.policy_delay == 0:  # the actor ascends Q1 of its own actions
+                wa = self.actor.cast()
+                hs_a, t, a = self._act(self.actor, wa, obs_n)
+                q1 = self.q1
+                wq = q1.cast()
+                hs_q = q1.forward(torch.cat([obs_n, (a - self.center) / self.scale], 1), wq)
+                g_q = torch.full_like(hs_q[-1], -1.0 / len(obs_n))  # d(-mean Q1)/dQ1
+                _, g_x = q1.backward(hs_q, g_q, wq, weights=False, input_grad=True)
+                g_pi = g_x[:, self.obs_dim :].float()
+                g_out = g_pi / self.scale * self.half_range * (1.0 - t * t)  # through tanh
+                grads, _ = self.actor.backward(hs_a, g_out, wa)
+                self.actor_optimizer.step(grads)
+                # target <- target + tau (online - target)
+                torch._foreach_lerp_(self.targets, self.online, cfg.tau)
 
 
 class ReplayBuffer:
@@ -395,63 +555,14 @@ def _learn(
     seed = int(rng.integers(0, 2**62))
     gen = torch.Generator().manual_seed(seed)  # replay sampling and smoothing noise
 
-    linear = None if cfg.bf16 else _products()  # bf16: autocast's products
     # Actor: the MLPPolicy architecture in torch; twin critics Q(norm(obs), action in [-1, 1]).
     actor = to_torch_module(init_mlp(obs_dim, act_dim, cfg.hidden, low, high, rng))
-    with torch.random.fork_rng():  # nn.Linear initialises from the global generator
-        torch.manual_seed(seed)
-        critic = TwinCritic(obs_dim + act_dim, cfg.hidden, linear=linear)
-    actor_target, critic_target = copy.deepcopy(actor), critic.copy()
+    actor_target = copy.deepcopy(actor)
     actor_target.requires_grad_(False)
-    fused = _fused_adam()
-    q_optimizer = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr, **fused)
-    actor_optimizer = torch.optim.Adam(actor.parameters(), lr=cfg.actor_lr, **fused)
-    online = [*actor.parameters(), *critic.parameters()]
-    targets = [*actor_target.parameters(), *critic_target.parameters()]
-    t_center = torch.as_tensor(center, dtype=torch.float32)
-    t_scale = torch.as_tensor(scale, dtype=torch.float32)
-    t_low, t_high = actor.act_low, actor.act_high
-
-    def autocast() -> Any:
-        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16)
-
-    def actor_body(net: Any, x: Any) -> Any:  # the actor of normalised observations
-        if linear is None:
-            return net.body(x)
-        last = len(net.layers) - 1
-        for i, layer in enumerate(net.layers):
-            x = linear[0](x, layer.weight, layer.bias, i < last)
-        return t_low + (torch.tanh(x) + 1.0) * 0.5 * (t_high - t_low)
+    train_step = TD3Step(actor, actor_target, obs_dim, act_dim, cfg, center, scale, seed)
 
     def update(step: int) -> None:
-        # each batch is normalised once, for the actors and the critics (the targets'
-        # statistics are the online actor's: both are fitted from the same warm-up)
-        obs, act, rew, next_obs, term = rb.sample(cfg.batch_size, gen)
-        obs_n = (obs - actor.obs_mean) / actor.obs_std
-        with torch.no_grad(), autocast():
-            next_n = (next_obs - actor.obs_mean) / actor.obs_std
-            noise = torch.randn(act.shape, generator=gen) * cfg.policy_noise
-            noise = noise.clamp(-cfg.noise_clip, cfg.noise_clip) * t_scale
-            next_act = actor_body(actor_target, next_n) + noise
-            next_act = torch.maximum(torch.minimum(next_act, t_high), t_low)
-            q_next = critic_target(torch.cat([next_n, (next_act - t_center) / t_scale], 1))
-            y = rew + (1.0 - term) * cfg.gamma * q_next.min(0).values.float()
-        with autocast():  # the sum of the two critics' mean squared errors
-            q = critic(torch.cat([obs_n, (act - t_center) / t_scale], 1))
-            q_loss = (q.float() - y).square().mean(1).sum()
-        q_optimizer.zero_grad()
-        q_loss.backward()
-        q_optimizer.step()
-
-        if step % cfg.policy_delay == 0:
-            with autocast():
-                pi = (actor_body(actor, obs_n) - t_center) / t_scale
-                actor_loss = -critic.q1(torch.cat([obs_n, pi], 1)).float().mean()
-            actor_optimizer.zero_grad()
-            actor_loss.backward()
-            actor_optimizer.step()
-            with torch.no_grad():  # target <- target + tau (online - target)
-                torch._foreach_lerp_(targets, online, cfg.tau)
+        train_step(step, *rb.sample(cfg.batch_size, gen), gen)
 
     rb = ReplayBuffer(cfg.buffer_size, obs_dim, act_dim)
     envs: dict[int, EdgeVecEnv] = {}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from typing import ClassVar
 
 import numpy as np
@@ -142,25 +143,196 @@ def test_learns_a_rooms_edge():
     assert success_rate(task, res.policy, 300, np.random.default_rng(1)) >= 0.9
 
 
-def test_batched_twin_critic_is_two_critics():
-    """The fused pair computes what two separately built critics do, from the same init."""
+def test_twin_critic_is_two_critics():
+    """The twin network computes what two separately built critics do, from the same
+    generator state, float32 and bfloat16; its first() is Q1, on views of the pair's
+    tensors."""
     x = torch.randn(64, 7)
     torch.manual_seed(3)
-    twin = td3.TwinCritic(7, (16, 16))
+    ws, bs = td3.twin_critic_weights(7, (32, 32))
     torch.manual_seed(3)
-    pair = [torch.nn.Sequential(torch.nn.Linear(7, 16), torch.nn.ReLU(), torch.nn.Linear(16, 16),
-                                torch.nn.ReLU(), torch.nn.Linear(16, 1)) for _ in range(2)]  # fmt: skip
+    pair = [torch.nn.Sequential(torch.nn.Linear(7, 32), torch.nn.ReLU(), torch.nn.Linear(32, 32),
+                                torch.nn.ReLU(), torch.nn.Linear(32, 1)) for _ in range(2)]  # fmt: skip
+    for bf16 in (False, True):
+        twin = td3.MLP(ws, bs, td3.Products(bf16))
+        with torch.no_grad():
+            q = td3.TD3Step.q(twin, x)
+            assert q.shape == (2, 64) and q.dtype == torch.float32
+            tol = {"rtol": 2e-2, "atol": 2e-2} if bf16 else {}
+            for c, net in enumerate(pair):
+                torch.testing.assert_close(q[c], net(x).squeeze(1), **tol)
+            q1 = twin.first()
+            torch.testing.assert_close(q1.forward(x, q1.cast())[-1].squeeze(1), q[0])
+    assert q1.ws[0].data_ptr() == ws[0].data_ptr()
+
+
+def _mlp_and_module(dims, bf16=False):
+    torch.manual_seed(0)
+    layers = [torch.nn.Linear(i, o) for i, o in itertools.pairwise(dims)]
+    mlp = td3.MLP([m.weight.detach().clone() for m in layers],
+                  [m.bias.detach().clone() for m in layers], td3.Products(bf16))  # fmt: skip
+    return mlp, layers
+
+
+def _autograd(layers, x):
+    h = x
+    for i, m in enumerate(layers):
+        h = m(h)
+        if i < len(layers) - 1:
+            h = torch.relu(h)
+    return h
+
+
+@pytest.mark.parametrize("twin", [False, True])
+@pytest.mark.parametrize("bf16", [False, True])
+def test_written_out_gradients_are_autograds(bf16, twin):
+    """MLP.backward gives the weight, bias and input gradients autograd gives, float32
+    (oneDNN's products: float rounding) and bfloat16 (the products' rounding), for one
+    network and for a twin pair on a shared input (the second half: other weights)."""
+    dims = [35, 64, 48, 1]  # wide layers through the products, the last one thin
+    mlp, layers = _mlp_and_module(dims, bf16)
+    x = torch.randn(128, 35)
+    g = torch.randn(128, 1)
+    if twin:
+        other = [torch.randn_like(t) * 0.2 for t in mlp.params()]
+        mlp = td3.MLP([torch.stack([w, o]) for w, o in zip(mlp.ws, other[::2], strict=True)],
+                      [torch.stack([b, o])[:, None] for b, o in zip(mlp.bs, other[1::2], strict=True)],
+                      mlp.p)  # fmt: skip
+        g2 = torch.stack([g, torch.randn(128, 1)])
     with torch.no_grad():
-        q = twin(x)
-        assert q.shape == (2, 64)
-        torch.testing.assert_close(q[0], pair[0](x).squeeze(1))
-        torch.testing.assert_close(q[1], pair[1](x).squeeze(1))
-        torch.testing.assert_close(twin.q1(x), q[0])
-    target = twin.copy()
-    assert all(not t.requires_grad for t in target.parameters())
-    twin.q1(x.requires_grad_()).sum().backward()
-    assert all(t.grad is None for t in twin.parameters())  # the actor loss leaves Q alone
-    assert x.grad is not None
+        wb = mlp.cast()
+        hs = mlp.forward(x, wb)
+        grads, gx = mlp.backward(hs, g2 if twin else g, wb, input_grad=True)
+        assert mlp.backward(hs, g2 if twin else g, wb, weights=False)[1] is None
+    if twin:  # the first half against autograd, the second's output against the first's
+        assert hs[-1].shape == (2, 128, 1) and gx.shape == (2, 128, 35)
+        grads = [t[0, 0] if i % 2 else t[0] for i, t in enumerate(grads)]  # bias: (2, 1, out)
+        hs, gx = [h if h.dim() == 2 else h[0] for h in hs], gx[0]
+    xr = x.clone().requires_grad_()
+    y = _autograd(layers, xr)
+    (y * g).sum().backward()
+    want = [t.grad for m in layers for t in (m.weight, m.bias)]
+    assert all(g.dtype == torch.float32 for g in grads)
+    pairs = [(hs[-1].float(), y.detach()), *zip(grads, want, strict=True), (gx.float(), xr.grad)]
+    for got, ref in pairs:
+        if bf16:  # rounded activations flip a few ReLUs near 0: a few % of the whole
+            assert float((got - ref).norm() / ref.norm()) < 0.1  # (a wrong gradient: ~1)
+        else:
+            torch.testing.assert_close(got, ref, rtol=1e-4, atol=1e-5)
+
+
+def _reference_step(nets, opts, cfg, batch, noise, step, center, scale, low, high):
+    """The TD3 update as autograd computes it (the learner before the gradients were
+    written out): nets = (actor, actor_target, q1, q2, q1_target, q2_target) as lists of
+    nn.Linear, the actor's tanh head scaled to [low, high]."""
+    actor, actor_t, q1, q2, q1_t, q2_t = nets
+    obs, act, rew, next_obs, term = batch
+
+    def pi(layers, x):
+        return low + (torch.tanh(_autograd(layers, x)) + 1.0) * 0.5 * (high - low)
+
+    with torch.no_grad():
+        next_act = torch.maximum(torch.minimum(pi(actor_t, next_obs) + noise, high), low)
+        xn = torch.cat([next_obs, (next_act - center) / scale], 1)
+        qn = torch.minimum(_autograd(q1_t, xn), _autograd(q2_t, xn)).squeeze(1)
+        y = rew + (1.0 - term) * cfg.gamma * qn
+    x = torch.cat([obs, (act - center) / scale], 1)
+    loss = sum(((_autograd(q, x).squeeze(1) - y) ** 2).mean() for q in (q1, q2))
+    opts[0].zero_grad()
+    loss.backward()
+    opts[0].step()
+    if step % cfg.policy_delay == 0:
+        a = (pi(actor, obs) - center) / scale
+        actor_loss = -_autograd(q1, torch.cat([obs, a], 1)).mean()
+        opts[1].zero_grad()
+        actor_loss.backward()
+        for t in [p for q in (q1, q2) for m in q for p in m.parameters()]:
+            t.grad = None  # the actor's loss trains only the actor
+        opts[1].step()
+        with torch.no_grad():
+            online = [p for n in (actor, q1, q2) for m in n for p in m.parameters()]
+            target = [p for n in (actor_t, q1_t, q2_t) for m in n for p in m.parameters()]
+            torch._foreach_lerp_(target, online, cfg.tau)
+
+
+def test_a_step_is_the_autograd_update():
+    """Four TD3Steps (float32) move the actor, the critics and the targets as the autograd
+    update does from the same weights, batches and smoothing noise, up to float rounding."""
+    cfg = TD3Config(hidden=(32, 32), batch_size=64)
+    rng = np.random.default_rng(0)
+    low, high = np.array([-1.0, 0.0]), np.array([1.0, 2.0])
+    center, scale = (high + low) / 2, (high - low) / 2
+    actor = to_torch_module(init_mlp(5, 2, cfg.hidden, low, high, rng))
+    actor_t = to_torch_module(init_mlp(5, 2, cfg.hidden, low, high, rng))
+    step = td3.TD3Step(actor, actor_t, 5, 2, cfg, center, scale, seed=4)
+
+    def copy_net(ws, bs):
+        out = []
+        for w, b in zip(ws, bs, strict=True):
+            m = torch.nn.Linear(w.shape[1], w.shape[0])
+            with torch.no_grad():
+                m.weight.copy_(w)
+                m.bias.copy_(b)
+            out.append(m)
+        return out
+
+    def halves(twin):  # Q1's and Q2's (out, in) weights and (out,) biases
+        return [([w[c] for w in twin.ws], [b[c, 0] for b in twin.bs]) for c in (0, 1)]
+
+    mine = [(step.actor.ws, step.actor.bs), (step.actor_target.ws, step.actor_target.bs),
+            *halves(step.critic), *halves(step.critic_target)]  # fmt: skip
+    nets = [copy_net(ws, bs) for ws, bs in mine]
+    for n in nets[1::1][:1] + nets[4:]:
+        for m in n:
+            m.requires_grad_(False)
+    opts = [torch.optim.Adam([p for q in nets[2:4] for m in q for p in m.parameters()],
+                             lr=cfg.critic_lr, **td3._fused_adam()),
+            torch.optim.Adam([p for m in nets[0] for p in m.parameters()], lr=cfg.actor_lr,
+                             **td3._fused_adam())]  # fmt: skip
+    t = lambda a: torch.as_tensor(a, dtype=torch.float32)  # noqa: E731
+    for i in range(1, 5):
+        obs, next_obs = t(rng.normal(size=(64, 5))), t(rng.normal(size=(64, 5)))
+        act = t(rng.uniform(low, high, size=(64, 2)))
+        rew, term = t(rng.normal(size=64)), t(rng.random(64) < 0.2)
+        gen = torch.Generator().manual_seed(i)
+        noise = (torch.randn((64, 2), generator=torch.Generator().manual_seed(i))
+                 * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip) * t(scale)  # fmt: skip
+        step(i, obs, act, rew, next_obs, term, gen)  # obs_mean 0, obs_std 1: no normalisation
+        _reference_step(nets, opts, cfg, (obs, act, rew, next_obs, term), noise, i,
+                        t(center), t(scale), t(low), t(high))  # fmt: skip
+    mine = [(step.actor.ws, step.actor.bs), (step.actor_target.ws, step.actor_target.bs),
+            *halves(step.critic), *halves(step.critic_target)]  # fmt: skip
+    for (ws, bs), ref in zip(mine, nets, strict=True):
+        got_all = [t for wb in zip(ws, bs, strict=True) for t in wb]
+        for got, want in zip(got_all, [p for m in ref for p in m.parameters()], strict=True):
+            torch.testing.assert_close(got, want.detach(), rtol=1e-4, atol=1e-5)
+    # and the actor module the learner returns is the trained actor
+    torch.testing.assert_close(actor.layers[0].weight.detach(), step.actor.ws[0])
+
+
+@pytest.mark.parametrize("bf16", [False, True])
+def test_steps_fit_the_critics_on_a_fixed_batch(bf16):
+    """Repeated steps on one batch drive the critics' squared error down (float32, bf16)."""
+    cfg = TD3Config(hidden=(64, 64), batch_size=128, bf16=bf16, gamma=0.0)
+    rng = np.random.default_rng(1)
+    low, high = -np.ones(2), np.ones(2)
+    actor = to_torch_module(init_mlp(5, 2, cfg.hidden, low, high, rng))
+    step = td3.TD3Step(actor, to_torch_module(init_mlp(5, 2, cfg.hidden, low, high, rng)),
+                       5, 2, cfg, np.zeros(2), np.ones(2), seed=0)  # fmt: skip
+    obs = torch.randn(128, 5)
+    act = torch.rand(128, 2) * 2 - 1
+    rew = torch.sin(obs[:, 0]) + act[:, 1]  # gamma 0: Q is the reward
+    x = torch.cat([obs, act], 1)
+
+    def err():
+        with torch.no_grad():
+            return float(((step.q(step.critic, x) - rew) ** 2).mean(1).max())
+
+    before = err()
+    gen = torch.Generator().manual_seed(0)
+    for i in range(1, 301):
+        step(i, obs, act, rew, obs, torch.zeros(128), gen)
+    assert err() < 0.05 * before, (bf16, before, err())
 
 
 @pytest.mark.slow
@@ -169,51 +341,3 @@ def test_learns_a_rooms_edge_in_bf16():
     task = rooms_edge(rng)
     res = learn(task, dataclasses.replace(SMALL, bf16=True), rng, episodes=160)
     assert success_rate(task, res.policy, 300, np.random.default_rng(1)) >= 0.9
-
-
-onednn = pytest.mark.skipif(td3._onednn_linear() is None, reason="no oneDNN linear in this torch")
-
-
-@onednn
-def test_onednn_products_compute_the_same_networks():
-    """The oneDNN path (td3.ONEDNN_PRODUCTS) computes the critics, Q1 and the actor's layers
-    and their gradients as torch's BLAS does, up to float rounding."""
-    linear, _ = td3._onednn_linear()
-    x = torch.randn(64, 7)
-    torch.manual_seed(3)
-    blas = td3.TwinCritic(7, (16, 16))
-    torch.manual_seed(3)
-    dnn = td3.TwinCritic(7, (16, 16), linear=td3._onednn_linear())
-    q_blas, q_dnn = blas(x), dnn(x)
-    torch.testing.assert_close(q_dnn, q_blas)
-    target = torch.randn(2, 64)
-    (q_blas - target).square().sum().backward()
-    (q_dnn - target).square().sum().backward()
-    for a, b in zip(blas.parameters(), dnn.parameters(), strict=True):
-        torch.testing.assert_close(b.grad, a.grad, rtol=1e-4, atol=1e-5)
-    xa, xb = x.clone().requires_grad_(), x.clone().requires_grad_()
-    blas.q1(xa).sum().backward()
-    dnn.q1(xb).sum().backward()
-    torch.testing.assert_close(xb.grad, xa.grad)
-
-    w, b = torch.randn(5, 7, requires_grad=True), torch.randn(5, requires_grad=True)
-    xa, xb = x.clone().requires_grad_(), x.clone().requires_grad_()
-    torch.relu(torch.nn.functional.linear(xa, w, b)).square().sum().backward()
-    grads = [t.grad.clone() for t in (xa, w, b)]
-    w.grad = b.grad = None
-    linear(xb, w, b, True).square().sum().backward()
-    for got, want in zip((xb.grad, w.grad, b.grad), grads, strict=True):
-        torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-5)
-
-
-@onednn
-def test_onednn_products_learn_a_rooms_edge(monkeypatch):
-    monkeypatch.setattr(td3, "ONEDNN_PRODUCTS", True)
-    rng = np.random.default_rng(0)
-    task = rooms_edge(rng)
-    res = learn(task, SMALL, rng, episodes=160)
-    assert success_rate(task, res.policy, 300, np.random.default_rng(1)) >= 0.9
-    monkeypatch.setattr(td3, "ONEDNN_PRODUCTS", False)  # the default: not the same numbers
-    rng = np.random.default_rng(0)
-    blas = learn(rooms_edge(rng), SMALL, rng, episodes=160).policy
-    assert not np.array_equal(blas.weights[0], res.policy.weights[0])

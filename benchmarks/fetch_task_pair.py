@@ -59,7 +59,7 @@ def main() -> int:
         cmd = ["nice", "-n", "10", sys.executable, "-m", "dirl_cli", "train", str(spec),
                "--episodes-per-edge", str(args.k), "--seed", str(args.seed), "--no-store",
                "-q", "--out", str(args.out / name)]  # fmt: skip
-        log = open(args.out / f"{name}.log", "w")  # noqa: SIM115 (closed with the process)
+        log = open(args.out / f"{name}.log", "w")  # closed when the process ends
         procs[name] = (subprocess.Popen(cmd, env=env, stdout=log, stderr=log), time.time(),
                        tree_p, log)  # fmt: skip
 
@@ -70,7 +70,7 @@ def main() -> int:
         if pid not in pending:
             continue
         name = pending.pop(pid)
-        proc, t0, tree, log = procs[name]
+        _, t0, tree, log = procs[name]
         log.close()
         rows[name] = {"version": name, "tree": str(tree), "rc": os.waitstatus_to_exitcode(status),
                       "train_wall_s": round(time.time() - t0, 1),

@@ -12,16 +12,15 @@ is set before torch loads), every time CPU time of this process.
 2. The bound: those matrix products alone, once with torch's CPU BLAS (``torch.mm``/
    ``torch.bmm``, MKL in the PyPI wheels) and once with oneDNN (``mkldnn._linear_pointwise``)
    on random tensors of the same sizes (what this core's matmul achieves at these sizes;
-   the faster of the two is the bound), and one 1024 x 1024 product with each for reference.
+   the faster of the two is the float32 bound), once in bfloat16 (``torch.mm``/``torch.bmm``
+   of bfloat16 tensors: the bound of ``bf16: true``), and one 1024 x 1024 product with each
+   for reference.
 3. The step itself: each round trains the first Fetch edge (``benchmarks/fetch_td3.py``)
    for ``--episodes`` episodes with ``dirl_cli/algos/td3.py`` as it is at ``--baseline``,
-   with this tree's, with this tree's and ``td3.ONEDNN_PRODUCTS = True``, and with
-   ``bf16: true``, interleaved, and reads the learner's update time (``train_s``, CPU) per
-   gradient step. The baseline's and the tree's runs at the same seed are compared weight
-   for weight: ``identical`` says whether the tree's default step gives the baseline's
-   numbers bit for bit.
+   with this tree's, and with this tree's at ``bf16: true``, interleaved, and reads the
+   learner's update time (``train_s``, CPU) per gradient step.
 
-    python benchmarks/td3_step.py --baseline 6670871 --rounds 5 --episodes 60
+    python benchmarks/td3_step.py --baseline 6b43737 --rounds 5 --episodes 60
 """
 
 from __future__ import annotations
@@ -90,12 +89,15 @@ def cpu_median(f, reps: int, rounds: int = 7) -> float:
     return statistics.median(times)
 
 
-def matmul_bound(obs_dim, act_dim, hidden, batch, delay, onednn: bool) -> tuple[float, float]:
+def matmul_bound(obs_dim, act_dim, hidden, batch, delay, lib: str) -> tuple[float, float]:
     """(seconds of one step's matrix products alone, GFLOP/s of a 1024 x 1024 product), with
-    torch's BLAS (``torch.mm``/``torch.bmm``) or oneDNN (``mkldnn._linear_pointwise``)."""
+    torch's BLAS (``torch.mm``/``torch.bmm``, lib "blas"), oneDNN
+    (``mkldnn._linear_pointwise``, "onednn") or ``torch.mm``/``torch.bmm`` in bfloat16
+    ("bf16")."""
     import torch
 
-    if onednn:
+    dtype = torch.bfloat16 if lib == "bf16" else torch.float32
+    if lib == "onednn":
         lp = torch.ops.mkldnn._linear_pointwise
 
         def mm(x, y):  # x @ y, y given as (n, k)
@@ -110,16 +112,16 @@ def matmul_bound(obs_dim, act_dim, hidden, batch, delay, onednn: bool) -> tuple[
         mm, bmm = torch.mm, torch.bmm
 
         def mat(k, n):
-            return torch.randn(k, n)
+            return torch.randn(k, n, dtype=dtype)
 
     actor_every = round(delay)
     ops = []
     for t, m, k, n, w in products(obs_dim, act_dim, hidden, batch, delay):
         if t == 2:
-            x, y = torch.randn(2, m, k), torch.stack([mat(k, n), mat(k, n)])
+            x, y = torch.randn(2, m, k, dtype=dtype), torch.stack([mat(k, n), mat(k, n)])
             ops.append((bmm, x, y, w))
         else:
-            ops.append((mm, torch.randn(m, k), mat(k, n), w))
+            ops.append((mm, torch.randn(m, k, dtype=dtype), mat(k, n), w))
 
     def step_pair():  # `delay` steps' products: the actor's once
         for _ in range(actor_every):
@@ -131,7 +133,7 @@ def matmul_bound(obs_dim, act_dim, hidden, batch, delay, onednn: bool) -> tuple[
                 f(x, y)
 
     t_step = cpu_median(step_pair, 20) / actor_every
-    big = torch.randn(1024, 1024)
+    big = torch.randn(1024, 1024, dtype=dtype)
     t_big = cpu_median(lambda: mm(big, big), 5)
     return t_step, 2.0 * 1024**3 / t_big / 1e9
 
@@ -144,28 +146,17 @@ def train(module, episodes: int, seed: int, **cfg):
     from dirl_cli.envs.fetch import FetchSim
 
     module.time = types.SimpleNamespace(perf_counter=time.process_time)  # its only use of time
-    module.ONEDNN_PRODUCTS = cfg.pop("onednn", False)
     envdef = FetchEnvDef()
     rng = np.random.default_rng(seed)
     task = first_edge(FetchSim(envdef), envdef, rng)
-    try:
-        res = module.learn(task, module.TD3Config(**cfg), rng, episodes=episodes)
-    finally:
-        module.ONEDNN_PRODUCTS = False
+    res = module.learn(task, module.TD3Config(**cfg), rng, episodes=episodes)
     last = res.log[-1]
     return last["train_s"] / last["gradient_steps"], res.policy
 
 
-def same(a, b) -> bool:
-    return all(
-        np.array_equal(x, y)
-        for x, y in zip(a.weights + a.biases, b.weights + b.biases, strict=True)
-    )
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--baseline", default="6670871", help="git revision to compare against")
+    ap.add_argument("--baseline", default="6b43737", help="git revision to compare against")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--episodes", type=int, default=60, help="episodes per run (40 steps each)")
     ap.add_argument("--seed", type=int, default=0)
@@ -184,33 +175,27 @@ def main() -> int:
     print(f"one gradient step: {mm / 1e6:.0f} MFLOP in matrix products, {other / 1e6:.1f} MFLOP "
           f"in Adam and the target update")  # fmt: skip
     bound = {}
-    for onednn in (False, True):
-        name = "oneDNN" if onednn else "torch's BLAS"
-        t_mm, peak = bound[name] = matmul_bound(*shape, onednn=onednn)
+    for lib, name in (("blas", "torch's BLAS"), ("onednn", "oneDNN"), ("bf16", "bfloat16")):
+        t_mm, peak = bound[lib] = matmul_bound(*shape, lib=lib)
         print(f"its products alone, {name}: {t_mm * 1e3:.2f} ms CPU ({mm / t_mm / 1e9:.0f} GFLOP/s); "
               f"a 1024 x 1024 product: {peak:.0f} GFLOP/s")  # fmt: skip
-    t_mm = min(t for t, _ in bound.values())  # the bound: the faster library's products
+    f32 = min(bound["blas"][0], bound["onednn"][0])  # the faster library's float32 products
 
-    versions = {args.baseline: (load_revision(args.baseline), {}), "tree": (current, {})}
-    versions["tree, oneDNN"] = (current, {"onednn": True})
+    versions = {args.baseline: (load_revision(args.baseline), {}, f32), "tree": (current, {}, f32)}
     if not args.no_bf16:
-        versions["tree, bf16"] = (current, {"bf16": True})
+        versions["tree, bf16"] = (current, {"bf16": True}, bound["bf16"][0])
     per_step: dict[str, list[float]] = {name: [] for name in versions}
-    identical = []
     for r in range(args.rounds):
-        pols = {}
-        for name, (module, extra) in versions.items():
-            s, pols[name] = train(module, args.episodes, args.seed + r, **extra)
+        for name, (module, extra, t_mm) in versions.items():
+            s, _ = train(module, args.episodes, args.seed + r, **extra)
             per_step[name].append(s)
             print(f"round {r}  {name:12s} {s * 1e3:6.2f} ms CPU per gradient step "
-                  f"({s / t_mm:.2f} x the products' bound)", flush=True)  # fmt: skip
-        identical.append(same(pols[args.baseline], pols["tree"]))
+                  f"({s / t_mm:.2f} x its products' bound)", flush=True)  # fmt: skip
     base = statistics.median(per_step[args.baseline])
     for name, xs in per_step.items():
-        med = statistics.median(xs)
+        med, t_mm = statistics.median(xs), versions[name][2]
         print(f"{name:12s} median {med * 1e3:6.2f} ms/step  {base / med:.2f} x the baseline's speed, "
-              f"{med / t_mm:.2f} x the products' bound, {mm / med / 1e9:.0f} GFLOP/s")  # fmt: skip
-    print(f"tree's weights identical to {args.baseline}'s at the same seed: {identical}")
+              f"{med / t_mm:.2f} x its products' bound, {mm / med / 1e9:.0f} GFLOP/s")  # fmt: skip
     return 0
 
 

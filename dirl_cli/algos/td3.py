@@ -14,11 +14,13 @@ that numpy policy, copied from the trained actor. The normalisation statistics a
 fixed once, from the warm-up experience, and shared by the critics.
 
 Experience comes one episode at a time by default (``n_envs=1``). Torch runs with
-``cfg.torch_threads`` intra-op threads (a process-wide setting, restored on return). The
-twin critics are one batched network (:class:`TwinCritic`), the replay buffer is one
-tensor sampled with one gather, and the soft target update is one ``_foreach_lerp_``.
-``bf16`` (off by default) runs the updates' products in bfloat16. Measured:
-docs/benchmarks.md, "Fetch (TD3)".
+``cfg.torch_threads`` intra-op threads (a process-wide setting, restored on return). A
+gradient step (:class:`TD3Step`) is written out without autograd: the twin critics are one
+batched network, each layer's forward and backward products are called directly
+(:class:`Products`, :class:`MLP`: float32 through oneDNN, or bfloat16 with ``bf16``), Adam
+is one fused call (:class:`Adam`), the replay buffer is one tensor sampled with one gather
+and the soft target update one ``_foreach_lerp_``. Measured: docs/benchmarks.md, "Fetch
+(TD3)" and "TD3 written out".
 """
 
 from __future__ import annotations
@@ -119,8 +121,10 @@ class TD3Config(TD3Update):
     torch_threads: Annotated[int, Range(1, 1024)] = 1
     """Torch intra-op threads (capped at os.cpu_count()); 1 was fastest on 2 cores."""
     bf16: bool = False
-    """Run the updates' matrix products in bfloat16 (CPU autocast; weights, Adam and losses
-    stay float32). Pays only on CPUs with bfloat16 units (AMX, AVX512-BF16)."""
+    """Run the updates' matrix products in bfloat16 (weights, Adam and losses stay float32;
+    layers at most 16 wide stay float32). Pays only on CPUs with bfloat16 units (AMX,
+    AVX512-BF16): on the AVX512-BF16 development machine a Fetch gradient step takes ~0.65x
+    the float32 one's time."""
 
     def episodes_per_iteration(self) -> int:
         """Edge episodes per log row: the ``n_envs`` run in lockstep (the learner seam's

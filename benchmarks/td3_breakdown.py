@@ -6,7 +6,8 @@ operator is summed into parts, printed as shares of all operators' time (the act
 forward pass during collection included, a small part):
 
 * products: the matrix products (``mm``, ``bmm``, ``addmm``, ``baddbmm``, oneDNN's linear);
-* autograd only: ``fill_`` (the seed gradients and zeroed buffers of autograd's backward);
+* fills: ``fill_`` (autograd's seed gradients and zeroed buffers; the written-out step's
+  constant gradient of the actor's loss);
 * Adam: ``_fused_adam_``, the optimiser's step counts (``_foreach_add_``) and zero_grad;
 * target update: ``lerp_`` and ``_foreach_lerp_``;
 * replay: sampling (``randint``, ``index_select``) and adding rows (``index_put_``);
@@ -42,7 +43,7 @@ PARTS = {
     "target update": ("aten::lerp_", "aten::_foreach_lerp_"),
     "replay": ("aten::randint", "aten::index_select", "aten::index_put_",
                "aten::_index_put_impl_"),
-    "autograd only": ("aten::fill_", "autograd::engine::evaluate_function"),
+    "fills": ("aten::fill_",),
 }  # fmt: skip
 
 

@@ -113,8 +113,10 @@ def test_terminal_on_success_or_lost_safety_not_on_truncation(monkeypatch):
     assert terms.any()
 
 
-def test_seeded_runs_are_identical():
-    cfg = dataclasses.replace(SMALL, learning_starts=100, hidden=(16, 16), batch_size=32)
+@pytest.mark.parametrize("bf16", [False, True])
+def test_seeded_runs_are_identical(bf16):
+    # hidden 32 > Products.THIN: the products go through oneDNN (float32) or bfloat16
+    cfg = dataclasses.replace(SMALL, learning_starts=100, hidden=(32, 32), batch_size=32, bf16=bf16)
     pols = []
     for _ in range(2):
         task = rooms_edge(np.random.default_rng(0))

@@ -14,12 +14,12 @@ from dirl_cli.algos import ars
 from dirl_cli.algos.ars import ARSConfig, evaluate_success, learn
 from dirl_cli.algos.base import DEFAULT_EPISODES
 from dirl_cli.algos.nets import MLPPolicy
-from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
+from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv, roll_out
 from dirl_cli.envs.rooms.envdef import RoomsEnvDef
 from dirl_cli.envs.rooms.predicates import REGISTRY
 from dirl_cli.envs.rooms.sim import RoomsSim
-from dirl_cli.files.checks import problems
 from dirl_cli.files.dataclass_yaml import Range
+from dirl_cli.files.dataclass_yaml import field_problems as problems
 
 ROOMS2 = RoomsEnvDef(grid=(2, 2))
 NINE = RoomsEnvDef(
@@ -287,7 +287,7 @@ def test_gives_up_on_an_out_of_reach_target_early():
 
 
 def test_give_up_settings_are_checked():
-    from dirl_cli.files.checks import problems
+    from dirl_cli.files.dataclass_yaml import field_problems as problems
 
     assert {f for f, _ in problems(ARSConfig(giveup_window=0))} == {"giveup_window"}
     assert {f for f, _ in problems(ARSConfig(giveup_gain=-1.0))} == {"giveup_gain"}
@@ -355,10 +355,67 @@ def test_plateau_only_watches_until_it_stops():
 
 
 def test_plateau_settings_are_checked():
-    from dirl_cli.files.checks import problems
+    from dirl_cli.files.dataclass_yaml import field_problems as problems
 
     assert {f for f, _ in problems(ARSConfig(plateau_window=1))} == {"plateau_window"}
     assert {f for f, _ in problems(ARSConfig(plateau_gain=1.5))} == {"plateau_gain"}
     assert {f for f, _ in problems(ARSConfig(plateau_floor=-0.1))} == {"plateau_floor"}
     assert {f for f, _ in problems(ARSConfig(plateau_noise=-1.0))} == {"plateau_noise"}
     assert problems(ARSConfig(plateau_window=None)) == []
+
+
+def test_check_rollouts_give_what_roll_out_gives():
+    """The early-stop check with its batches stepped together: the same successes, rollouts,
+    counted env steps and random stream as roll_out's batches one after another, whether
+    it stops after the first batch, a later one or runs them all."""
+    cfg = ARSConfig(directions=12, top=6, step_size=1.0, stop_success=None)
+    task = next_room_edge(3, target=(0, 1))
+    stops = set()
+    for iters in (1, 8, 40):
+        policy = learn(next_room_edge(0, target=(0, 1)), cfg, np.random.default_rng(4),
+                       episodes=24 * iters).policy  # fmt: skip
+        for need in (0, 300, 450, 490, 498):
+            a, b = np.random.default_rng(need), np.random.default_rng(need)
+            env_a, env_b = EdgeVecEnv(task, 24), EdgeVecEnv(task, 24)
+            wins, tried, steps = roll_out(task, policy, 500, a, env=env_a, need=need)
+            assert ars.check_rollouts(task, policy, 500, b, env_b, need) == (wins, tried)
+            assert env_b.steps_taken == env_a.steps_taken == steps
+            assert a.bit_generator.state == b.bit_generator.state
+            stops.add("first" if tried == 24 else "all" if tried >= 500 else "later")
+    assert stops == {"first", "later", "all"}
+
+
+class _RowsUndeclared:
+    """A simulator that does not say its rows are plain arrays (as a pool of env instances)."""
+
+    def __init__(self, sim):
+        self._sim = sim
+
+    def __getattr__(self, name):
+        if name == "array_rows":
+            raise AttributeError(name)
+        return getattr(self._sim, name)
+
+
+def test_check_rollouts_stack_only_array_rows(monkeypatch):
+    """A simulator without ArrayRows (an env instance or a physics state per row) is never
+    asked for more rows than the check's own batch: its check is roll_out's, the same
+    numbers."""
+    import dataclasses
+
+    cfg = ARSConfig(directions=12, top=6, step_size=1.0, stop_success=None)
+    policy = learn(next_room_edge(0, target=(0, 1)), cfg, np.random.default_rng(4),
+                   episodes=24 * 8).policy  # fmt: skip
+    task = next_room_edge(3, target=(0, 1))
+    sizes = []
+    real = ars.EdgeVecEnv
+    monkeypatch.setattr(ars, "EdgeVecEnv", lambda t, n: sizes.append(n) or real(t, n))
+    stacked = ars.check_rollouts(task, policy, 500, np.random.default_rng(7), real(task, 24), 0)
+    assert max(sizes) > 24  # rooms: the batches after the first, stacked
+    sizes.clear()
+    plain = dataclasses.replace(task, sim=_RowsUndeclared(task.sim))
+    assert (
+        ars.check_rollouts(plain, policy, 500, np.random.default_rng(7), real(plain, 24), 0)
+        == stacked
+    )
+    assert sizes == []

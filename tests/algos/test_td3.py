@@ -127,6 +127,59 @@ def test_seeded_runs_are_identical(bf16):
     np.testing.assert_array_equal(a.obs_std, b.obs_std)
 
 
+# Trains the same edge (float32 through oneDNN, then bfloat16) in a fresh process and prints
+# the sha256 of each policy's weights; with "prior", the process first runs other work: products
+# of other shapes and dtypes on two threads (oneDNN's and MKL's primitive caches, thread
+# pools), scattered allocations, and a TD3 run of another edge in the other precision.
+_REPEAT = """
+import hashlib, sys
+import numpy as np, torch
+sys.path.insert(0, sys.argv[1])
+import dataclasses
+from tests.algos.test_td3 import SMALL, rooms_edge
+from dirl_cli.algos.td3 import learn
+cfg = dataclasses.replace(SMALL, learning_starts=100, hidden=(48, 48), batch_size=48)
+if sys.argv[2] == "prior":
+    torch.set_num_threads(2)
+    lp = torch.ops.mkldnn._linear_pointwise
+    for n in (3, 48, 49, 300):
+        x, w = torch.randn(n, 50), torch.randn(48, 50)
+        lp(x, w, None, "relu", [], ""); x.bfloat16() @ w.bfloat16().t()
+        torch.bmm(torch.randn(2, n, 48), torch.randn(2, 48, 48))
+    junk = [torch.empty(int(k)) for k in np.random.default_rng(1).integers(1, 10**5, 200)]
+    learn(rooms_edge(np.random.default_rng(5), target=(0, 1)), cfg, np.random.default_rng(3),
+          episodes=16)
+for bf16 in (False, True):
+    res = learn(rooms_edge(np.random.default_rng(0)), dataclasses.replace(cfg, bf16=bf16),
+                np.random.default_rng(7), episodes=24)
+    h = hashlib.sha256()
+    for t in res.policy.weights + res.policy.biases + [res.policy.obs_std]:
+        h.update(t.tobytes())
+    print(bf16, h.hexdigest(), res.log[-1]["gradient_steps"])
+"""
+
+
+def test_an_edge_repeats_in_other_processes_after_other_work():
+    """The edge store's reuse and exact resume take an edge key to one result: the same edge
+    trained in two fresh processes, one of them after other torch work and at another
+    OMP_NUM_THREADS, gives bit-identical weights (float32 and bfloat16 products)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[2])
+    outs = []
+    for prior, threads in (("none", "1"), ("prior", "2")):
+        env = {**os.environ, "OMP_NUM_THREADS": threads, "PYTHONPATH": root}
+        run = subprocess.run([sys.executable, "-c", _REPEAT, root, prior], env=env, cwd=root,
+                             capture_output=True, text=True, timeout=120)  # fmt: skip
+        assert run.returncode == 0, run.stderr[-2000:]
+        outs.append(run.stdout.split())
+    assert len(outs[0]) == 6 and int(outs[0][2]) > 100  # both precisions trained
+    assert outs[0] == outs[1]
+
+
 def test_callback_logs_and_stops():
     seen = []
     res = learn(rooms_edge(np.random.default_rng(0)), SMALL, np.random.default_rng(0),

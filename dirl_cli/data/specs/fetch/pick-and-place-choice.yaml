@@ -11,9 +11,6 @@ train:
   episodes_per_edge: 4000
   steps_per_edge: 40
   estimate_episodes: 1000
-  # TD3's products in bfloat16 (on CPUs with bfloat16 units: about 2.5x faster gradient
-  # steps; docs/benchmarks.md, "TD3 written out")
-  td3: {bf16: true}
   # The reward-machine baselines (--method qrm | crm | hrm) at the reference code's Fetch
   # settings: its budget, gamma 0.95, 50 gradient steps every 100 env steps,
   # progress edges paying 50; episodes of 40 d + 30 steps, as every method's here. The

@@ -205,3 +205,26 @@ def test_every_method_entry_declares_valid_plain_data(name):
     assert e.export in ("path", "network", None)
     assert (e.export is None) == bool(e.no_export) and "\n" not in e.no_export
     assert e.colour and [m for m, o in METHODS.items() if o.colour == e.colour] == [name]
+
+
+def test_a_learners_arithmetic_is_in_its_edge_keys_not_its_streams(tmp_path, monkeypatch):
+    """An edge store keyed by a learner's settings alone would hand back edges that the
+    learner, its arithmetic since changed, now learns differently (TD3 written out,
+    issue 30); the random streams stay, so a result measured with them still stands."""
+    import dataclasses
+
+    from dirl_cli.core.registry import LEARNERS
+    from dirl_cli.methods.edges import edge_key
+    from dirl_cli.task.bind import bind_task
+    from dirl_cli.task.config import load_task
+
+    f = tmp_path / "t.yaml"
+    f.write_text("env: rooms9\nspec: reach(1, 0)\ntrain: {algo: td3}\n")
+    b = bind_task(load_task(f))
+    edge = b.graph.outgoing(b.graph.initial)[0]
+    now = edge_key(b, edge, [], "w")
+    assert LEARNERS["td3"].arithmetic >= 1 and now.inputs["learner"]["arithmetic"] >= 1
+    monkeypatch.setitem(LEARNERS, "td3", dataclasses.replace(LEARNERS["td3"], arithmetic=0))
+    before = edge_key(b, edge, [], "w")
+    assert before.key != now.key and before.stream == now.stream
+    assert LEARNERS["ars"].arithmetic == 0  # every ARS edge keeps its key

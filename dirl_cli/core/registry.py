@@ -42,6 +42,10 @@ class LearnerEntry:
     """``module:Class`` of the policy its ``learn`` returns: a run's edge policies are rebuilt
     with its ``from_state(tensors, architecture)`` and checked as
     :func:`dirl_cli.run.integrity.check_policy` says (an MLP's arrays)."""
+    arithmetic: int = 0
+    """Raised when the learner's arithmetic changes what it learns with the same settings
+    and streams; from 1 on it is part of its edges' keys (not of their random streams), so
+    an edge store never hands back an edge the learner would now learn differently."""
 
     def learn_fn(self) -> Any:
         """The learner's ``learn`` function (imports its module)."""
@@ -134,6 +138,7 @@ LEARNERS: dict[str, LearnerEntry] = {
         "dirl_cli.algos.td3:TD3Config",
         "TD3",
         policy="dirl_cli.algos.nets:MLPPolicy",
+        arithmetic=1,  # 1: the gradient step written out, oneDNN products (issue 30)
     ),
     "dqn": LearnerEntry(
         "dirl_cli.algos.dqn:learn",

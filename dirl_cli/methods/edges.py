@@ -113,6 +113,8 @@ def edge_key(
         inputs["train"]["steps_per_edge"] = horizon
     streams = {**inputs, "world": stream_world or world, "start": [k.stream for k in start],
                "train": {**STREAM_CONSTANTS, **inputs["train"]}}  # fmt: skip
+    if arithmetic := learner(cfg.algo).arithmetic:  # the key's only: the streams stay
+        inputs["learner"] = {**inputs["learner"], "arithmetic": arithmetic}
     return make_key(inputs, streams, all(k.storable for k in start))
 
 

@@ -244,9 +244,10 @@ class _EdgeTrainer:
             r = retry_key(k, n, left if shared else full, common)
             if r.key == rec.store_key:
                 return r
-            r = retry_key(k, n, full, 0, weak_retry_learner(self.b))  # of a weak path edge
-            if r.key == rec.store_key:
-                return r
+            for other in (None, weak_retry_learner(self.b)):  # of a weak path edge (a run
+                r = retry_key(k, n, full, 0, other)  # written before DQN retried it: ARS's)
+                if r.key == rec.store_key:
+                    return r
         return EdgeKey(k.inputs, rec.store_key, k.stream, storable=False)
 
     def cached(self, edge: Edge, path: list[Edge]) -> EdgeRecord | None:

@@ -711,7 +711,10 @@ def retry_key(
 
     k = key.retry(attempt, episodes)
     if other is not None:
-        inputs = {**k.inputs, "learner": {"name": other[0], "settings": to_plain(other[1])}}
+        taught = {"name": other[0], "settings": to_plain(other[1])}
+        if arithmetic := learner(other[0]).arithmetic:  # as edge_key's
+            taught["arithmetic"] = arithmetic
+        inputs = {**k.inputs, "learner": taught}
     elif not own_budget(attempt, shared):
         return k
     else:
@@ -727,8 +730,8 @@ def weak_retry_learner(b: Bound) -> tuple[str, Any] | None:
     budget, its policy swinging between 0.67 and 0.94 from one iteration to the next,
     where DQN passes the 0.995 check in a sixth of the env steps (docs/benchmarks.md, "A
     value learner for Discrete worlds")."""
-    if b.task.train.algo != "ars":
-        return None
+    if b.task.train.algo != "ars" or learner("dqn").policy != learner("ars").policy:
+        return None  # (the run loads every try's policy as its task's learner's class)
     discrete = get(b.sim, DiscreteActions)
     if discrete is None or not discrete.discrete:
         return None

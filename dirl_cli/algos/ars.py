@@ -54,7 +54,7 @@ Measured: docs/benchmarks.md, "Giving up on hopeless edges", "Stopping plateaued
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 
@@ -354,8 +354,9 @@ def check_rollouts(
     return wins, tried
 
 
-def _hopeless(closest: list[float], succeeded: bool, cfg: ARSConfig) -> bool:
-    """No training rollout has succeeded and the closest approach stalled: the mean of
+def hopeless(closest: list[float], succeeded: bool, cfg: Any) -> bool:
+    """The give-up rule of every edge learner here (settings with ``giveup_window`` and
+    ``giveup_gain``): no training rollout has succeeded and the closest approach stalled: the mean of
     ``closest`` (one value per iteration) over the last ``giveup_window`` iterations gained
     less than ``giveup_gain`` of the gap still left on the mean over the window before."""
     w = cfg.giveup_window
@@ -492,7 +493,7 @@ def learn(
         }
         rates.append(row["success_rate"])
         mean_returns.append(row["mean_return"])
-        stop = _hopeless(closest, succeeded, cfg)
+        stop = hopeless(closest, succeeded, cfg)
         if stop:
             row["gave_up"] = True
         elif _plateaued(rates, cfg, mean_returns):

@@ -38,7 +38,7 @@ from typing import Annotated, Any
 
 import numpy as np
 
-from dirl_cli.algos.ars import _hopeless, check_rollouts
+from dirl_cli.algos.ars import check_rollouts, hopeless
 from dirl_cli.algos.base import DEFAULT_EPISODES, LearnCallback, LearnResult
 from dirl_cli.algos.nets import MLPPolicy
 from dirl_cli.core.limits import (
@@ -52,7 +52,7 @@ from dirl_cli.core.limits import (
     ROLLOUTS_WHY,
     WIDTH_WHY,
 )
-from dirl_cli.envs.abilities import DiscreteActions, get
+from dirl_cli.envs.abilities import has_discrete_actions
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
 from dirl_cli.files.dataclass_yaml import Len, Range, WeightsFit
 
@@ -171,8 +171,7 @@ def learn(
     """Train an edge policy with Double DQN on a budget of ``episodes`` training episodes."""
     import torch
 
-    discrete = get(task.sim, DiscreteActions)
-    if discrete is None or not discrete.discrete:
+    if not has_discrete_actions(task.sim):
         raise ValueError(
             "train.algo: dqn learns worlds with Discrete actions only; this world's actions "
             "are continuous (use ars or td3)"
@@ -330,7 +329,7 @@ def _learn(
             "epsilon": float(eps),
             "gradient_steps": grad_steps,
         }
-        stop = _hopeless(closest, succeeded, cfg)
+        stop = hopeless(closest, succeeded, cfg)
         if stop:
             row["gave_up"] = True
         elif (

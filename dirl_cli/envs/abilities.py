@@ -263,6 +263,13 @@ SIM_ABILITIES: tuple[type, ...] = (
 """Abilities a simulator has as members (:mod:`dirl_cli.envs.base`)."""
 
 
+def has_discrete_actions(sim: Any) -> bool:
+    """Whether the simulator's actions are Discrete (:class:`DiscreteActions`): the policy
+    scores each action and the simulator takes the best."""
+    d = get(sim, DiscreteActions)
+    return d is not None and bool(d.discrete)
+
+
 def _definition(subject: Any) -> Any:
     """The env definition of a bound task, a task config or an env definition; else None."""
     for path in (("task", "env"), ("env",), ()):

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from dirl_cli.envs.abilities import has_discrete_actions
 from dirl_cli.export.programs import UnsupportedAtom, pred_program
 from dirl_cli.predicates.program import Expr, to_json
 from dirl_cli.run import checkpoint as ck
@@ -77,13 +78,6 @@ def prepare(run: Any) -> ExportedPath:
     return ExportedPath(run, stages, programs, unsupported, names, mode)
 
 
-def _discrete(sim: Any) -> bool:
-    from dirl_cli.envs.abilities import DiscreteActions, get
-
-    d = get(sim, DiscreteActions)
-    return d is not None and bool(d.discrete)
-
-
 def common_manifest(ep: ExportedPath, fmt: str) -> dict[str, Any]:
     run = ep.run
     sim = run.bound.sim
@@ -106,7 +100,7 @@ def common_manifest(ep: ExportedPath, fmt: str) -> dict[str, Any]:
             "complete": "zeros once the path is complete",
             **(
                 {"discrete": "one score per action of the env's Discrete space: take the argmax"}
-                if _discrete(sim)
+                if has_discrete_actions(sim)
                 else {}
             ),
         },

@@ -38,7 +38,7 @@ import numpy as np
 
 from dirl_cli.core.errors import TrainingError
 from dirl_cli.core.stats import wilson_interval
-from dirl_cli.envs.abilities import DiscreteActions, get
+from dirl_cli.envs.abilities import has_discrete_actions
 from dirl_cli.graph import Edge
 from dirl_cli.methods.base import MethodBase, TrainContext
 from dirl_cli.methods.edges import (
@@ -416,10 +416,7 @@ class DiRL(MethodBase):
 
     def check(self, bound: Bound) -> None:
         """Refuse a learner that cannot drive the world's actions (before a run)."""
-        if bound.task.train.algo != "dqn":
-            return
-        discrete = get(bound.sim, DiscreteActions)
-        if discrete is None or not discrete.discrete:
+        if bound.task.train.algo == "dqn" and not has_discrete_actions(bound.sim):
             raise TrainingError(
                 f"{bound.task.path}: `train.algo: dqn` learns worlds with Discrete actions; "
                 f"the actions of env `{bound.task.env.name}` are continuous: use "

@@ -21,7 +21,6 @@ from dirl_cli.algos.base import IterationUnit, StopReason, StopRule
 from dirl_cli.core.errors import CheckpointError
 from dirl_cli.core.registry import learner
 from dirl_cli.envs.abilities import (
-    DiscreteActions,
     ObservationBounds,
     ObservedStates,
     Reachability,
@@ -29,6 +28,7 @@ from dirl_cli.envs.abilities import (
     RouteLength,
     RouteShaping,
     get,
+    has_discrete_actions,
 )
 from dirl_cli.envs.edge import REWARD_CLIP, EdgeTask, horizon_for, roll_out
 from dirl_cli.envs.gym_emptiness import region_program
@@ -159,8 +159,7 @@ def charges_worst(bound: Bound) -> bool:
     worst = bound.task.train.violation_worst
     if worst is not None:
         return bool(worst)
-    discrete = get(bound.sim, DiscreteActions)
-    return discrete is not None and bool(discrete.discrete)
+    return has_discrete_actions(bound.sim)
 
 
 def violation_floor(bound: Bound, edge: Edge, shaped: Any = None) -> float:
@@ -732,8 +731,7 @@ def weak_retry_learner(b: Bound) -> tuple[str, Any] | None:
     value learner for Discrete worlds")."""
     if b.task.train.algo != "ars" or learner("dqn").policy != learner("ars").policy:
         return None  # (the run loads every try's policy as its task's learner's class)
-    discrete = get(b.sim, DiscreteActions)
-    if discrete is None or not discrete.discrete:
+    if not has_discrete_actions(b.sim):
         return None
     return "dqn", learner("dqn").config_class()()
 

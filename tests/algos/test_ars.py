@@ -257,14 +257,14 @@ def test_runs_the_whole_budget_when_no_check_passes():
 def test_hopeless_needs_a_stalled_closest_approach_and_no_success():
     cfg = ARSConfig(giveup_window=3, giveup_gain=0.1)
     flat = [-5.0] * 6
-    assert ars._hopeless(flat, False, cfg)
-    assert not ars._hopeless(flat[:5], False, cfg)  # two full windows needed
-    assert not ars._hopeless(flat, True, cfg)  # some rollout succeeded once
-    assert not ars._hopeless(flat, False, dataclasses.replace(cfg, giveup_window=None))
+    assert ars.hopeless(flat, False, cfg)
+    assert not ars.hopeless(flat[:5], False, cfg)  # two full windows needed
+    assert not ars.hopeless(flat, True, cfg)  # some rollout succeeded once
+    assert not ars.hopeless(flat, False, dataclasses.replace(cfg, giveup_window=None))
     # the last window's mean gained 0.6 on a gap of 4.1: more than 10 %, keep going
-    assert not ars._hopeless([-5.0] * 3 + [-4.4] * 3, False, cfg)
-    assert ars._hopeless([-5.0] * 3 + [-4.7] * 3, False, cfg)  # 0.3 < 0.1 * 4.7
-    assert not ars._hopeless([-1.0] * 3 + [0.5] * 3, False, cfg)  # reached it (unsafely)
+    assert not ars.hopeless([-5.0] * 3 + [-4.4] * 3, False, cfg)
+    assert ars.hopeless([-5.0] * 3 + [-4.7] * 3, False, cfg)  # 0.3 < 0.1 * 4.7
+    assert not ars.hopeless([-1.0] * 3 + [0.5] * 3, False, cfg)  # reached it (unsafely)
 
 
 def test_gives_up_on_an_out_of_reach_target_early():

@@ -32,6 +32,7 @@ estimated on fresh rollouts of the returned policy, after training.
 
 from __future__ import annotations
 
+import copy
 import os
 from dataclasses import dataclass
 from typing import Annotated, Any
@@ -239,22 +240,23 @@ def _learn(
     with torch.random.fork_rng():  # nn.Linear initialises from the global generator
         torch.manual_seed(seed)
         q = _net([obs_dim, *cfg.hidden, n_act])
-    q_target = _net([obs_dim, *cfg.hidden, n_act])
-    q_target.load_state_dict(q.state_dict())
+    q_target = copy.deepcopy(q)
     q_target.requires_grad_(False)
     opt = torch.optim.Adam(q.parameters(), lr=cfg.lr)
     rb = _Replay(int(cfg.buffer_size), obs_dim)
     norm = {"mean": np.zeros(obs_dim), "std": np.ones(obs_dim)}
     t_norm = [torch.zeros(obs_dim), torch.ones(obs_dim)]  # the same, as float32 tensors
 
+    def normed(obs: np.ndarray) -> Any:
+        return (torch.as_tensor(obs, dtype=torch.float32) - t_norm[0]) / t_norm[1]
+
     def scores(obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            return q((torch.as_tensor(obs, dtype=torch.float32) - t_norm[0]) / t_norm[1]).numpy()
+            return q(normed(obs)).numpy()
 
     def update() -> None:
         idx = rng.integers(0, rb.size, size=cfg.batch_size)
-        s = (torch.as_tensor(rb.obs[idx]) - t_norm[0]) / t_norm[1]
-        s2 = (torch.as_tensor(rb.next[idx]) - t_norm[0]) / t_norm[1]
+        s, s2 = normed(rb.obs[idx]), normed(rb.next[idx])
         with torch.no_grad():
             best = q(s2).argmax(1, keepdim=True)  # Double DQN: the online net chooses
             nxt = q_target(s2).gather(1, best).squeeze(1)
@@ -309,7 +311,7 @@ def _learn(
             if first:  # the warm-up's statistics, fixed from here on
                 seen = rb.obs[: rb.size].astype(np.float64)
                 norm["mean"], norm["std"] = seen.mean(0), np.maximum(seen.std(0), cfg.obs_std_floor)
-                t_norm[:] = [torch.as_tensor(norm[k], dtype=torch.float32) for k in ("mean", "std")]
+                t_norm[:] = [torch.as_tensor(norm[n], dtype=torch.float32) for n in ("mean", "std")]
             pending += len(k)
             while pending >= cfg.train_every:
                 pending -= cfg.train_every

@@ -113,9 +113,15 @@ def edge_key(
         inputs["train"]["steps_per_edge"] = horizon
     streams = {**inputs, "world": stream_world or world, "start": [k.stream for k in start],
                "train": {**STREAM_CONSTANTS, **inputs["train"]}}  # fmt: skip
-    if arithmetic := learner(cfg.algo).arithmetic:  # the key's only: the streams stay
-        inputs["learner"] = {**inputs["learner"], "arithmetic": arithmetic}
+    inputs["learner"] = with_arithmetic(inputs["learner"])  # the key's only: the streams stay
     return make_key(inputs, streams, all(k.storable for k in start))
+
+
+def with_arithmetic(taught: dict[str, Any]) -> dict[str, Any]:
+    """A key's learner input (its ``name`` and ``settings``) with, from 1 on, the learner's
+    ``arithmetic`` (:class:`~dirl_cli.core.registry.LearnerEntry`; never a stream input)."""
+    arithmetic = learner(taught["name"]).arithmetic
+    return {**taught, "arithmetic": arithmetic} if arithmetic else taught
 
 
 def edge_task(
@@ -711,9 +717,7 @@ def retry_key(
     k = key.retry(attempt, episodes)
     if other is not None:
         taught = {"name": other[0], "settings": to_plain(other[1])}
-        if arithmetic := learner(other[0]).arithmetic:  # as edge_key's
-            taught["arithmetic"] = arithmetic
-        inputs = {**k.inputs, "learner": taught}
+        inputs = {**k.inputs, "learner": with_arithmetic(taught)}
     elif not own_budget(attempt, shared):
         return k
     else:

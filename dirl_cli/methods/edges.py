@@ -161,7 +161,7 @@ def can_violate(edge: Edge) -> bool:
 
 def charges_worst(bound: Bound) -> bool:
     """``train.violation_worst``; where it is None, whether the world's actions are
-    Discrete (the simulator's :class:`DiscreteActions`)."""
+    Discrete (:func:`~dirl_cli.envs.abilities.has_discrete_actions`)."""
     worst = bound.task.train.violation_worst
     if worst is not None:
         return bool(worst)

@@ -20,6 +20,13 @@ Worlds (env files written next to the tasks, as a user would write them: YAML on
   (not filtered; ``--witness`` shows that a hand-written controller does each of the
   ``--seed 0`` family from 20 start states, each leg within 200 steps, never ending the
   episode at the flag before the last leg);
+* ``reacher``, ``pendulum``, ``mcc``: worlds with continuous actions, drawn after the others
+  (so the tasks above are the same): gymnasium's Reacher-v5 (``near(r)`` and ``far(r)`` over
+  the fingertip-to-target vector, ``slow(v)`` over the joint velocities; tasks: near, near and
+  slow, or to the target, away and back), Pendulum-v1 (``up``/``down`` over cos(theta),
+  ``left``/``right`` over sin(theta), ``slow``; tasks: up and slow, a side first, or down
+  after) and MountainCarContinuous-v0 (the ``mountaincar`` atoms; one to three swings, then
+  the flag at 0.45, where that env ends an episode);
 * ``cartpole``: gymnasium's CartPole-v1 (Discrete), ``right_of(p)``/``left_of(p)`` over the
   cart's position and ``upright(a)`` over the pole's angle (the env file of
   ``benchmarks/issue27/envs/cartpole.yaml``). Tasks: one to three legs, alternately right of
@@ -110,6 +117,30 @@ def worlds() -> dict[str, dict]:
         },
     }  # fmt: skip
     out["cartpole"] = yaml.safe_load((ROOT / "benchmarks/issue27/envs/cartpole.yaml").read_text())
+    near = {"ball": {"dims": ["dx", "dy"], "center": [0, 0], "radius": "r"}}
+    out["reacher"] = {
+        "kind": "gymnasium",
+        "env_id": "Reacher-v5",
+        "observation": [{"names": ["c1", "c2", "s1", "s2", "tx", "ty", "w1", "w2", "dx", "dy"]}],
+        "atoms": {
+            "near": {"params": ["r"], **near},
+            "far": {"params": ["r"], "not": near},
+            "slow": {"params": ["v"], "box": {"dims": ["w1", "w2"], "low": ["-v", "-v"], "high": ["v", "v"]}},
+        },
+    }  # fmt: skip
+    out["pendulum"] = {
+        "kind": "gymnasium",
+        "env_id": "Pendulum-v1",
+        "observation": [{"names": ["c", "s", "w"]}],
+        "atoms": {
+            "up": {"params": ["p"], "halfspace": {"dims": ["c"], "normal": [1], "offset": "p"}},
+            "down": {"params": ["p"], "halfspace": {"dims": ["c"], "normal": [-1], "offset": "p"}},
+            "left": {"params": ["p"], "halfspace": {"dims": ["s"], "normal": [1], "offset": "p"}},
+            "right": {"params": ["p"], "halfspace": {"dims": ["s"], "normal": [-1], "offset": "p"}},
+            "slow": {"params": ["v"], "box": {"dims": ["w"], "low": ["-v"], "high": ["v"]}},
+        },
+    }  # fmt: skip
+    out["mcc"] = {**out["mountaincar"], "env_id": "MountainCarContinuous-v0"}
     return out
 
 
@@ -285,6 +316,42 @@ def mountaincar_feasible(legs, starts: int = 20, edge_steps: int = 200) -> bool:
     return True
 
 
+def reacher_task(rng: random.Random) -> tuple[str, str]:
+    r = rng.choice([0.02, 0.03, 0.05])
+    kind = rng.choice(["near", "slow", "back"])
+    if kind == "near":
+        return f"near({r})", "the fingertip near the target"
+    if kind == "slow":
+        return f"(near({r}) & slow({rng.choice([1.0, 2.0])}))", "near the target, and slow"
+    far = rng.choice([0.1, 0.15])
+    return f"near(0.05); far({far}); near({r})", "to the target, away, and back"
+
+
+def pendulum_task(rng: random.Random) -> tuple[str, str]:
+    up, slow = rng.choice([0.9, 0.95]), rng.choice([0.5, 1.0, 1.5])
+    top = f"(up({up}) & slow({slow}))"
+    kind = rng.choice(["up", "side", "down"])
+    if kind == "up":
+        return top, "up and slow"
+    if kind == "side":
+        return (
+            f"{rng.choice(['left', 'right'])}({rng.choice([0.5, 0.8])}); {top}",
+            "a side, then up and slow",
+        )
+    return f"{top}; down({rng.choice([0.5, 0.9])})", "up and slow, then down"
+
+
+def mcc_task(rng: random.Random) -> tuple[str, str]:
+    n = rng.randint(1, 3)
+    lefts = sorted(rng.sample([-0.6, -0.7, -0.8, -0.9, -1.0, -1.1], n), reverse=True)
+    rights = sorted(rng.sample([-0.4, -0.3, -0.2, -0.1, 0.0], n))
+    parts = []
+    for k in range(n):
+        parts.append(f"left_of({lefts[k]})")
+        parts.append(f"right_of({rights[k]})" if k < n - 1 else "right_of(0.45)")
+    return "; ".join(parts), f"{n} swings, each further out, then the flag"
+
+
 def witness(spec: str) -> bool:
     """:func:`cartpole_feasible` or :func:`mountaincar_feasible` of a family task's spec."""
     legs = [(1 if name == "right_of" else -1, float(p))
@@ -298,7 +365,9 @@ def family(seed: int, per_world: int) -> list[tuple[str, str, str, str]]:
     rng = random.Random(seed)
     out = []
     # cartpole last: the other worlds' tasks are those drawn before it was added
-    for world in ("umaze", "medium", "acrobot", "mountaincar", "cartpole"):
+    # continuous worlds after them (issue 27's value-learner retry)
+    draw = {"reacher": reacher_task, "pendulum": pendulum_task, "mcc": mcc_task}
+    for world in ("umaze", "medium", "acrobot", "mountaincar", "cartpole", *draw):
         seen: set[str] = set()
         while len([t for t in out if t[1] == world]) < per_world:
             if world in MAZES:
@@ -307,6 +376,8 @@ def family(seed: int, per_world: int) -> list[tuple[str, str, str, str]]:
                 spec, why = acrobot_task(rng)
             elif world == "cartpole":
                 spec, why = cartpole_task(rng)
+            elif world in draw:
+                spec, why = draw[world](rng)
             else:
                 spec, why = mountaincar_task(rng)
             if spec in seen:

@@ -40,7 +40,7 @@ from typing import Annotated, Any
 import numpy as np
 
 from dirl_cli.algos.ars import check_rollouts, hopeless
-from dirl_cli.algos.base import DEFAULT_EPISODES, LearnCallback, LearnResult
+from dirl_cli.algos.base import DEFAULT_EPISODES, BestChecked, LearnCallback, LearnResult
 from dirl_cli.algos.nets import MLPPolicy
 from dirl_cli.core.limits import (
     BUFFER_WHY,
@@ -208,21 +208,6 @@ class _Replay:
         return self.obs[: min(self.size, 4096)]
 
 
-class _Best:
-    """The checked policy that came nearest to passing, and how many checks in a row did not
-    come nearer."""
-
-    def __init__(self) -> None:
-        self.wins = -1
-        self.policy: MLPPolicy | None = None
-        self.stalled = 0
-
-    def offer(self, wins: int, policy: MLPPolicy) -> None:
-        self.stalled = 0 if wins > self.wins else self.stalled + 1
-        if wins >= self.wins:  # the later one at a tie
-            self.wins, self.policy = wins, policy
-
-
 def _learn(
     task: EdgeTask,
     cfg: DQNConfig,
@@ -282,7 +267,7 @@ def _learn(
     transitions = pending = grad_steps = 0
     closest: list[float] = []
     succeeded = False
-    best = _Best()
+    best = BestChecked()
     log: list[dict[str, Any]] = []
     rows = np.arange(n)
     eps = cfg.eps_start

@@ -13,6 +13,14 @@ normalisation, ReLU hidden layers, tanh scaled to the action bounds), so the res
 that numpy policy, copied from the trained actor. The normalisation statistics are
 fixed once, from the warm-up experience, and shared by the critics.
 
+With ``stop_success`` set (off by default, as in the paper's Fetch runs), it stops early
+as DQN does (:mod:`dirl_cli.algos.dqn`): every ``check_every`` iterations, once a fifth of
+the last 100 training episodes succeeded, the deterministic actor is rolled out
+``check_episodes`` times and training stops when it passes; it returns the checked actor
+that came nearest to passing, stops once ``stall_checks`` checks in a row came no nearer,
+and gives up as ARS does (``giveup_window``). A weak path edge's retry on a world with
+continuous actions learns this way (:func:`dirl_cli.methods.edges.weak_retry_learner`).
+
 Experience comes one episode at a time by default (``n_envs=1``). Torch runs with
 ``cfg.torch_threads`` intra-op threads (a process-wide setting, restored on return). A
 gradient step (:class:`TD3Step`) is written out without autograd: the twin critics are one
@@ -34,7 +42,8 @@ from typing import Annotated, Any
 
 import numpy as np
 
-from dirl_cli.algos.base import LearnCallback, LearnResult
+from dirl_cli.algos.ars import check_rollouts, hopeless
+from dirl_cli.algos.base import BestChecked, LearnCallback, LearnResult
 from dirl_cli.algos.nets import MLPPolicy, init_mlp, to_torch_module
 from dirl_cli.core.limits import (
     BUFFER_WHY,
@@ -111,10 +120,35 @@ class TD3Config(TD3Update):
     AVX512-BF16): on the AVX512-BF16 development machine a Fetch gradient step takes ~0.65x
     the float32 one's time."""
 
+    stop_success: Annotated[float, Range(0, 1, open_lo=True)] | None = None
+    """Stop early once a check of the deterministic actor succeeds this often (as ARS's and
+    DQN's checks); None (the paper's Fetch runs) never checks and spends every episode."""
+    check_every: Annotated[int, Range(1, MAX_EPISODES)] = 25
+    """Iterations between checks (a check abandoned at its first batch costs
+    :data:`CHECK_ROWS` episodes, so checks stay within the store's bound on env steps)."""
+    check_trigger: Annotated[float, Range(0, 1)] = 0.2
+    """Check only when this fraction of the last 100 training episodes succeeded."""
+    check_episodes: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 500
+    """Rollouts of the actor in a check (counted in env_steps)."""
+    stall_checks: Annotated[int, Range(1, MAX_EPISODES)] | None = None
+    """Stop once this many checks in a row came no nearer to passing than the best one;
+    None never stops on a stall."""
+    giveup_window: Annotated[int, Range(1, MAX_EPISODES)] | None = None
+    """As ARS's: give up, while no training episode has succeeded, once the mean closest
+    approach over the last ``giveup_window`` iterations gained less than ``giveup_gain`` of
+    the remaining gap on the window before. None never gives up."""
+    giveup_gain: Annotated[float, Range(0, 1e6)] = 0.005
+    """Least gain that counts as progress for ``giveup_window``."""
+
     def episodes_per_iteration(self) -> int:
         """Edge episodes per log row: the ``n_envs`` run in lockstep (the learner seam's
         :class:`~dirl_cli.algos.base.IterationUnit`)."""
         return int(self.n_envs)
+
+
+CHECK_ROWS = 50
+"""Episodes a check steps in lockstep (``n_envs`` is 1 by default: a check of 500 rollouts
+one at a time would cost a Python step loop per episode)."""
 
 
 # ---------------------------------------------------------------------------------------
@@ -562,8 +596,15 @@ def _learn(
     recent: list[bool] = []
     log: list[dict[str, Any]] = []
     t_sim = t_train = 0.0
+    closest: list[float] = []  # per iteration, for the give-up rule
+    succeeded = False
+    best = BestChecked()
+    need = int(np.ceil((cfg.stop_success or 0.0) * cfg.check_episodes - 1e-9))
+    check_env: EdgeVecEnv | None = None
+    it = 0
 
     while episodes_done < episodes:
+        it += 1
         n = min(cfg.n_envs, episodes - episodes_done)
         env = envs.setdefault(n, EdgeVecEnv(task, n))
         t0 = time.perf_counter()
@@ -616,9 +657,32 @@ def _learn(
             "train_s": round(t_train, 3),
             "wall_s": round(time.perf_counter() - t_start, 3),
         }
+        closest.append(float(env.progress.max()))
+        succeeded = succeeded or bool(env.success.any())
+        stop = hopeless(closest, succeeded, cfg)
+        if stop:
+            row["gave_up"] = True
+        elif (
+            cfg.stop_success is not None
+            and trained
+            and it % cfg.check_every == 0
+            and row["success_rate"] >= cfg.check_trigger
+        ):
+            policy = actor_to_policy(actor, low, high)
+            check_env = check_env or EdgeVecEnv(task, CHECK_ROWS)
+            wins, tried = check_rollouts(task, policy, cfg.check_episodes, rng, check_env, need)
+            row["check_success"], row["check_episodes"] = wins / tried, tried
+            best.offer(wins, policy)
+            stop = tried >= cfg.check_episodes and wins >= need
+            if not stop and cfg.stall_checks is not None and best.stalled >= cfg.stall_checks:
+                row["plateaued"] = stop = True
+        steps = sum(e.steps_taken for e in envs.values())
+        row["env_steps"] = steps + (check_env.steps_taken if check_env is not None else 0)
         log.append(row)
-        if callback is not None and callback(dict(row)) is False:
+        if (callback is not None and callback(dict(row)) is False) or stop:
             break
 
     env_steps = sum(e.steps_taken for e in envs.values())
-    return LearnResult(policy=actor_to_policy(actor, low, high), env_steps=env_steps, log=log)
+    env_steps += check_env.steps_taken if check_env is not None else 0
+    policy = best.policy if best.policy is not None else actor_to_policy(actor, low, high)
+    return LearnResult(policy=policy, env_steps=env_steps, log=log)

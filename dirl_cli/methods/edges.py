@@ -10,6 +10,7 @@ run's edge policies and states are loaded (:func:`load_edge_policy`, :func:`load
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -661,8 +662,8 @@ def path_share(target: float, edges: int) -> float:
 
 def weak_retry_budget(b: Bound, rec: EdgeRecord, share: float) -> int:
     """Training episodes a retry of the path edge of ``rec`` may spend because its estimate
-    is below ``share`` (what the path needs of it, :func:`path_share`): a whole
-    ``train.episodes_per_edge`` of its own when its kept try succeeded at all but less often
+    is below ``share`` (what the path needs of it, :func:`path_share`): a budget of its
+    own (:func:`weak_retry_episodes`) when its kept try succeeded at all but less often
     than that, its learner stopped short (:data:`WEAK_STOPS`) and retries are left
     (``train.edge_retries``); 0 otherwise."""
     cfg = b.task.train
@@ -670,7 +671,7 @@ def weak_retry_budget(b: Bound, rec: EdgeRecord, share: float) -> int:
         return 0
     if not rec.successes or rec.estimate >= share or StopRule.of_record(rec) not in WEAK_STOPS:
         return 0
-    return cfg.episodes_per_edge
+    return weak_retry_episodes(b)
 
 
 def weak_path_edge(
@@ -725,26 +726,45 @@ def retry_key(
     return EdgeKey(inputs, digest(inputs), k.stream, k.storable)
 
 
+TD3_RETRY = {"stop_success": 0.995, "stall_checks": 10, "giveup_window": 200}
+"""TD3's settings for a weak path edge's retry on a world with continuous actions, besides
+its defaults: ARS's early-stop bar, and stall and give-up rules that end a try that no
+longer gains (docs/benchmarks.md, "A value learner for continuous worlds")."""
+TD3_RETRY_EPISODES = 2000
+"""The most training episodes such a TD3 retry spends (a gradient step per env step; the
+paper's Fetch edges learn in 1000)."""
+
+
 def weak_retry_learner(b: Bound) -> tuple[str, Any] | None:
     """The learner a weak path edge's retry (:func:`weak_path_edge`) uses instead of the
-    task's: Double DQN with its defaults (:class:`~dirl_cli.algos.dqn.DQNConfig`) on a
-    world with Discrete actions whose task learns with ARS; None (the task's learner, at a
-    larger noise) elsewhere. ARS ends near 0.85 on Acrobot's swing-up with its whole
-    budget, its policy swinging between 0.67 and 0.94 from one iteration to the next,
-    where DQN passes the 0.995 check in a sixth of the env steps (docs/benchmarks.md, "A
-    value learner for Discrete worlds")."""
-    if b.task.train.algo != "ars" or learner("dqn").policy != learner("ars").policy:
+    task's, where the task learns with ARS: a value learner, Double DQN with its defaults
+    (:class:`~dirl_cli.algos.dqn.DQNConfig`) on a world with Discrete actions, TD3 with
+    :data:`TD3_RETRY` on one with continuous actions; None (the task's learner, at a larger
+    noise) elsewhere. ARS ends near 0.85 on Acrobot's swing-up with its whole budget, its
+    policy swinging between 0.67 and 0.94 from one iteration to the next, where DQN passes
+    the 0.995 check in a sixth of the env steps (docs/benchmarks.md, "A value learner for
+    Discrete worlds"); ARS ends at 0.80 on Reacher's random targets after 3.3 M env steps,
+    where TD3 passes in 34 k ("A value learner for continuous worlds")."""
+    name = "dqn" if has_discrete_actions(b.sim) else "td3"
+    if b.task.train.algo != "ars" or learner(name).policy != learner("ars").policy:
         return None  # (the run loads every try's policy as its task's learner's class)
-    if not has_discrete_actions(b.sim):
-        return None
-    return "dqn", learner("dqn").config_class()()
+    settings = learner(name).config_class()()
+    if name == "td3":
+        settings = dataclasses.replace(settings, **TD3_RETRY)
+    return name, settings
+
+
+def weak_retry_episodes(b: Bound) -> int:
+    """The training episodes of a weak path edge's retry: ``train.episodes_per_edge``, at
+    most :data:`TD3_RETRY_EPISODES` for a TD3 retry."""
+    episodes = b.task.train.episodes_per_edge
+    other = weak_retry_learner(b)
+    return min(episodes, TD3_RETRY_EPISODES) if other and other[0] == "td3" else episodes
 
 
 def retry_learner(learner_cfg: Any, attempt: int, shared: int = SHARED_RETRIES) -> Any:
     """The learner settings of try ``attempt``: with a budget of its own, its ``noise``
     scaled by ``RETRY_NOISE**(attempt - shared)`` (settings without one are kept)."""
-    import dataclasses
-
     noise = getattr(learner_cfg, "noise", None)
     if (
         not own_budget(attempt, shared)

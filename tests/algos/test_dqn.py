@@ -18,7 +18,13 @@ from dirl_cli.algos.dqn import DQNConfig, greedy_policy, learn
 from dirl_cli.core.errors import TrainingError
 from dirl_cli.lifecycle.train import train
 from dirl_cli.methods.dirl import DiRL
-from dirl_cli.methods.edges import edge_task, weak_retry_learner
+from dirl_cli.methods.edges import (
+    TD3_RETRY,
+    TD3_RETRY_EPISODES,
+    edge_task,
+    weak_retry_episodes,
+    weak_retry_learner,
+)
 from dirl_cli.run.checkpoint import read_manifest
 from dirl_cli.spec.printer import to_text
 from dirl_cli.task.bind import bind_task
@@ -119,7 +125,31 @@ def test_a_weak_path_edge_of_a_discrete_world_is_retried_with_dqn(tmp_path):
     assert m.total_env_steps >= sum(r["env_steps"] for r in rec.retries)
 
 
-def test_a_continuous_world_keeps_the_ars_retry():
-    b = bind_task(load_task(shipped_tasks()["pointmass/two-goals"]))
-    assert weak_retry_learner(b) is None
+def test_a_weak_path_edge_of_a_continuous_world_is_retried_with_td3(tmp_path):
+    # the same on rooms: a continuous world; TD3 with its early stop, on the capped budget
+    f = tmp_path / "r.yaml"
+    f.write_text("env: rooms9\nspec: reach(1, 0)\ntrain: {episodes_per_edge: 180}\n")
+    b = bind_task(load_task(f))
+    name, settings = weak_retry_learner(b)
+    assert name == "td3" and settings.stop_success == TD3_RETRY["stop_success"]
+    assert weak_retry_episodes(b) == 180
+    run = tmp_path / "run"
+    train(b.task, run)
+    b.close()
+    rec = read_manifest(run).edges["0-1"]
+    rows = [json.loads(line) for line in (run / "logs" / "0-1.jsonl").read_text().splitlines()]
+    assert rec.retries and rec.retries[0]["attempt"] == 0
+    retried = [r for r in rows if r.get("attempt") == 1]
+    assert retried and all("gradient_steps" in r for r in retried)  # TD3's rows
+    assert retried[-1]["iteration"] <= 180
+
+
+def test_a_td3_retry_spends_at_most_its_cap(tmp_path):
+    f = tmp_path / "r.yaml"
+    f.write_text("env: rooms9\nspec: reach(1, 0)\n")
+    b = bind_task(load_task(f))
+    assert weak_retry_episodes(b) == TD3_RETRY_EPISODES < b.task.train.episodes_per_edge
+    b.close()
+    b, _ = _cartpole(tmp_path)  # a DQN retry keeps the task's budget
+    assert weak_retry_episodes(b) == b.task.train.episodes_per_edge
     b.close()

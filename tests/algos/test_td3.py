@@ -396,3 +396,35 @@ def test_learns_a_rooms_edge_in_bf16():
     task = rooms_edge(rng)
     res = learn(task, dataclasses.replace(SMALL, bf16=True), rng, episodes=160)
     assert success_rate(task, res.policy, 300, np.random.default_rng(1)) >= 0.9
+
+
+def test_without_stop_success_it_never_checks_and_spends_every_episode():
+    res = learn(rooms_edge(np.random.default_rng(0)), SMALL, np.random.default_rng(0), episodes=40)
+    assert res.log[-1]["iteration"] == 40
+    assert not any(k in r for r in res.log for k in ("check_success", "plateaued", "gave_up"))
+
+
+def test_with_stop_success_it_stops_at_a_passed_check_and_returns_the_best_checked():
+    rng = np.random.default_rng(0)
+    task = rooms_edge(rng)
+    cfg = dataclasses.replace(SMALL, stop_success=0.9, check_every=1, check_episodes=100)
+    res = learn(task, cfg, rng, episodes=400)
+    last = res.log[-1]
+    assert last["check_success"] >= 0.9 and last["iteration"] < 400
+    checked = [r for r in res.log if "check_success" in r]
+    assert res.env_steps == last["env_steps"] > checked[0]["check_episodes"]
+    assert success_rate(task, res.policy, 300, np.random.default_rng(1)) >= 0.85
+
+
+def test_it_stops_on_a_stall_and_gives_up_on_a_target_it_never_reaches():
+    # reach(1, 1) is two doors away: never reached within 4 steps
+    far = rooms_edge(np.random.default_rng(0), target=(1, 1), horizon=4)
+    cfg = dataclasses.replace(SMALL, stop_success=0.9, giveup_window=5, learning_starts=40)
+    res = learn(far, cfg, np.random.default_rng(0), episodes=4000)
+    assert res.log[-1].get("gave_up") and res.log[-1]["iteration"] < 4000
+    # a bar it cannot pass (1.0 of 500 from a sloppy start) and a stall after one check
+    task = rooms_edge(np.random.default_rng(0))
+    cfg = dataclasses.replace(SMALL, stop_success=1.0, check_every=1, check_trigger=0.0,
+                              stall_checks=1, learning_starts=40)  # fmt: skip
+    res = learn(task, cfg, np.random.default_rng(0), episodes=4000)
+    assert res.log[-1].get("plateaued") and len([r for r in res.log if "check_success" in r]) >= 2

@@ -14,6 +14,7 @@ import pytest
 
 from dirl_cli.lifecycle.train import train
 from dirl_cli.methods.edges import (
+    TD3_RETRY_EPISODES,
     TrainedEdge,
     better_try,
     path_share,
@@ -22,6 +23,7 @@ from dirl_cli.methods.edges import (
 )
 from dirl_cli.run.checkpoint import read_manifest
 from dirl_cli.run.record import EdgeRecord
+from dirl_cli.task.bind import bind_task
 from dirl_cli.task.config import load_task
 
 
@@ -29,7 +31,12 @@ def _bound(tmp_path, train_extra: str = ""):
     f = tmp_path / "t.yaml"
     f.write_text('env: rooms9\nspec: "reach(1, 0); reach(2, 0)"\n'
                  f"train: {{episodes_per_edge: 3000, steps_per_edge: 21{train_extra}}}\n")  # fmt: skip
-    return SimpleNamespace(task=load_task(f))
+    task = load_task(f)
+    return SimpleNamespace(task=task, sim=bind_task(task).sim)
+
+
+# rooms has continuous actions: a weak path edge's retry learns with TD3, on its capped budget
+RETRY = min(3000, TD3_RETRY_EPISODES)
 
 
 def _rec(key: str, successes: int, stop_rule: str, retries: int = 0, episodes: int = 500):
@@ -53,10 +60,10 @@ def test_the_share_of_a_path_target():
 def test_a_weak_path_edge_stopped_short_is_retried_on_a_budget_of_its_own(tmp_path):
     b = _bound(tmp_path)
     recs = {"0-1": _rec("0-1", 499, "passed the check"), "1-2": _rec("1-2", 284, "used its budget")}
-    assert weak_path_edge(b, recs, ["0-1", "1-2"]) == ("1-2", 3000)
+    assert weak_path_edge(b, recs, ["0-1", "1-2"]) == ("1-2", RETRY)
     for rule in ("plateau", "gave up"):  # every rule that stops a learner short
         recs["1-2"] = _rec("1-2", 284, rule)
-        assert weak_path_edge(b, recs, ["0-1", "1-2"]) == ("1-2", 3000)
+        assert weak_path_edge(b, recs, ["0-1", "1-2"]) == ("1-2", RETRY)
 
 
 def test_a_path_that_reaches_its_target_retries_nothing(tmp_path):
@@ -68,9 +75,9 @@ def test_a_path_that_reaches_its_target_retries_nothing(tmp_path):
     }
     assert weak_path_edge(b, recs, ["0-1", "1-2"]) is None
     # the same weak edge on the path is retried; off it, a weak edge never is
-    assert weak_path_edge(b, recs, ["0-2"]) == ("0-2", 3000)
+    assert weak_path_edge(b, recs, ["0-2"]) == ("0-2", RETRY)
     recs["1-2"] = _rec("1-2", 400, "used its budget")
-    assert weak_path_edge(b, recs, ["0-1", "1-2"]) == ("1-2", 3000)
+    assert weak_path_edge(b, recs, ["0-1", "1-2"]) == ("1-2", RETRY)
 
 
 def test_only_an_edge_below_its_share_whose_learner_stopped_short_is_retried(tmp_path):
@@ -78,10 +85,10 @@ def test_only_an_edge_below_its_share_whose_learner_stopped_short_is_retried(tmp
     # 0.96 x 0.96 < 0.95, both below the share 0.975: the first is retried (the second's
     # start states depend on it)
     recs = {"0-1": _rec("0-1", 480, "used its budget"), "1-2": _rec("1-2", 480, "plateau")}
-    assert weak_path_edge(b, recs, ["0-1", "1-2"]) == ("0-1", 3000)
+    assert weak_path_edge(b, recs, ["0-1", "1-2"]) == ("0-1", RETRY)
     # the first passed the learner's own check: the second is the one retried
     recs["0-1"] = _rec("0-1", 480, "passed the check")
-    assert weak_path_edge(b, recs, ["0-1", "1-2"]) == ("1-2", 3000)
+    assert weak_path_edge(b, recs, ["0-1", "1-2"]) == ("1-2", RETRY)
     # above its share (0.99 >= 0.975) but on a path below the target: not this edge
     recs = {"0-1": _rec("0-1", 495, "used its budget"), "1-2": _rec("1-2", 400, "passed the check")}
     assert weak_path_edge(b, recs, ["0-1", "1-2"]) is None
@@ -94,7 +101,7 @@ def test_the_rule_respects_edge_retries_and_a_target_of_zero(tmp_path):
     recs = {"0-1": _rec("0-1", 284, "used its budget", retries=3)}
     assert weak_path_edge(_bound(tmp_path), recs, ["0-1"]) is None  # edge_retries: 3 spent
     recs = {"0-1": _rec("0-1", 284, "used its budget", retries=2)}
-    assert weak_path_edge(_bound(tmp_path), recs, ["0-1"]) == ("0-1", 3000)
+    assert weak_path_edge(_bound(tmp_path), recs, ["0-1"]) == ("0-1", RETRY)
     assert weak_path_edge(_bound(tmp_path, ", edge_retries: 0"), recs, ["0-1"]) is None
     assert weak_path_edge(_bound(tmp_path, ", path_target: 0"), recs, ["0-1"]) is None
     assert weak_path_edge(_bound(tmp_path, ", path_target: 0.2"), recs, ["0-1"]) is None
@@ -137,7 +144,7 @@ def test_the_better_try_is_kept_and_every_try_is_recorded():
 def _task(tmp_path, budget: int = 300, target: str = ""):
     f = tmp_path / "t.yaml"
     # tiny budgets: the first edge's first try reaches (1, 0) on 41 of 50 estimate rollouts
-    # (its budget spent), its own-budget retry at twice the noise on 50
+    # (its budget spent), its own-budget retry (TD3) on 50
     f.write_text('env: rooms9\nspec: "reach(1, 0); reach(2, 0)"\n'
                  f"train: {{episodes_per_edge: {budget}, estimate_episodes: 50, steps_per_edge: 21, "
                  f"{target}ars: {{giveup_window: null, plateau_window: null, stop_success: null}}}}\n")  # fmt: skip
@@ -149,9 +156,11 @@ def test_a_run_retries_its_weak_path_edge_keeps_the_better_try_and_retrains_afte
     first, second = m.edges["0-1"], m.edges["1-2"]
     assert first.retries == [{"attempt": 0, "stop": "used its budget (5 iterations)",
                               "iterations": 5, "env_steps": 7071, "successes": 41}]  # fmt: skip
-    assert first.successes == 50 and first.stop == "used its budget (5 iterations)"
+    # the retry learns with TD3 (rooms has continuous actions) and passes its check
+    assert first.successes == 50 and first.stop.startswith("passed the check at iteration")
     rows = [json.loads(x) for x in (tmp_path / "run" / first.log).read_text().splitlines()]
-    assert [r.get("attempt", 0) for r in rows] == [0] * 5 + [1] * 5
+    assert [r.get("attempt", 0) for r in rows[:5]] == [0] * 5
+    assert rows[5:] and all(r["attempt"] == 1 and "gradient_steps" in r for r in rows[5:])
     # the second edge was trained from the first try's states, then again from the kept one's
     gone = m.method_data["superseded"]
     assert [g["edge"] for g in gone] == ["1-2"] and second.done and second.retries == []

@@ -1,7 +1,8 @@
 """The Double DQN edge learner (issue 27: a learner for Discrete worlds where ARS is not
 enough): it learns a CartPole edge, its seeded runs repeat, its policy keeps the greedy
 action through the MLPPolicy head, it refuses continuous worlds, and a weak path edge of a
-Discrete world is retried with it."""
+Discrete world is retried with it (one of a continuous world with TD3), and a run cut before
+such a retry resumes to the run that was not cut."""
 
 from __future__ import annotations
 
@@ -153,3 +154,23 @@ def test_a_td3_retry_spends_at_most_its_cap(tmp_path):
     b, _ = _cartpole(tmp_path)  # a DQN retry keeps the task's budget
     assert weak_retry_episodes(b) == b.task.train.episodes_per_edge
     b.close()
+
+
+@pytest.mark.parametrize("world", ["cartpole", "rooms9"])
+def test_a_run_cut_before_its_value_learner_retry_resumes_to_the_uninterrupted_run(tmp_path, world):
+    """Cut after the weak edge's first try is saved: the resume runs the DQN (CartPole) or
+    TD3 (rooms) retry and ends with the records of the run that was not cut."""
+    from tests.conftest import StopAfter
+
+    spec, budget = ("left_of(-0.08)", 60) if world == "cartpole" else ("reach(1, 0)", 180)
+    f = tmp_path / "t.yaml"
+    f.write_text(f"env: {world}\nspec: {spec}\ntrain: {{episodes_per_edge: {budget}}}\n")
+    whole = train(load_task(f), tmp_path / "whole")
+    assert whole.edges["0-1"].retries  # the retry ran
+    with pytest.raises(KeyboardInterrupt):
+        train(load_task(f), tmp_path / "cut", callback=StopAfter(1, "on_edge_end"))
+    assert not read_manifest(tmp_path / "cut").edges["0-1"].retries
+    m = train(run_dir=tmp_path / "cut", resume=True)
+    for k, r in whole.edges.items():
+        assert m.edges[k].to_json() | {"wall_s": 0} == r.to_json() | {"wall_s": 0}, k
+    assert m.total_env_steps == whole.total_env_steps

@@ -664,14 +664,27 @@ def weak_retry_budget(b: Bound, rec: EdgeRecord, share: float) -> int:
     """Training episodes a retry of the path edge of ``rec`` may spend because its estimate
     is below ``share`` (what the path needs of it, :func:`path_share`): a budget of its
     own (:func:`weak_retry_episodes`) when its kept try succeeded at all but less often
-    than that, its learner stopped short (:data:`WEAK_STOPS`) and retries are left
-    (``train.edge_retries``); 0 otherwise."""
+    than that, its learner stopped short (:data:`WEAK_STOPS`), retries are left
+    (``train.edge_retries``) and its latest retry was not a losing one
+    (:func:`last_try_lost`); 0 otherwise."""
     cfg = b.task.train
     if not episodes_per_iteration(b.task.learner) or len(rec.retries) >= cfg.edge_retries:
         return 0
     if not rec.successes or rec.estimate >= share or StopRule.of_record(rec) not in WEAK_STOPS:
         return 0
+    if last_try_lost(rec):
+        return 0
     return weak_retry_episodes(b)
+
+
+def last_try_lost(rec: EdgeRecord) -> bool:
+    """Whether the latest try of ``rec`` is among the tries not kept (:func:`better_try`): a
+    weak edge's retry that landed no better than the kept try. Its edge is not retried
+    again: in the family's retried edges a fresh stream landed where the first did
+    (MountainCar's 160, 0, 160, 160 of 500; Acrobot's 466, 469, 455, 467; ARS's 337, 337,
+    337), so the tries after a losing one cost a budget each and kept nothing
+    (docs/benchmarks.md, "A value learner for continuous worlds")."""
+    return any(r.get("attempt") == len(rec.retries) for r in rec.retries)
 
 
 def weak_path_edge(

@@ -107,6 +107,23 @@ def test_the_rule_respects_edge_retries_and_a_target_of_zero(tmp_path):
     assert weak_path_edge(_bound(tmp_path, ", path_target: 0.2"), recs, ["0-1"]) is None
 
 
+def test_an_edge_whose_latest_retry_lost_is_not_retried_again(tmp_path):
+    b = _bound(tmp_path)
+    # tries 0 and 1: the retry (1) lost, the first try is kept; the next weak edge is asked
+    lost = _rec("0-1", 284, "used its budget", retries=1)
+    lost.retries[0]["attempt"] = 1
+    assert weak_retry_budget(b, lost, 0.97) == 0
+    recs = {"0-1": lost, "1-2": _rec("1-2", 284, "plateau")}
+    assert weak_path_edge(b, recs, ["0-1", "1-2"]) == ("1-2", RETRY)
+    # the retry (1) won, the first try (0) is in `retries`: it may be retried again
+    won = _rec("0-1", 284, "used its budget", retries=1)
+    assert weak_retry_budget(b, won, 0.97) == RETRY
+    # a given-up try, then a try kept by the given-up rule's retry: as won
+    gave_up = _rec("0-1", 284, "used its budget", retries=1)
+    gave_up.retries[0]["stop"] = "gave up"
+    assert weak_retry_budget(b, gave_up, 0.97) == RETRY
+
+
 def _out(successes: int, rows: int, steps: int, stop: str = "used its budget (5 iterations)"):
     from dirl_cli.algos.base import StopRule
 

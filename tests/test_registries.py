@@ -228,3 +228,20 @@ def test_a_learners_arithmetic_is_in_its_edge_keys_not_its_streams(tmp_path, mon
     before = edge_key(b, edge, [], "w")
     assert before.key != now.key and before.stream == now.stream
     assert LEARNERS["ars"].arithmetic == 0  # every ARS edge keeps its key
+
+
+@pytest.mark.parametrize("name", sorted(METHODS))
+def test_a_method_refuses_a_train_algo_it_does_not_learn_with(tmp_path, name):
+    """Every method either learns with any ``train.algo`` (DiRL) or names the ones it uses; a
+    task file that names another gets a located error instead of being ignored."""
+    allowed = METHODS[name].learners
+    for algo in sorted(LEARNERS):
+        f = write(tmp_path, TASK + f"train: {{method: {name}, algo: {algo}}}\n")
+        if allowed is None or algo in allowed or algo == "ars":  # rooms' default: a copy of
+            assert load_task(f).train.algo == algo  # a run's task.yaml names it
+            continue
+        with pytest.raises(ConfigError, match=rf"t\.yaml:3:\d+: `train\.algo: {algo}` is not "
+                           rf"used by `method: {name}`, which learns with"):  # fmt: skip
+            load_task(f)
+        assert load_task(f, saved=True).train.algo == algo  # a run written before opens
+    assert load_task(write(tmp_path, TASK + f"train: {{method: {name}}}\n")).train.method == name

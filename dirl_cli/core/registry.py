@@ -112,6 +112,9 @@ class MethodEntry:
     parallel_edges: bool = False
     """It trains sibling edges in worker processes (``dirl train --workers N``); every other
     method trains one policy at a time, and ``--workers`` gets one note line."""
+    learners: tuple[str, ...] | None = None
+    """The ``train.algo`` values it learns with; None: any learner (DiRL's edges). A task
+    file that names another under this method is refused (it would be ignored)."""
 
     def create(self) -> Any:
         """An instance of the method (imports its module)."""
@@ -167,18 +170,21 @@ METHODS: dict[str, MethodEntry] = {
         "dirl_cli.task.method_config:RMConfig",
         "TD3 on the product with the spec's reward machine",
         colour="C3", budget="env_steps", folders=("policy", "checkpoint"), no_export=_MACHINE_STATE,
+        learners=("td3",),
     ),
     "crm": MethodEntry(
         "dirl_cli.methods.reward_machines:CRM",
         "dirl_cli.task.method_config:RMConfig",
         "QRM plus counterfactual experience of every machine state",
         colour="C4", budget="env_steps", folders=("policy", "checkpoint"), no_export=_MACHINE_STATE,
+        learners=("td3",),
     ),
     "hrm": MethodEntry(
         "dirl_cli.methods.hrm:HRM",
         "dirl_cli.task.method_config:HRMConfig",
         "options per reward-machine edge (TD3) under a tabular Q controller",
         colour="C5", budget="env_steps", folders=("policy", "checkpoint"), no_export=_MACHINE_STATE,
+        learners=("td3",),
     ),
     "ravi": MethodEntry(
         "dirl_cli.methods.ravi:RAVI",
@@ -187,6 +193,7 @@ METHODS: dict[str, MethodEntry] = {
         colour="C6", budget="env_steps", folders=("edges", "states", "logs", "ravi"),
         path=True, export="path",
         graph_note="every round trains every edge's option",
+        learners=("ars",),
     ),
     "ravi-plus": MethodEntry(
         "dirl_cli.methods.ravi:RAVIPlus",
@@ -195,6 +202,7 @@ METHODS: dict[str, MethodEntry] = {
         colour="C8", budget="env_steps", folders=("edges", "states", "logs", "ravi"),
         path=True, export="path",
         graph_note="every round trains every edge's option (solved ones stop early)",
+        learners=("ars",),
     ),
     "spectrl": MethodEntry(
         "dirl_cli.methods.spectrl:Spectrl",
@@ -204,12 +212,14 @@ METHODS: dict[str, MethodEntry] = {
         no_export="a SPECTRL policy switches networks by its task monitor (monitor state "
         "and registers, updated by guarded transitions); dirl cannot export that machine: "
         "evaluate the run with `dirl eval`",
+        learners=("ars",),
     ),
     "tltl": MethodEntry(
         "dirl_cli.methods.tltl:Tltl",
         "dirl_cli.task.method_config:TltlConfig",
         "TLTL: ARS on the robustness of the whole rollout",
         colour="C2", budget="env_steps", folders=("policy",), export="network",
+        learners=("ars",),
     ),
 }  # fmt: skip
 

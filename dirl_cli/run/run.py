@@ -221,7 +221,7 @@ class Run:
         worldfiles.require_inside(env, run_dir, trust_code, epath)  # before any file is opened
         integrity.check_hashes(run_dir, record)
         try:
-            task = load_task(tpath)
+            task = load_task(tpath, saved=True)
         except DirlError as e:
             raise CheckpointError(f"{run_dir}: the saved task does not load: {e}") from None
         name = recorded_name(epath.read_text(encoding="utf-8"), record.env, task.env.name)

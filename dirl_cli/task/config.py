@@ -202,9 +202,10 @@ TASK_KEYS = [
 ]
 
 
-def load_task(path: str | Path, loc: Located | None = None) -> TaskConfig:
+def load_task(path: str | Path, loc: Located | None = None, *, saved: bool = False) -> TaskConfig:
     """Read and resolve a task file: env file, spec, aliases, learner config (``loc``: the
-    file already parsed, so it is not parsed twice)."""
+    file already parsed, so it is not parsed twice; ``saved``: a run's own ``task.yaml``,
+    which records every setting, :func:`_load_train`)."""
     path = Path(path)
     loc = loc if loc is not None else load_yaml(path)
     data = loc.data
@@ -228,7 +229,7 @@ def load_task(path: str | Path, loc: Located | None = None) -> TaskConfig:
     spec_text, spec, spec_path, spec_source = _load_spec(data, loc, path)
     aliases_raw = data.get("predicates") or {}
     spec = _expand_aliases(spec, _load_aliases(aliases_raw, loc), loc)
-    train, learner, method_cfg = _load_train(data, loc, env.kind)
+    train, learner, method_cfg = _load_train(data, loc, env.kind, saved)
     ev = _load_eval(data, loc)
     seed = data.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= MAX_SEED:
@@ -331,10 +332,15 @@ def _load_aliases(raw: Any, loc: Located) -> dict[str, Any]:
     return aliases
 
 
-def _load_train(data: dict, loc: Located, kind: str) -> tuple[TrainConfig, Any, Any]:
+def _load_train(
+    data: dict, loc: Located, kind: str, saved: bool = False
+) -> tuple[TrainConfig, Any, Any]:
     """The train section over the measured defaults of the env ``kind``
     (:mod:`dirl_cli.task.defaults`), the chosen learner's config and the chosen method's config
-    (other learners' settings are kept in the file but unused)."""
+    (other learners' settings are kept in the file but unused). A ``train.algo`` that the
+    file itself names and its method does not learn with (:attr:`MethodEntry.learners`) is
+    refused, unless it is the world's default (which a run's ``task.yaml`` records) or the
+    file is a run's ``saved`` task (runs written before the refusal open)."""
     from dirl_cli.task.defaults import with_defaults
 
     raw = with_defaults(kind, data.get("train"))
@@ -349,6 +355,23 @@ def _load_train(data: dict, loc: Located, kind: str) -> tuple[TrainConfig, Any, 
             f"unknown method `{train.method}`{did_you_mean(train.method, METHODS)}",
             "train",
             "method",
+        )
+    own = loc.data.get("train") if isinstance(loc.data, dict) else None  # this file's own
+    allowed = METHODS[train.method].learners
+    if (
+        not saved
+        and isinstance(own, dict)
+        and "algo" in own
+        and allowed is not None
+        and train.algo not in allowed
+        and train.algo != with_defaults(kind, None).get("algo", "ars")  # a saved task's copy
+    ):
+        raise loc.error(
+            f"`train.algo: {train.algo}` is not used by `method: {train.method}`, which learns "
+            f"with {' or '.join(allowed)} (its settings: `train.{train.method}`); remove "
+            "`algo`, or use `method: dirl`",
+            "train",
+            "algo",
         )
     raw = raw if isinstance(raw, dict) else {}
     for name in sections:

@@ -97,23 +97,6 @@ class LearnResult:
     its running observation statistics); None for a learner that cannot continue."""
 
 
-class BestChecked:
-    """The checked policy that came nearest to passing an early-stop check (most successes;
-    the later one at a tie), and how many checks in a row came no nearer: a value learner's
-    greedy policy swings between good and worse as its values move, so it returns this one
-    (DQN, TD3 with ``stop_success``)."""
-
-    def __init__(self) -> None:
-        self.wins = -1
-        self.policy: Any = None
-        self.stalled = 0
-
-    def offer(self, wins: int, policy: Any) -> None:
-        self.stalled = 0 if wins > self.wins else self.stalled + 1
-        if wins >= self.wins:
-            self.wins, self.policy = wins, policy
-
-
 DEFAULT_EPISODES = 30000
 """The default training budget (``train.episodes_per_edge``; the paper's k)."""
 

@@ -39,8 +39,8 @@ from typing import Annotated, Any
 
 import numpy as np
 
-from dirl_cli.algos.ars import check_rollouts, hopeless
-from dirl_cli.algos.base import DEFAULT_EPISODES, BestChecked, LearnCallback, LearnResult
+from dirl_cli.algos.base import DEFAULT_EPISODES, LearnCallback, LearnResult
+from dirl_cli.algos.checks import CheckedStops
 from dirl_cli.algos.nets import MLPPolicy
 from dirl_cli.core.limits import (
     BUFFER_WHY,
@@ -263,11 +263,8 @@ def _learn(
     iterations = max(1, episodes // n)
     env = EdgeVecEnv(task, n)
     check_env = EdgeVecEnv(task, n)
-    need = int(np.ceil((cfg.stop_success or 0.0) * cfg.check_episodes - 1e-9))
     transitions = pending = grad_steps = 0
-    closest: list[float] = []
-    succeeded = False
-    best = BestChecked()
+    stops = CheckedStops(task, cfg)
     log: list[dict[str, Any]] = []
     rows = np.arange(n)
     eps = cfg.eps_start
@@ -304,38 +301,22 @@ def _learn(
                 grad_steps += 1
                 if grad_steps % cfg.target_every == 0:
                     q_target.load_state_dict(q.state_dict())
-        closest.append(float(env.progress.max()))
-        succeeded = succeeded or bool(env.success.any())
         row: dict[str, Any] = {
             "iteration": it,
             "iterations": iterations,
             "env_steps": 0,
             "mean_return": float(returns.mean()),
             "success_rate": float(env.success.mean()),
-            "closest": closest[-1],
+            "closest": float(env.progress.max()),
             "epsilon": float(eps),
             "gradient_steps": grad_steps,
         }
-        stop = hopeless(closest, succeeded, cfg)
-        if stop:
-            row["gave_up"] = True
-        elif (
-            cfg.stop_success is not None
-            and transitions >= cfg.learning_starts
-            and it % cfg.check_every == 0
-            and row["success_rate"] >= cfg.check_trigger
-        ):
-            policy = greedy()
-            wins, tried = check_rollouts(task, policy, cfg.check_episodes, rng, check_env, need)
-            row["check_success"], row["check_episodes"] = wins / tried, tried
-            best.offer(wins, policy)
-            stop = tried >= cfg.check_episodes and wins >= need
-            if not stop and cfg.stall_checks is not None and best.stalled >= cfg.stall_checks:
-                row["plateaued"] = stop = True
+        ready = transitions >= cfg.learning_starts
+        stop = stops.after_iteration(row, env, it, ready, greedy, rng, lambda: check_env)
         row["env_steps"] = env.steps_taken + check_env.steps_taken
         log.append(row)
         if (callback is not None and callback(dict(row)) is False) or stop:
             break
-    policy = best.policy if best.policy is not None else greedy()
+    policy = stops.result(greedy)
     steps = env.steps_taken + check_env.steps_taken
     return LearnResult(policy=policy, env_steps=steps, log=log)

@@ -42,8 +42,8 @@ from typing import Annotated, Any
 
 import numpy as np
 
-from dirl_cli.algos.ars import check_rollouts, hopeless
-from dirl_cli.algos.base import BestChecked, LearnCallback, LearnResult
+from dirl_cli.algos.base import LearnCallback, LearnResult
+from dirl_cli.algos.checks import CheckedStops
 from dirl_cli.algos.nets import MLPPolicy, init_mlp, to_torch_module
 from dirl_cli.core.limits import (
     BUFFER_WHY,
@@ -596,11 +596,14 @@ def _learn(
     recent: list[bool] = []
     log: list[dict[str, Any]] = []
     t_sim = t_train = 0.0
-    closest: list[float] = []  # per iteration, for the give-up rule
-    succeeded = False
-    best = BestChecked()
-    need = int(np.ceil((cfg.stop_success or 0.0) * cfg.check_episodes - 1e-9))
+    stops = CheckedStops(task, cfg)
     check_env: EdgeVecEnv | None = None
+
+    def checker() -> EdgeVecEnv:  # built at the first check
+        nonlocal check_env
+        check_env = check_env or EdgeVecEnv(task, CHECK_ROWS)
+        return check_env
+
     it = 0
 
     while episodes_done < episodes:
@@ -657,25 +660,9 @@ def _learn(
             "train_s": round(t_train, 3),
             "wall_s": round(time.perf_counter() - t_start, 3),
         }
-        closest.append(float(env.progress.max()))
-        succeeded = succeeded or bool(env.success.any())
-        stop = hopeless(closest, succeeded, cfg)
-        if stop:
-            row["gave_up"] = True
-        elif (
-            cfg.stop_success is not None
-            and trained
-            and it % cfg.check_every == 0
-            and row["success_rate"] >= cfg.check_trigger
-        ):
-            policy = actor_to_policy(actor, low, high)
-            check_env = check_env or EdgeVecEnv(task, CHECK_ROWS)
-            wins, tried = check_rollouts(task, policy, cfg.check_episodes, rng, check_env, need)
-            row["check_success"], row["check_episodes"] = wins / tried, tried
-            best.offer(wins, policy)
-            stop = tried >= cfg.check_episodes and wins >= need
-            if not stop and cfg.stall_checks is not None and best.stalled >= cfg.stall_checks:
-                row["plateaued"] = stop = True
+        stop = stops.after_iteration(
+            row, env, it, trained, lambda: actor_to_policy(actor, low, high), rng, checker
+        )
         steps = sum(e.steps_taken for e in envs.values())
         row["env_steps"] = steps + (check_env.steps_taken if check_env is not None else 0)
         log.append(row)
@@ -684,5 +671,5 @@ def _learn(
 
     env_steps = sum(e.steps_taken for e in envs.values())
     env_steps += check_env.steps_taken if check_env is not None else 0
-    policy = best.policy if best.policy is not None else actor_to_policy(actor, low, high)
+    policy = stops.result(lambda: actor_to_policy(actor, low, high))
     return LearnResult(policy=policy, env_steps=env_steps, log=log)

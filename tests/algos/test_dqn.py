@@ -110,10 +110,22 @@ def test_it_refuses_a_world_of_continuous_actions(tmp_path):
         dq.close()
 
 
-def test_a_weak_path_edge_of_a_discrete_world_is_retried_with_dqn(tmp_path):
-    # ARS with one iteration leaves the edge below path_target; its retry learns with DQN
-    b, _ = _cartpole(tmp_path, "left_of(-0.08)", "train: {episodes_per_edge: 60}\n")
-    assert weak_retry_learner(b)[0] == "dqn"
+@pytest.mark.parametrize(
+    "world, spec, budget, name, mark",
+    [("cartpole", "left_of(-0.08)", 60, "dqn", "epsilon"),  # a Discrete world: DQN
+     ("rooms9", "reach(1, 0)", 180, "td3", "transitions")],  # continuous: TD3, early stop
+)  # fmt: skip
+def test_a_weak_path_edge_is_retried_with_a_value_learner(
+    tmp_path, world, spec, budget, name, mark
+):
+    # ARS with one to three iterations leaves the edge below path_target
+    f = tmp_path / "t.yaml"
+    f.write_text(f"env: {world}\nspec: {spec}\ntrain: {{episodes_per_edge: {budget}}}\n")
+    b = bind_task(load_task(f))
+    other = weak_retry_learner(b)
+    assert other[0] == name and weak_retry_episodes(b) == budget
+    if name == "td3":
+        assert other[1].stop_success == TD3_RETRY["stop_success"]
     run = tmp_path / "run"
     m = train(b.task, run)
     b.close()
@@ -121,28 +133,10 @@ def test_a_weak_path_edge_of_a_discrete_world_is_retried_with_dqn(tmp_path):
     rows = [json.loads(line) for line in (run / "logs" / "0-1.jsonl").read_text().splitlines()]
     assert rec.retries and rec.retries[0]["attempt"] == 0
     retried = [r for r in rows if r.get("attempt") == 1]
-    assert retried and all("epsilon" in r for r in retried)  # DQN's rows
-    assert not any("epsilon" in r for r in rows if "attempt" not in r)  # ARS's first try
+    assert retried and all(mark in r for r in retried)  # the value learner's rows
+    assert not any(mark in r for r in rows if "attempt" not in r)  # ARS's first try
+    assert retried[-1]["iteration"] <= budget
     assert m.total_env_steps >= sum(r["env_steps"] for r in rec.retries)
-
-
-def test_a_weak_path_edge_of_a_continuous_world_is_retried_with_td3(tmp_path):
-    # the same on rooms: a continuous world; TD3 with its early stop, on the capped budget
-    f = tmp_path / "r.yaml"
-    f.write_text("env: rooms9\nspec: reach(1, 0)\ntrain: {episodes_per_edge: 180}\n")
-    b = bind_task(load_task(f))
-    name, settings = weak_retry_learner(b)
-    assert name == "td3" and settings.stop_success == TD3_RETRY["stop_success"]
-    assert weak_retry_episodes(b) == 180
-    run = tmp_path / "run"
-    train(b.task, run)
-    b.close()
-    rec = read_manifest(run).edges["0-1"]
-    rows = [json.loads(line) for line in (run / "logs" / "0-1.jsonl").read_text().splitlines()]
-    assert rec.retries and rec.retries[0]["attempt"] == 0
-    retried = [r for r in rows if r.get("attempt") == 1]
-    assert retried and all("gradient_steps" in r for r in retried)  # TD3's rows
-    assert retried[-1]["iteration"] <= 180
 
 
 def test_a_td3_retry_spends_at_most_its_cap(tmp_path):

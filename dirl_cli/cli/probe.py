@@ -37,7 +37,7 @@ def register(app: typer.Typer) -> None:
         from dirl_cli.views.probe import probe_world
 
         loc = load_yaml(file)
-        atoms = None
+        atoms = spec = None
         if isinstance(loc.data, dict) and "kind" in loc.data and "spec" not in loc.data:
             from dirl_cli.task.envfile import env_from_yaml
 
@@ -52,6 +52,7 @@ def register(app: typer.Typer) -> None:
             env = task.env
             say_imports(env, task.env_path)
             atoms = bind_task(task).fns
-        report = probe_world(env, atoms, episodes, steps, seed)
+            spec = task.spec
+        report = probe_world(env, atoms, episodes, steps, seed, spec)
         for line in report.lines():
             console.print(sanitize(line), markup=False, highlight=False)

@@ -34,6 +34,9 @@ class ProbeReport:
     space_high: np.ndarray
     atoms: list[tuple[str, float, float, float]] = field(default_factory=list)
     """(atom text, least value, greatest value, fraction of observations where it holds)."""
+    mixed: list[tuple[str, list[tuple[str, float]]]] = field(default_factory=list)
+    """(an and/or of the spec, [(atom text, span of its values)]) where the widest span is
+    :data:`MIXED_SCALES` times the narrowest or more."""
     time_scale: tuple[int, str] | None = None
     """The world's :class:`~dirl_cli.envs.abilities.TimeScale`: (steps, where from)."""
     env_steps: int = 0
@@ -68,15 +71,62 @@ class ProbeReport:
             for text, lo, hi, frac in self.atoms:
                 note = "  never true" if hi <= 0 else ""
                 out.append(f"    {text}: [{lo:.4g}, {hi:.4g}], true on {100 * frac:.1f}%{note}")
+        for text, spans in self.mixed:
+            parts = ", ".join(f"{a} {span:.4g}" for a, span in spans)
+            out.append(
+                f"  note: in `{text}` the atoms' values span {parts}: the widest swamps the "
+                "others in its reward (the min of an and, the max of an or); put them in one "
+                'scale with `derived:` coordinates (docs/environments.md, "Atoms in different '
+                'units")'
+            )
         steps, why = self.suggested()
         out.append(f"  suggested steps_per_edge: {steps} ({why})")
         return out
 
 
+MIXED_SCALES = 10.0
+"""An and/or whose atoms' value spans (under random actions) differ by this factor or more
+gets a note: on Reacher, `near(0.05) & slow(2.0)` (spans 0.40 and 45) reached 0.23-0.28 where
+the same with the velocities scaled by 0.025 reached 0.998 (docs/benchmarks.md, "A value
+learner for continuous worlds")."""
+
+
+def mixed_scales(spec: Any, spans: dict[Any, float]) -> list[tuple[str, list[tuple[str, float]]]]:
+    """The and/or nodes of ``spec``'s predicates whose atoms' ``spans`` (atom -> max - min of
+    its values) differ by :data:`MIXED_SCALES` or more, outermost first, each once."""
+    from dirl_cli.spec.ast import And, Not, Or, atoms, iter_preds
+    from dirl_cli.spec.printer import to_text
+
+    out, seen = [], set()
+    for pred in iter_preds(spec):
+        stack = [pred]
+        while stack:
+            p = stack.pop(0)
+            if isinstance(p, Not):
+                stack.append(p.arg)
+            if not isinstance(p, And | Or):
+                continue
+            got = [(to_text(a), spans[a]) for a in atoms(p) if a in spans]
+            wide = [x for _, x in got if x > 0]
+            text = to_text(p)
+            if len(wide) > 1 and max(wide) >= MIXED_SCALES * min(wide) and text not in seen:
+                seen.add(text)
+                out.append((text, got))
+                continue  # its parts are in the note
+            stack += [p.left, p.right]
+    return out
+
+
 def probe_world(
-    envdef: Any, atoms: dict[Any, Any] | None, episodes: int, steps: int, seed: int
+    envdef: Any,
+    atoms: dict[Any, Any] | None,
+    episodes: int,
+    steps: int,
+    seed: int,
+    spec: Any = None,
 ) -> ProbeReport:
-    """Roll out random actions in ``envdef``'s world; ``atoms``: spec atom -> bound function."""
+    """Roll out random actions in ``envdef``'s world; ``atoms``: spec atom -> bound function;
+    ``spec``: the task's spec (its and/or of atoms in different scales are noted)."""
     from dirl_cli.envs.registry import make_sim
     from dirl_cli.spec.printer import to_text
 
@@ -114,10 +164,12 @@ def probe_world(
             else (np.full(o.shape[1], -np.inf), np.full(o.shape[1], np.inf))
         )
         scale = get(envdef, TimeScale)
-        rows = []
+        rows, spans = [], {}
         for atom, fn in (atoms or {}).items():
             v = np.asarray(fn(o), dtype=np.float64)
             rows.append((to_text(atom), float(v.min()), float(v.max()), float((v > 0).mean())))
+            finite = v[np.isfinite(v)]
+            spans[atom] = float(finite.max() - finite.min()) if finite.size else 0.0
         return ProbeReport(
             world=envdef.name,
             episodes=episodes,
@@ -129,6 +181,7 @@ def probe_world(
             space_low=np.asarray(low, dtype=np.float64),
             space_high=np.asarray(high, dtype=np.float64),
             atoms=rows,
+            mixed=mixed_scales(spec, spans) if spec is not None else [],
             time_scale=None if scale is None else (scale.steps_per_edge(), scale.describe()),
             env_steps=env_steps,
         )

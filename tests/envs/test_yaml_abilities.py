@@ -642,3 +642,27 @@ def test_the_walls_raster_is_evaluated_a_chunk_at_a_time_with_the_same_values(
     )
     assert np.array_equal(whole[0], chunked[0]) and whole[1] == chunked[1]
     assert np.array_equal(whole[2], chunked[2]) and len(whole[2]) > 0
+
+
+def test_probe_notes_an_and_or_of_atoms_in_different_scales(tmp_path, capsys):
+    from dirl_cli.spec.ast import Atom
+    from dirl_cli.spec.parser import parse_spec
+    from dirl_cli.views.probe import MIXED_SCALES, mixed_scales
+
+    x, theta = Atom("right_of", (1,)), Atom("upright", (1,))
+    spans = {x: 1.0, theta: 100.0, Atom("right_of", (2,)): 1.0}  # 100x, under `&` under `|`
+    spec = parse_spec("achieve right_of(1); (right_of(2) | (right_of(1) & upright(1)))")
+    spans_of = [("right_of(2)", 1.0), ("right_of(1)", 1.0), ("upright(1)", 100.0)]
+    assert mixed_scales(spec, spans) == [("right_of(2) | right_of(1) & upright(1)", spans_of)]
+    inner = parse_spec("achieve right_of(1) | (right_of(1) & upright(1))")  # the outermost
+    assert [t for t, _ in mixed_scales(inner, spans)] == ["right_of(1) | right_of(1) & upright(1)"]
+    assert mixed_scales(spec, spans | {theta: MIXED_SCALES * 0.99}) == []
+    # the CLI: CartPole's cart position (metres) and pole angle (radians) under random actions
+    write(tmp_path, "envs/cartpole.yaml", CARTPOLE + "  fast: {params: [w], halfspace: {dims: [omega], normal: [1], offset: w}}\n")  # fmt: skip
+    task = write(tmp_path, "t.yaml", "env: cartpole\nspec: right_of(0.1) & upright(0.01)\n")
+    code, out = cli(capsys, "probe", task, "--episodes", "8", "--steps", "60")
+    assert code == 0 and "note:" not in out, out  # spans within 10x of each other
+    task = write(tmp_path, "t2.yaml", "env: cartpole\nspec: upright(0.01) & fast(100)\n")
+    code, out = cli(capsys, "probe", task, "--episodes", "8", "--steps", "60")
+    assert code == 0 and "note: in `upright(0.01) & fast(100)` the atoms' values span" in out, out
+    assert '"Atoms in different units"' in out

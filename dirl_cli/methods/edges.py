@@ -745,7 +745,11 @@ its defaults: ARS's early-stop bar, and stall and give-up rules that end a try t
 longer gains (docs/benchmarks.md, "A value learner for continuous worlds")."""
 TD3_RETRY_EPISODES = 2000
 """The most training episodes such a TD3 retry spends (a gradient step per env step; the
-paper's Fetch edges learn in 1000)."""
+paper's Fetch edges learn in 1000)..."""
+TD3_RETRY_STEPS = 100_000
+"""... and at most this many env steps of edges of full length (``train.steps_per_edge``):
+a 200-step world's retry gets 500 episodes, about six minutes of gradient steps here;
+Reacher's edges (50 steps) passed in 460-650 episodes."""
 
 
 def weak_retry_learner(b: Bound) -> tuple[str, Any] | None:
@@ -768,11 +772,14 @@ def weak_retry_learner(b: Bound) -> tuple[str, Any] | None:
 
 
 def weak_retry_episodes(b: Bound) -> int:
-    """The training episodes of a weak path edge's retry: ``train.episodes_per_edge``, at
-    most :data:`TD3_RETRY_EPISODES` for a TD3 retry."""
-    episodes = b.task.train.episodes_per_edge
+    """The training episodes of a weak path edge's retry: ``train.episodes_per_edge``; for a
+    TD3 retry at most :data:`TD3_RETRY_EPISODES` and :data:`TD3_RETRY_STEPS` steps' worth."""
+    cfg = b.task.train
     other = weak_retry_learner(b)
-    return min(episodes, TD3_RETRY_EPISODES) if other and other[0] == "td3" else episodes
+    if not other or other[0] != "td3":
+        return cfg.episodes_per_edge
+    cap = min(TD3_RETRY_EPISODES, max(1, TD3_RETRY_STEPS // max(1, cfg.steps_per_edge)))
+    return min(cfg.episodes_per_edge, cap)
 
 
 def retry_learner(learner_cfg: Any, attempt: int, shared: int = SHARED_RETRIES) -> Any:

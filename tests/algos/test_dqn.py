@@ -22,6 +22,7 @@ from dirl_cli.methods.dirl import DiRL
 from dirl_cli.methods.edges import (
     TD3_RETRY,
     TD3_RETRY_EPISODES,
+    TD3_RETRY_STEPS,
     edge_task,
     weak_retry_episodes,
     weak_retry_learner,
@@ -144,6 +145,10 @@ def test_a_td3_retry_spends_at_most_its_cap(tmp_path):
     f.write_text("env: rooms9\nspec: reach(1, 0)\n")
     b = bind_task(load_task(f))
     assert weak_retry_episodes(b) == TD3_RETRY_EPISODES < b.task.train.episodes_per_edge
+    b.close()
+    f.write_text("env: rooms9\nspec: reach(1, 0)\ntrain: {steps_per_edge: 200}\n")
+    b = bind_task(load_task(f))  # a 200-step world: TD3_RETRY_STEPS' worth
+    assert weak_retry_episodes(b) == TD3_RETRY_STEPS // 200 < TD3_RETRY_EPISODES
     b.close()
     b, _ = _cartpole(tmp_path)  # a DQN retry keeps the task's budget
     assert weak_retry_episodes(b) == b.task.train.episodes_per_edge

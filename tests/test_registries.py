@@ -230,6 +230,42 @@ def test_a_learners_arithmetic_is_in_its_edge_keys_not_its_streams(tmp_path, mon
     assert LEARNERS["ars"].arithmetic == 0  # every ARS edge keeps its key
 
 
+def test_settings_that_do_nothing_stay_out_of_edge_keys(tmp_path):
+    """TD3's early-stop fields, off by default, leave every TD3 edge's key and streams as
+    they were before the fields existed (the key below is a rooms edge's at commit cdb7547);
+    switched on, they are inputs of the key and the streams."""
+    from dirl_cli.algos.td3 import TD3Config
+    from dirl_cli.files.dataclass_yaml import to_plain
+    from dirl_cli.methods.edges import edge_key, key_settings
+    from dirl_cli.task.bind import bind_task
+    from dirl_cli.task.config import load_task
+
+    checks = ("stop_success", "check_every", "check_trigger", "check_episodes", "stall_checks",
+              "giveup_window", "giveup_gain")  # fmt: skip
+    plain = to_plain(TD3Config())
+    assert key_settings(TD3Config()) == {k: v for k, v in plain.items() if k not in checks}
+    on = TD3Config(stop_success=0.9)
+    assert {"stop_success", "check_every", "stall_checks"} <= set(key_settings(on))
+    assert "giveup_window" not in key_settings(on)
+    f = tmp_path / "t.yaml"
+    f.write_text("env: rooms9\nspec: reach(1, 0)\ntrain: {algo: td3, episodes_per_edge: 20}\n")
+    b = bind_task(load_task(f))
+    edge = b.graph.outgoing(b.graph.initial)[0]
+    from dirl_cli.store import digest, world_identity
+
+    world = digest(world_identity(b.task.env, "restore"))
+    k = edge_key(b, edge, [], world)
+    assert k.key == "e4ad0cfb5c14196f5c571113466683cb6ca00a25572fd0f91fdaf977f4b53678"
+    f.write_text(
+        f.read_text().replace(
+            "episodes_per_edge: 20", "episodes_per_edge: 20, td3: {stop_success: 0.9}"
+        )
+    )
+    b2 = bind_task(load_task(f))
+    k2 = edge_key(b2, b2.graph.outgoing(b2.graph.initial)[0], [], world)
+    assert k2.key != k.key and k2.stream != k.stream
+
+
 @pytest.mark.parametrize("name", sorted(METHODS))
 def test_a_method_refuses_a_train_algo_it_does_not_learn_with(tmp_path, name):
     """Every method either learns with any ``train.algo`` (DiRL) or names the ones it uses; a
@@ -244,4 +280,7 @@ def test_a_method_refuses_a_train_algo_it_does_not_learn_with(tmp_path, name):
                            rf"used by `method: {name}`, which learns with"):  # fmt: skip
             load_task(f)
         assert load_task(f, saved=True).train.algo == algo  # a run written before opens
+        # a file that names no method serves several (`--method`, a sweep's arms)
+        plain = write(tmp_path, TASK + f"train: {{algo: {algo}}}\n")
+        assert override(load_task(plain), method=name).train.method == name
     assert load_task(write(tmp_path, TASK + f"train: {{method: {name}}}\n")).train.method == name

@@ -17,13 +17,22 @@ import numpy as np
 from dirl_cli.algos.ars import check_rollouts, hopeless
 from dirl_cli.envs.edge import EdgeTask, EdgeVecEnv
 
+CHECKS_PER_EPISODE = 3
+"""Check rollouts a learner may spend per episode of its budget: with the budget's own
+episodes, at most 4 x the budget's episodes in all, the edge store's bound on a record's
+env steps (:data:`dirl_cli.store.records.TRAIN_STEPS_FACTOR`)."""
+
 
 class CheckedStops:
     """The rules over settings with ``stop_success``, ``check_every``, ``check_trigger``,
-    ``check_episodes``, ``stall_checks``, ``giveup_window`` and ``giveup_gain``."""
+    ``check_episodes``, ``stall_checks``, ``giveup_window`` and ``giveup_gain``, for a
+    learner on a budget of ``episodes``."""
 
-    def __init__(self, task: EdgeTask, cfg: Any):
+    def __init__(self, task: EdgeTask, cfg: Any, episodes: int):
         self.task, self.cfg = task, cfg
+        # a check that could take the checks past CHECKS_PER_EPISODE x the budget is skipped
+        self.allowed = CHECKS_PER_EPISODE * max(0, int(episodes))
+        self.checked = 0  # check rollouts so far
         self.need = int(np.ceil((cfg.stop_success or 0.0) * cfg.check_episodes - 1e-9))
         self.closest: list[float] = []  # per iteration, for the give-up rule
         self.succeeded = False
@@ -56,12 +65,14 @@ class CheckedStops:
             or not ready
             or it % cfg.check_every != 0
             or row["success_rate"] < cfg.check_trigger
+            or self.checked + cfg.check_episodes > self.allowed
         ):
             return False
         pol = policy()
         wins, tried = check_rollouts(
             self.task, pol, cfg.check_episodes, rng, check_env(), self.need
         )
+        self.checked += tried
         row["check_success"], row["check_episodes"] = wins / tried, tried
         self.stalled = 0 if wins > self.wins else self.stalled + 1
         if wins >= self.wins:

@@ -264,7 +264,7 @@ def _learn(
     env = EdgeVecEnv(task, n)
     check_env = EdgeVecEnv(task, n)
     transitions = pending = grad_steps = 0
-    stops = CheckedStops(task, cfg)
+    stops = CheckedStops(task, cfg, episodes)
     log: list[dict[str, Any]] = []
     rows = np.arange(n)
     eps = cfg.eps_start

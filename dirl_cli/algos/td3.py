@@ -122,10 +122,12 @@ class TD3Config(TD3Update):
 
     stop_success: Annotated[float, Range(0, 1, open_lo=True)] | None = None
     """Stop early once a check of the deterministic actor succeeds this often (as ARS's and
-    DQN's checks); None (the paper's Fetch runs) never checks and spends every episode."""
+    DQN's checks); None (the paper's Fetch runs) never checks (``giveup_window`` may still
+    end a run)."""
     check_every: Annotated[int, Range(1, MAX_EPISODES)] = 25
     """Iterations between checks (a check abandoned at its first batch costs
-    :data:`CHECK_ROWS` episodes, so checks stay within the store's bound on env steps)."""
+    :data:`CHECK_ROWS` episodes; all checks together at most 3 per episode of the budget,
+    :data:`~dirl_cli.algos.checks.CHECKS_PER_EPISODE`)."""
     check_trigger: Annotated[float, Range(0, 1)] = 0.2
     """Check only when this fraction of the last 100 training episodes succeeded."""
     check_episodes: Annotated[int, Range(1, MAX_ROLLOUTS, why=ROLLOUTS_WHY)] = 500
@@ -144,6 +146,24 @@ class TD3Config(TD3Update):
         """Edge episodes per log row: the ``n_envs`` run in lockstep (the learner seam's
         :class:`~dirl_cli.algos.base.IterationUnit`)."""
         return int(self.n_envs)
+
+    def inert_fields(self) -> tuple[str, ...]:
+        """The early-stop fields that do nothing as set (:class:`~dirl_cli.algos.base.
+        InertFields`): every check field while ``stop_success`` is None, the give-up
+        fields while ``giveup_window`` is; at the defaults all of them, so a TD3 edge keeps
+        the key and streams it had before they were added."""
+        off = ()
+        if self.stop_success is None:
+            off += (
+                "stop_success",
+                "check_every",
+                "check_trigger",
+                "check_episodes",
+                "stall_checks",
+            )
+        if self.giveup_window is None:
+            off += ("giveup_window", "giveup_gain")
+        return off
 
 
 CHECK_ROWS = 50
@@ -596,7 +616,7 @@ def _learn(
     recent: list[bool] = []
     log: list[dict[str, Any]] = []
     t_sim = t_train = 0.0
-    stops = CheckedStops(task, cfg)
+    stops = CheckedStops(task, cfg, episodes)
     check_env: EdgeVecEnv | None = None
 
     def checker() -> EdgeVecEnv:  # built at the first check

@@ -58,6 +58,7 @@ from dirl_cli.methods.edges import (
     train_edge,
     train_once,
     weak_path_edge,
+    weak_retry_episodes,
     weak_retry_learner,
 )
 from dirl_cli.methods.parallel import EdgePool
@@ -185,7 +186,8 @@ class _EdgeTrainer:
     def retry_weak(self, path: list[Edge]) -> bool:
         """After a search found ``path``: when its estimated success is below
         ``train.path_target``, mark the first of its edges that may be retried for it
-        (:func:`weak_path_edge`) for a retry on a budget of its own at a larger noise; False
+        (:func:`weak_path_edge`) for a retry on a budget of its own (:func:`weak_retry_learner`
+        says with which learner); False
         when there is none, or when the last search did not ask for an edge marked before."""
         if self.retry:
             return False
@@ -244,8 +246,11 @@ class _EdgeTrainer:
             r = retry_key(k, n, left if shared else full, common)
             if r.key == rec.store_key:
                 return r
-            for other in (None, weak_retry_learner(self.b)):  # of a weak path edge (a run
-                r = retry_key(k, n, full, 0, other)  # written before DQN retried it: ARS's)
+            # of a weak path edge: its value learner on its own budget, or (a run written
+            # before the value learners retried it) ARS on a whole one
+            for other, episodes in ((weak_retry_learner(self.b), weak_retry_episodes(self.b)),
+                                    (None, full)):  # fmt: skip
+                r = retry_key(k, n, episodes, 0, other)
                 if r.key == rec.store_key:
                     return r
         return EdgeKey(k.inputs, rec.store_key, k.stream, storable=False)

@@ -90,7 +90,6 @@ def edge_key(
     learns what a restore-mode run of the same world learns, in records of its own.
     ``horizon``: the edge's own step limit (:func:`edge_horizon`), in place of
     ``train.steps_per_edge``, so that an edge keeps its key wherever the two agree."""
-    from dirl_cli.files.dataclass_yaml import to_plain
     from dirl_cli.store import EDGE_VERSION, FORMAT
 
     cfg, task = b.task.train, b.task
@@ -101,7 +100,7 @@ def edge_key(
         "target": to_text(b.graph.target(edge)),
         "safety": edge.safety.text(),
         "start": [k.key for k in start],
-        "learner": {"name": cfg.algo, "settings": to_plain(task.learner)},
+        "learner": {"name": cfg.algo, "settings": key_settings(task.learner)},
         "train": {k: getattr(cfg, k) for k in TRAIN_SETTINGS},
         "estimate_batch": batch,
         "seed": task.seed,
@@ -116,6 +115,18 @@ def edge_key(
                "train": {**STREAM_CONSTANTS, **inputs["train"]}}  # fmt: skip
     inputs["learner"] = with_arithmetic(inputs["learner"])  # the key's only: the streams stay
     return make_key(inputs, streams, all(k.storable for k in start))
+
+
+def key_settings(settings: Any) -> dict[str, Any]:
+    """A learner's settings as an edge's key and streams take them: all of them, less the
+    fields they declare inert (:class:`~dirl_cli.algos.base.InertFields`)."""
+    from dirl_cli.algos.base import InertFields
+    from dirl_cli.files.dataclass_yaml import to_plain
+
+    plain = to_plain(settings)
+    for name in settings.inert_fields() if isinstance(settings, InertFields) else ():
+        plain.pop(name, None)
+    return plain
 
 
 def with_arithmetic(taught: dict[str, Any]) -> dict[str, Any]:
@@ -260,10 +271,13 @@ def can_reach(bound: Bound, etask: EdgeTask) -> bool:
 
 
 def stop_reason(log: list[dict[str, Any]], iterations: int) -> StopReason:
-    """Which rule ended a learner's run, from its last log row: the rule and its words."""
+    """Which rule ended a learner's run, from its last log row: the rule and its words. The
+    row's own ``iterations`` (its learner's count, TD3's in episodes) wins over
+    ``iterations``."""
     if not log:
         return StopReason(StopRule.NO_ITERATIONS, "no iterations")
     last, it = log[-1], int(log[-1].get("iteration", len(log)))
+    iterations = int(last.get("iterations", iterations))
     if last.get("gave_up"):
         return StopReason(
             StopRule.GAVE_UP,
@@ -607,8 +621,8 @@ that sets its edges' step limit (``steps_per_edge``); with DiRL's route horizons
 (``train.route_horizon``, a task that does not) every retry has a budget and a noise of its
 own (:func:`shared_retries`)."""
 RETRY_NOISE = 2.0
-"""A retry k > :data:`SHARED_RETRIES` learns on a whole ``train.episodes_per_edge`` of its
-own, exploring with the learner's ``noise`` times ``RETRY_NOISE**(k - SHARED_RETRIES)``. A
+"""A retry k > :data:`SHARED_RETRIES` with the task's learner learns on a whole
+``train.episodes_per_edge`` of its own, exploring with the learner's ``noise`` times ``RETRY_NOISE**(k - SHARED_RETRIES)``. A
 try that froze (its policy's output saturated on a move the world rejects, in a doorway,
 repeated to the end: no perturbation of the original size changes it) is seldom freed by
 a fresh stream at the same noise; at twice the noise the frozen tries of ``(reach(1, 1)
@@ -725,12 +739,11 @@ def retry_key(
     own, its noise scale among its inputs; learning with ``other``, a (name, settings)
     learner in place of the task's, that learner among them instead), the first attempt's
     streams."""
-    from dirl_cli.files.dataclass_yaml import to_plain
     from dirl_cli.store import digest
 
     k = key.retry(attempt, episodes)
     if other is not None:
-        taught = {"name": other[0], "settings": to_plain(other[1])}
+        taught = {"name": other[0], "settings": key_settings(other[1])}
         inputs = {**k.inputs, "learner": with_arithmetic(taught)}
     elif not own_budget(attempt, shared):
         return k

@@ -71,7 +71,9 @@ MAX_WALL_S = 1e7
 """Longest training a record may say it took (115 days)."""
 TRAIN_STEPS_FACTOR = 4
 """A learner's env steps stay within this many times its budget of episodes of full
-length (its check rollouts on top: the shipped learners stay under 1.1x)."""
+length, its check rollouts included (DQN and TD3 skip a check that would pass 3 per episode
+of the budget, :data:`dirl_cli.algos.checks.CHECKS_PER_EPISODE`; ARS checks once per
+``check_every`` iterations of 2 x directions rollouts)."""
 
 
 def check_bounds(rpath: Path, data: dict[str, Any], inputs: dict[str, Any]) -> None:

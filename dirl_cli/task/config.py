@@ -97,9 +97,10 @@ class TrainConfig:
     paper's Theorem 3.2 bound) should reach. Below it, DiRL retries the first edge of the
     path whose estimate is below its share of the target (`path_target ** (1 / the path's
     edges)`) and whose learner stopped short of its own bar (its budget spent, a plateau, or
-    giving up), while `edge_retries` are left: on a whole `episodes_per_edge` of its own at
-    the learner's noise times 2 ** (the tries before it), keeping the better try, and the
-    search runs again
+    giving up), while `edge_retries` are left and its latest retry did not lose: on a budget
+    of its own, with a value learner where the task learns with ARS (DQN on a Discrete
+    world, TD3 on a continuous one, `weak_retry_learner`), else at the learner's noise times
+    2 ** (the tries before it); the better try is kept and the search runs again
     (`dirl_cli/methods/edges.py`, `weak_path_edge`). A path that reaches it retries nothing;
     0 never retries an edge that succeeds."""
     route_reward: bool = True
@@ -337,10 +338,11 @@ def _load_train(
 ) -> tuple[TrainConfig, Any, Any]:
     """The train section over the measured defaults of the env ``kind``
     (:mod:`dirl_cli.task.defaults`), the chosen learner's config and the chosen method's config
-    (other learners' settings are kept in the file but unused). A ``train.algo`` that the
-    file itself names and its method does not learn with (:attr:`MethodEntry.learners`) is
-    refused, unless it is the world's default (which a run's ``task.yaml`` records) or the
-    file is a run's ``saved`` task (runs written before the refusal open)."""
+    (other learners' settings are kept in the file but unused). A file that names both a
+    ``train.method`` and a ``train.algo`` it does not learn with
+    (:attr:`MethodEntry.learners`) is refused, unless the algo is the world's default (which
+    a run's ``task.yaml`` records) or the file is a run's ``saved`` task (runs written
+    before the refusal open)."""
     from dirl_cli.task.defaults import with_defaults
 
     raw = with_defaults(kind, data.get("train"))
@@ -362,6 +364,7 @@ def _load_train(
         not saved
         and isinstance(own, dict)
         and "algo" in own
+        and "method" in own  # (a file for several methods, `--method`, a sweep: no)
         and allowed is not None
         and train.algo not in allowed
         and train.algo != with_defaults(kind, None).get("algo", "ars")  # a saved task's copy

@@ -173,3 +173,28 @@ def test_a_run_cut_before_its_value_learner_retry_resumes_to_the_uninterrupted_r
     for k, r in whole.edges.items():
         assert m.edges[k].to_json() | {"wall_s": 0} == r.to_json() | {"wall_s": 0}, k
     assert m.total_env_steps == whole.total_env_steps
+
+
+def test_a_resumed_run_keeps_the_store_key_of_a_capped_td3_retry(tmp_path, monkeypatch):
+    """A TD3 retry keyed on its capped budget: a run cut after it and resumed finds that key
+    again, so the retried edge and the edges after it stay in the store."""
+    from dirl_cli.methods import edges
+    from dirl_cli.store import EdgeStore
+    from tests.conftest import StopAfter
+
+    monkeypatch.setattr(edges, "TD3_RETRY_EPISODES", 100)  # below the task's 300
+    f = tmp_path / "t.yaml"  # tests/methods/test_weak_edges.py's task: 0-1 is retried
+    f.write_text('env: rooms9\nspec: "reach(1, 0); reach(2, 0)"\n'
+                 "train: {episodes_per_edge: 300, estimate_episodes: 50, steps_per_edge: 21, "
+                 "ars: {giveup_window: null, plateau_window: null, stop_success: null}}\n")  # fmt: skip
+    whole_store = EdgeStore(tmp_path / "whole-store")
+    whole = train(load_task(f), tmp_path / "whole", store=whole_store)
+    assert whole.edges["0-1"].retries  # the retry ran, on 100 episodes
+    store = EdgeStore(tmp_path / "store")
+    with pytest.raises(KeyboardInterrupt):  # 0-1, 1-2, then the retry of 0-1
+        train(load_task(f), tmp_path / "cut", callback=StopAfter(3, "on_edge_end"), store=store)
+    m = train(run_dir=tmp_path / "cut", resume=True, store=store)
+    assert {k: r.store_key for k, r in m.edges.items()} == {
+        k: r.store_key for k, r in whole.edges.items()
+    }
+    assert len(list(store.records())) == len(list(whole_store.records()))

@@ -411,8 +411,7 @@ def test_with_stop_success_it_stops_at_a_passed_check_and_returns_the_best_check
     res = learn(task, cfg, rng, episodes=400)
     last = res.log[-1]
     assert last["check_success"] >= 0.9 and last["iteration"] < 400
-    checked = [r for r in res.log if "check_success" in r]
-    assert res.env_steps == last["env_steps"] > checked[0]["check_episodes"]
+    assert res.env_steps == last["env_steps"] > last["transitions"]  # the checks' steps too
     assert success_rate(task, res.policy, 300, np.random.default_rng(1)) >= 0.85
 
 
@@ -428,3 +427,15 @@ def test_it_stops_on_a_stall_and_gives_up_on_a_target_it_never_reaches():
                               stall_checks=1, learning_starts=40)  # fmt: skip
     res = learn(task, cfg, np.random.default_rng(0), episodes=4000)
     assert res.log[-1].get("plateaued") and len([r for r in res.log if "check_success" in r]) >= 2
+
+
+def test_checks_stay_within_three_rollouts_per_episode_of_the_budget():
+    """A check that could take the checks past 3 x the budget's episodes is skipped, so a
+    record stays inside the edge store's bound (its env steps within 4 x the budget's)."""
+    cfg = dataclasses.replace(SMALL, stop_success=1.0, check_every=1, check_trigger=0.0,
+                              check_episodes=100, learning_starts=40)  # fmt: skip
+    res = learn(rooms_edge(np.random.default_rng(0)), cfg, np.random.default_rng(0), episodes=80)
+    checked = [r["check_episodes"] for r in res.log if "check_episodes" in r]
+    assert checked and sum(checked) <= 3 * 80
+    assert len(checked) < len(res.log) - 1  # checks skipped after the warm-up's iteration
+    assert len(res.log) == 80 // SMALL.n_envs  # the budget spent: checks skipped, not stopped

@@ -622,7 +622,8 @@ that sets its edges' step limit (``steps_per_edge``); with DiRL's route horizons
 own (:func:`shared_retries`)."""
 RETRY_NOISE = 2.0
 """A retry k > :data:`SHARED_RETRIES` with the task's learner learns on a whole
-``train.episodes_per_edge`` of its own, exploring with the learner's ``noise`` times ``RETRY_NOISE**(k - SHARED_RETRIES)``. A
+``train.episodes_per_edge`` of its own, exploring with the learner's ``noise`` times
+``RETRY_NOISE**(k - SHARED_RETRIES)``. A
 try that froze (its policy's output saturated on a move the world rejects, in a doorway,
 repeated to the end: no perturbation of the original size changes it) is seldom freed by
 a fresh stream at the same noise; at twice the noise the frozen tries of ``(reach(1, 1)
@@ -762,7 +763,7 @@ paper's Fetch edges learn in 1000)..."""
 TD3_RETRY_STEPS = 100_000
 """... and at most this many env steps of edges of full length (``train.steps_per_edge``):
 a 200-step world's retry gets 500 episodes, about six minutes of gradient steps here;
-Reacher's edges (50 steps) passed in 460-650 episodes."""
+the family's Reacher edges (50 steps) passed their checks after 380-1425 episodes."""
 
 
 def weak_retry_learner(b: Bound) -> tuple[str, Any] | None:

@@ -235,18 +235,18 @@ def test_settings_that_do_nothing_stay_out_of_edge_keys(tmp_path):
     they were before the fields existed (the key below is a rooms edge's at commit cdb7547);
     switched on, they are inputs of the key and the streams."""
     from dirl_cli.algos.td3 import TD3Config
-    from dirl_cli.files.dataclass_yaml import to_plain
-    from dirl_cli.methods.edges import edge_key, key_settings
+    from dirl_cli.files.dataclass_yaml import key_plain, to_plain
+    from dirl_cli.methods.edges import edge_key
     from dirl_cli.task.bind import bind_task
     from dirl_cli.task.config import load_task
 
     checks = ("stop_success", "check_every", "check_trigger", "check_episodes", "stall_checks",
               "giveup_window", "giveup_gain")  # fmt: skip
     plain = to_plain(TD3Config())
-    assert key_settings(TD3Config()) == {k: v for k, v in plain.items() if k not in checks}
+    assert key_plain(TD3Config()) == {k: v for k, v in plain.items() if k not in checks}
     on = TD3Config(stop_success=0.9)
-    assert {"stop_success", "check_every", "stall_checks"} <= set(key_settings(on))
-    assert "giveup_window" not in key_settings(on)
+    assert {"stop_success", "check_every", "stall_checks"} <= set(key_plain(on))
+    assert "giveup_window" not in key_plain(on)
     f = tmp_path / "t.yaml"
     f.write_text("env: rooms9\nspec: reach(1, 0)\ntrain: {algo: td3, episodes_per_edge: 20}\n")
     b = bind_task(load_task(f))

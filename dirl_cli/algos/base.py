@@ -97,16 +97,6 @@ class LearnResult:
     its running observation statistics); None for a learner that cannot continue."""
 
 
-@runtime_checkable
-class InertFields(Protocol):
-    """Settings whose fields can do nothing, given the others' values (TD3's early-stop
-    fields while ``stop_success`` is None): an edge's key and random streams leave them out,
-    so a setting added switched off keeps every edge that learned before it
-    (:func:`dirl_cli.methods.edges.key_settings`)."""
-
-    def inert_fields(self) -> tuple[str, ...]: ...
-
-
 DEFAULT_EPISODES = 30000
 """The default training budget (``train.episodes_per_edge``; the paper's k)."""
 

@@ -148,7 +148,7 @@ class TD3Config(TD3Update):
         return int(self.n_envs)
 
     def inert_fields(self) -> tuple[str, ...]:
-        """The early-stop fields that do nothing as set (:class:`~dirl_cli.algos.base.
+        """The early-stop fields that do nothing as set (:class:`~dirl_cli.files.dataclass_yaml.
         InertFields`): every check field while ``stop_success`` is None, the give-up
         fields while ``giveup_window`` is; at the defaults all of them, so a TD3 edge keeps
         the key and streams it had before they were added."""

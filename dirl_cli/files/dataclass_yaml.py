@@ -22,7 +22,7 @@ import inspect
 import math
 import types
 import typing
-from typing import Annotated, Any, get_args, get_origin, get_type_hints
+from typing import Annotated, Any, Protocol, get_args, get_origin, get_type_hints, runtime_checkable
 
 from dirl_cli.core.errors import ConfigError, did_you_mean
 from dirl_cli.core.limits import ARRAY_BUDGET, gib, mlp_weights
@@ -431,6 +431,25 @@ def new_defaults(**defaults: Any):
         return cls
 
     return apply
+
+
+@runtime_checkable
+class InertFields(Protocol):
+    """Settings whose fields can do nothing, given the others' values (TD3's early-stop
+    fields while ``stop_success`` is None): an edge's key and random streams leave them out
+    (:func:`key_plain`), so a setting added switched off keeps every edge that learned
+    before it."""
+
+    def inert_fields(self) -> tuple[str, ...]: ...
+
+
+def key_plain(settings: Any) -> dict[str, Any]:
+    """A learner's settings as an edge's key and streams take them: :func:`to_plain`, less
+    the fields they declare inert (:class:`InertFields`)."""
+    plain = to_plain(settings)
+    for name in settings.inert_fields() if isinstance(settings, InertFields) else ():
+        plain.pop(name, None)
+    return plain
 
 
 def to_plain(obj: Any) -> Any:

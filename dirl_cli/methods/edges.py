@@ -90,6 +90,7 @@ def edge_key(
     learns what a restore-mode run of the same world learns, in records of its own.
     ``horizon``: the edge's own step limit (:func:`edge_horizon`), in place of
     ``train.steps_per_edge``, so that an edge keeps its key wherever the two agree."""
+    from dirl_cli.files.dataclass_yaml import key_plain
     from dirl_cli.store import EDGE_VERSION, FORMAT
 
     cfg, task = b.task.train, b.task
@@ -100,7 +101,7 @@ def edge_key(
         "target": to_text(b.graph.target(edge)),
         "safety": edge.safety.text(),
         "start": [k.key for k in start],
-        "learner": {"name": cfg.algo, "settings": key_settings(task.learner)},
+        "learner": {"name": cfg.algo, "settings": key_plain(task.learner)},
         "train": {k: getattr(cfg, k) for k in TRAIN_SETTINGS},
         "estimate_batch": batch,
         "seed": task.seed,
@@ -115,18 +116,6 @@ def edge_key(
                "train": {**STREAM_CONSTANTS, **inputs["train"]}}  # fmt: skip
     inputs["learner"] = with_arithmetic(inputs["learner"])  # the key's only: the streams stay
     return make_key(inputs, streams, all(k.storable for k in start))
-
-
-def key_settings(settings: Any) -> dict[str, Any]:
-    """A learner's settings as an edge's key and streams take them: all of them, less the
-    fields they declare inert (:class:`~dirl_cli.algos.base.InertFields`)."""
-    from dirl_cli.algos.base import InertFields
-    from dirl_cli.files.dataclass_yaml import to_plain
-
-    plain = to_plain(settings)
-    for name in settings.inert_fields() if isinstance(settings, InertFields) else ():
-        plain.pop(name, None)
-    return plain
 
 
 def with_arithmetic(taught: dict[str, Any]) -> dict[str, Any]:
@@ -740,11 +729,12 @@ def retry_key(
     own, its noise scale among its inputs; learning with ``other``, a (name, settings)
     learner in place of the task's, that learner among them instead), the first attempt's
     streams."""
+    from dirl_cli.files.dataclass_yaml import key_plain
     from dirl_cli.store import digest
 
     k = key.retry(attempt, episodes)
     if other is not None:
-        taught = {"name": other[0], "settings": key_settings(other[1])}
+        taught = {"name": other[0], "settings": key_plain(other[1])}
         inputs = {**k.inputs, "learner": with_arithmetic(taught)}
     elif not own_budget(attempt, shared):
         return k

@@ -624,6 +624,10 @@ def _learn(
         check_env = check_env or EdgeVecEnv(task, CHECK_ROWS)
         return check_env
 
+    def spent() -> int:  # every env step simulated: training episodes and checks
+        checked = check_env.steps_taken if check_env is not None else 0
+        return sum(e.steps_taken for e in envs.values()) + checked
+
     it = 0
 
     while episodes_done < episodes:
@@ -671,7 +675,7 @@ def _learn(
         row = {
             "iteration": episodes_done,
             "iterations": episodes,
-            "env_steps": sum(e.steps_taken for e in envs.values()),
+            "env_steps": 0,  # after the iteration's check, below
             "transitions": transitions,
             "gradient_steps": grad_steps,
             "success_rate": float(np.mean(recent)),
@@ -683,13 +687,10 @@ def _learn(
         stop = stops.after_iteration(
             row, env, it, trained, lambda: actor_to_policy(actor, low, high), rng, checker
         )
-        steps = sum(e.steps_taken for e in envs.values())
-        row["env_steps"] = steps + (check_env.steps_taken if check_env is not None else 0)
+        row["env_steps"] = spent()
         log.append(row)
         if (callback is not None and callback(dict(row)) is False) or stop:
             break
 
-    env_steps = sum(e.steps_taken for e in envs.values())
-    env_steps += check_env.steps_taken if check_env is not None else 0
     policy = stops.result(lambda: actor_to_policy(actor, low, high))
-    return LearnResult(policy=policy, env_steps=env_steps, log=log)
+    return LearnResult(policy=policy, env_steps=spent(), log=log)

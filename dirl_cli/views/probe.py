@@ -86,8 +86,8 @@ class ProbeReport:
 
 MIXED_SCALES = 10.0
 """An and/or whose atoms' value spans (under random actions) differ by this factor or more
-gets a note: on Reacher, `near(0.05) & slow(2.0)` (spans 0.40 and 45) reached 0.23-0.28 where
-the same with the velocities scaled by 0.025 reached 0.998 (docs/benchmarks.md, "A value
+gets a note: on Reacher, `near(0.05) & slow(2.0)` (spans 0.40 and 36-45) was judged 0.229
+with defaults, the same with the speeds scaled by 0.025 0.964 (docs/benchmarks.md, "A value
 learner for continuous worlds")."""
 
 
@@ -108,10 +108,11 @@ def mixed_scales(spec: Any, spans: dict[Any, float]) -> list[tuple[str, list[tup
                 continue
             got = [(to_text(a), spans[a]) for a in atoms(p) if a in spans]
             wide = [x for _, x in got if x > 0]
-            text = to_text(p)
-            if len(wide) > 1 and max(wide) >= MIXED_SCALES * min(wide) and text not in seen:
-                seen.add(text)
-                out.append((text, got))
+            if len(wide) > 1 and max(wide) >= MIXED_SCALES * min(wide):
+                text = to_text(p)
+                if text not in seen:  # the same and/or elsewhere in the spec: one note
+                    seen.add(text)
+                    out.append((text, got))
                 continue  # its parts are in the note
             stack += [p.left, p.right]
     return out

@@ -219,6 +219,22 @@ class ValueBound(Protocol):
 
 
 @runtime_checkable
+class AtomScales(Protocol):
+    """How far each atom's value moves in this world, where its atoms may be in different
+    units (a gymnasium world: positions beside speeds). An edge whose target mixes atoms of
+    spans :data:`~dirl_cli.predicates.balance.MIXED_SCALES` apart is rewarded with its atoms
+    in one scale (:mod:`dirl_cli.predicates.balance`)."""
+
+    def scale_rollouts(
+        self, sim: Any, steps: int, rng: np.random.Generator
+    ) -> tuple[np.ndarray, int]:
+        """``(observations, env_steps)``: observation rows of ``sim`` that show how far each
+        atom's value moves (its span over them), from rollouts of at most ``steps`` steps
+        drawn from ``rng``, and the env steps they took."""
+        ...
+
+
+@runtime_checkable
 class EdgeAdvice(Protocol):
     """Why an edge failed, in the world's own words (``dirl train``'s diagnosis)."""
 
@@ -245,6 +261,7 @@ WORLD_ABILITIES: tuple[type, ...] = (
     WorldPicture,
     TimeScale,
     ValueBound,
+    AtomScales,
     EdgeAdvice,
 )
 """Abilities an env kind declares in its ``ENV_KINDS`` entry (by class name)."""
@@ -318,6 +335,7 @@ __all__ = [
     "CODE",
     "SIM_ABILITIES",
     "WORLD_ABILITIES",
+    "AtomScales",
     "DiscreteActions",
     "EdgeAdvice",
     "EmptinessReason",

@@ -92,6 +92,9 @@ class EdgeTask:
     # batch towards ``states`` by replaying the path to the source (planning/replay.py); copies
     # that are not ready start done and failed. None: ``sim.reset(states)``.
     prefix: Callable[..., tuple[np.ndarray, np.ndarray, int]] | None = None
+    # Env steps spent making this task (the rollouts that measured its atoms' scales,
+    # dirl_cli/predicates/balance.py): whoever trains it counts them with its own.
+    probe_env_steps: int = 0
 
     @property
     def obs_dim(self) -> int:

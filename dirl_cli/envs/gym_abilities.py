@@ -2,7 +2,7 @@
 
 * every gymnasium world: :class:`~dirl_cli.envs.abilities.RegionEmptiness` from the observation space's bounds (and
   the walls, when declared), :class:`~dirl_cli.envs.abilities.TimeScale` from the registered id's own time limit or
-  the env file's ``TimeLimit``;
+  the env file's ``TimeLimit``, :class:`~dirl_cli.envs.abilities.AtomScales` from rollouts of random actions;
 * a world with ``walls:`` (:mod:`dirl_cli.envs.gym_walls`): :class:`~dirl_cli.envs.abilities.Reachability` along
   the free cells of the walls' plane, and :class:`~dirl_cli.envs.abilities.RouteShaping` there when ``walls.route:
   true`` (off by default: it solved PointMaze Medium's long edges, and never learned a
@@ -34,8 +34,10 @@ import numpy as np
 __all__ = [
     "Emptiness",
     "MazeRoutes",
+    "ProbedScales",
     "RouteOnWalls",
     "WorldTime",
+    "atom_scales",
     "emptiness",
     "reachability",
     "route",
@@ -123,6 +125,33 @@ def world_time_limit(defn: Any) -> tuple[int, str] | None:
 def time_scale(defn: Any) -> WorldTime | None:
     found = world_time_limit(defn)
     return None if found is None else WorldTime(*found)
+
+
+SCALE_EPISODES = 16
+"""Rollouts of random actions that measure a world's atom spans (:class:`ProbedScales`)."""
+
+
+class ProbedScales:
+    """:class:`~dirl_cli.envs.abilities.AtomScales` of a gymnasium world: each atom's span of
+    values over :data:`SCALE_EPISODES` rollouts of random actions from the world's start
+    distribution (:func:`~dirl_cli.envs.probing.random_rollouts`, as ``dirl probe`` rolls
+    them out). A user's world may observe positions beside speeds, whose atoms' values
+    differ by 100x (Reacher)."""
+
+    def __init__(self, defn: Any):
+        self.defn = defn
+
+    def scale_rollouts(
+        self, sim: Any, steps: int, rng: np.random.Generator
+    ) -> tuple[np.ndarray, int]:
+        from dirl_cli.envs.probing import random_rollouts
+
+        obs, _, env_steps = random_rollouts(sim, SCALE_EPISODES, steps, rng)
+        return obs, env_steps
+
+
+def atom_scales(defn: Any) -> ProbedScales:
+    return ProbedScales(defn)
 
 
 class RouteOnWalls:

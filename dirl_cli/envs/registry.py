@@ -125,6 +125,7 @@ ENV_KINDS: dict[str, EnvKind] = {
             "RegionEmptiness": "dirl_cli.envs.gym_abilities:emptiness",
             "EmptinessReason": "dirl_cli.envs.gym_abilities:emptiness",
             "TimeScale": "dirl_cli.envs.gym_abilities:time_scale",
+            "AtomScales": "dirl_cli.envs.gym_abilities:atom_scales",
             "RouteShaping": "dirl_cli.envs.gym_abilities:route",
             "Reachability": "dirl_cli.envs.gym_abilities:reachability",
             "RouteLength": "dirl_cli.envs.gym_abilities:routes",

@@ -22,6 +22,7 @@ from dirl_cli.algos.base import IterationUnit, StopReason, StopRule
 from dirl_cli.core.errors import CheckpointError
 from dirl_cli.core.registry import learner
 from dirl_cli.envs.abilities import (
+    AtomScales,
     ObservationBounds,
     ObservedStates,
     Reachability,
@@ -34,12 +35,13 @@ from dirl_cli.envs.abilities import (
 from dirl_cli.envs.edge import REWARD_CLIP, EdgeTask, horizon_for, roll_out
 from dirl_cli.envs.gym_emptiness import region_program
 from dirl_cli.graph import Always, Edge
+from dirl_cli.predicates import balance
 from dirl_cli.predicates.intervals import bounds
 from dirl_cli.run import checkpoint as ck
 from dirl_cli.run.integrity import check_policy, check_states
 from dirl_cli.run.record import EdgeRecord
 from dirl_cli.run.tensorcheck import check_tensors
-from dirl_cli.spec.ast import Const
+from dirl_cli.spec.ast import Const, atoms
 from dirl_cli.spec.printer import to_text
 from dirl_cli.store import EdgeKey, EdgeStore, StoredEdge, key_words, make_key
 from dirl_cli.task.starts import edge_ground
@@ -115,6 +117,8 @@ def edge_key(
     streams = {**inputs, "world": stream_world or world, "start": [k.stream for k in start],
                "train": {**STREAM_CONSTANTS, **inputs["train"]}}  # fmt: skip
     inputs["learner"] = with_arithmetic(inputs["learner"])  # the key's only: the streams stay
+    if may_balance(b, edge):  # the key's only: where the atoms' scales agree, the same run
+        inputs["train"] = {**inputs["train"], "balance_atoms": balance.MIXED_SCALES}
     return make_key(inputs, streams, all(k.storable for k in start))
 
 
@@ -135,19 +139,65 @@ def edge_task(
     if horizon is None:
         horizon = edge_horizon(bound, edge, start_states)
     shaped = route_reward(bound, target, safe_first, safe_second)
+    scaled, probe_steps = (None, 0) if shaped is not None else balanced_reward(bound, edge, horizon)
     return EdgeTask(
         sim=bound.sim,
         start_states=start_states,
         target=target,
         safe_first=safe_first,
         safe_second=safe_second,
-        reach_reward=shaped,
+        reach_reward=shaped if scaled is None else scaled,
         horizon=horizon,
         needs_step=edge.src != bound.graph.initial,
         violation_penalty=cfg.violation_penalty,
-        violation_floor=violation_floor(bound, edge, shaped) if charges_worst(bound) else None,
+        violation_floor=(
+            violation_floor(bound, edge, shaped, scaled is not None)
+            if charges_worst(bound)
+            else None
+        ),
         name=edge.key,
+        probe_env_steps=probe_steps,
     )
+
+
+SCALE_STREAM = 7_151
+"""The first word of the random stream of the rollouts that measure atom scales (the task's
+seed is the second): every edge of a run sees the same rollouts."""
+
+
+def may_balance(bound: Bound, edge: Edge) -> bool:
+    """Whether ``edge``'s reward may put its target's atoms in one scale: the world measures
+    its atoms' scales (:class:`AtomScales`), cannot shape the route (:class:`RouteShaping`)
+    and the target has an and/or of two atoms or more (:func:`balance.may_balance`)."""
+    return (
+        get(bound.task.env, AtomScales) is not None
+        and get(bound.task.env, RouteShaping) is None
+        and balance.may_balance(bound.graph.target(edge))
+    )
+
+
+def balanced_reward(bound: Bound, edge: Edge, horizon: int) -> tuple[Any, int]:
+    """``(reach reward, env steps)``: the edge's target with its atoms in one scale
+    (:mod:`dirl_cli.predicates.balance`) where their spans, measured by the world
+    (:class:`AtomScales`, in rollouts of ``horizon`` steps), are
+    :data:`~dirl_cli.predicates.balance.MIXED_SCALES` apart or more, else None (the
+    target's own value); the env steps of the rollouts this call made. The rollouts are
+    kept on ``bound``, so a process rolls them out once per horizon; they come from one
+    stream (:data:`SCALE_STREAM` and the seed), so the spans and the reward are the same in
+    any process and order (the env steps are counted by the edge that rolled them out)."""
+    if not may_balance(bound, edge):
+        return None, 0
+    from dirl_cli.envs.probing import value_spans
+
+    pred = bound.graph.target(edge)
+    steps = 0
+    if horizon not in bound.scale_rollouts:
+        scales = get(bound.task.env, AtomScales)
+        rng = np.random.default_rng([SCALE_STREAM, bound.task.seed])
+        bound.scale_rollouts[horizon], steps = scales.scale_rollouts(bound.sim, horizon, rng)
+    seen = bound.scale_rollouts[horizon]
+    k = balance.factors(pred, value_spans({a: bound.fns[a] for a in set(atoms(pred))}, seen))
+    return (None if k is None else balance.balanced(pred, bound.fns, k)), steps
 
 
 def _safe_preds(edge: Edge) -> tuple:
@@ -169,7 +219,7 @@ def charges_worst(bound: Bound) -> bool:
     return has_discrete_actions(bound.sim)
 
 
-def violation_floor(bound: Bound, edge: Edge, shaped: Any = None) -> float:
+def violation_floor(bound: Bound, edge: Edge, shaped: Any = None, balanced: bool = False) -> float:
     """The least reward one step of ``edge`` can earn (``train.violation_worst``): the
     lowest value of its target plus min(0, the lowest value of its safe set's parts), each
     over the observation space's bounds (the simulator's :class:`ObservationBounds`;
@@ -188,6 +238,8 @@ def violation_floor(bound: Bound, edge: Edge, shaped: Any = None) -> float:
         return float(np.clip(bounds(expr, low, high)[0], -REWARD_CLIP, REWARD_CLIP))
 
     reach = -REWARD_CLIP if shaped is not None else lowest(bound.graph.target(edge))
+    if balanced:
+        reach = min(reach, 0.0)
     return reach + min(0.0, *(lowest(p) for p in _safe_preds(edge)))
 
 
@@ -402,7 +454,7 @@ def train_edge(
     log = result.log if attempt == 0 else [{**r, "attempt": attempt} for r in result.log]
     return TrainedEdge(
         result.policy,
-        int(result.env_steps),
+        int(result.env_steps) + etask.probe_env_steps,
         int(succ),
         int(est_steps),
         states,

@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from dirl_cli.predicates.balance import MIXED_SCALES
+
 
 @dataclass
 class ProbeReport:
@@ -74,21 +76,14 @@ class ProbeReport:
         for text, spans in self.mixed:
             parts = ", ".join(f"{a} {span:.4g}" for a, span in spans)
             out.append(
-                f"  note: in `{text}` the atoms' values span {parts}: the widest swamps the "
-                "others in its reward (the min of an and, the max of an or); put them in one "
-                'scale with `derived:` coordinates (docs/environments.md, "Atoms in different '
-                'units")'
+                f"  note: in `{text}` the atoms' values span {parts}: `dirl train` rewards "
+                "its edges with each atom scaled to the narrowest, so the widest does not "
+                "swamp the others "
+                '(docs/environments.md, "Atoms in different units")'
             )
         steps, why = self.suggested()
         out.append(f"  suggested steps_per_edge: {steps} ({why})")
         return out
-
-
-MIXED_SCALES = 10.0
-"""An and/or whose atoms' value spans (under random actions) differ by this factor or more
-gets a note: on Reacher, `near(0.05) & slow(2.0)` (spans 0.40 and 36-45) was judged 0.229
-with defaults, the same with the speeds scaled by 0.025 0.964 (docs/benchmarks.md, "A value
-learner for continuous worlds")."""
 
 
 def mixed_scales(spec: Any, spans: dict[Any, float]) -> list[tuple[str, list[tuple[str, float]]]]:
@@ -128,29 +123,14 @@ def probe_world(
 ) -> ProbeReport:
     """Roll out random actions in ``envdef``'s world; ``atoms``: spec atom -> bound function;
     ``spec``: the task's spec (its and/or of atoms in different scales are noted)."""
+    from dirl_cli.envs.probing import random_rollouts, value_spans
     from dirl_cli.envs.registry import make_sim
     from dirl_cli.spec.printer import to_text
 
     rng = np.random.default_rng(seed)
     sim = make_sim(envdef)
     try:
-        states = sim.initial_states(episodes, rng)
-        obs = sim.reset(states)
-        seen = [obs.copy()]
-        lengths = np.full(episodes, steps, dtype=np.int64)
-        alive = np.ones(episodes, dtype=bool)
-        env_steps = 0
-        for t in range(steps):
-            a = rng.uniform(sim.act_low, sim.act_high, size=(episodes, sim.act_dim))
-            new = sim.step(a, alive)
-            env_steps += int(alive.sum())
-            ended = _ended(sim, alive)
-            lengths[alive & ended] = t + 1
-            alive &= ~ended
-            seen.append(new[alive | ended].copy())
-            if not alive.any():
-                break
-        o = np.concatenate(seen)
+        o, lengths, env_steps = random_rollouts(sim, episodes, steps, rng)
         from dirl_cli.envs.abilities import ObservationBounds, ObservationNames, TimeScale, get
 
         named = get(sim, ObservationNames)
@@ -165,12 +145,11 @@ def probe_world(
             else (np.full(o.shape[1], -np.inf), np.full(o.shape[1], np.inf))
         )
         scale = get(envdef, TimeScale)
-        rows, spans = [], {}
+        rows = []
         for atom, fn in (atoms or {}).items():
             v = np.asarray(fn(o), dtype=np.float64)
             rows.append((to_text(atom), float(v.min()), float(v.max()), float((v > 0).mean())))
-            finite = v[np.isfinite(v)]
-            spans[atom] = float(finite.max() - finite.min()) if finite.size else 0.0
+        spans = value_spans(atoms or {}, o)
         return ProbeReport(
             world=envdef.name,
             episodes=episodes,
@@ -188,12 +167,3 @@ def probe_world(
         )
     finally:
         sim.close()
-
-
-def _ended(sim: Any, alive: np.ndarray) -> np.ndarray:
-    """Which copies the env has ended (terminated or truncated); none where the simulator
-    does not say."""
-    ended = getattr(sim, "ended", None)
-    if ended is None:
-        return np.zeros_like(alive)
-    return np.asarray(ended, dtype=bool)

@@ -25,6 +25,7 @@ from dirl_cli.envs import abilities
 from dirl_cli.envs.registry import ENV_KINDS
 from dirl_cli.graph import Always
 from dirl_cli.run.integrity import code_it_runs, code_modules, require_trust
+from dirl_cli.spec.ast import atoms
 from dirl_cli.task.bind import bind_task
 from dirl_cli.task.config import load_task
 from tests.conftest import cli
@@ -136,6 +137,17 @@ def _check_region_states(name: str, impl, bound, edge) -> None:
         assert 0 < len(pts) <= 16 and (np.asarray(region(pts)) > 0).all()
 
 
+def _check_atom_scales(impl, bound, edge) -> None:
+    sim = bound.sim
+    seen, steps = impl.scale_rollouts(sim, 5, np.random.default_rng(0))
+    assert seen.ndim == 2 and seen.shape[1] == sim.obs_dim and len(seen) > 0
+    assert 0 < steps <= 5 * 64, "a few rollouts of at most 5 steps"
+    for a in atoms(bound.graph.target(edge)):  # every atom has a value on every row
+        assert np.asarray(bound.fns[a](seen)).shape == (len(seen),)
+    again, more = impl.scale_rollouts(sim, 5, np.random.default_rng(0))
+    assert more == steps and np.array_equal(again, seen), "one stream, the same rows"
+
+
 def _check_ability(name: str, impl, bound, tmp_path: Path) -> None:
     """``impl`` behaves as the protocol ``name`` promises, on ``bound``'s task."""
     graph = bound.graph
@@ -178,6 +190,8 @@ def _check_ability(name: str, impl, bound, tmp_path: Path) -> None:
         assert Path(out).stat().st_size > 0
     elif name == "TimeScale":
         _check_time_scale(impl, bound.task.env.kind)
+    elif name == "AtomScales":
+        _check_atom_scales(impl, bound, edge)
     elif name == "ValueBound":
         b = impl.atom_bound()
         assert b > 0 and (np.abs(np.asarray(target(obs))) <= b).all()

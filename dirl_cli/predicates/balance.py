@@ -1,0 +1,71 @@
+"""Atoms in different units, put in one scale for an edge's reward.
+
+A target like Reacher's ``near(0.05) & slow(1.0)`` mixes metres (``near``'s value spans
+about 0.4 under random actions) with radians per second (``slow``'s spans 36-45): the min
+of the ``&`` is the speed's nearly everywhere, so the reward says little about the distance
+and the edge does not learn. Where the spans of a predicate's atoms differ by
+:data:`MIXED_SCALES` or more, each atom's value is multiplied by ``k = least span / its
+span`` in the reward (:func:`balanced`), so every atom moves about as far as the narrowest.
+
+Scaling an atom by ``k > 0`` keeps the sign of every and/or/not above it (min, max and
+minus commute with a positive factor's sign), so the balanced value is positive exactly
+where the predicate holds, and its size is never above the predicate's (``|g| <= |f|``
+for factors at most 1): success is still judged by the predicate itself.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from dirl_cli.predicates import QuantFn
+from dirl_cli.spec.ast import And, Atom, Not, Or, Pred, atoms
+
+MIXED_SCALES = 10.0
+"""Atoms whose value spans (under random actions) differ by this factor or more are put in
+one scale: on Reacher, `near(0.05) & slow(2.0)` (spans 0.40 and 36-45) was judged 0.229
+with defaults before, the same with the speeds scaled by 0.025 through `derived:` 0.964
+(docs/benchmarks.md, "A value learner for continuous worlds")."""
+
+
+def may_balance(pred: Pred) -> bool:
+    """Whether ``pred`` has an and/or over two atoms or more (whose units may differ)."""
+    if len(set(atoms(pred))) < 2:
+        return False
+    stack = [pred]
+    while stack:
+        p = stack.pop()
+        if isinstance(p, And | Or):
+            return True
+        if isinstance(p, Not):
+            stack.append(p.arg)
+    return False
+
+
+def factors(pred: Pred, spans: dict[Atom, float]) -> dict[Atom, float] | None:
+    """Each atom's factor (least positive span / its span) where ``pred``'s atoms' spans
+    differ by :data:`MIXED_SCALES` or more; None where they do not (the reward is the
+    predicate's own value). An atom of span 0 (or none measured) keeps factor 1."""
+    if not may_balance(pred):
+        return None
+    wide = {a: spans[a] for a in set(atoms(pred)) if spans.get(a, 0.0) > 0.0}
+    if len(wide) < 2:
+        return None
+    least = min(wide.values())
+    if max(wide.values()) < MIXED_SCALES * least:
+        return None
+    return {a: least / s for a, s in wide.items()}
+
+
+def balanced(pred: Pred, fns: dict[Atom, QuantFn], scale: dict[Atom, float]) -> QuantFn:
+    """``pred``'s quantitative function with each atom ``a`` of ``scale`` multiplied by
+    ``scale[a]`` (:func:`~dirl_cli.predicates.bind.compile_pred`'s rules otherwise)."""
+    from dirl_cli.predicates.bind import compile_pred
+
+    return compile_pred(pred, {**fns, **{a: _times(fns[a], k) for a, k in scale.items()}})
+
+
+def _times(fn: QuantFn, k: float) -> QuantFn:
+    def scaled(obs: Any):
+        return fn(obs) * k
+
+    return scaled

@@ -1,0 +1,146 @@
+"""An edge whose target joins atoms in different units is rewarded with them in one scale
+(dirl_cli/predicates/balance.py, `methods.edges.balanced_reward`): on a world that measures
+its atoms' scales, only where their spans are MIXED_SCALES apart, with the rollouts that
+measured them counted once per process and horizon, the edge keys of such targets marked,
+and success judged by the target itself."""
+
+from __future__ import annotations
+
+import textwrap
+
+import numpy as np
+import pytest
+
+from dirl_cli.core.errors import TrainingError
+from dirl_cli.envs.abilities import AtomScales, get
+from dirl_cli.envs.gym_abilities import SCALE_EPISODES
+from dirl_cli.lifecycle.train import train
+from dirl_cli.methods import edges
+from dirl_cli.run.checkpoint import read_manifest
+from dirl_cli.task.bind import bind_task
+from dirl_cli.task.config import load_task
+
+pytest.importorskip("gymnasium")
+
+# the point mass in YAML atoms, its x speed x100 in a derived coordinate: `calm` spans
+# about 30 times what `near` does under random actions
+WORLD = """\
+kind: gymnasium
+env_id: dirl_cli.examples.pointmass:PointMassEnv
+kwargs: {size: 5.0, friction: 0.5, accel: 0.5}
+observation:
+  - {names: [x, y, vx, vy]}
+derived:
+  fast: 100 * vx
+  slowish: 2 * vx
+atoms:
+  near: {params: [a, b], ball: {dims: [x, y], center: [a, b], radius: 0.5}}
+  calm: {params: [v], box: {dims: [fast], low: [-v], high: [v]}}
+  still: {params: [v], box: {dims: [slowish], low: [-v], high: [v]}}
+"""
+
+
+def _task(tmp_path, spec: str, train_: str = ""):
+    (tmp_path / "envs").mkdir(exist_ok=True)
+    (tmp_path / "envs" / "pm.yaml").write_text(WORLD)
+    f = tmp_path / "t.yaml"
+    f.write_text(textwrap.dedent(f"env: pm\nspec: {spec!r}\n{train_}"))
+    return load_task(f)
+
+
+def _edge_task(b, i: int = 0):
+    edge = b.graph.edges[i]
+    return edge, edges.edge_task(b, edge, b.sim.initial_states(8, np.random.default_rng(0)))
+
+
+def test_mixed_atoms_are_put_in_one_scale_and_the_region_stays(tmp_path):
+    b = bind_task(_task(tmp_path, "near(1, 0) & calm(20)"))
+    edge, et = _edge_task(b)
+    assert et.reach_reward is not None
+    horizon = et.horizon
+    assert et.probe_env_steps == SCALE_EPISODES * horizon  # no rollout ends early here
+    seen = b.scale_rollouts[horizon]
+    rows = np.random.default_rng(3).uniform([-3, -3, -1, -1], [3, 3, 1, 1], size=(4000, 4))
+    rows[:, 0] = np.linspace(0.4, 1.6, 4000)  # some rows inside the region
+    raw, scaled = np.asarray(et.target(rows)), np.asarray(et.reach_reward(rows))
+    assert ((raw > 0) == (scaled > 0)).all() and (raw > 0).any()
+    assert (np.abs(scaled) <= np.abs(raw) + 1e-12).all()
+    # calm's factor is near's span over calm's, measured on the kept rollouts
+    near, calm = sorted(edges.atoms(b.graph.target(edge)), key=lambda a: a.name != "near")
+    spans = {a: np.ptp(np.asarray(b.fns[a](seen))) for a in (near, calm)}
+    assert spans[calm] >= 10 * spans[near]
+    moving = np.array([[1.0, 0.0, 0.5, 0.0]])  # inside near, too fast for calm
+    want = (20 - 50) * spans[near] / spans[calm]
+    assert et.reach_reward(moving)[0] == pytest.approx(want)
+    # a second edge task of the same horizon measures nothing again
+    _, again = _edge_task(b)
+    assert again.probe_env_steps == 0
+
+
+def test_atoms_in_one_scale_and_single_atoms_keep_the_plain_reward(tmp_path):
+    for spec in ("near(1, 0) & still(0.5)", "near(1, 0)", "!calm(20)"):
+        b = bind_task(_task(tmp_path, spec))
+        _, et = _edge_task(b)
+        assert et.reach_reward is None, spec
+    b = bind_task(_task(tmp_path, "near(1, 0) & still(0.5)"))
+    _, et = _edge_task(b)
+    assert et.probe_env_steps > 0  # measured, found within 10x: the target's own value
+
+
+def test_a_world_that_measures_no_scales_is_never_balanced(tmp_path):
+    f = tmp_path / "r.yaml"
+    f.write_text('env: rooms9\nspec: "reach(1, 0) & avoid(2, 0)"\n')
+    b = bind_task(load_task(f))
+    assert get(b, AtomScales) is None
+    edge, et = _edge_task(b)
+    assert not edges.may_balance(b, edge) and et.probe_env_steps == 0
+
+
+def test_the_key_marks_a_target_that_may_be_balanced_and_its_streams_do_not(tmp_path, monkeypatch):
+    def key(spec):
+        b = bind_task(_task(tmp_path, spec))
+        return edges.edge_key(b, b.graph.edges[0], [], "w")
+
+    mixed = key("near(1, 0) & calm(20)")
+    assert "balance_atoms" in mixed.inputs["train"]
+    assert "balance_atoms" not in key("near(1, 0)").inputs["train"]
+    monkeypatch.setattr(edges, "may_balance", lambda b, e: False)
+    plain = key("near(1, 0) & calm(20)")
+    assert plain.key != mixed.key and plain.stream == mixed.stream
+
+
+def _train(task, run_dir):
+    try:  # a tiny budget: whether a path is found does not matter here
+        train(task, run_dir)
+    except TrainingError:
+        pass
+
+
+def test_a_run_counts_the_scale_rollouts_once_and_the_same_in_a_second_process(
+    tmp_path, monkeypatch
+):
+    from dirl_cli.envs.gym_abilities import ProbedScales
+
+    calls = []
+    measure = ProbedScales.scale_rollouts
+
+    def counted(self, sim, steps, rng):
+        calls.append(steps)
+        return measure(self, sim, steps, rng)
+
+    monkeypatch.setattr(ProbedScales, "scale_rollouts", counted)
+    spec = "(near(1, 0) & calm(20)); (near(1, 1) & calm(20))"
+    task = _task(tmp_path, spec, "train: {episodes_per_edge: 48, estimate_episodes: 20}\n")
+    _train(task, tmp_path / "a")
+    m = read_manifest(tmp_path / "a")
+    assert set(m.edges) == {"0-1", "1-2"}
+    assert calls == [task.train.steps_per_edge]  # two edges of one horizon: rolled out once
+    assert m.total_env_steps == sum(r.env_steps for r in m.edges.values())
+    _train(task, tmp_path / "b")  # a fresh bound, as in a second process
+    assert len(calls) == 2
+    again = read_manifest(tmp_path / "b")
+    for k, r in m.edges.items():
+        assert (again.edges[k].weights_sha256, again.edges[k].env_steps) == (
+            r.weights_sha256,
+            r.env_steps,
+        )

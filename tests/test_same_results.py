@@ -47,15 +47,15 @@ PINNED = {
     # re-pinned at issue 27: the gymnasium kind's ARS step size is 1.0 (was 0.3), measured
     # on Acrobot and PointMaze (docs/benchmarks.md, "Gymnasium worlds in YAML"); and again
     # when the kind's plateau_floor became 0.95 and the task lost its `train:` section
-    # (steps_per_edge 21, the default, was 15); edge 0-1 re-pinned at issue 27 with 336
-    # env steps more, the same weights: its target has two atoms, so the world's scale
-    # rollouts (16 x 21 steps) measure them first (dirl_cli/predicates/balance.py; not mixed
-    # here, so the reward is the same)
+    # (steps_per_edge 21, the default, was 15); edges 0-1 and 0-2 re-pinned at issue 27 with
+    # 336 env steps more each, the same weights: their targets have two atoms, so the
+    # world's scale rollouts (16 x 21 steps) measure them first (dirl_cli/predicates/
+    # balance.py; not mixed here, so the reward is the same)
     ("specs/pointmass/two-goals.yaml", 3000): (
         [0, 1, 3],
         {
             "0-1": [500, 500, 18153, 15577, 2576],
-            "0-2": [484, 500, 34888, 32441, 2447],
+            "0-2": [484, 500, 35224, 32777, 2447],
             "1-3": [498, 500, 37817, 35783, 2034],
         },
     ),

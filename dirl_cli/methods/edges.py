@@ -181,21 +181,17 @@ def balanced_reward(bound: Bound, edge: Edge, horizon: int) -> tuple[Any, int]:
     (:mod:`dirl_cli.predicates.balance`) where their spans, measured by the world
     (:class:`AtomScales`, in rollouts of ``horizon`` steps), are
     :data:`~dirl_cli.predicates.balance.MIXED_SCALES` apart or more, else None (the
-    target's own value); the env steps of the rollouts this call made. The rollouts are
-    kept on ``bound``, so a process rolls them out once per horizon; they come from one
-    stream (:data:`SCALE_STREAM` and the seed), so the spans and the reward are the same in
-    any process and order (the env steps are counted by the edge that rolled them out)."""
+    target's own value); and the env steps of those rollouts. Each edge rolls them out
+    itself, from one stream (:data:`SCALE_STREAM` and the seed), so its spans, reward and
+    env steps are the same in any process and order."""
     if not may_balance(bound, edge):
         return None, 0
     from dirl_cli.envs.probing import value_spans
 
     pred = bound.graph.target(edge)
-    steps = 0
-    if horizon not in bound.scale_rollouts:
-        scales = get(bound.task.env, AtomScales)
-        rng = np.random.default_rng([SCALE_STREAM, bound.task.seed])
-        bound.scale_rollouts[horizon], steps = scales.scale_rollouts(bound.sim, horizon, rng)
-    seen = bound.scale_rollouts[horizon]
+    scales = get(bound.task.env, AtomScales)
+    rng = np.random.default_rng([SCALE_STREAM, bound.task.seed])
+    seen, steps = scales.scale_rollouts(bound.sim, horizon, rng)
     k = balance.factors(pred, value_spans({a: bound.fns[a] for a in set(atoms(pred))}, seen))
     return (None if k is None else balance.balanced(pred, bound.fns, k)), steps
 

@@ -38,10 +38,6 @@ class Bound:
     fns: dict[Atom, QuantFn]
     sim_factory: Callable[[], Any]
     _sim: Any = field(default=None, repr=False)
-    scale_rollouts: dict[int, Any] = field(default_factory=dict, repr=False)
-    """horizon -> the observations the world rolled out to measure its atoms' scales in
-    rollouts of that horizon (:class:`~dirl_cli.envs.abilities.AtomScales`), kept for the
-    process."""
 
     @property
     def sim(self) -> Any:

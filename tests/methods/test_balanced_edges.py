@@ -1,7 +1,7 @@
 """An edge whose target joins atoms in different units is rewarded with them in one scale
 (dirl_cli/predicates/balance.py, `methods.edges.balanced_reward`): on a world that measures
 its atoms' scales, only where their spans are MIXED_SCALES apart, with the rollouts that
-measured them counted once per process and horizon, the edge keys of such targets marked,
+measured them counted in each such edge's env steps, the edge keys of such targets marked,
 and success judged by the target itself."""
 
 from __future__ import annotations
@@ -59,7 +59,11 @@ def test_mixed_atoms_are_put_in_one_scale_and_the_region_stays(tmp_path):
     assert et.reach_reward is not None
     horizon = et.horizon
     assert et.probe_env_steps == SCALE_EPISODES * horizon  # no rollout ends early here
-    seen = b.scale_rollouts[horizon]
+    from dirl_cli.envs.gym_abilities import ProbedScales
+
+    seen, _ = ProbedScales(b.task.env).scale_rollouts(
+        b.sim, horizon, np.random.default_rng([edges.SCALE_STREAM, b.task.seed])
+    )
     rows = np.random.default_rng(3).uniform([-3, -3, -1, -1], [3, 3, 1, 1], size=(4000, 4))
     rows[:, 0] = np.linspace(0.4, 1.6, 4000)  # some rows inside the region
     raw, scaled = np.asarray(et.target(rows)), np.asarray(et.reach_reward(rows))
@@ -72,9 +76,10 @@ def test_mixed_atoms_are_put_in_one_scale_and_the_region_stays(tmp_path):
     moving = np.array([[1.0, 0.0, 0.5, 0.0]])  # inside near, too fast for calm
     want = (20 - 50) * spans[near] / spans[calm]
     assert et.reach_reward(moving)[0] == pytest.approx(want)
-    # a second edge task of the same horizon measures nothing again
+    # a second edge task measures the same spans again, from the same stream
     _, again = _edge_task(b)
-    assert again.probe_env_steps == 0
+    assert again.probe_env_steps == et.probe_env_steps
+    assert again.reach_reward(moving)[0] == et.reach_reward(moving)[0]
 
 
 def test_atoms_in_one_scale_and_single_atoms_keep_the_plain_reward(tmp_path):
@@ -116,7 +121,7 @@ def _train(task, run_dir):
         pass
 
 
-def test_a_run_counts_the_scale_rollouts_once_and_the_same_in_a_second_process(
+def test_every_balanced_edge_counts_its_scale_rollouts_the_same_in_any_process(
     tmp_path, monkeypatch
 ):
     from dirl_cli.envs.gym_abilities import ProbedScales
@@ -125,22 +130,32 @@ def test_a_run_counts_the_scale_rollouts_once_and_the_same_in_a_second_process(
     measure = ProbedScales.scale_rollouts
 
     def counted(self, sim, steps, rng):
-        calls.append(steps)
-        return measure(self, sim, steps, rng)
+        seen, n = measure(self, sim, steps, rng)
+        calls.append(n)
+        return seen, n
 
     monkeypatch.setattr(ProbedScales, "scale_rollouts", counted)
     spec = "(near(1, 0) & calm(20)); (near(1, 1) & calm(20))"
     task = _task(tmp_path, spec, "train: {episodes_per_edge: 48, estimate_episodes: 20}\n")
     _train(task, tmp_path / "a")
     m = read_manifest(tmp_path / "a")
-    assert set(m.edges) == {"0-1", "1-2"}
-    assert calls == [task.train.steps_per_edge]  # two edges of one horizon: rolled out once
+    assert set(m.edges) == {"0-1", "1-2"} and len(calls) >= 2  # each try measures
+    assert set(calls) == {SCALE_EPISODES * task.train.steps_per_edge}
     assert m.total_env_steps == sum(r.env_steps for r in m.edges.values())
-    _train(task, tmp_path / "b")  # a fresh bound, as in a second process
-    assert len(calls) == 2
+    # the same edges again, each on a bound of its own (as in a worker process): the same
+    # weights and env steps
+    _train(task, tmp_path / "b")
     again = read_manifest(tmp_path / "b")
     for k, r in m.edges.items():
         assert (again.edges[k].weights_sha256, again.edges[k].env_steps) == (
             r.weights_sha256,
             r.env_steps,
         )
+    monkeypatch.setattr(ProbedScales, "scale_rollouts", lambda self, sim, steps, rng: (
+        measure(self, sim, steps, rng)[0], 0))  # fmt: skip
+    _train(task, tmp_path / "c")  # the same rollouts, not counted: each edge counted them
+    free = read_manifest(tmp_path / "c")
+    for k, r in m.edges.items():
+        assert free.edges[k].weights_sha256 == r.weights_sha256
+        tries = 1 + len(r.retries or [])
+        assert r.train_env_steps - free.edges[k].train_env_steps == calls[0] * tries

@@ -20,11 +20,13 @@ from typing import Any
 from dirl_cli.predicates import QuantFn
 from dirl_cli.spec.ast import And, Atom, Not, Or, Pred, atoms
 
-MIXED_SCALES = 10.0
+MIXED_SCALES = 3.0
 """Atoms whose value spans (under random actions) differ by this factor or more are put in
-one scale: on Reacher, `near(0.05) & slow(2.0)` (spans 0.40 and 36-45) was judged 0.229
-with defaults before, the same with the speeds scaled by 0.025 through `derived:` 0.964
-(docs/benchmarks.md, "A value learner for continuous worlds")."""
+one scale. Measured with defaults at seed 0 (docs/benchmarks.md, "Atoms in one scale"):
+Reacher's `near(0.05) & slow(2.0)` (spans 0.39 and 36-47) 0.229 before, 0.992 after;
+Pendulum's `up(0.95) & slow(0.5)` (spans 2.0 and 8.0: the speed's min rewards holding
+still at the bottom) failed before (0.31 estimated), 0.988 after. Atoms in one unit span
+alike (the point mass's `near` and `away`: 9.4 and 9.1) and keep their reward."""
 
 
 def may_balance(pred: Pred) -> bool:

@@ -23,7 +23,7 @@ from dirl_cli.task.config import load_task
 pytest.importorskip("gymnasium")
 
 # the point mass in YAML atoms, its x speed x100 in a derived coordinate: `calm` spans
-# about 30 times what `near` does under random actions
+# about 25 times what `near` does under random actions, `still` about as far
 WORLD = """\
 kind: gymnasium
 env_id: dirl_cli.examples.pointmass:PointMassEnv
@@ -32,7 +32,7 @@ observation:
   - {names: [x, y, vx, vy]}
 derived:
   fast: 100 * vx
-  slowish: 2 * vx
+  slowish: 8 * vx
 atoms:
   near: {params: [a, b], ball: {dims: [x, y], center: [a, b], radius: 0.5}}
   calm: {params: [v], box: {dims: [fast], low: [-v], high: [v]}}
@@ -89,7 +89,7 @@ def test_atoms_in_one_scale_and_single_atoms_keep_the_plain_reward(tmp_path):
         assert et.reach_reward is None, spec
     b = bind_task(_task(tmp_path, "near(1, 0) & still(0.5)"))
     _, et = _edge_task(b)
-    assert et.probe_env_steps > 0  # measured, found within 10x: the target's own value
+    assert et.probe_env_steps > 0  # measured, found within MIXED_SCALES: the target's own value
 
 
 def test_a_world_that_measures_no_scales_is_never_balanced(tmp_path):

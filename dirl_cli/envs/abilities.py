@@ -218,6 +218,11 @@ class ValueBound(Protocol):
         ...
 
 
+SCALE_EPISODES = 16
+"""The most rollouts a world's :class:`AtomScales` measure takes, each at most the edge's
+horizon: an edge record's env steps may hold that many more (the edge store's bound)."""
+
+
 @runtime_checkable
 class AtomScales(Protocol):
     """How far each atom's value moves in this world, where its atoms may be in different
@@ -229,8 +234,8 @@ class AtomScales(Protocol):
         self, sim: Any, steps: int, rng: np.random.Generator
     ) -> tuple[np.ndarray, int]:
         """``(observations, env_steps)``: observation rows of ``sim`` that show how far each
-        atom's value moves (its span over them), from rollouts of at most ``steps`` steps
-        drawn from ``rng``, and the env steps they took."""
+        atom's value moves (its span over them), from at most :data:`SCALE_EPISODES`
+        rollouts of at most ``steps`` steps drawn from ``rng``, and the env steps they took."""
         ...
 
 
@@ -333,6 +338,7 @@ def declared(kind: str) -> tuple[str, ...]:
 
 __all__ = [
     "CODE",
+    "SCALE_EPISODES",
     "SIM_ABILITIES",
     "WORLD_ABILITIES",
     "AtomScales",

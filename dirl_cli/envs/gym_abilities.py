@@ -127,13 +127,9 @@ def time_scale(defn: Any) -> WorldTime | None:
     return None if found is None else WorldTime(*found)
 
 
-SCALE_EPISODES = 16
-"""Rollouts of random actions that measure a world's atom spans (:class:`ProbedScales`)."""
-
-
 class ProbedScales:
     """:class:`~dirl_cli.envs.abilities.AtomScales` of a gymnasium world: each atom's span of
-    values over :data:`SCALE_EPISODES` rollouts of random actions from the world's start
+    values over :data:`~dirl_cli.envs.abilities.SCALE_EPISODES` rollouts of random actions from the world's start
     distribution (:func:`~dirl_cli.envs.probing.random_rollouts`, as ``dirl probe`` rolls
     them out). A user's world may observe positions beside speeds, whose atoms' values
     differ by 100x (Reacher)."""
@@ -144,6 +140,7 @@ class ProbedScales:
     def scale_rollouts(
         self, sim: Any, steps: int, rng: np.random.Generator
     ) -> tuple[np.ndarray, int]:
+        from dirl_cli.envs.abilities import SCALE_EPISODES
         from dirl_cli.envs.probing import random_rollouts
 
         obs, _, env_steps = random_rollouts(sim, SCALE_EPISODES, steps, rng)

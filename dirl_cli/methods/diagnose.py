@@ -54,7 +54,7 @@ def _rollouts(bound: Any, edge: Any, rec: Any, run_dir: Path, hooks: Hooks):
     if start is None or len(start) == 0 or (rec.start_path and not bound.sim.can_restore):
         return None
     policy = hooks.load_policy(run_dir, rec)
-    task = hooks.edge_task(bound, edge, start)
+    task = hooks.edge_task(bound, edge, start, balance_atoms=False)  # its target is read
     env = EdgeVecEnv(task, ROLLOUTS)
     obs = env.reset(rng)
     best = np.asarray(task.target(obs), dtype=np.float64).copy()

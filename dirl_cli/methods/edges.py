@@ -130,16 +130,28 @@ def with_arithmetic(taught: dict[str, Any]) -> dict[str, Any]:
 
 
 def edge_task(
-    bound: Bound, edge: Edge, start_states: np.ndarray, horizon: int | None = None
+    bound: Bound,
+    edge: Edge,
+    start_states: np.ndarray,
+    horizon: int | None = None,
+    *,
+    balance_atoms: bool = True,
 ) -> EdgeTask:
     """The learning problem of one edge: reach its target from ``start_states``, safely, in
-    ``horizon`` steps (default: :func:`edge_horizon`)."""
+    ``horizon`` steps (default: :func:`edge_horizon`). ``balance_atoms``: reward a target
+    whose atoms are in different units with them in one scale (:func:`balanced_reward`;
+    its rollouts are counted in ``probe_env_steps``); False for a task only rolled out,
+    never trained (the failure diagnosis)."""
     cfg = bound.task.train
     target, safe_first, safe_second = _edge_fns(bound, edge)
     if horizon is None:
         horizon = edge_horizon(bound, edge, start_states)
     shaped = route_reward(bound, target, safe_first, safe_second)
-    scaled, probe_steps = (None, 0) if shaped is not None else balanced_reward(bound, edge, horizon)
+    scaled, scale, probe_steps = (
+        balanced_reward(bound, edge, horizon)
+        if shaped is None and balance_atoms
+        else (None, None, 0)
+    )
     return EdgeTask(
         sim=bound.sim,
         start_states=start_states,
@@ -151,9 +163,7 @@ def edge_task(
         needs_step=edge.src != bound.graph.initial,
         violation_penalty=cfg.violation_penalty,
         violation_floor=(
-            violation_floor(bound, edge, shaped, scaled is not None)
-            if charges_worst(bound)
-            else None
+            violation_floor(bound, edge, shaped, scale) if charges_worst(bound) else None
         ),
         name=edge.key,
         probe_env_steps=probe_steps,
@@ -176,16 +186,17 @@ def may_balance(bound: Bound, edge: Edge) -> bool:
     )
 
 
-def balanced_reward(bound: Bound, edge: Edge, horizon: int) -> tuple[Any, int]:
-    """``(reach reward, env steps)``: the edge's target with its atoms in one scale
+def balanced_reward(bound: Bound, edge: Edge, horizon: int) -> tuple[Any, dict | None, int]:
+    """``(reach reward, factors, env steps)``: the edge's target with its atoms in one scale
     (:mod:`dirl_cli.predicates.balance`) where their spans, measured by the world
     (:class:`AtomScales`, in rollouts of ``horizon`` steps), are
     :data:`~dirl_cli.predicates.balance.MIXED_SCALES` apart or more, else None (the
-    target's own value); and the env steps of those rollouts. Each edge rolls them out
+    target's own value), each atom's factor (None likewise), and the env steps of those
+    rollouts. Each edge rolls them out
     itself, from one stream (:data:`SCALE_STREAM` and the seed), so its spans, reward and
     env steps are the same in any process and order."""
     if not may_balance(bound, edge):
-        return None, 0
+        return None, None, 0
     from dirl_cli.envs.probing import value_spans
 
     pred = bound.graph.target(edge)
@@ -193,7 +204,7 @@ def balanced_reward(bound: Bound, edge: Edge, horizon: int) -> tuple[Any, int]:
     rng = np.random.default_rng([SCALE_STREAM, bound.task.seed])
     seen, steps = scales.scale_rollouts(bound.sim, horizon, rng)
     k = balance.factors(pred, value_spans({a: bound.fns[a] for a in set(atoms(pred))}, seen))
-    return (None if k is None else balance.balanced(pred, bound.fns, k)), steps
+    return (None if k is None else balance.balanced(pred, bound.fns, k)), k, steps
 
 
 def _safe_preds(edge: Edge) -> tuple:
@@ -215,14 +226,18 @@ def charges_worst(bound: Bound) -> bool:
     return has_discrete_actions(bound.sim)
 
 
-def violation_floor(bound: Bound, edge: Edge, shaped: Any = None, balanced: bool = False) -> float:
+def violation_floor(
+    bound: Bound, edge: Edge, shaped: Any = None, scale: dict | None = None
+) -> float:
     """The least reward one step of ``edge`` can earn (``train.violation_worst``): the
     lowest value of its target plus min(0, the lowest value of its safe set's parts), each
     over the observation space's bounds (the simulator's :class:`ObservationBounds`;
     interval arithmetic, :mod:`dirl_cli.predicates.intervals`, sound) and never below
     -``REWARD_CLIP``, where every predicate value is clipped; -``REWARD_CLIP`` for a part
     whose value is not a program, an unbounded one, or a reach reward ``shaped`` along a
-    route."""
+    route. A reach reward with the target's atoms in one ``scale`` (atom -> factor,
+    :mod:`dirl_cli.predicates.balance`) is bounded from its atoms' bounds, each times its
+    factor (:func:`~dirl_cli.predicates.balance.balanced_interval`)."""
     sim = bound.sim
     box = get(sim, ObservationBounds)
 
@@ -233,10 +248,29 @@ def violation_floor(bound: Bound, edge: Edge, shaped: Any = None, balanced: bool
         low, high = box.obs_bounds
         return float(np.clip(bounds(expr, low, high)[0], -REWARD_CLIP, REWARD_CLIP))
 
-    reach = -REWARD_CLIP if shaped is not None else lowest(bound.graph.target(edge))
-    if balanced:
-        reach = min(reach, 0.0)
+    target = bound.graph.target(edge)
+    if shaped is not None:
+        reach = -REWARD_CLIP
+    elif scale is None:
+        reach = lowest(target)
+    else:
+        reach = scaled_lowest(bound, target, scale, box)
     return reach + min(0.0, *(lowest(p) for p in _safe_preds(edge)))
+
+
+def scaled_lowest(bound: Bound, target: Any, scale: dict, box: Any) -> float:
+    """The least value of ``target`` with its atoms in ``scale`` over the observation
+    space's bounds (``box``), clipped as every predicate value is; -``REWARD_CLIP`` where an
+    atom's value is not a program or the space is unbounded."""
+    if box is None:
+        return -REWARD_CLIP
+    low, high = box.obs_bounds
+    interval = {}
+    for a in set(atoms(target)):
+        expr = region_program(a, bound.fns, bound.sim.obs_dim)
+        interval[a] = (-np.inf, np.inf) if expr is None else bounds(expr, low, high)
+    lo, _ = balance.balanced_interval(target, interval, scale)
+    return float(np.clip(lo, -REWARD_CLIP, REWARD_CLIP))
 
 
 def _edge_fns(bound: Bound, edge: Edge):

@@ -377,8 +377,9 @@ class _Trainer:
         start = self.pools[src]
         if not len(start):
             start = self.regions.sample(src, cfg.region_samples, self.rng(e.src, e.dst, 0))
-        task = edge_task(self.b, e, start, self.b.task.train.steps_per_edge)
-        self.env_steps += task.probe_env_steps  # the rollouts that measured its atoms' scales
+        # the target's own value: no scale rollouts outside the exact budget (the worlds that
+        # measure atom scales cannot sample regions, so R-avi refuses them anyway)
+        task = edge_task(self.b, e, start, self.b.task.train.steps_per_edge, balance_atoms=False)
         # the most one ARS iteration can count (its rollouts, and a check when it has one),
         # and what the estimate needs: no iteration starts that could pass the budget
         ars, reserve = self.ars, task.horizon  # reserve: at least one estimate rollout
@@ -491,8 +492,9 @@ class _Trainer:
             start = self.pools[e.src]
             if not len(start):
                 return  # nothing reached this region yet
-            task = edge_task(self.b, e, start, self.b.task.train.steps_per_edge)
-            self.env_steps += task.probe_env_steps
+            task = edge_task(
+                self.b, e, start, self.b.task.train.steps_per_edge, balance_atoms=False
+            )
             n = int(min(self.cfg.sample_rollouts, self.left() // task.horizon))
             if n < 1:
                 return

@@ -18,7 +18,7 @@ from __future__ import annotations
 from typing import Any
 
 from dirl_cli.predicates import QuantFn
-from dirl_cli.spec.ast import And, Atom, Not, Or, Pred, atoms
+from dirl_cli.spec.ast import And, Atom, Const, Not, Or, Pred, atoms
 
 MIXED_SCALES = 3.0
 """Atoms whose value spans (under random actions) differ by this factor or more are put in
@@ -27,6 +27,11 @@ Reacher's `near(0.05) & slow(2.0)` (spans 0.39 and 36-47) 0.229 before, 0.992 af
 Pendulum's `up(0.95) & slow(0.5)` (spans 2.0 and 8.0: the speed's min rewards holding
 still at the bottom) failed before (0.31 estimated), 0.988 after. Atoms in one unit span
 alike (the point mass's `near` and `away`: 9.4 and 9.1) and keep their reward."""
+
+
+NEGLIGIBLE_SPAN = 1e-6
+"""A span below this fraction of the widest is taken as no span (random actions only
+jittered the atom's coordinate): it would set every other atom's scale near 0."""
 
 
 def may_balance(pred: Pred) -> bool:
@@ -46,10 +51,13 @@ def may_balance(pred: Pred) -> bool:
 def factors(pred: Pred, spans: dict[Atom, float]) -> dict[Atom, float] | None:
     """Each atom's factor (least positive span / its span) where ``pred``'s atoms' spans
     differ by :data:`MIXED_SCALES` or more; None where they do not (the reward is the
-    predicate's own value). An atom of span 0 (or none measured) keeps factor 1."""
+    predicate's own value). An atom of span 0 (or none measured, or one below
+    :data:`NEGLIGIBLE_SPAN` of the widest) keeps factor 1."""
     if not may_balance(pred):
         return None
-    wide = {a: spans[a] for a in set(atoms(pred)) if spans.get(a, 0.0) > 0.0}
+    measured = {a: spans.get(a, 0.0) for a in set(atoms(pred))}
+    widest = max(measured.values(), default=0.0)
+    wide = {a: v for a, v in measured.items() if v > NEGLIGIBLE_SPAN * widest and v > 0.0}
     if len(wide) < 2:
         return None
     least = min(wide.values())
@@ -64,6 +72,28 @@ def balanced(pred: Pred, fns: dict[Atom, QuantFn], scale: dict[Atom, float]) -> 
     from dirl_cli.predicates.bind import compile_pred
 
     return compile_pred(pred, {**fns, **{a: _times(fns[a], k) for a, k in scale.items()}})
+
+
+def balanced_interval(
+    pred: Pred, interval: dict[Atom, tuple[float, float]], scale: dict[Atom, float]
+) -> tuple[float, float]:
+    """``(lo, hi)`` of :func:`balanced`'s value where each atom ``a``'s own value lies in
+    ``interval[a]`` (min and max are monotone, minus swaps the ends; ``true``/``false``
+    are +-inf)."""
+    if isinstance(pred, Atom):
+        lo, hi = interval[pred]
+        k = scale.get(pred, 1.0)
+        return lo * k, hi * k
+    if isinstance(pred, Const):
+        v = float("inf") if pred.value else float("-inf")
+        return v, v
+    if isinstance(pred, Not):
+        lo, hi = balanced_interval(pred.arg, interval, scale)
+        return -hi, -lo
+    if isinstance(pred, And | Or):
+        (a, b), (c, d) = (balanced_interval(p, interval, scale) for p in (pred.left, pred.right))
+        return (min(a, c), min(b, d)) if isinstance(pred, And) else (max(a, c), max(b, d))
+    raise TypeError(f"not a predicate: {pred!r}")
 
 
 def _times(fn: QuantFn, k: float) -> QuantFn:

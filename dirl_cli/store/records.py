@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from dirl_cli.core.errors import CheckpointError
+from dirl_cli.envs.abilities import SCALE_EPISODES
 from dirl_cli.run import checkpoint as ck
 
 FORMAT = "dirl-edge/1"
@@ -90,7 +91,8 @@ def check_bounds(rpath: Path, data: dict[str, Any], inputs: dict[str, Any]) -> N
         raise CheckpointError(f"{rpath}: `iterations` is not a count up to the budget ({budget:,})")
     if data["estimate_env_steps"] > data["episodes"] * steps * legs:
         raise CheckpointError(f"{rpath}: `estimate_env_steps` exceeds its episodes x steps")
-    if data["train_env_steps"] > TRAIN_STEPS_FACTOR * budget * steps * legs:
+    measure = SCALE_EPISODES * steps if "balance_atoms" in t else 0  # its scale rollouts
+    if data["train_env_steps"] > TRAIN_STEPS_FACTOR * budget * steps * legs + measure:
         raise CheckpointError(
             f"{rpath}: `train_env_steps` exceeds {TRAIN_STEPS_FACTOR}x its budget"
         )

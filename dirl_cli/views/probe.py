@@ -39,6 +39,10 @@ class ProbeReport:
     mixed: list[tuple[str, list[tuple[str, float]]]] = field(default_factory=list)
     """(an and/or of the spec, [(atom text, span of its values)]) where the widest span is
     :data:`MIXED_SCALES` times the narrowest or more."""
+    balances: bool = False
+    """Whether ``dirl train`` puts an edge target's atoms in one scale in this world (it
+    measures its atoms' scales, :class:`~dirl_cli.envs.abilities.AtomScales`, and shapes
+    no route)."""
     time_scale: tuple[int, str] | None = None
     """The world's :class:`~dirl_cli.envs.abilities.TimeScale`: (steps, where from)."""
     env_steps: int = 0
@@ -75,11 +79,17 @@ class ProbeReport:
                 out.append(f"    {text}: [{lo:.4g}, {hi:.4g}], true on {100 * frac:.1f}%{note}")
         for text, spans in self.mixed:
             parts = ", ".join(f"{a} {span:.4g}" for a, span in spans)
+            what = (
+                "`dirl train` scales the atoms of an edge's target to the narrowest for its "
+                "reward (not those of an `ensuring` part)"
+                if self.balances
+                else "the widest swamps the others in a reward (the min of an and, the max "
+                "of an or)"
+            )
             out.append(
-                f"  note: in `{text}` the atoms' values span {parts}: `dirl train` rewards "
-                "its edges with each atom scaled to the narrowest, so the widest does not "
-                "swamp the others "
-                '(docs/environments.md, "Atoms in different units")'
+                f"  note: in `{text}` the atoms' values span {parts}: {what}; `derived:` "
+                'coordinates put them in one scale (docs/environments.md, "Atoms in '
+                'different units")'
             )
         steps, why = self.suggested()
         out.append(f"  suggested steps_per_edge: {steps} ({why})")
@@ -131,7 +141,14 @@ def probe_world(
     sim = make_sim(envdef)
     try:
         o, lengths, env_steps = random_rollouts(sim, episodes, steps, rng)
-        from dirl_cli.envs.abilities import ObservationBounds, ObservationNames, TimeScale, get
+        from dirl_cli.envs.abilities import (
+            AtomScales,
+            ObservationBounds,
+            ObservationNames,
+            RouteShaping,
+            TimeScale,
+            get,
+        )
 
         named = get(sim, ObservationNames)
         names = list(
@@ -162,6 +179,7 @@ def probe_world(
             space_high=np.asarray(high, dtype=np.float64),
             atoms=rows,
             mixed=mixed_scales(spec, spans) if spec is not None else [],
+            balances=get(envdef, AtomScales) is not None and get(envdef, RouteShaping) is None,
             time_scale=None if scale is None else (scale.steps_per_edge(), scale.describe()),
             env_steps=env_steps,
         )

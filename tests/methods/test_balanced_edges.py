@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 
 from dirl_cli.core.errors import TrainingError
-from dirl_cli.envs.abilities import AtomScales, get
-from dirl_cli.envs.gym_abilities import SCALE_EPISODES
+from dirl_cli.envs.abilities import SCALE_EPISODES, AtomScales, get
 from dirl_cli.lifecycle.train import train
 from dirl_cli.methods import edges
 from dirl_cli.run.checkpoint import read_manifest
@@ -159,3 +158,55 @@ def test_every_balanced_edge_counts_its_scale_rollouts_the_same_in_any_process(
         assert free.edges[k].weights_sha256 == r.weights_sha256
         tries = 1 + len(r.retries or [])
         assert r.train_env_steps - free.edges[k].train_env_steps == calls[0] * tries
+
+
+def test_the_violation_floor_of_a_balanced_reward_is_its_own_least_value(tmp_path):
+    b = bind_task(_task(tmp_path, "near(1, 0) & calm(20)"))
+    edge = b.graph.edges[0]
+    reward, scale, _ = edges.balanced_reward(b, edge, b.task.train.steps_per_edge)
+    assert scale is not None
+    floor = edges.violation_floor(b, edge, None, scale)
+    raw = edges.violation_floor(b, edge)
+    assert floor > raw  # in the balanced reward's own units, not the widest atom's
+    low, high = b.sim.obs_bounds
+    rows = np.random.default_rng(0).uniform(low, high, size=(20000, len(low)))
+    rows[:5] = [low, high, [low[0], high[1], low[2], high[3]], [1, 0, 0, 0], [1, 0, high[2], 0]]
+    assert (np.asarray(reward(rows)) >= floor - 1e-9).all()
+    assert np.asarray(reward(rows)).min() < 0.5 * floor  # and not far below what it reaches
+
+
+def test_dirl_probe_says_what_training_does_with_mixed_atoms():
+    from dirl_cli.views.probe import ProbeReport
+
+    def note(balances: bool) -> str:
+        rep = ProbeReport(
+            world="w", episodes=1, steps=1, lengths=np.array([1]), names=["x"],
+            seen_low=np.zeros(1), seen_high=np.ones(1), space_low=np.zeros(1),
+            space_high=np.ones(1), mixed=[("a & b", [("a", 0.4), ("b", 40.0)])],
+            balances=balances,
+        )  # fmt: skip
+        return next(line for line in rep.lines() if "note:" in line)
+
+    assert "`dirl train` scales the atoms" in note(True)
+    assert "swamps the others" in note(False) and "dirl train" not in note(False)
+
+
+def test_two_workers_train_balanced_edges_as_one_does(tmp_path):
+    spec = "((near(1, 0) & calm(20)) or (near(-1, 0) & calm(20))); near(0, 2)"
+    task = _task(tmp_path, spec, "train: {episodes_per_edge: 48, estimate_episodes: 20}\n")
+
+    def run(name, workers):
+        try:
+            train(task, tmp_path / name, workers=workers)
+        except TrainingError:
+            pass
+        return read_manifest(tmp_path / name)
+
+    one, two = run("w1", 1), run("w2", 2)
+    assert len(one.edges) >= 2  # the two siblings at the start, trained in two processes
+    digest = lambda m: {  # noqa: E731
+        k: (r.successes, r.env_steps, r.train_env_steps, r.weights_sha256)
+        for k, r in m.edges.items()
+    }
+    assert digest(two) == digest(one)
+    assert two.total_env_steps == one.total_env_steps

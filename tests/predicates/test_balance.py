@@ -9,7 +9,13 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dirl_cli.predicates.balance import MIXED_SCALES, balanced, factors, may_balance
+from dirl_cli.predicates.balance import (
+    MIXED_SCALES,
+    balanced,
+    balanced_interval,
+    factors,
+    may_balance,
+)
 from dirl_cli.predicates.bind import compile_pred
 from dirl_cli.spec.ast import And, Atom, Const, Not, Or, atoms
 from tests.strategies import ATOM_NAMES, preds_st
@@ -67,3 +73,28 @@ def test_a_mixed_and_is_led_by_the_narrow_atom_once_balanced():
     k = factors(And(A, B), {A: 0.4, B: 40.0})
     g = balanced(And(A, B), fns, k)(obs)
     assert g[1] > g[0] and g[3] > 0 > g[2]
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    pred=preds_st(max_leaves=8),
+    k=st.lists(st.floats(1e-3, 1.0), min_size=3, max_size=3),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_the_balanced_interval_holds_every_value(pred, k, seed):
+    rng = np.random.default_rng(seed)
+    lo_hi = rng.normal(scale=[0.3, 40.0, 2.0], size=(2, 3))
+    low, high = lo_hi.min(axis=0), lo_hi.max(axis=0)
+    obs = rng.uniform(low, high, size=(200, 3))
+    interval = {a: (low[i], high[i]) for i, a in enumerate((A, B, C))}
+    scale = dict(zip((A, B, C), k, strict=True))
+    lo, hi = balanced_interval(pred, interval, scale)
+    g = np.asarray(balanced(pred, FNS, scale)(obs))
+    assert (g >= lo - 1e-9).all() and (g <= hi + 1e-9).all()
+
+
+def test_a_span_that_random_actions_only_jittered_sets_no_scale():
+    # an object's coordinate moved by 1e-9 under random actions: as if it did not move
+    got = factors(And(A, And(B, C)), {A: 1e-9, B: 0.4, C: 40.0})
+    assert got == {B: 1.0, C: 0.4 / 40.0}
+    assert factors(And(A, B), {A: 1e-9, B: 0.4}) is None

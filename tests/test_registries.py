@@ -284,3 +284,26 @@ def test_a_method_refuses_a_train_algo_it_does_not_learn_with(tmp_path, name):
         plain = write(tmp_path, TASK + f"train: {{algo: {algo}}}\n")
         assert override(load_task(plain), method=name).train.method == name
     assert load_task(write(tmp_path, TASK + f"train: {{method: {name}}}\n")).train.method == name
+
+
+@pytest.mark.parametrize("name", sorted(METHODS))
+def test_method_on_the_command_line_says_when_the_files_algo_goes_unused(tmp_path, name, capsys):
+    """``--method`` over a file that names no method keeps its ``train.algo``; where the method
+    does not learn with it, ``dirl train`` says so in one line (the world's default algo, which
+    every run's task.yaml names, is not worth a note)."""
+    from dirl_cli.cli.train import _note_unused_algo
+
+    allowed = METHODS[name].learners
+    for algo in sorted(LEARNERS):
+        task = override(
+            load_task(write(tmp_path, TASK + f"train: {{algo: {algo}}}\n")), method=name
+        )
+        _note_unused_algo(task)
+        err = capsys.readouterr().err
+        if allowed is None or algo in allowed or algo == "ars":
+            assert err == ""
+        else:
+            assert err.startswith(
+                f"note: `train.algo: {algo}` of t.yaml is not used: --method {name}"
+            )
+            assert err.count("\n") == 1

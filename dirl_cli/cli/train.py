@@ -180,6 +180,8 @@ def _new_run(
     _check_regions(task)
     progress.graph_note = method_entry(task.train.method).graph_note
     _note_unused_workers(workers, task.train.method)
+    if method is not None:
+        _note_unused_algo(task)
     edges = edge_store(store, no_store, task.train.method)
     run_dir = out or default_run_dir(task)
     return run_dir, lambda: train(
@@ -224,6 +226,27 @@ def _note_unused_workers(workers: int, method: str) -> None:
             markup=False,
             highlight=False,
         )
+
+
+def _note_unused_algo(task) -> None:
+    """One line when ``--method`` picks a method that does not learn with the task file's
+    ``train.algo`` (a file that names both is refused; a file that names no method serves
+    several, so the algo is kept and unused)."""
+    from dirl_cli.task.defaults import with_defaults
+
+    allowed = METHODS[task.train.method].learners
+    algo = task.train.algo
+    if allowed is None or algo in allowed:
+        return
+    if algo == with_defaults(task.env.kind, None).get("algo", "ars"):  # the world's own
+        return
+    err_console.print(
+        f"note: `train.algo: {algo}` of {task.path.name} is not used: --method "
+        f"{task.train.method} learns with {' or '.join(allowed)} (its settings: "
+        f"`train.{task.train.method}`)",
+        markup=False,
+        highlight=False,
+    )
 
 
 def _check_regions(task) -> None:

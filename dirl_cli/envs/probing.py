@@ -1,5 +1,5 @@
-"""Random rollouts of a world: what ``dirl probe`` reports and what :class:`AtomScales`
-measures (:mod:`dirl_cli.envs.abilities`).
+"""Random rollouts of a world: what ``dirl probe`` reports and what a world's
+:class:`~dirl_cli.envs.abilities.AtomScales` measures.
 
 From the world's start distribution, ``episodes`` rollouts of uniformly random actions
 (Discrete: a uniformly random action, as the policy's scores are drawn uniformly and the

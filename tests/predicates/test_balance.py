@@ -28,14 +28,15 @@ def _column(i: int):
 
 
 FNS = {a: _column(i) for i, a in enumerate((A, B, C))}
+DRAWS = {
+    "pred": preds_st(max_leaves=8),
+    "k": st.lists(st.floats(1e-3, 1.0), min_size=3, max_size=3),  # a factor per atom
+    "seed": st.integers(0, 2**31 - 1),
+}
 
 
 @settings(max_examples=300, deadline=None)
-@given(
-    pred=preds_st(max_leaves=8),
-    k=st.lists(st.floats(1e-3, 1.0), min_size=3, max_size=3),
-    seed=st.integers(0, 2**31 - 1),
-)
+@given(**DRAWS)
 def test_balanced_keeps_the_sign_and_never_grows(pred, k, seed):
     obs = np.random.default_rng(seed).normal(scale=[0.3, 40.0, 2.0], size=(64, 3))
     f = np.asarray(compile_pred(pred, FNS)(obs))
@@ -76,11 +77,7 @@ def test_a_mixed_and_is_led_by_the_narrow_atom_once_balanced():
 
 
 @settings(max_examples=200, deadline=None)
-@given(
-    pred=preds_st(max_leaves=8),
-    k=st.lists(st.floats(1e-3, 1.0), min_size=3, max_size=3),
-    seed=st.integers(0, 2**31 - 1),
-)
+@given(**DRAWS)
 def test_the_balanced_interval_holds_every_value(pred, k, seed):
     rng = np.random.default_rng(seed)
     lo_hi = rng.normal(scale=[0.3, 40.0, 2.0], size=(2, 3))

@@ -192,9 +192,9 @@ def balanced_reward(bound: Bound, edge: Edge, horizon: int) -> tuple[Any, dict |
     (:class:`AtomScales`, in rollouts of ``horizon`` steps), are
     :data:`~dirl_cli.predicates.balance.MIXED_SCALES` apart or more, else None (the
     target's own value), each atom's factor (None likewise), and the env steps of those
-    rollouts. Each edge rolls them out
-    itself, from one stream (:data:`SCALE_STREAM` and the seed), so its spans, reward and
-    env steps are the same in any process and order."""
+    rollouts. Each try of the edge rolls them out itself, from one stream
+    (:data:`SCALE_STREAM` and the seed), so its spans, reward and env steps are the same in
+    any process and order."""
     if not may_balance(bound, edge):
         return None, None, 0
     from dirl_cli.envs.probing import value_spans

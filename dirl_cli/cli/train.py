@@ -232,16 +232,13 @@ def _note_unused_algo(task) -> None:
     """One line when ``--method`` picks a method that does not learn with the task file's
     ``train.algo`` (a file that names both is refused; a file that names no method serves
     several, so the algo is kept and unused)."""
-    from dirl_cli.task.defaults import with_defaults
+    from dirl_cli.task.config import unused_algo
 
-    allowed = METHODS[task.train.method].learners
-    algo = task.train.algo
-    if allowed is None or algo in allowed:
-        return
-    if algo == with_defaults(task.env.kind, None).get("algo", "ars"):  # the world's own
+    allowed = unused_algo(task.train, task.env.kind)
+    if allowed is None:
         return
     err_console.print(
-        f"note: `train.algo: {algo}` of {task.path.name} is not used: --method "
+        f"note: `train.algo: {task.train.algo}` of {task.path.name} is not used: --method "
         f"{task.train.method} learns with {' or '.join(allowed)} (its settings: "
         f"`train.{task.train.method}`)",
         markup=False,

@@ -285,6 +285,14 @@ SIM_ABILITIES: tuple[type, ...] = (
 """Abilities a simulator has as members (:mod:`dirl_cli.envs.base`)."""
 
 
+def reward_scales(subject: Any) -> AtomScales | None:
+    """The world's :class:`AtomScales` where an edge's reward may put its atoms in one scale:
+    a world that shapes no route (:class:`RouteShaping`; there the reward is the route's);
+    None elsewhere."""
+    scales = get(subject, AtomScales)
+    return scales if scales is not None and get(subject, RouteShaping) is None else None
+
+
 def has_discrete_actions(sim: Any) -> bool:
     """Whether the simulator's actions are Discrete (:class:`DiscreteActions`): the policy
     scores each action and the simulator takes the best."""
@@ -365,4 +373,5 @@ __all__ = [
     "code_fields",
     "declared",
     "get",
+    "reward_scales",
 ]

@@ -38,15 +38,15 @@ def random_rollouts(
     return np.concatenate(seen), lengths, env_steps
 
 
+def span(values: np.ndarray) -> float:
+    """The greatest less the least finite value; 0.0 where none is finite."""
+    finite = values[np.isfinite(values)]
+    return float(finite.max() - finite.min()) if finite.size else 0.0
+
+
 def value_spans(fns: dict[Any, Any], obs: np.ndarray) -> dict[Any, float]:
-    """Each function's span (greatest less least finite value) over the rows ``obs``; 0.0
-    for one with no finite value."""
-    out = {}
-    for key, fn in fns.items():
-        v = np.asarray(fn(obs), dtype=np.float64)
-        finite = v[np.isfinite(v)]
-        out[key] = float(finite.max() - finite.min()) if finite.size else 0.0
-    return out
+    """Each function's :func:`span` over the rows ``obs``."""
+    return {key: span(np.asarray(fn(obs), dtype=np.float64)) for key, fn in fns.items()}
 
 
 def _ended(sim: Any, alive: np.ndarray) -> np.ndarray:

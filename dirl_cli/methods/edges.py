@@ -22,7 +22,6 @@ from dirl_cli.algos.base import IterationUnit, StopReason, StopRule
 from dirl_cli.core.errors import CheckpointError
 from dirl_cli.core.registry import learner
 from dirl_cli.envs.abilities import (
-    AtomScales,
     ObservationBounds,
     ObservedStates,
     Reachability,
@@ -31,6 +30,7 @@ from dirl_cli.envs.abilities import (
     RouteShaping,
     get,
     has_discrete_actions,
+    reward_scales,
 )
 from dirl_cli.envs.edge import REWARD_CLIP, EdgeTask, horizon_for, roll_out
 from dirl_cli.envs.gym_emptiness import region_program
@@ -177,30 +177,28 @@ seed is the second): every edge of a run sees the same rollouts."""
 
 def may_balance(bound: Bound, edge: Edge) -> bool:
     """Whether ``edge``'s reward may put its target's atoms in one scale: the world measures
-    its atoms' scales (:class:`AtomScales`), cannot shape the route (:class:`RouteShaping`)
+    its atoms' scales and shapes no route (:func:`~dirl_cli.envs.abilities.reward_scales`),
     and the target has an and/or of two atoms or more (:func:`balance.may_balance`)."""
-    return (
-        get(bound.task.env, AtomScales) is not None
-        and get(bound.task.env, RouteShaping) is None
-        and balance.may_balance(bound.graph.target(edge))
+    return reward_scales(bound.task.env) is not None and balance.may_balance(
+        bound.graph.target(edge)
     )
 
 
 def balanced_reward(bound: Bound, edge: Edge, horizon: int) -> tuple[Any, dict | None, int]:
     """``(reach reward, factors, env steps)``: the edge's target with its atoms in one scale
     (:mod:`dirl_cli.predicates.balance`) where their spans, measured by the world
-    (:class:`AtomScales`, in rollouts of ``horizon`` steps), are
+    (:class:`~dirl_cli.envs.abilities.AtomScales`, in rollouts of ``horizon`` steps), are
     :data:`~dirl_cli.predicates.balance.MIXED_SCALES` apart or more, else None (the
     target's own value), each atom's factor (None likewise), and the env steps of those
     rollouts. Each try of the edge rolls them out itself, from one stream
     (:data:`SCALE_STREAM` and the seed), so its spans, reward and env steps are the same in
     any process and order."""
-    if not may_balance(bound, edge):
+    scales = reward_scales(bound.task.env)
+    pred = bound.graph.target(edge)
+    if scales is None or not balance.may_balance(pred):
         return None, None, 0
     from dirl_cli.envs.probing import value_spans
 
-    pred = bound.graph.target(edge)
-    scales = get(bound.task.env, AtomScales)
     rng = np.random.default_rng([SCALE_STREAM, bound.task.seed])
     seen, steps = scales.scale_rollouts(bound.sim, horizon, rng)
     k = balance.factors(pred, value_spans({a: bound.fns[a] for a in set(atoms(pred))}, seen))

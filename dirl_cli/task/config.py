@@ -333,6 +333,20 @@ def _load_aliases(raw: Any, loc: Located) -> dict[str, Any]:
     return aliases
 
 
+def unused_algo(train: TrainConfig, kind: str) -> tuple[str, ...] | None:
+    """The learners ``train.method`` learns with where it does not learn with ``train.algo``
+    (:attr:`MethodEntry.learners`); None where it does, or where the algo is the world
+    ``kind``'s default (which every run's ``task.yaml`` records)."""
+    from dirl_cli.task.defaults import with_defaults
+
+    allowed = METHODS[train.method].learners
+    if allowed is None or train.algo in allowed:
+        return None
+    if train.algo == with_defaults(kind, None).get("algo", "ars"):
+        return None
+    return tuple(allowed)
+
+
 def _load_train(
     data: dict, loc: Located, kind: str, saved: bool = False
 ) -> tuple[TrainConfig, Any, Any]:
@@ -359,15 +373,12 @@ def _load_train(
             "method",
         )
     own = loc.data.get("train") if isinstance(loc.data, dict) else None  # this file's own
-    allowed = METHODS[train.method].learners
     if (
         not saved
         and isinstance(own, dict)
         and "algo" in own
         and "method" in own  # (a file for several methods, `--method`, a sweep: no)
-        and allowed is not None
-        and train.algo not in allowed
-        and train.algo != with_defaults(kind, None).get("algo", "ars")  # a saved task's copy
+        and (allowed := unused_algo(train, kind)) is not None
     ):
         raise loc.error(
             f"`train.algo: {train.algo}` is not used by `method: {train.method}`, which learns "

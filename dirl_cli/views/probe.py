@@ -133,7 +133,7 @@ def probe_world(
 ) -> ProbeReport:
     """Roll out random actions in ``envdef``'s world; ``atoms``: spec atom -> bound function;
     ``spec``: the task's spec (its and/or of atoms in different scales are noted)."""
-    from dirl_cli.envs.probing import random_rollouts, value_spans
+    from dirl_cli.envs.probing import random_rollouts, span
     from dirl_cli.envs.registry import make_sim
     from dirl_cli.spec.printer import to_text
 
@@ -142,12 +142,11 @@ def probe_world(
     try:
         o, lengths, env_steps = random_rollouts(sim, episodes, steps, rng)
         from dirl_cli.envs.abilities import (
-            AtomScales,
             ObservationBounds,
             ObservationNames,
-            RouteShaping,
             TimeScale,
             get,
+            reward_scales,
         )
 
         named = get(sim, ObservationNames)
@@ -162,11 +161,11 @@ def probe_world(
             else (np.full(o.shape[1], -np.inf), np.full(o.shape[1], np.inf))
         )
         scale = get(envdef, TimeScale)
-        rows = []
+        rows, spans = [], {}
         for atom, fn in (atoms or {}).items():
             v = np.asarray(fn(o), dtype=np.float64)
             rows.append((to_text(atom), float(v.min()), float(v.max()), float((v > 0).mean())))
-        spans = value_spans(atoms or {}, o)
+            spans[atom] = span(v)
         return ProbeReport(
             world=envdef.name,
             episodes=episodes,
@@ -179,7 +178,7 @@ def probe_world(
             space_high=np.asarray(high, dtype=np.float64),
             atoms=rows,
             mixed=mixed_scales(spec, spans) if spec is not None else [],
-            balances=get(envdef, AtomScales) is not None and get(envdef, RouteShaping) is None,
+            balances=reward_scales(envdef) is not None,
             time_scale=None if scale is None else (scale.steps_per_edge(), scale.describe()),
             env_steps=env_steps,
         )
